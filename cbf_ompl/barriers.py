@@ -1,0 +1,296 @@
+r"""Barrier functions of the robot's reference point.
+
+A barrier is a batch of :math:`K` scalar functions :math:`h_k(p)` of the
+reference point :math:`p \in \mathbb{R}^2` whose safe set is
+:math:`\{p : h_k(p) \ge 0\}` (or :math:`> 0` for a *strict* barrier). Every
+method is batched over :math:`N` points, so a planner evaluates all
+obstacles at all states of a lockstep batch in one call.
+
+Two families are provided, both with a closed-form restriction to a line
+(at most quadratic in the line parameter), which makes the segment test
+:meth:`Barrier.segment_minimum` exact rather than sampled:
+
+- :class:`EllipseBarrier`, the paper's eq. (11):
+  :math:`h(p) = (p - c)^\top E (p - c) - 1` with
+  :math:`E = R(\phi)\,\mathrm{diag}(\tilde a^{-2}, \tilde b^{-2})\,R(\phi)^\top`;
+  circles are ellipses with equal semi-axes. The obstacle region is the
+  closed set :math:`h \le 0`, so the barrier is strict.
+- :class:`HalfPlaneBarrier`: :math:`h(p) = b - n^\top p`, used for the
+  workspace bounds (inclusive, so not strict).
+
+:class:`BarrierSet` stacks several barriers and answers the questions the
+safety gate asks: is a point safe, is a straight segment safe, and what is
+the smallest barrier value.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "Barrier",
+    "BarrierSet",
+    "EllipseBarrier",
+    "HalfPlaneBarrier",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def _points(p: ArrayLike) -> FloatArray:
+    arr = np.asarray(p, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"points must have shape (N, 2), got {arr.shape}")
+    return arr
+
+
+class Barrier(ABC):
+    """A batch of barrier functions :math:`h_k(p)`, :math:`k = 1..K`.
+
+    Subclasses implement the value, gradient and Hessian (the Hessian is
+    what relative degree 2 needs: :math:`L_f^2 h = v^\\top \\nabla^2 h\\, v`
+    for a double integrator) and the exact minimum along a segment.
+    """
+
+    #: Whether the safe set is ``h > 0`` (True) or ``h >= 0`` (False).
+    strict: bool = False
+
+    @property
+    @abstractmethod
+    def num_barriers(self) -> int:
+        """Number :math:`K` of scalar barriers in this batch."""
+
+    @abstractmethod
+    def compute_barrier(self, p: ArrayLike) -> FloatArray:
+        """Values :math:`h_k(p_i)`, shape ``(N, K)``."""
+
+    @abstractmethod
+    def compute_gradient(self, p: ArrayLike) -> FloatArray:
+        """Gradients :math:`\\nabla h_k(p_i)`, shape ``(N, K, 2)``."""
+
+    @abstractmethod
+    def compute_hessian(self, p: ArrayLike) -> FloatArray:
+        """Hessians :math:`\\nabla^2 h_k(p_i)`, shape ``(N, K, 2, 2)``."""
+
+    @abstractmethod
+    def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
+        """Exact :math:`\\min_{s \\in [0, 1]} h_k(p_0 + s (p_1 - p_0))`, shape ``(N, K)``."""
+
+
+class EllipseBarrier(Barrier):
+    r"""Ellipse barriers :math:`h_k(p) = (p - c_k)^\top E_k (p - c_k) - 1`.
+
+    Parameters
+    ----------
+    centers
+        Ellipse centres, shape ``(K, 2)``.
+    semi_axes
+        Semi-axes :math:`(\tilde a_k, \tilde b_k)` *already inflated* by the
+        robot radius, shape ``(K, 2)``, all positive.
+    angles
+        Orientation :math:`\phi_k` of the first semi-axis in radians, shape ``(K,)``.
+
+    Notes
+    -----
+    :math:`h` is convex, so along a segment it is a convex quadratic in the
+    segment parameter and its minimum is found in closed form.
+    """
+
+    strict = True
+
+    def __init__(self, centers: ArrayLike, semi_axes: ArrayLike, angles: ArrayLike) -> None:
+        c = np.asarray(centers, dtype=float).reshape(-1, 2)
+        ab = np.asarray(semi_axes, dtype=float).reshape(-1, 2)
+        phi = np.asarray(angles, dtype=float).reshape(-1)
+        if not (len(c) == len(ab) == len(phi)):
+            raise ValueError("centers, semi_axes and angles must have the same length")
+        if np.any(~np.isfinite(ab)) or np.any(ab <= 0.0):
+            raise ValueError("semi-axes must be finite and positive")
+        self.centers = c
+        self.semi_axes = ab
+        self.angles = phi
+        cos, sin = np.cos(phi), np.sin(phi)
+        rot = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (K, 2, 2)
+        inv_sq = 1.0 / ab**2
+        E = np.einsum("kij,kj,klj->kil", rot, inv_sq, rot)
+        # Symmetrise exactly so that gradients and segment minima use one matrix.
+        self.E: FloatArray = 0.5 * (E + np.swapaxes(E, 1, 2))
+        # Coefficients of the explicit form used by compute_barrier; a scalar
+        # checker that evaluates the same expression in the same order (see
+        # :meth:`value_at`) gets bit-identical values, so OMPL's validity
+        # checker and the steering gate agree on every point.
+        self._e11 = self.E[:, 0, 0].copy()
+        self._e12x2 = 2.0 * self.E[:, 0, 1]
+        self._e22 = self.E[:, 1, 1].copy()
+        self._coeffs = list(
+            zip(c[:, 0].tolist(), c[:, 1].tolist(), self._e11.tolist(), self._e12x2.tolist(), self._e22.tolist())
+        )
+
+    @property
+    def num_barriers(self) -> int:
+        return len(self.centers)
+
+    def compute_barrier(self, p: ArrayLike) -> FloatArray:
+        pts = _points(p)
+        dx = pts[:, 0:1] - self.centers[None, :, 0]
+        dy = pts[:, 1:2] - self.centers[None, :, 1]
+        return self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy - 1.0
+
+    def value_at(self, x: float, y: float) -> float:
+        """Smallest barrier value at one point, in plain Python floats.
+
+        Evaluates exactly the expression of :meth:`compute_barrier`, in the
+        same order, so the result is bit-identical to the batched minimum.
+        """
+        best = float("inf")
+        for cx, cy, e11, e12x2, e22 in self._coeffs:
+            dx = x - cx
+            dy = y - cy
+            h = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
+            if h < best:
+                best = h
+        return best
+
+    def compute_gradient(self, p: ArrayLike) -> FloatArray:
+        r = _points(p)[:, None, :] - self.centers[None, :, :]
+        return 2.0 * np.einsum("kij,nkj->nki", self.E, r)
+
+    def compute_hessian(self, p: ArrayLike) -> FloatArray:
+        n = len(_points(p))
+        return np.broadcast_to(2.0 * self.E, (n, *self.E.shape)).copy()
+
+    def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
+        a, b = _points(p0), _points(p1)
+        d = b - a  # (N, 2)
+        r0 = a[:, None, :] - self.centers[None, :, :]  # (N, K, 2)
+        quad = np.einsum("ni,kij,nj->nk", d, self.E, d)  # (N, K), >= 0
+        lin = np.einsum("nki,kij,nj->nk", r0, self.E, d)  # half the linear coefficient
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(quad > 0.0, -lin / quad, 0.0)
+        s = np.clip(s, 0.0, 1.0)
+        # Evaluate h at the interior minimiser directly (not via the quadratic
+        # formula) so that the value is computed exactly like compute_barrier.
+        inner = a[:, None, :] + s[..., None] * d[:, None, :]  # (N, K, 2)
+        dx = inner[..., 0] - self.centers[None, :, 0]
+        dy = inner[..., 1] - self.centers[None, :, 1]
+        h_inner = self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy - 1.0
+        h0 = self.compute_barrier(a)
+        h1 = self.compute_barrier(b)
+        return np.minimum(np.minimum(h0, h1), h_inner)
+
+
+class HalfPlaneBarrier(Barrier):
+    r"""Half-plane barriers :math:`h_k(p) = b_k - n_k^\top p` (safe where :math:`n_k^\top p \le b_k`).
+
+    Parameters
+    ----------
+    normals
+        Outward normals :math:`n_k`, shape ``(K, 2)``.
+    offsets
+        Offsets :math:`b_k`, shape ``(K,)``.
+    """
+
+    strict = False
+
+    def __init__(self, normals: ArrayLike, offsets: ArrayLike) -> None:
+        self.normals = np.asarray(normals, dtype=float).reshape(-1, 2)
+        self.offsets = np.asarray(offsets, dtype=float).reshape(-1)
+        if len(self.normals) != len(self.offsets):
+            raise ValueError("normals and offsets must have the same length")
+
+    @classmethod
+    def from_box(cls, bounds: ArrayLike) -> HalfPlaneBarrier:
+        """Four half-planes of the box ``[[x_lo, x_hi], [y_lo, y_hi]]``."""
+        (x_lo, x_hi), (y_lo, y_hi) = np.asarray(bounds, dtype=float)
+        normals = [[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]]
+        return cls(normals, [-x_lo, x_hi, -y_lo, y_hi])
+
+    @property
+    def num_barriers(self) -> int:
+        return len(self.offsets)
+
+    def compute_barrier(self, p: ArrayLike) -> FloatArray:
+        return self.offsets[None, :] - _points(p) @ self.normals.T
+
+    def compute_gradient(self, p: ArrayLike) -> FloatArray:
+        n = len(_points(p))
+        return np.broadcast_to(-self.normals, (n, *self.normals.shape)).copy()
+
+    def compute_hessian(self, p: ArrayLike) -> FloatArray:
+        n = len(_points(p))
+        return np.zeros((n, self.num_barriers, 2, 2))
+
+    def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
+        # Affine along the segment: the minimum is at an end point.
+        return np.minimum(self.compute_barrier(p0), self.compute_barrier(p1))
+
+
+class BarrierSet:
+    """Several barriers stacked: the safe set is the intersection of theirs.
+
+    Parameters
+    ----------
+    barriers
+        The barriers; empty batches are allowed and ignored.
+    """
+
+    def __init__(self, barriers: Iterable[Barrier]) -> None:
+        self.barriers: tuple[Barrier, ...] = tuple(b for b in barriers if b.num_barriers > 0)
+        self.num_barriers = sum(b.num_barriers for b in self.barriers)
+        self._strict = np.concatenate(
+            [np.full(b.num_barriers, b.strict) for b in self.barriers] or [np.zeros(0, bool)]
+        )
+
+    @property
+    def strict_mask(self) -> NDArray[np.bool_]:
+        """Per stacked barrier, whether its safe set is ``h > 0``."""
+        return self._strict
+
+    def _stack(self, parts: Sequence[FloatArray], n: int, tail: tuple[int, ...] = ()) -> FloatArray:
+        if not parts:
+            return np.zeros((n, 0, *tail))
+        return np.concatenate(parts, axis=1)
+
+    def compute_barrier(self, p: ArrayLike) -> FloatArray:
+        """Stacked values, shape ``(N, K_total)``."""
+        pts = _points(p)
+        return self._stack([b.compute_barrier(pts) for b in self.barriers], len(pts))
+
+    def compute_gradient(self, p: ArrayLike) -> FloatArray:
+        """Stacked gradients, shape ``(N, K_total, 2)``."""
+        pts = _points(p)
+        return self._stack([b.compute_gradient(pts) for b in self.barriers], len(pts), (2,))
+
+    def compute_hessian(self, p: ArrayLike) -> FloatArray:
+        """Stacked Hessians, shape ``(N, K_total, 2, 2)``."""
+        pts = _points(p)
+        return self._stack([b.compute_hessian(pts) for b in self.barriers], len(pts), (2, 2))
+
+    def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
+        """Stacked exact segment minima, shape ``(N, K_total)``."""
+        a, b = _points(p0), _points(p1)
+        return self._stack([bar.segment_minimum(a, b) for bar in self.barriers], len(a))
+
+    def _ok(self, h: FloatArray) -> NDArray[np.bool_]:
+        return np.all(np.where(self._strict[None, :], h > 0.0, h >= 0.0), axis=1)
+
+    def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each point satisfies every barrier, shape ``(N,)``."""
+        return self._ok(self.compute_barrier(p))
+
+    def segment_is_safe(self, p0: ArrayLike, p1: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each whole straight segment satisfies every barrier, shape ``(N,)``."""
+        return self._ok(self.segment_minimum(p0, p1))
+
+    def min_value(self, p: ArrayLike) -> FloatArray:
+        """Smallest barrier value at each point (``+inf`` with no barriers), shape ``(N,)``."""
+        h = self.compute_barrier(p)
+        if h.shape[1] == 0:
+            return np.full(len(h), np.inf)
+        return h.min(axis=1)

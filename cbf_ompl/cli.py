@@ -1,0 +1,373 @@
+"""The ``cbf-ompl`` command line.
+
+Every subcommand is a :class:`Command` in the :data:`COMMANDS` registry: a
+name, a one-line help, a function that adds its options to its argparse
+sub-parser, and a function that runs it and returns the exit code. Adding a
+subcommand (``plan``, ``bench``, ``plot``, ...) means writing those two
+functions and one :func:`register` call at the bottom of this module; the
+parser, the global options and the error handling come for free.
+
+Commands import the heavy parts of the library lazily, inside ``run``, so that
+``cbf-ompl --help`` stays fast and works even while a module is missing.
+
+Exit codes: ``0`` success, ``2`` a usage error or a
+:class:`~cbf_ompl.exceptions.CbfOmplError` (printed as one
+``cbf-ompl: error: ...`` line on stderr), ``130`` interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cbf_ompl._logging import configure_logging
+from cbf_ompl.exceptions import CbfOmplError
+
+__all__ = [
+    "COMMANDS",
+    "Command",
+    "EXIT_ERROR",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "PROG",
+    "build_parser",
+    "main",
+    "register",
+]
+
+_log = logging.getLogger(__name__)
+
+#: Program name used in help, usage and error lines.
+PROG = "cbf-ompl"
+
+EXIT_OK = 0
+#: Usage errors (argparse) and every :class:`CbfOmplError`.
+EXIT_ERROR = 2
+#: Interrupted by Ctrl-C (128 + SIGINT).
+EXIT_INTERRUPTED = 130
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand of the CLI.
+
+    Parameters
+    ----------
+    name
+        The word typed after ``cbf-ompl``.
+    help
+        One line shown in ``cbf-ompl --help``.
+    add_arguments
+        Adds the subcommand's own options to its sub-parser.
+    run
+        Runs the subcommand with the parsed arguments and returns the exit
+        code. It may raise :class:`CbfOmplError`; :func:`main` reports it.
+    description
+        Longer text for ``cbf-ompl NAME --help``; defaults to ``help``.
+    """
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    description: str | None = None
+
+
+#: Registered subcommands, in the order they appear in ``--help``.
+COMMANDS: dict[str, Command] = {}
+
+
+def register(command: Command) -> Command:
+    """Add a subcommand to :data:`COMMANDS`.
+
+    Parameters
+    ----------
+    command
+        The subcommand; its name must not be registered yet.
+
+    Returns
+    -------
+    Command
+        ``command`` itself.
+
+    Raises
+    ------
+    ValueError
+        If a subcommand of that name is already registered.
+    """
+    if command.name in COMMANDS:
+        raise ValueError(f"subcommand {command.name!r} is already registered")
+    COMMANDS[command.name] = command
+    return command
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("cbf-ompl")
+    except metadata.PackageNotFoundError:
+        import cbf_ompl
+
+        return str(getattr(cbf_ompl, "__version__", "0+unknown"))
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def _add_verbosity_options(parser: argparse.ArgumentParser, *, suppress: bool) -> None:
+    # The same options are accepted before and after the subcommand. On the
+    # sub-parsers the defaults are suppressed, so an option given only before
+    # the subcommand is not reset by the sub-parser.
+    default_verbose: Any = argparse.SUPPRESS if suppress else 0
+    default_quiet: Any = argparse.SUPPRESS if suppress else False
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=default_verbose,
+        help="log more: -v for progress (INFO), -vv for debugging (DEBUG, with tracebacks)",
+    )
+    group.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=default_quiet,
+        help="log errors only (the command's own output is still printed)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser from :data:`COMMANDS`.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        A parser whose namespace has ``command`` (the subcommand's name),
+        ``verbose`` (a count), ``quiet`` and the subcommand's own options.
+    """
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description=(
+            "CBF-RRT* and Adaptive CBF-RRT* motion planning on OMPL: every tree "
+            "edge is dynamically feasible and collision-free by construction."
+        ),
+        epilog="exit codes: 0 success, 2 usage or input error, 130 interrupted",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    _add_verbosity_options(parser, suppress=False)
+    subparsers = parser.add_subparsers(
+        dest="command",
+        metavar="COMMAND",
+        required=True,
+        title="commands",
+    )
+    for command in COMMANDS.values():
+        sub = subparsers.add_parser(
+            command.name,
+            help=command.help,
+            description=command.description or command.help,
+        )
+        _add_verbosity_options(sub, suppress=True)
+        command.add_arguments(sub)
+    return parser
+
+
+def _exit_code(code: object) -> int:
+    """Turn a :class:`SystemExit` code into an int, as the interpreter would."""
+    if code is None:
+        return EXIT_OK
+    if isinstance(code, int):
+        return code
+    # A string code is printed by the interpreter and means failure.
+    print(code, file=sys.stderr)
+    return 1
+
+
+def _error_line(message: str) -> None:
+    one_line = " ".join(message.split()) or "unknown error"
+    print(f"{PROG}: error: {one_line}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv
+        The arguments after the program name; ``None`` reads ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit code: ``0`` on success, ``2`` for a usage error or a
+        :class:`CbfOmplError`, ``130`` when interrupted.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # --help, --version and usage errors
+        return _exit_code(exc.code)
+
+    verbosity = -1 if args.quiet else int(args.verbose)
+    try:
+        configure_logging(verbosity)
+        _log.debug("running %r with %r", args.command, vars(args))
+        return COMMANDS[args.command].run(args)
+    except CbfOmplError as exc:
+        if verbosity >= 2:
+            traceback.print_exc()
+        _error_line(str(exc))
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        if verbosity >= 2:
+            traceback.print_exc()
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+# ---------------------------------------------------------------------------
+# Output helpers
+# ---------------------------------------------------------------------------
+
+
+def _format_value(value: object) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_format_value(v) for v in value) + "]"
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return _format_value(value.tolist())
+    return str(value)
+
+
+def _summary_lines(summary: Mapping[str, object], indent: str = "") -> list[str]:
+    """Format a summary dict as aligned ``key: value`` lines; nested dicts indent."""
+    if not summary:
+        return []
+    width = max(len(str(key)) for key in summary)
+    lines: list[str] = []
+    for key, value in summary.items():
+        if isinstance(value, Mapping):
+            lines.append(f"{indent}{key}:")
+            lines.extend(_summary_lines(value, indent + "  "))
+        else:
+            label = f"{key}:"
+            lines.append(f"{indent}{label:<{width + 1}} {_format_value(value)}")
+    return lines
+
+
+# ---------------------------------------------------------------------------
+# scenes
+# ---------------------------------------------------------------------------
+
+
+def _scenes_arguments(parser: argparse.ArgumentParser) -> None:
+    del parser  # no options of its own
+
+
+def _scenes_run(args: argparse.Namespace) -> int:
+    del args
+    from cbf_ompl.scene import builtin_scene_names, load_scene
+
+    rows: list[tuple[str, str, str, str]] = []
+    for name in builtin_scene_names():
+        scene = load_scene(name)
+        (x_lo, x_hi), (y_lo, y_hi) = (tuple(float(v) for v in row) for row in scene.bounds)
+        count = len(scene.obstacles)
+        noun = "obstacle" if count == 1 else "obstacles"
+        rows.append((name, f"{count:>3} {noun}", f"x [{x_lo:g}, {x_hi:g}]", f"y [{y_lo:g}, {y_hi:g}]"))
+    widths = [max((len(row[i]) for row in rows), default=0) for i in range(3)]
+    for row in rows:
+        print("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[3])
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------
+# demo
+# ---------------------------------------------------------------------------
+
+
+def _demo_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("demo.png"),
+        metavar="PNG",
+        help="where to write the picture of the tree and path (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--time",
+        type=_positive_float,
+        default=5.0,
+        metavar="SECONDS",
+        help="planning time limit in seconds (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=_non_negative_int,
+        default=1,
+        help="random seed, for a repeatable run (default: %(default)s)",
+    )
+
+
+def _demo_run(args: argparse.Namespace) -> int:
+    try:
+        from cbf_ompl.demo import run_demo
+    except ModuleNotFoundError as exc:
+        if exc.name != "cbf_ompl.demo":
+            raise
+        raise CbfOmplError("the demo is not available in this version of cbf-ompl") from exc
+
+    _log.info("running the demo for %g s with seed %d", args.time, args.seed)
+    summary = run_demo(out=args.out, time_limit=args.time, seed=args.seed)
+    for line in _summary_lines(summary):
+        print(line)
+    return EXIT_OK
+
+
+register(
+    Command(
+        name="scenes",
+        help="list the built-in scenes",
+        description="List the built-in scenes: name, obstacle count and bounds, one per line.",
+        add_arguments=_scenes_arguments,
+        run=_scenes_run,
+    )
+)
+register(
+    Command(
+        name="demo",
+        help="plan on a built-in scene, write a picture and print a summary",
+        add_arguments=_demo_arguments,
+        run=_demo_run,
+    )
+)

@@ -1,0 +1,454 @@
+r"""Batched quadratic programs and their solutions.
+
+A :class:`QPProblem` holds :math:`N` quadratic programs of one shape,
+
+.. math::
+
+    \min_{x \in \mathbb{R}^n} \ \tfrac12 x^\top P_k x + q_k^\top x
+    \quad \text{s.t.} \quad G_k x \le h_k, \quad lb_k \le x \le ub_k,
+    \qquad k = 1, \dots, N,
+
+with :math:`G_k \in \mathbb{R}^{m \times n}`. A row with
+:math:`h_{k,i} = +\infty` is inactive, and so is a bound at :math:`\pm\infty`.
+The planner builds one such batch per lockstep step (a CBF-QP has
+:math:`n = 2`, a CLF-CBF-QP :math:`n = 3`, and :math:`m` is the number of
+barrier rows), and a :class:`~cbf_ompl.qp.backend.QPBackend` turns it into a
+:class:`QPSolution`.
+
+The two checks every backend applies to what a solver hands back live here:
+:meth:`QPProblem.constraint_violation` (primal feasibility) and
+:meth:`QPProblem.kkt_residual` (first-order optimality, given multipliers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..exceptions import ParameterError
+
+__all__ = [
+    "QPProblem",
+    "QPSolution",
+    "QPStatus",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+# Relative tolerance of the symmetry test on P. Backends read only one
+# triangle (or P x directly), so an asymmetric P would be silently solved as
+# a different problem by different backends; products such as A @ A.T are
+# symmetric only up to rounding, hence a tolerance rather than equality.
+_SYMMETRY_RTOL = 1e-9
+
+
+class QPStatus(StrEnum):
+    """Outcome of one QP of a batch.
+
+    Members compare equal to their string values, so
+    ``solution.status[k] == "solved"`` works.
+    """
+
+    SOLVED = "solved"
+    """The backend converged and the returned ``x`` passed verification."""
+    INFEASIBLE = "infeasible"
+    """The constraints were detected to be inconsistent."""
+    UNBOUNDED = "unbounded"
+    """The objective is unbounded below (only with a singular ``P``)."""
+    MAX_ITER = "max_iter"
+    """The backend hit its iteration or time limit."""
+    INACCURATE = "inaccurate"
+    """The backend claimed success but ``x`` failed verification."""
+    FAILED = "failed"
+    """The backend gave up without a more specific reason."""
+    ERROR = "error"
+    """The backend raised an exception on this problem."""
+
+
+def _as_float(name: str, value: ArrayLike) -> FloatArray:
+    try:
+        return np.ascontiguousarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ParameterError(name, value, "must be convertible to a float array") from e
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    r"""A batch of :math:`N` quadratic programs of the same shape.
+
+    .. math::
+
+        \min_x \ \tfrac12 x^\top P_k x + q_k^\top x
+        \quad \text{s.t.} \quad G_k x \le h_k,\ lb_k \le x \le ub_k.
+
+    Arrays are converted to C-contiguous ``float64`` on construction (no copy
+    when they already are); shapes and values are checked by
+    :meth:`validate`, which every backend calls before solving.
+
+    Parameters
+    ----------
+    P
+        Hessians, shape ``(N, n, n)``, symmetric and finite.
+    q
+        Linear costs, shape ``(N, n)``, finite.
+    G
+        Inequality matrices, shape ``(N, m, n)``, finite; ``m`` may be 0.
+    h
+        Inequality right-hand sides, shape ``(N, m)``. ``+inf`` marks an
+        inactive row; ``-inf`` makes the problem infeasible; NaN is rejected.
+    lb, ub
+        Optional bounds on ``x``, shape ``(N, n)``; entries may be
+        ``-inf``/``+inf`` for a free side. ``None`` means no bound.
+    """
+
+    P: FloatArray
+    q: FloatArray
+    G: FloatArray
+    h: FloatArray
+    lb: FloatArray | None = None
+    ub: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        # object.__setattr__ because the dataclass is frozen; conversion is a
+        # no-op for arrays that are already contiguous float64.
+        for name in ("P", "q", "G", "h"):
+            object.__setattr__(self, name, _as_float(name, getattr(self, name)))
+        for name in ("lb", "ub"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _as_float(name, value))
+
+    @classmethod
+    def single(
+        cls,
+        P: ArrayLike,
+        q: ArrayLike,
+        G: ArrayLike,
+        h: ArrayLike,
+        lb: ArrayLike | None = None,
+        ub: ArrayLike | None = None,
+    ) -> QPProblem:
+        """Build a batch of one from unbatched arrays.
+
+        Parameters
+        ----------
+        P, q, G, h, lb, ub
+            As in :class:`QPProblem` without the leading batch axis:
+            ``P (n, n)``, ``q (n,)``, ``G (m, n)``, ``h (m,)``, ``lb, ub (n,)``.
+
+        Returns
+        -------
+        QPProblem
+            The problem with ``N = 1``.
+        """
+        return cls(
+            P=np.asarray(P, dtype=np.float64)[None],
+            q=np.asarray(q, dtype=np.float64)[None],
+            G=np.asarray(G, dtype=np.float64)[None],
+            h=np.asarray(h, dtype=np.float64)[None],
+            lb=None if lb is None else np.asarray(lb, dtype=np.float64)[None],
+            ub=None if ub is None else np.asarray(ub, dtype=np.float64)[None],
+        )
+
+    @property
+    def num_problems(self) -> int:
+        """Batch size :math:`N`."""
+        return int(self.P.shape[0])
+
+    @property
+    def num_variables(self) -> int:
+        """Number of variables :math:`n` of each problem."""
+        return int(self.P.shape[-1])
+
+    @property
+    def num_constraints(self) -> int:
+        """Number of general inequality rows :math:`m` (bounds not counted)."""
+        return int(self.G.shape[1]) if self.G.ndim == 3 else 0
+
+    def validate(self) -> None:
+        """Check shapes and values.
+
+        Raises
+        ------
+        ParameterError
+            Naming the field: a wrong shape, an empty batch, a non-finite
+            entry in ``P``, ``q`` or ``G``, a NaN in ``h``, ``lb`` or ``ub``,
+            or an asymmetric ``P``.
+        """
+        P, q, G, h = self.P, self.q, self.G, self.h
+        if P.ndim != 3 or P.shape[1] != P.shape[2]:
+            raise ParameterError("P", P.shape, "must have shape (N, n, n)")
+        N, n = P.shape[0], P.shape[1]
+        if N < 1 or n < 1:
+            raise ParameterError("P", P.shape, "needs N >= 1 problems of n >= 1 variables")
+        if q.shape != (N, n):
+            raise ParameterError("q", q.shape, f"must have shape (N, n) = {(N, n)}")
+        if G.ndim != 3 or G.shape[0] != N or G.shape[2] != n:
+            raise ParameterError("G", G.shape, f"must have shape (N, m, n) with N = {N}, n = {n}")
+        m = G.shape[1]
+        if h.shape != (N, m):
+            raise ParameterError("h", h.shape, f"must have shape (N, m) = {(N, m)}")
+        for name, bound in (("lb", self.lb), ("ub", self.ub)):
+            if bound is not None and bound.shape != (N, n):
+                raise ParameterError(name, bound.shape, f"must have shape (N, n) = {(N, n)}")
+
+        # One reduction over all three arrays is the common (finite) path;
+        # only when it is not finite do we look field by field, which also
+        # forgives a sum that merely overflowed.
+        if not np.isfinite(P.sum() + q.sum() + G.sum()):
+            for name, arr in (("P", P), ("q", q), ("G", G)):
+                if not np.isfinite(arr).all():
+                    bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+                    raise ParameterError(name, f"{name}[{bad}] = {arr[bad]}", "must be finite")
+        for name, arr in (("h", h), ("lb", self.lb), ("ub", self.ub)):
+            if arr is None:
+                continue
+            # sum() is NaN for a NaN entry, or for +inf and -inf together;
+            # the second case is legal, so confirm with isnan.
+            s = arr.sum()
+            if s != s and np.isnan(arr).any():
+                bad = tuple(int(i) for i in np.argwhere(np.isnan(arr))[0])
+                raise ParameterError(name, f"{name}[{bad}] = nan", "must not be NaN")
+
+        asym = np.abs(P - P.transpose(0, 2, 1)).max()
+        if asym > _SYMMETRY_RTOL * (1.0 + np.abs(P).max()):
+            raise ParameterError("P", f"max |P - P^T| = {asym:.3g}", "must be symmetric")
+
+    def trivially_infeasible(self) -> BoolArray | None:
+        r"""Problems whose data alone make them infeasible.
+
+        These are a row with :math:`h_i = -\infty`, or a bound with
+        :math:`lb_j > ub_j`, :math:`lb_j = +\infty` or :math:`ub_j = -\infty`.
+        Backends skip them rather than feed infinities to a solver.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            Boolean mask of shape ``(N,)``, or ``None`` when no problem of the
+            batch is trivially infeasible (the common case, kept cheap).
+        """
+        bad = np.isneginf(self.h).any(axis=1) if self.h.size else None
+        lb, ub = self.lb, self.ub
+        if lb is not None:
+            b = (lb == np.inf).any(axis=1)
+            bad = b if bad is None else bad | b
+        if ub is not None:
+            b = (ub == -np.inf).any(axis=1)
+            bad = b if bad is None else bad | b
+        if lb is not None and ub is not None:
+            bad = bad | (lb > ub).any(axis=1)
+        if bad is None or not bad.any():
+            return None
+        return bad
+
+    def _check_x(self, x: ArrayLike) -> FloatArray:
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape != (self.num_problems, self.num_variables):
+            raise ParameterError(
+                "x", arr.shape, f"must have shape (N, n) = {(self.num_problems, self.num_variables)}"
+            )
+        return arr
+
+    def constraint_violation(self, x: ArrayLike, *, relative: bool = False) -> FloatArray:
+        r"""Largest constraint violation of each problem at ``x``.
+
+        .. math::
+
+            v_k = \max\Big(0,\ \max_i \frac{(G_k x_k - h_k)_i}{s_i},\
+            \max_j \frac{(x_k - ub_k)_j}{s_j},\
+            \max_j \frac{(lb_k - x_k)_j}{s_j}\Big)
+
+        with :math:`s = 1` (absolute) or :math:`s = 1 + |\text{rhs}|`
+        (``relative=True``), so a tolerance means the same on rows of very
+        different scale. Inactive (infinite) rows and bounds never count.
+
+        Parameters
+        ----------
+        x
+            Points, shape ``(N, n)``.
+        relative
+            Scale each row by one plus the magnitude of its right-hand side.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(N,)``; 0 where ``x_k`` is feasible, NaN where ``x_k``
+            contains NaN.
+        """
+        x = self._check_x(x)
+        N = x.shape[0]
+        # maximum() propagates NaN (a NaN x is never reported feasible), and
+        # clamping at 0 before scaling keeps -inf / inf from becoming NaN on
+        # inactive rows.
+        if self.G.shape[1]:
+            v = np.maximum(np.matmul(self.G, x[:, :, None])[:, :, 0] - self.h, 0.0)
+            if relative:
+                v /= 1.0 + np.abs(self.h)
+            worst = v.max(axis=1)
+        else:
+            worst = np.zeros(N) + 0.0 * x.sum(axis=1)
+        for bound, sign in ((self.ub, 1.0), (self.lb, -1.0)):
+            if bound is None:
+                continue
+            vb = np.maximum(sign * (x - bound), 0.0)
+            if relative:
+                vb /= 1.0 + np.abs(bound)
+            worst = np.maximum(worst, vb.max(axis=1))
+        return worst
+
+    def objective(self, x: ArrayLike) -> FloatArray:
+        r"""Objective :math:`\tfrac12 x_k^\top P_k x_k + q_k^\top x_k` of each problem.
+
+        Parameters
+        ----------
+        x
+            Points, shape ``(N, n)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(N,)``.
+        """
+        x = self._check_x(x)
+        Px = np.matmul(self.P, x[:, :, None])[:, :, 0]
+        return np.einsum("ki,ki->k", x, 0.5 * Px + self.q)
+
+    def kkt_residual(
+        self,
+        x: ArrayLike,
+        z: ArrayLike | None,
+        z_box: ArrayLike | None = None,
+    ) -> FloatArray:
+        r"""Relative residual of the KKT conditions at ``(x, z, z_box)``.
+
+        With row multipliers :math:`z \ge 0` and signed bound multipliers
+        :math:`z_{box}` (positive where the upper bound is active, negative
+        where the lower one is), the optimality conditions are
+
+        .. math::
+
+            P x + q + G^\top z + z_{box} = 0, \quad z \ge 0, \quad
+            z_i (h - G x)_i = 0, \quad
+            z_{box,j}^+ (ub - x)_j = 0, \quad z_{box,j}^- (x - lb)_j = 0,
+
+        plus primal feasibility (see :meth:`constraint_violation`). This
+        returns, per problem, the largest of: the stationarity residual and
+        the dual infeasibility, both divided by
+        :math:`1 + \max(\|Px\|_\infty, \|q\|_\infty, \|G^\top z\|_\infty,
+        \|z_{box}\|_\infty)`, and the complementarity products, further
+        divided by :math:`1 + |\text{rhs}|`. On an infinite row or bound the
+        multiplier itself must vanish.
+
+        Parameters
+        ----------
+        x
+            Points, shape ``(N, n)``.
+        z
+            Row multipliers, shape ``(N, m)`` (``None`` only when ``m = 0``).
+        z_box
+            Bound multipliers, shape ``(N, n)``, or ``None`` for zero.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(N,)``; NaN where the inputs contain NaN.
+        """
+        x = self._check_x(x)
+        N, n = x.shape
+        m = self.num_constraints
+        grad = np.matmul(self.P, x[:, :, None])[:, :, 0]
+        scale = np.abs(grad).max(axis=1)
+        grad += self.q
+        scale = np.maximum(scale, np.abs(self.q).max(axis=1))
+        terms: list[FloatArray] = []
+        if m:
+            if z is None:
+                raise ParameterError("z", None, f"row multipliers of shape {(N, m)} are needed")
+            zr = np.asarray(z, dtype=np.float64)
+            if zr.shape != (N, m):
+                raise ParameterError("z", zr.shape, f"must have shape (N, m) = {(N, m)}")
+            gz = np.matmul(self.G.transpose(0, 2, 1), zr[:, :, None])[:, :, 0]
+            grad += gz
+            scale = np.maximum(scale, np.abs(gz).max(axis=1))
+            terms.append(np.maximum(-zr, 0.0).max(axis=1))
+            finite = np.isfinite(self.h)
+            h0 = np.where(finite, self.h, 0.0)
+            slack = h0 - np.matmul(self.G, x[:, :, None])[:, :, 0]
+            factor = np.where(finite, np.abs(slack) / (1.0 + np.abs(h0)), 1.0)
+            terms.append((np.abs(zr) * factor).max(axis=1))
+        if z_box is not None:
+            zb = np.asarray(z_box, dtype=np.float64)
+            if zb.shape != (N, n):
+                raise ParameterError("z_box", zb.shape, f"must have shape (N, n) = {(N, n)}")
+            grad += zb
+            scale = np.maximum(scale, np.abs(zb).max(axis=1))
+            for bound, part, sign in (
+                (self.ub, np.maximum(zb, 0.0), 1.0),
+                (self.lb, np.maximum(-zb, 0.0), -1.0),
+            ):
+                if bound is None:
+                    # A multiplier on a bound that does not exist is dual
+                    # infeasibility, weighed like an infinite bound.
+                    terms.append(part.max(axis=1))
+                    continue
+                finite = np.isfinite(bound)
+                b0 = np.where(finite, bound, 0.0)
+                slack = sign * (b0 - x)
+                factor = np.where(finite, np.abs(slack) / (1.0 + np.abs(b0)), 1.0)
+                terms.append((part * factor).max(axis=1))
+        scale += 1.0
+        worst = np.abs(grad).max(axis=1)
+        for t in terms:
+            worst = np.maximum(worst, t)
+        return worst / scale
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """Solutions of a :class:`QPProblem` batch.
+
+    Parameters
+    ----------
+    x
+        Solutions, shape ``(N, n)``; a row is NaN wherever ``found`` is
+        False, so a failed solve can never be used by accident.
+    found
+        Shape ``(N,)``: True exactly where ``status`` is ``"solved"``.
+    status
+        One :class:`QPStatus` (a ``str``) per problem.
+    backend
+        Name of the backend that produced this solution.
+    iterations
+        Iterations spent per problem, shape ``(N,)``, when the backend
+        reports them (0 for problems it skipped).
+    z
+        Row multipliers, shape ``(N, m)``, NaN where not found, when the
+        backend reports them.
+    z_box
+        Signed bound multipliers, shape ``(N, n)`` (positive at an active
+        upper bound), when the backend reports them and the problem has
+        bounds.
+    """
+
+    x: FloatArray
+    found: BoolArray
+    status: tuple[str, ...]
+    backend: str
+    iterations: IntArray | None = None
+    z: FloatArray | None = None
+    z_box: FloatArray | None = None
+
+    @property
+    def num_problems(self) -> int:
+        """Batch size :math:`N`."""
+        return int(self.x.shape[0])
+
+    @property
+    def num_found(self) -> int:
+        """How many problems of the batch were solved."""
+        return int(np.count_nonzero(self.found))

@@ -1,0 +1,247 @@
+r"""The ``"proxqp"`` backend: proxsuite's dense ProxQP, reused across calls.
+
+ProxQP is a proximal augmented-Lagrangian solver. Creating its dense ``QP``
+object costs far more than solving one of the planner's tiny problems, so the
+backend keeps the objects and feeds new data through ``update()``. The box is
+folded into the inequality matrix,
+
+.. math::
+
+    C = \begin{bmatrix} I \\ G \end{bmatrix}, \quad
+    l = \begin{bmatrix} lb \\ -\infty \end{bmatrix} \le C x \le
+    u = \begin{bmatrix} ub \\ h \end{bmatrix},
+
+because that is the formulation measured to be reliable with the dense
+PrimalDualLDLT backend. The multipliers of :math:`C` come back signed
+(positive at an active upper side), i.e. ``z = [z_box; z_rows]`` in the
+convention of :meth:`QPProblem.kkt_residual`.
+
+There is one ``QP`` object per *batch slot* and shape: in a lockstep batch,
+slot ``k`` at one step usually continues slot ``k`` of the previous step, so
+warm-starting from that slot's previous result helps, while warm-starting
+from a neighbouring, unrelated problem of the batch would not.
+
+ProxQP always returns an ``x``, also when it failed: only
+``status == PROXQP_SOLVED`` counts. A warm start from a bad previous result
+occasionally ends in a false ``PRIMAL_INFEASIBLE`` or ``MAX_ITER_REACHED``;
+by default such a problem is retried once from a cold start.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, ClassVar
+
+import numpy as np
+import proxsuite
+
+from ..exceptions import ParameterError
+from .backend import QPBackend, RawBatch, check_known, check_positive, register_backend
+from .problem import BoolArray, FloatArray, QPProblem, QPStatus
+
+__all__ = [
+    "ProxqpBackend",
+]
+
+logger = logging.getLogger(__name__)
+
+_proxqp = proxsuite.proxqp
+_dense = _proxqp.dense
+
+_STATUS: dict[Any, QPStatus] = {
+    _proxqp.PROXQP_SOLVED: QPStatus.SOLVED,
+    _proxqp.PROXQP_PRIMAL_INFEASIBLE: QPStatus.INFEASIBLE,
+    # Only reachable with primal_infeasibility_solving, which we never set;
+    # the problem is infeasible either way.
+    _proxqp.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: QPStatus.INFEASIBLE,
+    _proxqp.PROXQP_DUAL_INFEASIBLE: QPStatus.UNBOUNDED,
+    _proxqp.PROXQP_MAX_ITER_REACHED: QPStatus.MAX_ITER,
+    _proxqp.PROXQP_NOT_RUN: QPStatus.FAILED,
+}
+
+_INITIAL_GUESS = {
+    "warm": _proxqp.WARM_START_WITH_PREVIOUS_RESULT,
+    "cold": _proxqp.NO_INITIAL_GUESS,
+    "equality": _proxqp.EQUALITY_CONSTRAINED_INITIAL_GUESS,
+}
+
+# Numeric proxsuite settings this backend sets, with the accurate defaults;
+# proxsuite's own defaults (eps_abs 1e-5, no duality-gap check) return
+# visibly wrong answers flagged as solved.
+_NUMERIC_DEFAULTS: dict[str, float] = {
+    "eps_abs": 1e-9,
+    "eps_rel": 0.0,
+    "eps_duality_gap_abs": 1e-9,
+    "eps_duality_gap_rel": 0.0,
+    "eps_primal_inf": 1e-12,
+}
+
+
+class ProxqpBackend(QPBackend):
+    r"""Solve each problem with a reused dense proxsuite ``QP`` object.
+
+    Parameters
+    ----------
+    feasibility_tol, optimality_tol, check_optimality
+        See :class:`~cbf_ompl.qp.backend.QPBackend`. ``check_optimality``
+        defaults to False: with the accurate settings below ProxQP only
+        reports success once primal, dual and duality-gap residuals are
+        below ``eps_abs``.
+    eps_abs, eps_rel
+        ProxQP's absolute and relative stopping tolerances (1e-9, 0).
+    eps_duality_gap_abs, eps_duality_gap_rel
+        Duality-gap tolerances (1e-9, 0), checked because
+        ``check_duality_gap`` is on.
+    eps_primal_inf
+        Primal infeasibility tolerance (1e-12); larger values make ProxQP
+        declare feasible problems infeasible.
+    max_iter
+        Iteration limit per solve (300).
+    initial_guess
+        ``"warm"`` (previous result of the same batch slot, default),
+        ``"cold"`` or ``"equality"``.
+    cold_retry
+        Re-solve from a cold start once when a warm-started solve fails
+        (default True).
+    check_duality_gap
+        Stop only once the duality gap is small too (default True).
+    """
+
+    name: ClassVar[str] = "proxqp"
+
+    def __init__(
+        self,
+        *,
+        feasibility_tol: float = 1e-7,
+        optimality_tol: float = 1e-6,
+        check_optimality: bool | None = None,
+        max_iter: int = 300,
+        initial_guess: str = "warm",
+        cold_retry: bool = True,
+        check_duality_gap: bool = True,
+        **numeric: float,
+    ) -> None:
+        super().__init__(
+            feasibility_tol=feasibility_tol,
+            optimality_tol=optimality_tol,
+            check_optimality=check_optimality,
+        )
+        check_known(
+            self.name,
+            numeric,
+            {*_NUMERIC_DEFAULTS, "check_duality_gap", "cold_retry", "initial_guess", "max_iter"},
+        )
+        values = dict(_NUMERIC_DEFAULTS)
+        for key, value in numeric.items():
+            if key == "eps_rel" or key == "eps_duality_gap_rel":
+                v = float(value)
+                if not (0.0 <= v < 1.0):
+                    raise ParameterError(key, value, "must be in [0, 1)")
+                values[key] = v
+            else:
+                values[key] = check_positive(key, value)
+        self.numeric_settings: dict[str, float] = values
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+            raise ParameterError("max_iter", max_iter, "must be a positive integer")
+        self.max_iter = int(max_iter)
+        if initial_guess not in _INITIAL_GUESS:
+            raise ParameterError(
+                "initial_guess", initial_guess, f"must be one of {sorted(_INITIAL_GUESS)}"
+            )
+        self.initial_guess = initial_guess
+        self.cold_retry = bool(cold_retry)
+        self.check_duality_gap = bool(check_duality_gap)
+        # (n, rows of C) -> one QP object per batch slot, grown on demand.
+        self._pool: dict[tuple[int, int], list[Any]] = {}
+
+    def _new_qp(self, n: int, rows: int) -> Any:
+        qp = _dense.QP(n, 0, rows, False, _dense.HessianType.Dense, _dense.DenseBackend.PrimalDualLDLT)
+        s = qp.settings
+        for key, value in self.numeric_settings.items():
+            setattr(s, key, value)
+        s.check_duality_gap = self.check_duality_gap
+        s.max_iter = self.max_iter
+        s.initial_guess = _INITIAL_GUESS[self.initial_guess]
+        return qp
+
+    def _slots(self, n: int, rows: int, count: int) -> list[Any]:
+        pool = self._pool.setdefault((n, rows), [])
+        while len(pool) < count:
+            pool.append(None)  # created by the first init() on that slot
+        return pool
+
+    def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
+        N, n, m = problem.num_problems, problem.num_variables, problem.num_constraints
+        raw = RawBatch.empty(problem, duals=True)
+        lb, ub = problem.lb, problem.ub
+        has_box = lb is not None or ub is not None
+        if has_box:
+            rows = n + m
+            C: FloatArray = np.empty((N, rows, n))
+            C[:, :n] = np.eye(n)
+            C[:, n:] = problem.G
+            lo = np.empty((N, rows))
+            up = np.empty((N, rows))
+            lo[:, :n] = -np.inf if lb is None else lb
+            up[:, :n] = np.inf if ub is None else ub
+            lo[:, n:] = -np.inf
+            up[:, n:] = problem.h
+        else:
+            rows = m
+            C, up = problem.G, problem.h
+            lo = np.full((N, m), -np.inf)
+        P, q = problem.P, problem.q
+        pool = self._slots(n, rows, N)
+        status, xs, iters = raw.status, raw.x, raw.iterations
+        zs = np.zeros((N, rows))
+        solved = _proxqp.PROXQP_SOLVED
+        retry = self.cold_retry and self.initial_guess == "warm"
+        cold = _proxqp.NO_INITIAL_GUESS
+        warm = _INITIAL_GUESS[self.initial_guess]
+        for k in range(N):
+            if skip is not None and skip[k]:
+                continue
+            try:
+                qp = pool[k]
+                if qp is None:
+                    qp = pool[k] = self._new_qp(n, rows)
+                    qp.init(P[k], q[k], None, None, C[k], lo[k], up[k])
+                else:
+                    qp.update(H=P[k], g=q[k], C=C[k], l=lo[k], u=up[k])
+                qp.solve()
+                res = qp.results
+                info = res.info
+                its = info.iter
+                if retry and info.status != solved:
+                    qp.settings.initial_guess = cold
+                    try:
+                        qp.solve()
+                    finally:
+                        qp.settings.initial_guess = warm
+                    res = qp.results
+                    info = res.info
+                    its += info.iter
+                st = info.status
+            except Exception as e:  # noqa: BLE001 - reported per problem, by design
+                logger.debug("proxqp raised on problem %d: %r", k, e)
+                status[k] = QPStatus.ERROR
+                # The object may be in any state now; start afresh next time.
+                pool[k] = None
+                continue
+            iters[k] = its
+            if st == solved:
+                status[k] = QPStatus.SOLVED
+                # Assignment copies: res.x is overwritten by the next solve.
+                xs[k] = res.x
+                zs[k] = res.z
+            else:
+                status[k] = _STATUS.get(st, QPStatus.FAILED)
+        if has_box:
+            raw.z_box = zs[:, :n]
+            raw.z = zs[:, n:]
+        else:
+            raw.z = zs
+        return raw
+
+
+register_backend(ProxqpBackend.name, ProxqpBackend)

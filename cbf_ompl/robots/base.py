@@ -1,0 +1,302 @@
+r"""The robot abstraction: control-affine dynamics seen by the CBF-QP.
+
+A robot has state :math:`q \in \mathbb{R}^n` and dynamics
+
+.. math:: \dot q = f(q) + g(q)\,u,
+
+where :math:`u \in \mathbb{R}^m` is the *QP variable* (for the unicycle the
+velocity of its look-ahead point, for the integrators the physical input).
+The physical input :math:`w` (what a motor receives and what OMPL's control
+space holds) is related by :meth:`Robot.control_to_input` /
+:meth:`Robot.input_to_control`; integration holds :math:`w` constant over a
+step (zero-order hold), which is how the input would be applied on hardware.
+
+Barriers are functions of the *reference point* :meth:`Robot.position`
+(the first two state components for every robot here), so the Lie
+derivatives are formed through its Jacobian :math:`J_p`.
+
+Batched everywhere: states are ``(N, n)``, controls ``(N, m)``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..exceptions import ParameterError
+
+__all__ = [
+    "OpenLoopPlan",
+    "Robot",
+    "check_positive",
+    "check_finite",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def check_finite(field: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise :class:`ParameterError` if it is not a finite number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ParameterError(field, value, "must be a real number")
+    out = float(value)
+    if not np.isfinite(out):
+        raise ParameterError(field, value, "must be finite")
+    return out
+
+
+def check_positive(field: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise :class:`ParameterError` unless it is finite and > 0."""
+    out = check_finite(field, value)
+    if out <= 0.0:
+        raise ParameterError(field, value, "must be positive")
+    return out
+
+
+@dataclass(frozen=True)
+class OpenLoopPlan:
+    r"""Open-loop controls :math:`u_{OL}` for a batch (the paper's Assumption 1).
+
+    The control at step :math:`k` of trajectory :math:`i` is
+    :math:`u_{OL,i}(k) = c^0_i + c^1_i\,(k - (K_i - 1)/2)`, affine in the step
+    index, which covers the constant look-ahead velocity of the integrator
+    and unicycle plans and the linearly varying acceleration of the double
+    integrator's exact discrete-time plan.
+
+    Attributes
+    ----------
+    coef0, coef1
+        ``(N, m)`` coefficients.
+    steps
+        ``(N,)`` horizon :math:`K_i` in steps (``>= 1``).
+    """
+
+    coef0: FloatArray
+    coef1: FloatArray
+    steps: NDArray[np.int64]
+
+    def control(self, k: int | NDArray[np.int64], rows: NDArray[np.int64] | None = None) -> FloatArray:
+        """Open-loop control at step ``k`` for ``rows`` of the batch (all if None)."""
+        c0 = self.coef0 if rows is None else self.coef0[rows]
+        c1 = self.coef1 if rows is None else self.coef1[rows]
+        K = self.steps if rows is None else self.steps[rows]
+        s = np.asarray(k, dtype=float) - 0.5 * (K - 1)
+        return c0 + c1 * np.reshape(s, (-1, 1))
+
+
+class Robot(ABC):
+    """A control-affine robot, batched over many states.
+
+    Subclasses define the class attributes and the abstract methods; the
+    base class supplies RK4 integration, Lie-derivative helpers and the
+    OMPL conversions that are the same for every robot.
+    """
+
+    #: Registry name, e.g. ``"unicycle"``.
+    name: ClassVar[str]
+    #: State dimension :math:`n`.
+    state_dim: ClassVar[int]
+    #: Dimension :math:`m` of the QP variable and of the physical input.
+    control_dim: ClassVar[int]
+    #: Relative degree of the position barriers with respect to :math:`u`.
+    relative_degree: ClassVar[int]
+    #: Indices of angular state components (wrapped to :math:`[-\pi, \pi)`).
+    angle_indices: ClassVar[tuple[int, ...]] = ()
+
+    # ------------------------------------------------------------ dynamics
+    @abstractmethod
+    def f(self, q: FloatArray) -> FloatArray:
+        """Drift :math:`f(q)`, shape ``(N, n)``."""
+
+    @abstractmethod
+    def g(self, q: FloatArray) -> FloatArray:
+        """Input matrix :math:`g(q)` for the QP variable :math:`u`, shape ``(N, n, m)``."""
+
+    def f_jacobian(self, q: FloatArray) -> FloatArray:
+        r""":math:`\partial f / \partial q`, shape ``(N, n, n)`` (needed for relative degree 2)."""
+        return np.zeros((len(q), self.state_dim, self.state_dim))
+
+    @staticmethod
+    def position(q: FloatArray) -> FloatArray:
+        """Reference point, the first two state components, shape ``(N, 2)``."""
+        return q[:, :2]
+
+    @property
+    def input_low(self) -> FloatArray:
+        """Lower bounds of the physical input :math:`w`, shape ``(m,)``."""
+        return self._input_low
+
+    @property
+    def input_high(self) -> FloatArray:
+        """Upper bounds of the physical input :math:`w`, shape ``(m,)``."""
+        return self._input_high
+
+    _input_low: FloatArray
+    _input_high: FloatArray
+
+    def control_to_input(self, q: FloatArray, u: FloatArray) -> FloatArray:
+        """Physical input :math:`w` for QP variable :math:`u` (identity by default)."""
+        return u
+
+    def input_to_control(self, q: FloatArray, w: FloatArray) -> FloatArray:
+        """QP variable :math:`u` for physical input :math:`w` (identity by default)."""
+        return w
+
+    @abstractmethod
+    def input_constraints(
+        self, q: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+        """The input bounds as constraints on :math:`u`.
+
+        Returns
+        -------
+        A, b
+            Rows :math:`A u \\le b`, shapes ``(N, k, m)`` and ``(N, k)`` (``k`` may be 0).
+        lb, ub
+            Simple bounds on :math:`u`, shape ``(N, m)``, or None.
+        """
+
+    def state_constraints(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+        """Rows :math:`A u \\le b` that keep internal state limits (e.g. velocity) over one step.
+
+        Default: none. Shapes ``(N, k, m)``, ``(N, k)``.
+        """
+        n = len(q)
+        return np.zeros((n, 0, self.control_dim)), np.zeros((n, 0))
+
+    def state_limits_ok(self, q: FloatArray) -> NDArray[np.bool_]:
+        """Whether internal state limits (not the workspace) hold, shape ``(N,)``."""
+        return np.ones(len(q), dtype=bool)
+
+    @abstractmethod
+    def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        """Exact state after holding physical input ``w`` for ``dt`` (zero-order hold)."""
+
+    def integrate_rk4(self, q: FloatArray, w: FloatArray, dt: float, substeps: int = 1) -> FloatArray:
+        """Classical RK4 with ``w`` held constant, for robots without a closed form.
+
+        The QP variable is recomputed from ``w`` at every stage, since for the
+        unicycle a constant physical input is not a constant look-ahead velocity.
+        """
+        h = dt / substeps
+        x = np.array(q, dtype=float)
+
+        def rhs(s: FloatArray) -> FloatArray:
+            u = self.input_to_control(s, w)
+            return self.f(s) + np.einsum("nij,nj->ni", self.g(s), u)
+
+        for _ in range(substeps):
+            k1 = rhs(x)
+            k2 = rhs(x + 0.5 * h * k1)
+            k3 = rhs(x + 0.5 * h * k2)
+            k4 = rhs(x + h * k3)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return self.wrap(x)
+
+    def wrap(self, q: FloatArray) -> FloatArray:
+        r"""Wrap angular components to :math:`[-\pi, \pi)`, in place; returns ``q``."""
+        for i in self.angle_indices:
+            q[:, i] = np.mod(q[:, i] + np.pi, 2.0 * np.pi) - np.pi
+        return q
+
+    # ------------------------------------------------------------ planning
+    @abstractmethod
+    def open_loop(self, q0: FloatArray, target: FloatArray, dt: float) -> OpenLoopPlan:
+        """Open-loop controls steering from ``q0`` to ``target`` in free space (Assumption 1)."""
+
+    @abstractmethod
+    def clf(
+        self, q: FloatArray, target: FloatArray, q_ref: FloatArray, u_ref: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        r"""CLF terms for exact steering.
+
+        Parameters
+        ----------
+        q, target
+            Current and target states, ``(N, n)``.
+        q_ref, u_ref
+            State and control of the open-loop reference at this step (robots
+            whose CLF has a static equilibrium ignore them).
+
+        Returns
+        -------
+        V, LfV, LgV, u_nom
+            :math:`V(q)` ``(N,)``, :math:`L_f V` ``(N,)``, :math:`L_g V` ``(N, m)`` and the
+            nominal control ``(N, m)`` the CLF-CBF-QP stays close to (zero in the paper).
+        """
+
+    @abstractmethod
+    def target_error(self, q: FloatArray, target: FloatArray) -> FloatArray:
+        """Distance to the target used by exact steering's success test, shape ``(N,)``."""
+
+    def terminal_connection(self, q: FloatArray, target: FloatArray) -> list[tuple[FloatArray, float]] | None:
+        """Inputs that close a small remaining gap to ``target`` *exactly*.
+
+        Used by exact steering once the CLF-CBF-QP is within tolerance, so
+        that a rewired vertex keeps its exact state and its children's edges
+        stay attached. Returns ``[(w, duration), ...]`` (physical inputs held
+        for the durations; empty if already there) or None when the robot
+        cannot close this gap within its input bounds. The caller checks every
+        piece with the safety gate. ``q`` and ``target`` have shape ``(n,)``.
+        """
+        return None
+
+    def distance(self, q: FloatArray, target: FloatArray) -> FloatArray:
+        """Reference-point distance, shape ``(N,)``."""
+        return np.linalg.norm(self.position(q) - self.position(target), axis=1)
+
+    # ------------------------------------------------------------ settings
+    @abstractmethod
+    def params(self) -> dict[str, float]:
+        """The robot's parameters (name -> value, SI units)."""
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
+        return f"{type(self).__name__}({args})"
+
+    # ------------------------------------------------------------ OMPL edge
+    @abstractmethod
+    def make_state_space(self, bounds: FloatArray) -> Any:
+        """An OMPL state space whose position bounds are ``bounds`` (``[[x_lo, x_hi], [y_lo, y_hi]]``)."""
+
+    def make_control_space(self, state_space: Any) -> Any:
+        """An ``oc.RealVectorControlSpace`` over the physical input box."""
+        from ompl import base as ob
+        from ompl import control as oc
+
+        cspace = oc.RealVectorControlSpace(state_space, self.control_dim)
+        cb = ob.RealVectorBounds(self.control_dim)
+        for i in range(self.control_dim):
+            cb.setLow(i, float(self.input_low[i]))
+            cb.setHigh(i, float(self.input_high[i]))
+        cspace.setBounds(cb)
+        return cspace
+
+    @abstractmethod
+    def state_to_ompl(self, q: FloatArray, state: Any) -> None:
+        """Write the state vector ``q`` (shape ``(n,)``) into an OMPL state."""
+
+    @abstractmethod
+    def state_from_ompl(self, state: Any) -> FloatArray:
+        """Read an OMPL state into a vector of shape ``(n,)``."""
+
+    @abstractmethod
+    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
+        """Reference point of an OMPL state as plain floats (validity-checker fast path)."""
+
+    def state_limits_ok_ompl(self, state: Any) -> bool:
+        """Internal state limits for one OMPL state (validity-checker fast path)."""
+        return True
+
+    def control_to_ompl(self, w: FloatArray, control: Any) -> None:
+        """Write a physical input ``w`` (shape ``(m,)``) into an OMPL control."""
+        for i in range(self.control_dim):
+            control[i] = float(w[i])
+
+    def control_from_ompl(self, control: Any) -> FloatArray:
+        """Read an OMPL control into a physical input vector of shape ``(m,)``."""
+        return np.array([control[i] for i in range(self.control_dim)], dtype=float)

@@ -1,0 +1,598 @@
+r"""Safe steering: the paper's exploratory and exact local motion planners.
+
+Both planners integrate the robot under a QP safety filter, many
+(start, target) pairs in lockstep:
+
+- :class:`ExploratorySteering` (``ExpLPlanning``) tracks the open-loop
+  control :math:`u_{OL}` towards a target through the CBF-QP for the
+  open-loop horizon; the trajectory ends wherever it ends, safely.
+- :class:`ExactSteering` (``ExtLPlanning``) runs the CLF-CBF-QP towards a
+  target with a step budget; it succeeds only if it ends within a tolerance
+  of the target.
+
+**Safety gate (discrete time).** The CBF conditions are continuous-time
+conditions; applied with a zero-order hold over :math:`\Delta t` they do not
+by themselves guarantee :math:`h \ge 0` at the next sample. Every step is
+therefore *verified* before it is accepted: the straight segment between the
+current and the next reference point must satisfy every barrier (computed
+exactly, see :meth:`cbf_ompl.barriers.Barrier.segment_minimum`, which includes
+both end points), and the robot's internal limits must hold at the next
+state. A rejected step is retried with the physical input halved, up to
+``max_backtracks`` times; if none passes, the trajectory ends at its last
+(verified) state with status :attr:`SteerStatus.UNSAFE_STEP`. An infeasible
+QP likewise ends the trajectory (:attr:`SteerStatus.INFEASIBLE`). So every
+returned state, and every straight segment between consecutive states,
+satisfies the barriers by construction, with no tolerance.
+
+For the single integrator the gate never fires when
+:math:`\alpha_1 \Delta t \le 1`: the barriers are convex and the dynamics
+linear, so :math:`h(p + u\Delta t) \ge (1 - \alpha_1\Delta t) h(p)` along the
+whole segment. For the unicycle's arcs and the double integrator's parabolas
+the margin between the continuous condition and the sampled one is small
+and the gate fires rarely, near obstacles at grazing incidence.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .barriers import BarrierSet
+from .cbf_qp import CbfQpFilter, ClassKGains
+from .exceptions import ParameterError
+from .robots import Robot
+from .robots.base import FloatArray, check_positive
+
+__all__ = [
+    "ExactSteering",
+    "ExploratorySteering",
+    "SteerStatus",
+    "SteeringResult",
+    "Trajectory",
+]
+
+log = logging.getLogger(__name__)
+
+
+class SteerStatus(enum.IntEnum):
+    """How a steered trajectory ended."""
+
+    #: Still being integrated (never returned).
+    RUNNING = 0
+    #: Exploratory: the open-loop horizon was completed.
+    COMPLETED = 1
+    #: Exact: ended within the tolerance of the target.
+    REACHED = 2
+    #: The QP had no solution; the trajectory ends at its last safe state.
+    INFEASIBLE = 3
+    #: No (backtracked) step passed the safety gate; ends at the last safe state.
+    UNSAFE_STEP = 4
+    #: Exact: the step budget ran out before the tolerance was met.
+    BUDGET_EXHAUSTED = 5
+    #: Exact: the error stopped decreasing (a local minimum of the CLF-CBF-QP).
+    STALLED = 6
+    #: Exact: within tolerance, but the exact terminal connection was not admissible.
+    CONNECTION_FAILED = 7
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One steered trajectory.
+
+    Attributes
+    ----------
+    states
+        ``(L, n)`` states, the start first.
+    inputs
+        ``(L - 1, m)`` physical inputs; ``inputs[k]`` is held for ``durations[k]``
+        seconds from ``states[k]`` and yields ``states[k + 1]``.
+    durations
+        ``(L - 1,)`` step durations [s].
+    status
+        How it ended.
+    arc_length
+        Length of the reference point's polyline [m].
+    min_barrier
+        Smallest barrier value over all states (``inf`` with no barriers).
+    qp_solves
+        QPs sent to the backend (closed-form steps excluded).
+    error
+        Final distance to the target (robot's :meth:`~cbf_ompl.robots.Robot.target_error`).
+    """
+
+    states: FloatArray
+    inputs: FloatArray
+    durations: FloatArray
+    status: SteerStatus
+    arc_length: float
+    min_barrier: float
+    qp_solves: int
+    error: float
+
+    @property
+    def end(self) -> FloatArray:
+        """Final state, ``(n,)``."""
+        return self.states[-1]
+
+    @property
+    def num_steps(self) -> int:
+        """Number of integration steps (``len(states) - 1``)."""
+        return len(self.durations)
+
+    @property
+    def duration(self) -> float:
+        """Total duration [s]."""
+        return float(self.durations.sum())
+
+
+@dataclass(frozen=True)
+class SteeringResult:
+    """A batch of steered trajectories, padded to a common length.
+
+    Attributes
+    ----------
+    states
+        ``(N, L, n)``; row ``i`` is valid up to ``num_states[i]`` (the rest
+        repeats the last state).
+    inputs, durations
+        ``(N, L - 1, m)`` and ``(N, L - 1)``, zero past the end.
+    num_states
+        ``(N,)`` number of valid states (``>= 1``: the start).
+    status
+        ``(N,)`` :class:`SteerStatus` codes.
+    arc_length, min_barrier, error
+        ``(N,)`` floats, see :class:`Trajectory`.
+    qp_solves
+        ``(N,)`` integers.
+    """
+
+    states: FloatArray
+    inputs: FloatArray
+    durations: FloatArray
+    num_states: NDArray[np.int64]
+    status: NDArray[np.int8]
+    arc_length: FloatArray
+    min_barrier: FloatArray
+    qp_solves: NDArray[np.int64]
+    error: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.num_states)
+
+    @property
+    def end_states(self) -> FloatArray:
+        """Final state of each trajectory, ``(N, n)``."""
+        return self.states[np.arange(len(self)), self.num_states - 1]
+
+    @property
+    def reached(self) -> NDArray[np.bool_]:
+        """Exact steering: which trajectories ended within tolerance."""
+        return self.status == SteerStatus.REACHED
+
+    @property
+    def total_steps(self) -> int:
+        """Integration steps over the whole batch."""
+        return int((self.num_states - 1).sum())
+
+    def trajectory(self, i: int) -> Trajectory:
+        """Trajectory ``i``, trimmed to its valid part (arrays are copies)."""
+        n = int(self.num_states[i])
+        return Trajectory(
+            states=self.states[i, :n].copy(),
+            inputs=self.inputs[i, : n - 1].copy(),
+            durations=self.durations[i, : n - 1].copy(),
+            status=SteerStatus(int(self.status[i])),
+            arc_length=float(self.arc_length[i]),
+            min_barrier=float(self.min_barrier[i]),
+            qp_solves=int(self.qp_solves[i]),
+            error=float(self.error[i]),
+        )
+
+
+# controller(k, rows, q_rows) -> (u, found, used_qp_count)
+_Controller = Callable[[int, NDArray[np.int64], FloatArray], tuple[FloatArray, NDArray[np.bool_], int]]
+# finished(k, rows, q_rows) -> status codes (RUNNING where it goes on)
+_Finisher = Callable[[int, NDArray[np.int64], FloatArray], NDArray[np.int8]]
+
+
+class _LockstepSteering:
+    """Shared lockstep integrator with the safety gate."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        barriers: BarrierSet,
+        *,
+        dt: float = 0.05,
+        gains: ClassKGains | None = None,
+        backend: str = "daqp",
+        margin: float = 0.0,
+        max_backtracks: int = 4,
+        clf_rate: float = 1.0,
+        slack_weight: float = 1e3,
+    ) -> None:
+        self.robot = robot
+        self.barriers = barriers
+        self.dt = check_positive("dt", dt)
+        self.gains = gains if gains is not None else ClassKGains()
+        if robot.relative_degree == 1 and self.gains.alpha1 * self.dt > 1.0:
+            raise ParameterError(
+                "alpha1", self.gains.alpha1, f"alpha1 * dt must be <= 1 (dt = {self.dt}) for the discrete-time CBF condition"
+            )
+        if not isinstance(max_backtracks, (int, np.integer)) or isinstance(max_backtracks, bool) or max_backtracks < 0:
+            raise ParameterError("max_backtracks", max_backtracks, "must be a non-negative integer")
+        self.max_backtracks = int(max_backtracks)
+        self.filter = CbfQpFilter(
+            robot,
+            barriers,
+            dt=self.dt,
+            gains=self.gains,
+            backend=backend,
+            margin=margin,
+            clf_rate=clf_rate,
+            slack_weight=slack_weight,
+        )
+
+    def _check_pairs(self, starts: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
+        n = self.robot.state_dim
+        s = np.array(starts, dtype=float, ndmin=2)
+        t = np.array(targets, dtype=float, ndmin=2)
+        if s.ndim != 2 or s.shape[1] != n:
+            raise ParameterError("starts", s.shape, f"must have shape (N, {n}) for robot {self.robot.name}")
+        if t.shape != s.shape:
+            raise ParameterError("targets", t.shape, f"must have the shape of starts {s.shape}")
+        if not (np.all(np.isfinite(s)) and np.all(np.isfinite(t))):
+            raise ParameterError("starts/targets", "non-finite", "must be finite")
+        return s, t
+
+    def _gate(self, q: FloatArray, q_new: FloatArray) -> NDArray[np.bool_]:
+        p, p_new = self.robot.position(q), self.robot.position(q_new)
+        return self.barriers.segment_is_safe(p, p_new) & self.robot.state_limits_ok(q_new)
+
+    def _safe_step(
+        self, q: FloatArray, w: FloatArray, dt: float | None = None
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        h = self.dt if dt is None else dt
+        q_new = self.robot.integrate(q, w, h)
+        ok = self._gate(q, q_new)
+        for _ in range(self.max_backtracks):
+            bad = np.flatnonzero(~ok)
+            if not len(bad):
+                break
+            w[bad] *= 0.5
+            q_new[bad] = self.robot.integrate(q[bad], w[bad], h)
+            ok[bad] = self._gate(q[bad], q_new[bad])
+        return q_new, w, ok
+
+    def safe_step(
+        self, q: FloatArray, u_ref: FloatArray, dt: float | None = None
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
+        """One filtered, gated step of the CBF-QP for a batch.
+
+        Parameters
+        ----------
+        q
+            States ``(N, n)``, each assumed safe.
+        u_ref
+            Reference QP variables ``(N, m)``.
+        dt
+            Step [s]; at most the filter's ``dt`` (default: that ``dt``).
+
+        Returns
+        -------
+        q_next, w, status
+            Next states (the current state where the step was refused), the
+            physical inputs applied (zero where refused), and per row
+            :attr:`SteerStatus.RUNNING` (accepted), :attr:`SteerStatus.INFEASIBLE`
+            or :attr:`SteerStatus.UNSAFE_STEP`.
+        """
+        h = self.dt if dt is None else float(dt)
+        if not 0.0 < h <= self.dt * (1.0 + 1e-12):
+            raise ParameterError("dt", dt, f"must be in (0, {self.dt}]")
+        q = np.array(q, dtype=float, ndmin=2)
+        res = self.filter.filter(q, np.array(u_ref, dtype=float, ndmin=2))
+        q_next = q.copy()
+        w_out = np.zeros((len(q), self.robot.control_dim))
+        status = np.full(len(q), SteerStatus.INFEASIBLE, dtype=np.int8)
+        rows = np.flatnonzero(res.found)
+        if len(rows):
+            w = np.clip(self.robot.control_to_input(q[rows], res.u[rows]), self.robot.input_low, self.robot.input_high)
+            qn, w, ok = self._safe_step(q[rows], w, h)
+            acc = rows[ok]
+            q_next[acc] = qn[ok]
+            w_out[acc] = w[ok]
+            status[acc] = SteerStatus.RUNNING
+            status[rows[~ok]] = SteerStatus.UNSAFE_STEP
+        return q_next, w_out, status
+
+    def _run(
+        self,
+        starts: FloatArray,
+        targets: FloatArray,
+        max_steps: int,
+        controller: _Controller,
+        finished: _Finisher,
+        initial_status: NDArray[np.int8] | None = None,
+    ) -> SteeringResult:
+        robot = self.robot
+        N, n, m = len(starts), robot.state_dim, robot.control_dim
+        L = max_steps + 1
+        states = np.empty((N, L, n))
+        states[:, 0] = starts
+        inputs = np.zeros((N, L - 1, m))
+        durations = np.zeros((N, L - 1))
+        count = np.ones(N, dtype=np.int64)
+        status = np.zeros(N, dtype=np.int8) if initial_status is None else initial_status.astype(np.int8)
+        arc = np.zeros(N)
+        qps = np.zeros(N, dtype=np.int64)
+        min_b = self.barriers.min_value(robot.position(starts))
+        q = starts.copy()
+        lo, hi = robot.input_low, robot.input_high
+        active = np.flatnonzero(status == SteerStatus.RUNNING)
+        for k in range(max_steps):
+            if not len(active):
+                break
+            qa = q[active]
+            u, found, used = controller(k, active, qa)
+            if used:
+                qps[active] += 1  # attributed per batch row that was active
+            if not found.all():
+                status[active[~found]] = SteerStatus.INFEASIBLE
+            rows = active[found]
+            if len(rows):
+                w = np.clip(robot.control_to_input(qa[found], u[found]), lo, hi)
+                q_new, w, ok = self._safe_step(qa[found], w)
+                if not ok.all():
+                    status[rows[~ok]] = SteerStatus.UNSAFE_STEP
+                acc = rows[ok]
+                if len(acc):
+                    qn = q_new[ok]
+                    c = count[acc]
+                    states[acc, c] = qn
+                    inputs[acc, c - 1] = w[ok]
+                    durations[acc, c - 1] = self.dt
+                    count[acc] = c + 1
+                    arc[acc] += np.linalg.norm(robot.position(qn) - robot.position(q[acc]), axis=1)
+                    min_b[acc] = np.minimum(min_b[acc], self.barriers.min_value(robot.position(qn)))
+                    q[acc] = qn
+                    st = finished(k, acc, qn)
+                    status[acc] = np.where(st != SteerStatus.RUNNING, st, status[acc])
+            active = active[status[active] == SteerStatus.RUNNING]
+        # Pad past each end with the last state so end_states is a plain gather.
+        idx = np.minimum(np.arange(L)[None, :], (count - 1)[:, None])
+        states = np.take_along_axis(states, idx[:, :, None], axis=1)
+        error = robot.target_error(q, targets)
+        return SteeringResult(states, inputs, durations, count, status, arc, min_b, qps, error)
+
+
+class ExploratorySteering(_LockstepSteering):
+    r"""Exploratory local planner (``ExpLPlanning``): track :math:`u_{OL}` through the CBF-QP.
+
+    For each pair, the robot's open-loop plan (:meth:`~cbf_ompl.robots.Robot.open_loop`)
+    gives :math:`u_{OL}(k)` for its horizon; each step solves the CBF-QP
+    :math:`\min \|u - u_{OL}(k)\|^2` subject to the HOCBF and input rows and
+    applies the result (through the safety gate). The trajectory ends after
+    the horizon, or earlier at its last safe state when the QP is infeasible
+    or no step passes the gate.
+
+    Parameters
+    ----------
+    robot, barriers
+        Dynamics and stacked barriers.
+    dt
+        Integration step [s]; suggested range ``[0.01, 0.2]``, default 0.05.
+    gains
+        HOCBF class-K gains (default :math:`\alpha_1 = \alpha_2 = 1`).
+    backend
+        QP backend name, default ``"daqp"``.
+    margin
+        Barrier margin (rows keep :math:`h \ge` margin), default 0.
+    max_backtracks
+        Input halvings tried when a step fails the safety gate, default 4.
+    max_steps
+        Cap on the horizon in steps (default 1000).
+    """
+
+    def __init__(self, robot: Robot, barriers: BarrierSet, *, max_steps: int = 1000, **kwargs: object) -> None:
+        super().__init__(robot, barriers, **kwargs)  # type: ignore[arg-type]
+        if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ParameterError("max_steps", max_steps, "must be a positive integer")
+        self.max_steps = int(max_steps)
+
+    def steer(self, starts: FloatArray, targets: FloatArray) -> SteeringResult:
+        """Steer every ``starts[i]`` towards ``targets[i]``, all in lockstep."""
+        starts, targets = self._check_pairs(starts, targets)
+        plan = self.robot.open_loop(starts, targets, self.dt)
+        horizon = np.minimum(plan.steps, self.max_steps)
+
+        def controller(k: int, rows: NDArray[np.int64], qa: FloatArray) -> tuple[FloatArray, NDArray[np.bool_], int]:
+            res = self.filter.filter(qa, plan.control(k, rows))
+            return res.u, res.found, res.qp_solves
+
+        def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
+            return np.where(k + 1 >= horizon[rows], SteerStatus.COMPLETED, SteerStatus.RUNNING).astype(np.int8)
+
+        return self._run(starts, targets, int(horizon.max()), controller, finished)
+
+
+class ExactSteering(_LockstepSteering):
+    r"""Exact local planner (``ExtLPlanning``): the CLF-CBF-QP towards a target.
+
+    Each step solves :math:`\min \|u - u_{nom}\|^2 + w_\delta\delta^2` subject to
+    :math:`L_f V + L_g V u + c_3 V \le \delta` and the HOCBF and input rows,
+    with the robot's CLF (:meth:`~cbf_ompl.robots.Robot.clf`; :math:`u_{nom} = 0`
+    as in the paper for the single integrator and the unicycle, the plan's
+    acceleration for the double integrator's tracking CLF). The trajectory
+    succeeds (:attr:`SteerStatus.REACHED`) when the robot's target error is
+    at most ``tolerance``; it fails when the budget ``max_steps`` (the paper's
+    :math:`T`) runs out, when the error has not decreased by 0.1% for
+    ``stall_steps`` steps, or when the QP or the gate stops it.
+
+    Parameters
+    ----------
+    robot, barriers, dt, gains, backend, margin, max_backtracks
+        As for :class:`ExploratorySteering`.
+    max_steps
+        Step budget :math:`T`; suggested range ``[10, 2000]``, default 300.
+    tolerance
+        Success radius on the target error (m; for the double integrator the
+        norm of the position and velocity errors); suggested ``[1e-3, 0.5]``,
+        default 0.02.
+    clf_rate
+        :math:`c_3`; default 1 (the paper's value). Suggested ``(0, 10]``.
+    slack_weight
+        :math:`w_\delta`; default 1e3 (see :class:`~cbf_ompl.cbf_qp.CbfQpFilter`).
+    stall_steps
+        Steps without 0.1% improvement after which the attempt is abandoned,
+        default 40.
+    connect
+        If True (default), a trajectory that gets within ``tolerance`` is
+        completed by the robot's exact terminal connection
+        (:meth:`~cbf_ompl.robots.Robot.terminal_connection`: a straight step
+        for the single integrator, turn-drive-turn for the unicycle, a
+        two-step dead-beat for the double integrator), every piece checked
+        by the safety gate, and its last state is then *exactly* the target.
+        This keeps a rewired vertex's state, so its children's edges stay
+        attached; without it the tree would hold gaps of up to ``tolerance``.
+        A connection that is not admissible gives
+        :attr:`SteerStatus.CONNECTION_FAILED`.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        barriers: BarrierSet,
+        *,
+        max_steps: int = 300,
+        tolerance: float = 0.02,
+        stall_steps: int = 40,
+        connect: bool = True,
+        **kwargs: object,
+    ) -> None:
+        super().__init__(robot, barriers, **kwargs)  # type: ignore[arg-type]
+        if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ParameterError("max_steps", max_steps, "must be a positive integer")
+        if not isinstance(stall_steps, (int, np.integer)) or stall_steps < 1:
+            raise ParameterError("stall_steps", stall_steps, "must be a positive integer")
+        self.max_steps = int(max_steps)
+        self.tolerance = check_positive("tolerance", tolerance)
+        self.stall_steps = int(stall_steps)
+        self.connect = bool(connect)
+
+    def steer(self, starts: FloatArray, targets: FloatArray) -> SteeringResult:
+        """Steer every ``starts[i]`` to ``targets[i]`` exactly (within tolerance), in lockstep."""
+        starts, targets = self._check_pairs(starts, targets)
+        robot, dt = self.robot, self.dt
+        N = len(starts)
+        plan = robot.open_loop(starts, targets, dt)
+        # The reference rollout of the plan (free-space dynamics), then the target at rest.
+        K = int(min(plan.steps.max(), self.max_steps))
+        ref = np.empty((N, K + 1, robot.state_dim))
+        ref[:, 0] = starts
+        x = starts.copy()
+        for k in range(K):
+            live = k < plan.steps
+            u = plan.control(k)
+            x_next = robot.integrate(x, robot.control_to_input(x, u), dt)
+            x = np.where(live[:, None], x_next, targets)
+            ref[:, k + 1] = x
+        best = robot.target_error(starts, targets)
+        last_gain = np.zeros(N, dtype=np.int64)
+        done_at_start = best <= self.tolerance
+
+        def controller(k: int, rows: NDArray[np.int64], qa: FloatArray) -> tuple[FloatArray, NDArray[np.bool_], int]:
+            kk = min(k, K)
+            live = k < plan.steps[rows]
+            q_ref = ref[rows, kk]
+            u_ref = np.where(live[:, None], plan.control(k, rows), 0.0)
+            V, lf_v, lg_v, u_nom = robot.clf(qa, targets[rows], q_ref, u_ref)
+            res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v)
+            return res.u, res.found, res.qp_solves
+
+        def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
+            err = robot.target_error(qn, targets[rows])
+            improved = err < best[rows] * (1.0 - 1e-3)
+            best[rows] = np.minimum(best[rows], err)
+            last_gain[rows] = np.where(improved, k, last_gain[rows])
+            out = np.full(len(rows), SteerStatus.RUNNING, dtype=np.int8)
+            past_plan = k >= plan.steps[rows]
+            out[past_plan & (k - last_gain[rows] >= self.stall_steps)] = SteerStatus.STALLED
+            out[k + 1 >= self.max_steps] = SteerStatus.BUDGET_EXHAUSTED
+            out[err <= self.tolerance] = SteerStatus.REACHED
+            return out
+
+        initial = np.where(done_at_start, SteerStatus.REACHED, SteerStatus.RUNNING).astype(np.int8)
+        result = self._run(starts, targets, self.max_steps, controller, finished, initial)
+        return self._connect(result, targets) if self.connect else result
+
+    def _connection_states(self, q: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """States, inputs and durations of the exact connection ``q -> target``, or None."""
+        robot = self.robot
+        pieces = robot.terminal_connection(q, target)
+        if pieces is None:
+            return None
+        lo, hi = robot.input_low, robot.input_high
+        states = [q]
+        for j, (w, tau) in enumerate(pieces):
+            if not (np.all(w >= lo) and np.all(w <= hi) and tau > 0.0):
+                return None
+            nxt = robot.integrate(states[-1][None, :], w[None, :], tau)[0]
+            if j == len(pieces) - 1:
+                # Snap rounding away so the end is bit-identical to the target;
+                # the gate below checks the snapped segment.
+                diff = nxt - target
+                for a in robot.angle_indices:
+                    diff[a] = np.mod(diff[a] + np.pi, 2.0 * np.pi) - np.pi
+                if np.abs(diff).max() > 1e-6:
+                    return None
+                nxt = target.copy()
+            states.append(nxt)
+        st = np.array(states)
+        if len(st) > 1 and not self._gate(st[:-1], st[1:]).all():
+            return None
+        w_arr = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
+        return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)
+
+    def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
+        rows = np.flatnonzero(result.status == SteerStatus.REACHED)
+        if not len(rows):
+            return result
+        extra: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        status = result.status.copy()
+        for i in rows:
+            conn = self._connection_states(result.end_states[i], targets[i])
+            if conn is None:
+                status[i] = SteerStatus.CONNECTION_FAILED
+            elif len(conn[0]):
+                extra[int(i)] = conn
+        width = max((len(c[0]) for c in extra.values()), default=0)
+        N, L, n = result.states.shape
+        states = np.concatenate([result.states, np.repeat(result.states[:, -1:], width, axis=1)], axis=1)
+        inputs = np.concatenate([result.inputs, np.zeros((N, width, result.inputs.shape[2]))], axis=1)
+        durations = np.concatenate([result.durations, np.zeros((N, width))], axis=1)
+        count = result.num_states.copy()
+        arc = result.arc_length.copy()
+        min_b = result.min_barrier.copy()
+        error = result.error.copy()
+        pos = self.robot.position
+        for i, (st, w, tau) in extra.items():
+            c, k = int(count[i]), len(st)
+            prev = states[i, c - 1]
+            states[i, c : c + k] = st
+            states[i, c + k :] = st[-1]
+            inputs[i, c - 1 : c - 1 + k] = w
+            durations[i, c - 1 : c - 1 + k] = tau
+            count[i] = c + k
+            chain = np.vstack([prev[None, :], st])
+            arc[i] += float(np.linalg.norm(np.diff(pos(chain), axis=0), axis=1).sum())
+            min_b[i] = min(min_b[i], float(self.barriers.min_value(pos(st)).min()))
+            error[i] = 0.0
+        for i in rows:
+            if status[i] == SteerStatus.REACHED and int(i) not in extra:
+                error[i] = float(self.robot.target_error(result.end_states[i : i + 1], targets[i : i + 1])[0])
+        return SteeringResult(states, inputs, durations, count, status, arc, min_b, result.qp_solves, error)
