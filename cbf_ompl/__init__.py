@@ -1,0 +1,58 @@
+"""cbf-ompl: CBF-RRT* and Adaptive CBF-RRT* for OMPL.
+
+Sampling-based planners whose local motions come from control-barrier-
+function quadratic programs, so that every tree edge is dynamically feasible
+and collision-free by construction, usable beside OMPL's own planners.
+
+The package is numpy inside and OMPL at the edges: robots, barriers, the
+QP filter and the lockstep steering work on batched arrays; OMPL states are
+created only by the propagator, the setups and the planner's output.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
+from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
+from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
+from .scene import Obstacle, Scene, builtin_scene_names, load_scene
+from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
+
+try:
+    __version__ = version("cbf-ompl")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0"
+
+__all__ = [
+    "BackendError",
+    "Barrier",
+    "BarrierSet",
+    "CbfOmplError",
+    "CbfQpFilter",
+    "ClassKGains",
+    "DoubleIntegrator",
+    "EllipseBarrier",
+    "ExactSteering",
+    "ExploratorySteering",
+    "FilterResult",
+    "HalfPlaneBarrier",
+    "Obstacle",
+    "OpenLoopPlan",
+    "ParameterError",
+    "Robot",
+    "Scene",
+    "SceneError",
+    "SingleIntegrator",
+    "SteerStatus",
+    "SteeringResult",
+    "Trajectory",
+    "Unicycle",
+    "__version__",
+    "barrier_constraints",
+    "builtin_scene_names",
+    "load_scene",
+    "make_robot",
+    "robot_names",
+]

@@ -142,9 +142,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _check_keys(
-    entry: Mapping[str, Any], prefix: str, required: Sequence[str], optional: Sequence[str]
-) -> None:
+def _check_keys(entry: Mapping[str, Any], prefix: str, required: Sequence[str], optional: Sequence[str]) -> None:
     allowed = set(required) | set(optional)
     for key in entry:
         if key not in allowed:
@@ -410,9 +408,7 @@ class Scene:
             raw_obstacles = data.get("obstacles", [])
             if not isinstance(raw_obstacles, (list, tuple)):
                 raise SceneError("obstacles", raw_obstacles, "expected an array of obstacle tables")
-            obstacles = tuple(
-                Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles)
-            )
+            obstacles = tuple(Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
             default_name = Path(src).stem if src is not None else ""
             return cls(
                 bounds=data["bounds"],
@@ -471,7 +467,9 @@ class Scene:
                 line = e.lineno
                 reason = f"syntax error at line {line}: {e.msg}"
                 raise SceneError("json", _line_text(text, line), reason, source=src, line=line) from e
-        return cls.from_dict(data, source=src)
+        scene = cls.from_dict(data, source=src)
+        logger.debug("loaded scene %r from %s: %d obstacles", scene.name, src, len(scene.obstacles))
+        return scene
 
     def to_dict(self) -> dict[str, Any]:
         """The scene as file keys (plain lists, floats and strings)."""
@@ -584,7 +582,7 @@ class Scene:
             raise ValueError(f"points must have shape (N, 2), got {pts.shape}")
         dx = pts[:, 0] - self.goal[0]
         dy = pts[:, 1] - self.goal[1]
-        return dx * dx + dy * dy < self.goal_radius * self.goal_radius  # type: ignore[no-any-return]
+        return dx * dx + dy * dy <= self.goal_radius * self.goal_radius
 
     def start_state(self, state_dim: int) -> FloatArray:
         """The start padded with zeros to ``state_dim`` entries.
@@ -617,8 +615,8 @@ class Scene:
     def _goal_probe(self) -> FloatArray:
         rings = np.linspace(0.0, self.goal_radius, _GOAL_PROBE_RINGS + 1)[1:]
         spokes = np.linspace(0.0, 2.0 * np.pi, _GOAL_PROBE_SPOKES, endpoint=False)
-        r, t = np.meshgrid(rings, spokes, indexing="ij")
-        r, t = r.ravel(), t.ravel()
+        r_grid, t_grid = np.meshgrid(rings, spokes, indexing="ij")
+        r, t = r_grid.ravel(), t_grid.ravel()
         ring_pts = np.stack([self.goal[0] + r * np.cos(t), self.goal[1] + r * np.sin(t)], -1)
         pts = np.vstack([np.asarray(self.goal, dtype=float)[None, :], ring_pts])
         # Rounding can push the outer ring a hair outside the closed disc.

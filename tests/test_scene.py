@@ -502,6 +502,10 @@ def _test_scenes(tmp_path: Path) -> list[Scene]:
     return [*all_scenes(tmp_path), _rotated_scene()]
 
 
+# Radial factors that put points on, and a hair inside or outside, an ellipse.
+_RADIAL_SCALES = [1.0, 1.0 - 1e-15, 1.0 + 1e-15, 1.0 - 1e-12, 1.0 + 1e-12, 1.0 - 1e-9, 1.0 + 1e-9]
+
+
 def _boundary_points(s: Scene, rng: np.random.Generator, per_obstacle: int = 400) -> np.ndarray:
     """Points on, just inside and just outside every inflated ellipse and the bounds."""
     pts = []
@@ -510,22 +514,27 @@ def _boundary_points(s: Scene, rng: np.random.Generator, per_obstacle: int = 400
         b = ob.semi_axes[1] + s.robot_radius
         phi = math.radians(ob.angle_deg)
         t = rng.uniform(0.0, 2.0 * np.pi, per_obstacle)
-        scale = rng.choice([1.0, 1.0 - 1e-15, 1.0 + 1e-15, 1.0 - 1e-12, 1.0 + 1e-12, 1.0 - 1e-9, 1.0 + 1e-9], per_obstacle)
+        scale = rng.choice(_RADIAL_SCALES, per_obstacle)
         u, v = a * np.cos(t) * scale, b * np.sin(t) * scale
-        pts.append(np.stack([ob.center[0] + math.cos(phi) * u - math.sin(phi) * v,
-                             ob.center[1] + math.sin(phi) * u + math.cos(phi) * v], -1))
+        pts.append(
+            np.stack(
+                [
+                    ob.center[0] + math.cos(phi) * u - math.sin(phi) * v,
+                    ob.center[1] + math.sin(phi) * u + math.cos(phi) * v,
+                ],
+                -1,
+            )
+        )
     (x_lo, x_hi), (y_lo, y_hi) = s.bounds
     n = 200
     along_x = rng.uniform(x_lo, x_hi, n)
     along_y = rng.uniform(y_lo, y_hi, n)
     for edge in (x_lo, x_hi):
-        for off in (0.0, 1e-12, -1e-12):
-            pts.append(np.stack([np.full(n, edge + off), along_y], -1))
-            pts.append(np.stack([np.full(n, np.nextafter(edge, edge + 1.0)), along_y], -1))
-            pts.append(np.stack([np.full(n, np.nextafter(edge, edge - 1.0)), along_y], -1))
+        for x in (edge, edge + 1e-12, edge - 1e-12, np.nextafter(edge, np.inf), np.nextafter(edge, -np.inf)):
+            pts.append(np.stack([np.full(n, x), along_y], -1))
     for edge in (y_lo, y_hi):
-        for off in (0.0, 1e-12, -1e-12):
-            pts.append(np.stack([along_x, np.full(n, edge + off)], -1))
+        for y in (edge, edge + 1e-12, edge - 1e-12, np.nextafter(edge, np.inf), np.nextafter(edge, -np.inf)):
+            pts.append(np.stack([along_x, np.full(n, y)], -1))
     pts.append(np.array([[x_lo, y_lo], [x_hi, y_hi], [x_lo, y_hi], [x_hi, y_lo]]))
     return np.vstack(pts)
 
@@ -736,7 +745,6 @@ def test_narrow_gap_width() -> None:
     # Scan vertical lines across the wall for the widest free run: the gap is
     # at least 0.6 wide and is the only way through.
     ys = np.linspace(s.bounds[1][0], s.bounds[1][1], 6001)
-    (x_lo, x_hi) = s.bounds[0]
     walls = [o for o in s.obstacles if o.kind == "ellipse"]
     x_wall = walls[0].center[0]
     for x in np.linspace(x_wall - 0.05, x_wall + 0.05, 5):
@@ -751,15 +759,17 @@ def _reachable(s: Scene, h: float) -> bool:
     (x_lo, x_hi), (y_lo, y_hi) = s.bounds
     xs = np.arange(x_lo, x_hi + 1e-9, h)
     ys = np.arange(y_lo, y_hi + 1e-9, h)
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    pts = np.stack([X.ravel(), Y.ravel()], -1)
-    shape = X.shape
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel()], -1)
+    shape = gx.shape
     right = np.zeros(shape, bool)
-    right[:-1, :] = s.segment_free(pts.reshape(*shape, 2)[:-1].reshape(-1, 2),
-                                   pts.reshape(*shape, 2)[1:].reshape(-1, 2)).reshape(shape[0] - 1, shape[1])
+    right[:-1, :] = s.segment_free(
+        pts.reshape(*shape, 2)[:-1].reshape(-1, 2), pts.reshape(*shape, 2)[1:].reshape(-1, 2)
+    ).reshape(shape[0] - 1, shape[1])
     up = np.zeros(shape, bool)
-    up[:, :-1] = s.segment_free(pts.reshape(*shape, 2)[:, :-1].reshape(-1, 2),
-                                pts.reshape(*shape, 2)[:, 1:].reshape(-1, 2)).reshape(shape[0], shape[1] - 1)
+    up[:, :-1] = s.segment_free(
+        pts.reshape(*shape, 2)[:, :-1].reshape(-1, 2), pts.reshape(*shape, 2)[:, 1:].reshape(-1, 2)
+    ).reshape(shape[0], shape[1] - 1)
     d = np.hypot(pts[:, 0] - s.start_xy[0], pts[:, 1] - s.start_xy[1])
     order = np.argsort(d)
     first = next(int(i) for i in order[:16] if s.segment_free(s.start_xy, pts[i])[0])
@@ -772,8 +782,12 @@ def _reachable(s: Scene, h: float) -> bool:
         i, j = queue.popleft()
         if goal[i, j]:
             return True
-        for ni, nj, ok in ((i + 1, j, right[i, j]), (i - 1, j, i > 0 and right[i - 1, j]),
-                           (i, j + 1, up[i, j]), (i, j - 1, j > 0 and up[i, j - 1])):
+        for ni, nj, ok in (
+            (i + 1, j, right[i, j]),
+            (i - 1, j, i > 0 and right[i - 1, j]),
+            (i, j + 1, up[i, j]),
+            (i, j - 1, j > 0 and up[i, j - 1]),
+        ):
             if ok and not seen[ni, nj]:
                 seen[ni, nj] = True
                 queue.append((ni, nj))

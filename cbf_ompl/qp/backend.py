@@ -106,21 +106,21 @@ class RawBatch:
 
     x: FloatArray
     status: list[QPStatus]
-    iterations: IntArray | None
+    iterations: IntArray | None = None
     z: FloatArray | None = None
     z_box: FloatArray | None = None
 
     @classmethod
-    def empty(cls, problem: QPProblem, *, duals: bool) -> RawBatch:
-        """Preallocate for ``problem``; every status starts as ``FAILED``."""
-        N, n, m = problem.num_problems, problem.num_variables, problem.num_constraints
-        has_box = problem.lb is not None or problem.ub is not None
+    def empty(cls, problem: QPProblem) -> RawBatch:
+        """Preallocate for ``problem``; every status starts as ``FAILED``.
+
+        Iteration counts and multipliers are left ``None``: backends that
+        report them attach their own buffers.
+        """
+        N = problem.num_problems
         return cls(
-            x=np.empty((N, n)),
+            x=np.empty((N, problem.num_variables)),
             status=[QPStatus.FAILED] * N,
-            iterations=np.zeros(N, dtype=np.int64),
-            z=np.zeros((N, m)) if duals else None,
-            z_box=np.zeros((N, n)) if duals and has_box else None,
         )
 
 
@@ -205,42 +205,58 @@ class QPBackend(ABC):
         :meth:`QPProblem.kkt_residual`.
         """
 
+    def _retry(self, problem: QPProblem, raw: RawBatch, indices: IntArray) -> bool:
+        """Second chance for problems whose claimed solution failed verification.
+
+        A backend that can do better (e.g. drop a warm start) re-solves
+        ``indices`` in place in ``raw`` and returns True; the default does
+        nothing and returns False.
+        """
+        return False
+
+    def _verified(self, problem: QPProblem, raw: RawBatch) -> BoolArray:
+        """Which problems are solved *and* pass verification."""
+        solved = np.array([s is QPStatus.SOLVED for s in raw.status], dtype=bool)
+        if not solved.all():
+            # Blank failed rows first: solvers may leave inf there, and
+            # inf * 0 inside a matmul would warn.
+            raw.x[~solved] = np.nan
+            if not solved.any():
+                return solved
+        ok = problem.is_feasible(raw.x, self.feasibility_tol)
+        if self.check_optimality and (raw.z is not None or problem.num_constraints == 0):
+            ok &= problem.kkt_residual(raw.x, raw.z, raw.z_box) <= self.optimality_tol
+        return solved & ok
+
     def _finish(self, problem: QPProblem, raw: RawBatch, skip: BoolArray | None) -> QPSolution:
         status = raw.status
         if skip is not None:
             for k in np.flatnonzero(skip):
                 status[k] = QPStatus.INFEASIBLE
-        solved = np.fromiter((s is QPStatus.SOLVED for s in status), dtype=bool, count=len(status))
-        x = raw.x
-        # Blank failed rows before verifying: solvers may leave inf there,
-        # and inf * 0 inside a matmul would warn.
-        x[~solved] = np.nan
-        if solved.any():
-            bad = ~(problem.constraint_violation(x, relative=True) <= self.feasibility_tol)
-            if self.check_optimality and (raw.z is not None or problem.num_constraints == 0):
-                kkt = problem.kkt_residual(x, raw.z, raw.z_box)
-                bad |= ~(kkt <= self.optimality_tol)
-            bad &= solved
-            if bad.any():
-                idx = np.flatnonzero(bad)
+        found = self._verified(problem, raw)
+        if not found.all():
+            bad = np.flatnonzero(~found)
+            bad = bad[[status[k] is QPStatus.SOLVED for k in bad]]
+            if bad.size and self._retry(problem, raw, bad):
+                found = self._verified(problem, raw)
+                bad = bad[[status[k] is QPStatus.SOLVED and not found[k] for k in bad]]
+            if bad.size:
                 logger.debug(
                     "%s: %d of %d solutions failed verification (problems %s)",
                     self.name,
-                    idx.size,
+                    bad.size,
                     len(status),
-                    idx[:10].tolist(),
+                    bad[:10].tolist(),
                 )
-                for k in idx:
+                for k in bad:
                     status[k] = QPStatus.INACCURATE
-                solved &= ~bad
-                x[bad] = np.nan
-        if raw.z is not None:
-            raw.z[~solved] = np.nan
-        if raw.z_box is not None:
-            raw.z_box[~solved] = np.nan
+            raw.x[~found] = np.nan
+            for duals in (raw.z, raw.z_box):
+                if duals is not None:
+                    duals[~found] = np.nan
         return QPSolution(
-            x=x,
-            found=solved,
+            x=raw.x,
+            found=found,
             status=tuple(status),
             backend=self.name,
             iterations=raw.iterations,
@@ -333,8 +349,11 @@ def get_backend(name: str, **settings: Any) -> QPBackend:
                 f"QP backend {name!r} needs the optional package {package!r}, "
                 f"which could not be imported ({error}); install it with pip install {package}"
             ) from error
+        hint = ""
+        if isinstance(name, str) and name.startswith("qpsolvers:"):
+            hint = " (a qpsolvers solver is listed only once its own package is installed)"
         raise BackendError(
-            f"unknown QP backend {name!r}; available: {', '.join(available_backends()) or '(none)'}"
+            f"unknown QP backend {name!r}; available: {', '.join(available_backends()) or '(none)'}{hint}"
         )
     try:
         return factory(**settings)

@@ -113,26 +113,17 @@ class DaqpBackend(QPBackend):
         return sense
 
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
-        N, n, m = problem.num_problems, problem.num_variables, problem.num_constraints
-        raw = RawBatch.empty(problem, duals=True)
+        N, n = problem.num_problems, problem.num_variables
+        raw = RawBatch.empty(problem)
         P, q, G = problem.P, problem.q, problem.G
-        lb, ub = problem.lb, problem.ub
-        has_box = lb is not None or ub is not None
-        if has_box:
-            upper = np.empty((N, n + m))
-            lower = np.empty((N, n + m))
-            upper[:, :n] = np.inf if ub is None else ub
-            lower[:, :n] = -np.inf if lb is None else lb
-            upper[:, n:] = problem.h
-            lower[:, n:] = -np.inf
-        else:
-            upper = problem.h
-            lower = np.full((N, m), -np.inf)
+        has_box = problem.lb is not None or problem.ub is not None
+        upper, lower = problem.stacked_bounds
         sense = self._sense_for(upper.shape[1])
         settings = self.solver_settings
         solve = daqp.solve
         status = raw.status
-        xs, iters = raw.x, raw.iterations
+        xs = raw.x
+        iters = raw.iterations = np.zeros(N, dtype=np.int64)
         # DAQP returns lam as [bounds; rows]; writing it straight into one
         # (N, n + m) buffer and splitting afterwards saves a copy per problem.
         lam = np.zeros((N, upper.shape[1]))

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +46,9 @@ IntArray = NDArray[np.int64]
 # a different problem by different backends; products such as A @ A.T are
 # symmetric only up to rounding, hence a tolerance rather than equality.
 _SYMMETRY_RTOL = 1e-9
+
+# Magnitude at which kkt_residual clips infinite bounds (see there).
+_BOUND_CLIP = 1e300
 
 
 class QPStatus(StrEnum):
@@ -77,7 +81,7 @@ def _as_float(name: str, value: ArrayLike) -> FloatArray:
         raise ParameterError(name, value, "must be convertible to a float array") from e
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class QPProblem:
     r"""A batch of :math:`N` quadratic programs of the same shape.
 
@@ -180,6 +184,9 @@ class QPProblem:
             entry in ``P``, ``q`` or ``G``, a NaN in ``h``, ``lb`` or ``ub``,
             or an asymmetric ``P``.
         """
+        # Backends call this on every solve, so the common (valid) path is a
+        # handful of whole-array reductions; the field-by-field diagnosis
+        # runs only once one of them fails.
         P, q, G, h = self.P, self.q, self.G, self.h
         if P.ndim != 3 or P.shape[1] != P.shape[2]:
             raise ParameterError("P", P.shape, "must have shape (N, n, n)")
@@ -197,54 +204,74 @@ class QPProblem:
             if bound is not None and bound.shape != (N, n):
                 raise ParameterError(name, bound.shape, f"must have shape (N, n) = {(N, n)}")
 
-        # One reduction over all three arrays is the common (finite) path;
-        # only when it is not finite do we look field by field, which also
-        # forgives a sum that merely overflowed.
-        if not np.isfinite(P.sum() + q.sum() + G.sum()):
-            for name, arr in (("P", P), ("q", q), ("G", G)):
-                if not np.isfinite(arr).all():
-                    bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-                    raise ParameterError(name, f"{name}[{bad}] = {arr[bad]}", "must be finite")
-        for name, arr in (("h", h), ("lb", self.lb), ("ub", self.ub)):
-            if arr is None:
-                continue
-            # sum() is NaN for a NaN entry, or for +inf and -inf together;
-            # the second case is legal, so confirm with isnan.
-            s = arr.sum()
-            if s != s and np.isnan(arr).any():
-                bad = tuple(int(i) for i in np.argwhere(np.isnan(arr))[0])
-                raise ParameterError(name, f"{name}[{bad}] = nan", "must not be NaN")
-
-        asym = np.abs(P - P.transpose(0, 2, 1)).max()
-        if asym > _SYMMETRY_RTOL * (1.0 + np.abs(P).max()):
-            raise ParameterError("P", f"max |P - P^T| = {asym:.3g}", "must be symmetric")
+        for name, arr in (("P", P), ("q", q), ("G", G)):
+            if not np.isfinite(arr).all():
+                bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+                raise ParameterError(name, float(arr[bad]), f"must be finite (first at index {bad})")
+        # P - P^T is exactly antisymmetric in floating point, so its max is
+        # its largest magnitude; exactly symmetric P (the usual case) gives 0.
+        asym = (P - P.transpose(0, 2, 1)).max()
+        if asym > 0.0 and asym > _SYMMETRY_RTOL * (1.0 + np.abs(P).max()):
+            raise ParameterError("P", float(asym), "must be symmetric (the value is max |P - P^T|)")
+        self._infeasible_mask  # noqa: B018 - computed for its NaN check
 
     def trivially_infeasible(self) -> BoolArray | None:
         r"""Problems whose data alone make them infeasible.
 
         These are a row with :math:`h_i = -\infty`, or a bound with
         :math:`lb_j > ub_j`, :math:`lb_j = +\infty` or :math:`ub_j = -\infty`.
-        Backends skip them rather than feed infinities to a solver.
+        Backends skip them rather than feed such infinities to a solver.
 
         Returns
         -------
         numpy.ndarray or None
             Boolean mask of shape ``(N,)``, or ``None`` when no problem of the
             batch is trivially infeasible (the common case, kept cheap).
+
+        Raises
+        ------
+        ParameterError
+            If ``h``, ``lb`` or ``ub`` contains NaN.
         """
-        bad = np.isneginf(self.h).any(axis=1) if self.h.size else None
+        return self._infeasible_mask
+
+    @cached_property
+    def stacked_bounds(self) -> tuple[FloatArray, FloatArray]:
+        r"""Bounds on :math:`(x, Gx)` as two ``(N, b + m)`` arrays.
+
+        With :math:`b = n` when the problem has bounds (missing sides filled
+        with :math:`\pm\infty`) and :math:`b = 0` otherwise,
+        ``upper = [ub, h]`` and ``lower = [lb, -inf]``. This is the layout
+        DAQP and ProxQP (with the box folded in) take, so backends and the
+        verification share one copy.
+        """
+        N, n, m = self.num_problems, self.num_variables, self.num_constraints
         lb, ub = self.lb, self.ub
-        if lb is not None:
-            b = (lb == np.inf).any(axis=1)
-            bad = b if bad is None else bad | b
-        if ub is not None:
-            b = (ub == -np.inf).any(axis=1)
-            bad = b if bad is None else bad | b
-        if lb is not None and ub is not None:
-            bad = bad | (lb > ub).any(axis=1)
-        if bad is None or not bad.any():
+        if lb is None and ub is None:
+            return self.h, np.full((N, m), -np.inf)
+        upper = np.empty((N, n + m))
+        lower = np.empty((N, n + m))
+        upper[:, :n] = np.inf if ub is None else ub
+        lower[:, :n] = -np.inf if lb is None else lb
+        upper[:, n:] = self.h
+        lower[:, n:] = -np.inf
+        return upper, lower
+
+    @cached_property
+    def _infeasible_mask(self) -> BoolArray | None:
+        upper, lower = self.stacked_bounds
+        if upper.size == 0:
             return None
-        return bad
+        # The comparisons are False for NaN, so NaN also takes the slow path.
+        if upper.min() > -np.inf and lower.max() < np.inf and (lower <= upper).all():
+            return None
+        for name, arr in (("h", self.h), ("lb", self.lb), ("ub", self.ub)):
+            if arr is not None and np.isnan(arr).any():
+                bad = tuple(int(i) for i in np.argwhere(np.isnan(arr))[0])
+                raise ParameterError(name, float("nan"), f"must not be NaN (first at index {bad})")
+        bad_rows = (upper == -np.inf) | (lower == np.inf) | (lower > upper)
+        mask = bad_rows.any(axis=1)
+        return mask if mask.any() else None
 
     def _check_x(self, x: ArrayLike) -> FloatArray:
         arr = np.asarray(x, dtype=np.float64)
@@ -301,6 +328,57 @@ class QPProblem:
             worst = np.maximum(worst, vb.max(axis=1))
         return worst
 
+    def is_feasible(self, x: ArrayLike, tol: float = 1e-7) -> BoolArray:
+        r"""Whether each ``x_k`` satisfies every row and bound to a relative tolerance.
+
+        .. math::
+
+            lower_i - \varepsilon (1 + |lower_i|) \le (x, G x)_i \le
+            upper_i + \varepsilon (1 + |upper_i|)
+
+        over :attr:`stacked_bounds`; the same test as
+        ``constraint_violation(x, relative=True) <= tol``, in fewer array
+        operations because backends run it after every batch.
+
+        Parameters
+        ----------
+        x
+            Points, shape ``(N, n)``.
+        tol
+            :math:`\varepsilon`.
+
+        Returns
+        -------
+        numpy.ndarray
+            Boolean, shape ``(N,)``; False where ``x_k`` has NaN.
+        """
+        x = self._check_x(x)
+        upper, lower = self.stacked_bounds
+        if upper.shape[1] == 0:
+            return np.asarray(~np.isnan(x).any(axis=1))
+        if self._infeasible_mask is not None:
+            # Thresholds of a -inf row or bound are -inf + inf; the answer
+            # for those problems is False either way.
+            with np.errstate(invalid="ignore"):
+                return self._is_feasible(x, tol, upper, lower) & ~self._infeasible_mask
+        return self._is_feasible(x, tol, upper, lower)
+
+    def _is_feasible(self, x: FloatArray, tol: float, upper: FloatArray, lower: FloatArray) -> BoolArray:
+        y = np.matmul(self.G, x[:, :, None])[:, :, 0]
+        if upper.shape[1] != y.shape[1]:
+            y = np.concatenate((x, y), axis=1)
+        t = np.abs(upper)
+        t += 1.0
+        t *= tol
+        t += upper
+        ok = y <= t
+        np.abs(lower, out=t)
+        t += 1.0
+        t *= tol
+        np.subtract(lower, t, out=t)
+        ok &= y >= t
+        return ok.all(axis=1)
+
     def objective(self, x: ArrayLike) -> FloatArray:
         r"""Objective :math:`\tfrac12 x_k^\top P_k x_k + q_k^\top x_k` of each problem.
 
@@ -326,30 +404,40 @@ class QPProblem:
     ) -> FloatArray:
         r"""Relative residual of the KKT conditions at ``(x, z, z_box)``.
 
-        With row multipliers :math:`z \ge 0` and signed bound multipliers
+        With row multipliers :math:`z` and signed bound multipliers
         :math:`z_{box}` (positive where the upper bound is active, negative
-        where the lower one is), the optimality conditions are
+        where the lower one is), stack :math:`w = (z_{box}, z)` against
+        :math:`y = (x, Gx)` and its bounds ``lower <= y <= upper`` (see
+        :attr:`stacked_bounds`). The optimality conditions are
 
         .. math::
 
-            P x + q + G^\top z + z_{box} = 0, \quad z \ge 0, \quad
-            z_i (h - G x)_i = 0, \quad
-            z_{box,j}^+ (ub - x)_j = 0, \quad z_{box,j}^- (x - lb)_j = 0,
+            P x + q + G^\top z + z_{box} = 0, \qquad
+            w_i^+ (upper_i - y_i) = 0, \qquad w_i^- (y_i - lower_i) = 0,
 
-        plus primal feasibility (see :meth:`constraint_violation`). This
-        returns, per problem, the largest of: the stationarity residual and
-        the dual infeasibility, both divided by
-        :math:`1 + \max(\|Px\|_\infty, \|q\|_\infty, \|G^\top z\|_\infty,
-        \|z_{box}\|_\infty)`, and the complementarity products, further
-        divided by :math:`1 + |\text{rhs}|`. On an infinite row or bound the
-        multiplier itself must vanish.
+        with :math:`w^\pm = \max(\pm w, 0)`, plus primal feasibility (see
+        :meth:`is_feasible`). On an infinite side the multiplier itself must
+        vanish, which is dual feasibility (e.g. :math:`z \ge 0` on rows
+        with no lower side). This returns, per problem,
+
+        .. math::
+
+            \frac{\max\big(\|Px + q + G^\top z + z_{box}\|_\infty,\
+            \max_i w_i^+ \rho^u_i,\ \max_i w_i^- \rho^l_i\big)}
+            {1 + \max(\|Px\|_\infty, \|q\|_\infty, \|G^\top z\|_\infty,
+            \|z_{box}\|_\infty)},
+            \qquad
+            \rho^u_i = \frac{|upper_i - y_i|}{1 + |upper_i|},
+
+        and likewise :math:`\rho^l`; :math:`\rho = 1` on an infinite side
+        (computed by clipping the bound at :math:`\pm 10^{300}`).
 
         Parameters
         ----------
         x
             Points, shape ``(N, n)``.
         z
-            Row multipliers, shape ``(N, m)`` (``None`` only when ``m = 0``).
+            Row multipliers, shape ``(N, m)`` (may be ``None`` when ``m = 0``).
         z_box
             Bound multipliers, shape ``(N, n)``, or ``None`` for zero.
 
@@ -357,58 +445,72 @@ class QPProblem:
         -------
         numpy.ndarray
             Shape ``(N,)``; NaN where the inputs contain NaN.
+
+        Raises
+        ------
+        ParameterError
+            If a multiplier array has the wrong shape.
         """
         x = self._check_x(x)
         N, n = x.shape
         m = self.num_constraints
-        grad = np.matmul(self.P, x[:, :, None])[:, :, 0]
-        scale = np.abs(grad).max(axis=1)
-        grad += self.q
-        scale = np.maximum(scale, np.abs(self.q).max(axis=1))
-        terms: list[FloatArray] = []
-        if m:
-            if z is None:
+        if z is None:
+            if m:
                 raise ParameterError("z", None, f"row multipliers of shape {(N, m)} are needed")
+            zr = np.zeros((N, 0))
+        else:
             zr = np.asarray(z, dtype=np.float64)
             if zr.shape != (N, m):
                 raise ParameterError("z", zr.shape, f"must have shape (N, m) = {(N, m)}")
-            gz = np.matmul(self.G.transpose(0, 2, 1), zr[:, :, None])[:, :, 0]
-            grad += gz
-            scale = np.maximum(scale, np.abs(gz).max(axis=1))
-            terms.append(np.maximum(-zr, 0.0).max(axis=1))
-            finite = np.isfinite(self.h)
-            h0 = np.where(finite, self.h, 0.0)
-            slack = h0 - np.matmul(self.G, x[:, :, None])[:, :, 0]
-            factor = np.where(finite, np.abs(slack) / (1.0 + np.abs(h0)), 1.0)
-            terms.append((np.abs(zr) * factor).max(axis=1))
-        if z_box is not None:
+        upper = self.stacked_bounds[0]
+        has_box = upper.shape[1] != m
+        if z_box is None:
+            zb = np.zeros((N, n))
+        else:
             zb = np.asarray(z_box, dtype=np.float64)
             if zb.shape != (N, n):
                 raise ParameterError("z_box", zb.shape, f"must have shape (N, n) = {(N, n)}")
-            grad += zb
-            scale = np.maximum(scale, np.abs(zb).max(axis=1))
-            for bound, part, sign in (
-                (self.ub, np.maximum(zb, 0.0), 1.0),
-                (self.lb, np.maximum(-zb, 0.0), -1.0),
-            ):
-                if bound is None:
-                    # A multiplier on a bound that does not exist is dual
-                    # infeasibility, weighed like an infinite bound.
-                    terms.append(part.max(axis=1))
-                    continue
-                finite = np.isfinite(bound)
-                b0 = np.where(finite, bound, 0.0)
-                slack = sign * (b0 - x)
-                factor = np.where(finite, np.abs(slack) / (1.0 + np.abs(b0)), 1.0)
-                terms.append((part * factor).max(axis=1))
+        Px = np.matmul(self.P, x[:, :, None])[:, :, 0]
+        Gtz = np.matmul(self.G.transpose(0, 2, 1), zr[:, :, None])[:, :, 0]
+        parts = np.concatenate((Px, self.q, Gtz, zb), axis=1)
+        scale = np.abs(parts).max(axis=1)
         scale += 1.0
-        worst = np.abs(grad).max(axis=1)
-        for t in terms:
-            worst = np.maximum(worst, t)
+        worst = np.abs(Px + self.q + Gtz + zb).max(axis=1)
+        if upper.shape[1]:
+            y = np.matmul(self.G, x[:, :, None])[:, :, 0]
+            if has_box:
+                y = np.concatenate((x, y), axis=1)
+                w = np.concatenate((zb, zr), axis=1)
+            else:
+                w = zr
+            uc, ru, lc, rl = self._kkt_bounds
+            comp = np.abs(uc - y)
+            comp *= ru
+            comp *= np.maximum(w, 0.0)
+            low = np.abs(y - lc)
+            low *= rl
+            low *= np.maximum(-w, 0.0)
+            np.maximum(comp, low, out=comp)
+            np.maximum(worst, comp.max(axis=1), out=worst)
+        if not has_box and z_box is not None:
+            # Multipliers of bounds the problem does not have: pure dual
+            # infeasibility.
+            np.maximum(worst, np.abs(zb).max(axis=1), out=worst)
         return worst / scale
 
+    @cached_property
+    def _kkt_bounds(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        # Bounds clipped to +-1e300 so that an infinite side yields a finite
+        # slack whose relative size is 1, and the reciprocal scales.
+        upper, lower = self.stacked_bounds
+        uc = np.clip(upper, -_BOUND_CLIP, _BOUND_CLIP)
+        lc = np.clip(lower, -_BOUND_CLIP, _BOUND_CLIP)
+        ru = 1.0 / (1.0 + np.abs(uc))
+        rl = 1.0 / (1.0 + np.abs(lc))
+        return uc, ru, lc, rl
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class QPSolution:
     """Solutions of a :class:`QPProblem` batch.
 

@@ -37,7 +37,7 @@ import proxsuite
 
 from ..exceptions import ParameterError
 from .backend import QPBackend, RawBatch, check_known, check_positive, register_backend
-from .problem import BoolArray, FloatArray, QPProblem, QPStatus
+from .problem import BoolArray, FloatArray, IntArray, QPProblem, QPStatus
 
 __all__ = [
     "ProxqpBackend",
@@ -84,9 +84,11 @@ class ProxqpBackend(QPBackend):
     ----------
     feasibility_tol, optimality_tol, check_optimality
         See :class:`~cbf_ompl.qp.backend.QPBackend`. ``check_optimality``
-        defaults to False: with the accurate settings below ProxQP only
-        reports success once primal, dual and duality-gap residuals are
-        below ``eps_abs``.
+        defaults to True: even with the accurate settings below, a
+        warm-started solve occasionally stops "solved" with a multiplier of
+        the wrong sign on a row whose other side is infinite (seen once in
+        ~4000 random problems, ``x`` off by 1e-5). Such a problem is re-solved
+        from a cold start before being reported ``"inaccurate"``.
     eps_abs, eps_rel
         ProxQP's absolute and relative stopping tolerances (1e-9, 0).
     eps_duality_gap_abs, eps_duality_gap_rel
@@ -108,6 +110,7 @@ class ProxqpBackend(QPBackend):
     """
 
     name: ClassVar[str] = "proxqp"
+    check_optimality_default: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -145,14 +148,20 @@ class ProxqpBackend(QPBackend):
             raise ParameterError("max_iter", max_iter, "must be a positive integer")
         self.max_iter = int(max_iter)
         if initial_guess not in _INITIAL_GUESS:
-            raise ParameterError(
-                "initial_guess", initial_guess, f"must be one of {sorted(_INITIAL_GUESS)}"
-            )
+            raise ParameterError("initial_guess", initial_guess, f"must be one of {sorted(_INITIAL_GUESS)}")
         self.initial_guess = initial_guess
         self.cold_retry = bool(cold_retry)
         self.check_duality_gap = bool(check_duality_gap)
         # (n, rows of C) -> one QP object per batch slot, grown on demand.
         self._pool: dict[tuple[int, int], list[Any]] = {}
+        # What _retry needs from the batch just solved.
+        self._retry_state: tuple[list[Any], BoolArray | None, bool, int, FloatArray] = (
+            [],
+            None,
+            False,
+            0,
+            np.empty((0, 0, 0)),
+        )
 
     def _new_qp(self, n: int, rows: int) -> Any:
         qp = _dense.QP(n, 0, rows, False, _dense.HessianType.Dense, _dense.DenseBackend.PrimalDualLDLT)
@@ -170,34 +179,38 @@ class ProxqpBackend(QPBackend):
             pool.append(None)  # created by the first init() on that slot
         return pool
 
+    @staticmethod
+    def _cold_solve(
+        qp: Any, P: FloatArray, q: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray
+    ) -> None:
+        # init() rather than switching initial_guess to NO_INITIAL_GUESS:
+        # after update(), a NO_INITIAL_GUESS solve keeps the previous
+        # penalty parameters and was measured to spin for 450k inner
+        # iterations on a trivial problem that followed an infeasible one.
+        qp.init(P, q, None, None, C, lo, up)
+        qp.solve()
+
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
-        N, n, m = problem.num_problems, problem.num_variables, problem.num_constraints
-        raw = RawBatch.empty(problem, duals=True)
-        lb, ub = problem.lb, problem.ub
-        has_box = lb is not None or ub is not None
+        N, n = problem.num_problems, problem.num_variables
+        raw = RawBatch.empty(problem)
+        has_box = problem.lb is not None or problem.ub is not None
+        up, lo = problem.stacked_bounds
+        rows = up.shape[1]
+        C: FloatArray
         if has_box:
-            rows = n + m
-            C: FloatArray = np.empty((N, rows, n))
+            C = np.empty((N, rows, n))
             C[:, :n] = np.eye(n)
             C[:, n:] = problem.G
-            lo = np.empty((N, rows))
-            up = np.empty((N, rows))
-            lo[:, :n] = -np.inf if lb is None else lb
-            up[:, :n] = np.inf if ub is None else ub
-            lo[:, n:] = -np.inf
-            up[:, n:] = problem.h
         else:
-            rows = m
-            C, up = problem.G, problem.h
-            lo = np.full((N, m), -np.inf)
+            C = problem.G
         P, q = problem.P, problem.q
         pool = self._slots(n, rows, N)
-        status, xs, iters = raw.status, raw.x, raw.iterations
+        status, xs = raw.status, raw.x
+        iters = raw.iterations = np.zeros(N, dtype=np.int64)
         zs = np.zeros((N, rows))
         solved = _proxqp.PROXQP_SOLVED
         retry = self.cold_retry and self.initial_guess == "warm"
-        cold = _proxqp.NO_INITIAL_GUESS
-        warm = _INITIAL_GUESS[self.initial_guess]
+        cold_done = np.zeros(N, dtype=bool) if retry else None
         for k in range(N):
             if skip is not None and skip[k]:
                 continue
@@ -213,11 +226,8 @@ class ProxqpBackend(QPBackend):
                 info = res.info
                 its = info.iter
                 if retry and info.status != solved:
-                    qp.settings.initial_guess = cold
-                    try:
-                        qp.solve()
-                    finally:
-                        qp.settings.initial_guess = warm
+                    self._cold_solve(qp, P[k], q[k], C[k], lo[k], up[k])
+                    cold_done[k] = True  # type: ignore[index]
                     res = qp.results
                     info = res.info
                     its += info.iter
@@ -236,12 +246,51 @@ class ProxqpBackend(QPBackend):
                 zs[k] = res.z
             else:
                 status[k] = _STATUS.get(st, QPStatus.FAILED)
+                # A failed solve leaves penalty parameters that poison the
+                # next warm start on this slot: rebuild it next time.
+                pool[k] = None
         if has_box:
             raw.z_box = zs[:, :n]
             raw.z = zs[:, n:]
         else:
             raw.z = zs
+        self._retry_state = (pool, cold_done, has_box, n, C)
         return raw
+
+    def _retry(self, problem: QPProblem, raw: RawBatch, indices: IntArray) -> bool:
+        # Each slot still holds its problem's data, so a cold solve needs no
+        # update(); problems that already had their cold solve are final.
+        pool, cold_done, has_box, n, C = self._retry_state
+        if cold_done is None:
+            return False
+        up, lo = problem.stacked_bounds
+        retried = False
+        for k in indices:
+            qp = pool[k]
+            if cold_done[k] or qp is None:
+                continue
+            try:
+                self._cold_solve(qp, problem.P[k], problem.q[k], C[k], lo[k], up[k])
+            except Exception as e:  # noqa: BLE001 - reported per problem, by design
+                logger.debug("proxqp raised on cold retry of problem %d: %r", k, e)
+                raw.status[k] = QPStatus.ERROR
+                pool[k] = None
+                continue
+            retried = True
+            res = qp.results
+            if raw.iterations is not None:
+                raw.iterations[k] += res.info.iter
+            if res.info.status == _proxqp.PROXQP_SOLVED:
+                raw.x[k] = res.x
+                if has_box:
+                    raw.z_box[k] = res.z[:n]  # type: ignore[index]
+                    raw.z[k] = res.z[n:]  # type: ignore[index]
+                else:
+                    raw.z[k] = res.z  # type: ignore[index]
+            else:
+                raw.status[k] = _STATUS.get(res.info.status, QPStatus.FAILED)
+                pool[k] = None
+        return retried
 
 
 register_backend(ProxqpBackend.name, ProxqpBackend)

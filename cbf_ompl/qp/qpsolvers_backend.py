@@ -95,12 +95,13 @@ class QpsolversBackend(QPBackend):
 
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
         N, n, m = problem.num_problems, problem.num_variables, problem.num_constraints
-        raw = RawBatch.empty(problem, duals=True)
+        raw = RawBatch.empty(problem)
         P, q, G, h = problem.P, problem.q, problem.G, problem.h
         lb, ub = problem.lb, problem.ub
         eye = np.eye(n)
-        # Per-problem masks of what survives: active rows, finite bounds.
-        rows_ok = np.isfinite(h)
+        # Per-problem masks of what survives: rows below +inf (a -inf row
+        # never gets here, see QPProblem.trivially_infeasible), finite bounds.
+        rows_ok = h < np.inf
         ub_ok = np.zeros((N, n), dtype=bool) if ub is None else np.isfinite(ub)
         lb_ok = np.zeros((N, n), dtype=bool) if lb is None else np.isfinite(lb)
         # Batch-wide stacked form; per problem, masks select from it.
@@ -114,10 +115,9 @@ class QpsolversBackend(QPBackend):
             axis=1,
         )
         keep_all = np.concatenate((rows_ok, ub_ok, lb_ok), axis=1)
-        full = keep_all.all(axis=1)
+        full: BoolArray = np.asarray(keep_all.all(axis=1))
+        # qpsolvers has no common iteration count: raw.iterations stays None.
         status, xs = raw.status, raw.x
-        # qpsolvers has no common iteration count.
-        raw.iterations = None
         z_all = np.zeros((N, m + 2 * n))
         solve_problem, Problem = qpsolvers.solve_problem, qpsolvers.Problem
         solver, settings = self.solver, self.solver_settings
@@ -151,7 +151,7 @@ class QpsolversBackend(QPBackend):
                 else:
                     z_all[k, keep] = zk
         raw.z = z_all[:, :m]
-        if raw.z_box is not None:
+        if lb is not None or ub is not None:
             raw.z_box = z_all[:, m : m + n] - z_all[:, m + n :]
         return raw
 

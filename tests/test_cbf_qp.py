@@ -1,0 +1,474 @@
+"""Tests of cbf_ompl.cbf_qp: HOCBF rows, the CBF-QP and the CLF-CBF-QP.
+
+- :func:`barrier_constraints` rows are checked against finite-difference
+  Lie derivatives of the barrier *values* along the dynamics (relative
+  degree 1: :math:`\\dot h + \\alpha_1 h`; relative degree 2:
+  :math:`\\dot\\psi_1 + \\alpha_2\\psi_1` with :math:`\\psi_1` itself a finite
+  difference).
+- :meth:`CbfQpFilter.filter` and :meth:`CbfQpFilter.filter_clf` are checked
+  for feasibility, for the exact shortcut (``u_ref`` returned untouched when
+  admissible), and for optimality against both a second QP backend and an
+  independent brute-force active-set enumeration written here.
+- Infeasible problems give ``found=False`` and NaN rows, never an exception.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from itertools import combinations
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.cbf_qp import CbfQpFilter, ClassKGains, barrier_constraints
+from cbf_ompl.exceptions import BackendError, ParameterError
+from cbf_ompl.qp import QPProblem, available_backends, get_backend
+from cbf_ompl.robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle, make_robot
+
+FloatArray = NDArray[np.float64]
+
+ROBOT_NAMES = ["unicycle", "single-integrator", "double-integrator"]
+#: Backends the filter is exercised with (those installed).
+BACKENDS = [b for b in ("daqp", "proxqp", "quadprog") if b in available_backends()]
+DT = 0.05
+
+
+# --------------------------------------------------------------------------- scenes and states
+
+
+def make_barriers(rng: np.random.Generator) -> BarrierSet:
+    """Four random ellipses inside the box [-5, 5]^2, and the box."""
+    centers = rng.uniform(-3.0, 3.0, size=(4, 2))
+    semi = rng.uniform(0.3, 1.5, size=(4, 2))
+    semi[0, 1] = semi[0, 0]  # one circle
+    angles = rng.uniform(-np.pi, np.pi, size=4)
+    return BarrierSet([EllipseBarrier(centers, semi, angles), HalfPlaneBarrier.from_box([[-5.0, 5.0], [-5.0, 5.0]])])
+
+
+def near_obstacle_states(robot: Robot, barriers: BarrierSet, rng: np.random.Generator, n: int) -> FloatArray:
+    """``n`` safe states whose smallest barrier value is below 1 (close to something)."""
+    out: list[FloatArray] = []
+    while len(out) < n:
+        p = rng.uniform(-5.0, 5.0, size=(256, 2))
+        ok = barriers.is_safe(p) & (barriers.min_value(p) < 1.0)
+        out.extend(p[ok])
+    q = np.zeros((n, robot.state_dim))
+    q[:, :2] = np.array(out[:n])
+    if isinstance(robot, Unicycle):
+        q[:, 2] = rng.uniform(-np.pi, np.pi, size=n)
+    elif isinstance(robot, DoubleIntegrator):
+        q[:, 2:] = rng.uniform(-0.5 * robot.v_max, 0.5 * robot.v_max, size=(n, 2))
+    return q
+
+
+def qdot(robot: Robot, q: FloatArray, u: FloatArray) -> FloatArray:
+    return robot.f(q) + np.einsum("nij,nj->ni", robot.g(q), u)
+
+
+def fd_along(fun: Callable[[FloatArray], FloatArray], q: FloatArray, direction: FloatArray, eps: float) -> FloatArray:
+    """Central difference of ``fun`` along per-row ``direction``."""
+    return (fun(q + eps * direction) - fun(q - eps * direction)) / (2.0 * eps)
+
+
+# --------------------------------------------------------------------------- independent QP
+
+
+def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -> FloatArray | None:
+    """Minimise ``x^T P x / 2 + c^T x`` s.t. ``G x <= h`` by enumerating active sets.
+
+    For a strictly convex QP the minimiser solves the equality-constrained
+    problem of some linearly independent set of at most ``n`` active rows,
+    so the best feasible KKT point over all such sets is the minimiser.
+    Returns None if no candidate is feasible.
+    """
+    n, m = len(c), len(h)
+    best_x, best_cost = None, np.inf
+    for k in range(min(n, m) + 1):
+        for S in combinations(range(m), k):
+            idx = list(S)
+            Gs = G[idx]
+            kkt = np.zeros((n + k, n + k))
+            kkt[:n, :n] = P
+            kkt[:n, n:] = Gs.T
+            kkt[n:, :n] = Gs
+            rhs = np.concatenate([-c, h[idx]])
+            if k and np.linalg.matrix_rank(Gs) < k:
+                continue
+            sol = np.linalg.solve(kkt, rhs)
+            x = sol[:n]
+            if np.all(G @ x <= h + 1e-9 * (1.0 + np.abs(h))):
+                cost = 0.5 * x @ P @ x + c @ x
+                if cost < best_cost:
+                    best_x, best_cost = x, cost
+    return best_x
+
+
+def rows_with_bounds(
+    A: FloatArray, b: FloatArray, lb: FloatArray | None, ub: FloatArray | None, m: int
+) -> tuple[FloatArray, FloatArray]:
+    """One problem's rows with its finite bounds appended as rows."""
+    G, h = [A], [b]
+    eye = np.eye(m)
+    if ub is not None:
+        G.append(eye)
+        h.append(ub)
+    if lb is not None:
+        G.append(-eye)
+        h.append(-lb)
+    return np.vstack(G), np.concatenate(h)
+
+
+def max_violation(u: FloatArray, A: FloatArray, b: FloatArray, lb: FloatArray | None, ub: FloatArray | None) -> FloatArray:
+    """Largest relative violation of rows and bounds per problem."""
+    v = (np.einsum("nkm,nm->nk", A, u) - b) / (1.0 + np.abs(b))
+    worst = v.max(axis=1, initial=-np.inf)
+    if lb is not None:
+        worst = np.maximum(worst, ((lb - u) / (1.0 + np.abs(lb))).max(axis=1))
+    if ub is not None:
+        worst = np.maximum(worst, ((u - ub) / (1.0 + np.abs(ub))).max(axis=1))
+    return worst
+
+
+def _rows(
+    lb: FloatArray | None, ub: FloatArray | None, rows: NDArray[np.bool_]
+) -> tuple[FloatArray | None, FloatArray | None]:
+    """The bounds restricted to ``rows`` (None stays None)."""
+    return (None if lb is None else lb[rows]), (None if ub is None else ub[rows])
+
+
+@pytest.fixture(params=ROBOT_NAMES)
+def robot(request: pytest.FixtureRequest) -> Robot:
+    return make_robot(request.param)
+
+
+# --------------------------------------------------------------------------- rows
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.05])
+def test_barrier_rows_match_finite_difference_lie_derivatives(robot: Robot, margin: float) -> None:
+    rng = np.random.default_rng(20)
+    for trial in range(10):
+        barriers = make_barriers(rng)
+        gains = ClassKGains(alpha1=float(rng.uniform(0.5, 5.0)), alpha2=float(rng.uniform(0.5, 5.0)))
+        q = near_obstacle_states(robot, barriers, rng, 30)
+        q[:10, :2] = rng.uniform(-5.0, 5.0, size=(10, 2))  # also far away and inside obstacles
+        u = rng.normal(scale=2.0, size=(30, robot.control_dim))
+        A, b = barrier_constraints(robot, barriers, q, gains, margin)
+        assert A.shape == (30, barriers.num_barriers, robot.control_dim)
+        assert b.shape == (30, barriers.num_barriers)
+        got = b - np.einsum("nkm,nm->nk", A, u)  # the HOCBF expression, >= 0 when the row holds
+
+        def h(x: FloatArray) -> FloatArray:
+            return barriers.compute_barrier(robot.position(x)) - margin
+
+        if robot.relative_degree == 1:
+            expected = fd_along(h, q, qdot(robot, q, u), 1e-5) + gains.alpha1 * h(q)
+        else:
+
+            def psi1(x: FloatArray) -> FloatArray:
+                return fd_along(h, x, robot.f(x), 1e-4) + gains.alpha1 * h(x)
+
+            expected = fd_along(psi1, q, qdot(robot, q, u), 1e-3) + gains.alpha2 * psi1(q)
+        scale = 1.0 + np.abs(expected).max()
+        np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-6 * scale, err_msg=f"trial {trial}")
+
+
+def test_barrier_rows_reject_unsupported_relative_degree() -> None:
+    class Weird(SingleIntegrator):
+        relative_degree = 3
+
+    barriers = make_barriers(np.random.default_rng(21))
+    with pytest.raises(ParameterError) as info:
+        barrier_constraints(Weird(), barriers, np.zeros((1, 2)), ClassKGains())
+    assert "relative_degree" in info.value.field
+
+
+def test_constraints_stack_barrier_state_and_input_rows(robot: Robot) -> None:
+    rng = np.random.default_rng(22)
+    barriers = make_barriers(rng)
+    filt = CbfQpFilter(robot, barriers, dt=DT)
+    q = near_obstacle_states(robot, barriers, rng, 7)
+    A, b, lb, ub = filt.constraints(q)
+    A_cbf, b_cbf = barrier_constraints(robot, barriers, q, filt.gains)
+    A_st, b_st = robot.state_constraints(q, DT)
+    A_in, b_in, lb_in, ub_in = robot.input_constraints(q)
+    np.testing.assert_array_equal(A, np.concatenate([A_cbf, A_st, A_in], axis=1))
+    np.testing.assert_array_equal(b, np.concatenate([b_cbf, b_st, b_in], axis=1))
+    assert (lb is None) == (lb_in is None) and (ub is None) == (ub_in is None)
+
+
+# --------------------------------------------------------------------------- CBF-QP
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_filter_is_feasible_optimal_and_shortcut_exact(robot: Robot, backend: str) -> None:
+    rng = np.random.default_rng(23)
+    barriers = make_barriers(rng)
+    filt = CbfQpFilter(robot, barriers, dt=DT, backend=backend)
+    n = 40
+    q = near_obstacle_states(robot, barriers, rng, n)
+    u_ref = rng.normal(scale=1.5, size=(n, robot.control_dim))
+    u_ref[:10] *= 1e-3  # small references: mostly admissible
+    A, b, lb, ub = filt.constraints(q)
+    ref_ok = max_violation(u_ref, A, b, lb, ub) <= 0.0
+    assert 0 < ref_ok.sum() < n  # both branches are exercised
+
+    res = filt.filter(q, u_ref)
+    assert res.u.shape == (n, robot.control_dim)
+    assert res.qp_solves == int((~ref_ok).sum())
+    # Admissible references are returned bit for bit.
+    assert np.all(res.found[ref_ok])
+    np.testing.assert_array_equal(res.u[ref_ok], u_ref[ref_ok])
+    # Every row and bound holds where a solution was found, and the rest is NaN.
+    assert np.all(max_violation(res.u[res.found], A[res.found], b[res.found], *_rows(lb, ub, res.found)) <= 1e-7)
+    assert np.all(np.isnan(res.u[~res.found]))
+    # The QP's minimiser (or its infeasibility), checked independently.
+    m = robot.control_dim
+    for i in np.flatnonzero(~ref_ok):
+        G, h = rows_with_bounds(A[i], b[i], None if lb is None else lb[i], None if ub is None else ub[i], m)
+        x = brute_force_qp(2.0 * np.eye(m), -2.0 * u_ref[i], G, h)
+        assert res.found[i] == (x is not None), f"problem {i}"
+        if x is not None:
+            np.testing.assert_allclose(res.u[i], x, atol=1e-6, err_msg=f"problem {i}")
+    # Only the double integrator (which can be too fast to stop) may be infeasible.
+    if robot.relative_degree == 1:
+        assert np.all(res.found)
+    else:
+        assert res.found.mean() >= 0.5
+
+
+def test_filter_matches_across_backends(robot: Robot) -> None:
+    if len(BACKENDS) < 2:
+        pytest.skip("needs two QP backends")
+    rng = np.random.default_rng(24)
+    barriers = make_barriers(rng)
+    q = near_obstacle_states(robot, barriers, rng, 60)
+    u_ref = rng.normal(scale=2.0, size=(60, robot.control_dim))
+    results = {b: CbfQpFilter(robot, barriers, dt=DT, backend=b).filter(q, u_ref) for b in BACKENDS}
+    first = results[BACKENDS[0]]
+    assert first.qp_solves > 0
+    for name, res in results.items():
+        np.testing.assert_array_equal(res.found, first.found, err_msg=name)
+        np.testing.assert_allclose(res.u, first.u, atol=1e-6, err_msg=name)
+
+
+def test_filter_keeps_reference_when_everything_is_far() -> None:
+    robot = make_robot("single-integrator")
+    barriers = BarrierSet([EllipseBarrier([[0.0, 0.0]], [[0.5, 0.5]], [0.0])])
+    filt = CbfQpFilter(robot, barriers, dt=DT)
+    q = np.array([[3.0, 0.0], [0.0, -4.0]])
+    u_ref = np.array([[0.3, -0.2], [0.9, 0.9]])
+    res = filt.filter(q, u_ref)
+    assert res.qp_solves == 0
+    np.testing.assert_array_equal(res.u, u_ref)
+
+
+def test_filter_slows_approach_towards_obstacle() -> None:
+    """Heading straight at a circle, the filter removes exactly the excess approach speed."""
+    robot = make_robot("single-integrator", v_max=10.0)
+    barriers = BarrierSet([EllipseBarrier([[0.0, 0.0]], [[1.0, 1.0]], [0.0])])
+    filt = CbfQpFilter(robot, barriers, dt=DT, gains=ClassKGains(alpha1=2.0))
+    q = np.array([[2.0, 0.0]])  # h = 3, grad = (4, 0)
+    res = filt.filter(q, np.array([[-5.0, 1.0]]))
+    # Row: 4 u_x >= -2 * 3  ->  u_x >= -1.5; the tangential part is untouched.
+    np.testing.assert_allclose(res.u, [[-1.5, 1.0]], atol=1e-9)
+
+
+# --------------------------------------------------------------------------- CLF-CBF-QP
+
+
+def full_clf_problem(
+    filt: CbfQpFilter, q: FloatArray, u_nom: FloatArray, V: FloatArray, lf_v: FloatArray, lg_v: FloatArray
+) -> list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
+    """Per problem (P, c, G, h) of the (u, delta) QP built from the paper's eq. (6), bounds as rows."""
+    A, b, lb, ub = filt.constraints(q)
+    m = filt.robot.control_dim
+    out = []
+    for i in range(len(q)):
+        G_u, h_u = rows_with_bounds(A[i], b[i], None if lb is None else lb[i], None if ub is None else ub[i], m)
+        G = np.zeros((len(h_u) + 1, m + 1))
+        G[:-1, :m] = G_u
+        G[-1, :m] = lg_v[i]
+        G[-1, m] = -1.0
+        h = np.concatenate([h_u, [-lf_v[i] - filt.clf_rate * V[i]]])
+        P = np.diag([2.0] * m + [2.0 * filt.slack_weight])
+        c = np.concatenate([-2.0 * u_nom[i], [0.0]])
+        out.append((P, c, G, h))
+    return out
+
+
+def clf_inputs(
+    robot: Robot, q: FloatArray, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """CLF terms towards random nearby targets (references at the targets, at rest)."""
+    target = q.copy()
+    target[:, :2] += rng.uniform(-1.5, 1.5, size=(len(q), 2))
+    if isinstance(robot, DoubleIntegrator):
+        target[:, 2:] = 0.0
+    u_ref = rng.uniform(-0.5, 0.5, size=(len(q), robot.control_dim))
+    return robot.clf(q, target, target, u_ref)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_filter_clf_is_feasible_and_optimal(robot: Robot, backend: str) -> None:
+    rng = np.random.default_rng(25)
+    barriers = make_barriers(rng)
+    filt = CbfQpFilter(robot, barriers, dt=DT, backend=backend, clf_rate=float(rng.uniform(0.5, 3.0)))
+    n = 30
+    q = near_obstacle_states(robot, barriers, rng, n)
+    V, lf_v, lg_v, u_nom = clf_inputs(robot, q, rng)
+    res = filt.filter_clf(q, u_nom, V, lf_v, lg_v)
+    A, b, lb, ub = filt.constraints(q)
+    ok = res.found
+    assert np.all(max_violation(res.u[ok], A[ok], b[ok], *_rows(lb, ub, ok)) <= 1e-7)
+    assert np.all(np.isnan(res.u[~ok]))
+    assert 0 < res.qp_solves <= n
+    for i, (P, c, G, h) in enumerate(full_clf_problem(filt, q, u_nom, V, lf_v, lg_v)):
+        x = brute_force_qp(P, c, G, h)
+        assert res.found[i] == (x is not None), f"problem {i}"
+        if x is not None:
+            np.testing.assert_allclose(res.u[i], x[: robot.control_dim], atol=1e-6, err_msg=f"problem {i}")
+    if robot.relative_degree == 1:
+        assert np.all(res.found)
+    else:
+        assert res.found.mean() >= 0.5
+
+
+def test_filter_clf_matches_second_backend_on_full_problem(robot: Robot) -> None:
+    """The filter (default backend, with its closed-form shortcut) equals a second backend on the whole (u, delta) QP."""
+    others = [b for b in BACKENDS if b != "daqp"]
+    if not others:
+        pytest.skip("needs a second QP backend")
+    rng = np.random.default_rng(26)
+    barriers = make_barriers(rng)
+    filt = CbfQpFilter(robot, barriers, dt=DT)
+    q = near_obstacle_states(robot, barriers, rng, 50)
+    V, lf_v, lg_v, u_nom = clf_inputs(robot, q, rng)
+    res = filt.filter_clf(q, u_nom, V, lf_v, lg_v)
+    probs = full_clf_problem(filt, q, u_nom, V, lf_v, lg_v)
+    prob = QPProblem(
+        P=np.array([p[0] for p in probs]),
+        q=np.array([p[1] for p in probs]),
+        G=np.array([p[2] for p in probs]),
+        h=np.array([p[3] for p in probs]),
+    )
+    for other in others:
+        sol = get_backend(other).solve(prob)
+        np.testing.assert_array_equal(res.found, sol.found, err_msg=other)
+        assert sol.found.mean() >= 0.5
+        np.testing.assert_allclose(
+            res.u[res.found], sol.x[sol.found, : robot.control_dim], atol=1e-6, err_msg=other
+        )
+
+
+def test_filter_clf_closed_form_when_unconstrained() -> None:
+    """Far from everything the CLF-only closed form is the answer and no QP is solved."""
+    robot = make_robot("single-integrator", v_max=100.0)
+    barriers = BarrierSet([EllipseBarrier([[50.0, 50.0]], [[0.5, 0.5]], [0.0])])
+    filt = CbfQpFilter(robot, barriers, dt=DT, clf_rate=1.0, slack_weight=10.0)
+    q = np.array([[1.0, 0.0], [0.0, 0.0]])
+    target = np.zeros((2, 2))
+    V, lf_v, lg_v, u_nom = robot.clf(q, target, target, np.zeros((2, 2)))
+    res = filt.filter_clf(q, u_nom, V, lf_v, lg_v)
+    assert res.qp_solves == 0
+    # q = (1, 0): V = 1, LgV = (2, 0); min |u|^2 + 10 d^2 s.t. 2 u_x + 1 <= d.
+    # Stationarity: u_x = -lam, d = lam / 20, with 2 u_x + 1 = d -> lam = 1 / (2 + 1/20).
+    lam = 1.0 / (2.0 + 1.0 / 20.0)
+    np.testing.assert_allclose(res.u[0], [-lam, 0.0], atol=1e-12)
+    # At the target u_nom = 0 already satisfies the CLF row.
+    np.testing.assert_array_equal(res.u[1], [0.0, 0.0])
+
+
+# --------------------------------------------------------------------------- infeasibility
+
+
+def _contradictory_robot() -> SingleIntegrator:
+    class Contradictory(SingleIntegrator):
+        """Input rows u_x <= -1 and -u_x <= -1: no admissible input."""
+
+        def input_constraints(self, q: FloatArray):  # type: ignore[override]
+            n = len(q)
+            A = np.zeros((n, 2, 2))
+            A[:, 0, 0], A[:, 1, 0] = 1.0, -1.0
+            return A, np.full((n, 2), -1.0), None, None
+
+    return Contradictory()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_infeasible_rows_give_not_found_and_nan(backend: str) -> None:
+    robot = _contradictory_robot()
+    barriers = make_barriers(np.random.default_rng(27))
+    filt = CbfQpFilter(robot, barriers, dt=DT, backend=backend)
+    q = near_obstacle_states(robot, barriers, np.random.default_rng(28), 5)
+    res = filt.filter(q, np.zeros((5, 2)))
+    assert not res.found.any()
+    assert np.all(np.isnan(res.u))
+    V, lf_v, lg_v, u_nom = robot.clf(q, np.zeros_like(q), np.zeros_like(q), np.zeros((5, 2)))
+    res = filt.filter_clf(q, u_nom, V, lf_v, lg_v)
+    assert not res.found.any()
+    assert np.all(np.isnan(res.u))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_double_integrator_too_fast_to_stop_is_infeasible(backend: str) -> None:
+    """At full speed 1 cm from a circle, the HOCBF needs more deceleration than a_max."""
+    robot = make_robot("double-integrator", a_max=0.5, v_max=1.0)
+    barriers = BarrierSet([EllipseBarrier([[0.0, 0.0]], [[1.0, 1.0]], [0.0])])
+    filt = CbfQpFilter(robot, barriers, dt=DT, backend=backend)
+    # Row 0 races at the circle; row 1 is at rest far away (feasible).
+    q = np.array([[1.01, 0.0, -1.0, 0.0], [4.0, 0.0, 0.0, 0.0]])
+    res = filt.filter(q, np.zeros((2, 2)))
+    np.testing.assert_array_equal(res.found, [False, True])
+    assert np.all(np.isnan(res.u[0]))
+    np.testing.assert_array_equal(res.u[1], [0.0, 0.0])
+    target = np.zeros((2, 4))
+    target[:, 0] = 3.0
+    V, lf_v, lg_v, u_nom = robot.clf(q, target, target, np.zeros((2, 2)))
+    res = filt.filter_clf(q, u_nom, V, lf_v, lg_v)
+    np.testing.assert_array_equal(res.found, [False, True])
+    assert np.all(np.isnan(res.u[0])) and np.all(np.isfinite(res.u[1]))
+
+
+def test_trivially_infeasible_bounds_give_not_found() -> None:
+    class Crossed(SingleIntegrator):
+        def input_constraints(self, q: FloatArray):  # type: ignore[override]
+            n = len(q)
+            return np.zeros((n, 0, 2)), np.zeros((n, 0)), np.full((n, 2), 1.0), np.full((n, 2), -1.0)
+
+    robot = Crossed()
+    filt = CbfQpFilter(robot, make_barriers(np.random.default_rng(29)), dt=DT)
+    res = filt.filter(np.zeros((3, 2)), np.zeros((3, 2)))
+    assert not res.found.any() and np.all(np.isnan(res.u))
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"dt": 0.0}, "dt"),
+        ({"dt": DT, "margin": -0.1}, "margin"),
+        ({"dt": DT, "clf_rate": 0.0}, "clf_rate"),
+        ({"dt": DT, "slack_weight": -1.0}, "slack_weight"),
+    ],
+)
+def test_filter_parameters_are_validated(kwargs: dict, field: str) -> None:
+    robot = make_robot("single-integrator")
+    with pytest.raises(ParameterError) as info:
+        CbfQpFilter(robot, make_barriers(np.random.default_rng(30)), **kwargs)
+    assert info.value.field == field
+
+
+@pytest.mark.parametrize(("a1", "a2"), [(0.0, 1.0), (1.0, -1.0), (float("nan"), 1.0)])
+def test_class_k_gains_are_validated(a1: float, a2: float) -> None:
+    with pytest.raises(ParameterError):
+        ClassKGains(alpha1=a1, alpha2=a2)
+
+
+def test_unknown_backend_raises_backend_error() -> None:
+    with pytest.raises(BackendError):
+        CbfQpFilter(make_robot("single-integrator"), make_barriers(np.random.default_rng(31)), dt=DT, backend="nope")

@@ -1,0 +1,452 @@
+"""Tests of cbf_ompl.robots: dynamics, integration, input/state boxes, open-loop plans, parameters.
+
+Every robot is checked against its own documented contract:
+
+- ``integrate`` (closed form, zero-order hold on the physical input) agrees
+  with the base class's RK4 at many substeps;
+- ``f + g u`` with ``u = input_to_control(q, w)`` is the time derivative of
+  ``integrate`` at ``dt = 0``;
+- ``control_to_input`` and ``input_to_control`` are inverse maps;
+- ``input_constraints`` describe exactly the physical input box, and the
+  double integrator's ``state_constraints`` exactly its velocity box after
+  one step;
+- the integrators' open-loop plans reach the target exactly in free space;
+- invalid parameters raise :class:`ParameterError` naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
+
+FloatArray = NDArray[np.float64]
+
+ROBOT_NAMES = ["unicycle", "single-integrator", "double-integrator"]
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def random_states(robot: Robot, rng: np.random.Generator, n: int) -> FloatArray:
+    """``n`` random states: positions in [-5, 5]^2, any heading, velocities inside the box."""
+    q = np.empty((n, robot.state_dim))
+    q[:, :2] = rng.uniform(-5.0, 5.0, size=(n, 2))
+    if isinstance(robot, Unicycle):
+        q[:, 2] = rng.uniform(-np.pi, np.pi, size=n)
+    elif isinstance(robot, DoubleIntegrator):
+        q[:, 2:] = rng.uniform(-robot.v_max, robot.v_max, size=(n, 2))
+    return q
+
+
+def random_inputs(robot: Robot, rng: np.random.Generator, n: int) -> FloatArray:
+    """``n`` physical inputs uniform in the input box."""
+    return rng.uniform(robot.input_low, robot.input_high, size=(n, robot.control_dim))
+
+
+def state_difference(robot: Robot, a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a - b`` with angular components wrapped to [-pi, pi)."""
+    d = a - b
+    for i in robot.angle_indices:
+        d[:, i] = np.mod(d[:, i] + np.pi, 2.0 * np.pi) - np.pi
+    return d
+
+
+def rhs(robot: Robot, q: FloatArray, u: FloatArray) -> FloatArray:
+    """``f(q) + g(q) u``."""
+    return robot.f(q) + np.einsum("nij,nj->ni", robot.g(q), u)
+
+
+def rollout(robot: Robot, q0: FloatArray, plan: Any, dt: float) -> FloatArray:
+    """Final states after applying each row's open-loop plan for its horizon."""
+    out = np.empty_like(q0)
+    for i in range(len(q0)):
+        x = q0[i : i + 1].copy()
+        rows = np.array([i])
+        for k in range(int(plan.steps[i])):
+            u = plan.control(k, rows)
+            x = robot.integrate(x, robot.control_to_input(x, u), dt)
+        out[i] = x[0]
+    return out
+
+
+@pytest.fixture(params=ROBOT_NAMES)
+def robot(request: pytest.FixtureRequest) -> Robot:
+    return make_robot(request.param)
+
+
+# --------------------------------------------------------------------------- registry
+
+
+def test_registry_names() -> None:
+    assert robot_names() == sorted(ROBOT_NAMES)
+    assert isinstance(make_robot("unicycle"), Unicycle)
+    assert isinstance(make_robot("single-integrator"), SingleIntegrator)
+    assert isinstance(make_robot("double-integrator"), DoubleIntegrator)
+
+
+def test_class_attributes_are_consistent(robot: Robot) -> None:
+    rng = np.random.default_rng(0)
+    q = random_states(robot, rng, 5)
+    assert robot.f(q).shape == (5, robot.state_dim)
+    assert robot.g(q).shape == (5, robot.state_dim, robot.control_dim)
+    assert robot.f_jacobian(q).shape == (5, robot.state_dim, robot.state_dim)
+    assert robot.input_low.shape == robot.input_high.shape == (robot.control_dim,)
+    assert np.all(robot.input_low <= 0.0) and np.all(robot.input_high > 0.0)
+    assert robot.relative_degree == (2 if isinstance(robot, DoubleIntegrator) else 1)
+    np.testing.assert_array_equal(robot.position(q), q[:, :2])
+
+
+def test_params_round_trip(robot: Robot) -> None:
+    again = make_robot(robot.name, **robot.params())
+    assert again.params() == robot.params()
+    assert robot.name in repr(robot) or type(robot).__name__ in repr(robot)
+
+
+# --------------------------------------------------------------------------- dynamics
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.1, 0.7])
+def test_exact_integration_matches_rk4(robot: Robot, dt: float) -> None:
+    rng = np.random.default_rng(1)
+    q = random_states(robot, rng, 60)
+    w = random_inputs(robot, rng, 60)
+    exact = robot.integrate(q, w, dt)
+    rk4 = robot.integrate_rk4(q, w, dt, substeps=400)
+    np.testing.assert_allclose(state_difference(robot, exact, rk4), 0.0, atol=1e-9)
+
+
+def test_integration_accepts_per_row_durations(robot: Robot) -> None:
+    rng = np.random.default_rng(2)
+    q = random_states(robot, rng, 10)
+    w = random_inputs(robot, rng, 10)
+    dts = rng.uniform(0.01, 0.3, size=10)
+    batched = robot.integrate(q, w, dts)
+    one_by_one = np.vstack([robot.integrate(q[i : i + 1], w[i : i + 1], float(dts[i])) for i in range(10)])
+    np.testing.assert_allclose(batched, one_by_one, rtol=0, atol=1e-15)
+
+
+def test_zero_duration_is_identity(robot: Robot) -> None:
+    rng = np.random.default_rng(3)
+    q = random_states(robot, rng, 10)
+    w = random_inputs(robot, rng, 10)
+    np.testing.assert_allclose(state_difference(robot, robot.integrate(q, w, 0.0), q), 0.0, atol=1e-15)
+
+
+def test_vector_field_is_derivative_of_integration(robot: Robot) -> None:
+    """f(q) + g(q) u with u = input_to_control(q, w) is d/dt integrate(q, w, t) at t = 0."""
+    rng = np.random.default_rng(4)
+    q = random_states(robot, rng, 80)
+    w = random_inputs(robot, rng, 80)
+    u = robot.input_to_control(q, w)
+    eps = 1e-6
+    fd = state_difference(robot, robot.integrate(q, w, eps), robot.integrate(q, w, -eps)) / (2.0 * eps)
+    np.testing.assert_allclose(rhs(robot, q, u), fd, rtol=1e-6, atol=1e-7)
+
+
+def test_drift_jacobian_matches_finite_differences(robot: Robot) -> None:
+    rng = np.random.default_rng(5)
+    q = random_states(robot, rng, 30)
+    eps = 1e-6
+    fd = np.empty((30, robot.state_dim, robot.state_dim))
+    for j in range(robot.state_dim):
+        e = np.zeros(robot.state_dim)
+        e[j] = eps
+        fd[:, :, j] = (robot.f(q + e) - robot.f(q - e)) / (2.0 * eps)
+    np.testing.assert_allclose(robot.f_jacobian(q), fd, atol=1e-8)
+
+
+def test_unicycle_angle_is_wrapped() -> None:
+    robot = make_robot("unicycle")
+    q = np.array([[0.0, 0.0, 3.0], [0.0, 0.0, -3.0]])
+    w = np.array([[0.5, 3.0], [0.5, -3.0]])
+    out = robot.integrate(q, w, 0.5)
+    assert np.all(out[:, 2] >= -np.pi) and np.all(out[:, 2] < np.pi)
+
+
+def test_unicycle_straight_line_is_exact() -> None:
+    robot = make_robot("unicycle")
+    q = np.array([[1.0, 2.0, 0.3]])
+    out = robot.integrate(q, np.array([[0.8, 0.0]]), 2.0)
+    np.testing.assert_allclose(out, [[1.0 + 1.6 * math.cos(0.3), 2.0 + 1.6 * math.sin(0.3), 0.3]], atol=1e-15)
+
+
+# --------------------------------------------------------------------------- input maps
+
+
+def test_control_input_maps_are_inverses(robot: Robot) -> None:
+    rng = np.random.default_rng(6)
+    q = random_states(robot, rng, 100)
+    w = rng.normal(scale=2.0, size=(100, robot.control_dim))
+    np.testing.assert_allclose(robot.control_to_input(q, robot.input_to_control(q, w)), w, atol=1e-12)
+    u = rng.normal(scale=2.0, size=(100, robot.control_dim))
+    np.testing.assert_allclose(robot.input_to_control(q, robot.control_to_input(q, u)), u, atol=1e-12)
+
+
+def _rows_hold(robot: Robot, q: FloatArray, u: FloatArray, tol: float = 0.0) -> NDArray[np.bool_]:
+    A, b, lb, ub = robot.input_constraints(q)
+    assert A.shape[0] == len(q) and A.shape[2] == robot.control_dim and b.shape == A.shape[:2]
+    ok = np.all(np.einsum("nkm,nm->nk", A, u) <= b + tol, axis=1)
+    if lb is not None:
+        ok &= np.all(u >= lb - tol, axis=1)
+    if ub is not None:
+        ok &= np.all(u <= ub + tol, axis=1)
+    return ok
+
+
+def test_input_constraints_are_exactly_the_input_box(robot: Robot) -> None:
+    rng = np.random.default_rng(7)
+    n = 4000
+    q = random_states(robot, rng, n)
+    # Sample u widely enough that many map outside the box.
+    span = 2.0 * np.abs(robot.input_to_control(q, np.tile(robot.input_high, (n, 1)))).max()
+    u = rng.uniform(-span, span, size=(n, robot.control_dim))
+    w = robot.control_to_input(q, u)
+    in_box = np.all((w >= robot.input_low) & (w <= robot.input_high), axis=1)
+    assert 0.05 < in_box.mean() < 0.95  # both sides are exercised
+    # Away from the box boundary the two descriptions must agree exactly.
+    width = robot.input_high - robot.input_low
+    margin = np.minimum(w - robot.input_low, robot.input_high - w) / width
+    clear = np.abs(margin).min(axis=1) > 1e-9
+    rows = _rows_hold(robot, q, u)
+    np.testing.assert_array_equal(rows[clear], in_box[clear])
+
+
+def test_input_box_corners_satisfy_rows(robot: Robot) -> None:
+    """Every corner of the physical box is admissible (up to rounding of the maps)."""
+    rng = np.random.default_rng(8)
+    q = random_states(robot, rng, 20)
+    lo, hi = robot.input_low, robot.input_high
+    corners = np.array([[a, b] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])])
+    for c in corners:
+        u = robot.input_to_control(q, np.tile(c, (20, 1)))
+        assert np.all(_rows_hold(robot, q, u, tol=1e-12))
+
+
+def test_double_integrator_state_rows_are_the_velocity_box_after_one_step() -> None:
+    robot = make_robot("double-integrator", a_max=2.0, v_max=1.5)
+    rng = np.random.default_rng(9)
+    dt = 0.1
+    q = random_states(robot, rng, 3000)
+    u = rng.uniform(-2.0, 2.0, size=(3000, 2))
+    A, b = robot.state_constraints(q, dt)
+    rows = np.all(np.einsum("nkm,nm->nk", A, u) <= b, axis=1)
+    v_next = robot.integrate(q, u, dt)[:, 2:]
+    box = np.all(np.abs(v_next) <= robot.v_max, axis=1)
+    assert 0.05 < box.mean() < 0.95
+    clear = np.abs(np.abs(v_next) - robot.v_max).min(axis=1) > 1e-9
+    np.testing.assert_array_equal(rows[clear], box[clear])
+    np.testing.assert_array_equal(robot.state_limits_ok(q), np.ones(len(q), dtype=bool))
+    assert not robot.state_limits_ok(np.array([[0.0, 0.0, 1.6, 0.0]]))[0]
+    assert robot.state_limits_ok(np.array([[0.0, 0.0, 1.5, -1.5]]))[0]
+
+
+def test_integrators_have_no_internal_state_rows() -> None:
+    for name in ("unicycle", "single-integrator"):
+        robot = make_robot(name)
+        q = random_states(robot, np.random.default_rng(10), 4)
+        A, b = robot.state_constraints(q, 0.05)
+        assert A.shape == (4, 0, 2) and b.shape == (4, 0)
+        assert np.all(robot.state_limits_ok(q))
+
+
+# --------------------------------------------------------------------------- open loop
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.1])
+def test_double_integrator_plan_reaches_target_exactly(dt: float) -> None:
+    robot = make_robot("double-integrator")
+    rng = np.random.default_rng(11)
+    q0 = random_states(robot, rng, 25)
+    target = random_states(robot, rng, 25)
+    target[:5, 2:] = 0.0  # rest targets, as exact steering uses
+    q0[5:10] = target[5:10]  # already there
+    plan = robot.open_loop(q0, target, dt)
+    assert np.all(plan.steps >= 1)
+    np.testing.assert_allclose(rollout(robot, q0, plan, dt), target, atol=1e-9)
+
+
+def test_double_integrator_plan_respects_boxes() -> None:
+    robot = make_robot("double-integrator")
+    rng = np.random.default_rng(12)
+    dt = 0.05
+    q0 = random_states(robot, rng, 20)
+    q0[:, :2] = rng.uniform(-1.0, 1.0, size=(20, 2))
+    target = np.zeros_like(q0)
+    target[:, :2] = rng.uniform(-1.0, 1.0, size=(20, 2))
+    plan = robot.open_loop(q0, target, dt)
+    for i in range(20):
+        rows = np.array([i])
+        x = q0[i : i + 1].copy()
+        for k in range(int(plan.steps[i])):
+            u = plan.control(k, rows)
+            assert np.all(np.abs(u) <= robot.a_max * (1 + 1e-9))
+            x = robot.integrate(x, u, dt)
+            assert np.all(np.abs(x[:, 2:]) <= robot.v_max * (1 + 1e-9))
+
+
+def test_single_integrator_plan_reaches_target_exactly_within_the_box() -> None:
+    robot = make_robot("single-integrator", v_max=0.7)
+    rng = np.random.default_rng(13)
+    dt = 0.05
+    q0 = random_states(robot, rng, 30)
+    target = random_states(robot, rng, 30)
+    plan = robot.open_loop(q0, target, dt)
+    np.testing.assert_allclose(rollout(robot, q0, plan, dt), target, atol=1e-12)
+    assert np.all(np.abs(plan.coef0) <= robot.v_max * (1 + 1e-12))
+    assert np.all(plan.coef1 == 0.0)
+
+
+def test_unicycle_plan_converges_to_target_look_ahead_point() -> None:
+    """Under zero-order hold the look-ahead point follows the plan up to O(dt)."""
+    robot = make_robot("unicycle")
+    rng = np.random.default_rng(14)
+    q0 = random_states(robot, rng, 10)
+    target = q0.copy()
+    target[:, :2] += rng.uniform(-1.0, 1.0, size=(10, 2))
+    target[:, 2] = rng.uniform(-np.pi, np.pi, size=10)
+    errors = []
+    for dt in (0.01, 0.001):
+        plan = robot.open_loop(q0, target, dt)
+        # The plan's look-ahead speed never exceeds v_max.
+        assert np.all(np.linalg.norm(plan.coef0, axis=1) <= robot.v_max * (1 + 1e-12))
+        end = rollout(robot, q0, plan, dt)
+        errors.append(np.linalg.norm(robot.lookahead_point(end) - robot.lookahead_point(target), axis=1).max())
+    assert errors[1] <= 0.01
+    assert errors[1] < errors[0]
+
+
+# --------------------------------------------------------------------------- CLF
+
+
+def test_clf_derivative_matches_finite_differences(robot: Robot) -> None:
+    """LfV + LgV u is dV/dt when q moves along f + g u and q_ref along the reference control."""
+    rng = np.random.default_rng(15)
+    n = 40
+    q = random_states(robot, rng, n)
+    target = random_states(robot, rng, n)
+    q_ref = random_states(robot, rng, n)
+    u_ref = rng.uniform(-0.5, 0.5, size=(n, robot.control_dim))
+    u = rng.normal(size=(n, robot.control_dim))
+    V, lf_v, lg_v, u_nom = robot.clf(q, target, q_ref, u_ref)
+    assert V.shape == lf_v.shape == (n,)
+    assert lg_v.shape == u_nom.shape == (n, robot.control_dim)
+    assert np.all(V >= 0.0)
+    qd = rhs(robot, q, u)
+    qrd = rhs(robot, q_ref, u_ref)
+    eps = 1e-6
+    v_plus = robot.clf(q + eps * qd, target, q_ref + eps * qrd, u_ref)[0]
+    v_minus = robot.clf(q - eps * qd, target, q_ref - eps * qrd, u_ref)[0]
+    fd = (v_plus - v_minus) / (2.0 * eps)
+    np.testing.assert_allclose(lf_v + np.einsum("nm,nm->n", lg_v, u), fd, rtol=1e-5, atol=1e-6)
+
+
+def test_target_error_vanishes_at_target(robot: Robot) -> None:
+    rng = np.random.default_rng(16)
+    q = random_states(robot, rng, 10)
+    np.testing.assert_array_equal(robot.target_error(q, q), np.zeros(10))
+    other = q.copy()
+    other[:, 0] += 0.3
+    np.testing.assert_allclose(robot.target_error(other, q), 0.3, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "field"),
+    [
+        ("unicycle", {"v_max": 0.0}, "v_max"),
+        ("single-integrator", {"v_max": 0.0}, "v_max"),
+        ("double-integrator", {"v_max": 0.0}, "v_max"),
+        ("single-integrator", {"v_max": -1.0}, "v_max"),
+        ("single-integrator", {"v_max": math.nan}, "v_max"),
+        ("single-integrator", {"v_max": math.inf}, "v_max"),
+        ("single-integrator", {"v_max": True}, "v_max"),
+        ("single-integrator", {"v_max": "1.0"}, "v_max"),
+        ("unicycle", {"lookahead": 0.0}, "lookahead"),
+        ("unicycle", {"lookahead": -0.2}, "lookahead"),
+        ("unicycle", {"v_min": 0.1}, "v_min"),
+        ("unicycle", {"omega_min": 0.0}, "omega_min"),
+        ("unicycle", {"omega_max": 0.0}, "omega_max"),
+        ("double-integrator", {"a_max": -1.0}, "a_max"),
+        ("double-integrator", {"a_max": 0.0}, "a_max"),
+        ("unicycle", {"clf": "bogus"}, "clf"),
+    ],
+)
+def test_invalid_parameter_raises_naming_field(name: str, params: dict[str, Any], field: str) -> None:
+    with pytest.raises(ParameterError) as info:
+        make_robot(name, **params)
+    assert info.value.field.split(".")[-1] == field
+    assert field in str(info.value)
+
+
+def test_unknown_robot_name_raises() -> None:
+    with pytest.raises(ParameterError) as info:
+        make_robot("hovercraft")
+    assert info.value.field == "robot"
+    assert "hovercraft" in str(info.value)
+    for name in ROBOT_NAMES:
+        assert name in str(info.value)
+
+
+def test_unknown_parameter_raises_naming_it() -> None:
+    with pytest.raises(ParameterError) as info:
+        make_robot("single-integrator", wheel_base=0.3)
+    assert "wheel_base" in info.value.field
+    assert "wheel_base" in str(info.value)
+    assert "v_max" in str(info.value)  # lists the known ones
+
+
+# --------------------------------------------------------------------------- terminal connection
+
+
+def test_terminal_connection_closes_small_gaps_exactly(robot: Robot) -> None:
+    """The pieces are admissible inputs with positive durations and end at the target."""
+    rng = np.random.default_rng(17)
+    for _ in range(40):
+        target = random_states(robot, rng, 1)[0]
+        if isinstance(robot, DoubleIntegrator):
+            target[2:] = rng.uniform(-0.5, 0.5, size=2)
+        q = target.copy()
+        q[:2] += rng.uniform(-0.015, 0.015, size=2)
+        if isinstance(robot, Unicycle):
+            q[2] = rng.uniform(-np.pi, np.pi)
+        elif isinstance(robot, DoubleIntegrator):
+            q[2:] += rng.uniform(-0.01, 0.01, size=2)
+        pieces = robot.terminal_connection(q, target)
+        assert pieces is not None
+        x = q[None, :].copy()
+        for w, tau in pieces:
+            assert tau > 0.0
+            assert np.all(w >= robot.input_low) and np.all(w <= robot.input_high)
+            x = robot.integrate(x, w[None, :], tau)
+            assert np.all(robot.state_limits_ok(x))
+        np.testing.assert_allclose(state_difference(robot, x, target[None, :]), 0.0, atol=1e-9)
+
+
+def test_terminal_connection_at_target_is_empty(robot: Robot) -> None:
+    q = random_states(robot, np.random.default_rng(18), 1)[0]
+    assert robot.terminal_connection(q, q.copy()) == []
+
+
+def test_unicycle_connection_moves_reference_point_on_a_straight_segment() -> None:
+    robot = make_robot("unicycle")
+    q = np.array([0.0, 0.0, 2.0])
+    target = np.array([0.3, -0.1, -1.0])
+    pieces = robot.terminal_connection(q, target)
+    assert pieces is not None
+    x = q[None, :].copy()
+    direction = (target[:2] - q[:2]) / np.linalg.norm(target[:2] - q[:2])
+    for w, tau in pieces:
+        # Sample the piece: the reference point stays on the chord q -> target.
+        for s in np.linspace(0.0, tau, 11):
+            p = robot.integrate(x, w[None, :], s)[0, :2] - q[:2]
+            assert abs(p[0] * direction[1] - p[1] * direction[0]) <= 1e-12
+        x = robot.integrate(x, w[None, :], tau)
