@@ -241,6 +241,7 @@ def pitfalls(args: argparse.Namespace) -> Iterator[dict[str, Any]]:
                 "max_violation": 0.0,
                 "passed_verification": 0,
                 "wrong_after_verification": 0,
+                "max_err_after_verification": 0.0,
                 "missed_feasible": 0,
             }
             t0 = time.perf_counter()
@@ -260,8 +261,10 @@ def pitfalls(args: argparse.Namespace) -> Iterator[dict[str, Any]]:
                 okb = b.found & r.found
                 stats["passed_verification"] += int(b.found.sum())
                 if okb.any():
-                    stats["wrong_after_verification"] += int(
-                        (np.abs(b.x[okb] - r.x[okb]).max(axis=1) > 1e-6).sum()
+                    eb = np.abs(b.x[okb] - r.x[okb]).max(axis=1)
+                    stats["wrong_after_verification"] += int((eb > 1e-6).sum())
+                    stats["max_err_after_verification"] = max(
+                        stats["max_err_after_verification"], float(eb.max())
                     )
             yield {
                 "solver": solver,

@@ -82,6 +82,15 @@ class Barrier(ABC):
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         """Exact :math:`\\min_{s \\in [0, 1]} h_k(p_0 + s (p_1 - p_0))`, shape ``(N, K)``."""
 
+    def segment_interior_minimum(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
+        """Like :meth:`segment_minimum` but may leave out the two end points.
+
+        The safety gate already has :math:`h` at both ends, so it only needs
+        the part of the minimum that comes from inside the segment. The
+        default returns the full minimum, which is always correct.
+        """
+        return self.segment_minimum(p0, p1)
+
 
 class EllipseBarrier(Barrier):
     r"""Ellipse barriers :math:`h_k(p) = (p - c_k)^\top E_k (p - c_k) - 1`.
@@ -158,31 +167,41 @@ class EllipseBarrier(Barrier):
         return best
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
-        r = _points(p)[:, None, :] - self.centers[None, :, :]
-        return 2.0 * np.einsum("kij,nkj->nki", self.E, r)
+        pts = _points(p)
+        dx = pts[:, 0:1] - self.centers[None, :, 0]
+        dy = pts[:, 1:2] - self.centers[None, :, 1]
+        out = np.empty((len(pts), len(self.centers), 2))
+        out[:, :, 0] = 2.0 * self._e11 * dx + self._e12x2 * dy
+        out[:, :, 1] = self._e12x2 * dx + 2.0 * self._e22 * dy
+        return out
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
         n = len(_points(p))
         return np.broadcast_to(2.0 * self.E, (n, *self.E.shape)).copy()
 
-    def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
+    def segment_interior_minimum(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
         a, b = _points(p0), _points(p1)
         d = b - a  # (N, 2)
-        r0 = a[:, None, :] - self.centers[None, :, :]  # (N, K, 2)
-        quad = np.einsum("ni,kij,nj->nk", d, self.E, d)  # (N, K), >= 0
-        lin = np.einsum("nki,kij,nj->nk", r0, self.E, d)  # half the linear coefficient
+        dx0 = a[:, 0:1] - self.centers[None, :, 0]  # (N, K)
+        dy0 = a[:, 1:2] - self.centers[None, :, 1]
+        ddx, ddy = d[:, 0:1], d[:, 1:2]
+        e11, e12x2, e22 = self._e11, self._e12x2, self._e22
+        # h(s) = quad s^2 + 2 lin s + h(p0), quad = d^T E d >= 0.
+        quad = e11 * ddx * ddx + e12x2 * ddx * ddy + e22 * ddy * ddy
+        lin = e11 * dx0 * ddx + 0.5 * e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
         with np.errstate(divide="ignore", invalid="ignore"):
             s = np.where(quad > 0.0, -lin / quad, 0.0)
         s = np.clip(s, 0.0, 1.0)
-        # Evaluate h at the interior minimiser directly (not via the quadratic
-        # formula) so that the value is computed exactly like compute_barrier.
-        inner = a[:, None, :] + s[..., None] * d[:, None, :]  # (N, K, 2)
-        dx = inner[..., 0] - self.centers[None, :, 0]
-        dy = inner[..., 1] - self.centers[None, :, 1]
-        h_inner = self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy - 1.0
-        h0 = self.compute_barrier(a)
-        h1 = self.compute_barrier(b)
-        return np.minimum(np.minimum(h0, h1), h_inner)
+        # Evaluate h at the minimiser directly (not via the quadratic formula)
+        # so the value is computed exactly like compute_barrier.
+        dx = (a[:, 0:1] + s * ddx) - self.centers[None, :, 0]
+        dy = (a[:, 1:2] + s * ddy) - self.centers[None, :, 1]
+        return e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
+
+    def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
+        a, b = _points(p0), _points(p1)
+        h_inner = self.segment_interior_minimum(a, b)
+        return np.minimum(np.minimum(self.compute_barrier(a), self.compute_barrier(b)), h_inner)
 
 
 class HalfPlaneBarrier(Barrier):
@@ -229,6 +248,9 @@ class HalfPlaneBarrier(Barrier):
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         # Affine along the segment: the minimum is at an end point.
         return np.minimum(self.compute_barrier(p0), self.compute_barrier(p1))
+
+    def segment_interior_minimum(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
+        return np.full((len(_points(p0)), self.num_barriers), np.inf)
 
 
 class BarrierSet:
@@ -279,6 +301,30 @@ class BarrierSet:
 
     def _ok(self, h: FloatArray) -> NDArray[np.bool_]:
         return np.all(np.where(self._strict[None, :], h > 0.0, h >= 0.0), axis=1)
+
+    def segment_check(
+        self, p0: FloatArray, p1: FloatArray, h0: FloatArray
+    ) -> tuple[NDArray[np.bool_], FloatArray]:
+        """The safety gate's question, reusing the values at the start.
+
+        Parameters
+        ----------
+        p0, p1
+            Segment ends, ``(N, 2)``.
+        h0
+            :meth:`compute_barrier` at ``p0``, ``(N, K_total)``.
+
+        Returns
+        -------
+        ok, h1
+            Whether every whole segment is safe (same answer as
+            :meth:`segment_is_safe`), and the barrier values at ``p1``.
+        """
+        h1 = self.compute_barrier(p1)
+        if not self.barriers:
+            return np.ones(len(h1), dtype=bool), h1
+        inner = self._stack([bar.segment_interior_minimum(p0, p1) for bar in self.barriers], len(h1))
+        return self._ok(np.minimum(np.minimum(h0, h1), inner)), h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:
         """Whether each point satisfies every barrier, shape ``(N,)``."""

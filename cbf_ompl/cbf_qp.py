@@ -81,18 +81,28 @@ class FilterResult:
     found
         ``(N,)`` whether a solution exists (False means infeasible, a typed
         outcome the caller handles, never an exception).
-    qp_solves
-        Number of problems that went to the QP backend (the rest were exact
+    used_qp
+        ``(N,)`` which problems went to the QP backend (the rest were exact
         closed-form shortcuts).
     """
 
     u: FloatArray
     found: NDArray[np.bool_]
-    qp_solves: int
+    used_qp: NDArray[np.bool_]
+
+    @property
+    def qp_solves(self) -> int:
+        """Number of problems sent to the QP backend."""
+        return int(self.used_qp.sum())
 
 
 def barrier_constraints(
-    robot: Robot, barriers: BarrierSet, q: FloatArray, gains: ClassKGains, margin: float = 0.0
+    robot: Robot,
+    barriers: BarrierSet,
+    q: FloatArray,
+    gains: ClassKGains,
+    margin: float = 0.0,
+    h: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     r"""HOCBF rows :math:`A u \le b` for every barrier at every state.
 
@@ -106,6 +116,9 @@ def barrier_constraints(
         Class-K gains.
     margin
         The rows enforce the HOCBF of :math:`h - \text{margin}` (``>= 0``).
+    h
+        ``barriers.compute_barrier`` at the positions of ``q``, if the caller
+        already has it.
 
     Returns
     -------
@@ -113,15 +126,21 @@ def barrier_constraints(
         ``(N, K, m)`` and ``(N, K)``.
     """
     p = robot.position(q)
-    h = barriers.compute_barrier(p) - margin  # (N, K)
+    if h is None:
+        h = barriers.compute_barrier(p)
+    if margin:
+        h = h - margin
     grad = barriers.compute_gradient(p)  # (N, K, 2)
-    f = robot.f(q)
     g = robot.g(q)
-    pos_dot_drift = f[:, :2]
-    lf_h = np.einsum("nki,ni->nk", grad, pos_dot_drift)
     if robot.relative_degree == 1:
         lg_h = np.einsum("nki,nim->nkm", grad, g[:, :2, :])
+        if robot.driftless:
+            return -lg_h, gains.alpha1 * h
+        lf_h = np.einsum("nki,ni->nk", grad, robot.f(q)[:, :2])
         return -lg_h, lf_h + gains.alpha1 * h
+    f = robot.f(q)
+    pos_dot_drift = f[:, :2]
+    lf_h = np.einsum("nki,ni->nk", grad, pos_dot_drift)
     if robot.relative_degree != 2:
         raise ParameterError("robot.relative_degree", robot.relative_degree, "only 1 and 2 are supported")
     hess = barriers.compute_hessian(p)  # (N, K, 2, 2)
@@ -189,9 +208,14 @@ class CbfQpFilter:
         self.backend = get_backend(backend)
 
     # ------------------------------------------------------------ rows
-    def constraints(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
-        """All rows and bounds on :math:`u` at states ``q``: barriers, state limits, inputs."""
-        A_cbf, b_cbf = barrier_constraints(self.robot, self.barriers, q, self.gains, self.margin)
+    def constraints(
+        self, q: FloatArray, h: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+        """All rows and bounds on :math:`u` at states ``q``: barriers, state limits, inputs.
+
+        ``h`` is ``barriers.compute_barrier`` at the states, if already known.
+        """
+        A_cbf, b_cbf = barrier_constraints(self.robot, self.barriers, q, self.gains, self.margin, h)
         A_st, b_st = self.robot.state_constraints(q, self.dt)
         A_in, b_in, lb, ub = self.robot.input_constraints(q)
         A = np.concatenate([A_cbf, A_st, A_in], axis=1)
@@ -210,12 +234,16 @@ class CbfQpFilter:
         return ok
 
     # ------------------------------------------------------------ CBF-QP
-    def filter(self, q: FloatArray, u_ref: FloatArray) -> FilterResult:
-        """Exploratory CBF-QP: the safe control closest to ``u_ref`` at each state."""
-        A, b, lb, ub = self.constraints(q)
+    def filter(self, q: FloatArray, u_ref: FloatArray, h: FloatArray | None = None) -> FilterResult:
+        """Exploratory CBF-QP: the safe control closest to ``u_ref`` at each state.
+
+        ``h`` optionally passes the barrier values at ``q`` (see :meth:`constraints`).
+        """
+        A, b, lb, ub = self.constraints(q, h)
         u = np.array(u_ref, dtype=float)
         found = np.ones(len(q), dtype=bool)
-        need = np.flatnonzero(~self._satisfies(u, A, b, lb, ub))
+        used = ~self._satisfies(u, A, b, lb, ub)
+        need = np.flatnonzero(used)
         if len(need):
             m = self.robot.control_dim
             P = np.tile(2.0 * np.eye(m), (len(need), 1, 1))
@@ -231,11 +259,17 @@ class CbfQpFilter:
             u[need] = sol.x
             found[need] = sol.found
             u[~found] = np.nan
-        return FilterResult(u, found, len(need))
+        return FilterResult(u, found, used)
 
     # ------------------------------------------------------------ CLF-CBF-QP
     def filter_clf(
-        self, q: FloatArray, u_nom: FloatArray, V: FloatArray, lf_v: FloatArray, lg_v: FloatArray
+        self,
+        q: FloatArray,
+        u_nom: FloatArray,
+        V: FloatArray,
+        lf_v: FloatArray,
+        lg_v: FloatArray,
+        h: FloatArray | None = None,
     ) -> FilterResult:
         r"""Exact-steering CLF-CBF-QP at states ``q``.
 
@@ -245,13 +279,14 @@ class CbfQpFilter:
         :math:`\lambda = 2 (a^\top u_{nom} - \beta) / (\|a\|^2 + 1/w_\delta)`,
         :math:`u = u_{nom} - \lambda a / 2`, :math:`\delta = \lambda / (2 w_\delta)`.
         """
-        A, b, lb, ub = self.constraints(q)
+        A, b, lb, ub = self.constraints(q, h)
         beta = -lf_v - self.clf_rate * V
         au = np.einsum("nm,nm->n", lg_v, u_nom)
         lam = np.maximum(0.0, 2.0 * (au - beta) / (np.einsum("nm,nm->n", lg_v, lg_v) + 1.0 / self.slack_weight))
         u = u_nom - 0.5 * lam[:, None] * lg_v
         found = np.ones(len(q), dtype=bool)
-        need = np.flatnonzero(~self._satisfies(u, A, b, lb, ub))
+        used = ~self._satisfies(u, A, b, lb, ub)
+        need = np.flatnonzero(used)
         if len(need):
             n, m = len(need), self.robot.control_dim
             P = np.zeros((n, m + 1, m + 1))
@@ -275,4 +310,4 @@ class CbfQpFilter:
             u[need] = sol.x[:, :m]
             found[need] = sol.found
             u[~found] = np.nan
-        return FilterResult(u, found, len(need))
+        return FilterResult(u, found, used)

@@ -53,7 +53,10 @@ def _trajectory_xy(path: Any, robot: Robot) -> np.ndarray:
     return np.asarray(xy, dtype=float).reshape(-1, 2)
 
 
-def _plan(scene: Scene, robot: Robot, label: str, cbf: bool, time_limit: float, seed: int) -> dict[str, Any]:
+def _plan(
+    scene: Scene, robot: Robot, label: str, cbf: bool, time_limit: float, seed: int
+) -> tuple[dict[str, Any], np.ndarray]:
+    """One planner run: its summary (plain scalars) and the trajectory points ``(L, 2)``."""
     seed_ompl(seed)
     setup = make_control_setup(scene, robot, cbf=cbf)
     planner = oc.RRT(setup.getSpaceInformation())
@@ -82,8 +85,8 @@ def _plan(scene: Scene, robot: Robot, label: str, cbf: bool, time_limit: float, 
         "path_length": math.nan,
         "min_barrier": math.nan,
         "goal_distance": math.nan,
-        "path_xy": [],
     }
+    xy = np.zeros((0, 2))
     if result["solved"]:
         path = setup.getSolutionPath()
         result["path_states"] = int(path.getStateCount())
@@ -92,11 +95,12 @@ def _plan(scene: Scene, robot: Robot, label: str, cbf: bool, time_limit: float, 
         result["path_length"] = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
         result["min_barrier"] = float(scene.min_barrier(xy).min())
         result["goal_distance"] = float(math.dist(xy[-1], scene.goal))
-        result["path_xy"] = xy.tolist()
-    return result
+    return result, xy
 
 
-def _draw(scene: Scene, planners: dict[str, dict[str, Any]], out: Path, title: str) -> None:
+def _draw(
+    scene: Scene, planners: dict[str, dict[str, Any]], paths: dict[str, np.ndarray], out: Path, title: str
+) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Ellipse, Rectangle
@@ -126,7 +130,7 @@ def _draw(scene: Scene, planners: dict[str, dict[str, Any]], out: Path, title: s
     ax.add_patch(Circle(scene.goal, scene.goal_radius, facecolor="tab:green", alpha=0.35, label="goal disc"))
     ax.plot(*scene.start_xy, marker="o", color="black", linestyle="none", label="start")
     for label, res in planners.items():
-        xy = np.asarray(res["path_xy"], dtype=float).reshape(-1, 2)
+        xy = paths[label]
         if len(xy):
             tag = "" if res["exact"] else ", approximate"
             ax.plot(
@@ -181,8 +185,9 @@ def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any
         ``trajectory_states``, ``path_length`` [m] and ``min_barrier`` (the
         reference point's polyline through every propagation step, and the
         smallest barrier value (:meth:`~cbf_ompl.scene.Scene.min_barrier`)
-        at those points; NaN without a solution), ``goal_distance`` [m]
-        and ``path_xy`` (those points as ``[[x, y], ...]``).
+        at those points; NaN without a solution) and ``goal_distance`` [m]
+        of the path's end from the goal centre. All values are plain
+        scalars and strings, ready for printing or JSON.
 
     Raises
     ------
@@ -208,10 +213,11 @@ def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any
         raise ParameterError("time_limit", time_limit, "must be a positive number of seconds")
     scene = load_scene(_SCENE)
     robot = make_robot(_ROBOT)
-    planners = {
-        label: _plan(scene, robot, label, cbf, float(time_limit), seed) for label, cbf in DEMO_PLANNERS.items()
-    }
-    _draw(scene, planners, out, f"oc.RRT vs CBF-RRT, {robot.name}, scene '{scene.name}' (seed {seed})")
+    planners: dict[str, dict[str, Any]] = {}
+    paths: dict[str, np.ndarray] = {}
+    for label, cbf in DEMO_PLANNERS.items():
+        planners[label], paths[label] = _plan(scene, robot, label, cbf, float(time_limit), seed)
+    _draw(scene, planners, paths, out, f"oc.RRT vs CBF-RRT, {robot.name}, scene '{scene.name}' (seed {seed})")
     return {
         "scene": scene.name,
         "robot": robot.name,

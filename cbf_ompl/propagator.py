@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .cbf_qp import ClassKGains, FilterResult
+from .cbf_qp import ClassKGains
 from .exceptions import ParameterError
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
@@ -113,7 +113,7 @@ class CbfQpPropagator:
     the plain propagator integrates it exactly.
 
     Only :class:`Exception` is caught: ``KeyboardInterrupt`` and
-    ``SystemExit`` still stop the process, as the user asked.
+    ``SystemExit`` still propagate, so that Ctrl-C can interrupt a solve.
     """
 
     def __init__(
@@ -137,7 +137,6 @@ class CbfQpPropagator:
         self.steering: ExploratorySteering | None = None
         if self.cbf:
             self.steering = ExploratorySteering(robot, scene.barriers(), dt=self.dt, gains=gains, backend=backend)
-            self._count_qp_solves(self.steering)
         # Looked up once: the propagator runs 1e4-1e5 times per solve.
         self._read_state = robot.state_from_ompl
         self._read_control = robot.control_from_ompl
@@ -151,21 +150,6 @@ class CbfQpPropagator:
         self.qp_solves = 0
         self.refused_steps = 0
         self.errors = 0
-
-    def _count_qp_solves(self, steering: ExploratorySteering) -> None:
-        # safe_step does not report how many QPs its filter call sent to the
-        # backend; the filter's result does, so the instance's filter method
-        # is wrapped to add it up. Only this propagator's own steering object
-        # is touched.
-        flt = steering.filter
-        inner = flt.filter
-
-        def counting_filter(q: FloatArray, u_ref: FloatArray) -> FilterResult:
-            res = inner(q, u_ref)
-            self.qp_solves += res.qp_solves
-            return res
-
-        flt.filter = counting_filter  # type: ignore[method-assign]
 
     def reset_counters(self) -> None:
         """Set every counter (:attr:`calls`, :attr:`steps`, ...) back to 0."""
@@ -259,6 +243,7 @@ class CbfQpPropagator:
         for _ in range(n):
             self.steps += 1
             q_next, _, status = safe_step(q, to_control(q, w), h)
+            self.qp_solves += steering.last_qp_solves
             if status[0] != _RUNNING:
                 self.refused_steps += 1
                 break

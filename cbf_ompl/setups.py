@@ -21,9 +21,14 @@ Both share these pieces:
   against every inflated ellipse (no sampling, no tolerance) and the robot's
   limits at the end state. The validity-checking resolution is set fine as
   well, in case a caller replaces the validator.
-- **Goal** :class:`PositionDiscGoal`: the scene's goal is a disc in
-  *position*; OMPL's default ``GoalState`` would threshold the full state
-  distance (yaw or velocity included).
+- **Goal**: the scene's goal is a disc in *position*. Where OMPL's distance
+  is the position distance (single integrator; unicycle with yaw weight 0)
+  a C++ ``ob.GoalState`` with threshold ``goal_radius`` is exactly that
+  disc and is used (:func:`make_goal`). For the double integrator a
+  ``GoalState`` would threshold position *and* velocity, so the Python
+  :class:`PositionDiscGoal` is used instead; with it, PRM-family planners
+  (``og.PRM``, ``og.PRMstar``, whose helper thread checks the goal)
+  deadlock on the OMPL 2.0.1 wheel: use RRT-family, KPIECE or BIT* planners.
 - **Objective** ``ob.PathLengthOptimizationObjective``.
 
 OMPL keeps raw pointers or nanobind handles to several of these Python
@@ -55,8 +60,10 @@ __all__ = [
     "PositionDiscGoal",
     "SetupParts",
     "VALIDITY_RESOLUTION",
+    "has_position_metric",
     "make_control_setup",
     "make_geometric_setup",
+    "make_goal",
     "make_state_space",
     "seed_ompl",
     "setup_parts",
@@ -71,8 +78,11 @@ VALIDITY_RESOLUTION = 0.002
 
 # Attribute of the SimpleSetup that holds the SetupParts.
 _PARTS_ATTR = "_cbf_ompl_refs"
-# maxSampleCount of the goal: unsigned int in C++, "unlimited" in practice.
-_MAX_GOAL_SAMPLES = 2**31 - 1
+# maxSampleCount of PositionDiscGoal. Planners that draw goal states through
+# PlannerInputStates stop at this many per solve; BIT* draws them all up
+# front (with 2**31 - 1 it never got past that loop), and its heuristics
+# scan every goal vertex, so the count stays small.
+_MAX_GOAL_SAMPLES = 100
 # Rejection-sampling attempts for a free goal position before settling for a
 # non-free one (check_problem guarantees that the disc has a free point).
 _GOAL_SAMPLE_TRIES = 200
@@ -95,7 +105,7 @@ class SetupParts:
     motion_validator
         The :class:`ExactMotionValidator`.
     goal
-        The :class:`PositionDiscGoal`.
+        The goal (see :func:`make_goal`): ``ob.GoalState`` or :class:`PositionDiscGoal`.
     start
         The OMPL start state (``si.allocState()``).
     objective
@@ -111,7 +121,7 @@ class SetupParts:
     control_space: Any
     validity_checker: Callable[[Any], bool]
     motion_validator: ExactMotionValidator
-    goal: PositionDiscGoal
+    goal: Any
     start: Any
     objective: Any
     propagator: CbfQpPropagator | None
@@ -196,6 +206,11 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
 
     Notes
     -----
+    Checked on the OMPL 2.0.1 wheel with ``oc.RRT``, ``oc.KPIECE1``,
+    ``oc.EST``, ``og.RRT``, ``og.RRTstar``, ``og.RRTConnect``, ``og.BITstar``
+    and ``ompl.tools.Benchmark``. ``og.PRM`` / ``og.PRMstar`` deadlock (a
+    helper thread calls the goal without the GIL).
+
     The callbacks never raise into OMPL: a failure is logged once and
     reported as an infinitely distant state or a sample at the disc centre.
     Random numbers come from an ``ou.RNG``, so ``ou.RNG.setSeed`` before
@@ -256,7 +271,7 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
                 pass
 
     def maxSampleCount(self) -> int:  # noqa: N802 - OMPL's name
-        """Unlimited (the largest C++ ``unsigned int`` OMPL handles safely)."""
+        """At most 100 goal states per solve through ``PlannerInputStates`` (goal bias is not limited)."""
         return _MAX_GOAL_SAMPLES
 
 
@@ -273,7 +288,7 @@ class ExactMotionValidator(ob.MotionValidator):
 
     The segment test is the exact minimum of each ellipse barrier along the
     segment (a convex quadratic in the segment parameter), in plain Python
-    floats: about ten times faster than the batched
+    floats: more than ten times faster (about 4 µs) than the batched
     :meth:`~cbf_ompl.scene.Scene.segment_free` for one segment, and equal
     to it up to rounding.
 
@@ -333,12 +348,14 @@ class ExactMotionValidator(ob.MotionValidator):
             py = ry + s * dy
             if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
                 return False
-            # The end point is checked as well, as Scene.segment_free does:
-            # when s rounds to just below 1 the two values may differ by an ulp.
-            px = rx + dx
-            py = ry + dy
-            if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
-                return False
+            if s < 1.0:
+                # The end point is checked as well, as Scene.segment_free
+                # does: when s is just below 1 the two values may differ in
+                # the last bit.
+                px = rx + dx
+                py = ry + dy
+                if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
+                    return False
         return True
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
@@ -369,9 +386,44 @@ def make_state_space(scene: Scene, robot: Robot) -> Any:
     return space
 
 
-def _configure(
-    setup: Any, si: Any, scene: Scene, robot: Robot, space: Any
-) -> tuple[Callable[[Any], bool], ExactMotionValidator, PositionDiscGoal, Any, Any]:
+def has_position_metric(space: Any) -> bool:
+    """Whether OMPL's distance on ``space`` is the reference point's Euclidean distance.
+
+    True for ``ob.RealVectorStateSpace(2)`` and for ``ob.SE2StateSpace``
+    with weights (1, 0), as :func:`make_state_space` sets them.
+    """
+    if isinstance(space, ob.SE2StateSpace):
+        weights = space.getSubspaceWeights()
+        return bool(weights[0] == 1.0 and weights[_SE2_YAW_SUBSPACE] == 0.0)
+    if isinstance(space, ob.RealVectorStateSpace):
+        return bool(space.getDimension() == 2)
+    return False
+
+
+def make_goal(si: Any, scene: Scene, robot: Robot, space: Any) -> Any:
+    """The scene's goal disc as an OMPL goal.
+
+    Where OMPL's distance is the position distance (:func:`has_position_metric`),
+    a C++ ``ob.GoalState`` at the disc centre (other components 0) with
+    threshold ``goal_radius`` is exactly the disc, and it is used: a Python
+    goal cannot be used by planners whose helper thread checks goals (PRM,
+    PRM*: the process deadlocks on the GIL). Otherwise (the double
+    integrator, whose distance includes the velocity) a
+    :class:`PositionDiscGoal`.
+    """
+    if has_position_metric(space):
+        q = np.zeros(robot.state_dim)
+        q[:2] = scene.goal
+        state = si.allocState()
+        robot.state_to_ompl(q, state)
+        goal = ob.GoalState(si)
+        goal.setState(state)
+        goal.setThreshold(float(scene.goal_radius))
+        return goal
+    return PositionDiscGoal(si, scene, robot)
+
+
+def _configure(setup: Any, si: Any, scene: Scene, robot: Robot, space: Any) -> dict[str, Any]:
     """Checker, motion validator, start, goal and objective shared by both setups."""
     checker = scene.validity_checker(robot)
     setup.setStateValidityChecker(checker)
@@ -381,11 +433,17 @@ def _configure(
     start = si.allocState()
     robot.state_to_ompl(scene.start_state(robot.state_dim), start)
     setup.setStartState(start)
-    goal = PositionDiscGoal(si, scene, robot)
+    goal = make_goal(si, scene, robot, space)
     setup.setGoal(goal)
     objective = ob.PathLengthOptimizationObjective(si)
     setup.setOptimizationObjective(objective)
-    return checker, motion_validator, goal, start, objective
+    return {
+        "validity_checker": checker,
+        "motion_validator": motion_validator,
+        "goal": goal,
+        "start": start,
+        "objective": objective,
+    }
 
 
 def make_control_setup(
@@ -450,8 +508,10 @@ def make_control_setup(
     setup.setStatePropagator(propagator)
     si.setPropagationStepSize(propagator.dt)
     si.setMinMaxControlDuration(int(min_steps), int(max_steps))
-    checker, mv, goal, start, objective = _configure(setup, si, scene, robot, space)
-    parts = SetupParts(scene, robot, space, cspace, checker, mv, goal, start, objective, propagator)
+    shared = _configure(setup, si, scene, robot, space)
+    parts = SetupParts(
+        scene=scene, robot=robot, state_space=space, control_space=cspace, propagator=propagator, **shared
+    )
     setattr(setup, _PARTS_ATTR, parts)
     return setup
 
@@ -479,7 +539,7 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
     space = make_state_space(scene, robot)
     setup = og.SimpleSetup(space)
     si = setup.getSpaceInformation()
-    checker, mv, goal, start, objective = _configure(setup, si, scene, robot, space)
-    parts = SetupParts(scene, robot, space, None, checker, mv, goal, start, objective, None)
+    shared = _configure(setup, si, scene, robot, space)
+    parts = SetupParts(scene=scene, robot=robot, state_space=space, control_space=None, propagator=None, **shared)
     setattr(setup, _PARTS_ATTR, parts)
     return setup

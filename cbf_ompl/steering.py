@@ -194,8 +194,10 @@ class SteeringResult:
         )
 
 
-# controller(k, rows, q_rows) -> (u, found, used_qp_count)
-_Controller = Callable[[int, NDArray[np.int64], FloatArray], tuple[FloatArray, NDArray[np.bool_], int]]
+# controller(k, rows, q_rows, h_rows) -> (u, found, used_qp per row)
+_Controller = Callable[
+    [int, NDArray[np.int64], FloatArray, FloatArray], tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]
+]
 # finished(k, rows, q_rows) -> status codes (RUNNING where it goes on)
 _Finisher = Callable[[int, NDArray[np.int64], FloatArray], NDArray[np.int8]]
 
@@ -227,6 +229,8 @@ class _LockstepSteering:
         if not isinstance(max_backtracks, (int, np.integer)) or isinstance(max_backtracks, bool) or max_backtracks < 0:
             raise ParameterError("max_backtracks", max_backtracks, "must be a non-negative integer")
         self.max_backtracks = int(max_backtracks)
+        #: QPs sent to the backend by the last :meth:`safe_step` call.
+        self.last_qp_solves = 0
         self.filter = CbfQpFilter(
             robot,
             barriers,
@@ -250,24 +254,27 @@ class _LockstepSteering:
             raise ParameterError("starts/targets", "non-finite", "must be finite")
         return s, t
 
-    def _gate(self, q: FloatArray, q_new: FloatArray) -> NDArray[np.bool_]:
-        p, p_new = self.robot.position(q), self.robot.position(q_new)
-        return self.barriers.segment_is_safe(p, p_new) & self.robot.state_limits_ok(q_new)
+    def _gate(
+        self, q: FloatArray, q_new: FloatArray, h0: FloatArray
+    ) -> tuple[NDArray[np.bool_], FloatArray]:
+        """Whether each step ``q -> q_new`` is admissible, and the barrier values at ``q_new``."""
+        ok, h1 = self.barriers.segment_check(self.robot.position(q), self.robot.position(q_new), h0)
+        return ok & self.robot.state_limits_ok(q_new), h1
 
     def _safe_step(
-        self, q: FloatArray, w: FloatArray, dt: float | None = None
-    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        h = self.dt if dt is None else dt
-        q_new = self.robot.integrate(q, w, h)
-        ok = self._gate(q, q_new)
+        self, q: FloatArray, w: FloatArray, h0: FloatArray, dt: float | None = None
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
+        step = self.dt if dt is None else dt
+        q_new = self.robot.integrate(q, w, step)
+        ok, h1 = self._gate(q, q_new, h0)
         for _ in range(self.max_backtracks):
             bad = np.flatnonzero(~ok)
             if not len(bad):
                 break
             w[bad] *= 0.5
-            q_new[bad] = self.robot.integrate(q[bad], w[bad], h)
-            ok[bad] = self._gate(q[bad], q_new[bad])
-        return q_new, w, ok
+            q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
+            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad])
+        return q_new, w, ok, h1
 
     def safe_step(
         self, q: FloatArray, u_ref: FloatArray, dt: float | None = None
@@ -289,25 +296,28 @@ class _LockstepSteering:
             Next states (the current state where the step was refused), the
             physical inputs applied (zero where refused), and per row
             :attr:`SteerStatus.RUNNING` (accepted), :attr:`SteerStatus.INFEASIBLE`
-            or :attr:`SteerStatus.UNSAFE_STEP`.
+            or :attr:`SteerStatus.UNSAFE_STEP`. The number of QPs the call
+            sent to the backend is left in ``last_qp_solves``.
         """
         h = self.dt if dt is None else float(dt)
         if not 0.0 < h <= self.dt * (1.0 + 1e-12):
             raise ParameterError("dt", dt, f"must be in (0, {self.dt}]")
         q = np.array(q, dtype=float, ndmin=2)
-        res = self.filter.filter(q, np.array(u_ref, dtype=float, ndmin=2))
+        h0 = self.barriers.compute_barrier(self.robot.position(q))
+        res = self.filter.filter(q, np.array(u_ref, dtype=float, ndmin=2), h0)
         q_next = q.copy()
         w_out = np.zeros((len(q), self.robot.control_dim))
         status = np.full(len(q), SteerStatus.INFEASIBLE, dtype=np.int8)
         rows = np.flatnonzero(res.found)
         if len(rows):
             w = np.clip(self.robot.control_to_input(q[rows], res.u[rows]), self.robot.input_low, self.robot.input_high)
-            qn, w, ok = self._safe_step(q[rows], w, h)
+            qn, w, ok, _ = self._safe_step(q[rows], w, h0[rows], h)
             acc = rows[ok]
             q_next[acc] = qn[ok]
             w_out[acc] = w[ok]
             status[acc] = SteerStatus.RUNNING
             status[rows[~ok]] = SteerStatus.UNSAFE_STEP
+        self.last_qp_solves = res.qp_solves
         return q_next, w_out, status
 
     def _run(
@@ -330,7 +340,8 @@ class _LockstepSteering:
         status = np.zeros(N, dtype=np.int8) if initial_status is None else initial_status.astype(np.int8)
         arc = np.zeros(N)
         qps = np.zeros(N, dtype=np.int64)
-        min_b = self.barriers.min_value(robot.position(starts))
+        h_cur = self.barriers.compute_barrier(robot.position(starts))
+        min_b = h_cur.min(axis=1) if h_cur.shape[1] else np.full(N, np.inf)
         q = starts.copy()
         lo, hi = robot.input_low, robot.input_high
         active = np.flatnonzero(status == SteerStatus.RUNNING)
@@ -338,15 +349,15 @@ class _LockstepSteering:
             if not len(active):
                 break
             qa = q[active]
-            u, found, used = controller(k, active, qa)
-            if used:
-                qps[active] += 1  # attributed per batch row that was active
+            ha = h_cur[active]
+            u, found, used = controller(k, active, qa, ha)
+            qps[active] += used
             if not found.all():
                 status[active[~found]] = SteerStatus.INFEASIBLE
             rows = active[found]
             if len(rows):
                 w = np.clip(robot.control_to_input(qa[found], u[found]), lo, hi)
-                q_new, w, ok = self._safe_step(qa[found], w)
+                q_new, w, ok, h_new = self._safe_step(qa[found], w, ha[found])
                 if not ok.all():
                     status[rows[~ok]] = SteerStatus.UNSAFE_STEP
                 acc = rows[ok]
@@ -357,8 +368,12 @@ class _LockstepSteering:
                     inputs[acc, c - 1] = w[ok]
                     durations[acc, c - 1] = self.dt
                     count[acc] = c + 1
-                    arc[acc] += np.linalg.norm(robot.position(qn) - robot.position(q[acc]), axis=1)
-                    min_b[acc] = np.minimum(min_b[acc], self.barriers.min_value(robot.position(qn)))
+                    d_pos = robot.position(qn) - robot.position(q[acc])
+                    arc[acc] += np.sqrt(d_pos[:, 0] ** 2 + d_pos[:, 1] ** 2)
+                    hn = h_new[ok]
+                    if hn.shape[1]:
+                        min_b[acc] = np.minimum(min_b[acc], hn.min(axis=1))
+                    h_cur[acc] = hn
                     q[acc] = qn
                     st = finished(k, acc, qn)
                     status[acc] = np.where(st != SteerStatus.RUNNING, st, status[acc])
@@ -410,9 +425,11 @@ class ExploratorySteering(_LockstepSteering):
         plan = self.robot.open_loop(starts, targets, self.dt)
         horizon = np.minimum(plan.steps, self.max_steps)
 
-        def controller(k: int, rows: NDArray[np.int64], qa: FloatArray) -> tuple[FloatArray, NDArray[np.bool_], int]:
-            res = self.filter.filter(qa, plan.control(k, rows))
-            return res.u, res.found, res.qp_solves
+        def controller(
+            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray
+        ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
+            res = self.filter.filter(qa, plan.control(k, rows), ha)
+            return res.u, res.found, res.used_qp
 
         def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
             return np.where(k + 1 >= horizon[rows], SteerStatus.COMPLETED, SteerStatus.RUNNING).astype(np.int8)
@@ -505,14 +522,16 @@ class ExactSteering(_LockstepSteering):
         last_gain = np.zeros(N, dtype=np.int64)
         done_at_start = best <= self.tolerance
 
-        def controller(k: int, rows: NDArray[np.int64], qa: FloatArray) -> tuple[FloatArray, NDArray[np.bool_], int]:
+        def controller(
+            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray
+        ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
             kk = min(k, K)
             live = k < plan.steps[rows]
             q_ref = ref[rows, kk]
             u_ref = np.where(live[:, None], plan.control(k, rows), 0.0)
             V, lf_v, lg_v, u_nom = robot.clf(qa, targets[rows], q_ref, u_ref)
-            res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v)
-            return res.u, res.found, res.qp_solves
+            res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha)
+            return res.u, res.found, res.used_qp
 
         def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
             err = robot.target_error(qn, targets[rows])
@@ -553,8 +572,10 @@ class ExactSteering(_LockstepSteering):
                 nxt = target.copy()
             states.append(nxt)
         st = np.array(states)
-        if len(st) > 1 and not self._gate(st[:-1], st[1:]).all():
-            return None
+        if len(st) > 1:
+            h0 = self.barriers.compute_barrier(robot.position(st[:-1]))
+            if not self._gate(st[:-1], st[1:], h0)[0].all():
+                return None
         w_arr = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
         return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)
 

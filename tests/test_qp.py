@@ -362,6 +362,25 @@ def test_proxqp_reuses_workspaces_across_batch_sizes_and_shapes() -> None:
         assert sol.iterations is not None and np.all(sol.iterations > 0)
 
 
+def test_proxqp_recovers_after_infeasible_problems_and_bad_warm_starts() -> None:
+    # A slot that just failed must not poison the next problem on it, and a
+    # warm start from an unrelated problem must not lose a feasible one.
+    backend = get_backend("proxqp")
+    daqp = get_backend("daqp")
+    P, q = np.array([[2.0, 0.5], [0.5, 1.0]]), np.array([1.0, -2.0])
+    G = np.array([[-1.0, 0.0], [0.0, -1.0], [1.0, 1.0]])
+    assert not backend.solve(QPProblem.single(P, q, G, [-1.0, -1.0, 1.0])).found[0]
+    sol = backend.solve(QPProblem.single(P, q, G, [np.inf, np.inf, np.inf]))
+    assert sol.found[0]
+    np.testing.assert_allclose(sol.x[0], -np.linalg.solve(P, q), atol=1e-7)
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        prob = random_problem(rng, 64, 2, 30)
+        sol, ref = backend.solve(prob), daqp.solve(prob)
+        assert sol.found.all(), [s for s in sol.status if s != "solved"]
+        np.testing.assert_allclose(sol.x, ref.x, atol=1e-6)
+
+
 @pytest.mark.parametrize("name", BACKENDS)
 def test_unbatched_closed_form(name: str) -> None:
     # Projection of (3, 3) onto x0 + x1 <= 1.5 inside the box [-1, 1]^2.

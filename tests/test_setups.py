@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -13,7 +16,6 @@ import pytest
 from ompl import base as ob
 from ompl import control as oc
 from ompl import geometric as og
-from ompl import tools as ot
 from ompl import util as ou
 
 from cbf_ompl.demo import run_demo
@@ -141,22 +143,46 @@ def test_seed_makes_control_planning_reproducible(clutter: Scene) -> None:
         seed_ompl(0)
 
 
-def test_control_setup_runs_in_benchmark(
-    clutter: Scene, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.chdir(tmp_path)
-    robot = make_robot("unicycle")
-    setup = make_control_setup(clutter, robot)
-    bench = ot.Benchmark(setup, "cbf-rrt-smoke")
+BENCHMARK_SCRIPT = """
+import json, sys
+from ompl import control as oc, tools as ot, util as ou
+from cbf_ompl.robots import make_robot
+from cbf_ompl.scene import load_scene
+from cbf_ompl.setups import make_control_setup, setup_parts
+
+ou.setLogLevel(ou.LOG_WARN)
+out = {}
+for name in ("unicycle", "double-integrator"):  # C++ GoalState / Python PositionDiscGoal
+    setup = make_control_setup(load_scene("clutter"), make_robot(name))
+    bench = ot.Benchmark(setup, "cbf-rrt-" + name)
     bench.addPlanner(oc.RRT(setup.getSpaceInformation()))
-    req = ot.Request(maxTime=0.4, maxMem=4096.0, runCount=3, displayProgress=False, saveConsoleOutput=False)
+    req = ot.Request(maxTime=0.3, maxMem=4096.0, runCount=3, displayProgress=False, saveConsoleOutput=False)
     bench.benchmark(req)
     exp = bench.getRecordedExperimentData()
-    assert len(exp.planners) == 1 and len(exp.planners[0].runs) == 3
-    bench.saveResultsToFile("bench.log")
-    assert (tmp_path / "bench.log").stat().st_size > 0
+    bench.saveResultsToFile(name + ".log")
     prop = setup_parts(setup).propagator
-    assert prop is not None and prop.calls > 0 and prop.errors == 0
+    out[name] = {"runs": [len(p.runs) for p in exp.planners], "calls": prop.calls, "errors": prop.errors}
+print(json.dumps(out))
+sys.stdout.flush()
+"""
+
+
+def test_control_setup_runs_in_benchmark(tmp_path: Path) -> None:
+    # In a child process: a crash (abort) or a deadlock inside OMPL must
+    # fail this test, not take the whole session down or hang it.
+    proc = subprocess.run(
+        [sys.executable, "-c", BENCHMARK_SCRIPT],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    for name in ("unicycle", "double-integrator"):
+        assert result[name]["runs"] == [3], result
+        assert result[name]["calls"] > 0 and result[name]["errors"] == 0, result
+        assert (tmp_path / f"{name}.log").stat().st_size > 0
 
 
 def test_control_setup_pieces(paper: Scene) -> None:
@@ -191,34 +217,50 @@ def test_bad_problems_raise(paper: Scene) -> None:
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
-def test_goal_is_a_position_disc(paper: Scene, robot_name: str) -> None:
+def test_setup_goal_is_a_position_disc(paper: Scene, robot_name: str) -> None:
     robot = make_robot(robot_name)
     setup = make_control_setup(paper, robot, cbf=False)
     si = setup.getSpaceInformation()
     goal = setup.getProblemDefinition().getGoal()
-    assert isinstance(goal, PositionDiscGoal)
+    # C++ GoalState where OMPL's distance is the position distance, else the Python disc.
+    assert isinstance(goal, PositionDiscGoal) == (robot_name == "double-integrator")
+    assert goal is setup_parts(setup).goal
+    gx, gy = paper.goal
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q = np.zeros(robot.state_dim)
+        r = rng.uniform(0.0, 2.0 * paper.goal_radius)
+        t = rng.uniform(-math.pi, math.pi)
+        q[:2] = (gx + r * math.cos(t), gy + r * math.sin(t))
+        q[2:] = rng.uniform(-1.0, 1.0, robot.state_dim - 2)  # yaw or velocity: ignored
+        s = _state(si, robot, q)
+        assert goal.distanceGoal(s) == pytest.approx(r, abs=1e-12)
+        if abs(r - paper.goal_radius) > 1e-9:
+            assert goal.isSatisfied(s) == (r <= paper.goal_radius)
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_position_disc_goal_samples(paper: Scene, robot_name: str) -> None:
+    robot = make_robot(robot_name)
+    setup = make_geometric_setup(paper, robot)
+    si = setup.getSpaceInformation()
+    goal = PositionDiscGoal(si, paper, robot)
     gx, gy = paper.goal
     s = si.allocState()
-    q = np.zeros(robot.state_dim)
-    q[:2] = (gx + 0.49, gy)
-    q[2:] = 1.0  # yaw or velocity: ignored by the goal
-    robot.state_to_ompl(q, s)
-    assert goal.isSatisfied(s)
-    assert goal.distanceGoal(s) == pytest.approx(0.49)
-    q[0] = gx + 0.51
-    robot.state_to_ompl(q, s)
-    assert not goal.isSatisfied(s)
     samples = []
     for _ in range(300):
         goal.sampleGoal(s)
         samples.append(robot.state_from_ompl(s))
+        assert goal.isSatisfied(s)
     arr = np.array(samples)
-    assert (np.hypot(arr[:, 0] - gx, arr[:, 1] - gy) <= paper.goal_radius + 1e-12).all()
+    d = np.hypot(arr[:, 0] - gx, arr[:, 1] - gy)
+    assert (d <= paper.goal_radius + 1e-12).all()
+    assert np.median(d) > 0.5 * paper.goal_radius  # spread over the disc, not at its centre
     assert free_points(paper, arr[:, :2]).all()
     assert all(si.satisfiesBounds(_state(si, robot, x)) for x in arr)
-    if robot.state_dim > 2:  # other components spread over their bounds
+    if robot.state_dim > 2:  # the other components spread over their bounds
         assert arr[:, 2].std() > 0.1
-    assert goal.maxSampleCount() > 1000 and goal.couldSample()
+    assert 0 < goal.maxSampleCount() <= 1000 and goal.couldSample()
 
 
 def _state(si: Any, robot: Robot, q: np.ndarray) -> Any:
@@ -286,10 +328,14 @@ def test_run_demo_writes_png(tmp_path: Path) -> None:
         assert res["time"] <= 1.0 + 0.5
         if res["solved"]:
             assert res["path_states"] >= 2 and res["path_length"] > 0.0
-            assert len(res["path_xy"]) == res["trajectory_states"]
+            assert res["trajectory_states"] >= res["path_states"]
+            assert res["goal_distance"] <= load_scene("paper").goal_radius or not res["exact"]
     assert summary["planners"]["RRT"]["qp_solves"] == 0
     cbf = summary["planners"]["CBF-RRT"]
     if cbf["solved"]:
         assert cbf["min_barrier"] > 0.0
+    # Plain values only (the CLI prints them line by line).
+    for res in summary["planners"].values():
+        assert all(isinstance(v, (str, bool, int, float)) for v in res.values()), res
     with pytest.raises(ParameterError, match="time_limit"):
         run_demo(out, time_limit=-1.0)

@@ -15,9 +15,11 @@ The planner builds one such batch per lockstep step (a CBF-QP has
 barrier rows), and a :class:`~cbf_ompl.qp.backend.QPBackend` turns it into a
 :class:`QPSolution`.
 
-The two checks every backend applies to what a solver hands back live here:
-:meth:`QPProblem.constraint_violation` (primal feasibility) and
-:meth:`QPProblem.kkt_residual` (first-order optimality, given multipliers).
+The checks every backend applies to what a solver hands back live here:
+:meth:`QPProblem.is_feasible` (primal feasibility to a relative tolerance)
+and :meth:`QPProblem.kkt_residual` (first-order optimality, given
+multipliers); :meth:`QPProblem.constraint_violation` reports the size of a
+violation.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ IntArray = NDArray[np.int64]
 # symmetric only up to rounding, hence a tolerance rather than equality.
 _SYMMETRY_RTOL = 1e-9
 
-# Magnitude at which kkt_residual clips infinite bounds (see there).
+# Magnitude at which infinite bounds are clipped where a scale 1 + |bound|
+# or a slack must stay finite (constraint_violation, kkt_residual).
 _BOUND_CLIP = 1e300
 
 
@@ -92,7 +95,9 @@ class QPProblem:
 
     Arrays are converted to C-contiguous ``float64`` on construction (no copy
     when they already are); shapes and values are checked by
-    :meth:`validate`, which every backend calls before solving.
+    :meth:`validate`, which every backend calls before solving. Derived
+    arrays (:attr:`stacked_bounds`) are computed once and cached, so do not
+    modify the arrays in place after construction: build a new problem.
 
     Parameters
     ----------
@@ -184,9 +189,9 @@ class QPProblem:
             entry in ``P``, ``q`` or ``G``, a NaN in ``h``, ``lb`` or ``ub``,
             or an asymmetric ``P``.
         """
-        # Backends call this on every solve, so the common (valid) path is a
-        # handful of whole-array reductions; the field-by-field diagnosis
-        # runs only once one of them fails.
+        # Backends call this on every solve, so each check is one or two
+        # whole-array operations; locating the offending entry is left to the
+        # failure path.
         P, q, G, h = self.P, self.q, self.G, self.h
         if P.ndim != 3 or P.shape[1] != P.shape[2]:
             raise ParameterError("P", P.shape, "must have shape (N, n, n)")
@@ -263,7 +268,10 @@ class QPProblem:
         if upper.size == 0:
             return None
         # The comparisons are False for NaN, so NaN also takes the slow path.
-        if upper.min() > -np.inf and lower.max() < np.inf and (lower <= upper).all():
+        # Without bounds, lower is all -inf and only upper needs a look.
+        if upper.min() > -np.inf and (
+            (self.lb is None and self.ub is None) or (lower.max() < np.inf and (lower <= upper).all())
+        ):
             return None
         for name, arr in (("h", self.h), ("lb", self.lb), ("ub", self.ub)):
             if arr is not None and np.isnan(arr).any():
@@ -309,13 +317,13 @@ class QPProblem:
         """
         x = self._check_x(x)
         N = x.shape[0]
-        # maximum() propagates NaN (a NaN x is never reported feasible), and
-        # clamping at 0 before scaling keeps -inf / inf from becoming NaN on
-        # inactive rows.
+        # maximum() propagates NaN (a NaN x is never reported feasible). The
+        # scale is clipped so that an inactive row gives 0 / 1e300 = 0 and a
+        # -inf row inf / 1e300 = inf, never inf / inf.
         if self.G.shape[1]:
             v = np.maximum(np.matmul(self.G, x[:, :, None])[:, :, 0] - self.h, 0.0)
             if relative:
-                v /= 1.0 + np.abs(self.h)
+                v /= 1.0 + np.minimum(np.abs(self.h), _BOUND_CLIP)
             worst = v.max(axis=1)
         else:
             worst = np.zeros(N) + 0.0 * x.sum(axis=1)
@@ -324,7 +332,7 @@ class QPProblem:
                 continue
             vb = np.maximum(sign * (x - bound), 0.0)
             if relative:
-                vb /= 1.0 + np.abs(bound)
+                vb /= 1.0 + np.minimum(np.abs(bound), _BOUND_CLIP)
             worst = np.maximum(worst, vb.max(axis=1))
         return worst
 
@@ -365,18 +373,24 @@ class QPProblem:
 
     def _is_feasible(self, x: FloatArray, tol: float, upper: FloatArray, lower: FloatArray) -> BoolArray:
         y = np.matmul(self.G, x[:, :, None])[:, :, 0]
-        if upper.shape[1] != y.shape[1]:
+        has_box = upper.shape[1] != y.shape[1]
+        if has_box:
             y = np.concatenate((x, y), axis=1)
         t = np.abs(upper)
         t += 1.0
         t *= tol
         t += upper
         ok = y <= t
-        np.abs(lower, out=t)
-        t += 1.0
-        t *= tol
-        np.subtract(lower, t, out=t)
-        ok &= y >= t
+        if has_box:
+            # Only the box has a lower side; the rows' is -inf. NaN in y
+            # already failed the upper test.
+            n = x.shape[1]
+            lo = lower[:, :n]
+            tl = np.abs(lo)
+            tl += 1.0
+            tl *= tol
+            np.subtract(lo, tl, out=tl)
+            ok[:, :n] &= x >= tl
         return ok.all(axis=1)
 
     def objective(self, x: ArrayLike) -> FloatArray:

@@ -23,8 +23,10 @@ from a neighbouring, unrelated problem of the batch would not.
 
 ProxQP always returns an ``x``, also when it failed: only
 ``status == PROXQP_SOLVED`` counts. A warm start from a bad previous result
-occasionally ends in a false ``PRIMAL_INFEASIBLE`` or ``MAX_ITER_REACHED``;
-by default such a problem is retried once from a cold start.
+occasionally ends in a false ``PRIMAL_INFEASIBLE`` or ``MAX_ITER_REACHED``,
+or in a "solved" answer that fails verification; by default such a problem
+is solved once more by a fresh ``QP`` object (a cold start of the old one is
+not enough, see :meth:`ProxqpBackend._cold_solve`).
 """
 
 from __future__ import annotations
@@ -103,8 +105,8 @@ class ProxqpBackend(QPBackend):
         ``"warm"`` (previous result of the same batch slot, default),
         ``"cold"`` or ``"equality"``.
     cold_retry
-        Re-solve from a cold start once when a warm-started solve fails
-        (default True).
+        Solve once more with a fresh ``QP`` object when a solve fails or its
+        answer fails verification (default True).
     check_duality_gap
         Stop only once the duality gap is small too (default True).
     """
@@ -179,16 +181,20 @@ class ProxqpBackend(QPBackend):
             pool.append(None)  # created by the first init() on that slot
         return pool
 
-    @staticmethod
     def _cold_solve(
-        qp: Any, P: FloatArray, q: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray
-    ) -> None:
-        # init() rather than switching initial_guess to NO_INITIAL_GUESS:
-        # after update(), a NO_INITIAL_GUESS solve keeps the previous
-        # penalty parameters and was measured to spin for 450k inner
-        # iterations on a trivial problem that followed an infeasible one.
+        self, n: int, rows: int, P: FloatArray, q: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray
+    ) -> Any:
+        # A brand-new object, not a cold start of the old one: neither
+        # NO_INITIAL_GUESS after update() nor a second init() resets all of
+        # ProxQP's state. Measured: after an infeasible problem, a
+        # NO_INITIAL_GUESS solve spun for 450k inner iterations on a trivial
+        # one, and re-init()ed slots still ended PRIMAL_INFEASIBLE or
+        # MAX_ITER on ~0.5% of random feasible problems that a fresh object
+        # solves in ~12 iterations.
+        qp = self._new_qp(n, rows)
         qp.init(P, q, None, None, C, lo, up)
         qp.solve()
+        return qp
 
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
         N, n = problem.num_problems, problem.num_variables
@@ -209,7 +215,7 @@ class ProxqpBackend(QPBackend):
         iters = raw.iterations = np.zeros(N, dtype=np.int64)
         zs = np.zeros((N, rows))
         solved = _proxqp.PROXQP_SOLVED
-        retry = self.cold_retry and self.initial_guess == "warm"
+        retry = self.cold_retry
         cold_done = np.zeros(N, dtype=bool) if retry else None
         for k in range(N):
             if skip is not None and skip[k]:
@@ -226,7 +232,7 @@ class ProxqpBackend(QPBackend):
                 info = res.info
                 its = info.iter
                 if retry and info.status != solved:
-                    self._cold_solve(qp, P[k], q[k], C[k], lo[k], up[k])
+                    qp = pool[k] = self._cold_solve(n, rows, P[k], q[k], C[k], lo[k], up[k])
                     cold_done[k] = True  # type: ignore[index]
                     res = qp.results
                     info = res.info
@@ -258,19 +264,19 @@ class ProxqpBackend(QPBackend):
         return raw
 
     def _retry(self, problem: QPProblem, raw: RawBatch, indices: IntArray) -> bool:
-        # Each slot still holds its problem's data, so a cold solve needs no
-        # update(); problems that already had their cold solve are final.
+        # Problems that already had their cold solve in the batch loop are
+        # final; the others get a fresh object, like a failed warm start.
         pool, cold_done, has_box, n, C = self._retry_state
         if cold_done is None:
             return False
         up, lo = problem.stacked_bounds
+        rows = up.shape[1]
         retried = False
         for k in indices:
-            qp = pool[k]
-            if cold_done[k] or qp is None:
+            if cold_done[k]:
                 continue
             try:
-                self._cold_solve(qp, problem.P[k], problem.q[k], C[k], lo[k], up[k])
+                qp = pool[k] = self._cold_solve(n, rows, problem.P[k], problem.q[k], C[k], lo[k], up[k])
             except Exception as e:  # noqa: BLE001 - reported per problem, by design
                 logger.debug("proxqp raised on cold retry of problem %d: %r", k, e)
                 raw.status[k] = QPStatus.ERROR

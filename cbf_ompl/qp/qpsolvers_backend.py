@@ -96,29 +96,27 @@ class QpsolversBackend(QPBackend):
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
         N, n, m = problem.num_problems, problem.num_variables, problem.num_constraints
         raw = RawBatch.empty(problem)
-        P, q, G, h = problem.P, problem.q, problem.G, problem.h
-        lb, ub = problem.lb, problem.ub
-        eye = np.eye(n)
-        # Per-problem masks of what survives: rows below +inf (a -inf row
-        # never gets here, see QPProblem.trivially_infeasible), finite bounds.
-        rows_ok = h < np.inf
-        ub_ok = np.zeros((N, n), dtype=bool) if ub is None else np.isfinite(ub)
-        lb_ok = np.zeros((N, n), dtype=bool) if lb is None else np.isfinite(lb)
-        # Batch-wide stacked form; per problem, masks select from it.
-        G_all = np.concatenate((G, np.broadcast_to(eye, (N, n, n)), np.broadcast_to(-eye, (N, n, n))), axis=1)
-        h_all = np.concatenate(
-            (
-                np.where(rows_ok, h, 0.0),
-                np.zeros((N, n)) if ub is None else np.where(ub_ok, ub, 0.0),
-                np.zeros((N, n)) if lb is None else np.where(lb_ok, -lb, 0.0),
-            ),
-            axis=1,
-        )
-        keep_all = np.concatenate((rows_ok, ub_ok, lb_ok), axis=1)
+        P, q, G, h, lb, ub = problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub
+        # Stack rows, then the finite upper and lower bounds, batch-wide; per
+        # problem, a mask drops inactive rows and infinite bounds (a -inf row
+        # never gets here, see QPProblem.trivially_infeasible).
+        sides = [(b, sign) for b, sign in ((ub, 1.0), (lb, -1.0)) if b is not None]
+        r = m + n * len(sides)
+        G_all = np.empty((N, r, n))
+        h_all = np.empty((N, r))
+        keep_all = np.empty((N, r), dtype=bool)
+        G_all[:, :m] = G
+        np.less(h, np.inf, out=keep_all[:, :m])
+        h_all[:, :m] = np.where(keep_all[:, :m], h, 0.0)
+        for i, (bound, sign) in enumerate(sides):
+            cols = slice(m + i * n, m + (i + 1) * n)
+            G_all[:, cols] = sign * np.eye(n)
+            np.isfinite(bound, out=keep_all[:, cols])
+            h_all[:, cols] = np.where(keep_all[:, cols], sign * bound, 0.0)
         full: BoolArray = np.asarray(keep_all.all(axis=1))
         # qpsolvers has no common iteration count: raw.iterations stays None.
         status, xs = raw.status, raw.x
-        z_all = np.zeros((N, m + 2 * n))
+        z_all = np.zeros((N, r))
         solve_problem, Problem = qpsolvers.solve_problem, qpsolvers.Problem
         solver, settings = self.solver, self.solver_settings
         for k in range(N):
@@ -151,8 +149,11 @@ class QpsolversBackend(QPBackend):
                 else:
                     z_all[k, keep] = zk
         raw.z = z_all[:, :m]
-        if lb is not None or ub is not None:
-            raw.z_box = z_all[:, m : m + n] - z_all[:, m + n :]
+        if sides:
+            z_box = np.zeros((N, n))
+            for i, (_, sign) in enumerate(sides):
+                z_box += sign * z_all[:, m + i * n : m + (i + 1) * n]
+            raw.z_box = z_box
         return raw
 
 

@@ -106,6 +106,8 @@ class Robot(ABC):
     relative_degree: ClassVar[int]
     #: Indices of angular state components (wrapped to :math:`[-\pi, \pi)`).
     angle_indices: ClassVar[tuple[int, ...]] = ()
+    #: Whether :math:`f \equiv 0` (lets the filter skip the drift terms).
+    driftless: ClassVar[bool] = False
 
     # ------------------------------------------------------------ dynamics
     @abstractmethod

@@ -32,6 +32,7 @@ class SingleIntegrator(Robot):
     state_dim = 2
     control_dim = 2
     relative_degree = 1
+    driftless = True
 
     def __init__(self, v_max: float = 1.0) -> None:
         self.v_max = check_positive("v_max", v_max)

@@ -71,6 +71,7 @@ class Unicycle(Robot):
     state_dim = 3
     control_dim = 2
     relative_degree = 1
+    driftless = True
     angle_indices = (2,)
 
     def __init__(
