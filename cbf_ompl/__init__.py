@@ -16,8 +16,12 @@ from importlib.metadata import PackageNotFoundError, version
 from .barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
+from .planner import CBFRRTstar, GoalTrajectory
+from .propagator import CbfQpPropagator
 from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
+from .sampler import CrossEntropyDensity, CrossEntropySampler
 from .scene import Obstacle, Scene, builtin_scene_names, load_scene
+from .setups import make_control_setup, make_geometric_setup
 from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
 
 try:
@@ -29,14 +33,19 @@ __all__ = [
     "BackendError",
     "Barrier",
     "BarrierSet",
+    "CBFRRTstar",
     "CbfOmplError",
     "CbfQpFilter",
+    "CbfQpPropagator",
     "ClassKGains",
+    "CrossEntropyDensity",
+    "CrossEntropySampler",
     "DoubleIntegrator",
     "EllipseBarrier",
     "ExactSteering",
     "ExploratorySteering",
     "FilterResult",
+    "GoalTrajectory",
     "HalfPlaneBarrier",
     "Obstacle",
     "OpenLoopPlan",
@@ -53,6 +62,8 @@ __all__ = [
     "barrier_constraints",
     "builtin_scene_names",
     "load_scene",
+    "make_control_setup",
+    "make_geometric_setup",
     "make_robot",
     "robot_names",
 ]

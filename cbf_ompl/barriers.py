@@ -60,6 +60,9 @@ class Barrier(ABC):
 
     #: Whether the safe set is ``h > 0`` (True) or ``h >= 0`` (False).
     strict: bool = False
+    #: Whether :math:`h` can be smaller inside a segment than at both ends
+    #: (False for affine barriers, whose minimum is always at an end).
+    has_interior_minimum: bool = True
 
     @property
     @abstractmethod
@@ -189,9 +192,9 @@ class EllipseBarrier(Barrier):
         # h(s) = quad s^2 + 2 lin s + h(p0), quad = d^T E d >= 0.
         quad = e11 * ddx * ddx + e12x2 * ddx * ddy + e22 * ddy * ddy
         lin = e11 * dx0 * ddx + 0.5 * e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(quad > 0.0, -lin / quad, 0.0)
-        s = np.clip(s, 0.0, 1.0)
+        # quad == 0 only for a zero-length segment, whose minimiser is s = 0.
+        s = np.divide(-lin, quad, out=np.zeros_like(quad), where=quad > 0.0)
+        np.clip(s, 0.0, 1.0, out=s)
         # Evaluate h at the minimiser directly (not via the quadratic formula)
         # so the value is computed exactly like compute_barrier.
         dx = (a[:, 0:1] + s * ddx) - self.centers[None, :, 0]
@@ -216,6 +219,7 @@ class HalfPlaneBarrier(Barrier):
     """
 
     strict = False
+    has_interior_minimum = False
 
     def __init__(self, normals: ArrayLike, offsets: ArrayLike) -> None:
         self.normals = np.asarray(normals, dtype=float).reshape(-1, 2)
@@ -268,6 +272,7 @@ class BarrierSet:
         self._strict = np.concatenate(
             [np.full(b.num_barriers, b.strict) for b in self.barriers] or [np.zeros(0, bool)]
         )
+        self._threshold = np.where(self._strict, 0.0, -np.nextafter(0.0, 1.0))
 
     @property
     def strict_mask(self) -> NDArray[np.bool_]:
@@ -300,7 +305,10 @@ class BarrierSet:
         return self._stack([bar.segment_minimum(a, b) for bar in self.barriers], len(a))
 
     def _ok(self, h: FloatArray) -> NDArray[np.bool_]:
-        return np.all(np.where(self._strict[None, :], h > 0.0, h >= 0.0), axis=1)
+        # h > -5e-324 (the largest negative double) is exactly h >= 0, so one
+        # comparison against per-barrier thresholds handles strict and
+        # non-strict barriers alike.
+        return np.all(h > self._threshold, axis=1)
 
     def segment_check(
         self, p0: FloatArray, p1: FloatArray, h0: FloatArray
@@ -321,10 +329,12 @@ class BarrierSet:
             :meth:`segment_is_safe`), and the barrier values at ``p1``.
         """
         h1 = self.compute_barrier(p1)
-        if not self.barriers:
-            return np.ones(len(h1), dtype=bool), h1
-        inner = self._stack([bar.segment_interior_minimum(p0, p1) for bar in self.barriers], len(h1))
-        return self._ok(np.minimum(np.minimum(h0, h1), inner)), h1
+        ok = self._ok(h0) & self._ok(h1)
+        for bar in self.barriers:
+            if bar.has_interior_minimum:
+                inner = bar.segment_interior_minimum(p0, p1)
+                ok &= np.all(inner > 0.0 if bar.strict else inner >= 0.0, axis=1)
+        return ok, h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:
         """Whether each point satisfies every barrier, shape ``(N,)``."""

@@ -255,7 +255,7 @@ class CbfQpFilter:
                 lb=None if lb is None else lb[need],
                 ub=None if ub is None else ub[need],
             )
-            sol = self.backend.solve(prob)
+            sol = self.backend.solve(prob, validate=False)
             u[need] = sol.x
             found[need] = sol.found
             u[~found] = np.nan
@@ -306,7 +306,7 @@ class CbfQpFilter:
                 lbx[:, :m] = lb[need]
             if ub is not None:
                 ubx[:, :m] = ub[need]
-            sol = self.backend.solve(QPProblem(P=P, q=qv, G=G, h=h, lb=lbx, ub=ubx))
+            sol = self.backend.solve(QPProblem(P=P, q=qv, G=G, h=h, lb=lbx, ub=ubx), validate=False)
             u[need] = sol.x[:, :m]
             found[need] = sol.found
             u[~found] = np.nan

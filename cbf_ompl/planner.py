@@ -92,6 +92,8 @@ class ParamSpec:
         ``"float"``, ``"int"`` or ``"str"``.
     open_low
         Whether ``low`` itself is excluded.
+    choices
+        Admissible values of a ``"str"`` parameter.
     """
 
     default: float | int | str
@@ -100,6 +102,7 @@ class ParamSpec:
     suggested: str = ""
     kind: str = "float"
     open_low: bool = False
+    choices: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -190,7 +193,17 @@ class CBFRRTstar(ob.Planner):
         "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "alpha2": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "clf_rate": ParamSpec(2.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
-        "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS)),
+        "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
+        # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.sampler.
+        "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
+        "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),
+        "sampler_bandwidth": ParamSpec(0.5, 0.0, math.inf, "0.05:0.05:3.0", open_low=True),
+        "sampler_n_v": ParamSpec(5, 1, 100000, "1:1:50", kind="int"),
+        "sampler_kl_threshold": ParamSpec(0.1, 0.0, math.inf, "0.01:0.01:1.0", open_low=True),
+        "sampler_density_probability": ParamSpec(0.5, 0.0, 1.0, "0.0:0.1:1.0"),
+        "sampler_mode": ParamSpec(
+            "persistent", kind="str", suggested="persistent,literal", choices=("persistent", "literal")
+        ),
     }
 
     def __init__(
@@ -239,8 +252,8 @@ class CBFRRTstar(ob.Planner):
         if spec is None:
             raise ParameterError(key, value, f"unknown parameter; known: {', '.join(sorted(self.PARAMS))}")
         if spec.kind == "str":
-            if value not in _QP_BACKENDS:
-                raise ParameterError(key, value, f"must be one of {list(_QP_BACKENDS)}")
+            if value not in spec.choices:
+                raise ParameterError(key, value, f"must be one of {list(spec.choices)}")
             v: Any = str(value)
         else:
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -264,6 +277,8 @@ class CBFRRTstar(ob.Planner):
         # Steering objects carry the parameters; rebuild them lazily.
         self._explore = None
         self._exact = None
+        if key.startswith("sampler_"):
+            self._vss = None
 
     def get_param(self, key: str) -> Any:
         """Current value of parameter ``key``."""
@@ -291,12 +306,42 @@ class CBFRRTstar(ob.Planner):
         """Prepare steering and the sampler; idempotent."""
         super().setup()
         self._ensure_steering()
-        if self.adaptive and self._vss is None:
-            try:
-                self._vss = self.si_.allocValidStateSampler()
-            except Exception:  # noqa: BLE001 - a missing sampler only disables adaptation
-                log.exception("%s: could not allocate a valid state sampler; sampling uniformly", self.getName())
-                self._vss = None
+        self._ensure_sampler()
+
+    def _ensure_sampler(self) -> None:
+        """The adaptive variant's sampler: the user's if it adapts, else our own.
+
+        A sampler installed with ``si.setValidStateSamplerAllocator`` that
+        has ``add_goal_trajectory`` (e.g. :class:`~cbf_ompl.sampler.CrossEntropySampler`
+        with custom settings) is used as is; otherwise a
+        :class:`~cbf_ompl.sampler.CrossEntropySampler` is built from the
+        ``sampler_*`` parameters. A fresh one per run (after :meth:`clear`),
+        seeded from OMPL's RNG, so Benchmark runs are independent and
+        reproducible.
+        """
+        if not self.adaptive or self._vss is not None:
+            return
+        try:
+            vss = self.si_.allocValidStateSampler()
+        except Exception:  # noqa: BLE001 - fall back to our own sampler
+            vss = None
+        if vss is None or not hasattr(vss, "add_goal_trajectory"):
+            from .sampler import CrossEntropySampler
+
+            v = self._values
+            vss = CrossEntropySampler(
+                self.si_,
+                self.robot,
+                rho=v["sampler_rho"],
+                points_per_trajectory=v["sampler_points"],
+                bandwidth=v["sampler_bandwidth"],
+                n_v=v["sampler_n_v"],
+                kl_threshold=v["sampler_kl_threshold"],
+                density_probability=v["sampler_density_probability"],
+                mode=v["sampler_mode"],
+                check_ompl_validity=False,
+            )
+        self._vss = vss
 
     def clear(self) -> None:
         """Drop the tree, statistics and reported solution; the next solve starts afresh."""
@@ -505,6 +550,7 @@ class CBFRRTstar(ob.Planner):
         if self._rng is None:
             # Seeded from OMPL's RNG so ou.RNG.setSeed makes runs reproducible.
             self._rng = np.random.default_rng(ou.RNG().uniformInt(0, 2**31 - 2))
+        self._ensure_sampler()
         t0 = time.perf_counter()
         base = self._solve_time
         last_progress = -math.inf
@@ -604,12 +650,15 @@ class CBFRRTstar(ob.Planner):
             q[1] = scene.goal[1] + rad * math.sin(ang)
             return q
         vss = self._vss
-        if vss is not None and hasattr(vss, "add_goal_trajectory"):
-            st = self.si_.allocState()
-            if vss.sample(st):
-                q = robot.state_from_ompl(st)
-                if q.shape == (n,) and np.all(np.isfinite(q)):
-                    return q
+        if self.adaptive and vss is not None and hasattr(vss, "add_goal_trajectory"):
+            if hasattr(vss, "sample_array"):
+                # numpy fast path: no OMPL state in the inner loop.
+                q = np.asarray(vss.sample_array(1), dtype=float).reshape(-1)
+            else:
+                st = self.si_.allocState()
+                q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
+            if q.shape == (n,) and np.all(np.isfinite(q)):
+                return q
         return self._uniform_state(rng)
 
     def _uniform_state(self, rng: np.random.Generator) -> FloatArray:

@@ -47,6 +47,7 @@ from .cbf_qp import CbfQpFilter, ClassKGains
 from .exceptions import ParameterError
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
+from .scalar_kernel import ScalarKernel, ScalarTrajectory, pack
 
 __all__ = [
     "ExactSteering",
@@ -217,6 +218,7 @@ class _LockstepSteering:
         max_backtracks: int = 4,
         clf_rate: float = 1.0,
         slack_weight: float = 1e3,
+        scalar_rows: int = 4,
     ) -> None:
         self.robot = robot
         self.barriers = barriers
@@ -241,6 +243,30 @@ class _LockstepSteering:
             clf_rate=clf_rate,
             slack_weight=slack_weight,
         )
+        if not isinstance(scalar_rows, (int, np.integer)) or isinstance(scalar_rows, bool) or scalar_rows < 0:
+            raise ParameterError("scalar_rows", scalar_rows, "must be a non-negative integer")
+        self.scalar_rows = int(scalar_rows)
+        self.kernel: ScalarKernel | None = None
+        if ScalarKernel.supports(robot, barriers, backend):
+            self.kernel = ScalarKernel(
+                robot,
+                barriers,
+                dt=self.dt,
+                alpha1=self.gains.alpha1,
+                alpha2=self.gains.alpha2,
+                margin=self.filter.margin,
+                clf_rate=self.filter.clf_rate,
+                slack_weight=self.filter.slack_weight,
+                max_backtracks=self.max_backtracks,
+            )
+
+    def _use_kernel(self, n: int) -> bool:
+        return self.kernel is not None and n <= self.scalar_rows
+
+    def _packed(self, trajectories: list[ScalarTrajectory], targets: FloatArray) -> SteeringResult:
+        arrays = pack(trajectories, self.dt, self.robot.state_dim, self.robot.control_dim)
+        ends = arrays["states"][np.arange(len(trajectories)), arrays["num_states"] - 1]
+        return SteeringResult(error=self.robot.target_error(ends, targets), **arrays)
 
     def _check_pairs(self, starts: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
         n = self.robot.state_dim
@@ -411,6 +437,10 @@ class ExploratorySteering(_LockstepSteering):
         Input halvings tried when a step fails the safety gate, default 4.
     max_steps
         Cap on the horizon in steps (default 1000).
+    scalar_rows
+        Batches of at most this many pairs run one by one on the plain-float
+        kernel (:mod:`cbf_ompl.scalar_kernel`), which is faster than numpy for
+        tiny batches; 0 disables it. Default 4.
     """
 
     def __init__(self, robot: Robot, barriers: BarrierSet, *, max_steps: int = 1000, **kwargs: object) -> None:
@@ -424,6 +454,12 @@ class ExploratorySteering(_LockstepSteering):
         starts, targets = self._check_pairs(starts, targets)
         plan = self.robot.open_loop(starts, targets, self.dt)
         horizon = np.minimum(plan.steps, self.max_steps)
+        kernel = self.kernel
+        if kernel is not None and self._use_kernel(len(starts)):
+            runs = [
+                kernel.explore(starts[i], plan.coef0[i], plan.coef1[i], int(horizon[i])) for i in range(len(starts))
+            ]
+            return self._packed(runs, targets)
 
         def controller(
             k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray
@@ -507,8 +543,9 @@ class ExactSteering(_LockstepSteering):
         robot, dt = self.robot, self.dt
         N = len(starts)
         plan = robot.open_loop(starts, targets, dt)
-        # The reference rollout of the plan (free-space dynamics), then the target at rest.
-        K = int(min(plan.steps.max(), self.max_steps))
+        # The reference rollout of the plan (free-space dynamics), then the
+        # target; only robots whose CLF tracks it need it.
+        K = int(min(plan.steps.max(), self.max_steps)) if robot.clf_tracks_reference else 0
         ref = np.empty((N, K + 1, robot.state_dim))
         ref[:, 0] = starts
         x = starts.copy()
@@ -518,6 +555,24 @@ class ExactSteering(_LockstepSteering):
             x_next = robot.integrate(x, robot.control_to_input(x, u), dt)
             x = np.where(live[:, None], x_next, targets)
             ref[:, k + 1] = x
+        kernel = self.kernel
+        if kernel is not None and self._use_kernel(N):
+            runs = [
+                kernel.exact(
+                    starts[i],
+                    targets[i],
+                    plan.coef0[i],
+                    plan.coef1[i],
+                    int(plan.steps[i]),
+                    ref[i] if robot.clf_tracks_reference else None,
+                    self.max_steps,
+                    self.tolerance,
+                    self.stall_steps,
+                )
+                for i in range(N)
+            ]
+            result = self._packed(runs, targets)
+            return self._connect(result, targets) if self.connect else result
         best = robot.target_error(starts, targets)
         last_gain = np.zeros(N, dtype=np.int64)
         done_at_start = best <= self.tolerance

@@ -168,13 +168,17 @@ class QPBackend(ABC):
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
 
-    def solve(self, problem: QPProblem) -> QPSolution:
+    def solve(self, problem: QPProblem, *, validate: bool = True) -> QPSolution:
         """Solve every problem of the batch.
 
         Parameters
         ----------
         problem
-            The batch; validated first.
+            The batch.
+        validate
+            Check shapes and finiteness first (default). Callers that build
+            the arrays themselves in a hot loop (the CBF-QP filter) pass
+            False; the solution is verified against the constraints either way.
 
         Returns
         -------
@@ -190,7 +194,8 @@ class QPBackend(ABC):
         BackendError
             If the backend cannot be used at all.
         """
-        problem.validate()
+        if validate:
+            problem.validate()
         skip = problem.trivially_infeasible()
         raw = self._solve_batch(problem, skip)
         return self._finish(problem, raw, skip)

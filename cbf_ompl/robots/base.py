@@ -108,6 +108,11 @@ class Robot(ABC):
     angle_indices: ClassVar[tuple[int, ...]] = ()
     #: Whether :math:`f \equiv 0` (lets the filter skip the drift terms).
     driftless: ClassVar[bool] = False
+    #: Whether :meth:`clf` uses the open-loop reference state (else it is not computed).
+    clf_tracks_reference: ClassVar[bool] = False
+    #: Whether the robot implements the plain-float model used by
+    #: :mod:`cbf_ompl.scalar_kernel` (the ``*_s`` methods below).
+    has_scalar_model: ClassVar[bool] = False
 
     # ------------------------------------------------------------ dynamics
     @abstractmethod
@@ -250,6 +255,51 @@ class Robot(ABC):
     def distance(self, q: FloatArray, target: FloatArray) -> FloatArray:
         """Reference-point distance, shape ``(N,)``."""
         return np.linalg.norm(self.position(q) - self.position(target), axis=1)
+
+    # ------------------------------------------------------------ scalar model
+    # Plain-float versions of the batched methods for one state ``q`` (a tuple),
+    # used by the single-trajectory kernel. They must compute the same
+    # quantities as their batched counterparts; tests compare the two.
+
+    def input_box_s(self) -> tuple[float, float, float, float] | None:
+        """Simple bounds ``(lo0, lo1, hi0, hi1)`` on :math:`u`, or None (see :meth:`input_constraints`)."""
+        raise NotImplementedError
+
+    def cbf_row_s(
+        self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
+    ) -> tuple[float, float, float]:
+        """One HOCBF row ``(a0, a1, b)``, :math:`a^\top u \le b`, from :math:`h`, :math:`\nabla h` and :math:`v^\top \nabla^2 h\, v`."""
+        raise NotImplementedError
+
+    def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
+        """State-limit and input rows (see :meth:`state_constraints`, :meth:`input_constraints`)."""
+        raise NotImplementedError
+
+    def ref_velocity_s(self, q: tuple[float, ...]) -> tuple[float, float]:
+        """Velocity of the reference point, :math:`J_p f(q)` (relative degree 2 only)."""
+        raise NotImplementedError
+
+    def control_to_input_s(self, q: tuple[float, ...], u0: float, u1: float) -> tuple[float, float]:
+        """See :meth:`control_to_input`."""
+        return u0, u1
+
+    def integrate_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> tuple[float, ...]:
+        """See :meth:`integrate`."""
+        raise NotImplementedError
+
+    def state_limits_ok_s(self, q: tuple[float, ...]) -> bool:
+        """See :meth:`state_limits_ok`."""
+        return True
+
+    def clf_s(
+        self, q: tuple[float, ...], target: tuple[float, ...], q_ref: tuple[float, ...], ur0: float, ur1: float
+    ) -> tuple[float, float, float, float, float, float]:
+        """``(V, LfV, LgV0, LgV1, u_nom0, u_nom1)``, see :meth:`clf`."""
+        raise NotImplementedError
+
+    def target_error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> float:
+        """See :meth:`target_error`."""
+        raise NotImplementedError
 
     # ------------------------------------------------------------ settings
     @abstractmethod

@@ -2,6 +2,7 @@ r"""Unicycle controlled through a look-ahead point (the paper's Example 1)."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -72,6 +73,7 @@ class Unicycle(Robot):
     control_dim = 2
     relative_degree = 1
     driftless = True
+    has_scalar_model = True
     angle_indices = (2,)
 
     def __init__(
@@ -218,6 +220,57 @@ class Unicycle(Robot):
             pieces.append((np.array([self.v_max, 0.0]), dist / self.v_max))
         turn(float(target[2]))
         return pieces
+
+    # ------------------------------------------------------------ scalar model
+    def input_box_s(self) -> tuple[float, float, float, float] | None:
+        return None
+
+    def cbf_row_s(
+        self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
+    ) -> tuple[float, float, float]:
+        c, s = math.cos(q[2]), math.sin(q[2])
+        # grad(h)^T [e e^T]: the reference point moves only along the heading.
+        return -(gx * (c * c) + gy * (c * s)), -(gx * (c * s) + gy * (s * s)), alpha1 * h
+
+    def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
+        c, s = math.cos(q[2]), math.sin(q[2])
+        d = self.lookahead
+        return [
+            (c, s, self.v_max),
+            (-c, -s, -self.v_min),
+            (-s / d, c / d, self.omega_max),
+            (s / d, -c / d, -self.omega_min),
+        ]
+
+    def control_to_input_s(self, q: tuple[float, ...], u0: float, u1: float) -> tuple[float, float]:
+        c, s = math.cos(q[2]), math.sin(q[2])
+        return c * u0 + s * u1, (-s * u0 + c * u1) / self.lookahead
+
+    def integrate_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> tuple[float, ...]:
+        half = 0.5 * w1 * dt
+        chord = w0 * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+        mid = q[2] + half
+        yaw = (q[2] + w1 * dt + math.pi) % (2.0 * math.pi) - math.pi
+        return (q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), yaw)
+
+    def _error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> tuple[float, float]:
+        if self.clf_mode == "lookahead":
+            d = self.lookahead
+            return (
+                (q[0] + d * math.cos(q[2])) - (target[0] + d * math.cos(target[2])),
+                (q[1] + d * math.sin(q[2])) - (target[1] + d * math.sin(target[2])),
+            )
+        return q[0] - target[0], q[1] - target[1]
+
+    def clf_s(
+        self, q: tuple[float, ...], target: tuple[float, ...], q_ref: tuple[float, ...], ur0: float, ur1: float
+    ) -> tuple[float, float, float, float, float, float]:
+        e0, e1 = self._error_s(q, target)
+        return e0 * e0 + e1 * e1, 0.0, 2.0 * e0, 2.0 * e1, 0.0, 0.0
+
+    def target_error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> float:
+        e0, e1 = self._error_s(q, target)
+        return math.hypot(e0, e1)
 
     # ------------------------------------------------------------ OMPL edge
     def make_state_space(self, bounds: FloatArray) -> Any:

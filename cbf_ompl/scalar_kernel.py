@@ -1,0 +1,455 @@
+r"""Plain-float steering for one trajectory at a time.
+
+The lockstep steering in :mod:`cbf_ompl.steering` is numpy throughout; for a
+batch of one (a planner's exploratory extension, the last rows of an
+exact-steering batch) each numpy call on a ``(1, K)`` array costs a
+microsecond or two, and a step makes about a hundred of them. This module
+runs the *same* algorithm for a single trajectory with Python floats and
+the robots' scalar models (``*_s`` methods), and calls DAQP directly when a
+QP is needed, which is several times faster per step.
+
+Same algorithm means: the same HOCBF rows, the same exact closed-form
+shortcuts (unconstrained and CLF-only minimisers, accepted only when they
+satisfy every row), the same QP, the same safety gate (end-point values
+evaluated by exactly the expression of
+:meth:`~cbf_ompl.barriers.EllipseBarrier.value_at`, and the exact segment
+minimum), the same input halving on a refused step, and the same
+termination rules. The results agree with the batched path up to floating
+point rounding (the formulas are the same, the order of a few operations is
+not); the tests compare the two.
+
+A steering object uses this kernel only when every barrier is an
+:class:`~cbf_ompl.barriers.EllipseBarrier` or a
+:class:`~cbf_ompl.barriers.HalfPlaneBarrier`, the robot provides a scalar
+model, and the backend is ``"daqp"``; otherwise it stays on the batched path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from ctypes import c_int
+from typing import Any
+
+import daqp
+import numpy as np
+from numpy.typing import NDArray
+
+from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .robots.base import FloatArray, Robot
+
+__all__ = [
+    "ScalarKernel",
+    "ScalarTrajectory",
+]
+
+State = tuple[float, ...]
+Row = tuple[float, float, float]
+
+# daqp wants finite bounds for the unbounded slack and for absent row sides.
+_BIG = 1e20
+_NEG = -1e30
+# Relative feasibility tolerance a QP solution must meet, as in cbf_ompl.qp
+# (QPBackend's feasibility_tol): a solver's x is never used unverified.
+_FEAS_TOL = 1e-7
+# Below this the convexity lower bound is not trusted and the exact segment
+# minimum is computed instead; it only decides which test runs, never safety.
+_LOWER_BOUND_SLACK = 1e-9
+
+
+class ScalarTrajectory:
+    """What one scalar steering run produced (lists, converted by the caller)."""
+
+    __slots__ = ("states", "inputs", "status", "arc", "min_barrier", "qp_solves")
+
+    def __init__(self, start: State, min_barrier: float) -> None:
+        self.states: list[State] = [start]
+        self.inputs: list[tuple[float, float]] = []
+        self.status = 0
+        self.arc = 0.0
+        self.min_barrier = min_barrier
+        self.qp_solves = 0
+
+
+class ScalarKernel:
+    """Single-trajectory exploratory and exact steering in plain floats.
+
+    Parameters
+    ----------
+    robot, barriers
+        As for the steering classes; :meth:`supports` says whether this
+        pair can use the kernel.
+    dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks
+        The steering's settings.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        barriers: BarrierSet,
+        *,
+        dt: float,
+        alpha1: float,
+        alpha2: float,
+        margin: float,
+        clf_rate: float,
+        slack_weight: float,
+        max_backtracks: int,
+    ) -> None:
+        self.robot = robot
+        self.dt = dt
+        self.alpha1 = alpha1
+        self.alpha2 = alpha2
+        self.margin = margin
+        self.clf_rate = clf_rate
+        self.slack_weight = slack_weight
+        self.max_backtracks = max_backtracks
+        self.ellipses: list[tuple[float, float, float, float, float]] = []
+        self.planes: list[tuple[float, float, float]] = []
+        for bar in barriers.barriers:
+            if isinstance(bar, EllipseBarrier):
+                self.ellipses.extend(bar._coeffs)
+            elif isinstance(bar, HalfPlaneBarrier):
+                self.planes.extend(
+                    zip(bar.normals[:, 0].tolist(), bar.normals[:, 1].tolist(), bar.offsets.tolist())
+                )
+        self.second_order = robot.relative_degree == 2
+        self.box = robot.input_box_s()
+        lo, hi = robot.input_low.tolist(), robot.input_high.tolist()
+        self.w_lo = (lo[0], lo[1])
+        self.w_hi = (hi[0], hi[1])
+        self._sense2 = np.zeros(64, dtype=c_int)
+
+    @staticmethod
+    def supports(robot: Robot, barriers: BarrierSet, backend: str) -> bool:
+        """Whether the kernel can run this robot, these barriers and this backend."""
+        return (
+            backend == "daqp"
+            and robot.control_dim == 2
+            and robot.has_scalar_model
+            and all(isinstance(b, (EllipseBarrier, HalfPlaneBarrier)) for b in barriers.barriers)
+        )
+
+    # ------------------------------------------------------------ barriers
+    def barrier_values(self, x: float, y: float) -> list[float]:
+        """All barrier values at a point, ellipses first (the BarrierSet order)."""
+        out = []
+        for cx, cy, e11, e12x2, e22 in self.ellipses:
+            dx = x - cx
+            dy = y - cy
+            out.append(e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0)
+        for n0, n1, b in self.planes:
+            out.append(b - (x * n0 + y * n1))
+        return out
+
+    def start_ok(self, h: Sequence[float]) -> bool:
+        """Whether a start's barrier values are admissible (strict for ellipses)."""
+        ne = len(self.ellipses)
+        return all(v > 0.0 for v in h[:ne]) and all(v >= 0.0 for v in h[ne:])
+
+    def _rows(self, q: State, h: Sequence[float]) -> list[Row]:
+        """HOCBF rows ``a . u <= b`` for every barrier, then the robot's own rows."""
+        robot = self.robot
+        x, y = q[0], q[1]
+        al1, al2, margin = self.alpha1, self.alpha2, self.margin
+        rows: list[Row] = []
+        if self.second_order:
+            vx, vy = robot.ref_velocity_s(q)
+        else:
+            vx = vy = 0.0
+        ne = len(self.ellipses)
+        for k, (cx, cy, e11, e12x2, e22) in enumerate(self.ellipses):
+            dx = x - cx
+            dy = y - cy
+            gx = 2.0 * e11 * dx + e12x2 * dy
+            gy = e12x2 * dx + 2.0 * e22 * dy
+            hvv = 2.0 * (e11 * vx * vx + e12x2 * vx * vy + e22 * vy * vy) if self.second_order else 0.0
+            rows.append(robot.cbf_row_s(q, h[k] - margin, gx, gy, hvv, al1, al2))
+        for j, (n0, n1, _) in enumerate(self.planes):
+            rows.append(robot.cbf_row_s(q, h[ne + j] - margin, -n0, -n1, 0.0, al1, al2))
+        rows.extend(robot.extra_rows_s(q, self.dt))
+        return rows
+
+    def _verified(self, rows: list[Row], u0: float, u1: float, extra: Row | None = None, delta: float = 0.0) -> bool:
+        """Whether a solver's ``u`` meets every row and bound to the relative tolerance."""
+        tol = _FEAS_TOL
+        for a0, a1, b in rows:
+            if a0 * u0 + a1 * u1 > b + tol * (1.0 + abs(b)):
+                return False
+        if extra is not None:
+            a0, a1, b = extra
+            if a0 * u0 + a1 * u1 - delta > b + tol * (1.0 + abs(b)):
+                return False
+        box = self.box
+        if box is not None:
+            lo0, lo1, hi0, hi1 = box
+            if not (
+                lo0 - tol * (1.0 + abs(lo0)) <= u0 <= hi0 + tol * (1.0 + abs(hi0))
+                and lo1 - tol * (1.0 + abs(lo1)) <= u1 <= hi1 + tol * (1.0 + abs(hi1))
+            ):
+                return False
+        return True
+
+    def _feasible(self, rows: list[Row], u0: float, u1: float) -> bool:
+        for a0, a1, b in rows:
+            if a0 * u0 + a1 * u1 > b:
+                return False
+        box = self.box
+        if box is not None:
+            lo0, lo1, hi0, hi1 = box
+            if not (lo0 <= u0 <= hi0 and lo1 <= u1 <= hi1):
+                return False
+        return True
+
+    # ------------------------------------------------------------ QPs
+    def _qp(self, rows: list[Row], ur0: float, ur1: float) -> tuple[float, float] | None:
+        """min |u - u_ref|^2 subject to the rows and the box, by DAQP; None if infeasible."""
+        m = len(rows)
+        A = np.array([(a0, a1) for a0, a1, _ in rows], dtype=float).reshape(m, 2)
+        box = self.box
+        lo = (box[0], box[1]) if box is not None else (_NEG, _NEG)
+        hi = (box[2], box[3]) if box is not None else (-_NEG, -_NEG)
+        bu = np.array([hi[0], hi[1], *[b for _, _, b in rows]])
+        bl = np.array([lo[0], lo[1], *([_NEG] * m)])
+        x, _, flag, _ = daqp.solve(_H2, np.array([-2.0 * ur0, -2.0 * ur1]), A, bu, bl, self._sense(m + 2))
+        if flag not in (1, 2):
+            return None
+        u0, u1 = float(x[0]), float(x[1])
+        if not (math.isfinite(u0) and math.isfinite(u1) and self._verified(rows, u0, u1)):
+            return None
+        return u0, u1
+
+    def _qp_clf(
+        self, rows: list[Row], un0: float, un1: float, L0: float, L1: float, beta: float
+    ) -> tuple[float, float] | None:
+        m = len(rows)
+        A = np.zeros((m + 1, 3))
+        if m:
+            A[:m, :2] = [(a0, a1) for a0, a1, _ in rows]
+        A[m] = (L0, L1, -1.0)
+        box = self.box
+        lo = (box[0], box[1]) if box is not None else (-_BIG, -_BIG)
+        hi = (box[2], box[3]) if box is not None else (_BIG, _BIG)
+        bu = np.array([hi[0], hi[1], _BIG, *[b for _, _, b in rows], beta])
+        bl = np.array([lo[0], lo[1], -_BIG, *([_NEG] * (m + 1))])
+        H = np.diag([2.0, 2.0, 2.0 * self.slack_weight])
+        x, _, flag, _ = daqp.solve(H, np.array([-2.0 * un0, -2.0 * un1, 0.0]), A, bu, bl, self._sense(m + 4))
+        if flag not in (1, 2):
+            return None
+        u0, u1, delta = float(x[0]), float(x[1]), float(x[2])
+        if not (
+            math.isfinite(u0)
+            and math.isfinite(u1)
+            and math.isfinite(delta)
+            and self._verified(rows, u0, u1, (L0, L1, beta), delta)
+        ):
+            return None
+        return u0, u1
+
+    def _sense(self, n: int) -> NDArray[np.intc]:
+        if n > len(self._sense2):
+            self._sense2 = np.zeros(2 * n, dtype=c_int)
+        # daqp reads the first n entries and may write to them (active set).
+        s = self._sense2[:n]
+        s[:] = 0
+        return s
+
+    # ------------------------------------------------------------ the gate
+    def _gate(self, q: State, q1: State, h0: Sequence[float]) -> list[float] | None:
+        """Barrier values at ``q1`` if the step is admissible, else None."""
+        robot = self.robot
+        if not robot.state_limits_ok_s(q1):
+            return None
+        x0, y0, x1, y1 = q[0], q[1], q1[0], q1[1]
+        h1 = self.barrier_values(x1, y1)
+        ne = len(self.ellipses)
+        for k in range(ne):
+            if not h1[k] > 0.0:
+                return None
+        for k in range(ne, len(h1)):
+            if not h1[k] >= 0.0:
+                return None
+        ddx = x1 - x0
+        ddy = y1 - y0
+        for k, (cx, cy, e11, e12x2, e22) in enumerate(self.ellipses):
+            dx0 = x0 - cx
+            dy0 = y0 - cy
+            # Convexity: h(p0 + s d) >= h(p0) + s grad(h)(p0).d >= h0 + min(0, grad.d).
+            gd = (2.0 * e11 * dx0 + e12x2 * dy0) * ddx + (e12x2 * dx0 + 2.0 * e22 * dy0) * ddy
+            if h0[k] + min(0.0, gd) > _LOWER_BOUND_SLACK:
+                continue
+            quad = e11 * ddx * ddx + e12x2 * ddx * ddy + e22 * ddy * ddy
+            lin = e11 * dx0 * ddx + 0.5 * e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
+            s = -lin / quad if quad > 0.0 else 0.0
+            s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+            dx = (x0 + s * ddx) - cx
+            dy = (y0 + s * ddy) - cy
+            if not e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0 > 0.0:
+                return None
+        return h1
+
+    def _advance(
+        self, traj: ScalarTrajectory, q: State, h: list[float], u0: float, u1: float
+    ) -> tuple[State, list[float]] | None:
+        """Apply ``u`` through the gate with input halving; record and return the new state."""
+        robot, dt = self.robot, self.dt
+        w0, w1 = robot.control_to_input_s(q, u0, u1)
+        lo, hi = self.w_lo, self.w_hi
+        w0 = lo[0] if w0 < lo[0] else (hi[0] if w0 > hi[0] else w0)
+        w1 = lo[1] if w1 < lo[1] else (hi[1] if w1 > hi[1] else w1)
+        for attempt in range(self.max_backtracks + 1):
+            if attempt:
+                w0 *= 0.5
+                w1 *= 0.5
+            q1 = robot.integrate_s(q, w0, w1, dt)
+            h1 = self._gate(q, q1, h)
+            if h1 is not None:
+                traj.states.append(q1)
+                traj.inputs.append((w0, w1))
+                traj.arc += math.hypot(q1[0] - q[0], q1[1] - q[1])
+                hmin = min(h1) if h1 else math.inf
+                if hmin < traj.min_barrier:
+                    traj.min_barrier = hmin
+                return q1, h1
+        return None
+
+    # ------------------------------------------------------------ runs
+    def explore(self, q0: FloatArray, c0: FloatArray, c1: FloatArray, steps: int) -> ScalarTrajectory:
+        """Exploratory steering of one trajectory along the open-loop plan ``c0 + c1 (k - (K-1)/2)``."""
+        from .steering import SteerStatus
+
+        q: State = tuple(q0.tolist())
+        h = self.barrier_values(q[0], q[1])
+        traj = ScalarTrajectory(q, min(h) if h else math.inf)
+        if not self.start_ok(h):
+            # As on the batched path, no step out of an unsafe state passes the gate.
+            traj.status = SteerStatus.UNSAFE_STEP
+            return traj
+        a0, a1 = float(c0[0]), float(c0[1])
+        b0, b1 = float(c1[0]), float(c1[1])
+        mid = 0.5 * (steps - 1)
+        for k in range(steps):
+            s = k - mid
+            ur0, ur1 = a0 + b0 * s, a1 + b1 * s
+            rows = self._rows(q, h)
+            if self._feasible(rows, ur0, ur1):
+                u: tuple[float, float] | None = (ur0, ur1)
+            else:
+                traj.qp_solves += 1
+                u = self._qp(rows, ur0, ur1)
+            if u is None:
+                traj.status = SteerStatus.INFEASIBLE
+                return traj
+            nxt = self._advance(traj, q, h, u[0], u[1])
+            if nxt is None:
+                traj.status = SteerStatus.UNSAFE_STEP
+                return traj
+            q, h = nxt
+        traj.status = SteerStatus.COMPLETED
+        return traj
+
+    def exact(
+        self,
+        q0: FloatArray,
+        target: FloatArray,
+        c0: FloatArray,
+        c1: FloatArray,
+        steps: int,
+        ref: FloatArray | None,
+        max_steps: int,
+        tolerance: float,
+        stall_steps: int,
+    ) -> ScalarTrajectory:
+        """Exact steering of one trajectory (see :class:`~cbf_ompl.steering.ExactSteering`)."""
+        from .steering import SteerStatus
+
+        robot = self.robot
+        q: State = tuple(q0.tolist())
+        tgt: State = tuple(target.tolist())
+        h = self.barrier_values(q[0], q[1])
+        traj = ScalarTrajectory(q, min(h) if h else math.inf)
+        best = robot.target_error_s(q, tgt)
+        if best <= tolerance:
+            traj.status = SteerStatus.REACHED
+            return traj
+        if not self.start_ok(h):
+            traj.status = SteerStatus.UNSAFE_STEP
+            return traj
+        a0, a1 = float(c0[0]), float(c0[1])
+        b0, b1 = float(c1[0]), float(c1[1])
+        mid = 0.5 * (steps - 1)
+        K = 0 if ref is None else len(ref) - 1
+        ref_rows: list[State] = [] if ref is None else [tuple(r) for r in ref.tolist()]
+        c3, inv_w = self.clf_rate, 1.0 / self.slack_weight
+        last_gain = 0
+        for k in range(max_steps):
+            if k < steps:
+                s = k - mid
+                ur0, ur1 = a0 + b0 * s, a1 + b1 * s
+            else:
+                ur0 = ur1 = 0.0
+            q_ref = ref_rows[min(k, K)] if ref_rows else tgt
+            V, LfV, L0, L1, un0, un1 = robot.clf_s(q, tgt, q_ref, ur0, ur1)
+            beta = -LfV - c3 * V
+            excess = L0 * un0 + L1 * un1 - beta
+            lam = 2.0 * excess / (L0 * L0 + L1 * L1 + inv_w) if excess > 0.0 else 0.0
+            u0, u1 = un0 - 0.5 * lam * L0, un1 - 0.5 * lam * L1
+            rows = self._rows(q, h)
+            if self._feasible(rows, u0, u1):
+                u: tuple[float, float] | None = (u0, u1)
+            else:
+                traj.qp_solves += 1
+                u = self._qp_clf(rows, un0, un1, L0, L1, beta)
+            if u is None:
+                traj.status = SteerStatus.INFEASIBLE
+                return traj
+            nxt = self._advance(traj, q, h, u[0], u[1])
+            if nxt is None:
+                traj.status = SteerStatus.UNSAFE_STEP
+                return traj
+            q, h = nxt
+            err = robot.target_error_s(q, tgt)
+            if err < best * (1.0 - 1e-3):
+                last_gain = k
+            if err < best:
+                best = err
+            if err <= tolerance:
+                traj.status = SteerStatus.REACHED
+                return traj
+            if k + 1 >= max_steps:
+                traj.status = SteerStatus.BUDGET_EXHAUSTED
+                return traj
+            if k >= steps and k - last_gain >= stall_steps:
+                traj.status = SteerStatus.STALLED
+                return traj
+        traj.status = SteerStatus.BUDGET_EXHAUSTED
+        return traj
+
+
+_H2 = np.diag([2.0, 2.0])
+
+
+def pack(trajectories: Sequence[ScalarTrajectory], dt: float, n: int, m: int) -> dict[str, Any]:
+    """Padded arrays (the :class:`~cbf_ompl.steering.SteeringResult` layout) from scalar runs."""
+    N = len(trajectories)
+    L = max(len(t.states) for t in trajectories)
+    states = np.empty((N, L, n))
+    inputs = np.zeros((N, L - 1, m))
+    durations = np.zeros((N, L - 1))
+    for i, t in enumerate(trajectories):
+        k = len(t.states)
+        states[i, :k] = t.states
+        states[i, k:] = t.states[-1]
+        if k > 1:
+            inputs[i, : k - 1] = t.inputs
+            durations[i, : k - 1] = dt
+    return {
+        "states": states,
+        "inputs": inputs,
+        "durations": durations,
+        "num_states": np.array([len(t.states) for t in trajectories], dtype=np.int64),
+        "status": np.array([t.status for t in trajectories], dtype=np.int8),
+        "arc_length": np.array([t.arc for t in trajectories]),
+        "min_barrier": np.array([t.min_barrier for t in trajectories]),
+        "qp_solves": np.array([t.qp_solves for t in trajectories], dtype=np.int64),
+    }
