@@ -1,0 +1,103 @@
+"""The plain-float kernel and the numpy lockstep path compute the same steering.
+
+Single-pair steering calls go through :mod:`cbf_ompl.scalar_kernel` by
+default; ``scalar_rows=0`` forces the numpy path. Both must give the same
+statuses and trajectories (to rounding) on scenes where QPs, input bounds and
+the safety gate are all exercised.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbf_ompl import ExactSteering, ExploratorySteering, SteerStatus, load_scene, make_robot
+from cbf_ompl.barriers import BarrierSet, EllipseBarrier
+from cbf_ompl.scalar_kernel import ScalarKernel
+
+ROBOTS = ["single-integrator", "unicycle", "double-integrator"]
+
+
+def _pairs(scene_name: str, robot_name: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    scene = load_scene(scene_name)
+    robot = make_robot(robot_name)
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = scene.bounds
+    starts = np.zeros((0, robot.state_dim))
+    while len(starts) < n:
+        c = np.zeros((n, robot.state_dim))
+        c[:, 0] = rng.uniform(x0, x1, n)
+        c[:, 1] = rng.uniform(y0, y1, n)
+        if robot_name == "unicycle":
+            c[:, 2] = rng.uniform(-np.pi, np.pi, n)
+        if robot_name == "double-integrator":
+            c[:, 2:] = rng.uniform(-0.5, 0.5, (n, 2))
+        starts = np.vstack([starts, c[scene.is_free(c[:, :2])]])
+    starts = starts[:n]
+    targets = starts.copy()
+    ang = rng.uniform(-np.pi, np.pi, n)
+    targets[:, 0] += 1.2 * np.cos(ang)
+    targets[:, 1] += 1.2 * np.sin(ang)
+    if robot_name == "unicycle":
+        targets[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    if robot_name == "double-integrator":
+        targets[:, 2:] = rng.uniform(-0.5, 0.5, (n, 2))
+    return starts, targets
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("kind", ["exploratory", "exact"])
+@pytest.mark.parametrize("scene_name", ["paper", "clutter"])
+def test_scalar_kernel_matches_numpy_path(scene_name: str, kind: str, robot_name: str) -> None:
+    scene = load_scene(scene_name)
+    robot = make_robot(robot_name)
+    starts, targets = _pairs(scene_name, robot_name, 25, seed=7)
+    cls = ExploratorySteering if kind == "exploratory" else ExactSteering
+    extra = {} if kind == "exploratory" else {"clf_rate": 2.0, "max_steps": 100}
+    fast = cls(robot, scene.barriers(), scalar_rows=1, **extra)
+    slow = cls(robot, scene.barriers(), scalar_rows=0, **extra)
+    assert fast.kernel is not None
+    statuses = set()
+    qps = 0
+    for i in range(len(starts)):
+        a = fast.steer(starts[i : i + 1], targets[i : i + 1])
+        b = slow.steer(starts[i : i + 1], targets[i : i + 1])
+        assert int(a.status[0]) == int(b.status[0])
+        assert a.num_states[0] == b.num_states[0]
+        n = int(a.num_states[0])
+        # Rounding differences grow along long trajectories (~1e-8 after 100
+        # double-integrator steps), so the comparison allows 1e-6.
+        np.testing.assert_allclose(a.states[0, :n], b.states[0, :n], atol=1e-6, rtol=0)
+        np.testing.assert_allclose(a.inputs[0, : n - 1], b.inputs[0, : n - 1], atol=1e-5, rtol=0)
+        assert a.arc_length[0] == pytest.approx(b.arc_length[0], abs=1e-6)
+        assert a.min_barrier[0] == pytest.approx(b.min_barrier[0], abs=1e-6)
+        statuses.add(int(a.status[0]))
+        qps += int(a.qp_solves[0])
+    # The comparison is only meaningful if the QP path was exercised.
+    assert qps > 0
+    if kind == "exact" and scene_name == "paper":
+        assert SteerStatus.REACHED in statuses
+
+
+def test_kernel_used_only_when_supported() -> None:
+    robot = make_robot("unicycle")
+    scene = load_scene("paper")
+    assert ScalarKernel.supports(robot, scene.barriers(), "daqp")
+    assert not ScalarKernel.supports(robot, scene.barriers(), "proxqp")
+    assert ExploratorySteering(robot, scene.barriers(), backend="proxqp").kernel is None
+
+    class Custom(EllipseBarrier):
+        """A subclass is fine; a foreign Barrier type would not be."""
+
+    assert ScalarKernel.supports(robot, BarrierSet([Custom([[0, 0]], [[1, 1]], [0])]), "daqp")
+
+
+def test_unsafe_start_takes_no_step_on_either_path() -> None:
+    scene = load_scene("paper")
+    robot = make_robot("single-integrator")
+    inside = np.array([[9.16, 2.8]])  # centre of an obstacle
+    target = np.array([[12.0, 2.8]])
+    for rows in (0, 4):
+        res = ExploratorySteering(robot, scene.barriers(), scalar_rows=rows).steer(inside, target)
+        assert res.num_states[0] == 1
+        assert int(res.status[0]) in (SteerStatus.UNSAFE_STEP, SteerStatus.INFEASIBLE)
