@@ -128,13 +128,15 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _non_negative_int(text: str) -> int:
+def _positive_int(text: str) -> int:
+    # OMPL ignores seed 0 (it then seeds from the clock), so a seed must be
+    # positive for a run to be repeatable.
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
     return value
 
 
@@ -333,7 +335,7 @@ def _demo_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seed",
-        type=_non_negative_int,
+        type=_positive_int,
         default=1,
         help="random seed, for a repeatable run (default: %(default)s)",
     )
@@ -369,5 +371,149 @@ register(
         help="plan on a built-in scene, write a picture and print a summary",
         add_arguments=_demo_arguments,
         run=_demo_run,
+    )
+)
+
+
+# ---------------------------------------------------------------------------
+# plan, bench, plot
+# ---------------------------------------------------------------------------
+
+
+def _planner_help() -> str:
+    from cbf_ompl.planners import planner_names
+
+    return ", ".join(planner_names())
+
+
+def _plan_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", metavar="SCENE", help="a scene file (TOML/JSON) or a built-in scene name")
+    parser.add_argument("--robot", required=True, help="unicycle, single-integrator or double-integrator")
+    parser.add_argument("--planner", required=True, help=f"one of: {_planner_help()}")
+    parser.add_argument("--time", type=_positive_float, required=True, metavar="SECONDS", help="time limit [s]")
+    parser.add_argument("--seed", type=_positive_int, default=1, help="OMPL seed, a positive integer (default 1)")
+    parser.add_argument("--json", type=Path, metavar="OUT", help="write the run record as JSON")
+    parser.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the scene, the tree and the path")
+
+
+def _load_problem(scene_arg: str, robot_name: str) -> tuple[Any, Any]:
+    from cbf_ompl.robots import make_robot
+    from cbf_ompl.scene import load_scene
+
+    scene = load_scene(scene_arg)
+    robot = make_robot(robot_name)
+    scene.check_problem(robot.state_dim)
+    return scene, robot
+
+
+def _plan_run(args: argparse.Namespace) -> int:
+    import json
+
+    from cbf_ompl.planners import get_spec
+
+    get_spec(args.planner)  # unknown names fail before any scene work
+    scene, robot = _load_problem(args.scene, args.robot)
+    from cbf_ompl.plan import plan_once
+
+    result = plan_once(scene, robot, args.planner, args.time, args.seed, with_tree=args.plot is not None)
+    rec = result.record
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rec) + "\n", encoding="utf-8")
+    if args.plot is not None:
+        from cbf_ompl.plotting import plot_plan
+
+        plot_plan(scene, rec, result.tree, args.plot)
+    cost = "-" if rec["cost"] is None else f"{rec['cost']:.3f}"
+    first = "-" if rec["first_solution_time"] is None else f"{rec['first_solution_time']:.3f}s"
+    print(
+        f"{rec['planner']} {rec['robot']} {rec['scene']} seed={rec['seed']}: {rec['status']}, "
+        f"solved={_format_value(rec['solved'])}, cost={cost}, time={rec['time']:.3f}s, "
+        f"first={first}, vertices={_format_value(rec['vertices'])}"
+    )
+    return EXIT_OK
+
+
+def _csv(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list")
+    return items
+
+
+def _bench_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenes", nargs="+", metavar="SCENE", help="scene files or built-in scene names")
+    parser.add_argument("--robot", required=True, help="unicycle, single-integrator or double-integrator")
+    parser.add_argument("--planners", type=_csv, required=True, metavar="P1,P2,...", help=f"of: {_planner_help()}")
+    parser.add_argument("--runs", type=_positive_int, required=True, help="runs per planner and scene")
+    parser.add_argument("--time", type=_positive_float, required=True, metavar="SECONDS", help="time per run [s]")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--dask", metavar="ADDRESS", help="run the shards on this Dask scheduler")
+    parser.add_argument("--seed", type=_positive_int, default=1, help="base OMPL seed (default 1)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+
+def _bench_run(args: argparse.Namespace) -> int:
+    from cbf_ompl.benchmark import run_benchmark
+    from cbf_ompl.planners import get_spec
+
+    for name in args.planners:
+        get_spec(name)
+    for scene_arg in args.scenes:
+        _load_problem(scene_arg, args.robot)
+    summary = run_benchmark(
+        scenes=args.scenes,
+        robot=args.robot,
+        planners=args.planners,
+        runs=args.runs,
+        time_limit=args.time,
+        out_dir=args.out,
+        jobs=args.jobs,
+        dask_address=args.dask,
+        seed=args.seed,
+        plots=not args.no_plots,
+        progress_bar=not args.quiet,
+    )
+    for line in _summary_lines(summary):
+        print(line)
+    return EXIT_OK
+
+
+def _plot_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("db", type=Path, metavar="DB", help="a benchmark.db written by 'cbf-ompl bench'")
+    parser.add_argument("--out", type=Path, metavar="DIR", help="where to write the figures (default: beside DB)")
+
+
+def _plot_run(args: argparse.Namespace) -> int:
+    from cbf_ompl.plotting import plot_benchmark
+
+    for path in plot_benchmark(args.db, args.out):
+        print(path)
+    return EXIT_OK
+
+
+register(
+    Command(
+        name="plan",
+        help="plan once and print a one-line summary",
+        add_arguments=_plan_arguments,
+        run=_plan_run,
+    )
+)
+register(
+    Command(
+        name="bench",
+        help="benchmark planners with ompl.tools.Benchmark into one SQLite database",
+        add_arguments=_bench_arguments,
+        run=_bench_run,
+    )
+)
+register(
+    Command(
+        name="plot",
+        help="redraw the benchmark figures from a benchmark.db",
+        add_arguments=_plot_arguments,
+        run=_plot_run,
     )
 )

@@ -406,6 +406,11 @@ class CBFRRTstar(ob.Planner):
         return float(self._cost[g].min()) if len(g) else math.inf
 
     @property
+    def sampler(self) -> Any:
+        """The adaptive variant's valid state sampler (None before setup or when not adaptive)."""
+        return self._vss
+
+    @property
     def num_goal_trajectories(self) -> int:
         """:math:`|\\mathcal{G}|`."""
         return len(self.goal_trajectories)

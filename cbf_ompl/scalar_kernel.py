@@ -388,7 +388,7 @@ class ScalarKernel:
                 ur0, ur1 = a0 + b0 * s, a1 + b1 * s
             else:
                 ur0 = ur1 = 0.0
-            q_ref = ref_rows[min(k, K)] if ref_rows else tgt
+            q_ref = ref_rows[min(k, K)] if (ref_rows and k < steps) else tgt
             V, LfV, L0, L1, un0, un1 = robot.clf_s(q, tgt, q_ref, ur0, ur1)
             beta = -LfV - c3 * V
             excess = L0 * un0 + L1 * un1 - beta

@@ -582,7 +582,10 @@ class ExactSteering(_LockstepSteering):
         ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
             kk = min(k, K)
             live = k < plan.steps[rows]
-            q_ref = ref[rows, kk]
+            # Once a row's plan has ended its reference is the target itself
+            # (not the rolled-out end of the plan, which differs by rounding),
+            # so a row steers the same alone as in any batch.
+            q_ref = np.where(live[:, None], ref[rows, kk], targets[rows])
             u_ref = np.where(live[:, None], plan.control(k, rows), 0.0)
             V, lf_v, lg_v, u_nom = robot.clf(qa, targets[rows], q_ref, u_ref)
             res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha)

@@ -363,3 +363,53 @@ def test_points_of_wrong_shape_are_rejected() -> None:
     bar = EllipseBarrier([[0.0, 0.0]], [[1.0, 1.0]], [0.0])
     with pytest.raises(ValueError):
         bar.compute_barrier(np.zeros((3, 3)))
+
+
+# --------------------------------------------------------------------------- gate fast path
+
+
+def _near_tangent_segments(bar: EllipseBarrier, rng: np.random.Generator, n: int) -> tuple[FloatArray, FloatArray]:
+    """Segments tangent to random ellipses, shifted by -1e-9 .. 1e-9 relative (both sides of the boundary)."""
+    k = rng.integers(bar.num_barriers, size=n)
+    phi = rng.uniform(-np.pi, np.pi, size=n)
+    a, b = bar.semi_axes[k, 0], bar.semi_axes[k, 1]
+    # Tangent point and tangent direction in the ellipse frame, pushed along the normal.
+    scale = 1.0 + rng.choice([-1.0, 1.0], size=n) * 10.0 ** rng.uniform(-15.0, -9.0, size=n)
+    tx, ty = a * np.cos(phi) * scale, b * np.sin(phi) * scale
+    dx, dy = -a * np.sin(phi), b * np.cos(phi)
+    half = rng.uniform(0.01, 2.0, size=n)
+    c, s = np.cos(bar.angles[k]), np.sin(bar.angles[k])
+
+    def world(x: FloatArray, y: FloatArray) -> FloatArray:
+        return bar.centers[k] + np.stack([c * x - s * y, s * x + c * y], axis=1)
+
+    return world(tx - half * dx, ty - half * dy), world(tx + half * dx, ty + half * dy)
+
+
+def test_segment_check_agrees_with_segment_is_safe() -> None:
+    rng = np.random.default_rng(13)
+    for _ in range(10):
+        ell = random_ellipses(rng, 5)
+        bs = BarrierSet([ell, HalfPlaneBarrier.from_box([[-6.0, 6.0], [-6.0, 6.0]])])
+        p0 = rng.uniform(-7.0, 7.0, size=(300, 2))
+        p1 = p0 + rng.normal(scale=rng.choice([0.05, 1.0, 4.0]), size=(300, 2))
+        t0, t1 = _near_tangent_segments(ell, rng, 300)
+        p0, p1 = np.vstack([p0, t0, t1]), np.vstack([p1, t1, t1])  # also degenerate segments
+        ok, h1 = bs.segment_check(p0, p1, bs.compute_barrier(p0))
+        np.testing.assert_array_equal(h1, bs.compute_barrier(p1))
+        np.testing.assert_array_equal(ok, bs.segment_is_safe(p0, p1))
+        assert 0.05 < ok.mean() < 0.95
+
+
+def test_segment_interior_minimum_completes_end_point_values() -> None:
+    rng = np.random.default_rng(14)
+    bar = random_ellipses(rng, 4)
+    p0 = rng.uniform(-6.0, 6.0, size=(200, 2))
+    p1 = rng.uniform(-6.0, 6.0, size=(200, 2))
+    inner = bar.segment_interior_minimum(p0, p1)
+    combined = np.minimum(np.minimum(bar.compute_barrier(p0), bar.compute_barrier(p1)), inner)
+    np.testing.assert_allclose(combined, bar.segment_minimum(p0, p1), rtol=0, atol=1e-12)
+    hp = random_half_planes(rng, 3)
+    inner_hp = hp.segment_interior_minimum(p0, p1)
+    combined_hp = np.minimum(np.minimum(hp.compute_barrier(p0), hp.compute_barrier(p1)), inner_hp)
+    np.testing.assert_array_equal(combined_hp, hp.segment_minimum(p0, p1))

@@ -11,6 +11,8 @@ import dataclasses
 import gc
 import math
 import time
+from typing import Any
+
 import numpy as np
 import pytest
 from ompl import base as ob
@@ -122,16 +124,35 @@ def test_solves_obstacle_scenes(scene_name: str, robot_name: str, seed: int) -> 
     assert scene.goal_contains(xy[-1:])[0]
 
 
-def test_solve_respects_time_limit() -> None:
+def test_solve_stops_steering_once_the_termination_condition_fires() -> None:
+    # Deterministic stand-in for "returns promptly at the deadline": the
+    # planner polls ptc between the stages of an iteration, so once ptc says
+    # stop, no further steering call may start.
     ou.RNG.setSeed(12)
     ss, planner, _, _ = make_og("clutter", "unicycle")
     ss.setup()
-    t0 = time.perf_counter()
-    ss.solve(0.5)
-    elapsed = time.perf_counter() - t0
-    # One iteration's steering is bounded (exact_max_steps), so the overshoot is small.
-    assert elapsed < 0.5 + 1.0, elapsed
+    polls = {"n": 0, "fired": False, "steer_after": 0}
+
+    def fn() -> bool:
+        polls["n"] += 1
+        polls["fired"] = polls["n"] > 60
+        return polls["fired"]
+
+    planner._ensure_steering()
+    for obj in (planner._explore, planner._exact):
+        inner = obj.steer
+
+        def counting(a: Any, b: Any, _inner: Any = inner) -> Any:
+            if polls["fired"]:
+                polls["steer_after"] += 1
+            return _inner(a, b)
+
+        obj.steer = counting  # type: ignore[method-assign]
+    status = planner.solve(ob.PlannerTerminationCondition(fn))
+    assert polls["fired"]
+    assert polls["steer_after"] == 0
     assert planner.iterations > 0
+    assert int(status) in (int(ob.PlannerStatus(True, True)), int(ob.PlannerStatus(True, False)), int(ob.PlannerStatus(False, False)))
 
 
 def test_solves_paper_scene_single_integrator_rrt() -> None:

@@ -18,7 +18,6 @@ from ompl import control as oc
 from ompl import geometric as og
 from ompl import util as ou
 
-from cbf_ompl.demo import run_demo
 from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.robots import Robot, make_robot
 from cbf_ompl.scene import Scene, load_scene
@@ -317,25 +316,3 @@ def test_geometric_rrtstar_empty_and_paper(paper: Scene) -> None:
 # ------------------------------------------------------------------ demo
 
 
-def test_run_demo_writes_png(tmp_path: Path) -> None:
-    out = tmp_path / "fig" / "demo.png"
-    summary = run_demo(out, time_limit=1.0, seed=2)
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert summary["figure"] == str(out)
-    assert set(summary["planners"]) == {"RRT", "CBF-RRT"}
-    for label, res in summary["planners"].items():
-        assert res["propagations"] > 0, label
-        assert res["time"] <= 1.0 + 0.5
-        if res["solved"]:
-            assert res["path_states"] >= 2 and res["path_length"] > 0.0
-            assert res["trajectory_states"] >= res["path_states"]
-            assert res["goal_distance"] <= load_scene("paper").goal_radius or not res["exact"]
-    assert summary["planners"]["RRT"]["qp_solves"] == 0
-    cbf = summary["planners"]["CBF-RRT"]
-    if cbf["solved"]:
-        assert cbf["min_barrier"] > 0.0
-    # Plain values only (the CLI prints them line by line).
-    for res in summary["planners"].values():
-        assert all(isinstance(v, (str, bool, int, float)) for v in res.values()), res
-    with pytest.raises(ParameterError, match="time_limit"):
-        run_demo(out, time_limit=-1.0)

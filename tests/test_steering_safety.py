@@ -117,6 +117,26 @@ def state_difference(robot: Robot, a: FloatArray, b: FloatArray) -> FloatArray:
     return d
 
 
+def check_driven_path(
+    robot: Robot, geo: Geometry, S: FloatArray, W: FloatArray, T: FloatArray, where: str
+) -> None:
+    """Sample every step's continuous motion at <= 1 mm spacing and check it is free."""
+    # Upper bound of the reference point's speed over each step, for the spacing.
+    if isinstance(robot, DoubleIntegrator):
+        speed = np.linalg.norm(S[:-1, 2:], axis=1) + np.linalg.norm(W, axis=1) * T
+    elif isinstance(robot, Unicycle):
+        speed = np.abs(W[:, 0])
+    else:
+        speed = np.linalg.norm(W, axis=1)
+    n = np.maximum(2, np.ceil(speed * T / 1e-3).astype(int) + 1)
+    rows = np.repeat(np.arange(len(T)), n)
+    frac = np.concatenate([np.linspace(0.0, 1.0, k) for k in n])
+    pts = robot.integrate(S[rows], W[rows], T[rows] * frac)
+    p = robot.position(pts)
+    bad = ~(geo.outside_all(p) & geo.in_bounds(p))
+    assert not bad.any(), f"{where}: driven path leaves the free space in step {int(rows[bad][0])} at {p[bad][0]}"
+
+
 def check_result(
     robot: Robot, scene: Scene, starts: FloatArray, targets: FloatArray, res: SteeringResult, tolerance: float | None
 ) -> None:
@@ -148,6 +168,9 @@ def check_result(
         # connection snaps its last state to the target within 1e-6).
         replay = robot.integrate(S[:-1], tr.inputs, tr.durations)
         np.testing.assert_allclose(state_difference(robot, replay, S[1:]), 0.0, atol=1e-6, err_msg=where)
+        # The path the robot actually drives between samples (an arc for the
+        # unicycle, a parabola for the double integrator), sampled at <= 1 mm.
+        check_driven_path(robot, geo, tr.states, tr.inputs, tr.durations, where)
         # Bookkeeping consistent with the states.
         assert tr.min_barrier == pytest.approx(float(barriers.min_value(p).min()), abs=1e-12), where
         if tolerance is not None and tr.status == SteerStatus.REACHED:
@@ -165,6 +188,7 @@ class Problem:
     dt: float
     gains: ClassKGains
     backend: str
+    scalar_rows: int
 
 
 def _random_free_point(geo: Geometry, scene: Scene, rng: np.random.Generator) -> FloatArray | None:
@@ -231,6 +255,8 @@ def problems(draw: st.DrawFn, robot: Robot) -> Problem:
     alpha1 = draw(st.floats(0.5, 1.0 / dt))
     alpha2 = draw(st.floats(0.5, 5.0))
     backend = draw(st.sampled_from(["daqp", "proxqp"]))
+    # 0: always the batched numpy path; 8: batches this small run on the plain-float kernel (daqp only).
+    scalar_rows = draw(st.sampled_from([0, 8]))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     geo = Geometry.of(scene)
     starts, targets = [], []
@@ -251,15 +277,16 @@ def problems(draw: st.DrawFn, robot: Robot) -> Problem:
         p = np.array([0.0, 0.0])
         starts.append(_random_state(robot, p, rng))
         targets.append(_random_state(robot, np.array([3.0, 3.0]), rng))
-    return Problem(scene, np.array(starts), np.array(targets), dt, ClassKGains(alpha1, alpha2), backend)
+    return Problem(scene, np.array(starts), np.array(targets), dt, ClassKGains(alpha1, alpha2), backend, scalar_rows)
 
 
 def _steer(robot: Robot, kind: str, pb: Problem) -> tuple[SteeringResult, float | None]:
     barriers = pb.scene.barriers()
+    common = {"dt": pb.dt, "gains": pb.gains, "backend": pb.backend, "scalar_rows": pb.scalar_rows}
     if kind == "exploratory":
-        planner = ExploratorySteering(robot, barriers, dt=pb.dt, gains=pb.gains, backend=pb.backend, max_steps=200)
+        planner = ExploratorySteering(robot, barriers, max_steps=200, **common)
         return planner.steer(pb.starts, pb.targets), None
-    planner = ExactSteering(robot, barriers, dt=pb.dt, gains=pb.gains, backend=pb.backend, max_steps=150)
+    planner = ExactSteering(robot, barriers, max_steps=150, **common)
     return planner.steer(pb.starts, pb.targets), planner.tolerance
 
 
@@ -281,7 +308,7 @@ def _contract_test(robot_name: str, kind: str):  # type: ignore[no-untyped-def]
         starts, targets = _free_starts(pb, robot)
         if not len(starts):
             return
-        pb = Problem(pb.scene, starts, targets, pb.dt, pb.gains, pb.backend)
+        pb = Problem(pb.scene, starts, targets, pb.dt, pb.gains, pb.backend, pb.scalar_rows)
         res, tol = _steer(robot, kind, pb)
         check_result(robot, pb.scene, pb.starts, pb.targets, res, tol)
 

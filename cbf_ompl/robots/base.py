@@ -268,7 +268,7 @@ class Robot(ABC):
     def cbf_row_s(
         self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
     ) -> tuple[float, float, float]:
-        """One HOCBF row ``(a0, a1, b)``, :math:`a^\top u \le b`, from :math:`h`, :math:`\nabla h` and :math:`v^\top \nabla^2 h\, v`."""
+        r"""One HOCBF row ``(a0, a1, b)``, :math:`a^\top u \le b`, from :math:`h`, :math:`\nabla h` and :math:`v^\top \nabla^2 h\, v`."""
         raise NotImplementedError
 
     def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:

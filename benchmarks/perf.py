@@ -1,0 +1,201 @@
+"""Speed measurements for the targets of the speed issue, one JSON line each.
+
+1. ``vertices_per_s``: CBF-RRT* and Adaptive CBF-RRT* vertices per second
+   over a ``--run`` second run (rewiring and extToGoal on).
+2. ``first_solution``: Adaptive CBF-RRT*'s time to its first exact solution,
+   median over ``--seeds`` seeds.
+3. ``time_to_cost``: og.RRTstar runs ``--rrt`` seconds; its best cost C and the
+   time it first came within 10% of C are recorded; Adaptive CBF-RRT* then runs
+   on the same problem and the time it first gets within 10% of C is taken
+   from its progress series. Reported: both times and their ratio.
+4. ``steps_per_s``: safe integration steps per second of exploratory steering,
+   one trajectory at a time and in lockstep batches of 64.
+5. ``peak_rss_mb``: peak resident memory after a ``--long`` second run.
+
+All on the built-in ``paper`` scene with the unicycle unless told otherwise.
+
+Usage::
+
+    python benchmarks/perf.py            # the full set (a few minutes)
+    python benchmarks/perf.py --quick    # shorter runs, same measurements
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import resource
+import statistics
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+
+def emit(**rec: Any) -> None:
+    print(json.dumps(rec), flush=True)
+
+
+def _setup(scene_name: str, robot_name: str, adaptive: bool, rewire: bool = True) -> tuple[Any, Any]:
+    import cbf_ompl
+
+    scene = cbf_ompl.load_scene(scene_name)
+    robot = cbf_ompl.make_robot(robot_name)
+    ss = cbf_ompl.make_geometric_setup(scene, robot)
+    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, adaptive=adaptive, rewire=rewire)
+    ss.setPlanner(planner)
+    return ss, planner
+
+
+def vertices_per_second(scene: str, robot: str, seconds: float) -> None:
+    from ompl import util as ou
+
+    for adaptive in (False, True):
+        ss, planner = _setup(scene, robot, adaptive)
+        ou.RNG.setSeed(1)
+        t0 = time.perf_counter()
+        ss.solve(seconds)
+        wall = time.perf_counter() - t0
+        emit(
+            measure="vertices_per_s",
+            planner=planner.getName(),
+            scene=scene,
+            robot=robot,
+            seconds=wall,
+            vertices=planner.vertices,
+            value=planner.vertices / wall,
+        )
+
+
+def first_solution(scene: str, robot: str, seeds: int, budget: float) -> None:
+    from ompl import base as ob
+    from ompl import util as ou
+
+    times = []
+    for seed in range(1, seeds + 1):
+        ss, planner = _setup(scene, robot, True)
+        ou.RNG.setSeed(seed)
+        # Stop at the first exact solution (the planner reports it at once).
+        ss.solve(ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(budget),
+            ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()),
+        ))
+        t = planner.first_solution_time
+        times.append(math.inf if t is None else t)
+    emit(
+        measure="first_solution",
+        planner="AdaptiveCBFRRTstar",
+        scene=scene,
+        robot=robot,
+        seeds=seeds,
+        times=[None if math.isinf(t) else round(t, 4) for t in times],
+        value=statistics.median(times),
+    )
+
+
+def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float) -> None:
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    import cbf_ompl
+
+    scene = cbf_ompl.load_scene(scene_name)
+    robot = cbf_ompl.make_robot(robot_name)
+    ss = cbf_ompl.make_geometric_setup(scene, robot)
+    si = ss.getSpaceInformation()
+    rrt = og.RRTstar(si)
+    ss.setPlanner(rrt)
+    obj = ss.getOptimizationObjective()
+    ou.RNG.setSeed(1)
+    # Poll RRT* (repeated solve calls continue the search: GUIDE §1.2).
+    series: list[tuple[float, float]] = []
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < rrt_seconds:
+        ss.solve(0.1)
+        pdef = ss.getProblemDefinition()
+        if pdef.hasExactSolution():
+            series.append((time.perf_counter() - t0, ss.getSolutionPath().cost(obj).value()))
+    if not series:
+        emit(measure="time_to_cost", error="og.RRTstar found no solution", value=None)
+        return
+    best = min(c for _, c in series)
+    target = 1.1 * best
+    t_rrt = next(t for t, c in series if c <= target)
+    ss2, planner = _setup(scene_name, robot_name, True)
+    ou.RNG.setSeed(1)
+    ss2.solve(ours_seconds)
+    t_ours = next((p["time"] for p in planner.progress if p["best_cost"] <= target), None)
+    emit(
+        measure="time_to_cost",
+        scene=scene_name,
+        robot=robot_name,
+        rrtstar_best_cost=best,
+        target_cost=target,
+        rrtstar_time=t_rrt,
+        adaptive_time=t_ours,
+        adaptive_best_cost=planner.best_cost,
+        value=None if t_ours is None else t_ours / t_rrt,
+    )
+
+
+def steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
+    import cbf_ompl
+
+    scene = cbf_ompl.load_scene(scene_name)
+    robot = cbf_ompl.make_robot(robot_name)
+    rng = np.random.default_rng(0)
+    (x0, x1), (y0, y1) = scene.bounds
+    steer = cbf_ompl.ExploratorySteering(robot, scene.barriers())
+    for batch in (1, 64):
+        starts = np.zeros((0, robot.state_dim))
+        while len(starts) < batch:
+            c = np.zeros((batch, robot.state_dim))
+            c[:, 0] = rng.uniform(x0, x1, batch)
+            c[:, 1] = rng.uniform(y0, y1, batch)
+            starts = np.vstack([starts, c[scene.is_free(c[:, :2])]])
+        starts = starts[:batch]
+        targets = starts.copy()
+        ang = rng.uniform(-np.pi, np.pi, batch)
+        targets[:, 0] += 1.5 * np.cos(ang)
+        targets[:, 1] += 1.5 * np.sin(ang)
+        steps = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            steps += steer.steer(starts, targets).total_steps
+        wall = time.perf_counter() - t0
+        emit(measure="steps_per_s", scene=scene_name, robot=robot_name, batch=batch, steps=steps, value=steps / wall)
+
+
+def peak_rss(scene: str, robot: str, seconds: float) -> None:
+    from ompl import util as ou
+
+    ss, planner = _setup(scene, robot, True)
+    ou.RNG.setSeed(1)
+    ss.solve(seconds)
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    emit(measure="peak_rss_mb", scene=scene, robot=robot, seconds=seconds, vertices=planner.vertices, value=kb / 1024)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="paper")
+    ap.add_argument("--robot", default="unicycle")
+    ap.add_argument("--quick", action="store_true", help="shorter runs")
+    a = ap.parse_args(argv)
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_ERROR)
+    q = a.quick
+    steps_per_second(a.scene, a.robot, 1.0 if q else 3.0)
+    vertices_per_second(a.scene, a.robot, 3.0 if q else 10.0)
+    first_solution(a.scene, a.robot, 3 if q else 10, 5.0 if q else 10.0)
+    time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0)
+    peak_rss(a.scene, a.robot, 5.0 if q else 60.0)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

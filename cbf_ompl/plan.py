@@ -1,0 +1,273 @@
+"""One planning run of a named planner, summarised as a JSON-ready record.
+
+:func:`plan_once` builds the setup and planner from the registry
+(:mod:`cbf_ompl.planners`), seeds OMPL, plans for a time limit and returns a
+:class:`PlanResult`: the :attr:`~PlanResult.record` (plain scalars, lists and
+strings; the ``plan`` command writes it with ``--json``) and the tree for
+drawing.
+
+Stock OMPL planners have no first-solution hook in the Python bindings, so
+they are polled: ``setup.solve`` is called in slices of :data:`POLL_PERIOD`
+seconds until the first exact solution (C++ planners continue their search
+across calls), then, for optimizing planners, once more for the remaining
+time. First-solution time and vertex count are therefore accurate to one
+slice. Our planners record them themselves and are solved in one call.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from ompl import base as ob
+from ompl import control as oc
+
+from .exceptions import ParameterError
+from .planners import PlannerSpec, build, get_spec
+from .robots import Robot
+from .scene import Scene
+from .setups import setup_parts
+from .verify import verify_path
+
+__all__ = [
+    "POLL_PERIOD",
+    "PlanResult",
+    "dense_polyline",
+    "path_length",
+    "plan_once",
+    "planner_tree",
+    "solution_states",
+]
+
+log = logging.getLogger(__name__)
+
+#: Slice length [s] for polling stock planners before their first solution.
+POLL_PERIOD = 0.05
+# Spacing [m] of the points at which the barrier minimum of a path is taken:
+# geometric paths are straight segments between states, so their end points
+# alone would miss the closest approach.
+_BARRIER_SPACING = 0.01
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class PlanResult:
+    """What one run produced.
+
+    Attributes
+    ----------
+    record
+        The JSON-ready summary, see :func:`plan_once`.
+    tree
+        Tree edges as ``(K, 2)`` reference-point polylines (for plots).
+    path
+        ``(L, n)`` dense path states (empty without a path).
+    """
+
+    record: dict[str, Any]
+    tree: list[FloatArray] = field(default_factory=list)
+    path: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+
+
+def path_length(states: FloatArray) -> float:
+    """Length of the reference point's polyline through ``states`` [m]."""
+    if len(states) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(states[:, :2], axis=0).T).sum())
+
+
+def dense_polyline(xy: FloatArray, spacing: float = _BARRIER_SPACING) -> FloatArray:
+    """Points along the polyline ``xy`` at most ``spacing`` apart, vertices included."""
+    if len(xy) < 2:
+        return xy
+    seg = np.diff(xy, axis=0)
+    counts = np.maximum(np.ceil(np.hypot(*seg.T) / spacing).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(seg)), counts)
+    t = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / np.repeat(counts, counts)
+    return np.vstack([xy[idx] + t[:, None] * seg[idx], xy[-1:]])
+
+
+def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> FloatArray:
+    """Dense ``(L, n)`` states of the setup's solution path (exact or approximate).
+
+    Our planners give every integration state of their edges; control paths
+    are re-propagated step by step (``PathControl.interpolate``); stock
+    geometric paths are their states (straight segments between them).
+    """
+    if not setup.haveSolutionPath():
+        return np.zeros((0, robot.state_dim))
+    if spec.ours:
+        states = planner.solution_states()
+        return np.zeros((0, robot.state_dim)) if states is None else np.asarray(states, dtype=float)
+    path = setup.getSolutionPath()
+    if spec.kind == "control":
+        # A copy: interpolate() changes the path, and references into the
+        # setup's own path dangle after a later clear().
+        path = oc.PathControl(path)
+        path.interpolate()
+    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
+    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim)
+
+
+def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> list[FloatArray]:
+    """Tree edges as ``(K, 2)`` polylines; our planners give the integrated edges."""
+    edges: list[FloatArray] = []
+    if spec.ours:
+        n = len(planner.tree_parents())
+        for i in range(1, n):
+            e = planner.edge_trajectory(i)
+            if e is not None:
+                edges.append(np.asarray(e[0], dtype=float)[:, :2])
+        return edges
+    pd = ob.PlannerData(setup.getSpaceInformation())
+    setup.getPlannerData(pd)
+    xy = np.asarray([robot.xy_from_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())], dtype=float)
+    for i in range(pd.numVertices()):
+        for j in pd.getEdges(i):
+            edges.append(np.stack([xy[i], xy[int(j)]]))
+    return edges
+
+
+def _vertex_count(setup: Any) -> int:
+    pd = ob.PlannerData(setup.getSpaceInformation())
+    setup.getPlannerData(pd)
+    return int(pd.numVertices())
+
+
+def _solve_stock(setup: Any, spec: PlannerSpec, time_limit: float) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    deadline = t0 + time_limit
+    status: Any = None
+    first_time: float | None = None
+    first_vertices: int | None = None
+    while True:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 1e-4:
+            break
+        chunk = remaining if first_time is not None else min(POLL_PERIOD, remaining)
+        status = setup.solve(chunk)
+        if first_time is None and setup.haveExactSolutionPath():
+            first_time = time.perf_counter() - t0
+            first_vertices = _vertex_count(setup)
+            if not spec.optimizing:
+                break
+        elif first_time is not None:
+            break
+    return {
+        "status": str(status) if status is not None else "Timeout",
+        "time": time.perf_counter() - t0,
+        "first_solution_time": first_time,
+        "first_solution_vertices": first_vertices,
+    }
+
+
+def _finite_or_none(value: Any) -> float | None:
+    if value is None:
+        return None
+    v = float(value)
+    return v if math.isfinite(v) else None
+
+
+def plan_once(
+    scene: Scene, robot: Robot, planner: str, time_limit: float, seed: int = 1, *, with_tree: bool = True
+) -> PlanResult:
+    """Plan once with a named planner and summarise the run.
+
+    Parameters
+    ----------
+    scene, robot
+        The problem.
+    planner
+        A name from :func:`cbf_ompl.planners.planner_names`.
+    time_limit
+        Planning time [s], positive and finite.
+    seed
+        OMPL seed, a positive integer.
+    with_tree
+        Also collect the tree edges (for plots).
+
+    Returns
+    -------
+    PlanResult
+        ``record`` has ``planner``, ``robot``, ``scene``, ``seed``,
+        ``time_limit``, ``status`` (OMPL's status string), ``solved`` (an
+        exact solution), ``approximate``, ``cost`` (reference-point length
+        of the returned path [m], None without a path), ``time`` [s],
+        ``first_solution_time`` [s], ``first_solution_vertices``,
+        ``vertices``, ``iterations``, ``qp_solves``, ``min_barrier``
+        (smallest barrier value along the path, sampled every centimetre),
+        ``unsafe_states`` and ``unsafe_segments`` (independent check,
+        :func:`cbf_ompl.verify.verify_path`) and ``path`` (the dense states,
+        lists of floats). Values that do not apply to a planner are None.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown planner, a non-positive time or an invalid seed.
+    SceneError
+        If the scene poses no well-formed problem for the robot.
+    """
+    spec = get_spec(planner)
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
+        math.isfinite(time_limit) and time_limit > 0.0
+    ):
+        raise ParameterError("time", time_limit, "must be a positive number of seconds")
+    setup, obj = build(planner, scene, robot, seed=seed)
+    log.info("planning with %s for %g s (seed %d)", planner, time_limit, seed)
+    if spec.ours:
+        t0 = time.perf_counter()
+        status = setup.solve(float(time_limit))
+        timing: dict[str, Any] = {"status": str(status), "time": time.perf_counter() - t0}
+        stats = obj.statistics()
+        timing["first_solution_time"] = stats["first_solution_time"]
+        timing["first_solution_vertices"] = stats["first_solution_vertices"]
+        vertices: int | None = int(stats["vertices"])
+        iterations: int | None = int(stats["iterations"])
+        qp_solves: int | None = int(stats["qp_solves"])
+    else:
+        timing = _solve_stock(setup, spec, float(time_limit))
+        vertices = _vertex_count(setup)
+        iterations = int(obj.numIterations()) if hasattr(obj, "numIterations") else None
+        prop = setup_parts(setup).propagator
+        qp_solves = int(prop.counters()["qp_solves"]) if prop is not None else None
+    states = solution_states(setup, obj, spec, robot)
+    has_path = len(states) > 0
+    exact = bool(setup.haveExactSolutionPath())
+    min_barrier: float | None = None
+    unsafe_states: int | None = None
+    unsafe_segments: int | None = None
+    if has_path:
+        min_barrier = float(scene.min_barrier(dense_polyline(states[:, :2])).min())
+        report = verify_path(states, scene, robot)
+        unsafe_states, unsafe_segments = report.unsafe_states, report.unsafe_segments
+    record: dict[str, Any] = {
+        "planner": planner,
+        "robot": robot.name,
+        "scene": scene.name,
+        "seed": int(seed),
+        "time_limit": float(time_limit),
+        "status": timing["status"],
+        "solved": exact,
+        "approximate": has_path and not exact,
+        "cost": path_length(states) if has_path else None,
+        "time": float(timing["time"]),
+        "first_solution_time": _finite_or_none(timing["first_solution_time"]),
+        "first_solution_vertices": (
+            None if timing["first_solution_vertices"] is None else int(timing["first_solution_vertices"])
+        ),
+        "vertices": vertices,
+        "iterations": iterations,
+        "qp_solves": qp_solves,
+        "min_barrier": min_barrier,
+        "unsafe_states": unsafe_states,
+        "unsafe_segments": unsafe_segments,
+        "path": states.tolist(),
+    }
+    tree = planner_tree(setup, obj, spec, robot) if with_tree else []
+    return PlanResult(record=record, tree=tree, path=states)

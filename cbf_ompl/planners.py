@@ -1,0 +1,243 @@
+"""Planner-name registry shared by ``plan``, ``bench`` and ``demo``.
+
+Every name the command line accepts maps to a :class:`PlannerSpec`: which
+kind of setup it runs on (geometric ``og.SimpleSetup`` or control
+``oc.SimpleSetup``), whether that setup's propagator filters with the CBF-QP,
+and a factory that allocates the planner on a space information. The
+factories take a space information (not a setup) because
+``ompl.tools.Benchmark.addPlannerAllocator`` hands one to them::
+
+    from cbf_ompl.planners import build
+    setup, planner = build("adaptive-cbf-rrtstar", scene, robot, seed=3)
+    setup.solve(1.0)
+
+Names
+-----
+``rrt``, ``rrtstar``, ``informed-rrtstar``, ``bitstar``
+    OMPL's geometric planners on :func:`~cbf_ompl.setups.make_geometric_setup`
+    (they ignore the robot's dynamics: baselines in the same free space).
+``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``
+    :class:`~cbf_ompl.planner.CBFRRTstar` on the geometric setup.
+``control-rrt``, ``cbf-control-rrt``
+    ``oc.RRT`` with the plain propagator, and with the
+    :class:`~cbf_ompl.propagator.CbfQpPropagator` (CBF-RRT of Yang et al.).
+``cbf-rrtstar-control``
+    :class:`~cbf_ompl.planner.CBFRRTstar` in the control setup.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from ompl import control as oc
+from ompl import geometric as og
+
+from .exceptions import ParameterError
+from .robots import Robot
+from .scene import Scene
+from .setups import make_control_setup, make_geometric_setup, seed_ompl
+
+__all__ = [
+    "PLANNERS",
+    "PlannerSpec",
+    "build",
+    "get_spec",
+    "make_setup",
+    "planner_names",
+]
+
+log = logging.getLogger(__name__)
+
+SetupKind = Literal["geometric", "control"]
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """How to build one named planner.
+
+    Attributes
+    ----------
+    name
+        The command-line name, e.g. ``"adaptive-cbf-rrtstar"``.
+    kind
+        ``"geometric"`` or ``"control"``: the setup it runs on.
+    ours
+        True for :class:`~cbf_ompl.planner.CBFRRTstar` variants (their
+        statistics come from the planner object, not OMPL's PlannerData).
+    cbf_propagator
+        For control planners: whether the setup's propagator applies the
+        CBF-QP filter.
+    optimizing
+        Whether the planner improves its solution after the first one (the
+        others stop at their first exact solution).
+    label
+        The OMPL planner name set on the object (Benchmark prefixes it with
+        ``geometric_`` or ``control_``). Labels are unique across both
+        kinds, because Planner Arena strips that prefix.
+    factory
+        ``(si, scene, robot) -> planner``.
+    description
+        One line for help texts.
+    """
+
+    name: str
+    kind: SetupKind
+    ours: bool
+    cbf_propagator: bool
+    optimizing: bool
+    label: str
+    factory: Callable[[Any, Scene, Robot], Any]
+    description: str
+
+    def make_planner(self, si: Any, scene: Scene, robot: Robot) -> Any:
+        """Allocate the planner on ``si`` and give it its registry label."""
+        planner = self.factory(si, scene, robot)
+        planner.setName(self.label)
+        return planner
+
+
+def _ours(adaptive: bool, rewire: bool) -> Callable[[Any, Scene, Robot], Any]:
+    def factory(si: Any, scene: Scene, robot: Robot) -> Any:
+        # Imported here: the planner pulls in the steering and QP stack,
+        # which listing names or building stock planners does not need.
+        from .planner import CBFRRTstar
+
+        if adaptive:
+            from . import sampler
+
+            # The planner draws from si.allocValidStateSampler() in setup();
+            # installing the cross-entropy sampler is what makes it adaptive.
+            sampler.install(si, robot)
+        return CBFRRTstar(si, scene, robot, adaptive=adaptive, rewire=rewire)
+
+    return factory
+
+
+def _stock(cls: Callable[[Any], Any]) -> Callable[[Any, Scene, Robot], Any]:
+    def factory(si: Any, scene: Scene, robot: Robot) -> Any:
+        del scene, robot
+        return cls(si)
+
+    return factory
+
+
+_SPECS: tuple[PlannerSpec, ...] = (
+    PlannerSpec("rrt", "geometric", False, False, False, "RRT", _stock(og.RRT), "OMPL og.RRT"),
+    PlannerSpec("rrtstar", "geometric", False, False, True, "RRTstar", _stock(og.RRTstar), "OMPL og.RRTstar"),
+    PlannerSpec(
+        "informed-rrtstar",
+        "geometric",
+        False,
+        False,
+        True,
+        "InformedRRTstar",
+        _stock(og.InformedRRTstar),
+        "OMPL og.InformedRRTstar",
+    ),
+    # og.BITstar renames itself "kBITstar" in setup() (k-nearest is its default).
+    PlannerSpec("bitstar", "geometric", False, False, True, "kBITstar", _stock(og.BITstar), "OMPL og.BITstar"),
+    PlannerSpec("cbf-rrt", "geometric", True, False, True, "CBFRRT", _ours(False, False), "CBF-RRT (ours)"),
+    PlannerSpec(
+        "cbf-rrtstar", "geometric", True, False, True, "CBFRRTstar", _ours(False, True), "CBF-RRT* (ours)"
+    ),
+    PlannerSpec(
+        "adaptive-cbf-rrtstar",
+        "geometric",
+        True,
+        False,
+        True,
+        "AdaptiveCBFRRTstar",
+        _ours(True, True),
+        "Adaptive CBF-RRT* (ours)",
+    ),
+    PlannerSpec(
+        "control-rrt", "control", False, False, False, "ControlRRT", _stock(oc.RRT), "OMPL oc.RRT, plain propagator"
+    ),
+    PlannerSpec(
+        "cbf-control-rrt",
+        "control",
+        False,
+        True,
+        False,
+        "CBFControlRRT",
+        _stock(oc.RRT),
+        "OMPL oc.RRT with the CBF-QP propagator (CBF-RRT, Yang et al.)",
+    ),
+    PlannerSpec(
+        "cbf-rrtstar-control",
+        "control",
+        True,
+        True,
+        True,
+        "CBFRRTstarControl",
+        _ours(False, True),
+        "CBF-RRT* (ours) in the control setup",
+    ),
+)
+
+#: Registry: command-line name -> :class:`PlannerSpec`, in help order.
+PLANNERS: dict[str, PlannerSpec] = {spec.name: spec for spec in _SPECS}
+
+
+def planner_names() -> list[str]:
+    """The valid planner names, in registry order."""
+    return list(PLANNERS)
+
+
+def get_spec(name: str) -> PlannerSpec:
+    """The :class:`PlannerSpec` of ``name``.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"planner"`` for an unknown name, listing the valid ones.
+    """
+    spec = PLANNERS.get(name) if isinstance(name, str) else None
+    if spec is None:
+        raise ParameterError("planner", name, f"unknown planner; choose one of {', '.join(PLANNERS)}")
+    return spec
+
+
+def make_setup(kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True) -> Any:
+    """A geometric or control setup for ``scene`` and ``robot`` (no planner set)."""
+    if kind == "geometric":
+        return make_geometric_setup(scene, robot)
+    return make_control_setup(scene, robot, cbf=cbf)
+
+
+def build(name: str, scene: Scene, robot: Robot, seed: int | None = None) -> tuple[Any, Any]:
+    """Build the setup and planner for a named planner.
+
+    Parameters
+    ----------
+    name
+        A name from :func:`planner_names`.
+    scene, robot
+        The problem.
+    seed
+        If given, OMPL is seeded (:func:`~cbf_ompl.setups.seed_ompl`) before
+        anything random is created, so the run is repeatable.
+
+    Returns
+    -------
+    tuple
+        ``(setup, planner)`` with the planner already set on the setup.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name or an invalid seed.
+    SceneError
+        If the scene poses no well-formed problem for the robot.
+    """
+    spec = get_spec(name)
+    if seed is not None:
+        seed_ompl(seed)
+    setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator)
+    planner = spec.make_planner(setup.getSpaceInformation(), scene, robot)
+    setup.setPlanner(planner)
+    log.debug("built %s (%s setup) for %s on %s", name, spec.kind, robot.name, scene.name)
+    return setup, planner

@@ -1,0 +1,160 @@
+r"""An independent free-space check of a returned path.
+
+:func:`verify_path` re-checks a path with its own, deliberately simple
+geometry, sharing no code with :mod:`cbf_ompl.barriers` (which both the
+steering and OMPL's validity checker use), so that a bug there cannot hide
+itself in the benchmark's ``unsafe states`` column.
+
+A point :math:`p` is inside obstacle :math:`k` when, rotated into the
+ellipse's frame, :math:`(x/\tilde a)^2 + (y/\tilde b)^2 \le 1` with the
+inflated semi-axes :math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`;
+it is out of bounds when outside the (inclusive) bounds box. Segments
+between consecutive states are sampled every :data:`SEGMENT_RESOLUTION`
+metres, ends included.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "SEGMENT_RESOLUTION",
+    "VerifyReport",
+    "verify_path",
+]
+
+log = logging.getLogger(__name__)
+
+#: Sampling step along each segment [m] (1 mm).
+SEGMENT_RESOLUTION = 1e-3
+# Points checked per batch, to bound memory on long paths with many obstacles.
+_BATCH = 200_000
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Result of :func:`verify_path`.
+
+    Attributes
+    ----------
+    unsafe_states
+        Number of path states whose reference point is not free.
+    unsafe_segments
+        Number of segments between consecutive states with a sampled point
+        that is not free.
+    min_clearance
+        Smallest clearance over all states and sampled points [m]: the
+        distance to the bounds, or for an ellipse the lower bound
+        :math:`(s - 1)\\min(\\tilde a, \\tilde b)` of the distance, where
+        :math:`s^2` is the ellipse's level; non-positive means not free.
+        ``inf`` for an empty path in an obstacle-free scene.
+    states, segments
+        Number of states and segments checked.
+    """
+
+    unsafe_states: int
+    unsafe_segments: int
+    min_clearance: float
+    states: int
+    segments: int
+
+    @property
+    def safe(self) -> bool:
+        """True when no state and no segment is unsafe."""
+        return self.unsafe_states == 0 and self.unsafe_segments == 0
+
+
+def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
+    """Clearance lower bound of each ``(N, 2)`` point: > 0 free, <= 0 not free."""
+    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
+    x, y = points[:, 0], points[:, 1]
+    # Bounds are inclusive: a point on the boundary has clearance 0 but is
+    # free, so bounds clearance is shifted by a tiny epsilon below.
+    out = np.minimum.reduce([x - x_lo, x_hi - x, y - y_lo, y_hi - y]) + 1e-12
+    out = np.where(np.isnan(out), -np.inf, out)
+    r = float(scene.robot_radius)
+    for ob in scene.obstacles:
+        a = float(ob.semi_axes[0]) + r
+        b = float(ob.semi_axes[1]) + r
+        th = math.radians(float(ob.angle_deg))
+        c, s = math.cos(th), math.sin(th)
+        dx = x - float(ob.center[0])
+        dy = y - float(ob.center[1])
+        # Rotate by -theta into the ellipse frame.
+        u = c * dx + s * dy
+        v = -s * dx + c * dy
+        if a <= 0.0 or b <= 0.0:
+            # A degenerate (zero-size) obstacle only covers its centre line.
+            level = np.where((np.abs(u) <= a) & (np.abs(v) <= b), 0.0, np.inf)
+            out = np.minimum(out, np.where(level == 0.0, 0.0, np.inf))
+            continue
+        level = np.sqrt((u / a) ** 2 + (v / b) ** 2)
+        out = np.minimum(out, (level - 1.0) * min(a, b))
+    return out
+
+
+def _segment_points(p0: NDArray[np.float64], p1: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Sample points of each segment and the segment index of every point."""
+    lengths = np.hypot(*(p1 - p0).T)
+    counts = np.maximum(np.ceil(lengths / SEGMENT_RESOLUTION).astype(np.int64), 1) + 1
+    seg = np.repeat(np.arange(len(p0)), counts)
+    starts = np.cumsum(counts) - counts
+    k = np.arange(counts.sum()) - np.repeat(starts, counts)
+    t = k / np.repeat(counts - 1, counts)
+    pts = p0[seg] + t[:, None] * (p1 - p0)[seg]
+    return pts, seg
+
+
+def verify_path(states: ArrayLike, scene: Any, robot: Any = None) -> VerifyReport:
+    """Check every state and every segment of a path against the scene.
+
+    Parameters
+    ----------
+    states
+        ``(L, n)`` path states; the first two columns are the reference
+        point ``(x, y)`` (true for every robot of :mod:`cbf_ompl.robots`).
+    scene
+        The :class:`~cbf_ompl.scene.Scene` (only its bounds, obstacles and
+        robot radius are read).
+    robot
+        The robot; unused except for documentation symmetry with the
+        planners (its reference point is the state's first two entries).
+
+    Returns
+    -------
+    VerifyReport
+        Counts of unsafe states and segments and the minimum clearance.
+    """
+    del robot
+    q = np.asarray(states, dtype=float)
+    if q.ndim != 2 or (q.size and q.shape[1] < 2):
+        raise ValueError(f"states must have shape (L, n>=2), got {q.shape}")
+    if len(q) == 0:
+        return VerifyReport(0, 0, math.inf, 0, 0)
+    xy = np.ascontiguousarray(q[:, :2])
+    state_clear = _clearance(xy, scene)
+    unsafe_states = int(np.count_nonzero(~(state_clear > 0.0)))
+    min_clear = float(state_clear.min())
+    unsafe_seg: set[int] = set()
+    n_seg = len(xy) - 1
+    # Segments are processed in chunks so that the sample array stays small.
+    step = max(1, n_seg // max(1, int(np.hypot(*(xy[1:] - xy[:-1]).T).sum() / SEGMENT_RESOLUTION / _BATCH) + 1))
+    for lo in range(0, n_seg, step):
+        hi = min(n_seg, lo + step)
+        pts, seg = _segment_points(xy[lo:hi], xy[lo + 1 : hi + 1])
+        clear = _clearance(pts, scene)
+        bad = ~(clear > 0.0)
+        if bad.any():
+            unsafe_seg.update((seg[bad] + lo).tolist())
+        if len(clear):
+            min_clear = min(min_clear, float(clear.min()))
+    report = VerifyReport(unsafe_states, len(unsafe_seg), min_clear, len(xy), n_seg)
+    if not report.safe:
+        log.warning("path not free: %d unsafe states, %d unsafe segments", unsafe_states, len(unsafe_seg))
+    return report

@@ -1,0 +1,177 @@
+"""End-to-end tests of ``cbf-ompl bench`` and ``cbf-ompl plot``: database, Planner Arena, shards, Dask."""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from cbf_ompl import cli
+
+PLANNERS = "rrtstar,cbf-rrtstar,control-rrt,cbf-rrtstar-control"
+OUR_COLUMNS = {
+    "best_cost",
+    "first_solution_time",
+    "first_solution_vertices",
+    "graph_states",
+    "iterations",
+    "min_barrier",
+    "qp_solves",
+    "unsafe_states",
+}
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    from ompl import util as ou
+
+    logger = logging.getLogger("cbf_ompl")
+    level, handlers = logger.level, list(logger.handlers)
+    ompl_level = ou.getLogLevel()
+    yield
+    logger.setLevel(level)
+    logger.handlers[:] = handlers
+    ou.setLogLevel(ompl_level)
+
+
+def _bench(out: Path, planners: str, runs: int, time: str = "0.3", *extra: str) -> int:
+    argv = ["-q", "bench", "paper", "--robot", "unicycle", "--planners", planners, "--runs", str(runs)]
+    return cli.main([*argv, "--time", time, "--out", str(out), *extra])
+
+
+def _counts(db: Path) -> dict[str, int]:
+    con = sqlite3.connect(db)
+    try:
+        rows = con.execute(
+            "SELECT p.name, COUNT(*) FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid GROUP BY p.name"
+        ).fetchall()
+    finally:
+        con.close()
+    return dict(rows)
+
+
+@pytest.fixture(scope="module")
+def bench_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("bench")
+    assert _bench(out, PLANNERS, 2) == 0
+    return out
+
+
+def test_bench_writes_one_database_with_all_planners(bench_dir: Path) -> None:
+    db = bench_dir / "benchmark.db"
+    assert _counts(db) == {
+        "geometric_RRTstar": 2,
+        "geometric_CBFRRTstar": 2,
+        "control_ControlRRT": 2,
+        "control_CBFRRTstarControl": 2,
+    }
+    logs = sorted(p.name for p in (bench_dir / "logs").glob("*.log"))
+    assert logs == ["paper-unicycle-control-shard0.log", "paper-unicycle-geometric-shard0.log"]
+    for fig in ("convergence.png", "success.png", "paths.png"):
+        assert (bench_dir / fig).stat().st_size > 1000
+
+
+def test_bench_database_tables_and_columns(bench_dir: Path) -> None:
+    con = sqlite3.connect(bench_dir / "benchmark.db")
+    try:
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type IN ('table', 'view')")}
+        assert {"experiments", "plannerConfigs", "enums", "runs", "progress", "bestPlannerConfigs"} <= tables
+        columns = {r[1] for r in con.execute("PRAGMA table_info(runs)")}
+        assert OUR_COLUMNS | {"time", "solved", "status", "solution_length"} <= columns
+        ours = con.execute(
+            "SELECT r.graph_states, r.iterations, r.qp_solves FROM runs r JOIN plannerConfigs p "
+            "ON p.id = r.plannerid WHERE p.name LIKE '%CBFRRTstar%'"
+        ).fetchall()
+        assert len(ours) == 4 and all(g >= 1 and it >= 1 and q >= 1 for g, it, q in ours)
+        prog = con.execute(
+            "SELECT p.name, COUNT(*) FROM progress g JOIN runs r ON r.id = g.runid "
+            "JOIN plannerConfigs p ON p.id = r.plannerid GROUP BY p.name"
+        ).fetchall()
+        assert {name for name, n in prog if n > 0} >= {"geometric_CBFRRTstar", "control_CBFRRTstarControl"}
+        pcols = {r[1] for r in con.execute("PRAGMA table_info(progress)")}
+        assert {"time", "best_cost", "vertices", "iterations"} <= pcols
+        # Stock RRT* keeps OMPL's own best cost.
+        rrt = con.execute(
+            "SELECT r.best_cost, r.solved FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid "
+            "WHERE p.name = 'geometric_RRTstar'"
+        ).fetchall()
+        assert all(c is not None and c > 0 for c, solved in rrt if solved)
+    finally:
+        con.close()
+
+
+def test_bench_database_loads_in_planner_arena(bench_dir: Path) -> None:
+    database = pytest.importorskip("plannerarena.database", reason="plannerarena is not installed")
+    data = database.load_database(str(bench_dir / "benchmark.db"))
+    planners = set(data["planner_configs"]["planner"].cast(str).to_list())
+    assert {"RRTstar", "CBFRRTstar", "ControlRRT", "CBFRRTstarControl"} <= planners
+    assert "best cost" in data["attributes"]
+    progress = data["progress"]
+    assert progress.height > 0
+    assert "best cost" in progress.columns
+    ours = set(progress["planner"].cast(str).unique().to_list()) if "planner" in progress.columns else planners
+    assert {"CBFRRTstar", "CBFRRTstarControl"} <= ours
+
+
+def test_plot_redraws_figures(bench_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["plot", str(bench_dir / "benchmark.db"), "--out", str(tmp_path)]) == 0
+    written = capsys.readouterr().out.split()
+    assert {Path(p).name for p in written} >= {"convergence.png", "success.png", "paths.png"}
+    assert all(Path(p).stat().st_size > 1000 for p in written)
+
+
+def test_jobs_two_gives_same_runs_as_jobs_one(tmp_path: Path) -> None:
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert _bench(one, "rrt,control-rrt", 3, "0.2", "--jobs", "1", "--no-plots") == 0
+    assert _bench(two, "rrt,control-rrt", 3, "0.2", "--jobs", "2", "--no-plots") == 0
+    assert _counts(one / "benchmark.db") == _counts(two / "benchmark.db") == {
+        "geometric_RRT": 3,
+        "control_ControlRRT": 3,
+    }
+    assert len(list((two / "logs").glob("*.log"))) == 4
+
+
+def test_dask_local_cluster(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        assert _bench(tmp_path, "rrt,control-rrt", 2, "0.2", "--jobs", "2", "--dask", cluster.scheduler_address,
+                      "--no-plots") == 0
+    assert _counts(tmp_path / "benchmark.db") == {"geometric_RRT": 2, "control_ControlRRT": 2}
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--planners", "rrt,nope", "--runs", "1", "--time", "0.1"], "unknown planner"),
+        (["--planners", "rrt,rrt", "--runs", "1", "--time", "0.1"], "twice"),
+        (["--planners", "rrt", "--runs", "0", "--time", "0.1"], "--runs"),
+        (["--planners", "rrt", "--runs", "1", "--time", "0"], "--time"),
+        (["--planners", "rrt", "--runs", "1", "--time", "0.1", "--jobs", "0"], "--jobs"),
+    ],
+)
+def test_bench_bad_arguments(tmp_path: Path, extra: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["bench", "paper", "--robot", "unicycle", "--out", str(tmp_path), *extra]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_bench_bad_scene_and_robot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    base = ["--planners", "rrt", "--runs", "1", "--time", "0.1", "--out", str(tmp_path)]
+    assert cli.main(["bench", "paper", "missing.toml", "--robot", "unicycle", *base]) == 2
+    assert cli.main(["bench", "paper", "--robot", "tank", *base]) == 2
+    err = capsys.readouterr().err
+    assert "scene" in err and "unknown robot" in err and "Traceback" not in err
+
+
+def test_plot_bad_database(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "x.db"
+    bad.write_text("not sqlite")
+    assert cli.main(["plot", str(bad)]) == 2
+    assert cli.main(["plot", str(tmp_path / "none.db")]) == 2
+    assert "Traceback" not in capsys.readouterr().err
