@@ -40,7 +40,7 @@ from cbf_ompl.benchmark import run_benchmark
 log = logging.getLogger("cbf_ompl.benchmarks.paper_simulation")
 
 #: The planners of the paper's comparison, on the geometric setup.
-PLANNERS = ("rrtstar", "cbf-rrtstar", "adaptive-cbf-rrtstar")
+PLANNERS = ("rrtstar", "cbf-rrt", "cbf-rrtstar", "adaptive-cbf-rrtstar")
 #: Vertex counts at which the median cost is reported (the paper's table).
 VERTEX_MARKS = (200, 400, 800)
 

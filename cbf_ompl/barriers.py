@@ -85,6 +85,22 @@ class Barrier(ABC):
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         """Exact :math:`\\min_{s \\in [0, 1]} h_k(p_0 + s (p_1 - p_0))`, shape ``(N, K)``."""
 
+    def tube_lower_bound(
+        self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray
+    ) -> FloatArray:
+        """A lower bound of :math:`h` on every point within ``deviation`` of the segment.
+
+        The robot's continuous motion over a step is not the straight chord
+        between the two samples (a unicycle drives an arc, a double
+        integrator a parabola) but stays within a known distance
+        :math:`\delta` of it (:meth:`~cbf_ompl.robots.Robot.chord_deviation`);
+        the safety gate checks the whole tube. ``seg_min`` is the exact
+        :meth:`segment_minimum`, ``deviation`` has shape ``(N,)``. The default,
+        for barriers without a bound, gives ``-inf`` wherever ``deviation > 0``
+        (such steps are refused: conservative).
+        """
+        return np.where(deviation[:, None] > 0.0, -np.inf, seg_min)
+
     def segment_interior_minimum(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
         """Like :meth:`segment_minimum` but may leave out the two end points.
 
@@ -143,6 +159,8 @@ class EllipseBarrier(Barrier):
         self._coeffs = list(
             zip(c[:, 0].tolist(), c[:, 1].tolist(), self._e11.tolist(), self._e12x2.tolist(), self._e22.tolist())
         )
+        #: Largest eigenvalue of each :math:`E` (:math:`1/\min(\tilde a, \tilde b)^2`).
+        self.lambda_max: FloatArray = 1.0 / ab.min(axis=1) ** 2
 
     @property
     def num_barriers(self) -> int:
@@ -201,6 +219,20 @@ class EllipseBarrier(Barrier):
         dy = (a[:, 1:2] + s * ddy) - self.centers[None, :, 1]
         return e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
 
+    def tube_lower_bound(
+        self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray
+    ) -> FloatArray:
+        r"""Convexity: for :math:`p' = p + e`, :math:`p` on the segment, :math:`|e| \le \delta`,
+        :math:`h(p') \ge h(p) + \nabla h(p)^\top e \ge m - (|\nabla h(p_0)| + 2\lambda_{max}|p_1 - p_0|)\,\delta`,
+        with :math:`m` the segment minimum (:math:`\nabla h` is :math:`2\lambda_{max}`-Lipschitz).
+        """
+        g0 = self.compute_gradient(p0)
+        gnorm = np.sqrt(g0[:, :, 0] ** 2 + g0[:, :, 1] ** 2)
+        d = _points(p1) - _points(p0)
+        length = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+        slope = gnorm + 2.0 * self.lambda_max[None, :] * length[:, None]
+        return seg_min - slope * deviation[:, None]
+
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         a, b = _points(p0), _points(p1)
         h_inner = self.segment_interior_minimum(a, b)
@@ -256,6 +288,13 @@ class HalfPlaneBarrier(Barrier):
     def segment_interior_minimum(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
         return np.full((len(_points(p0)), self.num_barriers), np.inf)
 
+    def tube_lower_bound(
+        self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray
+    ) -> FloatArray:
+        # Affine: h(p + e) = h(p) - n.e >= seg_min - |n| delta.
+        norms = np.sqrt(self.normals[:, 0] ** 2 + self.normals[:, 1] ** 2)
+        return seg_min - norms[None, :] * deviation[:, None]
+
 
 class BarrierSet:
     """Several barriers stacked: the safe set is the intersection of theirs.
@@ -273,6 +312,8 @@ class BarrierSet:
             [np.full(b.num_barriers, b.strict) for b in self.barriers] or [np.zeros(0, bool)]
         )
         self._threshold = np.where(self._strict, 0.0, -np.nextafter(0.0, 1.0))
+        bounds = np.cumsum([0] + [b.num_barriers for b in self.barriers])
+        self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
     @property
     def strict_mask(self) -> NDArray[np.bool_]:
@@ -311,7 +352,7 @@ class BarrierSet:
         return np.all(h > self._threshold, axis=1)
 
     def segment_check(
-        self, p0: FloatArray, p1: FloatArray, h0: FloatArray
+        self, p0: FloatArray, p1: FloatArray, h0: FloatArray, deviation: FloatArray | None = None
     ) -> tuple[NDArray[np.bool_], FloatArray]:
         """The safety gate's question, reusing the values at the start.
 
@@ -321,19 +362,31 @@ class BarrierSet:
             Segment ends, ``(N, 2)``.
         h0
             :meth:`compute_barrier` at ``p0``, ``(N, K_total)``.
+        deviation
+            ``(N,)`` largest distance of the robot's actual motion from the
+            chord (see :meth:`Barrier.tube_lower_bound`); None or zero checks
+            the chord alone.
 
         Returns
         -------
         ok, h1
-            Whether every whole segment is safe (same answer as
-            :meth:`segment_is_safe`), and the barrier values at ``p1``.
+            Whether every whole segment (and tube) is safe, and the barrier
+            values at ``p1``. Without a deviation, ``ok`` is exactly
+            :meth:`segment_is_safe`.
         """
         h1 = self.compute_barrier(p1)
         ok = self._ok(h0) & self._ok(h1)
-        for bar in self.barriers:
+        tube = deviation is not None and bool(np.any(deviation > 0.0))
+        for bar, sl in zip(self.barriers, self._slices):
+            if not (bar.has_interior_minimum or tube):
+                continue
+            seg_min = np.minimum(h0[:, sl], h1[:, sl])
             if bar.has_interior_minimum:
-                inner = bar.segment_interior_minimum(p0, p1)
-                ok &= np.all(inner > 0.0 if bar.strict else inner >= 0.0, axis=1)
+                seg_min = np.minimum(seg_min, bar.segment_interior_minimum(p0, p1))
+            if tube:
+                assert deviation is not None
+                seg_min = bar.tube_lower_bound(p0, p1, seg_min, deviation)
+            ok &= np.all(seg_min > 0.0 if bar.strict else seg_min >= 0.0, axis=1)
         return ok, h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:

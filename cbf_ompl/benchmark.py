@@ -35,6 +35,7 @@ import io
 import json
 import logging
 import math
+import os
 import sqlite3
 import threading
 import time
@@ -48,11 +49,13 @@ import numpy as np
 from .exceptions import CbfOmplError, ParameterError
 
 __all__ = [
+    "CHUNK_RUNS",
     "OUR_PROPERTIES",
     "ShardResult",
     "ShardSpec",
     "make_shards",
     "merge_logs",
+    "merge_existing_logs",
     "run_benchmark",
     "run_shard",
 ]
@@ -74,6 +77,9 @@ OUR_PROPERTIES = (
 )
 #: Run properties added to stock planners' runs (from the independent check).
 _STOCK_PROPERTIES = ("min barrier REAL", "unsafe segments INTEGER", "unsafe states INTEGER")
+#: Runs per Benchmark inside a shard: each chunk's log is saved as soon as its
+#: runs finish, so an interrupted benchmark keeps every finished chunk.
+CHUNK_RUNS = 5
 # Nodes kept per tree in extras.json (best run per planner), to bound its size.
 _MAX_TREE_EDGES = 4000
 
@@ -99,7 +105,13 @@ class ShardSpec:
 
     @property
     def log_path(self) -> Path:
-        return Path(self.log_dir) / f"{self.experiment}-shard{self.index}.log"
+        """Log of the shard's first chunk (see :meth:`chunk_log_path`)."""
+        return self.chunk_log_path(0)
+
+    def chunk_log_path(self, chunk: int) -> Path:
+        """Log of chunk ``chunk`` of this shard (chunk 0 has the plain shard name)."""
+        part = "" if chunk == 0 else f"-part{chunk}"
+        return Path(self.log_dir) / f"{self.experiment}-shard{self.index}{part}.log"
 
 
 @dataclass
@@ -108,6 +120,7 @@ class ShardResult:
 
     log: str
     runs: int
+    logs: list[str] = field(default_factory=list)
     best: dict[str, Any] = field(default_factory=dict)
     adaptations: list[dict[str, Any]] = field(default_factory=list)
     scene: dict[str, Any] | None = None
@@ -158,7 +171,12 @@ def _states_of(path: Any, robot: Any, control: bool) -> np.ndarray:
 
 
 def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardResult:
-    """Run one shard's Benchmark, complete our runs in place and save its log.
+    """Run one shard's Benchmarks, complete our runs in place and save their logs.
+
+    The shard's runs are split into chunks of at most :data:`CHUNK_RUNS`
+    runs, each its own ``ompl.tools.Benchmark`` on the same setup, whose log
+    is written (atomically, through a temporary file) as soon as its runs
+    finish; an interrupted shard therefore keeps its finished chunks.
 
     Parameters
     ----------
@@ -170,7 +188,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     from ompl import tools as ot
     from ompl import util as ou
 
-    from .plan import dense_polyline, path_length
+    from .plan import dense_polyline, package_versions, path_length
     from .planners import get_spec, make_setup
     from .propagator import CbfQpPropagator
     from .robots import make_robot
@@ -203,10 +221,6 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
             return specs[name]
         hits = [ps for label, ps in specs.items() if name.endswith(label)]
         return hits[0] if len(hits) == 1 else None
-    bench = ot.Benchmark(setup, spec.experiment)
-    for ps in specs.values():
-        bench.addPlannerAllocator(lambda si_, ps=ps: ps.make_planner(si_, scene, robot))
-
     extra: dict[str, list[dict[str, Any]]] = {}
     best: dict[str, Any] = {}
     adaptations: list[dict[str, Any]] = []
@@ -294,47 +308,75 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
                 best[name] = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, ps, robot, si)}
         extra.setdefault(name, []).append({"props": props, "progress": progress})
 
-    bench.setPreRunEvent(pre)
-    bench.setPostRunEvent(post)
-    req = ot.Request(
-        maxTime=spec.time_limit,
-        maxMem=8192.0,
-        runCount=spec.runs,
-        timeBetweenUpdates=0.05,
-        displayProgress=False,
-        saveConsoleOutput=False,
-        simplify=False,
-    )
-    bench.benchmark(req)
-    exp = bench.getRecordedExperimentData()
-    for pl in exp.planners:
-        name = pl.name.split("_", 1)[1]
-        ps = resolve(name)
-        rows = extra.get(name, [])
-        if ps is None:
-            continue
-        # exp.planners[i].runs[j] are references into the C++ data, unlike
-        # the copy the post-run event sees.
-        for run, e in zip(pl.runs, rows):
-            for k, v in e["props"].items():
-                run[k] = v
-        pl.common["registry name VARCHAR(64)"] = ps.name
-        if not ps.ours:
-            _stock_first_solution(pl, ps)
-        if ps.ours:
-            pl.progressPropertyNames = sorted(["time REAL", *_planner_progress_names()])
-            pl.runsProgressData = [e["progress"] for e in rows]
-    path = spec.log_path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    bench.saveResultsToFile(str(path))
-    # Benchmark's events close over the setup: drop every reference here so
-    # the cycle is collected now rather than reported as a nanobind leak at
-    # interpreter exit.
-    bench.setPreRunEvent(_noop_pre)
-    bench.setPostRunEvent(_noop_post)
-    del bench, pre, post, setup, si, parts, exp, cbf_prop, plain_prop, current
+    versions = package_versions()
+    settings = {"seed INTEGER": str(int(spec.seed))}
+    settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
+    logs: list[str] = []
+    remaining = spec.runs
+    chunk = 0
+    while remaining > 0:
+        count = min(CHUNK_RUNS, remaining)
+        extra.clear()
+        bench = ot.Benchmark(setup, spec.experiment)
+        for ps in specs.values():
+            bench.addPlannerAllocator(lambda si_, ps=ps: ps.make_planner(si_, scene, robot))
+        bench.addExperimentParameter("shard_seed", "INTEGER", str(int(spec.seed)))
+        bench.addExperimentParameter("chunk", "INTEGER", str(chunk))
+        for name, value in versions.items():
+            bench.addExperimentParameter(f"{name.replace('-', '_')}_version", "VARCHAR(32)", value or "none")
+        bench.setPreRunEvent(pre)
+        bench.setPostRunEvent(post)
+        req = ot.Request(
+            maxTime=spec.time_limit,
+            maxMem=8192.0,
+            runCount=count,
+            timeBetweenUpdates=0.05,
+            displayProgress=False,
+            saveConsoleOutput=False,
+            simplify=False,
+        )
+        bench.benchmark(req)
+        exp = bench.getRecordedExperimentData()
+        for pl in exp.planners:
+            name = pl.name.split("_", 1)[1]
+            ps = resolve(name)
+            rows = extra.get(name, [])
+            if ps is None:
+                continue
+            # exp.planners[i].runs[j] are references into the C++ data, unlike
+            # the copy the post-run event sees.
+            for run, e in zip(pl.runs, rows):
+                for k, v in e["props"].items():
+                    run[k] = v
+            pl.common["registry name VARCHAR(64)"] = ps.name
+            for k, v in settings.items():
+                pl.common[k] = v
+            if not ps.ours:
+                _stock_first_solution(pl, ps)
+            if ps.ours:
+                pl.progressPropertyNames = sorted(["time REAL", *_planner_progress_names()])
+                pl.runsProgressData = [e["progress"] for e in rows]
+        path = spec.chunk_log_path(chunk)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Written under a temporary name and renamed, so that a run killed
+        # while saving never leaves a truncated *.log to be merged.
+        tmp = path.with_name(path.name + ".tmp")
+        bench.saveResultsToFile(str(tmp))
+        os.replace(tmp, path)
+        logs.append(str(path))
+        # Benchmark's events close over the setup: drop every reference here
+        # so the cycle is collected now rather than reported as a nanobind
+        # leak at interpreter exit.
+        bench.setPreRunEvent(_noop_pre)
+        bench.setPostRunEvent(_noop_post)
+        del bench, exp
+        remaining -= count
+        chunk += 1
+    del pre, post, setup, si, parts, cbf_prop, plain_prop, current
     gc.collect()
-    return ShardResult(log=str(path), runs=spec.runs, best=best, adaptations=adaptations, scene=scene.to_dict())
+    return ShardResult(
+        log=logs[0], runs=spec.runs, logs=logs, best=best, adaptations=adaptations, scene=scene.to_dict()
+    )
 
 
 def _noop_pre(planner: Any) -> None:
@@ -397,6 +439,25 @@ def _tree(planner: Any, ps: Any, robot: Any, si: Any) -> list[list[list[float]]]
         for j in pd.getEdges(i):
             edges.append([list(xy[i]), list(xy[int(j)])])
     return edges
+
+
+def merge_existing_logs(out_dir: Path) -> Path | None:
+    """Build ``out_dir/benchmark.db`` from whatever logs ``out_dir/logs`` holds.
+
+    For a benchmark that was interrupted (or whose workers died): every
+    chunk whose runs finished has its log there.
+
+    Returns
+    -------
+    Path or None
+        The database, or None when there is no log yet.
+    """
+    logs = sorted(str(p) for p in (Path(out_dir) / "logs").glob("*.log"))
+    if not logs:
+        return None
+    db = Path(out_dir) / "benchmark.db"
+    merge_logs(db, logs)
+    return db
 
 
 def merge_logs(db: Path, logs: Sequence[str | Path]) -> None:
@@ -587,11 +648,16 @@ def run_benchmark(
     if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
         raise ParameterError("time", time_limit, "must be a positive number of seconds")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     log_dir = out_dir / "logs"
-    log_dir.mkdir(exist_ok=True)
-    for old in log_dir.glob("*.log"):
-        old.unlink()  # a previous benchmark's logs must not be merged into this one
+    try:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        for old in [*log_dir.glob("*.log"), *log_dir.glob("*.log.tmp")]:
+            old.unlink()  # a previous benchmark's logs must not be merged into this one
+        probe = log_dir / ".write-test"
+        probe.write_text("", encoding="utf-8")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError("out", str(out_dir), f"cannot write there: {e.strerror or e}") from e
     shards = make_shards(scenes, robot, planners, runs, time_limit, jobs, seed, log_dir)
     total = sum(s.runs * len(s.planners) for s in shards)
     bar = _Progress(total, progress_bar)
@@ -601,10 +667,18 @@ def run_benchmark(
             results = _run_dask(shards, dask_address, bar)
         else:
             results = _run_local(shards, jobs, bar)
+    except KeyboardInterrupt:
+        bar.close()
+        # Keep what finished: every completed chunk has its log.
+        partial = merge_existing_logs(out_dir)
+        if partial is not None:
+            log.warning("interrupted: database %s built from the finished runs' logs", partial)
+        raise
     finally:
         bar.close()
     db = out_dir / "benchmark.db"
-    merge_logs(db, [r["log"] for r in results])
+    logs = [p for r in results for p in (r.get("logs") or [r["log"]])]
+    merge_logs(db, logs)
     extras = _merge_extras(results)
     extras["first_solution"] = _add_first_solution_times(db)
     (out_dir / "extras.json").write_text(json.dumps(extras), encoding="utf-8")
@@ -625,7 +699,7 @@ def run_benchmark(
     log.info("benchmark database %s (%d runs)", db, sum(counts.values()))
     return {
         "database": str(db),
-        "logs": [r["log"] for r in results],
+        "logs": logs,
         "runs": {str(k): int(v) for k, v in sorted(counts.items())},
         "figures": figures,
         "wall_time": time.perf_counter() - t0,

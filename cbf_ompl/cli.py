@@ -245,6 +245,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         _error_line(str(exc))
         return EXIT_ERROR
+    except OSError as exc:
+        # An I/O failure the command did not anticipate (disk full, a path
+        # that vanished): still one line, never a traceback.
+        if verbosity >= 2:
+            traceback.print_exc()
+        _error_line(f"{type(exc).__name__}: {exc}")
+        return EXIT_ERROR
     except KeyboardInterrupt:
         if verbosity >= 2:
             traceback.print_exc()
@@ -396,6 +403,31 @@ def _plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the scene, the tree and the path")
 
 
+def _check_output(field: str, path: Path, *, directory: bool = False) -> None:
+    """Fail early, with a one-line error, if ``path`` (a file, or a folder) cannot be written.
+
+    Creates the folder (``path`` itself when ``directory``, else its parent)
+    and writes and removes a probe file in it.
+
+    Raises
+    ------
+    ParameterError
+        On field ``field`` when the folder cannot be created or written.
+    """
+    from cbf_ompl.exceptions import ParameterError
+
+    folder = path if directory else path.parent
+    if not directory and path.is_dir():
+        raise ParameterError(field, str(path), "is a folder; give a file name")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".{PROG}-write-test"
+        probe.write_text("", encoding="utf-8")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError(field, str(path), f"cannot write there: {e.strerror or e}") from e
+
+
 def _load_problem(scene_arg: str, robot_name: str) -> tuple[Any, Any]:
     from cbf_ompl.robots import make_robot
     from cbf_ompl.scene import load_scene
@@ -413,13 +445,22 @@ def _plan_run(args: argparse.Namespace) -> int:
 
     get_spec(args.planner)  # unknown names fail before any scene work
     scene, robot = _load_problem(args.scene, args.robot)
+    # Unwritable outputs fail before planning, not after.
+    if args.json is not None:
+        _check_output("--json", args.json)
+    if args.plot is not None:
+        _check_output("--plot", args.plot)
     from cbf_ompl.plan import plan_once
 
     result = plan_once(scene, robot, args.planner, args.time, args.seed, with_tree=args.plot is not None)
     rec = result.record
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rec) + "\n", encoding="utf-8")
+        try:
+            args.json.write_text(json.dumps(rec) + "\n", encoding="utf-8")
+        except OSError as e:
+            from cbf_ompl.exceptions import ParameterError
+
+            raise ParameterError("--json", str(args.json), f"cannot write: {e.strerror or e}") from e
     if args.plot is not None:
         from cbf_ompl.plotting import plot_plan
 
@@ -462,6 +503,7 @@ def _bench_run(args: argparse.Namespace) -> int:
         get_spec(name)
     for scene_arg in args.scenes:
         _load_problem(scene_arg, args.robot)
+    _check_output("--out", args.out, directory=True)
     summary = run_benchmark(
         scenes=args.scenes,
         robot=args.robot,
@@ -488,6 +530,8 @@ def _plot_arguments(parser: argparse.ArgumentParser) -> None:
 def _plot_run(args: argparse.Namespace) -> int:
     from cbf_ompl.plotting import plot_benchmark
 
+    if args.out is not None:
+        _check_output("--out", args.out, directory=True)
     for path in plot_benchmark(args.db, args.out):
         print(path)
     return EXIT_OK

@@ -35,9 +35,11 @@ from .setups import setup_parts
 from .verify import verify_path
 
 __all__ = [
+    "PACKAGES",
     "POLL_PERIOD",
     "PlanResult",
     "dense_polyline",
+    "package_versions",
     "path_length",
     "plan_once",
     "planner_tree",
@@ -54,6 +56,28 @@ POLL_PERIOD = 0.05
 _BARRIER_SPACING = 0.01
 
 FloatArray = NDArray[np.float64]
+
+#: Distributions whose versions a run record carries (reproducibility).
+PACKAGES = ("cbf-ompl", "ompl", "numpy", "daqp", "qpsolvers", "proxsuite")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of :data:`PACKAGES` (None for one that is not installed).
+
+    Returns
+    -------
+    dict
+        Distribution name -> version string, in :data:`PACKAGES` order.
+    """
+    from importlib import metadata
+
+    out: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
 
 @dataclass
@@ -203,8 +227,10 @@ def plan_once(
         ``vertices``, ``iterations``, ``qp_solves``, ``min_barrier``
         (smallest barrier value along the path, sampled every centimetre),
         ``unsafe_states`` and ``unsafe_segments`` (independent check,
-        :func:`cbf_ompl.verify.verify_path`) and ``path`` (the dense states,
-        lists of floats). Values that do not apply to a planner are None.
+        :func:`cbf_ompl.verify.verify_path`), ``versions`` (installed
+        versions of :data:`PACKAGES`, see :func:`package_versions`) and
+        ``path`` (the dense states, lists of floats). Values that do not
+        apply to a planner are None.
 
     Raises
     ------
@@ -267,6 +293,7 @@ def plan_once(
         "min_barrier": min_barrier,
         "unsafe_states": unsafe_states,
         "unsafe_segments": unsafe_segments,
+        "versions": package_versions(),
         "path": states.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []

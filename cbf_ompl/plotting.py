@@ -40,6 +40,8 @@ FloatArray = NDArray[np.float64]
 
 # Grid (vertex counts, times) on which the convergence curves are evaluated.
 _GRID_POINTS = 60
+# Tables every database written by ompl.tools.readBenchmarkLog has.
+_REQUIRED_TABLES = frozenset({"experiments", "plannerConfigs", "runs"})
 # Two-sided 95% normal quantile, for the confidence band of the mean.
 _Z95 = 1.959964
 
@@ -92,9 +94,12 @@ def _draw_tree_and_path(ax: Any, tree: Sequence[Any], path: Any, color: str, lab
 
 def _save(fig: Any, out: Path) -> Path:
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110)
+    except OSError as e:
+        raise ParameterError("out", str(out), f"cannot write the figure: {e.strerror or e}") from e
     log.info("wrote %s", out)
     return out
 
@@ -249,13 +254,32 @@ def plot_benchmark(db: Path, out_dir: Path | None = None) -> list[Path]:
         raise ParameterError("db", str(db), "no such file")
     try:
         con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-        runs = _read_runs(con)
-        prog = _progress(con)
-        con.close()
+        try:
+            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type IN ('table', 'view')")}
+            missing = sorted(_REQUIRED_TABLES - tables)
+            if missing:
+                reason = f"not a benchmark database (no table {', '.join(missing)}; written by 'cbf-ompl bench'?)"
+                raise ParameterError("db", str(db), reason)
+            runs = _read_runs(con)
+            prog = _progress(con)
+        finally:
+            con.close()
     except sqlite3.DatabaseError as e:
         raise ParameterError("db", str(db), f"not a benchmark database ({e})") from e
+    if not runs:
+        raise ParameterError("db", str(db), "the benchmark database has no runs")
     extras_path = db.parent / "extras.json"
-    extras: dict[str, Any] = json.loads(extras_path.read_text()) if extras_path.is_file() else {}
+    extras: dict[str, Any] = {}
+    if extras_path.is_file():
+        try:
+            loaded = json.loads(extras_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            log.warning("ignoring unreadable %s (%s): no path or tree figures", extras_path, e)
+        else:
+            if isinstance(loaded, dict):
+                extras = loaded
+            else:
+                log.warning("ignoring %s: not a JSON object", extras_path)
     # first-solution data come from the sidecar for stock planners too.
     first = extras.get("first_solution", {})
     for r in runs:

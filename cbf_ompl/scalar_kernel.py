@@ -106,9 +106,11 @@ class ScalarKernel:
         self.max_backtracks = max_backtracks
         self.ellipses: list[tuple[float, float, float, float, float]] = []
         self.planes: list[tuple[float, float, float]] = []
+        self.lambda_max: list[float] = []
         for bar in barriers.barriers:
             if isinstance(bar, EllipseBarrier):
                 self.ellipses.extend(bar._coeffs)
+                self.lambda_max.extend(bar.lambda_max.tolist())
             elif isinstance(bar, HalfPlaneBarrier):
                 self.planes.extend(
                     zip(bar.normals[:, 0].tolist(), bar.normals[:, 1].tolist(), bar.offsets.tolist())
@@ -255,8 +257,15 @@ class ScalarKernel:
         return s
 
     # ------------------------------------------------------------ the gate
-    def _gate(self, q: State, q1: State, h0: Sequence[float]) -> list[float] | None:
-        """Barrier values at ``q1`` if the step is admissible, else None."""
+    def _gate(
+        self, q: State, q1: State, h0: Sequence[float], deviation: float
+    ) -> list[float] | None:
+        """Barrier values at ``q1`` if the step is admissible, else None.
+
+        Same test as the batched gate: the exact segment minimum, lowered by
+        the tube bound when the motion deviates from the chord (see
+        :meth:`cbf_ompl.barriers.Barrier.tube_lower_bound`).
+        """
         robot = self.robot
         if not robot.state_limits_ok_s(q1):
             return None
@@ -271,12 +280,15 @@ class ScalarKernel:
                 return None
         ddx = x1 - x0
         ddy = y1 - y0
+        length = math.hypot(ddx, ddy) if deviation > 0.0 else 0.0
         for k, (cx, cy, e11, e12x2, e22) in enumerate(self.ellipses):
             dx0 = x0 - cx
             dy0 = y0 - cy
+            gx = 2.0 * e11 * dx0 + e12x2 * dy0
+            gy = e12x2 * dx0 + 2.0 * e22 * dy0
+            slope = (math.hypot(gx, gy) + 2.0 * self.lambda_max[k] * length) * deviation if deviation > 0.0 else 0.0
             # Convexity: h(p0 + s d) >= h(p0) + s grad(h)(p0).d >= h0 + min(0, grad.d).
-            gd = (2.0 * e11 * dx0 + e12x2 * dy0) * ddx + (e12x2 * dx0 + 2.0 * e22 * dy0) * ddy
-            if h0[k] + min(0.0, gd) > _LOWER_BOUND_SLACK:
+            if h0[k] + min(0.0, gx * ddx + gy * ddy) - slope > _LOWER_BOUND_SLACK:
                 continue
             quad = e11 * ddx * ddx + e12x2 * ddx * ddy + e22 * ddy * ddy
             lin = e11 * dx0 * ddx + 0.5 * e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
@@ -284,8 +296,14 @@ class ScalarKernel:
             s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
             dx = (x0 + s * ddx) - cx
             dy = (y0 + s * ddy) - cy
-            if not e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0 > 0.0:
+            inner = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
+            seg_min = min(h0[k], h1[k], inner)
+            if not seg_min - slope > 0.0:
                 return None
+        if deviation > 0.0:
+            for j, (n0, n1, _) in enumerate(self.planes):
+                if not min(h0[ne + j], h1[ne + j]) - math.hypot(n0, n1) * deviation >= 0.0:
+                    return None
         return h1
 
     def _advance(
@@ -302,7 +320,7 @@ class ScalarKernel:
                 w0 *= 0.5
                 w1 *= 0.5
             q1 = robot.integrate_s(q, w0, w1, dt)
-            h1 = self._gate(q, q1, h)
+            h1 = self._gate(q, q1, h, robot.chord_deviation_s(q, w0, w1, dt))
             if h1 is not None:
                 traj.states.append(q1)
                 traj.inputs.append((w0, w1))

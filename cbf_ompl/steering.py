@@ -281,10 +281,13 @@ class _LockstepSteering:
         return s, t
 
     def _gate(
-        self, q: FloatArray, q_new: FloatArray, h0: FloatArray
+        self, q: FloatArray, q_new: FloatArray, h0: FloatArray, w: FloatArray, dt: float | FloatArray
     ) -> tuple[NDArray[np.bool_], FloatArray]:
-        """Whether each step ``q -> q_new`` is admissible, and the barrier values at ``q_new``."""
-        ok, h1 = self.barriers.segment_check(self.robot.position(q), self.robot.position(q_new), h0)
+        """Whether each step ``q -> q_new`` under ``w`` is admissible, and the barrier values at ``q_new``."""
+        deviation = self.robot.chord_deviation(q, w, dt)
+        ok, h1 = self.barriers.segment_check(
+            self.robot.position(q), self.robot.position(q_new), h0, deviation
+        )
         return ok & self.robot.state_limits_ok(q_new), h1
 
     def _safe_step(
@@ -292,14 +295,14 @@ class _LockstepSteering:
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
         step = self.dt if dt is None else dt
         q_new = self.robot.integrate(q, w, step)
-        ok, h1 = self._gate(q, q_new, h0)
+        ok, h1 = self._gate(q, q_new, h0, w, step)
         for _ in range(self.max_backtracks):
             bad = np.flatnonzero(~ok)
             if not len(bad):
                 break
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
-            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad])
+            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step)
         return q_new, w, ok, h1
 
     def safe_step(
@@ -632,7 +635,9 @@ class ExactSteering(_LockstepSteering):
         st = np.array(states)
         if len(st) > 1:
             h0 = self.barriers.compute_barrier(robot.position(st[:-1]))
-            if not self._gate(st[:-1], st[1:], h0)[0].all():
+            w_all = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
+            taus = np.array([tau for _, tau in pieces], dtype=float)
+            if not self._gate(st[:-1], st[1:], h0, w_all, taus)[0].all():
                 return None
         w_arr = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
         return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)

@@ -10,7 +10,10 @@ ellipse's frame, :math:`(x/\tilde a)^2 + (y/\tilde b)^2 \le 1` with the
 inflated semi-axes :math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`;
 it is out of bounds when outside the (inclusive) bounds box. Segments
 between consecutive states are sampled every :data:`SEGMENT_RESOLUTION`
-metres, ends included.
+metres, ends included. Where the path carries controls (the inputs held
+between consecutive states, as in an ``oc.PathControl``), each is checked
+against the robot's input box ``robot.input_low <= w <= robot.input_high``
+(within :data:`INPUT_TOLERANCE`).
 """
 
 from __future__ import annotations
@@ -23,7 +26,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .exceptions import ParameterError
+
 __all__ = [
+    "INPUT_TOLERANCE",
     "SEGMENT_RESOLUTION",
     "VerifyReport",
     "verify_path",
@@ -33,6 +39,9 @@ log = logging.getLogger(__name__)
 
 #: Sampling step along each segment [m] (1 mm).
 SEGMENT_RESOLUTION = 1e-3
+#: Allowed excess of an input over its bound, relative to ``max(1, |bound|)``
+#: (QP solvers meet bounds to about 1e-12).
+INPUT_TOLERANCE = 1e-9
 # Points checked per batch, to bound memory on long paths with many obstacles.
 _BATCH = 200_000
 
@@ -56,6 +65,11 @@ class VerifyReport:
         ``inf`` for an empty path in an obstacle-free scene.
     states, segments
         Number of states and segments checked.
+    unsafe_inputs
+        Number of controls outside the robot's input bounds (0 when the path
+        carries no controls).
+    inputs
+        Number of controls checked.
     """
 
     unsafe_states: int
@@ -63,11 +77,13 @@ class VerifyReport:
     min_clearance: float
     states: int
     segments: int
+    unsafe_inputs: int = 0
+    inputs: int = 0
 
     @property
     def safe(self) -> bool:
-        """True when no state and no segment is unsafe."""
-        return self.unsafe_states == 0 and self.unsafe_segments == 0
+        """True when no state, no segment and no input is unsafe."""
+        return self.unsafe_states == 0 and self.unsafe_segments == 0 and self.unsafe_inputs == 0
 
 
 def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
@@ -111,7 +127,27 @@ def _segment_points(p0: NDArray[np.float64], p1: NDArray[np.float64]) -> tuple[N
     return pts, seg
 
 
-def verify_path(states: ArrayLike, scene: Any, robot: Any = None) -> VerifyReport:
+def _unsafe_inputs(controls: ArrayLike, robot: Any, n_segments: int) -> tuple[int, int]:
+    """Count the controls outside the robot's input box; returns ``(unsafe, checked)``."""
+    if robot is None:
+        raise ParameterError("robot", None, "controls are checked against the robot's input bounds: give the robot")
+    w = np.asarray(controls, dtype=float)
+    low = np.asarray(robot.input_low, dtype=float).ravel()
+    high = np.asarray(robot.input_high, dtype=float).ravel()
+    if w.ndim == 1 and len(low) == 1:
+        w = w[:, None]
+    if w.ndim != 2 or w.shape[1] != len(low) or len(w) != n_segments:
+        raise ParameterError(
+            "controls", w.shape, f"must have shape ({n_segments}, {len(low)}): one input per segment"
+        )
+    tol_lo = INPUT_TOLERANCE * np.maximum(1.0, np.abs(low))
+    tol_hi = INPUT_TOLERANCE * np.maximum(1.0, np.abs(high))
+    # NaN compares False, so a NaN input is unsafe.
+    ok = (w >= low - tol_lo) & (w <= high + tol_hi)
+    return int(np.count_nonzero(~ok.all(axis=1))), len(w)
+
+
+def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: ArrayLike | None = None) -> VerifyReport:
     """Check every state and every segment of a path against the scene.
 
     Parameters
@@ -123,18 +159,29 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None) -> VerifyRepor
         The :class:`~cbf_ompl.scene.Scene` (only its bounds, obstacles and
         robot radius are read).
     robot
-        The robot; unused except for documentation symmetry with the
-        planners (its reference point is the state's first two entries).
+        The robot. Needed only with ``controls`` (for ``input_low`` and
+        ``input_high``); the reference point is the state's first two entries.
+    controls
+        Optional ``(L - 1, m)`` physical inputs, ``controls[i]`` held from
+        state ``i`` to state ``i + 1`` (e.g. ``oc.PathControl.getControl(i)``).
 
     Returns
     -------
     VerifyReport
-        Counts of unsafe states and segments and the minimum clearance.
+        Counts of unsafe states, segments and inputs and the minimum clearance.
+
+    Raises
+    ------
+    ParameterError
+        If ``states`` or ``controls`` have the wrong shape, or ``controls``
+        is given without ``robot``.
     """
-    del robot
     q = np.asarray(states, dtype=float)
     if q.ndim != 2 or (q.size and q.shape[1] < 2):
-        raise ValueError(f"states must have shape (L, n>=2), got {q.shape}")
+        raise ParameterError("states", q.shape, "must have shape (L, n) with n >= 2")
+    unsafe_inputs, n_inputs = (0, 0)
+    if controls is not None:
+        unsafe_inputs, n_inputs = _unsafe_inputs(controls, robot, max(0, len(q) - 1))
     if len(q) == 0:
         return VerifyReport(0, 0, math.inf, 0, 0)
     xy = np.ascontiguousarray(q[:, :2])
@@ -154,7 +201,12 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None) -> VerifyRepor
             unsafe_seg.update((seg[bad] + lo).tolist())
         if len(clear):
             min_clear = min(min_clear, float(clear.min()))
-    report = VerifyReport(unsafe_states, len(unsafe_seg), min_clear, len(xy), n_seg)
+    report = VerifyReport(unsafe_states, len(unsafe_seg), min_clear, len(xy), n_seg, unsafe_inputs, n_inputs)
     if not report.safe:
-        log.warning("path not free: %d unsafe states, %d unsafe segments", unsafe_states, len(unsafe_seg))
+        log.warning(
+            "path not safe: %d unsafe states, %d unsafe segments, %d inputs out of bounds",
+            unsafe_states,
+            len(unsafe_seg),
+            unsafe_inputs,
+        )
     return report

@@ -218,6 +218,7 @@ def test_filter_is_feasible_optimal_and_shortcut_exact(robot: Robot, backend: st
     res = filt.filter(q, u_ref)
     assert res.u.shape == (n, robot.control_dim)
     assert res.qp_solves == int((~ref_ok).sum())
+    np.testing.assert_array_equal(res.used_qp, ~ref_ok)
     # Admissible references are returned bit for bit.
     assert np.all(res.found[ref_ok])
     np.testing.assert_array_equal(res.u[ref_ok], u_ref[ref_ok])
@@ -472,3 +473,65 @@ def test_class_k_gains_are_validated(a1: float, a2: float) -> None:
 def test_unknown_backend_raises_backend_error() -> None:
     with pytest.raises(BackendError):
         CbfQpFilter(make_robot("single-integrator"), make_barriers(np.random.default_rng(31)), dt=DT, backend="nope")
+
+
+# --------------------------------------------------------------------------- always-feasible unicycle
+
+_PROXQP_FALSE_INFEASIBLE = (
+    "proxqp backend reports INFEASIBLE for a feasible unicycle CBF-QP (u = 0 satisfies every row; "
+    "the rows are nearly parallel and one has b = 2e-5): with check_duality_gap=True and the "
+    "PrimalDualLDLT dense backend ProxQP returns PRIMAL_INFEASIBLE, a fresh PrimalLDLT solve succeeds"
+)
+
+
+@pytest.mark.parametrize(
+    "backend",
+    [
+        pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=_PROXQP_FALSE_INFEASIBLE))
+        if b == "proxqp"
+        else b
+        for b in BACKENDS
+    ],
+)
+def test_unicycle_cbf_qp_is_always_feasible(backend: str) -> None:
+    """With v_min <= 0 and omega_min < 0 < omega_max, u = 0 satisfies every row at a safe state.
+
+    So the filter must always find a solution, including at states a hair
+    outside an obstacle where the rows pin e^T u to a sliver around 0.
+    """
+    from cbf_ompl.scene import Obstacle, Scene
+
+    robot = make_robot("unicycle")
+    # The regression case found by test_steering_safety (hypothesis).
+    scene = Scene(
+        bounds=((0.0, 6.0), (0.0, 6.0)),
+        obstacles=(Obstacle.ellipse((1.2864568700634929, 0.5), (1.2864568700634929, 0.5), 151.2907375796404),),
+        robot_radius=0.47178906172377044,
+        start=(0.0, 0.0),
+        goal=(6.0, 6.0),
+        goal_radius=0.5,
+    )
+    gains = ClassKGains(alpha1=12.0, alpha2=3.5582805812454206)
+    q = np.array([[0.3085646005538766, 1.683567122987427, 2.8039171666646174]])
+    u_ref = np.array([[0.570067054108449, 0.7844948385602751]])
+    filt = CbfQpFilter(robot, scene.barriers(), dt=DT, gains=gains, backend=backend)
+    assert np.all(filt.constraints(q)[1] >= 0.0)  # u = 0 is feasible
+    res = filt.filter(q, u_ref)
+    assert res.found[0], "feasible CBF-QP reported infeasible"
+    # And random states just outside random obstacles, with random references.
+    rng = np.random.default_rng(32)
+    for _ in range(5):
+        barriers = make_barriers(rng)
+        ell = barriers.barriers[0]
+        k = rng.integers(ell.num_barriers, size=200)
+        phi = rng.uniform(-np.pi, np.pi, size=200)
+        scale = 1.0 + 10.0 ** rng.uniform(-9.0, -3.0, size=200)
+        lx = ell.semi_axes[k, 0] * np.cos(phi) * scale
+        ly = ell.semi_axes[k, 1] * np.sin(phi) * scale
+        c, s = np.cos(ell.angles[k]), np.sin(ell.angles[k])
+        p = ell.centers[k] + np.stack([c * lx - s * ly, s * lx + c * ly], axis=1)
+        q = np.column_stack([p, rng.uniform(-np.pi, np.pi, size=200)])
+        q = q[barriers.is_safe(p)]
+        filt = CbfQpFilter(robot, barriers, dt=DT, gains=ClassKGains(alpha1=float(rng.uniform(1.0, 20.0))), backend=backend)
+        res = filt.filter(q, rng.normal(scale=1.5, size=(len(q), 2)))
+        assert res.found.all(), f"{int((~res.found).sum())} of {len(q)} feasible CBF-QPs reported infeasible"

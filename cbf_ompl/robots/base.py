@@ -183,6 +183,19 @@ class Robot(ABC):
     def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
         """Exact state after holding physical input ``w`` for ``dt`` (zero-order hold)."""
 
+    def chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        """Largest distance of the reference point's motion over a step from the chord, ``(N,)``.
+
+        Holding ``w`` for ``dt`` from ``q``, the reference point's path stays
+        within this distance of the straight segment between its two ends;
+        the safety gate checks that whole tube. Default 0 (straight motion).
+        """
+        return np.zeros(len(q))
+
+    def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
+        """See :meth:`chord_deviation`."""
+        return 0.0
+
     def integrate_rk4(self, q: FloatArray, w: FloatArray, dt: float, substeps: int = 1) -> FloatArray:
         """Classical RK4 with ``w`` held constant, for robots without a closed form.
 

@@ -132,6 +132,15 @@ class DoubleIntegrator(Robot):
         out[:, 2:] = q[:, 2:] + w * dt
         return out
 
+    def chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        # p(t) minus the chord point at the same fraction is a (t^2 - t dt) / 2,
+        # at most |a| dt^2 / 8 in norm.
+        dt = np.reshape(np.asarray(dt, dtype=float), (-1,))
+        return np.sqrt(w[:, 0] ** 2 + w[:, 1] ** 2) * dt * dt / 8.0
+
+    def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
+        return math.hypot(w0, w1) * dt * dt / 8.0
+
     # ------------------------------------------------------------ planning
     def _plan_coefficients(
         self, p0: FloatArray, v0: FloatArray, pf: FloatArray, vf: FloatArray, steps: int, dt: float

@@ -166,6 +166,18 @@ class Unicycle(Robot):
         out[:, 2] = q[:, 2] + omega * dt
         return self.wrap(out)
 
+    def chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        # The arc's sagitta R (1 - cos(x)), R = |v / omega|, x = omega dt / 2,
+        # written as |v| dt sin(x/2)^2 / |x| so that it tends to 0 with omega.
+        x = np.abs(0.5 * w[:, 1] * np.reshape(dt, (-1,)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sag = np.where(x > 0.0, np.abs(w[:, 0]) * np.reshape(dt, (-1,)) * np.sin(0.5 * x) ** 2 / x, 0.0)
+        return sag
+
+    def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
+        x = abs(0.5 * w1 * dt)
+        return abs(w0) * dt * math.sin(0.5 * x) ** 2 / x if x > 0.0 else 0.0
+
     # ------------------------------------------------------------ planning
     def lookahead_point(self, q: FloatArray) -> FloatArray:
         """Look-ahead point :math:`p + d\\,e(\\theta)`, shape ``(N, 2)``."""

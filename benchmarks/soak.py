@@ -1,0 +1,275 @@
+"""Soak test: many short planner runs, counting crashes, hangs and unsafe states.
+
+Runs our planners (``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``,
+``cbf-rrtstar-control``) on every built-in scene and every robot the scene
+accepts, with random seeds and random short time budgets, in one or two
+worker processes. Every returned path (exact or approximate) is checked by
+the independent verifier :func:`cbf_ompl.verify.verify_path`.
+
+Reported (and written as JSON to ``--out``):
+
+* ``runs``: planner runs finished;
+* ``crashes``: runs whose status was OMPL's CRASH or that raised out of
+  ``plan_once``;
+* ``hangs``: runs that overran their budget by more than ``--hang-margin``
+  seconds (the planner did not honour its termination condition), plus
+  chunks a worker never returned within the chunk deadline;
+* ``unsafe_states`` and ``unsafe_segments``: totals over all paths (must
+  be 0);
+* ``exceptions_in_solve``: exceptions that ``CBFRRTstar.solve`` caught and
+  logged (``... solve failed``);
+* ``rss_mb``: each worker's resident memory (``/proc/self/statm``) at its
+  start (after imports), after its first run and at its end; ``growth`` is
+  end minus after-first-run (the first run loads the lazily imported
+  steering and QP stack).
+
+Usage::
+
+    python benchmarks/soak.py --runs 1000 --jobs 2 --out /tmp/soak_result.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import multiprocessing as mp
+import os
+import random
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from typing import Any
+
+PLANNERS = ("cbf-rrt", "cbf-rrtstar", "adaptive-cbf-rrtstar", "cbf-rrtstar-control")
+
+
+def rss_mb() -> float:
+    """Resident set size of this process [MB], from ``/proc/self/statm``."""
+    with open("/proc/self/statm", encoding="ascii") as f:
+        pages = int(f.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+class _SolveFailures(logging.Handler):
+    """Counts the planner's ``solve failed`` records (exceptions caught inside solve)."""
+
+    def __init__(self) -> None:
+        super().__init__(level=logging.ERROR)
+        self.count = 0
+        self.reasons: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if "solve failed" in record.getMessage():
+            self.count += 1
+            if record.exc_info and len(self.reasons) < 20:
+                self.reasons.append(repr(record.exc_info[1]))
+
+
+def combos() -> list[tuple[str, str]]:
+    """Every (scene, robot) pair of built-in scenes and robots that poses a valid problem."""
+    from cbf_ompl.exceptions import SceneError
+    from cbf_ompl.robots import make_robot, robot_names
+    from cbf_ompl.scene import builtin_scene_names, load_scene
+
+    out = []
+    for s in builtin_scene_names():
+        scene = load_scene(s)
+        for r in robot_names():
+            try:
+                scene.check_problem(make_robot(r).state_dim)
+            except SceneError:
+                continue
+            out.append((s, r))
+    return out
+
+
+def make_tasks(n: int, seed: int, t_lo: float, t_hi: float) -> list[dict[str, Any]]:
+    """``n`` run descriptions cycling through every (scene, robot, planner), random seeds and budgets."""
+    rng = random.Random(seed)
+    base = [(s, r, p) for (s, r) in combos() for p in PLANNERS]
+    tasks = []
+    for i in range(n):
+        s, r, p = base[i % len(base)]
+        tasks.append(
+            {
+                "scene": s,
+                "robot": r,
+                "planner": p,
+                "seed": rng.randint(1, 2**31 - 1),
+                "time": round(rng.uniform(t_lo, t_hi), 3),
+            }
+        )
+    return tasks
+
+
+def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]:
+    """Worker: run ``tasks`` in this process and return the tallies."""
+    from cbf_ompl._logging import configure_logging
+
+    configure_logging(-1)
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)
+    from cbf_ompl.plan import plan_once
+    from cbf_ompl.robots import make_robot
+    from cbf_ompl.scene import load_scene
+
+    handler = _SolveFailures()
+    logging.getLogger("cbf_ompl").addHandler(handler)
+    scenes = {}
+    out: dict[str, Any] = {
+        "runs": 0,
+        "crashes": 0,
+        "hangs": 0,
+        "unsafe_states": 0,
+        "unsafe_segments": 0,
+        "solved": 0,
+        "with_path": 0,
+        "statuses": {},
+        "errors": [],
+        "overruns": [],
+        "max_overrun": 0.0,
+        "rss_start_mb": rss_mb(),
+        "rss_first_mb": None,
+        "rss_end_mb": None,
+    }
+    for task in tasks:
+        scene = scenes.get(task["scene"]) or scenes.setdefault(task["scene"], load_scene(task["scene"]))
+        robot = make_robot(task["robot"])
+        t0 = time.perf_counter()
+        try:
+            rec = plan_once(scene, robot, task["planner"], task["time"], task["seed"], with_tree=False).record
+        except Exception as e:  # noqa: BLE001 - a soak counts every failure
+            out["crashes"] += 1
+            out["errors"].append({**task, "error": repr(e)})
+            rec = None
+        wall = time.perf_counter() - t0
+        out["runs"] += 1
+        if out["rss_first_mb"] is None:
+            out["rss_first_mb"] = rss_mb()
+        # plan_once's own time includes setup; the planner's overrun is what counts.
+        overrun = (rec["time"] if rec else wall) - task["time"]
+        out["max_overrun"] = max(out["max_overrun"], overrun)
+        if overrun > hang_margin:
+            out["hangs"] += 1
+            out["overruns"].append({**task, "overrun": overrun})
+        if rec is None:
+            continue
+        status = str(rec["status"])
+        out["statuses"][status] = out["statuses"].get(status, 0) + 1
+        if "crash" in status.lower():
+            out["crashes"] += 1
+            out["errors"].append({**task, "error": status})
+        out["solved"] += int(bool(rec["solved"]))
+        if rec["unsafe_states"] is not None:
+            out["with_path"] += 1
+            out["unsafe_states"] += int(rec["unsafe_states"])
+            out["unsafe_segments"] += int(rec["unsafe_segments"])
+            if rec["unsafe_states"] or rec["unsafe_segments"]:
+                out["errors"].append({**task, "error": "unsafe path"})
+    out["rss_end_mb"] = rss_mb()
+    out["exceptions_in_solve"] = handler.count
+    out["exception_reasons"] = handler.reasons
+    logging.getLogger("cbf_ompl").removeHandler(handler)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=1000)
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (1 or 2 recommended)")
+    parser.add_argument("--seed", type=int, default=12345, help="seed of the task generator")
+    parser.add_argument("--min-time", type=float, default=0.05)
+    parser.add_argument("--max-time", type=float, default=0.3)
+    parser.add_argument("--hang-margin", type=float, default=5.0, help="overrun [s] counted as a hang")
+    parser.add_argument("--out", default="/tmp/soak_result.json")
+    args = parser.parse_args(argv)
+
+    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time)
+    jobs = max(1, args.jobs)
+    chunks = [tasks[k::jobs] for k in range(jobs)]
+    t0 = time.perf_counter()
+    results: list[dict[str, Any]] = []
+    lost_chunks = 0
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = [pool.submit(run_chunk, c, args.hang_margin) for c in chunks]
+        for c, fut in zip(chunks, futures):
+            # A chunk may take its budgets plus generous per-run overhead.
+            deadline = sum(t["time"] for t in c) + 3.0 * len(c) + 120.0
+            try:
+                results.append(fut.result(timeout=deadline))
+            except FutureTimeout:
+                lost_chunks += 1
+            except Exception as e:  # noqa: BLE001 - a dead worker is a crash of its chunk
+                results.append({"runs": 0, "crashes": len(c), "hangs": 0, "errors": [repr(e)]})
+    wall = time.perf_counter() - t0
+
+    def total(key: str) -> int:
+        return int(sum(r.get(key, 0) for r in results))
+
+    statuses: dict[str, int] = {}
+    for r in results:
+        for k, v in r.get("statuses", {}).items():
+            statuses[k] = statuses.get(k, 0) + v
+    import cbf_ompl
+
+    summary = {
+        "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
+        "cbf_ompl_version": cbf_ompl.__version__,
+        "requested_runs": args.runs,
+        "jobs": jobs,
+        "budget_s": [args.min_time, args.max_time],
+        "planners": list(PLANNERS),
+        "combos": [list(c) for c in combos()],
+        "runs": total("runs"),
+        "crashes": total("crashes"),
+        "hangs": total("hangs") + lost_chunks,
+        "lost_chunks": lost_chunks,
+        "unsafe_states": total("unsafe_states"),
+        "unsafe_segments": total("unsafe_segments"),
+        "exceptions_in_solve": total("exceptions_in_solve"),
+        "solved": total("solved"),
+        "with_path": total("with_path"),
+        "statuses": statuses,
+        "max_overrun_s": max((r.get("max_overrun", 0.0) for r in results), default=0.0),
+        "rss_mb": [
+            {
+                "start": r.get("rss_start_mb"),
+                "first": r.get("rss_first_mb"),
+                "end": r.get("rss_end_mb"),
+                "growth": (r["rss_end_mb"] - r["rss_first_mb"]) if r.get("rss_first_mb") else None,
+            }
+            for r in results
+        ],
+        "errors": [e for r in results for e in r.get("errors", [])][:50],
+        "exception_reasons": [e for r in results for e in r.get("exception_reasons", [])][:20],
+        "overruns": [e for r in results for e in r.get("overruns", [])][:50],
+        "wall_time_s": wall,
+    }
+    with open(args.out, "w", encoding="utf-8") as f:
+        json.dump(summary, f, indent=2)
+    growth = [m["growth"] for m in summary["rss_mb"] if m["growth"] is not None]
+    rss = [tuple(round(m[k] or 0.0, 1) for k in ("start", "first", "end")) for m in summary["rss_mb"]]
+    print(
+        f"soak: runs={summary['runs']} crashes={summary['crashes']} hangs={summary['hangs']} "
+        f"unsafe_states={summary['unsafe_states']} unsafe_segments={summary['unsafe_segments']} "
+        f"exceptions_in_solve={summary['exceptions_in_solve']} solved={summary['solved']} "
+        f"max_overrun={summary['max_overrun_s']:.3f}s "
+        f"rss_mb(start,first,end)={rss} "
+        f"max_growth={max(growth, default=0.0):.1f}MB wall={wall:.0f}s -> {args.out}"
+    )
+    ok = (
+        summary["crashes"] == 0
+        and summary["hangs"] == 0
+        and summary["unsafe_states"] == 0
+        and summary["runs"] == args.runs
+        and max(growth, default=0.0) < 50.0
+    )
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
