@@ -11,9 +11,15 @@ Reported (and written as JSON to ``--out``):
 * ``runs``: planner runs finished;
 * ``crashes``: runs whose status was OMPL's CRASH or that raised out of
   ``plan_once``;
+* ``worst_overruns``: the five runs that overran their budget most, with
+  their wall and CPU time (a wall time far above the CPU time points at a
+  loaded or stalled machine rather than at the planner);
 * ``hangs``: runs that overran their budget by more than ``--hang-margin``
-  seconds (the planner did not honour its termination condition), plus
-  chunks a worker never returned within the chunk deadline;
+  seconds of wall *and* CPU time (the planner kept working past its
+  termination condition), plus chunks a worker never returned within the
+  chunk deadline (a deadlock);
+* ``stalls``: runs late by more than the margin on the wall clock only (the
+  process was not scheduled: a loaded machine), reported but not failures;
 * ``unsafe_states`` and ``unsafe_segments``: totals over all paths (must
   be 0);
 * ``exceptions_in_solve``: exceptions that ``CBFRRTstar.solve`` caught and
@@ -131,6 +137,9 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
         "errors": [],
         "overruns": [],
         "max_overrun": 0.0,
+        "max_cpu_overrun": 0.0,
+        "stalls": 0,
+        "worst_overruns": [],
         "rss_start_mb": rss_mb(),
         "rss_first_mb": None,
         "rss_end_mb": None,
@@ -139,6 +148,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
         scene = scenes.get(task["scene"]) or scenes.setdefault(task["scene"], load_scene(task["scene"]))
         robot = make_robot(task["robot"])
         t0 = time.perf_counter()
+        c0 = time.process_time()
         try:
             rec = plan_once(scene, robot, task["planner"], task["time"], task["seed"], with_tree=False).record
         except Exception as e:  # noqa: BLE001 - a soak counts every failure
@@ -146,15 +156,26 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
             out["errors"].append({**task, "error": repr(e)})
             rec = None
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         out["runs"] += 1
         if out["rss_first_mb"] is None:
             out["rss_first_mb"] = rss_mb()
         # plan_once's own time includes setup; the planner's overrun is what counts.
         overrun = (rec["time"] if rec else wall) - task["time"]
         out["max_overrun"] = max(out["max_overrun"], overrun)
+        out["worst_overruns"] = sorted([*out["worst_overruns"], {**task, "overrun": overrun, "wall": wall, "cpu": cpu}],
+                                       key=lambda e: -e["overrun"])[:5]
+        cpu_overrun = cpu - task["time"]
+        out["max_cpu_overrun"] = max(out["max_cpu_overrun"], cpu_overrun)
         if overrun > hang_margin:
-            out["hangs"] += 1
-            out["overruns"].append({**task, "overrun": overrun})
+            if cpu_overrun > hang_margin:
+                # Busy past its budget: the planner ignored its termination condition.
+                out["hangs"] += 1
+            else:
+                # Late on the wall clock without using the CPU: the process was
+                # not scheduled (a loaded or stalled machine), not a planner hang.
+                out["stalls"] += 1
+            out["overruns"].append({**task, "overrun": overrun, "wall": wall, "cpu": cpu})
         if rec is None:
             continue
         status = str(rec["status"])
@@ -234,7 +255,9 @@ def main(argv: list[str] | None = None) -> int:
         "solved": total("solved"),
         "with_path": total("with_path"),
         "statuses": statuses,
+        "stalls": total("stalls"),
         "max_overrun_s": max((r.get("max_overrun", 0.0) for r in results), default=0.0),
+        "max_cpu_overrun_s": max((r.get("max_cpu_overrun", 0.0) for r in results), default=0.0),
         "rss_mb": [
             {
                 "start": r.get("rss_start_mb"),
@@ -247,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
         "errors": [e for r in results for e in r.get("errors", [])][:50],
         "exception_reasons": [e for r in results for e in r.get("exception_reasons", [])][:20],
         "overruns": [e for r in results for e in r.get("overruns", [])][:50],
+        "worst_overruns": sorted(
+            (e for r in results for e in r.get("worst_overruns", [])), key=lambda e: -e["overrun"]
+        )[:5],
         "wall_time_s": wall,
     }
     with open(args.out, "w", encoding="utf-8") as f:
@@ -257,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
         f"soak: runs={summary['runs']} crashes={summary['crashes']} hangs={summary['hangs']} "
         f"unsafe_states={summary['unsafe_states']} unsafe_segments={summary['unsafe_segments']} "
         f"exceptions_in_solve={summary['exceptions_in_solve']} solved={summary['solved']} "
-        f"max_overrun={summary['max_overrun_s']:.3f}s "
+        f"max_overrun={summary['max_overrun_s']:.3f}s (cpu {summary['max_cpu_overrun_s']:.3f}s) "
+        f"stalls={summary['stalls']} "
         f"rss_mb(start,first,end)={rss} "
         f"max_growth={max(growth, default=0.0):.1f}MB wall={wall:.0f}s -> {args.out}"
     )

@@ -16,12 +16,13 @@ One JSON object per line and measurement on stdout::
 
     {"robot": ..., "steering": ..., "backend": ..., "N": ..., "path": ...,
      "steps": ..., "seconds": ..., "cpu_seconds": ..., "steps_per_s": ...,
-     "qp_fraction": ...}
+     "clock": ..., "qp_fraction": ...}
 
 ``steps`` counts accepted integration steps (plus the exact planner's
 terminal-connection pieces), ``seconds`` the wall time of the ``steer``
-calls only (``steps_per_s`` is based on it; ``cpu_seconds``, the process
-time of the same calls, shows how much a loaded machine inflated it), and ``qp_fraction`` the share of controller calls that needed
+calls only, ``cpu_seconds`` the process time of the same calls
+(``steps_per_s`` uses the wall time unless ``--clock cpu``, which suits a
+shared, loaded machine), and ``qp_fraction`` the share of controller calls that needed
 the QP backend (the rest were exact closed-form shortcuts). A short table
 follows on stderr.
 
@@ -29,6 +30,7 @@ Usage::
 
     /work/venv/bin/python benchmarks/steering.py            # full run (several minutes)
     /work/venv/bin/python benchmarks/steering.py --quick    # fewer pairs, shorter horizons
+    /work/venv/bin/python benchmarks/steering.py --clock cpu   # rates from CPU time
     /work/venv/bin/python benchmarks/steering.py --robots unicycle --backends daqp --sizes 1 64
 """
 
@@ -75,10 +77,12 @@ class Measurement:
     cpu_seconds: float
     qp_solves: int
     controller_calls: int
+    clock: str = "wall"
 
     @property
     def steps_per_s(self) -> float:
-        return self.steps / self.seconds if self.seconds > 0 else float("nan")
+        t = self.cpu_seconds if self.clock == "cpu" else self.seconds
+        return self.steps / t if t > 0 else float("nan")
 
     @property
     def qp_fraction(self) -> float:
@@ -95,6 +99,7 @@ class Measurement:
             "seconds": round(self.seconds, 6),
             "cpu_seconds": round(self.cpu_seconds, 6),
             "steps_per_s": round(self.steps_per_s, 1),
+            "clock": self.clock,
             "qp_fraction": round(self.qp_fraction, 4),
         }
 
@@ -133,6 +138,7 @@ def measure(
     pairs: tuple[np.ndarray, np.ndarray],
     max_steps: int,
     scalar_rows: int | None,
+    clock: str = "wall",
 ) -> Measurement:
     """Steer all ``pairs`` in batches of ``N`` and time the ``steer`` calls."""
     robot = make_robot(robot_name)
@@ -157,7 +163,7 @@ def measure(
         # a trajectory that ended infeasible or unsafe; capped below by steps.
         calls += max(int(res.total_steps), int(res.qp_solves.sum()))
     path = "scalar" if planner.kernel is not None and N <= planner.scalar_rows else "lockstep"
-    return Measurement(robot_name, steering, backend, N, path, steps, seconds, cpu, qps, calls)
+    return Measurement(robot_name, steering, backend, N, path, steps, seconds, cpu, qps, calls, clock)
 
 
 def table(rows: list[Measurement]) -> str:
@@ -182,7 +188,11 @@ def table(rows: list[Measurement]) -> str:
     widths = [max(len(str(r[i])) for r in [head, *lines]) for i in range(len(head))]
     fmt = lambda r: "  ".join(str(c).rjust(w) if i >= 3 else str(c).ljust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
     out = [fmt(head), fmt(["-" * w for w in widths])] + [fmt(r) for r in lines]
-    out.append("steps/s of safe integration; N=1* is the default plain-float kernel path (daqp only).")
+    clock = rows[0].clock if rows else "wall"
+    out.append(
+        f"steps/s of safe integration ({clock} clock); N=1* is the default plain-float kernel path (daqp only); "
+        "qp% = share of controller calls that needed the QP backend."
+    )
     return "\n".join(out)
 
 
@@ -195,6 +205,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", nargs="+", type=int, default=list(SIZES))
     ap.add_argument("--scene", default="paper")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="time base of steps_per_s: wall time (default) or process CPU time (for a shared, loaded machine)",
+    )
     args = ap.parse_args(argv)
     backends = args.backends or default_backends()
     scene = load_scene(args.scene)
@@ -215,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
                     if N == 1 and backend == "daqp":
                         variants.append(0)  # also the lockstep numpy path for a single pair
                     for scalar_rows in variants:
-                        m = measure(scene, robot_name, steering, backend, N, sub, max_steps, scalar_rows)
+                        m = measure(scene, robot_name, steering, backend, N, sub, max_steps, scalar_rows, args.clock)
                         rows.append(m)
                         print(json.dumps(m.record()), flush=True)
     print(table(rows), file=sys.stderr)

@@ -595,7 +595,7 @@ class CBFRRTstar(ob.Planner):
         target = q_s.copy()
         if dist > 0.0:
             target[:2] = q_near[:2] + (min(eta, dist) / dist) * (q_s[:2] - q_near[:2])
-        res = self._explore.steer(q_near[None, :], target[None, :])
+        res = self._explore.steer(q_near[None, :], target[None, :], ptc)
         self.qp_solves += int(res.qp_solves.sum())
         if res.num_states[0] <= 1:
             return
@@ -617,7 +617,9 @@ class CBFRRTstar(ob.Planner):
             lower = self._cost[near] + np.sqrt(dn[near])
             cand_rows = near[(lower < cost_new - _COST_EPS) & (near != i_near)]
             if len(cand_rows):
-                ex = self._exact.steer(self._X[cand_rows], np.repeat(q_new[None, :], len(cand_rows), axis=0))
+                ex = self._exact.steer(
+                    self._X[cand_rows], np.repeat(q_new[None, :], len(cand_rows), axis=0), ptc
+                )
                 self.qp_solves += int(ex.qp_solves.sum())
                 cand = np.where(ex.reached, self._cost[cand_rows] + ex.arc_length, np.inf)
                 k = int(np.argmin(cand))
@@ -631,7 +633,7 @@ class CBFRRTstar(ob.Planner):
             # Same lower bound as above: only vertices that could get cheaper.
             others = near[(near != parent) & (cost_new + dist_new < self._cost[near] - _COST_EPS)]
             if len(others):
-                ex = self._exact.steer(np.repeat(q_new[None, :], len(others), axis=0), self._X[others])
+                ex = self._exact.steer(np.repeat(q_new[None, :], len(others), axis=0), self._X[others], ptc)
                 self.qp_solves += int(ex.qp_solves.sum())
                 for k in np.flatnonzero(ex.reached):
                     j = int(others[k])
@@ -640,7 +642,7 @@ class CBFRRTstar(ob.Planner):
                         self._reparent(j, i_new, c, _edge(ex, int(k)), float(ex.arc_length[k]))
 
         if not ptc():
-            self._extend_to_goal(i_new, elapsed)
+            self._extend_to_goal(i_new, elapsed, ptc)
 
     def _sample(self) -> FloatArray:
         rng = self._rng
@@ -682,7 +684,7 @@ class CBFRRTstar(ob.Planner):
                 q[i] = rng.uniform(-vmax, vmax)
         return q
 
-    def _extend_to_goal(self, i_new: int, elapsed: float) -> None:
+    def _extend_to_goal(self, i_new: int, elapsed: float, ptc: Any = None) -> None:
         assert self._explore is not None
         scene, robot = self.scene, self.robot
         q = self._X[i_new]
@@ -695,7 +697,7 @@ class CBFRRTstar(ob.Planner):
         for a in robot.angle_indices:
             # Arrive heading along the straight line to the goal.
             target[a] = math.atan2(delta[1], delta[0])
-        res = self._explore.steer(q[None, :], target[None, :])
+        res = self._explore.steer(q[None, :], target[None, :], ptc)
         self.qp_solves += int(res.qp_solves.sum())
         if res.num_states[0] <= 1:
             return

@@ -27,7 +27,7 @@ model, and the backend is ``"daqp"``; otherwise it stays on the batched path.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from ctypes import c_int
 from typing import Any
 
@@ -332,7 +332,9 @@ class ScalarKernel:
         return None
 
     # ------------------------------------------------------------ runs
-    def explore(self, q0: FloatArray, c0: FloatArray, c1: FloatArray, steps: int) -> ScalarTrajectory:
+    def explore(
+        self, q0: FloatArray, c0: FloatArray, c1: FloatArray, steps: int, stop: Callable[[], bool] | None = None
+    ) -> ScalarTrajectory:
         """Exploratory steering of one trajectory along the open-loop plan ``c0 + c1 (k - (K-1)/2)``."""
         from .steering import SteerStatus
 
@@ -347,6 +349,9 @@ class ScalarKernel:
         b0, b1 = float(c1[0]), float(c1[1])
         mid = 0.5 * (steps - 1)
         for k in range(steps):
+            if stop is not None and stop():
+                traj.status = SteerStatus.INTERRUPTED
+                return traj
             s = k - mid
             ur0, ur1 = a0 + b0 * s, a1 + b1 * s
             rows = self._rows(q, h)
@@ -377,6 +382,7 @@ class ScalarKernel:
         max_steps: int,
         tolerance: float,
         stall_steps: int,
+        stop: Callable[[], bool] | None = None,
     ) -> ScalarTrajectory:
         """Exact steering of one trajectory (see :class:`~cbf_ompl.steering.ExactSteering`)."""
         from .steering import SteerStatus
@@ -401,6 +407,9 @@ class ScalarKernel:
         c3, inv_w = self.clf_rate, 1.0 / self.slack_weight
         last_gain = 0
         for k in range(max_steps):
+            if stop is not None and stop():
+                traj.status = SteerStatus.INTERRUPTED
+                return traj
             if k < steps:
                 s = k - mid
                 ur0, ur1 = a0 + b0 * s, a1 + b1 * s

@@ -79,6 +79,9 @@ class SteerStatus(enum.IntEnum):
     STALLED = 6
     #: Exact: within tolerance, but the exact terminal connection was not admissible.
     CONNECTION_FAILED = 7
+    #: The caller's stop condition fired (e.g. the planner's termination
+    #: condition); the trajectory ends at its last safe state.
+    INTERRUPTED = 8
 
 
 @dataclass(frozen=True)
@@ -357,6 +360,7 @@ class _LockstepSteering:
         controller: _Controller,
         finished: _Finisher,
         initial_status: NDArray[np.int8] | None = None,
+        stop: Callable[[], bool] | None = None,
     ) -> SteeringResult:
         robot = self.robot
         N, n, m = len(starts), robot.state_dim, robot.control_dim
@@ -376,6 +380,9 @@ class _LockstepSteering:
         active = np.flatnonzero(status == SteerStatus.RUNNING)
         for k in range(max_steps):
             if not len(active):
+                break
+            if stop is not None and stop():
+                status[active] = SteerStatus.INTERRUPTED
                 break
             qa = q[active]
             ha = h_cur[active]
@@ -452,15 +459,23 @@ class ExploratorySteering(_LockstepSteering):
             raise ParameterError("max_steps", max_steps, "must be a positive integer")
         self.max_steps = int(max_steps)
 
-    def steer(self, starts: FloatArray, targets: FloatArray) -> SteeringResult:
-        """Steer every ``starts[i]`` towards ``targets[i]``, all in lockstep."""
+    def steer(
+        self, starts: FloatArray, targets: FloatArray, stop: Callable[[], bool] | None = None
+    ) -> SteeringResult:
+        """Steer every ``starts[i]`` towards ``targets[i]``, all in lockstep.
+
+        ``stop`` (e.g. an OMPL ``PlannerTerminationCondition``) is polled before
+        every integration step; when it returns True the trajectories still
+        running end where they are with :attr:`SteerStatus.INTERRUPTED`.
+        """
         starts, targets = self._check_pairs(starts, targets)
         plan = self.robot.open_loop(starts, targets, self.dt)
         horizon = np.minimum(plan.steps, self.max_steps)
         kernel = self.kernel
         if kernel is not None and self._use_kernel(len(starts)):
             runs = [
-                kernel.explore(starts[i], plan.coef0[i], plan.coef1[i], int(horizon[i])) for i in range(len(starts))
+                kernel.explore(starts[i], plan.coef0[i], plan.coef1[i], int(horizon[i]), stop)
+                for i in range(len(starts))
             ]
             return self._packed(runs, targets)
 
@@ -473,7 +488,7 @@ class ExploratorySteering(_LockstepSteering):
         def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
             return np.where(k + 1 >= horizon[rows], SteerStatus.COMPLETED, SteerStatus.RUNNING).astype(np.int8)
 
-        return self._run(starts, targets, int(horizon.max()), controller, finished)
+        return self._run(starts, targets, int(horizon.max()), controller, finished, stop=stop)
 
 
 class ExactSteering(_LockstepSteering):
@@ -540,8 +555,13 @@ class ExactSteering(_LockstepSteering):
         self.stall_steps = int(stall_steps)
         self.connect = bool(connect)
 
-    def steer(self, starts: FloatArray, targets: FloatArray) -> SteeringResult:
-        """Steer every ``starts[i]`` to ``targets[i]`` exactly (within tolerance), in lockstep."""
+    def steer(
+        self, starts: FloatArray, targets: FloatArray, stop: Callable[[], bool] | None = None
+    ) -> SteeringResult:
+        """Steer every ``starts[i]`` to ``targets[i]`` exactly (within tolerance), in lockstep.
+
+        ``stop`` as for :meth:`ExploratorySteering.steer`.
+        """
         starts, targets = self._check_pairs(starts, targets)
         robot, dt = self.robot, self.dt
         N = len(starts)
@@ -571,6 +591,7 @@ class ExactSteering(_LockstepSteering):
                     self.max_steps,
                     self.tolerance,
                     self.stall_steps,
+                    stop,
                 )
                 for i in range(N)
             ]
@@ -607,7 +628,7 @@ class ExactSteering(_LockstepSteering):
             return out
 
         initial = np.where(done_at_start, SteerStatus.REACHED, SteerStatus.RUNNING).astype(np.int8)
-        result = self._run(starts, targets, self.max_steps, controller, finished, initial)
+        result = self._run(starts, targets, self.max_steps, controller, finished, initial, stop)
         return self._connect(result, targets) if self.connect else result
 
     def _connection_states(self, q: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray] | None:

@@ -65,13 +65,15 @@ radius = 1.0
 """
 
 
+#: Marks a key to remove in :func:`scene_with`.
+_DROP = object()
+
+
 def scene_with(**changes: Any) -> Scene:
-    data = {k: v for k, v in GOOD.items() if k not in changes or changes[k] is not _DROP}
+    """:data:`GOOD` with ``changes`` applied (``_DROP`` removes a key), through ``Scene.from_dict``."""
+    data = {k: v for k, v in GOOD.items() if k not in changes}
     data.update({k: v for k, v in changes.items() if v is not _DROP})
     return Scene.from_dict(data)
-
-
-_DROP = object()
 
 
 def _toml(text: str, old: str, new: str) -> str:
@@ -418,17 +420,17 @@ STATUS_IDS = ["status-start-inside-obstacle", "status-start-outside-bounds", "st
 
 
 @pytest.mark.parametrize(
-    ("case_id", "change", "expected"),
+    ("change", "expected"),
     [
-        (STATUS_IDS[0], {"start": (5.0, 5.0)}, ob.PlannerStatus.INVALID_START),
-        (STATUS_IDS[1], {"start": (-2.0, 1.0)}, ob.PlannerStatus.INVALID_START),
-        (STATUS_IDS[2], {"goal": (5.0, 5.0)}, ob.PlannerStatus.INVALID_GOAL),
+        ({"start": (5.0, 5.0)}, ob.PlannerStatus.INVALID_START),
+        ({"start": (-2.0, 1.0)}, ob.PlannerStatus.INVALID_START),
+        ({"goal": (5.0, 5.0)}, ob.PlannerStatus.INVALID_GOAL),
     ],
     ids=STATUS_IDS,
 )
-def test_planner_answers_with_status(case_id: str, change: dict[str, Any], expected: Any) -> None:
-    # dataclasses.replace skips nothing: the scene itself is well-formed,
-    # only the problem is not (check_problem would refuse it).
+def test_planner_answers_with_status(change: dict[str, Any], expected: Any) -> None:
+    # The scene itself is well-formed; only the problem is not, and
+    # check_problem refuses it.
     good = scene_with()
     bad = dataclasses.replace(good, **change)
     with pytest.raises(SceneError):
@@ -437,7 +439,6 @@ def test_planner_answers_with_status(case_id: str, change: dict[str, Any], expec
     # start (wide bounds), so OMPL itself does not refuse it first.
     wide = dataclasses.replace(bad, bounds=((-5.0, 10.0), (-5.0, 10.0)), obstacles=())
     ss, planner = _geometric_problem(wide, bad)
-    del case_id
     status = ob.Planner.solve(planner, 0.2)
     assert status == expected
     assert not ss.haveSolutionPath()

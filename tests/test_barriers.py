@@ -413,3 +413,66 @@ def test_segment_interior_minimum_completes_end_point_values() -> None:
     inner_hp = hp.segment_interior_minimum(p0, p1)
     combined_hp = np.minimum(np.minimum(hp.compute_barrier(p0), hp.compute_barrier(p1)), inner_hp)
     np.testing.assert_array_equal(combined_hp, hp.segment_minimum(p0, p1))
+
+
+# --------------------------------------------------------------------------- tube around a chord
+
+
+@pytest.mark.parametrize("kind", ["ellipses", "circles", "half-planes"])
+def test_tube_lower_bound_holds_on_every_point_of_the_tube(kind: str) -> None:
+    """h at any point within ``deviation`` of the segment is at least the bound."""
+    rng = np.random.default_rng(15)
+    for _ in range(10):
+        bar = random_half_planes(rng, 4) if kind == "half-planes" else random_ellipses(rng, 4, circles=kind == "circles")
+        n = 60
+        p0 = rng.uniform(-6.0, 6.0, size=(n, 2))
+        p1 = p0 + rng.normal(scale=rng.choice([0.05, 0.5, 3.0]), size=(n, 2))
+        dev = 10.0 ** rng.uniform(-6.0, -1.0, size=n)
+        seg = bar.segment_minimum(p0, p1)
+        bound = bar.tube_lower_bound(p0, p1, seg, dev)
+        assert bound.shape == seg.shape
+        assert np.all(bound <= seg)
+        # Dense samples of each tube: along the segment, then offset by up to dev.
+        m = 400
+        s = rng.uniform(0.0, 1.0, size=(n, m))
+        r = dev[:, None] * np.sqrt(rng.uniform(0.0, 1.0, size=(n, m)))
+        r[:, :50] = dev[:, None]  # the tube's rim too
+        phi = rng.uniform(-np.pi, np.pi, size=(n, m))
+        pts = p0[:, None, :] + s[..., None] * (p1 - p0)[:, None, :]
+        pts = pts + r[..., None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+        vals = bar.compute_barrier(pts.reshape(-1, 2)).reshape(n, m, -1).min(axis=1)
+        assert np.all(vals >= bound - _rounding_slack(bound))
+        # Zero deviation is the chord alone.
+        np.testing.assert_array_equal(bar.tube_lower_bound(p0, p1, seg, np.zeros(n)), seg)
+
+
+def test_ellipse_lambda_max_is_largest_eigenvalue() -> None:
+    rng = np.random.default_rng(16)
+    bar = random_ellipses(rng, 6)
+    expected = np.linalg.eigvalsh(bar.E).max(axis=1)
+    np.testing.assert_allclose(bar.lambda_max, expected, rtol=1e-12)
+    np.testing.assert_allclose(bar.lambda_max, 1.0 / bar.semi_axes.min(axis=1) ** 2, rtol=1e-12)
+
+
+def test_segment_check_with_tube_is_stricter_and_sound() -> None:
+    rng = np.random.default_rng(17)
+    ell = random_ellipses(rng, 5)
+    bs = BarrierSet([ell, HalfPlaneBarrier.from_box([[-6.0, 6.0], [-6.0, 6.0]])])
+    t0, t1 = _near_tangent_segments(ell, rng, 300)
+    p0 = np.vstack([t0, rng.uniform(-6.0, 6.0, size=(300, 2))])
+    p1 = np.vstack([t1, p0[300:] + rng.normal(scale=0.3, size=(300, 2))])
+    h0 = bs.compute_barrier(p0)
+    dev = 10.0 ** rng.uniform(-6.0, -2.0, size=600)
+    chord_ok, _ = bs.segment_check(p0, p1, h0)
+    tube_ok, h1 = bs.segment_check(p0, p1, h0, dev)
+    np.testing.assert_array_equal(h1, bs.compute_barrier(p1))
+    assert np.all(chord_ok[tube_ok])  # the tube test implies the chord test
+    assert (chord_ok & ~tube_ok).any()  # and is strictly stronger somewhere
+    assert tube_ok.any()
+    # Sound: points of an accepted tube are safe.
+    rows = np.flatnonzero(tube_ok)
+    s = rng.uniform(0.0, 1.0, size=(len(rows), 100))
+    phi = rng.uniform(-np.pi, np.pi, size=(len(rows), 100))
+    pts = p0[rows, None, :] + s[..., None] * (p1 - p0)[rows, None, :]
+    pts = pts + dev[rows, None, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    assert np.all(bs.is_safe(pts.reshape(-1, 2)))

@@ -132,11 +132,6 @@ def test_benchmark_continues_after_a_crashing_run(tmp_path: Path) -> None:
     assert log.stat().st_size > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="steering does not poll the termination condition: planner.py/steering.py must pass ptc into "
-    "the lockstep loop (see the report of the reliability issue)",
-)
 def test_steering_stops_when_termination_condition_fires() -> None:
     """Once ``ptc`` is true the planner must not keep integrating (counted in steps, not seconds)."""
     scene = load_scene("empty")

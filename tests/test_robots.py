@@ -450,3 +450,51 @@ def test_unicycle_connection_moves_reference_point_on_a_straight_segment() -> No
             p = robot.integrate(x, w[None, :], s)[0, :2] - q[:2]
             assert abs(p[0] * direction[1] - p[1] * direction[0]) <= 1e-12
         x = robot.integrate(x, w[None, :], tau)
+
+
+# --------------------------------------------------------------------------- chord deviation
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.2])
+def test_chord_deviation_bounds_the_driven_path(robot: Robot, dt: float) -> None:
+    """Holding w for dt, the reference point stays within chord_deviation of the chord, and the bound is tight."""
+    rng = np.random.default_rng(19)
+    n = 200
+    q = random_states(robot, rng, n)
+    w = random_inputs(robot, rng, n)
+    w[:10] = 0.0  # standing still
+    if isinstance(robot, Unicycle):
+        w[10:20, 1] = 0.0  # straight lines
+    dev = robot.chord_deviation(q, w, dt)
+    assert dev.shape == (n,) and np.all(dev >= 0.0)
+    s = np.linspace(0.0, 1.0, 1001)
+    p0 = robot.position(q)
+    p1 = robot.position(robot.integrate(q, w, dt))
+    d = p1 - p0
+    dd = np.einsum("ni,ni->n", d, d)
+    worst = np.zeros(n)
+    for frac in s:
+        p = robot.position(robot.integrate(q, w, frac * dt))
+        # Distance to the segment p0 -> p1.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip(np.where(dd > 0, np.einsum("ni,ni->n", p - p0, d) / dd, 0.0), 0.0, 1.0)
+        worst = np.maximum(worst, np.linalg.norm(p - (p0 + t[:, None] * d), axis=1))
+    assert np.all(worst <= dev + 1e-12)
+    # Tight enough to be useful: not more than the largest distance from the
+    # same-fraction chord point (which |a| dt^2 / 8 is, for the double integrator).
+    same_fraction = np.zeros(n)
+    for frac in s:
+        p = robot.position(robot.integrate(q, w, frac * dt))
+        same_fraction = np.maximum(same_fraction, np.linalg.norm(p - (p0 + frac * d), axis=1))
+    assert np.all(dev <= same_fraction * (1 + 1e-6) + 1e-12)
+    if not isinstance(robot, (Unicycle, DoubleIntegrator)):
+        assert np.all(dev == 0.0)
+
+
+def test_scalar_chord_deviation_matches_batched(robot: Robot) -> None:
+    rng = np.random.default_rng(20)
+    q = random_states(robot, rng, 30)
+    w = random_inputs(robot, rng, 30)
+    batched = robot.chord_deviation(q, w, 0.07)
+    scalar = [robot.chord_deviation_s(tuple(q[i]), float(w[i, 0]), float(w[i, 1]), 0.07) for i in range(30)]
+    np.testing.assert_allclose(scalar, batched, rtol=1e-12, atol=1e-18)

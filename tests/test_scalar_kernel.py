@@ -101,3 +101,23 @@ def test_unsafe_start_takes_no_step_on_either_path() -> None:
         res = ExploratorySteering(robot, scene.barriers(), scalar_rows=rows).steer(inside, target)
         assert res.num_states[0] == 1
         assert int(res.status[0]) in (SteerStatus.UNSAFE_STEP, SteerStatus.INFEASIBLE)
+
+
+@pytest.mark.parametrize("rows", [0, 4])
+@pytest.mark.parametrize("kind", ["exploratory", "exact"])
+def test_stop_condition_interrupts_both_paths(rows: int, kind: str) -> None:
+    scene = load_scene("empty")
+    robot = make_robot("unicycle")
+    cls = ExploratorySteering if kind == "exploratory" else ExactSteering
+    steer = cls(robot, scene.barriers(), scalar_rows=rows)
+    polls = {"n": 0}
+
+    def stop() -> bool:
+        polls["n"] += 1
+        return polls["n"] > 5
+
+    res = steer.steer(np.array([[1.0, 1.0, 0.0]]), np.array([[4.0, 1.0, 0.0]]), stop)
+    assert int(res.status[0]) == SteerStatus.INTERRUPTED
+    # Polled before every step: five steps ran, the sixth poll stopped it.
+    assert res.num_states[0] == 6
+    assert scene.is_free(res.states[0, :6, :2]).all()

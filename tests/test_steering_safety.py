@@ -149,12 +149,13 @@ def check_result(
 ) -> None:
     """Assert the whole safety contract on every trajectory of ``res``.
 
-    ``driven_path`` also checks the continuous motion between samples (default:
-    for every robot but the double integrator, whose parabolas are known to
-    dip below the chord; see test_double_integrator_driven_path_between_samples).
+    ``driven_path`` (default on) also checks the continuous motion between
+    samples: the unicycle's arcs and the double integrator's parabolas, which
+    the gate bounds by a tube around each chord (``Robot.chord_deviation``;
+    see test_double_integrator_driven_path_between_samples).
     """
     if driven_path is None:
-        driven_path = not isinstance(robot, DoubleIntegrator)
+        driven_path = True
     geo = Geometry.of(scene)
     barriers = scene.barriers()
     assert len(res) == len(starts)
@@ -182,8 +183,8 @@ def check_result(
         # connection snaps its last state to the target within 1e-6).
         replay = robot.integrate(S[:-1], tr.inputs, tr.durations)
         np.testing.assert_allclose(state_difference(robot, replay, S[1:]), 0.0, atol=1e-6, err_msg=where)
-        # Beyond the documented contract: the path the robot actually drives
-        # between samples (an arc for the unicycle), sampled at <= 1 mm.
+        # The path the robot actually drives between samples (an arc for the
+        # unicycle, a parabola for the double integrator), sampled at <= 1 mm.
         if driven_path:
             check_driven_path(robot, geo, tr.states, tr.inputs, tr.durations, where)
         # Bookkeeping consistent with the states.
