@@ -88,7 +88,7 @@ class Barrier(ABC):
     def tube_lower_bound(
         self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray
     ) -> FloatArray:
-        """A lower bound of :math:`h` on every point within ``deviation`` of the segment.
+        r"""A lower bound of :math:`h` on every point within ``deviation`` of the segment.
 
         The robot's continuous motion over a step is not the straight chord
         between the two samples (a unicycle drives an arc, a double

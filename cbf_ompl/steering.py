@@ -532,6 +532,13 @@ class ExactSteering(_LockstepSteering):
         attached; without it the tree would hold gaps of up to ``tolerance``.
         A connection that is not admissible gives
         :attr:`SteerStatus.CONNECTION_FAILED`.
+    connect_on_stall
+        If True (default) and ``connect`` is on, a trajectory that STALLED
+        (a local minimum of the CLF-CBF-QP: e.g. a unicycle with
+        ``v_min = 0`` whose target is straight behind it gets ``u = 0``) also
+        tries the terminal connection from where it stopped; if that is
+        admissible (every piece through the gate) it ends exactly at the
+        target as REACHED, otherwise it stays STALLED.
     """
 
     def __init__(
@@ -543,6 +550,7 @@ class ExactSteering(_LockstepSteering):
         tolerance: float = 0.02,
         stall_steps: int = 40,
         connect: bool = True,
+        connect_on_stall: bool = True,
         **kwargs: object,
     ) -> None:
         super().__init__(robot, barriers, **kwargs)  # type: ignore[arg-type]
@@ -554,6 +562,7 @@ class ExactSteering(_LockstepSteering):
         self.tolerance = check_positive("tolerance", tolerance)
         self.stall_steps = int(stall_steps)
         self.connect = bool(connect)
+        self.connect_on_stall = bool(connect_on_stall)
 
     def steer(
         self, starts: FloatArray, targets: FloatArray, stop: Callable[[], bool] | None = None
@@ -664,7 +673,9 @@ class ExactSteering(_LockstepSteering):
         return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)
 
     def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
-        rows = np.flatnonzero(result.status == SteerStatus.REACHED)
+        reached = result.status == SteerStatus.REACHED
+        stalled = (result.status == SteerStatus.STALLED) if self.connect_on_stall else np.zeros_like(reached)
+        rows = np.flatnonzero(reached | stalled)
         if not len(rows):
             return result
         extra: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
@@ -672,8 +683,11 @@ class ExactSteering(_LockstepSteering):
         for i in rows:
             conn = self._connection_states(result.end_states[i], targets[i])
             if conn is None:
-                status[i] = SteerStatus.CONNECTION_FAILED
-            elif len(conn[0]):
+                if reached[i]:
+                    status[i] = SteerStatus.CONNECTION_FAILED
+                continue
+            status[i] = SteerStatus.REACHED
+            if len(conn[0]):
                 extra[int(i)] = conn
         width = max((len(c[0]) for c in extra.values()), default=0)
         N, L, n = result.states.shape

@@ -153,19 +153,21 @@ def test_reversing_unicycle_reaches_nearby_targets() -> None:
     np.testing.assert_array_equal(res.end_states[res.reached], targets[res.reached])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "known limitation: with v_min = 0 the unicycle's CLF-CBF-QP returns u = 0 when the target's "
-        "look-ahead point is straight behind its own (the CLF gradient points backwards, which v >= 0 "
-        "forbids, and sideways motion does not decrease V to first order), so exact steering stalls "
-        "without moving even in free space"
-    ),
-)
+def test_unicycle_stall_straight_behind_without_fallback() -> None:
+    """The CLF-CBF-QP alone stalls here (u = 0 is its solution); see the fallback test below."""
+    robot = make_robot("unicycle")
+    res = ExactSteering(robot, free_space(), connect_on_stall=False).steer(
+        np.array([[5.0, 5.0, 0.0]]), np.array([[4.5, 5.0, 0.0]])
+    )
+    assert res.status[0] == SteerStatus.STALLED, status_counts(res)
+
+
 def test_unicycle_exact_steering_to_target_straight_behind() -> None:
     robot = make_robot("unicycle")
-    res = ExactSteering(robot, free_space()).steer(np.array([[5.0, 5.0, 0.0]]), np.array([[4.5, 5.0, 0.0]]))
+    target = np.array([[4.5, 5.0, 0.0]])
+    res = ExactSteering(robot, free_space()).steer(np.array([[5.0, 5.0, 0.0]]), target)
     assert res.status[0] == SteerStatus.REACHED, status_counts(res)
+    np.testing.assert_array_equal(res.end_states, target)
 
 
 def test_exact_steering_start_at_target_takes_no_steps(robot: Robot) -> None:
