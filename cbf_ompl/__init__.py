@@ -23,6 +23,7 @@ from .sampler import CrossEntropyDensity, CrossEntropySampler
 from .scene import Obstacle, Scene, builtin_scene_names, load_scene
 from .setups import make_control_setup, make_geometric_setup
 from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
+from .verify import VerifyReport, verify_path
 
 try:
     __version__ = version("cbf-ompl")
@@ -58,6 +59,7 @@ __all__ = [
     "SteeringResult",
     "Trajectory",
     "Unicycle",
+    "VerifyReport",
     "__version__",
     "barrier_constraints",
     "builtin_scene_names",
@@ -66,4 +68,5 @@ __all__ = [
     "make_geometric_setup",
     "make_robot",
     "robot_names",
+    "verify_path",
 ]

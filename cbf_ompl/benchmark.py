@@ -97,6 +97,8 @@ class ShardSpec:
     seed: int
     index: int
     log_dir: str
+    #: Index, among all runs of this scene and kind, of the shard's first run.
+    first_run: int = 0
 
     @property
     def experiment(self) -> str:
@@ -149,14 +151,19 @@ def make_shards(
                 continue
             n_shards = max(1, min(jobs, runs))
             base, extra = divmod(runs, n_shards)
+            # Run j of a scene and kind is seeded with group_seed + j whatever
+            # the sharding (see run_shard's pre-run event), so --jobs changes
+            # which process runs it, not what it runs.
+            group_seed = seed + 100003 * len({(sh.scene, sh.kind) for sh in shards})
+            first = 0
             for k in range(n_shards):
                 count = base + (1 if k < extra else 0)
-                # Distinct seeds per shard (and per scene and kind), so that
-                # sharded runs are not copies of each other.
-                shard_seed = seed + 1000 * len(shards) + k
                 shards.append(
-                    ShardSpec(scene, robot, kind, tuple(names), count, float(time_limit), shard_seed, k, str(log_dir))
+                    ShardSpec(
+                        scene, robot, kind, tuple(names), count, float(time_limit), group_seed, k, str(log_dir), first
+                    )
                 )
+                first += count
     return shards
 
 
@@ -226,8 +233,20 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     adaptations: list[dict[str, Any]] = []
     current: dict[str, Any] = {}
 
+    run_index: dict[str, int] = {}
+
     def pre(planner: Any) -> None:
         try:
+            # Seed every run from its index among all runs of the scene and
+            # kind: the same run gets the same seed for every planner (paired
+            # comparison) and for every --jobs setting. Our planners draw all
+            # their randomness from OMPL's RNG at the start of solve, so this
+            # reproduces their runs; stock OMPL planners keep a generator made
+            # when the Benchmark allocated them, which this does not reset.
+            name = planner.getName()
+            idx = run_index.get(name, spec.first_run)
+            run_index[name] = idx + 1
+            seed_ompl(spec.seed + idx)
             ps = resolve(planner.getName())
             if control and ps is not None and not ps.ours:
                 prop = cbf_prop if ps.cbf_propagator else plain_prop

@@ -330,6 +330,11 @@ class Scene:
             lo, hi = _vector(row, f"bounds[{i}]", (2,))
             if not lo < hi:
                 raise SceneError(f"bounds[{i}]", [lo, hi], "lower bound must be strictly below upper bound")
+            width = hi - lo
+            # Sampling, distances and path lengths all work with the width;
+            # a width whose square overflows cannot be a state-space bound.
+            if not math.isfinite(width * width):
+                raise SceneError(f"bounds[{i}]", [lo, hi], "too large for the state space: the squared width overflows a float")
             bounds.append((lo, hi))
         robot_radius = _number(self.robot_radius, "robot_radius")
         if robot_radius < 0.0:

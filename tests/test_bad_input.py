@@ -352,10 +352,7 @@ API_CASES: list[Case] = [
 
 # Cases that need a fix outside the files of this test's author; strict, so
 # the mark must be removed once the fix lands.
-_NEEDS_FIX = {
-    "scene-too-large-for-state-space": "scene.py: bounds whose width overflows must raise SceneError "
-    "(today the planner crashes in solve with OverflowError)",
-}
+_NEEDS_FIX: dict[str, str] = {}
 
 
 def _foreign_db(tmp: Path) -> Path:

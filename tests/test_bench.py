@@ -175,3 +175,17 @@ def test_plot_bad_database(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert cli.main(["plot", str(bad)]) == 2
     assert cli.main(["plot", str(tmp_path / "none.db")]) == 2
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_run_seeds_do_not_depend_on_jobs(tmp_path: Path) -> None:
+    """Run j of a scene and kind gets the same seed for every --jobs setting."""
+    from cbf_ompl.benchmark import make_shards
+
+    def seeds(jobs: int) -> list[int]:
+        out = []
+        for sh in make_shards(["paper", "empty"], "unicycle", ["cbf-rrt", "cbf-rrtstar-control"], 5, 1.0, jobs, 7, tmp_path):
+            out.extend((sh.scene, sh.kind, sh.seed + sh.first_run + j) for j in range(sh.runs))
+        return sorted(out)
+
+    assert seeds(1) == seeds(2) == seeds(3)
+    assert len(set(seeds(1))) == 2 * 2 * 5
