@@ -73,6 +73,8 @@ _COST_EPS = 1e-12
 # Interval between two progress samples [s] (OMPL's default for Benchmark).
 _PROGRESS_PERIOD = 0.05
 _INITIAL_CAPACITY = 256
+# Near sets up to this size use the sequential plain-float exact steering.
+_EXACT_SCALAR_ROWS = 512
 
 
 @dataclass(frozen=True)
@@ -389,6 +391,10 @@ class CBFRRTstar(ob.Planner):
             max_steps=v["exact_max_steps"],
             tolerance=v["exact_tolerance"],
             clf_rate=v["clf_rate"],
+            # Near sets run row by row on the plain-float kernel, which is
+            # faster than lockstep numpy at these sizes and lets each reached
+            # row tighten the bound that prunes the rest.
+            scalar_rows=_EXACT_SCALAR_ROWS,
             **common,
         )
 
@@ -615,10 +621,19 @@ class CBFRRTstar(ob.Planner):
             # whose cost plus that distance already loses cannot win: skipping
             # it saves its exact steering without changing the result.
             lower = self._cost[near] + np.sqrt(dn[near])
-            cand_rows = near[(lower < cost_new - _COST_EPS) & (near != i_near)]
+            keep = (lower < cost_new - _COST_EPS) & (near != i_near)
+            # Most promising first: with a shared bound each reached row
+            # tightens the bound the later rows are pruned against.
+            order = np.argsort(lower[keep], kind="stable")
+            cand_rows = near[keep][order]
             if len(cand_rows):
                 ex = self._exact.steer(
-                    self._X[cand_rows], np.repeat(q_new[None, :], len(cand_rows), axis=0), ptc
+                    self._X[cand_rows],
+                    np.repeat(q_new[None, :], len(cand_rows), axis=0),
+                    ptc,
+                    cost_offsets=self._cost[cand_rows],
+                    cost_bounds=np.full(len(cand_rows), cost_new - _COST_EPS),
+                    shared_bound=True,
                 )
                 self.qp_solves += int(ex.qp_solves.sum())
                 cand = np.where(ex.reached, self._cost[cand_rows] + ex.arc_length, np.inf)
@@ -633,7 +648,13 @@ class CBFRRTstar(ob.Planner):
             # Same lower bound as above: only vertices that could get cheaper.
             others = near[(near != parent) & (cost_new + dist_new < self._cost[near] - _COST_EPS)]
             if len(others):
-                ex = self._exact.steer(np.repeat(q_new[None, :], len(others), axis=0), self._X[others], ptc)
+                ex = self._exact.steer(
+                    np.repeat(q_new[None, :], len(others), axis=0),
+                    self._X[others],
+                    ptc,
+                    cost_offsets=np.full(len(others), cost_new),
+                    cost_bounds=self._cost[others] - _COST_EPS,
+                )
                 self.qp_solves += int(ex.qp_solves.sum())
                 for k in np.flatnonzero(ex.reached):
                     j = int(others[k])

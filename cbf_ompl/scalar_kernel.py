@@ -60,11 +60,12 @@ _LOWER_BOUND_SLACK = 1e-9
 class ScalarTrajectory:
     """What one scalar steering run produced (lists, converted by the caller)."""
 
-    __slots__ = ("states", "inputs", "status", "arc", "min_barrier", "qp_solves")
+    __slots__ = ("states", "inputs", "durations", "status", "arc", "min_barrier", "qp_solves")
 
     def __init__(self, start: State, min_barrier: float) -> None:
         self.states: list[State] = [start]
         self.inputs: list[tuple[float, float]] = []
+        self.durations: list[float] = []
         self.status = 0
         self.arc = 0.0
         self.min_barrier = min_barrier
@@ -324,6 +325,7 @@ class ScalarKernel:
             if h1 is not None:
                 traj.states.append(q1)
                 traj.inputs.append((w0, w1))
+                traj.durations.append(dt)
                 traj.arc += math.hypot(q1[0] - q[0], q1[1] - q[1])
                 hmin = min(h1) if h1 else math.inf
                 if hmin < traj.min_barrier:
@@ -383,8 +385,14 @@ class ScalarKernel:
         tolerance: float,
         stall_steps: int,
         stop: Callable[[], bool] | None = None,
+        arc_limit: float = math.inf,
     ) -> ScalarTrajectory:
-        """Exact steering of one trajectory (see :class:`~cbf_ompl.steering.ExactSteering`)."""
+        """Exact steering of one trajectory (see :class:`~cbf_ompl.steering.ExactSteering`).
+
+        ``arc_limit``: the run is abandoned (:attr:`~cbf_ompl.steering.SteerStatus.PRUNED`)
+        as soon as its arc length plus the straight-line distance left to the
+        target position reaches it, since no continuation can then end shorter.
+        """
         from .steering import SteerStatus
 
         robot = self.robot
@@ -435,6 +443,9 @@ class ScalarKernel:
                 traj.status = SteerStatus.UNSAFE_STEP
                 return traj
             q, h = nxt
+            if traj.arc + math.hypot(q[0] - tgt[0], q[1] - tgt[1]) >= arc_limit:
+                traj.status = SteerStatus.PRUNED
+                return traj
             err = robot.target_error_s(q, tgt)
             if err < best * (1.0 - 1e-3):
                 last_gain = k
@@ -469,7 +480,7 @@ def pack(trajectories: Sequence[ScalarTrajectory], dt: float, n: int, m: int) ->
         states[i, k:] = t.states[-1]
         if k > 1:
             inputs[i, : k - 1] = t.inputs
-            durations[i, : k - 1] = dt
+            durations[i, : k - 1] = t.durations
     return {
         "states": states,
         "inputs": inputs,

@@ -35,6 +35,7 @@ and the gate fires rarely, near obstacles at grazing incidence.
 from __future__ import annotations
 
 import enum
+import math
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -82,6 +83,8 @@ class SteerStatus(enum.IntEnum):
     #: The caller's stop condition fired (e.g. the planner's termination
     #: condition); the trajectory ends at its last safe state.
     INTERRUPTED = 8
+    #: Exact: abandoned because it could no longer end below the caller's cost bound.
+    PRUNED = 9
 
 
 @dataclass(frozen=True)
@@ -565,11 +568,37 @@ class ExactSteering(_LockstepSteering):
         self.connect_on_stall = bool(connect_on_stall)
 
     def steer(
-        self, starts: FloatArray, targets: FloatArray, stop: Callable[[], bool] | None = None
+        self,
+        starts: FloatArray,
+        targets: FloatArray,
+        stop: Callable[[], bool] | None = None,
+        *,
+        cost_offsets: FloatArray | None = None,
+        cost_bounds: FloatArray | None = None,
+        shared_bound: bool = False,
     ) -> SteeringResult:
         """Steer every ``starts[i]`` to ``targets[i]`` exactly (within tolerance), in lockstep.
 
-        ``stop`` as for :meth:`ExploratorySteering.steer`.
+        Parameters
+        ----------
+        starts, targets
+            ``(N, n)`` pairs.
+        stop
+            As for :meth:`ExploratorySteering.steer`.
+        cost_offsets, cost_bounds
+            Optional ``(N,)`` arrays: a row is only of use to the caller if
+            ``cost_offsets[i] + arc_length[i] < cost_bounds[i]`` (e.g. a tree
+            vertex's cost-to-come plus the edge against the best cost so far).
+            A row is abandoned (:attr:`SteerStatus.PRUNED`) as soon as its arc
+            length plus the straight-line distance left to the target
+            position makes that impossible; the answer to the caller's
+            question is unchanged, only time is saved. Honoured on the
+            plain-float path (rows run one by one, in the given order); the
+            lockstep path ignores them.
+        shared_bound
+            The rows compete for one bound (choose-parent): once a row is
+            REACHED with total ``cost_offsets[i] + arc_length[i]``, later rows
+            must beat that instead.
         """
         starts, targets = self._check_pairs(starts, targets)
         robot, dt = self.robot, self.dt
@@ -589,8 +618,11 @@ class ExactSteering(_LockstepSteering):
             ref[:, k + 1] = x
         kernel = self.kernel
         if kernel is not None and self._use_kernel(N):
-            runs = [
-                kernel.exact(
+            offsets = np.zeros(N) if cost_offsets is None else np.asarray(cost_offsets, dtype=float)
+            bounds = np.full(N, np.inf) if cost_bounds is None else np.array(cost_bounds, dtype=float)
+            runs = []
+            for i in range(N):
+                tr = kernel.exact(
                     starts[i],
                     targets[i],
                     plan.coef0[i],
@@ -601,11 +633,14 @@ class ExactSteering(_LockstepSteering):
                     self.tolerance,
                     self.stall_steps,
                     stop,
+                    float(bounds[i] - offsets[i]),
                 )
-                for i in range(N)
-            ]
-            result = self._packed(runs, targets)
-            return self._connect(result, targets) if self.connect else result
+                if self.connect:
+                    self._connect_scalar(tr, targets[i])
+                if shared_bound and tr.status == SteerStatus.REACHED:
+                    bounds = np.minimum(bounds, offsets[i] + tr.arc)
+                runs.append(tr)
+            return self._packed(runs, targets)
         best = robot.target_error(starts, targets)
         last_gain = np.zeros(N, dtype=np.int64)
         done_at_start = best <= self.tolerance
@@ -671,6 +706,31 @@ class ExactSteering(_LockstepSteering):
                 return None
         w_arr = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
         return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)
+
+    def _connect_scalar(self, tr: ScalarTrajectory, target: FloatArray) -> None:
+        """:meth:`_connect` for one plain-float run, in place."""
+        if not (
+            tr.status == SteerStatus.REACHED or (self.connect_on_stall and tr.status == SteerStatus.STALLED)
+        ):
+            return
+        end = np.asarray(tr.states[-1], dtype=float)
+        conn = self._connection_states(end, target)
+        if conn is None:
+            if tr.status == SteerStatus.REACHED:
+                tr.status = SteerStatus.CONNECTION_FAILED
+            return
+        tr.status = SteerStatus.REACHED
+        st, w, tau = conn
+        prev = end
+        for k in range(len(st)):
+            q1 = tuple(st[k].tolist())
+            tr.states.append(q1)
+            tr.inputs.append((float(w[k, 0]), float(w[k, 1])))
+            tr.durations.append(float(tau[k]))
+            tr.arc += math.hypot(q1[0] - prev[0], q1[1] - prev[1])
+            prev = st[k]
+        if len(st):
+            tr.min_barrier = min(tr.min_barrier, float(self.barriers.min_value(self.robot.position(st)).min()))
 
     def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
         reached = result.status == SteerStatus.REACHED

@@ -121,3 +121,33 @@ def test_stop_condition_interrupts_both_paths(rows: int, kind: str) -> None:
     # Polled before every step: five steps ran, the sixth poll stopped it.
     assert res.num_states[0] == 6
     assert scene.is_free(res.states[0, :6, :2]).all()
+
+
+def test_cost_bounds_prune_without_changing_the_answer() -> None:
+    """Rows that cannot beat their bound are PRUNED; rows that can are unchanged."""
+    scene = load_scene("paper")
+    robot = make_robot("unicycle")
+    starts, targets = _pairs("paper", "unicycle", 12, seed=11)
+    steer = ExactSteering(robot, scene.barriers(), clf_rate=2.0, max_steps=100, scalar_rows=64)
+    free = steer.steer(starts, targets)
+    # Bound each row at its own unbounded cost: reached rows with arc < bound
+    # must come out the same, the rest may be pruned but never REACHED cheaper.
+    bounds = np.where(free.reached, free.arc_length + 1e-9, 0.5 * np.linalg.norm(targets[:, :2] - starts[:, :2], axis=1))
+    pruned = steer.steer(starts, targets, cost_offsets=np.zeros(len(starts)), cost_bounds=bounds)
+    for i in range(len(starts)):
+        if free.reached[i]:
+            assert pruned.reached[i]
+            assert pruned.arc_length[i] == free.arc_length[i]
+        else:
+            assert not pruned.reached[i]
+    # A bound below the straight-line distance prunes at once.
+    assert np.all(pruned.status[~free.reached] != SteerStatus.REACHED)
+    tight = steer.steer(starts[:3], targets[:3], cost_offsets=np.zeros(3), cost_bounds=np.full(3, 1e-3))
+    assert np.all(tight.status == SteerStatus.PRUNED)
+    # Shared bound: after the first reached row, later rows must beat it.
+    same = np.repeat(targets[:1], 4, axis=0)
+    near = starts[:1] + np.zeros((4, 1))
+    shared = steer.steer(near, same, cost_offsets=np.zeros(4), cost_bounds=np.full(4, np.inf), shared_bound=True)
+    if shared.reached[0]:
+        # Identical rows cannot beat the first one's cost.
+        assert not shared.reached[1:].any()
