@@ -52,6 +52,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from .cbf_qp import ClassKGains
+from .qp import available_backends
 from .exceptions import ParameterError
 from .robots import Robot
 from .scene import Scene
@@ -126,7 +127,10 @@ class GoalTrajectory:
     vertex: int
 
 
-_QP_BACKENDS = ("daqp",)
+# Every backend registered at import time (daqp, proxqp and the installed
+# qpsolvers ones); daqp is the fast default and the only one the plain-float
+# kernel uses directly.
+_QP_BACKENDS = tuple(available_backends())
 
 
 class CBFRRTstar(ob.Planner):
