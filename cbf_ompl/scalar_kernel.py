@@ -333,6 +333,36 @@ class ScalarKernel:
                 return q1, h1
         return None
 
+    def _step(
+        self,
+        traj: ScalarTrajectory,
+        q: State,
+        h: list[float],
+        rows: list[Row],
+        c0: float,
+        c1: float,
+        solve: Callable[[], tuple[float, float] | None],
+    ) -> tuple[State, list[float]] | None:
+        """One filtered step: the closed-form candidate ``(c0, c1)`` if it is feasible, else ``solve()``.
+
+        Returns the new state and barrier values, or None with ``traj.status``
+        set (INFEASIBLE or UNSAFE_STEP).
+        """
+        from .steering import SteerStatus
+
+        if self._feasible(rows, c0, c1):
+            u: tuple[float, float] | None = (c0, c1)
+        else:
+            traj.qp_solves += 1
+            u = solve()
+        if u is None:
+            traj.status = SteerStatus.INFEASIBLE
+            return None
+        nxt = self._advance(traj, q, h, u[0], u[1])
+        if nxt is None:
+            traj.status = SteerStatus.UNSAFE_STEP
+        return nxt
+
     # ------------------------------------------------------------ runs
     def explore(
         self, q0: FloatArray, c0: FloatArray, c1: FloatArray, steps: int, stop: Callable[[], bool] | None = None
@@ -357,17 +387,8 @@ class ScalarKernel:
             s = k - mid
             ur0, ur1 = a0 + b0 * s, a1 + b1 * s
             rows = self._rows(q, h)
-            if self._feasible(rows, ur0, ur1):
-                u: tuple[float, float] | None = (ur0, ur1)
-            else:
-                traj.qp_solves += 1
-                u = self._qp(rows, ur0, ur1)
-            if u is None:
-                traj.status = SteerStatus.INFEASIBLE
-                return traj
-            nxt = self._advance(traj, q, h, u[0], u[1])
+            nxt = self._step(traj, q, h, rows, ur0, ur1, lambda: self._qp(rows, ur0, ur1))
             if nxt is None:
-                traj.status = SteerStatus.UNSAFE_STEP
                 return traj
             q, h = nxt
         traj.status = SteerStatus.COMPLETED
@@ -430,17 +451,8 @@ class ScalarKernel:
             lam = 2.0 * excess / (L0 * L0 + L1 * L1 + inv_w) if excess > 0.0 else 0.0
             u0, u1 = un0 - 0.5 * lam * L0, un1 - 0.5 * lam * L1
             rows = self._rows(q, h)
-            if self._feasible(rows, u0, u1):
-                u: tuple[float, float] | None = (u0, u1)
-            else:
-                traj.qp_solves += 1
-                u = self._qp_clf(rows, un0, un1, L0, L1, beta)
-            if u is None:
-                traj.status = SteerStatus.INFEASIBLE
-                return traj
-            nxt = self._advance(traj, q, h, u[0], u[1])
+            nxt = self._step(traj, q, h, rows, u0, u1, lambda: self._qp_clf(rows, un0, un1, L0, L1, beta))
             if nxt is None:
-                traj.status = SteerStatus.UNSAFE_STEP
                 return traj
             q, h = nxt
             if traj.arc + math.hypot(q[0] - tgt[0], q[1] - tgt[1]) >= arc_limit:
