@@ -16,13 +16,17 @@ by themselves guarantee :math:`h \ge 0` at the next sample. Every step is
 therefore *verified* before it is accepted: the straight segment between the
 current and the next reference point must satisfy every barrier (computed
 exactly, see :meth:`cbf_ompl.barriers.Barrier.segment_minimum`, which includes
-both end points), and the robot's internal limits must hold at the next
-state. A rejected step is retried with the physical input halved, up to
+both end points), the robot's actual motion over the step (an arc, a
+parabola) must stay admissible too, checked through a convexity bound over
+the tube of radius :meth:`~cbf_ompl.robots.Robot.chord_deviation` around
+the chord (:meth:`cbf_ompl.barriers.Barrier.tube_lower_bound`), and the
+robot's internal limits must hold at the next state. A rejected step is retried with the physical input halved, up to
 ``max_backtracks`` times; if none passes, the trajectory ends at its last
 (verified) state with status :attr:`SteerStatus.UNSAFE_STEP`. An infeasible
 QP likewise ends the trajectory (:attr:`SteerStatus.INFEASIBLE`). So every
-returned state, and every straight segment between consecutive states,
-satisfies the barriers by construction, with no tolerance.
+returned state, every straight segment between consecutive states and the
+motion actually driven between them satisfy the barriers by construction,
+with no tolerance.
 
 For the single integrator the gate never fires when
 :math:`\alpha_1 \Delta t \le 1`: the barriers are convex and the dynamics
@@ -35,8 +39,8 @@ and the gate fires rarely, near obstacles at grazing incidence.
 from __future__ import annotations
 
 import enum
-import math
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
