@@ -308,10 +308,11 @@ class ScalarKernel:
         return h1
 
     def _advance(
-        self, traj: ScalarTrajectory, q: State, h: list[float], u0: float, u1: float
+        self, traj: ScalarTrajectory, q: State, h: list[float], u0: float, u1: float, dt: float | None = None
     ) -> tuple[State, list[float]] | None:
         """Apply ``u`` through the gate with input halving; record and return the new state."""
-        robot, dt = self.robot, self.dt
+        robot = self.robot
+        dt = self.dt if dt is None else dt
         w0, w1 = robot.control_to_input_s(q, u0, u1)
         lo, hi = self.w_lo, self.w_hi
         w0 = lo[0] if w0 < lo[0] else (hi[0] if w0 > hi[0] else w0)
@@ -362,6 +363,32 @@ class ScalarKernel:
         if nxt is None:
             traj.status = SteerStatus.UNSAFE_STEP
         return nxt
+
+    def safe_step(self, q0: FloatArray, u_ref: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, int, int]:
+        """One CBF-QP step of one state (see :meth:`cbf_ompl.steering.ExploratorySteering.safe_step`).
+
+        Returns the next state (``q0`` if refused), the applied input (zero if
+        refused), the status code and the number of QPs solved.
+        """
+        from .steering import SteerStatus
+
+        q: State = tuple(q0.tolist())
+        h = self.barrier_values(q[0], q[1])
+        traj = ScalarTrajectory(q, math.inf)
+        if not self.start_ok(h):
+            return q0.copy(), np.zeros(2), int(SteerStatus.UNSAFE_STEP), 0
+        ur0, ur1 = float(u_ref[0]), float(u_ref[1])
+        rows = self._rows(q, h)
+        if self._feasible(rows, ur0, ur1):
+            u: tuple[float, float] | None = (ur0, ur1)
+        else:
+            traj.qp_solves += 1
+            u = self._qp(rows, ur0, ur1)
+        if u is None:
+            return q0.copy(), np.zeros(2), int(SteerStatus.INFEASIBLE), traj.qp_solves
+        if self._advance(traj, q, h, u[0], u[1], dt) is None:
+            return q0.copy(), np.zeros(2), int(SteerStatus.UNSAFE_STEP), traj.qp_solves
+        return np.array(traj.states[-1]), np.array(traj.inputs[-1]), int(SteerStatus.RUNNING), traj.qp_solves
 
     # ------------------------------------------------------------ runs
     def explore(

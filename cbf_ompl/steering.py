@@ -342,8 +342,14 @@ class _LockstepSteering:
         if not 0.0 < h <= self.dt * (1.0 + 1e-12):
             raise ParameterError("dt", dt, f"must be in (0, {self.dt}]")
         q = np.array(q, dtype=float, ndmin=2)
+        u_arr = np.array(u_ref, dtype=float, ndmin=2)
+        kernel = self.kernel
+        if kernel is not None and len(q) == 1 and self.scalar_rows >= 1:
+            qn, w1, code, nqp = kernel.safe_step(q[0], u_arr[0], h)
+            self.last_qp_solves = nqp
+            return qn[None, :], w1[None, :], np.array([code], dtype=np.int8)
         h0 = self.barriers.compute_barrier(self.robot.position(q))
-        res = self.filter.filter(q, np.array(u_ref, dtype=float, ndmin=2), h0)
+        res = self.filter.filter(q, u_arr, h0)
         q_next = q.copy()
         w_out = np.zeros((len(q), self.robot.control_dim))
         status = np.full(len(q), SteerStatus.INFEASIBLE, dtype=np.int8)

@@ -222,7 +222,7 @@ def test_exception_in_filter_does_not_escape(
     def broken(*args: object, **kwargs: object) -> None:
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(prop.steering.filter, "filter", broken)
+    monkeypatch.setattr(prop.steering, "safe_step", broken)
     q0 = np.array([2.0, 1.0, 0.3])
     result = omp.state(np.array([7.0, 7.0, 1.0]))
     with caplog.at_level(logging.ERROR, logger="cbf_ompl.propagator"):
