@@ -99,6 +99,8 @@ class ShardSpec:
     log_dir: str
     #: Index, among all runs of this scene and kind, of the shard's first run.
     first_run: int = 0
+    #: Parameters for our planners, as ``(name, value)`` pairs (picklable for Dask).
+    planner_params: tuple[tuple[str, Any], ...] = ()
 
     @property
     def experiment(self) -> str:
@@ -137,6 +139,7 @@ def make_shards(
     jobs: int,
     seed: int,
     log_dir: Path,
+    planner_params: tuple[tuple[str, Any], ...] = (),
 ) -> list[ShardSpec]:
     """Split the benchmark into shards: per scene and kind, ``runs`` over up to ``jobs`` shards."""
     from .planners import get_spec
@@ -160,7 +163,17 @@ def make_shards(
                 count = base + (1 if k < extra else 0)
                 shards.append(
                     ShardSpec(
-                        scene, robot, kind, tuple(names), count, float(time_limit), group_seed, k, str(log_dir), first
+                        scene,
+                        robot,
+                        kind,
+                        tuple(names),
+                        count,
+                        float(time_limit),
+                        group_seed,
+                        k,
+                        str(log_dir),
+                        first,
+                        tuple(planner_params),
                     )
                 )
                 first += count
@@ -338,7 +351,9 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
         extra.clear()
         bench = ot.Benchmark(setup, spec.experiment)
         for ps in specs.values():
-            bench.addPlannerAllocator(lambda si_, ps=ps: ps.make_planner(si_, scene, robot))
+            bench.addPlannerAllocator(
+                lambda si_, ps=ps: ps.make_planner(si_, scene, robot, dict(spec.planner_params))
+            )
         bench.addExperimentParameter("shard_seed", "INTEGER", str(int(spec.seed)))
         bench.addExperimentParameter("chunk", "INTEGER", str(chunk))
         for name, value in versions.items():
@@ -617,6 +632,7 @@ def run_benchmark(
     seed: int = 1,
     plots: bool = True,
     progress_bar: bool = True,
+    max_iterations: int = 0,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir/benchmark.db``, the logs, ``extras.json`` and figures.
 
@@ -639,11 +655,15 @@ def run_benchmark(
     dask_address
         If given, the shards run on this Dask scheduler instead.
     seed
-        Base OMPL seed; shard ``k`` uses a seed derived from it.
+        Base OMPL seed; run ``j`` of a scene and kind is seeded from it and
+        ``j`` alone, so every ``jobs`` setting runs the same seeds.
     plots
         Also draw the figures.
     progress_bar
         Show a progress bar over runs (tqdm, on stderr).
+    max_iterations
+        If positive, our planners also stop after that many iterations, which
+        makes their runs reproducible bit for bit (a time limit is not).
 
     Returns
     -------
@@ -677,7 +697,8 @@ def run_benchmark(
         probe.unlink()
     except OSError as e:
         raise ParameterError("out", str(out_dir), f"cannot write there: {e.strerror or e}") from e
-    shards = make_shards(scenes, robot, planners, runs, time_limit, jobs, seed, log_dir)
+    params: tuple[tuple[str, Any], ...] = (("max_iterations", int(max_iterations)),) if max_iterations else ()
+    shards = make_shards(scenes, robot, planners, runs, time_limit, jobs, seed, log_dir, params)
     total = sum(s.runs * len(s.planners) for s in shards)
     bar = _Progress(total, progress_bar)
     t0 = time.perf_counter()

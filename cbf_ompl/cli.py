@@ -492,6 +492,13 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
     parser.add_argument("--dask", metavar="ADDRESS", help="run the shards on this Dask scheduler")
     parser.add_argument("--seed", type=_positive_int, default=1, help="base OMPL seed (default 1)")
+    parser.add_argument(
+        "--iterations",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="also stop our planners after N iterations: runs then repeat bit for bit on any machine and any --jobs",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
 
 
@@ -516,6 +523,7 @@ def _bench_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         plots=not args.no_plots,
         progress_bar=not args.quiet,
+        max_iterations=args.iterations or 0,
     )
     for line in _summary_lines(summary):
         print(line)

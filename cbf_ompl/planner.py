@@ -200,6 +200,10 @@ class CBFRRTstar(ob.Planner):
         "alpha2": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "clf_rate": ParamSpec(2.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
         "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
+        # 0: no limit. A positive value ends solve() after that many iterations
+        # (counted over the tree's life), which makes runs reproducible bit for
+        # bit whatever the machine's speed (a time limit cannot).
+        "max_iterations": ParamSpec(0, 0, 10**12, "0:100:100000", kind="int"),
         # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.sampler.
         "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
         "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),
@@ -569,7 +573,8 @@ class CBFRRTstar(ob.Planner):
         t0 = time.perf_counter()
         base = self._solve_time
         last_progress = -math.inf
-        while not ptc():
+        max_it = int(self._values["max_iterations"])
+        while not ptc() and (max_it == 0 or self.iterations < max_it):
             now = time.perf_counter()
             if now - last_progress >= _PROGRESS_PERIOD:
                 last_progress = now

@@ -28,7 +28,7 @@ Names
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -92,10 +92,17 @@ class PlannerSpec:
     factory: Callable[[Any, Scene, Robot], Any]
     description: str
 
-    def make_planner(self, si: Any, scene: Scene, robot: Robot) -> Any:
-        """Allocate the planner on ``si`` and give it its registry label."""
+    def make_planner(self, si: Any, scene: Scene, robot: Robot, params: Mapping[str, Any] | None = None) -> Any:
+        """Allocate the planner on ``si`` and give it its registry label.
+
+        ``params`` are parameters of our planners (e.g. ``max_iterations``);
+        stock OMPL planners ignore them.
+        """
         planner = self.factory(si, scene, robot)
         planner.setName(self.label)
+        if params and self.ours:
+            for key, value in params.items():
+                planner.set_param(key, value)
         return planner
 
 

@@ -189,3 +189,38 @@ def test_run_seeds_do_not_depend_on_jobs(tmp_path: Path) -> None:
 
     assert seeds(1) == seeds(2) == seeds(3)
     assert len(set(seeds(1))) == 2 * 2 * 5
+
+
+def test_iteration_limited_runs_repeat_bit_for_bit_across_jobs(tmp_path: Path) -> None:
+    """With --iterations our planners' runs are identical for --jobs 1 and --jobs 2."""
+    import sqlite3
+
+    from cbf_ompl.benchmark import run_benchmark
+
+    def results(jobs: int) -> list[tuple[int, float]]:
+        out = tmp_path / f"jobs{jobs}"
+        run_benchmark(
+            ["paper"],
+            "single-integrator",
+            ["cbf-rrtstar"],
+            4,
+            60.0,
+            out,
+            jobs=jobs,
+            seed=3,
+            plots=False,
+            progress_bar=False,
+            max_iterations=25,
+        )
+        con = sqlite3.connect(out / "benchmark.db")
+        try:
+            rows = con.execute("SELECT graph_states, solution_length FROM runs").fetchall()
+        finally:
+            con.close()
+        return sorted((int(g), float(c) if c is not None else -1.0) for g, c in rows)
+
+    one, two = results(1), results(2)
+    assert len(one) == 4
+    assert one == two
+    # Different seeds per run: not four copies of one run.
+    assert len(set(one)) > 1
