@@ -54,8 +54,8 @@ __all__ = [
     "ShardResult",
     "ShardSpec",
     "make_shards",
-    "merge_logs",
     "merge_existing_logs",
+    "merge_logs",
     "run_benchmark",
     "run_shard",
 ]

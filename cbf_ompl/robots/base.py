@@ -32,8 +32,8 @@ from ..exceptions import ParameterError
 __all__ = [
     "OpenLoopPlan",
     "Robot",
-    "check_positive",
     "check_finite",
+    "check_positive",
 ]
 
 FloatArray = NDArray[np.float64]
