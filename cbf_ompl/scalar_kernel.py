@@ -155,21 +155,25 @@ class ScalarKernel:
         robot = self.robot
         x, y = q[0], q[1]
         al1, al2, margin = self.alpha1, self.alpha2, self.margin
-        rows: list[Row] = []
         if self.second_order:
             vx, vy = robot.ref_velocity_s(q)
         else:
             vx = vy = 0.0
-        ne = len(self.ellipses)
-        for k, (cx, cy, e11, e12x2, e22) in enumerate(self.ellipses):
+        hs = [v - margin for v in h] if margin else list(h)
+        gxs: list[float] = []
+        gys: list[float] = []
+        hvvs: list[float] = []
+        for cx, cy, e11, e12x2, e22 in self.ellipses:
             dx = x - cx
             dy = y - cy
-            gx = 2.0 * e11 * dx + e12x2 * dy
-            gy = e12x2 * dx + 2.0 * e22 * dy
-            hvv = 2.0 * (e11 * vx * vx + e12x2 * vx * vy + e22 * vy * vy) if self.second_order else 0.0
-            rows.append(robot.cbf_row_s(q, h[k] - margin, gx, gy, hvv, al1, al2))
-        for j, (n0, n1, _) in enumerate(self.planes):
-            rows.append(robot.cbf_row_s(q, h[ne + j] - margin, -n0, -n1, 0.0, al1, al2))
+            gxs.append(2.0 * e11 * dx + e12x2 * dy)
+            gys.append(e12x2 * dx + 2.0 * e22 * dy)
+            hvvs.append(2.0 * (e11 * vx * vx + e12x2 * vx * vy + e22 * vy * vy) if self.second_order else 0.0)
+        for n0, n1, _ in self.planes:
+            gxs.append(-n0)
+            gys.append(-n1)
+            hvvs.append(0.0)
+        rows = robot.cbf_rows_s(q, hs, gxs, gys, hvvs, al1, al2)
         rows.extend(robot.extra_rows_s(q, self.dt))
         return rows
 

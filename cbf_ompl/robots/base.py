@@ -284,6 +284,19 @@ class Robot(ABC):
         r"""One HOCBF row ``(a0, a1, b)``, :math:`a^\top u \le b`, from :math:`h`, :math:`\nabla h` and :math:`v^\top \nabla^2 h\, v`."""
         raise NotImplementedError
 
+    def cbf_rows_s(
+        self,
+        q: tuple[float, ...],
+        h: list[float],
+        gx: list[float],
+        gy: list[float],
+        hvv: list[float],
+        alpha1: float,
+        alpha2: float,
+    ) -> list[tuple[float, float, float]]:
+        """:meth:`cbf_row_s` for every barrier at once (robots share per-state terms)."""
+        return [self.cbf_row_s(q, a, b, c, d, alpha1, alpha2) for a, b, c, d in zip(h, gx, gy, hvv)]
+
     def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
         """State-limit and input rows (see :meth:`state_constraints`, :meth:`input_constraints`)."""
         raise NotImplementedError
