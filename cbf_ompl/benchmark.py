@@ -72,11 +72,17 @@ OUR_PROPERTIES = (
     "iterations INTEGER",
     "min barrier REAL",
     "qp solves INTEGER",
+    "unsafe inputs INTEGER",
     "unsafe segments INTEGER",
     "unsafe states INTEGER",
 )
 #: Run properties added to stock planners' runs (from the independent check).
-_STOCK_PROPERTIES = ("min barrier REAL", "unsafe segments INTEGER", "unsafe states INTEGER")
+_STOCK_PROPERTIES = (
+    "min barrier REAL",
+    "unsafe inputs INTEGER",
+    "unsafe segments INTEGER",
+    "unsafe states INTEGER",
+)
 #: Runs per Benchmark inside a shard: each chunk's log is saved as soon as its
 #: runs finish, so an interrupted benchmark keeps every finished chunk.
 CHUNK_RUNS = 5
@@ -181,13 +187,22 @@ def make_shards(
 
 
 def _states_of(path: Any, robot: Any, control: bool) -> np.ndarray:
+    return _trajectory_of(path, robot, control)[0]
+
+
+def _trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Dense states of a solution path and, for a control path, the input of each step."""
     from ompl import control as oc
 
+    controls = None
     if control:
         path = oc.PathControl(path)
         path.interpolate()
+        controls = np.asarray(
+            [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
+        ).reshape(-1, robot.control_dim)
     rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
-    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim)
+    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
 
 
 def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardResult:
@@ -294,6 +309,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
             props["qp solves INTEGER"] = "nan"
         progress: list[dict[str, str]] = []
         states: np.ndarray | None = None
+        controls: np.ndarray | None = None
         if ps.ours:
             stats = planner.statistics()
             props["graph states INTEGER"] = str(int(stats["vertices"]))
@@ -307,7 +323,13 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
             if stats["first_solution_vertices"] is not None:
                 props["first solution vertices INTEGER"] = str(int(stats["first_solution_vertices"]))
             progress = planner.progress_ompl()
-            states = planner.solution_states() if math.isfinite(stats["best_cost"]) else None
+            states = None
+            if math.isfinite(stats["best_cost"]):
+                traj = planner.solution_trajectory()
+                if traj is not None:
+                    states = traj[0]
+                    if control:
+                        controls = traj[1]
             vss = getattr(planner, "sampler", None)
             history = getattr(vss, "history", None) if vss is not None else None
             if history and not adaptations:
@@ -325,14 +347,18 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
         else:
             pdef = planner.getProblemDefinition()
             if pdef.hasExactSolution():
-                states = _states_of(pdef.getSolutionPath(), robot, control)
+                states, controls = _trajectory_of(pdef.getSolutionPath(), robot, control)
             prop = current.get("prop")
             if prop is not None:
                 props["qp solves INTEGER"] = str(int(prop.counters()["qp_solves"]))
         if states is not None and len(states):
-            report = verify_path(states, scene, robot)
+            if controls is not None and len(controls) != len(states) - 1:
+                controls = None  # not one input per step: check the states only
+            report = verify_path(states, scene, robot, controls)
             props["unsafe states INTEGER"] = str(report.unsafe_states)
             props["unsafe segments INTEGER"] = str(report.unsafe_segments)
+            if controls is not None:
+                props["unsafe inputs INTEGER"] = str(report.unsafe_inputs)
             props["min barrier REAL"] = repr(float(scene.min_barrier(dense_polyline(states[:, :2])).min()))
             cost = path_length(states)
             prev = best.get(name)

@@ -874,6 +874,27 @@ class CBFRRTstar(ob.Planner):
             path.append(ompl_state(q))
         return path
 
+    def solution_trajectory(self) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
+        if self._n == 0:
+            return None
+        g = self._goal_indices()
+        if len(g):
+            end = int(g[np.argmin(self._cost[g])])
+        else:
+            d = np.hypot(*(self._X[: self._n, :2] - np.asarray(self.scene.goal)).T)
+            end = int(np.argmin(d))
+        chain = self._chain(end)
+        m = self.robot.control_dim
+        inputs = [np.zeros((0, m))]
+        durations = [np.zeros(0)]
+        for v in chain[1:]:
+            e = self._edges[v]
+            assert e is not None
+            inputs.append(e[1])
+            durations.append(e[2])
+        return self._dense_states(end), np.vstack(inputs), np.concatenate(durations)
+
     def solution_states(self) -> FloatArray | None:
         """Dense states of the best solution (exact if any, else approximate); None without a tree."""
         if self._n == 0:

@@ -20,6 +20,7 @@ OUR_COLUMNS = {
     "iterations",
     "min_barrier",
     "qp_solves",
+    "unsafe_inputs",
     "unsafe_states",
 }
 
@@ -99,6 +100,18 @@ def test_bench_database_tables_and_columns(bench_dir: Path) -> None:
             "WHERE p.name = 'geometric_RRTstar'"
         ).fetchall()
         assert all(c is not None and c > 0 for c, solved in rrt if solved)
+        # Control runs with a path carry an independent input-bound count (0:
+        # every recorded input is inside the robot's box); geometric runs none.
+        ctl = con.execute(
+            "SELECT p.name, r.unsafe_inputs, r.unsafe_states FROM runs r JOIN plannerConfigs p "
+            "ON p.id = r.plannerid WHERE p.name LIKE 'control_%' AND r.unsafe_states IS NOT NULL"
+        ).fetchall()
+        assert ctl and all(ui == 0 and us == 0 for _, ui, us in ctl)
+        geo = con.execute(
+            "SELECT r.unsafe_inputs FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid "
+            "WHERE p.name LIKE 'geometric_%'"
+        ).fetchall()
+        assert all(ui is None for (ui,) in geo)
     finally:
         con.close()
 
