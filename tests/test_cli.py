@@ -321,3 +321,15 @@ def test_ci_runs_exactly_the_readme_test_command() -> None:
 def test_readme_main_command_runs_the_demo() -> None:
     commands = _readme_commands()
     assert any(c.endswith("pip install -e . && cbf-ompl demo") for c in commands), commands
+
+
+def test_main_job_needs_only_core_dependencies() -> None:
+    """The README's first command installs without extras and runs the demo, which draws a figure."""
+    import tomllib
+    from pathlib import Path
+
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    core = {d.split("==")[0].split(";")[0].strip().lower() for d in pyproject["project"]["dependencies"]}
+    assert "matplotlib" in core
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "pip install -e . && cbf-ompl demo" in readme
