@@ -1,4 +1,4 @@
-"""Shared pytest configuration: hypothesis profiles.
+"""Shared pytest configuration: hypothesis profiles and logging isolation.
 
 Profiles
 --------
@@ -18,9 +18,30 @@ keeping its other settings.
 
 from __future__ import annotations
 
+import logging
 import os
+from collections.abc import Iterator
 
+import pytest
 from hypothesis import HealthCheck, settings
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """Undo what the CLI's ``main()`` does to the ``cbf_ompl`` logger and to OMPL's level.
+
+    Tests use ``caplog`` on ``cbf_ompl`` loggers; a level or handler left
+    behind by a CLI test would change what they see.
+    """
+    from ompl import util as ou
+
+    logger = logging.getLogger("cbf_ompl")
+    level, handlers = logger.level, list(logger.handlers)
+    ompl_level = ou.getLogLevel()
+    yield
+    logger.setLevel(level)
+    logger.handlers[:] = handlers
+    ou.setLogLevel(ompl_level)
 
 settings.register_profile(
     "ci",

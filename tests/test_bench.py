@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import logging
 import sqlite3
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -24,18 +22,6 @@ OUR_COLUMNS = {
     "unsafe_states",
 }
 
-
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    from ompl import util as ou
-
-    logger = logging.getLogger("cbf_ompl")
-    level, handlers = logger.level, list(logger.handlers)
-    ompl_level = ou.getLogLevel()
-    yield
-    logger.setLevel(level)
-    logger.handlers[:] = handlers
-    ou.setLogLevel(ompl_level)
 
 
 def _bench(out: Path, planners: str, runs: int, time: str = "0.3", *extra: str) -> int:

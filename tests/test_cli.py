@@ -8,7 +8,6 @@ import logging
 import re
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,23 +19,6 @@ from cbf_ompl.exceptions import CbfOmplError, SceneError
 
 REPO = Path(__file__).resolve().parents[1]
 
-
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """Undo what ``main()`` does to the ``cbf_ompl`` logger and to OMPL's level.
-
-    Other test modules use ``caplog`` on ``cbf_ompl`` loggers; a level or
-    handler left behind by a CLI test would change what they see.
-    """
-    from ompl import util as ou
-
-    logger = logging.getLogger(LOGGER_NAME)
-    level, handlers = logger.level, list(logger.handlers)
-    ompl_level = ou.getLogLevel()
-    yield
-    logger.setLevel(level)
-    logger.handlers[:] = handlers
-    ou.setLogLevel(ompl_level)
 
 
 def _replace_run(monkeypatch: pytest.MonkeyPatch, name: str, run: Any) -> None:

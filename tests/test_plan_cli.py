@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import json
-import logging
 import math
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -50,18 +48,6 @@ RECORD_TYPES: dict[str, tuple[type, ...]] = {
     "path": (list,),
 }
 
-
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    from ompl import util as ou
-
-    logger = logging.getLogger("cbf_ompl")
-    level, handlers = logger.level, list(logger.handlers)
-    ompl_level = ou.getLogLevel()
-    yield
-    logger.setLevel(level)
-    logger.handlers[:] = handlers
-    ou.setLogLevel(ompl_level)
 
 
 def _plan(tmp_path: Path, planner: str, robot: str = "unicycle", scene: str = "paper", time: str = "0.3") -> dict:
