@@ -18,6 +18,26 @@ termination rules. The results agree with the batched path up to floating
 point rounding (the formulas are the same, the order of a few operations is
 not); the tests compare the two.
 
+**Barrier culling.** Before a run the kernel drops every barrier that
+provably plays no part in it. With :math:`S` the robot's bound on the
+reference point's speed (:meth:`~cbf_ompl.robots.base.Robot.ref_speed_bound`),
+a run of at most :math:`R` metres of arc stays in the disc
+:math:`B(p_0, R)`, and a barrier is dropped when
+
+.. math:: \alpha_1 (h(p) - \text{margin}) > \|\nabla h(p)\|\, S
+          \quad \forall p \in B(p_0, R),
+
+checked with :math:`h(p) \ge \lambda_{min}\|p - c\|^2 - 1` and
+:math:`\|\nabla h(p)\| \le 2\lambda_{max}\|p - c\|` for an ellipse (a
+half-plane is exact). Then its HOCBF row
+:math:`-\nabla h^\top \dot p(u) \le \alpha_1(h - \text{margin})` holds
+strictly for every input the robot's own rows admit, so the feasible set,
+the QP optimum and the closed-form tests are unchanged, and
+:math:`h > 0` on the whole disc, so every state, chord and driven arc of the
+run is safe for it without evaluating it. Only first-order robots that
+bound :math:`S` are culled; ``cull=False`` turns it off. The trajectories'
+``min_barrier`` is computed by the caller over *all* barriers.
+
 A steering object uses this kernel only when every barrier is an
 :class:`~cbf_ompl.barriers.EllipseBarrier` or a
 :class:`~cbf_ompl.barriers.HalfPlaneBarrier`, the robot provides a scalar
@@ -26,6 +46,7 @@ model, and the backend is ``"daqp"``; otherwise it stays on the batched path.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Sequence
 from ctypes import c_int
@@ -37,6 +58,7 @@ from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .robots.base import FloatArray, Robot
+from .status import SteerStatus
 
 __all__ = [
     "ScalarKernel",
@@ -52,6 +74,16 @@ _NEG = -1e30
 # Relative feasibility tolerance a QP solution must meet, as in cbf_ompl.qp
 # (QPBackend's feasibility_tol): a solver's x is never used unverified.
 _FEAS_TOL = 1e-7
+# Plain ints in the hot loop (an IntEnum attribute lookup per step is not free).
+_RUNNING = int(SteerStatus.RUNNING)
+_COMPLETED = int(SteerStatus.COMPLETED)
+_REACHED = int(SteerStatus.REACHED)
+_INFEASIBLE = int(SteerStatus.INFEASIBLE)
+_UNSAFE_STEP = int(SteerStatus.UNSAFE_STEP)
+_BUDGET_EXHAUSTED = int(SteerStatus.BUDGET_EXHAUSTED)
+_STALLED = int(SteerStatus.STALLED)
+_INTERRUPTED = int(SteerStatus.INTERRUPTED)
+_PRUNED = int(SteerStatus.PRUNED)
 # Below this the convexity lower bound is not trusted and the exact segment
 # minimum is computed instead; it only decides which test runs, never safety.
 _LOWER_BOUND_SLACK = 1e-9
@@ -60,15 +92,14 @@ _LOWER_BOUND_SLACK = 1e-9
 class ScalarTrajectory:
     """What one scalar steering run produced (lists, converted by the caller)."""
 
-    __slots__ = ("states", "inputs", "durations", "status", "arc", "min_barrier", "qp_solves")
+    __slots__ = ("states", "inputs", "durations", "status", "arc", "qp_solves")
 
-    def __init__(self, start: State, min_barrier: float) -> None:
+    def __init__(self, start: State) -> None:
         self.states: list[State] = [start]
         self.inputs: list[tuple[float, float]] = []
         self.durations: list[float] = []
         self.status = 0
         self.arc = 0.0
-        self.min_barrier = min_barrier
         self.qp_solves = 0
 
 
@@ -82,6 +113,9 @@ class ScalarKernel:
         pair can use the kernel.
     dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks
         The steering's settings.
+    cull
+        Drop the barriers that provably play no part in a run (see the
+        module notes); the results are the same either way.
     """
 
     def __init__(
@@ -96,6 +130,7 @@ class ScalarKernel:
         clf_rate: float,
         slack_weight: float,
         max_backtracks: int,
+        cull: bool = True,
     ) -> None:
         self.robot = robot
         self.dt = dt
@@ -122,6 +157,57 @@ class ScalarKernel:
         self.w_lo = (lo[0], lo[1])
         self.w_hi = (hi[0], hi[1])
         self._sense2 = np.zeros(64, dtype=c_int)
+        speed = robot.ref_speed_bound() if robot.relative_degree == 1 else None
+        self.ref_speed: float | None = speed if cull and speed is not None and margin >= 0.0 else None
+        self._cull_radius = [self._ellipse_cull_radius(c) for c in self.ellipses]
+
+    # ------------------------------------------------------------ culling
+    def _ellipse_cull_radius(self, coeffs: tuple[float, float, float, float, float]) -> float:
+        r"""Distance from the centre beyond which an ellipse's row is never active.
+
+        The larger root :math:`d^*` of
+        :math:`\alpha_1(\lambda_{min} d^2 - 1 - \text{margin}) - 2\lambda_{max} S d`,
+        widened by a relative 1e-9 so that rounding can only keep a barrier.
+        """
+        S = self.ref_speed
+        if S is None:
+            return math.inf
+        _, _, e11, e12x2, e22 = coeffs
+        mean = 0.5 * (e11 + e22)
+        rad = math.hypot(0.5 * (e11 - e22), 0.5 * e12x2)
+        lmin, lmax = mean - rad, mean + rad
+        if not lmin > 0.0:
+            return math.inf
+        a1 = self.alpha1
+        root = (lmax * S + math.sqrt((lmax * S) ** 2 + a1 * a1 * lmin * (1.0 + self.margin))) / (a1 * lmin)
+        return root * (1.0 + 1e-9) + 1e-9
+
+    def _local(self, x: float, y: float, reach: float) -> ScalarKernel:
+        """This kernel restricted to the barriers that matter within ``reach`` metres of arc of ``(x, y)``."""
+        S = self.ref_speed
+        if S is None or not math.isfinite(reach):
+            return self
+        R = reach * (1.0 + 1e-9) + 1e-9
+        keep_e = [
+            k
+            for k, (cx, cy, _, _, _) in enumerate(self.ellipses)
+            if not math.hypot(x - cx, y - cy) - R > self._cull_radius[k]
+        ]
+        a1, margin = self.alpha1, self.margin
+        keep_p = []
+        for j, (n0, n1, b) in enumerate(self.planes):
+            norm = math.hypot(n0, n1)
+            low = b - (x * n0 + y * n1) - norm * R
+            if not a1 * (low - margin) > norm * S * (1.0 + 1e-9) + 1e-12:
+                keep_p.append(j)
+        if len(keep_e) == len(self.ellipses) and len(keep_p) == len(self.planes):
+            return self
+        local = copy.copy(self)
+        local.ellipses = [self.ellipses[k] for k in keep_e]
+        local.lambda_max = [self.lambda_max[k] for k in keep_e]
+        local._cull_radius = [self._cull_radius[k] for k in keep_e]
+        local.planes = [self.planes[j] for j in keep_p]
+        return local
 
     @staticmethod
     def supports(robot: Robot, barriers: BarrierSet, backend: str) -> bool:
@@ -150,32 +236,41 @@ class ScalarKernel:
         ne = len(self.ellipses)
         return all(v > 0.0 for v in h[:ne]) and all(v >= 0.0 for v in h[ne:])
 
-    def _rows(self, q: State, h: Sequence[float]) -> list[Row]:
-        """HOCBF rows ``a . u <= b`` for every barrier, then the robot's own rows."""
+    def _rows(self, q: State, h: Sequence[float]) -> tuple[list[Row], list[float], list[float]]:
+        """HOCBF rows ``a . u <= b`` for every barrier, then the robot's own rows.
+
+        Also returns the barrier gradients at ``q`` (ellipses first), which
+        the gate of the step out of ``q`` reuses.
+        """
         robot = self.robot
         x, y = q[0], q[1]
         al1, al2, margin = self.alpha1, self.alpha2, self.margin
-        if self.second_order:
-            vx, vy = robot.ref_velocity_s(q)
-        else:
-            vx = vy = 0.0
-        hs = [v - margin for v in h] if margin else list(h)
+        hs = [v - margin for v in h] if margin else h
         gxs: list[float] = []
         gys: list[float] = []
-        hvvs: list[float] = []
-        for cx, cy, e11, e12x2, e22 in self.ellipses:
-            dx = x - cx
-            dy = y - cy
-            gxs.append(2.0 * e11 * dx + e12x2 * dy)
-            gys.append(e12x2 * dx + 2.0 * e22 * dy)
-            hvvs.append(2.0 * (e11 * vx * vx + e12x2 * vx * vy + e22 * vy * vy) if self.second_order else 0.0)
+        if self.second_order:
+            vx, vy = robot.ref_velocity_s(q)
+            hvvs: list[float] = []
+            for cx, cy, e11, e12x2, e22 in self.ellipses:
+                dx = x - cx
+                dy = y - cy
+                gxs.append(2.0 * e11 * dx + e12x2 * dy)
+                gys.append(e12x2 * dx + 2.0 * e22 * dy)
+                hvvs.append(2.0 * (e11 * vx * vx + e12x2 * vx * vy + e22 * vy * vy))
+            hvvs.extend(0.0 for _ in self.planes)
+        else:
+            for cx, cy, e11, e12x2, e22 in self.ellipses:
+                dx = x - cx
+                dy = y - cy
+                gxs.append(2.0 * e11 * dx + e12x2 * dy)
+                gys.append(e12x2 * dx + 2.0 * e22 * dy)
+            hvvs = [0.0] * len(hs)
         for n0, n1, _ in self.planes:
             gxs.append(-n0)
             gys.append(-n1)
-            hvvs.append(0.0)
         rows = robot.cbf_rows_s(q, hs, gxs, gys, hvvs, al1, al2)
         rows.extend(robot.extra_rows_s(q, self.dt))
-        return rows
+        return rows, gxs, gys
 
     def _verified(self, rows: list[Row], u0: float, u1: float, extra: Row | None = None, delta: float = 0.0) -> bool:
         """Whether a solver's ``u`` meets every row and bound to the relative tolerance."""
@@ -263,16 +358,22 @@ class ScalarKernel:
 
     # ------------------------------------------------------------ the gate
     def _gate(
-        self, q: State, q1: State, h0: Sequence[float], deviation: float
+        self,
+        q: State,
+        q1: State,
+        h0: Sequence[float],
+        deviation: float,
+        gx0: Sequence[float],
+        gy0: Sequence[float],
     ) -> list[float] | None:
         """Barrier values at ``q1`` if the step is admissible, else None.
 
         Same test as the batched gate: the exact segment minimum, lowered by
         the tube bound when the motion deviates from the chord (see
-        :meth:`cbf_ompl.barriers.Barrier.tube_lower_bound`).
+        :meth:`cbf_ompl.barriers.Barrier.tube_lower_bound`). ``gx0, gy0`` are
+        the barrier gradients at ``q`` (from :meth:`_rows`).
         """
-        robot = self.robot
-        if not robot.state_limits_ok_s(q1):
+        if not self.robot.state_limits_ok_s(q1):
             return None
         x0, y0, x1, y1 = q[0], q[1], q1[0], q1[1]
         h1 = self.barrier_values(x1, y1)
@@ -285,16 +386,19 @@ class ScalarKernel:
                 return None
         ddx = x1 - x0
         ddy = y1 - y0
-        length = math.hypot(ddx, ddy) if deviation > 0.0 else 0.0
+        curved = deviation > 0.0
+        length = math.hypot(ddx, ddy) if curved else 0.0
+        lambda_max = self.lambda_max
         for k, (cx, cy, e11, e12x2, e22) in enumerate(self.ellipses):
+            gx = gx0[k]
+            gy = gy0[k]
+            slope = (math.hypot(gx, gy) + 2.0 * lambda_max[k] * length) * deviation if curved else 0.0
+            # Convexity: h(p0 + s d) >= h(p0) + s grad(h)(p0).d >= h0 + min(0, grad.d).
+            lin_g = gx * ddx + gy * ddy
+            if h0[k] + (lin_g if lin_g < 0.0 else 0.0) - slope > _LOWER_BOUND_SLACK:
+                continue
             dx0 = x0 - cx
             dy0 = y0 - cy
-            gx = 2.0 * e11 * dx0 + e12x2 * dy0
-            gy = e12x2 * dx0 + 2.0 * e22 * dy0
-            slope = (math.hypot(gx, gy) + 2.0 * self.lambda_max[k] * length) * deviation if deviation > 0.0 else 0.0
-            # Convexity: h(p0 + s d) >= h(p0) + s grad(h)(p0).d >= h0 + min(0, grad.d).
-            if h0[k] + min(0.0, gx * ddx + gy * ddy) - slope > _LOWER_BOUND_SLACK:
-                continue
             quad = e11 * ddx * ddx + e12x2 * ddx * ddy + e22 * ddy * ddy
             lin = e11 * dx0 * ddx + 0.5 * e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
             s = -lin / quad if quad > 0.0 else 0.0
@@ -305,14 +409,21 @@ class ScalarKernel:
             seg_min = min(h0[k], h1[k], inner)
             if not seg_min - slope > 0.0:
                 return None
-        if deviation > 0.0:
+        if curved:
             for j, (n0, n1, _) in enumerate(self.planes):
                 if not min(h0[ne + j], h1[ne + j]) - math.hypot(n0, n1) * deviation >= 0.0:
                     return None
         return h1
 
     def _advance(
-        self, traj: ScalarTrajectory, q: State, h: list[float], u0: float, u1: float, dt: float | None = None
+        self,
+        traj: ScalarTrajectory,
+        q: State,
+        h: list[float],
+        grads: tuple[list[float], list[float]],
+        u0: float,
+        u1: float,
+        dt: float | None = None,
     ) -> tuple[State, list[float]] | None:
         """Apply ``u`` through the gate with input halving; record and return the new state."""
         robot = self.robot
@@ -321,20 +432,18 @@ class ScalarKernel:
         lo, hi = self.w_lo, self.w_hi
         w0 = lo[0] if w0 < lo[0] else (hi[0] if w0 > hi[0] else w0)
         w1 = lo[1] if w1 < lo[1] else (hi[1] if w1 > hi[1] else w1)
+        gx0, gy0 = grads
         for attempt in range(self.max_backtracks + 1):
             if attempt:
                 w0 *= 0.5
                 w1 *= 0.5
             q1 = robot.integrate_s(q, w0, w1, dt)
-            h1 = self._gate(q, q1, h, robot.chord_deviation_s(q, w0, w1, dt))
+            h1 = self._gate(q, q1, h, robot.chord_deviation_s(q, w0, w1, dt), gx0, gy0)
             if h1 is not None:
                 traj.states.append(q1)
                 traj.inputs.append((w0, w1))
                 traj.durations.append(dt)
                 traj.arc += math.hypot(q1[0] - q[0], q1[1] - q[1])
-                hmin = min(h1) if h1 else math.inf
-                if hmin < traj.min_barrier:
-                    traj.min_barrier = hmin
                 return q1, h1
         return None
 
@@ -344,6 +453,7 @@ class ScalarKernel:
         q: State,
         h: list[float],
         rows: list[Row],
+        grads: tuple[list[float], list[float]],
         c0: float,
         c1: float,
         solve: Callable[[], tuple[float, float] | None],
@@ -353,20 +463,23 @@ class ScalarKernel:
         Returns the new state and barrier values, or None with ``traj.status``
         set (INFEASIBLE or UNSAFE_STEP).
         """
-        from .steering import SteerStatus
-
         if self._feasible(rows, c0, c1):
             u: tuple[float, float] | None = (c0, c1)
         else:
             traj.qp_solves += 1
             u = solve()
         if u is None:
-            traj.status = SteerStatus.INFEASIBLE
+            traj.status = _INFEASIBLE
             return None
-        nxt = self._advance(traj, q, h, u[0], u[1])
+        nxt = self._advance(traj, q, h, grads, u[0], u[1])
         if nxt is None:
-            traj.status = SteerStatus.UNSAFE_STEP
+            traj.status = _UNSAFE_STEP
         return nxt
+
+    def _reach(self, steps: int, dt: float) -> float:
+        """Most metres of arc the reference point can cover in ``steps`` steps (inf without a speed bound)."""
+        S = self.ref_speed
+        return math.inf if S is None else steps * dt * S
 
     def safe_step(self, q0: FloatArray, u_ref: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, int, int]:
         """One CBF-QP step of one state (see :meth:`cbf_ompl.steering.ExploratorySteering.safe_step`).
@@ -374,55 +487,61 @@ class ScalarKernel:
         Returns the next state (``q0`` if refused), the applied input (zero if
         refused), the status code and the number of QPs solved.
         """
-        from .steering import SteerStatus
-
         q: State = tuple(q0.tolist())
+        return self._local(q[0], q[1], self._reach(1, dt))._safe_step(q, q0, u_ref, dt)
+
+    def _safe_step(
+        self, q: State, q0: FloatArray, u_ref: FloatArray, dt: float
+    ) -> tuple[FloatArray, FloatArray, int, int]:
         h = self.barrier_values(q[0], q[1])
-        traj = ScalarTrajectory(q, math.inf)
+        traj = ScalarTrajectory(q)
         if not self.start_ok(h):
-            return q0.copy(), np.zeros(2), int(SteerStatus.UNSAFE_STEP), 0
+            return q0.copy(), np.zeros(2), int(_UNSAFE_STEP), 0
         ur0, ur1 = float(u_ref[0]), float(u_ref[1])
-        rows = self._rows(q, h)
+        rows, gx, gy = self._rows(q, h)
         if self._feasible(rows, ur0, ur1):
             u: tuple[float, float] | None = (ur0, ur1)
         else:
             traj.qp_solves += 1
             u = self._qp(rows, ur0, ur1)
         if u is None:
-            return q0.copy(), np.zeros(2), int(SteerStatus.INFEASIBLE), traj.qp_solves
-        if self._advance(traj, q, h, u[0], u[1], dt) is None:
-            return q0.copy(), np.zeros(2), int(SteerStatus.UNSAFE_STEP), traj.qp_solves
-        return np.array(traj.states[-1]), np.array(traj.inputs[-1]), int(SteerStatus.RUNNING), traj.qp_solves
+            return q0.copy(), np.zeros(2), int(_INFEASIBLE), traj.qp_solves
+        if self._advance(traj, q, h, (gx, gy), u[0], u[1], dt) is None:
+            return q0.copy(), np.zeros(2), int(_UNSAFE_STEP), traj.qp_solves
+        return np.array(traj.states[-1]), np.array(traj.inputs[-1]), int(_RUNNING), traj.qp_solves
 
     # ------------------------------------------------------------ runs
     def explore(
         self, q0: FloatArray, c0: FloatArray, c1: FloatArray, steps: int, stop: Callable[[], bool] | None = None
     ) -> ScalarTrajectory:
         """Exploratory steering of one trajectory along the open-loop plan ``c0 + c1 (k - (K-1)/2)``."""
-        from .steering import SteerStatus
-
         q: State = tuple(q0.tolist())
+        return self._local(q[0], q[1], self._reach(steps, self.dt))._explore(q, c0, c1, steps, stop)
+
+    def _explore(
+        self, q: State, c0: FloatArray, c1: FloatArray, steps: int, stop: Callable[[], bool] | None
+    ) -> ScalarTrajectory:
         h = self.barrier_values(q[0], q[1])
-        traj = ScalarTrajectory(q, min(h) if h else math.inf)
+        traj = ScalarTrajectory(q)
         if not self.start_ok(h):
             # As on the batched path, no step out of an unsafe state passes the gate.
-            traj.status = SteerStatus.UNSAFE_STEP
+            traj.status = _UNSAFE_STEP
             return traj
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
         mid = 0.5 * (steps - 1)
         for k in range(steps):
             if stop is not None and stop():
-                traj.status = SteerStatus.INTERRUPTED
+                traj.status = _INTERRUPTED
                 return traj
             s = k - mid
             ur0, ur1 = a0 + b0 * s, a1 + b1 * s
-            rows = self._rows(q, h)
-            nxt = self._step(traj, q, h, rows, ur0, ur1, lambda: self._qp(rows, ur0, ur1))
+            rows, gx, gy = self._rows(q, h)
+            nxt = self._step(traj, q, h, rows, (gx, gy), ur0, ur1, lambda: self._qp(rows, ur0, ur1))
             if nxt is None:
                 return traj
             q, h = nxt
-        traj.status = SteerStatus.COMPLETED
+        traj.status = _COMPLETED
         return traj
 
     def exact(
@@ -445,19 +564,37 @@ class ScalarKernel:
         as soon as its arc length plus the straight-line distance left to the
         target position reaches it, since no continuation can then end shorter.
         """
-        from .steering import SteerStatus
-
-        robot = self.robot
         q: State = tuple(q0.tolist())
+        # Every accepted state but a pruned last one has arc < arc_limit, and
+        # a step adds at most dt * S of driven arc.
+        reach = min(self._reach(max_steps, self.dt), arc_limit + self._reach(1, self.dt))
+        local = self._local(q[0], q[1], reach)
+        return local._exact(q, target, c0, c1, steps, ref, max_steps, tolerance, stall_steps, stop, arc_limit)
+
+    def _exact(
+        self,
+        q: State,
+        target: FloatArray,
+        c0: FloatArray,
+        c1: FloatArray,
+        steps: int,
+        ref: FloatArray | None,
+        max_steps: int,
+        tolerance: float,
+        stall_steps: int,
+        stop: Callable[[], bool] | None,
+        arc_limit: float,
+    ) -> ScalarTrajectory:
+        robot = self.robot
         tgt: State = tuple(target.tolist())
         h = self.barrier_values(q[0], q[1])
-        traj = ScalarTrajectory(q, min(h) if h else math.inf)
+        traj = ScalarTrajectory(q)
         best = robot.target_error_s(q, tgt)
         if best <= tolerance:
-            traj.status = SteerStatus.REACHED
+            traj.status = _REACHED
             return traj
         if not self.start_ok(h):
-            traj.status = SteerStatus.UNSAFE_STEP
+            traj.status = _UNSAFE_STEP
             return traj
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
@@ -465,10 +602,11 @@ class ScalarKernel:
         K = 0 if ref is None else len(ref) - 1
         ref_rows: list[State] = [] if ref is None else [tuple(r) for r in ref.tolist()]
         c3, inv_w = self.clf_rate, 1.0 / self.slack_weight
+        tx, ty = tgt[0], tgt[1]
         last_gain = 0
         for k in range(max_steps):
             if stop is not None and stop():
-                traj.status = SteerStatus.INTERRUPTED
+                traj.status = _INTERRUPTED
                 return traj
             if k < steps:
                 s = k - mid
@@ -481,13 +619,15 @@ class ScalarKernel:
             excess = L0 * un0 + L1 * un1 - beta
             lam = 2.0 * excess / (L0 * L0 + L1 * L1 + inv_w) if excess > 0.0 else 0.0
             u0, u1 = un0 - 0.5 * lam * L0, un1 - 0.5 * lam * L1
-            rows = self._rows(q, h)
-            nxt = self._step(traj, q, h, rows, u0, u1, lambda: self._qp_clf(rows, un0, un1, L0, L1, beta))
+            rows, gx, gy = self._rows(q, h)
+            nxt = self._step(
+                traj, q, h, rows, (gx, gy), u0, u1, lambda: self._qp_clf(rows, un0, un1, L0, L1, beta)
+            )
             if nxt is None:
                 return traj
             q, h = nxt
-            if traj.arc + math.hypot(q[0] - tgt[0], q[1] - tgt[1]) >= arc_limit:
-                traj.status = SteerStatus.PRUNED
+            if traj.arc + math.hypot(q[0] - tx, q[1] - ty) >= arc_limit:
+                traj.status = _PRUNED
                 return traj
             err = robot.target_error_s(q, tgt)
             if err < best * (1.0 - 1e-3):
@@ -495,15 +635,15 @@ class ScalarKernel:
             if err < best:
                 best = err
             if err <= tolerance:
-                traj.status = SteerStatus.REACHED
+                traj.status = _REACHED
                 return traj
             if k + 1 >= max_steps:
-                traj.status = SteerStatus.BUDGET_EXHAUSTED
+                traj.status = _BUDGET_EXHAUSTED
                 return traj
             if k >= steps and k - last_gain >= stall_steps:
-                traj.status = SteerStatus.STALLED
+                traj.status = _STALLED
                 return traj
-        traj.status = SteerStatus.BUDGET_EXHAUSTED
+        traj.status = _BUDGET_EXHAUSTED
         return traj
 
 
@@ -531,6 +671,5 @@ def pack(trajectories: Sequence[ScalarTrajectory], dt: float, n: int, m: int) ->
         "num_states": np.array([len(t.states) for t in trajectories], dtype=np.int64),
         "status": np.array([t.status for t in trajectories], dtype=np.int8),
         "arc_length": np.array([t.arc for t in trajectories]),
-        "min_barrier": np.array([t.min_barrier for t in trajectories]),
         "qp_solves": np.array([t.qp_solves for t in trajectories], dtype=np.int64),
     }

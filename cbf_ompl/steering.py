@@ -38,7 +38,6 @@ and the gate fires rarely, near obstacles at grazing incidence.
 
 from __future__ import annotations
 
-import enum
 import logging
 import math
 from collections.abc import Callable
@@ -53,6 +52,7 @@ from .exceptions import ParameterError
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
 from .scalar_kernel import ScalarKernel, ScalarTrajectory, pack
+from .status import SteerStatus
 
 __all__ = [
     "ExactSteering",
@@ -63,32 +63,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-
-class SteerStatus(enum.IntEnum):
-    """How a steered trajectory ended."""
-
-    #: Still being integrated (never returned).
-    RUNNING = 0
-    #: Exploratory: the open-loop horizon was completed.
-    COMPLETED = 1
-    #: Exact: ended within the tolerance of the target.
-    REACHED = 2
-    #: The QP had no solution; the trajectory ends at its last safe state.
-    INFEASIBLE = 3
-    #: No (backtracked) step passed the safety gate; ends at the last safe state.
-    UNSAFE_STEP = 4
-    #: Exact: the step budget ran out before the tolerance was met.
-    BUDGET_EXHAUSTED = 5
-    #: Exact: the error stopped decreasing (a local minimum of the CLF-CBF-QP).
-    STALLED = 6
-    #: Exact: within tolerance, but the exact terminal connection was not admissible.
-    CONNECTION_FAILED = 7
-    #: The caller's stop condition fired (e.g. the planner's termination
-    #: condition); the trajectory ends at its last safe state.
-    INTERRUPTED = 8
-    #: Exact: abandoned because it could no longer end below the caller's cost bound.
-    PRUNED = 9
 
 
 @dataclass(frozen=True)
@@ -275,8 +249,13 @@ class _LockstepSteering:
 
     def _packed(self, trajectories: list[ScalarTrajectory], targets: FloatArray) -> SteeringResult:
         arrays = pack(trajectories, self.dt, self.robot.state_dim, self.robot.control_dim)
-        ends = arrays["states"][np.arange(len(trajectories)), arrays["num_states"] - 1]
-        return SteeringResult(error=self.robot.target_error(ends, targets), **arrays)
+        states = arrays["states"]
+        N, L, n = states.shape
+        ends = states[np.arange(N), arrays["num_states"] - 1]
+        # Over every barrier (the kernel skips the ones culled for a run);
+        # padding repeats the last state, so it does not change the minimum.
+        h = self.barriers.min_value(self.robot.position(states.reshape(N * L, n))).reshape(N, L)
+        return SteeringResult(error=self.robot.target_error(ends, targets), min_barrier=h.min(axis=1), **arrays)
 
     def _check_pairs(self, starts: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
         n = self.robot.state_dim
@@ -739,8 +718,6 @@ class ExactSteering(_LockstepSteering):
             tr.durations.append(float(tau[k]))
             tr.arc += math.hypot(q1[0] - prev[0], q1[1] - prev[1])
             prev = st[k]
-        if len(st):
-            tr.min_barrier = min(tr.min_barrier, float(self.barriers.min_value(self.robot.position(st)).min()))
 
     def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
         reached = result.status == SteerStatus.REACHED

@@ -274,6 +274,15 @@ class Robot(ABC):
     # used by the single-trajectory kernel. They must compute the same
     # quantities as their batched counterparts; tests compare the two.
 
+    def ref_speed_bound(self) -> float | None:
+        r"""An upper bound :math:`S` on the reference point's speed :math:`\|\dot p\|` over every input the robot's rows admit.
+
+        Lets the plain-float kernel drop barriers that provably play no part
+        in a run (see :mod:`cbf_ompl.scalar_kernel`). None (the default):
+        no bound, nothing is dropped.
+        """
+        return None
+
     def input_box_s(self) -> tuple[float, float, float, float] | None:
         """Simple bounds ``(lo0, lo1, hi0, hi1)`` on :math:`u`, or None (see :meth:`input_constraints`)."""
         raise NotImplementedError

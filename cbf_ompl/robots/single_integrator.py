@@ -89,6 +89,10 @@ class SingleIntegrator(Robot):
         return [(np.clip(delta / duration, -self.v_max, self.v_max), duration)]
 
     # ------------------------------------------------------------ scalar model
+    def ref_speed_bound(self) -> float | None:
+        # p' = u within the box |u_i| <= v_max.
+        return math.sqrt(2.0) * self.v_max
+
     def input_box_s(self) -> tuple[float, float, float, float] | None:
         v = self.v_max
         return (-v, -v, v, v)

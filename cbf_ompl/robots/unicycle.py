@@ -234,6 +234,10 @@ class Unicycle(Robot):
         return pieces
 
     # ------------------------------------------------------------ scalar model
+    def ref_speed_bound(self) -> float | None:
+        # p' = e v: the reference point moves at |v| <= max(v_max, -v_min).
+        return max(self.v_max, -self.v_min)
+
     def input_box_s(self) -> tuple[float, float, float, float] | None:
         return None
 
