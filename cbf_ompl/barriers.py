@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,10 +36,25 @@ __all__ = [
     "Barrier",
     "BarrierSet",
     "EllipseBarrier",
+    "GradientTerms",
     "HalfPlaneBarrier",
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+class GradientTerms(NamedTuple):
+    """Stacked barrier gradients at a batch of points, as ``(N, K)`` planes.
+
+    Computed once per lockstep step (:meth:`BarrierSet.gradient_terms`) and
+    shared by the HOCBF rows and the safety gate's tube bound, which both
+    need :math:`\nabla h` at the same states.
+    """
+
+    gx: FloatArray
+    gy: FloatArray
+    #: :math:`\|\nabla h\|`, evaluated exactly as :meth:`Barrier.tube_lower_bound` does.
+    norm: FloatArray
 
 
 def _points(p: ArrayLike) -> FloatArray:
@@ -161,6 +177,16 @@ class EllipseBarrier(Barrier):
         )
         #: Largest eigenvalue of each :math:`E` (:math:`1/\min(\tilde a, \tilde b)^2`).
         self.lambda_max: FloatArray = 1.0 / ab.min(axis=1) ** 2
+        # Contiguous copies and pre-multiplied constants for the hot paths.
+        # Each is the left operand the original expressions evaluate first
+        # (``2.0 * e11 * dx`` is ``(2.0 * e11) * dx``), so the results are
+        # bit-identical to evaluating those expressions in full.
+        self._cx = np.ascontiguousarray(c[:, 0])
+        self._cy = np.ascontiguousarray(c[:, 1])
+        self._two_e11 = 2.0 * self._e11
+        self._two_e22 = 2.0 * self._e22
+        self._half_e12x2 = 0.5 * self._e12x2
+        self._two_lambda_max = 2.0 * self.lambda_max
 
     @property
     def num_barriers(self) -> int:
@@ -168,9 +194,17 @@ class EllipseBarrier(Barrier):
 
     def compute_barrier(self, p: ArrayLike) -> FloatArray:
         pts = _points(p)
-        dx = pts[:, 0:1] - self.centers[None, :, 0]
-        dy = pts[:, 1:2] - self.centers[None, :, 1]
-        return self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy - 1.0
+        return self._values(pts[:, 0:1], pts[:, 1:2])
+
+    def _values(self, x: FloatArray, y: FloatArray, out: FloatArray | None = None) -> FloatArray:
+        """Values at points given as ``(N, 1)`` coordinate columns, optionally into ``out``.
+
+        The one expression every batched path evaluates (and :meth:`value_at`
+        mirrors), so all of them agree bit for bit.
+        """
+        dx = x - self._cx
+        dy = y - self._cy
+        return np.subtract(self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy, 1.0, out=out)
 
     def value_at(self, x: float, y: float) -> float:
         """Smallest barrier value at one point, in plain Python floats.
@@ -189,12 +223,16 @@ class EllipseBarrier(Barrier):
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
         pts = _points(p)
-        dx = pts[:, 0:1] - self.centers[None, :, 0]
-        dy = pts[:, 1:2] - self.centers[None, :, 1]
         out = np.empty((len(pts), len(self.centers), 2))
-        out[:, :, 0] = 2.0 * self._e11 * dx + self._e12x2 * dy
-        out[:, :, 1] = self._e12x2 * dx + 2.0 * self._e22 * dy
+        self._gradient_xy(pts[:, 0:1], pts[:, 1:2], out[:, :, 0], out[:, :, 1])
         return out
+
+    def _gradient_xy(self, x: FloatArray, y: FloatArray, gx: FloatArray, gy: FloatArray) -> None:
+        """Both gradient components at ``(N, 1)`` coordinate columns, written into ``gx`` and ``gy``."""
+        dx = x - self._cx
+        dy = y - self._cy
+        np.add(self._two_e11 * dx, self._e12x2 * dy, out=gx)
+        np.add(self._e12x2 * dx, self._two_e22 * dy, out=gy)
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
         n = len(_points(p))
@@ -203,21 +241,26 @@ class EllipseBarrier(Barrier):
     def segment_interior_minimum(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
         a, b = _points(p0), _points(p1)
         d = b - a  # (N, 2)
-        dx0 = a[:, 0:1] - self.centers[None, :, 0]  # (N, K)
-        dy0 = a[:, 1:2] - self.centers[None, :, 1]
-        ddx, ddy = d[:, 0:1], d[:, 1:2]
+        return self._interior(a[:, 0:1], a[:, 1:2], d[:, 0:1], d[:, 1:2])
+
+    def _interior(
+        self, x0: FloatArray, y0: FloatArray, ddx: FloatArray, ddy: FloatArray, out: FloatArray | None = None
+    ) -> FloatArray:
+        """:meth:`segment_interior_minimum` from ``(N, 1)`` start coordinates and segment components."""
+        dx0 = x0 - self._cx  # (N, K)
+        dy0 = y0 - self._cy
         e11, e12x2, e22 = self._e11, self._e12x2, self._e22
         # h(s) = quad s^2 + 2 lin s + h(p0), quad = d^T E d >= 0.
         quad = e11 * ddx * ddx + e12x2 * ddx * ddy + e22 * ddy * ddy
-        lin = e11 * dx0 * ddx + 0.5 * e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
+        lin = e11 * dx0 * ddx + self._half_e12x2 * (dx0 * ddy + dy0 * ddx) + e22 * dy0 * ddy
         # quad == 0 only for a zero-length segment, whose minimiser is s = 0.
         s = np.divide(-lin, quad, out=np.zeros_like(quad), where=quad > 0.0)
-        np.clip(s, 0.0, 1.0, out=s)
+        # Clamp to [0, 1] (np.clip's dispatch costs more than the two ufuncs).
+        np.maximum(s, 0.0, out=s)
+        np.minimum(s, 1.0, out=s)
         # Evaluate h at the minimiser directly (not via the quadratic formula)
         # so the value is computed exactly like compute_barrier.
-        dx = (a[:, 0:1] + s * ddx) - self.centers[None, :, 0]
-        dy = (a[:, 1:2] + s * ddy) - self.centers[None, :, 1]
-        return e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
+        return self._values(x0 + s * ddx, y0 + s * ddy, out)
 
     def tube_lower_bound(
         self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray
@@ -258,6 +301,13 @@ class HalfPlaneBarrier(Barrier):
         self.offsets = np.asarray(offsets, dtype=float).reshape(-1)
         if len(self.normals) != len(self.offsets):
             raise ValueError("normals and offsets must have the same length")
+        self._n0 = np.ascontiguousarray(self.normals[:, 0])
+        self._n1 = np.ascontiguousarray(self.normals[:, 1])
+        #: :math:`\|n_k\|`, the (constant) gradient norm, as ``tube_lower_bound`` computes it.
+        self.norms: FloatArray = np.sqrt(self.normals[:, 0] ** 2 + self.normals[:, 1] ** 2)
+        # The (constant) gradient components, as compute_gradient gives them.
+        self._gx = -self._n0
+        self._gy = -self._n1
 
     @classmethod
     def from_box(cls, bounds: ArrayLike) -> HalfPlaneBarrier:
@@ -271,7 +321,13 @@ class HalfPlaneBarrier(Barrier):
         return len(self.offsets)
 
     def compute_barrier(self, p: ArrayLike) -> FloatArray:
-        return self.offsets[None, :] - _points(p) @ self.normals.T
+        pts = _points(p)
+        return self._values(pts[:, 0:1], pts[:, 1:2])
+
+    def _values(self, x: FloatArray, y: FloatArray, out: FloatArray | None = None) -> FloatArray:
+        # Written out rather than as a matmul (which may fuse the products) so
+        # the value is the same expression as the plain-float kernel's.
+        return np.subtract(self.offsets, x * self._n0 + y * self._n1, out=out)
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
         n = len(_points(p))
@@ -292,8 +348,7 @@ class HalfPlaneBarrier(Barrier):
         self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray
     ) -> FloatArray:
         # Affine: h(p + e) = h(p) - n.e >= seg_min - |n| delta.
-        norms = np.sqrt(self.normals[:, 0] ** 2 + self.normals[:, 1] ** 2)
-        return seg_min - norms[None, :] * deviation[:, None]
+        return seg_min - self.norms[None, :] * deviation[:, None]
 
 
 class BarrierSet:
@@ -314,6 +369,20 @@ class BarrierSet:
         self._threshold = np.where(self._strict, 0.0, -np.nextafter(0.0, 1.0))
         bounds = np.cumsum([0] + [b.num_barriers for b in self.barriers])
         self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        # The two built-in families have fused evaluations that write straight
+        # into one stacked array (no per-family temporaries, no concatenation)
+        # and evaluate the very same expressions as their own methods, so the
+        # results are bit-identical. A subclass may override any method, so a
+        # set holding anything else takes the generic per-barrier path.
+        self._fused = all(type(b) in (EllipseBarrier, HalfPlaneBarrier) for b in self.barriers)
+        parts = list(zip(self.barriers, self._slices))
+        self._ellipses = [(b, sl) for b, sl in parts if isinstance(b, EllipseBarrier)]
+        self._planes = [(b, sl) for b, sl in parts if isinstance(b, HalfPlaneBarrier)]
+        # Per stacked barrier, the Lipschitz term of the tube bound (2 lambda_max
+        # for an ellipse, 0 for a half-plane, whose gradient is constant).
+        self._two_lambda = np.zeros(self.num_barriers)
+        for b, sl in self._ellipses:
+            self._two_lambda[sl] = b._two_lambda_max
 
     @property
     def strict_mask(self) -> NDArray[np.bool_]:
@@ -328,12 +397,42 @@ class BarrierSet:
     def compute_barrier(self, p: ArrayLike) -> FloatArray:
         """Stacked values, shape ``(N, K_total)``."""
         pts = _points(p)
+        if self._fused:
+            return self._fused_values(pts)
         return self._stack([b.compute_barrier(pts) for b in self.barriers], len(pts))
+
+    def _fused_values(self, pts: FloatArray) -> FloatArray:
+        out = np.empty((len(pts), self.num_barriers))
+        x, y = pts[:, 0:1], pts[:, 1:2]
+        for bar, sl in zip(self.barriers, self._slices):
+            bar._values(x, y, out[:, sl])  # type: ignore[attr-defined]
+        return out
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
         """Stacked gradients, shape ``(N, K_total, 2)``."""
         pts = _points(p)
         return self._stack([b.compute_gradient(pts) for b in self.barriers], len(pts), (2,))
+
+    def gradient_terms(self, p: ArrayLike) -> GradientTerms:
+        """Stacked gradients as ``(N, K_total)`` component planes, with their norms.
+
+        The same values as :meth:`compute_gradient` (bit for bit), laid out
+        for elementwise arithmetic.
+        """
+        pts = _points(p)
+        if self._fused:
+            N, K = len(pts), self.num_barriers
+            gx, gy = np.empty((N, K)), np.empty((N, K))
+            x, y = pts[:, 0:1], pts[:, 1:2]
+            for bar, sl in self._ellipses:
+                bar._gradient_xy(x, y, gx[:, sl], gy[:, sl])
+            for plane, sl in self._planes:
+                gx[:, sl] = plane._gx
+                gy[:, sl] = plane._gy
+        else:
+            g = self.compute_gradient(pts)
+            gx, gy = np.ascontiguousarray(g[:, :, 0]), np.ascontiguousarray(g[:, :, 1])
+        return GradientTerms(gx, gy, np.sqrt(gx * gx + gy * gy))
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
         """Stacked Hessians, shape ``(N, K_total, 2, 2)``."""
@@ -349,10 +448,15 @@ class BarrierSet:
         # h > -5e-324 (the largest negative double) is exactly h >= 0, so one
         # comparison against per-barrier thresholds handles strict and
         # non-strict barriers alike.
-        return np.all(h > self._threshold, axis=1)
+        return (h > self._threshold).all(axis=1)
 
     def segment_check(
-        self, p0: FloatArray, p1: FloatArray, h0: FloatArray, deviation: FloatArray | None = None
+        self,
+        p0: FloatArray,
+        p1: FloatArray,
+        h0: FloatArray,
+        deviation: FloatArray | None = None,
+        gnorm0: FloatArray | None = None,
     ) -> tuple[NDArray[np.bool_], FloatArray]:
         """The safety gate's question, reusing the values at the start.
 
@@ -366,6 +470,10 @@ class BarrierSet:
             ``(N,)`` largest distance of the robot's actual motion from the
             chord (see :meth:`Barrier.tube_lower_bound`); None or zero checks
             the chord alone.
+        gnorm0
+            ``(N, K_total)`` gradient norms at ``p0``
+            (:attr:`GradientTerms.norm` of :meth:`gradient_terms` at ``p0``),
+            if the caller has them; only the tube bound uses them.
 
         Returns
         -------
@@ -374,6 +482,8 @@ class BarrierSet:
             values at ``p1``. Without a deviation, ``ok`` is exactly
             :meth:`segment_is_safe`.
         """
+        if self._fused:
+            return self._fused_segment_check(_points(p0), _points(p1), h0, deviation, gnorm0)
         h1 = self.compute_barrier(p1)
         ok = self._ok(h0) & self._ok(h1)
         tube = deviation is not None and bool(np.any(deviation > 0.0))
@@ -388,6 +498,40 @@ class BarrierSet:
                 seg_min = bar.tube_lower_bound(p0, p1, seg_min, deviation)
             ok &= np.all(seg_min > 0.0 if bar.strict else seg_min >= 0.0, axis=1)
         return ok, h1
+
+    def _fused_segment_check(
+        self,
+        a: FloatArray,
+        b: FloatArray,
+        h0: FloatArray,
+        deviation: FloatArray | None,
+        gnorm0: FloatArray | None,
+    ) -> tuple[NDArray[np.bool_], FloatArray]:
+        """:meth:`segment_check` for the built-in families, in one stacked pass.
+
+        Per barrier the generic path requires both end values to pass and the
+        (tube-lowered) segment minimum ``m - slope * deviation`` to pass. That
+        lowered minimum is at most both end values (``m`` is their minimum
+        with the interior one, and ``slope * deviation >= 0``; rounding is
+        monotone), so its test alone implies theirs: one threshold test on one
+        stacked array is the same decision, strict for ellipses as before.
+        """
+        h1 = self._fused_values(b)
+        seg = np.minimum(h0, h1)
+        d = b - a
+        if self._ellipses:
+            x0, y0, ddx, ddy = a[:, 0:1], a[:, 1:2], d[:, 0:1], d[:, 1:2]
+            for bar, sl in self._ellipses:
+                part = seg[:, sl]
+                np.minimum(part, bar._interior(x0, y0, ddx, ddy), out=part)
+        if deviation is not None and (deviation > 0.0).any():
+            gn = self.gradient_terms(a).norm if gnorm0 is None else gnorm0
+            length = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+            # Ellipse: |grad h(p0)| + 2 lambda_max |p1 - p0|; half-plane: |n|
+            # (+ 0 * length, which adds exactly nothing): Barrier.tube_lower_bound.
+            slope = gn + self._two_lambda * length[:, None]
+            seg -= slope * deviation[:, None]
+        return (seg > self._threshold).all(axis=1), h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:
         """Whether each point satisfies every barrier, shape ``(N,)``."""

@@ -199,6 +199,8 @@ class CBFRRTstar(ob.Planner):
         "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "alpha2": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "clf_rate": ParamSpec(2.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
+        # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
+        "exact_reference": ParamSpec("zero", kind="str", suggested="zero,plan", choices=("zero", "plan")),
         "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
         # 0: no limit. A positive value ends solve() after that many iterations
         # (counted over the tree's life), which makes runs reproducible bit for
@@ -399,6 +401,7 @@ class CBFRRTstar(ob.Planner):
             max_steps=v["exact_max_steps"],
             tolerance=v["exact_tolerance"],
             clf_rate=v["clf_rate"],
+            reference=v["exact_reference"],
             # Near sets run row by row on the plain-float kernel, which is
             # faster than lockstep numpy at these sizes and lets each reached
             # row tighten the bound that prunes the rest.

@@ -57,6 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .box_qp import box_clf_minimum, box_projection
 from .robots.base import FloatArray, Robot
 from .status import SteerStatus
 
@@ -116,6 +117,10 @@ class ScalarKernel:
     cull
         Drop the barriers that provably play no part in a run (see the
         module notes); the results are the same either way.
+    box_frames
+        Try the closed-form box optimum (:mod:`cbf_ompl.box_qp`) before
+        DAQP when the robot describes its rows as a rotated box; the results
+        are the same up to rounding either way.
     """
 
     def __init__(
@@ -131,6 +136,7 @@ class ScalarKernel:
         slack_weight: float,
         max_backtracks: int,
         cull: bool = True,
+        box_frames: bool = True,
     ) -> None:
         self.robot = robot
         self.dt = dt
@@ -157,6 +163,8 @@ class ScalarKernel:
         self.w_lo = (lo[0], lo[1])
         self.w_hi = (hi[0], hi[1])
         self._sense2 = np.zeros(64, dtype=c_int)
+        self._H3 = np.diag([2.0, 2.0, 2.0 * slack_weight])
+        self.box_frames = box_frames
         speed = robot.ref_speed_bound() if robot.relative_degree == 1 else None
         self.ref_speed: float | None = speed if cull and speed is not None and margin >= 0.0 else None
         self._cull_radius = [self._ellipse_cull_radius(c) for c in self.ellipses]
@@ -304,8 +312,17 @@ class ScalarKernel:
         return True
 
     # ------------------------------------------------------------ QPs
-    def _qp(self, rows: list[Row], ur0: float, ur1: float) -> tuple[float, float] | None:
-        """min |u - u_ref|^2 subject to the rows and the box, by DAQP; None if infeasible."""
+    def _qp(self, q: State, rows: list[Row], ur0: float, ur1: float) -> tuple[float, float] | None:
+        """min |u - u_ref|^2 subject to the rows and the box; None if infeasible.
+
+        The box-only optimum (:func:`~cbf_ompl.box_qp.box_projection`) is
+        taken when it meets every row; otherwise DAQP solves the QP.
+        """
+        frame = self.robot.input_frame_s(q, self.dt) if self.box_frames else None
+        if frame is not None:
+            u0, u1 = box_projection(frame, ur0, ur1)
+            if self._verified(rows, u0, u1):
+                return u0, u1
         m = len(rows)
         A = np.array([(a0, a1) for a0, a1, _ in rows], dtype=float).reshape(m, 2)
         box = self.box
@@ -322,20 +339,23 @@ class ScalarKernel:
         return u0, u1
 
     def _qp_clf(
-        self, rows: list[Row], un0: float, un1: float, L0: float, L1: float, beta: float
+        self, q: State, rows: list[Row], un0: float, un1: float, L0: float, L1: float, beta: float
     ) -> tuple[float, float] | None:
+        """The CLF-CBF-QP with slack; the box-only optimum (:func:`~cbf_ompl.box_qp.box_clf_minimum`) first."""
+        frame = self.robot.input_frame_s(q, self.dt) if self.box_frames else None
+        if frame is not None:
+            u0, u1 = box_clf_minimum(frame, un0, un1, L0, L1, beta, self.slack_weight)
+            delta = L0 * u0 + L1 * u1 - beta
+            if self._verified(rows, u0, u1, (L0, L1, beta), delta if delta > 0.0 else 0.0):
+                return u0, u1
         m = len(rows)
-        A = np.zeros((m + 1, 3))
-        if m:
-            A[:m, :2] = [(a0, a1) for a0, a1, _ in rows]
-        A[m] = (L0, L1, -1.0)
+        A = np.array([(a0, a1, 0.0) for a0, a1, _ in rows] + [(L0, L1, -1.0)], dtype=float)
         box = self.box
         lo = (box[0], box[1]) if box is not None else (-_BIG, -_BIG)
         hi = (box[2], box[3]) if box is not None else (_BIG, _BIG)
         bu = np.array([hi[0], hi[1], _BIG, *[b for _, _, b in rows], beta])
         bl = np.array([lo[0], lo[1], -_BIG, *([_NEG] * (m + 1))])
-        H = np.diag([2.0, 2.0, 2.0 * self.slack_weight])
-        x, _, flag, _ = daqp.solve(H, np.array([-2.0 * un0, -2.0 * un1, 0.0]), A, bu, bl, self._sense(m + 4))
+        x, _, flag, _ = daqp.solve(self._H3, np.array([-2.0 * un0, -2.0 * un1, 0.0]), A, bu, bl, self._sense(m + 4))
         if flag not in (1, 2):
             return None
         u0, u1, delta = float(x[0]), float(x[1]), float(x[2])
@@ -503,7 +523,7 @@ class ScalarKernel:
             u: tuple[float, float] | None = (ur0, ur1)
         else:
             traj.qp_solves += 1
-            u = self._qp(rows, ur0, ur1)
+            u = self._qp(q, rows, ur0, ur1)
         if u is None:
             return q0.copy(), np.zeros(2), int(_INFEASIBLE), traj.qp_solves
         if self._advance(traj, q, h, (gx, gy), u[0], u[1], dt) is None:
@@ -537,7 +557,7 @@ class ScalarKernel:
             s = k - mid
             ur0, ur1 = a0 + b0 * s, a1 + b1 * s
             rows, gx, gy = self._rows(q, h)
-            nxt = self._step(traj, q, h, rows, (gx, gy), ur0, ur1, lambda: self._qp(rows, ur0, ur1))
+            nxt = self._step(traj, q, h, rows, (gx, gy), ur0, ur1, lambda: self._qp(q, rows, ur0, ur1))
             if nxt is None:
                 return traj
             q, h = nxt
@@ -557,19 +577,25 @@ class ScalarKernel:
         stall_steps: int,
         stop: Callable[[], bool] | None = None,
         arc_limit: float = math.inf,
+        track_plan: bool = False,
     ) -> ScalarTrajectory:
         """Exact steering of one trajectory (see :class:`~cbf_ompl.steering.ExactSteering`).
 
         ``arc_limit``: the run is abandoned (:attr:`~cbf_ompl.steering.SteerStatus.PRUNED`)
         as soon as its arc length plus the straight-line distance left to the
         target position reaches it, since no continuation can then end shorter.
+        ``track_plan``: the QP stays close to the plan's control, then to the
+        robot's :meth:`~cbf_ompl.robots.Robot.tail_reference_s`, instead of
+        the CLF's own nominal control (ExactSteering's ``reference="plan"``).
         """
         q: State = tuple(q0.tolist())
         # Every accepted state but a pruned last one has arc < arc_limit, and
         # a step adds at most dt * S of driven arc.
         reach = min(self._reach(max_steps, self.dt), arc_limit + self._reach(1, self.dt))
         local = self._local(q[0], q[1], reach)
-        return local._exact(q, target, c0, c1, steps, ref, max_steps, tolerance, stall_steps, stop, arc_limit)
+        return local._exact(
+            q, target, c0, c1, steps, ref, max_steps, tolerance, stall_steps, stop, arc_limit, track_plan
+        )
 
     def _exact(
         self,
@@ -584,8 +610,10 @@ class ScalarKernel:
         stall_steps: int,
         stop: Callable[[], bool] | None,
         arc_limit: float,
+        track_plan: bool,
     ) -> ScalarTrajectory:
         robot = self.robot
+        dt = self.dt
         tgt: State = tuple(target.tolist())
         h = self.barrier_values(q[0], q[1])
         traj = ScalarTrajectory(q)
@@ -615,13 +643,19 @@ class ScalarKernel:
                 ur0 = ur1 = 0.0
             q_ref = ref_rows[min(k, K)] if (ref_rows and k < steps) else tgt
             V, LfV, L0, L1, un0, un1 = robot.clf_s(q, tgt, q_ref, ur0, ur1)
+            if track_plan:
+                if k < steps:
+                    un0, un1 = ur0, ur1
+                else:
+                    tail = robot.tail_reference_s(q, tgt, dt)
+                    un0, un1 = (0.0, 0.0) if tail is None else tail
             beta = -LfV - c3 * V
             excess = L0 * un0 + L1 * un1 - beta
             lam = 2.0 * excess / (L0 * L0 + L1 * L1 + inv_w) if excess > 0.0 else 0.0
             u0, u1 = un0 - 0.5 * lam * L0, un1 - 0.5 * lam * L1
             rows, gx, gy = self._rows(q, h)
             nxt = self._step(
-                traj, q, h, rows, (gx, gy), u0, u1, lambda: self._qp_clf(rows, un0, un1, L0, L1, beta)
+                traj, q, h, rows, (gx, gy), u0, u1, lambda: self._qp_clf(q, rows, un0, un1, L0, L1, beta)
             )
             if nxt is None:
                 return traj

@@ -531,6 +531,19 @@ class ExactSteering(_LockstepSteering):
         tries the terminal connection from where it stopped; if that is
         admissible (every piece through the gate) it ends exactly at the
         target as REACHED, otherwise it stays STALLED.
+    reference
+        What the CLF-CBF-QP's cost :math:`\|u - u_{ref}\|^2 + w_\delta \delta^2`
+        stays close to, for robots whose CLF has a static equilibrium
+        (unicycle, single integrator; the double integrator's CLF tracks the
+        plan either way). ``"zero"`` (default): :math:`u_{ref} = 0`, the
+        paper's exact local planner (§III); the min-norm CLF control then
+        has speed :math:`c_3 V / \|L_g V\|`, which decays with the error,
+        so the last metre is covered exponentially. ``"plan"``: the
+        open-loop plan :math:`u_{OL}` while it runs, then the first control
+        of a fresh plan from the current state
+        (:meth:`~cbf_ompl.robots.Robot.tail_reference`), so the robot keeps
+        the plan's speed until it arrives; the CLF row still certifies
+        progress. Not the paper's setting; offered for speed.
     """
 
     def __init__(
@@ -543,9 +556,15 @@ class ExactSteering(_LockstepSteering):
         stall_steps: int = 40,
         connect: bool = True,
         connect_on_stall: bool = True,
+        reference: str = "zero",
         **kwargs: object,
     ) -> None:
         super().__init__(robot, barriers, **kwargs)  # type: ignore[arg-type]
+        if reference not in ("zero", "plan"):
+            raise ParameterError("reference", reference, "must be 'zero' or 'plan'")
+        self.reference = reference
+        # "plan" only changes robots whose CLF ignores the reference.
+        self._track_plan = reference == "plan" and not robot.clf_tracks_reference
         if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ParameterError("max_steps", max_steps, "must be a positive integer")
         if not isinstance(stall_steps, (int, np.integer)) or stall_steps < 1:
@@ -623,6 +642,7 @@ class ExactSteering(_LockstepSteering):
                     self.stall_steps,
                     stop,
                     float(bounds[i] - offsets[i]),
+                    self._track_plan,
                 )
                 if self.connect:
                     self._connect_scalar(tr, targets[i])
@@ -645,6 +665,9 @@ class ExactSteering(_LockstepSteering):
             q_ref = np.where(live[:, None], ref[rows, kk], targets[rows])
             u_ref = np.where(live[:, None], plan.control(k, rows), 0.0)
             V, lf_v, lg_v, u_nom = robot.clf(qa, targets[rows], q_ref, u_ref)
+            if self._track_plan:
+                tail = robot.tail_reference(qa, targets[rows], dt)
+                u_nom = np.where(live[:, None], u_ref, 0.0 if tail is None else tail)
             res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha)
             return res.u, res.found, res.used_qp
 

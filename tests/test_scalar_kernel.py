@@ -57,6 +57,10 @@ def test_scalar_kernel_matches_numpy_path(scene_name: str, kind: str, robot_name
     fast = cls(robot, scene.barriers(), scalar_rows=1, **extra)
     slow = cls(robot, scene.barriers(), scalar_rows=0, **extra)
     assert fast.kernel is not None
+    # Same QP solver on both paths: the closed-form box optimum agrees with
+    # DAQP only to rounding, which turning on the spot amplifies (~1.4x per
+    # step) in a few runs; tests/test_box_qp.py checks the box optimum itself.
+    fast.kernel.box_frames = False
     statuses = set()
     qps = 0
     for i in range(len(starts)):

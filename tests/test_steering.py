@@ -360,6 +360,9 @@ def test_scalar_kernel_agrees_with_lockstep_path(robot: Robot, kind: str, scene_
     kernel_planner = cls(robot, scene.barriers(), max_steps=200, scalar_rows=16)
     if kernel_planner.kernel is None:
         pytest.skip(f"no scalar kernel for {robot.name}")
+    # DAQP on both paths; the closed-form box optimum (tests/test_box_qp.py)
+    # agrees with it only to rounding, which a closed loop can amplify.
+    kernel_planner.kernel.box_frames = False
     kernel = kernel_planner.steer(starts, targets)
     np.testing.assert_array_equal(kernel.status, lockstep.status)
     np.testing.assert_array_equal(kernel.num_states, lockstep.num_states)

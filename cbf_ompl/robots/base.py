@@ -37,6 +37,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+_FrameEntry = FloatArray | float
+#: ``(c, s, lo0, hi0, lo1, hi1)`` of :meth:`Robot.input_frame`, each ``(N,)`` or a float.
+InputFrame = tuple[_FrameEntry, _FrameEntry, _FrameEntry, _FrameEntry, _FrameEntry, _FrameEntry]
 
 
 def check_finite(field: str, value: Any) -> float:
@@ -179,6 +182,18 @@ class Robot(ABC):
         """Whether internal state limits (not the workspace) hold, shape ``(N,)``."""
         return np.ones(len(q), dtype=bool)
 
+    def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
+        r"""Batched :meth:`input_frame_s`: the robot's own rows at ``q`` as a rotated box, or None.
+
+        ``(c, s, lo0, hi0, lo1, hi1)``, each ``(N,)`` or a float, such that
+        :meth:`state_constraints` and :meth:`input_constraints` together say
+        exactly :math:`lo_0 \le c u_0 + s u_1 \le hi_0` and
+        :math:`lo_1 \le -s u_0 + c u_1 \le hi_1` (:math:`c^2 + s^2 = 1`);
+        the batched CBF-QP then tries the closed-form box optimum before the
+        QP backend. None (default): no such description, always the backend.
+        """
+        return None
+
     @abstractmethod
     def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
         """Exact state after holding physical input ``w`` for ``dt`` (zero-order hold)."""
@@ -227,6 +242,19 @@ class Robot(ABC):
     @abstractmethod
     def open_loop(self, q0: FloatArray, target: FloatArray, dt: float) -> OpenLoopPlan:
         """Open-loop controls steering from ``q0`` to ``target`` in free space (Assumption 1)."""
+
+    def tail_reference(self, q: FloatArray, target: FloatArray, dt: float) -> FloatArray | None:
+        r"""Reference QP variable once the open-loop plan has ended, ``(N, m)``, or None.
+
+        Used by exact steering with ``reference="plan"``
+        (:class:`~cbf_ompl.steering.ExactSteering`), which stays close to
+        :math:`u_{OL}` while the plan runs; after :math:`T_{OL}` robots that
+        override this return the first control of a fresh open-loop plan
+        from ``q`` (the plan recomputed, as ``Comp_uOL`` would), which keeps
+        the robot moving at the plan's speed until it arrives. None (the
+        default): :math:`u_{ref} = 0` after the plan.
+        """
+        return None
 
     @abstractmethod
     def clf(
@@ -280,6 +308,25 @@ class Robot(ABC):
         Lets the plain-float kernel drop barriers that provably play no part
         in a run (see :mod:`cbf_ompl.scalar_kernel`). None (the default):
         no bound, nothing is dropped.
+        """
+        return None
+
+    def tail_reference_s(
+        self, q: tuple[float, ...], target: tuple[float, ...], dt: float
+    ) -> tuple[float, float] | None:
+        """Scalar :meth:`tail_reference` for one state, or None."""
+        return None
+
+    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
+        r"""The robot's own rows at ``q`` as a box in a rotated frame, or None.
+
+        ``(c, s, lo0, hi0, lo1, hi1)`` such that :meth:`extra_rows_s` together
+        with :meth:`input_box_s` say exactly
+        :math:`lo_0 \le c u_0 + s u_1 \le hi_0` and
+        :math:`lo_1 \le -s u_0 + c u_1 \le hi_1` (:math:`c^2 + s^2 = 1`).
+        The kernel then solves the CBF-QP and CLF-QP over that box in closed
+        form, and calls DAQP only when a barrier row is violated by that
+        solution. None (default): always DAQP.
         """
         return None
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import FloatArray, OpenLoopPlan, Robot, check_positive
+from .base import FloatArray, InputFrame, OpenLoopPlan, Robot, check_positive
 
 __all__ = ["DoubleIntegrator"]
 
@@ -107,6 +107,19 @@ class DoubleIntegrator(Robot):
             np.zeros((n, 0)),
             np.broadcast_to(self._input_low, (n, 2)),
             np.broadcast_to(self._input_high, (n, 2)),
+        )
+
+    def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
+        # The acceleration box intersected with state_constraints' velocity rows.
+        a, vm = self.a_max, self.v_max
+        vx, vy = q[:, 2], q[:, 3]
+        return (
+            1.0,
+            0.0,
+            np.maximum(-a, -np.maximum((vm + vx) / dt, 0.0)),
+            np.minimum(a, np.maximum((vm - vx) / dt, 0.0)),
+            np.maximum(-a, -np.maximum((vm + vy) / dt, 0.0)),
+            np.minimum(a, np.maximum((vm - vy) / dt, 0.0)),
         )
 
     def state_constraints(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
@@ -222,6 +235,19 @@ class DoubleIntegrator(Robot):
         return None
 
     # ------------------------------------------------------------ scalar model
+    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
+        # The acceleration box intersected with extra_rows_s's velocity rows.
+        a, vm = self.a_max, self.v_max
+        vx, vy = q[2], q[3]
+        return (
+            1.0,
+            0.0,
+            max(-a, -max((vm + vx) / dt, 0.0)),
+            min(a, max((vm - vx) / dt, 0.0)),
+            max(-a, -max((vm + vy) / dt, 0.0)),
+            min(a, max((vm - vy) / dt, 0.0)),
+        )
+
     def input_box_s(self) -> tuple[float, float, float, float] | None:
         a = self.a_max
         return (-a, -a, a, a)

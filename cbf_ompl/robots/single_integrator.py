@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import FloatArray, OpenLoopPlan, Robot, check_positive
+from .base import FloatArray, InputFrame, OpenLoopPlan, Robot, check_positive
 
 __all__ = ["SingleIntegrator"]
 
@@ -61,8 +61,13 @@ class SingleIntegrator(Robot):
             np.broadcast_to(self._input_high, (n, 2)),
         )
 
+    def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
+        # The box itself, unrotated.
+        v = self.v_max
+        return 1.0, 0.0, -v, v, -v, v
+
     def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
-        return q + w * np.reshape(dt, (-1, 1))
+        return q + w * (dt if isinstance(dt, float) else np.reshape(dt, (-1, 1)))
 
     def open_loop(self, q0: FloatArray, target: FloatArray, dt: float) -> OpenLoopPlan:
         # Straight line at the largest speed the box admits.
@@ -70,6 +75,9 @@ class SingleIntegrator(Robot):
         steps = np.maximum(1, np.ceil(np.abs(delta).max(axis=1) / (self.v_max * dt) - 1e-9)).astype(np.int64)
         coef0 = delta / (steps[:, None] * dt)
         return OpenLoopPlan(coef0, np.zeros_like(coef0), steps)
+
+    def tail_reference(self, q: FloatArray, target: FloatArray, dt: float) -> FloatArray | None:
+        return self.open_loop(q, target, dt).coef0
 
     def clf(
         self, q: FloatArray, target: FloatArray, q_ref: FloatArray, u_ref: FloatArray
@@ -92,6 +100,17 @@ class SingleIntegrator(Robot):
     def ref_speed_bound(self) -> float | None:
         # p' = u within the box |u_i| <= v_max.
         return math.sqrt(2.0) * self.v_max
+
+    def tail_reference_s(
+        self, q: tuple[float, ...], target: tuple[float, ...], dt: float
+    ) -> tuple[float, float] | None:
+        dx, dy = target[0] - q[0], target[1] - q[1]
+        steps = max(1, math.ceil(max(abs(dx), abs(dy)) / (self.v_max * dt) - 1e-9))
+        return dx / (steps * dt), dy / (steps * dt)
+
+    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
+        v = self.v_max
+        return (1.0, 0.0, -v, v, -v, v)
 
     def input_box_s(self) -> tuple[float, float, float, float] | None:
         v = self.v_max

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ParameterError
-from .base import FloatArray, OpenLoopPlan, Robot, check_finite, check_positive
+from .base import FloatArray, InputFrame, OpenLoopPlan, Robot, check_finite, check_positive
 
 __all__ = ["Unicycle"]
 
@@ -153,12 +153,19 @@ class Unicycle(Robot):
         )
         return A, b, None, None
 
+    def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
+        # v = e.u and d omega = n.u with e = (c, s), n = (-s, c): input_constraints' four rows.
+        d = self.lookahead
+        return np.cos(q[:, 2]), np.sin(q[:, 2]), self.v_min, self.v_max, d * self.omega_min, d * self.omega_max
+
     def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
-        dt = np.reshape(np.asarray(dt, dtype=float), (-1,))
+        # A float step broadcasts as is; an array of steps is one per row.
+        dt = dt if isinstance(dt, float) else np.reshape(np.asarray(dt, dtype=float), (-1,))
         v, omega = w[:, 0], w[:, 1]
         half = 0.5 * omega * dt
-        # sin(x)/x written through np.sinc stays exact as omega -> 0.
-        chord = v * dt * np.sinc(half / np.pi)
+        # sin(x)/x, exactly 1 at x = 0 (the scalar model's expression).
+        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+        chord = v * dt * sinc
         mid = q[:, 2] + half
         out = np.empty_like(q)
         out[:, 0] = q[:, 0] + chord * np.cos(mid)
@@ -169,10 +176,10 @@ class Unicycle(Robot):
     def chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
         # The arc's sagitta R (1 - cos(x)), R = |v / omega|, x = omega dt / 2,
         # written as |v| dt sin(x/2)^2 / |x| so that it tends to 0 with omega.
-        x = np.abs(0.5 * w[:, 1] * np.reshape(dt, (-1,)))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sag = np.where(x > 0.0, np.abs(w[:, 0]) * np.reshape(dt, (-1,)) * np.sin(0.5 * x) ** 2 / x, 0.0)
-        return sag
+        dt = dt if isinstance(dt, float) else np.reshape(dt, (-1,))
+        x = np.abs(0.5 * w[:, 1] * dt)
+        num = np.abs(w[:, 0]) * dt * np.sin(0.5 * x) ** 2
+        return np.divide(num, x, out=np.zeros_like(num), where=x > 0.0)
 
     def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
         x = abs(0.5 * w1 * dt)
@@ -192,6 +199,10 @@ class Unicycle(Robot):
         steps = np.maximum(1, np.ceil(dist / (self.v_max * dt) - 1e-9)).astype(np.int64)
         coef0 = delta / (steps[:, None] * dt)
         return OpenLoopPlan(coef0, np.zeros_like(coef0), steps)
+
+    def tail_reference(self, q: FloatArray, target: FloatArray, dt: float) -> FloatArray | None:
+        plan = self.open_loop(q, target, dt)
+        return plan.coef0
 
     def clf(
         self, q: FloatArray, target: FloatArray, q_ref: FloatArray, u_ref: FloatArray
@@ -237,6 +248,21 @@ class Unicycle(Robot):
     def ref_speed_bound(self) -> float | None:
         # p' = e v: the reference point moves at |v| <= max(v_max, -v_min).
         return max(self.v_max, -self.v_min)
+
+    def tail_reference_s(
+        self, q: tuple[float, ...], target: tuple[float, ...], dt: float
+    ) -> tuple[float, float] | None:
+        # open_loop's first control, in floats (the same expressions).
+        d = self.lookahead
+        dx = (target[0] + d * math.cos(target[2])) - (q[0] + d * math.cos(q[2]))
+        dy = (target[1] + d * math.sin(target[2])) - (q[1] + d * math.sin(q[2]))
+        steps = max(1, math.ceil(math.hypot(dx, dy) / (self.v_max * dt) - 1e-9))
+        return dx / (steps * dt), dy / (steps * dt)
+
+    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
+        # v = e.u and d omega = n.u with e = (c, s), n = (-s, c): extra_rows_s's four rows.
+        d = self.lookahead
+        return (math.cos(q[2]), math.sin(q[2]), self.v_min, self.v_max, d * self.omega_min, d * self.omega_max)
 
     def input_box_s(self) -> tuple[float, float, float, float] | None:
         return None

@@ -1,0 +1,104 @@
+"""The closed-form box optima of cbf_ompl.box_qp against an exact QP solver."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import quadprog
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cbf_ompl import load_scene, make_robot
+from cbf_ompl.box_qp import box_clf_minimum, box_projection
+from cbf_ompl.scalar_kernel import ScalarKernel
+
+finite = st.floats(-5.0, 5.0, allow_nan=False)
+
+
+@st.composite
+def frames(draw: st.DrawFn) -> tuple[float, float, float, float, float, float]:
+    th = draw(st.floats(-math.pi, math.pi))
+    lo0 = draw(st.floats(-2.0, 0.0))
+    lo1 = draw(st.floats(-2.0, 0.0))
+    return (
+        math.cos(th),
+        math.sin(th),
+        lo0,
+        lo0 + draw(st.floats(0.01, 3.0)),
+        lo1,
+        lo1 + draw(st.floats(0.01, 3.0)),
+    )
+
+
+def _box_rows(frame: tuple[float, ...], nvar: int) -> tuple[np.ndarray, np.ndarray]:
+    """quadprog's C^T x >= b for lo <= R u <= hi."""
+    c, s, lo0, hi0, lo1, hi1 = frame
+    pad = [0.0] * (nvar - 2)
+    rows = [[c, s, *pad], [-c, -s, *pad], [-s, c, *pad], [s, -c, *pad]]
+    return np.array(rows, dtype=float), np.array([lo0, -hi0, lo1, -hi1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(frames(), finite, finite)
+def test_box_projection_is_the_qp_optimum(frame: tuple[float, ...], u0: float, u1: float) -> None:
+    C, b = _box_rows(frame, 2)
+    x = quadprog.solve_qp(2.0 * np.eye(2), 2.0 * np.array([u0, u1]), C.T, b)[0]
+    np.testing.assert_allclose(box_projection(frame, u0, u1), x, atol=1e-9)
+
+
+@settings(max_examples=500, deadline=None)
+@given(frames(), finite, finite, finite, finite, finite, st.sampled_from([1.0, 10.0, 1e3, 1e4]))
+def test_box_clf_minimum_is_the_qp_optimum(
+    frame: tuple[float, ...], un0: float, un1: float, L0: float, L1: float, beta: float, w: float
+) -> None:
+    # min |u - un|^2 + w d^2  s.t.  L.u - d <= beta, box; variables (u0, u1, d).
+    C, b = _box_rows(frame, 3)
+    C = np.vstack([C, [-L0, -L1, 1.0]])
+    b = np.append(b, -beta)
+    G = np.diag([2.0, 2.0, 2.0 * w])
+    x = quadprog.solve_qp(G, np.array([2.0 * un0, 2.0 * un1, 0.0]), C.T, b)[0]
+    u = box_clf_minimum(frame, un0, un1, L0, L1, beta, w)
+    # Compare objective values (exact) and points (the optimum is unique).
+    def cost(v: tuple[float, float]) -> float:
+        d = max(0.0, L0 * v[0] + L1 * v[1] - beta)
+        return (v[0] - un0) ** 2 + (v[1] - un1) ** 2 + w * d * d
+
+    assert cost(u) <= cost((float(x[0]), float(x[1]))) + 1e-9 * (1.0 + cost(u))
+    np.testing.assert_allclose(u, x[:2], atol=1e-7)
+
+
+@pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator", "double-integrator"])
+def test_kernel_qps_agree_with_and_without_box_frames(robot_name: str) -> None:
+    """The kernel's QP answers are the same whether the box optimum or DAQP gives them."""
+    scene = load_scene("clutter")
+    robot = make_robot(robot_name)
+    kw = dict(dt=0.05, alpha1=1.0, alpha2=1.0, margin=0.0, clf_rate=2.0, slack_weight=1e3, max_backtracks=4)
+    with_box = ScalarKernel(robot, scene.barriers(), **kw)
+    without = ScalarKernel(robot, scene.barriers(), box_frames=False, **kw)
+    rng = np.random.default_rng(3)
+    (x0, x1), (y0, y1) = scene.bounds
+    compared = 0
+    for _ in range(400):
+        q = [rng.uniform(x0, x1), rng.uniform(y0, y1)] + list(rng.uniform(-0.8, 0.8, robot.state_dim - 2))
+        q = tuple(float(v) for v in q)
+        h = with_box.barrier_values(q[0], q[1])
+        if not with_box.start_ok(h):
+            continue
+        rows, _, _ = with_box._rows(q, h)
+        ur = tuple(float(v) for v in rng.normal(size=2) * 2.0)
+        a = with_box._qp(q, rows, *ur)
+        b = without._qp(q, rows, *ur)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_allclose(a, b, atol=1e-7)
+        L = tuple(float(v) for v in rng.normal(size=2))
+        beta = float(rng.normal())
+        a = with_box._qp_clf(q, rows, ur[0], ur[1], L[0], L[1], beta)
+        b = without._qp_clf(q, rows, ur[0], ur[1], L[0], L[1], beta)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_allclose(a, b, atol=1e-6)
+            compared += 1
+    assert compared > 100
