@@ -380,6 +380,7 @@ class BarrierSet:
         self._planes = [(b, sl) for b, sl in parts if isinstance(b, HalfPlaneBarrier)]
         # Per stacked barrier, the Lipschitz term of the tube bound (2 lambda_max
         # for an ellipse, 0 for a half-plane, whose gradient is constant).
+        self._const_hessian: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
         self._two_lambda = np.zeros(self.num_barriers)
         for b, sl in self._ellipses:
             self._two_lambda[sl] = b._two_lambda_max
@@ -433,6 +434,26 @@ class BarrierSet:
             g = self.compute_gradient(pts)
             gx, gy = np.ascontiguousarray(g[:, :, 0]), np.ascontiguousarray(g[:, :, 1])
         return GradientTerms(gx, gy, np.sqrt(gx * gx + gy * gy))
+
+    def hessian_terms(self, p: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Stacked Hessian entries ``(h_xx, h_xy, h_yx, h_yy)``, each broadcastable to ``(N, K_total)``.
+
+        The built-in families have constant Hessians, returned as ``(K_total,)``
+        rows (the values of :meth:`compute_hessian`, bit for bit).
+        """
+        if self._fused:
+            if self._const_hessian is None:
+                K = self.num_barriers
+                hxx, hxy, hyy = np.zeros(K), np.zeros(K), np.zeros(K)
+                for bar, sl in self._ellipses:
+                    # compute_hessian is 2 E, and e12x2 = 2 E_01 = 2 E_10.
+                    hxx[sl], hxy[sl], hyy[sl] = bar._two_e11, bar._e12x2, bar._two_e22
+                for arr in (hxx, hxy, hyy):
+                    arr.flags.writeable = False  # shared by every call
+                self._const_hessian = (hxx, hxy, hxy, hyy)
+            return self._const_hessian
+        H = self.compute_hessian(p)
+        return H[:, :, 0, 0], H[:, :, 0, 1], H[:, :, 1, 0], H[:, :, 1, 1]
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
         """Stacked Hessians, shape ``(N, K_total, 2, 2)``."""

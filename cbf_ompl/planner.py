@@ -180,7 +180,11 @@ class CBFRRTstar(ob.Planner):
     steering over at most :math:`\eta` needed at most ~85 steps in those
     tests, and the budget bounds the time a failing row costs: steering runs
     at roughly 0.4-1.3 ms per lockstep step, so one iteration's exact-steering
-    call stays around 0.1 s at worst) and ``exact_tolerance`` 0.05.
+    call stays around 0.1 s at worst) and ``exact_tolerance`` 0.1 (the
+    terminal connection closes the gap exactly; in 1500-iteration runs on
+    the ``paper`` scene 0.1 grew the tree ~10% faster per CPU second than
+    0.05 with the same or slightly lower path costs, because the min-norm
+    CLF control slows down exponentially near the target).
     ``goal_extension_range`` bounds extToGoal to vertices within that
     distance of the goal centre (the paper tries from every new vertex; that
     is ``inf`` here), because a long exploratory horizon costs ~0.2 ms per
@@ -193,7 +197,7 @@ class CBFRRTstar(ob.Planner):
         "rewire_factor": ParamSpec(6.0, 0.0, math.inf, "1.0:0.5:20.0", open_low=True),
         "time_step": ParamSpec(0.05, 0.0, 1.0, "0.01:0.01:0.2", open_low=True),
         "exact_max_steps": ParamSpec(100, 1, 100000, "20:10:1000", kind="int"),
-        "exact_tolerance": ParamSpec(0.05, 0.0, math.inf, "0.001:0.005:0.5", open_low=True),
+        "exact_tolerance": ParamSpec(0.1, 0.0, math.inf, "0.001:0.005:0.5", open_low=True),
         "goal_bias": ParamSpec(0.05, 0.0, 1.0, "0.0:0.05:1.0"),
         "goal_extension_range": ParamSpec(4.0, 0.0, math.inf, "1.0:0.5:inf", open_low=True),
         "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),

@@ -530,6 +530,59 @@ class ScalarKernel:
             return q0.copy(), np.zeros(2), int(_UNSAFE_STEP), traj.qp_solves
         return np.array(traj.states[-1]), np.array(traj.inputs[-1]), int(_RUNNING), traj.qp_solves
 
+    def connection(
+        self, q: State, target: State, pieces: Sequence[tuple[FloatArray, float]]
+    ) -> tuple[list[State], list[tuple[float, float]], list[float]] | None:
+        """States, inputs and durations of the robot's exact terminal connection ``q -> target``, or None.
+
+        The plain-float :meth:`cbf_ompl.steering.ExactSteering._connection_states`:
+        every piece's input must be admissible and its step must pass the
+        gate; the last state is snapped to ``target`` (so it is bit-identical
+        to it) when it is within 1e-6, and None is returned otherwise.
+        """
+        robot = self.robot
+        lo, hi = self.w_lo, self.w_hi
+        angles = robot.angle_indices
+        local = self._local(q[0], q[1], self._reach(1, sum(float(tau) for _, tau in pieces)))
+        states: list[State] = []
+        inputs: list[tuple[float, float]] = []
+        durations: list[float] = []
+        h = local.barrier_values(q[0], q[1])
+        last = len(pieces) - 1
+        for j, (w, tau) in enumerate(pieces):
+            w0, w1, tau = float(w[0]), float(w[1]), float(tau)
+            if not (lo[0] <= w0 <= hi[0] and lo[1] <= w1 <= hi[1] and tau > 0.0):
+                return None
+            q1 = robot.integrate_s(q, w0, w1, tau)
+            if j == last:
+                for i, (a, b) in enumerate(zip(q1, target)):
+                    d = a - b
+                    if i in angles:
+                        d = (d + math.pi) % (2.0 * math.pi) - math.pi
+                    if abs(d) > 1e-6:
+                        return None
+                q1 = target
+            gx, gy = local._gradients(q[0], q[1])
+            h1 = local._gate(q, q1, h, robot.chord_deviation_s(q, w0, w1, tau), gx, gy)
+            if h1 is None:
+                return None
+            states.append(q1)
+            inputs.append((w0, w1))
+            durations.append(tau)
+            q, h = q1, h1
+        return states, inputs, durations
+
+    def _gradients(self, x: float, y: float) -> tuple[list[float], list[float]]:
+        """Ellipse barrier gradients at a point (what the gate needs of :meth:`_rows`)."""
+        gxs: list[float] = []
+        gys: list[float] = []
+        for cx, cy, e11, e12x2, e22 in self.ellipses:
+            dx = x - cx
+            dy = y - cy
+            gxs.append(2.0 * e11 * dx + e12x2 * dy)
+            gys.append(e12x2 * dx + 2.0 * e22 * dy)
+        return gxs, gys
+
     # ------------------------------------------------------------ runs
     def explore(
         self, q0: FloatArray, c0: FloatArray, c1: FloatArray, steps: int, stop: Callable[[], bool] | None = None
@@ -578,6 +631,7 @@ class ScalarKernel:
         stop: Callable[[], bool] | None = None,
         arc_limit: float = math.inf,
         track_plan: bool = False,
+        progress_window: int = 0,
     ) -> ScalarTrajectory:
         """Exact steering of one trajectory (see :class:`~cbf_ompl.steering.ExactSteering`).
 
@@ -587,6 +641,7 @@ class ScalarKernel:
         ``track_plan``: the QP stays close to the plan's control, then to the
         robot's :meth:`~cbf_ompl.robots.Robot.tail_reference_s`, instead of
         the CLF's own nominal control (ExactSteering's ``reference="plan"``).
+        ``progress_window``: ExactSteering's projected-progress stop (0: off).
         """
         q: State = tuple(q0.tolist())
         # Every accepted state but a pruned last one has arc < arc_limit, and
@@ -594,7 +649,8 @@ class ScalarKernel:
         reach = min(self._reach(max_steps, self.dt), arc_limit + self._reach(1, self.dt))
         local = self._local(q[0], q[1], reach)
         return local._exact(
-            q, target, c0, c1, steps, ref, max_steps, tolerance, stall_steps, stop, arc_limit, track_plan
+            q, target, c0, c1, steps, ref, max_steps, tolerance, stall_steps, stop, arc_limit, track_plan,
+            progress_window,
         )
 
     def _exact(
@@ -611,6 +667,7 @@ class ScalarKernel:
         stop: Callable[[], bool] | None,
         arc_limit: float,
         track_plan: bool,
+        progress_window: int,
     ) -> ScalarTrajectory:
         robot = self.robot
         dt = self.dt
@@ -632,6 +689,8 @@ class ScalarKernel:
         c3, inv_w = self.clf_rate, 1.0 / self.slack_weight
         tx, ty = tgt[0], tgt[1]
         last_gain = 0
+        W = progress_window
+        errs: list[float] = []
         for k in range(max_steps):
             if stop is not None and stop():
                 traj.status = _INTERRUPTED
@@ -677,6 +736,11 @@ class ScalarKernel:
             if k >= steps and k - last_gain >= stall_steps:
                 traj.status = _STALLED
                 return traj
+            if W:
+                errs.append(err)
+                if k >= steps and k >= W and (errs[k - W] - err) * (max_steps - 1 - k) < W * (err - tolerance):
+                    traj.status = _STALLED
+                    return traj
         traj.status = _BUDGET_EXHAUSTED
         return traj
 

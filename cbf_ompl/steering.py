@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .barriers import BarrierSet
+from .barriers import BarrierSet, GradientTerms
 from .cbf_qp import CbfQpFilter, ClassKGains
 from .exceptions import ParameterError
 from .robots import Robot
@@ -179,9 +179,11 @@ class SteeringResult:
         )
 
 
-# controller(k, rows, q_rows, h_rows) -> (u, found, used_qp per row)
+# controller(k, rows, q_rows, h_rows, grad_rows) -> (u, found, used_qp per row); grad_rows are
+# the barrier gradients at the rows' positions (shared with the gate's tube bound).
 _Controller = Callable[
-    [int, NDArray[np.int64], FloatArray, FloatArray], tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]
+    [int, NDArray[np.int64], FloatArray, FloatArray, GradientTerms],
+    tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]],
 ]
 # finished(k, rows, q_rows) -> status codes (RUNNING where it goes on)
 _Finisher = Callable[[int, NDArray[np.int64], FloatArray], NDArray[np.int8]]
@@ -270,28 +272,46 @@ class _LockstepSteering:
         return s, t
 
     def _gate(
-        self, q: FloatArray, q_new: FloatArray, h0: FloatArray, w: FloatArray, dt: float | FloatArray
+        self,
+        q: FloatArray,
+        q_new: FloatArray,
+        h0: FloatArray,
+        w: FloatArray,
+        dt: float | FloatArray,
+        gnorm0: FloatArray | None = None,
     ) -> tuple[NDArray[np.bool_], FloatArray]:
-        """Whether each step ``q -> q_new`` under ``w`` is admissible, and the barrier values at ``q_new``."""
-        deviation = self.robot.chord_deviation(q, w, dt)
-        ok, h1 = self.barriers.segment_check(
-            self.robot.position(q), self.robot.position(q_new), h0, deviation
-        )
-        return ok & self.robot.state_limits_ok(q_new), h1
+        """Whether each step ``q -> q_new`` under ``w`` is admissible, and the barrier values at ``q_new``.
+
+        ``gnorm0``: the barrier gradient norms at ``q``'s positions, if known
+        (see :meth:`~cbf_ompl.barriers.BarrierSet.segment_check`).
+        """
+        robot = self.robot
+        deviation = robot.chord_deviation(q, w, dt)
+        ok, h1 = self.barriers.segment_check(robot.position(q), robot.position(q_new), h0, deviation, gnorm0)
+        ok &= robot.state_limits_ok(q_new)
+        return ok, h1
 
     def _safe_step(
-        self, q: FloatArray, w: FloatArray, h0: FloatArray, dt: float | None = None
+        self,
+        q: FloatArray,
+        w: FloatArray,
+        h0: FloatArray,
+        dt: float | None = None,
+        grad: GradientTerms | None = None,
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
         step = self.dt if dt is None else dt
+        gnorm = None if grad is None else grad.norm
         q_new = self.robot.integrate(q, w, step)
-        ok, h1 = self._gate(q, q_new, h0, w, step)
+        ok, h1 = self._gate(q, q_new, h0, w, step, gnorm)
         for _ in range(self.max_backtracks):
-            bad = np.flatnonzero(~ok)
-            if not len(bad):
+            if ok.all():
                 break
+            bad = np.flatnonzero(~ok)
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
-            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step)
+            ok[bad], h1[bad] = self._gate(
+                q[bad], q_new[bad], h0[bad], w[bad], step, None if gnorm is None else gnorm[bad]
+            )
         return q_new, w, ok, h1
 
     def safe_step(
@@ -354,7 +374,7 @@ class _LockstepSteering:
         initial_status: NDArray[np.int8] | None = None,
         stop: Callable[[], bool] | None = None,
     ) -> SteeringResult:
-        robot = self.robot
+        robot, barriers, dt = self.robot, self.barriers, self.dt
         N, n, m = len(starts), robot.state_dim, robot.control_dim
         L = max_steps + 1
         states = np.empty((N, L, n))
@@ -365,47 +385,92 @@ class _LockstepSteering:
         status = np.zeros(N, dtype=np.int8) if initial_status is None else initial_status.astype(np.int8)
         arc = np.zeros(N)
         qps = np.zeros(N, dtype=np.int64)
-        h_cur = self.barriers.compute_barrier(robot.position(starts))
-        min_b = h_cur.min(axis=1) if h_cur.shape[1] else np.full(N, np.inf)
+        h_start = barriers.compute_barrier(robot.position(starts))
+        has_barriers = h_start.shape[1] > 0
+        min_b = h_start.min(axis=1) if has_barriers else np.full(N, np.inf)
         q = starts.copy()
         lo, hi = robot.input_low, robot.input_high
-        active = np.flatnonzero(status == SteerStatus.RUNNING)
+        running = SteerStatus.RUNNING
+        # The running rows' working state, compact: ``act`` (their indices)
+        # and these arrays shrink only when rows end, so a step of an
+        # unchanged set does no gathering or scattering of the working state.
+        # Every running row has taken exactly k steps at step k, so its next
+        # state goes to column k + 1.
+        act = np.flatnonzero(status == running)
+        qa, ha = q[act], h_start[act]
+        arc_a, min_a, qps_a = arc[act], min_b[act], qps[act]
+        everyone = len(act) == N
+
+        def retire(keep: NDArray[np.bool_] | None) -> None:
+            """Write the working state of the rows not in ``keep`` (all if None) back to the full arrays."""
+            out = act if keep is None else act[~keep]
+            sel = slice(None) if keep is None else ~keep
+            q[out], arc[out], min_b[out], qps[out] = qa[sel], arc_a[sel], min_a[sel], qps_a[sel]
+
         for k in range(max_steps):
-            if not len(active):
+            if not len(act):
                 break
             if stop is not None and stop():
-                status[active] = SteerStatus.INTERRUPTED
+                status[act] = SteerStatus.INTERRUPTED
                 break
-            qa = q[active]
-            ha = h_cur[active]
-            u, found, used = controller(k, active, qa, ha)
-            qps[active] += used
+            grad = barriers.gradient_terms(robot.position(qa))
+            u, found, used = controller(k, act, qa, ha, grad)
+            qps_a += used
+            # ``pos``: where the rows still in play sit in the working arrays (None: all of them).
+            pos: NDArray[np.int64] | None = None
+            q0, h0, g0, u0 = qa, ha, grad, u
             if not found.all():
-                status[active[~found]] = SteerStatus.INFEASIBLE
-            rows = active[found]
-            if len(rows):
-                w = np.clip(robot.control_to_input(qa[found], u[found]), lo, hi)
-                q_new, w, ok, h_new = self._safe_step(qa[found], w, ha[found])
+                status[act[~found]] = SteerStatus.INFEASIBLE
+                pos = np.flatnonzero(found)
+                q0, h0, u0 = qa[pos], ha[pos], u[pos]
+                g0 = GradientTerms(grad.gx[pos], grad.gy[pos], grad.norm[pos])
+            if len(q0):
+                # np.clip's dispatch costs more than the two ufuncs it stands for.
+                w = np.minimum(np.maximum(robot.control_to_input(q0, u0), lo), hi)
+                q_new, w, ok, h_new = self._safe_step(q0, w, h0, None, g0)
                 if not ok.all():
-                    status[rows[~ok]] = SteerStatus.UNSAFE_STEP
-                acc = rows[ok]
-                if len(acc):
-                    qn = q_new[ok]
-                    c = count[acc]
-                    states[acc, c] = qn
-                    inputs[acc, c - 1] = w[ok]
-                    durations[acc, c - 1] = self.dt
-                    count[acc] = c + 1
-                    d_pos = robot.position(qn) - robot.position(q[acc])
-                    arc[acc] += np.sqrt(d_pos[:, 0] ** 2 + d_pos[:, 1] ** 2)
-                    hn = h_new[ok]
-                    if hn.shape[1]:
-                        min_b[acc] = np.minimum(min_b[acc], hn.min(axis=1))
-                    h_cur[acc] = hn
-                    q[acc] = qn
-                    st = finished(k, acc, qn)
-                    status[acc] = np.where(st != SteerStatus.RUNNING, st, status[acc])
-            active = active[status[active] == SteerStatus.RUNNING]
+                    status[(act if pos is None else act[pos])[~ok]] = SteerStatus.UNSAFE_STEP
+                    oi = np.flatnonzero(ok)
+                    pos = oi if pos is None else pos[oi]
+                    q0, q_new, w, h_new = q0[oi], q_new[oi], w[oi], h_new[oi]
+                rows = act if pos is None else act[pos]
+                if len(rows):
+                    if everyone and pos is None:
+                        states[:, k + 1] = q_new
+                        inputs[:, k] = w
+                        durations[:, k] = dt
+                    else:
+                        states[rows, k + 1] = q_new
+                        inputs[rows, k] = w
+                        durations[rows, k] = dt
+                    count[rows] = k + 2
+                    d_pos = robot.position(q_new) - robot.position(q0)
+                    step_arc = np.sqrt(d_pos[:, 0] ** 2 + d_pos[:, 1] ** 2)
+                    st = finished(k, rows, q_new)
+                    ended = st != running
+                    if ended.any():
+                        status[rows[ended]] = st[ended]
+                    if pos is None:
+                        # The working state is the new one, row for row.
+                        arc_a += step_arc
+                        if has_barriers:
+                            np.minimum(min_a, h_new.min(axis=1), out=min_a)
+                        qa, ha = q_new, h_new
+                    else:
+                        # Rows refused this step keep their state (they retire below).
+                        arc_a[pos] += step_arc
+                        if has_barriers:
+                            min_a[pos] = np.minimum(min_a[pos], h_new.min(axis=1))
+                        qa[pos] = q_new
+                        ha[pos] = h_new
+            keep = status[act] == running
+            if not keep.all():
+                retire(keep)
+                act, qa, ha = act[keep], qa[keep], ha[keep]
+                arc_a, min_a, qps_a = arc_a[keep], min_a[keep], qps_a[keep]
+                everyone = False
+        if len(act):
+            retire(None)
         # Pad past each end with the last state so end_states is a plain gather.
         idx = np.minimum(np.arange(L)[None, :], (count - 1)[:, None])
         states = np.take_along_axis(states, idx[:, :, None], axis=1)
@@ -472,9 +537,9 @@ class ExploratorySteering(_LockstepSteering):
             return self._packed(runs, targets)
 
         def controller(
-            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray
+            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms
         ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
-            res = self.filter.filter(qa, plan.control(k, rows), ha)
+            res = self.filter.filter(qa, plan.control(k, rows), ha, grad)
             return res.u, res.found, res.used_qp
 
         def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
@@ -513,6 +578,18 @@ class ExactSteering(_LockstepSteering):
     stall_steps
         Steps without 0.1% improvement after which the attempt is abandoned,
         default 40.
+    progress_window
+        :math:`W`; once the plan has ended, an attempt is also abandoned
+        (STALLED) as soon as, at the rate its error fell over the last
+        :math:`W` steps, it could not get within ``tolerance`` before the
+        budget runs out:
+        :math:`(e_{k-W} - e_k)(T - 1 - k) < W (e_k - \text{tolerance})`.
+        A linear extrapolation overestimates how fast an exponentially
+        converging error gets there, so it stops attempts that creep (e.g.
+        sliding along an obstacle), not ones that converge. In planner runs
+        on the ``paper`` scene, attempts that used up the whole budget took
+        about a quarter of all exact-steering steps before. 0 turns it off;
+        default 20.
     connect
         If True (default), a trajectory that gets within ``tolerance`` is
         completed by the robot's exact terminal connection
@@ -554,6 +631,7 @@ class ExactSteering(_LockstepSteering):
         max_steps: int = 300,
         tolerance: float = 0.02,
         stall_steps: int = 40,
+        progress_window: int = 20,
         connect: bool = True,
         connect_on_stall: bool = True,
         reference: str = "zero",
@@ -572,6 +650,9 @@ class ExactSteering(_LockstepSteering):
         self.max_steps = int(max_steps)
         self.tolerance = check_positive("tolerance", tolerance)
         self.stall_steps = int(stall_steps)
+        if not isinstance(progress_window, (int, np.integer)) or isinstance(progress_window, bool) or progress_window < 0:
+            raise ParameterError("progress_window", progress_window, "must be a non-negative integer")
+        self.progress_window = int(progress_window)
         self.connect = bool(connect)
         self.connect_on_stall = bool(connect_on_stall)
 
@@ -643,6 +724,7 @@ class ExactSteering(_LockstepSteering):
                     stop,
                     float(bounds[i] - offsets[i]),
                     self._track_plan,
+                    self.progress_window,
                 )
                 if self.connect:
                     self._connect_scalar(tr, targets[i])
@@ -655,7 +737,7 @@ class ExactSteering(_LockstepSteering):
         done_at_start = best <= self.tolerance
 
         def controller(
-            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray
+            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms
         ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
             kk = min(k, K)
             live = k < plan.steps[rows]
@@ -668,8 +750,11 @@ class ExactSteering(_LockstepSteering):
             if self._track_plan:
                 tail = robot.tail_reference(qa, targets[rows], dt)
                 u_nom = np.where(live[:, None], u_ref, 0.0 if tail is None else tail)
-            res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha)
+            res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha, grad)
             return res.u, res.found, res.used_qp
+
+        W = self.progress_window
+        err_hist = np.zeros((N, self.max_steps)) if W else None
 
         def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
             err = robot.target_error(qn, targets[rows])
@@ -679,6 +764,12 @@ class ExactSteering(_LockstepSteering):
             out = np.full(len(rows), SteerStatus.RUNNING, dtype=np.int8)
             past_plan = k >= plan.steps[rows]
             out[past_plan & (k - last_gain[rows] >= self.stall_steps)] = SteerStatus.STALLED
+            if err_hist is not None:
+                err_hist[rows, k] = err
+                if k >= W:
+                    gain = err_hist[rows, k - W] - err
+                    slow = gain * (self.max_steps - 1 - k) < W * (err - self.tolerance)
+                    out[past_plan & slow] = SteerStatus.STALLED
             out[k + 1 >= self.max_steps] = SteerStatus.BUDGET_EXHAUSTED
             out[err <= self.tolerance] = SteerStatus.REACHED
             return out
@@ -725,22 +816,22 @@ class ExactSteering(_LockstepSteering):
             tr.status == SteerStatus.REACHED or (self.connect_on_stall and tr.status == SteerStatus.STALLED)
         ):
             return
-        end = np.asarray(tr.states[-1], dtype=float)
-        conn = self._connection_states(end, target)
+        end = tr.states[-1]
+        assert self.kernel is not None
+        pieces = self.robot.terminal_connection(np.asarray(end, dtype=float), target)
+        conn = None if pieces is None else self.kernel.connection(end, tuple(target.tolist()), pieces)
         if conn is None:
             if tr.status == SteerStatus.REACHED:
                 tr.status = SteerStatus.CONNECTION_FAILED
             return
         tr.status = SteerStatus.REACHED
-        st, w, tau = conn
         prev = end
-        for k in range(len(st)):
-            q1 = tuple(st[k].tolist())
+        for q1, w, tau in zip(*conn):
             tr.states.append(q1)
-            tr.inputs.append((float(w[k, 0]), float(w[k, 1])))
-            tr.durations.append(float(tau[k]))
+            tr.inputs.append(w)
+            tr.durations.append(tau)
             tr.arc += math.hypot(q1[0] - prev[0], q1[1] - prev[1])
-            prev = st[k]
+            prev = q1
 
     def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
         reached = result.status == SteerStatus.REACHED

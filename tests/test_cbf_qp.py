@@ -484,6 +484,25 @@ _PROXQP_FALSE_INFEASIBLE = (
 )
 
 
+def _proxqp_regression_case() -> tuple[Robot, BarrierSet, ClassKGains, FloatArray, FloatArray]:
+    """The unicycle CBF-QP on which ProxQP reported infeasibility (found by test_steering_safety)."""
+    from cbf_ompl.scene import Obstacle, Scene
+
+    robot = make_robot("unicycle")
+    scene = Scene(
+        bounds=((0.0, 6.0), (0.0, 6.0)),
+        obstacles=(Obstacle.ellipse((1.2864568700634929, 0.5), (1.2864568700634929, 0.5), 151.2907375796404),),
+        robot_radius=0.47178906172377044,
+        start=(0.0, 0.0),
+        goal=(6.0, 6.0),
+        goal_radius=0.5,
+    )
+    gains = ClassKGains(alpha1=12.0, alpha2=3.5582805812454206)
+    q = np.array([[0.3085646005538766, 1.683567122987427, 2.8039171666646174]])
+    u_ref = np.array([[0.570067054108449, 0.7844948385602751]])
+    return robot, scene.barriers(), gains, q, u_ref
+
+
 @pytest.mark.parametrize(
     "backend",
     [
@@ -493,11 +512,24 @@ _PROXQP_FALSE_INFEASIBLE = (
         for b in BACKENDS
     ],
 )
+def test_unicycle_regression_qp_is_solved_by_the_backend(backend: str) -> None:
+    """The regression CBF-QP sent to the backend directly (the filter solves it in closed form)."""
+    robot, barriers, gains, q, u_ref = _proxqp_regression_case()
+    filt = CbfQpFilter(robot, barriers, dt=DT, gains=gains, backend=backend)
+    A, b, lb, ub = filt.constraints(q)
+    assert np.all(b >= 0.0)  # u = 0 is feasible
+    sol = filt.backend.solve(QPProblem(P=2.0 * np.eye(2)[None], q=-2.0 * u_ref, G=A, h=b, lb=lb, ub=ub))
+    assert sol.found[0], "feasible CBF-QP reported infeasible"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_unicycle_cbf_qp_is_always_feasible(backend: str) -> None:
     """With v_min <= 0 and omega_min < 0 < omega_max, u = 0 satisfies every row at a safe state.
 
     So the filter must always find a solution, including at states a hair
-    outside an obstacle where the rows pin e^T u to a sliver around 0.
+    outside an obstacle where the rows pin e^T u to a sliver around 0. (For
+    the regression case the filter's closed-form box optimum meets every row,
+    so even ProxQP's false infeasibility above does not reach the result.)
     """
     from cbf_ompl.scene import Obstacle, Scene
 
