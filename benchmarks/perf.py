@@ -5,9 +5,11 @@
 2. ``first_solution``: Adaptive CBF-RRT*'s time to its first exact solution,
    median over ``--seeds`` seeds.
 3. ``time_to_cost``: og.RRTstar runs ``--rrt`` seconds; its best cost C and the
-   time it first came within 10% of C are recorded; Adaptive CBF-RRT* then runs
-   on the same problem and the time it first gets within 10% of C is taken
-   from its progress series. Reported: both times and their ratio.
+   time it first came within 10% of C are recorded (RRT* polled every 10 ms);
+   Adaptive CBF-RRT* then runs on the same problem with the same seed and the
+   time it first gets within 10% of C is taken from its progress series
+   (sampled every 50 ms). Reported per seed: both times and their ratio;
+   then the median ratio over the seeds.
 4. ``steps_per_s``: safe integration steps per second of exploratory steering,
    one trajectory at a time and in lockstep batches of 64.
 5. ``peak_rss_mb``: peak resident memory after a ``--long`` second run.
@@ -95,8 +97,8 @@ def first_solution(scene: str, robot: str, seeds: int, budget: float) -> None:
     )
 
 
-def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float) -> None:
-    from ompl import base as ob
+def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float, seeds: int) -> None:
+    """One JSON line per seed plus the median ratio (og.RRTstar polled every 10 ms)."""
     from ompl import geometric as og
     from ompl import util as ou
 
@@ -104,41 +106,48 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
 
     scene = cbf_ompl.load_scene(scene_name)
     robot = cbf_ompl.make_robot(robot_name)
-    ss = cbf_ompl.make_geometric_setup(scene, robot)
-    si = ss.getSpaceInformation()
-    rrt = og.RRTstar(si)
-    ss.setPlanner(rrt)
-    obj = ss.getOptimizationObjective()
-    ou.RNG.setSeed(1)
-    # Poll RRT* (repeated solve calls continue the search: GUIDE §1.2).
-    series: list[tuple[float, float]] = []
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < rrt_seconds:
-        ss.solve(0.1)
-        pdef = ss.getProblemDefinition()
-        if pdef.hasExactSolution():
-            series.append((time.perf_counter() - t0, ss.getSolutionPath().cost(obj).value()))
-    if not series:
-        emit(measure="time_to_cost", error="og.RRTstar found no solution", value=None)
-        return
-    best = min(c for _, c in series)
-    target = 1.1 * best
-    t_rrt = next(t for t, c in series if c <= target)
-    ss2, planner = _setup(scene_name, robot_name, True)
-    ou.RNG.setSeed(1)
-    ss2.solve(ours_seconds)
-    t_ours = next((p["time"] for p in planner.progress if p["best_cost"] <= target), None)
-    emit(
-        measure="time_to_cost",
-        scene=scene_name,
-        robot=robot_name,
-        rrtstar_best_cost=best,
-        target_cost=target,
-        rrtstar_time=t_rrt,
-        adaptive_time=t_ours,
-        adaptive_best_cost=planner.best_cost,
-        value=None if t_ours is None else t_ours / t_rrt,
-    )
+    ratios: list[float] = []
+    for seed in range(1, seeds + 1):
+        ss = cbf_ompl.make_geometric_setup(scene, robot)
+        rrt = og.RRTstar(ss.getSpaceInformation())
+        ss.setPlanner(rrt)
+        obj = ss.getOptimizationObjective()
+        ou.RNG.setSeed(seed)
+        # Repeated solve calls continue the search (GUIDE §1.2); 10 ms polls
+        # time RRT*'s improvements to within about 10 ms.
+        series: list[tuple[float, float]] = []
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < rrt_seconds:
+            ss.solve(0.01)
+            if ss.getProblemDefinition().hasExactSolution():
+                series.append((time.perf_counter() - t0, ss.getSolutionPath().cost(obj).value()))
+        if not series:
+            emit(measure="time_to_cost", seed=seed, error="og.RRTstar found no solution", value=None)
+            continue
+        best = min(c for _, c in series)
+        target = 1.1 * best
+        t_rrt = next(t for t, c in series if c <= target)
+        ss2, planner = _setup(scene_name, robot_name, True)
+        ou.RNG.setSeed(seed)
+        ss2.solve(ours_seconds)
+        t_ours = next((p["time"] for p in planner.progress if p["best_cost"] <= target), None)
+        ratio = math.inf if t_ours is None else t_ours / t_rrt
+        ratios.append(ratio)
+        emit(
+            measure="time_to_cost",
+            scene=scene_name,
+            robot=robot_name,
+            seed=seed,
+            rrtstar_best_cost=best,
+            target_cost=target,
+            rrtstar_time=t_rrt,
+            adaptive_time=t_ours,
+            adaptive_best_cost=planner.best_cost,
+            value=None if t_ours is None else ratio,
+        )
+    if ratios:
+        med = statistics.median(ratios)
+        emit(measure="time_to_cost_median", seeds=len(ratios), value=None if math.isinf(med) else med)
 
 
 def steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
@@ -192,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     steps_per_second(a.scene, a.robot, 1.0 if q else 3.0)
     vertices_per_second(a.scene, a.robot, 3.0 if q else 10.0)
     first_solution(a.scene, a.robot, 3 if q else 10, 5.0 if q else 10.0)
-    time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0)
+    time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0, 1 if q else 3)
     peak_rss(a.scene, a.robot, 5.0 if q else 60.0)
     return 0
 

@@ -191,7 +191,7 @@ def table(rows: list[Measurement]) -> str:
     clock = rows[0].clock if rows else "wall"
     out.append(
         f"steps/s of safe integration ({clock} clock); N=1* is the default plain-float kernel path (daqp only); "
-        "qp% = share of controller calls that needed the QP backend."
+        "qp% = share of controller calls that needed the QP (closed-form box optimum or backend)."
     )
     return "\n".join(out)
 

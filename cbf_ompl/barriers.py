@@ -44,7 +44,7 @@ FloatArray = NDArray[np.float64]
 
 
 class GradientTerms(NamedTuple):
-    """Stacked barrier gradients at a batch of points, as ``(N, K)`` planes.
+    r"""Stacked barrier gradients at a batch of points, as ``(N, K)`` planes.
 
     Computed once per lockstep step (:meth:`BarrierSet.gradient_terms`) and
     shared by the HOCBF rows and the safety gate's tube bound, which both
@@ -378,9 +378,9 @@ class BarrierSet:
         parts = list(zip(self.barriers, self._slices))
         self._ellipses = [(b, sl) for b, sl in parts if isinstance(b, EllipseBarrier)]
         self._planes = [(b, sl) for b, sl in parts if isinstance(b, HalfPlaneBarrier)]
+        self._const_hessian: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
         # Per stacked barrier, the Lipschitz term of the tube bound (2 lambda_max
         # for an ellipse, 0 for a half-plane, whose gradient is constant).
-        self._const_hessian: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
         self._two_lambda = np.zeros(self.num_barriers)
         for b, sl in self._ellipses:
             self._two_lambda[sl] = b._two_lambda_max
@@ -477,9 +477,9 @@ class BarrierSet:
         p1: FloatArray,
         h0: FloatArray,
         deviation: FloatArray | None = None,
-        gnorm0: FloatArray | None = None,
+        grad0: GradientTerms | None = None,
     ) -> tuple[NDArray[np.bool_], FloatArray]:
-        """The safety gate's question, reusing the values at the start.
+        r"""The safety gate's question, reusing the values at the start.
 
         Parameters
         ----------
@@ -491,10 +491,13 @@ class BarrierSet:
             ``(N,)`` largest distance of the robot's actual motion from the
             chord (see :meth:`Barrier.tube_lower_bound`); None or zero checks
             the chord alone.
-        gnorm0
-            ``(N, K_total)`` gradient norms at ``p0``
-            (:attr:`GradientTerms.norm` of :meth:`gradient_terms` at ``p0``),
-            if the caller has them; only the tube bound uses them.
+        grad0
+            :meth:`gradient_terms` at ``p0``, if the caller has them. They
+            feed the tube bound, and the convexity bound
+            :math:`h(p_0 + s d) \ge h(p_0) + \min(0, \nabla h(p_0)^\top d)`
+            that, where it clears zero by far more than rounding, makes the
+            exact interior minimum unnecessary (the plain-float kernel's
+            test); it only decides which test runs, never the answer.
 
         Returns
         -------
@@ -504,7 +507,7 @@ class BarrierSet:
             :meth:`segment_is_safe`.
         """
         if self._fused:
-            return self._fused_segment_check(_points(p0), _points(p1), h0, deviation, gnorm0)
+            return self._fused_segment_check(_points(p0), _points(p1), h0, deviation, grad0)
         h1 = self.compute_barrier(p1)
         ok = self._ok(h0) & self._ok(h1)
         tube = deviation is not None and bool(np.any(deviation > 0.0))
@@ -526,7 +529,7 @@ class BarrierSet:
         b: FloatArray,
         h0: FloatArray,
         deviation: FloatArray | None,
-        gnorm0: FloatArray | None,
+        grad0: GradientTerms | None,
     ) -> tuple[NDArray[np.bool_], FloatArray]:
         """:meth:`segment_check` for the built-in families, in one stacked pass.
 
@@ -540,18 +543,38 @@ class BarrierSet:
         h1 = self._fused_values(b)
         seg = np.minimum(h0, h1)
         d = b - a
-        if self._ellipses:
-            x0, y0, ddx, ddy = a[:, 0:1], a[:, 1:2], d[:, 0:1], d[:, 1:2]
-            for bar, sl in self._ellipses:
-                part = seg[:, sl]
-                np.minimum(part, bar._interior(x0, y0, ddx, ddy), out=part)
+        lowered: FloatArray | None = None
         if deviation is not None and (deviation > 0.0).any():
-            gn = self.gradient_terms(a).norm if gnorm0 is None else gnorm0
+            gn = self.gradient_terms(a).norm if grad0 is None else grad0.norm
             length = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
             # Ellipse: |grad h(p0)| + 2 lambda_max |p1 - p0|; half-plane: |n|
             # (+ 0 * length, which adds exactly nothing): Barrier.tube_lower_bound.
-            slope = gn + self._two_lambda * length[:, None]
-            seg -= slope * deviation[:, None]
+            lowered = (gn + self._two_lambda * length[:, None]) * deviation[:, None]
+        if self._ellipses:
+            x0, y0, ddx, ddy = a[:, 0:1], a[:, 1:2], d[:, 0:1], d[:, 1:2]
+            for bar, sl in self._ellipses:
+                rows: NDArray[np.int64] | None = None
+                if grad0 is not None:
+                    # h is convex: h(p0 + s d) >= h0 + s grad(h)(p0).d >= h0 + min(0, grad.d),
+                    # so the exact minimum can only matter where that bound (minus
+                    # the tube term) does not clear zero by far more than rounding.
+                    h0_part = h0[:, sl]
+                    slope = grad0.gx[:, sl] * ddx + grad0.gy[:, sl] * ddy
+                    bound = h0_part + np.minimum(slope, 0.0)
+                    if lowered is not None:
+                        bound -= lowered[:, sl]
+                    clear = bound > 1e-9 * (1.0 + np.abs(h0_part) + np.abs(slope))
+                    if clear.all():
+                        continue
+                    rows = np.flatnonzero(~clear.all(axis=1))
+                if rows is None:
+                    part = seg[:, sl]
+                    np.minimum(part, bar._interior(x0, y0, ddx, ddy), out=part)
+                else:
+                    inner = bar._interior(x0[rows], y0[rows], ddx[rows], ddy[rows])
+                    seg[rows, sl] = np.minimum(seg[rows, sl], inner)
+        if lowered is not None:
+            seg -= lowered
         return (seg > self._threshold).all(axis=1), h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:

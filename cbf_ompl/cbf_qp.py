@@ -26,7 +26,17 @@ the constraints satisfies all of them, it is the minimiser of the full QP
 uses this with the empty subset (:math:`u = u_{ref}`) for the CBF-QP and
 with the CLF row alone (closed form below) for the CLF-CBF-QP, and calls
 the QP backend only for the rest of the batch. The result is the QP's
-exact solution, not an approximation.
+exact solution, not an approximation. For the CBF-QP of a robot whose own
+rows form a box in a rotated frame (:meth:`~cbf_ompl.robots.Robot.input_frame`)
+two more relaxations have closed forms, tried before the backend: the
+robot's rows alone (a clip, as in the plain-float kernel), and those plus
+the one barrier row that clip breaks (see :func:`_box_optimum`).
+
+**Layout.** The rows are built as ``(N, K)`` coefficient planes
+(:func:`barrier_planes`) from the barrier gradients the steering loop
+computes once per step (:meth:`~cbf_ompl.barriers.BarrierSet.gradient_terms`),
+so each product is one elementwise operation; batched ``einsum`` over the
+tiny inner dimensions costs tens of microseconds a call.
 """
 
 from __future__ import annotations
@@ -40,7 +50,7 @@ from .barriers import BarrierSet, GradientTerms
 from .exceptions import ParameterError
 from .qp import QPProblem, get_backend
 from .robots import Robot
-from .robots.base import FloatArray, check_finite, check_positive
+from .robots.base import FloatArray, InputFrame, check_finite, check_positive
 
 __all__ = [
     "CbfQpFilter",
@@ -52,6 +62,11 @@ __all__ = [
 
 # Bound used for the unbounded slack variable; daqp wants finite bounds.
 _BIG = 1e20
+# Relative slack with which a closed-form candidate must meet the rows: far
+# above the rounding of its few operations, far below any real violation, so
+# an accepted candidate is the QP's exact optimum up to rounding (a backend's
+# answer is only held to its feasibility_tol, 1e-7 by default).
+_CLOSED_FORM_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -83,8 +98,11 @@ class FilterResult:
         ``(N,)`` whether a solution exists (False means infeasible, a typed
         outcome the caller handles, never an exception).
     used_qp
-        ``(N,)`` which problems went to the QP backend (the rest were exact
-        closed-form shortcuts).
+        ``(N,)`` which problems needed the QP: their unconstrained (CBF-QP)
+        or CLF-only (CLF-CBF-QP) candidate broke a row; the rest took that
+        candidate. CBF-QPs that a closed-form box optimum settles never
+        reach the backend but are counted all the same, as the plain-float
+        kernel counts them.
     """
 
     u: FloatArray
@@ -93,7 +111,7 @@ class FilterResult:
 
     @property
     def qp_solves(self) -> int:
-        """Number of problems sent to the QP backend."""
+        """Number of problems that needed the QP (see ``used_qp``)."""
         return int(self.used_qp.sum())
 
 
@@ -203,6 +221,97 @@ def barrier_planes(
     return a, lf2_h + gains.alpha1 * lf_h + gains.alpha2 * psi1
 
 
+def _frame_rows(frame: InputFrame, idx: NDArray[np.int64]) -> InputFrame:
+    """The frame of the problems ``idx`` (float entries are shared by all)."""
+    return tuple(v[idx] if isinstance(v, np.ndarray) else v for v in frame)  # type: ignore[return-value]
+
+
+def _line_interval(
+    p: FloatArray, d: FloatArray, lo: FloatArray | float, hi: FloatArray | float
+) -> tuple[FloatArray, FloatArray]:
+    """The ``t`` with ``lo <= p + t d <= hi``, as ``[t_lo, t_hi]`` (empty where ``t_lo > t_hi``)."""
+    moving = d != 0.0
+    inv = np.divide(1.0, d, out=np.zeros_like(d), where=moving)
+    ta, tb = (lo - p) * inv, (hi - p) * inv
+    t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
+    if not moving.all():
+        # Parallel to this side pair: no bound on t if p lies between them, else nothing fits.
+        inside = (p >= lo) & (p <= hi)
+        still = ~moving
+        t_lo[still] = np.where(inside, -np.inf, np.inf)[still]
+        t_hi[still] = np.where(inside, np.inf, -np.inf)[still]
+    return t_lo, t_hi
+
+
+def _box_optimum(
+    frame: InputFrame, u: FloatArray, a0: FloatArray, a1: FloatArray, b: FloatArray, thr: FloatArray
+) -> tuple[NDArray[np.bool_], FloatArray]:
+    r"""The CBF-QP optimum, in closed form, of the problems where at most one barrier row binds.
+
+    In the frame :math:`z = R u` (:meth:`~cbf_ompl.robots.Robot.input_frame`)
+    the robot's rows are the box :math:`lo \le z \le hi`, the cost
+    :math:`\|u - u_{ref}\|^2` is :math:`\|z - z_{ref}\|^2`, and barrier row
+    :math:`a^\top u \le b` reads :math:`\alpha^\top z \le b`, :math:`\alpha = R a`.
+    Both candidates below minimise the cost over a relaxation (a subset of
+    the rows), so where one meets every row it is the QP's optimum:
+
+    * the box optimum, :math:`z_{ref}` clipped to the box (the same
+      expressions as :func:`cbf_ompl.box_qp.box_projection`);
+    * where that breaks exactly one barrier row, the optimum over the box and
+      that row alone. The row is active there (the box optimum breaks it),
+      so it is the point of the segment :math:`\{\alpha^\top z = b\} \cap`
+      box nearest to :math:`z_{ref}`: the projection onto the line, moved
+      along it into the box.
+
+    "Meets" is up to ``thr`` (``b`` widened by a relative
+    ``_CLOSED_FORM_TOL`` for rounding); a candidate lies in the box by
+    construction. Returns which problems are settled and, for every
+    problem, a candidate ``u`` (meaningless where not settled).
+    """
+    c, s, lo0, hi0, lo1, hi1 = frame
+    u0, u1 = u[:, 0], u[:, 1]
+    zr0 = c * u0 + s * u1
+    zr1 = -s * u0 + c * u1
+    z0 = np.minimum(np.maximum(zr0, lo0), hi0)
+    z1 = np.minimum(np.maximum(zr1, lo1), hi1)
+    out = np.empty_like(u)
+    out[:, 0] = c * z0 - s * z1
+    out[:, 1] = s * z0 + c * z1
+    broken = a0 * out[:, 0:1] + a1 * out[:, 1:2] > thr
+    n_broken = np.count_nonzero(broken, axis=1)
+    settled = n_broken == 0
+    line = np.flatnonzero(n_broken == 1)
+    if not len(line):
+        return settled, out
+    j = broken[line].argmax(axis=1)
+    A0, A1, B = a0[line, j], a1[line, j], b[line, j]
+    c, s, lo0, hi0, lo1, hi1 = _frame_rows(frame, line)
+    al0 = c * A0 + s * A1
+    al1 = -s * A0 + c * A1
+    r0, r1 = zr0[line], zr1[line]
+    norm2 = al0 * al0 + al1 * al1
+    nonzero = norm2 > 0.0
+    excess = np.divide(al0 * r0 + al1 * r1 - B, norm2, out=np.zeros_like(norm2), where=nonzero)
+    p0, p1 = r0 - excess * al0, r1 - excess * al1
+    # Along the line z = p + t (-al1, al0); t = 0 is the projection itself.
+    lo_a, hi_a = _line_interval(p0, -al1, lo0, hi0)
+    lo_b, hi_b = _line_interval(p1, al0, lo1, hi1)
+    t_lo, t_hi = np.maximum(lo_a, lo_b), np.minimum(hi_a, hi_b)
+    t = np.minimum(np.maximum(0.0, t_lo), t_hi)
+    fits = nonzero & (t_lo <= t_hi)
+    t[~fits] = 0.0
+    # Clamped into the box, which rounding may have left by an ulp.
+    l0 = np.minimum(np.maximum(p0 - t * al1, lo0), hi0)
+    l1 = np.minimum(np.maximum(p1 + t * al0, lo1), hi1)
+    w0 = c * l0 - s * l1
+    w1 = s * l0 + c * l1
+    fits &= (a0[line] * w0[:, None] + a1[line] * w1[:, None] <= thr[line]).all(axis=1)
+    done = line[fits]
+    out[done, 0], out[done, 1] = w0[fits], w1[fits]
+    settled[done] = True
+    return settled, out
+
+
 class CbfQpFilter:
     """Builds and solves the CBF-QP and the CLF-CBF-QP for batches of states.
 
@@ -254,6 +363,18 @@ class CbfQpFilter:
         self.backend_name = backend
         self.backend = get_backend(backend)
         self._eye_cache: dict[int, FloatArray] = {}
+        # The closed-form box optima rely on Robot.input_frame describing
+        # exactly the rows of state_constraints and input_constraints; a
+        # subclass that redefines those rows but inherits the frame gets none.
+        mro = type(robot).__mro__
+
+        def owner(name: str) -> type:
+            return next(k for k in mro if name in k.__dict__)
+
+        frame_owner = owner("input_frame")
+        self._trust_frame = robot.control_dim == 2 and all(
+            issubclass(frame_owner, owner(name)) for name in ("input_constraints", "state_constraints")
+        )
 
     # ------------------------------------------------------------ rows
     def constraints(
@@ -287,17 +408,6 @@ class CbfQpFilter:
         return planes, b_cbf, A_ex, b_ex, lb, ub
 
     @staticmethod
-    def _satisfies(
-        u: FloatArray, A: FloatArray, b: FloatArray, lb: FloatArray | None, ub: FloatArray | None
-    ) -> NDArray[np.bool_]:
-        ok = np.all(np.einsum("nkm,nm->nk", A, u) <= b, axis=1)
-        if lb is not None:
-            ok &= np.all(u >= lb, axis=1)
-        if ub is not None:
-            ok &= np.all(u <= ub, axis=1)
-        return ok
-
-    @staticmethod
     def _meets(
         u: FloatArray,
         planes: list[FloatArray],
@@ -306,42 +416,26 @@ class CbfQpFilter:
         b_ex: FloatArray,
         lb: FloatArray | None,
         ub: FloatArray | None,
-        tol: float = 0.0,
     ) -> NDArray[np.bool_]:
-        """Whether each ``u`` meets every row and bound; with ``tol``, to the backends' relative tolerance."""
+        """Whether each ``u`` meets every row and bound exactly (the unconstrained candidate's test)."""
         lhs = planes[0] * u[:, 0:1]
         for j in range(1, len(planes)):
             lhs += planes[j] * u[:, j : j + 1]
-        ok = (lhs <= (b_cbf + tol * (1.0 + np.abs(b_cbf)) if tol else b_cbf)).all(axis=1)
+        ok = (lhs <= b_cbf).all(axis=1)
         if A_ex.shape[1]:
             lhs = A_ex[:, :, 0] * u[:, 0:1]
             for j in range(1, u.shape[1]):
                 lhs += A_ex[:, :, j] * u[:, j : j + 1]
-            ok &= (lhs <= (b_ex + tol * (1.0 + np.abs(b_ex)) if tol else b_ex)).all(axis=1)
+            ok &= (lhs <= b_ex).all(axis=1)
         if lb is not None:
-            ok &= (u >= (lb - tol * (1.0 + np.abs(lb)) if tol else lb)).all(axis=1)
+            ok &= (u >= lb).all(axis=1)
         if ub is not None:
-            ok &= (u <= (ub + tol * (1.0 + np.abs(ub)) if tol else ub)).all(axis=1)
+            ok &= (u <= ub).all(axis=1)
         return ok
 
-    def _box_projection(self, q: FloatArray, u: FloatArray) -> FloatArray | None:
-        """The nearest point to each ``u`` over the robot's own rows alone (its rotated box), or None.
-
-        The same expressions as :func:`cbf_ompl.box_qp.box_projection`.
-        """
-        if self.robot.control_dim != 2:
-            return None
-        frame = self.robot.input_frame(q, self.dt)
-        if frame is None:
-            return None
-        c, s, lo0, hi0, lo1, hi1 = frame
-        u0, u1 = u[:, 0], u[:, 1]
-        z0 = np.minimum(np.maximum(c * u0 + s * u1, lo0), hi0)
-        z1 = np.minimum(np.maximum(-s * u0 + c * u1, lo1), hi1)
-        out = np.empty_like(u)
-        out[:, 0] = c * z0 - s * z1
-        out[:, 1] = s * z0 + c * z1
-        return out
+    def _frame(self, q: FloatArray) -> InputFrame | None:
+        """The robot's own rows at ``q`` as a rotated box (:meth:`~cbf_ompl.robots.Robot.input_frame`), or None."""
+        return self.robot.input_frame(q, self.dt) if self._trust_frame else None
 
     def _hessians(self, n: int, m: int) -> FloatArray:
         """``n`` copies of :math:`2 I_m`, from a cache.
@@ -382,12 +476,14 @@ class CbfQpFilter:
         ``h`` and ``grad`` optionally pass ``barriers.compute_barrier`` and
         ``barriers.gradient_terms`` at the positions of ``q``.
 
-        ``used_qp`` marks the problems whose ``u_ref`` broke a row (they
-        needed the QP). Of those, the ones whose box optimum
-        (:meth:`~cbf_ompl.robots.Robot.input_frame`: the QP over the robot's
-        own rows, a clip in a rotated frame) meets every row take it, as the
-        plain-float kernel does; it is then the QP's minimiser. The rest go
-        to the backend.
+        ``used_qp`` marks the problems whose ``u_ref`` broke a row: they
+        needed the QP (the count the plain-float kernel reports too). For a
+        robot whose own rows form a rotated box
+        (:meth:`~cbf_ompl.robots.Robot.input_frame`) those are first tried in
+        closed form (:func:`_box_optimum`: the box optimum, or the optimum
+        over the box and the one row it breaks), accepted only where the
+        candidate meets every row up to rounding, so it is the QP's exact
+        optimum; the rest go to the backend.
         """
         planes, b_cbf, A_ex, b_ex, lb, ub = self._rows(q, h, grad)
         u = np.array(u_ref, dtype=float)
@@ -396,22 +492,21 @@ class CbfQpFilter:
         need = np.flatnonzero(used)
         if not len(need):
             return FilterResult(u, found, used)
+        u_need = u[need]
         if len(need) < len(q):
             planes = [a[need] for a in planes]
             b_cbf, A_ex, b_ex = b_cbf[need], A_ex[need], b_ex[need]
             lb = None if lb is None else lb[need]
             ub = None if ub is None else ub[need]
-        u_need = u[need]
-        box = self._box_projection(q[need], u_need)
-        if box is not None:
-            # It solves a relaxation; where it is feasible for every row (to
-            # the tolerance a backend's answer is held to) it is the optimum.
-            ok = self._meets(box, planes, b_cbf, A_ex, b_ex, lb, ub, self.backend.feasibility_tol)
-            u[need[ok]] = box[ok]
-            if ok.all():
-                return FilterResult(u, found, used)
-            if ok.any():
-                keep = ~ok
+        frame = self._frame(q[need])
+        if frame is not None:
+            thr = b_cbf + _CLOSED_FORM_TOL * (1.0 + np.abs(b_cbf))
+            settled, best = _box_optimum(frame, u_need, planes[0], planes[1], b_cbf, thr)
+            if settled.any():
+                u[need[settled]] = best[settled]
+                if settled.all():
+                    return FilterResult(u, found, used)
+                keep = ~settled
                 need, u_need = need[keep], u_need[keep]
                 planes = [a[keep] for a in planes]
                 b_cbf, A_ex, b_ex = b_cbf[keep], A_ex[keep], b_ex[keep]

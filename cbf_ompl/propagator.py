@@ -87,8 +87,8 @@ class CbfQpPropagator:
         Sub-steps integrated (CBF: sent through the safety gate, refused
         ones included; plain: exact integrations).
     qp_solves
-        QPs sent to the backend (sub-steps whose nominal input already
-        satisfies every CBF row need none).
+        Sub-steps that needed the QP (those whose nominal input already
+        satisfies every row need none; see :class:`cbf_ompl.steering.Trajectory`).
     refused_steps
         Sub-steps refused by the CBF-QP (infeasible) or the safety gate;
         the motion stopped at the last safe state.

@@ -681,6 +681,10 @@ class ScalarKernel:
         if not self.start_ok(h):
             traj.status = _UNSAFE_STEP
             return traj
+        if math.hypot(q[0] - tgt[0], q[1] - tgt[1]) >= arc_limit:
+            # Already lost: the straight line is the shortest any edge can be.
+            traj.status = _PRUNED
+            return traj
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
         mid = 0.5 * (steps - 1)

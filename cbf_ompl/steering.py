@@ -85,7 +85,9 @@ class Trajectory:
     min_barrier
         Smallest barrier value over all states (``inf`` with no barriers).
     qp_solves
-        QPs sent to the backend (closed-form steps excluded).
+        Steps that needed the QP: the unconstrained (or CLF-only) minimiser
+        broke a row. Solved by the closed-form box optimum when that meets
+        every row (:mod:`cbf_ompl.box_qp`), else by the backend.
     error
         Final distance to the target (robot's :meth:`~cbf_ompl.robots.Robot.target_error`).
     """
@@ -217,7 +219,7 @@ class _LockstepSteering:
         if not isinstance(max_backtracks, (int, np.integer)) or isinstance(max_backtracks, bool) or max_backtracks < 0:
             raise ParameterError("max_backtracks", max_backtracks, "must be a non-negative integer")
         self.max_backtracks = int(max_backtracks)
-        #: QPs sent to the backend by the last :meth:`safe_step` call.
+        #: QPs the last :meth:`safe_step` call needed (closed form or backend, see :class:`Trajectory`).
         self.last_qp_solves = 0
         self.filter = CbfQpFilter(
             robot,
@@ -278,16 +280,16 @@ class _LockstepSteering:
         h0: FloatArray,
         w: FloatArray,
         dt: float | FloatArray,
-        gnorm0: FloatArray | None = None,
+        grad0: GradientTerms | None = None,
     ) -> tuple[NDArray[np.bool_], FloatArray]:
         """Whether each step ``q -> q_new`` under ``w`` is admissible, and the barrier values at ``q_new``.
 
-        ``gnorm0``: the barrier gradient norms at ``q``'s positions, if known
+        ``grad0``: the barrier gradients at ``q``'s positions, if known
         (see :meth:`~cbf_ompl.barriers.BarrierSet.segment_check`).
         """
         robot = self.robot
         deviation = robot.chord_deviation(q, w, dt)
-        ok, h1 = self.barriers.segment_check(robot.position(q), robot.position(q_new), h0, deviation, gnorm0)
+        ok, h1 = self.barriers.segment_check(robot.position(q), robot.position(q_new), h0, deviation, grad0)
         ok &= robot.state_limits_ok(q_new)
         return ok, h1
 
@@ -300,18 +302,16 @@ class _LockstepSteering:
         grad: GradientTerms | None = None,
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
         step = self.dt if dt is None else dt
-        gnorm = None if grad is None else grad.norm
         q_new = self.robot.integrate(q, w, step)
-        ok, h1 = self._gate(q, q_new, h0, w, step, gnorm)
+        ok, h1 = self._gate(q, q_new, h0, w, step, grad)
         for _ in range(self.max_backtracks):
             if ok.all():
                 break
             bad = np.flatnonzero(~ok)
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
-            ok[bad], h1[bad] = self._gate(
-                q[bad], q_new[bad], h0[bad], w[bad], step, None if gnorm is None else gnorm[bad]
-            )
+            sub = None if grad is None else GradientTerms(grad.gx[bad], grad.gy[bad], grad.norm[bad])
+            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step, sub)
         return q_new, w, ok, h1
 
     def safe_step(
@@ -335,7 +335,7 @@ class _LockstepSteering:
             physical inputs applied (zero where refused), and per row
             :attr:`SteerStatus.RUNNING` (accepted), :attr:`SteerStatus.INFEASIBLE`
             or :attr:`SteerStatus.UNSAFE_STEP`. The number of QPs the call
-            sent to the backend is left in ``last_qp_solves``.
+            needed is left in ``last_qp_solves``.
         """
         h = self.dt if dt is None else float(dt)
         if not 0.0 < h <= self.dt * (1.0 + 1e-12):
@@ -390,7 +390,8 @@ class _LockstepSteering:
         min_b = h_start.min(axis=1) if has_barriers else np.full(N, np.inf)
         q = starts.copy()
         lo, hi = robot.input_low, robot.input_high
-        running = SteerStatus.RUNNING
+        # Plain ints: comparing an array with an IntEnum member converts it every time.
+        running, infeasible, unsafe = int(SteerStatus.RUNNING), int(SteerStatus.INFEASIBLE), int(SteerStatus.UNSAFE_STEP)
         # The running rows' working state, compact: ``act`` (their indices)
         # and these arrays shrink only when rows end, so a step of an
         # unchanged set does no gathering or scattering of the working state.
@@ -420,7 +421,7 @@ class _LockstepSteering:
             pos: NDArray[np.int64] | None = None
             q0, h0, g0, u0 = qa, ha, grad, u
             if not found.all():
-                status[act[~found]] = SteerStatus.INFEASIBLE
+                status[act[~found]] = infeasible
                 pos = np.flatnonzero(found)
                 q0, h0, u0 = qa[pos], ha[pos], u[pos]
                 g0 = GradientTerms(grad.gx[pos], grad.gy[pos], grad.norm[pos])
@@ -429,7 +430,7 @@ class _LockstepSteering:
                 w = np.minimum(np.maximum(robot.control_to_input(q0, u0), lo), hi)
                 q_new, w, ok, h_new = self._safe_step(q0, w, h0, None, g0)
                 if not ok.all():
-                    status[(act if pos is None else act[pos])[~ok]] = SteerStatus.UNSAFE_STEP
+                    status[(act if pos is None else act[pos])[~ok]] = unsafe
                     oi = np.flatnonzero(ok)
                     pos = oi if pos is None else pos[oi]
                     q0, q_new, w, h_new = q0[oi], q_new[oi], w[oi], h_new[oi]
@@ -542,8 +543,11 @@ class ExploratorySteering(_LockstepSteering):
             res = self.filter.filter(qa, plan.control(k, rows), ha, grad)
             return res.u, res.found, res.used_qp
 
+        # Status codes as int8 arrays once (numpy converts an IntEnum per call).
+        codes = np.array([SteerStatus.RUNNING, SteerStatus.COMPLETED], dtype=np.int8)
+
         def finished(k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:
-            return np.where(k + 1 >= horizon[rows], SteerStatus.COMPLETED, SteerStatus.RUNNING).astype(np.int8)
+            return codes[(k + 1 >= horizon[rows]).view(np.int8)]
 
         return self._run(starts, targets, int(horizon.max()), controller, finished, stop=stop)
 

@@ -567,3 +567,62 @@ def test_unicycle_cbf_qp_is_always_feasible(backend: str) -> None:
         filt = CbfQpFilter(robot, barriers, dt=DT, gains=ClassKGains(alpha1=float(rng.uniform(1.0, 20.0))), backend=backend)
         res = filt.filter(q, rng.normal(scale=1.5, size=(len(q), 2)))
         assert res.found.all(), f"{int((~res.found).sum())} of {len(q)} feasible CBF-QPs reported infeasible"
+
+
+# --------------------------------------------------------------------------- closed-form box optima
+
+
+def test_closed_form_box_optima_are_the_backends_optima(robot: Robot) -> None:
+    """The filter's closed-form answers (box optimum, box plus one row) equal the QP backend's.
+
+    Most of these problems are settled without the backend; every one is
+    compared with DAQP solving the full QP of :meth:`CbfQpFilter.constraints`.
+    """
+    rng = np.random.default_rng(41)
+    backend = get_backend("daqp")
+    sent = settled = 0
+    for trial in range(8):
+        barriers = make_barriers(rng)
+        filt = CbfQpFilter(robot, barriers, dt=DT, gains=ClassKGains(alpha1=float(rng.uniform(0.5, 5.0))))
+        n = 150
+        q = near_obstacle_states(robot, barriers, rng, n)
+        u_ref = rng.normal(scale=float(rng.choice([0.3, 1.0, 3.0])), size=(n, robot.control_dim))
+        calls: list[int] = []
+        solve = filt.backend.solve
+
+        def counting(problem: QPProblem, **kwargs: object) -> object:
+            calls.append(problem.num_problems)
+            return solve(problem, **kwargs)  # type: ignore[arg-type]
+
+        filt.backend.solve = counting  # type: ignore[method-assign]
+        res = filt.filter(q, u_ref)
+        A, b, lb, ub = filt.constraints(q)
+        need = np.flatnonzero(res.used_qp)
+        np.testing.assert_array_equal(res.used_qp, max_violation(u_ref, A, b, lb, ub) > 0.0)
+        m = robot.control_dim
+        ref = backend.solve(
+            QPProblem(
+                P=np.tile(2.0 * np.eye(m), (len(need), 1, 1)),
+                q=-2.0 * u_ref[need],
+                G=A[need],
+                h=b[need],
+                lb=None if lb is None else lb[need],
+                ub=None if ub is None else ub[need],
+            )
+        )
+        np.testing.assert_array_equal(res.found[need], ref.found, err_msg=f"trial {trial}")
+        ok = ref.found
+        np.testing.assert_allclose(res.u[need[ok]], ref.x[ok], rtol=0, atol=1e-7, err_msg=f"trial {trial}")
+        assert np.all(max_violation(res.u[need[ok]], A[need[ok]], b[need[ok]], *_rows(lb, ub, need[ok])) <= 1e-7)
+        sent += sum(calls)
+        settled += len(need) - sum(calls)
+    # Most problems take a closed form (the rest, if any, the backend).
+    assert settled > 100 and settled > sent
+
+
+def test_box_optima_need_a_frame_that_matches_the_rows() -> None:
+    """A robot that redefines its rows but inherits its frame gets no closed-form shortcut."""
+    robot = _contradictory_robot()
+    filt = CbfQpFilter(robot, make_barriers(np.random.default_rng(42)), dt=DT)
+    assert filt._frame(np.zeros((3, 2))) is None
+    assert CbfQpFilter(make_robot("single-integrator"), filt.barriers, dt=DT)._frame(np.zeros((3, 2))) is not None

@@ -498,3 +498,46 @@ def test_scalar_chord_deviation_matches_batched(robot: Robot) -> None:
     batched = robot.chord_deviation(q, w, 0.07)
     scalar = [robot.chord_deviation_s(tuple(q[i]), float(w[i, 0]), float(w[i, 1]), 0.07) for i in range(30)]
     np.testing.assert_allclose(scalar, batched, rtol=1e-12, atol=1e-18)
+
+
+def test_batched_input_frame_matches_scalar_and_the_rows(robot: Robot) -> None:
+    """``input_frame`` is ``input_frame_s`` per row, and its box is exactly the robot's rows."""
+    rng = np.random.default_rng(21)
+    dt = 0.05
+    q = random_states(robot, rng, 40)
+    frame = robot.input_frame(q, dt)
+    assert frame is not None
+    cols = [np.broadcast_to(np.asarray(v, dtype=float), (40,)) for v in frame]
+    for i in range(40):
+        scalar = robot.input_frame_s(tuple(q[i].tolist()), dt)
+        assert scalar is not None
+        np.testing.assert_array_equal([c[i] for c in cols], scalar)
+    c, s, lo0, hi0, lo1, hi1 = cols
+    np.testing.assert_allclose(c * c + s * s, 1.0, rtol=1e-15)
+    # Away from the box's faces, "inside the rotated box" and "meets every row" agree.
+    u = rng.normal(scale=2.0, size=(40, robot.control_dim))
+    z0, z1 = c * u[:, 0] + s * u[:, 1], -s * u[:, 0] + c * u[:, 1]
+    inside = (z0 >= lo0) & (z0 <= hi0) & (z1 >= lo1) & (z1 <= hi1)
+    margin = np.minimum.reduce([z0 - lo0, hi0 - z0, z1 - lo1, hi1 - z1])
+    A_st, b_st = robot.state_constraints(q, dt)
+    A_in, b_in, lb, ub = robot.input_constraints(q)
+    A, b = np.concatenate([A_st, A_in], axis=1), np.concatenate([b_st, b_in], axis=1)
+    meets = np.all(np.einsum("nkm,nm->nk", A, u) <= b, axis=1)
+    if lb is not None:
+        meets &= np.all(u >= lb, axis=1)
+    if ub is not None:
+        meets &= np.all(u <= ub, axis=1)
+    clear = np.abs(margin) > 1e-9
+    assert clear.sum() > 30 and 0 < inside.sum() < 40
+    np.testing.assert_array_equal(inside[clear], meets[clear])
+
+
+def test_batched_models_accept_float_and_per_row_steps(robot: Robot) -> None:
+    """The batched methods give the same for a float step and for that step per row."""
+    rng = np.random.default_rng(22)
+    q = random_states(robot, rng, 20)
+    w = random_inputs(robot, rng, 20)
+    w[:3, -1] = 0.0  # straight motion (the unicycle's sin(x)/x at 0)
+    per_row = np.full(20, 0.05)
+    np.testing.assert_array_equal(robot.integrate(q, w, 0.05), robot.integrate(q, w, per_row))
+    np.testing.assert_array_equal(robot.chord_deviation(q, w, 0.05), robot.chord_deviation(q, w, per_row))

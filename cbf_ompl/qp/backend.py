@@ -109,6 +109,9 @@ class RawBatch:
     iterations: IntArray | None = None
     z: FloatArray | None = None
     z_box: FloatArray | None = None
+    #: Optional mask of ``status == SOLVED``, if the backend keeps one (saves
+    #: a pass over ``status``); must match ``status`` exactly.
+    solved: BoolArray | None = None
 
     @classmethod
     def empty(cls, problem: QPProblem) -> RawBatch:
@@ -221,7 +224,10 @@ class QPBackend(ABC):
 
     def _verified(self, problem: QPProblem, raw: RawBatch) -> BoolArray:
         """Which problems are solved *and* pass verification."""
-        solved = np.array([s is QPStatus.SOLVED for s in raw.status], dtype=bool)
+        if raw.solved is not None:
+            solved = raw.solved.copy()
+        else:
+            solved = np.array([s is QPStatus.SOLVED for s in raw.status], dtype=bool)
         if not solved.all():
             # Blank failed rows first: solvers may leave inf there, and
             # inf * 0 inside a matmul would warn.
@@ -243,6 +249,7 @@ class QPBackend(ABC):
             bad = np.flatnonzero(~found)
             bad = bad[[status[k] is QPStatus.SOLVED for k in bad]]
             if bad.size and self._retry(problem, raw, bad):
+                raw.solved = None  # the retry may have changed statuses
                 found = self._verified(problem, raw)
                 bad = bad[[status[k] is QPStatus.SOLVED and not found[k] for k in bad]]
             if bad.size:

@@ -52,6 +52,9 @@ _EXITFLAG_STATUS: dict[int, QPStatus] = {
     -7: QPStatus.MAX_ITER,  # time limit
 }
 
+# The flags _EXITFLAG_STATUS maps to SOLVED.
+_SOLVED_FLAGS = frozenset(f for f, s in _EXITFLAG_STATUS.items() if s is QPStatus.SOLVED)
+
 _SOLVER_SETTINGS = frozenset(
     {
         "cycle_tol",
@@ -115,7 +118,6 @@ class DaqpBackend(QPBackend):
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:
         N, n = problem.num_problems, problem.num_variables
         raw = RawBatch.empty(problem)
-        P, q, G = problem.P, problem.q, problem.G
         has_box = problem.lb is not None or problem.ub is not None
         upper, lower = problem.stacked_bounds
         sense = self._sense_for(upper.shape[1])
@@ -124,25 +126,34 @@ class DaqpBackend(QPBackend):
         status = raw.status
         xs = raw.x
         iters = raw.iterations = np.zeros(N, dtype=np.int64)
+        solved = raw.solved = np.zeros(N, dtype=bool)
         # DAQP returns lam as [bounds; rows]; writing it straight into one
         # (N, n + m) buffer and splitting afterwards saves a copy per problem.
         lam = np.zeros((N, upper.shape[1]))
         status_of = _EXITFLAG_STATUS.get
-        for k in range(N):
+        ok_flags = _SOLVED_FLAGS
+        # Iterating the arrays hands out the per-problem views without an
+        # index operation each; the loop is the per-QP overhead.
+        for k, (P_k, q_k, G_k, up_k, lo_k) in enumerate(zip(problem.P, problem.q, problem.G, upper, lower)):
             if skip is not None and skip[k]:
                 continue
             try:
-                x, _, flag, info = solve(P[k], q[k], G[k], upper[k], lower[k], sense, **settings)
+                if settings:
+                    x, _, flag, info = solve(P_k, q_k, G_k, up_k, lo_k, sense, **settings)
+                else:
+                    x, _, flag, info = solve(P_k, q_k, G_k, up_k, lo_k, sense)
             except Exception as e:  # noqa: BLE001 - reported per problem, by design
                 logger.debug("daqp raised on problem %d: %r", k, e)
                 status[k] = QPStatus.ERROR
                 continue
-            st = status_of(flag, QPStatus.FAILED)
-            status[k] = st
             iters[k] = info["iterations"]
-            if st is QPStatus.SOLVED:
+            if flag in ok_flags:
+                status[k] = QPStatus.SOLVED
+                solved[k] = True
                 xs[k] = x
                 lam[k] = info["lam"]
+            else:
+                status[k] = status_of(flag, QPStatus.FAILED)
         if has_box:
             raw.z_box = lam[:, :n]
             raw.z = lam[:, n:]

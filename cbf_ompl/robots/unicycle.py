@@ -99,6 +99,8 @@ class Unicycle(Robot):
         self.clf_mode = clf
         self._input_low = np.array([self.v_min, self.omega_min])
         self._input_high = np.array([self.v_max, self.omega_max])
+        self._input_rhs = np.array([self.v_max, -self.v_min, self.omega_max, -self.omega_min])
+        self._input_rhs.flags.writeable = False
 
     def params(self) -> dict[str, float | str]:
         return {
@@ -119,8 +121,9 @@ class Unicycle(Robot):
         d = self.lookahead
         out = np.empty((len(q), 3, 2))
         out[:, 0, 0] = c * c
-        out[:, 0, 1] = c * s
-        out[:, 1, 0] = c * s
+        cs = out[:, 0, 1]
+        np.multiply(c, s, out=cs)
+        out[:, 1, 0] = cs
         out[:, 1, 1] = s * s
         out[:, 2, 0] = -s / d
         out[:, 2, 1] = c / d
@@ -128,9 +131,11 @@ class Unicycle(Robot):
 
     def control_to_input(self, q: FloatArray, u: FloatArray) -> FloatArray:
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        v = c * u[:, 0] + s * u[:, 1]
-        omega = (-s * u[:, 0] + c * u[:, 1]) / self.lookahead
-        return np.stack([v, omega], axis=1)
+        u0, u1 = u[:, 0], u[:, 1]
+        out = np.empty((len(q), 2))
+        out[:, 0] = c * u0 + s * u1
+        out[:, 1] = (-s * u0 + c * u1) / self.lookahead
+        return out
 
     def input_to_control(self, q: FloatArray, w: FloatArray) -> FloatArray:
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
@@ -145,12 +150,10 @@ class Unicycle(Robot):
         n = len(q)
         A = np.empty((n, 4, 2))
         A[:, 0, 0], A[:, 0, 1] = c, s
-        A[:, 1, 0], A[:, 1, 1] = -c, -s
         A[:, 2, 0], A[:, 2, 1] = -s / d, c / d
-        A[:, 3, 0], A[:, 3, 1] = s / d, -c / d
-        b = np.broadcast_to(
-            np.array([self.v_max, -self.v_min, self.omega_max, -self.omega_min]), (n, 4)
-        )
+        # Rows 1 and 3 are rows 0 and 2 negated (negation is exact).
+        np.negative(A[:, 0::2], out=A[:, 1::2])
+        b = np.broadcast_to(self._input_rhs, (n, 4))
         return A, b, None, None
 
     def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
