@@ -267,6 +267,24 @@ class ScalarKernel:
                 hvvs.append(2.0 * (e11 * vx * vx + e12x2 * vx * vy + e22 * vy * vy))
             hvvs.extend(0.0 for _ in self.planes)
         else:
+            B = robot.ref_input_matrix_s(q)
+            if B is not None:
+                # -grad(h)^T B u <= alpha1 h, built with the gradients; the
+                # gate needs only the ellipses' gradients.
+                b00, b01, b10, b11 = B
+                out: list[Row] = []
+                for (cx, cy, e11, e12x2, e22), hv in zip(self.ellipses, hs):
+                    dx = x - cx
+                    dy = y - cy
+                    gx = 2.0 * e11 * dx + e12x2 * dy
+                    gy = e12x2 * dx + 2.0 * e22 * dy
+                    gxs.append(gx)
+                    gys.append(gy)
+                    out.append((-(gx * b00 + gy * b10), -(gx * b01 + gy * b11), al1 * hv))
+                for (n0, n1, _), hv in zip(self.planes, hs[len(self.ellipses) :]):
+                    out.append((n0 * b00 + n1 * b10, n0 * b01 + n1 * b11, al1 * hv))
+                out.extend(robot.extra_rows_s(q, self.dt))
+                return out, gxs, gys
             for cx, cy, e11, e12x2, e22 in self.ellipses:
                 dx = x - cx
                 dy = y - cy

@@ -541,3 +541,18 @@ def test_batched_models_accept_float_and_per_row_steps(robot: Robot) -> None:
     per_row = np.full(20, 0.05)
     np.testing.assert_array_equal(robot.integrate(q, w, 0.05), robot.integrate(q, w, per_row))
     np.testing.assert_array_equal(robot.chord_deviation(q, w, 0.05), robot.chord_deviation(q, w, per_row))
+
+
+def test_make_robot_does_not_hide_constructor_bugs_as_unknown_parameters(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A TypeError raised inside a constructor is a bug, not an unknown parameter."""
+    from cbf_ompl.robots import ROBOTS
+
+    class Broken(ROBOTS["unicycle"]):  # type: ignore[misc, valid-type]
+        def __init__(self, v_max: float = 1.0) -> None:
+            raise TypeError("internal bug")
+
+    monkeypatch.setitem(ROBOTS, "broken", Broken)
+    with pytest.raises(TypeError, match="internal bug"):
+        make_robot("broken", v_max=2.0)
+    with pytest.raises(ParameterError, match="broken.vmax"):
+        make_robot("broken", vmax=2.0)

@@ -155,3 +155,24 @@ def test_cost_bounds_prune_without_changing_the_answer() -> None:
     if shared.reached[0]:
         # Identical rows cannot beat the first one's cost.
         assert not shared.reached[1:].any()
+
+
+@pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator"])
+def test_rows_from_the_input_matrix_equal_cbf_rows_s(robot_name: str) -> None:
+    """The kernel's fused row construction (ref_input_matrix_s) gives cbf_rows_s's rows."""
+    robot = make_robot(robot_name)
+    scene = load_scene("clutter")
+    kernel = ExactSteering(robot, scene.barriers()).kernel
+    assert kernel is not None
+    rng = np.random.default_rng(2)
+    (x0, x1), (y0, y1) = scene.bounds
+    for _ in range(200):
+        q = tuple(float(v) for v in [rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-3, 3)][: robot.state_dim])
+        h = kernel.barrier_values(q[0], q[1])
+        rows, gx, gy = kernel._rows(q, h)
+        ne = len(kernel.ellipses)
+        gx_all = gx[:ne] + [-n0 for n0, _, _ in kernel.planes]
+        gy_all = gy[:ne] + [-n1 for _, n1, _ in kernel.planes]
+        ref = robot.cbf_rows_s(q, h, gx_all, gy_all, [0.0] * len(h), kernel.alpha1, kernel.alpha2)
+        ref.extend(robot.extra_rows_s(q, kernel.dt))
+        np.testing.assert_allclose(np.array(rows), np.array(ref), rtol=0, atol=0)

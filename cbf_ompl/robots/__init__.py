@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 from ..exceptions import ParameterError
@@ -51,9 +52,14 @@ def make_robot(name: str, **params: Any) -> Robot:
         cls = ROBOTS[name]
     except (KeyError, TypeError):
         raise ParameterError("robot", name, f"unknown robot; choose one of {', '.join(robot_names())}") from None
-    try:
-        return cls(**params)
-    except TypeError as e:
-        known = ", ".join(cls().params()) if params else ""
-        bad = next(iter(params), "?")
-        raise ParameterError(f"{name}.{bad}", params.get(bad), f"unknown parameter; known: {known}") from e
+    # Unknown names are checked against the signature rather than by catching
+    # TypeError, which would also hide a genuine bug inside a constructor.
+    accepted = [
+        p.name
+        for p in inspect.signature(cls).parameters.values()
+        if p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    ]
+    for key in params:
+        if key not in accepted:
+            raise ParameterError(f"{name}.{key}", params[key], f"unknown parameter; known: {', '.join(accepted)}")
+    return cls(**params)

@@ -353,6 +353,16 @@ class Robot(ABC):
         """:meth:`cbf_row_s` for every barrier at once (robots share per-state terms)."""
         return [self.cbf_row_s(q, a, b, c, d, alpha1, alpha2) for a, b, c, d in zip(h, gx, gy, hvv)]
 
+    def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
+        r"""First-order robots: :math:`B(q)` with :math:`\dot p = B(q) u`, row-major ``(b00, b01, b10, b11)``.
+
+        Then the HOCBF row of a barrier is :math:`-\nabla h^\top B(q)\, u \le
+        \alpha_1 h`, which the kernel builds in the same loop as the
+        gradients; it must equal :meth:`cbf_rows_s` (a test checks). None
+        (default): the kernel calls :meth:`cbf_rows_s`.
+        """
+        return None
+
     def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
         """State-limit and input rows (see :meth:`state_constraints`, :meth:`input_constraints`)."""
         raise NotImplementedError

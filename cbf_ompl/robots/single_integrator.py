@@ -133,6 +133,9 @@ class SingleIntegrator(Robot):
     ) -> list[tuple[float, float, float]]:
         return [(-a, -b, alpha1 * v) for v, a, b in zip(h, gx, gy)]
 
+    def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
+        return 1.0, 0.0, 0.0, 1.0
+
     def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
         return []
 

@@ -292,6 +292,12 @@ class Unicycle(Robot):
         cc, cs, ss = c * c, c * s, s * s
         return [(-(a * cc + b * cs), -(a * cs + b * ss), alpha1 * v) for v, a, b in zip(h, gx, gy)]
 
+    def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
+        # p' = e e^T u: cbf_rows_s's heading terms.
+        c, s = math.cos(q[2]), math.sin(q[2])
+        cs = c * s
+        return c * c, cs, cs, s * s
+
     def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
         c, s = math.cos(q[2]), math.sin(q[2])
         d = self.lookahead
