@@ -28,16 +28,26 @@ package the robot's rows are a box in a rotated frame
   exactly.
 
 If that box optimum also meets every barrier row it is the optimum of the
-full QP (it solves a relaxation and is feasible), so the kernel takes it and
-calls DAQP only otherwise. The results are those of an exact QP solver up to
+full QP (it solves a relaxation and is feasible), so the kernel takes it.
+When it breaks exactly one barrier row :math:`\alpha^\top z \le b`, the
+optimum over the box and that row lies on the line :math:`\alpha^\top z = b`
+(were it strictly inside, it would be a local, hence the global, minimum
+over the box alone, which breaks the row), so it is the minimum of a convex
+function of one variable along the segment where the line crosses the box:
+again closed form, again taken only if it meets every row. DAQP runs only
+otherwise. The results are those of an exact QP solver up to
 rounding; the tests compare them with DAQP.
 """
 
 from __future__ import annotations
 
+import math
+
 __all__ = [
     "box_clf_minimum",
     "box_projection",
+    "line_clf_minimum",
+    "line_projection",
 ]
 
 Frame = tuple[float, float, float, float, float, float]
@@ -98,3 +108,91 @@ def box_clf_minimum(
         assert best is not None
         _, z0, z1 = best
     return c * z0 - s * z1, s * z0 + c * z1
+
+
+def _segment(frame: Frame, a0: float, a1: float, b: float) -> tuple[float, float, float, float, float, float] | None:
+    """The line ``R a . z = b`` inside the box as ``p + t d``, ``t`` in ``[t_lo, t_hi]``; None if it misses the box.
+
+    ``p`` is the line's point nearest the origin of ``z`` and ``d`` its direction.
+    """
+    c, s, lo0, hi0, lo1, hi1 = frame
+    al0, al1 = c * a0 + s * a1, -s * a0 + c * a1
+    n2 = al0 * al0 + al1 * al1
+    if not n2 > 0.0:
+        return None
+    p0, p1 = al0 * b / n2, al1 * b / n2
+    d0, d1 = -al1, al0
+    t_lo, t_hi = -math.inf, math.inf
+    for p, d, lo, hi in ((p0, d0, lo0, hi0), (p1, d1, lo1, hi1)):
+        if d != 0.0:
+            ta, tb = (lo - p) / d, (hi - p) / d
+            t_lo, t_hi = max(t_lo, min(ta, tb)), min(t_hi, max(ta, tb))
+        elif not lo <= p <= hi:
+            return None
+    if t_lo > t_hi:
+        return None
+    return p0, p1, d0, d1, t_lo, t_hi
+
+
+def _on_segment(frame: Frame, seg: tuple[float, ...], t: float) -> tuple[float, float]:
+    c, s, lo0, hi0, lo1, hi1 = frame
+    p0, p1, d0, d1, t_lo, t_hi = seg
+    t = _clip(t, t_lo, t_hi)
+    # Clamped into the box, which rounding may have left by an ulp.
+    z0 = _clip(p0 + t * d0, lo0, hi0)
+    z1 = _clip(p1 + t * d1, lo1, hi1)
+    return c * z0 - s * z1, s * z0 + c * z1
+
+
+def line_projection(
+    frame: Frame, u0: float, u1: float, a0: float, a1: float, b: float
+) -> tuple[float, float] | None:
+    """The CBF-QP over the box and the one row ``a . u <= b`` that the box optimum breaks; None if the row misses the box."""
+    seg = _segment(frame, a0, a1, b)
+    if seg is None:
+        return None
+    c, s = frame[0], frame[1]
+    zr0, zr1 = c * u0 + s * u1, -s * u0 + c * u1
+    p0, p1, d0, d1, _, _ = seg
+    # The nearest point of the line to z_ref, then clipped along the segment.
+    t = ((zr0 - p0) * d0 + (zr1 - p1) * d1) / (d0 * d0 + d1 * d1)
+    return _on_segment(frame, seg, t)
+
+
+def line_clf_minimum(
+    frame: Frame,
+    un0: float,
+    un1: float,
+    L0: float,
+    L1: float,
+    beta: float,
+    w: float,
+    a0: float,
+    a1: float,
+    b: float,
+) -> tuple[float, float] | None:
+    r"""The CLF-QP over the box and the one row ``a . u <= b`` that the box optimum breaks; None if the row misses the box.
+
+    Along the line :math:`z = p + t d` the objective is
+    :math:`|p + t d - z_n|^2 + w \max(0, \ell^\top p - \beta + t\, \ell^\top d)^2`,
+    a convex piecewise quadratic in :math:`t`, minimised as in the edge case.
+    """
+    seg = _segment(frame, a0, a1, b)
+    if seg is None:
+        return None
+    c, s = frame[0], frame[1]
+    zn0, zn1 = c * un0 + s * un1, -s * un0 + c * un1
+    l0, l1 = c * L0 + s * L1, -s * L0 + c * L1
+    p0, p1, d0, d1, _, _ = seg
+    dd = d0 * d0 + d1 * d1
+    t_free = ((zn0 - p0) * d0 + (zn1 - p1) * d1) / dd  # minimiser without the penalty
+    offset = l0 * p0 + l1 * p1 - beta
+    ld = l0 * d0 + l1 * d1
+    if offset + ld * t_free <= 0.0:
+        t = t_free
+    else:
+        # Stationary point of dd (t - t_free)^2 + w (offset + ld t)^2.
+        t = (dd * t_free - w * ld * offset) / (dd + w * ld * ld)
+        if offset + ld * t < 0.0 and ld != 0.0:
+            t = -offset / ld  # the kink between the two pieces
+    return _on_segment(frame, seg, t)

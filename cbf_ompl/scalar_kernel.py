@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from .box_qp import box_clf_minimum, box_projection
+from .box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
 from .robots.base import FloatArray, Robot
 from .status import SteerStatus
 
@@ -318,6 +318,23 @@ class ScalarKernel:
                 return False
         return True
 
+    def _broken_row(self, rows: list[Row], u0: float, u1: float) -> Row | tuple[()] | None:
+        """A box optimum's verdict: None if it meets every row (to the relative
+        tolerance), the row if it breaks exactly one, ``()`` if it breaks more.
+
+        The robot's own rows hold by construction; the CLF row is the
+        objective's penalty, so ``u`` with its slack meets it always.
+        """
+        tol = _FEAS_TOL
+        found: Row | None = None
+        for row in rows:
+            a0, a1, b = row
+            if a0 * u0 + a1 * u1 > b + tol * (1.0 + abs(b)):
+                if found is not None:
+                    return ()
+                found = row
+        return found
+
     def _feasible(self, rows: list[Row], u0: float, u1: float) -> bool:
         for a0, a1, b in rows:
             if a0 * u0 + a1 * u1 > b:
@@ -339,8 +356,13 @@ class ScalarKernel:
         frame = self.robot.input_frame_s(q, self.dt) if self.box_frames else None
         if frame is not None:
             u0, u1 = box_projection(frame, ur0, ur1)
-            if self._verified(rows, u0, u1):
+            broken = self._broken_row(rows, u0, u1)
+            if broken is None:
                 return u0, u1
+            if broken:
+                line = line_projection(frame, ur0, ur1, *broken)
+                if line is not None and self._verified(rows, *line):
+                    return line
         m = len(rows)
         A = np.array([(a0, a1) for a0, a1, _ in rows], dtype=float).reshape(m, 2)
         box = self.box
@@ -363,9 +385,13 @@ class ScalarKernel:
         frame = self.robot.input_frame_s(q, self.dt) if self.box_frames else None
         if frame is not None:
             u0, u1 = box_clf_minimum(frame, un0, un1, L0, L1, beta, self.slack_weight)
-            delta = L0 * u0 + L1 * u1 - beta
-            if self._verified(rows, u0, u1, (L0, L1, beta), delta if delta > 0.0 else 0.0):
+            broken = self._broken_row(rows, u0, u1)
+            if broken is None:
                 return u0, u1
+            if broken:
+                line = line_clf_minimum(frame, un0, un1, L0, L1, beta, self.slack_weight, *broken)
+                if line is not None and self._verified(rows, *line):
+                    return line
         m = len(rows)
         A = np.array([(a0, a1, 0.0) for a0, a1, _ in rows] + [(L0, L1, -1.0)], dtype=float)
         box = self.box

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl import load_scene, make_robot
-from cbf_ompl.box_qp import box_clf_minimum, box_projection
+from cbf_ompl.box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
 from cbf_ompl.scalar_kernel import ScalarKernel
 
 finite = st.floats(-5.0, 5.0, allow_nan=False)
@@ -102,3 +102,85 @@ def test_kernel_qps_agree_with_and_without_box_frames(robot_name: str) -> None:
             np.testing.assert_allclose(a, b, atol=1e-6)
             compared += 1
     assert compared > 100
+
+
+def _one_row_case(ang: float, off: float) -> tuple[float, float, float]:
+    """A barrier row a.u <= b with unit normal at angle ``ang``, offset ``off``."""
+    return math.cos(ang), math.sin(ang), off
+
+
+def _clearly_broken(a0: float, a1: float, b: float, u: tuple[float, float]) -> bool:
+    """Broken beyond the kernel's verification tolerance (only then does it use the line case)."""
+    return a0 * u[0] + a1 * u[1] > b + 1e-7 * (1.0 + abs(b))
+
+
+def _qp(G: np.ndarray, a: np.ndarray, C: np.ndarray, lb: np.ndarray) -> np.ndarray | None:
+    try:
+        return quadprog.solve_qp(G, a, C.T, lb)[0]
+    except ValueError:  # infeasible
+        return None
+
+
+@settings(max_examples=400, deadline=None)
+@given(frames(), finite, finite, st.floats(-math.pi, math.pi), st.floats(-2.0, 2.0))
+def test_line_projection_is_the_qp_optimum(
+    frame: tuple[float, ...], u0: float, u1: float, ang: float, off: float
+) -> None:
+    a0, a1, b = _one_row_case(ang, off)
+    if not _clearly_broken(a0, a1, b, box_projection(frame, u0, u1)):
+        return  # the box optimum is taken: the line case does not arise
+    C, lb = _box_rows(frame, 2)
+    x = _qp(2.0 * np.eye(2), 2.0 * np.array([u0, u1]), np.vstack([C, [-a0, -a1]]), np.append(lb, -b))
+    got = line_projection(frame, u0, u1, a0, a1, b)
+    # None sends the problem to DAQP, which is always correct; an answer must be the optimum.
+    if got is not None:
+        assert x is not None
+        np.testing.assert_allclose(got, x, atol=1e-7)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    frames(), finite, finite, finite, finite, finite, st.sampled_from([1.0, 1e3]),
+    st.floats(-math.pi, math.pi), st.floats(-2.0, 2.0),
+)
+def test_line_clf_minimum_is_the_qp_optimum(
+    frame: tuple[float, ...], un0: float, un1: float, L0: float, L1: float, beta: float, w: float,
+    ang: float, off: float,
+) -> None:
+    a0, a1, b = _one_row_case(ang, off)
+    if not _clearly_broken(a0, a1, b, box_clf_minimum(frame, un0, un1, L0, L1, beta, w)):
+        return
+    C, lb = _box_rows(frame, 3)
+    C = np.vstack([C, [-L0, -L1, 1.0], [-a0, -a1, 0.0]])
+    x = _qp(np.diag([2.0, 2.0, 2.0 * w]), np.array([2.0 * un0, 2.0 * un1, 0.0]), C, np.append(lb, [-beta, -b]))
+    got = line_clf_minimum(frame, un0, un1, L0, L1, beta, w, a0, a1, b)
+    if got is not None:
+        assert x is not None
+        np.testing.assert_allclose(got, x[:2], atol=1e-6)
+
+
+def test_line_cases_answer_almost_every_feasible_problem() -> None:
+    """The closed form is not vacuous: it settles the feasible one-row problems (DAQP gets the rest)."""
+    rng = np.random.default_rng(8)
+    feasible = answered = 0
+    for _ in range(3000):
+        th = rng.uniform(-math.pi, math.pi)
+        frame = (math.cos(th), math.sin(th), 0.0, 1.0, -0.6, 0.6)
+        un = rng.normal(size=2)
+        L = rng.normal(size=2) * 2.0
+        beta = float(rng.normal())
+        a0, a1, b = _one_row_case(float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-0.5, 1.0)))
+        if not _clearly_broken(a0, a1, b, box_clf_minimum(frame, *un, *L, beta, 1e3)):
+            continue
+        C, lb = _box_rows(frame, 3)
+        C = np.vstack([C, [-L[0], -L[1], 1.0], [-a0, -a1, 0.0]])
+        x = _qp(np.diag([2.0, 2.0, 2e3]), np.array([2.0 * un[0], 2.0 * un[1], 0.0]), C, np.append(lb, [-beta, -b]))
+        if x is None:
+            continue
+        feasible += 1
+        got = line_clf_minimum(frame, *un, *L, beta, 1e3, a0, a1, b)
+        if got is not None:
+            answered += 1
+            np.testing.assert_allclose(got, x[:2], atol=1e-6)
+    assert feasible > 300
+    assert answered >= 0.99 * feasible
