@@ -122,12 +122,17 @@ def _segment(frame: Frame, a0: float, a1: float, b: float) -> tuple[float, float
         return None
     p0, p1 = al0 * b / n2, al1 * b / n2
     d0, d1 = -al1, al0
+    # A direction component at rounding level means the line is parallel to
+    # that side pair (the unicycle's rows are parallel to its heading axis,
+    # and the rotation leaves ~1e-18 behind); treating it as a slope would
+    # cut the segment at an arbitrary point.
+    tiny = 1e-12 * math.sqrt(n2)
     t_lo, t_hi = -math.inf, math.inf
     for p, d, lo, hi in ((p0, d0, lo0, hi0), (p1, d1, lo1, hi1)):
-        if d != 0.0:
+        if abs(d) > tiny:
             ta, tb = (lo - p) / d, (hi - p) / d
             t_lo, t_hi = max(t_lo, min(ta, tb)), min(t_hi, max(ta, tb))
-        elif not lo <= p <= hi:
+        elif not lo - 1e-12 * (1.0 + abs(lo)) <= p <= hi + 1e-12 * (1.0 + abs(hi)):
             return None
     if t_lo > t_hi:
         return None

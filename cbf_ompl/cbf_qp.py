@@ -227,10 +227,16 @@ def _frame_rows(frame: InputFrame, idx: NDArray[np.int64]) -> InputFrame:
 
 
 def _line_interval(
-    p: FloatArray, d: FloatArray, lo: FloatArray | float, hi: FloatArray | float
+    p: FloatArray, d: FloatArray, lo: FloatArray | float, hi: FloatArray | float, tiny: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """The ``t`` with ``lo <= p + t d <= hi``, as ``[t_lo, t_hi]`` (empty where ``t_lo > t_hi``)."""
-    moving = d != 0.0
+    """The ``t`` with ``lo <= p + t d <= hi``, as ``[t_lo, t_hi]`` (empty where ``t_lo > t_hi``).
+
+    ``|d| <= tiny`` counts as parallel to the side pair: a rounding-level
+    slope (the unicycle's rows are parallel to its heading axis, and the
+    rotation leaves ~1e-18 behind) would otherwise cut the line at an
+    arbitrary point (see :func:`cbf_ompl.box_qp._segment`).
+    """
+    moving = np.abs(d) > tiny
     inv = np.divide(1.0, d, out=np.zeros_like(d), where=moving)
     ta, tb = (lo - p) * inv, (hi - p) * inv
     t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
@@ -294,8 +300,9 @@ def _box_optimum(
     excess = np.divide(al0 * r0 + al1 * r1 - B, norm2, out=np.zeros_like(norm2), where=nonzero)
     p0, p1 = r0 - excess * al0, r1 - excess * al1
     # Along the line z = p + t (-al1, al0); t = 0 is the projection itself.
-    lo_a, hi_a = _line_interval(p0, -al1, lo0, hi0)
-    lo_b, hi_b = _line_interval(p1, al0, lo1, hi1)
+    tiny = 1e-12 * np.sqrt(norm2)
+    lo_a, hi_a = _line_interval(p0, -al1, lo0, hi0, tiny)
+    lo_b, hi_b = _line_interval(p1, al0, lo1, hi1, tiny)
     t_lo, t_hi = np.maximum(lo_a, lo_b), np.minimum(hi_a, hi_b)
     t = np.minimum(np.maximum(0.0, t_lo), t_hi)
     fits = nonzero & (t_lo <= t_hi)

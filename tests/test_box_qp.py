@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl import load_scene, make_robot
-from cbf_ompl.box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
+from cbf_ompl.box_qp import _segment, box_clf_minimum, box_projection, line_clf_minimum, line_projection
 from cbf_ompl.scalar_kernel import ScalarKernel
 
 finite = st.floats(-5.0, 5.0, allow_nan=False)
@@ -114,6 +114,23 @@ def _clearly_broken(a0: float, a1: float, b: float, u: tuple[float, float]) -> b
     return a0 * u[0] + a1 * u[1] > b + 1e-7 * (1.0 + abs(b))
 
 
+def _well_posed(frame: tuple[float, ...], a0: float, a1: float, b: float) -> bool:
+    """The row's line crosses the box along more than a point.
+
+    Where it only touches the box the feasible set is a point, and solutions
+    feasible to a solver's tolerance can be far from it (and far cheaper),
+    so an exact comparison with quadprog means nothing there.
+    """
+    seg = _segment(frame, a0, a1, b)  # type: ignore[arg-type]
+    if seg is None or math.hypot(seg[2], seg[3]) * (seg[5] - seg[4]) <= 1e-3:
+        return False
+    # A row nearly parallel to a side of the box leaves a sliver that solvers
+    # declare infeasible or cross by their tolerance.
+    c, s = frame[0], frame[1]
+    al0, al1 = c * a0 + s * a1, -s * a0 + c * a1
+    return min(abs(al0), abs(al1)) > 1e-3 * math.hypot(al0, al1)
+
+
 def _qp(G: np.ndarray, a: np.ndarray, C: np.ndarray, lb: np.ndarray) -> np.ndarray | None:
     try:
         return quadprog.solve_qp(G, a, C.T, lb)[0]
@@ -127,8 +144,8 @@ def test_line_projection_is_the_qp_optimum(
     frame: tuple[float, ...], u0: float, u1: float, ang: float, off: float
 ) -> None:
     a0, a1, b = _one_row_case(ang, off)
-    if not _clearly_broken(a0, a1, b, box_projection(frame, u0, u1)):
-        return  # the box optimum is taken: the line case does not arise
+    if not _clearly_broken(a0, a1, b, box_projection(frame, u0, u1)) or not _well_posed(frame, a0, a1, b):
+        return  # the box optimum is taken (the line case does not arise), or degenerate
     C, lb = _box_rows(frame, 2)
     x = _qp(2.0 * np.eye(2), 2.0 * np.array([u0, u1]), np.vstack([C, [-a0, -a1]]), np.append(lb, -b))
     got = line_projection(frame, u0, u1, a0, a1, b)
@@ -149,6 +166,8 @@ def test_line_clf_minimum_is_the_qp_optimum(
 ) -> None:
     a0, a1, b = _one_row_case(ang, off)
     if not _clearly_broken(a0, a1, b, box_clf_minimum(frame, un0, un1, L0, L1, beta, w)):
+        return
+    if not _well_posed(frame, a0, a1, b):
         return
     C, lb = _box_rows(frame, 3)
     C = np.vstack([C, [-L0, -L1, 1.0], [-a0, -a1, 0.0]])
@@ -184,3 +203,31 @@ def test_line_cases_answer_almost_every_feasible_problem() -> None:
             np.testing.assert_allclose(got, x[:2], atol=1e-6)
     assert feasible > 300
     assert answered >= 0.99 * feasible
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    frames(), finite, finite, finite, finite, finite, st.sampled_from([1.0, 1e3]),
+    st.sampled_from([(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]), st.floats(-2.0, 2.0),
+    st.floats(0.1, 5.0),
+)
+def test_line_clf_minimum_for_rows_along_the_frame(
+    frame: tuple[float, ...], un0: float, un1: float, L0: float, L1: float, beta: float, w: float,
+    axis: tuple[float, float], off: float, scale: float,
+) -> None:
+    """The unicycle's barrier rows, -(grad h . e) e . u <= b, are parallel to the frame's first axis."""
+    c, s = frame[0], frame[1]
+    # a = R^T alpha for alpha along a frame axis.
+    al0, al1 = scale * axis[0], scale * axis[1]
+    a0, a1, b = c * al0 - s * al1, s * al0 + c * al1, off
+    if not _clearly_broken(a0, a1, b, box_clf_minimum(frame, un0, un1, L0, L1, beta, w)):
+        return
+    seg = _segment(frame, a0, a1, b)  # type: ignore[arg-type]
+    if seg is None or math.hypot(seg[2], seg[3]) * (seg[5] - seg[4]) <= 1e-3:
+        return
+    C, lb = _box_rows(frame, 3)
+    C = np.vstack([C, [-L0, -L1, 1.0], [-a0, -a1, 0.0]])
+    x = _qp(np.diag([2.0, 2.0, 2.0 * w]), np.array([2.0 * un0, 2.0 * un1, 0.0]), C, np.append(lb, [-beta, -b]))
+    got = line_clf_minimum(frame, un0, un1, L0, L1, beta, w, a0, a1, b)
+    assert got is not None and x is not None
+    np.testing.assert_allclose(got, x[:2], atol=1e-6)
