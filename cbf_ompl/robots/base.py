@@ -324,9 +324,10 @@ class Robot(ABC):
         with :meth:`input_box_s` say exactly
         :math:`lo_0 \le c u_0 + s u_1 \le hi_0` and
         :math:`lo_1 \le -s u_0 + c u_1 \le hi_1` (:math:`c^2 + s^2 = 1`).
-        The kernel then solves the CBF-QP and CLF-QP over that box in closed
-        form, and calls DAQP only when a barrier row is violated by that
-        solution. None (default): always DAQP.
+        The kernel then solves the CBF-QP and CLF-QP in closed form over that
+        box, or over the box and the one barrier row its optimum breaks
+        (:mod:`cbf_ompl.box_qp`), and calls DAQP only otherwise. None
+        (default): always DAQP.
         """
         return None
 
