@@ -193,7 +193,7 @@ class ScalarKernel:
     def _local(self, x: float, y: float, reach: float) -> ScalarKernel:
         """This kernel restricted to the barriers that matter within ``reach`` metres of arc of ``(x, y)``."""
         S = self.ref_speed
-        if S is None or not math.isfinite(reach):
+        if S is None or not math.isfinite(reach) or reach < 0.0:
             return self
         R = reach * (1.0 + 1e-9) + 1e-9
         keep_e = [
@@ -690,7 +690,8 @@ class ScalarKernel:
         q: State = tuple(q0.tolist())
         # Every accepted state but a pruned last one has arc < arc_limit, and
         # a step adds at most dt * S of driven arc.
-        reach = min(self._reach(max_steps, self.dt), arc_limit + self._reach(1, self.dt))
+        # (A bound below zero prunes before the first step; never a negative disc.)
+        reach = max(0.0, min(self._reach(max_steps, self.dt), arc_limit + self._reach(1, self.dt)))
         local = self._local(q[0], q[1], reach)
         return local._exact(
             q, target, c0, c1, steps, ref, max_steps, tolerance, stall_steps, stop, arc_limit, track_plan,

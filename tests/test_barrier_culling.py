@@ -99,6 +99,7 @@ def test_culling_drops_far_barriers_and_keeps_near_ones() -> None:
     assert local.ellipses == [kernel.ellipses[0]]
     assert local.planes == []
     assert kernel._local(2.0, 0.0, math.inf) is kernel
+    assert kernel._local(2.0, 0.0, -1.0) is kernel  # no disc: nothing is dropped
 
 
 def test_no_culling_without_a_speed_bound() -> None:

@@ -143,3 +143,16 @@ def test_kernel_connection_matches_numpy_connection(robot_name: str) -> None:
             np.testing.assert_allclose(np.array(got[1]), ref[1], atol=0)
             np.testing.assert_allclose(np.array(got[2]), ref[2], atol=0)
     assert seen[True] > 10 and seen[False] > 10
+
+
+def test_rows_that_cannot_win_are_pruned_before_any_step() -> None:
+    robot = make_robot("unicycle")
+    steer = ExactSteering(robot, load_scene("paper").barriers(), **PLANNER_LIKE)
+    starts = np.array([[1.2, 2.55, 0.0], [1.2, 2.55, 0.0]])
+    targets = np.array([[2.2, 2.55, 0.0], [2.2, 2.55, 0.0]])
+    # Bounds below the straight-line distance (1 m), one of them below the offset itself.
+    res = steer.steer(starts, targets, cost_offsets=np.array([0.0, 5.0]), cost_bounds=np.array([0.9, 4.0]))
+    assert [int(s) for s in res.status] == [SteerStatus.PRUNED, SteerStatus.PRUNED]
+    assert res.num_states.tolist() == [1, 1]
+    ok = steer.steer(starts[:1], targets[:1], cost_offsets=np.array([0.0]), cost_bounds=np.array([1.5]))
+    assert int(ok.status[0]) == SteerStatus.REACHED
