@@ -752,8 +752,11 @@ class ExactSteering(_LockstepSteering):
             u_ref = np.where(live[:, None], plan.control(k, rows), 0.0)
             V, lf_v, lg_v, u_nom = robot.clf(qa, targets[rows], q_ref, u_ref)
             if self._track_plan:
-                tail = robot.tail_reference(qa, targets[rows], dt)
-                u_nom = np.where(live[:, None], u_ref, 0.0 if tail is None else tail)
+                u_nom = u_ref
+                if not live.all():
+                    # The fresh plan only for rows whose own plan has ended.
+                    tail = robot.tail_reference(qa, targets[rows], dt)
+                    u_nom = np.where(live[:, None], u_ref, 0.0 if tail is None else tail)
             res = self.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha, grad)
             return res.u, res.found, res.used_qp
 

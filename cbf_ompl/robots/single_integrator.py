@@ -121,18 +121,6 @@ class SingleIntegrator(Robot):
     ) -> tuple[float, float, float]:
         return -gx, -gy, alpha1 * h
 
-    def cbf_rows_s(
-        self,
-        q: tuple[float, ...],
-        h: list[float],
-        gx: list[float],
-        gy: list[float],
-        hvv: list[float],
-        alpha1: float,
-        alpha2: float,
-    ) -> list[tuple[float, float, float]]:
-        return [(-a, -b, alpha1 * v) for v, a, b in zip(h, gx, gy)]
-
     def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
         return 1.0, 0.0, 0.0, 1.0
 

@@ -277,23 +277,8 @@ class Unicycle(Robot):
         # grad(h)^T [e e^T]: the reference point moves only along the heading.
         return -(gx * (c * c) + gy * (c * s)), -(gx * (c * s) + gy * (s * s)), alpha1 * h
 
-    def cbf_rows_s(
-        self,
-        q: tuple[float, ...],
-        h: list[float],
-        gx: list[float],
-        gy: list[float],
-        hvv: list[float],
-        alpha1: float,
-        alpha2: float,
-    ) -> list[tuple[float, float, float]]:
-        # The same expressions as cbf_row_s, with the heading terms computed once.
-        c, s = math.cos(q[2]), math.sin(q[2])
-        cc, cs, ss = c * c, c * s, s * s
-        return [(-(a * cc + b * cs), -(a * cs + b * ss), alpha1 * v) for v, a, b in zip(h, gx, gy)]
-
     def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
-        # p' = e e^T u: cbf_rows_s's heading terms.
+        # p' = e e^T u: cbf_row_s's heading terms.
         c, s = math.cos(q[2]), math.sin(q[2])
         cs = c * s
         return c * c, cs, cs, s * s
