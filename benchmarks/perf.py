@@ -6,10 +6,12 @@
    median over ``--seeds`` seeds.
 3. ``time_to_cost``: og.RRTstar runs ``--rrt`` seconds; its best cost C and the
    time it first came within 10% of C are recorded (RRT* polled every 10 ms);
-   Adaptive CBF-RRT* then runs on the same problem with the same seed and the
-   time it first gets within 10% of C is taken from its progress series
-   (sampled every 50 ms). Reported per seed: both times and their ratio;
-   then the median ratio over the seeds.
+   Adaptive CBF-RRT* then runs on the same problem with the same seed, once
+   as the paper has it and once with path shortcutting (``path_shortcut``),
+   and the time it first gets within 10% of C is taken from its progress
+   series (every improvement is recorded when it happens). Reported per seed
+   and variant: both times and their ratio; then the median ratio over the
+   seeds, per variant.
 4. ``steps_per_s``: safe integration steps per second of exploratory steering,
    one trajectory at a time and in lockstep batches of 64.
 5. ``peak_rss_mb``: peak resident memory after a ``--long`` second run.
@@ -20,6 +22,7 @@ Usage::
 
     python benchmarks/perf.py            # the full set (a few minutes)
     python benchmarks/perf.py --quick    # shorter runs, same measurements
+    python benchmarks/perf.py --only cost,first
 """
 
 from __future__ import annotations
@@ -31,22 +34,27 @@ import resource
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+
+#: Measurement names for ``--only``, in the order they run.
+MEASURES = ("steps", "vertices", "first", "cost", "rss")
 
 
 def emit(**rec: Any) -> None:
     print(json.dumps(rec), flush=True)
 
 
-def _setup(scene_name: str, robot_name: str, adaptive: bool, rewire: bool = True) -> tuple[Any, Any]:
+def _setup(scene_name: str, robot_name: str, adaptive: bool, rewire: bool = True, **params: Any) -> tuple[Any, Any]:
     import cbf_ompl
 
     scene = cbf_ompl.load_scene(scene_name)
     robot = cbf_ompl.make_robot(robot_name)
     ss = cbf_ompl.make_geometric_setup(scene, robot)
-    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, adaptive=adaptive, rewire=rewire)
+    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, adaptive=adaptive, rewire=rewire, **params)
     ss.setPlanner(planner)
     return ss, planner
 
@@ -97,8 +105,15 @@ def first_solution(scene: str, robot: str, seeds: int, budget: float) -> None:
     )
 
 
+#: The variants of target 3: the paper's Adaptive CBF-RRT*, and the same with path shortcutting.
+TIME_TO_COST_VARIANTS: dict[str, dict[str, Any]] = {
+    "AdaptiveCBFRRTstar": {},
+    "AdaptiveCBFRRTstarShortcut": {"path_shortcut": True},
+}
+
+
 def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float, seeds: int) -> None:
-    """One JSON line per seed plus the median ratio (og.RRTstar polled every 10 ms)."""
+    """One JSON line per seed and variant plus the median ratios (og.RRTstar polled every 10 ms)."""
     from ompl import geometric as og
     from ompl import util as ou
 
@@ -106,7 +121,7 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
 
     scene = cbf_ompl.load_scene(scene_name)
     robot = cbf_ompl.make_robot(robot_name)
-    ratios: list[float] = []
+    ratios: dict[str, list[float]] = {name: [] for name in TIME_TO_COST_VARIANTS}
     for seed in range(1, seeds + 1):
         ss = cbf_ompl.make_geometric_setup(scene, robot)
         rrt = og.RRTstar(ss.getSpaceInformation())
@@ -127,27 +142,31 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
         best = min(c for _, c in series)
         target = 1.1 * best
         t_rrt = next(t for t, c in series if c <= target)
-        ss2, planner = _setup(scene_name, robot_name, True)
-        ou.RNG.setSeed(seed)
-        ss2.solve(ours_seconds)
-        t_ours = next((p["time"] for p in planner.progress if p["best_cost"] <= target), None)
-        ratio = math.inf if t_ours is None else t_ours / t_rrt
-        ratios.append(ratio)
-        emit(
-            measure="time_to_cost",
-            scene=scene_name,
-            robot=robot_name,
-            seed=seed,
-            rrtstar_best_cost=best,
-            target_cost=target,
-            rrtstar_time=t_rrt,
-            adaptive_time=t_ours,
-            adaptive_best_cost=planner.best_cost,
-            value=None if t_ours is None else ratio,
-        )
-    if ratios:
-        med = statistics.median(ratios)
-        emit(measure="time_to_cost_median", seeds=len(ratios), value=None if math.isinf(med) else med)
+        for name, params in TIME_TO_COST_VARIANTS.items():
+            ss2, planner = _setup(scene_name, robot_name, True, **params)
+            ou.RNG.setSeed(seed)
+            ss2.solve(ours_seconds)
+            t_ours = next((p["time"] for p in planner.progress if p["best_cost"] <= target), None)
+            ratio = math.inf if t_ours is None else t_ours / t_rrt
+            ratios[name].append(ratio)
+            emit(
+                measure="time_to_cost",
+                planner=name,
+                scene=scene_name,
+                robot=robot_name,
+                seed=seed,
+                rrtstar_best_cost=best,
+                target_cost=target,
+                rrtstar_time=t_rrt,
+                adaptive_time=t_ours,
+                adaptive_first_solution=planner.first_solution_time,
+                adaptive_best_cost=planner.best_cost,
+                value=None if t_ours is None else ratio,
+            )
+    for name, rs in ratios.items():
+        if rs:
+            med = statistics.median(rs)
+            emit(measure="time_to_cost_median", planner=name, seeds=len(rs), value=None if math.isinf(med) else med)
 
 
 def steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
@@ -193,16 +212,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scene", default="paper")
     ap.add_argument("--robot", default="unicycle")
     ap.add_argument("--quick", action="store_true", help="shorter runs")
+    ap.add_argument(
+        "--only",
+        default=",".join(MEASURES),
+        help=f"comma-separated subset of {','.join(MEASURES)} (default: all, in this order)",
+    )
     a = ap.parse_args(argv)
+    chosen = [m.strip() for m in a.only.split(",") if m.strip()]
+    unknown = sorted(set(chosen) - set(MEASURES))
+    if unknown:
+        ap.error(f"--only: unknown measurement(s) {', '.join(unknown)}; choose from {', '.join(MEASURES)}")
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_ERROR)
     q = a.quick
-    steps_per_second(a.scene, a.robot, 1.0 if q else 3.0)
-    vertices_per_second(a.scene, a.robot, 3.0 if q else 10.0)
-    first_solution(a.scene, a.robot, 3 if q else 10, 5.0 if q else 10.0)
-    time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0, 1 if q else 3)
-    peak_rss(a.scene, a.robot, 5.0 if q else 60.0)
+    runs: dict[str, Callable[[], None]] = {
+        "steps": lambda: steps_per_second(a.scene, a.robot, 1.0 if q else 3.0),
+        "vertices": lambda: vertices_per_second(a.scene, a.robot, 3.0 if q else 10.0),
+        "first": lambda: first_solution(a.scene, a.robot, 3 if q else 10, 5.0 if q else 10.0),
+        "cost": lambda: time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0, 1 if q else 3),
+        "rss": lambda: peak_rss(a.scene, a.robot, 5.0 if q else 60.0),
+    }
+    for m in MEASURES:
+        if m in chosen:
+            runs[m]()
     return 0
 
 

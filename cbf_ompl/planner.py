@@ -24,6 +24,10 @@ lockstep steering of :mod:`cbf_ompl.steering`:
 8. **extToGoal**: exploratory steering from the new vertex to the goal; a
    trajectory that ends in the goal disc becomes a goal leaf and is
    recorded in :math:`\mathcal{G}` (fed to an adaptive sampler).
+9. **Path shortcutting** (optional, ``path_shortcut``; not in the paper):
+   once the best path has improved, RRT*-Smart style shortcuts along it
+   with exact steering (:mod:`cbf_ompl.shortcut`); the shortened path joins
+   :math:`\mathcal{G}`.
 
 The edge cost is the arc length of the reference point. Every tree state and
 every straight segment between consecutive integration states is safe by
@@ -56,6 +60,7 @@ from .qp import available_backends
 from .exceptions import ParameterError
 from .robots import Robot
 from .scene import Scene
+from .shortcut import PathShortcutter
 from .steering import ExactSteering, ExploratorySteering, SteeringResult
 
 __all__ = [
@@ -92,7 +97,7 @@ class ParamSpec:
     suggested
         Human-readable suggested range, OMPL style (``"0.1:0.1:5.0"``).
     kind
-        ``"float"``, ``"int"`` or ``"str"``.
+        ``"float"``, ``"int"``, ``"bool"`` (given as a bool or 0/1) or ``"str"``.
     open_low
         Whether ``low`` itself is excluded.
     choices
@@ -185,6 +190,10 @@ class CBFRRTstar(ob.Planner):
     the ``paper`` scene 0.1 grew the tree ~10% faster per CPU second than
     0.05 with the same or slightly lower path costs, because the min-norm
     CLF control slows down exponentially near the target).
+    ``path_shortcut`` (default False, the paper's algorithm) adds step 9 of
+    the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
+    budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
+    0.05 plus the CLF's exponential approach.
     ``goal_extension_range`` bounds extToGoal to vertices within that
     distance of the goal centre (the paper tries from every new vertex; that
     is ``inf`` here), because a long exploratory horizon costs ~0.2 ms per
@@ -210,6 +219,9 @@ class CBFRRTstar(ob.Planner):
         # (counted over the tree's life), which makes runs reproducible bit for
         # bit whatever the machine's speed (a time limit cannot).
         "max_iterations": ParamSpec(0, 0, 10**12, "0:100:100000", kind="int"),
+        # RRT*-Smart style path optimisation (not in the paper; cbf_ompl.shortcut).
+        "path_shortcut": ParamSpec(False, suggested="0,1", kind="bool"),
+        "shortcut_max_steps": ParamSpec(400, 1, 100000, "100:50:2000", kind="int"),
         # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.sampler.
         "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
         "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),
@@ -250,6 +262,7 @@ class CBFRRTstar(ob.Planner):
         self.iteration_hook: Callable[[CBFRRTstar], None] | None = None
         self._explore: ExploratorySteering | None = None
         self._exact: ExactSteering | None = None
+        self._shortcutter: PathShortcutter | None = None
         self._vss: Any = None
         self._rng: np.random.Generator | None = None
         self._reset_tree()
@@ -271,6 +284,11 @@ class CBFRRTstar(ob.Planner):
             if value not in spec.choices:
                 raise ParameterError(key, value, f"must be one of {list(spec.choices)}")
             v: Any = str(value)
+        elif spec.kind == "bool":
+            # OMPL's boolean parameters are 0/1; floats and strings are refused.
+            if not isinstance(value, (bool, int, np.bool_, np.integer)) or value not in (0, 1):
+                raise ParameterError(key, value, "must be a bool (or 0/1)")
+            v = bool(value)
         else:
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
                 raise ParameterError(key, value, "must be a number")
@@ -293,6 +311,7 @@ class CBFRRTstar(ob.Planner):
         # Steering objects carry the parameters; rebuild them lazily.
         self._explore = None
         self._exact = None
+        self._shortcutter = None
         if key.startswith("sampler_"):
             self._vss = None
 
@@ -389,9 +408,17 @@ class CBFRRTstar(ob.Planner):
         self.progress: list[dict[str, float]] = []
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
         self._reported: tuple[bool, float] | None = None
+        #: Shortcuts applied (path_shortcut); counted apart from :attr:`rewires`.
+        self.shortcuts = 0
+        # Best cost when the last shortcut walk ended; a walk runs again only
+        # once the best path has improved since (failed pairs are cached).
+        self._shortcut_cost = math.inf
+        if getattr(self, "_shortcutter", None) is not None:
+            self._shortcutter.clear()
 
     def _ensure_steering(self) -> None:
-        if self._explore is not None and self._exact is not None:
+        shortcut = bool(self._values["path_shortcut"])
+        if self._explore is not None and self._exact is not None and (self._shortcutter is not None or not shortcut):
             return
         v = self._values
         common: dict[str, Any] = dict(
@@ -412,6 +439,22 @@ class CBFRRTstar(ob.Planner):
             scalar_rows=_EXACT_SCALAR_ROWS,
             **common,
         )
+        self._shortcutter = None
+        if shortcut:
+            # A shortcut can span the whole path, hence its own step budget.
+            self._shortcutter = PathShortcutter(
+                ExactSteering(
+                    self.robot,
+                    barriers,
+                    max_steps=v["shortcut_max_steps"],
+                    tolerance=v["exact_tolerance"],
+                    clf_rate=v["clf_rate"],
+                    reference=v["exact_reference"],
+                    scalar_rows=_EXACT_SCALAR_ROWS,
+                    **common,
+                ),
+                cost_eps=_COST_EPS,
+            )
 
     # ------------------------------------------------------------ statistics
 
@@ -465,6 +508,7 @@ class CBFRRTstar(ob.Planner):
             "first_solution_iteration": self.first_solution_iteration,
             "qp_solves": self.qp_solves,
             "rewires": self.rewires,
+            "shortcuts": self.shortcuts,
             "goal_trajectories": len(self.goal_trajectories),
             "sampler_adaptations": self.sampler_adaptations,
             "sampler_kl": self.sampler_kl,
@@ -580,14 +624,24 @@ class CBFRRTstar(ob.Planner):
         t0 = time.perf_counter()
         base = self._solve_time
         last_progress = -math.inf
+        recorded_cost = self.progress[-1]["best_cost"] if self.progress else math.inf
         max_it = int(self._values["max_iterations"])
         while not ptc() and (max_it == 0 or self.iterations < max_it):
             now = time.perf_counter()
             if now - last_progress >= _PROGRESS_PERIOD:
                 last_progress = now
                 self._record_progress(base + now - t0)
+                recorded_cost = self.best_cost
             self._iterate(ptc, base + now - t0)
+            if self._shortcutter is not None and not ptc():
+                self._shortcut_best_path(ptc)
             self.iterations += 1
+            # Improvements are also recorded when they happen, so time-to-cost
+            # figures are not rounded up to the next progress period.
+            best = self.best_cost
+            if best < recorded_cost - _COST_EPS:
+                recorded_cost = best
+                self._record_progress(base + time.perf_counter() - t0)
             if self.iteration_hook is not None:
                 self.iteration_hook(self)
         self._solve_time = base + time.perf_counter() - t0
@@ -677,9 +731,29 @@ class CBFRRTstar(ob.Planner):
                     c = cost_new + float(ex.arc_length[k])
                     if c < self._cost[j] - _COST_EPS:
                         self._reparent(j, i_new, c, _edge(ex, int(k)), float(ex.arc_length[k]))
+                        self.rewires += 1
 
         if not ptc():
             self._extend_to_goal(i_new, elapsed, ptc)
+
+    def _shortcut_best_path(self, ptc: Any) -> None:
+        """Shortcut the best path once it has improved since the last walk (``path_shortcut``)."""
+        assert self._shortcutter is not None
+        g = self._goal_indices()
+        if not len(g):
+            return
+        best = int(g[np.argmin(self._cost[g])])
+        if self._cost[best] >= self._shortcut_cost - _COST_EPS:
+            return
+        n = self._n
+        found = self._shortcutter.shortcuts(np.asarray(self._chain(best)), self._X[:n], self._cost[:n], ptc)
+        # Walk order: each later vertex is an ancestor of the earlier ones.
+        for sc in found:
+            self._reparent(sc.vertex, sc.parent, sc.cost, sc.edge, sc.arc)
+        self.shortcuts += len(found)
+        self._shortcut_cost = float(self._cost[best])
+        if found:
+            self._record_goal_trajectory(best)
 
     def _sample(self) -> FloatArray:
         rng = self._rng
@@ -747,6 +821,10 @@ class CBFRRTstar(ob.Planner):
             self.first_solution_time = elapsed
             self.first_solution_vertices = self._n
             self.first_solution_iteration = self.iterations
+        self._record_goal_trajectory(g)
+
+    def _record_goal_trajectory(self, g: int) -> None:
+        """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it."""
         states = self._dense_states(g)
         gt = GoalTrajectory(states, float(self._cost[g]), g)
         self.goal_trajectories.append(gt)
@@ -805,7 +883,6 @@ class CBFRRTstar(ob.Planner):
             v = stack.pop()
             self._cost[v] += delta
             stack.extend(self._children[v])
-        self.rewires += 1
 
     def _chain(self, i: int) -> list[int]:
         out = []

@@ -106,7 +106,7 @@ class PlannerSpec:
         return planner
 
 
-def _ours(adaptive: bool, rewire: bool) -> Callable[[Any, Scene, Robot], Any]:
+def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, Robot], Any]:
     def factory(si: Any, scene: Scene, robot: Robot) -> Any:
         # Imported here: the planner pulls in the steering and QP stack,
         # which listing names or building stock planners does not need.
@@ -118,7 +118,7 @@ def _ours(adaptive: bool, rewire: bool) -> Callable[[Any, Scene, Robot], Any]:
             # The planner draws from si.allocValidStateSampler() in setup();
             # installing the cross-entropy sampler is what makes it adaptive.
             sampler.install(si, robot)
-        return CBFRRTstar(si, scene, robot, adaptive=adaptive, rewire=rewire)
+        return CBFRRTstar(si, scene, robot, adaptive=adaptive, rewire=rewire, **params)
 
     return factory
 
@@ -159,6 +159,27 @@ _SPECS: tuple[PlannerSpec, ...] = (
         "AdaptiveCBFRRTstar",
         _ours(True, True),
         "Adaptive CBF-RRT* (ours)",
+    ),
+    # The same planners with RRT*-Smart style path shortcutting (not in the paper).
+    PlannerSpec(
+        "cbf-rrtstar-shortcut",
+        "geometric",
+        True,
+        False,
+        True,
+        "CBFRRTstarShortcut",
+        _ours(False, True, path_shortcut=True),
+        "CBF-RRT* (ours) with path shortcutting",
+    ),
+    PlannerSpec(
+        "adaptive-cbf-rrtstar-shortcut",
+        "geometric",
+        True,
+        False,
+        True,
+        "AdaptiveCBFRRTstarShortcut",
+        _ours(True, True, path_shortcut=True),
+        "Adaptive CBF-RRT* (ours) with path shortcutting",
     ),
     PlannerSpec(
         "control-rrt", "control", False, False, False, "ControlRRT", _stock(oc.RRT), "OMPL oc.RRT, plain propagator"

@@ -25,6 +25,8 @@ EXPECTED_NAMES = [
     "cbf-rrt",
     "cbf-rrtstar",
     "adaptive-cbf-rrtstar",
+    "cbf-rrtstar-shortcut",
+    "adaptive-cbf-rrtstar-shortcut",
     "control-rrt",
     "cbf-control-rrt",
     "cbf-rrtstar-control",

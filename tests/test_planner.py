@@ -244,6 +244,38 @@ def test_rewiring_never_raises_costs_and_costs_are_arc_sums() -> None:
         assert_polyline_free(scene, planner.edge_trajectory(i)[0][:, :2], resolution=5e-3)
 
 
+def test_path_shortcut_keeps_the_tree_consistent_and_only_lowers_costs() -> None:
+    ou.RNG.setSeed(5)
+    ss, planner, scene, robot = make_og("paper", "unicycle", path_shortcut=True, max_iterations=250)
+    assert planner.getPathShortcut() is True
+    last: list[np.ndarray] = [np.zeros(0)]
+    raised: list[int] = []
+
+    def hook(p: CBFRRTstar) -> None:
+        now = p.tree_costs()
+        raised.extend(np.flatnonzero(now[: len(last[0])] > last[0] + 1e-12).tolist())
+        last[0] = now
+
+    planner.iteration_hook = hook
+    ss.solve(60.0)
+    assert planner.iterations == 250 and not raised
+    assert planner.shortcuts > 0, "expected the walk to shorten the first paths"
+    assert planner.statistics()["shortcuts"] == planner.shortcuts
+    check_tree_costs(planner)
+    states = planner.solution_states()
+    assert states is not None
+    assert_polyline_free(scene, states[:, :2], resolution=5e-3)
+    # Improvements are recorded as they happen: the series ends at the best cost.
+    costs = [p["best_cost"] for p in planner.progress]
+    assert costs == sorted(costs, reverse=True) and costs[-1] == planner.best_cost
+    # Same seed, same tree.
+    ou.RNG.setSeed(5)
+    ss2, planner2, _, _ = make_og("paper", "unicycle", path_shortcut=True, max_iterations=250)
+    ss2.solve(60.0)
+    assert np.array_equal(planner2.tree_states(), planner.tree_states())
+    assert np.array_equal(planner2.tree_costs(), planner.tree_costs())
+
+
 def test_rrt_never_rewires() -> None:
     ou.RNG.setSeed(4)
     ss, planner, _, _ = make_og("clutter", "unicycle", rewire=False)
@@ -370,6 +402,10 @@ def test_parameters() -> None:
         ("qp_backend", "nope"),
         ("alpha1", 50.0),  # alpha1 * dt > 1 for the unicycle
         ("no_such_param", 1.0),
+        ("path_shortcut", 2),
+        ("path_shortcut", 0.5),
+        ("path_shortcut", "yes"),
+        ("shortcut_max_steps", 0),
     ]
     for key, value in bad:
         with pytest.raises(ParameterError) as err:
