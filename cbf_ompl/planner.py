@@ -408,6 +408,7 @@ class CBFRRTstar(ob.Planner):
         self.progress: list[dict[str, float]] = []
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
         self._reported: tuple[bool, float] | None = None
+        self._reported_path: Any = None
         #: Shortcuts applied (path_shortcut); counted apart from :attr:`rewires`.
         self.shortcuts = 0
         # Best cost when the last shortcut walk ended; a walk runs again only
@@ -639,11 +640,18 @@ class CBFRRTstar(ob.Planner):
             # Improvements are also recorded when they happen, so time-to-cost
             # figures are not rounded up to the next progress period.
             best = self.best_cost
-            if best < recorded_cost - _COST_EPS:
+            improved = best < recorded_cost - _COST_EPS
+            if improved:
                 recorded_cost = best
                 self._record_progress(base + time.perf_counter() - t0)
+                # Rewiring and shortcuts lower costs without a new goal leaf;
+                # the problem definition gets the better path at once.
+                self._report()
             if self.iteration_hook is not None:
                 self.iteration_hook(self)
+            if improved and self._cost_threshold_met():
+                log.info("%s: cost threshold met at cost %.4f", self.getName(), best)
+                break
         self._solve_time = base + time.perf_counter() - t0
         self._record_progress(self._solve_time)
         return self._report()
@@ -735,6 +743,24 @@ class CBFRRTstar(ob.Planner):
 
         if not ptc():
             self._extend_to_goal(i_new, elapsed, ptc)
+
+    def _cost_threshold_met(self) -> bool:
+        """Whether the reported path satisfies the objective's cost threshold (as og.RRTstar stops).
+
+        The tree's cost is the reference point's arc length; it equals the
+        path-length objective for the single integrator and the unicycle
+        setups and bounds it from below otherwise, so the objective's own
+        cost of the reported path decides.
+        """
+        pdef = self.getProblemDefinition()
+        path = self._reported_path
+        if path is None or self._reported is None or self._reported[0] or not pdef.hasOptimizationObjective():
+            return False
+        obj = pdef.getOptimizationObjective()
+        if not obj.isSatisfied(ob.Cost(self.best_cost)):
+            return False
+        geometric = path.asGeometric() if self._is_control else path
+        return bool(obj.isSatisfied(geometric.cost(obj)))
 
     def _shortcut_best_path(self, ptc: Any) -> None:
         """Shortcut the best path once it has improved since the last walk (``path_shortcut``)."""
@@ -929,6 +955,7 @@ class CBFRRTstar(ob.Planner):
             pdef.clearSolutionPaths()
             pdef.addSolutionPath(path, approx, diff, self.getName())
             self._reported = (approx, key)
+            self._reported_path = path
             log.debug("%s: reported %s solution, key %.4f", self.getName(), "approximate" if approx else "exact", key)
         return ob.PlannerStatus(True, bool(self._reported[0] if self._reported is not None else approx))
 

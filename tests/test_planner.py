@@ -531,3 +531,32 @@ def test_benchmark_next_to_rrtstar(tmp_path, monkeypatch) -> None:
     assert (tmp_path / "bench.log").stat().st_size > 0
     del b
     gc.collect()
+
+
+@pytest.mark.parametrize("control", [False, True])
+def test_stops_once_the_objectives_cost_threshold_is_met(control: bool) -> None:
+    # As og.RRTstar does: a satisfied threshold ends solve() before the time or iteration limit.
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    ss = make_control_setup(scene, robot) if control else make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=3000)
+    ss.setPlanner(planner)
+    pdef = ss.getProblemDefinition()
+    obj = pdef.getOptimizationObjective()
+    straight = math.dist(scene.start[:2], scene.goal) - scene.goal_radius
+    threshold = 1.25 * straight
+    obj.setCostThreshold(ob.Cost(threshold))
+    ou.RNG.setSeed(3)
+    assert ss.solve(60.0)
+    assert pdef.hasExactSolution()
+    assert planner.iterations < 3000, "the threshold should have stopped the run"
+    assert planner.best_cost <= threshold
+    path = pdef.getSolutionPath()
+    geometric = path.asGeometric() if control else path
+    assert obj.isSatisfied(geometric.cost(obj))
+    # Without a threshold the same seed runs to the iteration limit.
+    obj.setCostThreshold(ob.Cost(0.0))
+    planner.clear()
+    ou.RNG.setSeed(3)
+    planner.max_iterations = 200
+    ss.solve(60.0)
+    assert planner.iterations == 200
