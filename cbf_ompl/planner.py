@@ -427,35 +427,25 @@ class CBFRRTstar(ob.Planner):
         )
         barriers = self.scene.barriers()
         self._explore = ExploratorySteering(self.robot, barriers, **common)
-        self._exact = ExactSteering(
-            self.robot,
-            barriers,
-            max_steps=v["exact_max_steps"],
-            tolerance=v["exact_tolerance"],
-            clf_rate=v["clf_rate"],
-            reference=v["exact_reference"],
-            # Near sets run row by row on the plain-float kernel, which is
-            # faster than lockstep numpy at these sizes and lets each reached
-            # row tighten the bound that prunes the rest.
-            scalar_rows=_EXACT_SCALAR_ROWS,
-            **common,
-        )
-        self._shortcutter = None
-        if shortcut:
-            # A shortcut can span the whole path, hence its own step budget.
-            self._shortcutter = PathShortcutter(
-                ExactSteering(
-                    self.robot,
-                    barriers,
-                    max_steps=v["shortcut_max_steps"],
-                    tolerance=v["exact_tolerance"],
-                    clf_rate=v["clf_rate"],
-                    reference=v["exact_reference"],
-                    scalar_rows=_EXACT_SCALAR_ROWS,
-                    **common,
-                ),
-                cost_eps=_COST_EPS,
+
+        def exact(max_steps: int) -> ExactSteering:
+            return ExactSteering(
+                self.robot,
+                barriers,
+                max_steps=max_steps,
+                tolerance=v["exact_tolerance"],
+                clf_rate=v["clf_rate"],
+                reference=v["exact_reference"],
+                # Near sets run row by row on the plain-float kernel, which is
+                # faster than lockstep numpy at these sizes and lets each
+                # reached row tighten the bound that prunes the rest.
+                scalar_rows=_EXACT_SCALAR_ROWS,
+                **common,
             )
+
+        self._exact = exact(v["exact_max_steps"])
+        # A shortcut can span the whole path, hence its own step budget.
+        self._shortcutter = PathShortcutter(exact(v["shortcut_max_steps"]), _COST_EPS) if shortcut else None
 
     # ------------------------------------------------------------ statistics
 
