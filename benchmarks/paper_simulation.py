@@ -121,10 +121,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--robot", default="unicycle")
+    parser.add_argument(
+        "--planners",
+        default=",".join(PLANNERS),
+        help=f"comma-separated registry names (default: the paper's comparison, {','.join(PLANNERS)}); "
+        "e.g. add cbf-rrtstar-shortcut,adaptive-cbf-rrtstar-shortcut",
+    )
     args = parser.parse_args(argv)
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     summary = run_benchmark(
-        ["paper"], args.robot, list(PLANNERS), args.runs, args.time, args.out, jobs=args.jobs, seed=args.seed
+        ["paper"], args.robot, planners, args.runs, args.time, args.out, jobs=args.jobs, seed=args.seed
     )
     text = markdown(table(Path(summary["database"])))
     (args.out / "paper_table.md").write_text(text, encoding="utf-8")
