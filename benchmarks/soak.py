@@ -1,7 +1,7 @@
 """Soak test: many short planner runs, counting crashes, hangs and unsafe states.
 
 Runs our planners (``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``,
-``cbf-rrtstar-control``) on every built-in scene and every robot the scene
+their ``-shortcut`` variants and ``cbf-rrtstar-control``) on every built-in scene and every robot the scene
 accepts, with random seeds and random short time budgets, in one or two
 worker processes. Every returned path (exact or approximate) is checked by
 the independent verifier :func:`cbf_ompl.verify.verify_path`.
@@ -48,7 +48,14 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
 
-PLANNERS = ("cbf-rrt", "cbf-rrtstar", "adaptive-cbf-rrtstar", "cbf-rrtstar-control")
+PLANNERS = (
+    "cbf-rrt",
+    "cbf-rrtstar",
+    "adaptive-cbf-rrtstar",
+    "cbf-rrtstar-shortcut",
+    "adaptive-cbf-rrtstar-shortcut",
+    "cbf-rrtstar-control",
+)
 
 
 def rss_mb() -> float:
