@@ -18,6 +18,13 @@ termination rules. The results agree with the batched path up to floating
 point rounding (the formulas are the same, the order of a few operations is
 not); the tests compare the two.
 
+**Fused loops.** For the unicycle and the single integrator,
+:meth:`ScalarKernel.explore` and :meth:`ScalarKernel.exact` run their step
+loop in :func:`cbf_ompl.fused_step.run_first_order`, which writes the
+robot's scalar model, the rows and the gate out inline; its results are
+bit-identical to the generic loop below (``fused=False``), only with fewer
+calls per step.
+
 **Barrier culling.** Before a run the kernel drops every barrier that
 provably plays no part in it. With :math:`S` the robot's bound on the
 reference point's speed (:meth:`~cbf_ompl.robots.base.Robot.ref_speed_bound`),
@@ -58,6 +65,7 @@ from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
+from .fused_step import fused_model, run_first_order
 from .robots.base import FloatArray, Robot
 from .status import SteerStatus
 
@@ -121,6 +129,11 @@ class ScalarKernel:
         Try the closed-form box optimum (:mod:`cbf_ompl.box_qp`) before
         DAQP when the robot describes its rows as a rotated box; the results
         are the same up to rounding either way.
+    fused
+        Run exploratory and exact steering of the unicycle and the single
+        integrator with the fused loop of :mod:`cbf_ompl.fused_step`
+        (bit-identical results, fewer calls per step); False keeps the
+        generic loop, which every robot with a scalar model can use.
     """
 
     def __init__(
@@ -137,6 +150,7 @@ class ScalarKernel:
         max_backtracks: int,
         cull: bool = True,
         box_frames: bool = True,
+        fused: bool = True,
     ) -> None:
         self.robot = robot
         self.dt = dt
@@ -165,6 +179,9 @@ class ScalarKernel:
         self._sense2 = np.zeros(64, dtype=c_int)
         self._H3 = np.diag([2.0, 2.0, 2.0 * slack_weight])
         self.box_frames = box_frames
+        self.fused = fused
+        # Which fused loop fits the robot (None: only the generic loop).
+        self._fused_model = fused_model(robot)
         speed = robot.ref_speed_bound() if robot.relative_degree == 1 else None
         self.ref_speed: float | None = speed if cull and speed is not None and margin >= 0.0 else None
         self._cull_radius = [self._ellipse_cull_radius(c) for c in self.ellipses]
@@ -646,6 +663,8 @@ class ScalarKernel:
             return traj
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
+        if self.fused and self._fused_model is not None:
+            return run_first_order(self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=False)
         mid = 0.5 * (steps - 1)
         for k in range(steps):
             if stop is not None and stop():
@@ -732,6 +751,13 @@ class ScalarKernel:
             return traj
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
+        if self.fused and self._fused_model is not None:
+            # Neither fused robot's CLF uses the reference rollout (clf_tracks_reference is False).
+            return run_first_order(
+                self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=True, target=tgt, max_steps=max_steps,
+                tolerance=tolerance, stall_steps=stall_steps, arc_limit=arc_limit, track_plan=track_plan,
+                progress_window=progress_window, best=best,
+            )
         mid = 0.5 * (steps - 1)
         K = 0 if ref is None else len(ref) - 1
         ref_rows: list[State] = [] if ref is None else [tuple(r) for r in ref.tolist()]
