@@ -228,7 +228,16 @@ class CBFRRTstar(ob.Planner):
         "sampler_bandwidth": ParamSpec(0.5, 0.0, math.inf, "0.05:0.05:3.0", open_low=True),
         "sampler_n_v": ParamSpec(5, 1, 100000, "1:1:50", kind="int"),
         "sampler_kl_threshold": ParamSpec(0.1, 0.0, math.inf, "0.01:0.01:1.0", open_low=True),
-        "sampler_density_probability": ParamSpec(0.5, 0.0, 1.0, "0.0:0.1:1.0"),
+        # 0.3, not Algorithm 2's 0.5 (documented deviation): with the density
+        # following the elite set for the whole run (sampler_freeze False), a
+        # 0.5 share locked 3 of 10 paper-scene runs into a worse homotopy class;
+        # 0.3 kept the uniform share large enough to find the best class.
+        "sampler_density_probability": ParamSpec(0.3, 0.0, 1.0, "0.0:0.1:1.0"),
+        # The paper's optDensityFlag (KL test freezes the density). Off by
+        # default (documented deviation): it fired at |G| = 10-15 on a single
+        # early elite trajectory; see cbf_ompl.sampler. Used in "persistent"
+        # mode; "literal" mode always freezes, as Algorithm 2 reads.
+        "sampler_freeze": ParamSpec(False, suggested="0,1", kind="bool"),
         "sampler_mode": ParamSpec(
             "persistent", kind="str", suggested="persistent,literal", choices=("persistent", "literal")
         ),
@@ -374,6 +383,7 @@ class CBFRRTstar(ob.Planner):
                 kl_threshold=v["sampler_kl_threshold"],
                 density_probability=v["sampler_density_probability"],
                 mode=v["sampler_mode"],
+                freeze=bool(v["sampler_freeze"]) or v["sampler_mode"] == "literal",
                 check_ompl_validity=False,
             )
         self._vss = vss

@@ -112,12 +112,10 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
         # which listing names or building stock planners does not need.
         from .planner import CBFRRTstar
 
-        if adaptive:
-            from . import sampler
-
-            # The planner draws from si.allocValidStateSampler() in setup();
-            # installing the cross-entropy sampler is what makes it adaptive.
-            sampler.install(si, robot)
+        # No sampler is installed on si: the adaptive planner then builds its
+        # cross-entropy sampler from its own sampler_* parameters, so registry
+        # runs (bench, plan, demo) use the same defaults as a planner built
+        # by hand.
         return CBFRRTstar(si, scene, robot, adaptive=adaptive, rewire=rewire, **params)
 
     return factory

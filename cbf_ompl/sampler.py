@@ -82,6 +82,19 @@ give exactly 0. When it falls below ``kl_threshold`` the estimate is frozen:
 ``converged`` becomes True, further trajectories are still counted but no
 longer change the estimate or the history.
 
+``freeze=False`` (documented deviation from the paper; the planner's
+default) never sets ``converged``: the estimate keeps following the elite
+set as :math:`\mathcal{G}` grows, and the KL divergence is still computed and
+recorded. Reason: with :math:`\varrho = 0.1` and :math:`n_v = 5` the first
+estimates are built from the single best trajectory, and when that
+trajectory is still the best at the next estimate the two estimates are
+identical, so KL = 0 and the test freezes the density on one early, costly
+trajectory (on the ``paper`` scene: at :math:`|\mathcal{G}| = 10`-15, a few
+hundred iterations after the first solution, on 21-28 m paths, often in a
+worse homotopy class than the optimum at about 17.5 m). The frozen density
+then spends its share of samples refining that corridor for the rest of
+the run.
+
 Algorithm 2 and ``mode``
 ------------------------
 Read literally, Algorithm 2 re-estimates and returns a sample of
@@ -400,6 +413,7 @@ class CrossEntropyEstimator:
         mode: str = "persistent",
         validity: Validity | None = None,
         max_tries: int = 20,
+        freeze: bool = True,
     ) -> None:
         self.low: FloatArray = np.asarray(low, dtype=float).reshape(-1)
         self.high: FloatArray = np.asarray(high, dtype=float).reshape(-1)
@@ -431,6 +445,9 @@ class CrossEntropyEstimator:
             raise ParameterError("validity", validity, "must be a callable (N, n) -> (N,) bool, or None")
         self.validity = validity
         self.max_tries = _check_int("max_tries", max_tries, 1)
+        if not isinstance(freeze, (bool, np.bool_)):
+            raise ParameterError("freeze", freeze, "must be True or False")
+        self.freeze = bool(freeze)
 
         self._trajectories: list[FloatArray] = []  # discretised, (e, n) each
         self._costs: list[float] = []
@@ -502,7 +519,7 @@ class CrossEntropyEstimator:
         self.history.append(
             Adaptation(points, new.weights, self.bandwidth.copy(), kl, self.num_goal_trajectories, gamma, len(elite))
         )
-        if kl is not None and kl < self.kl_threshold:
+        if self.freeze and kl is not None and kl < self.kl_threshold:
             self.converged = True
         _log.debug(
             "CE estimate %d: |G|=%d, %d elite (gamma=%.4g), KL=%s, converged=%s",
@@ -680,6 +697,10 @@ class CrossEntropySampler(ob.ValidStateSampler):
         ``lambda q: scene.is_free(q[:, :2])``); rejected draws are redrawn.
     max_tries
         Redraw rounds for out-of-bounds or invalid draws, default 20.
+    freeze
+        Whether the KL test may freeze the estimate (the paper's
+        ``optDensityFlag``), default True; False keeps re-estimating every
+        ``n_v`` goal trajectories for the whole run (see the module docstring).
     check_ompl_validity
         Whether :meth:`sample`/:meth:`sampleNear` also require
         ``si.isValid`` (the ``ValidStateSampler`` contract that PRM relies
@@ -711,6 +732,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
         validity: Validity | None = None,
         max_tries: int = 20,
         check_ompl_validity: bool = True,
+        freeze: bool = True,
     ) -> None:
         super().__init__(si)
         self.si_ = si  # the C++ protected si_ is not reachable from Python
@@ -727,7 +749,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
             low, high, robot.angle_indices, self.rng,
             rho=rho, points_per_trajectory=points_per_trajectory, bandwidth=bandwidth, n_v=n_v,
             kl_threshold=kl_threshold, kl_samples=kl_samples, density_probability=density_probability,
-            mode=mode, validity=validity, max_tries=max_tries,
+            mode=mode, validity=validity, max_tries=max_tries, freeze=freeze,
         )
         self.check_ompl_validity = bool(check_ompl_validity)
         #: Calls of :meth:`sample` and :meth:`sampleNear` (e.g. by PRM).

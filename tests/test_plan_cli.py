@@ -230,3 +230,15 @@ def test_demo_compares_adaptive_cbf_rrtstar_with_rrtstar(tmp_path: Path) -> None
     assert summary["planners"]["Adaptive CBF-RRT*"]["qp_solves"] > 0
     with pytest.raises(ParameterError, match="time_limit"):
         run_demo(out, time_limit=-1.0)
+
+
+def test_registry_adaptive_planner_uses_its_own_sampler_parameters() -> None:
+    # The registry must not install a sampler with other defaults than the planner's.
+    from cbf_ompl import load_scene, make_robot
+    from cbf_ompl.planners import build
+
+    ss, planner = build("adaptive-cbf-rrtstar", load_scene("paper"), make_robot("unicycle"))
+    ss.setup()
+    est = planner.sampler.estimator
+    assert est.freeze is planner.sampler_freeze is False
+    assert est.density_probability == planner.sampler_density_probability

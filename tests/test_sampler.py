@@ -135,6 +135,47 @@ def test_kl_through_sampler_and_convergence_freezes() -> None:
     assert (np.abs(x[:, 1] - 4.0) < 1.5).mean() > 0.65
 
 
+def test_without_freeze_the_estimate_keeps_following_the_elite_set() -> None:
+    # The same sequence as above: KL ~ 0 at the third estimate is recorded,
+    # but with freeze=False it does not freeze; a better trajectory moves it.
+    si, robot = _si()
+    s = CrossEntropySampler(si, robot, seed=1, rho=0.1, n_v=2, kl_threshold=0.1, freeze=False)
+    for y, c in ((1.0, 10.0), (5.0, 20.0), (4.0, 5.0), (3.0, 30.0), (2.0, 40.0), (5.5, 50.0)):
+        s.add_goal_trajectory(_line(y), c)
+    assert s.adaptations == 3 and abs(s.last_kl) < 0.02 and not s.converged
+    before = s.estimator.estimate
+    s.add_goal_trajectory(_line(1.0), 1.0)
+    s.add_goal_trajectory(_line(2.0), 60.0)
+    assert s.adaptations == 4 and s.estimator.estimate is not before and not s.converged
+    assert s.last_kl > 0.1
+    x = s.sample_array(1000)
+    assert (np.abs(x[:, 1] - 1.0) < 1.0).mean() > 0.4
+
+
+def test_planner_sampler_freeze_and_density_share_reach_the_sampler() -> None:
+    from cbf_ompl import load_scene
+    from cbf_ompl.planner import CBFRRTstar
+    from cbf_ompl.setups import make_geometric_setup
+
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, adaptive=True)
+    assert planner.sampler_freeze is False and planner.sampler_density_probability == 0.3
+    ss.setPlanner(planner)
+    ss.setup()
+    est = planner.sampler.estimator
+    assert est.freeze is False and est.density_probability == 0.3
+    # A sampler_ parameter drops the sampler; the planner's setup() makes a new one.
+    planner.sampler_freeze = True
+    planner.setup()
+    assert planner.sampler.estimator.freeze is True
+    # Algorithm 2 read literally always freezes.
+    planner.sampler_freeze = False
+    planner.sampler_mode = "literal"
+    planner.setup()
+    assert planner.sampler.estimator.freeze is True
+
+
 def test_density_only_samples_near_elite_points() -> None:
     si, robot = _si()
     sigma = 0.3
@@ -264,6 +305,7 @@ def test_literal_mode_samples_density_only_on_reestimate_calls() -> None:
         ("mode", "sometimes"),
         ("seed", -3),
         ("validity", 3),
+        ("freeze", "no"),
     ],
 )
 def test_invalid_parameters_raise(field: str, value: object) -> None:
