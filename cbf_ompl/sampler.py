@@ -359,7 +359,8 @@ class Adaptation:
     Attributes
     ----------
     points, weights
-        Elite configurations ``(m, n)`` and their weights ``(m,)``.
+        Elite configurations ``(m, n)`` and their weights ``(m,)``; empty
+        (``m = 0``) past the estimator's ``history_arrays`` first estimates.
     bandwidth
         ``(n,)`` kernel bandwidth.
     kl
@@ -392,8 +393,16 @@ class CrossEntropyEstimator:
         Angular components (wrapped into ``[-pi, pi)``).
     rng
         The generator every random draw uses.
-    rho, points_per_trajectory, bandwidth, n_v, kl_threshold, kl_samples, density_probability, mode, validity, max_tries
+    rho, points_per_trajectory, bandwidth, n_v, kl_threshold, kl_samples, density_probability, mode, validity, max_tries, freeze
         See :class:`CrossEntropySampler`.
+    history_arrays
+        :attr:`history` keeps the elite points and weights of the first
+        ``history_arrays`` estimates (default 10; the adaptation figure shows
+        the first six); later entries keep their scalars (KL, :math:`|\\mathcal{G}|`,
+        threshold, elite count) with empty arrays. Without the freeze the
+        estimates go on for the whole run and the elite set grows with
+        :math:`|\\mathcal{G}|`, so keeping every array would hold
+        :math:`O(|\\mathcal{G}|^2)` points.
     """
 
     def __init__(
@@ -414,6 +423,7 @@ class CrossEntropyEstimator:
         validity: Validity | None = None,
         max_tries: int = 20,
         freeze: bool = True,
+        history_arrays: int = 10,
     ) -> None:
         self.low: FloatArray = np.asarray(low, dtype=float).reshape(-1)
         self.high: FloatArray = np.asarray(high, dtype=float).reshape(-1)
@@ -445,6 +455,7 @@ class CrossEntropyEstimator:
             raise ParameterError("validity", validity, "must be a callable (N, n) -> (N,) bool, or None")
         self.validity = validity
         self.max_tries = _check_int("max_tries", max_tries, 1)
+        self.history_arrays = _check_int("history_arrays", history_arrays, 0)
         if not isinstance(freeze, (bool, np.bool_)):
             raise ParameterError("freeze", freeze, "must be True or False")
         self.freeze = bool(freeze)
@@ -516,8 +527,14 @@ class CrossEntropyEstimator:
         self._estimated_at = self.num_goal_trajectories
         self._pending = False
         gamma = float(costs[elite].max())
+        if len(self.history) < self.history_arrays:
+            kept_points, kept_weights = points, new.weights
+        else:
+            kept_points, kept_weights = np.empty((0, self.dim)), np.empty(0)
         self.history.append(
-            Adaptation(points, new.weights, self.bandwidth.copy(), kl, self.num_goal_trajectories, gamma, len(elite))
+            Adaptation(
+                kept_points, kept_weights, self.bandwidth.copy(), kl, self.num_goal_trajectories, gamma, len(elite)
+            )
         )
         if self.freeze and kl is not None and kl < self.kl_threshold:
             self.converged = True

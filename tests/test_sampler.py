@@ -152,6 +152,25 @@ def test_without_freeze_the_estimate_keeps_following_the_elite_set() -> None:
     assert (np.abs(x[:, 1] - 1.0) < 1.0).mean() > 0.4
 
 
+def test_history_keeps_arrays_of_the_first_estimates_only() -> None:
+    from cbf_ompl.sampler import CrossEntropyEstimator
+
+    est = CrossEntropyEstimator(
+        BOUNDS[:, 0].tolist() + [-math.pi], BOUNDS[:, 1].tolist() + [math.pi], (2,),
+        np.random.default_rng(0), n_v=1, freeze=False, history_arrays=4,
+    )
+    for k in range(12):
+        est.add(_line(1.0 + 0.3 * k), 10.0 + k)
+    assert len(est.history) == 12 and not est.converged
+    assert [len(a.points) > 0 for a in est.history] == [True] * 4 + [False] * 8
+    for a in est.history[4:]:
+        assert a.points.shape == (0, 3) and a.weights.shape == (0,) and a.kl is not None and a.num_elite >= 1
+    # Scalars are still recorded for every estimate.
+    assert [a.num_goal_trajectories for a in est.history] == list(range(1, 13))
+    with pytest.raises(ParameterError, match="history_arrays"):
+        CrossEntropyEstimator([0.0, 0.0], [1.0, 1.0], (), np.random.default_rng(0), history_arrays=-1)
+
+
 def test_planner_sampler_freeze_and_density_share_reach_the_sampler() -> None:
     from cbf_ompl import load_scene
     from cbf_ompl.planner import CBFRRTstar
