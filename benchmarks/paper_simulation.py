@@ -12,7 +12,8 @@ Planner Arena), then writes, into ``--out``:
 
 Regenerate the README's figure and table with::
 
-    /work/venv/bin/python benchmarks/paper_simulation.py --out results/paper --jobs 2
+    /work/venv/bin/python benchmarks/paper_simulation.py --out results/paper --jobs 2 \
+        --planners rrtstar,cbf-rrt,cbf-rrtstar,adaptive-cbf-rrtstar,cbf-rrtstar-shortcut,adaptive-cbf-rrtstar-shortcut
 
 A quick smoke test (seconds, not a reproduction)::
 

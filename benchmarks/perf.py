@@ -5,7 +5,8 @@
 2. ``first_solution``: Adaptive CBF-RRT*'s time to its first exact solution,
    median over ``--seeds`` seeds.
 3. ``time_to_cost``: og.RRTstar runs ``--rrt`` seconds; its best cost C and the
-   time it first came within 10% of C are recorded (RRT* polled every 10 ms);
+   time it first came within 10% of C are recorded (RRT* polled every 1 ms
+   for the first 0.2 s, then every 10 ms);
    Adaptive CBF-RRT* then runs on the same problem with the same seed, once
    as the paper has it and once with path shortcutting (``path_shortcut``),
    and the time it first gets within 10% of C is taken from its progress
@@ -113,7 +114,7 @@ TIME_TO_COST_VARIANTS: dict[str, dict[str, Any]] = {
 
 
 def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float, seeds: int) -> None:
-    """One JSON line per seed and variant plus the median ratios (og.RRTstar polled every 10 ms)."""
+    """One JSON line per seed and variant plus the median ratios (og.RRTstar polled every 1-10 ms)."""
     from ompl import geometric as og
     from ompl import util as ou
 
@@ -128,12 +129,13 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
         ss.setPlanner(rrt)
         obj = ss.getOptimizationObjective()
         ou.RNG.setSeed(seed)
-        # Repeated solve calls continue the search (GUIDE §1.2); 10 ms polls
-        # time RRT*'s improvements to within about 10 ms.
+        # Repeated solve calls continue the search (GUIDE §1.2). RRT* gets
+        # close to its best within tens of milliseconds, so it is polled every
+        # 1 ms for the first 0.2 s and every 10 ms after that.
         series: list[tuple[float, float]] = []
         t0 = time.perf_counter()
-        while time.perf_counter() - t0 < rrt_seconds:
-            ss.solve(0.01)
+        while (now := time.perf_counter() - t0) < rrt_seconds:
+            ss.solve(0.001 if now < 0.2 else 0.01)
             if ss.getProblemDefinition().hasExactSolution():
                 series.append((time.perf_counter() - t0, ss.getSolutionPath().cost(obj).value()))
         if not series:
