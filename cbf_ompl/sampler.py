@@ -84,8 +84,9 @@ longer change the estimate or the history.
 
 ``freeze=False`` (documented deviation from the paper; the planner's
 default) never sets ``converged``: the estimate keeps following the elite
-set as :math:`\mathcal{G}` grows, and the KL divergence is still computed and
-recorded. Reason: with :math:`\varrho = 0.1` and :math:`n_v = 5` the first
+set as :math:`\mathcal{G}` grows. The KL divergence is then a diagnostic,
+computed and recorded at estimates 2, 3, 5, 9, 17, ... (None in between),
+because each costs time proportional to :math:`|\mathcal{G}|`. Reason: with :math:`\varrho = 0.1` and :math:`n_v = 5` the first
 estimates are built from the single best trajectory, and when that
 trajectory is still the best at the next estimate the two estimates are
 identical, so KL = 0 and the test freezes the density on one early, costly
@@ -364,7 +365,8 @@ class Adaptation:
     bandwidth
         ``(n,)`` kernel bandwidth.
     kl
-        KL divergence from the previous estimate (None for the first one).
+        KL divergence from the previous estimate (None for the first one, and
+        for the estimates whose diagnostic KL was skipped without the freeze).
     num_goal_trajectories
         :math:`|\\mathcal{G}|` when the estimate was made.
     gamma
@@ -521,9 +523,21 @@ class CrossEntropyEstimator:
         points = np.concatenate([self._trajectories[i] for i in elite])
         point_costs = np.repeat(costs[elite], self.points_per_trajectory)
         new = CrossEntropyDensity(points, kde_weights(point_costs), self.bandwidth, self.angle_indices)
-        kl = None if self.estimate is None else new.kl_from(self.estimate, self.rng, self.kl_samples)
+        kl = None
+        if self.estimate is not None:
+            # Without the freeze the KL is only a diagnostic, and one costs
+            # O(|G|) (every elite point of two estimates at kl_samples draws),
+            # so it is evaluated at estimates 2, 3, 5, 9, 17, ... only: O(|G|)
+            # per run instead of O(|G|^2). The draws are made either way, so
+            # the random stream (and the run) does not depend on that choice.
+            j = len(self.history)  # estimates made so far (>= 1 here)
+            if self.freeze or j & (j - 1) == 0:
+                kl = new.kl_from(self.estimate, self.rng, self.kl_samples)
+            else:
+                new.draw(self.rng, self.kl_samples)
         self.estimate = new
-        self.last_kl = kl
+        if kl is not None:
+            self.last_kl = kl
         self._estimated_at = self.num_goal_trajectories
         self._pending = False
         gamma = float(costs[elite].max())

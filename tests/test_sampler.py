@@ -147,9 +147,31 @@ def test_without_freeze_the_estimate_keeps_following_the_elite_set() -> None:
     s.add_goal_trajectory(_line(1.0), 1.0)
     s.add_goal_trajectory(_line(2.0), 60.0)
     assert s.adaptations == 4 and s.estimator.estimate is not before and not s.converged
-    assert s.last_kl > 0.1
     x = s.sample_array(1000)
     assert (np.abs(x[:, 1] - 1.0) < 1.0).mean() > 0.4
+    # The diagnostic KL is evaluated at estimates 2, 3, 5, 9, ... only; last_kl keeps the last one.
+    for k in range(12):
+        s.add_goal_trajectory(_line(0.5 + 0.1 * k), 70.0 + k)
+    evaluated = [j + 1 for j, a in enumerate(s.history) if a.kl is not None]
+    assert evaluated == [2, 3, 5, 9] and s.adaptations == 10
+    assert s.last_kl == s.history[8].kl
+
+
+def test_skipping_the_diagnostic_kl_keeps_the_random_stream() -> None:
+    # Two estimators that differ only in evaluating every KL (freeze=True with
+    # an unreachable threshold) or a few (freeze=False) draw the same samples.
+    from cbf_ompl.sampler import CrossEntropyEstimator
+
+    def run(freeze: bool) -> np.ndarray:
+        est = CrossEntropyEstimator(
+            BOUNDS[:, 0].tolist() + [-math.pi], BOUNDS[:, 1].tolist() + [math.pi], (2,),
+            np.random.default_rng(5), n_v=1, freeze=freeze, kl_threshold=1e-300,
+        )
+        for k in range(9):
+            est.add(_line(1.0 + 0.4 * k), 10.0 - k)  # each one the new best: the estimate moves, KL > 0
+        return est.sample(50)[0]
+
+    assert np.array_equal(run(True), run(False))
 
 
 def test_history_keeps_arrays_of_the_first_estimates_only() -> None:
@@ -164,7 +186,7 @@ def test_history_keeps_arrays_of_the_first_estimates_only() -> None:
     assert len(est.history) == 12 and not est.converged
     assert [len(a.points) > 0 for a in est.history] == [True] * 4 + [False] * 8
     for a in est.history[4:]:
-        assert a.points.shape == (0, 3) and a.weights.shape == (0,) and a.kl is not None and a.num_elite >= 1
+        assert a.points.shape == (0, 3) and a.weights.shape == (0,) and a.num_elite >= 1
     # Scalars are still recorded for every estimate.
     assert [a.num_goal_trajectories for a in est.history] == list(range(1, 13))
     with pytest.raises(ParameterError, match="history_arrays"):
