@@ -531,22 +531,8 @@ def test_unicycle_cbf_qp_is_always_feasible(backend: str) -> None:
     the regression case the filter's closed-form box optimum meets every row,
     so even ProxQP's false infeasibility above does not reach the result.)
     """
-    from cbf_ompl.scene import Obstacle, Scene
-
-    robot = make_robot("unicycle")
-    # The regression case found by test_steering_safety (hypothesis).
-    scene = Scene(
-        bounds=((0.0, 6.0), (0.0, 6.0)),
-        obstacles=(Obstacle.ellipse((1.2864568700634929, 0.5), (1.2864568700634929, 0.5), 151.2907375796404),),
-        robot_radius=0.47178906172377044,
-        start=(0.0, 0.0),
-        goal=(6.0, 6.0),
-        goal_radius=0.5,
-    )
-    gains = ClassKGains(alpha1=12.0, alpha2=3.5582805812454206)
-    q = np.array([[0.3085646005538766, 1.683567122987427, 2.8039171666646174]])
-    u_ref = np.array([[0.570067054108449, 0.7844948385602751]])
-    filt = CbfQpFilter(robot, scene.barriers(), dt=DT, gains=gains, backend=backend)
+    robot, regression_barriers, gains, q, u_ref = _proxqp_regression_case()
+    filt = CbfQpFilter(robot, regression_barriers, dt=DT, gains=gains, backend=backend)
     assert np.all(filt.constraints(q)[1] >= 0.0)  # u = 0 is feasible
     res = filt.filter(q, u_ref)
     assert res.found[0], "feasible CBF-QP reported infeasible"
