@@ -65,6 +65,8 @@ from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
+from .compiled_step import available as compiled_available
+from .compiled_step import run_first_order_compiled
 from .fused_step import fused_model, run_first_order
 from .robots.base import FloatArray, Robot
 from .status import SteerStatus
@@ -134,6 +136,10 @@ class ScalarKernel:
         integrator with the fused loop of :mod:`cbf_ompl.fused_step`
         (bit-identical results, fewer calls per step); False keeps the
         generic loop, which every robot with a scalar model can use.
+    compiled
+        Run the fused loop in C (:mod:`cbf_ompl.compiled_step`; bit-identical
+        results) when the extension is built, ``box_frames`` is on and exact
+        steering does not track the plan; False keeps the Python fused loop.
     """
 
     def __init__(
@@ -151,6 +157,7 @@ class ScalarKernel:
         cull: bool = True,
         box_frames: bool = True,
         fused: bool = True,
+        compiled: bool = True,
     ) -> None:
         self.robot = robot
         self.dt = dt
@@ -180,6 +187,7 @@ class ScalarKernel:
         self._H3 = np.diag([2.0, 2.0, 2.0 * slack_weight])
         self.box_frames = box_frames
         self.fused = fused
+        self.compiled = compiled
         # Which fused loop fits the robot (None: only the generic loop).
         self._fused_model = fused_model(robot)
         speed = robot.ref_speed_bound() if robot.relative_degree == 1 else None
@@ -664,6 +672,8 @@ class ScalarKernel:
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
         if self.fused and self._fused_model is not None:
+            if self.compiled and self.box_frames and compiled_available():
+                return run_first_order_compiled(self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=False)
             return run_first_order(self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=False)
         mid = 0.5 * (steps - 1)
         for k in range(steps):
@@ -753,6 +763,12 @@ class ScalarKernel:
         b0, b1 = float(c1[0]), float(c1[1])
         if self.fused and self._fused_model is not None:
             # Neither fused robot's CLF uses the reference rollout (clf_tracks_reference is False).
+            if self.compiled and self.box_frames and not track_plan and compiled_available():
+                return run_first_order_compiled(
+                    self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=True, target=tgt, max_steps=max_steps,
+                    tolerance=tolerance, stall_steps=stall_steps, arc_limit=arc_limit,
+                    progress_window=progress_window, best=best,
+                )
             return run_first_order(
                 self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=True, target=tgt, max_steps=max_steps,
                 tolerance=tolerance, stall_steps=stall_steps, arc_limit=arc_limit, track_plan=track_plan,

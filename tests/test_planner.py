@@ -142,10 +142,10 @@ def test_solve_stops_steering_once_the_termination_condition_fires() -> None:
     for obj in (planner._explore, planner._exact):
         inner = obj.steer
 
-        def counting(*args: Any, _inner: Any = inner) -> Any:
+        def counting(*args: Any, _inner: Any = inner, **kwargs: Any) -> Any:
             if polls["fired"]:
                 polls["steer_after"] += 1
-            return _inner(*args)
+            return _inner(*args, **kwargs)
 
         obj.steer = counting  # type: ignore[method-assign]
     status = planner.solve(ob.PlannerTerminationCondition(fn))

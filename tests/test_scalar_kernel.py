@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbf_ompl import ExactSteering, ExploratorySteering, SteerStatus, load_scene, make_robot
+from cbf_ompl import ExactSteering, ExploratorySteering, SteerStatus, compiled_step, load_scene, make_robot
 from cbf_ompl.barriers import BarrierSet, EllipseBarrier
 from cbf_ompl.scalar_kernel import ScalarKernel
 
@@ -118,13 +118,16 @@ def test_stop_condition_interrupts_both_paths(rows: int, kind: str) -> None:
 
     def stop() -> bool:
         polls["n"] += 1
-        return polls["n"] > 5
+        return polls["n"] > 2
 
     res = steer.steer(np.array([[1.0, 1.0, 0.0]]), np.array([[4.0, 1.0, 0.0]]), stop)
     assert int(res.status[0]) == SteerStatus.INTERRUPTED
-    # Polled before every step: five steps ran, the sixth poll stopped it.
-    assert res.num_states[0] == 6
-    assert scene.is_free(res.states[0, :6, :2]).all()
+    # The Python loops poll before every step: two steps ran, the third poll
+    # stopped it. The compiled loop polls every STOP_POLL_STEPS steps.
+    compiled = rows > 0 and steer.kernel is not None and steer.kernel.compiled and compiled_step.available()
+    steps = 2 * compiled_step.STOP_POLL_STEPS if compiled else 2
+    assert res.num_states[0] == steps + 1
+    assert scene.is_free(res.states[0, : steps + 1, :2]).all()
 
 
 def test_cost_bounds_prune_without_changing_the_answer() -> None:
