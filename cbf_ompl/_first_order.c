@@ -126,6 +126,21 @@ static double cr_hypot(double x, double y)
     two_sum(hi, lo, &hi, &lo);
     r = sqrt(hi);
     two_product(r, r, &rr, &re);
+    /*
+     * Fast path: root - r = (S - r^2) / (root + r), estimated to within about
+     * 2^-100 (hi - rr is exact, the rest are a few roundings of tiny terms);
+     * unless that lands within u * 2^-40 of a midpoint, it settles the
+     * rounding. r lies in [0.5, 2): its ulp is 2^-53 below 1 and 2^-52 above;
+     * at r = 0.5 and r = 1 the neighbours' spacings differ, so those go exact.
+     */
+    if (r != 0.5 && r != 1.0) {
+        double ulp = r < 1.0 ? 0x1p-53 : 0x1p-52, margin = ulp * 0x1p-40;
+        double delta = ((hi - rr) - re + lo) / (2.0 * r), ad = fabs(delta);
+        if (ad < 0.5 * ulp - margin)
+            return ldexp(r, ex);
+        if (ad > 0.5 * ulp + margin && ad < 1.5 * ulp - margin)
+            return ldexp(delta > 0.0 ? r + ulp : r - ulp, ex);
+    }
     terms[0] = p;
     terms[1] = q;
     terms[2] = e;

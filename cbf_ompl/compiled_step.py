@@ -116,12 +116,31 @@ def correctly_rounded_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 class _Run(threading.local):
-    """The running call's kernel and callbacks' state (ctypes releases the GIL, so one per thread)."""
+    """One thread's running call (ctypes releases the GIL) and its reusable buffers.
+
+    The buffers' addresses are read once (``ndarray.ctypes`` costs about a
+    microsecond per access); the output buffers grow to the longest run.
+    """
 
     kn: Any = None
     uni: bool = False
     stop: Callable[[], bool] | None = None
     error: BaseException | None = None
+
+    def __init__(self) -> None:
+        self.dp = np.zeros(39)
+        self.ip = np.zeros(13 + len(_STATUSES), dtype=np.int64)
+        self.ip[13:] = _STATUSES
+        self.info = np.zeros(4)
+        self.addresses = (self.dp.ctypes.data, self.ip.ctypes.data, self.info.ctypes.data)
+        self.capacity = 0
+        self.grow(256)
+
+    def grow(self, steps: int) -> None:
+        self.capacity = max(steps, 2 * self.capacity)
+        self.states = np.empty((self.capacity, 3))
+        self.inputs = np.empty((self.capacity, 2))
+        self.out_addresses = (self.states.ctypes.data, self.inputs.ctypes.data)
 
 
 _run = _Run()
@@ -180,16 +199,12 @@ def run_first_order_compiled(
     robot = kn.robot
     uni = type(robot) is Unicycle
     dt = kn.dt
-    ellipses = np.array(
-        [
-            (cx, cy, e11, e12x2, e22, 2.0 * e11, 2.0 * e22, 0.5 * e12x2, 2.0 * lmax)
-            for (cx, cy, e11, e12x2, e22), lmax in zip(kn.ellipses, kn.lambda_max)
-        ],
-        dtype=float,
-    ).reshape(-1, 9)
-    planes = np.array([(n0, n1, b, math.hypot(n0, n1)) for n0, n1, b in kn.planes], dtype=float).reshape(-1, 4)
+    geometry = kn._compiled_geometry
+    if geometry is None:
+        geometry = kn._compiled_geometry = _geometry(kn)
+    ellipses, planes, ell_addr, pl_addr = geometry
     ne, n_planes = len(ellipses), len(planes)
-    hs = np.array(h, dtype=float).reshape(ne + n_planes)
+    hs = np.array(h, dtype=float)
     if uni:
         d = robot.lookahead
         look = robot.clf_mode == "lookahead"
@@ -208,40 +223,55 @@ def run_first_order_compiled(
     box = kn.box
     frame = robot.input_frame_s(q, dt)
     assert frame is not None
-    dp = np.array(
-        [dt, kn.alpha1, kn.margin, d, *shape, *plan, 0.5 * (steps - 1), *clf, kn.slack_weight, tolerance, arc_limit,
-         best, *kn.w_lo, *kn.w_hi, *(box if box is not None else (0.0, 0.0, 0.0, 0.0)), *frame[2:6],
-         q[0], q[1], q[2] if uni else 0.0, traj.arc],
-        dtype=float,
+    run = _run
+    run.dp[:] = (
+        dt, kn.alpha1, kn.margin, d, *shape, *plan, 0.5 * (steps - 1), *clf, kn.slack_weight, tolerance, arc_limit,
+        best, *kn.w_lo, *kn.w_hi, *(box if box is not None else (0.0, 0.0, 0.0, 0.0)), *frame[2:6],
+        q[0], q[1], q[2] if uni else 0.0, traj.arc,
     )
-    ip = np.array(
-        [uni, exact, steps, max_steps, stall_steps, progress_window, kn.max_backtracks + 1, box is not None, look,
-         ne, n_planes, STOP_POLL_STEPS, traj.qp_solves, *_STATUSES],
-        dtype=np.int64,
+    run.ip[:13] = (
+        uni, exact, steps, max_steps, stall_steps, progress_window, kn.max_backtracks + 1, box is not None, look,
+        ne, n_planes, STOP_POLL_STEPS, traj.qp_solves,
     )
+    if max_steps > run.capacity:
+        run.grow(max_steps)
     n_state = 3 if uni else 2
-    states = np.empty((max(max_steps, 1), n_state))
-    inputs = np.empty((max(max_steps, 1), 2))
-    info = np.empty(4)
-    _run.kn, _run.uni, _run.stop, _run.error = kn, uni, stop, None
+    dp_addr, ip_addr, info_addr = run.addresses
+    states_addr, inputs_addr = run.out_addresses
+    run.kn, run.uni, run.stop, run.error = kn, uni, stop, None
     try:
         ret = _LIB.cbf_first_order(
-            dp.ctypes.data, ip.ctypes.data, ellipses.ctypes.data, planes.ctypes.data, hs.ctypes.data,
-            states.ctypes.data, inputs.ctypes.data, info.ctypes.data, _qp_callback,
-            _NO_STOP if stop is None else _stop_callback,
+            dp_addr, ip_addr, ell_addr, pl_addr, hs.ctypes.data, states_addr, inputs_addr, info_addr,
+            _qp_callback, _NO_STOP if stop is None else _stop_callback,
         )
-        error = _run.error
+        error = run.error
     finally:
-        _run.kn = _run.stop = _run.error = None
+        run.kn = run.stop = run.error = None
     if ret == _CALLBACK_ERROR and error is not None:
         raise error
     if ret != 0:
         raise MemoryError("compiled steering loop: no memory for its work arrays")
-    n = int(info[0])
-    traj.states.extend(map(tuple, states[:n].tolist()))
-    traj.inputs.extend(map(tuple, inputs[:n].tolist()))  # type: ignore[arg-type]
+    n_taken, status, arc, qp_solves = run.info.tolist()
+    n = int(n_taken)
+    # The C loop writes rows of n_state doubles; the buffer's rows are 3 wide.
+    flat = run.states.reshape(-1)[: n * n_state].reshape(n, n_state)
+    traj.states.extend(map(tuple, flat.tolist()))
+    traj.inputs.extend(map(tuple, run.inputs.reshape(-1)[: 2 * n].reshape(n, 2).tolist()))  # type: ignore[arg-type]
     traj.durations.extend([dt] * n)
-    traj.status = int(info[1])
-    traj.arc = float(info[2])
-    traj.qp_solves = int(info[3])
+    traj.status = int(status)
+    traj.arc = arc
+    traj.qp_solves = int(qp_solves)
     return traj
+
+
+def _geometry(kn: ScalarKernel) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The kernel's barriers as the C loop reads them (cached on the kernel; see ScalarKernel._local)."""
+    ellipses = np.array(
+        [
+            (cx, cy, e11, e12x2, e22, 2.0 * e11, 2.0 * e22, 0.5 * e12x2, 2.0 * lmax)
+            for (cx, cy, e11, e12x2, e22), lmax in zip(kn.ellipses, kn.lambda_max)
+        ],
+        dtype=float,
+    ).reshape(-1, 9)
+    planes = np.array([(n0, n1, b, math.hypot(n0, n1)) for n0, n1, b in kn.planes], dtype=float).reshape(-1, 4)
+    return ellipses, planes, ellipses.ctypes.data, planes.ctypes.data

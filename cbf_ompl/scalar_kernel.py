@@ -188,6 +188,8 @@ class ScalarKernel:
         self.box_frames = box_frames
         self.fused = fused
         self.compiled = compiled
+        # The barriers as the compiled loop reads them (cbf_ompl.compiled_step), made on first use.
+        self._compiled_geometry: Any = None
         # Which fused loop fits the robot (None: only the generic loop).
         self._fused_model = fused_model(robot)
         speed = robot.ref_speed_bound() if robot.relative_degree == 1 else None
@@ -236,6 +238,7 @@ class ScalarKernel:
         if len(keep_e) == len(self.ellipses) and len(keep_p) == len(self.planes):
             return self
         local = copy.copy(self)
+        local._compiled_geometry = None
         local.ellipses = [self.ellipses[k] for k in keep_e]
         local.lambda_max = [self.lambda_max[k] for k in keep_e]
         local._cull_radius = [self._cull_radius[k] for k in keep_e]
