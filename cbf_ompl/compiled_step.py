@@ -202,6 +202,8 @@ def run_first_order_compiled(
     geometry = kn._compiled_geometry
     if geometry is None:
         geometry = kn._compiled_geometry = _geometry(kn)
+        if kn._geometry_slot is not None:
+            kn._geometry_slot[4] = geometry  # kept with the culled subset's lists
     ellipses, planes, ell_addr, pl_addr = geometry
     ne, n_planes = len(ellipses), len(planes)
     hs = np.array(h, dtype=float)

@@ -53,7 +53,6 @@ model, and the backend is ``"daqp"``; otherwise it stays on the batched path.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Sequence
 from ctypes import c_int
@@ -85,6 +84,8 @@ _NEG = -1e30
 # Relative feasibility tolerance a QP solution must meet, as in cbf_ompl.qp
 # (QPBackend's feasibility_tol): a solver's x is never used unverified.
 _FEAS_TOL = 1e-7
+# Culled barrier subsets kept per kernel (ScalarKernel._local).
+_LOCAL_CACHE_SIZE = 512
 # Plain ints in the hot loop (an IntEnum attribute lookup per step is not free).
 _RUNNING = int(SteerStatus.RUNNING)
 _COMPLETED = int(SteerStatus.COMPLETED)
@@ -190,6 +191,9 @@ class ScalarKernel:
         self.compiled = compiled
         # The barriers as the compiled loop reads them (cbf_ompl.compiled_step), made on first use.
         self._compiled_geometry: Any = None
+        # _local's culled subsets; a culled copy's _geometry_slot is its entry (where its arrays go).
+        self._local_cache: dict[tuple[tuple[int, ...], tuple[int, ...]], list[Any]] = {}
+        self._geometry_slot: list[Any] | None = None
         # Which fused loop fits the robot (None: only the generic loop).
         self._fused_model = fused_model(robot)
         speed = robot.ref_speed_bound() if robot.relative_degree == 1 else None
@@ -237,12 +241,28 @@ class ScalarKernel:
                 keep_p.append(j)
         if len(keep_e) == len(self.ellipses) and len(keep_p) == len(self.planes):
             return self
-        local = copy.copy(self)
-        local._compiled_geometry = None
-        local.ellipses = [self.ellipses[k] for k in keep_e]
-        local.lambda_max = [self.lambda_max[k] for k in keep_e]
-        local._cull_radius = [self._cull_radius[k] for k in keep_e]
-        local.planes = [self.planes[j] for j in keep_p]
+        # The same few subsets come back run after run: their lists (and the
+        # compiled loop's arrays) are kept, keyed by the kept indices. The
+        # local kernel itself is a fresh shallow copy every time, so that it
+        # always carries this kernel's current settings.
+        key = (tuple(keep_e), tuple(keep_p))
+        cached = self._local_cache.get(key)
+        if cached is None:
+            if len(self._local_cache) >= _LOCAL_CACHE_SIZE:
+                self._local_cache.clear()
+            cached = self._local_cache[key] = [
+                [self.ellipses[k] for k in keep_e],
+                [self.lambda_max[k] for k in keep_e],
+                [self._cull_radius[k] for k in keep_e],
+                [self.planes[j] for j in keep_p],
+                None,
+            ]
+        local = object.__new__(ScalarKernel)
+        local.__dict__.update(self.__dict__)
+        local.ellipses, local.lambda_max, local._cull_radius, local.planes, geometry = cached
+        local._compiled_geometry = geometry
+        local._local_cache = {}
+        local._geometry_slot = cached
         return local
 
     @staticmethod
