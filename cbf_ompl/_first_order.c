@@ -409,7 +409,7 @@ int cbf_first_order(const double *dp, const int64_t *ip, const double *ell, cons
     const double tolerance = dp[20], arc_limit = dp[21];
     double best = dp[22];
     const double w_lo0 = dp[23], w_lo1 = dp[24], w_hi0 = dp[25], w_hi1 = dp[26];
-    const double *box = dp + 27; /* lo0, lo1, hi0, hi1 */
+    const double box[4] = {dp[27], dp[28], dp[29], dp[30]}; /* lo0, lo1, hi0, hi1 */
     frame_t frame;
     double x = dp[35], y = dp[36], th = dp[37], arc = dp[38];
     const int uni = (int)ip[0], exact = (int)ip[1];

@@ -51,7 +51,7 @@ from .status import SteerStatus
 if TYPE_CHECKING:
     from .scalar_kernel import ScalarKernel, ScalarTrajectory
 
-__all__ = ["STOP_POLL_STEPS", "available", "correctly_rounded_hypot", "run_first_order_compiled"]
+__all__ = ["STOP_POLL_STEPS", "available", "correctly_rounded_hypot", "run_first_order_compiled", "usable"]
 
 log = logging.getLogger(__name__)
 
@@ -103,6 +103,16 @@ _LIB = _load()
 def available() -> bool:
     """Whether the compiled loop is built and loaded."""
     return _LIB is not None
+
+
+def usable() -> bool:
+    """:func:`available`, and this thread is not already inside a compiled run.
+
+    A termination condition that itself steered (through a callback, in the
+    middle of a run) would reuse the running call's buffers; such a nested
+    run takes the Python loop instead.
+    """
+    return _LIB is not None and _run.kn is None
 
 
 def correctly_rounded_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -64,7 +64,7 @@ from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
-from .compiled_step import available as compiled_available
+from .compiled_step import usable as compiled_usable
 from .compiled_step import run_first_order_compiled
 from .fused_step import fused_model, run_first_order
 from .robots.base import FloatArray, Robot
@@ -695,7 +695,7 @@ class ScalarKernel:
         a0, a1 = float(c0[0]), float(c0[1])
         b0, b1 = float(c1[0]), float(c1[1])
         if self.fused and self._fused_model is not None:
-            if self.compiled and self.box_frames and compiled_available():
+            if self.compiled and self.box_frames and compiled_usable():
                 return run_first_order_compiled(self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=False)
             return run_first_order(self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=False)
         mid = 0.5 * (steps - 1)
@@ -786,7 +786,7 @@ class ScalarKernel:
         b0, b1 = float(c1[0]), float(c1[1])
         if self.fused and self._fused_model is not None:
             # Neither fused robot's CLF uses the reference rollout (clf_tracks_reference is False).
-            if self.compiled and self.box_frames and not track_plan and compiled_available():
+            if self.compiled and self.box_frames and not track_plan and compiled_usable():
                 return run_first_order_compiled(
                     self, traj, q, h, (a0, a1, b0, b1), steps, stop, exact=True, target=tgt, max_steps=max_steps,
                     tolerance=tolerance, stall_steps=stall_steps, arc_limit=arc_limit,

@@ -224,3 +224,25 @@ def test_planner_grows_the_same_tree_with_either_loop(monkeypatch: pytest.Monkey
     (x_c, cost_c), (x_p, cost_p) = tree(True), tree(False)
     assert np.array_equal(x_c, x_p)
     assert cost_c == cost_p or (math.isinf(cost_c) and math.isinf(cost_p))
+
+
+def test_a_run_nested_in_a_callback_takes_the_python_loop() -> None:
+    """A termination condition that steers in the middle of a compiled run must not reuse its buffers."""
+    scene = load_scene("paper")
+    steer = ExploratorySteering(Unicycle(), scene.barriers(), max_steps=200)
+    start, target = np.array([[1.2, 2.55, 0.0]]), np.array([[4.0, 3.5, 1.0]])
+    inner: list[SteeringResult] = []
+
+    def stop() -> bool:
+        if not inner:
+            assert not compiled_step.usable()
+            inner.append(steer.steer(start, target))
+        return False
+
+    outer = steer.steer(start, target, stop)
+    assert steer.kernel is not None
+    steer.kernel.compiled = False
+    plain = steer.steer(start, target)
+    assert_identical(outer, plain)
+    assert_identical(inner[0], plain)
+    assert compiled_step.usable()
