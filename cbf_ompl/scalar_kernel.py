@@ -23,7 +23,9 @@ not); the tests compare the two.
 loop in :func:`cbf_ompl.fused_step.run_first_order`, which writes the
 robot's scalar model, the rows and the gate out inline; its results are
 bit-identical to the generic loop below (``fused=False``), only with fewer
-calls per step.
+calls per step. When the optional extension is built, the same fused loop
+runs in C (:mod:`cbf_ompl.compiled_step`, ``compiled=False`` to keep it in
+Python), again bit-identical.
 
 **Barrier culling.** Before a run the kernel drops every barrier that
 provably plays no part in it. With :math:`S` the robot's bound on the
@@ -64,8 +66,8 @@ from numpy.typing import NDArray
 
 from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
-from .compiled_step import usable as compiled_usable
 from .compiled_step import run_first_order_compiled
+from .compiled_step import usable as compiled_usable
 from .fused_step import fused_model, run_first_order
 from .robots.base import FloatArray, Robot
 from .status import SteerStatus
