@@ -389,6 +389,19 @@ static int verified(const double *rows, int m, double u0, double u1, int has_box
 
 /* ------------------------------------------------------------------ the loop */
 
+/* Unicycle._error_s (look-ahead point minus the target's) or the plain position error. */
+static void target_error(int look, double x, double y, double c, double s, double d, double tl0, double tl1,
+                         double tx, double ty, double *e0, double *e1)
+{
+    if (look) {
+        *e0 = (x + d * c) - tl0;
+        *e1 = (y + d * s) - tl1;
+    } else {
+        *e0 = x - tx;
+        *e1 = y - ty;
+    }
+}
+
 /*
  * dp (doubles) and ip (integers): the layout of cbf_ompl/compiled_step.py's
  * _pack_params (the names are those of fused_step.run_first_order).
@@ -450,15 +463,8 @@ int cbf_first_order(const double *dp, const int64_t *ip, const double *ell, cons
         c = 1.0;
         s = 0.0;
     }
-    if (exact) {
-        if (look) {
-            e0 = (x + d * c) - tl0;
-            e1 = (y + d * s) - tl1;
-        } else {
-            e0 = x - tx;
-            e1 = y - ty;
-        }
-    }
+    if (exact)
+        target_error(look, x, y, c, s, d, tl0, tl1, tx, ty, &e0, &e1);
     for (k = 0; k < max_steps; k++) {
         double ur0, ur1, u0, u1, un0 = 0.0, un1 = 0.0, L0 = 0.0, L1 = 0.0, beta = 0.0;
         double w0, w1, x1 = 0.0, y1 = 0.0, yaw = 0.0;
@@ -717,13 +723,7 @@ int cbf_first_order(const double *dp, const int64_t *ip, const double *ell, cons
         }
         {
             double err;
-            if (look) {
-                e0 = (x + d * c) - tl0;
-                e1 = (y + d * s) - tl1;
-            } else {
-                e0 = x - tx;
-                e1 = y - ty;
-            }
+            target_error(look, x, y, c, s, d, tl0, tl1, tx, ty, &e0, &e1);
             err = cr_hypot(e0, e1);
             if (err < best * (1.0 - 1e-3))
                 last_gain = k;

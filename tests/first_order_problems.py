@@ -10,17 +10,22 @@ steering settings, starts (some a hair outside an obstacle) and targets
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from hypothesis import strategies as st
 
+from cbf_ompl import ExactSteering, ExploratorySteering, load_scene
 from cbf_ompl.cbf_qp import ClassKGains
-from cbf_ompl.robots import SingleIntegrator, Unicycle
+from cbf_ompl.robots import Robot, SingleIntegrator, Unicycle
 from cbf_ompl.scene import Obstacle, Scene
 from cbf_ompl.steering import SteeringResult
 
-__all__ = ["FIELDS", "assert_identical", "problems"]
+#: ``both(steer, call)`` runs ``call()`` on the two loops under test and returns both results.
+Both = Callable[[ExploratorySteering, Callable[[], SteeringResult]], tuple[SteeringResult, SteeringResult]]
+
+__all__ = ["FIELDS", "assert_identical", "check_exact", "check_exploratory", "paper_pairs", "problems"]
 
 BOX = ((0.0, 6.0), (0.0, 6.0))
 FIELDS = ("states", "inputs", "durations", "num_states", "status", "arc_length", "qp_solves", "min_barrier")
@@ -137,3 +142,48 @@ def assert_identical(a: SteeringResult, b: SteeringResult) -> None:
     for field in FIELDS:
         x, y = getattr(a, field), getattr(b, field)
         assert np.array_equal(x, y), field
+
+
+def check_exploratory(pb: dict[str, Any], both: Both) -> None:
+    """Exploratory steering of every pair of a :func:`problems` draw gives the same result on both loops."""
+    if not len(pb["starts"]):
+        return
+    steer = ExploratorySteering(pb["robot"], pb["scene"].barriers(), max_steps=150, **pb["settings"])
+    assert steer.kernel is not None
+    steer.kernel.box_frames = pb["box_frames"]
+    for i in range(len(pb["starts"])):
+        s, t = pb["starts"][i : i + 1], pb["targets"][i : i + 1]
+        assert_identical(*both(steer, lambda: steer.steer(s, t)))
+
+
+def check_exact(pb: dict[str, Any], both: Both) -> None:
+    """Exact steering of every pair of a :func:`problems` draw gives the same result on both loops."""
+    if not len(pb["starts"]):
+        return
+    steer = ExactSteering(pb["robot"], pb["scene"].barriers(), **pb["exact"], **pb["settings"])
+    assert steer.kernel is not None
+    steer.kernel.box_frames = pb["box_frames"]
+    for i in range(len(pb["starts"])):
+        s, t = pb["starts"][i : i + 1], pb["targets"][i : i + 1]
+        # A finite bound exercises PRUNED (arc_limit); inf leaves it off.
+        bound = np.array([pb["bound_scale"] * float(np.hypot(*(t[0, :2] - s[0, :2])))])
+        assert_identical(*both(steer, lambda: steer.steer(s, t, cost_offsets=np.zeros(1), cost_bounds=bound)))
+
+
+def paper_pairs(robot: Robot, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` free starts on the ``paper`` scene with targets 1.5 m away (planner-sized steering calls)."""
+    scene = load_scene("paper")
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = scene.bounds
+    xy = np.column_stack([rng.uniform(x0, x1, 4 * n), rng.uniform(y0, y1, 4 * n)])
+    xy = xy[scene.is_free(xy)][:n]
+    starts = np.zeros((n, robot.state_dim))
+    starts[:, :2] = xy
+    targets = starts.copy()
+    ang = rng.uniform(-np.pi, np.pi, n)
+    targets[:, 0] += 1.5 * np.cos(ang)
+    targets[:, 1] += 1.5 * np.sin(ang)
+    if robot.state_dim == 3:
+        starts[:, 2] = rng.uniform(-np.pi, np.pi, n)
+        targets[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    return starts, targets

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from first_order_problems import assert_identical, problems
+from first_order_problems import assert_identical, check_exact, check_exploratory, paper_pairs, problems
 from hypothesis import given, settings
 
 from cbf_ompl import CBFRRTstar, ExactSteering, ExploratorySteering, SteerStatus, compiled_step, load_scene
@@ -68,46 +68,13 @@ def test_hypot_is_pythons_bit_for_bit() -> None:
 @settings(max_examples=60)
 @given(pb=problems())
 def test_compiled_exploratory_steering_is_bit_identical(pb: dict[str, Any]) -> None:
-    if not len(pb["starts"]):
-        return
-    steer = ExploratorySteering(pb["robot"], pb["scene"].barriers(), max_steps=150, **pb["settings"])
-    assert steer.kernel is not None
-    steer.kernel.box_frames = pb["box_frames"]
-    for i in range(len(pb["starts"])):
-        s, t = pb["starts"][i : i + 1], pb["targets"][i : i + 1]
-        assert_identical(*_both(steer, lambda: steer.steer(s, t)))
+    check_exploratory(pb, _both)
 
 
 @settings(max_examples=60)
 @given(pb=problems())
 def test_compiled_exact_steering_is_bit_identical(pb: dict[str, Any]) -> None:
-    if not len(pb["starts"]):
-        return
-    steer = ExactSteering(pb["robot"], pb["scene"].barriers(), **pb["exact"], **pb["settings"])
-    assert steer.kernel is not None
-    steer.kernel.box_frames = pb["box_frames"]
-    for i in range(len(pb["starts"])):
-        s, t = pb["starts"][i : i + 1], pb["targets"][i : i + 1]
-        bound = np.array([pb["bound_scale"] * float(np.hypot(*(t[0, :2] - s[0, :2])))])
-        assert_identical(*_both(steer, lambda: steer.steer(s, t, cost_offsets=np.zeros(1), cost_bounds=bound)))
-
-
-def _paper_pairs(robot: Robot, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    scene = load_scene("paper")
-    rng = np.random.default_rng(seed)
-    (x0, x1), (y0, y1) = scene.bounds
-    xy = np.column_stack([rng.uniform(x0, x1, 4 * n), rng.uniform(y0, y1, 4 * n)])
-    xy = xy[scene.is_free(xy)][:n]
-    starts = np.zeros((n, robot.state_dim))
-    starts[:, :2] = xy
-    targets = starts.copy()
-    ang = rng.uniform(-np.pi, np.pi, n)
-    targets[:, 0] += 1.5 * np.cos(ang)
-    targets[:, 1] += 1.5 * np.sin(ang)
-    if robot.state_dim == 3:
-        starts[:, 2] = rng.uniform(-np.pi, np.pi, n)
-        targets[:, 2] = rng.uniform(-np.pi, np.pi, n)
-    return starts, targets
+    check_exact(pb, _both)
 
 
 @pytest.mark.parametrize("kind", ["exploratory", "exact"])
@@ -115,7 +82,7 @@ def _paper_pairs(robot: Robot, n: int, seed: int) -> tuple[np.ndarray, np.ndarra
 def test_compiled_loop_on_the_paper_scene(kind: str, robot: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
     """300 planner-sized pairs, including steps that only DAQP (through the callback) settles."""
     scene = load_scene("paper")
-    starts, targets = _paper_pairs(robot, 300, 5)
+    starts, targets = paper_pairs(robot, 300, 5)
     if kind == "exploratory":
         steer: ExploratorySteering = ExploratorySteering(robot, scene.barriers(), max_steps=40)
     else:
@@ -199,7 +166,7 @@ def test_an_exception_in_the_qp_callback_propagates_unchanged(monkeypatch: pytes
     robot = Unicycle()
     scene = load_scene("paper")
     steer = ExactSteering(robot, scene.barriers(), max_steps=100, tolerance=0.1, clf_rate=2.0)
-    starts, targets = _paper_pairs(robot, 300, 5)
+    starts, targets = paper_pairs(robot, 300, 5)
     with pytest.raises(Boom, match="QP backend"):
         for i in range(len(starts)):
             steer.steer(starts[i : i + 1], targets[i : i + 1])

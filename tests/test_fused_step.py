@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from first_order_problems import assert_identical, problems
+from first_order_problems import assert_identical, check_exact, check_exploratory, paper_pairs, problems
 from hypothesis import given, settings
 
 from cbf_ompl import ExactSteering, ExploratorySteering, SteerStatus, fused_step, load_scene, scalar_kernel
@@ -39,31 +39,13 @@ def _both(steer: ExploratorySteering, call: Any) -> tuple[SteeringResult, Steeri
 @settings(max_examples=60)
 @given(pb=problems())
 def test_fused_exploratory_steering_is_bit_identical(pb: dict[str, Any]) -> None:
-    if not len(pb["starts"]):
-        return
-    steer = ExploratorySteering(pb["robot"], pb["scene"].barriers(), max_steps=150, **pb["settings"])
-    assert steer.kernel is not None
-    steer.kernel.box_frames = pb["box_frames"]
-    for i in range(len(pb["starts"])):
-        s, t = pb["starts"][i : i + 1], pb["targets"][i : i + 1]
-        assert_identical(*_both(steer, lambda: steer.steer(s, t)))
+    check_exploratory(pb, _both)
 
 
 @settings(max_examples=60)
 @given(pb=problems())
 def test_fused_exact_steering_is_bit_identical(pb: dict[str, Any]) -> None:
-    if not len(pb["starts"]):
-        return
-    steer = ExactSteering(pb["robot"], pb["scene"].barriers(), **pb["exact"], **pb["settings"])
-    assert steer.kernel is not None
-    steer.kernel.box_frames = pb["box_frames"]
-    for i in range(len(pb["starts"])):
-        s, t = pb["starts"][i : i + 1], pb["targets"][i : i + 1]
-        # A finite bound exercises PRUNED (arc_limit); inf leaves it off.
-        bound = np.array([pb["bound_scale"] * float(np.hypot(*(t[0, :2] - s[0, :2])))])
-        assert_identical(
-            *_both(steer, lambda: steer.steer(s, t, cost_offsets=np.zeros(1), cost_bounds=bound))
-        )
+    check_exact(pb, _both)
 
 
 @pytest.mark.parametrize("kind", ["exploratory", "exact"])
@@ -71,20 +53,8 @@ def test_fused_exact_steering_is_bit_identical(pb: dict[str, Any]) -> None:
 def test_fused_loop_on_the_paper_scene(kind: str, robot: Robot) -> None:
     """300 fixed pairs of planner-sized steering calls; every status the loop can end with shows up."""
     scene = load_scene("paper")
-    rng = np.random.default_rng(5)
-    (x0, x1), (y0, y1) = scene.bounds
     n = 300
-    xy = np.column_stack([rng.uniform(x0, x1, 4 * n), rng.uniform(y0, y1, 4 * n)])
-    xy = xy[scene.is_free(xy)][:n]
-    starts = np.zeros((n, robot.state_dim))
-    starts[:, :2] = xy
-    targets = starts.copy()
-    ang = rng.uniform(-np.pi, np.pi, n)
-    targets[:, 0] += 1.5 * np.cos(ang)
-    targets[:, 1] += 1.5 * np.sin(ang)
-    if robot.state_dim == 3:
-        starts[:, 2] = rng.uniform(-np.pi, np.pi, n)
-        targets[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    starts, targets = paper_pairs(robot, n, 5)
     if kind == "exploratory":
         steer: ExploratorySteering = ExploratorySteering(robot, scene.barriers(), max_steps=40)
     else:
