@@ -36,7 +36,6 @@ typedef int (*qp_callback)(int exact, int m, const double *rows, const double *a
 typedef int (*stop_callback)(void);
 
 #define FEAS_TOL 1e-7
-#define LOWER_BOUND_SLACK 1e-9
 #define CALLBACK_ERROR (-1000)
 
 /* ------------------------------------------------------------------ hypot */
@@ -425,6 +424,8 @@ int cbf_first_order(const double *dp, const int64_t *ip, const double *ell, cons
     const double box[4] = {dp[27], dp[28], dp[29], dp[30]}; /* lo0, lo1, hi0, hi1 */
     frame_t frame;
     double x = dp[35], y = dp[36], th = dp[37], arc = dp[38];
+    /* barriers.STRICT_FLOOR and scalar_kernel._PRETEST_BOUND, from Python so that there is one source */
+    const double strict_floor = dp[39], pretest_bound = dp[40];
     const int uni = (int)ip[0], exact = (int)ip[1];
     const int64_t steps = ip[2], stall_steps = ip[4], W = ip[5];
     const int64_t max_steps = exact ? ip[3] : ip[2];
@@ -643,14 +644,14 @@ int cbf_first_order(const double *dp, const int64_t *ip, const double *ell, cons
                 double gx = gxs[i], gy = gys[i], h0 = h[i];
                 double dx = x1 - cx, dy = y1 - cy, v1, slope, lin_g, dx0, dy0, quad, lin, sm, inner, seg_min;
                 v1 = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0;
-                if (!(v1 > 0.0)) {
+                if (!(v1 > strict_floor)) {
                     passed = 0;
                     break;
                 }
                 h1[i] = v1;
                 slope = curved ? (cr_hypot(gx, gy) + lmax2 * length) * deviation : 0.0;
                 lin_g = gx * ddx + gy * ddy;
-                if (h0 + (lin_g < 0.0 ? lin_g : 0.0) - slope > LOWER_BOUND_SLACK)
+                if (h0 + (lin_g < 0.0 ? lin_g : 0.0) - slope > pretest_bound)
                     continue;
                 dx0 = x - cx;
                 dy0 = y - cy;
@@ -666,7 +667,7 @@ int cbf_first_order(const double *dp, const int64_t *ip, const double *ell, cons
                     seg_min = v1;
                 if (inner < seg_min)
                     seg_min = inner;
-                if (!(seg_min - slope > 0.0)) {
+                if (!(seg_min - slope > strict_floor)) {
                     passed = 0;
                     break;
                 }

@@ -2,7 +2,8 @@ r"""Barrier functions of the robot's reference point.
 
 A barrier is a batch of :math:`K` scalar functions :math:`h_k(p)` of the
 reference point :math:`p \in \mathbb{R}^2` whose safe set is
-:math:`\{p : h_k(p) \ge 0\}` (or :math:`> 0` for a *strict* barrier). Every
+:math:`\{p : h_k(p) \ge 0\}` (or :math:`h_k(p) > \epsilon` for a *strict*
+barrier, :data:`STRICT_FLOOR`). Every
 method is batched over :math:`N` points, so a planner evaluates all
 obstacles at all states of a lockstep batch in one call.
 
@@ -21,6 +22,16 @@ Two families are provided, both with a closed-form restriction to a line
 :class:`BarrierSet` stacks several barriers and answers the questions the
 safety gate asks: is a point safe, is a straight segment safe, and what is
 the smallest barrier value.
+
+**The strict floor.** A strict barrier counts as satisfied only above
+:data:`STRICT_FLOOR` (1e-9), not merely above zero. A planner can press a
+robot against an obstacle for hundreds of steps; the CBF lets ``h`` decay
+geometrically, and a soak run ended a path at ``h = 2.2e-16`` (seed
+1408925986, ``clutter``, unicycle). That is outside the obstacle in this
+module's arithmetic but on its boundary (clearance 0) in any other
+evaluation, such as :func:`cbf_ompl.verify.verify_path`'s. With the floor
+every accepted state is at least ~1e-9 / |grad h| metres clear, far beyond
+the rounding of any evaluation, so an independent check agrees.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "STRICT_FLOOR",
     "Barrier",
     "BarrierSet",
     "EllipseBarrier",
@@ -41,6 +53,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: A strict barrier's value must exceed this (not just zero) for a point or segment to be safe.
+STRICT_FLOOR = 1e-9
 
 
 class GradientTerms(NamedTuple):
@@ -366,7 +381,7 @@ class BarrierSet:
         self._strict = np.concatenate(
             [np.full(b.num_barriers, b.strict) for b in self.barriers] or [np.zeros(0, bool)]
         )
-        self._threshold = np.where(self._strict, 0.0, -np.nextafter(0.0, 1.0))
+        self._threshold = np.where(self._strict, STRICT_FLOOR, -np.nextafter(0.0, 1.0))
         bounds = np.cumsum([0] + [b.num_barriers for b in self.barriers])
         self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         # The two built-in families have fused evaluations that write straight
@@ -467,8 +482,8 @@ class BarrierSet:
 
     def _ok(self, h: FloatArray) -> NDArray[np.bool_]:
         # h > -5e-324 (the largest negative double) is exactly h >= 0, so one
-        # comparison against per-barrier thresholds handles strict and
-        # non-strict barriers alike.
+        # comparison against per-barrier thresholds handles strict barriers
+        # (h > STRICT_FLOOR) and non-strict ones (h >= 0) alike.
         return (h > self._threshold).all(axis=1)
 
     def segment_check(
@@ -520,7 +535,7 @@ class BarrierSet:
             if tube:
                 assert deviation is not None
                 seg_min = bar.tube_lower_bound(p0, p1, seg_min, deviation)
-            ok &= np.all(seg_min > 0.0 if bar.strict else seg_min >= 0.0, axis=1)
+            ok &= np.all(seg_min > STRICT_FLOOR if bar.strict else seg_min >= 0.0, axis=1)
         return ok, h1
 
     def _fused_segment_check(
@@ -538,7 +553,7 @@ class BarrierSet:
         lowered minimum is at most both end values (``m`` is their minimum
         with the interior one, and ``slope * deviation >= 0``; rounding is
         monotone), so its test alone implies theirs: one threshold test on one
-        stacked array is the same decision, strict for ellipses as before.
+        stacked array is the same decision (above STRICT_FLOOR for ellipses, at least 0 for half-planes).
         """
         h1 = self._fused_values(b)
         seg = np.minimum(h0, h1)
@@ -563,7 +578,7 @@ class BarrierSet:
                     bound = h0_part + np.minimum(slope, 0.0)
                     if lowered is not None:
                         bound -= lowered[:, sl]
-                    clear = bound > 1e-9 * (1.0 + np.abs(h0_part) + np.abs(slope))
+                    clear = bound - STRICT_FLOOR > 1e-9 * (1.0 + np.abs(h0_part) + np.abs(slope))
                     if clear.all():
                         continue
                     rows = np.flatnonzero(~clear.all(axis=1))

@@ -45,6 +45,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .barriers import STRICT_FLOOR
+from .fused_step import _PRETEST_BOUND
 from .robots.unicycle import Unicycle
 from .status import SteerStatus
 
@@ -138,7 +140,7 @@ class _Run(threading.local):
     error: BaseException | None = None
 
     def __init__(self) -> None:
-        self.dp = np.zeros(39)
+        self.dp = np.zeros(41)
         self.ip = np.zeros(13 + len(_STATUSES), dtype=np.int64)
         self.ip[13:] = _STATUSES
         self.info = np.zeros(4)
@@ -239,7 +241,7 @@ def run_first_order_compiled(
     run.dp[:] = (
         dt, kn.alpha1, kn.margin, d, *shape, *plan, 0.5 * (steps - 1), *clf, kn.slack_weight, tolerance, arc_limit,
         best, *kn.w_lo, *kn.w_hi, *(box if box is not None else (0.0, 0.0, 0.0, 0.0)), *frame[2:6],
-        q[0], q[1], q[2] if uni else 0.0, traj.arc,
+        q[0], q[1], q[2] if uni else 0.0, traj.arc, STRICT_FLOOR, _PRETEST_BOUND,
     )
     run.ip[:13] = (
         uni, exact, steps, max_steps, stall_steps, progress_window, kn.max_backtracks + 1, box is not None, look,

@@ -47,6 +47,7 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from .barriers import STRICT_FLOOR
 from .robots.base import Robot
 from .robots.single_integrator import SingleIntegrator
 from .robots.unicycle import Unicycle
@@ -65,8 +66,9 @@ _BUDGET_EXHAUSTED = int(SteerStatus.BUDGET_EXHAUSTED)
 _STALLED = int(SteerStatus.STALLED)
 _INTERRUPTED = int(SteerStatus.INTERRUPTED)
 _PRUNED = int(SteerStatus.PRUNED)
-# Same value as scalar_kernel._LOWER_BOUND_SLACK (which test of the gate runs, never its verdict).
+# Same values as scalar_kernel's (the pretest decides which test of the gate runs, never its verdict).
 _LOWER_BOUND_SLACK = 1e-9
+_PRETEST_BOUND = STRICT_FLOOR + _LOWER_BOUND_SLACK
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
@@ -319,13 +321,13 @@ def run_first_order(
                 dx = x1 - cx
                 dy = y1 - cy
                 v1 = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
-                if not v1 > 0.0:
+                if not v1 > STRICT_FLOOR:
                     break
                 h1.append(v1)
                 slope = (math.hypot(gx, gy) + lmax2 * length) * deviation if curved else 0.0
                 # Convexity: h(p0 + s d) >= h(p0) + s grad(h)(p0).d >= h0 + min(0, grad.d).
                 lin_g = gx * ddx + gy * ddy
-                if h0 + (lin_g if lin_g < 0.0 else 0.0) - slope > _LOWER_BOUND_SLACK:
+                if h0 + (lin_g if lin_g < 0.0 else 0.0) - slope > _PRETEST_BOUND:
                     continue
                 dx0 = x - cx
                 dy0 = y - cy
@@ -342,7 +344,7 @@ def run_first_order(
                     seg_min = v1
                 if inner < seg_min:
                     seg_min = inner
-                if not seg_min - slope > 0.0:
+                if not seg_min - slope > STRICT_FLOOR:
                     break
             else:
                 passed = True

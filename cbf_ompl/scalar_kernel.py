@@ -64,7 +64,7 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-from .barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .box_qp import box_clf_minimum, box_projection, line_clf_minimum, line_projection
 from .compiled_step import run_first_order_compiled
 from .compiled_step import usable as compiled_usable
@@ -101,6 +101,8 @@ _PRUNED = int(SteerStatus.PRUNED)
 # Below this the convexity lower bound is not trusted and the exact segment
 # minimum is computed instead; it only decides which test runs, never safety.
 _LOWER_BOUND_SLACK = 1e-9
+# The convexity pretest must clear the strict floor by that slack.
+_PRETEST_BOUND = STRICT_FLOOR + _LOWER_BOUND_SLACK
 
 
 class ScalarTrajectory:
@@ -290,9 +292,9 @@ class ScalarKernel:
         return out
 
     def start_ok(self, h: Sequence[float]) -> bool:
-        """Whether a start's barrier values are admissible (strict for ellipses)."""
+        """Whether a start's barrier values are admissible (above STRICT_FLOOR for ellipses)."""
         ne = len(self.ellipses)
-        return all(v > 0.0 for v in h[:ne]) and all(v >= 0.0 for v in h[ne:])
+        return all(v > STRICT_FLOOR for v in h[:ne]) and all(v >= 0.0 for v in h[ne:])
 
     def _rows(self, q: State, h: Sequence[float]) -> tuple[list[Row], list[float], list[float]]:
         """HOCBF rows ``a . u <= b`` for every barrier, then the robot's own rows.
@@ -493,7 +495,7 @@ class ScalarKernel:
         h1 = self.barrier_values(x1, y1)
         ne = len(self.ellipses)
         for k in range(ne):
-            if not h1[k] > 0.0:
+            if not h1[k] > STRICT_FLOOR:
                 return None
         for k in range(ne, len(h1)):
             if not h1[k] >= 0.0:
@@ -509,7 +511,7 @@ class ScalarKernel:
             slope = (math.hypot(gx, gy) + 2.0 * lambda_max[k] * length) * deviation if curved else 0.0
             # Convexity: h(p0 + s d) >= h(p0) + s grad(h)(p0).d >= h0 + min(0, grad.d).
             lin_g = gx * ddx + gy * ddy
-            if h0[k] + (lin_g if lin_g < 0.0 else 0.0) - slope > _LOWER_BOUND_SLACK:
+            if h0[k] + (lin_g if lin_g < 0.0 else 0.0) - slope > _PRETEST_BOUND:
                 continue
             dx0 = x0 - cx
             dy0 = y0 - cy
@@ -521,7 +523,7 @@ class ScalarKernel:
             dy = (y0 + s * ddy) - cy
             inner = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
             seg_min = min(h0[k], h1[k], inner)
-            if not seg_min - slope > 0.0:
+            if not seg_min - slope > STRICT_FLOOR:
                 return None
         if curved:
             for j, (n0, n1, _) in enumerate(self.planes):

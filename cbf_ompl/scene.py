@@ -46,7 +46,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from cbf_ompl.exceptions import ParameterError, SceneError
 
 __all__ = [
@@ -572,7 +572,7 @@ class Scene:
         (x_lo, x_hi), (y_lo, y_hi) = self.bounds
         # The bounds test comes first: it also rejects NaN, for which the
         # ellipse minimum would stay at +inf.
-        return x_lo <= x <= x_hi and y_lo <= y <= y_hi and self._obstacle_barrier.value_at(x, y) > 0.0
+        return x_lo <= x <= x_hi and y_lo <= y <= y_hi and self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
 
     def min_barrier(self, points: ArrayLike) -> FloatArray:
         """Smallest barrier value (obstacles and bounds) at each point, shape ``(N,)``."""

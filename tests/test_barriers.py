@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 
 FloatArray = NDArray[np.float64]
 
@@ -316,10 +316,18 @@ def test_point_exactly_on_ellipse_is_unsafe() -> None:
     assert not np.any(bs.is_safe(on))
     # Degenerate segments at a boundary point are unsafe too.
     assert not np.any(bs.segment_is_safe(on, on))
-    # One ulp outside along the axis is safe.
-    out = np.array([[np.nextafter(2.0, 3.0), 0.0], [0.0, np.nextafter(0.5, 1.0)]])
-    assert np.all(bar.compute_barrier(out) > 0.0)
+    # One ulp outside along the axis is outside (h > 0) but within the strict
+    # floor, where another evaluation could put it on the boundary: unsafe.
+    ulp_out = np.array([[np.nextafter(2.0, 3.0), 0.0], [0.0, np.nextafter(0.5, 1.0)]])
+    assert np.all(bar.compute_barrier(ulp_out) > 0.0)
+    assert np.all(bar.compute_barrier(ulp_out) <= STRICT_FLOOR)
+    assert not np.any(bs.is_safe(ulp_out))
+    assert not np.any(bs.segment_is_safe(ulp_out, ulp_out))
+    # Just beyond the floor is safe: h = (x / 2)^2 - 1 > 1e-9 at x = 2 (1 + 1e-9).
+    out = np.array([[2.0 * (1.0 + 1e-9), 0.0], [0.0, -0.5 * (1.0 + 1e-9)]])
+    assert np.all(bar.compute_barrier(out) > STRICT_FLOOR)
     assert np.all(bs.is_safe(out))
+    assert np.all(bs.segment_is_safe(out, out))
 
 
 def test_point_exactly_on_bound_is_safe() -> None:

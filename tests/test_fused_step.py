@@ -84,6 +84,7 @@ def test_fused_model_only_for_the_exact_first_order_classes() -> None:
     assert kernel is not None and kernel._fused_model is None
     # The gate's choice of test uses the same slack on both loops.
     assert fused_step._LOWER_BOUND_SLACK == scalar_kernel._LOWER_BOUND_SLACK
+    assert fused_step._PRETEST_BOUND == scalar_kernel._PRETEST_BOUND
 
 
 @pytest.mark.parametrize("kind", ["exploratory", "exact"])

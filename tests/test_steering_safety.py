@@ -33,10 +33,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
+from cbf_ompl.barriers import STRICT_FLOOR
 from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
 from cbf_ompl.scene import Obstacle, Scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
+from cbf_ompl.verify import verify_path
 
 FloatArray = NDArray[np.float64]
 
@@ -477,3 +479,37 @@ def test_double_integrator_driven_path_between_samples() -> None:
         check_driven_path(robot, geo, np.vstack([q, q_next]), w, np.array([steer.dt]), "accepted step")
     else:
         np.testing.assert_array_equal(q_next, q)
+
+
+@pytest.mark.parametrize("rows", [0, 8], ids=["numpy", "kernel"])
+@pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator"])
+def test_pressing_against_an_obstacle_stays_above_the_strict_floor(robot_name: str, rows: int) -> None:
+    """Sixty chained runs straight at a disc: the CBF lets h decay geometrically.
+
+    Before the floor the unicycle ended at h = 1.6e-14 here (and a soak path
+    at 2.2e-16, which verify_path's own arithmetic puts on the boundary);
+    every state must stay above STRICT_FLOOR, and the verifier must agree.
+    """
+    scene = Scene(
+        bounds=((0.0, 10.0), (0.0, 10.0)),
+        obstacles=(Obstacle.circle((5.0, 5.0), 1.0),),
+        robot_radius=0.0,
+        start=(1.0, 1.0),
+        goal=(9.0, 9.0),
+        goal_radius=0.5,
+    )
+    robot = make_robot(robot_name)
+    steer = ExploratorySteering(robot, scene.barriers(), scalar_rows=rows)
+    q = np.zeros((1, robot.state_dim))
+    q[0, :2] = (3.0, 5.0)
+    states = [q[0]]
+    for k in range(60):
+        target = q.copy()
+        target[0, :2] = (6.5, 5.0 + 0.01 * (k % 3))
+        res = steer.steer(q, target)
+        n = int(res.num_states[0])
+        states.extend(res.states[0, 1:n])
+        q = res.states[0, n - 1 : n].copy()
+    path = np.array(states)
+    assert scene.min_barrier(path[:, :2]).min() > STRICT_FLOOR
+    assert verify_path(path, scene, robot).safe
