@@ -402,8 +402,9 @@ static void target_error(int look, double x, double y, double c, double s, doubl
 }
 
 /*
- * dp (doubles) and ip (integers): the layout of cbf_ompl/compiled_step.py's
- * _pack_params (the names are those of fused_step.run_first_order).
+ * dp (doubles) and ip (integers): the parameters in the order in which
+ * cbf_ompl/compiled_step.py's run_first_order_compiled fills them (the names
+ * are those of fused_step.run_first_order).
  * ell: ne rows of (cx, cy, e11, e12x2, e22, 2 e11, 2 e22, e12x2 / 2, 2 lambda_max);
  * pl: np rows of (n0, n1, b, |n|); h: the start's ne + np barrier values.
  * Writes the accepted states (3 or 2 per row) and inputs (2 per row), and
