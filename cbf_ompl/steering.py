@@ -136,6 +136,18 @@ class SteeringResult:
         ``(N,)`` floats, see :class:`Trajectory`.
     qp_solves
         ``(N,)`` integers.
+
+    Notes
+    -----
+    Results of the plain-float path (:attr:`~ExploratorySteering.scalar_rows`)
+    evaluate ``min_barrier`` and ``error`` on first access, from the result's
+    own ``states`` and a copy of the targets, with the same values as an
+    eager evaluation. Both are diagnostics (every state already passed the
+    safety gate) that the planners never read, and evaluating them for every
+    steering call was 16-20% of a planner's CPU time (``paper``, 1,500
+    iterations, ``benchmarks/profile_planner.py --no-profile``: CBF-RRT*
+    1.75-1.79 s eager, 1.34-1.48 s deferred). Write to ``states`` only after
+    reading them, or copy it first.
     """
 
     states: FloatArray
@@ -147,6 +159,32 @@ class SteeringResult:
     min_barrier: FloatArray
     qp_solves: NDArray[np.int64]
     error: FloatArray
+
+    @classmethod
+    def _deferred(cls, evaluate: Callable[[], tuple[FloatArray, FloatArray]], **arrays: FloatArray) -> SteeringResult:
+        """A result whose ``min_barrier`` and ``error`` are ``evaluate()``, computed on first access."""
+        result = object.__new__(cls)
+        for name, value in arrays.items():
+            object.__setattr__(result, name, value)
+        object.__setattr__(result, "_evaluate", evaluate)
+        return result
+
+    def __getattr__(self, name: str) -> FloatArray:
+        # Python calls this only for attributes that are not set, so eager
+        # results and every other field never come here.
+        evaluate = self.__dict__.get("_evaluate")
+        if evaluate is None or name not in ("min_barrier", "error"):
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        min_barrier, error = evaluate()
+        object.__setattr__(self, "min_barrier", min_barrier)
+        object.__setattr__(self, "error", error)
+        self.__dict__.pop("_evaluate", None)
+        return self.__dict__[name]  # type: ignore[no-any-return]
+
+    def __getstate__(self) -> dict[str, object]:
+        # Pickle and copy the values, not the evaluator (a closure over the steering object).
+        self.min_barrier  # noqa: B018 - evaluates a deferred result
+        return {k: v for k, v in self.__dict__.items() if k != "_evaluate"}
 
     def __len__(self) -> int:
         return len(self.num_states)
@@ -253,13 +291,19 @@ class _LockstepSteering:
 
     def _packed(self, trajectories: list[ScalarTrajectory], targets: FloatArray) -> SteeringResult:
         arrays = pack(trajectories, self.dt, self.robot.state_dim, self.robot.control_dim)
-        states = arrays["states"]
-        N, L, n = states.shape
-        ends = states[np.arange(N), arrays["num_states"] - 1]
-        # Over every barrier (the kernel skips the ones culled for a run);
-        # padding repeats the last state, so it does not change the minimum.
-        h = self.barriers.min_value(self.robot.position(states.reshape(N * L, n))).reshape(N, L)
-        return SteeringResult(error=self.robot.target_error(ends, targets), min_barrier=h.min(axis=1), **arrays)
+        states, num_states = arrays["states"], arrays["num_states"]
+        robot, barriers = self.robot, self.barriers
+        # targets is _check_pairs' private copy, so a caller changing its own array later changes nothing here.
+
+        def evaluate() -> tuple[FloatArray, FloatArray]:
+            N, L, n = states.shape
+            ends = states[np.arange(N), num_states - 1]
+            # Over every barrier (the kernel skips the ones culled for a run);
+            # padding repeats the last state, so it does not change the minimum.
+            h = barriers.min_value(robot.position(states.reshape(N * L, n))).reshape(N, L)
+            return h.min(axis=1), robot.target_error(ends, targets)
+
+        return SteeringResult._deferred(evaluate, **arrays)
 
     def _check_pairs(self, starts: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
         n = self.robot.state_dim
