@@ -140,14 +140,14 @@ class SteeringResult:
     Notes
     -----
     Results of the plain-float path (:attr:`~ExploratorySteering.scalar_rows`)
-    evaluate ``min_barrier`` and ``error`` on first access, from the result's
-    own ``states`` and a copy of the targets, with the same values as an
-    eager evaluation. Both are diagnostics (every state already passed the
-    safety gate) that the planners never read, and evaluating them for every
-    steering call was 16-20% of a planner's CPU time (``paper``, 1,500
-    iterations, ``benchmarks/profile_planner.py --no-profile``: CBF-RRT*
-    1.75-1.79 s eager, 1.34-1.48 s deferred). Write to ``states`` only after
-    reading them, or copy it first.
+    evaluate ``min_barrier`` and ``error`` on first access, with the values
+    an eager evaluation gives: from the steered runs themselves and a
+    private copy of the targets, so changing the result's arrays or the
+    caller's targets first changes nothing. Both are diagnostics (every state
+    already passed the safety gate) that the planners never read, and
+    evaluating them for every steering call was 16-20% of a planner's CPU
+    time (``paper``, 1,500 iterations, ``benchmarks/profile_planner.py
+    --no-profile``: CBF-RRT* 1.75-1.79 s eager, 1.34-1.48 s deferred).
     """
 
     states: FloatArray
@@ -290,14 +290,18 @@ class _LockstepSteering:
         return self.kernel is not None and n <= self.scalar_rows
 
     def _packed(self, trajectories: list[ScalarTrajectory], targets: FloatArray) -> SteeringResult:
-        arrays = pack(trajectories, self.dt, self.robot.state_dim, self.robot.control_dim)
-        states, num_states = arrays["states"], arrays["num_states"]
-        robot, barriers = self.robot, self.barriers
-        # targets is _check_pairs' private copy, so a caller changing its own array later changes nothing here.
+        robot, barriers, dt = self.robot, self.barriers, self.dt
+        arrays = pack(trajectories, dt, robot.state_dim, robot.control_dim)
+        # Evaluated from the runs themselves (which nothing else holds) and
+        # from _check_pairs' private copy of the targets, so whatever the
+        # caller does to the result's arrays or to its own targets first, the
+        # values are the ones an eager evaluation would have given.
 
         def evaluate() -> tuple[FloatArray, FloatArray]:
+            packed = pack(trajectories, dt, robot.state_dim, robot.control_dim)
+            states = packed["states"]
             N, L, n = states.shape
-            ends = states[np.arange(N), num_states - 1]
+            ends = states[np.arange(N), packed["num_states"] - 1]
             # Over every barrier (the kernel skips the ones culled for a run);
             # padding repeats the last state, so it does not change the minimum.
             h = barriers.min_value(robot.position(states.reshape(N * L, n))).reshape(N, L)

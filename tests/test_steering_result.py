@@ -77,16 +77,20 @@ def test_lockstep_path_is_eager_and_agrees() -> None:
     np.testing.assert_allclose(deferred.error, lockstep.error, atol=1e-9, rtol=0)
 
 
-def test_changing_the_callers_targets_later_does_not_change_the_error() -> None:
+def test_changing_arrays_before_the_first_access_changes_nothing() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
     starts, targets = _pairs("unicycle", 4, seed=8)
     steering = ExploratorySteering(robot, scene.barriers(), scalar_rows=64)
     res = steering.steer(starts, targets)
-    expected = _eager(steering, res, targets.copy())[1]
+    expected = _eager(steering, res, targets.copy())
+    twin = steering.steer(starts, targets)
     targets += 100.0
     starts += 100.0
-    np.testing.assert_array_equal(res.error, expected)
+    twin.states[:] = 0.0  # the caller's own arrays, and the result's, changed before the first access
+    np.testing.assert_array_equal(twin.min_barrier, expected[0])
+    np.testing.assert_array_equal(twin.error, expected[1])
+    np.testing.assert_array_equal(res.error, expected[1])
 
 
 def test_copy_pickle_and_replace_carry_the_values() -> None:
