@@ -66,11 +66,11 @@ def _setup(scene_name: str, robot_name: str, adaptive: bool, rewire: bool = True
 
 
 def vertices_per_second(scene: str, robot: str, seconds: float) -> None:
-    from ompl import util as ou
+    from cbf_ompl.setups import seed_ompl
 
     for adaptive in (False, True):
         ss, planner = _setup(scene, robot, adaptive)
-        ou.RNG.setSeed(1)
+        seed_ompl(1)
         t0 = time.perf_counter()
         ss.solve(seconds)
         wall = time.perf_counter() - t0
@@ -87,12 +87,12 @@ def vertices_per_second(scene: str, robot: str, seconds: float) -> None:
 
 def first_solution(scene: str, robot: str, seeds: int, budget: float) -> None:
     from ompl import base as ob
-    from ompl import util as ou
+    from cbf_ompl.setups import seed_ompl
 
     times = []
     for seed in range(1, seeds + 1):
         ss, planner = _setup(scene, robot, True)
-        ou.RNG.setSeed(seed)
+        seed_ompl(seed)
         # Stop at the first exact solution (the planner reports it at once).
         ss.solve(ob.plannerOrTerminationCondition(
             ob.timedPlannerTerminationCondition(budget),
@@ -162,7 +162,7 @@ def _steering_until(timeline: list[tuple[float, float]], t: float) -> float:
 def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float, seeds: int) -> None:
     """One JSON line per seed and variant plus the median ratios (og.RRTstar polled every 1-10 ms)."""
     from ompl import geometric as og
-    from ompl import util as ou
+    from cbf_ompl.setups import seed_ompl
 
     import cbf_ompl
 
@@ -175,7 +175,7 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
         rrt = og.RRTstar(ss.getSpaceInformation())
         ss.setPlanner(rrt)
         obj = ss.getOptimizationObjective()
-        ou.RNG.setSeed(seed)
+        seed_ompl(seed)
         # Repeated solve calls continue the search (GUIDE §1.2). RRT* gets
         # close to its best within tens of milliseconds, so it is polled every
         # 1 ms for the first 0.2 s and every 10 ms after that.
@@ -193,7 +193,7 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
         t_rrt = next(t for t, c in series if c <= target)
         for name, params in TIME_TO_COST_VARIANTS.items():
             ss2, planner = _setup(scene_name, robot_name, True, **params)
-            ou.RNG.setSeed(seed)
+            seed_ompl(seed)
             with steering_timeline() as timeline:
                 t_start = time.perf_counter()
                 ss2.solve(ours_seconds)
@@ -264,10 +264,10 @@ def steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
 
 
 def peak_rss(scene: str, robot: str, seconds: float) -> None:
-    from ompl import util as ou
+    from cbf_ompl.setups import seed_ompl
 
     ss, planner = _setup(scene, robot, True)
-    ou.RNG.setSeed(1)
+    seed_ompl(1)
     ss.solve(seconds)
     kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     emit(measure="peak_rss_mb", scene=scene, robot=robot, seconds=seconds, vertices=planner.vertices, value=kb / 1024)

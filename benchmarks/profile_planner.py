@@ -88,10 +88,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import cbf_ompl
     from cbf_ompl import compiled_step
-    from ompl import util as ou
+    from cbf_ompl.setups import seed_ompl
 
-    # Before anything is built: OMPL warns that a seed set after its first draw is not deterministic.
-    ou.RNG.setSeed(args.seed)
+    seed_ompl(args.seed)
     scene = cbf_ompl.load_scene(args.scene)
     robot = cbf_ompl.make_robot(args.robot)
     ss = cbf_ompl.make_geometric_setup(scene, robot)
