@@ -102,27 +102,25 @@ def main(argv: list[str] | None = None) -> int:
         max_iterations=args.iterations,
     )
     ss.setPlanner(planner)
-    header = dict(
-        planner=planner.getName(),
-        scene=args.scene,
-        robot=args.robot,
-        seed=args.seed,
-        compiled_loop=compiled_step.available(),
-    )
-    if args.no_profile:
-        t0 = time.process_time()
-        ss.solve(3600.0)
-        cpu = time.process_time() - t0
-        emit(
-            measure="cpu_total",
-            **header,
+    def run_summary(cpu: float) -> dict[str, Any]:
+        return dict(
+            planner=planner.getName(),
+            scene=args.scene,
+            robot=args.robot,
+            seed=args.seed,
+            compiled_loop=compiled_step.available(),
             iterations=planner.iterations,
             vertices=planner.vertices,
             best_cost=planner.best_cost,
             cpu_s=round(cpu, 3),
             cpu_ms_per_iteration=round(1e3 * cpu / max(planner.iterations, 1), 3),
-            vertices_per_cpu_s=round(planner.vertices / cpu, 1),
         )
+
+    if args.no_profile:
+        t0 = time.process_time()
+        ss.solve(3600.0)
+        cpu = time.process_time() - t0
+        emit(measure="cpu_total", **run_summary(cpu), vertices_per_cpu_s=round(planner.vertices / cpu, 1))
         return 0
     profiler = cProfile.Profile(time.process_time)
     profiler.enable()
@@ -135,15 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     by_module: dict[str, float] = defaultdict(float)
     for (filename, _, _), (_, _, tt, _, _) in rows.items():
         by_module[_module_of(filename)] += tt
-    emit(
-        measure="profile_total",
-        **header,
-        iterations=planner.iterations,
-        vertices=planner.vertices,
-        best_cost=planner.best_cost,
-        cpu_s=round(total, 3),
-        cpu_ms_per_iteration=round(1e3 * total / max(planner.iterations, 1), 3),
-    )
+    emit(measure="profile_total", **run_summary(total))
     for module, tt in sorted(by_module.items(), key=lambda kv: -kv[1]):
         emit(measure="profile_module", module=module, own_s=round(tt, 3), share=round(tt / total, 4))
     top = sorted(rows.items(), key=lambda kv: -kv[1][2])[: args.top]

@@ -14,35 +14,9 @@ import pytest
 from cbf_ompl import ExactSteering, ExploratorySteering, SteerStatus, compiled_step, load_scene, make_robot
 from cbf_ompl.barriers import BarrierSet, EllipseBarrier
 from cbf_ompl.scalar_kernel import ScalarKernel
+from steering_pairs import free_pairs
 
 ROBOTS = ["single-integrator", "unicycle", "double-integrator"]
-
-
-def _pairs(scene_name: str, robot_name: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    scene = load_scene(scene_name)
-    robot = make_robot(robot_name)
-    rng = np.random.default_rng(seed)
-    (x0, x1), (y0, y1) = scene.bounds
-    starts = np.zeros((0, robot.state_dim))
-    while len(starts) < n:
-        c = np.zeros((n, robot.state_dim))
-        c[:, 0] = rng.uniform(x0, x1, n)
-        c[:, 1] = rng.uniform(y0, y1, n)
-        if robot_name == "unicycle":
-            c[:, 2] = rng.uniform(-np.pi, np.pi, n)
-        if robot_name == "double-integrator":
-            c[:, 2:] = rng.uniform(-0.5, 0.5, (n, 2))
-        starts = np.vstack([starts, c[scene.is_free(c[:, :2])]])
-    starts = starts[:n]
-    targets = starts.copy()
-    ang = rng.uniform(-np.pi, np.pi, n)
-    targets[:, 0] += 1.2 * np.cos(ang)
-    targets[:, 1] += 1.2 * np.sin(ang)
-    if robot_name == "unicycle":
-        targets[:, 2] = rng.uniform(-np.pi, np.pi, n)
-    if robot_name == "double-integrator":
-        targets[:, 2:] = rng.uniform(-0.5, 0.5, (n, 2))
-    return starts, targets
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
@@ -51,7 +25,7 @@ def _pairs(scene_name: str, robot_name: str, n: int, seed: int) -> tuple[np.ndar
 def test_scalar_kernel_matches_numpy_path(scene_name: str, kind: str, robot_name: str) -> None:
     scene = load_scene(scene_name)
     robot = make_robot(robot_name)
-    starts, targets = _pairs(scene_name, robot_name, 25, seed=7)
+    starts, targets = free_pairs(scene_name, robot_name, 25, seed=7)
     cls = ExploratorySteering if kind == "exploratory" else ExactSteering
     extra = {} if kind == "exploratory" else {"clf_rate": 2.0, "max_steps": 100}
     fast = cls(robot, scene.barriers(), scalar_rows=1, **extra)
@@ -134,7 +108,7 @@ def test_cost_bounds_prune_without_changing_the_answer() -> None:
     """Rows that cannot beat their bound are PRUNED; rows that can are unchanged."""
     scene = load_scene("paper")
     robot = make_robot("unicycle")
-    starts, targets = _pairs("paper", "unicycle", 12, seed=11)
+    starts, targets = free_pairs("paper", "unicycle", 12, seed=11)
     steer = ExactSteering(robot, scene.barriers(), clf_rate=2.0, max_steps=100, scalar_rows=64)
     free = steer.steer(starts, targets)
     # Bound each row at its own unbounded cost: reached rows with arc < bound

@@ -15,23 +15,7 @@ import numpy as np
 import pytest
 
 from cbf_ompl import ExactSteering, ExploratorySteering, SteeringResult, load_scene, make_robot
-
-
-def _pairs(robot_name: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    scene = load_scene("paper")
-    robot = make_robot(robot_name)
-    rng = np.random.default_rng(seed)
-    starts = np.zeros((0, robot.state_dim))
-    while len(starts) < n:
-        c = np.zeros((4 * n, robot.state_dim))
-        c[:, :2] = rng.uniform(0.0, 15.0, (4 * n, 2))
-        starts = np.vstack([starts, c[scene.is_free(c[:, :2])]])
-    starts = starts[:n]
-    targets = starts.copy()
-    ang = rng.uniform(-np.pi, np.pi, n)
-    targets[:, 0] += 1.5 * np.cos(ang)
-    targets[:, 1] += 1.5 * np.sin(ang)
-    return starts, targets
+from steering_pairs import free_pairs
 
 
 def _eager(steering: ExactSteering | ExploratorySteering, res: SteeringResult, targets: np.ndarray):
@@ -52,7 +36,7 @@ def test_deferred_values_equal_an_eager_evaluation(robot_name: str, kind: str) -
     robot = make_robot(robot_name)
     cls = ExploratorySteering if kind == "exploratory" else ExactSteering
     steering = cls(robot, scene.barriers(), scalar_rows=64)
-    starts, targets = _pairs(robot_name, 12, seed=3)
+    starts, targets = free_pairs("paper", robot_name, 12, seed=3)
     res = steering.steer(starts, targets)
     assert "_evaluate" in res.__dict__, "the plain-float path should defer"
     mins, errors = _eager(steering, res, targets)
@@ -69,7 +53,7 @@ def test_deferred_values_equal_an_eager_evaluation(robot_name: str, kind: str) -
 def test_lockstep_path_is_eager_and_agrees() -> None:
     scene = load_scene("paper")
     robot = make_robot("single-integrator")
-    starts, targets = _pairs("single-integrator", 6, seed=5)
+    starts, targets = free_pairs("paper", "single-integrator", 6, seed=5)
     lockstep = ExploratorySteering(robot, scene.barriers(), scalar_rows=0).steer(starts, targets)
     assert "min_barrier" in lockstep.__dict__ and "_evaluate" not in lockstep.__dict__
     deferred = ExploratorySteering(robot, scene.barriers(), scalar_rows=64).steer(starts, targets)
@@ -80,7 +64,7 @@ def test_lockstep_path_is_eager_and_agrees() -> None:
 def test_changing_arrays_before_the_first_access_changes_nothing() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
-    starts, targets = _pairs("unicycle", 4, seed=8)
+    starts, targets = free_pairs("paper", "unicycle", 4, seed=8)
     steering = ExploratorySteering(robot, scene.barriers(), scalar_rows=64)
     res = steering.steer(starts, targets)
     expected = _eager(steering, res, targets.copy())
@@ -96,7 +80,7 @@ def test_changing_arrays_before_the_first_access_changes_nothing() -> None:
 def test_copy_pickle_and_replace_carry_the_values() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
-    starts, targets = _pairs("unicycle", 3, seed=9)
+    starts, targets = free_pairs("paper", "unicycle", 3, seed=9)
     steering = ExactSteering(robot, scene.barriers(), scalar_rows=64)
     fresh = [steering.steer(starts, targets) for _ in range(4)]
     reference = steering.steer(starts, targets)
@@ -117,7 +101,7 @@ def test_copy_pickle_and_replace_carry_the_values() -> None:
 def test_unknown_attribute_is_a_plain_attribute_error() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
-    starts, targets = _pairs("unicycle", 1, seed=1)
+    starts, targets = free_pairs("paper", "unicycle", 1, seed=1)
     res = ExploratorySteering(robot, scene.barriers(), scalar_rows=64).steer(starts, targets)
     with pytest.raises(AttributeError, match="has no attribute 'no_such_field'"):
         res.no_such_field  # noqa: B018
