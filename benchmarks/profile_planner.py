@@ -7,8 +7,9 @@ prints JSON lines:
 * one ``profile_total`` line: iterations, vertices, CPU seconds under the
   profiler and the same per iteration;
 * one ``profile_module`` line per project module (and one each for numpy's
-  Python code, builtins, OMPL and "other"): the own time (cProfile's ``tottime``) spent in its
-  functions, in seconds and as a share of the total;
+  Python code, builtins, OMPL and "other"): the own time (cProfile's
+  ``tottime``) spent in its functions, in seconds and as a share of the
+  total;
 * one ``profile_function`` line for each of the ``--top`` functions with the
   most own time.
 
@@ -102,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         max_iterations=args.iterations,
     )
     ss.setPlanner(planner)
+
     def run_summary(cpu: float) -> dict[str, Any]:
         return dict(
             planner=planner.getName(),
