@@ -1,0 +1,38 @@
+# Native core of cbf-ompl, built by scikit-build-core (pip install . / pip install -e .).
+cmake_minimum_required(VERSION 3.18...3.30)
+project(${SKBUILD_PROJECT_NAME} VERSION ${SKBUILD_PROJECT_VERSION} LANGUAGES C CXX)
+
+if(NOT SKBUILD)
+  message(WARNING "Build cbf-ompl with pip (pip install -e .); a bare CMake build is only for debugging.")
+endif()
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(nanobind CONFIG REQUIRED)
+
+# The safety gate relies on IEEE semantics: no fast-math, no contraction into FMAs
+# (so the core's results do not depend on whether the CPU has FMA).
+set(CBF_OMPL_FP_FLAGS -O2 -ffp-contract=off -fno-fast-math)
+
+nanobind_add_module(_core NB_STATIC
+  cbf_ompl/native/src/module.cpp
+)
+target_include_directories(_core PRIVATE cbf_ompl/native/src)
+target_compile_options(_core PRIVATE ${CBF_OMPL_FP_FLAGS} -Wall -Wextra)
+install(TARGETS _core LIBRARY DESTINATION cbf_ompl/native)
+
+# The fourth round's first-order loop (plain C loaded with ctypes), until the
+# native core replaces it (issue 13).
+add_library(_first_order MODULE cbf_ompl/_first_order.c)
+set_target_properties(_first_order PROPERTIES PREFIX "" C_STANDARD 99
+  SUFFIX ".${Python_SOABI}${CMAKE_SHARED_MODULE_SUFFIX}")
+target_compile_options(_first_order PRIVATE -O2 -ffp-contract=off
+  -fno-builtin-sin -fno-builtin-cos -fno-builtin-pow)
+target_link_libraries(_first_order PRIVATE m)
+install(TARGETS _first_order LIBRARY DESTINATION cbf_ompl)

@@ -1,0 +1,9 @@
+// nanobind entry point of the native core: only bindings live here.
+#include <nanobind/nanobind.h>
+
+namespace nb = nanobind;
+
+NB_MODULE(_core, m) {
+  m.doc() = "cbf-ompl native planning core";
+  m.attr("ABI_VERSION") = 1;
+}
