@@ -4,7 +4,9 @@ A scene is read from a TOML or JSON file (same keys in both)::
 
     bounds = [[-1.0, 16.0], [-1.0, 16.0]]   # x range, y range of the reference point
     robot_radius = 0.4                      # inflates every obstacle's semi-axes
-    start = [1.2, 2.55, 0.0]                # x, y, then yaw or vx, vy; missing entries are 0
+    start = [1.2, 2.55]                     # start position
+    start_yaw = 0.0                         # [deg], optional: used by robots with a heading
+    start_velocity = [0.0, 0.0]             # [m/s], optional: used by robots with a velocity
     goal = [15.65, 11.0]                    # centre of the goal disc
     goal_radius = 0.5
     [[obstacles]]
@@ -65,7 +67,7 @@ BoolArray = NDArray[np.bool_]
 
 _KINDS = ("circle", "ellipse")
 _TOP_REQUIRED = ("bounds", "start", "goal", "goal_radius")
-_TOP_OPTIONAL = ("name", "obstacles", "robot_radius")
+_TOP_OPTIONAL = ("name", "obstacles", "robot_radius", "start_velocity", "start_yaw")
 _OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # kind -> (required keys, optional keys)
     "circle": (("kind", "center", "radius"), ()),
@@ -73,6 +75,9 @@ _OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 }
 _SUFFIXES = (".json", ".toml")
 _START_LENGTHS = (2, 3, 4)
+# What a start list of each length is: the position, or one robot's full
+# state (kept for older files; start_yaw / start_velocity serve every robot).
+_START_FORMS = {2: "(x, y)", 3: "(x, y, yaw)", 4: "(x, y, vx, vy)"}
 _TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
 # Rings x spokes of the goal-disc probe in check_problem: enough to find a
 # free sliver of a disc that an obstacle half covers, cheap enough to run on
@@ -290,14 +295,21 @@ class Scene:
     robot_radius
         Non-negative radius added to every obstacle semi-axis.
     start
-        ``(x, y)`` then optionally yaw (unicycle) or ``vx, vy`` (double
-        integrator); 2 to 4 finite entries, missing ones are 0.
+        The start position ``(x, y)``; or, as older files give it, a whole
+        state: ``(x, y, yaw)`` [yaw in rad] for a robot with a heading,
+        ``(x, y, vx, vy)`` for one with a velocity.
     goal
         Centre ``(x, y)`` of the goal disc.
     goal_radius
         Positive radius of the (closed) goal disc.
     name
         Human-readable name; files default it to their stem.
+    start_yaw
+        Optional start heading [deg] for robots with one (the unicycle);
+        others ignore it. Not with a 3-entry ``start``.
+    start_velocity
+        Optional start velocity ``(vx, vy)`` [m/s] for robots with one (the
+        double integrator); others ignore it. Not with a 4-entry ``start``.
 
     Raises
     ------
@@ -317,11 +329,15 @@ class Scene:
     goal: tuple[float, float]
     goal_radius: float
     name: str = ""
+    start_yaw: float | None = None
+    start_velocity: tuple[float, float] | None = None
     # Derived from the fields above in __post_init__; kept out of eq, hash
     # and repr.
     _obstacle_barrier: EllipseBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _bounds_barrier: HalfPlaneBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _barriers: BarrierSet = dataclasses.field(init=False, repr=False, compare=False)
+    # State dimensions for which unused start keys were reported (one INFO line each).
+    _unused_logged: set[int] = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         rows = _sequence(self.bounds, "bounds", (2,))
@@ -355,6 +371,14 @@ class Scene:
                 if not (0.0 < sq < math.inf and 1.0 / sq < math.inf):
                     raise SceneError(field, value, "inflated semi-axis too small or too large for floating point")
         start = _vector(self.start, "start", _START_LENGTHS)
+        start_yaw = None if self.start_yaw is None else _number(self.start_yaw, "start_yaw")
+        start_velocity = None if self.start_velocity is None else _vector(self.start_velocity, "start_velocity", (2,))
+        if start_yaw is not None and len(start) == 3:
+            reason = "the start already has a yaw (its third entry, in rad); give one of the two"
+            raise SceneError("start_yaw", start_yaw, reason)
+        if start_velocity is not None and len(start) == 4:
+            reason = "the start already has a velocity (its last two entries); give one of the two"
+            raise SceneError("start_velocity", list(start_velocity), reason)
         goal = _vector(self.goal, "goal", (2,))
         goal_radius = _number(self.goal_radius, "goal_radius")
         if goal_radius <= 0.0:
@@ -371,8 +395,11 @@ class Scene:
         set_(self, "obstacles", tuple(self.obstacles))
         set_(self, "robot_radius", robot_radius)
         set_(self, "start", start)
+        set_(self, "start_yaw", start_yaw)
+        set_(self, "start_velocity", None if start_velocity is None else (start_velocity[0], start_velocity[1]))
         set_(self, "goal", (goal[0], goal[1]))
         set_(self, "goal_radius", goal_radius)
+        set_(self, "_unused_logged", set())
         obstacle_barrier = self._build_obstacle_barrier()
         bounds_barrier = HalfPlaneBarrier.from_box(self.bounds)
         set_(self, "_obstacle_barrier", obstacle_barrier)
@@ -423,6 +450,8 @@ class Scene:
                 goal=data["goal"],
                 goal_radius=data["goal_radius"],
                 name=data.get("name", default_name),
+                start_yaw=data.get("start_yaw"),
+                start_velocity=data.get("start_velocity"),
             )
         except SceneError as e:
             if src is None or e.source is not None:
@@ -477,16 +506,19 @@ class Scene:
         return scene
 
     def to_dict(self) -> dict[str, Any]:
-        """The scene as file keys (plain lists, floats and strings)."""
-        return {
+        """The scene as file keys (plain lists, floats and strings); unset optional start keys are left out."""
+        out: dict[str, Any] = {
             "name": self.name,
             "bounds": [list(self.bounds[0]), list(self.bounds[1])],
             "robot_radius": self.robot_radius,
             "start": list(self.start),
-            "goal": list(self.goal),
-            "goal_radius": self.goal_radius,
-            "obstacles": [ob.to_dict() for ob in self.obstacles],
         }
+        if self.start_yaw is not None:
+            out["start_yaw"] = self.start_yaw
+        if self.start_velocity is not None:
+            out["start_velocity"] = list(self.start_velocity)
+        out.update(goal=list(self.goal), goal_radius=self.goal_radius, obstacles=[ob.to_dict() for ob in self.obstacles])
+        return out
 
     def to_json(self) -> str:
         """The scene as JSON text; :meth:`from_file` reads it back exactly."""
@@ -499,9 +531,12 @@ class Scene:
             f"bounds = [{_toml_list(self.bounds[0])}, {_toml_list(self.bounds[1])}]",
             f"robot_radius = {_toml_float(self.robot_radius)}",
             f"start = {_toml_list(self.start)}",
-            f"goal = {_toml_list(self.goal)}",
-            f"goal_radius = {_toml_float(self.goal_radius)}",
         ]
+        if self.start_yaw is not None:
+            lines.append(f"start_yaw = {_toml_float(self.start_yaw)}")
+        if self.start_velocity is not None:
+            lines.append(f"start_velocity = {_toml_list(self.start_velocity)}")
+        lines += [f"goal = {_toml_list(self.goal)}", f"goal_radius = {_toml_float(self.goal_radius)}"]
         for ob in self.obstacles:
             lines.append("")
             lines.append("[[obstacles]]")
@@ -590,24 +625,78 @@ class Scene:
         return dx * dx + dy * dy <= self.goal_radius * self.goal_radius
 
     def start_state(self, state_dim: int) -> FloatArray:
-        """The start padded with zeros to ``state_dim`` entries.
+        """The start as a state of ``state_dim`` entries.
+
+        The layout is the robot's: ``(x, y)`` for 2 entries, ``(x, y, yaw)``
+        [rad] for 3, ``(x, y, vx, vy)`` for 4 (further entries are 0). The
+        yaw comes from a 3-entry ``start`` or from ``start_yaw`` [deg,
+        wrapped to ``[-pi, pi)``], the velocity from a 4-entry ``start`` or
+        from ``start_velocity``; missing ones are 0. A key the layout has no
+        place for is ignored, with one INFO log line per scene and layout.
 
         Raises
         ------
         SceneError
-            On field ``"start"`` if the start has more entries than ``state_dim``.
+            On field ``"start"`` if ``start`` is another robot's whole state
+            (3 entries for a state without a yaw, 4 for one without a velocity).
         ParameterError
             If ``state_dim`` is not an integer of at least 2.
         """
         if isinstance(state_dim, bool) or not isinstance(state_dim, numbers.Integral) or state_dim < 2:
             raise ParameterError("state_dim", state_dim, "expected an integer >= 2")
         n = int(state_dim)
-        if len(self.start) > n:
-            reason = f"has {len(self.start)} entries but the robot's state has {n}"
+        form = _START_FORMS.get(n, f"{n} components")
+        if len(self.start) > 2 and (n == 2 or (n == 3) != (len(self.start) == 3)):
+            given = _START_FORMS[len(self.start)]
+            reason = (
+                f"has {len(self.start)} entries {given} but the robot's state is {form}; give the position"
+                " as start = [x, y] and the rest as start_yaw [deg] / start_velocity [m/s], which every robot accepts"
+            )
             raise SceneError("start", list(self.start), reason)
         out = np.zeros(n)
         out[: len(self.start)] = self.start
+        unused: list[str] = []
+        if self.start_yaw is not None:
+            if n == 3:
+                out[2] = math.remainder(math.radians(self.start_yaw), 2.0 * math.pi)
+                if out[2] >= math.pi:  # remainder gives [-pi, pi]; SE(2) yaw is [-pi, pi)
+                    out[2] -= 2.0 * math.pi
+            else:
+                unused.append("start_yaw")
+        if self.start_velocity is not None:
+            if n >= 4:
+                out[2:4] = self.start_velocity
+            else:
+                unused.append("start_velocity")
+        if unused and n not in self._unused_logged:
+            self._unused_logged.add(n)
+            keys = " and ".join(unused)
+            logger.info("scene %r: %s not used by a robot with state %s; ignored", self.name, keys, form)
         return out
+
+    def with_start_goal(self, start: ArrayLike | None = None, goal: ArrayLike | None = None) -> Scene:
+        """A copy with another start and/or goal centre (the command line's ``--start``/``--goal``).
+
+        A ``start`` of 2 entries keeps this scene's ``start_yaw`` and
+        ``start_velocity``; one of 3 entries (with its yaw in rad) replaces
+        ``start_yaw``, one of 4 replaces ``start_velocity``.
+
+        Raises
+        ------
+        SceneError
+            On field ``"start"`` or ``"goal"`` for a malformed value, as for a file.
+        """
+        changes: dict[str, Any] = {}
+        if start is not None:
+            values = _vector(start, "start", _START_LENGTHS)
+            changes["start"] = values
+            if len(values) == 3:
+                changes["start_yaw"] = None
+            if len(values) == 4:
+                changes["start_velocity"] = None
+        if goal is not None:
+            changes["goal"] = _vector(goal, "goal", (2,))
+        return dataclasses.replace(self, **changes)
 
     def _blocking_obstacle(self, point: tuple[float, float]) -> int | None:
         h = self._obstacle_barrier.compute_barrier(np.asarray(point, dtype=float))
@@ -638,8 +727,9 @@ class Scene:
         Raises
         ------
         SceneError
-            On field ``"start"`` if the start has too many entries, lies
-            outside the bounds or inside an obstacle; on field ``"goal"`` if
+            On field ``"start"`` if the start is another robot's whole
+            state (see :meth:`start_state`), lies outside the bounds or
+            inside an obstacle; on field ``"goal"`` if
             the goal lies outside the bounds, its disc has no free point, or
             its centre lies inside an obstacle.
         """

@@ -20,7 +20,9 @@ from cbf_ompl.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_p
 EXAMPLE_TOML = """\
 bounds = [[-1.0, 16.0], [-1.0, 16.0]]   # [x range, y range] for the robot's reference point
 robot_radius = 0.4                      # inflates every obstacle's semi-axes (the paper's a~ = a + r_r)
-start = [1.2, 2.55, 0.0]                # x, y then yaw (unicycle) or vx, vy (double integrator); missing entries are 0
+start = [1.2, 2.55]                     # start position [m]
+start_yaw = 0.0                         # optional: start heading [deg], for robots with one (unicycle)
+start_velocity = [0.0, 0.0]             # optional: start velocity [m/s], for robots with one (double integrator)
 goal = [15.65, 11.0]                    # goal position; the goal region is the disc of goal_radius around it
 goal_radius = 0.5
 [[obstacles]]
@@ -37,7 +39,9 @@ angle_deg = 60.0
 EXAMPLE_DICT: dict[str, Any] = {
     "bounds": [[-1.0, 16.0], [-1.0, 16.0]],
     "robot_radius": 0.4,
-    "start": [1.2, 2.55, 0.0],
+    "start": [1.2, 2.55],
+    "start_yaw": 0.0,
+    "start_velocity": [0.0, 0.0],
     "goal": [15.65, 11.0],
     "goal_radius": 0.5,
     "obstacles": [
@@ -84,7 +88,7 @@ def test_example_parses_to_documented_values(tmp_path: Path) -> None:
     s = example_scene(tmp_path)
     assert s.bounds == ((-1.0, 16.0), (-1.0, 16.0))
     assert s.robot_radius == 0.4
-    assert s.start == (1.2, 2.55, 0.0)
+    assert s.start == (1.2, 2.55) and s.start_yaw == 0.0 and s.start_velocity == (0.0, 0.0)
     assert s.goal == (15.65, 11.0)
     assert s.goal_radius == 0.5
     assert s.name == "example"  # default: file stem
@@ -462,18 +466,76 @@ def test_check_problem_goal_near_edge_is_fine() -> None:
 
 
 def test_start_state_dimension() -> None:
+    # A 3-entry start is the unicycle's (x, y, yaw [rad]); other robots refuse it and name the new keys.
     s = make_scene([], start=(1.0, 2.0, 0.5))
     np.testing.assert_array_equal(s.start_state(3), [1.0, 2.0, 0.5])
-    np.testing.assert_array_equal(s.start_state(4), [1.0, 2.0, 0.5, 0.0])
-    with pytest.raises(SceneError) as info:
-        s.start_state(2)
-    assert info.value.field == "start"
-    with pytest.raises(SceneError) as info:
-        s.check_problem(2)
-    assert info.value.field == "start"
+    for dim in (2, 4):
+        with pytest.raises(SceneError, match="start_yaw") as info:
+            s.start_state(dim)
+        assert info.value.field == "start"
+        with pytest.raises(SceneError) as info:
+            s.check_problem(dim)
+        assert info.value.field == "start"
+    # A 4-entry start is the double integrator's (x, y, vx, vy).
+    s4 = make_scene([], start=(1.0, 2.0, 0.5, -0.5))
+    np.testing.assert_array_equal(s4.start_state(4), [1.0, 2.0, 0.5, -0.5])
+    for dim in (2, 3):
+        with pytest.raises(SceneError, match="start_velocity"):
+            s4.start_state(dim)
     with pytest.raises(ParameterError):
         s.start_state(1)
     assert make_scene([]).start_state(2).tolist() == [1.0, 1.0]
+
+
+def test_robot_agnostic_start_keys_serve_every_robot(caplog: pytest.LogCaptureFixture) -> None:
+    s = make_scene([], start=(1.0, 2.0), start_yaw=90.0, start_velocity=(0.25, -0.5))
+    with caplog.at_level("INFO", logger="cbf_ompl.scene"):
+        np.testing.assert_array_equal(s.start_state(2), [1.0, 2.0])
+        np.testing.assert_allclose(s.start_state(3), [1.0, 2.0, math.pi / 2], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(s.start_state(4), [1.0, 2.0, 0.25, -0.5])
+        for dim in (2, 3, 4):
+            s.check_problem(dim)
+    ignored = [r.getMessage() for r in caplog.records if "ignored" in r.getMessage()]
+    # One line per robot layout that leaves keys unused, however often the start is asked for.
+    assert len(ignored) == 3, ignored
+    assert "start_yaw and start_velocity" in ignored[0] and "(x, y)" in ignored[0]
+    assert "start_velocity" in ignored[1] and "start_yaw" not in ignored[1]
+    assert "start_yaw" in ignored[2] and "start_velocity" not in ignored[2]
+
+
+@pytest.mark.parametrize(("deg", "rad"), [(0.0, 0.0), (180.0, -math.pi), (-90.0, -math.pi / 2), (450.0, math.pi / 2)])
+def test_start_yaw_degrees_wrap_to_se2_range(deg: float, rad: float) -> None:
+    yaw = make_scene([], start_yaw=deg).start_state(3)[2]
+    assert -math.pi <= yaw < math.pi
+    assert yaw == pytest.approx(rad, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [
+        ({"start": (1.0, 1.0, 0.0), "start_yaw": 10.0}, "start_yaw"),
+        ({"start": (1.0, 1.0, 0.0, 0.0), "start_velocity": (0.0, 0.0)}, "start_velocity"),
+        ({"start_yaw": float("nan")}, "start_yaw"),
+        ({"start_yaw": "north"}, "start_yaw"),
+        ({"start_velocity": (1.0,)}, "start_velocity"),
+        ({"start_velocity": (1.0, float("inf"))}, "start_velocity[1]"),
+    ],
+)
+def test_start_keys_are_validated(kw: dict[str, Any], field: str) -> None:
+    with pytest.raises(SceneError) as info:
+        make_scene([], **kw)
+    assert info.value.field == field
+
+
+def test_with_start_goal_overrides_like_the_file() -> None:
+    s = make_scene([], start_yaw=30.0, start_velocity=(0.1, 0.0))
+    t = s.with_start_goal(start=[2.0, 3.0], goal=[8.0, 7.0])
+    assert (t.start, t.goal, t.start_yaw, t.start_velocity) == ((2.0, 3.0), (8.0, 7.0), 30.0, (0.1, 0.0))
+    u = s.with_start_goal(start=[2.0, 3.0, 0.5])
+    assert u.start_yaw is None and u.start_state(3)[2] == 0.5
+    with pytest.raises(SceneError) as info:
+        s.with_start_goal(goal=[1.0])
+    assert info.value.field == "goal"
 
 
 def test_goal_contains_closed_disc() -> None:
