@@ -39,7 +39,7 @@ import os
 import sqlite3
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,8 +105,14 @@ class ShardSpec:
     log_dir: str
     #: Index, among all runs of this scene and kind, of the shard's first run.
     first_run: int = 0
-    #: Parameters for our planners, as ``(name, value)`` pairs (picklable for Dask).
-    planner_params: tuple[tuple[str, Any], ...] = ()
+    #: Parameters per planner, ``(registry name, ((name, value), ...))`` (picklable for Dask).
+    planner_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    #: Keyword parameters of the robot, as ``(name, value)`` pairs.
+    robot_params: tuple[tuple[str, Any], ...] = ()
+
+    def params_for(self, planner: str) -> dict[str, Any]:
+        """The parameters of registry planner ``planner``."""
+        return dict(dict(self.planner_params).get(planner, ()))
 
     @property
     def experiment(self) -> str:
@@ -145,7 +151,8 @@ def make_shards(
     jobs: int,
     seed: int,
     log_dir: Path,
-    planner_params: tuple[tuple[str, Any], ...] = (),
+    planner_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (),
+    robot_params: tuple[tuple[str, Any], ...] = (),
 ) -> list[ShardSpec]:
     """Split the benchmark into shards: per scene and kind, ``runs`` over up to ``jobs`` shards."""
     from .planners import get_spec
@@ -180,6 +187,7 @@ def make_shards(
                         str(log_dir),
                         first,
                         tuple(planner_params),
+                        tuple(robot_params),
                     )
                 )
                 first += count
@@ -224,6 +232,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     from ompl import util as ou
 
     from .plan import dense_polyline, package_versions, path_length
+    from .planner_params import config_entries, planner_param_values
     from .planners import get_spec, make_setup
     from .propagator import CbfQpPropagator
     from .robots import make_robot
@@ -233,7 +242,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
 
     ou.setLogLevel(ou.LOG_ERROR)
     scene = load_scene(spec.scene)
-    robot = make_robot(spec.robot)
+    robot = make_robot(spec.robot, **dict(spec.robot_params))
     seed_ompl(spec.seed)
     control = spec.kind == "control"
     setup = make_setup(spec.kind, scene, robot, cbf=True)
@@ -366,6 +375,12 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
                 best[name] = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, ps, robot, si)}
         extra.setdefault(name, []).append({"props": props, "progress": progress})
 
+    # Every parameter value of our planners, for their configuration (a planner built once for it).
+    configs = {
+        ps.name: planner_param_values(ps.make_planner(si, scene, robot, spec.params_for(ps.name)))
+        for ps in specs.values()
+        if ps.ours
+    }
     versions = package_versions()
     settings = {"seed INTEGER": str(int(spec.seed))}
     settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
@@ -378,7 +393,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
         bench = ot.Benchmark(setup, spec.experiment)
         for ps in specs.values():
             bench.addPlannerAllocator(
-                lambda si_, ps=ps: ps.make_planner(si_, scene, robot, dict(spec.planner_params))
+                lambda si_, ps=ps: ps.make_planner(si_, scene, robot, spec.params_for(ps.name))
             )
         bench.addExperimentParameter("shard_seed", "INTEGER", str(int(spec.seed)))
         bench.addExperimentParameter("chunk", "INTEGER", str(chunk))
@@ -410,6 +425,9 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
                     run[k] = v
             pl.common["registry name VARCHAR(64)"] = ps.name
             for k, v in settings.items():
+                pl.common[k] = v
+            # OMPL records a stock planner's ParamSet itself; ours and the robot's are added the same way.
+            for k, v in config_entries(configs[ps.name] if ps.ours else {}, robot.params()).items():
                 pl.common[k] = v
             if not ps.ours:
                 _stock_first_solution(pl, ps)
@@ -659,6 +677,8 @@ def run_benchmark(
     plots: bool = True,
     progress_bar: bool = True,
     max_iterations: int = 0,
+    planner_params: Mapping[str, Mapping[str, Any]] | None = None,
+    robot_params: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir/benchmark.db``, the logs, ``extras.json`` and figures.
 
@@ -690,6 +710,12 @@ def run_benchmark(
     max_iterations
         If positive, our planners also stop after that many iterations, which
         makes their runs reproducible bit for bit (a time limit is not).
+    planner_params
+        Registry planner name -> its parameters (OMPL names for stock
+        planners); recorded in each planner's configuration
+        (``plannerConfigs.settings``) as ``name = value``.
+    robot_params
+        Keyword parameters of the robot; recorded as ``robot.name = value``.
 
     Returns
     -------
@@ -723,8 +749,13 @@ def run_benchmark(
         probe.unlink()
     except OSError as e:
         raise ParameterError("out", str(out_dir), f"cannot write there: {e.strerror or e}") from e
-    params: tuple[tuple[str, Any], ...] = (("max_iterations", int(max_iterations)),) if max_iterations else ()
-    shards = make_shards(scenes, robot, planners, runs, time_limit, jobs, seed, log_dir, params)
+    per_planner = {name: dict((planner_params or {}).get(name, {})) for name in planners}
+    for ps in specs:
+        if max_iterations and ps.ours:
+            per_planner[ps.name].setdefault("max_iterations", int(max_iterations))
+    params = tuple((name, tuple(values.items())) for name, values in per_planner.items())
+    robot_kw = tuple(dict(robot_params or {}).items())
+    shards = make_shards(scenes, robot, planners, runs, time_limit, jobs, seed, log_dir, params, robot_kw)
     total = sum(s.runs * len(s.planners) for s in shards)
     bar = _Progress(total, progress_bar)
     t0 = time.perf_counter()

@@ -346,6 +346,7 @@ def _demo_arguments(parser: argparse.ArgumentParser) -> None:
         default=1,
         help="random seed, for a repeatable run (default: %(default)s)",
     )
+    _add_setting_options(parser)
 
 
 def _demo_run(args: argparse.Namespace) -> int:
@@ -356,8 +357,22 @@ def _demo_run(args: argparse.Namespace) -> int:
             raise
         raise CbfOmplError("the demo is not available in this version of cbf-ompl") from exc
 
+    from cbf_ompl.demo import DEMO_PLANNERS, DEMO_ROBOT, DEMO_SCENE
+
+    # Everything the demo is given fails here, before either planner runs.
+    _check_output_file("--out", args.out, _figure_suffixes())
+    scene, robot, robot_params = _load_problem(DEMO_SCENE, DEMO_ROBOT, args)
+    params = _planner_settings(args, list(DEMO_PLANNERS.values()), scene, robot)
     _log.info("running the demo for %g s with seed %d", args.time, args.seed)
-    summary = run_demo(out=args.out, time_limit=args.time, seed=args.seed)
+    summary = run_demo(
+        out=args.out,
+        time_limit=args.time,
+        seed=args.seed,
+        params=params,
+        robot_params=robot_params,
+        start=args.start,
+        goal=args.goal,
+    )
     for line in _summary_lines(summary):
         print(line)
     return EXIT_OK
@@ -399,8 +414,11 @@ def _plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--planner", required=True, help=f"one of: {_planner_help()}")
     parser.add_argument("--time", type=_positive_float, required=True, metavar="SECONDS", help="time limit [s]")
     parser.add_argument("--seed", type=_positive_int, default=1, help="OMPL seed, a positive integer (default 1)")
-    parser.add_argument("--json", type=Path, metavar="OUT", help="write the run record as JSON")
-    parser.add_argument("--plot", type=Path, metavar="OUT.png", help="draw the scene, the tree and the path")
+    parser.add_argument("--json", type=Path, metavar="OUT.json", help="write the run record as JSON")
+    parser.add_argument(
+        "--plot", type=Path, metavar="OUT.png", help="draw the scene, the tree and the path (format from the extension)"
+    )
+    _add_setting_options(parser)
 
 
 def _check_output(field: str, path: Path, *, directory: bool = False) -> None:
@@ -428,14 +446,90 @@ def _check_output(field: str, path: Path, *, directory: bool = False) -> None:
         raise ParameterError(field, str(path), f"cannot write there: {e.strerror or e}") from e
 
 
-def _load_problem(scene_arg: str, robot_name: str) -> tuple[Any, Any]:
+def _figure_suffixes() -> list[str]:
+    """File extensions matplotlib can write (``savefig`` picks the format from them)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes())
+
+
+def _check_output_file(field: str, path: Path, suffixes: Sequence[str]) -> None:
+    """Fail early if ``path`` has none of ``suffixes`` or its folder cannot be written.
+
+    Raises
+    ------
+    ParameterError
+        On field ``field``.
+    """
+    from cbf_ompl.exceptions import ParameterError
+
+    if path.suffix.lower() not in suffixes:
+        what = f"extension {path.suffix!r}" if path.suffix else "no extension"
+        raise ParameterError(field, str(path), f"{what}; the format is chosen by one of {', '.join(suffixes)}")
+    _check_output(field, path)
+
+
+def _coordinates(text: str) -> list[float]:
+    """``X,Y[,...]`` as floats (argparse type of ``--start`` and ``--goal``)."""
+    items = [t.strip() for t in text.split(",")]
+    try:
+        return [float(t) for t in items]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers X,Y[,...], got {text!r}") from None
+
+
+def _add_setting_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a planner parameter, OMPL's name (range, goal_bias, ...); PLANNER.NAME=VALUE sets it for one "
+        "planner only; repeatable",
+    )
+    parser.add_argument(
+        "--robot-param", action="append", metavar="NAME=VALUE", help="a robot parameter (v_max, lookahead, ...); repeatable"
+    )
+    parser.add_argument(
+        "--start", type=_coordinates, metavar="X,Y[,...]", help="replace the scene's start (as its start key)"
+    )
+    parser.add_argument("--goal", type=_coordinates, metavar="X,Y", help="replace the scene's goal centre")
+
+
+def _load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
+    """Scene (with ``--start``/``--goal``), robot (with ``--robot-param``) and the typed robot parameters."""
+    from cbf_ompl.exceptions import ParameterError
+    from cbf_ompl.planner_params import parse_assignments, parse_robot_params
     from cbf_ompl.robots import make_robot
     from cbf_ompl.scene import load_scene
 
+    robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
     scene = load_scene(scene_arg)
-    robot = make_robot(robot_name)
+    if args.start is not None or args.goal is not None:
+        scene = scene.with_start_goal(args.start, args.goal)
+    try:
+        robot = make_robot(robot_name, **robot_params)
+    except ParameterError as e:
+        if e.field not in robot_params:
+            raise
+        raise ParameterError(f"--robot-param {e.field}", e.value, e.reason) from e
     scene.check_problem(robot.state_dim)
-    return scene, robot
+    return scene, robot, robot_params
+
+
+def _planner_settings(args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any) -> dict[str, dict[str, Any]]:
+    """``--param`` values per planner, each planner built once with them so that a bad value fails now."""
+    from cbf_ompl.exceptions import ParameterError
+    from cbf_ompl.planner_params import parse_assignments, resolve_planner_params
+    from cbf_ompl.planners import check_planner_params
+
+    params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))
+    for name, values in params.items():
+        if values:
+            try:
+                check_planner_params(name, scene, robot, values)
+            except ParameterError as e:
+                raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e
+    return params
 
 
 def _plan_run(args: argparse.Namespace) -> int:
@@ -444,15 +538,18 @@ def _plan_run(args: argparse.Namespace) -> int:
     from cbf_ompl.planners import get_spec
 
     get_spec(args.planner)  # unknown names fail before any scene work
-    scene, robot = _load_problem(args.scene, args.robot)
-    # Unwritable outputs fail before planning, not after.
+    # Bad or unwritable outputs fail before planning, not after.
     if args.json is not None:
-        _check_output("--json", args.json)
+        _check_output_file("--json", args.json, [".json"])
     if args.plot is not None:
-        _check_output("--plot", args.plot)
+        _check_output_file("--plot", args.plot, _figure_suffixes())
+    scene, robot, _ = _load_problem(args.scene, args.robot, args)
+    params = _planner_settings(args, [args.planner], scene, robot)[args.planner]
     from cbf_ompl.plan import plan_once
 
-    result = plan_once(scene, robot, args.planner, args.time, args.seed, with_tree=args.plot is not None)
+    result = plan_once(
+        scene, robot, args.planner, args.time, args.seed, with_tree=args.plot is not None, params=params
+    )
     rec = result.record
     if args.json is not None:
         try:
@@ -500,6 +597,7 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
         help="also stop our planners after N iterations: runs then repeat bit for bit on any machine and any --jobs",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    _add_setting_options(parser)
 
 
 def _bench_run(args: argparse.Namespace) -> int:
@@ -508,11 +606,21 @@ def _bench_run(args: argparse.Namespace) -> int:
 
     for name in args.planners:
         get_spec(name)
-    for scene_arg in args.scenes:
-        _load_problem(scene_arg, args.robot)
     _check_output("--out", args.out, directory=True)
+    problems = [_load_problem(scene_arg, args.robot, args) for scene_arg in args.scenes]
+    params = _planner_settings(args, args.planners, problems[0][0], problems[0][1])
+    scenes = list(args.scenes)
+    if args.start is not None or args.goal is not None:
+        # The workers load scenes by name or path: give them the changed scenes as files.
+        folder = args.out / "scenes"
+        folder.mkdir(parents=True, exist_ok=True)
+        scenes = []
+        for scene_arg, (scene, _, _) in zip(args.scenes, problems):
+            path = folder / f"{Path(scene_arg).stem}.toml"
+            scene.write(path)
+            scenes.append(str(path))
     summary = run_benchmark(
-        scenes=args.scenes,
+        scenes=scenes,
         robot=args.robot,
         planners=args.planners,
         runs=args.runs,
@@ -524,6 +632,8 @@ def _bench_run(args: argparse.Namespace) -> int:
         plots=not args.no_plots,
         progress_bar=not args.quiet,
         max_iterations=args.iterations or 0,
+        planner_params=params,
+        robot_params=problems[0][2],
     )
     for line in _summary_lines(summary):
         print(line)

@@ -22,6 +22,7 @@ It returns a comparison and draws both trees and paths::
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,14 +33,17 @@ from .scene import Scene, load_scene
 
 __all__ = [
     "DEMO_PLANNERS",
+    "DEMO_ROBOT",
+    "DEMO_SCENE",
     "run_demo",
 ]
 
 #: Demo label -> registry name (:mod:`cbf_ompl.planners`).
 DEMO_PLANNERS: dict[str, str] = {"Adaptive CBF-RRT*": "adaptive-cbf-rrtstar", "RRT*": "rrtstar"}
 
-_SCENE = "paper"
-_ROBOT = "unicycle"
+#: The demo's built-in scene and robot.
+DEMO_SCENE = "paper"
+DEMO_ROBOT = "unicycle"
 _COLORS = {"Adaptive CBF-RRT*": "tab:blue", "RRT*": "tab:orange"}
 # Record fields shown in the summary, in this order.
 _FIELDS = (
@@ -87,7 +91,16 @@ def _draw(scene: Scene, results: dict[str, PlanResult], out: Path, title: str) -
     fig.savefig(out, dpi=110)
 
 
-def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any]:
+def run_demo(
+    out: Path,
+    time_limit: float = 5.0,
+    seed: int = 1,
+    *,
+    params: Mapping[str, Mapping[str, Any]] | None = None,
+    robot_params: Mapping[str, Any] | None = None,
+    start: Sequence[float] | None = None,
+    goal: Sequence[float] | None = None,
+) -> dict[str, Any]:
     """Plan with Adaptive CBF-RRT* and og.RRTstar for the unicycle on ``paper`` and draw both.
 
     Parameters
@@ -100,6 +113,14 @@ def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any
         it: they keep improving their path).
     seed
         OMPL seed, a positive integer, default 1.
+    params
+        Registry planner name (the values of :data:`DEMO_PLANNERS`) ->
+        that planner's parameters (OMPL names for og.RRTstar).
+    robot_params
+        Keyword parameters of the unicycle (:func:`cbf_ompl.robots.make_robot`).
+    start, goal
+        Replace the scene's start and goal centre
+        (:meth:`cbf_ompl.scene.Scene.with_start_goal`).
 
     Returns
     -------
@@ -109,14 +130,18 @@ def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any
         the fields of :func:`cbf_ompl.plan.plan_once`'s record without the
         path: status, solved, cost [m], time, first-solution time and
         vertices, vertices, iterations, QP solves, minimum barrier and
-        unsafe states), and ``cost_ratio``: our cost over RRT*'s (None
-        unless both solved). All values are plain scalars and strings.
+        unsafe states, and ``params``, the given parameters, if any), and
+        ``cost_ratio``: our cost over RRT*'s (None unless both solved); with
+        ``robot_params``, ``start`` or ``goal`` also those. All values are
+        plain scalars, lists and strings.
 
     Raises
     ------
     ParameterError
-        If matplotlib is missing (field ``"out"``), or ``time_limit`` or
-        ``seed`` is invalid.
+        If matplotlib is missing (field ``"out"``), or ``time_limit``,
+        ``seed``, a planner or robot parameter is invalid.
+    SceneError
+        If ``start`` or ``goal`` is not a free position of the scene.
 
     Notes
     -----
@@ -134,16 +159,24 @@ def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any
         math.isfinite(time_limit) and time_limit > 0.0
     ):
         raise ParameterError("time_limit", time_limit, "must be a positive number of seconds")
-    scene = load_scene(_SCENE)
-    robot = make_robot(_ROBOT)
+    params = dict(params or {})
+    scene = load_scene(DEMO_SCENE)
+    if start is not None or goal is not None:
+        scene = scene.with_start_goal(start, goal)
+    robot = make_robot(DEMO_ROBOT, **dict(robot_params or {}))
+    scene.check_problem(robot.state_dim)
     results = {
-        label: plan_once(scene, robot, name, float(time_limit), seed) for label, name in DEMO_PLANNERS.items()
+        label: plan_once(scene, robot, name, float(time_limit), seed, params=params.get(name))
+        for label, name in DEMO_PLANNERS.items()
     }
     _draw(scene, results, out, f"Adaptive CBF-RRT* vs RRT*, {robot.name}, scene '{scene.name}' (seed {seed})")
     planners = {label: {k: res.record[k] for k in _FIELDS} for label, res in results.items()}
+    for label, name in DEMO_PLANNERS.items():
+        if params.get(name):
+            planners[label]["params"] = dict(params[name])
     ours, stock = planners["Adaptive CBF-RRT*"], planners["RRT*"]
     ratio = ours["cost"] / stock["cost"] if ours["solved"] and stock["solved"] and stock["cost"] else None
-    return {
+    summary: dict[str, Any] = {
         "scene": scene.name,
         "robot": robot.name,
         "time_limit": float(time_limit),
@@ -152,3 +185,9 @@ def run_demo(out: Path, time_limit: float = 5.0, seed: int = 1) -> dict[str, Any
         "planners": planners,
         "cost_ratio": ratio,
     }
+    if robot_params:
+        summary["robot_params"] = dict(robot_params)
+    if start is not None or goal is not None:
+        summary["start"] = scene.start_state(robot.state_dim).tolist()
+        summary["goal"] = list(scene.goal)
+    return summary

@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,6 +29,7 @@ from ompl import base as ob
 from ompl import control as oc
 
 from .exceptions import ParameterError
+from .planner_params import planner_param_values
 from .planners import PlannerSpec, build, get_spec
 from .robots import Robot
 from .scene import Scene
@@ -199,7 +201,14 @@ def _finite_or_none(value: Any) -> float | None:
 
 
 def plan_once(
-    scene: Scene, robot: Robot, planner: str, time_limit: float, seed: int = 1, *, with_tree: bool = True
+    scene: Scene,
+    robot: Robot,
+    planner: str,
+    time_limit: float,
+    seed: int = 1,
+    *,
+    with_tree: bool = True,
+    params: Mapping[str, Any] | None = None,
 ) -> PlanResult:
     """Plan once with a named planner and summarise the run.
 
@@ -215,6 +224,9 @@ def plan_once(
         OMPL seed, a positive integer.
     with_tree
         Also collect the tree edges (for plots).
+    params
+        The planner's parameters (OMPL names for stock planners), see
+        :meth:`cbf_ompl.planners.PlannerSpec.make_planner`.
 
     Returns
     -------
@@ -228,14 +240,18 @@ def plan_once(
         (smallest barrier value along the path, sampled every centimetre),
         ``unsafe_states`` and ``unsafe_segments`` (independent check,
         :func:`cbf_ompl.verify.verify_path`), ``versions`` (installed
-        versions of :data:`PACKAGES`, see :func:`package_versions`) and
-        ``path`` (the dense states, lists of floats). Values that do not
-        apply to a planner are None.
+        versions of :data:`PACKAGES`, see :func:`package_versions`),
+        ``planner_params`` (every parameter of the planner with its value,
+        as OMPL's Benchmark records a planner's configuration),
+        ``robot_params``, ``start`` (the start state) and ``goal`` (the goal
+        centre) and ``path`` (the dense states, lists of floats). Values
+        that do not apply to a planner are None.
 
     Raises
     ------
     ParameterError
-        For an unknown planner, a non-positive time or an invalid seed.
+        For an unknown planner, a non-positive time, an invalid seed or a
+        parameter the planner refuses.
     SceneError
         If the scene poses no well-formed problem for the robot.
     """
@@ -244,7 +260,8 @@ def plan_once(
         math.isfinite(time_limit) and time_limit > 0.0
     ):
         raise ParameterError("time", time_limit, "must be a positive number of seconds")
-    setup, obj = build(planner, scene, robot, seed=seed)
+    setup, obj = build(planner, scene, robot, seed=seed, params=params)
+    settings = planner_param_values(obj)
     log.info("planning with %s for %g s (seed %d)", planner, time_limit, seed)
     if spec.ours:
         t0 = time.perf_counter()
@@ -294,6 +311,10 @@ def plan_once(
         "unsafe_states": unsafe_states,
         "unsafe_segments": unsafe_segments,
         "versions": package_versions(),
+        "planner_params": settings,
+        "robot_params": robot.params(),
+        "start": scene.start_state(robot.state_dim).tolist(),
+        "goal": list(scene.goal),
         "path": states.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []

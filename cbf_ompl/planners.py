@@ -44,9 +44,11 @@ __all__ = [
     "PLANNERS",
     "PlannerSpec",
     "build",
+    "check_planner_params",
     "get_spec",
     "make_setup",
     "planner_names",
+    "stock_class",
 ]
 
 log = logging.getLogger(__name__)
@@ -95,14 +97,25 @@ class PlannerSpec:
     def make_planner(self, si: Any, scene: Scene, robot: Robot, params: Mapping[str, Any] | None = None) -> Any:
         """Allocate the planner on ``si`` and give it its registry label.
 
-        ``params`` are parameters of our planners (e.g. ``max_iterations``);
-        stock OMPL planners ignore them.
+        ``params`` are the planner's parameters: for ours the names of
+        :attr:`~cbf_ompl.planner.CBFRRTstar.PARAMS` (e.g. ``max_iterations``),
+        for stock OMPL planners OMPL's names, set through the bound setters
+        (:func:`cbf_ompl.planner_params.apply_stock_params`).
+
+        Raises
+        ------
+        ParameterError
+            For an unknown parameter or a value out of range.
         """
         planner = self.factory(si, scene, robot)
         planner.setName(self.label)
         if params and self.ours:
             for key, value in params.items():
                 planner.set_param(key, value)
+        elif params:
+            from .planner_params import apply_stock_params
+
+            apply_stock_params(planner, params)
         return planner
 
 
@@ -126,6 +139,7 @@ def _stock(cls: Callable[[Any], Any]) -> Callable[[Any, Scene, Robot], Any]:
         del scene, robot
         return cls(si)
 
+    factory.ompl_class = cls  # type: ignore[attr-defined] - read by stock_class
     return factory
 
 
@@ -227,6 +241,11 @@ def get_spec(name: str) -> PlannerSpec:
     return spec
 
 
+def stock_class(spec: PlannerSpec) -> type | None:
+    """The OMPL planner class of a stock planner's spec (None for ours)."""
+    return getattr(spec.factory, "ompl_class", None)
+
+
 def make_setup(kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True) -> Any:
     """A geometric or control setup for ``scene`` and ``robot`` (no planner set)."""
     if kind == "geometric":
@@ -234,7 +253,9 @@ def make_setup(kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True)
     return make_control_setup(scene, robot, cbf=cbf)
 
 
-def build(name: str, scene: Scene, robot: Robot, seed: int | None = None) -> tuple[Any, Any]:
+def build(
+    name: str, scene: Scene, robot: Robot, seed: int | None = None, params: Mapping[str, Any] | None = None
+) -> tuple[Any, Any]:
     """Build the setup and planner for a named planner.
 
     Parameters
@@ -246,6 +267,8 @@ def build(name: str, scene: Scene, robot: Robot, seed: int | None = None) -> tup
     seed
         If given, OMPL is seeded (:func:`~cbf_ompl.setups.seed_ompl`) before
         anything random is created, so the run is repeatable.
+    params
+        The planner's parameters (see :meth:`PlannerSpec.make_planner`).
 
     Returns
     -------
@@ -255,7 +278,7 @@ def build(name: str, scene: Scene, robot: Robot, seed: int | None = None) -> tup
     Raises
     ------
     ParameterError
-        For an unknown name or an invalid seed.
+        For an unknown name, an invalid seed or parameter.
     SceneError
         If the scene poses no well-formed problem for the robot.
     """
@@ -263,7 +286,27 @@ def build(name: str, scene: Scene, robot: Robot, seed: int | None = None) -> tup
     if seed is not None:
         seed_ompl(seed)
     setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator)
-    planner = spec.make_planner(setup.getSpaceInformation(), scene, robot)
+    planner = spec.make_planner(setup.getSpaceInformation(), scene, robot, params)
     setup.setPlanner(planner)
     log.debug("built %s (%s setup) for %s on %s", name, spec.kind, robot.name, scene.name)
     return setup, planner
+
+
+def check_planner_params(name: str, scene: Scene, robot: Robot, params: Mapping[str, Any]) -> dict[str, Any]:
+    """Build the planner once with ``params``, so that a bad value fails before any planning.
+
+    Returns
+    -------
+    dict
+        Every parameter of the planner with the value it then has
+        (:func:`cbf_ompl.planner_params.planner_param_values`).
+
+    Raises
+    ------
+    ParameterError
+        For a parameter the planner refuses.
+    """
+    from .planner_params import planner_param_values
+
+    _setup, planner = build(name, scene, robot, params=params)
+    return planner_param_values(planner)
