@@ -195,24 +195,63 @@ def test_scenes_output_format(monkeypatch: pytest.MonkeyPatch, capsys: pytest.Ca
 # --------------------------------------------------------------------- demo
 
 
-def test_demo_passes_options_and_prints_summary(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
+def _fake_demo(run_demo: Any) -> Any:
+    """A stand-in for cbf_ompl.demo: the real constants, a fake run_demo."""
     import types
 
-    calls: list[dict[str, Any]] = []
-
-    def run_demo(out: Path, time_limit: float, seed: int) -> dict[str, Any]:
-        calls.append({"out": out, "time_limit": time_limit, "seed": seed})
-        return {"scene": "fake", "solved": True, "cost": 12.3456789, "goal": [15.0, 11.0], "timing": {"plan_s": 0.5}}
+    from cbf_ompl import demo
 
     fake = types.ModuleType("cbf_ompl.demo")
     fake.run_demo = run_demo  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", fake)
+    for name in ("DEMO_PLANNERS", "DEMO_ROBOT", "DEMO_SCENE"):
+        setattr(fake, name, getattr(demo, name))
+    return fake
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--out", "demo.xyz"], "--out = 'demo.xyz': extension '.xyz'"),
+        (["--param", "nope=1"], "unknown parameter of adaptive-cbf-rrtstar, rrtstar"),
+        (["--param", "rrtstar.goal_bias=1.5"], "--param rrtstar.goal_bias = '1.5': must be in [0, 1]"),
+        (["--param", "time_step=0"], "--param adaptive-cbf-rrtstar.time_step = 0.0"),
+        (["--robot-param", "lookahead=-1"], "--robot-param lookahead"),
+        (["--start", "9.16,2.8"], "inside obstacles[0]"),
+    ],
+)
+def test_demo_bad_settings_fail_before_planning(
+    argv: list[str], needle: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    def run_demo(*args: Any, **kwargs: Any) -> dict[str, Any]:
+        raise AssertionError("planned despite a bad setting")
+
+    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", _fake_demo(run_demo))
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["demo", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+
+
+def test_demo_passes_options_and_prints_summary(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    calls: list[dict[str, Any]] = []
+
+    def run_demo(out: Path, time_limit: float, seed: int, **settings: Any) -> dict[str, Any]:
+        calls.append({"out": out, "time_limit": time_limit, "seed": seed, **settings})
+        return {"scene": "fake", "solved": True, "cost": 12.3456789, "goal": [15.0, 11.0], "timing": {"plan_s": 0.5}}
+
+    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", _fake_demo(run_demo))
 
     out = tmp_path / "pic.png"
-    assert cli.main(["demo", "--out", str(out), "--time", "0.5", "--seed", "7"]) == 0
-    assert calls == [{"out": out, "time_limit": 0.5, "seed": 7}]
+    argv = ["demo", "--out", str(out), "--time", "0.5", "--seed", "7", "--param", "range=1.25", "--param",
+            "adaptive-cbf-rrtstar.time_step=0.04", "--robot-param", "v_max=0.8", "--start", "1.2,2.55", "--goal", "15,11"]
+    assert cli.main(argv) == 0
+    params = {"adaptive-cbf-rrtstar": {"range": 1.25, "time_step": 0.04}, "rrtstar": {"range": 1.25}}
+    assert calls == [
+        {"out": out, "time_limit": 0.5, "seed": 7, "params": params, "robot_params": {"v_max": 0.8},
+         "start": [1.2, 2.55], "goal": [15.0, 11.0]}
+    ]
     lines = capsys.readouterr().out.splitlines()
     assert lines == [
         "scene:  fake",
@@ -225,19 +264,18 @@ def test_demo_passes_options_and_prints_summary(
 
 
 def test_demo_defaults(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    import types
-
     seen: dict[str, Any] = {}
 
-    def run_demo(out: Path, time_limit: float, seed: int) -> dict[str, Any]:
-        seen.update(out=out, time_limit=time_limit, seed=seed)
+    def run_demo(out: Path, time_limit: float, seed: int, **settings: Any) -> dict[str, Any]:
+        seen.update(out=out, time_limit=time_limit, seed=seed, **settings)
         return {}
 
-    fake = types.ModuleType("cbf_ompl.demo")
-    fake.run_demo = run_demo  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", fake)
+    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", _fake_demo(run_demo))
     assert cli.main(["demo"]) == 0
-    assert seen == {"out": Path("demo.png"), "time_limit": 5.0, "seed": 1}
+    assert seen == {
+        "out": Path("demo.png"), "time_limit": 5.0, "seed": 1,
+        "params": {"adaptive-cbf-rrtstar": {}, "rrtstar": {}}, "robot_params": {}, "start": None, "goal": None,
+    }
 
 
 def test_demo_missing_module_is_one_line_error(
