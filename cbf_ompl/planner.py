@@ -61,6 +61,7 @@ from .exceptions import ParameterError
 from .robots import Robot
 from .scene import Scene
 from .shortcut import PathShortcutter
+from .space_checks import check_space_information
 from .steering import ExactSteering, ExploratorySteering, SteeringResult
 
 __all__ = [
@@ -168,7 +169,9 @@ class CBFRRTstar(ob.Planner):
     Raises
     ------
     ParameterError
-        For an unknown parameter or an invalid value.
+        For an unknown parameter or an invalid value, or a space information
+        whose state or control space does not fit the robot and the scene
+        (:func:`cbf_ompl.space_checks.check_space_information`).
 
     Notes
     -----
@@ -257,6 +260,8 @@ class CBFRRTstar(ob.Planner):
         if name is None:
             name = "CBFRRT" if not rewire else ("AdaptiveCBFRRTstar" if adaptive else "CBFRRTstar")
         super().__init__(si, name)
+        # A space that does not fit the robot would fail deep inside solve.
+        check_space_information(si, scene, robot)
         # The protected si_ of ob.Planner is not reachable from Python.
         self.si_ = si
         self.scene = scene

@@ -35,6 +35,7 @@ from .exceptions import ParameterError
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
 from .scene import Scene
+from .space_checks import check_space_information, check_state_space
 from .steering import ExploratorySteering, SteerStatus
 
 __all__ = [
@@ -73,8 +74,15 @@ class CbfQpPropagator:
         True (default): CBF-QP-filtered propagation. False: plain exact
         integration of the nominal input, no filter.
     state_space
-        Optional OMPL state space, used only as a last resort to copy the
-        start into ``result`` when the start itself cannot be read.
+        Optional OMPL state space, checked against the robot and the scene
+        (:func:`cbf_ompl.space_checks.check_state_space`) and used as a last
+        resort to copy the start into ``result`` when the start itself
+        cannot be read.
+    si
+        Optional ``oc.SpaceInformation`` the propagator is for: its state
+        and control spaces are checked against the robot and the scene
+        (:func:`cbf_ompl.space_checks.check_space_information`), and its
+        state space stands in for ``state_space`` if that is not given.
 
     Attributes
     ----------
@@ -98,8 +106,9 @@ class CbfQpPropagator:
     Raises
     ------
     ParameterError
-        If ``dt`` is not positive, or the steering rejects the gains
-        (e.g. :math:`\alpha_1 \Delta t > 1` for a relative-degree-1 robot).
+        If ``dt`` is not positive, the steering rejects the gains
+        (e.g. :math:`\alpha_1 \Delta t > 1` for a relative-degree-1 robot),
+        or ``state_space`` / ``si`` do not fit the robot and the scene.
     BackendError
         If the QP backend is unknown or not installed.
 
@@ -126,7 +135,13 @@ class CbfQpPropagator:
         backend: str = "daqp",
         cbf: bool = True,
         state_space: Any = None,
+        si: Any = None,
     ) -> None:
+        if si is not None:
+            check_space_information(si, scene, robot)
+            state_space = si.getStateSpace() if state_space is None else state_space
+        if state_space is not None:
+            check_state_space(state_space, scene, robot)
         self.scene = scene
         self.robot = robot
         self.dt = check_positive("dt", dt)

@@ -1,0 +1,136 @@
+"""Checks that a user's OMPL spaces fit the robot and the scene.
+
+A planner or propagator plugged into a user's own ``SimpleSetup`` reads and
+writes states through the robot's conversions (``state.getX()`` for the
+unicycle, ``state[i]`` for the integrators). On a space of another type or
+dimension those fail deep inside ``solve`` (an ``AttributeError`` logged as
+a crash), and on other bounds the planner and OMPL disagree on the free
+space. :func:`check_space_information` finds these at construction and
+raises :class:`~cbf_ompl.exceptions.ParameterError` naming both sides:
+
+* the state space's type and dimension against the robot's
+  (:meth:`~cbf_ompl.robots.Robot.make_state_space`);
+* its bounds against the scene's (position) and the robot's (e.g. the
+  double integrator's velocity box);
+* for a control space: type, dimension and bounds against the robot's
+  inputs (:meth:`~cbf_ompl.robots.Robot.make_control_space`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .exceptions import ParameterError
+from .robots import Robot
+from .scene import Scene
+
+__all__ = [
+    "check_control_space",
+    "check_space_information",
+    "check_state_space",
+    "describe_space",
+]
+
+# Bounds agree when they differ by at most this fraction of their width
+# (bounds computed by the user's own arithmetic may differ in the last bits).
+_BOUNDS_RTOL = 1e-9
+
+
+def describe_space(space: Any) -> str:
+    """A short name of an OMPL space: ``"SE2StateSpace"``, ``"RealVectorStateSpace(2)"``, ..."""
+    name = type(space).__name__
+    if name.startswith("RealVector"):
+        return f"{name}({int(space.getDimension())})"
+    return name
+
+
+def _bounds(space: Any) -> tuple[list[float], list[float]] | None:
+    get = getattr(space, "getBounds", None)
+    if get is None:
+        return None
+    b = get()
+    return list(b.low), list(b.high)
+
+
+def _close(a: float, b: float, width: float) -> bool:
+    return abs(a - b) <= _BOUNDS_RTOL * max(width, 1.0) or (math.isinf(a) and a == b)
+
+
+def _check_bounds(field: str, got: Any, want: Any, labels: dict[int, str], owner: str) -> None:
+    """Compare the bounds of ``got`` with those of ``want`` on the components ``labels`` names."""
+    got_b, want_b = _bounds(got), _bounds(want)
+    if got_b is None or want_b is None:
+        return
+    for i, label in labels.items():
+        if i >= min(len(got_b[0]), len(want_b[0])):
+            continue
+        lo, hi = got_b[0][i], got_b[1][i]
+        want_lo, want_hi = want_b[0][i], want_b[1][i]
+        width = abs(want_hi - want_lo)
+        if not (_close(lo, want_lo, width) and _close(hi, want_hi, width)):
+            reason = f"{label} bounds are [{lo:g}, {hi:g}] but {owner} has [{want_lo:g}, {want_hi:g}]"
+            raise ParameterError(field, describe_space(got), reason)
+
+
+def check_state_space(space: Any, scene: Scene, robot: Robot) -> None:
+    """Check an OMPL state space against the robot's state and the scene's bounds.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"state_space"``: another space type or dimension than the
+        robot's (e.g. "unicycle needs an SE2StateSpace, got
+        RealVectorStateSpace(2)"), position bounds other than the scene's,
+        or other bounds on the robot's further state components.
+    """
+    want = robot.make_state_space(np.asarray(scene.bounds, dtype=float))
+    got_name, want_name = describe_space(space), describe_space(want)
+    if type(space) is not type(want) or int(space.getDimension()) != int(want.getDimension()):
+        reason = f"{robot.name} needs an {want_name} (state of {robot.state_dim} components), got {got_name}"
+        raise ParameterError("state_space", got_name, reason)
+    _check_bounds("state_space", space, want, {0: "x", 1: "y"}, f"scene {scene.name!r}")
+    others = {i: f"state[{i}]" for i in range(2, robot.state_dim)}
+    _check_bounds("state_space", space, want, others, f"the {robot!r}")
+
+
+def check_control_space(cspace: Any, robot: Robot, state_space: Any) -> None:
+    """Check an OMPL control space against the robot's physical inputs.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"control_space"`` for another type, dimension or bounds
+        than :meth:`~cbf_ompl.robots.Robot.make_control_space` gives.
+    """
+    want = robot.make_control_space(state_space)
+    got_name, want_name = describe_space(cspace), describe_space(want)
+    if type(cspace) is not type(want) or int(cspace.getDimension()) != int(want.getDimension()):
+        reason = f"{robot.name} needs a {want_name} (inputs of {robot.control_dim} components), got {got_name}"
+        raise ParameterError("control_space", got_name, reason)
+    labels = {i: f"input[{i}]" for i in range(robot.control_dim)}
+    _check_bounds("control_space", cspace, want, labels, f"the {robot.name}'s input box")
+
+
+def check_space_information(si: Any, scene: Scene, robot: Robot) -> None:
+    """Check a space information's state space and, for a control one, its control space.
+
+    Parameters
+    ----------
+    si
+        ``ob.SpaceInformation`` or ``oc.SpaceInformation``.
+    scene, robot
+        What the planner or propagator was given.
+
+    Raises
+    ------
+    ParameterError
+        See :func:`check_state_space` and :func:`check_control_space`.
+    """
+    space = si.getStateSpace()
+    check_state_space(space, scene, robot)
+    get_cspace = getattr(si, "getControlSpace", None)
+    if get_cspace is not None:
+        check_control_space(get_cspace(), robot, space)

@@ -1,0 +1,137 @@
+"""A planner or propagator on a user's own spaces: every mismatch with the robot or scene is a typed error."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from ompl import base as ob
+from ompl import control as oc
+from ompl import geometric as og
+
+from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.planner import CBFRRTstar
+from cbf_ompl.propagator import CbfQpPropagator
+from cbf_ompl.robots import make_robot
+from cbf_ompl.scene import load_scene
+from cbf_ompl.setups import make_control_setup, make_geometric_setup
+from cbf_ompl.space_checks import check_space_information, describe_space
+
+PAPER = load_scene("paper")  # bounds [[-1, 16], [-1, 16]]
+
+
+def _real_vector(dim: int, bounds: list[tuple[float, float]]) -> Any:
+    space = ob.RealVectorStateSpace(dim)
+    b = ob.RealVectorBounds(dim)
+    for i, (lo, hi) in enumerate(bounds):
+        b.setLow(i, lo)
+        b.setHigh(i, hi)
+    space.setBounds(b)
+    return space
+
+
+def _se2(lo: float = -1.0, hi: float = 16.0) -> Any:
+    space = ob.SE2StateSpace()
+    b = ob.RealVectorBounds(2)
+    b.setLow(lo)
+    b.setHigh(hi)
+    space.setBounds(b)
+    return space
+
+
+def _control_si(space: Any, low: list[float], high: list[float]) -> Any:
+    cspace = oc.RealVectorControlSpace(space, len(low))
+    b = ob.RealVectorBounds(len(low))
+    for i, (lo, hi) in enumerate(zip(low, high)):
+        b.setLow(i, lo)
+        b.setHigh(i, hi)
+    cspace.setBounds(b)
+    si = oc.SpaceInformation(space, cspace)
+    si._keep = (space, cspace)  # type: ignore[attr-defined] - keep the spaces alive with si
+    return si
+
+
+SQUARE = [(-1.0, 16.0), (-1.0, 16.0)]
+STATE_CASES = [
+    ("unicycle-on-R2", "unicycle", lambda: _real_vector(2, SQUARE),
+     "unicycle needs an SE2StateSpace (state of 3 components), got RealVectorStateSpace(2)"),
+    ("unicycle-on-R3", "unicycle", lambda: _real_vector(3, [*SQUARE, (-4.0, 4.0)]), "got RealVectorStateSpace(3)"),
+    ("single-integrator-on-SE2", "single-integrator", _se2,
+     "single-integrator needs an RealVectorStateSpace(2) (state of 2 components), got SE2StateSpace"),
+    ("double-integrator-on-R2", "double-integrator", lambda: _real_vector(2, SQUARE),
+     "double-integrator needs an RealVectorStateSpace(4)"),
+    ("unicycle-other-bounds", "unicycle", lambda: _se2(0.0, 10.0),
+     "x bounds are [0, 10] but scene 'paper' has [-1, 16]"),
+    ("single-integrator-other-y-bounds", "single-integrator", lambda: _real_vector(2, [(-1.0, 16.0), (-1.0, 12.0)]),
+     "y bounds are [-1, 12] but scene 'paper' has [-1, 16]"),
+    ("double-integrator-other-velocity-bounds", "double-integrator",
+     lambda: _real_vector(4, [*SQUARE, (-2.0, 2.0), (-1.0, 1.0)]), "state[2] bounds are [-2, 2] but the DoubleIntegrator("),
+]
+
+
+@pytest.mark.parametrize(("case", "robot", "space", "needle"), STATE_CASES, ids=[c[0] for c in STATE_CASES])
+def test_planner_refuses_a_state_space_that_does_not_fit(case: str, robot: str, space: Any, needle: str) -> None:
+    si = ob.SpaceInformation(space())
+    with pytest.raises(ParameterError) as info:
+        CBFRRTstar(si, PAPER, make_robot(robot))
+    assert info.value.field == "state_space"
+    assert needle in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(("case", "robot", "space", "needle"), STATE_CASES, ids=[c[0] for c in STATE_CASES])
+def test_propagator_refuses_a_state_space_that_does_not_fit(case: str, robot: str, space: Any, needle: str) -> None:
+    with pytest.raises(ParameterError, match=None) as info:
+        CbfQpPropagator(PAPER, make_robot(robot), state_space=space())
+    assert needle in str(info.value)
+
+
+CONTROL_CASES = [
+    ("one-input", [0.0], [1.0], "unicycle needs a RealVectorControlSpace(2) (inputs of 2 components), got RealVectorControlSpace(1)"),
+    ("three-inputs", [0.0, -3.0, 0.0], [1.0, 3.0, 1.0], "got RealVectorControlSpace(3)"),
+    ("other-speed-bounds", [0.0, -3.0], [2.0, 3.0], "input[0] bounds are [0, 2] but the unicycle's input box has [0, 1]"),
+    ("other-turn-bounds", [0.0, -1.0], [1.0, 1.0], "input[1] bounds are [-1, 1] but the unicycle's input box has [-3, 3]"),
+]
+
+
+@pytest.mark.parametrize(("case", "low", "high", "needle"), CONTROL_CASES, ids=[c[0] for c in CONTROL_CASES])
+def test_control_space_must_fit_the_robots_inputs(case: str, low: list[float], high: list[float], needle: str) -> None:
+    robot = make_robot("unicycle")
+    si = _control_si(_se2(), low, high)
+    for build in (lambda: CBFRRTstar(si, PAPER, robot), lambda: CbfQpPropagator(PAPER, robot, si=si)):
+        with pytest.raises(ParameterError) as info:
+            build()
+        assert info.value.field == "control_space"
+        assert needle in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("robot", ["unicycle", "single-integrator", "double-integrator"])
+def test_the_library_setups_pass_and_a_matching_own_space_works(robot: str) -> None:
+    r = make_robot(robot)
+    for setup in (make_geometric_setup(PAPER, r), make_control_setup(PAPER, r)):
+        check_space_information(setup.getSpaceInformation(), PAPER, r)
+    # A user's own space built the same way is accepted, also with bounds off by rounding.
+    space = r.make_state_space([[-1.0, 16.0 + 1e-12], [-1.0, 16.0]])
+    CBFRRTstar(ob.SpaceInformation(space), PAPER, r)
+
+
+def test_a_unicycle_on_its_own_se2_setup_solves() -> None:
+    # The user's own SimpleSetup on an SE2 space: no crash, a solution.
+    robot = make_robot("unicycle")
+    scene = load_scene("empty")
+    space = _se2(0.0, 10.0)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(scene.validity_checker(robot))
+    si = ss.getSpaceInformation()
+    start, goal = si.allocState(), si.allocState()
+    robot.state_to_ompl([1.0, 1.0, 0.0], start)
+    robot.state_to_ompl([9.0, 9.0, 0.0], goal)
+    ss.setStartAndGoalStates(start, goal, 0.5)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=300)
+    ss.setPlanner(planner)
+    status = ss.solve(5.0)
+    assert "Crash" not in str(status) and planner.statistics()["iterations"] > 0
+
+
+def test_describe_space_names() -> None:
+    assert describe_space(_se2()) == "SE2StateSpace"
+    assert describe_space(_real_vector(4, [])) == "RealVectorStateSpace(4)"
