@@ -11,14 +11,15 @@ raises :class:`~cbf_ompl.exceptions.ParameterError` naming both sides:
 * the state space's type and dimension against the robot's
   (:meth:`~cbf_ompl.robots.Robot.make_state_space`);
 * its bounds against the scene's (position) and the robot's (e.g. the
-  double integrator's velocity box);
+  double integrator's velocity box): they must contain them (wider bounds
+  only log a warning);
 * for a control space: type, dimension and bounds against the robot's
   inputs (:meth:`~cbf_ompl.robots.Robot.make_control_space`).
 """
 
 from __future__ import annotations
 
-import math
+import logging
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,8 @@ import numpy as np
 from .exceptions import ParameterError
 from .robots import Robot
 from .scene import Scene
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "check_control_space",
@@ -55,12 +58,14 @@ def _bounds(space: Any) -> tuple[list[float], list[float]] | None:
     return list(b.low), list(b.high)
 
 
-def _close(a: float, b: float, width: float) -> bool:
-    return abs(a - b) <= _BOUNDS_RTOL * max(width, 1.0) or (math.isinf(a) and a == b)
-
-
 def _check_bounds(field: str, got: Any, want: Any, labels: dict[int, str], owner: str) -> None:
-    """Compare the bounds of ``got`` with those of ``want`` on the components ``labels`` names."""
+    """Require the bounds of ``got`` to contain those of ``want`` on the components ``labels`` names.
+
+    Narrower bounds are an error: the robot's motions (kept inside the
+    scene's bounds and the robot's limits by the barriers, not by OMPL) would
+    leave the space. Wider bounds only waste samples outside the scene, which
+    the validity checker rejects: a log warning.
+    """
     got_b, want_b = _bounds(got), _bounds(want)
     if got_b is None or want_b is None:
         return
@@ -69,10 +74,15 @@ def _check_bounds(field: str, got: Any, want: Any, labels: dict[int, str], owner
             continue
         lo, hi = got_b[0][i], got_b[1][i]
         want_lo, want_hi = want_b[0][i], want_b[1][i]
-        width = abs(want_hi - want_lo)
-        if not (_close(lo, want_lo, width) and _close(hi, want_hi, width)):
-            reason = f"{label} bounds are [{lo:g}, {hi:g}] but {owner} has [{want_lo:g}, {want_hi:g}]"
+        slack = _BOUNDS_RTOL * max(abs(want_hi - want_lo), 1.0)
+        if not (lo <= want_lo + slack and hi >= want_hi - slack):
+            reason = f"{label} bounds [{lo:g}, {hi:g}] do not contain the [{want_lo:g}, {want_hi:g}] of {owner}"
             raise ParameterError(field, describe_space(got), reason)
+        if lo < want_lo - slack or hi > want_hi + slack:
+            log.warning(
+                "%s %s: %s bounds [%g, %g] are wider than the [%g, %g] of %s; states outside those are invalid",
+                field, describe_space(got), label, lo, hi, want_lo, want_hi, owner,
+            )
 
 
 def check_state_space(space: Any, scene: Scene, robot: Robot) -> None:
@@ -83,8 +93,9 @@ def check_state_space(space: Any, scene: Scene, robot: Robot) -> None:
     ParameterError
         On field ``"state_space"``: another space type or dimension than the
         robot's (e.g. "unicycle needs an SE2StateSpace, got
-        RealVectorStateSpace(2)"), position bounds other than the scene's,
-        or other bounds on the robot's further state components.
+        RealVectorStateSpace(2)"), position bounds that do not contain the
+        scene's, or bounds on the further state components that do not
+        contain the robot's limits.
     """
     want = robot.make_state_space(np.asarray(scene.bounds, dtype=float))
     got_name, want_name = describe_space(space), describe_space(want)
@@ -102,8 +113,9 @@ def check_control_space(cspace: Any, robot: Robot, state_space: Any) -> None:
     Raises
     ------
     ParameterError
-        On field ``"control_space"`` for another type, dimension or bounds
-        than :meth:`~cbf_ompl.robots.Robot.make_control_space` gives.
+        On field ``"control_space"`` for another type or dimension than
+        :meth:`~cbf_ompl.robots.Robot.make_control_space` gives, or bounds
+        that do not contain the robot's input box.
     """
     want = robot.make_control_space(state_space)
     got_name, want_name = describe_space(cspace), describe_space(want)

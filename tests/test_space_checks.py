@@ -61,11 +61,12 @@ STATE_CASES = [
     ("double-integrator-on-R2", "double-integrator", lambda: _real_vector(2, SQUARE),
      "double-integrator needs an RealVectorStateSpace(4)"),
     ("unicycle-other-bounds", "unicycle", lambda: _se2(0.0, 10.0),
-     "x bounds are [0, 10] but scene 'paper' has [-1, 16]"),
+     "x bounds [0, 10] do not contain the [-1, 16] of scene 'paper'"),
     ("single-integrator-other-y-bounds", "single-integrator", lambda: _real_vector(2, [(-1.0, 16.0), (-1.0, 12.0)]),
-     "y bounds are [-1, 12] but scene 'paper' has [-1, 16]"),
+     "y bounds [-1, 12] do not contain the [-1, 16] of scene 'paper'"),
     ("double-integrator-other-velocity-bounds", "double-integrator",
-     lambda: _real_vector(4, [*SQUARE, (-2.0, 2.0), (-1.0, 1.0)]), "state[2] bounds are [-2, 2] but the DoubleIntegrator("),
+     lambda: _real_vector(4, [*SQUARE, (-0.5, 0.5), (-1.0, 1.0)]),
+     "state[2] bounds [-0.5, 0.5] do not contain the [-1, 1] of the DoubleIntegrator("),
 ]
 
 
@@ -88,8 +89,8 @@ def test_propagator_refuses_a_state_space_that_does_not_fit(case: str, robot: st
 CONTROL_CASES = [
     ("one-input", [0.0], [1.0], "unicycle needs a RealVectorControlSpace(2) (inputs of 2 components), got RealVectorControlSpace(1)"),
     ("three-inputs", [0.0, -3.0, 0.0], [1.0, 3.0, 1.0], "got RealVectorControlSpace(3)"),
-    ("other-speed-bounds", [0.0, -3.0], [2.0, 3.0], "input[0] bounds are [0, 2] but the unicycle's input box has [0, 1]"),
-    ("other-turn-bounds", [0.0, -1.0], [1.0, 1.0], "input[1] bounds are [-1, 1] but the unicycle's input box has [-3, 3]"),
+    ("other-speed-bounds", [0.0, -3.0], [0.5, 3.0], "input[0] bounds [0, 0.5] do not contain the [0, 1] of the unicycle's input box"),
+    ("other-turn-bounds", [0.0, -1.0], [1.0, 1.0], "input[1] bounds [-1, 1] do not contain the [-3, 3] of the unicycle's input box"),
 ]
 
 
@@ -112,6 +113,15 @@ def test_the_library_setups_pass_and_a_matching_own_space_works(robot: str) -> N
     # A user's own space built the same way is accepted, also with bounds off by rounding.
     space = r.make_state_space([[-1.0, 16.0 + 1e-12], [-1.0, 16.0]])
     CBFRRTstar(ob.SpaceInformation(space), PAPER, r)
+
+
+def test_wider_bounds_are_accepted_with_a_warning(caplog: pytest.LogCaptureFixture) -> None:
+    robot = make_robot("unicycle")
+    with caplog.at_level("WARNING", logger="cbf_ompl.space_checks"):
+        CBFRRTstar(_control_si(_se2(-5.0, 20.0), [-1.0, -4.0], [2.0, 4.0]), PAPER, robot)
+    text = caplog.text
+    assert "x bounds [-5, 20] are wider than the [-1, 16] of scene 'paper'" in text
+    assert "input[0] bounds [-1, 2] are wider" in text
 
 
 def test_a_unicycle_on_its_own_se2_setup_solves() -> None:
