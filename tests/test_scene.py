@@ -879,3 +879,14 @@ def test_load_scene_unknown_name(tmp_path: Path) -> None:
     assert info.value.field == "scene"
     path = write(tmp_path, toml_with(), "mine.toml")
     assert load_scene(path).name == "mine"
+
+
+@pytest.mark.parametrize("suffix", [".toml", ".json"])
+def test_start_keys_round_trip_through_files(tmp_path: Path, suffix: str) -> None:
+    s = make_scene([], start_yaw=-37.5, start_velocity=(0.125, -0.25))
+    path = tmp_path / f"keys{suffix}"
+    s.write(path)
+    back = Scene.from_file(path)
+    assert back == s and back.start_yaw == -37.5 and back.start_velocity == (0.125, -0.25)
+    plain = make_scene([])
+    assert "start_yaw" not in plain.to_dict() and "start_velocity" not in plain.to_toml()
