@@ -487,7 +487,10 @@ def _add_setting_options(parser: argparse.ArgumentParser) -> None:
         "planner only; repeatable",
     )
     parser.add_argument(
-        "--robot-param", action="append", metavar="NAME=VALUE", help="a robot parameter (v_max, lookahead, ...); repeatable"
+        "--robot-param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a robot parameter (v_max, lookahead, ...); repeatable",
     )
     parser.add_argument(
         "--start", type=_coordinates, metavar="X,Y[,...]", help="replace the scene's start (as its start key)"
@@ -516,7 +519,9 @@ def _load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> 
     return scene, robot, robot_params
 
 
-def _planner_settings(args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any) -> dict[str, dict[str, Any]]:
+def _planner_settings(
+    args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
+) -> dict[str, dict[str, Any]]:
     """``--param`` values per planner, each planner built once with them so that a bad value fails now."""
     from cbf_ompl.exceptions import ParameterError
     from cbf_ompl.planner_params import parse_assignments, resolve_planner_params

@@ -70,7 +70,9 @@ class StockParam:
     open_low: bool = False
 
 
-def _p(name: str, kind: str = "float", low: float = -math.inf, high: float = math.inf, open_low: bool = False) -> StockParam:
+def _p(
+    name: str, kind: str = "float", low: float = -math.inf, high: float = math.inf, open_low: bool = False
+) -> StockParam:
     return StockParam("set" + name, "get" + name, kind, low, high, open_low)
 
 
@@ -248,12 +250,14 @@ def resolve_planner_params(
         scope, dot, pname = key.rpartition(".")
         targets = [scope] if dot else list(planners)
         if dot and scope not in specs:
-            raise ParameterError(option, f"{key}={value}", f"{scope!r} is not a planner of this run ({', '.join(planners)})")
+            reason = f"{scope!r} is not a planner of this run ({', '.join(planners)})"
+            raise ParameterError(option, f"{key}={value}", reason)
         hits = [t for t in targets if pname in known[t]]
         if not hits:
             names = sorted({n for t in targets for n in known[t]})
             where = ", ".join(targets)
-            raise ParameterError(option, f"{key}={value}", f"unknown parameter of {where}; known: {', '.join(names) or 'none'}")
+            reason = f"unknown parameter of {where}; known: {', '.join(names) or 'none'}"
+            raise ParameterError(option, f"{key}={value}", reason)
         for t in targets:
             if t not in hits:
                 log.info("%s has no parameter %s; %s=%s not applied to it", t, pname, key, value)
@@ -319,8 +323,9 @@ def config_entries(planner_values: Mapping[str, Any], robot_values: Mapping[str,
 def parse_robot_params(robot: str, assignments: Mapping[str, Any], option: str = "--robot-param") -> dict[str, Any]:
     """Typed keyword parameters of a robot class from ``NAME=VALUE`` texts.
 
-    Types follow the defaults of the robot class's constructor; the values
-    themselves are checked by :func:`cbf_ompl.robots.make_robot`.
+    Types follow the annotations (or defaults) of the robot class's
+    constructor; the values themselves are checked by
+    :func:`cbf_ompl.robots.make_robot`.
 
     Raises
     ------
@@ -340,7 +345,10 @@ def parse_robot_params(robot: str, assignments: Mapping[str, Any], option: str =
         if param is None or param.kind not in (param.KEYWORD_ONLY, param.POSITIONAL_OR_KEYWORD):
             known = ", ".join(p for p in signature if p != "self")
             raise ParameterError(option, f"{name}={value}", f"unknown parameter of {robot}; known: {known}")
-        default = param.default
-        kind = "str" if isinstance(default, str) else "bool" if isinstance(default, bool) else "int" if isinstance(default, int) else "float"
+        # The annotation ("float" under postponed evaluation) says the type; else the default's type.
+        kind = param.annotation if param.annotation in ("float", "int", "bool", "str") else None
+        if kind is None:
+            kinds = ((bool, "bool"), (int, "int"), (str, "str"))  # bool before int: a bool is an int
+            kind = next((k for t, k in kinds if isinstance(param.default, t)), "float")
         out[name] = _convert(f"{option} {name}", value, kind)
     return out

@@ -517,7 +517,9 @@ class Scene:
             out["start_yaw"] = self.start_yaw
         if self.start_velocity is not None:
             out["start_velocity"] = list(self.start_velocity)
-        out.update(goal=list(self.goal), goal_radius=self.goal_radius, obstacles=[ob.to_dict() for ob in self.obstacles])
+        out["goal"] = list(self.goal)
+        out["goal_radius"] = self.goal_radius
+        out["obstacles"] = [ob.to_dict() for ob in self.obstacles]
         return out
 
     def to_json(self) -> str:
