@@ -384,6 +384,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     versions = package_versions()
     settings = {"seed INTEGER": str(int(spec.seed))}
     settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
+    settings.update(config_entries({}, robot.params()))  # robot.<name> = value, for every planner
     logs: list[str] = []
     remaining = spec.runs
     chunk = 0
@@ -426,9 +427,9 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
             pl.common["registry name VARCHAR(64)"] = ps.name
             for k, v in settings.items():
                 pl.common[k] = v
-            # OMPL records a stock planner's ParamSet itself; ours and the robot's are added the same way.
-            for k, v in config_entries(configs[ps.name] if ps.ours else {}, robot.params()).items():
-                pl.common[k] = v
+            if ps.ours:  # OMPL writes a stock planner's ParamSet itself; ours the same way
+                for k, v in config_entries(configs[ps.name], {}).items():
+                    pl.common[k] = v
             if not ps.ours:
                 _stock_first_solution(pl, ps)
             if ps.ours:
