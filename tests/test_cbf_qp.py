@@ -75,6 +75,13 @@ def fd_along(fun: Callable[[FloatArray], FloatArray], q: FloatArray, direction: 
 # --------------------------------------------------------------------------- independent QP
 
 
+#: Active sets whose equilibrated KKT matrix (see :func:`brute_force_qp`) has a
+#: larger 2-norm condition number are skipped. Over this module's problems the
+#: condition numbers fall below 1e10 or above 1e14 (rows parallel up to
+#: rounding), and every minimiser's set is below 3e5.
+KKT_CONDITION_LIMIT = 1e12
+
+
 def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -> FloatArray | None:
     """Minimise ``x^T P x / 2 + c^T x`` s.t. ``G x <= h`` by enumerating active sets.
 
@@ -82,22 +89,43 @@ def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -
     problem of some linearly independent set of at most ``n`` active rows,
     so the best feasible KKT point over all such sets is the minimiser.
     Returns None if no candidate is feasible.
+
+    Independence is judged by the condition number of the KKT matrix of the
+    equilibrated problem (variables scaled by :math:`D = \\mathrm{diag}(P)^{-1/2}`,
+    rows scaled to unit norm), and a set above :data:`KKT_CONDITION_LIMIT` is
+    skipped, never solved. ``matrix_rank`` of the rows alone is not enough:
+    the unicycle's barrier rows are multiples of its heading ``e`` computed
+    with rounding, so two of them can be parallel up to a last-bit error
+    that ``matrix_rank`` passes as independent, and ``np.linalg.solve`` then
+    meets an exact zero pivot or not depending on the machine (issue 12).
+    Skipping such a set loses no minimiser: rows parallel up to rounding
+    either meet far outside the feasible set (the candidate would be
+    infeasible) or coincide up to rounding (a smaller, independent subset
+    has the same minimiser to rounding). The condition number comes from an
+    SVD, which never raises on a singular matrix, and a set below the limit
+    is far from singular, so ``np.linalg.solve`` cannot meet a zero pivot
+    on any machine.
     """
     n, m = len(c), len(h)
+    d = 1.0 / np.sqrt(np.diag(P))
+    P_eq = P * d[:, None] * d[None, :]
+    G_d = G * d[None, :]
+    norms = np.linalg.norm(G_d, axis=1)
+    # A zero row has no direction: a set that contains it is singular (its
+    # KKT matrix has a zero row), whatever it is scaled by.
+    scale = np.where(norms > 0.0, norms, 1.0)
+    G_eq, h_eq = G_d / scale[:, None], h / scale
     best_x, best_cost = None, np.inf
     for k in range(min(n, m) + 1):
         for S in combinations(range(m), k):
             idx = list(S)
-            Gs = G[idx]
             kkt = np.zeros((n + k, n + k))
-            kkt[:n, :n] = P
-            kkt[:n, n:] = Gs.T
-            kkt[n:, :n] = Gs
-            rhs = np.concatenate([-c, h[idx]])
-            if k and np.linalg.matrix_rank(Gs) < k:
+            kkt[:n, :n] = P_eq
+            kkt[:n, n:] = G_eq[idx].T
+            kkt[n:, :n] = G_eq[idx]
+            if not np.linalg.cond(kkt) <= KKT_CONDITION_LIMIT:  # also NaN
                 continue
-            sol = np.linalg.solve(kkt, rhs)
-            x = sol[:n]
+            x = d * np.linalg.solve(kkt, np.concatenate([-d * c, h_eq[idx]]))[:n]
             if np.all(G @ x <= h + 1e-9 * (1.0 + np.abs(h))):
                 cost = 0.5 * x @ P @ x + c @ x
                 if cost < best_cost:
@@ -136,6 +164,116 @@ def _rows(
 ) -> tuple[FloatArray | None, FloatArray | None]:
     """The bounds restricted to ``rows`` (None stays None)."""
     return (None if lb is None else lb[rows]), (None if ub is None else ub[rows])
+
+
+#: Issue 12: the rows and right-hand sides of problem 17 of
+#: ``test_filter_is_feasible_optimal_and_shortcut_exact[unicycle-*]`` (seed 23),
+#: on which the oracle raised ``LinAlgError: Singular matrix`` on an AMD EPYC.
+#: Rows 0-7 are barrier rows, multiples of the heading ``e`` up to rounding
+#: (rows 4-7, the box, come in exact negative pairs); rows 8-9 are ``e.u <= 1``
+#: and ``-e.u <= 0``; rows 10-11 are ``-+n.u / d <= 3``.
+ISSUE_12_ROWS = np.array(
+    [
+        [0.13950986286760692, -0.167242011316726],
+        [-0.1134730756930713, 0.13602956105844566],
+        [-1.4635283643918027, 1.7544524971129876],
+        [2.4251460370258577, -2.9072231355706224],
+        [-0.41032711563887914, 0.49189305119137133],
+        [0.41032711563887914, -0.49189305119137133],
+        [0.49189305119137133, -0.5896728843611209],
+        [-0.49189305119137133, 0.5896728843611209],
+        [-0.6405678072139429, 0.7679016111202794],
+        [0.6405678072139429, -0.7679016111202794],
+        [-3.839508055601397, -3.2028390360697143],
+        [3.839508055601397, 3.2028390360697143],
+    ]
+)
+ISSUE_12_RHS = np.array(
+    [
+        0.07041805610548613,
+        54.27439078785286,
+        2.0726857481737904,
+        50.55454750816107,
+        6.984376320385089,
+        3.0156236796149107,
+        6.724211394500347,
+        3.2757886054996526,
+        1.0,
+        -0.0,
+        3.0,
+        3.0,
+    ]
+)
+ISSUE_12_REFERENCE = np.array([2.4446798167082697, 1.2023628914228743])
+
+
+def frame_box_projection(G: FloatArray, h: FloatArray, u_ref: FloatArray) -> FloatArray:
+    """The projection of ``u_ref`` onto ``G u <= h`` when every row is parallel to ``e`` or ``n``.
+
+    With :math:`e` the unit direction of the last-but-two row and :math:`n` its
+    normal, each row is :math:`a_i e + b_i n` with one of :math:`a_i, b_i`
+    zero up to rounding, so the feasible set is a box in the frame
+    :math:`(v, w) = (e \\cdot u, n \\cdot u)` and the projection clips each
+    coordinate: an answer that enumerates no active sets.
+    """
+    e = G[-3] / np.linalg.norm(G[-3])
+    n = np.array([-e[1], e[0]])
+    coord = [float(e @ u_ref), float(n @ u_ref)]
+    for axis, direction in enumerate((e, n)):
+        lo, hi = -np.inf, np.inf
+        for row, rhs in zip(G, h):
+            a = float(row @ direction)
+            if abs(a) > 1e-9 * np.linalg.norm(row):
+                lo, hi = (lo, min(hi, rhs / a)) if a > 0 else (max(lo, rhs / a), hi)
+        assert lo <= hi
+        coord[axis] = min(max(coord[axis], lo), hi)
+    return coord[0] * e + coord[1] * n
+
+
+def _near_negative(row: FloatArray, ulps: int) -> FloatArray:
+    """``-row`` with its second entry moved by ``ulps`` units in the last place."""
+    out = -row
+    out[1] += ulps * np.spacing(out[1])
+    return out
+
+
+def _issue_12_variants() -> list[tuple[str, FloatArray, FloatArray]]:
+    """``(name, G, h)``: the issue's rows as they are, and its row pairs as exact and near negatives.
+
+    Each pair ``r, r'`` (``r' = -r`` or nearly) gets right-hand sides
+    ``0.8 |r|, 0.1 |r|``, a slab of width 0.9 in ``v = e.u``; the slabs and
+    the input box of rows 8-11 leave ``0 <= v <= 0.1``. In the ``zero-width``
+    variant the first pair is ``v = 0.05`` exactly.
+    """
+    pairs = [ISSUE_12_ROWS[4], ISSUE_12_ROWS[6], ISSUE_12_ROWS[8]]  # +-(0.410, -0.492), +-(0.492, -0.590), +-(0.641, -0.768)
+    box_rows, box_rhs = ISSUE_12_ROWS[8:], ISSUE_12_RHS[8:]
+
+    def stacked(partner: Callable[[FloatArray], FloatArray], zero_width: bool = False) -> tuple[FloatArray, FloatArray]:
+        G = np.vstack([np.vstack([r, partner(r)]) for r in pairs] + [box_rows])
+        slabs = [np.array([0.8, 0.1]) * np.linalg.norm(r) for r in pairs]
+        if zero_width:
+            slabs[0] = np.array([0.05, -0.05]) * np.linalg.norm(pairs[0])
+        return G, np.concatenate(slabs + [box_rhs])
+
+    out = [("issue rows", ISSUE_12_ROWS, ISSUE_12_RHS)]
+    out.append(("exact negative pairs", *stacked(np.negative)))
+    out.append(("exact negative pairs, zero-width slab", *stacked(np.negative, zero_width=True)))
+    for ulps in (1, 16, 64, 256):
+        out.append((f"near-negative pairs, {ulps} ulp", *stacked(lambda r, k=ulps: _near_negative(r, k))))
+    return out
+
+
+@pytest.mark.parametrize("name,G,h", _issue_12_variants(), ids=[v[0] for v in _issue_12_variants()])
+def test_oracle_skips_degenerate_active_sets(name: str, G: FloatArray, h: FloatArray) -> None:
+    """Issue 12: the oracle never raises on (near-)dependent rows and still finds the minimiser."""
+    rng = np.random.default_rng(12)
+    for u_ref in [ISSUE_12_REFERENCE, np.zeros(2), *rng.normal(scale=3.0, size=(20, 2))]:
+        x = brute_force_qp(2.0 * np.eye(2), -2.0 * u_ref, G, h)
+        assert x is not None, f"{name}: {u_ref}"
+        np.testing.assert_allclose(x, frame_box_projection(G, h, u_ref), atol=1e-9, err_msg=f"{name}: {u_ref}")
+    if name.startswith("near-negative") and not name.endswith(" 1 ulp"):
+        # The trap the oracle avoids: matrix_rank passes such a pair as independent.
+        assert np.linalg.matrix_rank(G[:2]) == 2
 
 
 @pytest.fixture(params=ROBOT_NAMES)
