@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
+from cbf_ompl.robots.double_integrator import _largest_eigenvalue_2x2, _pd_lyapunov
 
 FloatArray = NDArray[np.float64]
 
@@ -245,6 +246,23 @@ def test_double_integrator_state_rows_are_the_velocity_box_after_one_step() -> N
     np.testing.assert_array_equal(robot.state_limits_ok(q), np.ones(len(q), dtype=bool))
     assert not robot.state_limits_ok(np.array([[0.0, 0.0, 1.6, 0.0]]))[0]
     assert robot.state_limits_ok(np.array([[0.0, 0.0, 1.5, -1.5]]))[0]
+
+
+@pytest.mark.parametrize("kp,kd", [(1.0, 2.0), (0.3, 1.7), (4.0, 0.5), (2.5, 3.0)])
+def test_double_integrator_clf_matrix_solves_the_lyapunov_equation(kp: float, kd: float) -> None:
+    """The closed form (no LAPACK solve, so the same on every machine) solves A^T P + P A = -I."""
+    a = np.array([[0.0, 1.0], [-kp, -kd]])
+    p = _pd_lyapunov(kp, kd)
+    np.testing.assert_allclose(a.T @ p + p @ a, -np.eye(2), atol=1e-14)
+    assert np.all(np.linalg.eigvalsh(p) > 0.0)
+    assert _largest_eigenvalue_2x2(p) == pytest.approx(np.linalg.eigvalsh(p).max(), rel=1e-14)
+
+
+def test_double_integrator_clf_is_exact_for_its_gains() -> None:
+    """kp = 1, kd = 2: P = [[3/2, 1/2], [1/2, 1/2]] and c3 <= 1 / (1 + sqrt(1/2)), both exact in floats."""
+    robot = DoubleIntegrator()
+    np.testing.assert_array_equal(robot.clf_matrix, [[1.5, 0.5], [0.5, 0.5]])
+    assert robot.max_clf_rate == 1.0 / (1.0 + math.sqrt(2.0) / 2.0)
 
 
 def test_integrators_have_no_internal_state_rows() -> None:

@@ -17,13 +17,27 @@ _KP = 1.0
 _KD = 2.0
 
 
-def _lyapunov_2x2(a: FloatArray) -> FloatArray:
-    """Solve :math:`A^\\top P + P A = -I` for a 2x2 Hurwitz ``A``."""
-    # vec(A^T P + P A) = (I kron A^T + A^T kron I) vec(P).
-    eye = np.eye(2)
-    lhs = np.kron(eye, a.T) + np.kron(a.T, eye)
-    p = np.linalg.solve(lhs, -eye.reshape(-1)).reshape(2, 2)
-    return 0.5 * (p + p.T)
+def _pd_lyapunov(kp: float, kd: float) -> FloatArray:
+    r"""Solve :math:`A^\top P + P A = -I` for the PD loop :math:`A = [[0, 1], [-k_p, -k_d]]`.
+
+    Written out entrywise, the equation is
+    :math:`-2 k_p p_{12} = -1`, :math:`p_{11} - k_d p_{12} - k_p p_{22} = 0` and
+    :math:`2 (p_{12} - k_d p_{22}) = -1`, so
+    :math:`p_{12} = 1/(2 k_p)`, :math:`p_{22} = (p_{12} + 1/2)/k_d`,
+    :math:`p_{11} = k_p p_{22} + k_d p_{12}`. The closed form uses only IEEE
+    operations, so the CLF is the same on every machine (a LAPACK solve of
+    the Kronecker system is as good as its BLAS kernel's rounding).
+    """
+    p12 = 1.0 / (2.0 * kp)
+    p22 = (p12 + 0.5) / kd
+    p11 = kp * p22 + kd * p12
+    return np.array([[p11, p12], [p12, p22]])
+
+
+def _largest_eigenvalue_2x2(p: FloatArray) -> float:
+    r"""Largest eigenvalue :math:`(p_{11} + p_{22} + \sqrt{(p_{11} - p_{22})^2 + 4 p_{12}^2}) / 2` of a symmetric 2x2 matrix."""
+    p11, p12, p22 = float(p[0, 0]), float(p[0, 1]), float(p[1, 1])
+    return 0.5 * (p11 + p22 + math.sqrt((p11 - p22) * (p11 - p22) + 4.0 * p12 * p12))
 
 
 class DoubleIntegrator(Robot):
@@ -72,10 +86,9 @@ class DoubleIntegrator(Robot):
         self.v_max = check_positive("v_max", v_max)
         self._input_low = np.full(2, -self.a_max)
         self._input_high = np.full(2, self.a_max)
-        a_cl = np.array([[0.0, 1.0], [-_KP, -_KD]])
-        self.clf_matrix: FloatArray = _lyapunov_2x2(a_cl)
+        self.clf_matrix: FloatArray = _pd_lyapunov(_KP, _KD)
         #: Largest CLF rate :math:`c_3` guaranteed feasible without input bounds.
-        self.max_clf_rate = float(1.0 / np.linalg.eigvalsh(self.clf_matrix).max())
+        self.max_clf_rate = 1.0 / _largest_eigenvalue_2x2(self.clf_matrix)
 
     def params(self) -> dict[str, float]:
         return {"a_max": self.a_max, "v_max": self.v_max}
