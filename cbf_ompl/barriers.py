@@ -36,6 +36,7 @@ the rounding of any evaluation, so an independent check agrees.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Sequence
 from typing import NamedTuple
@@ -174,7 +175,12 @@ class EllipseBarrier(Barrier):
         self.centers = c
         self.semi_axes = ab
         self.angles = phi
-        cos, sin = np.cos(phi), np.sin(phi)
+        # math.cos/math.sin (the C library) rather than numpy's, whose SIMD
+        # loops differ from it in the last bit on some CPUs (AVX-512): the
+        # obstacles, and so the free space, are then the same wherever the C
+        # library is (DEVELOPERS.md, "Reproducibility across machines").
+        cos = np.array([math.cos(a) for a in phi.tolist()])
+        sin = np.array([math.sin(a) for a in phi.tolist()])
         rot = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (K, 2, 2)
         inv_sq = 1.0 / ab**2
         E = np.einsum("kij,kj,klj->kil", rot, inv_sq, rot)
