@@ -1,37 +1,17 @@
-r"""CBF-RRT, CBF-RRT* and Adaptive CBF-RRT* as a pure-Python OMPL planner.
+r"""CBF-RRT, CBF-RRT* and Adaptive CBF-RRT* as an OMPL planner.
 
-:class:`CBFRRTstar` implements Algorithm 1 of the paper on top of the
-lockstep steering of :mod:`cbf_ompl.steering`:
+:class:`CBFRRTstar` implements Algorithm 1 of the paper: the planner owns
+the parameters, the lifecycle and the solve loop (termination, progress,
+:math:`\mathcal{G}`, the adaptive sampler, optional path shortcutting); the
+steps of one iteration are in :mod:`cbf_ompl.growth`, the tree (vertex
+storage and neighbour queries, native) in :mod:`cbf_ompl.tree`, and the
+OMPL output (tree access, planner data, solution paths) in
+:mod:`cbf_ompl.tree_planner`.
 
-1. **Sample** a state: with probability ``goal_bias`` a point of the goal
-   disc, otherwise uniform in the bounds (yaw in :math:`[-\pi, \pi)`,
-   velocity in the speed box); the adaptive variant draws from the space
-   information's valid state sampler when that sampler adapts to goal
-   trajectories (:class:`cbf_ompl.sampler.CrossEntropySampler`).
-2. **Nearest** vertex by the reference point's Euclidean distance.
-3. **Comp_uOL**: the target is the sample pulled to within ``range``
-   (:math:`\eta`) of the nearest vertex in position; other components come
-   from the sample.
-4. **ExpLPlanning** (exploratory CBF-QP steering) gives a safe trajectory
-   whose end is the new vertex; it is accepted unless it made no step.
-5. **Near** set within :math:`r = \min(\lambda(\log|V|/|V|)^{1/(d+1)}, \eta)`.
-6. **Choose parent** among the near vertices with one batched call of the
-   exact CLF-CBF-QP steering (``ExtLPlanning``) to the new state.
-7. **Rewire** every near vertex that the new vertex reaches more cheaply
-   (one batched exact-steering call), propagating the cost change to the
-   descendants. Exact steering ends *exactly* at the target state, so a
-   rewired vertex keeps its state and its children's edges stay attached.
-8. **extToGoal**: exploratory steering from the new vertex to the goal; a
-   trajectory that ends in the goal disc becomes a goal leaf and is
-   recorded in :math:`\mathcal{G}` (fed to an adaptive sampler).
-9. **Path shortcutting** (optional, ``path_shortcut``; not in the paper):
-   once the best path has improved, RRT*-Smart style shortcuts along it
-   with exact steering (:mod:`cbf_ompl.shortcut`); the shortened path joins
-   :math:`\mathcal{G}`.
-
-The edge cost is the arc length of the reference point. Every tree state and
-every straight segment between consecutive integration states is safe by
-construction of the steering (no collision checking).
+**Path shortcutting** (optional, ``path_shortcut``; not in the paper): once
+the best path has improved, RRT*-Smart style shortcuts along it with exact
+steering (:mod:`cbf_ompl.shortcut`); the shortened path joins
+:math:`\mathcal{G}`.
 
 OMPL wheel constraints (see the project's OMPL notes): only ``solve``,
 ``setup`` and ``clear`` are overridden, states come from ``si.allocState()``,
@@ -52,8 +32,9 @@ import numpy as np
 from numpy.typing import NDArray
 from ompl import base as ob
 from ompl import control as oc
-from ompl import geometric as og
 from ompl import util as ou
+
+from . import growth
 
 from .cbf_qp import ClassKGains
 from .qp import available_backends
@@ -61,7 +42,9 @@ from .exceptions import ParameterError
 from .robots import Robot
 from .scene import Scene
 from .shortcut import PathShortcutter
-from .steering import ExactSteering, ExploratorySteering, SteeringResult
+from .steering import ExactSteering, ExploratorySteering
+from .tree import SearchTree
+from .tree_planner import TreePlannerBase
 
 __all__ = [
     "CBFRRTstar",
@@ -73,12 +56,10 @@ log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
-# Costs closer than this are treated as equal, so that rounding in the arc
-# lengths never triggers a rewire that does not really improve anything.
-_COST_EPS = 1e-12
+# Costs closer than this are treated as equal (see cbf_ompl.growth).
+_COST_EPS = growth.COST_EPS
 # Interval between two progress samples [s] (OMPL's default for Benchmark).
 _PROGRESS_PERIOD = 0.05
-_INITIAL_CAPACITY = 256
 # Near sets up to this size use the sequential plain-float exact steering.
 _EXACT_SCALAR_ROWS = 512
 
@@ -138,7 +119,7 @@ class GoalTrajectory:
 _QP_BACKENDS = tuple(available_backends())
 
 
-class CBFRRTstar(ob.Planner):
+class CBFRRTstar(TreePlannerBase):
     r"""CBF-RRT* (and CBF-RRT, Adaptive CBF-RRT*) for OMPL setups.
 
     Works in an ``og.SimpleSetup`` (solutions are dense ``og.PathGeometric``)
@@ -398,16 +379,8 @@ class CBFRRTstar(ob.Planner):
         self._vss = None
 
     def _reset_tree(self) -> None:
-        cap = _INITIAL_CAPACITY
-        n = self.robot.state_dim
-        self._n = 0
-        self._X = np.empty((cap, n))
-        self._parent = np.full(cap, -1, dtype=np.int64)
-        self._cost = np.zeros(cap)
-        self._edge_arc = np.zeros(cap)
-        self._is_goal = np.zeros(cap, dtype=bool)
-        self._children: list[list[int]] = []
-        self._edges: list[tuple[FloatArray, FloatArray, FloatArray] | None] = []
+        # The reference point (position) is the first two state components.
+        self._tree = SearchTree(self.robot.state_dim, self.robot.control_dim, workspace_dim=2)
         self.goal_trajectories: list[GoalTrajectory] = []
         self.iterations = 0
         self.rewires = 0
@@ -462,13 +435,12 @@ class CBFRRTstar(ob.Planner):
     @property
     def vertices(self) -> int:
         """Number of tree vertices (goal leaves included)."""
-        return self._n
+        return len(self._tree)
 
     @property
     def best_cost(self) -> float:
         """Cost of the best goal vertex (``inf`` without one)."""
-        g = self._goal_indices()
-        return float(self._cost[g].min()) if len(g) else math.inf
+        return self._tree.best_cost()
 
     @property
     def sampler(self) -> Any:
@@ -502,7 +474,7 @@ class CBFRRTstar(ob.Planner):
         """Run statistics: iterations, vertices, costs, first-solution data, QP solves, ..."""
         return {
             "iterations": self.iterations,
-            "vertices": self._n,
+            "vertices": self.vertices,
             "best_cost": self.best_cost,
             "first_solution_time": self.first_solution_time,
             "first_solution_vertices": self.first_solution_vertices,
@@ -533,64 +505,6 @@ class CBFRRTstar(ob.Planner):
             for p in self.progress
         ]
 
-    # ------------------------------------------------------------ tree access
-
-    def tree_states(self) -> FloatArray:
-        """``(V, n)`` copy of the vertex states."""
-        return self._X[: self._n].copy()
-
-    def tree_parents(self) -> NDArray[np.int64]:
-        """``(V,)`` parent indices (-1 for the root)."""
-        return self._parent[: self._n].copy()
-
-    def tree_costs(self) -> FloatArray:
-        """``(V,)`` cost-to-come of each vertex [m]."""
-        return self._cost[: self._n].copy()
-
-    def tree_goal_mask(self) -> NDArray[np.bool_]:
-        """``(V,)`` which vertices are goal leaves."""
-        return self._is_goal[: self._n].copy()
-
-    def edge_arc_lengths(self) -> FloatArray:
-        """``(V,)`` arc length of each vertex's edge from its parent (0 for the root)."""
-        return self._edge_arc[: self._n].copy()
-
-    def edge_trajectory(self, i: int) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-        """``(states, inputs, durations)`` of vertex ``i``'s edge from its parent; None for the root."""
-        if not 0 <= i < self._n:
-            raise IndexError(f"vertex {i} out of range [0, {self._n})")
-        return self._edges[i]
-
-    def planner_data(self) -> ob.PlannerData:
-        """An ``ob.PlannerData`` of the tree built from Python (vertices and parent edges).
-
-        The start vertex is added with ``addStartVertex`` and goal leaves
-        with ``addGoalVertex``; vertex ``i`` of the tree is vertex ``i`` of
-        the data.
-        """
-        pd = ob.PlannerData(self.si_)
-        # PlannerDataVertex keeps a raw pointer and PlannerData indexes
-        # vertices by that pointer: a state freed by Python before the next
-        # allocation is reused, and the vertex is silently merged. So every
-        # state stays alive until decoupleFromPlanner() has deep-copied them.
-        keep = []
-        for i in range(self._n):
-            st = self.si_.allocState()
-            keep.append(st)
-            self.robot.state_to_ompl(self._X[i], st)
-            vtx = ob.PlannerDataVertex(st, 0)
-            if i == 0:
-                pd.addStartVertex(vtx)
-            elif self._is_goal[i]:
-                pd.addGoalVertex(vtx)
-            else:
-                pd.addVertex(vtx)
-        for i in range(1, self._n):
-            pd.addEdge(int(self._parent[i]), i)
-        pd.decoupleFromPlanner()
-        del keep
-        return pd
-
     # ------------------------------------------------------------ solve
 
     def solve(self, ptc: Any) -> ob.PlannerStatus:
@@ -606,13 +520,13 @@ class CBFRRTstar(ob.Planner):
         self._ensure_steering()
         robot, scene = self.robot, self.scene
         st = self.getPlannerInputStates().nextStart()
-        if st is not None and self._n == 0:
+        if st is not None and len(self._tree) == 0:
             q0 = robot.state_from_ompl(st)
             if not bool(scene.is_free(robot.position(q0[None, :]))[0]):
                 log.error("%s: invalid start: position %s is not free", self.getName(), q0[:2].tolist())
                 return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
-            self._add_vertex(q0, -1, 0.0, None, False)
-        if self._n == 0:
+            self._tree.add_root(q0)
+        if len(self._tree) == 0:
             log.error("%s: no start state", self.getName())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
         if not bool(scene.is_free(np.asarray(scene.goal, dtype=float)[None, :])[0]):
@@ -658,201 +572,66 @@ class CBFRRTstar(ob.Planner):
 
     def _record_progress(self, t: float) -> None:
         self.progress.append(
-            {"time": t, "vertices": float(self._n), "best_cost": self.best_cost, "iterations": float(self.iterations)}
+            {"time": t, "vertices": float(self.vertices), "best_cost": self.best_cost, "iterations": float(self.iterations)}
         )
 
     # ------------------------------------------------------------ one iteration
 
     def _iterate(self, ptc: Any, elapsed: float) -> None:
+        """One iteration of Algorithm 1 (steps in :mod:`cbf_ompl.growth`)."""
         assert self._explore is not None and self._exact is not None
-        robot = self.robot
-        n = self._n
-        eta = self._values["range"]
-        q_s = self._sample()
-        # Nearest by reference point; goal leaves are never extended.
-        P = self._X[:n, :2]
-        d2 = np.einsum("ij,ij->i", P - q_s[:2], P - q_s[:2])
-        d2[self._is_goal[:n]] = np.inf
-        i_near = int(np.argmin(d2))
-        q_near = self._X[i_near]
-        dist = math.sqrt(d2[i_near])
-        target = q_s.copy()
-        if dist > 0.0:
-            target[:2] = q_near[:2] + (min(eta, dist) / dist) * (q_s[:2] - q_near[:2])
-        res = self._explore.steer(q_near[None, :], target[None, :], ptc)
-        self.qp_solves += int(res.qp_solves.sum())
-        if res.num_states[0] <= 1:
+        assert self._rng is not None
+        v, tree = self._values, self._tree
+        adaptive = self._vss if self.adaptive and hasattr(self._vss, "add_goal_trajectory") else None
+        q_s = growth.sample_state(self._rng, self.robot, self.scene, v["goal_bias"], adaptive, self.si_)
+        ext, qp = growth.extend(tree, self._explore, q_s, v["range"], ptc)
+        self.qp_solves += qp
+        if ext is None:
             return
-        q_new = res.end_states[0].copy()
-        parent, cost_new = i_near, self._cost[i_near] + float(res.arc_length[0])
-        edge = _edge(res, 0)
-        arc_new = float(res.arc_length[0])
-
-        near = np.empty(0, dtype=np.int64)
         if self.rewire and not ptc():
-            nv = max(n, 2)
-            r = min(self._values["rewire_factor"] * (math.log(nv) / nv) ** (1.0 / (robot.state_dim + 1)), eta)
-            dn = np.einsum("ij,ij->i", P - q_new[:2], P - q_new[:2])
-            dn[self._is_goal[:n]] = np.inf
-            near = np.flatnonzero(dn <= r * r)
-            # An edge is never shorter than the straight line, so a near vertex
-            # whose cost plus that distance already loses cannot win: skipping
-            # it saves its exact steering without changing the result.
-            lower = self._cost[near] + np.sqrt(dn[near])
-            keep = (lower < cost_new - _COST_EPS) & (near != i_near)
-            # Most promising first: with a shared bound each reached row
-            # tightens the bound the later rows are pruned against.
-            order = np.argsort(lower[keep], kind="stable")
-            cand_rows = near[keep][order]
-            if len(cand_rows):
-                ex = self._exact.steer(
-                    self._X[cand_rows],
-                    np.repeat(q_new[None, :], len(cand_rows), axis=0),
-                    ptc,
-                    cost_offsets=self._cost[cand_rows],
-                    cost_bounds=np.full(len(cand_rows), cost_new - _COST_EPS),
-                    shared_bound=True,
-                )
-                self.qp_solves += int(ex.qp_solves.sum())
-                cand = np.where(ex.reached, self._cost[cand_rows] + ex.arc_length, np.inf)
-                k = int(np.argmin(cand))
-                if cand[k] < cost_new - _COST_EPS:
-                    parent, cost_new, arc_new = int(cand_rows[k]), float(cand[k]), float(ex.arc_length[k])
-                    edge = _edge(ex, k)
-        i_new = self._add_vertex(q_new, parent, cost_new, edge, False, arc_new)
-
-        if self.rewire and len(near) and not ptc():
-            dist_new = np.sqrt(np.einsum("ij,ij->i", self._X[near, :2] - q_new[:2], self._X[near, :2] - q_new[:2]))
-            # Same lower bound as above: only vertices that could get cheaper.
-            others = near[(near != parent) & (cost_new + dist_new < self._cost[near] - _COST_EPS)]
-            if len(others):
-                ex = self._exact.steer(
-                    np.repeat(q_new[None, :], len(others), axis=0),
-                    self._X[others],
-                    ptc,
-                    cost_offsets=np.full(len(others), cost_new),
-                    cost_bounds=self._cost[others] - _COST_EPS,
-                )
-                self.qp_solves += int(ex.qp_solves.sum())
-                for k in np.flatnonzero(ex.reached):
-                    j = int(others[k])
-                    c = cost_new + float(ex.arc_length[k])
-                    if c < self._cost[j] - _COST_EPS:
-                        self._reparent(j, i_new, c, _edge(ex, int(k)), float(ex.arc_length[k]))
-                        self.rewires += 1
-
+            growth.choose_parent(tree, self._exact, ext, v["rewire_factor"], v["range"], ptc)
+            self.qp_solves += ext.qp_solves
+        i_new = tree.add_vertex(ext.state, ext.parent, ext.cost, ext.edge, False, ext.arc)
+        if self.rewire and len(ext.near) and not ptc():
+            rewired, qp = growth.rewire(tree, self._exact, i_new, ext, ptc)
+            self.rewires += rewired
+            self.qp_solves += qp
         if not ptc():
             self._extend_to_goal(i_new, elapsed, ptc)
 
-    def _cost_threshold_met(self) -> bool:
-        """Whether the reported path satisfies the objective's cost threshold (as og.RRTstar stops).
-
-        The tree's cost is the reference point's arc length; it equals the
-        path-length objective for the single integrator and the unicycle
-        setups and bounds it from below otherwise, so the objective's own
-        cost of the reported path decides.
-        """
-        pdef = self.getProblemDefinition()
-        path = self._reported_path
-        if path is None or self._reported is None or self._reported[0] or not pdef.hasOptimizationObjective():
-            return False
-        obj = pdef.getOptimizationObjective()
-        if not obj.isSatisfied(ob.Cost(self.best_cost)):
-            return False
-        geometric = path.asGeometric() if self._is_control else path
-        return bool(obj.isSatisfied(geometric.cost(obj)))
+    def _extend_to_goal(self, i_new: int, elapsed: float, ptc: Any = None) -> None:
+        assert self._explore is not None
+        reach = self._values["goal_extension_range"]
+        g, qp = growth.extend_to_goal(self._tree, self._explore, self.robot, self.scene, i_new, reach, ptc)
+        self.qp_solves += qp
+        if g < 0:
+            return
+        if self.first_solution_time is None:
+            self.first_solution_time = elapsed
+            self.first_solution_vertices = self.vertices
+            self.first_solution_iteration = self.iterations
+        self._record_goal_trajectory(g)
 
     def _shortcut_best_path(self, ptc: Any) -> None:
         """Shortcut the best path once it has improved since the last walk (``path_shortcut``)."""
         assert self._shortcutter is not None
-        g = self._goal_indices()
-        if not len(g):
+        tree = self._tree
+        best = tree.best_goal()
+        if best < 0 or tree.cost(best) >= self._shortcut_cost - _COST_EPS:
             return
-        best = int(g[np.argmin(self._cost[g])])
-        if self._cost[best] >= self._shortcut_cost - _COST_EPS:
-            return
-        n = self._n
-        found = self._shortcutter.shortcuts(np.asarray(self._chain(best)), self._X[:n], self._cost[:n], ptc)
+        found = self._shortcutter.shortcuts(tree.chain(best), tree.states, tree.costs, ptc)
         # Walk order: each later vertex is an ancestor of the earlier ones.
         for sc in found:
-            self._reparent(sc.vertex, sc.parent, sc.cost, sc.edge, sc.arc)
+            tree.reparent(sc.vertex, sc.parent, sc.cost, sc.edge, sc.arc)
         self.shortcuts += len(found)
-        self._shortcut_cost = float(self._cost[best])
+        self._shortcut_cost = tree.cost(best)
         if found:
             self._record_goal_trajectory(best)
 
-    def _sample(self) -> FloatArray:
-        rng = self._rng
-        assert rng is not None
-        robot, scene = self.robot, self.scene
-        n = robot.state_dim
-        if rng.random() < self._values["goal_bias"]:
-            q = self._uniform_state(rng)
-            rad = scene.goal_radius * math.sqrt(rng.random())
-            ang = rng.uniform(-math.pi, math.pi)
-            q[0] = scene.goal[0] + rad * math.cos(ang)
-            q[1] = scene.goal[1] + rad * math.sin(ang)
-            return q
-        vss = self._vss
-        if self.adaptive and vss is not None and hasattr(vss, "add_goal_trajectory"):
-            if hasattr(vss, "sample_array"):
-                # numpy fast path: no OMPL state in the inner loop.
-                q = np.asarray(vss.sample_array(1), dtype=float).reshape(-1)
-            else:
-                st = self.si_.allocState()
-                q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
-            if q.shape == (n,) and np.all(np.isfinite(q)):
-                return q
-        return self._uniform_state(rng)
-
-    def _uniform_state(self, rng: np.random.Generator) -> FloatArray:
-        robot, scene = self.robot, self.scene
-        n = robot.state_dim
-        q = np.zeros(n)
-        (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
-        q[0] = rng.uniform(x_lo, x_hi)
-        q[1] = rng.uniform(y_lo, y_hi)
-        vmax = float(getattr(robot, "v_max", 1.0))
-        for i in range(2, n):
-            if i in robot.angle_indices:
-                q[i] = rng.uniform(-math.pi, math.pi)
-            else:
-                # Non-angular extra components are velocities (double integrator).
-                q[i] = rng.uniform(-vmax, vmax)
-        return q
-
-    def _extend_to_goal(self, i_new: int, elapsed: float, ptc: Any = None) -> None:
-        assert self._explore is not None
-        scene, robot = self.scene, self.robot
-        q = self._X[i_new]
-        goal = np.asarray(scene.goal, dtype=float)
-        delta = goal - q[:2]
-        if float(np.hypot(*delta)) > self._values["goal_extension_range"]:
-            return
-        target = np.zeros(robot.state_dim)
-        target[:2] = goal
-        for a in robot.angle_indices:
-            # Arrive heading along the straight line to the goal.
-            target[a] = math.atan2(delta[1], delta[0])
-        res = self._explore.steer(q[None, :], target[None, :], ptc)
-        self.qp_solves += int(res.qp_solves.sum())
-        if res.num_states[0] <= 1:
-            return
-        end = res.end_states[0]
-        if not bool(scene.goal_contains(robot.position(end[None, :]))[0]):
-            return
-        arc = float(res.arc_length[0])
-        g = self._add_vertex(end.copy(), i_new, self._cost[i_new] + arc, _edge(res, 0), True, arc)
-        if self.first_solution_time is None:
-            self.first_solution_time = elapsed
-            self.first_solution_vertices = self._n
-            self.first_solution_iteration = self.iterations
-        self._record_goal_trajectory(g)
-
     def _record_goal_trajectory(self, g: int) -> None:
         """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it."""
-        states = self._dense_states(g)
-        gt = GoalTrajectory(states, float(self._cost[g]), g)
+        states = self._tree.dense_states(g)
+        gt = GoalTrajectory(states, self._tree.cost(g), g)
         self.goal_trajectories.append(gt)
         vss = self._vss
         if self.adaptive and vss is not None and hasattr(vss, "add_goal_trajectory"):
@@ -860,167 +639,6 @@ class CBFRRTstar(ob.Planner):
         # Report improvements at once, so exactSolnPlannerTerminationCondition
         # and cost thresholds can stop the run as soon as a path exists.
         self._report()
-
-    # ------------------------------------------------------------ tree edits
-
-    def _add_vertex(
-        self,
-        q: FloatArray,
-        parent: int,
-        cost: float,
-        edge: tuple[FloatArray, FloatArray, FloatArray] | None,
-        is_goal: bool,
-        arc: float = 0.0,
-    ) -> int:
-        i = self._n
-        if i == len(self._X):
-            cap = 2 * len(self._X)
-            self._X = np.resize(self._X, (cap, self._X.shape[1]))
-            for nm in ("_parent", "_cost", "_edge_arc", "_is_goal"):
-                old = getattr(self, nm)
-                new = np.zeros(cap, dtype=old.dtype)
-                new[:i] = old[:i]
-                setattr(self, nm, new)
-        self._X[i] = q
-        self._parent[i] = parent
-        self._cost[i] = cost
-        self._edge_arc[i] = arc
-        self._is_goal[i] = is_goal
-        self._children.append([])
-        self._edges.append(edge)
-        if parent >= 0:
-            self._children[parent].append(i)
-        self._n = i + 1
-        return i
-
-    def _reparent(
-        self, j: int, new_parent: int, cost: float, edge: tuple[FloatArray, FloatArray, FloatArray], arc: float
-    ) -> None:
-        old = int(self._parent[j])
-        self._children[old].remove(j)
-        self._children[new_parent].append(j)
-        self._parent[j] = new_parent
-        self._edges[j] = edge
-        self._edge_arc[j] = arc
-        delta = cost - self._cost[j]
-        # Every descendant's cost-to-come changes by the same amount.
-        stack = [j]
-        while stack:
-            v = stack.pop()
-            self._cost[v] += delta
-            stack.extend(self._children[v])
-
-    def _chain(self, i: int) -> list[int]:
-        out = []
-        while i >= 0:
-            out.append(i)
-            i = int(self._parent[i])
-        out.reverse()
-        return out
-
-    def _dense_states(self, i: int) -> FloatArray:
-        chain = self._chain(i)
-        parts = [self._X[chain[0]][None, :]]
-        for v in chain[1:]:
-            e = self._edges[v]
-            assert e is not None
-            parts.append(e[0][1:])
-        return np.vstack(parts)
-
-    def _goal_indices(self) -> NDArray[np.int64]:
-        return np.flatnonzero(self._is_goal[: self._n])
-
-    # ------------------------------------------------------------ solutions
-
-    def _report(self) -> ob.PlannerStatus:
-        pdef = self.getProblemDefinition()
-        g = self._goal_indices()
-        if len(g):
-            best = int(g[np.argmin(self._cost[g])])
-            approx, diff, key = False, 0.0, float(self._cost[best])
-        else:
-            d = np.hypot(*(self._X[: self._n, :2] - np.asarray(self.scene.goal)).T) - self.scene.goal_radius
-            best = int(np.argmin(d))
-            approx, diff = True, max(0.0, float(d[best]))
-            key = diff
-        rep = self._reported
-        better = (
-            rep is None
-            or not pdef.hasSolution()
-            or (rep[0] and not approx)
-            or (rep[0] == approx and key < rep[1] - _COST_EPS)
-        )
-        if better:
-            path = self._build_path(best)
-            pdef.clearSolutionPaths()
-            pdef.addSolutionPath(path, approx, diff, self.getName())
-            self._reported = (approx, key)
-            self._reported_path = path
-            log.debug("%s: reported %s solution, key %.4f", self.getName(), "approximate" if approx else "exact", key)
-        return ob.PlannerStatus(True, bool(self._reported[0] if self._reported is not None else approx))
-
-    def _build_path(self, i: int) -> Any:
-        si, robot = self.si_, self.robot
-        chain = self._chain(i)
-
-        def ompl_state(q: FloatArray) -> Any:
-            s = si.allocState()
-            robot.state_to_ompl(q, s)
-            return s
-
-        if self._is_control:
-            path = oc.PathControl(si)
-            path.append(ompl_state(self._X[chain[0]]))
-            for v in chain[1:]:
-                e = self._edges[v]
-                assert e is not None
-                states, inputs, durations = e
-                for k in range(len(durations)):
-                    c = si.allocControl()
-                    robot.control_to_ompl(inputs[k], c)
-                    path.append(ompl_state(states[k + 1]), c, float(durations[k]))
-            return path
-        path = og.PathGeometric(si)
-        for q in self._dense_states(i):
-            path.append(ompl_state(q))
-        return path
-
-    def solution_trajectory(self) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-        """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
-        if self._n == 0:
-            return None
-        g = self._goal_indices()
-        if len(g):
-            end = int(g[np.argmin(self._cost[g])])
-        else:
-            d = np.hypot(*(self._X[: self._n, :2] - np.asarray(self.scene.goal)).T)
-            end = int(np.argmin(d))
-        chain = self._chain(end)
-        m = self.robot.control_dim
-        inputs = [np.zeros((0, m))]
-        durations = [np.zeros(0)]
-        for v in chain[1:]:
-            e = self._edges[v]
-            assert e is not None
-            inputs.append(e[1])
-            durations.append(e[2])
-        return self._dense_states(end), np.vstack(inputs), np.concatenate(durations)
-
-    def solution_states(self) -> FloatArray | None:
-        """Dense states of the best solution (exact if any, else approximate); None without a tree."""
-        if self._n == 0:
-            return None
-        g = self._goal_indices()
-        if len(g):
-            return self._dense_states(int(g[np.argmin(self._cost[g])]))
-        d = np.hypot(*(self._X[: self._n, :2] - np.asarray(self.scene.goal)).T)
-        return self._dense_states(int(np.argmin(d)))
-
-
-def _edge(res: SteeringResult, i: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-    n = int(res.num_states[i])
-    return (res.states[i, :n].copy(), res.inputs[i, : n - 1].copy(), res.durations[i, : n - 1].copy())
-
 
 def _camel(name: str) -> str:
     return "".join(part.capitalize() for part in name.split("_"))

@@ -1,0 +1,272 @@
+r"""The steps of one CBF-RRT* iteration on a :class:`~cbf_ompl.tree.SearchTree`.
+
+Algorithm 1 of the paper, one function per step, each working on the tree,
+the steering objects and plain numbers (no OMPL objects), so that
+:class:`~cbf_ompl.planner.CBFRRTstar` only sequences them and a native
+planner loop can replace them one by one:
+
+1. **Sample** (:func:`sample_state`): with probability ``goal_bias`` a point
+   of the goal disc, otherwise the adaptive sampler's draw when it has one,
+   otherwise uniform in the bounds (yaw in :math:`[-\pi, \pi)`, velocity in
+   the speed box).
+2. **Nearest** vertex by the reference point's Euclidean distance, and
+3. **Comp_uOL**: the target is the sample pulled to within ``range``
+   (:math:`\eta`) of the nearest vertex in position; other components come
+   from the sample. Then
+4. **ExpLPlanning** (exploratory CBF-QP steering) gives a safe trajectory
+   whose end is the new state; it is kept unless it made no step
+   (:func:`extend`).
+5. **Near** set within :math:`r = \min(\lambda(\log|V|/|V|)^{1/(d+1)}, \eta)`
+   and
+6. **choose parent** among the near vertices with one batched call of the
+   exact CLF-CBF-QP steering (``ExtLPlanning``) to the new state
+   (:func:`choose_parent`).
+7. **Rewire** every near vertex that the new vertex reaches more cheaply
+   (one batched exact-steering call), propagating the cost change to the
+   descendants (:func:`rewire`). Exact steering ends *exactly* at the target
+   state, so a rewired vertex keeps its state and its children's edges stay
+   attached.
+8. **extToGoal** (:func:`extend_to_goal`): exploratory steering from the new
+   vertex to the goal; a trajectory that ends in the goal disc becomes a goal
+   leaf (recorded in :math:`\mathcal{G}` by the planner).
+
+The edge cost is the arc length of the reference point. Every tree state and
+every straight segment between consecutive integration states is safe by
+construction of the steering (no collision checking).
+
+Both exact-steering steps prune by the straight-line lower bound
+:math:`c(v) + \|p_v - p_{new}\|` before steering: an edge is never shorter
+than the straight line, so a pruned row could not have won.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .robots import Robot
+from .scene import Scene
+from .steering import ExactSteering, ExploratorySteering, SteeringResult
+from .tree import Edge, SearchTree, near_radius
+
+__all__ = [
+    "COST_EPS",
+    "Extension",
+    "choose_parent",
+    "extend",
+    "extend_to_goal",
+    "result_edge",
+    "rewire",
+    "sample_state",
+    "uniform_state",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Stop = Callable[[], bool] | None
+
+#: Costs closer than this are treated as equal, so that rounding in the arc
+#: lengths never triggers a rewire that does not really improve anything.
+COST_EPS = 1e-12
+
+
+@dataclass
+class Extension:
+    """A new state reached from the tree, before it is inserted.
+
+    Attributes
+    ----------
+    state
+        The new state :math:`q_{new}`.
+    parent, cost, arc, edge
+        Its parent, cost-to-come, edge arc length and edge (from the
+        exploratory steering, or the cheaper exact one of choose-parent).
+    near, near_d2
+        The near set (ascending ids) and its squared reference-point
+        distances to :math:`q_{new}`; empty without rewiring.
+    qp_solves
+        QP solves of the choose-parent steering.
+    """
+
+    state: FloatArray
+    parent: int
+    cost: float
+    arc: float
+    edge: Edge
+    near: IntArray
+    near_d2: FloatArray
+    qp_solves: int
+
+
+def result_edge(res: SteeringResult, i: int) -> Edge:
+    """Row ``i`` of a steering result as an edge (views; the tree copies them)."""
+    n = int(res.num_states[i])
+    return res.states[i, :n], res.inputs[i, : n - 1], res.durations[i, : n - 1]
+
+
+def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene) -> FloatArray:
+    """A state uniform in the scene bounds, angles in :math:`[-\\pi, \\pi)`, velocities in the speed box."""
+    n = robot.state_dim
+    q = np.zeros(n)
+    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
+    q[0] = rng.uniform(x_lo, x_hi)
+    q[1] = rng.uniform(y_lo, y_hi)
+    vmax = float(getattr(robot, "v_max", 1.0))
+    for i in range(2, n):
+        if i in robot.angle_indices:
+            q[i] = rng.uniform(-math.pi, math.pi)
+        else:
+            # Non-angular extra components are velocities (double integrator).
+            q[i] = rng.uniform(-vmax, vmax)
+    return q
+
+
+def sample_state(
+    rng: np.random.Generator, robot: Robot, scene: Scene, goal_bias: float, adaptive_sampler: Any, si: Any
+) -> FloatArray:
+    """Step 1: goal disc with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
+
+    ``adaptive_sampler`` is an ``ob.ValidStateSampler`` with
+    ``add_goal_trajectory`` (drawn through its numpy ``sample_array`` when it
+    has one) or None; ``si`` allocates the OMPL state otherwise.
+    """
+    if rng.random() < goal_bias:
+        q = uniform_state(rng, robot, scene)
+        rad = scene.goal_radius * math.sqrt(rng.random())
+        ang = rng.uniform(-math.pi, math.pi)
+        q[0] = scene.goal[0] + rad * math.cos(ang)
+        q[1] = scene.goal[1] + rad * math.sin(ang)
+        return q
+    vss = adaptive_sampler
+    if vss is not None:
+        n = robot.state_dim
+        if hasattr(vss, "sample_array"):
+            # numpy fast path: no OMPL state in the inner loop.
+            q = np.asarray(vss.sample_array(1), dtype=float).reshape(-1)
+        else:
+            st = si.allocState()
+            q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
+        if q.shape == (n,) and np.all(np.isfinite(q)):
+            return q
+    return uniform_state(rng, robot, scene)
+
+
+def extend(
+    tree: SearchTree, explore: ExploratorySteering, q_s: FloatArray, eta: float, stop: Stop
+) -> tuple[Extension | None, int]:
+    """Steps 2-4: nearest vertex, target within :math:`\\eta`, exploratory steering.
+
+    Returns the extension (None when the steering made no step) and the QP
+    solves it took.
+    """
+    i_near, d2 = tree.nearest(q_s[:2])
+    q_near = tree.state(i_near)
+    dist = math.sqrt(d2)
+    target = q_s.copy()
+    if dist > 0.0:
+        target[:2] = q_near[:2] + (min(eta, dist) / dist) * (q_s[:2] - q_near[:2])
+    res = explore.steer(q_near[None, :], target[None, :], stop)
+    qp = int(res.qp_solves.sum())
+    if res.num_states[0] <= 1:
+        return None, qp
+    arc = float(res.arc_length[0])
+    no_near = np.empty(0, dtype=np.int64)
+    ext = Extension(res.end_states[0].copy(), i_near, tree.cost(i_near) + arc, arc, result_edge(res, 0), no_near,
+                    np.empty(0), 0)
+    return ext, qp
+
+
+def choose_parent(
+    tree: SearchTree, exact: ExactSteering, ext: Extension, rewire_factor: float, eta: float, stop: Stop
+) -> None:
+    """Steps 5-6: fill ``ext.near`` and move ``ext`` to the cheapest near parent that exact steering reaches."""
+    n = len(tree)
+    q_new = ext.state
+    r = near_radius(n, q_new.shape[0], rewire_factor, eta)
+    near, dn = tree.near(q_new[:2], r)
+    ext.near, ext.near_d2 = near, dn
+    costs = tree.costs
+    lower = costs[near] + np.sqrt(dn)
+    keep = (lower < ext.cost - COST_EPS) & (near != ext.parent)
+    # Most promising first: with a shared bound each reached row tightens
+    # the bound the later rows are pruned against.
+    order = np.argsort(lower[keep], kind="stable")
+    rows = near[keep][order]
+    if not len(rows):
+        return
+    ex = exact.steer(
+        tree.states[rows],
+        np.repeat(q_new[None, :], len(rows), axis=0),
+        stop,
+        cost_offsets=costs[rows],
+        cost_bounds=np.full(len(rows), ext.cost - COST_EPS),
+        shared_bound=True,
+    )
+    ext.qp_solves += int(ex.qp_solves.sum())
+    cand = np.where(ex.reached, costs[rows] + ex.arc_length, np.inf)
+    k = int(np.argmin(cand))
+    if cand[k] < ext.cost - COST_EPS:
+        ext.parent, ext.cost, ext.arc = int(rows[k]), float(cand[k]), float(ex.arc_length[k])
+        ext.edge = result_edge(ex, k)
+
+
+def rewire(tree: SearchTree, exact: ExactSteering, i_new: int, ext: Extension, stop: Stop) -> tuple[int, int]:
+    """Step 7: reparent near vertices that ``i_new`` reaches more cheaply; returns (rewires, QP solves)."""
+    near = ext.near
+    cost_new = ext.cost
+    costs = tree.costs  # taken after i_new was added: live through the reparenting below
+    dist_new = np.sqrt(ext.near_d2)
+    # Same lower bound as in choose_parent: only vertices that could get cheaper.
+    others = near[(near != ext.parent) & (cost_new + dist_new < costs[near] - COST_EPS)]
+    if not len(others):
+        return 0, 0
+    q_new = tree.state(i_new)
+    ex = exact.steer(
+        np.repeat(q_new[None, :], len(others), axis=0),
+        tree.states[others],
+        stop,
+        cost_offsets=np.full(len(others), cost_new),
+        cost_bounds=costs[others] - COST_EPS,
+    )
+    count = 0
+    for k in np.flatnonzero(ex.reached):
+        j = int(others[k])
+        c = cost_new + float(ex.arc_length[k])
+        if c < costs[j] - COST_EPS:
+            tree.reparent(j, i_new, c, result_edge(ex, int(k)), float(ex.arc_length[k]))
+            count += 1
+    return count, int(ex.qp_solves.sum())
+
+
+def extend_to_goal(
+    tree: SearchTree, explore: ExploratorySteering, robot: Robot, scene: Scene, i_new: int, reach: float, stop: Stop
+) -> tuple[int, int]:
+    """Step 8: exploratory steering from ``i_new`` to the goal centre; returns (goal leaf or -1, QP solves).
+
+    Only vertices within ``reach`` (``goal_extension_range``) of the goal
+    centre try; the target heading is along the straight line to the goal.
+    """
+    q = tree.state(i_new)
+    goal = np.asarray(scene.goal, dtype=float)
+    delta = goal - q[:2]
+    if float(np.hypot(*delta)) > reach:
+        return -1, 0
+    target = np.zeros(robot.state_dim)
+    target[:2] = goal
+    for a in robot.angle_indices:
+        target[a] = math.atan2(delta[1], delta[0])
+    res = explore.steer(q[None, :], target[None, :], stop)
+    qp = int(res.qp_solves.sum())
+    if res.num_states[0] <= 1:
+        return -1, qp
+    end = res.end_states[0]
+    if not bool(scene.goal_contains(robot.position(end[None, :]))[0]):
+        return -1, qp
+    arc = float(res.arc_length[0])
+    g = tree.add_vertex(end.copy(), i_new, tree.cost(i_new) + arc, result_edge(res, 0), True, arc)
+    return g, qp

@@ -1,0 +1,157 @@
+// The planner's search tree: vertex storage, edge pool, neighbour queries.
+//
+// Structure of arrays, indexed by vertex id 0..n-1 (ids are dense and never
+// reused; the root is vertex 0 of a fresh tree):
+//   state    (n, nx)  vertex state; its first `ref_dim` components are the
+//                     reference point the neighbour index works on
+//   parent   (n,)     parent id, -1 for the root
+//   cost     (n,)     cost-to-come [m] (reference-point arc length)
+//   arc      (n,)     arc length of the edge from the parent (0 for the root)
+//   goal     (n,)     goal leaf flag (set once, at insertion)
+//   children          intrusive doubly linked sibling lists
+//                     (first_child, next_sibling, prev_sibling)
+// Each vertex's edge from its parent (the dense trajectory: L states, L-1
+// controls and durations, first state = parent's state, last = the vertex's)
+// lives in one pooled buffer per quantity, addressed by offsets. Rewiring
+// appends the new edge and abandons the old rows; the pool is compacted when
+// the abandoned rows outnumber the live ones.
+//
+// Goal leaves are never extended, so they are not in the neighbour index:
+// nearest() and near() only see the other vertices.
+//
+// The arrays the Python views share are reference-counted buffers: a view
+// keeps its buffer alive, so growing the tree never leaves a dangling view
+// (a view taken before a reallocation shows the values of that moment).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "tree_index.hpp"
+
+namespace cbf {
+
+// A growable array whose storage can be shared with numpy views.
+template <class T>
+class SharedBuffer {
+ public:
+  T* data() { return data_.get(); }
+  const T* data() const { return data_.get(); }
+  const std::shared_ptr<T[]>& storage() const { return data_; }
+  std::size_t capacity() const { return cap_; }
+  // Makes room for `needed` elements, keeping the first `used` ones.
+  void reserve(std::size_t needed, std::size_t used) {
+    if (needed <= cap_) return;
+    std::size_t cap = cap_ ? cap_ : 256;
+    while (cap < needed) cap *= 2;
+    std::shared_ptr<T[]> grown(new T[cap]);
+    for (std::size_t i = 0; i < used; ++i) grown[i] = data_[i];
+    data_ = std::move(grown);
+    cap_ = cap;
+  }
+  void reset() {
+    data_.reset();
+    cap_ = 0;
+  }
+
+ private:
+  std::shared_ptr<T[]> data_;
+  std::size_t cap_ = 0;
+};
+
+// A dense trajectory handed to or returned by the tree (row-major).
+struct EdgeView {
+  const double* states = nullptr;     // (len, nx)
+  const double* controls = nullptr;   // (len - 1, nu)
+  const double* durations = nullptr;  // (len - 1,)
+  std::int64_t len = 0;               // number of states; 0 for "no edge"
+};
+
+struct DensePath {
+  std::vector<double> states;     // (L, nx)
+  std::vector<double> controls;   // (L - 1, nu)
+  std::vector<double> durations;  // (L - 1,)
+  std::int64_t len = 0;
+};
+
+class Tree {
+ public:
+  Tree(int state_dim, int control_dim, int ref_dim);
+
+  int state_dim() const { return nx_; }
+  int control_dim() const { return nu_; }
+  int ref_dim() const { return index_.dim(); }
+  std::int64_t size() const { return n_; }
+  void clear();
+
+  // Appends a vertex; returns its id. `parent` is -1 only for the root (the
+  // first vertex); `edge.len` is 0 for the root and >= 2 otherwise.
+  std::int64_t add_vertex(const double* q, std::int64_t parent, double cost, double arc, bool goal, EdgeView edge);
+
+  // Gives vertex j a new parent, edge, edge arc length and cost; every
+  // descendant's cost shifts by the same change (cost[v] += cost - cost[j]).
+  // The edge must end at j's state (exact steering does). Refuses a parent
+  // that is j or one of its descendants.
+  void reparent(std::int64_t j, std::int64_t new_parent, double cost, double arc, EdgeView edge);
+
+  // (id, squared distance) of the nearest non-goal vertex to reference point p.
+  std::pair<std::int64_t, double> nearest(const double* p) const { return index_.nearest(p); }
+  // Non-goal vertices with squared distance <= r2 to p, ascending ids.
+  void near(const double* p, double r2, std::vector<std::int64_t>& ids, std::vector<double>& d2) const {
+    index_.within(p, r2, ids, d2);
+  }
+
+  // Root-first vertex ids from the root to i.
+  std::vector<std::int64_t> chain(std::int64_t i) const;
+  // The dense trajectory root -> i (the root's state, then every edge
+  // without its first state).
+  DensePath dense_path(std::int64_t i) const;
+  EdgeView edge(std::int64_t i) const;
+
+  // Solution vertices (goal leaves, and vertices marked by mark_solution),
+  // ascending ids; the cheapest one (lowest id on ties), -1 if none.
+  const std::vector<std::int64_t>& goals() const { return goals_; }
+  std::int64_t best_goal() const;
+  // Makes an ordinary vertex a solution too (it stays in the neighbour
+  // index and is still extended); a no-op if it already is one.
+  void mark_solution(std::int64_t i);
+  // Edge-pool use (state rows, all and live) and children, for tests and statistics.
+  std::int64_t pool_rows() const { return pool_used_; }
+  std::int64_t live_pool_rows() const { return live_rows_; }
+  std::vector<std::int64_t> children(std::int64_t i) const;
+
+  const SharedBuffer<double>& states() const { return state_; }
+  const SharedBuffer<std::int64_t>& parents() const { return parent_; }
+  const SharedBuffer<double>& costs() const { return cost_; }
+  const SharedBuffer<double>& arcs() const { return arc_; }
+  const SharedBuffer<bool>& goal_flags() const { return goal_; }
+
+ private:
+  static constexpr std::size_t kInitialCapacity = 256;
+  void reserve_initial();
+  void check_vertex(std::int64_t i, const char* what) const;
+  void check_edge(const EdgeView& edge, std::int64_t vertex_state_of) const;
+  void store_edge(std::int64_t i, const EdgeView& edge);
+  void link_child(std::int64_t parent, std::int64_t child);
+  void unlink_child(std::int64_t child);
+  void compact_pool();
+
+  int nx_, nu_;
+  std::int64_t n_ = 0;
+  SharedBuffer<double> state_, cost_, arc_;
+  SharedBuffer<std::int64_t> parent_;
+  SharedBuffer<bool> goal_;
+  std::vector<std::int64_t> first_child_, next_sibling_, prev_sibling_;
+  // Edge pool: edge i's states are rows [edge_state_off_[i], + len) of
+  // pool_states_, its controls and durations rows [edge_ctrl_off_[i], + len - 1)
+  // of pool_controls_ and pool_durations_.
+  std::vector<std::int64_t> edge_state_off_, edge_ctrl_off_, edge_len_;
+  std::vector<double> pool_states_, pool_controls_, pool_durations_;
+  std::int64_t pool_used_ = 0, live_rows_ = 0;
+  std::vector<std::int64_t> goals_;
+  std::vector<std::int64_t> stack_;  // scratch for the cost propagation
+  KdForest index_;
+};
+
+}  // namespace cbf
