@@ -11,16 +11,25 @@ Two measurements, one JSON line per result:
    :math:`r = \\min(\\lambda(\\log n/n)^{1/(d+1)}, \\eta)` with the defaults
    (:math:`\\lambda = 6`, :math:`\\eta = 1.5`, :math:`d = 3`). Each figure is
    the mean over ``--queries`` random query points; the results of both are
-   compared (they must be identical).
+   compared (they must be identical). Query times are CPU time
+   (``time.process_time``) per query, best of 5 interleaved rounds, Python
+   call overhead included; ``build_s`` is the CPU time of inserting all
+   vertices one by one through the Python wrapper.
 2. ``planner``: CBF-RRT* on ``paper`` with the unicycle, once for a fixed
    iteration count (``max_iterations``) and once for ``--seconds`` seconds,
    and og.RRTstar on the same geometric setup for the same time, in one run:
-   iterations per second and vertices per second.
+   iterations and vertices per wall-clock second, and iterations per CPU
+   second (``time.process_time``) for ours. ``--baseline MODULE`` runs an
+   older planner (the file ``cbf_ompl/planner.py`` of an older commit,
+   saved as a module of the package) in the same run, interleaved, so that
+   before and after see the same machine load.
 
 Usage (the machine is shared: run it niced and say so with the numbers)::
 
     nice -n 10 python benchmarks/tree_perf.py
     nice -n 10 python benchmarks/tree_perf.py --only planner --iterations 1500 --seconds 10
+    git show 4a84d20:cbf_ompl/planner.py > cbf_ompl/_planner_before.py
+    nice -n 10 python benchmarks/tree_perf.py --only planner --baseline cbf_ompl._planner_before
 """
 
 from __future__ import annotations
@@ -51,7 +60,7 @@ def _numpy_near(P: np.ndarray, goal: np.ndarray, q: np.ndarray, r: float) -> np.
     return np.flatnonzero(dn <= r * r)
 
 
-def query_speed(sizes: list[int], queries: int, seed: int) -> None:
+def query_speed(sizes: list[int], queries: int, seed: int, rounds: int = 5) -> None:
     import cbf_ompl
     from cbf_ompl.tree import SearchTree, near_radius
 
@@ -63,27 +72,33 @@ def query_speed(sizes: list[int], queries: int, seed: int) -> None:
         X[:, 0] = rng.uniform(x_lo, x_hi, n)
         X[:, 1] = rng.uniform(y_lo, y_hi, n)
         tree = SearchTree(3, 2)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         tree.add_root(X[0])
         edge = (np.zeros((2, 3)), np.zeros((1, 2)), np.zeros(1))
         for i in range(1, n):
             tree.add_vertex(X[i], i - 1, 0.0, edge, False, 0.0)
-        build = time.perf_counter() - t0
+        build = time.process_time() - t0
         P = np.ascontiguousarray(X[:, :2])
         goal = np.zeros(n, dtype=bool)
         Q = np.column_stack([rng.uniform(x_lo, x_hi, queries), rng.uniform(y_lo, y_hi, queries)])
         r = near_radius(n, 3, 6.0, 1.5)
-        timings: dict[str, float] = {}
-        results: dict[str, list[Any]] = {}
-        for name, fn in (
-            ("native_nearest", lambda q: tree.nearest(q)),
-            ("numpy_nearest", lambda q: _numpy_nearest(P, goal, q)),
-            ("native_near", lambda q: tree.near(q, r)[0]),
-            ("numpy_near", lambda q: _numpy_near(P, goal, q, r)),
-        ):
-            t0 = time.perf_counter()
-            results[name] = [fn(q) for q in Q]
-            timings[name] = (time.perf_counter() - t0) / queries
+        methods = {
+            "native_nearest": lambda q: tree.nearest(q),
+            "numpy_nearest": lambda q: _numpy_nearest(P, goal, q),
+            "native_near": lambda q: tree.near(q, r)[0],
+            "numpy_near": lambda q: _numpy_near(P, goal, q, r),
+        }
+        results: dict[str, list[Any]] = {name: [fn(q) for q in Q] for name, fn in methods.items()}
+        # CPU time (not wall) of each method, in interleaved rounds, best
+        # round kept: the machine is shared, and waiting for a core is not
+        # the query's cost.
+        timings: dict[str, float] = {name: math.inf for name in methods}
+        for _ in range(rounds):
+            for name, fn in methods.items():
+                t0 = time.process_time()
+                for q in Q:
+                    fn(q)
+                timings[name] = min(timings[name], (time.process_time() - t0) / queries)
         same_nearest = all(a[0] == b[0] for a, b in zip(results["native_nearest"], results["numpy_nearest"]))
         same_near = all(np.array_equal(a, b) for a, b in zip(results["native_near"], results["numpy_near"]))
         emit(
@@ -91,7 +106,7 @@ def query_speed(sizes: list[int], queries: int, seed: int) -> None:
             vertices=n,
             queries=queries,
             radius=r,
-            build_s=round(build, 4),
+            build_cpu_s=round(build, 4),
             **{f"{k}_us": round(v * 1e6, 2) for k, v in timings.items()},
             nearest_speedup=round(timings["numpy_nearest"] / timings["native_nearest"], 1),
             near_speedup=round(timings["numpy_near"] / timings["native_near"], 1),
@@ -120,34 +135,44 @@ def _rrtstar(seconds: float, seed: int) -> dict[str, Any]:
     return {"wall_s": wall, "iterations": int(rrt.numIterations()), "vertices": int(pd.numVertices())}
 
 
-def _ours(seconds: float, iterations: int, seed: int) -> dict[str, Any]:
+def _ours(planner_cls: Any, seconds: float, iterations: int, seed: int) -> dict[str, Any]:
     import cbf_ompl
     from cbf_ompl.setups import seed_ompl
 
     scene = cbf_ompl.load_scene("paper")
     robot = cbf_ompl.make_robot("unicycle")
     ss = cbf_ompl.make_geometric_setup(scene, robot)
-    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=iterations)
+    planner = planner_cls(ss.getSpaceInformation(), scene, robot, max_iterations=iterations)
     ss.setPlanner(planner)
     seed_ompl(seed)
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     ss.solve(seconds)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "wall_s": wall,
+        "cpu_s": cpu,
         "iterations": planner.iterations,
         "vertices": planner.vertices,
         "best_cost": planner.best_cost if math.isfinite(planner.best_cost) else None,
     }
 
 
-def planner_speed(iterations: int, seconds: float, seed: int) -> None:
-    runs = {
-        f"CBFRRTstar_{iterations}_iterations": _ours(1e6, iterations, seed),
-        f"CBFRRTstar_{seconds:g}s": _ours(seconds, 0, seed),
-        f"og.RRTstar_{seconds:g}s": _rrtstar(seconds, seed),
-    }
-    for name, r in runs.items():
+def planner_speed(iterations: int, seconds: float, seed: int, baseline: str | None) -> None:
+    import importlib
+
+    import cbf_ompl
+
+    classes = {"CBFRRTstar": cbf_ompl.CBFRRTstar}
+    if baseline:
+        # The planner of an older commit, measured in the same run (same load).
+        classes = {"CBFRRTstar_baseline": importlib.import_module(baseline).CBFRRTstar, **classes}
+    runs: list[tuple[str, dict[str, Any]]] = []
+    for name, cls in classes.items():
+        runs.append((f"{name}_{iterations}_iterations", _ours(cls, 1e6, iterations, seed)))
+    for name, cls in classes.items():
+        runs.append((f"{name}_{seconds:g}s", _ours(cls, seconds, 0, seed)))
+    runs.append((f"og.RRTstar_{seconds:g}s", _rrtstar(seconds, seed)))
+    for name, r in runs:
         emit(
             measure="planner",
             run=name,
@@ -157,6 +182,7 @@ def planner_speed(iterations: int, seconds: float, seed: int) -> None:
             **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()},
             iterations_per_s=round(r["iterations"] / r["wall_s"], 1),
             vertices_per_s=round(r["vertices"] / r["wall_s"], 1),
+            **({"iterations_per_cpu_s": round(r["iterations"] / r["cpu_s"], 1)} if "cpu_s" in r else {}),
         )
 
 
@@ -168,12 +194,18 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=1500)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--baseline",
+        default=None,
+        help="module with an older CBFRRTstar to measure in the same run, e.g. cbf_ompl._planner_before "
+        "(git show COMMIT:cbf_ompl/planner.py > cbf_ompl/_planner_before.py)",
+    )
     args = ap.parse_args()
     only = set(args.only.split(","))
     if "query" in only:
         query_speed([int(s) for s in args.sizes.split(",")], args.queries, args.seed)
     if "planner" in only:
-        planner_speed(args.iterations, args.seconds, args.seed)
+        planner_speed(args.iterations, args.seconds, args.seed, args.baseline)
 
 
 if __name__ == "__main__":

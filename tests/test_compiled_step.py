@@ -186,7 +186,7 @@ def test_planner_grows_the_same_tree_with_either_loop(monkeypatch: pytest.Monkey
         ou.RNG.setSeed(3)
         ss.solve(60.0)
         monkeypatch.undo()
-        return planner._X[: planner._n].copy(), planner.best_cost
+        return planner.tree_states(), planner.best_cost
 
     (x_c, cost_c), (x_p, cost_p) = tree(True), tree(False)
     assert np.array_equal(x_c, x_p)

@@ -42,6 +42,11 @@ nb::ndarray<nb::numpy, T> owned(std::vector<T>&& values, std::initializer_list<s
   return nb::ndarray<nb::numpy, T>(heap->data(), shape, owner);
 }
 
+nb::ndarray<nb::numpy, std::int64_t> owned_ids(std::vector<std::int64_t>&& ids) {
+  const std::size_t k = ids.size();
+  return owned(std::move(ids), {k});
+}
+
 std::string shape_text(std::size_t a, std::size_t b) { return "(" + std::to_string(a) + ", " + std::to_string(b) + ")"; }
 
 EdgeView edge_from(const Tree& t, const In2& states, const In2& controls, const In1& durations) {
@@ -133,11 +138,7 @@ void bind_tree(nb::module_& m) {
           "point"_a, "r2"_a, "(ids, squared distances) of the non-goal vertices within sqrt(r2), ascending ids.")
       .def(
           "chain",
-          [](const Tree& t, std::int64_t i) {
-            std::vector<std::int64_t> ids = t.chain(i);
-            const std::size_t k = ids.size();
-            return owned(std::move(ids), {k});
-          },
+          [](const Tree& t, std::int64_t i) { return owned_ids(t.chain(i)); },
           "i"_a, "Vertex ids from the root to i.")
       .def(
           "dense_path",
@@ -153,19 +154,11 @@ void bind_tree(nb::module_& m) {
           "edge", [](const Tree& t, std::int64_t i) { return edge_tuple(t, t.edge(i)); }, "i"_a,
           "(states, controls, durations) copies of vertex i's edge from its parent; None for the root.")
       .def(
-          "children", [](const Tree& t, std::int64_t i) {
-            std::vector<std::int64_t> ids = t.children(i);
-            const std::size_t k = ids.size();
-            return owned(std::move(ids), {k});
-          },
+          "children", [](const Tree& t, std::int64_t i) { return owned_ids(t.children(i)); },
           "i"_a, "Children of vertex i, ascending ids.")
       .def(
           "goal_ids",
-          [](const Tree& t) {
-            std::vector<std::int64_t> ids = t.goals();
-            const std::size_t k = ids.size();
-            return owned(std::move(ids), {k});
-          },
+          [](const Tree& t) { return owned_ids(std::vector<std::int64_t>(t.goals())); },
           "Solution vertices (goal leaves and marked vertices), ascending ids.")
       .def("mark_solution", &Tree::mark_solution, "i"_a,
            "Make vertex i a solution too (it stays in the neighbour index).")
