@@ -294,3 +294,28 @@ def test_planner_tree_edges_end_at_their_vertices() -> None:
         states, _, _ = planner.edge_trajectory(v)
         np.testing.assert_array_equal(states[0], X[parents[v]])
         np.testing.assert_array_equal(states[-1], X[v])
+
+
+def test_queries_inside_a_running_planner_equal_brute_force() -> None:
+    """The index answers like a scan at every iteration of a real run (rewiring, goal leaves)."""
+    scene = cbf_ompl.load_scene("paper")
+    robot = cbf_ompl.make_robot("unicycle")
+    ss = cbf_ompl.make_geometric_setup(scene, robot)
+    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=250)
+    ss.setPlanner(planner)
+    rng = np.random.default_rng(3)
+    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
+    checked = []
+
+    def check(p: cbf_ompl.CBFRRTstar) -> None:
+        tree = p._tree
+        for q in np.column_stack([rng.uniform(x_lo, x_hi, 2), rng.uniform(y_lo, y_hi, 2)]):
+            d2 = _brute_d2(tree, q)
+            assert tree.nearest(q)[0] == int(np.argmin(d2))
+            np.testing.assert_array_equal(tree.near(q, 1.5)[0], np.flatnonzero(d2 <= 2.25))
+        checked.append(len(tree))
+
+    planner.iteration_hook = check
+    seed_ompl(3)
+    ss.solve(600.0)
+    assert len(checked) == 250 and planner.tree_goal_mask().any()
