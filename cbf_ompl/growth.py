@@ -175,9 +175,16 @@ def extend(
     if res.num_states[0] <= 1:
         return None, qp
     arc = float(res.arc_length[0])
-    no_near = np.empty(0, dtype=np.int64)
-    ext = Extension(res.end_states[0].copy(), i_near, tree.cost(i_near) + arc, arc, result_edge(res, 0), no_near,
-                    np.empty(0), 0)
+    ext = Extension(
+        state=res.end_states[0].copy(),
+        parent=i_near,
+        cost=tree.cost(i_near) + arc,
+        arc=arc,
+        edge=result_edge(res, 0),
+        near=np.empty(0, dtype=np.int64),
+        near_d2=np.empty(0),
+        qp_solves=0,
+    )
     return ext, qp
 
 

@@ -8,7 +8,8 @@ storage and neighbour queries, native) in :mod:`cbf_ompl.tree`, and the
 OMPL output (tree access, planner data, solution paths) in
 :mod:`cbf_ompl.tree_planner`.
 
-**Path shortcutting** (optional, ``path_shortcut``; not in the paper): once
+Steps 1-8 are listed in :mod:`cbf_ompl.growth`. Step 9, **path
+shortcutting** (optional, ``path_shortcut``; not in the paper): once
 the best path has improved, RRT*-Smart style shortcuts along it with exact
 steering (:mod:`cbf_ompl.shortcut`); the shortened path joins
 :math:`\mathcal{G}`.

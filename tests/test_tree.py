@@ -183,6 +183,12 @@ def test_bad_edges_and_vertices_are_refused() -> None:
         tree.add_vertex(q, 5, 0.0, _edge(q, q), False, 0.0)
     with pytest.raises(ValueError, match="q"):
         tree.add_vertex(np.zeros(2), 0, 0.0, _edge(q, q), False, 0.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        tree.add_vertex(np.array([0.0, np.nan, 0.0]), 0, 0.0, _edge(q, q), False, 0.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        tree.nearest(np.array([np.inf, 0.0]))
+    with pytest.raises(ValueError, match="non-finite"):
+        tree.near(np.array([np.nan, 0.0]), 1.0)
     assert len(tree) == 1
 
 

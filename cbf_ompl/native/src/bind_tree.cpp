@@ -8,6 +8,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/pair.h>
 
+#include <cmath>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -73,6 +74,13 @@ void check_len(const In1& a, int n, const char* what) {
   }
 }
 
+// Non-finite coordinates would silently match nothing in the index.
+void check_finite(const double* p, int n, const char* what) {
+  for (int k = 0; k < n; ++k) {
+    if (!std::isfinite(p[k])) throw std::invalid_argument(std::string(what) + " has a non-finite coordinate");
+  }
+}
+
 nb::object edge_tuple(const Tree& t, const EdgeView& e) {
   if (e.len == 0) return nb::none();
   const auto len = static_cast<std::size_t>(e.len);
@@ -100,6 +108,7 @@ void bind_tree(nb::module_& m) {
           "add_root",
           [](Tree& t, In1 q) {
             check_len(q, t.state_dim(), "q");
+            check_finite(q.data(), t.state_dim(), "q");
             return t.add_vertex(q.data(), -1, 0.0, 0.0, false, EdgeView{});
           },
           "q"_a, "Add the root (cost 0, no edge) to an empty tree; returns 0.")
@@ -108,6 +117,7 @@ void bind_tree(nb::module_& m) {
           [](Tree& t, In1 q, std::int64_t parent, double cost, double arc, bool goal, In2 states, In2 controls,
              In1 durations) {
             check_len(q, t.state_dim(), "q");
+            check_finite(q.data(), t.state_dim(), "q");
             return t.add_vertex(q.data(), parent, cost, arc, goal, edge_from(t, states, controls, durations));
           },
           "q"_a, "parent"_a, "cost"_a, "arc"_a, "goal"_a, "states"_a, "controls"_a, "durations"_a,
@@ -122,6 +132,7 @@ void bind_tree(nb::module_& m) {
           "nearest",
           [](const Tree& t, In1 p) {
             check_len(p, t.ref_dim(), "point");
+            check_finite(p.data(), t.ref_dim(), "point");
             return t.nearest(p.data());
           },
           "point"_a, "(id, squared distance) of the nearest non-goal vertex (lowest id on ties); (-1, inf) if none.")
@@ -129,6 +140,7 @@ void bind_tree(nb::module_& m) {
           "near",
           [](const Tree& t, In1 p, double r2) {
             check_len(p, t.ref_dim(), "point");
+            check_finite(p.data(), t.ref_dim(), "point");
             std::vector<std::int64_t> ids;
             std::vector<double> d2;
             t.near(p.data(), r2, ids, d2);

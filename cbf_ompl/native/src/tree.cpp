@@ -54,9 +54,8 @@ void Tree::check_vertex(std::int64_t i, const char* what) const {
   }
 }
 
-void Tree::check_edge(const EdgeView& edge, std::int64_t vertex) const {
+void Tree::check_edge(const EdgeView& edge) {
   if (edge.len < 2) throw std::invalid_argument("edge needs at least 2 states, got " + std::to_string(edge.len));
-  (void)vertex;
 }
 
 std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost, double arc, bool goal,
@@ -66,7 +65,7 @@ std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost,
     if (edge.len != 0) throw std::invalid_argument("the root has no edge");
   } else {
     check_vertex(parent, "parent");
-    check_edge(edge, n_);
+    check_edge(edge);
   }
   const std::int64_t i = n_;
   const auto n = static_cast<std::size_t>(n_);
@@ -158,7 +157,7 @@ void Tree::reparent(std::int64_t j, std::int64_t new_parent, double cost, double
   check_vertex(j, "vertex");
   check_vertex(new_parent, "new parent");
   if (parent_.data()[j] < 0) throw std::invalid_argument("the root cannot be reparented");
-  check_edge(edge, j);
+  check_edge(edge);
   // No cycles: the new parent must not be j or below it.
   for (std::int64_t v = new_parent; v >= 0; v = parent_.data()[v]) {
     if (v == j) {

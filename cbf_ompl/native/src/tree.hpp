@@ -131,7 +131,7 @@ class Tree {
   static constexpr std::size_t kInitialCapacity = 256;
   void reserve_initial();
   void check_vertex(std::int64_t i, const char* what) const;
-  void check_edge(const EdgeView& edge, std::int64_t vertex_state_of) const;
+  static void check_edge(const EdgeView& edge);
   void store_edge(std::int64_t i, const EdgeView& edge);
   void link_child(std::int64_t parent, std::int64_t child);
   void unlink_child(std::int64_t child);
