@@ -573,7 +573,12 @@ class CBFRRTstar(TreePlannerBase):
 
     def _record_progress(self, t: float) -> None:
         self.progress.append(
-            {"time": t, "vertices": float(self.vertices), "best_cost": self.best_cost, "iterations": float(self.iterations)}
+            {
+                "time": t,
+                "vertices": float(len(self._tree)),
+                "best_cost": self.best_cost,
+                "iterations": float(self.iterations),
+            }
         )
 
     # ------------------------------------------------------------ one iteration

@@ -124,7 +124,8 @@ class SearchTree:
             The edge's arc length [m].
         """
         states, controls, durations = edge
-        return int(self._core.add_vertex(q, int(parent), float(cost), float(arc), bool(is_goal), states, controls, durations))
+        core = self._core
+        return int(core.add_vertex(q, int(parent), float(cost), float(arc), bool(is_goal), states, controls, durations))
 
     def reparent(self, j: int, parent: int, cost: float, edge: Edge, arc: float) -> None:
         r"""Give vertex ``j`` a new parent and edge; shift its subtree's costs.

@@ -48,7 +48,9 @@ nb::ndarray<nb::numpy, std::int64_t> owned_ids(std::vector<std::int64_t>&& ids) 
   return owned(std::move(ids), {k});
 }
 
-std::string shape_text(std::size_t a, std::size_t b) { return "(" + std::to_string(a) + ", " + std::to_string(b) + ")"; }
+std::string shape_text(std::size_t a, std::size_t b) {
+  return "(" + std::to_string(a) + ", " + std::to_string(b) + ")";
+}
 
 EdgeView edge_from(const Tree& t, const In2& states, const In2& controls, const In1& durations) {
   const std::size_t len = states.shape(0);
