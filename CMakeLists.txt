@@ -22,6 +22,7 @@ set(CBF_OMPL_FP_FLAGS -O2 -ffp-contract=off -fno-fast-math)
 
 nanobind_add_module(_core NB_STATIC
   cbf_ompl/native/src/module.cpp
+  cbf_ompl/native/src/bind_steering.cpp
 )
 target_include_directories(_core PRIVATE cbf_ompl/native/src)
 target_compile_options(_core PRIVATE ${CBF_OMPL_FP_FLAGS} -Wall -Wextra)

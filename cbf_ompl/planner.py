@@ -79,8 +79,6 @@ _COST_EPS = 1e-12
 # Interval between two progress samples [s] (OMPL's default for Benchmark).
 _PROGRESS_PERIOD = 0.05
 _INITIAL_CAPACITY = 256
-# Near sets up to this size use the sequential plain-float exact steering.
-_EXACT_SCALAR_ROWS = 512
 
 
 @dataclass(frozen=True)
@@ -446,10 +444,6 @@ class CBFRRTstar(ob.Planner):
                 tolerance=v["exact_tolerance"],
                 clf_rate=v["clf_rate"],
                 reference=v["exact_reference"],
-                # Near sets run row by row on the plain-float kernel, which is
-                # faster than lockstep numpy at these sizes and lets each
-                # reached row tighten the bound that prunes the rest.
-                scalar_rows=_EXACT_SCALAR_ROWS,
                 **common,
             )
 

@@ -39,7 +39,6 @@ and the gate fires rarely, near obstacles at grazing incidence.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -49,9 +48,9 @@ from numpy.typing import NDArray
 from .barriers import BarrierSet, GradientTerms
 from .cbf_qp import CbfQpFilter, ClassKGains
 from .exceptions import ParameterError
+from .native.steering import native_core
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
-from .scalar_kernel import ScalarKernel, ScalarTrajectory, pack
 from .status import SteerStatus
 
 __all__ = [
@@ -87,7 +86,7 @@ class Trajectory:
     qp_solves
         Steps that needed the QP: the unconstrained (or CLF-only) minimiser
         broke a row. Solved by the closed-form box optimum when that meets
-        every row (:mod:`cbf_ompl.box_qp`), else by the backend.
+        every row, else by the backend (or the native core's dense solver).
     error
         Final distance to the target (robot's :meth:`~cbf_ompl.robots.Robot.target_error`).
     """
@@ -139,7 +138,7 @@ class SteeringResult:
 
     Notes
     -----
-    Results of the plain-float path (:attr:`~ExploratorySteering.scalar_rows`)
+    Results of the native core (:attr:`~ExploratorySteering.core`)
     evaluate ``min_barrier`` and ``error`` on first access, with the values
     an eager evaluation gives: from the steered runs themselves and a
     private copy of the targets, so changing the result's arrays or the
@@ -244,7 +243,7 @@ class _LockstepSteering:
         max_backtracks: int = 4,
         clf_rate: float = 1.0,
         slack_weight: float = 1e3,
-        scalar_rows: int = 4,
+        native: bool = True,
     ) -> None:
         self.robot = robot
         self.barriers = barriers
@@ -269,14 +268,15 @@ class _LockstepSteering:
             clf_rate=clf_rate,
             slack_weight=slack_weight,
         )
-        if not isinstance(scalar_rows, (int, np.integer)) or isinstance(scalar_rows, bool) or scalar_rows < 0:
-            raise ParameterError("scalar_rows", scalar_rows, "must be a non-negative integer")
-        self.scalar_rows = int(scalar_rows)
-        self.kernel: ScalarKernel | None = None
-        if ScalarKernel.supports(robot, barriers, backend):
-            self.kernel = ScalarKernel(
+        if not isinstance(native, bool):
+            raise ParameterError("native", native, "must be True or False")
+        #: The native core's steering object (:func:`cbf_ompl.native.steering.native_core`),
+        #: or None: a user robot or barrier, a backend the core does not embed, or ``native=False``.
+        self.core = (
+            native_core(
                 robot,
                 barriers,
+                backend=backend,
                 dt=self.dt,
                 alpha1=self.gains.alpha1,
                 alpha2=self.gains.alpha2,
@@ -285,29 +285,38 @@ class _LockstepSteering:
                 slack_weight=self.filter.slack_weight,
                 max_backtracks=self.max_backtracks,
             )
+            if native
+            else None
+        )
 
-    def _use_kernel(self, n: int) -> bool:
-        return self.kernel is not None and n <= self.scalar_rows
-
-    def _packed(self, trajectories: list[ScalarTrajectory], targets: FloatArray) -> SteeringResult:
-        robot, barriers, dt = self.robot, self.barriers, self.dt
-        arrays = pack(trajectories, dt, robot.state_dim, robot.control_dim)
-        # Evaluated from the runs themselves (which nothing else holds) and
-        # from _check_pairs' private copy of the targets, so whatever the
-        # caller does to the result's arrays or to its own targets first, the
-        # values are the ones an eager evaluation would have given.
+    def _packed(self, arrays: tuple[FloatArray, ...], targets: FloatArray) -> SteeringResult:
+        """A result from the core's padded arrays; ``min_barrier`` and ``error`` evaluated on first access."""
+        robot, barriers = self.robot, self.barriers
+        states, inputs, durations, count, status, arc, qps = arrays
+        # Evaluated from a private copy of the states and from _check_pairs'
+        # private copy of the targets, so whatever the caller does to the
+        # result's arrays or to its own targets first, the values are the ones
+        # an eager evaluation would have given.
+        own = states.copy()
 
         def evaluate() -> tuple[FloatArray, FloatArray]:
-            packed = pack(trajectories, dt, robot.state_dim, robot.control_dim)
-            states = packed["states"]
-            N, L, n = states.shape
-            ends = states[np.arange(N), packed["num_states"] - 1]
-            # Over every barrier (the kernel skips the ones culled for a run);
+            N, L, n = own.shape
+            ends = own[np.arange(N), count - 1]
+            # Over every barrier (the core skips the ones culled for a run);
             # padding repeats the last state, so it does not change the minimum.
-            h = barriers.min_value(robot.position(states.reshape(N * L, n))).reshape(N, L)
+            h = barriers.min_value(robot.position(own.reshape(N * L, n))).reshape(N, L)
             return h.min(axis=1), robot.target_error(ends, targets)
 
-        return SteeringResult._deferred(evaluate, **arrays)
+        return SteeringResult._deferred(
+            evaluate,
+            states=states,
+            inputs=inputs,
+            durations=durations,
+            num_states=count,
+            status=status,
+            arc_length=arc,
+            qp_solves=qps,
+        )
 
     def _check_pairs(self, starts: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
         n = self.robot.state_dim
@@ -390,11 +399,16 @@ class _LockstepSteering:
             raise ParameterError("dt", dt, f"must be in (0, {self.dt}]")
         q = np.array(q, dtype=float, ndmin=2)
         u_arr = np.array(u_ref, dtype=float, ndmin=2)
-        kernel = self.kernel
-        if kernel is not None and len(q) == 1 and self.scalar_rows >= 1:
-            qn, w1, code, nqp = kernel.safe_step(q[0], u_arr[0], h)
-            self.last_qp_solves = nqp
-            return qn[None, :], w1[None, :], np.array([code], dtype=np.int8)
+        core = self.core
+        if core is not None:
+            q_next, w_out = np.empty_like(q), np.empty((len(q), self.robot.control_dim))
+            codes = np.empty(len(q), dtype=np.int8)
+            total = 0
+            for i in range(len(q)):
+                q_next[i], w_out[i], codes[i], nqp = core.safe_step(q[i], np.ascontiguousarray(u_arr[i]), h)
+                total += nqp
+            self.last_qp_solves = total
+            return q_next, w_out, codes
         h0 = self.barriers.compute_barrier(self.robot.position(q))
         res = self.filter.filter(q, u_arr, h0)
         q_next = q.copy()
@@ -553,10 +567,10 @@ class ExploratorySteering(_LockstepSteering):
         Input halvings tried when a step fails the safety gate, default 4.
     max_steps
         Cap on the horizon in steps (default 1000).
-    scalar_rows
-        Batches of at most this many pairs run one by one on the plain-float
-        kernel (:mod:`cbf_ompl.scalar_kernel`), which is faster than numpy for
-        tiny batches; 0 disables it. Default 4.
+    native
+        Run on the native core when it implements the robot, the barriers
+        and the backend (:mod:`cbf_ompl.native.steering`; default True);
+        False keeps the numpy reference path, which is the specification.
     """
 
     def __init__(self, robot: Robot, barriers: BarrierSet, *, max_steps: int = 1000, **kwargs: object) -> None:
@@ -575,15 +589,10 @@ class ExploratorySteering(_LockstepSteering):
         running end where they are with :attr:`SteerStatus.INTERRUPTED`.
         """
         starts, targets = self._check_pairs(starts, targets)
+        if self.core is not None:
+            return self._packed(self.core.explore(starts, targets, self.max_steps, stop), targets)
         plan = self.robot.open_loop(starts, targets, self.dt)
         horizon = np.minimum(plan.steps, self.max_steps)
-        kernel = self.kernel
-        if kernel is not None and self._use_kernel(len(starts)):
-            runs = [
-                kernel.explore(starts[i], plan.coef0[i], plan.coef1[i], int(horizon[i]), stop)
-                for i in range(len(starts))
-            ]
-            return self._packed(runs, targets)
 
         def controller(
             k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms
@@ -733,9 +742,9 @@ class ExactSteering(_LockstepSteering):
             A row is abandoned (:attr:`SteerStatus.PRUNED`) as soon as its arc
             length plus the straight-line distance left to the target
             position makes that impossible; the answer to the caller's
-            question is unchanged, only time is saved. Honoured on the
-            plain-float path (rows run one by one, in the given order); the
-            lockstep path ignores them.
+            question is unchanged, only time is saved. Honoured by the
+            native core (rows run one by one, in the given order); the
+            lockstep reference path ignores them.
         shared_bound
             The rows compete for one bound (choose-parent): once a row is
             REACHED with total ``cost_offsets[i] + arc_length[i]``, later rows
@@ -744,6 +753,27 @@ class ExactSteering(_LockstepSteering):
         starts, targets = self._check_pairs(starts, targets)
         robot, dt = self.robot, self.dt
         N = len(starts)
+        if self.core is not None:
+            offsets = np.zeros(N) if cost_offsets is None else np.asarray(cost_offsets, dtype=float)
+            bounds = np.full(N, np.inf) if cost_bounds is None else np.asarray(cost_bounds, dtype=float)
+            if offsets.shape != (N,) or bounds.shape != (N,):
+                raise ParameterError("cost_offsets/cost_bounds", (offsets.shape, bounds.shape), f"must have shape ({N},)")
+            arrays = self.core.exact(
+                starts,
+                targets,
+                self.max_steps,
+                self.tolerance,
+                self.stall_steps,
+                self.progress_window,
+                self.connect,
+                self.connect_on_stall,
+                self._track_plan,
+                np.ascontiguousarray(offsets),
+                np.ascontiguousarray(bounds),
+                bool(shared_bound),
+                stop,
+            )
+            return self._packed(arrays, targets)
         plan = robot.open_loop(starts, targets, dt)
         # The reference rollout of the plan (free-space dynamics), then the
         # target; only robots whose CLF tracks it need it.
@@ -757,33 +787,6 @@ class ExactSteering(_LockstepSteering):
             x_next = robot.integrate(x, robot.control_to_input(x, u), dt)
             x = np.where(live[:, None], x_next, targets)
             ref[:, k + 1] = x
-        kernel = self.kernel
-        if kernel is not None and self._use_kernel(N):
-            offsets = np.zeros(N) if cost_offsets is None else np.asarray(cost_offsets, dtype=float)
-            bounds = np.full(N, np.inf) if cost_bounds is None else np.array(cost_bounds, dtype=float)
-            runs = []
-            for i in range(N):
-                tr = kernel.exact(
-                    starts[i],
-                    targets[i],
-                    plan.coef0[i],
-                    plan.coef1[i],
-                    int(plan.steps[i]),
-                    ref[i] if robot.clf_tracks_reference else None,
-                    self.max_steps,
-                    self.tolerance,
-                    self.stall_steps,
-                    stop,
-                    float(bounds[i] - offsets[i]),
-                    self._track_plan,
-                    self.progress_window,
-                )
-                if self.connect:
-                    self._connect_scalar(tr, targets[i])
-                if shared_bound and tr.status == SteerStatus.REACHED:
-                    bounds = np.minimum(bounds, offsets[i] + tr.arc)
-                runs.append(tr)
-            return self._packed(runs, targets)
         best = robot.target_error(starts, targets)
         last_gain = np.zeros(N, dtype=np.int64)
         done_at_start = best <= self.tolerance
@@ -864,29 +867,6 @@ class ExactSteering(_LockstepSteering):
                 return None
         w_arr = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
         return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)
-
-    def _connect_scalar(self, tr: ScalarTrajectory, target: FloatArray) -> None:
-        """:meth:`_connect` for one plain-float run, in place."""
-        if not (
-            tr.status == SteerStatus.REACHED or (self.connect_on_stall and tr.status == SteerStatus.STALLED)
-        ):
-            return
-        end = tr.states[-1]
-        assert self.kernel is not None
-        pieces = self.robot.terminal_connection(np.asarray(end, dtype=float), target)
-        conn = None if pieces is None else self.kernel.connection(end, tuple(target.tolist()), pieces)
-        if conn is None:
-            if tr.status == SteerStatus.REACHED:
-                tr.status = SteerStatus.CONNECTION_FAILED
-            return
-        tr.status = SteerStatus.REACHED
-        prev = end
-        for q1, w, tau in zip(*conn):
-            tr.states.append(q1)
-            tr.inputs.append(w)
-            tr.durations.append(tau)
-            tr.arc += math.hypot(q1[0] - prev[0], q1[1] - prev[1])
-            prev = q1
 
     def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
         reached = result.status == SteerStatus.REACHED

@@ -3,7 +3,10 @@
 
 namespace nb = nanobind;
 
+void bind_steering(nb::module_& m);
+
 NB_MODULE(_core, m) {
   m.doc() = "cbf-ompl native planning core";
   m.attr("ABI_VERSION") = 1;
+  bind_steering(m);
 }

@@ -1,0 +1,230 @@
+// Bindings of the steering core: one class per built-in robot
+// (SingleIntegratorSteering, UnicycleSteering, DoubleIntegratorSteering), each a
+// Steerer<Robot> chosen once at construction. Arrays in, arrays out; no OMPL.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <chrono>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "robots/double_integrator.hpp"
+#include "robots/single_integrator.hpp"
+#include "robots/unicycle.hpp"
+#include "steer/steering.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using In3 = nb::ndarray<const double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
+
+template <class T>
+nb::ndarray<nb::numpy, T> new_array(std::initializer_list<size_t> shape) {
+  size_t n = 1;
+  for (size_t s : shape) n *= s;
+  T* data = new T[n > 0 ? n : 1]();
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<T*>(p); });
+  std::vector<size_t> dims(shape);
+  return nb::ndarray<nb::numpy, T>(data, dims.size(), dims.data(), owner);
+}
+
+cbf::BuiltinScene<2> make_scene(const In2& centers, const In3& E, const In1& lmin, const In1& lmax,
+                                const In2& normals, const In1& offsets) {
+  cbf::BuiltinScene<2> scene;
+  const size_t ne = centers.shape(0), np_ = normals.shape(0);
+  if (centers.shape(1) != 2 || E.shape(0) != ne || E.shape(1) != 2 || E.shape(2) != 2 || lmin.shape(0) != ne ||
+      lmax.shape(0) != ne || normals.shape(1) != 2 || offsets.shape(0) != np_)
+    throw std::invalid_argument("barrier arrays have inconsistent shapes");
+  auto& ell = scene.shapes<cbf::Ellipse<2>>();
+  for (size_t k = 0; k < ne; ++k) {
+    cbf::Ellipse<2> e;
+    e.c = {centers(k, 0), centers(k, 1)};
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j) e.E[i][j] = E(k, i, j);
+    e.lambda_min = lmin(k);
+    e.lambda_max = lmax(k);
+    ell.push_back(e);
+  }
+  auto& pl = scene.shapes<cbf::HalfPlane<2>>();
+  for (size_t k = 0; k < np_; ++k) {
+    cbf::HalfPlane<2> h;
+    h.n = {normals(k, 0), normals(k, 1)};
+    h.b = offsets(k);
+    h.n_norm = std::sqrt(h.n[0] * h.n[0] + h.n[1] * h.n[1]);
+    pl.push_back(h);
+  }
+  return scene;
+}
+
+// The padded SteeringResult layout of cbf_ompl.steering.
+template <int NX, int NU>
+nb::tuple pack(const std::vector<cbf::Trajectory>& runs) {
+  const size_t N = runs.size();
+  size_t L = 1;
+  for (const auto& t : runs) L = std::max(L, static_cast<size_t>(t.num_states(NX)));
+  auto states = new_array<double>({N, L, static_cast<size_t>(NX)});
+  auto inputs = new_array<double>({N, L - 1, static_cast<size_t>(NU)});
+  auto durations = new_array<double>({N, L - 1});
+  auto count = new_array<int64_t>({N});
+  auto status = new_array<int8_t>({N});
+  auto arc = new_array<double>({N});
+  auto qps = new_array<int64_t>({N});
+  double* S = states.data();
+  double* I = inputs.data();
+  double* T = durations.data();
+  for (size_t i = 0; i < N; ++i) {
+    const cbf::Trajectory& t = runs[i];
+    const size_t n = static_cast<size_t>(t.num_states(NX));
+    for (size_t k = 0; k < L; ++k) {
+      const size_t src = (k < n ? k : n - 1) * NX;
+      for (int j = 0; j < NX; ++j) S[(i * L + k) * NX + j] = t.states[src + j];
+    }
+    for (size_t k = 0; k + 1 < n; ++k) {
+      for (int j = 0; j < NU; ++j) I[(i * (L - 1) + k) * NU + j] = t.inputs[k * NU + j];
+      T[i * (L - 1) + k] = t.durations[k];
+    }
+    count.data()[i] = static_cast<int64_t>(n);
+    status.data()[i] = static_cast<int8_t>(t.status);
+    arc.data()[i] = t.arc;
+    qps.data()[i] = t.qp_solves;
+  }
+  return nb::make_tuple(states, inputs, durations, count, status, arc, qps);
+}
+
+template <int N>
+cbf::Vec<N> row(const In2& a, size_t i) {
+  cbf::Vec<N> v{};
+  for (int j = 0; j < N; ++j) v[j] = a(i, j);
+  return v;
+}
+
+// The caller's stop condition (None or a callable returning a truth value).
+struct PyStop {
+  nb::object fn;
+  bool operator()() const { return !fn.is_none() && nb::cast<bool>(fn()); }
+};
+
+template <int NX>
+void check_pairs(const In2& starts, const In2& targets) {
+  if (starts.shape(1) != NX || targets.shape(1) != NX || starts.shape(0) != targets.shape(0))
+    throw std::invalid_argument("starts and targets must both have shape (N, state_dim)");
+}
+
+template <class R>
+void bind_robot(nb::module_& m, const char* name) {
+  using St = cbf::Steerer<R>;
+  constexpr int NX = R::NX, NU = R::NU;
+  nb::class_<St>(m, name)
+      .def(
+          "__init__",
+          [](St* self, const std::vector<double>& params, const In2& centers, const In3& E, const In1& lmin,
+             const In1& lmax, const In2& normals, const In1& offsets, double dt, double alpha1, double alpha2,
+             double margin, double clf_rate, double slack_weight, int max_backtracks) {
+            cbf::Settings s{dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks};
+            new (self) St(R::from_params(params), s, make_scene(centers, E, lmin, lmax, normals, offsets));
+          },
+          "params"_a, "centers"_a, "E"_a, "lambda_min"_a, "lambda_max"_a, "normals"_a, "offsets"_a, "dt"_a,
+          "alpha1"_a, "alpha2"_a, "margin"_a, "clf_rate"_a, "slack_weight"_a, "max_backtracks"_a)
+      .def_prop_ro_static("state_dim", [](nb::handle) { return NX; })
+      .def_prop_ro_static("control_dim", [](nb::handle) { return NU; })
+      .def(
+          "explore",
+          [](St& self, const In2& starts, const In2& targets, long max_steps, nb::object stop) {
+            check_pairs<NX>(starts, targets);
+            std::vector<cbf::Trajectory> runs;
+            PyStop s{stop};
+            for (size_t i = 0; i < starts.shape(0); ++i)
+              runs.push_back(self.explore(row<NX>(starts, i), row<NX>(targets, i), max_steps, s));
+            return pack<NX, NU>(runs);
+          },
+          "starts"_a, "targets"_a, "max_steps"_a, "stop"_a = nb::none())
+      .def(
+          "exact",
+          [](St& self, const In2& starts, const In2& targets, long max_steps, double tolerance, long stall_steps,
+             long progress_window, bool connect, bool connect_on_stall, bool track_plan, const In1& offsets,
+             const In1& bounds, bool shared_bound, nb::object stop) {
+            check_pairs<NX>(starts, targets);
+            const size_t N = starts.shape(0);
+            if (offsets.shape(0) != N || bounds.shape(0) != N)
+              throw std::invalid_argument("cost_offsets and cost_bounds must have one entry per pair");
+            cbf::ExactOptions o{max_steps, tolerance, stall_steps, progress_window, connect, connect_on_stall,
+                                track_plan};
+            std::vector<double> bound(bounds.data(), bounds.data() + N);
+            std::vector<cbf::Trajectory> runs;
+            PyStop s{stop};
+            for (size_t i = 0; i < N; ++i) {
+              runs.push_back(self.exact(row<NX>(starts, i), row<NX>(targets, i), o, bound[i] - offsets(i), s));
+              if (shared_bound && runs.back().status == cbf::REACHED) {
+                const double total = offsets(i) + runs.back().arc;
+                for (double& b : bound) b = std::min(b, total);
+              }
+            }
+            return pack<NX, NU>(runs);
+          },
+          "starts"_a, "targets"_a, "max_steps"_a, "tolerance"_a, "stall_steps"_a, "progress_window"_a,
+          "connect"_a, "connect_on_stall"_a, "track_plan"_a, "cost_offsets"_a, "cost_bounds"_a,
+          "shared_bound"_a, "stop"_a = nb::none())
+      .def(
+          "safe_step",
+          [](St& self, const In1& q, const In1& u_ref, double dt) {
+            if (q.shape(0) != NX || u_ref.shape(0) != NU) throw std::invalid_argument("q or u_ref has the wrong size");
+            typename R::State s{}, nxt{};
+            typename R::Input u{}, w{};
+            for (int i = 0; i < NX; ++i) s[i] = q(i);
+            for (int i = 0; i < NU; ++i) u[i] = u_ref(i);
+            long qps = 0;
+            const int status = self.safe_step(s, u, dt, nxt, w, qps);
+            auto qa = new_array<double>({static_cast<size_t>(NX)});
+            auto wa = new_array<double>({static_cast<size_t>(NU)});
+            for (int i = 0; i < NX; ++i) qa.data()[i] = nxt[i];
+            for (int i = 0; i < NU; ++i) wa.data()[i] = w[i];
+            return nb::make_tuple(qa, wa, status, qps);
+          },
+          "q"_a, "u_ref"_a, "dt"_a)
+      .def(
+          "time_explore",
+          [](St& self, const In2& starts, const In2& targets, long max_steps) {
+            // Exploratory steering of every pair inside the core, no Python per
+            // call: (integration steps, seconds) for benchmarks/perf.py.
+            check_pairs<NX>(starts, targets);
+            auto never = [] { return false; };
+            long steps = 0;
+            const auto t0 = std::chrono::steady_clock::now();
+            for (size_t i = 0; i < starts.shape(0); ++i)
+              steps += self.explore(row<NX>(starts, i), row<NX>(targets, i), max_steps, never).num_states(NX) - 1;
+            const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            return nb::make_tuple(steps, sec);
+          },
+          "starts"_a, "targets"_a, "max_steps"_a);
+}
+
+}  // namespace
+
+void bind_steering(nb::module_& m) {
+  bind_robot<cbf::SingleIntegrator>(m, "SingleIntegratorSteering");
+  bind_robot<cbf::Unicycle>(m, "UnicycleSteering");
+  bind_robot<cbf::DoubleIntegrator>(m, "DoubleIntegratorSteering");
+  m.attr("STRICT_FLOOR") = cbf::STRICT_FLOOR;
+  m.attr("STOP_POLL_STEPS") = cbf::STOP_POLL_STEPS;
+  nb::dict codes;
+  codes["RUNNING"] = static_cast<int>(cbf::RUNNING);
+  codes["COMPLETED"] = static_cast<int>(cbf::COMPLETED);
+  codes["REACHED"] = static_cast<int>(cbf::REACHED);
+  codes["INFEASIBLE"] = static_cast<int>(cbf::INFEASIBLE);
+  codes["UNSAFE_STEP"] = static_cast<int>(cbf::UNSAFE_STEP);
+  codes["BUDGET_EXHAUSTED"] = static_cast<int>(cbf::BUDGET_EXHAUSTED);
+  codes["STALLED"] = static_cast<int>(cbf::STALLED);
+  codes["CONNECTION_FAILED"] = static_cast<int>(cbf::CONNECTION_FAILED);
+  codes["INTERRUPTED"] = static_cast<int>(cbf::INTERRUPTED);
+  codes["PRUNED"] = static_cast<int>(cbf::PRUNED);
+  m.attr("STEER_STATUS") = codes;
+}

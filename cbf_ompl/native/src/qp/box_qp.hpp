@@ -1,0 +1,145 @@
+// Closed-form optima of the two steering QPs over a rotated 2-D input box, and
+// over the box plus one row (the former cbf_ompl/box_qp.py):
+//   CBF-QP  min |u - u_r|^2,                      a rotation keeps |u - u_r|, so
+//           over the box it is a clip per coordinate of z = R u_r;
+//   CLF-QP  min |u - u_n|^2 + w delta^2,  L.u - delta <= beta, with
+//           delta = max(0, L.u - beta) eliminated: a strictly convex piecewise
+//           quadratic, minimised inside the box or on one of its four edges.
+// Over the box and one row a.u <= b that the box optimum breaks, the optimum lies
+// on the line a.u = b: a convex function of one variable on the segment where the
+// line crosses the box. The caller takes an answer only if it meets every row.
+#pragma once
+#include <cmath>
+#include <limits>
+
+#include "robots/robot_common.hpp"
+#include "steer/linalg.hpp"
+
+namespace cbf::boxqp {
+
+inline void to_frame(const Frame& f, double u0, double u1, double& z0, double& z1) {
+  z0 = f.c * u0 + f.s * u1;
+  z1 = -f.s * u0 + f.c * u1;
+}
+inline Vec<2> from_frame(const Frame& f, double z0, double z1) { return {f.c * z0 - f.s * z1, f.s * z0 + f.c * z1}; }
+
+inline Vec<2> projection(const Frame& f, const Vec<2>& u) {
+  double z0, z1;
+  to_frame(f, u[0], u[1], z0, z1);
+  return from_frame(f, clip(z0, f.lo0, f.hi0), clip(z1, f.lo1, f.hi1));
+}
+
+// Minimise F along an edge where one coordinate is `fixed`; returns F, writes the free coordinate.
+inline double edge_minimum(double fixed, double zn_fixed, double zn_free, double l_fixed, double l_free, double beta,
+                           double w, double lo, double hi, double& t_out) {
+  const double offset = l_fixed * fixed - beta;
+  double t;
+  if (offset + l_free * zn_free <= 0.0) {
+    t = zn_free;
+  } else {
+    t = (zn_free - w * l_free * offset) / (1.0 + w * l_free * l_free);
+    if (offset + l_free * t < 0.0 && l_free != 0.0) t = -offset / l_free;
+  }
+  t = clip(t, lo, hi);
+  const double pen = offset + l_free * t;
+  t_out = t;
+  return (fixed - zn_fixed) * (fixed - zn_fixed) + (t - zn_free) * (t - zn_free) + (pen > 0.0 ? w * pen * pen : 0.0);
+}
+
+inline Vec<2> clf_minimum(const Frame& f, const Vec<2>& un, const Vec<2>& L, double beta, double w) {
+  double zn0, zn1, l0, l1;
+  to_frame(f, un[0], un[1], zn0, zn1);
+  to_frame(f, L[0], L[1], l0, l1);
+  const double excess = l0 * zn0 + l1 * zn1 - beta;
+  double z0 = zn0, z1 = zn1;
+  if (excess > 0.0) {
+    const double k = w * excess / (1.0 + w * (l0 * l0 + l1 * l1));
+    z0 = zn0 - k * l0;
+    z1 = zn1 - k * l1;
+  }
+  if (!(f.lo0 <= z0 && z0 <= f.hi0 && f.lo1 <= z1 && z1 <= f.hi1)) {
+    double t, best, val;
+    best = edge_minimum(f.lo0, zn0, zn1, l0, l1, beta, w, f.lo1, f.hi1, t);
+    double b0 = f.lo0, b1 = t;
+    val = edge_minimum(f.hi0, zn0, zn1, l0, l1, beta, w, f.lo1, f.hi1, t);
+    if (val < best) best = val, b0 = f.hi0, b1 = t;
+    val = edge_minimum(f.lo1, zn1, zn0, l1, l0, beta, w, f.lo0, f.hi0, t);
+    if (val < best) best = val, b0 = t, b1 = f.lo1;
+    val = edge_minimum(f.hi1, zn1, zn0, l1, l0, beta, w, f.lo0, f.hi0, t);
+    if (val < best) best = val, b0 = t, b1 = f.hi1;
+    z0 = b0;
+    z1 = b1;
+  }
+  return from_frame(f, z0, z1);
+}
+
+// Where the line a.u = b crosses the box: p + t d for t in [t_lo, t_hi] (frame coordinates).
+struct Segment {
+  double p[2], d[2], t_lo, t_hi;
+};
+
+inline bool segment(const Frame& f, const Vec<2>& a, double b, Segment& seg) {
+  double al0, al1;
+  to_frame(f, a[0], a[1], al0, al1);
+  const double n2 = al0 * al0 + al1 * al1;
+  if (!(n2 > 0.0)) return false;
+  seg.p[0] = al0 * b / n2;
+  seg.p[1] = al1 * b / n2;
+  seg.d[0] = -al1;
+  seg.d[1] = al0;
+  const double lo[2] = {f.lo0, f.lo1}, hi[2] = {f.hi0, f.hi1};
+  const double tiny = 1e-12 * std::sqrt(n2);
+  seg.t_lo = -std::numeric_limits<double>::infinity();
+  seg.t_hi = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 2; ++i) {
+    if (std::fabs(seg.d[i]) > tiny) {
+      const double ta = (lo[i] - seg.p[i]) / seg.d[i], tb = (hi[i] - seg.p[i]) / seg.d[i];
+      seg.t_lo = std::fmax(seg.t_lo, std::fmin(ta, tb));
+      seg.t_hi = std::fmin(seg.t_hi, std::fmax(ta, tb));
+    } else if (!(lo[i] - 1e-12 * (1.0 + std::fabs(lo[i])) <= seg.p[i] &&
+                 seg.p[i] <= hi[i] + 1e-12 * (1.0 + std::fabs(hi[i])))) {
+      return false;
+    }
+  }
+  return seg.t_lo <= seg.t_hi;
+}
+
+inline Vec<2> on_segment(const Frame& f, const Segment& seg, double t) {
+  t = clip(t, seg.t_lo, seg.t_hi);
+  return from_frame(f, clip(seg.p[0] + t * seg.d[0], f.lo0, f.hi0), clip(seg.p[1] + t * seg.d[1], f.lo1, f.hi1));
+}
+
+inline bool line_projection(const Frame& f, const Vec<2>& u, const Vec<2>& a, double b, Vec<2>& out) {
+  Segment seg;
+  if (!segment(f, a, b, seg)) return false;
+  double zr0, zr1;
+  to_frame(f, u[0], u[1], zr0, zr1);
+  const double t = ((zr0 - seg.p[0]) * seg.d[0] + (zr1 - seg.p[1]) * seg.d[1]) /
+                   (seg.d[0] * seg.d[0] + seg.d[1] * seg.d[1]);
+  out = on_segment(f, seg, t);
+  return true;
+}
+
+inline bool line_clf_minimum(const Frame& f, const Vec<2>& un, const Vec<2>& L, double beta, double w,
+                             const Vec<2>& a, double b, Vec<2>& out) {
+  Segment seg;
+  if (!segment(f, a, b, seg)) return false;
+  double zn0, zn1, l0, l1;
+  to_frame(f, un[0], un[1], zn0, zn1);
+  to_frame(f, L[0], L[1], l0, l1);
+  const double dd = seg.d[0] * seg.d[0] + seg.d[1] * seg.d[1];
+  const double t_free = ((zn0 - seg.p[0]) * seg.d[0] + (zn1 - seg.p[1]) * seg.d[1]) / dd;
+  const double offset = l0 * seg.p[0] + l1 * seg.p[1] - beta;
+  const double ld = l0 * seg.d[0] + l1 * seg.d[1];
+  double t;
+  if (offset + ld * t_free <= 0.0) {
+    t = t_free;
+  } else {
+    t = (dd * t_free - w * ld * offset) / (dd + w * ld * ld);
+    if (offset + ld * t < 0.0 && ld != 0.0) t = -offset / ld;
+  }
+  out = on_segment(f, seg, t);
+  return true;
+}
+
+}  // namespace cbf::boxqp

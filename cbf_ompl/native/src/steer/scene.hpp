@@ -1,0 +1,86 @@
+// The barriers of a scene, grouped by shape, and the per-call culled subset.
+// A shape is a type with value / gradient / hvv / tube_lower_bound /
+// admissible / may_matter (shapes/*.hpp); the scene is a tuple of one slot per
+// shape type, so adding a shape adds one header and one entry to BuiltinScene.
+#pragma once
+#include <cmath>
+#include <tuple>
+#include <vector>
+
+#include "shapes/ellipse.hpp"
+#include "shapes/half_plane.hpp"
+#include "steer/linalg.hpp"
+
+namespace cbf {
+
+template <class S, int D>
+struct Slot {
+  using Shape = S;
+  std::vector<S> all;
+  std::vector<int> active;     // indices into `all` that matter for the current call
+  std::vector<double> h, h1;   // values at the current and the candidate state (per active)
+  std::vector<Vec<D>> g;       // gradients at the current state (per active)
+};
+
+template <int D, template <int> class... Shapes>
+struct Scene {
+  std::tuple<Slot<Shapes<D>, D>...> slots;
+
+  template <class F>
+  void each(F&& f) {
+    std::apply([&](auto&... s) { (f(s), ...); }, slots);
+  }
+  // f(slot) for every slot until one returns false.
+  template <class F>
+  bool all_of(F&& f) {
+    return std::apply([&](auto&... s) { return (f(s) && ...); }, slots);
+  }
+  template <class S>
+  std::vector<S>& shapes() {
+    return std::get<Slot<S, D>>(slots).all;
+  }
+
+  void prepare_cull(double c_h, double c_g, double margin) {
+    each([&](auto& slot) {
+      for (auto& s : slot.all) s.prepare_cull(c_h, c_g, margin);
+    });
+  }
+  // Keep the barriers that may matter within `reach` of p0 (all of them if reach is not finite).
+  void cull(const Vec<D>& p0, double reach, bool enabled, double c_h, double c_g, double margin) {
+    const bool use = enabled && std::isfinite(reach) && reach >= 0.0;
+    const double R = reach * (1.0 + 1e-9) + 1e-9;
+    each([&](auto& slot) {
+      slot.active.clear();
+      for (int i = 0; i < static_cast<int>(slot.all.size()); ++i)
+        if (!use || slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);
+      const size_t n = slot.active.size();
+      slot.h.resize(n);
+      slot.h1.resize(n);
+      slot.g.resize(n);
+    });
+  }
+  // Values at p into h; whether p is admissible for every active barrier.
+  bool values(const Vec<D>& p) {
+    return all_of([&](auto& slot) {
+      bool ok = true;
+      for (size_t k = 0; k < slot.active.size(); ++k) {
+        slot.h[k] = slot.all[slot.active[k]].value(p);
+        ok &= slot.all[slot.active[k]].admissible(slot.h[k]);
+      }
+      return ok;
+    });
+  }
+  void gradients(const Vec<D>& p) {
+    each([&](auto& slot) {
+      for (size_t k = 0; k < slot.active.size(); ++k) slot.g[k] = slot.all[slot.active[k]].gradient(p);
+    });
+  }
+  void accept() {
+    each([&](auto& slot) { slot.h.swap(slot.h1); });
+  }
+};
+
+template <int D>
+using BuiltinScene = Scene<D, Ellipse, HalfPlane>;
+
+}  // namespace cbf

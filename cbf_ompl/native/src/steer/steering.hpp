@@ -1,0 +1,374 @@
+// The one steering loop of the core, templated over the robot model: the
+// safety gate, exploratory steering (track u_OL through the CBF-QP), exact
+// steering (the CLF-CBF-QP with the progress rules and the terminal connection)
+// and the single filtered step of CbfQpPropagator. Its specification is the
+// numpy reference, cbf_ompl/steering.py.
+#pragma once
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "qp/cbf_qp.hpp"
+#include "robots/robot_common.hpp"
+#include "steer/scene.hpp"
+#include "steer/status.hpp"
+
+namespace cbf {
+
+struct Settings {
+  double dt = 0.05, alpha1 = 1.0, alpha2 = 1.0, margin = 0.0, clf_rate = 1.0, slack_weight = 1e3;
+  int max_backtracks = 4;
+};
+
+struct ExactOptions {
+  long max_steps = 300;
+  double tolerance = 0.02;
+  long stall_steps = 40;
+  long progress_window = 20;
+  bool connect = true, connect_on_stall = true, track_plan = false;
+};
+
+// One steered trajectory: flat states (NX per state, the start first), inputs, durations.
+struct Trajectory {
+  std::vector<double> states, inputs, durations;
+  int status = RUNNING;
+  double arc = 0.0;
+  long qp_solves = 0;
+  long num_states(int nx) const { return static_cast<long>(states.size()) / nx; }
+};
+
+// Steps between polls of the caller's stop condition (a Python call).
+constexpr long STOP_POLL_STEPS = 128;
+
+template <class R>
+class Steerer {
+ public:
+  static constexpr int D = R::D, NX = R::NX, NU = R::NU;
+  using State = typename R::State;
+  using Input = typename R::Input;
+
+  Steerer(const R& robot, const Settings& settings, const BuiltinScene<D>& scene)
+      : robot_(robot), set_(settings), scene_(scene) {
+    can_cull_ = set_.margin >= 0.0 && robot_.cull_constants(set_.alpha1, set_.alpha2, c_h_, c_g_);
+    if (can_cull_) scene_.prepare_cull(c_h_, c_g_, set_.margin);
+  }
+
+  const R& robot() const { return robot_; }
+  const Settings& settings() const { return set_; }
+  BuiltinScene<D>& scene() { return scene_; }
+
+  template <class Stop>
+  Trajectory explore(const State& q0, const State& target, long max_steps, Stop&& stop) {
+    Trajectory tr;
+    push_state(tr, q0);
+    const Plan<NU> plan = robot_.open_loop(q0, target, set_.dt);
+    const long steps = plan.steps < max_steps ? plan.steps : max_steps;
+    cull(q0, reach(static_cast<double>(steps) * set_.dt));
+    State q = q0;
+    if (!scene_.values(R::position(q))) {
+      tr.status = UNSAFE_STEP;  // no step out of an unsafe state passes the gate
+      return tr;
+    }
+    for (long k = 0; k < steps; ++k) {
+      if (k % STOP_POLL_STEPS == 0 && stop()) {
+        tr.status = INTERRUPTED;
+        return tr;
+      }
+      const typename R::Local loc = robot_.local(q);
+      build_rows(q, loc);
+      Input u = plan.control(k);
+      if (!qp_.feasible(u)) {
+        ++tr.qp_solves;
+        const Input ur = u;
+        if (!solve_cbf_qp<NU>(qp_, ur, work_, u)) {
+          tr.status = INFEASIBLE;
+          return tr;
+        }
+      }
+      if (!advance(tr, q, loc, u, set_.dt)) {
+        tr.status = UNSAFE_STEP;
+        return tr;
+      }
+    }
+    tr.status = COMPLETED;
+    return tr;
+  }
+
+  // Exact steering of one pair; arc_limit prunes (PRUNED) as soon as the arc plus
+  // the straight distance left reaches it.
+  template <class Stop>
+  Trajectory exact(const State& q0, const State& target, const ExactOptions& o, double arc_limit, Stop&& stop) {
+    Trajectory tr;
+    push_state(tr, q0);
+    run_exact(tr, q0, target, o, arc_limit, stop);
+    if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED))) connect(tr, target);
+    return tr;
+  }
+
+  // One filtered, gated step (ExploratorySteering.safe_step for one state).
+  int safe_step(const State& q, const Input& u_ref, double dt, State& q_next, Input& w, long& qp_solves) {
+    qp_solves = 0;
+    q_next = q;
+    w = Input{};
+    cull(q, reach(dt));
+    if (!scene_.values(R::position(q))) return UNSAFE_STEP;
+    const typename R::Local loc = robot_.local(q);
+    build_rows(q, loc);
+    Input u = u_ref;
+    if (!qp_.feasible(u)) {
+      ++qp_solves;
+      if (!solve_cbf_qp<NU>(qp_, u_ref, work_, u)) return INFEASIBLE;
+    }
+    Trajectory tr;
+    push_state(tr, q);
+    State cur = q;
+    if (!advance(tr, cur, loc, u, dt)) return UNSAFE_STEP;
+    for (int i = 0; i < NX; ++i) q_next[i] = tr.states[NX + i];
+    for (int i = 0; i < NU; ++i) w[i] = tr.inputs[i];
+    return RUNNING;
+  }
+
+ private:
+  R robot_;
+  Settings set_;
+  BuiltinScene<D> scene_;
+  QpRows<NU> qp_;
+  QpWork<NU> work_;
+  bool can_cull_ = false;
+  double c_h_ = 0.0, c_g_ = 0.0;
+  std::vector<Piece<NU>> pieces_;
+
+  double reach(double duration) const {
+    return can_cull_ ? duration * robot_.reach_speed() : std::numeric_limits<double>::infinity();
+  }
+  void cull(const State& q, double r) {
+    // The culling argument needs the robot's state limits at the start (e.g. |v| <= v_max).
+    scene_.cull(R::position(q), r, can_cull_ && robot_.limits_ok(q), c_h_, c_g_, set_.margin);
+  }
+  static void push_state(Trajectory& tr, const State& q) { tr.states.insert(tr.states.end(), q.begin(), q.end()); }
+  State state_at(const Trajectory& tr, long i) const {
+    State q{};
+    for (int j = 0; j < NX; ++j) q[j] = tr.states[static_cast<size_t>(i) * NX + j];
+    return q;
+  }
+
+  // HOCBF rows of the active barriers at q (gradients kept for the gate), then the robot's rows.
+  void build_rows(const State& q, const typename R::Local& loc) {
+    qp_.rows.clear();
+    const Vec<D> p = R::position(q);
+    const double margin = set_.margin;
+    scene_.each([&](auto& slot) {
+      for (size_t k = 0; k < slot.active.size(); ++k) {
+        const auto& s = slot.all[slot.active[k]];
+        slot.g[k] = s.gradient(p);
+        const double hs = margin != 0.0 ? slot.h[k] - margin : slot.h[k];
+        qp_.rows.push_back(robot_.cbf_row(loc, q, hs, slot.g[k], s, set_.alpha1, set_.alpha2));
+      }
+    });
+    robot_.extra_rows(loc, q, set_.dt, qp_.rows);
+    qp_.has_box = robot_.box(qp_.lo, qp_.hi);
+    qp_.has_frame = robot_.frame(loc, q, set_.dt, qp_.frame);
+  }
+
+  // The safety gate: the step q -> q1 (reference point deviating at most dev
+  // from the chord) is admissible iff the robot's limits hold at q1 and every
+  // active barrier is admissible at q1 and over the tube around the segment.
+  // Writes the values at q1 into h1. Gradients at q must be current.
+  bool gate(const State& q, const State& q1, double dev) {
+    if (!robot_.limits_ok(q1)) return false;
+    const Vec<D> p0 = R::position(q), p1 = R::position(q1);
+    const bool ok = scene_.all_of([&](auto& slot) {
+      for (size_t k = 0; k < slot.active.size(); ++k) {
+        const auto& s = slot.all[slot.active[k]];
+        slot.h1[k] = s.value(p1);
+        if (!s.admissible(slot.h1[k])) return false;
+      }
+      return true;
+    });
+    if (!ok) return false;
+    const double length = dev > 0.0 ? norm<D>(sub<D>(p1, p0)) : 0.0;
+    return scene_.all_of([&](auto& slot) {
+      for (size_t k = 0; k < slot.active.size(); ++k) {
+        const auto& s = slot.all[slot.active[k]];
+        if (!s.admissible(s.tube_lower_bound(p0, p1, slot.h[k], slot.h1[k], slot.g[k], length, dev))) return false;
+      }
+      return true;
+    });
+  }
+
+  // Apply u through the gate, halving the physical input on refusal; record the step.
+  bool advance(Trajectory& tr, State& q, const typename R::Local& loc, const Input& u, double dt) {
+    Input w = robot_.to_input(loc, q, u);
+    const Input lo = robot_.w_lo(), hi = robot_.w_hi();
+    for (int i = 0; i < NU; ++i) w[i] = clip(w[i], lo[i], hi[i]);
+    for (int attempt = 0; attempt <= set_.max_backtracks; ++attempt) {
+      if (attempt)
+        for (int i = 0; i < NU; ++i) w[i] *= 0.5;
+      const State q1 = robot_.integrate(q, w, dt);
+      if (gate(q, q1, robot_.chord_deviation(q, w, dt))) {
+        push_state(tr, q1);
+        tr.inputs.insert(tr.inputs.end(), w.begin(), w.end());
+        tr.durations.push_back(dt);
+        tr.arc += norm<D>(sub<D>(R::position(q1), R::position(q)));
+        scene_.accept();
+        q = q1;
+        return true;
+      }
+    }
+    return false;
+  }
+
+  template <class Stop>
+  void run_exact(Trajectory& tr, const State& q0, const State& tgt, const ExactOptions& o, double arc_limit,
+                 Stop&& stop) {
+    const double dt = set_.dt;
+    double best = robot_.target_error(q0, tgt);
+    if (best <= o.tolerance) {
+      tr.status = REACHED;
+      return;
+    }
+    // Every accepted state but a pruned last one has arc < arc_limit, and a step adds at most dt * S.
+    double r = reach(static_cast<double>(o.max_steps) * dt);
+    r = std::fmax(0.0, std::fmin(r, arc_limit + reach(dt)));
+    cull(q0, r);
+    State q = q0;
+    if (!scene_.values(R::position(q))) {
+      tr.status = UNSAFE_STEP;
+      return;
+    }
+    const Vec<D> pt = R::position(tgt);
+    if (norm<D>(sub<D>(R::position(q), pt)) >= arc_limit) {
+      tr.status = PRUNED;  // the straight line is the shortest any edge can be
+      return;
+    }
+    const Plan<NU> plan = robot_.open_loop(q0, tgt, dt);
+    State x_ref = q0;  // the plan rolled out in free space (robots whose CLF tracks it)
+    const double c3 = set_.clf_rate, inv_w = 1.0 / set_.slack_weight;
+    const long W = o.progress_window;
+    std::vector<double> errs;
+    if (W) errs.reserve(static_cast<size_t>(o.max_steps));
+    long last_gain = 0;
+    for (long k = 0; k < o.max_steps; ++k) {
+      if (k % STOP_POLL_STEPS == 0 && stop()) {
+        tr.status = INTERRUPTED;
+        return;
+      }
+      const bool live = k < plan.steps;
+      const Input ur = live ? plan.control(k) : Input{};
+      const State& q_ref = (R::tracks_reference && live) ? x_ref : tgt;
+      const ClfTerms<NU> clf = robot_.clf(q, tgt, q_ref, ur);
+      Input un = clf.u_nom;
+      if (o.track_plan) {
+        if (live) {
+          un = ur;
+        } else if (!robot_.tail_reference(q, tgt, dt, un)) {
+          un = Input{};
+        }
+      }
+      // The CLF-QP's unconstrained optimum with the slack: u = un - lam L / 2.
+      const double beta = -clf.LfV - c3 * clf.V;
+      const double excess = dot<NU>(clf.LgV, un) - beta;
+      const double lam = excess > 0.0 ? 2.0 * excess / (dot<NU>(clf.LgV, clf.LgV) + inv_w) : 0.0;
+      Input u{};
+      for (int i = 0; i < NU; ++i) u[i] = un[i] - 0.5 * lam * clf.LgV[i];
+      const typename R::Local loc = robot_.local(q);
+      build_rows(q, loc);
+      if (!qp_.feasible(u)) {
+        ++tr.qp_solves;
+        if (!solve_clf_qp<NU>(qp_, un, clf.LgV, beta, set_.slack_weight, work_, u)) {
+          tr.status = INFEASIBLE;
+          return;
+        }
+      }
+      if (!advance(tr, q, loc, u, dt)) {
+        tr.status = UNSAFE_STEP;
+        return;
+      }
+      if (R::tracks_reference && live) {
+        const typename R::Local lr = robot_.local(x_ref);
+        x_ref = robot_.integrate(x_ref, robot_.to_input(lr, x_ref, ur), dt);
+      }
+      if (tr.arc + norm<D>(sub<D>(R::position(q), pt)) >= arc_limit) {
+        tr.status = PRUNED;
+        return;
+      }
+      const double err = robot_.target_error(q, tgt);
+      if (err < best * (1.0 - 1e-3)) last_gain = k;
+      if (err < best) best = err;
+      if (err <= o.tolerance) {
+        tr.status = REACHED;
+        return;
+      }
+      if (k + 1 >= o.max_steps) {
+        tr.status = BUDGET_EXHAUSTED;
+        return;
+      }
+      if (!live && k - last_gain >= o.stall_steps) {
+        tr.status = STALLED;
+        return;
+      }
+      if (W) {
+        errs.push_back(err);
+        if (!live && k >= W &&
+            (errs[k - W] - err) * static_cast<double>(o.max_steps - 1 - k) < static_cast<double>(W) * (err - o.tolerance)) {
+          tr.status = STALLED;
+          return;
+        }
+      }
+    }
+    tr.status = BUDGET_EXHAUSTED;
+  }
+
+  // The robot's exact terminal connection to the target, every piece through the
+  // gate; the last state is snapped to the target (within 1e-6) so it is exact.
+  void connect(Trajectory& tr, const State& tgt) {
+    const long n = tr.num_states(NX);
+    State q = state_at(tr, n - 1);
+    const bool was_reached = tr.status == REACHED;
+    if (!robot_.terminal(q, tgt, pieces_) || !connection(tr, q, tgt)) {
+      if (was_reached) tr.status = CONNECTION_FAILED;
+      return;
+    }
+    tr.status = REACHED;
+  }
+
+  bool connection(Trajectory& tr, State q, const State& tgt) {
+    double total = 0.0;
+    for (const Piece<NU>& pc : pieces_) total += pc.tau;
+    cull(q, reach(total));
+    scene_.values(R::position(q));
+    const Input lo = robot_.w_lo(), hi = robot_.w_hi();
+    std::vector<State> states;
+    for (size_t j = 0; j < pieces_.size(); ++j) {
+      const Piece<NU>& pc = pieces_[j];
+      for (int i = 0; i < NU; ++i)
+        if (!(lo[i] <= pc.w[i] && pc.w[i] <= hi[i])) return false;
+      if (!(pc.tau > 0.0)) return false;
+      State q1 = robot_.integrate(q, pc.w, pc.tau);
+      if (j + 1 == pieces_.size()) {
+        for (int i = 0; i < NX; ++i) {
+          double d = q1[i] - tgt[i];
+          if (i == R::angle_index) d = wrap_angle(d);
+          if (std::fabs(d) > 1e-6) return false;
+        }
+        q1 = tgt;
+      }
+      scene_.gradients(R::position(q));
+      if (!gate(q, q1, robot_.chord_deviation(q, pc.w, pc.tau))) return false;
+      scene_.accept();
+      states.push_back(q1);
+      q = q1;
+    }
+    State prev = state_at(tr, tr.num_states(NX) - 1);
+    for (size_t j = 0; j < states.size(); ++j) {
+      push_state(tr, states[j]);
+      tr.inputs.insert(tr.inputs.end(), pieces_[j].w.begin(), pieces_[j].w.end());
+      tr.durations.push_back(pieces_[j].tau);
+      tr.arc += norm<D>(sub<D>(R::position(states[j]), R::position(prev)));
+      prev = states[j];
+    }
+    return true;
+  }
+};
+
+}  // namespace cbf
