@@ -27,13 +27,3 @@ nanobind_add_module(_core NB_STATIC
 target_include_directories(_core PRIVATE cbf_ompl/native/src)
 target_compile_options(_core PRIVATE ${CBF_OMPL_FP_FLAGS} -Wall -Wextra)
 install(TARGETS _core LIBRARY DESTINATION cbf_ompl/native)
-
-# The fourth round's first-order loop (plain C loaded with ctypes), until the
-# native core replaces it (issue 13).
-add_library(_first_order MODULE cbf_ompl/_first_order.c)
-set_target_properties(_first_order PROPERTIES PREFIX "" C_STANDARD 99
-  SUFFIX ".${Python_SOABI}${CMAKE_SHARED_MODULE_SUFFIX}")
-target_compile_options(_first_order PRIVATE -O2 -ffp-contract=off
-  -fno-builtin-sin -fno-builtin-cos -fno-builtin-pow)
-target_link_libraries(_first_order PRIVATE m)
-install(TARGETS _first_order LIBRARY DESTINATION cbf_ompl)

@@ -1,10 +1,13 @@
-"""The kernel drops a barrier for a run only where it provably plays no part.
+"""The native core drops a barrier for a run only where it provably plays no part.
 
 A barrier dropped for a run from ``p0`` with reach ``R`` must satisfy, at every
 point of the disc ``B(p0, R)``, ``h > 0`` (so nothing the run does can
-violate it) and ``alpha1 (h - margin) > |grad h| S`` (so its row is inactive
-for every admissible input). Checked by dense sampling of the disc over
-random scenes, independently of the kernel's closed-form test.
+violate it) and ``c_h (h - margin) > c_g |grad h|`` (so its row is inactive
+for every admissible input): ``c_h = alpha1``, ``c_g = S`` (the reference
+point's speed bound) for the first-order robots, ``c_h = alpha1 alpha2``,
+``c_g = sqrt(2) a_max + (alpha1 + alpha2) sqrt(2) v_max`` for the double
+integrator's HOCBF row. Checked by dense sampling of the disc over random
+scenes, independently of the core's closed-form test.
 """
 
 from __future__ import annotations
@@ -17,7 +20,16 @@ from hypothesis import strategies as st
 
 from cbf_ompl import ExactSteering, make_robot
 from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from cbf_ompl.scalar_kernel import ScalarKernel
+from cbf_ompl.cbf_qp import ClassKGains
+
+
+def _expected_constants(robot_name: str, alpha1: float, alpha2: float) -> tuple[float, float]:
+    robot = make_robot(robot_name)
+    if robot_name == "unicycle":
+        return alpha1, max(robot.v_max, -robot.v_min)
+    if robot_name == "single-integrator":
+        return alpha1, math.sqrt(2.0) * robot.v_max
+    return alpha1 * alpha2, math.sqrt(2.0) * robot.a_max + (alpha1 + alpha2) * math.sqrt(2.0) * robot.v_max
 
 
 def _disc_points(x: float, y: float, R: float, n: int = 4000) -> np.ndarray:
@@ -43,8 +55,9 @@ def _disc_points(x: float, y: float, R: float, n: int = 4000) -> np.ndarray:
     st.floats(-6, 6),
     st.floats(0.05, 4.0),
     st.floats(0.2, 1.0),
+    st.floats(0.2, 2.0),
     st.floats(0.0, 0.3),
-    st.sampled_from(["unicycle", "single-integrator"]),
+    st.sampled_from(["unicycle", "single-integrator", "double-integrator"]),
 )
 def test_culled_barriers_are_positive_and_inactive_on_the_whole_disc(
     ellipses: list[tuple[float, float, float, float, float]],
@@ -52,6 +65,7 @@ def test_culled_barriers_are_positive_and_inactive_on_the_whole_disc(
     y: float,
     R: float,
     alpha1: float,
+    alpha2: float,
     margin: float,
     robot_name: str,
 ) -> None:
@@ -62,30 +76,27 @@ def test_culled_barriers_are_positive_and_inactive_on_the_whole_disc(
     ell = EllipseBarrier(centers, axes, angles)
     planes = HalfPlaneBarrier.from_box([[-10.0, 10.0], [-10.0, 10.0]])
     barriers = BarrierSet([ell, planes])
-    kernel = ScalarKernel(
-        robot, barriers, dt=0.05, alpha1=alpha1, alpha2=1.0, margin=margin,
-        clf_rate=2.0, slack_weight=1e3, max_backtracks=4,
-    )
-    S = robot.ref_speed_bound()
-    assert S is not None and kernel.ref_speed == S
-    local = kernel._local(x, y, R)
-    kept = set(local.ellipses)
-    kept_planes = set(local.planes)
+    core = ExactSteering(robot, barriers, gains=ClassKGains(alpha1, alpha2), margin=margin).core
+    assert core is not None
+    on, c_h, c_g = core.cull_constants
+    want_h, want_g = _expected_constants(robot_name, alpha1, alpha2)
+    assert on and math.isclose(c_h, want_h, rel_tol=1e-12) and math.isclose(c_g, want_g, rel_tol=1e-12)
+    kept, kept_planes = core.kept_barriers(x, y, R)
     pts = _disc_points(x, y, R)
     h = ell.compute_barrier(pts)
     g = np.linalg.norm(ell.compute_gradient(pts), axis=2)
-    for k, coeffs in enumerate(kernel.ellipses):
-        if coeffs in kept:
+    for k in range(len(ellipses)):
+        if k in kept:
             continue
         assert np.all(h[:, k] > 0.0)
-        assert np.all(alpha1 * (h[:, k] - margin) > g[:, k] * S)
+        assert np.all(c_h * (h[:, k] - margin) > g[:, k] * c_g)
     hp = planes.compute_barrier(pts)
-    for j, plane in enumerate(kernel.planes):
-        if plane in kept_planes:
+    for j in range(4):
+        if j in kept_planes:
             continue
-        norm = math.hypot(plane[0], plane[1])
+        norm = float(np.linalg.norm(planes.normals[j]))
         assert np.all(hp[:, j] > 0.0)
-        assert np.all(alpha1 * (hp[:, j] - margin) > norm * S)
+        assert np.all(c_h * (hp[:, j] - margin) > norm * c_g)
 
 
 def test_culling_drops_far_barriers_and_keeps_near_ones() -> None:
@@ -93,19 +104,30 @@ def test_culling_drops_far_barriers_and_keeps_near_ones() -> None:
     robot = make_robot("unicycle")
     ell = EllipseBarrier([[0.0, 0.0], [30.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]], [0.0, 0.0])
     barriers = BarrierSet([ell, HalfPlaneBarrier.from_box([[-50.0, 50.0], [-50.0, 50.0]])])
-    kernel = ExactSteering(robot, barriers).kernel
-    assert kernel is not None
-    local = kernel._local(2.0, 0.0, 1.5)
-    assert local.ellipses == [kernel.ellipses[0]]
-    assert local.planes == []
-    assert kernel._local(2.0, 0.0, math.inf) is kernel
-    assert kernel._local(2.0, 0.0, -1.0) is kernel  # no disc: nothing is dropped
+    core = ExactSteering(robot, barriers).core
+    assert core is not None
+    assert core.kept_barriers(2.0, 0.0, 1.5) == ([0], [])
+    assert core.kept_barriers(2.0, 0.0, math.inf) == ([0, 1], [0, 1, 2, 3])
+    assert core.kept_barriers(2.0, 0.0, -1.0) == ([0, 1], [0, 1, 2, 3])  # no disc: nothing is dropped
 
 
-def test_no_culling_without_a_speed_bound() -> None:
-    robot = make_robot("double-integrator")
-    ell = EllipseBarrier([[30.0, 0.0]], [[1.0, 1.0]], [0.0])
-    kernel = ExactSteering(robot, BarrierSet([ell])).kernel
-    assert kernel is not None
-    assert kernel.ref_speed is None
-    assert kernel._local(0.0, 0.0, 1.0) is kernel
+@settings(max_examples=25, deadline=None)
+@given(st.sampled_from(["unicycle", "single-integrator", "double-integrator"]), st.integers(0, 2**31 - 1))
+def test_far_obstacles_change_no_trajectory(robot_name: str, seed: int) -> None:
+    """Culled barriers play no part: adding 400 far obstacles leaves every core trajectory bit for bit the same."""
+    robot = make_robot(robot_name)
+    rng = np.random.default_rng(seed)
+    near = EllipseBarrier([[1.5, 0.3]], [[0.6, 0.4]], [0.3])
+    far_c = rng.uniform(40.0, 90.0, (400, 2)) * rng.choice([-1.0, 1.0], (400, 2))
+    far = EllipseBarrier(far_c, np.full((400, 2), 0.5), np.zeros(400))
+    box = HalfPlaneBarrier.from_box([[-100.0, 100.0], [-100.0, 100.0]])
+    n = robot.state_dim
+    starts = np.zeros((6, n))
+    targets = np.zeros((6, n))
+    targets[:, :2] = rng.uniform([2.5, -1.5], [3.5, 1.5], (6, 2))
+    for barriers_pair in [(BarrierSet([near, box]), BarrierSet([near, far, box]))]:
+        a = ExactSteering(robot, barriers_pair[0], max_steps=150).steer(starts, targets)
+        b = ExactSteering(robot, barriers_pair[1], max_steps=150).steer(starts, targets)
+        np.testing.assert_array_equal(a.status, b.status)
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_array_equal(a.inputs, b.inputs)

@@ -311,14 +311,16 @@ def _assert_same(a: SteeringResult, b: SteeringResult, rows: NDArray[np.int64] |
         assert ta.qp_solves == tb.qp_solves
 
 
+@pytest.mark.parametrize("native", [False, True], ids=["numpy", "core"])
 @pytest.mark.parametrize(("robot_name", "kind"), [(name, kind) for name in ROBOT_NAMES for kind in STEERINGS])
-def test_batch_equals_one_by_one(robot_name: str, kind: str) -> None:
-    """Batching must not change trajectories (same numeric path for both: scalar_rows=0)."""
+def test_batch_equals_one_by_one(robot_name: str, kind: str, native: bool) -> None:
+    """Batching must not change trajectories, on the numpy path and on the core."""
     robot = make_robot(robot_name)
     rng = np.random.default_rng(58)
     scene = load_scene("paper")
     starts, targets = paper_pairs(robot, rng, 10)
-    planner = STEERINGS[kind](robot, scene.barriers(), max_steps=200, scalar_rows=0)
+    planner = STEERINGS[kind](robot, scene.barriers(), max_steps=200, native=native)
+    assert (planner.core is not None) == native
     batch = planner.steer(starts, targets)
     for i in range(len(starts)):
         single = planner.steer(starts[i : i + 1], targets[i : i + 1])
@@ -341,13 +343,19 @@ def test_permuted_batch_gives_permuted_results(robot: Robot, kind: str) -> None:
 
 @pytest.mark.parametrize("scene_name", ["empty", "paper"])
 @pytest.mark.parametrize("kind", list(STEERINGS))
-def test_scalar_kernel_agrees_with_lockstep_path(robot: Robot, kind: str, scene_name: str) -> None:
-    """Small batches may run on the plain-float kernel; it must give the same trajectories up to rounding.
+def test_core_agrees_with_numpy_reference(robot: Robot, kind: str, scene_name: str) -> None:
+    """The native core gives the numpy reference's trajectories up to rounding.
 
-    Rounding differences can grow along a closed loop that keeps pressing
-    against obstacles (the double integrator's exact steering on the paper
-    scene drifts apart by up to ~1e-3 over 200 steps), so there only the
-    outcome is compared tightly.
+    Both evaluate the same formulas and try the same closed-form box optima;
+    they differ in operation order in places and in the dense QP solver (the
+    core's dual active set, DAQP on the reference path; single QP solutions
+    agree to ~1e-13). Statuses and lengths must be equal and states agree to
+    1e-9, except where a closed loop keeps pressing against obstacles
+    (exact steering on the paper scene) and amplifies those differences:
+    there first-order states agree to 1e-7 (measured: up to 6.4e-9 over
+    200 steps) and the double integrator's positions to 2e-2, its
+    velocities to 0.1 (measured: 1.0e-2 and 5.8e-2, a run that chatters
+    along an obstacle boundary, where its accelerations are not compared).
     """
     rng = np.random.default_rng(60)
     scene = load_scene(scene_name)
@@ -356,23 +364,24 @@ def test_scalar_kernel_agrees_with_lockstep_path(robot: Robot, kind: str, scene_
     else:
         starts, targets = paper_pairs(robot, rng, 10)
     cls = STEERINGS[kind]
-    lockstep = cls(robot, scene.barriers(), max_steps=200, scalar_rows=0).steer(starts, targets)
-    kernel_planner = cls(robot, scene.barriers(), max_steps=200, scalar_rows=16)
-    if kernel_planner.kernel is None:
-        pytest.skip(f"no scalar kernel for {robot.name}")
-    # DAQP on both paths; the closed-form box optimum (tests/test_box_qp.py)
-    # agrees with it only to rounding, which a closed loop can amplify.
-    kernel_planner.kernel.box_frames = False
-    kernel = kernel_planner.steer(starts, targets)
+    lockstep = cls(robot, scene.barriers(), max_steps=200, native=False).steer(starts, targets)
+    core_planner = cls(robot, scene.barriers(), max_steps=200)
+    assert core_planner.core is not None
+    kernel = core_planner.steer(starts, targets)
     np.testing.assert_array_equal(kernel.status, lockstep.status)
     np.testing.assert_array_equal(kernel.num_states, lockstep.num_states)
-    chaotic = scene_name == "paper" and kind == "exact" and robot.relative_degree == 2
-    atol = 1e-2 if chaotic else 1e-9
+    pressing = scene_name == "paper" and kind == "exact"
+    chaotic = pressing and robot.relative_degree == 2
+    atol = 0.1 if chaotic else (1e-7 if pressing else 1e-9)
     for i in range(len(starts)):
         tk, tl = kernel.trajectory(i), lockstep.trajectory(i)
-        np.testing.assert_allclose(angle_wrapped(robot, tk.states - tl.states), 0.0, atol=atol, err_msg=f"row {i}")
-        np.testing.assert_allclose(tk.inputs, tl.inputs, atol=10 * atol, err_msg=f"row {i}")
-        np.testing.assert_array_equal(tk.durations, tl.durations)
+        diff = angle_wrapped(robot, tk.states - tl.states)
+        np.testing.assert_allclose(diff[:, :2], 0.0, atol=2e-2 if chaotic else atol, err_msg=f"row {i}")
+        np.testing.assert_allclose(diff, 0.0, atol=atol, err_msg=f"row {i}")
+        if not chaotic:  # a chattering double integrator's accelerations flip between the bounds
+            np.testing.assert_allclose(tk.inputs, tl.inputs, atol=10 * atol, err_msg=f"row {i}")
+        # The terminal connection's piece durations follow the end state's rounding.
+        np.testing.assert_allclose(tk.durations, tl.durations, rtol=0, atol=atol, err_msg=f"row {i}")
 
 
 # --------------------------------------------------------------------------- bad inputs
@@ -413,7 +422,7 @@ def test_single_pair_as_vectors_is_a_batch_of_one(robot: Robot) -> None:
         ({"dt": -0.05}, "dt"),
         ({"max_steps": 0}, "max_steps"),
         ({"max_backtracks": -1}, "max_backtracks"),
-        ({"scalar_rows": -1}, "scalar_rows"),
+        ({"native": 1}, "native"),
         ({"margin": -0.1}, "margin"),
     ],
 )

@@ -35,7 +35,7 @@ def test_deferred_values_equal_an_eager_evaluation(robot_name: str, kind: str) -
     scene = load_scene("paper")
     robot = make_robot(robot_name)
     cls = ExploratorySteering if kind == "exploratory" else ExactSteering
-    steering = cls(robot, scene.barriers(), scalar_rows=64)
+    steering = cls(robot, scene.barriers(), native=True)
     starts, targets = free_pairs("paper", robot_name, 12, seed=3)
     res = steering.steer(starts, targets)
     assert "_evaluate" in res.__dict__, "the plain-float path should defer"
@@ -54,9 +54,9 @@ def test_lockstep_path_is_eager_and_agrees() -> None:
     scene = load_scene("paper")
     robot = make_robot("single-integrator")
     starts, targets = free_pairs("paper", "single-integrator", 6, seed=5)
-    lockstep = ExploratorySteering(robot, scene.barriers(), scalar_rows=0).steer(starts, targets)
+    lockstep = ExploratorySteering(robot, scene.barriers(), native=False).steer(starts, targets)
     assert "min_barrier" in lockstep.__dict__ and "_evaluate" not in lockstep.__dict__
-    deferred = ExploratorySteering(robot, scene.barriers(), scalar_rows=64).steer(starts, targets)
+    deferred = ExploratorySteering(robot, scene.barriers(), native=True).steer(starts, targets)
     np.testing.assert_allclose(deferred.min_barrier, lockstep.min_barrier, atol=1e-9, rtol=0)
     np.testing.assert_allclose(deferred.error, lockstep.error, atol=1e-9, rtol=0)
 
@@ -65,7 +65,7 @@ def test_changing_arrays_before_the_first_access_changes_nothing() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
     starts, targets = free_pairs("paper", "unicycle", 4, seed=8)
-    steering = ExploratorySteering(robot, scene.barriers(), scalar_rows=64)
+    steering = ExploratorySteering(robot, scene.barriers(), native=True)
     res = steering.steer(starts, targets)
     expected = _eager(steering, res, targets.copy())
     twin = steering.steer(starts, targets)
@@ -81,7 +81,7 @@ def test_copy_pickle_and_replace_carry_the_values() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
     starts, targets = free_pairs("paper", "unicycle", 3, seed=9)
-    steering = ExactSteering(robot, scene.barriers(), scalar_rows=64)
+    steering = ExactSteering(robot, scene.barriers(), native=True)
     fresh = [steering.steer(starts, targets) for _ in range(4)]
     reference = steering.steer(starts, targets)
     mins, errors = reference.min_barrier, reference.error
@@ -102,7 +102,7 @@ def test_unknown_attribute_is_a_plain_attribute_error() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")
     starts, targets = free_pairs("paper", "unicycle", 1, seed=1)
-    res = ExploratorySteering(robot, scene.barriers(), scalar_rows=64).steer(starts, targets)
+    res = ExploratorySteering(robot, scene.barriers(), native=True).steer(starts, targets)
     with pytest.raises(AttributeError, match="has no attribute 'no_such_field'"):
         res.no_such_field  # noqa: B018
     assert not hasattr(res, "no_such_field")

@@ -189,6 +189,8 @@ def check_result(
         # unicycle, a parabola for the double integrator), sampled at <= 1 mm.
         if driven_path:
             check_driven_path(robot, geo, tr.states, tr.inputs, tr.durations, where)
+        # The package's independent verifier (1 mm sampling of every segment, the input box).
+        assert verify_path(S, scene, robot, controls=tr.inputs).safe, where
         # Bookkeeping consistent with the states.
         assert tr.min_barrier == pytest.approx(float(barriers.min_value(p).min()), abs=1e-12), where
         if tolerance is not None and tr.status == SteerStatus.REACHED:
@@ -206,7 +208,7 @@ class Problem:
     dt: float
     gains: ClassKGains
     backend: str
-    scalar_rows: int
+    native: bool
 
 
 def _random_free_point(geo: Geometry, scene: Scene, rng: np.random.Generator) -> FloatArray | None:
@@ -273,8 +275,8 @@ def problems(draw: st.DrawFn, robot: Robot) -> Problem:
     alpha1 = draw(st.floats(0.5, 1.0 / dt))
     alpha2 = draw(st.floats(0.5, 5.0))
     backend = draw(st.sampled_from(["daqp", "proxqp"]))
-    # 0: always the batched numpy path; 8: batches this small run on the plain-float kernel (daqp only).
-    scalar_rows = draw(st.sampled_from([0, 8]))
+    # False: the numpy reference path; True: the native core (daqp only, proxqp stays on numpy).
+    native = draw(st.booleans())
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     geo = Geometry.of(scene)
     starts, targets = [], []
@@ -295,12 +297,12 @@ def problems(draw: st.DrawFn, robot: Robot) -> Problem:
         p = np.array([0.0, 0.0])
         starts.append(_random_state(robot, p, rng))
         targets.append(_random_state(robot, np.array([3.0, 3.0]), rng))
-    return Problem(scene, np.array(starts), np.array(targets), dt, ClassKGains(alpha1, alpha2), backend, scalar_rows)
+    return Problem(scene, np.array(starts), np.array(targets), dt, ClassKGains(alpha1, alpha2), backend, native)
 
 
 def _steer(robot: Robot, kind: str, pb: Problem) -> tuple[SteeringResult, float | None]:
     barriers = pb.scene.barriers()
-    common = {"dt": pb.dt, "gains": pb.gains, "backend": pb.backend, "scalar_rows": pb.scalar_rows}
+    common = {"dt": pb.dt, "gains": pb.gains, "backend": pb.backend, "native": pb.native}
     if kind == "exploratory":
         planner = ExploratorySteering(robot, barriers, max_steps=200, **common)
         return planner.steer(pb.starts, pb.targets), None
@@ -326,7 +328,7 @@ def _contract_test(robot_name: str, kind: str):  # type: ignore[no-untyped-def]
         starts, targets = _free_starts(pb, robot)
         if not len(starts):
             return
-        pb = Problem(pb.scene, starts, targets, pb.dt, pb.gains, pb.backend, pb.scalar_rows)
+        pb = Problem(pb.scene, starts, targets, pb.dt, pb.gains, pb.backend, pb.native)
         res, tol = _steer(robot, kind, pb)
         check_result(robot, pb.scene, pb.starts, pb.targets, res, tol)
 
@@ -481,9 +483,9 @@ def test_double_integrator_driven_path_between_samples() -> None:
         np.testing.assert_array_equal(q_next, q)
 
 
-@pytest.mark.parametrize("rows", [0, 8], ids=["numpy", "kernel"])
-@pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator"])
-def test_pressing_against_an_obstacle_stays_above_the_strict_floor(robot_name: str, rows: int) -> None:
+@pytest.mark.parametrize("native", [False, True], ids=["numpy", "core"])
+@pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator", "double-integrator"])
+def test_pressing_against_an_obstacle_stays_above_the_strict_floor(robot_name: str, native: bool) -> None:
     """Sixty chained runs straight at a disc: the CBF lets h decay geometrically.
 
     Before the floor the unicycle ended at h = 1.6e-14 here (and a soak path
@@ -499,7 +501,7 @@ def test_pressing_against_an_obstacle_stays_above_the_strict_floor(robot_name: s
         goal_radius=0.5,
     )
     robot = make_robot(robot_name)
-    steer = ExploratorySteering(robot, scene.barriers(), scalar_rows=rows)
+    steer = ExploratorySteering(robot, scene.barriers(), native=native)
     q = np.zeros((1, robot.state_dim))
     q[0, :2] = (3.0, 5.0)
     states = [q[0]]

@@ -113,9 +113,6 @@ class Robot(ABC):
     driftless: ClassVar[bool] = False
     #: Whether :meth:`clf` uses the open-loop reference state (else it is not computed).
     clf_tracks_reference: ClassVar[bool] = False
-    #: Whether the robot implements the plain-float model used by
-    #: :mod:`cbf_ompl.scalar_kernel` (the ``*_s`` methods below).
-    has_scalar_model: ClassVar[bool] = False
 
     # ------------------------------------------------------------ dynamics
     @abstractmethod
@@ -207,10 +204,6 @@ class Robot(ABC):
         """
         return np.zeros(len(q))
 
-    def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
-        """See :meth:`chord_deviation`."""
-        return 0.0
-
     def integrate_rk4(self, q: FloatArray, w: FloatArray, dt: float, substeps: int = 1) -> FloatArray:
         """Classical RK4 with ``w`` held constant, for robots without a closed form.
 
@@ -296,103 +289,6 @@ class Robot(ABC):
     def distance(self, q: FloatArray, target: FloatArray) -> FloatArray:
         """Reference-point distance, shape ``(N,)``."""
         return np.linalg.norm(self.position(q) - self.position(target), axis=1)
-
-    # ------------------------------------------------------------ scalar model
-    # Plain-float versions of the batched methods for one state ``q`` (a tuple),
-    # used by the single-trajectory kernel. They must compute the same
-    # quantities as their batched counterparts; tests compare the two.
-
-    def ref_speed_bound(self) -> float | None:
-        r"""An upper bound :math:`S` on the reference point's speed :math:`\|\dot p\|` over every input the robot's rows admit.
-
-        Lets the plain-float kernel drop barriers that provably play no part
-        in a run (see :mod:`cbf_ompl.scalar_kernel`). None (the default):
-        no bound, nothing is dropped.
-        """
-        return None
-
-    def tail_reference_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], dt: float
-    ) -> tuple[float, float] | None:
-        """Scalar :meth:`tail_reference` for one state, or None."""
-        return None
-
-    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
-        r"""The robot's own rows at ``q`` as a box in a rotated frame, or None.
-
-        ``(c, s, lo0, hi0, lo1, hi1)`` such that :meth:`extra_rows_s` together
-        with :meth:`input_box_s` say exactly
-        :math:`lo_0 \le c u_0 + s u_1 \le hi_0` and
-        :math:`lo_1 \le -s u_0 + c u_1 \le hi_1` (:math:`c^2 + s^2 = 1`).
-        The kernel then solves the CBF-QP and CLF-QP in closed form over that
-        box, or over the box and the one barrier row its optimum breaks
-        (:mod:`cbf_ompl.box_qp`), and calls DAQP only otherwise. None
-        (default): always DAQP.
-        """
-        return None
-
-    def input_box_s(self) -> tuple[float, float, float, float] | None:
-        """Simple bounds ``(lo0, lo1, hi0, hi1)`` on :math:`u`, or None (see :meth:`input_constraints`)."""
-        raise NotImplementedError
-
-    def cbf_row_s(
-        self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
-    ) -> tuple[float, float, float]:
-        r"""One HOCBF row ``(a0, a1, b)``, :math:`a^\top u \le b`, from :math:`h`, :math:`\nabla h` and :math:`v^\top \nabla^2 h\, v`."""
-        raise NotImplementedError
-
-    def cbf_rows_s(
-        self,
-        q: tuple[float, ...],
-        h: list[float],
-        gx: list[float],
-        gy: list[float],
-        hvv: list[float],
-        alpha1: float,
-        alpha2: float,
-    ) -> list[tuple[float, float, float]]:
-        """:meth:`cbf_row_s` for every barrier at once (robots share per-state terms)."""
-        return [self.cbf_row_s(q, a, b, c, d, alpha1, alpha2) for a, b, c, d in zip(h, gx, gy, hvv)]
-
-    def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
-        r"""First-order robots: :math:`B(q)` with :math:`\dot p = B(q) u`, row-major ``(b00, b01, b10, b11)``.
-
-        Then the HOCBF row of a barrier is :math:`-\nabla h^\top B(q)\, u \le
-        \alpha_1 h`, which the kernel builds in the same loop as the
-        gradients; it must equal :meth:`cbf_rows_s` (a test checks). None
-        (default): the kernel calls :meth:`cbf_rows_s`.
-        """
-        return None
-
-    def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
-        """State-limit and input rows (see :meth:`state_constraints`, :meth:`input_constraints`)."""
-        raise NotImplementedError
-
-    def ref_velocity_s(self, q: tuple[float, ...]) -> tuple[float, float]:
-        """Velocity of the reference point, :math:`J_p f(q)` (relative degree 2 only)."""
-        raise NotImplementedError
-
-    def control_to_input_s(self, q: tuple[float, ...], u0: float, u1: float) -> tuple[float, float]:
-        """See :meth:`control_to_input`."""
-        return u0, u1
-
-    def integrate_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> tuple[float, ...]:
-        """See :meth:`integrate`."""
-        raise NotImplementedError
-
-    def state_limits_ok_s(self, q: tuple[float, ...]) -> bool:
-        """See :meth:`state_limits_ok`."""
-        return True
-
-    def clf_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], q_ref: tuple[float, ...], ur0: float, ur1: float
-    ) -> tuple[float, float, float, float, float, float]:
-        """``(V, LfV, LgV0, LgV1, u_nom0, u_nom1)``, see :meth:`clf`."""
-        raise NotImplementedError
-
-    def target_error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> float:
-        """See :meth:`target_error`."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------ settings
     @abstractmethod

@@ -2,7 +2,6 @@ r"""Planar double integrator :math:`\ddot p = u` with acceleration and velocity 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -65,7 +64,6 @@ class DoubleIntegrator(Robot):
     control_dim = 2
     relative_degree = 2
     clf_tracks_reference = True
-    has_scalar_model = True
 
     def __init__(self, a_max: float = 1.0, v_max: float = 1.0) -> None:
         self.a_max = check_positive("a_max", a_max)
@@ -151,9 +149,6 @@ class DoubleIntegrator(Robot):
         dt = np.reshape(np.asarray(dt, dtype=float), (-1,))
         return np.sqrt(w[:, 0] ** 2 + w[:, 1] ** 2) * dt * dt / 8.0
 
-    def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
-        return math.hypot(w0, w1) * dt * dt / 8.0
-
     # ------------------------------------------------------------ planning
     def _plan_coefficients(
         self, p0: FloatArray, v0: FloatArray, pf: FloatArray, vf: FloatArray, steps: int, dt: float
@@ -233,76 +228,6 @@ class DoubleIntegrator(Robot):
                 return [(a0, tau), (a1, tau)]
             tau *= 1.5
         return None
-
-    # ------------------------------------------------------------ scalar model
-    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
-        # The acceleration box intersected with extra_rows_s's velocity rows.
-        a, vm = self.a_max, self.v_max
-        vx, vy = q[2], q[3]
-        return (
-            1.0,
-            0.0,
-            max(-a, -max((vm + vx) / dt, 0.0)),
-            min(a, max((vm - vx) / dt, 0.0)),
-            max(-a, -max((vm + vy) / dt, 0.0)),
-            min(a, max((vm - vy) / dt, 0.0)),
-        )
-
-    def input_box_s(self) -> tuple[float, float, float, float] | None:
-        a = self.a_max
-        return (-a, -a, a, a)
-
-    def cbf_row_s(
-        self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
-    ) -> tuple[float, float, float]:
-        lf_h = gx * q[2] + gy * q[3]
-        psi1 = lf_h + alpha1 * h
-        return -gx, -gy, hvv + alpha1 * lf_h + alpha2 * psi1
-
-    def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
-        vm = self.v_max
-        vx, vy = q[2], q[3]
-        return [
-            (1.0, 0.0, max((vm - vx) / dt, 0.0)),
-            (-1.0, 0.0, max((vm + vx) / dt, 0.0)),
-            (0.0, 1.0, max((vm - vy) / dt, 0.0)),
-            (0.0, -1.0, max((vm + vy) / dt, 0.0)),
-        ]
-
-    def ref_velocity_s(self, q: tuple[float, ...]) -> tuple[float, float]:
-        return q[2], q[3]
-
-    def integrate_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> tuple[float, ...]:
-        return (
-            q[0] + q[2] * dt + 0.5 * w0 * dt * dt,
-            q[1] + q[3] * dt + 0.5 * w1 * dt * dt,
-            q[2] + w0 * dt,
-            q[3] + w1 * dt,
-        )
-
-    def state_limits_ok_s(self, q: tuple[float, ...]) -> bool:
-        vm = self.v_max
-        return -vm <= q[2] <= vm and -vm <= q[3] <= vm
-
-    def clf_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], q_ref: tuple[float, ...], ur0: float, ur1: float
-    ) -> tuple[float, float, float, float, float, float]:
-        P = self.clf_matrix
-        p00, p01, p11 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
-        V = LfV = 0.0
-        lg = [0.0, 0.0]
-        for a, ur in ((0, ur0), (1, ur1)):
-            zp = q[a] - q_ref[a]
-            zv = q[2 + a] - q_ref[2 + a]
-            V += p00 * zp * zp + 2.0 * p01 * zp * zv + p11 * zv * zv
-            pz_pos = p00 * zp + p01 * zv
-            pz_vel = p01 * zp + p11 * zv
-            LfV += 2.0 * (pz_pos * zv) - 2.0 * pz_vel * ur
-            lg[a] = 2.0 * pz_vel
-        return V, LfV, lg[0], lg[1], ur0, ur1
-
-    def target_error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> float:
-        return math.sqrt(sum((a - b) ** 2 for a, b in zip(q, target)))
 
     # ------------------------------------------------------------ OMPL edge
     def make_state_space(self, bounds: FloatArray) -> Any:

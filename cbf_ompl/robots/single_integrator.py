@@ -2,7 +2,6 @@ r"""Planar single integrator :math:`\dot p = u`, :math:`|u_i| \le v_{max}`."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -34,7 +33,6 @@ class SingleIntegrator(Robot):
     control_dim = 2
     relative_degree = 1
     driftless = True
-    has_scalar_model = True
 
     def __init__(self, v_max: float = 1.0) -> None:
         self.v_max = check_positive("v_max", v_max)
@@ -95,49 +93,6 @@ class SingleIntegrator(Robot):
             return []
         duration = dist / self.v_max
         return [(np.clip(delta / duration, -self.v_max, self.v_max), duration)]
-
-    # ------------------------------------------------------------ scalar model
-    def ref_speed_bound(self) -> float | None:
-        # p' = u within the box |u_i| <= v_max.
-        return math.sqrt(2.0) * self.v_max
-
-    def tail_reference_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], dt: float
-    ) -> tuple[float, float] | None:
-        dx, dy = target[0] - q[0], target[1] - q[1]
-        steps = max(1, math.ceil(max(abs(dx), abs(dy)) / (self.v_max * dt) - 1e-9))
-        return dx / (steps * dt), dy / (steps * dt)
-
-    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
-        v = self.v_max
-        return (1.0, 0.0, -v, v, -v, v)
-
-    def input_box_s(self) -> tuple[float, float, float, float] | None:
-        v = self.v_max
-        return (-v, -v, v, v)
-
-    def cbf_row_s(
-        self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
-    ) -> tuple[float, float, float]:
-        return -gx, -gy, alpha1 * h
-
-    def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
-        return 1.0, 0.0, 0.0, 1.0
-
-    def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
-        return []
-
-    def integrate_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> tuple[float, ...]:
-        return (q[0] + w0 * dt, q[1] + w1 * dt)
-
-    def clf_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], q_ref: tuple[float, ...], ur0: float, ur1: float
-    ) -> tuple[float, float, float, float, float, float]:
-        e0, e1 = q[0] - target[0], q[1] - target[1]
-        return e0 * e0 + e1 * e1, 0.0, 2.0 * e0, 2.0 * e1, 0.0, 0.0
-
-    def target_error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> float:
-        return math.hypot(q[0] - target[0], q[1] - target[1])
 
     def make_state_space(self, bounds: FloatArray) -> Any:
         from ompl import base as ob

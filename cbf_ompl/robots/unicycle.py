@@ -2,7 +2,6 @@ r"""Unicycle controlled through a look-ahead point (the paper's Example 1)."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -73,7 +72,6 @@ class Unicycle(Robot):
     control_dim = 2
     relative_degree = 1
     driftless = True
-    has_scalar_model = True
     angle_indices = (2,)
 
     def __init__(
@@ -166,7 +164,7 @@ class Unicycle(Robot):
         dt = dt if isinstance(dt, float) else np.reshape(np.asarray(dt, dtype=float), (-1,))
         v, omega = w[:, 0], w[:, 1]
         half = 0.5 * omega * dt
-        # sin(x)/x, exactly 1 at x = 0 (the scalar model's expression).
+        # sin(x)/x, exactly 1 at x = 0 (as the native core computes it).
         sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
         chord = v * dt * sinc
         mid = q[:, 2] + half
@@ -183,10 +181,6 @@ class Unicycle(Robot):
         x = np.abs(0.5 * w[:, 1] * dt)
         num = np.abs(w[:, 0]) * dt * np.sin(0.5 * x) ** 2
         return np.divide(num, x, out=np.zeros_like(num), where=x > 0.0)
-
-    def chord_deviation_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> float:
-        x = abs(0.5 * w1 * dt)
-        return abs(w0) * dt * math.sin(0.5 * x) ** 2 / x if x > 0.0 else 0.0
 
     # ------------------------------------------------------------ planning
     def lookahead_point(self, q: FloatArray) -> FloatArray:
@@ -246,82 +240,6 @@ class Unicycle(Robot):
             pieces.append((np.array([self.v_max, 0.0]), dist / self.v_max))
         turn(float(target[2]))
         return pieces
-
-    # ------------------------------------------------------------ scalar model
-    def ref_speed_bound(self) -> float | None:
-        # p' = e v: the reference point moves at |v| <= max(v_max, -v_min).
-        return max(self.v_max, -self.v_min)
-
-    def tail_reference_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], dt: float
-    ) -> tuple[float, float] | None:
-        # open_loop's first control, in floats (the same expressions).
-        d = self.lookahead
-        dx = (target[0] + d * math.cos(target[2])) - (q[0] + d * math.cos(q[2]))
-        dy = (target[1] + d * math.sin(target[2])) - (q[1] + d * math.sin(q[2]))
-        steps = max(1, math.ceil(math.hypot(dx, dy) / (self.v_max * dt) - 1e-9))
-        return dx / (steps * dt), dy / (steps * dt)
-
-    def input_frame_s(self, q: tuple[float, ...], dt: float) -> tuple[float, float, float, float, float, float] | None:
-        # v = e.u and d omega = n.u with e = (c, s), n = (-s, c): extra_rows_s's four rows.
-        d = self.lookahead
-        return (math.cos(q[2]), math.sin(q[2]), self.v_min, self.v_max, d * self.omega_min, d * self.omega_max)
-
-    def input_box_s(self) -> tuple[float, float, float, float] | None:
-        return None
-
-    def cbf_row_s(
-        self, q: tuple[float, ...], h: float, gx: float, gy: float, hvv: float, alpha1: float, alpha2: float
-    ) -> tuple[float, float, float]:
-        c, s = math.cos(q[2]), math.sin(q[2])
-        # grad(h)^T [e e^T]: the reference point moves only along the heading.
-        return -(gx * (c * c) + gy * (c * s)), -(gx * (c * s) + gy * (s * s)), alpha1 * h
-
-    def ref_input_matrix_s(self, q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
-        # p' = e e^T u: cbf_row_s's heading terms.
-        c, s = math.cos(q[2]), math.sin(q[2])
-        cs = c * s
-        return c * c, cs, cs, s * s
-
-    def extra_rows_s(self, q: tuple[float, ...], dt: float) -> list[tuple[float, float, float]]:
-        c, s = math.cos(q[2]), math.sin(q[2])
-        d = self.lookahead
-        return [
-            (c, s, self.v_max),
-            (-c, -s, -self.v_min),
-            (-s / d, c / d, self.omega_max),
-            (s / d, -c / d, -self.omega_min),
-        ]
-
-    def control_to_input_s(self, q: tuple[float, ...], u0: float, u1: float) -> tuple[float, float]:
-        c, s = math.cos(q[2]), math.sin(q[2])
-        return c * u0 + s * u1, (-s * u0 + c * u1) / self.lookahead
-
-    def integrate_s(self, q: tuple[float, ...], w0: float, w1: float, dt: float) -> tuple[float, ...]:
-        half = 0.5 * w1 * dt
-        chord = w0 * dt * (math.sin(half) / half if half != 0.0 else 1.0)
-        mid = q[2] + half
-        yaw = (q[2] + w1 * dt + math.pi) % (2.0 * math.pi) - math.pi
-        return (q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), yaw)
-
-    def _error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> tuple[float, float]:
-        if self.clf_mode == "lookahead":
-            d = self.lookahead
-            return (
-                (q[0] + d * math.cos(q[2])) - (target[0] + d * math.cos(target[2])),
-                (q[1] + d * math.sin(q[2])) - (target[1] + d * math.sin(target[2])),
-            )
-        return q[0] - target[0], q[1] - target[1]
-
-    def clf_s(
-        self, q: tuple[float, ...], target: tuple[float, ...], q_ref: tuple[float, ...], ur0: float, ur1: float
-    ) -> tuple[float, float, float, float, float, float]:
-        e0, e1 = self._error_s(q, target)
-        return e0 * e0 + e1 * e1, 0.0, 2.0 * e0, 2.0 * e1, 0.0, 0.0
-
-    def target_error_s(self, q: tuple[float, ...], target: tuple[float, ...]) -> float:
-        e0, e1 = self._error_s(q, target)
-        return math.hypot(e0, e1)
 
     # ------------------------------------------------------------ OMPL edge
     def make_state_space(self, bounds: FloatArray) -> Any:

@@ -190,6 +190,17 @@ void bind_robot(nb::module_& m, const char* name) {
             return nb::make_tuple(qa, wa, status, qps);
           },
           "q"_a, "u_ref"_a, "dt"_a)
+      .def_prop_ro("cull_constants",
+                   [](St& self) { return nb::make_tuple(self.can_cull(), self.cull_c_h(), self.cull_c_g()); })
+      .def(
+          "kept_barriers",
+          [](St& self, double x, double y, double reach) {
+            // Tests: the ellipse and half-plane indices a run from (x, y) within reach keeps.
+            self.cull_at({x, y}, reach);
+            auto& sc = self.scene();
+            return nb::make_tuple(std::get<0>(sc.slots).active, std::get<1>(sc.slots).active);
+          },
+          "x"_a, "y"_a, "reach"_a)
       .def(
           "time_explore",
           [](St& self, const In2& starts, const In2& targets, long max_steps) {

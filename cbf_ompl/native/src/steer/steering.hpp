@@ -54,6 +54,12 @@ class Steerer {
   }
 
   const R& robot() const { return robot_; }
+  // Culling, for tests: whether it is on and its constants, and the barriers
+  // (per shape, indices) kept for a run from p that stays within reach of it.
+  bool can_cull() const { return can_cull_; }
+  double cull_c_h() const { return c_h_; }
+  double cull_c_g() const { return c_g_; }
+  void cull_at(const Vec<D>& p, double r) { scene_.cull(p, r, can_cull_, c_h_, c_g_, set_.margin); }
   const Settings& settings() const { return set_; }
   BuiltinScene<D>& scene() { return scene_; }
 
