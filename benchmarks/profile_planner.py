@@ -17,20 +17,17 @@ prints JSON lines:
 one ``cpu_total`` line (CPU seconds, vertices per CPU second) instead.
 
 A fixed iteration count, not a time budget, makes two runs comparable: with
-the same seed the planner grows the same tree whichever steering loop runs
-(the compiled one and the Python one are bit-identical), so
-``--pure-python`` against the default compares the same work. The
-compiled loop's C time is counted as the own time of its ctypes wrapper
-(``compiled_step.run_first_order_compiled``): cProfile sees no C frames.
-Profiling slows Python code far more than C code, so shares are a guide to
+the same seed the planner grows the same tree. The native core's time is
+counted as the own time of the steering methods that call it
+(``cbf_ompl.steering``): cProfile sees no C++ frames. Profiling slows
+Python code far more than C++ code, so shares are a guide to
 where the time goes, not a speed measurement; ``benchmarks/perf.py`` measures
 speed.
 
 Usage::
 
     python benchmarks/profile_planner.py --iterations 1500
-    python benchmarks/profile_planner.py --iterations 1500 --pure-python
-    python benchmarks/profile_planner.py --iterations 1500 --no-profile [--pure-python]
+    python benchmarks/profile_planner.py --iterations 1500 --no-profile
 """
 
 from __future__ import annotations
@@ -75,20 +72,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--no-profile",
         action="store_true",
-        help="run without the profiler and report only CPU seconds (a clean compiled / Python comparison)",
-    )
-    ap.add_argument(
-        "--pure-python", action="store_true", help="keep the compiled steering loop out (CBF_OMPL_PURE_PYTHON=1)"
+        help="run without the profiler and report only CPU seconds",
     )
     args = ap.parse_args(argv)
     if args.iterations < 1:
         ap.error(f"--iterations must be at least 1, got {args.iterations}")
-    if args.pure_python:
-        # Read when cbf_ompl.compiled_step is first imported, so it must be set before that.
-        os.environ["CBF_OMPL_PURE_PYTHON"] = "1"
 
     import cbf_ompl
-    from cbf_ompl import compiled_step
     from cbf_ompl.setups import seed_ompl
 
     seed_ompl(args.seed)
@@ -110,7 +100,6 @@ def main(argv: list[str] | None = None) -> int:
             scene=args.scene,
             robot=args.robot,
             seed=args.seed,
-            compiled_loop=compiled_step.available(),
             iterations=planner.iterations,
             vertices=planner.vertices,
             best_cost=planner.best_cost,

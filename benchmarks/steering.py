@@ -8,9 +8,10 @@ installed qpsolvers solver registered under its bare name, e.g.
 accepted integration steps are counted. ``N = 1`` is one trajectory at a
 time; larger ``N`` are lockstep batches.
 
-With ``daqp`` a batch of at most ``scalar_rows`` pairs (default 4) runs on
-the plain-float kernel; ``N = 1`` is then measured twice, on that default
-path (``"path": "scalar"``) and with the kernel off (``"path": "lockstep"``).
+With ``daqp`` the built-in robots and barriers run on the native core
+(``"path": "core"``); every size is then measured a second time on the
+numpy reference path (``native=False``, ``"path": "numpy"``), which every
+other backend always takes.
 
 One JSON object per line and measurement on stdout::
 
@@ -137,14 +138,12 @@ def measure(
     N: int,
     pairs: tuple[np.ndarray, np.ndarray],
     max_steps: int,
-    scalar_rows: int | None,
+    native: bool,
     clock: str = "wall",
 ) -> Measurement:
     """Steer all ``pairs`` in batches of ``N`` and time the ``steer`` calls."""
     robot = make_robot(robot_name)
-    kwargs: dict[str, Any] = {"backend": backend, "max_steps": max_steps}
-    if scalar_rows is not None:
-        kwargs["scalar_rows"] = scalar_rows
+    kwargs: dict[str, Any] = {"backend": backend, "max_steps": max_steps, "native": native}
     planner = STEERINGS[steering](robot, scene.barriers(), **kwargs)
     starts, targets = pairs
     # Warm up (backend workspaces, first-call overheads) on a short problem.
@@ -162,14 +161,14 @@ def measure(
         # One controller call per accepted step, plus the refused last one of
         # a trajectory that ended infeasible or unsafe; capped below by steps.
         calls += max(int(res.total_steps), int(res.qp_solves.sum()))
-    path = "scalar" if planner.kernel is not None and N <= planner.scalar_rows else "lockstep"
+    path = "core" if planner.core is not None else "numpy"
     return Measurement(robot_name, steering, backend, N, path, steps, seconds, cpu, qps, calls, clock)
 
 
 def table(rows: list[Measurement]) -> str:
     """A compact human-readable table: one line per (robot, steering, backend), one column per N."""
-    sizes = sorted({(m.N, m.path) for m in rows}, key=lambda x: (x[0], x[1] != "scalar"))
-    head = ["robot", "steering", "backend"] + [f"N={n}{'*' if p == 'scalar' else ''}" for n, p in sizes] + ["qp%"]
+    sizes = sorted({(m.N, m.path) for m in rows}, key=lambda x: (x[0], x[1] != "core"))
+    head = ["robot", "steering", "backend"] + [f"N={n}{'*' if p == 'core' else ''}" for n, p in sizes] + ["qp%"]
     lines = []
     keys: list[tuple[str, str, str]] = []
     for m in rows:
@@ -190,7 +189,7 @@ def table(rows: list[Measurement]) -> str:
     out = [fmt(head), fmt(["-" * w for w in widths])] + [fmt(r) for r in lines]
     clock = rows[0].clock if rows else "wall"
     out.append(
-        f"steps/s of safe integration ({clock} clock); N=1* is the default plain-float kernel path (daqp only); "
+        f"steps/s of safe integration ({clock} clock); N=n* is the native core (daqp only), N=n the numpy path; "
         "qp% = share of controller calls that needed the QP (closed-form box optimum or backend)."
     )
     return "\n".join(out)
@@ -227,11 +226,9 @@ def main(argv: list[str] | None = None) -> int:
                 for N in args.sizes:
                     # One trajectory at a time needs fewer pairs to be stable.
                     sub = pairs if N > 1 else (pairs[0][: 8 if args.quick else 64], pairs[1][: 8 if args.quick else 64])
-                    variants: list[int | None] = [None]
-                    if N == 1 and backend == "daqp":
-                        variants.append(0)  # also the lockstep numpy path for a single pair
-                    for scalar_rows in variants:
-                        m = measure(scene, robot_name, steering, backend, N, sub, max_steps, scalar_rows, args.clock)
+                    variants = [True, False] if backend == "daqp" else [False]
+                    for native in variants:
+                        m = measure(scene, robot_name, steering, backend, N, sub, max_steps, native, args.clock)
                         rows.append(m)
                         print(json.dumps(m.record()), flush=True)
     print(table(rows), file=sys.stderr)

@@ -53,10 +53,6 @@ class FaultyRobot(SingleIntegrator):
         self._maybe_fail()
         return super().integrate(q, w, dt)
 
-    def integrate_s(self, q: Any, w0: float, w1: float, dt: float) -> Any:
-        self._maybe_fail()
-        return super().integrate_s(q, w0, w1, dt)
-
 
 def _iteration_ptc(planner: CBFRRTstar, n: int) -> Any:
     """Stop after ``n`` iterations (deterministic); a time guard keeps a broken planner from hanging the suite."""

@@ -491,27 +491,14 @@ def test_chord_deviation_bounds_the_driven_path(robot: Robot, dt: float) -> None
         assert np.all(dev == 0.0)
 
 
-def test_scalar_chord_deviation_matches_batched(robot: Robot) -> None:
-    rng = np.random.default_rng(20)
-    q = random_states(robot, rng, 30)
-    w = random_inputs(robot, rng, 30)
-    batched = robot.chord_deviation(q, w, 0.07)
-    scalar = [robot.chord_deviation_s(tuple(q[i]), float(w[i, 0]), float(w[i, 1]), 0.07) for i in range(30)]
-    np.testing.assert_allclose(scalar, batched, rtol=1e-12, atol=1e-18)
-
-
-def test_batched_input_frame_matches_scalar_and_the_rows(robot: Robot) -> None:
-    """``input_frame`` is ``input_frame_s`` per row, and its box is exactly the robot's rows."""
+def test_batched_input_frame_is_the_rows(robot: Robot) -> None:
+    """``input_frame``'s box is exactly the robot's rows."""
     rng = np.random.default_rng(21)
     dt = 0.05
     q = random_states(robot, rng, 40)
     frame = robot.input_frame(q, dt)
     assert frame is not None
     cols = [np.broadcast_to(np.asarray(v, dtype=float), (40,)) for v in frame]
-    for i in range(40):
-        scalar = robot.input_frame_s(tuple(q[i].tolist()), dt)
-        assert scalar is not None
-        np.testing.assert_array_equal([c[i] for c in cols], scalar)
     c, s, lo0, hi0, lo1, hi1 = cols
     np.testing.assert_allclose(c * c + s * s, 1.0, rtol=1e-15)
     # Away from the box's faces, "inside the rotated box" and "meets every row" agree.
