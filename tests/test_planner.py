@@ -323,6 +323,21 @@ def test_same_seed_same_path() -> None:
     assert np.array_equal(p1, p2)
 
 
+@pytest.mark.parametrize("adaptive", [False, True], ids=["cbf-rrtstar", "adaptive"])
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_same_seed_and_iterations_same_tree_for_every_robot(robot_name: str, adaptive: bool) -> None:
+    """Every robot's steering runs on the native core; the tree still depends only on the seed."""
+    trees = []
+    for _ in range(2):
+        ou.RNG.setSeed(7)
+        ss, planner, _, _ = make_og("paper", robot_name, adaptive=adaptive, max_iterations=120)
+        ss.solve(120.0)
+        assert planner.iterations == 120
+        trees.append((planner.tree_states(), planner.tree_parents(), planner.tree_costs()))
+    for a, b in zip(*trees):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_clear_gives_fresh_tree_and_continue_without_clear() -> None:
     ou.RNG.setSeed(8)
     ss, planner, scene, robot = make_og("empty", "single-integrator")
