@@ -20,6 +20,15 @@
 4. ``steps_per_s``: safe integration steps per second of exploratory steering,
    one trajectory at a time and in lockstep batches of 64.
 5. ``peak_rss_mb``: peak resident memory after a ``--long`` second run.
+6. ``core_steps_per_s`` (issue 13, target 5): single-trajectory exploratory
+   steering inside the native core, no Python per call (the core's
+   ``time_explore``), one trajectory after another.
+7. ``side_by_side`` (targets 1 and 2): vertices per second of CBF-RRT*,
+   Adaptive CBF-RRT* and og.RRTstar on the same problem in one run, and each
+   one's best cost at the end (``--robot double-integrator``: target 2).
+8. ``circle_field`` (target 4): a generated 100 m x 100 m scene with 5,000
+   circles; CBF-RRT* vertices per second and the process's peak resident
+   memory after the run (run it alone, ``--only circles``, for the RSS).
 
 All on the built-in ``paper`` scene with the unicycle unless told otherwise.
 
@@ -47,7 +56,7 @@ import numpy as np
 
 
 #: Measurement names for ``--only``, in the order they run.
-MEASURES = ("steps", "vertices", "first", "cost", "rss")
+MEASURES = ("steps", "vertices", "first", "cost", "rss", "core", "side", "circles")
 
 
 def emit(**rec: Any) -> None:
@@ -273,6 +282,108 @@ def peak_rss(scene: str, robot: str, seconds: float) -> None:
     emit(measure="peak_rss_mb", scene=scene, robot=robot, seconds=seconds, vertices=planner.vertices, value=kb / 1024)
 
 
+def core_steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
+    """Target 5: exploratory steering steps per second inside the core (1.5 m pairs, one trajectory at a time)."""
+    import cbf_ompl
+
+    scene = cbf_ompl.load_scene(scene_name)
+    robot = cbf_ompl.make_robot(robot_name)
+    core = cbf_ompl.ExploratorySteering(robot, scene.barriers()).core
+    if core is None:
+        emit(measure="core_steps_per_s", error=f"no native core for {robot_name}", value=None)
+        return
+    rng = np.random.default_rng(0)
+    (x0, x1), (y0, y1) = scene.bounds
+    c = np.zeros((4000, robot.state_dim))
+    c[:, 0], c[:, 1] = rng.uniform(x0, x1, 4000), rng.uniform(y0, y1, 4000)
+    starts = np.ascontiguousarray(c[scene.is_free(c[:, :2])][:1000])
+    targets = starts.copy()
+    ang = rng.uniform(-np.pi, np.pi, len(starts))
+    targets[:, 0] += 1.5 * np.cos(ang)
+    targets[:, 1] += 1.5 * np.sin(ang)
+    steps, sec = 0, 0.0
+    while sec < seconds:
+        n, t = core.time_explore(starts, targets, 1000)
+        steps += n
+        sec += t
+    emit(measure="core_steps_per_s", scene=scene_name, robot=robot_name, steps=steps, seconds=sec, value=steps / sec)
+
+
+def _rrtstar_run(scene: Any, robot_name: str, seconds: float, seed: int) -> dict[str, Any]:
+    """og.RRTstar on the scene's geometric setup: vertices per second and best cost."""
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    import cbf_ompl
+    from cbf_ompl.setups import seed_ompl
+
+    ss = cbf_ompl.make_geometric_setup(scene, cbf_ompl.make_robot(robot_name))
+    rrt = og.RRTstar(ss.getSpaceInformation())
+    ss.setPlanner(rrt)
+    seed_ompl(seed)
+    t0 = time.perf_counter()
+    ss.solve(seconds)
+    wall = time.perf_counter() - t0
+    pd = ob.PlannerData(ss.getSpaceInformation())
+    rrt.getPlannerData(pd)
+    pdef = ss.getProblemDefinition()
+    cost = ss.getSolutionPath().cost(ss.getOptimizationObjective()).value() if pdef.hasExactSolution() else None
+    return {"planner": "RRTstar", "seconds": wall, "vertices": pd.numVertices(), "value": pd.numVertices() / wall,
+            "best_cost": cost}
+
+
+def _ours_run(scene: Any, robot_name: str, seconds: float, seed: int, adaptive: bool) -> dict[str, Any]:
+    import cbf_ompl
+    from cbf_ompl.setups import seed_ompl
+
+    robot = cbf_ompl.make_robot(robot_name)
+    ss = cbf_ompl.make_geometric_setup(scene, robot)
+    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, adaptive=adaptive)
+    ss.setPlanner(planner)
+    seed_ompl(seed)
+    t0 = time.perf_counter()
+    ss.solve(seconds)
+    wall = time.perf_counter() - t0
+    cost = planner.best_cost
+    return {"planner": planner.getName(), "seconds": wall, "vertices": planner.vertices,
+            "value": planner.vertices / wall, "best_cost": None if math.isinf(cost) else cost}
+
+
+def side_by_side(scene_name: str, robot_name: str, seconds: float, seed: int = 1) -> None:
+    """Targets 1 and 2: our two planners and og.RRTstar, same problem, same seed, one run."""
+    import cbf_ompl
+
+    scene = cbf_ompl.load_scene(scene_name)
+    runs = [_ours_run(scene, robot_name, seconds, seed, False), _ours_run(scene, robot_name, seconds, seed, True),
+            _rrtstar_run(scene, robot_name, seconds, seed)]
+    for r in runs:
+        emit(measure="side_by_side", scene=scene_name, robot=robot_name, seed=seed, **r)
+
+
+def circle_field_scene(n: int = 5000, size: float = 100.0, seed: int = 0) -> Any:
+    """Target 4's scene: ``n`` circles of radius 0.2-0.6 m in a ``size`` m square, start and goal corners kept free."""
+    import cbf_ompl
+    from cbf_ompl.scene import Obstacle
+
+    rng = np.random.default_rng(seed)
+    start, goal = (2.0, 2.0), (size - 2.0, size - 2.0)
+    obstacles = []
+    while len(obstacles) < n:
+        c = rng.uniform(0.0, size, 2)
+        r = float(rng.uniform(0.2, 0.6))
+        if min(math.dist(c, start), math.dist(c, goal)) > r + 1.5:
+            obstacles.append(Obstacle.circle((float(c[0]), float(c[1])), r))
+    return cbf_ompl.Scene(bounds=((0.0, size), (0.0, size)), obstacles=tuple(obstacles), robot_radius=0.1,
+                          start=start, goal=goal, goal_radius=2.0)
+
+
+def circle_field(robot_name: str, seconds: float) -> None:
+    scene = circle_field_scene()
+    r = _ours_run(scene, robot_name, seconds, 1, False)
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    emit(measure="circle_field", robot=robot_name, circles=5000, peak_rss_mb=kb / 1024, **r)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="paper")
@@ -298,6 +409,9 @@ def main(argv: list[str] | None = None) -> int:
         "first": lambda: first_solution(a.scene, a.robot, 3 if q else 10, 5.0 if q else 10.0),
         "cost": lambda: time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0, 1 if q else 3),
         "rss": lambda: peak_rss(a.scene, a.robot, 5.0 if q else 60.0),
+        "core": lambda: core_steps_per_second(a.scene, a.robot, 1.0 if q else 3.0),
+        "side": lambda: side_by_side(a.scene, a.robot, 3.0 if q else (5.0 if a.robot == "double-integrator" else 10.0)),
+        "circles": lambda: circle_field(a.robot, 3.0 if q else 10.0),
     }
     for m in MEASURES:
         if m in chosen:
