@@ -301,12 +301,14 @@ def core_steps_per_second(scene_name: str, robot_name: str, seconds: float) -> N
     ang = rng.uniform(-np.pi, np.pi, len(starts))
     targets[:, 0] += 1.5 * np.cos(ang)
     targets[:, 1] += 1.5 * np.sin(ang)
-    steps, sec = 0, 0.0
+    steps, sec, cpu = 0, 0.0, 0.0
     while sec < seconds:
-        n, t = core.time_explore(starts, targets, 1000)
+        n, t, c = core.time_explore(starts, targets, 1000)
         steps += n
         sec += t
-    emit(measure="core_steps_per_s", scene=scene_name, robot=robot_name, steps=steps, seconds=sec, value=steps / sec)
+        cpu += c
+    emit(measure="core_steps_per_s", scene=scene_name, robot=robot_name, steps=steps, seconds=sec, cpu_seconds=cpu,
+         per_cpu_s=steps / cpu, value=steps / sec)
 
 
 def _rrtstar_run(scene: Any, robot_name: str, seconds: float, seed: int) -> dict[str, Any]:

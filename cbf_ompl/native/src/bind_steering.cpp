@@ -7,6 +7,8 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <time.h>
+
 #include <chrono>
 #include <cstdint>
 #include <stdexcept>
@@ -207,13 +209,18 @@ void bind_robot(nb::module_& m, const char* name) {
             // Exploratory steering of every pair inside the core, no Python per
             // call: (integration steps, seconds) for benchmarks/perf.py.
             check_pairs<NX>(starts, targets);
+            // Also the thread's CPU time: on a shared machine wall time counts the waits.
             auto never = [] { return false; };
             long steps = 0;
+            timespec c0{}, c1{};
+            clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
             const auto t0 = std::chrono::steady_clock::now();
             for (size_t i = 0; i < starts.shape(0); ++i)
               steps += self.explore(row<NX>(starts, i), row<NX>(targets, i), max_steps, never).num_states(NX) - 1;
             const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            return nb::make_tuple(steps, sec);
+            clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
+            const double cpu = static_cast<double>(c1.tv_sec - c0.tv_sec) + 1e-9 * static_cast<double>(c1.tv_nsec - c0.tv_nsec);
+            return nb::make_tuple(steps, sec, cpu);
           },
           "starts"_a, "targets"_a, "max_steps"_a);
 }

@@ -68,7 +68,7 @@ struct DoubleIntegrator {
             q[3] + w[1] * dt};
   }
   // p(t) minus the chord point at the same fraction is a (t^2 - t dt) / 2: at most |a| dt^2 / 8.
-  double chord_deviation(const State&, const Input& w, double dt) const { return std::hypot(w[0], w[1]) * dt * dt / 8.0; }
+  double chord_deviation(const State&, const Input& w, double dt) const { return norm<2>(w) * dt * dt / 8.0; }
   bool limits_ok(const State& q) const {
     return -v_max <= q[2] && q[2] <= v_max && -v_max <= q[3] && q[3] <= v_max;
   }

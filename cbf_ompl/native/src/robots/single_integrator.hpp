@@ -61,7 +61,7 @@ struct SingleIntegrator {
     const double e0 = q[0] - t[0], e1 = q[1] - t[1];
     return {e0 * e0 + e1 * e1, 0.0, {2.0 * e0, 2.0 * e1}, {0.0, 0.0}};
   }
-  double target_error(const State& q, const State& t) const { return std::hypot(q[0] - t[0], q[1] - t[1]); }
+  double target_error(const State& q, const State& t) const { return norm<2>({q[0] - t[0], q[1] - t[1]}); }
   // A straight step at the largest speed the box admits.
   bool terminal(const State& q, const State& t, std::vector<Piece<NU>>& out) const {
     out.clear();

@@ -74,7 +74,7 @@ struct Unicycle {
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     const Vec<D> a = lookahead_point(q0), b = lookahead_point(t);
     const double dx = b[0] - a[0], dy = b[1] - a[1];
-    const double steps = std::ceil(std::hypot(dx, dy) / (v_max * dt) - 1e-9);
+    const double steps = std::ceil(norm<2>({dx, dy}) / (v_max * dt) - 1e-9);
     Plan<NU> plan;
     plan.steps = steps < 1.0 ? 1 : static_cast<long>(steps);
     const double T = static_cast<double>(plan.steps) * dt;
@@ -96,14 +96,14 @@ struct Unicycle {
   }
   double target_error(const State& q, const State& t) const {
     const Vec<D> e = error(q, t);
-    return std::hypot(e[0], e[1]);
+    return norm<2>(e);
   }
   // Turn on the spot towards the target, drive straight, turn to its heading.
   bool terminal(const State& q, const State& t, std::vector<Piece<NU>>& out) const {
     out.clear();
     double heading = q[2];
     const double dx = t[0] - q[0], dy = t[1] - q[1];
-    const double dist = std::hypot(dx, dy);
+    const double dist = norm<2>({dx, dy});
     auto turn = [&](double to) {
       const double ang = wrap_angle(to - heading);
       if (ang != 0.0) {

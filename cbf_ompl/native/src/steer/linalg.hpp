@@ -15,13 +15,11 @@ inline double dot(const Vec<N>& a, const Vec<N>& b) {
   return s;
 }
 
+// sqrt of the sum of squares (as numpy's norms; no hypot: the magnitudes here
+// never come near overflow, and hypot costs several times more).
 template <int N>
 inline double norm(const Vec<N>& a) {
-  if constexpr (N == 2) {
-    return std::hypot(a[0], a[1]);
-  } else {
-    return std::sqrt(dot<N>(a, a));
-  }
+  return std::sqrt(dot<N>(a, a));
 }
 
 template <int N>

@@ -69,6 +69,7 @@ class Steerer {
     push_state(tr, q0);
     const Plan<NU> plan = robot_.open_loop(q0, target, set_.dt);
     const long steps = plan.steps < max_steps ? plan.steps : max_steps;
+    reserve(tr, steps);
     cull(q0, reach(static_cast<double>(steps) * set_.dt));
     State q = q0;
     if (!scene_.values(R::position(q))) {
@@ -150,6 +151,12 @@ class Steerer {
   void cull(const State& q, double r) {
     // The culling argument needs the robot's state limits at the start (e.g. |v| <= v_max).
     scene_.cull(R::position(q), r, can_cull_ && robot_.limits_ok(q), c_h_, c_g_, set_.margin);
+  }
+  static void reserve(Trajectory& tr, long steps) {
+    const size_t n = static_cast<size_t>(steps) + 4;  // + the terminal connection's pieces
+    tr.states.reserve(n * NX);
+    tr.inputs.reserve(n * NU);
+    tr.durations.reserve(n);
   }
   static void push_state(Trajectory& tr, const State& q) { tr.states.insert(tr.states.end(), q.begin(), q.end()); }
   State state_at(const Trajectory& tr, long i) const {
@@ -248,6 +255,7 @@ class Steerer {
       return;
     }
     const Plan<NU> plan = robot_.open_loop(q0, tgt, dt);
+    reserve(tr, plan.steps < o.max_steps ? plan.steps : o.max_steps);
     State x_ref = q0;  // the plan rolled out in free space (robots whose CLF tracks it)
     const double c3 = set_.clf_rate, inv_w = 1.0 / set_.slack_weight;
     const long W = o.progress_window;
