@@ -96,7 +96,13 @@ def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -
             rhs = np.concatenate([-c, h[idx]])
             if k and np.linalg.matrix_rank(Gs) < k:
                 continue
-            sol = np.linalg.solve(kkt, rhs)
+            try:
+                sol = np.linalg.solve(kkt, rhs)
+            except np.linalg.LinAlgError:
+                # Rows independent to matrix_rank's tolerance can still give an
+                # exactly singular KKT (two rows 1e-17 from parallel, seed 23):
+                # not a candidate; a subset of them carries the minimiser.
+                continue
             x = sol[:n]
             if np.all(G @ x <= h + 1e-9 * (1.0 + np.abs(h))):
                 cost = 0.5 * x @ P @ x + c @ x
