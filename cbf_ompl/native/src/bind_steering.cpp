@@ -227,7 +227,36 @@ void bind_robot(nb::module_& m, const char* name) {
 
 }  // namespace
 
+// Tests: the dense QP alone, min |z - z0|^2 s.t. C z <= d, for N = 2 or 3.
+template <int N>
+nb::tuple nearest_point(const In1& z0, const In2& C, const In1& d) {
+  std::vector<cbf::denseqp::Constraint<N>> rows;
+  for (size_t i = 0; i < C.shape(0); ++i) {
+    cbf::denseqp::Constraint<N> c{};
+    for (int j = 0; j < N; ++j) c.c[j] = C(i, j);
+    c.d = d(i);
+    rows.push_back(c);
+  }
+  cbf::Vec<N> z0v{}, z{};
+  for (int j = 0; j < N; ++j) z0v[j] = z0(j);
+  const auto r = cbf::denseqp::nearest_point<N>(z0v, rows, z);
+  auto out = new_array<double>({static_cast<size_t>(N)});
+  for (int j = 0; j < N; ++j) out.data()[j] = z[j];
+  return nb::make_tuple(static_cast<int>(r), out);
+}
+
 void bind_steering(nb::module_& m) {
+  m.def(
+      "nearest_point",
+      [](const In1& z0, const In2& C, const In1& d) {
+        if (C.shape(0) != d.shape(0) || C.shape(1) != z0.shape(0))
+          throw std::invalid_argument("C must be (m, n), d (m,), z0 (n,)");
+        if (z0.shape(0) == 2) return nearest_point<2>(z0, C, d);
+        if (z0.shape(0) == 3) return nearest_point<3>(z0, C, d);
+        throw std::invalid_argument("the dense QP is bound for n = 2 or 3");
+      },
+      "z0"_a, "C"_a, "d"_a,
+      "Tests: the core's dense QP, min |z - z0|^2 s.t. C z <= d; (0 solved / 1 infeasible / 2 iteration limit, z).");
   bind_robot<cbf::SingleIntegrator>(m, "SingleIntegratorSteering");
   bind_robot<cbf::Unicycle>(m, "UnicycleSteering");
   bind_robot<cbf::DoubleIntegrator>(m, "DoubleIntegratorSteering");

@@ -91,9 +91,13 @@ Result nearest_point(const Vec<N>& z0, const std::vector<Constraint<N>>& rows, V
       Vec<N> dir = np;
       for (int a = 0; a < k; ++a)
         for (int i = 0; i < N; ++i) dir[i] += r[a] * rows[active[a]].c[i];
+      // With N rows active there is no null space left. Otherwise the step
+      // exists unless the projection cancels to rounding level, measured
+      // against the size of the terms that cancel.
       const double dn = dot<N>(dir, np);
-      const double np2 = dot<N>(np, np);
-      const bool has_dir = dn > 1e-14 * np2;
+      double scale = dot<N>(np, np);
+      for (int a = 0; a < k; ++a) scale += r[a] * r[a] * dot<N>(rows[active[a]].c, rows[active[a]].c);
+      const bool has_dir = k < N && dn > 1e-12 * scale;
       const double slack = rows[p].d - dot<N>(rows[p].c, z);
       const double t1 = has_dir ? -slack / dn : std::numeric_limits<double>::infinity();
       double t2 = std::numeric_limits<double>::infinity();
