@@ -341,7 +341,7 @@ class HalfPlaneBarrier(Barrier):
 
     def _values(self, x: FloatArray, y: FloatArray, out: FloatArray | None = None) -> FloatArray:
         # Written out rather than as a matmul (which may fuse the products) so
-        # the value is the same expression as the plain-float kernel's.
+        # the value is the same expression as the native core's.
         return np.subtract(self.offsets, x * self._n0 + y * self._n1, out=out)
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
@@ -511,7 +511,7 @@ class BarrierSet:
             feed the tube bound, and the convexity bound
             :math:`h(p_0 + s d) \ge h(p_0) + \min(0, \nabla h(p_0)^\top d)`
             that, where it clears zero by far more than rounding, makes the
-            exact interior minimum unnecessary (the plain-float kernel's
+            exact interior minimum unnecessary (the native core's
             test); it only decides which test runs, never the answer.
 
         Returns

@@ -29,7 +29,7 @@ the QP backend only for the rest of the batch. The result is the QP's
 exact solution, not an approximation. For the CBF-QP of a robot whose own
 rows form a box in a rotated frame (:meth:`~cbf_ompl.robots.Robot.input_frame`)
 two more relaxations have closed forms, tried before the backend: the
-robot's rows alone (a clip, as in the plain-float kernel), and those plus
+robot's rows alone (a clip, as in the native core), and those plus
 the one barrier row that clip breaks (see :func:`_box_optimum`).
 
 **Layout.** The rows are built as ``(N, K)`` coefficient planes
@@ -101,8 +101,8 @@ class FilterResult:
         ``(N,)`` which problems needed the QP: their unconstrained (CBF-QP)
         or CLF-only (CLF-CBF-QP) candidate broke a row; the rest took that
         candidate. CBF-QPs that a closed-form box optimum settles never
-        reach the backend but are counted all the same, as the plain-float
-        kernel counts them.
+        reach the backend but are counted all the same, as the native core
+        counts them.
     """
 
     u: FloatArray
@@ -234,7 +234,7 @@ def _line_interval(
     ``|d| <= tiny`` counts as parallel to the side pair: a rounding-level
     slope (the unicycle's rows are parallel to its heading axis, and the
     rotation leaves ~1e-18 behind) would otherwise cut the line at an
-    arbitrary point (see :func:`cbf_ompl.box_qp._segment`).
+    arbitrary point (see ``segment`` in ``cbf_ompl/native/src/qp/box_qp.hpp``).
     """
     moving = np.abs(d) > tiny
     inv = np.divide(1.0, d, out=np.zeros_like(d), where=moving)
@@ -262,7 +262,7 @@ def _box_optimum(
     the rows), so where one meets every row it is the QP's optimum:
 
     * the box optimum, :math:`z_{ref}` clipped to the box (the same
-      expressions as :func:`cbf_ompl.box_qp.box_projection`);
+      expressions as the native core's ``boxqp::projection``);
     * where that breaks exactly one barrier row, the optimum over the box and
       that row alone. The row is active there (the box optimum breaks it),
       so it is the point of the segment :math:`\{\alpha^\top z = b\} \cap`
@@ -484,7 +484,7 @@ class CbfQpFilter:
         ``barriers.gradient_terms`` at the positions of ``q``.
 
         ``used_qp`` marks the problems whose ``u_ref`` broke a row: they
-        needed the QP (the count the plain-float kernel reports too). For a
+        needed the QP (the count the native core reports too). For a
         robot whose own rows form a rotated box
         (:meth:`~cbf_ompl.robots.Robot.input_frame`) those are first tried in
         closed form (:func:`_box_optimum`: the box optimum, or the optimum

@@ -131,8 +131,8 @@ class GoalTrajectory:
 
 
 # Every backend registered at import time (daqp, proxqp and the installed
-# qpsolvers ones); daqp is the fast default and the only one the plain-float
-# kernel uses directly.
+# qpsolvers ones); daqp is the fast default and the one the native core
+# serves with its own solver (the others run the numpy reference steering).
 _QP_BACKENDS = tuple(available_backends())
 
 

@@ -1,4 +1,4 @@
-"""How a steered trajectory ended (shared by the numpy and plain-float steering paths)."""
+"""How a steered trajectory ended (shared by the numpy reference and the native core; the codes are the core's)."""
 
 from __future__ import annotations
 

@@ -180,7 +180,7 @@ class Robot(ABC):
         return np.ones(len(q), dtype=bool)
 
     def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
-        r"""Batched :meth:`input_frame_s`: the robot's own rows at ``q`` as a rotated box, or None.
+        r"""The robot's own rows at ``q`` as a rotated box, or None.
 
         ``(c, s, lo0, hi0, lo1, hi1)``, each ``(N,)`` or a float, such that
         :meth:`state_constraints` and :meth:`input_constraints` together say
