@@ -1,6 +1,7 @@
 // Types every robot model shares: a QP row, the input frame of the closed-form
 // box QP, the affine open-loop plan and a terminal-connection piece.
 #pragma once
+#include <cmath>
 #include <vector>
 
 #include "steer/linalg.hpp"
@@ -32,6 +33,18 @@ struct Plan {
     return u;
   }
 };
+
+// The constant-velocity plan of the first-order robots: cover the 2-D offset
+// (dx, dy), whose length in the robot's metric is `dist`, at `speed` in whole
+// steps of dt (OpenLoopPlan with c1 = 0).
+inline Plan<2> constant_velocity_plan(double dx, double dy, double dist, double speed, double dt) {
+  const double steps = std::ceil(dist / (speed * dt) - 1e-9);
+  Plan<2> plan;
+  plan.steps = steps < 1.0 ? 1 : static_cast<long>(steps);
+  const double T = static_cast<double>(plan.steps) * dt;
+  plan.c0 = {dx / T, dy / T};
+  return plan;
+}
 
 // A physical input held for a duration (Robot.terminal_connection).
 template <int NU>

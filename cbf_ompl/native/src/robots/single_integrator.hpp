@@ -46,12 +46,8 @@ struct SingleIntegrator {
 
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     const double dx = t[0] - q0[0], dy = t[1] - q0[1];
-    double steps = std::ceil(std::fmax(std::fabs(dx), std::fabs(dy)) / (v_max * dt) - 1e-9);
-    Plan<NU> plan;
-    plan.steps = steps < 1.0 ? 1 : static_cast<long>(steps);
-    const double T = static_cast<double>(plan.steps) * dt;
-    plan.c0 = {dx / T, dy / T};
-    return plan;
+    // Straight line at the largest speed the box admits (the max-norm distance).
+    return constant_velocity_plan(dx, dy, std::fmax(std::fabs(dx), std::fabs(dy)), v_max, dt);
   }
   bool tail_reference(const State& q, const State& t, double dt, Input& u) const {
     u = open_loop(q, t, dt).c0;

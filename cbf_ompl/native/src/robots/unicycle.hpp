@@ -74,12 +74,7 @@ struct Unicycle {
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     const Vec<D> a = lookahead_point(q0), b = lookahead_point(t);
     const double dx = b[0] - a[0], dy = b[1] - a[1];
-    const double steps = std::ceil(norm<2>({dx, dy}) / (v_max * dt) - 1e-9);
-    Plan<NU> plan;
-    plan.steps = steps < 1.0 ? 1 : static_cast<long>(steps);
-    const double T = static_cast<double>(plan.steps) * dt;
-    plan.c0 = {dx / T, dy / T};
-    return plan;
+    return constant_velocity_plan(dx, dy, norm<2>({dx, dy}), v_max, dt);
   }
   bool tail_reference(const State& q, const State& t, double dt, Input& u) const {
     u = open_loop(q, t, dt).c0;
