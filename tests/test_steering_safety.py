@@ -274,9 +274,8 @@ def problems(draw: st.DrawFn, robot: Robot) -> Problem:
     # Aggressive gains make the robot skim obstacles, which is what the gate is for.
     alpha1 = draw(st.floats(0.5, 1.0 / dt))
     alpha2 = draw(st.floats(0.5, 5.0))
-    backend = draw(st.sampled_from(["daqp", "proxqp"]))
-    # False: the numpy reference path; True: the native core (daqp only, proxqp stays on numpy).
-    native = draw(st.booleans())
+    # The native core (daqp) for half the problems; the numpy reference with daqp and with proxqp for the rest.
+    backend, native = draw(st.sampled_from([("daqp", True), ("daqp", True), ("daqp", False), ("proxqp", False)]))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     geo = Geometry.of(scene)
     starts, targets = [], []
