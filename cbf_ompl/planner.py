@@ -62,8 +62,6 @@ FloatArray = NDArray[np.float64]
 _COST_EPS = growth.COST_EPS
 # Interval between two progress samples [s] (OMPL's default for Benchmark).
 _PROGRESS_PERIOD = 0.05
-# Near sets up to this size use the sequential plain-float exact steering.
-_EXACT_SCALAR_ROWS = 512
 
 
 @dataclass(frozen=True)
@@ -116,8 +114,8 @@ class GoalTrajectory:
 
 
 # Every backend registered at import time (daqp, proxqp and the installed
-# qpsolvers ones); daqp is the fast default and the only one the plain-float
-# kernel uses directly.
+# qpsolvers ones); daqp is the fast default and the one the native core
+# serves with its own solver (the others run the numpy reference steering).
 _QP_BACKENDS = tuple(available_backends())
 
 
@@ -425,10 +423,6 @@ class CBFRRTstar(TreePlannerBase):
                 tolerance=v["exact_tolerance"],
                 clf_rate=v["clf_rate"],
                 reference=v["exact_reference"],
-                # Near sets run row by row on the plain-float kernel, which is
-                # faster than lockstep numpy at these sizes and lets each
-                # reached row tighten the bound that prunes the rest.
-                scalar_rows=_EXACT_SCALAR_ROWS,
                 **common,
             )
 
