@@ -2,6 +2,7 @@ r"""Planar double integrator :math:`\ddot p = u` with acceleration and velocity 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
