@@ -689,7 +689,9 @@ def run_benchmark(
         Show a progress bar over runs (tqdm, on stderr).
     max_iterations
         If positive, our planners also stop after that many iterations, which
-        makes their runs reproducible bit for bit (a time limit is not).
+        makes their runs reproducible bit for bit on the same machine and
+        package versions (a time limit is not); across machines, up to
+        rounding.
 
     Returns
     -------

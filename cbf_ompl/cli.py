@@ -497,7 +497,10 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
         type=_positive_int,
         default=None,
         metavar="N",
-        help="also stop our planners after N iterations: runs then repeat bit for bit on any machine and any --jobs",
+        help=(
+            "also stop our planners after N iterations: runs then repeat bit for bit for any --jobs"
+            " on the same machine (across machines: up to rounding)"
+        ),
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
 

@@ -217,7 +217,8 @@ class CBFRRTstar(ob.Planner):
         "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
         # 0: no limit. A positive value ends solve() after that many iterations
         # (counted over the tree's life), which makes runs reproducible bit for
-        # bit whatever the machine's speed (a time limit cannot).
+        # bit whatever the machine's speed (a time limit cannot); across
+        # machines, up to rounding (DEVELOPERS.md).
         "max_iterations": ParamSpec(0, 0, 10**12, "0:100:100000", kind="int"),
         # RRT*-Smart style path optimisation (not in the paper; cbf_ompl.shortcut).
         "path_shortcut": ParamSpec(False, suggested="0,1", kind="bool"),

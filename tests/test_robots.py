@@ -519,7 +519,12 @@ def test_scalar_chord_deviation_matches_batched(robot: Robot) -> None:
 
 
 def test_batched_input_frame_matches_scalar_and_the_rows(robot: Robot) -> None:
-    """``input_frame`` is ``input_frame_s`` per row, and its box is exactly the robot's rows."""
+    """``input_frame`` is ``input_frame_s`` per row, and its box is exactly the robot's rows.
+
+    Per row up to the last bit only: the batched frame takes numpy's cos and
+    sin, the scalar one the C library's, and on some CPUs (AVX-512) they
+    differ in the last bit (issue 12).
+    """
     rng = np.random.default_rng(21)
     dt = 0.05
     q = random_states(robot, rng, 40)
@@ -529,7 +534,7 @@ def test_batched_input_frame_matches_scalar_and_the_rows(robot: Robot) -> None:
     for i in range(40):
         scalar = robot.input_frame_s(tuple(q[i].tolist()), dt)
         assert scalar is not None
-        np.testing.assert_array_equal([c[i] for c in cols], scalar)
+        np.testing.assert_allclose([c[i] for c in cols], scalar, rtol=2**-52, atol=2**-52)
     c, s, lo0, hi0, lo1, hi1 = cols
     np.testing.assert_allclose(c * c + s * s, 1.0, rtol=1e-15)
     # Away from the box's faces, "inside the rotated box" and "meets every row" agree.

@@ -19,6 +19,7 @@ from steering_pairs import free_pairs
 ROBOTS = ["single-integrator", "unicycle", "double-integrator"]
 
 
+@pytest.mark.usefixtures("libm_transcendentals")  # kernel vs numpy path: the same sin on any CPU
 @pytest.mark.parametrize("robot_name", ROBOTS)
 @pytest.mark.parametrize("kind", ["exploratory", "exact"])
 @pytest.mark.parametrize("scene_name", ["paper", "clutter"])
