@@ -245,7 +245,8 @@ def _issue_12_variants() -> list[tuple[str, FloatArray, FloatArray]]:
     the input box of rows 8-11 leave ``0 <= v <= 0.1``. In the ``zero-width``
     variant the first pair is ``v = 0.05`` exactly.
     """
-    pairs = [ISSUE_12_ROWS[4], ISSUE_12_ROWS[6], ISSUE_12_ROWS[8]]  # +-(0.410, -0.492), +-(0.492, -0.590), +-(0.641, -0.768)
+    # +-(0.410, -0.492), +-(0.492, -0.590), +-(0.641, -0.768)
+    pairs = [ISSUE_12_ROWS[4], ISSUE_12_ROWS[6], ISSUE_12_ROWS[8]]
     box_rows, box_rhs = ISSUE_12_ROWS[8:], ISSUE_12_RHS[8:]
 
     def stacked(partner: Callable[[FloatArray], FloatArray], zero_width: bool = False) -> tuple[FloatArray, FloatArray]:

@@ -35,7 +35,11 @@ def _pd_lyapunov(kp: float, kd: float) -> FloatArray:
 
 
 def _largest_eigenvalue_2x2(p: FloatArray) -> float:
-    r"""Largest eigenvalue :math:`(p_{11} + p_{22} + \sqrt{(p_{11} - p_{22})^2 + 4 p_{12}^2}) / 2` of a symmetric 2x2 matrix."""
+    r"""Largest eigenvalue of a symmetric 2x2 matrix.
+
+    :math:`\lambda_{max} = (p_{11} + p_{22} + \sqrt{(p_{11} - p_{22})^2 + 4 p_{12}^2}) / 2`,
+    with IEEE operations and a correctly rounded square root only.
+    """
     p11, p12, p22 = float(p[0, 0]), float(p[0, 1]), float(p[1, 1])
     return 0.5 * (p11 + p22 + math.sqrt((p11 - p22) * (p11 - p22) + 4.0 * p12 * p12))
 
