@@ -221,14 +221,21 @@ class EllipseBarrier(Barrier):
         dy = y - self._cy
         return np.subtract(self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy, 1.0, out=out)
 
-    def value_at(self, x: float, y: float) -> float:
+    def coefficients(self, indices: Iterable[int]) -> list[tuple[float, float, float, float, float]]:
+        """The scalar coefficients of some barriers, for :meth:`value_at`."""
+        return [self._coeffs[k] for k in indices]
+
+    def value_at(
+        self, x: float, y: float, coeffs: Sequence[tuple[float, float, float, float, float]] | None = None
+    ) -> float:
         """Smallest barrier value at one point, in plain Python floats.
 
         Evaluates exactly the expression of :meth:`compute_barrier`, in the
         same order, so the result is bit-identical to the batched minimum.
+        ``coeffs`` (from :meth:`coefficients`) restricts it to some barriers.
         """
         best = float("inf")
-        for cx, cy, e11, e12x2, e22 in self._coeffs:
+        for cx, cy, e11, e12x2, e22 in self._coeffs if coeffs is None else coeffs:
             dx = x - cx
             dy = y - cy
             h = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0

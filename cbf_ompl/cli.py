@@ -307,16 +307,21 @@ def _scenes_run(args: argparse.Namespace) -> int:
     del args
     from cbf_ompl.scene import builtin_scene_names, load_scene
 
-    rows: list[tuple[str, str, str, str]] = []
+    rows: list[tuple[str, ...]] = []
     for name in builtin_scene_names():
         scene = load_scene(name)
         (x_lo, x_hi), (y_lo, y_hi) = (tuple(float(v) for v in row) for row in scene.bounds)
         count = len(scene.obstacles)
         noun = "obstacle" if count == 1 else "obstacles"
-        rows.append((name, f"{count:>3} {noun}", f"x [{x_lo:g}, {x_hi:g}]", f"y [{y_lo:g}, {y_hi:g}]"))
-    widths = [max((len(row[i]) for row in rows), default=0) for i in range(3)]
+        grid, free = scene.map, scene.map_free_space()
+        what = ""
+        if grid is not None and free is not None:
+            rows_, cols = grid.shape
+            what = f"map {cols} x {rows_} cells at {grid.resolution:g} m, {len(free.cover)} cover circles"
+        rows.append((name, f"{count:>3} {noun}", f"x [{x_lo:g}, {x_hi:g}]", f"y [{y_lo:g}, {y_hi:g}]", what))
+    widths = [max((len(row[i]) for row in rows), default=0) for i in range(4)]
     for row in rows:
-        print("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[3])
+        print(("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[4]).rstrip())
     return EXIT_OK
 
 

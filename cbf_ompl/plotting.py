@@ -58,6 +58,25 @@ def new_figure(width: float = 7.0, height: float = 7.0) -> Any:
     return fig
 
 
+def _draw_map(ax: Any, scene: Scene) -> None:
+    """A map scene's grid (free white, occupied black, unknown grey) under its inflated cover."""
+    grid, free = scene.map, scene.map_free_space()
+    if grid is None or free is None:
+        return
+    from matplotlib.collections import PatchCollection
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Circle
+
+    (x0, x1), (y0, y1) = grid.extent
+    # Cell classes FREE, OCCUPIED, UNKNOWN (cbf_ompl.gridmap) -> colours.
+    cmap = ListedColormap(["white", "black", "0.6"])
+    ax.imshow(grid.cells, origin="lower", extent=(x0, x1, y0, y1), cmap=cmap, vmin=0, vmax=2,
+              interpolation="nearest", zorder=0)
+    r = scene.robot_radius
+    circles = [Circle((float(c[0]), float(c[1])), float(r0 + r)) for c, r0 in zip(free.cover.centers, free.cover.radii)]
+    ax.add_collection(PatchCollection(circles, facecolor="tab:red", edgecolor="none", alpha=0.12, zorder=0.5))
+
+
 def draw_scene(ax: Any, scene: Scene) -> None:
     """Bounds, inflated and bare obstacles, start and goal disc."""
     from matplotlib.patches import Circle, Ellipse, Rectangle
@@ -65,6 +84,7 @@ def draw_scene(ax: Any, scene: Scene) -> None:
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     ax.add_patch(Rectangle((x_lo, y_lo), x_hi - x_lo, y_hi - y_lo, fill=False, edgecolor="black", linewidth=1.2))
     r = scene.robot_radius
+    _draw_map(ax, scene)
     for ob in scene.obstacles:
         a, b = ob.semi_axes
         ax.add_patch(

@@ -46,8 +46,10 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cbf_ompl import mapscene
 from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from cbf_ompl.exceptions import ParameterError, SceneError
+from cbf_ompl.gridmap import GridMap
 
 __all__ = [
     "Obstacle",
@@ -64,8 +66,9 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 _KINDS = ("circle", "ellipse")
-_TOP_REQUIRED = ("bounds", "start", "goal", "goal_radius")
-_TOP_OPTIONAL = ("name", "obstacles", "robot_radius")
+_TOP_REQUIRED = ("start", "goal", "goal_radius")
+# bounds is required unless a map gives the default (the map's extent).
+_TOP_OPTIONAL = ("bounds", "map", "name", "obstacles", "robot_radius", "unknown")
 _OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # kind -> (required keys, optional keys)
     "circle": (("kind", "center", "radius"), ()),
@@ -298,6 +301,11 @@ class Scene:
         Positive radius of the (closed) goal disc.
     name
         Human-readable name; files default it to their stem.
+    map
+        An occupancy grid (:class:`~cbf_ompl.gridmap.GridMap`) whose blocked
+        cells are obstacles too: its cover's circles follow the obstacles in
+        :meth:`obstacle_barrier`, and :meth:`is_free` also requires the robot
+        disc to touch no blocked cell (see :mod:`cbf_ompl.mapscene`).
 
     Raises
     ------
@@ -317,8 +325,10 @@ class Scene:
     goal: tuple[float, float]
     goal_radius: float
     name: str = ""
+    map: GridMap | None = None
     # Derived from the fields above in __post_init__; kept out of eq, hash
     # and repr.
+    _map_free: mapscene.MapFreeSpace | None = dataclasses.field(init=False, repr=False, compare=False)
     _obstacle_barrier: EllipseBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _bounds_barrier: HalfPlaneBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _barriers: BarrierSet = dataclasses.field(init=False, repr=False, compare=False)
@@ -373,6 +383,10 @@ class Scene:
         set_(self, "start", start)
         set_(self, "goal", (goal[0], goal[1]))
         set_(self, "goal_radius", goal_radius)
+        if self.map is not None and not isinstance(self.map, GridMap):
+            raise SceneError("map", self.map, f"expected a GridMap, got {type(self.map).__name__}")
+        map_free = None if self.map is None else mapscene.MapFreeSpace(self.map, robot_radius, self.bounds)
+        set_(self, "_map_free", map_free)
         obstacle_barrier = self._build_obstacle_barrier()
         bounds_barrier = HalfPlaneBarrier.from_box(self.bounds)
         set_(self, "_obstacle_barrier", obstacle_barrier)
@@ -384,6 +398,12 @@ class Scene:
         centers = np.array([ob.center for ob in self.obstacles], dtype=float).reshape(-1, 2)
         semi = np.array([ob.semi_axes for ob in self.obstacles], dtype=float).reshape(-1, 2) + r
         angles = np.radians(np.array([ob.angle_deg for ob in self.obstacles], dtype=float))
+        if self._map_free is not None:
+            # The cover's circles, inflated like every obstacle, after the obstacles.
+            cover = self._map_free.cover
+            centers = np.vstack([centers, cover.centers])
+            semi = np.vstack([semi, np.repeat(cover.radii[:, None] + r, 2, axis=1)])
+            angles = np.concatenate([angles, np.zeros(len(cover))])
         return EllipseBarrier(centers, semi, angles)
 
     # ---------------------------------------------------------------- I/O
@@ -415,8 +435,12 @@ class Scene:
                 raise SceneError("obstacles", raw_obstacles, "expected an array of obstacle tables")
             obstacles = tuple(Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
             default_name = Path(src).stem if src is not None else ""
+            grid = mapscene.map_from_keys(data, src)
+            if "bounds" not in data and grid is None:
+                raise SceneError("bounds", None, "missing required key (or give a map, whose extent is the default)")
             return cls(
-                bounds=data["bounds"],
+                bounds=data["bounds"] if "bounds" in data else grid.extent,  # type: ignore[union-attr]
+                map=grid,
                 obstacles=obstacles,
                 robot_radius=data.get("robot_radius", 0.0),
                 start=data["start"],
@@ -486,6 +510,7 @@ class Scene:
             "goal": list(self.goal),
             "goal_radius": self.goal_radius,
             "obstacles": [ob.to_dict() for ob in self.obstacles],
+            **mapscene.map_keys(self.map),
         }
 
     def to_json(self) -> str:
@@ -502,6 +527,7 @@ class Scene:
             f"goal = {_toml_list(self.goal)}",
             f"goal_radius = {_toml_float(self.goal_radius)}",
         ]
+        lines += [f"{key} = {_toml_str(value)}" for key, value in mapscene.map_keys(self.map).items()]
         for ob in self.obstacles:
             lines.append("")
             lines.append("[[obstacles]]")
@@ -554,8 +580,16 @@ class Scene:
         return (self.start[0], self.start[1])
 
     def is_free(self, points: ArrayLike) -> BoolArray:
-        """Whether each point (``(N, 2)`` or ``(2,)``) is free, shape ``(N,)``."""
-        return self.barriers().is_safe(points)
+        """Whether each point (``(N, 2)`` or ``(2,)``) is free, shape ``(N,)``.
+
+        On a map scene a free point is also clear of the grid itself (the
+        robot disc touches no blocked cell), which the barriers imply only
+        for points reachable from a clear start.
+        """
+        free = self.barriers().is_safe(points)
+        if self._map_free is not None:
+            free &= self._map_free.points_clear(points)
+        return free
 
     def segment_free(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
         """Whether each whole straight segment ``p0[i] -> p1[i]`` is free, shape ``(N,)``.
@@ -572,7 +606,15 @@ class Scene:
         (x_lo, x_hi), (y_lo, y_hi) = self.bounds
         # The bounds test comes first: it also rejects NaN, for which the
         # ellipse minimum would stay at +inf.
-        return x_lo <= x <= x_hi and y_lo <= y <= y_hi and self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
+        if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+            return False
+        if self._map_free is not None:
+            return self._map_free.is_free_xy(self._obstacle_barrier, x, y)
+        return self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
+
+    def map_free_space(self) -> mapscene.MapFreeSpace | None:
+        """The map's cover, index and grid tests (``None`` without a map)."""
+        return self._map_free
 
     def min_barrier(self, points: ArrayLike) -> FloatArray:
         """Smallest barrier value (obstacles and bounds) at each point, shape ``(N,)``."""
@@ -648,6 +690,8 @@ class Scene:
         if not self._in_bounds(start):
             reason = f"position {list(start)} is outside the bounds {_plain(self.bounds)}"
             raise SceneError("start", list(self.start), reason)
+        if self._map_free is not None:
+            self._map_free.check_point("start", list(self.start), start, len(self.obstacles), self._obstacle_barrier)
         k = self._blocking_obstacle(start)
         if k is not None:
             reason = f"position {list(start)} is inside obstacles[{k}] ({self.obstacles[k].kind})"
@@ -660,6 +704,8 @@ class Scene:
         if not self.is_free(self._goal_probe()).any():
             reason = f"the goal disc of radius {self.goal_radius} has no free point"
             raise SceneError("goal", list(goal), reason)
+        if self._map_free is not None:
+            self._map_free.check_point("goal", list(goal), goal, len(self.obstacles), self._obstacle_barrier)
         k = self._blocking_obstacle(goal)
         if k is not None:
             raise SceneError("goal", list(goal), f"is inside obstacles[{k}] ({self.obstacles[k].kind})")

@@ -319,7 +319,17 @@ class ExactMotionValidator(ob.MotionValidator):
             (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
             for c, E in zip(bar.centers, bar.E)
         ]
+        # On a map scene only the barriers near the segment are evaluated
+        # (the cover index proves the others exceed the strict floor there).
+        self._map = scene.map_free_space()
+        self._n_obstacles = len(scene.obstacles)
         self._log = _OnceLogger()
+
+    def _coeffs_near(self, x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float, float, float, float]]:
+        if self._map is None:
+            return self._coeffs
+        box = (min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1))
+        return [self._coeffs[k] for k in self._map.barrier_indices_near(self._n_obstacles, box)]
 
     def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
         """Whether the segment ``(x0, y0) -> (x1, y1)`` is free (exact)."""
@@ -334,7 +344,7 @@ class ExactMotionValidator(ob.MotionValidator):
             return False
         dx = x1 - x0
         dy = y1 - y0
-        for cx, cy, e11, e12, e22 in self._coeffs:
+        for cx, cy, e11, e12, e22 in self._coeffs_near(x0, y0, x1, y1):
             rx = x0 - cx
             ry = y0 - cy
             # h(s) = quad s^2 + 2 lin s + h(0) along the segment.

@@ -14,6 +14,17 @@ metres, ends included. Where the path carries controls (the inputs held
 between consecutive states, as in an ``oc.PathControl``), each is checked
 against the robot's input box ``robot.input_low <= w <= robot.input_high``
 (within :data:`INPUT_TOLERANCE`).
+
+On a map scene (``scene.map`` set) the path is also checked against the raw
+grid, not against the barriers that cover it: a state is unsafe when the
+robot disc of radius :math:`r_r` around its reference point meets a blocked
+(occupied, or unknown unless ``unknown = "free"``) closed cell, a segment
+when the disc swept along it does. Both tests are exact distances from a
+point or a segment to the cells' squares
+(:meth:`~cbf_ompl.gridmap.GridMap.points_distance`,
+:meth:`~cbf_ompl.gridmap.GridMap.segment_clearance`), not samples. Grid
+clearances farther than :data:`GRID_REACH` beyond the robot radius are not
+measured (they count as infinite in ``min_clearance``).
 """
 
 from __future__ import annotations
@@ -29,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from .exceptions import ParameterError
 
 __all__ = [
+    "GRID_REACH",
     "INPUT_TOLERANCE",
     "SEGMENT_RESOLUTION",
     "VerifyReport",
@@ -42,6 +54,8 @@ SEGMENT_RESOLUTION = 1e-3
 #: Allowed excess of an input over its bound, relative to ``max(1, |bound|)``
 #: (QP solvers meet bounds to about 1e-12).
 INPUT_TOLERANCE = 1e-9
+#: How far beyond the robot radius grid clearances are measured [m].
+GRID_REACH = 0.5
 # Points checked per batch, to bound memory on long paths with many obstacles.
 _BATCH = 200_000
 
@@ -147,6 +161,19 @@ def _unsafe_inputs(controls: ArrayLike, robot: Any, n_segments: int) -> tuple[in
     return int(np.count_nonzero(~ok.all(axis=1))), len(w)
 
 
+def _grid_check(xy: NDArray[np.float64], grid: Any, radius: float) -> tuple[int, list[int], float]:
+    """Unsafe states, unsafe segment indices and smallest clearance against the raw grid."""
+    reach = radius + GRID_REACH
+    finite = np.isfinite(xy).all(axis=1)
+    dist = np.full(len(xy), -np.inf)
+    dist[finite] = grid.points_distance(xy[finite], reach)
+    state_clear = dist - radius
+    bad_states = int(np.count_nonzero(~(state_clear > 0.0)))
+    seg_clear = [grid.segment_clearance(xy[i], xy[i + 1], reach) + (reach - radius) for i in range(len(xy) - 1)]
+    bad_segments = [i for i, c in enumerate(seg_clear) if not c > 0.0]
+    return bad_states, bad_segments, float(min([*state_clear.tolist(), *seg_clear]))
+
+
 def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: ArrayLike | None = None) -> VerifyReport:
     """Check every state and every segment of a path against the scene.
 
@@ -201,6 +228,12 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: Arra
             unsafe_seg.update((seg[bad] + lo).tolist())
         if len(clear):
             min_clear = min(min_clear, float(clear.min()))
+    grid = getattr(scene, "map", None)
+    if grid is not None:
+        bad_states, bad_segments, grid_clear = _grid_check(xy, grid, float(scene.robot_radius))
+        unsafe_states += bad_states
+        unsafe_seg.update(bad_segments)
+        min_clear = min(min_clear, grid_clear)
     report = VerifyReport(unsafe_states, len(unsafe_seg), min_clear, len(xy), n_seg, unsafe_inputs, n_inputs)
     if not report.safe:
         log.warning(

@@ -1,0 +1,527 @@
+r"""ROS ``map_server`` occupancy grids: the map YAML, the image, the cells.
+
+A map is a YAML file in the flat ``key: value`` form of ROS ``map_server``::
+
+    image: office.pgm          # PGM or PNG, relative to the YAML file
+    resolution: 0.05           # cell side s [m]
+    origin: [-1.0, -1.0, 0.0]  # x, y of the lower-left corner of the image; yaw must be 0
+    negate: 0
+    occupied_thresh: 0.65
+    free_thresh: 0.196
+    mode: trinary              # trinary, scale or raw
+
+Each pixel becomes one cell (``map_server``'s rules): with the colour mean
+:math:`c \in [0, 255]` (alpha excluded) and :math:`c \leftarrow 255 - c` when
+``negate``, the occupancy is :math:`p = (255 - c)/255`; a cell is occupied
+when :math:`p >` ``occupied_thresh``, free when :math:`p <` ``free_thresh``,
+and otherwise unknown (``trinary``) or occupied (``scale``: an in-between
+probability is not free; a transparent pixel is unknown). In ``raw`` mode the
+value :math:`c` itself is the cell: 0 free, 255 unknown, anything else
+occupied.
+
+Cell geometry: image column :math:`i` and row :math:`j` counted from the
+*bottom* is the closed square
+:math:`[o_x + i s, o_x + (i+1) s] \times [o_y + j s, o_y + (j+1) s]`.
+A cell is *blocked* when it is occupied, or unknown and the scene does not
+say ``unknown = "free"``. A robot disc of radius :math:`r` at :math:`p`
+touches the grid when some blocked closed square lies within distance
+:math:`r` of :math:`p`; :meth:`GridMap.points_clear` decides that exactly
+(up to the rounding of the cell edges), and :mod:`cbf_ompl.gridcover` builds
+barriers whose unsafe sets contain every such :math:`p`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import SceneError
+
+__all__ = [
+    "FREE",
+    "MAP_MODES",
+    "OCCUPIED",
+    "UNKNOWN",
+    "UNKNOWN_POLICIES",
+    "GridMap",
+    "box_distance",
+    "load_map",
+    "parse_map_yaml",
+    "segment_box_distance",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Cell classes of :attr:`GridMap.cells`.
+FREE, OCCUPIED, UNKNOWN = 0, 1, 2
+MAP_MODES = ("trinary", "scale", "raw")
+#: Values of the scene key ``unknown``.
+UNKNOWN_POLICIES = ("occupied", "free")
+
+_REQUIRED = ("image", "resolution", "origin")
+_DEFAULTS: dict[str, Any] = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196, "mode": "trinary"}
+_KEY = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*)$")
+_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+# Relative slack of the sure-free kernel: offsets whose gap is within it of r
+# count as near, so a rounding error in a cell index cannot make a point look
+# sure-free.
+_GAP_SLACK = 1e-9
+
+
+# ------------------------------------------------------------------ YAML
+
+
+def _scalar(text: str, field: str) -> Any:
+    """One flat YAML scalar: quoted string, number, boolean or bare string."""
+    if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
+        return text[1:-1]
+    if _NUMBER.match(text):
+        return float(text) if any(ch in text for ch in ".eE") else int(text)
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if text[:1] in "[]{}&*!|>%@`":
+        raise SceneError(field, text, "not a flat map_server value (expected a number, a string or a [list])")
+    return text
+
+
+def _strip_comment(text: str) -> str:
+    if text[:1] in "'\"":
+        close = text.find(text[0], 1)
+        if close > 0:
+            rest = text[close + 1 :].lstrip()
+            if rest and not rest.startswith("#"):
+                raise SceneError("yaml", text, "unexpected text after a quoted string")
+            return text[: close + 1]
+    hash_at = text.find(" #")
+    if text.startswith("#"):
+        return ""
+    return (text[:hash_at] if hash_at >= 0 else text).strip()
+
+
+def parse_map_yaml(text: str) -> dict[str, Any]:
+    """Parse the flat ``key: value`` YAML of a ``map_server`` map.
+
+    Values are numbers, booleans, strings (bare or quoted) and flat lists of
+    those in brackets; ``#`` starts a comment. Nested YAML is rejected.
+
+    Raises
+    ------
+    SceneError
+        On a line that is not ``key: value``, a repeated key or a nested value;
+        the field names the key (or ``line N``).
+    """
+    out: dict[str, Any] = {}
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#") or line in ("---", "..."):
+            continue
+        m = _KEY.match(line)
+        if m is None or raw[:1].isspace():
+            raise SceneError(f"line {number}", raw, "expected a flat 'key: value' line")
+        key, value = m.group(1), _strip_comment(m.group(2).strip())
+        if key in out:
+            raise SceneError(key, value, f"repeated key (line {number})")
+        if value.startswith("[") and value.endswith("]"):
+            inner = value[1:-1].strip()
+            out[key] = [_scalar(v.strip(), key) for v in inner.split(",")] if inner else []
+        elif value == "":
+            raise SceneError(key, None, f"missing value (line {number})")
+        else:
+            out[key] = _scalar(value, key)
+    return out
+
+
+# ------------------------------------------------------------------ fields
+
+
+def _real(data: dict[str, Any], key: str) -> float:
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SceneError(key, value, "expected a finite number")
+    return float(value)
+
+
+def _fields(data: dict[str, Any]) -> dict[str, Any]:
+    """Validated map fields: resolution, origin, negate, thresholds, mode."""
+    allowed = set(_REQUIRED) | set(_DEFAULTS)
+    for key in data:
+        if key not in allowed:
+            raise SceneError(key, data[key], f"unknown map key; allowed keys are {sorted(allowed)}")
+    for key in _REQUIRED:
+        if key not in data:
+            raise SceneError(key, None, "missing required map key")
+    merged = {**_DEFAULTS, **data}
+    if not isinstance(merged["image"], str) or not merged["image"]:
+        raise SceneError("image", merged["image"], "expected the image file name")
+    resolution = _real(merged, "resolution")
+    if resolution <= 0.0:
+        raise SceneError("resolution", resolution, "must be positive (metres per cell)")
+    origin = merged["origin"]
+    if not isinstance(origin, list) or len(origin) not in (2, 3):
+        raise SceneError("origin", origin, "expected [x, y, yaw]")
+    for i, v in enumerate(origin):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SceneError(f"origin[{i}]", v, "expected a finite number")
+    if len(origin) == 3 and origin[2] != 0:
+        raise SceneError("origin[2]", origin[2], "a rotated map (non-zero yaw) is not supported; rotate the image")
+    negate = merged["negate"]
+    if negate not in (0, 1) or isinstance(negate, float):
+        raise SceneError("negate", negate, "expected 0 or 1")
+    occ, free = _real(merged, "occupied_thresh"), _real(merged, "free_thresh")
+    for key, value in (("occupied_thresh", occ), ("free_thresh", free)):
+        if not 0.0 <= value <= 1.0:
+            raise SceneError(key, value, "must lie in [0, 1]")
+    if not free < occ:
+        raise SceneError("free_thresh", free, f"thresholds out of order: must be below occupied_thresh = {occ}")
+    mode = merged["mode"]
+    if mode not in MAP_MODES:
+        raise SceneError("mode", mode, f"unknown mode; expected one of {list(MAP_MODES)}")
+    return {
+        "image": merged["image"],
+        "resolution": resolution,
+        "origin": (float(origin[0]), float(origin[1])),
+        "negate": bool(negate),
+        "occupied_thresh": occ,
+        "free_thresh": free,
+        "mode": mode,
+    }
+
+
+# ------------------------------------------------------------------ image
+
+
+def _read_pixels(path: Path) -> tuple[FloatArray, BoolArray]:
+    """Colour mean (alpha excluded) and opacity of each pixel, image row 0 on top."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            im.load()
+            if im.mode == "P":
+                im = im.convert("RGBA")
+            elif im.mode == "1":
+                im = im.convert("L")
+            if im.mode not in ("L", "LA", "RGB", "RGBA"):
+                raise SceneError("image", str(path), f"unsupported image mode {im.mode!r}; use 8-bit grey or RGB(A)")
+            pixels = np.asarray(im, dtype=np.float64)
+            has_alpha = im.mode in ("LA", "RGBA")
+    except FileNotFoundError:
+        raise SceneError("image", str(path), "no such file") from None
+    except (UnidentifiedImageError, OSError, ValueError) as e:
+        raise SceneError("image", str(path), f"cannot read image: {e}") from e
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    colour = pixels[:, :, :-1] if has_alpha else pixels
+    opaque = pixels[:, :, -1] >= 255.0 if has_alpha else np.ones(pixels.shape[:2], dtype=bool)
+    if pixels.shape[0] == 0 or pixels.shape[1] == 0:
+        raise SceneError("image", str(path), "the image has no pixels")
+    return colour.mean(axis=2), opaque
+
+
+def classify(mean: FloatArray, opaque: BoolArray, fields: dict[str, Any]) -> NDArray[np.uint8]:
+    """Cell classes (FREE, OCCUPIED, UNKNOWN) of the pixels by ``map_server``'s rules."""
+    c = 255.0 - mean if fields["negate"] else mean
+    cells = np.full(c.shape, OCCUPIED, dtype=np.uint8)
+    if fields["mode"] == "raw":
+        cells[c == 0.0] = FREE
+        cells[c == 255.0] = UNKNOWN
+        return cells
+    p = (255.0 - c) / 255.0
+    cells[p < fields["free_thresh"]] = FREE
+    between = (p <= fields["occupied_thresh"]) & (p >= fields["free_thresh"])
+    if fields["mode"] == "trinary":
+        cells[between] = UNKNOWN
+    else:
+        # scale: an in-between probability stays occupied (it is not free);
+        # map_server marks a transparent in-between pixel unknown.
+        cells[between & ~opaque] = UNKNOWN
+    return cells
+
+
+# ------------------------------------------------------------------ grid
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GridMap:
+    """An occupancy grid: cell classes, resolution and origin.
+
+    Parameters
+    ----------
+    cells
+        ``(rows, cols)`` array of FREE, OCCUPIED, UNKNOWN; row 0 is the
+        lowest ``y`` (the image's bottom row).
+    resolution
+        Cell side :math:`s` [m], positive.
+    origin
+        ``(x, y)`` of the lower-left corner of cell ``(0, 0)``.
+    unknown
+        ``"occupied"`` (default) or ``"free"``: what unknown cells are.
+    source
+        The map YAML file, if any (written back by :meth:`Scene.to_dict`).
+    """
+
+    cells: NDArray[np.uint8]
+    resolution: float
+    origin: tuple[float, float]
+    unknown: str = "occupied"
+    source: str = ""
+    blocked: BoolArray = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        cells = np.ascontiguousarray(self.cells, dtype=np.uint8)
+        if cells.ndim != 2 or cells.size == 0:
+            raise SceneError("map", list(cells.shape), "expected a non-empty 2-D grid of cells")
+        if self.unknown not in UNKNOWN_POLICIES:
+            raise SceneError("unknown", self.unknown, f"expected one of {list(UNKNOWN_POLICIES)}")
+        if not (math.isfinite(self.resolution) and self.resolution > 0.0):
+            raise SceneError("resolution", self.resolution, "must be positive (metres per cell)")
+        blocked = (cells == OCCUPIED) | ((cells == UNKNOWN) & (self.unknown == "occupied"))
+        cells.setflags(write=False)
+        blocked.setflags(write=False)
+        object.__setattr__(self, "cells", cells)
+        object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
+        object.__setattr__(self, "blocked", blocked)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(rows, cols)``."""
+        return (int(self.cells.shape[0]), int(self.cells.shape[1]))
+
+    @property
+    def extent(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """``((x_lo, x_hi), (y_lo, y_hi))`` of the whole grid."""
+        rows, cols = self.shape
+        ox, oy = self.origin
+        s = self.resolution
+        return ((ox, ox + cols * s), (oy, oy + rows * s))
+
+    def cell_edges(self, axis: int, lo: int, hi: int) -> FloatArray:
+        """Edges ``o + k s`` for ``k = lo .. hi`` along ``axis`` (0: x, 1: y).
+
+        Every geometric test in the package computes cell edges through this
+        one expression, so they all agree on the cells.
+        """
+        return self.origin[axis] + np.arange(lo, hi + 1, dtype=np.float64) * self.resolution
+
+    def cell_of(self, x: FloatArray, y: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Column and row of the cells containing the points (may lie outside the grid)."""
+        s = self.resolution
+        col = np.floor((np.asarray(x, dtype=float) - self.origin[0]) / s).astype(np.int64)
+        row = np.floor((np.asarray(y, dtype=float) - self.origin[1]) / s).astype(np.int64)
+        return col, row
+
+    def near_offsets(self, radius: float) -> list[tuple[int, int]]:
+        """Offsets ``(drow, dcol)`` of the cells whose squares come within ``radius`` of a cell.
+
+        The gap between two closed cells ``di, dj`` apart is
+        :math:`s\\,\\mathrm{hypot}(\\max(|di|-1, 0), \\max(|dj|-1, 0))`.
+        """
+        s = self.resolution
+        k = int(math.ceil(radius / s)) + 1
+        out = []
+        for di in range(-k, k + 1):
+            for dj in range(-k, k + 1):
+                gap = s * math.hypot(max(abs(di) - 1, 0), max(abs(dj) - 1, 0))
+                if gap <= radius * (1.0 + _GAP_SLACK) + _GAP_SLACK * s:
+                    out.append((di, dj))
+        return out
+
+    def dilate(self, mask: BoolArray, radius: float) -> BoolArray:
+        """Cells within ``radius`` of a ``mask`` cell (gap between the closed squares)."""
+        rows, cols = mask.shape
+        out = np.zeros_like(mask)
+        by_row: dict[int, int] = {}
+        for di, dj in self.near_offsets(radius):
+            by_row[di] = max(by_row.get(di, 0), abs(dj))
+        # Horizontal running OR of each width once, then vertical shifts.
+        cum = np.zeros((rows, cols + 1), dtype=np.int32)
+        np.cumsum(mask, axis=1, out=cum[:, 1:])
+        widened: dict[int, BoolArray] = {}
+        for w in set(by_row.values()):
+            lo = np.clip(np.arange(cols) - w, 0, cols)
+            hi = np.clip(np.arange(cols) + w + 1, 0, cols)
+            widened[w] = (cum[:, hi] - cum[:, lo]) > 0
+        for di, w in by_row.items():
+            src = widened[w]
+            if di >= 0:
+                out[di:, :] |= src[: rows - di, :]
+            else:
+                out[:di, :] |= src[-di:, :]
+        return out
+
+    def points_clear(self, points: ArrayLike, radius: float, sure_free: BoolArray | None = None) -> BoolArray:
+        """Whether no blocked cell lies within ``radius`` of each point, shape ``(N,)``.
+
+        Exact disc-versus-square test (:func:`box_distance` > ``radius`` for
+        every blocked cell); points outside the grid see only the cells of the
+        grid; a non-finite point is not clear. ``sure_free``
+        (``~dilate(blocked, radius)``) skips the test where no blocked cell is near.
+        """
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.isfinite(pts).all(axis=1)
+        todo = out.copy()
+        if sure_free is not None:
+            rows, cols = self.shape
+            col, row = self.cell_of(np.where(out, pts[:, 0], self.origin[0]), np.where(out, pts[:, 1], self.origin[1]))
+            inside = (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+            todo &= ~(inside & sure_free[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)])
+        if len(pts) == 1 and todo[0]:
+            out[0] = self.point_clear(float(pts[0, 0]), float(pts[0, 1]), radius)
+        elif todo.any():
+            out[todo] = self.points_distance(pts[todo], radius) > radius
+        return out
+
+    def points_distance(self, points: ArrayLike, radius: float, mask: BoolArray | None = None) -> FloatArray:
+        """Exact distance from each finite point to the nearest ``mask`` cell (default: blocked).
+
+        ``inf`` where no such cell lies within ``radius``. Vectorised over the
+        points, looping over the cell offsets of :meth:`near_offsets`.
+        """
+        mask = self.blocked if mask is None else mask
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        rows, cols = self.shape
+        col, row = self.cell_of(pts[:, 0], pts[:, 1])
+        best = np.full(len(pts), np.inf)
+        s = self.resolution
+        ox, oy = self.origin
+        for di, dj in self.near_offsets(radius):
+            r_, c_ = row + di, col + dj
+            ok = (r_ >= 0) & (r_ < rows) & (c_ >= 0) & (c_ < cols)
+            ok[ok] = mask[r_[ok], c_[ok]]
+            if not ok.any():
+                continue
+            ck, rk = c_[ok].astype(np.float64), r_[ok].astype(np.float64)
+            d = box_distance(pts[ok, 0], pts[ok, 1], ox + ck * s, ox + (ck + 1.0) * s, oy + rk * s, oy + (rk + 1.0) * s)
+            best[ok] = np.minimum(best[ok], d)
+        return best
+
+    def _window(self, x_lo: float, x_hi: float, y_lo: float, y_hi: float) -> tuple[int, int, int, int] | None:
+        """Index range (c0, c1, r0, r1), ends exclusive, of the cells meeting a box; padded by one."""
+        rows, cols = self.shape
+        (c0, c1), (r0, r1) = self.cell_of(np.array([x_lo, x_hi]), np.array([y_lo, y_hi]))
+        c0, r0 = max(int(c0) - 1, 0), max(int(r0) - 1, 0)
+        c1, r1 = min(int(c1) + 2, cols), min(int(r1) + 2, rows)
+        if c0 >= c1 or r0 >= r1:
+            return None
+        return c0, c1, r0, r1
+
+    def point_clear(self, x: float, y: float, radius: float) -> bool:
+        """Scalar :meth:`points_clear` of one finite point (a window of cells, no ``sure_free``)."""
+        win = self._window(x - radius, x + radius, y - radius, y + radius)
+        if win is None:
+            return True
+        c0, c1, r0, r1 = win
+        rr, cc = np.nonzero(self.blocked[r0:r1, c0:c1])
+        if rr.size == 0:
+            return True
+        xe, ye = self.cell_edges(0, c0, c1), self.cell_edges(1, r0, r1)
+        d = box_distance(np.float64(x), np.float64(y), xe[cc], xe[cc + 1], ye[rr], ye[rr + 1])
+        return not bool((d <= radius).any())
+
+    def segment_clearance(self, p0: ArrayLike, p1: ArrayLike, radius: float) -> float:
+        """Smallest distance from the segment to a blocked cell, minus ``radius``.
+
+        Positive: the disc of ``radius`` swept along the segment touches no
+        blocked cell. ``inf`` when no blocked cell lies near the segment.
+        """
+        a = np.asarray(p0, dtype=float)
+        b = np.asarray(p1, dtype=float)
+        if not (np.isfinite(a).all() and np.isfinite(b).all()):
+            return -math.inf
+        pad = radius + self.resolution
+        win = self._window(min(a[0], b[0]) - pad, max(a[0], b[0]) + pad, min(a[1], b[1]) - pad, max(a[1], b[1]) + pad)
+        if win is None:
+            return math.inf
+        c0, c1, r0, r1 = win
+        rr, cc = np.nonzero(self.blocked[r0:r1, c0:c1])
+        if rr.size == 0:
+            return math.inf
+        xe, ye = self.cell_edges(0, c0, c1), self.cell_edges(1, r0, r1)
+        boxes = np.stack([xe[cc], xe[cc + 1], ye[rr], ye[rr + 1]], axis=1)
+        return float(segment_box_distance(a, b, boxes).min()) - radius
+
+
+def box_distance(px: Any, py: Any, x0: Any, x1: Any, y0: Any, y1: Any) -> Any:
+    """Euclidean distance from points to closed boxes ``[x0, x1] x [y0, y1]`` (broadcast).
+
+    :math:`\mathrm{hypot}(\max(x_0 - p_x, 0, p_x - x_1), \max(y_0 - p_y, 0, p_y - y_1))`,
+    zero inside. The one point-to-cell distance of the package.
+    """
+    dx = np.maximum(np.maximum(x0 - px, 0.0), px - x1)
+    dy = np.maximum(np.maximum(y0 - py, 0.0), py - y1)
+    return np.hypot(dx, dy)
+
+
+def segment_box_distance(p0: FloatArray, p1: FloatArray, boxes: FloatArray) -> FloatArray:
+    """Euclidean distance from the segment ``p0 -> p1`` to each closed box, shape ``(K,)``.
+
+    ``boxes`` rows are ``(x0, x1, y0, y1)``. Zero when the segment meets the
+    box (slab test); otherwise the distance between two disjoint convex
+    polygons is attained at a vertex of one of them, so it is the smallest of
+    the end points' distances to the box and the corners' distances to the
+    segment.
+    """
+    x0, x1, y0, y1 = boxes.T
+    d = p1 - p0
+    t_lo = np.zeros(len(boxes))
+    t_hi = np.ones(len(boxes))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
+            if d[axis] == 0.0:
+                outside = (p0[axis] < lo) | (p0[axis] > hi)
+                t_hi = np.where(outside, -1.0, t_hi)
+            else:
+                ta = (lo - p0[axis]) / d[axis]
+                tb = (hi - p0[axis]) / d[axis]
+                t_lo = np.maximum(t_lo, np.minimum(ta, tb))
+                t_hi = np.minimum(t_hi, np.maximum(ta, tb))
+    meets = t_lo <= t_hi
+
+    best = np.minimum(box_distance(p0[0], p0[1], x0, x1, y0, y1), box_distance(p1[0], p1[1], x0, x1, y0, y1))
+    dd = float(d @ d)
+    for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+        t = np.clip(((cx - p0[0]) * d[0] + (cy - p0[1]) * d[1]) / dd, 0.0, 1.0) if dd > 0.0 else 0.0
+        best = np.minimum(best, np.hypot(p0[0] + t * d[0] - cx, p0[1] + t * d[1] - cy))
+    return np.where(meets, 0.0, best)
+
+
+def load_map(path: str | os.PathLike[str], unknown: str = "occupied") -> GridMap:
+    """Read a ``map_server`` YAML file and its image.
+
+    Parameters
+    ----------
+    path
+        The map YAML; its ``image`` is relative to the YAML's directory.
+    unknown
+        ``"occupied"`` or ``"free"``: what unknown cells are.
+
+    Raises
+    ------
+    SceneError
+        Naming the key: a missing or unreadable file or image, an unknown or
+        missing key, a non-positive resolution, a rotated origin, thresholds
+        outside [0, 1] or out of order, an unknown mode.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError("map", str(p), "no such map file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SceneError("map", str(p), f"cannot read the map file: {e}") from e
+    try:
+        fields = _fields(parse_map_yaml(text))
+        mean, opaque = _read_pixels(p.parent / fields["image"])
+    except SceneError as e:
+        raise SceneError(f"map.{e.field}", e.value, e.reason, source=str(p)) from None
+    cells = classify(mean, opaque, fields)[::-1, :]
+    return GridMap(cells, fields["resolution"], fields["origin"], unknown=unknown, source=str(p.resolve()))
