@@ -451,7 +451,7 @@ class GridMap:
 
 
 def box_distance(px: Any, py: Any, x0: Any, x1: Any, y0: Any, y1: Any) -> Any:
-    """Euclidean distance from points to closed boxes ``[x0, x1] x [y0, y1]`` (broadcast).
+    r"""Euclidean distance from points to closed boxes ``[x0, x1] x [y0, y1]`` (broadcast).
 
     :math:`\mathrm{hypot}(\max(x_0 - p_x, 0, p_x - x_1), \max(y_0 - p_y, 0, p_y - y_1))`,
     zero inside. The one point-to-cell distance of the package.
