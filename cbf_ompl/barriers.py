@@ -207,19 +207,26 @@ class EllipseBarrier(Barrier):
     def num_barriers(self) -> int:
         return len(self.centers)
 
-    def compute_barrier(self, p: ArrayLike) -> FloatArray:
+    def compute_barrier(self, p: ArrayLike, indices: ArrayLike | None = None) -> FloatArray:
+        """Values ``(N, K)``; with ``indices``, only those barriers' columns (same values)."""
         pts = _points(p)
-        return self._values(pts[:, 0:1], pts[:, 1:2])
+        return self._values(pts[:, 0:1], pts[:, 1:2], indices=indices)
 
-    def _values(self, x: FloatArray, y: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    def _values(
+        self, x: FloatArray, y: FloatArray, out: FloatArray | None = None, indices: ArrayLike | None = None
+    ) -> FloatArray:
         """Values at points given as ``(N, 1)`` coordinate columns, optionally into ``out``.
 
         The one expression every batched path evaluates (and :meth:`value_at`
-        mirrors), so all of them agree bit for bit.
+        mirrors), so all of them agree bit for bit; ``indices`` selects some
+        barriers (elementwise arithmetic: the same values as their columns).
         """
-        dx = x - self._cx
-        dy = y - self._cy
-        return np.subtract(self._e11 * dx * dx + self._e12x2 * dx * dy + self._e22 * dy * dy, 1.0, out=out)
+        cx, cy, e11, e12x2, e22 = self._cx, self._cy, self._e11, self._e12x2, self._e22
+        if indices is not None:
+            cx, cy, e11, e12x2, e22 = (a[indices] for a in (cx, cy, e11, e12x2, e22))
+        dx = x - cx
+        dy = y - cy
+        return np.subtract(e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy, 1.0, out=out)
 
     def coefficients(self, indices: Iterable[int]) -> list[tuple[float, float, float, float, float]]:
         """The scalar coefficients of some barriers, for :meth:`value_at`."""

@@ -291,6 +291,17 @@ class GridMap:
         object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
         object.__setattr__(self, "blocked", blocked)
 
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, GridMap):
+            return NotImplemented
+        same = (self.resolution, self.origin, self.unknown, self.source) == (
+            other.resolution, other.origin, other.unknown, other.source
+        )
+        return same and np.array_equal(self.cells, other.cells)
+
+    def __hash__(self) -> int:
+        return hash((self.shape, self.resolution, self.origin, self.unknown, self.source))
+
     @property
     def shape(self) -> tuple[int, int]:
         """``(rows, cols)``."""
@@ -335,12 +346,28 @@ class GridMap:
                     out.append((di, dj))
         return out
 
-    def dilate(self, mask: BoolArray, radius: float) -> BoolArray:
-        """Cells within ``radius`` of a ``mask`` cell (gap between the closed squares)."""
+    def inside_offsets(self, radius: float) -> list[tuple[int, int]]:
+        """Offsets ``(drow, dcol)`` of the cells ``c`` whose every point lies within ``radius`` of a cell.
+
+        The farthest point of a cell from a cell ``di, dj`` away is
+        :math:`s\,\mathrm{hypot}(di, dj)` from it; a relative 1e-9 is kept
+        in hand so that rounding cannot matter.
+        """
+        s = self.resolution
+        k = int(math.floor(radius / s))
+        return [
+            (di, dj)
+            for di in range(-k, k + 1)
+            for dj in range(-k, k + 1)
+            if s * math.hypot(di, dj) <= radius * (1.0 - _GAP_SLACK)
+        ]
+
+    def dilate(self, mask: BoolArray, radius: float, offsets: list[tuple[int, int]] | None = None) -> BoolArray:
+        """Cells within ``radius`` of a ``mask`` cell (gap between the closed squares), or at ``offsets``."""
         rows, cols = mask.shape
         out = np.zeros_like(mask)
         by_row: dict[int, int] = {}
-        for di, dj in self.near_offsets(radius):
+        for di, dj in self.near_offsets(radius) if offsets is None else offsets:
             by_row[di] = max(by_row.get(di, 0), abs(dj))
         # Horizontal running OR of each width once, then vertical shifts.
         cum = np.zeros((rows, cols + 1), dtype=np.int32)
@@ -358,27 +385,38 @@ class GridMap:
                 out[:di, :] |= src[-di:, :]
         return out
 
-    def points_clear(self, points: ArrayLike, radius: float, sure_free: BoolArray | None = None) -> BoolArray:
+    def points_clear(
+        self, points: ArrayLike, radius: float, sure: tuple[BoolArray, BoolArray] | None = None
+    ) -> BoolArray:
         """Whether no blocked cell lies within ``radius`` of each point, shape ``(N,)``.
 
         Exact disc-versus-square test (:func:`box_distance` > ``radius`` for
         every blocked cell); points outside the grid see only the cells of the
-        grid; a non-finite point is not clear. ``sure_free``
-        (``~dilate(blocked, radius)``) skips the test where no blocked cell is near.
+        grid; a non-finite point is not clear. ``sure`` = (sure free, sure
+        blocked) cell masks from :meth:`sure_masks` decide most points at once.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         out = np.isfinite(pts).all(axis=1)
         todo = out.copy()
-        if sure_free is not None:
+        if sure is not None:
             rows, cols = self.shape
             col, row = self.cell_of(np.where(out, pts[:, 0], self.origin[0]), np.where(out, pts[:, 1], self.origin[1]))
             inside = (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
-            todo &= ~(inside & sure_free[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)])
+            ri, ci = np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)
+            blocked = inside & sure[1][ri, ci]
+            out &= ~blocked
+            todo &= ~(inside & sure[0][ri, ci]) & ~blocked
         if len(pts) == 1 and todo[0]:
             out[0] = self.point_clear(float(pts[0, 0]), float(pts[0, 1]), radius)
         elif todo.any():
             out[todo] = self.points_distance(pts[todo], radius) > radius
         return out
+
+    def sure_masks(self, radius: float) -> tuple[BoolArray, BoolArray]:
+        """Cells all of whose points are clear (no blocked cell within ``radius``), and none of whose are."""
+        free = ~self.dilate(self.blocked, radius)
+        blocked = self.dilate(self.blocked, radius, self.inside_offsets(radius)) | self.blocked
+        return free, blocked
 
     def points_distance(self, points: ArrayLike, radius: float, mask: BoolArray | None = None) -> FloatArray:
         """Exact distance from each finite point to the nearest ``mask`` cell (default: blocked).
@@ -415,7 +453,7 @@ class GridMap:
         return c0, c1, r0, r1
 
     def point_clear(self, x: float, y: float, radius: float) -> bool:
-        """Scalar :meth:`points_clear` of one finite point (a window of cells, no ``sure_free``)."""
+        """Scalar :meth:`points_clear` of one finite point (a window of cells, no sure masks)."""
         win = self._window(x - radius, x + radius, y - radius, y + radius)
         if win is None:
             return True

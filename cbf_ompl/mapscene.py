@@ -98,7 +98,7 @@ class MapFreeSpace:
         self.grid = grid
         self.robot_radius = float(robot_radius)
         self.cover: GridCover = build_cover(grid, ring=self.ring)
-        self.sure_free: BoolArray = ~grid.dilate(grid.blocked, self.robot_radius)
+        self.sure: tuple[BoolArray, BoolArray] = grid.sure_masks(self.robot_radius)
         tile = max(float(self.cover.radii.max(initial=grid.resolution)), grid.resolution)
         self.index = CoverIndex(self.cover.centers, self.cover.radii + self.robot_radius, _BUCKET_TILES * tile)
         self._local: dict[tuple[int, int], list[Any]] = {}
@@ -106,7 +106,35 @@ class MapFreeSpace:
 
     def points_clear(self, points: ArrayLike) -> BoolArray:
         """Whether the robot disc at each point touches no blocked cell."""
-        return self.grid.points_clear(points, self.robot_radius, self.sure_free)
+        return self.grid.points_clear(points, self.robot_radius, self.sure)
+
+    def obstacles_safe(self, barrier: EllipseBarrier, points: ArrayLike) -> BoolArray:
+        """Whether each point is strictly outside every obstacle and cover barrier, shape ``(N,)``.
+
+        The same decision as ``barrier.compute_barrier(points) > STRICT_FLOOR``
+        for all barriers, evaluating per bucket only the barriers listed there.
+        """
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.isfinite(pts).all(axis=1)
+        n_obstacles = barrier.num_barriers - len(self.cover)
+        keys = np.floor(pts[out] / self.index.bucket).astype(np.int64)
+        where = np.flatnonzero(out)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        order = np.argsort(inverse.ravel(), kind="stable")
+        splits = np.cumsum(np.bincount(inverse.ravel(), minlength=len(uniq)))[:-1]
+        for key, group in zip(uniq, np.split(where[order], splits)):
+            near = list(range(n_obstacles)) + [n_obstacles + k for k in self.index.in_bucket((int(key[0]), int(key[1])))]
+            if near:
+                h = barrier.compute_barrier(pts[group], np.asarray(near, dtype=np.int64))
+                out[group] = (h > STRICT_FLOOR).all(axis=1)
+        return out
+
+    def segments_clear(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
+        """Whether the robot disc swept along each segment ``p0[i] -> p1[i]`` touches no blocked cell."""
+        a = np.asarray(p0, dtype=float).reshape(-1, 2)
+        b = np.asarray(p1, dtype=float).reshape(-1, 2)
+        r = self.robot_radius
+        return np.array([self.grid.segment_clearance(u, v, r) > 0.0 for u, v in zip(a, b)], dtype=bool)
 
     def barrier_indices_near(self, n_obstacles: int, box: tuple[float, float, float, float]) -> list[int]:
         """Indices into the scene's obstacle barrier that can matter in ``box`` (x_lo, x_hi, y_lo, y_hi).
@@ -137,8 +165,11 @@ class MapFreeSpace:
         col = math.floor((x - grid.origin[0]) / s)
         row = math.floor((y - grid.origin[1]) / s)
         rows, cols = grid.shape
-        if 0 <= row < rows and 0 <= col < cols and self.sure_free[row, col]:
-            return True
+        if 0 <= row < rows and 0 <= col < cols:
+            if self.sure[0][row, col]:
+                return True
+            if self.sure[1][row, col]:
+                return False
         return grid.point_clear(x, y, self.robot_radius)
 
     def check_point(

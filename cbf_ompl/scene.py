@@ -586,17 +586,26 @@ class Scene:
         robot disc touches no blocked cell), which the barriers imply only
         for points reachable from a clear start.
         """
-        free = self.barriers().is_safe(points)
-        if self._map_free is not None:
-            free &= self._map_free.points_clear(points)
+        if self._map_free is None:
+            return self.barriers().is_safe(points)
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        # As BarrierSet.is_safe, with the obstacle barriers evaluated bucket by bucket.
+        free = (self._bounds_barrier.compute_barrier(pts) >= 0.0).all(axis=1)
+        free &= self._map_free.obstacles_safe(self._obstacle_barrier, pts)
+        free &= self._map_free.points_clear(pts)
         return free
 
     def segment_free(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
         """Whether each whole straight segment ``p0[i] -> p1[i]`` is free, shape ``(N,)``.
 
-        Exact (closed form per barrier), not sampled.
+        Exact (closed form per barrier), not sampled. On a map scene the
+        robot disc swept along the segment must also touch no blocked cell
+        (:meth:`~cbf_ompl.gridmap.GridMap.segment_clearance`).
         """
-        return self.barriers().segment_is_safe(p0, p1)
+        free = self.barriers().segment_is_safe(p0, p1)
+        if self._map_free is not None:
+            free &= self._map_free.segments_clear(p0, p1)
+        return free
 
     def is_free_xy(self, x: float, y: float) -> bool:
         """Scalar :meth:`is_free`, in plain floats; agrees with it exactly.

@@ -592,6 +592,8 @@ def _independent_free(s: Scene, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def test_is_free_matches_independent_ellipse_test(tmp_path: Path) -> None:
     rng = np.random.default_rng(2024)
     for s in _test_scenes(tmp_path):
+        if s.map is not None:
+            continue  # the grid's own free space: tests/test_maps.py
         pts = np.vstack([_uniform_points(s, rng, 5000), _boundary_points(s, rng)])
         expected, near = _independent_free(s, pts)
         got = s.is_free(pts)
