@@ -66,9 +66,10 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 _KINDS = ("circle", "ellipse")
-_TOP_REQUIRED = ("start", "goal", "goal_radius")
-# bounds is required unless a map gives the default (the map's extent).
-_TOP_OPTIONAL = ("bounds", "map", "name", "obstacles", "robot_radius", "unknown")
+_TOP_REQUIRED = ("start", "goal")
+# bounds and goal_radius are required unless a map gives their defaults (the
+# map's extent; ten cells).
+_TOP_OPTIONAL = ("bounds", "goal_radius", "map", "name", "obstacles", "robot_radius", "unknown")
 _OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # kind -> (required keys, optional keys)
     "circle": (("kind", "center", "radius"), ()),
@@ -436,8 +437,9 @@ class Scene:
             obstacles = tuple(Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
             default_name = Path(src).stem if src is not None else ""
             grid = mapscene.map_from_keys(data, src)
-            if "bounds" not in data and grid is None:
-                raise SceneError("bounds", None, "missing required key (or give a map, whose extent is the default)")
+            for key in ("bounds", "goal_radius"):
+                if key not in data and grid is None:
+                    raise SceneError(key, None, "missing required key (a map scene has a default)")
             return cls(
                 bounds=data["bounds"] if "bounds" in data else grid.extent,  # type: ignore[union-attr]
                 map=grid,
@@ -445,7 +447,7 @@ class Scene:
                 robot_radius=data.get("robot_radius", 0.0),
                 start=data["start"],
                 goal=data["goal"],
-                goal_radius=data["goal_radius"],
+                goal_radius=data["goal_radius"] if "goal_radius" in data else 10.0 * grid.resolution,  # type: ignore[union-attr]
                 name=data.get("name", default_name),
             )
         except SceneError as e:

@@ -107,8 +107,9 @@ def test_image_rows_bottom_up_and_extent(tmp_path: Path) -> None:
 
 def test_three_line_scene_with_a_user_map(tmp_path: Path) -> None:
     _write_map(tmp_path, _room())
-    (tmp_path / "scene.toml").write_text('map = "map.yaml"\nstart = [0.6, 0.6]\ngoal = [3.4, 3.4]\ngoal_radius = 0.3\n')
+    (tmp_path / "scene.toml").write_text('map = "map.yaml"\nstart = [0.6, 0.6]\ngoal = [3.4, 3.4]\n')
     scene = Scene.from_file(tmp_path / "scene.toml")
+    assert scene.goal_radius == pytest.approx(1.0)  # ten cells of 0.1 m
     assert scene.bounds == ((0.0, 4.0), (0.0, 4.0))
     assert scene.obstacles == () and scene.map is not None
     scene.check_problem(3)
@@ -148,6 +149,9 @@ def test_unknown_policy(tmp_path: Path) -> None:
     with pytest.raises(SceneError) as info:
         Scene.from_dict(keys)
     assert info.value.field == "bounds"
+    with pytest.raises(SceneError) as info:
+        Scene.from_dict({k: v for k, v in keys.items() if k != "goal_radius"} | {"bounds": [[0, 1], [0, 1]]})
+    assert info.value.field == "goal_radius"
 
 
 @pytest.mark.parametrize("name", ["office", "maze"])

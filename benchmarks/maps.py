@@ -1,0 +1,142 @@
+"""Map scenes: loading speed, cover size and quality, and planning on ``office``.
+
+Run from the repository root (long parts under ``nice -n 10``)::
+
+    python benchmarks/maps.py load            # a 2,000 x 2,000 map: load + cover
+    python benchmarks/maps.py cover           # cover size and over-approximation of the built-ins
+    python benchmarks/maps.py plan --seeds 10 --time 10   # office, unicycle: first solution, cost, RSS
+    python benchmarks/maps.py soak --runs 500 --time 1    # grid-checked safety over many runs
+
+Timings depend on the machine's load; say so when you quote them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+
+
+def big_map(directory: Path, cells: int = 2000) -> Path:
+    """A ``cells`` x ``cells`` map at 5 cm: the office pattern tiled, unknown between tiles."""
+    from make_maps import office
+    from PIL import Image
+
+    tile = office().pixels
+    reps = -(-cells // tile.shape[0]), -(-cells // tile.shape[1])
+    pixels = np.tile(tile, reps)[:cells, :cells]
+    Image.fromarray(pixels, mode="L").save(directory / "big.pgm")
+    (directory / "big.yaml").write_text(
+        "image: big.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    (directory / "big.toml").write_text('map = "big.yaml"\nrobot_radius = 0.25\nstart = [2.0, 2.0]\ngoal = [17.0, 12.5]\ngoal_radius = 0.5\n')
+    return directory / "big.toml"
+
+
+def cmd_load(args: argparse.Namespace) -> dict:
+    from cbf_ompl.gridmap import load_map
+    from cbf_ompl.scene import Scene
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = big_map(Path(tmp), args.cells)
+        times = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            scene = Scene.from_file(path)
+            times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        load_map(Path(tmp) / "big.yaml")
+        read = time.perf_counter() - t0
+    free = scene.map_free_space()
+    return {"cells": args.cells, "load_and_cover_s": times, "read_only_s": read, "cover_circles": len(free.cover),
+            "boundary_cells": free.cover.boundary, "blocked_cells": free.cover.blocked}
+
+
+def cmd_cover(args: argparse.Namespace) -> dict:
+    from cbf_ompl.gridcover import cover_quality
+    from cbf_ompl.scene import load_scene
+
+    out = {}
+    for name in ("office", "maze"):
+        scene = load_scene(name)
+        free = scene.map_free_space()
+        q = cover_quality(scene.map, free.cover, scene.robot_radius, scene.bounds, step=args.step)
+        out[name] = q.__dict__
+    return out
+
+
+def cmd_plan(args: argparse.Namespace) -> dict:
+    from cbf_ompl import load_scene, make_robot
+    from cbf_ompl.plan import plan_once
+
+    scene = load_scene("office")
+    robot = make_robot("unicycle")
+    rows = []
+    for seed in range(1, args.seeds + 1):
+        for planner in ("adaptive-cbf-rrtstar", "rrtstar"):
+            rec = plan_once(scene, robot, planner, args.time, seed=seed, with_tree=False).record
+            rows.append({k: rec[k] for k in ("planner", "seed", "solved", "cost", "first_solution_time", "vertices",
+                                              "unsafe_states", "unsafe_segments")})
+            print(json.dumps(rows[-1]), file=sys.stderr)
+    summary = {}
+    for planner in ("adaptive-cbf-rrtstar", "rrtstar"):
+        mine = [r for r in rows if r["planner"] == planner]
+        firsts = [r["first_solution_time"] if r["first_solution_time"] is not None else float("inf") for r in mine]
+        costs = [r["cost"] for r in mine if r["solved"]]
+        summary[planner] = {"solved": sum(r["solved"] for r in mine), "runs": len(mine),
+                            "median_first_s": statistics.median(firsts),
+                            "median_cost": statistics.median(costs) if costs else None,
+                            "unsafe": sum(r["unsafe_states"] + r["unsafe_segments"] for r in mine)}
+    summary["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"time_limit": args.time, "rows": rows, "summary": summary}
+
+
+def cmd_soak(args: argparse.Namespace) -> dict:
+    from cbf_ompl import load_scene, make_robot
+    from cbf_ompl.plan import plan_once
+
+    combos = [("maze", "single-integrator", "cbf-rrtstar"), ("maze", "unicycle", "adaptive-cbf-rrtstar"),
+              ("office", "unicycle", "cbf-rrt"), ("maze", "unicycle", "rrtstar"), ("office", "single-integrator", "rrt"),
+              ("maze", "double-integrator", "cbf-control-rrt"), ("maze", "unicycle", "control-rrt")]
+    scenes = {name: load_scene(name) for name in ("maze", "office")}
+    runs = paths = unsafe = 0
+    for k in range(args.runs):
+        scene_name, robot_name, planner = combos[k % len(combos)]
+        rec = plan_once(scenes[scene_name], make_robot(robot_name), planner, args.time, seed=k + 1, with_tree=False).record
+        runs += 1
+        paths += rec["cost"] is not None
+        unsafe += rec["unsafe_states"] + rec["unsafe_segments"]
+    return {"runs": runs, "paths": paths, "unsafe_states_and_segments": unsafe, "time_limit": args.time}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("load")
+    p.add_argument("--cells", type=int, default=2000)
+    p.add_argument("--repeat", type=int, default=3)
+    p = sub.add_parser("cover")
+    p.add_argument("--step", type=float, default=0.0125)
+    p = sub.add_parser("plan")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--time", type=float, default=10.0)
+    p = sub.add_parser("soak")
+    p.add_argument("--runs", type=int, default=500)
+    p.add_argument("--time", type=float, default=1.0)
+    args = parser.parse_args()
+    result = {"load": cmd_load, "cover": cmd_cover, "plan": cmd_plan, "soak": cmd_soak}[args.cmd](args)
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
