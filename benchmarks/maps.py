@@ -44,7 +44,7 @@ def big_map(directory: Path, cells: int = 2000) -> Path:
 
 
 def cmd_load(args: argparse.Namespace) -> dict:
-    from cbf_ompl.gridmap import load_map
+    from cbf_ompl.mapfile import load_map
     from cbf_ompl.scene import Scene
 
     with tempfile.TemporaryDirectory() as tmp:

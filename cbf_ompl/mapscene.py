@@ -28,7 +28,8 @@ from numpy.typing import ArrayLike, NDArray
 from .barriers import STRICT_FLOOR, EllipseBarrier
 from .exceptions import SceneError
 from .gridcover import CoverIndex, GridCover, build_cover
-from .gridmap import UNKNOWN_POLICIES, GridMap, load_map
+from .gridmap import UNKNOWN_POLICIES, GridMap
+from .mapfile import load_map
 
 __all__ = [
     "MapFreeSpace",

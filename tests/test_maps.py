@@ -14,7 +14,8 @@ from PIL import Image
 from cbf_ompl import SceneError, load_scene, make_robot, verify_path
 from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier
 from cbf_ompl.gridcover import boundary_cells, build_cover, cover_quality
-from cbf_ompl.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap, load_map, parse_map_yaml, segment_box_distance
+from cbf_ompl.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap, segment_box_distance
+from cbf_ompl.mapfile import load_map, parse_map_yaml
 from cbf_ompl.scene import Scene
 
 YAML = "image: {image}\nresolution: {res}\norigin: [{ox}, {oy}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
@@ -273,3 +274,18 @@ def test_planning_on_a_map_is_safe_by_the_grid(planner: str, robot: str) -> None
     res = plan_once(scene, make_robot(robot), planner, 1.5, seed=3, with_tree=False)
     assert res.record["unsafe_states"] == 0 and res.record["unsafe_segments"] == 0
     assert res.record["vertices"] > 1
+
+
+def test_bounds_beyond_the_map_cover_its_edge(tmp_path: Path) -> None:
+    _write_map(tmp_path, _room())
+    keys = {"map": str(tmp_path / "map.yaml"), "start": [1.0, 1.0], "goal": [3.4, 3.4], "robot_radius": 0.2}
+    inside = Scene.from_dict(keys)
+    outside = Scene.from_dict({**keys, "bounds": [[-1.0, 5.0], [-1.0, 5.0]]})
+    assert not inside.map_free_space().ring and outside.map_free_space().ring  # type: ignore[union-attr]
+    assert outside.map_free_space().cover.boundary > inside.map_free_space().cover.boundary  # type: ignore[union-attr]
+    # Just above the map's top (unknown) row: the disc reaches it, and the cover says so too.
+    above = np.array([[2.0, 4.15]])
+    assert not outside.map_free_space().points_clear(above)[0]  # type: ignore[union-attr]
+    assert not outside.barriers().is_safe(above)[0]
+    far_above = np.array([[2.0, 4.7]])
+    assert outside.is_free(far_above)[0]
