@@ -147,7 +147,7 @@ class GridMap:
         return out
 
     def inside_offsets(self, radius: float) -> list[tuple[int, int]]:
-        """Offsets ``(drow, dcol)`` of the cells ``c`` whose every point lies within ``radius`` of a cell.
+        r"""Offsets ``(drow, dcol)`` of the cells ``c`` whose every point lies within ``radius`` of a cell.
 
         The farthest point of a cell from a cell ``di, dj`` away is
         :math:`s\,\mathrm{hypot}(di, dj)` from it; a relative 1e-9 is kept
