@@ -109,14 +109,16 @@ def cmd_soak(args: argparse.Namespace) -> dict:
               ("office", "unicycle", "cbf-rrt"), ("maze", "unicycle", "rrtstar"), ("office", "single-integrator", "rrt"),
               ("maze", "double-integrator", "cbf-control-rrt"), ("maze", "unicycle", "control-rrt")]
     scenes = {name: load_scene(name) for name in ("maze", "office")}
-    runs = paths = unsafe = 0
+    runs = paths = solved = unsafe = 0
     for k in range(args.runs):
         scene_name, robot_name, planner = combos[k % len(combos)]
         rec = plan_once(scenes[scene_name], make_robot(robot_name), planner, args.time, seed=k + 1, with_tree=False).record
         runs += 1
         paths += rec["cost"] is not None
+        solved += bool(rec["solved"])
         unsafe += rec["unsafe_states"] + rec["unsafe_segments"]
-    return {"runs": runs, "paths": paths, "unsafe_states_and_segments": unsafe, "time_limit": args.time}
+    return {"runs": runs, "paths": paths, "exact": solved, "unsafe_states_and_segments": unsafe,
+            "time_limit": args.time}
 
 
 def main() -> None:
@@ -134,6 +136,9 @@ def main() -> None:
     p.add_argument("--runs", type=int, default=500)
     p.add_argument("--time", type=float, default=1.0)
     args = parser.parse_args()
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_ERROR)
     result = {"load": cmd_load, "cover": cmd_cover, "plan": cmd_plan, "soak": cmd_soak}[args.cmd](args)
     print(json.dumps(result, indent=1))
 
