@@ -17,6 +17,12 @@ A scene is read from a TOML or JSON file (same keys in both)::
     semi_axes = [1.8, 0.4]
     angle_deg = 60.0
 
+A scene may also name a ROS ``map_server`` occupancy grid, ``map =
+"office.yaml"`` (relative to the scene file), in place of or beside
+``obstacles``; ``bounds`` then defaults to the map's extent and
+``goal_radius`` to ten cells, and ``unknown = "free"`` frees unknown cells
+(see :mod:`cbf_ompl.mapscene`).
+
 Each obstacle occupies the paper's inflated ellipse
 :math:`\{p : (p - c)^\top E (p - c) \le 1\}` with semi-axes
 :math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`. A point is *free*

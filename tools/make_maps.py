@@ -58,7 +58,7 @@ class Canvas:
 
 
 def office() -> Canvas:
-    """20 m x 15 m at 5 cm: seven rooms off a corridor, doorways, furniture, unknown outside."""
+    """20 m x 15 m at 5 cm: seven rooms off a corridor, 1.3 m doorways, furniture, unknown outside."""
     c = Canvas(20.0, 15.0, 0.05, UNKNOWN)
     c.rect(0.5, 0.5, 19.5, 14.5, OCCUPIED)  # exterior walls, 0.15 m
     c.rect(0.65, 0.65, 19.35, 14.35, FREE)
@@ -68,12 +68,13 @@ def office() -> Canvas:
         c.rect(x - 0.05, 0.65, x + 0.05, 6.4)
     for x in (7.0, 13.0):  # north rooms
         c.rect(x - 0.05, 8.6, x + 0.05, 14.35)
-    for x in (2.2, 7.0, 12.0, 17.0):  # doorways, 1.1 m, into the corridor
-        c.rect(x, 6.4, x + 1.1, 6.5, FREE)
-    for x in (3.0, 9.5, 15.5):
-        c.rect(x, 8.5, x + 1.1, 8.6, FREE)
-    c.rect(9.95, 2.0, 10.05, 3.1, FREE)  # a door between two south rooms
-    c.rect(6.95, 11.0, 7.05, 12.1, FREE)  # and between two north rooms
+    # Doorways of 1.3 m: a 0.5 m robot keeps 0.4 m to spare inside the cover.
+    for x in (2.2, 7.0, 12.0, 17.0):  # into the corridor
+        c.rect(x, 6.4, x + 1.3, 6.5, FREE)
+    for x in (3.0, 9.5, 15.3):
+        c.rect(x, 8.5, x + 1.3, 8.6, FREE)
+    c.rect(9.95, 2.0, 10.05, 3.3, FREE)  # a door between two south rooms
+    c.rect(6.95, 11.0, 7.05, 12.3, FREE)  # and between two north rooms
     # Furniture: desks, a round table, shelves, a column in the corridor.
     for x0, y0 in ((1.2, 3.5), (6.0, 1.2), (6.0, 4.0), (11.0, 4.2), (16.2, 1.4), (16.2, 4.0)):
         c.rect(x0, y0, x0 + 1.4, y0 + 0.7)
