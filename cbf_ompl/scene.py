@@ -596,9 +596,11 @@ class Scene:
         """
         if self._map_free is None:
             return self.barriers().is_safe(points)
+        # As BarrierSet.is_safe (bounds h >= 0, obstacles h > STRICT_FLOOR),
+        # with the obstacle barriers evaluated bucket by bucket.
+        bounds_h = self._bounds_barrier.compute_barrier(points)  # checks the shape
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        # As BarrierSet.is_safe, with the obstacle barriers evaluated bucket by bucket.
-        free = (self._bounds_barrier.compute_barrier(pts) >= 0.0).all(axis=1)
+        free = (bounds_h >= 0.0).all(axis=1)
         free &= self._map_free.obstacles_safe(self._obstacle_barrier, pts)
         free &= self._map_free.points_clear(pts)
         return free

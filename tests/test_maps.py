@@ -289,3 +289,10 @@ def test_bounds_beyond_the_map_cover_its_edge(tmp_path: Path) -> None:
     assert not outside.barriers().is_safe(above)[0]
     far_above = np.array([[2.0, 4.7]])
     assert outside.is_free(far_above)[0]
+
+
+def test_map_scene_is_free_checks_the_shape() -> None:
+    scene = load_scene("maze")
+    with pytest.raises(ValueError, match="shape"):
+        scene.is_free(np.zeros((3, 3)))
+    assert scene.is_free(np.array(scene.start_xy)).tolist() == [True]
