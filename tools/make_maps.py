@@ -83,7 +83,7 @@ def office() -> Canvas:
     c.rect(0.65, 13.7, 4.5, 14.35)  # shelf along the north wall
     c.rect(8.0, 12.0, 9.6, 12.8)
     c.rect(10.5, 9.5, 11.3, 10.3)
-    c.rect(14.5, 10.2, 16.0, 11.0)
+    c.rect(14.0, 12.6, 15.5, 13.4)
     c.rect(17.8, 9.2, 18.6, 11.6)
     c.disc(10.0, 7.5, 0.2)  # a column in the corridor
     return c
