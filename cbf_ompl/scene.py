@@ -19,6 +19,12 @@ A scene is read from a TOML or JSON file (same keys in both)::
     semi_axes = [1.8, 0.4]
     angle_deg = 60.0
 
+A scene may also name a ROS ``map_server`` occupancy grid, ``map =
+"office.yaml"`` (relative to the scene file), in place of or beside
+``obstacles``; ``bounds`` then defaults to the map's extent and
+``goal_radius`` to ten cells, and ``unknown = "free"`` frees unknown cells
+(see :mod:`cbf_ompl.mapscene`).
+
 Each obstacle occupies the paper's inflated ellipse
 :math:`\{p : (p - c)^\top E (p - c) \le 1\}` with semi-axes
 :math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`. A point is *free*
@@ -48,8 +54,10 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cbf_ompl import mapscene
 from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from cbf_ompl.exceptions import ParameterError, SceneError
+from cbf_ompl.gridmap import GridMap
 
 __all__ = [
     "Obstacle",
@@ -66,8 +74,20 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 _KINDS = ("circle", "ellipse")
-_TOP_REQUIRED = ("bounds", "start", "goal", "goal_radius")
-_TOP_OPTIONAL = ("name", "obstacles", "robot_radius", "start_velocity", "start_yaw")
+_TOP_REQUIRED = ("start", "goal")
+# bounds and goal_radius are required unless a map gives their defaults (the
+# map's extent; ten cells).
+_TOP_OPTIONAL = (
+    "bounds",
+    "goal_radius",
+    "map",
+    "name",
+    "obstacles",
+    "robot_radius",
+    "start_velocity",
+    "start_yaw",
+    "unknown",
+)
 _OBSTACLE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # kind -> (required keys, optional keys)
     "circle": (("kind", "center", "radius"), ()),
@@ -310,6 +330,11 @@ class Scene:
     start_velocity
         Optional start velocity ``(vx, vy)`` [m/s] for robots with one (the
         double integrator); others ignore it. Not with a 4-entry ``start``.
+    map
+        An occupancy grid (:class:`~cbf_ompl.gridmap.GridMap`) whose blocked
+        cells are obstacles too: its cover's circles follow the obstacles in
+        :meth:`obstacle_barrier`, and :meth:`is_free` also requires the robot
+        disc to touch no blocked cell (see :mod:`cbf_ompl.mapscene`).
 
     Raises
     ------
@@ -331,8 +356,10 @@ class Scene:
     name: str = ""
     start_yaw: float | None = None
     start_velocity: tuple[float, float] | None = None
+    map: GridMap | None = None
     # Derived from the fields above in __post_init__; kept out of eq, hash
     # and repr.
+    _map_free: mapscene.MapFreeSpace | None = dataclasses.field(init=False, repr=False, compare=False)
     _obstacle_barrier: EllipseBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _bounds_barrier: HalfPlaneBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _barriers: BarrierSet = dataclasses.field(init=False, repr=False, compare=False)
@@ -400,6 +427,10 @@ class Scene:
         set_(self, "goal", (goal[0], goal[1]))
         set_(self, "goal_radius", goal_radius)
         set_(self, "_unused_logged", set())
+        if self.map is not None and not isinstance(self.map, GridMap):
+            raise SceneError("map", self.map, f"expected a GridMap, got {type(self.map).__name__}")
+        map_free = None if self.map is None else mapscene.MapFreeSpace(self.map, robot_radius, self.bounds)
+        set_(self, "_map_free", map_free)
         obstacle_barrier = self._build_obstacle_barrier()
         bounds_barrier = HalfPlaneBarrier.from_box(self.bounds)
         set_(self, "_obstacle_barrier", obstacle_barrier)
@@ -411,6 +442,12 @@ class Scene:
         centers = np.array([ob.center for ob in self.obstacles], dtype=float).reshape(-1, 2)
         semi = np.array([ob.semi_axes for ob in self.obstacles], dtype=float).reshape(-1, 2) + r
         angles = np.radians(np.array([ob.angle_deg for ob in self.obstacles], dtype=float))
+        if self._map_free is not None:
+            # The cover's circles, inflated like every obstacle, after the obstacles.
+            cover = self._map_free.cover
+            centers = np.vstack([centers, cover.centers])
+            semi = np.vstack([semi, np.repeat(cover.radii[:, None] + r, 2, axis=1)])
+            angles = np.concatenate([angles, np.zeros(len(cover))])
         return EllipseBarrier(centers, semi, angles)
 
     # ---------------------------------------------------------------- I/O
@@ -442,13 +479,18 @@ class Scene:
                 raise SceneError("obstacles", raw_obstacles, "expected an array of obstacle tables")
             obstacles = tuple(Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
             default_name = Path(src).stem if src is not None else ""
+            grid = mapscene.map_from_keys(data, src)
+            for key in ("bounds", "goal_radius"):
+                if key not in data and grid is None:
+                    raise SceneError(key, None, "missing required key (a map scene has a default)")
             return cls(
-                bounds=data["bounds"],
+                bounds=data["bounds"] if "bounds" in data else grid.extent,  # type: ignore[union-attr]
+                map=grid,
                 obstacles=obstacles,
                 robot_radius=data.get("robot_radius", 0.0),
                 start=data["start"],
                 goal=data["goal"],
-                goal_radius=data["goal_radius"],
+                goal_radius=data["goal_radius"] if "goal_radius" in data else 10.0 * grid.resolution,  # type: ignore[union-attr]
                 name=data.get("name", default_name),
                 start_yaw=data.get("start_yaw"),
                 start_velocity=data.get("start_velocity"),
@@ -520,6 +562,7 @@ class Scene:
         out["goal"] = list(self.goal)
         out["goal_radius"] = self.goal_radius
         out["obstacles"] = [ob.to_dict() for ob in self.obstacles]
+        out.update(mapscene.map_keys(self.map))
         return out
 
     def to_json(self) -> str:
@@ -539,6 +582,7 @@ class Scene:
         if self.start_velocity is not None:
             lines.append(f"start_velocity = {_toml_list(self.start_velocity)}")
         lines += [f"goal = {_toml_list(self.goal)}", f"goal_radius = {_toml_float(self.goal_radius)}"]
+        lines += [f"{key} = {_toml_str(value)}" for key, value in mapscene.map_keys(self.map).items()]
         for ob in self.obstacles:
             lines.append("")
             lines.append("[[obstacles]]")
@@ -591,15 +635,34 @@ class Scene:
         return (self.start[0], self.start[1])
 
     def is_free(self, points: ArrayLike) -> BoolArray:
-        """Whether each point (``(N, 2)`` or ``(2,)``) is free, shape ``(N,)``."""
-        return self.barriers().is_safe(points)
+        """Whether each point (``(N, 2)`` or ``(2,)``) is free, shape ``(N,)``.
+
+        On a map scene a free point is also clear of the grid itself (the
+        robot disc touches no blocked cell), which the barriers imply only
+        for points reachable from a clear start.
+        """
+        if self._map_free is None:
+            return self.barriers().is_safe(points)
+        # As BarrierSet.is_safe (bounds h >= 0, obstacles h > STRICT_FLOOR),
+        # with the obstacle barriers evaluated bucket by bucket.
+        bounds_h = self._bounds_barrier.compute_barrier(points)  # checks the shape
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        free = (bounds_h >= 0.0).all(axis=1)
+        free &= self._map_free.obstacles_safe(self._obstacle_barrier, pts)
+        free &= self._map_free.points_clear(pts)
+        return free
 
     def segment_free(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
         """Whether each whole straight segment ``p0[i] -> p1[i]`` is free, shape ``(N,)``.
 
-        Exact (closed form per barrier), not sampled.
+        Exact (closed form per barrier), not sampled. On a map scene the
+        robot disc swept along the segment must also touch no blocked cell
+        (:meth:`~cbf_ompl.gridmap.GridMap.segment_clearance`).
         """
-        return self.barriers().segment_is_safe(p0, p1)
+        free = self.barriers().segment_is_safe(p0, p1)
+        if self._map_free is not None:
+            free &= self._map_free.segments_clear(p0, p1)
+        return free
 
     def is_free_xy(self, x: float, y: float) -> bool:
         """Scalar :meth:`is_free`, in plain floats; agrees with it exactly.
@@ -609,7 +672,15 @@ class Scene:
         (x_lo, x_hi), (y_lo, y_hi) = self.bounds
         # The bounds test comes first: it also rejects NaN, for which the
         # ellipse minimum would stay at +inf.
-        return x_lo <= x <= x_hi and y_lo <= y <= y_hi and self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
+        if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+            return False
+        if self._map_free is not None:
+            return self._map_free.is_free_xy(self._obstacle_barrier, x, y)
+        return self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
+
+    def map_free_space(self) -> mapscene.MapFreeSpace | None:
+        """The map's cover, index and grid tests (``None`` without a map)."""
+        return self._map_free
 
     def min_barrier(self, points: ArrayLike) -> FloatArray:
         """Smallest barrier value (obstacles and bounds) at each point, shape ``(N,)``."""
@@ -740,6 +811,8 @@ class Scene:
         if not self._in_bounds(start):
             reason = f"position {list(start)} is outside the bounds {_plain(self.bounds)}"
             raise SceneError("start", list(self.start), reason)
+        if self._map_free is not None:
+            self._map_free.check_point("start", list(self.start), start, len(self.obstacles), self._obstacle_barrier)
         k = self._blocking_obstacle(start)
         if k is not None:
             reason = f"position {list(start)} is inside obstacles[{k}] ({self.obstacles[k].kind})"
@@ -752,6 +825,8 @@ class Scene:
         if not self.is_free(self._goal_probe()).any():
             reason = f"the goal disc of radius {self.goal_radius} has no free point"
             raise SceneError("goal", list(goal), reason)
+        if self._map_free is not None:
+            self._map_free.check_point("goal", list(goal), goal, len(self.obstacles), self._obstacle_barrier)
         k = self._blocking_obstacle(goal)
         if k is not None:
             raise SceneError("goal", list(goal), f"is inside obstacles[{k}] ({self.obstacles[k].kind})")
