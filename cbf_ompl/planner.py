@@ -1,7 +1,11 @@
 r"""CBF-RRT, CBF-RRT* and Adaptive CBF-RRT* as a pure-Python OMPL planner.
 
 :class:`CBFRRTstar` implements Algorithm 1 of the paper on top of the
-lockstep steering of :mod:`cbf_ompl.steering`:
+lockstep steering of :mod:`cbf_ompl.steering`. Its *defaults* differ from
+the paper in the places :data:`cbf_ompl.presets.PAPER_DEVIATIONS` lists
+(goal bias, extToGoal for every variant within 4 m, the sampler's density
+share and stop, ``c3``, the slack weight, the CLF, ...); ``preset="paper"``
+sets every one of them to the paper's value. With the defaults:
 
 1. **Sample** a state: with probability ``goal_bias`` a point of the goal
    disc, otherwise uniform in the bounds (yaw in :math:`[-\pi, \pi)`,
@@ -60,6 +64,7 @@ from .qp import available_backends
 from .exceptions import ParameterError
 from .robots import Robot
 from .scene import Scene
+from .presets import paper_clf_robot, preset_values
 from .shortcut import PathShortcutter
 from .steering import ExactSteering, ExploratorySteering, SteeringResult
 
@@ -162,6 +167,10 @@ class CBFRRTstar(ob.Planner):
     name
         Planner name; default ``"CBFRRT"``, ``"CBFRRTstar"`` or
         ``"AdaptiveCBFRRTstar"``.
+    preset
+        ``"paper"``: start from the paper's values instead of the defaults
+        (:data:`cbf_ompl.presets.PAPER_DEVIATIONS` lists every difference);
+        None (default): the defaults.
     **params
         Initial parameter values, see :attr:`PARAMS` and :meth:`settings`.
 
@@ -190,7 +199,7 @@ class CBFRRTstar(ob.Planner):
     the ``paper`` scene 0.1 grew the tree ~10% faster per CPU second than
     0.05 with the same or slightly lower path costs, because the min-norm
     CLF control slows down exponentially near the target).
-    ``path_shortcut`` (default False, the paper's algorithm) adds step 9 of
+    ``path_shortcut`` (default False; not in the paper) adds step 9 of
     the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
     budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
     0.05 plus the CLF's exponential approach.
@@ -212,6 +221,16 @@ class CBFRRTstar(ob.Planner):
         "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "alpha2": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "clf_rate": ParamSpec(2.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
+        # w_delta of the CLF-CBF-QP cost ||u - u_ref||^2 + w_delta delta^2 (the paper: 1).
+        "slack_weight": ParamSpec(1e3, 0.0, math.inf, "1:10:1e4", open_low=True),
+        # Exact steering's CLF: the robot's own, or the paper's (Example 1; unicycle only).
+        "clf": ParamSpec("robot", kind="str", suggested="robot,paper", choices=("robot", "paper")),
+        # A STALLED exact attempt that the terminal connection can close is kept (the paper disregards it).
+        "exact_connect_on_stall": ParamSpec(True, suggested="0,1", kind="bool"),
+        # extToGoal for every variant ("all") or only with adapFlag (Algorithm 1: "adaptive").
+        "ext_to_goal": ParamSpec("all", kind="str", suggested="all,adaptive", choices=("all", "adaptive")),
+        # Whether any vertex whose position lies in the goal disc is a solution (not only goal leaves).
+        "goal_any_vertex": ParamSpec(False, suggested="0,1", kind="bool"),
         # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
         "exact_reference": ParamSpec("zero", kind="str", suggested="zero,plan", choices=("zero", "plan")),
         "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
@@ -239,7 +258,10 @@ class CBFRRTstar(ob.Planner):
         # mode; "literal" mode always freezes, as Algorithm 2 reads.
         "sampler_freeze": ParamSpec(False, suggested="0,1", kind="bool"),
         "sampler_mode": ParamSpec(
-            "persistent", kind="str", suggested="persistent,literal", choices=("persistent", "literal")
+            "persistent", kind="str", suggested="persistent,literal,paper", choices=("persistent", "literal", "paper")
+        ),
+        "sampler_kl_method": ParamSpec(
+            "monte-carlo", kind="str", suggested="monte-carlo,grid", choices=("monte-carlo", "grid")
         ),
     }
 
@@ -252,6 +274,7 @@ class CBFRRTstar(ob.Planner):
         adaptive: bool = False,
         rewire: bool = True,
         name: str | None = None,
+        preset: str | None = None,
         **params: Any,
     ) -> None:
         if name is None:
@@ -265,7 +288,10 @@ class CBFRRTstar(ob.Planner):
         self.rewire = bool(rewire)
         self._is_control = isinstance(si, oc.SpaceInformation)
         self._values: dict[str, Any] = {k: spec.default for k, spec in self.PARAMS.items()}
-        for key, value in params.items():
+        #: The preset the parameters started from (None: the defaults).
+        self.preset = preset
+        # A preset first (cbf_ompl.presets), so explicit parameters override it.
+        for key, value in {**preset_values(preset), **params}.items():
             self.set_param(key, value)
         #: Optional ``hook(planner)`` called after every iteration (tests, plots).
         self.iteration_hook: Callable[[CBFRRTstar], None] | None = None
@@ -383,7 +409,8 @@ class CBFRRTstar(ob.Planner):
                 kl_threshold=v["sampler_kl_threshold"],
                 density_probability=v["sampler_density_probability"],
                 mode=v["sampler_mode"],
-                freeze=bool(v["sampler_freeze"]) or v["sampler_mode"] == "literal",
+                freeze=bool(v["sampler_freeze"]) or v["sampler_mode"] in ("literal", "paper"),
+                kl_method=v["sampler_kl_method"],
                 check_ompl_validity=False,
             )
         self._vss = vss
@@ -406,6 +433,8 @@ class CBFRRTstar(ob.Planner):
         self._cost = np.zeros(cap)
         self._edge_arc = np.zeros(cap)
         self._is_goal = np.zeros(cap, dtype=bool)
+        # goal_any_vertex: ordinary vertices in the goal disc (solutions, still extended).
+        self._in_goal = np.zeros(cap, dtype=bool)
         self._children: list[list[int]] = []
         self._edges: list[tuple[FloatArray, FloatArray, FloatArray] | None] = []
         self.goal_trajectories: list[GoalTrajectory] = []
@@ -415,6 +444,9 @@ class CBFRRTstar(ob.Planner):
         self.first_solution_time: float | None = None
         self.first_solution_vertices: int | None = None
         self.first_solution_iteration: int | None = None
+        #: Vertices and iterations when the adaptive density froze (the KL stop); None before.
+        self.density_converged_vertices: int | None = None
+        self.density_converged_iteration: int | None = None
         self.progress: list[dict[str, float]] = []
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
         self._reported: tuple[bool, float] | None = None
@@ -437,14 +469,17 @@ class CBFRRTstar(ob.Planner):
         )
         barriers = self.scene.barriers()
         self._explore = ExploratorySteering(self.robot, barriers, **common)
+        exact_robot = paper_clf_robot(self.robot) if v["clf"] == "paper" else self.robot
 
         def exact(max_steps: int) -> ExactSteering:
             return ExactSteering(
-                self.robot,
+                exact_robot,
                 barriers,
                 max_steps=max_steps,
                 tolerance=v["exact_tolerance"],
                 clf_rate=v["clf_rate"],
+                slack_weight=v["slack_weight"],
+                connect_on_stall=bool(v["exact_connect_on_stall"]),
                 reference=v["exact_reference"],
                 # Near sets run row by row on the plain-float kernel, which is
                 # faster than lockstep numpy at these sizes and lets each
@@ -490,6 +525,16 @@ class CBFRRTstar(ob.Planner):
         """Last KL divergence reported by the adaptive sampler (None without one)."""
         return self._sampler_attr(("last_kl", "kl", "kl_divergence"))
 
+    @property
+    def sampler_kl_history(self) -> list[float | None] | None:
+        """The divergence at each CEM iteration (estimate), oldest first; None without a sampler.
+
+        The first estimate has none (None), nor have the estimates whose
+        diagnostic divergence was skipped without the freeze.
+        """
+        history = self._sampler_attr(("history",))
+        return None if history is None else [a.kl for a in history]
+
     def _sampler_attr(self, names: tuple[str, ...]) -> Any:
         if self._vss is None:
             return None
@@ -499,7 +544,14 @@ class CBFRRTstar(ob.Planner):
         return None
 
     def statistics(self) -> dict[str, Any]:
-        """Run statistics: iterations, vertices, costs, first-solution data, QP solves, ..."""
+        """Run statistics: iterations, vertices, costs, first-solution data, QP solves, ...
+
+        For the adaptive variant also the CEM record: ``sampler_adaptations``
+        (CEM iterations), ``sampler_kl`` (the last divergence),
+        ``sampler_kl_history`` (one per iteration), ``sampler_converged``
+        and ``density_converged_vertices`` / ``_iteration`` (when the KL
+        stop froze the density).
+        """
         return {
             "iterations": self.iterations,
             "vertices": self._n,
@@ -514,6 +566,10 @@ class CBFRRTstar(ob.Planner):
             "sampler_adaptations": self.sampler_adaptations,
             "sampler_kl": self.sampler_kl,
             "sampler_converged": self._sampler_attr(("converged",)),
+            "sampler_kl_history": self.sampler_kl_history,
+            "density_converged_vertices": self.density_converged_vertices,
+            "density_converged_iteration": self.density_converged_iteration,
+            "preset": self.preset,
         }
 
     @staticmethod
@@ -634,6 +690,9 @@ class CBFRRTstar(ob.Planner):
                 self._record_progress(base + now - t0)
                 recorded_cost = self.best_cost
             self._iterate(ptc, base + now - t0)
+            if self.density_converged_vertices is None and self._sampler_attr(("converged",)):
+                self.density_converged_vertices = self._n
+                self.density_converged_iteration = self.iterations
             if self._shortcutter is not None and not ptc():
                 self._shortcut_best_path(ptc)
             self.iterations += 1
@@ -741,7 +800,9 @@ class CBFRRTstar(ob.Planner):
                         self._reparent(j, i_new, c, _edge(ex, int(k)), float(ex.arc_length[k]))
                         self.rewires += 1
 
-        if not ptc():
+        if self._values["goal_any_vertex"]:
+            self._note_goal_vertex(i_new, elapsed)
+        if not ptc() and (self.adaptive or self._values["ext_to_goal"] == "all"):
             self._extend_to_goal(i_new, elapsed, ptc)
 
     def _cost_threshold_met(self) -> bool:
@@ -849,6 +910,17 @@ class CBFRRTstar(ob.Planner):
             self.first_solution_iteration = self.iterations
         self._record_goal_trajectory(g)
 
+    def _note_goal_vertex(self, i: int, elapsed: float) -> None:
+        """``goal_any_vertex``: a tree vertex in the goal disc is a solution (it stays extendable)."""
+        if not bool(self.scene.goal_contains(self.robot.position(self._X[i][None, :]))[0]):
+            return
+        self._in_goal[i] = True
+        if self.first_solution_time is None:
+            self.first_solution_time = elapsed
+            self.first_solution_vertices = self._n
+            self.first_solution_iteration = self.iterations
+        self._report()
+
     def _record_goal_trajectory(self, g: int) -> None:
         """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it."""
         states = self._dense_states(g)
@@ -876,7 +948,7 @@ class CBFRRTstar(ob.Planner):
         if i == len(self._X):
             cap = 2 * len(self._X)
             self._X = np.resize(self._X, (cap, self._X.shape[1]))
-            for nm in ("_parent", "_cost", "_edge_arc", "_is_goal"):
+            for nm in ("_parent", "_cost", "_edge_arc", "_is_goal", "_in_goal"):
                 old = getattr(self, nm)
                 new = np.zeros(cap, dtype=old.dtype)
                 new[:i] = old[:i]
@@ -886,6 +958,7 @@ class CBFRRTstar(ob.Planner):
         self._cost[i] = cost
         self._edge_arc[i] = arc
         self._is_goal[i] = is_goal
+        self._in_goal[i] = False
         self._children.append([])
         self._edges.append(edge)
         if parent >= 0:
@@ -928,7 +1001,7 @@ class CBFRRTstar(ob.Planner):
         return np.vstack(parts)
 
     def _goal_indices(self) -> NDArray[np.int64]:
-        return np.flatnonzero(self._is_goal[: self._n])
+        return np.flatnonzero(self._is_goal[: self._n] | self._in_goal[: self._n])
 
     # ------------------------------------------------------------ solutions
 

@@ -23,6 +23,12 @@ Names
     :class:`~cbf_ompl.propagator.CbfQpPropagator` (CBF-RRT of Yang et al.).
 ``cbf-rrtstar-control``
     :class:`~cbf_ompl.planner.CBFRRTstar` in the control setup.
+``cbf-rrt-paper``, ``cbf-rrtstar-paper``, ``adaptive-cbf-rrtstar-paper``
+    The same planners with ``preset="paper"`` (:mod:`cbf_ompl.presets`):
+    every choice as the paper states it.
+``exact-clf-cbf-qp``
+    :class:`~cbf_ompl.exact_planner.ExactCLFCBFQP`: one CLF-CBF-QP
+    steering from the start to the goal (the paper's baseline, Fig. 3a).
 """
 
 from __future__ import annotations
@@ -121,6 +127,12 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
     return factory
 
 
+def _exact_planner(si: Any, scene: Scene, robot: Robot) -> Any:
+    from .exact_planner import ExactCLFCBFQP
+
+    return ExactCLFCBFQP(si, scene, robot)
+
+
 def _stock(cls: Callable[[Any], Any]) -> Callable[[Any, Scene, Robot], Any]:
     def factory(si: Any, scene: Scene, robot: Robot) -> Any:
         del scene, robot
@@ -178,6 +190,23 @@ _SPECS: tuple[PlannerSpec, ...] = (
         "AdaptiveCBFRRTstarShortcut",
         _ours(True, True, path_shortcut=True),
         "Adaptive CBF-RRT* (ours) with path shortcutting",
+    ),
+    # The paper's algorithms with every choice as the paper states it (cbf_ompl.presets).
+    PlannerSpec(
+        "cbf-rrt-paper", "geometric", True, False, True, "CBFRRTpaper",
+        _ours(False, False, preset="paper"), "CBF-RRT (ours), the paper's settings",
+    ),
+    PlannerSpec(
+        "cbf-rrtstar-paper", "geometric", True, False, True, "CBFRRTstarPaper",
+        _ours(False, True, preset="paper"), "CBF-RRT* (ours), the paper's settings",
+    ),
+    PlannerSpec(
+        "adaptive-cbf-rrtstar-paper", "geometric", True, False, True, "AdaptiveCBFRRTstarPaper",
+        _ours(True, True, preset="paper"), "Adaptive CBF-RRT* (ours), the paper's settings",
+    ),
+    PlannerSpec(
+        "exact-clf-cbf-qp", "geometric", True, False, False, "ExactCLFCBFQP",
+        _exact_planner, "one CLF-CBF-QP steering from start to goal (the paper's exact motion planner)",
     ),
     PlannerSpec(
         "control-rrt", "control", False, False, False, "ControlRRT", _stock(oc.RRT), "OMPL oc.RRT, plain propagator"

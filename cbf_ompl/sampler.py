@@ -117,8 +117,19 @@ almost never. Two readings are provided:
     the new estimate; every other call is uniform. (Re-estimating on *every*
     call with :math:`|\mathcal{G}| \bmod n_v = 0`, as the listing could also be
     read, would compare an estimate with itself, get KL = 0 and converge at
-    once.) After convergence every sample comes from the frozen estimate, as
-    in the paper; ``density_probability`` is not used.
+    once.) After convergence every sample comes from the frozen estimate
+    (as the authors' code does, ``UpSampling_andSample``); the printed
+    Algorithm 2 keeps the :math:`u \le 0.5` test there, so this mode is *not*
+    the paper's; ``density_probability`` is not used.
+``mode="paper"``
+    Algorithm 2 as printed (the ``paper`` preset of
+    :class:`~cbf_ompl.planner.CBFRRTstar`): draw :math:`u \sim U(0, 1)`; if
+    :math:`u \le` ``density_probability`` (0.5 in the paper) and
+    :math:`\mathcal{G} \ne \emptyset`, sample the frozen estimate after
+    the stop, or before it, when :math:`|\mathcal{G}| \bmod n_v = 0`,
+    re-estimate (once per value of :math:`|\mathcal{G}|`, see
+    :meth:`CrossEntropyEstimator._paper_choice`) and sample the new
+    estimate; every other sample is uniform. The KL stop always freezes.
 """
 
 from __future__ import annotations
@@ -143,9 +154,11 @@ __all__ = [
     "CrossEntropyDensity",
     "CrossEntropyEstimator",
     "CrossEntropySampler",
+    "KL_METHODS",
     "MODES",
     "discretize_trajectory",
     "elite_indices",
+    "grid_kl",
     "install",
     "installed_samplers",
     "kde_weights",
@@ -160,7 +173,9 @@ BoolArray = NDArray[np.bool_]
 Validity = Callable[[FloatArray], ArrayLike]
 
 #: Accepted values of the ``mode`` parameter.
-MODES: tuple[str, ...] = ("literal", "persistent")
+MODES: tuple[str, ...] = ("literal", "paper", "persistent")
+#: Accepted values of the ``kl_method`` parameter.
+KL_METHODS: tuple[str, ...] = ("grid", "monte-carlo")
 
 _TWO_PI = 2.0 * math.pi
 # Rows of query points evaluated at once by log_density; bounds the
@@ -351,6 +366,33 @@ class CrossEntropyDensity:
         x = self.draw(rng, samples)
         return float(np.mean(self.log_density(x) - old.log_density(x)))
 
+    def marginal(self, dims: Sequence[int]) -> CrossEntropyDensity:
+        """The marginal density of components ``dims`` (a product kernel marginalises per kernel)."""
+        d = list(dims)
+        ang = [d.index(a) for a in self.angle_indices if a in d]
+        return CrossEntropyDensity(self.points[:, d], self.weights, self.bandwidth[d], ang)
+
+
+def grid_kl(old: CrossEntropyDensity, new: CrossEntropyDensity, low: ArrayLike, high: ArrayLike, n: int) -> float:
+    r"""The authors' grid divergence of two estimates' position marginals.
+
+    .. math:: D = \sum_k \hat g_{old}(x_k) \log_2 \frac{\hat g_{old}(x_k)}{\hat g_{new}(x_k)}
+
+    over the ``n x n`` grid :math:`x_k` spanning ``low``..``high`` (the first
+    two components), with unnormalised density values, as
+    ``KLdiv`` in ``optimizingCBF_RRTstr.py`` of AhmadgAhmad/Adaptive_CBFRRTstar
+    computes it (there on ``linspace(-2, 18, 40)``); the threshold 0.1 of
+    their code refers to this quantity. It is :math:`D_{KL}(\hat g_{old}\|\hat g_{new})`
+    in bits times the inverse cell area, up to the mass outside the grid.
+    """
+    lo = np.asarray(low, dtype=float).reshape(-1)
+    hi = np.asarray(high, dtype=float).reshape(-1)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    lo_old = old.marginal((0, 1)).log_density(grid)
+    lo_new = new.marginal((0, 1)).log_density(grid)
+    return float(np.sum(np.exp(lo_old) * (lo_old - lo_new)) / math.log(2.0))
+
 
 # ---------------------------------------------------------------- the estimator
 @dataclass(frozen=True)
@@ -395,7 +437,7 @@ class CrossEntropyEstimator:
         Angular components (wrapped into ``[-pi, pi)``).
     rng
         The generator every random draw uses.
-    rho, points_per_trajectory, bandwidth, n_v, kl_threshold, kl_samples, density_probability, mode, validity, max_tries, freeze
+    rho, points_per_trajectory, bandwidth, n_v, kl_threshold, kl_samples, density_probability, mode, validity, max_tries, freeze, kl_method, kl_grid
         See :class:`CrossEntropySampler`.
     history_arrays
         :attr:`history` keeps the elite points and weights of the first
@@ -426,6 +468,8 @@ class CrossEntropyEstimator:
         max_tries: int = 20,
         freeze: bool = True,
         history_arrays: int = 10,
+        kl_method: str = "monte-carlo",
+        kl_grid: int = 40,
     ) -> None:
         self.low: FloatArray = np.asarray(low, dtype=float).reshape(-1)
         self.high: FloatArray = np.asarray(high, dtype=float).reshape(-1)
@@ -461,6 +505,10 @@ class CrossEntropyEstimator:
         if not isinstance(freeze, (bool, np.bool_)):
             raise ParameterError("freeze", freeze, "must be True or False")
         self.freeze = bool(freeze)
+        if kl_method not in KL_METHODS:
+            raise ParameterError("kl_method", kl_method, f"must be one of {', '.join(KL_METHODS)}")
+        self.kl_method = kl_method
+        self.kl_grid = _check_int("kl_grid", kl_grid, 2)
 
         self._trajectories: list[FloatArray] = []  # discretised, (e, n) each
         self._costs: list[float] = []
@@ -513,6 +561,9 @@ class CrossEntropyEstimator:
         if self.mode == "persistent":
             self._reestimate()
             return True
+        if self.mode == "paper":
+            # Algorithm 2 estimates inside Sample, when |G| mod n_v = 0.
+            return False
         # Literal: |G| just reached a multiple of n_v; Algorithm 2 estimates on the next Sample call.
         self._pending = self.num_goal_trajectories % self.n_v == 0 or self._pending
         return False
@@ -531,7 +582,9 @@ class CrossEntropyEstimator:
             # per run instead of O(|G|^2). The draws are made either way, so
             # the random stream (and the run) does not depend on that choice.
             j = len(self.history)  # estimates made so far (>= 1 here)
-            if self.freeze or j & (j - 1) == 0:
+            if self.kl_method == "grid":
+                kl = grid_kl(self.estimate, new, self.low, self.high, self.kl_grid)
+            elif self.freeze or j & (j - 1) == 0:
                 kl = new.kl_from(self.estimate, self.rng, self.kl_samples)
             else:
                 new.draw(self.rng, self.kl_samples)
@@ -622,6 +675,8 @@ class CrossEntropyEstimator:
             elif self._pending and n > 0:
                 self._reestimate()
                 use[0] = True  # only the call that re-estimated samples the density
+        elif self.mode == "paper":
+            use = self._paper_choice(n)
         elif self.estimate is not None:
             use = self.rng.random(n) < self.density_probability
         out = np.empty((n, self.dim))
@@ -631,6 +686,31 @@ class CrossEntropyEstimator:
         if n - k:
             out[~use] = self.uniform(n - k)
         return out, use
+
+    def _paper_choice(self, n: int) -> BoolArray:
+        r"""Algorithm 2 as printed: which of ``n`` samples come from the estimate.
+
+        A sample is a density draw when :math:`u \le` ``density_probability``
+        and :math:`\mathcal{G} \ne \emptyset`, and then either the estimate
+        is frozen (``optDensityFlag``) or :math:`|\mathcal{G}| \bmod n_v = 0`.
+        In the latter case the density is re-estimated first, unless
+        :math:`\mathcal{G}` has not changed since the last estimate: the
+        estimate is a deterministic function of :math:`\mathcal{G}`, so
+        re-estimating would give the same density and a divergence of 0
+        (a spurious stop); the authors' code re-estimates once per new
+        batch of goal trajectories too. Every other sample is uniform.
+        """
+        gate = self.rng.random(n) <= self.density_probability
+        size = self.num_goal_trajectories
+        if size == 0 or not gate.any():
+            return np.zeros(n, dtype=bool)
+        if self.converged:
+            return gate
+        if size % self.n_v != 0:
+            return np.zeros(n, dtype=bool)
+        if size != self._estimated_at:
+            self._reestimate()
+        return gate
 
     def sample_near(self, near: ArrayLike, distance: float, n: int) -> FloatArray:
         r"""``n`` draws uniform in the Euclidean ball of radius ``distance`` around ``near``.
@@ -732,6 +812,13 @@ class CrossEntropySampler(ob.ValidStateSampler):
         Whether the KL test may freeze the estimate (the paper's
         ``optDensityFlag``), default True; False keeps re-estimating every
         ``n_v`` goal trajectories for the whole run (see the module docstring).
+    kl_method
+        ``"monte-carlo"`` (default): :math:`D_{KL}(\hat g_{new}\|\hat g_{old})`
+        from ``kl_samples`` draws; ``"grid"``: :func:`grid_kl` on a
+        ``kl_grid`` x ``kl_grid`` grid over the position bounds, the
+        authors' code's measure (the paper names neither).
+    kl_grid
+        Grid points per axis of the ``"grid"`` divergence, default 40.
     check_ompl_validity
         Whether :meth:`sample`/:meth:`sampleNear` also require
         ``si.isValid`` (the ``ValidStateSampler`` contract that PRM relies
@@ -764,6 +851,8 @@ class CrossEntropySampler(ob.ValidStateSampler):
         max_tries: int = 20,
         check_ompl_validity: bool = True,
         freeze: bool = True,
+        kl_method: str = "monte-carlo",
+        kl_grid: int = 40,
     ) -> None:
         super().__init__(si)
         self.si_ = si  # the C++ protected si_ is not reachable from Python
@@ -781,6 +870,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
             rho=rho, points_per_trajectory=points_per_trajectory, bandwidth=bandwidth, n_v=n_v,
             kl_threshold=kl_threshold, kl_samples=kl_samples, density_probability=density_probability,
             mode=mode, validity=validity, max_tries=max_tries, freeze=freeze,
+            kl_method=kl_method, kl_grid=kl_grid,
         )
         self.check_ompl_validity = bool(check_ompl_validity)
         #: Calls of :meth:`sample` and :meth:`sampleNear` (e.g. by PRM).

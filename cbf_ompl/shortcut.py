@@ -2,7 +2,8 @@ r"""Path shortcutting on a CBF-RRT* tree (RRT*-Smart style path optimisation).
 
 Not part of the paper's Algorithm 1: an optional step of
 :class:`~cbf_ompl.planner.CBFRRTstar` (parameter ``path_shortcut``, off by
-default so that the default planner is the paper's). It follows the path
+default and in the ``paper`` preset; the default planner differs from the
+paper elsewhere, see :data:`cbf_ompl.presets.PAPER_DEVIATIONS`). It follows the path
 optimisation of RRT*-Smart (Nasir et al., 2013), with exact CLF-CBF-QP
 steering in place of a straight-line collision check:
 
