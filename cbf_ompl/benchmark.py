@@ -65,11 +65,14 @@ log = logging.getLogger(__name__)
 #: Run properties written into our planners' recorded runs.
 OUR_PROPERTIES = (
     "best cost REAL",
+    "cem iterations INTEGER",
+    "density converged vertices INTEGER",
     "first solution time REAL",
     "first solution vertices INTEGER",
     "graph motions INTEGER",
     "graph states INTEGER",
     "iterations INTEGER",
+    "kl at stop REAL",
     "min barrier REAL",
     "qp solves INTEGER",
     "unsafe inputs INTEGER",
@@ -322,6 +325,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
                 props["first solution time REAL"] = repr(float(stats["first_solution_time"]))
             if stats["first_solution_vertices"] is not None:
                 props["first solution vertices INTEGER"] = str(int(stats["first_solution_vertices"]))
+            _record_cem(props, stats)
             progress = planner.progress_ompl()
             states = None
             if math.isfinite(stats["best_cost"]):
@@ -437,6 +441,16 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     return ShardResult(
         log=logs[0], runs=spec.runs, logs=logs, best=best, adaptations=adaptations, scene=scene.to_dict()
     )
+
+
+def _record_cem(props: dict[str, str], stats: dict[str, Any]) -> None:
+    """The adaptive sampler's CEM record (the paper's §VI claims): iterations, stop, KL at the stop."""
+    if stats.get("sampler_adaptations") is not None:
+        props["cem iterations INTEGER"] = str(int(stats["sampler_adaptations"]))
+    if stats.get("density_converged_vertices") is not None:
+        props["density converged vertices INTEGER"] = str(int(stats["density_converged_vertices"]))
+        if stats.get("sampler_kl") is not None:
+            props["kl at stop REAL"] = repr(float(stats["sampler_kl"]))
 
 
 def _noop_pre(planner: Any) -> None:

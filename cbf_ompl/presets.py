@@ -130,7 +130,7 @@ def preset_values(name: str | None) -> dict[str, Any]:
 
 
 def paper_clf_robot(robot: Robot) -> Robot:
-    """``robot`` with the paper's exact-steering CLF (Example 1).
+    r"""``robot`` with the paper's exact-steering CLF (Example 1).
 
     A :class:`~cbf_ompl.robots.Unicycle` is copied with ``clf="paper"``;
     the single integrator's CLF :math:`\|p - p_d\|^2` already is the
