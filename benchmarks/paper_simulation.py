@@ -303,15 +303,30 @@ def fig3a(work: Path, out: Path, config: str) -> Path | None:
     best = extras.get("best", {})
     for role in CONFIGS[config]:
         b = best.get(_label_of(config, role))
-        if not b or not b.get("path"):
+        if b and b.get("path"):
+            xy, label = np.asarray(b["path"], dtype=float), f"{role} ({b['cost']:.2f} m)"
+        elif role == "exact CLF-CBF-QP":
+            # A failed attempt has no solution in the database: draw where it got stuck.
+            xy, label = _exact_attempt(scene, config), f"{role} (stuck, no path)"
+        else:
             continue
-        xy = np.asarray(b["path"], dtype=float)
-        ax.plot(xy[:, 0], xy[:, 1], label=f"{role} ({b['cost']:.2f} m)", **_STYLES[role])
+        ax.plot(xy[:, 0], xy[:, 1], label=label, **_STYLES[role])
     ax.legend(loc="upper left", fontsize="small")
     ax.set_title(f"Fig. 3a: best paths ({config})")
     path = out / "fig3a_paths.png"
     fig.savefig(path, dpi=110, bbox_inches="tight")
     return path
+
+
+def _exact_attempt(scene: Any, config: str) -> np.ndarray:
+    """The exact planner's (deterministic) attempt on ``scene``, solved or not."""
+    import cbf_ompl
+    from cbf_ompl.planners import build
+
+    setup, planner = build(CONFIGS[config]["exact CLF-CBF-QP"], scene, cbf_ompl.make_robot("unicycle"), seed=1)
+    setup.solve(10.0)
+    states = planner.solution_states()
+    return np.zeros((0, 2)) if states is None else np.asarray(states)[:, :2]
 
 
 def run_config(config: str, args: argparse.Namespace) -> dict[str, dict[str, Any]]:
@@ -320,9 +335,12 @@ def run_config(config: str, args: argparse.Namespace) -> dict[str, dict[str, Any
     out = args.out / config
     out.mkdir(parents=True, exist_ok=True)
     planners = list(CONFIGS[config].values())
-    summary = run_benchmark(
-        ["paper"], args.robot, planners, args.runs, args.time, work, jobs=args.jobs, seed=args.seed
-    )
+    if args.redraw:
+        summary: dict[str, Any] = {"database": str(work / "benchmark.db"), "wall_time": 0.0}
+    else:
+        summary = run_benchmark(
+            ["paper"], args.robot, planners, args.runs, args.time, work, jobs=args.jobs, seed=args.seed
+        )
     for name in ("convergence.png", "adaptation.png", "paths.png", "success.png"):
         if (work / name).is_file():
             shutil.copy(work / name, out / name)
@@ -344,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--robot", default="unicycle")
     parser.add_argument("--configs", default="paper,defaults", help="comma-separated: paper, defaults")
+    parser.add_argument("--redraw", action="store_true", help="no new runs: redraw and re-tabulate --work's results")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]

@@ -470,9 +470,18 @@ def _plan_run(args: argparse.Namespace) -> int:
     print(
         f"{rec['planner']} {rec['robot']} {rec['scene']} seed={rec['seed']}: {rec['status']}, "
         f"solved={_format_value(rec['solved'])}, cost={cost}, time={rec['time']:.3f}s, "
-        f"first={first}, vertices={_format_value(rec['vertices'])}"
+        f"first={first}, vertices={_format_value(rec['vertices'])}" + _cem_text(rec.get("cem"))
     )
     return EXIT_OK
+
+
+def _cem_text(cem: dict[str, Any] | None) -> str:
+    """``, CEM iterations=4 (stopped at 392 vertices), KL=0.06`` for adaptive runs, else empty."""
+    if not cem:
+        return ""
+    stop = f" (stopped at {cem['density_converged_vertices']} vertices)" if cem["converged"] else ""
+    kl = "-" if cem["kl"] is None else f"{cem['kl']:.3g}"
+    return f", CEM iterations={cem['iterations']}{stop}, KL={kl}"
 
 
 def _csv(text: str) -> list[str]:

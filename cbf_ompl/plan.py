@@ -198,6 +198,20 @@ def _finite_or_none(value: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def _cem_record(stats: dict[str, Any]) -> dict[str, Any] | None:
+    """The adaptive sampler's cross-entropy record of a run (None without a sampler)."""
+    if stats.get("sampler_adaptations") is None:
+        return None
+    return {
+        "iterations": int(stats["sampler_adaptations"]),
+        "kl_history": stats.get("sampler_kl_history"),
+        "kl": stats.get("sampler_kl"),
+        "converged": bool(stats.get("sampler_converged")),
+        "density_converged_vertices": stats.get("density_converged_vertices"),
+        "goal_trajectories": stats.get("goal_trajectories"),
+    }
+
+
 def plan_once(
     scene: Scene, robot: Robot, planner: str, time_limit: float, seed: int = 1, *, with_tree: bool = True
 ) -> PlanResult:
@@ -229,6 +243,9 @@ def plan_once(
         ``unsafe_states`` and ``unsafe_segments`` (independent check,
         :func:`cbf_ompl.verify.verify_path`), ``versions`` (installed
         versions of :data:`PACKAGES`, see :func:`package_versions`) and
+        ``cem`` (adaptive planners: CEM ``iterations``, ``kl_history``,
+        the last ``kl``, ``converged`` and ``density_converged_vertices``;
+        None otherwise) and
         ``path`` (the dense states, lists of floats). Values that do not
         apply to a planner are None.
 
@@ -256,12 +273,14 @@ def plan_once(
         vertices: int | None = int(stats["vertices"])
         iterations: int | None = int(stats["iterations"])
         qp_solves: int | None = int(stats["qp_solves"])
+        cem = _cem_record(stats)
     else:
         timing = _solve_stock(setup, spec, float(time_limit))
         vertices = _vertex_count(setup)
         iterations = int(obj.numIterations()) if hasattr(obj, "numIterations") else None
         prop = setup_parts(setup).propagator
         qp_solves = int(prop.counters()["qp_solves"]) if prop is not None else None
+        cem = None
     states = solution_states(setup, obj, spec, robot)
     has_path = len(states) > 0
     exact = bool(setup.haveExactSolutionPath())
@@ -294,6 +313,7 @@ def plan_once(
         "unsafe_states": unsafe_states,
         "unsafe_segments": unsafe_segments,
         "versions": package_versions(),
+        "cem": cem,
         "path": states.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []

@@ -242,3 +242,14 @@ def test_exact_planner_parameters_are_validated() -> None:
         ExactCLFCBFQP(si, scene, robot, clf_rate=-1.0)
     with pytest.raises(ParameterError, match="unknown"):
         ExactCLFCBFQP(si, scene, robot, bogus=1)
+
+
+def test_every_test_the_docs_name_exists() -> None:
+    root = Path(__file__).parents[1]
+    import re
+
+    for doc in ("README.md", "DEVELOPERS.md"):
+        text = (root / doc).read_text(encoding="utf-8")
+        for path, name in re.findall(r"(tests/\w+\.py)::(\w+)", text):
+            source = (root / path).read_text(encoding="utf-8")
+            assert re.search(rf"def {name}\b", source), f"{doc} names {path}::{name}, which does not exist"
