@@ -127,13 +127,9 @@ class ExactCLFCBFQP(ob.Planner):
         return None
 
     # ------------------------------------------------------------ solve
-    def solve(self, ptc: Any) -> ob.PlannerStatus:
-        """Steer once from the start to the goal; exact solution or approximate (stuck) path."""
-        try:
-            return self._solve(ptc)
-        except Exception:  # noqa: BLE001 - an escaping exception aborts OMPL's Benchmark
-            log.exception("%s: solve failed", self.getName())
-            return ob.PlannerStatus(ob.PlannerStatus.CRASH)
+    # The same guard as CBFRRTstar's: _solve's exceptions become CRASH (an
+    # escaping one would abort OMPL's Benchmark).
+    solve = CBFRRTstar.solve
 
     def _steering(self) -> ExactSteering:
         v = self._values

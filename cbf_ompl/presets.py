@@ -33,9 +33,9 @@ from .exceptions import ParameterError
 from .robots import Robot, Unicycle
 
 __all__ = [
+    "Deviation",
     "PAPER_DEVIATIONS",
     "PRESETS",
-    "Deviation",
     "paper_clf_robot",
     "preset_values",
 ]

@@ -253,3 +253,15 @@ def test_every_test_the_docs_name_exists() -> None:
         for path, name in re.findall(r"(tests/\w+\.py)::(\w+)", text):
             source = (root / path).read_text(encoding="utf-8")
             assert re.search(rf"def {name}\b", source), f"{doc} names {path}::{name}, which does not exist"
+
+
+def test_exact_planner_turns_an_exception_into_crash(monkeypatch: pytest.MonkeyPatch) -> None:
+    seed_ompl(1)
+    ss, p = build("exact-clf-cbf-qp", cbf_ompl.load_scene("empty"), cbf_ompl.make_robot("unicycle"))
+
+    def boom(q0: np.ndarray) -> np.ndarray:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(p, "_goal_target", boom)
+    status = ss.solve(1.0)
+    assert "crash" in str(status).lower() and not ss.haveSolutionPath()
