@@ -212,9 +212,11 @@ def claims(summaries: dict[str, dict[str, dict[str, Any]]]) -> list[tuple[str, d
         if a is None:
             return "no solution", False
         text = f"median {a:.0f} vertices (CBF-RRT {_fmt(others[0])}, CBF-RRT* {_fmt(others[1])})"
-        return text, all(o is None or a < o for o in others)
+        # "Fewer" by a margin: one vertex less is the same vertex count in effect.
+        return text, all(o is None or a < 0.9 * o for o in others)
 
-    add("Adaptive CBF-RRT* finds a path as soon as extToGoal reaches the goal, with fewer vertices than the others",
+    add("Adaptive CBF-RRT* finds a path as soon as extToGoal reaches the goal, with fewer vertices than the others "
+        "(at least 10% fewer)",
         adaptive_first)
 
     def converged(s: dict[str, dict[str, Any]]) -> tuple[str, bool]:
