@@ -224,7 +224,8 @@ def claims(summaries: dict[str, dict[str, dict[str, Any]]]) -> list[tuple[str, d
         if not a["converged_runs"]:
             return f"never converged (0/{a['runs']} runs; median {_fmt(a['cem_iterations_all_median'])} CEM iterations)", False
         m = a["converged_vertices_mean"]
-        return f"{m:.0f} vertices on average ({a['converged_runs']}/{a['runs']} runs converged)", 0.5 * 392 <= m <= 2 * 392
+        # Reproduced: within a factor 1.5 of the paper's 392.
+        return f"{m:.0f} vertices on average ({a['converged_runs']}/{a['runs']} runs converged)", 392 / 1.5 <= m <= 1.5 * 392
 
     add("The density converges after 392 vertices on average (20 runs)", converged)
 
@@ -270,7 +271,8 @@ def claims_markdown(rows: list[tuple[str, dict[str, str], dict[str, bool]]], bud
         "|---|---|---|---|",
     ]
     for claim, texts, ok in rows:
-        lines.append(f"| {claim} | {texts['paper']} | {texts['defaults']} | {yn[ok['paper']]} / {yn[ok['defaults']]} |")
+        cells = [t.replace("*", "\\*") for t in (claim, texts["paper"], texts["defaults"])]
+        lines.append(f"| {' | '.join(cells)} | {yn[ok['paper']]} / {yn[ok['defaults']]} |")
     return "\n".join(lines) + "\n"
 
 

@@ -96,7 +96,12 @@ def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -
             rhs = np.concatenate([-c, h[idx]])
             if k and np.linalg.matrix_rank(Gs) < k:
                 continue
-            sol = np.linalg.solve(kkt, rhs)
+            try:
+                sol = np.linalg.solve(kkt, rhs)
+            except np.linalg.LinAlgError:
+                # Nearly parallel rows pass the rank test but leave the KKT matrix
+                # numerically singular; an independent subset covers that vertex.
+                continue
             x = sol[:n]
             if np.all(G @ x <= h + 1e-9 * (1.0 + np.abs(h))):
                 cost = 0.5 * x @ P @ x + c @ x
