@@ -24,7 +24,7 @@ databases and logs stay in ``--work``.
 The paper gives its results as figures and sentences, not as a table; the
 claims checked are the sentences of §VI and the captions of Figs. 4 and 5.
 
-Command used for ``docs/paper`` (about 20 minutes on 2 shared cores)::
+Command used for ``docs/paper`` (22 minutes wall on 2 cores shared with other jobs)::
 
     nice -n 10 python benchmarks/paper_simulation.py --out docs/paper --work results/paper-repro \
         --runs 20 --time 15 --jobs 2
