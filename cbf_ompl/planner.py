@@ -6,7 +6,11 @@ the parameters, the lifecycle and the solve loop (termination, progress,
 steps of one iteration are in :mod:`cbf_ompl.growth`, the tree (vertex
 storage and neighbour queries, native) in :mod:`cbf_ompl.tree`, and the
 OMPL output (tree access, planner data, solution paths) in
-:mod:`cbf_ompl.tree_planner`.
+:mod:`cbf_ompl.tree_planner`. Its *defaults* differ from the paper in the
+places :data:`cbf_ompl.presets.PAPER_DEVIATIONS` lists (goal bias,
+extToGoal for every variant within 4 m, the sampler's density share and
+stop, ``c3``, the slack weight, the CLF, ...); ``preset="paper"`` sets
+every one of them to the paper's value.
 
 Steps 1-8 are listed in :mod:`cbf_ompl.growth`. Step 9, **path
 shortcutting** (optional, ``path_shortcut``; not in the paper): once
@@ -37,9 +41,11 @@ from ompl import util as ou
 
 from . import growth
 
+from .adaptive_sampling import cem_statistics, make_adaptive_sampler, sampler_attr
 from .cbf_qp import ClassKGains
 from .qp import available_backends
 from .exceptions import ParameterError
+from .presets import paper_clf_robot, preset_values
 from .robots import Robot
 from .scene import Scene
 from .shortcut import PathShortcutter
@@ -145,6 +151,10 @@ class CBFRRTstar(TreePlannerBase):
     name
         Planner name; default ``"CBFRRT"``, ``"CBFRRTstar"`` or
         ``"AdaptiveCBFRRTstar"``.
+    preset
+        ``"paper"``: start from the paper's values instead of the defaults
+        (:data:`cbf_ompl.presets.PAPER_DEVIATIONS` lists every difference);
+        None (default): the defaults.
     **params
         Initial parameter values, see :attr:`PARAMS` and :meth:`settings`.
 
@@ -175,7 +185,7 @@ class CBFRRTstar(TreePlannerBase):
     the ``paper`` scene 0.1 grew the tree ~10% faster per CPU second than
     0.05 with the same or slightly lower path costs, because the min-norm
     CLF control slows down exponentially near the target).
-    ``path_shortcut`` (default False, the paper's algorithm) adds step 9 of
+    ``path_shortcut`` (default False; not in the paper) adds step 9 of
     the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
     budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
     0.05 plus the CLF's exponential approach.
@@ -197,6 +207,16 @@ class CBFRRTstar(TreePlannerBase):
         "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "alpha2": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
         "clf_rate": ParamSpec(2.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
+        # w_delta of the CLF-CBF-QP cost ||u - u_ref||^2 + w_delta delta^2 (the paper: 1).
+        "slack_weight": ParamSpec(1e3, 0.0, math.inf, "1:10:1e4", open_low=True),
+        # Exact steering's CLF: the robot's own, or the paper's (Example 1; unicycle only).
+        "clf": ParamSpec("robot", kind="str", suggested="robot,paper", choices=("robot", "paper")),
+        # A STALLED exact attempt that the terminal connection can close is kept (the paper disregards it).
+        "exact_connect_on_stall": ParamSpec(True, suggested="0,1", kind="bool"),
+        # extToGoal for every variant ("all") or only with adapFlag (Algorithm 1: "adaptive").
+        "ext_to_goal": ParamSpec("all", kind="str", suggested="all,adaptive", choices=("all", "adaptive")),
+        # Whether any vertex whose position lies in the goal disc is a solution (not only goal leaves).
+        "goal_any_vertex": ParamSpec(False, suggested="0,1", kind="bool"),
         # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
         "exact_reference": ParamSpec("zero", kind="str", suggested="zero,plan", choices=("zero", "plan")),
         "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
@@ -224,7 +244,10 @@ class CBFRRTstar(TreePlannerBase):
         # mode; "literal" mode always freezes, as Algorithm 2 reads.
         "sampler_freeze": ParamSpec(False, suggested="0,1", kind="bool"),
         "sampler_mode": ParamSpec(
-            "persistent", kind="str", suggested="persistent,literal", choices=("persistent", "literal")
+            "persistent", kind="str", suggested="persistent,literal,paper", choices=("persistent", "literal", "paper")
+        ),
+        "sampler_kl_method": ParamSpec(
+            "monte-carlo", kind="str", suggested="monte-carlo,grid", choices=("monte-carlo", "grid")
         ),
     }
 
@@ -237,6 +260,7 @@ class CBFRRTstar(TreePlannerBase):
         adaptive: bool = False,
         rewire: bool = True,
         name: str | None = None,
+        preset: str | None = None,
         **params: Any,
     ) -> None:
         if name is None:
@@ -252,7 +276,10 @@ class CBFRRTstar(TreePlannerBase):
         self.rewire = bool(rewire)
         self._is_control = isinstance(si, oc.SpaceInformation)
         self._values: dict[str, Any] = {k: spec.default for k, spec in self.PARAMS.items()}
-        for key, value in params.items():
+        #: The preset the parameters started from (None: the defaults).
+        self.preset = preset
+        # A preset first (cbf_ompl.presets), so explicit parameters override it.
+        for key, value in {**preset_values(preset), **params}.items():
             self.set_param(key, value)
         #: Optional ``hook(planner)`` called after every iteration (tests, plots).
         self.iteration_hook: Callable[[CBFRRTstar], None] | None = None
@@ -340,40 +367,14 @@ class CBFRRTstar(TreePlannerBase):
         self._ensure_sampler()
 
     def _ensure_sampler(self) -> None:
-        """The adaptive variant's sampler: the user's if it adapts, else our own.
+        """The adaptive variant's sampler (:func:`~cbf_ompl.adaptive_sampling.make_adaptive_sampler`).
 
-        A sampler installed with ``si.setValidStateSamplerAllocator`` that
-        has ``add_goal_trajectory`` (e.g. :class:`~cbf_ompl.sampler.CrossEntropySampler`
-        with custom settings) is used as is; otherwise a
-        :class:`~cbf_ompl.sampler.CrossEntropySampler` is built from the
-        ``sampler_*`` parameters. A fresh one per run (after :meth:`clear`),
-        seeded from OMPL's RNG, so Benchmark runs are independent and
-        reproducible.
+        A fresh one per run (after :meth:`clear`), seeded from OMPL's RNG, so
+        Benchmark runs are independent and reproducible.
         """
         if not self.adaptive or self._vss is not None:
             return
-        try:
-            vss = self.si_.allocValidStateSampler()
-        except Exception:  # noqa: BLE001 - fall back to our own sampler
-            vss = None
-        if vss is None or not hasattr(vss, "add_goal_trajectory"):
-            from .sampler import CrossEntropySampler
-
-            v = self._values
-            vss = CrossEntropySampler(
-                self.si_,
-                self.robot,
-                rho=v["sampler_rho"],
-                points_per_trajectory=v["sampler_points"],
-                bandwidth=v["sampler_bandwidth"],
-                n_v=v["sampler_n_v"],
-                kl_threshold=v["sampler_kl_threshold"],
-                density_probability=v["sampler_density_probability"],
-                mode=v["sampler_mode"],
-                freeze=bool(v["sampler_freeze"]) or v["sampler_mode"] == "literal",
-                check_ompl_validity=False,
-            )
-        self._vss = vss
+        self._vss = make_adaptive_sampler(self.si_, self.robot, self._values)
 
     def clear(self) -> None:
         """Drop the tree, statistics and reported solution; the next solve starts afresh."""
@@ -394,6 +395,9 @@ class CBFRRTstar(TreePlannerBase):
         self.first_solution_time: float | None = None
         self.first_solution_vertices: int | None = None
         self.first_solution_iteration: int | None = None
+        #: Vertices and iterations when the adaptive density froze (the KL stop); None before.
+        self.density_converged_vertices: int | None = None
+        self.density_converged_iteration: int | None = None
         self.progress: list[dict[str, float]] = []
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
         self._reported: tuple[bool, float] | None = None
@@ -416,14 +420,17 @@ class CBFRRTstar(TreePlannerBase):
         )
         barriers = self.scene.barriers()
         self._explore = ExploratorySteering(self.robot, barriers, **common)
+        exact_robot = paper_clf_robot(self.robot) if v["clf"] == "paper" else self.robot
 
         def exact(max_steps: int) -> ExactSteering:
             return ExactSteering(
-                self.robot,
+                exact_robot,
                 barriers,
                 max_steps=max_steps,
                 tolerance=v["exact_tolerance"],
                 clf_rate=v["clf_rate"],
+                slack_weight=v["slack_weight"],
+                connect_on_stall=bool(v["exact_connect_on_stall"]),
                 reference=v["exact_reference"],
                 # Near sets run row by row on the plain-float kernel, which is
                 # faster than lockstep numpy at these sizes and lets each
@@ -460,24 +467,31 @@ class CBFRRTstar(TreePlannerBase):
 
     @property
     def sampler_adaptations(self) -> int | None:
-        """Adaptations reported by the adaptive sampler (None without one)."""
-        return self._sampler_attr(("adaptations", "num_adaptations", "n_adaptations"))
+        """Adaptations (CEM iterations) reported by the adaptive sampler (None without one)."""
+        return cem_statistics(self._vss)["sampler_adaptations"]
 
     @property
     def sampler_kl(self) -> float | None:
         """Last KL divergence reported by the adaptive sampler (None without one)."""
-        return self._sampler_attr(("last_kl", "kl", "kl_divergence"))
+        return cem_statistics(self._vss)["sampler_kl"]
 
-    def _sampler_attr(self, names: tuple[str, ...]) -> Any:
-        if self._vss is None:
-            return None
-        for nm in names:
-            if hasattr(self._vss, nm):
-                return getattr(self._vss, nm)
-        return None
+    @property
+    def sampler_kl_history(self) -> list[float | None] | None:
+        """The divergence at each CEM iteration, oldest first; None without a sampler.
+
+        See :func:`~cbf_ompl.adaptive_sampling.cem_statistics`.
+        """
+        return cem_statistics(self._vss)["sampler_kl_history"]
 
     def statistics(self) -> dict[str, Any]:
-        """Run statistics: iterations, vertices, costs, first-solution data, QP solves, ..."""
+        """Run statistics: iterations, vertices, costs, first-solution data, QP solves, ...
+
+        For the adaptive variant also the CEM record: ``sampler_adaptations``
+        (CEM iterations), ``sampler_kl`` (the last divergence),
+        ``sampler_kl_history`` (one per iteration), ``sampler_converged``
+        and ``density_converged_vertices`` / ``_iteration`` (when the KL
+        stop froze the density).
+        """
         return {
             "iterations": self.iterations,
             "vertices": self.vertices,
@@ -489,9 +503,10 @@ class CBFRRTstar(TreePlannerBase):
             "rewires": self.rewires,
             "shortcuts": self.shortcuts,
             "goal_trajectories": len(self.goal_trajectories),
-            "sampler_adaptations": self.sampler_adaptations,
-            "sampler_kl": self.sampler_kl,
-            "sampler_converged": self._sampler_attr(("converged",)),
+            **cem_statistics(self._vss),
+            "density_converged_vertices": self.density_converged_vertices,
+            "density_converged_iteration": self.density_converged_iteration,
+            "preset": self.preset,
         }
 
     @staticmethod
@@ -554,6 +569,9 @@ class CBFRRTstar(TreePlannerBase):
                 self._record_progress(base + now - t0)
                 recorded_cost = self.best_cost
             self._iterate(ptc, base + now - t0)
+            if self.density_converged_vertices is None and sampler_attr(self._vss, ("converged",)):
+                self.density_converged_vertices = self.vertices
+                self.density_converged_iteration = self.iterations
             if self._shortcutter is not None and not ptc():
                 self._shortcut_best_path(ptc)
             self.iterations += 1
@@ -607,7 +625,10 @@ class CBFRRTstar(TreePlannerBase):
             rewired, qp = growth.rewire(tree, self._exact, i_new, ext, ptc)
             self.rewires += rewired
             self.qp_solves += qp
-        if not ptc():
+        if v["goal_any_vertex"] and growth.mark_if_in_goal(tree, self.robot, self.scene, i_new):
+            self._note_solution(elapsed)
+            self._report()
+        if not ptc() and (self.adaptive or v["ext_to_goal"] == "all"):
             self._extend_to_goal(i_new, elapsed, ptc)
 
     def _extend_to_goal(self, i_new: int, elapsed: float, ptc: Any = None) -> None:
@@ -617,11 +638,15 @@ class CBFRRTstar(TreePlannerBase):
         self.qp_solves += qp
         if g < 0:
             return
+        self._note_solution(elapsed)
+        self._record_goal_trajectory(g)
+
+    def _note_solution(self, elapsed: float) -> None:
+        """Record the first-solution time, vertices and iteration (once)."""
         if self.first_solution_time is None:
             self.first_solution_time = elapsed
             self.first_solution_vertices = self.vertices
             self.first_solution_iteration = self.iterations
-        self._record_goal_trajectory(g)
 
     def _shortcut_best_path(self, ptc: Any) -> None:
         """Shortcut the best path once it has improved since the last walk (``path_shortcut``)."""
