@@ -28,7 +28,9 @@ planner loop can replace them one by one:
    attached.
 8. **extToGoal** (:func:`extend_to_goal`): exploratory steering from the new
    vertex to the goal; a trajectory that ends in the goal disc becomes a goal
-   leaf (recorded in :math:`\mathcal{G}` by the planner).
+   leaf (recorded in :math:`\mathcal{G}` by the planner). With
+   ``goal_any_vertex`` (:func:`mark_if_in_goal`) an ordinary vertex whose
+   position lies in the goal disc is a solution too (it stays extendable).
 
 The edge cost is the arc length of the reference point. Every tree state and
 every straight segment between consecutive integration states is safe by
@@ -60,6 +62,7 @@ __all__ = [
     "choose_parent",
     "extend",
     "extend_to_goal",
+    "mark_if_in_goal",
     "result_edge",
     "rewire",
     "sample_state",
@@ -277,3 +280,16 @@ def extend_to_goal(
     arc = float(res.arc_length[0])
     g = tree.add_vertex(end.copy(), i_new, tree.cost(i_new) + arc, result_edge(res, 0), True, arc)
     return g, qp
+
+
+def mark_if_in_goal(tree: SearchTree, robot: Robot, scene: Scene, i: int) -> bool:
+    """``goal_any_vertex``: mark vertex ``i`` a solution when its position is in the goal disc.
+
+    Returns whether it was marked; a marked vertex counts in
+    :meth:`SearchTree.best_goal` and :meth:`SearchTree.goal_indices` and
+    stays in the neighbour index (it is still extended).
+    """
+    if not bool(scene.goal_contains(robot.position(tree.state(i)[None, :]))[0]):
+        return False
+    tree.mark_solution(i)
+    return True

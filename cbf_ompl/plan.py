@@ -200,6 +200,20 @@ def _finite_or_none(value: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def _cem_record(stats: dict[str, Any]) -> dict[str, Any] | None:
+    """The adaptive sampler's cross-entropy record of a run (None without a sampler)."""
+    if stats.get("sampler_adaptations") is None:
+        return None
+    return {
+        "iterations": int(stats["sampler_adaptations"]),
+        "kl_history": stats.get("sampler_kl_history"),
+        "kl": stats.get("sampler_kl"),
+        "converged": bool(stats.get("sampler_converged")),
+        "density_converged_vertices": stats.get("density_converged_vertices"),
+        "goal_trajectories": stats.get("goal_trajectories"),
+    }
+
+
 def plan_once(
     scene: Scene,
     robot: Robot,
@@ -244,8 +258,11 @@ def plan_once(
         ``planner_params`` (every parameter of the planner with its value,
         as OMPL's Benchmark records a planner's configuration),
         ``robot_params``, ``start`` (the start state) and ``goal`` (the goal
-        centre) and ``path`` (the dense states, lists of floats). Values
-        that do not apply to a planner are None.
+        centre), ``cem`` (adaptive planners: CEM ``iterations``,
+        ``kl_history``, the last ``kl``, ``converged`` and
+        ``density_converged_vertices``; None otherwise) and ``path`` (the
+        dense states, lists of floats). Values that do not apply to a
+        planner are None.
 
     Raises
     ------
@@ -273,12 +290,14 @@ def plan_once(
         vertices: int | None = int(stats["vertices"])
         iterations: int | None = int(stats["iterations"])
         qp_solves: int | None = int(stats["qp_solves"])
+        cem = _cem_record(stats)
     else:
         timing = _solve_stock(setup, spec, float(time_limit))
         vertices = _vertex_count(setup)
         iterations = int(obj.numIterations()) if hasattr(obj, "numIterations") else None
         prop = setup_parts(setup).propagator
         qp_solves = int(prop.counters()["qp_solves"]) if prop is not None else None
+        cem = None
     states = solution_states(setup, obj, spec, robot)
     has_path = len(states) > 0
     exact = bool(setup.haveExactSolutionPath())
@@ -315,6 +334,7 @@ def plan_once(
         "robot_params": robot.params(),
         "start": scene.start_state(robot.state_dim).tolist(),
         "goal": list(scene.goal),
+        "cem": cem,
         "path": states.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []

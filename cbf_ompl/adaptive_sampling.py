@@ -1,0 +1,86 @@
+r"""The adaptive variant's sampler, built from the planner's ``sampler_*`` parameters, and its CEM record.
+
+:class:`~cbf_ompl.planner.CBFRRTstar` with ``adaptive=True`` draws from a
+cross-entropy sampler (the paper's §VI, Algorithm 2,
+:class:`~cbf_ompl.sampler.CrossEntropySampler`). This module builds it
+(:func:`make_adaptive_sampler`) and reads its record
+(:func:`cem_statistics`): CEM iterations, the KL divergence at each
+iteration and whether the KL stop froze the density. Any sampler with
+``add_goal_trajectory`` works; attributes it lacks read as None.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from .robots import Robot
+
+__all__ = [
+    "cem_statistics",
+    "make_adaptive_sampler",
+    "sampler_attr",
+]
+
+
+def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> Any:
+    """The user's adaptive sampler if the space information has one, else a new CrossEntropySampler.
+
+    A sampler installed with ``si.setValidStateSamplerAllocator`` that has
+    ``add_goal_trajectory`` is used as is; otherwise a
+    :class:`~cbf_ompl.sampler.CrossEntropySampler` is built from the
+    ``sampler_*`` entries of ``values`` (the planner's parameters). Modes
+    ``"literal"`` and ``"paper"`` always freeze the density at the KL stop,
+    as Algorithm 2 reads.
+    """
+    try:
+        vss = si.allocValidStateSampler()
+    except Exception:  # noqa: BLE001 - fall back to our own sampler
+        vss = None
+    if vss is not None and hasattr(vss, "add_goal_trajectory"):
+        return vss
+    from .sampler import CrossEntropySampler
+
+    v = values
+    return CrossEntropySampler(
+        si,
+        robot,
+        rho=v["sampler_rho"],
+        points_per_trajectory=v["sampler_points"],
+        bandwidth=v["sampler_bandwidth"],
+        n_v=v["sampler_n_v"],
+        kl_threshold=v["sampler_kl_threshold"],
+        density_probability=v["sampler_density_probability"],
+        mode=v["sampler_mode"],
+        freeze=bool(v["sampler_freeze"]) or v["sampler_mode"] in ("literal", "paper"),
+        kl_method=v["sampler_kl_method"],
+        check_ompl_validity=False,
+    )
+
+
+def sampler_attr(vss: Any, names: tuple[str, ...]) -> Any:
+    """The first of ``names`` that sampler ``vss`` has (None without a sampler or without any of them)."""
+    if vss is None:
+        return None
+    for nm in names:
+        if hasattr(vss, nm):
+            return getattr(vss, nm)
+    return None
+
+
+def cem_statistics(vss: Any) -> dict[str, Any]:
+    """The CEM record of sampler ``vss`` (every value None without one).
+
+    Keys: ``sampler_adaptations`` (CEM iterations), ``sampler_kl`` (the last
+    divergence), ``sampler_converged`` (the KL stop fired) and
+    ``sampler_kl_history`` (the divergence at each CEM iteration, oldest
+    first; the first estimate has none, nor have the estimates whose
+    diagnostic divergence was skipped without the freeze).
+    """
+    history = sampler_attr(vss, ("history",))
+    return {
+        "sampler_adaptations": sampler_attr(vss, ("adaptations", "num_adaptations", "n_adaptations")),
+        "sampler_kl": sampler_attr(vss, ("last_kl", "kl", "kl_divergence")),
+        "sampler_converged": sampler_attr(vss, ("converged",)),
+        "sampler_kl_history": None if history is None else [a.kl for a in history],
+    }
