@@ -1,26 +1,25 @@
-"""``ompl.tools.Benchmark`` pipeline: shards, in-place completion, one SQLite database.
+"""``cbf-ompl bench``: runs, one shutdown path, one SQLite database.
 
 For every scene, the requested planners are split by setup kind into a
 *geometric* experiment (stock ``og`` planners and ours on an
 ``og.SimpleSetup``) and a *control* experiment (``oc.RRT`` with the plain or
-CBF-QP propagator and our planner on an ``oc.SimpleSetup``); the two have
-separate Benchmark objects and logs, because ``og.RRTstar`` inside a control
-Benchmark crashes (OMPL notes §5). Both use the scene's validity checker and
-the path-length objective.
+CBF-QP propagator and our planner on an ``oc.SimpleSetup``), because
+``og.RRTstar`` inside a control Benchmark crashes (OMPL notes §5). Both use
+the scene's validity checker and the path-length objective.
 
-Runs are split into *shards* (``--jobs``): each shard is its own Benchmark
-in its own process (or Dask task) with its own seed and log file, and all
-logs are read into one database with OMPL's own reader
-(``ompl.tools.readBenchmarkLog``). Shards of one experiment share its name,
-so Planner Arena shows them as one problem.
+Every run (one planner, one seed) is its own ``ompl.tools.Benchmark`` with
+its own log, saved the moment the run ends (:mod:`cbf_ompl.bench_runs`);
+the runs are done in this process, by supervised worker processes or on
+Dask (:mod:`cbf_ompl.bench_workers`). Runs of one scene and kind share
+their experiment name, so Planner Arena shows them as one problem.
 
-Our planners are pure Python, so Benchmark records only its built-in fields
-for them. After ``benchmark()`` the recorded runs are completed in place
-(OMPL notes §6): best cost, graph states and motions, iterations, first
-solution time and vertices, QP solves, minimum barrier, unsafe states (the
-independent check of :func:`cbf_ompl.verify.verify_path`) and a progress
-series (time, best cost, iterations, vertices). Stock planners keep OMPL's
-columns; every run also gets ``unsafe states`` from the same check.
+However the bench ends (all runs done; SIGINT to the process group or to
+this process only; SIGTERM; a dead worker; a lost Dask worker), it takes
+one path: every worker is reaped, each run whose worker died in it gets a
+log of its own with OMPL's CRASH status (:func:`write_crash_log`), and
+``DIR/benchmark.db`` is read from every log there is, with OMPL's own
+reader. The summary's ``outcome`` is one line naming what happened and
+where the results are.
 
 Beside the database, ``extras.json`` keeps what SQL cannot hold for the
 figures: the scene, each planner's best path and tree, and the adaptive
@@ -30,482 +29,335 @@ sampler's adaptations.
 from __future__ import annotations
 
 import contextlib
-import gc
 import io
 import json
 import logging
 import math
-import os
+import signal
+import socket
 import sqlite3
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .exceptions import CbfOmplError, ParameterError
+from .bench_runs import OUR_PROPERTIES, RUN_SEED, RunResult, RunTask, experiment_parameters, planner_settings
+from .bench_workers import Crash, WorkerError, execute, signal_name, sigterm_raises
+from .exceptions import Interrupted, ParameterError
 
 __all__ = [
-    "CHUNK_RUNS",
     "OUR_PROPERTIES",
-    "ShardResult",
-    "ShardSpec",
-    "make_shards",
+    "RunTask",
+    "make_tasks",
     "merge_existing_logs",
     "merge_logs",
     "run_benchmark",
-    "run_shard",
+    "write_crash_log",
 ]
 
 log = logging.getLogger(__name__)
 
-#: Run properties written into our planners' recorded runs.
-OUR_PROPERTIES = (
-    "best cost REAL",
-    "first solution time REAL",
-    "first solution vertices INTEGER",
-    "graph motions INTEGER",
-    "graph states INTEGER",
-    "iterations INTEGER",
-    "min barrier REAL",
-    "qp solves INTEGER",
-    "unsafe inputs INTEGER",
-    "unsafe segments INTEGER",
-    "unsafe states INTEGER",
+#: OMPL's ``status`` enum as Benchmark writes it; CRASH is value 7.
+_STATUS_ENUM = (
+    "status|Unknown status|Invalid start|Invalid goal|Unrecognized goal type|Timeout|"
+    "Approximate solution|Exact solution|Crash|Unknown status|Unknown status"
 )
-#: Run properties added to stock planners' runs (from the independent check).
-_STOCK_PROPERTIES = (
-    "min barrier REAL",
-    "unsafe inputs INTEGER",
-    "unsafe segments INTEGER",
-    "unsafe states INTEGER",
-)
-#: Runs per Benchmark inside a shard: each chunk's log is saved as soon as its
-#: runs finish, so an interrupted benchmark keeps every finished chunk.
-CHUNK_RUNS = 5
-# Nodes kept per tree in extras.json (best run per planner), to bound its size.
-_MAX_TREE_EDGES = 4000
+_CRASH = 7
 
 
-@dataclass(frozen=True)
-class ShardSpec:
-    """One Benchmark to run: a scene, a setup kind, planners and a number of runs."""
-
-    scene: str
-    robot: str
-    kind: str
-    planners: tuple[str, ...]
-    runs: int
-    time_limit: float
-    seed: int
-    index: int
-    log_dir: str
-    #: Index, among all runs of this scene and kind, of the shard's first run.
-    first_run: int = 0
-    #: Parameters for our planners, as ``(name, value)`` pairs (picklable for Dask).
-    planner_params: tuple[tuple[str, Any], ...] = ()
-
-    @property
-    def experiment(self) -> str:
-        """Experiment name, shared by all shards of a scene and kind."""
-        return f"{Path(self.scene).stem}-{self.robot}-{self.kind}"
-
-    @property
-    def log_path(self) -> Path:
-        """Log of the shard's first chunk (see :meth:`chunk_log_path`)."""
-        return self.chunk_log_path(0)
-
-    def chunk_log_path(self, chunk: int) -> Path:
-        """Log of chunk ``chunk`` of this shard (chunk 0 has the plain shard name)."""
-        part = "" if chunk == 0 else f"-part{chunk}"
-        return Path(self.log_dir) / f"{self.experiment}-shard{self.index}{part}.log"
-
-
-@dataclass
-class ShardResult:
-    """What a shard hands back (JSON-ready)."""
-
-    log: str
-    runs: int
-    logs: list[str] = field(default_factory=list)
-    best: dict[str, Any] = field(default_factory=dict)
-    adaptations: list[dict[str, Any]] = field(default_factory=list)
-    scene: dict[str, Any] | None = None
-
-
-def make_shards(
+def make_tasks(
     scenes: Sequence[str],
     robot: str,
     planners: Sequence[str],
     runs: int,
     time_limit: float,
-    jobs: int,
     seed: int,
     log_dir: Path,
     planner_params: tuple[tuple[str, Any], ...] = (),
-) -> list[ShardSpec]:
-    """Split the benchmark into shards: per scene and kind, ``runs`` over up to ``jobs`` shards."""
+) -> list[RunTask]:
+    """Every run of the benchmark, run index first (so an early end leaves every planner about as many runs).
+
+    Run ``j`` of a scene and kind is seeded with ``group_seed + j``, the
+    same for every planner (paired comparison) and whoever runs it.
+    """
     from .planners import get_spec
 
     kinds: dict[str, list[str]] = {"geometric": [], "control": []}
     for name in planners:
         kinds[get_spec(name).kind].append(name)
-    shards: list[ShardSpec] = []
-    for scene in scenes:
-        for kind, names in kinds.items():
-            if not names:
-                continue
-            n_shards = max(1, min(jobs, runs))
-            base, extra = divmod(runs, n_shards)
-            # Run j of a scene and kind is seeded with group_seed + j whatever
-            # the sharding (see run_shard's pre-run event), so --jobs changes
-            # which process runs it, not what it runs.
-            group_seed = seed + 100003 * len({(sh.scene, sh.kind) for sh in shards})
-            first = 0
-            for k in range(n_shards):
-                count = base + (1 if k < extra else 0)
-                shards.append(
-                    ShardSpec(
-                        scene,
-                        robot,
-                        kind,
-                        tuple(names),
-                        count,
-                        float(time_limit),
-                        group_seed,
-                        k,
-                        str(log_dir),
-                        first,
-                        tuple(planner_params),
-                    )
+    groups = [(scene, kind, names) for scene in scenes for kind, names in kinds.items() if names]
+    tasks: list[RunTask] = []
+    for g, (scene, kind, names) in enumerate(groups):
+        group_seed = seed + 100003 * g
+        for j in range(runs):
+            for name in names:
+                tasks.append(
+                    RunTask(scene, robot, kind, name, j, group_seed, float(time_limit), str(log_dir), planner_params)
                 )
-                first += count
-    return shards
+    return tasks
 
 
-def _states_of(path: Any, robot: Any, control: bool) -> np.ndarray:
-    return _trajectory_of(path, robot, control)[0]
+class _Collector:
+    """The :class:`~cbf_ompl.bench_workers.Sink` of a bench: what ended how, and a progress bar."""
+
+    def __init__(self, tasks: Sequence[RunTask], progress_bar: bool) -> None:
+        self.order = {t: i for i, t in enumerate(tasks)}
+        self.results: dict[int, RunResult] = {}
+        self.crashes: list[Crash] = []
+        self.bar = _Progress(len(tasks), progress_bar)
+
+    def finished(self, task: RunTask, result: RunResult) -> None:
+        self.results[self.order[task]] = result
+        self.bar.tick()
+
+    def crashed(self, crash: Crash) -> None:
+        self.crashes.append(crash)
+        self.bar.tick()
 
 
-def _trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Dense states of a solution path and, for a control path, the input of each step."""
-    from ompl import control as oc
-
-    controls = None
-    if control:
-        path = oc.PathControl(path)
-        path.interpolate()
-        controls = np.asarray(
-            [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
-        ).reshape(-1, robot.control_dim)
-    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
-    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
-
-
-def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardResult:
-    """Run one shard's Benchmarks, complete our runs in place and save their logs.
-
-    The shard's runs are split into chunks of at most :data:`CHUNK_RUNS`
-    runs, each its own ``ompl.tools.Benchmark`` on the same setup, whose log
-    is written (atomically, through a temporary file) as soon as its runs
-    finish; an interrupted shard therefore keeps its finished chunks.
+def run_benchmark(
+    scenes: Sequence[str],
+    robot: str,
+    planners: Sequence[str],
+    runs: int,
+    time_limit: float,
+    out_dir: Path,
+    *,
+    jobs: int = 1,
+    dask_address: str | None = None,
+    seed: int = 1,
+    plots: bool = True,
+    progress_bar: bool = True,
+    max_iterations: int = 0,
+) -> dict[str, Any]:
+    """Run the benchmark and write ``out_dir/benchmark.db``, the logs, ``extras.json`` and figures.
 
     Parameters
     ----------
-    spec
-        The shard.
-    tick
-        Called after every run (progress bars).
+    scenes
+        Built-in scene names or scene files.
+    robot
+        Robot name.
+    planners
+        Planner names (:func:`cbf_ompl.planners.planner_names`).
+    runs
+        Runs per planner and scene.
+    time_limit
+        Time per run [s].
+    out_dir
+        Output directory (created).
+    jobs
+        Worker processes; 1 runs everything in this process.
+    dask_address
+        If given, the runs are Dask tasks on this scheduler instead.
+    seed
+        Base OMPL seed; run ``j`` of a scene and kind is seeded from it and
+        ``j`` alone, so every ``jobs`` setting runs the same seeds.
+    plots
+        Also draw the figures.
+    progress_bar
+        Show a progress bar over runs (tqdm, on stderr).
+    max_iterations
+        If positive, our planners also stop after that many iterations, which
+        makes their runs reproducible bit for bit (a time limit is not).
+
+    Returns
+    -------
+    dict
+        ``outcome`` (one line), ``database`` (None without any finished
+        run), ``logs``, ``runs`` (recorded per planner, crashed runs
+        included), ``crashed`` (one line per run whose worker died in it),
+        ``not_run``, ``retried`` (runs redone after a lost Dask worker),
+        ``figures`` and ``wall_time``.
+
+    Raises
+    ------
+    ParameterError
+        For invalid arguments.
+    Interrupted
+        After SIGINT or SIGTERM, once the database of the finished runs is
+        written; ``summary`` holds the dict above.
+    WorkerError
+        When a worker raised, once the database of the finished runs is written.
     """
-    from ompl import tools as ot
-    from ompl import util as ou
+    from .planners import get_spec
 
-    from .plan import dense_polyline, package_versions, path_length
-    from .planners import get_spec, make_setup
-    from .propagator import CbfQpPropagator
-    from .robots import make_robot
-    from .scene import load_scene
-    from .setups import seed_ompl, setup_parts
-    from .verify import verify_path
-
-    ou.setLogLevel(ou.LOG_ERROR)
-    scene = load_scene(spec.scene)
-    robot = make_robot(spec.robot)
-    seed_ompl(spec.seed)
-    control = spec.kind == "control"
-    setup = make_setup(spec.kind, scene, robot, cbf=True)
-    si = setup.getSpaceInformation()
-    parts = setup_parts(setup)
-    cbf_prop = parts.propagator
-    plain_prop = None
-    if control:
-        assert cbf_prop is not None
-        # One control setup serves oc.RRT with and without the CBF filter:
-        # the pre-run event swaps the propagator (si is shared by all runs).
-        plain_prop = CbfQpPropagator(scene, robot, dt=cbf_prop.dt, cbf=False, state_space=parts.state_space)
-    specs = {get_spec(n).label: get_spec(n) for n in spec.planners}
-
-    def resolve(name: str) -> Any:
-        # Some OMPL planners rename themselves in setup() (og.BITstar becomes
-        # "kBITstar" with k-nearest neighbours), so a unique suffix match
-        # stands in for an exact one.
-        if name in specs:
-            return specs[name]
-        hits = [ps for label, ps in specs.items() if name.endswith(label)]
-        return hits[0] if len(hits) == 1 else None
-    extra: dict[str, list[dict[str, Any]]] = {}
-    best: dict[str, Any] = {}
-    adaptations: list[dict[str, Any]] = []
-    current: dict[str, Any] = {}
-
-    run_index: dict[str, int] = {}
-
-    def pre(planner: Any) -> None:
+    specs = [get_spec(p) for p in planners]
+    if len({s.name for s in specs}) != len(specs):
+        raise ParameterError("planners", ",".join(planners), "lists a planner twice")
+    for field_name, value in (("runs", runs), ("jobs", jobs)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ParameterError(field_name, value, "must be a positive integer")
+    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
+        raise ParameterError("time", time_limit, "must be a positive number of seconds")
+    out_dir = Path(out_dir)
+    log_dir = _fresh_log_dir(out_dir)
+    params: tuple[tuple[str, Any], ...] = (("max_iterations", int(max_iterations)),) if max_iterations else ()
+    tasks = make_tasks(scenes, robot, planners, runs, time_limit, seed, log_dir, params)
+    sink = _Collector(tasks, progress_bar)
+    t0 = time.perf_counter()
+    signum: int | None = None
+    failure: WorkerError | None = None
+    with sigterm_raises():
         try:
-            # Seed every run from its index among all runs of the scene and
-            # kind: the same run gets the same seed for every planner (paired
-            # comparison) and for every --jobs setting. Our planners draw all
-            # their randomness from OMPL's RNG at the start of solve, so this
-            # reproduces their runs; stock OMPL planners keep a generator made
-            # when the Benchmark allocated them, which this does not reset.
-            name = planner.getName()
-            idx = run_index.get(name, spec.first_run)
-            run_index[name] = idx + 1
-            seed_ompl(spec.seed + idx)
-            ps = resolve(planner.getName())
-            if control and ps is not None and not ps.ours:
-                prop = cbf_prop if ps.cbf_propagator else plain_prop
-                setup.setStatePropagator(prop)
-                current["prop"] = prop
-                prop.reset_counters()
-            else:
-                current["prop"] = None
-        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
-            log.exception("pre-run event failed")
+            execute(tasks, sink, jobs=jobs, dask_address=dask_address)
+        except KeyboardInterrupt as e:  # Ctrl-C, or Interrupted from SIGTERM
+            signum = getattr(e, "signum", signal.SIGINT)
+        except WorkerError as e:
+            failure = e
+        finally:
+            sink.bar.close()
+        # The shutdown path, for every ending. A second SIGTERM must not cut
+        # the database short; a second Ctrl-C still can (the logs stay).
+        with _sigterm_ignored():
+            summary = _finish(out_dir, tasks, sink, plots=plots and signum is None and failure is None)
+    summary["wall_time"] = time.perf_counter() - t0
+    if signum is not None:
+        what = "interrupted" if signum == signal.SIGINT else "stopped"
+        summary["outcome"] = f"bench {what} by {signal_name(signum)}: " + summary["outcome"]
+        log.warning("%s", summary["outcome"])
+        raise Interrupted(signum, summary["outcome"], summary)
+    if failure is not None:
+        summary["outcome"] = f"bench failed: {failure}: " + summary["outcome"]
+        raise WorkerError(summary["outcome"]) from failure
+    summary["outcome"] = "bench finished: " + summary["outcome"]
+    log.info("%s", summary["outcome"])
+    return summary
 
-    def post(planner: Any, run: Any) -> None:
-        try:
-            _record(planner, run)
-        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
-            log.exception("post-run event failed")
-            extra.setdefault(planner.getName(), []).append({"props": {}, "progress": []})
-        if tick is not None:
-            tick()
 
-    def _record(planner: Any, run: Any) -> None:
-        name = planner.getName()
-        ps = resolve(name)
-        if ps is None:
-            log.warning("run of unknown planner %r not completed", name)
-            return
-        # "nan" is read as NULL by readBenchmarkLog, so every run carries
-        # every column (present in the database even if no run solved).
-        keys = OUR_PROPERTIES if ps.ours else _STOCK_PROPERTIES
-        props: dict[str, str] = {k: "nan" for k in keys}
-        if not ps.ours and control:
-            props["qp solves INTEGER"] = "nan"
-        progress: list[dict[str, str]] = []
-        states: np.ndarray | None = None
-        controls: np.ndarray | None = None
-        if ps.ours:
-            stats = planner.statistics()
-            props["graph states INTEGER"] = str(int(stats["vertices"]))
-            props["graph motions INTEGER"] = str(max(0, int(stats["vertices"]) - 1))
-            props["iterations INTEGER"] = str(int(stats["iterations"]))
-            props["qp solves INTEGER"] = str(int(stats["qp_solves"]))
-            if math.isfinite(stats["best_cost"]):
-                props["best cost REAL"] = repr(float(stats["best_cost"]))
-            if stats["first_solution_time"] is not None:
-                props["first solution time REAL"] = repr(float(stats["first_solution_time"]))
-            if stats["first_solution_vertices"] is not None:
-                props["first solution vertices INTEGER"] = str(int(stats["first_solution_vertices"]))
-            progress = planner.progress_ompl()
-            states = None
-            if math.isfinite(stats["best_cost"]):
-                traj = planner.solution_trajectory()
-                if traj is not None:
-                    states = traj[0]
-                    if control:
-                        controls = traj[1]
-            vss = getattr(planner, "sampler", None)
-            history = getattr(vss, "history", None) if vss is not None else None
-            if history and not adaptations:
-                # The first run that adapted stands for the sampler (Fig. 4).
-                for a in history:
-                    adaptations.append(
-                        {
-                            "points": np.asarray(a.points)[:, :2].tolist(),
-                            "weights": np.asarray(a.weights).tolist(),
-                            "bandwidth": np.asarray(a.bandwidth)[:2].tolist(),
-                            "kl": a.kl,
-                            "num_goal_trajectories": int(a.num_goal_trajectories),
-                        }
-                    )
-        else:
-            pdef = planner.getProblemDefinition()
-            if pdef.hasExactSolution():
-                states, controls = _trajectory_of(pdef.getSolutionPath(), robot, control)
-            prop = current.get("prop")
-            if prop is not None:
-                props["qp solves INTEGER"] = str(int(prop.counters()["qp_solves"]))
-        if states is not None and len(states):
-            if controls is not None and len(controls) != len(states) - 1:
-                controls = None  # not one input per step: check the states only
-            report = verify_path(states, scene, robot, controls)
-            props["unsafe states INTEGER"] = str(report.unsafe_states)
-            props["unsafe segments INTEGER"] = str(report.unsafe_segments)
-            if controls is not None:
-                props["unsafe inputs INTEGER"] = str(report.unsafe_inputs)
-            props["min barrier REAL"] = repr(float(scene.min_barrier(dense_polyline(states[:, :2])).min()))
-            cost = path_length(states)
-            prev = best.get(name)
-            if prev is None or cost < prev["cost"]:
-                best[name] = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, ps, robot, si)}
-        extra.setdefault(name, []).append({"props": props, "progress": progress})
+@contextlib.contextmanager
+def _sigterm_ignored() -> Any:
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _fresh_log_dir(out_dir: Path) -> Path:
+    log_dir = out_dir / "logs"
+    try:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        for pattern in ("*.log", "*.log.tmp", "*.log.started"):
+            for old in log_dir.glob(pattern):
+                old.unlink()  # a previous benchmark's logs must not be merged into this one
+        probe = log_dir / ".write-test"
+        probe.write_text("", encoding="utf-8")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError("out", str(out_dir), f"cannot write there: {e.strerror or e}") from e
+    return log_dir
+
+
+def _finish(out_dir: Path, tasks: Sequence[RunTask], sink: _Collector, *, plots: bool) -> dict[str, Any]:
+    """Record the crashed runs, build the database from every log there is, summarise."""
+    from .plan import package_versions
 
     versions = package_versions()
-    settings = {"seed INTEGER": str(int(spec.seed))}
-    settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
-    logs: list[str] = []
-    remaining = spec.runs
-    chunk = 0
-    while remaining > 0:
-        count = min(CHUNK_RUNS, remaining)
-        extra.clear()
-        bench = ot.Benchmark(setup, spec.experiment)
-        for ps in specs.values():
-            bench.addPlannerAllocator(
-                lambda si_, ps=ps: ps.make_planner(si_, scene, robot, dict(spec.planner_params))
-            )
-        bench.addExperimentParameter("shard_seed", "INTEGER", str(int(spec.seed)))
-        bench.addExperimentParameter("chunk", "INTEGER", str(chunk))
-        for name, value in versions.items():
-            bench.addExperimentParameter(f"{name.replace('-', '_')}_version", "VARCHAR(32)", value or "none")
-        bench.setPreRunEvent(pre)
-        bench.setPostRunEvent(post)
-        req = ot.Request(
-            maxTime=spec.time_limit,
-            maxMem=8192.0,
-            runCount=count,
-            timeBetweenUpdates=0.05,
-            displayProgress=False,
-            saveConsoleOutput=False,
-            simplify=False,
-        )
-        bench.benchmark(req)
-        exp = bench.getRecordedExperimentData()
-        for pl in exp.planners:
-            name = pl.name.split("_", 1)[1]
-            ps = resolve(name)
-            rows = extra.get(name, [])
-            if ps is None:
-                continue
-            # exp.planners[i].runs[j] are references into the C++ data, unlike
-            # the copy the post-run event sees.
-            for run, e in zip(pl.runs, rows):
-                for k, v in e["props"].items():
-                    run[k] = v
-            pl.common["registry name VARCHAR(64)"] = ps.name
-            for k, v in settings.items():
-                pl.common[k] = v
-            if not ps.ours:
-                _stock_first_solution(pl, ps)
-            if ps.ours:
-                pl.progressPropertyNames = sorted(["time REAL", *_planner_progress_names()])
-                pl.runsProgressData = [e["progress"] for e in rows]
-        path = spec.chunk_log_path(chunk)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # Written under a temporary name and renamed, so that a run killed
-        # while saving never leaves a truncated *.log to be merged.
-        tmp = path.with_name(path.name + ".tmp")
-        bench.saveResultsToFile(str(tmp))
-        os.replace(tmp, path)
-        logs.append(str(path))
-        # Benchmark's events close over the setup: drop every reference here
-        # so the cycle is collected now rather than reported as a nanobind
-        # leak at interpreter exit.
-        bench.setPreRunEvent(_noop_pre)
-        bench.setPostRunEvent(_noop_post)
-        del bench, exp
-        remaining -= count
-        chunk += 1
-    del pre, post, setup, si, parts, cbf_prop, plain_prop, current
-    gc.collect()
-    return ShardResult(
-        log=logs[0], runs=spec.runs, logs=logs, best=best, adaptations=adaptations, scene=scene.to_dict()
-    )
+    for crash in sink.crashes:
+        write_crash_log(crash, versions)
+    for marker in (out_dir / "logs").glob("*.log.started"):
+        marker.unlink(missing_ok=True)
+    db = merge_existing_logs(out_dir)
+    counts = _counts(db) if db is not None else {}
+    results = [sink.results[i] for i in sorted(sink.results)]
+    figures: list[str] = []
+    if db is not None:
+        extras = _merge_extras(results)
+        extras["first_solution"] = _add_first_solution_times(db)
+        (out_dir / "extras.json").write_text(json.dumps(extras), encoding="utf-8")
+        if plots:
+            from .plotting import plot_benchmark
+
+            figures = [str(p) for p in plot_benchmark(db, out_dir)]
+    finished, crashed = len(sink.results), len(sink.crashes)
+    not_run = len(tasks) - finished - crashed
+    retried = sum(1 for r in results if r.retried)
+    parts = [f"{finished} of {len(tasks)} runs finished"]
+    if crashed:
+        first = sink.crashes[0]
+        parts.append(f"{crashed} crashed (first: {first.task.describe()}, worker {first.cause()})")
+    if not_run:
+        parts.append(f"{not_run} not run")
+    if retried:
+        parts.append(f"{retried} redone after a lost Dask worker")
+    where = f"database {db}" if db is not None else "no run finished, no database"
+    return {
+        "outcome": ", ".join(parts) + "; " + where,
+        "database": None if db is None else str(db),
+        "logs": sorted(str(p) for p in (out_dir / "logs").glob("*.log")),
+        "runs": {str(k): int(v) for k, v in sorted(counts.items())},
+        "crashed": [f"{c.task.describe()}: worker {c.cause()}" for c in sink.crashes],
+        "not_run": not_run,
+        "retried": retried,
+        "figures": figures,
+    }
 
 
-def _noop_pre(planner: Any) -> None:
-    del planner
+def write_crash_log(crash: Crash, versions: dict[str, str | None]) -> Path:
+    """Write a run whose worker died in it as a one-run OMPL log with status CRASH (7).
 
+    The log has the experiment properties and planner settings that
+    :mod:`cbf_ompl.bench_runs` gives a finished run, and the run columns
+    ``status`` (7), ``solved`` (0), ``time`` (until the death was seen),
+    ``run seed``, ``crash signal`` and ``crash exit code``. OMPL's reader takes it like any other log.
 
-def _noop_post(planner: Any, run: Any) -> None:
-    del planner, run
-
-
-def _stock_first_solution(pl: Any, ps: Any) -> None:
-    """Add ``first solution time`` to a stock planner's recorded runs, in place.
-
-    Optimizing planners (RRT*-family) record a best-cost progress series;
-    the first sample with a finite cost bounds the first solution time
-    within one progress period (0.05 s). Non-optimizing planners stop at
-    their first exact solution, so it is the run time of a solved run.
+    Returns
+    -------
+    Path
+        The log, beside the run's would-be log, named ``*.crash.log``.
     """
-    series = list(pl.runsProgressData) if ps.optimizing else []
-    for j, run in enumerate(pl.runs):
-        d = run.to_dict()
-        first: float | None = None
-        if j < len(series):
-            for row in series[j]:
-                c = row.get("best cost REAL")
-                if c is not None and math.isfinite(float(c)):
-                    first = float(row["time REAL"])
-                    break
-        elif not ps.optimizing and str(d.get("solved BOOLEAN", "0")) in ("1", "true") and str(
-            d.get("approximate solution BOOLEAN", "0")
-        ) in ("0", "false"):
-            first = float(d["time REAL"])
-        run["first solution time REAL"] = "nan" if first is None else repr(first)
-
-
-def _planner_progress_names() -> list[str]:
-    """Progress property names of our planners (without ``time REAL``)."""
-    from .planner import CBFRRTstar
-
-    return CBFRRTstar.progress_properties()
-
-
-def _tree(planner: Any, ps: Any, robot: Any, si: Any) -> list[list[list[float]]]:
-    from ompl import base as ob
-
-    edges: list[list[list[float]]] = []
-    if ps.ours:
-        parents = planner.tree_parents()
-        for i in range(1, min(len(parents), _MAX_TREE_EDGES)):
-            e = planner.edge_trajectory(i)
-            if e is not None:
-                xy = np.asarray(e[0])[:, :2]
-                edges.append(xy[:: max(1, len(xy) // 8)].tolist() + [xy[-1].tolist()])
-        return edges
-    pd = ob.PlannerData(si)
-    planner.getPlannerData(pd)
-    n = min(pd.numVertices(), _MAX_TREE_EDGES)
-    xy = [robot.xy_from_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
-    for i in range(n):
-        for j in pd.getEdges(i):
-            edges.append([list(xy[i]), list(xy[int(j)])])
-    return edges
+    task = crash.task
+    exp = experiment_parameters(task, versions)
+    settings = planner_settings(task, versions)
+    elapsed = crash.elapsed if math.isfinite(crash.elapsed) else math.nan
+    columns = {
+        "crash exit code INTEGER": "nan" if crash.exit_code is None else str(crash.exit_code),
+        "crash signal INTEGER": "nan" if crash.signal is None else str(crash.signal),
+        RUN_SEED: str(task.run_seed),
+        "solved BOOLEAN": "0",
+        "status ENUM": str(_CRASH),
+        "time REAL": repr(elapsed),
+    }
+    lines = [
+        f"OMPL version {versions.get('ompl') or '0.0.0'}",
+        f"Experiment {task.experiment}",
+        f"{len(exp)} experiment properties",
+        *(f"{name} {kind} = {value}" for name, kind, value in exp),
+        f"Running on {socket.gethostname()}",
+        f"Starting at {datetime.now().strftime('%Y-%m-%d %H:%M:%S')}",
+        "<<<|",
+        f"{task.describe()}: the worker {crash.cause()} during the run; only this record is left of it.",
+        "|>>>",
+        f"{task.run_seed} is the random seed",
+        f"{task.time_limit} seconds per run",
+        "8192 MB per run",
+        "1 runs per planner",
+        f"{0.0 if math.isnan(elapsed) else elapsed} seconds spent to collect the data",
+        "1 enum type",
+        _STATUS_ENUM,
+        "1 planners",
+        task.label,
+        f"{len(settings)} common properties",
+        *(f"{k} = {v}" for k, v in sorted(settings.items())),
+        f"{len(columns)} properties for each run",
+        *sorted(columns),
+        "1 runs",
+        "".join(f"{columns[k]}; " for k in sorted(columns)),
+        ".",
+    ]
+    path = task.log_path.with_name(task.log_path.stem + ".crash.log")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
 
 
 def merge_existing_logs(out_dir: Path) -> Path | None:
     """Build ``out_dir/benchmark.db`` from whatever logs ``out_dir/logs`` holds.
-
-    For a benchmark that was interrupted (or whose workers died): every
-    chunk whose runs finished has its log there.
 
     Returns
     -------
@@ -534,6 +386,18 @@ def merge_logs(db: Path, logs: Sequence[str | Path]) -> None:
         ot.computeViews(str(db), False)
     for line in buf.getvalue().splitlines():
         log.debug("readBenchmarkLog: %s", line)
+
+
+def _counts(db: Path) -> dict[str, int]:
+    con = sqlite3.connect(db)
+    try:
+        return dict(
+            con.execute(
+                "SELECT p.name, COUNT(*) FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid GROUP BY p.name"
+            ).fetchall()
+        )
+    finally:
+        con.close()
 
 
 def _add_first_solution_times(db: Path) -> dict[str, float]:
@@ -576,215 +440,22 @@ class _Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+            self._bar = None
 
 
-def _worker(spec: ShardSpec, queue: Any) -> dict[str, Any]:
-    """Process-pool entry point: run a shard, ticking through ``queue``."""
-    from ._logging import configure_logging
-
-    configure_logging(-1)
-    result = run_shard(spec, tick=(lambda: queue.put(1)) if queue is not None else None)
-    return asdict(result)
-
-
-def _dask_worker(spec: ShardSpec) -> dict[str, Any]:
-    return asdict(run_shard(spec))
-
-
-def _run_local(shards: list[ShardSpec], jobs: int, bar: _Progress) -> list[dict[str, Any]]:
-    if jobs <= 1:
-        return [asdict(run_shard(s, tick=bar.tick)) for s in shards]
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    # spawn: a fresh interpreter per worker, no forked OMPL or nanobind state.
-    ctx = mp.get_context("spawn")
-    with ctx.Manager() as manager:
-        queue = manager.Queue()
-        stop = threading.Event()
-
-        def drain() -> None:
-            while not stop.is_set():
-                try:
-                    queue.get(timeout=0.1)
-                except Exception:  # noqa: BLE001 - queue.Empty, or the manager shutting down
-                    continue
-                bar.tick()
-
-        t = threading.Thread(target=drain, daemon=True)
-        t.start()
-        try:
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-                results = list(pool.map(_worker, shards, [queue] * len(shards)))
-        finally:
-            stop.set()
-            t.join()
-    return results
-
-
-def _run_dask(shards: list[ShardSpec], address: str, bar: _Progress) -> list[dict[str, Any]]:
-    try:
-        from distributed import Client, as_completed
-    except ImportError as e:
-        raise ParameterError(
-            "dask", address, "Dask is not installed: pip install cbf-ompl[distributed]"
-        ) from e
-    try:
-        client = Client(address, timeout=10)
-    except Exception as e:  # noqa: BLE001 - any connection problem is a user-facing error
-        raise CbfOmplError(f"cannot connect to the Dask scheduler at {address}: {e}") from e
-    try:
-        futures = client.map(_dask_worker, shards, pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        results: list[dict[str, Any] | None] = [None] * len(shards)
-        for fut in as_completed(futures):
-            results[index[fut.key]] = fut.result()
-            bar.tick(shards[index[fut.key]].runs * len(shards[index[fut.key]].planners))
-    finally:
-        client.close()
-    return [r for r in results if r is not None]
-
-
-def run_benchmark(
-    scenes: Sequence[str],
-    robot: str,
-    planners: Sequence[str],
-    runs: int,
-    time_limit: float,
-    out_dir: Path,
-    *,
-    jobs: int = 1,
-    dask_address: str | None = None,
-    seed: int = 1,
-    plots: bool = True,
-    progress_bar: bool = True,
-    max_iterations: int = 0,
-) -> dict[str, Any]:
-    """Run the benchmark and write ``out_dir/benchmark.db``, the logs, ``extras.json`` and figures.
-
-    Parameters
-    ----------
-    scenes
-        Built-in scene names or scene files.
-    robot
-        Robot name.
-    planners
-        Planner names (:func:`cbf_ompl.planners.planner_names`).
-    runs
-        Runs per planner and scene.
-    time_limit
-        Time per run [s].
-    out_dir
-        Output directory (created).
-    jobs
-        Shards per experiment, run in that many worker processes.
-    dask_address
-        If given, the shards run on this Dask scheduler instead.
-    seed
-        Base OMPL seed; run ``j`` of a scene and kind is seeded from it and
-        ``j`` alone, so every ``jobs`` setting runs the same seeds.
-    plots
-        Also draw the figures.
-    progress_bar
-        Show a progress bar over runs (tqdm, on stderr).
-    max_iterations
-        If positive, our planners also stop after that many iterations, which
-        makes their runs reproducible bit for bit (a time limit is not).
-
-    Returns
-    -------
-    dict
-        ``database``, ``logs``, ``runs`` (recorded per planner), ``figures``
-        and ``wall_time``.
-
-    Raises
-    ------
-    ParameterError
-        For invalid arguments.
-    """
-    from .planners import get_spec
-
-    specs = [get_spec(p) for p in planners]
-    if len({s.name for s in specs}) != len(specs):
-        raise ParameterError("planners", ",".join(planners), "lists a planner twice")
-    for field_name, value in (("runs", runs), ("jobs", jobs)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ParameterError(field_name, value, "must be a positive integer")
-    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
-        raise ParameterError("time", time_limit, "must be a positive number of seconds")
-    out_dir = Path(out_dir)
-    log_dir = out_dir / "logs"
-    try:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        for old in [*log_dir.glob("*.log"), *log_dir.glob("*.log.tmp")]:
-            old.unlink()  # a previous benchmark's logs must not be merged into this one
-        probe = log_dir / ".write-test"
-        probe.write_text("", encoding="utf-8")
-        probe.unlink()
-    except OSError as e:
-        raise ParameterError("out", str(out_dir), f"cannot write there: {e.strerror or e}") from e
-    params: tuple[tuple[str, Any], ...] = (("max_iterations", int(max_iterations)),) if max_iterations else ()
-    shards = make_shards(scenes, robot, planners, runs, time_limit, jobs, seed, log_dir, params)
-    total = sum(s.runs * len(s.planners) for s in shards)
-    bar = _Progress(total, progress_bar)
-    t0 = time.perf_counter()
-    try:
-        if dask_address:
-            results = _run_dask(shards, dask_address, bar)
-        else:
-            results = _run_local(shards, jobs, bar)
-    except KeyboardInterrupt:
-        bar.close()
-        # Keep what finished: every completed chunk has its log.
-        partial = merge_existing_logs(out_dir)
-        if partial is not None:
-            log.warning("interrupted: database %s built from the finished runs' logs", partial)
-        raise
-    finally:
-        bar.close()
-    db = out_dir / "benchmark.db"
-    logs = [p for r in results for p in (r.get("logs") or [r["log"]])]
-    merge_logs(db, logs)
-    extras = _merge_extras(results)
-    extras["first_solution"] = _add_first_solution_times(db)
-    (out_dir / "extras.json").write_text(json.dumps(extras), encoding="utf-8")
-    con = sqlite3.connect(db)
-    try:
-        counts = dict(
-            con.execute(
-                "SELECT p.name, COUNT(*) FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid GROUP BY p.name"
-            ).fetchall()
-        )
-    finally:
-        con.close()
-    figures: list[str] = []
-    if plots:
-        from .plotting import plot_benchmark
-
-        figures = [str(p) for p in plot_benchmark(db, out_dir)]
-    log.info("benchmark database %s (%d runs)", db, sum(counts.values()))
-    return {
-        "database": str(db),
-        "logs": logs,
-        "runs": {str(k): int(v) for k, v in sorted(counts.items())},
-        "figures": figures,
-        "wall_time": time.perf_counter() - t0,
-    }
-
-
-def _merge_extras(results: list[dict[str, Any]]) -> dict[str, Any]:
+def _merge_extras(results: list[RunResult]) -> dict[str, Any]:
     best: dict[str, Any] = {}
     adaptations: list[dict[str, Any]] = []
     scene = None
     for r in results:
-        scene = scene or r.get("scene")
-        if r.get("scene") != scene:
+        scene = scene or r.scene
+        if r.scene != scene:
             continue
-        for name, b in r["best"].items():
-            if name not in best or b["cost"] < best[name]["cost"]:
-                best[name] = b
-        if not adaptations and r["adaptations"]:
-            adaptations = r["adaptations"]
+        if r.best is not None and (r.name not in best or r.best["cost"] < best[r.name]["cost"]):
+            best[r.name] = r.best
+        if not adaptations and r.adaptations:
+            # The first run that adapted stands for the sampler (Fig. 4).
+            adaptations = r.adaptations
     # Path and adaptation figures show the first scene; all scenes are in
     # the database.
     return {"scene": scene, "best": best, "adaptations": adaptations}

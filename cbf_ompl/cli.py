@@ -12,16 +12,21 @@ Commands import the heavy parts of the library lazily, inside ``run``, so that
 
 Exit codes: ``0`` success, ``2`` a usage error or a
 :class:`~cbf_ompl.exceptions.CbfOmplError` (printed as one
-``cbf-ompl: error: ...`` line on stderr), ``130`` interrupted.
+``cbf-ompl: error: ...`` line on stderr), ``3`` a bench that finished but
+recorded crashed runs (a worker died), ``130`` interrupted (SIGINT),
+``143`` stopped by SIGTERM (``plan`` and ``bench`` save what they have first).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,9 +37,11 @@ from cbf_ompl.exceptions import CbfOmplError
 __all__ = [
     "COMMANDS",
     "Command",
+    "EXIT_CRASHED",
     "EXIT_ERROR",
     "EXIT_INTERRUPTED",
     "EXIT_OK",
+    "EXIT_TERMINATED",
     "PROG",
     "build_parser",
     "main",
@@ -49,8 +56,12 @@ PROG = "cbf-ompl"
 EXIT_OK = 0
 #: Usage errors (argparse) and every :class:`CbfOmplError`.
 EXIT_ERROR = 2
+#: A bench finished, but a worker died in some runs (recorded as crashed runs).
+EXIT_CRASHED = 3
 #: Interrupted by Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
+#: Stopped by SIGTERM (128 + SIGTERM).
+EXIT_TERMINATED = 143
 
 
 @dataclass(frozen=True)
@@ -178,7 +189,10 @@ def build_parser() -> argparse.ArgumentParser:
             "CBF-RRT* and Adaptive CBF-RRT* motion planning on OMPL: every tree "
             "edge is dynamically feasible and collision-free by construction."
         ),
-        epilog="exit codes: 0 success, 2 usage or input error, 130 interrupted",
+        epilog=(
+            "exit codes: 0 success, 2 usage or input error, 3 bench with crashed runs, "
+            "130 interrupted (SIGINT), 143 stopped (SIGTERM)"
+        ),
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     _add_verbosity_options(parser, suppress=False)
@@ -252,11 +266,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         _error_line(f"{type(exc).__name__}: {exc}")
         return EXIT_ERROR
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        # Ctrl-C, or cbf_ompl.exceptions.Interrupted (SIGINT or SIGTERM)
+        # carrying one line on what was saved.
         if verbosity >= 2:
             traceback.print_exc()
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"{PROG}: {getattr(exc, 'message', '') or 'interrupted'}", file=sys.stderr)
+        return 128 + int(getattr(exc, "signum", signal.SIGINT))
 
 
 # ---------------------------------------------------------------------------
@@ -452,7 +468,10 @@ def _plan_run(args: argparse.Namespace) -> int:
         _check_output("--plot", args.plot)
     from cbf_ompl.plan import plan_once
 
-    result = plan_once(scene, robot, args.planner, args.time, args.seed, with_tree=args.plot is not None)
+    with _signals_stop() as stopped:
+        result = plan_once(
+            scene, robot, args.planner, args.time, args.seed, with_tree=args.plot is not None, stop=stopped.is_set
+        )
     rec = result.record
     if args.json is not None:
         try:
@@ -472,7 +491,33 @@ def _plan_run(args: argparse.Namespace) -> int:
         f"solved={_format_value(rec['solved'])}, cost={cost}, time={rec['time']:.3f}s, "
         f"first={first}, vertices={_format_value(rec['vertices'])}"
     )
+    if stopped.is_set():
+        signum = int(getattr(stopped, "signum", signal.SIGINT))
+        saved = f"; record written to {args.json}" if args.json is not None else ""
+        print(f"{PROG}: plan stopped by {signal.Signals(signum).name}: best path so far{saved}", file=sys.stderr)
+        return 128 + signum
     return EXIT_OK
+
+
+@contextlib.contextmanager
+def _signals_stop() -> Iterator[threading.Event]:
+    """Within the block, SIGINT and SIGTERM set the yielded event (and its ``signum``) instead of ending the process."""
+    stopped = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stopped
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        del frame
+        stopped.signum = signum  # type: ignore[attr-defined]
+        stopped.set()
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stopped
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _csv(text: str) -> list[str]:
@@ -525,9 +570,12 @@ def _bench_run(args: argparse.Namespace) -> int:
         progress_bar=not args.quiet,
         max_iterations=args.iterations or 0,
     )
-    for line in _summary_lines(summary):
+    shown = {k: v for k, v in summary.items() if k not in ("outcome", "logs")}
+    shown["logs"] = f"{args.out / 'logs'} ({len(summary['logs'])} files)"
+    for line in _summary_lines(shown):
         print(line)
-    return EXIT_OK
+    print(f"{PROG}: {summary['outcome']}", file=sys.stderr)
+    return EXIT_CRASHED if summary["crashed"] else EXIT_OK
 
 
 def _plot_arguments(parser: argparse.ArgumentParser) -> None:

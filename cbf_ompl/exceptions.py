@@ -13,6 +13,7 @@ from typing import Any
 __all__ = [
     "BackendError",
     "CbfOmplError",
+    "Interrupted",
     "ParameterError",
     "SceneError",
 ]
@@ -90,3 +91,27 @@ class BackendError(CbfOmplError, RuntimeError):
     :attr:`cbf_ompl.qp.QPSolution.found`. This error is for a backend that
     cannot be used at all, or that raised something it should not have.
     """
+
+
+class Interrupted(KeyboardInterrupt):
+    """A long run stopped by a signal (SIGINT or SIGTERM), after saving what it had.
+
+    A :class:`KeyboardInterrupt`, so code that stops on Ctrl-C stops on it
+    too. The command line exits with ``128 + signum`` and prints
+    :attr:`message`.
+
+    Parameters
+    ----------
+    signum
+        The signal, e.g. ``signal.SIGTERM``.
+    message
+        One line: what was saved and where (empty while nothing is saved yet).
+    summary
+        What the interrupted call would have returned, as far as it got.
+    """
+
+    def __init__(self, signum: int, message: str = "", summary: dict[str, Any] | None = None) -> None:
+        self.signum = int(signum)
+        self.message = message
+        self.summary = summary or {}
+        super().__init__(message or f"stopped by signal {self.signum}")

@@ -12,6 +12,11 @@ seconds until the first exact solution (C++ planners continue their search
 across calls), then, for optimizing planners, once more for the remaining
 time. First-solution time and vertex count are therefore accurate to one
 slice. Our planners record them themselves and are solved in one call.
+
+A ``stop`` callable (the command line sets one from SIGINT and SIGTERM)
+ends a run early with the best path so far and the status
+``interrupted``: our planners check it with their termination condition,
+stock planners between slices of at most :data:`STOP_PERIOD` seconds.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +44,7 @@ __all__ = [
     "PACKAGES",
     "POLL_PERIOD",
     "PlanResult",
+    "STOP_PERIOD",
     "dense_polyline",
     "package_versions",
     "path_length",
@@ -50,6 +57,8 @@ log = logging.getLogger(__name__)
 
 #: Slice length [s] for polling stock planners before their first solution.
 POLL_PERIOD = 0.05
+#: Longest slice [s] of a stock planner's solve after its first solution when a stop can come.
+STOP_PERIOD = 0.1
 # Spacing [m] of the points at which the barrier minimum of a path is taken:
 # geometric paths are straight segments between states, so their end points
 # alone would miss the closest approach.
@@ -164,24 +173,28 @@ def _vertex_count(setup: Any) -> int:
     return int(pd.numVertices())
 
 
-def _solve_stock(setup: Any, spec: PlannerSpec, time_limit: float) -> dict[str, Any]:
+def _solve_stock(
+    setup: Any, spec: PlannerSpec, time_limit: float, stop: Callable[[], bool] | None = None
+) -> dict[str, Any]:
     t0 = time.perf_counter()
     deadline = t0 + time_limit
     status: Any = None
     first_time: float | None = None
     first_vertices: int | None = None
-    while True:
+    # C++ planners hold the interpreter while they solve: a stop is seen between slices.
+    later = STOP_PERIOD if stop is not None else math.inf
+    while stop is None or not stop():
         remaining = deadline - time.perf_counter()
         if remaining <= 1e-4:
             break
-        chunk = remaining if first_time is not None else min(POLL_PERIOD, remaining)
+        chunk = min(later, remaining) if first_time is not None else min(POLL_PERIOD, remaining)
         status = setup.solve(chunk)
         if first_time is None and setup.haveExactSolutionPath():
             first_time = time.perf_counter() - t0
             first_vertices = _vertex_count(setup)
             if not spec.optimizing:
                 break
-        elif first_time is not None:
+        elif first_time is not None and chunk >= remaining:
             break
     return {
         "status": str(status) if status is not None else "Timeout",
@@ -198,8 +211,23 @@ def _finite_or_none(value: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def _solve_ours(setup: Any, time_limit: float, stop: Callable[[], bool] | None) -> Any:
+    if stop is None:
+        return setup.solve(float(time_limit))
+    timed = ob.timedPlannerTerminationCondition(float(time_limit))
+    # A Python condition without a period is evaluated on the planner's own thread.
+    return setup.solve(ob.PlannerTerminationCondition(lambda: stop() or timed()))
+
+
 def plan_once(
-    scene: Scene, robot: Robot, planner: str, time_limit: float, seed: int = 1, *, with_tree: bool = True
+    scene: Scene,
+    robot: Robot,
+    planner: str,
+    time_limit: float,
+    seed: int = 1,
+    *,
+    with_tree: bool = True,
+    stop: Callable[[], bool] | None = None,
 ) -> PlanResult:
     """Plan once with a named planner and summarise the run.
 
@@ -215,6 +243,9 @@ def plan_once(
         OMPL seed, a positive integer.
     with_tree
         Also collect the tree edges (for plots).
+    stop
+        Checked while planning; once it returns True the run ends with the
+        best path so far and the status ``interrupted``.
 
     Returns
     -------
@@ -248,7 +279,7 @@ def plan_once(
     log.info("planning with %s for %g s (seed %d)", planner, time_limit, seed)
     if spec.ours:
         t0 = time.perf_counter()
-        status = setup.solve(float(time_limit))
+        status = _solve_ours(setup, time_limit, stop)
         timing: dict[str, Any] = {"status": str(status), "time": time.perf_counter() - t0}
         stats = obj.statistics()
         timing["first_solution_time"] = stats["first_solution_time"]
@@ -257,7 +288,7 @@ def plan_once(
         iterations: int | None = int(stats["iterations"])
         qp_solves: int | None = int(stats["qp_solves"])
     else:
-        timing = _solve_stock(setup, spec, float(time_limit))
+        timing = _solve_stock(setup, spec, float(time_limit), stop)
         vertices = _vertex_count(setup)
         iterations = int(obj.numIterations()) if hasattr(obj, "numIterations") else None
         prop = setup_parts(setup).propagator
@@ -278,7 +309,7 @@ def plan_once(
         "scene": scene.name,
         "seed": int(seed),
         "time_limit": float(time_limit),
-        "status": timing["status"],
+        "status": "interrupted" if stop is not None and stop() else timing["status"],
         "solved": exact,
         "approximate": has_path and not exact,
         "cost": path_length(states) if has_path else None,

@@ -28,6 +28,7 @@ Names
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -204,8 +205,20 @@ _SPECS: tuple[PlannerSpec, ...] = (
     ),
 )
 
+
+
+def _test_specs() -> tuple[PlannerSpec, ...]:
+    """Test-only planners: registered only when ``CBF_OMPL_TEST_PLANNERS=1`` (never shown to users)."""
+    if os.environ.get("CBF_OMPL_TEST_PLANNERS") != "1":
+        return ()
+    from ._fault_injection import crash_test_factory
+
+    description = "test only: CBF-RRT that kills its process on the runs chosen by CBF_OMPL_TEST_CRASH"
+    return (PlannerSpec("crash-test", "geometric", True, False, True, "CrashTest", crash_test_factory, description),)
+
+
 #: Registry: command-line name -> :class:`PlannerSpec`, in help order.
-PLANNERS: dict[str, PlannerSpec] = {spec.name: spec for spec in _SPECS}
+PLANNERS: dict[str, PlannerSpec] = {spec.name: spec for spec in (*_SPECS, *_test_specs())}
 
 
 def planner_names() -> list[str]:

@@ -1,0 +1,71 @@
+"""A test-only planner that kills its own process: a stand-in for a planner that segfaults.
+
+Registered as ``crash-test`` in :mod:`cbf_ompl.planners` only when the
+environment variable ``CBF_OMPL_TEST_PLANNERS`` is ``1`` (users never see
+it). It is CBF-RRT (:class:`~cbf_ompl.planner.CBFRRTstar` without rewiring),
+except that the chosen runs kill their process with a signal at the start
+of ``solve``::
+
+    CBF_OMPL_TEST_CRASH=SIGSEGV:3,7:/tmp/count   # the 3rd and 7th solve die of SIGSEGV
+
+The runs are counted across processes in the count file (one byte appended
+per solve), so a bench's worker processes and their replacements share one
+count. (OMPL's seed cannot choose the run: ``ou.RNG.getSeed()`` keeps
+returning the first seed after later ``setSeed`` calls, checked on the
+2.0.1 wheel.)
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from typing import Any
+
+from .planner import CBFRRTstar
+
+__all__ = [
+    "CRASH_ENV",
+    "ENABLE_ENV",
+    "CrashTestPlanner",
+]
+
+#: Set to ``1`` to register the test planners.
+ENABLE_ENV = "CBF_OMPL_TEST_PLANNERS"
+#: ``SIGNAL:N[,N...]:COUNT_FILE``: the signal, the solve calls that die (1-based), the count file.
+CRASH_ENV = "CBF_OMPL_TEST_CRASH"
+
+
+def _this_solve_dies() -> int:
+    """Count this solve; the signal to die of, or 0."""
+    text = os.environ.get(CRASH_ENV, "")
+    if not text:
+        return 0
+    name, numbers, count_file = text.split(":", 2)
+    fd = os.open(count_file, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, b".")  # one append is atomic: concurrent workers count once each
+    finally:
+        os.close(fd)
+    count = os.path.getsize(count_file)
+    return int(signal.Signals[name]) if count in {int(n) for n in numbers.split(",") if n} else 0
+
+
+class CrashTestPlanner(CBFRRTstar):
+    """CBF-RRT that kills its process on the solve calls chosen by ``CBF_OMPL_TEST_CRASH``."""
+
+    def solve(self, ptc: Any) -> Any:
+        signum = _this_solve_dies()
+        if signum:
+            import resource
+
+            # A real segfault's way out, without leaving a core file behind.
+            resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+            os.kill(os.getpid(), signum)
+            time.sleep(60.0)  # the signal is delivered before this ends
+        return super().solve(ptc)
+
+
+def crash_test_factory(si: Any, scene: Any, robot: Any) -> CrashTestPlanner:
+    """Allocate a :class:`CrashTestPlanner` (the registry's factory signature)."""
+    return CrashTestPlanner(si, scene, robot, adaptive=False, rewire=False)
