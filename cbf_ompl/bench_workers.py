@@ -299,7 +299,11 @@ class _Supervisor:
         self.workers.remove(w)
         code = w.reap()
         task, elapsed = w.task, time.monotonic() - w.since
-        if task is not None:
+        if task is not None and task.log_path.is_file():
+            # Died after saving the run's log, before reporting it: the run
+            # finished (its figures' extras are lost, its record is not).
+            self.sink.finished(task, RunResult(log=str(task.log_path), name=task.label.split("_", 1)[1]))
+        elif task is not None:
             sig = -code if code is not None and code < 0 else None
             if sig in (signal.SIGTERM, signal.SIGINT):
                 # Stopped from outside (a service manager signalling the

@@ -275,7 +275,9 @@ def _finish(out_dir: Path, tasks: Sequence[RunTask], sink: _Collector, *, plots:
             from .plotting import plot_benchmark
 
             figures = [str(p) for p in plot_benchmark(db, out_dir)]
-    finished, crashed = len(sink.results), len(sink.crashes)
+    # A run whose log was saved just before the end, but not yet reported, finished too.
+    finished = sum(1 for i, t in enumerate(tasks) if i in sink.results or t.log_path.is_file())
+    crashed = len(sink.crashes)
     not_run = len(tasks) - finished - crashed
     retried = sum(1 for r in results if r.retried)
     parts = [f"{finished} of {len(tasks)} runs finished"]
