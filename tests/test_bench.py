@@ -55,8 +55,10 @@ def test_bench_writes_one_database_with_all_planners(bench_dir: Path) -> None:
         "control_ControlRRT": 2,
         "control_CBFRRTstarControl": 2,
     }
+    # One log per run, named by experiment, run index and planner.
     logs = sorted(p.name for p in (bench_dir / "logs").glob("*.log"))
-    assert logs == ["paper-unicycle-control-shard0.log", "paper-unicycle-geometric-shard0.log"]
+    assert len(logs) == 8
+    assert logs[:2] == ["paper-unicycle-control-run0000-CBFRRTstarControl.log", "paper-unicycle-control-run0000-ControlRRT.log"]
     for fig in ("convergence.png", "success.png", "paths.png"):
         assert (bench_dir / fig).stat().st_size > 1000
 
@@ -130,7 +132,7 @@ def test_jobs_two_gives_same_runs_as_jobs_one(tmp_path: Path) -> None:
         "geometric_RRT": 3,
         "control_ControlRRT": 3,
     }
-    assert len(list((two / "logs").glob("*.log"))) == 4
+    assert len(list((two / "logs").glob("*.log"))) == 6  # one per run
 
 
 def test_dask_local_cluster(tmp_path: Path) -> None:
@@ -176,18 +178,19 @@ def test_plot_bad_database(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert "Traceback" not in capsys.readouterr().err
 
 
-def test_run_seeds_do_not_depend_on_jobs(tmp_path: Path) -> None:
-    """Run j of a scene and kind gets the same seed for every --jobs setting."""
-    from cbf_ompl.benchmark import make_shards
+def test_run_seeds_are_paired_and_distinct(tmp_path: Path) -> None:
+    """Run j of a scene and kind has one seed for every planner; different runs and groups differ."""
+    from cbf_ompl.benchmark import make_tasks
 
-    def seeds(jobs: int) -> list[int]:
-        out = []
-        for sh in make_shards(["paper", "empty"], "unicycle", ["cbf-rrt", "cbf-rrtstar-control"], 5, 1.0, jobs, 7, tmp_path):
-            out.extend((sh.scene, sh.kind, sh.seed + sh.first_run + j) for j in range(sh.runs))
-        return sorted(out)
-
-    assert seeds(1) == seeds(2) == seeds(3)
-    assert len(set(seeds(1))) == 2 * 2 * 5
+    tasks = make_tasks(["paper", "empty"], "unicycle", ["cbf-rrt", "rrt", "cbf-rrtstar-control"], 5, 1.0, 7, tmp_path)
+    assert len(tasks) == 2 * 3 * 5
+    by_run: dict[tuple[str, str, int], set[int]] = {}
+    for t in tasks:
+        by_run.setdefault((t.scene, t.kind, t.run), set()).add(t.run_seed)
+    assert all(len(seeds) == 1 for seeds in by_run.values())  # paired across planners
+    assert len({next(iter(s)) for s in by_run.values()}) == 2 * 2 * 5
+    # Run index first: an early end leaves every planner about as many runs.
+    assert [t.run for t in tasks[:3]] == [0, 0, 1] and tasks[0].planner == "cbf-rrt"
 
 
 def test_iteration_limited_runs_repeat_bit_for_bit_across_jobs(tmp_path: Path) -> None:

@@ -74,6 +74,10 @@ def spawn(tmp_path: Path) -> Iterator[list[subprocess.Popen[str]]]:
             proc.communicate(timeout=30)
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(spawn: list[subprocess.Popen[str]], argv: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
     full_env = {**os.environ, "CBF_OMPL_TEST_PLANNERS": "1", **(env or {})}
     proc = subprocess.Popen(
@@ -83,6 +87,9 @@ def _start(spawn: list[subprocess.Popen[str]], argv: list[str], env: dict[str, s
         text=True,
         start_new_session=True,
         env=full_env,
+        # A shell's background job starts with SIGINT ignored, and so would
+        # the bench: give it the default disposition a terminal gives.
+        preexec_fn=_default_sigint,
     )
     spawn.append(proc)
     return proc

@@ -262,89 +262,78 @@ def test_plan_json_records_seed_and_versions(tmp_path: Path, capsys: Any) -> Non
     assert api.record["seed"] == 7 and api.record["versions"] == rec["versions"]
 
 
-def test_bench_records_seed_and_versions_and_keeps_chunk_logs(tmp_path: Path) -> None:
+def test_bench_records_seed_and_versions_and_keeps_run_logs(tmp_path: Path) -> None:
     import sqlite3
 
     from cbf_ompl import benchmark
 
+    runs = 3
     summary = benchmark.run_benchmark(
         ["empty"],
         "single-integrator",
         ["cbf-rrt"],
-        benchmark.CHUNK_RUNS + 1,
+        runs,
         0.05,
         tmp_path,
         seed=3,
         plots=False,
         progress_bar=False,
     )
-    # More runs than one chunk: two logs, each written when its runs finished.
-    assert len(summary["logs"]) == 2
-    assert summary["runs"] == {"geometric_CBFRRT": benchmark.CHUNK_RUNS + 1}
+    # One log per run, each written when its run finished.
+    assert len(summary["logs"]) == runs
+    assert summary["runs"] == {"geometric_CBFRRT": runs}
+    assert summary["crashed"] == [] and summary["not_run"] == 0
+    assert summary["outcome"] == f"bench finished: {runs} of {runs} runs finished; database {tmp_path / 'benchmark.db'}"
     con = sqlite3.connect(tmp_path / "benchmark.db")
     try:
-        rows = con.execute("SELECT seed, shard_seed, cbf_ompl_version, ompl_version, numpy_version FROM experiments")
+        rows = con.execute("SELECT shard_seed, cbf_ompl_version, ompl_version, numpy_version FROM experiments")
         rows = rows.fetchall()
         settings = [r[0] for r in con.execute("SELECT settings FROM plannerConfigs")]
+        seeds = sorted(r[0] for r in con.execute("SELECT run_seed FROM runs"))
     finally:
         con.close()
-    assert len(rows) == 2 and all(r[1] == 3 and r[3] and r[4] == np.__version__ for r in rows)
+    assert len(rows) == runs and all(r[0] == 3 and r[2] and r[3] == np.__version__ for r in rows)
     assert all("seed INTEGER = 3" in s and "ompl version" in s for s in settings)
+    assert seeds == [3, 4, 5]  # run j of the group seeded 3 has seed 3 + j
     # The database can be rebuilt from the logs alone (what an interrupted run leaves).
     (tmp_path / "benchmark.db").unlink()
     db = benchmark.merge_existing_logs(tmp_path)
     assert db is not None
     con = sqlite3.connect(db)
     try:
-        assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == benchmark.CHUNK_RUNS + 1
+        assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == runs
     finally:
         con.close()
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_interrupted_bench_keeps_finished_runs(tmp_path: Path, jobs: int) -> None:
-    """Ctrl-C (SIGINT to the process group) after the first chunk: exit 130, a database of the finished runs."""
-    import os
+def test_crash_log_is_read_as_a_crashed_run(tmp_path: Path) -> None:
+    """A run whose worker died is a one-run log that OMPL's reader takes, with status CRASH (7)."""
     import signal
     import sqlite3
-    import subprocess
-    import sys
-    import time
 
-    from cbf_ompl.benchmark import CHUNK_RUNS
+    from cbf_ompl.bench_workers import Crash
+    from cbf_ompl.benchmark import make_tasks, merge_logs, write_crash_log
+    from cbf_ompl.plan import package_versions
 
-    out = tmp_path / "bench"
-    runs = 8 * CHUNK_RUNS
-    argv = [sys.executable, "-m", "cbf_ompl", "-q", "bench", "empty", "--robot", "single-integrator"]
-    argv += ["--planners", "cbf-rrt", "--runs", str(runs), "--time", "0.1", "--out", str(out), "--no-plots"]
-    argv += ["--jobs", str(jobs)]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        # Wait (polling, bounded) until a first chunk's log exists, then interrupt
-        # the whole group as a terminal's Ctrl-C would.
-        for _ in range(1200):
-            if list((out / "logs").glob("*.log")) or proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert "Traceback" not in err
-    db = out / "benchmark.db"
-    assert db.is_file()
+    tasks = make_tasks(["empty"], "single-integrator", ["rrt", "control-rrt"], 2, 0.5, 5, tmp_path)
+    versions = package_versions()
+    logs = [
+        write_crash_log(Crash(tasks[1], 0.25, signal=signal.SIGSEGV), versions),
+        write_crash_log(Crash(tasks[3], 0.5, exit_code=3), versions),
+    ]
+    db = tmp_path / "crash.db"
+    merge_logs(db, logs)
     con = sqlite3.connect(db)
     try:
-        recorded = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        rows = con.execute(
+            "SELECT p.name, r.status, r.solved, r.time, r.run_seed, r.crash_signal, r.crash_exit_code, e.shard_seed "
+            "FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid JOIN experiments e ON e.id = r.experimentid"
+        ).fetchall()
+        crash = con.execute("SELECT description FROM enums WHERE name = 'status' AND value = 7").fetchone()
     finally:
         con.close()
-    if proc.returncode == 0:  # finished before the signal arrived: everything is there
-        assert recorded == runs
-    else:
-        assert proc.returncode == 130, err
-        assert err.strip().splitlines()[-1] == "cbf-ompl: interrupted"
-        assert CHUNK_RUNS <= recorded < runs
-        assert recorded % CHUNK_RUNS == 0  # whole chunks only: no truncated log was merged
+    assert crash == ("Crash",)
+    assert sorted(rows) == [
+        ("control_ControlRRT", 7, 0, 0.5, tasks[3].run_seed, None, 3, tasks[3].seed),
+        ("geometric_RRT", 7, 0, 0.25, tasks[1].run_seed, int(signal.SIGSEGV), None, 5),
+    ]
