@@ -2,11 +2,13 @@
 
 Each row starts ``cbf-ompl bench paper --robot unicycle --planners
 rrtstar,cbf-rrtstar --runs R --time T --jobs 2`` in its own process group,
-delivers the fault ``--after`` seconds in, and reports the exit status, the
+delivers the fault once ``--after-logs`` runs have saved their logs (on a
+busy machine a fixed number of seconds may fall before the first run), and
+reports the exit status, the
 seconds from the fault to the exit, the runs in the database, the processes
 of the bench's group left afterwards and the last line on stderr::
 
-    python benchmarks/fault_table.py --runs 30 --time 1 --after 12
+    python benchmarks/fault_table.py --runs 30 --time 1 --after-logs 20
 
 Rows: Ctrl-C (SIGINT to the group), SIGINT to the main process only,
 SIGTERM to the main process, SIGKILL of one worker, a planner that
@@ -29,27 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-
-def _group(pgid: int) -> list[int]:
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            with contextlib.suppress(OSError):
-                state, _, pgrp = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[:3]
-                if int(pgrp) == pgid and state != "Z":
-                    out.append(int(entry))
-    return out
-
-
-def _workers(pid: int) -> list[int]:
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            with contextlib.suppress(OSError):
-                ppid = int(Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[1])
-                if ppid == pid and b"spawn_main" in Path(f"/proc/{entry}/cmdline").read_bytes():
-                    out.append(int(entry))
-    return out
+from cbf_ompl._fault_injection import group_members, worker_pids
 
 
 def _db_runs(db: Path) -> int | None:
@@ -75,7 +57,11 @@ def _row(name: str, fault: str, args: argparse.Namespace, work: Path, dask: str 
         env.update(CBF_OMPL_TEST_PLANNERS="1", CBF_OMPL_TEST_CRASH=f"SIGSEGV:{args.runs // 2}:{work / 'count'}")
     proc = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, start_new_session=True, env=env)
     try:
-        time.sleep(args.after)
+        t_start = time.monotonic()
+        while len(list((out / "logs").glob("*.log"))) < args.after_logs and proc.poll() is None:
+            time.sleep(0.05)
+        # Into the next runs (a worker killed between saving and reporting a log has finished its run).
+        time.sleep(0.3)
         t_fault = time.monotonic()
         if fault == "ctrl-c":
             os.killpg(proc.pid, signal.SIGINT)
@@ -84,12 +70,12 @@ def _row(name: str, fault: str, args: argparse.Namespace, work: Path, dask: str 
         elif fault == "sigterm-main":
             os.kill(proc.pid, signal.SIGTERM)
         elif fault == "kill-worker":
-            os.kill(_workers(proc.pid)[0], signal.SIGKILL)
+            os.kill(worker_pids(proc.pid)[0], signal.SIGKILL)
         elif fault == "dask-worker":
             os.kill(args.dask_worker_pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=3600)
         elapsed = time.monotonic() - t_fault
-        left = _group(proc.pid)
+        left = group_members(proc.pid)
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
@@ -97,6 +83,7 @@ def _row(name: str, fault: str, args: argparse.Namespace, work: Path, dask: str 
     return {
         "row": name,
         "exit": proc.returncode,
+        "fault_at_s": round(t_fault - t_start, 1),
         "exit_after_fault_s": round(elapsed, 1),
         "db_runs": _db_runs(out / "benchmark.db"),
         "of": 2 * args.runs,
@@ -137,7 +124,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--time", type=float, default=1.0)
-    parser.add_argument("--after", type=float, default=12.0, help="seconds into the bench of the fault")
+    parser.add_argument("--after-logs", type=int, default=20, help="finished runs before the fault")
     parser.add_argument("--dask", action="store_true", help="also the lost Dask worker row")
     parser.add_argument("--out", type=Path, help="write the rows as JSON")
     args = parser.parse_args()

@@ -17,9 +17,11 @@ returning the first seed after later ``setSeed`` calls, checked on the
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import time
+from pathlib import Path
 from typing import Any
 
 from .planner import CBFRRTstar
@@ -28,6 +30,8 @@ __all__ = [
     "CRASH_ENV",
     "ENABLE_ENV",
     "CrashTestPlanner",
+    "group_members",
+    "worker_pids",
 ]
 
 #: Set to ``1`` to register the test planners.
@@ -69,3 +73,31 @@ class CrashTestPlanner(CBFRRTstar):
 def crash_test_factory(si: Any, scene: Any, robot: Any) -> CrashTestPlanner:
     """Allocate a :class:`CrashTestPlanner` (the registry's factory signature)."""
     return CrashTestPlanner(si, scene, robot, adaptive=False, rewire=False)
+
+
+def _stat(pid: str) -> list[str]:
+    """Fields of ``/proc/PID/stat`` after the command name: state, ppid, pgrp, ..."""
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
+def group_members(pgid: int) -> list[int]:
+    """Live (not zombie) processes of process group ``pgid``, from ``/proc`` (Linux)."""
+    members = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            with contextlib.suppress(OSError, IndexError):
+                fields = _stat(entry)
+                if int(fields[2]) == pgid and fields[0] != "Z":
+                    members.append(int(entry))
+    return members
+
+
+def worker_pids(pid: int) -> list[int]:
+    """The bench worker processes of bench process ``pid``: its spawned children, not the resource tracker."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            with contextlib.suppress(OSError, IndexError):
+                if int(_stat(entry)[1]) == pid and b"spawn_main" in Path(f"/proc/{entry}/cmdline").read_bytes():
+                    out.append(int(entry))
+    return out

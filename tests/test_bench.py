@@ -43,7 +43,8 @@ def _counts(db: Path) -> dict[str, int]:
 @pytest.fixture(scope="module")
 def bench_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("bench")
-    assert _bench(out, PLANNERS, 2) == 0
+    # 0.5 s: on a loaded machine the control runs need it to find a path at all.
+    assert _bench(out, PLANNERS, 2, "0.5") == 0
     return out
 
 

@@ -30,36 +30,10 @@ from pathlib import Path
 
 import pytest
 
+from cbf_ompl._fault_injection import group_members, worker_pids
+
 # Bounded waits (polling), never wall-clock assertions.
 _WAIT = 180.0
-
-
-def _group_members(pgid: int) -> list[int]:
-    """Live (non-zombie) processes of process group ``pgid``, from /proc."""
-    members = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            stat = Path(f"/proc/{entry}/stat").read_text()
-        except OSError:
-            continue
-        state, _ppid, pgrp = stat.rsplit(")", 1)[1].split()[:3]
-        if int(pgrp) == pgid and state != "Z":
-            members.append(int(entry))
-    return members
-
-
-def _workers(pid: int) -> list[int]:
-    """Worker processes of bench ``pid`` (its spawned children; not multiprocessing's resource tracker)."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            with contextlib.suppress(OSError):
-                ppid = int(Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[1])
-                if ppid == pid and b"spawn_main" in Path(f"/proc/{entry}/cmdline").read_bytes():
-                    out.append(int(entry))
-    return out
 
 
 @pytest.fixture
@@ -114,7 +88,7 @@ def _wait_for_logs(proc: subprocess.Popen[str], out: Path, n: int) -> None:
 def _finish(proc: subprocess.Popen[str]) -> str:
     _, err = proc.communicate(timeout=_WAIT)
     # Every worker is reaped before the main process exits.
-    assert _group_members(proc.pid) == [], "processes of the bench were left running"
+    assert group_members(proc.pid) == [], "processes of the bench were left running"
     assert "Traceback" not in err, err
     return err.strip().splitlines()[-1]
 
@@ -150,18 +124,19 @@ def test_normal_end(tmp_path: Path, spawn: list[subprocess.Popen[str]]) -> None:
 
 
 @pytest.mark.parametrize(
-    ("target", "signum", "code", "what"),
+    ("target", "signum", "jobs", "code", "what"),
     [
-        ("group", signal.SIGINT, 130, "interrupted by SIGINT"),  # Ctrl-C in a terminal
-        ("main", signal.SIGINT, 130, "interrupted by SIGINT"),  # kill -INT PID, timeout(1)
-        ("main", signal.SIGTERM, 143, "stopped by SIGTERM"),  # docker stop, systemd, Slurm
+        ("group", signal.SIGINT, 2, 130, "interrupted by SIGINT"),  # Ctrl-C in a terminal
+        ("main", signal.SIGINT, 2, 130, "interrupted by SIGINT"),  # kill -INT PID, timeout(1)
+        ("main", signal.SIGTERM, 2, 143, "stopped by SIGTERM"),  # docker stop, systemd, Slurm
+        ("main", signal.SIGTERM, 1, 143, "stopped by SIGTERM"),  # the runs in the main process
     ],
 )
 def test_signal_keeps_finished_runs(
-    tmp_path: Path, spawn: list[subprocess.Popen[str]], target: str, signum: int, code: int, what: str
+    tmp_path: Path, spawn: list[subprocess.Popen[str]], target: str, signum: int, jobs: int, code: int, what: str
 ) -> None:
     out = tmp_path / "b"
-    proc = _start(spawn, _bench_argv(out, "cbf-rrtstar", 40, 2))
+    proc = _start(spawn, _bench_argv(out, "cbf-rrtstar", 40, jobs))
     _wait_for_logs(proc, out, 2)
     if target == "group":
         os.killpg(proc.pid, signum)
@@ -187,7 +162,7 @@ def test_killed_worker_costs_one_run(tmp_path: Path, spawn: list[subprocess.Pope
     # Into the next 1 s runs: a worker killed between saving a log and
     # reporting it has finished its run (and the bench counts it so).
     time.sleep(0.3)
-    workers = _workers(proc.pid)
+    workers = worker_pids(proc.pid)
     assert workers
     os.kill(workers[0], signal.SIGKILL)
     line = _finish(proc)
