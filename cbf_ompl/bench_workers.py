@@ -155,7 +155,11 @@ def execute(tasks: Sequence[RunTask], sink: Sink, *, jobs: int = 1, dask_address
     elif jobs <= 1:
         try:
             for task in tasks:
-                sink.finished(task, run_one(task))
+                try:
+                    result = run_one(task)
+                except Exception as e:  # noqa: BLE001 - the bench still saves what finished
+                    raise WorkerError(f"{task.describe()}: {type(e).__name__}: {e}") from e
+                sink.finished(task, result)
         finally:
             release_contexts()
     else:
@@ -319,7 +323,15 @@ class _Supervisor:
             self._start()
 
     def _stop_all(self) -> None:
-        """Stop every worker still running (SIGTERM, then SIGKILL after a grace period) and reap it."""
+        """Stop every worker still running (SIGTERM, then SIGKILL after a grace period) and reap it.
+
+        SIGINT and SIGTERM wait until every worker is reaped (a second
+        signal must not leave a worker behind); then they are delivered.
+        """
+        with _signals_held():
+            self._stop_workers()
+
+    def _stop_workers(self) -> None:
         for w in self.workers:
             if w.process.is_alive():
                 w.process.terminate()
@@ -331,6 +343,19 @@ class _Supervisor:
                 w.process.join()
             w.conn.close()
         self.workers.clear()
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    held = {signal.SIGINT, signal.SIGTERM}
+    if not _in_main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 # --------------------------------------------------------------------------- Dask
