@@ -361,9 +361,14 @@ def _signals_held() -> Iterator[None]:
 # --------------------------------------------------------------------------- Dask
 
 
+def _started_marker(task: RunTask) -> Any:
+    """The file a Dask attempt at ``task`` leaves when it starts (the bench removes them at its end)."""
+    return task.log_path.with_name(task.log_path.name + ".started")
+
+
 def _dask_task(task: RunTask) -> dict[str, Any]:
     """Dask entry point: run one task; note whether an earlier attempt was lost."""
-    marker = task.log_path.with_name(task.log_path.name + ".started")
+    marker = _started_marker(task)
     retried = marker.exists()
     marker.parent.mkdir(parents=True, exist_ok=True)
     marker.write_text("", encoding="utf-8")
@@ -391,8 +396,13 @@ def _run_dask(tasks: Sequence[RunTask], sink: Sink, address: str) -> None:
             task = by_key[fut.key]
             try:
                 payload = fut.result()
-            except KilledWorker as e:
-                sink.crashed(Crash(task, math.nan, reason=f"its Dask workers were lost on every attempt ({e})"))
+            except KilledWorker:
+                # Dask fails every task its dying worker held; only one that
+                # had started (left its marker) died in a run.
+                if _started_marker(task).exists():
+                    sink.crashed(Crash(task, math.nan, reason="lost on every attempt (Dask KilledWorker)"))
+                else:
+                    log.warning("not run: %s (its Dask worker died before it started)", task.describe())
             except Exception as e:  # noqa: BLE001 - the task raised: a bug, reported as one line
                 raise WorkerError(f"a Dask task failed: {task.describe()}: {type(e).__name__}: {e}") from e
             else:

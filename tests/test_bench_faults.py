@@ -199,9 +199,16 @@ def test_crash_test_planner_is_hidden_from_users() -> None:
 
 
 @pytest.fixture
-def dask_cluster(tmp_path: Path, spawn: list[subprocess.Popen[str]]) -> Iterator[str]:
+def dask_env(request: pytest.FixtureRequest, tmp_path: Path) -> dict[str, str]:
+    """Extra environment of the Dask scheduler and worker (``indirect`` parameter; ``{tmp}`` is ``tmp_path``)."""
+    return {k: v.replace("{tmp}", str(tmp_path)) for k, v in getattr(request, "param", {}).items()}
+
+
+@pytest.fixture
+def dask_cluster(tmp_path: Path, spawn: list[subprocess.Popen[str]], dask_env: dict[str, str]) -> Iterator[str]:
     """A real ``dask scheduler`` and one ``dask worker`` (with its nanny) on loopback."""
     pytest.importorskip("distributed", reason="dask[distributed] is not installed")
+    env = {**os.environ, **dask_env}
     dask = str(Path(sys.executable).parent / "dask")
     sched_file = tmp_path / "scheduler.json"
     for argv in (
@@ -209,7 +216,9 @@ def dask_cluster(tmp_path: Path, spawn: list[subprocess.Popen[str]]) -> Iterator
         [dask, "worker", "--scheduler-file", str(sched_file), "--nthreads", "1", "--nworkers", "1",
          "--host", "127.0.0.1", "--no-dashboard"],
     ):  # fmt: skip
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        proc = subprocess.Popen(
+            argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env
+        )
         spawn.append(proc)  # type: ignore[arg-type]
         deadline = time.monotonic() + _WAIT
         while not sched_file.is_file() and time.monotonic() < deadline:
@@ -239,8 +248,42 @@ def test_lost_dask_worker_loses_at_most_its_run(tmp_path: Path, spawn: list[subp
     assert len(rows) == 8 and sorted(seed for *_, seed in rows) == list(range(1, 9))
 
 
-@pytest.mark.parametrize("planner", ["cbf-rrtstar", "rrtstar"])
-def test_plan_sigterm_writes_partial_record(tmp_path: Path, spawn: list[subprocess.Popen[str]], planner: str) -> None:
+@pytest.mark.parametrize(
+    "dask_env",
+    [
+        {
+            # No second attempt: the run that kills its worker is reported, not retried.
+            "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0",
+            "CBF_OMPL_TEST_PLANNERS": "1",
+            "CBF_OMPL_TEST_CRASH": "SIGSEGV:2:{tmp}/count",
+        }
+    ],
+    indirect=True,
+)
+def test_dask_run_that_kills_its_worker_is_a_crashed_run(
+    tmp_path: Path, spawn: list[subprocess.Popen[str]], dask_env: dict[str, str], dask_cluster: str
+) -> None:
+    out = tmp_path / "b"
+    proc = _start(spawn, [*_bench_argv(out, "crash-test", 4, 1, "0.05"), "--dask", dask_cluster])
+    line = _finish(proc)
+    assert proc.returncode == 3, line
+    # Dask also fails the runs queued on the dying worker: those never started, so they are not run.
+    m = re.search(r": (\d) of 4 runs finished, 1 crashed \(first: crash-test run \d \(seed \d\) on (\S+), ", line)
+    assert m, line
+    assert "worker lost on every attempt (Dask KilledWorker)" in line, line
+    finished = int(m.group(1))
+    if finished < 3:
+        assert f"{3 - finished} not run" in line
+    rows = _runs(out / "benchmark.db")
+    assert len(rows) == finished + 1 and sum(1 for _, status, _, _ in rows if status == 7) == 1
+
+
+@pytest.mark.parametrize(
+    ("planner", "signum"), [("cbf-rrtstar", signal.SIGTERM), ("rrtstar", signal.SIGTERM), ("cbf-rrtstar", signal.SIGINT)]
+)
+def test_plan_signal_writes_partial_record(
+    tmp_path: Path, spawn: list[subprocess.Popen[str]], planner: str, signum: int
+) -> None:
     out = tmp_path / "run.json"
     argv = ["-v", "plan", "empty", "--robot", "single-integrator", "--planner", planner, "--time", "120"]
     proc = _start(spawn, [*argv, "--json", str(out)])
@@ -249,10 +292,11 @@ def test_plan_sigterm_writes_partial_record(tmp_path: Path, spawn: list[subproce
         if "planning with" in raw:
             break
     time.sleep(1.0)  # time to find a path in the empty scene
-    os.kill(proc.pid, signal.SIGTERM)
+    os.kill(proc.pid, signum)
     _, err = proc.communicate(timeout=_WAIT)
-    assert proc.returncode == 143, err
-    assert err.strip().splitlines()[-1] == f"cbf-ompl: plan stopped by SIGTERM: best path so far; record written to {out}"
+    assert proc.returncode == 128 + signum, err
+    name = signal.Signals(signum).name
+    assert err.strip().splitlines()[-1] == f"cbf-ompl: plan stopped by {name}: best path so far; record written to {out}"
     rec = json.loads(out.read_text(encoding="utf-8"))
     assert rec["status"] == "interrupted"
     assert rec["time"] < 120.0 and rec["solved"] and len(rec["path"]) >= 2 and rec["unsafe_states"] == 0
