@@ -49,6 +49,7 @@ __all__ = [
     "WorkerError",
     "execute",
     "signal_name",
+    "sigterm_ignored",
     "sigterm_raises",
 ]
 
@@ -123,6 +124,19 @@ def sigterm_raises() -> Iterator[None]:
         raise Interrupted(signum)
 
     old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+@contextlib.contextmanager
+def sigterm_ignored() -> Iterator[None]:
+    """Within the block SIGTERM is ignored (the main thread only): for work that must not be cut short."""
+    if not _in_main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
         yield
     finally:
@@ -300,9 +314,9 @@ class _Supervisor:
 
     def _bury(self, w: _Worker) -> None:
         """A worker's pipe closed: reap it, report its run, replace it."""
+        task, elapsed = w.task, time.monotonic() - w.since
         self.workers.remove(w)
         code = w.reap()
-        task, elapsed = w.task, time.monotonic() - w.since
         if task is not None and task.log_path.is_file():
             # Died after saving the run's log, before reporting it: the run
             # finished (its figures' extras are lost, its record is not).

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from .bench_runs import OUR_PROPERTIES, RUN_SEED, RunResult, RunTask, experiment_parameters, planner_settings
-from .bench_workers import Crash, WorkerError, execute, signal_name, sigterm_raises
+from .bench_workers import Crash, WorkerError, execute, signal_name, sigterm_ignored, sigterm_raises
 from .exceptions import Interrupted, ParameterError
 
 __all__ = [
@@ -182,16 +182,7 @@ def run_benchmark(
     WorkerError
         When a worker raised, once the database of the finished runs is written.
     """
-    from .planners import get_spec
-
-    specs = [get_spec(p) for p in planners]
-    if len({s.name for s in specs}) != len(specs):
-        raise ParameterError("planners", ",".join(planners), "lists a planner twice")
-    for field_name, value in (("runs", runs), ("jobs", jobs)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ParameterError(field_name, value, "must be a positive integer")
-    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
-        raise ParameterError("time", time_limit, "must be a positive number of seconds")
+    _check_arguments(planners, runs, jobs, time_limit)
     out_dir = Path(out_dir)
     log_dir = _fresh_log_dir(out_dir)
     params: tuple[tuple[str, Any], ...] = (("max_iterations", int(max_iterations)),) if max_iterations else ()
@@ -211,7 +202,7 @@ def run_benchmark(
             sink.bar.close()
         # The shutdown path, for every ending. A second SIGTERM must not cut
         # the database short; a second Ctrl-C still can (the logs stay).
-        with _sigterm_ignored():
+        with sigterm_ignored():
             summary = _finish(out_dir, tasks, sink, plots=plots and signum is None and failure is None)
     summary["wall_time"] = time.perf_counter() - t0
     if signum is not None:
@@ -227,16 +218,17 @@ def run_benchmark(
     return summary
 
 
-@contextlib.contextmanager
-def _sigterm_ignored() -> Any:
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
+def _check_arguments(planners: Sequence[str], runs: int, jobs: int, time_limit: float) -> None:
+    from .planners import get_spec
+
+    specs = [get_spec(p) for p in planners]
+    if len({s.name for s in specs}) != len(specs):
+        raise ParameterError("planners", ",".join(planners), "lists a planner twice")
+    for field_name, value in (("runs", runs), ("jobs", jobs)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ParameterError(field_name, value, "must be a positive integer")
+    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
+        raise ParameterError("time", time_limit, "must be a positive number of seconds")
 
 
 def _fresh_log_dir(out_dir: Path) -> Path:
@@ -261,8 +253,9 @@ def _finish(out_dir: Path, tasks: Sequence[RunTask], sink: _Collector, *, plots:
     versions = package_versions()
     for crash in sink.crashes:
         write_crash_log(crash, versions)
-    for marker in (out_dir / "logs").glob("*.log.started"):
-        marker.unlink(missing_ok=True)
+    # Dask's start markers, and the temporary file of a run killed while saving its log.
+    for leftover in [*(out_dir / "logs").glob("*.log.started"), *(out_dir / "logs").glob("*.log.tmp")]:
+        leftover.unlink(missing_ok=True)
     db = merge_existing_logs(out_dir)
     counts = _counts(db) if db is not None else {}
     results = [sink.results[i] for i in sorted(sink.results)]
