@@ -175,6 +175,23 @@ def test_killed_worker_costs_one_run(tmp_path: Path, spawn: list[subprocess.Pope
     assert crashed[0][3] is not None  # its seed
 
 
+def test_workers_die_with_a_killed_main_process(tmp_path: Path, spawn: list[subprocess.Popen[str]]) -> None:
+    """SIGKILL of the main process cannot be handled there; its workers still end (no orphan goes on planning)."""
+    out = tmp_path / "b"
+    proc = _start(spawn, _bench_argv(out, "cbf-rrtstar", 40, 2))
+    _wait_for_logs(proc, out, 1)
+    workers = worker_pids(proc.pid)
+    assert len(workers) == 2
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=_WAIT)
+    deadline = time.monotonic() + _WAIT  # a bound on the wait, not a timing claim
+    while group_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert group_members(proc.pid) == []
+    # The finished runs' logs stay, whole.
+    assert list((out / "logs").glob("*.log"))
+
+
 @pytest.mark.parametrize("jobs", [2])
 def test_segfaulting_planner_costs_one_run(tmp_path: Path, spawn: list[subprocess.Popen[str]], jobs: int) -> None:
     """A planner that segfaults (the test planner kills itself on its 3rd run) costs only that run."""
