@@ -208,7 +208,7 @@ def run_benchmark(
     if signum is not None:
         what = "interrupted" if signum == signal.SIGINT else "stopped"
         summary["outcome"] = f"bench {what} by {signal_name(signum)}: " + summary["outcome"]
-        log.warning("%s", summary["outcome"])
+        log.info("%s", summary["outcome"])
         raise Interrupted(signum, summary["outcome"], summary)
     if failure is not None:
         summary["outcome"] = f"bench failed: {failure}: " + summary["outcome"]
