@@ -37,7 +37,7 @@ _WAIT = 180.0
 
 
 @pytest.fixture
-def spawn(tmp_path: Path) -> Iterator[list[subprocess.Popen[str]]]:
+def spawn() -> Iterator[list[subprocess.Popen[str]]]:
     """Processes started by a test; their whole groups are killed afterwards, whatever happened."""
     started: list[subprocess.Popen[str]] = []
     yield started
