@@ -269,12 +269,12 @@ def run_one(task: RunTask) -> RunResult:
         _save_log(bench, task.log_path)
     finally:
         # Benchmark's events close over the setup: drop every reference here
-        # so the cycle is collected now rather than reported as a nanobind
-        # leak at interpreter exit.
+        # (release_contexts collects what is left before the interpreter
+        # exits, so nanobind reports no leak). No gc.collect() per run: it
+        # cost more than a short run.
         bench.setPreRunEvent(_noop_pre)
         bench.setPostRunEvent(_noop_post)
         del bench
-        gc.collect()
     return RunResult(
         log=str(task.log_path),
         name=recorder.name,
