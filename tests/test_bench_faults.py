@@ -259,8 +259,10 @@ def test_lost_dask_worker_loses_at_most_its_run(tmp_path: Path, spawn: list[subp
     os.kill(pid, signal.SIGKILL)  # the worker process; its nanny starts a fresh one
     line = _finish(proc)
     assert proc.returncode == 0, line
-    # Dask reran the lost run on the fresh worker: every run is there once.
-    assert line.startswith("cbf-ompl: bench finished: 8 of 8 runs finished, 1 redone after a lost Dask worker"), line
+    # Dask reran the lost run on the fresh worker (and any run whose result had
+    # not reached the scheduler yet): every run is there once.
+    m = re.match(r"cbf-ompl: bench finished: 8 of 8 runs finished, (\d) redone after a lost Dask worker; database ", line)
+    assert m and int(m.group(1)) >= 1, line
     rows = _runs(out / "benchmark.db")
     assert len(rows) == 8 and sorted(seed for *_, seed in rows) == list(range(1, 9))
 
