@@ -129,7 +129,8 @@ def test_normal_end(tmp_path: Path, spawn: list[subprocess.Popen[str]]) -> None:
         ("group", signal.SIGINT, 2, 130, "interrupted by SIGINT"),  # Ctrl-C in a terminal
         ("main", signal.SIGINT, 2, 130, "interrupted by SIGINT"),  # kill -INT PID, timeout(1)
         ("main", signal.SIGTERM, 2, 143, "stopped by SIGTERM"),  # docker stop, systemd, Slurm
-        ("main", signal.SIGTERM, 1, 143, "stopped by SIGTERM"),  # the runs in the main process
+        ("group", signal.SIGINT, 1, 130, "interrupted by SIGINT"),  # the runs in the main process
+        ("main", signal.SIGTERM, 1, 143, "stopped by SIGTERM"),
     ],
 )
 def test_signal_keeps_finished_runs(
