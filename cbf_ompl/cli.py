@@ -494,7 +494,8 @@ def _plan_run(args: argparse.Namespace) -> int:
     if stopped.is_set():
         signum = int(getattr(stopped, "signum", signal.SIGINT))
         saved = f"; record written to {args.json}" if args.json is not None else ""
-        print(f"{PROG}: plan stopped by {signal.Signals(signum).name}: best path so far{saved}", file=sys.stderr)
+        found = "best path so far" if rec["cost"] is not None else "no path yet"
+        print(f"{PROG}: plan stopped by {signal.Signals(signum).name}: {found}{saved}", file=sys.stderr)
         return 128 + signum
     return EXIT_OK
 
