@@ -34,6 +34,8 @@ from cbf_ompl._fault_injection import group_members, worker_pids
 
 # Bounded waits (polling), never wall-clock assertions.
 _WAIT = 180.0
+# Seconds the resource tracker may take to notice that the main process is gone.
+_GRACE = 5.0
 
 
 @pytest.fixture
@@ -87,7 +89,14 @@ def _wait_for_logs(proc: subprocess.Popen[str], out: Path, n: int) -> None:
 
 def _finish(proc: subprocess.Popen[str]) -> str:
     _, err = proc.communicate(timeout=_WAIT)
-    # Every worker is reaped before the main process exits.
+    # Every worker is reaped before the main process exits; multiprocessing's
+    # resource tracker (same process group) ends on its own once the main
+    # process has closed its pipe, which can take a moment on a loaded machine.
+    # A bounded wait, not a timing claim: an orphan that goes on planning is
+    # still there after it.
+    deadline = time.monotonic() + _GRACE
+    while group_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert group_members(proc.pid) == [], "processes of the bench were left running"
     assert "Traceback" not in err, err
     return err.strip().splitlines()[-1]
@@ -158,11 +167,11 @@ def test_signal_keeps_finished_runs(
 def test_killed_worker_costs_one_run(tmp_path: Path, spawn: list[subprocess.Popen[str]]) -> None:
     """SIGKILL of one worker (the OOM killer): its run is a crashed run, a fresh worker does the rest."""
     out = tmp_path / "b"
-    proc = _start(spawn, _bench_argv(out, "cbf-rrtstar", 8, 2, "1.0"))
+    proc = _start(spawn, _bench_argv(out, "cbf-rrtstar", 8, 2, "3.0"))
     _wait_for_logs(proc, out, 2)
-    # Into the next 1 s runs: a worker killed between saving a log and
+    # Well into the next 3 s runs: a worker killed between saving a log and
     # reporting it has finished its run (and the bench counts it so).
-    time.sleep(0.3)
+    time.sleep(1.0)
     workers = worker_pids(proc.pid)
     assert workers
     os.kill(workers[0], signal.SIGKILL)
