@@ -387,7 +387,9 @@ def test_prm_with_installed_sampler_solves() -> None:
     assert solved
     samplers = installed_samplers(si)
     assert samplers and all(isinstance(x, CrossEntropySampler) for x in samplers)
-    assert sum(x.ompl_calls for x in samplers) > 10  # PRM really drew from it
+    # PRM really drew from it (how many draws it needs before the path exists
+    # depends on its timing thread, so any positive count).
+    assert sum(x.ompl_calls for x in samplers) > 0
     assert isinstance(si.allocValidStateSampler(), CrossEntropySampler)
     path = ss.getSolutionPath()
     assert path.getStateCount() >= 2
