@@ -64,7 +64,7 @@ def test_progress_window_only_truncates_runs_and_saves_steps() -> None:
     assert on.total_steps < off.total_steps
 
 
-@pytest.mark.usefixtures("libm_transcendentals")  # kernel vs numpy path: the same sin on any CPU
+@pytest.mark.usefixtures("libm_transcendentals")  # core vs numpy path: the same sin on any CPU
 def test_progress_window_same_on_both_paths() -> None:
     robot = make_robot("unicycle")
     barriers = load_scene("paper").barriers()
@@ -94,7 +94,7 @@ def test_reference_plan_reaches_straight_targets_in_plan_time(native: bool) -> N
     assert zero.num_states[0] - 1 > 50
 
 
-@pytest.mark.usefixtures("libm_transcendentals")  # kernel vs numpy path: the same sin on any CPU
+@pytest.mark.usefixtures("libm_transcendentals")  # core vs numpy path: the same sin on any CPU
 def test_reference_plan_same_on_both_paths() -> None:
     robot = make_robot("unicycle")
     barriers = load_scene("paper").barriers()
@@ -119,7 +119,7 @@ def test_bad_options_raise_parameter_error() -> None:
         ExactSteering(robot, barriers, progress_window=-1)
 
 
-@pytest.mark.usefixtures("libm_transcendentals")  # kernel vs numpy path: the same sin on any CPU
+@pytest.mark.usefixtures("libm_transcendentals")  # core vs numpy path: the same sin on any CPU
 @pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator", "double-integrator"])
 def test_core_connection_matches_numpy_connection(robot_name: str) -> None:
     robot = make_robot(robot_name)

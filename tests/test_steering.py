@@ -341,7 +341,7 @@ def test_permuted_batch_gives_permuted_results(robot: Robot, kind: str) -> None:
     _assert_same(batch, again)
 
 
-@pytest.mark.usefixtures("libm_transcendentals")  # kernel vs numpy path: the same sin on any CPU
+@pytest.mark.usefixtures("libm_transcendentals")  # core vs numpy path: the same sin on any CPU
 @pytest.mark.parametrize("scene_name", ["empty", "paper"])
 @pytest.mark.parametrize("kind", list(STEERINGS))
 def test_core_agrees_with_numpy_reference(robot: Robot, kind: str, scene_name: str) -> None:
