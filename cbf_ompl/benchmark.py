@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from .bench_instrument import OUR_PROPERTIES
 from .exceptions import CbfOmplError, ParameterError
 
 __all__ = [
@@ -57,32 +58,12 @@ __all__ = [
     "merge_existing_logs",
     "merge_logs",
     "run_benchmark",
+    "run_information",
     "run_shard",
 ]
 
 log = logging.getLogger(__name__)
 
-#: Run properties written into our planners' recorded runs.
-OUR_PROPERTIES = (
-    "best cost REAL",
-    "first solution time REAL",
-    "first solution vertices INTEGER",
-    "graph motions INTEGER",
-    "graph states INTEGER",
-    "iterations INTEGER",
-    "min barrier REAL",
-    "qp solves INTEGER",
-    "unsafe inputs INTEGER",
-    "unsafe segments INTEGER",
-    "unsafe states INTEGER",
-)
-#: Run properties added to stock planners' runs (from the independent check).
-_STOCK_PROPERTIES = (
-    "min barrier REAL",
-    "unsafe inputs INTEGER",
-    "unsafe segments INTEGER",
-    "unsafe states INTEGER",
-)
 #: Runs per Benchmark inside a shard: each chunk's log is saved as soon as its
 #: runs finish, so an interrupted benchmark keeps every finished chunk.
 CHUNK_RUNS = 5
@@ -186,25 +167,6 @@ def make_shards(
     return shards
 
 
-def _states_of(path: Any, robot: Any, control: bool) -> np.ndarray:
-    return _trajectory_of(path, robot, control)[0]
-
-
-def _trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Dense states of a solution path and, for a control path, the input of each step."""
-    from ompl import control as oc
-
-    controls = None
-    if control:
-        path = oc.PathControl(path)
-        path.interpolate()
-        controls = np.asarray(
-            [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
-        ).reshape(-1, robot.control_dim)
-    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
-    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
-
-
 def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardResult:
     """Run one shard's Benchmarks, complete our runs in place and save their logs.
 
@@ -223,13 +185,13 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     from ompl import tools as ot
     from ompl import util as ou
 
-    from .plan import dense_polyline, package_versions, path_length
+    from .bench_instrument import RunRecorder
+    from .plan import package_versions, path_length
     from .planners import get_spec, make_setup
     from .propagator import CbfQpPropagator
     from .robots import make_robot
     from .scene import load_scene
     from .setups import seed_ompl, setup_parts
-    from .verify import verify_path
 
     ou.setLogLevel(ou.LOG_ERROR)
     scene = load_scene(spec.scene)
@@ -256,116 +218,48 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
             return specs[name]
         hits = [ps for label, ps in specs.items() if name.endswith(label)]
         return hits[0] if len(hits) == 1 else None
-    extra: dict[str, list[dict[str, Any]]] = {}
     best: dict[str, Any] = {}
     adaptations: list[dict[str, Any]] = []
     current: dict[str, Any] = {}
 
     run_index: dict[str, int] = {}
 
-    def pre(planner: Any) -> None:
-        try:
-            # Seed every run from its index among all runs of the scene and
-            # kind: the same run gets the same seed for every planner (paired
-            # comparison) and for every --jobs setting. Our planners draw all
-            # their randomness from OMPL's RNG at the start of solve, so this
-            # reproduces their runs; stock OMPL planners keep a generator made
-            # when the Benchmark allocated them, which this does not reset.
-            name = planner.getName()
-            idx = run_index.get(name, spec.first_run)
-            run_index[name] = idx + 1
-            seed_ompl(spec.seed + idx)
-            ps = resolve(planner.getName())
-            if control and ps is not None and not ps.ours:
-                prop = cbf_prop if ps.cbf_propagator else plain_prop
-                setup.setStatePropagator(prop)
-                current["prop"] = prop
-                prop.reset_counters()
-            else:
-                current["prop"] = None
-        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
-            log.exception("pre-run event failed")
+    def before_run(planner: Any) -> None:
+        # Seed every run from its index among all runs of the scene and
+        # kind: the same run gets the same seed for every planner (paired
+        # comparison) and for every --jobs setting. Our planners draw all
+        # their randomness from OMPL's RNG at the start of solve, so this
+        # reproduces their runs; stock OMPL planners keep a generator made
+        # when the Benchmark allocated them, which this does not reset.
+        name = planner.getName()
+        idx = run_index.get(name, spec.first_run)
+        run_index[name] = idx + 1
+        seed_ompl(spec.seed + idx)
+        ps = resolve(name)
+        current["prop"] = None
+        if control and ps is not None and not ps.ours:
+            prop = cbf_prop if ps.cbf_propagator else plain_prop
+            setup.setStatePropagator(prop)
+            current["prop"] = prop
 
-    def post(planner: Any, run: Any) -> None:
-        try:
-            _record(planner, run)
-        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
-            log.exception("post-run event failed")
-            extra.setdefault(planner.getName(), []).append({"props": {}, "progress": []})
-        if tick is not None:
-            tick()
-
-    def _record(planner: Any, run: Any) -> None:
+    def after_run(planner: Any, states: np.ndarray | None) -> None:
         name = planner.getName()
         ps = resolve(name)
         if ps is None:
             log.warning("run of unknown planner %r not completed", name)
-            return
-        # "nan" is read as NULL by readBenchmarkLog, so every run carries
-        # every column (present in the database even if no run solved).
-        keys = OUR_PROPERTIES if ps.ours else _STOCK_PROPERTIES
-        props: dict[str, str] = {k: "nan" for k in keys}
-        if not ps.ours and control:
-            props["qp solves INTEGER"] = "nan"
-        progress: list[dict[str, str]] = []
-        states: np.ndarray | None = None
-        controls: np.ndarray | None = None
-        if ps.ours:
-            stats = planner.statistics()
-            props["graph states INTEGER"] = str(int(stats["vertices"]))
-            props["graph motions INTEGER"] = str(max(0, int(stats["vertices"]) - 1))
-            props["iterations INTEGER"] = str(int(stats["iterations"]))
-            props["qp solves INTEGER"] = str(int(stats["qp_solves"]))
-            if math.isfinite(stats["best_cost"]):
-                props["best cost REAL"] = repr(float(stats["best_cost"]))
-            if stats["first_solution_time"] is not None:
-                props["first solution time REAL"] = repr(float(stats["first_solution_time"]))
-            if stats["first_solution_vertices"] is not None:
-                props["first solution vertices INTEGER"] = str(int(stats["first_solution_vertices"]))
-            progress = planner.progress_ompl()
-            states = None
-            if math.isfinite(stats["best_cost"]):
-                traj = planner.solution_trajectory()
-                if traj is not None:
-                    states = traj[0]
-                    if control:
-                        controls = traj[1]
-            vss = getattr(planner, "sampler", None)
-            history = getattr(vss, "history", None) if vss is not None else None
-            if history and not adaptations:
-                # The first run that adapted stands for the sampler (Fig. 4).
-                for a in history:
-                    adaptations.append(
-                        {
-                            "points": np.asarray(a.points)[:, :2].tolist(),
-                            "weights": np.asarray(a.weights).tolist(),
-                            "bandwidth": np.asarray(a.bandwidth)[:2].tolist(),
-                            "kl": a.kl,
-                            "num_goal_trajectories": int(a.num_goal_trajectories),
-                        }
-                    )
-        else:
-            pdef = planner.getProblemDefinition()
-            if pdef.hasExactSolution():
-                states, controls = _trajectory_of(pdef.getSolutionPath(), robot, control)
-            prop = current.get("prop")
-            if prop is not None:
-                props["qp solves INTEGER"] = str(int(prop.counters()["qp_solves"]))
-        if states is not None and len(states):
-            if controls is not None and len(controls) != len(states) - 1:
-                controls = None  # not one input per step: check the states only
-            report = verify_path(states, scene, robot, controls)
-            props["unsafe states INTEGER"] = str(report.unsafe_states)
-            props["unsafe segments INTEGER"] = str(report.unsafe_segments)
-            if controls is not None:
-                props["unsafe inputs INTEGER"] = str(report.unsafe_inputs)
-            props["min barrier REAL"] = repr(float(scene.min_barrier(dense_polyline(states[:, :2])).min()))
+        elif states is not None and len(states):
             cost = path_length(states)
             prev = best.get(name)
             if prev is None or cost < prev["cost"]:
                 best[name] = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, ps, robot, si)}
-        extra.setdefault(name, []).append({"props": props, "progress": progress})
+        if ps is not None and ps.ours and not adaptations:
+            _record_adaptations(planner, adaptations)
+        if tick is not None:
+            tick()
 
+    recorder = RunRecorder(
+        scene, robot, propagator=lambda planner: current.get("prop"), before_run=before_run, after_run=after_run
+    )
     versions = package_versions()
     settings = {"seed INTEGER": str(int(spec.seed))}
     settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
@@ -374,18 +268,16 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
     chunk = 0
     while remaining > 0:
         count = min(CHUNK_RUNS, remaining)
-        extra.clear()
+        recorder.clear()
         bench = ot.Benchmark(setup, spec.experiment)
         for ps in specs.values():
             bench.addPlannerAllocator(
                 lambda si_, ps=ps: ps.make_planner(si_, scene, robot, dict(spec.planner_params))
             )
-        bench.addExperimentParameter("shard_seed", "INTEGER", str(int(spec.seed)))
-        bench.addExperimentParameter("chunk", "INTEGER", str(chunk))
-        for name, value in versions.items():
-            bench.addExperimentParameter(f"{name.replace('-', '_')}_version", "VARCHAR(32)", value or "none")
-        bench.setPreRunEvent(pre)
-        bench.setPostRunEvent(post)
+        # No experiment parameters: Planner Arena 1.0.1 takes every one for a
+        # problem parameter, and its Progress page cannot filter on them.
+        bench.setPreRunEvent(recorder.pre)
+        bench.setPostRunEvent(recorder.post)
         req = ot.Request(
             maxTime=spec.time_limit,
             maxMem=8192.0,
@@ -397,25 +289,12 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
         )
         bench.benchmark(req)
         exp = bench.getRecordedExperimentData()
+        recorder.apply(exp, settings)
         for pl in exp.planners:
-            name = pl.name.split("_", 1)[1]
-            ps = resolve(name)
-            rows = extra.get(name, [])
-            if ps is None:
-                continue
-            # exp.planners[i].runs[j] are references into the C++ data, unlike
-            # the copy the post-run event sees.
-            for run, e in zip(pl.runs, rows):
-                for k, v in e["props"].items():
-                    run[k] = v
-            pl.common["registry name VARCHAR(64)"] = ps.name
-            for k, v in settings.items():
-                pl.common[k] = v
-            if not ps.ours:
-                _stock_first_solution(pl, ps)
-            if ps.ours:
-                pl.progressPropertyNames = sorted(["time REAL", *_planner_progress_names()])
-                pl.runsProgressData = [e["progress"] for e in rows]
+            ps = resolve(pl.name.split("_", 1)[1])
+            if ps is not None:
+                pl.common["registry name VARCHAR(64)"] = ps.name
+        exp.setupInfo = exp.setupInfo + run_information(spec.seed, chunk, versions)
         path = spec.chunk_log_path(chunk)
         path.parent.mkdir(parents=True, exist_ok=True)
         # Written under a temporary name and renamed, so that a run killed
@@ -432,7 +311,7 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
         del bench, exp
         remaining -= count
         chunk += 1
-    del pre, post, setup, si, parts, cbf_prop, plain_prop, current
+    del recorder, before_run, after_run, setup, si, parts, cbf_prop, plain_prop, current
     gc.collect()
     return ShardResult(
         log=logs[0], runs=spec.runs, logs=logs, best=best, adaptations=adaptations, scene=scene.to_dict()
@@ -447,36 +326,31 @@ def _noop_post(planner: Any, run: Any) -> None:
     del planner, run
 
 
-def _stock_first_solution(pl: Any, ps: Any) -> None:
-    """Add ``first solution time`` to a stock planner's recorded runs, in place.
+def run_information(seed: int, chunk: int, versions: dict[str, str | None]) -> str:
+    """Text appended to the experiment's ``setup``: the shard seed, the chunk and the package versions.
 
-    Optimizing planners (RRT*-family) record a best-cost progress series;
-    the first sample with a finite cost bounds the first solution time
-    within one progress period (0.05 s). Non-optimizing planners stop at
-    their first exact solution, so it is the run time of a solved run.
+    Kept out of the experiment parameters, which Planner Arena 1.0.1 takes
+    for problem parameters (its Progress page then fails on them).
     """
-    series = list(pl.runsProgressData) if ps.optimizing else []
-    for j, run in enumerate(pl.runs):
-        d = run.to_dict()
-        first: float | None = None
-        if j < len(series):
-            for row in series[j]:
-                c = row.get("best cost REAL")
-                if c is not None and math.isfinite(float(c)):
-                    first = float(row["time REAL"])
-                    break
-        elif not ps.optimizing and str(d.get("solved BOOLEAN", "0")) in ("1", "true") and str(
-            d.get("approximate solution BOOLEAN", "0")
-        ) in ("0", "false"):
-            first = float(d["time REAL"])
-        run["first solution time REAL"] = "nan" if first is None else repr(first)
+    lines = ["", "cbf-ompl run information:", f"  shard seed = {int(seed)}", f"  chunk = {int(chunk)}"]
+    lines += [f"  {name} version = {v or 'none'}" for name, v in versions.items()]
+    return "\n".join(lines) + "\n"
 
 
-def _planner_progress_names() -> list[str]:
-    """Progress property names of our planners (without ``time REAL``)."""
-    from .planner import CBFRRTstar
-
-    return CBFRRTstar.progress_properties()
+def _record_adaptations(planner: Any, adaptations: list[dict[str, Any]]) -> None:
+    """The adaptive sampler's adaptations of a run, for the Fig. 4 figure (first run that adapted)."""
+    vss = getattr(planner, "sampler", None)
+    history = getattr(vss, "history", None) if vss is not None else None
+    for a in history or ():
+        adaptations.append(
+            {
+                "points": np.asarray(a.points)[:, :2].tolist(),
+                "weights": np.asarray(a.weights).tolist(),
+                "bandwidth": np.asarray(a.bandwidth)[:2].tolist(),
+                "kl": a.kl,
+                "num_goal_trajectories": int(a.num_goal_trajectories),
+            }
+        )
 
 
 def _tree(planner: Any, ps: Any, robot: Any, si: Any) -> list[list[list[float]]]:

@@ -432,30 +432,33 @@ class CBFRRTstar(ob.Planner):
         if self._explore is not None and self._exact is not None and (self._shortcutter is not None or not shortcut):
             return
         v = self._values
-        common: dict[str, Any] = dict(
-            dt=v["time_step"], gains=ClassKGains(v["alpha1"], v["alpha2"]), backend=v["qp_backend"]
-        )
-        barriers = self.scene.barriers()
-        self._explore = ExploratorySteering(self.robot, barriers, **common)
-
-        def exact(max_steps: int) -> ExactSteering:
-            return ExactSteering(
-                self.robot,
-                barriers,
-                max_steps=max_steps,
-                tolerance=v["exact_tolerance"],
-                clf_rate=v["clf_rate"],
-                reference=v["exact_reference"],
-                # Near sets run row by row on the plain-float kernel, which is
-                # faster than lockstep numpy at these sizes and lets each
-                # reached row tighten the bound that prunes the rest.
-                scalar_rows=_EXACT_SCALAR_ROWS,
-                **common,
-            )
-
-        self._exact = exact(v["exact_max_steps"])
+        self._explore = ExploratorySteering(self.robot, self.scene.barriers(), **self._steering_options())
+        self._exact = self.exact_steering(v["exact_max_steps"])
         # A shortcut can span the whole path, hence its own step budget.
-        self._shortcutter = PathShortcutter(exact(v["shortcut_max_steps"]), _COST_EPS) if shortcut else None
+        self._shortcutter = (
+            PathShortcutter(self.exact_steering(v["shortcut_max_steps"]), _COST_EPS) if shortcut else None
+        )
+
+    def _steering_options(self) -> dict[str, Any]:
+        v = self._values
+        return dict(dt=v["time_step"], gains=ClassKGains(v["alpha1"], v["alpha2"]), backend=v["qp_backend"])
+
+    def exact_steering(self, max_steps: int) -> ExactSteering:
+        """The planner's exact steering (its parameters) with a step budget of ``max_steps``."""
+        v = self._values
+        return ExactSteering(
+            self.robot,
+            self.scene.barriers(),
+            max_steps=max_steps,
+            tolerance=v["exact_tolerance"],
+            clf_rate=v["clf_rate"],
+            reference=v["exact_reference"],
+            # Near sets run row by row on the plain-float kernel, which is
+            # faster than lockstep numpy at these sizes and lets each
+            # reached row tighten the bound that prunes the rest.
+            scalar_rows=_EXACT_SCALAR_ROWS,
+            **self._steering_options(),
+        )
 
     # ------------------------------------------------------------ statistics
 

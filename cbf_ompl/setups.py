@@ -528,7 +528,9 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
     Returns
     -------
     og.SimpleSetup
-        No planner set; motions are checked by :class:`ExactMotionValidator`.
+        A :class:`cbf_ompl.simplify.GeometricSetup` (an ``og.SimpleSetup``
+        whose ``simplifySolution`` keeps our planners' paths drivable). No
+        planner set; motions are checked by :class:`ExactMotionValidator`.
 
     Raises
     ------
@@ -536,8 +538,11 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
         If the scene poses no well-formed problem for the robot.
     """
     scene.check_problem(robot.state_dim)
+    from .simplify import GeometricSetup
+
     space = make_state_space(scene, robot)
-    setup = og.SimpleSetup(space)
+    # og.SimpleSetup whose simplifySolution keeps our planners' paths drivable.
+    setup = GeometricSetup(space)
     si = setup.getSpaceInformation()
     shared = _configure(setup, si, scene, robot, space)
     parts = SetupParts(scene=scene, robot=robot, state_space=space, control_space=None, propagator=None, **shared)

@@ -283,12 +283,15 @@ def test_bench_records_seed_and_versions_and_keeps_chunk_logs(tmp_path: Path) ->
     assert summary["runs"] == {"geometric_CBFRRT": benchmark.CHUNK_RUNS + 1}
     con = sqlite3.connect(tmp_path / "benchmark.db")
     try:
-        rows = con.execute("SELECT seed, shard_seed, cbf_ompl_version, ompl_version, numpy_version FROM experiments")
-        rows = rows.fetchall()
+        # Seeds and versions are in the setup text, not in experiment
+        # parameters (Planner Arena takes those for problem parameters).
+        rows = [r[0] for r in con.execute("SELECT setup FROM experiments")]
         settings = [r[0] for r in con.execute("SELECT settings FROM plannerConfigs")]
     finally:
         con.close()
-    assert len(rows) == 2 and all(r[1] == 3 and r[3] and r[4] == np.__version__ for r in rows)
+    assert len(rows) == 2 and all(
+        "shard seed = 3" in r and "ompl version = " in r and f"numpy version = {np.__version__}" in r for r in rows
+    )
     assert all("seed INTEGER = 3" in s and "ompl version" in s for s in settings)
     # The database can be rebuilt from the logs alone (what an interrupted run leaves).
     (tmp_path / "benchmark.db").unlink()

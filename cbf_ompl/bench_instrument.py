@@ -1,0 +1,371 @@
+r"""Complete the runs of an ``ompl.tools.Benchmark``: one place for ``bench`` and for users.
+
+OMPL's Benchmark records only its built-in fields for a Python planner
+(``graph states`` 0, no best cost, no progress series, no settings), and the
+``run`` its post-run event receives is a copy (OMPL notes §6). A
+:class:`RunRecorder` therefore collects, in the pre- and post-run events,
+what each run produced, and :meth:`RunRecorder.apply` writes it into the
+Benchmark's recorded experiment data in place (``exp.planners[i].runs[j]``
+are references), before the log is saved:
+
+- for our planners (:class:`~cbf_ompl.planner.CBFRRTstar`): best cost, graph
+  states and motions, iterations, first solution time and vertices, QP
+  solves, a progress series (time, best cost, iterations, vertices) and the
+  planner's settings;
+- for every planner: the independent check of
+  :func:`~cbf_ompl.verify.verify_path` (``unsafe states``, ``unsafe
+  segments``, ``unsafe inputs`` for control paths), ``min barrier``, and the
+  comparable path metrics of :mod:`cbf_ompl.metrics` (``solution
+  smoothness`` and ``solution clearance`` replace OMPL's values; ``solution
+  total turning``, ``solution max curvature`` are added);
+- stock planners also get ``first solution time`` (from their best-cost
+  series, or the run time of a solved non-optimizing run).
+
+``cbf-ompl bench`` (:func:`cbf_ompl.benchmark.run_shard`) drives a recorder
+from its own events. :func:`instrument_benchmark` does the same for a
+user's Benchmark in one call; it also takes over OMPL's path simplification
+(see there).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "METRIC_PROPERTIES",
+    "OUR_PROPERTIES",
+    "STOCK_PROPERTIES",
+    "RunRecorder",
+    "instrument_benchmark",
+    "planner_settings",
+    "stock_first_solution",
+]
+
+log = logging.getLogger(__name__)
+
+#: Run properties written into our planners' recorded runs.
+OUR_PROPERTIES = (
+    "best cost REAL",
+    "first solution time REAL",
+    "first solution vertices INTEGER",
+    "graph motions INTEGER",
+    "graph states INTEGER",
+    "iterations INTEGER",
+    "min barrier REAL",
+    "qp solves INTEGER",
+    "unsafe inputs INTEGER",
+    "unsafe segments INTEGER",
+    "unsafe states INTEGER",
+)
+#: Run properties added to stock planners' runs (from the independent check).
+STOCK_PROPERTIES = (
+    "min barrier REAL",
+    "unsafe inputs INTEGER",
+    "unsafe segments INTEGER",
+    "unsafe states INTEGER",
+)
+#: Path metrics written for every planner (:mod:`cbf_ompl.metrics`).
+METRIC_PROPERTIES = (
+    "solution clearance REAL",
+    "solution max curvature REAL",
+    "solution smoothness REAL",
+    "solution total turning REAL",
+)
+# Columns OMPL's Benchmark writes after simplifying a geometric solution.
+_SIMPLIFIED = (
+    "simplification time REAL",
+    "simplified correct solution BOOLEAN",
+    "simplified correct solution strict BOOLEAN",
+    "simplified solution clearance REAL",
+    "simplified solution length REAL",
+    "simplified solution segments INTEGER",
+    "simplified solution smoothness REAL",
+    "simplified solution total turning REAL",
+    "simplified solution max curvature REAL",
+)
+
+
+def _is_ours(planner: Any) -> bool:
+    from .planner import CBFRRTstar
+
+    return isinstance(planner, CBFRRTstar)
+
+
+def _is_control(planner: Any) -> bool:
+    from ompl import control as oc
+
+    return isinstance(planner.getSpaceInformation(), oc.SpaceInformation)
+
+
+def planner_settings(planner: Any) -> dict[str, str]:
+    """Our planner's parameters as OMPL ``common`` entries (``name = value``, as ``ParamSet.getParams``)."""
+    out: dict[str, str] = {}
+    for key, value in sorted(planner.settings().items()):
+        out[key] = str(int(value)) if isinstance(value, bool) else str(value)
+    return out
+
+
+def _metric_props(states: np.ndarray, scene: Any, prefix: str = "solution") -> dict[str, str]:
+    from .metrics import path_metrics
+
+    m = path_metrics(states, scene)
+    return {
+        f"{prefix} smoothness REAL": repr(m.smoothness),
+        f"{prefix} clearance REAL": repr(m.clearance),
+        f"{prefix} total turning REAL": repr(m.total_turning),
+        f"{prefix} max curvature REAL": repr(m.max_curvature),
+    }
+
+
+def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Dense states of an OMPL solution path and, for a control path, the input of each step."""
+    from ompl import control as oc
+
+    controls = None
+    if control:
+        path = oc.PathControl(path)
+        path.interpolate()
+        controls = np.asarray(
+            [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
+        ).reshape(-1, robot.control_dim)
+    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
+    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
+
+
+@dataclass
+class RunRecorder:
+    """Collects what every run of a Benchmark produced and writes it into the recorded data.
+
+    Parameters
+    ----------
+    scene, robot
+        The problem; None to take them from the first of our planners seen
+        (stock planners' runs are then checked when :meth:`apply` runs).
+    propagator
+        ``planner -> CbfQpPropagator or None``: the propagator a control run
+        uses, whose QP solves are counted (reset in :meth:`pre`).
+    before_run, after_run
+        Optional hooks: ``before_run(planner)`` at the start of :meth:`pre`,
+        ``after_run(planner, states)`` with the run's dense path (or None).
+    simplify
+        Also simplify each geometric solution (see :func:`instrument_benchmark`).
+    """
+
+    scene: Any = None
+    robot: Any = None
+    propagator: Callable[[Any], Any] | None = None
+    before_run: Callable[[Any], None] | None = None
+    after_run: Callable[[Any, np.ndarray | None], None] | None = None
+    simplify: bool = False
+    #: Planner name -> one entry per recorded run: ``props``, ``progress`` and, until applied, the path.
+    rows: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    _prop: Any = None
+
+    def clear(self) -> None:
+        """Forget the collected runs (after :meth:`apply`, before the next Benchmark)."""
+        self.rows.clear()
+
+    def pre(self, planner: Any) -> None:
+        """Pre-run event: never raises (an escaping exception aborts Benchmark)."""
+        try:
+            if self.before_run is not None:
+                self.before_run(planner)
+            self._prop = self.propagator(planner) if self.propagator is not None else None
+            if self._prop is not None:
+                self._prop.reset_counters()
+        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
+            log.exception("pre-run event failed")
+
+    def post(self, planner: Any, run: Any) -> None:
+        """Post-run event: records the run; never raises."""
+        del run  # a copy: edits would be lost (see apply)
+        states = None
+        try:
+            states = self._record(planner)
+        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
+            log.exception("post-run event failed")
+            self.rows.setdefault(planner.getName(), []).append({"props": {}, "progress": [], "ours": False})
+        try:
+            if self.after_run is not None:
+                self.after_run(planner, states)
+        except Exception:  # noqa: BLE001
+            log.exception("post-run hook failed")
+
+    def _record(self, planner: Any) -> np.ndarray | None:
+        ours, control = _is_ours(planner), _is_control(planner)
+        if ours and self.scene is None:
+            self.scene, self.robot = planner.scene, planner.robot
+        # "nan" is read as NULL by readBenchmarkLog, so every run carries
+        # every column (present in the database even if no run solved).
+        props = {k: "nan" for k in (*(OUR_PROPERTIES if ours else STOCK_PROPERTIES), *METRIC_PROPERTIES)}
+        if not ours and control:
+            props["qp solves INTEGER"] = "nan"
+        progress: list[dict[str, str]] = []
+        states = controls = None
+        if ours:
+            stats = planner.statistics()
+            props.update(_our_statistics(stats))
+            progress = planner.progress_ompl()
+            if math.isfinite(stats["best_cost"]):
+                traj = planner.solution_trajectory()
+                if traj is not None:
+                    states, controls = traj[0], (traj[1] if control else None)
+        else:
+            pdef = planner.getProblemDefinition()
+            if pdef.hasExactSolution() and self.robot is not None:
+                states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control)
+            elif pdef.hasExactSolution():
+                states = pdef.getSolutionPath()  # converted in apply, once the robot is known
+            if self._prop is not None:
+                props["qp solves INTEGER"] = str(int(self._prop.counters()["qp_solves"]))
+        entry: dict[str, Any] = {"props": props, "progress": progress, "ours": ours, "control": control}
+        if ours:
+            entry["settings"] = planner_settings(planner)
+        if self.simplify and not control and states is not None:
+            props.update(self._simplified(planner, ours))
+        entry["path"] = (states, controls)
+        self.rows.setdefault(planner.getName(), []).append(entry)
+        if self.scene is not None and isinstance(states, np.ndarray):
+            self._check(entry)
+        return states if isinstance(states, np.ndarray) else None
+
+    def _simplified(self, planner: Any, ours: bool) -> dict[str, str]:
+        """Simplify the run's solution: dynamics-aware for ours, OMPL's simplifier for stock planners."""
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        from .simplify import simplify_planner_solution
+
+        t0 = time.perf_counter()
+        pdef = planner.getProblemDefinition()
+        si = planner.getSpaceInformation()
+        if ours:
+            states = simplify_planner_solution(planner)
+            path = og.PathGeometric(si)
+            for q in states:
+                s = si.allocState()
+                planner.robot.state_to_ompl(q, s)
+                path.append(s)
+        else:
+            path = pdef.getSolutionPath()
+            og.PathSimplifier(si, pdef.getGoal(), pdef.getOptimizationObjective()).simplify(
+                path, ob.plannerNonTerminatingCondition()
+            )
+            states = trajectory_of(path, self.robot, False)[0] if self.robot is not None else None
+        used = time.perf_counter() - t0
+        props = {k: "nan" for k in _SIMPLIFIED}
+        props["simplification time REAL"] = repr(used)
+        props["simplified solution length REAL"] = repr(float(path.length()))
+        props["simplified solution segments INTEGER"] = str(max(0, path.getStateCount() - 1))
+        props["simplified correct solution BOOLEAN"] = str(int(bool(path.check())))
+        props["simplified correct solution strict BOOLEAN"] = props["simplified correct solution BOOLEAN"]
+        scene = self.scene if self.scene is not None else getattr(planner, "scene", None)
+        if states is not None and scene is not None:
+            props.update(_metric_props(states, scene, "simplified solution"))
+        return props
+
+    def _check(self, entry: dict[str, Any]) -> None:
+        """Independent check, barrier minimum and metrics of a recorded path (then dropped)."""
+        from .plan import dense_polyline
+        from .verify import verify_path
+
+        states, controls = entry.pop("path", (None, None))
+        if not isinstance(states, np.ndarray):
+            if states is None or self.robot is None:
+                return
+            states, controls = trajectory_of(states, self.robot, entry["control"])
+        if not len(states):
+            return
+        props = entry["props"]
+        if controls is not None and len(controls) != len(states) - 1:
+            controls = None  # not one input per step: check the states only
+        report = verify_path(states, self.scene, self.robot, controls)
+        props["unsafe states INTEGER"] = str(report.unsafe_states)
+        props["unsafe segments INTEGER"] = str(report.unsafe_segments)
+        if controls is not None:
+            props["unsafe inputs INTEGER"] = str(report.unsafe_inputs)
+        props["min barrier REAL"] = repr(float(self.scene.min_barrier(dense_polyline(states[:, :2])).min()))
+        props.update(_metric_props(states, self.scene))
+
+    def apply(self, exp: Any, common: dict[str, str] | None = None) -> None:
+        """Write the collected runs into ``exp`` (``bench.getRecordedExperimentData()``) in place.
+
+        Parameters
+        ----------
+        exp
+            The Benchmark's recorded experiment.
+        common
+            Extra planner settings written for every planner (e.g. seed, versions).
+        """
+        from .planner import CBFRRTstar
+
+        for pl in exp.planners:
+            name = pl.name.split("_", 1)[1]
+            rows = self.rows.get(name, [])
+            for e in rows:
+                if "path" in e and self.scene is not None:
+                    self._check(e)
+            # exp.planners[i].runs[j] are references into the C++ data, unlike
+            # the copy the post-run event sees.
+            for run, e in zip(pl.runs, rows):
+                for k, v in e["props"].items():
+                    run[k] = v
+            for k, v in (common or {}).items():
+                pl.common[k] = v
+            if rows and rows[0].get("ours"):
+                for k, v in rows[0].get("settings", {}).items():
+                    pl.common[k] = v
+                pl.progressPropertyNames = sorted(["time REAL", *CBFRRTstar.progress_properties()])
+                pl.runsProgressData = [e["progress"] for e in rows]
+            elif rows:
+                stock_first_solution(pl)
+
+
+def _our_statistics(stats: dict[str, Any]) -> dict[str, str]:
+    props = {
+        "graph states INTEGER": str(int(stats["vertices"])),
+        "graph motions INTEGER": str(max(0, int(stats["vertices"]) - 1)),
+        "iterations INTEGER": str(int(stats["iterations"])),
+        "qp solves INTEGER": str(int(stats["qp_solves"])),
+    }
+    if math.isfinite(stats["best_cost"]):
+        props["best cost REAL"] = repr(float(stats["best_cost"]))
+    if stats["first_solution_time"] is not None:
+        props["first solution time REAL"] = repr(float(stats["first_solution_time"]))
+    if stats["first_solution_vertices"] is not None:
+        props["first solution vertices INTEGER"] = str(int(stats["first_solution_vertices"]))
+    return props
+
+
+def stock_first_solution(pl: Any) -> None:
+    """Add ``first solution time`` to a stock planner's recorded runs, in place.
+
+    Optimizing planners (RRT*-family) record a best-cost progress series;
+    the first sample with a finite cost bounds the first solution time
+    within one progress period. Planners without one stop at their first
+    exact solution, so it is the run time of a solved run.
+    """
+    series = list(pl.runsProgressData)
+    for j, run in enumerate(pl.runs):
+        d = run.to_dict()
+        first: float | None = None
+        rows = series[j] if j < len(series) else []
+        if rows and "best cost REAL" in rows[0]:
+            for row in rows:
+                c = row.get("best cost REAL")
+                if c is not None and math.isfinite(float(c)):
+                    first = float(row["time REAL"])
+                    break
+        elif str(d.get("solved BOOLEAN", "0")) in ("1", "true") and str(
+            d.get("approximate solution BOOLEAN", "0")
+        ) in ("0", "false"):
+            first = float(d["time REAL"])
+        run["first solution time REAL"] = "nan" if first is None else repr(first)

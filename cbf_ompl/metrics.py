@@ -1,0 +1,275 @@
+r"""Path quality metrics that mean the same for every planner.
+
+OMPL's own ``PathGeometric.smoothness()`` is evaluated over a path's states,
+so it depends on how densely a planner happens to store them: over our
+planners' integration states (a few millimetres apart) it reads 10^4 to
+10^5, over og.RRTstar's straight segments below 1. Its ``clearance()`` is
+the validity checker's, which our scenes do not implement (0 for every
+path). The metrics here are computed from the path's reference-point
+polyline alone, after resampling it at a fixed arc-length spacing, so two
+planners that drive the same curve get the same values however they store
+it.
+
+**Resampling.** Points at arc length :math:`0, h, 2h, \dots` along the
+polyline of the reference points, and its end point (the last piece is
+shorter than :math:`h`); :data:`RESAMPLE_SPACING` :math:`h = 0.1` m.
+
+**Smoothness** (OMPL's formula, ``PathGeometric::smoothness``, on the
+resampled points): for each triple of consecutive points with side lengths
+:math:`a = |p_{i-1} - p_{i-2}|`, :math:`b = |p_i - p_{i-1}|`,
+:math:`c = |p_i - p_{i-2}|`, the outside angle
+:math:`\theta = \pi - \arccos\frac{a^2 + b^2 - c^2}{2ab}` gives the discrete
+curvature :math:`k = 2\theta / (a + b)`, and the smoothness is
+:math:`\sum k^2` [1/m^2 summed]; 0 for a straight path.
+
+**Total turning** :math:`\sum |\theta|` [rad] over the same triples, and
+**maximum curvature** :math:`\max k` [1/m].
+
+**Clearance**: the smallest distance [m] from the robot's disc (radius
+``robot_radius`` around the reference point; a point for radius 0) to the
+nearest *obstacle* (the scene's ellipses before inflation; the bounds are
+not obstacles), over the whole polyline: sampled every
+:data:`CLEARANCE_SPACING` and refined on the two segments around the
+closest sample (the distance to a convex set is convex along a segment).
+Negative means the disc overlaps an obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "CLEARANCE_SPACING",
+    "PathMetrics",
+    "RESAMPLE_SPACING",
+    "clearance",
+    "ellipse_distance",
+    "path_metrics",
+    "resample_polyline",
+    "turning_profile",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Arc-length spacing [m] of the resampled path for smoothness and curvature.
+RESAMPLE_SPACING = 0.1
+#: Sample spacing [m] along the path for the clearance's first pass.
+CLEARANCE_SPACING = 0.01
+# Bisection steps of the point-to-ellipse distance (halves a bracket of at
+# most ~1e3 to below 1e-15 relative).
+_BISECTIONS = 90
+# Ternary-search steps of the refinement on one segment.
+_REFINE_STEPS = 60
+
+
+@dataclass(frozen=True)
+class PathMetrics:
+    """Metrics of one path (see the module docstring for the definitions).
+
+    Attributes
+    ----------
+    length
+        Arc length of the reference point [m].
+    smoothness
+        OMPL's smoothness on the path resampled every :data:`RESAMPLE_SPACING`.
+    total_turning
+        Sum of the absolute turning angles of the resampled path [rad].
+    max_curvature
+        Largest discrete curvature of the resampled path [1/m].
+    clearance
+        Smallest distance of the robot disc to an obstacle [m] (``inf``
+        without obstacles).
+    """
+
+    length: float
+    smoothness: float
+    total_turning: float
+    max_curvature: float
+    clearance: float
+
+    def as_dict(self) -> dict[str, float]:
+        """The metrics as a plain dict (JSON-ready; ``inf`` stays a float)."""
+        return asdict(self)
+
+
+def resample_polyline(xy: ArrayLike, spacing: float = RESAMPLE_SPACING) -> FloatArray:
+    """Points at arc lengths ``0, spacing, 2 spacing, ...`` along a polyline, and its end.
+
+    Parameters
+    ----------
+    xy
+        ``(L, 2)`` polyline vertices.
+    spacing
+        Arc-length spacing [m], positive.
+
+    Returns
+    -------
+    ndarray
+        ``(M, 2)`` points; zero-length pieces of the polyline are skipped,
+        so a path that turns on the spot has a corner there.
+    """
+    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy()
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(s[-1])
+    if total <= 0.0:
+        return p[:1].copy()
+    targets = np.arange(0.0, total, spacing)
+    if total - targets[-1] > 1e-12 * max(1.0, total):
+        targets = np.append(targets, total)
+    # Index of the segment holding each target (skipping zero-length ones).
+    k = np.clip(np.searchsorted(s, targets, side="right") - 1, 0, len(seg) - 1)
+    frac = np.where(seg[k] > 0.0, (targets - s[k]) / np.where(seg[k] > 0.0, seg[k], 1.0), 0.0)
+    out = p[k] + frac[:, None] * (p[k + 1] - p[k])
+    out[-1] = p[-1]
+    return out
+
+
+def turning_profile(points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    r"""Outside angles :math:`\theta_i` [rad] and curvatures :math:`k_i` [1/m] at interior points.
+
+    The triple formula of OMPL's ``PathGeometric::smoothness``; a triple
+    with a zero-length side or a degenerate cosine (outside ``(-1, 1)``,
+    i.e. collinear) contributes 0, as in OMPL.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) < 3:
+        return np.zeros(0), np.zeros(0)
+    d = np.hypot(*np.diff(p, axis=0).T)
+    a, b = d[:-1], d[1:]
+    c = np.hypot(*(p[2:] - p[:-2]).T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosv = (a * a + b * b - c * c) / (2.0 * a * b)
+    ok = (a > 0.0) & (b > 0.0) & (cosv > -1.0) & (cosv < 1.0)
+    theta = np.where(ok, math.pi - np.arccos(np.where(ok, cosv, 0.0)), 0.0)
+    k = np.where(ok, 2.0 * theta / np.where(ok, a + b, 1.0), 0.0)
+    return theta, k
+
+
+def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike, angle_deg: float) -> FloatArray:
+    """Euclidean distance of each point to a filled ellipse (0 inside).
+
+    Eberly's bisection for the closest point of an ellipse ("Distance from
+    a point to an ellipse", 2013), vectorised; exact up to rounding, also
+    for circles and for degenerate ellipses (a zero semi-axis is a segment).
+    """
+    q = np.asarray(points, dtype=float).reshape(-1, 2)
+    th = math.radians(float(angle_deg))
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = q[:, 0] - float(center[0]), q[:, 1] - float(center[1])
+    u, v = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
+    e0, e1 = float(semi_axes[0]), float(semi_axes[1])
+    if e0 < e1:  # the method wants the major axis first
+        e0, e1, u, v = e1, e0, v, u
+    if e0 <= 0.0:
+        return np.hypot(u, v)
+    if e1 <= 0.0:  # a segment [-e0, e0] on the first axis
+        return np.hypot(np.maximum(u - e0, 0.0), v)
+    z0, z1 = u / e0, v / e1
+    g = z0 * z0 + z1 * z1 - 1.0
+    inside = g <= 0.0
+    r0 = (e0 / e1) ** 2
+    # Bracket of the root of G(t) = (r0 z0 / (t + r0))^2 + (z1 / (t + 1))^2 - 1 for outside points.
+    lo = np.maximum(z1 - 1.0, 0.0)
+    hi = np.maximum(np.hypot(r0 * z0, z1) - 1.0, lo)
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        gm = (r0 * z0 / (mid + r0)) ** 2 + (z1 / (mid + 1.0)) ** 2 - 1.0
+        lo = np.where(gm > 0.0, mid, lo)
+        hi = np.where(gm > 0.0, hi, mid)
+    t = 0.5 * (lo + hi)
+    x0 = r0 * u / (t + r0)
+    x1 = v / (t + 1.0)
+    dist = np.hypot(x0 - u, x1 - v)
+    return np.where(inside, 0.0, dist)
+
+
+def _obstacle_distance(points: FloatArray, ob: Any) -> FloatArray:
+    return ellipse_distance(points, ob.center, ob.semi_axes, float(ob.angle_deg))
+
+
+def _refine_segment(p0: FloatArray, p1: FloatArray, ob: Any) -> float:
+    """Minimum distance to an obstacle along one segment (ternary search, convex)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(_REFINE_STEPS):
+        m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+        d1, d2 = _obstacle_distance(np.stack([p0 + m1 * (p1 - p0), p0 + m2 * (p1 - p0)]), ob)
+        if d1 <= d2:
+            hi = m2
+        else:
+            lo = m1
+    ends = _obstacle_distance(np.stack([p0, p1, p0 + 0.5 * (lo + hi) * (p1 - p0)]), ob)
+    return float(ends.min())
+
+
+def clearance(xy: ArrayLike, scene: Any) -> float:
+    """Smallest distance [m] of the robot disc to an obstacle along the polyline ``xy``.
+
+    Parameters
+    ----------
+    xy
+        ``(L, 2)`` reference points of the path.
+    scene
+        The :class:`~cbf_ompl.scene.Scene` (obstacles before inflation and
+        ``robot_radius``).
+
+    Returns
+    -------
+    float
+        ``min over the path and the obstacles of dist(p, obstacle) - robot_radius``;
+        ``inf`` for a scene without obstacles, ``nan`` for an empty path.
+    """
+    from .plan import dense_polyline
+
+    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(p) == 0:
+        return math.nan
+    if not scene.obstacles:
+        return math.inf
+    dense = dense_polyline(p, CLEARANCE_SPACING)
+    # Cumulative arc length, to find the original segment of a dense sample.
+    s_dense = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(dense, axis=0).T))])
+    s_vert = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    best = math.inf
+    for ob in scene.obstacles:
+        d = _obstacle_distance(dense, ob)
+        i = int(np.argmin(d))
+        value = float(d[i])
+        if len(p) >= 2 and value > 0.0:
+            k = int(np.clip(np.searchsorted(s_vert, s_dense[i], side="right") - 1, 0, len(p) - 2))
+            for j in {max(k - 1, 0), k, min(k + 1, len(p) - 2)}:
+                value = min(value, _refine_segment(p[j], p[j + 1], ob))
+        best = min(best, value)
+    return best - float(scene.robot_radius)
+
+
+def path_metrics(states: ArrayLike, scene: Any, spacing: float = RESAMPLE_SPACING) -> PathMetrics:
+    """All metrics of a path given as ``(L, n)`` states (reference point first).
+
+    Parameters
+    ----------
+    states
+        Path states; columns 0 and 1 are the reference point.
+    scene
+        The scene, for the clearance.
+    spacing
+        Resampling spacing [m] (default :data:`RESAMPLE_SPACING`).
+    """
+    q = np.asarray(states, dtype=float)
+    xy = q[:, :2] if q.ndim == 2 and len(q) else np.zeros((0, 2))
+    length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) >= 2 else 0.0
+    theta, k = turning_profile(resample_polyline(xy, spacing))
+    return PathMetrics(
+        length=length,
+        smoothness=float(np.sum(k * k)),
+        total_turning=float(np.sum(np.abs(theta))),
+        max_curvature=float(k.max()) if len(k) else 0.0,
+        clearance=clearance(xy, scene),
+    )
