@@ -47,6 +47,7 @@ __all__ = [
     "instrument_benchmark",
     "planner_settings",
     "stock_first_solution",
+    "trajectory_of",
 ]
 
 log = logging.getLogger(__name__)
@@ -125,6 +126,13 @@ def _metric_props(states: np.ndarray, scene: Any, prefix: str = "solution") -> d
     }
 
 
+def _copy_path(path: Any, control: bool) -> Any:
+    from ompl import control as oc
+    from ompl import geometric as og
+
+    return oc.PathControl(path) if control else og.PathGeometric(path)
+
+
 def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """Dense states of an OMPL solution path and, for a control path, the input of each step."""
     from ompl import control as oc
@@ -157,6 +165,8 @@ class RunRecorder:
         ``after_run(planner, states)`` with the run's dense path (or None).
     simplify
         Also simplify each geometric solution (see :func:`instrument_benchmark`).
+    simplify_ours
+        With ``simplify``, simplify our planners' solutions (dynamics-aware); else leave them.
     """
 
     scene: Any = None
@@ -165,6 +175,8 @@ class RunRecorder:
     before_run: Callable[[Any], None] | None = None
     after_run: Callable[[Any, np.ndarray | None], None] | None = None
     simplify: bool = False
+    #: With ``simplify``: our planners' solutions are simplified dynamics-aware (else not at all).
+    simplify_ours: bool = True
     #: Planner name -> one entry per recorded run: ``props``, ``progress`` and, until applied, the path.
     rows: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     _prop: Any = None
@@ -223,13 +235,15 @@ class RunRecorder:
             if pdef.hasExactSolution() and self.robot is not None:
                 states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control)
             elif pdef.hasExactSolution():
-                states = pdef.getSolutionPath()  # converted in apply, once the robot is known
+                # A copy (the run's path is simplified in place, then freed),
+                # converted in apply once a planner of ours gave the robot.
+                states = _copy_path(pdef.getSolutionPath(), control)
             if self._prop is not None:
                 props["qp solves INTEGER"] = str(int(self._prop.counters()["qp_solves"]))
         entry: dict[str, Any] = {"props": props, "progress": progress, "ours": ours, "control": control}
         if ours:
             entry["settings"] = planner_settings(planner)
-        if self.simplify and not control and states is not None:
+        if self.simplify and not control and states is not None and (self.simplify_ours or not ours):
             props.update(self._simplified(planner, ours))
         entry["path"] = (states, controls)
         self.rows.setdefault(planner.getName(), []).append(entry)
@@ -369,3 +383,130 @@ def stock_first_solution(pl: Any) -> None:
         ) in ("0", "false"):
             first = float(d["time REAL"])
         run["first solution time REAL"] = "nan" if first is None else repr(first)
+
+
+# ------------------------------------------------------------ a user's Benchmark
+
+# id(Benchmark) -> its recorder, held weakly: the Benchmark's events hold it
+# strongly, so it lives exactly as long as they do (Benchmark objects of
+# the wheel take neither attributes nor weak references).
+_RECORDERS: dict[int, weakref.ref[RunRecorder]] = {}
+_ORIGINAL_BENCHMARK: dict[type, Callable[..., Any]] = {}
+
+
+def _instrumented_benchmark(self: Any, req: Any) -> Any:
+    """``Benchmark.benchmark`` for instrumented objects: run, then complete the recorded runs."""
+    from ompl import tools as ot
+
+    original = _ORIGINAL_BENCHMARK[type(self)]
+    ref = _RECORDERS.get(id(self))
+    recorder = ref() if ref is not None else None
+    if recorder is None:
+        return original(self, req)
+    recorder.clear()
+    recorder.simplify = bool(req.simplify)
+    # OMPL would simplify every geometric solution with straight lines; the
+    # recorder simplifies instead (ours dynamics-aware or not at all, stock
+    # planners with OMPL's own simplifier), so OMPL's step is off.
+    inner = ot.Request(
+        req.maxTime, req.maxMem, req.runCount, req.timeBetweenUpdates, req.displayProgress, req.saveConsoleOutput, False
+    )
+    result = original(self, inner)
+    recorder.apply(self.getRecordedExperimentData())
+    return result
+
+
+def instrument_benchmark(
+    bench: Any,
+    setup: Any = None,
+    *,
+    simplify: str = "dynamics",
+    before_run: Callable[[Any], None] | None = None,
+    after_run: Callable[[Any, np.ndarray | None], None] | None = None,
+) -> RunRecorder:
+    """Make a user's ``ompl.tools.Benchmark`` log what ``cbf-ompl bench`` logs.
+
+    Call it after creating the Benchmark and before ``bench.benchmark(req)``::
+
+        b = ot.Benchmark(ss, "my experiment")
+        b.addPlanner(og.RRTstar(si))
+        b.addPlanner(cbf_ompl.CBFRRTstar(si, scene, robot))
+        cbf_ompl.instrument_benchmark(b, ss)
+        b.benchmark(ot.Request(5.0, 4096.0, 10))
+        b.saveResultsToFile("my.log")
+
+    Every run then carries the columns of :class:`RunRecorder` (for our
+    planners: best cost, graph states, iterations, first solution,
+    QP solves, the progress series and the planner's settings; for all:
+    the independent safety check and the comparable metrics of
+    :mod:`cbf_ompl.metrics`).
+
+    **Simplification.** With ``req.simplify`` (OMPL's default) a geometric
+    Benchmark would pass every solution to OMPL's straight-line
+    simplifier, which makes our planners' paths undrivable. Instead,
+    OMPL's step is switched off and each run is simplified here: stock
+    planners with OMPL's own ``og.PathSimplifier`` (as Benchmark does),
+    our planners with the dynamics-aware :mod:`cbf_ompl.simplify` when
+    ``simplify="dynamics"``, or not at all with ``simplify="off"`` (their
+    ``simplified *`` columns are then empty). Which one is logged (INFO).
+
+    Parameters
+    ----------
+    bench
+        The Benchmark.
+    setup
+        Its setup, if built by :mod:`cbf_ompl.setups`: gives the scene and
+        robot for stock planners' runs and the propagator whose QP solves a
+        control run counts. Without it they come from our planners.
+    simplify
+        ``"dynamics"`` or ``"off"``, see above.
+    before_run, after_run
+        Your own pre- and post-run events (this call replaces Benchmark's):
+        ``before_run(planner)``, ``after_run(planner, states)``.
+
+    Returns
+    -------
+    RunRecorder
+        The recorder (its :attr:`~RunRecorder.rows` hold the last benchmark's runs).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown ``simplify``.
+
+    Notes
+    -----
+    The wheel's Benchmark objects take no attributes and no ``__class__``
+    change, and Python cannot edit a run in the post-run event (a copy), so
+    the completion happens in a wrapper of ``Benchmark.benchmark`` installed
+    on the class: it acts only on instrumented objects.
+    """
+    from .exceptions import ParameterError
+    from .setups import setup_parts
+
+    if simplify not in ("dynamics", "off"):
+        raise ParameterError("simplify", simplify, 'must be "dynamics" or "off"')
+    scene = robot = None
+    propagator = None
+    if setup is not None:
+        parts = setup_parts(setup)
+        scene, robot = parts.scene, parts.robot
+        if parts.propagator is not None:
+            prop = parts.propagator
+            propagator = lambda planner: None if _is_ours(planner) else prop  # noqa: E731
+    recorder = RunRecorder(scene, robot, propagator=propagator, before_run=before_run, after_run=after_run)
+    recorder.simplify_ours = simplify == "dynamics"
+    bench.setPreRunEvent(recorder.pre)
+    bench.setPostRunEvent(recorder.post)
+    cls = type(bench)
+    if cls not in _ORIGINAL_BENCHMARK:
+        _ORIGINAL_BENCHMARK[cls] = cls.benchmark
+        cls.benchmark = _instrumented_benchmark
+    _RECORDERS[id(bench)] = weakref.ref(recorder)
+    log.info(
+        "instrumented Benchmark %r: our planners' runs are completed; OMPL's straight-line simplification is "
+        "replaced: %s for our planners, OMPL's simplifier for stock planners",
+        bench.getExperimentName(),
+        "dynamics-aware shortcuts" if recorder.simplify_ours else "off",
+    )
+    return recorder
