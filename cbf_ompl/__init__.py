@@ -14,6 +14,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from .barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .bench_instrument import instrument_benchmark
 from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .planner import CBFRRTstar, GoalTrajectory
@@ -63,6 +64,7 @@ __all__ = [
     "__version__",
     "barrier_constraints",
     "builtin_scene_names",
+    "instrument_benchmark",
     "load_scene",
     "make_control_setup",
     "make_geometric_setup",
