@@ -90,12 +90,16 @@ def make_driver(profile: str) -> Any:
 
 
 def wait_idle(driver: Any, timeout: float = 120.0, settle: float = 1.5) -> None:
-    """Wait until Shiny is neither busy nor recalculating for ``settle`` seconds."""
+    """Wait until Shiny is not busy and no visible output recalculates, for ``settle`` seconds.
+
+    Outputs on hidden tabs stay marked "recalculating" until shown (Shiny
+    suspends them), so only visible ones count.
+    """
     deadline = time.monotonic() + timeout
     quiet_since: float | None = None
     script = (
         "return document.documentElement.classList.contains('shiny-busy') || "
-        "document.querySelectorAll('.recalculating').length > 0;"
+        "Array.from(document.querySelectorAll('.recalculating')).some(e => e.offsetParent !== null);"
     )
     while time.monotonic() < deadline:
         busy = bool(driver.execute_script(script))

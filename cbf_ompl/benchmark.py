@@ -282,7 +282,8 @@ def run_shard(spec: ShardSpec, tick: Callable[[], None] | None = None) -> ShardR
             maxTime=spec.time_limit,
             maxMem=8192.0,
             runCount=count,
-            timeBetweenUpdates=0.05,
+            # Stock planners' progress samples, as dense as ours (see planner._PROGRESS_PERIOD).
+            timeBetweenUpdates=0.01,
             displayProgress=False,
             saveConsoleOutput=False,
             simplify=False,

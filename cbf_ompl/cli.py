@@ -470,9 +470,20 @@ def _plan_run(args: argparse.Namespace) -> int:
     print(
         f"{rec['planner']} {rec['robot']} {rec['scene']} seed={rec['seed']}: {rec['status']}, "
         f"solved={_format_value(rec['solved'])}, cost={cost}, time={rec['time']:.3f}s, "
-        f"first={first}, vertices={_format_value(rec['vertices'])}"
+        f"first={first}, vertices={_format_value(rec['vertices'])}{_metrics_summary(rec)}"
     )
     return EXIT_OK
+
+
+def _metrics_summary(rec: Mapping[str, Any]) -> str:
+    """``, smoothness=..., turning=...rad, ...`` for a record with a path (empty without)."""
+    if rec.get("smoothness") is None:
+        return ""
+    clearance = "-" if rec.get("clearance") is None else f"{rec['clearance']:.3f}m"
+    return (
+        f", smoothness={rec['smoothness']:.3g}, turning={rec['total_turning']:.2f}rad, "
+        f"max_curvature={rec['max_curvature']:.3g}/m, clearance={clearance}"
+    )
 
 
 def _csv(text: str) -> list[str]:

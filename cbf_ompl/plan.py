@@ -28,6 +28,7 @@ from ompl import base as ob
 from ompl import control as oc
 
 from .exceptions import ParameterError
+from .metrics import path_metrics
 from .planners import PlannerSpec, build, get_spec
 from .robots import Robot
 from .scene import Scene
@@ -56,6 +57,9 @@ POLL_PERIOD = 0.05
 _BARRIER_SPACING = 0.01
 
 FloatArray = NDArray[np.float64]
+
+# Path metrics of the record (cbf_ompl.metrics.PathMetrics fields, same names).
+_METRIC_KEYS = ("smoothness", "total_turning", "max_curvature", "clearance")
 
 #: Distributions whose versions a run record carries (reproducibility).
 PACKAGES = ("cbf-ompl", "ompl", "numpy", "daqp", "qpsolvers", "proxsuite")
@@ -227,7 +231,11 @@ def plan_once(
         ``vertices``, ``iterations``, ``qp_solves``, ``min_barrier``
         (smallest barrier value along the path, sampled every centimetre),
         ``unsafe_states`` and ``unsafe_segments`` (independent check,
-        :func:`cbf_ompl.verify.verify_path`), ``versions`` (installed
+        :func:`cbf_ompl.verify.verify_path`), the path metrics of
+        :mod:`cbf_ompl.metrics` ``smoothness`` (OMPL's formula on the path
+        resampled every 0.1 m), ``total_turning`` [rad], ``max_curvature``
+        [1/m] and ``clearance`` (robot disc to the nearest obstacle [m];
+        None without obstacles), ``versions`` (installed
         versions of :data:`PACKAGES`, see :func:`package_versions`) and
         ``path`` (the dense states, lists of floats). Values that do not
         apply to a planner are None.
@@ -268,10 +276,13 @@ def plan_once(
     min_barrier: float | None = None
     unsafe_states: int | None = None
     unsafe_segments: int | None = None
+    metrics: dict[str, float | None] = dict.fromkeys(_METRIC_KEYS)
     if has_path:
         min_barrier = float(scene.min_barrier(dense_polyline(states[:, :2])).min())
         report = verify_path(states, scene, robot)
         unsafe_states, unsafe_segments = report.unsafe_states, report.unsafe_segments
+        m = path_metrics(states, scene)
+        metrics = {key: _finite_or_none(getattr(m, key)) for key in _METRIC_KEYS}
     record: dict[str, Any] = {
         "planner": planner,
         "robot": robot.name,
@@ -293,6 +304,7 @@ def plan_once(
         "min_barrier": min_barrier,
         "unsafe_states": unsafe_states,
         "unsafe_segments": unsafe_segments,
+        **metrics,
         "versions": package_versions(),
         "path": states.tolist(),
     }

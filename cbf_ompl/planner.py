@@ -76,8 +76,11 @@ FloatArray = NDArray[np.float64]
 # Costs closer than this are treated as equal, so that rounding in the arc
 # lengths never triggers a rewire that does not really improve anything.
 _COST_EPS = 1e-12
-# Interval between two progress samples [s] (OMPL's default for Benchmark).
-_PROGRESS_PERIOD = 0.05
+# Interval between two progress samples [s]. Planner Arena's Progress page
+# fits a loess curve (span 0.1) per planner, which is singular below about
+# 40 samples: at OMPL's default of 0.05 s a planner solving late in a few
+# short runs had 29 finite samples and the page showed an error.
+_PROGRESS_PERIOD = 0.01
 _INITIAL_CAPACITY = 256
 # Near sets up to this size use the sequential plain-float exact steering.
 _EXACT_SCALAR_ROWS = 512

@@ -142,3 +142,19 @@ def test_clearance_is_the_distance_of_the_robot_disc() -> None:
     assert m.clearance == pytest.approx(2.0 - 1.0 - 0.25, abs=1e-9)
     ellipse = ellipse_distance(np.array([[4.0, 0.0], [0.0, 3.0], [0.0, 0.0]]), (0.0, 0.0), (2.0, 1.0), 0.0)
     assert np.allclose(ellipse, [2.0, 2.0, 0.0])
+
+
+def test_plan_record_and_summary_carry_the_metrics(capsys: pytest.CaptureFixture[str]) -> None:
+    from cbf_ompl import cli
+    from cbf_ompl.plan import plan_once
+
+    scene = cbf_ompl.load_scene("paper")
+    rec = plan_once(scene, cbf_ompl.make_robot("single-integrator"), "rrt", 2.0, seed=2, with_tree=False).record
+    assert rec["solved"]
+    expected = path_metrics(np.asarray(rec["path"]), scene)
+    for key in ("smoothness", "total_turning", "max_curvature", "clearance"):
+        assert rec[key] == pytest.approx(getattr(expected, key))
+    assert rec["clearance"] > 0.0
+    assert cli.main(["-q", "plan", "paper", "--robot", "single-integrator", "--planner", "rrt", "--time", "2"]) == 0
+    line = capsys.readouterr().out
+    assert "smoothness=" in line and "turning=" in line and "max_curvature=" in line and "clearance=" in line
