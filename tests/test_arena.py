@@ -27,10 +27,10 @@ def two_scene_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ["paper", "empty"],
         "unicycle",
         ["rrtstar", "cbf-rrtstar", "control-rrt", "cbf-rrtstar-control"],
-        2,
+        4,
         0.3,
         out,
-        jobs=2,
+        jobs=4,
         plots=False,
         progress_bar=False,
         max_iterations=200,
@@ -38,7 +38,7 @@ def two_scene_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out / "benchmark.db"
 
 
-def test_every_page_works_on_a_two_scene_two_job_database(two_scene_db: Path) -> None:
+def test_every_page_works_on_a_two_scene_four_job_database(two_scene_db: Path) -> None:
     pages = arena_pages(two_scene_db)
     assert set(pages) == {
         "paper-unicycle-geometric",
@@ -47,7 +47,7 @@ def test_every_page_works_on_a_two_scene_two_job_database(two_scene_db: Path) ->
         "empty-unicycle-control",
     }
     for problem, rows in pages.items():
-        assert rows["performance"] == 4, problem  # 2 planners per experiment x 2 runs (1 per shard)
+        assert rows["performance"] == 8, problem  # 2 planners per experiment x 4 runs (1 per shard)
         assert rows["progress"] > 0, problem
 
 
@@ -60,7 +60,7 @@ def test_no_experiment_parameters_versions_and_seeds_in_the_setup_text(two_scene
         settings = [r[0] for r in con.execute("SELECT settings FROM plannerConfigs")]
     finally:
         con.close()
-    assert len(setups) == 8  # 2 scenes x 2 kinds x 2 shards
+    assert len(setups) == 16  # 2 scenes x 2 kinds x 4 shards
     assert all("shard seed = " in s and "cbf-ompl version = " in s and "ompl version = " in s for s in setups)
     assert all("seed INTEGER = " in s and "ompl version VARCHAR(32) = " in s for s in settings)
 

@@ -43,7 +43,8 @@ def _counts(db: Path) -> dict[str, int]:
 @pytest.fixture(scope="module")
 def bench_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("bench")
-    assert _bench(out, PLANNERS, 2) == 0
+    # 1 s runs: control runs need an exact path for the checks below, also on a loaded machine.
+    assert _bench(out, PLANNERS, 2, "1.0") == 0
     return out
 
 
@@ -113,6 +114,12 @@ def test_bench_database_loads_in_planner_arena(bench_dir: Path) -> None:
     assert "best cost" in progress.columns
     ours = set(progress["planner"].cast(str).unique().to_list()) if "planner" in progress.columns else planners
     assert {"CBFRRTstar", "CBFRRTstarControl"} <= ours
+    # Every page's queries and plots (one scene, --jobs 1; tests/test_arena.py has two scenes and shards).
+    from arena_pages import arena_pages
+
+    pages = arena_pages(bench_dir / "benchmark.db")
+    assert set(pages) == {"paper-unicycle-geometric", "paper-unicycle-control"}
+    assert all(rows["performance"] == 4 for rows in pages.values())
 
 
 def test_plot_redraws_figures(bench_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
