@@ -256,18 +256,14 @@ class RunRecorder:
         from ompl import base as ob
         from ompl import geometric as og
 
-        from .simplify import simplify_planner_solution
+        from .simplify import append_states, simplify_planner_solution
 
         t0 = time.perf_counter()
         pdef = planner.getProblemDefinition()
         si = planner.getSpaceInformation()
         if ours:
             states = simplify_planner_solution(planner)
-            path = og.PathGeometric(si)
-            for q in states:
-                s = si.allocState()
-                planner.robot.state_to_ompl(q, s)
-                path.append(s)
+            path = append_states(og.PathGeometric(si), si, planner.robot, states)
         else:
             path = pdef.getSolutionPath()
             og.PathSimplifier(si, pdef.getGoal(), pdef.getOptimizationObjective()).simplify(

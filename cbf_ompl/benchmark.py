@@ -16,11 +16,16 @@ so Planner Arena shows them as one problem.
 
 Our planners are pure Python, so Benchmark records only its built-in fields
 for them. After ``benchmark()`` the recorded runs are completed in place
-(OMPL notes §6): best cost, graph states and motions, iterations, first
-solution time and vertices, QP solves, minimum barrier, unsafe states (the
-independent check of :func:`cbf_ompl.verify.verify_path`) and a progress
-series (time, best cost, iterations, vertices). Stock planners keep OMPL's
-columns; every run also gets ``unsafe states`` from the same check.
+(OMPL notes §6) by a :class:`~cbf_ompl.bench_instrument.RunRecorder`: best
+cost, graph states and motions, iterations, first solution time and
+vertices, QP solves, minimum barrier, unsafe states (the independent check
+of :func:`cbf_ompl.verify.verify_path`), a progress series (time, best
+cost, iterations, vertices) and the planner's settings. Stock planners keep
+OMPL's columns; every run also gets ``unsafe states`` from the same check
+and the comparable path metrics of :mod:`cbf_ompl.metrics`. Seeds and
+package versions go to the experiment's ``setup`` text and the planners'
+settings, never to experiment parameters (Planner Arena 1.0.1 takes those
+for problem parameters and its Progress page fails on them).
 
 Beside the database, ``extras.json`` keeps what SQL cannot hold for the
 figures: the scene, each planner's best path and tree, and the adaptive

@@ -37,6 +37,7 @@ __all__ = [
     "GeometricSetup",
     "MAX_PASSES",
     "SimplifiedPath",
+    "append_states",
     "planner_path",
     "simplify_planner_path",
     "simplify_planner_solution",
@@ -204,6 +205,15 @@ def simplify_planner_path(planner: Any, stop: Callable[[], bool] | None = None) 
     return out
 
 
+def append_states(path: Any, si: Any, robot: Any, states: FloatArray) -> Any:
+    """Append ``(L, n)`` states to an ``og.PathGeometric`` (OMPL states from ``si``); returns the path."""
+    for q in states:
+        s = si.allocState()
+        robot.state_to_ompl(q, s)
+        path.append(s)
+    return path
+
+
 def _stop_condition(arg: Any) -> tuple[Callable[[], bool] | None, Any]:
     """``simplifySolution``'s argument (seconds or a PTC) as a stop function."""
     import time
@@ -245,12 +255,8 @@ class GeometricSetup(og.SimpleSetup):
         t0 = time.perf_counter()
         states = simplify_planner_path(planner, stop).states
         path = self.getSolutionPath()
-        si = self.getSpaceInformation()
         path.clear()
-        for q in states:
-            s = si.allocState()
-            planner.robot.state_to_ompl(q, s)
-            path.append(s)
+        append_states(path, self.getSpaceInformation(), planner.robot, states)
         self._cbf_simplify_time = time.perf_counter() - t0
 
     def getLastSimplificationTime(self) -> float:  # noqa: N802 - OMPL's name

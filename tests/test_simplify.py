@@ -158,3 +158,26 @@ def test_plan_record_and_summary_carry_the_metrics(capsys: pytest.CaptureFixture
     assert cli.main(["-q", "plan", "paper", "--robot", "single-integrator", "--planner", "rrt", "--time", "2"]) == 0
     line = capsys.readouterr().out
     assert "smoothness=" in line and "turning=" in line and "max_curvature=" in line and "clearance=" in line
+
+
+def test_ompls_benchmark_calls_the_cpp_simplifier_not_the_override(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Why instrument_benchmark exists: Benchmark's own simplify step bypasses GeometricSetup."""
+    from ompl import tools as ot
+
+    from cbf_ompl.simplify import GeometricSetup
+
+    calls: list[int] = []
+    original = GeometricSetup.simplifySolution
+    monkeypatch.setattr(GeometricSetup, "simplifySolution", lambda self, *a: calls.append(1) or original(self, *a))
+    scene = cbf_ompl.load_scene("paper")
+    robot = cbf_ompl.make_robot("unicycle")
+    seed_ompl(1)
+    ss = cbf_ompl.make_geometric_setup(scene, robot)
+    b = ot.Benchmark(ss, "plain")
+    b.addPlannerAllocator(lambda si_: cbf_ompl.CBFRRTstar(si_, scene, robot, max_iterations=400))
+    b.benchmark(ot.Request(maxTime=30.0, maxMem=4096.0, runCount=1, displayProgress=False, saveConsoleOutput=False))
+    run = b.getRecordedExperimentData().planners[0].runs[0].to_dict()
+    assert calls == []
+    if run.get("solved BOOLEAN") in ("1", "true"):
+        # OMPL's straight-line simplifier collapsed the dense path.
+        assert int(run["simplified solution segments INTEGER"]) < int(run["solution segments INTEGER"]) / 10
