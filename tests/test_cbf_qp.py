@@ -96,7 +96,10 @@ def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -
             rhs = np.concatenate([-c, h[idx]])
             if k and np.linalg.matrix_rank(Gs) < k:
                 continue
-            sol = np.linalg.solve(kkt, rhs)
+            try:
+                sol = np.linalg.solve(kkt, rhs)
+            except np.linalg.LinAlgError:
+                continue  # rows dependent to rounding (rank passed): another active set covers it
             x = sol[:n]
             if np.all(G @ x <= h + 1e-9 * (1.0 + np.abs(h))):
                 cost = 0.5 * x @ P @ x + c @ x
