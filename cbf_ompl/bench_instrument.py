@@ -386,7 +386,9 @@ def stock_first_solution(pl: Any) -> None:
 # id(Benchmark) -> its recorder, held weakly: the Benchmark's events hold it
 # strongly, so it lives exactly as long as they do (Benchmark objects of
 # the wheel take neither attributes nor weak references).
-_RECORDERS: dict[int, weakref.ref[RunRecorder]] = {}
+# The experiment name is kept too: a new Benchmark at a dead one's address
+# (same id) while the caller still holds the old recorder is not taken for it.
+_RECORDERS: dict[int, tuple[weakref.ref[RunRecorder], str]] = {}
 _ORIGINAL_BENCHMARK: dict[type, Callable[..., Any]] = {}
 
 
@@ -395,8 +397,8 @@ def _instrumented_benchmark(self: Any, req: Any) -> Any:
     from ompl import tools as ot
 
     original = _ORIGINAL_BENCHMARK[type(self)]
-    ref = _RECORDERS.get(id(self))
-    recorder = ref() if ref is not None else None
+    entry = _RECORDERS.get(id(self))
+    recorder = entry[0]() if entry is not None and entry[1] == self.getExperimentName() else None
     if recorder is None:
         return original(self, req)
     recorder.clear()
@@ -498,7 +500,7 @@ def instrument_benchmark(
     if cls not in _ORIGINAL_BENCHMARK:
         _ORIGINAL_BENCHMARK[cls] = cls.benchmark
         cls.benchmark = _instrumented_benchmark
-    _RECORDERS[id(bench)] = weakref.ref(recorder)
+    _RECORDERS[id(bench)] = (weakref.ref(recorder), bench.getExperimentName())
     log.info(
         "instrumented Benchmark %r: our planners' runs are completed; OMPL's straight-line simplification is "
         "replaced: %s for our planners, OMPL's simplifier for stock planners",
