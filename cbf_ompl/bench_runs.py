@@ -8,13 +8,17 @@ renamed into place. A process killed at any moment therefore leaves every
 finished run as a complete log and never a truncated one; that is what lets
 a bench that ends early (a signal, a dead worker) keep every finished run.
 
-Our planners are pure Python, so Benchmark records only its built-in fields
-for them; the completion adds best cost, graph states and motions,
-iterations, first solution time and vertices, QP solves, minimum barrier,
-unsafe states, segments and inputs (the independent check of
-:func:`cbf_ompl.verify.verify_path`) and a progress series. Stock planners
-keep OMPL's columns; every run also gets the unsafe counts from the same
-check.
+The recorded run is completed by a
+:class:`~cbf_ompl.bench_instrument.RunRecorder`, the same one
+:func:`~cbf_ompl.bench_instrument.instrument_benchmark` gives a user's
+Benchmark (our planners' columns, progress series and settings; the
+independent safety check and the path metrics for every planner; stock
+planners' first solution time). Benchmark's own simplification is off (it
+would straighten our planners' paths). Seeds and package versions go to the
+experiment's ``setup`` text (:func:`run_information`) and the planners'
+settings, never to experiment parameters: Planner Arena 1.0.1 takes every
+extra experiments column for a problem parameter and its Progress page then
+fails.
 
 Run ``j`` of a scene and kind is seeded with ``seed + j`` before its planner
 is allocated, so the same run gets the same seed for every planner (paired
@@ -35,40 +39,21 @@ from typing import Any
 
 import numpy as np
 
+from .bench_instrument import OUR_PROPERTIES, RunRecorder
+
 __all__ = [
     "OUR_PROPERTIES",
     "RUN_SEED",
     "RunResult",
     "RunTask",
-    "experiment_parameters",
     "planner_settings",
     "release_contexts",
+    "run_information",
     "run_one",
 ]
 
 log = logging.getLogger(__name__)
 
-#: Run properties written into our planners' recorded runs.
-OUR_PROPERTIES = (
-    "best cost REAL",
-    "first solution time REAL",
-    "first solution vertices INTEGER",
-    "graph motions INTEGER",
-    "graph states INTEGER",
-    "iterations INTEGER",
-    "min barrier REAL",
-    "qp solves INTEGER",
-    "unsafe inputs INTEGER",
-    "unsafe segments INTEGER",
-    "unsafe states INTEGER",
-)
-#: Run properties added to stock planners' runs (from the independent check).
-_STOCK_PROPERTIES = (
-    "min barrier REAL",
-    "unsafe inputs INTEGER",
-    "unsafe segments INTEGER",
-    "unsafe states INTEGER",
-)
 #: Run property holding the run's own OMPL seed (every run, crashed ones too).
 RUN_SEED = "run seed INTEGER"
 # Nodes kept per tree in extras.json (best run per planner), to bound its size.
@@ -142,30 +127,29 @@ class RunResult:
     retried: bool = False
 
 
-def experiment_parameters(task: RunTask, versions: dict[str, str | None]) -> list[tuple[str, str, str]]:
-    """Experiment properties of a run's log, as ``(name, type, value)``.
+def run_information(task: RunTask, versions: dict[str, str | None]) -> str:
+    """Text appended to a run's experiment ``setup``: the seeds and the package versions.
 
-    The same list goes into logs written by OMPL's Benchmark and into the
-    record of a crashed run, so both land in the same database columns.
+    Kept out of the experiment parameters, which Planner Arena 1.0.1 takes
+    for problem parameters (its Progress page then fails on them). The same
+    text goes into logs written by OMPL's Benchmark and into the record of a
+    crashed run.
     """
-    params = [("shard_seed", "INTEGER", str(int(task.seed)))]
-    params += [(f"{name.replace('-', '_')}_version", "VARCHAR(32)", v or "none") for name, v in versions.items()]
-    return params
+    lines = ["", "cbf-ompl run information:", f"  shard seed = {int(task.seed)}", f"  run seed = {task.run_seed}"]
+    lines += [f"  {name} version = {v or 'none'}" for name, v in versions.items()]
+    return "\n".join(lines) + "\n"
 
 
 def planner_settings(
-    task: RunTask,
-    versions: dict[str, str | None],
-    planner_values: Mapping[str, Any] | None = None,
-    robot_values: Mapping[str, Any] | None = None,
+    task: RunTask, versions: dict[str, str | None], robot_values: Mapping[str, Any] | None = None
 ) -> dict[str, str]:
-    """Common properties we add to a planner's recorded data (its Planner Arena configuration).
+    """Common properties we add to every planner's recorded data (its Planner Arena configuration).
 
-    Besides the registry name, seed and versions: ``name = value`` for
-    every entry of ``planner_values`` (every parameter of our planner, as
-    OMPL's Benchmark writes a stock planner's ``ParamSet`` itself) and
-    ``robot.name = value`` for every robot parameter (``robot_values``, by
-    default those of the task's robot).
+    The registry name, seed, versions and ``robot.name = value`` for every
+    robot parameter (``robot_values``, by default those of the task's
+    robot). Our planners' own parameters (``name = value``, as OMPL's
+    Benchmark writes a stock planner's ``ParamSet`` itself) come from the
+    :class:`~cbf_ompl.bench_instrument.RunRecorder`, in the same format.
     """
     from .planner_params import config_entries
     from .planners import get_spec
@@ -175,7 +159,7 @@ def planner_settings(
         robot_values = make_robot(task.robot, **dict(task.robot_params)).params()
     settings = {"registry name VARCHAR(64)": get_spec(task.planner).name, "seed INTEGER": str(int(task.seed))}
     settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
-    settings.update(config_entries(planner_values or {}, robot_values))
+    settings.update(config_entries({}, robot_values))
     return settings
 
 
@@ -269,24 +253,34 @@ def run_one(task: RunTask) -> RunResult:
     seed_ompl(task.run_seed)
     bench = ot.Benchmark(ctx.setup, task.experiment)
     bench.addPlannerAllocator(lambda si_: ps.make_planner(si_, ctx.scene, ctx.robot, params))
-    for name, kind, value in experiment_parameters(task, ctx.versions):
-        bench.addExperimentParameter(name, kind, value)
-    recorder = _Recorder(ctx, ps, task)
+    # No experiment parameters (see the module docstring).
+    hooks = _RunHooks(ctx, ps, task)
+    recorder = RunRecorder(
+        ctx.scene, ctx.robot, propagator=hooks.propagator, before_run=hooks.before, after_run=hooks.after
+    )
     bench.setPreRunEvent(recorder.pre)
     bench.setPostRunEvent(recorder.post)
     req = ot.Request(
         maxTime=task.time_limit,
         maxMem=8192.0,
         runCount=1,
-        timeBetweenUpdates=0.05,
+        # Stock planners' progress samples, as dense as ours (see planner._PROGRESS_PERIOD).
+        timeBetweenUpdates=0.01,
         displayProgress=False,
         saveConsoleOutput=False,
         simplify=False,
     )
     try:
         bench.benchmark(req)
-        settings = planner_settings(task, ctx.versions, recorder.config, ctx.robot.params())
-        _complete_experiment(bench.getRecordedExperimentData(), ps, recorder, settings)
+        exp = bench.getRecordedExperimentData()
+        recorder.apply(exp, planner_settings(task, ctx.versions, ctx.robot.params()))
+        for pl in exp.planners:
+            # OMPL's log gives every experiment the process's first seed
+            # (ou.RNG.getSeed() does not follow later setSeed calls).
+            for run in pl.runs:
+                run[RUN_SEED] = str(task.run_seed)
+        exp.setupInfo = exp.setupInfo + run_information(task, ctx.versions)
+        del exp
         _save_log(bench, task.log_path)
     finally:
         # Benchmark's events close over the setup: drop every reference here
@@ -295,12 +289,12 @@ def run_one(task: RunTask) -> RunResult:
         # cost more than a short run.
         bench.setPreRunEvent(_noop_pre)
         bench.setPostRunEvent(_noop_post)
-        del bench
+        del bench, recorder
     return RunResult(
         log=str(task.log_path),
-        name=recorder.name,
-        best=recorder.best,
-        adaptations=recorder.adaptations,
+        name=hooks.name,
+        best=hooks.best,
+        adaptations=hooks.adaptations,
         scene=ctx.scene.to_dict(),
     )
 
@@ -314,107 +308,44 @@ def _save_log(bench: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _complete_experiment(exp: Any, ps: Any, recorder: _Recorder, settings: dict[str, str]) -> None:
-    """Write the recorder's properties and progress into Benchmark's recorded data."""
-    for pl in exp.planners:
-        # exp.planners[i].runs[j] are references into the C++ data, unlike
-        # the copy the post-run event sees.
-        for run, e in zip(pl.runs, recorder.rows):
-            for k, v in e["props"].items():
-                run[k] = v
-        for k, v in settings.items():
-            pl.common[k] = v
-        if ps.ours:
-            pl.progressPropertyNames = sorted(["time REAL", *_planner_progress_names()])
-            pl.runsProgressData = [e["progress"] for e in recorder.rows]
-        else:
-            _stock_first_solution(pl, ps)
-
-
-class _Recorder:
-    """Benchmark's pre- and post-run events for one run: seeding, propagator choice, completion."""
+class _RunHooks:
+    """The bench's own part of a run's events: seeding, propagator choice, best path and adaptations."""
 
     def __init__(self, ctx: _Context, ps: Any, task: RunTask) -> None:
         self.ctx, self.ps, self.task = ctx, ps, task
-        self.control = task.kind == "control"
         self.prop: Any = None
-        self.rows: list[dict[str, Any]] = []
         self.name = ps.label
         self.best: dict[str, Any] | None = None
         self.adaptations: list[dict[str, Any]] = []
-        #: Every parameter value of our planner (OMPL records a stock planner's ParamSet itself).
-        self.config: dict[str, Any] = {}
 
-    def pre(self, planner: Any) -> None:
-        from .planner_params import planner_param_values
+    def before(self, planner: Any) -> None:
         from .setups import seed_ompl
 
-        try:
-            seed_ompl(self.task.run_seed)
-            if self.ps.ours:
-                self.config = planner_param_values(planner)
-            if self.control and not self.ps.ours:
-                prop = self.ctx.cbf_prop if self.ps.cbf_propagator else self.ctx.plain_prop
-                self.ctx.setup.setStatePropagator(prop)
-                self.prop = prop
-                prop.reset_counters()
-        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
-            log.exception("pre-run event failed")
+        del planner
+        seed_ompl(self.task.run_seed)
+        self.prop = None
+        if self.task.kind == "control" and not self.ps.ours:
+            # One control setup serves oc.RRT with and without the CBF filter.
+            self.prop = self.ctx.cbf_prop if self.ps.cbf_propagator else self.ctx.plain_prop
+            self.ctx.setup.setStatePropagator(self.prop)
 
-    def post(self, planner: Any, run: Any) -> None:
-        del run
-        try:
-            self.name = planner.getName()
-            self.rows.append(self._record(planner))
-        except Exception:  # noqa: BLE001 - an escaping exception aborts Benchmark
-            log.exception("post-run event failed")
-            self.rows.append({"props": {}, "progress": []})
+    def propagator(self, planner: Any) -> Any:
+        """The propagator whose QP solves the run counts (stock control planners only)."""
+        del planner
+        return self.prop
 
-    def _record(self, planner: Any) -> dict[str, Any]:
-        ps, ctx = self.ps, self.ctx
-        # "nan" is read as NULL by readBenchmarkLog, so every run carries
-        # every column (present in the database even if no run solved).
-        props: dict[str, str] = {k: "nan" for k in (OUR_PROPERTIES if ps.ours else _STOCK_PROPERTIES)}
-        # OMPL's log gives every experiment the process's first seed
-        # (ou.RNG.getSeed() does not follow later setSeed calls).
-        props[RUN_SEED] = str(self.task.run_seed)
-        if not ps.ours and self.control:
-            props["qp solves INTEGER"] = "nan"
-        progress: list[dict[str, str]] = []
-        states: np.ndarray | None = None
-        controls: np.ndarray | None = None
-        if ps.ours:
-            progress = planner.progress_ompl()
-            states, controls = self._ours(planner, props)
-        else:
-            pdef = planner.getProblemDefinition()
-            if pdef.hasExactSolution():
-                states, controls = _trajectory_of(pdef.getSolutionPath(), ctx.robot, self.control)
-            if self.prop is not None:
-                props["qp solves INTEGER"] = str(int(self.prop.counters()["qp_solves"]))
-        if states is not None and len(states):
-            self._check_path(planner, states, controls, props)
-        return {"props": props, "progress": progress}
+    def after(self, planner: Any, states: np.ndarray | None) -> None:
+        from .plan import path_length
 
-    def _ours(self, planner: Any, props: dict[str, str]) -> tuple[np.ndarray | None, np.ndarray | None]:
-        stats = planner.statistics()
-        props["graph states INTEGER"] = str(int(stats["vertices"]))
-        props["graph motions INTEGER"] = str(max(0, int(stats["vertices"]) - 1))
-        props["iterations INTEGER"] = str(int(stats["iterations"]))
-        props["qp solves INTEGER"] = str(int(stats["qp_solves"]))
-        if math.isfinite(stats["best_cost"]):
-            props["best cost REAL"] = repr(float(stats["best_cost"]))
-        if stats["first_solution_time"] is not None:
-            props["first solution time REAL"] = repr(float(stats["first_solution_time"]))
-        if stats["first_solution_vertices"] is not None:
-            props["first solution vertices INTEGER"] = str(int(stats["first_solution_vertices"]))
-        self._keep_adaptations(planner)
-        if not math.isfinite(stats["best_cost"]):
-            return None, None
-        traj = planner.solution_trajectory()
-        if traj is None:
-            return None, None
-        return traj[0], (traj[1] if self.control else None)
+        self.name = planner.getName()
+        if self.ps.ours:
+            self._keep_adaptations(planner)
+        if states is None or not len(states):
+            return
+        cost = path_length(states)
+        if cost < self.ctx.best_cost.get(self.name, math.inf):
+            self.ctx.best_cost[self.name] = cost
+            self.best = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, self.ps, self.ctx)}
 
     def _keep_adaptations(self, planner: Any) -> None:
         vss = getattr(planner, "sampler", None)
@@ -430,40 +361,6 @@ class _Recorder:
                 }
             )
 
-    def _check_path(self, planner: Any, states: np.ndarray, controls: np.ndarray | None, props: dict[str, str]) -> None:
-        from .plan import dense_polyline, path_length
-        from .verify import verify_path
-
-        ctx = self.ctx
-        if controls is not None and len(controls) != len(states) - 1:
-            controls = None  # not one input per step: check the states only
-        report = verify_path(states, ctx.scene, ctx.robot, controls)
-        props["unsafe states INTEGER"] = str(report.unsafe_states)
-        props["unsafe segments INTEGER"] = str(report.unsafe_segments)
-        if controls is not None:
-            props["unsafe inputs INTEGER"] = str(report.unsafe_inputs)
-        props["min barrier REAL"] = repr(float(ctx.scene.min_barrier(dense_polyline(states[:, :2])).min()))
-        cost = path_length(states)
-        name = planner.getName()
-        if cost < ctx.best_cost.get(name, math.inf):
-            ctx.best_cost[name] = cost
-            self.best = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, self.ps, ctx)}
-
-
-def _trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Dense states of a solution path and, for a control path, the input of each step."""
-    from ompl import control as oc
-
-    controls = None
-    if control:
-        path = oc.PathControl(path)
-        path.interpolate()
-        controls = np.asarray(
-            [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
-        ).reshape(-1, robot.control_dim)
-    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
-    return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
-
 
 def _noop_pre(planner: Any) -> None:
     del planner
@@ -471,38 +368,6 @@ def _noop_pre(planner: Any) -> None:
 
 def _noop_post(planner: Any, run: Any) -> None:
     del planner, run
-
-
-def _stock_first_solution(pl: Any, ps: Any) -> None:
-    """Add ``first solution time`` to a stock planner's recorded runs, in place.
-
-    Optimizing planners (RRT*-family) record a best-cost progress series;
-    the first sample with a finite cost bounds the first solution time
-    within one progress period (0.05 s). Non-optimizing planners stop at
-    their first exact solution, so it is the run time of a solved run.
-    """
-    series = list(pl.runsProgressData) if ps.optimizing else []
-    for j, run in enumerate(pl.runs):
-        d = run.to_dict()
-        first: float | None = None
-        if j < len(series):
-            for row in series[j]:
-                c = row.get("best cost REAL")
-                if c is not None and math.isfinite(float(c)):
-                    first = float(row["time REAL"])
-                    break
-        elif not ps.optimizing and str(d.get("solved BOOLEAN", "0")) in ("1", "true") and str(
-            d.get("approximate solution BOOLEAN", "0")
-        ) in ("0", "false"):
-            first = float(d["time REAL"])
-        run["first solution time REAL"] = "nan" if first is None else repr(first)
-
-
-def _planner_progress_names() -> list[str]:
-    """Progress property names of our planners (without ``time REAL``)."""
-    from .planner import CBFRRTstar
-
-    return CBFRRTstar.progress_properties()
 
 
 def _tree(planner: Any, ps: Any, ctx: _Context) -> list[list[list[float]]]:

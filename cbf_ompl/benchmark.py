@@ -21,6 +21,11 @@ log of its own with OMPL's CRASH status (:func:`write_crash_log`), and
 reader. The summary's ``outcome`` is one line naming what happened and
 where the results are.
 
+Seeds and package versions are in each experiment's ``setup`` text and the
+planners' settings, never in experiment parameters (Planner Arena 1.0.1
+takes those for problem parameters and its Progress page fails on them);
+every run carries the path metrics of :mod:`cbf_ompl.metrics`.
+
 Beside the database, ``extras.json`` keeps what SQL cannot hold for the
 figures: the scene, each planner's best path and tree, and the adaptive
 sampler's adaptations.
@@ -43,7 +48,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from .bench_runs import OUR_PROPERTIES, RUN_SEED, RunResult, RunTask, experiment_parameters, planner_settings
+from .bench_runs import OUR_PROPERTIES, RUN_SEED, RunResult, RunTask, planner_settings, run_information
 from .bench_workers import Crash, WorkerError, execute, signal_name, sigterm_ignored, sigterm_raises
 from .exceptions import Interrupted, ParameterError
 
@@ -337,8 +342,9 @@ def _finish(out_dir: Path, tasks: Sequence[RunTask], sink: _Collector, *, plots:
 def write_crash_log(crash: Crash, versions: dict[str, str | None]) -> Path:
     """Write a run whose worker died in it as a one-run OMPL log with status CRASH (7).
 
-    The log has the experiment properties and planner settings that
-    :mod:`cbf_ompl.bench_runs` gives a finished run, and the run columns
+    The log has no experiment properties (see :mod:`cbf_ompl.bench_runs`),
+    the setup text's run information and the planner settings that a
+    finished run gets, and the run columns
     ``status`` (7), ``solved`` (0), ``time`` (until the death was seen),
     ``run seed``, ``crash signal`` and ``crash exit code``. OMPL's reader takes it like any other log.
 
@@ -348,7 +354,6 @@ def write_crash_log(crash: Crash, versions: dict[str, str | None]) -> Path:
         The log, beside the run's would-be log, named ``*.crash.log``.
     """
     task = crash.task
-    exp = experiment_parameters(task, versions)
     settings = planner_settings(task, versions)
     elapsed = crash.elapsed if math.isfinite(crash.elapsed) else math.nan
     columns = {
@@ -362,12 +367,12 @@ def write_crash_log(crash: Crash, versions: dict[str, str | None]) -> Path:
     lines = [
         f"OMPL version {versions.get('ompl') or '0.0.0'}",
         f"Experiment {task.experiment}",
-        f"{len(exp)} experiment properties",
-        *(f"{name} {kind} = {value}" for name, kind, value in exp),
+        "0 experiment properties",
         f"Running on {socket.gethostname()}",
         f"Starting at {datetime.now().strftime('%Y-%m-%d %H:%M:%S')}",
         "<<<|",
         f"{task.describe()}: the worker {crash.cause()} during the run; only this record is left of it.",
+        *run_information(task, versions).splitlines(),
         "|>>>",
         f"{task.run_seed} is the random seed",
         f"{task.time_limit} seconds per run",

@@ -125,7 +125,11 @@ def brute_force_qp(P: FloatArray, c: FloatArray, G: FloatArray, h: FloatArray) -
             kkt[n:, :n] = G_eq[idx]
             if not np.linalg.cond(kkt) <= KKT_CONDITION_LIMIT:  # also NaN
                 continue
-            x = d * np.linalg.solve(kkt, np.concatenate([-d * c, h_eq[idx]]))[:n]
+            try:
+                sol = np.linalg.solve(kkt, np.concatenate([-d * c, h_eq[idx]]))
+            except np.linalg.LinAlgError:
+                continue  # rows dependent to rounding (rank passed): another active set covers it
+            x = d * sol[:n]
             if np.all(G @ x <= h + 1e-9 * (1.0 + np.abs(h))):
                 cost = 0.5 * x @ P @ x + c @ x
                 if cost < best_cost:
