@@ -282,13 +282,16 @@ def test_bench_records_seed_and_versions_and_keeps_run_logs(tmp_path: Path) -> N
     assert summary["outcome"] == f"bench finished: {runs} of {runs} runs finished; database {tmp_path / 'benchmark.db'}"
     con = sqlite3.connect(tmp_path / "benchmark.db")
     try:
-        rows = con.execute("SELECT shard_seed, cbf_ompl_version, ompl_version, numpy_version FROM experiments")
-        rows = rows.fetchall()
+        # Seeds and versions are in the setup text, not in experiment
+        # parameters (Planner Arena takes those for problem parameters).
+        rows = [r[0] for r in con.execute("SELECT setup FROM experiments")]
         settings = [r[0] for r in con.execute("SELECT settings FROM plannerConfigs")]
         seeds = sorted(r[0] for r in con.execute("SELECT run_seed FROM runs"))
     finally:
         con.close()
-    assert len(rows) == runs and all(r[0] == 3 and r[2] and r[3] == np.__version__ for r in rows)
+    assert len(rows) == runs and all(
+        "shard seed = 3" in r and "ompl version = " in r and f"numpy version = {np.__version__}" in r for r in rows
+    )
     assert all("seed INTEGER = 3" in s and "ompl version" in s for s in settings)
     assert seeds == [3, 4, 5]  # run j of the group seeded 3 has seed 3 + j
     # The database can be rebuilt from the logs alone (what an interrupted run leaves).
@@ -322,14 +325,22 @@ def test_crash_log_is_read_as_a_crashed_run(tmp_path: Path) -> None:
     con = sqlite3.connect(db)
     try:
         rows = con.execute(
-            "SELECT p.name, r.status, r.solved, r.time, r.run_seed, r.crash_signal, r.crash_exit_code, e.shard_seed "
+            "SELECT p.name, r.status, r.solved, r.time, r.run_seed, r.crash_signal, r.crash_exit_code, e.setup "
             "FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid JOIN experiments e ON e.id = r.experimentid"
         ).fetchall()
         crash = con.execute("SELECT description FROM enums WHERE name = 'status' AND value = 7").fetchone()
+        experiment_columns = {r[1] for r in con.execute("PRAGMA table_info(experiments)")}
     finally:
         con.close()
     assert crash == ("Crash",)
-    assert sorted(rows) == [
-        ("control_ControlRRT", 7, 0, 0.5, tasks[3].run_seed, None, 3, tasks[3].seed),
-        ("geometric_RRT", 7, 0, 0.25, tasks[1].run_seed, int(signal.SIGSEGV), None, 5),
+    assert sorted(r[:7] for r in rows) == [
+        ("control_ControlRRT", 7, 0, 0.5, tasks[3].run_seed, None, 3),
+        ("geometric_RRT", 7, 0, 0.25, tasks[1].run_seed, int(signal.SIGSEGV), None),
     ]
+    # Like a finished run's log: seeds and versions in the setup text, no experiment parameters.
+    seeds = {t.run_seed: t.seed for t in (tasks[1], tasks[3])}
+    assert all(
+        f"shard seed = {seeds[r[4]]}" in r[7] and f"run seed = {r[4]}" in r[7] and "ompl version = " in r[7]
+        for r in rows
+    )
+    assert not any("shard" in c or c.endswith("_version") for c in experiment_columns)
