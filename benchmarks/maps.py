@@ -96,7 +96,10 @@ def cmd_plan(args: argparse.Namespace) -> dict:
         summary[planner] = {"solved": sum(r["solved"] for r in mine), "runs": len(mine),
                             "median_first_s": statistics.median(firsts),
                             "median_cost": statistics.median(costs) if costs else None,
-                            "unsafe": sum(r["unsafe_states"] + r["unsafe_segments"] for r in mine)}
+                            # Runs without a path have nothing to check (None): counted apart.
+                            "no_path": sum(r["unsafe_states"] is None for r in mine),
+                            "unsafe": sum(r["unsafe_states"] + r["unsafe_segments"] for r in mine
+                                          if r["unsafe_states"] is not None)}
     summary["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {"time_limit": args.time, "rows": rows, "summary": summary}
 

@@ -218,7 +218,8 @@ def choose_parent(
         shared_bound=True,
     )
     ext.qp_solves += int(ex.qp_solves.sum())
-    cand = np.where(ex.reached, costs[rows] + ex.arc_length, np.inf)
+    # A row that reaches with no step (the near vertex *is* q_new) has no edge to insert.
+    cand = np.where(ex.reached & (ex.num_states >= 2), costs[rows] + ex.arc_length, np.inf)
     k = int(np.argmin(cand))
     if cand[k] < ext.cost - COST_EPS:
         ext.parent, ext.cost, ext.arc = int(rows[k]), float(cand[k]), float(ex.arc_length[k])
@@ -244,7 +245,9 @@ def rewire(tree: SearchTree, exact: ExactSteering, i_new: int, ext: Extension, s
         cost_bounds=costs[others] - COST_EPS,
     )
     count = 0
-    for k in np.flatnonzero(ex.reached):
+    # A near vertex with q_new's very state is reached with no step: there is
+    # no edge to give it (the tree refuses one of a single state), so it keeps its parent.
+    for k in np.flatnonzero(ex.reached & (ex.num_states >= 2)):
         j = int(others[k])
         c = cost_new + float(ex.arc_length[k])
         if c < costs[j] - COST_EPS:

@@ -325,3 +325,29 @@ def test_queries_inside_a_running_planner_equal_brute_force() -> None:
     seed_ompl(3)
     ss.solve(600.0)
     assert len(checked) == 250 and planner.tree_goal_mask().any()
+
+
+def test_rewire_skips_a_near_vertex_with_the_new_vertexs_own_state() -> None:
+    """A duplicate state is reached with no step: no one-state edge goes to the tree (found on `office`, seed 6)."""
+    from cbf_ompl import ExactSteering, load_scene, make_robot
+    from cbf_ompl.growth import Extension, rewire
+
+    robot = make_robot("single-integrator")
+    scene = load_scene("empty")
+    exact = ExactSteering(robot, scene.barriers(), dt=0.05, max_steps=200)
+    tree = SearchTree(robot.state_dim, robot.control_dim)
+    root = tree.add_root(np.array([1.0, 1.0]))
+    q = np.array([2.0, 1.0])
+    far = np.array([[1.0, 1.0], [1.5, 2.0], [2.0, 1.0]])  # a detour: cost 2.62 m
+    arc = float(np.sum(np.hypot(*np.diff(far, axis=0).T)))
+    dup = tree.add_vertex(q, root, arc, (far, np.zeros((2, 2)), np.full(2, 0.5)), False, arc)
+    straight = exact.steer(np.array([[1.0, 1.0]]), q[None, :])
+    assert straight.reached[0]
+    n = int(straight.num_states[0])
+    edge = (straight.states[0, :n], straight.inputs[0, : n - 1], straight.durations[0, : n - 1])
+    i_new = tree.add_vertex(q, root, float(straight.arc_length[0]), edge, False, float(straight.arc_length[0]))
+    arc_new = float(straight.arc_length[0])
+    ext = Extension(q, root, arc_new, arc_new, edge, np.array([dup]), np.array([0.0]), 0)
+    rewires, _ = rewire(tree, exact, i_new, ext, lambda: False)
+    assert rewires == 0
+    assert tree.parents[dup] == root and tree.costs[dup] == pytest.approx(arc)
