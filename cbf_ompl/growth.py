@@ -59,12 +59,16 @@ from .tree import Edge, SearchTree, near_radius
 __all__ = [
     "COST_EPS",
     "Extension",
+    "GrowthConfig",
+    "ReferenceLoop",
+    "Slice",
     "choose_parent",
     "extend",
     "extend_to_goal",
     "mark_if_in_goal",
     "result_edge",
     "rewire",
+    "sample_box",
     "sample_state",
     "uniform_state",
 ]
@@ -112,21 +116,25 @@ def result_edge(res: SteeringResult, i: int) -> Edge:
     return res.states[i, :n], res.inputs[i, : n - 1], res.durations[i, : n - 1]
 
 
-def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene) -> FloatArray:
-    """A state uniform in the scene bounds, angles in :math:`[-\\pi, \\pi)`, velocities in the speed box."""
+def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
+    """The box uniform samples are drawn from: ``(low, high)``, one entry per state component.
+
+    Position in the scene bounds, angles in :math:`[-\\pi, \\pi)`, every other
+    component (the double integrator's velocities) in :math:`[-v_{max}, v_{max}]`.
+    """
     n = robot.state_dim
-    q = np.zeros(n)
-    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
-    q[0] = rng.uniform(x_lo, x_hi)
-    q[1] = rng.uniform(y_lo, y_hi)
+    low, high = np.empty(n), np.empty(n)
+    (low[0], high[0]), (low[1], high[1]) = scene.bounds
     vmax = float(getattr(robot, "v_max", 1.0))
     for i in range(2, n):
-        if i in robot.angle_indices:
-            q[i] = rng.uniform(-math.pi, math.pi)
-        else:
-            # Non-angular extra components are velocities (double integrator).
-            q[i] = rng.uniform(-vmax, vmax)
-    return q
+        low[i], high[i] = (-math.pi, math.pi) if i in robot.angle_indices else (-vmax, vmax)
+    return low, high
+
+
+def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene) -> FloatArray:
+    """A state uniform in :func:`sample_box`."""
+    low, high = sample_box(robot, scene)
+    return np.array([rng.uniform(lo, hi) for lo, hi in zip(low, high)])
 
 
 def sample_state(
@@ -296,3 +304,103 @@ def mark_if_in_goal(tree: SearchTree, robot: Robot, scene: Scene, i: int) -> boo
         return False
     tree.mark_solution(i)
     return True
+
+
+@dataclass(frozen=True)
+class GrowthConfig:
+    """The planner parameters one iteration reads (both loops).
+
+    Attributes
+    ----------
+    range, rewire_factor, goal_bias, goal_extension_range, goal_any_vertex
+        The :class:`~cbf_ompl.planner.CBFRRTstar` parameters of those names.
+    rewire
+        False gives CBF-RRT (no near set, no choose-parent, no rewiring).
+    ext_to_goal
+        Whether step 8 runs (every variant with ``ext_to_goal="all"``, else only the adaptive one).
+    """
+
+    range: float
+    rewire_factor: float
+    goal_bias: float
+    goal_extension_range: float
+    goal_any_vertex: bool
+    rewire: bool
+    ext_to_goal: bool
+
+
+@dataclass
+class Slice:
+    """What a loop's :meth:`run` did.
+
+    Attributes
+    ----------
+    iterations
+        Whole iterations run.
+    solutions
+        ``(vertex, iteration, tree_size)`` of every vertex that became a
+        solution, in order: ``iteration`` counts from the slice's first
+        (0-based) and ``tree_size`` is the vertex count just after.
+    qp_solves, rewires
+        QP solves and rewires of the slice.
+    """
+
+    iterations: int
+    solutions: list[tuple[int, int, int]]
+    qp_solves: int
+    rewires: int
+
+
+class ReferenceLoop:
+    """The iteration in Python, step by step over this module's functions.
+
+    The path for robots, barriers and QP backends the native core does not
+    implement, and the specification the core's loop is tested against
+    (``cbf_ompl/native/src/plan/planner.hpp``). One iteration per
+    :meth:`run`, with the caller's stop condition passed into every
+    steering call, as numpy steering can take long.
+    """
+
+    def __init__(
+        self,
+        tree: SearchTree,
+        explore: ExploratorySteering,
+        exact: ExactSteering,
+        robot: Robot,
+        scene: Scene,
+        config: GrowthConfig,
+        rng: np.random.Generator,
+        sampler: Any,
+        si: Any,
+    ) -> None:
+        self.tree, self.explore, self.exact = tree, explore, exact
+        self.robot, self.scene, self.config = robot, scene, config
+        self.rng, self.sampler, self.si = rng, sampler, si
+
+    def sampler_changed(self) -> None:
+        """The adaptive sampler has new goal trajectories (samples are drawn one by one here)."""
+
+    def run(self, max_iterations: int, seconds: float, stop: Stop = None) -> Slice:
+        """One iteration of Algorithm 1 (``max_iterations`` and ``seconds`` only bound it)."""
+        c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
+        out = Slice(1, [], 0, 0)
+        q_s = sample_state(self.rng, robot, scene, c.goal_bias, self.sampler, self.si)
+        ext, out.qp_solves = extend(tree, self.explore, q_s, c.range, stop)
+        if ext is None:
+            return out
+        interrupted = stop is not None and stop()
+        if c.rewire and not interrupted:
+            choose_parent(tree, self.exact, ext, c.rewire_factor, c.range, stop)
+            out.qp_solves += ext.qp_solves
+        i_new = tree.add_vertex(ext.state, ext.parent, ext.cost, ext.edge, False, ext.arc)
+        if c.rewire and len(ext.near) and not (stop is not None and stop()):
+            out.rewires, qp = rewire(tree, self.exact, i_new, ext, stop)
+            out.qp_solves += qp
+        if c.goal_any_vertex and mark_if_in_goal(tree, robot, scene, i_new):
+            out.solutions.append((i_new, 0, len(tree)))
+        if c.ext_to_goal and not (stop is not None and stop()):
+            g, qp = extend_to_goal(tree, self.explore, robot, scene, i_new, c.goal_extension_range, stop)
+            out.qp_solves += qp
+            if g >= 0:
+                out.solutions.append((g, 0, len(tree)))
+        return out

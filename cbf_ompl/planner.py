@@ -51,6 +51,7 @@ from .scene import Scene
 from .shortcut import PathShortcutter
 from .space_checks import check_space_information
 from .steering import ExactSteering, ExploratorySteering
+from .native.planner_loop import NativeLoop, native_loop
 from .tree import SearchTree
 from .tree_planner import TreePlannerBase
 
@@ -71,6 +72,9 @@ _COST_EPS = growth.COST_EPS
 # 40 samples: at OMPL's default of 0.05 s a planner solving late in a few
 # short runs had 29 finite samples and the page showed an error.
 _PROGRESS_PERIOD = 0.01
+# Iterations per slice when neither max_iterations nor a hook bounds it (the
+# deadline ends slices long before).
+_SLICE = 10**9
 
 
 @dataclass(frozen=True)
@@ -283,6 +287,8 @@ class CBFRRTstar(TreePlannerBase):
         # A preset first (cbf_ompl.presets), so explicit parameters override it.
         for key, value in {**preset_values(preset), **params}.items():
             self.set_param(key, value)
+        #: False runs the Python reference loop even where the core could (tests, profiles).
+        self.use_native_loop = True
         #: Optional ``hook(planner)`` called after every iteration (tests, plots).
         self.iteration_hook: Callable[[CBFRRTstar], None] | None = None
         self._explore: ExploratorySteering | None = None
@@ -333,10 +339,11 @@ class CBFRRTstar(TreePlannerBase):
             if a1 * dt > 1.0:
                 raise ParameterError(key, value, f"alpha1 * time_step must be <= 1 (alpha1={a1}, time_step={dt})")
         self._values[key] = v
-        # Steering objects carry the parameters; rebuild them lazily.
+        # Steering objects and the loop carry the parameters; rebuild them lazily.
         self._explore = None
         self._exact = None
         self._shortcutter = None
+        self._loop = None
         if key.startswith("sampler_"):
             self._vss = None
 
@@ -390,6 +397,7 @@ class CBFRRTstar(TreePlannerBase):
     def _reset_tree(self) -> None:
         # The reference point (position) is the first two state components.
         self._tree = SearchTree(self.robot.state_dim, self.robot.control_dim, workspace_dim=2)
+        self._loop: NativeLoop | growth.ReferenceLoop | None = None
         self.goal_trajectories: list[GoalTrajectory] = []
         self.iterations = 0
         self.rewires = 0
@@ -540,24 +548,10 @@ class CBFRRTstar(TreePlannerBase):
     def _solve(self, ptc: Any) -> ob.PlannerStatus:
         # SimpleSetup calls setup() first; a bare solve() may not have.
         self._ensure_steering()
-        robot, scene = self.robot, self.scene
-        st = self.getPlannerInputStates().nextStart()
-        if st is not None and len(self._tree) == 0:
-            q0 = robot.state_from_ompl(st)
-            if not bool(scene.is_free(robot.position(q0[None, :]))[0]):
-                log.error("%s: invalid start: position %s is not free", self.getName(), q0[:2].tolist())
-                return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
-            self._tree.add_root(q0)
-        if len(self._tree) == 0:
-            log.error("%s: no start state", self.getName())
-            return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
-        if not bool(scene.is_free(np.asarray(scene.goal, dtype=float)[None, :])[0]):
-            log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), list(scene.goal))
-            return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
-        if self._rng is None:
-            # Seeded from OMPL's RNG so ou.RNG.setSeed makes runs reproducible.
-            self._rng = np.random.default_rng(ou.RNG().uniformInt(0, 2**31 - 2))
-        self._ensure_sampler()
+        invalid = self._check_problem()
+        if invalid is not None:
+            return invalid
+        loop = self._ensure_loop()
         t0 = time.perf_counter()
         base = self._solve_time
         last_progress = -math.inf
@@ -569,15 +563,18 @@ class CBFRRTstar(TreePlannerBase):
                 last_progress = now
                 self._record_progress(base + now - t0)
                 recorded_cost = self.best_cost
-            self._iterate(ptc, base + now - t0)
+            # A hook sees every iteration; otherwise slices end at the next progress sample.
+            budget = 1 if self.iteration_hook is not None else (max_it - self.iterations if max_it else _SLICE)
+            part = loop.run(budget, _PROGRESS_PERIOD, ptc)
+            self._absorb(part, base + time.perf_counter() - t0)
             if self.density_converged_vertices is None and sampler_attr(self._vss, ("converged",)):
                 self.density_converged_vertices = self.vertices
                 self.density_converged_iteration = self.iterations
             if self._shortcutter is not None and not ptc():
                 self._shortcut_best_path(ptc)
-            self.iterations += 1
-            # Improvements are also recorded when they happen, so time-to-cost
-            # figures are not rounded up to the next progress period.
+            # Improvements are also recorded when they happen (slices end at
+            # them), so time-to-cost figures are not rounded up to the next
+            # progress period.
             best = self.best_cost
             improved = best < recorded_cost - _COST_EPS
             if improved:
@@ -595,6 +592,24 @@ class CBFRRTstar(TreePlannerBase):
         self._record_progress(self._solve_time)
         return self._report()
 
+    def _check_problem(self) -> ob.PlannerStatus | None:
+        """Add the root from the start state; INVALID_START / INVALID_GOAL, or None when both are fine."""
+        robot, scene = self.robot, self.scene
+        st = self.getPlannerInputStates().nextStart()
+        if st is not None and len(self._tree) == 0:
+            q0 = robot.state_from_ompl(st)
+            if not bool(scene.is_free(robot.position(q0[None, :]))[0]):
+                log.error("%s: invalid start: position %s is not free", self.getName(), q0[:2].tolist())
+                return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
+            self._tree.add_root(q0)
+        if len(self._tree) == 0:
+            log.error("%s: no start state", self.getName())
+            return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
+        if not bool(scene.is_free(np.asarray(scene.goal, dtype=float)[None, :])[0]):
+            log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), list(scene.goal))
+            return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
+        return None
+
     def _record_progress(self, t: float) -> None:
         self.progress.append(
             {
@@ -605,49 +620,73 @@ class CBFRRTstar(TreePlannerBase):
             }
         )
 
-    # ------------------------------------------------------------ one iteration
+    # ------------------------------------------------------------ iterations
 
-    def _iterate(self, ptc: Any, elapsed: float) -> None:
-        """One iteration of Algorithm 1 (steps in :mod:`cbf_ompl.growth`)."""
+    @property
+    def native_loop(self) -> bool:
+        """Whether the native core runs the iterations (else :class:`~cbf_ompl.growth.ReferenceLoop`).
+
+        The core runs them when both steering objects run in the core
+        (built-in robot and barriers, an embedded QP backend) and
+        :attr:`use_native_loop` is True; False before the first :meth:`solve`.
+        """
+        return isinstance(self._loop, NativeLoop)
+
+    def _growth_config(self) -> growth.GrowthConfig:
+        v = self._values
+        return growth.GrowthConfig(
+            range=v["range"],
+            rewire_factor=v["rewire_factor"],
+            goal_bias=v["goal_bias"],
+            goal_extension_range=v["goal_extension_range"],
+            goal_any_vertex=bool(v["goal_any_vertex"]),
+            rewire=self.rewire,
+            ext_to_goal=self.adaptive or v["ext_to_goal"] == "all",
+        )
+
+    def _ensure_loop(self) -> NativeLoop | growth.ReferenceLoop:
+        """The loop over the current tree, steering and sampler (built once per tree and parameter set)."""
+        self._ensure_steering()
+        self._ensure_sampler()
+        if self._rng is None:
+            # Seeded from OMPL's RNG so ou.RNG.setSeed makes runs reproducible.
+            self._rng = np.random.default_rng(ou.RNG().uniformInt(0, 2**31 - 2))
+        if self._loop is not None:
+            return self._loop
         assert self._explore is not None and self._exact is not None
-        assert self._rng is not None
-        v, tree = self._values, self._tree
-        adaptive = self._vss if self.adaptive and hasattr(self._vss, "add_goal_trajectory") else None
-        q_s = growth.sample_state(self._rng, self.robot, self.scene, v["goal_bias"], adaptive, self.si_)
-        ext, qp = growth.extend(tree, self._explore, q_s, v["range"], ptc)
-        self.qp_solves += qp
-        if ext is None:
-            return
-        if self.rewire and not ptc():
-            growth.choose_parent(tree, self._exact, ext, v["rewire_factor"], v["range"], ptc)
-            self.qp_solves += ext.qp_solves
-        i_new = tree.add_vertex(ext.state, ext.parent, ext.cost, ext.edge, False, ext.arc)
-        if self.rewire and len(ext.near) and not ptc():
-            rewired, qp = growth.rewire(tree, self._exact, i_new, ext, ptc)
-            self.rewires += rewired
-            self.qp_solves += qp
-        if v["goal_any_vertex"] and growth.mark_if_in_goal(tree, self.robot, self.scene, i_new):
-            self._note_solution(elapsed)
-            self._report()
-        if not ptc() and (self.adaptive or v["ext_to_goal"] == "all"):
-            self._extend_to_goal(i_new, elapsed, ptc)
+        vss = self._vss if self.adaptive and hasattr(self._vss, "add_goal_trajectory") else None
+        config = self._growth_config()
+        loop: NativeLoop | growth.ReferenceLoop | None = None
+        if self.use_native_loop and (vss is None or hasattr(vss, "sample_array")):
+            seed = int(self._rng.integers(0, 2**63 - 1))
+            loop = native_loop(self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, vss)
+        if loop is None:
+            loop = growth.ReferenceLoop(
+                self._tree, self._explore, self._exact, self.robot, self.scene, config, self._rng, vss, self.si_
+            )
+        self._loop = loop
+        return loop
 
-    def _extend_to_goal(self, i_new: int, elapsed: float, ptc: Any = None) -> None:
-        assert self._explore is not None
-        reach = self._values["goal_extension_range"]
-        g, qp = growth.extend_to_goal(self._tree, self._explore, self.robot, self.scene, i_new, reach, ptc)
-        self.qp_solves += qp
-        if g < 0:
-            return
-        self._note_solution(elapsed)
-        self._record_goal_trajectory(g)
+    def _absorb(self, part: growth.Slice, elapsed: float) -> None:
+        """Counters and solutions of one slice of iterations."""
+        first = self.iterations
+        self.iterations += part.iterations
+        self.qp_solves += part.qp_solves
+        self.rewires += part.rewires
+        goal_mask = self._tree.goal_mask
+        for vertex, offset, size in part.solutions:
+            self._note_solution(elapsed, first + offset, size)
+            if vertex < len(goal_mask) and goal_mask[vertex]:
+                self._record_goal_trajectory(vertex)
+            else:
+                self._report()
 
-    def _note_solution(self, elapsed: float) -> None:
+    def _note_solution(self, elapsed: float, iteration: int, vertices: int) -> None:
         """Record the first-solution time, vertices and iteration (once)."""
         if self.first_solution_time is None:
             self.first_solution_time = elapsed
-            self.first_solution_vertices = self.vertices
-            self.first_solution_iteration = self.iterations
+            self.first_solution_vertices = vertices
+            self.first_solution_iteration = iteration
 
     def _shortcut_best_path(self, ptc: Any) -> None:
         """Shortcut the best path once it has improved since the last walk (``path_shortcut``)."""
@@ -673,6 +712,8 @@ class CBFRRTstar(TreePlannerBase):
         vss = self._vss
         if self.adaptive and vss is not None and hasattr(vss, "add_goal_trajectory"):
             vss.add_goal_trajectory(states, gt.cost)
+            if self._loop is not None:
+                self._loop.sampler_changed()
         # Report improvements at once, so exactSolnPlannerTerminationCondition
         # and cost thresholds can stop the run as soon as a path exists.
         self._report()

@@ -717,6 +717,11 @@ class ExactSteering(_LockstepSteering):
         self.connect = bool(connect)
         self.connect_on_stall = bool(connect_on_stall)
 
+    @property
+    def tracks_plan(self) -> bool:
+        """Whether the CLF's nominal input is the open-loop plan (``reference="plan"``, robots whose CLF does not track it)."""
+        return self._track_plan
+
     def steer(
         self,
         starts: FloatArray,

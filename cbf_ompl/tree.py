@@ -80,6 +80,11 @@ class SearchTree:
     def __init__(self, state_dim: int, control_dim: int, workspace_dim: int = 2) -> None:
         self._core = _core.Tree(int(state_dim), int(control_dim), int(workspace_dim))
 
+    @property
+    def native(self) -> object:
+        """The core's ``Tree`` (for the core's planner, which grows it in place)."""
+        return self._core
+
     # ------------------------------------------------------------ sizes
 
     def __len__(self) -> int:

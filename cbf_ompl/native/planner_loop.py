@@ -1,0 +1,158 @@
+r"""The planner iteration in the native core, behind :class:`~cbf_ompl.planner.CBFRRTstar`.
+
+:func:`native_loop` wraps the core's ``Planner<Robot>``
+(``cbf_ompl/native/src/plan/planner.hpp``) for a planner whose exploratory
+and exact steering both run in the core (:func:`cbf_ompl.native.steering.native_core`),
+or returns None, and the planner keeps :class:`~cbf_ompl.growth.ReferenceLoop`.
+
+The core samples for itself (the goal disc with probability ``goal_bias``,
+otherwise uniform in :func:`~cbf_ompl.growth.sample_box`), with its own
+generator (xoshiro256**) seeded from the planner's OMPL-seeded one. The
+adaptive variant's non-goal samples come from its sampler's
+``sample_array`` instead, in batches queued in the core: 8 samples after
+every change of :math:`\mathcal{G}`, doubling up to 256 while it stays the
+same. The batch is dropped when :math:`\mathcal{G}` changes, so every
+sample the tree uses was drawn from the density of its moment, as in the
+reference loop; and the batch sizes depend only on the iterations, so the
+same seed still gives the same tree.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..growth import GrowthConfig, Slice, sample_box
+from ..robots import Robot
+from ..scene import Scene
+from ..steering import ExactSteering, ExploratorySteering
+from ..tree import SearchTree
+from . import _core
+
+__all__ = [
+    "NativeLoop",
+    "native_loop",
+]
+
+#: Core steering class -> its planner class.
+_PLANNERS = {
+    _core.SingleIntegratorSteering: _core.SingleIntegratorPlanner,
+    _core.UnicycleSteering: _core.UnicyclePlanner,
+    _core.DoubleIntegratorSteering: _core.DoubleIntegratorPlanner,
+}
+_END = _core.SLICE_END
+_FIRST_BATCH, _LARGEST_BATCH = 8, 256
+
+
+def _config(
+    explore: ExploratorySteering, exact: ExactSteering, robot: Robot, scene: Scene, growth: GrowthConfig, queued: bool
+) -> Any:
+    cfg = _core.PlannerConfig()
+    for name in ("range", "rewire_factor", "goal_bias", "goal_extension_range", "goal_any_vertex", "rewire", "ext_to_goal"):
+        setattr(cfg, name, getattr(growth, name))
+    cfg.queued_samples = queued
+    cfg.explore_max_steps = explore.max_steps
+    cfg.exact_max_steps = exact.max_steps
+    cfg.exact_tolerance = exact.tolerance
+    cfg.exact_stall_steps = exact.stall_steps
+    cfg.exact_progress_window = exact.progress_window
+    cfg.exact_connect = exact.connect
+    cfg.exact_connect_on_stall = exact.connect_on_stall
+    cfg.exact_track_plan = exact.tracks_plan
+    low, high = sample_box(robot, scene)
+    cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
+    cfg.goal = [float(g) for g in scene.goal]
+    cfg.goal_radius = float(scene.goal_radius)
+    return cfg
+
+
+class NativeLoop:
+    """The core's planner over ``tree``; the same interface as :class:`~cbf_ompl.growth.ReferenceLoop`.
+
+    Parameters
+    ----------
+    tree
+        The planner's tree (the core works on it in place).
+    explore, exact
+        Steering objects whose ``core`` is set, of the same robot class.
+    robot, scene, config
+        The robot, the scene and the iteration's parameters.
+    seed
+        Seed of the core's generator.
+    sampler
+        The adaptive sampler (an object with ``sample_array``), or None.
+    """
+
+    def __init__(
+        self,
+        tree: SearchTree,
+        explore: ExploratorySteering,
+        exact: ExactSteering,
+        robot: Robot,
+        scene: Scene,
+        config: GrowthConfig,
+        seed: int,
+        sampler: Any = None,
+    ) -> None:
+        cls = _PLANNERS[type(explore.core)]
+        cfg = _config(explore, exact, robot, scene, config, sampler is not None)
+        self._core = cls(tree.native, explore.core, exact.core, cfg, int(seed))
+        self._sampler = sampler
+        self._batch = _FIRST_BATCH
+        self._rewires = 0
+        self._qp_solves = 0
+
+    def sampler_changed(self) -> None:
+        """:math:`\\mathcal{G}` changed: drop the queued samples of the old density."""
+        self._core.clear_samples()
+        self._batch = _FIRST_BATCH
+
+    def _refill(self) -> None:
+        rows = np.ascontiguousarray(self._sampler.sample_array(self._batch), dtype=np.float64)
+        self._core.push_samples(rows.reshape(self._batch, -1))
+        self._batch = min(2 * self._batch, _LARGEST_BATCH)
+
+    def run(self, max_iterations: int, seconds: float, stop: Any = None) -> Slice:
+        """Whole iterations until ``max_iterations``, ``seconds``, or one that found a solution.
+
+        ``stop`` is not polled inside: the caller checks it between slices,
+        which end within ``seconds`` plus one iteration.
+        """
+        core = self._core
+        t_end = time.perf_counter() + seconds
+        out = Slice(0, [], 0, 0)
+        while out.iterations < max_iterations:
+            before = core.iterations
+            done, end, solutions = core.run(max_iterations - out.iterations, max(0.0, t_end - time.perf_counter()))
+            out.solutions.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in solutions)
+            out.iterations += int(done)
+            if end != _END["NEED_SAMPLES"]:
+                break
+            self._refill()
+        out.rewires, self._rewires = core.rewires - self._rewires, core.rewires
+        out.qp_solves, self._qp_solves = core.qp_solves - self._qp_solves, core.qp_solves
+        return out
+
+
+def native_loop(
+    tree: SearchTree,
+    explore: ExploratorySteering,
+    exact: ExactSteering,
+    robot: Robot,
+    scene: Scene,
+    config: GrowthConfig,
+    seed: int,
+    sampler: Any = None,
+) -> NativeLoop | None:
+    """A :class:`NativeLoop`, or None when a steering object runs on the reference path.
+
+    Both steering objects must be on the core, with the same core class (the
+    exact-steering robot may have other parameters, e.g. the paper's CLF).
+    """
+    if explore.core is None or exact.core is None or type(explore.core) is not type(exact.core):
+        return None
+    if type(explore.core) not in _PLANNERS or tree.workspace_dim != 2:
+        return None
+    return NativeLoop(tree, explore, exact, robot, scene, config, seed, sampler)

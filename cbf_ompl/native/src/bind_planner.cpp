@@ -1,0 +1,121 @@
+// Bindings of the core planner: one class per built-in robot (SingleIntegratorPlanner,
+// UnicyclePlanner, DoubleIntegratorPlanner), each a Planner<Robot> over a Tree and
+// copies of two steering objects of the same robot. Plain values in and out.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/vector.h>
+
+#include <cstdint>
+#include <stdexcept>
+#include <vector>
+
+#include "plan/planner.hpp"
+#include "robots/double_integrator.hpp"
+#include "robots/single_integrator.hpp"
+#include "robots/unicycle.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+nb::ndarray<nb::numpy, std::int64_t> solutions_array(const std::vector<cbf::SolutionEvent>& events) {
+  const std::size_t n = events.size();
+  auto* data = new std::int64_t[n > 0 ? 3 * n : 1];
+  for (std::size_t i = 0; i < n; ++i) {
+    data[3 * i] = events[i].vertex;
+    data[3 * i + 1] = events[i].iteration;
+    data[3 * i + 2] = events[i].tree_size;
+  }
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<std::int64_t*>(p); });
+  return nb::ndarray<nb::numpy, std::int64_t>(data, {n, 3}, owner);
+}
+
+template <class R>
+void bind_planner(nb::module_& m, const char* name) {
+  using P = cbf::Planner<R>;
+  using S = cbf::Steerer<R>;
+  nb::class_<P>(m, name)
+      .def(nb::init<cbf::Tree&, const S&, const S&, cbf::PlannerConfig, std::uint64_t>(), "tree"_a, "explore"_a,
+           "exact"_a, "config"_a, "seed"_a, nb::keep_alive<1, 2>(),
+           "A planner growing `tree` with copies of the two steering objects.")
+      .def(
+          "run",
+          [](P& self, long max_iterations, double seconds) {
+            cbf::Slice s;
+            {
+              nb::gil_scoped_release released;
+              s = self.run(max_iterations, seconds);
+            }
+            return nb::make_tuple(s.iterations, s.end, solutions_array(s.solutions));
+          },
+          "max_iterations"_a, "seconds"_a,
+          "Whole iterations until max_iterations, the deadline, a solution or an empty sample queue: "
+          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size).")
+      .def(
+          "push_samples",
+          [](P& self, const In2& rows) {
+            if (rows.shape(1) != static_cast<std::size_t>(R::NX))
+              throw std::invalid_argument("samples must have shape (k, state_dim)");
+            self.push_samples(rows.data(), rows.shape(0));
+          },
+          "rows"_a)
+      .def("clear_samples", &P::clear_samples)
+      .def_prop_ro("queued", &P::queued)
+      .def_prop_ro("iterations", &P::iterations)
+      .def_prop_ro("rewires", &P::rewires)
+      .def_prop_ro("qp_solves", &P::qp_solves);
+}
+
+}  // namespace
+
+void bind_planner(nb::module_& m) {
+  nb::class_<cbf::PlannerConfig>(m, "PlannerConfig", "The core planner's parameters (CBFRRTstar's).")
+      .def(nb::init<>())
+      .def_rw("range", &cbf::PlannerConfig::range)
+      .def_rw("rewire_factor", &cbf::PlannerConfig::rewire_factor)
+      .def_rw("goal_bias", &cbf::PlannerConfig::goal_bias)
+      .def_rw("goal_extension_range", &cbf::PlannerConfig::goal_extension_range)
+      .def_rw("rewire", &cbf::PlannerConfig::rewire)
+      .def_rw("ext_to_goal", &cbf::PlannerConfig::ext_to_goal)
+      .def_rw("goal_any_vertex", &cbf::PlannerConfig::goal_any_vertex)
+      .def_rw("queued_samples", &cbf::PlannerConfig::queued_samples)
+      .def_rw("explore_max_steps", &cbf::PlannerConfig::explore_max_steps)
+      .def_prop_rw(
+          "exact_max_steps", [](const cbf::PlannerConfig& c) { return c.exact.max_steps; },
+          [](cbf::PlannerConfig& c, long v) { c.exact.max_steps = v; })
+      .def_prop_rw(
+          "exact_tolerance", [](const cbf::PlannerConfig& c) { return c.exact.tolerance; },
+          [](cbf::PlannerConfig& c, double v) { c.exact.tolerance = v; })
+      .def_prop_rw(
+          "exact_stall_steps", [](const cbf::PlannerConfig& c) { return c.exact.stall_steps; },
+          [](cbf::PlannerConfig& c, long v) { c.exact.stall_steps = v; })
+      .def_prop_rw(
+          "exact_progress_window", [](const cbf::PlannerConfig& c) { return c.exact.progress_window; },
+          [](cbf::PlannerConfig& c, long v) { c.exact.progress_window = v; })
+      .def_prop_rw(
+          "exact_connect", [](const cbf::PlannerConfig& c) { return c.exact.connect; },
+          [](cbf::PlannerConfig& c, bool v) { c.exact.connect = v; })
+      .def_prop_rw(
+          "exact_connect_on_stall", [](const cbf::PlannerConfig& c) { return c.exact.connect_on_stall; },
+          [](cbf::PlannerConfig& c, bool v) { c.exact.connect_on_stall = v; })
+      .def_prop_rw(
+          "exact_track_plan", [](const cbf::PlannerConfig& c) { return c.exact.track_plan; },
+          [](cbf::PlannerConfig& c, bool v) { c.exact.track_plan = v; })
+      .def_rw("sample_low", &cbf::PlannerConfig::sample_low)
+      .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
+      .def_rw("goal", &cbf::PlannerConfig::goal)
+      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius);
+  bind_planner<cbf::SingleIntegrator>(m, "SingleIntegratorPlanner");
+  bind_planner<cbf::Unicycle>(m, "UnicyclePlanner");
+  bind_planner<cbf::DoubleIntegrator>(m, "DoubleIntegratorPlanner");
+  m.attr("COST_EPS") = cbf::COST_EPS;
+  nb::dict ends;
+  ends["ITERATIONS_DONE"] = static_cast<int>(cbf::ITERATIONS_DONE);
+  ends["DEADLINE"] = static_cast<int>(cbf::DEADLINE);
+  ends["SOLUTION"] = static_cast<int>(cbf::SOLUTION);
+  ends["NEED_SAMPLES"] = static_cast<int>(cbf::NEED_SAMPLES);
+  m.attr("SLICE_END") = ends;
+}

@@ -1,0 +1,361 @@
+// The CBF-RRT* iteration inside the core (Algorithm 1 of the paper), templated
+// over the robot model. Its specification is the Python reference loop,
+// cbf_ompl/growth.py, ported step for step: the same sampling rules, the same
+// straight-line pruning bound, the same "most promising first" order of the
+// choose-parent rows, the same COST_EPS, the same order of the steps. Fed the
+// same samples, both grow the same tree (tests/test_native_planner.py).
+//
+// The planner works on a Tree it does not own (the Python SearchTree's) and on
+// its own copies of the two Steerers (exploratory steering with the robot,
+// exact steering with the exact-steering robot, e.g. the paper's CLF). It runs
+// in slices: run(max_iterations, seconds) returns after whole iterations, so a
+// slice boundary never changes the tree (the same seed and iteration count
+// give the same tree whatever the deadlines), and the shell can honour OMPL's
+// termination condition, record progress and hand solutions on between slices.
+#pragma once
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "plan/rng.hpp"
+#include "steer/steering.hpp"
+#include "tree.hpp"
+
+namespace cbf {
+
+constexpr double PI = 3.14159265358979323846;  // math.pi
+
+// Costs closer than this are equal (growth.COST_EPS).
+constexpr double COST_EPS = 1e-12;
+
+// RRT*'s shrinking radius r = min(lambda (log n / n)^(1/(d+1)), eta), n >= 2 (tree.near_radius).
+inline double near_radius(std::int64_t n, int dimension, double rewire_factor, double max_radius) {
+  const double m = static_cast<double>(n < 2 ? 2 : n);
+  return std::fmin(rewire_factor * std::pow(std::log(m) / m, 1.0 / (dimension + 1)), max_radius);
+}
+
+// Everything an iteration needs besides the tree and the steerers (CBFRRTstar's parameters).
+struct PlannerConfig {
+  double range = 1.5;                 // eta [m]
+  double rewire_factor = 6.0;         // lambda
+  double goal_bias = 0.05;            // probability of a goal-disc sample
+  double goal_extension_range = 4.0;  // extToGoal only from vertices this close to the goal [m]
+  bool rewire = true;                 // false: CBF-RRT
+  bool ext_to_goal = true;
+  bool goal_any_vertex = false;
+  bool queued_samples = false;        // non-goal samples come from push_samples (the adaptive sampler)
+  long explore_max_steps = 1000;
+  ExactOptions exact;
+  std::vector<double> sample_low, sample_high;  // the uniform sample box, one entry per state component
+  std::vector<double> goal;                     // goal centre (workspace)
+  double goal_radius = 0.0;
+};
+
+// Why run() returned.
+enum SliceEnd : int { ITERATIONS_DONE = 0, DEADLINE = 1, SOLUTION = 2, NEED_SAMPLES = 3 };
+
+// A vertex that became a solution (goal leaf or marked vertex) during a slice.
+struct SolutionEvent {
+  std::int64_t vertex, iteration, tree_size;
+};
+
+struct Slice {
+  long iterations = 0;
+  int end = ITERATIONS_DONE;
+  std::vector<SolutionEvent> solutions;
+};
+
+template <class R>
+class Planner {
+ public:
+  static constexpr int D = R::D, NX = R::NX, NU = R::NU;
+  using State = typename R::State;
+
+  Planner(Tree& tree, const Steerer<R>& explore, const Steerer<R>& exact, PlannerConfig config, std::uint64_t seed)
+      : tree_(tree), explore_(explore), exact_(exact), cfg_(std::move(config)), rng_(seed) {
+    if (tree_.state_dim() != NX || tree_.control_dim() != NU || tree_.ref_dim() != D)
+      throw std::invalid_argument("the tree's dimensions do not fit the robot");
+    if (cfg_.sample_low.size() != NX || cfg_.sample_high.size() != NX)
+      throw std::invalid_argument("sample_low and sample_high need one entry per state component");
+    if (cfg_.goal.size() != D) throw std::invalid_argument("goal needs one entry per workspace dimension");
+    if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
+      throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
+  }
+
+  // Grows the tree by at most max_iterations whole iterations; returns early
+  // once `seconds` have passed, after an iteration that added a solution or
+  // lowered the best cost, or before an iteration that would need a queued
+  // sample when none is left. The tree must have its root.
+  Slice run(long max_iterations, double seconds) {
+    if (tree_.size() == 0) throw std::invalid_argument("the tree has no root");
+    using Clock = std::chrono::steady_clock;
+    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    Slice out;
+    while (out.iterations < max_iterations) {
+      if (cfg_.queued_samples && next_sample_ == queue_.size()) {
+        out.end = NEED_SAMPLES;
+        return out;
+      }
+      const bool solved = iterate(out);
+      ++out.iterations;
+      ++iterations_;
+      if (solved) {
+        out.end = SOLUTION;
+        return out;
+      }
+      if (Clock::now() >= end) {
+        out.end = DEADLINE;
+        return out;
+      }
+    }
+    return out;
+  }
+
+  // Queued samples (rows of NX values; a row with a non-finite value falls back to uniform).
+  void push_samples(const double* rows, std::size_t n) {
+    if (next_sample_ == queue_.size()) clear_samples();
+    for (std::size_t i = 0; i < n; ++i) {
+      State q{};
+      for (int j = 0; j < NX; ++j) q[j] = rows[i * NX + j];
+      queue_.push_back(q);
+    }
+  }
+  void clear_samples() {
+    queue_.clear();
+    next_sample_ = 0;
+  }
+  std::size_t queued() const { return queue_.size() - next_sample_; }
+
+  long iterations() const { return iterations_; }
+  long rewires() const { return rewires_; }
+  long qp_solves() const { return qp_solves_; }
+  const PlannerConfig& config() const { return cfg_; }
+
+ private:
+  // A new state reached from the tree, before it is inserted (growth.Extension).
+  struct Extension {
+    State q{};
+    std::int64_t parent = -1;
+    double cost = 0.0, arc = 0.0;
+    Trajectory edge;
+  };
+
+  Tree& tree_;
+  Steerer<R> explore_, exact_;
+  PlannerConfig cfg_;
+  Rng rng_;
+  std::vector<State> queue_;
+  std::size_t next_sample_ = 0;
+  long iterations_ = 0, rewires_ = 0, qp_solves_ = 0;
+  std::vector<std::int64_t> near_;
+  std::vector<double> near_d2_;
+  std::vector<std::pair<double, std::int64_t>> rows_;
+
+  struct Never {
+    bool operator()() const { return false; }
+  };
+  static constexpr Never never{};
+
+  State vertex_state(std::int64_t i) const {
+    State q{};
+    const double* s = tree_.states().data() + i * NX;
+    for (int j = 0; j < NX; ++j) q[j] = s[j];
+    return q;
+  }
+  double cost(std::int64_t i) const { return tree_.costs().data()[i]; }
+  static EdgeView view(const Trajectory& t) {
+    return {t.states.data(), t.inputs.data(), t.durations.data(), t.num_states(NX)};
+  }
+  bool in_goal(const Vec<D>& p) const {
+    double d2 = 0.0;
+    for (int i = 0; i < D; ++i) {
+      const double d = p[i] - cfg_.goal[i];
+      d2 += d * d;
+    }
+    return d2 <= cfg_.goal_radius * cfg_.goal_radius;
+  }
+
+  // ---------------------------------------------------------------- step 1
+  State uniform_state() {
+    State q{};
+    for (int i = 0; i < NX; ++i) q[i] = rng_.uniform(cfg_.sample_low[i], cfg_.sample_high[i]);
+    return q;
+  }
+  State goal_state() {
+    State q = uniform_state();
+    if constexpr (D == 2) {
+      const double rad = cfg_.goal_radius * std::sqrt(rng_.uniform());
+      const double ang = rng_.uniform(-PI, PI);
+      q[0] = cfg_.goal[0] + rad * std::cos(ang);
+      q[1] = cfg_.goal[1] + rad * std::sin(ang);
+    } else {
+      // Uniform in the goal ball by rejection from its bounding cube.
+      Vec<D> u{};
+      double n2;
+      do {
+        n2 = 0.0;
+        for (int i = 0; i < D; ++i) {
+          u[i] = rng_.uniform(-1.0, 1.0);
+          n2 += u[i] * u[i];
+        }
+      } while (n2 > 1.0);
+      for (int i = 0; i < D; ++i) q[i] = cfg_.goal[i] + cfg_.goal_radius * u[i];
+    }
+    return q;
+  }
+  State sample() {
+    if (rng_.uniform() < cfg_.goal_bias) return goal_state();
+    if (cfg_.queued_samples) {
+      const State& q = queue_[next_sample_++];
+      bool finite = true;
+      for (int i = 0; i < NX; ++i) finite &= std::isfinite(q[i]);
+      if (finite) return q;
+    }
+    return uniform_state();
+  }
+
+  // ---------------------------------------------------------------- one iteration
+  bool iterate(Slice& out) {
+    Extension ext;
+    if (!extend(sample(), ext)) return false;
+    if (cfg_.rewire) choose_parent(ext);
+    const std::int64_t i_new = tree_.add_vertex(ext.q.data(), ext.parent, ext.cost, ext.arc, false, view(ext.edge));
+    bool solved = false;
+    if (cfg_.rewire && !near_.empty()) solved |= rewire(i_new, ext);
+    if (cfg_.goal_any_vertex && in_goal(R::position(ext.q))) {
+      tree_.mark_solution(i_new);
+      out.solutions.push_back({i_new, iterations_, tree_.size()});
+      solved = true;
+    }
+    if (cfg_.ext_to_goal) {
+      const std::int64_t g = extend_to_goal(i_new);
+      if (g >= 0) {
+        out.solutions.push_back({g, iterations_, tree_.size()});
+        solved = true;
+      }
+    }
+    return solved;
+  }
+
+  // Steps 2-4: nearest vertex, target within eta, exploratory steering.
+  bool extend(const State& q_s, Extension& ext) {
+    near_.clear();
+    near_d2_.clear();
+    const Vec<D> p_s = R::position(q_s);
+    const auto [i_near, d2] = tree_.nearest(p_s.data());
+    const State q_near = vertex_state(i_near);
+    const double dist = std::sqrt(d2);
+    State target = q_s;
+    if (dist > 0.0) {
+      const double f = std::fmin(cfg_.range, dist) / dist;
+      for (int i = 0; i < D; ++i) target[i] = q_near[i] + f * (q_s[i] - q_near[i]);
+    }
+    Trajectory tr = explore_.explore(q_near, target, cfg_.explore_max_steps, never);
+    qp_solves_ += tr.qp_solves;
+    const long n = tr.num_states(NX);
+    if (n <= 1) return false;
+    for (int j = 0; j < NX; ++j) ext.q[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
+    ext.parent = i_near;
+    ext.arc = tr.arc;
+    ext.cost = cost(i_near) + tr.arc;
+    ext.edge = std::move(tr);
+    return true;
+  }
+
+  // Steps 5-6: the near set, then the cheapest near parent exact steering reaches.
+  void choose_parent(Extension& ext) {
+    const double r = near_radius(tree_.size(), NX, cfg_.rewire_factor, cfg_.range);
+    tree_.near(R::position(ext.q).data(), r * r, near_, near_d2_);
+    rows_.clear();
+    for (std::size_t k = 0; k < near_.size(); ++k) {
+      const double lower = cost(near_[k]) + std::sqrt(near_d2_[k]);
+      if (lower < ext.cost - COST_EPS && near_[k] != ext.parent) rows_.push_back({lower, near_[k]});
+    }
+    // Most promising first: each reached row tightens the bound of the later ones.
+    std::stable_sort(rows_.begin(), rows_.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    double bound = ext.cost - COST_EPS;
+    double best = std::numeric_limits<double>::infinity();
+    std::int64_t best_row = -1;
+    Trajectory best_edge;
+    for (const auto& [lower, j] : rows_) {
+      const double offset = cost(j);
+      Trajectory tr = exact_.exact(vertex_state(j), ext.q, cfg_.exact, bound - offset, never);
+      qp_solves_ += tr.qp_solves;
+      if (tr.status != REACHED) continue;
+      bound = std::fmin(bound, offset + tr.arc);
+      // A row that reaches with no step (the near vertex is q_new) has no edge to insert.
+      if (tr.num_states(NX) >= 2 && offset + tr.arc < best) {
+        best = offset + tr.arc;
+        best_row = j;
+        best_edge = std::move(tr);
+      }
+    }
+    if (best_row >= 0 && best < ext.cost - COST_EPS) {
+      ext.parent = best_row;
+      ext.arc = best_edge.arc;
+      ext.cost = best;
+      ext.edge = std::move(best_edge);
+    }
+  }
+
+  // Step 7: reparent the near vertices that i_new reaches more cheaply. Returns
+  // whether the best solution cost went down.
+  bool rewire(std::int64_t i_new, const Extension& ext) {
+    const double cost_new = ext.cost;
+    // The bounds of every row first, from the costs before any reparenting, as
+    // the reference's one batched steering call has them.
+    rows_.clear();
+    for (std::size_t k = 0; k < near_.size(); ++k) {
+      const std::int64_t j = near_[k];
+      if (j != ext.parent && cost_new + std::sqrt(near_d2_[k]) < cost(j) - COST_EPS)
+        rows_.push_back({cost(j) - COST_EPS, j});
+    }
+    if (rows_.empty()) return false;
+    const std::int64_t goal_before = tree_.best_goal();
+    const double best_before = goal_before >= 0 ? cost(goal_before) : std::numeric_limits<double>::infinity();
+    long count = 0;
+    for (const auto& [bound, j] : rows_) {
+      Trajectory tr = exact_.exact(ext.q, vertex_state(j), cfg_.exact, bound - cost_new, never);
+      qp_solves_ += tr.qp_solves;
+      // q_new's very state is reached with no step: no edge to give it.
+      if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
+      const double c = cost_new + tr.arc;
+      if (c < cost(j) - COST_EPS) {
+        tree_.reparent(j, i_new, c, tr.arc, view(tr));
+        ++count;
+      }
+    }
+    rewires_ += count;
+    if (count == 0 || goal_before < 0) return false;
+    const std::int64_t g = tree_.best_goal();
+    return cost(g) < best_before - COST_EPS;
+  }
+
+  // Step 8: exploratory steering from i_new to the goal centre; the goal leaf or -1.
+  std::int64_t extend_to_goal(std::int64_t i_new) {
+    const State q = vertex_state(i_new);
+    Vec<D> delta{};
+    for (int i = 0; i < D; ++i) delta[i] = cfg_.goal[i] - q[i];
+    const double dist = D == 2 ? std::hypot(delta[0], delta[1]) : norm<D>(delta);
+    if (dist > cfg_.goal_extension_range) return -1;
+    State target{};
+    for (int i = 0; i < D; ++i) target[i] = cfg_.goal[i];
+    if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
+    Trajectory tr = explore_.explore(q, target, cfg_.explore_max_steps, never);
+    qp_solves_ += tr.qp_solves;
+    const long n = tr.num_states(NX);
+    if (n <= 1) return -1;
+    State end{};
+    for (int j = 0; j < NX; ++j) end[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
+    if (!in_goal(R::position(end))) return -1;
+    return tree_.add_vertex(end.data(), i_new, cost(i_new) + tr.arc, tr.arc, true, view(tr));
+  }
+};
+
+}  // namespace cbf

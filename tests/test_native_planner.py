@@ -1,0 +1,271 @@
+"""The core's planner loop against the Python reference loop, and its own contract.
+
+Fed the same samples, the native loop (``cbf_ompl/native/src/plan/planner.hpp``)
+and :class:`cbf_ompl.growth.ReferenceLoop` must grow the same tree: both call
+the same core steering, so parents, goal flags, states and costs are compared
+exactly (the tolerances below are only there to name what would be rounding).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from ompl import util as ou
+
+from cbf_ompl import Obstacle, Scene, load_scene, make_robot, verify_path
+from cbf_ompl.growth import sample_box
+from cbf_ompl.native import _core
+from cbf_ompl.planner import CBFRRTstar
+from cbf_ompl.setups import make_geometric_setup
+
+ou.setLogLevel(ou.LOG_WARN)
+
+ROBOTS = ("single-integrator", "unicycle", "double-integrator")
+
+
+class ScriptedSampler:
+    """An adaptive-sampler stand-in that hands out a fixed sequence of samples.
+
+    The native loop draws batches ahead and drops the rest of a batch when
+    :math:`\\mathcal{G}` changes; with ``goal_bias = 0`` every iteration uses
+    exactly one sample, so rewinding to the planner's iteration count at every
+    goal trajectory makes both loops use row ``k`` in iteration ``k``.
+    """
+
+    def __init__(self, rows: np.ndarray) -> None:
+        self.rows = rows
+        self.next = 0
+        self.planner: CBFRRTstar | None = None
+        self.costs: list[float] = []
+
+    def sample_array(self, n: int) -> np.ndarray:
+        out = np.full((n, self.rows.shape[1]), np.nan)
+        part = self.rows[self.next : self.next + n]
+        out[: len(part)] = part
+        self.next += n
+        return out
+
+    def add_goal_trajectory(self, states: np.ndarray, cost: float) -> None:
+        self.costs.append(float(cost))
+        assert self.planner is not None
+        self.next = self.planner.iterations
+
+
+def scripted_samples(robot: Any, scene: Scene, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    low, high = sample_box(robot, scene)
+    rows = rng.uniform(low, high, size=(n, robot.state_dim))
+    # A quarter near the goal, so that extToGoal makes goal leaves and rewiring changes the best path.
+    near = rng.random(n) < 0.25
+    rows[near, :2] = np.asarray(scene.goal) + rng.uniform(-2.0, 2.0, size=(int(near.sum()), 2))
+    return rows
+
+
+def grow(
+    scene: Scene, robot_name: str, rows: np.ndarray, native: bool, *, rewire: bool = True, **params: Any
+) -> CBFRRTstar:
+    robot = make_robot(robot_name)
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(
+        ss.getSpaceInformation(),
+        scene,
+        robot,
+        adaptive=True,
+        rewire=rewire,
+        goal_bias=0.0,
+        max_iterations=len(rows),
+        **params,
+    )
+    planner.use_native_loop = native
+    ss.setPlanner(planner)
+    ss.setup()
+    sampler = ScriptedSampler(rows)
+    sampler.planner = planner
+    planner._vss = sampler  # noqa: SLF001 - the test's scripted samples
+    ss.solve(60.0)
+    assert planner.native_loop is native
+    assert planner.iterations == len(rows)
+    return planner
+
+
+def assert_same_tree(a: CBFRRTstar, b: CBFRRTstar) -> None:
+    ta, tb = a._tree, b._tree  # noqa: SLF001
+    assert len(ta) == len(tb)
+    np.testing.assert_array_equal(ta.parents, tb.parents)
+    np.testing.assert_array_equal(ta.goal_mask, tb.goal_mask)
+    np.testing.assert_allclose(ta.states, tb.states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ta.costs, tb.costs, rtol=0, atol=1e-9)
+    assert a.rewires == b.rewires
+    assert a.qp_solves == b.qp_solves
+    assert a.first_solution_iteration == b.first_solution_iteration
+    assert a.first_solution_vertices == b.first_solution_vertices
+    assert [g.vertex for g in a.goal_trajectories] == [g.vertex for g in b.goal_trajectories]
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_native_loop_grows_the_reference_tree(robot_name: str) -> None:
+    scene = load_scene("paper")
+    rows = scripted_samples(make_robot(robot_name), scene, 250, seed=3)
+    native = grow(scene, robot_name, rows, native=True)
+    reference = grow(scene, robot_name, rows, native=False)
+    assert native.rewires > 0 and len(native.goal_trajectories) > 0
+    assert_same_tree(native, reference)
+
+
+def test_native_loop_matches_with_every_option() -> None:
+    scene = load_scene("paper")
+    rows = scripted_samples(make_robot("unicycle"), scene, 150, seed=4)
+    opts = dict(goal_any_vertex=True, clf="paper", exact_reference="plan", exact_connect_on_stall=False, range=2.0)
+    assert_same_tree(grow(scene, "unicycle", rows, True, **opts), grow(scene, "unicycle", rows, False, **opts))
+
+
+def test_cbf_rrt_without_rewiring_matches() -> None:
+    scene = load_scene("paper")
+    rows = scripted_samples(make_robot("unicycle"), scene, 200, seed=5)
+    native = grow(scene, "unicycle", rows, True, rewire=False)
+    assert native.rewires == 0 and native.rewire is False
+    assert_same_tree(native, grow(scene, "unicycle", rows, False, rewire=False))
+
+
+# ---------------------------------------------------------------- the core planner alone
+
+
+def _core_planner(seed: int, scene: Scene | None = None, robot_name: str = "unicycle") -> tuple[Any, Any]:
+    scene = scene or load_scene("paper")
+    robot = make_robot(robot_name)
+    ss = make_geometric_setup(scene, robot)
+    p = CBFRRTstar(ss.getSpaceInformation(), scene, robot)
+    ss.setPlanner(p)
+    ss.setup()
+    p._ensure_steering()  # noqa: SLF001
+    from cbf_ompl.native.planner_loop import NativeLoop
+
+    tree = p._tree  # noqa: SLF001
+    tree.add_root(scene.start_state(robot.state_dim))
+    loop = NativeLoop(tree, p._explore, p._exact, robot, scene, p._growth_config(), seed)  # noqa: SLF001
+    return loop, tree
+
+
+def test_slices_do_not_change_the_tree() -> None:
+    """Deadlines end slices between whole iterations only: one long slice == many one-iteration slices."""
+    one, t1 = _core_planner(seed=11)
+    many, t2 = _core_planner(seed=11)
+    done = 0
+    while done < 400:  # slices end at solutions and at the deadline (never here)
+        part = one.run(400 - done, 1e9)
+        assert part.iterations >= 1
+        done += part.iterations
+    done = 0
+    while done < 400:
+        part = many.run(400 - done, 0.0)  # a deadline already passed: one iteration per slice
+        assert part.iterations == 1
+        done += part.iterations
+    np.testing.assert_array_equal(t1.parents, t2.parents)
+    np.testing.assert_array_equal(t1.states, t2.states)
+    np.testing.assert_array_equal(t1.costs, t2.costs)
+
+
+def test_seed_fixes_the_tree_and_another_seed_changes_it() -> None:
+    a, ta = _core_planner(seed=5)
+    b, tb = _core_planner(seed=5)
+    c, tc = _core_planner(seed=6)
+    for loop in (a, b, c):
+        loop.run(200, 1e9)
+    np.testing.assert_array_equal(ta.states, tb.states)
+    assert len(ta) != len(tc) or not np.array_equal(ta.states, tc.states)
+
+
+def test_slice_ends_after_a_solution() -> None:
+    loop, tree = _core_planner(seed=2)
+    ends = []
+    for _ in range(200):
+        part = loop.run(10**6, 1e9)
+        ends.append(part)
+        if part.solutions:
+            break
+    last = ends[-1]
+    assert last.solutions, "no solution in 200 slices"
+    vertex, offset, size = last.solutions[-1]
+    assert offset == last.iterations - 1  # the slice stopped after the iteration that found it
+    assert tree.goal_mask[vertex] or vertex in tree.goal_indices()
+    assert size <= len(tree)
+
+
+def test_tree_invariants_after_native_growth() -> None:
+    loop, tree = _core_planner(seed=9)
+    loop.run(1500, 1e9)
+    parents, costs, arcs = tree.parents, tree.costs, tree.edge_arcs
+    assert parents[0] == -1 and costs[0] == 0.0
+    for v in range(1, len(tree)):
+        p = parents[v]
+        assert 0 <= p < len(tree) and not tree.goal_mask[p]
+        assert math.isclose(costs[v], costs[p] + arcs[v], rel_tol=0, abs_tol=1e-9)
+        states, _, _ = tree.edge(v)
+        np.testing.assert_array_equal(states[0], tree.states[p])
+        np.testing.assert_array_equal(states[-1], tree.states[v])
+
+
+def test_config_is_checked() -> None:
+    scene = load_scene("paper")
+    robot = make_robot("unicycle")
+    ss = make_geometric_setup(scene, robot)
+    p = CBFRRTstar(ss.getSpaceInformation(), scene, robot)
+    p._ensure_steering()  # noqa: SLF001
+    steer = p._explore.core  # noqa: SLF001
+    cfg = _core.PlannerConfig()
+    cfg.goal = [19.0, 19.0]
+    cfg.sample_low, cfg.sample_high = [0.0], [1.0]
+    with pytest.raises(ValueError, match="sample_low"):
+        _core.UnicyclePlanner(p._tree.native, steer, steer, cfg, 0)  # noqa: SLF001
+    cfg.sample_low, cfg.sample_high = [0.0] * 3, [1.0] * 3
+    with pytest.raises(ValueError, match="dimensions"):
+        _core.UnicyclePlanner(_core.Tree(4, 2, 2), steer, steer, cfg, 0)
+    planner = _core.UnicyclePlanner(p._tree.native, steer, steer, cfg, 0)  # noqa: SLF001
+    with pytest.raises(ValueError, match="root"):
+        planner.run(1, 1.0)
+
+
+# ---------------------------------------------------------------- safety over random scenes
+
+
+@st.composite
+def scenes(draw: st.DrawFn) -> Scene:
+    n = draw(st.integers(3, 12))
+    obstacles = []
+    for _ in range(n):
+        cx = draw(st.floats(2.0, 18.0))
+        cy = draw(st.floats(2.0, 18.0))
+        if math.hypot(cx - 1.0, cy - 1.0) < 2.5 or math.hypot(cx - 19.0, cy - 19.0) < 2.5:
+            continue
+        a = draw(st.floats(0.3, 2.0))
+        b = draw(st.floats(0.3, 2.0))
+        ang = draw(st.floats(0.0, 180.0))
+        obstacles.append(Obstacle(kind="ellipse", center=(cx, cy), semi_axes=(a, b), angle_deg=ang))
+    return Scene(
+        name="random",
+        bounds=((0.0, 20.0), (0.0, 20.0)),
+        start=(1.0, 1.0),
+        goal=(19.0, 19.0),
+        goal_radius=1.0,
+        obstacles=tuple(obstacles),
+        robot_radius=0.2,
+    )
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scene=scenes(), seed=st.integers(0, 2**32))
+def test_every_native_edge_is_safe(robot_name: str, scene: Scene, seed: int) -> None:
+    """Every edge the core's planner inserts (rewired ones included) passes the independent verifier."""
+    loop, tree = _core_planner(seed, scene, robot_name)
+    loop.run(300, 1e9)
+    robot = make_robot(robot_name)
+    for v in range(1, len(tree)):
+        states, controls, _ = tree.edge(v)
+        report = verify_path(states, scene, robot, controls)
+        assert report.safe, (v, report)
