@@ -75,6 +75,9 @@ _PROGRESS_PERIOD = 0.01
 # Iterations per slice when neither max_iterations nor a hook bounds it (the
 # deadline ends slices long before).
 _SLICE = 10**9
+# Least interval between two reports of an improved path to the problem
+# definition [s] (the first one is immediate, see _report_if_due).
+_REPORT_PERIOD = 0.1
 
 
 @dataclass(frozen=True)
@@ -339,6 +342,8 @@ class CBFRRTstar(TreePlannerBase):
             if a1 * dt > 1.0:
                 raise ParameterError(key, value, f"alpha1 * time_step must be <= 1 (alpha1={a1}, time_step={dt})")
         self._values[key] = v
+        if key == "max_iterations":
+            return  # read by the solve loop only
         # Steering objects and the loop carry the parameters; rebuild them lazily.
         self._explore = None
         self._exact = None
@@ -410,6 +415,8 @@ class CBFRRTstar(TreePlannerBase):
         self.density_converged_iteration: int | None = None
         self.progress: list[dict[str, float]] = []
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
+        self._report_pending = False
+        self._last_report = -math.inf
         self._reported: tuple[bool, float] | None = None
         self._reported_path: Any = None
         #: Shortcuts applied (path_shortcut); counted apart from :attr:`rewires`.
@@ -580,9 +587,7 @@ class CBFRRTstar(TreePlannerBase):
             if improved:
                 recorded_cost = best
                 self._record_progress(base + time.perf_counter() - t0)
-                # Rewiring and shortcuts lower costs without a new goal leaf;
-                # the problem definition gets the better path at once.
-                self._report()
+            self._report_if_due(improved)
             if self.iteration_hook is not None:
                 self.iteration_hook(self)
             if improved and self._cost_threshold_met():
@@ -591,6 +596,30 @@ class CBFRRTstar(TreePlannerBase):
         self._solve_time = base + time.perf_counter() - t0
         self._record_progress(self._solve_time)
         return self._report()
+
+    def _report_if_due(self, improved: bool) -> None:
+        """Hand an improvement to the problem definition, at most every ``_REPORT_PERIOD`` after the first.
+
+        A dense path of a few hundred states takes milliseconds to convert to
+        OMPL states, and later in a run the best cost improves dozens of
+        times a second (rewiring, new goal leaves), so later improvements
+        wait up to ``_REPORT_PERIOD``. The first exact solution, one that
+        meets the objective's cost threshold, and the final one at the end
+        of :meth:`solve` are reported at once.
+        """
+        self._report_pending |= improved
+        if not self._report_pending:
+            return
+        now = time.perf_counter()
+        first = self._reported is None or self._reported[0]
+        if first or now - self._last_report >= _REPORT_PERIOD or self._meets_threshold(self.best_cost):
+            self._report()
+            self._report_pending = False
+            self._last_report = now
+
+    def _meets_threshold(self, cost: float) -> bool:
+        pdef = self.getProblemDefinition()
+        return bool(pdef.hasOptimizationObjective() and pdef.getOptimizationObjective().isSatisfied(ob.Cost(cost)))
 
     def _check_problem(self) -> ob.PlannerStatus | None:
         """Add the root from the start state; INVALID_START / INVALID_GOAL, or None when both are fine."""
@@ -678,8 +707,6 @@ class CBFRRTstar(TreePlannerBase):
             self._note_solution(elapsed, first + offset, size)
             if vertex < len(goal_mask) and goal_mask[vertex]:
                 self._record_goal_trajectory(vertex)
-            else:
-                self._report()
 
     def _note_solution(self, elapsed: float, iteration: int, vertices: int) -> None:
         """Record the first-solution time, vertices and iteration (once)."""
@@ -714,9 +741,6 @@ class CBFRRTstar(TreePlannerBase):
             vss.add_goal_trajectory(states, gt.cost)
             if self._loop is not None:
                 self._loop.sampler_changed()
-        # Report improvements at once, so exactSolnPlannerTerminationCondition
-        # and cost thresholds can stop the run as soon as a path exists.
-        self._report()
 
 def _camel(name: str) -> str:
     return "".join(part.capitalize() for part in name.split("_"))

@@ -144,19 +144,21 @@ class TreePlannerBase(ob.Planner):
     def _build_path(self, i: int) -> Any:
         si, robot = self.si_, self.robot
 
+        # One scratch state: the paths copy what they are given.
+        scratch = si.allocState()
+
         def ompl_state(q: FloatArray) -> Any:
-            s = si.allocState()
-            robot.state_to_ompl(q, s)
-            return s
+            robot.state_to_ompl(q, scratch)
+            return scratch
 
         states, inputs, durations = self._tree.dense_trajectory(i)
         if self._is_control:
             path = oc.PathControl(si)
             path.append(ompl_state(states[0]))
+            control = si.allocControl()
             for k in range(len(durations)):
-                c = si.allocControl()
-                robot.control_to_ompl(inputs[k], c)
-                path.append(ompl_state(states[k + 1]), c, float(durations[k]))
+                robot.control_to_ompl(inputs[k], control)
+                path.append(ompl_state(states[k + 1]), control, float(durations[k]))
             return path
         path = og.PathGeometric(si)
         for q in states:

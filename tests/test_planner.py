@@ -68,11 +68,14 @@ def path_xy_geometric(path: og.PathGeometric, robot) -> np.ndarray:
 
 
 def iteration_ptc(planner: CBFRRTstar, n: int, seconds: float = 30.0) -> ob.PlannerTerminationCondition:
-    """Stop after ``n`` more iterations (deterministic), with a time guard."""
-    stop_at = planner.iterations + n
-    timed = ob.timedPlannerTerminationCondition(seconds)
-    # A Python condition without a period is evaluated on the calling thread (safe).
-    return ob.PlannerTerminationCondition(lambda: planner.iterations >= stop_at or timed())
+    """Stop after ``n`` more iterations (deterministic), with a time guard.
+
+    Through ``max_iterations``: the core runs iterations in slices and polls
+    a termination condition only between them, so a condition counting
+    iterations would stop somewhere in the slice after the n-th.
+    """
+    planner.set_param("max_iterations", planner.iterations + n)
+    return ob.timedPlannerTerminationCondition(seconds)
 
 
 def solve_until_exact(ss, planner: CBFRRTstar, seconds: float) -> ob.PlannerStatus:

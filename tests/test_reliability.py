@@ -55,10 +55,13 @@ class FaultyRobot(SingleIntegrator):
 
 
 def _iteration_ptc(planner: CBFRRTstar, n: int) -> Any:
-    """Stop after ``n`` iterations (deterministic); a time guard keeps a broken planner from hanging the suite."""
-    timed = ob.timedPlannerTerminationCondition(30.0)
-    # A Python condition without a period is evaluated on the calling thread (safe).
-    return ob.PlannerTerminationCondition(lambda: planner.iterations >= n or timed())
+    """Stop after ``n`` iterations (deterministic); a time guard keeps a broken planner from hanging the suite.
+
+    Through ``max_iterations``: the native loop polls a termination condition
+    only between its slices of iterations.
+    """
+    planner.set_param("max_iterations", n)
+    return ob.timedPlannerTerminationCondition(30.0)
 
 
 # --------------------------------------------------------------------------- fault containment

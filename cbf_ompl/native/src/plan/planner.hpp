@@ -86,6 +86,7 @@ class Planner {
     if (cfg_.goal.size() != D) throw std::invalid_argument("goal needs one entry per workspace dimension");
     if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
       throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
+    if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
   }
 
   // Grows the tree by at most max_iterations whole iterations; returns early
@@ -156,6 +157,11 @@ class Planner {
   std::vector<std::int64_t> near_;
   std::vector<double> near_d2_;
   std::vector<std::pair<double, std::int64_t>> rows_;
+  Extension ext_;                   // the iteration's new state (its edge buffers are reused)
+  Trajectory scratch_, best_edge_;  // reused buffers of the exact-steering rows
+  // Cost of the cheapest solution (inf without one), kept current so that a
+  // rewire need not scan every goal vertex to learn whether it improved it.
+  double best_cost_ = std::numeric_limits<double>::infinity();
 
   struct Never {
     bool operator()() const { return false; }
@@ -222,7 +228,7 @@ class Planner {
 
   // ---------------------------------------------------------------- one iteration
   bool iterate(Slice& out) {
-    Extension ext;
+    Extension& ext = ext_;
     if (!extend(sample(), ext)) return false;
     if (cfg_.rewire) choose_parent(ext);
     const std::int64_t i_new = tree_.add_vertex(ext.q.data(), ext.parent, ext.cost, ext.arc, false, view(ext.edge));
@@ -230,12 +236,14 @@ class Planner {
     if (cfg_.rewire && !near_.empty()) solved |= rewire(i_new, ext);
     if (cfg_.goal_any_vertex && in_goal(R::position(ext.q))) {
       tree_.mark_solution(i_new);
+      best_cost_ = std::fmin(best_cost_, cost(i_new));
       out.solutions.push_back({i_new, iterations_, tree_.size()});
       solved = true;
     }
     if (cfg_.ext_to_goal) {
       const std::int64_t g = extend_to_goal(i_new);
       if (g >= 0) {
+        best_cost_ = std::fmin(best_cost_, cost(g));
         out.solutions.push_back({g, iterations_, tree_.size()});
         solved = true;
       }
@@ -256,7 +264,8 @@ class Planner {
       const double f = std::fmin(cfg_.range, dist) / dist;
       for (int i = 0; i < D; ++i) target[i] = q_near[i] + f * (q_s[i] - q_near[i]);
     }
-    Trajectory tr = explore_.explore(q_near, target, cfg_.explore_max_steps, never);
+    Trajectory& tr = ext.edge;
+    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, never);
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
@@ -264,7 +273,6 @@ class Planner {
     ext.parent = i_near;
     ext.arc = tr.arc;
     ext.cost = cost(i_near) + tr.arc;
-    ext.edge = std::move(tr);
     return true;
   }
 
@@ -282,10 +290,10 @@ class Planner {
     double bound = ext.cost - COST_EPS;
     double best = std::numeric_limits<double>::infinity();
     std::int64_t best_row = -1;
-    Trajectory best_edge;
+    Trajectory& tr = scratch_;
     for (const auto& [lower, j] : rows_) {
       const double offset = cost(j);
-      Trajectory tr = exact_.exact(vertex_state(j), ext.q, cfg_.exact, bound - offset, never);
+      exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, bound - offset, never);
       qp_solves_ += tr.qp_solves;
       if (tr.status != REACHED) continue;
       bound = std::fmin(bound, offset + tr.arc);
@@ -293,14 +301,14 @@ class Planner {
       if (tr.num_states(NX) >= 2 && offset + tr.arc < best) {
         best = offset + tr.arc;
         best_row = j;
-        best_edge = std::move(tr);
+        std::swap(tr, best_edge_);
       }
     }
     if (best_row >= 0 && best < ext.cost - COST_EPS) {
       ext.parent = best_row;
-      ext.arc = best_edge.arc;
+      ext.arc = best_edge_.arc;
       ext.cost = best;
-      ext.edge = std::move(best_edge);
+      std::swap(ext.edge, best_edge_);
     }
   }
 
@@ -317,11 +325,10 @@ class Planner {
         rows_.push_back({cost(j) - COST_EPS, j});
     }
     if (rows_.empty()) return false;
-    const std::int64_t goal_before = tree_.best_goal();
-    const double best_before = goal_before >= 0 ? cost(goal_before) : std::numeric_limits<double>::infinity();
     long count = 0;
+    Trajectory& tr = scratch_;
     for (const auto& [bound, j] : rows_) {
-      Trajectory tr = exact_.exact(ext.q, vertex_state(j), cfg_.exact, bound - cost_new, never);
+      exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, bound - cost_new, never);
       qp_solves_ += tr.qp_solves;
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
@@ -332,9 +339,10 @@ class Planner {
       }
     }
     rewires_ += count;
-    if (count == 0 || goal_before < 0) return false;
-    const std::int64_t g = tree_.best_goal();
-    return cost(g) < best_before - COST_EPS;
+    if (count == 0 || !std::isfinite(best_cost_)) return false;
+    const double before = best_cost_;
+    best_cost_ = cost(tree_.best_goal());
+    return best_cost_ < before - COST_EPS;
   }
 
   // Step 8: exploratory steering from i_new to the goal centre; the goal leaf or -1.
@@ -347,7 +355,8 @@ class Planner {
     State target{};
     for (int i = 0; i < D; ++i) target[i] = cfg_.goal[i];
     if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
-    Trajectory tr = explore_.explore(q, target, cfg_.explore_max_steps, never);
+    Trajectory& tr = scratch_;
+    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, never);
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;

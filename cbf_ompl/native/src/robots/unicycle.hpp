@@ -4,6 +4,9 @@
 // point, whose motion is p' = e e^T u. Exact integration: circular arcs.
 #pragma once
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
 #include <vector>
 
 #include "robots/robot_common.hpp"
@@ -24,11 +27,18 @@ struct Unicycle {
   bool paper_clf = false;
 
   static Unicycle from_params(const std::vector<double>& p) {
-    return Unicycle{p.at(0), p.at(1), p.at(2), p.at(3), p.at(4), p.at(5) != 0.0};
+    Unicycle r;
+    r.v_min = p.at(0);
+    r.v_max = p.at(1);
+    r.om_min = p.at(2);
+    r.om_max = p.at(3);
+    r.d = p.at(4);
+    r.paper_clf = p.at(5) != 0.0;
+    return r;
   }
 
   static Vec<D> position(const State& q) { return {q[0], q[1]}; }
-  Local local(const State& q) const { return {std::cos(q[2]), std::sin(q[2])}; }
+  Local local(const State& q) const { return heading(q[2]); }
 
   // -grad(h)^T e e^T u <= alpha1 (h - margin).
   template <class Shape>
@@ -69,7 +79,10 @@ struct Unicycle {
   }
   bool limits_ok(const State&) const { return true; }
 
-  Vec<D> lookahead_point(const State& q) const { return {q[0] + d * std::cos(q[2]), q[1] + d * std::sin(q[2])}; }
+  Vec<D> lookahead_point(const State& q) const {
+    const Local l = heading(q[2]);
+    return {q[0] + d * l.c, q[1] + d * l.s};
+  }
   // The look-ahead point on the straight line between the two look-ahead points, at v_max.
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     const Vec<D> a = lookahead_point(q0), b = lookahead_point(t);
@@ -121,6 +134,31 @@ struct Unicycle {
   }
   // p' = e v: the reference point moves at |v| <= max(v_max, -v_min).
   double reach_speed() const { return std::fmax(v_max, -v_min); }
+
+ private:
+  // (cos, sin) of the last two headings asked for, keyed by their bits: an
+  // exact-steering step asks for its state's heading twice (frame and CLF)
+  // and for the same target heading every step. The same values as calling
+  // cos and sin each time, computed once.
+  struct Trig {
+    std::uint64_t key;
+    Local cs;
+  };
+  mutable Trig trig_[2] = {{kNoKey, {0.0, 0.0}}, {kNoKey, {0.0, 0.0}}};
+  mutable int trig_next_ = 0;
+  // A NaN pattern no heading is ever given as (angles are wrapped).
+  static constexpr std::uint64_t kNoKey = 0x7ff8dead0000beefULL;
+
+  Local heading(double theta) const {
+    std::uint64_t key;
+    std::memcpy(&key, &theta, sizeof key);
+    for (const Trig& t : trig_)
+      if (t.key == key) return t.cs;
+    Trig& slot = trig_[trig_next_];
+    trig_next_ ^= 1;
+    slot = {key, {std::cos(theta), std::sin(theta)}};
+    return slot.cs;
+  }
 };
 
 }  // namespace cbf

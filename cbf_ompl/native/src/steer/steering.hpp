@@ -66,6 +66,14 @@ class Steerer {
   template <class Stop>
   Trajectory explore(const State& q0, const State& target, long max_steps, Stop&& stop) {
     Trajectory tr;
+    explore_into(tr, q0, target, max_steps, stop);
+    return tr;
+  }
+
+  // explore() into a caller's trajectory, whose buffers are reused (the planner's hot loop).
+  template <class Stop>
+  void explore_into(Trajectory& tr, const State& q0, const State& target, long max_steps, Stop&& stop) {
+    reset(tr);
     push_state(tr, q0);
     const Plan<NU> plan = robot_.open_loop(q0, target, set_.dt);
     const long steps = plan.steps < max_steps ? plan.steps : max_steps;
@@ -74,12 +82,12 @@ class Steerer {
     State q = q0;
     if (!scene_.values(R::position(q))) {
       tr.status = UNSAFE_STEP;  // no step out of an unsafe state passes the gate
-      return tr;
+      return;
     }
     for (long k = 0; k < steps; ++k) {
       if (k % STOP_POLL_STEPS == 0 && stop()) {
         tr.status = INTERRUPTED;
-        return tr;
+        return;
       }
       const typename R::Local loc = robot_.local(q);
       build_rows(q, loc);
@@ -89,16 +97,16 @@ class Steerer {
         const Input ur = u;
         if (!solve_cbf_qp<NU>(qp_, ur, work_, u)) {
           tr.status = INFEASIBLE;
-          return tr;
+          return;
         }
       }
       if (!advance(tr, q, loc, u, set_.dt)) {
         tr.status = UNSAFE_STEP;
-        return tr;
+        return;
       }
     }
     tr.status = COMPLETED;
-    return tr;
+    return;
   }
 
   // Exact steering of one pair; arc_limit prunes (PRUNED) as soon as the arc plus
@@ -106,10 +114,18 @@ class Steerer {
   template <class Stop>
   Trajectory exact(const State& q0, const State& target, const ExactOptions& o, double arc_limit, Stop&& stop) {
     Trajectory tr;
+    exact_into(tr, q0, target, o, arc_limit, stop);
+    return tr;
+  }
+
+  // exact() into a caller's trajectory, whose buffers are reused.
+  template <class Stop>
+  void exact_into(Trajectory& tr, const State& q0, const State& target, const ExactOptions& o, double arc_limit,
+                  Stop&& stop) {
+    reset(tr);
     push_state(tr, q0);
     run_exact(tr, q0, target, o, arc_limit, stop);
     if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED))) connect(tr, target);
-    return tr;
   }
 
   // One filtered, gated step (ExploratorySteering.safe_step for one state).
@@ -157,6 +173,14 @@ class Steerer {
     tr.states.reserve(n * NX);
     tr.inputs.reserve(n * NU);
     tr.durations.reserve(n);
+  }
+  static void reset(Trajectory& tr) {
+    tr.states.clear();
+    tr.inputs.clear();
+    tr.durations.clear();
+    tr.status = RUNNING;
+    tr.arc = 0.0;
+    tr.qp_solves = 0;
   }
   static void push_state(Trajectory& tr, const State& q) { tr.states.insert(tr.states.end(), q.begin(), q.end()); }
   State state_at(const Trajectory& tr, long i) const {
