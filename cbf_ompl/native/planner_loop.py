@@ -10,11 +10,12 @@ otherwise uniform in :func:`~cbf_ompl.growth.sample_box`), with its own
 generator (xoshiro256**) seeded from the planner's OMPL-seeded one. The
 adaptive variant's non-goal samples come from its sampler's
 ``sample_array`` instead, in batches queued in the core: 8 samples after
-every change of :math:`\mathcal{G}`, doubling up to 256 while it stays the
-same. The batch is dropped when :math:`\mathcal{G}` changes, so every
-sample the tree uses was drawn from the density of its moment, as in the
-reference loop; and the batch sizes depend only on the iterations, so the
-same seed still gives the same tree.
+every change of the sampler's law, doubling up to 256 while it stays the
+same. The batch is dropped when the law changes (in the sampler's
+``"persistent"`` mode when it re-estimates or freezes, in the other modes at
+every new goal trajectory), so every sample the tree uses follows the law of
+its moment, as in the reference loop; and the batch sizes depend only on the
+iterations, so the same seed still gives the same tree.
 """
 
 from __future__ import annotations
@@ -68,6 +69,20 @@ def _config(
     return cfg
 
 
+def _sampling_law(sampler: Any) -> tuple[int, bool] | None:
+    """What fixes the law of the sampler's next draws, or None when it may change with any new trajectory.
+
+    In the cross-entropy sampler's ``"persistent"`` mode a draw depends only on
+    the current estimate, which changes only when it re-estimates (its
+    ``adaptations`` count) or freezes; its ``"literal"`` and ``"paper"`` modes
+    read :math:`|\\mathcal{G}|` at every draw.
+    """
+    estimator = getattr(sampler, "estimator", None)
+    if getattr(estimator, "mode", None) != "persistent":
+        return None
+    return int(estimator.adaptations), bool(estimator.converged)
+
+
 class NativeLoop:
     """The core's planner over ``tree``; the same interface as :class:`~cbf_ompl.growth.ReferenceLoop`.
 
@@ -101,11 +116,16 @@ class NativeLoop:
         self._core = cls(tree.native, explore.core, exact.core, cfg, int(seed))
         self._sampler = sampler
         self._batch = _FIRST_BATCH
+        self._law = _sampling_law(sampler)
         self._rewires = 0
         self._qp_solves = 0
 
     def sampler_changed(self) -> None:
-        """:math:`\\mathcal{G}` changed: drop the queued samples of the old density."""
+        """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
+        key = _sampling_law(self._sampler)
+        if key is not None and key == self._law:
+            return
+        self._law = key
         self._core.clear_samples()
         self._batch = _FIRST_BATCH
 
