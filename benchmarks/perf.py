@@ -12,11 +12,9 @@
    and the time it first gets within 10% of C is taken from its progress
    series (every improvement is recorded when it happens). Reported per seed
    and variant: both times and their ratio; then the median ratio over the
-   seeds, per variant. Each line also splits our time to the target into the
-   part spent inside steering (every ``ExploratorySteering.steer`` and
-   ``ExactSteering.steer`` call is timed) and the rest, with the iterations
-   it took: ``floor_ratio`` is the ratio that would remain if steering took
-   no time at all, the bound no faster steering kernel can beat.
+   seeds, per variant, with the iterations it took. (The split into
+   steering and the rest of the old Python loop is gone: the iteration runs
+   in the core, ``native_loop`` on each line says so.)
 4. ``steps_per_s``: safe integration steps per second of exploratory steering,
    one trajectory at a time and in lockstep batches of 64.
 5. ``peak_rss_mb``: peak resident memory after a ``--long`` second run.
@@ -48,8 +46,7 @@ import resource
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -127,47 +124,6 @@ TIME_TO_COST_VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-@contextmanager
-def steering_timeline() -> Iterator[list[tuple[float, float]]]:
-    """Time every steering call; yields ``[(end time, steering seconds so far), ...]``.
-
-    Both steering classes' ``steer`` are wrapped for the duration (the planner
-    and the path shortcutter go through them), so the timeline covers all
-    steering the planner does. Two clock reads per call, about 0.1 µs each.
-    """
-    from cbf_ompl import steering
-
-    timeline: list[tuple[float, float]] = []
-    originals = {cls: cls.steer for cls in (steering.ExploratorySteering, steering.ExactSteering)}
-    total = 0.0
-
-    def timed(original: Callable[..., Any]) -> Callable[..., Any]:
-        def steer(self: Any, *args: Any, **kwargs: Any) -> Any:
-            nonlocal total
-            t = time.perf_counter()
-            try:
-                return original(self, *args, **kwargs)
-            finally:
-                end = time.perf_counter()
-                total += end - t
-                timeline.append((end, total))
-
-        return steer
-
-    for cls, original in originals.items():
-        cls.steer = timed(original)  # type: ignore[method-assign]
-    try:
-        yield timeline
-    finally:
-        for cls, original in originals.items():
-            cls.steer = original  # type: ignore[method-assign]
-
-
-def _steering_until(timeline: list[tuple[float, float]], t: float) -> float:
-    """Steering seconds spent by perf_counter time ``t`` (calls ending by then)."""
-    return next((total for end, total in reversed(timeline) if end <= t), 0.0)
-
-
 def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float, seeds: int) -> None:
     """One JSON line per seed and variant plus the median ratios (og.RRTstar polled every 1-10 ms)."""
     from ompl import geometric as og
@@ -178,7 +134,6 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
     scene = cbf_ompl.load_scene(scene_name)
     robot = cbf_ompl.make_robot(robot_name)
     ratios: dict[str, list[float]] = {name: [] for name in TIME_TO_COST_VARIANTS}
-    floors: dict[str, list[float]] = {name: [] for name in TIME_TO_COST_VARIANTS}
     for seed in range(1, seeds + 1):
         ss = cbf_ompl.make_geometric_setup(scene, robot)
         rrt = og.RRTstar(ss.getSpaceInformation())
@@ -203,17 +158,11 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
         for name, params in TIME_TO_COST_VARIANTS.items():
             ss2, planner = _setup(scene_name, robot_name, True, **params)
             seed_ompl(seed)
-            with steering_timeline() as timeline:
-                t_start = time.perf_counter()
-                ss2.solve(ours_seconds)
+            ss2.solve(ours_seconds)
             hit = next((p for p in planner.progress if p["best_cost"] <= target), None)
             t_ours = None if hit is None else hit["time"]
             ratio = math.inf if t_ours is None else t_ours / t_rrt
             ratios[name].append(ratio)
-            # progress times count from solve()'s own start, a few µs after t_start.
-            steer_s = None if t_ours is None else _steering_until(timeline, t_start + t_ours)
-            floor = math.inf if t_ours is None or steer_s is None else (t_ours - steer_s) / t_rrt
-            floors[name].append(floor)
             emit(
                 measure="time_to_cost",
                 planner=name,
@@ -227,21 +176,13 @@ def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seco
                 adaptive_first_solution=planner.first_solution_time,
                 adaptive_best_cost=planner.best_cost,
                 iterations_to_target=None if hit is None else int(hit["iterations"]),
-                steering_time_to_target=steer_s,
-                floor_ratio=None if math.isinf(floor) else floor,
+                native_loop=planner.native_loop,
                 value=None if t_ours is None else ratio,
             )
     for name, rs in ratios.items():
         if rs:
             med = statistics.median(rs)
-            fl = statistics.median(floors[name])
-            emit(
-                measure="time_to_cost_median",
-                planner=name,
-                seeds=len(rs),
-                floor_ratio=None if math.isinf(fl) else fl,
-                value=None if math.isinf(med) else med,
-            )
+            emit(measure="time_to_cost_median", planner=name, seeds=len(rs), value=None if math.isinf(med) else med)
 
 
 def steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
@@ -391,6 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scene", default="paper")
     ap.add_argument("--robot", default="unicycle")
     ap.add_argument("--quick", action="store_true", help="shorter runs")
+    ap.add_argument("--seeds", type=int, default=5, help="seeds of the time-to-cost measurement (target 3: 5)")
     ap.add_argument(
         "--only",
         default=",".join(MEASURES),
@@ -409,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
         "steps": lambda: steps_per_second(a.scene, a.robot, 1.0 if q else 3.0),
         "vertices": lambda: vertices_per_second(a.scene, a.robot, 3.0 if q else 10.0),
         "first": lambda: first_solution(a.scene, a.robot, 3 if q else 10, 5.0 if q else 10.0),
-        "cost": lambda: time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0, 1 if q else 3),
+        "cost": lambda: time_to_cost(a.scene, a.robot, 5.0 if q else 30.0, 5.0 if q else 30.0, 1 if q else a.seeds),
         "rss": lambda: peak_rss(a.scene, a.robot, 5.0 if q else 60.0),
         "core": lambda: core_steps_per_second(a.scene, a.robot, 1.0 if q else 3.0),
         "side": lambda: side_by_side(a.scene, a.robot, 3.0 if q else (5.0 if a.robot == "double-integrator" else 10.0)),
