@@ -44,8 +44,8 @@ def big_map(directory: Path, cells: int = 2000) -> Path:
 
 
 def cmd_load(args: argparse.Namespace) -> dict:
-    from cbf_ompl.mapfile import load_map
-    from cbf_ompl.scene import Scene
+    from cbf_ompl.geometry.mapfile import load_map
+    from cbf_ompl.geometry.scene import Scene
 
     with tempfile.TemporaryDirectory() as tmp:
         path = big_map(Path(tmp), args.cells)
@@ -63,8 +63,8 @@ def cmd_load(args: argparse.Namespace) -> dict:
 
 
 def cmd_cover(args: argparse.Namespace) -> dict:
-    from cbf_ompl.gridcover import cover_quality
-    from cbf_ompl.scene import load_scene
+    from cbf_ompl.geometry.gridcover import cover_quality
+    from cbf_ompl.geometry.scene import load_scene
 
     out = {}
     for name in ("office", "maze"):

@@ -295,7 +295,7 @@ def table_markdown(summary: dict[str, dict[str, Any]], config: str) -> str:
 def fig3a(work: Path, out: Path, config: str) -> Path | None:
     """Every planner's best path on one plot (the paper's Fig. 3a)."""
     from cbf_ompl.plotting import draw_scene, new_figure
-    from cbf_ompl.scene import Scene
+    from cbf_ompl.geometry.scene import Scene
 
     extras = json.loads((work / "extras.json").read_text(encoding="utf-8"))
     if not extras.get("scene"):

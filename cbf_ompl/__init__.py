@@ -13,15 +13,15 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .bench_instrument import instrument_benchmark
 from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
+from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .geometry.scene import Obstacle, Scene, builtin_scene_names, load_scene
 from .planner import CBFRRTstar, GoalTrajectory
+from .planning.cross_entropy import CrossEntropyDensity, CrossEntropySampler
 from .propagator import CbfQpPropagator
 from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
-from .sampler import CrossEntropyDensity, CrossEntropySampler
-from .scene import Obstacle, Scene, builtin_scene_names, load_scene
 from .setups import make_control_setup, make_geometric_setup
 from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
 from .verify import VerifyReport, verify_path

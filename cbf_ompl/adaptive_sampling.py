@@ -2,7 +2,7 @@ r"""The adaptive variant's sampler, built from the planner's ``sampler_*`` param
 
 :class:`~cbf_ompl.planner.CBFRRTstar` with ``adaptive=True`` draws from a
 cross-entropy sampler (the paper's §VI, Algorithm 2,
-:class:`~cbf_ompl.sampler.CrossEntropySampler`). This module builds it
+:class:`~cbf_ompl.planning.cross_entropy.CrossEntropySampler`). This module builds it
 (:func:`make_adaptive_sampler`) and reads its record
 (:func:`cem_statistics`): CEM iterations, the KL divergence at each
 iteration and whether the KL stop froze the density. Any sampler with
@@ -28,7 +28,7 @@ def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> A
 
     A sampler installed with ``si.setValidStateSamplerAllocator`` that has
     ``add_goal_trajectory`` is used as is; otherwise a
-    :class:`~cbf_ompl.sampler.CrossEntropySampler` is built from the
+    :class:`~cbf_ompl.planning.cross_entropy.CrossEntropySampler` is built from the
     ``sampler_*`` entries of ``values`` (the planner's parameters). Modes
     ``"literal"`` and ``"paper"`` always freeze the density at the KL stop,
     as Algorithm 2 reads.
@@ -39,7 +39,7 @@ def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> A
         vss = None
     if vss is not None and hasattr(vss, "add_goal_trajectory"):
         return vss
-    from .sampler import CrossEntropySampler
+    from .planning.cross_entropy import CrossEntropySampler
 
     v = values
     return CrossEntropySampler(

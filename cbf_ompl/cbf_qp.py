@@ -34,7 +34,7 @@ the one barrier row that clip breaks (see :func:`_box_optimum`).
 
 **Layout.** The rows are built as ``(N, K)`` coefficient planes
 (:func:`barrier_planes`) from the barrier gradients the steering loop
-computes once per step (:meth:`~cbf_ompl.barriers.BarrierSet.gradient_terms`),
+computes once per step (:meth:`~cbf_ompl.geometry.barriers.BarrierSet.gradient_terms`),
 so each product is one elementwise operation; batched ``einsum`` over the
 tiny inner dimensions costs tens of microseconds a call.
 """
@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .barriers import BarrierSet, GradientTerms
+from .geometry.barriers import BarrierSet, GradientTerms
 from .exceptions import ParameterError
 from .qp import QPProblem, get_backend
 from .robots import Robot

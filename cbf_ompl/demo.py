@@ -29,7 +29,7 @@ from typing import Any
 from .exceptions import ParameterError
 from .plan import PlanResult, plan_once
 from .robots import make_robot
-from .scene import Scene, load_scene
+from .geometry.scene import Scene, load_scene
 
 __all__ = [
     "DEMO_PLANNERS",
@@ -120,7 +120,7 @@ def run_demo(
         Keyword parameters of the unicycle (:func:`cbf_ompl.robots.make_robot`).
     start, goal
         Replace the scene's start and goal centre
-        (:meth:`cbf_ompl.scene.Scene.with_start_goal`).
+        (:meth:`cbf_ompl.geometry.scene.Scene.with_start_goal`).
 
     Returns
     -------

@@ -40,7 +40,7 @@ from .exceptions import ParameterError
 from .planner import CBFRRTstar, ParamSpec
 from .presets import paper_clf_robot
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 from .status import SteerStatus
 from .steering import ExactSteering
 

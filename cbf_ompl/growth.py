@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 from .steering import ExactSteering, ExploratorySteering, SteeringResult
 from .tree import Edge, SearchTree, near_radius
 

@@ -217,7 +217,7 @@ def clearance(xy: ArrayLike, scene: Any) -> float:
     xy
         ``(L, 2)`` reference points of the path.
     scene
-        The :class:`~cbf_ompl.scene.Scene` (obstacles before inflation and
+        The :class:`~cbf_ompl.geometry.scene.Scene` (obstacles before inflation and
         ``robot_radius``).
 
     Returns

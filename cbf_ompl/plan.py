@@ -38,7 +38,7 @@ from .metrics import path_metrics
 from .planner_params import planner_param_values
 from .planners import PlannerSpec, build, get_spec
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 from .setups import setup_parts
 from .verify import verify_path
 

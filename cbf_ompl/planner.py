@@ -47,7 +47,7 @@ from .qp import available_backends
 from .exceptions import ParameterError
 from .presets import paper_clf_robot, preset_values
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 from .shortcut import PathShortcutter
 from .space_checks import check_space_information
 from .steering import ExactSteering, ExploratorySteering
@@ -229,7 +229,7 @@ class CBFRRTstar(TreePlannerBase):
         # RRT*-Smart style path optimisation (not in the paper; cbf_ompl.shortcut).
         "path_shortcut": ParamSpec(False, suggested="0,1", kind="bool"),
         "shortcut_max_steps": ParamSpec(400, 1, 100000, "100:50:2000", kind="int"),
-        # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.sampler.
+        # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.planning.cross_entropy.
         "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
         "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),
         "sampler_bandwidth": ParamSpec(0.5, 0.0, math.inf, "0.05:0.05:3.0", open_low=True),
@@ -242,7 +242,7 @@ class CBFRRTstar(TreePlannerBase):
         "sampler_density_probability": ParamSpec(0.3, 0.0, 1.0, "0.0:0.1:1.0"),
         # The paper's optDensityFlag (KL test freezes the density). Off by
         # default (documented deviation): it fired at |G| = 10-15 on a single
-        # early elite trajectory; see cbf_ompl.sampler. Used in "persistent"
+        # early elite trajectory; see cbf_ompl.planning.cross_entropy. Used in "persistent"
         # mode; "literal" mode always freezes, as Algorithm 2 reads.
         "sampler_freeze": ParamSpec(False, suggested="0,1", kind="bool"),
         "sampler_mode": ParamSpec(

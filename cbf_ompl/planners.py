@@ -44,7 +44,7 @@ from ompl import geometric as og
 
 from .exceptions import ParameterError
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 from .setups import make_control_setup, make_geometric_setup, seed_ompl
 
 __all__ = [

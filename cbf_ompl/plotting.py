@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .exceptions import ParameterError
-from .scene import Scene
+from .geometry.scene import Scene
 
 __all__ = [
     "draw_scene",
@@ -68,7 +68,7 @@ def _draw_map(ax: Any, scene: Scene) -> None:
     from matplotlib.patches import Circle
 
     (x0, x1), (y0, y1) = grid.extent
-    # Cell classes FREE, OCCUPIED, UNKNOWN (cbf_ompl.gridmap) -> colours.
+    # Cell classes FREE, OCCUPIED, UNKNOWN (cbf_ompl.geometry.gridmap) -> colours.
     cmap = ListedColormap(["white", "black", "0.6"])
     ax.imshow(grid.cells, origin="lower", extent=(x0, x1, y0, y1), cmap=cmap, vmin=0, vmax=2,
               interpolation="nearest", zorder=0)

@@ -34,7 +34,7 @@ from .cbf_qp import ClassKGains
 from .exceptions import ParameterError
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
-from .scene import Scene
+from .geometry.scene import Scene
 from .space_checks import check_space_information, check_state_space
 from .steering import ExploratorySteering, SteerStatus
 

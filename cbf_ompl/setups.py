@@ -15,7 +15,7 @@ Both share these pieces:
   point (the paper's path length). ``ob.RealVectorStateSpace`` has no
   subspace weights: for the double integrator the OMPL distance also
   counts the velocity components.
-- **Validity checker** :meth:`~cbf_ompl.scene.Scene.validity_checker`.
+- **Validity checker** :meth:`~cbf_ompl.geometry.scene.Scene.validity_checker`.
 - **Motion validator** :class:`ExactMotionValidator`: the straight segment
   between the reference points of two states is tested in closed form
   against every inflated ellipse (no sampling, no tolerance) and the robot's
@@ -53,7 +53,7 @@ from .cbf_qp import ClassKGains
 from .exceptions import ParameterError
 from .propagator import CbfQpPropagator
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 
 __all__ = [
     "ExactMotionValidator",
@@ -289,7 +289,7 @@ class ExactMotionValidator(ob.MotionValidator):
     The segment test is the exact minimum of each ellipse barrier along the
     segment (a convex quadratic in the segment parameter), in plain Python
     floats: more than ten times faster (about 4 µs) than the batched
-    :meth:`~cbf_ompl.scene.Scene.segment_free` for one segment, and equal
+    :meth:`~cbf_ompl.geometry.scene.Scene.segment_free` for one segment, and equal
     to it up to rounding.
 
     Parameters
@@ -497,7 +497,7 @@ def make_control_setup(
     ------
     SceneError
         If the scene poses no well-formed problem for the robot
-        (:meth:`~cbf_ompl.scene.Scene.check_problem`).
+        (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`).
     ParameterError
         For an invalid ``dt``, ``min_steps`` or ``max_steps``, or gains the
         steering rejects.

@@ -26,7 +26,7 @@ import numpy as np
 
 from .exceptions import ParameterError
 from .robots import Robot
-from .scene import Scene
+from .geometry.scene import Scene
 
 log = logging.getLogger(__name__)
 

@@ -15,11 +15,11 @@ conditions; applied with a zero-order hold over :math:`\Delta t` they do not
 by themselves guarantee :math:`h \ge 0` at the next sample. Every step is
 therefore *verified* before it is accepted: the straight segment between the
 current and the next reference point must satisfy every barrier (computed
-exactly, see :meth:`cbf_ompl.barriers.Barrier.segment_minimum`, which includes
+exactly, see :meth:`cbf_ompl.geometry.barriers.Barrier.segment_minimum`, which includes
 both end points), the robot's actual motion over the step (an arc, a
 parabola) must stay admissible too, checked through a convexity bound over
 the tube of radius :meth:`~cbf_ompl.robots.Robot.chord_deviation` around
-the chord (:meth:`cbf_ompl.barriers.Barrier.tube_lower_bound`), and the
+the chord (:meth:`cbf_ompl.geometry.barriers.Barrier.tube_lower_bound`), and the
 robot's internal limits must hold at the next state. A rejected step is retried with the physical input halved, up to
 ``max_backtracks`` times; if none passes, the trajectory ends at its last
 (verified) state with status :attr:`SteerStatus.UNSAFE_STEP`. An infeasible
@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .barriers import BarrierSet, GradientTerms
+from .geometry.barriers import BarrierSet, GradientTerms
 from .cbf_qp import CbfQpFilter, ClassKGains
 from .exceptions import ParameterError
 from .native.steering import native_core
@@ -342,7 +342,7 @@ class _LockstepSteering:
         """Whether each step ``q -> q_new`` under ``w`` is admissible, and the barrier values at ``q_new``.
 
         ``grad0``: the barrier gradients at ``q``'s positions, if known
-        (see :meth:`~cbf_ompl.barriers.BarrierSet.segment_check`).
+        (see :meth:`~cbf_ompl.geometry.barriers.BarrierSet.segment_check`).
         """
         robot = self.robot
         deviation = robot.chord_deviation(q, w, dt)

@@ -1,7 +1,7 @@
 r"""An independent free-space check of a returned path.
 
 :func:`verify_path` re-checks a path with its own, deliberately simple
-geometry, sharing no code with :mod:`cbf_ompl.barriers` (which both the
+geometry, sharing no code with :mod:`cbf_ompl.geometry.barriers` (which both the
 steering and OMPL's validity checker use), so that a bug there cannot hide
 itself in the benchmark's ``unsafe states`` column.
 
@@ -21,8 +21,8 @@ robot disc of radius :math:`r_r` around its reference point meets a blocked
 (occupied, or unknown unless ``unknown = "free"``) closed cell, a segment
 when the disc swept along it does. Both tests are exact distances from a
 point or a segment to the cells' squares
-(:meth:`~cbf_ompl.gridmap.GridMap.points_distance`,
-:meth:`~cbf_ompl.gridmap.GridMap.segment_clearance`), not samples. Grid
+(:meth:`~cbf_ompl.geometry.gridmap.GridMap.points_distance`,
+:meth:`~cbf_ompl.geometry.gridmap.GridMap.segment_clearance`), not samples. Grid
 clearances farther than :data:`GRID_REACH` beyond the robot radius are not
 measured (they count as infinite in ``min_clearance``).
 """
@@ -183,7 +183,7 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: Arra
         ``(L, n)`` path states; the first two columns are the reference
         point ``(x, y)`` (true for every robot of :mod:`cbf_ompl.robots`).
     scene
-        The :class:`~cbf_ompl.scene.Scene` (only its bounds, obstacles and
+        The :class:`~cbf_ompl.geometry.scene.Scene` (only its bounds, obstacles and
         robot radius are read).
     robot
         The robot. Needed only with ``controls`` (for ``input_low`` and

@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl import ExactSteering, make_robot
-from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from cbf_ompl.cbf_qp import ClassKGains
 
 

@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.barriers: values, derivatives, exact segment minima, stacking, strictness.
+"""Tests of cbf_ompl.geometry.barriers: values, derivatives, exact segment minima, stacking, strictness.
 
 Derivatives are checked against central finite differences of the values;
 values against an independent implementation of the ellipse geometry
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 
 FloatArray = NDArray[np.float64]
 

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from cbf_ompl.cbf_qp import CbfQpFilter, ClassKGains, barrier_constraints
 from cbf_ompl.exceptions import BackendError, ParameterError
 from cbf_ompl.qp import QPProblem, available_backends, get_backend
@@ -629,7 +629,7 @@ _PROXQP_FALSE_INFEASIBLE = (
 
 def _proxqp_regression_case() -> tuple[Robot, BarrierSet, ClassKGains, FloatArray, FloatArray]:
     """The unicycle CBF-QP on which ProxQP reported infeasibility (found by test_steering_safety)."""
-    from cbf_ompl.scene import Obstacle, Scene
+    from cbf_ompl.geometry.scene import Obstacle, Scene
 
     robot = make_robot("unicycle")
     scene = Scene(

@@ -151,7 +151,7 @@ def test_library_error_in_subprocess_has_no_traceback(tmp_path: Path) -> None:
 
 
 def test_scenes_lists_builtin_names(capsys: pytest.CaptureFixture[str]) -> None:
-    scene_mod = pytest.importorskip("cbf_ompl.scene")
+    scene_mod = pytest.importorskip("cbf_ompl.geometry.scene")
     names = scene_mod.builtin_scene_names()
     assert cli.main(["scenes"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -162,7 +162,7 @@ def test_scenes_lists_builtin_names(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_scenes_output_format(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    scene_mod = pytest.importorskip("cbf_ompl.scene")
+    scene_mod = pytest.importorskip("cbf_ompl.geometry.scene")
     scenes = {
         "two-discs": scene_mod.Scene(
             bounds=((-1.0, 16.0), (-1.0, 16.5)),

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from cbf_ompl import SceneError, load_scene, make_robot, verify_path
-from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier
-from cbf_ompl.gridcover import boundary_cells, build_cover, cover_quality
-from cbf_ompl.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap, segment_box_distance
-from cbf_ompl.mapfile import load_map, parse_map_yaml
-from cbf_ompl.scene import Scene
+from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier
+from cbf_ompl.geometry.gridcover import boundary_cells, build_cover, cover_quality
+from cbf_ompl.geometry.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap, segment_box_distance
+from cbf_ompl.geometry.mapfile import load_map, parse_map_yaml
+from cbf_ompl.geometry.scene import Scene
 
 YAML = "image: {image}\nresolution: {res}\norigin: [{ox}, {oy}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
 

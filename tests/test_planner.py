@@ -2,7 +2,7 @@
 
 Runs are short (iteration-bounded or stopped at the first exact solution) so
 that the file stays well under a minute. Safety of returned paths is checked
-by an ellipse test written here, independent of :mod:`cbf_ompl.barriers`.
+by an ellipse test written here, independent of :mod:`cbf_ompl.geometry.barriers`.
 """
 
 from __future__ import annotations
@@ -493,7 +493,7 @@ def test_adaptive_uses_sampler_hook() -> None:
 
 
 def test_adaptive_with_cross_entropy_sampler() -> None:
-    from cbf_ompl import sampler
+    from cbf_ompl.planning import cross_entropy as sampler
 
     ou.RNG.setSeed(13)
     scene, robot = load_scene("empty"), make_robot("single-integrator")

@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.scene: file format, validation, free-space queries, built-ins."""
+"""Tests of cbf_ompl.geometry.scene: file format, validation, free-space queries, built-ins."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl.exceptions import CbfOmplError, ParameterError, SceneError
-from cbf_ompl.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_path, load_scene
 
 EXAMPLE_TOML = """\
 bounds = [[-1.0, 16.0], [-1.0, 16.0]]   # [x range, y range] for the robot's reference point
@@ -489,7 +489,7 @@ def test_start_state_dimension() -> None:
 
 def test_robot_agnostic_start_keys_serve_every_robot(caplog: pytest.LogCaptureFixture) -> None:
     s = make_scene([], start=(1.0, 2.0), start_yaw=90.0, start_velocity=(0.25, -0.5))
-    with caplog.at_level("INFO", logger="cbf_ompl.scene"):
+    with caplog.at_level("INFO", logger="cbf_ompl.geometry.scene"):
         np.testing.assert_array_equal(s.start_state(2), [1.0, 2.0])
         np.testing.assert_allclose(s.start_state(3), [1.0, 2.0, math.pi / 2], rtol=0, atol=1e-15)
         np.testing.assert_array_equal(s.start_state(4), [1.0, 2.0, 0.25, -0.5])

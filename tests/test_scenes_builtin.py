@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from cbf_ompl.robots import make_robot
-from cbf_ompl.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_path, load_scene
 
 REQUIRED = {"paper", "ellipses", "narrow", "bugtrap", "double_integrator"}
 ELLIPSES_SEED = 7
@@ -67,7 +67,7 @@ def generate_ellipses(seed: int = ELLIPSES_SEED) -> Scene:
 
 def write_ellipses(path: Path | None = None) -> Path:
     """Write the generated ``ellipses`` scene with its comment header."""
-    path = path or Path(__file__).resolve().parents[1] / "cbf_ompl" / "scenes" / "ellipses.toml"
+    path = path or Path(__file__).resolve().parents[1] / "cbf_ompl" / "geometry" / "scenes" / "ellipses.toml"
     path.write_text(ELLIPSES_HEADER + generate_ellipses().to_toml(), encoding="utf-8")
     return path
 

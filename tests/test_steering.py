@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cbf_ompl.barriers import BarrierSet
+from cbf_ompl.geometry.barriers import BarrierSet
 from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
-from cbf_ompl.scene import load_scene
+from cbf_ompl.geometry.scene import load_scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
 
 FloatArray = NDArray[np.float64]

@@ -18,7 +18,7 @@ trajectory must satisfy:
 Freedom is decided by an *independent* geometry implementation written here
 (rotate into each ellipse's frame and test :math:`(x/a)^2 + (y/b)^2 > 1`;
 closed-form minimum of that quadratic along each segment), not by
-:mod:`cbf_ompl.barriers`. The only tolerance is a relative 1e-12 on the
+:mod:`cbf_ompl.geometry.barriers`. The only tolerance is a relative 1e-12 on the
 independent arithmetic (the two implementations round differently); the
 library's own strict test is asserted with no tolerance.
 """
@@ -33,10 +33,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from cbf_ompl.barriers import STRICT_FLOOR
+from cbf_ompl.geometry.barriers import STRICT_FLOOR
 from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
-from cbf_ompl.scene import Obstacle, Scene
+from cbf_ompl.geometry.scene import Obstacle, Scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
 from cbf_ompl.verify import verify_path
 
@@ -54,7 +54,7 @@ GEOMETRY_RTOL = 1e-12
 
 @dataclass(frozen=True)
 class Geometry:
-    """Inflated ellipses and bounds, evaluated without cbf_ompl.barriers."""
+    """Inflated ellipses and bounds, evaluated without cbf_ompl.geometry.barriers."""
 
     centers: FloatArray  # (K, 2)
     a: FloatArray  # (K,) inflated semi-axis along the angle

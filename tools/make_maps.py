@@ -1,6 +1,6 @@
 """Generate the built-in map scenes' occupancy grids (``office``, ``maze``).
 
-Writes ``cbf_ompl/scenes/<name>.pgm`` and ``<name>.yaml`` in the ROS
+Writes ``cbf_ompl/geometry/scenes/<name>.pgm`` and ``<name>.yaml`` in the ROS
 ``map_server`` format (free 254, occupied 0, unknown 205, as ``map_saver``
 writes them). Deterministic: the maze comes from a fixed seed. Run from the
 repository root::
@@ -130,7 +130,7 @@ def maze(cells: int = 8, pitch: float = 1.25, wall: float = 0.1, seed: int = 7) 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "cbf_ompl" / "scenes")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "cbf_ompl" / "geometry" / "scenes")
     args = parser.parse_args()
     office().write(args.out, "office")
     maze().write(args.out, "maze")

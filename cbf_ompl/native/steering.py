@@ -8,9 +8,9 @@ classes then keep the numpy reference path. The core runs
 - the built-in robots (:class:`~cbf_ompl.robots.SingleIntegrator`,
   :class:`~cbf_ompl.robots.Unicycle`, :class:`~cbf_ompl.robots.DoubleIntegrator`;
   exactly these classes, not subclasses, whose methods may differ),
-- the built-in barriers (:class:`~cbf_ompl.barriers.EllipseBarrier`,
-  :class:`~cbf_ompl.barriers.HalfPlaneBarrier`) in a plain
-  :class:`~cbf_ompl.barriers.BarrierSet`,
+- the built-in barriers (:class:`~cbf_ompl.geometry.barriers.EllipseBarrier`,
+  :class:`~cbf_ompl.geometry.barriers.HalfPlaneBarrier`) in a plain
+  :class:`~cbf_ompl.geometry.barriers.BarrierSet`,
 - with an embedded QP backend: ``"daqp"``. The core solves the QP itself
   (closed forms over the input box, else its dense dual active-set solver,
   see DEVELOPERS.md); every other backend name (``proxqp``, ``quadprog``, ...)
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from ..geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from ..robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle
 from . import _core
 

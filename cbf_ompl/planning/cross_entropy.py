@@ -146,8 +146,8 @@ from numpy.typing import ArrayLike, NDArray
 from ompl import base as ob
 from ompl import util as ou
 
-from .exceptions import ParameterError
-from .robots.base import Robot
+from ..exceptions import ParameterError
+from ..robots.base import Robot
 
 __all__ = [
     "Adaptation",

@@ -23,16 +23,16 @@ A scene may also name a ROS ``map_server`` occupancy grid, ``map =
 "office.yaml"`` (relative to the scene file), in place of or beside
 ``obstacles``; ``bounds`` then defaults to the map's extent and
 ``goal_radius`` to ten cells, and ``unknown = "free"`` frees unknown cells
-(see :mod:`cbf_ompl.mapscene`).
+(see :mod:`cbf_ompl.geometry.mapscene`).
 
 Each obstacle occupies the paper's inflated ellipse
 :math:`\{p : (p - c)^\top E (p - c) \le 1\}` with semi-axes
 :math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`. A point is *free*
 when it is strictly outside every obstacle region and inside the bounds
-(inclusive). Freedom is decided by the barriers of :mod:`cbf_ompl.barriers`,
+(inclusive). Freedom is decided by the barriers of :mod:`cbf_ompl.geometry.barriers`,
 so the steering gate and OMPL's validity checker run the same arithmetic.
 
-Built-in scenes ship in ``cbf_ompl/scenes/`` and are found by name with
+Built-in scenes ship in ``cbf_ompl/geometry/scenes/`` and are found by name with
 :func:`load_scene`.
 """
 
@@ -54,10 +54,10 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cbf_ompl import mapscene
-from cbf_ompl.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from cbf_ompl.exceptions import ParameterError, SceneError
-from cbf_ompl.gridmap import GridMap
+from ..exceptions import ParameterError, SceneError
+from . import mapscene
+from .barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .gridmap import GridMap
 
 __all__ = [
     "Obstacle",
@@ -331,10 +331,10 @@ class Scene:
         Optional start velocity ``(vx, vy)`` [m/s] for robots with one (the
         double integrator); others ignore it. Not with a 4-entry ``start``.
     map
-        An occupancy grid (:class:`~cbf_ompl.gridmap.GridMap`) whose blocked
+        An occupancy grid (:class:`~cbf_ompl.geometry.gridmap.GridMap`) whose blocked
         cells are obstacles too: its cover's circles follow the obstacles in
         :meth:`obstacle_barrier`, and :meth:`is_free` also requires the robot
-        disc to touch no blocked cell (see :mod:`cbf_ompl.mapscene`).
+        disc to touch no blocked cell (see :mod:`cbf_ompl.geometry.mapscene`).
 
     Raises
     ------
@@ -657,7 +657,7 @@ class Scene:
 
         Exact (closed form per barrier), not sampled. On a map scene the
         robot disc swept along the segment must also touch no blocked cell
-        (:meth:`~cbf_ompl.gridmap.GridMap.segment_clearance`).
+        (:meth:`~cbf_ompl.geometry.gridmap.GridMap.segment_clearance`).
         """
         free = self.barriers().segment_is_safe(p0, p1)
         if self._map_free is not None:
@@ -897,7 +897,7 @@ def _toml_str(value: str) -> str:
 
 
 def _scenes_dir() -> Any:
-    return importlib.resources.files("cbf_ompl").joinpath("scenes")
+    return importlib.resources.files("cbf_ompl.geometry").joinpath("scenes")
 
 
 def builtin_scene_names() -> list[str]:

@@ -1,6 +1,6 @@
 r"""A sound cover of an occupancy grid by circle barriers, and its quality.
 
-The blocked cells :math:`B` of a :class:`~cbf_ompl.gridmap.GridMap` must be
+The blocked cells :math:`B` of a :class:`~cbf_ompl.geometry.gridmap.GridMap` must be
 kept at distance more than the robot radius :math:`r` from the robot's
 reference point. The cover drops every blocked cell that cannot be reached
 first (the *interior*), groups the rest (the *boundary cells*) into square

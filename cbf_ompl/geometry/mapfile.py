@@ -19,7 +19,7 @@ probability is not free; a transparent pixel is unknown). In ``raw`` mode the
 value :math:`c` itself is the cell: 0 free, 255 unknown, anything else
 occupied.
 
-The grid itself (cells, geometry, distances) is :class:`~cbf_ompl.gridmap.GridMap`.
+The grid itself (cells, geometry, distances) is :class:`~cbf_ompl.geometry.gridmap.GridMap`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .exceptions import SceneError
+from ..exceptions import SceneError
 from .gridmap import FREE, OCCUPIED, UNKNOWN, GridMap
 
 __all__ = [

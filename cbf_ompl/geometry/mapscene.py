@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..exceptions import SceneError
 from .barriers import STRICT_FLOOR, EllipseBarrier
-from .exceptions import SceneError
 from .gridcover import CoverIndex, GridCover, build_cover
 from .gridmap import UNKNOWN_POLICIES, GridMap
 from .mapfile import load_map
@@ -141,14 +141,14 @@ class MapFreeSpace:
         """Indices into the scene's obstacle barrier that can matter in ``box`` (x_lo, x_hi, y_lo, y_hi).
 
         The scene's own obstacles (the first ``n_obstacles``) always; cover
-        circles from :class:`~cbf_ompl.gridcover.CoverIndex`.
+        circles from :class:`~cbf_ompl.geometry.gridcover.CoverIndex`.
         """
         return list(range(n_obstacles)) + [n_obstacles + k for k in self.index.in_box(*box)]
 
     def is_free_xy(self, barrier: EllipseBarrier, x: float, y: float) -> bool:
         """Scalar free-space test of an in-bounds point: barriers near it, then the grid.
 
-        Agrees exactly with the scene's :meth:`~cbf_ompl.scene.Scene.is_free`:
+        Agrees exactly with the scene's :meth:`~cbf_ompl.geometry.scene.Scene.is_free`:
         the barriers skipped are those the index proves to exceed the strict
         floor, and the others are evaluated by :meth:`EllipseBarrier.value_at`.
         """

@@ -7,9 +7,9 @@ A cell is *blocked* when it is occupied, or unknown and the scene does not
 say ``unknown = "free"``. A robot disc of radius :math:`r` at :math:`p`
 touches the grid when some blocked closed square lies within distance
 :math:`r` of :math:`p`; :meth:`GridMap.points_clear` decides that exactly
-(up to the rounding of the cell edges), and :mod:`cbf_ompl.gridcover` builds
+(up to the rounding of the cell edges), and :mod:`cbf_ompl.geometry.gridcover` builds
 barriers whose unsafe sets contain every such :math:`p`. Files are read by
-:mod:`cbf_ompl.mapfile`.
+:mod:`cbf_ompl.geometry.mapfile`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import SceneError
+from ..exceptions import SceneError
 
 __all__ = [
     "FREE",

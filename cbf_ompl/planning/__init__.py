@@ -1,0 +1,1 @@
+"""Planning: the cross-entropy adaptive sampler (and, later, the planner and its tree)."""
