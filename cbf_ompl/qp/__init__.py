@@ -24,7 +24,8 @@ from .backend import (
     register_missing_backend,
     solve_qp,
 )
-from .problem import QPProblem, QPSolution, QPStatus
+from .problem import QPProblem
+from .solution import QPSolution, QPStatus
 
 __all__ = [
     "DEFAULT_BACKEND",

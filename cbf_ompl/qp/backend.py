@@ -34,7 +34,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..exceptions import BackendError, CbfOmplError, ParameterError
-from .problem import BoolArray, FloatArray, IntArray, QPProblem, QPSolution, QPStatus
+from .problem import QPProblem
+from .solution import BoolArray, FloatArray, IntArray, QPSolution, QPStatus
 
 __all__ = [
     "DEFAULT_BACKEND",

@@ -31,7 +31,8 @@ import daqp
 import numpy as np
 
 from .backend import QPBackend, RawBatch, check_known, register_backend
-from .problem import BoolArray, QPProblem, QPStatus
+from .problem import QPProblem
+from .solution import BoolArray, QPStatus
 
 __all__ = [
     "DaqpBackend",

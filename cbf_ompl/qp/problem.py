@@ -1,4 +1,4 @@
-r"""Batched quadratic programs and their solutions.
+r"""Batched quadratic programs and the checks of a solver's answer.
 
 A :class:`QPProblem` holds :math:`N` quadratic programs of one shape,
 
@@ -13,7 +13,7 @@ with :math:`G_k \in \mathbb{R}^{m \times n}`. A row with
 The planner builds one such batch per lockstep step (a CBF-QP has
 :math:`n = 2`, a CLF-CBF-QP :math:`n = 3`, and :math:`m` is the number of
 barrier rows), and a :class:`~cbf_ompl.qp.backend.QPBackend` turns it into a
-:class:`QPSolution`.
+:class:`~cbf_ompl.qp.solution.QPSolution`.
 
 The checks every backend applies to what a solver hands back live here:
 :meth:`QPProblem.is_feasible` (primal feasibility to a relative tolerance)
@@ -24,25 +24,17 @@ violation.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from enum import StrEnum
-from typing import Any, Generic, TypeVar, overload
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from ..exceptions import ParameterError
+from . import kkt
+from ._cached import cached_property
+from .solution import BoolArray, FloatArray
 
-__all__ = [
-    "QPProblem",
-    "QPSolution",
-    "QPStatus",
-]
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
-IntArray = NDArray[np.int64]
+__all__ = ["QPProblem"]
 
 # Relative tolerance of the symmetry test on P. Backends read only one
 # triangle (or P x directly), so an asymmetric P would be silently solved as
@@ -53,64 +45,6 @@ _SYMMETRY_RTOL = 1e-9
 # Magnitude at which infinite bounds are clipped where a scale 1 + |bound|
 # or a slack must stay finite (constraint_violation, kkt_residual).
 _BOUND_CLIP = 1e300
-
-
-class QPStatus(StrEnum):
-    """Outcome of one QP of a batch.
-
-    Members compare equal to their string values, so
-    ``solution.status[k] == "solved"`` works.
-    """
-
-    SOLVED = "solved"
-    """The backend converged and the returned ``x`` passed verification."""
-    INFEASIBLE = "infeasible"
-    """The constraints were detected to be inconsistent."""
-    UNBOUNDED = "unbounded"
-    """The objective is unbounded below (only with a singular ``P``)."""
-    MAX_ITER = "max_iter"
-    """The backend hit its iteration or time limit."""
-    INACCURATE = "inaccurate"
-    """The backend claimed success but ``x`` failed verification."""
-    FAILED = "failed"
-    """The backend gave up without a more specific reason."""
-    ERROR = "error"
-    """The backend raised an exception on this problem."""
-
-
-_T = TypeVar("_T")
-
-
-class cached_property(Generic[_T]):  # noqa: N801 - a drop-in for functools.cached_property
-    """:func:`functools.cached_property` without its per-instance lock.
-
-    Python 3.11's version takes a lock on every first access, which costs
-    more than the arrays it caches for the small batches the planner builds
-    at every step. A problem is immutable and used by one thread, so the
-    lock buys nothing here. The value goes into the instance ``__dict__``,
-    which shadows this (non-data) descriptor from then on.
-    """
-
-    def __init__(self, func: Callable[[Any], _T]) -> None:
-        self.func = func
-        self.name = func.__name__
-        self.__doc__ = func.__doc__
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    @overload
-    def __get__(self, obj: None, objtype: type | None = None) -> cached_property[_T]: ...
-
-    @overload
-    def __get__(self, obj: object, objtype: type | None = None) -> _T: ...
-
-    def __get__(self, obj: object | None, objtype: type | None = None) -> _T | cached_property[_T]:
-        if obj is None:
-            return self
-        value = self.func(obj)
-        obj.__dict__[self.name] = value
-        return value
 
 
 def _as_float(name: str, value: ArrayLike) -> FloatArray:
@@ -445,7 +379,6 @@ class QPProblem:
         x = self._check_x(x)
         Px = np.matmul(self.P, x[:, :, None])[:, :, 0]
         return np.einsum("ki,ki->k", x, 0.5 * Px + self.q)
-
     def kkt_residual(
         self,
         x: ArrayLike,
@@ -502,46 +435,17 @@ class QPProblem:
             If a multiplier array has the wrong shape.
         """
         x = self._check_x(x)
-        N, n = x.shape
-        m = self.num_constraints
-        if z is None:
-            if m:
-                raise ParameterError("z", None, f"row multipliers of shape {(N, m)} are needed")
-            zr = np.zeros((N, 0))
-        else:
-            zr = np.asarray(z, dtype=np.float64)
-            if zr.shape != (N, m):
-                raise ParameterError("z", zr.shape, f"must have shape (N, m) = {(N, m)}")
-        upper = self.stacked_bounds[0]
-        has_box = upper.shape[1] != m
-        if z_box is None:
-            zb = np.zeros((N, n))
-        else:
-            zb = np.asarray(z_box, dtype=np.float64)
-            if zb.shape != (N, n):
-                raise ParameterError("z_box", zb.shape, f"must have shape (N, n) = {(N, n)}")
+        zr, zb = kkt.multipliers(self, x, z, z_box)
         Px = np.matmul(self.P, x[:, :, None])[:, :, 0]
         Gtz = np.matmul(self.G.transpose(0, 2, 1), zr[:, :, None])[:, :, 0]
         parts = np.concatenate((Px, self.q, Gtz, zb), axis=1)
         scale = np.abs(parts).max(axis=1)
         scale += 1.0
         worst = np.abs(Px + self.q + Gtz + zb).max(axis=1)
-        if upper.shape[1]:
-            y = np.matmul(self.G, x[:, :, None])[:, :, 0]
-            if has_box:
-                y = np.concatenate((x, y), axis=1)
-                w = np.concatenate((zb, zr), axis=1)
-            else:
-                w = zr
-            uc, ru, lc, rl = self._kkt_bounds
-            comp = np.abs(uc - y)
-            comp *= ru
-            comp *= np.maximum(w, 0.0)
-            low = np.abs(y - lc)
-            low *= rl
-            low *= np.maximum(-w, 0.0)
-            np.maximum(comp, low, out=comp)
-            np.maximum(worst, comp.max(axis=1), out=worst)
+        rows = self.stacked_bounds[0].shape[1]
+        has_box = rows != self.num_constraints
+        if rows:
+            np.maximum(worst, kkt.complementarity(self, x, zr, zb, has_box), out=worst)
         if not has_box and z_box is not None:
             # Multipliers of bounds the problem does not have: pure dual
             # infeasibility.
@@ -549,58 +453,16 @@ class QPProblem:
         return worst / scale
 
     @cached_property
-    def _kkt_bounds(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        # Bounds clipped to +-1e300 so that an infinite side yields a finite
-        # slack whose relative size is 1, and the reciprocal scales.
+    def kkt_bounds(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """:attr:`stacked_bounds` clipped to :math:`\\pm 10^{300}`, and their scales :math:`1 / (1 + |b|)`.
+
+        Returned as ``(upper, 1 / (1 + |upper|), lower, 1 / (1 + |lower|))``
+        for the complementarity term of :meth:`kkt_residual`: an infinite
+        side yields a finite slack whose relative size is 1.
+        """
         upper, lower = self.stacked_bounds
         uc = np.clip(upper, -_BOUND_CLIP, _BOUND_CLIP)
         lc = np.clip(lower, -_BOUND_CLIP, _BOUND_CLIP)
         ru = 1.0 / (1.0 + np.abs(uc))
         rl = 1.0 / (1.0 + np.abs(lc))
         return uc, ru, lc, rl
-
-
-@dataclass(frozen=True, eq=False)
-class QPSolution:
-    """Solutions of a :class:`QPProblem` batch.
-
-    Parameters
-    ----------
-    x
-        Solutions, shape ``(N, n)``; a row is NaN wherever ``found`` is
-        False, so a failed solve can never be used by accident.
-    found
-        Shape ``(N,)``: True exactly where ``status`` is ``"solved"``.
-    status
-        One :class:`QPStatus` (a ``str``) per problem.
-    backend
-        Name of the backend that produced this solution.
-    iterations
-        Iterations spent per problem, shape ``(N,)``, when the backend
-        reports them (0 for problems it skipped).
-    z
-        Row multipliers, shape ``(N, m)``, NaN where not found, when the
-        backend reports them.
-    z_box
-        Signed bound multipliers, shape ``(N, n)`` (positive at an active
-        upper bound), when the backend reports them and the problem has
-        bounds.
-    """
-
-    x: FloatArray
-    found: BoolArray
-    status: tuple[str, ...]
-    backend: str
-    iterations: IntArray | None = None
-    z: FloatArray | None = None
-    z_box: FloatArray | None = None
-
-    @property
-    def num_problems(self) -> int:
-        """Batch size :math:`N`."""
-        return int(self.x.shape[0])
-
-    @property
-    def num_found(self) -> int:
-        """How many problems of the batch were solved."""
-        return int(np.count_nonzero(self.found))

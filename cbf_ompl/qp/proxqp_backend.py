@@ -39,7 +39,8 @@ import proxsuite
 
 from ..exceptions import ParameterError
 from .backend import QPBackend, RawBatch, check_known, check_positive, register_backend
-from .problem import BoolArray, FloatArray, IntArray, QPProblem, QPStatus
+from .problem import QPProblem
+from .solution import BoolArray, FloatArray, IntArray, QPStatus
 
 __all__ = [
     "ProxqpBackend",

@@ -36,7 +36,8 @@ import qpsolvers
 
 from ..exceptions import BackendError
 from .backend import QPBackend, RawBatch, available_backends, register_backend
-from .problem import BoolArray, QPProblem, QPStatus
+from .problem import QPProblem
+from .solution import BoolArray, QPStatus
 
 __all__ = [
     "NATIVE_NAMES",
