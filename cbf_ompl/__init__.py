@@ -19,7 +19,8 @@ from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .geometry.scene import Obstacle, Scene, builtin_scene_names, load_scene
 from .planner import CBFRRTstar, GoalTrajectory
-from .planning.cross_entropy import CrossEntropyDensity, CrossEntropySampler
+from .planning.cross_entropy import CrossEntropySampler
+from .planning.density import CrossEntropyDensity
 from .propagator import CbfQpPropagator
 from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
 from .setups import make_control_setup, make_geometric_setup

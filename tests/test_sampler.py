@@ -1,4 +1,4 @@
-"""Tests of the cross-entropy sampler (cbf_ompl.planning.cross_entropy)."""
+"""Tests of the cross-entropy sampler (cbf_ompl.planning: cross_entropy, its estimator, density and KL)."""
 
 from __future__ import annotations
 
@@ -11,16 +11,10 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.planning.cross_entropy import CrossEntropySampler, install, installed_samplers
+from cbf_ompl.planning.cross_entropy_estimator import elite_indices
+from cbf_ompl.planning.density import CrossEntropyDensity, discretize_trajectory, kde_weights
 from cbf_ompl.robots import make_robot
-from cbf_ompl.planning.cross_entropy import (
-    CrossEntropyDensity,
-    CrossEntropySampler,
-    discretize_trajectory,
-    elite_indices,
-    install,
-    installed_samplers,
-    kde_weights,
-)
 
 BOUNDS = np.array([[0.0, 10.0], [0.0, 6.0]])
 
@@ -160,7 +154,7 @@ def test_without_freeze_the_estimate_keeps_following_the_elite_set() -> None:
 def test_skipping_the_diagnostic_kl_keeps_the_random_stream() -> None:
     # Two estimators that differ only in evaluating every KL (freeze=True with
     # an unreachable threshold) or a few (freeze=False) draw the same samples.
-    from cbf_ompl.planning.cross_entropy import CrossEntropyEstimator
+    from cbf_ompl.planning.cross_entropy_estimator import CrossEntropyEstimator
 
     def run(freeze: bool) -> np.ndarray:
         est = CrossEntropyEstimator(
@@ -175,7 +169,7 @@ def test_skipping_the_diagnostic_kl_keeps_the_random_stream() -> None:
 
 
 def test_history_keeps_arrays_of_the_first_estimates_only() -> None:
-    from cbf_ompl.planning.cross_entropy import CrossEntropyEstimator
+    from cbf_ompl.planning.cross_entropy_estimator import CrossEntropyEstimator
 
     est = CrossEntropyEstimator(
         BOUNDS[:, 0].tolist() + [-math.pi], BOUNDS[:, 1].tolist() + [math.pi], (2,),
