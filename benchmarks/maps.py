@@ -64,7 +64,7 @@ def cmd_load(args: argparse.Namespace) -> dict:
 
 def cmd_cover(args: argparse.Namespace) -> dict:
     from cbf_ompl.geometry.gridcover import cover_quality
-    from cbf_ompl.geometry.scene import load_scene
+    from cbf_ompl.geometry.builtin_scenes import load_scene
 
     out = {}
     for name in ("office", "maze"):

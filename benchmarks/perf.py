@@ -365,7 +365,7 @@ def side_by_side(scene_name: str, robot_name: str, seconds: float, seed: int = 1
 def circle_field_scene(n: int = 5000, size: float = 100.0, seed: int = 0) -> Any:
     """Target 4's scene: ``n`` circles of radius 0.2-0.6 m in a ``size`` m square, start and goal corners kept free."""
     import cbf_ompl
-    from cbf_ompl.geometry.scene import Obstacle
+    from cbf_ompl.geometry.obstacle import Obstacle
 
     rng = np.random.default_rng(seed)
     start, goal = (2.0, 2.0), (size - 2.0, size - 2.0)

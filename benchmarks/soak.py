@@ -84,7 +84,7 @@ def combos() -> list[tuple[str, str]]:
     """Every (scene, robot) pair of built-in scenes and robots that poses a valid problem."""
     from cbf_ompl.exceptions import SceneError
     from cbf_ompl.robots import make_robot, robot_names
-    from cbf_ompl.geometry.scene import builtin_scene_names, load_scene
+    from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, load_scene
 
     out = []
     for s in builtin_scene_names():
@@ -127,7 +127,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
     ou.setLogLevel(ou.LOG_NONE)
     from cbf_ompl.plan import plan_once
     from cbf_ompl.robots import make_robot
-    from cbf_ompl.geometry.scene import load_scene
+    from cbf_ompl.geometry.builtin_scenes import load_scene
 
     handler = _SolveFailures()
     logging.getLogger("cbf_ompl").addHandler(handler)

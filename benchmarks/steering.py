@@ -48,7 +48,8 @@ import numpy as np
 
 from cbf_ompl.qp import available_backends
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
-from cbf_ompl.geometry.scene import Scene, load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
+from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering
 
 ROBOTS = ("unicycle", "single-integrator", "double-integrator")

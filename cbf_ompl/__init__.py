@@ -17,7 +17,9 @@ from .bench_instrument import instrument_benchmark
 from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from .geometry.scene import Obstacle, Scene, builtin_scene_names, load_scene
+from .geometry.builtin_scenes import builtin_scene_names, load_scene
+from .geometry.obstacle import Obstacle
+from .geometry.scene import Scene
 from .planner import CBFRRTstar, GoalTrajectory
 from .planning.cross_entropy import CrossEntropySampler
 from .planning.density import CrossEntropyDensity

@@ -207,7 +207,7 @@ def _build_context(task: RunTask) -> _Context:
     from .planners import make_setup
     from .propagator import CbfQpPropagator
     from .robots import make_robot
-    from .geometry.scene import load_scene
+    from .geometry.builtin_scenes import load_scene
     from .setups import seed_ompl, setup_parts
 
     ou.setLogLevel(ou.LOG_ERROR)

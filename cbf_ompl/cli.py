@@ -321,7 +321,7 @@ def _scenes_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _scenes_run(args: argparse.Namespace) -> int:
     del args
-    from cbf_ompl.geometry.scene import builtin_scene_names, load_scene
+    from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, load_scene
 
     rows: list[tuple[str, ...]] = []
     for name in builtin_scene_names():
@@ -524,7 +524,7 @@ def _load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> 
     from cbf_ompl.exceptions import ParameterError
     from cbf_ompl.planner_params import parse_assignments, parse_robot_params
     from cbf_ompl.robots import make_robot
-    from cbf_ompl.geometry.scene import load_scene
+    from cbf_ompl.geometry.builtin_scenes import load_scene
 
     robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
     scene = load_scene(scene_arg)

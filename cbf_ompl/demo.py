@@ -29,7 +29,8 @@ from typing import Any
 from .exceptions import ParameterError
 from .plan import PlanResult, plan_once
 from .robots import make_robot
-from .geometry.scene import Scene, load_scene
+from .geometry.builtin_scenes import load_scene
+from .geometry.scene import Scene
 
 __all__ = [
     "DEMO_PLANNERS",

@@ -35,7 +35,8 @@ from cbf_ompl.planners import build
 from cbf_ompl.plotting import plot_benchmark
 from cbf_ompl.qp import get_backend
 from cbf_ompl.robots import make_robot
-from cbf_ompl.geometry.scene import Scene, load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
+from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.setups import make_geometric_setup
 from cbf_ompl.verify import verify_path
 

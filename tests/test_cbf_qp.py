@@ -629,7 +629,8 @@ _PROXQP_FALSE_INFEASIBLE = (
 
 def _proxqp_regression_case() -> tuple[Robot, BarrierSet, ClassKGains, FloatArray, FloatArray]:
     """The unicycle CBF-QP on which ProxQP reported infeasibility (found by test_steering_safety)."""
-    from cbf_ompl.geometry.scene import Obstacle, Scene
+    from cbf_ompl.geometry.obstacle import Obstacle
+    from cbf_ompl.geometry.scene import Scene
 
     robot = make_robot("unicycle")
     scene = Scene(

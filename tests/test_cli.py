@@ -151,7 +151,7 @@ def test_library_error_in_subprocess_has_no_traceback(tmp_path: Path) -> None:
 
 
 def test_scenes_lists_builtin_names(capsys: pytest.CaptureFixture[str]) -> None:
-    scene_mod = pytest.importorskip("cbf_ompl.geometry.scene")
+    scene_mod = pytest.importorskip("cbf_ompl.geometry.builtin_scenes")
     names = scene_mod.builtin_scene_names()
     assert cli.main(["scenes"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -162,18 +162,20 @@ def test_scenes_lists_builtin_names(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_scenes_output_format(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    scene_mod = pytest.importorskip("cbf_ompl.geometry.scene")
+    scene_mod = pytest.importorskip("cbf_ompl.geometry.builtin_scenes")
+    from cbf_ompl import Obstacle, Scene
+
     scenes = {
-        "two-discs": scene_mod.Scene(
+        "two-discs": Scene(
             bounds=((-1.0, 16.0), (-1.0, 16.5)),
-            obstacles=(scene_mod.Obstacle.circle((5.0, 5.0), 1.0), scene_mod.Obstacle.circle((9.0, 2.0), 1.5)),
+            obstacles=(Obstacle.circle((5.0, 5.0), 1.0), Obstacle.circle((9.0, 2.0), 1.5)),
             robot_radius=0.4,
             start=(0.0, 0.0, 0.0),
             goal=(15.0, 15.0),
             goal_radius=0.5,
             name="two-discs",
         ),
-        "empty": scene_mod.Scene(
+        "empty": Scene(
             bounds=((0.0, 10.0), (0.0, 5.0)),
             obstacles=(),
             robot_radius=0.0,

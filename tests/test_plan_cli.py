@@ -14,7 +14,9 @@ import pytest
 from cbf_ompl import cli
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.planners import PLANNERS, get_spec, planner_names
-from cbf_ompl.geometry.scene import Obstacle, Scene, load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
+from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.verify import verify_path
 
 EXPECTED_NAMES = [

@@ -26,7 +26,7 @@ from cbf_ompl.planner_params import (
 )
 from cbf_ompl.planners import PLANNERS, check_planner_params, stock_class
 from cbf_ompl.robots import make_robot
-from cbf_ompl.geometry.scene import load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.setups import make_control_setup, make_geometric_setup
 
 

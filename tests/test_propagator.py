@@ -13,7 +13,8 @@ from ompl import util as ou
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.propagator import CbfQpPropagator
 from cbf_ompl.robots import Robot, make_robot
-from cbf_ompl.geometry.scene import Scene, load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
+from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.setups import make_control_setup, seed_ompl, setup_parts
 from cbf_ompl.steering import SteerStatus
 

@@ -29,7 +29,7 @@ from cbf_ompl.plan import PACKAGES, plan_once
 from cbf_ompl.planner import CBFRRTstar
 from cbf_ompl.planners import build
 from cbf_ompl.robots import SingleIntegrator, make_robot
-from cbf_ompl.geometry.scene import load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.setups import make_control_setup, make_geometric_setup, seed_ompl
 from cbf_ompl.verify import verify_path
 

@@ -15,7 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl.exceptions import CbfOmplError, ParameterError, SceneError
-from cbf_ompl.geometry.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.scene import Scene
 
 EXAMPLE_TOML = """\
 bounds = [[-1.0, 16.0], [-1.0, 16.0]]   # [x range, y range] for the robot's reference point

@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 
 from cbf_ompl.robots import make_robot
-from cbf_ompl.geometry.scene import Obstacle, Scene, builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.scene import Scene
 
 REQUIRED = {"paper", "ellipses", "narrow", "bugtrap", "double_integrator"}
 ELLIPSES_SEED = 7

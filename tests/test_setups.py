@@ -20,7 +20,8 @@ from ompl import util as ou
 
 from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.robots import Robot, make_robot
-from cbf_ompl.geometry.scene import Scene, load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
+from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.setups import (
     ExactMotionValidator,
     PositionDiscGoal,
@@ -146,7 +147,7 @@ BENCHMARK_SCRIPT = """
 import json, sys
 from ompl import control as oc, tools as ot, util as ou
 from cbf_ompl.robots import make_robot
-from cbf_ompl.geometry.scene import load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.setups import make_control_setup, setup_parts
 
 ou.setLogLevel(ou.LOG_WARN)

@@ -13,7 +13,7 @@ from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.planner import CBFRRTstar
 from cbf_ompl.propagator import CbfQpPropagator
 from cbf_ompl.robots import make_robot
-from cbf_ompl.geometry.scene import load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.setups import make_control_setup, make_geometric_setup
 from cbf_ompl.space_checks import check_space_information, describe_space
 

@@ -23,7 +23,7 @@ from cbf_ompl.geometry.barriers import BarrierSet
 from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
-from cbf_ompl.geometry.scene import load_scene
+from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
 
 FloatArray = NDArray[np.float64]

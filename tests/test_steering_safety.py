@@ -36,7 +36,8 @@ from numpy.typing import NDArray
 from cbf_ompl.geometry.barriers import STRICT_FLOOR
 from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
-from cbf_ompl.geometry.scene import Obstacle, Scene
+from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
 from cbf_ompl.verify import verify_path
 

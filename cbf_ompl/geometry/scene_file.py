@@ -1,0 +1,283 @@
+r"""Scene files: reading and writing the TOML and JSON forms of a scene.
+
+A scene is read from a TOML or JSON file (same keys in both)::
+
+    bounds = [[-1.0, 16.0], [-1.0, 16.0]]   # x range, y range of the reference point
+    robot_radius = 0.4                      # inflates every obstacle's semi-axes
+    start = [1.2, 2.55]                     # start position
+    start_yaw = 0.0                         # [deg], optional: used by robots with a heading
+    start_velocity = [0.0, 0.0]             # [m/s], optional: used by robots with a velocity
+    goal = [15.65, 11.0]                    # centre of the goal disc
+    goal_radius = 0.5
+    [[obstacles]]
+    kind = "circle"
+    center = [9.16, 2.8]
+    radius = 1.5
+    [[obstacles]]
+    kind = "ellipse"
+    center = [10.0, 10.5]
+    semi_axes = [1.8, 0.4]
+    angle_deg = 60.0
+
+A scene may also name a ROS ``map_server`` occupancy grid, ``map =
+"office.yaml"`` (relative to the scene file), in place of or beside
+``obstacles``; ``bounds`` then defaults to the map's extent and
+``goal_radius`` to ten cells, and ``unknown = "free"`` frees unknown cells
+(see :mod:`cbf_ompl.geometry.mapscene`).
+
+Errors are :class:`~cbf_ompl.exceptions.SceneError` naming the dotted field,
+the value, the file and, for syntax errors, the line. Writing is exact:
+:func:`read_scene_file` reads back what :func:`scene_to_toml` and
+:func:`scene_to_json` write. :class:`~cbf_ompl.geometry.scene.Scene` offers
+these as ``from_file``, ``from_dict``, ``to_toml``, ``to_json`` and ``write``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
+
+from ..exceptions import SceneError
+from . import mapscene
+from .obstacle import Obstacle
+from .scene_checks import check_keys, plain
+
+if TYPE_CHECKING:
+    from .scene import Scene
+
+__all__ = [
+    "SUFFIXES",
+    "read_scene_file",
+    "scene_from_dict",
+    "scene_to_dict",
+    "scene_to_json",
+    "scene_to_toml",
+    "write_scene",
+]
+
+logger = logging.getLogger(__name__)
+
+S = TypeVar("S", bound="Scene")
+
+_TOP_REQUIRED = ("start", "goal")
+# bounds and goal_radius are required unless a map gives their defaults (the
+# map's extent; ten cells).
+_TOP_OPTIONAL = (
+    "bounds",
+    "goal_radius",
+    "map",
+    "name",
+    "obstacles",
+    "robot_radius",
+    "start_velocity",
+    "start_yaw",
+    "unknown",
+)
+#: File extensions a scene file may have.
+SUFFIXES = (".json", ".toml")
+_TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
+
+
+def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | None = None) -> S:
+    """Build a scene from parsed file contents.
+
+    Parameters
+    ----------
+    data
+        The mapping of top-level keys (as read from TOML or JSON).
+    source
+        Where the data came from, for error messages; its stem is the
+        default ``name``.
+
+    Raises
+    ------
+    SceneError
+        On a missing, unknown or invalid key.
+    """
+    src = None if source is None else str(source)
+    try:
+        if not isinstance(data, Mapping):
+            raise SceneError("(top level)", plain(data), "expected a table of scene keys")
+        check_keys(data, "", _TOP_REQUIRED, _TOP_OPTIONAL)
+        raw_obstacles = data.get("obstacles", [])
+        if not isinstance(raw_obstacles, (list, tuple)):
+            raise SceneError("obstacles", raw_obstacles, "expected an array of obstacle tables")
+        obstacles = tuple(Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
+        default_name = Path(src).stem if src is not None else ""
+        grid = mapscene.map_from_keys(data, src)
+        for key in ("bounds", "goal_radius"):
+            if key not in data and grid is None:
+                raise SceneError(key, None, "missing required key (a map scene has a default)")
+        return cls(
+            bounds=data["bounds"] if "bounds" in data else grid.extent,  # type: ignore[union-attr]
+            map=grid,
+            obstacles=obstacles,
+            robot_radius=data.get("robot_radius", 0.0),
+            start=data["start"],
+            goal=data["goal"],
+            goal_radius=data["goal_radius"] if "goal_radius" in data else 10.0 * grid.resolution,  # type: ignore[union-attr]
+            name=data.get("name", default_name),
+            start_yaw=data.get("start_yaw"),
+            start_velocity=data.get("start_velocity"),
+        )
+    except SceneError as e:
+        if src is None or e.source is not None:
+            raise
+        raise SceneError(e.field, e.value, e.reason, source=src, line=e.line) from None
+
+
+def read_scene_file(cls: type[S], path: str | os.PathLike[str]) -> S:
+    """Read a ``.toml`` or ``.json`` scene file.
+
+    Raises
+    ------
+    SceneError
+        If the file is missing, has another extension, does not parse
+        (the error carries the line) or holds an invalid scene.
+    """
+    p = Path(path)
+    src = str(p)
+    suffix = p.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise SceneError("path", src, _bad_suffix(p))
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise SceneError("path", src, "no such file") from None
+    except OSError as e:
+        raise SceneError("path", src, f"cannot read: {e.strerror or e}") from e
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise SceneError("file", src, "not valid UTF-8", source=src, line=line) from e
+    if suffix == ".toml":
+        try:
+            data: Any = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            msg = str(e)
+            m = _TOML_POSITION.search(msg)
+            # tomllib reports "(at end of document)" for truncated input.
+            line = int(m.group(1)) if m else text.count("\n") + 1
+            reason = f"syntax error at line {line}: {msg}"
+            raise SceneError("toml", _line_text(text, line), reason, source=src, line=line) from e
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            line = e.lineno
+            reason = f"syntax error at line {line}: {e.msg}"
+            raise SceneError("json", _line_text(text, line), reason, source=src, line=line) from e
+    scene = cls.from_dict(data, source=src)
+    logger.debug("loaded scene %r from %s: %d obstacles", scene.name, src, len(scene.obstacles))
+    return scene
+
+
+def scene_to_dict(scene: Scene) -> dict[str, Any]:
+    """The scene as file keys (plain lists, floats and strings); unset optional start keys are left out."""
+    out: dict[str, Any] = {
+        "name": scene.name,
+        "bounds": [list(scene.bounds[0]), list(scene.bounds[1])],
+        "robot_radius": scene.robot_radius,
+        "start": list(scene.start),
+    }
+    if scene.start_yaw is not None:
+        out["start_yaw"] = scene.start_yaw
+    if scene.start_velocity is not None:
+        out["start_velocity"] = list(scene.start_velocity)
+    out["goal"] = list(scene.goal)
+    out["goal_radius"] = scene.goal_radius
+    out["obstacles"] = [ob.to_dict() for ob in scene.obstacles]
+    out.update(mapscene.map_keys(scene.map))
+    return out
+
+
+def scene_to_json(scene: Scene) -> str:
+    """The scene as JSON text; :func:`read_scene_file` reads it back exactly."""
+    return json.dumps(scene_to_dict(scene), indent=2, ensure_ascii=False) + "\n"
+
+
+def scene_to_toml(scene: Scene) -> str:
+    """The scene as TOML text; :func:`read_scene_file` reads it back exactly."""
+    lines = [
+        f"name = {_toml_str(scene.name)}",
+        f"bounds = [{_toml_list(scene.bounds[0])}, {_toml_list(scene.bounds[1])}]",
+        f"robot_radius = {_toml_float(scene.robot_radius)}",
+        f"start = {_toml_list(scene.start)}",
+    ]
+    if scene.start_yaw is not None:
+        lines.append(f"start_yaw = {_toml_float(scene.start_yaw)}")
+    if scene.start_velocity is not None:
+        lines.append(f"start_velocity = {_toml_list(scene.start_velocity)}")
+    lines += [f"goal = {_toml_list(scene.goal)}", f"goal_radius = {_toml_float(scene.goal_radius)}"]
+    lines += [f"{key} = {_toml_str(value)}" for key, value in mapscene.map_keys(scene.map).items()]
+    for ob in scene.obstacles:
+        lines.append("")
+        lines.append("[[obstacles]]")
+        for key, value in ob.to_dict().items():
+            if isinstance(value, str):
+                lines.append(f"{key} = {_toml_str(value)}")
+            elif isinstance(value, list):
+                lines.append(f"{key} = {_toml_list(value)}")
+            else:
+                lines.append(f"{key} = {_toml_float(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def write_scene(scene: Scene, path: str | os.PathLike[str]) -> None:
+    """Write the scene as TOML or JSON, chosen by the file extension.
+
+    Raises
+    ------
+    SceneError
+        If the extension is neither ``.toml`` nor ``.json``.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".toml":
+        text = scene_to_toml(scene)
+    elif suffix == ".json":
+        text = scene_to_json(scene)
+    else:
+        raise SceneError("path", str(p), _bad_suffix(p))
+    p.write_text(text, encoding="utf-8")
+
+
+def _bad_suffix(path: Path) -> str:
+    return f"unsupported extension {path.suffix!r}; expected one of {list(SUFFIXES)}"
+
+
+def _line_text(text: str, line: int) -> str:
+    lines = text.splitlines()
+    return lines[line - 1] if 1 <= line <= len(lines) else ""
+
+
+def _toml_float(value: float) -> str:
+    # repr is the shortest text that reads back to the same float, and its
+    # forms ("1.5", "1e-05", "1e+16", "-0.0") are all TOML floats.
+    return repr(float(value))
+
+
+def _toml_list(values: Sequence[float]) -> str:
+    return "[" + ", ".join(_toml_float(v) for v in values) + "]"
+
+
+def _toml_str(value: str) -> str:
+    out = ['"']
+    for ch in value:
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
