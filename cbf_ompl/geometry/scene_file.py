@@ -89,6 +89,8 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
 
     Parameters
     ----------
+    cls
+        The scene class to build (:class:`~cbf_ompl.geometry.scene.Scene` or a subclass).
     data
         The mapping of top-level keys (as read from TOML or JSON).
     source
@@ -133,7 +135,7 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
 
 
 def read_scene_file(cls: type[S], path: str | os.PathLike[str]) -> S:
-    """Read a ``.toml`` or ``.json`` scene file.
+    """Read a ``.toml`` or ``.json`` scene file into a ``cls`` (built by its ``from_dict``).
 
     Raises
     ------

@@ -101,7 +101,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
     density_probability
         Probability of sampling the estimate when one exists (``"persistent"``), default 0.5.
     mode
-        ``"persistent"`` (default) or ``"literal"``; see the module docstring.
+        ``"persistent"`` (default), ``"literal"`` or ``"paper"``; see :mod:`cbf_ompl.planning.cross_entropy_estimator`.
     validity
         Optional batched test ``(N, n) -> (N,)`` bool (e.g. free positions,
         ``lambda q: scene.is_free(q[:, :2])``); rejected draws are redrawn.
@@ -110,10 +110,10 @@ class CrossEntropySampler(ob.ValidStateSampler):
     freeze
         Whether the KL test may freeze the estimate (the paper's
         ``optDensityFlag``), default True; False keeps re-estimating every
-        ``n_v`` goal trajectories for the whole run (see the module docstring).
+        ``n_v`` goal trajectories for the whole run (see :mod:`cbf_ompl.planning.kl`).
     kl_method
         ``"monte-carlo"`` (default): :math:`D_{KL}(\hat g_{new}\|\hat g_{old})`
-        from ``kl_samples`` draws; ``"grid"``: :func:`grid_kl` on a
+        from ``kl_samples`` draws; ``"grid"``: :func:`~cbf_ompl.planning.kl.grid_kl` on a
         ``kl_grid`` x ``kl_grid`` grid over the position bounds, the
         authors' code's measure (the paper names neither).
     kl_grid
@@ -202,7 +202,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
 
     @property
     def history(self) -> list[Adaptation]:
-        """One :class:`Adaptation` per estimate, oldest first."""
+        """One :class:`~cbf_ompl.planning.cross_entropy_estimator.Adaptation` per estimate, oldest first."""
         return self.estimator.history
 
     def density(self, points: ArrayLike) -> FloatArray:
