@@ -72,9 +72,9 @@ from .density import CrossEntropyDensity, discretize_trajectory, kde_weights, wr
 from .kl import KL_METHODS, divergence
 
 __all__ = [
-    "MODES",
     "Adaptation",
     "CrossEntropyEstimator",
+    "MODES",
     "Validity",
     "elite_indices",
 ]
