@@ -52,7 +52,8 @@ STRICT_FLOOR = 1e-9
 class GradientTerms(NamedTuple):
     r"""Stacked barrier gradients at a batch of points, as ``(N, K)`` planes.
 
-    Computed once per lockstep step (:meth:`BarrierSet.gradient_terms`) and
+    Computed once per lockstep step
+    (:meth:`~cbf_ompl.geometry.barriers.barrier_set.BarrierSet.gradient_terms`) and
     shared by the HOCBF rows and the safety gate's tube bound, which both
     need :math:`\nabla h` at the same states.
     """
