@@ -1,0 +1,450 @@
+r"""The scene model: workspace bounds, elliptic obstacles, start and goal.
+
+Each obstacle occupies the paper's inflated ellipse
+:math:`\{p : (p - c)^\top E (p - c) \le 1\}` with semi-axes
+:math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`. A point is *free*
+when it is strictly outside every obstacle region and inside the bounds
+(inclusive). Freedom is decided by the barriers of :mod:`cbf_ompl.geometry.barriers`,
+so the steering gate and OMPL's validity checker run the same arithmetic.
+
+Scene files are read and written by :mod:`cbf_ompl.geometry.scene_file`
+(also as :meth:`Scene.from_file` and :meth:`Scene.write`); the built-in
+scenes in ``cbf_ompl/geometry/scenes/`` are found by name with
+:func:`cbf_ompl.geometry.builtin_scenes.load_scene`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import numbers
+import os
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..exceptions import ParameterError, SceneError
+from . import mapscene, scene_file
+from .barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .gridmap import GridMap
+from .obstacle import Obstacle, check_obstacles
+from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number, check_start, check_vector, plain
+
+__all__ = [
+    "RobotLike",
+    "Scene",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+# What a start list of each length is: the position, or one robot's full
+# state (kept for older files; start_yaw / start_velocity serve every robot).
+_START_FORMS = {2: "(x, y)", 3: "(x, y, yaw)", 4: "(x, y, vx, vy)"}
+# Rings x spokes of the goal-disc probe in check_problem: enough to find a
+# free sliver of a disc that an obstacle half covers, cheap enough to run on
+# every planning request.
+_GOAL_PROBE_RINGS = 8
+_GOAL_PROBE_SPOKES = 32
+
+
+class RobotLike(Protocol):
+    """What :meth:`Scene.validity_checker` needs from a robot model."""
+
+    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
+        """Reference-point position of an OMPL state."""
+        ...
+
+    def state_limits_ok_ompl(self, state: Any) -> bool:
+        """Whether an OMPL state respects the robot's own limits (e.g. speed)."""
+        ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A planning scene; validated on construction.
+
+    Parameters
+    ----------
+    bounds
+        ``((x_lo, x_hi), (y_lo, y_hi))`` for the robot's reference point,
+        inclusive, with ``lo < hi``.
+    obstacles
+        The obstacles, before inflation.
+    robot_radius
+        Non-negative radius added to every obstacle semi-axis.
+    start
+        The start position ``(x, y)``; or, as older files give it, a whole
+        state: ``(x, y, yaw)`` [yaw in rad] for a robot with a heading,
+        ``(x, y, vx, vy)`` for one with a velocity.
+    goal
+        Centre ``(x, y)`` of the goal disc.
+    goal_radius
+        Positive radius of the (closed) goal disc.
+    name
+        Human-readable name; files default it to their stem.
+    start_yaw
+        Optional start heading [deg] for robots with one (the unicycle);
+        others ignore it. Not with a 3-entry ``start``.
+    start_velocity
+        Optional start velocity ``(vx, vy)`` [m/s] for robots with one (the
+        double integrator); others ignore it. Not with a 4-entry ``start``.
+    map
+        An occupancy grid (:class:`~cbf_ompl.geometry.gridmap.GridMap`) whose blocked
+        cells are obstacles too: its cover's circles follow the obstacles in
+        :meth:`obstacle_barrier`, and :meth:`is_free` also requires the robot
+        disc to touch no blocked cell (see :mod:`cbf_ompl.geometry.mapscene`).
+
+    Raises
+    ------
+    SceneError
+        If any field is malformed; the message names the field and value.
+
+    Notes
+    -----
+    Barriers are built once at construction: a scene is immutable and its
+    validity checker is called millions of times.
+    """
+
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+    obstacles: tuple[Obstacle, ...]
+    robot_radius: float
+    start: tuple[float, ...]
+    goal: tuple[float, float]
+    goal_radius: float
+    name: str = ""
+    start_yaw: float | None = None
+    start_velocity: tuple[float, float] | None = None
+    map: GridMap | None = None
+    # Derived from the fields above in __post_init__; kept out of eq, hash
+    # and repr.
+    _map_free: mapscene.MapFreeSpace | None = dataclasses.field(init=False, repr=False, compare=False)
+    _obstacle_barrier: EllipseBarrier = dataclasses.field(init=False, repr=False, compare=False)
+    _bounds_barrier: HalfPlaneBarrier = dataclasses.field(init=False, repr=False, compare=False)
+    _barriers: BarrierSet = dataclasses.field(init=False, repr=False, compare=False)
+    # State dimensions for which unused start keys were reported (one INFO line each).
+    _unused_logged: set[int] = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        bounds = check_bounds(self.bounds)
+        robot_radius = check_number(self.robot_radius, "robot_radius")
+        if robot_radius < 0.0:
+            raise SceneError("robot_radius", robot_radius, "must be non-negative")
+        check_obstacles(self.obstacles, robot_radius)
+        start, start_yaw, start_velocity = check_start(self.start, self.start_yaw, self.start_velocity)
+        goal = check_vector(self.goal, "goal", (2,))
+        goal_radius = check_number(self.goal_radius, "goal_radius")
+        if goal_radius <= 0.0:
+            raise SceneError("goal_radius", goal_radius, "must be positive")
+        check_name(self.name)
+
+        set_ = object.__setattr__
+        set_(self, "bounds", bounds)
+        set_(self, "obstacles", tuple(self.obstacles))
+        set_(self, "robot_radius", robot_radius)
+        set_(self, "start", start)
+        set_(self, "start_yaw", start_yaw)
+        set_(self, "start_velocity", start_velocity)
+        set_(self, "goal", (goal[0], goal[1]))
+        set_(self, "goal_radius", goal_radius)
+        set_(self, "_unused_logged", set())
+        if self.map is not None and not isinstance(self.map, GridMap):
+            raise SceneError("map", self.map, f"expected a GridMap, got {type(self.map).__name__}")
+        map_free = None if self.map is None else mapscene.MapFreeSpace(self.map, robot_radius, self.bounds)
+        set_(self, "_map_free", map_free)
+        obstacle_barrier = self._build_obstacle_barrier()
+        bounds_barrier = HalfPlaneBarrier.from_box(self.bounds)
+        set_(self, "_obstacle_barrier", obstacle_barrier)
+        set_(self, "_bounds_barrier", bounds_barrier)
+        set_(self, "_barriers", BarrierSet([obstacle_barrier, bounds_barrier]))
+
+    def _build_obstacle_barrier(self) -> EllipseBarrier:
+        r = self.robot_radius
+        centers = np.array([ob.center for ob in self.obstacles], dtype=float).reshape(-1, 2)
+        semi = np.array([ob.semi_axes for ob in self.obstacles], dtype=float).reshape(-1, 2) + r
+        angles = np.radians(np.array([ob.angle_deg for ob in self.obstacles], dtype=float))
+        if self._map_free is not None:
+            # The cover's circles, inflated like every obstacle, after the obstacles.
+            cover = self._map_free.cover
+            centers = np.vstack([centers, cover.centers])
+            semi = np.vstack([semi, np.repeat(cover.radii[:, None] + r, 2, axis=1)])
+            angles = np.concatenate([angles, np.zeros(len(cover))])
+        return EllipseBarrier(centers, semi, angles)
+
+    # ---------------------------------------------------------------- I/O
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str | os.PathLike[str] | None = None) -> Scene:
+        """Build a scene from parsed file contents (:func:`~cbf_ompl.geometry.scene_file.scene_from_dict`)."""
+        return scene_file.scene_from_dict(cls, data, source)
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> Scene:
+        """Read a ``.toml`` or ``.json`` scene file (:func:`~cbf_ompl.geometry.scene_file.read_scene_file`)."""
+        return scene_file.read_scene_file(cls, path)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scene as file keys (:func:`~cbf_ompl.geometry.scene_file.scene_to_dict`)."""
+        return scene_file.scene_to_dict(self)
+
+    def to_json(self) -> str:
+        """The scene as JSON text; :meth:`from_file` reads it back exactly."""
+        return scene_file.scene_to_json(self)
+
+    def to_toml(self) -> str:
+        """The scene as TOML text; :meth:`from_file` reads it back exactly."""
+        return scene_file.scene_to_toml(self)
+
+    def write(self, path: str | os.PathLike[str]) -> None:
+        """Write the scene as TOML or JSON, chosen by the file extension (:func:`~cbf_ompl.geometry.scene_file.write_scene`)."""
+        scene_file.write_scene(self, path)
+
+    # ----------------------------------------------------------- barriers
+
+    def obstacle_barrier(self) -> EllipseBarrier:
+        """Barriers of the inflated obstacles, one per obstacle, in file order."""
+        return self._obstacle_barrier
+
+    def bounds_barrier(self) -> HalfPlaneBarrier:
+        """The four half-plane barriers of the bounds (x_lo, x_hi, y_lo, y_hi)."""
+        return self._bounds_barrier
+
+    def barriers(self) -> BarrierSet:
+        """Obstacle barriers followed by bounds barriers."""
+        return self._barriers
+
+    # ------------------------------------------------------------ queries
+
+    @property
+    def start_xy(self) -> tuple[float, float]:
+        """Start position ``(x, y)``."""
+        return (self.start[0], self.start[1])
+
+    def is_free(self, points: ArrayLike) -> BoolArray:
+        """Whether each point (``(N, 2)`` or ``(2,)``) is free, shape ``(N,)``.
+
+        On a map scene a free point is also clear of the grid itself (the
+        robot disc touches no blocked cell), which the barriers imply only
+        for points reachable from a clear start.
+        """
+        if self._map_free is None:
+            return self.barriers().is_safe(points)
+        # As BarrierSet.is_safe (bounds h >= 0, obstacles h > STRICT_FLOOR),
+        # with the obstacle barriers evaluated bucket by bucket.
+        bounds_h = self._bounds_barrier.compute_barrier(points)  # checks the shape
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        free = (bounds_h >= 0.0).all(axis=1)
+        free &= self._map_free.obstacles_safe(self._obstacle_barrier, pts)
+        free &= self._map_free.points_clear(pts)
+        return free
+
+    def segment_free(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
+        """Whether each whole straight segment ``p0[i] -> p1[i]`` is free, shape ``(N,)``.
+
+        Exact (closed form per barrier), not sampled. On a map scene the
+        robot disc swept along the segment must also touch no blocked cell
+        (:meth:`~cbf_ompl.geometry.gridmap.GridMap.segment_clearance`).
+        """
+        free = self.barriers().segment_is_safe(p0, p1)
+        if self._map_free is not None:
+            free &= self._map_free.segments_clear(p0, p1)
+        return free
+
+    def is_free_xy(self, x: float, y: float) -> bool:
+        """Scalar :meth:`is_free`, in plain floats; agrees with it exactly.
+
+        This is the hot path of OMPL's validity checker.
+        """
+        (x_lo, x_hi), (y_lo, y_hi) = self.bounds
+        # The bounds test comes first: it also rejects NaN, for which the
+        # ellipse minimum would stay at +inf.
+        if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+            return False
+        if self._map_free is not None:
+            return self._map_free.is_free_xy(self._obstacle_barrier, x, y)
+        return self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
+
+    def map_free_space(self) -> mapscene.MapFreeSpace | None:
+        """The map's cover, index and grid tests (``None`` without a map)."""
+        return self._map_free
+
+    def min_barrier(self, points: ArrayLike) -> FloatArray:
+        """Smallest barrier value (obstacles and bounds) at each point, shape ``(N,)``."""
+        return self.barriers().min_value(points)
+
+    def goal_contains(self, points: ArrayLike) -> BoolArray:
+        """Whether each point lies in the closed goal disc, shape ``(N,)``."""
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim == 1:
+            pts = pts[None, :]
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ValueError(f"points must have shape (N, 2), got {pts.shape}")
+        dx = pts[:, 0] - self.goal[0]
+        dy = pts[:, 1] - self.goal[1]
+        return dx * dx + dy * dy <= self.goal_radius * self.goal_radius
+
+    def start_state(self, state_dim: int) -> FloatArray:
+        """The start as a state of ``state_dim`` entries.
+
+        The layout is the robot's: ``(x, y)`` for 2 entries, ``(x, y, yaw)``
+        [rad] for 3, ``(x, y, vx, vy)`` for 4 (further entries are 0). The
+        yaw comes from a 3-entry ``start`` or from ``start_yaw`` [deg,
+        wrapped to ``[-pi, pi)``], the velocity from a 4-entry ``start`` or
+        from ``start_velocity``; missing ones are 0. A key the layout has no
+        place for is ignored, with one INFO log line per scene and layout.
+
+        Raises
+        ------
+        SceneError
+            On field ``"start"`` if ``start`` is another robot's whole state
+            (3 entries for a state without a yaw, 4 for one without a velocity).
+        ParameterError
+            If ``state_dim`` is not an integer of at least 2.
+        """
+        if isinstance(state_dim, bool) or not isinstance(state_dim, numbers.Integral) or state_dim < 2:
+            raise ParameterError("state_dim", state_dim, "expected an integer >= 2")
+        n = int(state_dim)
+        form = _START_FORMS.get(n, f"{n} components")
+        if len(self.start) > 2 and (n == 2 or (n == 3) != (len(self.start) == 3)):
+            given = _START_FORMS[len(self.start)]
+            reason = (
+                f"has {len(self.start)} entries {given} but the robot's state is {form}; give the position"
+                " as start = [x, y] and the rest as start_yaw [deg] / start_velocity [m/s], which every robot accepts"
+            )
+            raise SceneError("start", list(self.start), reason)
+        out = np.zeros(n)
+        out[: len(self.start)] = self.start
+        unused: list[str] = []
+        if self.start_yaw is not None:
+            if n == 3:
+                out[2] = math.remainder(math.radians(self.start_yaw), 2.0 * math.pi)
+                if out[2] >= math.pi:  # remainder gives [-pi, pi]; SE(2) yaw is [-pi, pi)
+                    out[2] -= 2.0 * math.pi
+            else:
+                unused.append("start_yaw")
+        if self.start_velocity is not None:
+            if n >= 4:
+                out[2:4] = self.start_velocity
+            else:
+                unused.append("start_velocity")
+        if unused and n not in self._unused_logged:
+            self._unused_logged.add(n)
+            keys = " and ".join(unused)
+            logger.info("scene %r: %s not used by a robot with state %s; ignored", self.name, keys, form)
+        return out
+
+    def with_start_goal(self, start: ArrayLike | None = None, goal: ArrayLike | None = None) -> Scene:
+        """A copy with another start and/or goal centre (the command line's ``--start``/``--goal``).
+
+        A ``start`` of 2 entries keeps this scene's ``start_yaw`` and
+        ``start_velocity``; one of 3 entries (with its yaw in rad) replaces
+        ``start_yaw``, one of 4 replaces ``start_velocity``.
+
+        Raises
+        ------
+        SceneError
+            On field ``"start"`` or ``"goal"`` for a malformed value, as for a file.
+        """
+        changes: dict[str, Any] = {}
+        if start is not None:
+            values = check_vector(start, "start", START_LENGTHS)
+            changes["start"] = values
+            if len(values) == 3:
+                changes["start_yaw"] = None
+            if len(values) == 4:
+                changes["start_velocity"] = None
+        if goal is not None:
+            changes["goal"] = check_vector(goal, "goal", (2,))
+        return dataclasses.replace(self, **changes)
+
+    def _blocking_obstacle(self, point: tuple[float, float]) -> int | None:
+        h = self._obstacle_barrier.compute_barrier(np.asarray(point, dtype=float))
+        inside = np.flatnonzero(h[0] <= 0.0)
+        return int(inside[0]) if inside.size else None
+
+    def _in_bounds(self, point: tuple[float, float]) -> bool:
+        return bool(self._bounds_barrier.compute_barrier(np.asarray(point, dtype=float)).min() >= 0.0)
+
+    def _goal_probe(self) -> FloatArray:
+        rings = np.linspace(0.0, self.goal_radius, _GOAL_PROBE_RINGS + 1)[1:]
+        spokes = np.linspace(0.0, 2.0 * np.pi, _GOAL_PROBE_SPOKES, endpoint=False)
+        r_grid, t_grid = np.meshgrid(rings, spokes, indexing="ij")
+        r, t = r_grid.ravel(), t_grid.ravel()
+        ring_pts = np.stack([self.goal[0] + r * np.cos(t), self.goal[1] + r * np.sin(t)], -1)
+        pts = np.vstack([np.asarray(self.goal, dtype=float)[None, :], ring_pts])
+        # Rounding can push the outer ring a hair outside the closed disc.
+        return pts[self.goal_contains(pts)]
+
+    def check_problem(self, state_dim: int) -> None:
+        """Check that the scene poses a well-formed problem for a robot.
+
+        Parameters
+        ----------
+        state_dim
+            Dimension of the robot's state (start is padded to it).
+
+        Raises
+        ------
+        SceneError
+            On field ``"start"`` if the start is another robot's whole
+            state (see :meth:`start_state`), lies outside the bounds or
+            inside an obstacle; on field ``"goal"`` if
+            the goal lies outside the bounds, its disc has no free point, or
+            its centre lies inside an obstacle.
+        """
+        self.start_state(state_dim)
+        start = self.start_xy
+        if not self._in_bounds(start):
+            reason = f"position {list(start)} is outside the bounds {plain(self.bounds)}"
+            raise SceneError("start", list(self.start), reason)
+        if self._map_free is not None:
+            self._map_free.check_point("start", list(self.start), start, len(self.obstacles), self._obstacle_barrier)
+        k = self._blocking_obstacle(start)
+        if k is not None:
+            reason = f"position {list(start)} is inside obstacles[{k}] ({self.obstacles[k].kind})"
+            raise SceneError("start", list(self.start), reason)
+        goal = self.goal
+        if not self._in_bounds(goal):
+            raise SceneError("goal", list(goal), f"is outside the bounds {plain(self.bounds)}")
+        # Checked before the centre so that a fully covered disc gets the
+        # more telling message.
+        if not self.is_free(self._goal_probe()).any():
+            reason = f"the goal disc of radius {self.goal_radius} has no free point"
+            raise SceneError("goal", list(goal), reason)
+        if self._map_free is not None:
+            self._map_free.check_point("goal", list(goal), goal, len(self.obstacles), self._obstacle_barrier)
+        k = self._blocking_obstacle(goal)
+        if k is not None:
+            raise SceneError("goal", list(goal), f"is inside obstacles[{k}] ({self.obstacles[k].kind})")
+
+    def validity_checker(self, robot: RobotLike) -> Callable[[Any], bool]:
+        """An OMPL state validity function for ``robot`` in this scene.
+
+        Parameters
+        ----------
+        robot
+            Provides ``xy_from_ompl(state)`` and ``state_limits_ok_ompl(state)``.
+
+        Returns
+        -------
+        Callable
+            ``state -> bool``: the robot's own limits hold and its reference
+            point is free. Pass it to ``SpaceInformation.setStateValidityChecker``.
+        """
+        # Bound methods are looked up once here, not on every call.
+        xy_from_ompl = robot.xy_from_ompl
+        limits_ok = robot.state_limits_ok_ompl
+        is_free_xy = self.is_free_xy
+
+        def is_valid(state: Any) -> bool:
+            if not limits_ok(state):
+                return False
+            x, y = xy_from_ompl(state)
+            return is_free_xy(x, y)
+
+        return is_valid
