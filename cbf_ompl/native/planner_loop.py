@@ -27,7 +27,7 @@ import numpy as np
 
 from ..growth import GrowthConfig, Slice, sample_box
 from ..robots import Robot
-from ..scene import Scene
+from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering
 from ..tree import SearchTree
 from . import _core
