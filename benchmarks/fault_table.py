@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cbf_ompl._fault_injection import group_members, worker_pids
+from cbf_ompl.app._fault_injection import group_members, worker_pids
 
 
 def _db_runs(db: Path) -> int | None:

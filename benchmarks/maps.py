@@ -77,7 +77,7 @@ def cmd_cover(args: argparse.Namespace) -> dict:
 
 def cmd_plan(args: argparse.Namespace) -> dict:
     from cbf_ompl import load_scene, make_robot
-    from cbf_ompl.plan import plan_once
+    from cbf_ompl.app.plan import plan_once
 
     scene = load_scene("office")
     robot = make_robot("unicycle")
@@ -106,7 +106,7 @@ def cmd_plan(args: argparse.Namespace) -> dict:
 
 def cmd_soak(args: argparse.Namespace) -> dict:
     from cbf_ompl import load_scene, make_robot
-    from cbf_ompl.plan import plan_once
+    from cbf_ompl.app.plan import plan_once
 
     combos = [("maze", "single-integrator", "cbf-rrtstar"), ("maze", "unicycle", "adaptive-cbf-rrtstar"),
               ("office", "unicycle", "cbf-rrt"), ("maze", "unicycle", "rrtstar"), ("office", "single-integrator", "rrt"),

@@ -2,7 +2,7 @@ r"""Reproduce the simulation section (§VI) of the CBF-RRT* paper, twice: paper 
 
 Both configurations run on the ``paper`` scene with the unicycle, ``--runs``
 (default 20) runs of ``--time`` seconds per planner, through
-``ompl.tools.Benchmark`` (:func:`cbf_ompl.benchmark.run_benchmark`):
+``ompl.tools.Benchmark`` (:func:`cbf_ompl.app.benchmark.run_benchmark`):
 
 ``paper``
     ``rrtstar``, ``cbf-rrt-paper``, ``cbf-rrtstar-paper``,
@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from cbf_ompl.benchmark import run_benchmark
+from cbf_ompl.app.benchmark import run_benchmark
 
 log = logging.getLogger("cbf_ompl.benchmarks.paper_simulation")
 
@@ -164,7 +164,7 @@ def _fmt(v: Any, digits: int = 3) -> str:
 
 
 def _label_of(config: str, role: str) -> str:
-    from cbf_ompl.planners import get_spec
+    from cbf_ompl.app.planners import get_spec
 
     return get_spec(CONFIGS[config][role]).label
 
@@ -294,7 +294,7 @@ def table_markdown(summary: dict[str, dict[str, Any]], config: str) -> str:
 
 def fig3a(work: Path, out: Path, config: str) -> Path | None:
     """Every planner's best path on one plot (the paper's Fig. 3a)."""
-    from cbf_ompl.plotting import draw_scene, new_figure
+    from cbf_ompl.app.plotting import draw_scene, new_figure
     from cbf_ompl.scene import Scene
 
     extras = json.loads((work / "extras.json").read_text(encoding="utf-8"))
@@ -325,7 +325,7 @@ def fig3a(work: Path, out: Path, config: str) -> Path | None:
 def _exact_attempt(scene: Any, config: str) -> np.ndarray:
     """The exact planner's (deterministic) attempt on ``scene``, solved or not."""
     import cbf_ompl
-    from cbf_ompl.planners import build
+    from cbf_ompl.app.planners import build
 
     setup, planner = build(CONFIGS[config]["exact CLF-CBF-QP"], scene, cbf_ompl.make_robot("unicycle"), seed=1)
     setup.solve(10.0)

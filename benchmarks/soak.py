@@ -4,7 +4,7 @@ Runs our planners (``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``,
 their ``-shortcut`` variants and ``cbf-rrtstar-control``) on every built-in scene and every robot the scene
 accepts, with random seeds and random short time budgets, in one or two
 worker processes. Every returned path (exact or approximate) is checked by
-the independent verifier :func:`cbf_ompl.verify.verify_path`.
+the independent verifier :func:`cbf_ompl.app.verify.verify_path`.
 
 Reported (and written as JSON to ``--out``):
 
@@ -125,7 +125,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_NONE)
-    from cbf_ompl.plan import plan_once
+    from cbf_ompl.app.plan import plan_once
     from cbf_ompl.robots import make_robot
     from cbf_ompl.scene import load_scene
 

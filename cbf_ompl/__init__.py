@@ -13,8 +13,9 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+from .app.user_benchmark import instrument_benchmark
+from .app.verify import VerifyReport, verify_path
 from .barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from .bench_instrument import instrument_benchmark
 from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .planner import CBFRRTstar, GoalTrajectory
@@ -24,7 +25,6 @@ from .sampler import CrossEntropyDensity, CrossEntropySampler
 from .scene import Obstacle, Scene, builtin_scene_names, load_scene
 from .setups import make_control_setup, make_geometric_setup
 from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
-from .verify import VerifyReport, verify_path
 
 try:
     __version__ = version("cbf-ompl")

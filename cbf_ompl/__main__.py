@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from cbf_ompl.cli import main
+from cbf_ompl.app.cli import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -197,7 +197,7 @@ def _check_stock(field: str, value: Any, spec: StockParam) -> Any:
 
 
 def _known_params(spec: Any, planner_cls: type | None) -> dict[str, Any]:
-    """Parameter name -> its spec, for a registry :class:`~cbf_ompl.planners.PlannerSpec`."""
+    """Parameter name -> its spec, for a registry :class:`~cbf_ompl.app.planners.PlannerSpec`."""
     if spec.ours:
         from .planner import CBFRRTstar
 
@@ -220,7 +220,7 @@ def resolve_planner_params(
     Parameters
     ----------
     planners
-        Registry names (:func:`cbf_ompl.planners.planner_names`).
+        Registry names (:func:`cbf_ompl.app.planners.planner_names`).
     assignments
         ``NAME`` or ``PLANNER.NAME`` -> value (text, as from
         :func:`parse_assignments`, or already typed).
@@ -239,9 +239,9 @@ def resolve_planner_params(
         For a name no planner of the run has, a ``PLANNER.`` prefix that is
         not one of ``planners``, or a value of the wrong type or range (for
         our planners the range is checked when the planner is built, see
-        :func:`cbf_ompl.planners.check_planner_params`).
+        :func:`cbf_ompl.app.planners.check_planner_params`).
     """
-    from .planners import get_spec, stock_class
+    from .app.planners import get_spec, stock_class
 
     specs = {name: get_spec(name) for name in planners}
     known = {name: _known_params(s, stock_class(s)) for name, s in specs.items()}

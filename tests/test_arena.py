@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from cbf_ompl import benchmark
+from cbf_ompl.app import benchmark
 
 pytest.importorskip("plannerarena.database", reason="plannerarena is not installed")
 

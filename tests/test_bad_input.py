@@ -6,7 +6,7 @@ Three groups, each one parametrised test:
   subclass whose message names the offending field and value;
 * **status**: where OMPL expects a status (a planner's ``solve``), the
   answer is ``INVALID_START`` / ``INVALID_GOAL``;
-* **CLI**: ``cbf_ompl.cli.main`` returns a non-zero exit code and prints one
+* **CLI**: ``cbf_ompl.app.cli.main`` returns a non-zero exit code and prints one
   ``cbf-ompl ...: error: ...`` line naming the field, never a traceback.
 
 Plus one unsolvable problem (goal enclosed by obstacles), which must end at
@@ -27,17 +27,17 @@ import numpy as np
 import pytest
 from ompl import base as ob
 
-from cbf_ompl import cli
+from cbf_ompl.app import cli
 from cbf_ompl.exceptions import BackendError, CbfOmplError, ParameterError, SceneError
-from cbf_ompl.plan import plan_once
+from cbf_ompl.app.plan import plan_once
 from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.planners import build
-from cbf_ompl.plotting import plot_benchmark
+from cbf_ompl.app.planners import build
+from cbf_ompl.app.plotting import plot_benchmark
 from cbf_ompl.qp import get_backend
 from cbf_ompl.robots import make_robot
 from cbf_ompl.scene import Scene, load_scene
 from cbf_ompl.setups import make_geometric_setup
-from cbf_ompl.verify import verify_path
+from cbf_ompl.app.verify import verify_path
 
 # A valid scene as a dict; each case breaks one field.
 GOOD: dict[str, Any] = {
@@ -308,7 +308,7 @@ API_CASES: list[Case] = [
     ),
     Case(
         "bench-zero-runs",
-        lambda t: __import__("cbf_ompl.benchmark", fromlist=["run_benchmark"]).run_benchmark(
+        lambda t: __import__("cbf_ompl.app.benchmark", fromlist=["run_benchmark"]).run_benchmark(
             ["empty"], "unicycle", ["rrt"], 0, 0.1, t / "out", plots=False, progress_bar=False
         ),
         ParameterError,
@@ -317,7 +317,7 @@ API_CASES: list[Case] = [
     # --- outputs, databases, verifier ---------------------------------------------------
     Case(
         "bench-unwritable-output-folder",
-        lambda t: __import__("cbf_ompl.benchmark", fromlist=["run_benchmark"]).run_benchmark(
+        lambda t: __import__("cbf_ompl.app.benchmark", fromlist=["run_benchmark"]).run_benchmark(
             ["empty"], "unicycle", ["rrt"], 1, 0.1, _write(t, "x", "a-file") / "out", plots=False, progress_bar=False
         ),
         ParameterError,

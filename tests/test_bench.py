@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cbf_ompl import cli
+from cbf_ompl.app import cli
 
 PLANNERS = "rrtstar,cbf-rrtstar,control-rrt,cbf-rrtstar-control"
 OUR_COLUMNS = {
@@ -187,7 +187,7 @@ def test_plot_bad_database(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
 
 def test_run_seeds_are_paired_and_distinct(tmp_path: Path) -> None:
     """Run j of a scene and kind has one seed for every planner; different runs and groups differ."""
-    from cbf_ompl.benchmark import make_tasks
+    from cbf_ompl.app.benchmark import make_tasks
 
     tasks = make_tasks(["paper", "empty"], "unicycle", ["cbf-rrt", "rrt", "cbf-rrtstar-control"], 5, 1.0, 7, tmp_path)
     assert len(tasks) == 2 * 3 * 5
@@ -204,7 +204,7 @@ def test_tasks_carry_each_planners_params_and_the_robots_and_pickle(tmp_path: Pa
     """Every task has its own planner's parameters (max_iterations for ours only) and the robot's, picklable."""
     import pickle
 
-    from cbf_ompl.benchmark import _planner_params, make_tasks
+    from cbf_ompl.app.benchmark import _planner_params, make_tasks
 
     per_planner = _planner_params(["rrtstar", "cbf-rrtstar"], {"rrtstar": {"range": 1.2}, "cbf-rrtstar": {}}, 30)
     assert per_planner == {"rrtstar": {"range": 1.2}, "cbf-rrtstar": {"max_iterations": 30}}
@@ -222,7 +222,7 @@ def test_iteration_limited_runs_repeat_bit_for_bit_across_jobs(tmp_path: Path) -
     """With --iterations our planners' runs are identical for --jobs 1 and --jobs 2."""
     import sqlite3
 
-    from cbf_ompl.benchmark import run_benchmark
+    from cbf_ompl.app.benchmark import run_benchmark
 
     def results(jobs: int) -> list[tuple[int, float]]:
         out = tmp_path / f"jobs{jobs}"

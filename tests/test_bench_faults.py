@@ -11,7 +11,7 @@ its own process, a lost Dask worker) and checks:
 * the last line on stderr names what happened and where the database is.
 
 The fault-injection planner ``crash-test`` exists only with
-``CBF_OMPL_TEST_PLANNERS=1`` (see ``cbf_ompl/_fault_injection.py``).
+``CBF_OMPL_TEST_PLANNERS=1`` (see ``cbf_ompl/app/_fault_injection.py``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from cbf_ompl._fault_injection import group_members, worker_pids
+from cbf_ompl.app._fault_injection import group_members, worker_pids
 
 # Bounded waits (polling), never wall-clock assertions.
 _WAIT = 180.0
@@ -225,7 +225,7 @@ def test_segfaulting_planner_costs_one_run(tmp_path: Path, spawn: list[subproces
 
 def test_crash_test_planner_is_hidden_from_users() -> None:
     env = {k: v for k, v in os.environ.items() if k != "CBF_OMPL_TEST_PLANNERS"}
-    code = "from cbf_ompl.planners import planner_names; print(','.join(planner_names()))"
+    code = "from cbf_ompl.app.planners import planner_names; print(','.join(planner_names()))"
     names = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert names.returncode == 0 and "crash-test" not in names.stdout and "rrt" in names.stdout
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from cbf_ompl import cli
+from cbf_ompl.app import cli
 from cbf_ompl._logging import LOGGER_NAME, configure_logging, python_log_level
 from cbf_ompl.exceptions import CbfOmplError, SceneError
 
@@ -132,7 +132,7 @@ def test_library_error_in_subprocess_has_no_traceback(tmp_path: Path) -> None:
     # child's stderr must be exactly the one error line.
     code = (
         "import sys, dataclasses\n"
-        "from cbf_ompl import cli\n"
+        "from cbf_ompl.app import cli\n"
         "from cbf_ompl.exceptions import ParameterError\n"
         "def run(args):\n"
         "    raise ParameterError('v_max', -1.0, 'must be positive')\n"
@@ -196,12 +196,12 @@ def test_scenes_output_format(monkeypatch: pytest.MonkeyPatch, capsys: pytest.Ca
 
 
 def _fake_demo(run_demo: Any) -> Any:
-    """A stand-in for cbf_ompl.demo: the real constants, a fake run_demo."""
+    """A stand-in for cbf_ompl.app.demo: the real constants, a fake run_demo."""
     import types
 
-    from cbf_ompl import demo
+    from cbf_ompl.app import demo
 
-    fake = types.ModuleType("cbf_ompl.demo")
+    fake = types.ModuleType("cbf_ompl.app.demo")
     fake.run_demo = run_demo  # type: ignore[attr-defined]
     for name in ("DEMO_PLANNERS", "DEMO_ROBOT", "DEMO_SCENE"):
         setattr(fake, name, getattr(demo, name))
@@ -225,7 +225,7 @@ def test_demo_bad_settings_fail_before_planning(
     def run_demo(*args: Any, **kwargs: Any) -> dict[str, Any]:
         raise AssertionError("planned despite a bad setting")
 
-    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", _fake_demo(run_demo))
+    monkeypatch.setitem(sys.modules, "cbf_ompl.app.demo", _fake_demo(run_demo))
     monkeypatch.chdir(tmp_path)
     assert cli.main(["demo", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -241,7 +241,7 @@ def test_demo_passes_options_and_prints_summary(
         calls.append({"out": out, "time_limit": time_limit, "seed": seed, **settings})
         return {"scene": "fake", "solved": True, "cost": 12.3456789, "goal": [15.0, 11.0], "timing": {"plan_s": 0.5}}
 
-    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", _fake_demo(run_demo))
+    monkeypatch.setitem(sys.modules, "cbf_ompl.app.demo", _fake_demo(run_demo))
 
     out = tmp_path / "pic.png"
     argv = ["demo", "--out", str(out), "--time", "0.5", "--seed", "7", "--param", "range=1.25", "--param",
@@ -270,7 +270,7 @@ def test_demo_defaults(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFi
         seen.update(out=out, time_limit=time_limit, seed=seed, **settings)
         return {}
 
-    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", _fake_demo(run_demo))
+    monkeypatch.setitem(sys.modules, "cbf_ompl.app.demo", _fake_demo(run_demo))
     assert cli.main(["demo"]) == 0
     assert seen == {
         "out": Path("demo.png"), "time_limit": 5.0, "seed": 1,
@@ -281,7 +281,7 @@ def test_demo_defaults(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFi
 def test_demo_missing_module_is_one_line_error(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setitem(sys.modules, "cbf_ompl.demo", None)  # makes the import fail
+    monkeypatch.setitem(sys.modules, "cbf_ompl.app.demo", None)  # makes the import fail
     assert cli.main(["demo"]) == 2
     assert capsys.readouterr().err.splitlines() == [
         "cbf-ompl: error: the demo is not available in this version of cbf-ompl"

@@ -56,7 +56,7 @@ def _rows(db: Path, sql: str) -> list[tuple]:
 def test_user_benchmark_log_carries_our_columns_progress_and_settings(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    with caplog.at_level(logging.INFO, logger="cbf_ompl.bench_instrument"):
+    with caplog.at_level(logging.INFO, logger="cbf_ompl.app.user_benchmark"):
         db, _ = _user_benchmark(tmp_path)
     assert any("dynamics-aware shortcuts for our planners" in r.getMessage() for r in caplog.records)
     ours = _rows(

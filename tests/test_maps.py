@@ -268,7 +268,7 @@ def test_verify_path_reads_the_grid(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("planner", "robot"), [("rrtstar", "unicycle"), ("cbf-rrtstar", "single-integrator"),
                                                 ("cbf-control-rrt", "unicycle")])
 def test_planning_on_a_map_is_safe_by_the_grid(planner: str, robot: str) -> None:
-    from cbf_ompl.plan import plan_once
+    from cbf_ompl.app.plan import plan_once
 
     scene = load_scene("maze")
     res = plan_once(scene, make_robot(robot), planner, 1.5, seed=3, with_tree=False)

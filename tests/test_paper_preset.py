@@ -11,12 +11,12 @@ import pytest
 from ompl import tools as ot
 
 import cbf_ompl
-from cbf_ompl import cli
-from cbf_ompl.benchmark import run_benchmark
+from cbf_ompl.app import cli
+from cbf_ompl.app.benchmark import run_benchmark
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.exact_planner import ExactCLFCBFQP
 from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.planners import build, get_spec
+from cbf_ompl.app.planners import build, get_spec
 from cbf_ompl.presets import PAPER_DEVIATIONS, PRESETS, paper_clf_robot
 from cbf_ompl.sampler import CrossEntropyDensity, CrossEntropyEstimator, grid_kl
 from cbf_ompl.setups import make_geometric_setup, seed_ompl
@@ -220,7 +220,7 @@ def test_exact_planner_reaches_the_goal_in_empty() -> None:
     assert scene.goal_contains(states[-1:, :2]).all() and not scene.goal_contains(states[:-1, :2]).any()
     st = p.statistics()
     assert st["first_solution_vertices"] == 2 and math.isfinite(st["best_cost"]) and st["qp_solves"] >= 0
-    report = cbf_ompl.verify.verify_path(states, scene, p.robot)
+    report = cbf_ompl.app.verify.verify_path(states, scene, p.robot)
     assert report.unsafe_states == 0 and report.unsafe_segments == 0
 
 

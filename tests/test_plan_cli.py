@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cbf_ompl import cli
+from cbf_ompl.app import cli
 from cbf_ompl.exceptions import ParameterError
-from cbf_ompl.planners import PLANNERS, get_spec, planner_names
+from cbf_ompl.app.planners import PLANNERS, get_spec, planner_names
 from cbf_ompl.scene import Obstacle, Scene, load_scene
-from cbf_ompl.verify import verify_path
+from cbf_ompl.app.verify import verify_path
 
 EXPECTED_NAMES = [
     "rrt",
@@ -221,7 +221,7 @@ def test_verify_path_agrees_with_scene_on_random_points() -> None:
 
 
 def test_demo_compares_adaptive_cbf_rrtstar_with_rrtstar(tmp_path: Path) -> None:
-    from cbf_ompl.demo import run_demo
+    from cbf_ompl.app.demo import run_demo
 
     out = tmp_path / "fig" / "demo.png"
     summary = run_demo(out, time_limit=1.0, seed=2)
@@ -239,7 +239,7 @@ def test_demo_compares_adaptive_cbf_rrtstar_with_rrtstar(tmp_path: Path) -> None
 def test_registry_adaptive_planner_uses_its_own_sampler_parameters() -> None:
     # The registry must not install a sampler with other defaults than the planner's.
     from cbf_ompl import load_scene, make_robot
-    from cbf_ompl.planners import build
+    from cbf_ompl.app.planners import build
 
     ss, planner = build("adaptive-cbf-rrtstar", load_scene("paper"), make_robot("unicycle"))
     ss.setup()

@@ -13,7 +13,7 @@ from ompl import geometric as og
 from ompl import tools as ot
 from ompl import util as ou
 
-from cbf_ompl import cli
+from cbf_ompl.app import cli
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.planner_params import (
     STOCK_PARAMS,
@@ -24,7 +24,7 @@ from cbf_ompl.planner_params import (
     resolve_planner_params,
     stock_param_table,
 )
-from cbf_ompl.planners import PLANNERS, check_planner_params, stock_class
+from cbf_ompl.app.planners import PLANNERS, check_planner_params, stock_class
 from cbf_ompl.robots import make_robot
 from cbf_ompl.scene import load_scene
 from cbf_ompl.setups import make_control_setup, make_geometric_setup
@@ -135,8 +135,8 @@ def _no_planning(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("planning started despite a bad argument")
 
-    monkeypatch.setattr("cbf_ompl.plan.plan_once", refuse)
-    monkeypatch.setattr("cbf_ompl.benchmark.run_benchmark", refuse)
+    monkeypatch.setattr("cbf_ompl.app.plan.plan_once", refuse)
+    monkeypatch.setattr("cbf_ompl.app.benchmark.run_benchmark", refuse)
 
 
 _PLAN = ["plan", "paper", "--robot", "unicycle", "--planner", "cbf-rrtstar", "--time", "0.2"]

@@ -4,7 +4,7 @@
   logged CRASH status, and an ``ompl.tools.Benchmark`` goes on with its next
   runs.
 * The planner stops steering once its termination condition fires.
-* :func:`cbf_ompl.verify.verify_path` catches unsafe states, segments and
+* :func:`cbf_ompl.app.verify.verify_path` catches unsafe states, segments and
   out-of-bounds inputs of control paths.
 * The same seed gives bit-identical paths and tree sizes; the ``plan`` JSON
   record carries the seed and the package versions.
@@ -24,14 +24,14 @@ from ompl import control as oc
 from ompl import tools as ot
 from ompl import util as ou
 
-from cbf_ompl import cli
-from cbf_ompl.plan import PACKAGES, plan_once
+from cbf_ompl.app import cli
+from cbf_ompl.app.plan import PACKAGES, plan_once
 from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.planners import build
+from cbf_ompl.app.planners import build
 from cbf_ompl.robots import SingleIntegrator, make_robot
 from cbf_ompl.scene import load_scene
 from cbf_ompl.setups import make_control_setup, make_geometric_setup, seed_ompl
-from cbf_ompl.verify import verify_path
+from cbf_ompl.app.verify import verify_path
 
 
 class FaultyRobot(SingleIntegrator):
@@ -261,7 +261,7 @@ def test_plan_json_records_seed_and_versions(tmp_path: Path, capsys: Any) -> Non
 def test_bench_records_seed_and_versions_and_keeps_run_logs(tmp_path: Path) -> None:
     import sqlite3
 
-    from cbf_ompl import benchmark
+    from cbf_ompl.app import bench_database, benchmark
 
     runs = 3
     summary = benchmark.run_benchmark(
@@ -296,7 +296,7 @@ def test_bench_records_seed_and_versions_and_keeps_run_logs(tmp_path: Path) -> N
     assert seeds == [3, 4, 5]  # run j of the group seeded 3 has seed 3 + j
     # The database can be rebuilt from the logs alone (what an interrupted run leaves).
     (tmp_path / "benchmark.db").unlink()
-    db = benchmark.merge_existing_logs(tmp_path)
+    db = bench_database.merge_existing_logs(tmp_path)
     assert db is not None
     con = sqlite3.connect(db)
     try:
@@ -310,9 +310,10 @@ def test_crash_log_is_read_as_a_crashed_run(tmp_path: Path) -> None:
     import signal
     import sqlite3
 
-    from cbf_ompl.bench_workers import Crash
-    from cbf_ompl.benchmark import make_tasks, merge_logs, write_crash_log
-    from cbf_ompl.plan import package_versions
+    from cbf_ompl.app.bench_database import merge_logs, write_crash_log
+    from cbf_ompl.app.bench_workers import Crash
+    from cbf_ompl.app.benchmark import make_tasks
+    from cbf_ompl.app.plan import package_versions
 
     tasks = make_tasks(["empty"], "single-integrator", ["rrt", "control-rrt"], 2, 0.5, 5, tmp_path)
     versions = package_versions()

@@ -111,7 +111,7 @@ def test_bugtrap_start_is_trapped() -> None:
 
 @pytest.mark.parametrize(("name", "robot"), [("bugtrap", "single-integrator"), ("double_integrator", "double-integrator")])
 def test_stock_planner_solves_scene(name: str, robot: str) -> None:
-    from cbf_ompl.plan import plan_once
+    from cbf_ompl.app.plan import plan_once
 
     rec = plan_once(load_scene(name), make_robot(robot), "rrt", 2.0, seed=1, with_tree=False).record
     assert rec["solved"], rec["status"]

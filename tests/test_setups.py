@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.setups and cbf_ompl.demo: OMPL setups that solve, stay safe and benchmark."""
+"""Tests of cbf_ompl.setups and cbf_ompl.app.demo: OMPL setups that solve, stay safe and benchmark."""
 
 from __future__ import annotations
 

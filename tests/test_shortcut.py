@@ -2,7 +2,7 @@
 
 The walk is checked on random vertex chains in obstacle scenes: every
 proposed edge starts at its new parent and ends exactly at its vertex, is
-safe by an independent check (:func:`cbf_ompl.verify.verify_path`), and
+safe by an independent check (:func:`cbf_ompl.app.verify.verify_path`), and
 lowers the vertex's cost by its arc length. Failed pairs are not retried.
 """
 
@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from cbf_ompl import load_scene, make_robot
 from cbf_ompl.shortcut import PathShortcutter
 from cbf_ompl.steering import ExactSteering
-from cbf_ompl.verify import verify_path
+from cbf_ompl.app.verify import verify_path
 
 
 def _chain(scene_name: str, robot_name: str, seed: int, length: int) -> tuple[np.ndarray, np.ndarray, object, object]:

@@ -14,7 +14,7 @@ import pytest
 from ompl import geometric as og
 
 import cbf_ompl
-from cbf_ompl.metrics import ellipse_distance, path_metrics, resample_polyline
+from cbf_ompl.app.metrics import ellipse_distance, path_metrics, resample_polyline
 from cbf_ompl.setups import seed_ompl
 from cbf_ompl.simplify import planner_path, simplify_planner_path
 
@@ -145,8 +145,8 @@ def test_clearance_is_the_distance_of_the_robot_disc() -> None:
 
 
 def test_plan_record_and_summary_carry_the_metrics(capsys: pytest.CaptureFixture[str]) -> None:
-    from cbf_ompl import cli
-    from cbf_ompl.plan import plan_once
+    from cbf_ompl.app import cli
+    from cbf_ompl.app.plan import plan_once
 
     scene = cbf_ompl.load_scene("paper")
     rec = plan_once(scene, cbf_ompl.make_robot("single-integrator"), "rrt", 2.0, seed=2, with_tree=False).record

@@ -38,7 +38,7 @@ from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
 from cbf_ompl.scene import Obstacle, Scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
-from cbf_ompl.verify import verify_path
+from cbf_ompl.app.verify import verify_path
 
 FloatArray = NDArray[np.float64]
 

@@ -1,6 +1,6 @@
 """A test-only planner that kills its own process: a stand-in for a planner that segfaults.
 
-Registered as ``crash-test`` in :mod:`cbf_ompl.planners` only when the
+Registered as ``crash-test`` in :mod:`cbf_ompl.app.planners` only when the
 environment variable ``CBF_OMPL_TEST_PLANNERS`` is ``1`` (users never see
 it). It is CBF-RRT (:class:`~cbf_ompl.planner.CBFRRTstar` without rewiring),
 except that the chosen runs kill their process with a signal at the start
@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .planner import CBFRRTstar
+from ..planner import CBFRRTstar
 
 __all__ = [
     "CRASH_ENV",

@@ -13,18 +13,18 @@ are references), before the log is saved:
   solves, a progress series (time, best cost, iterations, vertices) and the
   planner's settings;
 - for every planner: the independent check of
-  :func:`~cbf_ompl.verify.verify_path` (``unsafe states``, ``unsafe
+  :func:`~cbf_ompl.app.verify.verify_path` (``unsafe states``, ``unsafe
   segments``, ``unsafe inputs`` for control paths), ``min barrier``, and the
-  comparable path metrics of :mod:`cbf_ompl.metrics` (``solution
+  comparable path metrics of :mod:`cbf_ompl.app.metrics` (``solution
   smoothness`` and ``solution clearance`` replace OMPL's values; ``solution
   total turning``, ``solution max curvature`` are added);
 - stock planners also get ``first solution time`` (from their best-cost
   series, or the run time of a solved non-optimizing run).
 
-``cbf-ompl bench`` (:func:`cbf_ompl.bench_runs.run_one`) drives a recorder
-with its own hooks. :func:`instrument_benchmark` does the same for a
-user's Benchmark in one call; it also takes over OMPL's path simplification
-(see there).
+``cbf-ompl bench`` (:func:`cbf_ompl.app.bench_runs.run_one`) drives a recorder
+with its own hooks. :func:`~cbf_ompl.app.user_benchmark.instrument_benchmark`
+does the same for a user's Benchmark in one call; it also takes over OMPL's
+path simplification (see there).
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,7 +43,7 @@ __all__ = [
     "OUR_PROPERTIES",
     "STOCK_PROPERTIES",
     "RunRecorder",
-    "instrument_benchmark",
+    "is_ours",
     "planner_settings",
     "stock_first_solution",
     "trajectory_of",
@@ -76,7 +75,7 @@ STOCK_PROPERTIES = (
     "unsafe segments INTEGER",
     "unsafe states INTEGER",
 )
-#: Path metrics written for every planner (:mod:`cbf_ompl.metrics`).
+#: Path metrics written for every planner (:mod:`cbf_ompl.app.metrics`).
 METRIC_PROPERTIES = (
     "solution clearance REAL",
     "solution max curvature REAL",
@@ -97,8 +96,9 @@ _SIMPLIFIED = (
 )
 
 
-def _is_ours(planner: Any) -> bool:
-    from .planner import CBFRRTstar
+def is_ours(planner: Any) -> bool:
+    """Whether ``planner`` is one of ours (a :class:`~cbf_ompl.planner.CBFRRTstar`), which counts for itself."""
+    from ..planner import CBFRRTstar
 
     return isinstance(planner, CBFRRTstar)
 
@@ -111,7 +111,7 @@ def _is_control(planner: Any) -> bool:
 
 def planner_settings(planner: Any) -> dict[str, str]:
     """Our planner's parameters as OMPL ``common`` entries (``name = value``, as ``ParamSet.getParams``)."""
-    from .planner_params import config_entries, planner_param_values
+    from ..planner_params import config_entries, planner_param_values
 
     return config_entries(planner_param_values(planner), {})
 
@@ -214,7 +214,7 @@ class RunRecorder:
             log.exception("post-run hook failed")
 
     def _record(self, planner: Any) -> np.ndarray | None:
-        ours, control = _is_ours(planner), _is_control(planner)
+        ours, control = is_ours(planner), _is_control(planner)
         if ours and self.scene is None:
             self.scene, self.robot = planner.scene, planner.robot
         # "nan" is read as NULL by readBenchmarkLog, so every run carries
@@ -258,7 +258,7 @@ class RunRecorder:
         from ompl import base as ob
         from ompl import geometric as og
 
-        from .simplify import append_states, simplify_planner_solution
+        from ..simplify import append_states, simplify_planner_solution
 
         t0 = time.perf_counter()
         pdef = planner.getProblemDefinition()
@@ -317,7 +317,7 @@ class RunRecorder:
         common
             Extra planner settings written for every planner (e.g. seed, versions).
         """
-        from .planner import CBFRRTstar
+        from ..planner import CBFRRTstar
 
         for pl in exp.planners:
             name = pl.name.split("_", 1)[1]
@@ -388,132 +388,3 @@ def stock_first_solution(pl: Any) -> None:
         ) in ("0", "false"):
             first = float(d["time REAL"])
         run["first solution time REAL"] = "nan" if first is None else repr(first)
-
-
-# ------------------------------------------------------------ a user's Benchmark
-
-# id(Benchmark) -> its recorder, held weakly: the Benchmark's events hold it
-# strongly, so it lives exactly as long as they do (Benchmark objects of
-# the wheel take neither attributes nor weak references).
-# The experiment name is kept too: a new Benchmark at a dead one's address
-# (same id) while the caller still holds the old recorder is not taken for it.
-_RECORDERS: dict[int, tuple[weakref.ref[RunRecorder], str]] = {}
-_ORIGINAL_BENCHMARK: dict[type, Callable[..., Any]] = {}
-
-
-def _instrumented_benchmark(self: Any, req: Any) -> Any:
-    """``Benchmark.benchmark`` for instrumented objects: run, then complete the recorded runs."""
-    from ompl import tools as ot
-
-    original = _ORIGINAL_BENCHMARK[type(self)]
-    entry = _RECORDERS.get(id(self))
-    recorder = entry[0]() if entry is not None and entry[1] == self.getExperimentName() else None
-    if recorder is None:
-        return original(self, req)
-    recorder.clear()
-    recorder.simplify = bool(req.simplify)
-    # OMPL would simplify every geometric solution with straight lines; the
-    # recorder simplifies instead (ours dynamics-aware or not at all, stock
-    # planners with OMPL's own simplifier), so OMPL's step is off.
-    inner = ot.Request(
-        req.maxTime, req.maxMem, req.runCount, req.timeBetweenUpdates, req.displayProgress, req.saveConsoleOutput, False
-    )
-    result = original(self, inner)
-    recorder.apply(self.getRecordedExperimentData())
-    return result
-
-
-def instrument_benchmark(
-    bench: Any,
-    setup: Any = None,
-    *,
-    simplify: str = "dynamics",
-    before_run: Callable[[Any], None] | None = None,
-    after_run: Callable[[Any, np.ndarray | None], None] | None = None,
-) -> RunRecorder:
-    """Make a user's ``ompl.tools.Benchmark`` log what ``cbf-ompl bench`` logs.
-
-    Call it after creating the Benchmark and before ``bench.benchmark(req)``::
-
-        b = ot.Benchmark(ss, "my experiment")
-        b.addPlanner(og.RRTstar(si))
-        b.addPlanner(cbf_ompl.CBFRRTstar(si, scene, robot))
-        cbf_ompl.instrument_benchmark(b, ss)
-        b.benchmark(ot.Request(5.0, 4096.0, 10))
-        b.saveResultsToFile("my.log")
-
-    Every run then carries the columns of :class:`RunRecorder` (for our
-    planners: best cost, graph states, iterations, first solution,
-    QP solves, the progress series and the planner's settings; for all:
-    the independent safety check and the comparable metrics of
-    :mod:`cbf_ompl.metrics`).
-
-    **Simplification.** With ``req.simplify`` (OMPL's default) a geometric
-    Benchmark would pass every solution to OMPL's straight-line
-    simplifier, which makes our planners' paths undrivable. Instead,
-    OMPL's step is switched off and each run is simplified here: stock
-    planners with OMPL's own ``og.PathSimplifier`` (as Benchmark does),
-    our planners with the dynamics-aware :mod:`cbf_ompl.simplify` when
-    ``simplify="dynamics"``, or not at all with ``simplify="off"`` (their
-    ``simplified *`` columns are then empty). Which one is logged (INFO).
-
-    Parameters
-    ----------
-    bench
-        The Benchmark.
-    setup
-        Its setup, if built by :mod:`cbf_ompl.setups`: gives the scene and
-        robot for stock planners' runs and the propagator whose QP solves a
-        control run counts. Without it they come from our planners.
-    simplify
-        ``"dynamics"`` or ``"off"``, see above.
-    before_run, after_run
-        Your own pre- and post-run events (this call replaces Benchmark's):
-        ``before_run(planner)``, ``after_run(planner, states)``.
-
-    Returns
-    -------
-    RunRecorder
-        The recorder (its :attr:`~RunRecorder.rows` hold the last benchmark's runs).
-
-    Raises
-    ------
-    ParameterError
-        For an unknown ``simplify``.
-
-    Notes
-    -----
-    The wheel's Benchmark objects take no attributes and no ``__class__``
-    change, and Python cannot edit a run in the post-run event (a copy), so
-    the completion happens in a wrapper of ``Benchmark.benchmark`` installed
-    on the class: it acts only on instrumented objects.
-    """
-    from .exceptions import ParameterError
-    from .setups import setup_parts
-
-    if simplify not in ("dynamics", "off"):
-        raise ParameterError("simplify", simplify, 'must be "dynamics" or "off"')
-    scene = robot = None
-    propagator = None
-    if setup is not None:
-        parts = setup_parts(setup)
-        scene, robot = parts.scene, parts.robot
-        if parts.propagator is not None:
-            prop = parts.propagator
-            propagator = lambda planner: None if _is_ours(planner) else prop  # noqa: E731
-    recorder = RunRecorder(scene, robot, propagator=propagator, before_run=before_run, after_run=after_run)
-    recorder.simplify_ours = simplify == "dynamics"
-    bench.setPreRunEvent(recorder.pre)
-    bench.setPostRunEvent(recorder.post)
-    cls = type(bench)
-    if cls not in _ORIGINAL_BENCHMARK:
-        _ORIGINAL_BENCHMARK[cls] = cls.benchmark
-        cls.benchmark = _instrumented_benchmark
-    _RECORDERS[id(bench)] = (weakref.ref(recorder), bench.getExperimentName())
-    log.info(
-        "instrumented Benchmark %r: our planners' runs are completed; OMPL's straight-line simplification is "
-        "replaced: %s for our planners, OMPL's simplifier for stock planners",
-        bench.getExperimentName(),
-        "dynamics-aware shortcuts" if recorder.simplify_ours else "off",
-    )
-    return recorder

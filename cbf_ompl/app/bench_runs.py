@@ -9,8 +9,8 @@ finished run as a complete log and never a truncated one; that is what lets
 a bench that ends early (a signal, a dead worker) keep every finished run.
 
 The recorded run is completed by a
-:class:`~cbf_ompl.bench_instrument.RunRecorder`, the same one
-:func:`~cbf_ompl.bench_instrument.instrument_benchmark` gives a user's
+:class:`~cbf_ompl.app.bench_instrument.RunRecorder`, the same one
+:func:`~cbf_ompl.app.user_benchmark.instrument_benchmark` gives a user's
 Benchmark (our planners' columns, progress series and settings; the
 independent safety check and the path metrics for every planner; stock
 planners' first solution time). Benchmark's own simplification is off (it
@@ -149,11 +149,11 @@ def planner_settings(
     robot parameter (``robot_values``, by default those of the task's
     robot). Our planners' own parameters (``name = value``, as OMPL's
     Benchmark writes a stock planner's ``ParamSet`` itself) come from the
-    :class:`~cbf_ompl.bench_instrument.RunRecorder`, in the same format.
+    :class:`~cbf_ompl.app.bench_instrument.RunRecorder`, in the same format.
     """
-    from .planner_params import config_entries
+    from ..planner_params import config_entries
+    from ..robots import make_robot
     from .planners import get_spec
-    from .robots import make_robot
 
     if robot_values is None:
         robot_values = make_robot(task.robot, **dict(task.robot_params)).params()
@@ -203,12 +203,12 @@ def release_contexts() -> None:
 def _build_context(task: RunTask) -> _Context:
     from ompl import util as ou
 
+    from ..propagator import CbfQpPropagator
+    from ..robots import make_robot
+    from ..scene import load_scene
+    from ..setups import seed_ompl, setup_parts
     from .plan import package_versions
     from .planners import make_setup
-    from .propagator import CbfQpPropagator
-    from .robots import make_robot
-    from .scene import load_scene
-    from .setups import seed_ompl, setup_parts
 
     ou.setLogLevel(ou.LOG_ERROR)
     scene = load_scene(task.scene)
@@ -242,8 +242,8 @@ def run_one(task: RunTask) -> RunResult:
     """
     from ompl import tools as ot
 
+    from ..setups import seed_ompl
     from .planners import get_spec
-    from .setups import seed_ompl
 
     ctx = _context(task)
     ps = get_spec(task.planner)
@@ -319,7 +319,7 @@ class _RunHooks:
         self.adaptations: list[dict[str, Any]] = []
 
     def before(self, planner: Any) -> None:
-        from .setups import seed_ompl
+        from ..setups import seed_ompl
 
         del planner
         seed_ompl(self.task.run_seed)

@@ -1,6 +1,6 @@
 """Who runs a bench's runs: this process, supervised worker processes, or a Dask cluster.
 
-:func:`execute` hands every :class:`~cbf_ompl.bench_runs.RunTask` to one of
+:func:`execute` hands every :class:`~cbf_ompl.app.bench_runs.RunTask` to one of
 three executors and reports each finished run and each crashed run to a
 :class:`Sink` as it happens, so whatever ends the bench, the caller knows
 exactly which runs finished.
@@ -40,8 +40,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
+from ..exceptions import CbfOmplError, Interrupted, ParameterError
 from .bench_runs import RunResult, RunTask, release_contexts, run_one
-from .exceptions import CbfOmplError, Interrupted, ParameterError
 
 __all__ = [
     "Crash",
@@ -185,7 +185,7 @@ def execute(tasks: Sequence[RunTask], sink: Sink, *, jobs: int = 1, dask_address
 
 def _worker_main(conn: Any, parent: int) -> None:
     """Entry point of a worker process: run the tasks sent through ``conn`` until None."""
-    from ._logging import configure_logging
+    from .._logging import configure_logging
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)

@@ -8,9 +8,9 @@ CBF-QP propagator and our planner on an ``oc.SimpleSetup``), because
 the scene's validity checker and the path-length objective.
 
 Every run (one planner, one seed) is its own ``ompl.tools.Benchmark`` with
-its own log, saved the moment the run ends (:mod:`cbf_ompl.bench_runs`);
+its own log, saved the moment the run ends (:mod:`cbf_ompl.app.bench_runs`);
 the runs are done in this process, by supervised worker processes or on
-Dask (:mod:`cbf_ompl.bench_workers`). Runs of one scene and kind share
+Dask (:mod:`cbf_ompl.app.bench_workers`). Runs of one scene and kind share
 their experiment name, so Planner Arena shows them as one problem.
 
 However the bench ends (all runs done; SIGINT to the process group or to
@@ -24,7 +24,7 @@ where the results are.
 Seeds and package versions are in each experiment's ``setup`` text and the
 planners' settings, never in experiment parameters (Planner Arena 1.0.1
 takes those for problem parameters and its Progress page fails on them);
-every run carries the path metrics of :mod:`cbf_ompl.metrics`.
+every run carries the path metrics of :mod:`cbf_ompl.app.metrics`.
 
 Beside the database, ``extras.json`` keeps what SQL cannot hold for the
 figures: the scene, each planner's best path and tree, and the adaptive
@@ -33,44 +33,29 @@ sampler's adaptations.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import logging
 import math
 import signal
-import socket
-import sqlite3
 import threading
 import time
 from collections.abc import Mapping, Sequence
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from .bench_runs import OUR_PROPERTIES, RUN_SEED, RunResult, RunTask, planner_settings, run_information
+from ..exceptions import Interrupted, ParameterError
+from .bench_database import first_solution_times, merge_existing_logs, run_counts, write_crash_log
+from .bench_runs import OUR_PROPERTIES, RunResult, RunTask
 from .bench_workers import Crash, WorkerError, execute, signal_name, sigterm_ignored, sigterm_raises
-from .exceptions import Interrupted, ParameterError
 
 __all__ = [
     "OUR_PROPERTIES",
     "RunTask",
     "make_tasks",
-    "merge_existing_logs",
-    "merge_logs",
     "run_benchmark",
-    "write_crash_log",
 ]
 
 log = logging.getLogger(__name__)
-
-#: OMPL's ``status`` enum as Benchmark writes it; CRASH is value 7.
-_STATUS_ENUM = (
-    "status|Unknown status|Invalid start|Invalid goal|Unrecognized goal type|Timeout|"
-    "Approximate solution|Exact solution|Crash|Unknown status|Unknown status"
-)
-_CRASH = 7
-
 
 def make_tasks(
     scenes: Sequence[str],
@@ -123,7 +108,7 @@ def make_tasks(
 
 
 class _Collector:
-    """The :class:`~cbf_ompl.bench_workers.Sink` of a bench: what ended how, and a progress bar."""
+    """The :class:`~cbf_ompl.app.bench_workers.Sink` of a bench: what ended how, and a progress bar."""
 
     def __init__(self, tasks: Sequence[RunTask], progress_bar: bool) -> None:
         self.order = {t: i for i, t in enumerate(tasks)}
@@ -166,7 +151,7 @@ def run_benchmark(
     robot
         Robot name.
     planners
-        Planner names (:func:`cbf_ompl.planners.planner_names`).
+        Planner names (:func:`cbf_ompl.app.planners.planner_names`).
     runs
         Runs per planner and scene.
     time_limit
@@ -218,8 +203,24 @@ def run_benchmark(
     log_dir = _fresh_log_dir(out_dir)
     per_planner = _planner_params(planners, planner_params, max_iterations)
     tasks = make_tasks(scenes, robot, planners, runs, time_limit, seed, log_dir, per_planner, robot_params)
-    sink = _Collector(tasks, progress_bar)
+    summary, signum, failure = _execute_and_finish(tasks, out_dir, jobs, dask_address, plots, progress_bar)
+    return _conclude(summary, signum, failure)
+
+
+def _execute_and_finish(
+    tasks: Sequence[RunTask], out_dir: Path, jobs: int, dask_address: str | None, plots: bool, progress_bar: bool
+) -> tuple[dict[str, Any], int | None, WorkerError | None]:
+    """Run every task, then take the one shutdown path however the runs ended.
+
+    Returns
+    -------
+    tuple
+        The summary of :func:`_finish` with its ``wall_time``, the signal
+        that ended the runs early (None if none did) and the worker error
+        that did (None if none).
+    """
     t0 = time.perf_counter()
+    sink = _Collector(tasks, progress_bar)
     signum: int | None = None
     failure: WorkerError | None = None
     with sigterm_raises():
@@ -236,6 +237,11 @@ def run_benchmark(
         with sigterm_ignored():
             summary = _finish(out_dir, tasks, sink, plots=plots and signum is None and failure is None)
     summary["wall_time"] = time.perf_counter() - t0
+    return summary, signum, failure
+
+
+def _conclude(summary: dict[str, Any], signum: int | None, failure: WorkerError | None) -> dict[str, Any]:
+    """Put how the bench ended in front of the summary's ``outcome``; raise unless it finished."""
     if signum is not None:
         what = "interrupted" if signum == signal.SIGINT else "stopped"
         summary["outcome"] = f"bench {what} by {signal_name(signum)}: " + summary["outcome"]
@@ -302,12 +308,12 @@ def _finish(out_dir: Path, tasks: Sequence[RunTask], sink: _Collector, *, plots:
     for leftover in [*(out_dir / "logs").glob("*.log.started"), *(out_dir / "logs").glob("*.log.tmp")]:
         leftover.unlink(missing_ok=True)
     db = merge_existing_logs(out_dir)
-    counts = _counts(db) if db is not None else {}
+    counts = run_counts(db) if db is not None else {}
     results = [sink.results[i] for i in sorted(sink.results)]
     figures: list[str] = []
     if db is not None:
         extras = _merge_extras(results)
-        extras["first_solution"] = _add_first_solution_times(db)
+        extras["first_solution"] = first_solution_times(db)
         (out_dir / "extras.json").write_text(json.dumps(extras), encoding="utf-8")
         if plots:
             from .plotting import plot_benchmark
@@ -337,125 +343,6 @@ def _finish(out_dir: Path, tasks: Sequence[RunTask], sink: _Collector, *, plots:
         "retried": retried,
         "figures": figures,
     }
-
-
-def write_crash_log(crash: Crash, versions: dict[str, str | None]) -> Path:
-    """Write a run whose worker died in it as a one-run OMPL log with status CRASH (7).
-
-    The log has no experiment properties (see :mod:`cbf_ompl.bench_runs`),
-    the setup text's run information and the planner settings that a
-    finished run gets, and the run columns
-    ``status`` (7), ``solved`` (0), ``time`` (until the death was seen),
-    ``run seed``, ``crash signal`` and ``crash exit code``. OMPL's reader takes it like any other log.
-
-    Returns
-    -------
-    Path
-        The log, beside the run's would-be log, named ``*.crash.log``.
-    """
-    task = crash.task
-    settings = planner_settings(task, versions)
-    elapsed = crash.elapsed if math.isfinite(crash.elapsed) else math.nan
-    columns = {
-        "crash exit code INTEGER": "nan" if crash.exit_code is None else str(crash.exit_code),
-        "crash signal INTEGER": "nan" if crash.signal is None else str(crash.signal),
-        RUN_SEED: str(task.run_seed),
-        "solved BOOLEAN": "0",
-        "status ENUM": str(_CRASH),
-        "time REAL": repr(elapsed),
-    }
-    lines = [
-        f"OMPL version {versions.get('ompl') or '0.0.0'}",
-        f"Experiment {task.experiment}",
-        "0 experiment properties",
-        f"Running on {socket.gethostname()}",
-        f"Starting at {datetime.now().strftime('%Y-%m-%d %H:%M:%S')}",
-        "<<<|",
-        f"{task.describe()}: the worker {crash.cause()} during the run; only this record is left of it.",
-        *run_information(task, versions).splitlines(),
-        "|>>>",
-        f"{task.run_seed} is the random seed",
-        f"{task.time_limit} seconds per run",
-        "8192 MB per run",
-        "1 runs per planner",
-        f"{0.0 if math.isnan(elapsed) else elapsed} seconds spent to collect the data",
-        "1 enum type",
-        _STATUS_ENUM,
-        "1 planners",
-        task.label,
-        f"{len(settings)} common properties",
-        *(f"{k} = {v}" for k, v in sorted(settings.items())),
-        f"{len(columns)} properties for each run",
-        *sorted(columns),
-        "1 runs",
-        "".join(f"{columns[k]}; " for k in sorted(columns)),
-        ".",
-    ]
-    path = task.log_path.with_name(task.log_path.stem + ".crash.log")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
-
-
-def merge_existing_logs(out_dir: Path) -> Path | None:
-    """Build ``out_dir/benchmark.db`` from whatever logs ``out_dir/logs`` holds.
-
-    Returns
-    -------
-    Path or None
-        The database, or None when there is no log yet.
-    """
-    logs = sorted(str(p) for p in (Path(out_dir) / "logs").glob("*.log"))
-    if not logs:
-        return None
-    db = Path(out_dir) / "benchmark.db"
-    merge_logs(db, logs)
-    return db
-
-
-def merge_logs(db: Path, logs: Sequence[str | Path]) -> None:
-    """Read all logs into one fresh database with OMPL's reader and compute its views."""
-    from ompl import tools as ot
-
-    db = Path(db)
-    if db.exists():
-        db.unlink()
-    # OMPL's reader prints a line per log and planner; that goes to the log.
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        ot.readBenchmarkLog(str(db), [str(p) for p in logs], False)
-        ot.computeViews(str(db), False)
-    for line in buf.getvalue().splitlines():
-        log.debug("readBenchmarkLog: %s", line)
-
-
-def _counts(db: Path) -> dict[str, int]:
-    con = sqlite3.connect(db)
-    try:
-        return dict(
-            con.execute(
-                "SELECT p.name, COUNT(*) FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid GROUP BY p.name"
-            ).fetchall()
-        )
-    finally:
-        con.close()
-
-
-def _add_first_solution_times(db: Path) -> dict[str, float]:
-    """First-solution times of stock runs from their progress series (for plots)."""
-    out: dict[str, float] = {}
-    con = sqlite3.connect(db)
-    try:
-        cols = {r[1] for r in con.execute("PRAGMA table_info(progress)")}
-        if "best_cost" not in cols:
-            return out
-        for runid, t in con.execute(
-            "SELECT runid, MIN(time) FROM progress WHERE best_cost IS NOT NULL AND best_cost != 'inf' "
-            "AND CAST(best_cost AS REAL) < 1e300 GROUP BY runid"
-        ):
-            out[str(runid)] = float(t)
-    finally:
-        con.close()
-    return out
 
 
 class _Progress:

@@ -9,27 +9,28 @@
   CBF-QP, so the path can be executed as it is;
 - **og.RRTstar** on the same setup (same free space, same path-length
   objective): straight segments that ignore the unicycle's dynamics, a
-  lower bound on what any feasible path can achieve.
+  lower bound on what any feasible path can achieve, not a competitor on
+  equal terms: the point of the comparison is how close a path that the
+  unicycle can actually drive gets to it.
 
 It returns a comparison and draws both trees and paths::
 
     from pathlib import Path
-    from cbf_ompl.demo import run_demo
+    from cbf_ompl.app.demo import run_demo
     summary = run_demo(Path("demo.png"))
     summary["planners"]["Adaptive CBF-RRT*"]["cost"]
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .exceptions import ParameterError
-from .plan import PlanResult, plan_once
-from .robots import make_robot
-from .scene import Scene, load_scene
+from ..exceptions import ParameterError
+from ..robots import Robot, make_robot
+from ..scene import Scene, load_scene
+from .plan import PlanResult, check_time_limit, plan_once
 
 __all__ = [
     "DEMO_PLANNERS",
@@ -38,7 +39,7 @@ __all__ = [
     "run_demo",
 ]
 
-#: Demo label -> registry name (:mod:`cbf_ompl.planners`).
+#: Demo label -> registry name (:mod:`cbf_ompl.app.planners`).
 DEMO_PLANNERS: dict[str, str] = {"Adaptive CBF-RRT*": "adaptive-cbf-rrtstar", "RRT*": "rrtstar"}
 
 #: The demo's built-in scene and robot.
@@ -127,7 +128,7 @@ def run_demo(
     dict
         ``scene``, ``robot``, ``time_limit``, ``seed``, ``figure`` (the path
         written), ``planners`` (for ``"Adaptive CBF-RRT*"`` and ``"RRT*"``
-        the fields of :func:`cbf_ompl.plan.plan_once`'s record without the
+        the fields of :func:`cbf_ompl.app.plan.plan_once`'s record without the
         path: status, solved, cost [m], time, first-solution time and
         vertices, vertices, iterations, QP solves, minimum barrier and
         unsafe states, and ``params``, the given parameters, if any), and
@@ -142,48 +143,24 @@ def run_demo(
         ``seed``, a planner or robot parameter is invalid.
     SceneError
         If ``start`` or ``goal`` is not a free position of the scene.
-
-    Notes
-    -----
-    RRT*'s straight segments ignore the unicycle's turning limits, so its
-    cost is a lower bound, not a competitor on equal terms: the point of
-    the comparison is how close a path that the unicycle can actually drive
-    gets to it.
     """
     out = Path(out)
-    try:
-        import matplotlib  # noqa: F401 - only checking that it is installed
-    except ImportError as e:
-        raise ParameterError("out", str(out), "plotting needs matplotlib: pip install cbf-ompl[plot]") from e
-    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
-        math.isfinite(time_limit) and time_limit > 0.0
-    ):
-        raise ParameterError("time_limit", time_limit, "must be a positive number of seconds")
+    _check_matplotlib(out)
+    check_time_limit(time_limit, "time_limit")
     params = dict(params or {})
-    scene = load_scene(DEMO_SCENE)
-    if start is not None or goal is not None:
-        scene = scene.with_start_goal(start, goal)
-    robot = make_robot(DEMO_ROBOT, **dict(robot_params or {}))
-    scene.check_problem(robot.state_dim)
+    scene, robot = _demo_problem(robot_params, start, goal)
     results = {
         label: plan_once(scene, robot, name, float(time_limit), seed, params=params.get(name))
         for label, name in DEMO_PLANNERS.items()
     }
     _draw(scene, results, out, f"Adaptive CBF-RRT* vs RRT*, {robot.name}, scene '{scene.name}' (seed {seed})")
-    planners = {label: {k: res.record[k] for k in _FIELDS} for label, res in results.items()}
-    for label, name in DEMO_PLANNERS.items():
-        if params.get(name):
-            planners[label]["params"] = dict(params[name])
-    ours, stock = planners["Adaptive CBF-RRT*"], planners["RRT*"]
-    ratio = ours["cost"] / stock["cost"] if ours["solved"] and stock["solved"] and stock["cost"] else None
     summary: dict[str, Any] = {
         "scene": scene.name,
         "robot": robot.name,
         "time_limit": float(time_limit),
         "seed": int(seed),
         "figure": str(out),
-        "planners": planners,
-        "cost_ratio": ratio,
+        **_compare(results, params),
     }
     if robot_params:
         summary["robot_params"] = dict(robot_params)
@@ -191,3 +168,37 @@ def run_demo(
         summary["start"] = scene.start_state(robot.state_dim).tolist()
         summary["goal"] = list(scene.goal)
     return summary
+
+
+def _check_matplotlib(out: Path) -> None:
+    """Fail on field ``out`` before planning if matplotlib, which draws the picture, is missing."""
+    try:
+        import matplotlib  # noqa: F401 - only checking that it is installed
+    except ImportError as e:
+        raise ParameterError("out", str(out), "plotting needs matplotlib: pip install cbf-ompl[plot]") from e
+
+
+def _demo_problem(
+    robot_params: Mapping[str, Any] | None, start: Sequence[float] | None, goal: Sequence[float] | None
+) -> tuple[Scene, Robot]:
+    """The demo scene (with ``start``/``goal`` replaced) and robot, checked to pose a problem together."""
+    scene = load_scene(DEMO_SCENE)
+    if start is not None or goal is not None:
+        scene = scene.with_start_goal(start, goal)
+    robot = make_robot(DEMO_ROBOT, **dict(robot_params or {}))
+    scene.check_problem(robot.state_dim)
+    return scene, robot
+
+
+def _compare(results: Mapping[str, PlanResult], params: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """``planners`` (label -> the :data:`_FIELDS` of its record, plus ``params`` when given) and ``cost_ratio``.
+
+    The ratio is our cost over RRT*'s, None unless both found an exact path.
+    """
+    planners = {label: {k: res.record[k] for k in _FIELDS} for label, res in results.items()}
+    for label, name in DEMO_PLANNERS.items():
+        if params.get(name):
+            planners[label]["params"] = dict(params[name])
+    ours, stock = planners["Adaptive CBF-RRT*"], planners["RRT*"]
+    ratio = ours["cost"] / stock["cost"] if ours["solved"] and stock["solved"] and stock["cost"] else None
+    return {"planners": planners, "cost_ratio": ratio}

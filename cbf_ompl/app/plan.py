@@ -1,7 +1,7 @@
 """One planning run of a named planner, summarised as a JSON-ready record.
 
 :func:`plan_once` builds the setup and planner from the registry
-(:mod:`cbf_ompl.planners`), seeds OMPL, plans for a time limit and returns a
+(:mod:`cbf_ompl.app.planners`), seeds OMPL, plans for a time limit and returns a
 :class:`PlanResult`: the :attr:`~PlanResult.record` (plain scalars, lists and
 strings; the ``plan`` command writes it with ``--json``) and the tree for
 drawing.
@@ -33,13 +33,13 @@ from numpy.typing import NDArray
 from ompl import base as ob
 from ompl import control as oc
 
-from .exceptions import ParameterError
+from ..exceptions import ParameterError
+from ..planner_params import planner_param_values
+from ..robots import Robot
+from ..scene import Scene
+from ..setups import setup_parts
 from .metrics import path_metrics
-from .planner_params import planner_param_values
 from .planners import PlannerSpec, build, get_spec
-from .robots import Robot
-from .scene import Scene
-from .setups import setup_parts
 from .verify import verify_path
 
 __all__ = [
@@ -47,6 +47,7 @@ __all__ = [
     "POLL_PERIOD",
     "PlanResult",
     "STOP_PERIOD",
+    "check_time_limit",
     "dense_polyline",
     "package_versions",
     "path_length",
@@ -68,7 +69,7 @@ _BARRIER_SPACING = 0.01
 
 FloatArray = NDArray[np.float64]
 
-# Path metrics of the record (cbf_ompl.metrics.PathMetrics fields, same names).
+# Path metrics of the record (cbf_ompl.app.metrics.PathMetrics fields, same names).
 _METRIC_KEYS = ("smoothness", "total_turning", "max_curvature", "clearance")
 
 #: Distributions whose versions a run record carries (reproducibility).
@@ -101,7 +102,28 @@ class PlanResult:
     Attributes
     ----------
     record
-        The JSON-ready summary, see :func:`plan_once`.
+        The JSON-ready summary: ``planner``, ``robot``, ``scene``, ``seed``,
+        ``time_limit``, ``status`` (OMPL's status string), ``solved`` (an
+        exact solution), ``approximate``, ``cost`` (reference-point length
+        of the returned path [m], None without a path), ``time`` [s],
+        ``first_solution_time`` [s], ``first_solution_vertices``,
+        ``vertices``, ``iterations``, ``qp_solves``, ``min_barrier``
+        (smallest barrier value along the path, sampled every centimetre),
+        ``unsafe_states`` and ``unsafe_segments`` (independent check,
+        :func:`cbf_ompl.app.verify.verify_path`), the path metrics of
+        :mod:`cbf_ompl.app.metrics` ``smoothness`` (OMPL's formula on the path
+        resampled every 0.1 m), ``total_turning`` [rad], ``max_curvature``
+        [1/m] and ``clearance`` (robot disc to the nearest obstacle [m];
+        None without obstacles), ``versions`` (installed versions of
+        :data:`PACKAGES`, see :func:`package_versions`),
+        ``planner_params`` (every parameter of the planner with its value,
+        as OMPL's Benchmark records a planner's configuration),
+        ``robot_params``, ``start`` (the start state) and ``goal`` (the goal
+        centre), ``cem`` (adaptive planners: CEM ``iterations``,
+        ``kl_history``, the last ``kl``, ``converged`` and
+        ``density_converged_vertices``; None otherwise) and ``path`` (the
+        dense states, lists of floats). Values that do not apply to a
+        planner are None.
     tree
         Tree edges as ``(K, 2)`` reference-point polylines (for plots).
     path
@@ -228,6 +250,8 @@ def _cem_record(stats: dict[str, Any]) -> dict[str, Any] | None:
         "density_converged_vertices": stats.get("density_converged_vertices"),
         "goal_trajectories": stats.get("goal_trajectories"),
     }
+
+
 def _solve_ours(setup: Any, time_limit: float, stop: Callable[[], bool] | None) -> Any:
     if stop is None:
         return setup.solve(float(time_limit))
@@ -254,7 +278,7 @@ def plan_once(
     scene, robot
         The problem.
     planner
-        A name from :func:`cbf_ompl.planners.planner_names`.
+        A name from :func:`cbf_ompl.app.planners.planner_names`.
     time_limit
         Planning time [s], positive and finite.
     seed
@@ -263,7 +287,7 @@ def plan_once(
         Also collect the tree edges (for plots).
     params
         The planner's parameters (OMPL names for stock planners), see
-        :meth:`cbf_ompl.planners.PlannerSpec.make_planner`.
+        :meth:`cbf_ompl.app.planners.PlannerSpec.make_planner`.
     stop
         Checked while planning; once it returns True the run ends with the
         best path so far and the status ``interrupted``.
@@ -271,28 +295,8 @@ def plan_once(
     Returns
     -------
     PlanResult
-        ``record`` has ``planner``, ``robot``, ``scene``, ``seed``,
-        ``time_limit``, ``status`` (OMPL's status string), ``solved`` (an
-        exact solution), ``approximate``, ``cost`` (reference-point length
-        of the returned path [m], None without a path), ``time`` [s],
-        ``first_solution_time`` [s], ``first_solution_vertices``,
-        ``vertices``, ``iterations``, ``qp_solves``, ``min_barrier``
-        (smallest barrier value along the path, sampled every centimetre),
-        ``unsafe_states`` and ``unsafe_segments`` (independent check,
-        :func:`cbf_ompl.verify.verify_path`), the path metrics of
-        :mod:`cbf_ompl.metrics` ``smoothness`` (OMPL's formula on the path
-        resampled every 0.1 m), ``total_turning`` [rad], ``max_curvature``
-        [1/m] and ``clearance`` (robot disc to the nearest obstacle [m];
-        None without obstacles), ``versions`` (installed versions of
-        :data:`PACKAGES`, see :func:`package_versions`),
-        ``planner_params`` (every parameter of the planner with its value,
-        as OMPL's Benchmark records a planner's configuration),
-        ``robot_params``, ``start`` (the start state) and ``goal`` (the goal
-        centre), ``cem`` (adaptive planners: CEM ``iterations``,
-        ``kl_history``, the last ``kl``, ``converged`` and
-        ``density_converged_vertices``; None otherwise) and ``path`` (the
-        dense states, lists of floats). Values that do not apply to a
-        planner are None.
+        The run's :attr:`~PlanResult.record` (its fields are listed there),
+        the tree edges (with ``with_tree``) and the dense path.
 
     Raises
     ------
@@ -303,73 +307,135 @@ def plan_once(
         If the scene poses no well-formed problem for the robot.
     """
     spec = get_spec(planner)
-    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
-        math.isfinite(time_limit) and time_limit > 0.0
-    ):
-        raise ParameterError("time", time_limit, "must be a positive number of seconds")
+    check_time_limit(time_limit)
     setup, obj = build(planner, scene, robot, seed=seed, params=params)
     settings = planner_param_values(obj)
     log.info("planning with %s for %g s (seed %d)", planner, time_limit, seed)
-    if spec.ours:
-        t0 = time.perf_counter()
-        status = _solve_ours(setup, time_limit, stop)
-        timing: dict[str, Any] = {"status": str(status), "time": time.perf_counter() - t0}
-        stats = obj.statistics()
-        timing["first_solution_time"] = stats["first_solution_time"]
-        timing["first_solution_vertices"] = stats["first_solution_vertices"]
-        vertices: int | None = int(stats["vertices"])
-        iterations: int | None = int(stats["iterations"])
-        qp_solves: int | None = int(stats["qp_solves"])
-        cem = _cem_record(stats)
-    else:
-        timing = _solve_stock(setup, spec, float(time_limit), stop)
-        vertices = _vertex_count(setup)
-        iterations = int(obj.numIterations()) if hasattr(obj, "numIterations") else None
-        prop = setup_parts(setup).propagator
-        qp_solves = int(prop.counters()["qp_solves"]) if prop is not None else None
-        cem = None
+    solve = _solve_and_count(setup, obj, spec, float(time_limit), stop)
     states = solution_states(setup, obj, spec, robot)
-    has_path = len(states) > 0
-    exact = bool(setup.haveExactSolutionPath())
-    min_barrier: float | None = None
-    unsafe_states: int | None = None
-    unsafe_segments: int | None = None
-    metrics: dict[str, float | None] = dict.fromkeys(_METRIC_KEYS)
-    if has_path:
-        min_barrier = float(scene.min_barrier(dense_polyline(states[:, :2])).min())
-        report = verify_path(states, scene, robot)
-        unsafe_states, unsafe_segments = report.unsafe_states, report.unsafe_segments
-        m = path_metrics(states, scene)
-        metrics = {key: _finite_or_none(getattr(m, key)) for key in _METRIC_KEYS}
     record: dict[str, Any] = {
         "planner": planner,
         "robot": robot.name,
         "scene": scene.name,
         "seed": int(seed),
         "time_limit": float(time_limit),
-        "status": "interrupted" if stop is not None and stop() else timing["status"],
-        "solved": exact,
-        "approximate": has_path and not exact,
-        "cost": path_length(states) if has_path else None,
-        "time": float(timing["time"]),
-        "first_solution_time": _finite_or_none(timing["first_solution_time"]),
-        "first_solution_vertices": (
-            None if timing["first_solution_vertices"] is None else int(timing["first_solution_vertices"])
-        ),
-        "vertices": vertices,
-        "iterations": iterations,
-        "qp_solves": qp_solves,
-        "min_barrier": min_barrier,
-        "unsafe_states": unsafe_states,
-        "unsafe_segments": unsafe_segments,
-        **metrics,
+        # Checked after the solve: a stop that came during it ends the run early.
+        "status": "interrupted" if stop is not None and stop() else solve["status"],
+        **_path_record(states, exact=bool(setup.haveExactSolutionPath())),
+        **{key: solve[key] for key in _SOLVE_KEYS},
+        **_path_checks(states, scene, robot),
         "versions": package_versions(),
         "planner_params": settings,
         "robot_params": robot.params(),
         "start": scene.start_state(robot.state_dim).tolist(),
         "goal": list(scene.goal),
-        "cem": cem,
+        "cem": solve["cem"],
         "path": states.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []
     return PlanResult(record=record, tree=tree, path=states)
+
+
+# The record's fields that come from the solve itself, in the record's order.
+_SOLVE_KEYS = (
+    "time",
+    "first_solution_time",
+    "first_solution_vertices",
+    "vertices",
+    "iterations",
+    "qp_solves",
+)
+
+
+def check_time_limit(time_limit: Any, field: str = "time") -> None:
+    """Check a planning time limit before any work starts.
+
+    Parameters
+    ----------
+    time_limit
+        The value given: must be an int or float (not a bool) in ``(0, inf)`` seconds.
+    field
+        The field named in the error.
+
+    Raises
+    ------
+    ParameterError
+        On ``field`` for any other value.
+    """
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
+        math.isfinite(time_limit) and time_limit > 0.0
+    ):
+        raise ParameterError(field, time_limit, "must be a positive number of seconds")
+
+
+def _solve_and_count(
+    setup: Any, obj: Any, spec: PlannerSpec, time_limit: float, stop: Callable[[], bool] | None
+) -> dict[str, Any]:
+    """Solve, then read the planner's counters: OMPL's status, times, vertices, iterations, QP solves, CEM.
+
+    Our planners count for themselves (:meth:`CBFRRTstar.statistics`); stock
+    planners are polled (:func:`_solve_stock`) and their counters read from
+    the planner data, the planner and the setup's propagator.
+    """
+    if spec.ours:
+        t0 = time.perf_counter()
+        status = _solve_ours(setup, time_limit, stop)
+        elapsed = time.perf_counter() - t0
+        stats = obj.statistics()
+        first_vertices = stats["first_solution_vertices"]
+        return {
+            "status": str(status),
+            "time": float(elapsed),
+            "first_solution_time": _finite_or_none(stats["first_solution_time"]),
+            "first_solution_vertices": None if first_vertices is None else int(first_vertices),
+            "vertices": int(stats["vertices"]),
+            "iterations": int(stats["iterations"]),
+            "qp_solves": int(stats["qp_solves"]),
+            "cem": _cem_record(stats),
+        }
+    timing = _solve_stock(setup, spec, time_limit, stop)
+    prop = setup_parts(setup).propagator
+    first_vertices = timing["first_solution_vertices"]
+    return {
+        "status": timing["status"],
+        "time": float(timing["time"]),
+        "first_solution_time": _finite_or_none(timing["first_solution_time"]),
+        "first_solution_vertices": None if first_vertices is None else int(first_vertices),
+        "vertices": _vertex_count(setup),
+        "iterations": int(obj.numIterations()) if hasattr(obj, "numIterations") else None,
+        "qp_solves": int(prop.counters()["qp_solves"]) if prop is not None else None,
+        "cem": None,
+    }
+
+
+def _path_record(states: FloatArray, *, exact: bool) -> dict[str, Any]:
+    """``solved``, ``approximate`` and ``cost`` (reference-point length [m], None without a path)."""
+    has_path = len(states) > 0
+    return {
+        "solved": exact,
+        "approximate": has_path and not exact,
+        "cost": path_length(states) if has_path else None,
+    }
+
+
+def _path_checks(states: FloatArray, scene: Scene, robot: Robot) -> dict[str, Any]:
+    """Safety and quality of the returned path; every value None without a path.
+
+    ``min_barrier`` is the smallest barrier value on the path sampled every
+    :data:`_BARRIER_SPACING` metres, ``unsafe_states`` and ``unsafe_segments``
+    come from the independent verifier (:func:`verify_path`), and the
+    :data:`_METRIC_KEYS` from :func:`path_metrics` (non-finite values as None).
+    """
+    checks: dict[str, Any] = {"min_barrier": None, "unsafe_states": None, "unsafe_segments": None}
+    checks.update(dict.fromkeys(_METRIC_KEYS))
+    if len(states) == 0:
+        return checks
+    report = verify_path(states, scene, robot)
+    metrics = path_metrics(states, scene)
+    checks.update(
+        min_barrier=float(scene.min_barrier(dense_polyline(states[:, :2])).min()),
+        unsafe_states=report.unsafe_states,
+        unsafe_segments=report.unsafe_segments,
+        **{key: _finite_or_none(getattr(metrics, key)) for key in _METRIC_KEYS},
+    )
+    return checks

@@ -7,7 +7,7 @@ and a factory that allocates the planner on a space information. The
 factories take a space information (not a setup) because
 ``ompl.tools.Benchmark.addPlannerAllocator`` hands one to them::
 
-    from cbf_ompl.planners import build
+    from cbf_ompl.app.planners import build
     setup, planner = build("adaptive-cbf-rrtstar", scene, robot, seed=3)
     setup.solve(1.0)
 
@@ -42,10 +42,10 @@ from typing import Any, Literal
 from ompl import control as oc
 from ompl import geometric as og
 
-from .exceptions import ParameterError
-from .robots import Robot
-from .scene import Scene
-from .setups import make_control_setup, make_geometric_setup, seed_ompl
+from ..exceptions import ParameterError
+from ..robots import Robot
+from ..scene import Scene
+from ..setups import make_control_setup, make_geometric_setup, seed_ompl
 
 __all__ = [
     "PLANNERS",
@@ -120,7 +120,7 @@ class PlannerSpec:
             for key, value in params.items():
                 planner.set_param(key, value)
         elif params:
-            from .planner_params import apply_stock_params
+            from ..planner_params import apply_stock_params
 
             apply_stock_params(planner, params)
         return planner
@@ -130,7 +130,7 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
     def factory(si: Any, scene: Scene, robot: Robot) -> Any:
         # Imported here: the planner pulls in the steering and QP stack,
         # which listing names or building stock planners does not need.
-        from .planner import CBFRRTstar
+        from ..planner import CBFRRTstar
 
         # No sampler is installed on si: the adaptive planner then builds its
         # cross-entropy sampler from its own sampler_* parameters, so registry
@@ -142,7 +142,7 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
 
 
 def _exact_planner(si: Any, scene: Scene, robot: Robot) -> Any:
-    from .exact_planner import ExactCLFCBFQP
+    from ..exact_planner import ExactCLFCBFQP
 
     return ExactCLFCBFQP(si, scene, robot)
 
@@ -348,7 +348,7 @@ def check_planner_params(name: str, scene: Scene, robot: Robot, params: Mapping[
     ParameterError
         For a parameter the planner refuses.
     """
-    from .planner_params import planner_param_values
+    from ..planner_params import planner_param_values
 
     _setup, planner = build(name, scene, robot, params=params)
     return planner_param_values(planner)

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .exceptions import ParameterError
-from .scene import Scene
+from ..exceptions import ParameterError
+from ..scene import Scene
 
 __all__ = [
     "draw_scene",
@@ -270,6 +270,40 @@ def plot_benchmark(db: Path, out_dir: Path | None = None) -> list[Path]:
     """
     db = Path(db)
     out_dir = Path(out_dir) if out_dir is not None else db.parent
+    runs, prog = _read_database(db)
+    extras = _read_extras(db.parent / "extras.json")
+    # first-solution data come from the sidecar for stock planners too.
+    first = extras.get("first_solution", {})
+    for r in runs:
+        if r.get("first_solution_time") is None and str(r["runid"]) in first:
+            r["first_solution_time"] = first[str(r["runid"])]
+    written: list[Path] = []
+    fig = new_figure(12.0, 5.0)
+    _convergence(fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2), runs, prog)
+    fig.suptitle("Mean path length, 95% confidence band")
+    written.append(_save(fig, out_dir / "convergence.png"))
+    fig = new_figure(12.0, 5.0)
+    _success(fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2), runs)
+    written.append(_save(fig, out_dir / "success.png"))
+    scene = _scene_of(extras)
+    best = extras.get("best", {})
+    if scene is not None and best:
+        written.append(_plot_best_paths(scene, best, out_dir / "paths.png"))
+    adaptations = extras.get("adaptations", [])
+    if scene is not None and adaptations:
+        written.append(_plot_adaptations(scene, adaptations, out_dir / "adaptation.png"))
+    return written
+
+
+def _read_database(db: Path) -> tuple[list[dict[str, Any]], dict[int, FloatArray]]:
+    """The runs and the progress series of the benchmark database ``db`` (opened read-only).
+
+    Raises
+    ------
+    ParameterError
+        On field ``db`` if the file is missing, is no SQLite database, lacks
+        a table of :data:`_REQUIRED_TABLES` or has no runs.
+    """
     if not db.is_file():
         raise ParameterError("db", str(db), "no such file")
     try:
@@ -288,52 +322,40 @@ def plot_benchmark(db: Path, out_dir: Path | None = None) -> list[Path]:
         raise ParameterError("db", str(db), f"not a benchmark database ({e})") from e
     if not runs:
         raise ParameterError("db", str(db), "the benchmark database has no runs")
-    extras_path = db.parent / "extras.json"
-    extras: dict[str, Any] = {}
-    if extras_path.is_file():
-        try:
-            loaded = json.loads(extras_path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            log.warning("ignoring unreadable %s (%s): no path or tree figures", extras_path, e)
-        else:
-            if isinstance(loaded, dict):
-                extras = loaded
-            else:
-                log.warning("ignoring %s: not a JSON object", extras_path)
-    # first-solution data come from the sidecar for stock planners too.
-    first = extras.get("first_solution", {})
-    for r in runs:
-        if r.get("first_solution_time") is None and str(r["runid"]) in first:
-            r["first_solution_time"] = first[str(r["runid"])]
-    written: list[Path] = []
-    fig = new_figure(12.0, 5.0)
-    _convergence(fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2), runs, prog)
-    fig.suptitle("Mean path length, 95% confidence band")
-    written.append(_save(fig, out_dir / "convergence.png"))
-    fig = new_figure(12.0, 5.0)
-    _success(fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2), runs)
-    written.append(_save(fig, out_dir / "success.png"))
-    scene = _scene_of(extras)
-    best = extras.get("best", {})
-    if scene is not None and best:
-        n = len(best)
-        cols = min(3, n)
-        rows = math.ceil(n / cols)
-        fig = new_figure(5.0 * cols, 5.0 * rows)
-        for k, (name, b) in enumerate(sorted(best.items())):
-            ax = fig.add_subplot(rows, cols, k + 1)
-            draw_scene(ax, scene)
-            cost = b.get("cost")
-            _draw_tree_and_path(ax, b.get("tree", []), b.get("path", []), f"C{k % 10}",
-                                f"{cost:.2f} m" if cost is not None else "no path")
-            ax.set_title(_planner_label(name), fontsize="medium")
-            if b.get("path"):
-                ax.legend(loc="upper left", fontsize="small")
-        written.append(_save(fig, out_dir / "paths.png"))
-    adaptations = extras.get("adaptations", [])
-    if scene is not None and adaptations:
-        written.append(_plot_adaptations(scene, adaptations, out_dir / "adaptation.png"))
-    return written
+    return runs, prog
+
+
+def _read_extras(extras_path: Path) -> dict[str, Any]:
+    """The bench's ``extras.json`` sidecar; empty (with a warning) when missing, unreadable or not an object."""
+    if not extras_path.is_file():
+        return {}
+    try:
+        loaded = json.loads(extras_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        log.warning("ignoring unreadable %s (%s): no path or tree figures", extras_path, e)
+        return {}
+    if not isinstance(loaded, dict):
+        log.warning("ignoring %s: not a JSON object", extras_path)
+        return {}
+    return loaded
+
+
+def _plot_best_paths(scene: Scene, best: dict[str, Any], out: Path) -> Path:
+    """One panel per planner: its best path and tree over the scene (at most three panels a row)."""
+    n = len(best)
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig = new_figure(5.0 * cols, 5.0 * rows)
+    for k, (name, b) in enumerate(sorted(best.items())):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        draw_scene(ax, scene)
+        cost = b.get("cost")
+        label = f"{cost:.2f} m" if cost is not None else "no path"
+        _draw_tree_and_path(ax, b.get("tree", []), b.get("path", []), f"C{k % 10}", label)
+        ax.set_title(_planner_label(name), fontsize="medium")
+        if b.get("path"):
+            ax.legend(loc="upper left", fontsize="small")
+    return _save(fig, out)
 
 
 def _scene_of(extras: dict[str, Any]) -> Scene | None:

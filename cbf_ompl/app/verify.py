@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import ParameterError
+from ..exceptions import ParameterError
 
 __all__ = [
     "GRID_REACH",

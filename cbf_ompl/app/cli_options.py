@@ -1,0 +1,326 @@
+"""Options, argument types, early checks and output formatting shared by the ``cbf-ompl`` subcommands.
+
+Everything a command is given is checked here before long work starts:
+argument types fail as argparse usage errors, files and folders that cannot
+be written and bad scene, robot or planner values fail as one-line
+:class:`~cbf_ompl.exceptions.ParameterError` reports. The heavy parts of the
+library are imported inside the functions, so that ``cbf-ompl --help`` stays
+fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..exceptions import ParameterError
+from .cli_registry import PROG
+
+__all__ = [
+    "add_setting_options",
+    "check_output_file",
+    "check_writable",
+    "comma_separated",
+    "coordinates",
+    "figure_suffixes",
+    "format_value",
+    "load_problem",
+    "planner_names_text",
+    "planner_settings",
+    "positive_float",
+    "positive_int",
+    "stop_on_signals",
+    "summary_lines",
+]
+
+
+# ---------------------------------------------------------------------------
+# argument types
+# ---------------------------------------------------------------------------
+
+
+def positive_float(text: str) -> float:
+    """Argparse type: a positive finite number.
+
+    Parameters
+    ----------
+    text
+        The option's text.
+
+    Returns
+    -------
+    float
+        The number.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If ``text`` is no number, or not in ``(0, inf)``.
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """Argparse type: a positive integer (seeds, run counts, jobs).
+
+    Parameters
+    ----------
+    text
+        The option's text.
+
+    Returns
+    -------
+    int
+        The integer, at least 1.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If ``text`` is no integer or below 1.
+    """
+    # OMPL ignores seed 0 (it then seeds from the clock), so a seed must be
+    # positive for a run to be repeatable.
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def coordinates(text: str) -> list[float]:
+    """``X,Y[,...]`` as floats (argparse type of ``--start`` and ``--goal``)."""
+    items = [t.strip() for t in text.split(",")]
+    try:
+        return [float(t) for t in items]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers X,Y[,...], got {text!r}") from None
+
+
+def comma_separated(text: str) -> list[str]:
+    """Argparse type: a non-empty comma-separated list (``--planners P1,P2``).
+
+    Parameters
+    ----------
+    text
+        The option's text; blank items are dropped.
+
+    Returns
+    -------
+    list of str
+        The stripped items.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If no item is left.
+    """
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list")
+    return items
+
+
+# ---------------------------------------------------------------------------
+# options shared by several commands
+# ---------------------------------------------------------------------------
+
+
+def add_setting_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--param``, ``--robot-param``, ``--start`` and ``--goal`` (shared by ``demo``, ``plan``, ``bench``).
+
+    Parameters
+    ----------
+    parser
+        The subcommand's parser.
+    """
+    parser.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a planner parameter, OMPL's name (range, goal_bias, ...); PLANNER.NAME=VALUE sets it for one "
+        "planner only; repeatable",
+    )
+    parser.add_argument(
+        "--robot-param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a robot parameter (v_max, lookahead, ...); repeatable",
+    )
+    parser.add_argument(
+        "--start", type=coordinates, metavar="X,Y[,...]", help="replace the scene's start (as its start key)"
+    )
+    parser.add_argument("--goal", type=coordinates, metavar="X,Y", help="replace the scene's goal centre")
+
+
+def planner_names_text() -> str:
+    """The registry's planner names, comma-separated, for option help texts."""
+    from .planners import planner_names
+
+    return ", ".join(planner_names())
+
+
+# ---------------------------------------------------------------------------
+# early checks: everything fails before long work starts
+# ---------------------------------------------------------------------------
+
+
+def check_writable(field: str, path: Path, *, directory: bool = False) -> None:
+    """Fail early, with a one-line error, if ``path`` (a file, or a folder) cannot be written.
+
+    Creates the folder (``path`` itself when ``directory``, else its parent)
+    and writes and removes a probe file in it.
+
+    Raises
+    ------
+    ParameterError
+        On field ``field`` when the folder cannot be created or written.
+    """
+    folder = path if directory else path.parent
+    if not directory and path.is_dir():
+        raise ParameterError(field, str(path), "is a folder; give a file name")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".{PROG}-write-test"
+        probe.write_text("", encoding="utf-8")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError(field, str(path), f"cannot write there: {e.strerror or e}") from e
+
+
+def figure_suffixes() -> list[str]:
+    """File extensions matplotlib can write (``savefig`` picks the format from them)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(f".{ext}" for ext in FigureCanvasBase.get_supported_filetypes())
+
+
+def check_output_file(field: str, path: Path, suffixes: Sequence[str]) -> None:
+    """Fail early if ``path`` has none of ``suffixes`` or its folder cannot be written.
+
+    Raises
+    ------
+    ParameterError
+        On field ``field``.
+    """
+    if path.suffix.lower() not in suffixes:
+        what = f"extension {path.suffix!r}" if path.suffix else "no extension"
+        raise ParameterError(field, str(path), f"{what}; the format is chosen by one of {', '.join(suffixes)}")
+    check_writable(field, path)
+
+
+def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
+    """Scene (with ``--start``/``--goal``), robot (with ``--robot-param``) and the typed robot parameters."""
+    from ..planner_params import parse_assignments, parse_robot_params
+    from ..robots import make_robot
+    from ..scene import load_scene
+
+    robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
+    scene = load_scene(scene_arg)
+    if args.start is not None or args.goal is not None:
+        scene = scene.with_start_goal(args.start, args.goal)
+    try:
+        robot = make_robot(robot_name, **robot_params)
+    except ParameterError as e:
+        if e.field not in robot_params:
+            raise
+        raise ParameterError(f"--robot-param {e.field}", e.value, e.reason) from e
+    scene.check_problem(robot.state_dim)
+    return scene, robot, robot_params
+
+
+def planner_settings(
+    args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
+) -> dict[str, dict[str, Any]]:
+    """``--param`` values per planner, each planner built once with them so that a bad value fails now."""
+    from ..planner_params import parse_assignments, resolve_planner_params
+    from .planners import check_planner_params
+
+    params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))
+    for name, values in params.items():
+        if values:
+            try:
+                check_planner_params(name, scene, robot, values)
+            except ParameterError as e:
+                raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e
+    return params
+
+
+# ---------------------------------------------------------------------------
+# running and output
+# ---------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """Within the block, SIGINT and SIGTERM set the yielded event (and its ``signum``) instead of ending the process."""
+    stopped = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stopped
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        del frame
+        stopped.signum = signum  # type: ignore[attr-defined]
+        stopped.set()
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stopped
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def format_value(value: object) -> str:
+    """One summary value as text: ``-`` for none, ``yes``/``no``, 6 significant digits, lists in brackets.
+
+    Parameters
+    ----------
+    value
+        A summary value (numpy arrays and scalars included).
+
+    Returns
+    -------
+    str
+        Its text.
+    """
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return format_value(value.tolist())
+    return str(value)
+
+
+def summary_lines(summary: Mapping[str, object], indent: str = "") -> list[str]:
+    """Format a summary dict as aligned ``key: value`` lines; nested dicts indent."""
+    if not summary:
+        return []
+    width = max(len(str(key)) for key in summary)
+    lines: list[str] = []
+    for key, value in summary.items():
+        if isinstance(value, Mapping):
+            lines.append(f"{indent}{key}:")
+            lines.extend(summary_lines(value, indent + "  "))
+        else:
+            label = f"{key}:"
+            lines.append(f"{indent}{label:<{width + 1}} {format_value(value)}")
+    return lines
