@@ -16,7 +16,8 @@ their experiment name, so Planner Arena shows them as one problem.
 However the bench ends (all runs done; SIGINT to the process group or to
 this process only; SIGTERM; a dead worker; a lost Dask worker), it takes
 one path: every worker is reaped, each run whose worker died in it gets a
-log of its own with OMPL's CRASH status (:func:`write_crash_log`), and
+log of its own with OMPL's CRASH status
+(:func:`~cbf_ompl.app.bench_database.write_crash_log`), and
 ``DIR/benchmark.db`` is read from every log there is, with OMPL's own
 reader. The summary's ``outcome`` is one line naming what happened and
 where the results are.

@@ -71,6 +71,8 @@ FloatArray = NDArray[np.float64]
 
 # Path metrics of the record (cbf_ompl.app.metrics.PathMetrics fields, same names).
 _METRIC_KEYS = ("smoothness", "total_turning", "max_curvature", "clearance")
+# The record's fields that come from the solve itself, in the record's order.
+_SOLVE_KEYS = ("time", "first_solution_time", "first_solution_vertices", "vertices", "iterations", "qp_solves")
 
 #: Distributions whose versions a run record carries (reproducibility).
 PACKAGES = ("cbf-ompl", "ompl", "numpy", "daqp", "qpsolvers", "proxsuite")
@@ -334,17 +336,6 @@ def plan_once(
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []
     return PlanResult(record=record, tree=tree, path=states)
-
-
-# The record's fields that come from the solve itself, in the record's order.
-_SOLVE_KEYS = (
-    "time",
-    "first_solution_time",
-    "first_solution_vertices",
-    "vertices",
-    "iterations",
-    "qp_solves",
-)
 
 
 def check_time_limit(time_limit: Any, field: str = "time") -> None:
