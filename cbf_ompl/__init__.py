@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .bench_instrument import instrument_benchmark
+from .app.user_benchmark import instrument_benchmark
+from .app.verify import VerifyReport, verify_path
 from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
@@ -27,7 +28,6 @@ from .propagator import CbfQpPropagator
 from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
 from .setups import make_control_setup, make_geometric_setup
 from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
-from .verify import VerifyReport, verify_path
 
 try:
     __version__ = version("cbf-ompl")

@@ -39,7 +39,7 @@ from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
 from cbf_ompl.geometry.obstacle import Obstacle
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
-from cbf_ompl.verify import verify_path
+from cbf_ompl.app.verify import verify_path
 
 FloatArray = NDArray[np.float64]
 
