@@ -22,6 +22,7 @@ from ompl import tools as ot
 from ompl import util as ou
 
 from cbf_ompl import ParameterError, Scene, load_scene, make_robot
+from cbf_ompl.app.metrics import ellipse_distance
 from cbf_ompl.planner import CBFRRTstar
 from cbf_ompl.setups import make_control_setup, make_geometric_setup
 
@@ -34,22 +35,19 @@ ROBOTS = ("single-integrator", "unicycle", "double-integrator")
 
 
 def independent_free(scene: Scene, pts: np.ndarray) -> np.ndarray:
-    """Whether each point is free: in the bounds and strictly outside every inflated ellipse.
+    """Whether each point is free: in the bounds, and its robot disc clear of every bare obstacle.
 
-    Written from the scene's obstacle list only: each point is rotated into the
-    ellipse's own frame and compared with the inflated semi-axes.
+    Written from the scene's obstacle list only, with the exact point-to-ellipse
+    distance (:func:`cbf_ompl.app.metrics.ellipse_distance`): the physical
+    property the scene's containing inflation guarantees, not the barrier
+    arithmetic (the last 1e-9 relative is left to the distance's rounding).
     """
     pts = np.asarray(pts, dtype=float).reshape(-1, 2)
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     ok = (pts[:, 0] >= x_lo) & (pts[:, 0] <= x_hi) & (pts[:, 1] >= y_lo) & (pts[:, 1] <= y_hi)
+    r = scene.robot_radius
     for obs in scene.obstacles:
-        a = obs.semi_axes[0] + scene.robot_radius
-        b = obs.semi_axes[1] + scene.robot_radius
-        th = math.radians(obs.angle_deg)
-        d = pts - np.asarray(obs.center)
-        u = math.cos(th) * d[:, 0] + math.sin(th) * d[:, 1]
-        v = -math.sin(th) * d[:, 0] + math.cos(th) * d[:, 1]
-        ok &= (u / a) ** 2 + (v / b) ** 2 > 1.0
+        ok &= ellipse_distance(pts, obs.center, obs.semi_axes, obs.angle_deg) >= r * (1.0 - 1e-9)
     return ok
 
 

@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl.exceptions import CbfOmplError, ParameterError, SceneError
+from cbf_ompl.geometry.inflation import inflated_semi_axes
 from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
 from cbf_ompl.geometry.obstacle import Obstacle
 from cbf_ompl.geometry.scene import Scene
@@ -100,7 +101,11 @@ def test_example_parses_to_documented_values(tmp_path: Path) -> None:
     )
     ob = s.obstacle_barrier()
     np.testing.assert_array_equal(ob.centers, [[9.16, 2.8], [10.0, 10.5]])
-    np.testing.assert_allclose(ob.semi_axes, [[1.9, 1.9], [2.2, 0.8]], rtol=0, atol=1e-15)
+    # The circle grows by the robot radius; the ellipse by the containing inflation
+    # (cbf_ompl.geometry.inflation), the paper's (2.2, 0.8) with inflation = "paper".
+    np.testing.assert_allclose(ob.semi_axes, [[1.9, 1.9], [2.3675190, 0.9765094]], rtol=0, atol=1e-7)
+    paper = dataclasses.replace(s, inflation="paper").obstacle_barrier()
+    np.testing.assert_allclose(paper.semi_axes, [[1.9, 1.9], [2.2, 0.8]], rtol=0, atol=1e-15)
     np.testing.assert_allclose(ob.angles, [0.0, math.radians(60.0)], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(s.start_state(4), [1.2, 2.55, 0.0, 0.0])
 
@@ -573,9 +578,8 @@ _RADIAL_SCALES = [1.0, 1.0 - 1e-15, 1.0 + 1e-15, 1.0 - 1e-12, 1.0 + 1e-12, 1.0 -
 def _boundary_points(s: Scene, rng: np.random.Generator, per_obstacle: int = 400) -> np.ndarray:
     """Points on, just inside and just outside every inflated ellipse and the bounds."""
     pts = []
-    for ob in s.obstacles:
-        a = ob.semi_axes[0] + s.robot_radius
-        b = ob.semi_axes[1] + s.robot_radius
+    inflated = inflated_semi_axes([ob.semi_axes for ob in s.obstacles], s.robot_radius, s.inflation)
+    for ob, (a, b) in zip(s.obstacles, inflated):
         phi = math.radians(ob.angle_deg)
         t = rng.uniform(0.0, 2.0 * np.pi, per_obstacle)
         scale = rng.choice(_RADIAL_SCALES, per_obstacle)
@@ -639,9 +643,8 @@ def _independent_free(s: Scene, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray
     (x_lo, x_hi), (y_lo, y_hi) = s.bounds
     free = (x >= x_lo) & (x <= x_hi) & (y >= y_lo) & (y <= y_hi)
     near = np.zeros(len(pts), bool)
-    for ob in s.obstacles:
-        a = ob.semi_axes[0] + s.robot_radius
-        b = ob.semi_axes[1] + s.robot_radius
+    inflated = inflated_semi_axes([ob.semi_axes for ob in s.obstacles], s.robot_radius, s.inflation)
+    for ob, (a, b) in zip(s.obstacles, inflated):
         phi = math.radians(ob.angle_deg)
         dx, dy = x - ob.center[0], y - ob.center[1]
         # Rotate into the ellipse's own frame.

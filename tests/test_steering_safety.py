@@ -33,6 +33,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
+from cbf_ompl.geometry.inflation import inflated_semi_axes
 from cbf_ompl.geometry.barriers import STRICT_FLOOR
 from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
@@ -67,12 +68,14 @@ class Geometry:
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
         obs = scene.obstacles
-        r = scene.robot_radius
+        # The scene's inflated semi-axes (the definition of free space; the
+        # containment proof of the inflation is tests/test_inflation.py).
+        semi = inflated_semi_axes([o.semi_axes for o in obs], scene.robot_radius, scene.inflation)
         ang = np.array([np.deg2rad(o.angle_deg) for o in obs])
         return cls(
             centers=np.array([o.center for o in obs], dtype=float).reshape(-1, 2),
-            a=np.array([o.semi_axes[0] + r for o in obs]),
-            b=np.array([o.semi_axes[1] + r for o in obs]),
+            a=semi[:, 0],
+            b=semi[:, 1],
             cos=np.cos(ang),
             sin=np.sin(ang),
             bounds=scene.bounds,

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import ParameterError
+from ..geometry.inflation import inflated_semi_axes
 from ..geometry.scene import Scene
 
 __all__ = [
@@ -83,13 +84,11 @@ def draw_scene(ax: Any, scene: Scene) -> None:
 
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     ax.add_patch(Rectangle((x_lo, y_lo), x_hi - x_lo, y_hi - y_lo, fill=False, edgecolor="black", linewidth=1.2))
-    r = scene.robot_radius
     _draw_map(ax, scene)
-    for ob in scene.obstacles:
+    inflated = inflated_semi_axes([ob.semi_axes for ob in scene.obstacles], scene.robot_radius, scene.inflation)
+    for ob, (ia, ib) in zip(scene.obstacles, inflated):
         a, b = ob.semi_axes
-        ax.add_patch(
-            Ellipse(ob.center, 2 * (a + r), 2 * (b + r), angle=ob.angle_deg, facecolor="0.85", edgecolor="0.5")
-        )
+        ax.add_patch(Ellipse(ob.center, 2 * ia, 2 * ib, angle=ob.angle_deg, facecolor="0.85", edgecolor="0.5"))
         ax.add_patch(Ellipse(ob.center, 2 * a, 2 * b, angle=ob.angle_deg, facecolor="0.55", edgecolor="none"))
     ax.add_patch(Circle(scene.goal, scene.goal_radius, facecolor="tab:green", alpha=0.35))
     ax.plot(*scene.start_xy, marker="o", color="black", linestyle="none")

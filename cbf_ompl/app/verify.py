@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError
+from ..geometry.inflation import inflated_semi_axes
 
 __all__ = [
     "GRID_REACH",
@@ -108,10 +109,8 @@ def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
     # free, so bounds clearance is shifted by a tiny epsilon below.
     out = np.minimum.reduce([x - x_lo, x_hi - x, y - y_lo, y_hi - y]) + 1e-12
     out = np.where(np.isnan(out), -np.inf, out)
-    r = float(scene.robot_radius)
-    for ob in scene.obstacles:
-        a = float(ob.semi_axes[0]) + r
-        b = float(ob.semi_axes[1]) + r
+    inflated = inflated_semi_axes([ob.semi_axes for ob in scene.obstacles], scene.robot_radius, scene.inflation)
+    for ob, (a, b) in zip(scene.obstacles, inflated):
         th = math.radians(float(ob.angle_deg))
         c, s = math.cos(th), math.sin(th)
         dx = x - float(ob.center[0])

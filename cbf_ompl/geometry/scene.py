@@ -1,10 +1,13 @@
 r"""The scene model: workspace bounds, elliptic obstacles, start and goal.
 
-Each obstacle occupies the paper's inflated ellipse
-:math:`\{p : (p - c)^\top E (p - c) \le 1\}` with semi-axes
-:math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`. A point is *free*
-when it is strictly outside every obstacle region and inside the bounds
-(inclusive). Freedom is decided by the barriers of :mod:`cbf_ompl.geometry.barriers`,
+Each obstacle occupies its inflated ellipse
+:math:`\{p : (p - c)^\top E (p - c) \le 1\}`, whose semi-axes
+:math:`(\tilde a, \tilde b)` come from :func:`~cbf_ompl.geometry.inflation.inflated_semi_axes`:
+by default an ellipse that contains every reference point whose robot disc
+touches the obstacle, or, with ``inflation = "paper"``, the paper's
+:math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r` (exact for circles, an
+under-approximation for other ellipses). A point is *free* when it is
+strictly outside every obstacle region and inside the bounds (inclusive). Freedom is decided by the barriers of :mod:`cbf_ompl.geometry.barriers`,
 so the steering gate and OMPL's validity checker run the same arithmetic.
 
 Scene files are read and written by :mod:`cbf_ompl.geometry.scene_file`
@@ -28,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError, SceneError
 from . import mapscene, scene_file
+from .inflation import INFLATIONS, inflated_semi_axes
 from .barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .gridmap import GridMap
 from .obstacle import Obstacle, check_obstacles
@@ -99,6 +103,12 @@ class Scene:
         cells are obstacles too: its cover's circles follow the obstacles in
         :meth:`obstacle_barrier`, and :meth:`is_free` also requires the robot
         disc to touch no blocked cell (see :mod:`cbf_ompl.geometry.mapscene`).
+    inflation
+        ``"contain"`` (default): each ellipse is inflated so that it contains
+        every reference point whose robot disc touches the obstacle (the
+        robot may then be treated as its reference point); ``"paper"``: the
+        paper's :math:`(a + r, b + r)`, whose ellipses miss some such points
+        when :math:`a \ne b`. See :mod:`cbf_ompl.geometry.inflation`.
 
     Raises
     ------
@@ -121,6 +131,7 @@ class Scene:
     start_yaw: float | None = None
     start_velocity: tuple[float, float] | None = None
     map: GridMap | None = None
+    inflation: str = "contain"
     # Derived from the fields above in __post_init__; kept out of eq, hash
     # and repr.
     _map_free: mapscene.MapFreeSpace | None = dataclasses.field(init=False, repr=False, compare=False)
@@ -142,6 +153,8 @@ class Scene:
         if goal_radius <= 0.0:
             raise SceneError("goal_radius", goal_radius, "must be positive")
         check_name(self.name)
+        if not isinstance(self.inflation, str) or self.inflation not in INFLATIONS:
+            raise SceneError("inflation", self.inflation, f"expected one of {list(INFLATIONS)}")
 
         set_ = object.__setattr__
         set_(self, "bounds", bounds)
@@ -166,7 +179,7 @@ class Scene:
     def _build_obstacle_barrier(self) -> EllipseBarrier:
         r = self.robot_radius
         centers = np.array([ob.center for ob in self.obstacles], dtype=float).reshape(-1, 2)
-        semi = np.array([ob.semi_axes for ob in self.obstacles], dtype=float).reshape(-1, 2) + r
+        semi = inflated_semi_axes([ob.semi_axes for ob in self.obstacles], r, self.inflation)
         angles = np.radians(np.array([ob.angle_deg for ob in self.obstacles], dtype=float))
         if self._map_free is not None:
             # The cover's circles, inflated like every obstacle, after the obstacles.

@@ -71,6 +71,7 @@ _TOP_REQUIRED = ("start", "goal")
 _TOP_OPTIONAL = (
     "bounds",
     "goal_radius",
+    "inflation",
     "map",
     "name",
     "obstacles",
@@ -127,6 +128,7 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
             name=data.get("name", default_name),
             start_yaw=data.get("start_yaw"),
             start_velocity=data.get("start_velocity"),
+            inflation=data.get("inflation", "contain"),
         )
     except SceneError as e:
         if src is None or e.source is not None:
@@ -189,6 +191,8 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         "robot_radius": scene.robot_radius,
         "start": list(scene.start),
     }
+    if scene.inflation != "contain":
+        out["inflation"] = scene.inflation
     if scene.start_yaw is not None:
         out["start_yaw"] = scene.start_yaw
     if scene.start_velocity is not None:
@@ -213,6 +217,8 @@ def scene_to_toml(scene: Scene) -> str:
         f"robot_radius = {_toml_float(scene.robot_radius)}",
         f"start = {_toml_list(scene.start)}",
     ]
+    if scene.inflation != "contain":
+        lines.append(f"inflation = {_toml_str(scene.inflation)}")
     if scene.start_yaw is not None:
         lines.append(f"start_yaw = {_toml_float(scene.start_yaw)}")
     if scene.start_velocity is not None:
