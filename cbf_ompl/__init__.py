@@ -15,7 +15,6 @@ from importlib.metadata import PackageNotFoundError, version
 
 from .barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .bench_instrument import instrument_benchmark
-from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .planner import CBFRRTstar, GoalTrajectory
 from .propagator import CbfQpPropagator
@@ -23,7 +22,7 @@ from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Uni
 from .sampler import CrossEntropyDensity, CrossEntropySampler
 from .scene import Obstacle, Scene, builtin_scene_names, load_scene
 from .setups import make_control_setup, make_geometric_setup
-from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
+from .steering import CbfQpFilter, ClassKGains, ExactSteering, ExploratorySteering, FilterResult, SteerStatus, SteeringResult, Trajectory, barrier_constraints
 from .verify import VerifyReport, verify_path
 
 try:

@@ -35,14 +35,12 @@ from numpy.typing import NDArray
 from ompl import base as ob
 from ompl import geometric as og
 
-from .cbf_qp import ClassKGains
 from .exceptions import ParameterError
 from .planner import CBFRRTstar, ParamSpec
 from .presets import paper_clf_robot
 from .robots import Robot
 from .scene import Scene
-from .status import SteerStatus
-from .steering import ExactSteering
+from .steering import ClassKGains, ExactSteering, SteerStatus
 
 __all__ = ["ExactCLFCBFQP"]
 

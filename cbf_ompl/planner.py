@@ -42,7 +42,6 @@ from ompl import util as ou
 from . import growth
 
 from .adaptive_sampling import cem_statistics, make_adaptive_sampler, sampler_attr
-from .cbf_qp import ClassKGains
 from .qp import available_backends
 from .exceptions import ParameterError
 from .presets import paper_clf_robot, preset_values
@@ -50,7 +49,7 @@ from .robots import Robot
 from .scene import Scene
 from .shortcut import PathShortcutter
 from .space_checks import check_space_information
-from .steering import ExactSteering, ExploratorySteering
+from .steering import ClassKGains, ExactSteering, ExploratorySteering
 from .tree import SearchTree
 from .tree_planner import TreePlannerBase
 

@@ -30,13 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from .cbf_qp import ClassKGains
 from .exceptions import ParameterError
 from .robots import Robot
 from .robots.base import FloatArray, check_positive
 from .scene import Scene
 from .space_checks import check_space_information, check_state_space
-from .steering import ExploratorySteering, SteerStatus
+from .steering import ClassKGains, ExploratorySteering, SteerStatus
 
 __all__ = [
     "CbfQpPropagator",

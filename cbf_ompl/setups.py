@@ -49,7 +49,7 @@ from ompl import control as oc
 from ompl import geometric as og
 from ompl import util as ou
 
-from .cbf_qp import ClassKGains
+from .steering import ClassKGains
 from .exceptions import ParameterError
 from .propagator import CbfQpPropagator
 from .robots import Robot

@@ -40,8 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .status import SteerStatus
-from .steering import ExactSteering
+from .steering import ExactSteering, SteerStatus
 
 __all__ = [
     "PathShortcutter",

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from cbf_ompl import ExactSteering, make_robot
 from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from cbf_ompl.cbf_qp import ClassKGains
+from cbf_ompl.steering import ClassKGains
 
 
 def _expected_constants(robot_name: str, alpha1: float, alpha2: float) -> tuple[float, float]:

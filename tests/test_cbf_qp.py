@@ -22,7 +22,7 @@ import pytest
 from numpy.typing import NDArray
 
 from cbf_ompl.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from cbf_ompl.cbf_qp import CbfQpFilter, ClassKGains, barrier_constraints
+from cbf_ompl.steering import CbfQpFilter, ClassKGains, barrier_constraints
 from cbf_ompl.exceptions import BackendError, ParameterError
 from cbf_ompl.qp import QPProblem, available_backends, get_backend
 from cbf_ompl.robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle, make_robot

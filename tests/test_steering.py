@@ -20,11 +20,10 @@ import pytest
 from numpy.typing import NDArray
 
 from cbf_ompl.barriers import BarrierSet
-from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
 from cbf_ompl.scene import load_scene
-from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
+from cbf_ompl.steering import ClassKGains, ExactSteering, ExploratorySteering, SteerStatus, SteeringResult
 
 FloatArray = NDArray[np.float64]
 

@@ -34,10 +34,9 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from cbf_ompl.barriers import STRICT_FLOOR
-from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
 from cbf_ompl.scene import Obstacle, Scene
-from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
+from cbf_ompl.steering import ClassKGains, ExactSteering, ExploratorySteering, SteerStatus, SteeringResult
 from cbf_ompl.verify import verify_path
 
 FloatArray = NDArray[np.float64]

@@ -46,11 +46,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .barriers import BarrierSet, GradientTerms
-from .exceptions import ParameterError
-from .qp import QPProblem, get_backend
-from .robots import Robot
-from .robots.base import FloatArray, InputFrame, check_finite, check_positive
+from ..barriers import BarrierSet, GradientTerms
+from ..exceptions import ParameterError
+from ..qp import QPProblem, get_backend
+from ..robots import Robot
+from ..robots.base import FloatArray, InputFrame, check_finite, check_positive
 
 __all__ = [
     "CbfQpFilter",

@@ -45,13 +45,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .barriers import BarrierSet, GradientTerms
+from ..barriers import BarrierSet, GradientTerms
 from .cbf_qp import CbfQpFilter, ClassKGains
-from .exceptions import ParameterError
-from .native.steering import native_core
-from .robots import Robot
-from .robots.base import FloatArray, check_positive
-from .status import SteerStatus
+from ..exceptions import ParameterError
+from ..native.steering import native_core
+from ..robots import Robot
+from ..robots.base import FloatArray, check_positive
+from .result import SteerStatus
 
 __all__ = [
     "ExactSteering",
