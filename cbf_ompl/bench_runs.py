@@ -222,7 +222,7 @@ def _build_context(task: RunTask) -> _Context:
         # One control setup serves oc.RRT with and without the CBF filter:
         # the pre-run event swaps the propagator (si is shared by all runs).
         plain_prop = CbfQpPropagator(
-            scene, robot, dt=parts.propagator.dt, cbf=False, state_space=parts.state_space
+            scene, robot, settings=parts.propagator.settings, cbf=False, state_space=parts.state_space
         )
     return _Context(scene, robot, setup, setup.getSpaceInformation(), parts.propagator, plain_prop, package_versions())
 

@@ -36,11 +36,11 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from .exceptions import ParameterError
-from .planner import CBFRRTstar, ParamSpec
-from .presets import paper_clf_robot
+from .planner import CBFRRTstar, ParamSpec, steering_settings
+from .presets import paper_clf_robot, preset_values
 from .robots import Robot
 from .scene import Scene
-from .steering import ClassKGains, ExactSteering, SteerStatus
+from .steering import DEFAULT_STEERING, ExactSteering, SteerStatus
 
 __all__ = ["ExactCLFCBFQP"]
 
@@ -48,6 +48,9 @@ log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 Edge = tuple[FloatArray, FloatArray, FloatArray]
+
+# The paper's values (cbf_ompl.presets), the defaults of this planner's steering parameters.
+_PAPER = preset_values("paper")
 
 
 class ExactCLFCBFQP(ob.Planner):
@@ -73,10 +76,11 @@ class ExactCLFCBFQP(ob.Planner):
 
     #: name -> spec; values outside a spec raise ParameterError.
     PARAMS: ClassVar[dict[str, ParamSpec]] = {
-        "time_step": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:0.2", open_low=True),
-        "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
-        "clf_rate": ParamSpec(1.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
-        "slack_weight": ParamSpec(1.0, 0.0, math.inf, "1:10:1e4", open_low=True),
+        # Checked by SteeringSettings through set_param (cbf_ompl.planner.STEERING_PARAMS).
+        "time_step": ParamSpec(_PAPER["time_step"], suggested="0.01:0.01:0.2"),
+        "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
+        "clf_rate": ParamSpec(_PAPER["clf_rate"], suggested="0.5:0.5:10.0"),
+        "slack_weight": ParamSpec(_PAPER["slack_weight"], suggested="1:10:1e4"),
         "clf": ParamSpec("paper", kind="str", suggested="robot,paper", choices=("robot", "paper")),
         # 3,000 steps of 0.1 s: 300 s at most, ten times the 17 m scene at 1 m/s.
         "max_steps": ParamSpec(3000, 1, 10**7, "100:100:10000", kind="int"),
@@ -135,12 +139,9 @@ class ExactCLFCBFQP(ob.Planner):
         return ExactSteering(
             robot,
             self.scene.barriers(),
-            dt=v["time_step"],
-            gains=ClassKGains(v["alpha1"], 1.0),
+            steering_settings(v, robot),
             max_steps=v["max_steps"],
             tolerance=v["tolerance"],
-            clf_rate=v["clf_rate"],
-            slack_weight=v["slack_weight"],
             progress_window=0,  # the paper's planner runs until stuck or out of budget
             connect_on_stall=False,
         )

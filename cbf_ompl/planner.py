@@ -29,7 +29,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -49,7 +49,7 @@ from .robots import Robot
 from .scene import Scene
 from .shortcut import PathShortcutter
 from .space_checks import check_space_information
-from .steering import ClassKGains, ExactSteering, ExploratorySteering
+from .steering import DEFAULT_STEERING, ClassKGains, ExactSteering, ExploratorySteering, SteeringSettings
 from .tree import SearchTree
 from .tree_planner import TreePlannerBase
 
@@ -57,6 +57,7 @@ __all__ = [
     "CBFRRTstar",
     "GoalTrajectory",
     "ParamSpec",
+    "steering_settings",
 ]
 
 log = logging.getLogger(__name__)
@@ -125,6 +126,42 @@ class GoalTrajectory:
 # qpsolvers ones); daqp is the fast default and the one the native core
 # serves with its own solver (the others run the numpy reference steering).
 _QP_BACKENDS = tuple(available_backends())
+
+#: Planner parameter -> the :class:`~cbf_ompl.steering.SteeringSettings` field it sets
+#: (``alpha1``/``alpha2``: the fields of its ``gains``). Their defaults and
+#: range checks are the settings' own; set_param validates through them.
+STEERING_PARAMS = {
+    "time_step": "dt",
+    "alpha1": "alpha1",
+    "alpha2": "alpha2",
+    "clf_rate": "clf_rate",
+    "slack_weight": "slack_weight",
+    "qp_backend": "backend",
+}
+
+
+def steering_settings(values: Mapping[str, Any], robot: Robot) -> SteeringSettings:
+    """The steering settings of planner parameter ``values``, checked for ``robot``.
+
+    Parameters missing from ``values`` (a planner whose table has no
+    ``alpha2``, say) keep the defaults of
+    :data:`~cbf_ompl.steering.DEFAULT_STEERING`.
+
+    Raises
+    ------
+    ParameterError
+        On the settings' field (``dt``, not ``time_step``) for a value out
+        of range or not suited to the robot.
+    """
+    d = DEFAULT_STEERING
+    gains = ClassKGains(values.get("alpha1", d.gains.alpha1), values.get("alpha2", d.gains.alpha2))
+    return SteeringSettings(
+        dt=values.get("time_step", d.dt),
+        gains=gains,
+        backend=values.get("qp_backend", d.backend),
+        clf_rate=values.get("clf_rate", d.clf_rate),
+        slack_weight=values.get("slack_weight", d.slack_weight),
+    ).check_for(robot)
 
 
 class CBFRRTstar(TreePlannerBase):
@@ -199,16 +236,17 @@ class CBFRRTstar(TreePlannerBase):
     PARAMS: ClassVar[dict[str, ParamSpec]] = {
         "range": ParamSpec(1.5, 0.0, math.inf, "0.1:0.1:5.0", open_low=True),
         "rewire_factor": ParamSpec(6.0, 0.0, math.inf, "1.0:0.5:20.0", open_low=True),
-        "time_step": ParamSpec(0.05, 0.0, 1.0, "0.01:0.01:0.2", open_low=True),
+        # Steering parameters: defaults and range checks are SteeringSettings' (STEERING_PARAMS).
+        "time_step": ParamSpec(DEFAULT_STEERING.dt, suggested="0.01:0.01:0.2"),
         "exact_max_steps": ParamSpec(100, 1, 100000, "20:10:1000", kind="int"),
         "exact_tolerance": ParamSpec(0.1, 0.0, math.inf, "0.001:0.005:0.5", open_low=True),
         "goal_bias": ParamSpec(0.05, 0.0, 1.0, "0.0:0.05:1.0"),
         "goal_extension_range": ParamSpec(4.0, 0.0, math.inf, "1.0:0.5:inf", open_low=True),
-        "alpha1": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
-        "alpha2": ParamSpec(1.0, 0.0, math.inf, "0.1:0.1:20.0", open_low=True),
-        "clf_rate": ParamSpec(2.0, 0.0, math.inf, "0.5:0.5:10.0", open_low=True),
+        "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
+        "alpha2": ParamSpec(DEFAULT_STEERING.gains.alpha2, suggested="0.1:0.1:20.0"),
+        "clf_rate": ParamSpec(DEFAULT_STEERING.clf_rate, suggested="0.5:0.5:10.0"),
         # w_delta of the CLF-CBF-QP cost ||u - u_ref||^2 + w_delta delta^2 (the paper: 1).
-        "slack_weight": ParamSpec(1e3, 0.0, math.inf, "1:10:1e4", open_low=True),
+        "slack_weight": ParamSpec(DEFAULT_STEERING.slack_weight, suggested="1:10:1e4"),
         # Exact steering's CLF: the robot's own, or the paper's (Example 1; unicycle only).
         "clf": ParamSpec("robot", kind="str", suggested="robot,paper", choices=("robot", "paper")),
         # A STALLED exact attempt that the terminal connection can close is kept (the paper disregards it).
@@ -219,7 +257,9 @@ class CBFRRTstar(TreePlannerBase):
         "goal_any_vertex": ParamSpec(False, suggested="0,1", kind="bool"),
         # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
         "exact_reference": ParamSpec("zero", kind="str", suggested="zero,plan", choices=("zero", "plan")),
-        "qp_backend": ParamSpec("daqp", kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS),
+        "qp_backend": ParamSpec(
+            DEFAULT_STEERING.backend, kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS
+        ),
         # 0: no limit. A positive value ends solve() after that many iterations
         # (counted over the tree's life), which makes runs reproducible bit for
         # bit whatever the machine's speed (a time limit cannot); across
@@ -325,12 +365,13 @@ class CBFRRTstar(TreePlannerBase):
             if math.isnan(v) or v < spec.low or v > spec.high or (spec.open_low and v == spec.low):
                 lo = "(" if spec.open_low else "["
                 raise ParameterError(key, value, f"must be in {lo}{spec.low}, {spec.high}]")
-        # The relative-degree-1 discrete CBF condition needs alpha1 * dt <= 1.
-        if key in ("alpha1", "time_step") and self.robot.relative_degree == 1:
-            a1 = v if key == "alpha1" else self._values["alpha1"]
-            dt = v if key == "time_step" else self._values["time_step"]
-            if a1 * dt > 1.0:
-                raise ParameterError(key, value, f"alpha1 * time_step must be <= 1 (alpha1={a1}, time_step={dt})")
+        if key in STEERING_PARAMS:
+            # The settings' own checks, the cross-field alpha1 * dt <= 1 among them.
+            try:
+                steering_settings({**self._values, key: v}, self.robot)
+            except ParameterError as e:
+                same = e.field == STEERING_PARAMS[key]
+                raise ParameterError(key, value, e.reason if same else str(e)) from None
         self._values[key] = v
         # Steering objects carry the parameters; rebuild them lazily.
         self._explore = None
@@ -424,8 +465,8 @@ class CBFRRTstar(TreePlannerBase):
         )
 
     def _steering_options(self) -> dict[str, Any]:
-        v = self._values
-        return dict(dt=v["time_step"], gains=ClassKGains(v["alpha1"], v["alpha2"]), backend=v["qp_backend"])
+        """Keyword arguments of both steering classes: the planner's :func:`steering_settings`."""
+        return {"settings": steering_settings(self._values, self.robot)}
 
     def exact_steering(self, max_steps: int) -> ExactSteering:
         """The planner's exact steering (its parameters) with a step budget of ``max_steps``."""
@@ -436,8 +477,6 @@ class CBFRRTstar(TreePlannerBase):
             self.scene.barriers(),
             max_steps=max_steps,
             tolerance=v["exact_tolerance"],
-            clf_rate=v["clf_rate"],
-            slack_weight=v["slack_weight"],
             connect_on_stall=bool(v["exact_connect_on_stall"]),
             reference=v["exact_reference"],
             **self._steering_options(),

@@ -32,10 +32,10 @@ import numpy as np
 
 from .exceptions import ParameterError
 from .robots import Robot
-from .robots.base import FloatArray, check_positive
+from .robots.base import FloatArray
 from .scene import Scene
 from .space_checks import check_space_information, check_state_space
-from .steering import ClassKGains, ExploratorySteering, SteerStatus
+from .steering import ExploratorySteering, SteeringSettings, SteerStatus
 
 __all__ = [
     "CbfQpPropagator",
@@ -61,14 +61,11 @@ class CbfQpPropagator:
         The scene; its barriers (obstacles and bounds) define the safe set.
     robot
         The robot model.
-    dt
-        Largest integration sub-step [s], default 0.05. Suggested range
-        ``[0.01, 0.2]``; use the OMPL propagation step size, so that every
-        OMPL propagation step is one CBF-QP step.
-    gains
-        HOCBF class-K gains (default :math:`\alpha_1 = \alpha_2 = 1`).
-    backend
-        QP backend name, default ``"daqp"``.
+    settings
+        :class:`~cbf_ompl.steering.SteeringSettings` of the filter (default:
+        the defaults). Its ``dt`` is the largest integration sub-step [s];
+        use the OMPL propagation step size, so that every OMPL propagation
+        step is one CBF-QP step. The plain propagator uses only ``dt``.
     cbf
         True (default): CBF-QP-filtered propagation. False: plain exact
         integration of the nominal input, no filter.
@@ -82,6 +79,9 @@ class CbfQpPropagator:
         and control spaces are checked against the robot and the scene
         (:func:`cbf_ompl.space_checks.check_space_information`), and its
         state space stands in for ``state_space`` if that is not given.
+    **overrides
+        Fields of ``settings`` to replace, e.g. ``dt=0.1``, ``gains=...``,
+        ``backend="proxqp"``.
 
     Attributes
     ----------
@@ -105,8 +105,8 @@ class CbfQpPropagator:
     Raises
     ------
     ParameterError
-        If ``dt`` is not positive, the steering rejects the gains
-        (e.g. :math:`\alpha_1 \Delta t > 1` for a relative-degree-1 robot),
+        For a settings value out of range, settings that do not suit the
+        robot (:math:`\alpha_1 \Delta t > 1` for a relative-degree-1 robot),
         or ``state_space`` / ``si`` do not fit the robot and the scene.
     BackendError
         If the QP backend is unknown or not installed.
@@ -129,12 +129,11 @@ class CbfQpPropagator:
         scene: Scene,
         robot: Robot,
         *,
-        dt: float = 0.05,
-        gains: ClassKGains | None = None,
-        backend: str = "daqp",
+        settings: SteeringSettings | None = None,
         cbf: bool = True,
         state_space: Any = None,
         si: Any = None,
+        **overrides: Any,
     ) -> None:
         if si is not None:
             check_space_information(si, scene, robot)
@@ -143,14 +142,16 @@ class CbfQpPropagator:
             check_state_space(state_space, scene, robot)
         self.scene = scene
         self.robot = robot
-        self.dt = check_positive("dt", dt)
+        #: The :class:`~cbf_ompl.steering.SteeringSettings` of the filter.
+        self.settings = SteeringSettings.build(settings, **overrides)
+        self.dt = self.settings.dt
         if not isinstance(cbf, (bool, np.bool_)):
             raise ParameterError("cbf", cbf, "must be True or False")
         self.cbf = bool(cbf)
         self.state_space = state_space
         self.steering: ExploratorySteering | None = None
         if self.cbf:
-            self.steering = ExploratorySteering(robot, scene.barriers(), dt=self.dt, gains=gains, backend=backend)
+            self.steering = ExploratorySteering(robot, scene.barriers(), self.settings)
         # Looked up once: the propagator runs 1e4-1e5 times per solve.
         self._read_state = robot.state_from_ompl
         self._read_control = robot.control_from_ompl

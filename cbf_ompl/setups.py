@@ -49,7 +49,7 @@ from ompl import control as oc
 from ompl import geometric as og
 from ompl import util as ou
 
-from .steering import ClassKGains
+from .steering import SteeringSettings
 from .exceptions import ParameterError
 from .propagator import CbfQpPropagator
 from .robots import Robot
@@ -461,11 +461,10 @@ def make_control_setup(
     robot: Robot,
     *,
     cbf: bool = True,
-    dt: float = 0.05,
     min_steps: int = 1,
     max_steps: int = 20,
-    gains: ClassKGains | None = None,
-    backend: str = "daqp",
+    settings: SteeringSettings | None = None,
+    **overrides: Any,
 ) -> oc.SimpleSetup:
     """An ``oc.SimpleSetup`` for ``robot`` in ``scene`` with a CBF-QP (or plain) propagator.
 
@@ -477,13 +476,13 @@ def make_control_setup(
         True (default): :class:`~cbf_ompl.propagator.CbfQpPropagator` with
         the filter (CBF-RRT when used with ``oc.RRT``); False: the plain
         propagator, collisions left to the validity checker.
-    dt
-        Propagation step size [s], also the propagator's sub-step; default
-        0.05, suggested ``[0.01, 0.2]``.
     min_steps, max_steps
         Control duration range in propagation steps; defaults 1 and 20.
-    gains, backend
-        Passed to the propagator.
+    settings
+        The propagator's :class:`~cbf_ompl.steering.SteeringSettings`
+        (default: the defaults); its ``dt`` is also the propagation step size.
+    **overrides
+        Fields of ``settings`` to replace, e.g. ``dt=0.1``.
 
     Returns
     -------
@@ -499,8 +498,8 @@ def make_control_setup(
         If the scene poses no well-formed problem for the robot
         (:meth:`~cbf_ompl.scene.Scene.check_problem`).
     ParameterError
-        For an invalid ``dt``, ``min_steps`` or ``max_steps``, or gains the
-        steering rejects.
+        For an invalid ``min_steps`` or ``max_steps``, or settings out of
+        range or not suited to the robot.
     BackendError
         If the QP backend is not available.
     """
@@ -511,7 +510,7 @@ def make_control_setup(
     if min_steps > max_steps:
         raise ParameterError("min_steps", min_steps, f"must be <= max_steps = {max_steps}")
     space = make_state_space(scene, robot)
-    propagator = CbfQpPropagator(scene, robot, dt=dt, gains=gains, backend=backend, cbf=cbf, state_space=space)
+    propagator = CbfQpPropagator(scene, robot, settings=settings, cbf=cbf, state_space=space, **overrides)
     cspace = robot.make_control_space(space)
     setup = oc.SimpleSetup(cspace)
     si = setup.getSpaceInformation()

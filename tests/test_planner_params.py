@@ -117,7 +117,7 @@ def test_bad_params_are_typed_errors(planners: list[str], items: list[str], need
 
 def test_our_planners_check_ranges_when_built() -> None:
     scene, robot = load_scene("paper"), make_robot("unicycle")
-    with pytest.raises(ParameterError, match="alpha1 \\* time_step"):
+    with pytest.raises(ParameterError, match="alpha1 \\* dt .*time_step"):
         check_planner_params("cbf-rrtstar", scene, robot, {"time_step": 0.5, "alpha1": 4.0})
     values = check_planner_params("cbf-rrtstar", scene, robot, {"range": 0.9})
     assert values["range"] == 0.9 and values["time_step"] == 0.05

@@ -30,7 +30,7 @@ exact solution, not an approximation. For the CBF-QP of a robot whose own
 rows form a box in a rotated frame (:meth:`~cbf_ompl.robots.Robot.input_frame`)
 two more relaxations have closed forms, tried before the backend: the
 robot's rows alone (a clip, as in the native core), and those plus
-the one barrier row that clip breaks (see :func:`_box_optimum`).
+the one barrier row that clip breaks (:mod:`cbf_ompl.steering.box_optimum`).
 
 **Layout.** The rows are built as ``(N, K)`` coefficient planes
 (:func:`barrier_planes`) from the barrier gradients the steering loop
@@ -42,6 +42,7 @@ tiny inner dimensions costs tens of microseconds a call.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,11 +51,12 @@ from ..barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
 from ..qp import QPProblem, get_backend
 from ..robots import Robot
-from ..robots.base import FloatArray, InputFrame, check_finite, check_positive
+from ..robots.base import FloatArray, InputFrame
+from .box_optimum import CLOSED_FORM_TOL, box_optimum
+from .settings import ClassKGains, SteeringSettings
 
 __all__ = [
     "CbfQpFilter",
-    "ClassKGains",
     "FilterResult",
     "barrier_constraints",
     "barrier_planes",
@@ -62,28 +64,6 @@ __all__ = [
 
 # Bound used for the unbounded slack variable; daqp wants finite bounds.
 _BIG = 1e20
-# Relative slack with which a closed-form candidate must meet the rows: far
-# above the rounding of its few operations, far below any real violation, so
-# an accepted candidate is the QP's exact optimum up to rounding (a backend's
-# answer is only held to its feasibility_tol, 1e-7 by default).
-_CLOSED_FORM_TOL = 1e-12
-
-
-@dataclass(frozen=True)
-class ClassKGains:
-    r"""Linear class-K gains :math:`\alpha_1, \alpha_2` of the HOCBF (1/s).
-
-    The paper's Example 1 uses :math:`\alpha_1(h) = h`, i.e. ``alpha1 = 1``.
-    Suggested range: ``(0, 1/dt]`` each; larger values let the robot get
-    closer to obstacles faster.
-    """
-
-    alpha1: float = 1.0
-    alpha2: float = 1.0
-
-    def __post_init__(self) -> None:
-        check_positive("alpha1", self.alpha1)
-        check_positive("alpha2", self.alpha2)
 
 
 @dataclass(frozen=True)
@@ -221,104 +201,6 @@ def barrier_planes(
     return a, lf2_h + gains.alpha1 * lf_h + gains.alpha2 * psi1
 
 
-def _frame_rows(frame: InputFrame, idx: NDArray[np.int64]) -> InputFrame:
-    """The frame of the problems ``idx`` (float entries are shared by all)."""
-    return tuple(v[idx] if isinstance(v, np.ndarray) else v for v in frame)  # type: ignore[return-value]
-
-
-def _line_interval(
-    p: FloatArray, d: FloatArray, lo: FloatArray | float, hi: FloatArray | float, tiny: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """The ``t`` with ``lo <= p + t d <= hi``, as ``[t_lo, t_hi]`` (empty where ``t_lo > t_hi``).
-
-    ``|d| <= tiny`` counts as parallel to the side pair: a rounding-level
-    slope (the unicycle's rows are parallel to its heading axis, and the
-    rotation leaves ~1e-18 behind) would otherwise cut the line at an
-    arbitrary point (see ``segment`` in ``cbf_ompl/native/src/qp/box_qp.hpp``).
-    """
-    moving = np.abs(d) > tiny
-    inv = np.divide(1.0, d, out=np.zeros_like(d), where=moving)
-    ta, tb = (lo - p) * inv, (hi - p) * inv
-    t_lo, t_hi = np.minimum(ta, tb), np.maximum(ta, tb)
-    if not moving.all():
-        # Parallel to this side pair: no bound on t if p lies between them, else nothing fits.
-        inside = (p >= lo) & (p <= hi)
-        still = ~moving
-        t_lo[still] = np.where(inside, -np.inf, np.inf)[still]
-        t_hi[still] = np.where(inside, np.inf, -np.inf)[still]
-    return t_lo, t_hi
-
-
-def _box_optimum(
-    frame: InputFrame, u: FloatArray, a0: FloatArray, a1: FloatArray, b: FloatArray, thr: FloatArray
-) -> tuple[NDArray[np.bool_], FloatArray]:
-    r"""The CBF-QP optimum, in closed form, of the problems where at most one barrier row binds.
-
-    In the frame :math:`z = R u` (:meth:`~cbf_ompl.robots.Robot.input_frame`)
-    the robot's rows are the box :math:`lo \le z \le hi`, the cost
-    :math:`\|u - u_{ref}\|^2` is :math:`\|z - z_{ref}\|^2`, and barrier row
-    :math:`a^\top u \le b` reads :math:`\alpha^\top z \le b`, :math:`\alpha = R a`.
-    Both candidates below minimise the cost over a relaxation (a subset of
-    the rows), so where one meets every row it is the QP's optimum:
-
-    * the box optimum, :math:`z_{ref}` clipped to the box (the same
-      expressions as the native core's ``boxqp::projection``);
-    * where that breaks exactly one barrier row, the optimum over the box and
-      that row alone. The row is active there (the box optimum breaks it),
-      so it is the point of the segment :math:`\{\alpha^\top z = b\} \cap`
-      box nearest to :math:`z_{ref}`: the projection onto the line, moved
-      along it into the box.
-
-    "Meets" is up to ``thr`` (``b`` widened by a relative
-    ``_CLOSED_FORM_TOL`` for rounding); a candidate lies in the box by
-    construction. Returns which problems are settled and, for every
-    problem, a candidate ``u`` (meaningless where not settled).
-    """
-    c, s, lo0, hi0, lo1, hi1 = frame
-    u0, u1 = u[:, 0], u[:, 1]
-    zr0 = c * u0 + s * u1
-    zr1 = -s * u0 + c * u1
-    z0 = np.minimum(np.maximum(zr0, lo0), hi0)
-    z1 = np.minimum(np.maximum(zr1, lo1), hi1)
-    out = np.empty_like(u)
-    out[:, 0] = c * z0 - s * z1
-    out[:, 1] = s * z0 + c * z1
-    broken = a0 * out[:, 0:1] + a1 * out[:, 1:2] > thr
-    n_broken = np.count_nonzero(broken, axis=1)
-    settled = n_broken == 0
-    line = np.flatnonzero(n_broken == 1)
-    if not len(line):
-        return settled, out
-    j = broken[line].argmax(axis=1)
-    A0, A1, B = a0[line, j], a1[line, j], b[line, j]
-    c, s, lo0, hi0, lo1, hi1 = _frame_rows(frame, line)
-    al0 = c * A0 + s * A1
-    al1 = -s * A0 + c * A1
-    r0, r1 = zr0[line], zr1[line]
-    norm2 = al0 * al0 + al1 * al1
-    nonzero = norm2 > 0.0
-    excess = np.divide(al0 * r0 + al1 * r1 - B, norm2, out=np.zeros_like(norm2), where=nonzero)
-    p0, p1 = r0 - excess * al0, r1 - excess * al1
-    # Along the line z = p + t (-al1, al0); t = 0 is the projection itself.
-    tiny = 1e-12 * np.sqrt(norm2)
-    lo_a, hi_a = _line_interval(p0, -al1, lo0, hi0, tiny)
-    lo_b, hi_b = _line_interval(p1, al0, lo1, hi1, tiny)
-    t_lo, t_hi = np.maximum(lo_a, lo_b), np.minimum(hi_a, hi_b)
-    t = np.minimum(np.maximum(0.0, t_lo), t_hi)
-    fits = nonzero & (t_lo <= t_hi)
-    t[~fits] = 0.0
-    # Clamped into the box, which rounding may have left by an ulp.
-    l0 = np.minimum(np.maximum(p0 - t * al1, lo0), hi0)
-    l1 = np.minimum(np.maximum(p1 + t * al0, lo1), hi1)
-    w0 = c * l0 - s * l1
-    w1 = s * l0 + c * l1
-    fits &= (a0[line] * w0[:, None] + a1[line] * w1[:, None] <= thr[line]).all(axis=1)
-    done = line[fits]
-    out[done, 0], out[done, 1] = w0[fits], w1[fits]
-    settled[done] = True
-    return settled, out
-
-
 class CbfQpFilter:
     """Builds and solves the CBF-QP and the CLF-CBF-QP for batches of states.
 
@@ -328,47 +210,31 @@ class CbfQpFilter:
         The robot.
     barriers
         Stacked barriers (obstacles and workspace bounds).
-    dt
-        Integration step [s], used by discrete-time state rows.
-    gains
-        Class-K gains of the HOCBF.
-    backend
-        QP backend name (``"daqp"`` default, ``"proxqp"``, or a qpsolvers name).
-    margin
-        Barrier margin: the rows keep :math:`h \\ge` ``margin`` (default 0).
-    clf_rate
-        :math:`c_3` of the CLF row (paper: 1). Suggested range ``(0, 10]``.
-    slack_weight
-        :math:`w_\\delta`, weight of :math:`\\delta^2`. The paper uses 1; the
-        default 1e3 keeps the closed loop converging exponentially down to
-        errors of about :math:`1/\\sqrt{4 w_\\delta}` (with weight 1 the CLF
-        solution decays like :math:`\\|e\\|^3` near the target and exact
-        steering stalls). Suggested range ``[1, 1e6]``.
+    settings
+        The steering settings (:class:`~cbf_ompl.steering.SteeringSettings`;
+        default :data:`~cbf_ompl.steering.settings.DEFAULT_STEERING`). The
+        filter reads ``dt`` (discrete-time state rows), ``gains``,
+        ``backend``, ``margin``, ``clf_rate`` and ``slack_weight``.
+    **overrides
+        Fields of ``settings`` to replace, e.g. ``dt=0.1``
+        (:meth:`~cbf_ompl.steering.SteeringSettings.build`).
+
+    Raises
+    ------
+    ParameterError
+        For a settings value out of range.
+    BackendError
+        If the QP backend is unknown or not installed.
     """
 
     def __init__(
-        self,
-        robot: Robot,
-        barriers: BarrierSet,
-        *,
-        dt: float,
-        gains: ClassKGains | None = None,
-        backend: str = "daqp",
-        margin: float = 0.0,
-        clf_rate: float = 1.0,
-        slack_weight: float = 1e3,
+        self, robot: Robot, barriers: BarrierSet, settings: SteeringSettings | None = None, **overrides: Any
     ) -> None:
         self.robot = robot
         self.barriers = barriers
-        self.dt = check_positive("dt", dt)
-        self.gains = gains if gains is not None else ClassKGains()
-        self.margin = check_finite("margin", margin)
-        if self.margin < 0.0:
-            raise ParameterError("margin", margin, "must be >= 0")
-        self.clf_rate = check_positive("clf_rate", clf_rate)
-        self.slack_weight = check_positive("slack_weight", slack_weight)
-        self.backend_name = backend
-        self.backend = get_backend(backend)
+        #: The :class:`~cbf_ompl.steering.SteeringSettings` the filter was built with.
+        self.settings = SteeringSettings.build(settings, **overrides)
+        self.backend = get_backend(self.settings.backend)
         self._eye_cache: dict[int, FloatArray] = {}
         # The closed-form box optima rely on Robot.input_frame describing
         # exactly the rows of state_constraints and input_constraints; a
@@ -382,6 +248,36 @@ class CbfQpFilter:
         self._trust_frame = robot.control_dim == 2 and all(
             issubclass(frame_owner, owner(name)) for name in ("input_constraints", "state_constraints")
         )
+
+    @property
+    def dt(self) -> float:
+        """Integration step [s] (``settings.dt``)."""
+        return self.settings.dt
+
+    @property
+    def gains(self) -> ClassKGains:
+        """HOCBF class-K gains (``settings.gains``)."""
+        return self.settings.gains
+
+    @property
+    def margin(self) -> float:
+        """Barrier margin (``settings.margin``)."""
+        return self.settings.margin
+
+    @property
+    def clf_rate(self) -> float:
+        """:math:`c_3` of the CLF row (``settings.clf_rate``)."""
+        return self.settings.clf_rate
+
+    @property
+    def slack_weight(self) -> float:
+        r""":math:`w_\delta` (``settings.slack_weight``)."""
+        return self.settings.slack_weight
+
+    @property
+    def backend_name(self) -> str:
+        """QP backend name (``settings.backend``)."""
+        return self.settings.backend
 
     # ------------------------------------------------------------ rows
     def constraints(
@@ -487,7 +383,7 @@ class CbfQpFilter:
         needed the QP (the count the native core reports too). For a
         robot whose own rows form a rotated box
         (:meth:`~cbf_ompl.robots.Robot.input_frame`) those are first tried in
-        closed form (:func:`_box_optimum`: the box optimum, or the optimum
+        closed form (:func:`~cbf_ompl.steering.box_optimum.box_optimum`: the box optimum, or the optimum
         over the box and the one row it breaks), accepted only where the
         candidate meets every row up to rounding, so it is the QP's exact
         optimum; the rest go to the backend.
@@ -507,8 +403,8 @@ class CbfQpFilter:
             ub = None if ub is None else ub[need]
         frame = self._frame(q[need])
         if frame is not None:
-            thr = b_cbf + _CLOSED_FORM_TOL * (1.0 + np.abs(b_cbf))
-            settled, best = _box_optimum(frame, u_need, planes[0], planes[1], b_cbf, thr)
+            thr = b_cbf + CLOSED_FORM_TOL * (1.0 + np.abs(b_cbf))
+            settled, best = box_optimum(frame, u_need, planes[0], planes[1], b_cbf, thr)
             if settled.any():
                 u[need[settled]] = best[settled]
                 if settled.all():
