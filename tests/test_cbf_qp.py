@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.cbf_qp: HOCBF rows, the CBF-QP and the CLF-CBF-QP.
+"""Tests of cbf_ompl.steering.cbf_qp: HOCBF rows, the CBF-QP and the CLF-CBF-QP.
 
 - :func:`barrier_constraints` rows are checked against finite-difference
   Lie derivatives of the barrier *values* along the dynamics (relative

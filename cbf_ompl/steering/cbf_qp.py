@@ -53,7 +53,7 @@ from ..qp import QPProblem, get_backend
 from ..robots import Robot
 from ..robots.base import FloatArray, InputFrame
 from .box_optimum import CLOSED_FORM_TOL, box_optimum
-from .settings import ClassKGains, SteeringSettings
+from .settings import ClassKGains, SettingsView, SteeringSettings
 
 __all__ = [
     "CbfQpFilter",
@@ -201,7 +201,7 @@ def barrier_planes(
     return a, lf2_h + gains.alpha1 * lf_h + gains.alpha2 * psi1
 
 
-class CbfQpFilter:
+class CbfQpFilter(SettingsView):
     """Builds and solves the CBF-QP and the CLF-CBF-QP for batches of states.
 
     Parameters
@@ -248,36 +248,6 @@ class CbfQpFilter:
         self._trust_frame = robot.control_dim == 2 and all(
             issubclass(frame_owner, owner(name)) for name in ("input_constraints", "state_constraints")
         )
-
-    @property
-    def dt(self) -> float:
-        """Integration step [s] (``settings.dt``)."""
-        return self.settings.dt
-
-    @property
-    def gains(self) -> ClassKGains:
-        """HOCBF class-K gains (``settings.gains``)."""
-        return self.settings.gains
-
-    @property
-    def margin(self) -> float:
-        """Barrier margin (``settings.margin``)."""
-        return self.settings.margin
-
-    @property
-    def clf_rate(self) -> float:
-        """:math:`c_3` of the CLF row (``settings.clf_rate``)."""
-        return self.settings.clf_rate
-
-    @property
-    def slack_weight(self) -> float:
-        r""":math:`w_\delta` (``settings.slack_weight``)."""
-        return self.settings.slack_weight
-
-    @property
-    def backend_name(self) -> str:
-        """QP backend name (``settings.backend``)."""
-        return self.settings.backend
 
     # ------------------------------------------------------------ rows
     def constraints(

@@ -51,7 +51,7 @@ from ..robots import Robot
 from ..robots.base import FloatArray
 from .cbf_qp import CbfQpFilter
 from .result import SteeringResult, SteerStatus
-from .settings import ClassKGains, SteeringSettings
+from .settings import SettingsView, SteeringSettings
 
 __all__ = [
     "LockstepSteering",
@@ -70,7 +70,7 @@ Finisher = Callable[[int, NDArray[np.int64], FloatArray], NDArray[np.int8]]
 _RUNNING, _INFEASIBLE, _UNSAFE = int(SteerStatus.RUNNING), int(SteerStatus.INFEASIBLE), int(SteerStatus.UNSAFE_STEP)
 
 
-class LockstepSteering:
+class LockstepSteering(SettingsView):
     """Shared lockstep integrator with the safety gate (the base of both steerings).
 
     Parameters
@@ -127,21 +127,6 @@ class LockstepSteering:
             if native
             else None
         )
-
-    @property
-    def dt(self) -> float:
-        """Integration step [s] (``settings.dt``)."""
-        return self.settings.dt
-
-    @property
-    def gains(self) -> ClassKGains:
-        """HOCBF class-K gains (``settings.gains``)."""
-        return self.settings.gains
-
-    @property
-    def max_backtracks(self) -> int:
-        """Input halvings tried when a step fails the gate (``settings.max_backtracks``)."""
-        return self.settings.max_backtracks
 
     def _packed(self, arrays: tuple[FloatArray, ...], targets: FloatArray) -> SteeringResult:
         """A result from the core's padded arrays; ``min_barrier`` and ``error`` evaluated on first access."""

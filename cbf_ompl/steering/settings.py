@@ -29,6 +29,7 @@ __all__ = [
     "ClassKGains",
     "DEFAULT_STEERING",
     "MAX_TIME_STEP",
+    "SettingsView",
     "SteeringSettings",
 ]
 
@@ -172,3 +173,49 @@ class SteeringSettings:
 
 #: The defaults of every steering parameter (the planners' parameter tables read theirs from it).
 DEFAULT_STEERING = SteeringSettings()
+
+
+class SettingsView:
+    """Read-only attributes of an object's :class:`SteeringSettings` (its ``settings``).
+
+    The filter and the steerings keep their settings in one place and show
+    the fields as attributes (``steer.dt``, ``filter.clf_rate``), so no copy
+    can drift from the settings it came from.
+    """
+
+    settings: SteeringSettings
+
+    @property
+    def dt(self) -> float:
+        """Integration step [s] (``settings.dt``)."""
+        return self.settings.dt
+
+    @property
+    def gains(self) -> ClassKGains:
+        """HOCBF class-K gains (``settings.gains``)."""
+        return self.settings.gains
+
+    @property
+    def backend_name(self) -> str:
+        """QP backend name (``settings.backend``)."""
+        return self.settings.backend
+
+    @property
+    def margin(self) -> float:
+        """Barrier margin (``settings.margin``)."""
+        return self.settings.margin
+
+    @property
+    def clf_rate(self) -> float:
+        """:math:`c_3` of the CLF row (``settings.clf_rate``)."""
+        return self.settings.clf_rate
+
+    @property
+    def slack_weight(self) -> float:
+        r""":math:`w_\delta` of the CLF-CBF-QP cost (``settings.slack_weight``)."""
+        return self.settings.slack_weight
+
+    @property
+    def max_backtracks(self) -> int:
+        """Input halvings tried when a step fails the gate (``settings.max_backtracks``)."""
+        return self.settings.max_backtracks
