@@ -15,7 +15,6 @@ from importlib.metadata import PackageNotFoundError, version
 
 from .app.user_benchmark import instrument_benchmark
 from .app.verify import VerifyReport, verify_path
-from .cbf_qp import CbfQpFilter, ClassKGains, FilterResult, barrier_constraints
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .geometry.builtin_scenes import builtin_scene_names, load_scene
@@ -27,7 +26,17 @@ from .planning.density import CrossEntropyDensity
 from .propagator import CbfQpPropagator
 from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
 from .setups import make_control_setup, make_geometric_setup
-from .steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus, Trajectory
+from .steering import (
+    CbfQpFilter,
+    ClassKGains,
+    ExactSteering,
+    ExploratorySteering,
+    FilterResult,
+    SteeringResult,
+    SteerStatus,
+    Trajectory,
+    barrier_constraints,
+)
 
 try:
     __version__ = version("cbf-ompl")

@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.cbf_qp: HOCBF rows, the CBF-QP and the CLF-CBF-QP.
+"""Tests of cbf_ompl.steering.cbf_qp: HOCBF rows, the CBF-QP and the CLF-CBF-QP.
 
 - :func:`barrier_constraints` rows are checked against finite-difference
   Lie derivatives of the barrier *values* along the dynamics (relative
@@ -22,7 +22,7 @@ import pytest
 from numpy.typing import NDArray
 
 from cbf_ompl.geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
-from cbf_ompl.cbf_qp import CbfQpFilter, ClassKGains, barrier_constraints
+from cbf_ompl.steering import CbfQpFilter, ClassKGains, barrier_constraints
 from cbf_ompl.exceptions import BackendError, ParameterError
 from cbf_ompl.qp import QPProblem, available_backends, get_backend
 from cbf_ompl.robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle, make_robot

@@ -35,11 +35,10 @@ from numpy.typing import NDArray
 
 from cbf_ompl.geometry.inflation import inflated_semi_axes
 from cbf_ompl.geometry.barriers import STRICT_FLOOR
-from cbf_ompl.cbf_qp import ClassKGains
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
 from cbf_ompl.geometry.obstacle import Obstacle
 from cbf_ompl.geometry.scene import Scene
-from cbf_ompl.steering import ExactSteering, ExploratorySteering, SteeringResult, SteerStatus
+from cbf_ompl.steering import ClassKGains, ExactSteering, ExploratorySteering, SteerStatus, SteeringResult
 from cbf_ompl.app.verify import verify_path
 
 FloatArray = NDArray[np.float64]

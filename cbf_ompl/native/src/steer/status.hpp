@@ -1,4 +1,4 @@
-// Steering status codes: the values of cbf_ompl.status.SteerStatus (a test checks).
+// Steering status codes: the values of cbf_ompl.steering.SteerStatus (a test checks).
 #pragma once
 
 namespace cbf {

@@ -2,7 +2,7 @@
 // safety gate, exploratory steering (track u_OL through the CBF-QP), exact
 // steering (the CLF-CBF-QP with the progress rules and the terminal connection)
 // and the single filtered step of CbfQpPropagator. Its specification is the
-// numpy reference, cbf_ompl/steering.py.
+// numpy reference, cbf_ompl/steering/ (lockstep.py, exploratory.py, exact.py).
 #pragma once
 #include <cmath>
 #include <limits>
