@@ -4,7 +4,7 @@ For CBF-RRT* (and Adaptive CBF-RRT* for the sampler's rows) on the ``paper``
 scene with the unicycle, runs ``--iterations`` iterations (not a time
 limit, so every number repeats bit for bit on any machine) for seeds
 ``1..--seeds`` with: the ``paper`` preset; the preset with one parameter of
-:data:`cbf_ompl.presets.PAPER_DEVIATIONS` set back to its default; and the
+:data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS` set back to its default; and the
 defaults. Prints one JSON line per configuration (means over the seeds of
 the first-solution vertex count, the best cost, the rewires per iteration,
 the CEM iterations and the vertices at the density's stop) and writes the
@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 import cbf_ompl
-from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.presets import PAPER_DEVIATIONS
-from cbf_ompl.setups import make_geometric_setup, seed_ompl
+from cbf_ompl.planning.planner import CBFRRTstar
+from cbf_ompl.planning.presets import PAPER_DEVIATIONS
+from cbf_ompl.ompl_edge.setups import make_geometric_setup, seed_ompl
 
 #: Parameters that only matter to the adaptive variant (measured on it).
 _SAMPLER = {"sampler_mode", "sampler_density_probability", "sampler_freeze", "sampler_n_v", "sampler_bandwidth",

@@ -72,7 +72,7 @@ def _setup(scene_name: str, robot_name: str, adaptive: bool, rewire: bool = True
 
 
 def vertices_per_second(scene: str, robot: str, seconds: float) -> None:
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     for adaptive in (False, True):
         ss, planner = _setup(scene, robot, adaptive)
@@ -93,7 +93,7 @@ def vertices_per_second(scene: str, robot: str, seconds: float) -> None:
 
 def first_solution(scene: str, robot: str, seeds: int, budget: float) -> None:
     from ompl import base as ob
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     times = []
     for seed in range(1, seeds + 1):
@@ -127,7 +127,7 @@ TIME_TO_COST_VARIANTS: dict[str, dict[str, Any]] = {
 def time_to_cost(scene_name: str, robot_name: str, rrt_seconds: float, ours_seconds: float, seeds: int) -> None:
     """One JSON line per seed and variant plus the median ratios (og.RRTstar polled every 1-10 ms)."""
     from ompl import geometric as og
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     import cbf_ompl
 
@@ -214,7 +214,7 @@ def steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
 
 
 def peak_rss(scene: str, robot: str, seconds: float) -> None:
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     ss, planner = _setup(scene, robot, True)
     seed_ompl(1)
@@ -258,7 +258,7 @@ def _rrtstar_run(scene: Any, robot_name: str, seconds: float, seed: int) -> dict
     from ompl import geometric as og
 
     import cbf_ompl
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     ss = cbf_ompl.make_geometric_setup(scene, cbf_ompl.make_robot(robot_name))
     rrt = og.RRTstar(ss.getSpaceInformation())
@@ -277,7 +277,7 @@ def _rrtstar_run(scene: Any, robot_name: str, seconds: float, seed: int) -> dict
 
 def _ours_run(scene: Any, robot_name: str, seconds: float, seed: int, adaptive: bool) -> dict[str, Any]:
     import cbf_ompl
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     robot = cbf_ompl.make_robot(robot_name)
     ss = cbf_ompl.make_geometric_setup(scene, robot)

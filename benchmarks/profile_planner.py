@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--iterations must be at least 1, got {args.iterations}")
 
     import cbf_ompl
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     seed_ompl(args.seed)
     scene = cbf_ompl.load_scene(args.scene)

@@ -3,7 +3,7 @@
 Two measurements, one JSON line per result:
 
 1. ``query``: nearest and near (radius) queries of the native k-d forest
-   (:class:`cbf_ompl.tree.SearchTree`) against the numpy expressions the
+   (:class:`cbf_ompl.planning.tree.SearchTree`) against the numpy expressions the
    planner used before it (squared distances to every vertex with
    ``np.einsum``, goal leaves masked, ``np.argmin`` / ``np.flatnonzero``),
    at 1k, 10k and 100k vertices uniform in the ``paper`` scene's bounds.
@@ -20,7 +20,7 @@ Two measurements, one JSON line per result:
    and og.RRTstar on the same geometric setup for the same time, in one run:
    iterations and vertices per wall-clock second, and iterations per CPU
    second (``time.process_time``) for ours. ``--baseline MODULE`` runs an
-   older planner (the file ``cbf_ompl/planner.py`` of an older commit,
+   older planner (the file ``cbf_ompl/planning/planner.py`` of an older commit,
    saved as a module of the package) in the same run, interleaved, so that
    before and after see the same machine load.
 
@@ -28,7 +28,7 @@ Usage (the machine is shared: run it niced and say so with the numbers)::
 
     nice -n 10 python benchmarks/tree_perf.py
     nice -n 10 python benchmarks/tree_perf.py --only planner --iterations 1500 --seconds 10
-    git show 4a84d20:cbf_ompl/planner.py > cbf_ompl/_planner_before.py
+    git show 4a84d20:cbf_ompl/planning/planner.py > cbf_ompl/_planner_before.py
     nice -n 10 python benchmarks/tree_perf.py --only planner --baseline cbf_ompl._planner_before
 """
 
@@ -62,7 +62,7 @@ def _numpy_near(P: np.ndarray, goal: np.ndarray, q: np.ndarray, r: float) -> np.
 
 def query_speed(sizes: list[int], queries: int, seed: int, rounds: int = 5) -> None:
     import cbf_ompl
-    from cbf_ompl.tree import SearchTree, near_radius
+    from cbf_ompl.planning.tree import SearchTree, near_radius
 
     scene = cbf_ompl.load_scene("paper")
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
@@ -119,7 +119,7 @@ def _rrtstar(seconds: float, seed: int) -> dict[str, Any]:
     from ompl import geometric as og
 
     import cbf_ompl
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     scene = cbf_ompl.load_scene("paper")
     robot = cbf_ompl.make_robot("unicycle")
@@ -137,7 +137,7 @@ def _rrtstar(seconds: float, seed: int) -> dict[str, Any]:
 
 def _ours(planner_cls: Any, seconds: float, iterations: int, seed: int) -> dict[str, Any]:
     import cbf_ompl
-    from cbf_ompl.setups import seed_ompl
+    from cbf_ompl.ompl_edge.setups import seed_ompl
 
     scene = cbf_ompl.load_scene("paper")
     robot = cbf_ompl.make_robot("unicycle")
@@ -198,7 +198,7 @@ def main() -> None:
         "--baseline",
         default=None,
         help="module with an older CBFRRTstar to measure in the same run, e.g. cbf_ompl._planner_before "
-        "(git show COMMIT:cbf_ompl/planner.py > cbf_ompl/_planner_before.py)",
+        "(git show COMMIT:cbf_ompl/planning/planner.py > cbf_ompl/_planner_before.py)",
     )
     args = ap.parse_args()
     only = set(args.only.split(","))

@@ -20,12 +20,12 @@ from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBar
 from .geometry.builtin_scenes import builtin_scene_names, load_scene
 from .geometry.obstacle import Obstacle
 from .geometry.scene import Scene
-from .planner import CBFRRTstar, GoalTrajectory
+from .planning.planner import CBFRRTstar, GoalTrajectory
 from .planning.cross_entropy import CrossEntropySampler
 from .planning.density import CrossEntropyDensity
-from .propagator import CbfQpPropagator
+from .ompl_edge.propagator import CbfQpPropagator
 from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
-from .setups import make_control_setup, make_geometric_setup
+from .ompl_edge.setups import make_control_setup, make_geometric_setup
 from .steering import (
     CbfQpFilter,
     ClassKGains,

@@ -30,14 +30,14 @@ from ompl import base as ob
 from cbf_ompl.app import cli
 from cbf_ompl.exceptions import BackendError, CbfOmplError, ParameterError, SceneError
 from cbf_ompl.app.plan import plan_once
-from cbf_ompl.planner import CBFRRTstar
+from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.app.planners import build
 from cbf_ompl.app.plotting import plot_benchmark
 from cbf_ompl.qp import get_backend
 from cbf_ompl.robots import make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.geometry.scene import Scene
-from cbf_ompl.setups import make_geometric_setup
+from cbf_ompl.ompl_edge.setups import make_geometric_setup
 from cbf_ompl.app.verify import verify_path
 
 # A valid scene as a dict; each case breaks one field.

@@ -17,7 +17,7 @@ from ompl import geometric as og
 from ompl import tools as ot
 
 import cbf_ompl
-from cbf_ompl.setups import seed_ompl
+from cbf_ompl.ompl_edge.setups import seed_ompl
 
 ITERATIONS = 150
 

@@ -1,7 +1,7 @@
 """The core's planner loop against the Python reference loop, and its own contract.
 
 Fed the same samples, the native loop (``cbf_ompl/native/src/plan/planner.hpp``)
-and :class:`cbf_ompl.growth.ReferenceLoop` must grow the same tree: both call
+and :class:`cbf_ompl.planning.growth.ReferenceLoop` must grow the same tree: both call
 the same core steering, so parents, goal flags, states and costs are compared
 exactly (the tolerances below are only there to name what would be rounding).
 """
@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 from ompl import util as ou
 
 from cbf_ompl import Obstacle, Scene, load_scene, make_robot, verify_path
-from cbf_ompl.growth import sample_box
+from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.native import _core
-from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.setups import make_geometric_setup
+from cbf_ompl.planning.planner import CBFRRTstar
+from cbf_ompl.ompl_edge.setups import make_geometric_setup
 
 ou.setLogLevel(ou.LOG_WARN)
 

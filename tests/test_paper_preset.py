@@ -14,14 +14,14 @@ import cbf_ompl
 from cbf_ompl.app import cli
 from cbf_ompl.app.benchmark import run_benchmark
 from cbf_ompl.exceptions import ParameterError
-from cbf_ompl.exact_planner import ExactCLFCBFQP
-from cbf_ompl.planner import CBFRRTstar
+from cbf_ompl.planning.exact_planner import ExactCLFCBFQP
+from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.planning.cross_entropy_estimator import CrossEntropyEstimator
 from cbf_ompl.planning.density import CrossEntropyDensity
 from cbf_ompl.planning.kl import grid_kl
 from cbf_ompl.app.planners import build, get_spec
-from cbf_ompl.presets import PAPER_DEVIATIONS, PRESETS, paper_clf_robot
-from cbf_ompl.setups import make_geometric_setup, seed_ompl
+from cbf_ompl.planning.presets import PAPER_DEVIATIONS, PRESETS, paper_clf_robot
+from cbf_ompl.ompl_edge.setups import make_geometric_setup, seed_ompl
 
 PAPER_VARIANTS = ("cbf-rrt-paper", "cbf-rrtstar-paper", "adaptive-cbf-rrtstar-paper")
 

@@ -23,8 +23,8 @@ from ompl import util as ou
 
 from cbf_ompl import ParameterError, Scene, load_scene, make_robot
 from cbf_ompl.app.metrics import ellipse_distance
-from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.setups import make_control_setup, make_geometric_setup
+from cbf_ompl.planning.planner import CBFRRTstar
+from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup
 
 ou.setLogLevel(ou.LOG_WARN)
 

@@ -15,7 +15,7 @@ from ompl import util as ou
 
 from cbf_ompl.app import cli
 from cbf_ompl.exceptions import ParameterError
-from cbf_ompl.planner_params import (
+from cbf_ompl.app.planner_params import (
     STOCK_PARAMS,
     apply_stock_params,
     config_entries,
@@ -27,7 +27,7 @@ from cbf_ompl.planner_params import (
 from cbf_ompl.app.planners import PLANNERS, check_planner_params, stock_class
 from cbf_ompl.robots import make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
-from cbf_ompl.setups import make_control_setup, make_geometric_setup
+from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup
 
 
 def _recorded_common(setup: Any, alloc: Any, tmp_path: Path) -> dict[str, str]:

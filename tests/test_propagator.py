@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.propagator: safety of CBF propagation, plain integration, error containment."""
+"""Tests of cbf_ompl.ompl_edge.propagator: safety of CBF propagation, plain integration, error containment."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from ompl import control as oc
 from ompl import util as ou
 
 from cbf_ompl.exceptions import ParameterError
-from cbf_ompl.propagator import CbfQpPropagator
+from cbf_ompl.ompl_edge.propagator import CbfQpPropagator
 from cbf_ompl.robots import Robot, make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.geometry.scene import Scene
-from cbf_ompl.setups import make_control_setup, seed_ompl, setup_parts
+from cbf_ompl.ompl_edge.setups import make_control_setup, seed_ompl, setup_parts
 from cbf_ompl.steering import SteerStatus
 
 ROBOTS = ("single-integrator", "unicycle", "double-integrator")
@@ -226,7 +226,7 @@ def test_exception_in_filter_does_not_escape(
     monkeypatch.setattr(prop.steering, "safe_step", broken)
     q0 = np.array([2.0, 1.0, 0.3])
     result = omp.state(np.array([7.0, 7.0, 1.0]))
-    with caplog.at_level(logging.ERROR, logger="cbf_ompl.propagator"):
+    with caplog.at_level(logging.ERROR, logger="cbf_ompl.ompl_edge.propagator"):
         for _ in range(3):
             prop(omp.state(q0), omp.control(np.array([1.0, 0.5])), DT, result)
     np.testing.assert_array_equal(robot.state_from_ompl(result), q0)

@@ -26,11 +26,11 @@ from ompl import util as ou
 
 from cbf_ompl.app import cli
 from cbf_ompl.app.plan import PACKAGES, plan_once
-from cbf_ompl.planner import CBFRRTstar
+from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.app.planners import build
 from cbf_ompl.robots import SingleIntegrator, make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
-from cbf_ompl.setups import make_control_setup, make_geometric_setup, seed_ompl
+from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl
 from cbf_ompl.app.verify import verify_path
 
 

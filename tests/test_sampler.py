@@ -189,8 +189,8 @@ def test_history_keeps_arrays_of_the_first_estimates_only() -> None:
 
 def test_planner_sampler_freeze_and_density_share_reach_the_sampler() -> None:
     from cbf_ompl import load_scene
-    from cbf_ompl.planner import CBFRRTstar
-    from cbf_ompl.setups import make_geometric_setup
+    from cbf_ompl.planning.planner import CBFRRTstar
+    from cbf_ompl.ompl_edge.setups import make_geometric_setup
 
     scene, robot = load_scene("empty"), make_robot("unicycle")
     ss = make_geometric_setup(scene, robot)

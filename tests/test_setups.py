@@ -1,4 +1,4 @@
-"""Tests of cbf_ompl.setups and cbf_ompl.app.demo: OMPL setups that solve, stay safe and benchmark."""
+"""Tests of cbf_ompl.ompl_edge.setups and cbf_ompl.app.demo: OMPL setups that solve, stay safe and benchmark."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.robots import Robot, make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.geometry.scene import Scene
-from cbf_ompl.setups import (
+from cbf_ompl.ompl_edge.setups import (
     ExactMotionValidator,
     PositionDiscGoal,
     make_control_setup,
@@ -148,7 +148,7 @@ import json, sys
 from ompl import control as oc, tools as ot, util as ou
 from cbf_ompl.robots import make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
-from cbf_ompl.setups import make_control_setup, setup_parts
+from cbf_ompl.ompl_edge.setups import make_control_setup, setup_parts
 
 ou.setLogLevel(ou.LOG_WARN)
 out = {}

@@ -1,4 +1,4 @@
-"""Tests of the RRT*-Smart style path shortcutting (:mod:`cbf_ompl.shortcut`).
+"""Tests of the RRT*-Smart style path shortcutting (:mod:`cbf_ompl.planning.shortcut`).
 
 The walk is checked on random vertex chains in obstacle scenes: every
 proposed edge starts at its new parent and ends exactly at its vertex, is
@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl import load_scene, make_robot
-from cbf_ompl.shortcut import PathShortcutter
+from cbf_ompl.planning.shortcut import PathShortcutter
 from cbf_ompl.steering import ExactSteering
 from cbf_ompl.app.verify import verify_path
 

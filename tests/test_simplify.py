@@ -15,8 +15,8 @@ from ompl import geometric as og
 
 import cbf_ompl
 from cbf_ompl.app.metrics import ellipse_distance, path_metrics, resample_polyline
-from cbf_ompl.setups import seed_ompl
-from cbf_ompl.simplify import planner_path, simplify_planner_path
+from cbf_ompl.ompl_edge.setups import seed_ompl
+from cbf_ompl.ompl_edge.simplify import planner_path, simplify_planner_path
 
 
 def _solved(robot_name: str, seed: int = 1, iterations: int = 600) -> tuple[object, object, object, object]:
@@ -164,7 +164,7 @@ def test_ompls_benchmark_calls_the_cpp_simplifier_not_the_override(monkeypatch: 
     """Why instrument_benchmark exists: Benchmark's own simplify step bypasses GeometricSetup."""
     from ompl import tools as ot
 
-    from cbf_ompl.simplify import GeometricSetup
+    from cbf_ompl.ompl_edge.simplify import GeometricSetup
 
     calls: list[int] = []
     original = GeometricSetup.simplifySolution

@@ -10,12 +10,12 @@ from ompl import control as oc
 from ompl import geometric as og
 
 from cbf_ompl.exceptions import ParameterError
-from cbf_ompl.planner import CBFRRTstar
-from cbf_ompl.propagator import CbfQpPropagator
+from cbf_ompl.planning.planner import CBFRRTstar
+from cbf_ompl.ompl_edge.propagator import CbfQpPropagator
 from cbf_ompl.robots import make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
-from cbf_ompl.setups import make_control_setup, make_geometric_setup
-from cbf_ompl.space_checks import check_space_information, describe_space
+from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup
+from cbf_ompl.ompl_edge.space_checks import check_space_information, describe_space
 
 PAPER = load_scene("paper")  # bounds [[-1, 16], [-1, 16]]
 
@@ -117,7 +117,7 @@ def test_the_library_setups_pass_and_a_matching_own_space_works(robot: str) -> N
 
 def test_wider_bounds_are_accepted_with_a_warning(caplog: pytest.LogCaptureFixture) -> None:
     robot = make_robot("unicycle")
-    with caplog.at_level("WARNING", logger="cbf_ompl.space_checks"):
+    with caplog.at_level("WARNING", logger="cbf_ompl.ompl_edge.space_checks"):
         CBFRRTstar(_control_si(_se2(-5.0, 20.0), [-1.0, -4.0], [2.0, 4.0]), PAPER, robot)
     text = caplog.text
     assert "x bounds [-5, 20] are wider than the [-1, 16] of scene 'paper'" in text

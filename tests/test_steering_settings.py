@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from cbf_ompl import make_control_setup
-from cbf_ompl.exact_planner import ExactCLFCBFQP
+from cbf_ompl.planning.exact_planner import ExactCLFCBFQP
 from cbf_ompl.exceptions import ParameterError
-from cbf_ompl.planner import STEERING_PARAMS, CBFRRTstar, steering_settings
-from cbf_ompl.presets import preset_values
-from cbf_ompl.propagator import CbfQpPropagator
+from cbf_ompl.planning.planner import STEERING_PARAMS, CBFRRTstar, steering_settings
+from cbf_ompl.planning.presets import preset_values
+from cbf_ompl.ompl_edge.propagator import CbfQpPropagator
 from cbf_ompl.robots import make_robot
 from cbf_ompl.geometry.builtin_scenes import load_scene
-from cbf_ompl.setups import make_geometric_setup, setup_parts
+from cbf_ompl.ompl_edge.setups import make_geometric_setup, setup_parts
 from cbf_ompl.steering import (
     DEFAULT_STEERING,
     CbfQpFilter,

@@ -1,4 +1,4 @@
-"""The native search tree (cbf_ompl.tree.SearchTree) against brute-force numpy.
+"""The native search tree (cbf_ompl.planning.tree.SearchTree) against brute-force numpy.
 
 Neighbour queries are compared with the numpy expressions the planner used
 before the tree went native (einsum squared distances, goal leaves masked,
@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import cbf_ompl
-from cbf_ompl.setups import seed_ompl
-from cbf_ompl.tree import SearchTree, near_radius
+from cbf_ompl.ompl_edge.setups import seed_ompl
+from cbf_ompl.planning.tree import SearchTree, near_radius
 
 NX, NU = 3, 2
 
@@ -330,7 +330,7 @@ def test_queries_inside_a_running_planner_equal_brute_force() -> None:
 def test_rewire_skips_a_near_vertex_with_the_new_vertexs_own_state() -> None:
     """A duplicate state is reached with no step: no one-state edge goes to the tree (found on `office`, seed 6)."""
     from cbf_ompl import ExactSteering, load_scene, make_robot
-    from cbf_ompl.growth import Extension, rewire
+    from cbf_ompl.planning.growth import Extension, rewire
 
     robot = make_robot("single-integrator")
     scene = load_scene("empty")

@@ -2,7 +2,7 @@
 
 Registered as ``crash-test`` in :mod:`cbf_ompl.app.planners` only when the
 environment variable ``CBF_OMPL_TEST_PLANNERS`` is ``1`` (users never see
-it). It is CBF-RRT (:class:`~cbf_ompl.planner.CBFRRTstar` without rewiring),
+it). It is CBF-RRT (:class:`~cbf_ompl.planning.planner.CBFRRTstar` without rewiring),
 except that the chosen runs kill their process with a signal at the start
 of ``solve``::
 
@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..planner import CBFRRTstar
+from ..planning.planner import CBFRRTstar
 
 __all__ = [
     "CRASH_ENV",

@@ -8,7 +8,7 @@ what each run produced, and :meth:`RunRecorder.apply` writes it into the
 Benchmark's recorded experiment data in place (``exp.planners[i].runs[j]``
 are references), before the log is saved:
 
-- for our planners (:class:`~cbf_ompl.planner.CBFRRTstar`): best cost, graph
+- for our planners (:class:`~cbf_ompl.planning.planner.CBFRRTstar`): best cost, graph
   states and motions, iterations, first solution time and vertices, QP
   solves, a progress series (time, best cost, iterations, vertices) and the
   planner's settings;
@@ -97,8 +97,8 @@ _SIMPLIFIED = (
 
 
 def is_ours(planner: Any) -> bool:
-    """Whether ``planner`` is one of ours (a :class:`~cbf_ompl.planner.CBFRRTstar`), which counts for itself."""
-    from ..planner import CBFRRTstar
+    """Whether ``planner`` is one of ours (a :class:`~cbf_ompl.planning.planner.CBFRRTstar`), which counts for itself."""
+    from ..planning.planner import CBFRRTstar
 
     return isinstance(planner, CBFRRTstar)
 
@@ -111,7 +111,7 @@ def _is_control(planner: Any) -> bool:
 
 def planner_settings(planner: Any) -> dict[str, str]:
     """Our planner's parameters as OMPL ``common`` entries (``name = value``, as ``ParamSet.getParams``)."""
-    from ..planner_params import config_entries, planner_param_values
+    from .planner_params import config_entries, planner_param_values
 
     return config_entries(planner_param_values(planner), {})
 
@@ -258,7 +258,7 @@ class RunRecorder:
         from ompl import base as ob
         from ompl import geometric as og
 
-        from ..simplify import append_states, simplify_planner_solution
+        from ..ompl_edge.simplify import append_states, simplify_planner_solution
 
         t0 = time.perf_counter()
         pdef = planner.getProblemDefinition()
@@ -317,7 +317,7 @@ class RunRecorder:
         common
             Extra planner settings written for every planner (e.g. seed, versions).
         """
-        from ..planner import CBFRRTstar
+        from ..planning.planner import CBFRRTstar
 
         for pl in exp.planners:
             name = pl.name.split("_", 1)[1]

@@ -151,7 +151,7 @@ def planner_settings(
     Benchmark writes a stock planner's ``ParamSet`` itself) come from the
     :class:`~cbf_ompl.app.bench_instrument.RunRecorder`, in the same format.
     """
-    from ..planner_params import config_entries
+    from .planner_params import config_entries
     from ..robots import make_robot
     from .planners import get_spec
 
@@ -203,10 +203,10 @@ def release_contexts() -> None:
 def _build_context(task: RunTask) -> _Context:
     from ompl import util as ou
 
-    from ..propagator import CbfQpPropagator
+    from ..ompl_edge.propagator import CbfQpPropagator
     from ..robots import make_robot
     from ..geometry.builtin_scenes import load_scene
-    from ..setups import seed_ompl, setup_parts
+    from ..ompl_edge.setups import seed_ompl, setup_parts
     from .plan import package_versions
     from .planners import make_setup
 
@@ -242,7 +242,7 @@ def run_one(task: RunTask) -> RunResult:
     """
     from ompl import tools as ot
 
-    from ..setups import seed_ompl
+    from ..ompl_edge.setups import seed_ompl
     from .planners import get_spec
 
     ctx = _context(task)
@@ -319,7 +319,7 @@ class _RunHooks:
         self.adaptations: list[dict[str, Any]] = []
 
     def before(self, planner: Any) -> None:
-        from ..setups import seed_ompl
+        from ..ompl_edge.setups import seed_ompl
 
         del planner
         seed_ompl(self.task.run_seed)

@@ -223,7 +223,7 @@ def check_output_file(field: str, path: Path, suffixes: Sequence[str]) -> None:
 
 def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     """Scene (with ``--start``/``--goal``), robot (with ``--robot-param``) and the typed robot parameters."""
-    from ..planner_params import parse_assignments, parse_robot_params
+    from .planner_params import parse_assignments, parse_robot_params
     from ..robots import make_robot
     from ..geometry.builtin_scenes import load_scene
 
@@ -245,7 +245,7 @@ def planner_settings(
     args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
 ) -> dict[str, dict[str, Any]]:
     """``--param`` values per planner, each planner built once with them so that a bad value fails now."""
-    from ..planner_params import parse_assignments, resolve_planner_params
+    from .planner_params import parse_assignments, resolve_planner_params
     from .planners import check_planner_params
 
     params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))

@@ -3,7 +3,7 @@
 :func:`run_demo` plans for the unicycle on the built-in paper-like scene
 (circles and ellipses) twice, with the same seed and time limit:
 
-- **Adaptive CBF-RRT*** (ours, :class:`~cbf_ompl.planner.CBFRRTstar` with
+- **Adaptive CBF-RRT*** (ours, :class:`~cbf_ompl.planning.planner.CBFRRTstar` with
   the cross-entropy sampler) on the geometric setup: every tree edge is an
   integrated, input-bounded unicycle trajectory certified safe by the
   CBF-QP, so the path can be executed as it is;

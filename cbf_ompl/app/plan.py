@@ -34,10 +34,10 @@ from ompl import base as ob
 from ompl import control as oc
 
 from ..exceptions import ParameterError
-from ..planner_params import planner_param_values
+from .planner_params import planner_param_values
 from ..robots import Robot
 from ..geometry.scene import Scene
-from ..setups import setup_parts
+from ..ompl_edge.setups import setup_parts
 from .metrics import path_metrics
 from .planners import PlannerSpec, build, get_spec
 from .verify import verify_path

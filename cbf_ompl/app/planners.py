@@ -14,20 +14,20 @@ factories take a space information (not a setup) because
 Names
 -----
 ``rrt``, ``rrtstar``, ``informed-rrtstar``, ``bitstar``
-    OMPL's geometric planners on :func:`~cbf_ompl.setups.make_geometric_setup`
+    OMPL's geometric planners on :func:`~cbf_ompl.ompl_edge.setups.make_geometric_setup`
     (they ignore the robot's dynamics: baselines in the same free space).
 ``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``
-    :class:`~cbf_ompl.planner.CBFRRTstar` on the geometric setup.
+    :class:`~cbf_ompl.planning.planner.CBFRRTstar` on the geometric setup.
 ``control-rrt``, ``cbf-control-rrt``
     ``oc.RRT`` with the plain propagator, and with the
-    :class:`~cbf_ompl.propagator.CbfQpPropagator` (CBF-RRT of Yang et al.).
+    :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` (CBF-RRT of Yang et al.).
 ``cbf-rrtstar-control``
-    :class:`~cbf_ompl.planner.CBFRRTstar` in the control setup.
+    :class:`~cbf_ompl.planning.planner.CBFRRTstar` in the control setup.
 ``cbf-rrt-paper``, ``cbf-rrtstar-paper``, ``adaptive-cbf-rrtstar-paper``
-    The same planners with ``preset="paper"`` (:mod:`cbf_ompl.presets`):
+    The same planners with ``preset="paper"`` (:mod:`cbf_ompl.planning.presets`):
     every choice as the paper states it.
 ``exact-clf-cbf-qp``
-    :class:`~cbf_ompl.exact_planner.ExactCLFCBFQP`: one CLF-CBF-QP
+    :class:`~cbf_ompl.planning.exact_planner.ExactCLFCBFQP`: one CLF-CBF-QP
     steering from the start to the goal (the paper's baseline, Fig. 3a).
 """
 
@@ -45,7 +45,7 @@ from ompl import geometric as og
 from ..exceptions import ParameterError
 from ..robots import Robot
 from ..geometry.scene import Scene
-from ..setups import make_control_setup, make_geometric_setup, seed_ompl
+from ..ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl
 
 __all__ = [
     "PLANNERS",
@@ -74,7 +74,7 @@ class PlannerSpec:
     kind
         ``"geometric"`` or ``"control"``: the setup it runs on.
     ours
-        True for :class:`~cbf_ompl.planner.CBFRRTstar` variants (their
+        True for :class:`~cbf_ompl.planning.planner.CBFRRTstar` variants (their
         statistics come from the planner object, not OMPL's PlannerData).
     cbf_propagator
         For control planners: whether the setup's propagator applies the
@@ -105,9 +105,9 @@ class PlannerSpec:
         """Allocate the planner on ``si`` and give it its registry label.
 
         ``params`` are the planner's parameters: for ours the names of
-        :attr:`~cbf_ompl.planner.CBFRRTstar.PARAMS` (e.g. ``max_iterations``),
+        :attr:`~cbf_ompl.planning.planner.CBFRRTstar.PARAMS` (e.g. ``max_iterations``),
         for stock OMPL planners OMPL's names, set through the bound setters
-        (:func:`cbf_ompl.planner_params.apply_stock_params`).
+        (:func:`cbf_ompl.app.planner_params.apply_stock_params`).
 
         Raises
         ------
@@ -120,7 +120,7 @@ class PlannerSpec:
             for key, value in params.items():
                 planner.set_param(key, value)
         elif params:
-            from ..planner_params import apply_stock_params
+            from .planner_params import apply_stock_params
 
             apply_stock_params(planner, params)
         return planner
@@ -130,7 +130,7 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
     def factory(si: Any, scene: Scene, robot: Robot) -> Any:
         # Imported here: the planner pulls in the steering and QP stack,
         # which listing names or building stock planners does not need.
-        from ..planner import CBFRRTstar
+        from ..planning.planner import CBFRRTstar
 
         # No sampler is installed on si: the adaptive planner then builds its
         # cross-entropy sampler from its own sampler_* parameters, so registry
@@ -142,7 +142,7 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
 
 
 def _exact_planner(si: Any, scene: Scene, robot: Robot) -> Any:
-    from ..exact_planner import ExactCLFCBFQP
+    from ..planning.exact_planner import ExactCLFCBFQP
 
     return ExactCLFCBFQP(si, scene, robot)
 
@@ -206,7 +206,7 @@ _SPECS: tuple[PlannerSpec, ...] = (
         _ours(True, True, path_shortcut=True),
         "Adaptive CBF-RRT* (ours) with path shortcutting",
     ),
-    # The paper's algorithms with every choice as the paper states it (cbf_ompl.presets).
+    # The paper's algorithms with every choice as the paper states it (cbf_ompl.planning.presets).
     PlannerSpec(
         "cbf-rrt-paper", "geometric", True, False, True, "CBFRRTpaper",
         _ours(False, False, preset="paper"), "CBF-RRT (ours), the paper's settings",
@@ -307,7 +307,7 @@ def build(
     scene, robot
         The problem.
     seed
-        If given, OMPL is seeded (:func:`~cbf_ompl.setups.seed_ompl`) before
+        If given, OMPL is seeded (:func:`~cbf_ompl.ompl_edge.setups.seed_ompl`) before
         anything random is created, so the run is repeatable.
     params
         The planner's parameters (see :meth:`PlannerSpec.make_planner`).
@@ -341,14 +341,14 @@ def check_planner_params(name: str, scene: Scene, robot: Robot, params: Mapping[
     -------
     dict
         Every parameter of the planner with the value it then has
-        (:func:`cbf_ompl.planner_params.planner_param_values`).
+        (:func:`cbf_ompl.app.planner_params.planner_param_values`).
 
     Raises
     ------
     ParameterError
         For a parameter the planner refuses.
     """
-    from ..planner_params import planner_param_values
+    from .planner_params import planner_param_values
 
     _setup, planner = build(name, scene, robot, params=params)
     return planner_param_values(planner)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ParameterError
-from ..setups import setup_parts
+from ..ompl_edge.setups import setup_parts
 from .bench_instrument import RunRecorder, is_ours
 
 __all__ = ["instrument_benchmark"]
@@ -91,7 +91,7 @@ def instrument_benchmark(
     simplifier, which makes our planners' paths undrivable. Instead,
     OMPL's step is switched off and each run is simplified here: stock
     planners with OMPL's own ``og.PathSimplifier`` (as Benchmark does),
-    our planners with the dynamics-aware :mod:`cbf_ompl.simplify` when
+    our planners with the dynamics-aware :mod:`cbf_ompl.ompl_edge.simplify` when
     ``simplify="dynamics"``, or not at all with ``simplify="off"`` (their
     ``simplified *`` columns are then empty). Which one is logged (INFO).
 
@@ -100,7 +100,7 @@ def instrument_benchmark(
     bench
         The Benchmark.
     setup
-        Its setup, if built by :mod:`cbf_ompl.setups`: gives the scene and
+        Its setup, if built by :mod:`cbf_ompl.ompl_edge.setups`: gives the scene and
         robot for stock planners' runs and the propagator whose QP solves a
         control run counts. Without it they come from our planners.
     simplify
@@ -144,7 +144,7 @@ def _recorder_for(
     before_run: Callable[[Any], None] | None,
     after_run: Callable[[Any, np.ndarray | None], None] | None,
 ) -> RunRecorder:
-    """A recorder with the scene, robot and propagator of ``setup`` (a :mod:`cbf_ompl.setups` setup), if given."""
+    """A recorder with the scene, robot and propagator of ``setup`` (a :mod:`cbf_ompl.ompl_edge.setups` setup), if given."""
     scene = robot = None
     propagator = None
     if setup is not None:

@@ -1,12 +1,12 @@
-r"""The planner iteration in the native core, behind :class:`~cbf_ompl.planner.CBFRRTstar`.
+r"""The planner iteration in the native core, behind :class:`~cbf_ompl.planning.planner.CBFRRTstar`.
 
 :func:`native_loop` wraps the core's ``Planner<Robot>``
 (``cbf_ompl/native/src/plan/planner.hpp``) for a planner whose exploratory
 and exact steering both run in the core (:func:`cbf_ompl.native.steering.native_core`),
-or returns None, and the planner keeps :class:`~cbf_ompl.growth.ReferenceLoop`.
+or returns None, and the planner keeps :class:`~cbf_ompl.planning.growth.ReferenceLoop`.
 
 The core samples for itself (the goal disc with probability ``goal_bias``,
-otherwise uniform in :func:`~cbf_ompl.growth.sample_box`), with its own
+otherwise uniform in :func:`~cbf_ompl.planning.growth.sample_box`), with its own
 generator (xoshiro256**) seeded from the planner's OMPL-seeded one. The
 adaptive variant's non-goal samples come from its sampler's
 ``sample_array`` instead, in batches queued in the core: 8 samples after
@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from ..growth import GrowthConfig, Slice, sample_box
+from ..planning.growth import GrowthConfig, Slice, sample_box
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering
-from ..tree import SearchTree
+from ..planning.tree import SearchTree
 from . import _core
 
 __all__ = [
@@ -84,7 +84,7 @@ def _sampling_law(sampler: Any) -> tuple[int, bool] | None:
 
 
 class NativeLoop:
-    """The core's planner over ``tree``; the same interface as :class:`~cbf_ompl.growth.ReferenceLoop`.
+    """The core's planner over ``tree``; the same interface as :class:`~cbf_ompl.planning.growth.ReferenceLoop`.
 
     Parameters
     ----------

@@ -47,7 +47,7 @@ almost never. Two readings are provided:
     the paper's; ``density_probability`` is not used.
 ``mode="paper"``
     Algorithm 2 as printed (the ``paper`` preset of
-    :class:`~cbf_ompl.planner.CBFRRTstar`): draw :math:`u \sim U(0, 1)`; if
+    :class:`~cbf_ompl.planning.planner.CBFRRTstar`): draw :math:`u \sim U(0, 1)`; if
     :math:`u \le` ``density_probability`` (0.5 in the paper) and
     :math:`\mathcal{G} \ne \emptyset`, sample the frozen estimate after
     the stop, or before it, when :math:`|\mathcal{G}| \bmod n_v = 0`,

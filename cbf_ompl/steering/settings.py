@@ -3,9 +3,9 @@ r"""The steering settings: one frozen dataclass, one default and one check per p
 :class:`SteeringSettings` holds every parameter that the CBF-QP filter, both
 lockstep steerings (:class:`~cbf_ompl.steering.ExploratorySteering`,
 :class:`~cbf_ompl.steering.ExactSteering`), the native core's steering and
-the :class:`~cbf_ompl.propagator.CbfQpPropagator` share. Each field has its
+the :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` share. Each field has its
 default here and its range check in :meth:`SteeringSettings.__post_init__`;
-the planners' parameter tables (:attr:`cbf_ompl.planner.CBFRRTstar.PARAMS`)
+the planners' parameter tables (:attr:`cbf_ompl.planning.planner.CBFRRTstar.PARAMS`)
 take their defaults from :data:`DEFAULT_STEERING` and validate a new value by
 building the settings, so no default and no range check is written twice.
 

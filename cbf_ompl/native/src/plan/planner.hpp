@@ -1,6 +1,6 @@
 // The CBF-RRT* iteration inside the core (Algorithm 1 of the paper), templated
 // over the robot model. Its specification is the Python reference loop,
-// cbf_ompl/growth.py, ported step for step: the same sampling rules, the same
+// cbf_ompl/planning/growth.py, ported step for step: the same sampling rules, the same
 // straight-line pruning bound, the same "most promising first" order of the
 // choose-parent rows, the same COST_EPS, the same order of the steps. Fed the
 // same samples, both grow the same tree (tests/test_native_planner.py).

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .native import _core
+from ..native import _core
 
 __all__ = [
     "Edge",

@@ -1,7 +1,7 @@
 r"""Ready-made OMPL ``SimpleSetup`` objects for a scene and a robot.
 
 :func:`make_control_setup` builds an ``oc.SimpleSetup`` whose state
-propagator is a :class:`~cbf_ompl.propagator.CbfQpPropagator` (CBF-QP
+propagator is a :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` (CBF-QP
 filtered, or plain); :func:`make_geometric_setup` builds an
 ``og.SimpleSetup`` for geometric baselines on the same state space, with the
 same validity checker, start, goal and objective.
@@ -49,11 +49,11 @@ from ompl import control as oc
 from ompl import geometric as og
 from ompl import util as ou
 
-from .steering import SteeringSettings
-from .exceptions import ParameterError
+from ..steering import SteeringSettings
+from ..exceptions import ParameterError
 from .propagator import CbfQpPropagator
-from .robots import Robot
-from .geometry.scene import Scene
+from ..robots import Robot
+from ..geometry.scene import Scene
 
 __all__ = [
     "ExactMotionValidator",
@@ -111,7 +111,7 @@ class SetupParts:
     objective
         The path-length objective.
     propagator
-        The :class:`~cbf_ompl.propagator.CbfQpPropagator` (None for a
+        The :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` (None for a
         geometric setup).
     """
 
@@ -138,7 +138,7 @@ def setup_parts(setup: Any) -> SetupParts:
     """
     parts = getattr(setup, _PARTS_ATTR, None)
     if not isinstance(parts, SetupParts):
-        raise ParameterError("setup", type(setup).__name__, "not built by cbf_ompl.setups")
+        raise ParameterError("setup", type(setup).__name__, "not built by cbf_ompl.ompl_edge.setups")
     return parts
 
 
@@ -473,7 +473,7 @@ def make_control_setup(
     scene, robot
         The problem.
     cbf
-        True (default): :class:`~cbf_ompl.propagator.CbfQpPropagator` with
+        True (default): :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` with
         the filter (CBF-RRT when used with ``oc.RRT``); False: the plain
         propagator, collisions left to the validity checker.
     min_steps, max_steps
@@ -537,7 +537,7 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
     Returns
     -------
     og.SimpleSetup
-        A :class:`cbf_ompl.simplify.GeometricSetup` (an ``og.SimpleSetup``
+        A :class:`cbf_ompl.ompl_edge.simplify.GeometricSetup` (an ``og.SimpleSetup``
         whose ``simplifySolution`` keeps our planners' paths drivable). No
         planner set; motions are checked by :class:`ExactMotionValidator`.
 

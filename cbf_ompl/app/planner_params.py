@@ -8,7 +8,7 @@ binds the per-parameter setters (``setRange``, ``setGoalBias``, ...).
 :data:`STOCK_PARAMS` maps the OMPL names of the stock planners of the
 registry to those setters, with an admissible range for each value (OMPL's
 own suggested ranges are hints, not checks). Our planners take
-:attr:`cbf_ompl.planner.CBFRRTstar.PARAMS`.
+:attr:`cbf_ompl.planning.planner.CBFRRTstar.PARAMS`.
 
 :func:`resolve_planner_params` turns ``NAME=VALUE`` texts into typed values
 per registry planner, before any planning: ``NAME=VALUE`` applies to every
@@ -26,7 +26,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .exceptions import ParameterError
+from ..exceptions import ParameterError
 
 __all__ = [
     "STOCK_PARAMS",
@@ -199,7 +199,7 @@ def _check_stock(field: str, value: Any, spec: StockParam) -> Any:
 def _known_params(spec: Any, planner_cls: type | None) -> dict[str, Any]:
     """Parameter name -> its spec, for a registry :class:`~cbf_ompl.app.planners.PlannerSpec`."""
     if spec.ours:
-        from .planner import CBFRRTstar
+        from ..planning.planner import CBFRRTstar
 
         return dict(CBFRRTstar.PARAMS)
     return dict(stock_param_table(planner_cls)) if planner_cls is not None else {}
@@ -241,7 +241,7 @@ def resolve_planner_params(
         our planners the range is checked when the planner is built, see
         :func:`cbf_ompl.app.planners.check_planner_params`).
     """
-    from .app.planners import get_spec, stock_class
+    from .planners import get_spec, stock_class
 
     specs = {name: get_spec(name) for name in planners}
     known = {name: _known_params(s, stock_class(s)) for name, s in specs.items()}
@@ -333,7 +333,7 @@ def parse_robot_params(robot: str, assignments: Mapping[str, Any], option: str =
         For an unknown robot, an unknown parameter name or a value of the
         wrong type.
     """
-    from .robots import ROBOTS, make_robot
+    from ..robots import ROBOTS, make_robot
 
     cls = ROBOTS.get(robot)
     if cls is None:

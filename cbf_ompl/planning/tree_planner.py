@@ -1,15 +1,15 @@
 """The OMPL edge of a tree planner: tree access, planner data and solution paths.
 
 :class:`TreePlannerBase` is the ``ob.Planner`` base of
-:class:`~cbf_ompl.planner.CBFRRTstar`. It turns the planner's
-:class:`~cbf_ompl.tree.SearchTree` into what users and OMPL read: copies of
+:class:`~cbf_ompl.planning.planner.CBFRRTstar`. It turns the planner's
+:class:`~cbf_ompl.planning.tree.SearchTree` into what users and OMPL read: copies of
 the tree arrays, an ``ob.PlannerData``, dense solution trajectories, and the
 solution path reported to the problem definition (``og.PathGeometric`` in a
 geometric setup, ``oc.PathControl`` with the steering's inputs and step
 durations in a control setup).
 
 It expects the subclass to set ``si_`` (the space information), ``scene``,
-``robot``, ``_is_control``, ``_tree`` (a :class:`~cbf_ompl.tree.SearchTree`),
+``robot``, ``_is_control``, ``_tree`` (a :class:`~cbf_ompl.planning.tree.SearchTree`),
 ``_reported`` and ``_reported_path`` (both None on a fresh tree).
 """
 

@@ -1,9 +1,9 @@
 r"""Path shortcutting on a CBF-RRT* tree (RRT*-Smart style path optimisation).
 
 Not part of the paper's Algorithm 1: an optional step of
-:class:`~cbf_ompl.planner.CBFRRTstar` (parameter ``path_shortcut``, off by
+:class:`~cbf_ompl.planning.planner.CBFRRTstar` (parameter ``path_shortcut``, off by
 default and in the ``paper`` preset; the default planner differs from the
-paper elsewhere, see :data:`cbf_ompl.presets.PAPER_DEVIATIONS`). It follows the path
+paper elsewhere, see :data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS`). It follows the path
 optimisation of RRT*-Smart (Nasir et al., 2013), with exact CLF-CBF-QP
 steering in place of a straight-line collision check:
 
@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .steering import ExactSteering, SteerStatus
+from ..steering import ExactSteering, SteerStatus
 
 __all__ = [
     "PathShortcutter",

@@ -1,4 +1,4 @@
-r"""Named parameter presets of :class:`~cbf_ompl.planner.CBFRRTstar`; ``"paper"`` is the paper, exactly.
+r"""Named parameter presets of :class:`~cbf_ompl.planning.planner.CBFRRTstar`; ``"paper"`` is the paper, exactly.
 
 ``CBFRRTstar(si, scene, robot, preset="paper")`` sets every parameter on
 which the defaults differ from *Adaptive Sampling-based Motion Planning
@@ -29,8 +29,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .exceptions import ParameterError
-from .robots import Robot, Unicycle
+from ..exceptions import ParameterError
+from ..robots import Robot, Unicycle
 
 __all__ = [
     "Deviation",
@@ -48,7 +48,7 @@ class Deviation:
     Attributes
     ----------
     parameter
-        The :class:`~cbf_ompl.planner.CBFRRTstar` parameter.
+        The :class:`~cbf_ompl.planning.planner.CBFRRTstar` parameter.
     paper
         The value the ``paper`` preset sets.
     default

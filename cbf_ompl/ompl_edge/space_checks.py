@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import ParameterError
-from .robots import Robot
-from .geometry.scene import Scene
+from ..exceptions import ParameterError
+from ..robots import Robot
+from ..geometry.scene import Scene
 
 log = logging.getLogger(__name__)
 

@@ -30,12 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import ParameterError
-from .robots import Robot
-from .robots.base import FloatArray
-from .geometry.scene import Scene
+from ..exceptions import ParameterError
+from ..robots import Robot
+from ..robots.base import FloatArray
+from ..geometry.scene import Scene
 from .space_checks import check_space_information, check_state_space
-from .steering import ExploratorySteering, SteeringSettings, SteerStatus
+from ..steering import ExploratorySteering, SteeringSettings, SteerStatus
 
 __all__ = [
     "CbfQpPropagator",
@@ -71,13 +71,13 @@ class CbfQpPropagator:
         integration of the nominal input, no filter.
     state_space
         Optional OMPL state space, checked against the robot and the scene
-        (:func:`cbf_ompl.space_checks.check_state_space`) and used as a last
+        (:func:`cbf_ompl.ompl_edge.space_checks.check_state_space`) and used as a last
         resort to copy the start into ``result`` when the start itself
         cannot be read.
     si
         Optional ``oc.SpaceInformation`` the propagator is for: its state
         and control spaces are checked against the robot and the scene
-        (:func:`cbf_ompl.space_checks.check_space_information`), and its
+        (:func:`cbf_ompl.ompl_edge.space_checks.check_space_information`), and its
         state space stands in for ``state_space`` if that is not given.
     **overrides
         Fields of ``settings`` to replace, e.g. ``dt=0.1``, ``gains=...``,

@@ -16,7 +16,7 @@ sampling: it is the planner that sampling-based planning improves on.
 Its parameters default to the paper's setting (Example 1: the paper's CLF,
 :math:`c_3 = 1`, :math:`\alpha_1(h) = h`, slack weight 1, :math:`u_{ref} = 0`;
 :math:`\Delta t = 0.1` s of the authors' code). For OMPL's ``plan``/``bench``
-machinery it offers the same read-out as :class:`~cbf_ompl.planner.CBFRRTstar`
+machinery it offers the same read-out as :class:`~cbf_ompl.planning.planner.CBFRRTstar`
 (``statistics``, ``progress_ompl``, ``solution_trajectory``, a two-vertex
 "tree"). ``solve`` never lets an exception escape: it reports ``CRASH``.
 A failure is reported as an approximate solution (the trajectory up to where
@@ -35,12 +35,11 @@ from numpy.typing import NDArray
 from ompl import base as ob
 from ompl import geometric as og
 
-from .exceptions import ParameterError
 from .planner import CBFRRTstar, ParamSpec, steering_settings
 from .presets import paper_clf_robot, preset_values
-from .robots import Robot
-from .geometry.scene import Scene
-from .steering import DEFAULT_STEERING, ExactSteering, SteerStatus
+from ..robots import Robot
+from ..geometry.scene import Scene
+from ..steering import DEFAULT_STEERING, ExactSteering, SteerStatus
 
 __all__ = ["ExactCLFCBFQP"]
 
@@ -49,7 +48,7 @@ log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 Edge = tuple[FloatArray, FloatArray, FloatArray]
 
-# The paper's values (cbf_ompl.presets), the defaults of this planner's steering parameters.
+# The paper's values (cbf_ompl.planning.presets), the defaults of this planner's steering parameters.
 _PAPER = preset_values("paper")
 
 
@@ -76,7 +75,7 @@ class ExactCLFCBFQP(ob.Planner):
 
     #: name -> spec; values outside a spec raise ParameterError.
     PARAMS: ClassVar[dict[str, ParamSpec]] = {
-        # Checked by SteeringSettings through set_param (cbf_ompl.planner.STEERING_PARAMS).
+        # Checked by SteeringSettings through set_param (cbf_ompl.planning.planner.STEERING_PARAMS).
         "time_step": ParamSpec(_PAPER["time_step"], suggested="0.01:0.01:0.2"),
         "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
         "clf_rate": ParamSpec(_PAPER["clf_rate"], suggested="0.5:0.5:10.0"),

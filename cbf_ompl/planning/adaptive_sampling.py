@@ -1,6 +1,6 @@
 r"""The adaptive variant's sampler, built from the planner's ``sampler_*`` parameters, and its CEM record.
 
-:class:`~cbf_ompl.planner.CBFRRTstar` with ``adaptive=True`` draws from a
+:class:`~cbf_ompl.planning.planner.CBFRRTstar` with ``adaptive=True`` draws from a
 cross-entropy sampler (the paper's §VI, Algorithm 2,
 :class:`~cbf_ompl.planning.cross_entropy.CrossEntropySampler`). This module builds it
 (:func:`make_adaptive_sampler`) and reads its record
@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from .robots import Robot
+from ..robots import Robot
 
 __all__ = [
     "cem_statistics",
@@ -39,7 +39,7 @@ def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> A
         vss = None
     if vss is not None and hasattr(vss, "add_goal_trajectory"):
         return vss
-    from .planning.cross_entropy import CrossEntropySampler
+    from .cross_entropy import CrossEntropySampler
 
     v = values
     return CrossEntropySampler(

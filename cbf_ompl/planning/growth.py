@@ -1,8 +1,8 @@
-r"""The steps of one CBF-RRT* iteration on a :class:`~cbf_ompl.tree.SearchTree`.
+r"""The steps of one CBF-RRT* iteration on a :class:`~cbf_ompl.planning.tree.SearchTree`.
 
 Algorithm 1 of the paper, one function per step, each working on the tree,
 the steering objects and plain numbers (no OMPL objects), so that
-:class:`~cbf_ompl.planner.CBFRRTstar` only sequences them and a native
+:class:`~cbf_ompl.planning.planner.CBFRRTstar` only sequences them and a native
 planner loop can replace them one by one:
 
 1. **Sample** (:func:`sample_state`): with probability ``goal_bias`` a point
@@ -51,9 +51,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .robots import Robot
-from .geometry.scene import Scene
-from .steering import ExactSteering, ExploratorySteering, SteeringResult
+from ..robots import Robot
+from ..geometry.scene import Scene
+from ..steering import ExactSteering, ExploratorySteering, SteeringResult
 from .tree import Edge, SearchTree, near_radius
 
 __all__ = [
@@ -313,7 +313,7 @@ class GrowthConfig:
     Attributes
     ----------
     range, rewire_factor, goal_bias, goal_extension_range, goal_any_vertex
-        The :class:`~cbf_ompl.planner.CBFRRTstar` parameters of those names.
+        The :class:`~cbf_ompl.planning.planner.CBFRRTstar` parameters of those names.
     rewire
         False gives CBF-RRT (no near set, no choose-parent, no rewiring).
     ext_to_goal

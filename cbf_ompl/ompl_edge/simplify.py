@@ -6,7 +6,7 @@ lines: on a unicycle path it leaves straight segments with interpolated
 yaw, on a double-integrator path positions whose velocities no robot
 motion connects. :func:`simplify_trajectory` instead shortcuts with the
 planners' exact CLF-CBF-QP steering (the machinery of ``path_shortcut``,
-:class:`~cbf_ompl.shortcut.PathShortcutter`): walk the path from the goal
+:class:`~cbf_ompl.planning.shortcut.PathShortcutter`): walk the path from the goal
 and replace the piece between two kept states by an exact steering
 trajectory whenever one exists that is shorter; repeat while a pass finds
 one. Every piece of the result is an integration of the robot's own
@@ -15,7 +15,7 @@ the same safety gate as every tree edge, so the result is as drivable and
 as safe as the planner's own paths (never longer: a shortcut is taken only
 if it is shorter). The output is dense (every integration state).
 
-:class:`GeometricSetup` (what :func:`~cbf_ompl.setups.make_geometric_setup`
+:class:`GeometricSetup` (what :func:`~cbf_ompl.ompl_edge.setups.make_geometric_setup`
 returns) routes ``simplifySolution()`` here when its planner is ours; stock
 planners keep OMPL's simplifier (their straight-line paths ignore the
 dynamics anyway, see the README).
@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from ompl import geometric as og
 
-from .shortcut import PathShortcutter
+from ..planning.shortcut import PathShortcutter
 
 __all__ = [
     "GeometricSetup",
@@ -132,7 +132,7 @@ def simplify_trajectory(
         The path to simplify (vertices and exact edges between them).
     shortcutter
         Proposes shortcuts with exact steering (e.g. built on
-        :meth:`CBFRRTstar.exact_steering <cbf_ompl.planner.CBFRRTstar.exact_steering>`).
+        :meth:`CBFRRTstar.exact_steering <cbf_ompl.planning.planner.CBFRRTstar.exact_steering>`).
     stop
         Ends the simplification early when it returns True.
     max_passes
@@ -232,7 +232,7 @@ def _stop_condition(arg: Any) -> tuple[Callable[[], bool] | None, Any]:
 class GeometricSetup(og.SimpleSetup):
     """``og.SimpleSetup`` whose ``simplifySolution`` keeps our planners' paths drivable.
 
-    For a solution of :class:`~cbf_ompl.planner.CBFRRTstar`,
+    For a solution of :class:`~cbf_ompl.planning.planner.CBFRRTstar`,
     ``simplifySolution(duration=0.0)`` (or with a termination condition)
     replaces the solution path, in place, by the dense result of
     :func:`simplify_planner_path`; a stock planner's solution goes to OMPL's
@@ -245,7 +245,7 @@ class GeometricSetup(og.SimpleSetup):
         """Simplify the current solution (dynamics-aware for our planners)."""
         import time
 
-        from .planner import CBFRRTstar
+        from ..planning.planner import CBFRRTstar
 
         planner = self.getPlanner()
         if not isinstance(planner, CBFRRTstar) or not self.haveSolutionPath():

@@ -1,0 +1,253 @@
+r"""The parameters of :class:`~cbf_ompl.planning.planner.CBFRRTstar`: their table, checks and accessors.
+
+Every parameter has one :class:`ParamSpec` in :data:`PARAMS` (default,
+admissible range, OMPL-style suggested range). The steering parameters
+(:data:`STEERING_PARAMS`) take their defaults and range checks from
+:class:`~cbf_ompl.steering.SteeringSettings`, so each has one default and
+one check. :func:`install_accessors` gives the planner one property and an
+OMPL-style ``setX``/``getX`` pair per parameter (OMPL's ``params()`` is not
+bound in the wheel).
+
+**The defaults.** Defaults: ``range`` 1.5 m (the paper's :math:`\eta`); ``rewire_factor``
+6.0 (:math:`\lambda`; the radius then stays at :math:`\eta` for the first
+~350 vertices with :math:`d = 2` and ~10^4 with :math:`d = 4`, the vertex
+counts a Python planner reaches in seconds, so rewiring stays effective;
+costs are pruned by the straight-line lower bound before any exact
+steering, which keeps the large near set cheap); ``clf_rate`` 2.0 (in free-space tests with
+1.5 m targets, :math:`c_3 = 1` needed ~150 steps and missed targets at
+80, :math:`c_3 = 4` reached fastest but with up to 25% longer arcs, while
+2.0 reached every target in ~70-80 steps with arcs within 15% of the
+straight line); ``exact_max_steps`` 100 (with :math:`c_3 = 2` exact
+steering over at most :math:`\eta` needed at most ~85 steps in those
+tests, and the budget bounds the time a failing row costs: steering runs
+at roughly 0.4-1.3 ms per lockstep step, so one iteration's exact-steering
+call stays around 0.1 s at worst) and ``exact_tolerance`` 0.1 (the
+terminal connection closes the gap exactly; in 1500-iteration runs on
+the ``paper`` scene 0.1 grew the tree ~10% faster per CPU second than
+0.05 with the same or slightly lower path costs, because the min-norm
+CLF control slows down exponentially near the target).
+``path_shortcut`` (default False; not in the paper) adds step 9 of
+the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
+budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
+0.05 plus the CLF's exponential approach.
+``goal_extension_range`` bounds extToGoal to vertices within that
+distance of the goal centre (the paper tries from every new vertex; that
+is ``inf`` here), because a long exploratory horizon costs ~0.2 ms per
+step and would dominate every iteration.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..qp import available_backends
+from ..robots import Robot
+from ..steering import DEFAULT_STEERING, ClassKGains, SteeringSettings
+
+__all__ = [
+    "PARAMS",
+    "STEERING_PARAMS",
+    "ParamSpec",
+    "checked_value",
+    "install_accessors",
+    "steering_settings",
+]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Suggested range and default of one planner parameter.
+
+    Attributes
+    ----------
+    default
+        Default value.
+    low, high
+        Admissible range (inclusive unless ``open_low``); values outside raise
+        :class:`~cbf_ompl.exceptions.ParameterError`.
+    suggested
+        Human-readable suggested range, OMPL style (``"0.1:0.1:5.0"``).
+    kind
+        ``"float"``, ``"int"``, ``"bool"`` (given as a bool or 0/1) or ``"str"``.
+    open_low
+        Whether ``low`` itself is excluded.
+    choices
+        Admissible values of a ``"str"`` parameter.
+    """
+
+    default: float | int | str
+    low: float = -math.inf
+    high: float = math.inf
+    suggested: str = ""
+    kind: str = "float"
+    open_low: bool = False
+    choices: tuple[str, ...] = ()
+
+
+# Every backend registered at import time (daqp, proxqp and the installed
+# qpsolvers ones); daqp is the fast default and the one the native core
+# serves with its own solver (the others run the numpy reference steering).
+_QP_BACKENDS = tuple(available_backends())
+
+#: Planner parameter -> the :class:`~cbf_ompl.steering.SteeringSettings` field it sets
+#: (``alpha1``/``alpha2``: the fields of its ``gains``). Their defaults and
+#: range checks are the settings' own; set_param validates through them.
+STEERING_PARAMS = {
+    "time_step": "dt",
+    "alpha1": "alpha1",
+    "alpha2": "alpha2",
+    "clf_rate": "clf_rate",
+    "slack_weight": "slack_weight",
+    "qp_backend": "backend",
+}
+
+
+def steering_settings(values: Mapping[str, Any], robot: Robot) -> SteeringSettings:
+    """The steering settings of planner parameter ``values``, checked for ``robot``.
+
+    Parameters missing from ``values`` (a planner whose table has no
+    ``alpha2``, say) keep the defaults of
+    :data:`~cbf_ompl.steering.DEFAULT_STEERING`.
+
+    Raises
+    ------
+    ParameterError
+        On the settings' field (``dt``, not ``time_step``) for a value out
+        of range or not suited to the robot.
+    """
+    d = DEFAULT_STEERING
+    gains = ClassKGains(values.get("alpha1", d.gains.alpha1), values.get("alpha2", d.gains.alpha2))
+    return SteeringSettings(
+        dt=values.get("time_step", d.dt),
+        gains=gains,
+        backend=values.get("qp_backend", d.backend),
+        clf_rate=values.get("clf_rate", d.clf_rate),
+        slack_weight=values.get("slack_weight", d.slack_weight),
+    ).check_for(robot)
+
+
+
+#: CBFRRTstar's parameters: name -> spec (suggested ranges as in OMPL's ``params()``).
+PARAMS: dict[str, ParamSpec] = {
+    "range": ParamSpec(1.5, 0.0, math.inf, "0.1:0.1:5.0", open_low=True),
+    "rewire_factor": ParamSpec(6.0, 0.0, math.inf, "1.0:0.5:20.0", open_low=True),
+    # Steering parameters: defaults and range checks are SteeringSettings' (STEERING_PARAMS).
+    "time_step": ParamSpec(DEFAULT_STEERING.dt, suggested="0.01:0.01:0.2"),
+    "exact_max_steps": ParamSpec(100, 1, 100000, "20:10:1000", kind="int"),
+    "exact_tolerance": ParamSpec(0.1, 0.0, math.inf, "0.001:0.005:0.5", open_low=True),
+    "goal_bias": ParamSpec(0.05, 0.0, 1.0, "0.0:0.05:1.0"),
+    "goal_extension_range": ParamSpec(4.0, 0.0, math.inf, "1.0:0.5:inf", open_low=True),
+    "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
+    "alpha2": ParamSpec(DEFAULT_STEERING.gains.alpha2, suggested="0.1:0.1:20.0"),
+    "clf_rate": ParamSpec(DEFAULT_STEERING.clf_rate, suggested="0.5:0.5:10.0"),
+    # w_delta of the CLF-CBF-QP cost ||u - u_ref||^2 + w_delta delta^2 (the paper: 1).
+    "slack_weight": ParamSpec(DEFAULT_STEERING.slack_weight, suggested="1:10:1e4"),
+    # Exact steering's CLF: the robot's own, or the paper's (Example 1; unicycle only).
+    "clf": ParamSpec("robot", kind="str", suggested="robot,paper", choices=("robot", "paper")),
+    # A STALLED exact attempt that the terminal connection can close is kept (the paper disregards it).
+    "exact_connect_on_stall": ParamSpec(True, suggested="0,1", kind="bool"),
+    # extToGoal for every variant ("all") or only with adapFlag (Algorithm 1: "adaptive").
+    "ext_to_goal": ParamSpec("all", kind="str", suggested="all,adaptive", choices=("all", "adaptive")),
+    # Whether any vertex whose position lies in the goal disc is a solution (not only goal leaves).
+    "goal_any_vertex": ParamSpec(False, suggested="0,1", kind="bool"),
+    # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
+    "exact_reference": ParamSpec("zero", kind="str", suggested="zero,plan", choices=("zero", "plan")),
+    "qp_backend": ParamSpec(
+        DEFAULT_STEERING.backend, kind="str", suggested=",".join(_QP_BACKENDS), choices=_QP_BACKENDS
+    ),
+    # 0: no limit. A positive value ends solve() after that many iterations
+    # (counted over the tree's life), which makes runs reproducible bit for
+    # bit whatever the machine's speed (a time limit cannot); across
+    # machines, up to rounding (DEVELOPERS.md).
+    "max_iterations": ParamSpec(0, 0, 10**12, "0:100:100000", kind="int"),
+    # RRT*-Smart style path optimisation (not in the paper; cbf_ompl.planning.shortcut).
+    "path_shortcut": ParamSpec(False, suggested="0,1", kind="bool"),
+    "shortcut_max_steps": ParamSpec(400, 1, 100000, "100:50:2000", kind="int"),
+    # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.planning.cross_entropy.
+    "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
+    "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),
+    "sampler_bandwidth": ParamSpec(0.5, 0.0, math.inf, "0.05:0.05:3.0", open_low=True),
+    "sampler_n_v": ParamSpec(5, 1, 100000, "1:1:50", kind="int"),
+    "sampler_kl_threshold": ParamSpec(0.1, 0.0, math.inf, "0.01:0.01:1.0", open_low=True),
+    # 0.3, not Algorithm 2's 0.5 (documented deviation): with the density
+    # following the elite set for the whole run (sampler_freeze False), a
+    # 0.5 share locked 3 of 10 paper-scene runs into a worse homotopy class;
+    # 0.3 kept the uniform share large enough to find the best class.
+    "sampler_density_probability": ParamSpec(0.3, 0.0, 1.0, "0.0:0.1:1.0"),
+    # The paper's optDensityFlag (KL test freezes the density). Off by
+    # default (documented deviation): it fired at |G| = 10-15 on a single
+    # early elite trajectory; see cbf_ompl.planning.cross_entropy. Used in "persistent"
+    # mode; "literal" mode always freezes, as Algorithm 2 reads.
+    "sampler_freeze": ParamSpec(False, suggested="0,1", kind="bool"),
+    "sampler_mode": ParamSpec(
+        "persistent", kind="str", suggested="persistent,literal,paper", choices=("persistent", "literal", "paper")
+    ),
+    "sampler_kl_method": ParamSpec(
+        "monte-carlo", kind="str", suggested="monte-carlo,grid", choices=("monte-carlo", "grid")
+    ),
+}
+
+
+def checked_value(params: Mapping[str, ParamSpec], key: str, value: Any) -> Any:
+    """``value`` converted to parameter ``key``'s kind, after checking it against its spec.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown parameter or a value of the wrong kind or outside its range.
+    """
+    spec = params.get(key)
+    if spec is None:
+        raise ParameterError(key, value, f"unknown parameter; known: {', '.join(sorted(params))}")
+    if spec.kind == "str":
+        if value not in spec.choices:
+            raise ParameterError(key, value, f"must be one of {list(spec.choices)}")
+        v: Any = str(value)
+    elif spec.kind == "bool":
+        # OMPL's boolean parameters are 0/1; floats and strings are refused.
+        if not isinstance(value, (bool, int, np.bool_, np.integer)) or value not in (0, 1):
+            raise ParameterError(key, value, "must be a bool (or 0/1)")
+        v = bool(value)
+    else:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ParameterError(key, value, "must be a number")
+        if spec.kind == "int":
+            if float(value) != int(value):
+                raise ParameterError(key, value, "must be an integer")
+            v = int(value)
+        else:
+            v = float(value)
+        if math.isnan(v) or v < spec.low or v > spec.high or (spec.open_low and v == spec.low):
+            lo = "(" if spec.open_low else "["
+            raise ParameterError(key, value, f"must be in {lo}{spec.low}, {spec.high}]")
+    return v
+
+
+def _camel(name: str) -> str:
+    return "".join(part.capitalize() for part in name.split("_"))
+
+
+def install_accessors(cls: type) -> None:
+    """Give ``cls`` a property and ``setX``/``getX`` per entry of its ``PARAMS``.
+
+    Both Python and OMPL naming conventions then work (OMPL's ``params()``
+    is not bound in the wheel); each goes through ``set_param``/``get_param``.
+    """
+    for key in cls.PARAMS:
+
+        def getter(self: Any, _k: str = key) -> Any:
+            return self.get_param(_k)
+
+        def setter(self: Any, value: Any, _k: str = key) -> None:
+            self.set_param(_k, value)
+
+        getter.__doc__ = f"Parameter ``{key}`` (see :attr:`CBFRRTstar.PARAMS`)."
+        setattr(cls, key, property(getter, setter, doc=getter.__doc__))
+        setattr(cls, "get" + _camel(key), getter)
+        setattr(cls, "set" + _camel(key), setter)
