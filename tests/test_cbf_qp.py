@@ -640,6 +640,8 @@ def _proxqp_regression_case() -> tuple[Robot, BarrierSet, ClassKGains, FloatArra
         start=(0.0, 0.0),
         goal=(6.0, 6.0),
         goal_radius=0.5,
+        # The case was found with the paper's inflation, on whose boundary q lies.
+        inflation="paper",
     )
     gains = ClassKGains(alpha1=12.0, alpha2=3.5582805812454206)
     q = np.array([[0.3085646005538766, 1.683567122987427, 2.8039171666646174]])
