@@ -131,3 +131,62 @@ def test_far_obstacles_change_no_trajectory(robot_name: str, seed: int) -> None:
         np.testing.assert_array_equal(a.status, b.status)
         np.testing.assert_array_equal(a.states, b.states)
         np.testing.assert_array_equal(a.inputs, b.inputs)
+
+
+def _random_scene(rng: np.random.Generator, n: int) -> BarrierSet:
+    """Ellipses of sizes over four decades (some spanning the field, a cluster of equal ones) and random half-planes."""
+    centers = np.vstack([rng.uniform(-50.0, 50.0, (n, 2)), rng.normal(10.0, 0.5, (n // 4 + 1, 2))])
+    m = len(centers)
+    axes = 10.0 ** rng.uniform(-2.0, 1.5, (m, 2))
+    axes[: max(1, m // 50)] *= 30.0  # a few huge ones: too many cells, always checked
+    axes[n:] = 0.3  # the cluster: many shapes in the same cells
+    ell = EllipseBarrier(centers, axes, rng.uniform(-math.pi, math.pi, m))
+    a = rng.uniform(-math.pi, math.pi, 6)
+    normals = np.column_stack([np.cos(a), np.sin(a)]) * rng.uniform(0.5, 2.0, (6, 1))
+    planes = HalfPlaneBarrier(normals, rng.uniform(20.0, 80.0, 6))
+    return BarrierSet([ell, planes])
+
+
+_REACHES = (0.0, 1e-12, 0.05, 0.5, 2.0, 7.0, 30.0, 1e3, 1e300, math.inf, -1.0, math.nan)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.integers(1, 400),
+    st.sampled_from(["unicycle", "single-integrator", "double-integrator"]),
+    st.floats(0.0, 0.3),
+)
+def test_grid_culling_keeps_exactly_what_the_linear_scan_keeps(seed: int, n: int, robot_name: str, margin: float) -> None:
+    """The shape grid only pre-filters: same kept ellipses and half-planes, in the same ascending order."""
+    rng = np.random.default_rng(seed)
+    barriers = _random_scene(rng, n)
+    core = ExactSteering(make_robot(robot_name), barriers, margin=margin).core
+    assert core is not None
+    cells, always = core.cull_grid_cells
+    assert cells >= 1 and set(always) <= set(range(len(barriers.barriers[0].centers)))
+    queries = np.vstack([rng.uniform(-70.0, 70.0, (40, 2)), barriers.barriers[0].centers[rng.integers(0, n, 10)],
+                         [[1e6, -1e6], [0.0, 0.0]]])
+    for x, y in queries:
+        for reach in (*_REACHES, float(rng.exponential(5.0))):
+            grid = core.kept_barriers(float(x), float(y), reach)
+            brute = core.kept_barriers(float(x), float(y), reach, brute_force=True)
+            assert grid == brute, (x, y, reach)
+            assert grid[0] == sorted(grid[0]) and grid[1] == sorted(grid[1])
+
+
+def test_grid_culling_is_not_vacuous() -> None:
+    """In a 5,000-circle field a short run keeps a few circles, not none and not all, and the far ones are gone."""
+    rng = np.random.default_rng(3)
+    c = rng.uniform(0.0, 100.0, (5000, 2))
+    ell = EllipseBarrier(c, np.full((5000, 2), 0.4), np.zeros(5000))
+    core = ExactSteering(make_robot("unicycle"), BarrierSet([ell])).core
+    assert core is not None
+    cells, always = core.cull_grid_cells
+    assert cells > 100 and always == []
+    kept, _ = core.kept_barriers(50.0, 50.0, 1.0)
+    near = np.flatnonzero(np.linalg.norm(c - [50.0, 50.0], axis=1) < 1.0)
+    far = np.flatnonzero(np.linalg.norm(c - [50.0, 50.0], axis=1) > 20.0)
+    assert 0 < len(kept) < 200 and set(near) <= set(kept) and not set(far) & set(kept)
+    assert kept == core.kept_barriers(50.0, 50.0, 1.0, brute_force=True)[0]
+    assert core.kept_barriers(50.0, 50.0, math.inf)[0] == list(range(5000))

@@ -196,13 +196,20 @@ void bind_robot(nb::module_& m, const char* name) {
                    [](St& self) { return nb::make_tuple(self.can_cull(), self.cull_c_h(), self.cull_c_g()); })
       .def(
           "kept_barriers",
-          [](St& self, double x, double y, double reach) {
-            // Tests: the ellipse and half-plane indices a run from (x, y) within reach keeps.
-            self.cull_at({x, y}, reach);
+          [](St& self, double x, double y, double reach, bool brute_force) {
+            // Tests: the ellipse and half-plane indices a run from (x, y) within
+            // reach keeps, through the shape grid or (brute_force) by asking every shape.
+            self.cull_at({x, y}, reach, brute_force);
             auto& sc = self.scene();
             return nb::make_tuple(std::get<0>(sc.slots).active, std::get<1>(sc.slots).active);
           },
-          "x"_a, "y"_a, "reach"_a)
+          "x"_a, "y"_a, "reach"_a, "brute_force"_a = false)
+      .def_prop_ro("cull_grid_cells",
+                   [](St& self) {
+                     // Tests: the cells of the ellipse slot's grid and the ellipses it always checks.
+                     auto& grid = std::get<0>(self.scene().slots).grid;
+                     return nb::make_tuple(grid.num_cells(), grid.always_checked());
+                   })
       .def(
           "time_explore",
           [](St& self, const In2& starts, const In2& targets, long max_steps) {

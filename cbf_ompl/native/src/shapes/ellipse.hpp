@@ -95,6 +95,16 @@ struct Ellipse {
   bool may_matter(const Vec<D>& p0, double reach, double, double, double) const {
     return !(norm<D>(sub<D>(p0, c)) - reach > cull_radius);
   }
+  // The box around the ball B(c, cull_radius): may_matter(p0, R) holds only if
+  // |p0 - c| <= R + cull_radius, i.e. only if B(p0, R) meets that ball (ShapeGrid).
+  bool cull_box(Vec<D>& lo, Vec<D>& hi) const {
+    if (!std::isfinite(cull_radius)) return false;
+    for (int i = 0; i < D; ++i) {
+      lo[i] = c[i] - cull_radius;
+      hi[i] = c[i] + cull_radius;
+    }
+    return true;
+  }
 };
 
 }  // namespace cbf

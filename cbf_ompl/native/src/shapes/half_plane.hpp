@@ -35,6 +35,8 @@ struct HalfPlane {
     const double low = value(p0) - n_norm * reach;
     return !(c_h * (low - margin) > n_norm * c_g * (1.0 + 1e-9) + 1e-12);
   }
+  // A half-plane matters on an unbounded region: never in ShapeGrid's cells, always checked.
+  bool cull_box(Vec<D>&, Vec<D>&) const { return false; }
 };
 
 }  // namespace cbf

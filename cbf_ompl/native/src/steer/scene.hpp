@@ -10,6 +10,7 @@
 #include "shapes/ellipse.hpp"
 #include "shapes/half_plane.hpp"
 #include "steer/linalg.hpp"
+#include "steer/shape_grid.hpp"
 
 namespace cbf {
 
@@ -20,6 +21,8 @@ struct Slot {
   std::vector<int> active;     // indices into `all` that matter for the current call
   std::vector<double> h, h1;   // values at the current and the candidate state (per active)
   std::vector<Vec<D>> g;       // gradients at the current state (per active)
+  ShapeGrid<D> grid;           // over `all`, built by Scene::prepare_cull
+  std::vector<int> candidates; // the grid's answer for the current call
 };
 
 template <int D, template <int> class... Shapes>
@@ -43,16 +46,26 @@ struct Scene {
   void prepare_cull(double c_h, double c_g, double margin) {
     each([&](auto& slot) {
       for (auto& s : slot.all) s.prepare_cull(c_h, c_g, margin);
+      slot.grid.build(slot.all);
     });
   }
-  // Keep the barriers that may matter within `reach` of p0 (all of them if reach is not finite).
-  void cull(const Vec<D>& p0, double reach, bool enabled, double c_h, double c_g, double margin) {
+  // Keep the barriers that may matter within `reach` of p0 (all of them if reach
+  // is not finite), in ascending index order. The grid only narrows the shapes
+  // asked; may_matter decides, so brute_force (every shape asked; for tests)
+  // keeps the same set.
+  void cull(const Vec<D>& p0, double reach, bool enabled, double c_h, double c_g, double margin,
+            bool brute_force = false) {
     const bool use = enabled && std::isfinite(reach) && reach >= 0.0;
     const double R = reach * (1.0 + 1e-9) + 1e-9;
     each([&](auto& slot) {
       slot.active.clear();
-      for (int i = 0; i < static_cast<int>(slot.all.size()); ++i)
-        if (!use || slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);
+      if (use && !brute_force && slot.grid.candidates(p0, R, slot.candidates)) {
+        for (int i : slot.candidates)
+          if (slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);
+      } else {
+        for (int i = 0; i < static_cast<int>(slot.all.size()); ++i)
+          if (!use || slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);
+      }
       const size_t n = slot.active.size();
       slot.h.resize(n);
       slot.h1.resize(n);

@@ -59,7 +59,9 @@ class Steerer {
   bool can_cull() const { return can_cull_; }
   double cull_c_h() const { return c_h_; }
   double cull_c_g() const { return c_g_; }
-  void cull_at(const Vec<D>& p, double r) { scene_.cull(p, r, can_cull_, c_h_, c_g_, set_.margin); }
+  void cull_at(const Vec<D>& p, double r, bool brute_force = false) {
+    scene_.cull(p, r, can_cull_, c_h_, c_g_, set_.margin, brute_force);
+  }
   const Settings& settings() const { return set_; }
   BuiltinScene<D>& scene() { return scene_; }
 
