@@ -28,7 +28,9 @@
    one's best cost at the end (``--robot double-integrator``: target 2).
 8. ``circle_field`` (target 4): a generated 100 m x 100 m scene with 5,000
    circles; CBF-RRT* vertices per second and the process's peak resident
-   memory after the run (run it alone, ``--only circles``, for the RSS).
+   memory after the run (run it alone, ``--only circles``, for the RSS);
+   then ``circle_field_core_steps_per_s``, the core's exploratory steering
+   speed on that field as in 6 (what the obstacle culling costs per step).
 
 All on the built-in ``paper`` scene with the unicycle unless told otherwise.
 
@@ -282,16 +284,14 @@ def peak_rss(scene: str, robot: str, seconds: float) -> None:
     emit(measure="peak_rss_mb", scene=scene, robot=robot, seconds=seconds, vertices=planner.vertices, value=kb / 1024)
 
 
-def core_steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
-    """Target 5: exploratory steering steps per second inside the core (1.5 m pairs, one trajectory at a time)."""
+def _core_steps(scene: Any, robot_name: str, seconds: float) -> dict[str, Any]:
+    """Exploratory steering steps per second inside the core on ``scene`` (1.5 m pairs, one trajectory at a time)."""
     import cbf_ompl
 
-    scene = cbf_ompl.load_scene(scene_name)
     robot = cbf_ompl.make_robot(robot_name)
     core = cbf_ompl.ExploratorySteering(robot, scene.barriers()).core
     if core is None:
-        emit(measure="core_steps_per_s", error=f"no native core for {robot_name}", value=None)
-        return
+        return {"error": f"no native core for {robot_name}", "value": None}
     rng = np.random.default_rng(0)
     (x0, x1), (y0, y1) = scene.bounds
     c = np.zeros((4000, robot.state_dim))
@@ -307,8 +307,15 @@ def core_steps_per_second(scene_name: str, robot_name: str, seconds: float) -> N
         steps += n
         sec += t
         cpu += c
-    emit(measure="core_steps_per_s", scene=scene_name, robot=robot_name, steps=steps, seconds=sec, cpu_seconds=cpu,
-         per_cpu_s=steps / cpu, value=steps / sec)
+    return {"steps": steps, "seconds": sec, "cpu_seconds": cpu, "per_cpu_s": steps / cpu, "value": steps / sec}
+
+
+def core_steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
+    """Target 5: exploratory steering steps per second inside the core (1.5 m pairs, one trajectory at a time)."""
+    import cbf_ompl
+
+    r = _core_steps(cbf_ompl.load_scene(scene_name), robot_name, seconds)
+    emit(measure="core_steps_per_s", scene=scene_name, robot=robot_name, **r)
 
 
 def _rrtstar_run(scene: Any, robot_name: str, seconds: float, seed: int) -> dict[str, Any]:
@@ -380,10 +387,13 @@ def circle_field_scene(n: int = 5000, size: float = 100.0, seed: int = 0) -> Any
 
 
 def circle_field(robot_name: str, seconds: float) -> None:
+    """Target 4 on :func:`circle_field_scene`; then the core's own steering speed there (the obstacle culling's share)."""
     scene = circle_field_scene()
     r = _ours_run(scene, robot_name, seconds, 1, False)
     kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     emit(measure="circle_field", robot=robot_name, circles=5000, peak_rss_mb=kb / 1024, **r)
+    emit(measure="circle_field_core_steps_per_s", robot=robot_name, circles=5000,
+         **_core_steps(scene, robot_name, min(seconds, 3.0)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,6 +28,7 @@ Usage::
 
     python benchmarks/profile_planner.py --iterations 1500
     python benchmarks/profile_planner.py --iterations 1500 --no-profile
+    python benchmarks/profile_planner.py --scene circle-field --iterations 3000
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ import sys
 import time
 from collections import defaultdict
 from typing import Any
+
+
+#: --scene value for benchmarks/perf.py's generated 5,000-circle, 100 m x 100 m field (issue 13, target 4).
+CIRCLE_FIELD = "circle-field"
 
 
 def emit(**rec: Any) -> None:
@@ -63,7 +68,7 @@ def _module_of(filename: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scene", default="paper")
+    ap.add_argument("--scene", default="paper", help=f"a built-in scene, or {CIRCLE_FIELD} (perf.py's 5,000 circles)")
     ap.add_argument("--robot", default="unicycle")
     ap.add_argument("--planner", choices=("cbf-rrtstar", "adaptive-cbf-rrtstar"), default="cbf-rrtstar")
     ap.add_argument("--iterations", type=int, default=1500)
@@ -82,7 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     from cbf_ompl.setups import seed_ompl
 
     seed_ompl(args.seed)
-    scene = cbf_ompl.load_scene(args.scene)
+    if args.scene == CIRCLE_FIELD:
+        from perf import circle_field_scene  # benchmarks/ is the script's directory, first on sys.path
+
+        scene = circle_field_scene()
+    else:
+        scene = cbf_ompl.load_scene(args.scene)
     robot = cbf_ompl.make_robot(args.robot)
     ss = cbf_ompl.make_geometric_setup(scene, robot)
     planner = cbf_ompl.CBFRRTstar(
