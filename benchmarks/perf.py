@@ -30,7 +30,9 @@
    circles; CBF-RRT* vertices per second and the process's peak resident
    memory after the run (run it alone, ``--only circles``, for the RSS);
    then ``circle_field_core_steps_per_s``, the core's exploratory steering
-   speed on that field as in 6 (what the obstacle culling costs per step).
+   speed on that field as in 6 (what the obstacle culling costs per step),
+   and ``circle_field_cull_cpu_us``: CPU microseconds per culling call
+   through the shape grid and by the linear scan, same process, interleaved.
 
 All on the built-in ``paper`` scene with the unicycle unless told otherwise.
 
@@ -310,6 +312,29 @@ def _core_steps(scene: Any, robot_name: str, seconds: float) -> dict[str, Any]:
     return {"steps": steps, "seconds": sec, "cpu_seconds": cpu, "per_cpu_s": steps / cpu, "value": steps / sec}
 
 
+def _cull_times(scene: Any, robot_name: str, reach: float, calls: int = 20000) -> dict[str, Any]:
+    """CPU microseconds per obstacle culling (the core's ``kept_barriers``, one call from Python each),
+    through the shape grid and by the linear scan over every shape, interleaved in blocks of 500 calls."""
+    import cbf_ompl
+
+    core = cbf_ompl.ExploratorySteering(cbf_ompl.make_robot(robot_name), scene.barriers()).core
+    (x0, x1), (y0, y1) = scene.bounds
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(x0, x1, calls), rng.uniform(y0, y1, calls)]).tolist()
+    cpu = {False: 0.0, True: 0.0}
+    kept = 0
+    for b in range(0, calls, 500):
+        for brute in (False, True):
+            t0 = time.process_time()
+            for x, y in pts[b : b + 500]:
+                core.kept_barriers(x, y, reach, brute)
+            cpu[brute] += time.process_time() - t0
+    for x, y in pts[:1000]:
+        kept += len(core.kept_barriers(x, y, reach)[0])
+    return {"reach": reach, "grid_us": 1e6 * cpu[False] / calls, "linear_scan_us": 1e6 * cpu[True] / calls,
+            "mean_kept": kept / 1000}
+
+
 def core_steps_per_second(scene_name: str, robot_name: str, seconds: float) -> None:
     """Target 5: exploratory steering steps per second inside the core (1.5 m pairs, one trajectory at a time)."""
     import cbf_ompl
@@ -394,6 +419,8 @@ def circle_field(robot_name: str, seconds: float) -> None:
     emit(measure="circle_field", robot=robot_name, circles=5000, peak_rss_mb=kb / 1024, **r)
     emit(measure="circle_field_core_steps_per_s", robot=robot_name, circles=5000,
          **_core_steps(scene, robot_name, min(seconds, 3.0)))
+    for reach in (1.5, 5.0):
+        emit(measure="circle_field_cull_cpu_us", robot=robot_name, circles=5000, **_cull_times(scene, robot_name, reach))
 
 
 def main(argv: list[str] | None = None) -> int:

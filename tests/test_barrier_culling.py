@@ -138,7 +138,7 @@ def _random_scene(rng: np.random.Generator, n: int) -> BarrierSet:
     centers = np.vstack([rng.uniform(-50.0, 50.0, (n, 2)), rng.normal(10.0, 0.5, (n // 4 + 1, 2))])
     m = len(centers)
     axes = 10.0 ** rng.uniform(-2.0, 1.5, (m, 2))
-    axes[: max(1, m // 50)] *= 30.0  # a few huge ones: too many cells, always checked
+    axes[: max(1, m // 50)] *= 30.0  # a few huge ones: levels of their own
     axes[n:] = 0.3  # the cluster: many shapes in the same cells
     ell = EllipseBarrier(centers, axes, rng.uniform(-math.pi, math.pi, m))
     a = rng.uniform(-math.pi, math.pi, 6)
@@ -164,7 +164,7 @@ def test_grid_culling_keeps_exactly_what_the_linear_scan_keeps(seed: int, n: int
     core = ExactSteering(make_robot(robot_name), barriers, margin=margin).core
     assert core is not None
     cells, always = core.cull_grid_cells
-    assert cells >= 1 and set(always) <= set(range(len(barriers.barriers[0].centers)))
+    assert cells >= 1 and always == []  # every ellipse has a finite culling radius
     queries = np.vstack([rng.uniform(-70.0, 70.0, (40, 2)), barriers.barriers[0].centers[rng.integers(0, n, 10)],
                          [[1e6, -1e6], [0.0, 0.0]]])
     for x, y in queries:

@@ -3,6 +3,7 @@
 // admissible / may_matter (shapes/*.hpp); the scene is a tuple of one slot per
 // shape type, so adding a shape adds one header and one entry to BuiltinScene.
 #pragma once
+#include <algorithm>
 #include <cmath>
 #include <tuple>
 #include <vector>
@@ -22,7 +23,6 @@ struct Slot {
   std::vector<double> h, h1;   // values at the current and the candidate state (per active)
   std::vector<Vec<D>> g;       // gradients at the current state (per active)
   ShapeGrid<D> grid;           // over `all`, built by Scene::prepare_cull
-  std::vector<int> candidates; // the grid's answer for the current call
 };
 
 template <int D, template <int> class... Shapes>
@@ -59,9 +59,11 @@ struct Scene {
     const double R = reach * (1.0 + 1e-9) + 1e-9;
     each([&](auto& slot) {
       slot.active.clear();
-      if (use && !brute_force && slot.grid.candidates(p0, R, slot.candidates)) {
-        for (int i : slot.candidates)
-          if (slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);
+      const auto keep = [&](int i) {
+        if (slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);
+      };
+      if (use && !brute_force && slot.grid.visit(p0, R, keep)) {
+        std::sort(slot.active.begin(), slot.active.end());  // the linear scan's order: the QP's row order
       } else {
         for (int i = 0; i < static_cast<int>(slot.all.size()); ++i)
           if (!use || slot.all[i].may_matter(p0, R, c_h, c_g, margin)) slot.active.push_back(i);

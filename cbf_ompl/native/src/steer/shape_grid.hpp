@@ -1,28 +1,38 @@
-// A uniform bucket grid over the culling boxes of one slot's shapes, so that
-// Scene::cull visits only the shapes near the query point instead of all of them.
+// A spatial index over one slot's shapes, so that Scene::cull asks may_matter
+// only about the shapes near the query point instead of about all of them.
 //
 // Contract with the shapes: shape.cull_box(lo, hi) returns false if the
-// shape's culling region is unbounded (it then goes into the always-checked
-// list), else a box such that may_matter(p0, R) can only be true when the ball
-// B(p0, R) meets [lo, hi] (up to rounding, which the padding below absorbs).
-// The grid is only a pre-filter: candidates() returns, in ascending index
-// order, a superset of the shapes may_matter keeps, and Scene::cull still asks
-// may_matter about each one, so the kept set and its order are exactly those
-// of the linear scan.
+// shape's culling region is unbounded (it is then asked on every call), else a
+// box such that may_matter(p0, R) can only be true when the ball B(p0, R)
+// meets [lo, hi]. The index only pre-filters: visit() calls f(i) for a
+// superset of the shapes may_matter keeps, Scene::cull asks may_matter about
+// each and sorts what it keeps, so the kept set and its order are exactly the
+// linear scan's.
 //
-// Why no kept shape is missed: if B(p0, R) meets the shape's box in a point q,
-// then q lies in the shape's box and in the query box [p0 - R, p0 + R]. The
-// cell map x -> clamp(floor((x - origin_i) * inv_w), 0, n_i - 1) is
-// monotone in x (IEEE subtraction, multiplication by a positive constant,
-// floor and clamp all are), so the cell of q lies inside both cell ranges.
-// Both boxes are padded by 1e-9 of their magnitude, seven orders of magnitude
-// above the few-ulp rounding of may_matter's own test and of the box ends.
+// The index: shapes are grouped into levels by the half-extent e of their box
+// (one level per power of two of max_i e_i), and each level is a uniform grid
+// (CSR buckets) over the box centres, one cell per shape, so no shape is found
+// twice. A query from p0 with reach R visits, per level, the cells of the box
+// p0 +- (R + e_max(level)).
+//
+// Why no kept shape is missed: if B(p0, R) meets the box of centre c and
+// half-extents e, then |c_i - p0_i| <= R + e_i <= R + e_max on every axis, so
+// c lies in the query box. The cell map x -> clamp(floor((x - origin_i) *
+// inv_w), 0, n_i - 1) is monotone in x (IEEE subtraction, multiplication by a
+// positive constant, floor and clamp all are), so c's cell lies inside the
+// query's cell range. Boxes are padded by 1e-9 of their magnitude and the
+// query box by 1e-9 of its own, seven orders of magnitude above the few-ulp
+// rounding of may_matter's test and of the centres, extents and box ends.
+//
+// Cost of a query: the candidates of a level lie in a box of side
+// 2 (R + e_max) + w around p0 (w the cell width, about e_max), against the
+// ball of radius R + e where the kept ones lie; for equal shapes that is
+// (4 / pi) (1 + w / (2 (R + e)))^2 times the kept count in 2-D.
 #pragma once
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdint>
-#include <iterator>
+#include <map>
 #include <vector>
 
 #include "steer/linalg.hpp"
@@ -35,195 +45,186 @@ class ShapeGrid {
   // Index the shapes of `all` (one slot). Called once per culling set-up.
   template <class S>
   void build(const std::vector<S>& all) {
-    *this = ShapeGrid{};
-    n_shapes_ = static_cast<int>(all.size());
-    stamp_.assign(all.size(), 0);
-    std::vector<Vec<D>> lo(all.size()), hi(all.size());
-    std::vector<int> boxed;
-    for (int i = 0; i < n_shapes_; ++i) {
-      if (all[i].cull_box(lo[i], hi[i]) && pad_box(lo[i], hi[i]))
-        boxed.push_back(i);
-      else
+    levels_.clear();
+    always_.clear();
+    std::map<int, std::vector<Entry>> by_exponent;
+    for (int i = 0; i < static_cast<int>(all.size()); ++i) {
+      Vec<D> lo{}, hi{};
+      Entry en{i, {}, 0.0};
+      if (!all[i].cull_box(lo, hi) || !centre_of(lo, hi, en)) {
         always_.push_back(i);
+        continue;
+      }
+      by_exponent[std::ilogb(en.e)].push_back(en);
     }
-    if (boxed.empty()) return;
-    choose_cells(lo, hi, boxed);
-    fill_cells(lo, hi, boxed);
-    built_ = true;
+    for (auto& [exponent, entries] : by_exponent) {
+      levels_.emplace_back();
+      levels_.back().build(entries);
+    }
   }
 
-  // Ascending indices of every shape that may_matter could keep for a run from
-  // p0 within reach R (always-checked shapes included). False: the grid cannot
-  // answer cheaper than the linear scan (not built, p0 or R not finite, or the
-  // query box spans more cells than there are boxed shapes); `out` is then unused.
-  bool candidates(const Vec<D>& p0, double R, std::vector<int>& out) {
-    if (!built_ || !std::isfinite(R) || R < 0.0) return false;
+  // f(i) for every shape i that may_matter could keep for a run from p0
+  // within reach R, each once, in no particular order (shapes with an
+  // unbounded region included). False, with no call made: the index cannot
+  // answer (R or p0 not finite; the caller then scans every shape).
+  template <class F>
+  bool visit(const Vec<D>& p0, double R, F&& f) const {
+    if (!std::isfinite(R) || R < 0.0) return false;
     double mag = R;
     for (int i = 0; i < D; ++i) {
       if (!std::isfinite(p0[i])) return false;
       mag += std::fabs(p0[i]);
     }
-    const double pad = 1e-9 * mag + 1e-300;
-    Vec<D> qlo{}, qhi{};
-    for (int i = 0; i < D; ++i) {
-      qlo[i] = p0[i] - R - pad;
-      qhi[i] = p0[i] + R + pad;
-    }
-    std::array<long, D> a{}, b{};
-    double cells = 1.0;
-    bool empty = false;
-    for (int i = 0; i < D; ++i) {
-      if (qhi[i] < origin_[i] || qlo[i] > top_[i]) empty = true;
-      a[i] = cell(qlo[i], i);
-      b[i] = cell(qhi[i], i);
-      cells *= static_cast<double>(b[i] - a[i] + 1);
-    }
-    if (!empty && cells > static_cast<double>(boxed_count_)) return false;
-    next_epoch();
-    found_.clear();
-    if (!empty) visit(a, b);
-    std::sort(found_.begin(), found_.end());
-    out.clear();
-    std::merge(found_.begin(), found_.end(), always_.begin(), always_.end(), std::back_inserter(out));
+    for (const Level& lv : levels_) lv.visit(p0, R, mag, f);
+    for (int i : always_) f(i);
     return true;
   }
 
-  bool built() const { return built_; }
-  long num_cells() const { return built_ ? static_cast<long>(start_.size()) - 1 : 0; }
+  // Tests and benchmarks: the grid cells over all levels, and the shapes asked on every call.
+  long num_cells() const {
+    long n = 0;
+    for (const Level& lv : levels_) n += lv.num_cells();
+    return n;
+  }
   const std::vector<int>& always_checked() const { return always_; }
 
  private:
-  // Beyond this many cells a shape is cheaper to check on every call than to index.
-  static constexpr long kMaxCellsPerShape = 256;
+  struct Entry {
+    int index;
+    Vec<D> c;  // box centre
+    double e;  // largest half-extent of the box
+  };
 
-  bool built_ = false;
-  int n_shapes_ = 0;
-  long boxed_count_ = 0;
-  Vec<D> origin_{}, top_{};
-  double inv_w_ = 1.0;
-  std::array<long, D> dims_{};
-  std::vector<long> start_;  // CSR: the shapes of cell k are items_[start_[k] .. start_[k+1])
-  std::vector<int> items_;
+  // One grid over the centres of shapes of similar size.
+  class Level {
+   public:
+    void build(const std::vector<Entry>& entries) {
+      e_max_ = 0.0;
+      origin_ = top_ = entries[0].c;
+      for (const Entry& en : entries) {
+        e_max_ = std::max(e_max_, en.e);
+        for (int i = 0; i < D; ++i) {
+          origin_[i] = std::min(origin_[i], en.c[i]);
+          top_[i] = std::max(top_[i], en.c[i]);
+        }
+      }
+      centre_mag_ = 0.0;
+      for (int i = 0; i < D; ++i) centre_mag_ = std::max({centre_mag_, std::fabs(origin_[i]), std::fabs(top_[i])});
+      choose_cells(static_cast<double>(entries.size()));
+      fill(entries);
+    }
+
+    template <class F>
+    void visit(const Vec<D>& p0, double R, double mag, F&& f) const {
+      const double half = R + e_max_;
+      const double pad = 1e-9 * (mag + e_max_ + centre_mag_) + 1e-300;
+      std::array<long, D> a{}, b{};
+      double cells = 1.0;
+      for (int i = 0; i < D; ++i) {
+        const double lo = p0[i] - half - pad, hi = p0[i] + half + pad;
+        if (hi < origin_[i] || lo > top_[i]) return;  // no centre of this level in the query box
+        a[i] = cell(lo, i);
+        b[i] = cell(hi, i);
+        cells *= static_cast<double>(b[i] - a[i] + 1);
+      }
+      if (cells > static_cast<double>(items_.size())) {
+        for (int k : items_) f(k);  // a box wider than the level: its list is shorter than its cells
+        return;
+      }
+      for_cells(a, b, [&](long c) {
+        for (long t = start_[c]; t < start_[c + 1]; ++t) f(items_[t]);
+      });
+    }
+
+    long num_cells() const { return static_cast<long>(start_.size()) - 1; }
+
+   private:
+    double e_max_ = 0.0, centre_mag_ = 0.0, inv_w_ = 1.0;
+    Vec<D> origin_{}, top_{};  // the bounding box of the centres
+    std::array<long, D> dims_{};
+    std::vector<long> start_;  // CSR: the shapes of cell k are items_[start_[k] .. start_[k+1])
+    std::vector<int> items_;
+
+    // Cell width e_max (the candidates' box grows by one cell), widened
+    // until there are at most 4 cells per shape.
+    void choose_cells(double count) {
+      double span = 0.0;
+      for (int i = 0; i < D; ++i) span = std::max(span, top_[i] - origin_[i]);
+      double w = e_max_;
+      if (!(w > 0.0)) w = span > 0.0 ? span : 1.0;
+      for (;;) {
+        double total = 1.0;
+        for (int i = 0; i < D; ++i) total *= std::floor((top_[i] - origin_[i]) / w) + 1.0;
+        if (total <= 4.0 * count + 16.0) break;
+        w *= 1.5;
+      }
+      inv_w_ = 1.0 / w;
+      for (int i = 0; i < D; ++i) dims_[i] = static_cast<long>(std::floor((top_[i] - origin_[i]) / w)) + 1;
+    }
+
+    long cell(double x, int i) const {
+      const double t = std::floor((x - origin_[i]) * inv_w_);
+      if (!(t > 0.0)) return 0;
+      const double last = static_cast<double>(dims_[i] - 1);
+      return t < last ? static_cast<long>(t) : dims_[i] - 1;
+    }
+
+    long flat(const std::array<long, D>& c) const {
+      long k = 0;
+      for (int i = 0; i < D; ++i) k = k * dims_[i] + c[i];
+      return k;
+    }
+
+    long flat_cell(const Vec<D>& p) const {
+      std::array<long, D> c{};
+      for (int i = 0; i < D; ++i) c[i] = cell(p[i], i);
+      return flat(c);
+    }
+
+    // f(flat cell index) for every cell of the range [a, b] (inclusive per axis).
+    template <class F>
+    void for_cells(const std::array<long, D>& a, const std::array<long, D>& b, F&& f) const {
+      std::array<long, D> c = a;
+      for (;;) {
+        f(flat(c));
+        int i = D - 1;
+        while (i >= 0 && c[i] == b[i]) {
+          c[i] = a[i];
+          --i;
+        }
+        if (i < 0) return;
+        ++c[i];
+      }
+    }
+
+    void fill(const std::vector<Entry>& entries) {
+      long ncell = 1;
+      for (int i = 0; i < D; ++i) ncell *= dims_[i];
+      start_.assign(static_cast<size_t>(ncell) + 1, 0);
+      for (const Entry& en : entries) ++start_[flat_cell(en.c) + 1];
+      for (long c = 0; c < ncell; ++c) start_[c + 1] += start_[c];
+      items_.assign(entries.size(), 0);
+      std::vector<long> next(start_.begin(), start_.end() - 1);
+      for (const Entry& en : entries) items_[next[flat_cell(en.c)]++] = en.index;
+    }
+  };
+
+  std::vector<Level> levels_;
   std::vector<int> always_;  // ascending
-  std::vector<std::uint32_t> stamp_;  // per shape: the epoch of the query that last found it
-  std::uint32_t epoch_ = 0;
-  std::vector<int> found_;
 
-  // Pad [lo, hi] by 1e-9 of its magnitude; false if it is not a finite box.
-  static bool pad_box(Vec<D>& lo, Vec<D>& hi) {
+  // Pad [lo, hi] by 1e-9 of its magnitude and take its centre and largest
+  // half-extent; false if it is not a finite box.
+  static bool centre_of(Vec<D> lo, Vec<D> hi, Entry& en) {
+    en.e = 0.0;
     for (int i = 0; i < D; ++i) {
       if (!std::isfinite(lo[i]) || !std::isfinite(hi[i]) || !(lo[i] <= hi[i])) return false;
       const double pad = 1e-9 * (std::fabs(lo[i]) + std::fabs(hi[i])) + 1e-300;
       lo[i] -= pad;
       hi[i] += pad;
+      en.c[i] = 0.5 * lo[i] + 0.5 * hi[i];  // no overflow for boxes near the largest doubles
+      en.e = std::max(en.e, std::max(hi[i] - en.c[i], en.c[i] - lo[i]));
     }
-    return true;
-  }
-
-  long cell(double x, int i) const {
-    const double t = std::floor((x - origin_[i]) * inv_w_);
-    if (!(t > 0.0)) return 0;  // also NaN (not reached: inputs are finite)
-    const double last = static_cast<double>(dims_[i] - 1);
-    return t < last ? static_cast<long>(t) : dims_[i] - 1;
-  }
-
-  // Cell width: the median box extent (a typical shape spans at most 2^D
-  // cells), widened until the grid has at most 4 cells per boxed shape.
-  void choose_cells(const std::vector<Vec<D>>& lo, const std::vector<Vec<D>>& hi, const std::vector<int>& boxed) {
-    origin_ = lo[boxed[0]];
-    top_ = hi[boxed[0]];
-    std::vector<double> ext;
-    ext.reserve(boxed.size());
-    for (int k : boxed) {
-      double e = 0.0;
-      for (int i = 0; i < D; ++i) {
-        origin_[i] = std::min(origin_[i], lo[k][i]);
-        top_[i] = std::max(top_[i], hi[k][i]);
-        e = std::max(e, hi[k][i] - lo[k][i]);
-      }
-      ext.push_back(e);
-    }
-    std::nth_element(ext.begin(), ext.begin() + ext.size() / 2, ext.end());
-    double span = 0.0;
-    for (int i = 0; i < D; ++i) span = std::max(span, top_[i] - origin_[i]);
-    double w = ext[ext.size() / 2];
-    if (!(w > 0.0) || !std::isfinite(w)) w = span > 0.0 ? span : 1.0;
-    const double max_cells = 4.0 * static_cast<double>(boxed.size()) + 16.0;
-    for (;;) {
-      double total = 1.0;
-      for (int i = 0; i < D; ++i) total *= std::floor((top_[i] - origin_[i]) / w) + 1.0;
-      if (total <= max_cells) break;
-      w *= 1.5;
-    }
-    inv_w_ = 1.0 / w;
-    for (int i = 0; i < D; ++i) dims_[i] = static_cast<long>(std::floor((top_[i] - origin_[i]) / w)) + 1;
-  }
-
-  long flat(const std::array<long, D>& c) const {
-    long k = 0;
-    for (int i = 0; i < D; ++i) k = k * dims_[i] + c[i];
-    return k;
-  }
-
-  // f(flat cell index) for every cell of the range [a, b] (inclusive per axis).
-  template <class F>
-  void for_cells(const std::array<long, D>& a, const std::array<long, D>& b, F&& f) const {
-    std::array<long, D> c = a;
-    for (;;) {
-      f(flat(c));
-      int i = D - 1;
-      while (i >= 0 && c[i] == b[i]) {
-        c[i] = a[i];
-        --i;
-      }
-      if (i < 0) return;
-      ++c[i];
-    }
-  }
-
-  void fill_cells(const std::vector<Vec<D>>& lo, const std::vector<Vec<D>>& hi, std::vector<int>& boxed) {
-    long ncell = 1;
-    for (int i = 0; i < D; ++i) ncell *= dims_[i];
-    std::vector<std::array<long, D>> ca(boxed.size()), cb(boxed.size());
-    std::vector<int> indexed;
-    for (size_t j = 0; j < boxed.size(); ++j) {
-      const int k = boxed[j];
-      long span = 1;
-      for (int i = 0; i < D; ++i) {
-        ca[j][i] = cell(lo[k][i], i);
-        cb[j][i] = cell(hi[k][i], i);
-        span *= cb[j][i] - ca[j][i] + 1;
-      }
-      if (span > kMaxCellsPerShape) always_.push_back(k);
-      else indexed.push_back(static_cast<int>(j));
-    }
-    std::sort(always_.begin(), always_.end());
-    boxed_count_ = static_cast<long>(indexed.size());
-    start_.assign(static_cast<size_t>(ncell) + 1, 0);
-    for (int j : indexed) for_cells(ca[j], cb[j], [&](long c) { ++start_[c + 1]; });
-    for (long c = 0; c < ncell; ++c) start_[c + 1] += start_[c];
-    items_.assign(static_cast<size_t>(start_[ncell]), 0);
-    std::vector<long> fill(start_.begin(), start_.end() - 1);
-    for (int j : indexed) for_cells(ca[j], cb[j], [&](long c) { items_[fill[c]++] = boxed[j]; });
-  }
-
-  void next_epoch() {
-    if (++epoch_ == 0) {  // wrapped after 2^32 queries: forget every old stamp once
-      std::fill(stamp_.begin(), stamp_.end(), 0);
-      epoch_ = 1;
-    }
-  }
-
-  void visit(const std::array<long, D>& a, const std::array<long, D>& b) {
-    for_cells(a, b, [&](long c) {
-      for (long t = start_[c]; t < start_[c + 1]; ++t) {
-        const int k = items_[t];
-        if (stamp_[k] != epoch_) {
-          stamp_[k] = epoch_;
-          found_.push_back(k);
-        }
-      }
-    });
+    return std::isfinite(en.e);
   }
 };
 
