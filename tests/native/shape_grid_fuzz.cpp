@@ -89,6 +89,13 @@ long fuzz(int trials) {
       ell.push_back(random_ellipse<D>(rng, c, 0.3));
     }
     if (trial % 3 == 0) ell[ell.size() / 2].lambda_min = 0.0;  // never culled: always checked
+    if (trial % 10 == 7) {  // centres near the largest doubles: a level whose span overflows
+      Vec<D> far{}, near{};
+      far.fill(1.7e308);
+      near.fill(-1.7e308);
+      ell.push_back(random_ellipse<D>(rng, far, 1.0));
+      ell.push_back(random_ellipse<D>(rng, near, 1.0));
+    }
     auto& planes = scene.template shapes<HalfPlane<D>>();
     for (int k = 0; k < 6; ++k) {
       HalfPlane<D> h;

@@ -150,6 +150,11 @@ class ShapeGrid {
     void choose_cells(double count) {
       double span = 0.0;
       for (int i = 0; i < D; ++i) span = std::max(span, top_[i] - origin_[i]);
+      if (!std::isfinite(span)) {  // centres near the largest doubles: one cell (the level is a list)
+        inv_w_ = 0.0;
+        dims_.fill(1);
+        return;
+      }
       double w = e_max_;
       if (!(w > 0.0)) w = span > 0.0 ? span : 1.0;
       for (;;) {
@@ -218,13 +223,15 @@ class ShapeGrid {
     en.e = 0.0;
     for (int i = 0; i < D; ++i) {
       if (!std::isfinite(lo[i]) || !std::isfinite(hi[i]) || !(lo[i] <= hi[i])) return false;
-      const double pad = 1e-9 * (std::fabs(lo[i]) + std::fabs(hi[i])) + 1e-300;
+      const double pad = 1e-9 * std::fabs(lo[i]) + 1e-9 * std::fabs(hi[i]) + 1e-300;  // no overflow
       lo[i] -= pad;
       hi[i] += pad;
-      en.c[i] = 0.5 * lo[i] + 0.5 * hi[i];  // no overflow for boxes near the largest doubles
-      en.e = std::max(en.e, std::max(hi[i] - en.c[i], en.c[i] - lo[i]));
+      en.c[i] = 0.5 * lo[i] + 0.5 * hi[i];
+      const double e = std::max(hi[i] - en.c[i], en.c[i] - lo[i]);
+      if (!std::isfinite(en.c[i]) || !(e > 0.0) || !std::isfinite(e)) return false;  // beyond the doubles
+      en.e = std::max(en.e, e);
     }
-    return std::isfinite(en.e);
+    return true;
   }
 };
 
