@@ -306,14 +306,18 @@ def test_barrier_rows_match_finite_difference_lie_derivatives(robot: Robot, marg
         def h(x: FloatArray) -> FloatArray:
             return barriers.compute_barrier(robot.position(x)) - margin
 
+        # At and below the margin the rows keep 1e-13 (the HOCBF of
+        # max(h - margin, 1e-13)); the derivatives are h's own.
+        h_held = np.maximum(h(q), 1e-13) if margin else h(q)
         if robot.relative_degree == 1:
-            expected = fd_along(h, q, qdot(robot, q, u), 1e-5) + gains.alpha1 * h(q)
+            expected = fd_along(h, q, qdot(robot, q, u), 1e-5) + gains.alpha1 * h_held
         else:
 
             def psi1(x: FloatArray) -> FloatArray:
                 return fd_along(h, x, robot.f(x), 1e-4) + gains.alpha1 * h(x)
 
-            expected = fd_along(psi1, q, qdot(robot, q, u), 1e-3) + gains.alpha2 * psi1(q)
+            psi1_held = fd_along(h, q, robot.f(q), 1e-4) + gains.alpha1 * h_held
+            expected = fd_along(psi1, q, qdot(robot, q, u), 1e-3) + gains.alpha2 * psi1_held
         scale = 1.0 + np.abs(expected).max()
         np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-6 * scale, err_msg=f"trial {trial}")
 

@@ -53,7 +53,7 @@ from ..qp import QPProblem, get_backend
 from ..robots import Robot
 from ..robots.base import FloatArray, InputFrame
 from .box_optimum import CLOSED_FORM_TOL, box_optimum
-from .settings import ClassKGains, SettingsView, SteeringSettings
+from .settings import DEFAULT_STEERING, ClassKGains, SettingsView, SteeringSettings
 
 __all__ = [
     "CbfQpFilter",
@@ -95,12 +95,19 @@ class FilterResult:
         return int(self.used_qp.sum())
 
 
+#: What the rows keep of h at and below the margin (see barrier_planes): h
+#: can then drift down by at most alpha1 * dt * 1e-13 per step, about 10^5
+#: steps from the margin to the gate's floor at alpha1 = 1, dt = 0.05 (1e-10
+#: let pressed vertices reach the floor within a 1,500-iteration run on the
+#: 5,000-circle field). The core's steer/steering.hpp uses the same value.
+_HOLD = 1e-13
+
 def barrier_constraints(
     robot: Robot,
     barriers: BarrierSet,
     q: FloatArray,
     gains: ClassKGains,
-    margin: float = 0.0,
+    margin: float = DEFAULT_STEERING.margin,
     h: FloatArray | None = None,
     grad: GradientTerms | None = None,
 ) -> tuple[FloatArray, FloatArray]:
@@ -115,7 +122,10 @@ def barrier_constraints(
     gains
         Class-K gains.
     margin
-        The rows enforce the HOCBF of :math:`h - \text{margin}` (``>= 0``).
+        The rows enforce the HOCBF of :math:`\max(h - \text{margin}, 10^{-13})`
+        (``>= 0``): :math:`h` decays towards the margin, not to the gate's
+        floor; at and below the margin a state may drift down by at most
+        :math:`\alpha_1 \Delta t \, 10^{-13}` per step.
     h
         ``barriers.compute_barrier`` at the positions of ``q``, if the caller
         already has it.
@@ -140,7 +150,7 @@ def barrier_planes(
     barriers: BarrierSet,
     q: FloatArray,
     gains: ClassKGains,
-    margin: float = 0.0,
+    margin: float = DEFAULT_STEERING.margin,
     h: FloatArray | None = None,
     grad: GradientTerms | None = None,
 ) -> tuple[list[FloatArray], FloatArray]:
@@ -156,7 +166,12 @@ def barrier_planes(
     if h is None:
         h = barriers.compute_barrier(p)
     if margin:
-        h = h - margin
+        # h decays towards the margin, not towards the gate's floor. At and
+        # below it the rows keep a tiny positive value, so that u = 0 stays
+        # strictly feasible (no exactly zero right-hand side, on which
+        # quadprog fails for the unicycle's opposite v >= 0 row), and h can
+        # drift down by at most alpha1 * dt * _HOLD per step.
+        h = np.maximum(h - margin, _HOLD)
     if grad is None:
         grad = barriers.gradient_terms(p)
     gx, gy = grad.gx, grad.gy

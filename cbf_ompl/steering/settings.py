@@ -77,8 +77,21 @@ class SteeringSettings:
         :class:`~cbf_ompl.exceptions.BackendError` for one that is unknown or
         not installed).
     margin
-        Barrier margin, ``>= 0``: the rows keep :math:`h \ge` ``margin``
-        (default 0).
+        Barrier margin, ``>= 0``: the rows keep :math:`h \ge` ``margin``.
+        Default ``1e-8``, ten times the gate's strict floor
+        (:data:`~cbf_ompl.geometry.barriers.STRICT_FLOOR`), not 0: the
+        discrete CBF condition lets :math:`h` decay geometrically towards the
+        margin, and with margin 0 it reached the floor, where the gate then
+        refuses every step that moves the reference point towards the
+        obstacle at all. A unicycle vertex pressed onto an obstacle that way
+        had no admissible exit, and such vertices, nearest to most samples,
+        stalled the tree: on the 5,000-circle field of
+        ``benchmarks/perf.py`` (seed 3, 1,500 iterations) 109 vertices with
+        margin 0 against 1,501 with ``1e-8``; on ``paper`` (6,000 iterations)
+        6,702 against 6,709 vertices with the same best cost, 17.945 m.
+        At and below the margin the rows keep :math:`10^{-13}` of
+        :math:`h` (:func:`~cbf_ompl.steering.cbf_qp.barrier_constraints`),
+        so a state the user starts there is not forced outwards.
     clf_rate
         :math:`c_3` of the CLF row of exact steering, ``> 0``; suggested
         ``(0, 10]``. Default 2, not the paper's 1 (the ``paper`` preset): in
@@ -113,7 +126,7 @@ class SteeringSettings:
     dt: float = 0.05
     gains: ClassKGains = field(default_factory=ClassKGains)
     backend: str = "daqp"
-    margin: float = 0.0
+    margin: float = 1e-8
     clf_rate: float = 2.0
     slack_weight: float = 1e3
     max_backtracks: int = 4
