@@ -96,7 +96,7 @@ class FilterResult:
 
 
 #: What the rows keep of h at and below the margin (see barrier_planes): h
-#: can then drift down by at most alpha1 * dt * 1e-13 per step, about 10^5
+#: can then drift down by at most alpha1 * dt * 1e-13 per step, about 2e6
 #: steps from the margin to the gate's floor at alpha1 = 1, dt = 0.05 (1e-10
 #: let pressed vertices reach the floor within a 1,500-iteration run on the
 #: 5,000-circle field). The core's steer/steering.hpp uses the same value.
