@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -54,6 +53,8 @@ from ..exceptions import ParameterError
 from .propagator import CbfQpPropagator
 from ..robots import Robot
 from ..geometry.scene import Scene
+from .goal import PositionDiscGoal
+from .motion_validator import ExactMotionValidator
 
 __all__ = [
     "ExactMotionValidator",
@@ -78,14 +79,6 @@ VALIDITY_RESOLUTION = 0.002
 
 # Attribute of the SimpleSetup that holds the SetupParts.
 _PARTS_ATTR = "_cbf_ompl_refs"
-# maxSampleCount of PositionDiscGoal. Planners that draw goal states through
-# PlannerInputStates stop at this many per solve; BIT* draws them all up
-# front (with 2**31 - 1 it never got past that loop), and its heuristics
-# scan every goal vertex, so the count stays small.
-_MAX_GOAL_SAMPLES = 100
-# Rejection-sampling attempts for a free goal position before settling for a
-# non-free one (check_problem guarantees that the disc has a free point).
-_GOAL_SAMPLE_TRIES = 200
 # Index of the SO(2) subspace inside ob.SE2StateSpace.
 _SE2_YAW_SUBSPACE = 1
 
@@ -169,219 +162,6 @@ def seed_ompl(seed: int) -> None:
         ou.RNG.setSeed(int(seed))
     finally:
         ou.setLogLevel(level)
-
-
-class _OnceLogger:
-    """Logs an error once per (place, exception type); callbacks run 1e4+ times."""
-
-    def __init__(self) -> None:
-        self._seen: set[tuple[str, str]] = set()
-
-    def __call__(self, where: str, error: Exception) -> None:
-        key = (where, type(error).__qualname__)
-        if key not in self._seen:
-            self._seen.add(key)
-            log.error("%s failed (%s: %s); further such errors are not logged", where, key[1], error, exc_info=error)
-
-
-# ---------------------------------------------------------------- goal
-
-
-class PositionDiscGoal(ob.GoalSampleableRegion):
-    """The scene's goal: the closed disc of ``goal_radius`` around ``goal``, in position.
-
-    ``distanceGoal`` is the reference point's distance to the disc centre
-    and the threshold is the radius, so ``isSatisfied`` holds exactly on
-    the disc whatever the yaw or velocity. ``sampleGoal`` draws the other
-    state components uniformly within the space's bounds (OMPL's uniform
-    state sampler) and the position uniformly in the disc, rejecting
-    positions that are not free.
-
-    Parameters
-    ----------
-    si
-        The space information (geometric or control).
-    scene, robot
-        The goal's scene and the robot whose state layout is used.
-
-    Notes
-    -----
-    Checked on the OMPL 2.0.1 wheel with ``oc.RRT``, ``oc.KPIECE1``,
-    ``oc.EST``, ``og.RRT``, ``og.RRTstar``, ``og.RRTConnect``, ``og.BITstar``
-    and ``ompl.tools.Benchmark``. ``og.PRM`` / ``og.PRMstar`` deadlock (a
-    helper thread calls the goal without the GIL).
-
-    The callbacks never raise into OMPL: a failure is logged once and
-    reported as an infinitely distant state or a sample at the disc centre.
-    Random numbers come from an ``ou.RNG``, so ``ou.RNG.setSeed`` before
-    building the setup makes goal samples reproducible.
-    """
-
-    def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
-        super().__init__(si)
-        self.scene = scene
-        self.robot = robot
-        self._cx, self._cy = float(scene.goal[0]), float(scene.goal[1])
-        self._radius = float(scene.goal_radius)
-        self.setThreshold(self._radius)
-        self._xy = robot.xy_from_ompl
-        self._is_free_xy = scene.is_free_xy
-        self._sampler = si.allocStateSampler()
-        self._rng = ou.RNG()
-        self._log = _OnceLogger()
-
-    def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
-        """Distance of the state's reference point to the goal centre [m]."""
-        try:
-            x, y = self._xy(state)
-            dx = x - self._cx
-            dy = y - self._cy
-            return math.sqrt(dx * dx + dy * dy)
-        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
-            self._log("PositionDiscGoal.distanceGoal", e)
-            return math.inf
-
-    def sample_position(self) -> tuple[float, float]:
-        """A uniform position in the disc, free if one was found in a few tries."""
-        rng = self._rng
-        x, y = self._cx, self._cy
-        for _ in range(_GOAL_SAMPLE_TRIES):
-            r = self._radius * math.sqrt(rng.uniform01())
-            t = rng.uniformReal(-math.pi, math.pi)
-            x = self._cx + r * math.cos(t)
-            y = self._cy + r * math.sin(t)
-            if self._is_free_xy(x, y):
-                break
-        return x, y
-
-    def sampleGoal(self, state: Any) -> None:  # noqa: N802 - OMPL's name
-        """Write a random goal state into ``state``."""
-        try:
-            self._sampler.sampleUniform(state)
-            q = self.robot.state_from_ompl(state)
-            q[0], q[1] = self.sample_position()
-            self.robot.state_to_ompl(q, state)
-        except Exception as e:  # noqa: BLE001
-            self._log("PositionDiscGoal.sampleGoal", e)
-            try:
-                q = np.zeros(self.robot.state_dim)
-                q[0], q[1] = self._cx, self._cy
-                self.robot.state_to_ompl(q, state)
-            except Exception:  # noqa: BLE001, S110 - already logged above
-                pass
-
-    def maxSampleCount(self) -> int:  # noqa: N802 - OMPL's name
-        """At most 100 goal states per solve through ``PlannerInputStates`` (goal bias is not limited)."""
-        return _MAX_GOAL_SAMPLES
-
-
-# ---------------------------------------------------------------- motions
-
-
-class ExactMotionValidator(ob.MotionValidator):
-    """Closed-form straight-segment check of the reference point.
-
-    ``checkMotion(s1, s2)`` holds when the robot's limits hold at ``s2``
-    and the whole segment between the reference points of ``s1`` and
-    ``s2`` lies in the bounds (inclusive) and strictly outside every
-    inflated ellipse. ``s1`` is assumed valid, as OMPL's own validators do.
-
-    The segment test is the exact minimum of each ellipse barrier along the
-    segment (a convex quadratic in the segment parameter), in plain Python
-    floats: more than ten times faster (about 4 µs) than the batched
-    :meth:`~cbf_ompl.geometry.scene.Scene.segment_free` for one segment, and equal
-    to it up to rounding.
-
-    Parameters
-    ----------
-    si
-        The space information.
-    scene, robot
-        Obstacles, bounds and the state layout.
-
-    Notes
-    -----
-    The OMPL 2.0.1 wheel routes the C++ overload
-    ``checkMotion(s1, s2, lastValid)`` (used by e.g. KPIECE1) to this same
-    two-argument method; ``lastValid`` is then left as the planner
-    initialised it.
-    """
-
-    def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
-        super().__init__(si)
-        self.scene = scene
-        self.robot = robot
-        self._xy = robot.xy_from_ompl
-        self._limits_ok = robot.state_limits_ok_ompl
-        (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
-        bar = scene.obstacle_barrier()
-        self._coeffs = [
-            (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
-            for c, E in zip(bar.centers, bar.E)
-        ]
-        # On a map scene only the barriers near the segment are evaluated
-        # (the cover index proves the others exceed the strict floor there).
-        self._map = scene.map_free_space()
-        self._n_obstacles = len(scene.obstacles)
-        self._log = _OnceLogger()
-
-    def _coeffs_near(self, x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float, float, float, float]]:
-        if self._map is None:
-            return self._coeffs
-        box = (min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1))
-        return [self._coeffs[k] for k in self._map.barrier_indices_near(self._n_obstacles, box)]
-
-    def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
-        """Whether the segment ``(x0, y0) -> (x1, y1)`` is free (exact)."""
-        # The box is convex: the segment is inside iff both ends are (this
-        # also rejects NaN).
-        if not (
-            self._x_lo <= x0 <= self._x_hi
-            and self._x_lo <= x1 <= self._x_hi
-            and self._y_lo <= y0 <= self._y_hi
-            and self._y_lo <= y1 <= self._y_hi
-        ):
-            return False
-        dx = x1 - x0
-        dy = y1 - y0
-        for cx, cy, e11, e12, e22 in self._coeffs_near(x0, y0, x1, y1):
-            rx = x0 - cx
-            ry = y0 - cy
-            # h(s) = quad s^2 + 2 lin s + h(0) along the segment.
-            quad = e11 * dx * dx + 2.0 * e12 * dx * dy + e22 * dy * dy
-            lin = e11 * rx * dx + e12 * (rx * dy + ry * dx) + e22 * ry * dy
-            s = -lin / quad if quad > 0.0 else 0.0
-            s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-            # Evaluated at the point itself, as the barrier is, rather than
-            # through the quadratic's coefficients.
-            px = rx + s * dx
-            py = ry + s * dy
-            if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
-                return False
-            if s < 1.0:
-                # The end point is checked as well, as Scene.segment_free
-                # does: when s is just below 1 the two values may differ in
-                # the last bit.
-                px = rx + dx
-                py = ry + dy
-                if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
-                    return False
-        return True
-
-    def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
-        """Whether the straight motion ``s1 -> s2`` is valid."""
-        try:
-            if not self._limits_ok(s2):
-                return False
-            x0, y0 = self._xy(s1)
-            x1, y1 = self._xy(s2)
-            return self.segment_free(x0, y0, x1, y1)
-        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
-            self._log("ExactMotionValidator.checkMotion", e)
-            return False
-
-
-# ---------------------------------------------------------------- setups
 
 
 def make_state_space(scene: Scene, robot: Robot) -> Any:

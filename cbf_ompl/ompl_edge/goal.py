@@ -1,0 +1,134 @@
+"""The scene's goal disc as an OMPL goal for robots whose OMPL distance is not the position distance.
+
+See :func:`cbf_ompl.ompl_edge.setups.make_goal` for when it is used.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from ompl import base as ob
+from ompl import util as ou
+
+from ..geometry.scene import Scene
+from ..robots import Robot
+
+__all__ = [
+    "OnceLogger",
+    "PositionDiscGoal",
+]
+
+log = logging.getLogger(__name__)
+
+# maxSampleCount of PositionDiscGoal. Planners that draw goal states through
+# PlannerInputStates stop at this many per solve; BIT* draws them all up
+# front (with 2**31 - 1 it never got past that loop), and its heuristics
+# scan every goal vertex, so the count stays small.
+_MAX_GOAL_SAMPLES = 100
+# Rejection-sampling attempts for a free goal position before settling for a
+# non-free one (check_problem guarantees that the disc has a free point).
+_GOAL_SAMPLE_TRIES = 200
+
+
+class OnceLogger:
+    """Logs an error once per (place, exception type); callbacks run 1e4+ times."""
+
+    def __init__(self) -> None:
+        self._seen: set[tuple[str, str]] = set()
+
+    def __call__(self, where: str, error: Exception) -> None:
+        key = (where, type(error).__qualname__)
+        if key not in self._seen:
+            self._seen.add(key)
+            log.error("%s failed (%s: %s); further such errors are not logged", where, key[1], error, exc_info=error)
+
+
+class PositionDiscGoal(ob.GoalSampleableRegion):
+    """The scene's goal: the closed disc of ``goal_radius`` around ``goal``, in position.
+
+    ``distanceGoal`` is the reference point's distance to the disc centre
+    and the threshold is the radius, so ``isSatisfied`` holds exactly on
+    the disc whatever the yaw or velocity. ``sampleGoal`` draws the other
+    state components uniformly within the space's bounds (OMPL's uniform
+    state sampler) and the position uniformly in the disc, rejecting
+    positions that are not free.
+
+    Parameters
+    ----------
+    si
+        The space information (geometric or control).
+    scene, robot
+        The goal's scene and the robot whose state layout is used.
+
+    Notes
+    -----
+    Checked on the OMPL 2.0.1 wheel with ``oc.RRT``, ``oc.KPIECE1``,
+    ``oc.EST``, ``og.RRT``, ``og.RRTstar``, ``og.RRTConnect``, ``og.BITstar``
+    and ``ompl.tools.Benchmark``. ``og.PRM`` / ``og.PRMstar`` deadlock (a
+    helper thread calls the goal without the GIL).
+
+    The callbacks never raise into OMPL: a failure is logged once and
+    reported as an infinitely distant state or a sample at the disc centre.
+    Random numbers come from an ``ou.RNG``, so ``ou.RNG.setSeed`` before
+    building the setup makes goal samples reproducible.
+    """
+
+    def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
+        super().__init__(si)
+        self.scene = scene
+        self.robot = robot
+        self._cx, self._cy = float(scene.goal[0]), float(scene.goal[1])
+        self._radius = float(scene.goal_radius)
+        self.setThreshold(self._radius)
+        self._xy = robot.xy_from_ompl
+        self._is_free_xy = scene.is_free_xy
+        self._sampler = si.allocStateSampler()
+        self._rng = ou.RNG()
+        self._log = OnceLogger()
+
+    def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
+        """Distance of the state's reference point to the goal centre [m]."""
+        try:
+            x, y = self._xy(state)
+            dx = x - self._cx
+            dy = y - self._cy
+            return math.sqrt(dx * dx + dy * dy)
+        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
+            self._log("PositionDiscGoal.distanceGoal", e)
+            return math.inf
+
+    def sample_position(self) -> tuple[float, float]:
+        """A uniform position in the disc, free if one was found in a few tries."""
+        rng = self._rng
+        x, y = self._cx, self._cy
+        for _ in range(_GOAL_SAMPLE_TRIES):
+            r = self._radius * math.sqrt(rng.uniform01())
+            t = rng.uniformReal(-math.pi, math.pi)
+            x = self._cx + r * math.cos(t)
+            y = self._cy + r * math.sin(t)
+            if self._is_free_xy(x, y):
+                break
+        return x, y
+
+    def sampleGoal(self, state: Any) -> None:  # noqa: N802 - OMPL's name
+        """Write a random goal state into ``state``."""
+        try:
+            self._sampler.sampleUniform(state)
+            q = self.robot.state_from_ompl(state)
+            q[0], q[1] = self.sample_position()
+            self.robot.state_to_ompl(q, state)
+        except Exception as e:  # noqa: BLE001
+            self._log("PositionDiscGoal.sampleGoal", e)
+            try:
+                q = np.zeros(self.robot.state_dim)
+                q[0], q[1] = self._cx, self._cy
+                self.robot.state_to_ompl(q, state)
+            except Exception:  # noqa: BLE001, S110 - already logged above
+                pass
+
+    def maxSampleCount(self) -> int:  # noqa: N802 - OMPL's name
+        """At most 100 goal states per solve through ``PlannerInputStates`` (goal bias is not limited)."""
+        return _MAX_GOAL_SAMPLES

@@ -1,0 +1,121 @@
+"""Exact motion validation for OMPL planners: the straight segment between two states in closed form.
+
+See :mod:`cbf_ompl.ompl_edge.setups` for how the setups install it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ompl import base as ob
+
+from ..geometry.scene import Scene
+from ..robots import Robot
+
+from .goal import OnceLogger
+
+__all__ = [
+    "ExactMotionValidator",
+]
+
+class ExactMotionValidator(ob.MotionValidator):
+    """Closed-form straight-segment check of the reference point.
+
+    ``checkMotion(s1, s2)`` holds when the robot's limits hold at ``s2``
+    and the whole segment between the reference points of ``s1`` and
+    ``s2`` lies in the bounds (inclusive) and strictly outside every
+    inflated ellipse. ``s1`` is assumed valid, as OMPL's own validators do.
+
+    The segment test is the exact minimum of each ellipse barrier along the
+    segment (a convex quadratic in the segment parameter), in plain Python
+    floats: more than ten times faster (about 4 µs) than the batched
+    :meth:`~cbf_ompl.geometry.scene.Scene.segment_free` for one segment, and equal
+    to it up to rounding.
+
+    Parameters
+    ----------
+    si
+        The space information.
+    scene, robot
+        Obstacles, bounds and the state layout.
+
+    Notes
+    -----
+    The OMPL 2.0.1 wheel routes the C++ overload
+    ``checkMotion(s1, s2, lastValid)`` (used by e.g. KPIECE1) to this same
+    two-argument method; ``lastValid`` is then left as the planner
+    initialised it.
+    """
+
+    def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
+        super().__init__(si)
+        self.scene = scene
+        self.robot = robot
+        self._xy = robot.xy_from_ompl
+        self._limits_ok = robot.state_limits_ok_ompl
+        (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
+        bar = scene.obstacle_barrier()
+        self._coeffs = [
+            (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
+            for c, E in zip(bar.centers, bar.E)
+        ]
+        # On a map scene only the barriers near the segment are evaluated
+        # (the cover index proves the others exceed the strict floor there).
+        self._map = scene.map_free_space()
+        self._n_obstacles = len(scene.obstacles)
+        self._log = OnceLogger()
+
+    def _coeffs_near(self, x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float, float, float, float]]:
+        if self._map is None:
+            return self._coeffs
+        box = (min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1))
+        return [self._coeffs[k] for k in self._map.barrier_indices_near(self._n_obstacles, box)]
+
+    def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        """Whether the segment ``(x0, y0) -> (x1, y1)`` is free (exact)."""
+        # The box is convex: the segment is inside iff both ends are (this
+        # also rejects NaN).
+        if not (
+            self._x_lo <= x0 <= self._x_hi
+            and self._x_lo <= x1 <= self._x_hi
+            and self._y_lo <= y0 <= self._y_hi
+            and self._y_lo <= y1 <= self._y_hi
+        ):
+            return False
+        dx = x1 - x0
+        dy = y1 - y0
+        for cx, cy, e11, e12, e22 in self._coeffs_near(x0, y0, x1, y1):
+            rx = x0 - cx
+            ry = y0 - cy
+            # h(s) = quad s^2 + 2 lin s + h(0) along the segment.
+            quad = e11 * dx * dx + 2.0 * e12 * dx * dy + e22 * dy * dy
+            lin = e11 * rx * dx + e12 * (rx * dy + ry * dx) + e22 * ry * dy
+            s = -lin / quad if quad > 0.0 else 0.0
+            s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+            # Evaluated at the point itself, as the barrier is, rather than
+            # through the quadratic's coefficients.
+            px = rx + s * dx
+            py = ry + s * dy
+            if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
+                return False
+            if s < 1.0:
+                # The end point is checked as well, as Scene.segment_free
+                # does: when s is just below 1 the two values may differ in
+                # the last bit.
+                px = rx + dx
+                py = ry + dy
+                if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
+                    return False
+        return True
+
+    def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
+        """Whether the straight motion ``s1 -> s2`` is valid."""
+        try:
+            if not self._limits_ok(s2):
+                return False
+            x0, y0 = self._xy(s1)
+            x1, y1 = self._xy(s2)
+            return self.segment_free(x0, y0, x1, y1)
+        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
+            self._log("ExactMotionValidator.checkMotion", e)
+            return False
