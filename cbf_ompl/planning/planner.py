@@ -82,21 +82,30 @@ _REPORT_PERIOD = 0.1
 
 @dataclass(frozen=True)
 class GoalTrajectory:
-    """A goal-reaching trajectory of :math:`\\mathcal{G}`, root to goal leaf.
+    """A goal-reaching trajectory of :math:`\\mathcal{G}`, root to goal leaf, as it was found.
 
     Attributes
     ----------
-    states
-        ``(L, n)`` dense integration states at the time it was found.
     cost
         Its cost (reference-point arc length) at that time [m].
     vertex
         Index of the goal vertex.
+    num_states
+        Its number of dense integration states at that time.
+
+    Notes
+    -----
+    The dense states themselves are not kept: they were hundreds of kB per
+    trajectory on large scenes, and a run records thousands (on the
+    5,000-circle field they took the peak memory from about 120 MB to over
+    800 MB in 10 s). The adaptive sampler is handed them when the trajectory
+    is found; :meth:`~cbf_ompl.planning.tree_planner.TreePlannerBase.vertex_path_states`
+    gives the goal vertex's *current* path.
     """
 
-    states: FloatArray
     cost: float
     vertex: int
+    num_states: int
 
 
 class CBFRRTstar(RunStatisticsBase):
@@ -503,7 +512,7 @@ class CBFRRTstar(RunStatisticsBase):
     def _record_goal_trajectory(self, g: int) -> None:
         """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it."""
         states = self._tree.dense_states(g)
-        gt = GoalTrajectory(states, self._tree.cost(g), g)
+        gt = GoalTrajectory(self._tree.cost(g), g, len(states))
         self.goal_trajectories.append(gt)
         vss = self._vss
         if self.adaptive and vss is not None and hasattr(vss, "add_goal_trajectory"):

@@ -44,6 +44,10 @@ class TreePlannerBase(ob.Planner):
 
     # ------------------------------------------------------------ tree access
 
+    def vertex_path_states(self, vertex: int) -> FloatArray:
+        """Dense states from the root to ``vertex`` in the current tree (a copy)."""
+        return self._tree.dense_states(int(vertex))
+
     def tree_states(self) -> FloatArray:
         """``(V, n)`` copy of the vertex states."""
         return np.array(self._tree.states)
