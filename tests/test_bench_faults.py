@@ -88,23 +88,16 @@ def _wait_for_logs(proc: subprocess.Popen[str], out: Path, n: int) -> None:
 def _finish(proc: subprocess.Popen[str]) -> str:
     _, err = proc.communicate(timeout=_WAIT)
     # Every worker is reaped before the main process exits. multiprocessing's
-    # resource tracker ends by itself once the main process is gone, which
-    # on a loaded machine can take a moment: only it is waited for.
+    # resource tracker ends by itself once the main process is gone, and on a
+    # loaded machine (CI beside a benchmark and a soak: 3 times the 2 cores)
+    # a process of the group was seen still exiting at the first look, so
+    # the group gets 10 s to empty; a leaked worker never does.
     deadline = time.monotonic() + 10.0
-    while time.monotonic() < deadline and group_members(proc.pid) and all(
-        _is_resource_tracker(pid) for pid in group_members(proc.pid)
-    ):
+    while time.monotonic() < deadline and group_members(proc.pid):
         time.sleep(0.05)
     assert group_members(proc.pid) == [], "processes of the bench were left running"
     assert "Traceback" not in err, err
     return err.strip().splitlines()[-1]
-
-
-def _is_resource_tracker(pid: int) -> bool:
-    try:
-        return b"resource_tracker" in Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return True  # gone meanwhile
 
 
 def _runs(db: Path) -> list[tuple[str, int, int | None, int | None]]:
