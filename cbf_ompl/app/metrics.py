@@ -172,6 +172,8 @@ def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike,
         return np.hypot(u, v)
     if e1 <= 0.0:  # a segment [-e0, e0] on the first axis
         return np.hypot(np.maximum(u - e0, 0.0), v)
+    if e0 == e1:  # a circle: the closed form (the bisection's 2 ms a call made clearance take seconds)
+        return np.maximum(np.hypot(u, v) - e0, 0.0)
     z0, z1 = u / e0, v / e1
     g = z0 * z0 + z1 * z1 - 1.0
     inside = g <= 0.0
