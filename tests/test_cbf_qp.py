@@ -306,9 +306,9 @@ def test_barrier_rows_match_finite_difference_lie_derivatives(robot: Robot, marg
         def h(x: FloatArray) -> FloatArray:
             return barriers.compute_barrier(robot.position(x)) - margin
 
-        # At and below the margin the rows keep 1e-13 (the HOCBF of
-        # max(h - margin, 1e-13)); the derivatives are h's own.
-        h_held = np.maximum(h(q), 1e-13) if margin else h(q)
+        # At and below the margin the rows keep min(h, 1e-13) (the HOCBF of
+        # max(h - margin, min(h, 1e-13))); the derivatives are h's own.
+        h_held = np.maximum(h(q), np.minimum(h(q) + margin, 1e-13)) if margin else h(q)
         if robot.relative_degree == 1:
             expected = fd_along(h, q, qdot(robot, q, u), 1e-5) + gains.alpha1 * h_held
         else:

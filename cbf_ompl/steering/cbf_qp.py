@@ -122,7 +122,7 @@ def barrier_constraints(
     gains
         Class-K gains.
     margin
-        The rows enforce the HOCBF of :math:`\max(h - \text{margin}, 10^{-13})`
+        The rows enforce the HOCBF of :math:`\max(h - \text{margin}, \min(h, 10^{-13}))`
         (``>= 0``): :math:`h` decays towards the margin, not to the gate's
         floor; at and below the margin a state may drift down by at most
         :math:`\alpha_1 \Delta t \, 10^{-13}` per step.
@@ -170,8 +170,9 @@ def barrier_planes(
         # below it the rows keep a tiny positive value, so that u = 0 stays
         # strictly feasible (no exactly zero right-hand side, on which
         # quadprog fails for the unicycle's opposite v >= 0 row), and h can
-        # drift down by at most alpha1 * dt * _HOLD per step.
-        h = np.maximum(h - margin, _HOLD)
+        # drift down by at most alpha1 * dt * _HOLD per step. Never more
+        # than h itself: the rows are never looser than with margin 0.
+        h = np.maximum(h - margin, np.minimum(h, _HOLD))
     if grad is None:
         grad = barriers.gradient_terms(p)
     gx, gy = grad.gx, grad.gy

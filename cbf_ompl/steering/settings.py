@@ -89,8 +89,8 @@ class SteeringSettings:
         ``benchmarks/perf.py`` (seed 3, 1,500 iterations) 109 vertices with
         margin 0 against 1,501 with ``1e-8``; on ``paper`` (6,000 iterations)
         6,702 against 6,709 vertices with the same best cost, 17.945 m.
-        At and below the margin the rows keep :math:`10^{-13}` of
-        :math:`h` (:func:`~cbf_ompl.steering.cbf_qp.barrier_constraints`),
+        At and below the margin the rows keep :math:`\min(h, 10^{-13})`
+        instead of :math:`h - \text{margin}` (:func:`~cbf_ompl.steering.cbf_qp.barrier_constraints`),
         so a state the user starts there is not forced outwards.
     clf_rate
         :math:`c_3` of the CLF row of exact steering, ``> 0``; suggested

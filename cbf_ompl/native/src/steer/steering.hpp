@@ -200,8 +200,8 @@ class Steerer {
       for (size_t k = 0; k < slot.active.size(); ++k) {
         const auto& s = slot.all[slot.active[k]];
         slot.g[k] = s.gradient(p);
-        // The HOCBF of max(h - margin, 1e-13), as cbf_ompl.steering.cbf_qp.barrier_planes.
-        const double hs = margin != 0.0 ? std::fmax(slot.h[k] - margin, 1e-13) : slot.h[k];
+        // The HOCBF of max(h - margin, min(h, 1e-13)), as cbf_ompl.steering.cbf_qp.barrier_planes.
+        const double hs = margin != 0.0 ? std::fmax(slot.h[k] - margin, std::fmin(slot.h[k], 1e-13)) : slot.h[k];
         qp_.rows.push_back(robot_.cbf_row(loc, q, hs, slot.g[k], s, set_.alpha1, set_.alpha2));
       }
     });
