@@ -71,7 +71,7 @@ class RobotLike(Protocol):
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
-    """A planning scene; validated on construction.
+    r"""A planning scene; validated on construction.
 
     Parameters
     ----------

@@ -23,7 +23,7 @@ geometrically, and a soak run ended a path at ``h = 2.2e-16`` (seed
 1408925986, ``clutter``, unicycle). That is outside the obstacle in this
 module's arithmetic but on its boundary (clearance 0) in any other
 evaluation, such as :func:`cbf_ompl.app.verify.verify_path`'s. With the floor
-every accepted state is at least ~1e-9 / |grad h| metres clear, far beyond
+every accepted state is at least ~1e-9 / ``|grad h|`` metres clear, far beyond
 the rounding of any evaluation, so an independent check agrees.
 """
 
