@@ -1,5 +1,10 @@
 """The README's Python examples are tests: each block runs verbatim, and OMPL must print no Error: or Warning: line.
 
+The guide's pages (``docs/*.md``) are held to the same rule: each page's
+blocks run in order in one child interpreter of their own, so a page's
+examples stand alone (they may use names of earlier blocks of the same page,
+never of another page).
+
 OMPL logs from C++ straight to the process's file descriptors (``Info:`` to
 stdout, ``Warning:`` and ``Error:`` to stderr), which pytest's capture of
 ``sys.stdout`` does not see; so the blocks run in a child process whose
@@ -23,7 +28,10 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+# Every guide page with at least one ```python block; a page without one has nothing to run.
+DOC_PAGES = sorted(p for p in (ROOT / "docs").glob("*.md") if "```python" in p.read_text(encoding="utf-8"))
 TIME_LIMIT_VAR = "CBF_OMPL_EXAMPLE_TIME_LIMIT"
 # OMPL's console format: "Error:   <message>", "Warning: <message>" at the start of a line.
 OMPL_PROBLEM = re.compile(r"^(Error|Warning):", re.MULTILINE)
@@ -57,7 +65,7 @@ namespace = {{"__name__": "__main__"}}
 for i, path in enumerate(sys.argv[1:]):
     for fd in (1, 2):
         os.write(fd, ("{mark} %d\\n" % i).encode())
-    code = compile(open(path, encoding="utf-8").read(), "README.md python block %d" % (i + 1), "exec")
+    code = compile(open(path, encoding="utf-8").read(), "python block %d" % (i + 1), "exec")
     exec(code, namespace)
     sys.stdout.flush()
     sys.stderr.flush()
@@ -110,6 +118,22 @@ def test_readme_python_blocks_run_cleanly(tmp_path: Path) -> None:
     assert proc.returncode == 0, output[-4000:]
     assert proc.stdout.count(_MARK) == len(blocks), "not every block ran"
     assert ompl_problems(output) == [], output[-4000:]
+
+
+def test_the_guide_pages_have_python_examples() -> None:
+    """The pages whose examples moved out of the README are found (a broken glob would test nothing)."""
+    names = {p.name for p in DOC_PAGES}
+    assert {"benchmarks.md", "paper.md", "planners.md", "robots.md", "safety.md", "scenes.md"} <= names, names
+
+
+@pytest.mark.parametrize("page", DOC_PAGES, ids=[p.name for p in DOC_PAGES])
+def test_guide_page_python_blocks_run_cleanly(page: Path, tmp_path: Path) -> None:
+    blocks = readme_blocks(page.read_text(encoding="utf-8"))
+    proc = run_blocks(blocks, tmp_path)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, f"{page.name}: " + output[-4000:]
+    assert proc.stdout.count(_MARK) == len(blocks), f"{page.name}: not every block ran"
+    assert ompl_problems(output) == [], f"{page.name}: " + output[-4000:]
 
 
 @pytest.mark.parametrize(
