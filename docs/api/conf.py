@@ -95,7 +95,7 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "generated/*.md"]
+exclude_patterns = ["_build"]
 root_doc = "index"
 
 # autodoc / autosummary: one page per public module, members in source order.
