@@ -281,14 +281,17 @@ def test_bounds_beyond_the_map_cover_its_edge(tmp_path: Path) -> None:
     keys = {"map": str(tmp_path / "map.yaml"), "start": [1.0, 1.0], "goal": [3.4, 3.4], "robot_radius": 0.2}
     inside = Scene.from_dict(keys)
     outside = Scene.from_dict({**keys, "bounds": [[-1.0, 5.0], [-1.0, 5.0]]})
-    assert not inside.map_free_space().ring and outside.map_free_space().ring  # type: ignore[union-attr]
-    assert outside.map_free_space().cover.boundary > inside.map_free_space().cover.boundary  # type: ignore[union-attr]
-    # Just above the map's top (unknown) row: the disc reaches it, and the cover says so too.
+    # Off the map is unknown (issue 22): the grid is padded with unknown cells to the bounds.
+    assert inside.map is not None and inside.map.shape == (40, 40)
+    assert outside.map is not None and outside.map.shape == (60, 60) and outside.map.origin == (-1.0, -1.0)
+    assert not outside.map_free_space().ring  # type: ignore[union-attr]
+    # Just above the map's top (unknown) row: the disc reaches it.
     above = np.array([[2.0, 4.15]])
     assert not outside.map_free_space().points_clear(above)[0]  # type: ignore[union-attr]
-    assert not outside.barriers().is_safe(above)[0]
+    assert not outside.is_free(above)[0]
     far_above = np.array([[2.0, 4.7]])
-    assert outside.is_free(far_above)[0]
+    assert not outside.is_free(far_above)[0]
+    assert Scene.from_dict({**keys, "bounds": [[-1.0, 5.0], [-1.0, 5.0]], "unknown": "free"}).is_free(far_above)[0]
 
 
 def test_map_scene_is_free_checks_the_shape() -> None:

@@ -51,13 +51,19 @@ def load_scene(name_or_path: str | os.PathLike[str]) -> Scene:
     Raises
     ------
     SceneError
-        On field ``"scene"`` if the argument is neither a built-in name nor
-        an existing file; otherwise as :meth:`Scene.from_file`.
+        On field ``"scene"`` if the argument is not a str or path, or is
+        neither a built-in name nor an existing path; on field ``"path"``
+        for a path that is no regular file (a directory, a FIFO);
+        otherwise as :meth:`Scene.from_file`.
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        kind = type(name_or_path).__name__
+        raise SceneError("scene", name_or_path, f"expected a built-in scene name or a file path, got {kind}")
     if isinstance(name_or_path, str) and name_or_path in builtin_scene_names():
         return Scene.from_file(builtin_scene_path(name_or_path))
     p = Path(name_or_path)
-    if p.is_file():
+    if p.exists() or p.is_symlink():
+        # A directory or FIFO is named as what it is (read_scene_file refuses it).
         return Scene.from_file(p)
     raise SceneError(
         "scene",

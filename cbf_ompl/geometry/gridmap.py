@@ -25,6 +25,7 @@ from ..exceptions import SceneError
 
 __all__ = [
     "FREE",
+    "MAX_MAP_CELLS",
     "OCCUPIED",
     "UNKNOWN",
     "UNKNOWN_POLICIES",
@@ -40,6 +41,12 @@ BoolArray = NDArray[np.bool_]
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
 #: Values of the scene key ``unknown``.
 UNKNOWN_POLICIES = ("occupied", "free")
+#: Most cells a map scene may have (image pixels, plus the unknown cells
+#: that pad the grid to bounds beyond it). Below Pillow's own decompression
+#: bomb warning (``PIL.Image.MAX_IMAGE_PIXELS``, 89,478,485 pixels), so a
+#: map never meets it. Measured: a 12 Mpx map scene takes 12 s and 400 MB
+#: to load (the cover and the grid masks), so 64 Mpx is minutes and GBs.
+MAX_MAP_CELLS = 64_000_000
 
 # Relative slack of the sure-free kernel: offsets whose gap is within it of r
 # count as near, so a rounding error in a cell index cannot make a point look
@@ -129,6 +136,38 @@ class GridMap:
         col = np.floor((np.asarray(x, dtype=float) - self.origin[0]) / s).astype(np.int64)
         row = np.floor((np.asarray(y, dtype=float) - self.origin[1]) / s).astype(np.int64)
         return col, row
+
+    def padded_to(self, bounds: tuple[tuple[float, float], tuple[float, float]]) -> GridMap:
+        """This grid grown by whole UNKNOWN cells until it covers ``bounds`` (itself if it does).
+
+        Off the map, ``map_server`` knows nothing: the space there is
+        unknown, blocked unless the scene says ``unknown = "free"``.
+
+        Raises
+        ------
+        SceneError
+            On field ``"bounds"`` if the grown grid would exceed :data:`MAX_MAP_CELLS`.
+        """
+        (gx0, gx1), (gy0, gy1) = self.extent
+        (bx0, bx1), (by0, by1) = bounds
+        s = self.resolution
+        left = max(0, math.ceil((gx0 - bx0) / s))
+        right = max(0, math.ceil((bx1 - gx1) / s))
+        below = max(0, math.ceil((gy0 - by0) / s))
+        above = max(0, math.ceil((by1 - gy1) / s))
+        if not (left or right or below or above):
+            return self
+        rows, cols = self.shape
+        total = (rows + below + above) * (cols + left + right)
+        if total > MAX_MAP_CELLS:
+            reason = (
+                f"reach beyond the map {_plain_extent(self.extent)}: the grid padded with unknown cells to"
+                f" them would have {total:,} cells, more than the limit of {MAX_MAP_CELLS:,}"
+            )
+            raise SceneError("bounds", [list(bounds[0]), list(bounds[1])], reason)
+        cells = np.pad(self.cells, ((below, above), (left, right)), constant_values=UNKNOWN)
+        origin = (self.origin[0] - left * s, self.origin[1] - below * s)
+        return GridMap(cells, s, origin, unknown=self.unknown, source=self.source)
 
     def near_offsets(self, radius: float) -> list[tuple[int, int]]:
         """Offsets ``(drow, dcol)`` of the cells whose squares come within ``radius`` of a cell.
@@ -286,6 +325,11 @@ class GridMap:
         xe, ye = self.cell_edges(0, c0, c1), self.cell_edges(1, r0, r1)
         boxes = np.stack([xe[cc], xe[cc + 1], ye[rr], ye[rr + 1]], axis=1)
         return float(segment_box_distance(a, b, boxes).min()) - radius
+
+
+def _plain_extent(extent: tuple[tuple[float, float], tuple[float, float]]) -> list[list[float]]:
+    """An extent as nested lists, for messages."""
+    return [list(extent[0]), list(extent[1])]
 
 
 def box_distance(px: Any, py: Any, x0: Any, x1: Any, y0: Any, y1: Any) -> Any:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import SceneError
-from .gridmap import FREE, OCCUPIED, UNKNOWN, GridMap
+from .gridmap import FREE, MAX_MAP_CELLS, OCCUPIED, UNKNOWN, GridMap
+from .scene_checks import check_regular_file
 
 __all__ = [
     "MAP_MODES",
+    "MAX_MAP_CELLS",
     "classify",
     "load_map",
     "parse_map_yaml",
@@ -144,12 +147,13 @@ def _fields(data: dict[str, Any]) -> dict[str, Any]:
     if resolution <= 0.0:
         raise SceneError("resolution", resolution, "must be positive (metres per cell)")
     origin = merged["origin"]
-    if not isinstance(origin, list) or len(origin) not in (2, 3):
-        raise SceneError("origin", origin, "expected [x, y, yaw]")
+    if not isinstance(origin, list) or len(origin) != 3:
+        # map_server reads origin[0..2] and fails on a shorter list: so do we.
+        raise SceneError("origin", origin, "expected [x, y, yaw], three numbers as map_server reads it")
     for i, v in enumerate(origin):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise SceneError(f"origin[{i}]", v, "expected a finite number")
-    if len(origin) == 3 and origin[2] != 0:
+    if origin[2] != 0:
         raise SceneError("origin[2]", origin[2], "a rotated map (non-zero yaw) is not supported; rotate the image")
     negate = merged["negate"]
     if negate not in (0, 1) or isinstance(negate, float):
@@ -181,8 +185,27 @@ def _read_pixels(path: Path) -> tuple[FloatArray, BoolArray]:
     """Colour mean (alpha excluded) and opacity of each pixel, image row 0 on top."""
     from PIL import Image, UnidentifiedImageError
 
+    check_regular_file("image", path, "image file")
     try:
-        with Image.open(path) as im:
+        with warnings.catch_warnings():
+            # Our own limit is checked from the header below; Pillow's
+            # warning would only repeat it, as a raw warning line.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            im = Image.open(path)
+    except Image.DecompressionBombError as e:
+        reason = f"too large for a map: the limit is {MAX_MAP_CELLS:,} cells (Pillow: {e})"
+        raise SceneError("image", str(path), reason) from None
+    except FileNotFoundError:
+        raise SceneError("image", str(path), "no such file") from None
+    except (UnidentifiedImageError, OSError, ValueError) as e:
+        raise SceneError("image", str(path), f"cannot read image: {e}") from e
+    width, height = im.size
+    if width * height > MAX_MAP_CELLS:
+        im.close()
+        reason = f"{width} x {height} = {width * height:,} pixels: too large for a map (the limit is {MAX_MAP_CELLS:,})"
+        raise SceneError("image", str(path), reason)
+    try:
+        with im:
             im.load()
             if im.mode == "P":
                 im = im.convert("RGBA")
@@ -243,6 +266,7 @@ def load_map(path: str | os.PathLike[str], unknown: str = "occupied") -> GridMap
         outside [0, 1] or out of order, an unknown mode.
     """
     p = Path(path)
+    check_regular_file("map", p, "map file")
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -168,6 +168,9 @@ class Scene:
         set_(self, "_unused_logged", set())
         if self.map is not None and not isinstance(self.map, GridMap):
             raise SceneError("map", self.map, f"expected a GridMap, got {type(self.map).__name__}")
+        if self.map is not None:
+            # Bounds beyond the image: unknown cells there, as map_server sees it.
+            set_(self, "map", self.map.padded_to(self.bounds))
         map_free = None if self.map is None else mapscene.MapFreeSpace(self.map, robot_radius, self.bounds)
         set_(self, "_map_free", map_free)
         obstacle_barrier = self._build_obstacle_barrier()

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import numbers
+import stat
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,7 @@ __all__ = [
     "check_keys",
     "check_name",
     "check_number",
+    "check_regular_file",
     "check_sequence",
     "check_start",
     "check_vector",
@@ -143,3 +146,32 @@ def check_name(name: Any) -> None:
         name.encode("utf-8")
     except UnicodeEncodeError as e:
         raise SceneError("name", name, "not encodable as UTF-8") from e
+
+
+def check_regular_file(field: str, path: Path, what: str = "file", *, source: str | None = None) -> None:
+    """Refuse a path that is missing or not a regular file, before it is opened.
+
+    Opening a FIFO blocks until a writer comes, and a device or socket is
+    no scene: each is refused by its kind, without opening it.
+
+    Raises
+    ------
+    SceneError
+        On ``field``, naming the path and what it is.
+    """
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise SceneError(field, str(path), f"no such {what}", source=source) from None
+    except OSError as e:
+        raise SceneError(field, str(path), f"cannot read the {what}: {e.strerror or e}", source=source) from e
+    if stat.S_ISREG(mode):
+        return
+    kind = (
+        "a directory" if stat.S_ISDIR(mode)
+        else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+        else "a socket" if stat.S_ISSOCK(mode)
+        else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+        else "a special file"
+    )
+    raise SceneError(field, str(path), f"is {kind}, not a regular {what}", source=source)

@@ -46,12 +46,13 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from ..exceptions import SceneError
 from . import mapscene
 from .obstacle import Obstacle
-from .scene_checks import check_keys, plain
+from .scene_checks import check_keys, check_regular_file, plain
 
 if TYPE_CHECKING:
     from .scene import Scene
 
 __all__ = [
+    "MAX_NESTING",
     "SUFFIXES",
     "read_scene_file",
     "scene_from_dict",
@@ -82,7 +83,12 @@ _TOP_OPTIONAL = (
 )
 #: File extensions a scene file may have.
 SUFFIXES = (".json", ".toml")
+#: Deepest nesting of arrays and tables a scene file may have. A scene needs
+#: 4 (top level, obstacles, one obstacle, its centre); deeper data is refused
+#: before it reaches code that recurses (repr, the field checks).
+MAX_NESTING = 32
 _TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
+_BOM = "\ufeff"
 
 
 def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | None = None) -> S:
@@ -136,18 +142,88 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
         raise SceneError(e.field, e.value, e.reason, source=src, line=e.line) from None
 
 
+def _reject_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    # json keeps the last of repeated keys silently; TOML and the map YAML
+    # refuse them, and so do JSON scenes.
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key, value)
+        out[key] = value
+    return out
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: str, value: Any) -> None:
+        super().__init__(key)
+        self.key = key
+        self.value = value
+
+
+def _check_nesting(data: Any, src: str) -> None:
+    """Refuse data nested deeper than :data:`MAX_NESTING` (iteratively: no recursion)."""
+    stack: list[tuple[Any, str, int]] = [(data, "", 1)]
+    while stack:
+        value, field, depth = stack.pop()
+        if isinstance(value, Mapping):
+            items: Any = ((f"{field}.{k}" if field else str(k), v) for k, v in value.items())
+        elif isinstance(value, list):
+            items = ((f"{field}[{i}]", v) for i, v in enumerate(value))
+        else:
+            continue
+        if depth > MAX_NESTING:
+            reason = f"nested deeper than {MAX_NESTING} levels of arrays and tables; a scene needs 4"
+            raise SceneError(field or "(top level)", "...", reason, source=src)
+        stack.extend((v, f, depth + 1) for f, v in items)
+
+
+def _parse(text: str, suffix: str, src: str) -> Any:
+    """The TOML or JSON data of ``text``; syntax errors carry their line."""
+    if suffix == ".toml":
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            msg = str(e)
+            m = _TOML_POSITION.search(msg)
+            # tomllib reports "(at end of document)" for truncated input.
+            line = int(m.group(1)) if m else text.count("\n") + 1
+            reason = f"syntax error at line {line}: {msg}"
+            raise SceneError("toml", _line_text(text, line), reason, source=src, line=line) from e
+    try:
+        return json.loads(text, object_pairs_hook=_reject_duplicates)
+    except json.JSONDecodeError as e:
+        line = e.lineno
+        reason = f"syntax error at line {line}: {e.msg}"
+        raise SceneError("json", _line_text(text, line), reason, source=src, line=line) from e
+    except _DuplicateKey as e:
+        # The repeated value may be a whole array or table: its kind is enough.
+        value = e.value if not isinstance(e.value, (list, dict)) else f"<{type(e.value).__name__}>"
+        reason = "repeated key in one JSON object (json would keep the last silently; a scene refuses it)"
+        raise SceneError(e.key, value, reason, source=src) from None
+
+
 def read_scene_file(cls: type[S], path: str | os.PathLike[str]) -> S:
     """Read a ``.toml`` or ``.json`` scene file into a ``cls`` (built by its ``from_dict``).
+
+    The file must be UTF-8; a leading byte-order mark is skipped. A JSON
+    object with a repeated key is refused (as TOML does), and so is data
+    nested deeper than :data:`MAX_NESTING`.
 
     Raises
     ------
     SceneError
-        If the file is missing, has another extension, does not parse
-        (the error carries the line) or holds an invalid scene.
+        If the path is not a path, the file is missing or not a regular file
+        (a directory, a FIFO), has another extension, does not parse (the
+        error carries the line) or holds an invalid scene.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise SceneError("path", path, f"expected a file path (str or os.PathLike), got {type(path).__name__}")
     p = Path(path)
     src = str(p)
     suffix = p.suffix.lower()
+    if p.exists():
+        # What the path is (a directory, a FIFO) says more than its extension.
+        check_regular_file("path", p)
     if suffix not in SUFFIXES:
         raise SceneError("path", src, _bad_suffix(p))
     try:
@@ -161,23 +237,14 @@ def read_scene_file(cls: type[S], path: str | os.PathLike[str]) -> S:
     except UnicodeDecodeError as e:
         line = raw[: e.start].count(b"\n") + 1
         raise SceneError("file", src, "not valid UTF-8", source=src, line=line) from e
-    if suffix == ".toml":
-        try:
-            data: Any = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            msg = str(e)
-            m = _TOML_POSITION.search(msg)
-            # tomllib reports "(at end of document)" for truncated input.
-            line = int(m.group(1)) if m else text.count("\n") + 1
-            reason = f"syntax error at line {line}: {msg}"
-            raise SceneError("toml", _line_text(text, line), reason, source=src, line=line) from e
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            line = e.lineno
-            reason = f"syntax error at line {line}: {e.msg}"
-            raise SceneError("json", _line_text(text, line), reason, source=src, line=line) from e
+    # Some editors write a byte-order mark; neither parser accepts one.
+    text = text.removeprefix(_BOM)
+    try:
+        data = _parse(text, suffix, src)
+    except RecursionError:
+        reason = "nested too deeply to parse (a scene needs 4 levels of arrays and tables)"
+        raise SceneError(suffix[1:], "...", reason, source=src) from None
+    _check_nesting(data, src)
     scene = cls.from_dict(data, source=src)
     logger.debug("loaded scene %r from %s: %d obstacles", scene.name, src, len(scene.obstacles))
     return scene

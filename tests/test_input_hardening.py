@@ -1,0 +1,257 @@
+"""Issue 22's input hardening: scene and map files, the command line's checks, the bench's arguments.
+
+Each test failed before its fix (the issue's "Bad" items 3-8 and its
+"Weak" list); the catalogue of older cases is ``tests/test_bad_input.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import struct
+import threading
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cbf_ompl.app import cli
+from cbf_ompl.exceptions import CbfOmplError, ParameterError, SceneError
+from cbf_ompl.geometry.builtin_scenes import load_scene
+from cbf_ompl.geometry import mapfile, scene_file
+from cbf_ompl.geometry.mapfile import load_map
+from cbf_ompl.geometry.scene import Scene
+
+GOOD = {
+    "name": "good",
+    "bounds": [[0.0, 10.0], [0.0, 10.0]],
+    "robot_radius": 0.1,
+    "start": [1.0, 1.0],
+    "goal": [9.0, 9.0],
+    "goal_radius": 0.5,
+    "obstacles": [{"kind": "circle", "center": [5.0, 5.0], "radius": 1.0}],
+}
+GOOD_TOML = 'name = "good"\nbounds = [[0.0, 10.0], [0.0, 10.0]]\nstart = [1.0, 1.0]\ngoal = [9.0, 9.0]\ngoal_radius = 0.5\n'
+MAP_YAML = "image: map.pgm\nresolution: 0.1\norigin: [0.0, 0.0, 0.0]\n"
+
+
+def _room(n: int = 40) -> np.ndarray:
+    px = np.full((n, n), 254, dtype=np.uint8)
+    px[:2, :] = px[-2:, :] = 0
+    px[:, :2] = px[:, -2:] = 0
+    return px
+
+
+def _write_map(tmp: Path, yaml: str = MAP_YAML) -> Path:
+    Image.fromarray(_room()).save(tmp / "map.pgm")
+    (tmp / "map.yaml").write_text(yaml, encoding="utf-8")
+    return tmp / "map.yaml"
+
+
+@contextlib.contextmanager
+def _unblocking(fifo: Path, after: float = 3.0) -> Iterator[None]:
+    """Open ``fifo`` for writing after ``after`` s, so a reader that blocks on it ends (the test then fails, not hangs)."""
+    done = threading.Event()
+
+    def writer() -> None:
+        if done.wait(after):
+            return
+        try:
+            # O_NONBLOCK on a write end fails with ENXIO unless a reader is
+            # there: a blocked reader is, so this unblocks it at once.
+            fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError:
+            return
+        os.close(fd)
+
+    thread = threading.Thread(target=writer, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        done.set()
+        thread.join(timeout=5)
+
+
+def _one_error_line(code: int, err: str) -> str:
+    assert code == cli.EXIT_ERROR, err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("cbf-ompl: error: "), lines[0]
+    return lines[0]
+
+
+# ------------------------------------------------------------ JSON and TOML files
+
+
+def test_json_duplicate_key_is_refused(tmp_path: Path) -> None:
+    text = json.dumps(GOOD)[:-1] + ', "goal_radius": 2.0}'
+    path = tmp_path / "dup.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SceneError) as info:
+        Scene.from_file(path)
+    assert info.value.field == "goal_radius"
+    assert "repeated key" in str(info.value) and "dup.json" in str(info.value)
+
+
+def test_json_duplicate_key_in_an_obstacle_is_refused(tmp_path: Path) -> None:
+    text = json.dumps(GOOD).replace('"radius": 1.0', '"radius": 1.0, "radius": 0.5')
+    path = tmp_path / "dup.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SceneError, match="radius"):
+        Scene.from_file(path)
+
+
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [
+        ("deep.json", '{"start": ' + "[" * 100_000 + "]" * 100_000 + "}"),
+        ("deep.toml", "start = " + "[" * 5_000 + "]" * 5_000 + "\n"),
+        # Parses, but is deeper than any scene: refused before the checks recurse.
+        ("nested.json", '{"start": ' + "[" * 500 + "1" + "]" * 500 + "}"),
+    ],
+)
+def test_deeply_nested_file_is_one_scene_error(tmp_path: Path, name: str, text: str) -> None:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SceneError) as info:
+        Scene.from_file(path)
+    message = str(info.value)
+    assert "nested" in message and name in message
+    assert len(message) < 500
+
+
+def test_nesting_limit_leaves_room_for_scenes() -> None:
+    assert scene_file.MAX_NESTING >= 8
+
+
+@pytest.mark.parametrize("suffix", [".toml", ".json"])
+def test_utf8_byte_order_mark_is_accepted(tmp_path: Path, suffix: str) -> None:
+    text = GOOD_TOML if suffix == ".toml" else json.dumps(GOOD)
+    path = tmp_path / f"bom{suffix}"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    scene = Scene.from_file(path)
+    assert scene.goal == (9.0, 9.0)
+
+
+@pytest.mark.parametrize("value", [None, 3, ["a.toml"]])
+def test_from_file_of_a_non_path_is_a_scene_error(value: Any) -> None:
+    with pytest.raises(SceneError) as info:
+        Scene.from_file(value)
+    assert info.value.field == "path" and type(value).__name__ in str(info.value)
+    with pytest.raises(SceneError) as info:
+        load_scene(value)
+    assert info.value.field == "scene"
+
+
+def test_directory_as_scene_says_directory(tmp_path: Path) -> None:
+    folder = tmp_path / "scenes.toml"
+    folder.mkdir()
+    for call in (load_scene, Scene.from_file):
+        with pytest.raises(SceneError, match="is a directory"):
+            call(folder)
+    with pytest.raises(SceneError, match="is a directory"):
+        load_scene(str(tmp_path))
+
+
+def test_fifo_as_scene_file_is_refused_without_opening(tmp_path: Path) -> None:
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)
+    with _unblocking(fifo), pytest.raises(SceneError, match="FIFO"):
+        Scene.from_file(fifo)
+
+
+# ------------------------------------------------------------------- map files
+
+
+def test_map_origin_needs_three_entries(tmp_path: Path) -> None:
+    for origin in ("[0.0, 0.0]", "[0.0]", "[0.0, 0.0, 0.0, 0.0]"):
+        path = _write_map(tmp_path, MAP_YAML.replace("[0.0, 0.0, 0.0]", origin))
+        with pytest.raises(SceneError) as info:
+            load_map(path)
+        assert info.value.field == "map.origin" and "[x, y, yaw]" in str(info.value)
+
+
+def test_fifo_as_map_yaml_is_refused(tmp_path: Path) -> None:
+    fifo = tmp_path / "map.yaml"
+    os.mkfifo(fifo)
+    with _unblocking(fifo), pytest.raises(SceneError) as info:
+        load_map(fifo)
+    assert info.value.field == "map" and "FIFO" in str(info.value)
+
+
+def test_fifo_as_map_image_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "map.yaml").write_text(MAP_YAML, encoding="utf-8")
+    fifo = tmp_path / "map.pgm"
+    os.mkfifo(fifo)
+    with _unblocking(fifo), pytest.raises(SceneError) as info:
+        load_map(tmp_path / "map.yaml")
+    assert info.value.field == "map.image" and "FIFO" in str(info.value)
+
+
+def _png_header(width: int, height: int) -> bytes:
+    """A PNG whose header claims ``width`` x ``height`` grey pixels, with no pixel data."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b"")
+
+
+@pytest.mark.parametrize(
+    ("name", "data"),
+    [
+        # 400 Mpx: Pillow's DecompressionBombError; 100 Mpx: its warning; both headers only.
+        ("map.pgm", b"P5\n20000 20000\n255\n"),
+        ("map.pgm", b"P5\n10000 10000\n255\n"),
+        ("map.png", _png_header(20000, 20000)),
+        ("map.png", _png_header(9000, 8000)),
+    ],
+)
+def test_huge_map_image_is_one_line_from_its_header(
+    tmp_path: Path, name: str, data: bytes, recwarn: pytest.WarningsRecorder
+) -> None:
+    (tmp_path / name).write_bytes(data)
+    (tmp_path / "map.yaml").write_text(MAP_YAML.replace("map.pgm", name), encoding="utf-8")
+    with pytest.raises(SceneError) as info:
+        load_map(tmp_path / "map.yaml")
+    assert info.value.field == "map.image"
+    assert "too large" in str(info.value) and f"{mapfile.MAX_MAP_CELLS:,}" in str(info.value)
+    assert "\n" not in str(info.value)
+    assert not [w for w in recwarn if "DecompressionBomb" in type(w.message).__name__]
+
+
+def test_map_cell_limit_is_below_pillows_warning() -> None:
+    assert mapfile.MAX_MAP_CELLS < Image.MAX_IMAGE_PIXELS
+
+
+def test_bounds_beyond_the_map_are_unknown(tmp_path: Path) -> None:
+    _write_map(tmp_path)
+    keys = {"map": str(tmp_path / "map.yaml"), "start": [1.0, 1.0], "goal": [3.0, 3.0], "robot_radius": 0.1}
+    far_outside = np.array([[-0.8, 2.0], [2.0, 4.8], [4.9, 4.9]])
+    blocked = Scene.from_dict({**keys, "bounds": [[-1.0, 5.0], [-1.0, 5.0]]})
+    assert not blocked.is_free(far_outside).any()
+    assert not any(blocked.is_free_xy(x, y) for x, y in far_outside)
+    assert blocked.map is not None and blocked.map.extent == ((-1.0, 5.0), (-1.0, 5.0))
+    free = Scene.from_dict({**keys, "bounds": [[-1.0, 5.0], [-1.0, 5.0]], "unknown": "free"})
+    assert free.is_free(far_outside).all()
+    # Written and read back, the scene is the same.
+    path = tmp_path / "copy.toml"
+    blocked.write(path)
+    assert Scene.from_file(path) == blocked
+
+
+def test_bounds_far_beyond_the_map_are_refused(tmp_path: Path) -> None:
+    _write_map(tmp_path)
+    keys = {"map": str(tmp_path / "map.yaml"), "start": [1.0, 1.0], "goal": [3.0, 3.0]}
+    with pytest.raises(SceneError) as info:
+        Scene.from_dict({**keys, "bounds": [[-1e4, 1e4], [-1e4, 1e4]], "goal_radius": 0.5})
+    assert info.value.field == "bounds" and f"{mapfile.MAX_MAP_CELLS:,}" in str(info.value)
