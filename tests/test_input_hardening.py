@@ -255,3 +255,209 @@ def test_bounds_far_beyond_the_map_are_refused(tmp_path: Path) -> None:
     with pytest.raises(SceneError) as info:
         Scene.from_dict({**keys, "bounds": [[-1e4, 1e4], [-1e4, 1e4]], "goal_radius": 0.5})
     assert info.value.field == "bounds" and f"{mapfile.MAX_MAP_CELLS:,}" in str(info.value)
+
+
+# ------------------------------------------------------------------ command line
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["plan", "empty", "--robot", "unicycle", "--planner", "rrt", "--time", "0"], ("--time", "'0'")),
+        (["plan", "empty", "--robot", "unicycle", "--planner", "rrt", "--time", "1", "--seed", "abc"],
+         ("--seed", "'abc'")),
+        (["bench", "empty", "--robot", "unicycle", "--planners", "rrt", "--time", "1", "--runs", "0", "--out", "x"],
+         ("--runs", "'0'")),
+        (["bench", "empty", "--robot", "unicycle", "--planners", "rrt", "--time", "1", "--runs", "1", "--out", "x",
+          "--jobs", "-1"], ("--jobs", "'-1'")),
+        (["-v", "-q", "scenes"], ("-q/--quiet", "-v/--verbose")),
+        (["plan", "empty", "--robot", "unicycle"], ("required", "--planner")),
+        (["no-such-command"], ("'no-such-command'",)),
+    ],
+)
+def test_usage_error_is_one_line(argv: list[str], words: tuple[str, ...], capsys: Any) -> None:
+    capsys.readouterr()
+    code = cli.main(argv)
+    line = _one_error_line(code, capsys.readouterr().err)
+    for word in words:
+        assert word in line, line
+    assert "usage:" not in line
+
+
+@pytest.mark.parametrize("command", ["plan", "bench"])
+@pytest.mark.parametrize("seconds", ["1e10", "inf", "1e300"])
+def test_time_beyond_the_limit_is_refused(command: str, seconds: str, tmp_path: Path, capsys: Any) -> None:
+    from cbf_ompl.app.plan import MAX_TIME_LIMIT
+
+    argv = (
+        ["plan", "empty", "--robot", "unicycle", "--planner", "rrt"]
+        if command == "plan"
+        else ["bench", "empty", "--robot", "unicycle", "--planners", "rrt", "--runs", "1", "--out", str(tmp_path / "o")]
+    )
+    capsys.readouterr()
+    line = _one_error_line(cli.main([*argv, "--time", seconds]), capsys.readouterr().err)
+    assert "--time" in line and seconds in line
+    if seconds != "inf":
+        assert f"{MAX_TIME_LIMIT:g}" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_plan_once_refuses_a_time_beyond_the_limit() -> None:
+    from cbf_ompl.app.plan import MAX_TIME_LIMIT, check_time_limit, plan_once
+    from cbf_ompl.robots import make_robot
+
+    check_time_limit(MAX_TIME_LIMIT)
+    with pytest.raises(ParameterError) as info:
+        plan_once(load_scene("empty"), make_robot("unicycle"), "rrt", 1e10)
+    assert info.value.field == "time" and "1e+09" in str(info.value)
+
+
+def _di_scene(tmp: Path, velocity: str = "[5.0, 0.0]") -> Path:
+    text = load_scene("double_integrator").to_toml().replace("start_velocity = [0.0, 0.0]", f"start_velocity = {velocity}")
+    assert velocity in text
+    path = tmp / "fast.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("planner", ["cbf-rrtstar", "cbf-control-rrt", "rrt"])
+def test_double_integrator_start_above_v_max_is_refused(planner: str, tmp_path: Path, capsys: Any) -> None:
+    base = ["--robot", "double-integrator", "--planner", planner, "--time", "0.5"]
+    capsys.readouterr()
+    line = _one_error_line(cli.main(["plan", str(_di_scene(tmp_path)), *base]), capsys.readouterr().err)
+    assert "start_velocity = [5.0, 0.0]" in line and "v_max = 1.0" in line
+    line = _one_error_line(
+        cli.main(["plan", "double_integrator", *base, "--start", "1.2,2.55,5,5"]), capsys.readouterr().err
+    )
+    assert "start = [1.2, 2.55, 5.0, 5.0]" in line and "v_max" in line
+
+
+def test_bench_with_a_fast_start_is_refused_before_any_run(tmp_path: Path, capsys: Any) -> None:
+    argv = ["bench", str(_di_scene(tmp_path)), "--robot", "double-integrator", "--planners", "cbf-control-rrt,rrt",
+            "--runs", "2", "--time", "0.3", "--out", str(tmp_path / "o")]
+    capsys.readouterr()
+    line = _one_error_line(cli.main(argv), capsys.readouterr().err)
+    assert "start_velocity" in line and "fast.toml" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_setups_refuse_a_start_above_v_max() -> None:
+    import dataclasses
+
+    from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup
+    from cbf_ompl.robots import make_robot
+
+    scene = dataclasses.replace(load_scene("double_integrator"), start_velocity=(0.0, -1.5))
+    robot = make_robot("double-integrator")
+    for make in (make_control_setup, make_geometric_setup):
+        with pytest.raises(SceneError) as info:
+            make(scene, robot)
+        assert info.value.field == "start_velocity" and "-1.5" in str(info.value)
+    make_geometric_setup(dataclasses.replace(scene, start_velocity=(1.0, -1.0)), robot)  # on the box: fine
+
+
+def test_stock_planner_is_not_polled_after_an_invalid_start() -> None:
+    from ompl import base as ob
+
+    from cbf_ompl.app import plan
+
+    class Setup:
+        calls = 0
+
+        def solve(self, seconds: float) -> Any:
+            Setup.calls += 1
+            return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
+
+        def haveExactSolutionPath(self) -> bool:  # noqa: N802 - OMPL's name
+            return False
+
+    spec = plan.get_spec("control-rrt")
+    timing = plan._solve_stock(Setup(), spec, 0.3)
+    assert Setup.calls == 1
+    assert "Invalid start" in timing["status"]
+
+
+def test_output_under_a_file_names_the_file(tmp_path: Path, capsys: Any) -> None:
+    (tmp_path / "a-file").write_text("x", encoding="utf-8")
+    argv = ["plan", "empty", "--robot", "unicycle", "--planner", "rrt", "--time", "0.05",
+            "--json", str(tmp_path / "a-file" / "sub" / "out.json")]
+    capsys.readouterr()
+    line = _one_error_line(cli.main(argv), capsys.readouterr().err)
+    assert "a-file is a file, not a folder" in line and "File exists" not in line
+
+
+def test_json_output_onto_the_scene_is_refused(tmp_path: Path, capsys: Any) -> None:
+    scene = tmp_path / "scene.json"
+    scene.write_text(load_scene("empty").to_json(), encoding="utf-8")
+    before = scene.read_text(encoding="utf-8")
+    capsys.readouterr()
+    for out in (str(scene), str(tmp_path / "." / "scene.json")):
+        argv = ["plan", str(scene), "--robot", "unicycle", "--planner", "rrt", "--time", "0.05", "--json", out]
+        line = _one_error_line(cli.main(argv), capsys.readouterr().err)
+        assert "--json" in line and "is an input" in line
+    assert scene.read_text(encoding="utf-8") == before
+
+
+def test_two_scene_bench_names_the_scene_of_a_bad_goal(tmp_path: Path, capsys: Any) -> None:
+    # (14, 14) is inside paper's bounds but outside empty's.
+    argv = ["bench", "paper", "empty", "--robot", "unicycle", "--planners", "rrt", "--runs", "1", "--time", "0.05",
+            "--out", str(tmp_path / "o"), "--goal", "14,14"]
+    capsys.readouterr()
+    line = _one_error_line(cli.main(argv), capsys.readouterr().err)
+    assert line.startswith("cbf-ompl: error: empty: goal = [14.0, 14.0]")
+
+
+@pytest.mark.parametrize(("seed", "runs", "scenes"), [("4294967295", "2", ["empty"]),
+                                                       ("4294867293", "1", ["empty", "paper"])])
+def test_bench_seed_range_is_checked_before_the_first_run(
+    seed: str, runs: str, scenes: list[str], tmp_path: Path, capsys: Any
+) -> None:
+    argv = ["bench", *scenes, "--robot", "unicycle", "--planners", "rrt", "--runs", runs, "--time", "0.05",
+            "--out", str(tmp_path / "o"), "--seed", seed]
+    capsys.readouterr()
+    line = _one_error_line(cli.main(argv), capsys.readouterr().err)
+    assert f"seed = {seed}" in line and "2**32" in line
+    assert not (tmp_path / "o").exists()
+    from cbf_ompl.app.benchmark import check_seed_range
+
+    with pytest.raises(ParameterError):
+        check_seed_range(int(seed), int(runs), len(scenes))
+    check_seed_range(2**32 - 2, 2, 1)
+
+
+def test_jobs_are_capped_at_the_cpus(caplog: pytest.LogCaptureFixture) -> None:
+    from cbf_ompl.app.benchmark import worker_count
+
+    cpus = len(os.sched_getaffinity(0))
+    with caplog.at_level(logging.WARNING, logger="cbf_ompl.app.benchmark"):
+        assert worker_count(1000, 5000) == cpus
+    assert f"--jobs 1000 capped at {cpus}" in caplog.text
+    caplog.clear()
+    assert worker_count(1000, 1) == 1
+    assert worker_count(1, 10) == 1
+    assert not caplog.text
+
+
+def test_dead_dask_scheduler_leaves_no_empty_folders(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                      capsys: Any) -> None:
+    from cbf_ompl.app import benchmark
+
+    def dead(*args: Any, **kwargs: Any) -> None:
+        raise CbfOmplError("cannot connect to the Dask scheduler at tcp://127.0.0.1:9: refused")
+
+    monkeypatch.setattr(benchmark, "execute", dead)
+    out = tmp_path / "o"
+    with pytest.raises(CbfOmplError):
+        benchmark.run_benchmark(["empty"], "unicycle", ["rrt"], 1, 0.05, out, dask_address="tcp://127.0.0.1:9",
+                                plots=False, progress_bar=False)
+    assert not out.exists()
+    argv = ["bench", "empty", "--robot", "unicycle", "--planners", "rrt", "--runs", "1", "--time", "0.05",
+            "--out", str(out), "--dask", "tcp://127.0.0.1:9", "-q"]
+    capsys.readouterr()
+    line = _one_error_line(cli.main(argv), capsys.readouterr().err)
+    assert "Dask" in line
+    assert not out.exists()
+    # An existing output folder is kept (only what the bench made goes).
+    out.mkdir()
+    assert cli.main(argv) == cli.EXIT_ERROR
+    assert out.is_dir() and not (out / "logs").exists()

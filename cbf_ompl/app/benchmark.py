@@ -34,9 +34,10 @@ sampler's adaptations.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
-import math
+import os
 import signal
 import threading
 import time
@@ -44,19 +45,73 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import Interrupted, ParameterError
+from ..exceptions import CbfOmplError, Interrupted, ParameterError
 from .bench_database import first_solution_times, merge_existing_logs, run_counts, write_crash_log
 from .bench_runs import OUR_PROPERTIES, RunResult, RunTask
 from .bench_workers import Crash, WorkerError, execute, signal_name, sigterm_ignored, sigterm_raises
 
 __all__ = [
+    "GROUP_SEED_STRIDE",
     "OUR_PROPERTIES",
     "RunTask",
+    "check_seed_range",
     "make_tasks",
     "run_benchmark",
+    "worker_count",
 ]
 
 log = logging.getLogger(__name__)
+
+#: Seed offset between the scene-and-kind groups of a bench (a prime, so groups never share seeds).
+GROUP_SEED_STRIDE = 100003
+# OMPL seeds are 32-bit unsigned; 0 means "seed from the clock".
+_MAX_SEED = 2**32 - 1
+
+
+def check_seed_range(seed: int, runs: int, groups: int) -> None:
+    """Check, before the first run, that every run's seed is an OMPL seed.
+
+    Run ``j`` of group ``g`` is seeded with ``seed + GROUP_SEED_STRIDE * g + j``.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"seed"`` if the last run's seed would exceed ``2**32 - 1``.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 < seed <= _MAX_SEED:
+        raise ParameterError("seed", seed, "must be an integer in [1, 2**32)")
+    last = seed + GROUP_SEED_STRIDE * (max(groups, 1) - 1) + max(runs, 1) - 1
+    if last > _MAX_SEED:
+        highest = seed - (last - _MAX_SEED)
+        reason = (
+            f"the last run would be seeded with {last}, beyond OMPL's 2**32 - 1 = {_MAX_SEED}"
+            f" ({runs} runs, {groups} scene and setup groups); use a seed of at most {highest}"
+        )
+        raise ParameterError("seed", seed, reason)
+
+
+def group_count(scenes: Sequence[str], planners: Sequence[str]) -> int:
+    """How many scene-and-kind groups (experiments) the bench has."""
+    from .planners import get_spec
+
+    return len(scenes) * len({get_spec(name).kind for name in planners})
+
+
+def worker_count(jobs: int, tasks: int) -> int:
+    """The worker processes to start: ``jobs``, but no more than the runs or the CPUs this process may use.
+
+    More workers than CPUs only share them (each run's time limit is wall
+    time, so they would all plan less); a cap is logged as a warning.
+    """
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    count = max(1, min(jobs, tasks, cpus))
+    if jobs > cpus and tasks > cpus:
+        log.warning("--jobs %d capped at %d, the CPUs this process may use", jobs, cpus)
+    return count
+
 
 def make_tasks(
     scenes: Sequence[str],
@@ -88,7 +143,7 @@ def make_tasks(
     groups = [(scene, kind, names) for scene in scenes for kind, names in kinds.items() if names]
     tasks: list[RunTask] = []
     for g, (scene, kind, names) in enumerate(groups):
-        group_seed = seed + 100003 * g
+        group_seed = seed + GROUP_SEED_STRIDE * g
         for j in range(runs):
             for name in names:
                 tasks.append(
@@ -200,11 +255,22 @@ def run_benchmark(
         When a worker raised, once the database of the finished runs is written.
     """
     _check_arguments(planners, runs, jobs, time_limit)
+    check_seed_range(seed, runs, group_count(scenes, planners))
     out_dir = Path(out_dir)
+    created = [p for p in (out_dir, out_dir / "logs") if not p.exists()]
     log_dir = _fresh_log_dir(out_dir)
     per_planner = _planner_params(planners, planner_params, max_iterations)
     tasks = make_tasks(scenes, robot, planners, runs, time_limit, seed, log_dir, per_planner, robot_params)
-    summary, signum, failure = _execute_and_finish(tasks, out_dir, jobs, dask_address, plots, progress_bar)
+    if not dask_address:
+        jobs = worker_count(jobs, len(tasks))
+    try:
+        summary, signum, failure = _execute_and_finish(tasks, out_dir, jobs, dask_address, plots, progress_bar)
+    except CbfOmplError:
+        # Nothing ran (a dead Dask scheduler): leave no empty folders behind.
+        for folder in reversed(created):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty
+        raise
     return _conclude(summary, signum, failure)
 
 
@@ -279,8 +345,9 @@ def _check_arguments(planners: Sequence[str], runs: int, jobs: int, time_limit: 
     for field_name, value in (("runs", runs), ("jobs", jobs)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ParameterError(field_name, value, "must be a positive integer")
-    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
-        raise ParameterError("time", time_limit, "must be a positive number of seconds")
+    from .plan import check_time_limit
+
+    check_time_limit(time_limit)
 
 
 def _fresh_log_dir(out_dir: Path) -> Path:

@@ -68,6 +68,24 @@ def _version() -> str:
         return str(getattr(cbf_ompl, "__version__", "0+unknown"))
 
 
+class _UsageError(Exception):
+    """A usage error of the command line (argparse's), carrying the parser that found it."""
+
+    def __init__(self, prog: str, message: str) -> None:
+        super().__init__(message)
+        self.prog = prog
+        self.message = message
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (no usage block), like every other error."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        # argparse prints the whole usage block and exits; the README
+        # promises one "cbf-ompl: error:" line, so main prints it.
+        raise _UsageError(self.prog, message)
+
+
 def _add_verbosity_options(parser: argparse.ArgumentParser, *, suppress: bool) -> None:
     # The same options are accepted before and after the subcommand. On the
     # sub-parsers the defaults are suppressed, so an option given only before
@@ -100,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
         A parser whose namespace has ``command`` (the subcommand's name),
         ``verbose`` (a count), ``quiet`` and the subcommand's own options.
     """
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG,
         description=(
             "CBF-RRT* and Adaptive CBF-RRT* motion planning on OMPL: every tree "
@@ -163,8 +181,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(None if argv is None else list(argv))
-    except SystemExit as exc:  # --help, --version and usage errors
+    except SystemExit as exc:  # --help and --version
         return _exit_code(exc.code)
+    except _UsageError as exc:
+        _error_line(f"{exc.message} (see '{exc.prog} --help')")
+        return EXIT_ERROR
 
     verbosity = -1 if args.quiet else int(args.verbose)
     try:

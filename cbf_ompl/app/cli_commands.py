@@ -13,6 +13,7 @@ while a module is missing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
@@ -23,6 +24,7 @@ from typing import Any
 from ..exceptions import CbfOmplError, ParameterError
 from .cli_options import (
     add_setting_options,
+    check_not_an_input,
     check_output_file,
     check_writable,
     comma_separated,
@@ -31,10 +33,10 @@ from .cli_options import (
     load_problem,
     planner_names_text,
     planner_settings,
-    positive_float,
     positive_int,
     stop_on_signals,
     summary_lines,
+    time_limit,
 )
 from .cli_registry import EXIT_CRASHED, EXIT_OK, PROG, Command, register
 
@@ -79,7 +81,7 @@ def _demo_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--time",
-        type=positive_float,
+        type=time_limit,
         default=5.0,
         metavar="SECONDS",
         help="planning time limit in seconds (default: %(default)s)",
@@ -126,7 +128,7 @@ def _plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="a scene file (TOML/JSON) or a built-in scene name")
     parser.add_argument("--robot", required=True, help="unicycle, single-integrator or double-integrator")
     parser.add_argument("--planner", required=True, help=f"one of: {planner_names_text()}")
-    parser.add_argument("--time", type=positive_float, required=True, metavar="SECONDS", help="time limit [s]")
+    parser.add_argument("--time", type=time_limit, required=True, metavar="SECONDS", help="time limit [s]")
     parser.add_argument("--seed", type=positive_int, default=1, help="OMPL seed, a positive integer (default 1)")
     parser.add_argument("--json", type=Path, metavar="OUT.json", help="write the run record as JSON")
     parser.add_argument(
@@ -147,6 +149,9 @@ def _plan_run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_output_file("--plot", args.plot, figure_suffixes())
     scene, robot, _ = load_problem(args.scene, args.robot, args)
+    for field, out in (("--json", args.json), ("--plot", args.plot)):
+        if out is not None:
+            check_not_an_input(field, out, _input_files(args.scene, scene))
     params = planner_settings(args, [args.planner], scene, robot)[args.planner]
     from .plan import plan_once
 
@@ -187,6 +192,16 @@ def _plan_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _input_files(scene_arg: str, scene: Any) -> list[str]:
+    """The files a loaded scene was read from: the scene file (unless a built-in name) and its map YAML."""
+    from ..geometry.builtin_scenes import builtin_scene_names
+
+    files = [] if scene_arg in builtin_scene_names() else [scene_arg]
+    if scene.map is not None and scene.map.source:
+        files.append(scene.map.source)
+    return files
+
+
 def _cem_text(cem: dict[str, Any] | None) -> str:
     """``, CEM iterations=4 (stopped at 392 vertices), KL=0.06`` for adaptive runs, else empty."""
     if not cem:
@@ -214,7 +229,7 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
         "--planners", type=comma_separated, required=True, metavar="P1,P2,...", help=f"of: {planner_names_text()}"
     )
     parser.add_argument("--runs", type=positive_int, required=True, help="runs per planner and scene")
-    parser.add_argument("--time", type=positive_float, required=True, metavar="SECONDS", help="time per run [s]")
+    parser.add_argument("--time", type=time_limit, required=True, metavar="SECONDS", help="time per run [s]")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     parser.add_argument("--jobs", type=positive_int, default=1, help="worker processes (default 1)")
     parser.add_argument("--dask", metavar="ADDRESS", help="run the shards on this Dask scheduler")
@@ -234,25 +249,52 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _bench_run(args: argparse.Namespace) -> int:
-    from .benchmark import run_benchmark
+    from .benchmark import check_seed_range, group_count
     from .planners import get_spec
 
     for name in args.planners:
         get_spec(name)
+    check_seed_range(args.seed, args.runs, group_count(args.scenes, args.planners))
+    out_existed = args.out.exists()
     check_writable("--out", args.out, directory=True)
+    try:
+        summary = _bench_prepared(args)
+    except CbfOmplError:
+        if not out_existed:
+            with contextlib.suppress(OSError):
+                args.out.rmdir()  # only if nothing was written: a bad scene, a dead Dask scheduler
+        raise
+    shown = {k: v for k, v in summary.items() if k not in ("outcome", "logs")}
+    shown["logs"] = f"{args.out / 'logs'} ({len(summary['logs'])} files)"
+    for line in summary_lines(shown):
+        print(line)
+    print(f"{PROG}: {summary['outcome']}", file=sys.stderr)
+    return EXIT_CRASHED if summary["crashed"] else EXIT_OK
+
+
+def _bench_prepared(args: argparse.Namespace) -> dict[str, Any]:
+    """Load and check every scene, write the changed ones (``--start``/``--goal``) for the workers, run the bench."""
     problems = [load_problem(scene_arg, args.robot, args) for scene_arg in args.scenes]
     params = planner_settings(args, args.planners, problems[0][0], problems[0][1])
     scenes = list(args.scenes)
     if args.start is not None or args.goal is not None:
         # The workers load scenes by name or path: give them the changed scenes as files.
         folder = args.out / "scenes"
+        inputs = [f for scene_arg, (scene, _, _) in zip(args.scenes, problems) for f in _input_files(scene_arg, scene)]
+        paths = [folder / f"{Path(scene_arg).stem}.toml" for scene_arg in args.scenes]
+        for path in paths:
+            check_not_an_input("--out", path, inputs)
         folder.mkdir(parents=True, exist_ok=True)
-        scenes = []
-        for scene_arg, (scene, _, _) in zip(args.scenes, problems):
-            path = folder / f"{Path(scene_arg).stem}.toml"
+        for path, (scene, _, _) in zip(paths, problems):
             scene.write(path)
-            scenes.append(str(path))
-    summary = run_benchmark(
+        scenes = [str(p) for p in paths]
+    return _run_benchmark(args, scenes, params, problems[0][2])
+
+
+def _run_benchmark(args: argparse.Namespace, scenes: list[str], params: Any, robot_params: Any) -> dict[str, Any]:
+    from .benchmark import run_benchmark
+
+    return run_benchmark(
         scenes=scenes,
         robot=args.robot,
         planners=args.planners,
@@ -266,14 +308,8 @@ def _bench_run(args: argparse.Namespace) -> int:
         progress_bar=not args.quiet,
         max_iterations=args.iterations or 0,
         planner_params=params,
-        robot_params=problems[0][2],
+        robot_params=robot_params,
     )
-    shown = {k: v for k, v in summary.items() if k not in ("outcome", "logs")}
-    shown["logs"] = f"{args.out / 'logs'} ({len(summary['logs'])} files)"
-    for line in summary_lines(shown):
-        print(line)
-    print(f"{PROG}: {summary['outcome']}", file=sys.stderr)
-    return EXIT_CRASHED if summary["crashed"] else EXIT_OK
 
 
 def _plot_arguments(parser: argparse.ArgumentParser) -> None:

@@ -23,6 +23,7 @@ from .cli_registry import PROG
 
 __all__ = [
     "add_setting_options",
+    "check_not_an_input",
     "check_output_file",
     "check_writable",
     "comma_separated",
@@ -36,6 +37,7 @@ __all__ = [
     "positive_int",
     "stop_on_signals",
     "summary_lines",
+    "time_limit",
 ]
 
 
@@ -68,6 +70,25 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not value > 0.0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def time_limit(text: str) -> float:
+    """Argparse type of ``--time``: a positive number of seconds, at most :data:`~cbf_ompl.app.plan.MAX_TIME_LIMIT`.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If ``text`` is no number, not positive, or above the limit.
+    """
+    value = positive_float(text)
+    from .plan import MAX_TIME_LIMIT
+
+    if value > MAX_TIME_LIMIT:
+        raise argparse.ArgumentTypeError(
+            f"must be at most {MAX_TIME_LIMIT:g} seconds, got {text!r} (OMPL's timed termination condition"
+            " overflows beyond about 7e9 s and would stop the planner at once)"
+        )
     return value
 
 
@@ -191,6 +212,14 @@ def check_writable(field: str, path: Path, *, directory: bool = False) -> None:
     folder = path if directory else path.parent
     if not directory and path.is_dir():
         raise ParameterError(field, str(path), "is a folder; give a file name")
+    if directory and path.exists() and not path.is_dir():
+        raise ParameterError(field, str(path), "is a file, not a folder")
+    # mkdir under a file says only "File exists": name the file instead.
+    for parent in (folder, *folder.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ParameterError(field, str(path), f"cannot write there: {parent} is a file, not a folder")
+            break
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = folder / f".{PROG}-write-test"
@@ -198,6 +227,27 @@ def check_writable(field: str, path: Path, *, directory: bool = False) -> None:
         probe.unlink()
     except OSError as e:
         raise ParameterError(field, str(path), f"cannot write there: {e.strerror or e}") from e
+
+
+def check_not_an_input(field: str, path: Path, inputs: Sequence[str | Path | None]) -> None:
+    """Refuse an output path that is one of the input files (``--json`` onto the scene would overwrite it).
+
+    Raises
+    ------
+    ParameterError
+        On field ``field`` when ``path`` is (or links to) one of ``inputs``.
+    """
+    target = path.expanduser()
+    for item in inputs:
+        if item is None:
+            continue
+        source = Path(item).expanduser()
+        try:
+            same = source.exists() and target.exists() and target.samefile(source)
+        except OSError:
+            same = False
+        if same or target.resolve() == source.resolve():
+            raise ParameterError(field, str(path), f"is an input ({source}); writing there would overwrite it")
 
 
 def figure_suffixes() -> list[str]:
@@ -227,17 +277,25 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
     from ..robots import make_robot
     from ..geometry.builtin_scenes import load_scene
 
+    from ..exceptions import SceneError
+
     robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
     scene = load_scene(scene_arg)
-    if args.start is not None or args.goal is not None:
-        scene = scene.with_start_goal(args.start, args.goal)
     try:
         robot = make_robot(robot_name, **robot_params)
     except ParameterError as e:
         if e.field not in robot_params:
             raise
         raise ParameterError(f"--robot-param {e.field}", e.value, e.reason) from e
-    scene.check_problem(robot.state_dim)
+    try:
+        if args.start is not None or args.goal is not None:
+            scene = scene.with_start_goal(args.start, args.goal)
+        scene.check_problem(robot.state_dim, robot)
+    except SceneError as e:
+        if e.source is not None:
+            raise
+        # Name the scene: with several (bench), a bad --goal fits some only.
+        raise SceneError(e.field, e.value, e.reason, source=scene_arg) from None
     return scene, robot, robot_params
 
 

@@ -43,6 +43,7 @@ from .planners import PlannerSpec, build, get_spec
 from .verify import verify_path
 
 __all__ = [
+    "MAX_TIME_LIMIT",
     "PACKAGES",
     "POLL_PERIOD",
     "PlanResult",
@@ -58,6 +59,12 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: Longest planning time limit [s] (about 31.7 years). OMPL's
+#: ``timedPlannerTerminationCondition(t)`` adds ``t`` in int64 nanoseconds to
+#: the system clock's time since 1970 and overflows: it is true at once for
+#: ``t`` above ``2**63 ns`` minus that time, 7.4e9 s in December 2026 (a run
+#: with ``--time 1e10`` planned nothing and reported success).
+MAX_TIME_LIMIT = 1e9
 #: Slice length [s] for polling stock planners before their first solution.
 POLL_PERIOD = 0.05
 #: Longest slice [s] of a stock planner's solve after its first solution when a stop can come.
@@ -218,6 +225,11 @@ def _solve_stock(
             break
         chunk = min(later, remaining) if first_time is not None else min(POLL_PERIOD, remaining)
         status = setup.solve(chunk)
+        if _is_final(status):
+            # Another slice would fail the same way at once (and oc.RRT logs
+            # "There are no valid initial states!" each time: 55,636 lines in
+            # 0.5 s before this check).
+            break
         if first_time is None and setup.haveExactSolutionPath():
             first_time = time.perf_counter() - t0
             first_vertices = _vertex_count(setup)
@@ -231,6 +243,14 @@ def _solve_stock(
         "first_solution_time": first_time,
         "first_solution_vertices": first_vertices,
     }
+
+
+#: Statuses after which a stock planner's next slice cannot do better.
+_FINAL_STATUSES = ("INVALID_START", "INVALID_GOAL", "UNRECOGNIZED_GOAL_TYPE", "CRASH")
+
+
+def _is_final(status: Any) -> bool:
+    return any(status == getattr(ob.PlannerStatus, name) for name in _FINAL_STATUSES)
 
 
 def _finite_or_none(value: Any) -> float | None:
@@ -344,7 +364,7 @@ def check_time_limit(time_limit: Any, field: str = "time") -> None:
     Parameters
     ----------
     time_limit
-        The value given: must be an int or float (not a bool) in ``(0, inf)`` seconds.
+        The value given: must be an int or float (not a bool) in ``(0, MAX_TIME_LIMIT]`` seconds.
     field
         The field named in the error.
 
@@ -357,6 +377,12 @@ def check_time_limit(time_limit: Any, field: str = "time") -> None:
         math.isfinite(time_limit) and time_limit > 0.0
     ):
         raise ParameterError(field, time_limit, "must be a positive number of seconds")
+    if time_limit > MAX_TIME_LIMIT:
+        reason = (
+            f"must be at most {MAX_TIME_LIMIT:g} s: OMPL's timed termination condition overflows beyond"
+            " about 7e9 s and would stop the planner at once"
+        )
+        raise ParameterError(field, time_limit, reason)
 
 
 def _solve_and_count(

@@ -40,6 +40,7 @@ from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number,
 __all__ = [
     "RobotLike",
     "Scene",
+    "StateLimits",
 ]
 
 logger = logging.getLogger(__name__)
@@ -66,6 +67,14 @@ class RobotLike(Protocol):
 
     def state_limits_ok_ompl(self, state: Any) -> bool:
         """Whether an OMPL state respects the robot's own limits (e.g. speed)."""
+        ...
+
+
+class StateLimits(Protocol):
+    """What :meth:`Scene.check_problem` asks a robot about its start."""
+
+    def state_limits_violation(self, q: FloatArray) -> str | None:
+        """Why the state ``q`` breaks the robot's own limits, or None."""
         ...
 
 
@@ -396,13 +405,17 @@ class Scene:
         # Rounding can push the outer ring a hair outside the closed disc.
         return pts[self.goal_contains(pts)]
 
-    def check_problem(self, state_dim: int) -> None:
+    def check_problem(self, state_dim: int, robot: StateLimits | None = None) -> None:
         """Check that the scene poses a well-formed problem for a robot.
 
         Parameters
         ----------
         state_dim
             Dimension of the robot's state (start is padded to it).
+        robot
+            If given, the start state must also keep the robot's own limits
+            (the double integrator's speed box), checked by its
+            ``state_limits_violation``.
 
         Raises
         ------
@@ -411,9 +424,16 @@ class Scene:
             state (see :meth:`start_state`), lies outside the bounds or
             inside an obstacle; on field ``"goal"`` if
             the goal lies outside the bounds, its disc has no free point, or
-            its centre lies inside an obstacle.
+            its centre lies inside an obstacle; on ``"start_velocity"`` (or
+            ``"start"`` for a whole state) if the start breaks the robot's limits.
         """
-        self.start_state(state_dim)
+        start_state = self.start_state(state_dim)
+        if robot is not None:
+            why = robot.state_limits_violation(start_state)
+            if why is not None:
+                if len(self.start) == 2 and self.start_velocity is not None:
+                    raise SceneError("start_velocity", list(self.start_velocity), why)
+                raise SceneError("start", list(self.start), why)
         start = self.start_xy
         if not self._in_bounds(start):
             reason = f"position {list(start)} is outside the bounds {plain(self.bounds)}"

@@ -283,7 +283,7 @@ def make_control_setup(
     BackendError
         If the QP backend is not available.
     """
-    scene.check_problem(robot.state_dim)
+    scene.check_problem(robot.state_dim, robot)
     for field, value in (("min_steps", min_steps), ("max_steps", max_steps)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ParameterError(field, value, "must be a positive integer")
@@ -326,7 +326,7 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
     SceneError
         If the scene poses no well-formed problem for the robot.
     """
-    scene.check_problem(robot.state_dim)
+    scene.check_problem(robot.state_dim, robot)
     from .simplify import GeometricSetup
 
     space = make_state_space(scene, robot)

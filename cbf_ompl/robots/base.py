@@ -179,6 +179,12 @@ class Robot(ABC):
         """Whether internal state limits (not the workspace) hold, shape ``(N,)``."""
         return np.ones(len(q), dtype=bool)
 
+    def state_limits_violation(self, q: FloatArray) -> str | None:
+        """Why the single state ``q`` breaks the robot's own limits (a start check), or None if it keeps them."""
+        if bool(self.state_limits_ok(np.asarray(q, dtype=float).reshape(1, -1))[0]):
+            return None
+        return f"breaks the state limits of the {self.name} robot"
+
     def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
         r"""The robot's own rows at ``q`` as a rotated box, or None.
 

@@ -154,6 +154,15 @@ class DoubleIntegrator(Robot):
     def state_limits_ok(self, q: FloatArray) -> np.ndarray:
         return np.all(np.abs(q[:, 2:]) <= self.v_max, axis=1)
 
+    def state_limits_violation(self, q: FloatArray) -> str | None:
+        v = np.asarray(q, dtype=float).reshape(-1)[2:4]
+        if bool(np.all(np.abs(v) <= self.v_max)):
+            return None
+        return (
+            f"velocity {v.tolist()} is outside the double integrator's box |vx|, |vy| <= v_max = {self.v_max}"
+            " (every state of a path must keep it: no plan can start there)"
+        )
+
     def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
         dt = np.reshape(np.asarray(dt, dtype=float), (-1, 1))
         out = np.empty_like(q)
