@@ -16,6 +16,7 @@ its time limit with no path or a safe approximate one.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sqlite3
 from collections.abc import Callable
@@ -494,6 +495,18 @@ CLI_CASES: list[tuple[str, Callable[[Path], list[str]], tuple[str, ...]]] = [
      ("db", "corrupt.db", "not a benchmark database")),
     ("cli-plot-foreign-db", lambda t: ["plot", str(_foreign_db(t))], ("db", "foreign.db", "not a benchmark database")),
     ("cli-plot-missing-db", lambda t: ["plot", str(t / "none.db")], ("db", "none.db")),
+    # issue 22
+    ("cli-time-beyond-ompls-timer", lambda t: ["plan", "empty", "--robot", "unicycle", "--planner", "rrt", "--time",
+                                               "1e10"], ("--time", "'1e10'", "at most")),
+    ("cli-double-integrator-start-above-v-max",
+     lambda t: ["plan", "double_integrator", "--robot", "double-integrator", "--planner", "cbf-control-rrt", "--time",
+                "0.5", "--start", "1.2,2.55,5,5"], ("start", "v_max")),
+    ("cli-json-onto-the-scene", lambda t: _plan(str(_write(t, json.dumps(GOOD), "s.json")), "--json",
+                                                str(t / "s.json")), ("--json", "is an input")),
+    ("cli-scene-is-a-directory", lambda t: _plan(str(t)), ("is a directory",)),
+    ("cli-bench-seed-beyond-2-32", lambda t: ["bench", "empty", "--robot", "unicycle", "--planners", "rrt", "--runs",
+                                              "2", "--time", "0.05", "--out", str(t / "o"), "--seed", "4294967295"],
+     ("seed", "4294967295", "2**32")),
 ]
 
 
