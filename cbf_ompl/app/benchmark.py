@@ -55,6 +55,7 @@ __all__ = [
     "OUR_PROPERTIES",
     "RunTask",
     "check_seed_range",
+    "group_count",
     "make_tasks",
     "run_benchmark",
     "worker_count",

@@ -21,7 +21,7 @@ import signal
 import sys
 import traceback
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from .._logging import configure_logging
 from ..exceptions import CbfOmplError
@@ -80,7 +80,7 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (no usage block), like every other error."""
 
-    def error(self, message: str) -> Any:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         # argparse prints the whole usage block and exits; the README
         # promises one "cbf-ompl: error:" line, so main prints it.
         raise _UsageError(self.prog, message)
