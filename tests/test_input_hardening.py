@@ -461,3 +461,14 @@ def test_dead_dask_scheduler_leaves_no_empty_folders(tmp_path: Path, monkeypatch
     out.mkdir()
     assert cli.main(argv) == cli.EXIT_ERROR
     assert out.is_dir() and not (out / "logs").exists()
+
+
+def test_run_benchmark_checks_every_scene_before_the_first_run(tmp_path: Path) -> None:
+    from cbf_ompl.app.benchmark import run_benchmark
+
+    out = tmp_path / "o"
+    with pytest.raises(SceneError) as info:
+        run_benchmark(["empty", str(_di_scene(tmp_path))], "double-integrator", ["cbf-control-rrt"], 2, 0.3, out,
+                      plots=False, progress_bar=False)
+    assert info.value.field == "start_velocity" and "fast.toml" in str(info.value)
+    assert not out.exists()

@@ -257,6 +257,7 @@ def run_benchmark(
     """
     _check_arguments(planners, runs, jobs, time_limit)
     check_seed_range(seed, runs, group_count(scenes, planners))
+    _check_problems(scenes, robot, robot_params)
     out_dir = Path(out_dir)
     created = [p for p in (out_dir, out_dir / "logs") if not p.exists()]
     log_dir = _fresh_log_dir(out_dir)
@@ -349,6 +350,32 @@ def _check_arguments(planners: Sequence[str], runs: int, jobs: int, time_limit: 
     from .plan import check_time_limit
 
     check_time_limit(time_limit)
+
+
+def _check_problems(scenes: Sequence[str], robot: str, robot_params: Mapping[str, Any] | None) -> None:
+    """Load every scene and check its problem for the robot before the first run (each run would fail alike).
+
+    Raises
+    ------
+    SceneError
+        Naming the scene: a file that does not load, a start or goal that
+        is not free, a start that breaks the robot's limits.
+    ParameterError
+        For an unknown robot or a robot parameter it refuses.
+    """
+    from ..exceptions import SceneError
+    from ..geometry.builtin_scenes import load_scene
+    from ..robots import make_robot
+
+    model = make_robot(robot, **dict(robot_params or {}))
+    for name in scenes:
+        scene = load_scene(name)
+        try:
+            scene.check_problem(model.state_dim, model)
+        except SceneError as e:
+            if e.source is not None:
+                raise
+            raise SceneError(e.field, e.value, e.reason, source=str(name)) from None
 
 
 def _fresh_log_dir(out_dir: Path) -> Path:
