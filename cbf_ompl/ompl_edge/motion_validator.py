@@ -13,6 +13,7 @@ from ..geometry.scene import Scene
 from ..robots import Robot
 
 from .goal import OnceLogger
+from .validity import SceneValidityChecker, same_free_space
 
 __all__ = [
     "ExactMotionValidator",
@@ -25,6 +26,19 @@ class ExactMotionValidator(ob.MotionValidator):
     and the whole segment between the reference points of ``s1`` and
     ``s2`` lies in the bounds (inclusive) and strictly outside every
     inflated ellipse. ``s1`` is assumed valid, as OMPL's own validators do.
+
+    **The installed validity checker is honoured.** When the space
+    information's checker is not this scene's
+    :class:`~cbf_ompl.ompl_edge.validity.SceneValidityChecker` (a user called
+    ``ss.setStateValidityChecker(...)`` after building the setup, or built
+    the setup by hand), a motion must also pass that checker the way OMPL's
+    ``DiscreteMotionValidator`` checks it: ``si.isValid`` at ``s2`` and at
+    ``space.validSegmentCount(s1, s2) - 1`` interpolated states. So a stock
+    planner never gets a motion from this validator that the setup's own
+    checker rejects at ``s2`` or at those states; the closed-form scene test
+    stays exact, the user's checker is as exact as its sampling. When the
+    checker is the scene's own (the same object, told by identity), the
+    second check is skipped: it is implied by the closed form.
 
     The segment test is the exact minimum of each ellipse barrier along the
     segment (a convex quadratic in the segment parameter), in plain Python
@@ -49,6 +63,11 @@ class ExactMotionValidator(ob.MotionValidator):
 
     def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
         super().__init__(si)
+        # The protected si_ is not reachable from Python.
+        self._si = si
+        # The checker last found to be this scene's (its identity is the fast test).
+        self._own_checker: Any = None
+        self._scratch: Any = None
         self.scene = scene
         self.robot = robot
         self._xy = robot.xy_from_ompl
@@ -109,13 +128,47 @@ class ExactMotionValidator(ob.MotionValidator):
         return True
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
-        """Whether the straight motion ``s1 -> s2`` is valid."""
+        """Whether the straight motion ``s1 -> s2`` is valid (and valid for the installed checker)."""
         try:
             if not self._limits_ok(s2):
                 return False
             x0, y0 = self._xy(s1)
             x1, y1 = self._xy(s2)
-            return self.segment_free(x0, y0, x1, y1)
+            if not self.segment_free(x0, y0, x1, y1):
+                return False
+            checker = self._si.getStateValidityChecker()
+            if checker is self._own_checker or self._is_own(checker):
+                return True
+            return self._installed_checker_motion(s1, s2)
         except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
             self._log("ExactMotionValidator.checkMotion", e)
             return False
+
+    def _is_own(self, checker: Any) -> bool:
+        """Whether ``checker`` is a scene checker of this validator's free space and robot (remembered)."""
+        own = (
+            isinstance(checker, SceneValidityChecker)
+            and checker.robot is self.robot
+            and same_free_space(checker.scene, self.scene)
+        )
+        if own:
+            self._own_checker = checker
+        return own
+
+    def _installed_checker_motion(self, s1: Any, s2: Any) -> bool:
+        """OMPL's discrete motion check with the installed checker: ``s2``, then interpolated states."""
+        si = self._si
+        if not si.isValid(s2):
+            return False
+        space = si.getStateSpace()
+        n = int(space.validSegmentCount(s1, s2))
+        if n < 2:
+            return True
+        if self._scratch is None:
+            self._scratch = si.allocState()
+        scratch = self._scratch
+        for k in range(1, n):
+            space.interpolate(s1, s2, k / n, scratch)
+            if not si.isValid(scratch):
+                return False
+        return True

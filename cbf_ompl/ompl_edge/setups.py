@@ -15,7 +15,9 @@ Both share these pieces:
   point (the paper's path length). ``ob.RealVectorStateSpace`` has no
   subspace weights: for the double integrator the OMPL distance also
   counts the velocity components.
-- **Validity checker** :meth:`~cbf_ompl.geometry.scene.Scene.validity_checker`.
+- **Validity checker** :class:`~cbf_ompl.ompl_edge.validity.SceneValidityChecker`
+  (:meth:`~cbf_ompl.geometry.scene.Scene.validity_checker` as an OMPL object
+  that names its scene).
 - **Motion validator** :class:`ExactMotionValidator`: the straight segment
   between the reference points of two states is tested in closed form
   against every inflated ellipse (no sampling, no tolerance) and the robot's
@@ -39,7 +41,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,7 @@ from ..robots import Robot
 from ..geometry.scene import Scene
 from .goal import PositionDiscGoal
 from .motion_validator import ExactMotionValidator
+from .validity import SceneValidityChecker
 
 __all__ = [
     "ExactMotionValidator",
@@ -94,7 +96,7 @@ class SetupParts:
     state_space, control_space
         OMPL spaces (``control_space`` is None for a geometric setup).
     validity_checker
-        The state validity function.
+        The :class:`~cbf_ompl.ompl_edge.validity.SceneValidityChecker` (``isValid(state)``).
     motion_validator
         The :class:`ExactMotionValidator`.
     goal
@@ -112,7 +114,7 @@ class SetupParts:
     robot: Robot
     state_space: Any
     control_space: Any
-    validity_checker: Callable[[Any], bool]
+    validity_checker: SceneValidityChecker
     motion_validator: ExactMotionValidator
     goal: Any
     start: Any
@@ -215,7 +217,9 @@ def make_goal(si: Any, scene: Scene, robot: Robot, space: Any) -> Any:
 
 def _configure(setup: Any, si: Any, scene: Scene, robot: Robot, space: Any) -> dict[str, Any]:
     """Checker, motion validator, start, goal and objective shared by both setups."""
-    checker = scene.validity_checker(robot)
+    # An OMPL object that names its scene, so that the motion validator and
+    # our planners can tell whether a later checker is still this one.
+    checker = SceneValidityChecker(si, scene, robot)
     setup.setStateValidityChecker(checker)
     motion_validator = ExactMotionValidator(si, scene, robot)
     si.setMotionValidator(motion_validator)
