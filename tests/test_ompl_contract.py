@@ -99,3 +99,236 @@ def test_the_motion_validator_rejects_a_motion_through_the_users_box_only_with_t
     # A checker of the same scene installed again is the fast path once more.
     ss.setStateValidityChecker(SceneValidityChecker(si, scene, robot))
     assert si.checkMotion(a, b)
+
+
+def hand_built(scene: Any, robot: Any, checker: Any, goal_xy: tuple[float, float] | None = None) -> Any:
+    """A user's own og.SimpleSetup: the robot's space (yaw weight 0), the given checker, start and goal state."""
+    space = robot.make_state_space(np.asarray(scene.bounds, dtype=float))
+    if isinstance(space, ob.SE2StateSpace):
+        space.setSubspaceWeight(1, 0.0)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(checker)
+    si = ss.getSpaceInformation()
+    start, goal = si.allocState(), si.allocState()
+    robot.state_to_ompl(scene.start_state(robot.state_dim), start)
+    q = np.zeros(robot.state_dim)
+    q[:2] = scene.goal if goal_xy is None else goal_xy
+    robot.state_to_ompl(q, goal)
+    ss.setStartAndGoalStates(start, goal, scene.goal_radius)
+    ss._keep = (space, checker)  # keep the Python objects alive with the setup
+    return ss
+
+
+@pytest.mark.parametrize("robot_name", ["single-integrator", "unicycle"])
+def test_a_hand_built_setup_with_more_obstacles_never_gets_an_invalid_state(robot_name: str) -> None:
+    """Issue 21 item 2: 135 of 683 states invalid by the setup's checker, status Exact."""
+    scene, robot = load_scene("empty"), make_robot(robot_name)
+    ss = hand_built(scene, robot, box_checker(scene, robot))
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=400)
+    ss.setPlanner(planner)
+    seed_ompl(5)
+    status = ss.solve(60.0)
+    assert status in (ob.PlannerStatus.EXACT_SOLUTION, ob.PlannerStatus.APPROXIMATE_SOLUTION)
+    si, path = ss.getSpaceInformation(), ss.getSolutionPath()
+    assert all(path_states_valid(si, path))
+    if status == ob.PlannerStatus.EXACT_SOLUTION:
+        assert ss.getGoal().isSatisfied(path.getState(path.getStateCount() - 1))
+
+
+def test_a_checker_installed_after_make_geometric_setup_is_honoured_by_cbf_rrtstar() -> None:
+    """Issue 21 item 2: 454 of 970 states invalid by si.isValid, path.check() True."""
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    ss = make_geometric_setup(scene, robot)
+    ss.setStateValidityChecker(box_checker(scene, robot))
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=400)
+    ss.setPlanner(planner)
+    seed_ompl(2)
+    status = ss.solve(60.0)
+    assert status in (ob.PlannerStatus.EXACT_SOLUTION, ob.PlannerStatus.APPROXIMATE_SOLUTION)
+    assert all(path_states_valid(ss.getSpaceInformation(), ss.getSolutionPath()))
+
+
+def test_a_planner_on_another_scene_than_its_setup_is_a_typed_error() -> None:
+    """Issue 22 bad #1: CBFRRTstar(ss_paper si, bugtrap, robot) returned an Exact path with 50 unsafe states."""
+    robot = make_robot("unicycle")
+    ss = make_geometric_setup(load_scene("paper"), robot)
+    with pytest.raises(ParameterError) as e:
+        CBFRRTstar(ss.getSpaceInformation(), load_scene("bugtrap"), robot)
+    assert e.value.field == "scene" and "bugtrap" in str(e.value) and "setup_parts" in str(e.value)
+    # The same scene loaded again (another object, the same free space) is fine.
+    CBFRRTstar(ss.getSpaceInformation(), load_scene("paper"), robot)
+
+
+def test_a_checker_of_another_scene_installed_after_construction_aborts_the_solve() -> None:
+    robot = make_robot("single-integrator")
+    paper, bugtrap = load_scene("paper"), load_scene("bugtrap")
+    ss = make_geometric_setup(paper, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), paper, robot, max_iterations=20)
+    ss.setPlanner(planner)
+    other = SceneValidityChecker(ss.getSpaceInformation(), bugtrap, robot)
+    ss.setStateValidityChecker(other)
+    assert ss.solve(5.0) == ob.PlannerStatus.ABORT
+    assert isinstance(planner.last_error, ParameterError) and planner.last_error.field == "scene"
+    assert not ss.getProblemDefinition().hasSolution()
+
+
+# ---------------------------------------------------------------- item 1: the goal
+
+
+def set_goal_state(ss: Any, robot: Any, xy: tuple[float, float], radius: float) -> None:
+    g = ss.getSpaceInformation().allocState()
+    q = np.zeros(robot.state_dim)
+    q[:2] = xy
+    robot.state_to_ompl(q, g)
+    ss.setGoalState(g, radius)
+
+
+def last_state(path: Any) -> Any:
+    return path.getState(path.getStateCount() - 1)
+
+
+@pytest.mark.parametrize("native", [True, False])
+@pytest.mark.parametrize("robot_name", ["single-integrator", "unicycle"])
+def test_plans_to_the_problem_definitions_goal_state(robot_name: str, native: bool) -> None:
+    """Issue 21 item 1: setGoalState away from the scene's goal gave Exact with isSatisfied(last) False."""
+    scene, robot = load_scene("empty"), make_robot(robot_name)
+    ss = make_geometric_setup(scene, robot)
+    set_goal_state(ss, robot, (8.0, 2.0), 0.5)  # the scene's goal is (9, 9)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=300 if native else 80)
+    planner.use_native_loop = native
+    ss.setPlanner(planner)
+    seed_ompl(4)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    assert planner.native_loop is native
+    end = last_state(ss.getSolutionPath())
+    assert ss.getGoal().isSatisfied(end)
+    assert math.dist(robot.xy_from_ompl(end), (8.0, 2.0)) < 0.5
+    assert planner.goal is not None and planner.goal.center == (8.0, 2.0) and planner.goal.source == "GoalState"
+
+
+def test_plans_to_the_goal_of_a_control_setup() -> None:
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    ss = make_control_setup(scene, robot)
+    set_goal_state(ss, robot, (2.0, 8.0), 0.6)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=400)
+    ss.setPlanner(planner)
+    seed_ompl(4)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    assert ss.getGoal().isSatisfied(last_state(ss.getSolutionPath()))
+
+
+def test_a_position_disc_goal_of_another_centre_is_planned_to() -> None:
+    scene, robot = load_scene("empty"), make_robot("double-integrator")
+    ss = make_geometric_setup(scene, robot)
+    si = ss.getSpaceInformation()
+    import dataclasses
+
+    goal = PositionDiscGoal(si, dataclasses.replace(scene, goal=(2.0, 8.0), goal_radius=0.7), robot)
+    ss.setGoal(goal)
+    planner = CBFRRTstar(si, scene, robot, max_iterations=400)
+    ss.setPlanner(planner)
+    seed_ompl(6)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    assert planner.goal.center == (2.0, 8.0) and planner.goal.radius == 0.7
+    assert goal.isSatisfied(last_state(ss.getSolutionPath()))
+
+
+class UserDisc(ob.GoalRegion):
+    """A user's goal region that declares itself a position disc."""
+
+    def __init__(self, si: Any, robot: Any, center: tuple[float, float], radius: float) -> None:
+        super().__init__(si)
+        self.robot, self.center = robot, center
+        self.setThreshold(radius)
+
+    def distanceGoal(self, state: Any) -> float:  # noqa: N802
+        return math.dist(self.robot.xy_from_ompl(state), self.center)
+
+    def position_disc(self) -> tuple[tuple[float, float], float]:
+        return self.center, self.getThreshold()
+
+
+class OpaqueRegion(ob.GoalRegion):
+    """A goal region with no position_disc: the planner cannot know its shape."""
+
+    def distanceGoal(self, state: Any) -> float:  # noqa: N802
+        return abs(state[0] - 5.0)
+
+
+def test_a_user_goal_region_with_position_disc_is_read() -> None:
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    goal = UserDisc(ss.getSpaceInformation(), robot, (8.0, 8.0), 0.5)
+    ss.setGoal(goal)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=300)
+    ss.setPlanner(planner)
+    seed_ompl(1)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    assert goal.isSatisfied(last_state(ss.getSolutionPath()))
+
+
+def test_a_goal_it_cannot_read_is_a_typed_error_without_an_exception() -> None:
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    goal = OpaqueRegion(ss.getSpaceInformation())
+    goal.setThreshold(0.5)
+    ss.setGoal(goal)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=20)
+    ss.setPlanner(planner)
+    assert ss.solve(5.0) == ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
+    err = planner.last_error
+    assert isinstance(err, ParameterError) and err.field == "goal" and err.value == "OpaqueRegion"
+    assert "position_disc" in err.reason and not ss.getProblemDefinition().hasSolution()
+
+
+def test_a_goal_state_whose_threshold_counts_the_velocity_is_refused() -> None:
+    # The double integrator's RealVectorStateSpace(4): a GoalState thresholds position *and* velocity.
+    scene, robot = load_scene("empty"), make_robot("double-integrator")
+    ss = make_geometric_setup(scene, robot)
+    from cbf_ompl.ompl_edge.setups import has_position_metric
+
+    if has_position_metric(ss.getSpaceInformation().getStateSpace()):
+        pytest.skip("the double integrator's space has a position metric here")
+    set_goal_state(ss, robot, (8.0, 8.0), 0.5)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=20)
+    ss.setPlanner(planner)
+    assert ss.solve(5.0) == ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
+    assert planner.last_error.field == "goal" and "position distance" in planner.last_error.reason
+
+
+class LyingDisc(UserDisc):
+    """Claims a disc but satisfies nothing: no exact solution may be reported."""
+
+    def isSatisfied(self, state: Any, *rest: Any) -> bool:  # noqa: N802
+        return False
+
+
+def test_exact_only_when_the_goal_is_satisfied(caplog: pytest.LogCaptureFixture) -> None:
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    goal = LyingDisc(ss.getSpaceInformation(), robot, (8.0, 8.0), 0.5)
+    ss.setGoal(goal)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=200)
+    ss.setPlanner(planner)
+    seed_ompl(1)
+    with caplog.at_level("WARNING", logger="cbf_ompl.planning.tree_planner"):
+        status = ss.solve(30.0)
+    assert len(planner.tree_goal_mask().nonzero()[0]) > 0  # the tree did reach the disc
+    assert status == ob.PlannerStatus.APPROXIMATE_SOLUTION
+    assert not ss.getProblemDefinition().hasExactSolution()
+    assert caplog.text.count("does not satisfy the problem definition's goal") == 1  # logged once
+    assert planner.statistics()["best_cost"] == math.inf
+
+
+def test_a_changed_goal_restarts_the_tree_from_its_root() -> None:
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=300)
+    ss.setPlanner(planner)
+    seed_ompl(1)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    set_goal_state(ss, robot, (8.0, 2.0), 0.5)
+    planner.set_param("max_iterations", 0)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    assert ss.getGoal().isSatisfied(last_state(ss.getSolutionPath()))
+    np.testing.assert_array_equal(planner.tree_states()[0], scene.start_state(2))

@@ -375,10 +375,13 @@ def test_invalid_start() -> None:
 
 
 def test_invalid_goal() -> None:
-    base = load_scene("paper")
-    scene = dataclasses.replace(base, goal=(5.2, 5.0))
+    # The problem definition's goal decides (issue 21), not the scene's: its centre is in a circle.
+    scene = load_scene("paper")
     robot = make_robot("single-integrator")
-    ss = make_geometric_setup(base, robot)  # the setup only provides the start
+    ss = make_geometric_setup(scene, robot)
+    goal = ss.getSpaceInformation().allocState()
+    robot.state_to_ompl(np.array([5.2, 5.0]), goal)
+    ss.setGoalState(goal, scene.goal_radius)
     planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot)
     ss.setPlanner(planner)
     ss.setup()

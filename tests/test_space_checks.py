@@ -36,6 +36,8 @@ def _se2(lo: float = -1.0, hi: float = 16.0) -> Any:
     b.setLow(lo)
     b.setHigh(hi)
     space.setBounds(b)
+    # OMPL's distance = the reference point's, which the planner requires (issue 21).
+    space.setSubspaceWeight(1, 0.0)
     return space
 
 
@@ -112,6 +114,8 @@ def test_the_library_setups_pass_and_a_matching_own_space_works(robot: str) -> N
         check_space_information(setup.getSpaceInformation(), PAPER, r)
     # A user's own space built the same way is accepted, also with bounds off by rounding.
     space = r.make_state_space([[-1.0, 16.0 + 1e-12], [-1.0, 16.0]])
+    if isinstance(space, ob.SE2StateSpace):
+        space.setSubspaceWeight(1, 0.0)  # as make_geometric_setup does (the planner refuses the yaw weight)
     CBFRRTstar(ob.SpaceInformation(space), PAPER, r)
 
 

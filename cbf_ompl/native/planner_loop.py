@@ -64,8 +64,9 @@ def _config(
     cfg.exact_track_plan = exact.tracks_plan
     low, high = sample_box(robot, scene)
     cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
-    cfg.goal = [float(g) for g in scene.goal]
-    cfg.goal_radius = float(scene.goal_radius)
+    # The problem definition's goal (GrowthConfig.goal), not the scene's.
+    cfg.goal = [float(g) for g in growth.goal.center]
+    cfg.goal_radius = float(growth.goal.inner_radius)
     return cfg
 
 

@@ -51,7 +51,8 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
 
     ``distanceGoal`` is the reference point's distance to the disc centre
     and the threshold is the radius, so ``isSatisfied`` holds exactly on
-    the disc whatever the yaw or velocity. ``sampleGoal`` draws the other
+    the disc whatever the yaw or velocity (OMPL's test is strict: a point
+    at exactly the radius is not in the goal). ``sampleGoal`` draws the other
     state components uniformly within the space's bounds (OMPL's uniform
     state sampler) and the position uniformly in the disc, rejecting
     positions that are not free.
@@ -88,6 +89,15 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
         self._sampler = si.allocStateSampler()
         self._rng = ou.RNG()
         self._log = OnceLogger()
+
+    def position_disc(self) -> tuple[tuple[float, float], float]:
+        """``((x, y), radius)``: how planners that aim at a position disc read this goal.
+
+        :func:`cbf_ompl.ompl_edge.problem_goal.goal_disc` reads any goal with
+        this method; a user's own ``ob.GoalRegion`` whose ``distanceGoal`` is
+        the reference point's distance to a centre can declare it the same way.
+        """
+        return (self._cx, self._cy), self._radius
 
     def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
         """Distance of the state's reference point to the goal centre [m]."""

@@ -13,7 +13,7 @@ from ..geometry.scene import Scene
 from ..robots import Robot
 
 from .goal import OnceLogger
-from .validity import SceneValidityChecker, same_free_space
+from .validity import SceneValidityChecker, same_free_space, same_robot
 
 __all__ = [
     "ExactMotionValidator",
@@ -148,7 +148,7 @@ class ExactMotionValidator(ob.MotionValidator):
         """Whether ``checker`` is a scene checker of this validator's free space and robot (remembered)."""
         own = (
             isinstance(checker, SceneValidityChecker)
-            and checker.robot is self.robot
+            and same_robot(checker.robot, self.robot)
             and same_free_space(checker.scene, self.scene)
         )
         if own:

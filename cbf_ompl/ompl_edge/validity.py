@@ -29,6 +29,7 @@ from ..robots import Robot
 __all__ = [
     "SceneValidityChecker",
     "same_free_space",
+    "same_robot",
     "scene_checker_of",
 ]
 
@@ -87,3 +88,8 @@ def same_free_space(a: Scene, b: Scene) -> bool:
         and a.obstacles == b.obstacles
         and (a.map is b.map or (a.map is not None and b.map is not None and a.map == b.map))
     )
+
+
+def same_robot(a: Robot, b: Robot) -> bool:
+    """Whether two robot models are the same model with the same parameters (their limits decide validity)."""
+    return a is b or (type(a) is type(b) and a.params() == b.params())

@@ -6,7 +6,8 @@ the steering objects and plain numbers (no OMPL objects), so that
 planner loop can replace them one by one:
 
 1. **Sample** (:func:`sample_state`): with probability ``goal_bias`` a point
-   of the goal disc, otherwise the adaptive sampler's draw when it has one,
+   of the goal disc (the problem definition's goal as a
+   :class:`~cbf_ompl.planning.goal_disc.GoalDisc`), otherwise the adaptive sampler's draw when it has one,
    otherwise uniform in the bounds (yaw in :math:`[-\pi, \pi)`, velocity in
    the speed box).
 2. **Nearest** vertex by the reference point's Euclidean distance, and
@@ -54,6 +55,7 @@ from numpy.typing import NDArray
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering, SteeringResult
+from .goal_disc import GoalDisc
 from .tree import Edge, SearchTree, near_radius
 
 __all__ = [
@@ -138,9 +140,15 @@ def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene) -> Float
 
 
 def sample_state(
-    rng: np.random.Generator, robot: Robot, scene: Scene, goal_bias: float, adaptive_sampler: Any, si: Any
+    rng: np.random.Generator,
+    robot: Robot,
+    scene: Scene,
+    goal: GoalDisc,
+    goal_bias: float,
+    adaptive_sampler: Any,
+    si: Any,
 ) -> FloatArray:
-    """Step 1: goal disc with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
+    """Step 1: the goal disc with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
 
     ``adaptive_sampler`` is an ``ob.ValidStateSampler`` with
     ``add_goal_trajectory`` (drawn through its numpy ``sample_array`` when it
@@ -148,10 +156,10 @@ def sample_state(
     """
     if rng.random() < goal_bias:
         q = uniform_state(rng, robot, scene)
-        rad = scene.goal_radius * math.sqrt(rng.random())
+        rad = goal.inner_radius * math.sqrt(rng.random())
         ang = rng.uniform(-math.pi, math.pi)
-        q[0] = scene.goal[0] + rad * math.cos(ang)
-        q[1] = scene.goal[1] + rad * math.sin(ang)
+        q[0] = goal.center[0] + rad * math.cos(ang)
+        q[1] = goal.center[1] + rad * math.sin(ang)
         return q
     vss = adaptive_sampler
     if vss is not None:
@@ -265,7 +273,7 @@ def rewire(tree: SearchTree, exact: ExactSteering, i_new: int, ext: Extension, s
 
 
 def extend_to_goal(
-    tree: SearchTree, explore: ExploratorySteering, robot: Robot, scene: Scene, i_new: int, reach: float, stop: Stop
+    tree: SearchTree, explore: ExploratorySteering, robot: Robot, goal: GoalDisc, i_new: int, reach: float, stop: Stop
 ) -> tuple[int, int]:
     """Step 8: exploratory steering from ``i_new`` to the goal centre; returns (goal leaf or -1, QP solves).
 
@@ -273,12 +281,12 @@ def extend_to_goal(
     centre try; the target heading is along the straight line to the goal.
     """
     q = tree.state(i_new)
-    goal = np.asarray(scene.goal, dtype=float)
-    delta = goal - q[:2]
+    centre = np.asarray(goal.center, dtype=float)
+    delta = centre - q[:2]
     if float(np.hypot(*delta)) > reach:
         return -1, 0
     target = np.zeros(robot.state_dim)
-    target[:2] = goal
+    target[:2] = centre
     for a in robot.angle_indices:
         target[a] = math.atan2(delta[1], delta[0])
     res = explore.steer(q[None, :], target[None, :], stop)
@@ -286,21 +294,21 @@ def extend_to_goal(
     if res.num_states[0] <= 1:
         return -1, qp
     end = res.end_states[0]
-    if not bool(scene.goal_contains(robot.position(end[None, :]))[0]):
+    if not bool(goal.contains(robot.position(end[None, :]))[0]):
         return -1, qp
     arc = float(res.arc_length[0])
     g = tree.add_vertex(end.copy(), i_new, tree.cost(i_new) + arc, result_edge(res, 0), True, arc)
     return g, qp
 
 
-def mark_if_in_goal(tree: SearchTree, robot: Robot, scene: Scene, i: int) -> bool:
+def mark_if_in_goal(tree: SearchTree, robot: Robot, goal: GoalDisc, i: int) -> bool:
     """``goal_any_vertex``: mark vertex ``i`` a solution when its position is in the goal disc.
 
     Returns whether it was marked; a marked vertex counts in
     :meth:`SearchTree.best_goal` and :meth:`SearchTree.goal_indices` and
     stays in the neighbour index (it is still extended).
     """
-    if not bool(scene.goal_contains(robot.position(tree.state(i)[None, :]))[0]):
+    if not bool(goal.contains(robot.position(tree.state(i)[None, :]))[0]):
         return False
     tree.mark_solution(i)
     return True
@@ -318,6 +326,8 @@ class GrowthConfig:
         False gives CBF-RRT (no near set, no choose-parent, no rewiring).
     ext_to_goal
         Whether step 8 runs (every variant with ``ext_to_goal="all"``, else only the adaptive one).
+    goal
+        The goal disc (the problem definition's goal, not the scene's).
     """
 
     range: float
@@ -327,6 +337,7 @@ class GrowthConfig:
     goal_any_vertex: bool
     rewire: bool
     ext_to_goal: bool
+    goal: GoalDisc
 
 
 @dataclass
@@ -384,7 +395,7 @@ class ReferenceLoop:
         """One iteration of Algorithm 1 (``max_iterations`` and ``seconds`` only bound it)."""
         c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
         out = Slice(1, [], 0, 0)
-        q_s = sample_state(self.rng, robot, scene, c.goal_bias, self.sampler, self.si)
+        q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si)
         ext, out.qp_solves = extend(tree, self.explore, q_s, c.range, stop)
         if ext is None:
             return out
@@ -396,10 +407,10 @@ class ReferenceLoop:
         if c.rewire and len(ext.near) and not (stop is not None and stop()):
             out.rewires, qp = rewire(tree, self.exact, i_new, ext, stop)
             out.qp_solves += qp
-        if c.goal_any_vertex and mark_if_in_goal(tree, robot, scene, i_new):
+        if c.goal_any_vertex and mark_if_in_goal(tree, robot, c.goal, i_new):
             out.solutions.append((i_new, 0, len(tree)))
         if c.ext_to_goal and not (stop is not None and stop()):
-            g, qp = extend_to_goal(tree, self.explore, robot, scene, i_new, c.goal_extension_range, stop)
+            g, qp = extend_to_goal(tree, self.explore, robot, c.goal, i_new, c.goal_extension_range, stop)
             out.qp_solves += qp
             if g >= 0:
                 out.solutions.append((g, 0, len(tree)))

@@ -38,6 +38,7 @@ step and would dominate every iteration.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -54,10 +55,14 @@ __all__ = [
     "PARAMS",
     "STEERING_PARAMS",
     "ParamSpec",
+    "PlannerParams",
     "checked_value",
     "install_accessors",
+    "parse_string",
     "steering_settings",
 ]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -194,8 +199,59 @@ PARAMS: dict[str, ParamSpec] = {
 }
 
 
-def checked_value(params: Mapping[str, ParamSpec], key: str, value: Any) -> Any:
+# OMPL's string forms of a boolean (its ParamSet takes "0"/"1"; "true"/"false" are common too).
+_TRUE, _FALSE = ("1", "true"), ("0", "false")
+
+
+def parse_string(spec: ParamSpec, key: str, text: str) -> Any:
+    """OMPL's string form of a value (``"0.8"``, ``"100"``, ``"1"``/``"true"``) parsed by ``spec``'s kind.
+
+    A ``"str"`` parameter's text is returned as it is (checked against its
+    choices afterwards); numbers go through ``float``/``int``, so ``"inf"``
+    parses and is then range-checked like ``math.inf``.
+
+    Raises
+    ------
+    ParameterError
+        On ``key`` for text that does not parse as the parameter's kind.
+    """
+    t = text.strip()
+    if spec.kind == "str":
+        return t
+    if spec.kind == "bool":
+        low = t.lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+        raise ParameterError(key, text, "must be 0, 1, true or false")
+    try:
+        if spec.kind == "int":
+            try:
+                return int(t)
+            except ValueError:
+                f = float(t)  # "1e3"
+                if not f.is_integer():
+                    raise ValueError(t) from None
+                return int(f)
+        return float(t)
+    except (ValueError, OverflowError):
+        raise ParameterError(key, text, f"does not parse as {'an integer' if spec.kind == 'int' else 'a number'}") from None
+
+
+def checked_value(params: Mapping[str, ParamSpec], key: str, value: Any, *, strings: bool = False) -> Any:
     """``value`` converted to parameter ``key``'s kind, after checking it against its spec.
+
+    Parameters
+    ----------
+    params, key, value
+        The table, the parameter and its value.
+    strings
+        Whether a string is OMPL's string form of the value
+        (:func:`parse_string`; ``set_param`` and ``params().setParam``), or
+        is refused for a number or boolean (keyword arguments, properties
+        and ``setX``: typed values only, so ``adaptive="false"`` cannot pass
+        as True).
 
     Raises
     ------
@@ -205,6 +261,12 @@ def checked_value(params: Mapping[str, ParamSpec], key: str, value: Any) -> Any:
     spec = params.get(key)
     if spec is None:
         raise ParameterError(key, value, f"unknown parameter; known: {', '.join(sorted(params))}")
+    if strings and isinstance(value, str):
+        parsed = parse_string(spec, key, value)
+        try:
+            return checked_value(params, key, parsed)
+        except ParameterError as e:
+            raise ParameterError(key, value, e.reason) from None
     if spec.kind == "str":
         if value not in spec.choices:
             raise ParameterError(key, value, f"must be one of {list(spec.choices)}")
@@ -245,9 +307,64 @@ def install_accessors(cls: type) -> None:
             return self.get_param(_k)
 
         def setter(self: Any, value: Any, _k: str = key) -> None:
-            self.set_param(_k, value)
+            self._set(_k, value, strings=False)  # typed values, as the keyword arguments
 
         getter.__doc__ = f"Parameter ``{key}`` (see :attr:`CBFRRTstar.PARAMS`)."
         setattr(cls, key, property(getter, setter, doc=getter.__doc__))
         setattr(cls, "get" + _camel(key), getter)
         setattr(cls, "set" + _camel(key), setter)
+
+
+class PlannerParams:
+    """OMPL's ``ParamSet`` interface over a planner's parameter table (``planner.params()``).
+
+    The wheel binds no ``ParamSet``, so ``ob.Planner.params()`` raises
+    ``TypeError``; this object gives Python the same calls. Values are
+    strings, as in OMPL, parsed by each parameter's type.
+
+    Parameters
+    ----------
+    planner
+        An object with ``PARAMS``, ``set_param`` and ``get_param``.
+    """
+
+    def __init__(self, planner: Any) -> None:
+        self._planner = planner
+
+    def setParam(self, key: str, value: Any) -> bool:  # noqa: N802 - OMPL's name
+        """Set ``key`` from its string form; False (and an error logged) when refused, as OMPL's ``ParamSet``."""
+        try:
+            self._planner.set_param(key, value if isinstance(value, str) else str(value))
+        except ParameterError as e:
+            log.error("%s", e)
+            return False
+        return True
+
+    def getParam(self, key: str) -> str:  # noqa: N802 - OMPL's name
+        """The value of ``key`` in OMPL's string form (``"1"``/``"0"`` for booleans).
+
+        Raises
+        ------
+        ParameterError
+            For an unknown parameter (OMPL's out-parameter form has no Python equivalent).
+        """
+        value = self._planner.get_param(key)
+        if isinstance(value, bool):
+            return "1" if value else "0"
+        return value if isinstance(value, str) else repr(value)
+
+    def hasParam(self, key: str) -> bool:  # noqa: N802 - OMPL's name
+        """Whether ``key`` is a parameter."""
+        return key in self._planner.PARAMS
+
+    def getParamNames(self) -> list[str]:  # noqa: N802 - OMPL's name
+        """Parameter names, sorted."""
+        return sorted(self._planner.PARAMS)
+
+    def getParams(self) -> dict[str, str]:  # noqa: N802 - OMPL's name
+        """Every parameter in its string form."""
+        return {k: self.getParam(k) for k in self.getParamNames()}
+
+    def size(self) -> int:
+        """Number of parameters."""
+        return len(self._planner.PARAMS)

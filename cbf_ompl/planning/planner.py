@@ -22,6 +22,14 @@ OMPL wheel constraints (see the project's OMPL notes): only ``solve``,
 ``setup`` and ``clear`` are overridden, states come from ``si.allocState()``,
 the start from ``getPlannerInputStates().nextStart()``, and every exception
 inside ``solve`` is caught and reported as ``CRASH``.
+
+OMPL's contract (issue 21; ``docs/ompl-contract.md``): the planner plans to
+the problem definition's goal (:func:`~cbf_ompl.ompl_edge.problem_goal.goal_disc`),
+reports a path as exact only when the goal's own ``isSatisfied`` holds at its
+last state and every state passes the setup's ``si.isValid``
+(:mod:`cbf_ompl.planning.tree_planner`), installs path length when the
+problem has no objective, and accepts ``solve(seconds)``
+(:mod:`cbf_ompl.planning.contract`).
 """
 
 from __future__ import annotations
@@ -42,8 +50,19 @@ from ompl import util as ou
 from . import growth
 
 from .adaptive_sampling import make_adaptive_sampler, sampler_attr
-from ..exceptions import ParameterError
-from .parameters import PARAMS, STEERING_PARAMS, ParamSpec, checked_value, install_accessors, steering_settings
+from . import contract
+from ..exceptions import CbfOmplError, ParameterError
+from .goal_disc import GoalDisc
+from ..ompl_edge.problem_goal import goal_disc
+from .parameters import (
+    PARAMS,
+    STEERING_PARAMS,
+    ParamSpec,
+    PlannerParams,
+    checked_value,
+    install_accessors,
+    steering_settings,
+)
 from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
 from ..geometry.scene import Scene
@@ -121,12 +140,15 @@ class CBFRRTstar(RunStatisticsBase):
         The setup's space information (``ob.SpaceInformation`` or
         ``oc.SpaceInformation``), whose state space is the robot's.
     scene
-        The scene; its barriers drive the steering and its goal disc is the
-        goal (the problem definition's goal is not consulted).
+        The scene; its barriers drive the steering. It must be the scene of
+        the setup's validity checker where that is a
+        :class:`~cbf_ompl.ompl_edge.validity.SceneValidityChecker`. Start and
+        goal come from the problem definition, not from the scene.
     robot
         The robot model.
     adaptive
-        Use the adaptive sampler if the space information provides one.
+        Use the adaptive sampler if the space information provides one
+        (a bool, or 0/1; strings are refused).
     rewire
         False gives CBF-RRT (no near set, no choose-parent, no rewiring).
     name
@@ -137,14 +159,21 @@ class CBFRRTstar(RunStatisticsBase):
         (:data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS` lists every difference);
         None (default): the defaults.
     **params
-        Initial parameter values, see :attr:`PARAMS` and :meth:`settings`.
+        Initial parameter values of their own types (no strings for numbers
+        and booleans: the string form is :meth:`set_param`'s and
+        :meth:`params`'s, as in OMPL), see :attr:`PARAMS` and :meth:`settings`.
 
     Raises
     ------
     ParameterError
-        For an unknown parameter or an invalid value, or a space information
-        whose state or control space does not fit the robot and the scene
-        (:func:`cbf_ompl.ompl_edge.space_checks.check_space_information`).
+        For an argument of the wrong type (field ``si``, ``scene``,
+        ``robot``, ``adaptive``, ``rewire``, ``name``), an unknown parameter
+        or an invalid value, a space information whose state or control
+        space does not fit the robot and the scene
+        (:func:`cbf_ompl.ompl_edge.space_checks.check_space_information`), a
+        space whose distance is not the reference point's
+        (:func:`cbf_ompl.planning.contract.check_metric`), or a scene that is
+        not the setup's (:func:`cbf_ompl.planning.contract.check_setup_scene`).
 
     Notes
     -----
@@ -167,24 +196,30 @@ class CBFRRTstar(RunStatisticsBase):
         preset: str | None = None,
         **params: Any,
     ) -> None:
+        # Before OMPL's binding sees them: its TypeError would name no argument.
+        contract.check_planner_arguments(si, scene, robot, name)
+        adaptive = contract.check_bool("adaptive", adaptive)
+        rewire = contract.check_bool("rewire", rewire)
         if name is None:
             name = "CBFRRT" if not rewire else ("AdaptiveCBFRRTstar" if adaptive else "CBFRRTstar")
-        super().__init__(si, name)
+        contract.check_setup_scene(si, scene)
         # A space that does not fit the robot would fail deep inside solve.
         check_space_information(si, scene, robot)
+        contract.check_metric(si)
+        super().__init__(si, name)
         # The protected si_ of ob.Planner is not reachable from Python.
         self.si_ = si
         self.scene = scene
         self.robot = robot
-        self.adaptive = bool(adaptive)
-        self.rewire = bool(rewire)
+        self.adaptive = adaptive
+        self.rewire = rewire
         self._is_control = isinstance(si, oc.SpaceInformation)
         self._values: dict[str, Any] = {k: spec.default for k, spec in self.PARAMS.items()}
         #: The preset the parameters started from (None: the defaults).
         self.preset = preset
         # A preset first (cbf_ompl.planning.presets), so explicit parameters override it.
         for key, value in {**preset_values(preset), **params}.items():
-            self.set_param(key, value)
+            self._set(key, value, strings=False)
         #: False runs the Python reference loop even where the core could (tests, profiles).
         self.use_native_loop = True
         #: Optional ``hook(planner)`` called after every iteration (tests, plots).
@@ -194,6 +229,12 @@ class CBFRRTstar(RunStatisticsBase):
         self._shortcutter: PathShortcutter | None = None
         self._vss: Any = None
         self._rng: np.random.Generator | None = None
+        #: The goal the iterations aim at (the problem definition's, read at solve); None before.
+        self.goal: GoalDisc | None = None
+        #: Why the last solve refused the problem (a typed error), or None.
+        self.last_error: CbfOmplError | None = None
+        # Keeps the default objective alive (the problem definition holds it from C++).
+        self._default_objective: Any = None
         self._reset_tree()
 
     # ------------------------------------------------------------ parameters
@@ -201,12 +242,30 @@ class CBFRRTstar(RunStatisticsBase):
     def set_param(self, key: str, value: Any) -> None:
         """Set parameter ``key`` after validating it.
 
+        ``value`` may also be OMPL's string form (``set_param("range",
+        "0.8")``, ``"1"``/``"true"`` for a boolean): it is parsed by the
+        parameter's type. The keyword arguments of the constructor, the
+        properties and the ``setX`` accessors take typed values only.
+
         Raises
         ------
         ParameterError
-            For an unknown parameter or a value outside its range.
+            For an unknown parameter, a string that does not parse, or a
+            value outside its range.
         """
-        v = checked_value(self.PARAMS, key, value)
+        # Through the class: ExactCLFCBFQP borrows this method for its own table.
+        CBFRRTstar._set(self, key, value, strings=True)
+
+    def params(self) -> PlannerParams:
+        """OMPL's ``params()`` for this planner: ``setParam(name, "value")``, ``getParam(name)``, ...
+
+        The wheel's own ``ob.Planner.params()`` raises ``TypeError`` (no
+        ``ParamSet`` binding); this one works on the planner's table.
+        """
+        return PlannerParams(self)
+
+    def _set(self, key: str, value: Any, *, strings: bool) -> None:
+        v = checked_value(self.PARAMS, key, value, strings=strings)
         if key in STEERING_PARAMS:
             # The settings' own checks, the cross-field alpha1 * dt <= 1 among them.
             try:
@@ -248,10 +307,21 @@ class CBFRRTstar(RunStatisticsBase):
     # ------------------------------------------------------------ lifecycle
 
     def setup(self) -> None:
-        """Prepare steering and the sampler; idempotent."""
+        """Prepare steering and the sampler, install path length if the problem has no objective; idempotent."""
         super().setup()
+        self._ensure_objective()
         self._ensure_steering()
         self._ensure_sampler()
+
+    def _ensure_objective(self) -> Any:
+        pdef = self.getProblemDefinition()
+        if pdef is None:
+            return None
+        had = pdef.hasOptimizationObjective()
+        objective = contract.ensure_objective(pdef, self.si_, self.getName())
+        if not had:
+            self._default_objective = objective
+        return objective
 
     def _ensure_sampler(self) -> None:
         """The adaptive variant's sampler (:func:`~cbf_ompl.planning.adaptive_sampling.make_adaptive_sampler`).
@@ -292,6 +362,10 @@ class CBFRRTstar(RunStatisticsBase):
         self._last_report = -math.inf
         self._reported: tuple[bool, float] | None = None
         self._reported_path: Any = None
+        self._reported_vertex = -1
+        self._reported_cost = math.inf
+        # Goal vertices whose path failed the setup's checks: vertex -> its cost then.
+        self._rejected: dict[int, float] = {}
         #: Shortcuts applied (path_shortcut); counted apart from :attr:`rewires`.
         self.shortcuts = 0
         # Best cost when the last shortcut walk ended; a walk runs again only
@@ -333,7 +407,36 @@ class CBFRRTstar(RunStatisticsBase):
     # ------------------------------------------------------------ solve
 
     def solve(self, ptc: Any) -> ob.PlannerStatus:
-        """Grow the tree until ``ptc`` fires; report the best path to the problem definition."""
+        """Grow the tree until ``ptc`` fires; report the best path to the problem definition.
+
+        Parameters
+        ----------
+        ptc
+            An ``ob.PlannerTerminationCondition``, or a time in seconds, as
+            og.RRTstar's ``solve(double)`` overload takes
+            (:func:`~cbf_ompl.planning.contract.termination_condition`: any
+            time works; ``t <= 0`` and NaN plan nothing).
+
+        Returns
+        -------
+        ob.PlannerStatus
+            ``EXACT_SOLUTION`` only when the reported path's last state
+            satisfies the problem definition's goal and every state passes
+            ``si.isValid``; ``UNRECOGNIZED_GOAL_TYPE`` for a goal that is not
+            a disc in position, ``ABORT`` for a scene or space that does not
+            fit the setup (both with the typed error in :attr:`last_error`
+            and the log); ``TIMEOUT`` when nothing was grown; ``CRASH`` for
+            an unexpected exception (logged; none escapes, as an escaping
+            exception aborts OMPL's Benchmark).
+
+        Raises
+        ------
+        ParameterError
+            Only from the ``double`` overload, which OMPL never calls: for a
+            non-number, or ``inf`` with ``max_iterations`` 0.
+        """
+        if not isinstance(ptc, ob.PlannerTerminationCondition):
+            ptc = contract.termination_condition(ptc, int(self._values["max_iterations"]))
         try:
             return self._solve(ptc)
         except Exception:  # noqa: BLE001 - an escaping exception aborts OMPL's Benchmark
@@ -342,8 +445,18 @@ class CBFRRTstar(RunStatisticsBase):
 
     def _solve(self, ptc: Any) -> ob.PlannerStatus:
         # SimpleSetup calls setup() first; a bare solve() may not have.
+        self._ensure_objective()
         self._ensure_steering()
-        invalid = self._check_problem()
+        self.last_error = None
+        try:
+            invalid = self._check_problem()
+        except CbfOmplError as e:
+            # A problem the planner cannot plan: typed, logged, never raised into OMPL.
+            self.last_error = e
+            field = getattr(e, "field", None)
+            status = ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE if field == "goal" else ob.PlannerStatus.ABORT
+            log.error("%s: %s", self.getName(), e)
+            return ob.PlannerStatus(status)
         if invalid is not None:
             return invalid
         loop = self._ensure_loop()
@@ -383,6 +496,9 @@ class CBFRRTstar(RunStatisticsBase):
                 break
         self._solve_time = base + time.perf_counter() - t0
         self._record_progress(self._solve_time)
+        if len(self._tree) <= 1 and self._reported is None:
+            # Nothing grown (a condition true at once): og.RRTstar reports no path and TIMEOUT.
+            return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
         return self._report()
 
     def _report_if_due(self, improved: bool) -> None:
@@ -410,8 +526,20 @@ class CBFRRTstar(RunStatisticsBase):
         return bool(pdef.hasOptimizationObjective() and pdef.getOptimizationObjective().isSatisfied(ob.Cost(cost)))
 
     def _check_problem(self) -> ob.PlannerStatus | None:
-        """Add the root from the start state; INVALID_START / INVALID_GOAL, or None when both are fine."""
+        """Add the root from the start state; INVALID_START / INVALID_GOAL, or None when both are fine.
+
+        Raises
+        ------
+        ParameterError
+            On ``"goal"`` for a goal that is not a disc in position
+            (:func:`~cbf_ompl.ompl_edge.problem_goal.goal_disc`), on
+            ``"state_space"`` or ``"scene"`` when the space's metric or the
+            setup's checker changed since construction.
+        """
         robot, scene = self.robot, self.scene
+        contract.check_metric(self.si_)
+        contract.check_setup_scene(self.si_, scene)
+        self._use_goal(goal_disc(self.getProblemDefinition().getGoal(), self.si_, robot))
         st = self.getPlannerInputStates().nextStart()
         if st is not None and len(self._tree) == 0:
             q0 = robot.state_from_ompl(st)
@@ -422,10 +550,29 @@ class CBFRRTstar(RunStatisticsBase):
         if len(self._tree) == 0:
             log.error("%s: no start state", self.getName())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
-        if not bool(scene.is_free(np.asarray(scene.goal, dtype=float)[None, :])[0]):
-            log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), list(scene.goal))
+        assert self.goal is not None
+        centre = np.asarray(self.goal.center, dtype=float)
+        if not bool(scene.is_free(centre[None, :])[0]):
+            log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), centre.tolist())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
         return None
+
+    def _use_goal(self, disc: GoalDisc) -> None:
+        """Aim at ``disc``; a goal that changed since the tree was grown restarts it from its root.
+
+        The tree's goal leaves belong to the old goal; og.RRTstar keeps them
+        too, but a solution of the old goal must not be reported for the new.
+        """
+        if disc == self.goal:
+            return
+        if self.goal is not None and len(self._tree):
+            log.info("%s: the problem's goal changed (%s); the tree restarts from its root", self.getName(), disc)
+            root = self._tree.state(0)
+            self._reset_tree()
+            self._tree.add_root(root)
+            self.getProblemDefinition().clearSolutionPaths()
+        self.goal = disc
+        self._loop = None
 
     # ------------------------------------------------------------ iterations
 
@@ -441,6 +588,9 @@ class CBFRRTstar(RunStatisticsBase):
 
     def _growth_config(self) -> growth.GrowthConfig:
         v = self._values
+        if self.goal is None:
+            self._use_goal(goal_disc(self.getProblemDefinition().getGoal(), self.si_, self.robot))
+        assert self.goal is not None
         return growth.GrowthConfig(
             range=v["range"],
             rewire_factor=v["rewire_factor"],
@@ -449,6 +599,7 @@ class CBFRRTstar(RunStatisticsBase):
             goal_any_vertex=bool(v["goal_any_vertex"]),
             rewire=self.rewire,
             ext_to_goal=self.adaptive or v["ext_to_goal"] == "all",
+            goal=self.goal,
         )
 
     def _ensure_loop(self) -> NativeLoop | growth.ReferenceLoop:

@@ -32,8 +32,15 @@ class RunStatisticsBase(TreePlannerBase):
 
     @property
     def best_cost(self) -> float:
-        """Cost of the best goal vertex (``inf`` without one)."""
-        return self._tree.best_cost()
+        """The tree's cost (reference-point arc length) of the best accepted goal vertex (``inf`` without one).
+
+        What the iterations minimise. :meth:`statistics` reports the
+        objective's cost of the returned path instead (:attr:`reported_cost`);
+        the two agree to rounding where OMPL's distance is the position
+        distance and the objective is path length (our setups).
+        """
+        g = self.best_goal_vertex()
+        return self._tree.cost(g) if g >= 0 else math.inf
 
     @property
     def sampler(self) -> Any:
@@ -66,6 +73,11 @@ class RunStatisticsBase(TreePlannerBase):
     def statistics(self) -> dict[str, Any]:
         """Run statistics: iterations, vertices, costs, first-solution data, QP solves, ...
 
+        ``best_cost`` is the problem's objective's cost of the exact path
+        reported to the problem definition (``inf`` without one), the cost
+        OMPL's Benchmark and og.RRTstar report; ``tree_cost`` is the tree's
+        own measure of it (the reference point's arc length).
+
         For the adaptive variant also the CEM record: ``sampler_adaptations``
         (CEM iterations), ``sampler_kl`` (the last divergence),
         ``sampler_kl_history`` (one per iteration), ``sampler_converged``
@@ -75,7 +87,8 @@ class RunStatisticsBase(TreePlannerBase):
         return {
             "iterations": self.iterations,
             "vertices": self.vertices,
-            "best_cost": self.best_cost,
+            "best_cost": self.reported_cost,
+            "tree_cost": self.best_cost,
             "first_solution_time": self.first_solution_time,
             "first_solution_vertices": self.first_solution_vertices,
             "first_solution_iteration": self.first_solution_iteration,

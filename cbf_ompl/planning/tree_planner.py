@@ -8,9 +8,28 @@ solution path reported to the problem definition (``og.PathGeometric`` in a
 geometric setup, ``oc.PathControl`` with the steering's inputs and step
 durations in a control setup).
 
+**What is reported (OMPL's contract, issue 21).** Before a path goes to the
+problem definition it is checked as OMPL would:
+
+* every state passes the setup's ``si.isValid``, unless the installed
+  checker is the planner's own scene's
+  (:func:`~cbf_ompl.planning.contract.own_checker`, by identity: the
+  steering already guarantees it, so the fast path stays fast);
+* an exact path's last state satisfies ``pdef.getGoal().isSatisfied``.
+
+A goal vertex whose path fails either check is never reported: it is
+remembered as rejected at its current cost (a cheaper path to it, after
+rewiring, is checked afresh), logged once per tree as a warning, and the
+next cheapest goal vertex is tried. Without an accepted goal vertex the
+nearest vertex is reported as an approximate solution, cut before its first
+state that ``si.isValid`` rejects. The reported cost is the objective's cost
+of the reported path (``path.cost(objective)``).
+
 It expects the subclass to set ``si_`` (the space information), ``scene``,
-``robot``, ``_is_control``, ``_tree`` (a :class:`~cbf_ompl.planning.tree.SearchTree`),
-``_reported`` and ``_reported_path`` (both None on a fresh tree).
+``robot``, ``goal`` (a :class:`~cbf_ompl.planning.goal_disc.GoalDisc` or None),
+``_is_control``, ``_tree`` (a :class:`~cbf_ompl.planning.tree.SearchTree`),
+``_reported`` and ``_reported_path`` (both None on a fresh tree),
+``_reported_vertex`` (-1), ``_reported_cost`` (inf) and ``_rejected`` (empty).
 """
 
 from __future__ import annotations
@@ -25,6 +44,8 @@ from ompl import base as ob
 from ompl import control as oc
 from ompl import geometric as og
 
+from . import contract
+from .goal_disc import GoalDisc
 from .growth import COST_EPS
 from .tree import Edge, SearchTree
 
@@ -35,6 +56,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+
+# Goal vertices tried in one report when the setup's checks reject the cheapest.
+_MAX_CANDIDATES = 16
 
 
 class TreePlannerBase(ob.Planner):
@@ -111,39 +135,135 @@ class TreePlannerBase(ob.Planner):
 
     # ------------------------------------------------------------ solutions
 
+    def _goal_disc(self) -> GoalDisc:
+        """The goal the tree was grown for (the scene's before the first solve)."""
+        goal = getattr(self, "goal", None)
+        if goal is not None:
+            return goal
+        return GoalDisc(tuple(float(v) for v in self.scene.goal), float(self.scene.goal_radius), "scene")
+
+    def _is_rejected(self, vertex: int) -> bool:
+        cost = self._rejected.get(vertex)
+        return cost is not None and cost == self._tree.cost(vertex)
+
+    def best_goal_vertex(self) -> int:
+        """The cheapest goal vertex (lowest id on ties) whose path was not rejected by the setup's checks; -1 if none."""
+        tree = self._tree
+        best = tree.best_goal()
+        if best < 0 or not self._rejected or not self._is_rejected(best):
+            return best
+        costs = tree.costs
+        keep = [int(i) for i in tree.goal_indices() if not self._is_rejected(int(i))]
+        return min(keep, key=lambda i: (costs[i], i)) if keep else -1
+
     def _solution_end(self) -> tuple[int, bool, float]:
         """``(vertex, approximate, goal distance)`` of the path to report.
 
-        The cheapest goal leaf (lowest id on ties) when there is one;
-        otherwise the vertex nearest to the goal centre (lowest id on ties,
-        from the neighbour index), with its distance to the goal disc.
+        The cheapest accepted goal vertex when there is one; otherwise the
+        non-goal vertex nearest to the goal centre (lowest id on ties, from
+        the neighbour index), with its distance to the goal disc.
         """
-        best = self._tree.best_goal()
+        best = self.best_goal_vertex()
         if best >= 0:
             return best, False, 0.0
-        i, d2 = self._tree.nearest(np.asarray(self.scene.goal, dtype=float))
-        return i, True, math.sqrt(d2) - self.scene.goal_radius
+        goal = self._goal_disc()
+        i, _ = self._tree.nearest(np.asarray(goal.center, dtype=float))
+        return i, True, goal.gap(self._position(self._tree.state(i)))
+
+    def _position(self, q: FloatArray) -> FloatArray:
+        return np.asarray(self.robot.position(np.asarray(q, dtype=float)[None, :])[0], dtype=float)
 
     def _report(self) -> ob.PlannerStatus:
         pdef = self.getProblemDefinition()
-        best, approx, dist = self._solution_end()
-        diff = max(0.0, dist) if approx else 0.0
-        key = diff if approx else self._tree.cost(best)
-        rep = self._reported
-        better = (
-            rep is None
-            or not pdef.hasSolution()
-            or (rep[0] and not approx)
-            or (rep[0] == approx and key < rep[1] - COST_EPS)
-        )
-        if better:
-            path = self._build_path(best)
+        for _ in range(_MAX_CANDIDATES):
+            best, approx, diff = self._solution_end()
+            key = diff if approx else self._tree.cost(best)
+            rep = self._reported
+            better = (
+                rep is None
+                or not pdef.hasSolution()
+                or (rep[0] and not approx)
+                or (rep[0] == approx and key < rep[1] - COST_EPS)
+            )
+            if not better:
+                break
+            checked = self._checked_path(self._build_path(best), best, approx)
+            if checked is None:
+                if approx:
+                    break
+                continue  # that goal vertex is rejected now: the next one
+            path, diff = checked
             pdef.clearSolutionPaths()
             pdef.addSolutionPath(path, approx, diff, self.getName())
-            self._reported = (approx, key)
+            self._reported = (approx, diff if approx else key)
             self._reported_path = path
+            self._reported_vertex = best
+            self._reported_cost = math.inf if approx else self._objective_cost(path)
             log.debug("%s: reported %s solution, key %.4f", self.getName(), "approximate" if approx else "exact", key)
-        return ob.PlannerStatus(True, bool(self._reported[0] if self._reported is not None else approx))
+            break
+        if self._reported is None:
+            return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
+        return ob.PlannerStatus(True, bool(self._reported[0]))
+
+    def _checked_path(self, path: Any, vertex: int, approx: bool) -> tuple[Any, float] | None:
+        """``(path, goal distance)`` as it may be reported, or None (see the module docstring)."""
+        si = self.si_
+        n = int(path.getStateCount())
+        bad = None
+        if not contract.own_checker(si, self.scene, self.robot):
+            bad = next((k for k in range(n) if not si.isValid(path.getState(k))), None)
+        if not approx:
+            if bad is not None:
+                self._reject(vertex, f"its state {bad} of {n} fails the setup's validity checker (si.isValid)")
+                return None
+            if not self.getProblemDefinition().getGoal().isSatisfied(path.getState(n - 1)):
+                self._reject(vertex, "its last state does not satisfy the problem definition's goal")
+                return None
+            return path, 0.0
+        if bad == 0:
+            log.error("%s: the start state fails the setup's validity checker; nothing reported", self.getName())
+            return None
+        if bad is not None:
+            path = self._prefix(path, bad)
+        last = self.robot.state_from_ompl(path.getState(int(path.getStateCount()) - 1))
+        return path, self._goal_disc().gap(self._position(last))
+
+    def _prefix(self, path: Any, k: int) -> Any:
+        """The first ``k`` states of ``path`` (with their controls in a control path), a new path."""
+        si = self.si_
+        if self._is_control:
+            out = oc.PathControl(si)
+            out.append(path.getState(0))
+            for i in range(1, k):
+                out.append(path.getState(i), path.getControl(i - 1), path.getControlDuration(i - 1))
+            return out
+        out = og.PathGeometric(si)
+        for i in range(k):
+            out.append(path.getState(i))
+        return out
+
+    def _reject(self, vertex: int, why: str) -> None:
+        """Never report ``vertex``'s current path; log the first rejection of a tree as a warning."""
+        self._rejected[vertex] = self._tree.cost(vertex)
+        level = logging.DEBUG if len(self._rejected) > 1 else logging.WARNING
+        log.log(
+            level,
+            "%s: goal vertex %d (cost %.4f) is not reported: %s; further rejections are logged at DEBUG",
+            self.getName(), vertex, self._tree.cost(vertex), why,
+        )
+
+    def _objective_cost(self, path: Any) -> float:
+        """The problem's objective's cost of ``path`` (a control path through ``asGeometric``)."""
+        pdef = self.getProblemDefinition()
+        if not pdef.hasOptimizationObjective():
+            return math.nan
+        geometric = path.asGeometric() if self._is_control else path
+        return float(geometric.cost(pdef.getOptimizationObjective()).value())
+
+    @property
+    def reported_cost(self) -> float:
+        """The objective's cost of the exact path last reported to the problem definition (``inf`` without one)."""
+        return self._reported_cost
 
     def _build_path(self, i: int) -> Any:
         si, robot = self.si_, self.robot
@@ -172,20 +292,14 @@ class TreePlannerBase(ob.Planner):
     def _cost_threshold_met(self) -> bool:
         """Whether the reported path satisfies the objective's cost threshold (as og.RRTstar stops).
 
-        The tree's cost is the reference point's arc length; it equals the
-        path-length objective for the single integrator and the unicycle
-        setups and bounds it from below otherwise, so the objective's own
-        cost of the reported path decides.
+        The objective's own cost of the reported path decides (the tree's
+        arc length equals the path-length objective only where OMPL's
+        distance is the position distance).
         """
         pdef = self.getProblemDefinition()
-        path = self._reported_path
-        if path is None or self._reported is None or self._reported[0] or not pdef.hasOptimizationObjective():
+        if self._reported is None or self._reported[0] or not pdef.hasOptimizationObjective():
             return False
-        obj = pdef.getOptimizationObjective()
-        if not obj.isSatisfied(ob.Cost(self._tree.best_cost())):
-            return False
-        geometric = path.asGeometric() if self._is_control else path
-        return bool(obj.isSatisfied(geometric.cost(obj)))
+        return bool(pdef.getOptimizationObjective().isSatisfied(ob.Cost(self._reported_cost)))
 
     def solution_trajectory(self) -> Edge | None:
         """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
