@@ -332,3 +332,176 @@ def test_a_changed_goal_restarts_the_tree_from_its_root() -> None:
     assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
     assert ss.getGoal().isSatisfied(last_state(ss.getSolutionPath()))
     np.testing.assert_array_equal(planner.tree_states()[0], scene.start_state(2))
+
+
+# ---------------------------------------------------------------- item 4: solve(double)
+
+
+def fresh(robot_name: str = "single-integrator", **params: Any) -> tuple[Any, CBFRRTstar]:
+    scene, robot = load_scene("empty"), make_robot(robot_name)
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, **params)
+    ss.setPlanner(planner)
+    ss.setup()
+    return ss, planner
+
+
+def test_solve_with_a_time_works_like_og_rrtstars() -> None:
+    """Issue 21 item 4: planner.solve(1.0) returned Crash (TypeError: 'float' object is not callable)."""
+    ss, planner = fresh()
+    status = planner.solve(0.5)
+    assert status == ob.PlannerStatus.EXACT_SOLUTION and planner.iterations > 0
+
+
+@pytest.mark.parametrize("seconds", [-1.0, 0.0, math.nan])
+def test_a_time_that_allows_nothing_is_timeout_as_for_og_rrtstar(seconds: float) -> None:
+    """Issue 22 bad #4: -1 and nan gave an approximate solution after 0 iterations; og.RRTstar: Timeout."""
+    ss, planner = fresh()
+    assert planner.solve(seconds) == ob.PlannerStatus.TIMEOUT
+    rrt_ss = make_geometric_setup(load_scene("empty"), make_robot("single-integrator"))
+    rrt = og.RRTstar(rrt_ss.getSpaceInformation())
+    rrt_ss.setPlanner(rrt)
+    rrt_ss.setup()
+    assert rrt.solve(seconds) == ob.PlannerStatus.TIMEOUT  # what we match, on this wheel
+    ss2, planner2 = fresh()
+    assert ss2.solve(seconds) == ob.PlannerStatus.TIMEOUT
+    assert not ss.getProblemDefinition().hasSolution() and planner.iterations == 0
+
+
+@pytest.mark.parametrize("seconds", [1e10, 1e300])
+def test_a_time_beyond_ompls_timed_condition_runs(seconds: float) -> None:
+    """Issue 22 bad #4: OMPL's timed condition is true at once for t >= ~7e9 s (int64 ns since 1970)."""
+    assert ob.timedPlannerTerminationCondition(seconds)()  # the OMPL fact the overload works around
+    ss, planner = fresh(max_iterations=60)
+    assert planner.solve(seconds) == ob.PlannerStatus.EXACT_SOLUTION or planner.iterations == 60
+    assert planner.iterations == 60
+
+
+def test_no_time_limit_needs_an_iteration_limit() -> None:
+    ss, planner = fresh()
+    with pytest.raises(ParameterError) as e:
+        planner.solve(math.inf)
+    assert e.value.field == "solve_time" and "max_iterations" in e.value.reason
+    planner.set_param("max_iterations", 40)
+    planner.solve(math.inf)
+    assert planner.iterations == 40
+    with pytest.raises(ParameterError):
+        planner.solve("1.0")
+
+
+# ---------------------------------------------------------------- item 5 and 6: objective and cost
+
+
+def test_path_length_is_installed_when_the_problem_has_no_objective() -> None:
+    """Issue 21 item 5: og.RRTstar installs path length in setup(); we installed nothing."""
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    ss = hand_built(scene, robot, scene.validity_checker(robot))
+    assert not ss.getProblemDefinition().hasOptimizationObjective()
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=200)
+    ss.setPlanner(planner)
+    seed_ompl(1)
+    assert ss.solve(30.0) == ob.PlannerStatus.EXACT_SOLUTION
+    pdef = ss.getProblemDefinition()
+    assert pdef.hasOptimizationObjective()
+    assert isinstance(pdef.getOptimizationObjective(), ob.PathLengthOptimizationObjective)
+
+
+@pytest.mark.parametrize("robot_name", ["single-integrator", "unicycle", "double-integrator"])
+def test_the_reported_cost_is_the_objectives_cost_of_the_returned_path(robot_name: str) -> None:
+    """Issue 21 items 6/7: best_cost must be what OMPL's objective says of the path we return."""
+    ss, planner = fresh(robot_name, max_iterations=300)
+    seed_ompl(2)
+    assert solve_exact(ss, planner) == ob.PlannerStatus.EXACT_SOLUTION
+    obj = ss.getProblemDefinition().getOptimizationObjective()
+    cost = ss.getSolutionPath().cost(obj).value()
+    stats = planner.statistics()
+    assert stats["best_cost"] == cost
+    from cbf_ompl.ompl_edge.setups import has_position_metric
+
+    if has_position_metric(ss.getSpaceInformation().getStateSpace()):
+        assert stats["tree_cost"] == pytest.approx(cost, rel=1e-9)
+    else:  # a RealVectorStateSpace(4) distance counts the velocity too
+        assert stats["tree_cost"] < cost
+
+
+def test_an_se2_space_with_a_yaw_weight_is_refused_with_the_fix() -> None:
+    """Issue 21 item 6: SE2 yaw weight 0.5 gave best_cost 11.39 with path.length() 45.2, and Exact."""
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    space = robot.make_state_space(np.asarray(scene.bounds, dtype=float))  # OMPL's default weights [1, 0.5]
+    si = ob.SpaceInformation(space)
+    with pytest.raises(ParameterError) as e:
+        CBFRRTstar(si, scene, robot)
+    assert e.value.field == "state_space" and "space.setSubspaceWeight(1, 0.0)" in e.value.reason
+    space.setSubspaceWeight(1, 0.0)
+    CBFRRTstar(si, scene, robot)
+
+
+def test_a_yaw_weight_set_after_construction_aborts_the_solve() -> None:
+    scene, robot = load_scene("empty"), make_robot("unicycle")
+    ss = hand_built(scene, robot, scene.validity_checker(robot))
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=50)
+    ss.setPlanner(planner)
+    ss.getSpaceInformation().getStateSpace().setSubspaceWeight(1, 0.5)
+    assert ss.solve(5.0) == ob.PlannerStatus.ABORT
+    assert planner.last_error.field == "state_space"
+
+
+# ---------------------------------------------------------------- item 14 / issue 22: parameters and arguments
+
+
+def test_string_values_are_parsed_by_the_parameters_type() -> None:
+    """Issue 21 item 14: set_param("range", "0.8"), OMPL's own form, was refused."""
+    _, planner = fresh()
+    planner.set_param("range", "0.8")
+    planner.set_param("exact_max_steps", "150")
+    planner.set_param("path_shortcut", "1")
+    planner.set_param("goal_any_vertex", "true")
+    planner.set_param("qp_backend", " daqp ")
+    assert planner.range == 0.8 and planner.exact_max_steps == 150
+    assert planner.path_shortcut is True and planner.goal_any_vertex is True
+    for key, text in (("range", "abc"), ("range", "-1"), ("exact_max_steps", "1.5"), ("path_shortcut", "yes")):
+        with pytest.raises(ParameterError) as e:
+            planner.set_param(key, text)
+        assert e.value.field == key and e.value.value == text
+
+
+def test_params_is_ompls_string_interface() -> None:
+    _, planner = fresh()
+    params = planner.params()
+    assert params.setParam("range", "0.9") and planner.range == 0.9
+    assert not params.setParam("range", "nope") and planner.range == 0.9
+    assert not params.setParam("no_such", "1")
+    assert params.getParam("range") == "0.9" and params.getParam("path_shortcut") == "0"
+    assert params.hasParam("rewire_factor") and "range" in params.getParamNames()
+    assert params.getParams()["max_iterations"] == "0"
+
+
+def test_the_keyword_api_takes_typed_values_only() -> None:
+    """Issue 22 bad #10: adaptive="false", rewire="no" were accepted as True."""
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    si = make_geometric_setup(scene, robot).getSpaceInformation()
+    for kwargs, field in (({"adaptive": "false"}, "adaptive"), ({"rewire": "no"}, "rewire"),
+                          ({"path_shortcut": "true"}, "path_shortcut"), ({"range": "0.8"}, "range")):
+        with pytest.raises(ParameterError) as e:
+            CBFRRTstar(si, scene, robot, **kwargs)
+        assert e.value.field == field
+    planner = CBFRRTstar(si, scene, robot, adaptive=np.bool_(False), rewire=1)
+    assert planner.adaptive is False and planner.rewire is True
+    with pytest.raises(ParameterError):
+        planner.range = "0.8"  # properties and setX are the typed API too
+    with pytest.raises(ParameterError):
+        planner.setRange("0.8")
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [(("si", "SCENE", "ROBOT"), "si"), (("SI", None, "ROBOT"), "scene"), (("SI", "SCENE", "unicycle"), "robot")],
+)
+def test_wrong_argument_types_are_typed_errors(args: tuple[Any, ...], field: str) -> None:
+    """Issue 22 weak: nanobind's bare TypeError and AttributeErrors named no argument."""
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    si = make_geometric_setup(scene, robot).getSpaceInformation()
+    real = {"SI": si, "SCENE": scene, "ROBOT": robot}
+    with pytest.raises(ParameterError) as e:
+        CBFRRTstar(*[real.get(a, a) if isinstance(a, str) else a for a in args])
+    assert e.value.field == field

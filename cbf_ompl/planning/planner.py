@@ -51,22 +51,14 @@ from . import growth
 
 from .adaptive_sampling import make_adaptive_sampler, sampler_attr
 from . import contract
-from ..exceptions import CbfOmplError, ParameterError
+from ..exceptions import CbfOmplError
 from .goal_disc import GoalDisc
 from ..ompl_edge.problem_goal import goal_disc
-from .parameters import (
-    PARAMS,
-    STEERING_PARAMS,
-    ParamSpec,
-    PlannerParams,
-    checked_value,
-    install_accessors,
-    steering_settings,
-)
+from .parameters import PARAMS, ParamSpec, install_accessors, steering_settings
 from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
 from ..geometry.scene import Scene
-from .run_statistics import RunStatisticsBase
+from .problem import ProblemBase
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
 from ..native.planner_loop import NativeLoop, native_loop
@@ -127,7 +119,7 @@ class GoalTrajectory:
     num_states: int
 
 
-class CBFRRTstar(RunStatisticsBase):
+class CBFRRTstar(ProblemBase):
     r"""CBF-RRT* (and CBF-RRT, Adaptive CBF-RRT*) for OMPL setups.
 
     Works in an ``og.SimpleSetup`` (solutions are dense ``og.PathGeometric``)
@@ -237,71 +229,6 @@ class CBFRRTstar(RunStatisticsBase):
         self._default_objective: Any = None
         self._reset_tree()
 
-    # ------------------------------------------------------------ parameters
-
-    def set_param(self, key: str, value: Any) -> None:
-        """Set parameter ``key`` after validating it.
-
-        ``value`` may also be OMPL's string form (``set_param("range",
-        "0.8")``, ``"1"``/``"true"`` for a boolean): it is parsed by the
-        parameter's type. The keyword arguments of the constructor, the
-        properties and the ``setX`` accessors take typed values only.
-
-        Raises
-        ------
-        ParameterError
-            For an unknown parameter, a string that does not parse, or a
-            value outside its range.
-        """
-        # Through the class: ExactCLFCBFQP borrows this method for its own table.
-        CBFRRTstar._set(self, key, value, strings=True)
-
-    def params(self) -> PlannerParams:
-        """OMPL's ``params()`` for this planner: ``setParam(name, "value")``, ``getParam(name)``, ...
-
-        The wheel's own ``ob.Planner.params()`` raises ``TypeError`` (no
-        ``ParamSet`` binding); this one works on the planner's table.
-        """
-        return PlannerParams(self)
-
-    def _set(self, key: str, value: Any, *, strings: bool) -> None:
-        v = checked_value(self.PARAMS, key, value, strings=strings)
-        if key in STEERING_PARAMS:
-            # The settings' own checks, the cross-field alpha1 * dt <= 1 among them.
-            try:
-                steering_settings({**self._values, key: v}, self.robot)
-            except ParameterError as e:
-                same = e.field == STEERING_PARAMS[key]
-                raise ParameterError(key, value, e.reason if same else str(e)) from None
-        self._values[key] = v
-        if key == "max_iterations":
-            return  # read by the solve loop only
-        # Steering objects and the loop carry the parameters; rebuild them lazily.
-        self._explore = None
-        self._exact = None
-        self._shortcutter = None
-        self._loop = None
-        if key.startswith("sampler_"):
-            self._vss = None
-
-    def get_param(self, key: str) -> Any:
-        """Current value of parameter ``key``."""
-        if key not in self._values:
-            raise ParameterError(key, None, f"unknown parameter; known: {', '.join(sorted(self.PARAMS))}")
-        return self._values[key]
-
-    def settings(self) -> dict[str, Any]:
-        """All parameter values plus the variant flags, for logs and Benchmark ``common``."""
-        out: dict[str, Any] = dict(self._values)
-        out["adaptive"] = self.adaptive
-        out["rewire"] = self.rewire
-        return out
-
-    @classmethod
-    def suggested_ranges(cls) -> dict[str, str]:
-        """Suggested range of every parameter (OMPL ``"low:step:high"`` style)."""
-        return {k: spec.suggested for k, spec in cls.PARAMS.items()}
-
     # Properties and OMPL-style setX/getX accessors, generated below the class.
 
     # ------------------------------------------------------------ lifecycle
@@ -312,16 +239,6 @@ class CBFRRTstar(RunStatisticsBase):
         self._ensure_objective()
         self._ensure_steering()
         self._ensure_sampler()
-
-    def _ensure_objective(self) -> Any:
-        pdef = self.getProblemDefinition()
-        if pdef is None:
-            return None
-        had = pdef.hasOptimizationObjective()
-        objective = contract.ensure_objective(pdef, self.si_, self.getName())
-        if not had:
-            self._default_objective = objective
-        return objective
 
     def _ensure_sampler(self) -> None:
         """The adaptive variant's sampler (:func:`~cbf_ompl.planning.adaptive_sampling.make_adaptive_sampler`).
@@ -520,59 +437,6 @@ class CBFRRTstar(RunStatisticsBase):
             self._report()
             self._report_pending = False
             self._last_report = now
-
-    def _meets_threshold(self, cost: float) -> bool:
-        pdef = self.getProblemDefinition()
-        return bool(pdef.hasOptimizationObjective() and pdef.getOptimizationObjective().isSatisfied(ob.Cost(cost)))
-
-    def _check_problem(self) -> ob.PlannerStatus | None:
-        """Add the root from the start state; INVALID_START / INVALID_GOAL, or None when both are fine.
-
-        Raises
-        ------
-        ParameterError
-            On ``"goal"`` for a goal that is not a disc in position
-            (:func:`~cbf_ompl.ompl_edge.problem_goal.goal_disc`), on
-            ``"state_space"`` or ``"scene"`` when the space's metric or the
-            setup's checker changed since construction.
-        """
-        robot, scene = self.robot, self.scene
-        contract.check_metric(self.si_)
-        contract.check_setup_scene(self.si_, scene)
-        self._use_goal(goal_disc(self.getProblemDefinition().getGoal(), self.si_, robot))
-        st = self.getPlannerInputStates().nextStart()
-        if st is not None and len(self._tree) == 0:
-            q0 = robot.state_from_ompl(st)
-            if not bool(scene.is_free(robot.position(q0[None, :]))[0]):
-                log.error("%s: invalid start: position %s is not free", self.getName(), q0[:2].tolist())
-                return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
-            self._tree.add_root(q0)
-        if len(self._tree) == 0:
-            log.error("%s: no start state", self.getName())
-            return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
-        assert self.goal is not None
-        centre = np.asarray(self.goal.center, dtype=float)
-        if not bool(scene.is_free(centre[None, :])[0]):
-            log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), centre.tolist())
-            return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
-        return None
-
-    def _use_goal(self, disc: GoalDisc) -> None:
-        """Aim at ``disc``; a goal that changed since the tree was grown restarts it from its root.
-
-        The tree's goal leaves belong to the old goal; og.RRTstar keeps them
-        too, but a solution of the old goal must not be reported for the new.
-        """
-        if disc == self.goal:
-            return
-        if self.goal is not None and len(self._tree):
-            log.info("%s: the problem's goal changed (%s); the tree restarts from its root", self.getName(), disc)
-            root = self._tree.state(0)
-            self._reset_tree()
-            self._tree.add_root(root)
-            self.getProblemDefinition().clearSolutionPaths()
-        self.goal = disc
-        self._loop = None
 
     # ------------------------------------------------------------ iterations
 
