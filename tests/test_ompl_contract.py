@@ -505,3 +505,13 @@ def test_wrong_argument_types_are_typed_errors(args: tuple[Any, ...], field: str
     with pytest.raises(ParameterError) as e:
         CBFRRTstar(*[real.get(a, a) if isinstance(a, str) else a for a in args])
     assert e.value.field == field
+
+
+def test_plan_prints_the_kl_value_as_an_estimate() -> None:
+    """Issue 21 item 14: ``plan`` printed ``KL=-0.000239``, a Monte-Carlo estimate shown as a divergence."""
+    from cbf_ompl.app.cli_commands import _cem_text
+
+    cem = {"iterations": 4, "converged": False, "density_converged_vertices": None, "kl": -0.000239}
+    text = _cem_text(cem)
+    assert "KL=" not in text and "KL estimate=-0.000239 (below 0 is estimation noise" in text
+    assert _cem_text({**cem, "kl": 0.06}).endswith("KL estimate=0.06")

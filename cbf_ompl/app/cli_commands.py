@@ -188,12 +188,23 @@ def _plan_run(args: argparse.Namespace) -> int:
 
 
 def _cem_text(cem: dict[str, Any] | None) -> str:
-    """``, CEM iterations=4 (stopped at 392 vertices), KL=0.06`` for adaptive runs, else empty."""
+    """``, CEM iterations=4 (stopped at 392 vertices), KL estimate=0.06`` for adaptive runs, else empty.
+
+    The value is an estimate of a divergence (Monte-Carlo by default), which
+    can come out below 0 although the divergence itself cannot: such a value
+    is printed as it is, with what it means, rather than as a divergence.
+    """
     if not cem:
         return ""
     stop = f" (stopped at {cem['density_converged_vertices']} vertices)" if cem["converged"] else ""
-    kl = "-" if cem["kl"] is None else f"{cem['kl']:.3g}"
-    return f", CEM iterations={cem['iterations']}{stop}, KL={kl}"
+    kl = cem["kl"]
+    if kl is None:
+        text = "-"
+    elif kl < 0.0:
+        text = f"{kl:.3g} (below 0 is estimation noise: the divergence is about 0)"
+    else:
+        text = f"{kl:.3g}"
+    return f", CEM iterations={cem['iterations']}{stop}, KL estimate={text}"
 
 
 def _metrics_summary(rec: Mapping[str, Any]) -> str:
