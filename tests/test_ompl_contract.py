@@ -515,3 +515,36 @@ def test_plan_prints_the_kl_value_as_an_estimate() -> None:
     text = _cem_text(cem)
     assert "KL=" not in text and "KL estimate=-0.000239 (below 0 is estimation noise" in text
     assert _cem_text({**cem, "kl": 0.06}).endswith("KL estimate=0.06")
+
+
+def test_solution_vertex_skips_goal_vertices_the_setup_rejected() -> None:
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    goal = LyingDisc(ss.getSpaceInformation(), robot, (8.0, 8.0), 0.5)
+    ss.setGoal(goal)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=150)
+    ss.setPlanner(planner)
+    seed_ompl(1)
+    ss.solve(30.0)
+    v = planner.solution_vertex()
+    assert v >= 0 and not planner.tree_goal_mask()[v]  # every goal vertex was rejected
+    assert planner.best_goal_vertex() == -1 and planner.best_cost == math.inf
+
+
+def test_a_benchmark_with_a_goal_the_planner_cannot_read_records_every_run(tmp_path: Any, monkeypatch: Any) -> None:
+    """The typed goal error stays inside solve: OMPL's Benchmark records the runs instead of aborting."""
+    from ompl import tools as ot
+
+    monkeypatch.chdir(tmp_path)
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    goal = OpaqueRegion(ss.getSpaceInformation())
+    goal.setThreshold(0.5)
+    ss.setGoal(goal)
+    b = ot.Benchmark(ss, "opaque-goal")
+    b.addPlannerAllocator(lambda si_: CBFRRTstar(si_, scene, robot))
+    b.benchmark(ot.Request(maxTime=0.2, maxMem=4096.0, runCount=2, displayProgress=False, saveConsoleOutput=False))
+    (planner,) = b.getRecordedExperimentData().planners
+    assert len(planner.runs) == 2
+    assert all(run["solved BOOLEAN"] == "0" for run in planner.runs)
+    assert {run["status ENUM"] for run in planner.runs} == {str(int(ob.PlannerStatus(ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE)))}

@@ -301,6 +301,17 @@ class TreePlannerBase(ob.Planner):
             return False
         return bool(pdef.getOptimizationObjective().isSatisfied(ob.Cost(self._reported_cost)))
 
+    def solution_vertex(self) -> int:
+        """The vertex whose path is the solution: the cheapest accepted goal vertex, else the one nearest the goal.
+
+        The same choice the report to the problem definition makes (goal
+        vertices whose paths failed the setup's checks are skipped); -1
+        without a tree. Post-processing (simplification) should start here.
+        """
+        if len(self._tree) == 0:
+            return -1
+        return self._solution_end()[0]
+
     def solution_trajectory(self) -> Edge | None:
         """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
         if len(self._tree) == 0:
