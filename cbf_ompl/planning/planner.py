@@ -54,7 +54,7 @@ from . import contract
 from ..exceptions import CbfOmplError
 from .goal_disc import GoalDisc
 from ..ompl_edge.problem_goal import goal_disc
-from .parameters import PARAMS, ParamSpec, install_accessors, steering_settings
+from .parameters import PARAMS, STEERING_PARAMS, ParamSpec, install_accessors, steering_settings
 from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
 from ..geometry.scene import Scene
@@ -69,6 +69,7 @@ __all__ = [
     "CBFRRTstar",
     "GoalTrajectory",
     "ParamSpec",
+    "STEERING_PARAMS",
     "steering_settings",
 ]
 
