@@ -28,10 +28,10 @@ curvature :math:`k = 2\theta / (a + b)`, and the smoothness is
 **Clearance**: the smallest distance [m] from the robot's disc (radius
 ``robot_radius`` around the reference point; a point for radius 0) to the
 nearest *obstacle* (the scene's ellipses before inflation; the bounds are
-not obstacles), over the whole polyline: sampled every
-:data:`CLEARANCE_SPACING` and refined on the two segments around the
-closest sample (the distance to a convex set is convex along a segment).
-Negative means the disc overlaps an obstacle.
+not obstacles), over the whole polyline, vertices and the straight
+segments between them: exact up to rounding, computed with culling so that
+it scales to 10^5 obstacles (:mod:`cbf_ompl.app.clearance`). Negative means
+the disc overlaps an obstacle.
 """
 
 from __future__ import annotations
@@ -58,13 +58,11 @@ FloatArray = NDArray[np.float64]
 
 #: Arc-length spacing [m] of the resampled path for smoothness and curvature.
 RESAMPLE_SPACING = 0.1
-#: Sample spacing [m] along the path for the clearance's first pass.
+#: Kept for compatibility: the clearance is no longer sampled (see :func:`clearance`).
 CLEARANCE_SPACING = 0.01
 # Bisection steps of the point-to-ellipse distance (halves a bracket of at
 # most ~1e3 to below 1e-15 relative).
 _BISECTIONS = 90
-# Ternary-search steps of the refinement on one segment.
-_REFINE_STEPS = 60
 
 
 @dataclass(frozen=True)
@@ -193,24 +191,6 @@ def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike,
     return np.where(inside, 0.0, dist)
 
 
-def _obstacle_distance(points: FloatArray, ob: Any) -> FloatArray:
-    return ellipse_distance(points, ob.center, ob.semi_axes, float(ob.angle_deg))
-
-
-def _refine_segment(p0: FloatArray, p1: FloatArray, ob: Any) -> float:
-    """Minimum distance to an obstacle along one segment (ternary search, convex)."""
-    lo, hi = 0.0, 1.0
-    for _ in range(_REFINE_STEPS):
-        m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
-        d1, d2 = _obstacle_distance(np.stack([p0 + m1 * (p1 - p0), p0 + m2 * (p1 - p0)]), ob)
-        if d1 <= d2:
-            hi = m2
-        else:
-            lo = m1
-    ends = _obstacle_distance(np.stack([p0, p1, p0 + 0.5 * (lo + hi) * (p1 - p0)]), ob)
-    return float(ends.min())
-
-
 def clearance(xy: ArrayLike, scene: Any) -> float:
     """Smallest distance [m] of the robot disc to an obstacle along the polyline ``xy``.
 
@@ -228,28 +208,14 @@ def clearance(xy: ArrayLike, scene: Any) -> float:
         ``min over the path and the obstacles of dist(p, obstacle) - robot_radius``;
         ``inf`` for a scene without obstacles, ``nan`` for an empty path.
     """
-    from .plan import dense_polyline
+    from .clearance import obstacle_arrays, polyline_clearance
 
     p = np.asarray(xy, dtype=float).reshape(-1, 2)
     if len(p) == 0:
         return math.nan
     if not scene.obstacles:
         return math.inf
-    dense = dense_polyline(p, CLEARANCE_SPACING)
-    # Cumulative arc length, to find the original segment of a dense sample.
-    s_dense = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(dense, axis=0).T))])
-    s_vert = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-    best = math.inf
-    for ob in scene.obstacles:
-        d = _obstacle_distance(dense, ob)
-        i = int(np.argmin(d))
-        value = float(d[i])
-        if len(p) >= 2 and value > 0.0:
-            k = int(np.clip(np.searchsorted(s_vert, s_dense[i], side="right") - 1, 0, len(p) - 2))
-            for j in {max(k - 1, 0), k, min(k + 1, len(p) - 2)}:
-                value = min(value, _refine_segment(p[j], p[j + 1], ob))
-        best = min(best, value)
-    return best - float(scene.robot_radius)
+    return polyline_clearance(p, obstacle_arrays(scene.obstacles)) - float(scene.robot_radius)
 
 
 def path_metrics(states: ArrayLike, scene: Any, spacing: float = RESAMPLE_SPACING) -> PathMetrics:

@@ -59,6 +59,8 @@ INPUT_TOLERANCE = 1e-9
 GRID_REACH = 0.5
 # Points checked per batch, to bound memory on long paths with many obstacles.
 _BATCH = 200_000
+# Consecutive points that share one obstacle culling (see _chunk_candidates).
+_CHUNK = 256
 
 
 @dataclass(frozen=True)
@@ -102,30 +104,98 @@ class VerifyReport:
 
 
 def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
-    """Clearance lower bound of each ``(N, 2)`` point: > 0 free, <= 0 not free."""
+    """Clearance lower bound of each ``(N, 2)`` point: > 0 free, <= 0 not free.
+
+    The bounds' clearance and, over the obstacles, the smallest
+    :math:`(s - 1)\min(\tilde a, \tilde b)`. Obstacles are culled per chunk
+    of :data:`_CHUNK` consecutive points (:func:`_chunk_candidates`): the
+    sign of every point's value and the smallest value over all points are
+    exact; a point's value may be larger than its true minimum over all
+    obstacles only where both are positive and above its chunk's minimum.
+    """
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     x, y = points[:, 0], points[:, 1]
     # Bounds are inclusive: a point on the boundary has clearance 0 but is
     # free, so bounds clearance is shifted by a tiny epsilon below.
     out = np.minimum.reduce([x - x_lo, x_hi - x, y - y_lo, y_hi - y]) + 1e-12
     out = np.where(np.isnan(out), -np.inf, out)
-    inflated = inflated_semi_axes([ob.semi_axes for ob in scene.obstacles], scene.robot_radius, scene.inflation)
-    for ob, (a, b) in zip(scene.obstacles, inflated):
-        th = math.radians(float(ob.angle_deg))
-        c, s = math.cos(th), math.sin(th)
-        dx = x - float(ob.center[0])
-        dy = y - float(ob.center[1])
-        # Rotate by -theta into the ellipse frame.
-        u = c * dx + s * dy
-        v = -s * dx + c * dy
-        if a <= 0.0 or b <= 0.0:
-            # A degenerate (zero-size) obstacle only covers its centre line.
-            level = np.where((np.abs(u) <= a) & (np.abs(v) <= b), 0.0, np.inf)
-            out = np.minimum(out, np.where(level == 0.0, 0.0, np.inf))
-            continue
+    if not scene.obstacles or not len(points):
+        return out
+    table = _obstacle_table(scene)
+    for lo in range(0, len(points), _CHUNK):
+        pts = points[lo : lo + _CHUNK]
+        cand = _chunk_candidates(pts, table)
+        if len(cand):
+            out[lo : lo + _CHUNK] = np.minimum(out[lo : lo + _CHUNK], _obstacle_values(pts, table, cand).min(axis=1))
+    return np.where(np.isnan(out), -np.inf, out)
+
+
+class _ObstacleTable:
+    """The inflated obstacles as arrays; computed here, not taken from the barriers (independence)."""
+
+    def __init__(self, scene: Any) -> None:
+        obs = self.obstacles = scene.obstacles
+        inflated = np.asarray(
+            inflated_semi_axes([ob.semi_axes for ob in obs], scene.robot_radius, scene.inflation), dtype=float
+        ).reshape(-1, 2)
+        th = np.radians(np.array([float(ob.angle_deg) for ob in obs], dtype=float))
+        self.cx = np.array([float(ob.center[0]) for ob in obs])
+        self.cy = np.array([float(ob.center[1]) for ob in obs])
+        self.cos, self.sin = np.cos(th), np.sin(th)
+        self.a, self.b = inflated[:, 0].copy(), inflated[:, 1].copy()
+        self.degenerate = (self.a <= 0.0) | (self.b <= 0.0)
+        self.major = np.maximum(self.a, self.b)
+        self.minor = np.minimum(self.a, self.b)
+
+
+_TABLES: list[Any] = [None, None]
+
+
+def _obstacle_table(scene: Any) -> _ObstacleTable:
+    key = (id(scene.obstacles), float(scene.robot_radius), scene.inflation)
+    # The table holds the obstacles tuple, so its id cannot be reused while cached.
+    if _TABLES[0] != key or _TABLES[1].obstacles is not scene.obstacles:
+        _TABLES[0], _TABLES[1] = key, _ObstacleTable(scene)
+    return _TABLES[1]
+
+
+def _obstacle_values(pts: NDArray[np.float64], t: _ObstacleTable, idx: NDArray[np.int64]) -> NDArray[np.float64]:
+    """``(len(pts), len(idx))`` clearance lower bounds of the points to the obstacles ``idx``."""
+    dx = pts[:, 0:1] - t.cx[idx]
+    dy = pts[:, 1:2] - t.cy[idx]
+    # Rotate by -theta into the ellipse frame.
+    u = t.cos[idx] * dx + t.sin[idx] * dy
+    v = -t.sin[idx] * dx + t.cos[idx] * dy
+    a, b = t.a[idx], t.b[idx]
+    with np.errstate(divide="ignore", invalid="ignore"):
         level = np.sqrt((u / a) ** 2 + (v / b) ** 2)
-        out = np.minimum(out, (level - 1.0) * min(a, b))
-    return out
+        value = (level - 1.0) * t.minor[idx]
+    # A degenerate (zero-size) obstacle only covers its centre line.
+    covered = (np.abs(u) <= a) & (np.abs(v) <= b)
+    return np.where(t.degenerate[idx], np.where(covered, 0.0, np.inf), value)
+
+
+def _chunk_candidates(pts: NDArray[np.float64], t: _ObstacleTable) -> NDArray[np.int64]:
+    """Obstacles that can make a point of ``pts`` unsafe or hold the chunk's smallest value.
+
+    With :math:`M \ge m` the semi-axes, :math:`s \ge |p - c| / M`, so every
+    point within :math:`r_C` of the chunk's centre :math:`c_C` has a value of
+    at least :math:`((|c_C - c| - r_C)/M - 1)\,m`; an obstacle whose bound
+    exceeds both 0 and the chunk's first point's smallest value (an upper
+    bound of the chunk's minimum) is skipped. A degenerate obstacle counts
+    where its centre line may be within reach.
+    """
+    finite = pts[np.isfinite(pts).all(axis=1)]
+    if not len(finite):
+        return np.zeros(0, dtype=np.int64)  # NaN points are already -inf
+    lo, hi = finite.min(axis=0), finite.max(axis=0)
+    cc, rc = 0.5 * (lo + hi), 0.5 * float(np.hypot(*(hi - lo)))
+    gap = np.hypot(t.cx - cc[0], t.cy - cc[1]) - rc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(t.degenerate, np.where(gap <= t.major, -np.inf, np.inf), (gap / t.major - 1.0) * t.minor)
+    first = _obstacle_values(finite[:1], t, np.arange(len(t.cx)))[0]
+    threshold = max(float(first.min()), 0.0)
+    return np.nonzero(bound <= threshold)[0].astype(np.int64)
 
 
 def _segment_points(p0: NDArray[np.float64], p1: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:

@@ -33,6 +33,7 @@ from ..exceptions import ParameterError, SceneError
 from . import mapscene, scene_file
 from .inflation import INFLATIONS, inflated_semi_axes
 from .barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .barrier_min import culled_min_value
 from .gridmap import GridMap
 from .obstacle import Obstacle, check_obstacles
 from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number, check_start, check_vector, plain
@@ -287,8 +288,13 @@ class Scene:
         return self._map_free
 
     def min_barrier(self, points: ArrayLike) -> FloatArray:
-        """Smallest barrier value (obstacles and bounds) at each point, shape ``(N,)``."""
-        return self.barriers().min_value(points)
+        """Smallest barrier value (obstacles and bounds) at each point, shape ``(N,)``.
+
+        Equal to ``barriers().min_value(points)`` bit for bit, with the
+        obstacles culled per chunk of points (:mod:`cbf_ompl.geometry.barrier_min`),
+        so that it scales to many obstacles.
+        """
+        return culled_min_value(self._obstacle_barrier, self._bounds_barrier, points)
 
     def goal_contains(self, points: ArrayLike) -> BoolArray:
         """Whether each point lies in the closed goal disc, shape ``(N,)``."""
