@@ -324,7 +324,11 @@ class RunRecorder:
             rows = self.rows.get(name, [])
             for e in rows:
                 if "path" in e and self.scene is not None:
-                    self._check(e)
+                    try:
+                        self._check(e)
+                    except Exception:  # noqa: BLE001 - a path we cannot read costs its columns, not the log
+                        log.warning("could not check a recorded %s path; its columns stay empty", name, exc_info=True)
+                        e.pop("path", None)
             # exp.planners[i].runs[j] are references into the C++ data, unlike
             # the copy the post-run event sees.
             for run, e in zip(pl.runs, rows):

@@ -230,8 +230,14 @@ def polyline_clearance(xy: FloatArray, obs: ObstacleArrays) -> float:
 
 
 def _refine(p0: FloatArray, p1: FloatArray, obs: ObstacleArrays, idx: IntArray) -> float:
-    """Exact minimum over the segments ``p0[i] -> p1[i]`` of the distance to ellipse ``idx[i]``."""
-    best = math.inf
+    """Exact minimum over the segments ``p0[i] -> p1[i]`` of the distance to ellipse ``idx[i]``.
+
+    Circles (and points) in closed form: the distance from the centre to the
+    segment, less the radius; other ellipses by bisection on the slope.
+    """
+    round_ = obs.a[idx] == obs.b[idx]
+    best = _round_segments(p0[round_], p1[round_], obs, idx[round_])
+    p0, p1, idx = p0[~round_], p1[~round_], idx[~round_]
     for sl in _batches(len(idx), 1):
         a, b, o = p0[sl], p1[sl], idx[sl]
         d = b - a
@@ -247,3 +253,15 @@ def _refine(p0: FloatArray, p1: FloatArray, obs: ObstacleArrays, idx: IntArray) 
         ends = [closest_points(a + t[:, None] * d, obs, o)[0] for t in (lo, hi)]
         best = min(best, float(np.minimum(*ends).min()))
     return best
+
+
+def _round_segments(p0: FloatArray, p1: FloatArray, obs: ObstacleArrays, idx: IntArray) -> float:
+    """Smallest distance of the segments to circles ``idx`` (radius ``a``), 0 where they meet."""
+    if not len(idx):
+        return math.inf
+    c = obs.centers[idx]
+    d = p1 - p0
+    dd = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", c - p0, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+    gap = np.hypot(*(p0 + t[:, None] * d - c).T) - obs.a[idx]
+    return float(np.maximum(gap, 0.0).min())

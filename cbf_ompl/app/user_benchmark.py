@@ -100,9 +100,12 @@ def instrument_benchmark(
     bench
         The Benchmark.
     setup
-        Its setup, if built by :mod:`cbf_ompl.ompl_edge.setups`: gives the scene and
-        robot for stock planners' runs and the propagator whose QP solves a
-        control run counts. Without it they come from our planners.
+        Its setup (optional). One built by :mod:`cbf_ompl.ompl_edge.setups`
+        gives the scene and robot for stock planners' runs and the
+        propagator whose QP solves a stock control run counts. With a
+        hand-built setup (or none) the scene and robot come from the first
+        of our planners in the Benchmark; without one of ours, stock runs
+        keep OMPL's columns and ours stay empty (NULL). Never an error.
     simplify
         ``"dynamics"`` or ``"off"``, see above.
     before_run, after_run
@@ -147,8 +150,20 @@ def _recorder_for(
     """A recorder with the scene, robot and propagator of ``setup`` (a :mod:`cbf_ompl.ompl_edge.setups` setup), if given."""
     scene = robot = None
     propagator = None
+    parts = None
     if setup is not None:
-        parts = setup_parts(setup)
+        try:
+            parts = setup_parts(setup)
+        except ParameterError:
+            # A hand-built setup: the scene and robot come from the first of
+            # our planners that runs; without one, stock planners' runs keep
+            # OMPL's own columns only (ours stay empty).
+            log.info(
+                "setup %s was not built by cbf_ompl.ompl_edge.setups: the scene and robot come from our planners; "
+                "stock control planners get no QP-solve counts",
+                type(setup).__name__,
+            )
+    if parts is not None:
         scene, robot = parts.scene, parts.robot
         if parts.propagator is not None:
             prop = parts.propagator

@@ -61,6 +61,8 @@ GRID_REACH = 0.5
 _BATCH = 200_000
 # Consecutive points that share one obstacle culling (see _chunk_candidates).
 _CHUNK = 256
+# Up to this many obstacles every point is checked against all of them (faster than culling).
+_CULL_ABOVE = 32
 
 
 @dataclass(frozen=True)
@@ -122,6 +124,8 @@ def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
     if not scene.obstacles or not len(points):
         return out
     table = _obstacle_table(scene)
+    if len(table.cx) <= _CULL_ABOVE:
+        return np.minimum(out, _obstacle_values(points, table, np.arange(len(table.cx))).min(axis=1))
     for lo in range(0, len(points), _CHUNK):
         pts = points[lo : lo + _CHUNK]
         cand = _chunk_candidates(pts, table)
