@@ -17,7 +17,8 @@ are references), before the log is saved:
   segments``, ``unsafe inputs`` for control paths), ``min barrier``, and the
   comparable path metrics of :mod:`cbf_ompl.app.metrics` (``solution
   smoothness`` and ``solution clearance`` replace OMPL's values; ``solution
-  total turning``, ``solution max curvature`` are added);
+  total turning``, ``solution max curvature`` and ``solution path length``,
+  the arc length in metres also for control paths, are added);
 - stock planners also get ``first solution time`` (from their best-cost
   series, or the run time of a solved non-optimizing run).
 
@@ -79,6 +80,7 @@ STOCK_PROPERTIES = (
 METRIC_PROPERTIES = (
     "solution clearance REAL",
     "solution max curvature REAL",
+    "solution path length REAL",
     "solution smoothness REAL",
     "solution total turning REAL",
 )
@@ -93,6 +95,7 @@ _SIMPLIFIED = (
     "simplified solution smoothness REAL",
     "simplified solution total turning REAL",
     "simplified solution max curvature REAL",
+    "simplified solution path length REAL",
 )
 
 
@@ -125,6 +128,9 @@ def _metric_props(states: np.ndarray, scene: Any, prefix: str = "solution") -> d
         f"{prefix} clearance REAL": repr(m.clearance),
         f"{prefix} total turning REAL": repr(m.total_turning),
         f"{prefix} max curvature REAL": repr(m.max_curvature),
+        # The reference point's arc length [m], for every planner: OMPL's
+        # "solution length" of a control path is its duration [s].
+        f"{prefix} path length REAL": repr(m.length),
     }
 
 

@@ -146,8 +146,8 @@ def _planner_label(name: str) -> str:
 def _read_runs(con: sqlite3.Connection) -> list[dict[str, Any]]:
     con.row_factory = sqlite3.Row
     cols = {r[1] for r in con.execute("PRAGMA table_info(runs)")}
-    want = [c for c in ("best_cost", "solution_length", "graph_states", "time", "solved", "first_solution_time",
-                        "first_solution_vertices", "status") if c in cols]
+    want = [c for c in ("best_cost", "solution_length", "solution_path_length", "graph_states", "time", "solved",
+                        "first_solution_time", "first_solution_vertices", "status") if c in cols]
     sel = ", ".join(f"r.{c}" for c in want)
     rows = con.execute(
         f"SELECT r.id AS runid, p.name AS planner, e.name AS experiment, {sel} FROM runs r "
@@ -190,42 +190,76 @@ def _step_eval(xs: FloatArray, ys: FloatArray, grid: FloatArray) -> FloatArray:
     return np.where(idx >= 0, ys[np.clip(idx, 0, None)], np.inf)
 
 
+def _final_length(r: dict[str, Any]) -> float:
+    """A run's final path length [m]: never OMPL's control "solution length", which is a duration [s]."""
+    for key in ("solution_path_length", "best_cost"):
+        v = r.get(key)
+        if v is not None and math.isfinite(float(v)):
+            return float(v)
+    if str(r["planner"]).startswith("geometric_") and r.get("solution_length") is not None:
+        return float(r["solution_length"])
+    return math.nan
+
+
+def _plot_series(ax_v: Any, ax_t: Any, name: str, color: str, series: list[FloatArray]) -> tuple[bool, bool]:
+    """Mean curves of one planner's progress series; returns (drawn against vertices, anything finite)."""
+    t_max = max(s[-1, 0] for s in series)
+    grid_t = np.linspace(0.0, t_max, _GRID_POINTS)
+    m, lo, hi = _mean_band(np.stack([_step_eval(s[:, 0], s[:, 1], grid_t) for s in series]))
+    ax_t.plot(grid_t, m, color=color, label=_planner_label(name))
+    ax_t.fill_between(grid_t, lo, hi, color=color, alpha=0.2)
+    with_v = [s for s in series if np.isfinite(s[:, 2]).all()]
+    if not with_v:
+        return False, False
+    v_max = max(s[-1, 2] for s in with_v)
+    grid_v = np.linspace(1.0, max(v_max, 2.0), _GRID_POINTS)
+    m, lo, hi = _mean_band(np.stack([_step_eval(s[:, 2], s[:, 1], grid_v) for s in with_v]))
+    ax_v.plot(grid_v, m, color=color, label=_planner_label(name))
+    ax_v.fill_between(grid_v, lo, hi, color=color, alpha=0.2)
+    return True, bool(np.isfinite(m).any())
+
+
 def _convergence(ax_v: Any, ax_t: Any, runs: list[dict[str, Any]], prog: dict[int, FloatArray]) -> None:
+    """Path length [m] against vertices and time, every planner (control planners in metres too)."""
     by_planner: dict[str, list[dict[str, Any]]] = {}
     for r in runs:
         by_planner.setdefault(r["planner"], []).append(r)
+    finite_v = False  # a log axis needs finite positive data
+    no_vertices: list[str] = []
     for k, (name, rs) in enumerate(sorted(by_planner.items())):
         color = f"C{k % 10}"
         series = [prog[r["runid"]] for r in rs if r["runid"] in prog and len(prog[r["runid"]])]
         if series:
-            t_max = max(s[-1, 0] for s in series)
-            grid_t = np.linspace(0.0, t_max, _GRID_POINTS)
-            vals_t = np.stack([_step_eval(s[:, 0], s[:, 1], grid_t) for s in series])
-            m, lo, hi = _mean_band(vals_t)
-            ax_t.plot(grid_t, m, color=color, label=_planner_label(name))
-            ax_t.fill_between(grid_t, lo, hi, color=color, alpha=0.2)
-            with_v = [s for s in series if np.isfinite(s[:, 2]).all()]
-            if with_v:
-                v_max = max(s[-1, 2] for s in with_v)
-                grid_v = np.linspace(1.0, max(v_max, 2.0), _GRID_POINTS)
-                vals_v = np.stack([_step_eval(s[:, 2], s[:, 1], grid_v) for s in with_v])
-                m, lo, hi = _mean_band(vals_v)
-                ax_v.plot(grid_v, m, color=color, label=_planner_label(name))
-                ax_v.fill_between(grid_v, lo, hi, color=color, alpha=0.2)
+            drawn, finite = _plot_series(ax_v, ax_t, name, color, series)
+            finite_v |= finite
+            if drawn:
                 continue
         # Without a progress series with vertex counts (stock planners other
-        # than RRT*-family, control planners), one point per run: the final
-        # vertex count OMPL records (graph states) against the final cost.
-        pts = [
-            (float(r["graph_states"]), float(r.get("best_cost") or r.get("solution_length") or math.nan))
-            for r in rs
-            if r.get("graph_states") and r.get("solved")
-        ]
-        if pts:
+        # than RRT*-family, control planners), one point per solved run: the
+        # final vertex count OMPL records (graph states) against the final
+        # length; runs without vertex counts (a plain Benchmark of our
+        # planners) on the time panel only.
+        solved = [r for r in rs if r.get("solved")]
+        pts = [(float(r["graph_states"]), _final_length(r)) for r in solved if r.get("graph_states")]
+        if pts and any(math.isfinite(y) for _, y in pts):
             arr = np.asarray(pts)
             ax_v.scatter(arr[:, 0], arr[:, 1], color=color, s=12, marker="x", label=_planner_label(name) + " (final)")
+            finite_v = True
+        elif solved and not series:
+            no_vertices.append(_planner_label(name))
+            tp = [(float(r["time"]), _final_length(r)) for r in solved if r.get("time") is not None]
+            if tp:
+                arr = np.asarray(tp)
+                ax_t.scatter(arr[:, 0], arr[:, 1], color=color, s=12, marker="x",
+                             label=_planner_label(name) + " (final)")
+    if no_vertices:
+        log.warning(
+            "no vertex counts recorded for %s (graph_states 0: a Benchmark without instrument_benchmark? "
+            "see docs/benchmarks-plain.md): shown against time only",
+            ", ".join(no_vertices),
+        )
     # Stock planners build thousands of vertices where ours build tens.
-    if ax_v.has_data():
+    if finite_v:
         ax_v.set_xscale("log")
     for ax, xl in ((ax_v, "number of vertices"), (ax_t, "time [s]")):
         ax.set_xlabel(xl)
