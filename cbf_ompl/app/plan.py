@@ -38,6 +38,7 @@ from .planner_params import planner_param_values
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..ompl_edge.setups import setup_parts
+from .first_solution import FirstSolutionClock
 from .metrics import path_metrics
 from .planners import PlannerSpec, build, get_spec
 from .verify import verify_path
@@ -210,6 +211,7 @@ def _solve_stock(
     status: Any = None
     first_time: float | None = None
     first_vertices: int | None = None
+    clock = FirstSolutionClock(setup.getPlanner(), t0)
     # C++ planners hold the interpreter while they solve: a stop is seen between slices.
     later = STOP_PERIOD if stop is not None else math.inf
     while stop is None or not stop():
@@ -217,9 +219,10 @@ def _solve_stock(
         if remaining <= 1e-4:
             break
         chunk = min(later, remaining) if first_time is not None else min(POLL_PERIOD, remaining)
-        status = setup.solve(chunk)
+        # An optimizing planner's first solution is timed from inside its solve, exactly.
+        status = setup.solve(clock.condition(chunk) if clock.active else chunk)
         if first_time is None and setup.haveExactSolutionPath():
-            first_time = time.perf_counter() - t0
+            first_time = clock.first if clock.first is not None else time.perf_counter() - t0
             first_vertices = _vertex_count(setup)
             if not spec.optimizing:
                 break
