@@ -226,6 +226,7 @@ def _convergence(ax_v: Any, ax_t: Any, runs: list[dict[str, Any]], prog: dict[in
         by_planner.setdefault(r["planner"], []).append(r)
     finite_v = False  # a log axis needs finite positive data
     no_vertices: list[str] = []
+    no_metres: list[str] = []
     for k, (name, rs) in enumerate(sorted(by_planner.items())):
         color = f"C{k % 10}"
         series = [prog[r["runid"]] for r in rs if r["runid"] in prog and len(prog[r["runid"]])]
@@ -245,6 +246,8 @@ def _convergence(ax_v: Any, ax_t: Any, runs: list[dict[str, Any]], prog: dict[in
             arr = np.asarray(pts)
             ax_v.scatter(arr[:, 0], arr[:, 1], color=color, s=12, marker="x", label=_planner_label(name) + " (final)")
             finite_v = True
+        elif pts:
+            no_metres.append(_planner_label(name))
         elif solved and not series:
             no_vertices.append(_planner_label(name))
             tp = [(float(r["time"]), _final_length(r)) for r in solved if r.get("time") is not None]
@@ -257,6 +260,12 @@ def _convergence(ax_v: Any, ax_t: Any, runs: list[dict[str, Any]], prog: dict[in
             "no vertex counts recorded for %s (graph_states 0: a Benchmark without instrument_benchmark? "
             "see docs/benchmarks-plain.md): shown against time only",
             ", ".join(no_vertices),
+        )
+    if no_metres:
+        log.warning(
+            "no path length in metres recorded for %s (a control path's OMPL solution length is its duration; "
+            "databases from before the 'solution path length' column): not drawn",
+            ", ".join(no_metres),
         )
     # Stock planners build thousands of vertices where ours build tens.
     if finite_v:
