@@ -15,6 +15,11 @@ between consecutive states, as in an ``oc.PathControl``), each is checked
 against the robot's input box ``robot.input_low <= w <= robot.input_high``
 (within :data:`INPUT_TOLERANCE`).
 
+With many obstacles, each chunk of consecutive points is checked only
+against the obstacles that can reach it (a bound from the circumscribed
+circle, :func:`_chunk_candidates`). The culling and the obstacle table are
+this module's own, so the check stays independent of the planner's gate.
+
 On a map scene (``scene.map`` set) the path is also checked against the raw
 grid, not against the barriers that cover it: a state is unsafe when the
 robot disc of radius :math:`r_r` around its reference point meets a blocked
