@@ -146,3 +146,15 @@ def test_a_hand_built_setup_with_stock_planners_only_is_recorded_without_error(t
     (row,) = _database(b, tmp_path, "stock")
     # No scene known: OMPL's columns are there, ours are NULL (never an error).
     assert row["solved"] == 1 and row["unsafe_states"] is None and row["first_solution_time"] is not None
+
+
+def test_the_wheel_gives_a_python_planner_no_progress_properties_params_or_planner_data() -> None:
+    # Why a plain Benchmark cannot record our planners fully (docs/benchmarks-plain.md).
+    assert not hasattr(ob.Planner, "addPlannerProgressProperty")
+    assert not hasattr(ob.Planner, "declareParam")
+    scene, robot = cbf_ompl.load_scene("paper"), cbf_ompl.make_robot("single-integrator")
+    ss = cbf_ompl.make_geometric_setup(scene, robot)
+    planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot)
+    for method in (planner.getPlannerProgressProperties, planner.params):
+        with pytest.raises(TypeError, match="Unable to convert function return value"):
+            method()
