@@ -156,8 +156,9 @@ def test_the_culling_skips_far_obstacles() -> None:
     assert len(ci) < 0.05 * len(arrays) * (len(_path()) // clr.CHUNK + 1)
 
 
-def test_metrics_and_verifier_agree_with_the_oracles_on_a_big_scene() -> None:
-    scene = _big_scene(1500)
+def test_metrics_clearance_agrees_with_the_oracle_on_a_culled_scene() -> None:
+    # Enough obstacles that most chunk pairs are culled, few enough for the slow oracle.
+    scene = _big_scene(120)
     xy = _path(60)
     got = metrics.clearance(xy, scene)
     assert got == pytest.approx(_oracle_clearance(xy, list(scene.obstacles)) - 0.1, abs=1e-9)
