@@ -222,8 +222,9 @@ def test_setup_goal_is_a_position_disc(paper: Scene, robot_name: str) -> None:
     setup = make_control_setup(paper, robot, cbf=False)
     si = setup.getSpaceInformation()
     goal = setup.getProblemDefinition().getGoal()
-    # C++ GoalState where OMPL's distance is the position distance, else the Python disc.
-    assert isinstance(goal, PositionDiscGoal) == (robot_name == "double-integrator")
+    # A C++ GoalState: OMPL's distance is the position distance on every robot's
+    # space (the double integrator's compound space too, issue 21 item 7).
+    assert isinstance(goal, ob.GoalState)
     assert goal is setup_parts(setup).goal
     gx, gy = paper.goal
     rng = np.random.default_rng(1)

@@ -30,6 +30,13 @@ def _real_vector(dim: int, bounds: list[tuple[float, float]]) -> Any:
     return space
 
 
+def _compound(parts: list[list[tuple[float, float]]], weights: tuple[float, ...] = (1.0, 0.0)) -> Any:
+    space = ob.CompoundStateSpace()
+    for bounds, weight in zip(parts, weights):
+        space.addSubspace(_real_vector(len(bounds), bounds), weight)
+    return space
+
+
 def _se2(lo: float = -1.0, hi: float = 16.0) -> Any:
     space = ob.SE2StateSpace()
     b = ob.RealVectorBounds(2)
@@ -59,13 +66,16 @@ STATE_CASES = [
     ("single-integrator-on-SE2", "single-integrator", _se2,
      "single-integrator needs an RealVectorStateSpace(2) (state of 2 components), got SE2StateSpace"),
     ("double-integrator-on-R2", "double-integrator", lambda: _real_vector(2, SQUARE),
-     "double-integrator needs an RealVectorStateSpace(4)"),
+     "double-integrator needs an CompoundStateSpace(RealVectorStateSpace(2), RealVectorStateSpace(2))"),
+    # The former space: its distance counted the velocity (issue 21, item 7).
+    ("double-integrator-on-R4", "double-integrator", lambda: _real_vector(4, [*SQUARE, (-1.0, 1.0), (-1.0, 1.0)]),
+     "got RealVectorStateSpace(4)"),
     ("unicycle-other-bounds", "unicycle", lambda: _se2(0.0, 10.0),
      "x bounds [0, 10] do not contain the [-1, 16] of scene 'paper'"),
     ("single-integrator-other-y-bounds", "single-integrator", lambda: _real_vector(2, [(-1.0, 16.0), (-1.0, 12.0)]),
      "y bounds [-1, 12] do not contain the [-1, 16] of scene 'paper'"),
     ("double-integrator-other-velocity-bounds", "double-integrator",
-     lambda: _real_vector(4, [*SQUARE, (-0.5, 0.5), (-1.0, 1.0)]),
+     lambda: _compound([SQUARE, [(-0.5, 0.5), (-1.0, 1.0)]]),
      "state[2] bounds [-0.5, 0.5] do not contain the [-1, 1] of the DoubleIntegrator("),
 ]
 

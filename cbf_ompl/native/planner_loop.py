@@ -62,6 +62,7 @@ def _config(
     cfg.exact_connect = exact.connect
     cfg.exact_connect_on_stall = exact.connect_on_stall
     cfg.exact_track_plan = exact.tracks_plan
+    cfg.exact_filtered_connection = exact.filtered_connection
     low, high = sample_box(robot, scene)
     cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
     cfg.goal = [float(g) for g in scene.goal]

@@ -12,9 +12,9 @@ Both share these pieces:
   ``ob.SE2StateSpace`` (the unicycle) the weight of the yaw subspace is set
   to 0, so that OMPL's distance, and with it ``PathGeometric.length()`` and
   the path-length objective, is the Euclidean distance of the reference
-  point (the paper's path length). ``ob.RealVectorStateSpace`` has no
-  subspace weights: for the double integrator the OMPL distance also
-  counts the velocity components.
+  point (the paper's path length). The double integrator's space is a
+  compound of position and velocity with velocity weight 0, for the same
+  reason (:meth:`~cbf_ompl.robots.DoubleIntegrator.make_state_space`).
 - **Validity checker** :meth:`~cbf_ompl.geometry.scene.Scene.validity_checker`.
 - **Motion validator** :class:`ExactMotionValidator`: the straight segment
   between the reference points of two states is tested in closed form
@@ -22,13 +22,13 @@ Both share these pieces:
   limits at the end state. The validity-checking resolution is set fine as
   well, in case a caller replaces the validator.
 - **Goal**: the scene's goal is a disc in *position*. Where OMPL's distance
-  is the position distance (single integrator; unicycle with yaw weight 0)
-  a C++ ``ob.GoalState`` with threshold ``goal_radius`` is exactly that
-  disc and is used (:func:`make_goal`). For the double integrator a
-  ``GoalState`` would threshold position *and* velocity, so the Python
-  :class:`PositionDiscGoal` is used instead; with it, PRM-family planners
-  (``og.PRM``, ``og.PRMstar``, whose helper thread checks the goal)
-  deadlock on the OMPL 2.0.1 wheel: use RRT-family, KPIECE or BIT* planners.
+  is the position distance (every robot's space as built here) a C++
+  ``ob.GoalState`` with threshold ``goal_radius`` is exactly that disc and
+  is used (:func:`make_goal`). On a space whose distance is not that, the
+  Python :class:`PositionDiscGoal` is used instead; with it, PRM-family
+  planners (``og.PRM``, ``og.PRMstar``, whose helper thread checks the
+  goal) deadlock on the OMPL 2.0.1 wheel: use RRT-family, KPIECE or BIT*
+  planners.
 - **Objective** ``ob.PathLengthOptimizationObjective``.
 
 OMPL keeps raw pointers or nanobind handles to several of these Python
@@ -179,14 +179,26 @@ def make_state_space(scene: Scene, robot: Robot) -> Any:
 def has_position_metric(space: Any) -> bool:
     """Whether OMPL's distance on ``space`` is the reference point's Euclidean distance.
 
-    True for ``ob.RealVectorStateSpace(2)`` and for ``ob.SE2StateSpace``
-    with weights (1, 0), as :func:`make_state_space` sets them.
+    True for ``ob.RealVectorStateSpace(2)``, for ``ob.SE2StateSpace`` with
+    weights (1, 0), as :func:`make_state_space` sets them, and for an
+    ``ob.CompoundStateSpace`` whose first subspace is a
+    ``RealVectorStateSpace(2)`` of weight 1 and whose other subspaces have
+    weight 0 (the double integrator's).
     """
     if isinstance(space, ob.SE2StateSpace):
         weights = space.getSubspaceWeights()
         return bool(weights[0] == 1.0 and weights[_SE2_YAW_SUBSPACE] == 0.0)
     if isinstance(space, ob.RealVectorStateSpace):
         return bool(space.getDimension() == 2)
+    if isinstance(space, ob.CompoundStateSpace) and space.getSubspaceCount() >= 1:
+        first = space.getSubspace(0)
+        weights = list(space.getSubspaceWeights())
+        return bool(
+            isinstance(first, ob.RealVectorStateSpace)
+            and first.getDimension() == 2
+            and weights[0] == 1.0
+            and all(w == 0.0 for w in weights[1:])
+        )
     return False
 
 
@@ -197,9 +209,8 @@ def make_goal(si: Any, scene: Scene, robot: Robot, space: Any) -> Any:
     a C++ ``ob.GoalState`` at the disc centre (other components 0) with
     threshold ``goal_radius`` is exactly the disc, and it is used: a Python
     goal cannot be used by planners whose helper thread checks goals (PRM,
-    PRM*: the process deadlocks on the GIL). Otherwise (the double
-    integrator, whose distance includes the velocity) a
-    :class:`PositionDiscGoal`.
+    PRM*: the process deadlocks on the GIL). Otherwise (a user's space whose
+    distance counts more than the position) a :class:`PositionDiscGoal`.
     """
     if has_position_metric(space):
         q = np.zeros(robot.state_dim)
@@ -268,7 +279,7 @@ def make_control_setup(
     -------
     oc.SimpleSetup
         With state space, control space, validity checker, exact motion
-        validator, propagator, start, :class:`PositionDiscGoal` and the
+        validator, propagator, start, goal (:func:`make_goal`) and the
         path-length objective set; no planner. :func:`setup_parts` returns
         its Python parts (the propagator's counters among them).
 

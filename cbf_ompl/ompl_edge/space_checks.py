@@ -35,6 +35,7 @@ __all__ = [
     "check_space_information",
     "check_state_space",
     "describe_space",
+    "space_real_bounds",
 ]
 
 # Bounds agree when they differ by at most this fraction of their width
@@ -47,15 +48,38 @@ def describe_space(space: Any) -> str:
     name = type(space).__name__
     if name.startswith("RealVector"):
         return f"{name}({int(space.getDimension())})"
+    if name == "CompoundStateSpace":
+        parts = ", ".join(describe_space(space.getSubspace(i)) for i in range(int(space.getSubspaceCount())))
+        return f"{name}({parts})"
     return name
 
 
-def _bounds(space: Any) -> tuple[list[float], list[float]] | None:
+def space_real_bounds(space: Any) -> tuple[list[float], list[float]] | None:
+    """``(low, high)`` of a space's real-vector components in state order, or None if it has none.
+
+    ``getBounds()`` where the space has it (``RealVectorStateSpace``, SE2's
+    position); for another compound space (the double integrator's position
+    and velocity) the subspaces' bounds in order, skipping unbounded ones
+    (``SO2``).
+    """
     get = getattr(space, "getBounds", None)
-    if get is None:
+    if get is not None:
+        b = get()
+        return list(b.low), list(b.high)
+    count = getattr(space, "getSubspaceCount", None)
+    if count is None:
         return None
-    b = get()
-    return list(b.low), list(b.high)
+    low: list[float] = []
+    high: list[float] = []
+    for i in range(int(count())):
+        sub = space_real_bounds(space.getSubspace(i))
+        if sub is not None:
+            low += sub[0]
+            high += sub[1]
+    return (low, high) if low else None
+
+
+_bounds = space_real_bounds
 
 
 def _check_bounds(field: str, got: Any, want: Any, labels: dict[int, str], owner: str) -> None:
@@ -99,7 +123,7 @@ def check_state_space(space: Any, scene: Scene, robot: Robot) -> None:
     """
     want = robot.make_state_space(np.asarray(scene.bounds, dtype=float))
     got_name, want_name = describe_space(space), describe_space(want)
-    if type(space) is not type(want) or int(space.getDimension()) != int(want.getDimension()):
+    if got_name != want_name or int(space.getDimension()) != int(want.getDimension()):
         reason = f"{robot.name} needs an {want_name} (state of {robot.state_dim} components), got {got_name}"
         raise ParameterError("state_space", got_name, reason)
     _check_bounds("state_space", space, want, {0: "x", 1: "y"}, f"scene {scene.name!r}")

@@ -32,6 +32,7 @@ from ompl import base as ob
 from ompl import util as ou
 
 from ..exceptions import ParameterError
+from ..ompl_edge.space_checks import space_real_bounds
 from ..robots.base import Robot
 from .cross_entropy_estimator import Adaptation, CrossEntropyEstimator, Validity
 from .density import wrap_angles
@@ -50,10 +51,11 @@ def space_bounds(space: Any, robot: Robot) -> tuple[FloatArray, FloatArray]:
     """Per-component bounds ``(low, high)`` of a robot's OMPL state space.
 
     The non-angular components take the space's ``RealVectorBounds`` in
-    order (SE2: x, y; RealVector: all); angular ones are ``[-pi, pi)``.
+    order (SE2: x, y; RealVector: all; the double integrator's compound:
+    position, velocity); angular ones are ``[-pi, pi)``.
     """
-    b = space.getBounds()
-    lo, hi = list(b.low), list(b.high)
+    real = space_real_bounds(space)
+    lo, hi = real if real is not None else ([], [])
     n = robot.state_dim
     ang = set(robot.angle_indices)
     if len(lo) != n - len(ang):

@@ -327,6 +327,8 @@ class CBFRRTstar(RunStatisticsBase):
             tolerance=v["exact_tolerance"],
             connect_on_stall=bool(v["exact_connect_on_stall"]),
             reference=v["exact_reference"],
+            # Control setups replay paths through the CBF-QP propagator (control_path.py).
+            filtered_connection=self._is_control,
             **self._steering_options(),
         )
 

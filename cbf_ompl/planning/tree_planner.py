@@ -22,10 +22,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from ompl import base as ob
-from ompl import control as oc
 from ompl import geometric as og
 
+from ..ompl_edge.control_path import build_control_path
 from .growth import COST_EPS
+from .path_end import trim_final_turn
 from .tree import Edge, SearchTree
 
 __all__ = [
@@ -155,15 +156,10 @@ class TreePlannerBase(ob.Planner):
             robot.state_to_ompl(q, scratch)
             return scratch
 
-        states, inputs, durations = self._tree.dense_trajectory(i)
+        states, inputs, durations = self.dense_solution(i)
         if self._is_control:
-            path = oc.PathControl(si)
-            path.append(ompl_state(states[0]))
-            control = si.allocControl()
-            for k in range(len(durations)):
-                robot.control_to_ompl(inputs[k], control)
-                path.append(ompl_state(states[k + 1]), control, float(durations[k]))
-            return path
+            # Whole propagation steps that replay through the setup's propagator.
+            return build_control_path(si, robot, states, inputs, durations)
         path = og.PathGeometric(si)
         for q in states:
             path.append(ompl_state(q))
@@ -187,14 +183,35 @@ class TreePlannerBase(ob.Planner):
         geometric = path.asGeometric() if self._is_control else path
         return bool(obj.isSatisfied(geometric.cost(obj)))
 
+    def dense_solution(self, i: int) -> Edge:
+        """Dense ``(states, inputs, durations)`` from the root to vertex ``i``, as a reported path ends.
+
+        A trailing turn on the spot is dropped when the state it starts
+        from satisfies the problem definition's goal
+        (:func:`cbf_ompl.planning.path_end.trim_final_turn`): the goal is
+        reached there, and the length is unchanged.
+        """
+        states, inputs, durations = self._tree.dense_trajectory(int(i))
+        pdef = self.getProblemDefinition()
+        goal = pdef.getGoal() if pdef is not None else None
+        if goal is None:
+            return states, inputs, durations
+        scratch = self.si_.allocState()
+
+        def satisfied(q: FloatArray) -> bool:
+            self.robot.state_to_ompl(q, scratch)
+            return bool(goal.isSatisfied(scratch))
+
+        return trim_final_turn(self.robot, states, inputs, durations, satisfied)
+
     def solution_trajectory(self) -> Edge | None:
         """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
         if len(self._tree) == 0:
             return None
-        return self._tree.dense_trajectory(self._solution_end()[0])
+        return self.dense_solution(self._solution_end()[0])
 
     def solution_states(self) -> FloatArray | None:
         """Dense states of the best solution (exact if any, else approximate); None without a tree."""
         if len(self._tree) == 0:
             return None
-        return self._tree.dense_states(self._solution_end()[0])
+        return self.dense_solution(self._solution_end()[0])[0]

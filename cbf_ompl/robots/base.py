@@ -274,15 +274,26 @@ class Robot(ABC):
     def target_error(self, q: FloatArray, target: FloatArray) -> FloatArray:
         """Distance to the target used by exact steering's success test, shape ``(N,)``."""
 
-    def terminal_connection(self, q: FloatArray, target: FloatArray) -> list[tuple[FloatArray, float]] | None:
+    def terminal_connection(
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+    ) -> list[tuple[FloatArray, float]] | None:
         """Inputs that close a small remaining gap to ``target`` *exactly*.
 
         Used by exact steering once the CLF-CBF-QP is within tolerance, so
         that a rewired vertex keeps its exact state and its children's edges
         stay attached. Returns ``[(w, duration), ...]`` (physical inputs held
         for the durations; empty if already there) or None when the robot
-        cannot close this gap within its input bounds. The caller checks every
-        piece with the safety gate. ``q`` and ``target`` have shape ``(n,)``.
+        cannot close this gap within its input bounds. ``q`` and ``target``
+        have shape ``(n,)``; ``dt`` is the steering's integration step
+        (default 0.05 s, the default step).
+
+        The caller (:class:`~cbf_ompl.steering.ExactSteering`) integrates
+        each piece in sub-steps of at most ``dt`` (whole steps, then the
+        remainder), each through the safety gate and the CBF-QP's rows. A
+        robot with drift must return durations that are whole multiples of
+        ``dt``: only for driftless robots is a fractional last step the same
+        motion as a full step at a scaled input, which is what an OMPL control
+        path needs (:mod:`cbf_ompl.ompl_edge.control_path`).
         """
         return None
 

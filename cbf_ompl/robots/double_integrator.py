@@ -47,8 +47,9 @@ def _largest_eigenvalue_2x2(p: FloatArray) -> float:
 class DoubleIntegrator(Robot):
     r"""Point robot with acceleration control.
 
-    State :math:`q = (x, y, v_x, v_y)` [m, m, m/s, m/s] on
-    ``ob.RealVectorStateSpace(4)``; input :math:`u = (a_x, a_y)` [m/s²] with
+    State :math:`q = (x, y, v_x, v_y)` [m, m, m/s, m/s] on an
+    ``ob.CompoundStateSpace`` of position and velocity (velocity weight 0,
+    :meth:`make_state_space`); input :math:`u = (a_x, a_y)` [m/s²] with
     :math:`|a_i| \le a_{max}`, and the velocity box :math:`|v_i| \le v_{max}`
     is part of the state space.
 
@@ -227,16 +228,22 @@ class DoubleIntegrator(Robot):
     def target_error(self, q: FloatArray, target: FloatArray) -> FloatArray:
         return np.linalg.norm(q - target, axis=1)
 
-    def terminal_connection(self, q: FloatArray, target: FloatArray) -> list[tuple[FloatArray, float]] | None:
+    def terminal_connection(
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+    ) -> list[tuple[FloatArray, float]] | None:
         # Two-step dead-beat: holding a0 then a1 for tau each gives
         # v2 = v + tau (a0 + a1) and p2 = p + 2 tau v + tau^2 (3 a0 + a1) / 2,
-        # solved exactly for (a0, a1); tau grows until both fit the boxes.
+        # solved exactly for (a0, a1). tau = m dt is a whole number of steps
+        # (m = 1, 2, 3, 4, 6, 9, ... until both fit the boxes): the robot has
+        # drift, so a fractional step is not a full step at another input, and
+        # an OMPL control path holds each input for whole propagation steps.
         p, v = q[:2], q[2:]
         pt, vt = target[:2], target[2:]
         if np.array_equal(p, pt) and np.array_equal(v, vt):
             return []
-        tau = 0.05
+        m = 1
         for _ in range(12):
+            tau = float(m) * dt
             s = (vt - v) / tau
             r = (pt - p - 2.0 * tau * v) / (tau * tau)
             a0 = r - 0.5 * s
@@ -244,34 +251,58 @@ class DoubleIntegrator(Robot):
             v1 = v + tau * a0
             if max(np.abs(a0).max(), np.abs(a1).max()) <= self.a_max and np.abs(v1).max() <= self.v_max:
                 return [(a0, tau), (a1, tau)]
-            tau *= 1.5
+            m += max(1, m // 2)
         return None
 
     # ------------------------------------------------------------ OMPL edge
     def make_state_space(self, bounds: FloatArray) -> Any:
+        """``ob.CompoundStateSpace``: position ``RealVectorStateSpace(2)`` (weight 1), velocity (weight 0).
+
+        With the velocity weight 0, OMPL's distance (C++) is the position
+        distance, as the unicycle's SE2 yaw weight 0 makes it: the
+        path-length objective is the reference point's arc length and an
+        ``ob.GoalState`` with threshold ``goal_radius`` is the goal disc.
+        The velocity subspace's bounds are the velocity box.
+        """
         from ompl import base as ob
 
-        space = ob.RealVectorStateSpace(4)
-        b = ob.RealVectorBounds(4)
+        position = ob.RealVectorStateSpace(2)
+        b = ob.RealVectorBounds(2)
         for i in range(2):
             b.setLow(i, float(bounds[i][0]))
             b.setHigh(i, float(bounds[i][1]))
-        for i in (2, 3):
-            b.setLow(i, -self.v_max)
-            b.setHigh(i, self.v_max)
-        space.setBounds(b)
+        position.setBounds(b)
+        velocity = ob.RealVectorStateSpace(2)
+        bv = ob.RealVectorBounds(2)
+        bv.setLow(-self.v_max)
+        bv.setHigh(self.v_max)
+        velocity.setBounds(bv)
+        space = ob.CompoundStateSpace()
+        space.addSubspace(position, 1.0)
+        space.addSubspace(velocity, 0.0)
+        space.lock()
         return space
 
+    # A compound state's components: state[0] is the position's
+    # RealVectorStateType, state[1] the velocity's (DEVELOPERS.md, "Control
+    # paths and dense joins"); each component read is a bound call, so it is
+    # taken once.
     def state_to_ompl(self, q: FloatArray, state: Any) -> None:
-        for i in range(4):
-            state[i] = float(q[i])
+        p, v = state[0], state[1]
+        p[0] = float(q[0])
+        p[1] = float(q[1])
+        v[0] = float(q[2])
+        v[1] = float(q[3])
 
     def state_from_ompl(self, state: Any) -> FloatArray:
-        return np.array([state[0], state[1], state[2], state[3]], dtype=float)
+        p, v = state[0], state[1]
+        return np.array([p[0], p[1], v[0], v[1]], dtype=float)
 
     def xy_from_ompl(self, state: Any) -> tuple[float, float]:
-        return state[0], state[1]
+        p = state[0]
+        return p[0], p[1]
 
     def state_limits_ok_ompl(self, state: Any) -> bool:
         vm = self.v_max
-        return -vm <= state[2] <= vm and -vm <= state[3] <= vm
+        v = state[1]
+        return -vm <= v[0] <= vm and -vm <= v[1] <= vm

@@ -86,7 +86,9 @@ class SingleIntegrator(Robot):
     def target_error(self, q: FloatArray, target: FloatArray) -> FloatArray:
         return np.linalg.norm(q - target, axis=1)
 
-    def terminal_connection(self, q: FloatArray, target: FloatArray) -> list[tuple[FloatArray, float]] | None:
+    def terminal_connection(
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+    ) -> list[tuple[FloatArray, float]] | None:
         delta = target[:2] - q[:2]
         dist = float(np.abs(delta).max())
         if dist == 0.0:

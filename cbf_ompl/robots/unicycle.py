@@ -217,7 +217,9 @@ class Unicycle(Robot):
             return np.linalg.norm(self.lookahead_point(q) - self.lookahead_point(target), axis=1)
         return np.linalg.norm(q[:, :2] - target[:, :2], axis=1)
 
-    def terminal_connection(self, q: FloatArray, target: FloatArray) -> list[tuple[FloatArray, float]] | None:
+    def terminal_connection(
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+    ) -> list[tuple[FloatArray, float]] | None:
         # Turn on the spot towards the target, drive straight, turn to the
         # target heading: every piece is admissible because v = 0 and
         # omega = 0 are inside the input box, and the reference point moves

@@ -10,6 +10,7 @@ integrator of :mod:`cbf_ompl.steering.lockstep`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -20,13 +21,54 @@ from ..geometry.barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
 from ..robots import Robot
 from ..robots.base import FloatArray, check_positive
+from .cbf_qp import CbfQpFilter
 from .lockstep import LockstepSteering
 from .result import SteeringResult, SteerStatus
 from .settings import SteeringSettings
 
 __all__ = [
     "ExactSteering",
+    "connection_steps",
+    "rows_admit",
 ]
+
+# The QP answers' relative feasibility tolerance (FEAS_TOL of the native core,
+# native/src/steer/status.hpp).
+_FEAS_TOL = 1e-7
+
+
+def connection_steps(tau: float, dt: float) -> tuple[int, float]:
+    """Sub-steps of a terminal-connection piece held for ``tau``: ``(count, last)``.
+
+    ``ceil(tau / dt)`` steps, each ``dt`` but the last, which is the
+    remainder ``tau - (count - 1) dt`` (exactly ``dt`` when ``tau`` is a whole
+    number of steps up to rounding). The core's ``Steerer::connection_steps``
+    computes the same with the same IEEE operations.
+    """
+    k = math.ceil(tau / dt - 1e-9)
+    steps = max(1, int(k))
+    last = tau - float(steps - 1) * dt
+    if abs(last - dt) <= 1e-9 * dt:
+        last = dt
+    return steps, last
+
+
+def rows_admit(filt: CbfQpFilter, q: FloatArray, w: FloatArray, h: FloatArray | None = None) -> NDArray[np.bool_]:
+    """Whether physical inputs ``w`` meet every row of the CBF-QP at states ``q`` (to the QP tolerance).
+
+    The test every QP answer passes (a row ``a.u <= b`` holds when
+    ``a.u <= b + 1e-7 (1 + |b|)``), on :math:`u` = ``input_to_control(q, w)``;
+    the filter returns such an input (essentially) unchanged.
+    """
+    robot = filt.robot
+    u = robot.input_to_control(q, w)
+    A, b, lb, ub = filt.constraints(q, h)
+    ok = (np.einsum("nkm,nm->nk", A, u) <= b + _FEAS_TOL * (1.0 + np.abs(b))).all(axis=1)
+    if lb is not None:
+        ok &= (u >= lb - _FEAS_TOL * (1.0 + np.abs(lb))).all(axis=1)
+    if ub is not None:
+        ok &= (u <= ub + _FEAS_TOL * (1.0 + np.abs(ub))).all(axis=1)
+    return ok  # type: ignore[no-any-return]
 
 
 class ExactSteering(LockstepSteering):
@@ -87,6 +129,17 @@ class ExactSteering(LockstepSteering):
         tries the terminal connection from where it stopped; if that is
         admissible (every piece through the gate) it ends exactly at the
         target as REACHED, otherwise it stays STALLED.
+    filtered_connection
+        If True, every sub-step of the terminal connection must also meet
+        the CBF-QP's rows at its start (to the QP tolerance, as every QP
+        answer), so that the whole trajectory is a motion of the CBF-QP
+        filter: an OMPL control setup's
+        :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` then returns
+        every input unchanged when a control path is replayed. The planner
+        sets it in control setups. Default False: the rows are a sufficient
+        condition the gate does not need (on ``paper`` about a third of the
+        unicycle's connections within 1.2 m fail it, driving at full speed
+        towards an obstacle), so geometric planning keeps the connection.
     reference
         What the CLF-CBF-QP's cost :math:`\|u - u_{ref}\|^2 + w_\delta \delta^2`
         stays close to, for robots whose CLF has a static equilibrium
@@ -115,6 +168,7 @@ class ExactSteering(LockstepSteering):
         connect: bool = True,
         connect_on_stall: bool = True,
         reference: str = "zero",
+        filtered_connection: bool = False,
         native: bool = True,
         **overrides: Any,
     ) -> None:
@@ -136,6 +190,9 @@ class ExactSteering(LockstepSteering):
         self.progress_window = int(progress_window)
         self.connect = bool(connect)
         self.connect_on_stall = bool(connect_on_stall)
+        if not isinstance(filtered_connection, (bool, np.bool_)):
+            raise ParameterError("filtered_connection", filtered_connection, "must be True or False")
+        self.filtered_connection = bool(filtered_connection)
 
     @property
     def tracks_plan(self) -> bool:
@@ -208,6 +265,7 @@ class ExactSteering(LockstepSteering):
             self.connect,
             self.connect_on_stall,
             self._track_plan,
+            self.filtered_connection,
             np.ascontiguousarray(offsets),
             np.ascontiguousarray(bounds),
             bool(shared_bound),
@@ -216,36 +274,53 @@ class ExactSteering(LockstepSteering):
         return self._packed(arrays, targets)
 
     def _connection_states(self, q: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-        """States, inputs and durations of the exact connection ``q -> target``, or None."""
-        robot = self.robot
-        pieces = robot.terminal_connection(q, target)
+        """States, inputs and durations of the exact connection ``q -> target`` at the step size, or None.
+
+        Each piece ``(w, tau)`` is integrated in :func:`connection_steps`
+        sub-steps (every integration state is in the trajectory), each
+        through the safety gate; with ``filtered_connection`` each must also
+        meet the CBF-QP's rows at its start to the QP tolerance
+        (:func:`rows_admit`), so that the connection is a motion of the
+        CBF-QP filter, which returns such an input unchanged: a control path
+        replays through :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator`.
+        The core's ``Steerer::connection`` is the same.
+        """
+        robot, dt = self.robot, self.dt
+        pieces = robot.terminal_connection(q, target, dt=dt)
         if pieces is None:
             return None
         lo, hi = robot.input_low, robot.input_high
-        states = [q]
+        states, w_rows, taus = [q], [], []
         for j, (w, tau) in enumerate(pieces):
             if not (np.all(w >= lo) and np.all(w <= hi) and tau > 0.0):
                 return None
-            nxt = robot.integrate(states[-1][None, :], w[None, :], tau)[0]
-            if j == len(pieces) - 1:
-                # Snap rounding away so the end is bit-identical to the target;
-                # the gate below checks the snapped segment.
-                diff = nxt - target
-                for a in robot.angle_indices:
-                    diff[a] = np.mod(diff[a] + np.pi, 2.0 * np.pi) - np.pi
-                if np.abs(diff).max() > 1e-6:
-                    return None
-                nxt = target.copy()
-            states.append(nxt)
+            steps, last = connection_steps(float(tau), dt)
+            for k in range(steps):
+                h = dt if k + 1 < steps else last
+                nxt = robot.integrate(states[-1][None, :], w[None, :], h)[0]
+                if j == len(pieces) - 1 and k + 1 == steps:
+                    # Snap rounding away so the end is bit-identical to the target;
+                    # the gate below checks the snapped segment.
+                    diff = nxt - target
+                    for a in robot.angle_indices:
+                        diff[a] = np.mod(diff[a] + np.pi, 2.0 * np.pi) - np.pi
+                    if np.abs(diff).max() > 1e-6:
+                        return None
+                    nxt = target.copy()
+                states.append(nxt)
+                w_rows.append(w)
+                taus.append(h)
+        if not w_rows:
+            return np.empty((0, robot.state_dim)), np.empty((0, robot.control_dim)), np.empty(0)
         st = np.array(states)
-        if len(st) > 1:
-            h0 = self.barriers.compute_barrier(robot.position(st[:-1]))
-            w_all = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
-            taus = np.array([tau for _, tau in pieces], dtype=float)
-            if not self._gate(st[:-1], st[1:], h0, w_all, taus)[0].all():
-                return None
-        w_arr = np.array([w for w, _ in pieces]).reshape(-1, robot.control_dim)
-        return st[1:], w_arr, np.array([tau for _, tau in pieces], dtype=float)
+        w_all = np.array(w_rows, dtype=float).reshape(-1, robot.control_dim)
+        h_all = np.array(taus, dtype=float)
+        h0 = self.barriers.compute_barrier(robot.position(st[:-1]))
+        if self.filtered_connection and not rows_admit(self.filter, st[:-1], w_all, h0).all():
+            return None
+        if not self._gate(st[:-1], st[1:], h0, w_all, h_all)[0].all():
+            return None
+        return st[1:], w_all, h_all
 
     def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
         reached = result.status == SteerStatus.REACHED

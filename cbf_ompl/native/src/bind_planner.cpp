@@ -102,6 +102,9 @@ void bind_planner(nb::module_& m) {
           "exact_connect_on_stall", [](const cbf::PlannerConfig& c) { return c.exact.connect_on_stall; },
           [](cbf::PlannerConfig& c, bool v) { c.exact.connect_on_stall = v; })
       .def_prop_rw(
+          "exact_filtered_connection", [](const cbf::PlannerConfig& c) { return c.exact.filtered_connection; },
+          [](cbf::PlannerConfig& c, bool v) { c.exact.filtered_connection = v; })
+      .def_prop_rw(
           "exact_track_plan", [](const cbf::PlannerConfig& c) { return c.exact.track_plan; },
           [](cbf::PlannerConfig& c, bool v) { c.exact.track_plan = v; })
       .def_rw("sample_low", &cbf::PlannerConfig::sample_low)

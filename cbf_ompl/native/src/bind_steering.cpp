@@ -152,14 +152,15 @@ void bind_robot(nb::module_& m, const char* name) {
       .def(
           "exact",
           [](St& self, const In2& starts, const In2& targets, long max_steps, double tolerance, long stall_steps,
-             long progress_window, bool connect, bool connect_on_stall, bool track_plan, const In1& offsets,
+             long progress_window, bool connect, bool connect_on_stall, bool track_plan,
+             bool filtered_connection, const In1& offsets,
              const In1& bounds, bool shared_bound, nb::object stop) {
             check_pairs<NX>(starts, targets);
             const size_t N = starts.shape(0);
             if (offsets.shape(0) != N || bounds.shape(0) != N)
               throw std::invalid_argument("cost_offsets and cost_bounds must have one entry per pair");
             cbf::ExactOptions o{max_steps, tolerance, stall_steps, progress_window, connect, connect_on_stall,
-                                track_plan};
+                                track_plan, filtered_connection};
             std::vector<double> bound(bounds.data(), bounds.data() + N);
             std::vector<cbf::Trajectory> runs;
             PyStop s{stop};
@@ -173,7 +174,7 @@ void bind_robot(nb::module_& m, const char* name) {
             return pack<NX, NU>(runs);
           },
           "starts"_a, "targets"_a, "max_steps"_a, "tolerance"_a, "stall_steps"_a, "progress_window"_a,
-          "connect"_a, "connect_on_stall"_a, "track_plan"_a, "cost_offsets"_a, "cost_bounds"_a,
+          "connect"_a, "connect_on_stall"_a, "track_plan"_a, "filtered_connection"_a, "cost_offsets"_a, "cost_bounds"_a,
           "shared_bound"_a, "stop"_a = nb::none())
       .def(
           "safe_step",

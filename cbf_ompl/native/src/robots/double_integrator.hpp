@@ -61,6 +61,7 @@ struct DoubleIntegrator {
     return true;
   }
   Input to_input(const Local&, const State&, const Input& u) const { return u; }
+  Input to_control(const Local&, const State&, const Input& w) const { return w; }
   Input w_lo() const { return {-a_max, -a_max}; }
   Input w_hi() const { return {a_max, a_max}; }
   State integrate(const State& q, const Input& w, double dt) const {
@@ -134,11 +135,15 @@ struct DoubleIntegrator {
     return std::sqrt(s);
   }
   // Two-step dead-beat: a0 then a1 for tau each, tau grown until both fit the boxes.
-  bool terminal(const State& q, const State& t, std::vector<Piece<NU>>& out) const {
+  // Two-step dead-beat (DoubleIntegrator.terminal_connection): a0 then a1, each
+  // held for tau = m dt, a whole number of steps (the robot has drift, so a
+  // fractional step is no full step at another input); m grows 1, 2, 3, 4, 6, 9, ...
+  bool terminal(const State& q, const State& t, double dt, std::vector<Piece<NU>>& out) const {
     out.clear();
     if (q == t) return true;
-    double tau = 0.05;
+    long m = 1;
     for (int i = 0; i < 12; ++i) {
+      const double tau = static_cast<double>(m) * dt;
       Vec<NU> a0{}, a1{};
       bool fits = true;
       for (int a = 0; a < 2; ++a) {
@@ -154,7 +159,7 @@ struct DoubleIntegrator {
         out.push_back({a1, tau});
         return true;
       }
-      tau *= 1.5;
+      m += m / 2 > 1 ? m / 2 : 1;
     }
     return false;
   }

@@ -38,6 +38,7 @@ struct SingleIntegrator {
     return true;
   }
   Input to_input(const Local&, const State&, const Input& u) const { return u; }
+  Input to_control(const Local&, const State&, const Input& w) const { return w; }
   Input w_lo() const { return {-v_max, -v_max}; }
   Input w_hi() const { return {v_max, v_max}; }
   State integrate(const State& q, const Input& w, double dt) const { return {q[0] + w[0] * dt, q[1] + w[1] * dt}; }
@@ -59,7 +60,7 @@ struct SingleIntegrator {
   }
   double target_error(const State& q, const State& t) const { return norm<2>({q[0] - t[0], q[1] - t[1]}); }
   // A straight step at the largest speed the box admits.
-  bool terminal(const State& q, const State& t, std::vector<Piece<NU>>& out) const {
+  bool terminal(const State& q, const State& t, double, std::vector<Piece<NU>>& out) const {
     out.clear();
     const double dx = t[0] - q[0], dy = t[1] - q[1];
     const double dist = std::fmax(std::fabs(dx), std::fabs(dy));

@@ -62,6 +62,10 @@ struct Unicycle {
   Input to_input(const Local& l, const State&, const Input& u) const {
     return {l.c * u[0] + l.s * u[1], (-l.s * u[0] + l.c * u[1]) / d};
   }
+  // The QP variable of a physical input: u = M(theta) w (Unicycle.input_to_control).
+  Input to_control(const Local& l, const State&, const Input& w) const {
+    return {l.c * w[0] - d * l.s * w[1], l.s * w[0] + d * l.c * w[1]};
+  }
   Input w_lo() const { return {v_min, om_min}; }
   Input w_hi() const { return {v_max, om_max}; }
   State integrate(const State& q, const Input& w, double dt) const {
@@ -107,7 +111,7 @@ struct Unicycle {
     return norm<2>(e);
   }
   // Turn on the spot towards the target, drive straight, turn to its heading.
-  bool terminal(const State& q, const State& t, std::vector<Piece<NU>>& out) const {
+  bool terminal(const State& q, const State& t, double, std::vector<Piece<NU>>& out) const {
     out.clear();
     double heading = q[2];
     const double dx = t[0] - q[0], dy = t[1] - q[1];

@@ -26,6 +26,8 @@ struct ExactOptions {
   long stall_steps = 40;
   long progress_window = 20;
   bool connect = true, connect_on_stall = true, track_plan = false;
+  // The connection must also meet the CBF-QP's rows at every sub-step (control setups).
+  bool filtered_connection = false;
 };
 
 // One steered trajectory: flat states (NX per state, the start first), inputs, durations.
@@ -127,7 +129,8 @@ class Steerer {
     reset(tr);
     push_state(tr, q0);
     run_exact(tr, q0, target, o, arc_limit, stop);
-    if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED))) connect(tr, target);
+    if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED)))
+      connect(tr, target, o.filtered_connection);
   }
 
   // One filtered, gated step (ExploratorySteering.safe_step for one state).
@@ -360,51 +363,85 @@ class Steerer {
     tr.status = BUDGET_EXHAUSTED;
   }
 
-  // The robot's exact terminal connection to the target, every piece through the
-  // gate; the last state is snapped to the target (within 1e-6) so it is exact.
-  void connect(Trajectory& tr, const State& tgt) {
+  // The robot's exact terminal connection to the target, integrated at the step
+  // size (connection_steps); the last state is snapped to the target (within
+  // 1e-6) so it is exact.
+  void connect(Trajectory& tr, const State& tgt, bool filtered) {
     const long n = tr.num_states(NX);
     State q = state_at(tr, n - 1);
     const bool was_reached = tr.status == REACHED;
-    if (!robot_.terminal(q, tgt, pieces_) || !connection(tr, q, tgt)) {
+    if (!robot_.terminal(q, tgt, set_.dt, pieces_) || !connection(tr, q, tgt, filtered)) {
       if (was_reached) tr.status = CONNECTION_FAILED;
       return;
     }
     tr.status = REACHED;
   }
 
-  bool connection(Trajectory& tr, State q, const State& tgt) {
+  // Sub-steps of a piece held for tau: ceil(tau / dt) steps, all dt but the
+  // last, which is the remainder (exactly dt when tau is a whole number of
+  // steps up to rounding). ExactSteering._connection_states computes the same.
+  static long connection_steps(double tau, double dt, double& last) {
+    const double k = std::ceil(tau / dt - 1e-9);
+    const long steps = k < 1.0 ? 1 : static_cast<long>(k);
+    last = tau - static_cast<double>(steps - 1) * dt;
+    if (std::fabs(last - dt) <= 1e-9 * dt) last = dt;
+    return steps;
+  }
+
+  // Every sub-step goes through the gate. With `filtered` it must also meet the
+  // CBF-QP's rows at its start (to FEAS_TOL, as every QP answer): the connection
+  // is then a motion of the CBF-QP filter, which returns such an input
+  // unchanged, so a control path replays through CbfQpPropagator
+  // (cbf_ompl/ompl_edge/control_path.py).
+  bool connection(Trajectory& tr, State q, const State& tgt, bool filtered) {
+    const double dt = set_.dt;
     double total = 0.0;
     for (const Piece<NU>& pc : pieces_) total += pc.tau;
     cull(q, reach(total));
     scene_.values(R::position(q));
     const Input lo = robot_.w_lo(), hi = robot_.w_hi();
     std::vector<State> states;
+    std::vector<size_t> piece_of;
+    std::vector<double> taus;
     for (size_t j = 0; j < pieces_.size(); ++j) {
       const Piece<NU>& pc = pieces_[j];
       for (int i = 0; i < NU; ++i)
         if (!(lo[i] <= pc.w[i] && pc.w[i] <= hi[i])) return false;
       if (!(pc.tau > 0.0)) return false;
-      State q1 = robot_.integrate(q, pc.w, pc.tau);
-      if (j + 1 == pieces_.size()) {
-        for (int i = 0; i < NX; ++i) {
-          double d = q1[i] - tgt[i];
-          if (i == R::angle_index) d = wrap_angle(d);
-          if (std::fabs(d) > 1e-6) return false;
+      double last = dt;
+      const long steps = connection_steps(pc.tau, dt, last);
+      for (long k = 0; k < steps; ++k) {
+        const double h = k + 1 < steps ? dt : last;
+        State q1 = robot_.integrate(q, pc.w, h);
+        if (j + 1 == pieces_.size() && k + 1 == steps) {
+          for (int i = 0; i < NX; ++i) {
+            double d = q1[i] - tgt[i];
+            if (i == R::angle_index) d = wrap_angle(d);
+            if (std::fabs(d) > 1e-6) return false;
+          }
+          q1 = tgt;
         }
-        q1 = tgt;
+        if (filtered) {
+          const typename R::Local loc = robot_.local(q);
+          build_rows(q, loc);  // the gradients at q, for the gate too
+          if (!qp_.verified(robot_.to_control(loc, q, pc.w))) return false;
+        } else {
+          scene_.gradients(R::position(q));
+        }
+        if (!gate(q, q1, robot_.chord_deviation(q, pc.w, h))) return false;
+        scene_.accept();
+        states.push_back(q1);
+        piece_of.push_back(j);
+        taus.push_back(h);
+        q = q1;
       }
-      scene_.gradients(R::position(q));
-      if (!gate(q, q1, robot_.chord_deviation(q, pc.w, pc.tau))) return false;
-      scene_.accept();
-      states.push_back(q1);
-      q = q1;
     }
     State prev = state_at(tr, tr.num_states(NX) - 1);
     for (size_t j = 0; j < states.size(); ++j) {
       push_state(tr, states[j]);
-      tr.inputs.insert(tr.inputs.end(), pieces_[j].w.begin(), pieces_[j].w.end());
-      tr.durations.push_back(pieces_[j].tau);
+      const Input& w = pieces_[piece_of[j]].w;
+      tr.inputs.insert(tr.inputs.end(), w.begin(), w.end());
+      tr.durations.push_back(taus[j]);
       tr.arc += norm<D>(sub<D>(R::position(states[j]), R::position(prev)));
       prev = states[j];
     }
