@@ -56,7 +56,11 @@ applied through the same gate and meets the CBF-QP's rows at its state
 (QP answers to the tolerance ``1e-7``, terminal-connection steps by their
 own check, :func:`cbf_ompl.steering.exact.rows_admit`), so the filter
 returns it (to rounding) and the gate accepts it again. What is left is
-rounding: measured replay differences stay below ``1e-12`` (see the tests).
+rounding: measured replay differences stay below ``1e-14`` on the three
+robots (``tests/test_control_paths.py`` allows ``1e-9``). This needs the
+planner's ``time_step`` to be the propagation step size (the defaults): with
+another, steps are split or rescaled and the filter runs at states the
+planner never filtered at; :func:`build_control_path` logs a warning then.
 Steps the gate refused and retried with a halved input keep that input;
 for the first-order robots it meets the rows too (they hold at 0). For the
 double integrator, whose HOCBF rows can exclude 0, such a step can replay
@@ -65,6 +69,7 @@ differently; :func:`replay_error` measures it.
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -82,6 +87,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+log = logging.getLogger(__name__)
 
 #: Relative slack in ``duration / dt`` under which a duration counts as a whole
 #: number of steps (``3 * 0.05`` is ``0.15000000000000002``).
@@ -149,8 +156,18 @@ def control_steps(
     return np.array(out_states), controls
 
 
-def build_control_path(si: Any, robot: Robot, states: FloatArray, inputs: FloatArray, durations: FloatArray) -> Any:
+def build_control_path(
+    si: Any,
+    robot: Robot,
+    states: FloatArray,
+    inputs: FloatArray,
+    durations: FloatArray,
+    time_step: float | None = None,
+) -> Any:
     """An ``oc.PathControl`` of the dense trajectory whose controls OMPL replays (see the module docstring).
+
+    ``time_step`` is the planner's integration step, if known: a warning is
+    logged when it is not the setup's propagation step size.
 
     Raises
     ------
@@ -170,6 +187,11 @@ def build_control_path(si: Any, robot: Robot, states: FloatArray, inputs: FloatA
             "use si.setMinMaxControlDuration(1, max) with max >= 1",
         )
     dt = float(si.getPropagationStepSize())
+    if time_step is not None and abs(float(time_step) - dt) > STEP_SLACK * dt:
+        log.warning(
+            "planner time_step %g s differs from the setup's propagation step %g s: the control path's "
+            "replay through the CBF-QP propagator may differ from the planned motion", time_step, dt,
+        )
     q, w = control_steps(robot, states, inputs, durations, dt)
     path = oc.PathControl(si)
     scratch = si.allocState()

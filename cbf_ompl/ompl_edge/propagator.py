@@ -122,6 +122,15 @@ class CbfQpPropagator:
 
     Only :class:`Exception` is caught: ``KeyboardInterrupt`` and
     ``SystemExit`` still propagate, so that Ctrl-C can interrupt a solve.
+
+    **Replaying a planned path.** ``oc.PathControl::check`` (and OMPL
+    users) replay a path by calling this propagator from each recorded
+    state with its control. A control that meets the CBF-QP's rows at its
+    state is returned by the filter unchanged and then passes the same gate,
+    so it reproduces the recorded step; CBF-RRT*'s control paths consist of
+    such controls, one per propagation step
+    (:mod:`cbf_ompl.ompl_edge.control_path`). A control that breaks a row is
+    replaced by the nearest admissible input, as for any nominal input.
     """
 
     def __init__(

@@ -159,7 +159,9 @@ class TreePlannerBase(ob.Planner):
         states, inputs, durations = self.dense_solution(i)
         if self._is_control:
             # Whole propagation steps that replay through the setup's propagator.
-            return build_control_path(si, robot, states, inputs, durations)
+            get = getattr(self, "get_param", None)
+            step = get("time_step") if get is not None else None
+            return build_control_path(si, robot, states, inputs, durations, step)
         path = og.PathGeometric(si)
         for q in states:
             path.append(ompl_state(q))
