@@ -184,7 +184,7 @@ def test_terminal_connection_is_integrated_at_the_step_size(
         assert step.max() <= robot.v_max * dt + 1e-12
 
 
-def test_filtered_connection_meets_the_cbf_rows() -> None:
+def test_filtered_connection_meets_the_cbf_rows(libm_transcendentals: Any) -> None:
     from cbf_ompl.steering.exact import rows_admit
 
     scene = load_scene("paper")
@@ -199,14 +199,24 @@ def test_filtered_connection_meets_the_cbf_rows() -> None:
             starts.append([*p, rng.uniform(-np.pi, np.pi)])
             targets.append([*(p + d), rng.uniform(-np.pi, np.pi)])
     s, t = np.array(starts), np.array(targets)
-    plain = ExactSteering(robot, scene.barriers(), max_steps=100, tolerance=0.1).steer(s, t)
-    filt = ExactSteering(robot, scene.barriers(), max_steps=100, tolerance=0.1, filtered_connection=True)
+    kw: dict[str, Any] = dict(max_steps=100, tolerance=0.1, filtered_connection=True)
+    filt = ExactSteering(robot, scene.barriers(), **kw)
     res = filt.steer(s, t)
-    assert res.reached.sum() < plain.reached.sum()  # the rows do refuse some connections
+    ref = ExactSteering(robot, scene.barriers(), native=False, **kw).steer(s, t)
+    # The core against the numpy reference, retries included.
+    np.testing.assert_array_equal(res.status, ref.status)
+    np.testing.assert_array_equal(res.num_states, ref.num_states)
+    for i in range(len(s)):
+        n = int(res.num_states[i])
+        np.testing.assert_allclose(res.states[i, :n], ref.states[i, :n], rtol=0, atol=1e-9)
+    slowed = 0
     for i in np.flatnonzero(res.reached):
         n = int(res.num_states[i])
         q, w = res.states[i, : n - 1], res.inputs[i, : n - 1]
         assert rows_admit(filt.filter, q, w).all()
+        drive = w[(w[:, 1] == 0.0) & (w[:, 0] > 0.0), 0]
+        slowed += bool(len(drive) and drive.min() < robot.v_max / 2 and np.isin(drive, robot.v_max / 2.0 ** np.arange(1, 4)).any())
+    assert slowed > 0  # some connections needed a slower drive to meet the rows
 
 
 def test_reported_path_does_not_turn_on_the_spot_inside_the_goal() -> None:

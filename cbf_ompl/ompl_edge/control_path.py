@@ -56,7 +56,7 @@ applied through the same gate and meets the CBF-QP's rows at its state
 (QP answers to the tolerance ``1e-7``, terminal-connection steps by their
 own check, :func:`cbf_ompl.steering.exact.rows_admit`), so the filter
 returns it (to rounding) and the gate accepts it again. What is left is
-rounding: measured replay differences stay below ``1e-14`` on the three
+rounding: measured replay differences stay below ``1e-12`` on the three
 robots (``tests/test_control_paths.py`` allows ``1e-9``). This needs the
 planner's ``time_step`` to be the propagation step size (the defaults): with
 another, steps are split or rescaled and the filter runs at states the

@@ -275,7 +275,7 @@ class Robot(ABC):
         """Distance to the target used by exact steering's success test, shape ``(N,)``."""
 
     def terminal_connection(
-        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05, slower: int = 0
     ) -> list[tuple[FloatArray, float]] | None:
         """Inputs that close a small remaining gap to ``target`` *exactly*.
 
@@ -285,7 +285,10 @@ class Robot(ABC):
         for the durations; empty if already there) or None when the robot
         cannot close this gap within its input bounds. ``q`` and ``target``
         have shape ``(n,)``; ``dt`` is the steering's integration step
-        (default 0.05 s, the default step).
+        (default 0.05 s, the default step). ``slower`` (0, 1, 2, ...) asks
+        for a slower connection (e.g. half the speed per level): exact
+        steering retries with it when the CBF-QP rows refuse a connection
+        (``filtered_connection``).
 
         The caller (:class:`~cbf_ompl.steering.ExactSteering`) integrates
         each piece in sub-steps of at most ``dt`` (whole steps, then the

@@ -229,19 +229,19 @@ class DoubleIntegrator(Robot):
         return np.linalg.norm(q - target, axis=1)
 
     def terminal_connection(
-        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05, slower: int = 0
     ) -> list[tuple[FloatArray, float]] | None:
         # Two-step dead-beat: holding a0 then a1 for tau each gives
         # v2 = v + tau (a0 + a1) and p2 = p + 2 tau v + tau^2 (3 a0 + a1) / 2,
         # solved exactly for (a0, a1). tau = m dt is a whole number of steps
-        # (m = 1, 2, 3, 4, 6, 9, ... until both fit the boxes): the robot has
+        # (m = 2**slower, then grown by half, until both fit the boxes): the robot has
         # drift, so a fractional step is not a full step at another input, and
         # an OMPL control path holds each input for whole propagation steps.
         p, v = q[:2], q[2:]
         pt, vt = target[:2], target[2:]
         if np.array_equal(p, pt) and np.array_equal(v, vt):
             return []
-        m = 1
+        m = 2**slower
         for _ in range(12):
             tau = float(m) * dt
             s = (vt - v) / tau

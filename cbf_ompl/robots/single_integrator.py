@@ -87,13 +87,13 @@ class SingleIntegrator(Robot):
         return np.linalg.norm(q - target, axis=1)
 
     def terminal_connection(
-        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05, slower: int = 0
     ) -> list[tuple[FloatArray, float]] | None:
         delta = target[:2] - q[:2]
         dist = float(np.abs(delta).max())
         if dist == 0.0:
             return []
-        duration = dist / self.v_max
+        duration = dist / (self.v_max * 2.0**-slower)
         return [(np.clip(delta / duration, -self.v_max, self.v_max), duration)]
 
     def make_state_space(self, bounds: FloatArray) -> Any:

@@ -218,8 +218,9 @@ class Unicycle(Robot):
         return np.linalg.norm(q[:, :2] - target[:, :2], axis=1)
 
     def terminal_connection(
-        self, q: FloatArray, target: FloatArray, dt: float = 0.05
+        self, q: FloatArray, target: FloatArray, dt: float = 0.05, slower: int = 0
     ) -> list[tuple[FloatArray, float]] | None:
+        # The drive at v_max / 2**slower (slower connections meet more CBF rows).
         # Turn on the spot towards the target, drive straight, turn to the
         # target heading: every piece is admissible because v = 0 and
         # omega = 0 are inside the input box, and the reference point moves
@@ -239,7 +240,8 @@ class Unicycle(Robot):
 
         if dist > 0.0:
             turn(float(np.arctan2(delta[1], delta[0])))
-            pieces.append((np.array([self.v_max, 0.0]), dist / self.v_max))
+            v = self.v_max * 2.0**-slower
+            pieces.append((np.array([v, 0.0]), dist / v))
         turn(float(target[2]))
         return pieces
 

@@ -28,9 +28,17 @@ from .settings import SteeringSettings
 
 __all__ = [
     "ExactSteering",
+    "SLOWER_CONNECTIONS",
     "connection_steps",
     "rows_admit",
 ]
+
+#: Filtered connections the CBF rows refuse are retried this many times,
+#: each slower (``Robot.terminal_connection(..., slower=k)``, k = 1, 2, 3): a
+#: unicycle driving at v_max / 2**k towards an obstacle meets more rows
+#: (on ``paper`` 293 of 300 free pairs within 1.2 m reached, against 199
+#: without retries). The core's ``Steerer::kSlowerConnections``.
+SLOWER_CONNECTIONS = 3
 
 # The QP answers' relative feasibility tolerance (FEAS_TOL of the native core,
 # native/src/steer/status.hpp).
@@ -136,10 +144,11 @@ class ExactSteering(LockstepSteering):
         filter: an OMPL control setup's
         :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` then returns
         every input unchanged when a control path is replayed. The planner
-        sets it in control setups. Default False: the rows are a sufficient
-        condition the gate does not need (on ``paper`` about a third of the
-        unicycle's connections within 1.2 m fail it, driving at full speed
-        towards an obstacle), so geometric planning keeps the connection.
+        sets it in control setups. A connection the rows refuse is tried
+        again slower, up to :data:`SLOWER_CONNECTIONS` times. Default False:
+        the rows are a sufficient condition the gate does not need (on
+        ``paper`` about a third of the unicycle's connections within 1.2 m
+        fail them at full speed), so geometric planning keeps the connection.
     reference
         What the CLF-CBF-QP's cost :math:`\|u - u_{ref}\|^2 + w_\delta \delta^2`
         stays close to, for robots whose CLF has a static equilibrium
@@ -274,6 +283,17 @@ class ExactSteering(LockstepSteering):
         return self._packed(arrays, targets)
 
     def _connection_states(self, q: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """The connection ``q -> target`` (:meth:`_connection_at`), filtered ones retried slower, or None."""
+        tries = SLOWER_CONNECTIONS if self.filtered_connection else 0
+        for slower in range(tries + 1):
+            conn = self._connection_at(q, target, slower)
+            if conn is not None:
+                return conn
+        return None
+
+    def _connection_at(
+        self, q: FloatArray, target: FloatArray, slower: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
         """States, inputs and durations of the exact connection ``q -> target`` at the step size, or None.
 
         Each piece ``(w, tau)`` is integrated in :func:`connection_steps`
@@ -286,7 +306,7 @@ class ExactSteering(LockstepSteering):
         The core's ``Steerer::connection`` is the same.
         """
         robot, dt = self.robot, self.dt
-        pieces = robot.terminal_connection(q, target, dt=dt)
+        pieces = robot.terminal_connection(q, target, dt=dt, slower=slower)
         if pieces is None:
             return None
         lo, hi = robot.input_low, robot.input_high

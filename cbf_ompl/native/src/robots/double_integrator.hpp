@@ -137,11 +137,11 @@ struct DoubleIntegrator {
   // Two-step dead-beat: a0 then a1 for tau each, tau grown until both fit the boxes.
   // Two-step dead-beat (DoubleIntegrator.terminal_connection): a0 then a1, each
   // held for tau = m dt, a whole number of steps (the robot has drift, so a
-  // fractional step is no full step at another input); m grows 1, 2, 3, 4, 6, 9, ...
-  bool terminal(const State& q, const State& t, double dt, std::vector<Piece<NU>>& out) const {
+  // fractional step is no full step at another input); m grows 2^slower, then by half.
+  bool terminal(const State& q, const State& t, double dt, int slower, std::vector<Piece<NU>>& out) const {
     out.clear();
     if (q == t) return true;
-    long m = 1;
+    long m = 1L << slower;
     for (int i = 0; i < 12; ++i) {
       const double tau = static_cast<double>(m) * dt;
       Vec<NU> a0{}, a1{};

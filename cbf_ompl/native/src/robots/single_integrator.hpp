@@ -60,12 +60,12 @@ struct SingleIntegrator {
   }
   double target_error(const State& q, const State& t) const { return norm<2>({q[0] - t[0], q[1] - t[1]}); }
   // A straight step at the largest speed the box admits.
-  bool terminal(const State& q, const State& t, double, std::vector<Piece<NU>>& out) const {
+  bool terminal(const State& q, const State& t, double, int slower, std::vector<Piece<NU>>& out) const {
     out.clear();
     const double dx = t[0] - q[0], dy = t[1] - q[1];
     const double dist = std::fmax(std::fabs(dx), std::fabs(dy));
     if (dist == 0.0) return true;
-    const double tau = dist / v_max;
+    const double tau = dist / std::ldexp(v_max, -slower);
     out.push_back({{clip(dx / tau, -v_max, v_max), clip(dy / tau, -v_max, v_max)}, tau});
     return true;
   }

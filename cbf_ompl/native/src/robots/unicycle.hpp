@@ -110,8 +110,9 @@ struct Unicycle {
     const Vec<D> e = error(q, t);
     return norm<2>(e);
   }
-  // Turn on the spot towards the target, drive straight, turn to its heading.
-  bool terminal(const State& q, const State& t, double, std::vector<Piece<NU>>& out) const {
+  // Turn on the spot towards the target, drive straight, turn to its heading; the
+  // drive at v_max / 2^slower (Unicycle.terminal_connection).
+  bool terminal(const State& q, const State& t, double, int slower, std::vector<Piece<NU>>& out) const {
     out.clear();
     double heading = q[2];
     const double dx = t[0] - q[0], dy = t[1] - q[1];
@@ -126,7 +127,8 @@ struct Unicycle {
     };
     if (dist > 0.0) {
       turn(std::atan2(dy, dx));
-      out.push_back({{v_max, 0.0}, dist / v_max});
+      const double v = std::ldexp(v_max, -slower);
+      out.push_back({{v, 0.0}, dist / v});
     }
     turn(t[2]);
     return true;

@@ -370,12 +370,19 @@ class Steerer {
     const long n = tr.num_states(NX);
     State q = state_at(tr, n - 1);
     const bool was_reached = tr.status == REACHED;
-    if (!robot_.terminal(q, tgt, set_.dt, pieces_) || !connection(tr, q, tgt, filtered)) {
+    // Filtered, a connection the CBF rows refuse is tried again slower
+    // (ExactSteering.SLOWER_CONNECTIONS times; ExactSteering._connection_states).
+    const int tries = filtered ? kSlowerConnections : 0;
+    bool ok = false;
+    for (int slower = 0; slower <= tries && !ok; ++slower)
+      ok = robot_.terminal(q, tgt, set_.dt, slower, pieces_) && connection(tr, q, tgt, filtered);
+    if (!ok) {
       if (was_reached) tr.status = CONNECTION_FAILED;
       return;
     }
     tr.status = REACHED;
   }
+  static constexpr int kSlowerConnections = 3;
 
   // Sub-steps of a piece held for tau: ceil(tau / dt) steps, all dt but the
   // last, which is the remainder (exactly dt when tau is a whole number of
