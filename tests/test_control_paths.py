@@ -13,6 +13,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from typing import Any
 
 import numpy as np
@@ -299,3 +301,27 @@ def test_rrtstar_on_double_integrator_optimises_the_arc_length() -> None:
     X = np.array([robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())])
     arc = float(np.linalg.norm(np.diff(X[:, :2], axis=0), axis=1).sum())
     assert path.cost(obj).value() == pytest.approx(arc, rel=1e-12)
+
+
+_PRM_ON_DOUBLE_INTEGRATOR = """
+from ompl import util as ou, geometric as og
+ou.setLogLevel(ou.LOG_WARN)
+from cbf_ompl import load_scene, make_robot
+from cbf_ompl.ompl_edge.setups import make_geometric_setup, seed_ompl
+seed_ompl(1)
+ss = make_geometric_setup(load_scene("double_integrator"), make_robot("double-integrator"))
+ss.setPlanner(og.PRMstar(ss.getSpaceInformation()))
+ss.setup()
+ss.solve(1.0)
+print("exact", ss.haveExactSolutionPath())
+"""
+
+
+def test_prmstar_runs_on_the_double_integrator() -> None:
+    # With the Python disc goal, PRM*'s helper thread deadlocked on the GIL;
+    # the compound space makes the goal a C++ GoalState.
+    out = subprocess.run(
+        [sys.executable, "-c", _PRM_ON_DOUBLE_INTEGRATOR], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "exact True" in out.stdout
