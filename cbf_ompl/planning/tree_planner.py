@@ -46,7 +46,9 @@ from ompl import geometric as og
 
 from . import contract
 from .goal_disc import GoalDisc
+from ..ompl_edge.control_path import build_control_path
 from .growth import COST_EPS
+from .path_end import trim_final_turn
 from .tree import Edge, SearchTree
 
 __all__ = [
@@ -275,15 +277,12 @@ class TreePlannerBase(ob.Planner):
             robot.state_to_ompl(q, scratch)
             return scratch
 
-        states, inputs, durations = self._tree.dense_trajectory(i)
+        states, inputs, durations = self.dense_solution(i)
         if self._is_control:
-            path = oc.PathControl(si)
-            path.append(ompl_state(states[0]))
-            control = si.allocControl()
-            for k in range(len(durations)):
-                robot.control_to_ompl(inputs[k], control)
-                path.append(ompl_state(states[k + 1]), control, float(durations[k]))
-            return path
+            # Whole propagation steps that replay through the setup's propagator.
+            get = getattr(self, "get_param", None)
+            step = get("time_step") if get is not None else None
+            return build_control_path(si, robot, states, inputs, durations, step)
         path = og.PathGeometric(si)
         for q in states:
             path.append(ompl_state(q))
@@ -312,14 +311,35 @@ class TreePlannerBase(ob.Planner):
             return -1
         return self._solution_end()[0]
 
+    def dense_solution(self, i: int) -> Edge:
+        """Dense ``(states, inputs, durations)`` from the root to vertex ``i``, as a reported path ends.
+
+        A trailing turn on the spot is dropped when the state it starts
+        from satisfies the problem definition's goal
+        (:func:`cbf_ompl.planning.path_end.trim_final_turn`): the goal is
+        reached there, and the length is unchanged.
+        """
+        states, inputs, durations = self._tree.dense_trajectory(int(i))
+        pdef = self.getProblemDefinition()
+        goal = pdef.getGoal() if pdef is not None else None
+        if goal is None:
+            return states, inputs, durations
+        scratch = self.si_.allocState()
+
+        def satisfied(q: FloatArray) -> bool:
+            self.robot.state_to_ompl(q, scratch)
+            return bool(goal.isSatisfied(scratch))
+
+        return trim_final_turn(self.robot, states, inputs, durations, satisfied)
+
     def solution_trajectory(self) -> Edge | None:
         """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
         if len(self._tree) == 0:
             return None
-        return self._tree.dense_trajectory(self._solution_end()[0])
+        return self.dense_solution(self._solution_end()[0])
 
     def solution_states(self) -> FloatArray | None:
         """Dense states of the best solution (exact if any, else approximate); None without a tree."""
         if len(self._tree) == 0:
             return None
-        return self._tree.dense_states(self._solution_end()[0])
+        return self.dense_solution(self._solution_end()[0])[0]
