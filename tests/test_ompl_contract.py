@@ -548,3 +548,24 @@ def test_a_benchmark_with_a_goal_the_planner_cannot_read_records_every_run(tmp_p
     assert len(planner.runs) == 2
     assert all(run["solved BOOLEAN"] == "0" for run in planner.runs)
     assert {run["status ENUM"] for run in planner.runs} == {str(int(ob.PlannerStatus(ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE)))}
+
+
+def test_a_setup_and_planner_leave_no_reference_cycle_through_cpp() -> None:
+    """The validator sees si through the setup's SpaceInformationRef (held weakly); holding si itself leaked
+    every setup until exit (nanobind's "leaked instances" report, which broke the bench's last line)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from ompl import util as ou; ou.setLogLevel(ou.LOG_WARN)\n"
+        "import cbf_ompl\n"
+        "def main():\n"
+        "    scene, robot = cbf_ompl.load_scene('empty'), cbf_ompl.make_robot('single-integrator')\n"
+        "    ss = cbf_ompl.make_geometric_setup(scene, robot)\n"
+        "    p = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=30)\n"
+        "    ss.setPlanner(p); ss.solve(5.0)\n"
+        "main()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "leaked" not in proc.stderr, proc.stderr[:2000]

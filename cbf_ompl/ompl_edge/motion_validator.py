@@ -5,6 +5,7 @@ See :mod:`cbf_ompl.ompl_edge.setups` for how the setups install it.
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 from ompl import base as ob
@@ -13,7 +14,7 @@ from ..geometry.scene import Scene
 from ..robots import Robot
 
 from .goal import OnceLogger
-from .validity import SceneValidityChecker, same_free_space, same_robot
+from .validity import SceneValidityChecker, SpaceInformationRef, same_free_space, same_robot
 
 __all__ = [
     "ExactMotionValidator",
@@ -38,7 +39,10 @@ class ExactMotionValidator(ob.MotionValidator):
     checker rejects at ``s2`` or at those states; the closed-form scene test
     stays exact, the user's checker is as exact as its sampling. When the
     checker is the scene's own (the same object, told by identity), the
-    second check is skipped: it is implied by the closed form.
+    second check is skipped: it is implied by the closed form. The
+    validator sees the installed checker through the setup
+    (:meth:`watch_checker`, which the setups call); a validator without one,
+    or whose setup is gone, checks the closed form only.
 
     The segment test is the exact minimum of each ellipse barrier along the
     segment (a convex quadratic in the segment parameter), in plain Python
@@ -63,8 +67,9 @@ class ExactMotionValidator(ob.MotionValidator):
 
     def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
         super().__init__(si)
-        # The protected si_ is not reachable from Python.
-        self._si = si
+        # The protected si_ is not reachable from Python, and holding si here
+        # would be a cycle through C++ (see SpaceInformationRef).
+        self._si_ref: weakref.ref[SpaceInformationRef] | None = None
         # The checker last found to be this scene's (its identity is the fast test).
         self._own_checker: Any = None
         self._scratch: Any = None
@@ -136,13 +141,20 @@ class ExactMotionValidator(ob.MotionValidator):
             x1, y1 = self._xy(s2)
             if not self.segment_free(x0, y0, x1, y1):
                 return False
-            checker = self._si.getStateValidityChecker()
+            owner = self._si_ref() if self._si_ref is not None else None
+            if owner is None:
+                return True
+            checker = owner.si.getStateValidityChecker()
             if checker is self._own_checker or self._is_own(checker):
                 return True
-            return self._installed_checker_motion(s1, s2)
+            return self._installed_checker_motion(owner.si, s1, s2)
         except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
             self._log("ExactMotionValidator.checkMotion", e)
             return False
+
+    def watch_checker(self, owner: SpaceInformationRef) -> None:
+        """Honour the validity checker installed on ``owner.si`` (held weakly; the setup keeps ``owner``)."""
+        self._si_ref = weakref.ref(owner)
 
     def _is_own(self, checker: Any) -> bool:
         """Whether ``checker`` is a scene checker of this validator's free space and robot (remembered)."""
@@ -155,9 +167,8 @@ class ExactMotionValidator(ob.MotionValidator):
             self._own_checker = checker
         return own
 
-    def _installed_checker_motion(self, s1: Any, s2: Any) -> bool:
+    def _installed_checker_motion(self, si: Any, s1: Any, s2: Any) -> bool:
         """OMPL's discrete motion check with the installed checker: ``s2``, then interpolated states."""
-        si = self._si
         if not si.isValid(s2):
             return False
         space = si.getStateSpace()

@@ -56,7 +56,7 @@ from ..robots import Robot
 from ..geometry.scene import Scene
 from .goal import PositionDiscGoal
 from .motion_validator import ExactMotionValidator
-from .validity import SceneValidityChecker
+from .validity import SceneValidityChecker, SpaceInformationRef
 
 __all__ = [
     "ExactMotionValidator",
@@ -108,6 +108,9 @@ class SetupParts:
     propagator
         The :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` (None for a
         geometric setup).
+    si_ref
+        The :class:`~cbf_ompl.ompl_edge.validity.SpaceInformationRef` through
+        which the motion validator sees the installed validity checker.
     """
 
     scene: Scene
@@ -120,6 +123,7 @@ class SetupParts:
     start: Any
     objective: Any
     propagator: CbfQpPropagator | None
+    si_ref: SpaceInformationRef | None = None
 
 
 def setup_parts(setup: Any) -> SetupParts:
@@ -222,6 +226,9 @@ def _configure(setup: Any, si: Any, scene: Scene, robot: Robot, space: Any) -> d
     checker = SceneValidityChecker(si, scene, robot)
     setup.setStateValidityChecker(checker)
     motion_validator = ExactMotionValidator(si, scene, robot)
+    # The validator honours a checker installed later; it sees si through this, owned by the setup.
+    si_ref = SpaceInformationRef(si)
+    motion_validator.watch_checker(si_ref)
     si.setMotionValidator(motion_validator)
     si.setStateValidityCheckingResolution(VALIDITY_RESOLUTION)
     start = si.allocState()
@@ -237,6 +244,7 @@ def _configure(setup: Any, si: Any, scene: Scene, robot: Robot, space: Any) -> d
         "goal": goal,
         "start": start,
         "objective": objective,
+        "si_ref": si_ref,
     }
 
 

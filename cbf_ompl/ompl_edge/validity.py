@@ -28,6 +28,7 @@ from ..robots import Robot
 
 __all__ = [
     "SceneValidityChecker",
+    "SpaceInformationRef",
     "same_free_space",
     "same_robot",
     "scene_checker_of",
@@ -65,6 +66,23 @@ class SceneValidityChecker(ob.StateValidityChecker):
     def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
         """Whether ``state`` is valid (see the class docstring)."""
         return self._fn(state)
+
+
+class SpaceInformationRef:
+    """A space information held for an object that the space information itself holds.
+
+    A Python motion validator that kept ``si`` would form a reference cycle
+    through C++ (``si`` holds the validator), which Python's collector
+    cannot see: every setup would then live until exit, and nanobind
+    reports the leak then. The setup owns this object (in its
+    :class:`~cbf_ompl.ompl_edge.setups.SetupParts`) and the validator holds
+    it by a weak reference, so ``si`` lives as long as the setup does.
+    """
+
+    __slots__ = ("__weakref__", "si")
+
+    def __init__(self, si: Any) -> None:
+        self.si = si
 
 
 def scene_checker_of(si: Any) -> SceneValidityChecker | None:
