@@ -155,6 +155,9 @@ def test_the_wheel_gives_a_python_planner_no_progress_properties_params_or_plann
     scene, robot = cbf_ompl.load_scene("paper"), cbf_ompl.make_robot("single-integrator")
     ss = cbf_ompl.make_geometric_setup(scene, robot)
     planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot)
-    for method in (planner.getPlannerProgressProperties, planner.params):
+    # The wheel's own ob.Planner.params() has no ParamSet binding; CBFRRTstar.params()
+    # is ours (planning/parameter_base.py), which OMPL's C++ Benchmark never calls.
+    for method in (planner.getPlannerProgressProperties, lambda: ob.Planner.params(planner)):
         with pytest.raises(TypeError, match="Unable to convert function return value"):
             method()
+    assert planner.params().getParam("range") == str(planner.get_param("range"))

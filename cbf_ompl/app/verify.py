@@ -111,7 +111,7 @@ class VerifyReport:
 
 
 def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
-    """Clearance lower bound of each ``(N, 2)`` point: > 0 free, <= 0 not free.
+    r"""Clearance lower bound of each ``(N, 2)`` point: > 0 free, <= 0 not free.
 
     The bounds' clearance and, over the obstacles, the smallest
     :math:`(s - 1)\min(\tilde a, \tilde b)`. Obstacles are culled per chunk
@@ -185,7 +185,7 @@ def _obstacle_values(pts: NDArray[np.float64], t: _ObstacleTable, idx: NDArray[n
 
 
 def _chunk_candidates(pts: NDArray[np.float64], t: _ObstacleTable) -> NDArray[np.int64]:
-    """Obstacles that can make a point of ``pts`` unsafe or hold the chunk's smallest value.
+    r"""Obstacles that can make a point of ``pts`` unsafe or hold the chunk's smallest value.
 
     With :math:`M \ge m` the semi-axes, :math:`s \ge |p - c| / M`, so every
     point within :math:`r_C` of the chunk's centre :math:`c_C` has a value of
