@@ -28,7 +28,7 @@ REPO = HERE.parents[1]
 # the guide already). While one is absent, its stub says so, so that the
 # links to it resolve; once the page exists its stub includes it like any
 # other, and the name can be dropped from this set.
-PENDING_PAGES = {"benchmarks-plain.md", "control-paths.md", "inputs.md", "ompl-contract.md"}
+PENDING_PAGES: set[str] = set()
 
 
 def _stub_text(page: Path, stub: Path) -> str:
