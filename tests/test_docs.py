@@ -36,15 +36,6 @@ def _table_rows(text: str, header: str) -> list[list[str]]:
     return rows
 
 
-def _pending_pages() -> set[str]:
-    """``PENDING_PAGES`` of docs/api/conf.py, read without running it (it writes stubs)."""
-    tree = ast.parse((DOCS / "api" / "conf.py").read_text(encoding="utf-8"))
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "PENDING_PAGES" for t in node.targets):
-            return set(ast.literal_eval(node.value))
-    raise AssertionError("docs/api/conf.py has no PENDING_PAGES")
-
-
 def test_planner_parameter_table_has_every_parameter_and_its_default() -> None:
     rows = _table_rows((DOCS / "planners.md").read_text(encoding="utf-8"), "| parameter | default |")
     documented: dict[str, str] = {}
@@ -104,14 +95,11 @@ def _links(page: Path) -> list[str]:
 @pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
 def test_relative_links_resolve(page: Path) -> None:
     """Every relative link and image of the README and the guide names an existing file (and heading)."""
-    pending = _pending_pages()
     broken = []
     for target in _links(page):
         path, _, anchor = target.partition("#")
         file = (page.parent / path).resolve() if path else page
         if not file.exists():
-            if file.parent == DOCS and file.name in pending:
-                continue  # another branch of this round adds it
             broken.append(target)
             continue
         if anchor and file.suffix == ".md":

@@ -371,6 +371,9 @@ def test_stock_planner_is_not_polled_after_an_invalid_start() -> None:
         def haveExactSolutionPath(self) -> bool:  # noqa: N802 - OMPL's name
             return False
 
+        def getPlanner(self) -> Any:  # noqa: N802 - OMPL's name
+            return object()  # no bestCost: the first-solution clock stays off
+
     spec = plan.get_spec("control-rrt")
     timing = plan._solve_stock(Setup(), spec, 0.3)
     assert Setup.calls == 1

@@ -24,12 +24,6 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
 
-# Pages that other branches of the current round add to docs/ (linked from
-# the guide already). While one is absent, its stub says so, so that the
-# links to it resolve; once the page exists its stub includes it like any
-# other, and the name can be dropped from this set.
-PENDING_PAGES: set[str] = set()
-
 
 def _stub_text(page: Path, stub: Path) -> str:
     """The MyST include of ``page`` from ``stub``; a page without a ``#`` title is an orphan."""
@@ -57,10 +51,6 @@ def _write_page_stubs() -> None:
         stub = HERE / page.relative_to(REPO)
         stub.parent.mkdir(parents=True, exist_ok=True)
         stub.write_text(_stub_text(page, stub), encoding="utf-8")
-    for name in sorted(PENDING_PAGES):
-        if not (REPO / "docs" / name).exists():
-            title = name.removesuffix(".md").replace("-", " ").capitalize()
-            (mirror / name).write_text(f"# {title}\n\nThis page is added by another branch of the current round.\n", encoding="utf-8")
 
 
 _write_page_stubs()
