@@ -248,10 +248,22 @@ class CBFRRTstar(RunStatisticsBase):
     # ------------------------------------------------------------ lifecycle
 
     def setup(self) -> None:
-        """Prepare steering and the sampler; idempotent."""
+        """Prepare steering, the sampler and the generator; idempotent."""
         super().setup()
         self._ensure_steering()
         self._ensure_sampler()
+        self._ensure_rng()
+
+    def _ensure_rng(self) -> None:
+        """The planner's generator, seeded from OMPL's RNG so ``ou.RNG.setSeed`` makes runs reproducible.
+
+        Drawn when the planner is set up (and, after :meth:`clear`, at the
+        next solve), in the thread that sets it up: planners set up in one
+        thread and solved in several get the seeds of the set-up order, not
+        of the order in which the threads happen to reach their first slice.
+        """
+        if self._rng is None:
+            self._rng = np.random.default_rng(ou.RNG().uniformInt(0, 2**31 - 2))
 
     def _ensure_sampler(self) -> None:
         """The adaptive variant's sampler (:func:`~cbf_ompl.planning.adaptive_sampling.make_adaptive_sampler`).
@@ -455,9 +467,7 @@ class CBFRRTstar(RunStatisticsBase):
         """The loop over the current tree, steering and sampler (built once per tree and parameter set)."""
         self._ensure_steering()
         self._ensure_sampler()
-        if self._rng is None:
-            # Seeded from OMPL's RNG so ou.RNG.setSeed makes runs reproducible.
-            self._rng = np.random.default_rng(ou.RNG().uniformInt(0, 2**31 - 2))
+        self._ensure_rng()
         if self._loop is not None:
             return self._loop
         assert self._explore is not None and self._exact is not None
