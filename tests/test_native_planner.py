@@ -210,6 +210,75 @@ def test_tree_invariants_after_native_growth() -> None:
         np.testing.assert_array_equal(states[-1], tree.states[v])
 
 
+# ---------------------------------------------------------------- the termination condition inside a slice (issue 22)
+
+
+def _assert_valid_tree(tree: Any, scene: Scene, robot_name: str) -> None:
+    robot = make_robot(robot_name)
+    parents, costs, arcs = tree.parents, tree.costs, tree.edge_arcs
+    for v in range(1, len(tree)):
+        p = parents[v]
+        assert 0 <= p < len(tree)
+        assert math.isclose(costs[v], costs[p] + arcs[v], rel_tol=0, abs_tol=1e-9)
+        states, controls, _ = tree.edge(v)
+        np.testing.assert_array_equal(states[-1], tree.states[v])
+        assert verify_path(states, scene, robot, controls).safe
+
+
+def test_stop_that_stays_false_changes_no_tree() -> None:
+    """The core polls ``stop`` inside iterations; while it is False the tree is the one grown without it."""
+    a, ta = _core_planner(seed=13, robot_name="double-integrator")
+    b, tb = _core_planner(seed=13, robot_name="double-integrator")
+    polls = []
+    a.run(150, 1e9)
+    b.run(150, 1e9, lambda: polls.append(1) is not None)  # appends, returns False
+    assert polls, "stop was never polled"
+    np.testing.assert_array_equal(ta.parents, tb.parents)
+    np.testing.assert_array_equal(ta.states, tb.states)
+    np.testing.assert_array_equal(ta.costs, tb.costs)
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_stop_ends_the_iteration_under_way(robot_name: str) -> None:
+    """A stop that fires inside an iteration ends it at once and leaves a consistent, safe tree."""
+    scene = load_scene("office")
+    loop, tree = _core_planner(seed=4, scene=scene, robot_name=robot_name)
+    loop.run(60, 1e9)
+    n = len(tree)
+    # Fires at the first poll: the exploratory steering of the next iteration stops at step 0.
+    part = loop._core.run(10, 1e9, lambda: True)  # noqa: SLF001
+    assert (part[0], part[1]) == (1, _core.SLICE_END["STOPPED"])
+    assert len(tree) == n
+    # Fires at some later poll, inside steering or between near rows, whichever comes first.
+    for k in range(1, 40):
+        calls = iter(range(k))
+        done, end, _ = loop._core.run(10**6, 1e9, lambda: next(calls, None) is None)  # noqa: SLF001, B023
+        # (or the slice ended at a solution before the stop fired)
+        assert end in (_core.SLICE_END["STOPPED"], _core.SLICE_END["SOLUTION"]) and done >= 1
+    _assert_valid_tree(tree, scene, robot_name)
+
+
+def test_solve_honours_the_condition_inside_a_slice() -> None:
+    """OMPL's condition reaches the core: true from its second evaluation on, the solve runs one iteration.
+
+    The shell evaluates it once before the first slice (False); the core
+    polls it at the first steering step (True), so that iteration adds
+    nothing and the solve ends. Polled between slices only, the slice would
+    have run its 10 ms of iterations.
+    """
+    from ompl import base as ob
+
+    scene, robot = load_scene("paper"), make_robot("unicycle")
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot)
+    ss.setPlanner(planner)
+    calls = []
+    ss.solve(ob.PlannerTerminationCondition(lambda: calls.append(1) is None and len(calls) > 1))
+    assert planner.native_loop
+    assert planner.iterations == 1
+    assert len(planner._tree) == 1  # noqa: SLF001
+
+
 def test_config_is_checked() -> None:
     scene = load_scene("paper")
     robot = make_robot("unicycle")

@@ -135,17 +135,25 @@ class NativeLoop:
         self._batch = min(2 * self._batch, _LARGEST_BATCH)
 
     def run(self, max_iterations: int, seconds: float, stop: Any = None) -> Slice:
-        """Whole iterations until ``max_iterations``, ``seconds``, or one that found a solution.
+        """Whole iterations until ``max_iterations``, ``seconds``, ``stop``, or one that found a solution.
 
-        ``stop`` is not polled inside: the caller checks it between slices,
-        which end within ``seconds`` plus one iteration.
+        ``stop`` (OMPL's termination condition or any callable) is polled by
+        the core inside iterations too, at most every 2 ms (every 128
+        steering steps and before every choose-parent and rewire row): an
+        iteration of a map scene's many barriers or many long near rows would
+        otherwise run tens of milliseconds past it. Once it returns True the
+        iteration ends early but consistently (see ``Planner::run`` in
+        ``plan/planner.hpp``) and so does the slice. While it returns False
+        the tree is the one grown without it.
         """
         core = self._core
         t_end = time.perf_counter() + seconds
         out = Slice(0, [], 0, 0)
         while out.iterations < max_iterations:
             before = core.iterations
-            done, end, solutions = core.run(max_iterations - out.iterations, max(0.0, t_end - time.perf_counter()))
+            done, end, solutions = core.run(
+                max_iterations - out.iterations, max(0.0, t_end - time.perf_counter()), stop
+            )
             out.solutions.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in solutions)
             out.iterations += int(done)
             if end != _END["NEED_SAMPLES"]:

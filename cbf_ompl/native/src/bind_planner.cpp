@@ -6,6 +6,7 @@
 #include <nanobind/stl/vector.h>
 
 #include <cstdint>
+#include <utility>
 #include <stdexcept>
 #include <vector>
 
@@ -43,17 +44,34 @@ void bind_planner(nb::module_& m, const char* name) {
            "A planner growing `tree` with copies of the two steering objects.")
       .def(
           "run",
-          [](P& self, long max_iterations, double seconds) {
+          [](P& self, long max_iterations, double seconds, nb::object stop) {
             cbf::Slice s;
+            // Borrowed: `stop` outlives the call, and the handle is touched with the GIL only.
+            PyObject* fn = stop.is_none() ? nullptr : stop.ptr();
+            cbf::StopPoll poll;
+            if (fn != nullptr)
+              poll = [fn]() {
+                nb::gil_scoped_acquire held;
+                try {
+                  return nb::cast<bool>(nb::handle(fn)());
+                } catch (nb::python_error& e) {
+                  // Ends the slice; the shell evaluates the condition again between
+                  // slices, where the error surfaces in Python.
+                  e.discard_as_unraisable("cbf_ompl: stop condition polled inside a slice");
+                  return true;
+                }
+              };
             {
               nb::gil_scoped_release released;
-              s = self.run(max_iterations, seconds);
+              s = self.run(max_iterations, seconds, std::move(poll));
             }
             return nb::make_tuple(s.iterations, s.end, solutions_array(s.solutions));
           },
-          "max_iterations"_a, "seconds"_a,
+          "max_iterations"_a, "seconds"_a, "stop"_a = nb::none(),
           "Whole iterations until max_iterations, the deadline, a solution or an empty sample queue: "
-          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size).")
+          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size). `stop` (a callable or "
+          "None) is polled inside iterations, at most every 2 ms; once it returns true the iteration ends "
+          "early, consistently, and the slice ends with SLICE_END['STOPPED'].")
       .def(
           "push_samples",
           [](P& self, const In2& rows) {
@@ -117,5 +135,6 @@ void bind_planner(nb::module_& m) {
   ends["DEADLINE"] = static_cast<int>(cbf::DEADLINE);
   ends["SOLUTION"] = static_cast<int>(cbf::SOLUTION);
   ends["NEED_SAMPLES"] = static_cast<int>(cbf::NEED_SAMPLES);
+  ends["STOPPED"] = static_cast<int>(cbf::STOPPED);
   m.attr("SLICE_END") = ends;
 }

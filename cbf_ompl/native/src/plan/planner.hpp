@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -58,7 +59,14 @@ struct PlannerConfig {
 };
 
 // Why run() returned.
-enum SliceEnd : int { ITERATIONS_DONE = 0, DEADLINE = 1, SOLUTION = 2, NEED_SAMPLES = 3 };
+enum SliceEnd : int { ITERATIONS_DONE = 0, DEADLINE = 1, SOLUTION = 2, NEED_SAMPLES = 3, STOPPED = 4 };
+
+// The caller's termination condition, polled inside iterations (see Planner::run).
+using StopPoll = std::function<bool()>;
+
+// Least time between two polls of the caller's stop condition: a poll takes the
+// GIL, which another thread may hold for up to its switch interval.
+constexpr double STOP_POLL_SECONDS = 0.002;
 
 // A vertex that became a solution (goal leaf or marked vertex) during a slice.
 struct SolutionEvent {
@@ -93,10 +101,27 @@ class Planner {
   // once `seconds` have passed, after an iteration that added a solution or
   // lowered the best cost, or before an iteration that would need a queued
   // sample when none is left. The tree must have its root.
-  Slice run(long max_iterations, double seconds) {
+  //
+  // `stop` (may be empty) is the caller's termination condition. It is polled
+  // inside the iteration (every STOP_POLL_STEPS steering steps and before every
+  // choose-parent and rewire row, at most every STOP_POLL_SECONDS), so a long
+  // iteration (many near rows of long exact steering, a map scene's many
+  // barriers) does not run past it. Once it returns true the iteration ends
+  // early but consistently: the steering under way ends where it is
+  // (INTERRUPTED, a gated trajectory), the rows left are skipped, the goal
+  // extension too, and the slice returns STOPPED. A condition that stays false
+  // changes nothing: the tree is the one grown without it.
+  Slice run(long max_iterations, double seconds, StopPoll stop = {}) {
     if (tree_.size() == 0) throw std::invalid_argument("the tree has no root");
     using Clock = std::chrono::steady_clock;
     const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+    stop_ = std::move(stop);
+    stopped_ = false;
+    next_poll_ = Clock::now();
+    struct Reset {
+      StopPoll& s;
+      ~Reset() { s = nullptr; }
+    } reset{stop_};
     Slice out;
     while (out.iterations < max_iterations) {
       if (cfg_.queued_samples && next_sample_ == queue_.size()) {
@@ -108,6 +133,10 @@ class Planner {
       ++iterations_;
       if (solved) {
         out.end = SOLUTION;
+        return out;
+      }
+      if (stopped_) {
+        out.end = STOPPED;
         return out;
       }
       if (Clock::now() >= end) {
@@ -163,10 +192,26 @@ class Planner {
   // rewire need not scan every goal vertex to learn whether it improved it.
   double best_cost_ = std::numeric_limits<double>::infinity();
 
-  struct Never {
-    bool operator()() const { return false; }
+  // The caller's condition during run(), whether it has fired, and when it may be polled next.
+  StopPoll stop_;
+  bool stopped_ = false;
+  std::chrono::steady_clock::time_point next_poll_{};
+
+  bool stop_requested() {
+    if (stopped_) return true;
+    if (!stop_) return false;
+    const auto now = std::chrono::steady_clock::now();
+    if (now < next_poll_) return false;
+    next_poll_ = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                           std::chrono::duration<double>(STOP_POLL_SECONDS));
+    stopped_ = stop_();
+    return stopped_;
+  }
+  // The steerers' stop functor (polled every STOP_POLL_STEPS steps).
+  struct Poll {
+    Planner* self;
+    bool operator()() const { return self->stop_requested(); }
   };
-  static constexpr Never never{};
 
   State vertex_state(std::int64_t i) const {
     State q{};
@@ -265,7 +310,7 @@ class Planner {
       for (int i = 0; i < D; ++i) target[i] = q_near[i] + f * (q_s[i] - q_near[i]);
     }
     Trajectory& tr = ext.edge;
-    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, never);
+    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this});
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
@@ -292,8 +337,9 @@ class Planner {
     std::int64_t best_row = -1;
     Trajectory& tr = scratch_;
     for (const auto& [lower, j] : rows_) {
+      if (stop_requested()) break;
       const double offset = cost(j);
-      exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, bound - offset, never);
+      exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, bound - offset, Poll{this});
       qp_solves_ += tr.qp_solves;
       if (tr.status != REACHED) continue;
       bound = std::fmin(bound, offset + tr.arc);
@@ -328,7 +374,8 @@ class Planner {
     long count = 0;
     Trajectory& tr = scratch_;
     for (const auto& [bound, j] : rows_) {
-      exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, bound - cost_new, never);
+      if (stop_requested()) break;
+      exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, bound - cost_new, Poll{this});
       qp_solves_ += tr.qp_solves;
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
@@ -351,12 +398,12 @@ class Planner {
     Vec<D> delta{};
     for (int i = 0; i < D; ++i) delta[i] = cfg_.goal[i] - q[i];
     const double dist = D == 2 ? std::hypot(delta[0], delta[1]) : norm<D>(delta);
-    if (dist > cfg_.goal_extension_range) return -1;
+    if (dist > cfg_.goal_extension_range || stop_requested()) return -1;
     State target{};
     for (int i = 0; i < D; ++i) target[i] = cfg_.goal[i];
     if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
     Trajectory& tr = scratch_;
-    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, never);
+    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this});
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;
