@@ -13,7 +13,12 @@ Reported (and written as JSON to ``--out``):
   ``plan_once``;
 * ``worst_overruns``: the five runs that overran their budget most, with
   their wall and CPU time (a wall time far above the CPU time points at a
-  loaded or stalled machine rather than at the planner);
+  loaded or stalled machine rather than at the planner). ``cpu`` is the
+  whole run's (setup, solve, path checks); ``solve_cpu`` is the CPU time of
+  the solve alone (``time.thread_time`` around ``setup.solve``: the core runs
+  in the calling thread), so ``solve_cpu - time`` is what the planner itself
+  worked past its budget;
+* ``max_solve_cpu_overrun_s``: the largest ``solve_cpu - time`` over all runs;
 * ``hangs``: runs that overran their budget by more than ``--hang-margin``
   seconds of wall *and* CPU time (the planner kept working past its
   termination condition), plus chunks a worker never returned within the
@@ -131,6 +136,19 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
 
     handler = _SolveFailures()
     logging.getLogger("cbf_ompl").addHandler(handler)
+    import cbf_ompl.app.plan as plan_module
+
+    solve_cpu = [0.0]
+    solve_ours = plan_module._solve_ours  # noqa: SLF001 - the soak times the solve alone
+
+    def timed_solve(*args: Any) -> Any:
+        c0 = time.thread_time()
+        try:
+            return solve_ours(*args)
+        finally:
+            solve_cpu[0] = time.thread_time() - c0
+
+    plan_module._solve_ours = timed_solve  # noqa: SLF001
     scenes = {}
     out: dict[str, Any] = {
         "runs": 0,
@@ -145,6 +163,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
         "overruns": [],
         "max_overrun": 0.0,
         "max_cpu_overrun": 0.0,
+        "max_solve_cpu_overrun": 0.0,
         "stalls": 0,
         "worst_overruns": [],
         "rss_start_mb": rss_mb(),
@@ -156,6 +175,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
         robot = make_robot(task["robot"])
         t0 = time.perf_counter()
         c0 = time.process_time()
+        solve_cpu[0] = 0.0
         try:
             rec = plan_once(scene, robot, task["planner"], task["time"], task["seed"], with_tree=False).record
         except Exception as e:  # noqa: BLE001 - a soak counts every failure
@@ -170,7 +190,9 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
         # plan_once's own time includes setup; the planner's overrun is what counts.
         overrun = (rec["time"] if rec else wall) - task["time"]
         out["max_overrun"] = max(out["max_overrun"], overrun)
-        out["worst_overruns"] = sorted([*out["worst_overruns"], {**task, "overrun": overrun, "wall": wall, "cpu": cpu}],
+        out["max_solve_cpu_overrun"] = max(out["max_solve_cpu_overrun"], solve_cpu[0] - task["time"])
+        entry = {**task, "overrun": overrun, "wall": wall, "cpu": cpu, "solve_cpu": solve_cpu[0]}
+        out["worst_overruns"] = sorted([*out["worst_overruns"], entry],
                                        key=lambda e: -e["overrun"])[:5]
         cpu_overrun = cpu - task["time"]
         out["max_cpu_overrun"] = max(out["max_cpu_overrun"], cpu_overrun)
@@ -182,7 +204,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
                 # Late on the wall clock without using the CPU: the process was
                 # not scheduled (a loaded or stalled machine), not a planner hang.
                 out["stalls"] += 1
-            out["overruns"].append({**task, "overrun": overrun, "wall": wall, "cpu": cpu})
+            out["overruns"].append(entry)
         if rec is None:
             continue
         status = str(rec["status"])
@@ -265,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         "stalls": total("stalls"),
         "max_overrun_s": max((r.get("max_overrun", 0.0) for r in results), default=0.0),
         "max_cpu_overrun_s": max((r.get("max_cpu_overrun", 0.0) for r in results), default=0.0),
+        "max_solve_cpu_overrun_s": max((r.get("max_solve_cpu_overrun", 0.0) for r in results), default=0.0),
         "rss_mb": [
             {
                 "start": r.get("rss_start_mb"),
@@ -290,7 +313,8 @@ def main(argv: list[str] | None = None) -> int:
         f"soak: runs={summary['runs']} crashes={summary['crashes']} hangs={summary['hangs']} "
         f"unsafe_states={summary['unsafe_states']} unsafe_segments={summary['unsafe_segments']} "
         f"exceptions_in_solve={summary['exceptions_in_solve']} solved={summary['solved']} "
-        f"max_overrun={summary['max_overrun_s']:.3f}s (cpu {summary['max_cpu_overrun_s']:.3f}s) "
+        f"max_overrun={summary['max_overrun_s']:.3f}s (cpu {summary['max_cpu_overrun_s']:.3f}s, "
+        f"solve cpu {summary['max_solve_cpu_overrun_s']:.3f}s) "
         f"stalls={summary['stalls']} "
         f"rss_mb(start,first,end)={rss} "
         f"max_growth={max(growth, default=0.0):.1f}MB wall={wall:.0f}s -> {args.out}"
