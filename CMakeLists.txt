@@ -20,6 +20,15 @@ find_package(nanobind CONFIG REQUIRED)
 # (so the core's results do not depend on whether the CPU has FMA).
 set(CBF_OMPL_FP_FLAGS -O2 -ffp-contract=off -fno-fast-math)
 
+# tools/sanitize_core.sh configures a separate build tree with this on: the whole
+# core (steering, QP, tree, planner loop, bindings) under AddressSanitizer and
+# UBSan, -O1 (the sanitizers' usual level), every UB report fatal.
+option(CBF_OMPL_SANITIZE "Build _core with -fsanitize=address,undefined (debugging, never for a wheel)" OFF)
+if(CBF_OMPL_SANITIZE)
+  set(CBF_OMPL_FP_FLAGS -O1 -g -ffp-contract=off -fno-fast-math)
+  set(CBF_OMPL_SAN_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+endif()
+
 nanobind_add_module(_core NB_STATIC
   cbf_ompl/native/src/module.cpp
   cbf_ompl/native/src/bind_steering.cpp
@@ -29,5 +38,6 @@ nanobind_add_module(_core NB_STATIC
   cbf_ompl/native/src/tree_index.cpp
 )
 target_include_directories(_core PRIVATE cbf_ompl/native/src)
-target_compile_options(_core PRIVATE ${CBF_OMPL_FP_FLAGS} -Wall -Wextra)
+target_compile_options(_core PRIVATE ${CBF_OMPL_FP_FLAGS} ${CBF_OMPL_SAN_FLAGS} -Wall -Wextra)
+target_link_options(_core PRIVATE ${CBF_OMPL_SAN_FLAGS})
 install(TARGETS _core LIBRARY DESTINATION cbf_ompl/native)
