@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from .bench_instrument import OUR_PROPERTIES, RunRecorder
+from .memory import release_free_memory
 
 __all__ = [
     "OUR_PROPERTIES",
@@ -290,6 +291,9 @@ def run_one(task: RunTask) -> RunResult:
         bench.setPreRunEvent(_noop_pre)
         bench.setPostRunEvent(_noop_post)
         del bench, recorder
+        # The run's tree and buffers are gone: give their heap pages back (a
+        # worker runs thousands of these; cbf_ompl.app.memory).
+        release_free_memory()
     return RunResult(
         log=str(task.log_path),
         name=hooks.name,

@@ -38,6 +38,7 @@ from .planner_params import planner_param_values
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..ompl_edge.setups import setup_parts
+from .memory import release_free_memory
 from .metrics import path_metrics
 from .planners import PlannerSpec, build, get_spec
 from .verify import verify_path
@@ -335,6 +336,11 @@ def plan_once(
         "path": states.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []
+    # The planner's tree and buffers are freed here; hand their pages back, so
+    # that a worker running thousands of plans does not keep its largest run's
+    # heap (cbf_ompl.app.memory).
+    del setup, obj
+    release_free_memory()
     return PlanResult(record=record, tree=tree, path=states)
 
 
