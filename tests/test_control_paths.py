@@ -251,12 +251,17 @@ def test_reported_path_does_not_turn_on_the_spot_inside_the_goal() -> None:
 
 
 def test_planner_drops_the_final_turn_inside_the_goal() -> None:
-    # Seed 1, 4,000 iterations on paper: the best goal leaf was rewired, and
-    # its edge ends with a 4.3 rad turn on the spot inside the goal.
-    ss, planner, robot = _plan("geometric", "unicycle", 4000, seed=1)
-    full = planner._tree.dense_trajectory(planner._solution_end()[0])[0]  # noqa: SLF001
-    pos = full[:, :2]
-    assert np.linalg.norm(pos[-2] - pos[-1]) <= 1e-9  # the tree's edge does end turning on the spot
+    # 4,000 iterations on paper: in some seeds the best goal leaf was rewired
+    # and its edge ends with a turn on the spot inside the goal (seed 8 with
+    # the generator drawn at setup; seed 1 before). The first such seed is
+    # searched for, so that a change of the random stream does not void the test.
+    for seed in range(1, 17):
+        ss, planner, robot = _plan("geometric", "unicycle", 4000, seed=seed)
+        full = planner._tree.dense_trajectory(planner._solution_end()[0])[0]  # noqa: SLF001
+        if np.linalg.norm(full[-2, :2] - full[-1, :2]) <= 1e-9:
+            break  # the tree's edge does end turning on the spot
+    else:
+        pytest.fail("no seed in 1..16 gives a best edge that ends turning on the spot")
     path = ss.getSolutionPath()
     X = np.array([robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())])
     assert len(X) < len(full)
