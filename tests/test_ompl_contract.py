@@ -427,7 +427,11 @@ def test_the_reported_cost_is_the_objectives_cost_of_the_returned_path(robot_nam
 def test_an_se2_space_with_a_yaw_weight_is_refused_with_the_fix() -> None:
     """Issue 21 item 6: SE2 yaw weight 0.5 gave best_cost 11.39 with path.length() 45.2, and Exact."""
     scene, robot = load_scene("empty"), make_robot("unicycle")
-    space = robot.make_state_space(np.asarray(scene.bounds, dtype=float))  # OMPL's default weights [1, 0.5]
+    space = ob.SE2StateSpace()  # OMPL's default weights [1, 0.5] (the unicycle's own space has [1, 0])
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0.0)
+    bounds.setHigh(10.0)
+    space.setBounds(bounds)
     si = ob.SpaceInformation(space)
     with pytest.raises(ParameterError) as e:
         CBFRRTstar(si, scene, robot)

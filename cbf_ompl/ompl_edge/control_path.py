@@ -82,6 +82,7 @@ from ..robots import Robot
 __all__ = [
     "STEP_SLACK",
     "build_control_path",
+    "check_control_duration",
     "control_steps",
     "replay_error",
 ]
@@ -156,6 +157,26 @@ def control_steps(
     return np.array(out_states), controls
 
 
+def check_control_duration(si: Any) -> None:
+    """Refuse a control setup whose ``[min, max]`` control duration excludes one propagation step.
+
+    Every control of the planner's paths is held for one step; the planner
+    calls this at the start of ``solve``, before planning.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"control duration"`` (value ``(min, max)`` in steps).
+    """
+    lo, hi = int(si.getMinControlDuration()), int(si.getMaxControlDuration())
+    if not lo <= 1 <= hi:
+        raise ParameterError(
+            "control duration", (lo, hi),
+            "CBF-RRT* holds each input for one propagation step; "
+            "use si.setMinMaxControlDuration(1, max) with max >= 1",
+        )
+
+
 def build_control_path(
     si: Any,
     robot: Robot,
@@ -179,13 +200,7 @@ def build_control_path(
     """
     from ompl import control as oc
 
-    lo, hi = int(si.getMinControlDuration()), int(si.getMaxControlDuration())
-    if not lo <= 1 <= hi:
-        raise ParameterError(
-            "control duration", (lo, hi),
-            "CBF-RRT* holds each input for one propagation step; "
-            "use si.setMinMaxControlDuration(1, max) with max >= 1",
-        )
+    check_control_duration(si)
     dt = float(si.getPropagationStepSize())
     if time_step is not None and abs(float(time_step) - dt) > STEP_SLACK * dt:
         log.warning(

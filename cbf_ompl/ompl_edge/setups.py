@@ -174,7 +174,9 @@ def make_state_space(scene: Scene, robot: Robot) -> Any:
     """The robot's OMPL state space over the scene's bounds.
 
     For ``ob.SE2StateSpace`` the yaw subspace weight is set to 0, so that
-    OMPL distances are reference-point distances.
+    OMPL distances are reference-point distances (the unicycle's own
+    :meth:`~cbf_ompl.robots.Unicycle.make_state_space` already has it; a
+    robot of one's own returning OMPL's default weights gets it here).
     """
     space = robot.make_state_space(np.asarray(scene.bounds, dtype=float))
     if isinstance(space, ob.SE2StateSpace):

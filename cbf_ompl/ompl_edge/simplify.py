@@ -154,17 +154,19 @@ def simplify_trajectory(
 
 
 def planner_path(planner: Any) -> SimplifiedPath | None:
-    """The planner's best solution (exact if any, else the closest vertex) as a :class:`SimplifiedPath`."""
-    parents = planner.tree_parents()
-    if not len(parents):
+    """The planner's solution as a :class:`SimplifiedPath`: root to :meth:`solution_vertex`, None without a tree.
+
+    The vertex is the one the report to the problem definition chose (the
+    cheapest goal vertex whose path passed the setup's checks, else the
+    vertex nearest the problem definition's goal), so simplification never
+    starts from a path the planner refused to report, nor aims at the
+    scene's goal when the problem definition has another.
+    """
+    end = int(planner.solution_vertex())
+    if end < 0:
         return None
-    goal = np.flatnonzero(planner.tree_goal_mask())
-    costs = planner.tree_costs()
+    parents = planner.tree_parents()
     states = planner.tree_states()
-    if len(goal):
-        end = int(goal[np.argmin(costs[goal])])
-    else:
-        end = int(np.argmin(np.hypot(*(states[:, :2] - np.asarray(planner.scene.goal)).T)))
     chain = [end]
     while parents[chain[-1]] >= 0:
         chain.append(int(parents[chain[-1]]))

@@ -14,7 +14,11 @@ and at the start of every ``solve``:
 * :func:`termination_condition`: what ``planner.solve(t)`` (the ``double``
   overload that og.RRTstar accepts) runs with, for every ``t``;
 * :func:`ensure_objective`: path length when the problem has no objective,
-  as og.RRTstar's ``setup()`` does.
+  as og.RRTstar's ``setup()`` does;
+* :func:`first_invalid_state`: where a path to report first fails the
+  setup's ``si.isValid`` (skipped for the planner's own checker);
+* :func:`refusal_status`: the status (and log line) of a problem the
+  planner cannot plan, from its typed error.
 
 See ``docs/ompl-contract.md`` for what this means for a user.
 """
@@ -30,12 +34,13 @@ from typing import Any
 import numpy as np
 from ompl import base as ob
 
-from ..exceptions import ParameterError
+from ..exceptions import CbfOmplError, ParameterError
 from ..geometry.scene import Scene
 from ..ompl_edge.problem_goal import metric_problem
 from ..ompl_edge.space_checks import describe_space
 from ..ompl_edge.validity import same_free_space, same_robot, scene_checker_of
 from ..robots import Robot
+from ..robots.base import check_terminal_connection
 
 __all__ = [
     "TIMED_LIMIT",
@@ -44,7 +49,9 @@ __all__ = [
     "check_planner_arguments",
     "check_setup_scene",
     "ensure_objective",
+    "first_invalid_state",
     "own_checker",
+    "refusal_status",
     "termination_condition",
 ]
 
@@ -84,7 +91,10 @@ def check_planner_arguments(si: Any, scene: Any, robot: Any, name: Any) -> None:
         one), on ``"scene"`` for anything but a
         :class:`~cbf_ompl.geometry.scene.Scene`, on ``"robot"`` for anything
         but a :class:`~cbf_ompl.robots.Robot` (a name such as ``"unicycle"``:
-        use ``make_robot``), on ``"name"`` for a non-string.
+        use ``make_robot``) or one whose ``terminal_connection`` override
+        lacks the ``dt`` and ``slower`` keywords
+        (:func:`~cbf_ompl.robots.base.check_terminal_connection`), on
+        ``"name"`` for a non-string.
     """
     if not isinstance(si, ob.SpaceInformation):
         raise ParameterError("si", si, "must be an ompl SpaceInformation (ss.getSpaceInformation())")
@@ -93,6 +103,7 @@ def check_planner_arguments(si: Any, scene: Any, robot: Any, name: Any) -> None:
     if not isinstance(robot, Robot):
         hint = " (a robot name: use make_robot(name))" if isinstance(robot, str) else ""
         raise ParameterError("robot", robot, f"must be a cbf_ompl Robot{hint}")
+    check_terminal_connection(robot)
     if name is not None and not isinstance(name, str):
         raise ParameterError("name", name, "must be a string or None")
 
@@ -143,6 +154,30 @@ def own_checker(si: Any, scene: Scene, robot: Robot) -> bool:
     """Whether ``si``'s validity checker is this scene's and robot's (then reported states need no second check)."""
     checker = scene_checker_of(si)
     return checker is not None and same_robot(checker.robot, robot) and same_free_space(checker.scene, scene)
+
+
+def first_invalid_state(si: Any, scene: Scene, robot: Robot, path: Any) -> int | None:
+    """Index of the first state of ``path`` that ``si.isValid`` rejects; None when all pass.
+
+    None without checking when the setup's checker is this scene's and
+    robot's (:func:`own_checker`): the steering already guarantees it.
+    """
+    if own_checker(si, scene, robot):
+        return None
+    n = int(path.getStateCount())
+    return next((k for k in range(n) if not si.isValid(path.getState(k))), None)
+
+
+def refusal_status(name: str, error: CbfOmplError) -> Any:
+    """The status of a problem the planner refused with ``error`` (logged, never raised into OMPL).
+
+    ``UNRECOGNIZED_GOAL_TYPE`` for an error on field ``"goal"`` (as OMPL's
+    planners return for goals they cannot use), ``ABORT`` for any other.
+    """
+    field = getattr(error, "field", None)
+    log.error("%s: %s", name, error)
+    status = ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE if field == "goal" else ob.PlannerStatus.ABORT
+    return ob.PlannerStatus(status)
 
 
 def termination_condition(seconds: Any, max_iterations: int) -> Any:

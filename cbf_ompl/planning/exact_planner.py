@@ -2,13 +2,17 @@ r"""The paper's baseline "CLF-CBF-QP exact motion planner" (Fig. 3a) as an OMPL 
 
 :class:`ExactCLFCBFQP` runs one exact CLF-CBF-QP steering
 (:class:`~cbf_ompl.steering.ExactSteering`, §III-C-1) from the start towards
-the goal centre: each step solves
+the centre of the problem definition's goal (read as CBF-RRT* reads it,
+:func:`~cbf_ompl.ompl_edge.problem_goal.goal_disc`): each step solves
 
 .. math:: \min_u \|u\|^2 + w_\delta \delta^2 \quad \text{s.t.} \quad
           L_f V + L_g V u + c_3 V \le \delta, \quad \text{HOCBF rows},
 
 integrated through the safety gate. It succeeds when the trajectory enters
-the goal disc (the path is cut at the first state inside it) and fails
+the goal disc (the path is cut at the first state inside it), every state
+passes the setup's ``si.isValid`` (checked when the checker is not the
+planner's own scene's, :func:`~cbf_ompl.planning.contract.own_checker`) and
+the last state satisfies ``pdef.getGoal().isSatisfied``; it fails
 otherwise, when the CLF-CBF-QP gets stuck in a local solution behind an
 obstacle, runs out of its step budget or is interrupted. No tree, no
 sampling: it is the planner that sampling-based planning improves on.
@@ -20,7 +24,10 @@ machinery it offers the same read-out as :class:`~cbf_ompl.planning.planner.CBFR
 (``statistics``, ``progress_ompl``, ``solution_trajectory``, a two-vertex
 "tree"). ``solve`` never lets an exception escape: it reports ``CRASH``.
 A failure is reported as an approximate solution (the trajectory up to where
-it stopped), so the run is recorded as unsolved, not as a crash.
+it stopped, cut before its first state ``si.isValid`` rejects), so the run is
+recorded as unsolved, not as a crash. A goal it cannot read is
+``UNRECOGNIZED_GOAL_TYPE`` with the typed error in :attr:`last_error`, as
+for CBF-RRT*.
 """
 
 from __future__ import annotations
@@ -35,6 +42,10 @@ from numpy.typing import NDArray
 from ompl import base as ob
 from ompl import geometric as og
 
+from . import contract
+from ..exceptions import CbfOmplError
+from .goal_disc import GoalDisc
+from ..ompl_edge.problem_goal import goal_disc
 from .planner import CBFRRTstar, ParamSpec, steering_settings
 from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
@@ -60,7 +71,8 @@ class ExactCLFCBFQP(ob.Planner):
     si
         The geometric setup's ``ob.SpaceInformation``.
     scene, robot
-        The problem; the goal is the scene's goal disc.
+        The problem's obstacles and robot; the goal is the problem
+        definition's (a disc in position, as for CBF-RRT*).
     name
         Planner name, default ``"ExactCLFCBFQP"``.
     **params
@@ -70,7 +82,9 @@ class ExactCLFCBFQP(ob.Planner):
     Raises
     ------
     ParameterError
-        For an unknown parameter or an invalid value.
+        For an argument of the wrong type, a scene that is not the setup's
+        checker's (:func:`~cbf_ompl.planning.contract.check_setup_scene`),
+        an unknown parameter or an invalid value.
     """
 
     #: name -> spec; values outside a spec raise ParameterError.
@@ -88,6 +102,8 @@ class ExactCLFCBFQP(ob.Planner):
     }
 
     def __init__(self, si: Any, scene: Scene, robot: Robot, *, name: str = "ExactCLFCBFQP", **params: Any) -> None:
+        contract.check_planner_arguments(si, scene, robot, name)
+        contract.check_setup_scene(si, scene)
         super().__init__(si, name)
         self.si_ = si  # the protected si_ is not reachable from Python
         self.scene = scene
@@ -116,6 +132,10 @@ class ExactCLFCBFQP(ob.Planner):
         self._start: FloatArray | None = None
         self._reached = False
         self._status: SteerStatus | None = None
+        #: The goal of the last attempt (the problem definition's); None before.
+        self.goal: GoalDisc | None = None
+        #: Why the last solve refused the problem (a typed error), or None.
+        self.last_error: CbfOmplError | None = None
         self._time = 0.0
         self.qp_solves = 0
         self.progress: list[dict[str, float]] = []
@@ -145,15 +165,29 @@ class ExactCLFCBFQP(ob.Planner):
             connect_on_stall=False,
         )
 
-    def _goal_target(self, q0: FloatArray) -> FloatArray:
-        goal = np.asarray(self.scene.goal, dtype=float)
+    def _goal_target(self, q0: FloatArray, goal: GoalDisc) -> FloatArray:
+        centre = np.asarray(goal.center, dtype=float)
         target = np.zeros(self.robot.state_dim)
-        target[:2] = goal
+        target[:2] = centre
         for a in self.robot.angle_indices:
-            target[a] = math.atan2(goal[1] - q0[1], goal[0] - q0[0])
+            target[a] = math.atan2(centre[1] - q0[1], centre[0] - q0[0])
         return target
 
+    def _read_goal(self) -> GoalDisc:
+        """The problem definition's goal as a disc; a changed goal forgets the last attempt."""
+        disc = goal_disc(self.getProblemDefinition().getGoal(), self.si_, self.robot)
+        if disc != self.goal:
+            self._edge = None
+            self.goal = disc
+        return disc
+
     def _solve(self, ptc: Any) -> ob.PlannerStatus:
+        self.last_error = None
+        try:
+            goal = self._read_goal()
+        except CbfOmplError as e:
+            self.last_error = e
+            return contract.refusal_status(self.getName(), e)
         if self._edge is not None:
             return self._report()
         st = self.getPlannerInputStates().nextStart()
@@ -166,17 +200,17 @@ class ExactCLFCBFQP(ob.Planner):
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
         t0 = time.perf_counter()
         self.progress.append({"time": 0.0, "vertices": 1.0, "best_cost": math.inf, "iterations": 0.0})
-        res = self._steering().steer(q0[None, :], self._goal_target(q0)[None, :], ptc)
+        res = self._steering().steer(q0[None, :], self._goal_target(q0, goal)[None, :], ptc)
         self.qp_solves = int(res.qp_solves.sum())
         n = int(res.num_states[0])
         states, inputs, durations = res.states[0, :n], res.inputs[0, : n - 1], res.durations[0, : n - 1]
-        inside = np.flatnonzero(self.scene.goal_contains(self.robot.position(states)))
-        self._reached = bool(len(inside))
-        if self._reached:
+        inside = np.flatnonzero(goal.contains(self.robot.position(states)))
+        if len(inside):
             k = int(inside[0])  # cut at the first state in the goal disc
             states, inputs, durations = states[: k + 1], inputs[:k], durations[:k]
         self._start = q0
         self._edge = (states.copy(), inputs.copy(), durations.copy())
+        self._reached = self._accepted(bool(len(inside)))
         self._status = SteerStatus(int(res.status[0]))
         self._time = time.perf_counter() - t0
         cost = self.best_cost
@@ -185,16 +219,47 @@ class ExactCLFCBFQP(ob.Planner):
                  n - 1, self._status.name)
         return self._report()
 
-    def _report(self) -> ob.PlannerStatus:
+    def _path(self) -> Any:
+        """The attempt as an ``og.PathGeometric``."""
         assert self._edge is not None
-        pdef = self.getProblemDefinition()
         path = og.PathGeometric(self.si_)
+        s = self.si_.allocState()
         for q in self._edge[0]:
-            s = self.si_.allocState()
             self.robot.state_to_ompl(q, s)
-            path.append(s)
-        end = self._edge[0][-1, :2]
-        diff = 0.0 if self._reached else max(0.0, float(np.hypot(*(end - self.scene.goal))) - self.scene.goal_radius)
+            path.append(s)  # the path copies the state
+        return path
+
+    def _accepted(self, inside: bool) -> bool:
+        """Whether the attempt is exact under the setup's checks; cuts it before its first state ``si.isValid`` rejects.
+
+        True only when it entered the goal disc, every state passes
+        ``si.isValid`` and the last one satisfies the problem definition's
+        goal (the contract CBF-RRT*'s report keeps).
+        """
+        assert self._edge is not None
+        path = self._path()
+        bad = contract.first_invalid_state(self.si_, self.scene, self.robot, path)
+        if bad is not None:
+            log.warning("%s: state %d of the attempt fails the setup's validity checker (si.isValid); "
+                        "the path is cut before it and is not exact", self.getName(), bad)
+            states, inputs, durations = self._edge
+            keep = max(bad, 1)
+            self._edge = (states[:keep], inputs[: keep - 1], durations[: keep - 1])
+            return False
+        if not inside:
+            return False
+        if not self.getProblemDefinition().getGoal().isSatisfied(path.getState(int(path.getStateCount()) - 1)):
+            log.warning("%s: the attempt's last state does not satisfy the problem definition's goal; "
+                        "it is not exact", self.getName())
+            return False
+        return True
+
+    def _report(self) -> ob.PlannerStatus:
+        assert self._edge is not None and self.goal is not None
+        pdef = self.getProblemDefinition()
+        path = self._path()
+        end = self.robot.position(self._edge[0][-1:])[0]
+        diff = 0.0 if self._reached else self.goal.gap(np.asarray(end, dtype=float))
         pdef.clearSolutionPaths()
         pdef.addSolutionPath(path, not self._reached, diff, self.getName())
         return ob.PlannerStatus(True, not self._reached)

@@ -373,10 +373,7 @@ class CBFRRTstar(ProblemBase):
         except CbfOmplError as e:
             # A problem the planner cannot plan: typed, logged, never raised into OMPL.
             self.last_error = e
-            field = getattr(e, "field", None)
-            status = ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE if field == "goal" else ob.PlannerStatus.ABORT
-            log.error("%s: %s", self.getName(), e)
-            return ob.PlannerStatus(status)
+            return contract.refusal_status(self.getName(), e)
         if invalid is not None:
             return invalid
         loop = self._ensure_loop()

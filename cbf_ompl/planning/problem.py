@@ -10,12 +10,19 @@ see DEVELOPERS.md). At the start of every ``solve`` it
 * reads the problem definition's goal as a disc in position
   (:func:`~cbf_ompl.ompl_edge.problem_goal.goal_disc`) and restarts the tree
   from its root when the goal changed;
+* in a control setup, checks that the setup's control duration admits one
+  propagation step (:func:`~cbf_ompl.ompl_edge.control_path.check_control_duration`),
+  before any planning rather than when the first path is built;
 * adds the root from the start state (INVALID_START for a start that is not
-  free, INVALID_GOAL for a goal centre that is not free);
+  free, INVALID_GOAL for a goal centre that is not free) and marks it a
+  solution when it satisfies the goal (a start inside the goal region: the
+  one-state path, cost 0, as og.RRTstar returns);
 * installs path length when the problem has no objective (as og.RRTstar does).
 
 It expects the subclass to set ``si_``, ``scene``, ``robot``, ``goal``,
-``_tree``, ``_loop``, ``_default_objective`` and ``_reset_tree()``.
+``_tree``, ``_loop``, ``_default_objective``, ``_solve_time``,
+``iterations``, ``_report_pending``, ``_reset_tree()`` and
+``_note_solution(elapsed, iteration, vertices)``.
 """
 
 from __future__ import annotations
@@ -25,8 +32,10 @@ from typing import Any
 
 import numpy as np
 from ompl import base as ob
+from ompl import control as oc
 
 from . import contract
+from ..ompl_edge.control_path import check_control_duration
 from ..ompl_edge.problem_goal import goal_disc
 from .goal_disc import GoalDisc
 from .parameter_base import ParameterBase
@@ -64,12 +73,17 @@ class ProblemBase(ParameterBase):
             On ``"goal"`` for a goal that is not a disc in position
             (:func:`~cbf_ompl.ompl_edge.problem_goal.goal_disc`), on
             ``"state_space"`` or ``"scene"`` when the space's metric or the
-            setup's checker changed since construction.
+            setup's checker changed since construction, on ``"control
+            duration"`` for a control setup whose ``[min, max]`` control
+            duration excludes one propagation step.
         """
         robot, scene = self.robot, self.scene
         contract.check_metric(self.si_)
         contract.check_setup_scene(self.si_, scene)
-        self._use_goal(goal_disc(self.getProblemDefinition().getGoal(), self.si_, robot))
+        if isinstance(self.si_, oc.SpaceInformation):
+            check_control_duration(self.si_)
+        goal = self.getProblemDefinition().getGoal()
+        self._use_goal(goal_disc(goal, self.si_, robot))
         st = self.getPlannerInputStates().nextStart()
         if st is not None and len(self._tree) == 0:
             q0 = robot.state_from_ompl(st)
@@ -80,12 +94,32 @@ class ProblemBase(ParameterBase):
         if len(self._tree) == 0:
             log.error("%s: no start state", self.getName())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
+        self._mark_root_if_in_goal(goal)
         assert self.goal is not None
         centre = np.asarray(self.goal.center, dtype=float)
         if not bool(scene.is_free(centre[None, :])[0]):
             log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), centre.tolist())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
         return None
+
+    def _mark_root_if_in_goal(self, goal: Any) -> None:
+        """Count the root as a solution when it satisfies the problem definition's goal.
+
+        Otherwise, with ``goal_any_vertex`` False, only extToGoal leaves are
+        solutions and a start inside the goal got a path out and back in
+        (19.41 m on ``paper`` with a 17 m goal radius where og.RRTstar
+        returns 0.48 m). Both loops read the tree's solution set.
+        """
+        if 0 in self._tree.goal_indices():
+            return
+        scratch = self.si_.allocState()
+        self.robot.state_to_ompl(self._tree.state(0), scratch)
+        if bool(goal.isSatisfied(scratch)):
+            self._tree.mark_solution(0)
+            self._note_solution(self._solve_time, self.iterations, len(self._tree))
+            # Reported on the first slice (no cost improvement will trigger it).
+            self._report_pending = True
+            log.info("%s: the start satisfies the goal; the one-state path is a solution", self.getName())
 
     def _use_goal(self, disc: GoalDisc) -> None:
         """Aim at ``disc``; a goal that changed since the tree was grown restarts it from its root.

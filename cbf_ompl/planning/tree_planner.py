@@ -211,9 +211,7 @@ class TreePlannerBase(ob.Planner):
         """``(path, goal distance)`` as it may be reported, or None (see the module docstring)."""
         si = self.si_
         n = int(path.getStateCount())
-        bad = None
-        if not contract.own_checker(si, self.scene, self.robot):
-            bad = next((k for k in range(n) if not si.isValid(path.getState(k))), None)
+        bad = contract.first_invalid_state(si, self.scene, self.robot, path)
         if not approx:
             if bad is not None:
                 self._reject(vertex, f"its state {bad} of {n} fails the setup's validity checker (si.isValid)")

@@ -20,6 +20,7 @@ Batched everywhere: states are ``(N, n)``, controls ``(N, m)``.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -34,6 +35,7 @@ __all__ = [
     "Robot",
     "check_finite",
     "check_positive",
+    "check_terminal_connection",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -361,3 +363,48 @@ class Robot(ABC):
     def control_from_ompl(self, control: Any) -> FloatArray:
         """Read an OMPL control into a physical input vector of shape ``(m,)``."""
         return np.array([control[i] for i in range(self.control_dim)], dtype=float)
+
+
+# The keywords exact steering passes to Robot.terminal_connection.
+_CONNECTION_KEYWORDS = ("dt", "slower")
+
+
+def check_terminal_connection(robot: Robot) -> None:
+    """Refuse a robot whose ``terminal_connection`` override does not take the ``dt`` and ``slower`` keywords.
+
+    Exact steering calls ``robot.terminal_connection(q, target, dt=dt,
+    slower=k)`` (the integration step, and a slower retry level for
+    connections the CBF-QP rows refuse). An override with the older
+    ``(q, target)`` signature would fail with a TypeError inside the
+    first steering call; this check, run when a planner or an exact
+    steering is built, names the signature needed instead. An override
+    taking ``**kwargs`` is accepted.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"robot"`` (value: the robot's class name).
+    """
+    method = getattr(type(robot), "terminal_connection", None)
+    if method is None or method is Robot.terminal_connection:
+        return
+    try:
+        params = inspect.signature(robot.terminal_connection).parameters
+    except (TypeError, ValueError):  # a builtin or C callable: nothing to inspect
+        return
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    keyword = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    missing = [k for k in _CONNECTION_KEYWORDS if k not in params or params[k].kind not in keyword]
+    if not missing:
+        return
+    name = type(robot).__name__
+    raise ParameterError(
+        "robot",
+        name,
+        f"{name}.terminal_connection{inspect.signature(robot.terminal_connection)} does not take the "
+        f"keyword(s) {', '.join(missing)}: exact steering calls terminal_connection(q, target, dt=dt, "
+        "slower=k); override it as terminal_connection(self, q, target, dt=0.05, slower=0) (dt: the "
+        "steering's integration step; slower: 0, 1, 2, ... asks for a slower connection, e.g. half the "
+        "speed per level, or ignore it)",
+    )

@@ -247,6 +247,13 @@ class Unicycle(Robot):
 
     # ------------------------------------------------------------ OMPL edge
     def make_state_space(self, bounds: FloatArray) -> Any:
+        """An ``ob.SE2StateSpace`` over ``bounds`` whose distance is the reference point's.
+
+        The yaw subspace weight is 0 (OMPL's default is 0.5), so OMPL's
+        distance, path length and goal test measure position only, as the
+        planner's arc-length cost does; a hand-built setup on this space
+        needs no ``setSubspaceWeight`` call.
+        """
         from ompl import base as ob
 
         space = ob.SE2StateSpace()
@@ -255,6 +262,7 @@ class Unicycle(Robot):
             b.setLow(i, float(bounds[i][0]))
             b.setHigh(i, float(bounds[i][1]))
         space.setBounds(b)
+        space.setSubspaceWeight(1, 0.0)  # the SO(2) yaw subspace
         return space
 
     def state_to_ompl(self, q: FloatArray, state: Any) -> None:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from ..geometry.barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
 from ..robots import Robot
-from ..robots.base import FloatArray, check_positive
+from ..robots.base import FloatArray, check_positive, check_terminal_connection
 from .cbf_qp import CbfQpFilter
 from .lockstep import LockstepSteering
 from .result import SteeringResult, SteerStatus
@@ -181,6 +181,7 @@ class ExactSteering(LockstepSteering):
         native: bool = True,
         **overrides: Any,
     ) -> None:
+        check_terminal_connection(robot)
         super().__init__(robot, barriers, settings, native=native, **overrides)
         if reference not in ("zero", "plan"):
             raise ParameterError("reference", reference, "must be 'zero' or 'plan'")
