@@ -51,6 +51,23 @@ def test_planner_path_never_starts_from_a_goal_vertex_the_setup_rejected() -> No
     np.testing.assert_array_equal(path.vertices[-1], planner.tree_states()[v])
 
 
+def test_solution_vertex_checks_goal_vertices_no_report_has_checked() -> None:
+    """A report checks at most 16 goal vertices: the rest must be checked before one is chosen."""
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    ss.setGoal(LyingDisc(ss.getSpaceInformation(), robot, (8.0, 8.0), 0.5))
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=150)
+    ss.setPlanner(planner)
+    seed_ompl(1)
+    ss.solve(30.0)
+    planner._rejected.clear()  # as if no report had checked any goal vertex yet
+    v = planner.solution_vertex()
+    assert v >= 0 and not planner.tree_goal_mask()[v]
+    states = planner.solution_states()
+    assert states is not None
+    np.testing.assert_array_equal(states[-1], planner.tree_states()[v])
+
+
 def test_planner_path_aims_at_the_problem_definitions_goal_not_the_scenes() -> None:
     scene, robot = load_scene("empty"), make_robot("single-integrator")
     ss = make_geometric_setup(scene, robot)
@@ -245,3 +262,12 @@ def test_a_minimum_control_duration_above_one_step_aborts_before_planning() -> N
     assert isinstance(planner.last_error, ParameterError) and planner.last_error.field == "control duration"
     assert "setMinMaxControlDuration(1" in planner.last_error.reason
     assert planner.iterations == 0 and not ss.getProblemDefinition().hasSolution()
+
+
+def test_the_exact_baseline_refuses_a_start_the_setups_checker_rejects() -> None:
+    """OMPL's nextStart() skips a start si.isValid rejects (so the baseline's cut never leaves zero states)."""
+    scene, robot = load_scene("empty"), make_robot("single-integrator")
+    ss = hand_built(scene, robot, box_checker(scene, robot, box=(0.5, 1.5, 0.5, 1.5)))  # the start is (1, 1)
+    status, _ = exact_solve(ss, scene, robot)
+    assert status == ob.PlannerStatus.INVALID_START
+    assert not ss.getProblemDefinition().hasSolution()

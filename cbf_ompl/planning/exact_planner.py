@@ -242,9 +242,9 @@ class ExactCLFCBFQP(ob.Planner):
         if bad is not None:
             log.warning("%s: state %d of the attempt fails the setup's validity checker (si.isValid); "
                         "the path is cut before it and is not exact", self.getName(), bad)
+            # bad >= 1: OMPL's nextStart() skips starts that si.isValid rejects.
             states, inputs, durations = self._edge
-            keep = max(bad, 1)
-            self._edge = (states[:keep], inputs[: keep - 1], durations[: keep - 1])
+            self._edge = (states[:bad], inputs[: bad - 1], durations[: bad - 1])
             return False
         if not inside:
             return False

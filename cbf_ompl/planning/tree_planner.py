@@ -302,12 +302,19 @@ class TreePlannerBase(ob.Planner):
         """The vertex whose path is the solution: the cheapest accepted goal vertex, else the one nearest the goal.
 
         The same choice the report to the problem definition makes (goal
-        vertices whose paths failed the setup's checks are skipped); -1
-        without a tree. Post-processing (simplification) should start here.
+        vertices whose paths fail the setup's checks are skipped, including
+        ones no report has checked yet); -1 without a tree. Post-processing
+        (simplification) should start here.
         """
         if len(self._tree) == 0:
             return -1
-        return self._solution_end()[0]
+        # The report checks at most _MAX_CANDIDATES goal vertices at a time, so
+        # goal vertices may remain that no report has checked yet: check them
+        # here (each failure is remembered as rejected, so this ends).
+        while True:
+            vertex, approx, _ = self._solution_end()
+            if approx or self._checked_path(self._build_path(vertex), vertex, False) is not None:
+                return vertex
 
     def dense_solution(self, i: int) -> Edge:
         """Dense ``(states, inputs, durations)`` from the root to vertex ``i``, as a reported path ends.
@@ -334,10 +341,10 @@ class TreePlannerBase(ob.Planner):
         """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""
         if len(self._tree) == 0:
             return None
-        return self.dense_solution(self._solution_end()[0])
+        return self.dense_solution(self.solution_vertex())
 
     def solution_states(self) -> FloatArray | None:
         """Dense states of the best solution (exact if any, else approximate); None without a tree."""
         if len(self._tree) == 0:
             return None
-        return self.dense_solution(self._solution_end()[0])[0]
+        return self.dense_solution(self.solution_vertex())[0]
