@@ -246,7 +246,9 @@ def test_rewiring_never_raises_costs_and_costs_are_arc_sums() -> None:
 
 
 def test_path_shortcut_keeps_the_tree_consistent_and_only_lowers_costs() -> None:
-    ou.RNG.setSeed(5)
+    # A seed whose first paths the walk shortens within 250 iterations (5 was,
+    # before the planner drew its generator at setup instead of at solve).
+    ou.RNG.setSeed(7)
     ss, planner, scene, robot = make_og("paper", "unicycle", path_shortcut=True, max_iterations=250)
     assert planner.getPathShortcut() is True
     last: list[np.ndarray] = [np.zeros(0)]
@@ -270,7 +272,7 @@ def test_path_shortcut_keeps_the_tree_consistent_and_only_lowers_costs() -> None
     costs = [p["best_cost"] for p in planner.progress]
     assert costs == sorted(costs, reverse=True) and costs[-1] == planner.best_cost
     # Same seed, same tree.
-    ou.RNG.setSeed(5)
+    ou.RNG.setSeed(7)
     ss2, planner2, _, _ = make_og("paper", "unicycle", path_shortcut=True, max_iterations=250)
     ss2.solve(60.0)
     assert np.array_equal(planner2.tree_states(), planner.tree_states())
