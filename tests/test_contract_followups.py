@@ -70,19 +70,25 @@ def test_solution_vertex_checks_goal_vertices_no_report_has_checked() -> None:
 
 def test_planner_path_aims_at_the_problem_definitions_goal_not_the_scenes() -> None:
     scene, robot = load_scene("empty"), make_robot("single-integrator")
-    ss = make_geometric_setup(scene, robot)
-    set_goal_state(ss, robot, (1.0, 9.0), 0.2)  # the scene's goal is (9, 9)
-    planner = CBFRRTstar(
-        ss.getSpaceInformation(), scene, robot, max_iterations=8, goal_bias=0.0, ext_to_goal="adaptive", range=0.5
-    )
-    ss.setPlanner(planner)
-    seed_ompl(3)
-    ss.solve(30.0)
-    assert not planner.tree_goal_mask().any()
-    states = planner.tree_states()
-    to_goal = np.hypot(*(states[:, :2] - (1.0, 9.0)).T)
-    to_scene_goal = np.hypot(*(states[:, :2] - np.asarray(scene.goal)).T)
-    assert int(np.argmin(to_goal)) != int(np.argmin(to_scene_goal))  # the two goals pick different vertices
+    # A small tree in which the two goals pick different nearest vertices: the
+    # first such seed, so that a change of the random stream keeps the test.
+    for seed in range(1, 33):
+        ss = make_geometric_setup(scene, robot)
+        set_goal_state(ss, robot, (1.0, 9.0), 0.2)  # the scene's goal is (9, 9)
+        planner = CBFRRTstar(
+            ss.getSpaceInformation(), scene, robot, max_iterations=8, goal_bias=0.0, ext_to_goal="adaptive", range=0.5
+        )
+        ss.setPlanner(planner)
+        seed_ompl(seed)
+        ss.solve(30.0)
+        assert not planner.tree_goal_mask().any()
+        states = planner.tree_states()
+        to_goal = np.hypot(*(states[:, :2] - (1.0, 9.0)).T)
+        to_scene_goal = np.hypot(*(states[:, :2] - np.asarray(scene.goal)).T)
+        if int(np.argmin(to_goal)) != int(np.argmin(to_scene_goal)):
+            break
+    else:
+        pytest.fail("no seed in 1..32 makes the two goals pick different vertices")
     path = planner_path(planner)
     assert path is not None
     np.testing.assert_array_equal(path.vertices[-1], states[int(np.argmin(to_goal))])
