@@ -196,7 +196,7 @@ class ExactCLFCBFQP(ob.Planner):
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
         q0 = self.robot.state_from_ompl(st)
         if not bool(self.scene.is_free(self.robot.position(q0[None, :]))[0]):
-            log.error("%s: invalid start: position %s is not free", self.getName(), q0[:2].tolist())
+            log.error("%s: invalid start: position %s is not free", self.getName(), self.robot.position(q0[None, :])[0].tolist())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
         t0 = time.perf_counter()
         self.progress.append({"time": 0.0, "vertices": 1.0, "best_cost": math.inf, "iterations": 0.0})

@@ -88,7 +88,7 @@ class ProblemBase(ParameterBase):
         if st is not None and len(self._tree) == 0:
             q0 = robot.state_from_ompl(st)
             if not bool(scene.is_free(robot.position(q0[None, :]))[0]):
-                log.error("%s: invalid start: position %s is not free", self.getName(), q0[:2].tolist())
+                log.error("%s: invalid start: position %s is not free", self.getName(), robot.position(q0[None, :])[0].tolist())
                 return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
             self._tree.add_root(q0)
         if len(self._tree) == 0:
