@@ -247,6 +247,11 @@ class Scene:
     # ------------------------------------------------------------ queries
 
     @property
+    def dim(self) -> int:
+        """Dimension of the workspace: the number of ranges in ``bounds``."""
+        return len(self.bounds)
+
+    @property
     def start_xy(self) -> tuple[float, float]:
         """Start position ``(x, y)``."""
         return (self.start[0], self.start[1])

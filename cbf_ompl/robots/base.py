@@ -109,6 +109,8 @@ class Robot(ABC):
     control_dim: ClassVar[int]
     #: Relative degree of the position barriers with respect to :math:`u`.
     relative_degree: ClassVar[int]
+    #: Dimension of the workspace the reference point lives in (2 or 3).
+    workspace_dim: ClassVar[int] = 2
     #: Indices of angular state components (wrapped to :math:`[-\pi, \pi)`).
     angle_indices: ClassVar[tuple[int, ...]] = ()
     #: Whether :math:`f \equiv 0` (lets the filter skip the drift terms).
@@ -350,6 +352,14 @@ class Robot(ABC):
     @abstractmethod
     def xy_from_ompl(self, state: Any) -> tuple[float, float]:
         """Reference point of an OMPL state as plain floats (validity-checker fast path)."""
+
+    def position_ompl(self, state: Any) -> tuple[float, ...]:
+        """Reference point of an OMPL state, ``workspace_dim`` plain floats."""
+        return tuple(self.xy_from_ompl(state))
+
+    def start_state(self, scene: Any) -> FloatArray:
+        """The robot's start state, assembled from the scene's start keys, shape ``(n,)``."""
+        return scene.start_state(self.state_dim)
 
     def state_limits_ok_ompl(self, state: Any) -> bool:
         """Internal state limits for one OMPL state (validity-checker fast path)."""
