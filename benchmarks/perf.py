@@ -338,7 +338,7 @@ def side_by_side(scene_name: str, robot_name: str, seconds: float, seed: int = 1
 def circle_field_scene(n: int = 5000, size: float = 100.0, seed: int = 0) -> Any:
     """Target 4's scene: ``n`` circles of radius 0.2-0.6 m in a ``size`` m square, start and goal corners kept free."""
     import cbf_ompl
-    from cbf_ompl.geometry.obstacle import Obstacle
+    from cbf_ompl.geometry.shapes.ellipse import Ellipse
 
     rng = np.random.default_rng(seed)
     start, goal = (2.0, 2.0), (size - 2.0, size - 2.0)
@@ -347,7 +347,7 @@ def circle_field_scene(n: int = 5000, size: float = 100.0, seed: int = 0) -> Any
         c = rng.uniform(0.0, size, 2)
         r = float(rng.uniform(0.2, 0.6))
         if min(math.dist(c, start), math.dist(c, goal)) > r + 1.5:
-            obstacles.append(Obstacle.circle((float(c[0]), float(c[1])), r))
+            obstacles.append(Ellipse.circle((float(c[0]), float(c[1])), r))
     return cbf_ompl.Scene(bounds=((0.0, size), (0.0, size)), obstacles=tuple(obstacles), robot_radius=0.1,
                           start=start, goal=goal, goal_radius=2.0)
 

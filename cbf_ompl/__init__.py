@@ -16,10 +16,11 @@ from importlib.metadata import PackageNotFoundError, version
 from .app.user_benchmark import instrument_benchmark
 from .app.verify import VerifyReport, verify_path
 from .exceptions import BackendError, CbfOmplError, ParameterError, SceneError
-from .geometry.barriers import Barrier, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from .geometry.barriers import Barrier, BarrierSet, HalfPlaneBarrier
 from .geometry.builtin_scenes import builtin_scene_names, load_scene
-from .geometry.obstacle import Obstacle
 from .geometry.scene import Scene
+from .geometry.shapes import Shape
+from .geometry.shapes.ellipse import Ellipse, EllipseBarrier
 from .planning.planner import CBFRRTstar, GoalTrajectory
 from .planning.cross_entropy import CrossEntropySampler
 from .planning.density import CrossEntropyDensity
@@ -55,18 +56,19 @@ __all__ = [
     "CrossEntropyDensity",
     "CrossEntropySampler",
     "DoubleIntegrator",
+    "Ellipse",
     "EllipseBarrier",
     "ExactSteering",
     "ExploratorySteering",
     "FilterResult",
     "GoalTrajectory",
     "HalfPlaneBarrier",
-    "Obstacle",
     "OpenLoopPlan",
     "ParameterError",
     "Robot",
     "Scene",
     "SceneError",
+    "Shape",
     "SingleIntegrator",
     "SteerStatus",
     "SteeringResult",

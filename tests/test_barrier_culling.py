@@ -19,7 +19,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl import ExactSteering, make_robot
-from cbf_ompl.geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import BarrierSet, HalfPlaneBarrier
+from cbf_ompl.geometry.shapes.ellipse import EllipseBarrier
 from cbf_ompl.steering import ClassKGains
 
 

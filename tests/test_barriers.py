@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, HalfPlaneBarrier
+from cbf_ompl.geometry.shapes.ellipse import EllipseBarrier
 
 FloatArray = NDArray[np.float64]
 
@@ -486,67 +487,30 @@ def test_segment_check_with_tube_is_stricter_and_sound() -> None:
     assert np.all(bs.is_safe(pts.reshape(-1, 2)))
 
 
-# --------------------------------------------------------------------------- fused evaluation
+# --------------------------------------------------------------------------- stacked terms
 
 
-class _PlainEllipses(EllipseBarrier):
-    """A subclass: a set holding it takes the generic per-barrier path."""
-
-
-class _PlainPlanes(HalfPlaneBarrier):
-    """A subclass: a set holding it takes the generic per-barrier path."""
-
-
-def _fused_and_generic(rng: np.random.Generator) -> tuple[BarrierSet, BarrierSet]:
-    ell = random_ellipses(rng, 5)
-    hp = HalfPlaneBarrier.from_box([[-6.0, 6.0], [-6.0, 6.0]])
-    ell2 = random_ellipses(rng, 2, circles=True)
-    fused = BarrierSet([ell, hp, ell2])
-    generic = BarrierSet(
-        [
-            _PlainEllipses(ell.centers, ell.semi_axes, ell.angles),
-            _PlainPlanes(hp.normals, hp.offsets),
-            _PlainEllipses(ell2.centers, ell2.semi_axes, ell2.angles),
-        ]
-    )
-    assert fused._fused and not generic._fused
-    return fused, generic
-
-
-def test_fused_evaluation_is_bit_identical_to_the_generic_path() -> None:
+def test_gradient_terms_are_the_stacked_gradients_and_their_norms() -> None:
     rng = np.random.default_rng(18)
-    fused, generic = _fused_and_generic(rng)
+    bs = BarrierSet([random_ellipses(rng, 5), HalfPlaneBarrier.from_box([[-6.0, 6.0], [-6.0, 6.0]]),
+                     random_ellipses(rng, 2, circles=True)])
     p = rng.uniform(-7.0, 7.0, size=(50, 2))
-    np.testing.assert_array_equal(fused.compute_barrier(p), generic.compute_barrier(p))
-    g = generic.compute_gradient(p)
-    terms = fused.gradient_terms(p)
-    np.testing.assert_array_equal(terms.gx, g[:, :, 0])
-    np.testing.assert_array_equal(terms.gy, g[:, :, 1])
+    g = bs.compute_gradient(p)
+    terms = bs.gradient_terms(p)
+    np.testing.assert_array_equal(terms.grad, g)
     np.testing.assert_array_equal(terms.norm, np.sqrt(g[:, :, 0] ** 2 + g[:, :, 1] ** 2))
-    for a, b in zip(generic.gradient_terms(p), terms):
-        np.testing.assert_array_equal(a, b)
-    H = generic.compute_hessian(p)
-    for got, (i, j) in zip(fused.hessian_terms(p), [(0, 0), (0, 1), (1, 0), (1, 1)]):
-        np.testing.assert_array_equal(np.broadcast_to(got, H.shape[:2]), H[:, :, i, j])
+    np.testing.assert_array_equal(bs.hessian_terms(p), bs.compute_hessian(p))
 
 
-def test_fused_segment_check_is_the_generic_decision() -> None:
-    """Same ok and h1 as the per-barrier path, with and without a tube and the gradients at p0."""
+def test_segment_check_without_a_tube_is_segment_is_safe() -> None:
     rng = np.random.default_rng(19)
     for _ in range(5):
-        fused, generic = _fused_and_generic(rng)
-        ell = fused.barriers[0]
-        assert isinstance(ell, EllipseBarrier)
+        ell = random_ellipses(rng, 5)
+        bs = BarrierSet([ell, HalfPlaneBarrier.from_box([[-6.0, 6.0], [-6.0, 6.0]])])
         t0, t1 = _near_tangent_segments(ell, rng, 200)
         p0 = np.vstack([t0, rng.uniform(-7.0, 7.0, size=(200, 2))])
         p1 = np.vstack([t1, p0[200:] + rng.normal(scale=0.3, size=(200, 2))])
-        h0 = fused.compute_barrier(p0)
-        dev = np.where(rng.uniform(size=400) < 0.3, 0.0, 10.0 ** rng.uniform(-6.0, -2.0, size=400))
-        grad0 = fused.gradient_terms(p0)
-        for deviation in (None, dev):
-            ok_g, h1_g = generic.segment_check(p0, p1, h0, deviation)
-            for g0 in (None, grad0):
-                ok_f, h1_f = fused.segment_check(p0, p1, h0, deviation, g0)
-                np.testing.assert_array_equal(h1_f, h1_g)
-                np.testing.assert_array_equal(ok_f, ok_g)
-            assert 0 < ok_g.sum() < 400
+        ok, h1 = bs.segment_check(p0, p1, bs.compute_barrier(p0))
+        np.testing.assert_array_equal(h1, bs.compute_barrier(p1))
+        np.testing.assert_array_equal(ok, bs.segment_is_safe(p0, p1))
+        assert 0 < ok.sum() < 400

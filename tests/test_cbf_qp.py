@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cbf_ompl.geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import BarrierSet, HalfPlaneBarrier
+from cbf_ompl.geometry.shapes.ellipse import EllipseBarrier
 from cbf_ompl.steering import CbfQpFilter, ClassKGains, barrier_constraints
 from cbf_ompl.exceptions import BackendError, ParameterError
 from cbf_ompl.qp import QPProblem, available_backends, get_backend
@@ -633,13 +634,13 @@ _PROXQP_FALSE_INFEASIBLE = (
 
 def _proxqp_regression_case() -> tuple[Robot, BarrierSet, ClassKGains, FloatArray, FloatArray]:
     """The unicycle CBF-QP on which ProxQP reported infeasibility (found by test_steering_safety)."""
-    from cbf_ompl.geometry.obstacle import Obstacle
+    from cbf_ompl.geometry.shapes.ellipse import Ellipse
     from cbf_ompl.geometry.scene import Scene
 
     robot = make_robot("unicycle")
     scene = Scene(
         bounds=((0.0, 6.0), (0.0, 6.0)),
-        obstacles=(Obstacle.ellipse((1.2864568700634929, 0.5), (1.2864568700634929, 0.5), 151.2907375796404),),
+        obstacles=(Ellipse.ellipse((1.2864568700634929, 0.5), (1.2864568700634929, 0.5), 151.2907375796404),),
         robot_radius=0.47178906172377044,
         start=(0.0, 0.0),
         goal=(6.0, 6.0),

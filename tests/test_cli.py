@@ -163,12 +163,12 @@ def test_scenes_lists_builtin_names(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_scenes_output_format(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     scene_mod = pytest.importorskip("cbf_ompl.geometry.builtin_scenes")
-    from cbf_ompl import Obstacle, Scene
+    from cbf_ompl import Ellipse, Scene
 
     scenes = {
         "two-discs": Scene(
             bounds=((-1.0, 16.0), (-1.0, 16.5)),
-            obstacles=(Obstacle.circle((5.0, 5.0), 1.0), Obstacle.circle((9.0, 2.0), 1.5)),
+            obstacles=(Ellipse.circle((5.0, 5.0), 1.0), Ellipse.circle((9.0, 2.0), 1.5)),
             robot_radius=0.4,
             start=(0.0, 0.0, 0.0),
             goal=(15.0, 15.0),

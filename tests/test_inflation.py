@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from cbf_ompl import Scene, SceneError, load_scene
 from cbf_ompl.app.metrics import ellipse_distance
-from cbf_ompl.geometry.inflation import inflated_semi_axes
+from cbf_ompl.geometry.shapes._ellipse_geometry import inflated_semi_axes
 
 
 def parallel_body_points(a: float, b: float, r: float, n: int = 4001) -> np.ndarray:

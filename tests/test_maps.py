@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from cbf_ompl import SceneError, load_scene, make_robot, verify_path
-from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier
+from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet
+from cbf_ompl.geometry.shapes.ellipse import EllipseBarrier
 from cbf_ompl.geometry.gridcover import boundary_cells, build_cover, cover_quality
 from cbf_ompl.geometry.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap, segment_box_distance
 from cbf_ompl.geometry.mapfile import load_map, parse_map_yaml

@@ -14,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl import ExactSteering, ExploratorySteering, SteerStatus, load_scene, make_robot
-from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.geometry.barriers import STRICT_FLOOR, BarrierSet, HalfPlaneBarrier
+from cbf_ompl.geometry.shapes.ellipse import EllipseBarrier
 from cbf_ompl.native import _core
 from cbf_ompl.robots import Unicycle
 

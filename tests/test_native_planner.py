@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from ompl import util as ou
 
-from cbf_ompl import Obstacle, Scene, load_scene, make_robot, verify_path
+from cbf_ompl import Ellipse, Scene, load_scene, make_robot, verify_path
 from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.native import _core
 from cbf_ompl.planning.planner import CBFRRTstar
@@ -314,7 +314,7 @@ def scenes(draw: st.DrawFn) -> Scene:
         a = draw(st.floats(0.3, 2.0))
         b = draw(st.floats(0.3, 2.0))
         ang = draw(st.floats(0.0, 180.0))
-        obstacles.append(Obstacle(kind="ellipse", center=(cx, cy), semi_axes=(a, b), angle_deg=ang))
+        obstacles.append(Ellipse(kind="ellipse", center=(cx, cy), semi_axes=(a, b), angle_deg=ang))
     return Scene(
         name="random",
         bounds=((0.0, 20.0), (0.0, 20.0)),

@@ -15,7 +15,7 @@ from cbf_ompl.app import cli
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.app.planners import PLANNERS, get_spec, planner_names
 from cbf_ompl.geometry.builtin_scenes import load_scene
-from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.shapes.ellipse import Ellipse
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.app.verify import verify_path
 
@@ -123,7 +123,7 @@ def test_unsolvable_ends_with_valid_record(tmp_path: Path) -> None:
     # A wall across the whole box: no path exists.
     scene = Scene(
         bounds=((0.0, 10.0), (0.0, 4.0)),
-        obstacles=(Obstacle.ellipse((5.0, 2.0), (0.3, 3.0)),),
+        obstacles=(Ellipse.ellipse((5.0, 2.0), (0.3, 3.0)),),
         robot_radius=0.1,
         start=(1.0, 2.0),
         goal=(9.0, 2.0),

@@ -15,16 +15,16 @@ import pytest
 from cbf_ompl.app import clearance as clr
 from cbf_ompl.app import metrics, verify
 from cbf_ompl.app.plan import dense_polyline
-from cbf_ompl.geometry.inflation import inflated_semi_axes
-from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.shapes._ellipse_geometry import inflated_semi_axes
+from cbf_ompl.geometry.shapes.ellipse import Ellipse
 from cbf_ompl.geometry.scene import Scene
 
 
-def _oracle_point_distance(q: np.ndarray, ob: Obstacle) -> np.ndarray:
+def _oracle_point_distance(q: np.ndarray, ob: Ellipse) -> np.ndarray:
     return metrics.ellipse_distance(q, ob.center, ob.semi_axes, float(ob.angle_deg))
 
 
-def _ternary(p0: np.ndarray, p1: np.ndarray, ob: Obstacle) -> float:
+def _ternary(p0: np.ndarray, p1: np.ndarray, ob: Ellipse) -> float:
     lo, hi = 0.0, 1.0
     for _ in range(60):
         m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
@@ -33,7 +33,7 @@ def _ternary(p0: np.ndarray, p1: np.ndarray, ob: Obstacle) -> float:
     return float(_oracle_point_distance((p0 + 0.5 * (lo + hi) * (p1 - p0))[None], ob)[0])
 
 
-def _oracle_clearance(xy: np.ndarray, obstacles: list[Obstacle]) -> float:
+def _oracle_clearance(xy: np.ndarray, obstacles: list[Ellipse]) -> float:
     """Every obstacle: 2 mm samples, then a ternary search on the segments around the closest sample."""
     best = math.inf
     dense = dense_polyline(xy, 0.002)
@@ -50,7 +50,7 @@ def _oracle_clearance(xy: np.ndarray, obstacles: list[Obstacle]) -> float:
     return best
 
 
-def _random_obstacles(rng: np.random.Generator, k: int, extent: float = 10.0) -> list[Obstacle]:
+def _random_obstacles(rng: np.random.Generator, k: int, extent: float = 10.0) -> list[Ellipse]:
     obs = []
     for _ in range(k):
         a = float(rng.uniform(0.05, 1.2))
@@ -58,9 +58,9 @@ def _random_obstacles(rng: np.random.Generator, k: int, extent: float = 10.0) ->
         kind = "circle" if a == b else "ellipse"
         c = (float(rng.uniform(0, extent)), float(rng.uniform(0, extent)))
         if kind == "circle":
-            obs.append(Obstacle(kind="circle", center=c, semi_axes=(a, a), angle_deg=0.0))
+            obs.append(Ellipse(kind="circle", center=c, semi_axes=(a, a), angle_deg=0.0))
         else:
-            obs.append(Obstacle(kind="ellipse", center=c, semi_axes=(a, b), angle_deg=float(rng.uniform(-180, 180))))
+            obs.append(Ellipse(kind="ellipse", center=c, semi_axes=(a, b), angle_deg=float(rng.uniform(-180, 180))))
     return obs
 
 
@@ -77,7 +77,7 @@ def test_clearance_is_the_all_pairs_minimum(seed: int) -> None:
 
 
 def test_clearance_of_one_point_and_of_a_segment_through_an_obstacle() -> None:
-    obs = [Obstacle(kind="ellipse", center=(0.0, 0.0), semi_axes=(2.0, 1.0), angle_deg=30.0)]
+    obs = [Ellipse(kind="ellipse", center=(0.0, 0.0), semi_axes=(2.0, 1.0), angle_deg=30.0)]
     arrays = clr.ObstacleArrays(obs)
     assert clr.polyline_clearance(np.array([[5.0, 0.0]]), arrays) == pytest.approx(
         float(_oracle_point_distance(np.array([[5.0, 0.0]]), obs[0])[0]), abs=1e-12
@@ -99,7 +99,7 @@ def _big_scene(k: int, seed: int = 3) -> Scene:
         kind = "circle" if rng.random() < 0.7 else "ellipse"
         a = float(rng.uniform(0.05, 0.3))
         b = a if kind == "circle" else float(rng.uniform(0.05, 0.3))
-        obs.append(Obstacle(kind=kind, center=(float(c[0]), float(c[1])), semi_axes=(a, b),
+        obs.append(Ellipse(kind=kind, center=(float(c[0]), float(c[1])), semi_axes=(a, b),
                             angle_deg=0.0 if kind == "circle" else float(rng.uniform(0, 180))))
     return Scene(bounds=((0.0, 60.0), (0.0, 60.0)), obstacles=tuple(obs), robot_radius=0.1,
                  start=(1.0, 1.0), goal=(59.0, 59.0), goal_radius=1.0)

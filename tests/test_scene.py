@@ -15,9 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cbf_ompl.exceptions import CbfOmplError, ParameterError, SceneError
-from cbf_ompl.geometry.inflation import inflated_semi_axes
+from cbf_ompl.geometry.shapes._ellipse_geometry import inflated_semi_axes
 from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
-from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.shapes.ellipse import Ellipse
 from cbf_ompl.geometry.scene import Scene
 
 EXAMPLE_TOML = """\
@@ -70,7 +70,7 @@ def all_scenes(tmp_path: Path) -> list[Scene]:
     return [load_scene(n) for n in builtin_scene_names()] + [example_scene(tmp_path)]
 
 
-def make_scene(obstacles: list[Obstacle] | None = None, robot_radius: float = 0.0, **kw: Any) -> Scene:
+def make_scene(obstacles: list[Ellipse] | None = None, robot_radius: float = 0.0, **kw: Any) -> Scene:
     args: dict[str, Any] = {
         "bounds": ((0.0, 10.0), (0.0, 10.0)),
         "obstacles": [] if obstacles is None else obstacles,
@@ -96,8 +96,8 @@ def test_example_parses_to_documented_values(tmp_path: Path) -> None:
     assert s.goal_radius == 0.5
     assert s.name == "example"  # default: file stem
     assert s.obstacles == (
-        Obstacle("circle", (9.16, 2.8), (1.5, 1.5), 0.0),
-        Obstacle("ellipse", (10.0, 10.5), (1.8, 0.4), 60.0),
+        Ellipse("circle", (9.16, 2.8), (1.5, 1.5), 0.0),
+        Ellipse("ellipse", (10.0, 10.5), (1.8, 0.4), 60.0),
     )
     ob = s.obstacle_barrier()
     np.testing.assert_array_equal(ob.centers, [[9.16, 2.8], [10.0, 10.5]])
@@ -129,12 +129,12 @@ def test_optional_keys_default(tmp_path: Path) -> None:
 
 
 def test_circle_round_trips_as_radius() -> None:
-    circle = Obstacle.circle((1.0, 2.0), 0.5)
-    assert circle.to_dict() == {"kind": "circle", "center": [1.0, 2.0], "radius": 0.5}
-    assert Obstacle.from_dict(circle.to_dict()) == circle
-    ellipse = Obstacle.ellipse((1.0, 2.0), (0.5, 0.2), 30.0)
-    assert Obstacle.from_dict(ellipse.to_dict()) == ellipse
-    assert "radius" not in ellipse.to_dict()
+    circle = Ellipse.circle((1.0, 2.0), 0.5)
+    assert circle.to_entry() == {"kind": "circle", "center": [1.0, 2.0], "radius": 0.5}
+    assert Ellipse.from_entry(circle.to_entry(), 2, "obstacle") == circle
+    ellipse = Ellipse.ellipse((1.0, 2.0), (0.5, 0.2), 30.0)
+    assert Ellipse.from_entry(ellipse.to_entry(), 2, "obstacle") == ellipse
+    assert "radius" not in ellipse.to_entry()
 
 
 @pytest.mark.parametrize("fmt", ["toml", "json"])
@@ -166,9 +166,9 @@ def scenes(draw: st.DrawFn) -> Scene:
     for _ in range(draw(st.integers(0, 3))):
         center = (draw(_finite), draw(_finite))
         if draw(st.booleans()):
-            obstacles.append(Obstacle.circle(center, draw(_positive)))
+            obstacles.append(Ellipse.circle(center, draw(_positive)))
         else:
-            obstacles.append(Obstacle.ellipse(center, (draw(_positive), draw(_positive)), draw(_finite)))
+            obstacles.append(Ellipse.ellipse(center, (draw(_positive), draw(_positive)), draw(_finite)))
     start = tuple(draw(_finite) for _ in range(draw(st.integers(2, 4))))
     name = draw(st.text(max_size=12))
     return Scene(
@@ -375,10 +375,10 @@ def test_errors_are_library_errors() -> None:
         ({"goal": np.array([1.0, np.inf])}, "goal[1]"),
         ({"bounds": ((0.0, 1.0), (3.0, 3.0))}, "bounds[1]"),
         ({"obstacles": [{"kind": "circle"}]}, "obstacles[0]"),
-        ({"obstacles": [Obstacle.circle((5, 5), 0.0)]}, "obstacles[0].radius"),
+        ({"obstacles": [Ellipse.circle((5, 5), 0.0)]}, "obstacles[0].radius"),
         ({"name": None}, "name"),
-        ({"obstacles": [Obstacle.circle((5, 5), 1e-200)]}, "obstacles[0].radius"),
-        ({"obstacles": [Obstacle.ellipse((5, 5), (1.0, 1e200))]}, "obstacles[0].semi_axes"),
+        ({"obstacles": [Ellipse.circle((5, 5), 1e-200)]}, "obstacles[0].radius"),
+        ({"obstacles": [Ellipse.ellipse((5, 5), (1.0, 1e200))]}, "obstacles[0].semi_axes"),
     ],
 )
 def test_direct_construction_is_validated(kwargs: dict[str, Any], field: str) -> None:
@@ -388,7 +388,7 @@ def test_direct_construction_is_validated(kwargs: dict[str, Any], field: str) ->
 
 
 def test_zero_size_obstacle_allowed_with_robot_radius() -> None:
-    s = make_scene([Obstacle.circle((5.0, 5.0), 0.0)], robot_radius=0.3)
+    s = make_scene([Ellipse.circle((5.0, 5.0), 0.0)], robot_radius=0.3)
     assert not s.is_free_xy(5.2, 5.0)
     assert s.is_free_xy(5.31, 5.0)
 
@@ -406,7 +406,7 @@ def test_zero_size_obstacle_allowed_with_robot_radius() -> None:
 )
 def test_obstacle_validation(args: tuple[Any, ...], field: str) -> None:
     with pytest.raises(SceneError) as info:
-        Obstacle(*args)
+        Ellipse(*args)
     assert info.value.field == field
 
 
@@ -424,7 +424,7 @@ def test_scene_is_immutable_and_hashable(tmp_path: Path) -> None:
 
 
 def test_check_problem_start_inside_obstacle() -> None:
-    s = make_scene([Obstacle.circle((8.0, 8.0), 0.5), Obstacle.circle((1.2, 1.0), 0.1)], robot_radius=0.2)
+    s = make_scene([Ellipse.circle((8.0, 8.0), 0.5), Ellipse.circle((1.2, 1.0), 0.1)], robot_radius=0.2)
     with pytest.raises(SceneError) as info:
         s.check_problem(3)
     assert info.value.field == "start"
@@ -432,7 +432,7 @@ def test_check_problem_start_inside_obstacle() -> None:
 
 
 def test_check_problem_start_inside_ellipse() -> None:
-    s = make_scene([Obstacle.ellipse((2.0, 1.0), (1.5, 0.2), 0.0)])
+    s = make_scene([Ellipse.ellipse((2.0, 1.0), (1.5, 0.2), 0.0)])
     with pytest.raises(SceneError) as info:
         s.check_problem(2)
     assert info.value.field == "start" and "inside obstacles[0] (ellipse)" in str(info.value)
@@ -454,14 +454,14 @@ def test_check_problem_goal_outside_bounds() -> None:
 
 def test_check_problem_goal_inside_obstacle() -> None:
     # The goal centre is covered but most of the disc is free.
-    s = make_scene([Obstacle.circle((5.0, 5.0), 1.0), Obstacle.circle((9.0, 9.0), 0.1)], goal_radius=1.0)
+    s = make_scene([Ellipse.circle((5.0, 5.0), 1.0), Ellipse.circle((9.0, 9.0), 0.1)], goal_radius=1.0)
     with pytest.raises(SceneError) as info:
         s.check_problem(3)
     assert info.value.field == "goal" and "inside obstacles[1] (circle)" in str(info.value)
 
 
 def test_check_problem_goal_disc_covered() -> None:
-    s = make_scene([Obstacle.ellipse((9.0, 9.0), (2.0, 1.0), 20.0)], goal_radius=0.5)
+    s = make_scene([Ellipse.ellipse((9.0, 9.0), (2.0, 1.0), 20.0)], goal_radius=0.5)
     with pytest.raises(SceneError) as info:
         s.check_problem(3)
     assert info.value.field == "goal" and "no free point" in str(info.value)
@@ -558,10 +558,10 @@ def test_goal_contains_closed_disc() -> None:
 def _rotated_scene() -> Scene:
     return make_scene(
         [
-            Obstacle.ellipse((3.0, 3.0), (2.0, 0.5), 37.0),
-            Obstacle.ellipse((7.0, 6.0), (0.3, 1.7), -110.0),
-            Obstacle.circle((5.0, 8.5), 0.9),
-            Obstacle.ellipse((8.5, 2.0), (1.0, 1.0), 0.0),
+            Ellipse.ellipse((3.0, 3.0), (2.0, 0.5), 37.0),
+            Ellipse.ellipse((7.0, 6.0), (0.3, 1.7), -110.0),
+            Ellipse.circle((5.0, 8.5), 0.9),
+            Ellipse.ellipse((8.5, 2.0), (1.0, 1.0), 0.0),
         ],
         robot_radius=0.25,
     )
@@ -698,7 +698,7 @@ def test_segment_free_agrees_with_dense_sampling(tmp_path: Path) -> None:
 
 
 def test_segment_free_catches_graze_between_samples() -> None:
-    s = make_scene([Obstacle.circle((5.0, 5.0), 1.0)])
+    s = make_scene([Ellipse.circle((5.0, 5.0), 1.0)])
     # Both ends free, middle passes 0.999 from the centre.
     assert s.is_free([[3.0, 5.999], [7.0, 5.999]]).all()
     assert s.segment_free([3.0, 5.999], [7.0, 5.999]).tolist() == [False]
@@ -709,7 +709,7 @@ def test_segment_free_catches_graze_between_samples() -> None:
 
 
 def test_min_barrier_and_barrier_order() -> None:
-    s = make_scene([Obstacle.circle((5.0, 5.0), 1.0)])
+    s = make_scene([Ellipse.circle((5.0, 5.0), 1.0)])
     bs = s.barriers()
     assert bs.num_barriers == 1 + 4
     assert bs.barriers[0] is s.obstacle_barrier() and bs.barriers[1] is s.bounds_barrier()
@@ -728,7 +728,7 @@ class FakeRobot:
         self.limits_ok = limits_ok
         self.calls = 0
 
-    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
+    def position_ompl(self, state: Any) -> tuple[float, float]:
         self.calls += 1
         return (state[0], state[1])
 
@@ -799,8 +799,8 @@ def test_builtin_scene_specifics() -> None:
     assert paper.bounds == ((-1.0, 16.0), (-1.0, 16.0))
     assert paper.start_xy == (1.2, 2.55) and paper.goal == (15.65, 11.0) and paper.goal_radius == 0.5
     assert 6 <= len(paper.obstacles) <= 8
-    assert Obstacle.circle((9.16, 2.8), 1.5) in paper.obstacles
-    assert Obstacle.ellipse((10.0, 10.5), (1.8, 0.4), 60.0) in paper.obstacles
+    assert Ellipse.circle((9.16, 2.8), 1.5) in paper.obstacles
+    assert Ellipse.ellipse((10.0, 10.5), (1.8, 0.4), 60.0) in paper.obstacles
     for s in (paper, load_scene("clutter"), load_scene("narrow")):
         assert not s.segment_free(s.start_xy, s.goal)[0], s.name  # the straight line is blocked
     clutter = load_scene("clutter")
@@ -870,7 +870,7 @@ def test_builtin_scene_is_solvable(name: str) -> None:
 
 def test_solvability_check_can_fail() -> None:
     # A wall across the whole box: the same search must report no path.
-    s = make_scene([Obstacle.ellipse((5.0, 5.0), (0.3, 8.0), 0.0)])
+    s = make_scene([Ellipse.ellipse((5.0, 5.0), (0.3, 8.0), 0.0)])
     assert not _reachable(s, 0.1)
 
 

@@ -18,7 +18,7 @@ import pytest
 
 from cbf_ompl.robots import make_robot
 from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
-from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.shapes.ellipse import Ellipse
 from cbf_ompl.geometry.scene import Scene
 
 REQUIRED = {"paper", "ellipses", "narrow", "bugtrap", "double_integrator"}
@@ -40,7 +40,7 @@ def generate_ellipses(seed: int = ELLIPSES_SEED) -> Scene:
     rng = np.random.default_rng(seed)
     robot_radius = 0.15
     start, goal = (0.8, 0.8), (11.2, 11.2)
-    obstacles: list[Obstacle] = []
+    obstacles: list[Ellipse] = []
     discs: list[tuple[float, float, float]] = []
     tries = 0
     while len(obstacles) < 18 and tries < 20000:
@@ -55,7 +55,7 @@ def generate_ellipses(seed: int = ELLIPSES_SEED) -> Scene:
         if min(math.hypot(cx - p[0], cy - p[1]) for p in (start, goal)) < r + 1.3:
             continue
         discs.append((cx, cy, r))
-        obstacles.append(Obstacle.ellipse((cx, cy), (a, b), ang))
+        obstacles.append(Ellipse.ellipse((cx, cy), (a, b), ang))
     return Scene(
         bounds=((0.0, 12.0), (0.0, 12.0)),
         obstacles=tuple(obstacles),

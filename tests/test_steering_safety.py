@@ -33,10 +33,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from cbf_ompl.geometry.inflation import inflated_semi_axes
+from cbf_ompl.geometry.shapes._ellipse_geometry import inflated_semi_axes
 from cbf_ompl.geometry.barriers import STRICT_FLOOR
 from cbf_ompl.robots import DoubleIntegrator, Robot, Unicycle, make_robot
-from cbf_ompl.geometry.obstacle import Obstacle
+from cbf_ompl.geometry.shapes.ellipse import Ellipse
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.steering import ClassKGains, ExactSteering, ExploratorySteering, SteerStatus, SteeringResult
 from cbf_ompl.app.verify import verify_path
@@ -249,12 +249,12 @@ def _random_state(robot: Robot, xy: FloatArray, rng: np.random.Generator, *, at_
 
 obstacles = st.one_of(
     st.builds(
-        Obstacle.circle,
+        Ellipse.circle,
         st.tuples(st.floats(0.5, 5.5), st.floats(0.5, 5.5)),
         st.floats(0.1, 1.2),
     ),
     st.builds(
-        Obstacle.ellipse,
+        Ellipse.ellipse,
         st.tuples(st.floats(0.5, 5.5), st.floats(0.5, 5.5)),
         st.tuples(st.floats(0.1, 1.5), st.floats(0.05, 1.0)),
         st.floats(-180.0, 180.0),
@@ -353,9 +353,9 @@ def _tight_scene() -> Scene:
     return Scene(
         bounds=BOX,
         obstacles=(
-            Obstacle.ellipse((2.0, 3.0), (1.5, 0.3), 80.0),
-            Obstacle.ellipse((3.2, 3.0), (1.5, 0.3), 100.0),
-            Obstacle.circle((5.4, 1.0), 0.5),
+            Ellipse.ellipse((2.0, 3.0), (1.5, 0.3), 80.0),
+            Ellipse.ellipse((3.2, 3.0), (1.5, 0.3), 100.0),
+            Ellipse.circle((5.4, 1.0), 0.5),
         ),
         robot_radius=0.1,
         start=(0.0, 0.0),
@@ -462,7 +462,7 @@ def test_double_integrator_driven_path_between_samples() -> None:
     """One accepted safe_step whose continuous motion enters the obstacle (found by hypothesis)."""
     scene = Scene(
         bounds=BOX,
-        obstacles=(Obstacle.ellipse((5.5, 1.0), (0.5, 0.28125), 51.0),),
+        obstacles=(Ellipse.ellipse((5.5, 1.0), (0.5, 0.28125), 51.0),),
         robot_radius=0.0,
         start=(0.0, 0.0),
         goal=(6.0, 6.0),
@@ -496,7 +496,7 @@ def test_pressing_against_an_obstacle_stays_above_the_strict_floor(robot_name: s
     """
     scene = Scene(
         bounds=((0.0, 10.0), (0.0, 10.0)),
-        obstacles=(Obstacle.circle((5.0, 5.0), 1.0),),
+        obstacles=(Ellipse.circle((5.0, 5.0), 1.0),),
         robot_radius=0.0,
         start=(1.0, 1.0),
         goal=(9.0, 9.0),

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import ParameterError
-from ..geometry.inflation import inflated_semi_axes
+from ..geometry.shapes._ellipse_geometry import inflated_semi_axes
 from ..geometry.scene import Scene
 
 __all__ = [

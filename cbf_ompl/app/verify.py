@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError
-from ..geometry.inflation import inflated_semi_axes
+from ..geometry.shapes._ellipse_geometry import inflated_semi_axes
 
 __all__ = [
     "GRID_REACH",

@@ -2,7 +2,7 @@ r"""The smallest barrier value at many points, with culling (:meth:`Scene.min_ba
 
 The plain minimum evaluates every ellipse barrier at every point, which is
 ``N x K`` work: with 10^4 obstacles, seconds per path. Here points are
-taken in chunks of :data:`CHUNK` with a bounding circle :math:`(c_C, r_C)`;
+taken in chunks of :data:`CHUNK` with a bounding ball :math:`(c_C, r_C)`;
 with :math:`d = |c_C - c_k|` and :math:`\lambda_{\min}, \lambda_{\max}` the
 eigenvalues of :math:`E_k`, every point of the chunk has
 
@@ -11,9 +11,10 @@ eigenvalues of :math:`E_k`, every point of the chunk has
 so a barrier whose lower bound exceeds the smallest upper bound (or every
 point's bounds value) cannot be any point's minimum and is skipped. The
 values that are evaluated come from the barrier's own
-:meth:`~cbf_ompl.geometry.barriers.ellipse.EllipseBarrier.compute_barrier`,
-so the result equals the plain minimum bit for bit. Chunks are small
-numpy calls, so a signal stops a long evaluation promptly.
+:meth:`~cbf_ompl.geometry.shapes.ellipse.EllipseBarrier.compute_barrier`,
+so the result equals the plain minimum bit for bit. Other shapes' barriers
+are evaluated whole. Chunks are small numpy calls, so a signal stops a long
+evaluation promptly.
 """
 
 from __future__ import annotations
@@ -21,9 +22,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .barriers.base import as_points
-from .barriers.ellipse import EllipseBarrier
+from collections.abc import Sequence
+
+from .barriers.base import Barrier, as_points, norm_last
 from .barriers.half_plane import HalfPlaneBarrier
+from .shapes.ellipse import EllipseBarrier
 
 __all__ = ["CHUNK", "culled_min_value"]
 
@@ -33,26 +36,31 @@ CHUNK = 256
 _PLAIN_BELOW = 64
 
 
-def culled_min_value(obstacles: EllipseBarrier, bounds: HalfPlaneBarrier, points: ArrayLike) -> NDArray[np.float64]:
+def culled_min_value(obstacles: Sequence[Barrier], bounds: HalfPlaneBarrier, points: ArrayLike) -> NDArray[np.float64]:
     """Smallest value of the obstacle and bounds barriers at each point, shape ``(N,)``."""
-    pts = as_points(points)
+    pts = as_points(points, bounds.dim)
     out = bounds.compute_barrier(pts).min(axis=1) if bounds.num_barriers else np.full(len(pts), np.inf)
-    k = obstacles.num_barriers
-    if k == 0:
-        return out
-    if k < _PLAIN_BELOW:
-        return np.minimum(out, obstacles.compute_barrier(pts).min(axis=1))
-    lam_min = 1.0 / obstacles.semi_axes.max(axis=1) ** 2
+    for bar in obstacles:
+        if bar.num_barriers == 0:
+            continue
+        if isinstance(bar, EllipseBarrier) and bar.num_barriers >= _PLAIN_BELOW:
+            out = _culled(bar, pts, out)
+        else:
+            out = np.minimum(out, bar.compute_barrier(pts).min(axis=1))
+    return out
+
+
+def _culled(obstacles: EllipseBarrier, pts: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+    lam_min = obstacles.lambda_min
     lam_max = obstacles.lambda_max
-    cx, cy = obstacles.centers[:, 0], obstacles.centers[:, 1]
     for lo in range(0, len(pts), CHUNK):
         chunk = pts[lo : lo + CHUNK]
         if not np.isfinite(chunk).all():
             idx = None  # NaN points: the plain minimum (NaN), as BarrierSet gives
         else:
             c_lo, c_hi = chunk.min(axis=0), chunk.max(axis=0)
-            cc, rc = 0.5 * (c_lo + c_hi), 0.5 * float(np.hypot(*(c_hi - c_lo)))
-            d = np.hypot(cx - cc[0], cy - cc[1])
+            cc, rc = 0.5 * (c_lo + c_hi), 0.5 * float(norm_last(c_hi - c_lo))
+            d = norm_last(obstacles.centers - cc[None, :])
             lower = lam_min * np.maximum(d - rc, 0.0) ** 2 - 1.0
             upper = float((lam_max * (d + rc) ** 2 - 1.0).min())
             threshold = min(upper, float(out[lo : lo + CHUNK].max()))

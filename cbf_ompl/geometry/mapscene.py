@@ -26,7 +26,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import SceneError
-from .barriers import STRICT_FLOOR, EllipseBarrier
+from .barriers import STRICT_FLOOR
+from .shapes.ellipse import EllipseBarrier
 from .gridcover import CoverIndex, GridCover, build_cover
 from .gridmap import UNKNOWN_POLICIES, GridMap
 from .mapfile import load_map

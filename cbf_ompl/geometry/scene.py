@@ -1,14 +1,16 @@
-r"""The scene model: workspace bounds, elliptic obstacles, start and goal.
+r"""The scene model: workspace bounds (2-D or 3-D), obstacle shapes, start and goal.
 
-Each obstacle occupies its inflated ellipse
-:math:`\{p : (p - c)^\top E (p - c) \le 1\}`, whose semi-axes
-:math:`(\tilde a, \tilde b)` come from :func:`~cbf_ompl.geometry.inflation.inflated_semi_axes`:
-by default an ellipse that contains every reference point whose robot disc
-touches the obstacle, or, with ``inflation = "paper"``, the paper's
-:math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r` (exact for circles, an
-under-approximation for other ellipses). A point is *free* when it is
-strictly outside every obstacle region and inside the bounds (inclusive). Freedom is decided by the barriers of :mod:`cbf_ompl.geometry.barriers`,
-so the steering gate and OMPL's validity checker run the same arithmetic.
+The workspace dimension is data: ``bounds`` has 2 or 3 ranges, and
+``start``, ``goal`` and ``start_velocity`` have as many entries. Each
+obstacle is a :class:`~cbf_ompl.geometry.shapes.base.Shape`; its barrier,
+inflated by the robot radius, has an unsafe set that contains every
+reference point whose robot disc (ball) touches the bare shape (the contain
+rule; the ellipse family's ``inflation = "paper"`` keeps the paper's
+:math:`a_i + r`, an under-approximation for non-round ellipses). The
+barriers are grouped by shape in the registry's slot order
+(:func:`cbf_ompl.geometry.shapes.shapes`), the bounds' half-planes last. A
+point is *free* when it is strictly outside every obstacle region and inside
+the bounds (inclusive).
 
 Scene files are read and written by :mod:`cbf_ompl.geometry.scene_file`
 (also as :meth:`Scene.from_file` and :meth:`Scene.write`); the built-in
@@ -23,7 +25,7 @@ import logging
 import math
 import numbers
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -31,12 +33,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError, SceneError
 from . import mapscene, scene_file
-from .inflation import INFLATIONS, inflated_semi_axes
-from .barriers import STRICT_FLOOR, BarrierSet, EllipseBarrier, HalfPlaneBarrier
 from .barrier_min import culled_min_value
+from .barriers import STRICT_FLOOR, Barrier, BarrierSet, HalfPlaneBarrier
 from .gridmap import GridMap
-from .obstacle import Obstacle, check_obstacles
 from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number, check_start, check_vector, plain
+from .shapes import Shape, shapes
+from .shapes._ellipse_geometry import INFLATIONS
+from .shapes.ellipse import Ellipse, EllipseBarrier
 
 __all__ = [
     "RobotLike",
@@ -52,6 +55,8 @@ BoolArray = NDArray[np.bool_]
 # What a start list of each length is: the position, or one robot's full
 # state (kept for older files; start_yaw / start_velocity serve every robot).
 _START_FORMS = {2: "(x, y)", 3: "(x, y, yaw)", 4: "(x, y, vx, vy)"}
+# The same in 3-D: the position, the unicycle's (x, y, z, yaw), the double integrator's.
+_START_FORMS_3D = {3: "(x, y, z)", 4: "(x, y, z, yaw)", 6: "(x, y, z, vx, vy, vz)"}
 # Rings x spokes of the goal-disc probe in check_problem: enough to find a
 # free sliver of a disc that an obstacle half covers, cheap enough to run on
 # every planning request.
@@ -62,8 +67,8 @@ _GOAL_PROBE_SPOKES = 32
 class RobotLike(Protocol):
     """What :meth:`Scene.validity_checker` needs from a robot model."""
 
-    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
-        """Reference-point position of an OMPL state."""
+    def position_ompl(self, state: Any) -> tuple[float, ...]:
+        """Reference-point position of an OMPL state (``workspace_dim`` floats)."""
         ...
 
     def state_limits_ok_ompl(self, state: Any) -> bool:
@@ -77,6 +82,18 @@ class StateLimits(Protocol):
     def state_limits_violation(self, q: FloatArray) -> str | None:
         """Why the state ``q`` breaks the robot's own limits, or None."""
         ...
+
+
+def _check_obstacles(obstacles: Any, robot_radius: float, dim: int) -> None:
+    """A scene's ``obstacles``: a list of :class:`Shape` of the scene's dimension whose barriers can be built."""
+    if isinstance(obstacles, (str, bytes, Mapping)) or not isinstance(obstacles, Sequence):
+        raise SceneError("obstacles", obstacles, "expected a list of obstacles")
+    for i, ob in enumerate(obstacles):
+        if not isinstance(ob, Shape):
+            raise SceneError(f"obstacles[{i}]", ob, f"expected a Shape, got {type(ob).__name__}")
+        if ob.dim != dim:
+            raise SceneError(f"obstacles[{i}].kind", ob.kind, f"a {ob.dim}-D shape in a {dim}-D scene")
+        ob.check_inflatable(robot_radius, f"obstacles[{i}]")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,21 +148,25 @@ class Scene:
     validity checker is called millions of times.
     """
 
-    bounds: tuple[tuple[float, float], tuple[float, float]]
-    obstacles: tuple[Obstacle, ...]
+    bounds: tuple[tuple[float, float], ...]
+    obstacles: tuple[Shape, ...]
     robot_radius: float
     start: tuple[float, ...]
-    goal: tuple[float, float]
+    goal: tuple[float, ...]
     goal_radius: float
     name: str = ""
     start_yaw: float | None = None
-    start_velocity: tuple[float, float] | None = None
+    start_velocity: tuple[float, ...] | None = None
     map: GridMap | None = None
     inflation: str = "contain"
     # Derived from the fields above in __post_init__; kept out of eq, hash
     # and repr.
     _map_free: mapscene.MapFreeSpace | None = dataclasses.field(init=False, repr=False, compare=False)
     _obstacle_barrier: EllipseBarrier = dataclasses.field(init=False, repr=False, compare=False)
+    # Per registered shape (slot order): its barrier and the file index of each column.
+    _shape_barriers: tuple[tuple[type[Shape], Barrier, tuple[int, ...]], ...] = dataclasses.field(
+        init=False, repr=False, compare=False
+    )
     _bounds_barrier: HalfPlaneBarrier = dataclasses.field(init=False, repr=False, compare=False)
     _barriers: BarrierSet = dataclasses.field(init=False, repr=False, compare=False)
     # State dimensions for which unused start keys were reported (one INFO line each).
@@ -156,9 +177,10 @@ class Scene:
         robot_radius = check_number(self.robot_radius, "robot_radius")
         if robot_radius < 0.0:
             raise SceneError("robot_radius", robot_radius, "must be non-negative")
-        check_obstacles(self.obstacles, robot_radius)
-        start, start_yaw, start_velocity = check_start(self.start, self.start_yaw, self.start_velocity)
-        goal = check_vector(self.goal, "goal", (2,))
+        dim = len(bounds)
+        _check_obstacles(self.obstacles, robot_radius, dim)
+        start, start_yaw, start_velocity = check_start(self.start, self.start_yaw, self.start_velocity, dim)
+        goal = check_vector(self.goal, "goal", (dim,))
         goal_radius = check_number(self.goal_radius, "goal_radius")
         if goal_radius <= 0.0:
             raise SceneError("goal_radius", goal_radius, "must be positive")
@@ -173,34 +195,42 @@ class Scene:
         set_(self, "start", start)
         set_(self, "start_yaw", start_yaw)
         set_(self, "start_velocity", start_velocity)
-        set_(self, "goal", (goal[0], goal[1]))
+        set_(self, "goal", goal)
         set_(self, "goal_radius", goal_radius)
         set_(self, "_unused_logged", set())
         if self.map is not None and not isinstance(self.map, GridMap):
             raise SceneError("map", self.map, f"expected a GridMap, got {type(self.map).__name__}")
+        if self.map is not None and dim != 2:
+            raise SceneError("map", self.map.source or "<GridMap>", f"an occupancy map is 2-D; this scene's bounds are {dim}-D")
         if self.map is not None:
             # Bounds beyond the image: unknown cells there, as map_server sees it.
             set_(self, "map", self.map.padded_to(self.bounds))
         map_free = None if self.map is None else mapscene.MapFreeSpace(self.map, robot_radius, self.bounds)
         set_(self, "_map_free", map_free)
-        obstacle_barrier = self._build_obstacle_barrier()
+        shape_barriers = self._build_shape_barriers()
         bounds_barrier = HalfPlaneBarrier.from_box(self.bounds)
-        set_(self, "_obstacle_barrier", obstacle_barrier)
+        set_(self, "_shape_barriers", shape_barriers)
+        set_(self, "_obstacle_barrier", next(b for cls, b, _ in shape_barriers if cls is Ellipse))
         set_(self, "_bounds_barrier", bounds_barrier)
-        set_(self, "_barriers", BarrierSet([obstacle_barrier, bounds_barrier]))
+        set_(self, "_barriers", BarrierSet([*(b for _, b, _ in shape_barriers), bounds_barrier]))
 
-    def _build_obstacle_barrier(self) -> EllipseBarrier:
+    def _build_shape_barriers(self) -> tuple[tuple[type[Shape], Barrier, tuple[int, ...]], ...]:
         r = self.robot_radius
-        centers = np.array([ob.center for ob in self.obstacles], dtype=float).reshape(-1, 2)
-        semi = inflated_semi_axes([ob.semi_axes for ob in self.obstacles], r, self.inflation)
-        angles = np.radians(np.array([ob.angle_deg for ob in self.obstacles], dtype=float))
-        if self._map_free is not None:
-            # The cover's circles, inflated like every obstacle, after the obstacles.
-            cover = self._map_free.cover
-            centers = np.vstack([centers, cover.centers])
-            semi = np.vstack([semi, np.repeat(cover.radii[:, None] + r, 2, axis=1)])
-            angles = np.concatenate([angles, np.zeros(len(cover))])
-        return EllipseBarrier(centers, semi, angles)
+        out = []
+        for cls in shapes():
+            index = tuple(i for i, ob in enumerate(self.obstacles) if type(ob) is cls)
+            bar = cls.barrier([self.obstacles[i] for i in index], r, self.inflation, dim=self.dim)
+            if cls is Ellipse and self._map_free is not None:
+                # The cover's circles, inflated like every obstacle, after the obstacles.
+                assert isinstance(bar, EllipseBarrier)
+                cover = self._map_free.cover
+                bar = EllipseBarrier(
+                    np.vstack([bar.centers, cover.centers]),
+                    np.vstack([bar.semi_axes, np.repeat(cover.radii[:, None] + r, 2, axis=1)]),
+                    np.concatenate([bar.angles, np.zeros(len(cover))]),
+                )
+            out.append((cls, bar, index))
+        return tuple(out)
 
     # ---------------------------------------------------------------- I/O
 
@@ -233,15 +263,29 @@ class Scene:
     # ----------------------------------------------------------- barriers
 
     def obstacle_barrier(self) -> EllipseBarrier:
-        """Barriers of the inflated obstacles, one per obstacle, in file order."""
+        """The ellipse family's barrier: its obstacles in file order, then a map's cover circles."""
         return self._obstacle_barrier
 
+    def obstacle_barriers(self) -> tuple[Barrier, ...]:
+        """One barrier per registered shape, in slot order (empty ones included)."""
+        return tuple(b for _, b, _ in self._shape_barriers)
+
+    def obstacle_index(self, slot: str, k: int) -> int | None:
+        """The file index (into :attr:`obstacles`) of column ``k`` of the barrier of shape slot ``slot``.
+
+        None for a column that is no file obstacle (a map's cover circle).
+        """
+        for cls, _, index in self._shape_barriers:
+            if cls.native_name == slot:
+                return index[k] if 0 <= k < len(index) else None
+        raise KeyError(f"no shape slot {slot!r}")
+
     def bounds_barrier(self) -> HalfPlaneBarrier:
-        """The four half-plane barriers of the bounds (x_lo, x_hi, y_lo, y_hi)."""
+        """The ``2 D`` half-plane barriers of the bounds (per axis: low, high)."""
         return self._bounds_barrier
 
     def barriers(self) -> BarrierSet:
-        """Obstacle barriers followed by bounds barriers."""
+        """Obstacle barriers (grouped by shape, in slot order) followed by bounds barriers."""
         return self._barriers
 
     # ------------------------------------------------------------ queries
@@ -253,11 +297,16 @@ class Scene:
 
     @property
     def start_xy(self) -> tuple[float, float]:
-        """Start position ``(x, y)``."""
+        """Start position ``(x, y)`` (the first two entries of :attr:`start_position`)."""
         return (self.start[0], self.start[1])
 
+    @property
+    def start_position(self) -> tuple[float, ...]:
+        """Start position, ``dim`` entries."""
+        return tuple(self.start[: self.dim])
+
     def is_free(self, points: ArrayLike) -> BoolArray:
-        """Whether each point (``(N, 2)`` or ``(2,)``) is free, shape ``(N,)``.
+        """Whether each point (``(N, D)`` or ``(D,)``) is free, shape ``(N,)``.
 
         On a map scene a free point is also clear of the grid itself (the
         robot disc touches no blocked cell), which the barriers imply only
@@ -287,10 +336,12 @@ class Scene:
         return free
 
     def is_free_xy(self, x: float, y: float) -> bool:
-        """Scalar :meth:`is_free`, in plain floats; agrees with it exactly.
+        """Scalar :meth:`is_free` of a 2-D scene, in plain floats; agrees with it exactly.
 
         This is the hot path of OMPL's validity checker.
         """
+        if self.dim != 2 or any(cls is not Ellipse and b.num_barriers for cls, b, _ in self._shape_barriers):
+            return bool(self.is_free(np.array([x, y]))[0])
         (x_lo, x_hi), (y_lo, y_hi) = self.bounds
         # The bounds test comes first: it also rejects NaN, for which the
         # ellipse minimum would stay at +inf.
@@ -311,18 +362,20 @@ class Scene:
         obstacles culled per chunk of points (:mod:`cbf_ompl.geometry.barrier_min`),
         so that it scales to many obstacles.
         """
-        return culled_min_value(self._obstacle_barrier, self._bounds_barrier, points)
+        return culled_min_value(self.obstacle_barriers(), self._bounds_barrier, points)
 
     def goal_contains(self, points: ArrayLike) -> BoolArray:
-        """Whether each point lies in the closed goal disc, shape ``(N,)``."""
+        """Whether each point lies in the closed goal disc (ball), shape ``(N,)``."""
         pts = np.asarray(points, dtype=float)
         if pts.ndim == 1:
             pts = pts[None, :]
-        if pts.ndim != 2 or pts.shape[1] != 2:
-            raise ValueError(f"points must have shape (N, 2), got {pts.shape}")
-        dx = pts[:, 0] - self.goal[0]
-        dy = pts[:, 1] - self.goal[1]
-        return dx * dx + dy * dy <= self.goal_radius * self.goal_radius
+        if pts.ndim != 2 or pts.shape[1] != self.dim:
+            raise ValueError(f"points must have shape (N, {self.dim}), got {pts.shape}")
+        sq = np.zeros(len(pts))
+        for i in range(self.dim):
+            d = pts[:, i] - self.goal[i]
+            sq = sq + d * d
+        return sq <= self.goal_radius * self.goal_radius
 
     def start_state(self, state_dim: int) -> FloatArray:
         """The start as a state of ``state_dim`` entries.
@@ -342,9 +395,11 @@ class Scene:
         ParameterError
             If ``state_dim`` is not an integer of at least 2.
         """
-        if isinstance(state_dim, bool) or not isinstance(state_dim, numbers.Integral) or state_dim < 2:
-            raise ParameterError("state_dim", state_dim, "expected an integer >= 2")
+        if isinstance(state_dim, bool) or not isinstance(state_dim, numbers.Integral) or state_dim < self.dim:
+            raise ParameterError("state_dim", state_dim, f"expected an integer >= {self.dim} (the workspace dimension)")
         n = int(state_dim)
+        if self.dim == 3:
+            return self._start_state_3d(n)
         form = _START_FORMS.get(n, f"{n} components")
         if len(self.start) > 2 and (n == 2 or (n == 3) != (len(self.start) == 3)):
             given = _START_FORMS[len(self.start)]
@@ -358,9 +413,7 @@ class Scene:
         unused: list[str] = []
         if self.start_yaw is not None:
             if n == 3:
-                out[2] = math.remainder(math.radians(self.start_yaw), 2.0 * math.pi)
-                if out[2] >= math.pi:  # remainder gives [-pi, pi]; SE(2) yaw is [-pi, pi)
-                    out[2] -= 2.0 * math.pi
+                out[2] = self._start_yaw_rad()
             else:
                 unused.append("start_yaw")
         if self.start_velocity is not None:
@@ -368,18 +421,47 @@ class Scene:
                 out[2:4] = self.start_velocity
             else:
                 unused.append("start_velocity")
+        self._log_unused(n, unused, form)
+        return out
+
+    def _start_yaw_rad(self) -> float:
+        """``start_yaw`` [deg] in rad, wrapped to ``[-pi, pi)`` (SE(2)'s range; 0 when unset)."""
+        if self.start_yaw is None:
+            return 0.0
+        yaw = math.remainder(math.radians(self.start_yaw), 2.0 * math.pi)
+        return yaw - 2.0 * math.pi if yaw >= math.pi else yaw  # remainder gives [-pi, pi]
+
+    def _start_state_3d(self, n: int) -> FloatArray:
+        """:meth:`start_state` of a 3-D scene: ``(x, y, z)``, ``(x, y, z, yaw)`` or ``(x, y, z, vx, vy, vz)``."""
+        form = _START_FORMS_3D.get(n, f"{n} components")
+        out = np.zeros(n)
+        out[:3] = self.start
+        unused: list[str] = []
+        if self.start_yaw is not None:
+            if n == 4:
+                out[3] = self._start_yaw_rad()
+            else:
+                unused.append("start_yaw")
+        if self.start_velocity is not None:
+            if n >= 6:
+                out[3:6] = self.start_velocity
+            else:
+                unused.append("start_velocity")
+        self._log_unused(n, unused, form)
+        return out
+
+    def _log_unused(self, n: int, unused: list[str], form: str) -> None:
         if unused and n not in self._unused_logged:
             self._unused_logged.add(n)
             keys = " and ".join(unused)
             logger.info("scene %r: %s not used by a robot with state %s; ignored", self.name, keys, form)
-        return out
 
     def with_start_goal(self, start: ArrayLike | None = None, goal: ArrayLike | None = None) -> Scene:
         """A copy with another start and/or goal centre (the command line's ``--start``/``--goal``).
 
-        A ``start`` of 2 entries keeps this scene's ``start_yaw`` and
-        ``start_velocity``; one of 3 entries (with its yaw in rad) replaces
-        ``start_yaw``, one of 4 replaces ``start_velocity``.
+        A ``start`` of ``dim`` entries keeps this scene's ``start_yaw`` and
+        ``start_velocity``; in 2-D, one of 3 entries (with its yaw in rad)
+        replaces ``start_yaw``, one of 4 replaces ``start_velocity``.
 
         Raises
         ------
@@ -388,30 +470,45 @@ class Scene:
         """
         changes: dict[str, Any] = {}
         if start is not None:
-            values = check_vector(start, "start", START_LENGTHS)
+            values = check_vector(start, "start", START_LENGTHS if self.dim == 2 else (self.dim,))
             changes["start"] = values
             if len(values) == 3:
                 changes["start_yaw"] = None
             if len(values) == 4:
                 changes["start_velocity"] = None
         if goal is not None:
-            changes["goal"] = check_vector(goal, "goal", (2,))
+            changes["goal"] = check_vector(goal, "goal", (self.dim,))
         return dataclasses.replace(self, **changes)
 
-    def _blocking_obstacle(self, point: tuple[float, float]) -> int | None:
-        h = self._obstacle_barrier.compute_barrier(np.asarray(point, dtype=float))
-        inside = np.flatnonzero(h[0] <= 0.0)
-        return int(inside[0]) if inside.size else None
+    def _blocking_obstacle(self, point: tuple[float, ...]) -> int | None:
+        """The first file obstacle whose barrier is not above 0 at ``point`` (map cover circles skipped)."""
+        found: list[int] = []
+        for cls, bar, _ in self._shape_barriers:
+            if not bar.num_barriers:
+                continue
+            h = bar.compute_barrier(np.asarray(point, dtype=float))
+            for k in np.flatnonzero(h[0] <= 0.0).tolist():
+                i = self.obstacle_index(cls.native_name, k)
+                if i is not None:
+                    found.append(i)
+        return min(found) if found else None
 
-    def _in_bounds(self, point: tuple[float, float]) -> bool:
+    def _in_bounds(self, point: tuple[float, ...]) -> bool:
         return bool(self._bounds_barrier.compute_barrier(np.asarray(point, dtype=float)).min() >= 0.0)
 
     def _goal_probe(self) -> FloatArray:
         rings = np.linspace(0.0, self.goal_radius, _GOAL_PROBE_RINGS + 1)[1:]
-        spokes = np.linspace(0.0, 2.0 * np.pi, _GOAL_PROBE_SPOKES, endpoint=False)
-        r_grid, t_grid = np.meshgrid(rings, spokes, indexing="ij")
-        r, t = r_grid.ravel(), t_grid.ravel()
-        ring_pts = np.stack([self.goal[0] + r * np.cos(t), self.goal[1] + r * np.sin(t)], -1)
+        if self.dim == 2:
+            spokes = np.linspace(0.0, 2.0 * np.pi, _GOAL_PROBE_SPOKES, endpoint=False)
+            dirs = np.stack([np.cos(spokes), np.sin(spokes)], -1)
+        else:
+            # A Fibonacci sphere: nearly even directions, as many as the disc has per ring squared / 4.
+            n = _GOAL_PROBE_SPOKES * _GOAL_PROBE_SPOKES // 4
+            z = 1.0 - (2.0 * np.arange(n) + 1.0) / n
+            t = np.pi * (3.0 - math.sqrt(5.0)) * np.arange(n)
+            rho = np.sqrt(1.0 - z * z)
+            dirs = np.stack([rho * np.cos(t), rho * np.sin(t), z], -1)
+        ring_pts = (rings[:, None, None] * dirs[None, :, :]).reshape(-1, self.dim) + np.asarray(self.goal)
         pts = np.vstack([np.asarray(self.goal, dtype=float)[None, :], ring_pts])
         # Rounding can push the outer ring a hair outside the closed disc.
         return pts[self.goal_contains(pts)]
@@ -434,7 +531,7 @@ class Scene:
             On field ``"start"`` if the start is another robot's whole
             state (see :meth:`start_state`), lies outside the bounds or
             inside an obstacle; on field ``"goal"`` if
-            the goal lies outside the bounds, its disc has no free point, or
+            the goal lies outside the bounds, its disc (ball) has no free point, or
             its centre lies inside an obstacle; on ``"start_velocity"`` (or
             ``"start"`` for a whole state) if the start breaks the robot's limits.
         """
@@ -442,10 +539,10 @@ class Scene:
         if robot is not None:
             why = robot.state_limits_violation(start_state)
             if why is not None:
-                if len(self.start) == 2 and self.start_velocity is not None:
+                if len(self.start) == self.dim and self.start_velocity is not None:
                     raise SceneError("start_velocity", list(self.start_velocity), why)
                 raise SceneError("start", list(self.start), why)
-        start = self.start_xy
+        start = self.start_position
         if not self._in_bounds(start):
             reason = f"position {list(start)} is outside the bounds {plain(self.bounds)}"
             raise SceneError("start", list(self.start), reason)
@@ -461,7 +558,8 @@ class Scene:
         # Checked before the centre so that a fully covered disc gets the
         # more telling message.
         if not self.is_free(self._goal_probe()).any():
-            reason = f"the goal disc of radius {self.goal_radius} has no free point"
+            ball = "disc" if self.dim == 2 else "ball"
+            reason = f"the goal {ball} of radius {self.goal_radius} has no free point"
             raise SceneError("goal", list(goal), reason)
         if self._map_free is not None:
             self._map_free.check_point("goal", list(goal), goal, len(self.obstacles), self._obstacle_barrier)
@@ -475,7 +573,7 @@ class Scene:
         Parameters
         ----------
         robot
-            Provides ``xy_from_ompl(state)`` and ``state_limits_ok_ompl(state)``.
+            Provides ``position_ompl(state)`` and ``state_limits_ok_ompl(state)``.
 
         Returns
         -------
@@ -484,14 +582,21 @@ class Scene:
             point is free. Pass it to ``SpaceInformation.setStateValidityChecker``.
         """
         # Bound methods are looked up once here, not on every call.
-        xy_from_ompl = robot.xy_from_ompl
+        position = robot.position_ompl
         limits_ok = robot.state_limits_ok_ompl
-        is_free_xy = self.is_free_xy
+        if self.dim == 2:
+            is_free_xy = self.is_free_xy
 
-        def is_valid(state: Any) -> bool:
-            if not limits_ok(state):
-                return False
-            x, y = xy_from_ompl(state)
-            return is_free_xy(x, y)
+            def is_valid(state: Any) -> bool:
+                if not limits_ok(state):
+                    return False
+                x, y = position(state)
+                return is_free_xy(x, y)
 
-        return is_valid
+            return is_valid
+        is_free = self.is_free
+
+        def is_valid_nd(state: Any) -> bool:
+            return bool(limits_ok(state) and is_free(np.array(position(state)))[0])
+
+        return is_valid_nd

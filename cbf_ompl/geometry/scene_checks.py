@@ -105,9 +105,9 @@ def as_pair(value: ArrayLike, field: str) -> tuple[float, float]:
     return (seq[0], seq[1])
 
 
-def check_bounds(value: Any) -> tuple[tuple[float, float], tuple[float, float]]:
-    """A scene's ``bounds``, ``((x_lo, x_hi), (y_lo, y_hi))`` with ``lo < hi`` and a finite squared width."""
-    rows = check_sequence(value, "bounds", (2,))
+def check_bounds(value: Any) -> tuple[tuple[float, float], ...]:
+    """A scene's ``bounds``: 2 or 3 ranges ``(lo, hi)`` (x, y[, z]) with ``lo < hi`` and a finite squared width."""
+    rows = check_sequence(value, "bounds", (2, 3))
     bounds = []
     for i, row in enumerate(rows):
         lo, hi = check_vector(row, f"bounds[{i}]", (2,))
@@ -119,16 +119,22 @@ def check_bounds(value: Any) -> tuple[tuple[float, float], tuple[float, float]]:
         if not math.isfinite(width * width):
             raise SceneError(f"bounds[{i}]", [lo, hi], "too large for the state space: the squared width overflows a float")
         bounds.append((lo, hi))
-    return (bounds[0], bounds[1])
+    return tuple(bounds)
 
 
 def check_start(
-    start: Any, start_yaw: Any, start_velocity: Any
-) -> tuple[tuple[float, ...], float | None, tuple[float, float] | None]:
-    """A scene's ``start``, ``start_yaw`` and ``start_velocity``, which must not give the yaw or velocity twice."""
-    values = check_vector(start, "start", START_LENGTHS)
+    start: Any, start_yaw: Any, start_velocity: Any, dim: int = 2
+) -> tuple[tuple[float, ...], float | None, tuple[float, ...] | None]:
+    """A ``dim``-D scene's ``start``, ``start_yaw`` and ``start_velocity``, which must not give the yaw or velocity twice.
+
+    ``start`` has ``dim`` entries (in 2-D also the legacy whole states of 3
+    or 4 entries); ``start_velocity`` has ``dim``.
+    """
+    values = check_vector(start, "start", START_LENGTHS if dim == 2 else (dim,))
     yaw = None if start_yaw is None else check_number(start_yaw, "start_yaw")
-    velocity = None if start_velocity is None else check_vector(start_velocity, "start_velocity", (2,))
+    velocity = None if start_velocity is None else check_vector(start_velocity, "start_velocity", (dim,))
+    if dim != 2:
+        return values, yaw, velocity
     if yaw is not None and len(values) == 3:
         reason = "the start already has a yaw (its third entry, in rad); give one of the two"
         raise SceneError("start_yaw", yaw, reason)

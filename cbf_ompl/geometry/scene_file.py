@@ -19,6 +19,21 @@ A scene is read from a TOML or JSON file (same keys in both)::
     semi_axes = [1.8, 0.4]
     angle_deg = 60.0
 
+A 3-D scene has three ranges in ``bounds`` and three entries in ``start``,
+``goal`` and ``start_velocity``; its obstacles are the 3-D kinds
+(``sphere``, ``ellipsoid``, ...), each kind's keys checked by its shape
+module (:mod:`cbf_ompl.geometry.shapes`)::
+
+    bounds = [[0.0, 10.0], [0.0, 10.0], [0.0, 4.0]]
+    start = [1.0, 1.0, 1.0]
+    goal = [9.0, 9.0, 2.0]
+    goal_radius = 0.5
+    [[obstacles]]
+    kind = "ellipsoid"
+    center = [5.0, 5.0, 2.0]
+    semi_axes = [2.0, 1.0, 0.5]
+    rpy_deg = [0.0, 0.0, 30.0]                # R = Rz(yaw) Ry(pitch) Rx(roll)
+
 A scene may also name a ROS ``map_server`` occupancy grid, ``map =
 "office.yaml"`` (relative to the scene file), in place of or beside
 ``obstacles``; ``bounds`` then defaults to the map's extent and
@@ -45,8 +60,8 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 from ..exceptions import SceneError
 from . import mapscene
-from .obstacle import Obstacle
 from .scene_checks import check_keys, check_regular_file, plain
+from .shapes import Shape, kinds, shape_for_kind
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -54,6 +69,7 @@ if TYPE_CHECKING:
 __all__ = [
     "MAX_NESTING",
     "SUFFIXES",
+    "parse_obstacle",
     "read_scene_file",
     "scene_from_dict",
     "scene_to_dict",
@@ -117,7 +133,8 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
         raw_obstacles = data.get("obstacles", [])
         if not isinstance(raw_obstacles, (list, tuple)):
             raise SceneError("obstacles", raw_obstacles, "expected an array of obstacle tables")
-        obstacles = tuple(Obstacle.from_dict(entry, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
+        dim = _file_dim(data)
+        obstacles = tuple(parse_obstacle(entry, dim, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
         default_name = Path(src).stem if src is not None else ""
         grid = mapscene.map_from_keys(data, src)
         for key in ("bounds", "goal_radius"):
@@ -140,6 +157,35 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
         if src is None or e.source is not None:
             raise
         raise SceneError(e.field, e.value, e.reason, source=src, line=e.line) from None
+
+
+def _file_dim(data: Mapping[str, Any]) -> int:
+    """The dimension the obstacles are parsed for: the number of ``bounds`` ranges (the scene checks them)."""
+    bounds = data.get("bounds")
+    if isinstance(bounds, (list, tuple)) and len(bounds) in (2, 3):
+        return len(bounds)
+    return 2
+
+
+def parse_obstacle(entry: Any, dim: int, prefix: str) -> Shape:
+    """One obstacle entry of a ``dim``-D scene, parsed by the shape that owns its ``kind``.
+
+    Raises
+    ------
+    SceneError
+        On ``prefix`` (not a table), ``prefix.kind`` (missing or unknown) or
+        the key the shape refuses.
+    """
+    if not isinstance(entry, Mapping):
+        raise SceneError(prefix, entry, f"expected a table of obstacle keys, got {type(entry).__name__}")
+    if "kind" not in entry:
+        raise SceneError(f"{prefix}.kind", None, "missing required key")
+    kind = entry["kind"]
+    try:
+        cls = shape_for_kind(kind)
+    except (KeyError, TypeError):
+        raise SceneError(f"{prefix}.kind", kind, f"unknown obstacle kind; expected one of {list(kinds())}") from None
+    return cls.from_entry(entry, dim, prefix)
 
 
 def _reject_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -254,7 +300,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
     """The scene as file keys (plain lists, floats and strings); unset optional start keys are left out."""
     out: dict[str, Any] = {
         "name": scene.name,
-        "bounds": [list(scene.bounds[0]), list(scene.bounds[1])],
+        "bounds": [list(b) for b in scene.bounds],
         "robot_radius": scene.robot_radius,
         "start": list(scene.start),
     }
@@ -266,7 +312,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         out["start_velocity"] = list(scene.start_velocity)
     out["goal"] = list(scene.goal)
     out["goal_radius"] = scene.goal_radius
-    out["obstacles"] = [ob.to_dict() for ob in scene.obstacles]
+    out["obstacles"] = [ob.to_entry() for ob in scene.obstacles]
     out.update(mapscene.map_keys(scene.map))
     return out
 
@@ -280,7 +326,7 @@ def scene_to_toml(scene: Scene) -> str:
     """The scene as TOML text; :func:`read_scene_file` reads it back exactly."""
     lines = [
         f"name = {_toml_str(scene.name)}",
-        f"bounds = [{_toml_list(scene.bounds[0])}, {_toml_list(scene.bounds[1])}]",
+        "bounds = [" + ", ".join(_toml_list(b) for b in scene.bounds) + "]",
         f"robot_radius = {_toml_float(scene.robot_radius)}",
         f"start = {_toml_list(scene.start)}",
     ]
@@ -295,7 +341,7 @@ def scene_to_toml(scene: Scene) -> str:
     for ob in scene.obstacles:
         lines.append("")
         lines.append("[[obstacles]]")
-        for key, value in ob.to_dict().items():
+        for key, value in ob.to_entry().items():
             if isinstance(value, str):
                 lines.append(f"{key} = {_toml_str(value)}")
             elif isinstance(value, list):

@@ -8,9 +8,10 @@ classes then keep the numpy reference path. The core runs
 - the built-in robots (:class:`~cbf_ompl.robots.SingleIntegrator`,
   :class:`~cbf_ompl.robots.Unicycle`, :class:`~cbf_ompl.robots.DoubleIntegrator`;
   exactly these classes, not subclasses, whose methods may differ),
-- the built-in barriers (:class:`~cbf_ompl.geometry.barriers.EllipseBarrier`,
-  :class:`~cbf_ompl.geometry.barriers.HalfPlaneBarrier`) in a plain
-  :class:`~cbf_ompl.geometry.barriers.BarrierSet`,
+- the barriers whose ``native_name`` is one of the core's shape slots
+  (:data:`~cbf_ompl.geometry.shapes.SHAPE_SLOTS`: the registered shapes and
+  the bounds' half-planes), each of exactly its shape's barrier class, in a
+  plain :class:`~cbf_ompl.geometry.barriers.BarrierSet`,
 - with an embedded QP backend: ``"daqp"``. The core solves the QP itself
   (closed forms over the input box, else its dense dual active-set solver,
   see DEVELOPERS.md); every other backend name (``proxqp``, ``quadprog``, ...)
@@ -18,9 +19,10 @@ classes then keep the numpy reference path. The core runs
 
 **A new robot** is one header in ``cbf_ompl/native/src/robots/``, one
 ``bind_robot`` line in ``bind_steering.cpp`` and one entry in
-:data:`NATIVE_ROBOTS` here. **A new shape** is one header in
-``cbf_ompl/native/src/shapes/``, one entry in ``BuiltinScene`` and its arrays
-in :func:`_barrier_arrays`.
+:data:`NATIVE_ROBOTS` here. **A new shape** needs nothing here: its barrier's
+:meth:`~cbf_ompl.geometry.barriers.base.Barrier.native_rows` reach the core
+as ``rows[native_name]`` (:func:`barrier_rows`), read by ``make_scene<D>``
+(``bind_scene.hpp``) through the header's ``from_row``.
 """
 
 from __future__ import annotations
@@ -30,13 +32,15 @@ from typing import Any
 
 import numpy as np
 
-from ..geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from ..geometry.barriers import BarrierSet
+from ..geometry.shapes import SHAPE_SLOTS
 from ..robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle
 from . import _core
 
 __all__ = [
     "EMBEDDED_BACKENDS",
     "NATIVE_ROBOTS",
+    "barrier_rows",
     "native_core",
 ]
 
@@ -61,35 +65,23 @@ NATIVE_ROBOTS: dict[type[Robot], tuple[Any, Callable[[Any], list[float]]]] = {
 }
 
 
-def _barrier_arrays(barriers: BarrierSet) -> dict[str, np.ndarray] | None:
-    """The barriers as the core reads them, or None if one is not a built-in shape."""
+def barrier_rows(barriers: BarrierSet) -> dict[str, np.ndarray] | None:
+    """The barriers as the core reads them, ``{slot name: (K, P) rows}``, or None if one is not native.
+
+    Barriers of one slot are concatenated in the set's order; the core stacks
+    the slots in :data:`SHAPE_SLOTS` order (the scene's own order).
+    """
     if type(barriers) is not BarrierSet:
         return None
-    centers, mats, lmin, lmax, normals, offsets = [], [], [], [], [], []
+    parts: dict[str, list[np.ndarray]] = {}
     for b in barriers.barriers:
-        if type(b) is EllipseBarrier:
-            centers.append(b.centers)
-            mats.append(b.E)
-            lmin.append(1.0 / b.semi_axes.max(axis=1) ** 2)
-            lmax.append(b.lambda_max)
-        elif type(b) is HalfPlaneBarrier:
-            normals.append(b.normals)
-            offsets.append(b.offsets)
-        else:
+        name = b.native_name
+        # Only the class that declares the slot: a subclass (which does not
+        # declare it again) may override methods the core does not see.
+        if name not in SHAPE_SLOTS or "native_name" not in type(b).__dict__:
             return None
-
-    def cat(parts: list[np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
-        out = np.concatenate(parts) if parts else np.zeros(shape)
-        return np.ascontiguousarray(out, dtype=float)
-
-    return {
-        "centers": cat(centers, (0, 2)),
-        "E": cat(mats, (0, 2, 2)),
-        "lambda_min": cat(lmin, (0,)),
-        "lambda_max": cat(lmax, (0,)),
-        "normals": cat(normals, (0, 2)),
-        "offsets": cat(offsets, (0,)),
-    }
+        parts.setdefault(name, []).append(b.native_rows())
+    return {name: np.ascontiguousarray(np.concatenate(rows), dtype=float) for name, rows in parts.items()}
 
 
 def native_core(
@@ -109,13 +101,13 @@ def native_core(
     entry = NATIVE_ROBOTS.get(type(robot))
     if entry is None or backend not in EMBEDDED_BACKENDS:
         return None
-    arrays = _barrier_arrays(barriers)
-    if arrays is None:
+    rows = barrier_rows(barriers)
+    if rows is None:
         return None
     cls, params = entry
     return cls(
         params(robot),
-        **arrays,
+        rows,
         dt=dt,
         alpha1=alpha1,
         alpha2=alpha2,

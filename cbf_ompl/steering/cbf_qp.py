@@ -175,7 +175,7 @@ def barrier_planes(
         h = np.maximum(h - margin, np.minimum(h, _HOLD))
     if grad is None:
         grad = barriers.gradient_terms(p)
-    gx, gy = grad.gx, grad.gy
+    gx, gy = grad.grad[:, :, 0], grad.grad[:, :, 1]
     m = robot.control_dim
     g = robot.g(q)
     if robot.relative_degree == 1:
@@ -191,7 +191,8 @@ def barrier_planes(
     f = robot.f(q)
     fx, fy = f[:, 0:1], f[:, 1:2]
     lf_h = gx * fx + gy * fy
-    hxx, hxy, hyx, hyy = barriers.hessian_terms(p)
+    H = barriers.hessian_terms(p)
+    hxx, hxy, hyx, hyy = H[:, :, 0, 0], H[:, :, 0, 1], H[:, :, 1, 0], H[:, :, 1, 1]
     jac = robot.f_jacobian(q)
     n_state = robot.state_dim
     # Gradient of L_f h = grad(h)^T J_p f with respect to q (J_p selects x, y):

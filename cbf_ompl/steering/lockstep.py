@@ -206,7 +206,7 @@ class LockstepSteering(SettingsView):
             bad = np.flatnonzero(~ok)
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
-            sub = None if grad is None else GradientTerms(grad.gx[bad], grad.gy[bad], grad.norm[bad])
+            sub = None if grad is None else grad.rows(bad)
             ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step, sub)
         return q_new, w, ok, h1
 
@@ -337,7 +337,7 @@ class _LockstepRun:
             self.status[act[~found]] = _INFEASIBLE
             pos = np.flatnonzero(found)
             q0, h0, u0 = qa[pos], ha[pos], u[pos]
-            g0 = GradientTerms(grad.gx[pos], grad.gy[pos], grad.norm[pos])
+            g0 = grad.rows(pos)
         if not len(q0):
             return
         # np.clip's dispatch costs more than the two ufuncs it stands for.

@@ -53,7 +53,7 @@ def load_core(path: str) -> None:
 
 
 def random_scene(rng, k: int):
-    from cbf_ompl import Obstacle, Scene
+    from cbf_ompl import Ellipse, Scene
 
     size = float(rng.uniform(8.0, 25.0))
     obstacles = []
@@ -62,11 +62,11 @@ def random_scene(rng, k: int):
         if math.hypot(*(c - 1.0)) < 2.0 or math.hypot(*(c - (size - 1.0))) < 2.0:
             continue
         if rng.random() < 0.4:
-            obstacles.append(Obstacle(kind="circle", center=tuple(c), semi_axes=(r := float(rng.uniform(0.1, 1.5)), r)))
+            obstacles.append(Ellipse(kind="circle", center=tuple(c), semi_axes=(r := float(rng.uniform(0.1, 1.5)), r)))
         else:
             a, b = rng.uniform(0.05, 2.0, 2)
             obstacles.append(
-                Obstacle(kind="ellipse", center=tuple(c), semi_axes=(float(a), float(b)), angle_deg=float(rng.uniform(0, 180)))
+                Ellipse(kind="ellipse", center=tuple(c), semi_axes=(float(a), float(b)), angle_deg=float(rng.uniform(0, 180)))
             )
     return Scene(
         name=f"random-{k}",

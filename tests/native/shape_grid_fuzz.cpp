@@ -17,7 +17,7 @@
 #include <random>
 #include <vector>
 
-#include "steer/scene.hpp"
+#include "shapes/registry.hpp"
 
 using namespace cbf;
 

@@ -4,11 +4,8 @@ r"""Several barriers stacked: the safety gate's questions.
 ask: is a point safe, is a straight segment (and the tube around it) safe,
 and what is the smallest barrier value. The safe set is the intersection of
 its barriers' (strict ones above :data:`~cbf_ompl.geometry.barriers.base.STRICT_FLOOR`,
-the others at or above zero).
-
-For the built-in shapes (ellipses and half-planes) it evaluates fused,
-stacked expressions that are bit-identical to the shapes' own methods; any
-other barrier takes the generic per-barrier path.
+the others at or above zero). Plain numpy over each barrier's own methods,
+in any dimension: the readable reference the native core is compared with.
 """
 
 from __future__ import annotations
@@ -18,9 +15,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import STRICT_FLOOR, Barrier, FloatArray, GradientTerms, as_points
-from .ellipse import EllipseBarrier
-from .half_plane import HalfPlaneBarrier
+from .base import STRICT_FLOOR, Barrier, FloatArray, GradientTerms, as_points, norm_last
 
 __all__ = ["BarrierSet"]
 
@@ -31,11 +26,17 @@ class BarrierSet:
     Parameters
     ----------
     barriers
-        The barriers; empty batches are allowed and ignored.
+        The barriers, all of one dimension; empty batches are allowed and ignored.
     """
 
     def __init__(self, barriers: Iterable[Barrier]) -> None:
-        self.barriers: tuple[Barrier, ...] = tuple(b for b in barriers if b.num_barriers > 0)
+        given = tuple(barriers)
+        dims = {int(getattr(b, "dim", 2)) for b in given}
+        if len(dims) > 1:
+            raise ValueError(f"barriers of different dimensions in one set: {sorted(dims)}")
+        #: Workspace dimension (2 when the set is empty).
+        self.dim = dims.pop() if dims else 2
+        self.barriers: tuple[Barrier, ...] = tuple(b for b in given if b.num_barriers > 0)
         self.num_barriers = sum(b.num_barriers for b in self.barriers)
         self._strict = np.concatenate(
             [np.full(b.num_barriers, b.strict) for b in self.barriers] or [np.zeros(0, bool)]
@@ -43,21 +44,6 @@ class BarrierSet:
         self._threshold = np.where(self._strict, STRICT_FLOOR, -np.nextafter(0.0, 1.0))
         bounds = np.cumsum([0] + [b.num_barriers for b in self.barriers])
         self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
-        # The two built-in families have fused evaluations that write straight
-        # into one stacked array (no per-family temporaries, no concatenation)
-        # and evaluate the very same expressions as their own methods, so the
-        # results are bit-identical. A subclass may override any method, so a
-        # set holding anything else takes the generic per-barrier path.
-        self._fused = all(type(b) in (EllipseBarrier, HalfPlaneBarrier) for b in self.barriers)
-        parts = list(zip(self.barriers, self._slices))
-        self._ellipses = [(b, sl) for b, sl in parts if isinstance(b, EllipseBarrier)]
-        self._planes = [(b, sl) for b, sl in parts if isinstance(b, HalfPlaneBarrier)]
-        self._const_hessian: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
-        # Per stacked barrier, the Lipschitz term of the tube bound (2 lambda_max
-        # for an ellipse, 0 for a half-plane, whose gradient is constant).
-        self._two_lambda = np.zeros(self.num_barriers)
-        for b, sl in self._ellipses:
-            self._two_lambda[sl] = b._two_lambda_max
 
     @property
     def strict_mask(self) -> NDArray[np.bool_]:
@@ -69,74 +55,36 @@ class BarrierSet:
             return np.zeros((n, 0, *tail))
         return np.concatenate(parts, axis=1)
 
+    def _points(self, p: ArrayLike) -> FloatArray:
+        return as_points(p, self.dim)
+
     def compute_barrier(self, p: ArrayLike) -> FloatArray:
         """Stacked values, shape ``(N, K_total)``."""
-        pts = as_points(p)
-        if self._fused:
-            return self._fused_values(pts)
+        pts = self._points(p)
         return self._stack([b.compute_barrier(pts) for b in self.barriers], len(pts))
 
-    def _fused_values(self, pts: FloatArray) -> FloatArray:
-        out = np.empty((len(pts), self.num_barriers))
-        x, y = pts[:, 0:1], pts[:, 1:2]
-        for bar, sl in zip(self.barriers, self._slices):
-            bar._values(x, y, out[:, sl])  # type: ignore[attr-defined]
-        return out
-
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
-        """Stacked gradients, shape ``(N, K_total, 2)``."""
-        pts = as_points(p)
-        return self._stack([b.compute_gradient(pts) for b in self.barriers], len(pts), (2,))
+        """Stacked gradients, shape ``(N, K_total, D)``."""
+        pts = self._points(p)
+        return self._stack([b.compute_gradient(pts) for b in self.barriers], len(pts), (self.dim,))
 
     def gradient_terms(self, p: ArrayLike) -> GradientTerms:
-        """Stacked gradients as ``(N, K_total)`` component planes, with their norms.
+        """Stacked gradients ``(N, K_total, D)`` with their norms ``(N, K_total)``."""
+        g = self.compute_gradient(p)
+        return GradientTerms(g, norm_last(g))
 
-        The same values as :meth:`compute_gradient` (bit for bit), laid out
-        for elementwise arithmetic.
-        """
-        pts = as_points(p)
-        if self._fused:
-            N, K = len(pts), self.num_barriers
-            gx, gy = np.empty((N, K)), np.empty((N, K))
-            x, y = pts[:, 0:1], pts[:, 1:2]
-            for bar, sl in self._ellipses:
-                bar._gradient_xy(x, y, gx[:, sl], gy[:, sl])
-            for plane, sl in self._planes:
-                gx[:, sl] = plane._gx
-                gy[:, sl] = plane._gy
-        else:
-            g = self.compute_gradient(pts)
-            gx, gy = np.ascontiguousarray(g[:, :, 0]), np.ascontiguousarray(g[:, :, 1])
-        return GradientTerms(gx, gy, np.sqrt(gx * gx + gy * gy))
-
-    def hessian_terms(self, p: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Stacked Hessian entries ``(h_xx, h_xy, h_yx, h_yy)``, each broadcastable to ``(N, K_total)``.
-
-        The built-in families have constant Hessians, returned as ``(K_total,)``
-        rows (the values of :meth:`compute_hessian`, bit for bit).
-        """
-        if self._fused:
-            if self._const_hessian is None:
-                K = self.num_barriers
-                hxx, hxy, hyy = np.zeros(K), np.zeros(K), np.zeros(K)
-                for bar, sl in self._ellipses:
-                    # compute_hessian is 2 E, and e12x2 = 2 E_01 = 2 E_10.
-                    hxx[sl], hxy[sl], hyy[sl] = bar._two_e11, bar._e12x2, bar._two_e22
-                for arr in (hxx, hxy, hyy):
-                    arr.flags.writeable = False  # shared by every call
-                self._const_hessian = (hxx, hxy, hxy, hyy)
-            return self._const_hessian
-        H = self.compute_hessian(p)
-        return H[:, :, 0, 0], H[:, :, 0, 1], H[:, :, 1, 0], H[:, :, 1, 1]
+    def hessian_terms(self, p: ArrayLike) -> FloatArray:
+        """Stacked Hessians ``(N, K_total, D, D)`` (:meth:`compute_hessian`)."""
+        return self.compute_hessian(p)
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
-        """Stacked Hessians, shape ``(N, K_total, 2, 2)``."""
-        pts = as_points(p)
-        return self._stack([b.compute_hessian(pts) for b in self.barriers], len(pts), (2, 2))
+        """Stacked Hessians, shape ``(N, K_total, D, D)``."""
+        pts = self._points(p)
+        return self._stack([b.compute_hessian(pts) for b in self.barriers], len(pts), (self.dim, self.dim))
 
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         """Stacked exact segment minima, shape ``(N, K_total)``."""
-        a, b = as_points(p0), as_points(p1)
+        a, b = self._points(p0), self._points(p1)
         return self._stack([bar.segment_minimum(a, b) for bar in self.barriers], len(a))
 
     def _ok(self, h: FloatArray) -> NDArray[np.bool_]:
@@ -158,7 +106,7 @@ class BarrierSet:
         Parameters
         ----------
         p0, p1
-            Segment ends, ``(N, 2)``.
+            Segment ends, ``(N, D)``.
         h0
             :meth:`compute_barrier` at ``p0``, ``(N, K_total)``.
         deviation
@@ -166,12 +114,8 @@ class BarrierSet:
             chord (see :meth:`Barrier.tube_lower_bound`); None or zero checks
             the chord alone.
         grad0
-            :meth:`gradient_terms` at ``p0``, if the caller has them. They
-            feed the tube bound, and the convexity bound
-            :math:`h(p_0 + s d) \ge h(p_0) + \min(0, \nabla h(p_0)^\top d)`
-            that, where it clears zero by far more than rounding, makes the
-            exact interior minimum unnecessary (the native core's
-            test); it only decides which test runs, never the answer.
+            Accepted for the callers that have the gradients at ``p0``; the
+            reference recomputes what it needs (the decision is the same).
 
         Returns
         -------
@@ -180,8 +124,7 @@ class BarrierSet:
             values at ``p1``. Without a deviation, ``ok`` is exactly
             :meth:`segment_is_safe`.
         """
-        if self._fused:
-            return self._fused_segment_check(as_points(p0), as_points(p1), h0, deviation, grad0)
+        p0, p1 = self._points(p0), self._points(p1)
         h1 = self.compute_barrier(p1)
         ok = self._ok(h0) & self._ok(h1)
         tube = deviation is not None and bool(np.any(deviation > 0.0))
@@ -196,60 +139,6 @@ class BarrierSet:
                 seg_min = bar.tube_lower_bound(p0, p1, seg_min, deviation)
             ok &= np.all(seg_min > STRICT_FLOOR if bar.strict else seg_min >= 0.0, axis=1)
         return ok, h1
-
-    def _fused_segment_check(
-        self,
-        a: FloatArray,
-        b: FloatArray,
-        h0: FloatArray,
-        deviation: FloatArray | None,
-        grad0: GradientTerms | None,
-    ) -> tuple[NDArray[np.bool_], FloatArray]:
-        """:meth:`segment_check` for the built-in families, in one stacked pass.
-
-        Per barrier the generic path requires both end values to pass and the
-        (tube-lowered) segment minimum ``m - slope * deviation`` to pass. That
-        lowered minimum is at most both end values (``m`` is their minimum
-        with the interior one, and ``slope * deviation >= 0``; rounding is
-        monotone), so its test alone implies theirs: one threshold test on one
-        stacked array is the same decision (above STRICT_FLOOR for ellipses, at least 0 for half-planes).
-        """
-        h1 = self._fused_values(b)
-        seg = np.minimum(h0, h1)
-        d = b - a
-        lowered: FloatArray | None = None
-        if deviation is not None and (deviation > 0.0).any():
-            gn = self.gradient_terms(a).norm if grad0 is None else grad0.norm
-            length = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
-            # Ellipse: |grad h(p0)| + 2 lambda_max |p1 - p0|; half-plane: |n|
-            # (+ 0 * length, which adds exactly nothing): Barrier.tube_lower_bound.
-            lowered = (gn + self._two_lambda * length[:, None]) * deviation[:, None]
-        if self._ellipses:
-            x0, y0, ddx, ddy = a[:, 0:1], a[:, 1:2], d[:, 0:1], d[:, 1:2]
-            for bar, sl in self._ellipses:
-                rows: NDArray[np.int64] | None = None
-                if grad0 is not None:
-                    # h is convex: h(p0 + s d) >= h0 + s grad(h)(p0).d >= h0 + min(0, grad.d),
-                    # so the exact minimum can only matter where that bound (minus
-                    # the tube term) does not clear zero by far more than rounding.
-                    h0_part = h0[:, sl]
-                    slope = grad0.gx[:, sl] * ddx + grad0.gy[:, sl] * ddy
-                    bound = h0_part + np.minimum(slope, 0.0)
-                    if lowered is not None:
-                        bound -= lowered[:, sl]
-                    clear = bound - STRICT_FLOOR > 1e-9 * (1.0 + np.abs(h0_part) + np.abs(slope))
-                    if clear.all():
-                        continue
-                    rows = np.flatnonzero(~clear.all(axis=1))
-                if rows is None:
-                    part = seg[:, sl]
-                    np.minimum(part, bar._interior(x0, y0, ddx, ddy), out=part)
-                else:
-                    inner = bar._interior(x0[rows], y0[rows], ddx[rows], ddy[rows])
-                    seg[rows, sl] = np.minimum(seg[rows, sl], inner)
-        if lowered is not None:
-            seg -= lowered
-        return (seg > self._threshold).all(axis=1), h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:
         """Whether each point satisfies every barrier, shape ``(N,)``."""

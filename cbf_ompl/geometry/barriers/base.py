@@ -1,7 +1,8 @@
 r"""The barrier base class: a batch of scalar functions of the reference point.
 
 A barrier is a batch of :math:`K` scalar functions :math:`h_k(p)` of the
-reference point :math:`p \in \mathbb{R}^2` whose safe set is
+reference point :math:`p \in \mathbb{R}^D` (:math:`D` = 2 or 3, the
+workspace dimension) whose safe set is
 :math:`\{p : h_k(p) \ge 0\}` (or :math:`h_k(p) > \epsilon` for a *strict*
 barrier, :data:`STRICT_FLOOR`). Every
 method is batched over :math:`N` points, so a planner evaluates all
@@ -11,7 +12,8 @@ A shape subclasses :class:`Barrier` and supplies its value, gradient,
 Hessian (what relative degree 2 needs) and exact segment minimum; a closed-form
 tube bound and interior minimum are optional refinements (the defaults are
 correct, and conservative). The built-in shapes are
-:class:`~cbf_ompl.geometry.barriers.ellipse.EllipseBarrier` and
+:class:`~cbf_ompl.geometry.shapes.ellipse.EllipseBarrier` (one module per
+shape in :mod:`cbf_ompl.geometry.shapes`) and
 :class:`~cbf_ompl.geometry.barriers.half_plane.HalfPlaneBarrier`;
 :class:`~cbf_ompl.geometry.barriers.barrier_set.BarrierSet` stacks barriers
 for the safety gate.
@@ -41,6 +43,7 @@ __all__ = [
     "FloatArray",
     "GradientTerms",
     "as_points",
+    "norm_last",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -50,7 +53,7 @@ STRICT_FLOOR = 1e-9
 
 
 class GradientTerms(NamedTuple):
-    r"""Stacked barrier gradients at a batch of points, as ``(N, K)`` planes.
+    r"""Stacked barrier gradients at a batch of points, with their norms.
 
     Computed once per lockstep step
     (:meth:`~cbf_ompl.geometry.barriers.barrier_set.BarrierSet.gradient_terms`) and
@@ -58,20 +61,41 @@ class GradientTerms(NamedTuple):
     need :math:`\nabla h` at the same states.
     """
 
-    gx: FloatArray
-    gy: FloatArray
-    #: :math:`\|\nabla h\|`, evaluated exactly as :meth:`Barrier.tube_lower_bound` does.
+    #: :math:`\nabla h_k(p_i)`, shape ``(N, K, D)``.
+    grad: FloatArray
+    #: :math:`\|\nabla h\|`, shape ``(N, K)``, evaluated exactly as :meth:`Barrier.tube_lower_bound` does.
     norm: FloatArray
 
+    def rows(self, index: ArrayLike) -> GradientTerms:
+        """The terms of some points (rows) only."""
+        return GradientTerms(self.grad[index], self.norm[index])
 
-def as_points(p: ArrayLike) -> FloatArray:
-    """``p`` as an ``(N, 2)`` float array (one point ``(2,)`` becomes ``(1, 2)``)."""
+
+def as_points(p: ArrayLike, dim: int | None = None) -> FloatArray:
+    """``p`` as an ``(N, D)`` float array (one point ``(D,)`` becomes ``(1, D)``).
+
+    ``dim`` is the workspace dimension the caller expects; None accepts 2 or 3.
+    """
     arr = np.asarray(p, dtype=float)
     if arr.ndim == 1:
         arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise ValueError(f"points must have shape (N, 2), got {arr.shape}")
+    dims = (2, 3) if dim is None else (dim,)
+    if arr.ndim != 2 or arr.shape[1] not in dims:
+        want = "D" if dim is None else str(dim)
+        raise ValueError(f"points must have shape (N, {want}), got {arr.shape}")
     return arr
+
+
+def norm_last(v: FloatArray) -> FloatArray:
+    """Euclidean norm over the last axis, as an explicit left-to-right sum of squares.
+
+    Written out (not ``np.linalg.norm``, whose summation order is not
+    specified) so the value is the native core's ``norm<D>`` expression.
+    """
+    s = v[..., 0] * v[..., 0]
+    for i in range(1, v.shape[-1]):
+        s = s + v[..., i] * v[..., i]
+    return np.sqrt(s)
 
 
 class Barrier(ABC):
@@ -84,6 +108,9 @@ class Barrier(ABC):
 
     #: Whether the safe set is ``h > 0`` (True) or ``h >= 0`` (False).
     strict: bool = False
+    #: Name of the native core's shape slot that evaluates this barrier
+    #: (``native/src/shapes/<name>.hpp``), or None for a Python-only barrier.
+    native_name: str | None = None
     #: Whether :math:`h` can be smaller inside a segment than at both ends
     #: (False for affine barriers, whose minimum is always at an end).
     has_interior_minimum: bool = True
@@ -99,15 +126,26 @@ class Barrier(ABC):
 
     @abstractmethod
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
-        """Gradients :math:`\\nabla h_k(p_i)`, shape ``(N, K, 2)``."""
+        """Gradients :math:`\\nabla h_k(p_i)`, shape ``(N, K, D)``."""
 
     @abstractmethod
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
-        """Hessians :math:`\\nabla^2 h_k(p_i)`, shape ``(N, K, 2, 2)``."""
+        """Hessians :math:`\\nabla^2 h_k(p_i)`, shape ``(N, K, D, D)``."""
 
     @abstractmethod
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         """Exact :math:`\\min_{s \\in [0, 1]} h_k(p_0 + s (p_1 - p_0))`, shape ``(N, K)``."""
+
+    def native_rows(self) -> FloatArray:
+        """The parameters, one ``(K, P)`` row per barrier, in the layout the native shape's ``from_row`` reads.
+
+        Raises
+        ------
+        NotImplementedError
+            For a barrier the native core has no shape for (the steering
+            then keeps the numpy reference path).
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no native rows")
 
     def tube_lower_bound(
         self, p0: FloatArray, p1: FloatArray, seg_min: FloatArray, deviation: FloatArray

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "bind_scene.hpp"
 #include "robots/double_integrator.hpp"
 #include "robots/single_integrator.hpp"
 #include "robots/unicycle.hpp"
@@ -37,34 +38,6 @@ nb::ndarray<nb::numpy, T> new_array(std::initializer_list<size_t> shape) {
   nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<T*>(p); });
   std::vector<size_t> dims(shape);
   return nb::ndarray<nb::numpy, T>(data, dims.size(), dims.data(), owner);
-}
-
-cbf::BuiltinScene<2> make_scene(const In2& centers, const In3& E, const In1& lmin, const In1& lmax,
-                                const In2& normals, const In1& offsets) {
-  cbf::BuiltinScene<2> scene;
-  const size_t ne = centers.shape(0), np_ = normals.shape(0);
-  if (centers.shape(1) != 2 || E.shape(0) != ne || E.shape(1) != 2 || E.shape(2) != 2 || lmin.shape(0) != ne ||
-      lmax.shape(0) != ne || normals.shape(1) != 2 || offsets.shape(0) != np_)
-    throw std::invalid_argument("barrier arrays have inconsistent shapes");
-  auto& ell = scene.shapes<cbf::Ellipse<2>>();
-  for (size_t k = 0; k < ne; ++k) {
-    cbf::Ellipse<2> e;
-    e.c = {centers(k, 0), centers(k, 1)};
-    for (int i = 0; i < 2; ++i)
-      for (int j = 0; j < 2; ++j) e.E[i][j] = E(k, i, j);
-    e.lambda_min = lmin(k);
-    e.lambda_max = lmax(k);
-    ell.push_back(e);
-  }
-  auto& pl = scene.shapes<cbf::HalfPlane<2>>();
-  for (size_t k = 0; k < np_; ++k) {
-    cbf::HalfPlane<2> h;
-    h.n = {normals(k, 0), normals(k, 1)};
-    h.b = offsets(k);
-    h.n_norm = std::sqrt(h.n[0] * h.n[0] + h.n[1] * h.n[1]);
-    pl.push_back(h);
-  }
-  return scene;
 }
 
 // The padded SteeringResult layout of cbf_ompl.steering.
@@ -128,13 +101,12 @@ void bind_robot(nb::module_& m, const char* name) {
   nb::class_<St>(m, name)
       .def(
           "__init__",
-          [](St* self, const std::vector<double>& params, const In2& centers, const In3& E, const In1& lmin,
-             const In1& lmax, const In2& normals, const In1& offsets, double dt, double alpha1, double alpha2,
-             double margin, double clf_rate, double slack_weight, int max_backtracks) {
+          [](St* self, const std::vector<double>& params, const nb::dict& rows, double dt, double alpha1,
+             double alpha2, double margin, double clf_rate, double slack_weight, int max_backtracks) {
             cbf::Settings s{dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks};
-            new (self) St(R::from_params(params), s, make_scene(centers, E, lmin, lmax, normals, offsets));
+            new (self) St(R::from_params(params), s, cbf::make_scene<R::D>(rows));
           },
-          "params"_a, "centers"_a, "E"_a, "lambda_min"_a, "lambda_max"_a, "normals"_a, "offsets"_a, "dt"_a,
+          "params"_a, "rows"_a, "dt"_a,
           "alpha1"_a, "alpha2"_a, "margin"_a, "clf_rate"_a, "slack_weight"_a, "max_backtracks"_a)
       .def_prop_ro_static("state_dim", [](nb::handle) { return NX; })
       .def_prop_ro_static("control_dim", [](nb::handle) { return NU; })
@@ -202,13 +174,14 @@ void bind_robot(nb::module_& m, const char* name) {
             // reach keeps, through the shape grid or (brute_force) by asking every shape.
             self.cull_at({x, y}, reach, brute_force);
             auto& sc = self.scene();
-            return nb::make_tuple(std::get<0>(sc.slots).active, std::get<1>(sc.slots).active);
+            return nb::make_tuple(std::get<cbf::Slot<cbf::Ellipse<R::D>, R::D>>(sc.slots).active,
+                                   std::get<cbf::Slot<cbf::HalfPlane<R::D>, R::D>>(sc.slots).active);
           },
           "x"_a, "y"_a, "reach"_a, "brute_force"_a = false)
       .def_prop_ro("cull_grid_cells",
                    [](St& self) {
                      // Tests: the cells of the ellipse slot's grid and the ellipses it always checks.
-                     auto& grid = std::get<0>(self.scene().slots).grid;
+                     auto& grid = std::get<cbf::Slot<cbf::Ellipse<R::D>, R::D>>(self.scene().slots).grid;
                      return nb::make_tuple(grid.num_cells(), grid.always_checked());
                    })
       .def(
@@ -269,6 +242,12 @@ void bind_steering(nb::module_& m) {
   bind_robot<cbf::Unicycle>(m, "UnicycleSteering");
   bind_robot<cbf::DoubleIntegrator>(m, "DoubleIntegratorSteering");
   m.attr("STRICT_FLOOR") = cbf::STRICT_FLOOR;
+  {
+    // The shape slots in the core's order (shapes/registry.hpp); the same in every dimension.
+    nb::list slots;
+    for (const char* name : cbf::BuiltinScene<2>::slot_names()) slots.append(nb::str(name));
+    m.attr("SHAPE_SLOTS") = nb::tuple(slots);
+  }
   m.attr("STOP_POLL_STEPS") = cbf::STOP_POLL_STEPS;
   nb::dict codes;
   codes["RUNNING"] = static_cast<int>(cbf::RUNNING);

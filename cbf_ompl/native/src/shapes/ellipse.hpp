@@ -5,6 +5,7 @@
 #pragma once
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "steer/linalg.hpp"
 #include "steer/status.hpp"
@@ -14,6 +15,8 @@ namespace cbf {
 template <int D>
 struct Ellipse {
   static constexpr bool strict = true;
+  // The key of this shape's rows (EllipseBarrier.native_rows) and its entry in SHAPE_SLOTS.
+  static constexpr const char* name = "ellipse";
   Vec<D> c{};
   double E[D][D]{};
   double lambda_min = 0.0, lambda_max = 0.0;
@@ -22,6 +25,20 @@ struct Ellipse {
   double cull_radius = std::numeric_limits<double>::infinity();
 
   static bool admissible(double v) { return v > STRICT_FLOOR; }
+
+  // Row layout: c (D), E row-major (D * D), lambda_min, lambda_max.
+  static int row_size() { return D + D * D + 2; }
+  static Ellipse from_row(const double* row) {
+    Ellipse e;
+    for (int i = 0; i < D; ++i) e.c[i] = row[i];
+    for (int i = 0; i < D; ++i)
+      for (int j = 0; j < D; ++j) e.E[i][j] = row[D + i * D + j];
+    e.lambda_min = row[D + D * D];
+    e.lambda_max = row[D + D * D + 1];
+    if (!(e.lambda_min > 0.0) || !(e.lambda_max >= e.lambda_min) || !std::isfinite(e.lambda_max))
+      throw std::invalid_argument("ellipse row: lambda_min, lambda_max must be finite with 0 < lambda_min <= lambda_max");
+    return e;
+  }
 
   double quad(const Vec<D>& a, const Vec<D>& b) const {
     // a^T E b with the symmetric off-diagonal terms paired.
@@ -35,11 +52,16 @@ struct Ellipse {
   double value(const Vec<D>& p) const {
     const Vec<D> d = sub<D>(p, c);
     if constexpr (D == 2) {
-      // EllipseBarrier._values' expression and order, so the core, the numpy
-      // reference and OMPL's validity checker agree on every point bit for bit.
+      // EllipseBarrier.compute_barrier's expression and order, so the core, the
+      // numpy reference and OMPL's validity checker agree on every point bit for bit.
       return E[0][0] * d[0] * d[0] + (2.0 * E[0][1]) * d[0] * d[1] + E[1][1] * d[1] * d[1] - 1.0;
     } else {
-      return quad(d, d) - 1.0;
+      // The same sum in D dimensions: c_ij d_i d_j over i <= j, left to right
+      // (c_ii = E_ii, c_ij = 2 E_ij), as EllipseBarrier._quadratic runs it.
+      double s = 0.0;
+      for (int i = 0; i < D; ++i)
+        for (int j = i; j < D; ++j) s += (i == j ? E[i][i] : 2.0 * E[i][j]) * d[i] * d[j];
+      return s - 1.0;
     }
   }
   Vec<D> gradient(const Vec<D>& p) const {

@@ -2,6 +2,7 @@
 // inclusive. Linear, so its segment minimum is the smaller end value and over a
 // tube of radius r it loses at most |n| r.
 #pragma once
+#include <cmath>
 #include <limits>
 
 #include "steer/linalg.hpp"
@@ -11,11 +12,23 @@ namespace cbf {
 template <int D>
 struct HalfPlane {
   static constexpr bool strict = false;
+  // The key of this shape's rows (HalfPlaneBarrier.native_rows) and its entry in SHAPE_SLOTS.
+  static constexpr const char* name = "half_plane";
   Vec<D> n{};
   double b = 0.0;
   double n_norm = 0.0;
 
   static bool admissible(double v) { return v >= 0.0; }
+
+  // Row layout: n (D), b.
+  static int row_size() { return D + 1; }
+  static HalfPlane from_row(const double* row) {
+    HalfPlane h;
+    for (int i = 0; i < D; ++i) h.n[i] = row[i];
+    h.b = row[D];
+    h.n_norm = std::sqrt(dot<D>(h.n, h.n));
+    return h;
+  }
   double value(const Vec<D>& p) const { return b - dot<D>(n, p); }
   Vec<D> gradient(const Vec<D>&) const {
     Vec<D> g{};

@@ -1,15 +1,14 @@
 // The barriers of a scene, grouped by shape, and the per-call culled subset.
 // A shape is a type with value / gradient / hvv / tube_lower_bound /
 // admissible / may_matter (shapes/*.hpp); the scene is a tuple of one slot per
-// shape type, so adding a shape adds one header and one entry to BuiltinScene.
+// shape type. The shapes the core knows are listed once, in shapes/registry.hpp.
 #pragma once
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <tuple>
 #include <vector>
 
-#include "shapes/ellipse.hpp"
-#include "shapes/half_plane.hpp"
 #include "steer/linalg.hpp"
 #include "steer/shape_grid.hpp"
 
@@ -28,6 +27,10 @@ struct Slot {
 template <int D, template <int> class... Shapes>
 struct Scene {
   std::tuple<Slot<Shapes<D>, D>...> slots;
+  static constexpr int dim = D;
+
+  // The shapes' names (their rows' keys) in slot order: SHAPE_SLOTS.
+  static std::array<const char*, sizeof...(Shapes)> slot_names() { return {Shapes<D>::name...}; }
 
   template <class F>
   void each(F&& f) {
@@ -94,8 +97,5 @@ struct Scene {
     each([&](auto& slot) { slot.h.swap(slot.h1); });
   }
 };
-
-template <int D>
-using BuiltinScene = Scene<D, Ellipse, HalfPlane>;
 
 }  // namespace cbf

@@ -10,7 +10,7 @@
 
 #include "qp/cbf_qp.hpp"
 #include "robots/robot_common.hpp"
-#include "steer/scene.hpp"
+#include "shapes/registry.hpp"
 #include "steer/status.hpp"
 
 namespace cbf {
