@@ -450,6 +450,26 @@ def _cli_toml(tmp: Path, old: str, new: str) -> str:
     return str(_write(tmp, _toml(GOOD_TOML, old, new)))
 
 
+GOOD_TOML_3D = """\
+name = "good3d"
+bounds = [[0.0, 10.0], [0.0, 10.0], [0.0, 4.0]]
+robot_radius = 0.1
+start = [1.0, 1.0, 1.0]
+goal = [9.0, 9.0, 2.0]
+goal_radius = 0.5
+
+[[obstacles]]
+kind = "sphere"
+center = [5.0, 5.0, 1.0]
+radius = 1.0
+"""
+
+
+def _cli_toml3(tmp: Path, old: str, new: str) -> str:
+    assert old in GOOD_TOML_3D, old
+    return str(_write(tmp, GOOD_TOML_3D.replace(old, new, 1), "bad3d.toml"))
+
+
 def _plan(scene: str, *extra: str) -> list[str]:
     return ["plan", scene, "--robot", "single-integrator", "--planner", "cbf-rrt", "--time", "0.05", *extra]
 
@@ -507,6 +527,28 @@ CLI_CASES: list[tuple[str, Callable[[Path], list[str]], tuple[str, ...]]] = [
     ("cli-bench-seed-beyond-2-32", lambda t: ["bench", "empty", "--robot", "unicycle", "--planners", "rrt", "--runs",
                                               "2", "--time", "0.05", "--out", str(t / "o"), "--seed", "4294967295"],
      ("seed", "4294967295", "2**32")),
+    # issue 23: 3-D keys in a 2-D scene and the reverse, lengths, sizes, rpy_deg
+    ("cli-3d-kind-in-2d-scene", lambda t: _plan(_cli_toml(t, 'kind = "circle"\ncenter = [5.0, 5.0]',
+                                                        'kind = "sphere"\ncenter = [5.0, 5.0, 1.0]')),
+     ("obstacles[0].kind", "sphere", "2-D scene")),
+    ("cli-2d-kind-in-3d-scene", lambda t: _plan(_cli_toml3(t, 'kind = "sphere"\ncenter = [5.0, 5.0, 1.0]',
+                                                         'kind = "circle"\ncenter = [5.0, 5.0]')),
+     ("obstacles[0].kind", "circle", "3-D scene")),
+    ("cli-3d-start-velocity-in-2d", lambda t: _plan(_cli_toml(t, "start = [1.0, 1.0]",
+                                                            "start = [1.0, 1.0]\nstart_velocity = [0.0, 0.0, 0.1]")),
+     ("start_velocity", "length 2")),
+    ("cli-2d-goal-in-3d", lambda t: _plan(_cli_toml3(t, "goal = [9.0, 9.0, 2.0]", "goal = [9.0, 9.0]")),
+     ("goal", "length 3")),
+    ("cli-negative-sphere-radius", lambda t: _plan(_cli_toml3(t, "radius = 1.0", "radius = -1.0")),
+     ("obstacles[0].radius", "-1.0", "non-negative")),
+    ("cli-infinite-semi-axis", lambda t: _plan(_cli_toml3(t, 'kind = "sphere"\ncenter = [5.0, 5.0, 1.0]\nradius = 1.0',
+                                                        'kind = "ellipsoid"\ncenter = [5.0, 5.0, 1.0]\n'
+                                                        'semi_axes = [1.0, inf, 1.0]')),
+     ("obstacles[0].semi_axes[1]", "inf", "finite")),
+    ("cli-rpy-wrong-length", lambda t: _plan(_cli_toml3(t, 'kind = "sphere"\ncenter = [5.0, 5.0, 1.0]\nradius = 1.0',
+                                                      'kind = "ellipsoid"\ncenter = [5.0, 5.0, 1.0]\n'
+                                                      'semi_axes = [1.0, 2.0, 1.0]\nrpy_deg = [0.0, 30.0]')),
+     ("obstacles[0].rpy_deg", "length 3")),
 ]
 
 

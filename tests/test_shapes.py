@@ -232,3 +232,58 @@ def test_spheres_are_inflated_exactly_and_the_overshoot_is_small() -> None:
     A = inflated_semi_axes_3d([[1.8, 0.4, 1.0]], 0.4)[0]
     over = A - np.array([2.2, 0.8, 1.4])
     assert np.all(over >= -1e-12) and over.max() < 0.35
+
+
+# ------------------------------------------------------------- native scene
+
+
+def _boundary_points(bar: EllipseBarrier, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Points on and within rounding of the barriers' zero sets (where a disagreement would show)."""
+    dim = bar.dim
+    R = rotation_matrix(bar.angles)
+    k = rng.integers(0, bar.num_barriers, n)
+    u = rng.normal(size=(n, dim))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    local = u * bar.semi_axes[k] * (1.0 + rng.choice([-1e-15, 0.0, 1e-15, 1e-9 / 2], n))[:, None]
+    return bar.centers[k] + np.einsum("nij,nj->ni", R[k], local)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_native_scene_points_agree_with_the_numpy_barriers_bit_for_bit(dim: int) -> None:
+    from cbf_ompl.geometry.barriers import BarrierSet, HalfPlaneBarrier
+    from cbf_ompl.geometry.native_scene import native_scene
+
+    rng = np.random.default_rng(40 + dim)
+    k = 12
+    angles = rng.uniform(-3, 3, (k, 3)) if dim == 3 else rng.uniform(-3, 3, k)
+    bar = EllipseBarrier(rng.uniform(-4, 4, (k, dim)), rng.uniform(0.2, 2.0, (k, dim)), angles)
+    bs = BarrierSet([bar, HalfPlaneBarrier.from_box([[-5.0, 5.0]] * dim)])
+    core = native_scene(bs)
+    assert core is not None and core.dim == dim
+    pts = np.vstack([_boundary_points(bar, rng, 3000), rng.uniform(-6, 6, (1000, dim))])
+    pts[:3] = [[np.nan] * dim, [5.0] * dim, [-5.0 - 1e-16] + [0.0] * (dim - 1)]
+    np.testing.assert_array_equal(core.is_free(pts), bs.is_safe(pts))
+    assert 0 < core.is_free(pts).sum() < len(pts)
+    assert core.point_free(tuple(pts[5])) == bool(bs.is_safe(pts[5:6])[0])
+    # Segments: the same decision wherever the numpy minimum is not within rounding of the floor.
+    p0, p1 = pts[:2000], np.roll(pts[:2000], 1, axis=0) + rng.normal(scale=0.2, size=(2000, dim))
+    got = core.segment_free(np.ascontiguousarray(p0), np.ascontiguousarray(p1))
+    want = bs.segment_is_safe(p0, p1)
+    seg = bs.segment_minimum(p0, p1)
+    margin = np.min(np.abs(seg - np.where(bs.strict_mask, 1e-9, 0.0)), axis=1)
+    clear = margin > 1e-12
+    np.testing.assert_array_equal(got[clear], want[clear])
+    assert (got != want).sum() <= 2
+
+
+def test_native_scene_rows_are_checked() -> None:
+    from cbf_ompl.native import _core
+
+    with pytest.raises(ValueError, match="columns"):
+        _core.NativeScene2D({"ellipse": np.zeros((1, 5))})
+    with pytest.raises(ValueError, match="not a shape slot"):
+        _core.NativeScene2D({"torus": np.zeros((0, 3))})
+    with pytest.raises(ValueError, match="lambda_min"):
+        _core.NativeScene3D({"ellipse": np.zeros((1, 14))})
+    empty = _core.NativeScene3D({})
+    assert empty.is_free(np.zeros((2, 3))).all()

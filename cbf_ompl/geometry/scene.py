@@ -34,8 +34,10 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import ParameterError, SceneError
 from . import mapscene, scene_file
 from .barrier_min import culled_min_value
-from .barriers import STRICT_FLOOR, Barrier, BarrierSet, HalfPlaneBarrier
+from .barriers import Barrier, BarrierSet, HalfPlaneBarrier
+from .barriers.base import as_points
 from .gridmap import GridMap
+from .native_scene import native_scene
 from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number, check_start, check_vector, plain
 from .shapes import Shape, shapes
 from .shapes._ellipse_geometry import INFLATIONS
@@ -168,6 +170,7 @@ class Scene:
         init=False, repr=False, compare=False
     )
     _bounds_barrier: HalfPlaneBarrier = dataclasses.field(init=False, repr=False, compare=False)
+    _native: Any = dataclasses.field(init=False, repr=False, compare=False)
     _barriers: BarrierSet = dataclasses.field(init=False, repr=False, compare=False)
     # State dimensions for which unused start keys were reported (one INFO line each).
     _unused_logged: set[int] = dataclasses.field(init=False, repr=False, compare=False)
@@ -213,6 +216,7 @@ class Scene:
         set_(self, "_obstacle_barrier", next(b for cls, b, _ in shape_barriers if cls is Ellipse))
         set_(self, "_bounds_barrier", bounds_barrier)
         set_(self, "_barriers", BarrierSet([*(b for _, b, _ in shape_barriers), bounds_barrier]))
+        set_(self, "_native", native_scene(self._barriers))
 
     def _build_shape_barriers(self) -> tuple[tuple[type[Shape], Barrier, tuple[int, ...]], ...]:
         r = self.robot_radius
@@ -308,48 +312,56 @@ class Scene:
     def is_free(self, points: ArrayLike) -> BoolArray:
         """Whether each point (``(N, D)`` or ``(D,)``) is free, shape ``(N,)``.
 
-        On a map scene a free point is also clear of the grid itself (the
-        robot disc touches no blocked cell), which the barriers imply only
+        Decided by the native core's scene (:mod:`cbf_ompl.geometry.native_scene`),
+        the arithmetic of the steering gate: obstacles above the strict floor,
+        bounds at or above 0 (the numpy barriers when a shape has no native
+        form). On a map scene a free point is also clear of the grid itself
+        (the robot disc touches no blocked cell), which the barriers imply only
         for points reachable from a clear start.
         """
-        if self._map_free is None:
-            return self.barriers().is_safe(points)
-        # As BarrierSet.is_safe (bounds h >= 0, obstacles h > STRICT_FLOOR),
-        # with the obstacle barriers evaluated bucket by bucket.
-        bounds_h = self._bounds_barrier.compute_barrier(points)  # checks the shape
-        pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        free = (bounds_h >= 0.0).all(axis=1)
-        free &= self._map_free.obstacles_safe(self._obstacle_barrier, pts)
-        free &= self._map_free.points_clear(pts)
+        pts = np.ascontiguousarray(as_points(points, self.dim))
+        free = self.barriers().is_safe(pts) if self._native is None else self._native.is_free(pts)
+        if self._map_free is not None:
+            free &= self._map_free.points_clear(pts)
         return free
 
     def segment_free(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
         """Whether each whole straight segment ``p0[i] -> p1[i]`` is free, shape ``(N,)``.
 
-        Exact (closed form per barrier), not sampled. On a map scene the
-        robot disc swept along the segment must also touch no blocked cell
+        Exact (closed form per barrier), not sampled; decided by the native
+        core as :meth:`is_free` is. On a map scene the robot disc swept along
+        the segment must also touch no blocked cell
         (:meth:`~cbf_ompl.geometry.gridmap.GridMap.segment_clearance`).
         """
-        free = self.barriers().segment_is_safe(p0, p1)
+        a = np.ascontiguousarray(as_points(p0, self.dim))
+        b = np.ascontiguousarray(as_points(p1, self.dim))
+        if len(a) != len(b):
+            raise ValueError(f"p0 and p1 must have the same number of points, got {len(a)} and {len(b)}")
+        free = self.barriers().segment_is_safe(a, b) if self._native is None else self._native.segment_free(a, b)
         if self._map_free is not None:
-            free &= self._map_free.segments_clear(p0, p1)
+            free &= self._map_free.segments_clear(a, b)
         return free
 
-    def is_free_xy(self, x: float, y: float) -> bool:
-        """Scalar :meth:`is_free` of a 2-D scene, in plain floats; agrees with it exactly.
-
-        This is the hot path of OMPL's validity checker.
-        """
-        if self.dim != 2 or any(cls is not Ellipse and b.num_barriers for cls, b, _ in self._shape_barriers):
-            return bool(self.is_free(np.array([x, y]))[0])
-        (x_lo, x_hi), (y_lo, y_hi) = self.bounds
-        # The bounds test comes first: it also rejects NaN, for which the
-        # ellipse minimum would stay at +inf.
-        if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
-            return False
+    def point_free(self, p: tuple[float, ...]) -> bool:
+        """:meth:`is_free` of one point (``dim`` plain floats): the hot path of OMPL's validity checker."""
         if self._map_free is not None:
+            # The bounds first: that also rejects NaN, for which the cover's minimum stays at +inf.
+            (x_lo, x_hi), (y_lo, y_hi) = self.bounds
+            x, y = p
+            if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+                return False
             return self._map_free.is_free_xy(self._obstacle_barrier, x, y)
-        return self._obstacle_barrier.value_at(x, y) > STRICT_FLOOR
+        if self._native is None:
+            return bool(self.is_free(np.array(p, dtype=float))[0])
+        return bool(self._native.point_free(p))
+
+    def is_free_xy(self, x: float, y: float) -> bool:
+        """:meth:`point_free` of a 2-D point."""
+        return self.point_free((x, y))
+
+    def native_scene(self) -> Any | None:
+        """The core's free-space checks of :meth:`barriers` (None if a barrier has no native form)."""
+        return self._native
 
     def map_free_space(self) -> mapscene.MapFreeSpace | None:
         """The map's cover, index and grid tests (``None`` without a map)."""
@@ -584,19 +596,9 @@ class Scene:
         # Bound methods are looked up once here, not on every call.
         position = robot.position_ompl
         limits_ok = robot.state_limits_ok_ompl
-        if self.dim == 2:
-            is_free_xy = self.is_free_xy
+        point_free = self.point_free
 
-            def is_valid(state: Any) -> bool:
-                if not limits_ok(state):
-                    return False
-                x, y = position(state)
-                return is_free_xy(x, y)
+        def is_valid(state: Any) -> bool:
+            return bool(limits_ok(state) and point_free(position(state)))
 
-            return is_valid
-        is_free = self.is_free
-
-        def is_valid_nd(state: Any) -> bool:
-            return bool(limits_ok(state) and is_free(np.array(position(state)))[0])
-
-        return is_valid_nd
+        return is_valid

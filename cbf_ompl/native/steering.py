@@ -21,7 +21,7 @@ classes then keep the numpy reference path. The core runs
 ``bind_robot`` line in ``bind_steering.cpp`` and one entry in
 :data:`NATIVE_ROBOTS` here. **A new shape** needs nothing here: its barrier's
 :meth:`~cbf_ompl.geometry.barriers.base.Barrier.native_rows` reach the core
-as ``rows[native_name]`` (:func:`barrier_rows`), read by ``make_scene<D>``
+as ``rows[native_name]`` (:func:`~cbf_ompl.geometry.native_scene.barrier_rows`), read by ``make_scene<D>``
 (``bind_scene.hpp``) through the header's ``from_row``.
 """
 
@@ -33,14 +33,13 @@ from typing import Any
 import numpy as np
 
 from ..geometry.barriers import BarrierSet
-from ..geometry.shapes import SHAPE_SLOTS
+from ..geometry.native_scene import barrier_rows
 from ..robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle
 from . import _core
 
 __all__ = [
     "EMBEDDED_BACKENDS",
     "NATIVE_ROBOTS",
-    "barrier_rows",
     "native_core",
 ]
 
@@ -63,25 +62,6 @@ NATIVE_ROBOTS: dict[type[Robot], tuple[Any, Callable[[Any], list[float]]]] = {
     Unicycle: (_core.UnicycleSteering, _unicycle_params),
     DoubleIntegrator: (_core.DoubleIntegratorSteering, _double_integrator_params),
 }
-
-
-def barrier_rows(barriers: BarrierSet) -> dict[str, np.ndarray] | None:
-    """The barriers as the core reads them, ``{slot name: (K, P) rows}``, or None if one is not native.
-
-    Barriers of one slot are concatenated in the set's order; the core stacks
-    the slots in :data:`SHAPE_SLOTS` order (the scene's own order).
-    """
-    if type(barriers) is not BarrierSet:
-        return None
-    parts: dict[str, list[np.ndarray]] = {}
-    for b in barriers.barriers:
-        name = b.native_name
-        # Only the class that declares the slot: a subclass (which does not
-        # declare it again) may override methods the core does not see.
-        if name not in SHAPE_SLOTS or "native_name" not in type(b).__dict__:
-            return None
-        parts.setdefault(name, []).append(b.native_rows())
-    return {name: np.ascontiguousarray(np.concatenate(rows), dtype=float) for name, rows in parts.items()}
 
 
 def native_core(

@@ -8,6 +8,7 @@ from __future__ import annotations
 import weakref
 from typing import Any
 
+import numpy as np
 from ompl import base as ob
 
 from ..geometry.scene import Scene
@@ -44,11 +45,12 @@ class ExactMotionValidator(ob.MotionValidator):
     (:meth:`watch_checker`, which the setups call); a validator without one,
     or whose setup is gone, checks the closed form only.
 
-    The segment test is the exact minimum of each ellipse barrier along the
-    segment (a convex quadratic in the segment parameter), in plain Python
-    floats: more than ten times faster (about 4 µs) than the batched
-    :meth:`~cbf_ompl.geometry.scene.Scene.segment_free` for one segment, and equal
-    to it up to rounding.
+    The segment test is the native core's exact segment minimum of every
+    barrier (``segment_free_one`` of
+    :meth:`~cbf_ompl.geometry.scene.Scene.native_scene`): the arithmetic of the
+    steering gate and of :meth:`~cbf_ompl.geometry.scene.Scene.segment_free`,
+    in any dimension. On a 2-D map scene it is the closed form in plain Python
+    floats over the barriers near the segment, plus the map's own test.
 
     Parameters
     ----------
@@ -75,14 +77,22 @@ class ExactMotionValidator(ob.MotionValidator):
         self._scratch: Any = None
         self.scene = scene
         self.robot = robot
-        self._xy = robot.xy_from_ompl
+        self._position = robot.position_ompl
         self._limits_ok = robot.state_limits_ok_ompl
-        (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
-        bar = scene.obstacle_barrier()
-        self._coeffs = [
-            (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
-            for c, E in zip(bar.centers, bar.E)
-        ]
+        self._native = scene.native_scene()
+        self._coeffs: list[tuple[float, float, float, float, float]] = []
+        # The plain-float closed form: 2-D scenes whose barriers are all the ellipse family's.
+        ellipses = scene.obstacle_barrier()
+        self._closed_form = scene.dim == 2 and all(
+            b is ellipses or b.num_barriers == 0 for b in scene.obstacle_barriers()
+        )
+        if self._closed_form and (scene.map is not None or self._native is None):
+            (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
+            bar = scene.obstacle_barrier()
+            self._coeffs = [
+                (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
+                for c, E in zip(bar.centers, bar.E)
+            ]
         # On a map scene only the barriers near the segment are evaluated
         # (the cover index proves the others exceed the strict floor there).
         self._map = scene.map_free_space()
@@ -95,8 +105,18 @@ class ExactMotionValidator(ob.MotionValidator):
         box = (min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1))
         return [self._coeffs[k] for k in self._map.barrier_indices_near(self._n_obstacles, box)]
 
+    def segment_free_between(self, p0: tuple[float, ...], p1: tuple[float, ...]) -> bool:
+        """Whether the segment between two reference points (``dim`` floats each) is free (exact)."""
+        if self.scene.map is None and self._native is not None:
+            return bool(self._native.segment_free_one(p0, p1))
+        if self._closed_form:
+            return self.segment_free(p0[0], p0[1], p1[0], p1[1])
+        return bool(self.scene.segment_free(np.array([p0], dtype=float), np.array([p1], dtype=float))[0])
+
     def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
-        """Whether the segment ``(x0, y0) -> (x1, y1)`` is free (exact)."""
+        """Whether the 2-D segment ``(x0, y0) -> (x1, y1)`` is free (exact)."""
+        if self.scene.map is None and self._native is not None:
+            return bool(self._native.segment_free_one((x0, y0), (x1, y1)))
         # The box is convex: the segment is inside iff both ends are (this
         # also rejects NaN).
         if not (
@@ -137,9 +157,7 @@ class ExactMotionValidator(ob.MotionValidator):
         try:
             if not self._limits_ok(s2):
                 return False
-            x0, y0 = self._xy(s1)
-            x1, y1 = self._xy(s2)
-            if not self.segment_free(x0, y0, x1, y1):
+            if not self.segment_free_between(self._position(s1), self._position(s2)):
                 return False
             owner = self._si_ref() if self._si_ref is not None else None
             if owner is None:

@@ -96,6 +96,33 @@ struct Scene {
   void accept() {
     each([&](auto& slot) { slot.h.swap(slot.h1); });
   }
+
+  // Free-space questions over every barrier (no culling): what OMPL's validity
+  // checker and motion validator ask, with the arithmetic the steering gate uses.
+  template <class F>
+  bool all_shapes(F&& f) const {
+    return std::apply([&](const auto&... s) { return (all_in(s.all, f) && ...); }, slots);
+  }
+  // Whether p is admissible for every barrier (NaN never is).
+  bool point_free(const Vec<D>& p) const {
+    return all_shapes([&](const auto& s) { return s.admissible(s.value(p)); });
+  }
+  // Whether the whole straight segment p0 -> p1 is admissible for every barrier:
+  // both ends and the exact segment minimum.
+  bool segment_free(const Vec<D>& p0, const Vec<D>& p1) const {
+    return all_shapes([&](const auto& s) {
+      const double h0 = s.value(p0), h1 = s.value(p1);
+      return s.admissible(h0) && s.admissible(h1) && s.admissible(s.segment_min(p0, p1, h0, h1));
+    });
+  }
+
+ private:
+  template <class V, class F>
+  static bool all_in(const V& shapes, F& f) {
+    for (const auto& s : shapes)
+      if (!f(s)) return false;
+    return true;
+  }
 };
 
 }  // namespace cbf
