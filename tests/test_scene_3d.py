@@ -175,3 +175,22 @@ def test_shapes_of_the_other_dimension_are_refused_in_direct_construction() -> N
     with pytest.raises(SceneError) as info:
         Ellipse("sphere", (0.0, 0.0, 0.0), (1.0, 2.0, 1.0))
     assert info.value.field == "semi_axes"
+
+
+def test_verify_path_checks_3d_paths_with_its_own_geometry(tmp_path: Any) -> None:
+    from cbf_ompl import verify_path
+
+    s = _scene(tmp_path)
+    through = np.array([[5.0, 1.0, 2.0], [5.0, 7.0, 2.0]])  # both ends free, the middle inside the sphere
+    report = verify_path(through, s)
+    assert report.unsafe_states == 0 and report.unsafe_segments == 1 and report.min_clearance < 0.0
+    around = np.array([[1.0, 1.0, 1.0], [1.0, 1.0, 3.8], [9.0, 7.0, 3.8], [9.0, 7.0, 3.0]])
+    report = verify_path(around, s)
+    assert report.safe and report.states == 4 and report.segments == 3
+    # The clearance of a state is at most its exact distance beyond the robot ball.
+    d = min(float(ob.distance(around[:1])[0]) for ob in s.obstacles) - s.robot_radius
+    assert 0.0 < report.min_clearance <= d + 1e-12
+    # The sphere (inflated exactly): a point 1e-6 inside its inflated surface is unsafe.
+    inside = np.array([[5.0, 4.0, 2.0 + 1.25 - 1e-6]])
+    assert verify_path(inside, s).unsafe_states == 1
+    assert verify_path(inside + [[0.0, 0.0, 2e-6]], s).unsafe_states == 0

@@ -105,39 +105,43 @@ class Scene:
     Parameters
     ----------
     bounds
-        ``((x_lo, x_hi), (y_lo, y_hi))`` for the robot's reference point,
-        inclusive, with ``lo < hi``.
+        ``((x_lo, x_hi), (y_lo, y_hi))`` or, for a 3-D scene, with a third
+        range ``(z_lo, z_hi)``: the reference point's box, inclusive, with
+        ``lo < hi``. Its length is the scene's :attr:`dim`.
     obstacles
-        The obstacles, before inflation.
+        The obstacles (:class:`~cbf_ompl.geometry.shapes.base.Shape`, of the
+        scene's dimension), before inflation, in file order.
     robot_radius
-        Non-negative radius added to every obstacle semi-axis.
+        Non-negative radius of the robot disc (ball) the barriers are inflated by.
     start
-        The start position ``(x, y)``; or, as older files give it, a whole
-        state: ``(x, y, yaw)`` [yaw in rad] for a robot with a heading,
-        ``(x, y, vx, vy)`` for one with a velocity.
+        The start position, ``dim`` entries; or, in 2-D as older files give
+        it, a whole state: ``(x, y, yaw)`` [yaw in rad] for a robot with a
+        heading, ``(x, y, vx, vy)`` for one with a velocity.
     goal
-        Centre ``(x, y)`` of the goal disc.
+        Centre of the goal disc (ball), ``dim`` entries.
     goal_radius
-        Positive radius of the (closed) goal disc.
+        Positive radius of the (closed) goal disc (ball).
     name
         Human-readable name; files default it to their stem.
     start_yaw
         Optional start heading [deg] for robots with one (the unicycle);
         others ignore it. Not with a 3-entry ``start``.
     start_velocity
-        Optional start velocity ``(vx, vy)`` [m/s] for robots with one (the
-        double integrator); others ignore it. Not with a 4-entry ``start``.
+        Optional start velocity, ``dim`` entries [m/s], for robots with one
+        (the double integrator); others ignore it. Not with a 4-entry ``start``.
     map
-        An occupancy grid (:class:`~cbf_ompl.geometry.gridmap.GridMap`) whose blocked
+        (2-D scenes only) An occupancy grid (:class:`~cbf_ompl.geometry.gridmap.GridMap`) whose blocked
         cells are obstacles too: its cover's circles follow the obstacles in
         :meth:`obstacle_barrier`, and :meth:`is_free` also requires the robot
         disc to touch no blocked cell (see :mod:`cbf_ompl.geometry.mapscene`).
     inflation
-        ``"contain"`` (default): each ellipse is inflated so that it contains
-        every reference point whose robot disc touches the obstacle (the
-        robot may then be treated as its reference point); ``"paper"``: the
-        paper's :math:`(a + r, b + r)`, whose ellipses miss some such points
-        when :math:`a \ne b`. See :mod:`cbf_ompl.geometry.inflation`.
+        ``"contain"`` (default): each ellipse (ellipsoid) is inflated so that
+        it contains every reference point whose robot disc (ball) touches the
+        obstacle (the robot may then be treated as its reference point);
+        ``"paper"``: the paper's :math:`a_i + r`, whose ellipses miss some such
+        points when the semi-axes differ. See
+        :mod:`cbf_ompl.geometry.shapes._ellipse_geometry`. Other shapes use
+        their exact distance barriers either way.
 
     Raises
     ------
