@@ -194,3 +194,22 @@ def test_verify_path_checks_3d_paths_with_its_own_geometry(tmp_path: Any) -> Non
     inside = np.array([[5.0, 4.0, 2.0 + 1.25 - 1e-6]])
     assert verify_path(inside, s).unsafe_states == 1
     assert verify_path(inside + [[0.0, 0.0, 2e-6]], s).unsafe_states == 0
+
+
+def test_clearance_metric_in_3d_and_against_the_2d_engine(tmp_path: Any) -> None:
+    from cbf_ompl import load_scene
+    from cbf_ompl.app.clearance import obstacle_arrays, polyline_clearance
+    from cbf_ompl.app.metrics import clearance, shape_polyline_clearance
+
+    s = _scene(tmp_path)
+    path = np.array([[1.0, 1.0, 1.0], [5.0, 2.0, 2.0], [9.0, 7.0, 3.0]])
+    got = clearance(path, s)
+    t = np.linspace(0.0, 1.0, 20001)[:, None]
+    dense = np.vstack([path[i] + t * (path[i + 1] - path[i]) for i in range(2)])
+    sampled = min(float(ob.distance(dense).min()) for ob in s.obstacles) - s.robot_radius
+    assert got <= sampled + 1e-12 and sampled - got < 1e-6
+    # In 2-D the generic engine is the ellipse engine's value.
+    paper = load_scene("paper")
+    xy = np.array([[1.2, 2.55], [6.0, 5.0], [9.0, 9.0], [15.65, 11.0]])
+    want = polyline_clearance(xy, obstacle_arrays(paper.obstacles))
+    assert abs(shape_polyline_clearance(xy, paper.obstacles) - want) < 1e-9

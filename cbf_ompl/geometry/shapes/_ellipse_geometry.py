@@ -225,10 +225,10 @@ def ellipse_distance_local(y: ArrayLike, semi_axes: ArrayLike) -> NDArray[np.flo
         with np.errstate(divide="ignore", invalid="ignore"):
             f = np.nansum((ay / (a2[None, :] + mid[:, None])) ** 2, axis=1) - 1.0
         pos = f > 0.0
-        new_lo, new_hi = np.where(pos, mid, lo), np.where(pos, hi, mid)
-        if np.array_equal(new_lo, lo) and np.array_equal(new_hi, hi):
+        lo, hi = np.where(pos, mid, lo), np.where(pos, hi, mid)
+        # 4 ulps of the root: the closest point, and so the distance, to rounding.
+        if np.all(hi - lo <= 8.9e-16 * hi):
             break
-        lo, hi = new_lo, new_hi
     t = 0.5 * (lo + hi)
     den = a2[None, :] + t[:, None]
     # 0 / 0 only on a flat axis at t = 0 (a point shape): the closest point has 0 there.
