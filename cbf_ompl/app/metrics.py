@@ -51,7 +51,6 @@ __all__ = [
     "ellipse_distance",
     "path_metrics",
     "resample_polyline",
-    "shape_polyline_clearance",
     "turning_profile",
 ]
 
@@ -198,7 +197,7 @@ def clearance(xy: ArrayLike, scene: Any) -> float:
     Parameters
     ----------
     xy
-        ``(L, D)`` reference points of the path (``D = scene.dim``).
+        ``(L, 2)`` reference points of the path.
     scene
         The :class:`~cbf_ompl.geometry.scene.Scene` (obstacles before inflation and
         ``robot_radius``).
@@ -208,64 +207,15 @@ def clearance(xy: ArrayLike, scene: Any) -> float:
     float
         ``min over the path and the obstacles of dist(p, obstacle) - robot_radius``;
         ``inf`` for a scene without obstacles, ``nan`` for an empty path.
-
-    Notes
-    -----
-    2-D ellipse scenes use the culled engine of :mod:`cbf_ompl.app.clearance`;
-    any other scene the shapes' exact ``distance`` (:func:`shape_polyline_clearance`).
     """
-    from ..geometry.shapes.ellipse import Ellipse
     from .clearance import obstacle_arrays, polyline_clearance
 
-    dim = int(getattr(scene, "dim", 2))
-    p = np.asarray(xy, dtype=float).reshape(-1, dim)
+    p = np.asarray(xy, dtype=float).reshape(-1, 2)
     if len(p) == 0:
         return math.nan
     if not scene.obstacles:
         return math.inf
-    if dim == 2 and all(isinstance(ob, Ellipse) for ob in scene.obstacles):
-        return polyline_clearance(p, obstacle_arrays(scene.obstacles)) - float(scene.robot_radius)
-    return shape_polyline_clearance(p, scene.obstacles) - float(scene.robot_radius)
-
-
-# Golden-section steps on a segment's parameter (0.618^60 = 3e-13 of the segment).
-_GOLDEN_STEPS = 60
-
-
-def shape_polyline_clearance(points: ArrayLike, shapes: Any) -> float:
-    """Smallest exact distance from the polyline (vertices and segments) to any of the (convex) shapes.
-
-    The distance to a convex set is convex and 1-Lipschitz along a segment,
-    so a segment of length ``l`` with end distances ``d0, d1`` is at least
-    ``(d0 + d1 - l) / 2`` away; only segments whose bound is below the best
-    value found are refined, by golden-section search of the convex distance.
-    """
-    p = np.asarray(points, dtype=float)
-    best = math.inf
-    d_all = [np.asarray(shape.distance(p), dtype=float) for shape in shapes]
-    for d in d_all:
-        best = min(best, float(d.min()))
-    if len(p) < 2 or best <= 0.0:
-        return best  # a distance is never below 0
-    a, b = p[:-1], p[1:]
-    length = np.sqrt(((b - a) ** 2).sum(axis=1))
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    for shape, d in zip(shapes, d_all):
-        rows = np.flatnonzero((d[:-1] + d[1:] - length) / 2.0 < best)
-        if not len(rows):
-            continue
-        s0, s1 = a[rows], b[rows] - a[rows]
-        lo, hi = np.zeros(len(rows)), np.ones(len(rows))
-        for _ in range(_GOLDEN_STEPS):
-            m1, m2 = hi - g * (hi - lo), lo + g * (hi - lo)
-            f1 = shape.distance(s0 + m1[:, None] * s1)
-            f2 = shape.distance(s0 + m2[:, None] * s1)
-            left = f1 <= f2
-            hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
-        best = min(best, float(shape.distance(s0 + (0.5 * (lo + hi))[:, None] * s1).min()))
-        if best <= 0.0:
-            break
-    return best
+    return polyline_clearance(p, obstacle_arrays(scene.obstacles)) - float(scene.robot_radius)
 
 
 def path_metrics(states: ArrayLike, scene: Any, spacing: float = RESAMPLE_SPACING) -> PathMetrics:

@@ -5,13 +5,10 @@ geometry, sharing no code with :mod:`cbf_ompl.geometry.barriers` (which both the
 steering and OMPL's validity checker use), so that a bug there cannot hide
 itself in the benchmark's ``unsafe states`` column.
 
-In 2-D or 3-D alike, a point :math:`p` is inside an ellipse (ellipsoid)
-obstacle when, rotated into the shape's frame,
-:math:`\sum_i (y_i/\tilde a_i)^2 \le 1` with the scene's inflated
-semi-axes :math:`\tilde a_i`; inside any other shape when its exact
-distance to the bare shape (:meth:`~cbf_ompl.geometry.shapes.base.Shape.distance`)
-is at most the robot radius; out of bounds when outside the (inclusive)
-bounds box. Segments
+A point :math:`p` is inside obstacle :math:`k` when, rotated into the
+ellipse's frame, :math:`(x/\tilde a)^2 + (y/\tilde b)^2 \le 1` with the
+inflated semi-axes :math:`\tilde a = a + r_r`, :math:`\tilde b = b + r_r`;
+it is out of bounds when outside the (inclusive) bounds box. Segments
 between consecutive states are sampled every :data:`SEGMENT_RESOLUTION`
 metres, ends included. Where the path carries controls (the inputs held
 between consecutive states, as in an ``oc.PathControl``), each is checked
@@ -46,8 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError
-from ..geometry.shapes._ellipse_geometry import inflated_semi_axes, inflated_semi_axes_3d
-from ..geometry.shapes.ellipse import Ellipse
+from ..geometry.shapes._ellipse_geometry import inflated_semi_axes
 
 __all__ = [
     "GRID_REACH",
@@ -115,32 +111,26 @@ class VerifyReport:
 
 
 def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
-    r"""Clearance lower bound of each ``(N, D)`` point: > 0 free, <= 0 not free.
+    r"""Clearance lower bound of each ``(N, 2)`` point: > 0 free, <= 0 not free.
 
-    The bounds' clearance; over the ellipse family's obstacles the smallest
-    :math:`(s - 1)\min_i \tilde a_i`, :math:`s^2` the inflated ellipse's
-    level; over every other shape its exact distance minus the robot radius
-    (:meth:`~cbf_ompl.geometry.shapes.base.Shape.distance`). Ellipses are
-    culled per chunk of :data:`_CHUNK` consecutive points
-    (:func:`_chunk_candidates`): the sign of every point's value and the
-    smallest value over all points are exact; a point's value may be larger
-    than its true minimum over all obstacles only where both are positive and
-    above its chunk's minimum.
+    The bounds' clearance and, over the obstacles, the smallest
+    :math:`(s - 1)\min(\tilde a, \tilde b)`. Obstacles are culled per chunk
+    of :data:`_CHUNK` consecutive points (:func:`_chunk_candidates`): the
+    sign of every point's value and the smallest value over all points are
+    exact; a point's value may be larger than its true minimum over all
+    obstacles only where both are positive and above its chunk's minimum.
     """
-    bounds = np.asarray(scene.bounds, dtype=float)
+    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
+    x, y = points[:, 0], points[:, 1]
     # Bounds are inclusive: a point on the boundary has clearance 0 but is
     # free, so bounds clearance is shifted by a tiny epsilon below.
-    out = np.minimum((points - bounds[:, 0]).min(axis=1), (bounds[:, 1] - points).min(axis=1)) + 1e-12
+    out = np.minimum.reduce([x - x_lo, x_hi - x, y - y_lo, y_hi - y]) + 1e-12
     out = np.where(np.isnan(out), -np.inf, out)
     if not scene.obstacles or not len(points):
         return out
     table = _obstacle_table(scene)
-    for shape in table.others:
-        out = np.minimum(out, shape.distance(points) - float(scene.robot_radius))
-    if not len(table.centers):
-        return np.where(np.isnan(out), -np.inf, out)
-    if len(table.centers) <= _CULL_ABOVE:
-        return np.minimum(out, _obstacle_values(points, table, np.arange(len(table.centers))).min(axis=1))
+    if len(table.cx) <= _CULL_ABOVE:
+        return np.minimum(out, _obstacle_values(points, table, np.arange(len(table.cx))).min(axis=1))
     for lo in range(0, len(points), _CHUNK):
         pts = points[lo : lo + _CHUNK]
         cand = _chunk_candidates(pts, table)
@@ -150,22 +140,21 @@ def _clearance(points: NDArray[np.float64], scene: Any) -> NDArray[np.float64]:
 
 
 class _ObstacleTable:
-    """The inflated ellipses as arrays (computed here, not taken from the barriers: independence), and the other shapes."""
+    """The inflated obstacles as arrays; computed here, not taken from the barriers (independence)."""
 
     def __init__(self, scene: Any) -> None:
-        self.obstacles = scene.obstacles
-        ellipses = [ob for ob in scene.obstacles if isinstance(ob, Ellipse)]
-        self.others = [ob for ob in scene.obstacles if not isinstance(ob, Ellipse)]
-        dim = scene.dim
-        semi = np.array([ob.semi_axes for ob in ellipses], dtype=float).reshape(-1, dim)
-        inflate = inflated_semi_axes if dim == 2 else inflated_semi_axes_3d
-        self.semi = np.asarray(inflate(semi, scene.robot_radius, scene.inflation), dtype=float).reshape(-1, dim)
-        self.centers = np.array([ob.center for ob in ellipses], dtype=float).reshape(-1, dim)
-        # The shapes' own frames (columns: the axes in the world).
-        self.frames = np.array([ob.rotation() for ob in ellipses], dtype=float).reshape(-1, dim, dim)
-        self.degenerate = (self.semi <= 0.0).any(axis=1)
-        self.major = self.semi.max(axis=1)
-        self.minor = self.semi.min(axis=1)
+        obs = self.obstacles = scene.obstacles
+        inflated = np.asarray(
+            inflated_semi_axes([ob.semi_axes for ob in obs], scene.robot_radius, scene.inflation), dtype=float
+        ).reshape(-1, 2)
+        th = np.radians(np.array([float(ob.angle_deg) for ob in obs], dtype=float))
+        self.cx = np.array([float(ob.center[0]) for ob in obs])
+        self.cy = np.array([float(ob.center[1]) for ob in obs])
+        self.cos, self.sin = np.cos(th), np.sin(th)
+        self.a, self.b = inflated[:, 0].copy(), inflated[:, 1].copy()
+        self.degenerate = (self.a <= 0.0) | (self.b <= 0.0)
+        self.major = np.maximum(self.a, self.b)
+        self.minor = np.minimum(self.a, self.b)
 
 
 _TABLES: list[Any] = [None, None]
@@ -180,46 +169,47 @@ def _obstacle_table(scene: Any) -> _ObstacleTable:
 
 
 def _obstacle_values(pts: NDArray[np.float64], t: _ObstacleTable, idx: NDArray[np.int64]) -> NDArray[np.float64]:
-    """``(len(pts), len(idx))`` clearance lower bounds of the points to the ellipses ``idx``."""
-    d = pts[:, None, :] - t.centers[None, idx, :]
-    # Into each ellipse's frame: y = R^T d.
-    local = np.einsum("kji,nkj->nki", t.frames[idx], d)
-    semi = t.semi[idx]
+    """``(len(pts), len(idx))`` clearance lower bounds of the points to the obstacles ``idx``."""
+    dx = pts[:, 0:1] - t.cx[idx]
+    dy = pts[:, 1:2] - t.cy[idx]
+    # Rotate by -theta into the ellipse frame.
+    u = t.cos[idx] * dx + t.sin[idx] * dy
+    v = -t.sin[idx] * dx + t.cos[idx] * dy
+    a, b = t.a[idx], t.b[idx]
     with np.errstate(divide="ignore", invalid="ignore"):
-        level = np.sqrt(((local / semi[None]) ** 2).sum(axis=2))
+        level = np.sqrt((u / a) ** 2 + (v / b) ** 2)
         value = (level - 1.0) * t.minor[idx]
     # A degenerate (zero-size) obstacle only covers its centre line.
-    covered = (np.abs(local) <= semi[None]).all(axis=2)
+    covered = (np.abs(u) <= a) & (np.abs(v) <= b)
     return np.where(t.degenerate[idx], np.where(covered, 0.0, np.inf), value)
 
 
 def _chunk_candidates(pts: NDArray[np.float64], t: _ObstacleTable) -> NDArray[np.int64]:
-    r"""Ellipses that can make a point of ``pts`` unsafe or hold the chunk's smallest value.
+    r"""Obstacles that can make a point of ``pts`` unsafe or hold the chunk's smallest value.
 
-    With :math:`M \ge m` the largest and smallest semi-axes,
-    :math:`s \ge |p - c| / M`, so every point within :math:`r_C` of the
-    chunk's centre :math:`c_C` has a value of at least
-    :math:`((|c_C - c| - r_C)/M - 1)\,m`; an ellipse whose bound exceeds both
-    0 and the chunk's first point's smallest value (an upper bound of the
-    chunk's minimum) is skipped. A degenerate one counts where its centre
-    line may be within reach.
+    With :math:`M \ge m` the semi-axes, :math:`s \ge |p - c| / M`, so every
+    point within :math:`r_C` of the chunk's centre :math:`c_C` has a value of
+    at least :math:`((|c_C - c| - r_C)/M - 1)\,m`; an obstacle whose bound
+    exceeds both 0 and the chunk's first point's smallest value (an upper
+    bound of the chunk's minimum) is skipped. A degenerate obstacle counts
+    where its centre line may be within reach.
     """
     finite = pts[np.isfinite(pts).all(axis=1)]
     if not len(finite):
         return np.zeros(0, dtype=np.int64)  # NaN points are already -inf
     lo, hi = finite.min(axis=0), finite.max(axis=0)
-    cc, rc = 0.5 * (lo + hi), 0.5 * float(np.sqrt(((hi - lo) ** 2).sum()))
-    gap = np.sqrt(((t.centers - cc) ** 2).sum(axis=1)) - rc
+    cc, rc = 0.5 * (lo + hi), 0.5 * float(np.hypot(*(hi - lo)))
+    gap = np.hypot(t.cx - cc[0], t.cy - cc[1]) - rc
     with np.errstate(divide="ignore", invalid="ignore"):
         bound = np.where(t.degenerate, np.where(gap <= t.major, -np.inf, np.inf), (gap / t.major - 1.0) * t.minor)
-    first = _obstacle_values(finite[:1], t, np.arange(len(t.centers)))[0]
+    first = _obstacle_values(finite[:1], t, np.arange(len(t.cx)))[0]
     threshold = max(float(first.min()), 0.0)
     return np.nonzero(bound <= threshold)[0].astype(np.int64)
 
 
 def _segment_points(p0: NDArray[np.float64], p1: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Sample points of each segment and the segment index of every point."""
-    lengths = np.sqrt(((p1 - p0) ** 2).sum(axis=1))
+    lengths = np.hypot(*(p1 - p0).T)
     counts = np.maximum(np.ceil(lengths / SEGMENT_RESOLUTION).astype(np.int64), 1) + 1
     seg = np.repeat(np.arange(len(p0)), counts)
     starts = np.cumsum(counts) - counts
@@ -268,15 +258,14 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: Arra
     Parameters
     ----------
     states
-        ``(L, n)`` path states; the reference point is ``robot.position``
-        of them, or without a robot their first ``scene.dim`` columns (true
-        for every robot of :mod:`cbf_ompl.robots`).
+        ``(L, n)`` path states; the first two columns are the reference
+        point ``(x, y)`` (true for every robot of :mod:`cbf_ompl.robots`).
     scene
         The :class:`~cbf_ompl.geometry.scene.Scene` (only its bounds, obstacles and
         robot radius are read).
     robot
         The robot. Needed only with ``controls`` (for ``input_low`` and
-        ``input_high``) and for the reference point (``robot.position``).
+        ``input_high``); the reference point is the state's first two entries.
     controls
         Optional ``(L - 1, m)`` physical inputs, ``controls[i]`` held from
         state ``i`` to state ``i + 1`` (e.g. ``oc.PathControl.getControl(i)``).
@@ -293,24 +282,21 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: Arra
         is given without ``robot``.
     """
     q = np.asarray(states, dtype=float)
-    dim = int(getattr(scene, "dim", 2))
-    if q.ndim != 2 or (q.size and q.shape[1] < dim):
-        raise ParameterError("states", q.shape, f"must have shape (L, n) with n >= {dim} (the scene's dimension)")
+    if q.ndim != 2 or (q.size and q.shape[1] < 2):
+        raise ParameterError("states", q.shape, "must have shape (L, n) with n >= 2")
     unsafe_inputs, n_inputs = (0, 0)
     if controls is not None:
         unsafe_inputs, n_inputs = _unsafe_inputs(controls, robot, max(0, len(q) - 1))
     if len(q) == 0:
         return VerifyReport(0, 0, math.inf, 0, 0)
-    # The reference point: the robot's, or the first dim entries (every built-in robot's layout).
-    xy = np.ascontiguousarray(robot.position(q) if robot is not None else q[:, :dim], dtype=float)
+    xy = np.ascontiguousarray(q[:, :2])
     state_clear = _clearance(xy, scene)
     unsafe_states = int(np.count_nonzero(~(state_clear > 0.0)))
     min_clear = float(state_clear.min())
     unsafe_seg: set[int] = set()
     n_seg = len(xy) - 1
     # Segments are processed in chunks so that the sample array stays small.
-    total = float(np.sqrt(((xy[1:] - xy[:-1]) ** 2).sum(axis=1)).sum())
-    step = max(1, n_seg // max(1, int(total / SEGMENT_RESOLUTION / _BATCH) + 1))
+    step = max(1, n_seg // max(1, int(np.hypot(*(xy[1:] - xy[:-1]).T).sum() / SEGMENT_RESOLUTION / _BATCH) + 1))
     for lo in range(0, n_seg, step):
         hi = min(n_seg, lo + step)
         pts, seg = _segment_points(xy[lo:hi], xy[lo + 1 : hi + 1])
