@@ -3,7 +3,6 @@
 // Steerer<Robot> chosen once at construction. Arrays in, arrays out; no OMPL.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
-#include <nanobind/stl/array.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
@@ -207,39 +206,6 @@ void bind_robot(nb::module_& m, const char* name) {
           "starts"_a, "targets"_a, "max_steps"_a);
 }
 
-// The scene's free-space checks (all barriers, no culling), built from the same
-// rows as the steering objects: arrays in, arrays out, plus one-point forms for
-// OMPL's per-state callbacks.
-template <int D>
-void bind_native_scene(nb::module_& m, const char* name) {
-  using S = cbf::BuiltinScene<D>;
-  nb::class_<S>(m, name)
-      .def("__init__", [](S* self, const nb::dict& rows) { new (self) S(cbf::make_scene<D>(rows)); }, "rows"_a)
-      .def_prop_ro_static("dim", [](nb::handle) { return D; })
-      .def(
-          "is_free",
-          [](const S& self, const In2& points) {
-            if (points.shape(1) != D) throw std::invalid_argument("points must have shape (N, D)");
-            auto out = new_array<bool>({points.shape(0)});
-            for (size_t i = 0; i < points.shape(0); ++i) out.data()[i] = self.point_free(row<D>(points, i));
-            return out;
-          },
-          "points"_a, "Whether each point (N, D) is admissible for every barrier.")
-      .def(
-          "segment_free",
-          [](const S& self, const In2& p0, const In2& p1) {
-            if (p0.shape(1) != D || p1.shape(1) != D || p0.shape(0) != p1.shape(0))
-              throw std::invalid_argument("p0 and p1 must both have shape (N, D)");
-            auto out = new_array<bool>({p0.shape(0)});
-            for (size_t i = 0; i < p0.shape(0); ++i)
-              out.data()[i] = self.segment_free(row<D>(p0, i), row<D>(p1, i));
-            return out;
-          },
-          "p0"_a, "p1"_a, "Whether each whole segment p0[i] -> p1[i] is admissible for every barrier.")
-      .def("point_free", &S::point_free, "p"_a, "is_free of one point (D floats).")
-      .def("segment_free_one", &S::segment_free, "p0"_a, "p1"_a, "segment_free of one segment.");
-}
-
 }  // namespace
 
 // Tests: the dense QP alone, min |z - z0|^2 s.t. C z <= d, for N = 2 or 3.
@@ -272,8 +238,6 @@ void bind_steering(nb::module_& m) {
       },
       "z0"_a, "C"_a, "d"_a,
       "Tests: the core's dense QP, min |z - z0|^2 s.t. C z <= d; (0 solved / 1 infeasible / 2 iteration limit, z).");
-  bind_native_scene<2>(m, "NativeScene2D");
-  bind_native_scene<3>(m, "NativeScene3D");
   bind_robot<cbf::SingleIntegrator>(m, "SingleIntegratorSteering");
   bind_robot<cbf::Unicycle>(m, "UnicycleSteering");
   bind_robot<cbf::DoubleIntegrator>(m, "DoubleIntegratorSteering");

@@ -6,6 +6,7 @@ namespace nb = nanobind;
 void bind_steering(nb::module_& m);
 void bind_tree(nb::module_& m);
 void bind_planner(nb::module_& m);
+void bind_scene(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "cbf-ompl native planning core";
@@ -13,4 +14,5 @@ NB_MODULE(_core, m) {
   bind_steering(m);
   bind_tree(m);
   bind_planner(m);
+  bind_scene(m);
 }
