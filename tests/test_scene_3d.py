@@ -176,3 +176,20 @@ def test_shapes_of_the_other_dimension_are_refused_in_direct_construction() -> N
         Ellipse("sphere", (0.0, 0.0, 0.0), (1.0, 2.0, 1.0))
     assert info.value.field == "semi_axes"
 
+
+
+def test_validity_checker_of_a_3d_scene_asks_the_core(tmp_path: Any) -> None:
+    s = _scene(tmp_path)
+
+    class Robot3:
+        def position_ompl(self, state: Any) -> tuple[float, ...]:
+            return tuple(state)
+
+        def state_limits_ok_ompl(self, state: Any) -> bool:
+            return True
+
+    check = s.validity_checker(Robot3())
+    pts = [(5.0, 4.0, 2.0), (5.0, 4.0, 3.3), (1.0, 1.0, 1.0), (1.0, 1.0, 4.5), (float("nan"), 1.0, 1.0)]
+    assert [check(p) for p in pts] == [False, True, True, False, False]
+    assert [check(p) for p in pts] == s.is_free(np.array(pts)).tolist()
+    assert s.native_scene() is not None and s.native_scene().dim == 3
