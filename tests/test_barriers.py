@@ -92,15 +92,6 @@ def test_ellipse_value_matches_independent_geometry(circles: bool) -> None:
         np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-10)
 
 
-def test_ellipse_value_at_is_bit_identical_to_batched_minimum() -> None:
-    rng = np.random.default_rng(2)
-    bar = random_ellipses(rng, 7)
-    p = rng.uniform(-8.0, 8.0, size=(200, 2))
-    batched = bar.compute_barrier(p).min(axis=1)
-    scalar = np.array([bar.value_at(float(x), float(y)) for x, y in p])
-    assert np.array_equal(batched, scalar)
-
-
 def test_half_plane_value_and_box() -> None:
     bar = HalfPlaneBarrier.from_box([[-1.0, 2.0], [0.5, 3.0]])
     p = np.array([[0.0, 1.0], [2.0, 3.0], [-1.0, 0.5], [3.0, 0.0]])

@@ -103,33 +103,10 @@ class MapFreeSpace:
         self.sure: tuple[BoolArray, BoolArray] = grid.sure_masks(self.robot_radius)
         tile = max(float(self.cover.radii.max(initial=grid.resolution)), grid.resolution)
         self.index = CoverIndex(self.cover.centers, self.cover.radii + self.robot_radius, _BUCKET_TILES * tile)
-        self._local: dict[tuple[int, int], list[Any]] = {}
-        self._first_cover = 0
 
     def points_clear(self, points: ArrayLike) -> BoolArray:
         """Whether the robot disc at each point touches no blocked cell."""
         return self.grid.points_clear(points, self.robot_radius, self.sure)
-
-    def obstacles_safe(self, barrier: EllipseBarrier, points: ArrayLike) -> BoolArray:
-        """Whether each point is strictly outside every obstacle and cover barrier, shape ``(N,)``.
-
-        The same decision as ``barrier.compute_barrier(points) > STRICT_FLOOR``
-        for all barriers, evaluating per bucket only the barriers listed there.
-        """
-        pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        out = np.isfinite(pts).all(axis=1)
-        n_obstacles = barrier.num_barriers - len(self.cover)
-        keys = np.floor(pts[out] / self.index.bucket).astype(np.int64)
-        where = np.flatnonzero(out)
-        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        order = np.argsort(inverse.ravel(), kind="stable")
-        splits = np.cumsum(np.bincount(inverse.ravel(), minlength=len(uniq)))[:-1]
-        for key, group in zip(uniq, np.split(where[order], splits)):
-            near = list(range(n_obstacles)) + [n_obstacles + k for k in self.index.in_bucket((int(key[0]), int(key[1])))]
-            if near:
-                h = barrier.compute_barrier(pts[group], np.asarray(near, dtype=np.int64))
-                out[group] = (h > STRICT_FLOOR).all(axis=1)
-        return out
 
     def segments_clear(self, p0: ArrayLike, p1: ArrayLike) -> BoolArray:
         """Whether the robot disc swept along each segment ``p0[i] -> p1[i]`` touches no blocked cell."""
@@ -146,22 +123,13 @@ class MapFreeSpace:
         """
         return list(range(n_obstacles)) + [n_obstacles + k for k in self.index.in_box(*box)]
 
-    def is_free_xy(self, barrier: EllipseBarrier, x: float, y: float) -> bool:
-        """Scalar free-space test of an in-bounds point: barriers near it, then the grid.
+    def grid_point_clear(self, x: float, y: float) -> bool:
+        """Whether the robot disc at ``(x, y)`` (in bounds, barrier-free) touches no blocked cell.
 
-        Agrees exactly with the scene's :meth:`~cbf_ompl.geometry.scene.Scene.is_free`:
-        the barriers skipped are those the index proves to exceed the strict
-        floor, and the others are evaluated by :meth:`EllipseBarrier.value_at`.
+        The scalar grid half of :meth:`~cbf_ompl.geometry.scene.Scene.point_free`
+        on a map scene (its barrier half is the native core's): the sure masks
+        first, then the exact test.
         """
-        key = self.index.key(x, y)
-        coeffs = self._local.get(key)
-        if coeffs is None:
-            n_obstacles = barrier.num_barriers - len(self.cover)
-            near = list(range(n_obstacles)) + [n_obstacles + k for k in self.index.in_bucket(key)]
-            coeffs = barrier.coefficients(near)
-            self._local[key] = coeffs
-        if not barrier.value_at(x, y, coeffs) > STRICT_FLOOR:
-            return False
         grid = self.grid
         s = grid.resolution
         col = math.floor((x - grid.origin[0]) / s)

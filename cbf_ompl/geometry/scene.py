@@ -348,16 +348,12 @@ class Scene:
 
     def point_free(self, p: tuple[float, ...]) -> bool:
         """:meth:`is_free` of one point (``dim`` plain floats): the hot path of OMPL's validity checker."""
-        if self._map_free is not None:
-            # The bounds first: that also rejects NaN, for which the cover's minimum stays at +inf.
-            (x_lo, x_hi), (y_lo, y_hi) = self.bounds
-            x, y = p
-            if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
-                return False
-            return self._map_free.is_free_xy(self._obstacle_barrier, x, y)
         if self._native is None:
             return bool(self.is_free(np.array(p, dtype=float))[0])
-        return bool(self._native.point_free(p))
+        if not self._native.point_free(p):
+            return False
+        # A map scene (2-D): the grid itself, as is_free asks it.
+        return self._map_free is None or self._map_free.grid_point_clear(p[0], p[1])
 
     def is_free_xy(self, x: float, y: float) -> bool:
         """:meth:`point_free` of a 2-D point."""

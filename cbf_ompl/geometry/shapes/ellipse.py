@@ -208,26 +208,6 @@ class EllipseBarrier(Barrier):
             np.hstack([self.centers, self.E.reshape(k, d * d), self.lambda_min[:, None], self.lambda_max[:, None]])
         )
 
-    # The scalar path of OMPL's validity checker on map scenes (2-D only).
-    def coefficients(self, indices: Sequence[int]) -> list[tuple[float, float, float, float, float]]:
-        """``(cx, cy, E00, 2 E01, E11)`` of some 2-D barriers, for :meth:`value_at`."""
-        return [
-            (float(self.centers[k, 0]), float(self.centers[k, 1]), float(self._coef[k, 0]), float(self._coef[k, 1]),
-             float(self._coef[k, 2]))
-            for k in indices
-        ]
-
-    def value_at(self, x: float, y: float, coeffs: Sequence[tuple[float, float, float, float, float]] | None = None) -> float:
-        """Smallest 2-D barrier value at one point in plain floats: :meth:`compute_barrier`'s expression and order."""
-        best = math.inf
-        for cx, cy, e11, e12x2, e22 in self.coefficients(range(self.num_barriers)) if coeffs is None else coeffs:
-            dx = x - cx
-            dy = y - cy
-            h = e11 * dx * dx + e12x2 * dx * dy + e22 * dy * dy - 1.0
-            if h < best:
-                best = h
-        return best
-
 
 @dataclasses.dataclass(frozen=True)
 class Ellipse(Shape):
