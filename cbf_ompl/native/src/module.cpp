@@ -6,6 +6,7 @@ namespace nb = nanobind;
 void bind_steering(nb::module_& m);
 void bind_tree(nb::module_& m);
 void bind_planner(nb::module_& m);
+void bind_shape_testing(nb::module_& t);
 
 NB_MODULE(_core, m) {
   m.doc() = "cbf-ompl native planning core";
@@ -13,4 +14,6 @@ NB_MODULE(_core, m) {
   bind_steering(m);
   bind_tree(m);
   bind_planner(m);
+  nb::module_ testing = m.def_submodule("_testing", "Test hooks of the native core (not a public API).");
+  bind_shape_testing(testing);
 }
