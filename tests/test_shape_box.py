@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from cbf_ompl.exceptions import SceneError
 from cbf_ompl.geometry.shapes import box as box_module
-from cbf_ompl.geometry.shapes.box import Box, BoxBarrier, rotation_matrix
+from cbf_ompl.geometry.shapes.box import Box, BoxBarrier, rotation_of
 
 from shape_checks import (
     ball_points,
@@ -75,15 +75,15 @@ def _points(rng: np.random.Generator, dim: int, n: int) -> np.ndarray:
 
 @given(angle, angle, angle)
 def test_rotation_is_rz_ry_rx_about_fixed_axes(roll: float, pitch: float, yaw: float) -> None:
-    np.testing.assert_allclose(rotation_matrix((roll, pitch, yaw)), reference_rotation((roll, pitch, yaw)), atol=1e-14)
+    np.testing.assert_allclose(rotation_of((roll, pitch, yaw)), reference_rotation((roll, pitch, yaw)), atol=1e-14)
 
 
 def test_rotation_examples() -> None:
     # yaw 90: local x is world y; pitch 90: local x is world -z; roll 90: local y is world z.
-    np.testing.assert_allclose(rotation_matrix((0, 0, 90))[:, 0], [0, 1, 0], atol=1e-15)
-    np.testing.assert_allclose(rotation_matrix((0, 90, 0))[:, 0], [0, 0, -1], atol=1e-15)
-    np.testing.assert_allclose(rotation_matrix((90, 0, 0))[:, 1], [0, 0, 1], atol=1e-15)
-    np.testing.assert_allclose(rotation_matrix((30,)), reference_rotation((30.0,)), atol=1e-15)
+    np.testing.assert_allclose(rotation_of((0, 0, 90))[:, 0], [0, 1, 0], atol=1e-15)
+    np.testing.assert_allclose(rotation_of((0, 90, 0))[:, 0], [0, 0, -1], atol=1e-15)
+    np.testing.assert_allclose(rotation_of((90, 0, 0))[:, 1], [0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(rotation_of((30,)), reference_rotation((30.0,)), atol=1e-15)
 
 
 def test_rotated_box_extends_along_its_local_axes() -> None:
@@ -332,7 +332,7 @@ def test_native_rows_layout() -> None:
     rows = Box.barrier([b], 0.25).native_rows()
     assert rows.shape == (1, 9)
     np.testing.assert_allclose(rows[0, :4], [1.0, 2.0, 2.0, 1.0])
-    np.testing.assert_allclose(rows[0, 4:8], rotation_matrix((90.0,)).ravel())
+    np.testing.assert_allclose(rows[0, 4:8], rotation_of((90.0,)).ravel())
     assert rows[0, 8] == 0.25
     assert Box.barrier([Box((0, 0, 0), (1, 1, 1))], 0.0).native_rows().shape == (1, 16)
     assert isinstance(Box.barrier([b], 0.1), BoxBarrier)

@@ -74,17 +74,20 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...exceptions import SceneError
-from ..barriers.base import Barrier, FloatArray
+from ..barriers.base import Barrier, FloatArray, as_points
 from ..scene_checks import check_keys, check_number, check_vector, plain
 from .base import Shape
+from .ellipse import rotation_matrix
 
 __all__ = [
     "SHAPE",
     "Box",
     "BoxBarrier",
+    "check_dim",
+    "check_point",
+    "check_rotation_keys",
     "check_shape_number",
-    "points_of",
-    "rotation_matrix",
+    "rotation_of",
 ]
 
 _DIMS = (2, 3)
@@ -94,25 +97,16 @@ def _field(prefix: str, key: str) -> str:
     return f"{prefix}.{key}" if prefix else key
 
 
-def rotation_matrix(angles_deg: Sequence[float]) -> FloatArray:
-    r"""The rotation of a 2-D angle ``(angle_deg,)`` or a 3-D ``(roll, pitch, yaw)`` in degrees.
+def rotation_of(angles_deg: Sequence[float]) -> FloatArray:
+    r"""The rotation ``(D, D)`` of a 2-D ``(angle_deg,)`` or a 3-D ``(roll, pitch, yaw)`` in degrees.
 
-    3-D: :math:`R = R_z(\mathrm{yaw})\,R_y(\mathrm{pitch})\,R_x(\mathrm{roll})`
-    (fixed axes, URDF/ROS). The columns are the shape's local axes in the
-    world frame. ``math.cos``/``math.sin`` (the C library) rather than
-    numpy's SIMD loops, as the ellipses do, so the obstacles are the same
-    wherever the C library is.
+    :func:`cbf_ompl.geometry.shapes.ellipse.rotation_matrix`, the one
+    definition every shape uses (3-D: :math:`R = R_z R_y R_x`, fixed axes;
+    the C library's cos and sin); its columns are the local axes in the world.
     """
     if len(angles_deg) == 1:
-        t = math.radians(angles_deg[0])
-        c, s = math.cos(t), math.sin(t)
-        return np.array([[c, -s], [s, c]])
-    roll, pitch, yaw = (math.radians(a) for a in angles_deg)
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
+        return rotation_matrix(np.array([math.radians(angles_deg[0])]))[0]
+    return rotation_matrix(np.radians(np.array([angles_deg], dtype=float)))[0]
 
 
 def check_shape_number(value: Any, field: str, *, positive: bool = False) -> float:
@@ -152,16 +146,6 @@ def check_point(value: Any, dim: int, field: str) -> tuple[float, ...]:
         raise SceneError(field, plain(value), why)
     vec = check_vector(value, field, (dim,))
     return tuple(check_shape_number(v, f"{field}[{i}]") for i, v in enumerate(vec))
-
-
-def points_of(p: ArrayLike, dim: int) -> FloatArray:
-    """``p`` as an ``(N, dim)`` float array (one point ``(dim,)`` becomes ``(1, dim)``)."""
-    arr = np.asarray(p, dtype=float)
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != dim:
-        raise ValueError(f"points must have shape (N, {dim}), got {arr.shape}")
-    return arr
 
 
 @dataclasses.dataclass(frozen=True)
@@ -257,10 +241,9 @@ class Box(Shape):
     def kind(self) -> str:
         return "box"
 
-    @property
     def rotation(self) -> FloatArray:
-        """:math:`R`, its columns the local axes in the world frame."""
-        return rotation_matrix((self.angle_deg,) if self.dim == 2 else tuple(self.rpy_deg or (0.0, 0.0, 0.0)))
+        """:math:`R` ``(D, D)``, its columns the local axes in the world frame."""
+        return rotation_of((self.angle_deg,) if self.dim == 2 else tuple(self.rpy_deg or (0.0, 0.0, 0.0)))
 
     @property
     def half_size(self) -> FloatArray:
@@ -268,8 +251,8 @@ class Box(Shape):
 
     def distance(self, points: ArrayLike) -> FloatArray:
         """Exact Euclidean distance from each of ``(N, D)`` points to the bare box (0 inside)."""
-        pts = points_of(points, self.dim)
-        q = (pts - np.asarray(self.center)) @ self.rotation  # rows: R^T (p - c)
+        pts = as_points(points, self.dim)
+        q = (pts - np.asarray(self.center)) @ self.rotation()  # rows: R^T (p - c)
         excess = np.maximum(np.abs(q) - self.half_size, 0.0)
         return np.sqrt(np.sum(excess * excess, axis=1))
 
@@ -279,7 +262,7 @@ class Box(Shape):
             signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
         else:
             signs = np.array([[x, y, z] for z in (-1.0, 1.0) for y in (-1.0, 1.0) for x in (-1.0, 1.0)])
-        return np.asarray(self.center) + (signs * self.half_size) @ self.rotation.T
+        return np.asarray(self.center) + (signs * self.half_size) @ self.rotation().T
 
     def outline(self, num: int = 64) -> FloatArray:
         """2-D: the closed outline, ``(5, 2)`` (the four corners and the first again; ``num`` unused)."""
@@ -309,16 +292,24 @@ class Box(Shape):
         return grid[..., 0], grid[..., 1], grid[..., 2]
 
     @classmethod
-    def barrier(cls, shapes: Sequence[Box], robot_radius: float, inflation: str = "contain") -> BoxBarrier:
-        """One batched distance barrier for ``shapes``, grown by ``robot_radius`` (exact for either inflation)."""
-        dims = {b.dim for b in shapes}
-        if len(dims) > 1:
-            raise ValueError(f"boxes of different dimensions in one barrier: {sorted(dims)}")
-        dim = dims.pop() if dims else 2
-        centers = np.array([b.center for b in shapes], dtype=float).reshape(-1, dim)
-        half = np.array([b.half_size for b in shapes], dtype=float).reshape(-1, dim)
-        rots = np.array([b.rotation for b in shapes], dtype=float).reshape(-1, dim, dim)
-        return BoxBarrier(centers, half, rots, robot_radius)
+    def barrier(
+        cls, shapes: Sequence[Shape], robot_radius: float, inflation: str = "contain", dim: int | None = None
+    ) -> BoxBarrier:
+        """One batched distance barrier for ``shapes``, grown by ``robot_radius`` (exact for either inflation).
+
+        ``dim`` gives the dimension when ``shapes`` is empty.
+        """
+        boxes = [s for s in shapes if isinstance(s, Box)]
+        if len(boxes) != len(shapes):
+            raise TypeError("Box.barrier takes Box shapes only")
+        dims = {b.dim for b in boxes}
+        if len(dims) > 1 or (dims and dim is not None and dims != {dim}):
+            raise ValueError(f"boxes of dimensions {sorted(dims)} in one {dim}-D barrier")
+        d = dims.pop() if dims else (2 if dim is None else dim)
+        centers = np.array([b.center for b in boxes], dtype=float).reshape(-1, d)
+        half = np.array([b.half_size for b in boxes], dtype=float).reshape(-1, d)
+        rots = np.array([b.rotation() for b in boxes], dtype=float).reshape(-1, d, d)
+        return BoxBarrier(centers, half, rots, robot_radius, dim=d)
 
 
 class BoxBarrier(Barrier):
@@ -334,13 +325,19 @@ class BoxBarrier(Barrier):
         ``(K, D, D)`` rotations (columns: local axes in the world frame).
     robot_radius
         :math:`r \ge 0`.
+    dim
+        The dimension of an empty batch.
     """
 
     strict = True
+    native_name = "box"
 
-    def __init__(self, centers: ArrayLike, half_sizes: ArrayLike, rotations: ArrayLike, robot_radius: float) -> None:
+    def __init__(
+        self, centers: ArrayLike, half_sizes: ArrayLike, rotations: ArrayLike, robot_radius: float, dim: int = 2
+    ) -> None:
         self.centers = np.asarray(centers, dtype=float)
-        self.dim = self.centers.shape[1] if self.centers.ndim == 2 else 2
+        #: Workspace dimension.
+        self.dim = self.centers.shape[1] if self.centers.ndim == 2 and self.centers.size else dim
         self.centers = self.centers.reshape(-1, self.dim)
         self.half = np.asarray(half_sizes, dtype=float).reshape(-1, self.dim)
         self.rot = np.asarray(rotations, dtype=float).reshape(-1, self.dim, self.dim)
@@ -367,11 +364,11 @@ class BoxBarrier(Barrier):
 
     def compute_barrier(self, p: ArrayLike) -> FloatArray:
         """Values :math:`d_k(p_i) - r`, ``(N, K)``."""
-        return self._distance_local(self._local(points_of(p, self.dim))) - self.radius
+        return self._distance_local(self._local(as_points(p, self.dim))) - self.radius
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
         """Unit normals ``(N, K, D)``: from the nearest point outside, of the nearest face inside."""
-        q = self._local(points_of(p, self.dim))
+        q = self._local(as_points(p, self.dim))
         gap = np.abs(q) - self.half[None]
         excess = np.maximum(gap, 0.0)
         d = np.sqrt(np.sum(excess * excess, axis=-1))
@@ -384,7 +381,7 @@ class BoxBarrier(Barrier):
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
         r"""``(N, K, D, D)``: :math:`R\,(I_A - n n^\top)/d\,R^\top` outside (0 on faces), 0 inside."""
-        q = self._local(points_of(p, self.dim))
+        q = self._local(as_points(p, self.dim))
         excess = np.maximum(np.abs(q) - self.half[None], 0.0)
         d = np.sqrt(np.sum(excess * excess, axis=-1))
         safe_d = np.where(d > 0.0, d, 1.0)
@@ -396,7 +393,7 @@ class BoxBarrier(Barrier):
 
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         """Exact :math:`\\min_s h_k(p_0 + s (p_1 - p_0))`, ``(N, K)``: piece by piece of :math:`d^2`."""
-        a, b = points_of(p0, self.dim), points_of(p1, self.dim)
+        a, b = as_points(p0, self.dim), as_points(p1, self.dim)
         seg = b - a
         q0 = self._local(a)
         w = np.einsum("kji,nj->nki", self.rot, seg)

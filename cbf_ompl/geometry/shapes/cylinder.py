@@ -71,10 +71,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...exceptions import SceneError
-from ..barriers.base import Barrier, FloatArray
+from ..barriers.base import Barrier, FloatArray, as_points
 from ..scene_checks import check_keys
 from .base import Shape
-from .box import check_dim, check_point, check_rotation_keys, check_shape_number, points_of, rotation_matrix
+from .box import check_dim, check_point, check_rotation_keys, check_shape_number, rotation_of
 
 __all__ = ["SHAPE", "Cylinder", "CylinderBarrier"]
 
@@ -159,18 +159,18 @@ class Cylinder(Shape):
     def kind(self) -> str:
         return "cylinder"
 
-    @property
     def rotation(self) -> FloatArray:
-        return rotation_matrix(self.rpy_deg)
+        """:math:`R` ``(3, 3)``, its columns the local axes (the last one the cylinder's axis)."""
+        return rotation_of(self.rpy_deg)
 
     @property
     def axis(self) -> FloatArray:
         """The unit axis (local z) in the world frame."""
-        return self.rotation[:, 2].copy()
+        return self.rotation()[:, 2].copy()
 
     def distance(self, points: ArrayLike) -> FloatArray:
         """Exact Euclidean distance from each of ``(N, 3)`` points to the bare cylinder (0 inside)."""
-        q = (points_of(points, 3) - np.asarray(self.center)) @ self.rotation
+        q = (as_points(points, 3) - np.asarray(self.center)) @ self.rotation()
         dr = np.maximum(np.sqrt(q[:, 0] ** 2 + q[:, 1] ** 2) - self.radius, 0.0)
         dz = np.maximum(np.abs(q[:, 2]) - 0.5 * self.length, 0.0)
         return np.sqrt(dr * dr + dz * dz)
@@ -183,17 +183,27 @@ class Cylinder(Shape):
         rows = []
         for z, scale in ((-half, 0.0), (-half, 1.0), (half, 1.0), (half, 0.0)):
             rows.append(ring * np.array([scale, scale, 0.0]) + np.array([0.0, 0.0, z]))
-        grid = np.stack(rows) @ self.rotation.T + np.asarray(self.center)
+        grid = np.stack(rows) @ self.rotation().T + np.asarray(self.center)
         return grid[..., 0], grid[..., 1], grid[..., 2]
 
     @classmethod
-    def barrier(cls, shapes: Sequence[Cylinder], robot_radius: float, inflation: str = "contain") -> CylinderBarrier:
-        """One batched distance barrier for ``shapes`` (exact for either inflation)."""
-        centers = np.array([s.center for s in shapes], dtype=float).reshape(-1, 3)
-        rots = np.array([s.rotation for s in shapes], dtype=float).reshape(-1, 3, 3)
-        radii = np.array([s.radius for s in shapes], dtype=float)
-        halves = np.array([0.5 * s.length for s in shapes], dtype=float)
-        return CylinderBarrier(centers, rots, radii, halves, robot_radius)
+    def barrier(
+        cls, shapes: Sequence[Shape], robot_radius: float, inflation: str = "contain", dim: int | None = None
+    ) -> CylinderBarrier:
+        """One batched distance barrier for ``shapes`` (exact for either inflation).
+
+        A 2-D scene gets an empty batch of dimension 2 (its file refuses cylinders).
+        """
+        cyl = [s for s in shapes if isinstance(s, Cylinder)]
+        if len(cyl) != len(shapes):
+            raise TypeError("Cylinder.barrier takes Cylinder shapes only")
+        if cyl and dim not in (None, 3):
+            raise ValueError(f"cylinders in a {dim}-D barrier")
+        centers = np.array([s.center for s in cyl], dtype=float).reshape(-1, 3)
+        rots = np.array([s.rotation() for s in cyl], dtype=float).reshape(-1, 3, 3)
+        radii = np.array([s.radius for s in cyl], dtype=float)
+        halves = np.array([0.5 * s.length for s in cyl], dtype=float)
+        return CylinderBarrier(centers, rots, radii, halves, robot_radius, dim=3 if cyl or dim is None else dim)
 
 
 class CylinderBarrier(Barrier):
@@ -207,13 +217,21 @@ class CylinderBarrier(Barrier):
         ``(K,)`` radii :math:`\rho` and half lengths :math:`L`, positive.
     robot_radius
         :math:`r \ge 0`.
+    dim
+        3; 2 only for the empty batch of a 2-D scene.
     """
 
     strict = True
-    dim = 3
+    native_name = "cylinder"
 
     def __init__(
-        self, centers: ArrayLike, rotations: ArrayLike, radii: ArrayLike, half_lengths: ArrayLike, robot_radius: float
+        self,
+        centers: ArrayLike,
+        rotations: ArrayLike,
+        radii: ArrayLike,
+        half_lengths: ArrayLike,
+        robot_radius: float,
+        dim: int = 3,
     ) -> None:
         self.centers = np.asarray(centers, dtype=float).reshape(-1, 3)
         self.rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
@@ -227,6 +245,10 @@ class CylinderBarrier(Barrier):
                 raise ValueError("radii and half lengths must be finite and positive")
         if not (math.isfinite(self.radius) and self.radius >= 0.0):
             raise ValueError("the robot radius must be finite and non-negative")
+        if len(self.centers) and dim != 3:
+            raise ValueError("cylinders are 3-D")
+        #: Workspace dimension: 3 (2 only for the empty batch of a 2-D scene).
+        self.dim = dim
 
     @property
     def num_barriers(self) -> int:
@@ -244,7 +266,7 @@ class CylinderBarrier(Barrier):
         return rq, dr, dz, np.sqrt(dr * dr + dz * dz)
 
     def compute_barrier(self, p: ArrayLike) -> FloatArray:
-        return self._parts(self._local(points_of(p, 3)))[3] - self.radius
+        return self._parts(self._local(as_points(p, self.dim)))[3] - self.radius
 
     def _normal_local(self, q: FloatArray) -> FloatArray:
         """Local unit normals: from the nearest point outside, of the nearest face inside."""
@@ -261,12 +283,12 @@ class CylinderBarrier(Barrier):
         return np.where((d > 0.0)[..., None], outside, inside)
 
     def compute_gradient(self, p: ArrayLike) -> FloatArray:
-        n = self._normal_local(self._local(points_of(p, 3)))
+        n = self._normal_local(self._local(as_points(p, self.dim)))
         return np.einsum("kij,nkj->nki", self.rot, n)
 
     def compute_hessian(self, p: ArrayLike) -> FloatArray:
         """``(N, K, 3, 3)``, per region as in the module docstring."""
-        q = self._local(points_of(p, 3))
+        q = self._local(as_points(p, self.dim))
         rq, dr, dz, d = self._parts(q)
         n = self._normal_local(q)
         safe_rq = np.where(rq > 0.0, rq, 1.0)
@@ -330,7 +352,7 @@ class CylinderBarrier(Barrier):
 
     def segment_minimum(self, p0: ArrayLike, p1: ArrayLike) -> FloatArray:
         """min h over the segment, ``(N, K)``: exact on the side, a certified lower bound on caps and rims."""
-        a, b = points_of(p0, 3), points_of(p1, 3)
+        a, b = as_points(p0, self.dim), as_points(p1, self.dim)
         seg = b - a
         q0 = self._local(a)
         w = np.einsum("kji,nj->nki", self.rot, seg)

@@ -1,7 +1,7 @@
 // Test hooks of the shape headers (the `_testing` submodule): evaluate a
 // shape's rows at given points exactly as the steering gate does, so the tests
 // can compare each header with its numpy reference (cbf_ompl/geometry/shapes/).
-// Generic over the shapes listed in TestedShapes: no shape-specific code.
+// Generic over the registry's shapes (BuiltinScene's slots): no shape-specific code.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
@@ -10,8 +10,9 @@
 #include <string>
 #include <vector>
 
-#include "shapes/box.hpp"
-#include "shapes/cylinder.hpp"
+#include <type_traits>
+
+#include "shapes/registry.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -21,10 +22,6 @@ namespace {
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Out = nb::ndarray<nb::numpy, double>;
-
-template <template <int> class... S>
-struct ShapeList {};
-using TestedShapes = ShapeList<cbf::Box, cbf::Cylinder>;
 
 Out new_array(std::initializer_list<size_t> shape) {
   size_t n = 1;
@@ -92,25 +89,20 @@ nb::dict evaluate(const In2& rows, const In2& p0, const In2& p1, const In1& dev,
   return out;
 }
 
-template <template <int> class S>
-bool try_shape(const std::string& name, int dim, nb::dict& out, const In2& rows, const In2& p0, const In2& p1,
-               const In1& dev, const In1& reach, double c_h, double c_g, double margin) {
-  if (name != S<2>::name) return false;
-  if (dim == 2)
-    out = evaluate<S<2>, 2>(rows, p0, p1, dev, reach, c_h, c_g, margin);
-  else if (dim == 3)
-    out = evaluate<S<3>, 3>(rows, p0, p1, dev, reach, c_h, c_g, margin);
-  else
-    throw std::invalid_argument("dim must be 2 or 3");
-  return true;
-}
-
-template <template <int> class... S>
-nb::dict dispatch(ShapeList<S...>, const std::string& name, int dim, const In2& rows, const In2& p0, const In2& p1,
-                  const In1& dev, const In1& reach, double c_h, double c_g, double margin) {
+// The registered shape named `name` in D dimensions.
+template <int D>
+nb::dict dispatch(const std::string& name, const In2& rows, const In2& p0, const In2& p1, const In1& dev,
+                  const In1& reach, double c_h, double c_g, double margin) {
+  cbf::BuiltinScene<D> scene;
   nb::dict out;
-  if (!(try_shape<S>(name, dim, out, rows, p0, p1, dev, reach, c_h, c_g, margin) || ...))
-    throw std::invalid_argument("no shape header named '" + name + "'");
+  bool found = false;
+  scene.each([&](auto& slot) {
+    using S = typename std::decay_t<decltype(slot)>::Shape;
+    if (found || name != S::name) return;
+    out = evaluate<S, D>(rows, p0, p1, dev, reach, c_h, c_g, margin);
+    found = true;
+  });
+  if (!found) throw std::invalid_argument("no shape slot named '" + name + "'");
   return out;
 }
 
@@ -121,7 +113,9 @@ void bind_shape_testing(nb::module_& t) {
       "shape_eval",
       [](const std::string& name, int dim, const In2& rows, const In2& p0, const In2& p1, const In1& dev,
          const In1& reach, double c_h, double c_g, double margin) {
-        return dispatch(TestedShapes{}, name, dim, rows, p0, p1, dev, reach, c_h, c_g, margin);
+        if (dim == 2) return dispatch<2>(name, rows, p0, p1, dev, reach, c_h, c_g, margin);
+        if (dim == 3) return dispatch<3>(name, rows, p0, p1, dev, reach, c_h, c_g, margin);
+        throw std::invalid_argument("dim must be 2 or 3");
       },
       "name"_a, "dim"_a, "rows"_a, "p0"_a, "p1"_a, "deviation"_a, "reach"_a, "c_h"_a = 1.0, "c_g"_a = 1.0,
       "margin"_a = 0.0,

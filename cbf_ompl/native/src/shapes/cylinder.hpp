@@ -28,7 +28,10 @@ struct Cylinder {
   double cull_grow = std::numeric_limits<double>::infinity();
 
   // CylinderBarrier.native_rows: [c (D), R (D x D, row-major), rho, L, r].
-  static int row_size() { return D + D * D + 3; }
+  static int row_size() {
+    if (D != 3) throw std::invalid_argument("a cylinder needs a 3-D workspace");
+    return D + D * D + 3;
+  }
   static Cylinder from_row(const double* row) {
     if (D != 3) throw std::invalid_argument("a cylinder needs a 3-D workspace");
     Cylinder s;

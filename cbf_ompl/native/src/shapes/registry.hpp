@@ -7,6 +7,8 @@
 // with the members of Ellipse<D>, `name`, `row_size()` and `from_row`), its
 // include below, and its entry in BuiltinScene (before HalfPlane).
 #pragma once
+#include "shapes/box.hpp"
+#include "shapes/cylinder.hpp"
 #include "shapes/ellipse.hpp"
 #include "shapes/half_plane.hpp"
 #include "steer/scene.hpp"
@@ -14,6 +16,6 @@
 namespace cbf {
 
 template <int D>
-using BuiltinScene = Scene<D, Ellipse, HalfPlane>;
+using BuiltinScene = Scene<D, Ellipse, Box, Cylinder, HalfPlane>;
 
 }  // namespace cbf
