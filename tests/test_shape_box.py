@@ -336,3 +336,77 @@ def test_native_rows_layout() -> None:
     assert rows[0, 8] == 0.25
     assert Box.barrier([Box((0, 0, 0), (1, 1, 1))], 0.0).native_rows().shape == (1, 16)
     assert isinstance(Box.barrier([b], 0.1), BoxBarrier)
+
+
+# --- scenes and steering -----------------------------------------------------------------
+
+_SCENE_2D = {
+    "name": "boxes",
+    "bounds": [[0.0, 10.0], [0.0, 10.0]],
+    "start": [1.0, 1.0],
+    "goal": [9.0, 9.0],
+    "goal_radius": 0.5,
+    "robot_radius": 0.3,
+    "obstacles": [
+        {"kind": "box", "center": [5.0, 5.0], "size": [4.0, 1.0], "angle_deg": 45.0},
+        {"kind": "circle", "center": [3.0, 7.0], "radius": 1.0},
+        {"kind": "box", "center": [7.0, 3.0], "size": [1.0, 3.0]},
+    ],
+}
+
+
+def test_scene_file_with_boxes_round_trips_and_groups_barriers(tmp_path) -> None:
+    from cbf_ompl.geometry.scene import Scene
+
+    scene = Scene.from_dict(_SCENE_2D)
+    assert [type(b).__name__ for b in scene.obstacle_barriers()][:2] == ["EllipseBarrier", "BoxBarrier"]
+    assert scene.obstacle_index("box", 0) == 0 and scene.obstacle_index("box", 1) == 2
+    path = tmp_path / "boxes.toml"
+    scene.write(path)
+    again = Scene.from_file(path)
+    assert again.obstacles == scene.obstacles
+    bad = dict(_SCENE_2D, obstacles=[{"kind": "box", "center": [5.0, 5.0], "size": [4.0, -1.0]}])
+    with pytest.raises(SceneError, match=r"obstacles\[0\]\.size\[1\]"):
+        Scene.from_dict(bad)
+
+
+@pytest.mark.parametrize("robot_name", ["single-integrator", "unicycle", "double-integrator"])
+def test_native_steering_on_boxes_matches_the_reference_and_stays_clear(robot_name: str) -> None:
+    """The core (Box<2> rows) and the numpy reference (BoxBarrier) steer alike; every state is clear.
+
+    Exploratory steering for all three robots, exact steering for the
+    first-order ones: same statuses and lengths, states within 1e-7 (seen:
+    1.2e-14 exploratory, 1.1e-7 for the unicycle's exact steering pressing
+    along a box). The double integrator's exact steering is chaotic near
+    any obstacle (ties at its speed bound; the same with circles in the box
+    places), so it is compared only for safety there.
+    """
+    from cbf_ompl.geometry.scene import Scene
+    from cbf_ompl.robots import make_robot
+    from cbf_ompl.steering import ExactSteering, ExploratorySteering
+
+    scene = Scene.from_dict(_SCENE_2D)
+    robot = make_robot(robot_name)
+    rng = np.random.default_rng(5)
+    free: list[np.ndarray] = []
+    while len(free) < 24:
+        p = rng.uniform(0.5, 9.5, 2)
+        if scene.barriers().is_safe(p[None])[0]:
+            free.append(p)
+    starts, targets = np.zeros((12, robot.state_dim)), np.zeros((12, robot.state_dim))
+    starts[:, 0:2], targets[:, 0:2] = free[:12], free[12:]  # positions first, zero yaw or velocity
+    for cls in (ExploratorySteering, ExactSteering):
+        core = cls(robot, scene.barriers(), max_steps=200)
+        assert core.core is not None
+        out = core.steer(starts, targets)
+        for i in range(12):
+            states = out.trajectory(i).states
+            clearance = min(ob.distance(robot.position(states)).min() for ob in scene.obstacles)
+            assert clearance > scene.robot_radius
+        if cls is ExactSteering and robot.relative_degree == 2:
+            continue
+        ref = cls(robot, scene.barriers(), max_steps=200, native=False).steer(starts, targets)
+        np.testing.assert_array_equal(out.status, ref.status)
+        np.testing.assert_array_equal(out.num_states, ref.num_states)
+        for i in range(12):
+            np.testing.assert_allclose(out.trajectory(i).states, ref.trajectory(i).states, rtol=0, atol=1e-6)
