@@ -120,19 +120,17 @@ def check_native_agreement(barrier, name: str, p0: np.ndarray, p1: np.ndarray, d
     assert np.array_equal(out["tube"] > STRICT_FLOOR, tube > STRICT_FLOOR)
 
 
-def check_culling(barrier, name: str, p0: np.ndarray, reach: float, c_h: float, c_g: float, margin: float,
+def check_culling(barrier, name: str, p0s: np.ndarray, reaches: np.ndarray, c_h: float, c_g: float, margin: float,
                   rng: np.random.Generator) -> None:
-    """A row dropped by may_matter is inactive on the whole ball; a kept one's ball meets its cull box."""
-    dim = len(p0)
-    out = native_eval(name, dim, barrier.native_rows(), p0[None], p0[None], np.zeros(1), np.array([reach]),
-                      c_h, c_g, margin)
-    keep = out["may_matter"][0] > 0.5
-    pts = ball_points(p0, reach, 3000, rng)
-    h = barrier.compute_barrier(pts)  # |grad h| = 1 everywhere
-    for k in np.flatnonzero(~keep):
-        assert np.all(c_h * (h[:, k] - margin) > c_g), (k, h[:, k].min())
+    """Per start point: a row dropped by may_matter is inactive on the whole ball; a kept one's ball meets its cull box."""
+    dim = p0s.shape[1]
+    out = native_eval(name, dim, barrier.native_rows(), p0s, p0s, np.zeros(len(p0s)), reaches, c_h, c_g, margin)
     boxes = out["cull_box"]
-    for k in np.flatnonzero(keep):
-        lo, hi = boxes[k, 0], boxes[k, 1]
-        nearest = np.minimum(np.maximum(p0, lo), hi)
-        assert np.linalg.norm(nearest - p0) <= reach * (1 + 1e-9) + 1e-9, (k, lo, hi)
+    for p0, reach, keep in zip(p0s, reaches, out["may_matter"] > 0.5):
+        h = barrier.compute_barrier(ball_points(p0, reach, 400, rng))  # |grad h| = 1 everywhere
+        for k in np.flatnonzero(~keep):
+            assert np.all(c_h * (h[:, k] - margin) > c_g), (k, p0, reach, h[:, k].min())
+        for k in np.flatnonzero(keep):
+            lo, hi = boxes[k, 0], boxes[k, 1]
+            nearest = np.minimum(np.maximum(p0, lo), hi)
+            assert np.linalg.norm(nearest - p0) <= reach * (1 + 1e-9) + 1e-9, (k, lo, hi)

@@ -324,7 +324,9 @@ def test_native_header_agrees_with_the_numpy_reference(bs: list[Box], r: float, 
 def test_native_culling_is_sound(bs: list[Box], r: float, reach: float, c_h: float, c_g: float, margin: float,
                                  seed: int) -> None:
     rng = np.random.default_rng(seed)
-    check_culling(Box.barrier(bs, r), "box", rng.uniform(-8.0, 8.0, bs[0].dim), reach, c_h, c_g, margin, rng)
+    p0s = rng.uniform(-8.0, 8.0, (48, bs[0].dim))
+    reaches = np.concatenate([[reach], rng.uniform(0.0, 3.0, 47)])
+    check_culling(Box.barrier(bs, r), "box", p0s, reaches, c_h, c_g, margin, rng)
 
 
 def test_native_rows_layout() -> None:

@@ -244,7 +244,9 @@ def test_native_header_agrees_with_the_numpy_reference(cs: list[Cylinder], r: fl
 def test_native_culling_is_sound(cs: list[Cylinder], r: float, reach: float, c_h: float, c_g: float, margin: float,
                                  seed: int) -> None:
     rng = np.random.default_rng(seed)
-    check_culling(Cylinder.barrier(cs, r), "cylinder", rng.uniform(-8.0, 8.0, 3), reach, c_h, c_g, margin, rng)
+    p0s = rng.uniform(-8.0, 8.0, (48, 3))
+    reaches = np.concatenate([[reach], rng.uniform(0.0, 3.0, 47)])
+    check_culling(Cylinder.barrier(cs, r), "cylinder", p0s, reaches, c_h, c_g, margin, rng)
 
 
 def test_native_header_refuses_a_2d_cylinder() -> None:
