@@ -433,4 +433,11 @@ class BoxBarrier(Barrier):
         )
 
 
+#: benchmarks/shape_inflation.py's cases: (label, shape, robot radius, inflation).
+INFLATION_CASES = [
+    ("box (2.0, 0.5) 30 deg, r 0.4", Box((0.0, 0.0), (2.0, 0.5), angle_deg=30.0), 0.4, "contain"),
+    ("box (2.0, 1.0, 0.5) rpy 10/20/30, r 0.4", Box((0.0, 0.0, 0.0), (2.0, 1.0, 0.5), rpy_deg=(10.0, 20.0, 30.0)),
+     0.4, "contain"),
+]
+
 SHAPE = Box

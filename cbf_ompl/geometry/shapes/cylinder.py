@@ -392,4 +392,11 @@ class CylinderBarrier(Barrier):
         )
 
 
+#: benchmarks/shape_inflation.py's cases: (label, shape, robot radius, inflation).
+INFLATION_CASES = [
+    ("cylinder r 0.5, length 2.0, rpy 30/40/0, r 0.4", Cylinder((0.0, 0.0, 0.0), 0.5, 2.0, (30.0, 40.0, 0.0)), 0.4,
+     "contain"),
+    ("cylinder r 0.1, length 3.0, r 0.3", Cylinder((0.0, 0.0, 0.0), 0.1, 3.0), 0.3, "contain"),
+]
+
 SHAPE = Cylinder
