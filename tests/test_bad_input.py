@@ -159,9 +159,9 @@ API_CASES: list[Case] = [
     ),
     Case(
         "toml-unknown-obstacle-kind",
-        lambda t: load_scene(_write(t, _toml(GOOD_TOML, 'kind = "circle"', 'kind = "box"'))),
+        lambda t: load_scene(_write(t, _toml(GOOD_TOML, 'kind = "circle"', 'kind = "torus"'))),
         SceneError,
-        ("obstacles[0].kind", "'box'"),
+        ("obstacles[0].kind", "'torus'"),
     ),
     Case(
         "toml-unknown-key",
