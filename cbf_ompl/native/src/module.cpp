@@ -7,6 +7,7 @@ void bind_steering(nb::module_& m);
 void bind_tree(nb::module_& m);
 void bind_planner(nb::module_& m);
 void bind_shape_testing(nb::module_& t);
+void bind_scene(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "cbf-ompl native planning core";
@@ -16,4 +17,5 @@ NB_MODULE(_core, m) {
   bind_planner(m);
   nb::module_ testing = m.def_submodule("_testing", "Test hooks of the native core (not a public API).");
   bind_shape_testing(testing);
+  bind_scene(m);
 }
