@@ -257,3 +257,37 @@ def test_native_header_refuses_a_2d_cylinder() -> None:
     with pytest.raises(ValueError, match="3-D"):
         native_eval("cylinder", 2, flat, np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1), np.zeros(1))
     assert rows.shape == (1, 15) and isinstance(Cylinder.barrier([], 0.1), CylinderBarrier)
+
+
+def test_3d_scene_free_space_checks_agree_with_the_reference() -> None:
+    """A 3-D scene of boxes and cylinders: the core's point and segment checks (OMPL's validity
+    checker and motion validator use them) decide as the numpy barriers and the exact distances do."""
+    from cbf_ompl.geometry.barriers.base import STRICT_FLOOR
+    from cbf_ompl.geometry.scene import Scene
+
+    scene = Scene.from_dict({
+        "bounds": [[0.0, 10.0], [0.0, 10.0], [0.0, 5.0]],
+        "start": [1.0, 1.0, 1.0], "goal": [9.0, 9.0, 4.0], "goal_radius": 0.5, "robot_radius": 0.3,
+        "obstacles": [
+            {"kind": "box", "center": [5.0, 5.0, 2.0], "size": [1.0, 4.0, 3.0], "rpy_deg": [10.0, 0.0, 30.0]},
+            {"kind": "cylinder", "center": [3.0, 7.0, 2.5], "radius": 0.6, "length": 5.0},
+            {"kind": "cylinder", "center": [7.0, 3.0, 2.0], "radius": 0.4, "length": 2.0, "rpy_deg": [90.0, 0.0, 0.0]},
+            {"kind": "sphere", "center": [8.0, 8.0, 1.0], "radius": 0.7},
+        ],
+    })
+    assert scene.native_scene() is not None
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([0.0, 0.0, 0.0], [10.0, 10.0, 5.0], (3000, 3))
+    free = scene.is_free(pts)
+    np.testing.assert_array_equal(free, scene.barriers().is_safe(pts))
+    clear = np.min([ob.distance(pts) for ob in scene.obstacles], axis=0) - scene.robot_radius
+    lo, hi = np.array(scene.bounds).T
+    inside = np.all((pts - lo > 1e-6) & (hi - pts > 1e-6), axis=1)
+    assert np.all(clear[free] > 0.0) and np.all(free[(clear > 1e-6) & inside])
+    p1 = pts + rng.normal(0.0, 0.8, pts.shape)
+    seg = scene.segment_free(pts, p1)
+    np.testing.assert_array_equal(seg, scene.barriers().segment_minimum(pts, p1).min(axis=1) > STRICT_FLOOR)
+    s = np.linspace(0.0, 1.0, 101)
+    for a, b in zip(pts[seg][:200], p1[seg][:200]):
+        line = a + s[:, None] * (b - a)
+        assert min(ob.distance(line).min() for ob in scene.obstacles) > scene.robot_radius
