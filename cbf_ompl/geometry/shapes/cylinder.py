@@ -18,7 +18,7 @@ local coordinates :math:`q = R^\top (p - c) = (x, y, z)` and
 :math:`\{h \le 0\} = S \oplus B(0, r)` exactly; :math:`d_S` is convex and
 1-Lipschitz (:math:`S` is convex) and :math:`C^1` outside :math:`S`.
 
-**Gradient.** Outside, :math:`R\,(d_r u, 0 + \sigma d_z)/d` with
+**Gradient.** Outside, :math:`R\,(d_r u, \sigma d_z)/d` with
 :math:`u = (x, y)/\varrho` the radial direction and :math:`\sigma = \mathrm{sign}(z)`.
 Inside, the outward normal of the nearest face (the side, :math:`(u, 0)`,
 if :math:`\rho - \varrho < L - |z|`, else the cap, :math:`(0, 0, \sigma)`):
