@@ -291,3 +291,20 @@ def test_3d_scene_free_space_checks_agree_with_the_reference() -> None:
     for a, b in zip(pts[seg][:200], p1[seg][:200]):
         line = a + s[:, None] * (b - a)
         assert min(ob.distance(line).min() for ob in scene.obstacles) > scene.robot_radius
+
+
+@pytest.mark.skipif(__import__("shutil").which("g++") is None, reason="g++ is not installed")
+def test_headers_keep_their_invariants_on_degenerate_segments(tmp_path) -> None:
+    """tests/native/distance_shapes_fuzz.cpp: 600,000 evaluations of Box<2>, Box<3>, Cylinder<3>."""
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    exe = tmp_path / "distance_shapes_fuzz"
+    subprocess.run(
+        ["g++", "-std=c++17", "-O2", "-ffp-contract=off", "-fno-fast-math", f"-I{root / 'cbf_ompl/native/src'}",
+         str(root / "tests/native/distance_shapes_fuzz.cpp"), "-o", str(exe)],
+        check=True, timeout=600,
+    )
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and out.stdout.split() == ["ok", "600000"], out.stdout + out.stderr
