@@ -111,7 +111,7 @@ def test_the_exact_baseline_plans_to_the_problem_definitions_goal(robot_name: st
     status, planner = exact_solve(ss, scene, robot)
     assert status == ob.PlannerStatus.EXACT_SOLUTION
     end = last_state(ss.getSolutionPath())
-    assert ss.getGoal().isSatisfied(end) and math.dist(robot.xy_from_ompl(end), (8.0, 2.0)) <= 0.5
+    assert ss.getGoal().isSatisfied(end) and math.dist(robot.position_ompl(end), (8.0, 2.0)) <= 0.5
     assert planner.goal is not None and planner.goal.center == (8.0, 2.0)
 
 

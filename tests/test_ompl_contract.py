@@ -34,7 +34,7 @@ def box_checker(scene: Any, robot: Any, box: tuple[float, float, float, float] =
     x_lo, x_hi, y_lo, y_hi = box
 
     def valid(state: Any) -> bool:
-        x, y = robot.xy_from_ompl(state)
+        x, y = robot.position_ompl(state)
         return base(state) and not (x_lo <= x <= x_hi and y_lo <= y <= y_hi)
 
     return valid
@@ -202,7 +202,7 @@ def test_plans_to_the_problem_definitions_goal_state(robot_name: str, native: bo
     assert planner.native_loop is native
     end = last_state(ss.getSolutionPath())
     assert ss.getGoal().isSatisfied(end)
-    assert math.dist(robot.xy_from_ompl(end), (8.0, 2.0)) < 0.5
+    assert math.dist(robot.position_ompl(end), (8.0, 2.0)) < 0.5
     assert planner.goal is not None and planner.goal.center == (8.0, 2.0) and planner.goal.source == "GoalState"
 
 
@@ -242,7 +242,7 @@ class UserDisc(ob.GoalRegion):
         self.setThreshold(radius)
 
     def distanceGoal(self, state: Any) -> float:  # noqa: N802
-        return math.dist(self.robot.xy_from_ompl(state), self.center)
+        return math.dist(self.robot.position_ompl(state), self.center)
 
     def position_disc(self) -> tuple[tuple[float, float], float]:
         return self.center, self.getThreshold()

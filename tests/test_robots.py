@@ -30,19 +30,22 @@ from cbf_ompl.robots.double_integrator import _largest_eigenvalue_2x2, _pd_lyapu
 FloatArray = NDArray[np.float64]
 
 ROBOT_NAMES = ["unicycle", "single-integrator", "double-integrator"]
+#: Every built-in robot in both workspace dimensions: the contract holds for each.
+ROBOT_CASES = [(name, dim) for dim in (2, 3) for name in ROBOT_NAMES]
 
 
 # --------------------------------------------------------------------------- helpers
 
 
 def random_states(robot: Robot, rng: np.random.Generator, n: int) -> FloatArray:
-    """``n`` random states: positions in [-5, 5]^2, any heading, velocities inside the box."""
+    """``n`` random states: positions in [-5, 5]^D, any heading, velocities inside the box."""
+    D = robot.workspace_dim
     q = np.empty((n, robot.state_dim))
-    q[:, :2] = rng.uniform(-5.0, 5.0, size=(n, 2))
+    q[:, :D] = rng.uniform(-5.0, 5.0, size=(n, D))
     if isinstance(robot, Unicycle):
-        q[:, 2] = rng.uniform(-np.pi, np.pi, size=n)
+        q[:, D] = rng.uniform(-np.pi, np.pi, size=n)
     elif isinstance(robot, DoubleIntegrator):
-        q[:, 2:] = rng.uniform(-robot.v_max, robot.v_max, size=(n, 2))
+        q[:, D:] = rng.uniform(-robot.v_max, robot.v_max, size=(n, D))
     return q
 
 
@@ -77,9 +80,10 @@ def rollout(robot: Robot, q0: FloatArray, plan: Any, dt: float) -> FloatArray:
     return out
 
 
-@pytest.fixture(params=ROBOT_NAMES)
+@pytest.fixture(params=ROBOT_CASES, ids=[f"{n}-{d}d" for n, d in ROBOT_CASES])
 def robot(request: pytest.FixtureRequest) -> Robot:
-    return make_robot(request.param)
+    name, dim = request.param
+    return make_robot(name, dim=dim)
 
 
 # --------------------------------------------------------------------------- registry
@@ -101,11 +105,14 @@ def test_class_attributes_are_consistent(robot: Robot) -> None:
     assert robot.input_low.shape == robot.input_high.shape == (robot.control_dim,)
     assert np.all(robot.input_low <= 0.0) and np.all(robot.input_high > 0.0)
     assert robot.relative_degree == (2 if isinstance(robot, DoubleIntegrator) else 1)
-    np.testing.assert_array_equal(robot.position(q), q[:, :2])
+    np.testing.assert_array_equal(robot.position(q), q[:, : robot.workspace_dim])
+    D = robot.workspace_dim
+    assert robot.control_dim == D
+    assert robot.state_dim == {"unicycle": D + 1, "single-integrator": D, "double-integrator": 2 * D}[robot.name]
 
 
 def test_params_round_trip(robot: Robot) -> None:
-    again = make_robot(robot.name, **robot.params())
+    again = make_robot(robot.name, dim=robot.workspace_dim, **robot.params())
     assert again.params() == robot.params()
     assert robot.name in repr(robot) or type(robot).__name__ in repr(robot)
 
@@ -207,10 +214,14 @@ def test_input_constraints_are_exactly_the_input_box(robot: Robot) -> None:
     q = random_states(robot, rng, n)
     # Sample u widely enough that many map outside the box.
     span = 2.0 * np.abs(robot.input_to_control(q, np.tile(robot.input_high, (n, 1)))).max()
+    if robot.control_dim == 3:
+        # The climb rate's own span: with the horizontal one, few samples would be inside.
+        span = np.array([span, span, 2.0 * robot.input_high[2]])
     u = rng.uniform(-span, span, size=(n, robot.control_dim))
     w = robot.control_to_input(q, u)
     in_box = np.all((w >= robot.input_low) & (w <= robot.input_high), axis=1)
-    assert 0.05 < in_box.mean() < 0.95  # both sides are exercised
+    # Both sides are exercised (three inputs: the box is a smaller part of the samples).
+    assert (0.05 if robot.control_dim == 2 else 0.01) < in_box.mean() < 0.95
     # Away from the box boundary the two descriptions must agree exactly.
     width = robot.input_high - robot.input_low
     margin = np.minimum(w - robot.input_low, robot.input_high - w) / width
@@ -223,8 +234,10 @@ def test_input_box_corners_satisfy_rows(robot: Robot) -> None:
     """Every corner of the physical box is admissible (up to rounding of the maps)."""
     rng = np.random.default_rng(8)
     q = random_states(robot, rng, 20)
+    import itertools
+
     lo, hi = robot.input_low, robot.input_high
-    corners = np.array([[a, b] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])])
+    corners = np.array(list(itertools.product(*zip(lo, hi))))
     for c in corners:
         u = robot.input_to_control(q, np.tile(c, (20, 1)))
         assert np.all(_rows_hold(robot, q, u, tol=1e-12))
@@ -396,6 +409,15 @@ def test_target_error_vanishes_at_target(robot: Robot) -> None:
         ("double-integrator", {"a_max": -1.0}, "a_max"),
         ("double-integrator", {"a_max": 0.0}, "a_max"),
         ("unicycle", {"clf": "bogus"}, "clf"),
+        ("unicycle", {"vz_max": 1.0}, "vz_max"),  # 2-D: no climb rate
+        ("unicycle", {"dim": 3, "vz_max": 0.0}, "vz_max"),
+        ("unicycle", {"dim": 3, "vz_max": -1.0}, "vz_max"),
+        ("unicycle", {"dim": 3, "vz_max": math.nan}, "vz_max"),
+        ("single-integrator", {"dim": 1}, "dim"),
+        ("double-integrator", {"dim": 4}, "dim"),
+        ("unicycle", {"dim": 2.0}, "dim"),
+        ("unicycle", {"dim": True}, "dim"),
+        ("single-integrator", {"dim": "3"}, "dim"),
     ],
 )
 def test_invalid_parameter_raises_naming_field(name: str, params: dict[str, Any], field: str) -> None:
@@ -429,15 +451,16 @@ def test_terminal_connection_closes_small_gaps_exactly(robot: Robot) -> None:
     """The pieces are admissible inputs with positive durations and end at the target."""
     rng = np.random.default_rng(17)
     for _ in range(40):
+        D = robot.workspace_dim
         target = random_states(robot, rng, 1)[0]
         if isinstance(robot, DoubleIntegrator):
-            target[2:] = rng.uniform(-0.5, 0.5, size=2)
+            target[D:] = rng.uniform(-0.5, 0.5, size=D)
         q = target.copy()
-        q[:2] += rng.uniform(-0.015, 0.015, size=2)
+        q[:D] += rng.uniform(-0.015, 0.015, size=D)
         if isinstance(robot, Unicycle):
-            q[2] = rng.uniform(-np.pi, np.pi)
+            q[D] = rng.uniform(-np.pi, np.pi)
         elif isinstance(robot, DoubleIntegrator):
-            q[2:] += rng.uniform(-0.01, 0.01, size=2)
+            q[D:] += rng.uniform(-0.01, 0.01, size=D)
         pieces = robot.terminal_connection(q, target)
         assert pieces is not None
         x = q[None, :].copy()
@@ -504,7 +527,14 @@ def test_chord_deviation_bounds_the_driven_path(robot: Robot, dt: float) -> None
     for frac in s:
         p = robot.position(robot.integrate(q, w, frac * dt))
         same_fraction = np.maximum(same_fraction, np.linalg.norm(p - (p0 + frac * d), axis=1))
-    assert np.all(dev <= same_fraction * (1 + 1e-6) + 1e-12)
+    slack = np.ones(n)
+    if isinstance(robot, Unicycle) and robot.workspace_dim == 3:
+        # The 3-D bound |v omega| dt^2 / 8 exceeds the sagitta R (1 - cos x)
+        # (x = omega dt / 2), which the same-fraction distance reaches at
+        # mid-step, by the factor (x^2 / 2) / (1 - cos x).
+        x = np.abs(0.5 * w[:, 1] * dt)
+        slack = np.divide(0.5 * x * x, 1.0 - np.cos(x), out=np.ones(n), where=x > 1e-4)
+    assert np.all(dev <= same_fraction * slack * (1 + 1e-6) + 1e-12)
     if not isinstance(robot, (Unicycle, DoubleIntegrator)):
         assert np.all(dev == 0.0)
 
@@ -513,17 +543,24 @@ def test_batched_input_frame_is_the_rows(robot: Robot) -> None:
     """``input_frame``'s box is exactly the robot's rows."""
     rng = np.random.default_rng(21)
     dt = 0.05
-    q = random_states(robot, rng, 40)
+    n = 40 if robot.control_dim == 2 else 400  # three inputs: fewer samples inside the box
+    q = random_states(robot, rng, n)
     frame = robot.input_frame(q, dt)
     assert frame is not None
-    cols = [np.broadcast_to(np.asarray(v, dtype=float), (40,)) for v in frame]
-    c, s, lo0, hi0, lo1, hi1 = cols
+    cols = [np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in frame]
+    assert len(cols) == 2 + 2 * robot.control_dim
+    c, s = cols[:2]
     np.testing.assert_allclose(c * c + s * s, 1.0, rtol=1e-15)
     # Away from the box's faces, "inside the rotated box" and "meets every row" agree.
-    u = rng.normal(scale=2.0, size=(40, robot.control_dim))
-    z0, z1 = c * u[:, 0] + s * u[:, 1], -s * u[:, 0] + c * u[:, 1]
-    inside = (z0 >= lo0) & (z0 <= hi0) & (z1 >= lo1) & (z1 <= hi1)
-    margin = np.minimum.reduce([z0 - lo0, hi0 - z0, z1 - lo1, hi1 - z1])
+    u = rng.normal(scale=2.0, size=(n, robot.control_dim))
+    z = [c * u[:, 0] + s * u[:, 1], -s * u[:, 0] + c * u[:, 1]] + [u[:, i] for i in range(2, robot.control_dim)]
+    inside = np.ones(n, dtype=bool)
+    gaps = []
+    for i, zi in enumerate(z):
+        lo, hi = cols[2 + 2 * i], cols[3 + 2 * i]
+        inside &= (zi >= lo) & (zi <= hi)
+        gaps += [zi - lo, hi - zi]
+    margin = np.minimum.reduce(gaps)
     A_st, b_st = robot.state_constraints(q, dt)
     A_in, b_in, lb, ub = robot.input_constraints(q)
     A, b = np.concatenate([A_st, A_in], axis=1), np.concatenate([b_st, b_in], axis=1)
@@ -533,7 +570,7 @@ def test_batched_input_frame_is_the_rows(robot: Robot) -> None:
     if ub is not None:
         meets &= np.all(u <= ub, axis=1)
     clear = np.abs(margin) > 1e-9
-    assert clear.sum() > 30 and 0 < inside.sum() < 40
+    assert clear.sum() > 0.75 * n and 0 < inside.sum() < n
     np.testing.assert_array_equal(inside[clear], meets[clear])
 
 

@@ -728,7 +728,7 @@ class FakeRobot:
         self.limits_ok = limits_ok
         self.calls = 0
 
-    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
+    def position_ompl(self, state: Any) -> tuple[float, float]:
         self.calls += 1
         return (state[0], state[1])
 

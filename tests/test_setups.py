@@ -70,7 +70,7 @@ def dense_segments(xy: np.ndarray, spacing: float = SEGMENT_SPACING) -> np.ndarr
 
 
 def path_xy(path: Any, robot: Robot) -> np.ndarray:
-    return np.array([robot.xy_from_ompl(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+    return np.array([robot.position_ompl(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
 
 
 def solve_until(setup: Any, total: float, chunk: float = 1.0) -> float:

@@ -153,11 +153,12 @@ def planner_settings(
     :class:`~cbf_ompl.app.bench_instrument.RunRecorder`, in the same format.
     """
     from .planner_params import config_entries
-    from ..robots import make_robot
+    from ..geometry.builtin_scenes import load_scene
+    from ..robots import robot_for_scene
     from .planners import get_spec
 
     if robot_values is None:
-        robot_values = make_robot(task.robot, **dict(task.robot_params)).params()
+        robot_values = robot_for_scene(task.robot, load_scene(task.scene), **dict(task.robot_params)).params()
     settings = {"registry name VARCHAR(64)": get_spec(task.planner).name, "seed INTEGER": str(int(task.seed))}
     settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
     settings.update(config_entries({}, robot_values))
@@ -205,7 +206,7 @@ def _build_context(task: RunTask) -> _Context:
     from ompl import util as ou
 
     from ..ompl_edge.propagator import CbfQpPropagator
-    from ..robots import make_robot
+    from ..robots import robot_for_scene
     from ..geometry.builtin_scenes import load_scene
     from ..ompl_edge.setups import seed_ompl, setup_parts
     from .plan import package_versions
@@ -213,7 +214,7 @@ def _build_context(task: RunTask) -> _Context:
 
     ou.setLogLevel(ou.LOG_ERROR)
     scene = load_scene(task.scene)
-    robot = make_robot(task.robot, **dict(task.robot_params))
+    robot = robot_for_scene(task.robot, scene, **dict(task.robot_params))
     seed_ompl(task.seed)
     setup = make_setup(task.kind, scene, robot, cbf=True)
     parts = setup_parts(setup)
@@ -389,7 +390,7 @@ def _tree(planner: Any, ps: Any, ctx: _Context) -> list[list[list[float]]]:
     pd = ob.PlannerData(ctx.si)
     planner.getPlannerData(pd)
     n = min(pd.numVertices(), _MAX_TREE_EDGES)
-    xy = [ctx.robot.xy_from_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
+    xy = [ctx.robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
     for i in range(n):
         for j in pd.getEdges(i):
             edges.append([list(xy[i]), list(xy[int(j)])])

@@ -365,11 +365,11 @@ def _check_problems(scenes: Sequence[str], robot: str, robot_params: Mapping[str
     """
     from ..exceptions import SceneError
     from ..geometry.builtin_scenes import load_scene
-    from ..robots import make_robot
+    from ..robots import robot_for_scene
 
-    model = make_robot(robot, **dict(robot_params or {}))
     for name in scenes:
         scene = load_scene(name)
+        model = robot_for_scene(robot, scene, **dict(robot_params or {}))
         try:
             scene.check_problem(model.state_dim, model)
         except SceneError as e:

@@ -274,7 +274,7 @@ def check_output_file(field: str, path: Path, suffixes: Sequence[str]) -> None:
 def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     """Scene (with ``--start``/``--goal``), robot (with ``--robot-param``) and the typed robot parameters."""
     from .planner_params import parse_assignments, parse_robot_params
-    from ..robots import make_robot
+    from ..robots import robot_for_scene
     from ..geometry.builtin_scenes import load_scene
 
     from ..exceptions import SceneError
@@ -282,7 +282,9 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
     robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
     scene = load_scene(scene_arg)
     try:
-        robot = make_robot(robot_name, **robot_params)
+        # The robot in the scene's dimension: --robot single-integrator on a
+        # 3-D scene is the 3-D single integrator.
+        robot = robot_for_scene(robot_name, scene, **robot_params)
     except ParameterError as e:
         if e.field not in robot_params:
             raise

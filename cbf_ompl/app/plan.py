@@ -198,7 +198,7 @@ def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> l
         return edges
     pd = ob.PlannerData(setup.getSpaceInformation())
     setup.getPlannerData(pd)
-    xy = np.asarray([robot.xy_from_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())], dtype=float)
+    xy = np.asarray([robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())], dtype=float)
     for i in range(pd.numVertices()):
         for j in pd.getEdges(i):
             edges.append(np.stack([xy[i], xy[int(j)]]))

@@ -342,8 +342,11 @@ def parse_robot_params(robot: str, assignments: Mapping[str, Any], option: str =
     out: dict[str, Any] = {}
     for name, value in assignments.items():
         param = signature.get(name)
+        if name == "dim":
+            # The workspace dimension is the scene's (robot_for_scene), not a parameter.
+            raise ParameterError(option, f"{name}={value}", "the robot's dimension is the scene's (the number of ranges in its bounds)")
         if param is None or param.kind not in (param.KEYWORD_ONLY, param.POSITIONAL_OR_KEYWORD):
-            known = ", ".join(p for p in signature if p != "self")
+            known = ", ".join(p for p in signature if p not in ("self", "dim"))
             raise ParameterError(option, f"{name}={value}", f"unknown parameter of {robot}; known: {known}")
         # The annotation ("float" under postponed evaluation) says the type; else the default's type.
         kind = param.annotation if param.annotation in ("float", "int", "bool", "str") else None

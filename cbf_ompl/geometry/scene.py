@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
-import numbers
 import os
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -49,9 +47,6 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-# What a start list of each length is: the position, or one robot's full
-# state (kept for older files; start_yaw / start_velocity serve every robot).
-_START_FORMS = {2: "(x, y)", 3: "(x, y, yaw)", 4: "(x, y, vx, vy)"}
 # Rings x spokes of the goal-disc probe in check_problem: enough to find a
 # free sliver of a disc that an obstacle half covers, cheap enough to run on
 # every planning request.
@@ -62,7 +57,7 @@ _GOAL_PROBE_SPOKES = 32
 class RobotLike(Protocol):
     """What :meth:`Scene.validity_checker` needs from a robot model."""
 
-    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
+    def position_ompl(self, state: Any) -> tuple[float, ...]:
         """Reference-point position of an OMPL state."""
         ...
 
@@ -73,6 +68,10 @@ class RobotLike(Protocol):
 
 class StateLimits(Protocol):
     """What :meth:`Scene.check_problem` asks a robot about its start."""
+
+    def start_state(self, scene: Scene) -> FloatArray:
+        """The robot's start state in ``scene`` (refusing a scene of another dimension)."""
+        ...
 
     def state_limits_violation(self, q: FloatArray) -> str | None:
         """Why the state ``q`` breaks the robot's own limits, or None."""
@@ -325,14 +324,14 @@ class Scene:
         return dx * dx + dy * dy <= self.goal_radius * self.goal_radius
 
     def start_state(self, state_dim: int) -> FloatArray:
-        """The start as a state of ``state_dim`` entries.
+        """The start as a state of ``state_dim`` entries, in the layout its size implies.
 
-        The layout is the robot's: ``(x, y)`` for 2 entries, ``(x, y, yaw)``
-        [rad] for 3, ``(x, y, vx, vy)`` for 4 (further entries are 0). The
-        yaw comes from a 3-entry ``start`` or from ``start_yaw`` [deg,
-        wrapped to ``[-pi, pi)``], the velocity from a 4-entry ``start`` or
-        from ``start_velocity``; missing ones are 0. A key the layout has no
-        place for is ignored, with one INFO log line per scene and layout.
+        A thin wrapper kept for callers that know only a state size: a robot
+        assembles its own start (:meth:`cbf_ompl.robots.Robot.start_state`,
+        which is what planning uses). The layouts are the built-in robots':
+        in 2-D ``(x, y)``, ``(x, y, yaw)`` [rad], ``(x, y, vx, vy)`` (further
+        entries 0); in 3-D ``(x, y, z)``, ``(x, y, z, yaw)``,
+        ``(x, y, z, vx, vy, vz)`` (:func:`cbf_ompl.robots.start.start_of_size`).
 
         Raises
         ------
@@ -340,39 +339,11 @@ class Scene:
             On field ``"start"`` if ``start`` is another robot's whole state
             (3 entries for a state without a yaw, 4 for one without a velocity).
         ParameterError
-            If ``state_dim`` is not an integer of at least 2.
+            If ``state_dim`` is not an integer of at least the scene's dimension.
         """
-        if isinstance(state_dim, bool) or not isinstance(state_dim, numbers.Integral) or state_dim < 2:
-            raise ParameterError("state_dim", state_dim, "expected an integer >= 2")
-        n = int(state_dim)
-        form = _START_FORMS.get(n, f"{n} components")
-        if len(self.start) > 2 and (n == 2 or (n == 3) != (len(self.start) == 3)):
-            given = _START_FORMS[len(self.start)]
-            reason = (
-                f"has {len(self.start)} entries {given} but the robot's state is {form}; give the position"
-                " as start = [x, y] and the rest as start_yaw [deg] / start_velocity [m/s], which every robot accepts"
-            )
-            raise SceneError("start", list(self.start), reason)
-        out = np.zeros(n)
-        out[: len(self.start)] = self.start
-        unused: list[str] = []
-        if self.start_yaw is not None:
-            if n == 3:
-                out[2] = math.remainder(math.radians(self.start_yaw), 2.0 * math.pi)
-                if out[2] >= math.pi:  # remainder gives [-pi, pi]; SE(2) yaw is [-pi, pi)
-                    out[2] -= 2.0 * math.pi
-            else:
-                unused.append("start_yaw")
-        if self.start_velocity is not None:
-            if n >= 4:
-                out[2:4] = self.start_velocity
-            else:
-                unused.append("start_velocity")
-        if unused and n not in self._unused_logged:
-            self._unused_logged.add(n)
-            keys = " and ".join(unused)
-            logger.info("scene %r: %s not used by a robot with state %s; ignored", self.name, keys, form)
-        return out
+        from ..robots.start import start_of_size
+
+        return start_of_size(self, state_dim)
 
     def with_start_goal(self, start: ArrayLike | None = None, goal: ArrayLike | None = None) -> Scene:
         """A copy with another start and/or goal centre (the command line's ``--start``/``--goal``).
@@ -438,7 +409,7 @@ class Scene:
             its centre lies inside an obstacle; on ``"start_velocity"`` (or
             ``"start"`` for a whole state) if the start breaks the robot's limits.
         """
-        start_state = self.start_state(state_dim)
+        start_state = self.start_state(state_dim) if robot is None else robot.start_state(self)
         if robot is not None:
             why = robot.state_limits_violation(start_state)
             if why is not None:
@@ -475,7 +446,7 @@ class Scene:
         Parameters
         ----------
         robot
-            Provides ``xy_from_ompl(state)`` and ``state_limits_ok_ompl(state)``.
+            Provides ``position_ompl(state)`` and ``state_limits_ok_ompl(state)``.
 
         Returns
         -------
@@ -484,14 +455,14 @@ class Scene:
             point is free. Pass it to ``SpaceInformation.setStateValidityChecker``.
         """
         # Bound methods are looked up once here, not on every call.
-        xy_from_ompl = robot.xy_from_ompl
+        position_ompl = robot.position_ompl
         limits_ok = robot.state_limits_ok_ompl
         is_free_xy = self.is_free_xy
 
         def is_valid(state: Any) -> bool:
             if not limits_ok(state):
                 return False
-            x, y = xy_from_ompl(state)
+            x, y = position_ompl(state)
             return is_free_xy(x, y)
 
         return is_valid

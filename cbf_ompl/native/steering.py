@@ -107,7 +107,8 @@ def native_core(
 ) -> Any | None:
     """The core's steering object for this robot, these barriers and settings, or None if unsupported."""
     entry = NATIVE_ROBOTS.get(type(robot))
-    if entry is None or backend not in EMBEDDED_BACKENDS:
+    # The bound cores are the 2-D robots; a 3-D robot keeps the numpy reference path.
+    if entry is None or backend not in EMBEDDED_BACKENDS or robot.workspace_dim != 2:
         return None
     arrays = _barrier_arrays(barriers)
     if arrays is None:

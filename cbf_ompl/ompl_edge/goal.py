@@ -84,7 +84,7 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
         self._cx, self._cy = float(scene.goal[0]), float(scene.goal[1])
         self._radius = float(scene.goal_radius)
         self.setThreshold(self._radius)
-        self._xy = robot.xy_from_ompl
+        self._xy = robot.position_ompl
         self._is_free_xy = scene.is_free_xy
         self._sampler = si.allocStateSampler()
         self._rng = ou.RNG()

@@ -75,7 +75,7 @@ class ExactMotionValidator(ob.MotionValidator):
         self._scratch: Any = None
         self.scene = scene
         self.robot = robot
-        self._xy = robot.xy_from_ompl
+        self._xy = robot.position_ompl
         self._limits_ok = robot.state_limits_ok_ompl
         (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
         bar = scene.obstacle_barrier()

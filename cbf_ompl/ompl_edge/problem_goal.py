@@ -83,7 +83,7 @@ def _disc_of_state(goal: Any, state: Any, si: Any, robot: Robot, name: str) -> G
             "component), so the threshold is not a disc in position"
         )
         raise ParameterError("goal", name, f"cannot be read as a position disc: {why}; or {_HOW}")
-    x, y = robot.xy_from_ompl(state)
+    x, y = robot.position_ompl(state)
     return _checked(name, (float(x), float(y)), float(goal.getThreshold()))
 
 

@@ -12,8 +12,17 @@ space holds) is related by :meth:`Robot.control_to_input` /
 step (zero-order hold), which is how the input would be applied on hardware.
 
 Barriers are functions of the *reference point* :meth:`Robot.position`
-(the first two state components for every robot here), so the Lie
+(the first :attr:`Robot.workspace_dim` state components for every robot
+here: :math:`(x, y)` in 2-D, :math:`(x, y, z)` in 3-D), so the Lie
 derivatives are formed through its Jacobian :math:`J_p`.
+
+**The dimension is the robot's.** Every built-in robot takes ``dim`` (2 or
+3, the workspace dimension) and has per-instance ``workspace_dim``,
+``state_dim`` and ``control_dim``; it owns its state layout: the reference
+point of a batch (:meth:`Robot.position`) and of an OMPL state
+(:meth:`Robot.position_ompl`), how a start is assembled from the scene's
+keys (:meth:`Robot.start_state`) and its OMPL state space
+(:meth:`Robot.make_state_space` over ``(D, 2)`` bounds).
 
 Batched everywhere: states are ``(N, n)``, controls ``(N, m)``.
 """
@@ -33,6 +42,8 @@ from ..exceptions import ParameterError
 __all__ = [
     "OpenLoopPlan",
     "Robot",
+    "WORKSPACE_DIMS",
+    "check_dim",
     "check_finite",
     "check_positive",
     "check_terminal_connection",
@@ -40,8 +51,18 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 _FrameEntry = FloatArray | float
-#: ``(c, s, lo0, hi0, lo1, hi1)`` of :meth:`Robot.input_frame`, each ``(N,)`` or a float.
-InputFrame = tuple[_FrameEntry, _FrameEntry, _FrameEntry, _FrameEntry, _FrameEntry, _FrameEntry]
+#: ``(c, s, lo0, hi0, lo1, hi1[, lo2, hi2])`` of :meth:`Robot.input_frame`, each ``(N,)`` or a float.
+InputFrame = tuple[_FrameEntry, ...]
+
+#: Workspace dimensions the built-in robots come in.
+WORKSPACE_DIMS = (2, 3)
+
+
+def check_dim(dim: Any) -> int:
+    """Return ``dim`` as an int, or raise :class:`ParameterError` on field ``"dim"`` unless it is 2 or 3."""
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or int(dim) not in WORKSPACE_DIMS:
+        raise ParameterError("dim", dim, "must be 2 or 3 (the workspace dimension: the number of ranges in the scene's bounds)")
+    return int(dim)
 
 
 def check_finite(field: str, value: Any) -> float:
@@ -96,21 +117,24 @@ class OpenLoopPlan:
 class Robot(ABC):
     """A control-affine robot, batched over many states.
 
-    Subclasses define the class attributes and the abstract methods; the
+    Subclasses define the attributes and the abstract methods; the
     base class supplies RK4 integration, Lie-derivative helpers and the
-    OMPL conversions that are the same for every robot.
+    OMPL conversions that are the same for every robot. ``state_dim``,
+    ``control_dim`` and ``workspace_dim`` may be class attributes (a robot
+    of one layout) or instance attributes (the built-in robots, whose
+    layout follows their ``dim``).
     """
 
     #: Registry name, e.g. ``"unicycle"``.
     name: ClassVar[str]
     #: State dimension :math:`n`.
-    state_dim: ClassVar[int]
+    state_dim: int
     #: Dimension :math:`m` of the QP variable and of the physical input.
-    control_dim: ClassVar[int]
+    control_dim: int
     #: Relative degree of the position barriers with respect to :math:`u`.
     relative_degree: ClassVar[int]
-    #: Dimension of the workspace the reference point lives in (2 or 3).
-    workspace_dim: ClassVar[int] = 2
+    #: Dimension :math:`D` of the workspace the reference point lives in (2 or 3).
+    workspace_dim: int = 2
     #: Indices of angular state components (wrapped to :math:`[-\pi, \pi)`).
     angle_indices: ClassVar[tuple[int, ...]] = ()
     #: Whether :math:`f \equiv 0` (lets the filter skip the drift terms).
@@ -131,10 +155,9 @@ class Robot(ABC):
         r""":math:`\partial f / \partial q`, shape ``(N, n, n)`` (needed for relative degree 2)."""
         return np.zeros((len(q), self.state_dim, self.state_dim))
 
-    @staticmethod
-    def position(q: FloatArray) -> FloatArray:
-        """Reference point, the first two state components, shape ``(N, 2)``."""
-        return q[:, :2]
+    def position(self, q: FloatArray) -> FloatArray:
+        """Reference point, the first ``workspace_dim`` state components, shape ``(N, D)``."""
+        return q[:, : self.workspace_dim]
 
     @property
     def input_low(self) -> FloatArray:
@@ -192,12 +215,15 @@ class Robot(ABC):
     def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
         r"""The robot's own rows at ``q`` as a rotated box, or None.
 
-        ``(c, s, lo0, hi0, lo1, hi1)``, each ``(N,)`` or a float, such that
+        ``(c, s, lo0, hi0, lo1, hi1)`` for two inputs, ``(c, s, lo0, hi0,
+        lo1, hi1, lo2, hi2)`` for three, each ``(N,)`` or a float, such that
         :meth:`state_constraints` and :meth:`input_constraints` together say
-        exactly :math:`lo_0 \le c u_0 + s u_1 \le hi_0` and
-        :math:`lo_1 \le -s u_0 + c u_1 \le hi_1` (:math:`c^2 + s^2 = 1`);
-        the batched CBF-QP then tries the closed-form box optimum before the
-        QP backend. None (default): no such description, always the backend.
+        exactly :math:`lo_0 \le c u_0 + s u_1 \le hi_0`,
+        :math:`lo_1 \le -s u_0 + c u_1 \le hi_1` (:math:`c^2 + s^2 = 1`)
+        and, with a third input, :math:`lo_2 \le u_2 \le hi_2` (unrotated).
+        The native core's closed-form box optimum (its clip) is this box;
+        the numpy reference solves every QP with the backend and uses the
+        frame only in tests. None (default): no such description.
         """
         return None
 
@@ -320,13 +346,16 @@ class Robot(ABC):
         """The robot's parameters (name -> value, SI units)."""
 
     def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
+        items = list(self.params().items())
+        if self.workspace_dim != 2:
+            items.insert(0, ("dim", self.workspace_dim))
+        args = ", ".join(f"{k}={v!r}" for k, v in items)
         return f"{type(self).__name__}({args})"
 
     # ------------------------------------------------------------ OMPL edge
     @abstractmethod
     def make_state_space(self, bounds: FloatArray) -> Any:
-        """An OMPL state space whose position bounds are ``bounds`` (``[[x_lo, x_hi], [y_lo, y_hi]]``)."""
+        """An OMPL state space whose position bounds are ``bounds``, ``(D, 2)`` rows ``(lo, hi)``."""
 
     def make_control_space(self, state_space: Any) -> Any:
         """An ``oc.RealVectorControlSpace`` over the physical input box."""
@@ -350,16 +379,47 @@ class Robot(ABC):
         """Read an OMPL state into a vector of shape ``(n,)``."""
 
     @abstractmethod
-    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
-        """Reference point of an OMPL state as plain floats (validity-checker fast path)."""
-
     def position_ompl(self, state: Any) -> tuple[float, ...]:
-        """Reference point of an OMPL state, ``workspace_dim`` plain floats."""
-        return tuple(self.xy_from_ompl(state))
+        """Reference point of an OMPL state, ``workspace_dim`` plain floats (validity-checker fast path)."""
+
+    # Where the scene's start_yaw and start_velocity go in the state
+    # (start_state). The defaults describe the older 2-D layouts by state
+    # size, (x, y, yaw) and (x, y, vx, vy, ...), so that a user robot of
+    # such a layout gets its start as before; the built-in robots override.
+    def start_yaw_index(self) -> int | None:
+        """Index of the heading [rad] in the state that ``start_yaw`` fills, or None."""
+        return 2 if self.workspace_dim == 2 and self.state_dim == 3 else None
+
+    def start_velocity_slice(self) -> slice | None:
+        """Where the ``start_velocity`` vector (``workspace_dim`` entries) goes in the state, or None."""
+        D = self.workspace_dim
+        return slice(D, 2 * D) if D == 2 and self.state_dim >= 2 * D else None
 
     def start_state(self, scene: Any) -> FloatArray:
-        """The robot's start state, assembled from the scene's start keys, shape ``(n,)``."""
-        return scene.start_state(self.state_dim)
+        """The robot's start state, assembled from the scene's start keys, shape ``(n,)``.
+
+        See :func:`cbf_ompl.robots.start.assemble_start`: the position from
+        ``start``, the heading from ``start_yaw`` [deg], the velocity from
+        ``start_velocity``, the rest 0; the 2-D legacy whole-state starts.
+
+        Raises
+        ------
+        ParameterError
+            On field ``"robot"`` if the robot's ``workspace_dim`` is not the scene's ``dim``.
+        SceneError
+            On field ``"start"`` for another robot's whole state (2-D) or a
+            start of the wrong length, on ``"start_velocity"`` for a
+            velocity of the wrong length.
+        """
+        from .start import assemble_start
+
+        return assemble_start(self, scene)
+
+    def check_scene(self, scene: Any) -> None:
+        """Refuse a scene of another workspace dimension (a :class:`ParameterError` on ``"robot"``)."""
+        from .start import check_scene_dim
+
+        check_scene_dim(self, scene)
 
     def state_limits_ok_ompl(self, state: Any) -> bool:
         """Internal state limits for one OMPL state (validity-checker fast path)."""

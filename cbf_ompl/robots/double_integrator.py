@@ -1,4 +1,4 @@
-r"""Planar double integrator :math:`\ddot p = u` with acceleration and velocity boxes."""
+r"""Double integrator :math:`\ddot p = u` with acceleration and velocity boxes, in 2-D or 3-D."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .base import FloatArray, InputFrame, OpenLoopPlan, Robot, check_positive
+from .base import FloatArray, InputFrame, OpenLoopPlan, Robot, check_dim, check_positive
+from .single_integrator import real_vector_space
 
 __all__ = ["DoubleIntegrator"]
 
@@ -45,13 +46,16 @@ def _largest_eigenvalue_2x2(p: FloatArray) -> float:
 
 
 class DoubleIntegrator(Robot):
-    r"""Point robot with acceleration control.
+    r"""Point robot with acceleration control, in a workspace of dimension :math:`D` (2 or 3).
 
-    State :math:`q = (x, y, v_x, v_y)` [m, m, m/s, m/s] on an
-    ``ob.CompoundStateSpace`` of position and velocity (velocity weight 0,
-    :meth:`make_state_space`); input :math:`u = (a_x, a_y)` [m/s²] with
-    :math:`|a_i| \le a_{max}`, and the velocity box :math:`|v_i| \le v_{max}`
-    is part of the state space.
+    State :math:`q = (p, v)`: :math:`(x, y, v_x, v_y)` [m, m, m/s, m/s] in
+    2-D, :math:`(x, y, z, v_x, v_y, v_z)` in 3-D (the translational
+    quadrotor model), on an ``ob.CompoundStateSpace`` of position and
+    velocity (velocity weight 0, :meth:`make_state_space`); input
+    :math:`u = (a_x, a_y[, a_z])` [m/s²] with :math:`|a_i| \le a_{max}`, and
+    the velocity box :math:`|v_i| \le v_{max}` is part of the state space.
+    Every axis is the same one-dimensional model: the 3-D robot is the 2-D
+    one with a third axis, nothing else changes.
 
     Position barriers have relative degree 2 and use the HOCBF of §III-B with
     linear class-K functions:
@@ -77,19 +81,22 @@ class DoubleIntegrator(Robot):
         Acceleration bound per axis [m/s²], default 1.0.
     v_max
         Velocity bound per axis [m/s], default 1.0.
+    dim
+        Workspace dimension :math:`D`, 2 (default) or 3.
     """
 
     name = "double-integrator"
-    state_dim = 4
-    control_dim = 2
     relative_degree = 2
     clf_tracks_reference = True
 
-    def __init__(self, a_max: float = 1.0, v_max: float = 1.0) -> None:
+    def __init__(self, a_max: float = 1.0, v_max: float = 1.0, *, dim: int = 2) -> None:
+        D = check_dim(dim)
+        self.workspace_dim = self.control_dim = D
+        self.state_dim = 2 * D
         self.a_max = check_positive("a_max", a_max)
         self.v_max = check_positive("v_max", v_max)
-        self._input_low = np.full(2, -self.a_max)
-        self._input_high = np.full(2, self.a_max)
+        self._input_low = np.full(D, -self.a_max)
+        self._input_high = np.full(D, self.a_max)
         self.clf_matrix: FloatArray = _pd_lyapunov(_KP, _KD)
         #: Largest CLF rate :math:`c_3` guaranteed feasible without input bounds.
         self.max_clf_rate = 1.0 / _largest_eigenvalue_2x2(self.clf_matrix)
@@ -97,85 +104,108 @@ class DoubleIntegrator(Robot):
     def params(self) -> dict[str, float]:
         return {"a_max": self.a_max, "v_max": self.v_max}
 
+    def start_yaw_index(self) -> int | None:
+        return None
+
+    def start_velocity_slice(self) -> slice | None:
+        D = self.workspace_dim
+        return slice(D, 2 * D)
+
     # ------------------------------------------------------------ dynamics
     def f(self, q: FloatArray) -> FloatArray:
+        D = self.workspace_dim
         out = np.zeros_like(q)
-        out[:, :2] = q[:, 2:]
+        out[:, :D] = q[:, D:]
         return out
 
     def g(self, q: FloatArray) -> FloatArray:
-        out = np.zeros((len(q), 4, 2))
-        out[:, 2, 0] = 1.0
-        out[:, 3, 1] = 1.0
+        D = self.workspace_dim
+        out = np.zeros((len(q), 2 * D, D))
+        for i in range(D):
+            out[:, D + i, i] = 1.0
         return out
 
     def f_jacobian(self, q: FloatArray) -> FloatArray:
-        out = np.zeros((len(q), 4, 4))
-        out[:, 0, 2] = 1.0
-        out[:, 1, 3] = 1.0
+        D = self.workspace_dim
+        out = np.zeros((len(q), 2 * D, 2 * D))
+        for i in range(D):
+            out[:, i, D + i] = 1.0
         return out
 
     def input_constraints(
         self, q: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
-        n = len(q)
+        n, D = len(q), self.control_dim
         return (
-            np.zeros((n, 0, 2)),
+            np.zeros((n, 0, D)),
             np.zeros((n, 0)),
-            np.broadcast_to(self._input_low, (n, 2)),
-            np.broadcast_to(self._input_high, (n, 2)),
+            np.broadcast_to(self._input_low, (n, D)),
+            np.broadcast_to(self._input_high, (n, D)),
         )
 
     def input_frame(self, q: FloatArray, dt: float) -> InputFrame | None:
-        # The acceleration box intersected with state_constraints' velocity rows.
-        a, vm = self.a_max, self.v_max
-        vx, vy = q[:, 2], q[:, 3]
-        return (
-            1.0,
-            0.0,
-            np.maximum(-a, -np.maximum((vm + vx) / dt, 0.0)),
-            np.minimum(a, np.maximum((vm - vx) / dt, 0.0)),
-            np.maximum(-a, -np.maximum((vm + vy) / dt, 0.0)),
-            np.minimum(a, np.maximum((vm - vy) / dt, 0.0)),
-        )
+        # The acceleration box intersected with state_constraints' velocity rows, per axis.
+        a, vm, D = self.a_max, self.v_max, self.workspace_dim
+        out: list[FloatArray | float] = [1.0, 0.0]
+        for i in range(D):
+            v = q[:, D + i]
+            out += [np.maximum(-a, -np.maximum((vm + v) / dt, 0.0)), np.minimum(a, np.maximum((vm - v) / dt, 0.0))]
+        return tuple(out)
 
     def state_constraints(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-        n = len(q)
-        A = np.zeros((n, 4, 2))
-        A[:, 0, 0], A[:, 1, 0] = 1.0, -1.0
-        A[:, 2, 1], A[:, 3, 1] = 1.0, -1.0
-        v = q[:, 2:]
-        b = np.stack(
-            [self.v_max - v[:, 0], self.v_max + v[:, 0], self.v_max - v[:, 1], self.v_max + v[:, 1]], axis=1
-        ) / dt
+        # Per axis i the rows a_i <= (v_max - v_i) / dt and -a_i <= (v_max + v_i) / dt.
+        n, D = len(q), self.workspace_dim
+        A = np.zeros((n, 2 * D, D))
+        for i in range(D):
+            A[:, 2 * i, i], A[:, 2 * i + 1, i] = 1.0, -1.0
+        v = q[:, D:]
+        cols = []
+        for i in range(D):
+            cols += [self.v_max - v[:, i], self.v_max + v[:, i]]
+        b = np.stack(cols, axis=1) / dt
         # A state exactly on the box edge gives b = 0; rounding may make it a
         # hair negative, which would make the QP infeasible for no reason.
         return A, np.maximum(b, 0.0)
 
     def state_limits_ok(self, q: FloatArray) -> np.ndarray:
-        return np.all(np.abs(q[:, 2:]) <= self.v_max, axis=1)
+        return np.all(np.abs(q[:, self.workspace_dim :]) <= self.v_max, axis=1)
 
     def state_limits_violation(self, q: FloatArray) -> str | None:
-        v = np.asarray(q, dtype=float).reshape(-1)[2:4]
+        D = self.workspace_dim
+        v = np.asarray(q, dtype=float).reshape(-1)[D : 2 * D]
         if bool(np.all(np.abs(v) <= self.v_max)):
             return None
+        names = ", ".join(f"|v{c}|" for c in "xyz"[:D])
         return (
-            f"velocity {v.tolist()} is outside the double integrator's box |vx|, |vy| <= v_max = {self.v_max}"
+            f"velocity {v.tolist()} is outside the double integrator's box {names} <= v_max = {self.v_max}"
             " (every state of a path must keep it: no plan can start there)"
         )
 
     def integrate(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        D = self.workspace_dim
         dt = np.reshape(np.asarray(dt, dtype=float), (-1, 1))
         out = np.empty_like(q)
-        out[:, :2] = q[:, :2] + q[:, 2:] * dt + 0.5 * w * dt * dt
-        out[:, 2:] = q[:, 2:] + w * dt
+        out[:, :D] = q[:, :D] + q[:, D:] * dt + 0.5 * w * dt * dt
+        out[:, D:] = q[:, D:] + w * dt
         return out
 
     def chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
-        # p(t) minus the chord point at the same fraction is a (t^2 - t dt) / 2,
-        # at most |a| dt^2 / 8 in norm.
+        r"""Largest distance of the parabola from its chord over a step: :math:`\|a\|\,\Delta t^2/8`.
+
+        Proof (any :math:`D`). With :math:`a` held, :math:`p(t) = p_0 + v_0 t + a t^2/2`
+        and the chord point at the same fraction is
+        :math:`c(t) = p_0 + (t/\Delta t)(p(\Delta t) - p_0)`; their difference
+        is :math:`e(t) = a\,(t^2 - t\Delta t)/2`, of norm
+        :math:`\|a\|\,t(\Delta t - t)/2 \le \|a\|\Delta t^2/8`, and the
+        distance to the chord is at most the distance to :math:`c(t)`.
+        The norm is :math:`\sqrt{((a_0^2 + a_1^2) + a_2^2)}` summed in that
+        order (the native core's order).
+        """
         dt = np.reshape(np.asarray(dt, dtype=float), (-1,))
-        return np.sqrt(w[:, 0] ** 2 + w[:, 1] ** 2) * dt * dt / 8.0
+        sq = w[:, 0] ** 2 + w[:, 1] ** 2
+        for i in range(2, self.workspace_dim):
+            sq = sq + w[:, i] ** 2
+        return np.sqrt(sq) * dt * dt / 8.0
 
     # ------------------------------------------------------------ planning
     def _plan_coefficients(
@@ -201,20 +231,20 @@ class DoubleIntegrator(Robot):
         return bool(np.abs(v).max() <= self.v_max * (1.0 + 1e-9))
 
     def open_loop(self, q0: FloatArray, target: FloatArray, dt: float) -> OpenLoopPlan:
-        n = len(q0)
-        coef0 = np.zeros((n, 2))
-        coef1 = np.zeros((n, 2))
+        n, D = len(q0), self.workspace_dim
+        coef0 = np.zeros((n, D))
+        coef1 = np.zeros((n, D))
         steps = np.zeros(n, dtype=np.int64)
-        dp = np.abs(target[:, :2] - q0[:, :2])
-        dv = np.abs(target[:, 2:] - q0[:, 2:])
+        dp = np.abs(target[:, :D] - q0[:, :D])
+        dv = np.abs(target[:, D:] - q0[:, D:])
         t_min = np.maximum.reduce([2.0 * np.sqrt(dp / self.a_max), dv / self.a_max, dp / self.v_max]).max(axis=1)
         for i in range(n):
             K = max(2, int(np.ceil(t_min[i] / dt)))
             # Grow the horizon until the plan respects both boxes; the QP
             # enforces the boxes anyway, so a plan that never fits is still used.
             for _ in range(60):
-                c0, c1 = self._plan_coefficients(q0[i, :2], q0[i, 2:], target[i, :2], target[i, 2:], K, dt)
-                if self._plan_ok(q0[i, 2:], c0, c1, K, dt):
+                c0, c1 = self._plan_coefficients(q0[i, :D], q0[i, D:], target[i, :D], target[i, D:], K, dt)
+                if self._plan_ok(q0[i, D:], c0, c1, K, dt):
                     break
                 K = int(np.ceil(K * 1.15)) + 1
             coef0[i], coef1[i], steps[i] = c0, c1, K
@@ -223,9 +253,9 @@ class DoubleIntegrator(Robot):
     def clf(
         self, q: FloatArray, target: FloatArray, q_ref: FloatArray, u_ref: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        P = self.clf_matrix
-        z_pos = q[:, :2] - q_ref[:, :2]  # per axis the error is (z_pos[:, a], z_vel[:, a])
-        z_vel = q[:, 2:] - q_ref[:, 2:]
+        P, D = self.clf_matrix, self.workspace_dim
+        z_pos = q[:, :D] - q_ref[:, :D]  # per axis the error is (z_pos[:, a], z_vel[:, a])
+        z_vel = q[:, D:] - q_ref[:, D:]
         V = P[0, 0] * z_pos**2 + 2.0 * P[0, 1] * z_pos * z_vel + P[1, 1] * z_vel**2
         # dz/dt = A z + B (u - a_ref) with A = [[0, 1], [0, 0]], B = [0, 1]^T.
         pz_vel = P[1, 0] * z_pos + P[1, 1] * z_vel  # (P z)_vel
@@ -246,8 +276,9 @@ class DoubleIntegrator(Robot):
         # (m = 2**slower, then grown by half, until both fit the boxes): the robot has
         # drift, so a fractional step is not a full step at another input, and
         # an OMPL control path holds each input for whole propagation steps.
-        p, v = q[:2], q[2:]
-        pt, vt = target[:2], target[2:]
+        D = self.workspace_dim
+        p, v = q[:D], q[D:]
+        pt, vt = target[:D], target[D:]
         if np.array_equal(p, pt) and np.array_equal(v, vt):
             return []
         m = 2**slower
@@ -265,27 +296,20 @@ class DoubleIntegrator(Robot):
 
     # ------------------------------------------------------------ OMPL edge
     def make_state_space(self, bounds: FloatArray) -> Any:
-        """``ob.CompoundStateSpace``: position ``RealVectorStateSpace(2)`` (weight 1), velocity (weight 0).
+        """``ob.CompoundStateSpace``: position ``RealVectorStateSpace(D)`` (weight 1), velocity ``(D)`` (weight 0).
 
         With the velocity weight 0, OMPL's distance (C++) is the position
         distance, as the unicycle's SE2 yaw weight 0 makes it: the
         path-length objective is the reference point's arc length and an
-        ``ob.GoalState`` with threshold ``goal_radius`` is the goal disc.
-        The velocity subspace's bounds are the velocity box.
+        ``ob.GoalState`` with threshold ``goal_radius`` is the goal disc
+        (ball in 3-D). The velocity subspace's bounds are the velocity box.
+        The same layout in 2-D and 3-D (3 + 3 components).
         """
         from ompl import base as ob
 
-        position = ob.RealVectorStateSpace(2)
-        b = ob.RealVectorBounds(2)
-        for i in range(2):
-            b.setLow(i, float(bounds[i][0]))
-            b.setHigh(i, float(bounds[i][1]))
-        position.setBounds(b)
-        velocity = ob.RealVectorStateSpace(2)
-        bv = ob.RealVectorBounds(2)
-        bv.setLow(-self.v_max)
-        bv.setHigh(self.v_max)
-        velocity.setBounds(bv)
+        D = self.workspace_dim
+        position = real_vector_space(bounds, D)
+        velocity = real_vector_space([(-self.v_max, self.v_max)] * D, D)
         space = ob.CompoundStateSpace()
         space.addSubspace(position, 1.0)
         space.addSubspace(velocity, 0.0)
@@ -297,21 +321,26 @@ class DoubleIntegrator(Robot):
     # paths and dense joins"); each component read is a bound call, so it is
     # taken once.
     def state_to_ompl(self, q: FloatArray, state: Any) -> None:
+        D = self.workspace_dim
         p, v = state[0], state[1]
-        p[0] = float(q[0])
-        p[1] = float(q[1])
-        v[0] = float(q[2])
-        v[1] = float(q[3])
+        for i in range(D):
+            p[i] = float(q[i])
+            v[i] = float(q[D + i])
 
     def state_from_ompl(self, state: Any) -> FloatArray:
         p, v = state[0], state[1]
-        return np.array([p[0], p[1], v[0], v[1]], dtype=float)
+        D = self.workspace_dim
+        return np.array([p[i] for i in range(D)] + [v[i] for i in range(D)], dtype=float)
 
-    def xy_from_ompl(self, state: Any) -> tuple[float, float]:
+    def position_ompl(self, state: Any) -> tuple[float, ...]:
         p = state[0]
-        return p[0], p[1]
+        if self.workspace_dim == 2:
+            return p[0], p[1]
+        return p[0], p[1], p[2]
 
     def state_limits_ok_ompl(self, state: Any) -> bool:
         vm = self.v_max
         v = state[1]
-        return -vm <= v[0] <= vm and -vm <= v[1] <= vm
+        if self.workspace_dim == 2:
+            return -vm <= v[0] <= vm and -vm <= v[1] <= vm
+        return -vm <= v[0] <= vm and -vm <= v[1] <= vm and -vm <= v[2] <= vm
