@@ -528,25 +528,3 @@ def test_fused_evaluation_is_bit_identical_to_the_generic_path() -> None:
     H = generic.compute_hessian(p)
     for got, (i, j) in zip(fused.hessian_terms(p), [(0, 0), (0, 1), (1, 0), (1, 1)]):
         np.testing.assert_array_equal(np.broadcast_to(got, H.shape[:2]), H[:, :, i, j])
-
-
-def test_fused_segment_check_is_the_generic_decision() -> None:
-    """Same ok and h1 as the per-barrier path, with and without a tube and the gradients at p0."""
-    rng = np.random.default_rng(19)
-    for _ in range(5):
-        fused, generic = _fused_and_generic(rng)
-        ell = fused.barriers[0]
-        assert isinstance(ell, EllipseBarrier)
-        t0, t1 = _near_tangent_segments(ell, rng, 200)
-        p0 = np.vstack([t0, rng.uniform(-7.0, 7.0, size=(200, 2))])
-        p1 = np.vstack([t1, p0[200:] + rng.normal(scale=0.3, size=(200, 2))])
-        h0 = fused.compute_barrier(p0)
-        dev = np.where(rng.uniform(size=400) < 0.3, 0.0, 10.0 ** rng.uniform(-6.0, -2.0, size=400))
-        grad0 = fused.gradient_terms(p0)
-        for deviation in (None, dev):
-            ok_g, h1_g = generic.segment_check(p0, p1, h0, deviation)
-            for g0 in (None, grad0):
-                ok_f, h1_f = fused.segment_check(p0, p1, h0, deviation, g0)
-                np.testing.assert_array_equal(h1_f, h1_g)
-                np.testing.assert_array_equal(ok_f, ok_g)
-            assert 0 < ok_g.sum() < 400

@@ -624,10 +624,13 @@ def test_unknown_backend_raises_backend_error() -> None:
 
 # --------------------------------------------------------------------------- always-feasible unicycle
 
-_PROXQP_FALSE_INFEASIBLE = (
-    "proxqp backend reports INFEASIBLE for a feasible unicycle CBF-QP (u = 0 satisfies every row; "
-    "the rows are nearly parallel and one has b = 2e-5): with check_duality_gap=True and the "
-    "PrimalDualLDLT dense backend ProxQP returns PRIMAL_INFEASIBLE, a fresh PrimalLDLT solve succeeds"
+
+_PROXQP_DEGENERATE = (
+    "ProxQP (every dense backend and setting tried) fails some feasible unicycle CBF-QPs a hair "
+    "outside an obstacle: the CBF row is parallel to the v >= 0 row (b = -0.0) and the optimum lies "
+    "on both (4 of 180 here; daqp and quadprog solve them). The numpy filter's closed-form box "
+    "optimum used to settle these before the backend; the reference now sends every QP to the "
+    "backend (issue 23 item 7), and the steering ends such a row INFEASIBLE (a typed, safe outcome)"
 )
 
 
@@ -653,17 +656,13 @@ def _proxqp_regression_case() -> tuple[Robot, BarrierSet, ClassKGains, FloatArra
     return robot, scene.barriers(), gains, q, u_ref
 
 
-@pytest.mark.parametrize(
-    "backend",
-    [
-        pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=_PROXQP_FALSE_INFEASIBLE))
-        if b == "proxqp"
-        else b
-        for b in BACKENDS
-    ],
-)
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_unicycle_regression_qp_is_solved_by_the_backend(backend: str) -> None:
-    """The regression CBF-QP sent to the backend directly (the filter solves it in closed form)."""
+    """The regression CBF-QP sent to the backend directly.
+
+    ProxQP's PrimalDualLDLT reports it PRIMAL_INFEASIBLE (nearly parallel
+    rows, one with b = 2e-5); the backend's PrimalLDLT fallback solves it.
+    """
     robot, barriers, gains, q, u_ref = _proxqp_regression_case()
     filt = CbfQpFilter(robot, barriers, dt=DT, gains=gains, backend=backend)
     A, b, lb, ub = filt.constraints(q)
@@ -672,14 +671,20 @@ def test_unicycle_regression_qp_is_solved_by_the_backend(backend: str) -> None:
     assert sol.found[0], "feasible CBF-QP reported infeasible"
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(
+    "backend",
+    [
+        pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=_PROXQP_DEGENERATE))
+        if b == "proxqp"
+        else b
+        for b in BACKENDS
+    ],
+)
 def test_unicycle_cbf_qp_is_always_feasible(backend: str) -> None:
     """With v_min <= 0 and omega_min < 0 < omega_max, u = 0 satisfies every row at a safe state.
 
     So the filter must always find a solution, including at states a hair
-    outside an obstacle where the rows pin e^T u to a sliver around 0. (For
-    the regression case the filter's closed-form box optimum meets every row,
-    so even ProxQP's false infeasibility above does not reach the result.)
+    outside an obstacle where the rows pin e^T u to a sliver around 0.
     """
     robot, regression_barriers, gains, q, u_ref = _proxqp_regression_case()
     filt = CbfQpFilter(robot, regression_barriers, dt=DT, gains=gains, backend=backend)
@@ -703,62 +708,3 @@ def test_unicycle_cbf_qp_is_always_feasible(backend: str) -> None:
         filt = CbfQpFilter(robot, barriers, dt=DT, gains=ClassKGains(alpha1=float(rng.uniform(1.0, 20.0))), backend=backend)
         res = filt.filter(q, rng.normal(scale=1.5, size=(len(q), 2)))
         assert res.found.all(), f"{int((~res.found).sum())} of {len(q)} feasible CBF-QPs reported infeasible"
-
-
-# --------------------------------------------------------------------------- closed-form box optima
-
-
-def test_closed_form_box_optima_are_the_backends_optima(robot: Robot) -> None:
-    """The filter's closed-form answers (box optimum, box plus one row) equal the QP backend's.
-
-    Most of these problems are settled without the backend; every one is
-    compared with DAQP solving the full QP of :meth:`CbfQpFilter.constraints`.
-    """
-    rng = np.random.default_rng(41)
-    backend = get_backend("daqp")
-    sent = settled = 0
-    for trial in range(8):
-        barriers = make_barriers(rng)
-        filt = CbfQpFilter(robot, barriers, dt=DT, gains=ClassKGains(alpha1=float(rng.uniform(0.5, 5.0))))
-        n = 150
-        q = near_obstacle_states(robot, barriers, rng, n)
-        u_ref = rng.normal(scale=float(rng.choice([0.3, 1.0, 3.0])), size=(n, robot.control_dim))
-        calls: list[int] = []
-        solve = filt.backend.solve
-
-        def counting(problem: QPProblem, **kwargs: object) -> object:
-            calls.append(problem.num_problems)
-            return solve(problem, **kwargs)  # type: ignore[arg-type]
-
-        filt.backend.solve = counting  # type: ignore[method-assign]
-        res = filt.filter(q, u_ref)
-        A, b, lb, ub = filt.constraints(q)
-        need = np.flatnonzero(res.used_qp)
-        np.testing.assert_array_equal(res.used_qp, max_violation(u_ref, A, b, lb, ub) > 0.0)
-        m = robot.control_dim
-        ref = backend.solve(
-            QPProblem(
-                P=np.tile(2.0 * np.eye(m), (len(need), 1, 1)),
-                q=-2.0 * u_ref[need],
-                G=A[need],
-                h=b[need],
-                lb=None if lb is None else lb[need],
-                ub=None if ub is None else ub[need],
-            )
-        )
-        np.testing.assert_array_equal(res.found[need], ref.found, err_msg=f"trial {trial}")
-        ok = ref.found
-        np.testing.assert_allclose(res.u[need[ok]], ref.x[ok], rtol=0, atol=1e-7, err_msg=f"trial {trial}")
-        assert np.all(max_violation(res.u[need[ok]], A[need[ok]], b[need[ok]], *_rows(lb, ub, need[ok])) <= 1e-7)
-        sent += sum(calls)
-        settled += len(need) - sum(calls)
-    # Most problems take a closed form (the rest, if any, the backend).
-    assert settled > 100 and settled > sent
-
-
-def test_box_optima_need_a_frame_that_matches_the_rows() -> None:
-    """A robot that redefines its rows but inherits its frame gets no closed-form shortcut."""
-    robot = _contradictory_robot()
-    filt = CbfQpFilter(robot, make_barriers(np.random.default_rng(42)), dt=DT)
-    assert filt._frame(np.zeros((3, 2))) is None
-    assert CbfQpFilter(make_robot("single-integrator"), filt.barriers, dt=DT)._frame(np.zeros((3, 2))) is not None

@@ -346,10 +346,10 @@ def test_permuted_batch_gives_permuted_results(robot: Robot, kind: str) -> None:
 def test_core_agrees_with_numpy_reference(robot: Robot, kind: str, scene_name: str) -> None:
     """The native core gives the numpy reference's trajectories up to rounding.
 
-    Both evaluate the same formulas and try the same closed-form box optima;
-    they differ in operation order in places and in the dense QP solver (the
-    core's dual active set, DAQP on the reference path; single QP solutions
-    agree to ~1e-13). Statuses and lengths must be equal and states agree to
+    Both evaluate the same formulas; they differ in operation order in
+    places and in how the QP is solved (the core's closed-form box optima and
+    dual active set, DAQP for every QP on the reference path; single QP
+    solutions agree to ~1e-13). Statuses and lengths must be equal and states agree to
     1e-9, except where a closed loop keeps pressing against obstacles
     (exact steering on the paper scene) and amplifies those differences:
     there first-order states agree to 1e-7 (measured: up to 6.4e-9 over

@@ -26,7 +26,14 @@ ProxQP always returns an ``x``, also when it failed: only
 occasionally ends in a false ``PRIMAL_INFEASIBLE`` or ``MAX_ITER_REACHED``,
 or in a "solved" answer that fails verification; by default such a problem
 is solved once more by a fresh ``QP`` object (a cold start of the old one is
-not enough, see :meth:`ProxqpBackend._cold_solve`).
+not enough, see :meth:`ProxqpBackend._cold_solve`). A fresh PrimalDualLDLT
+object may still fail a feasible problem (nearly parallel rows with a tiny
+or zero right-hand side, e.g. the unicycle's CBF-QP a hair outside an
+obstacle: ``tests/test_cbf_qp.py``); such a problem gets one more fresh
+object with the PrimalLDLT dense backend and no duality-gap stopping test,
+which solves most of them (on 795 such unicycle CBF-QPs, all sent to a
+fresh object: 109 failures with PrimalDualLDLT, 79 with PrimalLDLT, 11 with
+PrimalLDLT without the duality-gap test). Its answer is verified like any.
 """
 
 from __future__ import annotations
@@ -166,12 +173,14 @@ class ProxqpBackend(QPBackend):
             np.empty((0, 0, 0)),
         )
 
-    def _new_qp(self, n: int, rows: int) -> Any:
-        qp = _dense.QP(n, 0, rows, False, _dense.HessianType.Dense, _dense.DenseBackend.PrimalDualLDLT)
+    def _new_qp(self, n: int, rows: int, primal: bool = False) -> Any:
+        kind = _dense.DenseBackend.PrimalLDLT if primal else _dense.DenseBackend.PrimalDualLDLT
+        qp = _dense.QP(n, 0, rows, False, _dense.HessianType.Dense, kind)
         s = qp.settings
         for key, value in self.numeric_settings.items():
             setattr(s, key, value)
-        s.check_duality_gap = self.check_duality_gap
+        # The fallback object stops on the residuals alone (module docstring).
+        s.check_duality_gap = self.check_duality_gap and not primal
         s.max_iter = self.max_iter
         s.initial_guess = _INITIAL_GUESS[self.initial_guess]
         return qp
@@ -195,6 +204,15 @@ class ProxqpBackend(QPBackend):
         qp = self._new_qp(n, rows)
         qp.init(P, q, None, None, C, lo, up)
         qp.solve()
+        if qp.results.info.status != _proxqp.PROXQP_SOLVED:
+            # Seen on feasible problems (module docstring); a PrimalLDLT object
+            # solves most, and a truly infeasible one stays infeasible there.
+            other = self._new_qp(n, rows, primal=True)
+            other.init(P, q, None, None, C, lo, up)
+            other.solve()
+            other.results.info.iter += qp.results.info.iter
+            if other.results.info.status == _proxqp.PROXQP_SOLVED:
+                return other
         return qp
 
     def _solve_batch(self, problem: QPProblem, skip: BoolArray | None) -> RawBatch:

@@ -19,10 +19,14 @@ Modules: :mod:`~cbf_ompl.steering.settings` (:class:`SteeringSettings`, the
 one place of every steering default and check; :class:`ClassKGains`),
 :mod:`~cbf_ompl.steering.result` (:class:`SteerStatus`, :class:`Trajectory`,
 :class:`SteeringResult`), :mod:`~cbf_ompl.steering.cbf_qp` (the HOCBF rows
-and :class:`CbfQpFilter`), :mod:`~cbf_ompl.steering.box_optimum` (the
-filter's closed forms), :mod:`~cbf_ompl.steering.lockstep` (the shared
+and :class:`CbfQpFilter`, which solves through the QP backends of
+:mod:`cbf_ompl.qp`), :mod:`~cbf_ompl.steering.lockstep` (the shared
 integrator and the safety gate), :mod:`~cbf_ompl.steering.exploratory` and
 :mod:`~cbf_ompl.steering.exact`.
+
+The reference path works for any workspace dimension (the robot's
+``workspace_dim``; the built-in robots in 2-D and 3-D) and keeps no fast
+paths of its own: it is the plain oracle the native core is compared with.
 """
 
 from .cbf_qp import CbfQpFilter, FilterResult, barrier_constraints, barrier_planes

@@ -25,12 +25,15 @@ the constraints satisfies all of them, it is the minimiser of the full QP
 (it is optimal for a relaxation and feasible for the original). The filter
 uses this with the empty subset (:math:`u = u_{ref}`) for the CBF-QP and
 with the CLF row alone (closed form below) for the CLF-CBF-QP, and calls
-the QP backend only for the rest of the batch. The result is the QP's
-exact solution, not an approximation. For the CBF-QP of a robot whose own
-rows form a box in a rotated frame (:meth:`~cbf_ompl.robots.Robot.input_frame`)
-two more relaxations have closed forms, tried before the backend: the
-robot's rows alone (a clip, as in the native core), and those plus
-the one barrier row that clip breaks (:mod:`cbf_ompl.steering.box_optimum`).
+the QP backend (:mod:`cbf_ompl.qp`) for the rest of the batch. The result
+is the QP's exact solution, not an approximation. This module is the
+readable reference and the native core's test oracle: it has no closed
+forms of its own beyond those two (the core's clip over the input box is
+the core's; it is compared with this path within the QP tolerance).
+
+**Any dimension.** The reference point :math:`p = J_p q` has
+:math:`D` = ``robot.workspace_dim`` components (2 or 3); every sum over
+position components below runs over :math:`D` of them, in index order.
 
 **Layout.** The rows are built as ``(N, K)`` coefficient planes
 (:func:`barrier_planes`) from the barrier gradients the steering loop
@@ -51,8 +54,7 @@ from ..geometry.barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
 from ..qp import QPProblem, get_backend
 from ..robots import Robot
-from ..robots.base import FloatArray, InputFrame
-from .box_optimum import CLOSED_FORM_TOL, box_optimum
+from ..robots.base import FloatArray
 from .settings import DEFAULT_STEERING, ClassKGains, SettingsView, SteeringSettings
 
 __all__ = [
@@ -60,6 +62,9 @@ __all__ = [
     "FilterResult",
     "barrier_constraints",
     "barrier_planes",
+    "gradient_planes",
+    "hessian_planes",
+    "take_rows",
 ]
 
 # Bound used for the unbounded slack variable; daqp wants finite bounds.
@@ -80,9 +85,8 @@ class FilterResult:
     used_qp
         ``(N,)`` which problems needed the QP: their unconstrained (CBF-QP)
         or CLF-only (CLF-CBF-QP) candidate broke a row; the rest took that
-        candidate. CBF-QPs that a closed-form box optimum settles never
-        reach the backend but are counted all the same, as the native core
-        counts them.
+        candidate (the count the native core reports too, whose closed
+        forms settle some of these without its solver).
     """
 
     u: FloatArray
@@ -101,6 +105,36 @@ class FilterResult:
 #: let pressed vertices reach the floor within a 1,500-iteration run on the
 #: 5,000-circle field). The core's steer/steering.hpp uses the same value.
 _HOLD = 1e-13
+
+
+def gradient_planes(grad: GradientTerms) -> list[FloatArray]:
+    """The ``D`` gradient component planes ``(N, K)`` of ``grad`` (``grad.grad[:, :, i]``)."""
+    g = getattr(grad, "grad", None)
+    if g is None:  # the planar layout (gx, gy) before GradientTerms held (N, K, D)
+        return [grad.gx, grad.gy]
+    return [g[:, :, i] for i in range(g.shape[2])]
+
+
+def take_rows(grad: GradientTerms, rows: NDArray[np.int64]) -> GradientTerms:
+    """``grad`` restricted to the batch ``rows``."""
+    return type(grad)(*(field[rows] for field in grad))
+
+
+def hessian_planes(barriers: BarrierSet, p: FloatArray) -> list[list[FloatArray]]:
+    r"""The Hessian entries :math:`\partial^2 h / \partial p_i \partial p_j` as ``D x D`` planes, each broadcastable to ``(N, K)``.
+
+    Built-in shapes with constant Hessians give ``(K,)`` rows (in 2-D
+    through :meth:`~cbf_ompl.geometry.barriers.BarrierSet.hessian_terms`);
+    otherwise the planes of :meth:`~cbf_ompl.geometry.barriers.BarrierSet.compute_hessian`.
+    """
+    D = p.shape[1]
+    terms = getattr(barriers, "hessian_terms", None)
+    if D == 2 and terms is not None:
+        hxx, hxy, hyx, hyy = terms(p)
+        return [[hxx, hxy], [hyx, hyy]]
+    H = barriers.compute_hessian(p)
+    return [[H[:, :, i, j] for j in range(D)] for i in range(D)]
+
 
 def barrier_constraints(
     robot: Robot,
@@ -163,6 +197,7 @@ def barrier_planes(
     batch it is in.
     """
     p = robot.position(q)
+    D = p.shape[1]
     if h is None:
         h = barriers.compute_barrier(p)
     if margin:
@@ -175,34 +210,41 @@ def barrier_planes(
         h = np.maximum(h - margin, np.minimum(h, _HOLD))
     if grad is None:
         grad = barriers.gradient_terms(p)
-    gx, gy = grad.gx, grad.gy
+    gp = gradient_planes(grad)
     m = robot.control_dim
     g = robot.g(q)
+
+    def dot_position(cols: FloatArray) -> FloatArray:
+        # sum_a grad_a * cols[:, a], a over the D position components in order.
+        out = gp[0] * cols[:, 0:1]
+        for a in range(1, D):
+            out = out + gp[a] * cols[:, a : a + 1]
+        return out
+
     if robot.relative_degree == 1:
         # -L_g h = -grad(h)^T g_p, g_p the position rows of g; the sign goes on
         # the (N, 1) columns, -(a b) = (-a) b exactly.
-        a = [gx * -g[:, 0, j : j + 1] + gy * -g[:, 1, j : j + 1] for j in range(m)]
+        a = [dot_position(-g[:, :D, j]) for j in range(m)]
         if robot.driftless:
             return a, gains.alpha1 * h
-        f = robot.f(q)
-        return a, (gx * f[:, 0:1] + gy * f[:, 1:2]) + gains.alpha1 * h
+        return a, dot_position(robot.f(q)) + gains.alpha1 * h
     if robot.relative_degree != 2:
         raise ParameterError("robot.relative_degree", robot.relative_degree, "only 1 and 2 are supported")
     f = robot.f(q)
-    fx, fy = f[:, 0:1], f[:, 1:2]
-    lf_h = gx * fx + gy * fy
-    hxx, hxy, hyx, hyy = barriers.hessian_terms(p)
+    lf_h = dot_position(f)
+    hess = hessian_planes(barriers, p)
     jac = robot.f_jacobian(q)
     n_state = robot.state_dim
-    # Gradient of L_f h = grad(h)^T J_p f with respect to q (J_p selects x, y):
+    # Gradient of L_f h = grad(h)^T J_p f with respect to q (J_p selects the position):
     # J_p^T H J_p f + (df/dq)^T J_p^T grad(h), one (N, K) plane per state.
     grad_lf = []
     for i in range(n_state):
-        plane = gx * jac[:, 0, i : i + 1] + gy * jac[:, 1, i : i + 1]
-        if i == 0:
-            plane = (hxx * fx + hxy * fy) + plane
-        elif i == 1:
-            plane = (hyx * fx + hyy * fy) + plane
+        plane = dot_position(jac[:, :D, i])
+        if i < D:
+            row = hess[i][0] * f[:, 0:1]
+            for b in range(1, D):
+                row = row + hess[i][b] * f[:, b : b + 1]
+            plane = row + plane
         grad_lf.append(plane)
     lf2_h = grad_lf[0] * f[:, 0:1]
     for i in range(1, n_state):
@@ -252,18 +294,6 @@ class CbfQpFilter(SettingsView):
         self.settings = SteeringSettings.build(settings, **overrides)
         self.backend = get_backend(self.settings.backend)
         self._eye_cache: dict[int, FloatArray] = {}
-        # The closed-form box optima rely on Robot.input_frame describing
-        # exactly the rows of state_constraints and input_constraints; a
-        # subclass that redefines those rows but inherits the frame gets none.
-        mro = type(robot).__mro__
-
-        def owner(name: str) -> type:
-            return next(k for k in mro if name in k.__dict__)
-
-        frame_owner = owner("input_frame")
-        self._trust_frame = robot.control_dim == 2 and all(
-            issubclass(frame_owner, owner(name)) for name in ("input_constraints", "state_constraints")
-        )
 
     # ------------------------------------------------------------ rows
     def constraints(
@@ -322,10 +352,6 @@ class CbfQpFilter(SettingsView):
             ok &= (u <= ub).all(axis=1)
         return ok
 
-    def _frame(self, q: FloatArray) -> InputFrame | None:
-        """The robot's own rows at ``q`` as a rotated box (:meth:`~cbf_ompl.robots.Robot.input_frame`), or None."""
-        return self.robot.input_frame(q, self.dt) if self._trust_frame else None
-
     def _hessians(self, n: int, m: int) -> FloatArray:
         """``n`` copies of :math:`2 I_m`, from a cache.
 
@@ -366,13 +392,8 @@ class CbfQpFilter(SettingsView):
         ``barriers.gradient_terms`` at the positions of ``q``.
 
         ``used_qp`` marks the problems whose ``u_ref`` broke a row: they
-        needed the QP (the count the native core reports too). For a
-        robot whose own rows form a rotated box
-        (:meth:`~cbf_ompl.robots.Robot.input_frame`) those are first tried in
-        closed form (:func:`~cbf_ompl.steering.box_optimum.box_optimum`: the box optimum, or the optimum
-        over the box and the one row it breaks), accepted only where the
-        candidate meets every row up to rounding, so it is the QP's exact
-        optimum; the rest go to the backend.
+        needed the QP (the count the native core reports too), and the
+        backend solves them.
         """
         planes, b_cbf, A_ex, b_ex, lb, ub = self._rows(q, h, grad)
         u = np.array(u_ref, dtype=float)
@@ -387,20 +408,6 @@ class CbfQpFilter(SettingsView):
             b_cbf, A_ex, b_ex = b_cbf[need], A_ex[need], b_ex[need]
             lb = None if lb is None else lb[need]
             ub = None if ub is None else ub[need]
-        frame = self._frame(q[need])
-        if frame is not None:
-            thr = b_cbf + CLOSED_FORM_TOL * (1.0 + np.abs(b_cbf))
-            settled, best = box_optimum(frame, u_need, planes[0], planes[1], b_cbf, thr)
-            if settled.any():
-                u[need[settled]] = best[settled]
-                if settled.all():
-                    return FilterResult(u, found, used)
-                keep = ~settled
-                need, u_need = need[keep], u_need[keep]
-                planes = [a[keep] for a in planes]
-                b_cbf, A_ex, b_ex = b_cbf[keep], A_ex[keep], b_ex[keep]
-                lb = None if lb is None else lb[keep]
-                ub = None if ub is None else ub[keep]
         G, hq = self._stack_rows(planes, b_cbf, A_ex, b_ex)
         prob = QPProblem(P=self._hessians(len(need), self.robot.control_dim), q=-2.0 * u_need, G=G, h=hq, lb=lb, ub=ub)
         sol = self.backend.solve(prob, validate=False)

@@ -28,6 +28,10 @@ returned state, every straight segment between consecutive states and the
 motion actually driven between them satisfy the barriers by construction,
 with no tolerance.
 
+Everything here works for any workspace dimension :math:`D` (the robot's
+``workspace_dim``): states, reference points and barriers are arrays whose
+last axis is the robot's.
+
 For the single integrator the gate never fires when
 :math:`\alpha_1 \Delta t \le 1`: the barriers are convex and the dynamics
 linear, so :math:`h(p + u\Delta t) \ge (1 - \alpha_1\Delta t) h(p)` along the
@@ -49,7 +53,7 @@ from ..exceptions import ParameterError
 from ..native.steering import native_core
 from ..robots import Robot
 from ..robots.base import FloatArray
-from .cbf_qp import CbfQpFilter
+from .cbf_qp import CbfQpFilter, take_rows
 from .result import SteeringResult, SteerStatus
 from .settings import SettingsView, SteeringSettings
 
@@ -206,7 +210,7 @@ class LockstepSteering(SettingsView):
             bad = np.flatnonzero(~ok)
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
-            sub = None if grad is None else GradientTerms(grad.gx[bad], grad.gy[bad], grad.norm[bad])
+            sub = None if grad is None else take_rows(grad, bad)
             ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step, sub)
         return q_new, w, ok, h1
 
@@ -337,7 +341,7 @@ class _LockstepRun:
             self.status[act[~found]] = _INFEASIBLE
             pos = np.flatnonzero(found)
             q0, h0, u0 = qa[pos], ha[pos], u[pos]
-            g0 = GradientTerms(grad.gx[pos], grad.gy[pos], grad.norm[pos])
+            g0 = take_rows(grad, pos)
         if not len(q0):
             return
         # np.clip's dispatch costs more than the two ufuncs it stands for.
@@ -375,7 +379,11 @@ class _LockstepRun:
             self.durations[rows, k] = dt
         self.count[rows] = k + 2
         d_pos = robot.position(q_new) - robot.position(q0)
-        step_arc = np.sqrt(d_pos[:, 0] ** 2 + d_pos[:, 1] ** 2)
+        # |d| summed over the D components in index order (the core's order).
+        sq = d_pos[:, 0] ** 2
+        for a in range(1, d_pos.shape[1]):
+            sq = sq + d_pos[:, a] ** 2
+        step_arc = np.sqrt(sq)
         st = finished(k, rows, q_new)
         ended = st != _RUNNING
         if ended.any():

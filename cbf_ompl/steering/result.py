@@ -71,8 +71,8 @@ class Trajectory:
         Smallest barrier value over all states (``inf`` with no barriers).
     qp_solves
         Steps that needed the QP: the unconstrained (or CLF-only) minimiser
-        broke a row. Solved by the closed-form box optimum when that meets
-        every row, else by the backend (or the native core's dense solver).
+        broke a row. Solved by the QP backend on the reference path; the
+        native core tries its closed-form box optimum first, then its dense solver.
     error
         Final distance to the target (robot's :meth:`~cbf_ompl.robots.Robot.target_error`).
     """

@@ -53,11 +53,6 @@ class BarrierSet:
         self._ellipses = [(b, sl) for b, sl in parts if isinstance(b, EllipseBarrier)]
         self._planes = [(b, sl) for b, sl in parts if isinstance(b, HalfPlaneBarrier)]
         self._const_hessian: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
-        # Per stacked barrier, the Lipschitz term of the tube bound (2 lambda_max
-        # for an ellipse, 0 for a half-plane, whose gradient is constant).
-        self._two_lambda = np.zeros(self.num_barriers)
-        for b, sl in self._ellipses:
-            self._two_lambda[sl] = b._two_lambda_max
 
     @property
     def strict_mask(self) -> NDArray[np.bool_]:
@@ -166,12 +161,10 @@ class BarrierSet:
             chord (see :meth:`Barrier.tube_lower_bound`); None or zero checks
             the chord alone.
         grad0
-            :meth:`gradient_terms` at ``p0``, if the caller has them. They
-            feed the tube bound, and the convexity bound
-            :math:`h(p_0 + s d) \ge h(p_0) + \min(0, \nabla h(p_0)^\top d)`
-            that, where it clears zero by far more than rounding, makes the
-            exact interior minimum unnecessary (the native core's
-            test); it only decides which test runs, never the answer.
+            :meth:`gradient_terms` at ``p0``, if the caller has them;
+            accepted for the callers' sake and not used: the reference
+            evaluates every barrier's exact segment minimum (the native
+            core's convexity skip is the core's own, see DEVELOPERS.md).
 
         Returns
         -------
@@ -180,8 +173,6 @@ class BarrierSet:
             values at ``p1``. Without a deviation, ``ok`` is exactly
             :meth:`segment_is_safe`.
         """
-        if self._fused:
-            return self._fused_segment_check(as_points(p0), as_points(p1), h0, deviation, grad0)
         h1 = self.compute_barrier(p1)
         ok = self._ok(h0) & self._ok(h1)
         tube = deviation is not None and bool(np.any(deviation > 0.0))
@@ -196,60 +187,6 @@ class BarrierSet:
                 seg_min = bar.tube_lower_bound(p0, p1, seg_min, deviation)
             ok &= np.all(seg_min > STRICT_FLOOR if bar.strict else seg_min >= 0.0, axis=1)
         return ok, h1
-
-    def _fused_segment_check(
-        self,
-        a: FloatArray,
-        b: FloatArray,
-        h0: FloatArray,
-        deviation: FloatArray | None,
-        grad0: GradientTerms | None,
-    ) -> tuple[NDArray[np.bool_], FloatArray]:
-        """:meth:`segment_check` for the built-in families, in one stacked pass.
-
-        Per barrier the generic path requires both end values to pass and the
-        (tube-lowered) segment minimum ``m - slope * deviation`` to pass. That
-        lowered minimum is at most both end values (``m`` is their minimum
-        with the interior one, and ``slope * deviation >= 0``; rounding is
-        monotone), so its test alone implies theirs: one threshold test on one
-        stacked array is the same decision (above STRICT_FLOOR for ellipses, at least 0 for half-planes).
-        """
-        h1 = self._fused_values(b)
-        seg = np.minimum(h0, h1)
-        d = b - a
-        lowered: FloatArray | None = None
-        if deviation is not None and (deviation > 0.0).any():
-            gn = self.gradient_terms(a).norm if grad0 is None else grad0.norm
-            length = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
-            # Ellipse: |grad h(p0)| + 2 lambda_max |p1 - p0|; half-plane: |n|
-            # (+ 0 * length, which adds exactly nothing): Barrier.tube_lower_bound.
-            lowered = (gn + self._two_lambda * length[:, None]) * deviation[:, None]
-        if self._ellipses:
-            x0, y0, ddx, ddy = a[:, 0:1], a[:, 1:2], d[:, 0:1], d[:, 1:2]
-            for bar, sl in self._ellipses:
-                rows: NDArray[np.int64] | None = None
-                if grad0 is not None:
-                    # h is convex: h(p0 + s d) >= h0 + s grad(h)(p0).d >= h0 + min(0, grad.d),
-                    # so the exact minimum can only matter where that bound (minus
-                    # the tube term) does not clear zero by far more than rounding.
-                    h0_part = h0[:, sl]
-                    slope = grad0.gx[:, sl] * ddx + grad0.gy[:, sl] * ddy
-                    bound = h0_part + np.minimum(slope, 0.0)
-                    if lowered is not None:
-                        bound -= lowered[:, sl]
-                    clear = bound - STRICT_FLOOR > 1e-9 * (1.0 + np.abs(h0_part) + np.abs(slope))
-                    if clear.all():
-                        continue
-                    rows = np.flatnonzero(~clear.all(axis=1))
-                if rows is None:
-                    part = seg[:, sl]
-                    np.minimum(part, bar._interior(x0, y0, ddx, ddy), out=part)
-                else:
-                    inner = bar._interior(x0[rows], y0[rows], ddx[rows], ddy[rows])
-                    seg[rows, sl] = np.minimum(seg[rows, sl], inner)
-        if lowered is not None:
-            seg -= lowered
-        return (seg > self._threshold).all(axis=1), h1
 
     def is_safe(self, p: ArrayLike) -> NDArray[np.bool_]:
         """Whether each point satisfies every barrier, shape ``(N,)``."""
