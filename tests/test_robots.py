@@ -539,6 +539,29 @@ def test_chord_deviation_bounds_the_driven_path(robot: Robot, dt: float) -> None
         assert np.all(dev == 0.0)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("rate", [6.0, 7.0, 11.0, 12.0, 19.0])
+def test_unicycle_chord_deviation_bounds_turns_beyond_a_full_circle(dim: int, rate: float) -> None:
+    """A fast-turning unicycle (omega dt beyond 2 pi) stays within its bound (the sagitta alone did not at 11)."""
+    robot = make_robot("unicycle", omega_min=-20.0, omega_max=20.0, dim=dim)
+    q = np.zeros((1, robot.state_dim))
+    w = np.zeros((1, robot.control_dim))
+    w[0, :2] = (1.0, rate)
+    if dim == 3:
+        w[0, 2] = 0.5
+    dt = 1.0
+    dev = float(robot.chord_deviation(q, w, dt)[0])
+    p0 = robot.position(q)[0]
+    d = robot.position(robot.integrate(q, w, dt))[0] - p0
+    worst = 0.0
+    for frac in np.linspace(0.0, 1.0, 4001):
+        p = robot.position(robot.integrate(q, w, frac * dt))[0] - p0
+        t = float(np.clip(p @ d / (d @ d), 0.0, 1.0))
+        worst = max(worst, float(np.linalg.norm(p - t * d)))
+    assert worst <= dev + 1e-12
+    assert dev <= 2.0 / rate + 1e-15  # never more than the circle's diameter
+
+
 def test_batched_input_frame_is_the_rows(robot: Robot) -> None:
     """``input_frame``'s box is exactly the robot's rows."""
     rng = np.random.default_rng(21)

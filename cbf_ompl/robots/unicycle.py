@@ -249,7 +249,14 @@ class Unicycle(Robot):
 
         **2-D**: the arc's sagitta :math:`R (1 - \cos x)`, :math:`R = |v / \omega|`,
         :math:`x = \omega \Delta t / 2`, written as :math:`|v| \Delta t \sin(x/2)^2 / |x|`
-        so that it tends to 0 with :math:`\omega` (0 at :math:`\omega = 0`).
+        so that it tends to 0 with :math:`\omega` (0 at :math:`\omega = 0`), for
+        a turn of at most a full circle (:math:`|x| \le \pi`; there the
+        same-fraction distance, checked on a fine grid of :math:`x` and the
+        fraction, is largest at mid-step, where it is the sagitta). Beyond a
+        full circle the sagitta no longer bounds the arc (at :math:`\omega \Delta t = 11`
+        it is a sixth of the true distance) and the bound is the circle's
+        diameter :math:`2R`: every point of the circle is within :math:`2R`
+        of the start, which is on the chord.
 
         **3-D**: :math:`|v|\,|\omega|\,\Delta t^2 / 8`. Proof: the motion is
         :math:`p(t) = (a(t), z_0 + v_z t)` with :math:`a` the horizontal
@@ -266,13 +273,20 @@ class Unicycle(Robot):
         hence :math:`\le 0`: :math:`\|e(t)\| = \phi(t) \le M t(\Delta t - t)/2 \le M \Delta t^2/8`.
         The distance to the chord is at most that to :math:`c(t)`. It bounds the
         2-D sagitta too (:math:`1 - \cos x \le x^2/2`), larger only at fourth order in :math:`x`.
+        Where it is smaller, the diameter :math:`2R = 2|v|/|\omega|` is used:
+        :math:`a(t)` lies on the circle and the horizontal part of :math:`c(t)` on
+        a chord of it, both in the disc of diameter :math:`2R`. So the 3-D bound is
+        :math:`\min(|v|\,|\omega|\,\Delta t^2/8,\ 2|v|/|\omega|)` (the first at :math:`\omega = 0`).
         """
         dt = dt if isinstance(dt, float) else np.reshape(dt, (-1,))
+        speed, rate = np.abs(w[:, 0]), np.abs(w[:, 1])
+        diameter = np.divide(2.0 * speed, rate, out=np.full_like(speed, np.inf), where=rate > 0.0)
         if self.workspace_dim == 3:
-            return np.abs(w[:, 0]) * np.abs(w[:, 1]) * dt * dt / 8.0
+            return np.minimum(speed * rate * dt * dt / 8.0, diameter)
         x = np.abs(0.5 * w[:, 1] * dt)
-        num = np.abs(w[:, 0]) * dt * np.sin(0.5 * x) ** 2
-        return np.divide(num, x, out=np.zeros_like(num), where=x > 0.0)
+        num = speed * dt * np.sin(0.5 * x) ** 2
+        sagitta = np.divide(num, x, out=np.zeros_like(num), where=x > 0.0)
+        return np.where(x > np.pi, diameter, sagitta)
 
     # ------------------------------------------------------------ planning
     def lookahead_point(self, q: FloatArray) -> FloatArray:
