@@ -64,7 +64,6 @@ __all__ = [
     "barrier_planes",
     "gradient_planes",
     "hessian_planes",
-    "take_rows",
 ]
 
 # Bound used for the unbounded slack variable; daqp wants finite bounds.
@@ -108,31 +107,18 @@ _HOLD = 1e-13
 
 
 def gradient_planes(grad: GradientTerms) -> list[FloatArray]:
-    """The ``D`` gradient component planes ``(N, K)`` of ``grad`` (``grad.grad[:, :, i]``)."""
-    g = getattr(grad, "grad", None)
-    if g is None:  # the planar layout (gx, gy) before GradientTerms held (N, K, D)
-        return [grad.gx, grad.gy]
+    """The ``D`` gradient component planes ``grad.grad[:, :, i]``, each ``(N, K)``."""
+    g = grad.grad
     return [g[:, :, i] for i in range(g.shape[2])]
 
 
-def take_rows(grad: GradientTerms, rows: NDArray[np.int64]) -> GradientTerms:
-    """``grad`` restricted to the batch ``rows``."""
-    return type(grad)(*(field[rows] for field in grad))
-
-
 def hessian_planes(barriers: BarrierSet, p: FloatArray) -> list[list[FloatArray]]:
-    r"""The Hessian entries :math:`\partial^2 h / \partial p_i \partial p_j` as ``D x D`` planes, each broadcastable to ``(N, K)``.
+    r"""The Hessian entries :math:`\partial^2 h / \partial p_i \partial p_j` as ``D x D`` planes, each ``(N, K)``.
 
-    Built-in shapes with constant Hessians give ``(K,)`` rows (in 2-D
-    through :meth:`~cbf_ompl.geometry.barriers.BarrierSet.hessian_terms`);
-    otherwise the planes of :meth:`~cbf_ompl.geometry.barriers.BarrierSet.compute_hessian`.
+    From :meth:`~cbf_ompl.geometry.barriers.BarrierSet.hessian_terms` (``(N, K, D, D)``).
     """
+    H = barriers.hessian_terms(p)
     D = p.shape[1]
-    terms = getattr(barriers, "hessian_terms", None)
-    if D == 2 and terms is not None:
-        hxx, hxy, hyx, hyy = terms(p)
-        return [[hxx, hxy], [hyx, hyy]]
-    H = barriers.compute_hessian(p)
     return [[H[:, :, i, j] for j in range(D)] for i in range(D)]
 
 

@@ -53,7 +53,7 @@ from ..exceptions import ParameterError
 from ..native.steering import native_core
 from ..robots import Robot
 from ..robots.base import FloatArray
-from .cbf_qp import CbfQpFilter, take_rows
+from .cbf_qp import CbfQpFilter
 from .result import SteeringResult, SteerStatus
 from .settings import SettingsView, SteeringSettings
 
@@ -210,7 +210,7 @@ class LockstepSteering(SettingsView):
             bad = np.flatnonzero(~ok)
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
-            sub = None if grad is None else take_rows(grad, bad)
+            sub = None if grad is None else grad.rows(bad)
             ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step, sub)
         return q_new, w, ok, h1
 
@@ -341,7 +341,7 @@ class _LockstepRun:
             self.status[act[~found]] = _INFEASIBLE
             pos = np.flatnonzero(found)
             q0, h0, u0 = qa[pos], ha[pos], u[pos]
-            g0 = take_rows(grad, pos)
+            g0 = grad.rows(pos)
         if not len(q0):
             return
         # np.clip's dispatch costs more than the two ufuncs it stands for.
