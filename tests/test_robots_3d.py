@@ -239,3 +239,69 @@ def test_ompl_control_space_is_the_input_box(name: str, dim: int) -> None:
     b = cspace.getBounds()
     np.testing.assert_array_equal([b.low[i] for i in range(dim)], robot.input_low)
     np.testing.assert_array_equal([b.high[i] for i in range(dim)], robot.input_high)
+
+
+# --------------------------------------------------------------------------- real scenes
+
+
+def _scene_3d(**keys: Any) -> Any:
+    from cbf_ompl.geometry.scene import Scene
+    from cbf_ompl.geometry.shapes.ellipse import Ellipse
+
+    base: dict[str, Any] = {
+        "bounds": ((0.0, 4.0), (0.0, 4.0), (0.0, 2.0)),
+        "obstacles": (Ellipse.sphere((2.0, 2.0, 1.0), 0.5),),
+        "robot_radius": 0.1,
+        "start": (0.5, 0.5, 0.5),
+        "goal": (3.5, 3.5, 1.5),
+        "goal_radius": 0.3,
+        "name": "room-3d",
+    }
+    base.update(keys)
+    return Scene(**base)
+
+
+def test_start_state_of_a_3d_scene_file_keys() -> None:
+    """A real 3-D scene's keys: each robot takes what its layout has a place for; check_problem uses the robot's."""
+    scene = _scene_3d(start_yaw=-90.0, start_velocity=(0.2, 0.0, -0.1))
+    for name, want in (
+        ("single-integrator", [0.5, 0.5, 0.5]),
+        ("unicycle", [0.5, 0.5, 0.5, -math.pi / 2]),
+        ("double-integrator", [0.5, 0.5, 0.5, 0.2, 0.0, -0.1]),
+    ):
+        robot = robot_for_scene(name, scene)
+        assert robot.workspace_dim == 3
+        np.testing.assert_allclose(robot.start_state(scene), want, rtol=0, atol=1e-15)
+        scene.check_problem(robot.state_dim, robot)
+        np.testing.assert_allclose(scene.start_state(robot.state_dim), want, rtol=0, atol=1e-15)
+
+
+def test_check_problem_refuses_a_robot_of_another_dimension() -> None:
+    scene = _scene_3d()
+    with pytest.raises(ParameterError) as info:
+        scene.check_problem(3, make_robot("unicycle"))
+    assert info.value.field == "robot" and "3-D" in str(info.value)
+
+
+def test_3d_start_velocity_outside_the_box_names_start_velocity() -> None:
+    scene = _scene_3d(start_velocity=(0.0, 0.0, 1.5))
+    with pytest.raises(SceneError) as info:
+        scene.check_problem(6, make_robot("double-integrator", dim=3))
+    assert info.value.field == "start_velocity" and "|vz|" in str(info.value)
+
+
+def test_cli_problem_gets_the_robot_of_the_scene_dimension(tmp_path: Any) -> None:
+    """``--robot single-integrator`` on a 3-D scene file is the 3-D single integrator."""
+    import argparse
+
+    from cbf_ompl.app.cli_options import load_problem
+
+    path = tmp_path / "room.toml"
+    _scene_3d().write(path)
+    args = argparse.Namespace(robot_param=[], start=None, goal=None)
+    for name in NAMES:
+        scene, robot, _ = load_problem(str(path), name, args)
+        assert scene.dim == 3 and robot.workspace_dim == 3 and robot.name == name
+    with pytest.raises(ParameterError) as info:
+        load_problem(str(path), "unicycle", argparse.Namespace(robot_param=["dim=2"], start=None, goal=None))
+    assert "dim" in str(info.value)
