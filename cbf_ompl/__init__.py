@@ -25,7 +25,16 @@ from .planning.planner import CBFRRTstar, GoalTrajectory
 from .planning.cross_entropy import CrossEntropySampler
 from .planning.density import CrossEntropyDensity
 from .ompl_edge.propagator import CbfQpPropagator
-from .robots import DoubleIntegrator, OpenLoopPlan, Robot, SingleIntegrator, Unicycle, make_robot, robot_names
+from .robots import (
+    DoubleIntegrator,
+    OpenLoopPlan,
+    Robot,
+    SingleIntegrator,
+    Unicycle,
+    make_robot,
+    robot_for_scene,
+    robot_names,
+)
 from .ompl_edge.setups import make_control_setup, make_geometric_setup
 from .steering import (
     CbfQpFilter,
@@ -83,6 +92,7 @@ __all__ = [
     "make_control_setup",
     "make_geometric_setup",
     "make_robot",
+    "robot_for_scene",
     "robot_names",
     "verify_path",
 ]

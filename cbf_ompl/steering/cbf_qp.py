@@ -200,32 +200,45 @@ def barrier_planes(
     m = robot.control_dim
     g = robot.g(q)
 
-    def dot_position(cols: FloatArray) -> FloatArray:
-        # sum_a grad_a * cols[:, a], a over the D position components in order.
-        out = gp[0] * cols[:, 0:1]
-        for a in range(1, D):
-            out = out + gp[a] * cols[:, a : a + 1]
-        return out
-
     if robot.relative_degree == 1:
         # -L_g h = -grad(h)^T g_p, g_p the position rows of g; the sign goes on
         # the (N, 1) columns, -(a b) = (-a) b exactly.
-        a = [dot_position(-g[:, :D, j]) for j in range(m)]
+        a = [_dot_position(gp, -g[:, :D, j]) for j in range(m)]
         if robot.driftless:
             return a, gains.alpha1 * h
-        return a, dot_position(robot.f(q)) + gains.alpha1 * h
+        return a, _dot_position(gp, robot.f(q)) + gains.alpha1 * h
     if robot.relative_degree != 2:
         raise ParameterError("robot.relative_degree", robot.relative_degree, "only 1 and 2 are supported")
+    return _second_order_planes(robot, q, g, gp, hessian_planes(barriers, p), h, gains)
+
+
+def _dot_position(gp: list[FloatArray], cols: FloatArray) -> FloatArray:
+    """``sum_a gp[a] * cols[:, a]`` over the D position components, in index order, ``(N, K)``."""
+    out = gp[0] * cols[:, 0:1]
+    for a in range(1, len(gp)):
+        out = out + gp[a] * cols[:, a : a + 1]
+    return out
+
+
+def _second_order_planes(
+    robot: Robot,
+    q: FloatArray,
+    g: FloatArray,
+    gp: list[FloatArray],
+    hess: list[list[FloatArray]],
+    h: FloatArray,
+    gains: ClassKGains,
+) -> tuple[list[FloatArray], FloatArray]:
+    """The HOCBF rows of relative degree 2 (:func:`barrier_planes`), from the gradient and Hessian planes."""
+    D, m, n_state = len(gp), robot.control_dim, robot.state_dim
     f = robot.f(q)
-    lf_h = dot_position(f)
-    hess = hessian_planes(barriers, p)
+    lf_h = _dot_position(gp, f)
     jac = robot.f_jacobian(q)
-    n_state = robot.state_dim
     # Gradient of L_f h = grad(h)^T J_p f with respect to q (J_p selects the position):
     # J_p^T H J_p f + (df/dq)^T J_p^T grad(h), one (N, K) plane per state.
     grad_lf = []
     for i in range(n_state):
-        plane = dot_position(jac[:, :D, i])
+        plane = _dot_position(gp, jac[:, :D, i])
         if i < D:
             row = hess[i][0] * f[:, 0:1]
             for b in range(1, D):
