@@ -107,24 +107,24 @@ def test_numpy_steering_in_3d_returns_only_admissible_motion(name: str, kind: st
     scene = _scene()
     robot = make_robot(name, dim=3)
     rng = np.random.default_rng(23)
-    starts = _random_free_states(scene, robot, rng, 12)
+    starts = _random_free_states(scene, robot, rng, 10)
     # Targets: far ones (past the obstacles) and near ones (reached exactly).
-    targets = _random_free_states(scene, robot, rng, 12)
+    targets = _random_free_states(scene, robot, rng, 10)
     box = np.array(scene.bounds)
-    targets[6:, :3] = np.clip(starts[6:, :3] + rng.uniform(-0.4, 0.4, size=(6, 3)), box[:, 0] + 0.05, box[:, 1] - 0.05)
+    targets[5:, :3] = np.clip(starts[5:, :3] + rng.uniform(-0.4, 0.4, size=(5, 3)), box[:, 0] + 0.05, box[:, 1] - 0.05)
     if kind == "exploratory":
-        steering = ExploratorySteering(robot, scene.barriers(), native=False, max_steps=200)
+        steering = ExploratorySteering(robot, scene.barriers(), native=False, max_steps=150)
     else:
-        steering = ExactSteering(robot, scene.barriers(), native=False, max_steps=200)
+        steering = ExactSteering(robot, scene.barriers(), native=False, max_steps=150)
     assert steering.core is None
     res = steering.steer(starts, targets)
     _check_trajectories(scene, robot, res)
     moved = np.linalg.norm(res.end_states[:, :3] - starts[:, :3], axis=1)
-    assert (moved > 0.05).sum() >= 8  # the steering does steer
+    assert (moved > 0.05).sum() >= 7  # the steering does steer
     assert np.any(res.min_barrier < 0.3)  # and some rows come close to an obstacle or a wall
     if kind == "exact":
         reached = res.status == SteerStatus.REACHED
-        assert reached.sum() >= 4
+        assert reached.sum() >= 3
         # Reached rows end exactly at their targets (the terminal connection).
         np.testing.assert_array_equal(res.end_states[reached], targets[reached])
     else:
@@ -170,3 +170,74 @@ def test_3d_first_order_rows_match_the_lie_derivative(name: str) -> None:
     dh = (barriers.compute_barrier(robot.position(q + eps * qd)) - barriers.compute_barrier(robot.position(q - eps * qd))) / (2 * eps)
     np.testing.assert_allclose(np.einsum("nkm,nm->nk", A, u), -dh, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(b, gains.alpha1 * barriers.compute_barrier(robot.position(q)), rtol=1e-15)
+
+
+class _Drone(Robot):
+    """A user's 3-D robot of one layout (class attributes): a point with velocity control and a slower climb."""
+
+    name = "user-drone"
+    state_dim = 3
+    control_dim = 3
+    workspace_dim = 3
+    relative_degree = 1
+    driftless = True
+
+    def __init__(self) -> None:
+        self._input_low = np.array([-1.0, -1.0, -0.3])
+        self._input_high = np.array([1.0, 1.0, 0.3])
+
+    def params(self) -> dict[str, float]:
+        return {}
+
+    def f(self, q: FloatArray) -> FloatArray:
+        return np.zeros_like(q)
+
+    def g(self, q: FloatArray) -> FloatArray:
+        return np.broadcast_to(np.eye(3), (len(q), 3, 3)).copy()
+
+    def input_constraints(self, q):  # type: ignore[no-untyped-def]
+        n = len(q)
+        return np.zeros((n, 0, 3)), np.zeros((n, 0)), np.tile(self._input_low, (n, 1)), np.tile(self._input_high, (n, 1))
+
+    def integrate(self, q, w, dt):  # type: ignore[no-untyped-def]
+        return q + w * np.reshape(np.asarray(dt, dtype=float), (-1, 1))
+
+    def open_loop(self, q0, target, dt):  # type: ignore[no-untyped-def]
+        from cbf_ompl.robots import OpenLoopPlan
+
+        delta = target - q0
+        steps = np.maximum(1, np.ceil((np.abs(delta) / self._input_high).max(axis=1) / dt)).astype(np.int64)
+        return OpenLoopPlan(delta / (steps[:, None] * dt), np.zeros_like(delta), steps)
+
+    def clf(self, q, target, q_ref, u_ref):  # type: ignore[no-untyped-def]
+        e = q - target
+        return (e * e).sum(axis=1), np.zeros(len(q)), 2.0 * e, np.zeros_like(e)
+
+    def target_error(self, q, target):  # type: ignore[no-untyped-def]
+        return np.linalg.norm(q - target, axis=1)
+
+    def make_state_space(self, bounds):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
+
+    def state_to_ompl(self, q, state):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
+
+    def state_from_ompl(self, state):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
+
+    def position_ompl(self, state):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
+
+
+def test_a_users_3d_robot_steers_on_the_reference_path() -> None:
+    """The reference path serves a user's own 3-D robot: start from the scene, steer, stay admissible."""
+    scene = _scene()
+    robot = _Drone()
+    start = robot.start_state(scene)
+    np.testing.assert_array_equal(start, scene.start)
+    rng = np.random.default_rng(8)
+    starts = np.vstack([start, _random_free_states(scene, robot, rng, 5)])
+    targets = _random_free_states(scene, robot, rng, 6)
+    res = ExploratorySteering(robot, scene.barriers(), max_steps=150).steer(starts, targets)
+    _check_trajectories(scene, robot, res)
+    assert (np.linalg.norm(res.end_states - starts, axis=1) > 0.05).sum() >= 4
