@@ -122,6 +122,7 @@ def test_numpy_steering_in_3d_returns_only_admissible_motion(name: str, kind: st
     moved = np.linalg.norm(res.end_states[:, :3] - starts[:, :3], axis=1)
     assert (moved > 0.05).sum() >= 7  # the steering does steer
     assert np.any(res.min_barrier < 0.3)  # and some rows come close to an obstacle or a wall
+    assert res.qp_solves.sum() > 50  # the CBF-QP acts (measured: 235 to 453 QP steps per case)
     if kind == "exact":
         reached = res.status == SteerStatus.REACHED
         assert reached.sum() >= 3
