@@ -28,6 +28,10 @@ returned state, every straight segment between consecutive states and the
 motion actually driven between them satisfy the barriers by construction,
 with no tolerance.
 
+Everything here works for any workspace dimension :math:`D` (the robot's
+``workspace_dim``): states, reference points and barriers are arrays whose
+last axis is the robot's.
+
 For the single integrator the gate never fires when
 :math:`\alpha_1 \Delta t \le 1`: the barriers are convex and the dynamics
 linear, so :math:`h(p + u\Delta t) \ge (1 - \alpha_1\Delta t) h(p)` along the
@@ -375,7 +379,11 @@ class _LockstepRun:
             self.durations[rows, k] = dt
         self.count[rows] = k + 2
         d_pos = robot.position(q_new) - robot.position(q0)
-        step_arc = np.sqrt(d_pos[:, 0] ** 2 + d_pos[:, 1] ** 2)
+        # |d| summed over the D components in index order (the core's order).
+        sq = d_pos[:, 0] ** 2
+        for a in range(1, d_pos.shape[1]):
+            sq = sq + d_pos[:, a] ** 2
+        step_arc = np.sqrt(sq)
         st = finished(k, rows, q_new)
         ended = st != _RUNNING
         if ended.any():
