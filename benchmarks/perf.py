@@ -20,7 +20,7 @@
 5. ``peak_rss_mb``: peak resident memory after a ``--long`` second run.
 6. ``core_steps_per_s`` (issue 13, target 5): single-trajectory exploratory
    steering inside the native core, no Python per call (the core's
-   ``time_explore``), one trajectory after another.
+   ``_testing.time_explore``), one trajectory after another.
 7. ``side_by_side`` (targets 1 and 2): vertices per second of CBF-RRT*,
    Adaptive CBF-RRT* and og.RRTstar on the same problem in one run, and each
    one's best cost at the end (``--robot double-integrator``: target 2).
@@ -230,6 +230,7 @@ def peak_rss(scene: str, robot: str, seconds: float) -> None:
 def _core_steps(scene: Any, robot_name: str, seconds: float) -> dict[str, Any]:
     """Exploratory steering steps per second inside the core on ``scene`` (1.5 m pairs, one trajectory at a time)."""
     import cbf_ompl
+    from cbf_ompl.native._core import _testing
 
     robot = cbf_ompl.make_robot(robot_name)
     core = cbf_ompl.ExploratorySteering(robot, scene.barriers()).core
@@ -246,7 +247,7 @@ def _core_steps(scene: Any, robot_name: str, seconds: float) -> dict[str, Any]:
     targets[:, 1] += 1.5 * np.sin(ang)
     steps, sec, cpu = 0, 0.0, 0.0
     while sec < seconds:
-        n, t, c = core.time_explore(starts, targets, 1000)
+        n, t, c = _testing.time_explore(core, starts, targets, 1000)
         steps += n
         sec += t
         cpu += c
@@ -254,9 +255,10 @@ def _core_steps(scene: Any, robot_name: str, seconds: float) -> dict[str, Any]:
 
 
 def _cull_times(scene: Any, robot_name: str, reach: float, calls: int = 20000) -> dict[str, Any]:
-    """CPU microseconds per obstacle culling (the core's ``kept_barriers``, one call from Python each),
+    """CPU microseconds per obstacle culling (the core's ``_testing.kept_barriers``, one call from Python each),
     through the shape grid and by the linear scan over every shape, interleaved in blocks of 500 calls."""
     import cbf_ompl
+    from cbf_ompl.native._core import _testing
 
     core = cbf_ompl.ExploratorySteering(cbf_ompl.make_robot(robot_name), scene.barriers()).core
     (x0, x1), (y0, y1) = scene.bounds
@@ -268,10 +270,10 @@ def _cull_times(scene: Any, robot_name: str, reach: float, calls: int = 20000) -
         for brute in (False, True):
             t0 = time.process_time()
             for x, y in pts[b : b + 500]:
-                core.kept_barriers(x, y, reach, brute)
+                _testing.kept_barriers(core, (x, y), reach, brute)
             cpu[brute] += time.process_time() - t0
     for x, y in pts[:1000]:
-        kept += len(core.kept_barriers(x, y, reach)[0])
+        kept += len(_testing.kept_barriers(core, (x, y), reach)[0])
     return {"reach": reach, "grid_us": 1e6 * cpu[False] / calls, "linear_scan_us": 1e6 * cpu[True] / calls,
             "mean_kept": kept / 1000}
 

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from cbf_ompl import ExactSteering, make_robot
 from cbf_ompl.geometry.barriers import BarrierSet, EllipseBarrier, HalfPlaneBarrier
+from cbf_ompl.native._core import _testing
 from cbf_ompl.steering import ClassKGains
 
 
@@ -81,7 +82,7 @@ def test_culled_barriers_are_positive_and_inactive_on_the_whole_disc(
     on, c_h, c_g = core.cull_constants
     want_h, want_g = _expected_constants(robot_name, alpha1, alpha2)
     assert on and math.isclose(c_h, want_h, rel_tol=1e-12) and math.isclose(c_g, want_g, rel_tol=1e-12)
-    kept, kept_planes = core.kept_barriers(x, y, R)
+    kept, kept_planes = _testing.kept_barriers(core, (x, y), R)
     pts = _disc_points(x, y, R)
     h = ell.compute_barrier(pts)
     g = np.linalg.norm(ell.compute_gradient(pts), axis=2)
@@ -106,9 +107,9 @@ def test_culling_drops_far_barriers_and_keeps_near_ones() -> None:
     barriers = BarrierSet([ell, HalfPlaneBarrier.from_box([[-50.0, 50.0], [-50.0, 50.0]])])
     core = ExactSteering(robot, barriers).core
     assert core is not None
-    assert core.kept_barriers(2.0, 0.0, 1.5) == ([0], [])
-    assert core.kept_barriers(2.0, 0.0, math.inf) == ([0, 1], [0, 1, 2, 3])
-    assert core.kept_barriers(2.0, 0.0, -1.0) == ([0, 1], [0, 1, 2, 3])  # no disc: nothing is dropped
+    assert _testing.kept_barriers(core, (2.0, 0.0), 1.5) == ([0], [])
+    assert _testing.kept_barriers(core, (2.0, 0.0), math.inf) == ([0, 1], [0, 1, 2, 3])
+    assert _testing.kept_barriers(core, (2.0, 0.0), -1.0) == ([0, 1], [0, 1, 2, 3])  # no disc: nothing is dropped
 
 
 @settings(max_examples=25, deadline=None)
@@ -163,14 +164,14 @@ def test_grid_culling_keeps_exactly_what_the_linear_scan_keeps(seed: int, n: int
     barriers = _random_scene(rng, n)
     core = ExactSteering(make_robot(robot_name), barriers, margin=margin).core
     assert core is not None
-    cells, always = core.cull_grid_cells
+    cells, always = _testing.cull_grid_cells(core)
     assert cells >= 1 and always == []  # every ellipse has a finite culling radius
     queries = np.vstack([rng.uniform(-70.0, 70.0, (40, 2)), barriers.barriers[0].centers[rng.integers(0, n, 10)],
                          [[1e6, -1e6], [0.0, 0.0]]])
     for x, y in queries:
         for reach in (*_REACHES, float(rng.exponential(5.0))):
-            grid = core.kept_barriers(float(x), float(y), reach)
-            brute = core.kept_barriers(float(x), float(y), reach, brute_force=True)
+            grid = _testing.kept_barriers(core, (float(x), float(y)), reach)
+            brute = _testing.kept_barriers(core, (float(x), float(y)), reach, brute_force=True)
             assert grid == brute, (x, y, reach)
             assert grid[0] == sorted(grid[0]) and grid[1] == sorted(grid[1])
 
@@ -182,11 +183,11 @@ def test_grid_culling_is_not_vacuous() -> None:
     ell = EllipseBarrier(c, np.full((5000, 2), 0.4), np.zeros(5000))
     core = ExactSteering(make_robot("unicycle"), BarrierSet([ell])).core
     assert core is not None
-    cells, always = core.cull_grid_cells
+    cells, always = _testing.cull_grid_cells(core)
     assert cells > 100 and always == []
-    kept, _ = core.kept_barriers(50.0, 50.0, 1.0)
+    kept, _ = _testing.kept_barriers(core, (50.0, 50.0), 1.0)
     near = np.flatnonzero(np.linalg.norm(c - [50.0, 50.0], axis=1) < 1.0)
     far = np.flatnonzero(np.linalg.norm(c - [50.0, 50.0], axis=1) > 20.0)
     assert 0 < len(kept) < 200 and set(near) <= set(kept) and not set(far) & set(kept)
-    assert kept == core.kept_barriers(50.0, 50.0, 1.0, brute_force=True)[0]
-    assert core.kept_barriers(50.0, 50.0, math.inf)[0] == list(range(5000))
+    assert kept == _testing.kept_barriers(core, (50.0, 50.0), 1.0, brute_force=True)[0]
+    assert _testing.kept_barriers(core, (50.0, 50.0), math.inf)[0] == list(range(5000))

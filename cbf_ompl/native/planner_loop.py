@@ -31,6 +31,7 @@ from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering
 from ..planning.tree import SearchTree
 from . import _core
+from .steering import exact_options
 
 __all__ = [
     "NativeLoop",
@@ -42,6 +43,9 @@ _PLANNERS = {
     _core.SingleIntegratorSteering: _core.SingleIntegratorPlanner,
     _core.UnicycleSteering: _core.UnicyclePlanner,
     _core.DoubleIntegratorSteering: _core.DoubleIntegratorPlanner,
+    _core.SingleIntegrator3DSteering: _core.SingleIntegrator3DPlanner,
+    _core.Unicycle3DSteering: _core.Unicycle3DPlanner,
+    _core.DoubleIntegrator3DSteering: _core.DoubleIntegrator3DPlanner,
 }
 _END = _core.SLICE_END
 _FIRST_BATCH, _LARGEST_BATCH = 8, 256
@@ -55,14 +59,7 @@ def _config(
         setattr(cfg, name, getattr(growth, name))
     cfg.queued_samples = queued
     cfg.explore_max_steps = explore.max_steps
-    cfg.exact_max_steps = exact.max_steps
-    cfg.exact_tolerance = exact.tolerance
-    cfg.exact_stall_steps = exact.stall_steps
-    cfg.exact_progress_window = exact.progress_window
-    cfg.exact_connect = exact.connect
-    cfg.exact_connect_on_stall = exact.connect_on_stall
-    cfg.exact_track_plan = exact.tracks_plan
-    cfg.exact_filtered_connection = exact.filtered_connection
+    cfg.exact = exact_options(exact)
     low, high = sample_box(robot, scene)
     cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
     # The problem definition's goal (GrowthConfig.goal), not the scene's.
@@ -183,6 +180,6 @@ def native_loop(
     """
     if explore.core is None or exact.core is None or type(explore.core) is not type(exact.core):
         return None
-    if type(explore.core) not in _PLANNERS or tree.workspace_dim != 2:
+    if type(explore.core) not in _PLANNERS or tree.workspace_dim != explore.core.workspace_dim:
         return None
     return NativeLoop(tree, explore, exact, robot, scene, config, seed, sampler)

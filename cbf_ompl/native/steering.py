@@ -7,7 +7,10 @@ classes then keep the numpy reference path. The core runs
 
 - the built-in robots (:class:`~cbf_ompl.robots.SingleIntegrator`,
   :class:`~cbf_ompl.robots.Unicycle`, :class:`~cbf_ompl.robots.DoubleIntegrator`;
-  exactly these classes, not subclasses, whose methods may differ),
+  exactly these classes, not subclasses, whose methods may differ) in 2-D and
+  3-D workspaces: the core class is picked by ``(robot.name,
+  robot.workspace_dim)`` (:data:`NATIVE_ROBOTS`; ``SingleIntegratorSteering``
+  in 2-D, ``SingleIntegrator3DSteering`` in 3-D, and so on),
 - the built-in barriers (:class:`~cbf_ompl.geometry.barriers.EllipseBarrier`,
   :class:`~cbf_ompl.geometry.barriers.HalfPlaneBarrier`) in a plain
   :class:`~cbf_ompl.geometry.barriers.BarrierSet`,
@@ -16,9 +19,11 @@ classes then keep the numpy reference path. The core runs
   see DEVELOPERS.md); every other backend name (``proxqp``, ``quadprog``, ...)
   asks for that solver and stays on the reference path.
 
-**A new robot** is one header in ``cbf_ompl/native/src/robots/``, one
-``bind_robot`` line in ``bind_steering.cpp`` and one entry in
-:data:`NATIVE_ROBOTS` here. **A new shape** is one header in
+**A new robot** is one header in ``cbf_ompl/native/src/robots/`` (a template
+on the workspace dimension), one ``bind_robot`` line per dimension in
+``bind_steering.cpp``, one ``bind_planner`` line per dimension in
+``bind_planner.cpp``, its planner in ``planner_loop._PLANNERS`` and one entry
+per dimension in :data:`NATIVE_ROBOTS` here. **A new shape** is one header in
 ``cbf_ompl/native/src/shapes/``, one entry in ``BuiltinScene`` and its arrays
 in :func:`_barrier_arrays`.
 """
@@ -37,6 +42,7 @@ from . import _core
 __all__ = [
     "EMBEDDED_BACKENDS",
     "NATIVE_ROBOTS",
+    "exact_options",
     "native_core",
 ]
 
@@ -44,8 +50,15 @@ __all__ = [
 EMBEDDED_BACKENDS = frozenset({"daqp"})
 
 
+def _single_integrator_params(r: SingleIntegrator) -> list[float]:
+    return [r.v_max]
+
+
 def _unicycle_params(r: Unicycle) -> list[float]:
-    return [r.v_min, r.v_max, r.omega_min, r.omega_max, r.lookahead, 1.0 if r.clf_mode == "paper" else 0.0]
+    params = [r.v_min, r.v_max, r.omega_min, r.omega_max, r.lookahead, 1.0 if r.clf_mode == "paper" else 0.0]
+    if r.workspace_dim == 3:
+        params.append(r.vz_max)  # robot.params() order: the 3-D unicycle adds vz_max last
+    return params
 
 
 def _double_integrator_params(r: DoubleIntegrator) -> list[float]:
@@ -53,16 +66,36 @@ def _double_integrator_params(r: DoubleIntegrator) -> list[float]:
     return [r.a_max, r.v_max, float(P[0, 0]), float(P[0, 1]), float(P[1, 1])]
 
 
-#: Robot class -> (core class, parameters in the order of the header's ``from_params``).
-NATIVE_ROBOTS: dict[type[Robot], tuple[Any, Callable[[Any], list[float]]]] = {
-    SingleIntegrator: (_core.SingleIntegratorSteering, lambda r: [r.v_max]),
-    Unicycle: (_core.UnicycleSteering, _unicycle_params),
-    DoubleIntegrator: (_core.DoubleIntegratorSteering, _double_integrator_params),
+#: The robot classes the core implements: exactly these, not subclasses, whose methods may differ.
+_BUILTIN_ROBOTS = (SingleIntegrator, Unicycle, DoubleIntegrator)
+
+#: ``(robot.name, robot.workspace_dim)`` -> (core class, parameters in the order of the header's ``from_params``).
+NATIVE_ROBOTS: dict[tuple[str, int], tuple[Any, Callable[[Any], list[float]]]] = {
+    ("single-integrator", 2): (_core.SingleIntegratorSteering, _single_integrator_params),
+    ("unicycle", 2): (_core.UnicycleSteering, _unicycle_params),
+    ("double-integrator", 2): (_core.DoubleIntegratorSteering, _double_integrator_params),
+    ("single-integrator", 3): (_core.SingleIntegrator3DSteering, _single_integrator_params),
+    ("unicycle", 3): (_core.Unicycle3DSteering, _unicycle_params),
+    ("double-integrator", 3): (_core.DoubleIntegrator3DSteering, _double_integrator_params),
 }
 
 
-def _barrier_arrays(barriers: BarrierSet) -> dict[str, np.ndarray] | None:
-    """The barriers as the core reads them, or None if one is not a built-in shape."""
+def exact_options(exact: Any) -> Any:
+    """The core's ``ExactOptions`` of an :class:`~cbf_ompl.steering.ExactSteering`, field by field."""
+    o = _core.ExactOptions()
+    o.max_steps = int(exact.max_steps)
+    o.tolerance = float(exact.tolerance)
+    o.stall_steps = int(exact.stall_steps)
+    o.progress_window = int(exact.progress_window)
+    o.connect = bool(exact.connect)
+    o.connect_on_stall = bool(exact.connect_on_stall)
+    o.track_plan = bool(exact.tracks_plan)
+    o.filtered_connection = bool(exact.filtered_connection)
+    return o
+
+
+def _barrier_arrays(barriers: BarrierSet, dim: int) -> dict[str, np.ndarray] | None:
+    """The barriers of a ``dim``-dimensional workspace as the core reads them, or None if one is not a built-in shape."""
     if type(barriers) is not BarrierSet:
         return None
     centers, mats, lmin, lmax, normals, offsets = [], [], [], [], [], []
@@ -83,11 +116,11 @@ def _barrier_arrays(barriers: BarrierSet) -> dict[str, np.ndarray] | None:
         return np.ascontiguousarray(out, dtype=float)
 
     return {
-        "centers": cat(centers, (0, 2)),
-        "E": cat(mats, (0, 2, 2)),
+        "centers": cat(centers, (0, dim)),
+        "E": cat(mats, (0, dim, dim)),
         "lambda_min": cat(lmin, (0,)),
         "lambda_max": cat(lmax, (0,)),
-        "normals": cat(normals, (0, 2)),
+        "normals": cat(normals, (0, dim)),
         "offsets": cat(offsets, (0,)),
     }
 
@@ -106,10 +139,12 @@ def native_core(
     max_backtracks: int,
 ) -> Any | None:
     """The core's steering object for this robot, these barriers and settings, or None if unsupported."""
-    entry = NATIVE_ROBOTS.get(type(robot))
-    if entry is None or backend not in EMBEDDED_BACKENDS:
+    if type(robot) not in _BUILTIN_ROBOTS or backend not in EMBEDDED_BACKENDS:
         return None
-    arrays = _barrier_arrays(barriers)
+    entry = NATIVE_ROBOTS.get((robot.name, int(robot.workspace_dim)))
+    if entry is None:
+        return None
+    arrays = _barrier_arrays(barriers, int(robot.workspace_dim))
     if arrays is None:
         return None
     cls, params = entry

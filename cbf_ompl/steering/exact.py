@@ -21,6 +21,7 @@ from ..geometry.barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
 from ..robots import Robot
 from ..robots.base import FloatArray, check_positive, check_terminal_connection
+from ..native.steering import exact_options
 from .cbf_qp import CbfQpFilter
 from .lockstep import LockstepSteering
 from .result import SteeringResult, SteerStatus
@@ -268,14 +269,7 @@ class ExactSteering(LockstepSteering):
         arrays = self.core.exact(
             starts,
             targets,
-            self.max_steps,
-            self.tolerance,
-            self.stall_steps,
-            self.progress_window,
-            self.connect,
-            self.connect_on_stall,
-            self._track_plan,
-            self.filtered_connection,
+            exact_options(self),
             np.ascontiguousarray(offsets),
             np.ascontiguousarray(bounds),
             bool(shared_bound),

@@ -1,6 +1,8 @@
-// Bindings of the core planner: one class per built-in robot (SingleIntegratorPlanner,
-// UnicyclePlanner, DoubleIntegratorPlanner), each a Planner<Robot> over a Tree and
-// copies of two steering objects of the same robot. Plain values in and out.
+// Bindings of the core planner: one class per built-in robot and workspace
+// dimension (SingleIntegratorPlanner, UnicyclePlanner, DoubleIntegratorPlanner;
+// SingleIntegrator3DPlanner, Unicycle3DPlanner, DoubleIntegrator3DPlanner), each
+// a Planner<Robot> over a Tree and copies of two steering objects of the same
+// robot, and PlannerConfig field by field. Plain values in and out.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/vector.h>
@@ -101,37 +103,17 @@ void bind_planner(nb::module_& m) {
       .def_rw("goal_any_vertex", &cbf::PlannerConfig::goal_any_vertex)
       .def_rw("queued_samples", &cbf::PlannerConfig::queued_samples)
       .def_rw("explore_max_steps", &cbf::PlannerConfig::explore_max_steps)
-      .def_prop_rw(
-          "exact_max_steps", [](const cbf::PlannerConfig& c) { return c.exact.max_steps; },
-          [](cbf::PlannerConfig& c, long v) { c.exact.max_steps = v; })
-      .def_prop_rw(
-          "exact_tolerance", [](const cbf::PlannerConfig& c) { return c.exact.tolerance; },
-          [](cbf::PlannerConfig& c, double v) { c.exact.tolerance = v; })
-      .def_prop_rw(
-          "exact_stall_steps", [](const cbf::PlannerConfig& c) { return c.exact.stall_steps; },
-          [](cbf::PlannerConfig& c, long v) { c.exact.stall_steps = v; })
-      .def_prop_rw(
-          "exact_progress_window", [](const cbf::PlannerConfig& c) { return c.exact.progress_window; },
-          [](cbf::PlannerConfig& c, long v) { c.exact.progress_window = v; })
-      .def_prop_rw(
-          "exact_connect", [](const cbf::PlannerConfig& c) { return c.exact.connect; },
-          [](cbf::PlannerConfig& c, bool v) { c.exact.connect = v; })
-      .def_prop_rw(
-          "exact_connect_on_stall", [](const cbf::PlannerConfig& c) { return c.exact.connect_on_stall; },
-          [](cbf::PlannerConfig& c, bool v) { c.exact.connect_on_stall = v; })
-      .def_prop_rw(
-          "exact_filtered_connection", [](const cbf::PlannerConfig& c) { return c.exact.filtered_connection; },
-          [](cbf::PlannerConfig& c, bool v) { c.exact.filtered_connection = v; })
-      .def_prop_rw(
-          "exact_track_plan", [](const cbf::PlannerConfig& c) { return c.exact.track_plan; },
-          [](cbf::PlannerConfig& c, bool v) { c.exact.track_plan = v; })
+      .def_rw("exact", &cbf::PlannerConfig::exact, "Exact steering's options (an ExactOptions, edited in place).")
       .def_rw("sample_low", &cbf::PlannerConfig::sample_low)
       .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
       .def_rw("goal", &cbf::PlannerConfig::goal)
       .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius);
-  bind_planner<cbf::SingleIntegrator>(m, "SingleIntegratorPlanner");
-  bind_planner<cbf::Unicycle>(m, "UnicyclePlanner");
-  bind_planner<cbf::DoubleIntegrator>(m, "DoubleIntegratorPlanner");
+  bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
+  bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
+  bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");
+  bind_planner<cbf::SingleIntegrator<3>>(m, "SingleIntegrator3DPlanner");
+  bind_planner<cbf::Unicycle<3>>(m, "Unicycle3DPlanner");
+  bind_planner<cbf::DoubleIntegrator<3>>(m, "DoubleIntegrator3DPlanner");
   m.attr("COST_EPS") = cbf::COST_EPS;
   nb::dict ends;
   ends["ITERATIONS_DONE"] = static_cast<int>(cbf::ITERATIONS_DONE);

@@ -1,23 +1,26 @@
-// Bindings of the steering core: one class per built-in robot
-// (SingleIntegratorSteering, UnicycleSteering, DoubleIntegratorSteering), each a
-// Steerer<Robot> chosen once at construction. Arrays in, arrays out; no OMPL.
+// Bindings of the steering core: one class per built-in robot and workspace
+// dimension (SingleIntegratorSteering, UnicycleSteering, DoubleIntegratorSteering
+// in 2-D; SingleIntegrator3DSteering, Unicycle3DSteering,
+// DoubleIntegrator3DSteering in 3-D), each a Steerer<Robot> chosen once at
+// construction, plus the ExactOptions struct and the test hooks of _testing.
+// Arrays in, arrays out; no OMPL, and no algorithm here: every loop is the core's.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
-#include <time.h>
-
-#include <chrono>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "robots/double_integrator.hpp"
 #include "robots/single_integrator.hpp"
 #include "robots/unicycle.hpp"
+#include "steer/explore_timing.hpp"
 #include "steer/steering.hpp"
 
 namespace nb = nanobind;
@@ -39,29 +42,34 @@ nb::ndarray<nb::numpy, T> new_array(std::initializer_list<size_t> shape) {
   return nb::ndarray<nb::numpy, T>(data, dims.size(), dims.data(), owner);
 }
 
-cbf::BuiltinScene<2> make_scene(const In2& centers, const In3& E, const In1& lmin, const In1& lmax,
+// The barrier arrays of a D-dimensional scene: ellipses (centres (K, D),
+// matrices (K, D, D), eigenvalue bounds (K,)) and half-planes (normals (P, D),
+// offsets (P,)).
+template <int D>
+cbf::BuiltinScene<D> make_scene(const In2& centers, const In3& E, const In1& lmin, const In1& lmax,
                                 const In2& normals, const In1& offsets) {
-  cbf::BuiltinScene<2> scene;
+  cbf::BuiltinScene<D> scene;
   const size_t ne = centers.shape(0), np_ = normals.shape(0);
-  if (centers.shape(1) != 2 || E.shape(0) != ne || E.shape(1) != 2 || E.shape(2) != 2 || lmin.shape(0) != ne ||
-      lmax.shape(0) != ne || normals.shape(1) != 2 || offsets.shape(0) != np_)
-    throw std::invalid_argument("barrier arrays have inconsistent shapes");
-  auto& ell = scene.shapes<cbf::Ellipse<2>>();
+  if (centers.shape(1) != D || E.shape(0) != ne || E.shape(1) != D || E.shape(2) != D || lmin.shape(0) != ne ||
+      lmax.shape(0) != ne || normals.shape(1) != D || offsets.shape(0) != np_)
+    throw std::invalid_argument("barrier arrays have inconsistent shapes (the robot's workspace has " +
+                                std::to_string(D) + " dimensions)");
+  auto& ell = scene.template shapes<cbf::Ellipse<D>>();
   for (size_t k = 0; k < ne; ++k) {
-    cbf::Ellipse<2> e;
-    e.c = {centers(k, 0), centers(k, 1)};
-    for (int i = 0; i < 2; ++i)
-      for (int j = 0; j < 2; ++j) e.E[i][j] = E(k, i, j);
+    cbf::Ellipse<D> e;
+    for (int i = 0; i < D; ++i) e.c[i] = centers(k, i);
+    for (int i = 0; i < D; ++i)
+      for (int j = 0; j < D; ++j) e.E[i][j] = E(k, i, j);
     e.lambda_min = lmin(k);
     e.lambda_max = lmax(k);
     ell.push_back(e);
   }
-  auto& pl = scene.shapes<cbf::HalfPlane<2>>();
+  auto& pl = scene.template shapes<cbf::HalfPlane<D>>();
   for (size_t k = 0; k < np_; ++k) {
-    cbf::HalfPlane<2> h;
-    h.n = {normals(k, 0), normals(k, 1)};
+    cbf::HalfPlane<D> h;
+    for (int i = 0; i < D; ++i) h.n[i] = normals(k, i);
     h.b = offsets(k);
-    h.n_norm = std::sqrt(h.n[0] * h.n[0] + h.n[1] * h.n[1]);
+    h.n_norm = cbf::norm<D>(h.n);
     pl.push_back(h);
   }
   return scene;
@@ -121,10 +129,17 @@ void check_pairs(const In2& starts, const In2& targets) {
     throw std::invalid_argument("starts and targets must both have shape (N, state_dim)");
 }
 
+template <int NX>
+std::vector<cbf::Vec<NX>> rows_of(const In2& a) {
+  std::vector<cbf::Vec<NX>> out(a.shape(0));
+  for (size_t i = 0; i < out.size(); ++i) out[i] = row<NX>(a, i);
+  return out;
+}
+
 template <class R>
-void bind_robot(nb::module_& m, const char* name) {
+void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
   using St = cbf::Steerer<R>;
-  constexpr int NX = R::NX, NU = R::NU;
+  constexpr int D = R::D, NX = R::NX, NU = R::NU;
   nb::class_<St>(m, name)
       .def(
           "__init__",
@@ -132,50 +147,35 @@ void bind_robot(nb::module_& m, const char* name) {
              const In1& lmax, const In2& normals, const In1& offsets, double dt, double alpha1, double alpha2,
              double margin, double clf_rate, double slack_weight, int max_backtracks) {
             cbf::Settings s{dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks};
-            new (self) St(R::from_params(params), s, make_scene(centers, E, lmin, lmax, normals, offsets));
+            new (self) St(R::from_params(params), s, make_scene<D>(centers, E, lmin, lmax, normals, offsets));
           },
           "params"_a, "centers"_a, "E"_a, "lambda_min"_a, "lambda_max"_a, "normals"_a, "offsets"_a, "dt"_a,
           "alpha1"_a, "alpha2"_a, "margin"_a, "clf_rate"_a, "slack_weight"_a, "max_backtracks"_a)
+      .def_prop_ro_static("workspace_dim", [](nb::handle) { return D; })
       .def_prop_ro_static("state_dim", [](nb::handle) { return NX; })
       .def_prop_ro_static("control_dim", [](nb::handle) { return NU; })
       .def(
           "explore",
           [](St& self, const In2& starts, const In2& targets, long max_steps, nb::object stop) {
             check_pairs<NX>(starts, targets);
-            std::vector<cbf::Trajectory> runs;
-            PyStop s{stop};
-            for (size_t i = 0; i < starts.shape(0); ++i)
-              runs.push_back(self.explore(row<NX>(starts, i), row<NX>(targets, i), max_steps, s));
-            return pack<NX, NU>(runs);
+            return pack<NX, NU>(self.explore_batch(rows_of<NX>(starts), rows_of<NX>(targets), max_steps, PyStop{stop}));
           },
           "starts"_a, "targets"_a, "max_steps"_a, "stop"_a = nb::none())
       .def(
           "exact",
-          [](St& self, const In2& starts, const In2& targets, long max_steps, double tolerance, long stall_steps,
-             long progress_window, bool connect, bool connect_on_stall, bool track_plan,
-             bool filtered_connection, const In1& offsets,
+          [](St& self, const In2& starts, const In2& targets, const cbf::ExactOptions& options, const In1& offsets,
              const In1& bounds, bool shared_bound, nb::object stop) {
             check_pairs<NX>(starts, targets);
             const size_t N = starts.shape(0);
             if (offsets.shape(0) != N || bounds.shape(0) != N)
               throw std::invalid_argument("cost_offsets and cost_bounds must have one entry per pair");
-            cbf::ExactOptions o{max_steps, tolerance, stall_steps, progress_window, connect, connect_on_stall,
-                                track_plan, filtered_connection};
-            std::vector<double> bound(bounds.data(), bounds.data() + N);
-            std::vector<cbf::Trajectory> runs;
-            PyStop s{stop};
-            for (size_t i = 0; i < N; ++i) {
-              runs.push_back(self.exact(row<NX>(starts, i), row<NX>(targets, i), o, bound[i] - offsets(i), s));
-              if (shared_bound && runs.back().status == cbf::REACHED) {
-                const double total = offsets(i) + runs.back().arc;
-                for (double& b : bound) b = std::min(b, total);
-              }
-            }
-            return pack<NX, NU>(runs);
+            return pack<NX, NU>(self.exact_batch(rows_of<NX>(starts), rows_of<NX>(targets), options,
+                                                 std::vector<double>(offsets.data(), offsets.data() + N),
+                                                 std::vector<double>(bounds.data(), bounds.data() + N), shared_bound,
+                                                 PyStop{stop}));
           },
-          "starts"_a, "targets"_a, "max_steps"_a, "tolerance"_a, "stall_steps"_a, "progress_window"_a,
-          "connect"_a, "connect_on_stall"_a, "track_plan"_a, "filtered_connection"_a, "cost_offsets"_a, "cost_bounds"_a,
-          "shared_bound"_a, "stop"_a = nb::none())
+          "starts"_a, "targets"_a, "options"_a, "cost_offsets"_a, "cost_bounds"_a, "shared_bound"_a,
+          "stop"_a = nb::none())
       .def(
           "safe_step",
           [](St& self, const In1& q, const In1& u_ref, double dt) {
@@ -194,48 +194,38 @@ void bind_robot(nb::module_& m, const char* name) {
           },
           "q"_a, "u_ref"_a, "dt"_a)
       .def_prop_ro("cull_constants",
-                   [](St& self) { return nb::make_tuple(self.can_cull(), self.cull_c_h(), self.cull_c_g()); })
-      .def(
-          "kept_barriers",
-          [](St& self, double x, double y, double reach, bool brute_force) {
-            // Tests: the ellipse and half-plane indices a run from (x, y) within
-            // reach keeps, through the shape grid or (brute_force) by asking every shape.
-            self.cull_at({x, y}, reach, brute_force);
-            auto& sc = self.scene();
-            return nb::make_tuple(std::get<0>(sc.slots).active, std::get<1>(sc.slots).active);
-          },
-          "x"_a, "y"_a, "reach"_a, "brute_force"_a = false)
-      .def_prop_ro("cull_grid_cells",
-                   [](St& self) {
-                     // Tests: the cells of the ellipse slot's grid and the ellipses it always checks.
-                     auto& grid = std::get<0>(self.scene().slots).grid;
-                     return nb::make_tuple(grid.num_cells(), grid.always_checked());
-                   })
-      .def(
-          "time_explore",
-          [](St& self, const In2& starts, const In2& targets, long max_steps) {
-            // Exploratory steering of every pair inside the core, no Python per
-            // call: (integration steps, seconds) for benchmarks/perf.py.
-            check_pairs<NX>(starts, targets);
-            // Also the thread's CPU time: on a shared machine wall time counts the waits.
-            auto never = [] { return false; };
-            long steps = 0;
-            timespec c0{}, c1{};
-            clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
-            const auto t0 = std::chrono::steady_clock::now();
-            for (size_t i = 0; i < starts.shape(0); ++i)
-              steps += self.explore(row<NX>(starts, i), row<NX>(targets, i), max_steps, never).num_states(NX) - 1;
-            const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
-            const double cpu = static_cast<double>(c1.tv_sec - c0.tv_sec) + 1e-9 * static_cast<double>(c1.tv_nsec - c0.tv_nsec);
-            return nb::make_tuple(steps, sec, cpu);
-          },
-          "starts"_a, "targets"_a, "max_steps"_a);
+                   [](St& self) { return nb::make_tuple(self.can_cull(), self.cull_c_h(), self.cull_c_g()); });
+
+  // Test hooks, one overload per steering class.
+  testing.def(
+      "kept_barriers",
+      [](St& self, const cbf::Vec<D>& point, double reach, bool brute_force) {
+        self.cull_at(point, reach, brute_force);
+        return std::apply([](auto&... slot) { return nb::make_tuple(slot.active...); }, self.scene().slots);
+      },
+      "steering"_a, "point"_a, "reach"_a, "brute_force"_a = false,
+      "The barrier indices, per shape slot in slot order, that a run from `point` within `reach` keeps, "
+      "through the shape grid or (brute_force) by asking every shape.");
+  testing.def(
+      "cull_grid_cells",
+      [](St& self) {
+        auto& grid = std::get<0>(self.scene().slots).grid;
+        return nb::make_tuple(grid.num_cells(), grid.always_checked());
+      },
+      "steering"_a, "(cells, always-checked shapes) of the first slot's (the ellipses') shape grid.");
+  testing.def(
+      "time_explore",
+      [](St& self, const In2& starts, const In2& targets, long max_steps) {
+        check_pairs<NX>(starts, targets);
+        const cbf::ExploreTiming t = cbf::time_explore(self, rows_of<NX>(starts), rows_of<NX>(targets), max_steps);
+        return nb::make_tuple(t.steps, t.seconds, t.cpu);
+      },
+      "steering"_a, "starts"_a, "targets"_a, "max_steps"_a,
+      "Exploratory steering of every pair inside the core, no Python between calls: "
+      "(integration steps, wall seconds, thread CPU seconds), for benchmarks/perf.py.");
 }
 
-}  // namespace
-
-// Tests: the dense QP alone, min |z - z0|^2 s.t. C z <= d, for N = 2 or 3.
+// Tests: the dense QP alone, min |z - z0|^2 s.t. C z <= d, for N = 2, 3 or 4.
 template <int N>
 nb::tuple nearest_point(const In1& z0, const In2& C, const In1& d) {
   std::vector<cbf::denseqp::Constraint<N>> rows;
@@ -253,21 +243,37 @@ nb::tuple nearest_point(const In1& z0, const In2& C, const In1& d) {
   return nb::make_tuple(static_cast<int>(r), out);
 }
 
-void bind_steering(nb::module_& m) {
-  m.def(
+}  // namespace
+
+void bind_steering(nb::module_& m, nb::module_& testing) {
+  nb::class_<cbf::ExactOptions>(m, "ExactOptions", "Exact steering's options (ExactSteering's).")
+      .def(nb::init<>())
+      .def_rw("max_steps", &cbf::ExactOptions::max_steps)
+      .def_rw("tolerance", &cbf::ExactOptions::tolerance)
+      .def_rw("stall_steps", &cbf::ExactOptions::stall_steps)
+      .def_rw("progress_window", &cbf::ExactOptions::progress_window)
+      .def_rw("connect", &cbf::ExactOptions::connect)
+      .def_rw("connect_on_stall", &cbf::ExactOptions::connect_on_stall)
+      .def_rw("track_plan", &cbf::ExactOptions::track_plan)
+      .def_rw("filtered_connection", &cbf::ExactOptions::filtered_connection);
+  testing.def(
       "nearest_point",
       [](const In1& z0, const In2& C, const In1& d) {
         if (C.shape(0) != d.shape(0) || C.shape(1) != z0.shape(0))
           throw std::invalid_argument("C must be (m, n), d (m,), z0 (n,)");
         if (z0.shape(0) == 2) return nearest_point<2>(z0, C, d);
         if (z0.shape(0) == 3) return nearest_point<3>(z0, C, d);
-        throw std::invalid_argument("the dense QP is bound for n = 2 or 3");
+        if (z0.shape(0) == 4) return nearest_point<4>(z0, C, d);
+        throw std::invalid_argument("the dense QP is bound for n = 2, 3 or 4");
       },
       "z0"_a, "C"_a, "d"_a,
-      "Tests: the core's dense QP, min |z - z0|^2 s.t. C z <= d; (0 solved / 1 infeasible / 2 iteration limit, z).");
-  bind_robot<cbf::SingleIntegrator>(m, "SingleIntegratorSteering");
-  bind_robot<cbf::Unicycle>(m, "UnicycleSteering");
-  bind_robot<cbf::DoubleIntegrator>(m, "DoubleIntegratorSteering");
+      "The core's dense QP, min |z - z0|^2 s.t. C z <= d; (0 solved / 1 infeasible / 2 iteration limit, z).");
+  bind_robot<cbf::SingleIntegrator<2>>(m, testing, "SingleIntegratorSteering");
+  bind_robot<cbf::Unicycle<2>>(m, testing, "UnicycleSteering");
+  bind_robot<cbf::DoubleIntegrator<2>>(m, testing, "DoubleIntegratorSteering");
+  bind_robot<cbf::SingleIntegrator<3>>(m, testing, "SingleIntegrator3DSteering");
+  bind_robot<cbf::Unicycle<3>>(m, testing, "Unicycle3DSteering");
+  bind_robot<cbf::DoubleIntegrator<3>>(m, testing, "DoubleIntegrator3DSteering");
   m.attr("STRICT_FLOOR") = cbf::STRICT_FLOOR;
   m.attr("STOP_POLL_STEPS") = cbf::STOP_POLL_STEPS;
   nb::dict codes;

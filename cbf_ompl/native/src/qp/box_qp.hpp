@@ -1,5 +1,6 @@
 // Closed-form optima of the two steering QPs over a rotated 2-D input box, and
-// over the box plus one row (the former cbf_ompl/box_qp.py):
+// over the box plus one row (the former cbf_ompl/box_qp.py); in 3-D only the
+// CBF-QP's projection onto the box (projection3, below):
 //   CBF-QP  min |u - u_r|^2,                      a rotation keeps |u - u_r|, so
 //           over the box it is a clip per coordinate of z = R u_r;
 //   CLF-QP  min |u - u_n|^2 + w delta^2,  L.u - delta <= beta, with
@@ -17,16 +18,29 @@
 
 namespace cbf::boxqp {
 
-inline void to_frame(const Frame& f, double u0, double u1, double& z0, double& z1) {
-  z0 = f.c * u0 + f.s * u1;
-  z1 = -f.s * u0 + f.c * u1;
+inline void to_frame(double c, double s, double u0, double u1, double& z0, double& z1) {
+  z0 = c * u0 + s * u1;
+  z1 = -s * u0 + c * u1;
 }
-inline Vec<2> from_frame(const Frame& f, double z0, double z1) { return {f.c * z0 - f.s * z1, f.s * z0 + f.c * z1}; }
+inline Vec<2> from_frame(double c, double s, double z0, double z1) { return {c * z0 - s * z1, s * z0 + c * z1}; }
+inline void to_frame(const Frame<2>& f, double u0, double u1, double& z0, double& z1) { to_frame(f.c, f.s, u0, u1, z0, z1); }
+inline Vec<2> from_frame(const Frame<2>& f, double z0, double z1) { return from_frame(f.c, f.s, z0, z1); }
 
-inline Vec<2> projection(const Frame& f, const Vec<2>& u) {
+inline Vec<2> projection(const Frame<2>& f, const Vec<2>& u) {
   double z0, z1;
   to_frame(f, u[0], u[1], z0, z1);
-  return from_frame(f, clip(z0, f.lo0, f.hi0), clip(z1, f.lo1, f.hi1));
+  return from_frame(f, clip(z0, f.lo[0], f.hi[0]), clip(z1, f.lo[1], f.hi[1]));
+}
+
+// The nearest point of a 3-D box rotated about the vertical axis: the frame's
+// rotation keeps distances, so it is the clip of each frame coordinate (the
+// vertical one is not rotated). Exact; the optimum over the box and rows
+// whenever it meets the rows.
+inline Vec<3> projection3(const Frame<3>& f, const Vec<3>& u) {
+  double z0, z1;
+  to_frame(f.c, f.s, u[0], u[1], z0, z1);
+  const Vec<2> xy = from_frame(f.c, f.s, clip(z0, f.lo[0], f.hi[0]), clip(z1, f.lo[1], f.hi[1]));
+  return {xy[0], xy[1], clip(u[2], f.lo[2], f.hi[2])};
 }
 
 // Minimise F along an edge where one coordinate is `fixed`; returns F, writes the free coordinate.
@@ -46,7 +60,7 @@ inline double edge_minimum(double fixed, double zn_fixed, double zn_free, double
   return (fixed - zn_fixed) * (fixed - zn_fixed) + (t - zn_free) * (t - zn_free) + (pen > 0.0 ? w * pen * pen : 0.0);
 }
 
-inline Vec<2> clf_minimum(const Frame& f, const Vec<2>& un, const Vec<2>& L, double beta, double w) {
+inline Vec<2> clf_minimum(const Frame<2>& f, const Vec<2>& un, const Vec<2>& L, double beta, double w) {
   double zn0, zn1, l0, l1;
   to_frame(f, un[0], un[1], zn0, zn1);
   to_frame(f, L[0], L[1], l0, l1);
@@ -57,16 +71,16 @@ inline Vec<2> clf_minimum(const Frame& f, const Vec<2>& un, const Vec<2>& L, dou
     z0 = zn0 - k * l0;
     z1 = zn1 - k * l1;
   }
-  if (!(f.lo0 <= z0 && z0 <= f.hi0 && f.lo1 <= z1 && z1 <= f.hi1)) {
+  if (!(f.lo[0] <= z0 && z0 <= f.hi[0] && f.lo[1] <= z1 && z1 <= f.hi[1])) {
     double t, best, val;
-    best = edge_minimum(f.lo0, zn0, zn1, l0, l1, beta, w, f.lo1, f.hi1, t);
-    double b0 = f.lo0, b1 = t;
-    val = edge_minimum(f.hi0, zn0, zn1, l0, l1, beta, w, f.lo1, f.hi1, t);
-    if (val < best) best = val, b0 = f.hi0, b1 = t;
-    val = edge_minimum(f.lo1, zn1, zn0, l1, l0, beta, w, f.lo0, f.hi0, t);
-    if (val < best) best = val, b0 = t, b1 = f.lo1;
-    val = edge_minimum(f.hi1, zn1, zn0, l1, l0, beta, w, f.lo0, f.hi0, t);
-    if (val < best) best = val, b0 = t, b1 = f.hi1;
+    best = edge_minimum(f.lo[0], zn0, zn1, l0, l1, beta, w, f.lo[1], f.hi[1], t);
+    double b0 = f.lo[0], b1 = t;
+    val = edge_minimum(f.hi[0], zn0, zn1, l0, l1, beta, w, f.lo[1], f.hi[1], t);
+    if (val < best) best = val, b0 = f.hi[0], b1 = t;
+    val = edge_minimum(f.lo[1], zn1, zn0, l1, l0, beta, w, f.lo[0], f.hi[0], t);
+    if (val < best) best = val, b0 = t, b1 = f.lo[1];
+    val = edge_minimum(f.hi[1], zn1, zn0, l1, l0, beta, w, f.lo[0], f.hi[0], t);
+    if (val < best) best = val, b0 = t, b1 = f.hi[1];
     z0 = b0;
     z1 = b1;
   }
@@ -78,7 +92,7 @@ struct Segment {
   double p[2], d[2], t_lo, t_hi;
 };
 
-inline bool segment(const Frame& f, const Vec<2>& a, double b, Segment& seg) {
+inline bool segment(const Frame<2>& f, const Vec<2>& a, double b, Segment& seg) {
   double al0, al1;
   to_frame(f, a[0], a[1], al0, al1);
   const double n2 = al0 * al0 + al1 * al1;
@@ -87,7 +101,7 @@ inline bool segment(const Frame& f, const Vec<2>& a, double b, Segment& seg) {
   seg.p[1] = al1 * b / n2;
   seg.d[0] = -al1;
   seg.d[1] = al0;
-  const double lo[2] = {f.lo0, f.lo1}, hi[2] = {f.hi0, f.hi1};
+  const double lo[2] = {f.lo[0], f.lo[1]}, hi[2] = {f.hi[0], f.hi[1]};
   const double tiny = 1e-12 * std::sqrt(n2);
   seg.t_lo = -std::numeric_limits<double>::infinity();
   seg.t_hi = std::numeric_limits<double>::infinity();
@@ -104,12 +118,12 @@ inline bool segment(const Frame& f, const Vec<2>& a, double b, Segment& seg) {
   return seg.t_lo <= seg.t_hi;
 }
 
-inline Vec<2> on_segment(const Frame& f, const Segment& seg, double t) {
+inline Vec<2> on_segment(const Frame<2>& f, const Segment& seg, double t) {
   t = clip(t, seg.t_lo, seg.t_hi);
-  return from_frame(f, clip(seg.p[0] + t * seg.d[0], f.lo0, f.hi0), clip(seg.p[1] + t * seg.d[1], f.lo1, f.hi1));
+  return from_frame(f, clip(seg.p[0] + t * seg.d[0], f.lo[0], f.hi[0]), clip(seg.p[1] + t * seg.d[1], f.lo[1], f.hi[1]));
 }
 
-inline bool line_projection(const Frame& f, const Vec<2>& u, const Vec<2>& a, double b, Vec<2>& out) {
+inline bool line_projection(const Frame<2>& f, const Vec<2>& u, const Vec<2>& a, double b, Vec<2>& out) {
   Segment seg;
   if (!segment(f, a, b, seg)) return false;
   double zr0, zr1;
@@ -120,7 +134,7 @@ inline bool line_projection(const Frame& f, const Vec<2>& u, const Vec<2>& a, do
   return true;
 }
 
-inline bool line_clf_minimum(const Frame& f, const Vec<2>& un, const Vec<2>& L, double beta, double w,
+inline bool line_clf_minimum(const Frame<2>& f, const Vec<2>& un, const Vec<2>& L, double beta, double w,
                              const Vec<2>& a, double b, Vec<2>& out) {
   Segment seg;
   if (!segment(f, a, b, seg)) return false;

@@ -4,7 +4,10 @@
 //   CLF-CBF-QP  min |u - u_nom|^2 + w delta^2     s.t. rows, box, L.u - delta <= beta
 // first in closed form over the robot's rotated input box (and the box plus the
 // one row its optimum breaks, qp/box_qp.hpp), otherwise with the dense dual
-// active-set solver (qp/dense_qp.hpp). Nothing is used unverified: an answer
+// active-set solver (qp/dense_qp.hpp). With three inputs (3-D workspaces) the
+// closed form is the CBF-QP's projection onto the box only (exact, and the
+// optimum whenever it meets every row); every other 3-input QP goes to the
+// dense solver, exact too (N = 3 for the CBF-QP, N = 4 with the CLF's slack). Nothing is used unverified: an answer
 // must meet every row to the relative tolerance FEAS_TOL, else the QP counts as
 // infeasible (a status, never a made-up input).
 #pragma once
@@ -23,8 +26,8 @@ struct QpRows {
   std::vector<Row<NU>> rows;  // barrier rows, then the robot's own rows
   bool has_box = false;       // simple bounds lo <= u <= hi
   Vec<NU> lo{}, hi{};
-  bool has_frame = false;  // the robot's rows as a rotated box (NU == 2)
-  Frame frame{};
+  bool has_frame = false;  // the robot's rows as a rotated box
+  Frame<NU> frame{};
 
   static bool within(double lhs, double b) { return lhs <= b + FEAS_TOL * (1.0 + std::fabs(b)); }
 
@@ -103,6 +106,11 @@ bool solve_cbf_qp(const QpRows<NU>& q, const Vec<NU>& ur, QpWork<NU>& work, Vec<
         u = line;
         return true;
       }
+    }
+  } else if constexpr (NU == 3) {
+    if (q.has_frame) {
+      u = boxqp::projection3(q.frame, ur);
+      if (q.broken_row(u) == -1 && q.verified(u)) return true;
     }
   }
   q.template dense_rows<NU>(work.cbf);

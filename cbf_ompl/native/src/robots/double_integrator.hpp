@@ -1,5 +1,7 @@
-// Double integrator p'' = u, |u_i| <= a_max, |v_i| <= v_max
-// (cbf_ompl/robots/double_integrator.py). Position barriers have relative
+// Double integrator p'' = u, |u_i| <= a_max, |v_i| <= v_max, in D = 2 or 3
+// workspace dimensions (cbf_ompl/robots/double_integrator.py; in 3-D the
+// translational quadrotor model), the 2-D model per axis: the state is
+// (p_0..p_{D-1}, v_0..v_{D-1}). Position barriers have relative
 // degree 2: the HOCBF psi1 = h' + alpha1 h, psi2 = psi1' + alpha2 psi1 >= 0 gives
 // -grad(h)^T u <= v^T Hess(h) v + alpha1 grad(h).v + alpha2 psi1. Exact steering
 // tracks the exact discrete open-loop plan with the CLF V = z^T P z per axis.
@@ -11,8 +13,10 @@
 
 namespace cbf {
 
+template <int Dim>
 struct DoubleIntegrator {
-  static constexpr int D = 2, NX = 4, NU = 2, relative_degree = 2;
+  static_assert(Dim == 2 || Dim == 3, "a workspace has 2 or 3 dimensions");
+  static constexpr int D = Dim, NX = 2 * Dim, NU = Dim, relative_degree = 2;
   static constexpr bool tracks_reference = true;
   static constexpr int angle_index = -1;
   using State = Vec<NX>;
@@ -26,73 +30,108 @@ struct DoubleIntegrator {
     return DoubleIntegrator{p.at(0), p.at(1), p.at(2), p.at(3), p.at(4)};
   }
 
-  static Vec<D> position(const State& q) { return {q[0], q[1]}; }
+  static Vec<D> position(const State& q) {
+    Vec<D> p{};
+    for (int i = 0; i < D; ++i) p[i] = q[i];
+    return p;
+  }
+  static Vec<D> velocity(const State& q) {
+    Vec<D> v{};
+    for (int i = 0; i < D; ++i) v[i] = q[D + i];
+    return v;
+  }
   Local local(const State&) const { return {}; }
 
   template <class Shape>
   Row<NU> cbf_row(const Local&, const State& q, double hs, const Vec<D>& g, const Shape& shape, double al1,
                   double al2) const {
-    const Vec<D> p = position(q), v = {q[2], q[3]};
-    const double lf_h = g[0] * q[2] + g[1] * q[3];
+    const Vec<D> p = position(q), v = velocity(q);
+    const double lf_h = dot<D>(g, v);
     const double psi1 = lf_h + al1 * hs;
-    return {{-g[0], -g[1]}, shape.hvv(p, v) + al1 * lf_h + al2 * psi1};
+    Row<NU> r{};
+    for (int i = 0; i < D; ++i) r.a[i] = -g[i];
+    r.b = shape.hvv(p, v) + al1 * lf_h + al2 * psi1;
+    return r;
   }
-  // The velocity box kept over one zero-order-hold step: a_i <= (v_max - v_i) / dt, ...
+  // The velocity box kept over one zero-order-hold step: a_i <= (v_max - v_i) / dt
+  // and -a_i <= (v_max + v_i) / dt, axis by axis.
   void extra_rows(const Local&, const State& q, double dt, std::vector<Row<NU>>& rows) const {
-    const double vm = v_max, vx = q[2], vy = q[3];
-    rows.push_back({{1.0, 0.0}, std::fmax((vm - vx) / dt, 0.0)});
-    rows.push_back({{-1.0, 0.0}, std::fmax((vm + vx) / dt, 0.0)});
-    rows.push_back({{0.0, 1.0}, std::fmax((vm - vy) / dt, 0.0)});
-    rows.push_back({{0.0, -1.0}, std::fmax((vm + vy) / dt, 0.0)});
+    const double vm = v_max;
+    for (int i = 0; i < D; ++i) {
+      const double vi = q[D + i];
+      Row<NU> up{}, dn{};
+      up.a[i] = 1.0;
+      up.b = std::fmax((vm - vi) / dt, 0.0);
+      dn.a[i] = -1.0;
+      dn.b = std::fmax((vm + vi) / dt, 0.0);
+      rows.push_back(up);
+      rows.push_back(dn);
+    }
   }
   bool box(Input& lo, Input& hi) const {
-    lo = {-a_max, -a_max};
-    hi = {a_max, a_max};
+    lo = w_lo();
+    hi = w_hi();
     return true;
   }
-  bool frame(const Local&, const State& q, double dt, Frame& f) const {
-    const double a = a_max, vm = v_max, vx = q[2], vy = q[3];
-    f = {1.0,
-         0.0,
-         std::fmax(-a, -std::fmax((vm + vx) / dt, 0.0)),
-         std::fmin(a, std::fmax((vm - vx) / dt, 0.0)),
-         std::fmax(-a, -std::fmax((vm + vy) / dt, 0.0)),
-         std::fmin(a, std::fmax((vm - vy) / dt, 0.0))};
+  // The acceleration box intersected with the velocity rows.
+  bool frame(const Local&, const State& q, double dt, Frame<NU>& f) const {
+    const double a = a_max, vm = v_max;
+    f.c = 1.0;
+    f.s = 0.0;
+    for (int i = 0; i < D; ++i) {
+      const double vi = q[D + i];
+      f.lo[i] = std::fmax(-a, -std::fmax((vm + vi) / dt, 0.0));
+      f.hi[i] = std::fmin(a, std::fmax((vm - vi) / dt, 0.0));
+    }
     return true;
   }
   Input to_input(const Local&, const State&, const Input& u) const { return u; }
   Input to_control(const Local&, const State&, const Input& w) const { return w; }
-  Input w_lo() const { return {-a_max, -a_max}; }
-  Input w_hi() const { return {a_max, a_max}; }
+  Input w_lo() const {
+    Input v{};
+    v.fill(-a_max);
+    return v;
+  }
+  Input w_hi() const {
+    Input v{};
+    v.fill(a_max);
+    return v;
+  }
   State integrate(const State& q, const Input& w, double dt) const {
-    return {q[0] + q[2] * dt + 0.5 * w[0] * dt * dt, q[1] + q[3] * dt + 0.5 * w[1] * dt * dt, q[2] + w[0] * dt,
-            q[3] + w[1] * dt};
+    State out{};
+    for (int i = 0; i < D; ++i) {
+      out[i] = q[i] + q[D + i] * dt + 0.5 * w[i] * dt * dt;
+      out[D + i] = q[D + i] + w[i] * dt;
+    }
+    return out;
   }
   // p(t) minus the chord point at the same fraction is a (t^2 - t dt) / 2: at most |a| dt^2 / 8.
-  double chord_deviation(const State&, const Input& w, double dt) const { return norm<2>(w) * dt * dt / 8.0; }
+  double chord_deviation(const State&, const Input& w, double dt) const { return norm<D>(w) * dt * dt / 8.0; }
   bool limits_ok(const State& q) const {
-    return -v_max <= q[2] && q[2] <= v_max && -v_max <= q[3] && q[3] <= v_max;
+    for (int i = 0; i < D; ++i)
+      if (!(-v_max <= q[D + i] && q[D + i] <= v_max)) return false;
+    return true;
   }
 
   // Accelerations a_k = c0 + c1 (k - (K-1)/2) held for dt reach (pf, vf) exactly.
   void plan_coefficients(const State& q0, const State& t, long K, double dt, Plan<NU>& plan) const {
     const double k = static_cast<double>(K);
-    for (int a = 0; a < 2; ++a) {
-      plan.c0[a] = (t[2 + a] - q0[2 + a]) / (k * dt);
+    for (int a = 0; a < D; ++a) {
+      plan.c0[a] = (t[D + a] - q0[D + a]) / (k * dt);
       if (K < 2) {
         plan.c1[a] = 0.0;
         continue;
       }
-      const double rhs = (t[a] - q0[a] - k * dt * q0[2 + a]) / (dt * dt);
+      const double rhs = (t[a] - q0[a] - k * dt * q0[D + a]) / (dt * dt);
       plan.c1[a] = (0.5 * k * k * plan.c0[a] - rhs) * 12.0 / (k * (k * k - 1.0));
     }
     plan.steps = K;
   }
   bool plan_ok(const State& q0, const Plan<NU>& plan, double dt) const {
-    double v[2] = {q0[2], q0[3]};
+    Vec<D> v = velocity(q0);
     for (long k = 0; k < plan.steps; ++k) {
       const Vec<NU> a = plan.control(k);
-      for (int i = 0; i < 2; ++i) {
+      for (int i = 0; i < D; ++i) {
         if (std::fabs(a[i]) > a_max * (1.0 + 1e-9)) return false;
         v[i] += dt * a[i];
         if (std::fabs(v[i]) > v_max * (1.0 + 1e-9)) return false;
@@ -102,8 +141,8 @@ struct DoubleIntegrator {
   }
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     double t_min = 0.0;
-    for (int a = 0; a < 2; ++a) {
-      const double dp = std::fabs(t[a] - q0[a]), dv = std::fabs(t[2 + a] - q0[2 + a]);
+    for (int a = 0; a < D; ++a) {
+      const double dp = std::fabs(t[a] - q0[a]), dv = std::fabs(t[D + a] - q0[D + a]);
       t_min = std::fmax(t_min, std::fmax(2.0 * std::sqrt(dp / a_max), std::fmax(dv / a_max, dp / v_max)));
     }
     long K = static_cast<long>(std::ceil(t_min / dt));
@@ -119,9 +158,9 @@ struct DoubleIntegrator {
   }
   bool tail_reference(const State&, const State&, double, Input&) const { return false; }
   ClfTerms<NU> clf(const State& q, const State&, const State& q_ref, const Input& u_ref) const {
-    ClfTerms<NU> out{0.0, 0.0, {0.0, 0.0}, u_ref};
-    for (int a = 0; a < 2; ++a) {
-      const double zp = q[a] - q_ref[a], zv = q[2 + a] - q_ref[2 + a];
+    ClfTerms<NU> out{0.0, 0.0, {}, u_ref};
+    for (int a = 0; a < D; ++a) {
+      const double zp = q[a] - q_ref[a], zv = q[D + a] - q_ref[D + a];
       out.V += p00 * zp * zp + 2.0 * p01 * zp * zv + p11 * zv * zv;
       const double pz_pos = p00 * zp + p01 * zv, pz_vel = p01 * zp + p11 * zv;
       out.LfV += 2.0 * (pz_pos * zv) - 2.0 * pz_vel * u_ref[a];
@@ -134,7 +173,6 @@ struct DoubleIntegrator {
     for (int i = 0; i < NX; ++i) s += (q[i] - t[i]) * (q[i] - t[i]);
     return std::sqrt(s);
   }
-  // Two-step dead-beat: a0 then a1 for tau each, tau grown until both fit the boxes.
   // Two-step dead-beat (DoubleIntegrator.terminal_connection): a0 then a1, each
   // held for tau = m dt, a whole number of steps (the robot has drift, so a
   // fractional step is no full step at another input); m grows 2^slower, then by half.
@@ -146,12 +184,12 @@ struct DoubleIntegrator {
       const double tau = static_cast<double>(m) * dt;
       Vec<NU> a0{}, a1{};
       bool fits = true;
-      for (int a = 0; a < 2; ++a) {
-        const double s = (t[2 + a] - q[2 + a]) / tau;
-        const double r = (t[a] - q[a] - 2.0 * tau * q[2 + a]) / (tau * tau);
+      for (int a = 0; a < D; ++a) {
+        const double s = (t[D + a] - q[D + a]) / tau;
+        const double r = (t[a] - q[a] - 2.0 * tau * q[D + a]) / (tau * tau);
         a0[a] = r - 0.5 * s;
         a1[a] = s - a0[a];
-        const double v1 = q[2 + a] + tau * a0[a];
+        const double v1 = q[D + a] + tau * a0[a];
         if (std::fabs(a0[a]) > a_max || std::fabs(a1[a]) > a_max || std::fabs(v1) > v_max) fits = false;
       }
       if (fits) {
@@ -164,14 +202,14 @@ struct DoubleIntegrator {
     return false;
   }
   // -grad(h).u <= hvv + (a1 + a2) grad(h).v + a1 a2 (h - margin), hvv >= 0 for a
-  // convex barrier, |u| <= sqrt(2) a_max, |v| <= sqrt(2) v_max: never active where
-  // a1 a2 (h - margin) > |grad h| (sqrt(2) a_max + (a1 + a2) sqrt(2) v_max).
+  // convex barrier, |u| <= sqrt(D) a_max, |v| <= sqrt(D) v_max: never active where
+  // a1 a2 (h - margin) > |grad h| (sqrt(D) a_max + (a1 + a2) sqrt(D) v_max).
   bool cull_constants(double al1, double al2, double& c_h, double& c_g) const {
     c_h = al1 * al2;
-    c_g = std::sqrt(2.0) * a_max + (al1 + al2) * reach_speed();
+    c_g = std::sqrt(static_cast<double>(D)) * a_max + (al1 + al2) * reach_speed();
     return al1 > 0.0 && al2 > 0.0;
   }
-  double reach_speed() const { return std::sqrt(2.0) * v_max; }
+  double reach_speed() const { return std::sqrt(static_cast<double>(D)) * v_max; }
 };
 
 }  // namespace cbf

@@ -15,10 +15,14 @@ struct Row {
   double b;
 };
 
-// The robot's own rows as a rotated box (Robot.input_frame_s): with
-// z = (c u0 + s u1, -s u0 + c u1), lo0 <= z0 <= hi0 and lo1 <= z1 <= hi1.
+// The robot's own rows as a box in a frame rotated about the last axis
+// (Robot.input_frame): with z = (c u0 + s u1, -s u0 + c u1, u2, ...),
+// lo[i] <= z[i] <= hi[i]. In 2-D the rotation is the whole frame; in 3-D the
+// third coordinate (the vertical one) is not rotated.
+template <int NU>
 struct Frame {
-  double c, s, lo0, hi0, lo1, hi1;
+  double c = 1.0, s = 0.0;
+  Vec<NU> lo{}, hi{};
 };
 
 // u_OL(k) = c0 + c1 (k - (K - 1) / 2), k < K (OpenLoopPlan).
@@ -34,16 +38,25 @@ struct Plan {
   }
 };
 
-// The constant-velocity plan of the first-order robots: cover the 2-D offset
-// (dx, dy), whose length in the robot's metric is `dist`, at `speed` in whole
+// The constant-velocity plan of the first-order robots: cover the offset
+// delta, whose length in the robot's metric is `dist`, at `speed` in whole
 // steps of dt (OpenLoopPlan with c1 = 0).
-inline Plan<2> constant_velocity_plan(double dx, double dy, double dist, double speed, double dt) {
+template <int NU>
+inline Plan<NU> constant_velocity_plan(const Vec<NU>& delta, double dist, double speed, double dt) {
   const double steps = std::ceil(dist / (speed * dt) - 1e-9);
-  Plan<2> plan;
+  Plan<NU> plan;
   plan.steps = steps < 1.0 ? 1 : static_cast<long>(steps);
   const double T = static_cast<double>(plan.steps) * dt;
-  plan.c0 = {dx / T, dy / T};
+  for (int i = 0; i < NU; ++i) plan.c0[i] = delta[i] / T;
   return plan;
+}
+
+// max_i |v_i| (the max-norm), left to right as numpy's max.
+template <int N>
+inline double max_abs(const Vec<N>& v) {
+  double m = std::fabs(v[0]);
+  for (int i = 1; i < N; ++i) m = std::fmax(m, std::fabs(v[i]));
+  return m;
 }
 
 // A physical input held for a duration (Robot.terminal_connection).

@@ -2,6 +2,14 @@
 // cbf_ompl/robots/unicycle.py): the QP variable u is the look-ahead point's
 // velocity, v = e.u, omega = n.u / d; barriers are evaluated at the reference
 // point, whose motion is p' = e e^T u. Exact integration: circular arcs.
+//
+// In 3-D (D = 3) it is a unicycle with a climb rate: state (x, y, z, yaw),
+// physical input w = (v, omega, vz), x' = v cos yaw, y' = v sin yaw, z' = vz,
+// yaw' = omega, |vz| <= vz_max; the look-ahead point (x + d cos yaw,
+// y + d sin yaw, z) lies in the horizontal plane, and the QP variable is its
+// velocity u = (e^T-part, n^T-part, vz): v = e.u_xy, omega = n.u_xy / d,
+// vz = u_z. The reference point moves as p' = (e e^T u_xy, u_z). Exact
+// integration: a helix (the planar arc, z linear in time).
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -13,10 +21,12 @@
 
 namespace cbf {
 
+template <int Dim>
 struct Unicycle {
-  static constexpr int D = 2, NX = 3, NU = 2, relative_degree = 1;
+  static_assert(Dim == 2 || Dim == 3, "a workspace has 2 or 3 dimensions");
+  static constexpr int D = Dim, NX = Dim + 1, NU = Dim, relative_degree = 1;
   static constexpr bool tracks_reference = false;
-  static constexpr int angle_index = 2;
+  static constexpr int angle_index = Dim;  // the yaw follows the position
   using State = Vec<NX>;
   using Input = Vec<NU>;
   struct Local {
@@ -25,6 +35,7 @@ struct Unicycle {
 
   double v_min = 0.0, v_max = 1.0, om_min = -3.0, om_max = 3.0, d = 0.2;
   bool paper_clf = false;
+  double vz_max = 1.0;  // the climb-rate bound (3-D only)
 
   static Unicycle from_params(const std::vector<double>& p) {
     Unicycle r;
@@ -34,103 +45,191 @@ struct Unicycle {
     r.om_max = p.at(3);
     r.d = p.at(4);
     r.paper_clf = p.at(5) != 0.0;
+    if constexpr (D == 3) r.vz_max = p.at(6);
     return r;
   }
 
-  static Vec<D> position(const State& q) { return {q[0], q[1]}; }
-  Local local(const State& q) const { return heading(q[2]); }
+  static Vec<D> position(const State& q) {
+    Vec<D> p{};
+    for (int i = 0; i < D; ++i) p[i] = q[i];
+    return p;
+  }
+  Local local(const State& q) const { return heading(q[angle_index]); }
 
-  // -grad(h)^T e e^T u <= alpha1 (h - margin).
+  // -grad(h)^T p'(u) <= alpha1 (h - margin), p' = (e e^T u_xy, u_z).
   template <class Shape>
   Row<NU> cbf_row(const Local& l, const State&, double hs, const Vec<D>& g, const Shape&, double al1,
                   double) const {
     const double cc = l.c * l.c, cs = l.c * l.s, ss = l.s * l.s;
-    return {{-(g[0] * cc + g[1] * cs), -(g[0] * cs + g[1] * ss)}, al1 * hs};
+    Row<NU> r{};
+    r.a[0] = -(g[0] * cc + g[1] * cs);
+    r.a[1] = -(g[0] * cs + g[1] * ss);
+    if constexpr (D == 3) r.a[2] = -g[2];
+    r.b = al1 * hs;
+    return r;
   }
   void extra_rows(const Local& l, const State&, double, std::vector<Row<NU>>& rows) const {
     const double c = l.c, s = l.s;
-    rows.push_back({{c, s}, v_max});
-    rows.push_back({{-c, -s}, -v_min});
-    rows.push_back({{-s / d, c / d}, om_max});
-    rows.push_back({{s / d, -c / d}, -om_min});
+    rows.push_back({planar(c, s), v_max});
+    rows.push_back({planar(-c, -s), -v_min});
+    rows.push_back({planar(-s / d, c / d), om_max});
+    rows.push_back({planar(s / d, -c / d), -om_min});
+    if constexpr (D == 3) {
+      rows.push_back({{0.0, 0.0, 1.0}, vz_max});
+      rows.push_back({{0.0, 0.0, -1.0}, vz_max});
+    }
   }
   bool box(Input&, Input&) const { return false; }
-  bool frame(const Local& l, const State&, double, Frame& f) const {
-    f = {l.c, l.s, v_min, v_max, d * om_min, d * om_max};
+  bool frame(const Local& l, const State&, double, Frame<NU>& f) const {
+    f.c = l.c;
+    f.s = l.s;
+    f.lo[0] = v_min;
+    f.hi[0] = v_max;
+    f.lo[1] = d * om_min;
+    f.hi[1] = d * om_max;
+    if constexpr (D == 3) {
+      f.lo[2] = -vz_max;
+      f.hi[2] = vz_max;
+    }
     return true;
   }
   Input to_input(const Local& l, const State&, const Input& u) const {
-    return {l.c * u[0] + l.s * u[1], (-l.s * u[0] + l.c * u[1]) / d};
+    Input w{};
+    w[0] = l.c * u[0] + l.s * u[1];
+    w[1] = (-l.s * u[0] + l.c * u[1]) / d;
+    if constexpr (D == 3) w[2] = u[2];
+    return w;
   }
   // The QP variable of a physical input: u = M(theta) w (Unicycle.input_to_control).
   Input to_control(const Local& l, const State&, const Input& w) const {
-    return {l.c * w[0] - d * l.s * w[1], l.s * w[0] + d * l.c * w[1]};
+    Input u{};
+    u[0] = l.c * w[0] - d * l.s * w[1];
+    u[1] = l.s * w[0] + d * l.c * w[1];
+    if constexpr (D == 3) u[2] = w[2];
+    return u;
   }
-  Input w_lo() const { return {v_min, om_min}; }
-  Input w_hi() const { return {v_max, om_max}; }
+  Input w_lo() const {
+    if constexpr (D == 3) return {v_min, om_min, -vz_max};
+    else return {v_min, om_min};
+  }
+  Input w_hi() const {
+    if constexpr (D == 3) return {v_max, om_max, vz_max};
+    else return {v_max, om_max};
+  }
   State integrate(const State& q, const Input& w, double dt) const {
+    const double yaw = q[angle_index];
     const double half = 0.5 * w[1] * dt;
     const double chord = w[0] * dt * (half != 0.0 ? std::sin(half) / half : 1.0);
-    const double mid = q[2] + half;
-    return {q[0] + chord * std::cos(mid), q[1] + chord * std::sin(mid), wrap_angle(q[2] + w[1] * dt)};
+    const double mid = yaw + half;
+    State out{};
+    out[0] = q[0] + chord * std::cos(mid);
+    out[1] = q[1] + chord * std::sin(mid);
+    if constexpr (D == 3) out[2] = q[2] + w[2] * dt;
+    out[angle_index] = wrap_angle(yaw + w[1] * dt);
+    return out;
   }
-  // The arc's sagitta |v| dt sin(x/2)^2 / x, x = |omega| dt / 2.
+  // 2-D: the arc's sagitta R (1 - cos x) = |v| dt sin(x/2)^2 / x, x = |omega| dt / 2,
+  // the largest distance of the arc from its chord.
+  // 3-D: the helix point at time fraction s against the chord point at the
+  // same fraction: their heights agree (both linear in s), and in the plane,
+  // with sigma = 2 s - 1 in [-1, 1] and R = |v / omega|, the offset is
+  // R (sin(x sigma) - sigma sin x, cos(x sigma) - cos x). Its second entry is
+  // at most R (1 - cos x), the sagitta; its first at most R (x - sin x),
+  // because sin(x sigma) - sigma sin x is odd in sigma and concave on [0, 1]
+  // for x <= pi, so below its tangent (x - sin x) sigma at 0. The bound is
+  // the norm of the two, with R (x - sin x) = |v| dt (x - sin x) / (2 x).
   double chord_deviation(const State&, const Input& w, double dt) const {
     const double x = std::fabs(0.5 * w[1] * dt);
     if (!(x > 0.0)) return 0.0;
     const double sn = std::sin(0.5 * x);
-    return std::fabs(w[0]) * dt * (sn * sn) / x;
+    const double sagitta = std::fabs(w[0]) * dt * (sn * sn) / x;
+    if constexpr (D == 2) {
+      return sagitta;
+    } else {
+      // Beyond x = pi / 2 (turns of more than pi per step; never with the
+      // defaults) the plain bound: both points lie within |v| dt of the start.
+      if (x > 0.5 * kPi) return 2.0 * std::fabs(w[0]) * dt;
+      // x - sin x loses its leading digits to cancellation for small x; its
+      // series x^3/6 (1 - x^2/20 (1 - ...)) is at most x^3 / 6, which bounds it
+      // with no cancellation (alternating series with decreasing terms, x <= pi).
+      const double along = std::fabs(w[0]) * dt * (x * x / 12.0);
+      return std::sqrt(sagitta * sagitta + along * along);
+    }
   }
   bool limits_ok(const State&) const { return true; }
 
   Vec<D> lookahead_point(const State& q) const {
-    const Local l = heading(q[2]);
-    return {q[0] + d * l.c, q[1] + d * l.s};
+    const Local l = heading(q[angle_index]);
+    Vec<D> p = position(q);
+    p[0] = q[0] + d * l.c;
+    p[1] = q[1] + d * l.s;
+    return p;
   }
-  // The look-ahead point on the straight line between the two look-ahead points, at v_max.
+  // The look-ahead point on the straight line between the two look-ahead
+  // points, at v_max (in 3-D at v_max horizontally and vz_max vertically,
+  // whichever takes longer: the plan's time is the larger of the two).
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     const Vec<D> a = lookahead_point(q0), b = lookahead_point(t);
-    const double dx = b[0] - a[0], dy = b[1] - a[1];
-    return constant_velocity_plan(dx, dy, norm<2>({dx, dy}), v_max, dt);
+    const Vec<D> delta = sub<D>(b, a);
+    const double horizontal = norm<2>({delta[0], delta[1]});
+    if constexpr (D == 2) {
+      return constant_velocity_plan<NU>(delta, horizontal, v_max, dt);
+    } else {
+      // dist / v_max >= |dz| / vz_max written as one length at v_max.
+      const double dist = std::fmax(horizontal, std::fabs(delta[2]) * (v_max / vz_max));
+      return constant_velocity_plan<NU>(delta, dist, v_max, dt);
+    }
   }
   bool tail_reference(const State& q, const State& t, double dt, Input& u) const {
     u = open_loop(q, t, dt).c0;
     return true;
   }
   Vec<D> error(const State& q, const State& t) const {
-    if (paper_clf) return {q[0] - t[0], q[1] - t[1]};
-    const Vec<D> a = lookahead_point(q), b = lookahead_point(t);
-    return {a[0] - b[0], a[1] - b[1]};
+    if (paper_clf) return sub<D>(position(q), position(t));
+    return sub<D>(lookahead_point(q), lookahead_point(t));
   }
   ClfTerms<NU> clf(const State& q, const State& t, const State&, const Input&) const {
     const Vec<D> e = error(q, t);
-    return {e[0] * e[0] + e[1] * e[1], 0.0, {2.0 * e[0], 2.0 * e[1]}, {0.0, 0.0}};
+    ClfTerms<NU> out{0.0, 0.0, {}, {}};
+    if constexpr (D == 2) out.V = e[0] * e[0] + e[1] * e[1];
+    else out.V = dot<D>(e, e);
+    for (int i = 0; i < D; ++i) out.LgV[i] = 2.0 * e[i];
+    return out;
   }
-  double target_error(const State& q, const State& t) const {
-    const Vec<D> e = error(q, t);
-    return norm<2>(e);
-  }
+  double target_error(const State& q, const State& t) const { return norm<D>(error(q, t)); }
   // Turn on the spot towards the target, drive straight, turn to its heading; the
-  // drive at v_max / 2^slower (Unicycle.terminal_connection).
+  // drive at v_max / 2^slower (Unicycle.terminal_connection). In 3-D the drive
+  // is one straight piece (omega = 0) covering the height too, at v_max / 2^slower
+  // horizontally and vz_max / 2^slower vertically, whichever takes longer.
   bool terminal(const State& q, const State& t, double, int slower, std::vector<Piece<NU>>& out) const {
     out.clear();
-    double heading = q[2];
+    double heading = q[angle_index];
     const double dx = t[0] - q[0], dy = t[1] - q[1];
     const double dist = norm<2>({dx, dy});
     auto turn = [&](double to) {
       const double ang = wrap_angle(to - heading);
       if (ang != 0.0) {
         const double rate = ang > 0.0 ? om_max : om_min;
-        out.push_back({{0.0, rate}, ang / rate});
+        Input w{};
+        w[1] = rate;
+        out.push_back({w, ang / rate});
       }
       heading = to;
     };
-    if (dist > 0.0) {
-      turn(std::atan2(dy, dx));
-      const double v = std::ldexp(v_max, -slower);
-      out.push_back({{v, 0.0}, dist / v});
+    if (dist > 0.0) turn(std::atan2(dy, dx));
+    const double v = std::ldexp(v_max, -slower);
+    if constexpr (D == 2) {
+      if (dist > 0.0) out.push_back({{v, 0.0}, dist / v});
+    } else {
+      const double dz = t[2] - q[2], vz = std::ldexp(vz_max, -slower);
+      const double t_xy = dist / v, t_z = std::fabs(dz) / vz;
+      if (dist > 0.0 && t_xy >= t_z) {
+        out.push_back({{v, 0.0, clip(dz / t_xy, -vz_max, vz_max)}, t_xy});
+      } else if (t_z > 0.0) {
+        out.push_back({{clip(dist / t_z, 0.0, v_max), 0.0, std::copysign(vz, dz)}, t_z});
+      }
     }
-    turn(t[2]);
+    turn(t[angle_index]);
     return true;
   }
   bool cull_constants(double al1, double, double& c_h, double& c_g) const {
@@ -138,8 +237,13 @@ struct Unicycle {
     c_g = reach_speed();
     return true;
   }
-  // p' = e v: the reference point moves at |v| <= max(v_max, -v_min).
-  double reach_speed() const { return std::fmax(v_max, -v_min); }
+  // p' = e v (+ vz along z): the reference point moves at |v| <= max(v_max, -v_min)
+  // horizontally (and |vz| <= vz_max vertically).
+  double reach_speed() const {
+    const double vh = std::fmax(v_max, -v_min);
+    if constexpr (D == 2) return vh;
+    else return std::sqrt(vh * vh + vz_max * vz_max);
+  }
 
  private:
   // (cos, sin) of the last two headings asked for, keyed by their bits: an
@@ -154,6 +258,13 @@ struct Unicycle {
   mutable int trig_next_ = 0;
   // A NaN pattern no heading is ever given as (angles are wrapped).
   static constexpr std::uint64_t kNoKey = 0x7ff8dead0000beefULL;
+
+  static Vec<NU> planar(double a0, double a1) {
+    Vec<NU> a{};
+    a[0] = a0;
+    a[1] = a1;
+    return a;
+  }
 
   Local heading(double theta) const {
     std::uint64_t key;

@@ -4,8 +4,10 @@
 // and the single filtered step of CbfQpPropagator. Its specification is the
 // numpy reference, cbf_ompl/steering/ (lockstep.py, exploratory.py, exact.py).
 #pragma once
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <vector>
 
 #include "qp/cbf_qp.hpp"
@@ -131,6 +133,37 @@ class Steerer {
     run_exact(tr, q0, target, o, arc_limit, stop);
     if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED)))
       connect(tr, target, o.filtered_connection);
+  }
+
+  // explore() of every pair (starts[i], targets[i]), in order.
+  template <class Stop>
+  std::vector<Trajectory> explore_batch(const std::vector<State>& starts, const std::vector<State>& targets,
+                                        long max_steps, Stop&& stop) {
+    std::vector<Trajectory> runs(starts.size());
+    for (size_t i = 0; i < starts.size(); ++i) explore_into(runs[i], starts[i], targets.at(i), max_steps, stop);
+    return runs;
+  }
+
+  // exact() of every pair (starts[i], targets[i]), in order (ExactSteering.steer):
+  // pair i's end costs offsets[i] + its arc and is pruned at bounds[i]; with
+  // shared_bound each pair that reaches lowers every bound to its cost, so a
+  // later pair must beat the best reached so far (the choose-parent rows).
+  template <class Stop>
+  std::vector<Trajectory> exact_batch(const std::vector<State>& starts, const std::vector<State>& targets,
+                                      const ExactOptions& o, const std::vector<double>& offsets,
+                                      std::vector<double> bounds, bool shared_bound, Stop&& stop) {
+    const size_t n = starts.size();
+    if (targets.size() != n || offsets.size() != n || bounds.size() != n)
+      throw std::invalid_argument("exact_batch: starts, targets, cost offsets and bounds need one entry per pair");
+    std::vector<Trajectory> runs(n);
+    for (size_t i = 0; i < n; ++i) {
+      exact_into(runs[i], starts[i], targets[i], o, bounds[i] - offsets[i], stop);
+      if (shared_bound && runs[i].status == REACHED) {
+        const double total = offsets[i] + runs[i].arc;
+        for (double& b : bounds) b = std::min(b, total);
+      }
+    }
+    return runs;
   }
 
   // One filtered, gated step (ExploratorySteering.safe_step for one state).
