@@ -14,7 +14,11 @@ the plan as exact steering's reference, through OMPL's SimpleSetup, and checks t
 the native loop ran, that every tree edge and the returned path pass the
 independent verifier, and that the path passes OMPL's ``check()``. It also
 calls the steering objects' exploratory, exact and safe-step entry points
-directly on random pairs. Any failure raises; a sanitizer report aborts the
+directly on random pairs. The 3-D robots (``SingleIntegrator3DSteering``,
+``Unicycle3DSteering``, ``DoubleIntegrator3DSteering`` and their planners) are
+driven straight through the core's bindings on random ellipsoid scenes
+(``tests/native/core3d.py``), every trajectory and tree edge checked by its
+independent safety check. Any failure raises; a sanitizer report aborts the
 process.
 
 Usage::
@@ -131,6 +135,42 @@ def poke_steering(scene, robot_name: str, rng) -> int:
     return len(x)
 
 
+def drive_3d(robot_name: str, rng, iterations: int) -> dict:
+    """The 3-D robots straight into the core: steering entry points on random pairs, then the 3-D planner
+    loop, every trajectory and tree edge checked by ``core3d.assert_safe`` (scenes as the core's arrays)."""
+    import numpy as np
+
+    import core3d
+
+    scene = core3d.random_scene(rng, int(rng.integers(0, 30)))
+    core = core3d.make_core(robot_name, scene, margin=float(rng.choice([0.0, 0.0, 0.05])))
+    starts = core3d.random_free_states(rng, robot_name, scene, 24)
+    targets = core3d.random_free_states(rng, robot_name, scene, 24)
+    targets[:12, :3] = np.clip(starts[:12, :3] + rng.normal(0.0, 1.5, (12, 3)), core3d.BOUNDS[:, 0], core3d.BOUNDS[:, 1])
+    targets = np.ascontiguousarray(targets)
+    opts = core3d._core.ExactOptions()
+    opts.track_plan = bool(rng.integers(0, 2))
+    opts.filtered_connection = bool(rng.integers(0, 2))
+    offsets = rng.uniform(0.0, 2.0, 24)
+    for arrays in (core.explore(starts, targets, 500),
+                   core.exact(starts, targets, opts, offsets, offsets + rng.uniform(1.0, 20.0, 24), True)):
+        for states, inputs, durations, _, _ in core3d.trajectories(arrays):
+            core3d.assert_safe(robot_name, scene, states, inputs, durations)
+    for q in starts[:8]:
+        core.safe_step(q, np.ascontiguousarray(rng.normal(0.0, 1.0, core.control_dim)), 0.05)
+    tree, planner = core3d.make_planner(robot_name, scene, seed=int(rng.integers(1, 2**31 - 1)))
+    solutions = []
+    while planner.iterations < iterations:  # a slice ends early at each solution
+        done, _, found = planner.run(iterations - planner.iterations, 120.0)
+        solutions.extend(found.tolist())
+        if done == 0:
+            break
+    for v in range(1, len(tree)):
+        es, ec, ed = tree.edge(v)
+        core3d.assert_safe(robot_name, scene, np.asarray(es), np.asarray(ec), np.asarray(ed))
+    return {"vertices": len(tree), "solved": len(solutions) > 0, "obstacles": len(scene["centers"])}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--core", help="a _core shared object to load in place of the installed one")
@@ -167,6 +207,13 @@ def main(argv: list[str] | None = None) -> int:
             solved += out["solved"]
             print(f"{robot_name:18s} {scene.name:10s} {planner_name:30s} {out['status']:20s} {out['vertices']} vertices",
                   flush=True)
+    for robot_name in ("single-integrator", "unicycle", "double-integrator"):
+        for _ in range(args.scenes):
+            out = drive_3d(robot_name, rng, args.iterations)
+            runs += 1
+            solved += out["solved"]
+            print(f"{robot_name:18s} {'random-3d':10s} {'core planner (3-D)':30s} {out['obstacles']:3d} ellipsoids"
+                  f"{'':9s} {out['vertices']} vertices", flush=True)
     print(f"ok {runs} runs, {solved} with a path, {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
 
