@@ -130,30 +130,19 @@ struct Unicycle {
   }
   // 2-D: the arc's sagitta R (1 - cos x) = |v| dt sin(x/2)^2 / x, x = |omega| dt / 2,
   // the largest distance of the arc from its chord.
-  // 3-D: the helix point at time fraction s against the chord point at the
-  // same fraction: their heights agree (both linear in s), and in the plane,
-  // with sigma = 2 s - 1 in [-1, 1] and R = |v / omega|, the offset is
-  // R (sin(x sigma) - sigma sin x, cos(x sigma) - cos x). Its second entry is
-  // at most R (1 - cos x), the sagitta; its first at most R (x - sin x),
-  // because sin(x sigma) - sigma sin x is odd in sigma and concave on [0, 1]
-  // for x <= pi, so below its tangent (x - sin x) sigma at 0. The bound is
-  // the norm of the two, with R (x - sin x) = |v| dt (x - sin x) / (2 x).
+  // 3-D: |v| |omega| dt^2 / 8 (Unicycle.chord_deviation): the helix minus the
+  // chord point at the same time fraction vanishes at both ends and has the
+  // second derivative of the planar arc, of norm |v| |omega| (the height is
+  // linear in time on both), so it is at most |v| |omega| dt^2 / 8, as for the
+  // double integrator; the distance to the chord is at most that.
   double chord_deviation(const State&, const Input& w, double dt) const {
-    const double x = std::fabs(0.5 * w[1] * dt);
-    if (!(x > 0.0)) return 0.0;
-    const double sn = std::sin(0.5 * x);
-    const double sagitta = std::fabs(w[0]) * dt * (sn * sn) / x;
-    if constexpr (D == 2) {
-      return sagitta;
+    if constexpr (D == 3) {
+      return std::fabs(w[0]) * std::fabs(w[1]) * dt * dt / 8.0;
     } else {
-      // Beyond x = pi / 2 (turns of more than pi per step; never with the
-      // defaults) the plain bound: both points lie within |v| dt of the start.
-      if (x > 0.5 * kPi) return 2.0 * std::fabs(w[0]) * dt;
-      // x - sin x loses its leading digits to cancellation for small x; its
-      // series x^3/6 (1 - x^2/20 (1 - ...)) is at most x^3 / 6, which bounds it
-      // with no cancellation (alternating series with decreasing terms, x <= pi).
-      const double along = std::fabs(w[0]) * dt * (x * x / 12.0);
-      return std::sqrt(sagitta * sagitta + along * along);
+      const double x = std::fabs(0.5 * w[1] * dt);
+      if (!(x > 0.0)) return 0.0;
+      const double sn = std::sin(0.5 * x);
+      return std::fabs(w[0]) * dt * (sn * sn) / x;
     }
   }
   bool limits_ok(const State&) const { return true; }
@@ -167,17 +156,22 @@ struct Unicycle {
   }
   // The look-ahead point on the straight line between the two look-ahead
   // points, at v_max (in 3-D at v_max horizontally and vz_max vertically,
-  // whichever takes longer: the plan's time is the larger of the two).
+  // whichever takes more steps).
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {
     const Vec<D> a = lookahead_point(q0), b = lookahead_point(t);
     const Vec<D> delta = sub<D>(b, a);
-    const double horizontal = norm<2>({delta[0], delta[1]});
+    const double flat = norm<2>({delta[0], delta[1]});
     if constexpr (D == 2) {
-      return constant_velocity_plan<NU>(delta, horizontal, v_max, dt);
+      return constant_velocity_plan<NU>(delta, flat, v_max, dt);
     } else {
-      // dist / v_max >= |dz| / vz_max written as one length at v_max.
-      const double dist = std::fmax(horizontal, std::fabs(delta[2]) * (v_max / vz_max));
-      return constant_velocity_plan<NU>(delta, dist, v_max, dt);
+      const double horizontal = std::ceil(flat / (v_max * dt) - 1e-9);
+      const double vertical = std::ceil(std::fabs(delta[2]) / (vz_max * dt) - 1e-9);
+      const double steps = std::fmax(1.0, std::fmax(horizontal, vertical));
+      Plan<NU> plan;
+      plan.steps = static_cast<long>(steps);
+      const double T = static_cast<double>(plan.steps) * dt;
+      for (int i = 0; i < NU; ++i) plan.c0[i] = delta[i] / T;
+      return plan;
     }
   }
   bool tail_reference(const State& q, const State& t, double dt, Input& u) const {
@@ -217,17 +211,29 @@ struct Unicycle {
       heading = to;
     };
     if (dist > 0.0) turn(std::atan2(dy, dx));
-    const double v = std::ldexp(v_max, -slower);
-    if constexpr (D == 2) {
-      if (dist > 0.0) out.push_back({{v, 0.0}, dist / v});
-    } else {
-      const double dz = t[2] - q[2], vz = std::ldexp(vz_max, -slower);
-      const double t_xy = dist / v, t_z = std::fabs(dz) / vz;
-      if (dist > 0.0 && t_xy >= t_z) {
-        out.push_back({{v, 0.0, clip(dz / t_xy, -vz_max, vz_max)}, t_xy});
-      } else if (t_z > 0.0) {
-        out.push_back({{clip(dist / t_z, 0.0, v_max), 0.0, std::copysign(vz, dz)}, t_z});
+    const double v_cap = std::ldexp(v_max, -slower);
+    const double climb = D == 3 ? t[2] - q[2] : 0.0;
+    if (D == 2 || climb == 0.0) {
+      if (dist > 0.0) {
+        Input w{};
+        w[0] = v_cap;
+        out.push_back({w, dist / v_cap});
       }
+    } else {
+      // One straight piece climbing as it drives, v and vz in the ratio of
+      // the gaps: at v_max / 2^slower or vz_max / 2^slower, whichever part is slower.
+      const double vz_cap = std::ldexp(vz_max, -slower);
+      const double t_flat = dist / v_cap, t_climb = std::fabs(climb) / vz_cap;
+      double v, vz, tau;
+      if (t_flat >= t_climb) {
+        v = v_cap, vz = std::fmin(std::fabs(climb) / t_flat, vz_cap), tau = t_flat;
+      } else {
+        v = std::fmin(dist / t_climb, v_cap), vz = vz_cap, tau = t_climb;
+      }
+      Input w{};
+      w[0] = v;
+      w[D - 1] = std::copysign(vz, climb);
+      out.push_back({w, tau});
     }
     turn(t[angle_index]);
     return true;
