@@ -64,9 +64,19 @@ def random_scene(rng: np.random.Generator, k: int) -> dict[str, np.ndarray]:
     }
 
 
+def native_rows(scene: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The scene as the core's rows (``make_scene<D>``): ellipse rows (c, E row-major, lambda_min, lambda_max),
+    half-plane rows (n, b)."""
+    k = len(scene["centers"])
+    ellipse = np.hstack([scene["centers"], scene["E"].reshape(k, 9), scene["lambda_min"][:, None],
+                         scene["lambda_max"][:, None]])
+    planes = np.hstack([scene["normals"], scene["offsets"][:, None]])
+    return {"ellipse": np.ascontiguousarray(ellipse), "half_plane": np.ascontiguousarray(planes)}
+
+
 def make_core(robot: str, scene: dict[str, np.ndarray], dt: float = 0.05, margin: float = 1e-8, clf_rate: float = 2.0):
     cls, params = ROBOTS[robot]
-    return cls(params, **scene, dt=dt, alpha1=1.0, alpha2=1.0, margin=margin, clf_rate=clf_rate, slack_weight=1e3,
+    return cls(params, native_rows(scene), dt=dt, alpha1=1.0, alpha2=1.0, margin=margin, clf_rate=clf_rate, slack_weight=1e3,
                max_backtracks=4)
 
 

@@ -17,6 +17,7 @@
 #include <tuple>
 #include <vector>
 
+#include "bind_scene.hpp"
 #include "robots/double_integrator.hpp"
 #include "robots/single_integrator.hpp"
 #include "robots/unicycle.hpp"
@@ -40,39 +41,6 @@ nb::ndarray<nb::numpy, T> new_array(std::initializer_list<size_t> shape) {
   nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<T*>(p); });
   std::vector<size_t> dims(shape);
   return nb::ndarray<nb::numpy, T>(data, dims.size(), dims.data(), owner);
-}
-
-// The barrier arrays of a D-dimensional scene: ellipses (centres (K, D),
-// matrices (K, D, D), eigenvalue bounds (K,)) and half-planes (normals (P, D),
-// offsets (P,)).
-template <int D>
-cbf::BuiltinScene<D> make_scene(const In2& centers, const In3& E, const In1& lmin, const In1& lmax,
-                                const In2& normals, const In1& offsets) {
-  cbf::BuiltinScene<D> scene;
-  const size_t ne = centers.shape(0), np_ = normals.shape(0);
-  if (centers.shape(1) != D || E.shape(0) != ne || E.shape(1) != D || E.shape(2) != D || lmin.shape(0) != ne ||
-      lmax.shape(0) != ne || normals.shape(1) != D || offsets.shape(0) != np_)
-    throw std::invalid_argument("barrier arrays have inconsistent shapes (the robot's workspace has " +
-                                std::to_string(D) + " dimensions)");
-  auto& ell = scene.template shapes<cbf::Ellipse<D>>();
-  for (size_t k = 0; k < ne; ++k) {
-    cbf::Ellipse<D> e;
-    for (int i = 0; i < D; ++i) e.c[i] = centers(k, i);
-    for (int i = 0; i < D; ++i)
-      for (int j = 0; j < D; ++j) e.E[i][j] = E(k, i, j);
-    e.lambda_min = lmin(k);
-    e.lambda_max = lmax(k);
-    ell.push_back(e);
-  }
-  auto& pl = scene.template shapes<cbf::HalfPlane<D>>();
-  for (size_t k = 0; k < np_; ++k) {
-    cbf::HalfPlane<D> h;
-    for (int i = 0; i < D; ++i) h.n[i] = normals(k, i);
-    h.b = offsets(k);
-    h.n_norm = cbf::norm<D>(h.n);
-    pl.push_back(h);
-  }
-  return scene;
 }
 
 // The padded SteeringResult layout of cbf_ompl.steering.
@@ -143,13 +111,12 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
   nb::class_<St>(m, name)
       .def(
           "__init__",
-          [](St* self, const std::vector<double>& params, const In2& centers, const In3& E, const In1& lmin,
-             const In1& lmax, const In2& normals, const In1& offsets, double dt, double alpha1, double alpha2,
-             double margin, double clf_rate, double slack_weight, int max_backtracks) {
+          [](St* self, const std::vector<double>& params, const nb::dict& rows, double dt, double alpha1,
+             double alpha2, double margin, double clf_rate, double slack_weight, int max_backtracks) {
             cbf::Settings s{dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks};
-            new (self) St(R::from_params(params), s, make_scene<D>(centers, E, lmin, lmax, normals, offsets));
+            new (self) St(R::from_params(params), s, cbf::make_scene<D>(rows));
           },
-          "params"_a, "centers"_a, "E"_a, "lambda_min"_a, "lambda_max"_a, "normals"_a, "offsets"_a, "dt"_a,
+          "params"_a, "rows"_a, "dt"_a,
           "alpha1"_a, "alpha2"_a, "margin"_a, "clf_rate"_a, "slack_weight"_a, "max_backtracks"_a)
       .def_prop_ro_static("workspace_dim", [](nb::handle) { return D; })
       .def_prop_ro_static("state_dim", [](nb::handle) { return NX; })
@@ -275,6 +242,12 @@ void bind_steering(nb::module_& m, nb::module_& testing) {
   bind_robot<cbf::Unicycle<3>>(m, testing, "Unicycle3DSteering");
   bind_robot<cbf::DoubleIntegrator<3>>(m, testing, "DoubleIntegrator3DSteering");
   m.attr("STRICT_FLOOR") = cbf::STRICT_FLOOR;
+  {
+    // The shape slots in the core's order (shapes/registry.hpp); the same in every dimension.
+    nb::list slots;
+    for (const char* name : cbf::BuiltinScene<2>::slot_names()) slots.append(nb::str(name));
+    m.attr("SHAPE_SLOTS") = nb::tuple(slots);
+  }
   m.attr("STOP_POLL_STEPS") = cbf::STOP_POLL_STEPS;
   nb::dict codes;
   codes["RUNNING"] = static_cast<int>(cbf::RUNNING);
