@@ -177,3 +177,28 @@ def test_test_hooks_live_in_the_testing_submodule() -> None:
     assert steps == int(res[3].sum()) - 2 and wall >= 0.0 and cpu >= 0.0
     with pytest.raises(TypeError):
         _core._testing.kept_barriers(core, (1.0, 2.0, 3.0), 1.0)  # a 2-D core takes a 2-D point
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_3d_box_halfspace_closed_form_matches_the_dense_qp(seed: int) -> None:
+    """The 3-input CBF-QP's closed form (box cut by one row) is the dense QP's optimum, or both find none."""
+    rng = np.random.default_rng(seed)
+    lo = -rng.uniform(0.0, 2.0, 3)
+    hi = rng.uniform(0.0, 2.0, 3)
+    zr = rng.normal(scale=2.0, size=3)
+    if rng.random() < 0.2:
+        zr[rng.integers(0, 3)] = 0.0
+    al = rng.normal(size=3)
+    if rng.random() < 0.3:
+        al[rng.integers(0, 3)] = 0.0
+    b = float(rng.normal())
+    found, z = _core._testing.box_halfspace_projection(tuple(zr), tuple(al), b, tuple(lo), tuple(hi))
+    C = np.vstack([al, np.eye(3), -np.eye(3)])
+    d = np.concatenate([[b], hi, -lo])
+    status, ref = _core._testing.nearest_point(zr, C, d)
+    if status == 1:
+        assert not found
+        return
+    assert status == 0 and found
+    np.testing.assert_allclose(z, ref, atol=1e-9 * (1.0 + np.abs(ref).max()))

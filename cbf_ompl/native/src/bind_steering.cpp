@@ -235,6 +235,15 @@ void bind_steering(nb::module_& m, nb::module_& testing) {
       },
       "z0"_a, "C"_a, "d"_a,
       "The core's dense QP, min |z - z0|^2 s.t. C z <= d; (0 solved / 1 infeasible / 2 iteration limit, z).");
+  testing.def(
+      "box_halfspace_projection",
+      [](const cbf::Vec<3>& zr, const cbf::Vec<3>& al, double b, const cbf::Vec<3>& lo, const cbf::Vec<3>& hi) {
+        cbf::Vec<3> z{};
+        const bool ok = cbf::boxqp::box_halfspace_projection<3>(zr, al, b, lo, hi, z);
+        return nb::make_tuple(ok, z);
+      },
+      "zr"_a, "al"_a, "b"_a, "lo"_a, "hi"_a,
+      "The 3-input CBF-QP's closed form: the nearest point to zr in lo <= z <= hi with al.z <= b; (found, z).");
   bind_robot<cbf::SingleIntegrator<2>>(m, testing, "SingleIntegratorSteering");
   bind_robot<cbf::Unicycle<2>>(m, testing, "UnicycleSteering");
   bind_robot<cbf::DoubleIntegrator<2>>(m, testing, "DoubleIntegratorSteering");

@@ -1,6 +1,7 @@
 // Closed-form optima of the two steering QPs over a rotated 2-D input box, and
-// over the box plus one row (the former cbf_ompl/box_qp.py); in 3-D only the
-// CBF-QP's projection onto the box (projection3, below):
+// over the box plus one row (the former cbf_ompl/box_qp.py); in 3-D the
+// CBF-QP's projections onto the box and onto the box cut by one row
+// (projection3, halfspace_projection3), no CLF-QP closed form:
 //   CBF-QP  min |u - u_r|^2,                      a rotation keeps |u - u_r|, so
 //           over the box it is a clip per coordinate of z = R u_r;
 //   CLF-QP  min |u - u_n|^2 + w delta^2,  L.u - delta <= beta, with
@@ -10,6 +11,7 @@
 // on the line a.u = b: a convex function of one variable on the segment where the
 // line crosses the box. The caller takes an answer only if it meets every row.
 #pragma once
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -41,6 +43,63 @@ inline Vec<3> projection3(const Frame<3>& f, const Vec<3>& u) {
   to_frame(f.c, f.s, u[0], u[1], z0, z1);
   const Vec<2> xy = from_frame(f.c, f.s, clip(z0, f.lo[0], f.hi[0]), clip(z1, f.lo[1], f.hi[1]));
   return {xy[0], xy[1], clip(u[2], f.lo[2], f.hi[2])};
+}
+
+// The nearest point to zr in the box lo <= z <= hi cut by the half-space
+// al.z <= b (any dimension): by the KKT conditions it is z(l) = clip(zr - l al)
+// for the multiplier l >= 0, 0 if clip(zr) meets the row, else the root of
+// phi(l) = al.z(l) = b. phi is continuous, non-increasing and piecewise linear
+// with its kinks where a coordinate reaches a bound, so the root lies on the
+// first piece that ends at or below b and is found by linear interpolation.
+// False if phi stays above b (the cut box is empty).
+template <int N>
+inline bool box_halfspace_projection(const Vec<N>& zr, const Vec<N>& al, double b, const Vec<N>& lo, const Vec<N>& hi,
+                                     Vec<N>& z) {
+  auto at = [&](double l) {
+    double phi = 0.0;
+    for (int i = 0; i < N; ++i) {
+      z[i] = clip(zr[i] - l * al[i], lo[i], hi[i]);
+      phi += al[i] * z[i];
+    }
+    return phi;
+  };
+  double prev = 0.0, phi_prev = at(0.0);
+  if (phi_prev <= b) return true;
+  double kinks[2 * N];
+  int n = 0;
+  for (int i = 0; i < N; ++i) {
+    if (al[i] == 0.0) continue;
+    const double t1 = (zr[i] - hi[i]) / al[i], t2 = (zr[i] - lo[i]) / al[i];
+    if (t1 > 0.0) kinks[n++] = t1;
+    if (t2 > 0.0) kinks[n++] = t2;
+  }
+  std::sort(kinks, kinks + n);
+  for (int k = 0; k < n; ++k) {
+    const double phi = at(kinks[k]);
+    if (phi <= b) {
+      const double l = prev + (phi_prev - b) * ((kinks[k] - prev) / (phi_prev - phi));
+      at(std::fmin(std::fmax(l, prev), kinks[k]));
+      return true;
+    }
+    prev = kinks[k];
+    phi_prev = phi;
+  }
+  return false;
+}
+
+// box_halfspace_projection in the frame of a 3-D box rotated about the
+// vertical axis: the rotation keeps distances and maps the row a.u <= b to
+// (R a).z <= b.
+inline bool halfspace_projection3(const Frame<3>& f, const Vec<3>& ur, const Vec<3>& a, double b, Vec<3>& out) {
+  Vec<3> zr{}, al{}, z{};
+  to_frame(f.c, f.s, ur[0], ur[1], zr[0], zr[1]);
+  zr[2] = ur[2];
+  to_frame(f.c, f.s, a[0], a[1], al[0], al[1]);
+  al[2] = a[2];
+  if (!box_halfspace_projection<3>(zr, al, b, f.lo, f.hi, z)) return false;
+  const Vec<2> xy = from_frame(f.c, f.s, z[0], z[1]);
+  out = {xy[0], xy[1], z[2]};
+  return true;
 }
 
 // Minimise F along an edge where one coordinate is `fixed`; returns F, writes the free coordinate.

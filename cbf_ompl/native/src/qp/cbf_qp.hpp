@@ -4,10 +4,12 @@
 //   CLF-CBF-QP  min |u - u_nom|^2 + w delta^2     s.t. rows, box, L.u - delta <= beta
 // first in closed form over the robot's rotated input box (and the box plus the
 // one row its optimum breaks, qp/box_qp.hpp), otherwise with the dense dual
-// active-set solver (qp/dense_qp.hpp). With three inputs (3-D workspaces) the
-// closed form is the CBF-QP's projection onto the box only (exact, and the
-// optimum whenever it meets every row); every other 3-input QP goes to the
-// dense solver, exact too (N = 3 for the CBF-QP, N = 4 with the CLF's slack). Nothing is used unverified: an answer
+// active-set solver (qp/dense_qp.hpp; N = 2 or 3, N + 1 with the CLF's slack).
+// With three inputs (3-D workspaces) the closed forms are the CBF-QP's: the projection onto
+// the box, and onto the box cut by the one row that projection breaks; each
+// is the optimum of a relaxation of the QP, so it is the QP's optimum
+// whenever it meets every row (checked); every other 3-input QP (the CLF-QP
+// always) goes to the dense solver. Nothing is used unverified: an answer
 // must meet every row to the relative tolerance FEAS_TOL, else the QP counts as
 // infeasible (a status, never a made-up input).
 #pragma once
@@ -110,7 +112,14 @@ bool solve_cbf_qp(const QpRows<NU>& q, const Vec<NU>& ur, QpWork<NU>& work, Vec<
   } else if constexpr (NU == 3) {
     if (q.has_frame) {
       u = boxqp::projection3(q.frame, ur);
-      if (q.broken_row(u) == -1 && q.verified(u)) return true;
+      const int broken = q.broken_row(u);
+      if (broken == -1 && q.verified(u)) return true;
+      Vec<3> cut;
+      if (broken >= 0 && boxqp::halfspace_projection3(q.frame, ur, q.rows[broken].a, q.rows[broken].b, cut) &&
+          q.verified(cut)) {
+        u = cut;
+        return true;
+      }
     }
   }
   q.template dense_rows<NU>(work.cbf);
