@@ -273,7 +273,7 @@ def _cull_times(scene: Any, robot_name: str, reach: float, calls: int = 20000) -
                 _testing.kept_barriers(core, (x, y), reach, brute)
             cpu[brute] += time.process_time() - t0
     for x, y in pts[:1000]:
-        kept += len(_testing.kept_barriers(core, (x, y), reach)[0])
+        kept += len(_testing.kept_barriers(core, (x, y), reach)["ellipse"])
     return {"reach": reach, "grid_us": 1e6 * cpu[False] / calls, "linear_scan_us": 1e6 * cpu[True] / calls,
             "mean_kept": kept / 1000}
 

@@ -83,7 +83,8 @@ def test_culled_barriers_are_positive_and_inactive_on_the_whole_disc(
     on, c_h, c_g = core.cull_constants
     want_h, want_g = _expected_constants(robot_name, alpha1, alpha2)
     assert on and math.isclose(c_h, want_h, rel_tol=1e-12) and math.isclose(c_g, want_g, rel_tol=1e-12)
-    kept, kept_planes = _testing.kept_barriers(core, (x, y), R)
+    kept_by_slot = _testing.kept_barriers(core, (x, y), R)
+    kept, kept_planes = kept_by_slot["ellipse"], kept_by_slot["half_plane"]
     pts = _disc_points(x, y, R)
     h = ell.compute_barrier(pts)
     g = np.linalg.norm(ell.compute_gradient(pts), axis=2)
@@ -108,9 +109,13 @@ def test_culling_drops_far_barriers_and_keeps_near_ones() -> None:
     barriers = BarrierSet([ell, HalfPlaneBarrier.from_box([[-50.0, 50.0], [-50.0, 50.0]])])
     core = ExactSteering(robot, barriers).core
     assert core is not None
-    assert _testing.kept_barriers(core, (2.0, 0.0), 1.5) == ([0], [])
-    assert _testing.kept_barriers(core, (2.0, 0.0), math.inf) == ([0, 1], [0, 1, 2, 3])
-    assert _testing.kept_barriers(core, (2.0, 0.0), -1.0) == ([0, 1], [0, 1, 2, 3])  # no disc: nothing is dropped
+    def kept(reach: float) -> tuple[list[int], list[int]]:
+        by_slot = _testing.kept_barriers(core, (2.0, 0.0), reach)
+        return by_slot["ellipse"], by_slot["half_plane"]
+
+    assert kept(1.5) == ([0], [])
+    assert kept(math.inf) == ([0, 1], [0, 1, 2, 3])
+    assert kept(-1.0) == ([0, 1], [0, 1, 2, 3])  # no disc: nothing is dropped
 
 
 @settings(max_examples=25, deadline=None)
@@ -174,7 +179,7 @@ def test_grid_culling_keeps_exactly_what_the_linear_scan_keeps(seed: int, n: int
             grid = _testing.kept_barriers(core, (float(x), float(y)), reach)
             brute = _testing.kept_barriers(core, (float(x), float(y)), reach, brute_force=True)
             assert grid == brute, (x, y, reach)
-            assert grid[0] == sorted(grid[0]) and grid[1] == sorted(grid[1])
+            assert all(ids == sorted(ids) for ids in grid.values())
 
 
 def test_grid_culling_is_not_vacuous() -> None:
@@ -186,9 +191,9 @@ def test_grid_culling_is_not_vacuous() -> None:
     assert core is not None
     cells, always = _testing.cull_grid_cells(core)
     assert cells > 100 and always == []
-    kept, _ = _testing.kept_barriers(core, (50.0, 50.0), 1.0)
+    kept = _testing.kept_barriers(core, (50.0, 50.0), 1.0)["ellipse"]
     near = np.flatnonzero(np.linalg.norm(c - [50.0, 50.0], axis=1) < 1.0)
     far = np.flatnonzero(np.linalg.norm(c - [50.0, 50.0], axis=1) > 20.0)
     assert 0 < len(kept) < 200 and set(near) <= set(kept) and not set(far) & set(kept)
-    assert kept == _testing.kept_barriers(core, (50.0, 50.0), 1.0, brute_force=True)[0]
-    assert _testing.kept_barriers(core, (50.0, 50.0), math.inf)[0] == list(range(5000))
+    assert kept == _testing.kept_barriers(core, (50.0, 50.0), 1.0, brute_force=True)["ellipse"]
+    assert _testing.kept_barriers(core, (50.0, 50.0), math.inf)["ellipse"] == list(range(5000))

@@ -149,8 +149,8 @@ def test_3d_culling_keeps_what_the_linear_scan_keeps() -> None:
             reach = float(rng.exponential(1.0))
             grid = _core._testing.kept_barriers(core, p, reach)
             assert grid == _core._testing.kept_barriers(core, p, reach, brute_force=True)
-            assert grid[0] == sorted(grid[0])
-            sizes.append(len(grid[0]))
+            assert grid["ellipse"] == sorted(grid["ellipse"])
+            sizes.append(len(grid["ellipse"]))
         assert max(sizes) > 0 and max(sizes) < n // 4, (robot, sizes)
 
 

@@ -130,8 +130,11 @@ def hessian_planes(barriers: BarrierSet, p: FloatArray) -> list[list[FloatArray]
     D = p.shape[1]
     terms = getattr(barriers, "hessian_terms", None)
     if D == 2 and terms is not None:
-        hxx, hxy, hyx, hyy = terms(p)
-        return [[hxx, hxy], [hyx, hyy]]
+        t = terms(p)
+        if isinstance(t, tuple):  # the planar rows (hxx, hxy, hyx, hyy) of a set that still gives them
+            hxx, hxy, hyx, hyy = t
+            return [[hxx, hxy], [hyx, hyy]]
+        return [[t[:, :, i, j] for j in range(D)] for i in range(D)]  # shape-units: the stacked (N, K, D, D)
     H = barriers.compute_hessian(p)
     return [[H[:, :, i, j] for j in range(D)] for i in range(D)]
 

@@ -15,6 +15,7 @@
 #include <stdexcept>
 #include <string>
 #include <tuple>
+#include <type_traits>
 #include <vector>
 
 #include "bind_scene.hpp"
@@ -168,11 +169,16 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       "kept_barriers",
       [](St& self, const cbf::Vec<D>& point, double reach, bool brute_force) {
         self.cull_at(point, reach, brute_force);
-        return std::apply([](auto&... slot) { return nb::make_tuple(slot.active...); }, self.scene().slots);
+        nb::dict kept;
+        self.scene().each([&](auto& slot) {
+          using S = typename std::decay_t<decltype(slot)>::Shape;
+          kept[S::name] = slot.active;
+        });
+        return kept;
       },
       "steering"_a, "point"_a, "reach"_a, "brute_force"_a = false,
-      "The barrier indices, per shape slot in slot order, that a run from `point` within `reach` keeps, "
-      "through the shape grid or (brute_force) by asking every shape.");
+      "{shape slot name: the barrier indices of that slot, ascending} that a run from `point` within `reach` "
+      "keeps, through the shape grid or (brute_force) by asking every shape.");
   testing.def(
       "cull_grid_cells",
       [](St& self) {
