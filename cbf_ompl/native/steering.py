@@ -35,7 +35,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-
 from ..geometry.barriers import BarrierSet
 from ..geometry.native_scene import barrier_rows
 from ..robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle
