@@ -5,7 +5,7 @@ r"""The planner iteration in the native core, behind :class:`~cbf_ompl.planning.
 and exact steering both run in the core (:func:`cbf_ompl.native.steering.native_core`),
 or returns None, and the planner keeps :class:`~cbf_ompl.planning.growth.ReferenceLoop`.
 
-The core samples for itself (the goal disc with probability ``goal_bias``,
+The core samples for itself (the goal disc or ball with probability ``goal_bias``,
 otherwise uniform in :func:`~cbf_ompl.planning.growth.sample_box`), with its own
 generator (xoshiro256**) seeded from the planner's OMPL-seeded one. The
 adaptive variant's non-goal samples come from its sampler's
