@@ -118,3 +118,45 @@ def test_stock_planner_solves_scene(name: str, robot: str) -> None:
     rec = plan_once(load_scene(name), make_robot(robot), "rrt", 2.0, seed=1, with_tree=False).record
     assert rec["solved"], rec["status"]
     assert rec["unsafe_states"] == 0
+
+
+# ------------------------------------------------------------------ 3-D scenes
+
+SCENES_3D = ("columns3d", "shelves3d")
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_3d_scene_matches_its_recipe(name: str) -> None:
+    from scene_recipes_3d import scene_text
+
+    assert builtin_scene_path(name).read_text(encoding="utf-8") == scene_text(name), (
+        f"{name}.toml differs from its recipe; regenerate with tests/scene_recipes_3d.py:write_all"
+    )
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_3d_scene_loads_with_free_start_and_goal_for_every_robot(name: str) -> None:
+    assert name in builtin_scene_names()
+    scene = load_scene(name)
+    assert scene.name == name and scene.dim == 3
+    for robot in ("single-integrator", "unicycle", "double-integrator"):
+        scene.check_problem(make_robot(robot, dim=3).state_dim)
+    # Free by the independent distances too: the robot ball clears every bare shape.
+    for point in (scene.start, scene.goal):
+        clearance = min(float(ob.distance(np.array([point]))[0]) for ob in scene.obstacles)
+        assert clearance > scene.robot_radius, (name, point, clearance)
+
+
+def test_columns3d_has_25_mixed_obstacles_and_a_blocked_straight_line() -> None:
+    scene = load_scene("columns3d")
+    kinds = [ob.kind for ob in scene.obstacles]
+    assert len(kinds) >= 25
+    assert set(kinds) == {"cylinder", "sphere", "ellipsoid", "box"}
+    assert not bool(scene.segment_free(np.array([scene.start]), np.array([scene.goal]))[0])
+
+
+def test_shelves3d_is_boxes_some_rotated() -> None:
+    scene = load_scene("shelves3d")
+    boxes = [ob for ob in scene.obstacles if ob.kind == "box"]
+    assert len(boxes) >= 20
+    assert any(any(ob.to_entry().get("rpy_deg", [0.0, 0.0, 0.0])) for ob in boxes)

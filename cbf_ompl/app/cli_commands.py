@@ -56,7 +56,6 @@ def _scenes_run(args: argparse.Namespace) -> int:
     rows: list[tuple[str, ...]] = []
     for name in builtin_scene_names():
         scene = load_scene(name)
-        (x_lo, x_hi), (y_lo, y_hi) = (tuple(float(v) for v in row) for row in scene.bounds)
         count = len(scene.obstacles)
         noun = "obstacle" if count == 1 else "obstacles"
         grid, free = scene.map, scene.map_free_space()
@@ -64,10 +63,12 @@ def _scenes_run(args: argparse.Namespace) -> int:
         if grid is not None and free is not None:
             rows_, cols = grid.shape
             what = f"map {cols} x {rows_} cells at {grid.resolution:g} m, {len(free.cover)} cover circles"
-        rows.append((name, f"{count:>3} {noun}", f"x [{x_lo:g}, {x_hi:g}]", f"y [{y_lo:g}, {y_hi:g}]", what))
-    widths = [max((len(row[i]) for row in rows), default=0) for i in range(4)]
+        ranges = [f"{axis} [{float(lo):g}, {float(hi):g}]" for axis, (lo, hi) in zip("xyz", scene.bounds)]
+        # One column per axis (z empty in 2-D), so that the columns line up in a mixed list.
+        rows.append((name, f"{count:>3} {noun}", *ranges, *[""] * (3 - len(ranges)), what))
+    widths = [max((len(row[i]) for row in rows), default=0) for i in range(5)]
     for row in rows:
-        print(("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[4]).rstrip())
+        print(("  ".join(cell.ljust(width) for cell, width in zip(row, widths) if width) + "  " + row[5]).rstrip())
     return EXIT_OK
 
 
@@ -175,7 +176,7 @@ def _plan_run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from .plotting import plot_plan
 
-        plot_plan(scene, rec, result.tree, args.plot)
+        plot_plan(scene, rec, result.tree, args.plot, path=robot.position(result.path) if len(result.path) else None)
     cost = "-" if rec["cost"] is None else f"{rec['cost']:.3f}"
     first = "-" if rec["first_solution_time"] is None else f"{rec['first_solution_time']:.3f}s"
     print(

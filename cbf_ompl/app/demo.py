@@ -63,7 +63,7 @@ _FIELDS = (
 )
 
 
-def _draw(scene: Scene, results: dict[str, PlanResult], out: Path, title: str) -> None:
+def _draw(scene: Scene, robot: Robot, results: dict[str, PlanResult], out: Path, title: str) -> None:
     from .plotting import draw_scene, new_figure
 
     fig = new_figure(13.0, 6.5)
@@ -78,9 +78,10 @@ def _draw(scene: Scene, results: dict[str, PlanResult], out: Path, title: str) -
         rec = res.record
         if len(res.path):
             tag = "" if rec["solved"] else ", approximate"
+            points = robot.position(res.path)
             ax.plot(
-                res.path[:, 0],
-                res.path[:, 1],
+                points[:, 0],
+                points[:, 1],
                 color=_COLORS.get(label),
                 linewidth=2.0,
                 label=f"{rec['cost']:.2f} m, min h {rec['min_barrier']:.2g}{tag}",
@@ -154,7 +155,7 @@ def run_demo(
         label: plan_once(scene, robot, name, float(time_limit), seed, params=params.get(name))
         for label, name in DEMO_PLANNERS.items()
     }
-    _draw(scene, results, out, f"Adaptive CBF-RRT* vs RRT*, {robot.name}, scene '{scene.name}' (seed {seed})")
+    _draw(scene, robot, results, out, f"Adaptive CBF-RRT* vs RRT*, {robot.name}, scene '{scene.name}' (seed {seed})")
     summary: dict[str, Any] = {
         "scene": scene.name,
         "robot": robot.name,

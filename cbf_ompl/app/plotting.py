@@ -12,24 +12,24 @@ exactly what ``bench`` drew.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import sqlite3
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError
-from ..geometry.inflation import inflated_semi_axes
 from ..geometry.scene import Scene
+from .bench_figure_data import read_database, read_extras, scene_of
+from .plotting3d import draw_scene_3d, draw_top_view, draw_tree_and_path_3d, height_colorbar, scene_panels
 
 __all__ = [
     "draw_scene",
+    "inflated_outline",
     "new_figure",
     "plot_benchmark",
     "plot_plan",
@@ -41,8 +41,6 @@ FloatArray = NDArray[np.float64]
 
 # Grid (vertex counts, times) on which the convergence curves are evaluated.
 _GRID_POINTS = 60
-# Tables every database written by ompl.tools.readBenchmarkLog has.
-_REQUIRED_TABLES = frozenset({"experiments", "plannerConfigs", "runs"})
 # Two-sided 95% normal quantile, for the confidence band of the mean.
 _Z95 = 1.959964
 
@@ -78,18 +76,67 @@ def _draw_map(ax: Any, scene: Scene) -> None:
     ax.add_collection(PatchCollection(circles, facecolor="tab:red", edgecolor="none", alpha=0.12, zorder=0.5))
 
 
+def inflated_outline(shape: Any, robot_radius: float, inflation: str, num: int = 96) -> FloatArray:
+    """Boundary of the region the planner keeps the reference point out of around a 2-D ``shape``, ``(num, 2)``.
+
+    It is the zero level set of the shape's own barrier (built by
+    ``type(shape).barrier``, inflated by ``robot_radius`` as the planner
+    builds it), found by bisection along ``num`` rays from the shape's
+    centre, so the picture shows what is avoided and not a second formula of
+    it. Each point is on the free side of the boundary, within 1e-12 of it
+    relative to the ray's length. This assumes the unsafe set is star-shaped
+    about the centre, which holds for every built-in shape (all are convex
+    and the unsafe set holds the centre: an ellipse of the contain or paper
+    family, a Minkowski sum with the robot disc).
+    """
+    barrier = type(shape).barrier([shape], robot_radius, inflation)
+    c = np.asarray(shape.center, dtype=float)
+    ang = np.linspace(0.0, 2.0 * math.pi, num, endpoint=False)
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+
+    def h(t: FloatArray) -> FloatArray:
+        return np.asarray(barrier.compute_barrier(c + t[:, None] * u), dtype=float)[:, 0]
+
+    reach = float(np.max(np.linalg.norm(np.asarray(shape.outline(num), dtype=float) - c, axis=1)))
+    hi = np.full(num, reach + 2.0 * robot_radius + 1e-9)
+    for _ in range(60):  # grow any ray that has not left the unsafe set yet
+        inside = h(hi) <= 0.0
+        if not inside.any():
+            break
+        hi = np.where(inside, 2.0 * hi, hi)
+    lo = np.zeros(num)
+    for _ in range(50):  # halves the bracket below 1e-15 of its length
+        mid = 0.5 * (lo + hi)
+        inside = h(mid) <= 0.0
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    return c + hi[:, None] * u
+
+
 def draw_scene(ax: Any, scene: Scene) -> None:
-    """Bounds, inflated and bare obstacles, start and goal disc."""
-    from matplotlib.patches import Circle, Ellipse, Rectangle
+    """Bounds, inflated and bare obstacles, start and goal on ``ax``.
+
+    A 2-D scene on plain axes; a 3-D scene on an ``Axes3D`` (obstacles as
+    surfaces, :func:`cbf_ompl.app.plotting3d.draw_scene_3d`) or, on plain
+    axes, as its top view (:func:`cbf_ompl.app.plotting3d.draw_top_view`).
+    """
+    if scene.dim == 3:
+        if getattr(ax, "name", "") == "3d":
+            draw_scene_3d(ax, scene)
+        else:
+            draw_top_view(ax, scene)
+        return
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Circle, Rectangle
 
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     ax.add_patch(Rectangle((x_lo, y_lo), x_hi - x_lo, y_hi - y_lo, fill=False, edgecolor="black", linewidth=1.2))
     _draw_map(ax, scene)
-    inflated = inflated_semi_axes([ob.semi_axes for ob in scene.obstacles], scene.robot_radius, scene.inflation)
-    for ob, (ia, ib) in zip(scene.obstacles, inflated):
-        a, b = ob.semi_axes
-        ax.add_patch(Ellipse(ob.center, 2 * ia, 2 * ib, angle=ob.angle_deg, facecolor="0.85", edgecolor="0.5"))
-        ax.add_patch(Ellipse(ob.center, 2 * a, 2 * b, angle=ob.angle_deg, facecolor="0.55", edgecolor="none"))
+    if scene.obstacles:
+        bare = [np.asarray(ob.outline(), dtype=float) for ob in scene.obstacles]
+        if scene.robot_radius > 0.0:
+            grown = [inflated_outline(ob, scene.robot_radius, scene.inflation) for ob in scene.obstacles]
+            ax.add_collection(PolyCollection(grown, facecolors="0.85", edgecolors="0.5", linewidths=1.0))
+        ax.add_collection(PolyCollection(bare, facecolors="0.55", edgecolors="none"))
     ax.add_patch(Circle(scene.goal, scene.goal_radius, facecolor="tab:green", alpha=0.35))
     ax.plot(*scene.start_xy, marker="o", color="black", linestyle="none")
     margin = 0.03 * max(x_hi - x_lo, y_hi - y_lo)
@@ -103,7 +150,7 @@ def draw_scene(ax: Any, scene: Scene) -> None:
 def _draw_tree_and_path(ax: Any, tree: Sequence[Any], path: Any, color: str, label: str) -> None:
     from matplotlib.collections import LineCollection
 
-    segs = [np.asarray(e, dtype=float)[:, :2] for e in tree if len(e) >= 2]
+    segs = [np.asarray(e, dtype=float) for e in tree if len(e) >= 2]
     if segs:
         ax.add_collection(LineCollection(segs, colors="0.6", linewidths=0.4, alpha=0.7))
     xy = np.asarray(path, dtype=float)
@@ -111,9 +158,11 @@ def _draw_tree_and_path(ax: Any, tree: Sequence[Any], path: Any, color: str, lab
         ax.plot(xy[:, 0], xy[:, 1], color=color, linewidth=2.0, label=label)
 
 
-def _save(fig: Any, out: Path) -> Path:
+def _save(fig: Any, out: Path, tight: bool = True) -> Path:
+    """Write ``fig`` to ``out``; ``tight=False`` keeps a layout placed by hand (the 3-D figures')."""
     out = Path(out)
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=110)
@@ -123,17 +172,43 @@ def _save(fig: Any, out: Path) -> Path:
     return out
 
 
-def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Path) -> Path:
-    """Draw one ``plan`` run: scene, tree and path."""
-    fig = new_figure()
-    ax = fig.add_subplot(1, 1, 1)
-    draw_scene(ax, scene)
+def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Path, *,
+              path: ArrayLike | None = None) -> Path:
+    """Draw one ``plan`` run: scene, tree and path; a 3-D scene as a 3-D view beside its top view.
+
+    Parameters
+    ----------
+    scene, record
+        The scene and the run record (:func:`cbf_ompl.app.plan.plan_once`).
+    tree
+        Tree edges, each ``(K, D)`` reference points.
+    out
+        Image file to write.
+    path
+        The path's reference points ``(N, D)`` (``robot.position(states)``);
+        None draws no path.
+    """
     cost = record.get("cost")
     label = f"{record['planner']}: " + (f"{cost:.2f} m" if cost is not None else "no path")
-    _draw_tree_and_path(ax, tree, record.get("path") or [], "tab:blue", label)
-    ax.set_title(f"{record['planner']} / {record['robot']} / {record['scene']} ({record['status']})")
-    ax.legend(loc="upper left", fontsize="small")
-    return _save(fig, out)
+    title = f"{record['planner']} / {record['robot']} / {record['scene']} ({record['status']})"
+    points = np.asarray(path if path is not None else [], dtype=float)
+    if scene.dim == 3:
+        fig = new_figure(14.0, 6.5)
+        ((ax3, ax_top),) = scene_panels(fig, scene)
+        draw_tree_and_path_3d(ax3, ax_top, tree, points, "tab:blue", label)
+        height_colorbar(fig, ax_top, scene)
+        fig.suptitle(f"{title}; robot radius {scene.robot_radius:g} m")
+        ax_top.set_title("top view (x-y)", fontsize="medium")
+        ax = ax_top
+    else:
+        fig = new_figure()
+        ax = fig.add_subplot(1, 1, 1)
+        draw_scene(ax, scene)
+        _draw_tree_and_path(ax, tree, points, "tab:blue", label)
+        ax.set_title(title)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize="small")
+    return _save(fig, out, tight=scene.dim != 3)
 
 
 # ---------------------------------------------------------------- benchmark
@@ -141,32 +216,6 @@ def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Pa
 
 def _planner_label(name: str) -> str:
     return name.split("_", 1)[1] if name.startswith(("geometric_", "control_")) else name
-
-
-def _read_runs(con: sqlite3.Connection) -> list[dict[str, Any]]:
-    con.row_factory = sqlite3.Row
-    cols = {r[1] for r in con.execute("PRAGMA table_info(runs)")}
-    want = [c for c in ("best_cost", "solution_length", "solution_path_length", "graph_states", "time", "solved",
-                        "first_solution_time", "first_solution_vertices", "status") if c in cols]
-    sel = ", ".join(f"r.{c}" for c in want)
-    rows = con.execute(
-        f"SELECT r.id AS runid, p.name AS planner, e.name AS experiment, {sel} FROM runs r "
-        "JOIN plannerConfigs p ON p.id = r.plannerid JOIN experiments e ON e.id = r.experimentid"
-    ).fetchall()
-    return [dict(r) for r in rows]
-
-
-def _progress(con: sqlite3.Connection) -> dict[int, FloatArray]:
-    cols = {r[1] for r in con.execute("PRAGMA table_info(progress)")}
-    if "best_cost" not in cols:
-        return {}
-    vcol = "vertices" if "vertices" in cols else None
-    sel = f"runid, time, best_cost{', ' + vcol if vcol else ', NULL'}"
-    out: dict[int, list[tuple[float, float, float]]] = {}
-    for runid, t, c, v in con.execute(f"SELECT {sel} FROM progress ORDER BY runid, time"):
-        cost = math.inf if c is None else float(c)
-        out.setdefault(int(runid), []).append((float(t), cost, math.nan if v is None else float(v)))
-    return {k: np.asarray(v, dtype=float) for k, v in out.items()}
 
 
 def _mean_band(values: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -312,8 +361,8 @@ def plot_benchmark(db: Path, out_dir: Path | None = None) -> list[Path]:
     """
     db = Path(db)
     out_dir = Path(out_dir) if out_dir is not None else db.parent
-    runs, prog = _read_database(db)
-    extras = _read_extras(db.parent / "extras.json")
+    runs, prog = read_database(db)
+    extras = read_extras(db.parent / "extras.json")
     # first-solution data come from the sidecar for stock planners too.
     first = extras.get("first_solution", {})
     for r in runs:
@@ -327,7 +376,7 @@ def plot_benchmark(db: Path, out_dir: Path | None = None) -> list[Path]:
     fig = new_figure(12.0, 5.0)
     _success(fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2), runs)
     written.append(_save(fig, out_dir / "success.png"))
-    scene = _scene_of(extras)
+    scene = scene_of(extras)
     best = extras.get("best", {})
     if scene is not None and best:
         written.append(_plot_best_paths(scene, best, out_dir / "paths.png"))
@@ -337,53 +386,13 @@ def plot_benchmark(db: Path, out_dir: Path | None = None) -> list[Path]:
     return written
 
 
-def _read_database(db: Path) -> tuple[list[dict[str, Any]], dict[int, FloatArray]]:
-    """The runs and the progress series of the benchmark database ``db`` (opened read-only).
-
-    Raises
-    ------
-    ParameterError
-        On field ``db`` if the file is missing, is no SQLite database, lacks
-        a table of :data:`_REQUIRED_TABLES` or has no runs.
-    """
-    if not db.is_file():
-        raise ParameterError("db", str(db), "no such file")
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-        try:
-            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type IN ('table', 'view')")}
-            missing = sorted(_REQUIRED_TABLES - tables)
-            if missing:
-                reason = f"not a benchmark database (no table {', '.join(missing)}; written by 'cbf-ompl bench'?)"
-                raise ParameterError("db", str(db), reason)
-            runs = _read_runs(con)
-            prog = _progress(con)
-        finally:
-            con.close()
-    except sqlite3.DatabaseError as e:
-        raise ParameterError("db", str(db), f"not a benchmark database ({e})") from e
-    if not runs:
-        raise ParameterError("db", str(db), "the benchmark database has no runs")
-    return runs, prog
-
-
-def _read_extras(extras_path: Path) -> dict[str, Any]:
-    """The bench's ``extras.json`` sidecar; empty (with a warning) when missing, unreadable or not an object."""
-    if not extras_path.is_file():
-        return {}
-    try:
-        loaded = json.loads(extras_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        log.warning("ignoring unreadable %s (%s): no path or tree figures", extras_path, e)
-        return {}
-    if not isinstance(loaded, dict):
-        log.warning("ignoring %s: not a JSON object", extras_path)
-        return {}
-    return loaded
-
-
 def _plot_best_paths(scene: Scene, best: dict[str, Any], out: Path) -> Path:
-    """One panel per planner: its best path and tree over the scene (at most three panels a row)."""
+    """One panel per planner: its best path and tree over the scene (at most three panels a row).
+
+    In 3-D a planner's panel is a 3-D view with its top view beside it (two panels a row).
+    """
+    if scene.dim == 3:
+        return _plot_best_paths_3d(scene, best, out)
     n = len(best)
     cols = min(3, n)
     rows = math.ceil(n / cols)
@@ -391,24 +400,35 @@ def _plot_best_paths(scene: Scene, best: dict[str, Any], out: Path) -> Path:
     for k, (name, b) in enumerate(sorted(best.items())):
         ax = fig.add_subplot(rows, cols, k + 1)
         draw_scene(ax, scene)
-        cost = b.get("cost")
-        label = f"{cost:.2f} m" if cost is not None else "no path"
-        _draw_tree_and_path(ax, b.get("tree", []), b.get("path", []), f"C{k % 10}", label)
+        _draw_tree_and_path(ax, b.get("tree", []), b.get("path", []), f"C{k % 10}", _cost_label(b))
         ax.set_title(_planner_label(name), fontsize="medium")
         if b.get("path"):
             ax.legend(loc="upper left", fontsize="small")
     return _save(fig, out)
 
 
-def _scene_of(extras: dict[str, Any]) -> Scene | None:
-    data = extras.get("scene")
-    if data is None:
-        return None
-    try:
-        return Scene.from_dict(data)
-    except Exception:  # noqa: BLE001 - a stale sidecar only loses the scene plots
-        log.warning("could not rebuild the scene from extras.json; skipping scene figures")
-        return None
+def _cost_label(b: dict[str, Any]) -> str:
+    cost = b.get("cost")
+    return f"{cost:.2f} m" if cost is not None else "no path"
+
+
+def _plot_best_paths_3d(scene: Scene, best: dict[str, Any], out: Path) -> Path:
+    n = len(best)
+    pairs = min(2, n)
+    rows = math.ceil(n / pairs)
+    fig = new_figure(14.0 * pairs, 6.5 * rows)
+    panels = scene_panels(fig, scene, rows, pairs)
+    for k, ((name, b), (ax3, ax_top)) in enumerate(zip(sorted(best.items()), panels)):
+        draw_tree_and_path_3d(ax3, ax_top, b.get("tree", []), b.get("path", []), f"C{k % 10}", _cost_label(b))
+        ax3.set_title(_planner_label(name), fontsize="medium")
+        ax_top.set_title(f"{_planner_label(name)}, top view (x-y)", fontsize="medium")
+        if b.get("path"):
+            ax_top.legend(loc="upper left", fontsize="small")
+    for ax3, ax_top in panels[n:]:  # an odd count leaves one pair empty
+        ax3.remove()
+        ax_top.remove()
+    fig.suptitle(f"{scene.name}: best path per planner; robot radius {scene.robot_radius:g} m")
+    return _save(fig, out, tight=False)
 
 
 def _gaussian_kde_xy(points: FloatArray, weights: FloatArray, bandwidth: FloatArray, gx: FloatArray,
@@ -426,7 +446,8 @@ def _plot_adaptations(scene: Scene, adaptations: list[dict[str, Any]], out: Path
     cols = min(3, len(shown))
     rows = math.ceil(len(shown) / cols)
     fig = new_figure(5.0 * cols, 5.0 * rows)
-    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
+    # In 3-D the x-y marginal over the top view (the KDE is a product over the axes).
+    (x_lo, x_hi), (y_lo, y_hi) = scene.bounds[0], scene.bounds[1]
     gx, gy = np.meshgrid(np.linspace(x_lo, x_hi, 120), np.linspace(y_lo, y_hi, 120))
     for k, a in enumerate(shown):
         ax = fig.add_subplot(rows, cols, k + 1)
