@@ -194,7 +194,7 @@ def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Pa
     points = np.asarray(path if path is not None else [], dtype=float)
     if scene.dim == 3:
         fig = new_figure(14.0, 6.5)
-        ((ax3, ax_top),) = scene_panels(fig, scene)
+        ((ax3, ax_top),) = scene_panels(fig, scene, right=0.92)
         draw_tree_and_path_3d(ax3, ax_top, tree, points, "tab:blue", label)
         height_colorbar(fig, ax_top, scene)
         fig.suptitle(f"{title}; robot radius {scene.robot_radius:g} m")

@@ -193,18 +193,21 @@ def height_colorbar(fig: Any, ax: Any, scene: Scene) -> None:
     if not scene.obstacles:
         return
     cmap = ListedColormap(colormaps[_CMAP](np.linspace(0.15, 0.85, 256)))
-    fig.colorbar(ScalarMappable(norm=Normalize(*scene.bounds[2]), cmap=cmap), ax=ax, shrink=0.7,
+    # An inset beside the axes: as tall as the (equal-aspect) top view, not as its grid cell.
+    cax = ax.inset_axes((1.03, 0.0, 0.035, 1.0))
+    fig.colorbar(ScalarMappable(norm=Normalize(*scene.bounds[2]), cmap=cmap), cax=cax,
                  label="obstacle centre height z [m]")
 
 
-def scene_panels(fig: Any, scene: Scene, rows: int = 1, pairs: int = 1) -> list[tuple[Any, Any]]:
+def scene_panels(fig: Any, scene: Scene, rows: int = 1, pairs: int = 1, right: float = 0.97) -> list[tuple[Any, Any]]:
     """``rows * pairs`` pairs of a 3-D view and its top view beside it, on a grid of ``rows`` x ``2 pairs`` cells.
 
     The 3-D view gets the wider cell (the mplot3d box wastes a margin
-    around itself); both show the whole scene.
+    around itself); both show the whole scene. ``right`` is the grid's
+    right edge (a fraction of the figure): less leaves room for a colour bar.
     """
-    grid = fig.add_gridspec(rows, 2 * pairs, width_ratios=[1.45, 1.0] * pairs, wspace=0.18, hspace=0.25,
-                            left=0.01, right=0.97, top=0.9, bottom=0.07)
+    grid = fig.add_gridspec(rows, 2 * pairs, width_ratios=[1.45, 1.0] * pairs, wspace=0.3, hspace=0.25,
+                            left=0.01, right=right, top=0.9, bottom=0.07)
     panels = []
     for i in range(rows):
         for j in range(pairs):
