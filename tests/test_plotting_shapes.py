@@ -174,7 +174,7 @@ def test_3d_view_has_a_surface_per_obstacle_and_the_path() -> None:
 def test_3d_plan_figure_saves_a_png(tmp_path: Path) -> None:
     path = np.array([[1.0, 1.0, 1.0], [3.0, 2.0, 2.5], [9.0, 7.0, 4.0]])
     out = plotting.plot_plan(_scene3(), RECORD, [path[:2]], tmp_path / "p3.png", path=path)
-    assert _png(out) == (1540, 715)
+    assert _png(out) == (1540, 605)
 
 
 def test_the_box_shadow_is_its_convex_hull() -> None:
@@ -233,4 +233,29 @@ def test_builtin_3d_scene_figure_has_a_surface_per_obstacle(name: str, tmp_path:
         assert MplPath(path.vertices).contains_point(ob.center[:2], radius=1e-9) or path.contains_point(ob.center[:2])
     line = np.array([scene.start, scene.goal])
     out = plotting.plot_plan(scene, RECORD, [line], tmp_path / f"{name}.png", path=line)
-    assert _png(out) == (1540, 715)
+    assert _png(out) == (1540, 605)
+
+
+@pytest.mark.parametrize("name", ["columns3d", "shelves3d"])
+def test_nothing_of_the_3d_view_is_clipped(name: str) -> None:
+    # mplot3d clips artists to the axes' box, which the projected bounds box
+    # of a long scene overhangs; once the start, the goal ball and box edges
+    # of columns3d were cut off.
+    from mpl_toolkits.mplot3d import proj3d
+
+    from cbf_ompl import load_scene
+
+    scene = load_scene(name)
+    fig = plotting.new_figure(14.0, 5.5)
+    ((ax3, _),) = plotting3d.scene_panels(fig, scene, right=0.92)
+    line = np.array([scene.start, scene.goal])
+    plotting3d.draw_tree_and_path_3d(ax3, None, [line], line, "tab:blue", "path")
+    fig.canvas.draw()
+    artists = [*ax3.collections, *ax3.lines]
+    assert len(artists) == len(scene.obstacles) + 5  # bounds, goal ball, start, tree, path
+    assert not any(a.get_clip_on() for a in artists)
+    # And all of it is inside the figure.
+    (x0, x1), (y0, y1), (z0, z1) = scene.bounds
+    for p in [(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)]:
+        u, v, _ = proj3d.proj_transform(*p, ax3.get_proj())
+        assert fig.bbox.contains(*ax3.transData.transform((u, v))), (name, p)

@@ -76,7 +76,7 @@ def _draw_map(ax: Any, scene: Scene) -> None:
     ax.add_collection(PatchCollection(circles, facecolor="tab:red", edgecolor="none", alpha=0.12, zorder=0.5))
 
 
-def inflated_outline(shape: Any, robot_radius: float, inflation: str, num: int = 96) -> FloatArray:
+def inflated_outline(shape: Any, robot_radius: float, inflation: str, num: int = 256) -> FloatArray:
     """Boundary of the region the planner keeps the reference point out of around a 2-D ``shape``, ``(num, 2)``.
 
     It is the zero level set of the shape's own barrier (built by
@@ -193,7 +193,7 @@ def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Pa
     title = f"{record['planner']} / {record['robot']} / {record['scene']} ({record['status']})"
     points = np.asarray(path if path is not None else [], dtype=float)
     if scene.dim == 3:
-        fig = new_figure(14.0, 6.5)
+        fig = new_figure(14.0, 5.5)
         ((ax3, ax_top),) = scene_panels(fig, scene, right=0.92)
         draw_tree_and_path_3d(ax3, ax_top, tree, points, "tab:blue", label)
         height_colorbar(fig, ax_top, scene)

@@ -123,17 +123,22 @@ def draw_scene_3d(ax: Any, scene: Scene, num: int = SURFACE_POINTS) -> None:
             ax.add_collection3d(Poly3DCollection(list(mesh), facecolors=colour, edgecolors=(0, 0, 0, 0.25),
                                                  linewidths=0.3, alpha=_SURFACE_ALPHA + 0.1))
         else:
-            ax.plot_surface(*mesh, color=colour, alpha=_SURFACE_ALPHA, linewidth=0, edgecolor="none", antialiased=False,
+            ax.plot_surface(*mesh, color=colour, alpha=_SURFACE_ALPHA, linewidth=0, edgecolor="none", antialiased=True,
                             shade=True)
     ax.plot_wireframe(*_wire_sphere(scene.goal, scene.goal_radius), color="tab:green", linewidth=0.5, alpha=0.8)
     start = _start_point(scene)
     ax.scatter([start[0]], [start[1]], [start[2]], color="black", s=18, depthshade=False)
+    _unclip(ax)
     (x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi) = scene.bounds
     ax.set_xlim(x_lo, x_hi)
     ax.set_ylim(y_lo, y_hi)
     ax.set_zlim(z_lo, z_hi)
     # Equal scale on the three axes: a sphere looks round, a column tall.
-    ax.set_box_aspect((x_hi - x_lo, y_hi - y_lo, z_hi - z_lo), zoom=1.2)
+    ax.set_box_aspect((x_hi - x_lo, y_hi - y_lo, z_hi - z_lo))
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # the default ticks crowd the label of a long axis
+        axis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -177,6 +182,20 @@ def draw_tree_and_path_3d(ax3: Any, ax_top: Any | None, tree: Sequence[Any], pat
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=color, linewidth=2.2, label=label)
         if ax_top is not None:
             ax_top.plot(p[:, 0], p[:, 1], color=color, linewidth=2.0, label=label)
+    _unclip(ax3)
+
+
+def _unclip(ax3: Any) -> None:
+    """Draw the 3-D view's artists unclipped.
+
+    mplot3d clips artists to the axes' box, but the projected bounds box of
+    a long scene reaches a few pixels past it (and, zoomed, far past it: the
+    start, the goal ball and box edges of ``columns3d`` were cut off). Every
+    artist lies within the bounds, which are the view's limits, so nothing
+    spills into the neighbouring panel.
+    """
+    for artist in [*ax3.collections, *ax3.lines]:
+        artist.set_clip_on(False)
 
 
 def _start_point(scene: Scene) -> tuple[float, ...]:
