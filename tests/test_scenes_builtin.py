@@ -11,6 +11,7 @@ To regenerate the file after changing the recipe::
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -160,3 +161,15 @@ def test_shelves3d_is_boxes_some_rotated() -> None:
     boxes = [ob for ob in scene.obstacles if ob.kind == "box"]
     assert len(boxes) >= 20
     assert any(any(ob.to_entry().get("rpy_deg", [0.0, 0.0, 0.0])) for ob in boxes)
+
+
+def test_scenes_command_lists_the_3d_scenes_with_three_ranges(capsys: pytest.CaptureFixture[str]) -> None:
+    from cbf_ompl.app import cli
+
+    assert cli.main(["scenes"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert re.fullmatch(r"columns3d\s+28 obstacles\s+x \[0, 24\]\s+y \[0, 12\]\s+z \[0, 6\]", lines["columns3d"])
+    assert re.fullmatch(r"shelves3d\s+\d+ obstacles\s+x \[0, 20\]\s+y \[0, 8\]\s+z \[0, 5\]", lines["shelves3d"])
+    # The 2-D lines keep their two ranges, and the columns line up.
+    assert re.fullmatch(r"paper\s+8 obstacles\s+x \[-1, 16\]\s+y \[-1, 16\]", lines["paper"])
+    assert lines["paper"].index("y [") == lines["columns3d"].index("y [")
