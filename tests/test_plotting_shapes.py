@@ -167,6 +167,10 @@ def test_3d_view_has_a_surface_per_obstacle_and_the_path() -> None:
     assert len(ax3.lines) == 1 and ax3.lines[0].get_linewidth() > 2.0
     np.testing.assert_allclose(np.asarray(ax3.lines[0].get_data_3d()).T, path)
     assert len([c for c in ax3.collections if isinstance(c, Line3DCollection)]) == 3, "plus the tree"
+    # Layered by role: the path over the tree over the obstacles (not buried by mplot3d's depth sort).
+    tree_lines = [c for c in ax3.collections if isinstance(c, Line3DCollection)][-1]
+    assert not ax3.computed_zorder
+    assert ax3.lines[0].get_zorder() > tree_lines.get_zorder() > surfaces[0].get_zorder()
     # The top view projects the path.
     np.testing.assert_allclose(np.column_stack(ax_top.lines[-1].get_data()), path[:, :2])
 

@@ -116,18 +116,22 @@ def draw_scene_3d(ax: Any, scene: Scene, num: int = SURFACE_POINTS) -> None:
     """Bounds box, obstacles as translucent surfaces, start point and goal ball (wire sphere) on an ``Axes3D``."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-    ax.add_collection3d(Line3DCollection(_bounds_edges(scene.bounds), colors="black", linewidths=0.8))
+    # Layers by role, not by mplot3d's depth sort (which buries the path under
+    # a dense tree): bounds, obstacles, tree, path, start and goal.
+    ax.computed_zorder = False
+    ax.add_collection3d(Line3DCollection(_bounds_edges(scene.bounds), colors="black", linewidths=0.8, zorder=1))
     for shape, colour in zip(scene.obstacles, _height_colours(scene)):
         kind, mesh = _mesh(shape, num)
         if kind == "faces":
             ax.add_collection3d(Poly3DCollection(list(mesh), facecolors=colour, edgecolors=(0, 0, 0, 0.25),
-                                                 linewidths=0.3, alpha=_SURFACE_ALPHA + 0.1))
+                                                 linewidths=0.3, alpha=_SURFACE_ALPHA + 0.1, zorder=2))
         else:
             ax.plot_surface(*mesh, color=colour, alpha=_SURFACE_ALPHA, linewidth=0, edgecolor="none", antialiased=True,
-                            shade=True)
-    ax.plot_wireframe(*_wire_sphere(scene.goal, scene.goal_radius), color="tab:green", linewidth=0.5, alpha=0.8)
+                            shade=True, zorder=2)
+    ax.plot_wireframe(*_wire_sphere(scene.goal, scene.goal_radius), color="tab:green", linewidth=0.6, alpha=0.9,
+                      zorder=5)
     start = _start_point(scene)
-    ax.scatter([start[0]], [start[1]], [start[2]], color="black", s=18, depthshade=False)
+    ax.scatter([start[0]], [start[1]], [start[2]], color="black", s=18, depthshade=False, zorder=5)
     _unclip(ax)
     (x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi) = scene.bounds
     ax.set_xlim(x_lo, x_hi)
@@ -172,16 +176,21 @@ def draw_tree_and_path_3d(ax3: Any, ax_top: Any | None, tree: Sequence[Any], pat
     from matplotlib.collections import LineCollection
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
+    from matplotlib import patheffects
+
     segs = [np.asarray(e, dtype=float) for e in tree if len(e) >= 2]
     if segs:
-        ax3.add_collection3d(Line3DCollection(segs, colors="0.45", linewidths=0.3, alpha=0.6))
+        # Fainter as the tree grows: tens of thousands of edges at a fixed alpha hide everything.
+        alpha = float(np.clip(0.6 * math.sqrt(2000.0 / len(segs)), 0.1, 0.6))
+        ax3.add_collection3d(Line3DCollection(segs, colors="0.45", linewidths=0.3, alpha=alpha, zorder=3))
         if ax_top is not None:
-            ax_top.add_collection(LineCollection([s[:, :2] for s in segs], colors="0.6", linewidths=0.3, alpha=0.6))
+            ax_top.add_collection(LineCollection([s[:, :2] for s in segs], colors="0.6", linewidths=0.3, alpha=alpha))
     p = np.asarray(path, dtype=float)
     if p.ndim == 2 and len(p):
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=color, linewidth=2.2, label=label)
+        halo = [patheffects.withStroke(linewidth=4.0, foreground="white")]
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=color, linewidth=2.2, label=label, zorder=4, path_effects=halo)
         if ax_top is not None:
-            ax_top.plot(p[:, 0], p[:, 1], color=color, linewidth=2.0, label=label)
+            ax_top.plot(p[:, 0], p[:, 1], color=color, linewidth=2.0, label=label, path_effects=halo)
     _unclip(ax3)
 
 
