@@ -173,3 +173,13 @@ def test_scenes_command_lists_the_3d_scenes_with_three_ranges(capsys: pytest.Cap
     # The 2-D lines keep their two ranges, and the columns line up.
     assert re.fullmatch(r"paper\s+8 obstacles\s+x \[-1, 16\]\s+y \[-1, 16\]", lines["paper"])
     assert lines["paper"].index("y [") == lines["columns3d"].index("y [")
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_3d_scene_plans_safely(name: str) -> None:
+    from cbf_ompl.app.plan import plan_once
+
+    scene = load_scene(name)
+    rec = plan_once(scene, make_robot("single-integrator", dim=3), "cbf-rrtstar", 1.0, seed=1, with_tree=False).record
+    assert rec["solved"], rec["status"]
+    assert rec["unsafe_states"] == 0
