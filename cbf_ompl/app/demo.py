@@ -90,8 +90,10 @@ def _draw(scene: Scene, robot: Robot, results: dict[str, PlanResult], out: Path,
         ax.set_title(f"{label}: {rec['vertices']} vertices in {rec['time']:.1f} s", fontsize="medium")
     fig.suptitle(title)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    # Leave the suptitle its band (a plain tight_layout put it over the panels'
+    # titles) and crop to what is drawn (the x labels fell off the bottom edge).
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
+    fig.savefig(out, dpi=110, bbox_inches="tight", pad_inches=0.1)
 
 
 def run_demo(
