@@ -11,6 +11,7 @@ To regenerate the file after changing the recipe::
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -116,5 +117,69 @@ def test_stock_planner_solves_scene(name: str, robot: str) -> None:
     from cbf_ompl.app.plan import plan_once
 
     rec = plan_once(load_scene(name), make_robot(robot), "rrt", 2.0, seed=1, with_tree=False).record
+    assert rec["solved"], rec["status"]
+    assert rec["unsafe_states"] == 0
+
+
+# ------------------------------------------------------------------ 3-D scenes
+
+SCENES_3D = ("columns3d", "shelves3d")
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_3d_scene_matches_its_recipe(name: str) -> None:
+    from scene_recipes_3d import scene_text
+
+    assert builtin_scene_path(name).read_text(encoding="utf-8") == scene_text(name), (
+        f"{name}.toml differs from its recipe; regenerate with tests/scene_recipes_3d.py:write_all"
+    )
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_3d_scene_loads_with_free_start_and_goal_for_every_robot(name: str) -> None:
+    assert name in builtin_scene_names()
+    scene = load_scene(name)
+    assert scene.name == name and scene.dim == 3
+    for robot in ("single-integrator", "unicycle", "double-integrator"):
+        scene.check_problem(make_robot(robot, dim=3).state_dim)
+    # Free by the independent distances too: the robot ball clears every bare shape.
+    for point in (scene.start, scene.goal):
+        clearance = min(float(ob.distance(np.array([point]))[0]) for ob in scene.obstacles)
+        assert clearance > scene.robot_radius, (name, point, clearance)
+
+
+def test_columns3d_has_25_mixed_obstacles_and_a_blocked_straight_line() -> None:
+    scene = load_scene("columns3d")
+    kinds = [ob.kind for ob in scene.obstacles]
+    assert len(kinds) >= 25
+    assert set(kinds) == {"cylinder", "sphere", "ellipsoid", "box"}
+    assert not bool(scene.segment_free(np.array([scene.start]), np.array([scene.goal]))[0])
+
+
+def test_shelves3d_is_boxes_some_rotated() -> None:
+    scene = load_scene("shelves3d")
+    boxes = [ob for ob in scene.obstacles if ob.kind == "box"]
+    assert len(boxes) >= 20
+    assert any(any(ob.to_entry().get("rpy_deg", [0.0, 0.0, 0.0])) for ob in boxes)
+
+
+def test_scenes_command_lists_the_3d_scenes_with_three_ranges(capsys: pytest.CaptureFixture[str]) -> None:
+    from cbf_ompl.app import cli
+
+    assert cli.main(["scenes"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert re.fullmatch(r"columns3d\s+28 obstacles\s+x \[0, 24\]\s+y \[0, 12\]\s+z \[0, 6\]", lines["columns3d"])
+    assert re.fullmatch(r"shelves3d\s+\d+ obstacles\s+x \[0, 20\]\s+y \[0, 8\]\s+z \[0, 5\]", lines["shelves3d"])
+    # The 2-D lines keep their two ranges, and the columns line up.
+    assert re.fullmatch(r"paper\s+8 obstacles\s+x \[-1, 16\]\s+y \[-1, 16\]", lines["paper"])
+    assert lines["paper"].index("y [") == lines["columns3d"].index("y [")
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_3d_scene_plans_safely(name: str) -> None:
+    from cbf_ompl.app.plan import plan_once
+
+    scene = load_scene(name)
+    rec = plan_once(scene, make_robot("single-integrator", dim=3), "cbf-rrtstar", 1.0, seed=1, with_tree=False).record
     assert rec["solved"], rec["status"]
     assert rec["unsafe_states"] == 0

@@ -63,7 +63,7 @@ _FIELDS = (
 )
 
 
-def _draw(scene: Scene, results: dict[str, PlanResult], out: Path, title: str) -> None:
+def _draw(scene: Scene, robot: Robot, results: dict[str, PlanResult], out: Path, title: str) -> None:
     from .plotting import draw_scene, new_figure
 
     fig = new_figure(13.0, 6.5)
@@ -78,9 +78,10 @@ def _draw(scene: Scene, results: dict[str, PlanResult], out: Path, title: str) -
         rec = res.record
         if len(res.path):
             tag = "" if rec["solved"] else ", approximate"
+            points = robot.position(res.path)
             ax.plot(
-                res.path[:, 0],
-                res.path[:, 1],
+                points[:, 0],
+                points[:, 1],
                 color=_COLORS.get(label),
                 linewidth=2.0,
                 label=f"{rec['cost']:.2f} m, min h {rec['min_barrier']:.2g}{tag}",
@@ -89,8 +90,10 @@ def _draw(scene: Scene, results: dict[str, PlanResult], out: Path, title: str) -
         ax.set_title(f"{label}: {rec['vertices']} vertices in {rec['time']:.1f} s", fontsize="medium")
     fig.suptitle(title)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    # Leave the suptitle its band (a plain tight_layout put it over the panels'
+    # titles) and crop to what is drawn (the x labels fell off the bottom edge).
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
+    fig.savefig(out, dpi=110, bbox_inches="tight", pad_inches=0.1)
 
 
 def run_demo(
@@ -154,7 +157,7 @@ def run_demo(
         label: plan_once(scene, robot, name, float(time_limit), seed, params=params.get(name))
         for label, name in DEMO_PLANNERS.items()
     }
-    _draw(scene, results, out, f"Adaptive CBF-RRT* vs RRT*, {robot.name}, scene '{scene.name}' (seed {seed})")
+    _draw(scene, robot, results, out, f"Adaptive CBF-RRT* vs RRT*, {robot.name}, scene '{scene.name}' (seed {seed})")
     summary: dict[str, Any] = {
         "scene": scene.name,
         "robot": robot.name,
