@@ -37,7 +37,7 @@ the disc overlaps an obstacle.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -89,10 +89,6 @@ class PathMetrics:
     total_turning: float
     max_curvature: float
     clearance: float
-
-    def as_dict(self) -> dict[str, float]:
-        """The metrics as a plain dict (JSON-ready; ``inf`` stays a float)."""
-        return asdict(self)
 
 
 def resample_polyline(xy: ArrayLike, spacing: float = RESAMPLE_SPACING) -> FloatArray:

@@ -82,8 +82,3 @@ class QPSolution:
     def num_problems(self) -> int:
         """Batch size :math:`N`."""
         return int(self.x.shape[0])
-
-    @property
-    def num_found(self) -> int:
-        """How many problems of the batch were solved."""
-        return int(np.count_nonzero(self.found))

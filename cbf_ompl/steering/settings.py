@@ -209,11 +209,6 @@ class SettingsView:
         return self.settings.gains
 
     @property
-    def backend_name(self) -> str:
-        """QP backend name (``settings.backend``)."""
-        return self.settings.backend
-
-    @property
     def margin(self) -> float:
         """Barrier margin (``settings.margin``)."""
         return self.settings.margin
