@@ -19,7 +19,7 @@ from ompl import util as ou, base as ob
 ou.setLogLevel(ou.LOG_NONE)
 from cbf_ompl.app.planners import build
 from cbf_ompl import load_scene, make_robot
-from cbf_ompl.native import planner_loop
+from cbf_ompl.planning import native_loop as planner_loop
 mode = sys.argv[1]
 if mode == "between-slices":
     real = planner_loop.NativeLoop.run

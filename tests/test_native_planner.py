@@ -143,7 +143,7 @@ def _core_planner(seed: int, scene: Scene | None = None, robot_name: str = "unic
     ss.setPlanner(p)
     ss.setup()
     p._ensure_steering()  # noqa: SLF001
-    from cbf_ompl.native.planner_loop import NativeLoop
+    from cbf_ompl.planning.native_loop import NativeLoop
 
     tree = p._tree  # noqa: SLF001
     tree.add_root(scene.start_state(robot.state_dim))

@@ -56,6 +56,7 @@ from ..robots import Robot
 from ..geometry.scene import Scene
 from .goal import PositionDiscGoal
 from .motion_validator import ExactMotionValidator
+from .simplify import GeometricSetup
 from .validity import SceneValidityChecker, SpaceInformationRef
 
 __all__ = [
@@ -352,8 +353,6 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
         If the scene poses no well-formed problem for the robot.
     """
     scene.check_problem(robot.state_dim, robot)
-    from .simplify import GeometricSetup
-
     space = make_state_space(scene, robot)
     # og.SimpleSetup whose simplifySolution keeps our planners' paths drivable.
     setup = GeometricSetup(space)

@@ -24,19 +24,23 @@ dynamics anyway, see the README).
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 from ompl import geometric as og
 
 from ..planning.shortcut import PathShortcutter
+from ..robots import Robot
+from ..steering import ExactSteering
 
 __all__ = [
     "GeometricSetup",
     "MAX_PASSES",
     "SimplifiedPath",
+    "TreePathPlanner",
     "append_states",
     "planner_path",
     "simplify_planner_path",
@@ -53,6 +57,42 @@ Edge = tuple[FloatArray, FloatArray, FloatArray]
 MAX_PASSES = 5
 # A shortcut must shorten the path by more than this [m].
 _COST_EPS = 1e-9
+
+
+@runtime_checkable
+class TreePathPlanner(Protocol):
+    """What simplification reads of a planner: its tree, its reported solution vertex and its exact steering.
+
+    :class:`~cbf_ompl.planning.planner.CBFRRTstar` is one. Declared here, not
+    imported, so that this module (which the setups import) does not import
+    the planner, which imports the OMPL edge.
+    """
+
+    robot: Robot
+
+    def solution_vertex(self) -> int:
+        """The vertex the report to the problem definition chose, -1 without a tree."""
+        ...
+
+    def tree_parents(self) -> Any:
+        """``(V,)`` parent index of each vertex (-1 for the root)."""
+        ...
+
+    def tree_states(self) -> Any:
+        """``(V, n)`` vertex states."""
+        ...
+
+    def edge_trajectory(self, i: int) -> Any:
+        """``(states, inputs, durations)`` of vertex ``i``'s edge from its parent; None for the root."""
+        ...
+
+    def exact_steering(self, max_steps: int) -> ExactSteering:
+        """The planner's exact steering with a step budget."""
+        ...
+
+    def get_param(self, key: str) -> Any:
+        """A parameter's value."""
+        ...
 
 
 class SimplifiedPath:
@@ -153,7 +193,7 @@ def simplify_trajectory(
     return path
 
 
-def planner_path(planner: Any) -> SimplifiedPath | None:
+def planner_path(planner: TreePathPlanner) -> SimplifiedPath | None:
     """The planner's solution as a :class:`SimplifiedPath`: root to :meth:`solution_vertex`, None without a tree.
 
     The vertex is the one the report to the problem definition chose (the
@@ -189,7 +229,7 @@ def simplify_planner_solution(planner: Any, stop: Callable[[], bool] | None = No
     return simplify_planner_path(planner, stop).states
 
 
-def simplify_planner_path(planner: Any, stop: Callable[[], bool] | None = None) -> SimplifiedPath:
+def simplify_planner_path(planner: TreePathPlanner, stop: Callable[[], bool] | None = None) -> SimplifiedPath:
     """As :func:`simplify_planner_solution`, returning the :class:`SimplifiedPath`."""
     path = planner_path(planner)
     if path is None:
@@ -218,8 +258,6 @@ def append_states(path: Any, si: Any, robot: Any, states: FloatArray) -> Any:
 
 def _stop_condition(arg: Any) -> tuple[Callable[[], bool] | None, Any]:
     """``simplifySolution``'s argument (seconds or a PTC) as a stop function."""
-    import time
-
     from ompl import base as ob
 
     if isinstance(arg, ob.PlannerTerminationCondition):
@@ -245,12 +283,8 @@ class GeometricSetup(og.SimpleSetup):
 
     def simplifySolution(self, arg: Any = 0.0) -> None:  # noqa: N802 - OMPL's name
         """Simplify the current solution (dynamics-aware for our planners)."""
-        import time
-
-        from ..planning.planner import CBFRRTstar
-
         planner = self.getPlanner()
-        if not isinstance(planner, CBFRRTstar) or not self.haveSolutionPath():
+        if not isinstance(planner, TreePathPlanner) or not self.haveSolutionPath():
             super().simplifySolution(arg)
             return
         stop, _ = _stop_condition(arg)

@@ -4,7 +4,7 @@
   (lifecycle and the solve loop over slices of iterations) and
   :mod:`cbf_ompl.planning.parameters` (its parameter table and checks);
 - :mod:`cbf_ompl.planning.growth`: the steps of one iteration and the Python
-  reference loop (the native loop is :mod:`cbf_ompl.native.planner_loop`);
+  reference loop (the native loop is :mod:`cbf_ompl.planning.native_loop`);
 - :mod:`cbf_ompl.planning.tree`: the search tree (native storage and queries);
 - :mod:`cbf_ompl.planning.tree_planner`: the planner's OMPL output;
 - :mod:`cbf_ompl.planning.shortcut`: optional path shortcutting;

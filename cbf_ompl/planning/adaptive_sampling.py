@@ -5,22 +5,50 @@ cross-entropy sampler (the paper's §VI, Algorithm 2,
 :class:`~cbf_ompl.planning.cross_entropy.CrossEntropySampler`). This module builds it
 (:func:`make_adaptive_sampler`) and reads its record
 (:func:`cem_statistics`): CEM iterations, the KL divergence at each
-iteration and whether the KL stop froze the density. Any sampler with
-``add_goal_trajectory`` works; attributes it lacks read as None.
+iteration and whether the KL stop froze the density. Any
+:class:`AdaptiveSampler` works (one that is also an :class:`ArraySampler`
+runs in the native loop); record attributes it lacks read as None.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
+
+from numpy.typing import ArrayLike, NDArray
 
 from ..robots import Robot
+from .cross_entropy import CrossEntropySampler
 
 __all__ = [
+    "AdaptiveSampler",
+    "ArraySampler",
     "cem_statistics",
     "make_adaptive_sampler",
     "sampler_attr",
 ]
+
+
+@runtime_checkable
+class AdaptiveSampler(Protocol):
+    """A valid-state sampler that the adaptive planner feeds with each new goal trajectory.
+
+    Install one with ``si.setValidStateSamplerAllocator``;
+    :class:`~cbf_ompl.planning.cross_entropy.CrossEntropySampler` is one.
+    """
+
+    def add_goal_trajectory(self, states: ArrayLike, cost: float) -> None:
+        """Learn from a trajectory (``(L, state_dim)``) that reached the goal, with its cost."""
+        ...
+
+
+@runtime_checkable
+class ArraySampler(Protocol):
+    """A sampler that also draws states as arrays: the loops then skip OMPL states (and the native loop can run)."""
+
+    def sample_array(self, n: int) -> NDArray[Any]:
+        """``n`` samples as a ``(n, state_dim)`` array."""
+        ...
 
 
 def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> Any:
@@ -37,10 +65,8 @@ def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> A
         vss = si.allocValidStateSampler()
     except Exception:  # noqa: BLE001 - fall back to our own sampler
         vss = None
-    if vss is not None and hasattr(vss, "add_goal_trajectory"):
+    if isinstance(vss, AdaptiveSampler):
         return vss
-    from .cross_entropy import CrossEntropySampler
-
     v = values
     return CrossEntropySampler(
         si,
@@ -59,7 +85,11 @@ def make_adaptive_sampler(si: Any, robot: Robot, values: Mapping[str, Any]) -> A
 
 
 def sampler_attr(vss: Any, names: tuple[str, ...]) -> Any:
-    """The first of ``names`` that sampler ``vss`` has (None without a sampler or without any of them)."""
+    """The first of ``names`` that sampler ``vss`` has (None without a sampler or without any of them).
+
+    A probe, not an interface check: these record attributes are optional
+    for a user's sampler, and other samplers spell them differently.
+    """
     if vss is None:
         return None
     for nm in names:

@@ -55,6 +55,7 @@ from numpy.typing import NDArray
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering, SteeringResult
+from .adaptive_sampling import ArraySampler
 from .goal_disc import GoalDisc
 from .tree import Edge, SearchTree, near_radius
 
@@ -164,7 +165,7 @@ def sample_state(
     vss = adaptive_sampler
     if vss is not None:
         n = robot.state_dim
-        if hasattr(vss, "sample_array"):
+        if isinstance(vss, ArraySampler):
             # numpy fast path: no OMPL state in the inner loop.
             q = np.asarray(vss.sample_array(1), dtype=float).reshape(-1)
         else:

@@ -49,7 +49,7 @@ from ompl import util as ou
 
 from . import growth
 
-from .adaptive_sampling import make_adaptive_sampler, sampler_attr
+from .adaptive_sampling import AdaptiveSampler, ArraySampler, make_adaptive_sampler, sampler_attr
 from . import contract
 from ..exceptions import CbfOmplError
 from .goal_disc import GoalDisc
@@ -61,7 +61,7 @@ from ..geometry.scene import Scene
 from .problem import ProblemBase
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
-from ..native.planner_loop import NativeLoop, native_loop
+from .native_loop import NativeLoop, native_loop
 from ..steering import ExactSteering, ExploratorySteering
 from .tree import SearchTree
 
@@ -486,10 +486,10 @@ class CBFRRTstar(ProblemBase):
         if self._loop is not None:
             return self._loop
         assert self._explore is not None and self._exact is not None
-        vss = self._vss if self.adaptive and hasattr(self._vss, "add_goal_trajectory") else None
+        vss = self._vss if self.adaptive and isinstance(self._vss, AdaptiveSampler) else None
         config = self._growth_config()
         loop: NativeLoop | growth.ReferenceLoop | None = None
-        if self.use_native_loop and (vss is None or hasattr(vss, "sample_array")):
+        if self.use_native_loop and (vss is None or isinstance(vss, ArraySampler)):
             seed = int(self._rng.integers(0, 2**63 - 1))
             loop = native_loop(self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, vss)
         if loop is None:
@@ -540,7 +540,7 @@ class CBFRRTstar(ProblemBase):
         gt = GoalTrajectory(self._tree.cost(g), g, len(states))
         self.goal_trajectories.append(gt)
         vss = self._vss
-        if self.adaptive and vss is not None and hasattr(vss, "add_goal_trajectory"):
+        if self.adaptive and isinstance(vss, AdaptiveSampler):
             vss.add_goal_trajectory(states, gt.cost)
             if self._loop is not None:
                 self._loop.sampler_changed()

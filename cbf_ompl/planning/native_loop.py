@@ -25,12 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from ..planning.growth import GrowthConfig, Slice, sample_box
+from .cross_entropy import CrossEntropySampler
+from .growth import GrowthConfig, Slice, sample_box
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering
-from ..planning.tree import SearchTree
-from . import _core
+from .tree import SearchTree
+from ..native import _core
 
 __all__ = [
     "NativeLoop",
@@ -79,9 +80,9 @@ def _sampling_law(sampler: Any) -> tuple[int, bool] | None:
     ``adaptations`` count) or freezes; its ``"literal"`` and ``"paper"`` modes
     read :math:`|\\mathcal{G}|` at every draw.
     """
-    estimator = getattr(sampler, "estimator", None)
-    if getattr(estimator, "mode", None) != "persistent":
+    if not isinstance(sampler, CrossEntropySampler) or sampler.estimator.mode != "persistent":
         return None
+    estimator = sampler.estimator
     return int(estimator.adaptations), bool(estimator.converged)
 
 
