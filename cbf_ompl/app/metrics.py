@@ -166,7 +166,9 @@ def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike,
         return np.hypot(u, v)
     if e1 <= 0.0:  # a segment [-e0, e0] on the first axis
         return np.hypot(np.maximum(u - e0, 0.0), v)
-    if e0 == e1:  # a circle: the closed form (the bisection's 2 ms a call made clearance take seconds)
+    # A circle: the closed form; the bisection made the clearance metric slow
+    # (docs/performance.md, "Measurements behind constants in the code").
+    if e0 == e1:
         return np.maximum(np.hypot(u, v) - e0, 0.0)
     z0, z1 = u / e0, v / e1
     g = z0 * z0 + z1 * z1 - 1.0

@@ -44,8 +44,9 @@ UNKNOWN_POLICIES = ("occupied", "free")
 #: Most cells a map scene may have (image pixels, plus the unknown cells
 #: that pad the grid to bounds beyond it). Below Pillow's own decompression
 #: bomb warning (``PIL.Image.MAX_IMAGE_PIXELS``, 89,478,485 pixels), so a
-#: map never meets it. Measured: a 12 Mpx map scene takes 12 s and 400 MB
-#: to load (the cover and the grid masks), so 64 Mpx is minutes and GBs.
+#: map never meets it. Loading time and memory grow with the cells (the
+#: cover and the grid masks), so the cap keeps a load within minutes; the
+#: measured cost of a large map is in docs/inputs.md ("Map files").
 MAX_MAP_CELLS = 64_000_000
 
 # Relative slack of the sure-free kernel: offsets whose gap is within it of r

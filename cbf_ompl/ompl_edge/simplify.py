@@ -55,8 +55,9 @@ Edge = tuple[FloatArray, FloatArray, FloatArray]
 
 #: Shortcut passes at most (each walks the whole path once).
 MAX_PASSES = 5
-# A shortcut must shorten the path by more than this [m].
-_COST_EPS = 1e-9
+# A shortcut must shorten the path by more than this [m] (coarser than the
+# tree's COST_EPS: a whole-path pass, not one rewire).
+_MIN_GAIN = 1e-9
 
 
 @runtime_checkable
@@ -236,7 +237,7 @@ def simplify_planner_path(planner: TreePathPlanner, stop: Callable[[], bool] | N
         raise ValueError("the planner has no tree: solve first")
     before = float(path.costs()[-1])
     steering = planner.exact_steering(int(planner.get_param("shortcut_max_steps")))
-    out = simplify_trajectory(path, PathShortcutter(steering, _COST_EPS), stop)
+    out = simplify_trajectory(path, PathShortcutter(steering, _MIN_GAIN), stop)
     log.info(
         "dynamics-aware simplification: %d -> %d kept states, %.3f -> %.3f m",
         len(path.vertices),

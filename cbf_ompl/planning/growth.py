@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 
 from ..robots import Robot
 from ..geometry.scene import Scene
+from ..native import _core
 from ..steering import ExactSteering, ExploratorySteering, SteeringResult
 from .adaptive_sampling import ArraySampler
 from .goal_disc import GoalDisc
@@ -82,7 +83,8 @@ Stop = Callable[[], bool] | None
 
 #: Costs closer than this are treated as equal, so that rounding in the arc
 #: lengths never triggers a rewire that does not really improve anything.
-COST_EPS = 1e-12
+#: The core's value (``plan/planner.hpp``): both loops compare alike.
+COST_EPS: float = _core.COST_EPS
 
 
 @dataclass

@@ -80,9 +80,9 @@ FloatArray = NDArray[np.float64]
 # Costs closer than this are treated as equal (see cbf_ompl.planning.growth).
 _COST_EPS = growth.COST_EPS
 # Interval between two progress samples [s]. Planner Arena's Progress page
-# fits a loess curve (span 0.1) per planner, which is singular below about
-# 40 samples: at OMPL's default of 0.05 s a planner solving late in a few
-# short runs had 29 finite samples and the page showed an error.
+# fits a loess curve (span 0.1) per planner, which is singular with too few
+# samples; OMPL's default of 0.05 s gave too few for a planner solving late
+# in short runs (the counts: DEVELOPERS.md, the Planner Arena loess row).
 _PROGRESS_PERIOD = 0.01
 # Iterations per slice when neither max_iterations nor a hook bounds it (the
 # deadline ends slices long before).

@@ -106,9 +106,10 @@ class ProblemBase(ParameterBase):
         """Count the root as a solution when it satisfies the problem definition's goal.
 
         Otherwise, with ``goal_any_vertex`` False, only extToGoal leaves are
-        solutions and a start inside the goal got a path out and back in
-        (19.41 m on ``paper`` with a 17 m goal radius where og.RRTstar
-        returns 0.48 m). Both loops read the tree's solution set.
+        solutions and a start inside the goal got a path out and back in,
+        where og.RRTstar returns a near-zero one (measured in DEVELOPERS.md,
+        the row on a start that satisfies the goal). Both loops read the
+        tree's solution set.
         """
         if 0 in self._tree.goal_indices():
             return

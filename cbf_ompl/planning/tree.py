@@ -61,8 +61,8 @@ def near_radius(num_vertices: int, dimension: int, rewire_factor: float, max_rad
     max_radius
         :math:`\eta`, the steering range.
     """
-    n = max(int(num_vertices), 2)
-    return min(rewire_factor * (math.log(n) / n) ** (1.0 / (dimension + 1)), max_radius)
+    # One definition: the core's (plan/planner.hpp), which its planner loop uses.
+    return float(_core.near_radius(int(num_vertices), int(dimension), float(rewire_factor), float(max_radius)))
 
 
 class SearchTree:

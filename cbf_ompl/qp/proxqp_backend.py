@@ -187,11 +187,9 @@ class ProxqpBackend(QPBackend):
     ) -> Any:
         # A brand-new object, not a cold start of the old one: neither
         # NO_INITIAL_GUESS after update() nor a second init() resets all of
-        # ProxQP's state. Measured: after an infeasible problem, a
-        # NO_INITIAL_GUESS solve spun for 450k inner iterations on a trivial
-        # one, and re-init()ed slots still ended PRIMAL_INFEASIBLE or
-        # MAX_ITER on ~0.5% of random feasible problems that a fresh object
-        # solves in ~12 iterations.
+        # ProxQP's state, so a reused object can spin or fail on problems a
+        # fresh one solves at once (measured in docs/qp-backends.md,
+        # "proxsuite state leaks between solves of one object").
         qp = self._new_qp(n, rows)
         qp.init(P, q, None, None, C, lo, up)
         qp.solve()

@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 
 from ..geometry.barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
+from ..native import _core
 from ..qp import QPProblem, get_backend
 from ..robots import Robot
 from ..robots.base import FloatArray, InputFrame
@@ -96,11 +97,11 @@ class FilterResult:
 
 
 #: What the rows keep of h at and below the margin (see barrier_planes): h
-#: can then drift down by at most alpha1 * dt * 1e-13 per step, about 2e6
-#: steps from the margin to the gate's floor at alpha1 = 1, dt = 0.05 (1e-10
-#: let pressed vertices reach the floor within a 1,500-iteration run on the
-#: 5,000-circle field). The core's steer/steering.hpp uses the same value.
-_HOLD = 1e-13
+#: can then drift down by at most alpha1 * dt * _HOLD per step, so pressed
+#: vertices take millions of steps to reach the gate's floor (why not larger:
+#: DEVELOPERS.md, "Margin: h decays towards 1e-8, not onto the strict floor").
+#: The core's value (steer/status.hpp, BARRIER_HOLD), read, not repeated.
+_HOLD: float = _core.BARRIER_HOLD
 
 def barrier_constraints(
     robot: Robot,

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from ..geometry.barriers import BarrierSet, GradientTerms
 from ..exceptions import ParameterError
+from ..native import _core
 from ..robots import Robot
 from ..robots.base import FloatArray, check_positive, check_terminal_connection
 from .cbf_qp import CbfQpFilter
@@ -36,13 +37,13 @@ __all__ = [
 #: Filtered connections the CBF rows refuse are retried this many times,
 #: each slower (``Robot.terminal_connection(..., slower=k)``, k = 1, 2, 3): a
 #: unicycle driving at v_max / 2**k towards an obstacle meets more rows
-#: (on ``paper`` 293 of 300 free pairs within 1.2 m reached, against 199
-#: without retries). The core's ``Steerer::kSlowerConnections``.
-SLOWER_CONNECTIONS = 3
+#: (what the retries gain: docs/performance.md, "Measurements behind
+#: constants in the code"). The core's value (steer/status.hpp).
+SLOWER_CONNECTIONS: int = _core.SLOWER_CONNECTIONS
 
-# The QP answers' relative feasibility tolerance (FEAS_TOL of the native core,
-# native/src/steer/status.hpp).
-_FEAS_TOL = 1e-7
+# The QP answers' relative feasibility tolerance: the core's FEAS_TOL
+# (native/src/steer/status.hpp), read, not repeated.
+_FEAS_TOL: float = _core.FEAS_TOL
 
 
 def connection_steps(tau: float, dt: float) -> tuple[int, float]:

@@ -35,6 +35,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...native import _core
+
 __all__ = [
     "STRICT_FLOOR",
     "Barrier",
@@ -46,7 +48,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: A strict barrier's value must exceed this (not just zero) for a point or segment to be safe.
-STRICT_FLOOR = 1e-9
+#: The core's value (``steer/status.hpp``), so that both gates admit alike.
+STRICT_FLOOR: float = _core.STRICT_FLOOR
 
 
 class GradientTerms(NamedTuple):

@@ -1,6 +1,11 @@
 // nanobind entry point of the native core: only bindings live here.
 #include <nanobind/nanobind.h>
 
+#include <cstdint>
+
+#include "plan/planner.hpp"
+#include "steer/status.hpp"
+
 namespace nb = nanobind;
 
 void bind_steering(nb::module_& m);
@@ -13,4 +18,12 @@ NB_MODULE(_core, m) {
   bind_steering(m);
   bind_tree(m);
   bind_planner(m);
+  // The constants and formulas Python shares with the core: Python reads
+  // these and never re-defines them (COST_EPS and STRICT_FLOOR are set by
+  // bind_planner and bind_steering).
+  m.attr("BARRIER_HOLD") = cbf::BARRIER_HOLD;
+  m.attr("FEAS_TOL") = cbf::FEAS_TOL;
+  m.attr("SLOWER_CONNECTIONS") = cbf::SLOWER_CONNECTIONS;
+  m.def("near_radius", &cbf::near_radius, nb::arg("num_vertices"), nb::arg("dimension"), nb::arg("rewire_factor"),
+        nb::arg("max_radius"), "RRT*'s shrinking near radius min(lambda (log n / n)^(1/(d+1)), eta), n counted as >= 2.");
 }

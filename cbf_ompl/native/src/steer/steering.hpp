@@ -203,8 +203,8 @@ class Steerer {
       for (size_t k = 0; k < slot.active.size(); ++k) {
         const auto& s = slot.all[slot.active[k]];
         slot.g[k] = s.gradient(p);
-        // The HOCBF of max(h - margin, min(h, 1e-13)), as cbf_ompl.steering.cbf_qp.barrier_planes.
-        const double hs = margin != 0.0 ? std::fmax(slot.h[k] - margin, std::fmin(slot.h[k], 1e-13)) : slot.h[k];
+        // The HOCBF of max(h - margin, min(h, BARRIER_HOLD)), as cbf_ompl.steering.cbf_qp.barrier_planes.
+        const double hs = margin != 0.0 ? std::fmax(slot.h[k] - margin, std::fmin(slot.h[k], BARRIER_HOLD)) : slot.h[k];
         qp_.rows.push_back(robot_.cbf_row(loc, q, hs, slot.g[k], s, set_.alpha1, set_.alpha2));
       }
     });
@@ -382,7 +382,7 @@ class Steerer {
     }
     tr.status = REACHED;
   }
-  static constexpr int kSlowerConnections = 3;
+  static constexpr int kSlowerConnections = SLOWER_CONNECTIONS;
 
   // Sub-steps of a piece held for tau: ceil(tau / dt) steps, all dt but the
   // last, which is the remainder (exactly dt when tau is a whole number of
