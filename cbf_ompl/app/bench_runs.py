@@ -215,7 +215,8 @@ def _build_context(task: RunTask) -> _Context:
     scene = load_scene(task.scene)
     robot = make_robot(task.robot, **dict(task.robot_params))
     seed_ompl(task.seed)
-    setup = make_setup(task.kind, scene, robot, cbf=True)
+    # run_benchmark checked the problem of every scene before making the tasks.
+    setup = make_setup(task.kind, scene, robot, cbf=True, check=False)
     parts = setup_parts(setup)
     plain_prop = None
     if task.kind == "control":

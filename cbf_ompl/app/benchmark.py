@@ -198,6 +198,7 @@ def run_benchmark(
     max_iterations: int = 0,
     planner_params: Mapping[str, Mapping[str, Any]] | None = None,
     robot_params: Mapping[str, Any] | None = None,
+    check_problems: bool = True,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir/benchmark.db``, the logs, ``extras.json`` and figures.
 
@@ -235,6 +236,10 @@ def run_benchmark(
         (``plannerConfigs.settings``) as ``name = value``.
     robot_params
         Keyword parameters of the robot; recorded as ``robot.name = value``.
+    check_problems
+        False when the caller has already checked every scene's problem for
+        the robot (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`);
+        the runs never check it again (their setups are built unchecked).
 
     Returns
     -------
@@ -257,7 +262,8 @@ def run_benchmark(
     """
     _check_arguments(planners, runs, jobs, time_limit)
     check_seed_range(seed, runs, group_count(scenes, planners))
-    _check_problems(scenes, robot, robot_params)
+    if check_problems:
+        _check_problems(scenes, robot, robot_params)
     out_dir = Path(out_dir)
     created = [p for p in (out_dir, out_dir / "logs") if not p.exists()]
     log_dir = _fresh_log_dir(out_dir)

@@ -24,6 +24,7 @@ from typing import Any
 from ..exceptions import CbfOmplError, ParameterError
 from .cli_options import (
     add_setting_options,
+    build_planner,
     check_not_an_input,
     check_output_file,
     check_writable,
@@ -152,7 +153,8 @@ def _plan_run(args: argparse.Namespace) -> int:
     for field, out in (("--json", args.json), ("--plot", args.plot)):
         if out is not None:
             check_not_an_input(field, out, _input_files(args.scene, scene))
-    params = planner_settings(args, [args.planner], scene, robot)[args.planner]
+    # Built once: the --param values fail here, and this is the planner that runs.
+    built = build_planner(args, args.planner, scene, robot)
     from .plan import plan_once
 
     with stop_on_signals() as stopped:
@@ -163,8 +165,8 @@ def _plan_run(args: argparse.Namespace) -> int:
             args.time,
             args.seed,
             with_tree=args.plot is not None,
-            params=params,
             stop=stopped.is_set,
+            built=built,
         )
     rec = result.record
     if args.json is not None:
@@ -320,6 +322,7 @@ def _run_benchmark(args: argparse.Namespace, scenes: list[str], params: Any, rob
         max_iterations=args.iterations or 0,
         planner_params=params,
         robot_params=robot_params,
+        check_problems=False,  # load_problem checked each scene (naming it as given)
     )
 
 

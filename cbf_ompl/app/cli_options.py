@@ -23,6 +23,7 @@ from .cli_registry import PROG
 
 __all__ = [
     "add_setting_options",
+    "build_planner",
     "check_not_an_input",
     "check_output_file",
     "check_writable",
@@ -302,18 +303,44 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
 def planner_settings(
     args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
 ) -> dict[str, dict[str, Any]]:
-    """``--param`` values per planner, each planner built once with them so that a bad value fails now."""
+    """``--param`` values per planner, each planner built once with them so that a bad value fails now.
+
+    The planners are built on one setup per kind, which does not check the
+    problem again (:func:`load_problem` has).
+    """
     from .planner_params import parse_assignments, resolve_planner_params
-    from .planners import check_planner_params
+    from .planners import check_planner_params, get_spec, make_setup
 
     params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))
+    setups: dict[str, Any] = {}
     for name, values in params.items():
         if values:
+            kind = get_spec(name).kind
+            if kind not in setups:
+                setups[kind] = make_setup(kind, scene, robot, check=False)
             try:
-                check_planner_params(name, scene, robot, values)
+                check_planner_params(name, scene, robot, values, setup=setups[kind])
             except ParameterError as e:
                 raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e
     return params
+
+
+def build_planner(args: argparse.Namespace, name: str, scene: Any, robot: Any) -> tuple[Any, Any]:
+    """The run's ``(setup, planner)``, built once with the ``--param`` values and seeded with ``--seed``.
+
+    A bad value fails here, before planning; the problem is not checked
+    again (:func:`load_problem` has).
+    """
+    from .planner_params import parse_assignments, resolve_planner_params
+    from .planners import build
+
+    values = resolve_planner_params([name], parse_assignments(args.param, "--param"))[name]
+    try:
+        return build(name, scene, robot, seed=args.seed, params=values, check=False)
+    except ParameterError as e:
+        if not values:
+            raise
+        raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e
 
 
 # ---------------------------------------------------------------------------

@@ -231,8 +231,8 @@ def _solve_stock(
         status = setup.solve(clock.condition(chunk) if clock.active else chunk)
         if _is_final(status):
             # Another slice would fail the same way at once (and oc.RRT logs
-            # "There are no valid initial states!" each time: 55,636 lines in
-            # 0.5 s before this check).
+            # "There are no valid initial states!" each time, a flood: see
+            # DEVELOPERS.md, the oc.RRT INVALID_START row).
             break
         if first_time is None and setup.haveExactSolutionPath():
             first_time = clock.first if clock.first is not None else time.perf_counter() - t0
@@ -296,6 +296,7 @@ def plan_once(
     with_tree: bool = True,
     params: Mapping[str, Any] | None = None,
     stop: Callable[[], bool] | None = None,
+    built: tuple[Any, Any] | None = None,
 ) -> PlanResult:
     """Plan once with a named planner and summarise the run.
 
@@ -317,6 +318,10 @@ def plan_once(
     stop
         Checked while planning; once it returns True the run ends with the
         best path so far and the status ``interrupted``.
+    built
+        The ``(setup, planner)`` that :func:`cbf_ompl.app.planners.build`
+        made for this planner, seed and ``params``: then nothing is built
+        (nor the problem checked) again here.
 
     Returns
     -------
@@ -334,7 +339,7 @@ def plan_once(
     """
     spec = get_spec(planner)
     check_time_limit(time_limit)
-    setup, obj = build(planner, scene, robot, seed=seed, params=params)
+    setup, obj = built if built is not None else build(planner, scene, robot, seed=seed, params=params)
     settings = planner_param_values(obj)
     log.info("planning with %s for %g s (seed %d)", planner, time_limit, seed)
     solve = _solve_and_count(setup, obj, spec, float(time_limit), stop)

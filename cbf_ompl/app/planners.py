@@ -288,15 +288,21 @@ def stock_class(spec: PlannerSpec) -> type | None:
     return getattr(spec.factory, "ompl_class", None)
 
 
-def make_setup(kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True) -> Any:
-    """A geometric or control setup for ``scene`` and ``robot`` (no planner set)."""
+def make_setup(kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True, check: bool = True) -> Any:
+    """A geometric or control setup for ``scene`` and ``robot`` (no planner set; ``check`` as the setup builders')."""
     if kind == "geometric":
-        return make_geometric_setup(scene, robot)
-    return make_control_setup(scene, robot, cbf=cbf)
+        return make_geometric_setup(scene, robot, check=check)
+    return make_control_setup(scene, robot, cbf=cbf, check=check)
 
 
 def build(
-    name: str, scene: Scene, robot: Robot, seed: int | None = None, params: Mapping[str, Any] | None = None
+    name: str,
+    scene: Scene,
+    robot: Robot,
+    seed: int | None = None,
+    params: Mapping[str, Any] | None = None,
+    *,
+    check: bool = True,
 ) -> tuple[Any, Any]:
     """Build the setup and planner for a named planner.
 
@@ -311,6 +317,9 @@ def build(
         anything random is created, so the run is repeatable.
     params
         The planner's parameters (see :meth:`PlannerSpec.make_planner`).
+    check
+        False when the caller has already checked the scene's problem for
+        the robot (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`).
 
     Returns
     -------
@@ -327,15 +336,25 @@ def build(
     spec = get_spec(name)
     if seed is not None:
         seed_ompl(seed)
-    setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator)
+    setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator, check=check)
     planner = spec.make_planner(setup.getSpaceInformation(), scene, robot, params)
     setup.setPlanner(planner)
     log.debug("built %s (%s setup) for %s on %s", name, spec.kind, robot.name, scene.name)
     return setup, planner
 
 
-def check_planner_params(name: str, scene: Scene, robot: Robot, params: Mapping[str, Any]) -> dict[str, Any]:
+def check_planner_params(
+    name: str, scene: Scene, robot: Robot, params: Mapping[str, Any], *, setup: Any = None
+) -> dict[str, Any]:
     """Build the planner once with ``params``, so that a bad value fails before any planning.
+
+    Parameters
+    ----------
+    name, scene, robot, params
+        As for :func:`build`.
+    setup
+        A setup of the planner's kind (:func:`make_setup`) to build the
+        planner on; by default a new one (which checks the problem).
 
     Returns
     -------
@@ -350,5 +369,8 @@ def check_planner_params(name: str, scene: Scene, robot: Robot, params: Mapping[
     """
     from .planner_params import planner_param_values
 
-    _setup, planner = build(name, scene, robot, params=params)
+    if setup is None:
+        setup, planner = build(name, scene, robot, params=params)
+    else:
+        planner = get_spec(name).make_planner(setup.getSpaceInformation(), scene, robot, params)
     return planner_param_values(planner)

@@ -270,6 +270,7 @@ def make_control_setup(
     min_steps: int = 1,
     max_steps: int = 20,
     settings: SteeringSettings | None = None,
+    check: bool = True,
     **overrides: Any,
 ) -> oc.SimpleSetup:
     """An ``oc.SimpleSetup`` for ``robot`` in ``scene`` with a CBF-QP (or plain) propagator.
@@ -287,6 +288,10 @@ def make_control_setup(
     settings
         The propagator's :class:`~cbf_ompl.steering.SteeringSettings`
         (default: the defaults); its ``dt`` is also the propagation step size.
+    check
+        False when the caller has already checked the scene's problem for
+        this robot (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`):
+        it is then not checked again.
     **overrides
         Fields of ``settings`` to replace, e.g. ``dt=0.1``.
 
@@ -309,7 +314,8 @@ def make_control_setup(
     BackendError
         If the QP backend is not available.
     """
-    scene.check_problem(robot.state_dim, robot)
+    if check:
+        scene.check_problem(robot.state_dim, robot)
     for field, value in (("min_steps", min_steps), ("max_steps", max_steps)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ParameterError(field, value, "must be a positive integer")
@@ -331,7 +337,7 @@ def make_control_setup(
     return setup
 
 
-def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
+def make_geometric_setup(scene: Scene, robot: Robot, *, check: bool = True) -> og.SimpleSetup:
     """An ``og.SimpleSetup`` on the same space, checker, start, goal and objective.
 
     Parameters
@@ -339,6 +345,9 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
     scene, robot
         The problem. Geometric planners ignore the robot's dynamics: this is
         for baselines.
+    check
+        False when the caller has already checked the scene's problem for
+        this robot: it is then not checked again.
 
     Returns
     -------
@@ -352,7 +361,8 @@ def make_geometric_setup(scene: Scene, robot: Robot) -> og.SimpleSetup:
     SceneError
         If the scene poses no well-formed problem for the robot.
     """
-    scene.check_problem(robot.state_dim, robot)
+    if check:
+        scene.check_problem(robot.state_dim, robot)
     space = make_state_space(scene, robot)
     # og.SimpleSetup whose simplifySolution keeps our planners' paths drivable.
     setup = GeometricSetup(space)
