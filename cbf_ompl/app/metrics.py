@@ -37,7 +37,7 @@ the disc overlaps an obstacle.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -89,10 +89,6 @@ class PathMetrics:
     total_turning: float
     max_curvature: float
     clearance: float
-
-    def as_dict(self) -> dict[str, float]:
-        """The metrics as a plain dict (JSON-ready; ``inf`` stays a float)."""
-        return asdict(self)
 
 
 def resample_polyline(xy: ArrayLike, spacing: float = RESAMPLE_SPACING) -> FloatArray:
@@ -170,7 +166,9 @@ def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike,
         return np.hypot(u, v)
     if e1 <= 0.0:  # a segment [-e0, e0] on the first axis
         return np.hypot(np.maximum(u - e0, 0.0), v)
-    if e0 == e1:  # a circle: the closed form (the bisection's 2 ms a call made clearance take seconds)
+    # A circle: the closed form; the bisection made the clearance metric slow
+    # (docs/performance.md, "Measurements behind constants in the code").
+    if e0 == e1:
         return np.maximum(np.hypot(u, v) - e0, 0.0)
     z0, z1 = u / e0, v / e1
     g = z0 * z0 + z1 * z1 - 1.0

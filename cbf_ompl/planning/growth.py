@@ -54,7 +54,9 @@ from numpy.typing import NDArray
 
 from ..robots import Robot
 from ..geometry.scene import Scene
+from ..native import _core
 from ..steering import ExactSteering, ExploratorySteering, SteeringResult
+from .adaptive_sampling import ArraySampler
 from .goal_disc import GoalDisc
 from .tree import Edge, SearchTree, near_radius
 
@@ -81,7 +83,8 @@ Stop = Callable[[], bool] | None
 
 #: Costs closer than this are treated as equal, so that rounding in the arc
 #: lengths never triggers a rewire that does not really improve anything.
-COST_EPS = 1e-12
+#: The core's value (``plan/planner.hpp``): both loops compare alike.
+COST_EPS: float = _core.COST_EPS
 
 
 @dataclass
@@ -164,7 +167,7 @@ def sample_state(
     vss = adaptive_sampler
     if vss is not None:
         n = robot.state_dim
-        if hasattr(vss, "sample_array"):
+        if isinstance(vss, ArraySampler):
             # numpy fast path: no OMPL state in the inner loop.
             q = np.asarray(vss.sample_array(1), dtype=float).reshape(-1)
         else:

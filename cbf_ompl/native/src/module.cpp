@@ -3,6 +3,11 @@
 // never onto the public classes.
 #include <nanobind/nanobind.h>
 
+#include <cstdint>
+
+#include "plan/planner.hpp"
+#include "steer/status.hpp"
+
 namespace nb = nanobind;
 
 void bind_steering(nb::module_& m, nb::module_& testing);
@@ -20,4 +25,12 @@ NB_MODULE(_core, m) {
   bind_planner(m);
   bind_shape_testing(testing);
   bind_scene(m);
+  // The constants and formulas Python shares with the core: Python reads
+  // these and never re-defines them (COST_EPS and STRICT_FLOOR are set by
+  // bind_planner and bind_steering).
+  m.attr("BARRIER_HOLD") = cbf::BARRIER_HOLD;
+  m.attr("FEAS_TOL") = cbf::FEAS_TOL;
+  m.attr("SLOWER_CONNECTIONS") = cbf::SLOWER_CONNECTIONS;
+  m.def("near_radius", &cbf::near_radius, nb::arg("num_vertices"), nb::arg("dimension"), nb::arg("rewire_factor"),
+        nb::arg("max_radius"), "RRT*'s shrinking near radius min(lambda (log n / n)^(1/(d+1)), eta), n counted as >= 2.");
 }
