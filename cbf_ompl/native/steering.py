@@ -23,7 +23,7 @@ classes then keep the numpy reference path. The core runs
 **A new robot** is one header in ``cbf_ompl/native/src/robots/`` (a template
 on the workspace dimension), one ``bind_robot`` line per dimension in
 ``bind_steering.cpp``, one ``bind_planner`` line per dimension in
-``bind_planner.cpp``, its planner in ``planner_loop._PLANNERS`` and one entry
+``bind_planner.cpp``, its planner in ``planning.native_loop._PLANNERS`` and one entry
 per dimension in :data:`NATIVE_ROBOTS` here. **A new shape** needs nothing here: its barrier's
 :meth:`~cbf_ompl.geometry.barriers.base.Barrier.native_rows` reach the core
 as ``rows[native_name]`` (:func:`~cbf_ompl.geometry.native_scene.barrier_rows`), read by ``make_scene<D>``

@@ -187,6 +187,18 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       },
       "steering"_a, "(cells, always-checked shapes) of the first slot's (the ellipses') shape grid.");
   testing.def(
+      "chord_deviation",
+      [](const St& self, const In1& q, const In1& w, double dt) {
+        if (q.shape(0) != NX || w.shape(0) != NU) throw std::invalid_argument("q or w has the wrong size");
+        typename R::State s{};
+        typename R::Input u{};
+        for (int i = 0; i < NX; ++i) s[i] = q(i);
+        for (int i = 0; i < NU; ++i) u[i] = w(i);
+        return self.robot().chord_deviation(s, u, dt);
+      },
+      "steering"_a, "q"_a, "w"_a, "dt"_a,
+      "The core robot's bound on the distance of one step's motion (state q, physical input w, step dt) from its chord.");
+  testing.def(
       "time_explore",
       [](St& self, const In2& starts, const In2& targets, long max_steps) {
         check_pairs<NX>(starts, targets);

@@ -30,7 +30,7 @@
 
 namespace cbf {
 
-constexpr double PI = 3.14159265358979323846;  // math.pi
+constexpr double PI = kPi;  // math.pi (linalg.hpp)
 
 // Costs closer than this are equal (growth.COST_EPS).
 constexpr double COST_EPS = 1e-12;

@@ -128,21 +128,28 @@ struct Unicycle {
     out[angle_index] = wrap_angle(yaw + w[1] * dt);
     return out;
   }
-  // 2-D: the arc's sagitta R (1 - cos x) = |v| dt sin(x/2)^2 / x, x = |omega| dt / 2,
-  // the largest distance of the arc from its chord.
-  // 3-D: |v| |omega| dt^2 / 8 (Unicycle.chord_deviation): the helix minus the
-  // chord point at the same time fraction vanishes at both ends and has the
-  // second derivative of the planar arc, of norm |v| |omega| (the height is
-  // linear in time on both), so it is at most |v| |omega| dt^2 / 8, as for the
-  // double integrator; the distance to the chord is at most that.
+  // Unicycle.chord_deviation, the same cases. 2-D: the arc's sagitta
+  // R (1 - cos x) = |v| dt sin(x/2)^2 / x, x = |omega| dt / 2, the largest
+  // distance of the arc from its chord for a turn of at most a full circle
+  // (x <= pi); beyond it the sagitta no longer bounds the arc, and the circle's
+  // diameter 2 |v| / |omega| does (every point of the circle is within it of the
+  // start, which is on the chord).
+  // 3-D: min(|v| |omega| dt^2 / 8, 2 |v| / |omega|): the helix minus the chord
+  // point at the same time fraction vanishes at both ends and has the second
+  // derivative of the planar arc, of norm |v| |omega| (the height is linear in
+  // time on both), so it is at most |v| |omega| dt^2 / 8; and both points lie in
+  // the circle's disc horizontally, at the same height.
   double chord_deviation(const State&, const Input& w, double dt) const {
+    const double speed = std::fabs(w[0]), rate = std::fabs(w[1]);
+    const double diameter = rate > 0.0 ? 2.0 * speed / rate : std::numeric_limits<double>::infinity();
     if constexpr (D == 3) {
-      return std::fabs(w[0]) * std::fabs(w[1]) * dt * dt / 8.0;
+      return std::fmin(speed * rate * dt * dt / 8.0, diameter);
     } else {
       const double x = std::fabs(0.5 * w[1] * dt);
       if (!(x > 0.0)) return 0.0;
+      if (x > kPi) return diameter;
       const double sn = std::sin(0.5 * x);
-      return std::fabs(w[0]) * dt * (sn * sn) / x;
+      return speed * dt * (sn * sn) / x;
     }
   }
   bool limits_ok(const State&) const { return true; }
