@@ -15,7 +15,6 @@ import pytest
 from cbf_ompl.app import clearance as clr
 from cbf_ompl.app import metrics, verify
 from cbf_ompl.app.plan import dense_polyline
-from cbf_ompl.geometry.inflation import inflated_semi_axes
 from cbf_ompl.geometry.obstacle import Obstacle
 from cbf_ompl.geometry.scene import Scene
 
@@ -120,17 +119,12 @@ def test_min_barrier_equals_the_plain_minimum_bit_for_bit() -> None:
 
 
 def _oracle_verify_clearance(points: np.ndarray, scene: Scene) -> np.ndarray:
-    """The verifier's per-point bound over every obstacle (the code before culling)."""
+    """The verifier's per-point value over every obstacle, without culling: exact distance minus the robot radius."""
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     x, y = points[:, 0], points[:, 1]
     out = np.minimum.reduce([x - x_lo, x_hi - x, y - y_lo, y_hi - y]) + 1e-12
-    inflated = inflated_semi_axes([ob.semi_axes for ob in scene.obstacles], scene.robot_radius, scene.inflation)
-    for ob, (a, b) in zip(scene.obstacles, inflated):
-        th = math.radians(float(ob.angle_deg))
-        c, s = math.cos(th), math.sin(th)
-        dx, dy = x - ob.center[0], y - ob.center[1]
-        u, v = c * dx + s * dy, -s * dx + c * dy
-        out = np.minimum(out, (np.sqrt((u / a) ** 2 + (v / b) ** 2) - 1.0) * min(a, b))
+    for ob in scene.obstacles:
+        out = np.minimum(out, _oracle_point_distance(points, ob) - scene.robot_radius)
     return out
 
 
@@ -149,8 +143,9 @@ def test_verifier_culling_keeps_signs_and_minimum() -> None:
 def test_the_culling_skips_far_obstacles() -> None:
     scene = _big_scene(5000)
     pts = dense_polyline(_path(), 0.001)[:256]
-    cand = verify._chunk_candidates(pts, verify._obstacle_table(scene))
-    assert 0 < len(cand) < 50  # of 5000
+    cand = verify._chunk_candidates(pts, tuple(scene.obstacles), scene.robot_radius)
+    assert cand.shape == (5000, 1)
+    assert 0 < int(cand.sum()) < 50  # of 5000
     arrays = clr.ObstacleArrays(scene.obstacles)
     ci, _ = clr._chunk_pairs(_path(), arrays)
     assert len(ci) < 0.05 * len(arrays) * (len(_path()) // clr.CHUNK + 1)

@@ -119,10 +119,10 @@ def planner_settings(planner: Any) -> dict[str, str]:
     return config_entries(planner_param_values(planner), {})
 
 
-def _metric_props(states: np.ndarray, scene: Any, prefix: str = "solution") -> dict[str, str]:
+def _metric_props(states: np.ndarray, scene: Any, robot: Any, prefix: str = "solution") -> dict[str, str]:
     from .metrics import path_metrics
 
-    m = path_metrics(states, scene)
+    m = path_metrics(states, scene, robot=robot)
     return {
         f"{prefix} smoothness REAL": repr(m.smoothness),
         f"{prefix} clearance REAL": repr(m.clearance),
@@ -287,7 +287,7 @@ class RunRecorder:
         props["simplified correct solution strict BOOLEAN"] = props["simplified correct solution BOOLEAN"]
         scene = self.scene if self.scene is not None else getattr(planner, "scene", None)
         if states is not None and scene is not None:
-            props.update(_metric_props(states, scene, "simplified solution"))
+            props.update(_metric_props(states, scene, self.robot, "simplified solution"))
         return props
 
     def _check(self, entry: dict[str, Any]) -> None:
@@ -310,8 +310,9 @@ class RunRecorder:
         props["unsafe segments INTEGER"] = str(report.unsafe_segments)
         if controls is not None:
             props["unsafe inputs INTEGER"] = str(report.unsafe_inputs)
-        props["min barrier REAL"] = repr(float(self.scene.min_barrier(dense_polyline(states[:, :2])).min()))
-        props.update(_metric_props(states, self.scene))
+        points = self.robot.position(states)
+        props["min barrier REAL"] = repr(float(self.scene.min_barrier(dense_polyline(points)).min()))
+        props.update(_metric_props(states, self.scene, self.robot))
 
     def apply(self, exp: Any, common: dict[str, str] | None = None) -> None:
         """Write the collected runs into ``exp`` (``bench.getRecordedExperimentData()``) in place.

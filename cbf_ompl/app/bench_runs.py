@@ -346,20 +346,27 @@ class _RunHooks:
             self._keep_adaptations(planner)
         if states is None or not len(states):
             return
-        cost = path_length(states)
+        robot = self.ctx.robot
+        cost = path_length(states, robot)
         if cost < self.ctx.best_cost.get(self.name, math.inf):
             self.ctx.best_cost[self.name] = cost
-            self.best = {"cost": cost, "path": states[:, :2].tolist(), "tree": _tree(planner, self.ps, self.ctx)}
+            path = robot.position(np.asarray(states, dtype=float)).tolist()
+            self.best = {"cost": cost, "path": path, "tree": _tree(planner, self.ps, self.ctx)}
 
     def _keep_adaptations(self, planner: Any) -> None:
         vss = getattr(planner, "sampler", None)
         history = getattr(vss, "history", None) if vss is not None else None
+        robot = self.ctx.robot
         for a in history or ():
+            points = np.asarray(a.points, dtype=float).reshape(-1, robot.state_dim)
+            # The kernels are states; the pictures show their reference point
+            # (the per-component bandwidth read the same way).
+            bandwidth = robot.position(np.asarray(a.bandwidth, dtype=float).reshape(1, -1))[0]
             self.adaptations.append(
                 {
-                    "points": np.asarray(a.points)[:, :2].tolist(),
+                    "points": robot.position(points).tolist(),
                     "weights": np.asarray(a.weights).tolist(),
-                    "bandwidth": np.asarray(a.bandwidth)[:2].tolist(),
+                    "bandwidth": np.asarray(bandwidth).tolist(),
                     "kl": a.kl,
                     "num_goal_trajectories": int(a.num_goal_trajectories),
                 }
@@ -383,14 +390,14 @@ def _tree(planner: Any, ps: Any, ctx: _Context) -> list[list[list[float]]]:
         for i in range(1, min(len(parents), _MAX_TREE_EDGES)):
             e = planner.edge_trajectory(i)
             if e is not None:
-                xy = np.asarray(e[0])[:, :2]
-                edges.append(xy[:: max(1, len(xy) // 8)].tolist() + [xy[-1].tolist()])
+                pts = ctx.robot.position(np.asarray(e[0], dtype=float))
+                edges.append(pts[:: max(1, len(pts) // 8)].tolist() + [pts[-1].tolist()])
         return edges
     pd = ob.PlannerData(ctx.si)
     planner.getPlannerData(pd)
     n = min(pd.numVertices(), _MAX_TREE_EDGES)
-    xy = [ctx.robot.xy_from_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
+    points = [ctx.robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
     for i in range(n):
         for j in pd.getEdges(i):
-            edges.append([list(xy[i]), list(xy[int(j)])])
+            edges.append([list(points[i]), list(points[int(j)])])
     return edges

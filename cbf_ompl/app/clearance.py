@@ -45,6 +45,7 @@ __all__ = [
     "closest_points",
     "obstacle_arrays",
     "polyline_clearance",
+    "shapes_polyline_clearance",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -265,3 +266,44 @@ def _round_segments(p0: FloatArray, p1: FloatArray, obs: ObstacleArrays, idx: In
     t = np.clip(np.einsum("ij,ij->i", c - p0, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
     gap = np.hypot(*(p0 + t[:, None] * d - c).T) - obs.a[idx]
     return float(np.maximum(gap, 0.0).min())
+
+
+def shapes_polyline_clearance(points: FloatArray, obstacles: Sequence[Any]) -> float:
+    r"""Smallest distance from the polyline ``points`` (``(L, D)``, any ``D``) to convex shapes.
+
+    The engine for every scene that is not planar ellipses: it calls only
+    each shape's exact ``distance(points)``. Vertices are evaluated per
+    obstacle; a segment of length :math:`\ell` with end distances
+    :math:`d_0, d_1` is at least :math:`(d_0 + d_1 - \ell)/2` from the
+    (convex) shape, so only segments whose bound is below the best value so
+    far are refined, by a ternary search on the convex distance along the
+    segment (:data:`_SEGMENT_STEPS` steps). Exact up to the search's
+    :math:`(2/3)^{60} \approx 3 \cdot 10^{-11}` of a segment.
+    ``inf`` without obstacles; 0 when the polyline touches or enters one.
+    """
+    p = np.ascontiguousarray(points, dtype=float)
+    if not len(obstacles) or not len(p):
+        return math.inf
+    d_vert = [np.asarray(ob.distance(p), dtype=float) for ob in obstacles]
+    best = float(min(d.min() for d in d_vert))
+    if len(p) < 2 or best == 0.0:
+        return best
+    length = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    for ob, d in zip(obstacles, d_vert):
+        cand = np.flatnonzero((d[:-1] + d[1:] - length) * 0.5 - 1e-12 * (1.0 + best) < best)
+        if len(cand):
+            best = min(best, _ternary_segments(p[cand], p[cand + 1], ob))
+    return best
+
+
+def _ternary_segments(p0: FloatArray, p1: FloatArray, shape: Any) -> float:
+    """Minimum over the segments ``p0[i] -> p1[i]`` of the (convex) distance to ``shape``."""
+    lo, hi = np.zeros(len(p0)), np.ones(len(p0))
+    d = p1 - p0
+    for _ in range(_SEGMENT_STEPS):
+        m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+        f = np.asarray(shape.distance(np.vstack([p0 + m1[:, None] * d, p0 + m2[:, None] * d])), dtype=float)
+        left = f[: len(p0)] <= f[len(p0) :]
+        hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
+    ends = np.vstack([p0 + lo[:, None] * d, p0 + hi[:, None] * d])
+    return float(np.asarray(shape.distance(ends), dtype=float).min())

@@ -26,6 +26,7 @@ from .cli_options import (
     add_setting_options,
     check_not_an_input,
     check_output_file,
+    check_planner_forms,
     check_writable,
     comma_separated,
     figure_suffixes,
@@ -286,6 +287,8 @@ def _bench_run(args: argparse.Namespace) -> int:
 def _bench_prepared(args: argparse.Namespace) -> dict[str, Any]:
     """Load and check every scene, write the changed ones (``--start``/``--goal``) for the workers, run the bench."""
     problems = [load_problem(scene_arg, args.robot, args) for scene_arg in args.scenes]
+    for scene_arg, (scene, _, _) in zip(args.scenes, problems):
+        check_planner_forms(args.planners, scene, scene_arg)
     params = planner_settings(args, args.planners, problems[0][0], problems[0][1])
     scenes = list(args.scenes)
     if args.start is not None or args.goal is not None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import inspect
 import signal
 import threading
 from collections.abc import Iterator, Mapping, Sequence
@@ -25,6 +26,7 @@ __all__ = [
     "add_setting_options",
     "check_not_an_input",
     "check_output_file",
+    "check_planner_forms",
     "check_writable",
     "comma_separated",
     "coordinates",
@@ -181,9 +183,12 @@ def add_setting_options(parser: argparse.ArgumentParser) -> None:
         help="a robot parameter (v_max, lookahead, ...); repeatable",
     )
     parser.add_argument(
-        "--start", type=coordinates, metavar="X,Y[,...]", help="replace the scene's start (as its start key)"
+        "--start", type=coordinates, metavar="X,Y[,...]",
+        help="replace the scene's start (as its start key: X,Y or X,Y,Z in 3-D)",
     )
-    parser.add_argument("--goal", type=coordinates, metavar="X,Y", help="replace the scene's goal centre")
+    parser.add_argument(
+        "--goal", type=coordinates, metavar="X,Y[,Z]", help="replace the scene's goal centre (one entry per axis)"
+    )
 
 
 def planner_names_text() -> str:
@@ -282,7 +287,7 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
     robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
     scene = load_scene(scene_arg)
     try:
-        robot = make_robot(robot_name, **robot_params)
+        robot = _robot_for(robot_name, robot_params, scene, scene_arg)
     except ParameterError as e:
         if e.field not in robot_params:
             raise
@@ -299,6 +304,37 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
     return scene, robot, robot_params
 
 
+def _robot_for(robot_name: str, robot_params: dict[str, Any], scene: Any, scene_arg: str) -> Any:
+    """The robot built for the scene's dimension (the 2-D form as before; ``dim=3`` for a 3-D scene).
+
+    Raises
+    ------
+    ParameterError
+        On field ``"robot"`` for a robot with no form of the scene's
+        dimension (its class takes no ``dim``), before any planning.
+    """
+    from ..robots import ROBOTS, make_robot
+
+    if scene.dim == 2:
+        return make_robot(robot_name, **robot_params)
+    cls = ROBOTS.get(robot_name)
+    if cls is not None and "dim" not in inspect.signature(cls).parameters:
+        others = ", ".join(n for n, c in sorted(ROBOTS.items()) if "dim" in inspect.signature(c).parameters)
+        raise ParameterError(
+            "robot", robot_name,
+            f"has no {scene.dim}-D form (scene {scene_arg!r} is {scene.dim}-D); robots with one: {others or 'none'}",
+        )
+    return make_robot(robot_name, dim=scene.dim, **robot_params)
+
+
+def check_planner_forms(planners: Sequence[str], scene: Any, scene_arg: str) -> None:
+    """Every planner has a form of the scene's dimension (:meth:`PlannerSpec.check_scene`), before planning."""
+    from .planners import get_spec
+
+    for name in planners:
+        get_spec(name).check_scene(scene, scene_arg)
+
+
 def planner_settings(
     args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
 ) -> dict[str, dict[str, Any]]:
@@ -306,6 +342,7 @@ def planner_settings(
     from .planner_params import parse_assignments, resolve_planner_params
     from .planners import check_planner_params
 
+    check_planner_forms(planners, scene, scene.name)
     params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))
     for name, values in params.items():
         if values:

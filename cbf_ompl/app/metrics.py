@@ -55,6 +55,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+# Obstacle kinds the planar ellipse clearance engine reads (centre, semi-axes, angle).
+_PLANAR_ELLIPSES = ("circle", "ellipse")
 
 #: Arc-length spacing [m] of the resampled path for smoothness and curvature.
 RESAMPLE_SPACING = 0.1
@@ -95,26 +97,26 @@ class PathMetrics:
         return asdict(self)
 
 
-def resample_polyline(xy: ArrayLike, spacing: float = RESAMPLE_SPACING) -> FloatArray:
+def resample_polyline(points: ArrayLike, spacing: float = RESAMPLE_SPACING) -> FloatArray:
     """Points at arc lengths ``0, spacing, 2 spacing, ...`` along a polyline, and its end.
 
     Parameters
     ----------
-    xy
-        ``(L, 2)`` polyline vertices.
+    points
+        ``(L, D)`` polyline vertices (``D`` = 2 or 3).
     spacing
         Arc-length spacing [m], positive.
 
     Returns
     -------
     ndarray
-        ``(M, 2)`` points; zero-length pieces of the polyline are skipped,
+        ``(M, D)`` points; zero-length pieces of the polyline are skipped,
         so a path that turns on the spot has a corner there.
     """
-    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    p = _as_polyline(points)
     if len(p) < 2:
         return p.copy()
-    seg = np.hypot(*np.diff(p, axis=0).T)
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     total = float(s[-1])
     if total <= 0.0:
@@ -137,18 +139,24 @@ def turning_profile(points: ArrayLike) -> tuple[FloatArray, FloatArray]:
     with a zero-length side or a degenerate cosine (outside ``(-1, 1)``,
     i.e. collinear) contributes 0, as in OMPL.
     """
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = _as_polyline(points)
     if len(p) < 3:
         return np.zeros(0), np.zeros(0)
-    d = np.hypot(*np.diff(p, axis=0).T)
+    d = np.linalg.norm(np.diff(p, axis=0), axis=1)
     a, b = d[:-1], d[1:]
-    c = np.hypot(*(p[2:] - p[:-2]).T)
+    c = np.linalg.norm(p[2:] - p[:-2], axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         cosv = (a * a + b * b - c * c) / (2.0 * a * b)
     ok = (a > 0.0) & (b > 0.0) & (cosv > -1.0) & (cosv < 1.0)
     theta = np.where(ok, math.pi - np.arccos(np.where(ok, cosv, 0.0)), 0.0)
     k = np.where(ok, 2.0 * theta / np.where(ok, a + b, 1.0), 0.0)
     return theta, k
+
+
+def _as_polyline(points: ArrayLike) -> FloatArray:
+    """``points`` as an ``(L, D)`` float array (a flat pair is one planar point)."""
+    p = np.asarray(points, dtype=float)
+    return p.reshape(-1, 2) if p.ndim < 2 else p
 
 
 def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike, angle_deg: float) -> FloatArray:
@@ -191,13 +199,13 @@ def ellipse_distance(points: ArrayLike, center: ArrayLike, semi_axes: ArrayLike,
     return np.where(inside, 0.0, dist)
 
 
-def clearance(xy: ArrayLike, scene: Any) -> float:
-    """Smallest distance [m] of the robot disc to an obstacle along the polyline ``xy``.
+def clearance(points: ArrayLike, scene: Any) -> float:
+    """Smallest distance [m] of the robot disc (ball) to an obstacle along the polyline ``points``.
 
     Parameters
     ----------
-    xy
-        ``(L, 2)`` reference points of the path.
+    points
+        ``(L, D)`` reference points of the path, ``D = scene.dim``.
     scene
         The :class:`~cbf_ompl.geometry.scene.Scene` (obstacles before inflation and
         ``robot_radius``).
@@ -208,36 +216,47 @@ def clearance(xy: ArrayLike, scene: Any) -> float:
         ``min over the path and the obstacles of dist(p, obstacle) - robot_radius``;
         ``inf`` for a scene without obstacles, ``nan`` for an empty path.
     """
-    from .clearance import obstacle_arrays, polyline_clearance
+    from .clearance import obstacle_arrays, polyline_clearance, shapes_polyline_clearance
 
-    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    p = np.asarray(points, dtype=float).reshape(-1, int(scene.dim))
     if len(p) == 0:
         return math.nan
     if not scene.obstacles:
         return math.inf
-    return polyline_clearance(p, obstacle_arrays(scene.obstacles)) - float(scene.robot_radius)
+    if scene.dim == 2 and all(o.kind in _PLANAR_ELLIPSES for o in scene.obstacles):
+        # Planar ellipses: the culled engine that scales to 10^5 obstacles.
+        return polyline_clearance(p, obstacle_arrays(scene.obstacles)) - float(scene.robot_radius)
+    return shapes_polyline_clearance(p, scene.obstacles) - float(scene.robot_radius)
 
 
-def path_metrics(states: ArrayLike, scene: Any, spacing: float = RESAMPLE_SPACING) -> PathMetrics:
-    """All metrics of a path given as ``(L, n)`` states (reference point first).
+def path_metrics(states: ArrayLike, scene: Any, spacing: float = RESAMPLE_SPACING, robot: Any = None) -> PathMetrics:
+    """All metrics of a path given as ``(L, n)`` states.
 
     Parameters
     ----------
     states
-        Path states; columns 0 and 1 are the reference point.
+        Path states.
     scene
-        The scene, for the clearance.
+        The scene, for the clearance (2-D or 3-D).
     spacing
         Resampling spacing [m] (default :data:`RESAMPLE_SPACING`).
+    robot
+        Gives the reference points (:meth:`~cbf_ompl.robots.Robot.position`);
+        without it they are the first ``scene.dim`` state entries (true for
+        every robot of :mod:`cbf_ompl.robots`).
     """
     q = np.asarray(states, dtype=float)
-    xy = q[:, :2] if q.ndim == 2 and len(q) else np.zeros((0, 2))
-    length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) >= 2 else 0.0
-    theta, k = turning_profile(resample_polyline(xy, spacing))
+    dim = int(scene.dim)
+    if q.ndim != 2 or not len(q):
+        pts = np.zeros((0, dim))
+    else:
+        pts = np.asarray(robot.position(q) if robot is not None else q[:, :dim], dtype=float)
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) >= 2 else 0.0
+    theta, k = turning_profile(resample_polyline(pts, spacing))
     return PathMetrics(
         length=length,
         smoothness=float(np.sum(k * k)),
         total_turning=float(np.sum(np.abs(theta))),
         max_curvature=float(k.max()) if len(k) else 0.0,
-        clearance=clearance(xy, scene),
+        clearance=clearance(pts, scene),
     )

@@ -146,22 +146,22 @@ class PlanResult:
     path: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
-def path_length(states: FloatArray) -> float:
+def path_length(states: FloatArray, robot: Robot) -> float:
     """Length of the reference point's polyline through ``states`` [m]."""
     if len(states) < 2:
         return 0.0
-    return float(np.hypot(*np.diff(states[:, :2], axis=0).T).sum())
+    return float(np.linalg.norm(np.diff(robot.position(states), axis=0), axis=1).sum())
 
 
-def dense_polyline(xy: FloatArray, spacing: float = _BARRIER_SPACING) -> FloatArray:
-    """Points along the polyline ``xy`` at most ``spacing`` apart, vertices included."""
-    if len(xy) < 2:
-        return xy
-    seg = np.diff(xy, axis=0)
-    counts = np.maximum(np.ceil(np.hypot(*seg.T) / spacing).astype(np.int64), 1)
+def dense_polyline(points: FloatArray, spacing: float = _BARRIER_SPACING) -> FloatArray:
+    """Points along the polyline ``points`` (``(L, D)``) at most ``spacing`` apart, vertices included."""
+    if len(points) < 2:
+        return points
+    seg = np.diff(points, axis=0)
+    counts = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / spacing).astype(np.int64), 1)
     idx = np.repeat(np.arange(len(seg)), counts)
     t = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / np.repeat(counts, counts)
-    return np.vstack([xy[idx] + t[:, None] * seg[idx], xy[-1:]])
+    return np.vstack([points[idx] + t[:, None] * seg[idx], points[-1:]])
 
 
 def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> FloatArray:
@@ -187,21 +187,22 @@ def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -
 
 
 def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> list[FloatArray]:
-    """Tree edges as ``(K, 2)`` polylines; our planners give the integrated edges."""
+    """Tree edges as ``(K, D)`` reference-point polylines; our planners give the integrated edges."""
     edges: list[FloatArray] = []
     if spec.ours:
         n = len(planner.tree_parents())
         for i in range(1, n):
             e = planner.edge_trajectory(i)
             if e is not None:
-                edges.append(np.asarray(e[0], dtype=float)[:, :2])
+                edges.append(np.asarray(robot.position(np.asarray(e[0], dtype=float)), dtype=float))
         return edges
     pd = ob.PlannerData(setup.getSpaceInformation())
     setup.getPlannerData(pd)
-    xy = np.asarray([robot.xy_from_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())], dtype=float)
+    points = [robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
+    pts = np.asarray(points, dtype=float).reshape(-1, robot.workspace_dim)
     for i in range(pd.numVertices()):
         for j in pd.getEdges(i):
-            edges.append(np.stack([xy[i], xy[int(j)]]))
+            edges.append(np.stack([pts[i], pts[int(j)]]))
     return edges
 
 
@@ -347,13 +348,13 @@ def plan_once(
         "time_limit": float(time_limit),
         # Checked after the solve: a stop that came during it ends the run early.
         "status": "interrupted" if stop is not None and stop() else solve["status"],
-        **_path_record(states, exact=bool(setup.haveExactSolutionPath())),
+        **_path_record(states, robot, exact=bool(setup.haveExactSolutionPath())),
         **{key: solve[key] for key in _SOLVE_KEYS},
         **_path_checks(states, scene, robot),
         "versions": package_versions(),
         "planner_params": settings,
         "robot_params": robot.params(),
-        "start": scene.start_state(robot.state_dim).tolist(),
+        "start": robot.start_state(scene).tolist(),
         "goal": list(scene.goal),
         "cem": solve["cem"],
         "path": states.tolist(),
@@ -434,13 +435,13 @@ def _solve_and_count(
     }
 
 
-def _path_record(states: FloatArray, *, exact: bool) -> dict[str, Any]:
+def _path_record(states: FloatArray, robot: Robot, *, exact: bool) -> dict[str, Any]:
     """``solved``, ``approximate`` and ``cost`` (reference-point length [m], None without a path)."""
     has_path = len(states) > 0
     return {
         "solved": exact,
         "approximate": has_path and not exact,
-        "cost": path_length(states) if has_path else None,
+        "cost": path_length(states, robot) if has_path else None,
     }
 
 
@@ -457,9 +458,9 @@ def _path_checks(states: FloatArray, scene: Scene, robot: Robot) -> dict[str, An
     if len(states) == 0:
         return checks
     report = verify_path(states, scene, robot)
-    metrics = path_metrics(states, scene)
+    metrics = path_metrics(states, scene, robot=robot)
     checks.update(
-        min_barrier=float(scene.min_barrier(dense_polyline(states[:, :2])).min()),
+        min_barrier=float(scene.min_barrier(dense_polyline(robot.position(states))).min()),
         unsafe_states=report.unsafe_states,
         unsafe_segments=report.unsafe_segments,
         **{key: _finite_or_none(getattr(metrics, key)) for key in _METRIC_KEYS},

@@ -90,6 +90,9 @@ class PlannerSpec:
         ``(si, scene, robot) -> planner``.
     description
         One line for help texts.
+    dims
+        The workspace dimensions the planner has a form for (default 2 and
+        3); :meth:`check_scene` refuses the others before planning.
     """
 
     name: str
@@ -100,6 +103,25 @@ class PlannerSpec:
     label: str
     factory: Callable[[Any, Scene, Robot], Any]
     description: str
+    dims: tuple[int, ...] = (2, 3)
+
+    def check_scene(self, scene: Scene, source: str | None = None) -> None:
+        """Refuse a scene whose dimension the planner has no form for.
+
+        Raises
+        ------
+        ParameterError
+            On field ``"planner"`` (value: the planner's name), naming the
+            scene's dimension and the planners that do have that form.
+        """
+        dim = int(scene.dim)
+        if dim in self.dims:
+            return
+        others = ", ".join(s.name for s in PLANNERS.values() if dim in s.dims)
+        where = f"scene {source or scene.name!r}" if (source or scene.name) else "the scene"
+        raise ParameterError(
+            "planner", self.name, f"has no {dim}-D form ({where} is {dim}-D); planners with one: {others}"
+        )
 
     def make_planner(self, si: Any, scene: Scene, robot: Robot, params: Mapping[str, Any] | None = None) -> Any:
         """Allocate the planner on ``si`` and give it its registry label.
@@ -156,6 +178,9 @@ def _stock(cls: Callable[[Any], Any]) -> Callable[[Any, Scene, Robot], Any]:
     return factory
 
 
+# The dims of the planners stated for the paper's planar problem only.
+_PLANAR = (2,)
+
 _SPECS: tuple[PlannerSpec, ...] = (
     PlannerSpec("rrt", "geometric", False, False, False, "RRT", _stock(og.RRT), "OMPL og.RRT"),
     PlannerSpec("rrtstar", "geometric", False, False, True, "RRTstar", _stock(og.RRTstar), "OMPL og.RRTstar"),
@@ -207,21 +232,23 @@ _SPECS: tuple[PlannerSpec, ...] = (
         "Adaptive CBF-RRT* (ours) with path shortcutting",
     ),
     # The paper's algorithms with every choice as the paper states it (cbf_ompl.planning.presets).
+    # The paper states them for its planar problem only (Example 1's CLF,
+    # its scene and gains): no 3-D form.
     PlannerSpec(
         "cbf-rrt-paper", "geometric", True, False, True, "CBFRRTpaper",
-        _ours(False, False, preset="paper"), "CBF-RRT (ours), the paper's settings",
+        _ours(False, False, preset="paper"), "CBF-RRT (ours), the paper's settings", _PLANAR,
     ),
     PlannerSpec(
         "cbf-rrtstar-paper", "geometric", True, False, True, "CBFRRTstarPaper",
-        _ours(False, True, preset="paper"), "CBF-RRT* (ours), the paper's settings",
+        _ours(False, True, preset="paper"), "CBF-RRT* (ours), the paper's settings", _PLANAR,
     ),
     PlannerSpec(
         "adaptive-cbf-rrtstar-paper", "geometric", True, False, True, "AdaptiveCBFRRTstarPaper",
-        _ours(True, True, preset="paper"), "Adaptive CBF-RRT* (ours), the paper's settings",
+        _ours(True, True, preset="paper"), "Adaptive CBF-RRT* (ours), the paper's settings", _PLANAR,
     ),
     PlannerSpec(
         "exact-clf-cbf-qp", "geometric", True, False, False, "ExactCLFCBFQP",
-        _exact_planner, "one CLF-CBF-QP steering from start to goal (the paper's exact motion planner)",
+        _exact_planner, "one CLF-CBF-QP steering from start to goal (the paper's exact motion planner)", _PLANAR,
     ),
     PlannerSpec(
         "control-rrt", "control", False, False, False, "ControlRRT", _stock(oc.RRT), "OMPL oc.RRT, plain propagator"

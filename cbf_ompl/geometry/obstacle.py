@@ -84,6 +84,16 @@ class Obstacle:
         """Radius of a circle (its first semi-axis for an ellipse)."""
         return self.semi_axes[0]
 
+    def distance(self, points: Any) -> Any:
+        """Exact Euclidean distance of each ``(N, 2)`` point to the bare obstacle (0 inside), shape ``(N,)``.
+
+        The 2-D form of ``Shape.distance`` (issue 23): the verifier and the
+        clearance metric use only this.
+        """
+        from ..app.metrics import ellipse_distance  # the one Eberly implementation
+
+        return ellipse_distance(points, self.center, self.semi_axes, self.angle_deg)
+
     def to_dict(self) -> dict[str, Any]:
         """The obstacle as a file entry (a circle with ``radius``)."""
         if self.kind == "circle":

@@ -14,6 +14,7 @@ from ompl import base as ob
 from ompl import util as ou
 
 from ..geometry.scene import Scene
+from ..planning.reference_point import with_position
 from ..robots import Robot
 
 __all__ = [
@@ -47,7 +48,7 @@ class OnceLogger:
 
 
 class PositionDiscGoal(ob.GoalSampleableRegion):
-    """The scene's goal: the closed disc of ``goal_radius`` around ``goal``, in position.
+    """The scene's goal: the closed disc (3-D: ball) of ``goal_radius`` around ``goal``, in position.
 
     ``distanceGoal`` is the reference point's distance to the disc centre
     and the threshold is the radius, so ``isSatisfied`` holds exactly on
@@ -81,60 +82,68 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
         super().__init__(si)
         self.scene = scene
         self.robot = robot
-        self._cx, self._cy = float(scene.goal[0]), float(scene.goal[1])
+        self._center = tuple(float(v) for v in scene.goal)
         self._radius = float(scene.goal_radius)
         self.setThreshold(self._radius)
-        self._xy = robot.xy_from_ompl
-        self._is_free_xy = scene.is_free_xy
+        self._position = robot.position_ompl
         self._sampler = si.allocStateSampler()
         self._rng = ou.RNG()
         self._log = OnceLogger()
 
-    def position_disc(self) -> tuple[tuple[float, float], float]:
-        """``((x, y), radius)``: how planners that aim at a position disc read this goal.
+    def position_disc(self) -> tuple[tuple[float, ...], float]:
+        """``(centre, radius)``: how planners that aim at a position disc (ball in 3-D) read this goal.
 
         :func:`cbf_ompl.ompl_edge.problem_goal.goal_disc` reads any goal with
         this method; a user's own ``ob.GoalRegion`` whose ``distanceGoal`` is
         the reference point's distance to a centre can declare it the same way.
         """
-        return (self._cx, self._cy), self._radius
+        return self._center, self._radius
 
     def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
         """Distance of the state's reference point to the goal centre [m]."""
         try:
-            x, y = self._xy(state)
-            dx = x - self._cx
-            dy = y - self._cy
-            return math.sqrt(dx * dx + dy * dy)
+            total = 0.0
+            for p, c in zip(self._position(state), self._center, strict=True):
+                d = p - c
+                total += d * d
+            return math.sqrt(total)
         except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
             self._log("PositionDiscGoal.distanceGoal", e)
             return math.inf
 
-    def sample_position(self) -> tuple[float, float]:
-        """A uniform position in the disc, free if one was found in a few tries."""
-        rng = self._rng
-        x, y = self._cx, self._cy
-        for _ in range(_GOAL_SAMPLE_TRIES):
-            r = self._radius * math.sqrt(rng.uniform01())
+    def _draw(self) -> tuple[float, ...]:
+        """A uniform point of the disc (2-D: the historic radius-angle draws) or ball."""
+        rng, c, r = self._rng, self._center, self._radius
+        if len(c) == 2:
+            rad = r * math.sqrt(rng.uniform01())
             t = rng.uniformReal(-math.pi, math.pi)
-            x = self._cx + r * math.cos(t)
-            y = self._cy + r * math.sin(t)
-            if self._is_free_xy(x, y):
+            return (c[0] + rad * math.cos(t), c[1] + rad * math.sin(t))
+        d = [rng.gaussian01() for _ in c]
+        norm = math.sqrt(sum(v * v for v in d))
+        if norm == 0.0:
+            return c
+        rad = r * rng.uniform01() ** (1.0 / len(c))
+        return tuple(ci + rad * di / norm for ci, di in zip(c, d))
+
+    def sample_position(self) -> tuple[float, ...]:
+        """A uniform position in the disc (ball), free if one was found in a few tries."""
+        p = self._center
+        for _ in range(_GOAL_SAMPLE_TRIES):
+            p = self._draw()
+            if bool(self.scene.is_free(np.asarray(p, dtype=float)[None, :])[0]):
                 break
-        return x, y
+        return p
 
     def sampleGoal(self, state: Any) -> None:  # noqa: N802 - OMPL's name
         """Write a random goal state into ``state``."""
         try:
             self._sampler.sampleUniform(state)
-            q = self.robot.state_from_ompl(state)
-            q[0], q[1] = self.sample_position()
+            q = with_position(self.robot, self.robot.state_from_ompl(state), self.sample_position())
             self.robot.state_to_ompl(q, state)
         except Exception as e:  # noqa: BLE001
             self._log("PositionDiscGoal.sampleGoal", e)
             try:
-                q = np.zeros(self.robot.state_dim)
-                q[0], q[1] = self._cx, self._cy
+                q = with_position(self.robot, np.zeros(self.robot.state_dim), self._center)
                 self.robot.state_to_ompl(q, state)
             except Exception:  # noqa: BLE001, S110 - already logged above
                 pass

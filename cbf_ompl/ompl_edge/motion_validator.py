@@ -6,10 +6,13 @@ See :mod:`cbf_ompl.ompl_edge.setups` for how the setups install it.
 from __future__ import annotations
 
 import weakref
+from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from ompl import base as ob
 
+from ..geometry.barriers import EllipseBarrier
 from ..geometry.scene import Scene
 from ..robots import Robot
 
@@ -21,7 +24,7 @@ __all__ = [
 ]
 
 class ExactMotionValidator(ob.MotionValidator):
-    """Closed-form straight-segment check of the reference point.
+    """Closed-form straight-segment check of the reference point, in 2-D and 3-D.
 
     ``checkMotion(s1, s2)`` holds when the robot's limits hold at ``s2``
     and the whole segment between the reference points of ``s1`` and
@@ -75,14 +78,19 @@ class ExactMotionValidator(ob.MotionValidator):
         self._scratch: Any = None
         self.scene = scene
         self.robot = robot
-        self._xy = robot.xy_from_ompl
+        self._position = robot.position_ompl
         self._limits_ok = robot.state_limits_ok_ompl
-        (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
         bar = scene.obstacle_barrier()
-        self._coeffs = [
-            (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
-            for c, E in zip(bar.centers, bar.E)
-        ]
+        # The scalar closed form below is the planar ellipses' (the common
+        # case, 4 µs a segment); every other free space (3-D, other shapes)
+        # takes the scene's batched exact segment test for one segment.
+        self._planar = scene.dim == 2 and isinstance(bar, EllipseBarrier)
+        if self._planar:
+            (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
+            self._coeffs = [
+                (float(c[0]), float(c[1]), float(E[0, 0]), float(E[0, 1]), float(E[1, 1]))
+                for c, E in zip(bar.centers, bar.E)
+            ]
         # On a map scene only the barriers near the segment are evaluated
         # (the cover index proves the others exceed the strict floor there).
         self._map = scene.map_free_space()
@@ -96,7 +104,7 @@ class ExactMotionValidator(ob.MotionValidator):
         return [self._coeffs[k] for k in self._map.barrier_indices_near(self._n_obstacles, box)]
 
     def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
-        """Whether the segment ``(x0, y0) -> (x1, y1)`` is free (exact)."""
+        """Whether the planar segment ``(x0, y0) -> (x1, y1)`` is free (exact; 2-D ellipse scenes)."""
         # The box is convex: the segment is inside iff both ends are (this
         # also rejects NaN).
         if not (
@@ -132,14 +140,22 @@ class ExactMotionValidator(ob.MotionValidator):
                     return False
         return True
 
+    def points_segment_free(self, p0: Sequence[float], p1: Sequence[float]) -> bool:
+        """Whether the segment between the reference points ``p0`` and ``p1`` (``D`` floats each) is free (exact)."""
+        if self._planar:
+            return self.segment_free(p0[0], p0[1], p1[0], p1[1])
+        a = np.asarray(p0, dtype=float)[None, :]
+        b = np.asarray(p1, dtype=float)[None, :]
+        return bool(self.scene.segment_free(a, b)[0])
+
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
         """Whether the straight motion ``s1 -> s2`` is valid (and valid for the installed checker)."""
         try:
             if not self._limits_ok(s2):
                 return False
-            x0, y0 = self._xy(s1)
-            x1, y1 = self._xy(s2)
-            if not self.segment_free(x0, y0, x1, y1):
+            p0 = self._position(s1)
+            p1 = self._position(s2)
+            if not self.points_segment_free(p0, p1):
                 return False
             owner = self._si_ref() if self._si_ref is not None else None
             if owner is None:

@@ -77,24 +77,24 @@ def metric_problem(space: Any) -> str | None:
 
 def _disc_of_state(goal: Any, state: Any, si: Any, robot: Robot, name: str) -> GoalDisc:
     space = si.getStateSpace()
-    if not has_position_metric(space):
+    if not has_position_metric(space, robot.workspace_dim):
         why = metric_problem(space) or (
             f"the distance of {describe_space(space)} is not the position distance (it counts every "
             "component), so the threshold is not a disc in position"
         )
         raise ParameterError("goal", name, f"cannot be read as a position disc: {why}; or {_HOW}")
-    x, y = robot.xy_from_ompl(state)
-    return _checked(name, (float(x), float(y)), float(goal.getThreshold()))
+    centre = tuple(float(v) for v in robot.position_ompl(state))
+    return _checked(name, centre, float(goal.getThreshold()), robot.workspace_dim)
 
 
-def _checked(name: str, center: Any, radius: Any) -> GoalDisc:
+def _checked(name: str, center: Any, radius: Any, dim: int) -> GoalDisc:
     try:
         c = tuple(float(v) for v in center)
         r = float(radius)
     except (TypeError, ValueError) as e:
-        raise ParameterError("goal", name, f"position_disc() must return ((x, y), radius): {e}") from None
-    if len(c) != 2 or not all(math.isfinite(v) for v in c):
-        raise ParameterError("goal", name, f"the disc centre {list(c)} is not a finite (x, y)")
+        raise ParameterError("goal", name, f"position_disc() must return (centre, radius): {e}") from None
+    if len(c) != dim or not all(math.isfinite(v) for v in c):
+        raise ParameterError("goal", name, f"the disc centre {list(c)} is not {dim} finite coordinates")
     if not (math.isfinite(r) and r >= 0.0):
         raise ParameterError("goal", name, f"the disc radius (threshold) {r} is not finite and >= 0")
     return GoalDisc(c, r, name)
@@ -127,8 +127,8 @@ def goal_disc(goal: Any, si: Any, robot: Robot) -> GoalDisc:
         try:
             center, radius = disc()
         except (TypeError, ValueError) as e:
-            raise ParameterError("goal", name, f"position_disc() must return ((x, y), radius): {e}") from None
-        return _checked(name, center, radius)
+            raise ParameterError("goal", name, f"position_disc() must return (centre, radius): {e}") from None
+        return _checked(name, center, radius, robot.workspace_dim)
     if isinstance(goal, ob.GoalState):
         return _disc_of_state(goal, goal.getState(), si, robot, name)
     if isinstance(goal, ob.GoalStates):

@@ -54,6 +54,7 @@ from ..exceptions import ParameterError
 from .propagator import CbfQpPropagator
 from ..robots import Robot
 from ..geometry.scene import Scene
+from ..planning.reference_point import with_position
 from .goal import PositionDiscGoal
 from .motion_validator import ExactMotionValidator
 from .validity import SceneValidityChecker, SpaceInformationRef
@@ -184,26 +185,27 @@ def make_state_space(scene: Scene, robot: Robot) -> Any:
     return space
 
 
-def has_position_metric(space: Any) -> bool:
+def has_position_metric(space: Any, dim: int = 2) -> bool:
     """Whether OMPL's distance on ``space`` is the reference point's Euclidean distance.
 
-    True for ``ob.RealVectorStateSpace(2)``, for ``ob.SE2StateSpace`` with
-    weights (1, 0), as :func:`make_state_space` sets them, and for an
+    True for ``ob.RealVectorStateSpace(dim)``, for ``ob.SE2StateSpace`` with
+    weights (1, 0) in 2-D, as :func:`make_state_space` sets them, and for an
     ``ob.CompoundStateSpace`` whose first subspace is a
-    ``RealVectorStateSpace(2)`` of weight 1 and whose other subspaces have
-    weight 0 (the double integrator's).
+    ``RealVectorStateSpace(dim)`` of weight 1 and whose other subspaces have
+    weight 0 (the double integrator's, and the 3-D unicycle's R^3 x SO(2)).
+    ``dim`` is the workspace dimension (``robot.workspace_dim``).
     """
     if isinstance(space, ob.SE2StateSpace):
         weights = space.getSubspaceWeights()
-        return bool(weights[0] == 1.0 and weights[_SE2_YAW_SUBSPACE] == 0.0)
+        return bool(dim == 2 and weights[0] == 1.0 and weights[_SE2_YAW_SUBSPACE] == 0.0)
     if isinstance(space, ob.RealVectorStateSpace):
-        return bool(space.getDimension() == 2)
+        return bool(space.getDimension() == dim)
     if isinstance(space, ob.CompoundStateSpace) and space.getSubspaceCount() >= 1:
         first = space.getSubspace(0)
         weights = list(space.getSubspaceWeights())
         return bool(
             isinstance(first, ob.RealVectorStateSpace)
-            and first.getDimension() == 2
+            and first.getDimension() == dim
             and weights[0] == 1.0
             and all(w == 0.0 for w in weights[1:])
         )
@@ -220,9 +222,8 @@ def make_goal(si: Any, scene: Scene, robot: Robot, space: Any) -> Any:
     PRM*: the process deadlocks on the GIL). Otherwise (a user's space whose
     distance counts more than the position) a :class:`PositionDiscGoal`.
     """
-    if has_position_metric(space):
-        q = np.zeros(robot.state_dim)
-        q[:2] = scene.goal
+    if has_position_metric(space, robot.workspace_dim):
+        q = with_position(robot, np.zeros(robot.state_dim), scene.goal)
         state = si.allocState()
         robot.state_to_ompl(q, state)
         goal = ob.GoalState(si)

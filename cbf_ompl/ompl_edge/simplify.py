@@ -65,11 +65,16 @@ class SimplifiedPath:
     edges
         ``K - 1`` edges ``(states, inputs, durations)``; edge ``k`` starts
         at ``vertices[k]`` and ends exactly at ``vertices[k + 1]``.
+    position_dim
+        The robot's ``workspace_dim``: the reference point is the leading
+        ``position_dim`` state components (the search tree's contract,
+        :mod:`cbf_ompl.planning.reference_point`).
     """
 
-    def __init__(self, vertices: FloatArray, edges: list[Edge]) -> None:
+    def __init__(self, vertices: FloatArray, edges: list[Edge], position_dim: int = 2) -> None:
         self.vertices = vertices
         self.edges = edges
+        self.position_dim = int(position_dim)
 
     @property
     def states(self) -> FloatArray:
@@ -89,7 +94,8 @@ class SimplifiedPath:
 
     def costs(self) -> FloatArray:
         """Cost-to-come of each kept vertex: the reference point's arc length [m]."""
-        arcs = [float(np.hypot(*np.diff(e[0][:, :2], axis=0).T).sum()) for e in self.edges]
+        d = self.position_dim
+        arcs = [float(np.linalg.norm(np.diff(e[0][:, :d], axis=0), axis=1).sum()) for e in self.edges]
         return np.concatenate([[0.0], np.cumsum(arcs)])
 
 
@@ -115,7 +121,7 @@ def _one_pass(path: SimplifiedPath, shortcutter: PathShortcutter, stop: Callable
         keep.append(j)
     keep.reverse()
     edges.reverse()
-    return SimplifiedPath(path.vertices[keep], edges)
+    return SimplifiedPath(path.vertices[keep], edges, path.position_dim)
 
 
 def simplify_trajectory(
@@ -172,7 +178,7 @@ def planner_path(planner: Any) -> SimplifiedPath | None:
         chain.append(int(parents[chain[-1]]))
     chain.reverse()
     edges = [planner.edge_trajectory(v) for v in chain[1:]]
-    return SimplifiedPath(states[chain], edges)
+    return SimplifiedPath(states[chain], edges, planner.robot.workspace_dim)
 
 
 def simplify_planner_solution(planner: Any, stop: Callable[[], bool] | None = None) -> FloatArray:

@@ -80,6 +80,8 @@ def space_real_bounds(space: Any) -> tuple[list[float], list[float]] | None:
 
 
 _bounds = space_real_bounds
+# Names of the position axes in messages.
+_AXES = ("x", "y", "z")
 
 
 def _check_bounds(field: str, got: Any, want: Any, labels: dict[int, str], owner: str) -> None:
@@ -126,8 +128,10 @@ def check_state_space(space: Any, scene: Scene, robot: Robot) -> None:
     if got_name != want_name or int(space.getDimension()) != int(want.getDimension()):
         reason = f"{robot.name} needs an {want_name} (state of {robot.state_dim} components), got {got_name}"
         raise ParameterError("state_space", got_name, reason)
-    _check_bounds("state_space", space, want, {0: "x", 1: "y"}, f"scene {scene.name!r}")
-    others = {i: f"state[{i}]" for i in range(2, robot.state_dim)}
+    dim = scene.dim
+    axes = {i: _AXES[i] if i < len(_AXES) else f"position[{i}]" for i in range(dim)}
+    _check_bounds("state_space", space, want, axes, f"scene {scene.name!r}")
+    others = {i: f"state[{i}]" for i in range(dim, robot.state_dim)}
     _check_bounds("state_space", space, want, others, f"the {robot!r}")
 
 

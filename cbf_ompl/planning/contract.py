@@ -38,6 +38,7 @@ from ..exceptions import CbfOmplError, ParameterError
 from ..geometry.scene import Scene
 from ..ompl_edge.problem_goal import metric_problem
 from ..ompl_edge.space_checks import describe_space
+from .reference_point import check_leading_position
 from ..ompl_edge.validity import same_free_space, same_robot, scene_checker_of
 from ..robots import Robot
 from ..robots.base import check_terminal_connection
@@ -45,6 +46,7 @@ from ..robots.base import check_terminal_connection
 __all__ = [
     "TIMED_LIMIT",
     "check_bool",
+    "check_dimensions",
     "check_metric",
     "check_planner_arguments",
     "check_setup_scene",
@@ -93,7 +95,8 @@ def check_planner_arguments(si: Any, scene: Any, robot: Any, name: Any) -> None:
         but a :class:`~cbf_ompl.robots.Robot` (a name such as ``"unicycle"``:
         use ``make_robot``) or one whose ``terminal_connection`` override
         lacks the ``dt`` and ``slower`` keywords
-        (:func:`~cbf_ompl.robots.base.check_terminal_connection`), on
+        (:func:`~cbf_ompl.robots.base.check_terminal_connection`) or whose
+        workspace dimension is not the scene's (:func:`check_dimensions`), on
         ``"name"`` for a non-string.
     """
     if not isinstance(si, ob.SpaceInformation):
@@ -104,8 +107,33 @@ def check_planner_arguments(si: Any, scene: Any, robot: Any, name: Any) -> None:
         hint = " (a robot name: use make_robot(name))" if isinstance(robot, str) else ""
         raise ParameterError("robot", robot, f"must be a cbf_ompl Robot{hint}")
     check_terminal_connection(robot)
+    check_dimensions(scene, robot)
     if name is not None and not isinstance(name, str):
         raise ParameterError("name", name, "must be a string or None")
+
+
+def check_dimensions(scene: Any, robot: Any) -> None:
+    """Refuse a robot built for another workspace dimension than the scene's, or whose reference point is not leading.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"robot"`` (value: the robot's name) when
+        ``robot.workspace_dim != scene.dim``, naming how to build it for the
+        scene, or when ``robot.position(q)`` is not the first
+        ``workspace_dim`` state components
+        (:func:`~cbf_ompl.planning.reference_point.check_leading_position`).
+    """
+    dim, want = int(robot.workspace_dim), int(scene.dim)
+    if dim != want:
+        name = getattr(robot, "name", type(robot).__name__)
+        raise ParameterError(
+            "robot",
+            name,
+            f"is built for a {dim}-D workspace but scene {scene.name!r} is {want}-D; "
+            f"build it with make_robot({name!r}, dim={want})",
+        )
+    check_leading_position(robot)
 
 
 def check_setup_scene(si: Any, scene: Scene) -> None:

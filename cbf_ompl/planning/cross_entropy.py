@@ -106,7 +106,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
         ``"persistent"`` (default), ``"literal"`` or ``"paper"``; see :mod:`cbf_ompl.planning.cross_entropy_estimator`.
     validity
         Optional batched test ``(N, n) -> (N,)`` bool (e.g. free positions,
-        ``lambda q: scene.is_free(q[:, :2])``); rejected draws are redrawn.
+        ``lambda q: scene.is_free(robot.position(q))``); rejected draws are redrawn.
     max_tries
         Redraw rounds for out-of-bounds or invalid draws, default 20.
     freeze
@@ -171,7 +171,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
             rho=rho, points_per_trajectory=points_per_trajectory, bandwidth=bandwidth, n_v=n_v,
             kl_threshold=kl_threshold, kl_samples=kl_samples, density_probability=density_probability,
             mode=mode, validity=validity, max_tries=max_tries, freeze=freeze,
-            kl_method=kl_method, kl_grid=kl_grid,
+            kl_method=kl_method, kl_grid=kl_grid, position_dim=robot.workspace_dim,
         )
         self.check_ompl_validity = bool(check_ompl_validity)
         #: Calls of :meth:`sample` and :meth:`sampleNear` (e.g. by PRM).

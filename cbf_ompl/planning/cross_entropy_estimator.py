@@ -205,6 +205,7 @@ class CrossEntropyEstimator:
         history_arrays: int = 10,
         kl_method: str = "monte-carlo",
         kl_grid: int = 40,
+        position_dim: int = 2,
     ) -> None:
         self.low: FloatArray = np.asarray(low, dtype=float).reshape(-1)
         self.high: FloatArray = np.asarray(high, dtype=float).reshape(-1)
@@ -244,6 +245,9 @@ class CrossEntropyEstimator:
             raise ParameterError("kl_method", kl_method, f"must be one of {', '.join(KL_METHODS)}")
         self.kl_method = kl_method
         self.kl_grid = _check_int("kl_grid", kl_grid, 2)
+        self.position_dim = _check_int("position_dim", position_dim, 1)
+        if self.position_dim > n:
+            raise ParameterError("position_dim", position_dim, f"must be at most the state dimension {n}")
 
         self._trajectories: list[FloatArray] = []  # discretised, (e, n) each
         self._costs: list[float] = []
@@ -285,7 +289,7 @@ class CrossEntropyEstimator:
         c = _check_number("cost", cost)
         if c < 0.0:
             raise ParameterError("cost", cost, "must be non-negative")
-        self._trajectories.append(discretize_trajectory(q, self.points_per_trajectory, self.angle_indices))
+        self._trajectories.append(discretize_trajectory(q, self.points_per_trajectory, self.angle_indices, self.position_dim))
         self._costs.append(c)
         if self.converged:
             # Frozen (optDensityFlag): the trajectory is counted, the estimate stays.
@@ -314,7 +318,7 @@ class CrossEntropyEstimator:
             kl = divergence(
                 self.estimate, new, len(self.history), self.rng,
                 method=self.kl_method, samples=self.kl_samples, grid=self.kl_grid,
-                low=self.low, high=self.high, freeze=self.freeze,
+                low=self.low, high=self.high, freeze=self.freeze, position_dim=self.position_dim,
             )
         self.estimate = new
         if kl is not None:

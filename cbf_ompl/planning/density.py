@@ -96,18 +96,22 @@ def kde_weights(costs: ArrayLike) -> FloatArray:
 
 
 def discretize_trajectory(
-    states: ArrayLike, e: int, angle_indices: Sequence[int] = ()
+    states: ArrayLike, e: int, angle_indices: Sequence[int] = (), position_dim: int = 2
 ) -> FloatArray:
     """``e`` configurations evenly spaced along a trajectory's position arc length.
 
     Parameters
     ----------
     states
-        ``(L, n)`` dense states, ``L >= 1``, ``n >= 2`` (position first).
+        ``(L, n)`` dense states, ``L >= 1``, ``n >= position_dim`` (the
+        reference point first, as the search tree stores it).
     e
         Number of configurations, ``>= 1``; ``e = 1`` returns the midpoint.
     angle_indices
         Angular components, interpolated along the shorter arc and wrapped.
+    position_dim
+        Number of leading position components the arc length is measured
+        over (the robot's ``workspace_dim``: 2 or 3).
 
     Returns
     -------
@@ -120,7 +124,7 @@ def discretize_trajectory(
         raise ParameterError("states", q.shape, "must be an (L, n) array with L >= 1")
     if q.shape[0] == 1:
         return np.repeat(q, e, axis=0)
-    seg = np.linalg.norm(np.diff(q[:, :2], axis=0), axis=1)
+    seg = np.linalg.norm(np.diff(q[:, : int(position_dim)], axis=0), axis=1)
     s = np.concatenate(([0.0], np.cumsum(seg)))
     if s[-1] <= 0.0:
         s = np.arange(len(q), dtype=float)

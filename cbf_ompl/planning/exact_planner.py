@@ -48,6 +48,7 @@ from .goal_disc import GoalDisc
 from ..ompl_edge.problem_goal import goal_disc
 from .planner import CBFRRTstar, ParamSpec, steering_settings
 from .presets import paper_clf_robot, preset_values
+from .reference_point import heading_to, position_of, with_position
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import DEFAULT_STEERING, ExactSteering, SteerStatus
@@ -167,10 +168,9 @@ class ExactCLFCBFQP(ob.Planner):
 
     def _goal_target(self, q0: FloatArray, goal: GoalDisc) -> FloatArray:
         centre = np.asarray(goal.center, dtype=float)
-        target = np.zeros(self.robot.state_dim)
-        target[:2] = centre
+        target = with_position(self.robot, np.zeros(self.robot.state_dim), centre)
         for a in self.robot.angle_indices:
-            target[a] = math.atan2(centre[1] - q0[1], centre[0] - q0[0])
+            target[a] = heading_to(position_of(self.robot, q0), centre)
         return target
 
     def _read_goal(self) -> GoalDisc:
@@ -270,8 +270,8 @@ class ExactCLFCBFQP(ob.Planner):
         """Arc length of the reference point to the goal [m]; ``inf`` when it failed."""
         if not self._reached or self._edge is None:
             return math.inf
-        xy = self._edge[0][:, :2]
-        return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+        points = self.robot.position(self._edge[0])
+        return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
     def statistics(self) -> dict[str, Any]:
         """The keys of :meth:`CBFRRTstar.statistics` that apply, plus the steering status."""

@@ -6,8 +6,9 @@ the steering objects and plain numbers (no OMPL objects), so that
 planner loop can replace them one by one:
 
 1. **Sample** (:func:`sample_state`): with probability ``goal_bias`` a point
-   of the goal disc (the problem definition's goal as a
-   :class:`~cbf_ompl.planning.goal_disc.GoalDisc`), otherwise the adaptive sampler's draw when it has one,
+   of the goal ball (the problem definition's goal as a
+   :class:`~cbf_ompl.planning.goal_disc.GoalDisc`, a disc in 2-D, a ball in
+   3-D), otherwise the adaptive sampler's draw when it has one,
    otherwise uniform in the bounds (yaw in :math:`[-\pi, \pi)`, velocity in
    the speed box).
 2. **Nearest** vertex by the reference point's Euclidean distance, and
@@ -56,6 +57,7 @@ from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering, SteeringResult
 from .goal_disc import GoalDisc
+from .reference_point import heading_to, position_of, sample_ball, with_position
 from .tree import Edge, SearchTree, near_radius
 
 __all__ = [
@@ -121,14 +123,18 @@ def result_edge(res: SteeringResult, i: int) -> Edge:
 def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
     """The box uniform samples are drawn from: ``(low, high)``, one entry per state component.
 
-    Position in the scene bounds, angles in :math:`[-\\pi, \\pi)`, every other
-    component (the double integrator's velocities) in :math:`[-v_{max}, v_{max}]`.
+    Position (the leading ``scene.dim`` components, see
+    :mod:`~cbf_ompl.planning.reference_point`) in the scene bounds, angles in
+    :math:`[-\\pi, \\pi)`, every other component (the double integrator's
+    velocities) in :math:`[-v_{max}, v_{max}]`.
     """
     n = robot.state_dim
     low, high = np.empty(n), np.empty(n)
-    (low[0], high[0]), (low[1], high[1]) = scene.bounds
+    bounds = np.asarray(scene.bounds, dtype=float).reshape(-1, 2)
+    dim = len(bounds)
+    low[:dim], high[:dim] = bounds[:, 0], bounds[:, 1]
     vmax = float(getattr(robot, "v_max", 1.0))
-    for i in range(2, n):
+    for i in range(dim, n):
         low[i], high[i] = (-math.pi, math.pi) if i in robot.angle_indices else (-vmax, vmax)
     return low, high
 
@@ -148,7 +154,7 @@ def sample_state(
     adaptive_sampler: Any,
     si: Any,
 ) -> FloatArray:
-    """Step 1: the goal disc with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
+    """Step 1: the goal ball with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
 
     ``adaptive_sampler`` is an ``ob.ValidStateSampler`` with
     ``add_goal_trajectory`` (drawn through its numpy ``sample_array`` when it
@@ -156,11 +162,7 @@ def sample_state(
     """
     if rng.random() < goal_bias:
         q = uniform_state(rng, robot, scene)
-        rad = goal.inner_radius * math.sqrt(rng.random())
-        ang = rng.uniform(-math.pi, math.pi)
-        q[0] = goal.center[0] + rad * math.cos(ang)
-        q[1] = goal.center[1] + rad * math.sin(ang)
-        return q
+        return with_position(robot, q, sample_ball(rng, goal.center, goal.inner_radius))
     vss = adaptive_sampler
     if vss is not None:
         n = robot.state_dim
@@ -176,19 +178,21 @@ def sample_state(
 
 
 def extend(
-    tree: SearchTree, explore: ExploratorySteering, q_s: FloatArray, eta: float, stop: Stop
+    tree: SearchTree, explore: ExploratorySteering, robot: Robot, q_s: FloatArray, eta: float, stop: Stop
 ) -> tuple[Extension | None, int]:
     """Steps 2-4: nearest vertex, target within :math:`\\eta`, exploratory steering.
 
     Returns the extension (None when the steering made no step) and the QP
     solves it took.
     """
-    i_near, d2 = tree.nearest(q_s[:2])
+    p_s = position_of(robot, q_s)
+    i_near, d2 = tree.nearest(p_s)
     q_near = tree.state(i_near)
     dist = math.sqrt(d2)
     target = q_s.copy()
     if dist > 0.0:
-        target[:2] = q_near[:2] + (min(eta, dist) / dist) * (q_s[:2] - q_near[:2])
+        p_near = position_of(robot, q_near)
+        with_position(robot, target, p_near + (min(eta, dist) / dist) * (p_s - p_near))
     res = explore.steer(q_near[None, :], target[None, :], stop)
     qp = int(res.qp_solves.sum())
     if res.num_states[0] <= 1:
@@ -208,13 +212,19 @@ def extend(
 
 
 def choose_parent(
-    tree: SearchTree, exact: ExactSteering, ext: Extension, rewire_factor: float, eta: float, stop: Stop
+    tree: SearchTree,
+    exact: ExactSteering,
+    robot: Robot,
+    ext: Extension,
+    rewire_factor: float,
+    eta: float,
+    stop: Stop,
 ) -> None:
     """Steps 5-6: fill ``ext.near`` and move ``ext`` to the cheapest near parent that exact steering reaches."""
     n = len(tree)
     q_new = ext.state
     r = near_radius(n, q_new.shape[0], rewire_factor, eta)
-    near, dn = tree.near(q_new[:2], r)
+    near, dn = tree.near(position_of(robot, q_new), r)
     ext.near, ext.near_d2 = near, dn
     costs = tree.costs
     lower = costs[near] + np.sqrt(dn)
@@ -282,13 +292,12 @@ def extend_to_goal(
     """
     q = tree.state(i_new)
     centre = np.asarray(goal.center, dtype=float)
-    delta = centre - q[:2]
-    if float(np.hypot(*delta)) > reach:
+    p = position_of(robot, q)
+    if float(np.linalg.norm(centre - p)) > reach:
         return -1, 0
-    target = np.zeros(robot.state_dim)
-    target[:2] = centre
+    target = with_position(robot, np.zeros(robot.state_dim), centre)
     for a in robot.angle_indices:
-        target[a] = math.atan2(delta[1], delta[0])
+        target[a] = heading_to(p, centre)
     res = explore.steer(q[None, :], target[None, :], stop)
     qp = int(res.qp_solves.sum())
     if res.num_states[0] <= 1:
@@ -396,12 +405,12 @@ class ReferenceLoop:
         c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
         out = Slice(1, [], 0, 0)
         q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si)
-        ext, out.qp_solves = extend(tree, self.explore, q_s, c.range, stop)
+        ext, out.qp_solves = extend(tree, self.explore, robot, q_s, c.range, stop)
         if ext is None:
             return out
         interrupted = stop is not None and stop()
         if c.rewire and not interrupted:
-            choose_parent(tree, self.exact, ext, c.rewire_factor, c.range, stop)
+            choose_parent(tree, self.exact, robot, ext, c.rewire_factor, c.range, stop)
             out.qp_solves += ext.qp_solves
         i_new = tree.add_vertex(ext.state, ext.parent, ext.cost, ext.edge, False, ext.arc)
         if c.rewire and len(ext.near) and not (stop is not None and stop()):

@@ -52,13 +52,16 @@ __all__ = [
 KL_METHODS: tuple[str, ...] = ("grid", "monte-carlo")
 
 
-def grid_kl(old: CrossEntropyDensity, new: CrossEntropyDensity, low: ArrayLike, high: ArrayLike, n: int) -> float:
+def grid_kl(
+    old: CrossEntropyDensity, new: CrossEntropyDensity, low: ArrayLike, high: ArrayLike, n: int, position_dim: int = 2
+) -> float:
     r"""The authors' grid divergence of two estimates' position marginals.
 
     .. math:: D = \sum_k \hat g_{old}(x_k) \log_2 \frac{\hat g_{old}(x_k)}{\hat g_{new}(x_k)}
 
-    over the ``n x n`` grid :math:`x_k` spanning ``low``..``high`` (the first
-    two components), with unnormalised density values, as
+    over the ``n^D`` grid :math:`x_k` spanning ``low``..``high`` on the first
+    ``position_dim`` (:math:`D`) components, the reference point (``n x n``
+    in 2-D), with unnormalised density values, as
     ``KLdiv`` in ``optimizingCBF_RRTstr.py`` of AhmadgAhmad/Adaptive_CBFRRTstar
     computes it (there on ``linspace(-2, 18, 40)``); the threshold 0.1 of
     their code refers to this quantity. It is :math:`D_{KL}(\hat g_{old}\|\hat g_{new})`
@@ -66,10 +69,12 @@ def grid_kl(old: CrossEntropyDensity, new: CrossEntropyDensity, low: ArrayLike, 
     """
     lo = np.asarray(low, dtype=float).reshape(-1)
     hi = np.asarray(high, dtype=float).reshape(-1)
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
-    grid = np.column_stack([gx.ravel(), gy.ravel()])
-    lo_old = old.marginal((0, 1)).log_density(grid)
-    lo_new = new.marginal((0, 1)).log_density(grid)
+    dims = tuple(range(int(position_dim)))
+    # indexing="xy" keeps the 2-D grid's point order (the sum's rounding) as it was.
+    axes = np.meshgrid(*(np.linspace(lo[i], hi[i], n) for i in dims))
+    grid = np.column_stack([a.ravel() for a in axes])
+    lo_old = old.marginal(dims).log_density(grid)
+    lo_new = new.marginal(dims).log_density(grid)
     return float(np.sum(np.exp(lo_old) * (lo_old - lo_new)) / math.log(2.0))
 
 
@@ -85,6 +90,7 @@ def divergence(
     low: ArrayLike,
     high: ArrayLike,
     freeze: bool,
+    position_dim: int = 2,
 ) -> float | None:
     r"""The divergence of ``new`` from ``old`` recorded at a re-estimate, or None where it is skipped.
 
@@ -103,9 +109,11 @@ def divergence(
     grid
         Grid points per axis of :func:`grid_kl`.
     low, high
-        State bounds; :func:`grid_kl` spans their first two components.
+        State bounds; :func:`grid_kl` spans their first ``position_dim`` components.
     freeze
         Whether the divergence can stop the estimate (otherwise it is a diagnostic).
+    position_dim
+        Components of the reference point (the grid's dimension).
     """
     # Without the freeze the KL is only a diagnostic, and one costs
     # O(|G|) (every elite point of two estimates at kl_samples draws),
@@ -114,7 +122,7 @@ def divergence(
     # the random stream (and the run) does not depend on that choice.
     j = estimates_made
     if method == "grid":
-        return grid_kl(old, new, low, high, grid)
+        return grid_kl(old, new, low, high, grid, position_dim)
     if freeze or j & (j - 1) == 0:
         return new.kl_from(old, rng, samples)
     new.draw(rng, samples)

@@ -273,8 +273,9 @@ class CBFRRTstar(ProblemBase):
         self._vss = None
 
     def _reset_tree(self) -> None:
-        # The reference point (position) is the first two state components.
-        self._tree = SearchTree(self.robot.state_dim, self.robot.control_dim, workspace_dim=2)
+        # The reference point is the leading workspace_dim state components
+        # (checked with the arguments, contract.check_dimensions).
+        self._tree = SearchTree(self.robot.state_dim, self.robot.control_dim, self.robot.workspace_dim)
         self._loop: NativeLoop | growth.ReferenceLoop | None = None
         self.goal_trajectories: list[GoalTrajectory] = []
         self.iterations = 0

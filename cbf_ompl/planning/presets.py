@@ -138,5 +138,8 @@ def paper_clf_robot(robot: Robot) -> Robot:
     robots are returned unchanged.
     """
     if isinstance(robot, Unicycle) and robot.clf_mode != "paper":
-        return Unicycle(**{**robot.params(), "clf": "paper"})
+        kwargs: dict[str, object] = {**robot.params(), "clf": "paper"}
+        if robot.workspace_dim != 2:  # keep the robot's dimension (the 2-D class takes no dim)
+            kwargs["dim"] = robot.workspace_dim
+        return Unicycle(**kwargs)
     return robot
