@@ -152,12 +152,12 @@ def planner_settings(
     Benchmark writes a stock planner's ``ParamSet`` itself) come from the
     :class:`~cbf_ompl.app.bench_instrument.RunRecorder`, in the same format.
     """
-    from .planner_params import config_entries
-    from ..robots import make_robot
+    from ..geometry.builtin_scenes import load_scene
+    from .planner_params import config_entries, robot_for_scene
     from .planners import get_spec
 
     if robot_values is None:
-        robot_values = make_robot(task.robot, **dict(task.robot_params)).params()
+        robot_values = robot_for_scene(task.robot, task.robot_params, load_scene(task.scene), task.scene).params()
     settings = {"registry name VARCHAR(64)": get_spec(task.planner).name, "seed INTEGER": str(int(task.seed))}
     settings.update({f"{name} version VARCHAR(32)": v or "none" for name, v in versions.items()})
     settings.update(config_entries({}, robot_values))
@@ -205,7 +205,7 @@ def _build_context(task: RunTask) -> _Context:
     from ompl import util as ou
 
     from ..ompl_edge.propagator import CbfQpPropagator
-    from ..robots import make_robot
+    from .planner_params import robot_for_scene
     from ..geometry.builtin_scenes import load_scene
     from ..ompl_edge.setups import seed_ompl, setup_parts
     from .plan import package_versions
@@ -213,7 +213,7 @@ def _build_context(task: RunTask) -> _Context:
 
     ou.setLogLevel(ou.LOG_ERROR)
     scene = load_scene(task.scene)
-    robot = make_robot(task.robot, **dict(task.robot_params))
+    robot = robot_for_scene(task.robot, task.robot_params, scene, task.scene)
     seed_ompl(task.seed)
     setup = make_setup(task.kind, scene, robot, cbf=True)
     parts = setup_parts(setup)

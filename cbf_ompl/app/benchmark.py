@@ -257,7 +257,7 @@ def run_benchmark(
     """
     _check_arguments(planners, runs, jobs, time_limit)
     check_seed_range(seed, runs, group_count(scenes, planners))
-    _check_problems(scenes, robot, robot_params)
+    _check_problems(scenes, robot, robot_params, planners)
     out_dir = Path(out_dir)
     created = [p for p in (out_dir, out_dir / "logs") if not p.exists()]
     log_dir = _fresh_log_dir(out_dir)
@@ -352,8 +352,10 @@ def _check_arguments(planners: Sequence[str], runs: int, jobs: int, time_limit: 
     check_time_limit(time_limit)
 
 
-def _check_problems(scenes: Sequence[str], robot: str, robot_params: Mapping[str, Any] | None) -> None:
-    """Load every scene and check its problem for the robot before the first run (each run would fail alike).
+def _check_problems(
+    scenes: Sequence[str], robot: str, robot_params: Mapping[str, Any] | None, planners: Sequence[str] = ()
+) -> None:
+    """Load every scene and check its problem for the robot and planners before the first run (each run would fail alike).
 
     Raises
     ------
@@ -361,15 +363,19 @@ def _check_problems(scenes: Sequence[str], robot: str, robot_params: Mapping[str
         Naming the scene: a file that does not load, a start or goal that
         is not free, a start that breaks the robot's limits.
     ParameterError
-        For an unknown robot or a robot parameter it refuses.
+        For an unknown robot or a robot parameter it refuses, a robot or a
+        planner with no form of a scene's dimension.
     """
     from ..exceptions import SceneError
     from ..geometry.builtin_scenes import load_scene
-    from ..robots import make_robot
+    from .planner_params import robot_for_scene
+    from .planners import get_spec
 
-    model = make_robot(robot, **dict(robot_params or {}))
     for name in scenes:
         scene = load_scene(name)
+        model = robot_for_scene(robot, dict(robot_params or {}), scene, str(name))
+        for planner in planners:
+            get_spec(planner).check_scene(scene, str(name))
         try:
             scene.check_problem(model.state_dim, model)
         except SceneError as e:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import inspect
 import signal
 import threading
 from collections.abc import Iterator, Mapping, Sequence
@@ -278,8 +277,7 @@ def check_output_file(field: str, path: Path, suffixes: Sequence[str]) -> None:
 
 def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
     """Scene (with ``--start``/``--goal``), robot (with ``--robot-param``) and the typed robot parameters."""
-    from .planner_params import parse_assignments, parse_robot_params
-    from ..robots import make_robot
+    from .planner_params import parse_assignments, parse_robot_params, robot_for_scene
     from ..geometry.builtin_scenes import load_scene
 
     from ..exceptions import SceneError
@@ -287,7 +285,7 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
     robot_params = parse_robot_params(robot_name, parse_assignments(args.robot_param, "--robot-param"))
     scene = load_scene(scene_arg)
     try:
-        robot = _robot_for(robot_name, robot_params, scene, scene_arg)
+        robot = robot_for_scene(robot_name, robot_params, scene, scene_arg)
     except ParameterError as e:
         if e.field not in robot_params:
             raise
@@ -302,29 +300,6 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
         # Name the scene: with several (bench), a bad --goal fits some only.
         raise SceneError(e.field, e.value, e.reason, source=scene_arg) from None
     return scene, robot, robot_params
-
-
-def _robot_for(robot_name: str, robot_params: dict[str, Any], scene: Any, scene_arg: str) -> Any:
-    """The robot built for the scene's dimension (the 2-D form as before; ``dim=3`` for a 3-D scene).
-
-    Raises
-    ------
-    ParameterError
-        On field ``"robot"`` for a robot with no form of the scene's
-        dimension (its class takes no ``dim``), before any planning.
-    """
-    from ..robots import ROBOTS, make_robot
-
-    if scene.dim == 2:
-        return make_robot(robot_name, **robot_params)
-    cls = ROBOTS.get(robot_name)
-    if cls is not None and "dim" not in inspect.signature(cls).parameters:
-        others = ", ".join(n for n, c in sorted(ROBOTS.items()) if "dim" in inspect.signature(c).parameters)
-        raise ParameterError(
-            "robot", robot_name,
-            f"has no {scene.dim}-D form (scene {scene_arg!r} is {scene.dim}-D); robots with one: {others or 'none'}",
-        )
-    return make_robot(robot_name, dim=scene.dim, **robot_params)
 
 
 def check_planner_forms(planners: Sequence[str], scene: Any, scene_arg: str) -> None:

@@ -37,6 +37,7 @@ __all__ = [
     "parse_robot_params",
     "planner_param_values",
     "resolve_planner_params",
+    "robot_for_scene",
     "stock_param_table",
 ]
 
@@ -352,3 +353,40 @@ def parse_robot_params(robot: str, assignments: Mapping[str, Any], option: str =
             kind = next((k for t, k in kinds if isinstance(param.default, t)), "float")
         out[name] = _convert(f"{option} {name}", value, kind)
     return out
+
+
+def robot_for_scene(robot: str, params: Mapping[str, Any], scene: Any, source: str | None = None) -> Any:
+    """The robot built for the scene's dimension: the 2-D form as before, ``dim=scene.dim`` otherwise.
+
+    Parameters
+    ----------
+    robot
+        The registry name.
+    params
+        Its keyword parameters (without ``dim``).
+    scene
+        The scene whose ``dim`` the robot must have.
+    source
+        How the scene was named (for the message), default its name.
+
+    Raises
+    ------
+    ParameterError
+        On field ``"robot"`` for a robot with no form of the scene's
+        dimension (its class takes no ``dim``), before any planning; the
+        registry's errors otherwise.
+    """
+    from ..robots import ROBOTS, make_robot
+
+    dim = int(scene.dim)
+    if dim == 2:
+        return make_robot(robot, **dict(params))
+    cls = ROBOTS.get(robot)
+    if cls is not None and "dim" not in inspect.signature(cls).parameters:
+        others = ", ".join(n for n, c in sorted(ROBOTS.items()) if "dim" in inspect.signature(c).parameters)
+        raise ParameterError(
+            "robot",
+            robot,
+            f"has no {dim}-D form (scene {source or scene.name!r} is {dim}-D); robots with one: {others or 'none'}",
+        )
+    return make_robot(robot, dim=dim, **dict(params))

@@ -347,11 +347,13 @@ def build(
     Raises
     ------
     ParameterError
-        For an unknown name, an invalid seed or parameter.
+        For an unknown name, an invalid seed or parameter, a planner with no
+        form of the scene's dimension (:meth:`PlannerSpec.check_scene`).
     SceneError
         If the scene poses no well-formed problem for the robot.
     """
     spec = get_spec(name)
+    spec.check_scene(scene)
     if seed is not None:
         seed_ompl(seed)
     setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator)
