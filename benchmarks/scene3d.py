@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from cbf_ompl.app.plan import plan_once
-from cbf_ompl.app.planner_params import robot_for_scene
+from cbf_ompl.robots import robot_for_scene
 from cbf_ompl.app.verify import verify_path
 from cbf_ompl.geometry.builtin_scenes import load_scene
 
@@ -41,7 +41,7 @@ _DEFAULT_SCENE = str(Path(__file__).with_name("scenes") / "scene3d_mixed.toml")
 def run(scene_arg: str, robot_name: str, planner: str, seconds: float, seed: int) -> dict[str, Any]:
     """One timed run: its record's numbers and the verifier's count on its path."""
     scene = load_scene(scene_arg)
-    robot = robot_for_scene(robot_name, {}, scene, scene_arg)
+    robot = robot_for_scene(robot_name, scene)
     result = plan_once(scene, robot, planner, seconds, seed, with_tree=False)
     rec = result.record
     report = verify_path(result.path, scene, robot) if len(result.path) else None

@@ -368,12 +368,12 @@ def _check_problems(
     """
     from ..exceptions import SceneError
     from ..geometry.builtin_scenes import load_scene
-    from .planner_params import robot_for_scene
+    from ..robots import robot_for_scene
     from .planners import get_spec
 
     for name in scenes:
         scene = load_scene(name)
-        model = robot_for_scene(robot, dict(robot_params or {}), scene, str(name))
+        model = robot_for_scene(robot, scene, **dict(robot_params or {}))
         for planner in planners:
             get_spec(planner).check_scene(scene, str(name))
         try:
