@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from ompl import base as ob
 
-from ..geometry.barriers import EllipseBarrier
 from ..geometry.scene import Scene
+from ..geometry.shapes.ellipse import EllipseBarrier
 from ..robots import Robot
 
 from .goal import OnceLogger
@@ -84,7 +84,8 @@ class ExactMotionValidator(ob.MotionValidator):
         # The scalar closed form below is the planar ellipses' (the common
         # case, 4 µs a segment); every other free space (3-D, other shapes)
         # takes the scene's batched exact segment test for one segment.
-        self._planar = scene.dim == 2 and isinstance(bar, EllipseBarrier)
+        others = [b for b in scene.obstacle_barriers() if b is not bar and b.num_barriers]
+        self._planar = scene.dim == 2 and isinstance(bar, EllipseBarrier) and not others
         if self._planar:
             (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
             self._coeffs = [
