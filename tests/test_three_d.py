@@ -29,7 +29,8 @@ from cbf_ompl.robots import make_robot
 ROBOTS = ("single-integrator", "double-integrator", "unicycle")
 PACKAGE = Path(__file__).resolve().parents[1] / "cbf_ompl"
 
-# A small room with one obstacle of each 3-D kind between start and goal.
+# A small room: a sphere on the straight line from start to goal, a rotated
+# ellipsoid column and a tilted ellipsoid beside it.
 _SCENE = {
     "name": "room3d",
     "bounds": [[0.0, 6.0], [0.0, 6.0], [0.0, 4.0]],
@@ -39,8 +40,8 @@ _SCENE = {
     "robot_radius": 0.1,
     "obstacles": [
         {"kind": "sphere", "center": [3.0, 3.0, 2.0], "radius": 0.7},
-        {"kind": "box", "center": [2.0, 4.2, 1.5], "size": [0.8, 0.8, 3.0], "rpy_deg": [0.0, 0.0, 30.0]},
-        {"kind": "cylinder", "center": [4.3, 2.0, 2.0], "radius": 0.4, "length": 3.0},
+        {"kind": "ellipsoid", "center": [2.0, 4.2, 1.5], "semi_axes": [0.4, 0.4, 1.5], "rpy_deg": [0.0, 0.0, 30.0]},
+        {"kind": "ellipsoid", "center": [4.3, 2.0, 2.0], "semi_axes": [0.3, 0.8, 1.2], "rpy_deg": [20.0, -10.0, 45.0]},
     ],
 }
 
@@ -228,14 +229,16 @@ def test_3d_bench_database_has_the_usual_tables(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------------ no planar slices outside the robots
 
-# Planar slices, 2-D norms and x/y-only helpers; the robots own the state layout.
-_PLANAR = re.compile(r"\[\s*:\s*2\s*\]|\[\s*:\s*,\s*:\s*2\s*\]|\[\s*\.\.\.\s*,\s*:\s*2\s*\]|\bhypot\b|xy_from_ompl")
+# Planar slices of states or points, 2-D norms and x/y-only helpers; the
+# robots own the state layout. An array's shape tuple (``a.shape[:2]``: its
+# first two sizes) is no state and is not matched.
+_PLANAR = re.compile(
+    r"(?<!shape)\[\s*:\s*2\s*\]|\[\s*:\s*,\s*:\s*2\s*\]|\[\s*\.\.\.\s*,\s*:\s*2\s*\]|\bhypot\b|xy_from_ompl"
+)
 # Files where a planar expression is the subject itself, with the reason.
 _ALLOWED: dict[str, str] = {
-    "geometry/mapfile.py": "image arrays: pixels.shape[:2] is (rows, columns)",
     "geometry/gridmap.py": "occupancy grids are planar images",
     "geometry/gridcover.py": "the cover of a planar occupancy grid",
-    "geometry/mapscene.py": "what a planar map adds to a scene",
     "app/clearance.py": "the planar-ellipse clearance engine (3-D and other shapes: shapes_polyline_clearance)",
     "app/metrics.py": "ellipse_distance: the planar ellipse's own closest-point math",
     "app/plotting.py": "the planar figure (the 3-D one is its own module)",
@@ -258,5 +261,5 @@ def test_no_planar_slices_outside_the_robots() -> None:
 def test_the_planar_pattern_catches_what_it_should() -> None:
     for text in ("q[:2]", "q[:, :2]", "q[..., :2]", "np.hypot(a, b)", "robot.xy_from_ompl(s)", "x[ : 2 ]"):
         assert _PLANAR.search(text), text
-    for text in ("q[:dim]", "q[2:]", "q[:, 2]", "shape[:3]"):
+    for text in ("q[:dim]", "q[2:]", "q[:, 2]", "q[:3]", "pixels.shape[:2]"):
         assert not _PLANAR.search(text), text
