@@ -216,7 +216,11 @@ def test_verify_path_agrees_with_scene_on_random_points() -> None:
     pts = np.column_stack([rng.uniform(x_lo - 1, x_hi + 1, 3000), rng.uniform(y_lo - 1, y_hi + 1, 3000)])
     free = scene.is_free(pts)
     mine = np.array([verify_path(p[None, :], scene).unsafe_states == 0 for p in pts])
-    assert (free == mine).mean() > 0.999
+    # The verifier checks the robot's exact footprint (shape.distance > r); the
+    # barriers' contain inflation covers it, so every point the scene calls
+    # free is safe, and they differ only in the inflation's thin excess.
+    assert not np.any(free & ~mine)
+    assert (free == mine).mean() > 0.98
 
 
 # --------------------------------------------------------------------- demo

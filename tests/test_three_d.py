@@ -126,6 +126,34 @@ def test_stock_planners_on_the_same_3d_free_space(robot_name: str, stock: str) -
     assert not si.isValid(s1)
 
 
+@pytest.mark.parametrize("planner", ["cbf-control-rrt", "cbf-rrtstar-control"])
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_3d_control_setup_with_the_cbf_propagator(robot_name: str, planner: str) -> None:
+    scene = _scene()
+    robot = _robot(robot_name, scene)
+    params = {"max_iterations": 400} if planner == "cbf-rrtstar-control" else None
+    result = plan_once(scene, robot, planner, 60.0, seed=2, params=params, with_tree=False)
+    rec = result.record
+    assert rec["solved"], rec["status"]
+    assert rec["unsafe_states"] == 0 and rec["unsafe_segments"] == 0
+    assert verify_path(result.path, scene, robot).safe
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_3d_simplify_solution_keeps_the_path_safe_and_no_longer(robot_name: str) -> None:
+    scene = _scene()
+    robot = _robot(robot_name, scene)
+    setup, planner = build("cbf-rrtstar", scene, robot, seed=4, params={"max_iterations": 300})
+    assert setup.solve(120.0) and setup.haveExactSolutionPath()
+    before = setup.getSolutionPath().length()
+    setup.simplifySolution()
+    path = setup.getSolutionPath()
+    assert path.check()
+    assert path.length() <= before + 1e-9
+    states = np.array([robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())])
+    assert verify_path(states, scene, robot).safe
+
+
 def test_the_3d_goal_is_a_ball_for_ompl() -> None:
     scene = _scene()
     robot = _robot("double-integrator", scene)
