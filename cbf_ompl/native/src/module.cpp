@@ -17,6 +17,5 @@ NB_MODULE(_core, m) {
   bind_steering(m, testing);
   bind_tree(m);
   bind_planner(m);
-  nb::module_ testing = m.def_submodule("_testing", "Test hooks of the native core (not a public API).");
   bind_shape_testing(testing);
 }
