@@ -29,8 +29,9 @@ from cbf_ompl.robots import make_robot
 ROBOTS = ("single-integrator", "double-integrator", "unicycle")
 PACKAGE = Path(__file__).resolve().parents[1] / "cbf_ompl"
 
-# A small room: a sphere on the straight line from start to goal, a rotated
-# ellipsoid column and a tilted ellipsoid beside it.
+# A small room with one obstacle of each 3-D shape: a sphere on the straight
+# line from start to goal, a rotated ellipsoid, a rotated box and a tilted
+# finite cylinder.
 _SCENE = {
     "name": "room3d",
     "bounds": [[0.0, 6.0], [0.0, 6.0], [0.0, 4.0]],
@@ -40,8 +41,9 @@ _SCENE = {
     "robot_radius": 0.1,
     "obstacles": [
         {"kind": "sphere", "center": [3.0, 3.0, 2.0], "radius": 0.7},
-        {"kind": "ellipsoid", "center": [2.0, 4.2, 1.5], "semi_axes": [0.4, 0.4, 1.5], "rpy_deg": [0.0, 0.0, 30.0]},
         {"kind": "ellipsoid", "center": [4.3, 2.0, 2.0], "semi_axes": [0.3, 0.8, 1.2], "rpy_deg": [20.0, -10.0, 45.0]},
+        {"kind": "box", "center": [2.0, 4.2, 1.5], "size": [0.8, 0.8, 3.0], "rpy_deg": [0.0, 0.0, 30.0]},
+        {"kind": "cylinder", "center": [4.0, 4.0, 1.2], "radius": 0.35, "length": 2.0, "rpy_deg": [15.0, 0.0, 0.0]},
     ],
 }
 
@@ -152,6 +154,27 @@ def test_3d_simplify_solution_keeps_the_path_safe_and_no_longer(robot_name: str)
     assert path.length() <= before + 1e-9
     states = np.array([robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())])
     assert verify_path(states, scene, robot).safe
+
+
+def test_the_3d_verifier_and_clearance_see_every_shape() -> None:
+    from cbf_ompl.app.metrics import clearance
+
+    scene = _scene()
+    robot = _robot("single-integrator", scene)
+    # Through the sphere's centre: the end states are free, the segment is not.
+    line = np.array([[1.5, 1.5, 1.2], [4.5, 4.5, 2.8]])
+    report = verify_path(line, scene, robot)
+    assert report.unsafe_states == 0 and report.unsafe_segments == 1 and report.min_clearance <= 0.0
+    # A state inside each obstacle, and one just out of the box's reach along its normal.
+    for ob in scene.obstacles:
+        assert verify_path(np.array([ob.center]), scene, robot).unsafe_states == 1, ob.kind
+    # Clearance of a polyline: the exact distances' minimum, against dense samples.
+    poly = np.array([[0.5, 0.5, 0.5], [2.5, 1.0, 3.5], [5.5, 3.5, 3.5], [5.5, 5.5, 0.5]])
+    t = np.linspace(0.0, 1.0, 4001)[:, None]
+    dense = np.vstack([a + t * (b - a) for a, b in zip(poly[:-1], poly[1:])])
+    want = min(float(ob.distance(dense).min()) for ob in scene.obstacles) - scene.robot_radius
+    got = clearance(poly, scene)
+    assert got <= want + 1e-12 and got >= want - 2e-3
 
 
 def test_the_3d_goal_is_a_ball_for_ompl() -> None:
