@@ -261,21 +261,25 @@ def _schema(db: Path) -> dict[str, list[str]]:
 
 
 def test_3d_bench_database_has_the_usual_tables(tmp_path: Path) -> None:
-    from cbf_ompl.app.benchmark import run_benchmark
-
     scene = _scene_file(tmp_path)
-    kw = dict(jobs=1, plots=False, progress_bar=False, max_iterations=200)
-    run_benchmark([str(scene)], "single-integrator", ["cbf-rrtstar", "rrtstar"], 1, 1.0, tmp_path / "b3", **kw)
-    run_benchmark(["paper"], "single-integrator", ["cbf-rrtstar", "rrtstar"], 1, 1.0, tmp_path / "b2", **kw)
+    common = ["--robot", "single-integrator", "--planners", "cbf-rrtstar,rrtstar,rrt", "--runs", "1", "--time", "1",
+              "--param", "cbf-rrtstar.max_iterations=200", "--no-plots"]
+    assert cli.main(["-q", "bench", str(scene), *common, "--out", str(tmp_path / "b3")]) == 0
+    assert cli.main(["-q", "bench", "paper", *common, "--out", str(tmp_path / "b2")]) == 0
     three, two = _schema(tmp_path / "b3" / "benchmark.db"), _schema(tmp_path / "b2" / "benchmark.db")
     assert three == two
     assert {"experiments", "runs", "plannerConfigs"} <= set(three)
     con = sqlite3.connect(tmp_path / "b3" / "benchmark.db")
     try:
-        unsafe = con.execute('SELECT SUM("unsafe states"), SUM("unsafe segments"), COUNT(*) FROM runs').fetchone()
+        rows = con.execute(
+            'SELECT p.name, r.solved, r.unsafe_states, r.unsafe_segments FROM runs r '
+            "JOIN plannerConfigs p ON p.id = r.plannerid ORDER BY p.name"
+        ).fetchall()
     finally:
         con.close()
-    assert unsafe[0] == 0 and unsafe[1] == 0 and unsafe[2] == 2
+    names = [r[0] for r in rows]
+    assert names == ["geometric_CBFRRTstar", "geometric_RRT", "geometric_RRTstar"]
+    assert all(r[1] == 1 and r[2] == 0 and r[3] == 0 for r in rows), rows
 
 
 # ------------------------------------------------------------------ no planar slices outside the robots
