@@ -3,9 +3,9 @@ r"""Issue 23 target 1: CBF-RRT* on a 3-D scene of mixed obstacles, side by side 
 For each robot (double and single integrator by default) and planner
 (``cbf-rrtstar`` and OMPL's ``rrtstar`` by default) plans ``--time`` seconds
 (10 s: the target's "cost after 10 s") for seeds ``1..--seeds`` on the scene
-(a built-in name or a scene file; default this directory's
-``scenes/scene3d_mixed.toml``, 26 spheres, ellipsoids, boxes and cylinders)
-through :func:`cbf_ompl.app.plan.plan_once`, and checks every returned path
+(a built-in name or a scene file; default the built-in ``columns3d``: 28
+cylinders, spheres, rotated ellipsoids and rotated boxes in a 24 x 12 x 6 m
+hall) through :func:`cbf_ompl.app.plan.plan_once`, and checks every returned path
 with the independent verifier (:func:`cbf_ompl.app.verify.verify_path`:
 exact distances to the bare shapes, every state and every segment). Prints
 one JSON line per run and a markdown table of the means per robot and
@@ -25,7 +25,6 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,7 +34,7 @@ from cbf_ompl.robots import robot_for_scene
 from cbf_ompl.app.verify import verify_path
 from cbf_ompl.geometry.builtin_scenes import load_scene
 
-_DEFAULT_SCENE = str(Path(__file__).with_name("scenes") / "scene3d_mixed.toml")
+_DEFAULT_SCENE = "columns3d"
 
 
 def run(scene_arg: str, robot_name: str, planner: str, seconds: float, seed: int) -> dict[str, Any]:

@@ -177,6 +177,26 @@ def test_the_3d_verifier_and_clearance_see_every_shape() -> None:
     assert got <= want + 1e-12 and got >= want - 2e-3
 
 
+@pytest.mark.parametrize("scene_name", ["room", "columns3d", "shelves3d"])
+def test_the_native_free_space_agrees_with_the_numpy_scene(scene_name: str) -> None:
+    from cbf_ompl.geometry.builtin_scenes import load_scene
+    from cbf_ompl.ompl_edge.free_space import free_space_queries
+
+    scene = _scene() if scene_name == "room" else load_scene(scene_name)
+    queries = free_space_queries(scene)
+    assert queries.native
+    rng = np.random.default_rng(11)
+    b = np.asarray(scene.bounds, dtype=float)
+    p0 = rng.uniform(b[:, 0] - 0.2, b[:, 1] + 0.2, (3000, 3))
+    p1 = p0 + rng.normal(0.0, 1.0, p0.shape)
+    points = np.array([queries.point_free(tuple(p)) for p in p0])
+    assert np.array_equal(points, scene.is_free(p0))
+    segments = np.array([queries.segment_free(tuple(a), tuple(c)) for a, c in zip(p0, p1)])
+    assert np.array_equal(segments, scene.segment_free(p0, p1))
+    assert 0 < segments.sum() < len(segments)  # both answers occur
+    assert not queries.point_free((float("nan"), 1.0, 1.0))
+
+
 def test_the_3d_goal_is_a_ball_for_ompl() -> None:
     scene = _scene()
     robot = _robot("double-integrator", scene)
@@ -297,6 +317,7 @@ _ALLOWED: dict[str, str] = {
     "app/clearance.py": "the planar-ellipse clearance engine (3-D and other shapes: shapes_polyline_clearance)",
     "app/metrics.py": "ellipse_distance: the planar ellipse's own closest-point math",
     "app/plotting.py": "the planar figure (the 3-D one is its own module)",
+    "app/plotting3d.py": "the 3-D figure's top view is the x-y projection",
 }
 
 
