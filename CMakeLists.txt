@@ -35,7 +35,6 @@ nanobind_add_module(_core NB_STATIC
   cbf_ompl/native/src/bind_tree.cpp
   cbf_ompl/native/src/bind_planner.cpp
   cbf_ompl/native/src/bind_shape_testing.cpp
-  cbf_ompl/native/src/bind_free_space.cpp
   cbf_ompl/native/src/tree.cpp
   cbf_ompl/native/src/tree_index.cpp
 )

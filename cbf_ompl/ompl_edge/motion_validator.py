@@ -9,11 +9,12 @@ import weakref
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from ompl import base as ob
 
 from ..geometry.scene import Scene
+from ..geometry.shapes.ellipse import EllipseBarrier
 from ..robots import Robot
-from .free_space import free_space_queries, planar_ellipses
 
 from .goal import OnceLogger
 from .validity import SceneValidityChecker, SpaceInformationRef, same_free_space, same_robot
@@ -82,9 +83,9 @@ class ExactMotionValidator(ob.MotionValidator):
         bar = scene.obstacle_barrier()
         # The scalar closed form below is the planar ellipses' (the common
         # case, 4 µs a segment); every other free space (3-D, other shapes)
-        # asks the core's segment test (cbf_ompl.ompl_edge.free_space).
-        self._planar = planar_ellipses(scene)
-        self._queries = None if self._planar else free_space_queries(scene)
+        # takes the scene's batched exact segment test for one segment.
+        others = [b for b in scene.obstacle_barriers() if b is not bar and b.num_barriers]
+        self._planar = scene.dim == 2 and isinstance(bar, EllipseBarrier) and not others
         if self._planar:
             (self._x_lo, self._x_hi), (self._y_lo, self._y_hi) = scene.bounds
             self._coeffs = [
@@ -142,9 +143,11 @@ class ExactMotionValidator(ob.MotionValidator):
 
     def points_segment_free(self, p0: Sequence[float], p1: Sequence[float]) -> bool:
         """Whether the segment between the reference points ``p0`` and ``p1`` (``D`` floats each) is free (exact)."""
-        if self._queries is None:
+        if self._planar:
             return self.segment_free(p0[0], p0[1], p1[0], p1[1])
-        return bool(self._queries.segment_free(p0, p1))
+        a = np.asarray(p0, dtype=float)[None, :]
+        b = np.asarray(p1, dtype=float)[None, :]
+        return bool(self.scene.segment_free(a, b)[0])
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
         """Whether the straight motion ``s1 -> s2`` is valid (and valid for the installed checker)."""

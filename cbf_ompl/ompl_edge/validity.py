@@ -25,7 +25,6 @@ from ompl import base as ob
 
 from ..geometry.scene import Scene
 from ..robots import Robot
-from .free_space import free_space_queries, planar_ellipses
 
 __all__ = [
     "SceneValidityChecker",
@@ -41,9 +40,7 @@ class SceneValidityChecker(ob.StateValidityChecker):
 
     A state is valid when the robot's own limits hold and its reference
     point is free (bounds inclusive, every inflated obstacle strictly
-    outside, the grid clear on a map scene). Planar ellipse scenes use the
-    scene's scalar closed form, every other scene (3-D, boxes, cylinders)
-    the core's point query (:mod:`~cbf_ompl.ompl_edge.free_space`).
+    outside, the grid clear on a map scene).
 
     Parameters
     ----------
@@ -64,23 +61,11 @@ class SceneValidityChecker(ob.StateValidityChecker):
         super().__init__(si)
         self.scene = scene
         self.robot = robot
-        self._fn = scene.validity_checker(robot) if planar_ellipses(scene) else _native_checker(scene, robot)
+        self._fn = scene.validity_checker(robot)
 
     def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
         """Whether ``state`` is valid (see the class docstring)."""
         return self._fn(state)
-
-
-def _native_checker(scene: Scene, robot: Robot) -> Any:
-    """``state -> bool`` through :mod:`~cbf_ompl.ompl_edge.free_space` (3-D and non-ellipse scenes)."""
-    position = robot.position_ompl
-    limits_ok = robot.state_limits_ok_ompl
-    point_free = free_space_queries(scene).point_free
-
-    def is_valid(state: Any) -> bool:
-        return bool(limits_ok(state)) and bool(point_free(position(state)))
-
-    return is_valid
 
 
 class SpaceInformationRef:

@@ -9,7 +9,6 @@ void bind_steering(nb::module_& m, nb::module_& testing);
 void bind_tree(nb::module_& m);
 void bind_planner(nb::module_& m);
 void bind_shape_testing(nb::module_& t);
-void bind_free_space(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "cbf-ompl native planning core";
@@ -18,6 +17,5 @@ NB_MODULE(_core, m) {
   bind_steering(m, testing);
   bind_tree(m);
   bind_planner(m);
-  bind_free_space(m);
   bind_shape_testing(testing);
 }
