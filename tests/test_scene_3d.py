@@ -175,3 +175,4 @@ def test_shapes_of_the_other_dimension_are_refused_in_direct_construction() -> N
     with pytest.raises(SceneError) as info:
         Ellipse("sphere", (0.0, 0.0, 0.0), (1.0, 2.0, 1.0))
     assert info.value.field == "semi_axes"
+

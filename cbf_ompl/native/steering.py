@@ -26,7 +26,7 @@ on the workspace dimension), one ``bind_robot`` line per dimension in
 ``bind_planner.cpp``, its planner in ``planner_loop._PLANNERS`` and one entry
 per dimension in :data:`NATIVE_ROBOTS` here. **A new shape** needs nothing here: its barrier's
 :meth:`~cbf_ompl.geometry.barriers.base.Barrier.native_rows` reach the core
-as ``rows[native_name]`` (:func:`barrier_rows`), read by ``make_scene<D>``
+as ``rows[native_name]`` (:func:`~cbf_ompl.geometry.native_scene.barrier_rows`), read by ``make_scene<D>``
 (``bind_scene.hpp``) through the header's ``from_row``.
 """
 
@@ -35,17 +35,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from ..geometry.barriers import BarrierSet
-from ..geometry.shapes import SHAPE_SLOTS
+from ..geometry.native_scene import barrier_rows
 from ..robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle
 from . import _core
 
 __all__ = [
     "EMBEDDED_BACKENDS",
     "NATIVE_ROBOTS",
-    "barrier_rows",
     "exact_options",
     "native_core",
 ]
@@ -96,25 +93,6 @@ def exact_options(exact: Any) -> Any:
     o.track_plan = bool(exact.tracks_plan)
     o.filtered_connection = bool(exact.filtered_connection)
     return o
-
-
-def barrier_rows(barriers: BarrierSet) -> dict[str, np.ndarray] | None:
-    """The barriers as the core reads them, ``{slot name: (K, P) rows}``, or None if one is not native.
-
-    Barriers of one slot are concatenated in the set's order; the core stacks
-    the slots in :data:`SHAPE_SLOTS` order (the scene's own order).
-    """
-    if type(barriers) is not BarrierSet:
-        return None
-    parts: dict[str, list[np.ndarray]] = {}
-    for b in barriers.barriers:
-        name = b.native_name
-        # Only the class that declares the slot: a subclass (which does not
-        # declare it again) may override methods the core does not see.
-        if name not in SHAPE_SLOTS or "native_name" not in type(b).__dict__:
-            return None
-        parts.setdefault(name, []).append(b.native_rows())
-    return {name: np.ascontiguousarray(np.concatenate(rows), dtype=float) for name, rows in parts.items()}
 
 
 def native_core(

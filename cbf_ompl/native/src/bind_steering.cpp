@@ -15,6 +15,7 @@
 #include <stdexcept>
 #include <string>
 #include <tuple>
+#include <type_traits>
 #include <vector>
 
 #include "bind_scene.hpp"
@@ -168,11 +169,16 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       "kept_barriers",
       [](St& self, const cbf::Vec<D>& point, double reach, bool brute_force) {
         self.cull_at(point, reach, brute_force);
-        return std::apply([](auto&... slot) { return nb::make_tuple(slot.active...); }, self.scene().slots);
+        nb::dict kept;
+        self.scene().each([&](auto& slot) {
+          using S = typename std::decay_t<decltype(slot)>::Shape;
+          kept[S::name] = slot.active;
+        });
+        return kept;
       },
       "steering"_a, "point"_a, "reach"_a, "brute_force"_a = false,
-      "The barrier indices, per shape slot in slot order, that a run from `point` within `reach` keeps, "
-      "through the shape grid or (brute_force) by asking every shape.");
+      "{shape slot name: the barrier indices of that slot, ascending} that a run from `point` within `reach` "
+      "keeps, through the shape grid or (brute_force) by asking every shape.");
   testing.def(
       "cull_grid_cells",
       [](St& self) {
@@ -190,6 +196,39 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       "steering"_a, "starts"_a, "targets"_a, "max_steps"_a,
       "Exploratory steering of every pair inside the core, no Python between calls: "
       "(integration steps, wall seconds, thread CPU seconds), for benchmarks/perf.py.");
+}
+
+// The scene's free-space checks (all barriers, no culling), built from the same
+// rows as the steering objects: arrays in, arrays out, plus one-point forms for
+// OMPL's per-state callbacks.
+template <int D>
+void bind_native_scene(nb::module_& m, const char* name) {
+  using S = cbf::BuiltinScene<D>;
+  nb::class_<S>(m, name)
+      .def("__init__", [](S* self, const nb::dict& rows) { new (self) S(cbf::make_scene<D>(rows)); }, "rows"_a)
+      .def_prop_ro_static("dim", [](nb::handle) { return D; })
+      .def(
+          "is_free",
+          [](const S& self, const In2& points) {
+            if (points.shape(1) != D) throw std::invalid_argument("points must have shape (N, D)");
+            auto out = new_array<bool>({points.shape(0)});
+            for (size_t i = 0; i < points.shape(0); ++i) out.data()[i] = self.point_free(row<D>(points, i));
+            return out;
+          },
+          "points"_a, "Whether each point (N, D) is admissible for every barrier.")
+      .def(
+          "segment_free",
+          [](const S& self, const In2& p0, const In2& p1) {
+            if (p0.shape(1) != D || p1.shape(1) != D || p0.shape(0) != p1.shape(0))
+              throw std::invalid_argument("p0 and p1 must both have shape (N, D)");
+            auto out = new_array<bool>({p0.shape(0)});
+            for (size_t i = 0; i < p0.shape(0); ++i)
+              out.data()[i] = self.segment_free(row<D>(p0, i), row<D>(p1, i));
+            return out;
+          },
+          "p0"_a, "p1"_a, "Whether each whole segment p0[i] -> p1[i] is admissible for every barrier.")
+      .def("point_free", &S::point_free, "p"_a, "is_free of one point (D floats).")
+      .def("segment_free_one", &S::segment_free, "p0"_a, "p1"_a, "segment_free of one segment.");
 }
 
 // Tests: the dense QP alone, min |z - z0|^2 s.t. C z <= d, for N = 2, 3 or 4.
@@ -235,6 +274,17 @@ void bind_steering(nb::module_& m, nb::module_& testing) {
       },
       "z0"_a, "C"_a, "d"_a,
       "The core's dense QP, min |z - z0|^2 s.t. C z <= d; (0 solved / 1 infeasible / 2 iteration limit, z).");
+  testing.def(
+      "box_halfspace_projection",
+      [](const cbf::Vec<3>& zr, const cbf::Vec<3>& al, double b, const cbf::Vec<3>& lo, const cbf::Vec<3>& hi) {
+        cbf::Vec<3> z{};
+        const bool ok = cbf::boxqp::box_halfspace_projection<3>(zr, al, b, lo, hi, z);
+        return nb::make_tuple(ok, z);
+      },
+      "zr"_a, "al"_a, "b"_a, "lo"_a, "hi"_a,
+      "The 3-input CBF-QP's closed form: the nearest point to zr in lo <= z <= hi with al.z <= b; (found, z).");
+  bind_native_scene<2>(m, "NativeScene2D");
+  bind_native_scene<3>(m, "NativeScene3D");
   bind_robot<cbf::SingleIntegrator<2>>(m, testing, "SingleIntegratorSteering");
   bind_robot<cbf::Unicycle<2>>(m, testing, "UnicycleSteering");
   bind_robot<cbf::DoubleIntegrator<2>>(m, testing, "DoubleIntegratorSteering");
