@@ -2,11 +2,10 @@ r"""Cost of one free-space query of the stock planners' OMPL edge, numpy against
 
 On a scene (default the built-in ``columns3d``) draws ``--count`` random
 reference points and segments (length ~ ``--step`` m) and times, per call:
-the setup's ``si.isValid`` and ``si.checkMotion`` (the core's
-``FreeSpace`` for every scene that is not planar ellipses,
-:mod:`cbf_ompl.ompl_edge.free_space`), and the batched numpy
-``scene.is_free`` / ``scene.segment_free`` asked for one point or segment
-(what the checker and validator did before). Prints one JSON line::
+the setup's ``si.isValid`` and ``si.checkMotion`` (the scene's native
+point and segment queries, ``Scene.native_scene()``), and the numpy
+``BarrierSet.is_safe`` / ``segment_is_safe`` asked for one point or segment
+(the reference the queries replace). Prints one JSON line::
 
     nice -n 10 python benchmarks/free_space.py --scene columns3d --robot double-integrator
 """
@@ -50,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         q[: scene.dim] = p1[i]
         robot.state_to_ompl(q, s1[i])
 
+    oracle = scene.barriers()
+
     def per_call(fn) -> float:
         t = time.perf_counter()
         for i in range(args.count):
@@ -63,8 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         "count": args.count,
         "isValid_us": per_call(lambda i: si.isValid(s0[i])),
         "checkMotion_us": per_call(lambda i: si.checkMotion(s0[i], s1[i])),
-        "numpy_is_free_us": per_call(lambda i: scene.is_free(p0[i : i + 1])),
-        "numpy_segment_free_us": per_call(lambda i: scene.segment_free(p0[i : i + 1], p1[i : i + 1])),
+        "numpy_is_safe_us": per_call(lambda i: oracle.is_safe(p0[i : i + 1])),
+        "numpy_segment_is_safe_us": per_call(lambda i: oracle.segment_is_safe(p0[i : i + 1], p1[i : i + 1])),
     }
     print(json.dumps(out))
     return 0

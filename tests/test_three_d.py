@@ -178,23 +178,29 @@ def test_the_3d_verifier_and_clearance_see_every_shape() -> None:
 
 
 @pytest.mark.parametrize("scene_name", ["room", "columns3d", "shelves3d"])
-def test_the_native_free_space_agrees_with_the_numpy_scene(scene_name: str) -> None:
+def test_the_ompl_edge_free_space_agrees_with_the_numpy_barriers(scene_name: str) -> None:
+    """The stock planners' checker and motion validator (the core's scene) against the numpy oracle."""
     from cbf_ompl.geometry.builtin_scenes import load_scene
-    from cbf_ompl.ompl_edge.free_space import free_space_queries
 
     scene = _scene() if scene_name == "room" else load_scene(scene_name)
-    queries = free_space_queries(scene)
-    assert queries.native
+    robot = _robot("single-integrator", scene)
+    setup, _ = build("rrt", scene, robot, seed=1)
+    si = setup.getSpaceInformation()
     rng = np.random.default_rng(11)
     b = np.asarray(scene.bounds, dtype=float)
-    p0 = rng.uniform(b[:, 0] - 0.2, b[:, 1] + 0.2, (3000, 3))
-    p1 = p0 + rng.normal(0.0, 1.0, p0.shape)
-    points = np.array([queries.point_free(tuple(p)) for p in p0])
-    assert np.array_equal(points, scene.is_free(p0))
-    segments = np.array([queries.segment_free(tuple(a), tuple(c)) for a, c in zip(p0, p1)])
-    assert np.array_equal(segments, scene.segment_free(p0, p1))
-    assert 0 < segments.sum() < len(segments)  # both answers occur
-    assert not queries.point_free((float("nan"), 1.0, 1.0))
+    p0 = rng.uniform(b[:, 0] - 0.2, b[:, 1] + 0.2, (1500, 3))
+    p1 = np.clip(p0 + rng.normal(0.0, 1.0, p0.shape), b[:, 0], b[:, 1])
+    s0, s1 = si.allocState(), si.allocState()
+    valid, motion = [], []
+    for a, c in zip(p0, p1):
+        robot.state_to_ompl(a, s0)
+        robot.state_to_ompl(c, s1)
+        valid.append(si.isValid(s0))
+        motion.append(si.isValid(s0) and si.checkMotion(s0, s1))
+    oracle = scene.barriers()
+    assert np.array_equal(np.array(valid), oracle.is_safe(p0))
+    assert np.array_equal(np.array(motion), oracle.is_safe(p0) & oracle.segment_is_safe(p0, p1))
+    assert 0 < sum(motion) < len(motion)  # both answers occur
 
 
 def test_the_3d_goal_is_a_ball_for_ompl() -> None:

@@ -6,14 +6,12 @@ See :mod:`cbf_ompl.ompl_edge.setups` for how the setups install it.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from ompl import base as ob
 
 from ..geometry.scene import Scene
-from ..geometry.shapes.ellipse import EllipseBarrier
 from ..robots import Robot
 
 from .goal import OnceLogger
@@ -153,14 +151,6 @@ class ExactMotionValidator(ob.MotionValidator):
                 if e11 * px * px + 2.0 * e12 * px * py + e22 * py * py - 1.0 <= 0.0:
                     return False
         return True
-
-    def points_segment_free(self, p0: Sequence[float], p1: Sequence[float]) -> bool:
-        """Whether the segment between the reference points ``p0`` and ``p1`` (``D`` floats each) is free (exact)."""
-        if self._planar:
-            return self.segment_free(p0[0], p0[1], p1[0], p1[1])
-        a = np.asarray(p0, dtype=float)[None, :]
-        b = np.asarray(p1, dtype=float)[None, :]
-        return bool(self.scene.segment_free(a, b)[0])
 
     def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
         """Whether the straight motion ``s1 -> s2`` is valid (and valid for the installed checker)."""
