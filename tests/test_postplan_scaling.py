@@ -123,8 +123,9 @@ def _oracle_verify_clearance(points: np.ndarray, scene: Scene) -> np.ndarray:
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     x, y = points[:, 0], points[:, 1]
     out = np.minimum.reduce([x - x_lo, x_hi - x, y - y_lo, y_hi - y]) + 1e-12
+    # The shape's own distance, as the verifier asks it: this checks the culling, not the distance.
     for ob in scene.obstacles:
-        out = np.minimum(out, _oracle_point_distance(points, ob) - scene.robot_radius)
+        out = np.minimum(out, ob.distance(points) - scene.robot_radius)
     return out
 
 
