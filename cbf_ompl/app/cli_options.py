@@ -26,6 +26,7 @@ __all__ = [
     "build_planner",
     "check_not_an_input",
     "check_output_file",
+    "check_planner_forms",
     "check_writable",
     "comma_separated",
     "coordinates",
@@ -182,9 +183,12 @@ def add_setting_options(parser: argparse.ArgumentParser) -> None:
         help="a robot parameter (v_max, lookahead, ...); repeatable",
     )
     parser.add_argument(
-        "--start", type=coordinates, metavar="X,Y[,...]", help="replace the scene's start (as its start key)"
+        "--start", type=coordinates, metavar="X,Y[,...]",
+        help="replace the scene's start (as its start key: X,Y or X,Y,Z in 3-D)",
     )
-    parser.add_argument("--goal", type=coordinates, metavar="X,Y", help="replace the scene's goal centre")
+    parser.add_argument(
+        "--goal", type=coordinates, metavar="X,Y[,Z]", help="replace the scene's goal centre (one entry per axis)"
+    )
 
 
 def planner_names_text() -> str:
@@ -302,6 +306,14 @@ def load_problem(scene_arg: str, robot_name: str, args: argparse.Namespace) -> t
     return scene, robot, robot_params
 
 
+def check_planner_forms(planners: Sequence[str], scene: Any, scene_arg: str) -> None:
+    """Every planner has a form of the scene's dimension (:meth:`PlannerSpec.check_scene`), before planning."""
+    from .planners import get_spec
+
+    for name in planners:
+        get_spec(name).check_scene(scene, scene_arg)
+
+
 def planner_settings(
     args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
 ) -> dict[str, dict[str, Any]]:
@@ -313,6 +325,7 @@ def planner_settings(
     from .planner_params import parse_assignments, resolve_planner_params
     from .planners import check_planner_params, get_spec, make_setup
 
+    check_planner_forms(planners, scene, scene.name)
     params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))
     setups: dict[str, Any] = {}
     for name, values in params.items():

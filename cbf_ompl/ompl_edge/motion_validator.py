@@ -22,7 +22,7 @@ __all__ = [
 ]
 
 class ExactMotionValidator(ob.MotionValidator):
-    """Closed-form straight-segment check of the reference point.
+    """Closed-form straight-segment check of the reference point, in 2-D and 3-D.
 
     ``checkMotion(s1, s2)`` holds when the robot's limits hold at ``s2``
     and the whole segment between the reference points of ``s1`` and
