@@ -85,28 +85,33 @@ class _SolveFailures(logging.Handler):
                 self.reasons.append(repr(record.exc_info[1]))
 
 
-def combos() -> list[tuple[str, str]]:
-    """Every (scene, robot) pair of built-in scenes and robots that poses a valid problem."""
+def combos(dims: tuple[int, ...] = (2, 3)) -> list[tuple[str, str]]:
+    """Every (scene, robot) pair of built-in scenes of these dimensions and robots that poses a valid problem.
+
+    Each robot is built in its scene's dimension (:func:`~cbf_ompl.robots.robot_for_scene`).
+    """
     from cbf_ompl.exceptions import SceneError
-    from cbf_ompl.robots import make_robot, robot_names
+    from cbf_ompl.robots import robot_for_scene, robot_names
     from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, load_scene
 
     out = []
     for s in builtin_scene_names():
         scene = load_scene(s)
+        if scene.dim not in dims:
+            continue
         for r in robot_names():
             try:
-                scene.check_problem(make_robot(r).state_dim)
+                scene.check_problem(robot_for_scene(r, scene).state_dim)
             except SceneError:
                 continue
             out.append((s, r))
     return out
 
 
-def make_tasks(n: int, seed: int, t_lo: float, t_hi: float) -> list[dict[str, Any]]:
+def make_tasks(n: int, seed: int, t_lo: float, t_hi: float, dims: tuple[int, ...] = (2, 3)) -> list[dict[str, Any]]:
     """``n`` run descriptions cycling through every (scene, robot, planner), random seeds and budgets."""
     rng = random.Random(seed)
-    base = [(s, r, p) for (s, r) in combos() for p in PLANNERS]
+    base = [(s, r, p) for (s, r) in combos(dims) for p in PLANNERS]
     tasks = []
     for i in range(n):
         s, r, p = base[i % len(base)]
@@ -131,7 +136,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
 
     ou.setLogLevel(ou.LOG_NONE)
     from cbf_ompl.app.plan import plan_once
-    from cbf_ompl.robots import make_robot
+    from cbf_ompl.robots import robot_for_scene
     from cbf_ompl.geometry.builtin_scenes import load_scene
 
     handler = _SolveFailures()
@@ -172,7 +177,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
     }
     for task in tasks:
         scene = scenes.get(task["scene"]) or scenes.setdefault(task["scene"], load_scene(task["scene"]))
-        robot = make_robot(task["robot"])
+        robot = robot_for_scene(task["robot"], scene)
         t0 = time.perf_counter()
         c0 = time.process_time()
         solve_cpu[0] = 0.0
@@ -235,9 +240,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-time", type=float, default=0.3)
     parser.add_argument("--hang-margin", type=float, default=5.0, help="overrun [s] counted as a hang")
     parser.add_argument("--out", default="/tmp/soak_result.json")
+    parser.add_argument("--dims", default="2,3", help="workspace dimensions of the built-in scenes to soak, e.g. 3")
     args = parser.parse_args(argv)
 
-    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time)
+    dims = tuple(int(d) for d in args.dims.split(","))
+    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time, dims)
     jobs = max(1, args.jobs)
     chunks = [tasks[k::jobs] for k in range(jobs)]
     t0 = time.perf_counter()
@@ -273,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         "jobs": jobs,
         "budget_s": [args.min_time, args.max_time],
         "planners": list(PLANNERS),
-        "combos": [list(c) for c in combos()],
+        "combos": [list(c) for c in combos(dims)],
         "runs": total("runs"),
         "crashes": total("crashes"),
         "hangs": total("hangs") + lost_chunks,
