@@ -568,7 +568,9 @@ def _rotated_scene() -> Scene:
 
 
 def _test_scenes(tmp_path: Path) -> list[Scene]:
-    return [*all_scenes(tmp_path), _rotated_scene()]
+    """The planar scenes of ellipses these checks are written for (3-D and other shapes: test_scene_3d.py, test_shape_*.py)."""
+    scenes = [*all_scenes(tmp_path), _rotated_scene()]
+    return [s for s in scenes if s.dim == 2 and all(ob.kind in ("circle", "ellipse") for ob in s.obstacles)]
 
 
 # Radial factors that put points on, and a hair inside or outside, an ellipse.
