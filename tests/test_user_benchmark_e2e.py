@@ -45,14 +45,23 @@ def _database(b: object, tmp_path: Path, name: str) -> list[dict]:
         con.close()
 
 
-def _check_complete(rows: list[dict], ours: set[str]) -> None:
+def _check_complete(rows: list[dict], ours: set[str], stock_exact: bool = True) -> None:
+    """Every solved row has every column, and no unsafe state or segment.
+
+    ``stock_exact=False``: the stock planners ran on the setup's own motion
+    validator (a hand-built setup keeps OMPL's sampled DiscreteMotionValidator),
+    whose segments may clip an obstacle between its samples; their unsafe
+    columns are then measurements, not guarantees, and only ours must be 0.
+    """
     assert rows
     for r in rows:
         if not r["solved"]:
             continue
-        missing = [c for c in EVERY_PLANNER + (OURS if r["planner"] in ours else ()) if r.get(c) is None]
+        mine = r["planner"] in ours
+        missing = [c for c in EVERY_PLANNER + (OURS if mine else ()) if r.get(c) is None]
         assert not missing, (r["planner"], missing)
-        assert r["unsafe_states"] == 0 and r["unsafe_segments"] == 0, r["planner"]
+        if mine or stock_exact:
+            assert r["unsafe_states"] == 0 and r["unsafe_segments"] == 0, r["planner"]
 
 
 def test_geometric_user_benchmark_is_correct_and_complete(tmp_path: Path) -> None:
@@ -132,7 +141,7 @@ def test_instrument_benchmark_takes_a_hand_built_setup(tmp_path: Path) -> None:
     cbf_ompl.instrument_benchmark(b, ss)  # raised ParameterError ("not built by ...setups") before
     b.benchmark(ot.Request(0.4, 4096.0, 1, 0.05, False, False, True))
     rows = _database(b, tmp_path, "hand")
-    _check_complete(rows, {"geometric_CBFRRTstar"})
+    _check_complete(rows, {"geometric_CBFRRTstar"}, stock_exact=False)
     assert all(r["solved"] for r in rows)
 
 
