@@ -311,10 +311,12 @@ def test_3d_bench_database_has_the_usual_tables(tmp_path: Path) -> None:
 # ------------------------------------------------------------------ no planar slices outside the robots
 
 # Planar slices of states or points, 2-D norms and x/y-only helpers; the
-# robots own the state layout. An array's shape tuple (``a.shape[:2]``: its
-# first two sizes) is no state and is not matched.
+# robots own the state layout. Every ``[:2]`` is matched, an array's shape
+# tuple too (``a.shape[:2]`` reads as a planar slice: name the sizes,
+# ``a.shape[0], a.shape[1]``), and the 3-D figure's top view projects through
+# its named helper (``plotting3d.top_view``), so no file of those needs an entry.
 _PLANAR = re.compile(
-    r"(?<!shape)\[\s*:\s*2\s*\]|\[\s*:\s*,\s*:\s*2\s*\]|\[\s*\.\.\.\s*,\s*:\s*2\s*\]|\bhypot\b|xy_from_ompl"
+    r"\[\s*:\s*2\s*\]|\[\s*:\s*,\s*:\s*2\s*\]|\[\s*\.\.\.\s*,\s*:\s*2\s*\]|\bhypot\b|xy_from_ompl"
 )
 # Files where a planar expression is the subject itself, with the reason.
 _ALLOWED: dict[str, str] = {
@@ -323,7 +325,6 @@ _ALLOWED: dict[str, str] = {
     "app/clearance.py": "the planar-ellipse clearance engine (3-D and other shapes: shapes_polyline_clearance)",
     "app/metrics.py": "ellipse_distance: the planar ellipse's own closest-point math",
     "app/plotting.py": "the planar figure (the 3-D one is its own module)",
-    "app/plotting3d.py": "the 3-D figure's top view is the x-y projection",
 }
 
 
@@ -341,7 +342,7 @@ def test_no_planar_slices_outside_the_robots() -> None:
 
 
 def test_the_planar_pattern_catches_what_it_should() -> None:
-    for text in ("q[:2]", "q[:, :2]", "q[..., :2]", "np.hypot(a, b)", "robot.xy_from_ompl(s)", "x[ : 2 ]"):
+    for text in ("q[:2]", "q[:, :2]", "q[..., :2]", "np.hypot(a, b)", "robot.xy_from_ompl(s)", "x[ : 2 ]", "a.shape[:2]"):
         assert _PLANAR.search(text), text
-    for text in ("q[:dim]", "q[2:]", "q[:, 2]", "q[:3]", "pixels.shape[:2]"):
+    for text in ("q[:dim]", "q[2:]", "q[:, 2]", "q[:3]", "(pixels.shape[0], pixels.shape[1])"):
         assert not _PLANAR.search(text), text

@@ -32,6 +32,7 @@ __all__ = [
     "height_colorbar",
     "scene_panels",
     "shape_mesh_points",
+    "top_view",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -42,6 +43,8 @@ SURFACE_POINTS = 24
 _SURFACE_ALPHA = 0.22
 _SHADOW_ALPHA = 0.45
 _CMAP = "viridis"
+# The top view looks down the z axis: it shows the x and y coordinates.
+_TOP_VIEW_AXES = (0, 1)
 
 
 def _height_colours(scene: Scene) -> list[Any]:
@@ -72,6 +75,11 @@ def shape_mesh_points(shape: Any, num: int = SURFACE_POINTS) -> FloatArray:
     return np.column_stack([a.ravel() for a in mesh])
 
 
+def top_view(points: ArrayLike) -> FloatArray:
+    """The top view's projection of 3-D ``points`` (``(3,)`` or ``(N, 3)``): their x and y, ``(2,)`` or ``(N, 2)``."""
+    return np.asarray(points, dtype=float)[..., _TOP_VIEW_AXES]
+
+
 def _turn(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
     """Twice the signed area of the triangle ``a, b, c`` (positive: a left turn)."""
     return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
@@ -79,7 +87,7 @@ def _turn(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
 
 def convex_hull_xy(points: ArrayLike) -> FloatArray:
     """Counter-clockwise convex hull of the x-y columns of ``points`` (Andrew's monotone chain), ``(H, 2)``."""
-    pts = np.unique(np.asarray(points, dtype=float)[:, :2].round(12), axis=0)
+    pts = np.unique(top_view(points).round(12), axis=0)
     if len(pts) < 3:
         return pts
 
@@ -159,7 +167,7 @@ def draw_top_view(ax: Any, scene: Scene, num: int = SURFACE_POINTS) -> None:
     if shadows:
         ax.add_collection(PolyCollection(shadows, facecolors=_height_colours(scene), edgecolors="0.35",
                                          linewidths=0.5, alpha=_SHADOW_ALPHA))
-    ax.add_patch(Circle(scene.goal[:2], scene.goal_radius, facecolor="tab:green", alpha=0.35))
+    ax.add_patch(Circle(tuple(top_view(scene.goal)), scene.goal_radius, facecolor="tab:green", alpha=0.35))
     start = _start_point(scene)
     ax.plot([start[0]], [start[1]], marker="o", color="black", linestyle="none")
     margin = 0.03 * max(x_hi - x_lo, y_hi - y_lo)
@@ -184,7 +192,7 @@ def draw_tree_and_path_3d(ax3: Any, ax_top: Any | None, tree: Sequence[Any], pat
         alpha = float(np.clip(0.6 * math.sqrt(2000.0 / len(segs)), 0.1, 0.6))
         ax3.add_collection3d(Line3DCollection(segs, colors="0.45", linewidths=0.3, alpha=alpha, zorder=3))
         if ax_top is not None:
-            ax_top.add_collection(LineCollection([s[:, :2] for s in segs], colors="0.6", linewidths=0.3, alpha=alpha))
+            ax_top.add_collection(LineCollection([top_view(s) for s in segs], colors="0.6", linewidths=0.3, alpha=alpha))
     p = np.asarray(path, dtype=float)
     if p.ndim == 2 and len(p):
         halo = [patheffects.withStroke(linewidth=4.0, foreground="white")]

@@ -222,7 +222,7 @@ def _read_pixels(path: Path) -> tuple[FloatArray, BoolArray]:
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
     colour = pixels[:, :, :-1] if has_alpha else pixels
-    opaque = pixels[:, :, -1] >= 255.0 if has_alpha else np.ones(pixels.shape[:2], dtype=bool)
+    opaque = pixels[:, :, -1] >= 255.0 if has_alpha else np.ones((pixels.shape[0], pixels.shape[1]), dtype=bool)
     if pixels.shape[0] == 0 or pixels.shape[1] == 0:
         raise SceneError("image", str(path), "the image has no pixels")
     return colour.mean(axis=2), opaque

@@ -401,7 +401,7 @@ class BoxBarrier(Barrier):
         with np.errstate(divide="ignore", invalid="ignore"):
             cuts = np.concatenate([(half - q0) / w, (-half - q0) / w], axis=-1)
         cuts = np.where(np.isfinite(cuts) & (cuts > 0.0) & (cuts < 1.0), cuts, 0.0)
-        zeros = np.zeros(q0.shape[:2] + (1,))
+        zeros = np.zeros((q0.shape[0], q0.shape[1], 1))
         ts = np.sort(np.concatenate([zeros, cuts, zeros + 1.0], axis=-1), axis=-1)
         best = np.minimum(self.compute_barrier(a), self.compute_barrier(b))
         for j in range(ts.shape[-1] - 1):

@@ -359,7 +359,7 @@ class CylinderBarrier(Barrier):
         with np.errstate(divide="ignore", invalid="ignore"):
             cuts = np.stack([(self.half - q0[..., 2]) / w[..., 2], (-self.half - q0[..., 2]) / w[..., 2]], -1)
         cuts = np.where(np.isfinite(cuts) & (cuts > 0.0) & (cuts < 1.0), cuts, 0.0)
-        zeros = np.zeros(q0.shape[:2] + (1,))
+        zeros = np.zeros((q0.shape[0], q0.shape[1], 1))
         ts = np.sort(np.concatenate([zeros, cuts, zeros + 1.0], axis=-1), axis=-1)
         best = np.minimum(self.compute_barrier(a), self.compute_barrier(b))
         ww = w[..., 0] ** 2 + w[..., 1] ** 2

@@ -138,7 +138,7 @@ class EllipseBarrier(Barrier):
 
     def _quadratic(self, d: FloatArray, coef: FloatArray) -> FloatArray:
         """:math:`\\sum_{i \\le j} c_{ij} d_i d_j` over ``d`` ``(N, K, D)``, left to right."""
-        out = np.zeros(d.shape[:2])
+        out = np.zeros((d.shape[0], d.shape[1]))
         for n, (i, j) in enumerate(self._pairs):
             out = out + coef[None, :, n] * d[:, :, i] * d[:, :, j]
         return out
@@ -168,7 +168,7 @@ class EllipseBarrier(Barrier):
         d0 = a[:, None, :] - self.centers[None, :, :]  # (N, K, D)
         # h(s) = quad s^2 + 2 lin s + h(p0), quad = d^T E d >= 0.
         quad = self._quadratic(np.broadcast_to(step, d0.shape), self._coef)
-        lin = np.zeros(d0.shape[:2])
+        lin = np.zeros((d0.shape[0], d0.shape[1]))
         for i, j in self._pairs:
             e = self.E[None, :, i, j]
             # The header's association: (E_ii d0_i) d_i and E_ij (d0_i d_j + d0_j d_i).
