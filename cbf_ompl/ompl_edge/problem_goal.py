@@ -11,10 +11,12 @@ Goals read as a disc:
 * ``ob.GoalState`` (and ``ob.GoalStates`` of one state) on a space whose
   distance is the position distance (:func:`~cbf_ompl.ompl_edge.setups.has_position_metric`):
   centre = the state's reference point, radius = the threshold;
-* any goal with a ``position_disc()`` method returning ``((x, y), radius)``,
-  among them :class:`~cbf_ompl.ompl_edge.goal.PositionDiscGoal`: a
-  user's ``ob.GoalRegion`` whose ``distanceGoal`` is the reference point's
-  distance to a centre can declare itself this way.
+* any goal of the :class:`DeclaresPositionDisc` protocol (a
+  ``position_disc()`` method returning ``(centre, radius)``, the centre with
+  one coordinate per workspace dimension), among them
+  :class:`~cbf_ompl.ompl_edge.goal.PositionDiscGoal`: a user's
+  ``ob.GoalRegion`` whose ``distanceGoal`` is the reference point's distance
+  to a centre can declare itself this way.
 
 Anything else raises :class:`~cbf_ompl.exceptions.ParameterError` on field
 ``"goal"`` naming the goal's type (the planner logs it and returns
@@ -24,7 +26,8 @@ Anything else raises :class:`~cbf_ompl.exceptions.ParameterError` on field
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, Protocol, runtime_checkable
 
 from ompl import base as ob
 
@@ -35,6 +38,7 @@ from .setups import has_position_metric
 from .space_checks import describe_space
 
 __all__ = [
+    "DeclaresPositionDisc",
     "goal_disc",
     "metric_problem",
 ]
@@ -47,6 +51,21 @@ _HOW = (
     "cbf_ompl.ompl_edge.goal.PositionDiscGoal, or a goal with a position_disc() method "
     "returning ((x, y), radius)"
 )
+
+
+@runtime_checkable
+class DeclaresPositionDisc(Protocol):
+    """A goal that says it is a disc (ball in 3-D) in the reference point's position.
+
+    Its ``position_disc()`` returns ``(centre, radius)``: ``workspace_dim``
+    finite coordinates and a finite radius ``>= 0``; the goal's
+    ``isSatisfied`` must agree (a state is in the goal when its reference
+    point is within ``radius`` of ``centre``).
+    """
+
+    def position_disc(self) -> tuple[Sequence[float], float]:
+        """``(centre, radius)`` of the goal disc or ball."""
+        ...
 
 
 def metric_problem(space: Any) -> str | None:
@@ -122,10 +141,12 @@ def goal_disc(goal: Any, si: Any, robot: Robot) -> GoalDisc:
     if goal is None:
         raise ParameterError("goal", None, f"the problem definition has no goal; {_HOW}")
     name = type(goal).__name__
-    disc = getattr(goal, "position_disc", None)
-    if callable(disc):
+    if isinstance(goal, DeclaresPositionDisc):
+        if not callable(goal.position_disc):
+            why = "its position_disc is not a method; define position_disc() returning (centre, radius)"
+            raise ParameterError("goal", name, why)
         try:
-            center, radius = disc()
+            center, radius = goal.position_disc()
         except (TypeError, ValueError) as e:
             raise ParameterError("goal", name, f"position_disc() must return (centre, radius): {e}") from None
         return _checked(name, center, radius, robot.workspace_dim)

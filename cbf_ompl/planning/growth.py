@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..exceptions import ParameterError
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..native import _core
@@ -127,18 +128,30 @@ def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
     """The box uniform samples are drawn from: ``(low, high)``, one entry per state component.
 
     Position (the leading ``scene.dim`` components, see
-    :mod:`~cbf_ompl.planning.reference_point`) in the scene bounds, angles in
-    :math:`[-\\pi, \\pi)`, every other component (the double integrator's
-    velocities) in :math:`[-v_{max}, v_{max}]`.
+    :mod:`~cbf_ompl.planning.reference_point`) in the scene bounds, every
+    other component in the robot's
+    :meth:`~cbf_ompl.robots.Robot.internal_state_bounds` (angles in
+    :math:`[-\\pi, \\pi)`, the double integrator's velocities in
+    :math:`[-v_{max}, v_{max}]`).
+
+    Raises
+    ------
+    ParameterError
+        On field ``"internal_state_bounds"`` when the robot's bounds do not
+        have one finite ``low <= high`` pair per component after the position.
     """
     n = robot.state_dim
     low, high = np.empty(n), np.empty(n)
     bounds = np.asarray(scene.bounds, dtype=float).reshape(-1, 2)
     dim = len(bounds)
     low[:dim], high[:dim] = bounds[:, 0], bounds[:, 1]
-    vmax = float(getattr(robot, "v_max", 1.0))
-    for i in range(dim, n):
-        low[i], high[i] = (-math.pi, math.pi) if i in robot.angle_indices else (-vmax, vmax)
+    lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in robot.internal_state_bounds())
+    if lo.shape != (n - dim,) or hi.shape != (n - dim,) or not (np.all(np.isfinite(lo)) and np.all(lo <= hi)):
+        raise ParameterError(
+            "internal_state_bounds", f"{lo.tolist()}, {hi.tolist()}",
+            f"{type(robot).__name__} must give {n - dim} finite low <= high pairs (state components {dim}..{n - 1})",
+        )
+    low[dim:], high[dim:] = lo, hi
     return low, high
 
 

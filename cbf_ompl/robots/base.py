@@ -206,6 +206,23 @@ class Robot(ABC):
         """Whether internal state limits (not the workspace) hold, shape ``(N,)``."""
         return np.ones(len(q), dtype=bool)
 
+    def internal_state_bounds(self) -> tuple[FloatArray, FloatArray]:
+        r"""Where uniform samples draw the state components after the reference point: ``(low, high)``.
+
+        Each of shape ``(state_dim - workspace_dim,)``, for components
+        ``workspace_dim, ..., state_dim - 1`` (the reference point's own box
+        is the scene's bounds). Default: angles (:attr:`angle_indices`) in
+        :math:`[-\pi, \pi)`, every other component in :math:`[-1, 1]`; a robot
+        with velocities or other internal states of its own range overrides it
+        (the double integrator: :math:`[-v_{max}, v_{max}]`).
+        """
+        D, n = self.workspace_dim, self.state_dim
+        low, high = np.full(n - D, -1.0), np.full(n - D, 1.0)
+        for i in self.angle_indices:
+            if i >= D:
+                low[i - D], high[i - D] = -np.pi, np.pi
+        return low, high
+
     def state_limits_violation(self, q: FloatArray) -> str | None:
         """Why the single state ``q`` breaks the robot's own limits (a start check), or None if it keeps them."""
         if bool(self.state_limits_ok(np.asarray(q, dtype=float).reshape(1, -1))[0]):

@@ -170,6 +170,11 @@ class DoubleIntegrator(Robot):
     def state_limits_ok(self, q: FloatArray) -> np.ndarray:
         return np.all(np.abs(q[:, self.workspace_dim :]) <= self.v_max, axis=1)
 
+    def internal_state_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """The velocity box: every velocity component in ``[-v_max, v_max]``."""
+        D = self.workspace_dim
+        return np.full(D, -self.v_max), np.full(D, self.v_max)
+
     def state_limits_violation(self, q: FloatArray) -> str | None:
         D = self.workspace_dim
         v = np.asarray(q, dtype=float).reshape(-1)[D : 2 * D]
