@@ -154,7 +154,9 @@ class NativeLoop:
             done, end, solutions = core.run(
                 max_iterations - out.iterations, max(0.0, t_end - time.perf_counter()), stop
             )
-            out.solutions.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in solutions)
+            # Python ints at once (tolist), not a numpy scalar per entry.
+            shift = out.iterations - before
+            out.solutions.extend((v, shift + it, n) for v, it, n in solutions.tolist())
             out.iterations += int(done)
             if end != _END["NEED_SAMPLES"]:
                 break

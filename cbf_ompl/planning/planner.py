@@ -70,6 +70,7 @@ __all__ = [
     "GoalTrajectory",
     "ParamSpec",
     "STEERING_PARAMS",
+    "report_period",
     "steering_settings",
 ]
 
@@ -90,6 +91,24 @@ _SLICE = 10**9
 # Least interval between two reports of an improved path to the problem
 # definition [s] (the first one is immediate, see _report_if_due).
 _REPORT_PERIOD = 0.1
+# Largest share of the solve's time the reports of improvements may take: a
+# report converts every dense state of the path to an OMPL state (about 1,300
+# on `paper` late in a run, milliseconds each report), so the interval grows
+# with what the last report cost (report_period).
+_REPORT_SHARE = 0.02
+# ... but the problem definition's path is never more than this behind [s].
+_REPORT_LONGEST = 1.0
+
+
+def report_period(last_report_seconds: float) -> float:
+    """Least interval [s] before the next report of an improvement, after one that took ``last_report_seconds``.
+
+    ``_REPORT_PERIOD``, or longer where the reports would otherwise take more
+    than ``_REPORT_SHARE`` of the time (a report of ``d`` seconds is followed
+    by at least ``d / _REPORT_SHARE`` seconds of planning), at most
+    ``_REPORT_LONGEST``.
+    """
+    return min(max(_REPORT_PERIOD, float(last_report_seconds) / _REPORT_SHARE), _REPORT_LONGEST)
 
 
 @dataclass(frozen=True)
@@ -103,7 +122,9 @@ class GoalTrajectory:
     vertex
         Index of the goal vertex.
     num_states
-        Its number of dense integration states at that time.
+        Its number of dense integration states at that time; None where no
+        adaptive sampler reads them (CBF-RRT*, CBF-RRT: the path is not
+        copied out of the tree).
 
     Notes
     -----
@@ -117,7 +138,7 @@ class GoalTrajectory:
 
     cost: float
     vertex: int
-    num_states: int
+    num_states: int | None
 
 
 class CBFRRTstar(ProblemBase):
@@ -291,6 +312,7 @@ class CBFRRTstar(ProblemBase):
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
         self._report_pending = False
         self._last_report = -math.inf
+        self._report_wait = _REPORT_PERIOD
         self._reported: tuple[bool, float] | None = None
         self._reported_path: Any = None
         self._reported_vertex = -1
@@ -418,7 +440,7 @@ class CBFRRTstar(ProblemBase):
             if improved:
                 recorded_cost = best
                 self._record_progress(base + time.perf_counter() - t0)
-            self._report_if_due(improved)
+            self._report_if_due(improved, best)
             if self.iteration_hook is not None:
                 self.iteration_hook(self)
             if improved and self._cost_threshold_met():
@@ -431,25 +453,30 @@ class CBFRRTstar(ProblemBase):
             return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
         return self._report()
 
-    def _report_if_due(self, improved: bool) -> None:
+    def _report_if_due(self, improved: bool, best: float) -> None:
         """Hand an improvement to the problem definition, at most every ``_REPORT_PERIOD`` after the first.
 
-        A dense path of a few hundred states takes milliseconds to convert to
+        A dense path of a thousand states takes milliseconds to convert to
         OMPL states, and later in a run the best cost improves dozens of
         times a second (rewiring, new goal leaves), so later improvements
-        wait up to ``_REPORT_PERIOD``. The first exact solution, one that
+        wait :func:`report_period` of the last report's cost: at least
+        ``_REPORT_PERIOD``, and long enough that reports take at most
+        ``_REPORT_SHARE`` of the time. The first exact solution, one that
         meets the objective's cost threshold, and the final one at the end
-        of :meth:`solve` are reported at once.
+        of :meth:`solve` are reported at once. ``best`` is :attr:`best_cost`
+        now; the threshold is asked only when it improved (a pending cost
+        that did not meet it before still does not).
         """
         self._report_pending |= improved
         if not self._report_pending:
             return
         now = time.perf_counter()
         first = self._reported is None or self._reported[0]
-        if first or now - self._last_report >= _REPORT_PERIOD or self._meets_threshold(self.best_cost):
+        if first or now - self._last_report >= self._report_wait or (improved and self._meets_threshold(best)):
             self._report()
             self._report_pending = False
             self._last_report = now
+            self._report_wait = report_period(time.perf_counter() - now)
 
     # ------------------------------------------------------------ iterations
 
@@ -506,6 +533,8 @@ class CBFRRTstar(ProblemBase):
         self.iterations += part.iterations
         self.qp_solves += part.qp_solves
         self.rewires += part.rewires
+        if not part.solutions:
+            return
         goal_mask = self._tree.goal_mask
         for vertex, offset, size in part.solutions:
             self._note_solution(elapsed, first + offset, size)
@@ -536,14 +565,22 @@ class CBFRRTstar(ProblemBase):
             self._record_goal_trajectory(best)
 
     def _record_goal_trajectory(self, g: int) -> None:
-        """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it."""
-        states = self._tree.dense_states(g)
-        gt = GoalTrajectory(self._tree.cost(g), g, len(states))
-        self.goal_trajectories.append(gt)
+        """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler).
+
+        Only the adaptive sampler reads the dense states: without it the path
+        is not copied out of the tree (thousands of goal leaves a run, a
+        thousand states each late in it) and ``num_states`` is None.
+        """
         vss = self._vss
-        if self.adaptive and isinstance(vss, AdaptiveSampler):
-            vss.add_goal_trajectory(states, gt.cost)
-            if self._loop is not None:
-                self._loop.sampler_changed()
+        cost = self._tree.cost(g)
+        if not (self.adaptive and isinstance(vss, AdaptiveSampler)):
+            self.goal_trajectories.append(GoalTrajectory(cost, g, None))
+            return
+        states = self._tree.dense_states(g)
+        gt = GoalTrajectory(cost, g, len(states))
+        self.goal_trajectories.append(gt)
+        vss.add_goal_trajectory(states, gt.cost)
+        if self._loop is not None:
+            self._loop.sampler_changed()
 
 install_accessors(CBFRRTstar)
