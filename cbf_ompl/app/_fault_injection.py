@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..planning.planner import CBFRRTstar
+from .planners import OursFactory
 
 __all__ = [
     "CRASH_ENV",
@@ -70,9 +71,15 @@ class CrashTestPlanner(CBFRRTstar):
         return super().solve(ptc)
 
 
-def crash_test_factory(si: Any, scene: Any, robot: Any) -> CrashTestPlanner:
-    """Allocate a :class:`CrashTestPlanner` (the registry's factory signature)."""
-    return CrashTestPlanner(si, scene, robot, adaptive=False, rewire=False)
+class _CrashTestFactory(OursFactory):
+    """Allocates a :class:`CrashTestPlanner` (CBF-RRT's parameters, checked unbuilt as CBF-RRT's)."""
+
+    def __call__(self, si: Any, scene: Any, robot: Any) -> CrashTestPlanner:
+        return CrashTestPlanner(si, scene, robot, adaptive=self.adaptive, rewire=self.rewire, **self.params)
+
+
+#: The registry's factory of the crash-test planner.
+crash_test_factory = _CrashTestFactory(adaptive=False, rewire=False)
 
 
 def _stat(pid: str) -> list[str]:

@@ -317,24 +317,21 @@ def check_planner_forms(planners: Sequence[str], scene: Any, scene_arg: str) -> 
 def planner_settings(
     args: argparse.Namespace, planners: Sequence[str], scene: Any, robot: Any
 ) -> dict[str, dict[str, Any]]:
-    """``--param`` values per planner, each planner built once with them so that a bad value fails now.
+    """``--param`` values per planner, checked as building the planner would check them, so a bad value fails now.
 
-    The planners are built on one setup per kind, which does not check the
-    problem again (:func:`load_problem` has).
+    No setup and no planner is built for it
+    (:func:`~cbf_ompl.app.planners.check_param_values`); the runs build each
+    planner once, and the problem was checked once (:func:`load_problem`).
     """
     from .planner_params import parse_assignments, resolve_planner_params
-    from .planners import check_planner_params, get_spec, make_setup
+    from .planners import check_param_values
 
     check_planner_forms(planners, scene, scene.name)
     params = resolve_planner_params(planners, parse_assignments(args.param, "--param"))
-    setups: dict[str, Any] = {}
     for name, values in params.items():
         if values:
-            kind = get_spec(name).kind
-            if kind not in setups:
-                setups[kind] = make_setup(kind, scene, robot, check=False)
             try:
-                check_planner_params(name, scene, robot, values, setup=setups[kind])
+                check_param_values(name, robot, values)
             except ParameterError as e:
                 raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e
     return params

@@ -198,10 +198,11 @@ def _check_stock(field: str, value: Any, spec: StockParam) -> Any:
 
 def _known_params(spec: Any, planner_cls: type | None) -> dict[str, Any]:
     """Parameter name -> its spec, for a registry :class:`~cbf_ompl.app.planners.PlannerSpec`."""
-    if spec.ours:
-        from ..planning.planner import CBFRRTstar
+    from .planners import ExactFactory, OursFactory
 
-        return dict(CBFRRTstar.PARAMS)
+    if isinstance(spec.factory, (OursFactory, ExactFactory)):
+        # The planner's own table (the exact planner's is not CBF-RRT*'s).
+        return dict(spec.factory.parameter_start()[0])
     return dict(stock_param_table(planner_cls)) if planner_cls is not None else {}
 
 

@@ -36,7 +36,7 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from ompl import control as oc
@@ -48,9 +48,12 @@ from ..geometry.scene import Scene
 from ..ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl
 
 __all__ = [
+    "ExactFactory",
+    "OursFactory",
     "PLANNERS",
     "PlannerSpec",
     "build",
+    "check_param_values",
     "check_planner_params",
     "get_spec",
     "make_setup",
@@ -148,8 +151,23 @@ class PlannerSpec:
         return planner
 
 
-def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, Robot], Any]:
-    def factory(si: Any, scene: Scene, robot: Robot) -> Any:
+@dataclass(frozen=True)
+class OursFactory:
+    """Factory of a :class:`~cbf_ompl.planning.planner.CBFRRTstar` variant, which also says its parameters unbuilt.
+
+    Attributes
+    ----------
+    adaptive, rewire
+        The variant.
+    params
+        Its fixed constructor parameters (``preset``, ``path_shortcut``, ...).
+    """
+
+    adaptive: bool
+    rewire: bool
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __call__(self, si: Any, scene: Scene, robot: Robot) -> Any:
         # Imported here: the planner pulls in the steering and QP stack,
         # which listing names or building stock planners does not need.
         from ..planning.planner import CBFRRTstar
@@ -158,15 +176,39 @@ def _ours(adaptive: bool, rewire: bool, **params: Any) -> Callable[[Any, Scene, 
         # cross-entropy sampler from its own sampler_* parameters, so registry
         # runs (bench, plan, demo) use the same defaults as a planner built
         # by hand.
-        return CBFRRTstar(si, scene, robot, adaptive=adaptive, rewire=rewire, **params)
+        return CBFRRTstar(si, scene, robot, adaptive=self.adaptive, rewire=self.rewire, **self.params)
 
-    return factory
+    def parameter_start(self) -> tuple[Mapping[str, Any], dict[str, Any]]:
+        """``(table, values)``: the parameter table and the values a new planner has, as its constructor sets them."""
+        from ..planning.planner import CBFRRTstar
+        from ..planning.presets import preset_values
+
+        rest = {k: v for k, v in self.params.items() if k != "preset"}
+        values = {k: spec.default for k, spec in CBFRRTstar.PARAMS.items()}
+        return CBFRRTstar.PARAMS, {**values, **preset_values(self.params.get("preset")), **rest}
 
 
-def _exact_planner(si: Any, scene: Scene, robot: Robot) -> Any:
-    from ..planning.exact_planner import ExactCLFCBFQP
+@dataclass(frozen=True)
+class ExactFactory:
+    """Factory of :class:`~cbf_ompl.planning.exact_planner.ExactCLFCBFQP`, which also says its parameters unbuilt."""
 
-    return ExactCLFCBFQP(si, scene, robot)
+    def __call__(self, si: Any, scene: Scene, robot: Robot) -> Any:
+        from ..planning.exact_planner import ExactCLFCBFQP
+
+        return ExactCLFCBFQP(si, scene, robot)
+
+    def parameter_start(self) -> tuple[Mapping[str, Any], dict[str, Any]]:
+        """``(table, values)`` of a new planner (the defaults)."""
+        from ..planning.exact_planner import ExactCLFCBFQP
+
+        return ExactCLFCBFQP.PARAMS, {k: spec.default for k, spec in ExactCLFCBFQP.PARAMS.items()}
+
+
+def _ours(adaptive: bool, rewire: bool, **params: Any) -> OursFactory:
+    return OursFactory(adaptive, rewire, params)
+
+
+_exact_planner = ExactFactory()
 
 
 def _stock(cls: Callable[[Any], Any]) -> Callable[[Any, Scene, Robot], Any]:
@@ -370,6 +412,30 @@ def build(
     setup.setPlanner(planner)
     log.debug("built %s (%s setup) for %s on %s", name, spec.kind, robot.name, scene.name)
     return setup, planner
+
+
+def check_param_values(name: str, robot: Robot, params: Mapping[str, Any]) -> None:
+    """Check ``params`` of planner ``name`` as building it would, without a setup or a planner.
+
+    Our planners' values go through the checks of their ``set_param``
+    (:func:`cbf_ompl.planning.parameter_base.checked_params`: type, range,
+    the steering's cross-field checks on the robot) from the values a new
+    planner has (defaults, preset, the registry's fixed parameters). Stock
+    planners' values were checked with their types and ranges by
+    :func:`~cbf_ompl.app.planner_params.resolve_planner_params`.
+
+    Raises
+    ------
+    ParameterError
+        For a parameter the planner would refuse.
+    """
+    spec = get_spec(name)
+    if not isinstance(spec.factory, (OursFactory, ExactFactory)):
+        return
+    from ..planning.parameter_base import checked_params
+
+    table, start = spec.factory.parameter_start()
+    checked_params(table, robot, start, params)
 
 
 def check_planner_params(

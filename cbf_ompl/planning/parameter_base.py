@@ -13,6 +13,7 @@ It expects the subclass to define ``PARAMS`` and to set ``_values``,
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from ..exceptions import ParameterError
@@ -21,7 +22,38 @@ from .run_statistics import RunStatisticsBase
 
 __all__ = [
     "ParameterBase",
+    "checked_params",
 ]
+
+
+def _checked(table: Mapping[str, ParamSpec], values: Mapping[str, Any], robot: Any, key: str, value: Any,
+             strings: bool) -> Any:
+    """``value`` of ``key`` as ``set_param`` stores it, given the planner's current ``values``; or ParameterError."""
+    v = checked_value(table, key, value, strings=strings)
+    if key in STEERING_PARAMS:
+        # The settings' own checks, the cross-field alpha1 * dt <= 1 among them.
+        try:
+            steering_settings({**values, key: v}, robot)
+        except ParameterError as e:
+            same = e.field == STEERING_PARAMS[key]
+            raise ParameterError(key, value, e.reason if same else str(e)) from None
+    return v
+
+
+def checked_params(
+    table: Mapping[str, ParamSpec], robot: Any, start: Mapping[str, Any], params: Mapping[str, Any]
+) -> dict[str, Any]:
+    """``start`` with ``params`` set one after the other as ``set_param`` sets them (no planner needed).
+
+    Raises
+    ------
+    ParameterError
+        The first one ``set_param`` would raise.
+    """
+    values = dict(start)
+    for key, value in params.items():
+        values[key] = _checked(table, values, robot, key, value, True)
+    return values
 
 
 class ParameterBase(RunStatisticsBase):
@@ -56,14 +88,7 @@ class ParameterBase(RunStatisticsBase):
         return PlannerParams(self)
 
     def _set(self, key: str, value: Any, *, strings: bool) -> None:
-        v = checked_value(self.PARAMS, key, value, strings=strings)
-        if key in STEERING_PARAMS:
-            # The settings' own checks, the cross-field alpha1 * dt <= 1 among them.
-            try:
-                steering_settings({**self._values, key: v}, self.robot)
-            except ParameterError as e:
-                same = e.field == STEERING_PARAMS[key]
-                raise ParameterError(key, value, e.reason if same else str(e)) from None
+        v = _checked(self.PARAMS, self._values, self.robot, key, value, strings)
         self._values[key] = v
         if key == "max_iterations":
             return  # read by the solve loop only
