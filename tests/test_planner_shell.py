@@ -15,8 +15,9 @@ from ompl import util as ou
 
 from cbf_ompl import load_scene, make_robot
 from cbf_ompl.ompl_edge.setups import make_geometric_setup, seed_ompl
-from cbf_ompl.planning import planner as planner_module
-from cbf_ompl.planning.planner import CBFRRTstar, report_period
+from cbf_ompl.planning import report_pacing
+from cbf_ompl.planning.planner import CBFRRTstar
+from cbf_ompl.planning.report_pacing import report_period
 from cbf_ompl.planning.tree import SearchTree
 
 ou.setLogLevel(ou.LOG_WARN)
@@ -55,8 +56,7 @@ def test_the_adaptive_sampler_still_gets_every_goal_trajectorys_states(monkeypat
 
 
 def test_reports_take_a_bounded_share_of_the_run() -> None:
-    share, least = planner_module._REPORT_SHARE, planner_module._REPORT_PERIOD
-    longest = planner_module._REPORT_LONGEST
+    share, least, longest = report_pacing.REPORT_SHARE, report_pacing.REPORT_PERIOD, report_pacing.REPORT_LONGEST
     assert report_period(0.0) == least
     assert report_period(0.5 * least * share) == least
     for cost in (0.005, 0.01, 0.9 * longest * share):

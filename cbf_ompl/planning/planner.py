@@ -59,6 +59,7 @@ from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
 from ..geometry.scene import Scene
 from .problem import ProblemBase
+from .report_pacing import REPORT_PERIOD, report_period
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
 from .native_loop import NativeLoop, native_loop
@@ -70,7 +71,6 @@ __all__ = [
     "GoalTrajectory",
     "ParamSpec",
     "STEERING_PARAMS",
-    "report_period",
     "steering_settings",
 ]
 
@@ -88,27 +88,6 @@ _PROGRESS_PERIOD = 0.01
 # Iterations per slice when neither max_iterations nor a hook bounds it (the
 # deadline ends slices long before).
 _SLICE = 10**9
-# Least interval between two reports of an improved path to the problem
-# definition [s] (the first one is immediate, see _report_if_due).
-_REPORT_PERIOD = 0.1
-# Largest share of the solve's time the reports of improvements may take: a
-# report converts every dense state of the path to an OMPL state (about 1,300
-# on `paper` late in a run, milliseconds each report), so the interval grows
-# with what the last report cost (report_period).
-_REPORT_SHARE = 0.02
-# ... but the problem definition's path is never more than this behind [s].
-_REPORT_LONGEST = 1.0
-
-
-def report_period(last_report_seconds: float) -> float:
-    """Least interval [s] before the next report of an improvement, after one that took ``last_report_seconds``.
-
-    ``_REPORT_PERIOD``, or longer where the reports would otherwise take more
-    than ``_REPORT_SHARE`` of the time (a report of ``d`` seconds is followed
-    by at least ``d / _REPORT_SHARE`` seconds of planning), at most
-    ``_REPORT_LONGEST``.
-    """
-    return min(max(_REPORT_PERIOD, float(last_report_seconds) / _REPORT_SHARE), _REPORT_LONGEST)
 
 
 @dataclass(frozen=True)
@@ -312,7 +291,7 @@ class CBFRRTstar(ProblemBase):
         self._solve_time = 0.0  # accumulated over solve calls on the same tree
         self._report_pending = False
         self._last_report = -math.inf
-        self._report_wait = _REPORT_PERIOD
+        self._report_wait = REPORT_PERIOD
         self._reported: tuple[bool, float] | None = None
         self._reported_path: Any = None
         self._reported_vertex = -1
@@ -454,18 +433,18 @@ class CBFRRTstar(ProblemBase):
         return self._report()
 
     def _report_if_due(self, improved: bool, best: float) -> None:
-        """Hand an improvement to the problem definition, at most every ``_REPORT_PERIOD`` after the first.
+        """Hand an improvement to the problem definition, at most every :func:`report_period` after the first.
 
         A dense path of a thousand states takes milliseconds to convert to
         OMPL states, and later in a run the best cost improves dozens of
         times a second (rewiring, new goal leaves), so later improvements
-        wait :func:`report_period` of the last report's cost: at least
-        ``_REPORT_PERIOD``, and long enough that reports take at most
-        ``_REPORT_SHARE`` of the time. The first exact solution, one that
-        meets the objective's cost threshold, and the final one at the end
-        of :meth:`solve` are reported at once. ``best`` is :attr:`best_cost`
-        now; the threshold is asked only when it improved (a pending cost
-        that did not meet it before still does not).
+        wait :func:`~cbf_ompl.planning.report_pacing.report_period` of the
+        last report's cost (reports take a bounded share of the run). The
+        first exact solution, one that meets the objective's cost threshold,
+        and the final one at the end of :meth:`solve` are reported at once.
+        ``best`` is :attr:`best_cost` now; the threshold is asked only when
+        it improved (a pending cost that did not meet it before still does
+        not).
         """
         self._report_pending |= improved
         if not self._report_pending:
