@@ -6,6 +6,7 @@ Run from the repository root (long parts under ``nice -n 10``)::
     python benchmarks/maps.py cover           # cover size and over-approximation of the built-ins
     python benchmarks/maps.py plan --seeds 10 --time 10   # office, unicycle: first solution, cost, RSS
     python benchmarks/maps.py soak --runs 500 --time 1    # grid-checked safety over many runs
+    python benchmarks/maps.py doors --seeds 10 --time 10  # target 5: first solutions on office, maze, warehouse
 
 Timings depend on the machine's load; say so when you quote them.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import statistics
 import sys
@@ -104,6 +106,55 @@ def cmd_plan(args: argparse.Namespace) -> dict:
     return {"time_limit": args.time, "rows": rows, "summary": summary}
 
 
+#: The ``doors`` runs: label -> (planner, parameters). ``adaptive, paper rule`` is
+#: the default Adaptive CBF-RRT* with ``min_extension = 0`` (every steered
+#: state joins the tree, as before issue 24 item 7), run in the same process.
+DOOR_PLANNERS = {
+    "adaptive": ("adaptive-cbf-rrtstar", None),
+    "adaptive, min_extension=0": ("adaptive-cbf-rrtstar", {"min_extension": 0.0}),
+    "cbf-rrtstar": ("cbf-rrtstar", None),
+    "og.RRTstar": ("rrtstar", None),
+}
+
+
+def cmd_doors(args: argparse.Namespace) -> dict:
+    """First solutions through doors: each run stops at its first exact solution or after ``--time``."""
+    from cbf_ompl import load_scene, make_robot
+    from cbf_ompl.app.planners import build
+    from cbf_ompl.app.plan import plan_once
+
+    robot = make_robot("unicycle")
+    labels = [k for k in DOOR_PLANNERS if not args.only or k in args.only]
+    rows = []
+    for name in args.scenes:
+        scene = load_scene(name)
+        for seed in range(1, args.seeds + 1):
+            for label in labels:
+                planner, params = DOOR_PLANNERS[label]
+                setup, obj = build(planner, scene, robot, seed=seed, params=params)
+                pdef = setup.getProblemDefinition()
+                rec = plan_once(scene, robot, planner, args.time, seed=seed, with_tree=False, params=params,
+                                stop=pdef.hasExactSolution, built=(setup, obj)).record
+                row = {"scene": name, "planner": label, "seed": seed, "solved": bool(rec["solved"]),
+                       "first_solution_time": rec["first_solution_time"], "iterations": rec["iterations"],
+                       "vertices": rec["vertices"], "cost": rec["cost"],
+                       "unsafe": None if rec["unsafe_states"] is None else rec["unsafe_states"] + rec["unsafe_segments"]}
+                rows.append(row)
+                print(json.dumps(row), file=sys.stderr)
+    summary: dict[str, dict] = {}
+    for name in args.scenes:
+        for label in labels:
+            mine = [r for r in rows if r["scene"] == name and r["planner"] == label]
+            firsts = [r["first_solution_time"] if r["solved"] and r["first_solution_time"] is not None else math.inf
+                      for r in mine]
+            summary[f"{name} / {label}"] = {
+                "solved": sum(r["solved"] for r in mine), "runs": len(mine),
+                "median_first_s": statistics.median(firsts),
+                "firsts_s": [round(f, 3) for f in firsts],
+                "unsafe": sum(r["unsafe"] or 0 for r in mine)}
+    return {"time_limit": args.time, "rows": rows, "summary": summary}
+
+
 def cmd_soak(args: argparse.Namespace) -> dict:
     from cbf_ompl import load_scene, make_robot
     from cbf_ompl.app.plan import plan_once
@@ -135,6 +186,11 @@ def main() -> None:
     p = sub.add_parser("plan")
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--time", type=float, default=10.0)
+    p = sub.add_parser("doors")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--time", type=float, default=10.0)
+    p.add_argument("--scenes", nargs="+", default=["office", "maze", "warehouse"])
+    p.add_argument("--only", nargs="+", default=None, help="planner labels to run (default: all)")
     p = sub.add_parser("soak")
     p.add_argument("--runs", type=int, default=500)
     p.add_argument("--time", type=float, default=1.0)
@@ -142,7 +198,7 @@ def main() -> None:
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_ERROR)
-    result = {"load": cmd_load, "cover": cmd_cover, "plan": cmd_plan, "soak": cmd_soak}[args.cmd](args)
+    result = {"load": cmd_load, "cover": cmd_cover, "plan": cmd_plan, "soak": cmd_soak, "doors": cmd_doors}[args.cmd](args)
     print(json.dumps(result, indent=1))
 
 

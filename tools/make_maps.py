@@ -1,4 +1,4 @@
-"""Generate the built-in map scenes' occupancy grids (``office``, ``maze``).
+"""Generate the built-in map scenes' occupancy grids (``office``, ``maze``, ``warehouse``).
 
 Writes ``cbf_ompl/geometry/scenes/<name>.pgm`` and ``<name>.yaml`` in the ROS
 ``map_server`` format (free 254, occupied 0, unknown 205, as ``map_saver``
@@ -128,12 +128,34 @@ def maze(cells: int = 8, pitch: float = 1.25, wall: float = 0.1, seed: int = 7) 
     return c
 
 
+def warehouse() -> Canvas:
+    """30 m x 20 m at 5 cm: rack rows, and a loading bay behind one 1.2 m door; unknown outside."""
+    c = Canvas(30.0, 20.0, 0.05, UNKNOWN)
+    c.rect(0.5, 0.5, 29.5, 19.5, OCCUPIED)  # exterior walls, 0.15 m
+    c.rect(0.65, 0.65, 29.35, 19.35, FREE)
+    # Rack rows (1 m deep) with 2.5 m aisles and a cross aisle at mid-height.
+    for x0 in (3.5, 7.0, 10.5, 14.0, 17.5):
+        c.rect(x0, 2.5, x0 + 1.0, 8.5)
+        c.rect(x0, 11.0, x0 + 1.0, 17.5)
+    c.disc(9.0, 10.0, 0.3)  # a column in the cross aisle
+    c.disc(16.0, 10.0, 0.3)
+    # The partition of the loading bay: 0.15 m thick, one door of 1.2 m.
+    # A 0.5 m robot keeps 0.35 m to spare in it.
+    c.rect(21.5, 0.65, 21.65, 19.35)
+    c.rect(21.5, 16.0, 21.65, 17.2, FREE)
+    # Pallets in the bay; the goal sits in its south-east corner.
+    for x0, y0 in ((23.5, 12.0), (26.5, 12.0), (23.5, 7.0), (26.0, 7.5)):
+        c.rect(x0, y0, x0 + 1.2, y0 + 1.2)
+    return c
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "cbf_ompl" / "geometry" / "scenes")
     args = parser.parse_args()
     office().write(args.out, "office")
     maze().write(args.out, "maze")
+    warehouse().write(args.out, "warehouse")
 
 
 if __name__ == "__main__":

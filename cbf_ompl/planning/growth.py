@@ -181,12 +181,14 @@ def sample_state(
 
 
 def extend(
-    tree: SearchTree, explore: ExploratorySteering, robot: Robot, q_s: FloatArray, eta: float, stop: Stop
+    tree: SearchTree, explore: ExploratorySteering, robot: Robot, q_s: FloatArray, eta: float, stop: Stop,
+    min_extension: float = 0.0,
 ) -> tuple[Extension | None, int]:
     """Steps 2-4: nearest vertex, target within :math:`\\eta`, exploratory steering.
 
-    Returns the extension (None when the steering made no step) and the QP
-    solves it took.
+    Returns the extension (None when the steering made no step, or moved the
+    reference point less than ``min_extension``: a steering held at a wall,
+    native/src/plan/stall.hpp) and the QP solves it took.
     """
     p_s = position_of(robot, q_s)
     i_near, d2 = tree.nearest(p_s)
@@ -199,6 +201,9 @@ def extend(
     res = explore.steer(q_near[None, :], target[None, :], stop)
     qp = int(res.qp_solves.sum())
     if res.num_states[0] <= 1:
+        return None, qp
+    moved = position_of(robot, res.end_states[0]) - position_of(robot, q_near)
+    if min_extension > 0.0 and float(moved @ moved) < min_extension * min_extension:
         return None, qp
     arc = float(res.arc_length[0])
     ext = Extension(
@@ -340,6 +345,8 @@ class GrowthConfig:
         Whether step 8 runs (every variant with ``ext_to_goal="all"``, else only the adaptive one).
     goal
         The goal disc (the problem definition's goal, not the scene's).
+    min_extension
+        Extensions that move the reference point less than this [m] add no vertex.
     """
 
     range: float
@@ -350,6 +357,7 @@ class GrowthConfig:
     rewire: bool
     ext_to_goal: bool
     goal: GoalDisc
+    min_extension: float = 0.0
 
 
 @dataclass
@@ -366,12 +374,16 @@ class Slice:
         (0-based) and ``tree_size`` is the vertex count just after.
     qp_solves, rewires
         QP solves and rewires of the slice.
+    short_extensions
+        Extensions dropped by ``min_extension`` (counted by the native core;
+        the reference loop reports 0).
     """
 
     iterations: int
     solutions: list[tuple[int, int, int]]
     qp_solves: int
     rewires: int
+    short_extensions: int = 0
 
 
 class ReferenceLoop:
@@ -408,7 +420,7 @@ class ReferenceLoop:
         c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
         out = Slice(1, [], 0, 0)
         q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si)
-        ext, out.qp_solves = extend(tree, self.explore, robot, q_s, c.range, stop)
+        ext, out.qp_solves = extend(tree, self.explore, robot, q_s, c.range, stop, c.min_extension)
         if ext is None:
             return out
         interrupted = stop is not None and stop()

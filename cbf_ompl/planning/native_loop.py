@@ -56,7 +56,8 @@ def _config(
     explore: ExploratorySteering, exact: ExactSteering, robot: Robot, scene: Scene, growth: GrowthConfig, queued: bool
 ) -> Any:
     cfg = _core.PlannerConfig()
-    for name in ("range", "rewire_factor", "goal_bias", "goal_extension_range", "goal_any_vertex", "rewire", "ext_to_goal"):
+    for name in ("range", "rewire_factor", "goal_bias", "goal_extension_range", "goal_any_vertex", "rewire", "ext_to_goal",
+                 "min_extension"):
         setattr(cfg, name, getattr(growth, name))
     cfg.queued_samples = queued
     cfg.explore_max_steps = explore.max_steps
@@ -119,6 +120,7 @@ class NativeLoop:
         self._law = _sampling_law(sampler)
         self._rewires = 0
         self._qp_solves = 0
+        self._short = 0
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
@@ -161,6 +163,7 @@ class NativeLoop:
             self._refill()
         out.rewires, self._rewires = core.rewires - self._rewires, core.rewires
         out.qp_solves, self._qp_solves = core.qp_solves - self._qp_solves, core.qp_solves
+        out.short_extensions, self._short = core.short_extensions - self._short, core.short_extensions
         return out
 
 

@@ -148,6 +148,8 @@ PARAMS: dict[str, ParamSpec] = {
     "exact_tolerance": ParamSpec(0.1, 0.0, math.inf, "0.001:0.005:0.5", open_low=True),
     "goal_bias": ParamSpec(0.05, 0.0, 1.0, "0.0:0.05:1.0"),
     "goal_extension_range": ParamSpec(4.0, 0.0, math.inf, "1.0:0.5:inf", open_low=True),
+    # An extension whose reference point moves less than this [m] adds no vertex (0: the paper's rule).
+    "min_extension": ParamSpec(0.05, 0.0, math.inf, "0.0:0.01:0.5"),
     "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
     "alpha2": ParamSpec(DEFAULT_STEERING.gains.alpha2, suggested="0.1:0.1:20.0"),
     "clf_rate": ParamSpec(DEFAULT_STEERING.clf_rate, suggested="0.5:0.5:10.0"),

@@ -281,6 +281,8 @@ class CBFRRTstar(ProblemBase):
         self.iterations = 0
         self.rewires = 0
         self.qp_solves = 0
+        #: Extensions dropped by min_extension (a steering held at a wall; native core only).
+        self.short_extensions = 0
         self.first_solution_time: float | None = None
         self.first_solution_vertices: int | None = None
         self.first_solution_iteration: int | None = None
@@ -473,6 +475,7 @@ class CBFRRTstar(ProblemBase):
             rewire_factor=v["rewire_factor"],
             goal_bias=v["goal_bias"],
             goal_extension_range=v["goal_extension_range"],
+            min_extension=v["min_extension"],
             goal_any_vertex=bool(v["goal_any_vertex"]),
             rewire=self.rewire,
             ext_to_goal=self.adaptive or v["ext_to_goal"] == "all",
@@ -506,6 +509,7 @@ class CBFRRTstar(ProblemBase):
         self.iterations += part.iterations
         self.qp_solves += part.qp_solves
         self.rewires += part.rewires
+        self.short_extensions += part.short_extensions
         goal_mask = self._tree.goal_mask
         for vertex, offset, size in part.solutions:
             self._note_solution(elapsed, first + offset, size)

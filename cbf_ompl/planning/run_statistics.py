@@ -94,6 +94,7 @@ class RunStatisticsBase(TreePlannerBase):
             "first_solution_iteration": self.first_solution_iteration,
             "qp_solves": self.qp_solves,
             "rewires": self.rewires,
+            "short_extensions": self.short_extensions,
             "shortcuts": self.shortcuts,
             "goal_trajectories": len(self.goal_trajectories),
             **cem_statistics(self._vss),

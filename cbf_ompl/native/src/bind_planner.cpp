@@ -86,7 +86,8 @@ void bind_planner(nb::module_& m, const char* name) {
       .def_prop_ro("queued", &P::queued)
       .def_prop_ro("iterations", &P::iterations)
       .def_prop_ro("rewires", &P::rewires)
-      .def_prop_ro("qp_solves", &P::qp_solves);
+      .def_prop_ro("qp_solves", &P::qp_solves)
+      .def_prop_ro("short_extensions", &P::short_extensions);
 }
 
 }  // namespace
@@ -107,7 +108,8 @@ void bind_planner(nb::module_& m) {
       .def_rw("sample_low", &cbf::PlannerConfig::sample_low)
       .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
       .def_rw("goal", &cbf::PlannerConfig::goal)
-      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius);
+      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius)
+      .def_rw("min_extension", &cbf::PlannerConfig::min_extension);
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");

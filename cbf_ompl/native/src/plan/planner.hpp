@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "plan/rng.hpp"
+#include "plan/stall.hpp"
 #include "steer/steering.hpp"
 #include "tree.hpp"
 
@@ -56,6 +57,9 @@ struct PlannerConfig {
   std::vector<double> sample_low, sample_high;  // the uniform sample box, one entry per state component
   std::vector<double> goal;                     // goal centre (workspace)
   double goal_radius = 0.0;
+  // An extension whose reference point moves less than this [m] adds no vertex
+  // (0: every steered state is added, the paper's rule). See plan/stall.hpp.
+  double min_extension = 0.0;
 };
 
 // Why run() returned.
@@ -165,6 +169,7 @@ class Planner {
   long iterations() const { return iterations_; }
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
+  long short_extensions() const { return short_extensions_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -183,6 +188,7 @@ class Planner {
   std::vector<State> queue_;
   std::size_t next_sample_ = 0;
   long iterations_ = 0, rewires_ = 0, qp_solves_ = 0;
+  long short_extensions_ = 0;  // extensions dropped by min_extension
   std::vector<std::int64_t> near_;
   std::vector<double> near_d2_;
   std::vector<std::pair<double, std::int64_t>> rows_;
@@ -315,6 +321,10 @@ class Planner {
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
     for (int j = 0; j < NX; ++j) ext.q[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
+    if (stalled_extension<D>(R::position(q_near), R::position(ext.q), cfg_.min_extension)) {
+      ++short_extensions_;
+      return false;
+    }
     ext.parent = i_near;
     ext.arc = tr.arc;
     ext.cost = cost(i_near) + tr.arc;
