@@ -7,6 +7,7 @@ Run from the repository root (long parts under ``nice -n 10``)::
     python benchmarks/maps.py plan --seeds 10 --time 10   # office, unicycle: first solution, cost, RSS
     python benchmarks/maps.py soak --runs 500 --time 1    # grid-checked safety over many runs
     python benchmarks/maps.py doors --seeds 10 --time 10  # target 5: first solutions on office, maze, warehouse
+    python benchmarks/maps.py diagnose --scene office --planner cbf-rrtstar --time 3  # why doors are slow
 
 Timings depend on the machine's load; say so when you quote them.
 """
@@ -155,6 +156,76 @@ def cmd_doors(args: argparse.Namespace) -> dict:
     return {"time_limit": args.time, "rows": rows, "summary": summary}
 
 
+#: Doors of the built-in maps for ``diagnose``: (wall normal axis, wall centre, door from, door to) [m].
+DOORS = {
+    "office": [("y", 6.45, 2.2, 3.5), ("y", 8.55, 15.3, 16.6), ("x", 10.0, 2.0, 3.3)],
+    "warehouse": [("x", 21.575, 16.0, 17.2)],
+}
+
+
+def door_widths(scene, doors) -> list[dict]:
+    """Reference-point width through each door: free by barriers and grid, and by the grid alone (1 mm lattice)."""
+    out = []
+    for axis, wall, lo, hi in doors:
+        t = np.arange(lo - 0.6, hi + 0.6, 0.001)
+        pts = np.column_stack([t, np.full_like(t, wall)]) if axis == "y" else np.column_stack([np.full_like(t, wall), t])
+        out.append({"door": [axis, wall, lo, hi], "barriers_and_grid_m": float(scene.is_free(pts).sum() * 1e-3),
+                    "grid_only_m": float(scene.map_free_space().points_clear(pts).sum() * 1e-3)})
+    return out
+
+
+def explore_progress(scene, robot, states: np.ndarray, n: int, seed: int, eta: float = 1.5) -> dict:
+    """The planner's extension step replayed from a grown tree: n uniform samples, nearest vertex, steering."""
+    from cbf_ompl.steering.exploratory import ExploratorySteering
+    from cbf_ompl.steering.result import SteerStatus
+
+    rng = np.random.default_rng(seed)
+    lo = [b[0] for b in scene.bounds]
+    hi = [b[1] for b in scene.bounds]
+    samples = rng.uniform(lo, hi, (n, 2))
+    pos = states[:, :2]
+    d2 = ((samples[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+    near = d2.argmin(1)
+    dist = np.sqrt(d2[np.arange(n), near])
+    starts = states[near]
+    targets = starts.copy()
+    targets[:, :2] = pos[near] + (np.minimum(eta, dist) / np.maximum(dist, 1e-12))[:, None] * (samples - pos[near])
+    targets[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    res = ExploratorySteering(robot, scene.barriers()).steer(starts, targets)
+    last = np.maximum(res.num_states - 1, 0)
+    moved = np.linalg.norm(res.states[np.arange(n), last, :2] - starts[:, :2], axis=1)
+    ratio = moved / np.maximum(np.linalg.norm(targets[:, :2] - starts[:, :2], axis=1), 1e-12)
+    clear = scene.map_free_space().grid.points_distance(starts[:, :2], 1.0) - scene.robot_radius
+    at_wall = clear < 0.15
+    return {"status": {SteerStatus(c).name: int((res.status == c).sum()) for c in np.unique(res.status)},
+            "median_moved_m": float(np.median(moved)), "progress_below_10pct": int((ratio < 0.1).sum()),
+            "from_vertices_within_0.15m_of_a_wall": int(at_wall.sum()),
+            "median_moved_from_those_m": float(np.median(moved[at_wall])) if at_wall.any() else None}
+
+
+def cmd_diagnose(args: argparse.Namespace) -> dict:
+    """Door widths under the cover, then one run: iterations, QP solves, where the vertices are, steering progress."""
+    from cbf_ompl import load_scene, make_robot
+    from cbf_ompl.app.planners import build
+
+    scene = load_scene(args.scene)
+    robot = make_robot("unicycle")
+    setup, obj = build(args.planner, scene, robot, seed=args.seed, params=json.loads(args.params))
+    t0 = time.perf_counter()
+    setup.solve(args.time)
+    elapsed = time.perf_counter() - t0
+    stats = obj.statistics()
+    states = obj._tree.states  # noqa: SLF001 - the diagnosis reads the tree
+    free = scene.map_free_space()
+    clear = free.grid.points_distance(states[:, :2], 1.0) - scene.robot_radius
+    return {"doors": door_widths(scene, DOORS.get(args.scene, [])), "elapsed_s": elapsed,
+            "first_solution_time": stats["first_solution_time"], "iterations": stats["iterations"],
+            "vertices": stats["vertices"], "qp_solves": stats["qp_solves"],
+            "short_extensions": stats.get("short_extensions"),
+            "vertices_within_0.15m_of_a_wall": int((clear < 0.15).sum()),
+            "explore_from_tree": explore_progress(scene, robot, states, 1000, args.seed)}
+
+
 def cmd_soak(args: argparse.Namespace) -> dict:
     from cbf_ompl import load_scene, make_robot
     from cbf_ompl.app.plan import plan_once
@@ -191,6 +262,12 @@ def main() -> None:
     p.add_argument("--time", type=float, default=10.0)
     p.add_argument("--scenes", nargs="+", default=["office", "maze", "warehouse"])
     p.add_argument("--only", nargs="+", default=None, help="planner labels to run (default: all)")
+    p = sub.add_parser("diagnose")
+    p.add_argument("--scene", default="office")
+    p.add_argument("--planner", default="cbf-rrtstar")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--time", type=float, default=3.0)
+    p.add_argument("--params", default="{}", help='planner parameters as JSON, e.g. \'{"min_extension": 0}\'')
     p = sub.add_parser("soak")
     p.add_argument("--runs", type=int, default=500)
     p.add_argument("--time", type=float, default=1.0)
@@ -198,7 +275,7 @@ def main() -> None:
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_ERROR)
-    result = {"load": cmd_load, "cover": cmd_cover, "plan": cmd_plan, "soak": cmd_soak, "doors": cmd_doors}[args.cmd](args)
+    result = {"load": cmd_load, "cover": cmd_cover, "plan": cmd_plan, "soak": cmd_soak, "doors": cmd_doors, "diagnose": cmd_diagnose}[args.cmd](args)
     print(json.dumps(result, indent=1))
 
 

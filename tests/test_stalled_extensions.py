@@ -1,0 +1,103 @@
+"""Extensions held at a wall (``min_extension``, native/src/plan/stall.hpp) and the door maps.
+
+On a map, an exploratory steering towards a sample behind a wall ends with
+COMPLETED while the CBF-QP holds the robot at the barrier: its reference point
+moves by about 1e-14 m. The paper's rule adds that state as a new vertex on
+top of its parent; ``min_extension`` (default 0.05 m, 0 in the paper preset)
+drops it. Both loops must drop the same extensions.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cbf_ompl import Scene, load_scene, make_robot
+from cbf_ompl.planning.presets import preset_values
+
+from test_native_planner import assert_same_tree, grow, scripted_samples
+
+YAML = "image: map.pgm\nresolution: 0.1\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+
+
+def door_scene(tmp: Path) -> Scene:
+    """An 8 m x 6 m room at 0.1 m, split by a wall at x = 4 m with one 1.2 m door (y in [4.2, 5.4])."""
+    px = np.full((60, 80), 254, dtype=np.uint8)
+    px[:2, :] = px[-2:, :] = 0
+    px[:, :2] = px[:, -2:] = 0
+    px[:, 40:42] = 0
+    px[60 - 54 : 60 - 42, 40:42] = 254  # image row 0 is the top (y = 6 m)
+    Image.fromarray(px).save(tmp / "map.pgm")
+    (tmp / "map.yaml").write_text(YAML)
+    scene_file = tmp / "door.toml"
+    scene_file.write_text('map = "map.yaml"\nrobot_radius = 0.25\nstart = [1.0, 1.0]\ngoal = [7.0, 1.0]\ngoal_radius = 0.5\n')
+    return Scene.from_file(scene_file)
+
+
+def edge_lengths(planner: object) -> np.ndarray:
+    """Reference-point distance of each non-root, non-goal vertex from its parent."""
+    tree = planner._tree  # noqa: SLF001
+    keep = (tree.parents >= 0) & ~tree.goal_mask
+    child = tree.states[keep, :2]
+    parent = tree.states[tree.parents[keep], :2]
+    return np.linalg.norm(child - parent, axis=1)
+
+
+def test_paper_preset_keeps_the_paper_rule() -> None:
+    assert preset_values("paper")["min_extension"] == 0.0
+
+
+@pytest.mark.parametrize("min_extension", [0.05, 0.2])
+def test_no_vertex_is_added_by_a_steering_held_at_a_wall(tmp_path: Path, min_extension: float) -> None:
+    scene = door_scene(tmp_path)
+    rows = scripted_samples(make_robot("unicycle"), scene, 200, seed=11)
+    # Without rewiring a vertex keeps the parent it was extended from.
+    planner = grow(scene, "unicycle", rows, True, rewire=False, min_extension=min_extension)
+    assert planner.statistics()["short_extensions"] > 0
+    assert edge_lengths(planner).min() >= min_extension
+
+
+def test_the_paper_rule_adds_vertices_held_at_walls(tmp_path: Path) -> None:
+    """The measured cause: with min_extension = 0 the tree holds vertices on top of their parents."""
+    scene = door_scene(tmp_path)
+    rows = scripted_samples(make_robot("unicycle"), scene, 200, seed=11)
+    planner = grow(scene, "unicycle", rows, True, rewire=False, min_extension=0.0)
+    assert planner.statistics()["short_extensions"] == 0
+    assert (edge_lengths(planner) < 1e-6).sum() > 10
+
+
+@pytest.mark.parametrize("robot_name", ["unicycle", "single-integrator"])
+def test_native_and_reference_drop_the_same_extensions(tmp_path: Path, robot_name: str) -> None:
+    scene = door_scene(tmp_path)
+    rows = scripted_samples(make_robot(robot_name), scene, 80, seed=12)
+    native = grow(scene, robot_name, rows, True, min_extension=0.1)
+    reference = grow(scene, robot_name, rows, False, min_extension=0.1)
+    assert_same_tree(native, reference)
+
+
+def test_warehouse_is_built_in_with_its_door() -> None:
+    scene = load_scene("warehouse")
+    scene.check_problem(3)
+    assert scene.bounds == ((0.0, 30.0), (0.0, 20.0))
+    # The door: the reference point passes the partition (x = 21.5..21.65) only for y in the door's
+    # 1.2 m less the robot's diameter, and the cover keeps most of it.
+    ys = np.arange(14.0, 19.0, 0.001)
+    pts = np.column_stack([np.full_like(ys, 21.575), ys])
+    free = scene.is_free(pts)
+    width = free.sum() * 0.001
+    assert 0.6 < width <= 0.7 + 1e-9
+    assert ys[free].min() > 16.0 and ys[free].max() < 17.2
+
+
+def test_every_path_on_the_door_maps_passes_the_verifier() -> None:
+    from cbf_ompl.app.plan import plan_once
+
+    for name in ("warehouse", "office"):
+        rec = plan_once(load_scene(name), make_robot("unicycle"), "adaptive-cbf-rrtstar", 3.0, seed=2,
+                        with_tree=False).record
+        assert rec["vertices"] > 1
+        if rec["cost"] is not None:
+            assert rec["unsafe_states"] == 0 and rec["unsafe_segments"] == 0
