@@ -70,7 +70,7 @@ def cmd_cover(args: argparse.Namespace) -> dict:
     from cbf_ompl.geometry.builtin_scenes import load_scene
 
     out = {}
-    for name in ("office", "maze"):
+    for name in ("office", "maze", "warehouse"):
         scene = load_scene(name)
         free = scene.map_free_space()
         q = cover_quality(scene.map, free.cover, scene.robot_radius, scene.bounds, step=args.step)

@@ -156,7 +156,7 @@ def test_unknown_policy(tmp_path: Path) -> None:
     assert info.value.field == "goal_radius"
 
 
-@pytest.mark.parametrize("name", ["office", "maze"])
+@pytest.mark.parametrize("name", ["office", "maze", "warehouse"])
 def test_builtin_maps_free_space_agrees(name: str) -> None:
     scene = load_scene(name)
     scene.check_problem(3)
