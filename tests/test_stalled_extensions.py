@@ -101,3 +101,13 @@ def test_every_path_on_the_door_maps_passes_the_verifier() -> None:
         assert rec["vertices"] > 1
         if rec["cost"] is not None:
             assert rec["unsafe_states"] == 0 and rec["unsafe_segments"] == 0
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "far"])
+def test_a_bad_min_extension_is_refused_naming_the_field(bad: object) -> None:
+    from cbf_ompl import ParameterError
+    from cbf_ompl.app.planners import build
+
+    with pytest.raises(ParameterError) as info:
+        build("cbf-rrtstar", load_scene("maze"), make_robot("unicycle"), seed=1, params={"min_extension": bad})
+    assert info.value.field == "min_extension"
