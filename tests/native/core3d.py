@@ -158,7 +158,7 @@ def trajectories(arrays):
         yield states[i, :n], inputs[i, : n - 1], durations[i, : n - 1], int(status[i]), float(arc[i])
 
 
-def make_planner(robot: str, scene: dict[str, np.ndarray], seed: int, goal_radius: float = 0.6):
+def make_planner(robot: str, scene: dict[str, np.ndarray], seed: int, goal_radius: float = 0.6, compact: bool = True):
     core = make_core(robot, scene)
     nx, nu = core.state_dim, core.control_dim
     tree = _core.Tree(nx, nu, 3)
@@ -175,4 +175,5 @@ def make_planner(robot: str, scene: dict[str, np.ndarray], seed: int, goal_radiu
     cfg.goal = [9.5, 9.5, 3.5]
     cfg.goal_radius = goal_radius
     cfg.exact.max_steps = 300
+    cfg.compact_edges = compact
     return tree, PLANNERS[type(core)](tree, core, core, cfg, seed)

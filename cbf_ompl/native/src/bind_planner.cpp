@@ -107,7 +107,9 @@ void bind_planner(nb::module_& m) {
       .def_rw("sample_low", &cbf::PlannerConfig::sample_low)
       .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
       .def_rw("goal", &cbf::PlannerConfig::goal)
-      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius);
+      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius)
+      .def_rw("compact_edges", &cbf::PlannerConfig::compact_edges,
+              "Store edges as controls and durations and re-integrate their states (exact).");
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");

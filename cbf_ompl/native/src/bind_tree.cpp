@@ -83,22 +83,20 @@ void check_finite(const double* p, int n, const char* what) {
   }
 }
 
-nb::object edge_tuple(const Tree& t, const EdgeView& e) {
+nb::object edge_tuple(const Tree& t, cbf::DensePath&& e) {
   if (e.len == 0) return nb::none();
   const auto len = static_cast<std::size_t>(e.len);
-  std::vector<double> s(e.states, e.states + len * t.state_dim());
-  std::vector<double> c(e.controls, e.controls + (len - 1) * t.control_dim());
-  std::vector<double> d(e.durations, e.durations + (len - 1));
-  return nb::make_tuple(owned(std::move(s), {len, static_cast<std::size_t>(t.state_dim())}),
-                        owned(std::move(c), {len - 1, static_cast<std::size_t>(t.control_dim())}),
-                        owned(std::move(d), {len - 1}));
+  return nb::make_tuple(owned(std::move(e.states), {len, static_cast<std::size_t>(t.state_dim())}),
+                        owned(std::move(e.controls), {len - 1, static_cast<std::size_t>(t.control_dim())}),
+                        owned(std::move(e.durations), {len - 1}));
 }
 
 }  // namespace
 
 void bind_tree(nb::module_& m) {
   nb::class_<Tree>(m, "Tree",
-                   "Search tree: structure-of-arrays vertices, pooled dense edges, and nearest/near queries\n"
+                   "Search tree: structure-of-arrays vertices, pooled compact edges (controls and durations, states\n"
+                   "re-integrated on request), and nearest/near queries\n"
                    "over the reference point (the first ref_dim state components) on a k-d forest.")
       .def(nb::init<int, int, int>(), "state_dim"_a, "control_dim"_a, "ref_dim"_a)
       .def_prop_ro("state_dim", &Tree::state_dim)
@@ -163,10 +161,10 @@ void bind_tree(nb::module_& m) {
                                   owned(std::move(p.controls), {len - 1, static_cast<std::size_t>(t.control_dim())}),
                                   owned(std::move(p.durations), {len - 1}));
           },
-          "i"_a, "(states, controls, durations) of the dense trajectory from the root to i.")
+          "i"_a, "(states, controls, durations) of the dense trajectory from the root to i (re-integrated).")
       .def(
           "edge", [](const Tree& t, std::int64_t i) { return edge_tuple(t, t.edge(i)); }, "i"_a,
-          "(states, controls, durations) copies of vertex i's edge from its parent; None for the root.")
+          "(states, controls, durations) of vertex i's edge from its parent (re-integrated); None for the root.")
       .def(
           "children", [](const Tree& t, std::int64_t i) { return owned_ids(t.children(i)); },
           "i"_a, "Children of vertex i, ascending ids.")
@@ -196,6 +194,10 @@ void bind_tree(nb::module_& m) {
       .def(
           "goal_mask", [](const Tree& t) { return shared_view(t.goal_flags(), {static_cast<std::size_t>(t.size())}); },
           "Read-only (n,) view of the goal-leaf flags.")
-      .def_prop_ro("pool_rows", &Tree::pool_rows, "State rows in the edge pool, abandoned ones included.")
-      .def_prop_ro("live_pool_rows", &Tree::live_pool_rows, "State rows of the current edges.");
+      .def_prop_ro("pool_rows", &Tree::pool_rows, "Steps (control rows) in the edge pool, abandoned ones included.")
+      .def_prop_ro("live_pool_rows", &Tree::live_pool_rows, "Steps (control rows) of the current edges.")
+      .def_prop_ro("kept_state_rows", &Tree::kept_state_rows,
+                   "States the current edges keep because re-integration would not reproduce them.")
+      .def_prop_ro("has_integrator", [](const Tree& t) { return t.integrator() != nullptr; },
+                   "Whether a planner registered its robot's step function (edges are then compact).");
 }

@@ -2,7 +2,10 @@
 #include "tree.hpp"
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
+#include <cstring>
+#include <numeric>
 #include <stdexcept>
 #include <string>
 
@@ -35,13 +38,8 @@ void Tree::clear() {
   first_child_.clear();
   next_sibling_.clear();
   prev_sibling_.clear();
-  edge_state_off_.clear();
-  edge_ctrl_off_.clear();
-  edge_len_.clear();
-  pool_states_.clear();
-  pool_controls_.clear();
-  pool_durations_.clear();
-  pool_used_ = live_rows_ = 0;
+  pool_.clear();
+  pool_used_ = live_rows_ = live_kept_ = 0;
   goals_.clear();
   index_.clear();
   reserve_initial();
@@ -82,9 +80,10 @@ std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost,
   first_child_.push_back(-1);
   next_sibling_.push_back(-1);
   prev_sibling_.push_back(-1);
-  edge_state_off_.push_back(0);
-  edge_ctrl_off_.push_back(0);
-  edge_len_.push_back(0);
+  pool_.ctrl_off.push_back(0);
+  pool_.kept_off.push_back(0);
+  pool_.len.push_back(0);
+  pool_.kept_cnt.push_back(0);
   n_ = i + 1;
   if (parent >= 0) {
     store_edge(i, edge);
@@ -98,38 +97,135 @@ std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost,
   return i;
 }
 
-void Tree::store_edge(std::int64_t i, const EdgeView& edge) {
+void Tree::EdgePool::clear() {
+  ctrl_off.clear();
+  kept_off.clear();
+  len.clear();
+  kept_cnt.clear();
+  controls.clear();
+  durations.clear();
+  kept_states.clear();
+  kept_idx.clear();
+}
+
+void Tree::append_edge(EdgePool& pool, std::int64_t i, const double* start, const EdgeView& edge) const {
   const std::int64_t len = edge.len;
-  const std::int64_t old = edge_len_[i];
-  edge_state_off_[i] = pool_used_;
-  edge_ctrl_off_[i] = static_cast<std::int64_t>(pool_durations_.size());
-  edge_len_[i] = len;
-  pool_states_.insert(pool_states_.end(), edge.states, edge.states + len * nx_);
-  pool_controls_.insert(pool_controls_.end(), edge.controls, edge.controls + (len - 1) * nu_);
-  pool_durations_.insert(pool_durations_.end(), edge.durations, edge.durations + (len - 1));
-  pool_used_ += len;
-  live_rows_ += len - old;
+  const auto nx = static_cast<std::size_t>(nx_);
+  pool.ctrl_off[i] = static_cast<std::int64_t>(pool.durations.size());
+  pool.kept_off[i] = static_cast<std::int64_t>(pool.kept_idx.size());
+  pool.len[i] = len;
+  pool.controls.insert(pool.controls.end(), edge.controls, edge.controls + (len - 1) * nu_);
+  pool.durations.insert(pool.durations.end(), edge.durations, edge.durations + (len - 1));
+  // Keep exactly the states re-integration would not reproduce bit for bit
+  // (memcmp: -0.0 and 0.0, or NaN payloads, are kept too). The prediction of
+  // state k starts from the given state k - 1, which re-integration
+  // reproduces by induction.
+  predicted_.resize(nx);
+  std::int32_t kept = 0;
+  for (std::int64_t k = 0; k < len; ++k) {
+    const double* given = edge.states + k * nx_;
+    bool keep = true;
+    if (k == 0) {
+      keep = std::memcmp(given, start, nx * sizeof(double)) != 0;
+    } else if (integrator_) {
+      integrator_->step(given - nx_, edge.controls + (k - 1) * nu_, edge.durations[k - 1], predicted_.data());
+      keep = std::memcmp(given, predicted_.data(), nx * sizeof(double)) != 0;
+    }
+    if (!keep) continue;
+    pool.kept_states.insert(pool.kept_states.end(), given, given + nx);
+    pool.kept_idx.push_back(static_cast<std::int32_t>(k));
+    ++kept;
+  }
+  pool.kept_cnt[i] = kept;
+}
+
+void Tree::store_edge(std::int64_t i, const EdgeView& edge) {
+  if (edge.len > std::numeric_limits<std::int32_t>::max()) throw std::invalid_argument("edge too long");
+  const std::int64_t old_steps = pool_.len[i] > 0 ? pool_.len[i] - 1 : 0, old_kept = pool_.kept_cnt[i];
+  append_edge(pool_, i, state_.data() + parent_.data()[i] * nx_, edge);
+  pool_used_ += edge.len - 1;
+  live_rows_ += edge.len - 1 - old_steps;
+  live_kept_ += pool_.kept_cnt[i] - old_kept;
   if (pool_used_ > 1024 && pool_used_ > 2 * live_rows_) compact_pool();
 }
 
+// In place (no second pool at the peak): the live edges in the order they
+// were appended move down over the abandoned rows.
 void Tree::compact_pool() {
-  std::vector<double> states, controls, durations;
-  states.reserve(static_cast<std::size_t>(live_rows_) * nx_);
-  controls.reserve(static_cast<std::size_t>(live_rows_) * nu_);
-  durations.reserve(static_cast<std::size_t>(live_rows_));
-  for (std::int64_t v = 0; v < n_; ++v) {
-    const std::int64_t len = edge_len_[v];
-    if (len == 0) continue;
-    const auto so = static_cast<std::size_t>(edge_state_off_[v]), co = static_cast<std::size_t>(edge_ctrl_off_[v]);
-    edge_state_off_[v] = static_cast<std::int64_t>(states.size()) / nx_;
-    edge_ctrl_off_[v] = static_cast<std::int64_t>(durations.size());
-    states.insert(states.end(), pool_states_.begin() + so * nx_, pool_states_.begin() + (so + len) * nx_);
-    controls.insert(controls.end(), pool_controls_.begin() + co * nu_, pool_controls_.begin() + (co + len - 1) * nu_);
-    durations.insert(durations.end(), pool_durations_.begin() + co, pool_durations_.begin() + co + len - 1);
+  std::vector<std::int64_t> order;
+  order.reserve(static_cast<std::size_t>(n_));
+  for (std::int64_t v = 0; v < n_; ++v)
+    if (pool_.len[v] > 0) order.push_back(v);
+  std::sort(order.begin(), order.end(), [&](std::int64_t a, std::int64_t b) { return pool_.ctrl_off[a] < pool_.ctrl_off[b]; });
+  std::size_t steps = 0, kept = 0;
+  const auto nx = static_cast<std::size_t>(nx_), nu = static_cast<std::size_t>(nu_);
+  for (const std::int64_t v : order) {
+    const auto so = static_cast<std::size_t>(pool_.ctrl_off[v]), ko = static_cast<std::size_t>(pool_.kept_off[v]);
+    const auto len = static_cast<std::size_t>(pool_.len[v]) - 1, cnt = static_cast<std::size_t>(pool_.kept_cnt[v]);
+    // Destinations never pass their sources (offsets ascend), so a forward copy is safe.
+    std::copy(pool_.controls.begin() + so * nu, pool_.controls.begin() + (so + len) * nu, pool_.controls.begin() + steps * nu);
+    std::copy(pool_.durations.begin() + so, pool_.durations.begin() + so + len, pool_.durations.begin() + steps);
+    std::copy(pool_.kept_states.begin() + ko * nx, pool_.kept_states.begin() + (ko + cnt) * nx,
+              pool_.kept_states.begin() + kept * nx);
+    std::copy(pool_.kept_idx.begin() + ko, pool_.kept_idx.begin() + ko + cnt, pool_.kept_idx.begin() + kept);
+    pool_.ctrl_off[v] = static_cast<std::int64_t>(steps);
+    pool_.kept_off[v] = static_cast<std::int64_t>(kept);
+    steps += len;
+    kept += cnt;
   }
-  pool_states_ = std::move(states);
-  pool_controls_ = std::move(controls);
-  pool_durations_ = std::move(durations);
+  pool_.controls.resize(steps * nu);
+  pool_.durations.resize(steps);
+  pool_.kept_states.resize(kept * nx);
+  pool_.kept_idx.resize(kept);
+  pool_used_ = live_rows_;
+}
+
+void Tree::materialize(std::int64_t i, double* states) const {
+  const std::int64_t len = pool_.len[i];
+  const double* controls = pool_.controls.data() + pool_.ctrl_off[i] * nu_;
+  const double* durations = pool_.durations.data() + pool_.ctrl_off[i];
+  const std::int32_t* idx = pool_.kept_idx.data() + pool_.kept_off[i];
+  const double* kept = pool_.kept_states.data() + pool_.kept_off[i] * nx_;
+  const std::int32_t cnt = pool_.kept_cnt[i];
+  std::int32_t next = 0;
+  for (std::int64_t k = 0; k < len; ++k) {
+    double* out = states + k * nx_;
+    if (next < cnt && idx[next] == k) {
+      std::copy(kept + next * nx_, kept + (next + 1) * nx_, out);
+      ++next;
+    } else if (k == 0) {
+      const double* start = state_.data() + parent_.data()[i] * nx_;
+      std::copy(start, start + nx_, out);
+    } else {
+      integrator_->step(out - nx_, controls + (k - 1) * nu_, durations[k - 1], out);
+    }
+  }
+}
+
+void Tree::set_integrator(std::shared_ptr<const EdgeIntegrator> integrator) {
+  if (integrator_ && integrator && std::strcmp(integrator_->key(), integrator->key()) == 0) return;
+  if (live_rows_ == 0) {
+    integrator_ = std::move(integrator);
+    return;
+  }
+  // Re-store every edge: materialized with the old function, kept where the new one differs.
+  EdgePool fresh;
+  fresh.ctrl_off.assign(static_cast<std::size_t>(n_), 0);
+  fresh.kept_off.assign(static_cast<std::size_t>(n_), 0);
+  fresh.len.assign(static_cast<std::size_t>(n_), 0);
+  fresh.kept_cnt.assign(static_cast<std::size_t>(n_), 0);
+  std::vector<DensePath> edges(static_cast<std::size_t>(n_));
+  for (std::int64_t v = 0; v < n_; ++v) edges[v] = edge(v);
+  integrator_ = std::move(integrator);
+  live_kept_ = 0;
+  for (std::int64_t v = 0; v < n_; ++v) {
+    const DensePath& e = edges[v];
+    if (e.len == 0) continue;
+    append_edge(fresh, v, state_.data() + parent_.data()[v] * nx_,
+                EdgeView{e.states.data(), e.controls.data(), e.durations.data(), e.len});
+    live_kept_ += fresh.kept_cnt[v];
+  }
+  pool_ = std::move(fresh);
   pool_used_ = live_rows_;
 }
 
@@ -191,14 +287,18 @@ std::vector<std::int64_t> Tree::chain(std::int64_t i) const {
   return out;
 }
 
-EdgeView Tree::edge(std::int64_t i) const {
+DensePath Tree::edge(std::int64_t i) const {
   check_vertex(i, "vertex");
-  EdgeView e;
-  e.len = edge_len_[i];
+  DensePath e;
+  e.len = pool_.len[i];
   if (e.len == 0) return e;
-  e.states = pool_states_.data() + edge_state_off_[i] * nx_;
-  e.controls = pool_controls_.data() + edge_ctrl_off_[i] * nu_;
-  e.durations = pool_durations_.data() + edge_ctrl_off_[i];
+  const auto len = static_cast<std::size_t>(e.len);
+  e.states.resize(len * nx_);
+  materialize(i, e.states.data());
+  const double* c = pool_.controls.data() + pool_.ctrl_off[i] * nu_;
+  const double* d = pool_.durations.data() + pool_.ctrl_off[i];
+  e.controls.assign(c, c + (len - 1) * nu_);
+  e.durations.assign(d, d + (len - 1));
   return e;
 }
 
@@ -206,18 +306,26 @@ DensePath Tree::dense_path(std::int64_t i) const {
   const std::vector<std::int64_t> ids = chain(i);
   DensePath out;
   std::int64_t len = 1;
-  for (std::size_t k = 1; k < ids.size(); ++k) len += edge_len_[ids[k]] - 1;
+  for (std::size_t k = 1; k < ids.size(); ++k) len += pool_.len[ids[k]] - 1;
   out.len = len;
-  out.states.reserve(static_cast<std::size_t>(len) * nx_);
+  out.states.resize(static_cast<std::size_t>(len) * nx_);
   out.controls.reserve(static_cast<std::size_t>(len - 1) * nu_);
   out.durations.reserve(static_cast<std::size_t>(len - 1));
   const double* root = state_.data() + ids[0] * nx_;
-  out.states.insert(out.states.end(), root, root + nx_);
+  std::copy(root, root + nx_, out.states.begin());
+  std::vector<double> edge_states;
+  std::size_t row = 1;
   for (std::size_t k = 1; k < ids.size(); ++k) {
-    const EdgeView e = edge(ids[k]);
-    out.states.insert(out.states.end(), e.states + nx_, e.states + e.len * nx_);
-    out.controls.insert(out.controls.end(), e.controls, e.controls + (e.len - 1) * nu_);
-    out.durations.insert(out.durations.end(), e.durations, e.durations + (e.len - 1));
+    const std::int64_t v = ids[k];
+    const auto el = static_cast<std::size_t>(pool_.len[v]);
+    edge_states.resize(el * nx_);
+    materialize(v, edge_states.data());
+    std::copy(edge_states.begin() + nx_, edge_states.end(), out.states.begin() + row * nx_);
+    row += el - 1;
+    const double* c = pool_.controls.data() + pool_.ctrl_off[v] * nu_;
+    const double* d = pool_.durations.data() + pool_.ctrl_off[v];
+    out.controls.insert(out.controls.end(), c, c + (el - 1) * nu_);
+    out.durations.insert(out.durations.end(), d, d + (el - 1));
   }
   return out;
 }

@@ -12,9 +12,19 @@
 //                     (first_child, next_sibling, prev_sibling)
 // Each vertex's edge from its parent (the dense trajectory: L states, L-1
 // controls and durations, first state = parent's state, last = the vertex's)
-// lives in one pooled buffer per quantity, addressed by offsets. Rewiring
-// appends the new edge and abandons the old rows; the pool is compacted when
-// the abandoned rows outnumber the live ones.
+// is stored compactly: its controls and durations, and only the states that
+// re-integration does not reproduce bit for bit. The planner registers its
+// robot's integrator (set_integrator); a state is then re-integrated as
+// integrate(previous state, control, duration), the first state is the
+// parent's, and every other state (the snapped end of an exact terminal
+// connection, any state of an edge given without an integrator) is kept as
+// it was given. store_edge decides per state by comparing the prediction
+// with the given state (memcmp), so edge(i) returns exactly the states
+// given to add_vertex / reparent, whatever the integrator. Memory grows with
+// the steps' controls (nu + 1 doubles a step), not with the dense states.
+// The quantities live in one pooled buffer each, addressed by offsets.
+// Rewiring appends the new edge and abandons the old rows; the pool is
+// compacted in place when the abandoned steps outnumber the live ones.
 //
 // Goal leaves are never extended, so they are not in the neighbour index:
 // nearest() and near() only see the other vertices.
@@ -58,6 +68,16 @@ class SharedBuffer {
  private:
   std::shared_ptr<T[]> data_;
   std::size_t cap_ = 0;
+};
+
+// One step of the robot's motion, q1 = integrate(q, w, dt), the very function
+// the steering recorded its states with (Planner<R> registers RobotIntegrator<R>).
+class EdgeIntegrator {
+ public:
+  virtual ~EdgeIntegrator() = default;
+  virtual void step(const double* q, const double* w, double dt, double* q1) const = 0;
+  // Identifies the function: integrators with the same key integrate alike.
+  virtual const char* key() const = 0;
 };
 
 // A dense trajectory handed to or returned by the tree (row-major).
@@ -105,9 +125,16 @@ class Tree {
   // Root-first vertex ids from the root to i.
   std::vector<std::int64_t> chain(std::int64_t i) const;
   // The dense trajectory root -> i (the root's state, then every edge
-  // without its first state).
+  // without its first state), re-integrated.
   DensePath dense_path(std::int64_t i) const;
-  EdgeView edge(std::int64_t i) const;
+  // Vertex i's edge from its parent, re-integrated; len 0 for the root.
+  DensePath edge(std::int64_t i) const;
+
+  // The step function of the edges stored from now on (shared with the
+  // planner that registers it; null: every state is kept). Registering one
+  // with another key first re-stores every edge (exactly) with the new one.
+  void set_integrator(std::shared_ptr<const EdgeIntegrator> integrator);
+  const EdgeIntegrator* integrator() const { return integrator_.get(); }
 
   // Solution vertices (goal leaves, and vertices marked by mark_solution),
   // ascending ids; the cheapest one (lowest id on ties), -1 if none.
@@ -116,9 +143,10 @@ class Tree {
   // Makes an ordinary vertex a solution too (it stays in the neighbour
   // index and is still extended); a no-op if it already is one.
   void mark_solution(std::int64_t i);
-  // Edge-pool use (state rows, all and live) and children, for tests and statistics.
+  // Edge-pool use (steps, all and live; kept states, live) and children, for tests and statistics.
   std::int64_t pool_rows() const { return pool_used_; }
   std::int64_t live_pool_rows() const { return live_rows_; }
+  std::int64_t kept_state_rows() const { return live_kept_; }
   std::vector<std::int64_t> children(std::int64_t i) const;
 
   const SharedBuffer<double>& states() const { return state_; }
@@ -132,7 +160,19 @@ class Tree {
   void reserve_initial();
   void check_vertex(std::int64_t i, const char* what) const;
   static void check_edge(const EdgeView& edge);
+  // The pooled edges: edge v's controls and durations are steps
+  // [ctrl_off[v], + len[v] - 1), its kept states rows [kept_off[v], + kept_cnt[v])
+  // of kept_states, with their indices in the edge in kept_idx (ascending).
+  struct EdgePool {
+    std::vector<std::int64_t> ctrl_off, kept_off, len;
+    std::vector<std::int32_t> kept_cnt;
+    std::vector<double> controls, durations, kept_states;
+    std::vector<std::int32_t> kept_idx;
+    void clear();
+  };
   void store_edge(std::int64_t i, const EdgeView& edge);
+  void append_edge(EdgePool& pool, std::int64_t i, const double* start, const EdgeView& edge) const;
+  void materialize(std::int64_t i, double* states) const;
   void link_child(std::int64_t parent, std::int64_t child);
   void unlink_child(std::int64_t child);
   void compact_pool();
@@ -143,12 +183,10 @@ class Tree {
   SharedBuffer<std::int64_t> parent_;
   SharedBuffer<bool> goal_;
   std::vector<std::int64_t> first_child_, next_sibling_, prev_sibling_;
-  // Edge pool: edge i's states are rows [edge_state_off_[i], + len) of
-  // pool_states_, its controls and durations rows [edge_ctrl_off_[i], + len - 1)
-  // of pool_controls_ and pool_durations_.
-  std::vector<std::int64_t> edge_state_off_, edge_ctrl_off_, edge_len_;
-  std::vector<double> pool_states_, pool_controls_, pool_durations_;
-  std::int64_t pool_used_ = 0, live_rows_ = 0;
+  EdgePool pool_;
+  std::shared_ptr<const EdgeIntegrator> integrator_;
+  std::int64_t pool_used_ = 0, live_rows_ = 0, live_kept_ = 0;
+  mutable std::vector<double> predicted_;  // scratch of append_edge
   std::vector<std::int64_t> goals_;
   std::vector<std::int64_t> stack_;  // scratch for the cost propagation
   KdForest index_;

@@ -19,8 +19,10 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <string>
+#include <typeinfo>
 #include <utility>
 #include <vector>
 
@@ -56,6 +58,30 @@ struct PlannerConfig {
   std::vector<double> sample_low, sample_high;  // the uniform sample box, one entry per state component
   std::vector<double> goal;                     // goal centre (workspace)
   double goal_radius = 0.0;
+  bool compact_edges = true;  // the tree keeps controls and durations and re-integrates the states (RobotIntegrator)
+};
+
+// The robot's step function for the tree's compact edges: the very
+// R::integrate the steering records its states with (same binary, same
+// arguments, -ffp-contract=off), so re-integration is bit for bit; the tree
+// still compares every state when it stores an edge and keeps those that
+// differ (the snapped end of a terminal connection).
+template <class R>
+class RobotIntegrator final : public EdgeIntegrator {
+ public:
+  explicit RobotIntegrator(const R& robot) : robot_(robot) {}
+  void step(const double* q, const double* w, double dt, double* q1) const override {
+    typename R::State x{};
+    typename R::Input u{};
+    std::copy(q, q + R::NX, x.begin());
+    std::copy(w, w + R::NU, u.begin());
+    const typename R::State y = robot_.integrate(x, u, dt);
+    std::copy(y.begin(), y.end(), q1);
+  }
+  const char* key() const override { return typeid(R).name(); }
+
+ private:
+  R robot_;
 };
 
 // Why run() returned.
@@ -95,6 +121,7 @@ class Planner {
     if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
       throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
     if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
+    if (cfg_.compact_edges) tree_.set_integrator(std::make_shared<RobotIntegrator<R>>(explore_.robot()));
   }
 
   // Grows the tree by at most max_iterations whole iterations; returns early
