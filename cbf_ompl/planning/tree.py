@@ -2,8 +2,8 @@ r"""The planner's search tree, stored and queried by the native core.
 
 :class:`SearchTree` wraps ``cbf_ompl.native._core.Tree`` (C++17,
 ``cbf_ompl/native/src/tree*.{hpp,cpp}``): structure-of-arrays vertices
-(state, parent, cost-to-come, edge arc length, goal flag, children), one
-pooled buffer for the dense edge trajectories, and nearest / near queries on
+(state, parent, cost-to-come, edge arc length, goal flag, children), pooled
+compact edges, and nearest / near queries on
 a k-d forest over the reference point (the first ``workspace_dim`` state
 components), never a scan over every vertex.
 
@@ -19,6 +19,14 @@ Contract (what the planner relies on):
   ``np.einsum("ij,ij->i", P - q, P - q)`` for a 2-D reference point.
 - :meth:`SearchTree.reparent` shifts the cost of the vertex and of every
   descendant by the vertex's change, :math:`c(v) \mathrel{+}= c' - c(j)`.
+- Edges are stored compactly: controls and durations, and only the states
+  re-integration does not reproduce bit for bit. The core planner registers
+  its robot's step function with the tree (``PlannerConfig.compact_edges``);
+  :meth:`SearchTree.edge` and :meth:`SearchTree.dense_trajectory` then
+  re-integrate from the parent's state. Either way they return exactly the
+  states given to :meth:`SearchTree.add_vertex` / :meth:`SearchTree.reparent`
+  (without a registered step function, e.g. under the numpy reference loop,
+  every state is kept).
 - :attr:`SearchTree.states`, :attr:`SearchTree.costs`, ... are read-only
   zero-copy views. A view stays valid (it keeps its buffer alive) but shows
   the values of the moment it was taken once the tree has grown its
@@ -196,7 +204,7 @@ class SearchTree:
         return float(self._core.costs()[i])
 
     def edge(self, i: int) -> Edge | None:
-        """Copies of vertex ``i``'s edge from its parent; None for the root."""
+        """Vertex ``i``'s edge from its parent (re-integrated, owned arrays); None for the root."""
         return self._core.edge(int(i))
 
     def children(self, i: int) -> IntArray:

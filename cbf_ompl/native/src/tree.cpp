@@ -80,10 +80,7 @@ std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost,
   first_child_.push_back(-1);
   next_sibling_.push_back(-1);
   prev_sibling_.push_back(-1);
-  pool_.ctrl_off.push_back(0);
-  pool_.kept_off.push_back(0);
-  pool_.len.push_back(0);
-  pool_.kept_cnt.push_back(0);
+  pool_.add_vertex();
   n_ = i + 1;
   if (parent >= 0) {
     store_edge(i, edge);
@@ -99,8 +96,10 @@ std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost,
 
 void Tree::EdgePool::clear() {
   ctrl_off.clear();
+  dur_off.clear();
   kept_off.clear();
   len.clear();
+  dur_lead.clear();
   kept_cnt.clear();
   controls.clear();
   durations.clear();
@@ -108,14 +107,29 @@ void Tree::EdgePool::clear() {
   kept_idx.clear();
 }
 
+void Tree::EdgePool::add_vertex() {
+  ctrl_off.push_back(0);
+  dur_off.push_back(0);
+  kept_off.push_back(0);
+  len.push_back(0);
+  dur_lead.push_back(0);
+  kept_cnt.push_back(0);
+}
+
 void Tree::append_edge(EdgePool& pool, std::int64_t i, const double* start, const EdgeView& edge) const {
   const std::int64_t len = edge.len;
   const auto nx = static_cast<std::size_t>(nx_);
-  pool.ctrl_off[i] = static_cast<std::int64_t>(pool.durations.size());
+  pool.ctrl_off[i] = static_cast<std::int64_t>(pool.controls.size()) / nu_;
+  pool.dur_off[i] = static_cast<std::int64_t>(pool.durations.size());
   pool.kept_off[i] = static_cast<std::int64_t>(pool.kept_idx.size());
   pool.len[i] = len;
   pool.controls.insert(pool.controls.end(), edge.controls, edge.controls + (len - 1) * nu_);
-  pool.durations.insert(pool.durations.end(), edge.durations, edge.durations + (len - 1));
+  // The leading run of equal durations (bit for bit) is stored once.
+  std::int64_t lead = 1;
+  while (lead < len - 1 && std::memcmp(edge.durations + lead, edge.durations, sizeof(double)) == 0) ++lead;
+  pool.dur_lead[i] = static_cast<std::int32_t>(lead);
+  pool.durations.push_back(edge.durations[0]);
+  pool.durations.insert(pool.durations.end(), edge.durations + lead, edge.durations + (len - 1));
   // Keep exactly the states re-integration would not reproduce bit for bit
   // (memcmp: -0.0 and 0.0, or NaN payloads, are kept too). The prediction of
   // state k starts from the given state k - 1, which re-integration
@@ -141,12 +155,17 @@ void Tree::append_edge(EdgePool& pool, std::int64_t i, const double* start, cons
 
 void Tree::store_edge(std::int64_t i, const EdgeView& edge) {
   if (edge.len > std::numeric_limits<std::int32_t>::max()) throw std::invalid_argument("edge too long");
+  // Compact (in place) once the abandoned steps reach half the live ones, or
+  // an eighth of them when the pool would otherwise grow: growing a buffer
+  // touches the old and the new one, the peak of the resident memory.
+  const std::int64_t abandoned = pool_used_ - live_rows_;
+  const bool grows = pool_.controls.size() + static_cast<std::size_t>((edge.len - 1) * nu_) > pool_.controls.capacity();
+  if (abandoned > 1024 && (2 * abandoned > live_rows_ || (grows && 8 * abandoned > live_rows_))) compact_pool();
   const std::int64_t old_steps = pool_.len[i] > 0 ? pool_.len[i] - 1 : 0, old_kept = pool_.kept_cnt[i];
   append_edge(pool_, i, state_.data() + parent_.data()[i] * nx_, edge);
   pool_used_ += edge.len - 1;
   live_rows_ += edge.len - 1 - old_steps;
   live_kept_ += pool_.kept_cnt[i] - old_kept;
-  if (pool_used_ > 1024 && pool_used_ > 2 * live_rows_) compact_pool();
 }
 
 // In place (no second pool at the peak): the live edges in the order they
@@ -157,24 +176,28 @@ void Tree::compact_pool() {
   for (std::int64_t v = 0; v < n_; ++v)
     if (pool_.len[v] > 0) order.push_back(v);
   std::sort(order.begin(), order.end(), [&](std::int64_t a, std::int64_t b) { return pool_.ctrl_off[a] < pool_.ctrl_off[b]; });
-  std::size_t steps = 0, kept = 0;
+  std::size_t steps = 0, durs = 0, kept = 0;
   const auto nx = static_cast<std::size_t>(nx_), nu = static_cast<std::size_t>(nu_);
   for (const std::int64_t v : order) {
     const auto so = static_cast<std::size_t>(pool_.ctrl_off[v]), ko = static_cast<std::size_t>(pool_.kept_off[v]);
+    const auto dof = static_cast<std::size_t>(pool_.dur_off[v]);
     const auto len = static_cast<std::size_t>(pool_.len[v]) - 1, cnt = static_cast<std::size_t>(pool_.kept_cnt[v]);
+    const auto nd = static_cast<std::size_t>(pool_.stored_durations(v));
     // Destinations never pass their sources (offsets ascend), so a forward copy is safe.
     std::copy(pool_.controls.begin() + so * nu, pool_.controls.begin() + (so + len) * nu, pool_.controls.begin() + steps * nu);
-    std::copy(pool_.durations.begin() + so, pool_.durations.begin() + so + len, pool_.durations.begin() + steps);
+    std::copy(pool_.durations.begin() + dof, pool_.durations.begin() + dof + nd, pool_.durations.begin() + durs);
     std::copy(pool_.kept_states.begin() + ko * nx, pool_.kept_states.begin() + (ko + cnt) * nx,
               pool_.kept_states.begin() + kept * nx);
     std::copy(pool_.kept_idx.begin() + ko, pool_.kept_idx.begin() + ko + cnt, pool_.kept_idx.begin() + kept);
     pool_.ctrl_off[v] = static_cast<std::int64_t>(steps);
+    pool_.dur_off[v] = static_cast<std::int64_t>(durs);
     pool_.kept_off[v] = static_cast<std::int64_t>(kept);
     steps += len;
+    durs += nd;
     kept += cnt;
   }
   pool_.controls.resize(steps * nu);
-  pool_.durations.resize(steps);
+  pool_.durations.resize(durs);
   pool_.kept_states.resize(kept * nx);
   pool_.kept_idx.resize(kept);
   pool_used_ = live_rows_;
@@ -183,7 +206,6 @@ void Tree::compact_pool() {
 void Tree::materialize(std::int64_t i, double* states) const {
   const std::int64_t len = pool_.len[i];
   const double* controls = pool_.controls.data() + pool_.ctrl_off[i] * nu_;
-  const double* durations = pool_.durations.data() + pool_.ctrl_off[i];
   const std::int32_t* idx = pool_.kept_idx.data() + pool_.kept_off[i];
   const double* kept = pool_.kept_states.data() + pool_.kept_off[i] * nx_;
   const std::int32_t cnt = pool_.kept_cnt[i];
@@ -197,9 +219,16 @@ void Tree::materialize(std::int64_t i, double* states) const {
       const double* start = state_.data() + parent_.data()[i] * nx_;
       std::copy(start, start + nx_, out);
     } else {
-      integrator_->step(out - nx_, controls + (k - 1) * nu_, durations[k - 1], out);
+      integrator_->step(out - nx_, controls + (k - 1) * nu_, pool_.duration(i, k - 1), out);
     }
   }
+}
+
+void Tree::append_durations(std::int64_t i, std::vector<double>& out) const {
+  const std::int64_t steps = pool_.len[i] - 1, lead = pool_.dur_lead[i];
+  const double* d = pool_.durations.data() + pool_.dur_off[i];
+  out.insert(out.end(), static_cast<std::size_t>(lead), d[0]);
+  out.insert(out.end(), d + 1, d + 1 + (steps - lead));
 }
 
 void Tree::set_integrator(std::shared_ptr<const EdgeIntegrator> integrator) {
@@ -210,10 +239,7 @@ void Tree::set_integrator(std::shared_ptr<const EdgeIntegrator> integrator) {
   }
   // Re-store every edge: materialized with the old function, kept where the new one differs.
   EdgePool fresh;
-  fresh.ctrl_off.assign(static_cast<std::size_t>(n_), 0);
-  fresh.kept_off.assign(static_cast<std::size_t>(n_), 0);
-  fresh.len.assign(static_cast<std::size_t>(n_), 0);
-  fresh.kept_cnt.assign(static_cast<std::size_t>(n_), 0);
+  for (std::int64_t v = 0; v < n_; ++v) fresh.add_vertex();
   std::vector<DensePath> edges(static_cast<std::size_t>(n_));
   for (std::int64_t v = 0; v < n_; ++v) edges[v] = edge(v);
   integrator_ = std::move(integrator);
@@ -296,9 +322,9 @@ DensePath Tree::edge(std::int64_t i) const {
   e.states.resize(len * nx_);
   materialize(i, e.states.data());
   const double* c = pool_.controls.data() + pool_.ctrl_off[i] * nu_;
-  const double* d = pool_.durations.data() + pool_.ctrl_off[i];
   e.controls.assign(c, c + (len - 1) * nu_);
-  e.durations.assign(d, d + (len - 1));
+  e.durations.reserve(len - 1);
+  append_durations(i, e.durations);
   return e;
 }
 
@@ -323,9 +349,8 @@ DensePath Tree::dense_path(std::int64_t i) const {
     std::copy(edge_states.begin() + nx_, edge_states.end(), out.states.begin() + row * nx_);
     row += el - 1;
     const double* c = pool_.controls.data() + pool_.ctrl_off[v] * nu_;
-    const double* d = pool_.durations.data() + pool_.ctrl_off[v];
     out.controls.insert(out.controls.end(), c, c + (el - 1) * nu_);
-    out.durations.insert(out.durations.end(), d, d + (el - 1));
+    append_durations(v, out.durations);
   }
   return out;
 }

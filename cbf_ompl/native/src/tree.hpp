@@ -20,11 +20,14 @@
 // connection, any state of an edge given without an integrator) is kept as
 // it was given. store_edge decides per state by comparing the prediction
 // with the given state (memcmp), so edge(i) returns exactly the states
-// given to add_vertex / reparent, whatever the integrator. Memory grows with
-// the steps' controls (nu + 1 doubles a step), not with the dense states.
-// The quantities live in one pooled buffer each, addressed by offsets.
-// Rewiring appends the new edge and abandons the old rows; the pool is
-// compacted in place when the abandoned steps outnumber the live ones.
+// given to add_vertex / reparent, whatever the integrator. Durations are
+// stored as the edge's first one, shared by its leading run of equal ones
+// (the steering's dt), then each other one (a terminal connection's). Memory
+// grows with the steps' controls (nu doubles a step), not with the dense
+// states. The quantities live in one pooled buffer each, addressed by
+// offsets. Rewiring appends the new edge and abandons the old rows; the pool
+// is compacted in place when the abandoned steps reach half the live ones
+// (an eighth when a buffer would otherwise grow).
 //
 // Goal leaves are never extended, so they are not in the neighbour index:
 // nearest() and near() only see the other vertices.
@@ -160,19 +163,29 @@ class Tree {
   void reserve_initial();
   void check_vertex(std::int64_t i, const char* what) const;
   static void check_edge(const EdgeView& edge);
-  // The pooled edges: edge v's controls and durations are steps
-  // [ctrl_off[v], + len[v] - 1), its kept states rows [kept_off[v], + kept_cnt[v])
-  // of kept_states, with their indices in the edge in kept_idx (ascending).
+  // The pooled edges: edge v's controls are rows [ctrl_off[v], + len[v] - 1)
+  // of controls; its durations start at dur_off[v] in durations as the first
+  // duration, which the first dur_lead[v] steps have (the steering's dt), then
+  // the others (a terminal connection's) one by one; its kept states are rows
+  // [kept_off[v], + kept_cnt[v]) of kept_states, with their indices in the
+  // edge in kept_idx (ascending).
   struct EdgePool {
-    std::vector<std::int64_t> ctrl_off, kept_off, len;
-    std::vector<std::int32_t> kept_cnt;
+    std::vector<std::int64_t> ctrl_off, dur_off, kept_off, len;
+    std::vector<std::int32_t> dur_lead, kept_cnt;
     std::vector<double> controls, durations, kept_states;
     std::vector<std::int32_t> kept_idx;
     void clear();
+    void add_vertex();
+    double duration(std::int64_t v, std::int64_t step) const {
+      const std::int64_t lead = dur_lead[v];
+      return durations[dur_off[v] + (step < lead ? 0 : 1 + step - lead)];
+    }
+    std::int64_t stored_durations(std::int64_t v) const { return len[v] > 0 ? len[v] - dur_lead[v] : 0; }
   };
   void store_edge(std::int64_t i, const EdgeView& edge);
   void append_edge(EdgePool& pool, std::int64_t i, const double* start, const EdgeView& edge) const;
   void materialize(std::int64_t i, double* states) const;
+  void append_durations(std::int64_t i, std::vector<double>& out) const;
   void link_child(std::int64_t parent, std::int64_t child);
   void unlink_child(std::int64_t child);
   void compact_pool();
