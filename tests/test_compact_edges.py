@@ -159,3 +159,19 @@ def test_paths_of_compact_trees_pass_the_verifier_and_check(robot_name: str) -> 
     states, controls, _ = planner._tree.dense_trajectory(planner._tree.best_goal())  # noqa: SLF001
     assert verify_path(states, scene, robot, controls).safe
     assert verify_path(planner.solution_states(), scene, robot).safe
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_compact_pool_holds_about_the_controls_alone(robot_name: str) -> None:
+    """Memory grows with the steps' controls: a step costs nu doubles, plus few durations and kept states.
+
+    Dense storage took nx + nu + 1 doubles a step; storing the controls and
+    every duration would still take nu + 1.
+    """
+    a, ta = _planner_2d(robot_name, 4, compact=True)
+    _run(a, 400)
+    tree = ta.native
+    nx, nu, steps = tree.state_dim, tree.control_dim, tree.pool_rows
+    per_vertex = 40 * len(tree)  # offsets and counts
+    assert tree.pool_bytes - per_vertex <= 8 * steps * (nu + 0.5), (tree.pool_bytes, steps)
+    assert tree.pool_bytes < 8 * steps * (nx + nu + 1) / 2

@@ -198,6 +198,8 @@ void bind_tree(nb::module_& m) {
       .def_prop_ro("live_pool_rows", &Tree::live_pool_rows, "Steps (control rows) of the current edges.")
       .def_prop_ro("kept_state_rows", &Tree::kept_state_rows,
                    "States the current edges keep because re-integration would not reproduce them.")
+      .def_prop_ro("pool_bytes", &Tree::pool_bytes,
+                   "Bytes of the edge pool's elements (abandoned rows included, spare capacity not).")
       .def_prop_ro("has_integrator", [](const Tree& t) { return t.integrator() != nullptr; },
                    "Whether a planner registered its robot's step function (edges are then compact).");
 }

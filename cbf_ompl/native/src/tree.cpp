@@ -203,6 +203,14 @@ void Tree::compact_pool() {
   pool_used_ = live_rows_;
 }
 
+std::int64_t Tree::pool_bytes() const {
+  const std::size_t per_vertex = 4 * sizeof(std::int64_t) + 2 * sizeof(std::int32_t);
+  const std::size_t b = pool_.len.size() * per_vertex +
+                        (pool_.controls.size() + pool_.durations.size() + pool_.kept_states.size()) * sizeof(double) +
+                        pool_.kept_idx.size() * sizeof(std::int32_t);
+  return static_cast<std::int64_t>(b);
+}
+
 void Tree::materialize(std::int64_t i, double* states) const {
   const std::int64_t len = pool_.len[i];
   const double* controls = pool_.controls.data() + pool_.ctrl_off[i] * nu_;

@@ -150,6 +150,8 @@ class Tree {
   std::int64_t pool_rows() const { return pool_used_; }
   std::int64_t live_pool_rows() const { return live_rows_; }
   std::int64_t kept_state_rows() const { return live_kept_; }
+  // Bytes the edge pool's elements take (abandoned rows included, spare capacity not).
+  std::int64_t pool_bytes() const;
   std::vector<std::int64_t> children(std::int64_t i) const;
 
   const SharedBuffer<double>& states() const { return state_; }
