@@ -12,9 +12,22 @@
 //                     (first_child, next_sibling, prev_sibling)
 // Each vertex's edge from its parent (the dense trajectory: L states, L-1
 // controls and durations, first state = parent's state, last = the vertex's)
-// lives in one pooled buffer per quantity, addressed by offsets. Rewiring
-// appends the new edge and abandons the old rows; the pool is compacted when
-// the abandoned rows outnumber the live ones.
+// is stored compactly: its controls and durations, and only the states that
+// re-integration does not reproduce bit for bit. The planner registers its
+// robot's integrator (set_integrator); a state is then re-integrated as
+// integrate(previous state, control, duration), the first state is the
+// parent's, and every other state (the snapped end of an exact terminal
+// connection, any state of an edge given without an integrator) is kept as
+// it was given. store_edge decides per state by comparing the prediction
+// with the given state (memcmp), so edge(i) returns exactly the states
+// given to add_vertex / reparent, whatever the integrator. Durations are
+// stored as the edge's first one, shared by its leading run of equal ones
+// (the steering's dt), then each other one (a terminal connection's). Memory
+// grows with the steps' controls (nu doubles a step), not with the dense
+// states. The quantities live in one pooled buffer each, addressed by
+// offsets. Rewiring appends the new edge and abandons the old rows; the pool
+// is compacted in place when the abandoned steps reach half the live ones
+// (an eighth when a buffer would otherwise grow).
 //
 // Goal leaves are never extended, so they are not in the neighbour index:
 // nearest() and near() only see the other vertices.
@@ -58,6 +71,16 @@ class SharedBuffer {
  private:
   std::shared_ptr<T[]> data_;
   std::size_t cap_ = 0;
+};
+
+// One step of the robot's motion, q1 = integrate(q, w, dt), the very function
+// the steering recorded its states with (Planner<R> registers RobotIntegrator<R>).
+class EdgeIntegrator {
+ public:
+  virtual ~EdgeIntegrator() = default;
+  virtual void step(const double* q, const double* w, double dt, double* q1) const = 0;
+  // Identifies the function: integrators with the same key integrate alike.
+  virtual const char* key() const = 0;
 };
 
 // A dense trajectory handed to or returned by the tree (row-major).
@@ -105,9 +128,16 @@ class Tree {
   // Root-first vertex ids from the root to i.
   std::vector<std::int64_t> chain(std::int64_t i) const;
   // The dense trajectory root -> i (the root's state, then every edge
-  // without its first state).
+  // without its first state), re-integrated.
   DensePath dense_path(std::int64_t i) const;
-  EdgeView edge(std::int64_t i) const;
+  // Vertex i's edge from its parent, re-integrated; len 0 for the root.
+  DensePath edge(std::int64_t i) const;
+
+  // The step function of the edges stored from now on (shared with the
+  // planner that registers it; null: every state is kept). Registering one
+  // with another key first re-stores every edge (exactly) with the new one.
+  void set_integrator(std::shared_ptr<const EdgeIntegrator> integrator);
+  const EdgeIntegrator* integrator() const { return integrator_.get(); }
 
   // Solution vertices (goal leaves, and vertices marked by mark_solution),
   // ascending ids; the cheapest one (lowest id on ties), -1 if none.
@@ -116,9 +146,12 @@ class Tree {
   // Makes an ordinary vertex a solution too (it stays in the neighbour
   // index and is still extended); a no-op if it already is one.
   void mark_solution(std::int64_t i);
-  // Edge-pool use (state rows, all and live) and children, for tests and statistics.
+  // Edge-pool use (steps, all and live; kept states, live) and children, for tests and statistics.
   std::int64_t pool_rows() const { return pool_used_; }
   std::int64_t live_pool_rows() const { return live_rows_; }
+  std::int64_t kept_state_rows() const { return live_kept_; }
+  // Bytes the edge pool's elements take (abandoned rows included, spare capacity not).
+  std::int64_t pool_bytes() const;
   std::vector<std::int64_t> children(std::int64_t i) const;
 
   const SharedBuffer<double>& states() const { return state_; }
@@ -132,7 +165,29 @@ class Tree {
   void reserve_initial();
   void check_vertex(std::int64_t i, const char* what) const;
   static void check_edge(const EdgeView& edge);
+  // The pooled edges: edge v's controls are rows [ctrl_off[v], + len[v] - 1)
+  // of controls; its durations start at dur_off[v] in durations as the first
+  // duration, which the first dur_lead[v] steps have (the steering's dt), then
+  // the others (a terminal connection's) one by one; its kept states are rows
+  // [kept_off[v], + kept_cnt[v]) of kept_states, with their indices in the
+  // edge in kept_idx (ascending).
+  struct EdgePool {
+    std::vector<std::int64_t> ctrl_off, dur_off, kept_off, len;
+    std::vector<std::int32_t> dur_lead, kept_cnt;
+    std::vector<double> controls, durations, kept_states;
+    std::vector<std::int32_t> kept_idx;
+    void clear();
+    void add_vertex();
+    double duration(std::int64_t v, std::int64_t step) const {
+      const std::int64_t lead = dur_lead[v];
+      return durations[dur_off[v] + (step < lead ? 0 : 1 + step - lead)];
+    }
+    std::int64_t stored_durations(std::int64_t v) const { return len[v] > 0 ? len[v] - dur_lead[v] : 0; }
+  };
   void store_edge(std::int64_t i, const EdgeView& edge);
+  void append_edge(EdgePool& pool, std::int64_t i, const double* start, const EdgeView& edge) const;
+  void materialize(std::int64_t i, double* states) const;
+  void append_durations(std::int64_t i, std::vector<double>& out) const;
   void link_child(std::int64_t parent, std::int64_t child);
   void unlink_child(std::int64_t child);
   void compact_pool();
@@ -143,12 +198,10 @@ class Tree {
   SharedBuffer<std::int64_t> parent_;
   SharedBuffer<bool> goal_;
   std::vector<std::int64_t> first_child_, next_sibling_, prev_sibling_;
-  // Edge pool: edge i's states are rows [edge_state_off_[i], + len) of
-  // pool_states_, its controls and durations rows [edge_ctrl_off_[i], + len - 1)
-  // of pool_controls_ and pool_durations_.
-  std::vector<std::int64_t> edge_state_off_, edge_ctrl_off_, edge_len_;
-  std::vector<double> pool_states_, pool_controls_, pool_durations_;
-  std::int64_t pool_used_ = 0, live_rows_ = 0;
+  EdgePool pool_;
+  std::shared_ptr<const EdgeIntegrator> integrator_;
+  std::int64_t pool_used_ = 0, live_rows_ = 0, live_kept_ = 0;
+  mutable std::vector<double> predicted_;  // scratch of append_edge
   std::vector<std::int64_t> goals_;
   std::vector<std::int64_t> stack_;  // scratch for the cost propagation
   KdForest index_;
