@@ -123,28 +123,29 @@ def result_edge(res: SteeringResult, i: int) -> Edge:
     return res.states[i, :n], res.inputs[i, : n - 1], res.durations[i, : n - 1]
 
 
-def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
+def sample_box(robot: Robot, scene: Scene, velocity_fraction: float = 1.0) -> tuple[FloatArray, FloatArray]:
     """The box uniform samples are drawn from: ``(low, high)``, one entry per state component.
 
     Position (the leading ``scene.dim`` components, see
     :mod:`~cbf_ompl.planning.reference_point`) in the scene bounds, angles in
     :math:`[-\\pi, \\pi)`, every other component (the double integrator's
-    velocities) in :math:`[-v_{max}, v_{max}]`.
+    velocities) in :math:`[-f v_{max}, f v_{max}]` with ``f = velocity_fraction``
+    (the planner's ``velocity_sample_fraction``).
     """
     n = robot.state_dim
     low, high = np.empty(n), np.empty(n)
     bounds = np.asarray(scene.bounds, dtype=float).reshape(-1, 2)
     dim = len(bounds)
     low[:dim], high[:dim] = bounds[:, 0], bounds[:, 1]
-    vmax = float(getattr(robot, "v_max", 1.0))
+    vbox = float(getattr(robot, "v_max", 1.0)) * velocity_fraction
     for i in range(dim, n):
-        low[i], high[i] = (-math.pi, math.pi) if i in robot.angle_indices else (-vmax, vmax)
+        low[i], high[i] = (-math.pi, math.pi) if i in robot.angle_indices else (-vbox, vbox)
     return low, high
 
 
-def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene) -> FloatArray:
+def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene, velocity_fraction: float = 1.0) -> FloatArray:
     """A state uniform in :func:`sample_box`."""
-    low, high = sample_box(robot, scene)
+    low, high = sample_box(robot, scene, velocity_fraction)
     return np.array([rng.uniform(lo, hi) for lo, hi in zip(low, high)])
 
 
@@ -156,6 +157,7 @@ def sample_state(
     goal_bias: float,
     adaptive_sampler: Any,
     si: Any,
+    velocity_fraction: float = 1.0,
 ) -> FloatArray:
     """Step 1: the goal ball with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
 
@@ -164,7 +166,7 @@ def sample_state(
     has one) or None; ``si`` allocates the OMPL state otherwise.
     """
     if rng.random() < goal_bias:
-        q = uniform_state(rng, robot, scene)
+        q = uniform_state(rng, robot, scene, velocity_fraction)
         return with_position(robot, q, sample_ball(rng, goal.center, goal.inner_radius))
     vss = adaptive_sampler
     if vss is not None:
@@ -177,7 +179,7 @@ def sample_state(
             q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
         if q.shape == (n,) and np.all(np.isfinite(q)):
             return q
-    return uniform_state(rng, robot, scene)
+    return uniform_state(rng, robot, scene, velocity_fraction)
 
 
 def extend(
@@ -340,6 +342,8 @@ class GrowthConfig:
         Whether step 8 runs (every variant with ``ext_to_goal="all"``, else only the adaptive one).
     goal
         The goal disc (the problem definition's goal, not the scene's).
+    velocity_sample_fraction
+        The parameter of that name (:func:`sample_box`).
     """
 
     range: float
@@ -350,6 +354,7 @@ class GrowthConfig:
     rewire: bool
     ext_to_goal: bool
     goal: GoalDisc
+    velocity_sample_fraction: float = 1.0
 
 
 @dataclass
@@ -407,7 +412,7 @@ class ReferenceLoop:
         """One iteration of Algorithm 1 (``max_iterations`` and ``seconds`` only bound it)."""
         c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
         out = Slice(1, [], 0, 0)
-        q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si)
+        q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si, c.velocity_sample_fraction)
         ext, out.qp_solves = extend(tree, self.explore, robot, q_s, c.range, stop)
         if ext is None:
             return out

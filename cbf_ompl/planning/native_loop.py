@@ -61,7 +61,7 @@ def _config(
     cfg.queued_samples = queued
     cfg.explore_max_steps = explore.max_steps
     cfg.exact = exact_options(exact)
-    low, high = sample_box(robot, scene)
+    low, high = sample_box(robot, scene, growth.velocity_sample_fraction)
     cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
     # The problem definition's goal (GrowthConfig.goal), not the scene's.
     cfg.goal = [float(g) for g in growth.goal.center]

@@ -147,6 +147,9 @@ PARAMS: dict[str, ParamSpec] = {
     "exact_max_steps": ParamSpec(100, 1, 100000, "20:10:1000", kind="int"),
     "exact_tolerance": ParamSpec(0.1, 0.0, math.inf, "0.001:0.005:0.5", open_low=True),
     "goal_bias": ParamSpec(0.05, 0.0, 1.0, "0.0:0.05:1.0"),
+    # Uniform samples' velocity box as a fraction of the robot's (double
+    # integrator): slow targets make exact edges near-straight (docs/robots.md).
+    "velocity_sample_fraction": ParamSpec(0.1, 0.0, 1.0, "0.0:0.05:1.0"),
     "goal_extension_range": ParamSpec(4.0, 0.0, math.inf, "1.0:0.5:inf", open_low=True),
     "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
     "alpha2": ParamSpec(DEFAULT_STEERING.gains.alpha2, suggested="0.1:0.1:20.0"),

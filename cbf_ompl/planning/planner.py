@@ -477,6 +477,7 @@ class CBFRRTstar(ProblemBase):
             rewire=self.rewire,
             ext_to_goal=self.adaptive or v["ext_to_goal"] == "all",
             goal=self.goal,
+            velocity_sample_fraction=v["velocity_sample_fraction"],
         )
 
     def _ensure_loop(self) -> NativeLoop | growth.ReferenceLoop:

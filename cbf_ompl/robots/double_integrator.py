@@ -16,6 +16,8 @@ __all__ = ["DoubleIntegrator"]
 # sqrt(kp) is critically damped, so the CLF's level sets are not elongated.
 _KP = 1.0
 _KD = 2.0
+# arc_lower_bound's slack for the end state's snap onto the target (1e-6 per component).
+_ARC_BOUND_SLACK = 1e-5
 
 
 def _pd_lyapunov(kp: float, kd: float) -> FloatArray:
@@ -263,6 +265,62 @@ class DoubleIntegrator(Robot):
         LfV = 2.0 * (pz_pos * z_vel) - 2.0 * pz_vel * u_ref
         LgV = 2.0 * pz_vel
         return V.sum(axis=1), LfV.sum(axis=1), LgV, u_ref
+
+    def arc_lower_bound(self, q: FloatArray, target: FloatArray, dt: float) -> float:
+        r"""A lower bound on the arc of every trajectory from ``q`` that ends exactly at ``target``.
+
+        The arc is the recorded one: the sum of the chords between states at
+        most :math:`\Delta t` apart, every input within the box
+        :math:`|a_i| \le a_{max}` (exact steering with its terminal
+        connection). The native core prunes an exact-steering row once its arc
+        plus this bound reaches the row's cost bound (``arc_lower_bound`` in
+        ``robots/double_integrator.hpp``); the bound is never below the
+        straight distance :math:`d`.
+
+        Proof. Let :math:`e` be the unit vector to the target and :math:`n` the
+        unit part of :math:`v_q` normal to :math:`e`. By the triangle and
+        Minkowski inequalities the chord sum is at least
+        :math:`\sqrt{TV_e^2 + TV_n^2}`, the total variations of the recorded
+        positions projected on :math:`e` and :math:`n`. A projection
+        :math:`y(t) = p(t)\cdot u` has :math:`|\ddot y| \le A = a_{max}\|u\|_1`.
+        If :math:`y` runs from 0 to :math:`d \ge 0` starting with speed
+        :math:`s_0 < 0`, it first stops at :math:`y \le -s_0^2/(2A)`; if it
+        ends with :math:`s_1 < 0`, it last stopped at :math:`y \ge d + s_1^2/(2A)`
+        (the first stop comes before the last, else :math:`y` would only
+        decrease), so :math:`TV \ge d + (s_0^2 + s_1^2)/A` with
+        :math:`s^- = \min(s, 0)` in place of each :math:`s`. The recorded
+        states sample :math:`y` at most :math:`\Delta t` apart: the nearest one
+        to a stop is at most :math:`\Delta t/2` away, where :math:`y` differs by at
+        most :math:`A \Delta t^2/8` (:math:`\dot y = 0` there), and each stop
+        counts twice, so the recorded variation is at least the bound less
+        :math:`A \Delta t^2/2`. Along :math:`n` (:math:`d = 0`, :math:`s_0 = |v_q^\perp|`)
+        the same holds for :math:`n` and :math:`-n`; the larger counts. The
+        last state is snapped to the target within :math:`10^{-6}` per
+        component, covered by a slack of :math:`10^{-5}`.
+        """
+        D = self.workspace_dim
+        q = np.asarray(q, dtype=float).reshape(-1)
+        t = np.asarray(target, dtype=float).reshape(-1)
+        e = t[:D] - q[:D]
+        dist = math.sqrt(float(np.dot(e, e)))
+        if not dist > 0.0:
+            return 0.0
+        e = e / dist
+        v0, v1 = q[D:], t[D:]
+        s0, s1 = float(np.dot(v0, e)), float(np.dot(v1, e))
+        tv_e = dist + self._turn_excess(min(s0, 0.0), min(s1, 0.0), e, dt)
+        n = v0 - s0 * e
+        w = math.sqrt(float(np.dot(n, n)))
+        tv_n = 0.0
+        if w > 1e-9:
+            n = n / w
+            r1 = float(np.dot(v1, n))
+            tv_n = max(self._turn_excess(0.0, min(r1, 0.0), n, dt), self._turn_excess(-w, -max(r1, 0.0), n, dt))
+        return max(math.sqrt(tv_e * tv_e + tv_n * tv_n) - _ARC_BOUND_SLACK, dist)
+
+    def _turn_excess(self, s0: float, s1: float, direction: FloatArray, dt: float) -> float:
+        A = self.a_max * float(np.abs(direction).sum())
+        return max((s0 * s0 + s1 * s1) / A - 0.5 * A * dt * dt, 0.0)
 
     def target_error(self, q: FloatArray, target: FloatArray) -> FloatArray:
         return np.linalg.norm(q - target, axis=1)

@@ -198,6 +198,17 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       },
       "steering"_a, "q"_a, "w"_a, "dt"_a,
       "The core robot's bound on the distance of one step's motion (state q, physical input w, step dt) from its chord.");
+  if constexpr (cbf::has_arc_lower_bound<R>::value)
+    testing.def(
+        "arc_lower_bound",
+        [](const St& self, const In1& q, const In1& t, double dt) {
+          if (q.shape(0) != NX || t.shape(0) != NX) throw std::invalid_argument("q or target has the wrong size");
+          typename R::State a{}, b{};
+          for (int i = 0; i < NX; ++i) a[i] = q(i), b[i] = t(i);
+          return self.robot().arc_lower_bound(a, b, dt);
+        },
+        "steering"_a, "q"_a, "target"_a, "dt"_a,
+        "The core robot's lower bound on the arc of an exact edge from q to target (steps at most dt).");
   testing.def(
       "time_explore",
       [](St& self, const In2& starts, const In2& targets, long max_steps) {

@@ -157,6 +157,42 @@ struct DoubleIntegrator {
     return plan;
   }
   bool tail_reference(const State&, const State&, double, Input&) const { return false; }
+  // A lower bound on the arc (the sum of the chords between the recorded
+  // states, dt apart at most) of every trajectory from q that ends exactly at
+  // t (DoubleIntegrator.arc_lower_bound, where the proof is): the total
+  // variations of its projections on e = (p_t - p_q) / |p_t - p_q| and on n,
+  // the unit part of v_q normal to e, combined by Minkowski's inequality. A
+  // projection whose velocity points backwards at an end must turn, which the
+  // acceleration bound a_max |e|_1 along e makes cost s^2 / A.
+  double arc_lower_bound(const State& q, const State& t, double dt) const {
+    Vec<D> e = sub<D>(position(t), position(q));
+    const double dist = norm<D>(e);
+    if (!(dist > 0.0)) return 0.0;
+    for (int i = 0; i < D; ++i) e[i] /= dist;
+    const Vec<D> v0 = velocity(q), v1 = velocity(t);
+    const double s0 = dot<D>(v0, e), s1 = dot<D>(v1, e);
+    const double tv_e = dist + turn_excess(std::fmin(s0, 0.0), std::fmin(s1, 0.0), e, dt);
+    Vec<D> n{};
+    for (int i = 0; i < D; ++i) n[i] = v0[i] - s0 * e[i];
+    const double w = norm<D>(n);
+    double tv_n = 0.0;
+    if (w > 1e-9) {
+      for (int i = 0; i < D; ++i) n[i] /= w;
+      const double r1 = dot<D>(v1, n);
+      // Along n the projection starts and ends at 0: it turns for whichever sign is worse.
+      tv_n = std::fmax(turn_excess(0.0, std::fmin(r1, 0.0), n, dt), turn_excess(-w, -std::fmax(r1, 0.0), n, dt));
+    }
+    return std::fmax(std::sqrt(tv_e * tv_e + tv_n * tv_n) - ARC_BOUND_SLACK, dist);
+  }
+  // (s0^2 + s1^2) / A less the chords' shortfall at two turning points, A dt^2 / 2; never negative.
+  double turn_excess(double s0, double s1, const Vec<D>& dir, double dt) const {
+    double l1 = 0.0;
+    for (int i = 0; i < D; ++i) l1 += std::fabs(dir[i]);
+    const double A = a_max * l1;
+    return std::fmax((s0 * s0 + s1 * s1) / A - 0.5 * A * dt * dt, 0.0);
+  }
+  // The end state is snapped to the target within 1e-6 per component (Steerer::connection).
+  static constexpr double ARC_BOUND_SLACK = 1e-5;
   ClfTerms<NU> clf(const State& q, const State&, const State& q_ref, const Input& u_ref) const {
     ClfTerms<NU> out{0.0, 0.0, {}, u_ref};
     for (int a = 0; a < D; ++a) {

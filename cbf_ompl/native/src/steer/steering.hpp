@@ -8,6 +8,8 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "qp/cbf_qp.hpp"
@@ -43,6 +45,16 @@ struct Trajectory {
 
 // Steps between polls of the caller's stop condition (a Python call).
 constexpr long STOP_POLL_STEPS = 128;
+
+// Robots with a lower bound on the arc left to an exact target tighter than
+// the straight distance (the double integrator's, which must turn when its
+// velocity points away) declare arc_lower_bound(q, target, dt).
+template <class R, class = void>
+struct has_arc_lower_bound : std::false_type {};
+template <class R>
+struct has_arc_lower_bound<R, std::void_t<decltype(std::declval<const R&>().arc_lower_bound(
+                                  std::declval<const typename R::State&>(), std::declval<const typename R::State&>(), 0.0))>>
+    : std::true_type {};
 
 template <class R>
 class Steerer {
@@ -313,8 +325,15 @@ class Steerer {
       return;
     }
     const Vec<D> pt = R::position(tgt);
-    if (norm<D>(sub<D>(R::position(q), pt)) >= arc_limit) {
-      tr.status = PRUNED;  // the straight line is the shortest any edge can be
+    // The arc any edge from q can still add: at least the straight line, or the robot's own bound
+    // (valid only for edges that end exactly at the target, i.e. with the terminal connection).
+    auto arc_left = [&](const State& x) {
+      if constexpr (has_arc_lower_bound<R>::value)
+        if (o.connect) return robot_.arc_lower_bound(x, tgt, dt);
+      return norm<D>(sub<D>(R::position(x), pt));
+    };
+    if (arc_left(q) >= arc_limit) {
+      tr.status = PRUNED;
       return;
     }
     const Plan<NU> plan = robot_.open_loop(q0, tgt, dt);
@@ -365,7 +384,7 @@ class Steerer {
         const typename R::Local lr = robot_.local(x_ref);
         x_ref = robot_.integrate(x_ref, robot_.to_input(lr, x_ref, ur), dt);
       }
-      if (tr.arc + norm<D>(sub<D>(R::position(q), pt)) >= arc_limit) {
+      if (tr.arc + arc_left(q) >= arc_limit) {
         tr.status = PRUNED;
         return;
       }
