@@ -59,7 +59,7 @@ def main() -> None:
     n = len(states)
     m = max(n, 2)
     r = min(lam * (math.log(m) / m) ** (1.0 / (robot.state_dim + 1)), eta)
-    lo, hi = sample_box(robot, scene)
+    lo, hi = sample_box(robot, scene, float(planner.velocity_sample_fraction))
     rng = np.random.default_rng(0)
     tally: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
     t0 = time.process_time()

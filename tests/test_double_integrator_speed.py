@@ -170,3 +170,4 @@ def test_default_double_integrator_plans_pass_the_verifier(dim: int, seed: int) 
     report = verify_path(res.path, scene, robot)
     assert report.safe and report.states == len(res.path)
     assert res.record["unsafe_states"] == 0 and res.record["unsafe_segments"] == 0
+
