@@ -51,8 +51,9 @@ def test_a_position_disc_that_is_not_a_method_is_named_as_such() -> None:
 class NarrowVelocity(DoubleIntegrator):
     """A double integrator that samples only slow velocities (its own internal bounds)."""
 
-    def internal_state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.full(self.workspace_dim, -0.25), np.full(self.workspace_dim, 0.25)
+    def internal_state_bounds(self, velocity_fraction: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        v = 0.25 * velocity_fraction
+        return np.full(self.workspace_dim, -v), np.full(self.workspace_dim, v)
 
 
 def test_sample_box_reads_the_robots_declared_internal_bounds() -> None:
@@ -61,6 +62,8 @@ def test_sample_box_reads_the_robots_declared_internal_bounds() -> None:
     assert low[2:].tolist() == [-0.25, -0.25] and high[2:].tolist() == [0.25, 0.25]
     low, high = sample_box(DoubleIntegrator(v_max=0.7), scene)
     assert high[2:].tolist() == [0.7, 0.7] and low[2:].tolist() == [-0.7, -0.7]
+    low, high = sample_box(NarrowVelocity(v_max=2.0), scene, 0.5)
+    assert low[2:].tolist() == [-0.125, -0.125] and high[2:].tolist() == [0.125, 0.125]
     low, high = sample_box(make_robot("unicycle"), scene)
     assert (low[2], high[2]) == (-math.pi, math.pi)
     assert low[:2].tolist() == [b[0] for b in scene.bounds] and high[:2].tolist() == [b[1] for b in scene.bounds]

@@ -124,7 +124,7 @@ def result_edge(res: SteeringResult, i: int) -> Edge:
     return res.states[i, :n], res.inputs[i, : n - 1], res.durations[i, : n - 1]
 
 
-def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
+def sample_box(robot: Robot, scene: Scene, velocity_fraction: float = 1.0) -> tuple[FloatArray, FloatArray]:
     """The box uniform samples are drawn from: ``(low, high)``, one entry per state component.
 
     Position (the leading ``scene.dim`` components, see
@@ -132,7 +132,8 @@ def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
     other component in the robot's
     :meth:`~cbf_ompl.robots.Robot.internal_state_bounds` (angles in
     :math:`[-\\pi, \\pi)`, the double integrator's velocities in
-    :math:`[-v_{max}, v_{max}]`).
+    :math:`[-f v_{max}, f v_{max}]` with ``f = velocity_fraction``, the
+    planner's ``velocity_sample_fraction``).
 
     Raises
     ------
@@ -145,7 +146,7 @@ def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
     bounds = np.asarray(scene.bounds, dtype=float).reshape(-1, 2)
     dim = len(bounds)
     low[:dim], high[:dim] = bounds[:, 0], bounds[:, 1]
-    lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in robot.internal_state_bounds())
+    lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in robot.internal_state_bounds(velocity_fraction))
     if lo.shape != (n - dim,) or hi.shape != (n - dim,) or not (np.all(np.isfinite(lo)) and np.all(lo <= hi)):
         raise ParameterError(
             "internal_state_bounds", f"{lo.tolist()}, {hi.tolist()}",
@@ -155,9 +156,9 @@ def sample_box(robot: Robot, scene: Scene) -> tuple[FloatArray, FloatArray]:
     return low, high
 
 
-def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene) -> FloatArray:
+def uniform_state(rng: np.random.Generator, robot: Robot, scene: Scene, velocity_fraction: float = 1.0) -> FloatArray:
     """A state uniform in :func:`sample_box`."""
-    low, high = sample_box(robot, scene)
+    low, high = sample_box(robot, scene, velocity_fraction)
     return np.array([rng.uniform(lo, hi) for lo, hi in zip(low, high)])
 
 
@@ -169,6 +170,7 @@ def sample_state(
     goal_bias: float,
     adaptive_sampler: Any,
     si: Any,
+    velocity_fraction: float = 1.0,
 ) -> FloatArray:
     """Step 1: the goal ball with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
 
@@ -177,7 +179,7 @@ def sample_state(
     has one) or None; ``si`` allocates the OMPL state otherwise.
     """
     if rng.random() < goal_bias:
-        q = uniform_state(rng, robot, scene)
+        q = uniform_state(rng, robot, scene, velocity_fraction)
         return with_position(robot, q, sample_ball(rng, goal.center, goal.inner_radius))
     vss = adaptive_sampler
     if vss is not None:
@@ -190,7 +192,7 @@ def sample_state(
             q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
         if q.shape == (n,) and np.all(np.isfinite(q)):
             return q
-    return uniform_state(rng, robot, scene)
+    return uniform_state(rng, robot, scene, velocity_fraction)
 
 
 def extend(
@@ -360,6 +362,8 @@ class GrowthConfig:
         The goal disc (the problem definition's goal, not the scene's).
     min_extension
         Extensions that move the reference point less than this [m] add no vertex.
+    velocity_sample_fraction
+        The parameter of that name (:func:`sample_box`).
     """
 
     range: float
@@ -371,6 +375,7 @@ class GrowthConfig:
     ext_to_goal: bool
     goal: GoalDisc
     min_extension: float = 0.0
+    velocity_sample_fraction: float = 1.0
 
 
 @dataclass
@@ -432,7 +437,7 @@ class ReferenceLoop:
         """One iteration of Algorithm 1 (``max_iterations`` and ``seconds`` only bound it)."""
         c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
         out = Slice(1, [], 0, 0)
-        q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si)
+        q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si, c.velocity_sample_fraction)
         ext, out.qp_solves = extend(tree, self.explore, robot, q_s, c.range, stop, c.min_extension)
         if ext is None:
             return out

@@ -206,7 +206,7 @@ class Robot(ABC):
         """Whether internal state limits (not the workspace) hold, shape ``(N,)``."""
         return np.ones(len(q), dtype=bool)
 
-    def internal_state_bounds(self) -> tuple[FloatArray, FloatArray]:
+    def internal_state_bounds(self, velocity_fraction: float = 1.0) -> tuple[FloatArray, FloatArray]:
         r"""Where uniform samples draw the state components after the reference point: ``(low, high)``.
 
         Each of shape ``(state_dim - workspace_dim,)``, for components
@@ -214,7 +214,10 @@ class Robot(ABC):
         is the scene's bounds). Default: angles (:attr:`angle_indices`) in
         :math:`[-\pi, \pi)`, every other component in :math:`[-1, 1]`; a robot
         with velocities or other internal states of its own range overrides it
-        (the double integrator: :math:`[-v_{max}, v_{max}]`).
+        (the double integrator: :math:`[-f v_{max}, f v_{max}]`).
+        ``velocity_fraction`` :math:`f` (the planner's ``velocity_sample_fraction``)
+        scales the components that are velocities; this default has none and
+        ignores it.
         """
         D, n = self.workspace_dim, self.state_dim
         low, high = np.full(n - D, -1.0), np.full(n - D, 1.0)
