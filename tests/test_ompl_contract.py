@@ -475,7 +475,7 @@ def test_params_is_ompls_string_interface() -> None:
     assert params.setParam("range", "0.9") and planner.range == 0.9
     assert not params.setParam("range", "nope") and planner.range == 0.9
     assert not params.setParam("no_such", "1")
-    assert params.getParam("range") == "0.9" and params.getParam("path_shortcut") == "0"
+    assert params.getParam("range") == "0.9" and params.getParam("path_shortcut") == "1"
     assert params.hasParam("rewire_factor") and "range" in params.getParamNames()
     assert params.getParams()["max_iterations"] == "0"
 

@@ -114,3 +114,23 @@ def test_failed_pairs_are_not_retried() -> None:
     assert sc.attempts > attempts or not retried
     sc.clear()
     assert sc.attempts == 0 and sc.found == 0
+
+
+def test_lower_bound_uses_every_workspace_component() -> None:
+    """In 3-D the straight-line bound is over x, y and z: a pair that only the height rules out is not steered.
+
+    Vertex 2 sits 10 m above the root at cost 10: the bound c(v_0) + |p_0 - p_2|
+    is 10, which cannot beat 10, so no steering may run (over x, y alone the
+    bound was 0 and the pair was steered for nothing).
+    """
+
+    class NoSteering:
+        robot = make_robot("single-integrator", dim=3)
+
+        def steer(self, *args: object, **kwargs: object) -> None:
+            raise AssertionError("steered a pair whose straight-line bound cannot beat the vertex's cost")
+
+    X = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 5.0], [1.0, 1.0, 10.0]])
+    sc = PathShortcutter(NoSteering())  # type: ignore[arg-type]
+    assert sc.shortcuts(np.arange(3), X, np.array([0.0, 5.0, 10.0])) == []
+    assert sc.attempts == 0

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -366,12 +366,17 @@ class Slice:
         (0-based) and ``tree_size`` is the vertex count just after.
     qp_solves, rewires
         QP solves and rewires of the slice.
+    shortcuts
+        ``(goal vertex, iteration, vertices reparented)`` of every path
+        shortcut walk of the core (``path_shortcut``) that changed the best
+        path, after the solutions of the same iteration.
     """
 
     iterations: int
     solutions: list[tuple[int, int, int]]
     qp_solves: int
     rewires: int
+    shortcuts: list[tuple[int, int, int]] = field(default_factory=list)
 
 
 class ReferenceLoop:

@@ -53,7 +53,13 @@ _FIRST_BATCH, _LARGEST_BATCH = 8, 256
 
 
 def _config(
-    explore: ExploratorySteering, exact: ExactSteering, robot: Robot, scene: Scene, growth: GrowthConfig, queued: bool
+    explore: ExploratorySteering,
+    exact: ExactSteering,
+    robot: Robot,
+    scene: Scene,
+    growth: GrowthConfig,
+    queued: bool,
+    shortcut_max_steps: int | None,
 ) -> Any:
     cfg = _core.PlannerConfig()
     for name in ("range", "rewire_factor", "goal_bias", "goal_extension_range", "goal_any_vertex", "rewire", "ext_to_goal"):
@@ -66,6 +72,10 @@ def _config(
     # The problem definition's goal (GrowthConfig.goal), not the scene's.
     cfg.goal = [float(g) for g in growth.goal.center]
     cfg.goal_radius = float(growth.goal.inner_radius)
+    # Step 9 in the core (plan/shortcut.hpp): the exact steering's options with their own step budget.
+    cfg.path_shortcut = shortcut_max_steps is not None
+    if shortcut_max_steps is not None:
+        cfg.shortcut_max_steps = int(shortcut_max_steps)
     return cfg
 
 
@@ -98,6 +108,10 @@ class NativeLoop:
         Seed of the core's generator.
     sampler
         The adaptive sampler (an object with ``sample_array``), or None.
+    shortcut_max_steps
+        None: no path shortcutting; else the core shortcuts the best path
+        after every improvement (``path_shortcut``), with exact steering of
+        this step budget.
     """
 
     def __init__(
@@ -110,15 +124,21 @@ class NativeLoop:
         config: GrowthConfig,
         seed: int,
         sampler: Any = None,
+        shortcut_max_steps: int | None = None,
     ) -> None:
         cls = _PLANNERS[type(explore.core)]
-        cfg = _config(explore, exact, robot, scene, config, sampler is not None)
+        cfg = _config(explore, exact, robot, scene, config, sampler is not None, shortcut_max_steps)
         self._core = cls(tree.native, explore.core, exact.core, cfg, int(seed))
         self._sampler = sampler
         self._batch = _FIRST_BATCH
         self._law = _sampling_law(sampler)
         self._rewires = 0
         self._qp_solves = 0
+
+    @property
+    def shortcuts(self) -> int:
+        """Vertices the core's path shortcutting has reparented on this tree."""
+        return int(self._core.shortcuts)
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
@@ -151,10 +171,11 @@ class NativeLoop:
         out = Slice(0, [], 0, 0)
         while out.iterations < max_iterations:
             before = core.iterations
-            done, end, solutions = core.run(
+            done, end, solutions, shortcuts = core.run(
                 max_iterations - out.iterations, max(0.0, t_end - time.perf_counter()), stop
             )
             out.solutions.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in solutions)
+            out.shortcuts.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in shortcuts)
             out.iterations += int(done)
             if end != _END["NEED_SAMPLES"]:
                 break
@@ -173,6 +194,7 @@ def native_loop(
     config: GrowthConfig,
     seed: int,
     sampler: Any = None,
+    shortcut_max_steps: int | None = None,
 ) -> NativeLoop | None:
     """A :class:`NativeLoop`, or None when a steering object runs on the reference path.
 
@@ -183,4 +205,4 @@ def native_loop(
         return None
     if type(explore.core) not in _PLANNERS or tree.workspace_dim != explore.core.workspace_dim:
         return None
-    return NativeLoop(tree, explore, exact, robot, scene, config, seed, sampler)
+    return NativeLoop(tree, explore, exact, robot, scene, config, seed, sampler, shortcut_max_steps)

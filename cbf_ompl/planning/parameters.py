@@ -26,7 +26,8 @@ terminal connection closes the gap exactly; in 1500-iteration runs on
 the ``paper`` scene 0.1 grew the tree ~10% faster per CPU second than
 0.05 with the same or slightly lower path costs, because the min-norm
 CLF control slows down exponentially near the target).
-``path_shortcut`` (default False; not in the paper) adds step 9 of
+``path_shortcut`` (default True; not in the paper, so False in the
+``paper`` preset) adds step 9 of
 the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
 budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
 0.05 plus the CLF's exponential approach.
@@ -172,7 +173,9 @@ PARAMS: dict[str, ParamSpec] = {
     # machines, up to rounding (DEVELOPERS.md).
     "max_iterations": ParamSpec(0, 0, 10**12, "0:100:100000", kind="int"),
     # RRT*-Smart style path optimisation (not in the paper; cbf_ompl.planning.shortcut).
-    "path_shortcut": ParamSpec(False, suggested="0,1", kind="bool"),
+    # On by default (issue 24: the path is locally optimised as soon as it
+    # improves; run in the core, plan/shortcut.hpp); off in the paper preset.
+    "path_shortcut": ParamSpec(True, suggested="0,1", kind="bool"),
     "shortcut_max_steps": ParamSpec(400, 1, 100000, "100:50:2000", kind="int"),
     # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.planning.cross_entropy.
     "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),

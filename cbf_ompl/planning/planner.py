@@ -408,7 +408,8 @@ class CBFRRTstar(ProblemBase):
             if self.density_converged_vertices is None and sampler_attr(self._vss, ("converged",)):
                 self.density_converged_vertices = self.vertices
                 self.density_converged_iteration = self.iterations
-            if self._shortcutter is not None and not ptc():
+            # The core shortcuts inside its slices (plan/shortcut.hpp); the reference loop here.
+            if self._shortcutter is not None and not self.native_loop and not ptc():
                 self._shortcut_best_path(ptc)
             # Improvements are also recorded when they happen (slices end at
             # them), so time-to-cost figures are not rounded up to the next
@@ -492,7 +493,8 @@ class CBFRRTstar(ProblemBase):
         loop: NativeLoop | growth.ReferenceLoop | None = None
         if self.use_native_loop and (vss is None or isinstance(vss, ArraySampler)):
             seed = int(self._rng.integers(0, 2**63 - 1))
-            loop = native_loop(self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, vss)
+            steps = int(self._values["shortcut_max_steps"]) if self._values["path_shortcut"] else None
+            loop = native_loop(self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, vss, steps)
         if loop is None:
             loop = growth.ReferenceLoop(
                 self._tree, self._explore, self._exact, self.robot, self.scene, config, self._rng, vss, self.si_
@@ -511,6 +513,10 @@ class CBFRRTstar(ProblemBase):
             self._note_solution(elapsed, first + offset, size)
             if vertex < len(goal_mask) and goal_mask[vertex]:
                 self._record_goal_trajectory(vertex)
+        # The core's shortcut walks (path_shortcut): the shortened best path joins G.
+        for vertex, _, count in part.shortcuts:
+            self.shortcuts += count
+            self._record_goal_trajectory(vertex)
 
     def _note_solution(self, elapsed: float, iteration: int, vertices: int) -> None:
         """Record the first-solution time, vertices and iteration (once)."""
@@ -526,7 +532,9 @@ class CBFRRTstar(ProblemBase):
         best = tree.best_goal()
         if best < 0 or tree.cost(best) >= self._shortcut_cost - _COST_EPS:
             return
+        qp_before = self._shortcutter.qp_solves
         found = self._shortcutter.shortcuts(tree.chain(best), tree.states, tree.costs, ptc)
+        self.qp_solves += self._shortcutter.qp_solves - qp_before
         # Walk order: each later vertex is an ancestor of the earlier ones.
         for sc in found:
             tree.reparent(sc.vertex, sc.parent, sc.cost, sc.edge, sc.arc)

@@ -103,6 +103,8 @@ PAPER_DEVIATIONS: tuple[Deviation, ...] = (
               "shorter steps give smoother edges and let the gate refuse less"),
     Deviation("range", 1.0, 1.5, f"paper silent (eta); {_CODE} configs.ini:69 ([CBF_RRTstr] edge_length = 1)",
               "longer edges grow the tree across the 17 m scene faster"),
+    Deviation("path_shortcut", False, True, "Alg. 1 has no path optimisation (RRT*-Smart's, Nasir et al. 2013)",
+              "shortcutting the best path with exact steering after every improvement gets near-optimal sooner"),
     Deviation("rewire_factor", 12.0, 6.0, f"paper silent (lambda); {_CODE} configs.ini:70 ([CBF_RRTstr] gamma = 12)",
               "with the radius capped at eta either value keeps r = eta for the vertex counts reached"),
 )

@@ -112,12 +112,15 @@ class PathShortcutter:
         self.attempts = 0
         #: Shortcuts proposed (over the shortcutter's life).
         self.found = 0
+        #: QP solves of those attempts (over the shortcutter's life).
+        self.qp_solves = 0
 
     def clear(self) -> None:
         """Forget failed pairs and counters (the tree they refer to is gone)."""
         self._failed.clear()
         self.attempts = 0
         self.found = 0
+        self.qp_solves = 0
 
     def shortcuts(
         self,
@@ -154,7 +157,9 @@ class PathShortcutter:
             j = int(chain[pos])
             cands = chain[: pos - 1]
             cands = cands[np.array([(int(i), j) not in self._failed for i in cands], dtype=bool)]
-            gap = states[cands, :2] - states[j, :2]
+            # Straight distance between the reference points (the leading workspace components).
+            d = int(self.steering.robot.workspace_dim)
+            gap = states[cands, :d] - states[j, :d]
             lower = costs[cands] + np.sqrt(np.einsum("ij,ij->i", gap, gap))
             bound = costs[j] - self.cost_eps
             keep = lower < bound
@@ -170,10 +175,12 @@ class PathShortcutter:
                     shared_bound=True,
                 )
                 self.attempts += len(cands)
+                self.qp_solves += int(np.sum(res.qp_solves))
                 for k, code in enumerate(res.status.tolist()):
                     if code in _INTRINSIC_FAILURES:
                         self._failed.add((int(cands[k]), j))
-                total = np.where(res.reached, costs[cands] + res.arc_length, np.inf)
+                # A run with no step has no edge to give (only for a duplicate state).
+                total = np.where(res.reached & (res.num_states >= 2), costs[cands] + res.arc_length, np.inf)
                 k = int(np.argmin(total))
                 if total[k] < bound:
                     i = int(cands[k])

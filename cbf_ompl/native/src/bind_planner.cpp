@@ -36,6 +36,41 @@ nb::ndarray<nb::numpy, std::int64_t> solutions_array(const std::vector<cbf::Solu
   return nb::ndarray<nb::numpy, std::int64_t>(data, {n, 3}, owner);
 }
 
+nb::ndarray<nb::numpy, std::int64_t> shortcuts_array(const std::vector<cbf::ShortcutEvent>& events) {
+  const std::size_t n = events.size();
+  auto* data = new std::int64_t[n > 0 ? 3 * n : 1];
+  for (std::size_t i = 0; i < n; ++i) {
+    data[3 * i] = events[i].vertex;
+    data[3 * i + 1] = events[i].iteration;
+    data[3 * i + 2] = events[i].shortcuts;
+  }
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<std::int64_t*>(p); });
+  return nb::ndarray<nb::numpy, std::int64_t>(data, {n, 3}, owner);
+}
+
+// _testing hook: `walks` shortcut walks (plan/shortcut.hpp) over `tree`'s path
+// to `goal`, one walker (its failed-pair memory kept across them); per walk
+// (shortcuts, attempts, qp_solves, failed pairs remembered after it).
+template <class R>
+void bind_shortcut_testing(nb::module_& t) {
+  t.def(
+      "shortcut_walk",
+      [](cbf::Tree& tree, cbf::Steerer<R>& steer, const cbf::ExactOptions& o, std::int64_t goal, double cost_eps,
+         int walks) {
+        if (tree.state_dim() != R::NX || tree.control_dim() != R::NU || tree.ref_dim() != R::D)
+          throw std::invalid_argument("the tree's dimensions do not fit the robot");
+        if (goal < 0 || goal >= tree.size()) throw std::invalid_argument("goal is not a vertex of the tree");
+        cbf::PathShortcutter<R> walker;
+        nb::list out;
+        for (int k = 0; k < walks; ++k) {
+          const cbf::ShortcutWalk w = walker.walk(tree, steer, o, goal, cost_eps, [] { return false; });
+          out.append(nb::make_tuple(w.shortcuts, w.attempts, w.qp_solves, walker.failed_pairs()));
+        }
+        return out;
+      },
+      "tree"_a, "steering"_a, "options"_a, "goal"_a, "cost_eps"_a, "walks"_a = 1);
+}
+
 template <class R>
 void bind_planner(nb::module_& m, const char* name) {
   using P = cbf::Planner<R>;
@@ -67,11 +102,12 @@ void bind_planner(nb::module_& m, const char* name) {
               nb::gil_scoped_release released;
               s = self.run(max_iterations, seconds, std::move(poll));
             }
-            return nb::make_tuple(s.iterations, s.end, solutions_array(s.solutions));
+            return nb::make_tuple(s.iterations, s.end, solutions_array(s.solutions), shortcuts_array(s.shortcuts));
           },
           "max_iterations"_a, "seconds"_a, "stop"_a = nb::none(),
           "Whole iterations until max_iterations, the deadline, a solution or an empty sample queue: "
-          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size). `stop` (a callable or "
+          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size, shortcut walks (m, 3): goal "
+          "vertex, iteration, vertices reparented). `stop` (a callable or "
           "None) is polled inside iterations, at most every 2 ms; once it returns true the iteration ends "
           "early, consistently, and the slice ends with SLICE_END['STOPPED'].")
       .def(
@@ -86,7 +122,11 @@ void bind_planner(nb::module_& m, const char* name) {
       .def_prop_ro("queued", &P::queued)
       .def_prop_ro("iterations", &P::iterations)
       .def_prop_ro("rewires", &P::rewires)
-      .def_prop_ro("qp_solves", &P::qp_solves);
+      .def_prop_ro("qp_solves", &P::qp_solves)
+      .def_prop_ro("shortcuts", &P::shortcuts)
+      .def_prop_ro("shortcut_attempts", &P::shortcut_attempts);
+  nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
+  bind_shortcut_testing<R>(testing);
 }
 
 }  // namespace
@@ -107,7 +147,9 @@ void bind_planner(nb::module_& m) {
       .def_rw("sample_low", &cbf::PlannerConfig::sample_low)
       .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
       .def_rw("goal", &cbf::PlannerConfig::goal)
-      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius);
+      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius)
+      .def_rw("path_shortcut", &cbf::PlannerConfig::path_shortcut)
+      .def_rw("shortcut_max_steps", &cbf::PlannerConfig::shortcut_max_steps);
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "plan/rng.hpp"
+#include "plan/shortcut.hpp"
 #include "steer/steering.hpp"
 #include "tree.hpp"
 
@@ -56,6 +57,8 @@ struct PlannerConfig {
   std::vector<double> sample_low, sample_high;  // the uniform sample box, one entry per state component
   std::vector<double> goal;                     // goal centre (workspace)
   double goal_radius = 0.0;
+  bool path_shortcut = false;     // shortcut the best path after it improved (plan/shortcut.hpp)
+  long shortcut_max_steps = 400;  // the shortcut steering's step budget (exact's other options)
 };
 
 // Why run() returned.
@@ -73,10 +76,18 @@ struct SolutionEvent {
   std::int64_t vertex, iteration, tree_size;
 };
 
+// A walk of path_shortcut that reparented `shortcuts` vertices of the path to
+// `vertex` (the best goal vertex) during iteration `iteration`: its path changed
+// and its cost went down, so the shell records it and reports it.
+struct ShortcutEvent {
+  std::int64_t vertex, iteration, shortcuts;
+};
+
 struct Slice {
   long iterations = 0;
   int end = ITERATIONS_DONE;
   std::vector<SolutionEvent> solutions;
+  std::vector<ShortcutEvent> shortcuts;  // after the solutions of the same iteration
 };
 
 template <class R>
@@ -94,7 +105,10 @@ class Planner {
     if (cfg_.goal.size() != D) throw std::invalid_argument("goal needs one entry per workspace dimension");
     if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
       throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
+    if (!(cfg_.shortcut_max_steps >= 1)) throw std::invalid_argument("shortcut_max_steps must be at least 1");
     if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
+    shortcut_exact_ = cfg_.exact;
+    shortcut_exact_.max_steps = cfg_.shortcut_max_steps;
   }
 
   // Grows the tree by at most max_iterations whole iterations; returns early
@@ -165,6 +179,8 @@ class Planner {
   long iterations() const { return iterations_; }
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
+  long shortcuts() const { return shortcutter_.found(); }
+  long shortcut_attempts() const { return shortcutter_.attempts(); }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -191,6 +207,12 @@ class Planner {
   // Cost of the cheapest solution (inf without one), kept current so that a
   // rewire need not scan every goal vertex to learn whether it improved it.
   double best_cost_ = std::numeric_limits<double>::infinity();
+  // path_shortcut: the walk, its steering options, and the best cost when the
+  // last walk ended (a walk runs again only once the best path has improved
+  // since; the failed pairs are remembered).
+  PathShortcutter<R> shortcutter_;
+  ExactOptions shortcut_exact_;
+  double shortcut_cost_ = std::numeric_limits<double>::infinity();
 
   // The caller's condition during run(), whether it has fired, and when it may be polled next.
   StopPoll stop_;
@@ -293,7 +315,20 @@ class Planner {
         solved = true;
       }
     }
+    if (solved && cfg_.path_shortcut) shortcut_best_path(out);
     return solved;
+  }
+
+  // Step 9 (path_shortcut): once the best path has improved since the last
+  // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger).
+  void shortcut_best_path(Slice& out) {
+    const std::int64_t g = tree_.best_goal();
+    if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS) || stop_requested()) return;
+    const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this});
+    qp_solves_ += w.qp_solves;
+    shortcut_cost_ = cost(g);
+    best_cost_ = cost(tree_.best_goal());
+    if (w.shortcuts > 0) out.shortcuts.push_back({g, iterations_, w.shortcuts});
   }
 
   // Steps 2-4: nearest vertex, target within eta, exploratory steering.
