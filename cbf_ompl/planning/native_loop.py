@@ -171,10 +171,12 @@ class NativeLoop:
         out = Slice(0, [], 0, 0)
         while out.iterations < max_iterations:
             before = core.iterations
-            done, end, solutions, shortcuts = core.run(
+            done, end, solutions = core.run(
                 max_iterations - out.iterations, max(0.0, t_end - time.perf_counter()), stop
             )
             out.solutions.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in solutions)
+            # The core's path_shortcut walks of these iterations (plan/shortcut.hpp).
+            shortcuts = core.take_shortcut_events()
             out.shortcuts.extend((int(v), out.iterations + int(it) - before, int(n)) for v, it, n in shortcuts)
             out.iterations += int(done)
             if end != _END["NEED_SAMPLES"]:

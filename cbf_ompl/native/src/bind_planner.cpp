@@ -102,12 +102,11 @@ void bind_planner(nb::module_& m, const char* name) {
               nb::gil_scoped_release released;
               s = self.run(max_iterations, seconds, std::move(poll));
             }
-            return nb::make_tuple(s.iterations, s.end, solutions_array(s.solutions), shortcuts_array(s.shortcuts));
+            return nb::make_tuple(s.iterations, s.end, solutions_array(s.solutions));
           },
           "max_iterations"_a, "seconds"_a, "stop"_a = nb::none(),
           "Whole iterations until max_iterations, the deadline, a solution or an empty sample queue: "
-          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size, shortcut walks (m, 3): goal "
-          "vertex, iteration, vertices reparented). `stop` (a callable or "
+          "(iterations, end code, solutions (k, 3): vertex, iteration, tree size). `stop` (a callable or "
           "None) is polled inside iterations, at most every 2 ms; once it returns true the iteration ends "
           "early, consistently, and the slice ends with SLICE_END['STOPPED'].")
       .def(
@@ -124,6 +123,11 @@ void bind_planner(nb::module_& m, const char* name) {
       .def_prop_ro("rewires", &P::rewires)
       .def_prop_ro("qp_solves", &P::qp_solves)
       .def_prop_ro("shortcuts", &P::shortcuts)
+      .def(
+          "take_shortcut_events",
+          [](P& self) { return shortcuts_array(self.take_shortcut_events()); },
+          "The path_shortcut walks that changed the best path since the last call, (m, 3): goal vertex, "
+          "iteration (the planner's count), vertices reparented.")
       .def_prop_ro("shortcut_attempts", &P::shortcut_attempts);
   nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
   bind_shortcut_testing<R>(testing);

@@ -76,18 +76,19 @@ struct SolutionEvent {
   std::int64_t vertex, iteration, tree_size;
 };
 
-// A walk of path_shortcut that reparented `shortcuts` vertices of the path to
-// `vertex` (the best goal vertex) during iteration `iteration`: its path changed
-// and its cost went down, so the shell records it and reports it.
-struct ShortcutEvent {
-  std::int64_t vertex, iteration, shortcuts;
-};
-
 struct Slice {
   long iterations = 0;
   int end = ITERATIONS_DONE;
   std::vector<SolutionEvent> solutions;
-  std::vector<ShortcutEvent> shortcuts;  // after the solutions of the same iteration
+};
+
+// A walk of path_shortcut that reparented `shortcuts` vertices of the path to
+// `vertex` (the best goal vertex) during iteration `iteration`: its path changed
+// and its cost went down, so the shell records it and reports it. Kept by the
+// planner until take_shortcut_events() (not in Slice, whose binding is a
+// fixed tuple that callers unpack).
+struct ShortcutEvent {
+  std::int64_t vertex, iteration, shortcuts;
 };
 
 template <class R>
@@ -180,6 +181,8 @@ class Planner {
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
   long shortcuts() const { return shortcutter_.found(); }
+  // The shortcut walks since the last call, in order (after the solutions of their iteration).
+  std::vector<ShortcutEvent> take_shortcut_events() { return std::exchange(shortcut_events_, {}); }
   long shortcut_attempts() const { return shortcutter_.attempts(); }
   const PlannerConfig& config() const { return cfg_; }
 
@@ -213,6 +216,7 @@ class Planner {
   PathShortcutter<R> shortcutter_;
   ExactOptions shortcut_exact_;
   double shortcut_cost_ = std::numeric_limits<double>::infinity();
+  std::vector<ShortcutEvent> shortcut_events_;
 
   // The caller's condition during run(), whether it has fired, and when it may be polled next.
   StopPoll stop_;
@@ -315,20 +319,20 @@ class Planner {
         solved = true;
       }
     }
-    if (solved && cfg_.path_shortcut) shortcut_best_path(out);
+    if (solved && cfg_.path_shortcut) shortcut_best_path();
     return solved;
   }
 
   // Step 9 (path_shortcut): once the best path has improved since the last
   // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger).
-  void shortcut_best_path(Slice& out) {
+  void shortcut_best_path() {
     const std::int64_t g = tree_.best_goal();
     if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS) || stop_requested()) return;
     const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this});
     qp_solves_ += w.qp_solves;
     shortcut_cost_ = cost(g);
     best_cost_ = cost(tree_.best_goal());
-    if (w.shortcuts > 0) out.shortcuts.push_back({g, iterations_, w.shortcuts});
+    if (w.shortcuts > 0) shortcut_events_.push_back({g, iterations_, w.shortcuts});
   }
 
   // Steps 2-4: nearest vertex, target within eta, exploratory steering.
