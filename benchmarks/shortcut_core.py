@@ -9,8 +9,10 @@ with the same OMPL seed, with ``path_shortcut`` off (main's default) and on
 (the core's walk, the new default); the time its best cost first got within
 10% of C is read from its progress series (improvements are recorded when
 they happen). Each line: both times, their ratio, our cost after the run
-over C, the shortcuts applied and the vertex count. The last lines are the
-medians per planner and setting.
+over C, the iterations it took to get within 10%, the shortcuts applied,
+the vertex count and the CPU time the solve got (on a loaded machine far
+less than the wall time: the iteration counts are the steadier figure). The
+last lines are the medians per planner and setting.
 
 Usage::
 
@@ -62,8 +64,9 @@ def ours(scene: Any, robot: Any, seed: int, seconds: float, adaptive: bool, shor
     planner = cbf_ompl.CBFRRTstar(ss.getSpaceInformation(), scene, robot, adaptive=adaptive, path_shortcut=shortcut)
     ss.setPlanner(planner)
     seed_ompl(seed)
+    cpu = time.process_time()
     ss.solve(seconds)
-    return planner
+    return planner, time.process_time() - cpu
 
 
 def main() -> None:
@@ -87,25 +90,29 @@ def main() -> None:
         best, t_rrt = ref
         for adaptive in (False, True):
             for shortcut in (False, True):
-                p = ours(scene, robot, seed, args.seconds, adaptive, shortcut)
+                p, cpu = ours(scene, robot, seed, args.seconds, adaptive, shortcut)
                 hit = next((q for q in p.progress if q["best_cost"] <= 1.1 * best), None)
                 t = None if hit is None else hit["time"]
                 ratio = math.inf if t is None else t / t_rrt
-                row = table.setdefault((p.getName(), shortcut), {"ratio": [], "cost": []})
+                row = table.setdefault((p.getName(), shortcut), {"ratio": [], "cost": [], "its": []})
                 row["ratio"].append(ratio)
+                row["its"].append(math.inf if hit is None else hit["iterations"])
                 row["cost"].append(p.best_cost / best)
                 emit(
                     scene=args.scene, robot=args.robot, seed=seed, planner=p.getName(), path_shortcut=shortcut,
                     rrtstar_best=round(best, 4), rrtstar_time_to_10pct=round(t_rrt, 4),
                     time_to_10pct=None if t is None else round(t, 4),
                     ratio=None if t is None else round(ratio, 2), cost_over_rrtstar=round(p.best_cost / best, 4),
-                    shortcuts=p.shortcuts, vertices=p.vertices, native_loop=p.native_loop,
+                    iterations_to_10pct=None if hit is None else int(hit["iterations"]),
+                    shortcuts=p.shortcuts, vertices=p.vertices, cpu_s=round(cpu, 2), native_loop=p.native_loop,
                 )
     for (name, shortcut), row in table.items():
         med = statistics.median(row["ratio"])
+        its = statistics.median(row["its"])
         emit(
             measure="median", planner=name, path_shortcut=shortcut, seeds=len(row["ratio"]),
             time_ratio=None if math.isinf(med) else round(med, 2),
+            iterations_to_10pct=None if math.isinf(its) else its,
             cost_over_rrtstar=round(statistics.median(row["cost"]), 4),
         )
 

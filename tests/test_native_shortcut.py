@@ -32,7 +32,15 @@ from cbf_ompl.ompl_edge.setups import make_geometric_setup
 from cbf_ompl.planning.native_loop import NativeLoop
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.planning.shortcut import PathShortcutter
-from test_native_planner import ROBOTS, ScriptedSampler, assert_same_tree, grow, scenes, scripted_samples
+from test_native_planner import (
+    ROBOTS,
+    ScriptedSampler,
+    _assert_valid_tree,
+    assert_same_tree,
+    grow,
+    scenes,
+    scripted_samples,
+)
 
 ou.setLogLevel(ou.LOG_WARN)
 
@@ -261,3 +269,17 @@ def test_shortcut_paths_are_safe(robot_name: str, scene: Any, seed: int) -> None
         assert report.safe, (int(v), report)
     states, controls, _ = tree.dense_trajectory(tree.best_goal())
     assert verify_path(states, scene, robot, controls).safe
+
+
+def test_a_stop_inside_shortcut_walks_leaves_a_consistent_safe_tree() -> None:
+    """Stops that fire at the k-th poll, with the walk on: every slice ends whole, the tree stays consistent and safe."""
+    scene, robot_name = load_scene("paper"), "unicycle"
+    p, tree, _, robot = _grown(3, robot_name, iterations=50)
+    loop = NativeLoop(tree, p._explore, p._exact, robot, scene, p._growth_config(), 8, shortcut_max_steps=400)  # noqa: SLF001
+    for k in range(1, 40, 2):
+        calls = iter(range(k))
+        done, end, _ = loop._core.run(10**6, 1e9, lambda: next(calls, None) is None)  # noqa: SLF001, B023
+        assert done >= 1 and end in (_core.SLICE_END["STOPPED"], _core.SLICE_END["SOLUTION"])
+        loop._core.take_shortcut_events()  # noqa: SLF001
+    assert loop.shortcuts > 0, "no walk ran: the stops were not tested inside one"
+    _assert_valid_tree(tree, scene, robot_name)
