@@ -13,10 +13,11 @@ stop, ``c3``, the slack weight, the CLF, ...); ``preset="paper"`` sets
 every one of them to the paper's value.
 
 Steps 1-8 are listed in :mod:`cbf_ompl.planning.growth`. Step 9, **path
-shortcutting** (optional, ``path_shortcut``; not in the paper): once
+shortcutting** (``path_shortcut``, on by default; not in the paper): once
 the best path has improved, RRT*-Smart style shortcuts along it with exact
-steering (:mod:`cbf_ompl.planning.shortcut`); the shortened path joins
-:math:`\mathcal{G}`.
+steering (:mod:`cbf_ompl.planning.shortcut`; in the core's slices,
+``native/src/plan/shortcut.hpp``, on the native loop); the shortened path
+joins :math:`\mathcal{G}`.
 
 OMPL wheel constraints (see the project's OMPL notes): only ``solve``,
 ``setup`` and ``clear`` are overridden, states come from ``si.allocState()``,

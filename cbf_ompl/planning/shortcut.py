@@ -1,9 +1,12 @@
 r"""Path shortcutting on a CBF-RRT* tree (RRT*-Smart style path optimisation).
 
-Not part of the paper's Algorithm 1: an optional step of
-:class:`~cbf_ompl.planning.planner.CBFRRTstar` (parameter ``path_shortcut``, off by
-default and in the ``paper`` preset; the default planner differs from the
-paper elsewhere, see :data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS`). It follows the path
+Not part of the paper's Algorithm 1: a step of
+:class:`~cbf_ompl.planning.planner.CBFRRTstar` (parameter ``path_shortcut``, on by
+default, off in the ``paper`` preset, see
+:data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS`). The native core runs its
+port, ``cbf_ompl/native/src/plan/shortcut.hpp``, inside its slices; this class
+is the specification and test oracle of that port, and runs the step on the
+Python reference loop (and for :mod:`cbf_ompl.ompl_edge.simplify`). It follows the path
 optimisation of RRT*-Smart (Nasir et al., 2013), with exact CLF-CBF-QP
 steering in place of a straight-line collision check:
 
