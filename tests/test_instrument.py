@@ -71,8 +71,13 @@ def test_user_benchmark_log_carries_our_columns_progress_and_settings(
         assert g >= 1 and 1 <= it <= ITERATIONS and qp >= 1
         if solved:
             assert cost > 0 and unsafe == 0 and smooth >= 0 and turning > 0 and curv > 0 and clear > 0
-            # Dynamics-aware: never longer, and checked valid by OMPL.
-            assert simp_len <= length + 1e-9 and simp_ok == 1
+            # Dynamics-aware: never longer, and checked valid by OMPL. OMPL's
+            # Benchmark records "solution length" to 6 significant digits
+            # (checked here), our recorder the full double: a path the
+            # simplifier cannot shorten (the planner's own path_shortcut has
+            # already shortened it) is equal only up to that rounding.
+            assert float(f"{length:.6g}") == length
+            assert simp_len <= length * (1.0 + 5e-6) and simp_ok == 1
     stock = _rows(
         db,
         "SELECT r.solution_smoothness, r.solution_clearance, r.first_solution_time, r.simplified_solution_length "
