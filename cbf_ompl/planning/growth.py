@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -395,6 +395,10 @@ class Slice:
     short_extensions
         Extensions dropped by ``min_extension`` (counted by the native core;
         the reference loop reports 0).
+    shortcuts
+        ``(goal vertex, iteration, vertices reparented)`` of every path
+        shortcut walk of the core (``path_shortcut``) that changed the best
+        path, after the solutions of the same iteration.
     """
 
     iterations: int
@@ -402,6 +406,7 @@ class Slice:
     qp_solves: int
     rewires: int
     short_extensions: int = 0
+    shortcuts: list[tuple[int, int, int]] = field(default_factory=list)
 
 
 class ReferenceLoop:

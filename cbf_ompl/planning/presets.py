@@ -107,6 +107,8 @@ PAPER_DEVIATIONS: tuple[Deviation, ...] = (
               "longer edges grow the tree across the 17 m scene faster"),
     Deviation("velocity_sample_fraction", 1.0, 0.1, "paper silent; states are sampled uniformly in the state space",
               "slow sampled velocities make the exact edges near-straight and short (double integrator)"),
+    Deviation("path_shortcut", False, True, "Alg. 1 has no path optimisation (RRT*-Smart's, Nasir et al. 2013)",
+              "shortcutting the best path with exact steering after every improvement gets near-optimal sooner"),
     Deviation("rewire_factor", 12.0, 6.0, f"paper silent (lambda); {_CODE} configs.ini:70 ([CBF_RRTstr] gamma = 12)",
               "with the radius capped at eta either value keeps r = eta for the vertex counts reached"),
 )

@@ -1,9 +1,12 @@
 r"""Path shortcutting on a CBF-RRT* tree (RRT*-Smart style path optimisation).
 
-Not part of the paper's Algorithm 1: an optional step of
-:class:`~cbf_ompl.planning.planner.CBFRRTstar` (parameter ``path_shortcut``, off by
-default and in the ``paper`` preset; the default planner differs from the
-paper elsewhere, see :data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS`). It follows the path
+Not part of the paper's Algorithm 1: a step of
+:class:`~cbf_ompl.planning.planner.CBFRRTstar` (parameter ``path_shortcut``, on by
+default, off in the ``paper`` preset, see
+:data:`cbf_ompl.planning.presets.PAPER_DEVIATIONS`). The native core runs its
+port, ``cbf_ompl/native/src/plan/shortcut.hpp``, inside its slices; this class
+is the specification and test oracle of that port, and runs the step on the
+Python reference loop (and for :mod:`cbf_ompl.ompl_edge.simplify`). It follows the path
 optimisation of RRT*-Smart (Nasir et al., 2013), with exact CLF-CBF-QP
 steering in place of a straight-line collision check:
 
@@ -112,12 +115,15 @@ class PathShortcutter:
         self.attempts = 0
         #: Shortcuts proposed (over the shortcutter's life).
         self.found = 0
+        #: QP solves of those attempts (over the shortcutter's life).
+        self.qp_solves = 0
 
     def clear(self) -> None:
         """Forget failed pairs and counters (the tree they refer to is gone)."""
         self._failed.clear()
         self.attempts = 0
         self.found = 0
+        self.qp_solves = 0
 
     def shortcuts(
         self,
@@ -154,7 +160,9 @@ class PathShortcutter:
             j = int(chain[pos])
             cands = chain[: pos - 1]
             cands = cands[np.array([(int(i), j) not in self._failed for i in cands], dtype=bool)]
-            gap = states[cands, :2] - states[j, :2]
+            # Straight distance between the reference points (the leading workspace components).
+            d = int(self.steering.robot.workspace_dim)
+            gap = states[cands, :d] - states[j, :d]
             lower = costs[cands] + np.sqrt(np.einsum("ij,ij->i", gap, gap))
             bound = costs[j] - self.cost_eps
             keep = lower < bound
@@ -170,10 +178,12 @@ class PathShortcutter:
                     shared_bound=True,
                 )
                 self.attempts += len(cands)
+                self.qp_solves += int(np.sum(res.qp_solves))
                 for k, code in enumerate(res.status.tolist()):
                     if code in _INTRINSIC_FAILURES:
                         self._failed.add((int(cands[k]), j))
-                total = np.where(res.reached, costs[cands] + res.arc_length, np.inf)
+                # A run with no step has no edge to give (only for a duplicate state).
+                total = np.where(res.reached & (res.num_states >= 2), costs[cands] + res.arc_length, np.inf)
                 k = int(np.argmin(total))
                 if total[k] < bound:
                     i = int(cands[k])

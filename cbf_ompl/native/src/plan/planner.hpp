@@ -28,6 +28,7 @@
 
 #include "plan/rng.hpp"
 #include "plan/stall.hpp"
+#include "plan/shortcut.hpp"
 #include "steer/steering.hpp"
 #include "tree.hpp"
 
@@ -63,6 +64,8 @@ struct PlannerConfig {
   // (0: every steered state is added, the paper's rule). See plan/stall.hpp.
   double min_extension = 0.0;
   bool compact_edges = true;  // the tree keeps controls and durations and re-integrates the states (RobotIntegrator)
+  bool path_shortcut = false;     // shortcut the best path after it improved (plan/shortcut.hpp)
+  long shortcut_max_steps = 400;  // the shortcut steering's step budget (exact's other options)
 };
 
 // The robot's step function for the tree's compact edges: the very
@@ -109,6 +112,15 @@ struct Slice {
   std::vector<SolutionEvent> solutions;
 };
 
+// A walk of path_shortcut that reparented `shortcuts` vertices of the path to
+// `vertex` (the best goal vertex) during iteration `iteration`: its path changed
+// and its cost went down, so the shell records it and reports it. Kept by the
+// planner until take_shortcut_events() (not in Slice, whose binding is a
+// fixed tuple that callers unpack).
+struct ShortcutEvent {
+  std::int64_t vertex, iteration, shortcuts;
+};
+
 template <class R>
 class Planner {
  public:
@@ -124,8 +136,11 @@ class Planner {
     if (cfg_.goal.size() != D) throw std::invalid_argument("goal needs one entry per workspace dimension");
     if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
       throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
+    if (!(cfg_.shortcut_max_steps >= 1)) throw std::invalid_argument("shortcut_max_steps must be at least 1");
     if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
     if (cfg_.compact_edges) tree_.set_integrator(std::make_shared<RobotIntegrator<R>>(explore_.robot()));
+    shortcut_exact_ = cfg_.exact;
+    shortcut_exact_.max_steps = cfg_.shortcut_max_steps;
   }
 
   // Grows the tree by at most max_iterations whole iterations; returns early
@@ -197,6 +212,10 @@ class Planner {
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
   long short_extensions() const { return short_extensions_; }
+  long shortcuts() const { return shortcutter_.found(); }
+  // The shortcut walks since the last call, in order (after the solutions of their iteration).
+  std::vector<ShortcutEvent> take_shortcut_events() { return std::exchange(shortcut_events_, {}); }
+  long shortcut_attempts() const { return shortcutter_.attempts(); }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -224,6 +243,13 @@ class Planner {
   // Cost of the cheapest solution (inf without one), kept current so that a
   // rewire need not scan every goal vertex to learn whether it improved it.
   double best_cost_ = std::numeric_limits<double>::infinity();
+  // path_shortcut: the walk, its steering options, and the best cost when the
+  // last walk ended (a walk runs again only once the best path has improved
+  // since; the failed pairs are remembered).
+  PathShortcutter<R> shortcutter_;
+  ExactOptions shortcut_exact_;
+  double shortcut_cost_ = std::numeric_limits<double>::infinity();
+  std::vector<ShortcutEvent> shortcut_events_;
 
   // The caller's condition during run(), whether it has fired, and when it may be polled next.
   StopPoll stop_;
@@ -326,7 +352,20 @@ class Planner {
         solved = true;
       }
     }
+    if (solved && cfg_.path_shortcut) shortcut_best_path();
     return solved;
+  }
+
+  // Step 9 (path_shortcut): once the best path has improved since the last
+  // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger).
+  void shortcut_best_path() {
+    const std::int64_t g = tree_.best_goal();
+    if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS) || stop_requested()) return;
+    const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this});
+    qp_solves_ += w.qp_solves;
+    shortcut_cost_ = cost(g);
+    best_cost_ = cost(tree_.best_goal());
+    if (w.shortcuts > 0) shortcut_events_.push_back({g, iterations_, w.shortcuts});
   }
 
   // Steps 2-4: nearest vertex, target within eta, exploratory steering.
