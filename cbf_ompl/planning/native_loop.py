@@ -59,7 +59,7 @@ def _config(
     scene: Scene,
     growth: GrowthConfig,
     queued: bool,
-    shortcut_max_steps: int | None,
+    shortcut_max_steps: int | None = None,
 ) -> Any:
     cfg = _core.PlannerConfig()
     for name in ("range", "rewire_factor", "goal_bias", "goal_extension_range", "goal_any_vertex", "rewire", "ext_to_goal",
