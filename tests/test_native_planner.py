@@ -71,6 +71,9 @@ def grow(
 ) -> CBFRRTstar:
     robot = make_robot(robot_name)
     ss = make_geometric_setup(scene, robot)
+    # Informed draws come from each loop's own generator (the same law, not the
+    # same draws): off here, so that both loops use exactly the scripted samples.
+    params.setdefault("informed_fraction", 0.0)
     planner = CBFRRTstar(
         ss.getSpaceInformation(),
         scene,

@@ -10,7 +10,10 @@ planner loop can replace them one by one:
    :class:`~cbf_ompl.planning.goal_disc.GoalDisc`, a disc in 2-D, a ball in
    3-D), otherwise the adaptive sampler's draw when it has one,
    otherwise uniform in the bounds (yaw in :math:`[-\pi, \pi)`, velocity in
-   the speed box).
+   the speed box). Once a solution exists, with probability
+   ``informed_fraction`` a non-goal sample is informed instead (its reference
+   point uniform on the admissible hyperspheroid of
+   :mod:`~cbf_ompl.planning.informed`).
 2. **Nearest** vertex by the reference point's Euclidean distance, and
 3. **Comp_uOL**: the target is the sample pulled to within ``range``
    (:math:`\eta`) of the nearest vertex in position; other components come
@@ -59,6 +62,7 @@ from ..native import _core
 from ..steering import ExactSteering, ExploratorySteering, SteeringResult
 from .adaptive_sampling import ArraySampler
 from .goal_disc import GoalDisc
+from .informed import informed_point, informed_transverse
 from .reference_point import heading_to, position_of, sample_ball, with_position
 from .tree import Edge, SearchTree, near_radius
 
@@ -69,6 +73,7 @@ __all__ = [
     "ReferenceLoop",
     "Slice",
     "choose_parent",
+    "cut_at_goal",
     "extend",
     "extend_to_goal",
     "mark_if_in_goal",
@@ -156,16 +161,39 @@ def sample_state(
     goal_bias: float,
     adaptive_sampler: Any,
     si: Any,
-) -> FloatArray:
+    *,
+    informed_fraction: float = 0.0,
+    best_cost: float = math.inf,
+    root: FloatArray | None = None,
+) -> tuple[FloatArray, bool]:
     """Step 1: the goal ball with probability ``goal_bias``, else the adaptive sampler (if any), else uniform.
+
+    Returns the sample and whether it is an informed one.
 
     ``adaptive_sampler`` is an ``ob.ValidStateSampler`` with
     ``add_goal_trajectory`` (drawn through its numpy ``sample_array`` when it
     has one) or None; ``si`` allocates the OMPL state otherwise.
+
+    With a solution (``best_cost`` finite) and ``informed_fraction`` > 0, a
+    non-goal sample is informed with that probability: its reference point
+    uniform on the hyperspheroid of :mod:`~cbf_ompl.planning.informed` (foci
+    ``root``'s reference point and the goal centre, transverse diameter
+    ``best_cost`` plus the goal radius) within the sample box, its other
+    components uniform; the sampler's draw otherwise. The same mixture rule
+    as the core's ``Planner::sample`` (``plan/planner.hpp``).
     """
     if rng.random() < goal_bias:
         q = uniform_state(rng, robot, scene)
-        return with_position(robot, q, sample_ball(rng, goal.center, goal.inner_radius))
+        return with_position(robot, q, sample_ball(rng, goal.center, goal.inner_radius)), False
+    if informed_fraction > 0.0 and math.isfinite(best_cost) and rng.random() < informed_fraction:
+        q = uniform_state(rng, robot, scene)
+        low, high = sample_box(robot, scene)
+        dim = len(goal.center)
+        x = informed_point(
+            rng, root, goal.center, informed_transverse(best_cost, goal.inner_radius), low[:dim], high[:dim]
+        )
+        # The box rejected every draw: the uniform state stands.
+        return (q, False) if x is None else (with_position(robot, q, x), True)
     vss = adaptive_sampler
     if vss is not None:
         n = robot.state_dim
@@ -176,8 +204,8 @@ def sample_state(
             st = si.allocState()
             q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
         if q.shape == (n,) and np.all(np.isfinite(q)):
-            return q
-    return uniform_state(rng, robot, scene)
+            return q, False
+    return uniform_state(rng, robot, scene), False
 
 
 def extend(
@@ -286,12 +314,24 @@ def rewire(tree: SearchTree, exact: ExactSteering, i_new: int, ext: Extension, s
 
 
 def extend_to_goal(
-    tree: SearchTree, explore: ExploratorySteering, robot: Robot, goal: GoalDisc, i_new: int, reach: float, stop: Stop
+    tree: SearchTree,
+    explore: ExploratorySteering,
+    robot: Robot,
+    goal: GoalDisc,
+    i_new: int,
+    reach: float,
+    stop: Stop,
+    cut: bool = False,
 ) -> tuple[int, int]:
     """Step 8: exploratory steering from ``i_new`` to the goal centre; returns (goal leaf or -1, QP solves).
 
     Only vertices within ``reach`` (``goal_extension_range``) of the goal
     centre try; the target heading is along the straight line to the goal.
+    With ``cut`` (``goal_edge_cut``) the leaf is the first state after the
+    start inside the goal (:func:`cut_at_goal`). The target stays the
+    centre, not the disc's nearest point: a boundary target is reached only
+    to the steering's tolerance (the end may stay outside), while the line
+    to the centre crosses the boundary at the nearest point.
     """
     q = tree.state(i_new)
     centre = np.asarray(goal.center, dtype=float)
@@ -305,12 +345,34 @@ def extend_to_goal(
     qp = int(res.qp_solves.sum())
     if res.num_states[0] <= 1:
         return -1, qp
-    end = res.end_states[0]
+    edge, arc = result_edge(res, 0), float(res.arc_length[0])
+    if cut:
+        edge, arc = cut_at_goal(robot, goal, edge, arc)
+    end = edge[0][-1]
     if not bool(goal.contains(robot.position(end[None, :]))[0]):
         return -1, qp
-    arc = float(res.arc_length[0])
-    g = tree.add_vertex(end.copy(), i_new, tree.cost(i_new) + arc, result_edge(res, 0), True, arc)
+    g = tree.add_vertex(end.copy(), i_new, tree.cost(i_new) + arc, edge, True, arc)
     return g, qp
+
+
+def cut_at_goal(robot: Robot, goal: GoalDisc, edge: Edge, arc: float) -> tuple[Edge, float]:
+    """``goal_edge_cut``: the edge up to its first state after the start inside the goal, and its arc.
+
+    Every state kept passed the gate, so the prefix is as safe as the whole.
+    The arc is summed again over the prefix step by step, as the steering
+    sums it (the core's ``Planner::cut_at_goal``).
+    """
+    states, inputs, durations = edge
+    inside = np.flatnonzero(goal.contains(robot.position(states[1:])))
+    if not len(inside) or int(inside[0]) + 1 >= len(states) - 1:
+        return edge, arc
+    k = int(inside[0]) + 1
+    pos = robot.position(states[: k + 1])
+    total = 0.0
+    for i in range(1, k + 1):
+        d = pos[i] - pos[i - 1]
+        total += math.sqrt(float(d @ d))
+    return (states[: k + 1], inputs[:k], durations[:k]), total
 
 
 def mark_if_in_goal(tree: SearchTree, robot: Robot, goal: GoalDisc, i: int) -> bool:
@@ -340,6 +402,9 @@ class GrowthConfig:
         Whether step 8 runs (every variant with ``ext_to_goal="all"``, else only the adaptive one).
     goal
         The goal disc (the problem definition's goal, not the scene's).
+    informed_fraction, goal_edge_cut
+        The :class:`~cbf_ompl.planning.planner.CBFRRTstar` parameters of those
+        names (informed sampling; the goal extension ends at its first state in the goal).
     """
 
     range: float
@@ -350,6 +415,8 @@ class GrowthConfig:
     rewire: bool
     ext_to_goal: bool
     goal: GoalDisc
+    informed_fraction: float = 0.0
+    goal_edge_cut: bool = False
 
 
 @dataclass
@@ -366,12 +433,15 @@ class Slice:
         (0-based) and ``tree_size`` is the vertex count just after.
     qp_solves, rewires
         QP solves and rewires of the slice.
+    informed
+        Informed samples drawn in the slice.
     """
 
     iterations: int
     solutions: list[tuple[int, int, int]]
     qp_solves: int
     rewires: int
+    informed: int = 0
 
 
 class ReferenceLoop:
@@ -407,7 +477,14 @@ class ReferenceLoop:
         """One iteration of Algorithm 1 (``max_iterations`` and ``seconds`` only bound it)."""
         c, tree, robot, scene = self.config, self.tree, self.robot, self.scene
         out = Slice(1, [], 0, 0)
-        q_s = sample_state(self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si)
+        best = tree.best_goal()
+        q_s, informed = sample_state(
+            self.rng, robot, scene, c.goal, c.goal_bias, self.sampler, self.si,
+            informed_fraction=c.informed_fraction,
+            best_cost=tree.cost(best) if best >= 0 else math.inf,
+            root=position_of(robot, tree.state(0)),
+        )
+        out.informed = int(informed)
         ext, out.qp_solves = extend(tree, self.explore, robot, q_s, c.range, stop)
         if ext is None:
             return out
@@ -422,7 +499,9 @@ class ReferenceLoop:
         if c.goal_any_vertex and mark_if_in_goal(tree, robot, c.goal, i_new):
             out.solutions.append((i_new, 0, len(tree)))
         if c.ext_to_goal and not (stop is not None and stop()):
-            g, qp = extend_to_goal(tree, self.explore, robot, c.goal, i_new, c.goal_extension_range, stop)
+            g, qp = extend_to_goal(
+                tree, self.explore, robot, c.goal, i_new, c.goal_extension_range, stop, c.goal_edge_cut
+            )
             out.qp_solves += qp
             if g >= 0:
                 out.solutions.append((g, 0, len(tree)))

@@ -66,6 +66,8 @@ def _config(
     # The problem definition's goal (GrowthConfig.goal), not the scene's.
     cfg.goal = [float(g) for g in growth.goal.center]
     cfg.goal_radius = float(growth.goal.inner_radius)
+    cfg.informed_fraction = float(growth.informed_fraction)
+    cfg.goal_edge_cut = bool(growth.goal_edge_cut)
     return cfg
 
 
@@ -119,6 +121,7 @@ class NativeLoop:
         self._law = _sampling_law(sampler)
         self._rewires = 0
         self._qp_solves = 0
+        self._informed = 0
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
@@ -161,6 +164,7 @@ class NativeLoop:
             self._refill()
         out.rewires, self._rewires = core.rewires - self._rewires, core.rewires
         out.qp_solves, self._qp_solves = core.qp_solves - self._qp_solves, core.qp_solves
+        out.informed, self._informed = core.informed_samples - self._informed, core.informed_samples
         return out
 
 

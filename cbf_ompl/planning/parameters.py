@@ -161,6 +161,11 @@ PARAMS: dict[str, ParamSpec] = {
     "ext_to_goal": ParamSpec("all", kind="str", suggested="all,adaptive", choices=("all", "adaptive")),
     # Whether any vertex whose position lies in the goal disc is a solution (not only goal leaves).
     "goal_any_vertex": ParamSpec(False, suggested="0,1", kind="bool"),
+    # Share of non-goal samples drawn from the informed set once a solution
+    # exists (cbf_ompl.planning.informed; 0: off, the paper).
+    "informed_fraction": ParamSpec(0.8, 0.0, 1.0, "0.0:0.1:1.0"),
+    # The goal extension ends at its first state inside the goal (False: at the steering's end, the paper).
+    "goal_edge_cut": ParamSpec(True, suggested="0,1", kind="bool"),
     # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
     "exact_reference": ParamSpec("zero", kind="str", suggested="zero,plan", choices=("zero", "plan")),
     "qp_backend": ParamSpec(

@@ -280,6 +280,8 @@ class CBFRRTstar(ProblemBase):
         self.goal_trajectories: list[GoalTrajectory] = []
         self.iterations = 0
         self.rewires = 0
+        #: Samples drawn from the informed set (``informed_fraction``).
+        self.informed_samples = 0
         self.qp_solves = 0
         self.first_solution_time: float | None = None
         self.first_solution_vertices: int | None = None
@@ -477,6 +479,8 @@ class CBFRRTstar(ProblemBase):
             rewire=self.rewire,
             ext_to_goal=self.adaptive or v["ext_to_goal"] == "all",
             goal=self.goal,
+            informed_fraction=v["informed_fraction"],
+            goal_edge_cut=bool(v["goal_edge_cut"]),
         )
 
     def _ensure_loop(self) -> NativeLoop | growth.ReferenceLoop:
@@ -506,6 +510,7 @@ class CBFRRTstar(ProblemBase):
         self.iterations += part.iterations
         self.qp_solves += part.qp_solves
         self.rewires += part.rewires
+        self.informed_samples += part.informed
         goal_mask = self._tree.goal_mask
         for vertex, offset, size in part.solutions:
             self._note_solution(elapsed, first + offset, size)

@@ -4,7 +4,7 @@
 and :class:`~cbf_ompl.planning.planner.CBFRRTstar` in one inheritance chain
 (a Python class cannot derive from an OMPL class and another Python class,
 see DEVELOPERS.md). It reads the counters the planner keeps (``iterations``,
-``rewires``, ``qp_solves``, ``shortcuts``, the first-solution fields,
+``rewires``, ``qp_solves``, ``shortcuts``, ``informed_samples``, the first-solution fields,
 ``goal_trajectories``, ``progress``, ``preset``, ``_vss``) and the tree.
 """
 
@@ -95,6 +95,7 @@ class RunStatisticsBase(TreePlannerBase):
             "qp_solves": self.qp_solves,
             "rewires": self.rewires,
             "shortcuts": self.shortcuts,
+            "informed_samples": self.informed_samples,
             "goal_trajectories": len(self.goal_trajectories),
             **cem_statistics(self._vss),
             "density_converged_vertices": self.density_converged_vertices,

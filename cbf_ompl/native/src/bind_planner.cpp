@@ -7,6 +7,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/vector.h>
 
+#include <cmath>
 #include <cstdint>
 #include <utility>
 #include <stdexcept>
@@ -86,7 +87,40 @@ void bind_planner(nb::module_& m, const char* name) {
       .def_prop_ro("queued", &P::queued)
       .def_prop_ro("iterations", &P::iterations)
       .def_prop_ro("rewires", &P::rewires)
-      .def_prop_ro("qp_solves", &P::qp_solves);
+      .def_prop_ro("qp_solves", &P::qp_solves)
+      .def_prop_ro("informed_samples", &P::informed_samples);
+}
+
+// Test hook: n informed points (rows; NaN where the draw gave up) of the
+// hyperspheroid with foci a, b and transverse diameter c within [low, high).
+template <int D>
+nb::ndarray<nb::numpy, double> informed_points(const std::vector<double>& a, const std::vector<double>& b, double c,
+                                               const std::vector<double>& low, const std::vector<double>& high,
+                                               std::size_t n, std::uint64_t seed) {
+  if (low.size() != static_cast<std::size_t>(D) || high.size() != static_cast<std::size_t>(D) ||
+      b.size() != static_cast<std::size_t>(D))
+    throw std::invalid_argument("a, b, low and high need one entry per workspace dimension");
+  cbf::Vec<D> fa{}, fb{};
+  for (int i = 0; i < D; ++i) fa[i] = a[i], fb[i] = b[i];
+  const cbf::ProlateHyperspheroid<D> set(fa, fb, c);
+  cbf::Rng rng(seed);
+  auto* data = new double[n > 0 ? n * D : 1];
+  for (std::size_t k = 0; k < n; ++k) {
+    cbf::Vec<D> x{};
+    const bool ok = cbf::informed_point<D>(rng, set, low.data(), high.data(), x);
+    for (int i = 0; i < D; ++i) data[k * D + i] = ok ? x[i] : std::nan("");
+  }
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return nb::ndarray<nb::numpy, double>(data, {n, static_cast<std::size_t>(D)}, owner);
+}
+
+nb::ndarray<nb::numpy, double> informed_points_any(const std::vector<double>& a, const std::vector<double>& b,
+                                                   double c, const std::vector<double>& low,
+                                                   const std::vector<double>& high, std::size_t n,
+                                                   std::uint64_t seed) {
+  if (a.size() == 2) return informed_points<2>(a, b, c, low, high, n, seed);
+  if (a.size() == 3) return informed_points<3>(a, b, c, low, high, n, seed);
+  throw std::invalid_argument("informed_points: a must have 2 or 3 entries");
 }
 
 }  // namespace
@@ -107,7 +141,9 @@ void bind_planner(nb::module_& m) {
       .def_rw("sample_low", &cbf::PlannerConfig::sample_low)
       .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
       .def_rw("goal", &cbf::PlannerConfig::goal)
-      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius);
+      .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius)
+      .def_rw("informed_fraction", &cbf::PlannerConfig::informed_fraction)
+      .def_rw("goal_edge_cut", &cbf::PlannerConfig::goal_edge_cut);
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");
@@ -122,4 +158,10 @@ void bind_planner(nb::module_& m) {
   ends["NEED_SAMPLES"] = static_cast<int>(cbf::NEED_SAMPLES);
   ends["STOPPED"] = static_cast<int>(cbf::STOPPED);
   m.attr("SLICE_END") = ends;
+  m.attr("INFORMED_TRIES") = cbf::INFORMED_TRIES;
+  // module.cpp creates _testing before bind_planner runs.
+  nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
+  testing.def("informed_points", &informed_points_any, "a"_a, "b"_a, "transverse"_a, "low"_a, "high"_a, "n"_a,
+              "seed"_a,
+              "n points of plan/informed.hpp's informed draw within [low, high) (NaN rows where it gave up).");
 }

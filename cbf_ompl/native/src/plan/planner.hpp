@@ -24,6 +24,7 @@
 #include <utility>
 #include <vector>
 
+#include "plan/informed.hpp"
 #include "plan/rng.hpp"
 #include "steer/steering.hpp"
 #include "tree.hpp"
@@ -56,6 +57,8 @@ struct PlannerConfig {
   std::vector<double> sample_low, sample_high;  // the uniform sample box, one entry per state component
   std::vector<double> goal;                     // goal centre (workspace)
   double goal_radius = 0.0;
+  double informed_fraction = 0.0;  // share of non-goal samples from the informed set once a solution exists
+  bool goal_edge_cut = false;      // a goal extension ends at its first state inside the goal
 };
 
 // Why run() returned.
@@ -165,6 +168,7 @@ class Planner {
   long iterations() const { return iterations_; }
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
+  long informed_samples() const { return informed_samples_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -182,7 +186,7 @@ class Planner {
   Rng rng_;
   std::vector<State> queue_;
   std::size_t next_sample_ = 0;
-  long iterations_ = 0, rewires_ = 0, qp_solves_ = 0;
+  long iterations_ = 0, rewires_ = 0, qp_solves_ = 0, informed_samples_ = 0;
   std::vector<std::int64_t> near_;
   std::vector<double> near_d2_;
   std::vector<std::pair<double, std::int64_t>> rows_;
@@ -260,8 +264,24 @@ class Planner {
     }
     return q;
   }
+  // Step 1. The mixture, once a solution of cost c exists and informed_fraction
+  // f > 0: with probability goal_bias a goal sample; otherwise with
+  // probability f a sample whose reference point is uniform on the informed
+  // set (plan/informed.hpp: foci the root's reference point and the goal
+  // centre, transverse diameter c + goal_radius) within the sample box, its
+  // other components uniform in the box; otherwise the sampler's draw (the
+  // queued adaptive sample, else uniform). The density is thus
+  // goal_bias * goal + (1 - goal_bias) (f U(informed & box) + (1 - f) p_sampler).
+  // Without a solution, or with f = 0, no draw is made for the choice, so the
+  // stream (and the tree) is the one grown without informed sampling.
   State sample() {
     if (rng_.uniform() < cfg_.goal_bias) return goal_state();
+    if (cfg_.informed_fraction > 0.0 && std::isfinite(best_cost_) && rng_.uniform() < cfg_.informed_fraction) {
+      State q = uniform_state();
+      // When the box rejected every draw the uniform state stands (not counted).
+      if (informed_state(q)) ++informed_samples_;
+      return q;
+    }
     if (cfg_.queued_samples) {
       const State& q = queue_[next_sample_++];
       bool finite = true;
@@ -269,6 +289,19 @@ class Planner {
       if (finite) return q;
     }
     return uniform_state();
+  }
+  // Writes an informed reference point into q; false (q unchanged) when every draw was rejected.
+  bool informed_state(State& q) {
+    const ProlateHyperspheroid<D> set(R::position(vertex_state(0)), goal_centre(), best_cost_ + cfg_.goal_radius);
+    Vec<D> x{};
+    if (!informed_point<D>(rng_, set, cfg_.sample_low.data(), cfg_.sample_high.data(), x)) return false;
+    for (int i = 0; i < D; ++i) q[i] = x[i];
+    return true;
+  }
+  Vec<D> goal_centre() const {
+    Vec<D> g{};
+    for (int i = 0; i < D; ++i) g[i] = cfg_.goal[i];
+    return g;
   }
 
   // ---------------------------------------------------------------- one iteration
@@ -393,6 +426,10 @@ class Planner {
   }
 
   // Step 8: exploratory steering from i_new to the goal centre; the goal leaf or -1.
+  // The target is the centre, not the disc's nearest point: a target on the
+  // boundary is reached only to the steering's tolerance, so the end may stay
+  // outside, while the straight line to the centre crosses the boundary at the
+  // nearest point; with goal_edge_cut the edge ends at that first crossing.
   std::int64_t extend_to_goal(std::int64_t i_new) {
     const State q = vertex_state(i_new);
     Vec<D> delta{};
@@ -407,10 +444,43 @@ class Planner {
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;
-    State end{};
-    for (int j = 0; j < NX; ++j) end[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
+    if (cfg_.goal_edge_cut) cut_at_goal(tr);
+    const State end = last_state(tr);
     if (!in_goal(R::position(end))) return -1;
     return tree_.add_vertex(end.data(), i_new, cost(i_new) + tr.arc, tr.arc, true, view(tr));
+  }
+
+  State last_state(const Trajectory& tr) const {
+    State q{};
+    const std::size_t k = static_cast<std::size_t>(tr.num_states(NX) - 1);
+    for (int j = 0; j < NX; ++j) q[j] = tr.states[k * NX + j];
+    return q;
+  }
+
+  // goal_edge_cut: ends tr at its first state after the start inside the goal
+  // (the goal is a region: driving on to its centre only adds cost). Every
+  // state kept passed the gate, so the prefix is as safe as the whole; the
+  // arc is summed again over the prefix, step by step as the steering sums it.
+  void cut_at_goal(Trajectory& tr) const {
+    const long n = tr.num_states(NX);
+    long k = 1;
+    State q{};
+    for (; k < n; ++k) {
+      for (int j = 0; j < NX; ++j) q[j] = tr.states[static_cast<std::size_t>(k) * NX + j];
+      if (in_goal(R::position(q))) break;
+    }
+    if (k >= n - 1) return;
+    tr.states.resize(static_cast<std::size_t>(k + 1) * NX);
+    tr.inputs.resize(static_cast<std::size_t>(k) * NU);
+    tr.durations.resize(static_cast<std::size_t>(k));
+    tr.arc = 0.0;
+    State prev{};
+    for (int j = 0; j < NX; ++j) prev[j] = tr.states[j];
+    for (long i = 1; i <= k; ++i) {
+      for (int j = 0; j < NX; ++j) q[j] = tr.states[static_cast<std::size_t>(i) * NX + j];
+      tr.arc += norm<D>(sub<D>(R::position(q), R::position(prev)));
+      prev = q;
+    }
   }
 };
 
