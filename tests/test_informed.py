@@ -199,10 +199,14 @@ def test_informed_samples_follow_the_fraction_after_the_first_solution(native: b
     assert stats["informed_samples"] == after > 0
 
 
-def test_paper_preset_draws_no_informed_sample() -> None:
-    p = _plan(iterations=600, preset="paper")
+def test_paper_preset_draws_no_informed_sample_and_keeps_whole_goal_edges() -> None:
+    """preset="paper": no informed draw, and goal edges drive on into the goal as before (core_tree_hash: same trees)."""
+    p = _plan(iterations=600, preset="paper", adaptive=True)
     assert p.statistics()["informed_samples"] == 0
     assert p.get_param("informed_fraction") == 0.0 and p.get_param("goal_edge_cut") is False
+    edges = _goal_leaf_edges(p)
+    assert edges
+    assert any(p.goal.contains(p.robot.position(states))[1:-1].any() for states, _, _ in edges)
 
 
 def _goal_leaf_edges(p: CBFRRTstar) -> list[np.ndarray]:

@@ -163,7 +163,7 @@ PARAMS: dict[str, ParamSpec] = {
     "goal_any_vertex": ParamSpec(False, suggested="0,1", kind="bool"),
     # Share of non-goal samples drawn from the informed set once a solution
     # exists (cbf_ompl.planning.informed; 0: off, the paper).
-    "informed_fraction": ParamSpec(0.8, 0.0, 1.0, "0.0:0.1:1.0"),
+    "informed_fraction": ParamSpec(0.5, 0.0, 1.0, "0.0:0.1:1.0"),
     # The goal extension ends at its first state inside the goal (False: at the steering's end, the paper).
     "goal_edge_cut": ParamSpec(True, suggested="0,1", kind="bool"),
     # Exact steering's u_ref: the paper's zero, or the open-loop plan (ExactSteering's ``reference``).
