@@ -14,6 +14,11 @@ scenes), robot (single integrator, unicycle, double integrator) and seed,
 og.RRTstar and ours each run ``--time`` seconds; the line gives both costs
 and their ratio, then the median ratio per scene and robot.
 
+``--targets ablation``: on ``paper``, iteration-limited (``--iterations``,
+so the machine's load does not matter), the best cost and the distance of
+the path's end from the goal centre with informed sampling and the cut goal
+edge off, one at a time and both (:data:`VARIANTS`).
+
 Ours is Adaptive CBF-RRT* with its defaults; ``--set key=value`` (repeated)
 changes a parameter (e.g. ``--set informed_fraction=0 --set
 goal_edge_cut=0`` for the behaviour before issue 24), and ``--label`` names
@@ -24,6 +29,7 @@ Usage::
     nice -n 10 python benchmarks/anytime.py                  # 10 seeds, 30 s reference, 10 s runs (long)
     nice -n 10 python benchmarks/anytime.py --quick          # 3 seeds, 5 s reference, 2 s runs
     nice -n 10 python benchmarks/anytime.py --targets 2 --seeds 5 --time 10
+    nice -n 10 python benchmarks/anytime.py --targets ablation --seeds 3 --iterations 2000
 """
 
 from __future__ import annotations
@@ -152,9 +158,41 @@ def cost_after(args: argparse.Namespace, params: dict[str, Any]) -> None:
                  seconds=args.time, ratio=_median(ratios))
 
 
+#: The ablation's variants: issue 24's two changes, off, one at a time and both.
+VARIANTS: dict[str, dict[str, Any]] = {
+    "off": {"informed_fraction": 0.0, "goal_edge_cut": False},
+    "cut": {"informed_fraction": 0.0, "goal_edge_cut": True},
+    "informed": {"informed_fraction": 0.5, "goal_edge_cut": False},
+    "both": {"informed_fraction": 0.5, "goal_edge_cut": True},
+}
+
+
+def ablation(args: argparse.Namespace, params: dict[str, Any]) -> None:
+    """Iteration-limited (load-independent): best cost and where the path ends, per variant, robot and seed.
+
+    ``end_distance`` is the reported path's last reference point's distance
+    from the goal centre (og.RRTstar's paths end at the goal radius).
+    """
+    import numpy as np
+
+    for robot in args.robots:
+        for name, variant in VARIANTS.items():
+            costs, ends = [], []
+            for seed in range(1, args.seeds + 1):
+                ss, p = _setup("paper", robot, "ours", {**params, **variant, "max_iterations": args.iterations})
+                _, cost = _solve(ss, 1e6, seed)
+                path = ss.getSolutionPath()
+                q = p.robot.state_from_ompl(path.getState(path.getStateCount() - 1))
+                ends.append(float(np.linalg.norm(p.robot.position(q[None, :])[0] - np.asarray(p.goal.center))))
+                costs.append(cost)
+            emit(measure="ablation", variant=name, robot=robot, iterations=args.iterations, costs=costs,
+                 end_distance=ends, goal_radius=p.goal.radius, median_cost=_median(costs))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--targets", default="1,2", help="which targets to run (1, 2 or 1,2)")
+    ap.add_argument("--targets", default="1,2", help="which targets to run (1, 2, ablation; comma-separated)")
+    ap.add_argument("--iterations", type=int, default=None, help="the ablation's iterations (default 3000; 1000 with --quick)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds per measurement (default 10; 3 with --quick)")
     ap.add_argument("--time", type=float, default=None, help="target 2's run time [s] (default 10; 2 with --quick)")
     ap.add_argument("--rrt-time", type=float, default=None, help="og.RRTstar's reference run [s] (default 30; 5 with --quick)")
@@ -171,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     args.time = args.time or (2.0 if quick else 10.0)
     args.rrt_time = args.rrt_time or (5.0 if quick else 30.0)
     args.limit = args.limit or (5.0 if quick else 30.0)
+    args.iterations = args.iterations or (1000 if quick else 3000)
     args.scenes = [s for s in args.scenes.split(",") if s]
     args.robots = [r for r in args.robots.split(",") if r]
     params = {}
@@ -188,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
         time_to_cost(args, params)
     if "2" in targets:
         cost_after(args, params)
+    if "ablation" in targets:
+        ablation(args, params)
     return 0
 
 
