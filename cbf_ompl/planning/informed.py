@@ -50,7 +50,7 @@ def informed_transverse(best_cost: float, goal_radius: float) -> float:
 
 
 def prolate_contains(x: ArrayLike, a: ArrayLike, b: ArrayLike, transverse: float) -> NDArray[np.bool_]:
-    """Whether each point of ``x`` (``(N, D)`` or ``(D,)``) satisfies :math:`\\|x-a\\| + \\|x-b\\| \\le` ``transverse``."""
+    """Whether each point of ``x`` (``(N, D)`` or ``(D,)``) has :math:`\\|x-a\\| + \\|x-b\\| \\le` ``transverse``."""
     pts = np.atleast_2d(np.asarray(x, dtype=float))
     da = np.linalg.norm(pts - np.asarray(a, dtype=float), axis=1)
     db = np.linalg.norm(pts - np.asarray(b, dtype=float), axis=1)
