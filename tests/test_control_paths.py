@@ -37,11 +37,13 @@ ROBOTS = ("single-integrator", "unicycle", "double-integrator")
 REPLAY_TOL = 1e-9
 
 
-def _plan(kind: str, robot_name: str, iterations: int, seed: int, scene_name: str = "paper") -> tuple[Any, Any, Any]:
+def _plan(
+    kind: str, robot_name: str, iterations: int, seed: int, scene_name: str = "paper", **params: Any
+) -> tuple[Any, Any, Any]:
     seed_ompl(seed)
     scene, robot = load_scene(scene_name), make_robot(robot_name)
     ss = make_control_setup(scene, robot) if kind == "control" else make_geometric_setup(scene, robot)
-    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=iterations)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=iterations, **params)
     ss.setPlanner(planner)
     ss.setup()
     assert ss.solve(120.0)
@@ -255,8 +257,11 @@ def test_planner_drops_the_final_turn_inside_the_goal() -> None:
     # and its edge ends with a turn on the spot inside the goal (seed 8 with
     # the generator drawn at setup; seed 1 before). The first such seed is
     # searched for, so that a change of the random stream does not void the test.
+    # With goal_edge_cut (issue 24) the goal leaves sit where the goal
+    # extension entered the goal and no seed in 1..16 ended turning on the
+    # spot; with whole goal edges (the leaf deep inside the disc) seeds do.
     for seed in range(1, 17):
-        ss, planner, robot = _plan("geometric", "unicycle", 4000, seed=seed)
+        ss, planner, robot = _plan("geometric", "unicycle", 4000, seed=seed, goal_edge_cut=False, informed_fraction=0.0)
         full = planner._tree.dense_trajectory(planner._solution_end()[0])[0]  # noqa: SLF001
         if np.linalg.norm(full[-2, :2] - full[-1, :2]) <= 1e-9:
             break  # the tree's edge does end turning on the spot
