@@ -238,3 +238,25 @@ def test_goal_edges_end_at_their_first_state_in_the_goal(robot_name: str) -> Non
     best = p._tree.best_goal()  # noqa: SLF001
     states, inputs, _ = p._tree.dense_trajectory(best)  # noqa: SLF001
     assert verify_path(states, p.scene, p.robot, controls=inputs).safe
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32), n=st.integers(2, 40))
+def test_cut_at_goal_keeps_the_prefix_to_the_first_state_in_the_goal(seed: int, n: int) -> None:
+    """The reference's cut on random walks: a prefix, ending at the first in-goal state after the start."""
+    from cbf_ompl.planning.goal_disc import GoalDisc
+    from cbf_ompl.planning.growth import cut_at_goal
+
+    robot = make_robot("single-integrator")
+    rng = np.random.default_rng(seed)
+    states = np.cumsum(rng.normal(0.0, 0.3, size=(n, 2)), axis=0)
+    inputs, durations = rng.normal(size=(n - 1, 2)), np.full(n - 1, 0.05)
+    goal = GoalDisc((float(states[-1, 0]), float(states[-1, 1])), 0.4)
+    arc = float(np.linalg.norm(np.diff(states, axis=0), axis=1).sum())
+    (s, u, d), a = cut_at_goal(robot, goal, (states, inputs, durations), arc)
+    k = len(s) - 1
+    assert k >= 1 and len(u) == k and len(d) == k
+    np.testing.assert_array_equal(s, states[: k + 1])
+    inside = goal.contains(states)
+    assert inside[k] and not inside[1:k].any()
+    assert a == pytest.approx(float(np.linalg.norm(np.diff(s, axis=0), axis=1).sum()), rel=1e-12, abs=1e-12)
