@@ -77,6 +77,8 @@ def _config(
     cfg.path_shortcut = shortcut_max_steps is not None
     if shortcut_max_steps is not None:
         cfg.shortcut_max_steps = int(shortcut_max_steps)
+    cfg.informed_fraction = float(growth.informed_fraction)
+    cfg.goal_edge_cut = bool(growth.goal_edge_cut)
     return cfg
 
 
@@ -141,6 +143,7 @@ class NativeLoop:
     def shortcuts(self) -> int:
         """Vertices the core's path shortcutting has reparented on this tree."""
         return int(self._core.shortcuts)
+        self._informed = 0
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
@@ -188,6 +191,7 @@ class NativeLoop:
         out.rewires, self._rewires = core.rewires - self._rewires, core.rewires
         out.qp_solves, self._qp_solves = core.qp_solves - self._qp_solves, core.qp_solves
         out.short_extensions, self._short = core.short_extensions - self._short, core.short_extensions
+        out.informed, self._informed = core.informed_samples - self._informed, core.informed_samples
         return out
 
 

@@ -281,6 +281,8 @@ class CBFRRTstar(ProblemBase):
         self.goal_trajectories: list[GoalTrajectory] = []
         self.iterations = 0
         self.rewires = 0
+        #: Samples drawn from the informed set (``informed_fraction``).
+        self.informed_samples = 0
         self.qp_solves = 0
         #: Extensions dropped by min_extension (a steering held at a wall; native core only).
         self.short_extensions = 0
@@ -489,6 +491,8 @@ class CBFRRTstar(ProblemBase):
             ext_to_goal=self.adaptive or v["ext_to_goal"] == "all",
             goal=self.goal,
             velocity_sample_fraction=v["velocity_sample_fraction"],
+            informed_fraction=v["informed_fraction"],
+            goal_edge_cut=bool(v["goal_edge_cut"]),
         )
 
     def _ensure_loop(self) -> NativeLoop | growth.ReferenceLoop:
@@ -519,8 +523,9 @@ class CBFRRTstar(ProblemBase):
         self.iterations += part.iterations
         self.qp_solves += part.qp_solves
         self.rewires += part.rewires
+        self.informed_samples += part.informed
         self.short_extensions += part.short_extensions
-        if not part.solutions:
+        if not part.solutions and not part.shortcuts:
             return
         goal_mask = self._tree.goal_mask
         for vertex, offset, size in part.solutions:
