@@ -70,7 +70,7 @@ def test_sample_box_reads_the_robots_declared_internal_bounds() -> None:
 
 
 class BadBounds(DoubleIntegrator):
-    def internal_state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def internal_state_bounds(self, velocity_fraction: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(1), np.ones(1)
 
 

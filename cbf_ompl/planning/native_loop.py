@@ -138,12 +138,12 @@ class NativeLoop:
         self._rewires = 0
         self._qp_solves = 0
         self._short = 0
+        self._informed = 0
 
     @property
     def shortcuts(self) -> int:
         """Vertices the core's path shortcutting has reparented on this tree."""
         return int(self._core.shortcuts)
-        self._informed = 0
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
