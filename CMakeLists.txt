@@ -34,6 +34,7 @@ nanobind_add_module(_core NB_STATIC
   cbf_ompl/native/src/bind_steering.cpp
   cbf_ompl/native/src/bind_tree.cpp
   cbf_ompl/native/src/bind_planner.cpp
+  cbf_ompl/native/src/bind_cross_entropy.cpp
   cbf_ompl/native/src/bind_shape_testing.cpp
   cbf_ompl/native/src/bind_scene.cpp
   cbf_ompl/native/src/tree.cpp

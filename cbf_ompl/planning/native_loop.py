@@ -16,6 +16,11 @@ same. The batch is dropped when the law changes (in the sampler's
 every new goal trajectory), so every sample the tree uses follows the law of
 its moment, as in the reference loop; and the batch sizes depend only on the
 iterations, so the same seed still gives the same tree.
+
+The planner's own cross-entropy sampler runs in the core instead
+(:class:`~cbf_ompl.planning.native_cross_entropy.NativeCrossEntropy`): the
+core draws each non-goal sample from it and adds each new goal leaf's path to
+it, and nothing is queued.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .cross_entropy import CrossEntropySampler
+from .native_cross_entropy import NativeCrossEntropy
 from .growth import GrowthConfig, Slice, sample_box
 from ..robots import Robot
 from ..geometry.scene import Scene
@@ -97,7 +103,8 @@ class NativeLoop:
     seed
         Seed of the core's generator.
     sampler
-        The adaptive sampler (an object with ``sample_array``), or None.
+        The adaptive sampler: a :class:`~cbf_ompl.planning.native_cross_entropy.NativeCrossEntropy`
+        (drawn from in the core), another object with ``sample_array`` (queued), or None.
     """
 
     def __init__(
@@ -112,8 +119,13 @@ class NativeLoop:
         sampler: Any = None,
     ) -> None:
         cls = _PLANNERS[type(explore.core)]
-        cfg = _config(explore, exact, robot, scene, config, sampler is not None)
+        in_core = isinstance(sampler, NativeCrossEntropy)
+        cfg = _config(explore, exact, robot, scene, config, sampler is not None and not in_core)
         self._core = cls(tree.native, explore.core, exact.core, cfg, int(seed))
+        #: Whether the core feeds the sampler its goal leaves (the shell then must not).
+        self.feeds_sampler = in_core
+        if in_core:
+            self._core.set_cross_entropy(sampler.core)
         self._sampler = sampler
         self._batch = _FIRST_BATCH
         self._law = _sampling_law(sampler)
@@ -122,6 +134,8 @@ class NativeLoop:
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
+        if self.feeds_sampler:
+            return  # nothing queued: the core draws each sample when it needs it
         key = _sampling_law(self._sampler)
         if key is not None and key == self._law:
             return

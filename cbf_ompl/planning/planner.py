@@ -61,6 +61,7 @@ from ..geometry.scene import Scene
 from .problem import ProblemBase
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
+from .native_cross_entropy import native_cross_entropy
 from .native_loop import NativeLoop, native_loop
 from ..steering import ExactSteering, ExploratorySteering
 from .tree import SearchTree
@@ -492,7 +493,13 @@ class CBFRRTstar(ProblemBase):
         loop: NativeLoop | growth.ReferenceLoop | None = None
         if self.use_native_loop and (vss is None or isinstance(vss, ArraySampler)):
             seed = int(self._rng.integers(0, 2**63 - 1))
-            loop = native_loop(self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, vss)
+            # The planner's own cross-entropy sampler runs in the core where it can.
+            core_vss = native_cross_entropy(vss, self.si_) if vss is not None else None
+            loop = native_loop(
+                self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, core_vss or vss
+            )
+            if loop is not None and core_vss is not None:
+                self._vss = core_vss
         if loop is None:
             loop = growth.ReferenceLoop(
                 self._tree, self._explore, self._exact, self.robot, self.scene, config, self._rng, vss, self.si_
@@ -510,7 +517,7 @@ class CBFRRTstar(ProblemBase):
         for vertex, offset, size in part.solutions:
             self._note_solution(elapsed, first + offset, size)
             if vertex < len(goal_mask) and goal_mask[vertex]:
-                self._record_goal_trajectory(vertex)
+                self._record_goal_trajectory(vertex, fed=getattr(self._loop, "feeds_sampler", False))
 
     def _note_solution(self, elapsed: float, iteration: int, vertices: int) -> None:
         """Record the first-solution time, vertices and iteration (once)."""
@@ -535,13 +542,16 @@ class CBFRRTstar(ProblemBase):
         if found:
             self._record_goal_trajectory(best)
 
-    def _record_goal_trajectory(self, g: int) -> None:
-        """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it."""
+    def _record_goal_trajectory(self, g: int, fed: bool = False) -> None:
+        """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler); report it.
+
+        ``fed``: the core has added it to the sampler already (its goal leaves).
+        """
         states = self._tree.dense_states(g)
         gt = GoalTrajectory(self._tree.cost(g), g, len(states))
         self.goal_trajectories.append(gt)
         vss = self._vss
-        if self.adaptive and isinstance(vss, AdaptiveSampler):
+        if self.adaptive and not fed and isinstance(vss, AdaptiveSampler):
             vss.add_goal_trajectory(states, gt.cost)
             if self._loop is not None:
                 self._loop.sampler_changed()

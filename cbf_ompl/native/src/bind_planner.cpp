@@ -83,6 +83,8 @@ void bind_planner(nb::module_& m, const char* name) {
           },
           "rows"_a)
       .def("clear_samples", &P::clear_samples)
+      .def("set_cross_entropy", &P::set_cross_entropy, "sampler"_a.none(), nb::keep_alive<1, 2>(),
+           "Draw the non-goal samples from a CrossEntropy (None: uniform) and add each new goal leaf's path to it.")
       .def_prop_ro("queued", &P::queued)
       .def_prop_ro("iterations", &P::iterations)
       .def_prop_ro("rewires", &P::rewires)

@@ -13,6 +13,7 @@ namespace nb = nanobind;
 void bind_steering(nb::module_& m, nb::module_& testing);
 void bind_tree(nb::module_& m);
 void bind_planner(nb::module_& m);
+void bind_cross_entropy(nb::module_& m, nb::module_& testing);
 void bind_shape_testing(nb::module_& t);
 void bind_scene(nb::module_& m);
 
@@ -23,6 +24,7 @@ NB_MODULE(_core, m) {
   bind_steering(m, testing);
   bind_tree(m);
   bind_planner(m);
+  bind_cross_entropy(m, testing);
   bind_shape_testing(testing);
   bind_scene(m);
   // The constants and formulas Python shares with the core: Python reads

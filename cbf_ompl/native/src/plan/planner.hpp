@@ -24,6 +24,7 @@
 #include <utility>
 #include <vector>
 
+#include "plan/cross_entropy.hpp"
 #include "plan/rng.hpp"
 #include "steer/steering.hpp"
 #include "tree.hpp"
@@ -162,6 +163,13 @@ class Planner {
   }
   std::size_t queued() const { return queue_.size() - next_sample_; }
 
+  // The adaptive sampler in the core (plan/cross_entropy.hpp), not owned; nullptr: off.
+  // Non-goal samples are drawn from it, and each new goal leaf's path is added to it.
+  void set_cross_entropy(CrossEntropy* ce) {
+    if (ce != nullptr && ce->dim() != NX) throw std::invalid_argument("the cross-entropy sampler's dimension is not the robot's");
+    ce_ = ce;
+  }
+
   long iterations() const { return iterations_; }
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
@@ -180,6 +188,7 @@ class Planner {
   Steerer<R> explore_, exact_;
   PlannerConfig cfg_;
   Rng rng_;
+  CrossEntropy* ce_ = nullptr;
   std::vector<State> queue_;
   std::size_t next_sample_ = 0;
   long iterations_ = 0, rewires_ = 0, qp_solves_ = 0;
@@ -268,6 +277,11 @@ class Planner {
       for (int i = 0; i < NX; ++i) finite &= std::isfinite(q[i]);
       if (finite) return q;
     }
+    if (ce_ != nullptr) {
+      State q{};
+      ce_->sample(q.data());
+      return q;
+    }
     return uniform_state();
   }
 
@@ -289,6 +303,11 @@ class Planner {
       const std::int64_t g = extend_to_goal(i_new);
       if (g >= 0) {
         best_cost_ = std::fmin(best_cost_, cost(g));
+        if (ce_ != nullptr) {
+          // The shell records goal leaves (not marked vertices) in G; so does the core's sampler.
+          const DensePath path = tree_.dense_path(g);
+          ce_->add(path.states.data(), path.len, cost(g));
+        }
         out.solutions.push_back({g, iterations_, tree_.size()});
         solved = true;
       }
