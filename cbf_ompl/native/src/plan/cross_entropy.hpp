@@ -16,6 +16,7 @@
 #pragma once
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <limits>
 #include <optional>
@@ -61,6 +62,20 @@ inline double ce_wrap(double a) {
   if (r < 0.0) r += two_pi;
   return r - kPi;
 }
+
+// ce_wrap of an angle difference: the same value to an ulp without fmod for
+// |a| < 3 pi (a difference of two wrapped angles), which log_density takes
+// per kernel and query.
+inline double ce_wrap_diff(double a) {
+  if (a >= -kPi && a < kPi) return a;
+  if (a >= kPi && a < 3.0 * kPi) return a - 2.0 * kPi;
+  if (a < -kPi && a >= -3.0 * kPi) return a + 2.0 * kPi;
+  return ce_wrap(a);
+}
+
+// exp(x) below this adds less than 1e-21 to a log-sum-exp sum >= 1 (the
+// largest term is exp(0)): skipped, the sum is the same to rounding.
+constexpr double CE_LSE_CUTOFF = -50.0;
 
 // Standard normal draws from an Rng by Box-Muller, written out (not
 // std::normal_distribution, whose algorithm is implementation-defined).
@@ -142,13 +157,15 @@ inline std::vector<double> ce_kde_weights(const std::vector<double>& c) {
 // empty); the index arithmetic is numpy's, rounding included.
 inline std::vector<long> ce_elite_indices(const std::vector<double>& c, double rho) {
   if (c.empty()) throw std::invalid_argument("costs: need at least one trajectory");
-  std::vector<double> sorted(c);
-  std::sort(sorted.begin(), sorted.end());
   const double index = static_cast<double>(c.size()) * rho - 1.0;
   const double previous = std::floor(index);
   double pos = index - previous == 0.0 ? previous : previous + 1.0;
   pos = std::clamp(pos, 0.0, static_cast<double>(c.size() - 1));
-  const double gamma = sorted[static_cast<std::size_t>(pos)];
+  // The order statistic alone (O(|G|) per re-estimate, not a sort).
+  std::vector<double> sorted(c);
+  const auto at = sorted.begin() + static_cast<std::ptrdiff_t>(pos);
+  std::nth_element(sorted.begin(), at, sorted.end());
+  const double gamma = *at;
   std::vector<long> out;
   for (std::size_t i = 0; i < c.size(); ++i)
     if (c[i] <= gamma) out.push_back(static_cast<long>(i));
@@ -182,7 +199,10 @@ class Kde {
     cdf_.resize(weights_.size());
     double acc = 0.0;
     for (std::size_t i = 0; i < weights_.size(); ++i) {
-      log_w_[i] = std::log(std::max(weights_[i], std::numeric_limits<double>::min()));
+      // Kernels of one trajectory share its weight: one log per run of equal weights.
+      log_w_[i] = i > 0 && weights_[i] == weights_[i - 1]
+                      ? log_w_[i - 1]
+                      : std::log(std::max(weights_[i], std::numeric_limits<double>::min()));
       acc += weights_[i];
       cdf_[i] = acc;
     }
@@ -212,7 +232,7 @@ class Kde {
       double q = 0.0;
       for (int d = 0; d < k; ++d) {
         double diff = x[d] - p[d];
-        if (is_angle_[d]) diff = ce_wrap(diff);
+        if (is_angle_[d]) diff = ce_wrap_diff(diff);
         diff *= inv_bw_[d];
         q += diff * diff;
       }
@@ -220,7 +240,10 @@ class Kde {
       amax = std::max(amax, scratch_[i]);
     }
     double sum = 0.0;
-    for (std::size_t i = 0; i < size(); ++i) sum += std::exp(scratch_[i] - amax);
+    for (std::size_t i = 0; i < size(); ++i) {
+      const double t = scratch_[i] - amax;
+      if (t > CE_LSE_CUTOFF) sum += std::exp(t);
+    }
     return amax + std::log(sum) - log_norm;
   }
 
