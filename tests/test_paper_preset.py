@@ -112,7 +112,8 @@ def test_adaptive_paper_variant_records_the_cem_run() -> None:
     assert len(hist) == st["sampler_adaptations"] >= 2
     # The authors' grid measure uses unnormalised density values, so it can dip just below 0.
     assert hist[0] is None and all(k is not None and math.isfinite(k) for k in hist[1:])
-    assert p.sampler.estimator.mode == "paper" and p.sampler.estimator.kl_method == "grid"
+    # The planner's own sampler runs in the core (NativeCrossEntropy), with the preset's reading and divergence.
+    assert p.sampler.mode == "paper" and p.sampler.kl_method == "grid" and p.sampler.freeze is True
     if st["sampler_converged"]:
         assert st["density_converged_vertices"] is not None and hist[-1] < 0.1
         assert st["sampler_kl"] == hist[-1]

@@ -83,6 +83,14 @@ class NativeCrossEntropy:
 
     def __init__(self, estimator: CrossEntropyEstimator, seed: int) -> None:
         self.core = _core.CrossEntropy(core_options(estimator), int(seed))
+        #: The reading of Algorithm 2 (``"persistent"``, ``"literal"`` or ``"paper"``).
+        self.mode: str = estimator.mode
+        #: The divergence between successive estimates (``"monte-carlo"`` or ``"grid"``).
+        self.kl_method: str = estimator.kl_method
+        #: Whether the KL stop may freeze the estimate.
+        self.freeze: bool = estimator.freeze
+        #: Seed of the core generator.
+        self.seed = int(seed)
         self._bandwidth = estimator.bandwidth.copy()
         self._history: list[Adaptation] = []
 
