@@ -61,9 +61,10 @@ def test_weights_and_elite_set_match_numpy() -> None:
         costs = rng.uniform(15.0, 30.0, k)
         costs[k // 2] = costs[0]  # a tie at the quantile
         np.testing.assert_allclose(T.ce_kde_weights(costs.tolist()), kde_weights(costs), rtol=1e-12)
-        for rho in (0.1, 0.3, 1.0 / 3.0, 1.0):
-            # 0.1 * 30 - 1 = 2.0000000000000004: numpy's rounding picks the 4th cheapest; so must the core.
+        for rho in (0.07, 0.1, 0.3, 1.0 / 3.0, 1.0):
+            # 100 * 0.07 = 7.000000000000001: numpy's rounding picks the 8th cheapest; so must the core.
             assert T.ce_elite_indices(costs.tolist(), rho) == elite_indices(costs, rho).tolist()
+    assert len(elite_indices(np.arange(100.0), 0.07)) == len(T.ce_elite_indices(list(np.arange(100.0)), 0.07)) == 8
     assert T.ce_kde_weights([0.0, 0.0]) == [0.5, 0.5]
 
 
