@@ -63,6 +63,7 @@ from .problem import ProblemBase
 from .report_pacing import REPORT_PERIOD, report_period
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
+from .native_cross_entropy import native_cross_entropy
 from .native_loop import NativeLoop, native_loop
 from ..steering import ExactSteering, ExploratorySteering
 from .tree import SearchTree
@@ -509,7 +510,13 @@ class CBFRRTstar(ProblemBase):
         if self.use_native_loop and (vss is None or isinstance(vss, ArraySampler)):
             seed = int(self._rng.integers(0, 2**63 - 1))
             steps = int(self._values["shortcut_max_steps"]) if self._values["path_shortcut"] else None
-            loop = native_loop(self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, vss, steps)
+            # The planner's own cross-entropy sampler runs in the core where it can.
+            core_vss = native_cross_entropy(vss, self.si_) if vss is not None else None
+            loop = native_loop(
+                self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, core_vss or vss, steps
+            )
+            if loop is not None and core_vss is not None:
+                self._vss = core_vss
         if loop is None:
             loop = growth.ReferenceLoop(
                 self._tree, self._explore, self._exact, self.robot, self.scene, config, self._rng, vss, self.si_
@@ -531,7 +538,7 @@ class CBFRRTstar(ProblemBase):
         for vertex, offset, size in part.solutions:
             self._note_solution(elapsed, first + offset, size)
             if vertex < len(goal_mask) and goal_mask[vertex]:
-                self._record_goal_trajectory(vertex)
+                self._record_goal_trajectory(vertex, fed=getattr(self._loop, "feeds_sampler", False))
         # The core's shortcut walks (path_shortcut): the shortened best path joins G.
         for vertex, _, count in part.shortcuts:
             self.shortcuts += count
@@ -562,16 +569,18 @@ class CBFRRTstar(ProblemBase):
         if found:
             self._record_goal_trajectory(best)
 
-    def _record_goal_trajectory(self, g: int) -> None:
+    def _record_goal_trajectory(self, g: int, fed: bool = False) -> None:
         """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler).
 
-        Only the adaptive sampler reads the dense states: without it the path
-        is not copied out of the tree (thousands of goal leaves a run, a
-        thousand states each late in it) and ``num_states`` is None.
+        ``fed``: the core has added it to the sampler already (its goal
+        leaves, with the core's cross-entropy sampler). Only the adaptive
+        sampler reads the dense states: otherwise the path is not copied out
+        of the tree (thousands of goal leaves a run, a thousand states each
+        late in it) and ``num_states`` is None.
         """
         vss = self._vss
         cost = self._tree.cost(g)
-        if not (self.adaptive and isinstance(vss, AdaptiveSampler)):
+        if fed or not (self.adaptive and isinstance(vss, AdaptiveSampler)):
             self.goal_trajectories.append(GoalTrajectory(cost, g, None))
             return
         states = self._tree.dense_states(g)
