@@ -113,6 +113,8 @@ def cmd_plan(args: argparse.Namespace) -> dict:
 DOOR_PLANNERS = {
     "adaptive": ("adaptive-cbf-rrtstar", None),
     "adaptive, min_extension=0": ("adaptive-cbf-rrtstar", {"min_extension": 0.0}),
+    # The same build without the early end of held steerings (the state of branch `maps`).
+    "adaptive, explore_hold_steps=0": ("adaptive-cbf-rrtstar", {"explore_hold_steps": 0}),
     "cbf-rrtstar": ("cbf-rrtstar", None),
     "og.RRTstar": ("rrtstar", None),
 }

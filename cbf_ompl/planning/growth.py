@@ -377,6 +377,10 @@ class Slice:
     short_extensions
         Extensions dropped by ``min_extension`` (counted by the native core;
         the reference loop reports 0).
+    held_steerings
+        Exploratory steerings of step 4 ended as held at a wall
+        (``explore_hold_steps``; counted by the native core, the reference
+        loop reports 0).
     """
 
     iterations: int
@@ -384,6 +388,7 @@ class Slice:
     qp_solves: int
     rewires: int
     short_extensions: int = 0
+    held_steerings: int = 0
 
 
 class ReferenceLoop:

@@ -61,6 +61,7 @@ def _config(
         setattr(cfg, name, getattr(growth, name))
     cfg.queued_samples = queued
     cfg.explore_max_steps = explore.max_steps
+    cfg.explore_hold_steps, cfg.explore_hold_progress = explore.hold_steps, explore.hold_progress
     cfg.exact = exact_options(exact)
     low, high = sample_box(robot, scene)
     cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
@@ -121,6 +122,7 @@ class NativeLoop:
         self._rewires = 0
         self._qp_solves = 0
         self._short = 0
+        self._held = 0
 
     def sampler_changed(self) -> None:
         """:math:`\\mathcal{G}` changed: drop the queued samples unless they still follow the sampler's law."""
@@ -164,6 +166,7 @@ class NativeLoop:
         out.rewires, self._rewires = core.rewires - self._rewires, core.rewires
         out.qp_solves, self._qp_solves = core.qp_solves - self._qp_solves, core.qp_solves
         out.short_extensions, self._short = core.short_extensions - self._short, core.short_extensions
+        out.held_steerings, self._held = core.held_steerings - self._held, core.held_steerings
         return out
 
 

@@ -283,6 +283,8 @@ class CBFRRTstar(ProblemBase):
         self.qp_solves = 0
         #: Extensions dropped by min_extension (a steering held at a wall; native core only).
         self.short_extensions = 0
+        #: Exploratory steerings ended early as held at a wall (explore_hold_steps; native core only).
+        self.held_steerings = 0
         self.first_solution_time: float | None = None
         self.first_solution_vertices: int | None = None
         self.first_solution_iteration: int | None = None
@@ -312,7 +314,13 @@ class CBFRRTstar(ProblemBase):
         if self._explore is not None and self._exact is not None and (self._shortcutter is not None or not shortcut):
             return
         v = self._values
-        self._explore = ExploratorySteering(self.robot, self.scene.barriers(), **self._steering_options())
+        self._explore = ExploratorySteering(
+            self.robot,
+            self.scene.barriers(),
+            hold_steps=v["explore_hold_steps"],
+            hold_progress=v["explore_hold_progress"],
+            **self._steering_options(),
+        )
         self._exact = self.exact_steering(v["exact_max_steps"])
         # A shortcut can span the whole path, hence its own step budget.
         self._shortcutter = (
@@ -510,6 +518,7 @@ class CBFRRTstar(ProblemBase):
         self.qp_solves += part.qp_solves
         self.rewires += part.rewires
         self.short_extensions += part.short_extensions
+        self.held_steerings += part.held_steerings
         goal_mask = self._tree.goal_mask
         for vertex, offset, size in part.solutions:
             self._note_solution(elapsed, first + offset, size)

@@ -95,6 +95,7 @@ class RunStatisticsBase(TreePlannerBase):
             "qp_solves": self.qp_solves,
             "rewires": self.rewires,
             "short_extensions": self.short_extensions,
+            "held_steerings": self.held_steerings,
             "shortcuts": self.shortcuts,
             "goal_trajectories": len(self.goal_trajectories),
             **cem_statistics(self._vss),

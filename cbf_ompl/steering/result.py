@@ -40,6 +40,7 @@ class SteerStatus(enum.IntEnum):
     #: Exact: the step budget ran out before the tolerance was met.
     BUDGET_EXHAUSTED = 5
     #: Exact: the error stopped decreasing (a local minimum of the CLF-CBF-QP).
+    #: Exploratory (``hold_steps``): held at a wall for that many steps in a row.
     STALLED = 6
     #: Exact: within tolerance, but the exact terminal connection was not admissible.
     CONNECTION_FAILED = 7

@@ -87,7 +87,8 @@ void bind_planner(nb::module_& m, const char* name) {
       .def_prop_ro("iterations", &P::iterations)
       .def_prop_ro("rewires", &P::rewires)
       .def_prop_ro("qp_solves", &P::qp_solves)
-      .def_prop_ro("short_extensions", &P::short_extensions);
+      .def_prop_ro("short_extensions", &P::short_extensions)
+      .def_prop_ro("held_steerings", &P::held_steerings);
 }
 
 }  // namespace
@@ -109,7 +110,9 @@ void bind_planner(nb::module_& m) {
       .def_rw("sample_high", &cbf::PlannerConfig::sample_high)
       .def_rw("goal", &cbf::PlannerConfig::goal)
       .def_rw("goal_radius", &cbf::PlannerConfig::goal_radius)
-      .def_rw("min_extension", &cbf::PlannerConfig::min_extension);
+      .def_rw("min_extension", &cbf::PlannerConfig::min_extension)
+      .def_rw("explore_hold_steps", &cbf::PlannerConfig::explore_hold_steps)
+      .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress);
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");

@@ -124,11 +124,14 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       .def_prop_ro_static("control_dim", [](nb::handle) { return NU; })
       .def(
           "explore",
-          [](St& self, const In2& starts, const In2& targets, long max_steps, nb::object stop) {
+          [](St& self, const In2& starts, const In2& targets, long max_steps, nb::object stop, long hold_steps,
+             double hold_progress) {
             check_pairs<NX>(starts, targets);
-            return pack<NX, NU>(self.explore_batch(rows_of<NX>(starts), rows_of<NX>(targets), max_steps, PyStop{stop}));
+            return pack<NX, NU>(self.explore_batch(rows_of<NX>(starts), rows_of<NX>(targets), max_steps, PyStop{stop},
+                                                   cbf::ExploreHold{hold_steps, hold_progress}));
           },
-          "starts"_a, "targets"_a, "max_steps"_a, "stop"_a = nb::none())
+          "starts"_a, "targets"_a, "max_steps"_a, "stop"_a = nb::none(), "hold_steps"_a = 0,
+          "hold_progress"_a = cbf::ExploreHold{}.progress)
       .def(
           "exact",
           [](St& self, const In2& starts, const In2& targets, const cbf::ExactOptions& options, const In1& offsets,

@@ -60,6 +60,10 @@ struct PlannerConfig {
   // An extension whose reference point moves less than this [m] adds no vertex
   // (0: every steered state is added, the paper's rule). See plan/stall.hpp.
   double min_extension = 0.0;
+  // Exploratory steerings end after this many held steps in a row (0: never; steer/steering.hpp ExploreHold).
+  long explore_hold_steps = 0;
+  // The fall of the target error [m] below which a filtered step counts as held (ExploreHold::progress).
+  double explore_hold_progress = ExploreHold{}.progress;
 };
 
 // Why run() returned.
@@ -170,9 +174,12 @@ class Planner {
   long rewires() const { return rewires_; }
   long qp_solves() const { return qp_solves_; }
   long short_extensions() const { return short_extensions_; }
+  long held_steerings() const { return held_steerings_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
+  ExploreHold hold() const { return ExploreHold{cfg_.explore_hold_steps, cfg_.explore_hold_progress}; }
+
   // A new state reached from the tree, before it is inserted (growth.Extension).
   struct Extension {
     State q{};
@@ -189,6 +196,7 @@ class Planner {
   std::size_t next_sample_ = 0;
   long iterations_ = 0, rewires_ = 0, qp_solves_ = 0;
   long short_extensions_ = 0;  // extensions dropped by min_extension
+  long held_steerings_ = 0;    // exploratory steerings of extend() ended held (explore_hold_steps)
   std::vector<std::int64_t> near_;
   std::vector<double> near_d2_;
   std::vector<std::pair<double, std::int64_t>> rows_;
@@ -316,8 +324,9 @@ class Planner {
       for (int i = 0; i < D; ++i) target[i] = q_near[i] + f * (q_s[i] - q_near[i]);
     }
     Trajectory& tr = ext.edge;
-    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this});
+    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this}, hold());
     qp_solves_ += tr.qp_solves;
+    if (tr.status == STALLED) ++held_steerings_;
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
     for (int j = 0; j < NX; ++j) ext.q[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
@@ -413,7 +422,7 @@ class Planner {
     for (int i = 0; i < D; ++i) target[i] = cfg_.goal[i];
     if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
     Trajectory& tr = scratch_;
-    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this});
+    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this}, hold());
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;

@@ -32,6 +32,18 @@ struct ExactOptions {
   bool filtered_connection = false;
 };
 
+// Exploratory steering's early end at a wall (issue 24 item 7; the numpy
+// reference is ExploratorySteering's hold_steps / hold_progress): a step is
+// held when the CBF-QP changed the open-loop input and the robot's target error
+// (the reference point's distance to the target's; the unicycle's lookahead
+// point's) fell by less than `progress` [m] over the step; after
+// `steps` held steps in a row the trajectory ends (STALLED) at that safe state.
+// steps = 0: never (the paper's full horizon).
+struct ExploreHold {
+  long steps = 0;
+  double progress = 1e-4;
+};
+
 // One steered trajectory: flat states (NX per state, the start first), inputs, durations.
 struct Trajectory {
   std::vector<double> states, inputs, durations;
@@ -70,15 +82,17 @@ class Steerer {
   BuiltinScene<D>& scene() { return scene_; }
 
   template <class Stop>
-  Trajectory explore(const State& q0, const State& target, long max_steps, Stop&& stop) {
+  Trajectory explore(const State& q0, const State& target, long max_steps, Stop&& stop,
+                     const ExploreHold& hold = ExploreHold{}) {
     Trajectory tr;
-    explore_into(tr, q0, target, max_steps, stop);
+    explore_into(tr, q0, target, max_steps, stop, hold);
     return tr;
   }
 
   // explore() into a caller's trajectory, whose buffers are reused (the planner's hot loop).
   template <class Stop>
-  void explore_into(Trajectory& tr, const State& q0, const State& target, long max_steps, Stop&& stop) {
+  void explore_into(Trajectory& tr, const State& q0, const State& target, long max_steps, Stop&& stop,
+                    const ExploreHold& hold = ExploreHold{}) {
     reset(tr);
     push_state(tr, q0);
     const Plan<NU> plan = robot_.open_loop(q0, target, set_.dt);
@@ -90,6 +104,8 @@ class Steerer {
       tr.status = UNSAFE_STEP;  // no step out of an unsafe state passes the gate
       return;
     }
+    double gap = robot_.target_error(q, target);
+    long held = 0;
     for (long k = 0; k < steps; ++k) {
       if (k % STOP_POLL_STEPS == 0 && stop()) {
         tr.status = INTERRUPTED;
@@ -98,7 +114,8 @@ class Steerer {
       const typename R::Local loc = robot_.local(q);
       build_rows(q, loc);
       Input u = plan.control(k);
-      if (!qp_.feasible(u)) {
+      const bool filtered = !qp_.feasible(u);
+      if (filtered) {
         ++tr.qp_solves;
         const Input ur = u;
         if (!solve_cbf_qp<NU>(qp_, ur, work_, u)) {
@@ -109,6 +126,15 @@ class Steerer {
       if (!advance(tr, q, loc, u, set_.dt)) {
         tr.status = UNSAFE_STEP;
         return;
+      }
+      if (hold.steps > 0) {
+        const double g = robot_.target_error(q, target);
+        held = (filtered && gap - g < hold.progress) ? held + 1 : 0;
+        gap = g;
+        if (held >= hold.steps && k + 1 < steps) {
+          tr.status = STALLED;
+          return;
+        }
       }
     }
     tr.status = COMPLETED;
@@ -138,9 +164,9 @@ class Steerer {
   // explore() of every pair (starts[i], targets[i]), in order.
   template <class Stop>
   std::vector<Trajectory> explore_batch(const std::vector<State>& starts, const std::vector<State>& targets,
-                                        long max_steps, Stop&& stop) {
+                                        long max_steps, Stop&& stop, const ExploreHold& hold = ExploreHold{}) {
     std::vector<Trajectory> runs(starts.size());
-    for (size_t i = 0; i < starts.size(); ++i) explore_into(runs[i], starts[i], targets.at(i), max_steps, stop);
+    for (size_t i = 0; i < starts.size(); ++i) explore_into(runs[i], starts[i], targets.at(i), max_steps, stop, hold);
     return runs;
   }
 
