@@ -115,6 +115,8 @@ DOOR_PLANNERS = {
     "adaptive, min_extension=0": ("adaptive-cbf-rrtstar", {"min_extension": 0.0}),
     # The same build without the early end of held steerings (the state of branch `maps`).
     "adaptive, explore_hold_steps=0": ("adaptive-cbf-rrtstar", {"explore_hold_steps": 0}),
+    # The first trial of the rule (5 steps, 0.1 mm), measured against the default (3 steps, 1 mm).
+    "adaptive, hold 5 steps / 0.1 mm": ("adaptive-cbf-rrtstar", {"explore_hold_steps": 5, "explore_hold_progress": 1e-4}),
     "cbf-rrtstar": ("cbf-rrtstar", None),
     "og.RRTstar": ("rrtstar", None),
 }

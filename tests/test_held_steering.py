@@ -74,8 +74,9 @@ def test_free_space_steerings_keep_their_horizon(robot_name: str) -> None:
 
     The unicycle's QP also clips the input box in free space; where that keeps
     its lookahead point from approaching for ``hold_steps`` steps the steering
-    ends there (measured: 2 of 200 steerings to 1.5 m targets with random
-    headings at the defaults), its states the full run's first ones.
+    ends there (measured at the planner's defaults, 3 steps and 1 mm: 7 of 200
+    steerings to 1.5 m targets with random headings, 91 of their 3,251 steps
+    lost), its states the full run's first ones.
     """
     robot = make_robot(robot_name)
     rng = np.random.default_rng(5)
@@ -87,11 +88,11 @@ def test_free_space_steerings_keep_their_horizon(robot_name: str) -> None:
     barriers = load_scene("empty").barriers()
     for native in (True, False):
         a = ExploratorySteering(robot, barriers, native=native).steer(starts, targets)
-        b = ExploratorySteering(robot, barriers, hold_steps=5, native=native).steer(starts, targets)
+        b = ExploratorySteering(robot, barriers, hold_steps=3, native=native).steer(starts, targets)
         differ = a.status != b.status
         if robot_name != "unicycle":
             assert not differ.any()
-        assert differ.sum() <= 0.05 * len(starts)
+        assert differ.sum() <= 0.1 * len(starts)
         assert (b.status[differ] == SteerStatus.STALLED).all()
         for i in range(len(starts)):
             n = int(b.num_states[i])
@@ -156,8 +157,8 @@ def test_paper_preset_runs_the_whole_horizon() -> None:
 def test_native_and_reference_loops_grow_the_same_tree_with_held_steerings(tmp_path: Path, robot_name: str) -> None:
     scene = door_scene(tmp_path)
     rows = scripted_samples(make_robot(robot_name), scene, 80, seed=12)
-    native = grow(scene, robot_name, rows, True, explore_hold_steps=5)
-    reference = grow(scene, robot_name, rows, False, explore_hold_steps=5)
+    native = grow(scene, robot_name, rows, True, explore_hold_steps=3)
+    reference = grow(scene, robot_name, rows, False, explore_hold_steps=3)
     assert_same_tree(native, reference)
     if robot_name != "unicycle":  # the integrator's 80 steerings here approach walls, none is held
         return

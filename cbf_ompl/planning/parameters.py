@@ -154,8 +154,8 @@ PARAMS: dict[str, ParamSpec] = {
     # An exploratory steering ends after this many steps in a row held at a wall: the
     # CBF-QP changed u_OL and the robot's target error fell by < explore_hold_progress [m]
     # (0: never, the paper's full horizon; ExploratorySteering's docstring).
-    "explore_hold_steps": ParamSpec(5, 0, 100000, "0:1:50", kind="int"),
-    "explore_hold_progress": ParamSpec(HOLD_PROGRESS, 0.0, 1.0, "0.0:1e-4:0.01"),
+    "explore_hold_steps": ParamSpec(3, 0, 100000, "0:1:50", kind="int"),
+    "explore_hold_progress": ParamSpec(HOLD_PROGRESS, 0.0, 1.0, "0.0:5e-4:0.01"),
     "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
     "alpha2": ParamSpec(DEFAULT_STEERING.gains.alpha2, suggested="0.1:0.1:20.0"),
     "clf_rate": ParamSpec(DEFAULT_STEERING.clf_rate, suggested="0.5:0.5:10.0"),

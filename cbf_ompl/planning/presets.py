@@ -79,7 +79,7 @@ PAPER_DEVIATIONS: tuple[Deviation, ...] = (
               "a long exploratory horizon per iteration costs time; within 4 m most attempts that can succeed do"),
     Deviation("min_extension", 0.0, 0.05, "Alg. 1: every steered x_new joins the tree",
               "on maps 91% of the vertices sat on walls, added by steerings that moved 1e-14 m"),
-    Deviation("explore_hold_steps", 0, 5, "Alg. 1: ExpLPlanning runs the whole horizon",
+    Deviation("explore_hold_steps", 0, 3, "Alg. 1: ExpLPlanning runs the whole horizon",
               "on maps 86% of the steerings were held at a wall for the whole horizon at ~85 QP solves each"),
     Deviation("goal_any_vertex", True, False, "§II: a path reaches Q_goal; without extToGoal a vertex in the goal is the solution",
               "with extToGoal on every variant, goal leaves alone are the solutions"),

@@ -23,7 +23,7 @@ __all__ = [
 ]
 
 #: Default ``hold_progress`` [m]: held steerings move ~1e-14 m per step, free ones dt * speed.
-HOLD_PROGRESS = 1e-4
+HOLD_PROGRESS = 1e-3
 _STALLED = int(SteerStatus.STALLED)
 
 
@@ -66,7 +66,7 @@ class ExploratorySteering(LockstepSteering):
         never, the paper's full horizon).
     hold_progress
         Fall of the target error [m] per step below which a QP-filtered
-        step counts as held (>= 0, finite; default 1e-4 m, i.e. 2 mm/s at
+        step counts as held (>= 0, finite; default 1e-3 m, i.e. 2 cm/s at
         ``dt`` 0.05 s).
     native
         Run on the native core when it implements the robot, the barriers

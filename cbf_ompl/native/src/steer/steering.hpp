@@ -41,7 +41,7 @@ struct ExactOptions {
 // steps = 0: never (the paper's full horizon).
 struct ExploreHold {
   long steps = 0;
-  double progress = 1e-4;
+  double progress = 1e-3;
 };
 
 // One steered trajectory: flat states (NX per state, the start first), inputs, durations.
