@@ -468,6 +468,10 @@ class Slice:
         path, after the solutions of the same iteration.
     informed
         Informed samples drawn in the slice.
+    held_steerings
+        Exploratory steerings of step 4 ended as held at a wall
+        (``explore_hold_steps``; counted by the native core, the reference
+        loop reports 0).
     """
 
     iterations: int
@@ -477,6 +481,7 @@ class Slice:
     short_extensions: int = 0
     shortcuts: list[tuple[int, int, int]] = field(default_factory=list)
     informed: int = 0
+    held_steerings: int = 0
 
 
 class ReferenceLoop:

@@ -73,6 +73,7 @@ def _config(
         setattr(cfg, name, getattr(growth, name))
     cfg.queued_samples = queued
     cfg.explore_max_steps = explore.max_steps
+    cfg.explore_hold_steps, cfg.explore_hold_progress = explore.hold_steps, explore.hold_progress
     cfg.exact = exact_options(exact)
     low, high = sample_box(robot, scene, growth.velocity_sample_fraction)
     cfg.sample_low, cfg.sample_high = low.tolist(), high.tolist()
@@ -151,6 +152,7 @@ class NativeLoop:
         self._qp_solves = 0
         self._short = 0
         self._informed = 0
+        self._held = 0
 
     @property
     def shortcuts(self) -> int:
@@ -206,6 +208,7 @@ class NativeLoop:
         out.qp_solves, self._qp_solves = core.qp_solves - self._qp_solves, core.qp_solves
         out.short_extensions, self._short = core.short_extensions - self._short, core.short_extensions
         out.informed, self._informed = core.informed_samples - self._informed, core.informed_samples
+        out.held_steerings, self._held = core.held_steerings - self._held, core.held_steerings
         return out
 
 

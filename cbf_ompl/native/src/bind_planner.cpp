@@ -133,7 +133,8 @@ void bind_planner(nb::module_& m, const char* name) {
           "The path_shortcut walks that changed the best path since the last call, (m, 3): goal vertex, "
           "iteration (the planner's count), vertices reparented.")
       .def_prop_ro("shortcut_attempts", &P::shortcut_attempts)
-      .def_prop_ro("informed_samples", &P::informed_samples);
+      .def_prop_ro("informed_samples", &P::informed_samples)
+      .def_prop_ro("held_steerings", &P::held_steerings);
   nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
   bind_shortcut_testing<R>(testing);
 }
@@ -195,7 +196,9 @@ void bind_planner(nb::module_& m) {
       .def_rw("path_shortcut", &cbf::PlannerConfig::path_shortcut)
       .def_rw("shortcut_max_steps", &cbf::PlannerConfig::shortcut_max_steps)
       .def_rw("informed_fraction", &cbf::PlannerConfig::informed_fraction)
-      .def_rw("goal_edge_cut", &cbf::PlannerConfig::goal_edge_cut);
+      .def_rw("goal_edge_cut", &cbf::PlannerConfig::goal_edge_cut)
+      .def_rw("explore_hold_steps", &cbf::PlannerConfig::explore_hold_steps)
+      .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress);
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");

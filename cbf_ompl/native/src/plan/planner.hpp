@@ -70,6 +70,10 @@ struct PlannerConfig {
   long shortcut_max_steps = 400;  // the shortcut steering's step budget (exact's other options)
   double informed_fraction = 0.0;  // share of non-goal samples from the informed set once a solution exists
   bool goal_edge_cut = false;      // a goal extension ends at its first state inside the goal
+  // Exploratory steerings end after this many held steps in a row (0: never; steer/steering.hpp ExploreHold).
+  long explore_hold_steps = 0;
+  // The fall of the target error [m] below which a filtered step counts as held (ExploreHold::progress).
+  double explore_hold_progress = ExploreHold{}.progress;
 };
 
 // The robot's step function for the tree's compact edges: the very
@@ -228,9 +232,12 @@ class Planner {
   std::vector<ShortcutEvent> take_shortcut_events() { return std::exchange(shortcut_events_, {}); }
   long shortcut_attempts() const { return shortcutter_.attempts(); }
   long informed_samples() const { return informed_samples_; }
+  long held_steerings() const { return held_steerings_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
+  ExploreHold hold() const { return ExploreHold{cfg_.explore_hold_steps, cfg_.explore_hold_progress}; }
+
   // A new state reached from the tree, before it is inserted (growth.Extension).
   struct Extension {
     State q{};
@@ -248,6 +255,7 @@ class Planner {
   std::size_t next_sample_ = 0;
   long iterations_ = 0, rewires_ = 0, qp_solves_ = 0, informed_samples_ = 0;
   long short_extensions_ = 0;  // extensions dropped by min_extension
+  long held_steerings_ = 0;    // exploratory steerings of extend() ended held (explore_hold_steps)
   std::vector<std::int64_t> near_;
   std::vector<double> near_d2_;
   std::vector<std::pair<double, std::int64_t>> rows_;
@@ -434,8 +442,9 @@ class Planner {
       for (int i = 0; i < D; ++i) target[i] = q_near[i] + f * (q_s[i] - q_near[i]);
     }
     Trajectory& tr = ext.edge;
-    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this});
+    explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this}, hold());
     qp_solves_ += tr.qp_solves;
+    if (tr.status == STALLED) ++held_steerings_;
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
     for (int j = 0; j < NX; ++j) ext.q[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
@@ -535,7 +544,7 @@ class Planner {
     for (int i = 0; i < D; ++i) target[i] = cfg_.goal[i];
     if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
     Trajectory& tr = scratch_;
-    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this});
+    explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this}, hold());
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;
