@@ -134,9 +134,10 @@ def test_plan_checks_the_problem_and_builds_the_planner_once(counted: collection
 
 def test_bench_checks_each_problem_once(counted: collections.Counter[str], tmp_path: pathlib.Path) -> None:
     # Was: 5 checks for one scene (load_problem, the --param check's setup, run_benchmark, each
-    # worker context) and 3 setups. Now: one check; one setup hosts the --param check of both
-    # planners, one is the runs' (a worker's context); the planner is built for the check and per run.
+    # worker context) and 3 setups. Now: one check; --param is checked against the planners'
+    # parameter tables without any setup (app.planners' factories), so the one setup and the
+    # one planner are the run's.
     argv = ["bench", "paper", "--robot", "single-integrator", "--planners", "cbf-rrtstar,rrtstar", "--runs", "1"]
     extra = ["--time", "60", "--iterations", "30", "--out", str(tmp_path / "b"), "--no-plots", "-q"]
     assert cli.main([*argv, *extra, "--param", "range=1.0"]) == 0
-    assert counted == {"check_problem": 1, "setup": 2, "planner": 2}
+    assert counted == {"check_problem": 1, "setup": 1, "planner": 1}
