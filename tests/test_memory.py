@@ -27,7 +27,7 @@ def rss():
     return psutil.Process().memory_info().rss / 2**20
 plan_once(scene, robot, "cbf-rrt", 60.0, 1, with_tree=False, params={"max_iterations": 200})
 before = rss()
-rec = plan_once(scene, robot, "cbf-rrt", 60.0, 2, with_tree=False, params={"max_iterations": 20000}).record
+rec = plan_once(scene, robot, "cbf-rrt", 60.0, 2, with_tree=False, params={"max_iterations": 20000, "min_extension": 0.0}).record
 print(json.dumps({"before": before, "after": rss(), "vertices": rec["vertices"]}))
 """
 

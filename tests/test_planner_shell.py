@@ -51,8 +51,14 @@ def test_cbf_rrtstar_copies_no_dense_path_per_goal_trajectory(monkeypatch: pytes
 def test_the_adaptive_sampler_still_gets_every_goal_trajectorys_states(monkeypatch: pytest.MonkeyPatch) -> None:
     planner, copies = _solved(True, monkeypatch)
     assert planner.num_goal_trajectories > 0
-    assert copies == [g.vertex for g in planner.goal_trajectories]
-    assert all(g.num_states is not None and g.num_states >= 2 for g in planner.goal_trajectories)
+    # The core's cross-entropy sampler takes its goal leaves' paths inside the
+    # core; the shell copies out only the paths the core did not hand it (the
+    # shortcut walks' shortened best paths), each once.
+    assert type(planner.sampler).__name__ == "NativeCrossEntropy"
+    assert planner.sampler.num_goal_trajectories == planner.num_goal_trajectories
+    copied = [g.vertex for g in planner.goal_trajectories if g.num_states is not None]
+    assert copies == copied
+    assert all(g.num_states >= 2 for g in planner.goal_trajectories if g.num_states is not None)
 
 
 def test_reports_take_a_bounded_share_of_the_run() -> None:
