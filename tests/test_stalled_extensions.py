@@ -57,7 +57,9 @@ def test_no_vertex_is_added_by_a_steering_held_at_a_wall(tmp_path: Path, min_ext
     # Without rewiring a vertex keeps the parent it was extended from.
     planner = grow(scene, "unicycle", rows, True, rewire=False, min_extension=min_extension)
     assert planner.statistics()["short_extensions"] > 0
-    assert edge_lengths(planner).min() >= min_extension
+    # A short edge is kept only when its steering got at least half the way it
+    # was aimed (plan/stall.hpp); a held one (moving ~1e-14 m) never is.
+    assert edge_lengths(planner).min() > 1e-3
 
 
 def test_the_paper_rule_adds_vertices_held_at_walls(tmp_path: Path) -> None:

@@ -230,8 +230,9 @@ def extend(
     """Steps 2-4: nearest vertex, target within :math:`\\eta`, exploratory steering.
 
     Returns the extension (None when the steering made no step, or moved the
-    reference point less than ``min_extension``: a steering held at a wall,
-    native/src/plan/stall.hpp) and the QP solves it took.
+    reference point less than ``min_extension`` and less than half the way
+    to its target: a steering held at a wall, native/src/plan/stall.hpp) and
+    the QP solves it took.
     """
     p_s = position_of(robot, q_s)
     i_near, d2 = tree.nearest(p_s)
@@ -245,8 +246,11 @@ def extend(
     qp = int(res.qp_solves.sum())
     if res.num_states[0] <= 1:
         return None, qp
-    moved = position_of(robot, res.end_states[0]) - position_of(robot, q_near)
-    if min_extension > 0.0 and float(moved @ moved) < min_extension * min_extension:
+    p_from = position_of(robot, q_near)
+    moved, aim = position_of(robot, res.end_states[0]) - p_from, position_of(robot, target) - p_from
+    # Held (plan/stall.hpp): short, and short of half the way it was sent.
+    moved2 = float(moved @ moved)
+    if min_extension > 0.0 and moved2 < min_extension * min_extension and 4.0 * moved2 < float(aim @ aim):
         return None, qp
     arc = float(res.arc_length[0])
     ext = Extension(

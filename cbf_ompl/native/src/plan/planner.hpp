@@ -448,7 +448,7 @@ class Planner {
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
     for (int j = 0; j < NX; ++j) ext.q[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
-    if (stalled_extension<D>(R::position(q_near), R::position(ext.q), cfg_.min_extension)) {
+    if (stalled_extension<D>(R::position(q_near), R::position(ext.q), R::position(target), cfg_.min_extension)) {
       ++short_extensions_;
       return false;
     }

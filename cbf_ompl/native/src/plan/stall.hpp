@@ -16,17 +16,24 @@
 
 namespace cbf {
 
-// Whether an extension from `from` to `to` (reference points) is too short to
-// be kept: |to - from| < min_extension. Never true for min_extension <= 0.
+// Whether an extension from `from` to `to` (reference points), sent towards
+// `aim`, is held and not kept: |to - from| < min_extension and
+// |to - from| < |aim - from| / 2. Never true for min_extension <= 0.
+// The second condition (session 10): on `paper` the first alone dropped 95%
+// of CBF-RRT*'s iterations once the tree was dense (samples within 5 cm of
+// their nearest vertex, reached as aimed), halving the vertex rate.
 template <int D>
-inline bool stalled_extension(const Vec<D>& from, const Vec<D>& to, double min_extension) {
+inline bool stalled_extension(const Vec<D>& from, const Vec<D>& to, const Vec<D>& aim, double min_extension) {
   if (!(min_extension > 0.0)) return false;
-  double d2 = 0.0;
+  double d2 = 0.0, a2 = 0.0;
   for (int i = 0; i < D; ++i) {
-    const double d = to[i] - from[i];
+    const double d = to[i] - from[i], a = aim[i] - from[i];
     d2 += d * d;
+    a2 += a * a;
   }
-  return d2 < min_extension * min_extension;
+  // Held: short, and short of half the way it was sent (a steering that went
+  // where it was aimed, however near, is an ordinary extension of a dense tree).
+  return d2 < min_extension * min_extension && 4.0 * d2 < a2;
 }
 
 }  // namespace cbf
