@@ -60,6 +60,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 from ..exceptions import SceneError
 from . import mapscene
+from .motion import MOTION_KEYS, Motion, parse_motion
 from .scene_checks import check_keys, check_regular_file, plain
 from .shapes import Shape, kinds, shape_for_kind
 
@@ -134,7 +135,9 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
         if not isinstance(raw_obstacles, (list, tuple)):
             raise SceneError("obstacles", raw_obstacles, "expected an array of obstacle tables")
         dim = _file_dim(data)
-        obstacles = tuple(parse_obstacle(entry, dim, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles))
+        parsed = [parse_moving_obstacle(entry, dim, f"obstacles[{i}]") for i, entry in enumerate(raw_obstacles)]
+        obstacles = tuple(shape for shape, _ in parsed)
+        motions = tuple(motion for _, motion in parsed) if any(m is not None for _, m in parsed) else ()
         default_name = Path(src).stem if src is not None else ""
         grid = mapscene.map_from_keys(data, src)
         for key in ("bounds", "goal_radius"):
@@ -144,6 +147,7 @@ def scene_from_dict(cls: type[S], data: Any, source: str | os.PathLike[str] | No
             bounds=data["bounds"] if "bounds" in data else grid.extent,  # type: ignore[union-attr]
             map=grid,
             obstacles=obstacles,
+            motions=motions,
             robot_radius=data.get("robot_radius", 0.0),
             start=data["start"],
             goal=data["goal"],
@@ -186,6 +190,23 @@ def parse_obstacle(entry: Any, dim: int, prefix: str) -> Shape:
     except (KeyError, TypeError):
         raise SceneError(f"{prefix}.kind", kind, f"unknown obstacle kind; expected one of {list(kinds())}") from None
     return cls.from_entry(entry, dim, prefix)
+
+
+def parse_moving_obstacle(entry: Any, dim: int, prefix: str) -> tuple[Shape, Motion | None]:
+    """One obstacle entry with its optional ``velocity`` or ``path`` (:func:`~cbf_ompl.geometry.motion.parse_motion`).
+
+    A ``path`` obstacle may leave out ``center``: it is the path's position at
+    :math:`t = 0`.
+    """
+    if not isinstance(entry, Mapping):
+        return parse_obstacle(entry, dim, prefix), None
+    motion, origin = parse_motion(entry, dim, prefix)
+    if motion is None:
+        return parse_obstacle(entry, dim, prefix), None
+    shape_keys = {k: v for k, v in entry.items() if k not in MOTION_KEYS}
+    if origin is not None:
+        shape_keys["center"] = list(origin)
+    return parse_obstacle(shape_keys, dim, prefix), motion
 
 
 def _reject_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -312,9 +333,20 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         out["start_velocity"] = list(scene.start_velocity)
     out["goal"] = list(scene.goal)
     out["goal_radius"] = scene.goal_radius
-    out["obstacles"] = [ob.to_entry() for ob in scene.obstacles]
+    out["obstacles"] = [_obstacle_entry(scene, i) for i in range(len(scene.obstacles))]
     out.update(mapscene.map_keys(scene.map))
     return out
+
+
+def _obstacle_entry(scene: Scene, i: int) -> dict[str, Any]:
+    ob = scene.obstacles[i]
+    entry = ob.to_entry()
+    motion = scene.motion(i)
+    if motion is not None:
+        entry.update(motion.to_entry(ob.center))
+        if "path" in entry:
+            entry.pop("center", None)
+    return entry
 
 
 def scene_to_json(scene: Scene) -> str:
@@ -338,12 +370,14 @@ def scene_to_toml(scene: Scene) -> str:
         lines.append(f"start_velocity = {_toml_list(scene.start_velocity)}")
     lines += [f"goal = {_toml_list(scene.goal)}", f"goal_radius = {_toml_float(scene.goal_radius)}"]
     lines += [f"{key} = {_toml_str(value)}" for key, value in mapscene.map_keys(scene.map).items()]
-    for ob in scene.obstacles:
+    for i in range(len(scene.obstacles)):
         lines.append("")
         lines.append("[[obstacles]]")
-        for key, value in ob.to_entry().items():
+        for key, value in _obstacle_entry(scene, i).items():
             if isinstance(value, str):
                 lines.append(f"{key} = {_toml_str(value)}")
+            elif isinstance(value, list) and value and isinstance(value[0], list):
+                lines.append(f"{key} = [" + ", ".join(_toml_list(v) for v in value) + "]")
             elif isinstance(value, list):
                 lines.append(f"{key} = {_toml_list(value)}")
             else:
