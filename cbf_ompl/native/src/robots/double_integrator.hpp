@@ -53,6 +53,20 @@ struct DoubleIntegrator {
     r.b = shape.hvv(p, v) + al1 * lf_h + al2 * psi1;
     return r;
   }
+  // Against a moving obstacle: h(p - o(t)) with o'' = 0 within a piece, so
+  // L_f h and L_f^2 h take the relative velocity v - o' (and the Hessian at
+  // the relative position).
+  template <class Shape>
+  Row<NU> cbf_row(const Local&, const State& q, double hs, const Vec<D>& g, const Shape& shape, double al1, double al2,
+                  const ObstacleMotion<D>& mo) const {
+    const Vec<D> v = sub<D>(velocity(q), mo.velocity);
+    const double lf_h = dot<D>(g, v);
+    const double psi1 = lf_h + al1 * hs;
+    Row<NU> r{};
+    for (int i = 0; i < D; ++i) r.a[i] = -g[i];
+    r.b = shape.hvv(mo.rel_position, v) + al1 * lf_h + al2 * psi1;
+    return r;
+  }
   // The velocity box kept over one zero-order-hold step: a_i <= (v_max - v_i) / dt
   // and -a_i <= (v_max + v_i) / dt, axis by axis.
   void extra_rows(const Local&, const State& q, double dt, std::vector<Row<NU>>& rows) const {
@@ -107,6 +121,8 @@ struct DoubleIntegrator {
   }
   // p(t) minus the chord point at the same fraction is a (t^2 - t dt) / 2: at most |a| dt^2 / 8.
   double chord_deviation(const State&, const Input& w, double dt) const { return norm<D>(w) * dt * dt / 8.0; }
+  // That bound compares points at the same time: time-matched, as moving obstacles need.
+  double timed_chord_deviation(const State& q, const Input& w, double dt) const { return chord_deviation(q, w, dt); }
   bool limits_ok(const State& q) const {
     for (int i = 0; i < D; ++i)
       if (!(-v_max <= q[D + i] && q[D + i] <= v_max)) return false;

@@ -66,6 +66,16 @@ struct Piece {
   double tau;
 };
 
+// A moving obstacle as its CBF row sees it at a step's start (issue 25): the
+// robot's reference point relative to the obstacle, p - o(t), where the
+// barrier, its gradient and Hessian are evaluated, and the obstacle's
+// velocity o'(t) (right-continuous, constant over the piece). The rows with it
+// only steer; safety comes from the gate.
+template <int D>
+struct ObstacleMotion {
+  Vec<D> rel_position, velocity;
+};
+
 // CLF terms of exact steering (Robot.clf): V, L_f V, L_g V and u_nom.
 template <int NU>
 struct ClfTerms {

@@ -33,6 +33,14 @@ struct SingleIntegrator {
     r.b = al1 * hs;
     return r;
   }
+  // Against a moving obstacle: h' = grad(h).(u - o'), so b gains -grad(h).o'.
+  template <class Shape>
+  Row<NU> cbf_row(const Local& l, const State& q, double hs, const Vec<D>& g, const Shape& s, double al1, double al2,
+                  const ObstacleMotion<D>& mo) const {
+    Row<NU> r = cbf_row(l, q, hs, g, s, al1, al2);
+    r.b -= dot<D>(g, mo.velocity);
+    return r;
+  }
   void extra_rows(const Local&, const State&, double, std::vector<Row<NU>>&) const {}
   bool box(Input& lo, Input& hi) const {
     lo = w_lo();
@@ -61,6 +69,8 @@ struct SingleIntegrator {
     return out;
   }
   double chord_deviation(const State&, const Input&, double) const { return 0.0; }
+  // The motion is the chord walked at constant speed: time-matched too.
+  double timed_chord_deviation(const State&, const Input&, double) const { return 0.0; }
   bool limits_ok(const State&) const { return true; }
 
   Plan<NU> open_loop(const State& q0, const State& t, double dt) const {

@@ -68,6 +68,14 @@ struct Unicycle {
     r.b = al1 * hs;
     return r;
   }
+  // Against a moving obstacle: h' = grad(h).(p'(u) - o'), so b gains -grad(h).o'.
+  template <class Shape>
+  Row<NU> cbf_row(const Local& l, const State& q, double hs, const Vec<D>& g, const Shape& s, double al1, double al2,
+                  const ObstacleMotion<D>& mo) const {
+    Row<NU> r = cbf_row(l, q, hs, g, s, al1, al2);
+    r.b -= dot<D>(g, mo.velocity);
+    return r;
+  }
   void extra_rows(const Local& l, const State&, double, std::vector<Row<NU>>& rows) const {
     const double c = l.c, s = l.s;
     rows.push_back({planar(c, s), v_max});
@@ -151,6 +159,29 @@ struct Unicycle {
       const double sn = std::sin(0.5 * x);
       return speed * dt * (sn * sn) / x;
     }
+  }
+  // The bound the gate uses against moving obstacles: |x(s) - c(s)| <= dev at
+  // the SAME s in [0, dt], c(s) = x(0) + (s / dt)(x(dt) - x(0)) the chord
+  // walked in time (the obstacle is compared with the robot at matching
+  // times, so the sagitta, a distance to the chord SET, is not enough).
+  // min(|v| |omega| dt^2 / 8, 2 |v| / |omega|), in 2-D and 3-D. Proof:
+  // e(s) = x(s) - c(s) vanishes at s = 0 and s = dt and e'' = x'' (c is
+  // linear in s); the reference point moves on a circle (a helix in 3-D) at
+  // speed |v| turning at |omega|, so |x''| = |v| |omega| horizontally and 0
+  // vertically. For a unit u, f = u.e has f(0) = f(dt) = 0 and |f''| <= M =
+  // |v||omega|, so phi = f - M s (dt - s) / 2 is convex (phi'' = f'' + M >= 0)
+  // with phi(0) = phi(dt) = 0, hence phi <= 0 and f(s) <= M s (dt - s) / 2 <=
+  // M dt^2 / 8; take u = e(s) / |e(s)|. And x(s), c(s) both lie in the closed
+  // disc of the circle of radius |v| / |omega| horizontally (c(s) on a chord
+  // of it, the disc convex), at the same height (z linear in s on both), so
+  // |e(s)| <= 2 |v| / |omega|. omega = 0: a straight line at constant speed,
+  // e = 0. In 2-D it is >= chord_deviation: with R = |v| / |omega| and
+  // x = |omega| dt / 2 <= pi the sagitta R (1 - cos x) <= R x^2 / 2 =
+  // |v||omega| dt^2 / 8 and <= 2 R; beyond pi both are 2 R (R x^2 / 2 > 2 R).
+  double timed_chord_deviation(const State&, const Input& w, double dt) const {
+    const double speed = std::fabs(w[0]), rate = std::fabs(w[1]);
+    if (!(rate > 0.0)) return 0.0;
+    return std::fmin(speed * rate * dt * dt / 8.0, 2.0 * speed / rate);
   }
   bool limits_ok(const State&) const { return true; }
 

@@ -3,6 +3,16 @@
 // steering (the CLF-CBF-QP with the progress rules and the terminal connection)
 // and the single filtered step of CbfQpPropagator. Its specification is the
 // numpy reference, cbf_ompl/steering/ (lockstep.py, exploratory.py, exact.py).
+//
+// Time (issue 25, moving obstacles): every call starts at the time set by
+// set_time (default 0) and each accepted step advances it by its duration with
+// one double addition, t_{k+1} = t_k + d_k, so the time of state k of a
+// trajectory is ((t0 + d_0) + d_1) + ... (numpy's cumsum from t0). Moving
+// shapes are evaluated at those times: the CBF rows at the step's start (with
+// the obstacle's velocity there), the gate at the end state's time and over
+// the relative chord split at the motion's knots (scene.hpp, relative_pieces),
+// with the robot's time-matched chord deviation. Static shapes run exactly the
+// static arithmetic.
 #pragma once
 #include <algorithm>
 #include <cmath>
@@ -82,6 +92,13 @@ class Steerer {
   }
 
   const R& robot() const { return robot_; }
+  // The time [s] of the first state of the next steering call (explore_into,
+  // exact_into with its terminal connection, safe_step); it stays until set again.
+  void set_time(double t) { t0_ = t; }
+  double start_time() const { return t0_; }
+  // The time of the current state: after a call, of its trajectory's last state
+  // (a terminal connection that failed leaves it undefined).
+  double time() const { return scene_.time; }
   // Culling, for tests: whether it is on and its constants, and the barriers
   // (per shape, indices) kept for a run from p that stays within reach of it.
   bool can_cull() const { return can_cull_; }
@@ -110,6 +127,7 @@ class Steerer {
     const Plan<NU> plan = robot_.open_loop(q0, target, set_.dt);
     const long steps = plan.steps < max_steps ? plan.steps : max_steps;
     reserve(tr, steps);
+    scene_.time = t0_;
     cull(q0, reach(static_cast<double>(steps) * set_.dt));
     State q = q0;
     if (!scene_.values(R::position(q))) {
@@ -168,17 +186,24 @@ class Steerer {
                   Stop&& stop) {
     reset(tr);
     push_state(tr, q0);
+    scene_.time = t0_;
     run_exact(tr, q0, target, o, arc_limit, stop);
     if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED)))
       connect(tr, target, o.filtered_connection);
   }
 
-  // explore() of every pair (starts[i], targets[i]), in order.
+  // explore() of every pair (starts[i], targets[i]), in order; pair i starts
+  // at times[i] (set_time), or at the current start time if times is empty.
   template <class Stop>
   std::vector<Trajectory> explore_batch(const std::vector<State>& starts, const std::vector<State>& targets,
-                                        long max_steps, Stop&& stop, const ExploreHold& hold = ExploreHold{}) {
+                                        long max_steps, Stop&& stop, const ExploreHold& hold = ExploreHold{},
+                                        const std::vector<double>& times = {}) {
+    check_times(times, starts.size());
     std::vector<Trajectory> runs(starts.size());
-    for (size_t i = 0; i < starts.size(); ++i) explore_into(runs[i], starts[i], targets.at(i), max_steps, stop, hold);
+    for (size_t i = 0; i < starts.size(); ++i) {
+      if (!times.empty()) t0_ = times[i];
+      explore_into(runs[i], starts[i], targets.at(i), max_steps, stop, hold);
+    }
     return runs;
   }
 
@@ -189,12 +214,15 @@ class Steerer {
   template <class Stop>
   std::vector<Trajectory> exact_batch(const std::vector<State>& starts, const std::vector<State>& targets,
                                       const ExactOptions& o, const std::vector<double>& offsets,
-                                      std::vector<double> bounds, bool shared_bound, Stop&& stop) {
+                                      std::vector<double> bounds, bool shared_bound, Stop&& stop,
+                                      const std::vector<double>& times = {}) {
     const size_t n = starts.size();
     if (targets.size() != n || offsets.size() != n || bounds.size() != n)
       throw std::invalid_argument("exact_batch: starts, targets, cost offsets and bounds need one entry per pair");
+    check_times(times, n);
     std::vector<Trajectory> runs(n);
     for (size_t i = 0; i < n; ++i) {
+      if (!times.empty()) t0_ = times[i];
       exact_into(runs[i], starts[i], targets[i], o, bounds[i] - offsets[i], stop);
       if (shared_bound && runs[i].status == REACHED) {
         const double total = offsets[i] + runs[i].arc;
@@ -205,10 +233,36 @@ class Steerer {
   }
 
   // One filtered, gated step (ExploratorySteering.safe_step for one state).
+  // Tests: the CBF-QP's rows at q at the start time, every barrier kept (no
+  // culling), the barriers' rows first (slot order), then the robot's;
+  // n_barrier counts the former. False if q is not admissible.
+  bool rows_at(const State& q, std::vector<Row<NU>>& rows, size_t& n_barrier) {
+    scene_.time = t0_;
+    scene_.cull(R::position(q), std::numeric_limits<double>::infinity(), false, c_h_, c_g_, set_.margin);
+    const bool ok = scene_.values(R::position(q));
+    const typename R::Local loc = robot_.local(q);
+    build_rows(q, loc);
+    n_barrier = 0;
+    scene_.each([&](auto& slot) { n_barrier += slot.active.size(); });
+    rows = qp_.rows;
+    return ok;
+  }
+  // Tests: the gate's verdict on holding the physical input w for dt from q at
+  // the start time, every barrier kept; q1 the end state.
+  bool gate_at(const State& q, const Input& w, double dt, State& q1) {
+    scene_.time = t0_;
+    scene_.cull(R::position(q), std::numeric_limits<double>::infinity(), false, c_h_, c_g_, set_.margin);
+    q1 = robot_.integrate(q, w, dt);
+    if (!scene_.values(R::position(q))) return false;
+    scene_.gradients(R::position(q));
+    return gate(q, q1, w, dt);
+  }
+
   int safe_step(const State& q, const Input& u_ref, double dt, State& q_next, Input& w, long& qp_solves) {
     qp_solves = 0;
     q_next = q;
     w = Input{};
+    scene_.time = t0_;
     cull(q, reach(dt));
     if (!scene_.values(R::position(q))) return UNSAFE_STEP;
     const typename R::Local loc = robot_.local(q);
@@ -235,6 +289,12 @@ class Steerer {
   QpWork<NU> work_;
   bool can_cull_ = false;
   double c_h_ = 0.0, c_g_ = 0.0;
+  double t0_ = 0.0;  // the start time of the next call (set_time)
+
+  static void check_times(const std::vector<double>& times, size_t n) {
+    if (!times.empty() && times.size() != n)
+      throw std::invalid_argument("steering: start times need one entry per pair (or none)");
+  }
   std::vector<Piece<NU>> pieces_;
 
   double reach(double duration) const {
@@ -270,13 +330,23 @@ class Steerer {
     qp_.rows.clear();
     const Vec<D> p = R::position(q);
     const double margin = set_.margin;
+    const double t = scene_.time;
     scene_.each([&](auto& slot) {
+      const bool mv = slot.has_motion();
       for (size_t k = 0; k < slot.active.size(); ++k) {
         const auto& s = slot.all[slot.active[k]];
-        slot.g[k] = s.gradient(p);
+        const Motion<D>* m = mv ? slot.motion(slot.active[k]) : nullptr;
         // The HOCBF of max(h - margin, min(h, BARRIER_HOLD)), as cbf_ompl.steering.cbf_qp.barrier_planes.
         const double hs = margin != 0.0 ? std::fmax(slot.h[k] - margin, std::fmin(slot.h[k], BARRIER_HOLD)) : slot.h[k];
-        qp_.rows.push_back(robot_.cbf_row(loc, q, hs, slot.g[k], s, set_.alpha1, set_.alpha2));
+        if (!m) {
+          slot.g[k] = s.gradient(p);
+          qp_.rows.push_back(robot_.cbf_row(loc, q, hs, slot.g[k], s, set_.alpha1, set_.alpha2));
+        } else {
+          // h(p, t) = h_0(p - o(t)): dh/dt = -grad h_0 . o'(t), o' at the step's start.
+          const ObstacleMotion<D> mo{sub<D>(p, m->offset(t)), m->velocity(t)};
+          slot.g[k] = s.gradient(mo.rel_position);
+          qp_.rows.push_back(robot_.cbf_row(loc, q, hs, slot.g[k], s, set_.alpha1, set_.alpha2, mo));
+        }
       }
     });
     robot_.extra_rows(loc, q, set_.dt, qp_.rows);
@@ -284,27 +354,51 @@ class Steerer {
     qp_.has_frame = robot_.frame(loc, q, set_.dt, qp_.frame);
   }
 
-  // The safety gate: the step q -> q1 (reference point deviating at most dev
-  // from the chord) is admissible iff the robot's limits hold at q1 and every
-  // active barrier is admissible at q1 and over the tube around the segment.
-  // Writes the values at q1 into h1. Gradients at q must be current.
-  bool gate(const State& q, const State& q1, double dev) {
+  // The safety gate: the step q -> q1 (input w held for dt, from the scene's
+  // time t0 to t1 = t0 + dt) is admissible iff the robot's limits hold at q1
+  // and every active barrier is admissible at q1 (at t1) and over the tube
+  // around the chord: for a static barrier the chord p0 -> p1 with the robot's
+  // chord_deviation; for a moving one each piece of the relative chord (split
+  // at the motion's knots inside (t0, t1)) with the time-matched
+  // timed_chord_deviation, each piece's tube bound from the gradient at its
+  // start. Writes the values at q1 into h1. Gradients at q must be current.
+  bool gate(const State& q, const State& q1, const Input& w, double dt) {
+    const double dev = robot_.chord_deviation(q, w, dt);
     if (!robot_.limits_ok(q1)) return false;
     const Vec<D> p0 = R::position(q), p1 = R::position(q1);
+    const double t0 = scene_.time, t1 = t0 + dt;
     const bool ok = scene_.all_of([&](auto& slot) {
+      const bool mv = slot.has_motion();
       for (size_t k = 0; k < slot.active.size(); ++k) {
         const auto& s = slot.all[slot.active[k]];
-        slot.h1[k] = s.value(p1);
+        slot.h1[k] = mv ? value_at(s, slot.motion(slot.active[k]), p1, t1) : s.value(p1);
         if (!s.admissible(slot.h1[k])) return false;
       }
       return true;
     });
     if (!ok) return false;
     const double length = dev > 0.0 ? norm<D>(sub<D>(p1, p0)) : 0.0;
+    bool timed = false;
+    double dev_t = 0.0;
     return scene_.all_of([&](auto& slot) {
+      const bool mv = slot.has_motion();
       for (size_t k = 0; k < slot.active.size(); ++k) {
         const auto& s = slot.all[slot.active[k]];
-        if (!s.admissible(s.tube_lower_bound(p0, p1, slot.h[k], slot.h1[k], slot.g[k], length, dev))) return false;
+        const Motion<D>* m = mv ? slot.motion(slot.active[k]) : nullptr;
+        if (!m) {
+          if (!s.admissible(s.tube_lower_bound(p0, p1, slot.h[k], slot.h1[k], slot.g[k], length, dev))) return false;
+          continue;
+        }
+        if (!timed) dev_t = robot_.timed_chord_deviation(q, w, dt), timed = true;
+        const Vec<D>& g0 = slot.g[k];
+        const bool piece_ok = relative_pieces(
+            s, *m, p0, t0, p1, t1, slot.h[k], slot.h1[k],
+            [&](const Vec<D>& a, const Vec<D>& b, double ha, double hb, bool first) {
+              const Vec<D> ga = first ? g0 : s.gradient(a);
+              const double len = dev_t > 0.0 ? norm<D>(sub<D>(b, a)) : 0.0;
+              return s.admissible(s.tube_lower_bound(a, b, ha, hb, ga, len, dev_t));
+            });
+        if (!piece_ok) return false;
       }
       return true;
     });
@@ -319,12 +413,13 @@ class Steerer {
       if (attempt)
         for (int i = 0; i < NU; ++i) w[i] *= 0.5;
       const State q1 = robot_.integrate(q, w, dt);
-      if (gate(q, q1, robot_.chord_deviation(q, w, dt))) {
+      if (gate(q, q1, w, dt)) {
         push_state(tr, q1);
         tr.inputs.insert(tr.inputs.end(), w.begin(), w.end());
         tr.durations.push_back(dt);
         tr.arc += norm<D>(sub<D>(R::position(q1), R::position(q)));
         scene_.accept();
+        scene_.time = scene_.time + dt;
         q = q1;
         return true;
       }
@@ -451,9 +546,12 @@ class Steerer {
     // Filtered, a connection the CBF rows refuse is tried again slower
     // (ExactSteering.SLOWER_CONNECTIONS times; ExactSteering._connection_states).
     const int tries = filtered ? kSlowerConnections : 0;
+    const double t_start = scene_.time;  // every try starts at the last state's time
     bool ok = false;
-    for (int slower = 0; slower <= tries && !ok; ++slower)
+    for (int slower = 0; slower <= tries && !ok; ++slower) {
+      scene_.time = t_start;
       ok = robot_.terminal(q, tgt, set_.dt, slower, pieces_) && connection(tr, q, tgt, filtered);
+    }
     if (!ok) {
       if (was_reached) tr.status = CONNECTION_FAILED;
       return;
@@ -513,8 +611,9 @@ class Steerer {
         } else {
           scene_.gradients(R::position(q));
         }
-        if (!gate(q, q1, robot_.chord_deviation(q, pc.w, h))) return false;
+        if (!gate(q, q1, pc.w, h)) return false;
         scene_.accept();
+        scene_.time = scene_.time + h;
         states.push_back(q1);
         piece_of.push_back(j);
         taus.push_back(h);
