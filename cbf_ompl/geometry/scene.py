@@ -37,7 +37,7 @@ from .barriers import Barrier, BarrierSet, HalfPlaneBarrier
 from .barriers.base import as_points
 from .gridmap import GridMap
 from .motion import Motion
-from .native_scene import native_scene
+from .native_scene import attach_scene_motions, native_scene
 from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number, check_start, check_vector, plain
 from .shapes import Shape, shapes
 from .shapes._ellipse_geometry import INFLATIONS
@@ -239,6 +239,7 @@ class Scene:
         set_(self, "_obstacle_barrier", next(b for cls, b, _ in shape_barriers if cls is Ellipse))
         set_(self, "_bounds_barrier", bounds_barrier)
         set_(self, "_barriers", BarrierSet([*(b for _, b, _ in shape_barriers), bounds_barrier]))
+        attach_scene_motions(self)  # before the native scene: it and every steerer read them from the barriers
         set_(self, "_native", native_scene(self._barriers))
 
     def _build_shape_barriers(self) -> tuple[tuple[type[Shape], Barrier, tuple[int, ...]], ...]:
@@ -577,7 +578,8 @@ class Scene:
             raise SceneError("goal", list(goal), f"is outside the bounds {plain(self.bounds)}")
         # Checked before the centre so that a fully covered disc gets the
         # more telling message.
-        if not self.is_free(self._goal_probe()).any():
+        # At t = 0 (the time-less checks refuse a moving scene), as the start's check.
+        if not self.snapshot(0.0).is_free(self._goal_probe()).any():
             ball = "disc" if self.dim == 2 else "ball"
             reason = f"the goal {ball} of radius {self.goal_radius} has no free point"
             raise SceneError("goal", list(goal), reason)

@@ -20,6 +20,15 @@ classes then keep the numpy reference path. The core runs
   see DEVELOPERS.md); every other backend name (``proxqp``, ``quadprog``, ...)
   asks for that solver and stays on the reference path.
 
+**Moving obstacles** (issue 25): the barriers' motions
+(:func:`~cbf_ompl.geometry.native_scene.barrier_motions`) always reach the
+core. Its ``explore`` / ``exact`` take ``t0`` (a float, or one start time per
+pair; default 0.0) and ``safe_step`` takes ``t`` (default 0.0): the time of
+the first state; state ``k`` of a trajectory is at
+``((t0 + d_0) + d_1) + ... + d_{k-1}``, summed one duration at a time as the
+core does (``np.cumsum(np.concatenate([[t0], durations]))``, which is
+sequential; ``t0 + np.cumsum(durations)`` is not the same).
+
 **A new robot** is one header in ``cbf_ompl/native/src/robots/`` (a template
 on the workspace dimension), one ``bind_robot`` line per dimension in
 ``bind_steering.cpp``, one ``bind_planner`` line per dimension in
@@ -36,7 +45,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..geometry.barriers import BarrierSet
-from ..geometry.native_scene import barrier_rows
+from ..geometry.native_scene import barrier_motions, barrier_rows
 from ..robots import DoubleIntegrator, Robot, SingleIntegrator, Unicycle
 from . import _core
 
@@ -118,9 +127,11 @@ def native_core(
     if rows is None:
         return None
     cls, params = entry
+    # A moving scene's barriers carry their motions: the core always gets them.
     return cls(
         params(robot),
         rows,
+        motions=barrier_motions(barriers),
         dt=dt,
         alpha1=alpha1,
         alpha2=alpha2,

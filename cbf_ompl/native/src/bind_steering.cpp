@@ -98,6 +98,16 @@ void check_pairs(const In2& starts, const In2& targets) {
     throw std::invalid_argument("starts and targets must both have shape (N, state_dim)");
 }
 
+// The start times of N pairs: one float for all, or an (N,) array (issue 25).
+std::vector<double> start_times(nb::handle t0, size_t n) {
+  double t = 0.0;
+  if (nb::try_cast(t0, t) && !nb::isinstance<nb::ndarray<>>(t0)) return std::vector<double>(n, t);
+  In1 a;
+  if (!nb::try_cast(t0, a) || a.shape(0) != n)
+    throw std::invalid_argument("t0 must be a float or a float64 array with one start time per pair");
+  return std::vector<double>(a.data(), a.data() + n);
+}
+
 template <int NX>
 std::vector<cbf::Vec<NX>> rows_of(const In2& a) {
   std::vector<cbf::Vec<NX>> out(a.shape(0));
@@ -113,44 +123,53 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       .def(
           "__init__",
           [](St* self, const std::vector<double>& params, const nb::dict& rows, double dt, double alpha1,
-             double alpha2, double margin, double clf_rate, double slack_weight, int max_backtracks) {
+             double alpha2, double margin, double clf_rate, double slack_weight, int max_backtracks,
+             nb::handle motions) {
             cbf::Settings s{dt, alpha1, alpha2, margin, clf_rate, slack_weight, max_backtracks};
-            new (self) St(R::from_params(params), s, cbf::make_scene<D>(rows));
+            new (self) St(R::from_params(params), s, cbf::make_scene<D>(rows, motions));
           },
           "params"_a, "rows"_a, "dt"_a,
-          "alpha1"_a, "alpha2"_a, "margin"_a, "clf_rate"_a, "slack_weight"_a, "max_backtracks"_a)
+          "alpha1"_a, "alpha2"_a, "margin"_a, "clf_rate"_a, "slack_weight"_a, "max_backtracks"_a,
+          "motions"_a = nb::none())
+      .def_prop_ro("is_moving", [](St& self) { return self.scene().has_motion(); },
+                   "Whether any barrier has a motion (bind_scene.hpp's layout).")
       .def_prop_ro_static("workspace_dim", [](nb::handle) { return D; })
       .def_prop_ro_static("state_dim", [](nb::handle) { return NX; })
       .def_prop_ro_static("control_dim", [](nb::handle) { return NU; })
       .def(
           "explore",
           [](St& self, const In2& starts, const In2& targets, long max_steps, nb::object stop, long hold_steps,
-             double hold_progress) {
+             double hold_progress, nb::handle t0) {
             check_pairs<NX>(starts, targets);
+            const std::vector<double> times = start_times(t0, starts.shape(0));
             return pack<NX, NU>(self.explore_batch(rows_of<NX>(starts), rows_of<NX>(targets), max_steps, PyStop{stop},
-                                                   cbf::ExploreHold{hold_steps, hold_progress}));
+                                                   cbf::ExploreHold{hold_steps, hold_progress}, times));
           },
           "starts"_a, "targets"_a, "max_steps"_a, "stop"_a = nb::none(), "hold_steps"_a = 0,
-          "hold_progress"_a = cbf::ExploreHold{}.progress)
+          "hold_progress"_a = cbf::ExploreHold{}.progress, "t0"_a = 0.0,
+          "Exploratory steering of every pair; pair i starts at time t0 (a float, or t0[i]).")
       .def(
           "exact",
           [](St& self, const In2& starts, const In2& targets, const cbf::ExactOptions& options, const In1& offsets,
-             const In1& bounds, bool shared_bound, nb::object stop) {
+             const In1& bounds, bool shared_bound, nb::object stop, nb::handle t0) {
             check_pairs<NX>(starts, targets);
             const size_t N = starts.shape(0);
             if (offsets.shape(0) != N || bounds.shape(0) != N)
               throw std::invalid_argument("cost_offsets and cost_bounds must have one entry per pair");
+            const std::vector<double> times = start_times(t0, N);
             return pack<NX, NU>(self.exact_batch(rows_of<NX>(starts), rows_of<NX>(targets), options,
                                                  std::vector<double>(offsets.data(), offsets.data() + N),
                                                  std::vector<double>(bounds.data(), bounds.data() + N), shared_bound,
-                                                 PyStop{stop}));
+                                                 PyStop{stop}, times));
           },
           "starts"_a, "targets"_a, "options"_a, "cost_offsets"_a, "cost_bounds"_a, "shared_bound"_a,
-          "stop"_a = nb::none())
+          "stop"_a = nb::none(), "t0"_a = 0.0,
+          "Exact steering of every pair; pair i starts at time t0 (a float, or t0[i]).")
       .def(
           "safe_step",
-          [](St& self, const In1& q, const In1& u_ref, double dt) {
+          [](St& self, const In1& q, const In1& u_ref, double dt, double t) {
             if (q.shape(0) != NX || u_ref.shape(0) != NU) throw std::invalid_argument("q or u_ref has the wrong size");
+            self.set_time(t);
             typename R::State s{}, nxt{};
             typename R::Input u{}, w{};
             for (int i = 0; i < NX; ++i) s[i] = q(i);
@@ -163,7 +182,7 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
             for (int i = 0; i < NU; ++i) wa.data()[i] = w[i];
             return nb::make_tuple(qa, wa, status, qps);
           },
-          "q"_a, "u_ref"_a, "dt"_a)
+          "q"_a, "u_ref"_a, "dt"_a, "t"_a = 0.0, "One filtered, gated step of duration dt from q at time t.")
       .def_prop_ro("cull_constants",
                    [](St& self) { return nb::make_tuple(self.can_cull(), self.cull_c_h(), self.cull_c_g()); });
 
@@ -182,6 +201,56 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
       "steering"_a, "point"_a, "reach"_a, "brute_force"_a = false,
       "{shape slot name: the barrier indices of that slot, ascending} that a run from `point` within `reach` "
       "keeps, through the shape grid or (brute_force) by asking every shape.");
+  testing.def(
+      "cbf_rows",
+      [](St& self, const In1& q, double t) {
+        if (q.shape(0) != NX) throw std::invalid_argument("q has the wrong size");
+        typename R::State s{};
+        for (int i = 0; i < NX; ++i) s[i] = q(i);
+        std::vector<cbf::Row<NU>> rows;
+        size_t nb_rows = 0;
+        self.set_time(t);
+        const bool ok = self.rows_at(s, rows, nb_rows);
+        auto a = new_array<double>({rows.size(), static_cast<size_t>(NU)});
+        auto b = new_array<double>({rows.size()});
+        for (size_t k = 0; k < rows.size(); ++k) {
+          for (int i = 0; i < NU; ++i) a.data()[k * NU + i] = rows[k].a[i];
+          b.data()[k] = rows[k].b;
+        }
+        return nb::make_tuple(ok, a, b, nb_rows);
+      },
+      "steering"_a, "q"_a, "t"_a,
+      "The CBF-QP's rows a u <= b at state q and time t, every barrier kept: (admissible, a, b, number of "
+      "barrier rows, which come first in slot order).");
+  testing.def(
+      "gate",
+      [](St& self, const In1& q, const In1& w, double dt, double t) {
+        if (q.shape(0) != NX || w.shape(0) != NU) throw std::invalid_argument("q or w has the wrong size");
+        typename R::State s{}, q1{};
+        typename R::Input u{};
+        for (int i = 0; i < NX; ++i) s[i] = q(i);
+        for (int i = 0; i < NU; ++i) u[i] = w(i);
+        self.set_time(t);
+        const bool ok = self.gate_at(s, u, dt, q1);
+        auto qa = new_array<double>({static_cast<size_t>(NX)});
+        for (int i = 0; i < NX; ++i) qa.data()[i] = q1[i];
+        return nb::make_tuple(ok, qa);
+      },
+      "steering"_a, "q"_a, "w"_a, "dt"_a, "t"_a,
+      "The safety gate's verdict on holding the physical input w for dt from q at time t, every barrier kept: "
+      "(admitted, end state).");
+  testing.def(
+      "timed_chord_deviation",
+      [](const St& self, const In1& q, const In1& w, double dt) {
+        if (q.shape(0) != NX || w.shape(0) != NU) throw std::invalid_argument("q or w has the wrong size");
+        typename R::State s{};
+        typename R::Input u{};
+        for (int i = 0; i < NX; ++i) s[i] = q(i);
+        for (int i = 0; i < NU; ++i) u[i] = w(i);
+        return self.robot().timed_chord_deviation(s, u, dt);
+      },
+      "steering"_a, "q"_a, "w"_a, "dt"_a,
+      "The core robot's time-matched bound |x(s) - chord(s)| over one step (the gate's, against moving obstacles).");
   testing.def(
       "cull_grid_cells",
       [](St& self) {
