@@ -433,6 +433,9 @@ class GrowthConfig:
     informed_fraction, goal_edge_cut
         The :class:`~cbf_ompl.planning.planner.CBFRRTstar` parameters of those
         names (informed sampling; the goal extension ends at its first state in the goal).
+    cost, retime_max_subtree
+        The parameters of those names: ``"length"`` or ``"arrival_time"``
+        costs (the core loop only), and the cap of the rewire rule in time.
     """
 
     range: float
@@ -447,6 +450,8 @@ class GrowthConfig:
     velocity_sample_fraction: float = 1.0
     informed_fraction: float = 0.0
     goal_edge_cut: bool = False
+    cost: str = "length"
+    retime_max_subtree: int = 1000
 
 
 @dataclass
@@ -510,6 +515,12 @@ class ReferenceLoop:
         sampler: Any,
         si: Any,
     ) -> None:
+        if config.cost != "length":
+            # The reference steering has no clock; its bounds are lengths (the core's loop has both).
+            raise ParameterError(
+                "cost", config.cost, "arrival-time costs need the native core loop (built-in robot and "
+                "barriers, an embedded QP backend); the numpy reference loop measures length only"
+            )
         self.tree, self.explore, self.exact = tree, explore, exact
         self.robot, self.scene, self.config = robot, scene, config
         self.rng, self.sampler, self.si = rng, sampler, si

@@ -21,6 +21,18 @@ The planner's own cross-entropy sampler runs in the core instead
 (:class:`~cbf_ompl.planning.native_cross_entropy.NativeCrossEntropy`): the
 core draws each non-goal sample from it and adds each new goal leaf's path to
 it, and nothing is queued.
+
+**Time.** Every vertex carries its arrival time (``SearchTree.times``: the
+root at 0, a child at its parent's time plus its edge's durations summed one
+by one), and every steering from a vertex starts at that vertex's time
+(``Steerer::set_time``). With ``cost="arrival_time"`` a vertex's cost is
+that time. A rewire or shortcut re-times the reparented vertex's whole
+subtree; in a scene with moving obstacles it is accepted only when every
+edge of the re-timed subtree passes the exact gate again at its new times,
+and refused unchecked when the subtree has more than
+``retime_max_subtree`` vertices (``plan/retime.hpp``; the counts are in
+:attr:`NativeLoop.retime_counts`). Static scenes check nothing: their trees
+are those grown without times, bit for bit.
 """
 
 from __future__ import annotations
@@ -36,7 +48,7 @@ from .growth import GrowthConfig, Slice, sample_box
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..steering import ExactSteering, ExploratorySteering
-from .tree import SearchTree
+from .tree import RETIME_KEYS, SearchTree
 from ..native import _core
 from ..native.steering import exact_options
 
@@ -55,6 +67,7 @@ _PLANNERS = {
     _core.DoubleIntegrator3DSteering: _core.DoubleIntegrator3DPlanner,
 }
 _END = _core.SLICE_END
+
 _FIRST_BATCH, _LARGEST_BATCH = 8, 256
 
 
@@ -86,6 +99,8 @@ def _config(
         cfg.shortcut_max_steps = int(shortcut_max_steps)
     cfg.informed_fraction = float(growth.informed_fraction)
     cfg.goal_edge_cut = bool(growth.goal_edge_cut)
+    cfg.cost = int(_core.COST_KIND[growth.cost])
+    cfg.retime_max_subtree = int(growth.retime_max_subtree)
     return cfg
 
 
@@ -153,6 +168,8 @@ class NativeLoop:
         self._short = 0
         self._informed = 0
         self._held = 0
+        self._tree = tree
+        self._retime = dict.fromkeys(RETIME_KEYS, 0)
 
     @property
     def shortcuts(self) -> int:
@@ -209,7 +226,22 @@ class NativeLoop:
         out.short_extensions, self._short = core.short_extensions - self._short, core.short_extensions
         out.informed, self._informed = core.informed_samples - self._informed, core.informed_samples
         out.held_steerings, self._held = core.held_steerings - self._held, core.held_steerings
+        # Kept on the tree, which outlives this loop when a parameter change rebuilds it.
+        for key in RETIME_KEYS:
+            now = int(getattr(core, key))
+            self._tree.retime_counts[key] += now - self._retime[key]
+            self._retime[key] = now
         return out
+
+    @property
+    def retime_counts(self) -> dict[str, int]:
+        """The rewire rule's counters of this loop's core planner (``retime_checks``, ``_edges``, ``_refusals``, ``_cap_refusals``)."""
+        return {key: int(getattr(self._core, key)) for key in RETIME_KEYS}
+
+    @property
+    def core(self) -> Any:
+        """The core's ``Planner<Robot>`` (for tests: ``_core._testing.set_timed_gate``)."""
+        return self._core
 
 
 def native_loop(

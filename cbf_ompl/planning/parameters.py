@@ -31,6 +31,19 @@ CLF control slows down exponentially near the target).
 the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
 budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
 0.05 plus the CLF's exponential approach.
+``cost`` (``"length"``, the paper's) is what a vertex's cost measures:
+the reference point's arc length, or with ``"arrival_time"`` the time the
+path arrives there (the tree's time rule: the sequential sum of the
+durations from the start at t = 0). With arrival time the straight-line
+bounds become distance / v, v the robot's bound on its reference point's
+speed, and the informed set's diameter v c + goal radius, so both stay
+admissible; the shortcut walk (``path_shortcut``) compares lengths and is
+off then; the numpy reference loop has no arrival-time costs (a
+:class:`~cbf_ompl.exceptions.ParameterError` on ``cost`` when a planner
+needs it). ``retime_max_subtree`` (1000) caps the subtree a rewire may
+re-time in a scene with moving obstacles (the rewire rule,
+``native/src/plan/retime.hpp``; static scenes never re-time-check, so it
+changes nothing there and has no paper value to deviate from).
 ``goal_extension_range`` bounds extToGoal to vertices within that
 distance of the goal centre (the paper tries from every new vertex; that
 is ``inf`` here), because a long exploratory horizon costs ~0.2 ms per
@@ -193,6 +206,10 @@ PARAMS: dict[str, ParamSpec] = {
     # improves; run in the core, plan/shortcut.hpp); off in the paper preset.
     "path_shortcut": ParamSpec(True, suggested="0,1", kind="bool"),
     "shortcut_max_steps": ParamSpec(400, 1, 100000, "100:50:2000", kind="int"),
+    # What a vertex's cost measures: arc length (the paper's) or arrival time [s] (issue 25).
+    "cost": ParamSpec("length", kind="str", suggested="length,arrival_time", choices=("length", "arrival_time")),
+    # Moving scenes: a rewire re-timing a subtree of more vertices is refused (plan/retime.hpp).
+    "retime_max_subtree": ParamSpec(1000, 1, 10**7, "10:10:100000", kind="int"),
     # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.planning.cross_entropy.
     "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
     "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),

@@ -502,6 +502,8 @@ class CBFRRTstar(ProblemBase):
             velocity_sample_fraction=v["velocity_sample_fraction"],
             informed_fraction=v["informed_fraction"],
             goal_edge_cut=bool(v["goal_edge_cut"]),
+            cost=v["cost"],
+            retime_max_subtree=v["retime_max_subtree"],
         )
 
     def _ensure_loop(self) -> NativeLoop | growth.ReferenceLoop:

@@ -83,6 +83,13 @@ class RunStatisticsBase(TreePlannerBase):
         ``sampler_kl_history`` (one per iteration), ``sampler_converged``
         and ``density_converged_vertices`` / ``_iteration`` (when the KL
         stop froze the density).
+
+        The rewire rule in time (moving scenes; ``native/src/plan/retime.hpp``):
+        ``retime_checks`` (re-timed subtrees checked), ``retime_edges``
+        (edges re-verified), ``retime_refusals`` (rewires and shortcuts
+        refused because an edge failed the gate at its new times) and
+        ``retime_cap_refusals`` (refused: the subtree exceeded
+        ``retime_max_subtree``); all 0 in static scenes.
         """
         return {
             "iterations": self.iterations,
@@ -98,6 +105,7 @@ class RunStatisticsBase(TreePlannerBase):
             "held_steerings": self.held_steerings,
             "shortcuts": self.shortcuts,
             "informed_samples": self.informed_samples,
+            **self._tree.retime_counts,
             "goal_trajectories": len(self.goal_trajectories),
             **cem_statistics(self._vss),
             "density_converged_vertices": self.density_converged_vertices,

@@ -27,6 +27,15 @@ Contract (what the planner relies on):
   states given to :meth:`SearchTree.add_vertex` / :meth:`SearchTree.reparent`
   (without a registered step function, e.g. under the numpy reference loop,
   every state is kept).
+- Every vertex carries its arrival time (:attr:`SearchTree.times`): the
+  root's is 0, a child's its parent's plus its edge's durations summed one
+  by one, ``((t_parent + d_0) + d_1) + ...``. Along a path the times are
+  therefore :func:`trajectory_times` of the path's durations,
+  ``np.concatenate([[0.0], np.cumsum(durations)])``, bit for bit (the time
+  rule of issue 25). :meth:`SearchTree.reparent` sums the times of the
+  re-timed subtree again from the new parent's (not a shift). With
+  arrival-time costs (:attr:`SearchTree.cost_is_time`, set by the core
+  planner for ``cost="arrival_time"``) every cost is that time.
 - :attr:`SearchTree.states`, :attr:`SearchTree.costs`, ... are read-only
   zero-copy views. A view stays valid (it keeps its buffer alive) but shows
   the values of the moment it was taken once the tree has grown its
@@ -46,9 +55,12 @@ __all__ = [
     "Edge",
     "SearchTree",
     "near_radius",
+    "trajectory_times",
 ]
 
 FloatArray = NDArray[np.float64]
+#: The counters of the rewire rule in time (``native/src/plan/retime.hpp``).
+RETIME_KEYS = ("retime_checks", "retime_edges", "retime_refusals", "retime_cap_refusals")
 IntArray = NDArray[np.int64]
 #: A dense edge trajectory ``(states (L, n), controls (L-1, m), durations (L-1,))``.
 Edge = tuple[FloatArray, FloatArray, FloatArray]
@@ -73,6 +85,17 @@ def near_radius(num_vertices: int, dimension: int, rewire_factor: float, max_rad
     return float(_core.near_radius(int(num_vertices), int(dimension), float(rewire_factor), float(max_radius)))
 
 
+def trajectory_times(durations: FloatArray) -> FloatArray:
+    """The time of each state of a trajectory whose first state is at t = 0 (the time rule).
+
+    ``np.concatenate([[0.0], np.cumsum(durations)])``: numpy's cumulative sum
+    adds one by one, as the core accumulates the vertex times, so the result
+    equals :attr:`SearchTree.times` at the path's vertices bit for bit.
+    """
+    d = np.asarray(durations, dtype=np.float64).reshape(-1)
+    return np.concatenate([[0.0], np.cumsum(d)])
+
+
 class SearchTree:
     """Vertices, edges and neighbour queries of one CBF-RRT* tree.
 
@@ -87,6 +110,8 @@ class SearchTree:
 
     def __init__(self, state_dim: int, control_dim: int, workspace_dim: int = 2) -> None:
         self._core = _core.Tree(int(state_dim), int(control_dim), int(workspace_dim))
+        #: The rewire rule's counters over this tree's life (the core loops add to them; reset by :meth:`clear`).
+        self.retime_counts: dict[str, int] = dict.fromkeys(RETIME_KEYS, 0)
 
     @property
     def native(self) -> object:
@@ -111,6 +136,7 @@ class SearchTree:
     def clear(self) -> None:
         """Drop every vertex and edge."""
         self._core.clear()
+        self.retime_counts = dict.fromkeys(RETIME_KEYS, 0)
 
     # ------------------------------------------------------------ edits
 
@@ -182,6 +208,28 @@ class SearchTree:
     def costs(self) -> FloatArray:
         """Read-only ``(n,)`` view of the costs-to-come [m]."""
         return self._core.costs()
+
+    @property
+    def times(self) -> FloatArray:
+        """Read-only ``(n,)`` view of the arrival times [s] (the root's 0; see the module docstring)."""
+        return self._core.times()
+
+    @property
+    def cost_is_time(self) -> bool:
+        """Whether every cost is the vertex's arrival time (``cost="arrival_time"``)."""
+        return bool(self._core.cost_is_time)
+
+    def time(self, i: int) -> float:
+        """Arrival time of vertex ``i`` [s]."""
+        return float(self._core.time(int(i)))
+
+    def subtree(self, i: int) -> IntArray:
+        """Vertex ``i``'s subtree: ``i`` first, then parents before children (breadth first)."""
+        return self._core.subtree(int(i))
+
+    def path_times(self, i: int) -> FloatArray:
+        """Times of the dense trajectory root -> ``i`` (:func:`trajectory_times` of its durations)."""
+        return trajectory_times(self._core.dense_path(int(i))[2])
 
     @property
     def edge_arcs(self) -> FloatArray:

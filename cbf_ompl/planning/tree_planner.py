@@ -49,7 +49,7 @@ from .goal_disc import GoalDisc
 from ..ompl_edge.control_path import build_control_path
 from .growth import COST_EPS
 from .path_end import trim_final_turn
-from .tree import Edge, SearchTree
+from .tree import Edge, SearchTree, trajectory_times
 
 __all__ = [
     "TreePlannerBase",
@@ -85,6 +85,10 @@ class TreePlannerBase(ob.Planner):
     def tree_costs(self) -> FloatArray:
         """``(V,)`` cost-to-come of each vertex [m]."""
         return np.array(self._tree.costs)
+
+    def tree_times(self) -> FloatArray:
+        """``(V,)`` arrival time of each vertex [s] (the root's 0; :mod:`cbf_ompl.planning.tree`'s time rule)."""
+        return np.array(self._tree.times)
 
     def tree_goal_mask(self) -> NDArray[np.bool_]:
         """``(V,)`` which vertices are goal leaves."""
@@ -336,6 +340,24 @@ class TreePlannerBase(ob.Planner):
             return bool(goal.isSatisfied(scratch))
 
         return trim_final_turn(self.robot, states, inputs, durations, satisfied)
+
+    def dense_solution_times(self, i: int) -> FloatArray:
+        """The time of each state of :meth:`dense_solution` ``(i)`` [s], the start at 0.
+
+        :func:`~cbf_ompl.planning.tree.trajectory_times` of its durations
+        (``np.concatenate([[0], np.cumsum(durations)])``), which equals the
+        core's vertex times (:meth:`tree_times`) at the path's vertices bit
+        for bit; the last entry is the arrival time (with
+        ``cost="arrival_time"``, the vertex's cost, unless a final turn on
+        the spot was trimmed).
+        """
+        return trajectory_times(self.dense_solution(i)[2])
+
+    def solution_times(self) -> FloatArray | None:
+        """The times of :meth:`solution_trajectory`'s states [s]; None without a tree."""
+        if len(self._tree) == 0:
+            return None
+        return self.dense_solution_times(self.solution_vertex())
 
     def solution_trajectory(self) -> Edge | None:
         """Dense ``(states, inputs, durations)`` of the best solution (as :meth:`solution_states`)."""

@@ -5,6 +5,7 @@
 // robot, and PlannerConfig field by field. Plain values in and out.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
@@ -14,6 +15,7 @@
 #include <vector>
 
 #include "plan/planner.hpp"
+#include "plan/window_gate.hpp"
 #include "robots/double_integrator.hpp"
 #include "robots/single_integrator.hpp"
 #include "robots/unicycle.hpp"
@@ -70,6 +72,10 @@ void bind_shortcut_testing(nb::module_& t) {
         return out;
       },
       "tree"_a, "steering"_a, "options"_a, "goal"_a, "cost_eps"_a, "walks"_a = 1);
+  t.def(
+      "set_timed_gate", [](cbf::Planner<R>& p, std::shared_ptr<cbf::WindowGate> g) { p.set_timed_gate(std::move(g)); },
+      "planner"_a, "gate"_a.none(),
+      "Re-verify the planner's re-timed edges (and its fresh ones) with a WindowGate; None: the steering's gate.");
 }
 
 template <class R>
@@ -134,7 +140,15 @@ void bind_planner(nb::module_& m, const char* name) {
           "iteration (the planner's count), vertices reparented.")
       .def_prop_ro("shortcut_attempts", &P::shortcut_attempts)
       .def_prop_ro("informed_samples", &P::informed_samples)
-      .def_prop_ro("held_steerings", &P::held_steerings);
+      .def_prop_ro("held_steerings", &P::held_steerings)
+      .def_prop_ro("retime_checks", [](const P& p) { return p.retime_stats().checks; },
+                   "Re-timed subtrees checked by the rewire rule in time (plan/retime.hpp; moving scenes only).")
+      .def_prop_ro("retime_edges", [](const P& p) { return p.retime_stats().edges; },
+                   "Stored edges re-verified at new times.")
+      .def_prop_ro("retime_refusals", [](const P& p) { return p.retime_stats().refusals; },
+                   "Rewires and shortcuts refused: an edge of the re-timed subtree failed the gate at its new times.")
+      .def_prop_ro("retime_cap_refusals", [](const P& p) { return p.retime_stats().cap_refusals; },
+                   "Rewires and shortcuts refused: the re-timed subtree had more than retime_max_subtree vertices.");
   nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
   bind_shortcut_testing<R>(testing);
 }
@@ -198,7 +212,10 @@ void bind_planner(nb::module_& m) {
       .def_rw("informed_fraction", &cbf::PlannerConfig::informed_fraction)
       .def_rw("goal_edge_cut", &cbf::PlannerConfig::goal_edge_cut)
       .def_rw("explore_hold_steps", &cbf::PlannerConfig::explore_hold_steps)
-      .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress);
+      .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress)
+      .def_rw("cost", &cbf::PlannerConfig::cost, "COST_KIND['length'] (the paper's) or COST_KIND['arrival_time'].")
+      .def_rw("retime_max_subtree", &cbf::PlannerConfig::retime_max_subtree,
+              "Rewires re-timing a subtree of more vertices are refused (moving scenes; plan/retime.hpp).");
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");
@@ -206,6 +223,12 @@ void bind_planner(nb::module_& m) {
   bind_planner<cbf::Unicycle<3>>(m, "Unicycle3DPlanner");
   bind_planner<cbf::DoubleIntegrator<3>>(m, "DoubleIntegrator3DPlanner");
   m.attr("COST_EPS") = cbf::COST_EPS;
+  nb::dict kinds;
+  kinds["length"] = static_cast<int>(cbf::COST_LENGTH);
+  kinds["arrival_time"] = static_cast<int>(cbf::COST_ARRIVAL_TIME);
+  m.attr("COST_KIND") = kinds;
+  // Whether the steering has the time-aware gate the rewire rule re-verifies with (plan/retime.hpp).
+  m.attr("TIMED_GATE") = cbf::has_timed_gate<cbf::Steerer<cbf::SingleIntegrator<2>>>::value;
   nb::dict ends;
   ends["ITERATIONS_DONE"] = static_cast<int>(cbf::ITERATIONS_DONE);
   ends["DEADLINE"] = static_cast<int>(cbf::DEADLINE);
@@ -216,6 +239,16 @@ void bind_planner(nb::module_& m) {
   m.attr("INFORMED_TRIES") = cbf::INFORMED_TRIES;
   // module.cpp creates _testing before bind_planner runs.
   nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
+  nb::class_<cbf::WindowGate>(testing, "WindowGate",
+                              "A moving-obstacle stand-in for tests of the rewire rule (plan/window_gate.hpp): the "
+                              "reference point may not be within radius of center during [t_from, t_to].")
+      .def(nb::init<int, std::vector<double>, double, double, double>(), "state_dim"_a, "center"_a, "radius"_a,
+           "t_from"_a, "t_to"_a)
+      .def(
+          "blocked",
+          [](const cbf::WindowGate& g, const std::vector<double>& q, double t) { return g.blocked(q.data(), t); },
+          "q"_a, "t"_a, "Whether state q at time t is in the window.")
+      .def_prop_ro("calls", &cbf::WindowGate::calls);
   testing.def("informed_points", &informed_points_any, "a"_a, "b"_a, "transverse"_a, "low"_a, "high"_a, "n"_a,
               "seed"_a,
               "n points of plan/informed.hpp's informed draw within [low, high) (NaN rows where it gave up).");

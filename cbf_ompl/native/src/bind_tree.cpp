@@ -192,6 +192,27 @@ void bind_tree(nb::module_& m) {
           "arcs", [](const Tree& t) { return shared_view(t.arcs(), {static_cast<std::size_t>(t.size())}); },
           "Read-only (n,) view of the edge arc lengths (0 for the root).")
       .def(
+          "times", [](const Tree& t) { return shared_view(t.times(), {static_cast<std::size_t>(t.size())}); },
+          "Read-only (n,) view of the arrival times: the root's 0, a child's its parent's plus its edge's "
+          "durations summed one by one (np.cumsum along a path, bit for bit).")
+      .def(
+          "time",
+          [](const Tree& t, std::int64_t i) {
+            if (i < 0 || i >= t.size()) throw std::out_of_range("vertex " + std::to_string(i) + " out of range");
+            return t.time(i);
+          },
+          "i"_a, "Vertex i's arrival time.")
+      .def_prop_rw("cost_is_time", &Tree::cost_is_time, &Tree::set_cost_is_time,
+                   "Whether every cost is the vertex's arrival time (a planner with cost arrival_time sets it).")
+      .def(
+          "subtree",
+          [](const Tree& t, std::int64_t i) {
+            std::vector<std::int64_t> ids;
+            t.subtree(i, t.size() + 1, ids);
+            return owned_ids(std::move(ids));
+          },
+          "i"_a, "Vertex i's subtree: i first, then parents before children (breadth first).")
+      .def(
           "goal_mask", [](const Tree& t) { return shared_view(t.goal_flags(), {static_cast<std::size_t>(t.size())}); },
           "Read-only (n,) view of the goal-leaf flags.")
       .def_prop_ro("pool_rows", &Tree::pool_rows, "Steps (control rows) in the edge pool, abandoned ones included.")

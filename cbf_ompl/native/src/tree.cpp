@@ -24,6 +24,7 @@ void Tree::reserve_initial() {
   state_.reserve(kInitialCapacity * static_cast<std::size_t>(nx_), 0);
   cost_.reserve(kInitialCapacity, 0);
   arc_.reserve(kInitialCapacity, 0);
+  time_.reserve(kInitialCapacity, 0);
   parent_.reserve(kInitialCapacity, 0);
   goal_.reserve(kInitialCapacity, 0);
 }
@@ -33,6 +34,7 @@ void Tree::clear() {
   state_.reset();
   cost_.reset();
   arc_.reset();
+  time_.reset();
   parent_.reset();
   goal_.reset();
   first_child_.clear();
@@ -70,10 +72,14 @@ std::int64_t Tree::add_vertex(const double* q, std::int64_t parent, double cost,
   state_.reserve((n + 1) * nx_, n * nx_);
   cost_.reserve(n + 1, n);
   arc_.reserve(n + 1, n);
+  time_.reserve(n + 1, n);
   parent_.reserve(n + 1, n);
   goal_.reserve(n + 1, n);
   std::copy(q, q + nx_, state_.data() + n * nx_);
-  cost_.data()[n] = cost;
+  // The time rule (advance_time): the parent's time, then the edge's durations one by one.
+  const double t = parent >= 0 ? advance_time(time_.data()[parent], edge.durations, edge.len - 1) : 0.0;
+  time_.data()[n] = t;
+  cost_.data()[n] = cost_is_time_ ? t : cost;
   arc_.data()[n] = arc;
   parent_.data()[n] = parent;
   goal_.data()[n] = goal;
@@ -300,17 +306,69 @@ void Tree::reparent(std::int64_t j, std::int64_t new_parent, double cost, double
   link_child(new_parent, j);
   store_edge(j, edge);
   arc_.data()[j] = arc;
-  // Every descendant's cost-to-come changes by the same amount.
+  // Every descendant's cost-to-come changes by the same amount; its arrival
+  // time is summed again from its parent's (popped before its children).
   double* c = cost_.data();
+  double* t = time_.data();
   const double delta = cost - c[j];
   stack_.clear();
   stack_.push_back(j);
   while (!stack_.empty()) {
     const std::int64_t v = stack_.back();
     stack_.pop_back();
-    c[v] += delta;
+    t[v] = retimed(v);
+    c[v] = cost_is_time_ ? t[v] : c[v] + delta;
     for (std::int64_t k = first_child_[v]; k >= 0; k = next_sibling_[k]) stack_.push_back(k);
   }
+}
+
+double Tree::retimed(std::int64_t v) const {
+  double t = time_.data()[parent_.data()[v]];
+  const std::int64_t steps = pool_.len[v] - 1;
+  for (std::int64_t k = 0; k < steps; ++k) t += pool_.duration(v, k);
+  return t;
+}
+
+void Tree::set_cost_is_time(bool on) {
+  const bool was = cost_is_time_;
+  cost_is_time_ = on;
+  if (on) {
+    for (std::int64_t v = 0; v < n_; ++v) cost_.data()[v] = time_.data()[v];
+    return;
+  }
+  if (!was || n_ == 0) return;
+  // Back to lengths: each cost is its parent's plus its edge's arc (parents first).
+  double* c = cost_.data();
+  c[0] = 0.0;
+  stack_.clear();
+  stack_.push_back(0);
+  while (!stack_.empty()) {
+    const std::int64_t v = stack_.back();
+    stack_.pop_back();
+    for (std::int64_t k = first_child_[v]; k >= 0; k = next_sibling_[k]) {
+      c[k] = c[v] + arc_.data()[k];
+      stack_.push_back(k);
+    }
+  }
+}
+
+bool Tree::subtree(std::int64_t i, std::int64_t cap, std::vector<std::int64_t>& out) const {
+  check_vertex(i, "vertex");
+  out.clear();
+  out.push_back(i);
+  // Breadth first over out itself: every parent precedes its children.
+  for (std::size_t head = 0; head < out.size(); ++head) {
+    for (std::int64_t k = first_child_[out[head]]; k >= 0; k = next_sibling_[k]) {
+      if (static_cast<std::int64_t>(out.size()) >= cap) return false;
+      out.push_back(k);
+    }
+  }
+  return true;
+}
+
+void Tree::edge_durations(std::int64_t i, std::vector<double>& out) const {
+  check_vertex(i, "vertex");
+  if (pool_.len[i] > 0) append_durations(i, out);
 }
 
 std::vector<std::int64_t> Tree::chain(std::int64_t i) const {

@@ -5,7 +5,14 @@
 //   state    (n, nx)  vertex state; its first `ref_dim` components are the
 //                     reference point the neighbour index works on
 //   parent   (n,)     parent id, -1 for the root
-//   cost     (n,)     cost-to-come [m] (reference-point arc length)
+//   cost     (n,)     cost-to-come [m] (reference-point arc length), or the
+//                     arrival time [s] when cost_is_time (set_cost_is_time)
+//   time     (n,)     arrival time [s]: the root's 0, a child's its parent's
+//                     time plus its edge's durations summed one by one,
+//                     ((t_parent + d_0) + d_1) + ..., so along a path root ->
+//                     i it is the sequential sum of the path's durations
+//                     (numpy: np.concatenate([[0], np.cumsum(durations)]))
+//                     bit for bit (design-25.md's time rule)
 //   arc      (n,)     arc length of the edge from the parent (0 for the root)
 //   goal     (n,)     goal leaf flag (set once, at insertion)
 //   children          intrusive doubly linked sibling lists
@@ -91,6 +98,15 @@ struct EdgeView {
   std::int64_t len = 0;               // number of states; 0 for "no edge"
 };
 
+// The time rule: t0 + durations[0] + durations[1] + ... summed in this order
+// (sequential double additions, as np.cumsum), the time of an edge's last
+// state when its first is at t0.
+inline double advance_time(double t0, const double* durations, std::int64_t steps) {
+  double t = t0;
+  for (std::int64_t k = 0; k < steps; ++k) t += durations[k];
+  return t;
+}
+
 struct DensePath {
   std::vector<double> states;     // (L, nx)
   std::vector<double> controls;   // (L - 1, nu)
@@ -113,10 +129,27 @@ class Tree {
   std::int64_t add_vertex(const double* q, std::int64_t parent, double cost, double arc, bool goal, EdgeView edge);
 
   // Gives vertex j a new parent, edge, edge arc length and cost; every
-  // descendant's cost shifts by the same change (cost[v] += cost - cost[j]).
+  // descendant's cost shifts by the same change (cost[v] += cost - cost[j]),
+  // and every descendant's arrival time is summed again from its new parent's
+  // (the time rule, not a shift; with cost_is_time the costs are those times).
   // The edge must end at j's state (exact steering does). Refuses a parent
   // that is j or one of its descendants.
   void reparent(std::int64_t j, std::int64_t new_parent, double cost, double arc, EdgeView edge);
+
+  // Arrival-time costs: from now on every vertex's cost is its arrival time
+  // (add_vertex's and reparent's `cost` arguments are then ignored); the
+  // costs stored so far are set to the times. False (the default): costs
+  // are whatever add_vertex / reparent are given; switching from true to
+  // false sets every cost to its parent's plus its edge's arc (the length).
+  void set_cost_is_time(bool on);
+  bool cost_is_time() const { return cost_is_time_; }
+  // Vertex i's arrival time [s] and the time its edge's first state has (its parent's; 0 for the root).
+  double time(std::int64_t i) const { return time_.data()[i]; }
+  // The vertices of i's subtree (i first, then parents before their children)
+  // into `out`; false (out partial) once it would hold more than `cap`.
+  bool subtree(std::int64_t i, std::int64_t cap, std::vector<std::int64_t>& out) const;
+  // The durations of vertex i's edge, in order, appended to out (none for the root).
+  void edge_durations(std::int64_t i, std::vector<double>& out) const;
 
   // (id, squared distance) of the nearest non-goal vertex to reference point p.
   std::pair<std::int64_t, double> nearest(const double* p) const { return index_.nearest(p); }
@@ -158,6 +191,7 @@ class Tree {
   const SharedBuffer<std::int64_t>& parents() const { return parent_; }
   const SharedBuffer<double>& costs() const { return cost_; }
   const SharedBuffer<double>& arcs() const { return arc_; }
+  const SharedBuffer<double>& times() const { return time_; }
   const SharedBuffer<bool>& goal_flags() const { return goal_; }
 
  private:
@@ -191,10 +225,13 @@ class Tree {
   void link_child(std::int64_t parent, std::int64_t child);
   void unlink_child(std::int64_t child);
   void compact_pool();
+  // Vertex v's time from its parent's and its stored edge's durations (the time rule).
+  double retimed(std::int64_t v) const;
 
   int nx_, nu_;
   std::int64_t n_ = 0;
-  SharedBuffer<double> state_, cost_, arc_;
+  SharedBuffer<double> state_, cost_, arc_, time_;
+  bool cost_is_time_ = false;
   SharedBuffer<std::int64_t> parent_;
   SharedBuffer<bool> goal_;
   std::vector<std::int64_t> first_child_, next_sibling_, prev_sibling_;

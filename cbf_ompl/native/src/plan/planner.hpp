@@ -28,6 +28,7 @@
 
 #include "plan/informed.hpp"
 #include "plan/cross_entropy.hpp"
+#include "plan/retime.hpp"
 #include "plan/rng.hpp"
 #include "plan/stall.hpp"
 #include "plan/shortcut.hpp"
@@ -46,6 +47,12 @@ inline double near_radius(std::int64_t n, int dimension, double rewire_factor, d
   const double m = static_cast<double>(n < 2 ? 2 : n);
   return std::fmin(rewire_factor * std::pow(std::log(m) / m, 1.0 / (dimension + 1)), max_radius);
 }
+
+// What a vertex's cost measures (PlannerConfig::cost).
+enum CostKind : int {
+  COST_LENGTH = 0,        // the reference point's arc length [m] (the paper's)
+  COST_ARRIVAL_TIME = 1,  // the arrival time [s] (tree.hpp's time rule)
+};
 
 // Everything an iteration needs besides the tree and the steerers (CBFRRTstar's parameters).
 struct PlannerConfig {
@@ -74,6 +81,15 @@ struct PlannerConfig {
   long explore_hold_steps = 0;
   // The fall of the target error [m] below which a filtered step counts as held (ExploreHold::progress).
   double explore_hold_progress = ExploreHold{}.progress;
+  // COST_LENGTH or COST_ARRIVAL_TIME. With arrival time the straight-line
+  // bounds become distance / v (v: the robots' reach_speed, a bound on the
+  // reference point's speed, so every bound stays admissible) and the
+  // informed set's transverse diameter v c_best + goal_radius; path_shortcut
+  // is off (its walk compares lengths).
+  int cost = COST_LENGTH;
+  // The rewire rule in time (plan/retime.hpp): a reparenting whose re-timed
+  // subtree has more vertices than this is refused (moving scenes only).
+  long retime_max_subtree = 1000;
 };
 
 // The robot's step function for the tree's compact edges: the very
@@ -145,10 +161,30 @@ class Planner {
     if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
       throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
     if (!(cfg_.shortcut_max_steps >= 1)) throw std::invalid_argument("shortcut_max_steps must be at least 1");
+    if (cfg_.cost != COST_LENGTH && cfg_.cost != COST_ARRIVAL_TIME)
+      throw std::invalid_argument("cost must be COST_LENGTH (0) or COST_ARRIVAL_TIME (1)");
+    if (!(cfg_.retime_max_subtree >= 1)) throw std::invalid_argument("retime_max_subtree must be at least 1");
+    speed_ = std::fmax(explore_.robot().reach_speed(), exact_.robot().reach_speed());
+    if (timed() && !(speed_ > 0.0 && std::isfinite(speed_)))
+      throw std::invalid_argument("cost COST_ARRIVAL_TIME needs a robot with a finite positive reach_speed");
+    tree_.set_cost_is_time(timed());
     if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
     if (cfg_.compact_edges) tree_.set_integrator(std::make_shared<RobotIntegrator<R>>(explore_.robot()));
     shortcut_exact_ = cfg_.exact;
     shortcut_exact_.max_steps = cfg_.shortcut_max_steps;
+    // Shortcut walks re-time the rest of the path: the same rule as a rewire.
+    shortcutter_.set_retime_check([this](const Tree& t, std::int64_t j, std::int64_t i, const Trajectory& e) {
+      return fresh_ok(e, t.time(i)) && retime_ok(j, advance_time(t.time(i), e.durations.data(), num_steps(e)));
+    });
+  }
+  // The shortcut hook and the gate refer to this object's members.
+  Planner(const Planner&) = delete;
+  Planner& operator=(const Planner&) = delete;
+
+  // Replaces the gate that re-verifies re-timed edges (default: the exact
+  // steerer's, plan/retime.hpp); the _testing window gate.
+  void set_timed_gate(std::shared_ptr<TimedEdgeGate> gate) {
+    gate_ = gate ? std::move(gate) : std::make_shared<SteererEdgeGate<R>>(exact_);
   }
 
   // Grows the tree by at most max_iterations whole iterations; returns early
@@ -233,6 +269,7 @@ class Planner {
   long shortcut_attempts() const { return shortcutter_.attempts(); }
   long informed_samples() const { return informed_samples_; }
   long held_steerings() const { return held_steerings_; }
+  const RetimeStats& retime_stats() const { return retime_stats_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -245,6 +282,28 @@ class Planner {
     double cost = 0.0, arc = 0.0;
     Trajectory edge;
   };
+
+  bool timed() const { return cfg_.cost == COST_ARRIVAL_TIME; }
+  static std::int64_t num_steps(const Trajectory& t) { return static_cast<std::int64_t>(t.durations.size()); }
+  // The cost at the end of edge `tr` steered from vertex `from` whose cost is `offset`.
+  double edge_cost(double offset, std::int64_t from, const Trajectory& tr) const {
+    return timed() ? advance_time(tree_.time(from), tr.durations.data(), num_steps(tr)) : offset + tr.arc;
+  }
+  // Admissible lower bound of the cost of a motion over straight distance `dist`.
+  double cost_lower(double dist) const { return timed() ? dist / speed_ : dist; }
+  // The arc limit of an exact steering that must cost less than `budget`
+  // (arc <= speed * duration, so an arc of speed * budget takes at least budget).
+  double arc_limit(double budget) const { return timed() ? budget * speed_ : budget; }
+  // Steering from vertex i: its first state is at i's arrival time.
+  void start_at(Steerer<R>& s, std::int64_t i) { s.set_time(tree_.time(i)); }
+  // A freshly steered edge from a vertex at t0, for a gate that is not the steering's.
+  bool fresh_ok(const Trajectory& tr, double t0) {
+    return !gate_->gates_new_edges() || tr.num_states(NX) < 2 || gate_->edge_free(view(tr), t0);
+  }
+  // The rewire rule (plan/retime.hpp) for j getting arrival time t_j.
+  bool retime_ok(std::int64_t j, double t_j) {
+    return retimer_.accept(tree_, *gate_, j, t_j, cfg_.retime_max_subtree, retime_stats_);
+  }
 
   Tree& tree_;
   Steerer<R> explore_, exact_;
@@ -271,6 +330,12 @@ class Planner {
   ExactOptions shortcut_exact_;
   double shortcut_cost_ = std::numeric_limits<double>::infinity();
   std::vector<ShortcutEvent> shortcut_events_;
+  // The robots' bound on the reference point's speed (arrival-time bounds).
+  double speed_ = 0.0;
+  // Re-verification of re-timed subtrees (plan/retime.hpp).
+  std::shared_ptr<TimedEdgeGate> gate_ = std::make_shared<SteererEdgeGate<R>>(exact_);
+  Retimer retimer_;
+  RetimeStats retime_stats_;
 
   // The caller's condition during run(), whether it has fired, and when it may be polled next.
   StopPoll stop_;
@@ -373,7 +438,9 @@ class Planner {
   }
   // Writes an informed reference point into q; false (q unchanged) when every draw was rejected.
   bool informed_state(State& q) {
-    const ProlateHyperspheroid<D> set(R::position(vertex_state(0)), goal_centre(), best_cost_ + cfg_.goal_radius);
+    // A path arriving by time c is at most speed * c long: the informed set of that length is admissible.
+    const double length = timed() ? speed_ * best_cost_ : best_cost_;
+    const ProlateHyperspheroid<D> set(R::position(vertex_state(0)), goal_centre(), length + cfg_.goal_radius);
     Vec<D> x{};
     if (!informed_point<D>(rng_, set, cfg_.sample_low.data(), cfg_.sample_high.data(), x)) return false;
     for (int i = 0; i < D; ++i) q[i] = x[i];
@@ -412,7 +479,8 @@ class Planner {
         solved = true;
       }
     }
-    if (solved && cfg_.path_shortcut) shortcut_best_path();
+    // The walk compares lengths: not with arrival-time costs (PlannerConfig::cost).
+    if (solved && cfg_.path_shortcut && !timed()) shortcut_best_path();
     return solved;
   }
 
@@ -442,11 +510,12 @@ class Planner {
       for (int i = 0; i < D; ++i) target[i] = q_near[i] + f * (q_s[i] - q_near[i]);
     }
     Trajectory& tr = ext.edge;
+    start_at(explore_, i_near);
     explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this}, hold());
     qp_solves_ += tr.qp_solves;
     if (tr.status == STALLED) ++held_steerings_;
     const long n = tr.num_states(NX);
-    if (n <= 1) return false;
+    if (n <= 1 || !fresh_ok(tr, tree_.time(i_near))) return false;
     for (int j = 0; j < NX; ++j) ext.q[j] = tr.states[static_cast<std::size_t>(n - 1) * NX + j];
     if (stalled_extension<D>(R::position(q_near), R::position(ext.q), R::position(target), cfg_.min_extension)) {
       ++short_extensions_;
@@ -454,7 +523,7 @@ class Planner {
     }
     ext.parent = i_near;
     ext.arc = tr.arc;
-    ext.cost = cost(i_near) + tr.arc;
+    ext.cost = edge_cost(cost(i_near), i_near, tr);
     return true;
   }
 
@@ -464,7 +533,7 @@ class Planner {
     tree_.near(R::position(ext.q).data(), r * r, near_, near_d2_);
     rows_.clear();
     for (std::size_t k = 0; k < near_.size(); ++k) {
-      const double lower = cost(near_[k]) + std::sqrt(near_d2_[k]);
+      const double lower = cost(near_[k]) + cost_lower(std::sqrt(near_d2_[k]));
       if (lower < ext.cost - COST_EPS && near_[k] != ext.parent) rows_.push_back({lower, near_[k]});
     }
     // Most promising first: each reached row tightens the bound of the later ones.
@@ -476,13 +545,15 @@ class Planner {
     for (const auto& [lower, j] : rows_) {
       if (stop_requested()) break;
       const double offset = cost(j);
-      exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, bound - offset, Poll{this});
+      start_at(exact_, j);
+      exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, arc_limit(bound - offset), Poll{this});
       qp_solves_ += tr.qp_solves;
-      if (tr.status != REACHED) continue;
-      bound = std::fmin(bound, offset + tr.arc);
+      if (tr.status != REACHED || !fresh_ok(tr, tree_.time(j))) continue;
+      const double c = edge_cost(offset, j, tr);
+      bound = std::fmin(bound, c);
       // A row that reaches with no step (the near vertex is q_new) has no edge to insert.
-      if (tr.num_states(NX) >= 2 && offset + tr.arc < best) {
-        best = offset + tr.arc;
+      if (tr.num_states(NX) >= 2 && c < best) {
+        best = c;
         best_row = j;
         std::swap(tr, best_edge_);
       }
@@ -504,7 +575,7 @@ class Planner {
     rows_.clear();
     for (std::size_t k = 0; k < near_.size(); ++k) {
       const std::int64_t j = near_[k];
-      if (j != ext.parent && cost_new + std::sqrt(near_d2_[k]) < cost(j) - COST_EPS)
+      if (j != ext.parent && cost_new + cost_lower(std::sqrt(near_d2_[k])) < cost(j) - COST_EPS)
         rows_.push_back({cost(j) - COST_EPS, j});
     }
     if (rows_.empty()) return false;
@@ -512,12 +583,15 @@ class Planner {
     Trajectory& tr = scratch_;
     for (const auto& [bound, j] : rows_) {
       if (stop_requested()) break;
-      exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, bound - cost_new, Poll{this});
+      start_at(exact_, i_new);
+      exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, arc_limit(bound - cost_new), Poll{this});
       qp_solves_ += tr.qp_solves;
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
-      const double c = cost_new + tr.arc;
-      if (c < cost(j) - COST_EPS) {
+      const double c = edge_cost(cost_new, i_new, tr);
+      // The rewire rule in time (plan/retime.hpp): j's subtree re-verified at its new times.
+      if (c < cost(j) - COST_EPS && fresh_ok(tr, tree_.time(i_new)) &&
+          retime_ok(j, advance_time(tree_.time(i_new), tr.durations.data(), num_steps(tr)))) {
         tree_.reparent(j, i_new, c, tr.arc, view(tr));
         ++count;
       }
@@ -544,14 +618,16 @@ class Planner {
     for (int i = 0; i < D; ++i) target[i] = cfg_.goal[i];
     if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
     Trajectory& tr = scratch_;
+    start_at(explore_, i_new);
     explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this}, hold());
     qp_solves_ += tr.qp_solves;
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;
     if (cfg_.goal_edge_cut) cut_at_goal(tr);
     const State end = last_state(tr);
-    if (!in_goal(R::position(end))) return -1;
-    return tree_.add_vertex(end.data(), i_new, cost(i_new) + tr.arc, tr.arc, true, view(tr));
+    // The goal is the disc (ball) in space, reached at any time.
+    if (!in_goal(R::position(end)) || !fresh_ok(tr, tree_.time(i_new))) return -1;
+    return tree_.add_vertex(end.data(), i_new, edge_cost(cost(i_new), i_new, tr), tr.arc, true, view(tr));
   }
 
   State last_state(const Trajectory& tr) const {

@@ -78,6 +78,7 @@ class PathShortcutter {
       for (const auto& [lower, k] : rows_) {
         const std::int64_t i = chain[static_cast<std::size_t>(k)];
         const double offset = cost(tree, i);
+        steer.set_time(tree.time(i));  // the edge starts at v_i's arrival time
         steer.exact_into(scratch_, state(tree, i), qj, o, shared - offset, poll);
         ++out.attempts;
         out.qp_solves += scratch_.qp_solves;
@@ -92,7 +93,8 @@ class PathShortcutter {
           std::swap(scratch_, best_edge_);
         }
       }
-      if (best_k >= 0 && best < bound) {
+      // The rewire rule in time (plan/retime.hpp, via the planner's hook): the re-timed rest re-verified.
+      if (best_k >= 0 && best < bound && (!retime_ || retime_(tree, j, chain[static_cast<std::size_t>(best_k)], best_edge_))) {
         const Trajectory& e = best_edge_;
         tree.reparent(j, chain[static_cast<std::size_t>(best_k)], best, e.arc,
                       {e.states.data(), e.inputs.data(), e.durations.data(), e.num_states(NX)});
@@ -106,6 +108,10 @@ class PathShortcutter {
     found_ += out.shortcuts;
     return out;
   }
+
+  // Whether reparenting j to i along edge e may re-time j's subtree (empty: always).
+  using RetimeCheck = std::function<bool(const Tree&, std::int64_t j, std::int64_t i, const Trajectory& e)>;
+  void set_retime_check(RetimeCheck check) { retime_ = std::move(check); }
 
   // Forget the failed pairs and counters (the tree they refer to is gone).
   void clear() {
@@ -126,6 +132,7 @@ class PathShortcutter {
   std::vector<std::pair<double, long>> rows_;
   Trajectory scratch_, best_edge_;
   long attempts_ = 0, found_ = 0;
+  RetimeCheck retime_;
 
   static std::pair<std::int64_t, std::int64_t> key(std::int64_t i, std::int64_t j) { return {i, j}; }
   // Failures that depend on the two states only, not on a bound or a clock (shortcut._INTRINSIC_FAILURES).

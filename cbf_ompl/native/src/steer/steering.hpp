@@ -82,6 +82,7 @@ class Steerer {
   }
 
   const R& robot() const { return robot_; }
+  double t0_ = 0.0; void set_time(double t) { t0_ = t; }  // mv-core owns this
   // Culling, for tests: whether it is on and its constants, and the barriers
   // (per shape, indices) kept for a run from p that stays within reach of it.
   bool can_cull() const { return can_cull_; }
