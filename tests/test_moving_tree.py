@@ -24,7 +24,7 @@ import pytest
 from ompl import util as ou
 
 from cbf_ompl import Scene, make_robot
-from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.native import _core
 from cbf_ompl.ompl_edge.setups import make_geometric_setup
 from cbf_ompl.planning.planner import CBFRRTstar
@@ -250,6 +250,15 @@ def test_retime_cap_refuses_large_subtrees() -> None:
     assert capped.rewires < uncapped.rewires
 
 
+def test_shortcut_walks_keep_the_rewire_rule() -> None:
+    ss, planner = build(iterations=400, seed=11, path_shortcut=True)
+    gate = _core._testing.WindowGate(2, *WINDOW)
+    solve(ss, planner, gate)
+    assert planner.statistics()["shortcuts"] > 0
+    assert planner.statistics()["retime_checks"] > 0
+    assert edges_blocked(planner._tree, gate) == []  # noqa: SLF001
+
+
 # ---------------------------------------------------------------- real moving scenes (the time-aware gate)
 
 
@@ -260,6 +269,22 @@ MOVING = {
         {"kind": "circle", "center": [3.0, 5.5], "radius": 0.5, "velocity": [0.0, -0.4]},
     ],
 }
+
+
+@pytest.mark.skipif(bool(getattr(_core, "TIMED_GATE", False)), reason="the core has the time-aware gate")
+@pytest.mark.parametrize("native", [True, False])
+def test_moving_scene_is_refused_without_a_timed_gate(native: bool) -> None:
+    scene = Scene.from_dict(MOVING)
+    robot = make_robot("single-integrator")
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=10)
+    planner.use_native_loop = native
+    ss.setPlanner(planner)
+    ss.setup()
+    # Planning the obstacles as standing still would be an unsafe answer: a SceneError naming the motion.
+    with pytest.raises(SceneError) as err:
+        planner._ensure_loop()  # noqa: SLF001
+    assert err.value.field == "obstacles[0].velocity"
 
 
 @pytest.mark.skipif(

@@ -515,6 +515,8 @@ class ReferenceLoop:
         sampler: Any,
         si: Any,
     ) -> None:
+        # It steers without a clock: planning a moving scene as if static would be unsafe.
+        scene.require_static("the numpy reference planner loop (growth.ReferenceLoop)")
         if config.cost != "length":
             # The reference steering has no clock; its bounds are lengths (the core's loop has both).
             raise ParameterError(

@@ -259,7 +259,17 @@ def native_loop(
 
     Both steering objects must be on the core, with the same core class (the
     exact-steering robot may have other parameters, e.g. the paper's CLF).
+
+    Raises
+    ------
+    SceneError
+        For a scene with moving obstacles while the core's steering has no
+        time-aware gate (``_core.TIMED_GATE`` false): the core would plan the
+        obstacles as standing still.
     """
+    if scene.is_moving and not _core.TIMED_GATE:
+        # Without the steering's time-aware gate the core would plan the obstacles standing still.
+        scene.require_static("the core planner loop (its steering has no time-aware gate yet, _core.TIMED_GATE)")
     if explore.core is None or exact.core is None or type(explore.core) is not type(exact.core):
         return None
     if type(explore.core) not in _PLANNERS or tree.workspace_dim != explore.core.workspace_dim:

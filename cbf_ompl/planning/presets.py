@@ -119,7 +119,10 @@ PAPER_DEVIATIONS: tuple[Deviation, ...] = (
               "with the radius capped at eta either value keeps r = eta for the vertex counts reached"),
 )
 
-#: Preset name -> parameter values.
+#: Preset name -> parameter values. Parameters whose default is the paper's
+#: (``cost="length"``, the reference point's arc length; ``retime_max_subtree``,
+#: which only acts on moving obstacles, absent from the paper) are not listed:
+#: the ``paper`` preset keeps their defaults.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {d.parameter: d.paper for d in PAPER_DEVIATIONS},
 }
