@@ -172,6 +172,20 @@ def test_arrival_time_cost_is_the_path_time() -> None:
     assert planner.rewires > 0
 
 
+# The robots' reach_speed (the core's bound on the reference point's speed) with the default limits.
+REACH_SPEED = {"single-integrator": 2**0.5, "unicycle": 1.0, "double-integrator": 2**0.5}
+
+
+@pytest.mark.parametrize("robot_name", sorted(REACH_SPEED))
+def test_arrival_time_bounds_rest_on_a_speed_bound_that_holds(robot_name: str) -> None:
+    # distance / v bounds a time from below only if no edge moves faster than v.
+    ss, planner = build(robot_name, iterations=150, cost="arrival_time")
+    solve(ss, planner)
+    tree = planner._tree  # noqa: SLF001
+    t, parents, arcs = np.array(tree.times), np.array(tree.parents), np.array(tree.edge_arcs)
+    assert np.all(arcs[1:] <= REACH_SPEED[robot_name] * (t[1:] - t[parents[1:]]) * (1 + 1e-12))
+
+
 def test_length_cost_is_unchanged_by_times() -> None:
     ss, planner = build(iterations=150)
     solve(ss, planner)
