@@ -13,9 +13,13 @@ factories take a space information (not a setup) because
 
 Names
 -----
-``rrt``, ``rrtstar``, ``informed-rrtstar``, ``bitstar``
+``rrt``, ``rrtconnect``, ``rrtstar``, ``informed-rrtstar``, ``bitstar``
     OMPL's geometric planners on :func:`~cbf_ompl.ompl_edge.setups.make_geometric_setup`
     (they ignore the robot's dynamics: baselines in the same free space).
+    On a moving scene only ``rrt`` and ``rrtconnect`` run: in space-time
+    (``ob.SpaceTimeStateSpace``, :mod:`cbf_ompl.ompl_edge.spacetime`), the
+    space-time baseline; every other planner refuses a moving scene
+    (:meth:`PlannerSpec.check_scene`).
 ``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``
     :class:`~cbf_ompl.planning.planner.CBFRRTstar` on the geometric setup.
 ``control-rrt``, ``cbf-control-rrt``
@@ -96,6 +100,10 @@ class PlannerSpec:
     dims
         The workspace dimensions the planner has a form for (default 2 and
         3); :meth:`check_scene` refuses the others before planning.
+    moving
+        Whether the planner plans on moving scenes (stock planners: in
+        space-time; ours: when the core steers in time,
+        :func:`~cbf_ompl.ompl_edge.spacetime.core_handles_time`).
     """
 
     name: str
@@ -107,16 +115,34 @@ class PlannerSpec:
     factory: Callable[[Any, Scene, Robot], Any]
     description: str
     dims: tuple[int, ...] = (2, 3)
+    moving: bool = False
+
+    def handles_moving(self) -> bool:
+        """Whether the planner plans on a moving scene (see :attr:`moving`)."""
+        if self.moving:
+            return True
+        if isinstance(self.factory, OursFactory) and self.kind == "geometric":
+            from ..ompl_edge.spacetime import core_handles_time
+
+            return core_handles_time()
+        return False
 
     def check_scene(self, scene: Scene, source: str | None = None) -> None:
-        """Refuse a scene whose dimension the planner has no form for.
+        """Refuse a scene whose dimension the planner has no form for, or that moves when it cannot plan in time.
 
         Raises
         ------
         ParameterError
             On field ``"planner"`` (value: the planner's name), naming the
             scene's dimension and the planners that do have that form.
+        SceneError
+            On the first moving obstacle's ``velocity`` / ``path``
+            (:meth:`~cbf_ompl.geometry.scene.Scene.require_static`) when the
+            planner does not handle moving scenes, naming those that do.
         """
+        if scene.is_moving and not self.handles_moving():
+            others = ", ".join(s.name for s in PLANNERS.values() if s.handles_moving())
+            scene.require_static(f"planner {self.name!r} (planners for moving scenes: {others})")
         dim = int(scene.dim)
         if dim in self.dims:
             return
@@ -141,6 +167,10 @@ class PlannerSpec:
         """
         planner = self.factory(si, scene, robot)
         planner.setName(self.label)
+        if not self.ours:
+            from ..ompl_edge.spacetime import configure_stock_planner
+
+            configure_stock_planner(planner, si)
         if params and self.ours:
             for key, value in params.items():
                 planner.set_param(key, value)
@@ -224,7 +254,11 @@ def _stock(cls: Callable[[Any], Any]) -> Callable[[Any, Scene, Robot], Any]:
 _PLANAR = (2,)
 
 _SPECS: tuple[PlannerSpec, ...] = (
-    PlannerSpec("rrt", "geometric", False, False, False, "RRT", _stock(og.RRT), "OMPL og.RRT"),
+    PlannerSpec("rrt", "geometric", False, False, False, "RRT", _stock(og.RRT), "OMPL og.RRT", moving=True),
+    PlannerSpec(
+        "rrtconnect", "geometric", False, False, False, "RRTConnect", _stock(og.RRTConnect),
+        "OMPL og.RRTConnect", moving=True,
+    ),
     PlannerSpec("rrtstar", "geometric", False, False, True, "RRTstar", _stock(og.RRTstar), "OMPL og.RRTstar"),
     PlannerSpec(
         "informed-rrtstar",
@@ -357,10 +391,16 @@ def stock_class(spec: PlannerSpec) -> type | None:
     return getattr(spec.factory, "ompl_class", None)
 
 
-def make_setup(kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True, check: bool = True) -> Any:
-    """A geometric or control setup for ``scene`` and ``robot`` (no planner set; ``check`` as the setup builders')."""
+def make_setup(
+    kind: SetupKind, scene: Scene, robot: Robot, *, cbf: bool = True, check: bool = True, horizon: float | None = None
+) -> Any:
+    """A geometric or control setup for ``scene`` and ``robot`` (no planner set; ``check`` as the setup builders').
+
+    ``horizon`` [s] is the space-time setup's last time on a moving scene
+    (None: the default); on a static scene it is ignored.
+    """
     if kind == "geometric":
-        return make_geometric_setup(scene, robot, check=check)
+        return make_geometric_setup(scene, robot, check=check, horizon=horizon if scene.is_moving else None)
     return make_control_setup(scene, robot, cbf=cbf, check=check)
 
 
@@ -372,6 +412,7 @@ def build(
     params: Mapping[str, Any] | None = None,
     *,
     check: bool = True,
+    horizon: float | None = None,
 ) -> tuple[Any, Any]:
     """Build the setup and planner for a named planner.
 
@@ -389,6 +430,9 @@ def build(
     check
         False when the caller has already checked the scene's problem for
         the robot (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`).
+    horizon
+        On a moving scene, the space-time setup's last time [s] (None: the
+        default, :func:`~cbf_ompl.ompl_edge.spacetime.default_horizon`).
 
     Returns
     -------
@@ -401,13 +445,14 @@ def build(
         For an unknown name, an invalid seed or parameter, a planner with no
         form of the scene's dimension (:meth:`PlannerSpec.check_scene`).
     SceneError
-        If the scene poses no well-formed problem for the robot.
+        If the scene poses no well-formed problem for the robot, or moves
+        and the planner cannot plan in time (:meth:`PlannerSpec.check_scene`).
     """
     spec = get_spec(name)
     spec.check_scene(scene)
     if seed is not None:
         seed_ompl(seed)
-    setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator, check=check)
+    setup = make_setup(spec.kind, scene, robot, cbf=spec.cbf_propagator, check=check, horizon=horizon)
     planner = spec.make_planner(setup.getSpaceInformation(), scene, robot, params)
     setup.setPlanner(planner)
     log.debug("built %s (%s setup) for %s on %s", name, spec.kind, robot.name, scene.name)

@@ -20,6 +20,7 @@ from ..robots import Robot
 __all__ = [
     "OnceLogger",
     "PositionDiscGoal",
+    "disc_point",
 ]
 
 log = logging.getLogger(__name__)
@@ -45,6 +46,20 @@ class OnceLogger:
         if key not in self._seen:
             self._seen.add(key)
             log.error("%s failed (%s: %s); further such errors are not logged", where, key[1], error, exc_info=error)
+
+
+def disc_point(rng: Any, c: tuple[float, ...], r: float) -> tuple[float, ...]:
+    """A uniform point of the disc (2-D: radius-angle draws) or ball of radius ``r`` around ``c``, from an ``ou.RNG``."""
+    if len(c) == 2:
+        rad = r * math.sqrt(rng.uniform01())
+        t = rng.uniformReal(-math.pi, math.pi)
+        return (c[0] + rad * math.cos(t), c[1] + rad * math.sin(t))
+    d = [rng.gaussian01() for _ in c]
+    norm = math.sqrt(sum(v * v for v in d))
+    if norm == 0.0:
+        return c
+    rad = r * rng.uniform01() ** (1.0 / len(c))
+    return tuple(ci + rad * di / norm for ci, di in zip(c, d))
 
 
 class PositionDiscGoal(ob.GoalSampleableRegion):
@@ -113,17 +128,7 @@ class PositionDiscGoal(ob.GoalSampleableRegion):
 
     def _draw(self) -> tuple[float, ...]:
         """A uniform point of the disc (2-D: the historic radius-angle draws) or ball."""
-        rng, c, r = self._rng, self._center, self._radius
-        if len(c) == 2:
-            rad = r * math.sqrt(rng.uniform01())
-            t = rng.uniformReal(-math.pi, math.pi)
-            return (c[0] + rad * math.cos(t), c[1] + rad * math.sin(t))
-        d = [rng.gaussian01() for _ in c]
-        norm = math.sqrt(sum(v * v for v in d))
-        if norm == 0.0:
-            return c
-        rad = r * rng.uniform01() ** (1.0 / len(c))
-        return tuple(ci + rad * di / norm for ci, di in zip(c, d))
+        return disc_point(self._rng, self._center, self._radius)
 
     def sample_position(self) -> tuple[float, ...]:
         """A uniform position in the disc (ball), free if one was found in a few tries."""

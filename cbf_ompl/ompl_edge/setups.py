@@ -55,6 +55,7 @@ from .propagator import CbfQpPropagator
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..planning.reference_point import with_position
+from . import spacetime
 from .goal import PositionDiscGoal
 from .motion_validator import ExactMotionValidator
 from .simplify import GeometricSetup
@@ -113,6 +114,11 @@ class SetupParts:
     si_ref
         The :class:`~cbf_ompl.ompl_edge.validity.SpaceInformationRef` through
         which the motion validator sees the installed validity checker.
+    horizon
+        For a space-time setup (:func:`make_geometric_setup` on a moving
+        scene): the upper time bound [s]; None otherwise. Its
+        ``validity_checker``, ``motion_validator`` and ``goal`` are then the
+        :mod:`cbf_ompl.ompl_edge.spacetime` ones.
     """
 
     scene: Scene
@@ -126,6 +132,8 @@ class SetupParts:
     objective: Any
     propagator: CbfQpPropagator | None
     si_ref: SpaceInformationRef | None = None
+    #: The time horizon [s] of a space-time setup (None for the robot's own space).
+    horizon: float | None = None
 
 
 def setup_parts(setup: Any) -> SetupParts:
@@ -314,7 +322,12 @@ def make_control_setup(
         range or not suited to the robot.
     BackendError
         If the QP backend is not available.
+    SceneError
+        On a moving scene (``obstacles[i].velocity`` or ``.path``): control
+        setups have no time in their states (docs/moving-ompl.md).
     """
+    # oc planners check each propagated state without its time: refused (docs/moving-ompl.md).
+    scene.require_static("the control setup (oc.SimpleSetup; use a geometric planner: rrt, rrtconnect)")
     if check:
         scene.check_problem(robot.state_dim, robot)
     for field, value in (("min_steps", min_steps), ("max_steps", max_steps)):
@@ -338,8 +351,21 @@ def make_control_setup(
     return setup
 
 
-def make_geometric_setup(scene: Scene, robot: Robot, *, check: bool = True) -> og.SimpleSetup:
+def make_geometric_setup(
+    scene: Scene,
+    robot: Robot,
+    *,
+    check: bool = True,
+    horizon: float | None = None,
+    space_time: bool | None = None,
+) -> og.SimpleSetup:
     """An ``og.SimpleSetup`` on the same space, checker, start, goal and objective.
+
+    On a moving scene the setup is in space-time
+    (:mod:`cbf_ompl.ompl_edge.spacetime`): its space is
+    ``ob.SpaceTimeStateSpace(robot_space, vMax)``, states are valid at their
+    time, motions go forward in time within the robot's speed limit and are
+    free at their times, and the goal is the disc at any time in ``[0, horizon]``.
 
     Parameters
     ----------
@@ -349,26 +375,76 @@ def make_geometric_setup(scene: Scene, robot: Robot, *, check: bool = True) -> o
     check
         False when the caller has already checked the scene's problem for
         this robot: it is then not checked again.
+    horizon
+        The space-time setup's last time [s] (default
+        :func:`~cbf_ompl.ompl_edge.spacetime.default_horizon`); refused for a
+        setup in the robot's own space.
+    space_time
+        Build the space-time setup (default: exactly when the scene moves).
+        A static scene in space-time is the same problem with time added; a
+        moving scene in the robot's own space is refused.
 
     Returns
     -------
     og.SimpleSetup
         A :class:`cbf_ompl.ompl_edge.simplify.GeometricSetup` (an ``og.SimpleSetup``
         whose ``simplifySolution`` keeps our planners' paths drivable). No
-        planner set; motions are checked by :class:`ExactMotionValidator`.
+        planner set; motions are checked by :class:`ExactMotionValidator`
+        (space-time: :class:`~cbf_ompl.ompl_edge.spacetime.SpaceTimeMotionValidator`).
 
     Raises
     ------
     SceneError
-        If the scene poses no well-formed problem for the robot.
+        If the scene poses no well-formed problem for the robot, or moves
+        and ``space_time`` is False.
+    ParameterError
+        For a bad ``horizon`` (:func:`~cbf_ompl.ompl_edge.spacetime.check_horizon`),
+        or a horizon without space-time.
     """
+    if space_time is None:
+        space_time = scene.is_moving
+    if not space_time:
+        scene.require_static("a geometric setup without time (space_time=False)")
+        if horizon is not None:
+            raise ParameterError("horizon", horizon, "applies to moving scenes (a space-time setup) only")
     if check:
         scene.check_problem(robot.state_dim, robot)
+    if space_time:
+        return _space_time_setup(scene, robot, horizon)
     space = make_state_space(scene, robot)
     # og.SimpleSetup whose simplifySolution keeps our planners' paths drivable.
     setup = GeometricSetup(space)
     si = setup.getSpaceInformation()
     shared = _configure(setup, si, scene, robot, space)
     parts = SetupParts(scene=scene, robot=robot, state_space=space, control_space=None, propagator=None, **shared)
+    setattr(setup, _PARTS_ATTR, parts)
+    return setup
+
+
+def _space_time_setup(scene: Scene, robot: Robot, horizon: float | None) -> og.SimpleSetup:
+    """The geometric setup in ``ob.SpaceTimeStateSpace`` (see :mod:`cbf_ompl.ompl_edge.spacetime`)."""
+    horizon = spacetime.check_horizon(horizon, scene, robot)
+    space = spacetime.make_space_time_space(make_state_space(scene, robot), robot, horizon)
+    setup = GeometricSetup(space)
+    si = setup.getSpaceInformation()
+    checker = spacetime.SpaceTimeValidityChecker(si, scene, robot, horizon)
+    setup.setStateValidityChecker(checker)
+    motion_validator = spacetime.SpaceTimeMotionValidator(si, scene, robot)
+    si_ref = SpaceInformationRef(si)
+    motion_validator.watch_checker(si_ref)
+    si.setMotionValidator(motion_validator)
+    si.setStateValidityCheckingResolution(VALIDITY_RESOLUTION)
+    start = si.allocState()
+    spacetime.write_state(robot, scene.start_state(robot.state_dim), 0.0, start)
+    setup.setStartState(start)
+    goal = spacetime.SpaceTimeGoal(si, scene, robot, horizon)
+    setup.setGoal(goal)
+    objective = ob.PathLengthOptimizationObjective(si)
+    setup.setOptimizationObjective(objective)
+    parts = SetupParts(
+        scene=scene, robot=robot, state_space=space, control_space=None, propagator=None,
+        validity_checker=checker, motion_validator=motion_validator, goal=goal, start=start,
+        objective=objective, si_ref=si_ref, horizon=horizon,
+    )
     setattr(setup, _PARTS_ATTR, parts)
     return setup

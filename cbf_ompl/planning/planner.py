@@ -63,6 +63,7 @@ from .problem import ProblemBase
 from .report_pacing import REPORT_PERIOD, report_period
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
+from ..ompl_edge.spacetime import core_handles_time
 from .native_cross_entropy import native_cross_entropy
 from .native_loop import NativeLoop, native_loop
 from ..steering import ExactSteering, ExploratorySteering
@@ -169,6 +170,10 @@ class CBFRRTstar(ProblemBase):
         space whose distance is not the reference point's
         (:func:`cbf_ompl.planning.contract.check_metric`), or a scene that is
         not the setup's (:func:`cbf_ompl.planning.contract.check_setup_scene`).
+    SceneError
+        For a moving scene while the native core does not steer in time
+        (:func:`cbf_ompl.ompl_edge.spacetime.core_handles_time`; the
+        obstacle's ``velocity`` / ``path`` is named).
 
     Notes
     -----
@@ -197,6 +202,9 @@ class CBFRRTstar(ProblemBase):
         rewire = contract.check_bool("rewire", rewire)
         if name is None:
             name = "CBFRRT" if not rewire else ("AdaptiveCBFRRTstar" if adaptive else "CBFRRTstar")
+        # Feature flag: moving scenes wait for the core to steer in time (issue 25).
+        if scene.is_moving and not core_handles_time():
+            scene.require_static("CBF-RRT* (the native core does not steer in time yet)")
         contract.check_setup_scene(si, scene)
         # A space that does not fit the robot would fail deep inside solve.
         check_space_information(si, scene, robot)

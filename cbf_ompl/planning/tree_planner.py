@@ -266,6 +266,8 @@ class TreePlannerBase(ob.Planner):
         return self._reported_cost
 
     def _build_path(self, i: int) -> Any:
+        from ..ompl_edge.spacetime import is_space_time, path_times, write_state
+
         si, robot = self.si_, self.robot
 
         # One scratch state: the paths copy what they are given.
@@ -282,6 +284,12 @@ class TreePlannerBase(ob.Planner):
             step = get("time_step") if get is not None else None
             return build_control_path(si, robot, states, inputs, durations, step)
         path = og.PathGeometric(si)
+        if is_space_time(si.getStateSpace()):
+            # Moving scenes: each state's time from the durations (the design's sequential rule).
+            for q, t in zip(states, path_times(durations), strict=True):
+                write_state(robot, q, t, scratch)
+                path.append(scratch)
+            return path
         for q in states:
             path.append(ompl_state(q))
         return path

@@ -1,0 +1,530 @@
+r"""Moving scenes at the OMPL boundary: the space-time state space and its checkers.
+
+A scene whose obstacles move (:attr:`Scene.motions <cbf_ompl.geometry.scene.Scene.motions>`)
+is planned by OMPL's geometric planners in OMPL's own
+``ob.SpaceTimeStateSpace(robot_space, v_max)``: component 0 is the robot's
+state space as :func:`~cbf_ompl.ompl_edge.setups.make_state_space` builds it
+for a static scene, component 1 is the time :math:`t` [s] from the start
+(``ob.TimeStateSpace``). The pieces of :func:`make_space_time_setup`:
+
+- **State space** (:func:`make_space_time_space`), time weight 0 (OMPL's
+  distance is the spatial one inside the reachable cone). ``vMax`` is the largest
+  Euclidean speed of the robot's reference point (:func:`euclidean_speed`),
+  so OMPL's distance, which is infinite for a pair no motion at ``vMax``
+  connects (backward in time, or farther than ``vMax * dt``), is finite for
+  every motion the validator can accept. The time component is unbounded
+  by default and its sampler then draws only :math:`t = 0`; it is bounded to
+  :math:`[0, T]`, ``T`` the *horizon* (:func:`default_horizon`).
+- **Validity** (:class:`SpaceTimeValidityChecker`): the robot's own limits
+  at component 0 and its reference point free *at the state's time*.
+- **Motions** (:class:`SpaceTimeMotionValidator`): ``(p_0, t_0) -> (p_1,
+  t_1)`` is valid when :math:`t_1 \ge t_0`, the robot can cover the step in
+  :math:`t_1 - t_0` at its speed limit (:func:`min_duration`), its limits hold
+  at the end state, and the straight segment at linearly interpolated times
+  (OMPL's own interpolation of this space) is free, exactly.
+- **Goal** (:class:`SpaceTimeGoal`): the scene's goal disc in position at any
+  time in the horizon.
+
+The "free at times" math is :mod:`cbf_ompl.geometry.timed`
+(``point_free_at``, ``segment_free_at``); where the native scene has the
+same questions (``NativeScene.point_free_at`` / ``segment_free_at``) those
+are used (:func:`timed_questions`).
+
+States are read and written with :func:`read_state` / :func:`write_state`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import weakref
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from ompl import base as ob
+from ompl import util as ou
+
+from ..exceptions import ParameterError
+from ..geometry.scene import Scene
+from ..planning.reference_point import with_position
+from ..robots import Robot
+from .goal import OnceLogger, disc_point
+from .validity import SpaceInformationRef
+
+__all__ = [
+    "RANGE_FRACTION",
+    "SPEED_RTOL",
+    "SpaceTimeGoal",
+    "SpaceTimeMotionValidator",
+    "SpaceTimeValidityChecker",
+    "TIME_WEIGHT",
+    "check_horizon",
+    "configure_stock_planner",
+    "core_handles_time",
+    "default_horizon",
+    "euclidean_speed",
+    "is_space_time",
+    "make_space_time_space",
+    "min_duration",
+    "path_times",
+    "read_state",
+    "robot_component",
+    "state_time",
+    "timed_questions",
+    "verify_at_times",
+    "write_state",
+]
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Relative slack of the speed test (dynamics, not safety): a step at
+#: exactly the limit, computed as ``p + u dt`` in floats, may exceed it in
+#: the last bits. Collision freedom is tested exactly, without slack.
+SPEED_RTOL = 1e-9
+#: Weight of the time component in OMPL's distance (see :func:`make_space_time_space`).
+TIME_WEIGHT = 0.0
+# Index of the time component in ob.SpaceTimeStateSpace.
+_TIME = 1
+# Attempts to draw a goal state free at its time before keeping a non-free one.
+_GOAL_SAMPLE_TRIES = 100
+_MAX_GOAL_SAMPLES = 100
+
+
+# ---------------------------------------------------------------- speed
+
+
+def _speed_box(robot: Robot) -> tuple[float, float | None, str]:
+    """``(horizontal speed, vertical speed or None, norm)`` of the robot's reference point.
+
+    norm ``"max"``: every axis at most the speed (the integrators' boxes);
+    ``"euclid"``: the planar speed, and in 3-D the climb rate separately
+    (the unicycles).
+    """
+    name = type(robot).__name__
+    v = getattr(robot, "v_max", None)
+    if v is None or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        raise ParameterError("robot", robot.name, "has no positive v_max: no speed limit for the space-time setup")
+    if name in ("SingleIntegrator", "DoubleIntegrator"):
+        return float(v), None, "max"
+    v_abs = max(float(v), -float(getattr(robot, "v_min", 0.0)))
+    if robot.workspace_dim == 3:
+        return v_abs, float(getattr(robot, "vz_max", v_abs)), "euclid"
+    return v_abs, None, "euclid"
+
+
+def min_duration(robot: Robot, p0: Any, p1: Any) -> float:
+    r"""The shortest time [s] in which the robot's reference point can go from ``p0`` to ``p1``.
+
+    Single and double integrator: the max-norm box, :math:`\max_i |\Delta p_i| / v_{max}`.
+    Unicycle: :math:`|\Delta p| / \max(v_{max}, -v_{min})` in 2-D; in 3-D the
+    larger of the horizontal distance over that speed and :math:`|\Delta z| / v_{z,max}`.
+    A robot of one's own with a ``v_max``: the Euclidean distance over it.
+    """
+    v, vz, norm = _speed_box(robot)
+    d = [float(b) - float(a) for a, b in zip(p0, p1, strict=True)]
+    if norm == "max":
+        return max(abs(x) for x in d) / v
+    if vz is not None:
+        return max(math.hypot(d[0], d[1]) / v, abs(d[2]) / vz)
+    return math.sqrt(sum(x * x for x in d)) / v
+
+
+def euclidean_speed(robot: Robot) -> float:
+    """The largest Euclidean speed of the reference point [m/s] (``vMax`` of the space-time space)."""
+    v, vz, norm = _speed_box(robot)
+    if norm == "max":
+        return v * math.sqrt(robot.workspace_dim)
+    return math.hypot(v, vz) if vz is not None else v
+
+
+# ---------------------------------------------------------------- space and states
+
+
+def is_space_time(space: Any) -> bool:
+    """Whether ``space`` is an ``ob.SpaceTimeStateSpace``."""
+    return isinstance(space, ob.SpaceTimeStateSpace)
+
+
+def default_horizon(scene: Scene, robot: Robot) -> float:
+    """The default time horizon [s]: twice the time to cross the bounds' diagonal at the speed limit."""
+    lo = [float(b[0]) for b in scene.bounds]
+    hi = [float(b[1]) for b in scene.bounds]
+    return 2.0 * min_duration_euclid(robot, lo, hi)
+
+
+def min_duration_euclid(robot: Robot, p0: Any, p1: Any) -> float:
+    """Time to cover the Euclidean distance ``p0 -> p1`` at the slowest axis speed of the robot."""
+    v, vz, _ = _speed_box(robot)
+    d = math.sqrt(sum((float(b) - float(a)) ** 2 for a, b in zip(p0, p1, strict=True)))
+    return d / min(v, vz) if vz is not None else d / v
+
+
+def check_horizon(horizon: Any, scene: Scene, robot: Robot) -> float:
+    """A valid horizon [s] for ``scene`` (None: :func:`default_horizon`).
+
+    Raises
+    ------
+    ParameterError
+        On ``horizon`` if it is not a positive finite number, or shorter than
+        the time the robot needs from the start to the goal disc's nearest point.
+    """
+    if horizon is None:
+        horizon = default_horizon(scene, robot)
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.floating)) or not (
+        math.isfinite(horizon) and horizon > 0
+    ):
+        raise ParameterError("horizon", horizon, "must be a positive number of seconds")
+    start = np.asarray(scene.start[: scene.dim], dtype=float)
+    goal = np.asarray(scene.goal, dtype=float)
+    gap = float(np.linalg.norm(goal - start))
+    nearest = start + (goal - start) * (max(gap - float(scene.goal_radius), 0.0) / gap) if gap > 0 else start
+    need = min_duration(robot, start, nearest)
+    if need > horizon:
+        raise ParameterError("horizon", horizon, f"is shorter than the {need:g} s the robot needs to reach the goal")
+    return float(horizon)
+
+
+def make_space_time_space(robot_space: Any, robot: Robot, horizon: float) -> Any:
+    """``ob.SpaceTimeStateSpace(robot_space, euclidean_speed(robot), 0.0)`` with time bounds ``[0, horizon]``.
+
+    Time weight 0: OMPL's distance is then the robot space's (the reference
+    point's) distance for every pair a motion at ``vMax`` connects, infinite
+    for the others; so ``PathGeometric.length()``, the path-length
+    objective and Benchmark's ``solution length`` are the path's length in
+    space, as on a static scene.
+    """
+    space = ob.SpaceTimeStateSpace(robot_space, euclidean_speed(robot), TIME_WEIGHT)
+    space.setTimeBounds(0.0, float(horizon))
+    # eps_ follows the time extent (OMPL's own SpaceTimeRRT calls it after setting the bounds).
+    space.updateEpsilon()
+    return space
+
+
+def robot_component(state: Any) -> Any:
+    """Component 0 of a space-time state: the robot's own state (a reference into ``state``)."""
+    return state[0]
+
+
+def state_time(state: Any) -> float:
+    """The time [s] of a space-time state."""
+    return float(state[_TIME].position)
+
+
+def read_state(robot: Robot, state: Any) -> tuple[FloatArray, float]:
+    """``(q, t)``: the robot's state vector and the time of a space-time state."""
+    return robot.state_from_ompl(state[0]), float(state[_TIME].position)
+
+
+def write_state(robot: Robot, q: Any, t: float, state: Any) -> None:
+    """Write the robot state ``q`` and the time ``t`` [s] into a space-time state."""
+    robot.state_to_ompl(np.asarray(q, dtype=float), state[0])
+    state[_TIME].position = float(t)
+
+
+def path_times(durations: Any) -> FloatArray:
+    """The time of every state of a trajectory from its step durations (design rule: sequential sums from 0)."""
+    return np.concatenate([[0.0], np.cumsum(np.asarray(durations, dtype=float))])
+
+
+# ---------------------------------------------------------------- free at times
+
+
+def timed_questions(scene: Scene) -> tuple[Any, Any]:
+    """``(point_free(p, t), segment_free(p0, t0, p1, t1))`` for one point or step of ``scene``.
+
+    :func:`cbf_ompl.geometry.timed.point_free_at` and ``segment_free_at``
+    (the numpy reference): free strictly above the floor at the time, the
+    step straight in space and linear in time, split at the obstacles'
+    knots, exact. (The native scene's ``point_free_at`` / ``segment_free_at``
+    are the same questions; they are not used here until the native scene
+    carries the motions, so that no answer at the boundary is static by mistake.)
+    """
+    from ..geometry import timed
+
+    def point(p: Any, t: float) -> bool:
+        return bool(timed.point_free_at(scene, np.asarray([p], dtype=float), float(t))[0])
+
+    def segment(p0: Any, t0: float, p1: Any, t1: float) -> bool:
+        a = np.asarray([p0], dtype=float)
+        b = np.asarray([p1], dtype=float)
+        return bool(timed.segment_free_at(scene, a, float(t0), b, float(t1))[0])
+
+    return point, segment
+
+
+def core_handles_time() -> bool:
+    """Whether the native core answers questions in time (``NativeScene2D.point_free_at`` exists).
+
+    The feature flag of :class:`~cbf_ompl.planning.planner.CBFRRTstar` on
+    moving scenes: until the core steers in time, our planners refuse them.
+    """
+    from ..native import _core
+
+    return all(hasattr(getattr(_core, name, None), "point_free_at") for name in ("NativeScene2D", "NativeScene3D"))
+
+
+# ---------------------------------------------------------------- checkers
+
+
+class SpaceTimeValidityChecker(ob.StateValidityChecker):
+    """A space-time state is valid when the robot's limits hold and its reference point is free at its time.
+
+    Free as :func:`cbf_ompl.geometry.timed.point_free_at` says: inside the
+    bounds (inclusive), every obstacle where it is at that time strictly
+    outside. Times outside ``[0, horizon]`` are invalid.
+
+    Parameters
+    ----------
+    si
+        The space information it is installed on.
+    scene, robot
+        Whose free space and state layout it checks.
+    horizon
+        The last time [s] a state may have.
+    """
+
+    def __init__(self, si: Any, scene: Scene, robot: Robot, horizon: float) -> None:
+        super().__init__(si)
+        self.scene = scene
+        self.robot = robot
+        self.horizon = float(horizon)
+        self._point_free, _ = timed_questions(scene)
+        self._position = robot.position_ompl
+        self._limits_ok = robot.state_limits_ok_ompl
+        self._log = OnceLogger()
+
+    def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
+        """Whether ``state`` is valid (see the class docstring)."""
+        try:
+            t = float(state[_TIME].position)
+            if not 0.0 <= t <= self.horizon:
+                return False
+            q = state[0]
+            return bool(self._limits_ok(q) and self._point_free(self._position(q), t))
+        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
+            self._log("SpaceTimeValidityChecker.isValid", e)
+            return False
+
+
+class SpaceTimeMotionValidator(ob.MotionValidator):
+    r"""Motions in space-time: forward in time, within the speed limit, free at their times.
+
+    ``checkMotion(s1, s2)`` holds when :math:`t_2 \ge t_1`, the robot can
+    cover the step in :math:`t_2 - t_1` (:func:`min_duration`, with the
+    relative slack :data:`SPEED_RTOL`), the robot's limits hold at ``s2``, and
+    the straight segment from ``s1``'s to ``s2``'s reference point, at the
+    linearly interpolated times, is free (exact; OMPL's interpolation of
+    ``ob.SpaceTimeStateSpace`` is that segment). ``s1`` is assumed valid, as
+    OMPL's own validators do. A wait (same position, later time) is a motion.
+
+    When the installed validity checker is not a
+    :class:`SpaceTimeValidityChecker` of this scene (a user replaced it), the
+    motion must also pass that checker at ``s2`` and at the states OMPL's
+    discrete validator would check (``validSegmentCount``).
+
+    Notes
+    -----
+    The OMPL 2.0.1 wheel routes the 3-argument ``checkMotion`` to this same
+    method; ``lastValid`` is then not written.
+    """
+
+    def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
+        super().__init__(si)
+        self.scene = scene
+        self.robot = robot
+        _, self._segment_free = timed_questions(scene)
+        self._position = robot.position_ompl
+        self._limits_ok = robot.state_limits_ok_ompl
+        self._si_ref: weakref.ref[SpaceInformationRef] | None = None
+        self._scratch: Any = None
+        self._log = OnceLogger()
+
+    def watch_checker(self, owner: SpaceInformationRef) -> None:
+        """Honour the validity checker installed on ``owner.si`` (held weakly; the setup keeps ``owner``)."""
+        self._si_ref = weakref.ref(owner)
+
+    def motion_ok(self, s1: Any, s2: Any) -> bool:
+        """The space-time test alone (time order, speed, limits at ``s2``, the segment free at its times)."""
+        t1 = float(s1[_TIME].position)
+        t2 = float(s2[_TIME].position)
+        if not t2 >= t1:
+            return False
+        q1, q2 = s1[0], s2[0]
+        if not self._limits_ok(q2):
+            return False
+        p1, p2 = self._position(q1), self._position(q2)
+        if min_duration(self.robot, p1, p2) > (t2 - t1) * (1.0 + SPEED_RTOL):
+            return False
+        return bool(self._segment_free(p1, t1, p2, t2))
+
+    def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
+        """Whether the motion ``s1 -> s2`` is valid (see the class docstring)."""
+        try:
+            if not self.motion_ok(s1, s2):
+                return False
+            owner = self._si_ref() if self._si_ref is not None else None
+            if owner is None:
+                return True
+            checker = owner.si.getStateValidityChecker()
+            if isinstance(checker, SpaceTimeValidityChecker) and checker.scene is self.scene:
+                return True
+            return self._installed_checker_motion(owner.si, s1, s2)
+        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
+            self._log("SpaceTimeMotionValidator.checkMotion", e)
+            return False
+
+    def _installed_checker_motion(self, si: Any, s1: Any, s2: Any) -> bool:
+        if not si.isValid(s2):
+            return False
+        space = si.getStateSpace()
+        n = int(space.validSegmentCount(s1, s2))
+        if self._scratch is None:
+            self._scratch = si.allocState()
+        for k in range(1, n):
+            space.interpolate(s1, s2, k / n, self._scratch)
+            if not si.isValid(self._scratch):
+                return False
+        return True
+
+
+class SpaceTimeGoal(ob.GoalSampleableRegion):
+    r"""The scene's goal disc (3-D: ball) in position, at any time: a space-time goal region.
+
+    ``distanceGoal`` is the reference point's distance to the disc centre,
+    the threshold the radius (time plays no part: the goal is reached at
+    any time). ``sampleGoal`` (what ``og.RRTConnect`` roots its goal tree at,
+    and goal bias draws) writes a position uniform in the disc, the robot's
+    other components uniform in their bounds, and a time uniform in
+    :math:`[t_{lo}(p), T]`: :math:`t_{lo}` the shortest time in which the robot
+    can get from the start to that position (:func:`min_duration`), ``T`` the
+    horizon. Earlier goal states could not be reached; later ones are
+    outside the space. A draw free at its time is kept (a few tries).
+
+    Parameters
+    ----------
+    si
+        The space information of the space-time space.
+    scene, robot
+        The goal's scene and the robot's state layout.
+    horizon
+        The time horizon [s].
+    """
+
+    def __init__(self, si: Any, scene: Scene, robot: Robot, horizon: float) -> None:
+        super().__init__(si)
+        self.scene = scene
+        self.robot = robot
+        self.horizon = float(horizon)
+        self._center = tuple(float(v) for v in scene.goal)
+        self._radius = float(scene.goal_radius)
+        self._start = tuple(float(v) for v in scene.start[: scene.dim])
+        self.setThreshold(self._radius)
+        self._position = robot.position_ompl
+        self._sampler = si.allocStateSampler()
+        self._rng = ou.RNG()
+        self._point_free, _ = timed_questions(scene)
+        self._log = OnceLogger()
+
+    def position_disc(self) -> tuple[tuple[float, ...], float]:
+        """``(centre, radius)`` of the goal in position (as :class:`~cbf_ompl.ompl_edge.goal.PositionDiscGoal`)."""
+        return self._center, self._radius
+
+    def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
+        """Distance of the state's reference point to the goal centre [m]."""
+        try:
+            return math.dist(self._position(state[0]), self._center)
+        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
+            self._log("SpaceTimeGoal.distanceGoal", e)
+            return math.inf
+
+    def _draw(self, state: Any) -> bool:
+        self._sampler.sampleUniform(state)
+        p = disc_point(self._rng, self._center, self._radius)
+        lo = min(min_duration(self.robot, self._start, p), self.horizon)
+        t = self._rng.uniformReal(lo, self.horizon) if lo < self.horizon else self.horizon
+        q = with_position(self.robot, self.robot.state_from_ompl(state[0]), p)
+        write_state(self.robot, q, t, state)
+        return self._point_free(p, t)
+
+    def sampleGoal(self, state: Any) -> None:  # noqa: N802 - OMPL's name
+        """Write a random goal state into ``state`` (see the class docstring)."""
+        try:
+            for _ in range(_GOAL_SAMPLE_TRIES):
+                if self._draw(state):
+                    return
+        except Exception as e:  # noqa: BLE001
+            self._log("SpaceTimeGoal.sampleGoal", e)
+
+    def maxSampleCount(self) -> int:  # noqa: N802 - OMPL's name
+        """At most 100 goal states per solve through ``PlannerInputStates``."""
+        return _MAX_GOAL_SAMPLES
+
+
+#: Range of a stock planner in space-time, as a fraction of the robot space's
+#: extent: OMPL's own default fraction (``MAX_MOTION_LENGTH_AS_SPACE_EXTENT_FRACTION``).
+RANGE_FRACTION = 0.2
+
+
+def configure_stock_planner(planner: Any, si: Any) -> None:
+    """Give a stock planner on a space-time space a finite range (no-op on other spaces).
+
+    ``ob.SpaceTimeStateSpace.getMaximumExtent()`` is infinite, so OMPL's
+    default range (a fifth of it) is infinite too: every extension would go
+    all the way to its sample. The range set is :data:`RANGE_FRACTION` of the
+    robot space's extent, OMPL's default fraction of a static space. A range
+    the user sets afterwards (``planner_params``) replaces it.
+    """
+    space = si.getStateSpace()
+    if not is_space_time(space) or not hasattr(planner, "setRange"):
+        return
+    planner.setRange(RANGE_FRACTION * float(space.getSubspace(0).getMaximumExtent()))
+
+
+def verify_at_times(scene: Scene, robot: Robot, states: Any, times: Any) -> tuple[int, int, float]:
+    """``(unsafe states, unsafe segments, smallest barrier value)`` of a path at its own times.
+
+    Every state's reference point must be free at its time
+    (:func:`cbf_ompl.geometry.timed.point_free_at`) and every straight
+    segment between consecutive states free at linearly interpolated times
+    (``segment_free_at``, exact); the barrier minimum is taken at the states.
+
+    Raises
+    ------
+    ParameterError
+        On ``times`` if it is not one finite, non-decreasing time per state.
+    """
+    from ..geometry import timed
+
+    q = np.asarray(states, dtype=float).reshape(-1, robot.state_dim)
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if t.shape != (len(q),) or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
+        raise ParameterError("times", t.shape, f"must be {len(q)} finite non-decreasing times, one per state")
+    if len(q) == 0:
+        return 0, 0, math.inf
+    p = np.ascontiguousarray(robot.position(q), dtype=float)
+    bad_states = int(np.count_nonzero(~timed.point_free_at(scene, p, t)))
+    bad_segments = 0
+    if len(q) > 1:
+        bad_segments = int(np.count_nonzero(~timed.segment_free_at(scene, p[:-1], t[:-1], p[1:], t[1:])))
+    dense_p, dense_t = _dense_at_times(p, t, _BARRIER_SPACING)
+    return bad_states, bad_segments, float(np.min(timed.min_clearance_at(scene, dense_p, dense_t)))
+
+
+# Spacing [m] of the points at which verify_at_times takes the barrier minimum (as plan's static one).
+_BARRIER_SPACING = 0.01
+
+
+def _dense_at_times(p: FloatArray, t: FloatArray, spacing: float) -> tuple[FloatArray, FloatArray]:
+    """Points along the polyline ``p`` at most ``spacing`` apart with their linearly interpolated times."""
+    if len(p) < 2:
+        return p, t
+    seg = np.diff(p, axis=0)
+    counts = np.maximum(np.ceil(np.linalg.norm(seg, axis=1) / spacing).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(seg)), counts)
+    s = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / np.repeat(counts, counts)
+    points = np.vstack([p[idx] + s[:, None] * seg[idx], p[-1:]])
+    times = np.concatenate([t[idx] + s * (t[idx + 1] - t[idx]), t[-1:]])
+    return points, times
