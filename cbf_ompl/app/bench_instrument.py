@@ -42,11 +42,12 @@ import numpy as np
 __all__ = [
     "METRIC_PROPERTIES",
     "OUR_PROPERTIES",
-    "STOCK_PROPERTIES",
     "RunRecorder",
+    "STOCK_PROPERTIES",
     "is_ours",
     "planner_settings",
     "stock_first_solution",
+    "times_of",
     "trajectory_of",
 ]
 
@@ -152,8 +153,25 @@ def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.
         controls = np.asarray(
             [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
         ).reshape(-1, robot.control_dim)
-    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
+    # A space-time path (moving scenes): component 0 is the robot's state.
+    sub = not control and _space_time_path(path)
+    rows = [robot.state_from_ompl(path.getState(i)[0] if sub else path.getState(i)) for i in range(path.getStateCount())]
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
+
+
+def _space_time_path(path: Any) -> bool:
+    from ..ompl_edge.spacetime import is_space_time
+
+    return is_space_time(path.getSpaceInformation().getStateSpace())
+
+
+def times_of(path: Any) -> np.ndarray | None:
+    """The time component of every state of a geometric space-time path (None for another path)."""
+    from ..ompl_edge.spacetime import state_time
+
+    if not _space_time_path(path):
+        return None
+    return np.asarray([state_time(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
 
 
 @dataclass
@@ -229,7 +247,7 @@ class RunRecorder:
         if not ours and control:
             props["qp solves INTEGER"] = "nan"
         progress: list[dict[str, str]] = []
-        states = controls = None
+        states = controls = times = None
         if ours:
             stats = planner.statistics()
             props.update(_our_statistics(stats))
@@ -238,10 +256,14 @@ class RunRecorder:
                 traj = planner.solution_trajectory()
                 if traj is not None:
                     states, controls = traj[0], (traj[1] if control else None)
+                    from ..ompl_edge.spacetime import path_times
+
+                    times = path_times(traj[2])
         else:
             pdef = planner.getProblemDefinition()
             if pdef.hasExactSolution() and self.robot is not None:
                 states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control)
+                times = None if control else times_of(pdef.getSolutionPath())
             elif pdef.hasExactSolution():
                 # A copy (the run's path is simplified in place, then freed),
                 # converted in apply once a planner of ours gave the robot.
@@ -254,6 +276,7 @@ class RunRecorder:
         if self.simplify and not control and states is not None and (self.simplify_ours or not ours):
             props.update(self._simplified(planner, ours))
         entry["path"] = (states, controls)
+        entry["times"] = times
         self.rows.setdefault(planner.getName(), []).append(entry)
         if self.scene is not None and isinstance(states, np.ndarray):
             self._check(entry)
@@ -296,13 +319,19 @@ class RunRecorder:
         from .verify import verify_path
 
         states, controls = entry.pop("path", (None, None))
+        times = entry.pop("times", None)
         if not isinstance(states, np.ndarray):
             if states is None or self.robot is None:
                 return
+            if not entry["control"]:
+                times = times_of(states)
             states, controls = trajectory_of(states, self.robot, entry["control"])
         if not len(states):
             return
         props = entry["props"]
+        if self.scene.is_moving:
+            self._check_at_times(props, states, times)
+            return
         if controls is not None and len(controls) != len(states) - 1:
             controls = None  # not one input per step: check the states only
         report = verify_path(states, self.scene, self.robot, controls)
@@ -313,6 +342,20 @@ class RunRecorder:
         points = self.robot.position(states)
         props["min barrier REAL"] = repr(float(self.scene.min_barrier(dense_polyline(points)).min()))
         props.update(_metric_props(states, self.scene, self.robot))
+
+    def _check_at_times(self, props: dict[str, str], states: np.ndarray, times: np.ndarray | None) -> None:
+        """A moving scene's checks at the path's own times (the static clearance is NaN)."""
+        from ..ompl_edge.spacetime import verify_at_times
+
+        if times is None:
+            # Only planners that plan without time lack them, and they refuse moving scenes.
+            self.scene.require_static("a benchmark path check without times")
+        bad_states, bad_segments, min_value = verify_at_times(self.scene, self.robot, states, times)
+        props["unsafe states INTEGER"] = str(bad_states)
+        props["unsafe segments INTEGER"] = str(bad_segments)
+        props["min barrier REAL"] = repr(min_value)
+        props.update(_metric_props(states, self.scene.snapshot(0.0), self.robot))
+        props["solution clearance REAL"] = "nan"
 
     def apply(self, exp: Any, common: dict[str, str] | None = None) -> None:
         """Write the collected runs into ``exp`` (``bench.getRecordedExperimentData()``) in place.

@@ -35,6 +35,7 @@ from .cli_options import (
     load_problem,
     planner_names_text,
     planner_settings,
+    positive_float,
     positive_int,
     stop_on_signals,
     summary_lines,
@@ -136,6 +137,10 @@ def _plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="OUT.json", help="write the run record as JSON")
     parser.add_argument(
         "--plot", type=Path, metavar="OUT.png", help="draw the scene, the tree and the path (format from the extension)"
+    )
+    parser.add_argument(
+        "--horizon", type=positive_float, metavar="SECONDS",
+        help="moving scenes: the last time [s] of the space-time setup (default: twice the time to cross the bounds)",
     )
     add_setting_options(parser)
 

@@ -348,11 +348,19 @@ def build_planner(args: argparse.Namespace, name: str, scene: Any, robot: Any) -
 
     values = resolve_planner_params([name], parse_assignments(args.param, "--param"))[name]
     try:
-        return build(name, scene, robot, seed=args.seed, params=values, check=False)
+        return build(name, scene, robot, seed=args.seed, params=values, check=False, horizon=_horizon(args, scene))
     except ParameterError as e:
         if not values:
             raise
         raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e
+
+
+def _horizon(args: argparse.Namespace, scene: Any) -> float | None:
+    """``--horizon`` where the command has it; refused on a static scene (it would be silently ignored)."""
+    horizon = getattr(args, "horizon", None)
+    if horizon is not None and not scene.is_moving:
+        raise ParameterError("--horizon", horizon, "applies to moving scenes only (this scene's obstacles stand still)")
+    return horizon
 
 
 # ---------------------------------------------------------------------------

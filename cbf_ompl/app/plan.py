@@ -38,6 +38,7 @@ from .planner_params import planner_param_values
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..ompl_edge.setups import setup_parts
+from ..ompl_edge.spacetime import is_space_time, path_times, state_time, verify_at_times
 from .first_solution import FirstSolutionClock
 from .memory import release_free_memory
 from .metrics import path_metrics
@@ -57,6 +58,7 @@ __all__ = [
     "plan_once",
     "planner_tree",
     "solution_states",
+    "solution_times",
 ]
 
 log = logging.getLogger(__name__)
@@ -133,8 +135,15 @@ class PlanResult:
         centre), ``cem`` (adaptive planners: CEM ``iterations``,
         ``kl_history``, the last ``kl``, ``converged`` and
         ``density_converged_vertices``; None otherwise) and ``path`` (the
-        dense states, lists of floats). Values that do not apply to a
-        planner are None.
+        dense states, lists of floats), ``times`` (the time [s] from the
+        start of each state of ``path``, :func:`solution_times`: from the
+        durations for our planners and control paths, the time component
+        in space-time; None for stock geometric planners on a static scene,
+        whose paths have no durations). Values that do not apply to a
+        planner are None. On a moving scene ``min_barrier``,
+        ``unsafe_states`` and ``unsafe_segments`` are taken at the path's
+        times (:func:`~cbf_ompl.ompl_edge.spacetime.verify_at_times`) and
+        ``clearance`` is None (it is a static distance).
     tree
         Tree edges as ``(K, 2)`` reference-point polylines (for plots).
     path
@@ -182,8 +191,37 @@ def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -
         # setup's own path dangle after a later clear().
         path = oc.PathControl(path)
         path.interpolate()
-    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
+    space_time = is_space_time(setup.getStateSpace())
+    rows = [
+        robot.state_from_ompl(path.getState(i)[0] if space_time else path.getState(i))
+        for i in range(path.getStateCount())
+    ]
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim)
+
+
+def solution_times(setup: Any, planner: Any, spec: PlannerSpec) -> FloatArray | None:
+    """The time [s] from the start of every state :func:`solution_states` gives, or None.
+
+    Our planners: from the dense solution's step durations (the sequential
+    sums of :func:`~cbf_ompl.ompl_edge.spacetime.path_times`); control paths:
+    from ``getControlDurations()`` of the interpolated path (one propagation
+    step per state); stock geometric planners in space-time (moving scenes):
+    each state's time component. Stock geometric planners on a static
+    scene return straight-line paths without durations: None (no times).
+    """
+    if not setup.haveSolutionPath():
+        return np.zeros(0)
+    if spec.ours:
+        trajectory = planner.solution_trajectory()
+        return np.zeros(0) if trajectory is None else path_times(trajectory[2])
+    path = setup.getSolutionPath()
+    if spec.kind == "control":
+        path = oc.PathControl(path)
+        path.interpolate()
+        return path_times([float(d) for d in path.getControlDurations()])
+    if is_space_time(setup.getStateSpace()):
+        return np.array([state_time(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+    return None
 
 
 def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> list[FloatArray]:
@@ -198,7 +236,11 @@ def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> l
         return edges
     pd = ob.PlannerData(setup.getSpaceInformation())
     setup.getPlannerData(pd)
-    points = [robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
+    space_time = is_space_time(setup.getStateSpace())
+    points = [
+        robot.position_ompl(pd.getVertex(i).getState()[0] if space_time else pd.getVertex(i).getState())
+        for i in range(pd.numVertices())
+    ]
     pts = np.asarray(points, dtype=float).reshape(-1, robot.workspace_dim)
     for i in range(pd.numVertices()):
         for j in pd.getEdges(i):
@@ -345,6 +387,7 @@ def plan_once(
     log.info("planning with %s for %g s (seed %d)", planner, time_limit, seed)
     solve = _solve_and_count(setup, obj, spec, float(time_limit), stop)
     states = solution_states(setup, obj, spec, robot)
+    times = solution_times(setup, obj, spec)
     record: dict[str, Any] = {
         "planner": planner,
         "robot": robot.name,
@@ -355,7 +398,7 @@ def plan_once(
         "status": "interrupted" if stop is not None and stop() else solve["status"],
         **_path_record(states, robot, exact=bool(setup.haveExactSolutionPath())),
         **{key: solve[key] for key in _SOLVE_KEYS},
-        **_path_checks(states, scene, robot),
+        **_path_checks(states, scene, robot, times),
         "versions": package_versions(),
         "planner_params": settings,
         "robot_params": robot.params(),
@@ -363,6 +406,7 @@ def plan_once(
         "goal": list(scene.goal),
         "cem": solve["cem"],
         "path": states.tolist(),
+        "times": None if times is None else times.tolist(),
     }
     tree = planner_tree(setup, obj, spec, robot) if with_tree else []
     # The planner's tree and buffers are freed here; hand their pages back, so
@@ -450,7 +494,7 @@ def _path_record(states: FloatArray, robot: Robot, *, exact: bool) -> dict[str, 
     }
 
 
-def _path_checks(states: FloatArray, scene: Scene, robot: Robot) -> dict[str, Any]:
+def _path_checks(states: FloatArray, scene: Scene, robot: Robot, times: FloatArray | None = None) -> dict[str, Any]:
     """Safety and quality of the returned path; every value None without a path.
 
     ``min_barrier`` is the smallest barrier value on the path sampled every
@@ -462,6 +506,8 @@ def _path_checks(states: FloatArray, scene: Scene, robot: Robot) -> dict[str, An
     checks.update(dict.fromkeys(_METRIC_KEYS))
     if len(states) == 0:
         return checks
+    if scene.is_moving:
+        return {**checks, **_timed_checks(states, scene, robot, times)}
     report = verify_path(states, scene, robot)
     metrics = path_metrics(states, scene, robot=robot)
     checks.update(
@@ -471,3 +517,17 @@ def _path_checks(states: FloatArray, scene: Scene, robot: Robot) -> dict[str, An
         **{key: _finite_or_none(getattr(metrics, key)) for key in _METRIC_KEYS},
     )
     return checks
+
+
+def _timed_checks(states: FloatArray, scene: Scene, robot: Robot, times: FloatArray | None) -> dict[str, Any]:
+    """The checks of a path on a moving scene, at its times; the static clearance is None."""
+    if times is None:
+        # Only stock planners without space-time have no times, and they refuse moving scenes.
+        scene.require_static("a path check without times")
+    bad_states, bad_segments, min_value = verify_at_times(scene, robot, states, times)
+    metrics = path_metrics(states, scene.snapshot(0.0), robot=robot)
+    out: dict[str, Any] = {"min_barrier": min_value, "unsafe_states": bad_states, "unsafe_segments": bad_segments}
+    for key in _METRIC_KEYS:
+        value = getattr(metrics, key)
+        out[key] = None if key == "clearance" else _finite_or_none(value)
+    return out
