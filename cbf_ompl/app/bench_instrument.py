@@ -142,8 +142,12 @@ def _copy_path(path: Any, control: bool) -> Any:
     return oc.PathControl(path) if control else og.PathGeometric(path)
 
 
-def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Dense states of an OMPL solution path and, for a control path, the input of each step."""
+def trajectory_of(path: Any, robot: Any, control: bool, space_time: Any = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Dense states of an OMPL solution path and, for a control path, the input of each step.
+
+    ``space_time``: the ``ob.SpaceTimeStateSpace`` of a geometric path on a
+    moving scene (None otherwise); the robot's state is then its component 0.
+    """
     from ompl import control as oc
 
     controls = None
@@ -153,25 +157,31 @@ def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.
         controls = np.asarray(
             [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
         ).reshape(-1, robot.control_dim)
-    # A space-time path (moving scenes): component 0 is the robot's state.
-    sub = not control and _space_time_path(path)
-    rows = [robot.state_from_ompl(path.getState(i)[0] if sub else path.getState(i)) for i in range(path.getStateCount())]
+    if space_time is not None and not control:
+        from ..ompl_edge.spacetime import StateReader
+
+        # Read through a copy: the wrappers of path states may have another type (StateReader).
+        reader = StateReader(space_time)
+        rows = [reader.read(robot, path.getState(i))[0] for i in range(path.getStateCount())]
+    else:
+        rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
 
 
-def _space_time_path(path: Any) -> bool:
+def _space_time_of(planner: Any) -> Any:
+    """The planner's ``ob.SpaceTimeStateSpace``, or None (PathGeometric has no getSpaceInformation() on the wheel)."""
     from ..ompl_edge.spacetime import is_space_time
 
-    return is_space_time(path.getSpaceInformation().getStateSpace())
+    space = planner.getSpaceInformation().getStateSpace()
+    return space if is_space_time(space) else None
 
 
-def times_of(path: Any) -> np.ndarray | None:
-    """The time component of every state of a geometric space-time path (None for another path)."""
-    from ..ompl_edge.spacetime import state_time
+def times_of(path: Any, space_time: Any) -> np.ndarray:
+    """The time component of every state of a geometric path in ``space_time``."""
+    from ..ompl_edge.spacetime import StateReader, state_time
 
-    if not _space_time_path(path):
-        return None
-    return np.asarray([state_time(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+    reader = StateReader(space_time)
+    return np.asarray([state_time(reader(path.getState(i))) for i in range(path.getStateCount())], dtype=float)
 
 
 @dataclass
@@ -248,6 +258,7 @@ class RunRecorder:
             props["qp solves INTEGER"] = "nan"
         progress: list[dict[str, str]] = []
         states = controls = times = None
+        space_time = None if control else _space_time_of(planner)
         if ours:
             stats = planner.statistics()
             props.update(_our_statistics(stats))
@@ -262,8 +273,8 @@ class RunRecorder:
         else:
             pdef = planner.getProblemDefinition()
             if pdef.hasExactSolution() and self.robot is not None:
-                states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control)
-                times = None if control else times_of(pdef.getSolutionPath())
+                states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control, space_time)
+                times = times_of(pdef.getSolutionPath(), space_time) if space_time is not None else None
             elif pdef.hasExactSolution():
                 # A copy (the run's path is simplified in place, then freed),
                 # converted in apply once a planner of ours gave the robot.
@@ -277,6 +288,7 @@ class RunRecorder:
             props.update(self._simplified(planner, ours))
         entry["path"] = (states, controls)
         entry["times"] = times
+        entry["space_time"] = space_time
         self.rows.setdefault(planner.getName(), []).append(entry)
         if self.scene is not None and isinstance(states, np.ndarray):
             self._check(entry)
@@ -300,7 +312,8 @@ class RunRecorder:
             og.PathSimplifier(si, pdef.getGoal(), pdef.getOptimizationObjective()).simplify(
                 path, ob.plannerNonTerminatingCondition()
             )
-            states = trajectory_of(path, self.robot, False)[0] if self.robot is not None else None
+            space_time = _space_time_of(planner)
+            states = trajectory_of(path, self.robot, False, space_time)[0] if self.robot is not None else None
         used = time.perf_counter() - t0
         props = {k: "nan" for k in _SIMPLIFIED}
         props["simplification time REAL"] = repr(used)
@@ -310,7 +323,10 @@ class RunRecorder:
         props["simplified correct solution strict BOOLEAN"] = props["simplified correct solution BOOLEAN"]
         scene = self.scene if self.scene is not None else getattr(planner, "scene", None)
         if states is not None and scene is not None:
-            props.update(_metric_props(states, scene, self.robot, "simplified solution"))
+            # The clearance is a static distance: not defined for a moving scene.
+            props.update(_metric_props(states, scene.snapshot(0.0), self.robot, "simplified solution"))
+            if scene.is_moving:
+                props["simplified solution clearance REAL"] = "nan"
         return props
 
     def _check(self, entry: dict[str, Any]) -> None:
@@ -323,9 +339,10 @@ class RunRecorder:
         if not isinstance(states, np.ndarray):
             if states is None or self.robot is None:
                 return
-            if not entry["control"]:
-                times = times_of(states)
-            states, controls = trajectory_of(states, self.robot, entry["control"])
+            space_time = entry.get("space_time")
+            if space_time is not None:
+                times = times_of(states, space_time)
+            states, controls = trajectory_of(states, self.robot, entry["control"], space_time)
         if not len(states):
             return
         props = entry["props"]

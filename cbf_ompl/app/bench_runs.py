@@ -398,7 +398,15 @@ def _tree(planner: Any, ps: Any, ctx: _Context) -> list[list[list[float]]]:
     pd = ob.PlannerData(ctx.si)
     planner.getPlannerData(pd)
     n = min(pd.numVertices(), _MAX_TREE_EDGES)
-    points = [ctx.robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
+    from ..ompl_edge.spacetime import StateReader, is_space_time
+
+    space = ctx.si.getStateSpace()
+    if is_space_time(space):
+        # Space-time (moving scenes): the robot's component, read through a copy.
+        reader = StateReader(space)
+        points = [ctx.robot.position_ompl(reader(pd.getVertex(i).getState())[0]) for i in range(pd.numVertices())]
+    else:
+        points = [ctx.robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
     for i in range(n):
         for j in pd.getEdges(i):
             edges.append([list(points[i]), list(points[int(j)])])

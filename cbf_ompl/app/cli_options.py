@@ -350,6 +350,8 @@ def build_planner(args: argparse.Namespace, name: str, scene: Any, robot: Any) -
     try:
         return build(name, scene, robot, seed=args.seed, params=values, check=False, horizon=_horizon(args, scene))
     except ParameterError as e:
+        if e.field == "horizon":
+            raise ParameterError("--horizon", e.value, e.reason) from e
         if not values:
             raise
         raise ParameterError(f"--param {name}.{e.field}", e.value, e.reason) from e

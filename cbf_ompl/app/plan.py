@@ -38,7 +38,7 @@ from .planner_params import planner_param_values
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..ompl_edge.setups import setup_parts
-from ..ompl_edge.spacetime import is_space_time, path_times, state_time, verify_at_times
+from ..ompl_edge.spacetime import StateReader, is_space_time, path_times, state_time, verify_at_times
 from .first_solution import FirstSolutionClock
 from .memory import release_free_memory
 from .metrics import path_metrics
@@ -191,11 +191,12 @@ def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -
         # setup's own path dangle after a later clear().
         path = oc.PathControl(path)
         path.interpolate()
-    space_time = is_space_time(setup.getStateSpace())
-    rows = [
-        robot.state_from_ompl(path.getState(i)[0] if space_time else path.getState(i))
-        for i in range(path.getStateCount())
-    ]
+    if is_space_time(setup.getStateSpace()):
+        # Read through a copy: the wrappers of path states may have another type (StateReader).
+        reader = StateReader(setup.getStateSpace())
+        rows = [reader.read(robot, path.getState(i))[0] for i in range(path.getStateCount())]
+    else:
+        rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim)
 
 
@@ -220,7 +221,8 @@ def solution_times(setup: Any, planner: Any, spec: PlannerSpec) -> FloatArray | 
         path.interpolate()
         return path_times([float(d) for d in path.getControlDurations()])
     if is_space_time(setup.getStateSpace()):
-        return np.array([state_time(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+        reader = StateReader(setup.getStateSpace())
+        return np.array([state_time(reader(path.getState(i))) for i in range(path.getStateCount())], dtype=float)
     return None
 
 
@@ -236,11 +238,11 @@ def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> l
         return edges
     pd = ob.PlannerData(setup.getSpaceInformation())
     setup.getPlannerData(pd)
-    space_time = is_space_time(setup.getStateSpace())
-    points = [
-        robot.position_ompl(pd.getVertex(i).getState()[0] if space_time else pd.getVertex(i).getState())
-        for i in range(pd.numVertices())
-    ]
+    if is_space_time(setup.getStateSpace()):
+        reader = StateReader(setup.getStateSpace())
+        points = [robot.position_ompl(reader(pd.getVertex(i).getState())[0]) for i in range(pd.numVertices())]
+    else:
+        points = [robot.position_ompl(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
     pts = np.asarray(points, dtype=float).reshape(-1, robot.workspace_dim)
     for i in range(pd.numVertices()):
         for j in pd.getEdges(i):

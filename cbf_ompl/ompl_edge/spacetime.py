@@ -56,6 +56,7 @@ __all__ = [
     "RANGE_FRACTION",
     "SPEED_RTOL",
     "SpaceTimeGoal",
+    "StateReader",
     "SpaceTimeMotionValidator",
     "SpaceTimeValidityChecker",
     "TIME_WEIGHT",
@@ -224,6 +225,46 @@ def write_state(robot: Robot, q: Any, t: float, state: Any) -> None:
     state[_TIME].position = float(t)
 
 
+class StateReader:
+    """Reads states that OMPL hands to Python through a scratch copy of one's own.
+
+    On the OMPL 2.0.1 wheel a space-time state that reaches Python (a
+    callback's argument, ``path.getState(i)``, a planner-data vertex) can
+    arrive wrapped as another state type: seen were a ``TimeState`` and a
+    ``RealVectorStateType`` for a ``CompoundState``, from the second
+    Benchmark run on one setup on (nanobind hands back a wrapper it still
+    holds for that address). ``space.copyState`` takes any ``State`` wrapper
+    and copies the C++ state by the space's own layout, so reading the copy
+    is right whatever the wrapper says.
+
+    Parameters
+    ----------
+    space
+        The space-time state space.
+    n
+        How many scratch states (one per state read at the same time).
+    """
+
+    def __init__(self, space: Any, n: int = 1) -> None:
+        self.space = space
+        # space.allocState(): Python owns it (si.allocState() would keep si,
+        # which holds the callbacks that use this, alive: a cycle through C++).
+        self.states = [space.allocState() for _ in range(n)]
+
+    def __call__(self, state: Any, k: int = 0) -> Any:
+        """A correctly typed copy of ``state`` (scratch ``k``, overwritten by the next call)."""
+        own = self.states[k]
+        self.space.copyState(own, state)
+        return own
+
+    def read(self, robot: Robot, state: Any) -> tuple[FloatArray, float]:
+        """``(q, t)`` of any space-time state (:func:`read_state` of its copy)."""
+        return read_state(robot, self(state))
+
+
+
+
+
 def path_times(durations: Any) -> FloatArray:
     """The time of every state of a trajectory from its step durations (design rule: sequential sums from 0)."""
     return np.concatenate([[0.0], np.cumsum(np.asarray(durations, dtype=float))])
@@ -294,11 +335,13 @@ class SpaceTimeValidityChecker(ob.StateValidityChecker):
         self._point_free, _ = timed_questions(scene)
         self._position = robot.position_ompl
         self._limits_ok = robot.state_limits_ok_ompl
+        self._read = StateReader(si.getStateSpace(), 1)
         self._log = OnceLogger()
 
     def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
         """Whether ``state`` is valid (see the class docstring)."""
         try:
+            state = self._read(state)
             t = float(state[_TIME].position)
             if not 0.0 <= t <= self.horizon:
                 return False
@@ -340,6 +383,7 @@ class SpaceTimeMotionValidator(ob.MotionValidator):
         self._limits_ok = robot.state_limits_ok_ompl
         self._si_ref: weakref.ref[SpaceInformationRef] | None = None
         self._scratch: Any = None
+        self._read = StateReader(si.getStateSpace(), 2)
         self._log = OnceLogger()
 
     def watch_checker(self, owner: SpaceInformationRef) -> None:
@@ -348,6 +392,7 @@ class SpaceTimeMotionValidator(ob.MotionValidator):
 
     def motion_ok(self, s1: Any, s2: Any) -> bool:
         """The space-time test alone (time order, speed, limits at ``s2``, the segment free at its times)."""
+        s1, s2 = self._read(s1, 0), self._read(s2, 1)
         t1 = float(s1[_TIME].position)
         t2 = float(s2[_TIME].position)
         if not t2 >= t1:
@@ -426,6 +471,7 @@ class SpaceTimeGoal(ob.GoalSampleableRegion):
         self._sampler = si.allocStateSampler()
         self._rng = ou.RNG()
         self._point_free, _ = timed_questions(scene)
+        self._read = StateReader(si.getStateSpace(), 1)
         self._log = OnceLogger()
 
     def position_disc(self) -> tuple[tuple[float, ...], float]:
@@ -435,26 +481,29 @@ class SpaceTimeGoal(ob.GoalSampleableRegion):
     def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
         """Distance of the state's reference point to the goal centre [m]."""
         try:
-            return math.dist(self._position(state[0]), self._center)
+            return math.dist(self._position(self._read(state)[0]), self._center)
         except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
             self._log("SpaceTimeGoal.distanceGoal", e)
             return math.inf
 
-    def _draw(self, state: Any) -> bool:
-        self._sampler.sampleUniform(state)
+    def _draw(self, own: Any) -> bool:
+        self._sampler.sampleUniform(own)
         p = disc_point(self._rng, self._center, self._radius)
         lo = min(min_duration(self.robot, self._start, p), self.horizon)
         t = self._rng.uniformReal(lo, self.horizon) if lo < self.horizon else self.horizon
-        q = with_position(self.robot, self.robot.state_from_ompl(state[0]), p)
-        write_state(self.robot, q, t, state)
+        q = with_position(self.robot, self.robot.state_from_ompl(own[0]), p)
+        write_state(self.robot, q, t, own)
         return self._point_free(p, t)
 
     def sampleGoal(self, state: Any) -> None:  # noqa: N802 - OMPL's name
         """Write a random goal state into ``state`` (see the class docstring)."""
         try:
+            # Drawn in a state of one's own, then copied by the space (see StateReader).
+            own = self._read.states[0]
             for _ in range(_GOAL_SAMPLE_TRIES):
-                if self._draw(state):
-                    return
+                if self._draw(own):
+                    break
+            self._read.space.copyState(state, own)
         except Exception as e:  # noqa: BLE001
             self._log("SpaceTimeGoal.sampleGoal", e)
 
