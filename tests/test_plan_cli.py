@@ -21,6 +21,7 @@ from cbf_ompl.app.verify import verify_path
 
 EXPECTED_NAMES = [
     "rrt",
+    "rrtconnect",
     "rrtstar",
     "informed-rrtstar",
     "bitstar",

@@ -228,14 +228,16 @@ def write_state(robot: Robot, q: Any, t: float, state: Any) -> None:
 class StateReader:
     """Reads states that OMPL hands to Python through a scratch copy of one's own.
 
-    On the OMPL 2.0.1 wheel a space-time state that reaches Python (a
-    callback's argument, ``path.getState(i)``, a planner-data vertex) can
-    arrive wrapped as another state type: seen were a ``TimeState`` and a
-    ``RealVectorStateType`` for a ``CompoundState``, from the second
-    Benchmark run on one setup on (nanobind hands back a wrapper it still
-    holds for that address). ``space.copyState`` takes any ``State`` wrapper
-    and copies the C++ state by the space's own layout, so reading the copy
-    is right whatever the wrapper says.
+    On the OMPL 2.0.1 wheel a Python wrapper of a state (or of a state's
+    component, ``state[1]``) that outlives its C++ state makes nanobind hand
+    that same wrapper, with its type, to Python for any later state at the
+    same address: a callback's argument, ``path.getState(i)`` or a
+    planner-data vertex then arrives as, e.g., a ``TimeState`` although it
+    is a ``CompoundState`` (seen after a run had kept component wrappers;
+    DEVELOPERS.md, "Moving scenes at the OMPL boundary"). ``space.copyState``
+    takes any ``State`` wrapper and copies the C++ state by the space's own
+    layout, so reading the copy is right whatever wrapper some other code
+    kept alive.
 
     Parameters
     ----------
