@@ -241,7 +241,7 @@ def test_planners_that_cannot_plan_in_time_refuse(scene: Scene) -> None:
         make_control_setup(scene, SingleIntegrator())
 
 
-@pytest.mark.skipif(st.core_handles_time(), reason="the core steers in time: our planners take moving scenes")
+@pytest.mark.skipif(st.planner_handles_time(), reason="our planners plan in time: they take moving scenes")
 def test_our_planner_refuses_moving_scenes_until_the_core_steers_in_time(scene: Scene) -> None:
     from cbf_ompl.planning.planner import CBFRRTstar
 

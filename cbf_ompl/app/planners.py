@@ -103,7 +103,7 @@ class PlannerSpec:
     moving
         Whether the planner plans on moving scenes (stock planners: in
         space-time; ours: when the core steers in time,
-        :func:`~cbf_ompl.ompl_edge.spacetime.core_handles_time`).
+        :func:`~cbf_ompl.ompl_edge.spacetime.planner_handles_time`).
     """
 
     name: str
@@ -122,9 +122,9 @@ class PlannerSpec:
         if self.moving:
             return True
         if isinstance(self.factory, OursFactory) and self.kind == "geometric":
-            from ..ompl_edge.spacetime import core_handles_time
+            from ..ompl_edge.spacetime import planner_handles_time
 
-            return core_handles_time()
+            return planner_handles_time()
         return False
 
     def check_scene(self, scene: Scene, source: str | None = None) -> None:

@@ -54,6 +54,7 @@ from .validity import SpaceInformationRef
 
 __all__ = [
     "RANGE_FRACTION",
+    "PLANNER_STATES_IN_TIME",
     "SPEED_RTOL",
     "SpaceTimeGoal",
     "StateReader",
@@ -68,6 +69,7 @@ __all__ = [
     "is_space_time",
     "make_space_time_space",
     "min_duration",
+    "planner_handles_time",
     "path_times",
     "read_state",
     "robot_component",
@@ -299,14 +301,33 @@ def timed_questions(scene: Scene) -> tuple[Any, Any]:
 
 
 def core_handles_time() -> bool:
-    """Whether the native core answers questions in time (``NativeScene2D.point_free_at`` exists).
-
-    The feature flag of :class:`~cbf_ompl.planning.planner.CBFRRTstar` on
-    moving scenes: until the core steers in time, our planners refuse them.
-    """
+    """Whether the native core answers questions in time (``NativeScene2D/3D.point_free_at`` exist, branch mv-core)."""
     from ..native import _core
 
     return all(hasattr(getattr(_core, name, None), "point_free_at") for name in ("NativeScene2D", "NativeScene3D"))
+
+
+#: Whether our planners read and write every OMPL state of a space-time
+#: setup through :func:`read_state` / :func:`write_state`. Their solution
+#: paths do (``tree_planner._build_path``); the start
+#: (``planning/problem.py``), the sampler and the reported path's last state
+#: (``planning/growth.py``, ``tree_planner._checked_path``) and the space
+#: check (``space_checks``) still read the robot's own state layout, so until
+#: they do, a moving scene is refused rather than failing inside ``solve``.
+PLANNER_STATES_IN_TIME = False
+
+
+def planner_handles_time() -> bool:
+    """The feature flag of :class:`~cbf_ompl.planning.planner.CBFRRTstar` on moving scenes.
+
+    True when the core steers in time (:func:`core_handles_time`), its tree
+    carries arrival times (``_core.Tree.times``, branch mv-tree) and the
+    planner's OMPL state I/O is space-time aware (:data:`PLANNER_STATES_IN_TIME`).
+    Until then our planners refuse moving scenes.
+    """
+    from ..native import _core
+
+    return core_handles_time() and hasattr(getattr(_core, "Tree", None), "times") and PLANNER_STATES_IN_TIME
 
 
 # ---------------------------------------------------------------- checkers

@@ -63,7 +63,7 @@ from .problem import ProblemBase
 from .report_pacing import REPORT_PERIOD, report_period
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
-from ..ompl_edge.spacetime import core_handles_time
+from ..ompl_edge.spacetime import planner_handles_time
 from .native_cross_entropy import native_cross_entropy
 from .native_loop import NativeLoop, native_loop
 from ..steering import ExactSteering, ExploratorySteering
@@ -172,7 +172,7 @@ class CBFRRTstar(ProblemBase):
         not the setup's (:func:`cbf_ompl.planning.contract.check_setup_scene`).
     SceneError
         For a moving scene while the native core does not steer in time
-        (:func:`cbf_ompl.ompl_edge.spacetime.core_handles_time`; the
+        (:func:`cbf_ompl.ompl_edge.spacetime.planner_handles_time`; the
         obstacle's ``velocity`` / ``path`` is named).
 
     Notes
@@ -203,7 +203,7 @@ class CBFRRTstar(ProblemBase):
         if name is None:
             name = "CBFRRT" if not rewire else ("AdaptiveCBFRRTstar" if adaptive else "CBFRRTstar")
         # Feature flag: moving scenes wait for the core to steer in time (issue 25).
-        if scene.is_moving and not core_handles_time():
+        if scene.is_moving and not planner_handles_time():
             scene.require_static("CBF-RRT* (the native core does not steer in time yet)")
         contract.check_setup_scene(si, scene)
         # A space that does not fit the robot would fail deep inside solve.
