@@ -84,7 +84,7 @@ def _check_record(rec: dict, planner: str, dim: int) -> None:
 def test_registry_names_and_error() -> None:
     assert planner_names() == EXPECTED_NAMES
     assert {PLANNERS[n].kind for n in ("control-rrt", "cbf-control-rrt", "cbf-rrtstar-control")} == {"control"}
-    with pytest.raises(ParameterError, match="choose one of rrt, rrtstar"):
+    with pytest.raises(ParameterError, match="choose one of rrt, rrtconnect, rrtstar"):
         get_spec("rrt-connect")
 
 
