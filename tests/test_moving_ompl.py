@@ -406,3 +406,33 @@ def test_state_reader_survives_stale_wrappers() -> None:
             if isinstance(s, ob.CompoundState):
                 kept.append(s[1])  # what a careless reader keeps: the wrapper outlives its state
     del kept
+
+
+def test_wheel_space_time_facts() -> None:
+    """What DEVELOPERS.md records about ob.SpaceTimeStateSpace on the OMPL 2.0.1 wheel."""
+    import math
+
+    from ompl import base as ob
+
+    sp = ob.RealVectorStateSpace(2)
+    b = ob.RealVectorBounds(2)
+    b.setLow(0.0)
+    b.setHigh(10.0)
+    sp.setBounds(b)
+    with pytest.raises(RuntimeError, match="Time weight"):
+        ob.SpaceTimeStateSpace(sp, 1.0, 1.5)
+    space = ob.SpaceTimeStateSpace(sp, 2.0, 0.0)
+    assert not space.getTimeComponent().isBounded() and not space.isMetricSpace()
+    assert math.isinf(space.getMaximumExtent())
+    si = ob.SpaceInformation(space)
+    s = si.allocState()
+    si.allocStateSampler().sampleUniform(s)
+    assert s[1].position == 0.0  # unbounded time: the sampler draws t = 0 only
+    a, c, m = si.allocState(), si.allocState(), si.allocState()
+    a[0][0], a[0][1], a[1].position = 1.0, 2.0, 3.5
+    c[0][0], c[0][1], c[1].position = 3.0, 2.0, 4.5
+    space.interpolate(a, c, 0.5, m)
+    assert (m[0][0], m[0][1], m[1].position) == (2.0, 2.0, 4.0)
+    assert ob.SpaceTimeStateSpace.getStateTime(m) == 4.0
+    assert isinstance(si.getStateSpace(), ob.SpaceTimeStateSpace)
+    assert not hasattr(og.PathGeometric(si), "getSpaceInformation")
