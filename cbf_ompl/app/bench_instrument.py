@@ -42,11 +42,12 @@ import numpy as np
 __all__ = [
     "METRIC_PROPERTIES",
     "OUR_PROPERTIES",
-    "STOCK_PROPERTIES",
     "RunRecorder",
+    "STOCK_PROPERTIES",
     "is_ours",
     "planner_settings",
     "stock_first_solution",
+    "times_of",
     "trajectory_of",
 ]
 
@@ -141,8 +142,12 @@ def _copy_path(path: Any, control: bool) -> Any:
     return oc.PathControl(path) if control else og.PathGeometric(path)
 
 
-def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Dense states of an OMPL solution path and, for a control path, the input of each step."""
+def trajectory_of(path: Any, robot: Any, control: bool, space_time: Any = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Dense states of an OMPL solution path and, for a control path, the input of each step.
+
+    ``space_time``: the ``ob.SpaceTimeStateSpace`` of a geometric path on a
+    moving scene (None otherwise); the robot's state is then its component 0.
+    """
     from ompl import control as oc
 
     controls = None
@@ -152,8 +157,31 @@ def trajectory_of(path: Any, robot: Any, control: bool) -> tuple[np.ndarray, np.
         controls = np.asarray(
             [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
         ).reshape(-1, robot.control_dim)
-    rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
+    if space_time is not None and not control:
+        from ..ompl_edge.spacetime import StateReader
+
+        # Read through a copy: the wrappers of path states may have another type (StateReader).
+        reader = StateReader(space_time)
+        rows = [reader.read(robot, path.getState(i))[0] for i in range(path.getStateCount())]
+    else:
+        rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
+
+
+def _space_time_of(planner: Any) -> Any:
+    """The planner's ``ob.SpaceTimeStateSpace``, or None (PathGeometric has no getSpaceInformation() on the wheel)."""
+    from ..ompl_edge.spacetime import is_space_time
+
+    space = planner.getSpaceInformation().getStateSpace()
+    return space if is_space_time(space) else None
+
+
+def times_of(path: Any, space_time: Any) -> np.ndarray:
+    """The time component of every state of a geometric path in ``space_time``."""
+    from ..ompl_edge.spacetime import StateReader, state_time
+
+    reader = StateReader(space_time)
+    return np.asarray([state_time(reader(path.getState(i))) for i in range(path.getStateCount())], dtype=float)
 
 
 @dataclass
@@ -229,7 +257,8 @@ class RunRecorder:
         if not ours and control:
             props["qp solves INTEGER"] = "nan"
         progress: list[dict[str, str]] = []
-        states = controls = None
+        states = controls = times = None
+        space_time = None if control else _space_time_of(planner)
         if ours:
             stats = planner.statistics()
             props.update(_our_statistics(stats))
@@ -238,10 +267,14 @@ class RunRecorder:
                 traj = planner.solution_trajectory()
                 if traj is not None:
                     states, controls = traj[0], (traj[1] if control else None)
+                    from ..ompl_edge.spacetime import path_times
+
+                    times = path_times(traj[2])
         else:
             pdef = planner.getProblemDefinition()
             if pdef.hasExactSolution() and self.robot is not None:
-                states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control)
+                states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control, space_time)
+                times = times_of(pdef.getSolutionPath(), space_time) if space_time is not None else None
             elif pdef.hasExactSolution():
                 # A copy (the run's path is simplified in place, then freed),
                 # converted in apply once a planner of ours gave the robot.
@@ -254,6 +287,8 @@ class RunRecorder:
         if self.simplify and not control and states is not None and (self.simplify_ours or not ours):
             props.update(self._simplified(planner, ours))
         entry["path"] = (states, controls)
+        entry["times"] = times
+        entry["space_time"] = space_time
         self.rows.setdefault(planner.getName(), []).append(entry)
         if self.scene is not None and isinstance(states, np.ndarray):
             self._check(entry)
@@ -277,7 +312,8 @@ class RunRecorder:
             og.PathSimplifier(si, pdef.getGoal(), pdef.getOptimizationObjective()).simplify(
                 path, ob.plannerNonTerminatingCondition()
             )
-            states = trajectory_of(path, self.robot, False)[0] if self.robot is not None else None
+            space_time = _space_time_of(planner)
+            states = trajectory_of(path, self.robot, False, space_time)[0] if self.robot is not None else None
         used = time.perf_counter() - t0
         props = {k: "nan" for k in _SIMPLIFIED}
         props["simplification time REAL"] = repr(used)
@@ -287,7 +323,10 @@ class RunRecorder:
         props["simplified correct solution strict BOOLEAN"] = props["simplified correct solution BOOLEAN"]
         scene = self.scene if self.scene is not None else getattr(planner, "scene", None)
         if states is not None and scene is not None:
-            props.update(_metric_props(states, scene, self.robot, "simplified solution"))
+            # The clearance is a static distance: not defined for a moving scene.
+            props.update(_metric_props(states, scene.snapshot(0.0), self.robot, "simplified solution"))
+            if scene.is_moving:
+                props["simplified solution clearance REAL"] = "nan"
         return props
 
     def _check(self, entry: dict[str, Any]) -> None:
@@ -296,13 +335,20 @@ class RunRecorder:
         from .verify import verify_path
 
         states, controls = entry.pop("path", (None, None))
+        times = entry.pop("times", None)
         if not isinstance(states, np.ndarray):
             if states is None or self.robot is None:
                 return
-            states, controls = trajectory_of(states, self.robot, entry["control"])
+            space_time = entry.get("space_time")
+            if space_time is not None:
+                times = times_of(states, space_time)
+            states, controls = trajectory_of(states, self.robot, entry["control"], space_time)
         if not len(states):
             return
         props = entry["props"]
+        if self.scene.is_moving:
+            self._check_at_times(props, states, times)
+            return
         if controls is not None and len(controls) != len(states) - 1:
             controls = None  # not one input per step: check the states only
         report = verify_path(states, self.scene, self.robot, controls)
@@ -313,6 +359,20 @@ class RunRecorder:
         points = self.robot.position(states)
         props["min barrier REAL"] = repr(float(self.scene.min_barrier(dense_polyline(points)).min()))
         props.update(_metric_props(states, self.scene, self.robot))
+
+    def _check_at_times(self, props: dict[str, str], states: np.ndarray, times: np.ndarray | None) -> None:
+        """A moving scene's checks at the path's own times (the static clearance is NaN)."""
+        from ..ompl_edge.spacetime import verify_at_times
+
+        if times is None:
+            # Only planners that plan without time lack them, and they refuse moving scenes.
+            self.scene.require_static("a benchmark path check without times")
+        bad_states, bad_segments, min_value = verify_at_times(self.scene, self.robot, states, times)
+        props["unsafe states INTEGER"] = str(bad_states)
+        props["unsafe segments INTEGER"] = str(bad_segments)
+        props["min barrier REAL"] = repr(min_value)
+        props.update(_metric_props(states, self.scene.snapshot(0.0), self.robot))
+        props["solution clearance REAL"] = "nan"
 
     def apply(self, exp: Any, common: dict[str, str] | None = None) -> None:
         """Write the collected runs into ``exp`` (``bench.getRecordedExperimentData()``) in place.
