@@ -135,7 +135,8 @@ def _plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=positive_int, default=1, help="OMPL seed, a positive integer (default 1)")
     parser.add_argument("--json", type=Path, metavar="OUT.json", help="write the run record as JSON")
     parser.add_argument(
-        "--plot", type=Path, metavar="OUT.png", help="draw the scene, the tree and the path (format from the extension)"
+        "--plot", type=Path, metavar="OUT.png",
+        help="draw the scene, the tree and the path (format from the extension; .gif or .mp4 animates it over time)",
     )
     add_setting_options(parser)
 
@@ -150,7 +151,9 @@ def _plan_run(args: argparse.Namespace) -> int:
     if args.json is not None:
         check_output_file("--json", args.json, [".json"])
     if args.plot is not None:
-        check_output_file("--plot", args.plot, figure_suffixes())
+        from .animation import check_plot_output
+
+        check_plot_output("--plot", args.plot)
     scene, robot, _ = load_problem(args.scene, args.robot, args)
     for field, out in (("--json", args.json), ("--plot", args.plot)):
         if out is not None:
@@ -177,9 +180,9 @@ def _plan_run(args: argparse.Namespace) -> int:
         except OSError as e:
             raise ParameterError("--json", str(args.json), f"cannot write: {e.strerror or e}") from e
     if args.plot is not None:
-        from .plotting import plot_plan
+        from .animation import write_plan_picture
 
-        plot_plan(scene, rec, result.tree, args.plot, path=robot.position(result.path) if len(result.path) else None)
+        write_plan_picture(scene, robot, result, args.plot, field="--plot")
     cost = "-" if rec["cost"] is None else f"{rec['cost']:.3f}"
     first = "-" if rec["first_solution_time"] is None else f"{rec['first_solution_time']:.3f}s"
     print(

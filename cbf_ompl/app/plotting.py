@@ -173,8 +173,14 @@ def _save(fig: Any, out: Path, tight: bool = True) -> Path:
 
 
 def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Path, *,
-              path: ArrayLike | None = None) -> Path:
+              path: ArrayLike | None = None, times: ArrayLike | None = None) -> Path:
     """Draw one ``plan`` run: scene, tree and path; a 3-D scene as a 3-D view beside its top view.
+
+    A moving scene also shows time (:mod:`cbf_ompl.app.plotting_moving`):
+    the obstacles at ``t = 0``, each moving obstacle's trace over the path's
+    time span (its centre's path and faint outlines at a few times), the
+    path coloured by ``times`` and a colour bar labelled ``time [s]``. A
+    static scene's figure is unchanged (``times`` is not used).
 
     Parameters
     ----------
@@ -187,7 +193,16 @@ def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Pa
     path
         The path's reference points ``(N, D)`` (``robot.position(states)``);
         None draws no path.
+    times
+        The time of each path point [s], ``(N,)`` (moving scenes only; see
+        :func:`cbf_ompl.app.plotting_moving.plan_times`). None on a moving
+        scene draws the path in one colour and the traces over
+        :data:`~cbf_ompl.app.plotting_moving.DEFAULT_HORIZON`.
     """
+    if scene.is_moving:
+        from .plotting_moving import plot_plan_moving
+
+        return plot_plan_moving(scene, record, tree, out, path=path, times=times)
     cost = record.get("cost")
     label = f"{record['planner']}: " + (f"{cost:.2f} m" if cost is not None else "no path")
     title = f"{record['planner']} / {record['robot']} / {record['scene']} ({record['status']})"
@@ -209,6 +224,7 @@ def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Pa
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize="small")
     return _save(fig, out, tight=scene.dim != 3)
+
 
 
 # ---------------------------------------------------------------- benchmark
