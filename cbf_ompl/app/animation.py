@@ -165,13 +165,13 @@ class _Frames2D:
 
     def update(self, t: float) -> None:
         scene, frame = self.frame.scene, self.frame
-        offsets = [scene.motion(i).offset(t)[:2] for i in self.moving]  # type: ignore[union-attr]
+        offsets = [scene.motion(i).offset(t) for i in self.moving]  # type: ignore[union-attr]
         self.grown.set_verts([g + o for g, o in zip(self.grown0, offsets)])
         self.bare.set_verts([b + o for b, o in zip(self.bare0, offsets)])
         p = frame.robot_at(t)
         if p is not None:
             k = int(np.searchsorted(frame.times, t, side="right"))
-            trail = np.vstack([frame.points[:k, :2], p[None, :2]])
+            trail = np.vstack([frame.points[:k], p[None, :]])
             self.done.set_data(trail[:, 0], trail[:, 1])
             self.robot.center = (float(p[0]), float(p[1]))
             self.robot.set_facecolor("tab:red" if frame.collides(p, t) else "tab:blue")
@@ -208,14 +208,14 @@ class _Frames3D:
         self.dynamic: list[Any] = []
 
     def update(self, t: float) -> None:
-        from .plotting3d import _mesh
+        from .plotting3d import _mesh, top_view
 
         scene, frame = self.frame.scene, self.frame
         for artist in self.dynamic:
             artist.remove()
         self.dynamic = []
         offsets = [scene.motion(i).offset(t) for i in self.moving]  # type: ignore[union-attr]
-        self.shadows.set_verts([s + o[:2] for s, o in zip(self.shadow0, offsets)])
+        self.shadows.set_verts([s + top_view(o) for s, o in zip(self.shadow0, offsets)])
         for ob in (scene.obstacles_at(t)[i] for i in self.moving):
             kind, mesh = _mesh(ob, _MESH_3D)
             if kind == "grid":

@@ -199,7 +199,8 @@ def plot_plan(scene: Scene, record: dict[str, Any], tree: Sequence[Any], out: Pa
         scene draws the path in one colour and the traces over
         :data:`~cbf_ompl.app.plotting_moving.DEFAULT_HORIZON`.
     """
-    if scene.is_moving:
+    # getattr: a scene-like object without motion (as tests and callers pass) is static.
+    if getattr(scene, "is_moving", False):
         from .plotting_moving import plot_plan_moving
 
         return plot_plan_moving(scene, record, tree, out, path=path, times=times)

@@ -167,6 +167,8 @@ def draw_timed_path(ax: Any, points: ArrayLike, times: ArrayLike, norm: Any, lab
     from matplotlib.collections import LineCollection
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
+    from .plotting3d import top_view
+
     p = np.asarray(points, dtype=float)
     if p.ndim != 2 or len(p) < 2:
         return
@@ -174,7 +176,7 @@ def draw_timed_path(ax: Any, points: ArrayLike, times: ArrayLike, norm: Any, lab
     segs = np.stack([p[:-1], p[1:]], axis=1)
     mid = 0.5 * (t[:-1] + t[1:])
     cls = Line3DCollection if three_d else LineCollection
-    coll = cls(segs if three_d else segs[:, :, :2], cmap=_cmap(), norm=norm, linewidths=2.4, label=label,
+    coll = cls(segs if three_d else top_view(segs), cmap=_cmap(), norm=norm, linewidths=2.4, label=label,
                zorder=4)
     coll.set_array(mid)
     if three_d:
@@ -198,6 +200,8 @@ def draw_traces(ax: Any, scene: Scene, t_end: float, norm: Any, *, three_d: bool
     """
     if not scene.is_moving:
         return
+    from .plotting3d import top_view
+
     cmap = _cmap()
     ghosts = _ghost_times(t_end)
     for i, ob in enumerate(scene.obstacles):
@@ -214,7 +218,7 @@ def draw_traces(ax: Any, scene: Scene, t_end: float, norm: Any, *, three_d: bool
         ax.plot([trace[-1, 0]], [trace[-1, 1]], marker="o", markersize=3.5, color=cmap(norm(t_end)), zorder=3)
         outline = _outline_xy(ob)
         for t in ghosts:
-            shifted = outline + motion.offset(float(t))[:2]
+            shifted = outline + top_view(motion.offset(float(t)))
             ax.fill(shifted[:, 0], shifted[:, 1], facecolor="none", edgecolor=cmap(norm(t)), linewidth=0.9,
                     alpha=0.75, zorder=2.5)
 
