@@ -370,3 +370,18 @@ def test_plan_plot_gif_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     assert cli.main(argv) == 0
     with Image.open(out) as im:
         assert im.n_frames == 4
+
+
+@pytest.mark.parametrize("name", MOVING)
+def test_each_frame_is_drawn_once(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # With a layout engine left on the figure, savefig draws every frame twice.
+    from matplotlib.figure import Figure
+
+    draws = []
+    real = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: (draws.append(1), real(self, renderer))[1])
+    scene = load_scene(name)
+    robot = make_robot("single-integrator", dim=scene.dim)
+    points = np.linspace(scene.start_position, scene.goal, 5)
+    animation.animate_plan(scene, points, nominal_times(points, 1.0), robot, tmp_path / "d.gif", max_frames=3, dpi=30)
+    assert len(draws) == 3

@@ -344,7 +344,11 @@ def animate_plan(
     fig = _figure(scene)
     frames = _Frames3D(fig, frame) if scene.dim == 3 else _Frames2D(fig, frame)
     if scene.dim == 2:
-        fig.tight_layout()
+        from matplotlib.layout_engine import TightLayoutEngine
+
+        # Laid out once, without attaching an engine: Figure.tight_layout leaves
+        # one set, and with any engine savefig draws every frame twice.
+        TightLayoutEngine().execute(fig)
     writer = _writer(out, fps)
     log.info("animating %d frames over %.3g s of plan time into %s", len(when), t_end, out)
     try:
