@@ -385,3 +385,24 @@ def test_each_frame_is_drawn_once(name: str, tmp_path: Path, monkeypatch: pytest
     points = np.linspace(scene.start_position, scene.goal, 5)
     animation.animate_plan(scene, points, nominal_times(points, 1.0), robot, tmp_path / "d.gif", max_frames=3, dpi=30)
     assert len(draws) == 3
+
+
+def test_mp4_where_ffmpeg_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import matplotlib
+    from matplotlib import animation as mpl_animation
+
+    if not mpl_animation.writers.is_available("ffmpeg"):
+        # The ffmpeg binary of imageio-ffmpeg, where that is installed (not a dependency).
+        imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="no ffmpeg on the PATH")
+        monkeypatch.setitem(matplotlib.rcParams, "animation.ffmpeg_path", imageio_ffmpeg.get_ffmpeg_exe())
+        assert mpl_animation.writers.is_available("ffmpeg")
+    scene = load_scene("corridor_crossing")
+    points = np.linspace(scene.start_position, scene.goal, 10)
+    out = animation.animate_plan(scene, points, nominal_times(points, 1.0), make_robot("single-integrator"),
+                                 tmp_path / "run.mp4", max_frames=6, dpi=37)  # an odd frame height too
+    assert out.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return
+    assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 6
