@@ -237,19 +237,40 @@ def test_ignoring_the_motion_collides(name: str) -> None:
 
 
 def test_times_are_the_sequential_sum() -> None:
+    """The core's clock after a run is the start time plus the durations added one at a time, bit for bit."""
     scene = scene_2d(CROSSING_2D)
+    for robot in robots(2).values():
+        core = core_for(robot, scene)
+        q0, goal = state(robot, [1.0, 2.5]), state(robot, [9.0, 2.5])
+        for t0 in (0.1, 0.7):
+            tr = exact(core, q0, goal, t0)
+            assert tr["status"] == STATUS["REACHED"]
+            assert core.time == times_of(t0, tr["durations"])[-1]
+            assert core.time == np.cumsum(np.concatenate([[t0], tr["durations"]]))[-1]
+            tr = explore(core, q0, goal, 150, t0)
+            assert core.time == times_of(t0, tr["durations"])[-1]
+    # A moving scene steered from t0 differs from the same steered from 0: time matters.
     robot = SingleIntegrator(1.0)
     core = core_for(robot, scene)
     q0, goal = state(robot, [1.0, 2.5]), state(robot, [9.0, 2.5])
-    tr = exact(core, q0, goal, 0.1)
-    assert tr["status"] == STATUS["REACHED"]
-    # The terminal connection's last piece is shorter than dt; the times stay sequential sums.
-    assert tr["durations"][-1] != DT or len(set(tr["durations"].tolist())) >= 1
-    check_trajectory(scene, robot, tr)
-    # A moving scene steered from t0 differs from the same steered from 0: time matters.
-    other = exact(core, q0, goal, 0.0)
-    n = min(len(tr["states"]), len(other["states"]))
-    assert not np.array_equal(tr["states"][:n], other["states"][:n])
+    a, b = exact(core, q0, goal, 0.7), exact(core, q0, goal, 0.0)
+    n = min(len(a["states"]), len(b["states"]))
+    assert not np.array_equal(a["states"][:n], b["states"][:n])
+
+
+def test_start_times_per_pair() -> None:
+    scene = scene_2d(CROSSING_2D)
+    robot = SingleIntegrator(1.0)
+    core = core_for(robot, scene)
+    starts = np.array([[1.0, 2.5], [1.0, 2.0]])
+    goals = np.array([[9.0, 2.5], [9.0, 2.0]])
+    t0 = np.array([0.7, 0.2])
+    S, _, _, n, _, _, _ = core.explore(starts, goals, 200, None, 0, 1e-3, t0)
+    for i in range(2):
+        one = explore(core, starts[i], goals[i], 200, float(t0[i]))
+        np.testing.assert_array_equal(S[i, : int(n[i])], one["states"])
+    with pytest.raises(ValueError, match="one start time per pair"):
+        core.explore(starts, goals, 200, None, 0, 1e-3, np.zeros(3))
 
 
 # A circle moving on a path whose knots fall inside steps (dt = 0.05): it

@@ -133,6 +133,9 @@ void bind_robot(nb::module_& m, nb::module_& testing, const char* name) {
           "motions"_a = nb::none())
       .def_prop_ro("is_moving", [](St& self) { return self.scene().has_motion(); },
                    "Whether any barrier has a motion (bind_scene.hpp's layout).")
+      .def_prop_ro("time", &St::time,
+                   "The time of the last state of the last call's (last pair's) trajectory: its start time plus its "
+                   "durations, added one at a time.")
       .def_prop_ro_static("workspace_dim", [](nb::handle) { return D; })
       .def_prop_ro_static("state_dim", [](nb::handle) { return NX; })
       .def_prop_ro_static("control_dim", [](nb::handle) { return NU; })
