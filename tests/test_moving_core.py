@@ -9,7 +9,6 @@ times against the obstacles where they are then (the numpy barrier at
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -172,15 +171,6 @@ def check_trajectory(scene: Scene, robot: Any, tr: dict[str, Any], sub: int = 16
     assert h > FLOOR, f"barrier {h} along the trajectory"
     assert d > 0.0, f"distance below the robot radius by {-d}"
     assert scene.bounds_barrier().compute_barrier(P).min() >= 0.0
-
-
-def first_collision(scene: Scene, robot: Any, tr: dict[str, Any], sub: int = 16) -> float:
-    """The smallest barrier of a trajectory at its own times (negative: a collision)."""
-    try:
-        check_trajectory(scene, robot, tr, sub)
-    except AssertionError:
-        return -1.0
-    return 1.0
 
 
 # -------------------------------------------------------------- the tests
@@ -441,6 +431,11 @@ def test_native_scene_refuses_timeless_questions() -> None:
         ns.point_free((1.0, 1.0))
     with pytest.raises(ValueError, match="moving obstacles"):
         ns.segment_free(np.zeros((1, 2)), np.ones((1, 2)))
+    # The Scene's own time-less checks ask the native scene, so they refuse too.
+    with pytest.raises(ValueError, match="moving obstacles"):
+        scene.point_free((1.0, 1.0))
+    with pytest.raises(ValueError, match="moving obstacles"):
+        scene.is_free(np.ones((1, 2)))
     # The steerer and the scene both get the motions from the barriers themselves.
     motions = barrier_motions(scene.barriers())
     assert motions is not None and sorted(motions) == ["box", "ellipse"]
