@@ -110,9 +110,12 @@ def explore(core: Any, q0: np.ndarray, target: np.ndarray, steps: int, t0: float
     return {"states": S[0, :k], "inputs": I[0, : k - 1], "durations": T[0, : k - 1], "status": int(status[0]), "t0": t0}
 
 
-def exact(core: Any, q0: np.ndarray, target: np.ndarray, t0: float = 0.0, max_steps: int = 400) -> dict[str, Any]:
+def exact(
+    core: Any, q0: np.ndarray, target: np.ndarray, t0: float = 0.0, max_steps: int = 400, filtered: bool = False
+) -> dict[str, Any]:
     o = _core.ExactOptions()
     o.max_steps = max_steps
+    o.filtered_connection = filtered
     S, I, T, n, status, _, _ = core.exact(
         q0[None, :].copy(), target[None, :].copy(), o, np.zeros(1), np.full(1, np.inf), False, None, t0
     )
@@ -224,6 +227,32 @@ def test_ignoring_the_motion_collides(name: str) -> None:
     check_trajectory(scene, robot, timed)
     # The timed run had to deviate from the blind one: it stops short of the wall.
     assert timed["states"][-1, 0] < 4.7 < blind["states"][-1, 0]
+
+
+@pytest.mark.parametrize("name", ["si", "di", "uni"])
+def test_filtered_connection_and_safe_step_in_time(name: str) -> None:
+    """The control setups' pieces: a filtered terminal connection, and single filtered steps at given times."""
+    scene = scene_2d(CROSSING_2D)
+    robot = robots(2)[name]
+    core = core_for(robot, scene)
+    q0, goal = state(robot, [1.0, 2.5]), state(robot, [9.0, 2.5])
+    tr = exact(core, q0, goal, 0.4, filtered=True)
+    assert len(tr["durations"]) > 20
+    check_trajectory(scene, robot, tr)
+    # Steps of the open-loop push straight at the obstacle's path, one at a time from t = 2.
+    q, t = state(robot, [3.5, 2.5]), 2.0
+    u = np.zeros(robot.control_dim)
+    u[0] = 1.0
+    states, inputs, durations = [q], [], []
+    for _ in range(60):
+        q1, w, status, _ = core.safe_step(q, u, DT, t)
+        if status != STATUS["RUNNING"]:
+            break
+        states.append(q1), inputs.append(w), durations.append(DT)
+        q, t = q1, t + DT
+    assert len(durations) >= 20
+    check_trajectory(scene, robot, {"states": np.array(states), "inputs": np.array(inputs),
+                                    "durations": np.array(durations), "t0": 2.0})
 
 
 def test_times_are_the_sequential_sum() -> None:
