@@ -9,7 +9,6 @@ times against the obstacles where they are then (the numpy barrier at
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -111,9 +110,12 @@ def explore(core: Any, q0: np.ndarray, target: np.ndarray, steps: int, t0: float
     return {"states": S[0, :k], "inputs": I[0, : k - 1], "durations": T[0, : k - 1], "status": int(status[0]), "t0": t0}
 
 
-def exact(core: Any, q0: np.ndarray, target: np.ndarray, t0: float = 0.0, max_steps: int = 400) -> dict[str, Any]:
+def exact(
+    core: Any, q0: np.ndarray, target: np.ndarray, t0: float = 0.0, max_steps: int = 400, filtered: bool = False
+) -> dict[str, Any]:
     o = _core.ExactOptions()
     o.max_steps = max_steps
+    o.filtered_connection = filtered
     S, I, T, n, status, _, _ = core.exact(
         q0[None, :].copy(), target[None, :].copy(), o, np.zeros(1), np.full(1, np.inf), False, None, t0
     )
@@ -174,15 +176,6 @@ def check_trajectory(scene: Scene, robot: Any, tr: dict[str, Any], sub: int = 16
     assert scene.bounds_barrier().compute_barrier(P).min() >= 0.0
 
 
-def first_collision(scene: Scene, robot: Any, tr: dict[str, Any], sub: int = 16) -> float:
-    """The smallest barrier of a trajectory at its own times (negative: a collision)."""
-    try:
-        check_trajectory(scene, robot, tr, sub)
-    except AssertionError:
-        return -1.0
-    return 1.0
-
-
 # -------------------------------------------------------------- the tests
 
 
@@ -236,20 +229,67 @@ def test_ignoring_the_motion_collides(name: str) -> None:
     assert timed["states"][-1, 0] < 4.7 < blind["states"][-1, 0]
 
 
-def test_times_are_the_sequential_sum() -> None:
+@pytest.mark.parametrize("name", ["si", "di", "uni"])
+def test_filtered_connection_and_safe_step_in_time(name: str) -> None:
+    """The control setups' pieces: a filtered terminal connection, and single filtered steps at given times."""
     scene = scene_2d(CROSSING_2D)
+    robot = robots(2)[name]
+    core = core_for(robot, scene)
+    q0, goal = state(robot, [1.0, 2.5]), state(robot, [9.0, 2.5])
+    tr = exact(core, q0, goal, 0.4, filtered=True)
+    assert len(tr["durations"]) > 20
+    check_trajectory(scene, robot, tr)
+    # Steps of the open-loop push straight at the obstacle's path, one at a time from t = 2.
+    q, t = state(robot, [3.5, 2.5]), 2.0
+    u = np.zeros(robot.control_dim)
+    u[0] = 1.0
+    states, inputs, durations = [q], [], []
+    for _ in range(60):
+        q1, w, status, _ = core.safe_step(q, u, DT, t)
+        if status != STATUS["RUNNING"]:
+            break
+        states.append(q1), inputs.append(w), durations.append(DT)
+        q, t = q1, t + DT
+    assert len(durations) >= 20
+    check_trajectory(scene, robot, {"states": np.array(states), "inputs": np.array(inputs),
+                                    "durations": np.array(durations), "t0": 2.0})
+
+
+def test_times_are_the_sequential_sum() -> None:
+    """The core's clock after a run is the start time plus the durations added one at a time, bit for bit."""
+    scene = scene_2d(CROSSING_2D)
+    for robot in robots(2).values():
+        core = core_for(robot, scene)
+        q0, goal = state(robot, [1.0, 2.5]), state(robot, [9.0, 2.5])
+        for t0 in (0.1, 0.7):
+            tr = exact(core, q0, goal, t0)
+            assert tr["status"] == STATUS["REACHED"]
+            assert core.time == times_of(t0, tr["durations"])[-1]
+            assert core.time == np.cumsum(np.concatenate([[t0], tr["durations"]]))[-1]
+            tr = explore(core, q0, goal, 150, t0)
+            assert core.time == times_of(t0, tr["durations"])[-1]
+    # A moving scene steered from t0 differs from the same steered from 0: time matters.
     robot = SingleIntegrator(1.0)
     core = core_for(robot, scene)
     q0, goal = state(robot, [1.0, 2.5]), state(robot, [9.0, 2.5])
-    tr = exact(core, q0, goal, 0.1)
-    assert tr["status"] == STATUS["REACHED"]
-    # The terminal connection's last piece is shorter than dt; the times stay sequential sums.
-    assert tr["durations"][-1] != DT or len(set(tr["durations"].tolist())) >= 1
-    check_trajectory(scene, robot, tr)
-    # A moving scene steered from t0 differs from the same steered from 0: time matters.
-    other = exact(core, q0, goal, 0.0)
-    n = min(len(tr["states"]), len(other["states"]))
-    assert not np.array_equal(tr["states"][:n], other["states"][:n])
+    a, b = exact(core, q0, goal, 0.7), exact(core, q0, goal, 0.0)
+    n = min(len(a["states"]), len(b["states"]))
+    assert not np.array_equal(a["states"][:n], b["states"][:n])
+
+
+def test_start_times_per_pair() -> None:
+    scene = scene_2d(CROSSING_2D)
+    robot = SingleIntegrator(1.0)
+    core = core_for(robot, scene)
+    starts = np.array([[1.0, 2.5], [1.0, 2.0]])
+    goals = np.array([[9.0, 2.5], [9.0, 2.0]])
+    t0 = np.array([0.7, 0.2])
+    S, _, _, n, _, _, _ = core.explore(starts, goals, 200, None, 0, 1e-3, t0)
+    for i in range(2):
+        one = explore(core, starts[i], goals[i], 200, float(t0[i]))
+        np.testing.assert_array_equal(S[i, : int(n[i])], one["states"])
+    with pytest.raises(ValueError, match="one start time per pair"):
+        core.explore(starts, goals, 200, None, 0, 1e-3, np.zeros(3))
 
 
 # A circle moving on a path whose knots fall inside steps (dt = 0.05): it
@@ -420,6 +460,11 @@ def test_native_scene_refuses_timeless_questions() -> None:
         ns.point_free((1.0, 1.0))
     with pytest.raises(ValueError, match="moving obstacles"):
         ns.segment_free(np.zeros((1, 2)), np.ones((1, 2)))
+    # The Scene's own time-less checks ask the native scene, so they refuse too.
+    with pytest.raises(ValueError, match="moving obstacles"):
+        scene.point_free((1.0, 1.0))
+    with pytest.raises(ValueError, match="moving obstacles"):
+        scene.is_free(np.ones((1, 2)))
     # The steerer and the scene both get the motions from the barriers themselves.
     motions = barrier_motions(scene.barriers())
     assert motions is not None and sorted(motions) == ["box", "ellipse"]
