@@ -76,7 +76,9 @@ class RunStatisticsBase(TreePlannerBase):
         ``best_cost`` is the problem's objective's cost of the exact path
         reported to the problem definition (``inf`` without one), the cost
         OMPL's Benchmark and og.RRTstar report; ``tree_cost`` is the tree's
-        own measure of it (the reference point's arc length).
+        own measure of it (the reference point's arc length; with
+        ``cost="arrival_time"`` the arrival time [s], which equals the last
+        entry of the tree's times along that path, bit for bit).
 
         For the adaptive variant also the CEM record: ``sampler_adaptations``
         (CEM iterations), ``sampler_kl`` (the last divergence),

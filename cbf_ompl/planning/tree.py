@@ -170,8 +170,13 @@ class SearchTree:
         r"""Give vertex ``j`` a new parent and edge; shift its subtree's costs.
 
         Every descendant :math:`v` of ``j`` (``j`` included) gets
-        :math:`c(v) \leftarrow c(v) + (c' - c(j))`. Exact steering ends
-        exactly at ``j``'s state, so the children's edges stay attached.
+        :math:`c(v) \leftarrow c(v) + (c' - c(j))` (with arrival-time
+        costs, :attr:`cost_is_time`, its new time instead). Every arrival
+        time of the subtree is summed again from the new parent's by the
+        time rule (not shifted), so :meth:`path_times` still holds bit for
+        bit. Exact steering ends exactly at ``j``'s state, so the children's
+        edges stay attached. Whether the re-timed subtree is still safe is
+        the planner's question (the rewire rule, ``native/src/plan/retime.hpp``).
 
         Raises
         ------
