@@ -19,16 +19,23 @@
 //
 // The gate is asked through TimedEdgeGate, defined here. SteererEdgeGate<R>
 // serves it from a Steerer<R> once the steering has the time-aware gate
-// (branch mv-core): it detects the members
-//     bool scene_moving() const;
-//     bool gate_trajectory(const double* states, const double* inputs,
-//                          const double* durations, long len, double t0);
-// (the exact gate of every step of a stored trajectory, state k at
-// advance_time(t0, durations, k), obstacles at their times). Without them the
-// core's scene has no motion, and the gate reports a static scene
-// (TIMED_GATE in Python is false).
+// (branch mv-core's API, detected at compile time):
+//     void set_time(double t);                       the start time of the next call
+//     bool gate_at(const State& q, const Input& w, double dt, State& q1);
+//                                                    the exact gate of holding w for dt
+//                                                    from q at that time (every barrier)
+//     scene().has_motion(), scene().segment_free_at(p0, t0, p1, t1)
+// Each stored step k (state k at advance_time(t0, durations, k)) is gated
+// again with gate_at; where the stored next state is not the integrated one
+// bit for bit (the snapped end of a terminal connection), the stored straight
+// segment is also checked exactly at its times (segment_free_at), so both the
+// robot's motion (the tube around the integrated chord) and the stored
+// segment are covered. Without that API the core's scene has no motion, and
+// the gate reports a static scene (TIMED_GATE in Python is false).
 #pragma once
+#include <algorithm>
 #include <cstdint>
+#include <cstring>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -55,32 +62,61 @@ class TimedEdgeGate {
   virtual bool gates_new_edges() const { return false; }
 };
 
-// Whether a Steerer has the time-aware gate of a stored trajectory (see the header comment).
+// Whether a Steerer has the time-aware gate of one step (see the header comment).
 template <class S, class = void>
 struct has_timed_gate : std::false_type {};
 template <class S>
-struct has_timed_gate<S, std::void_t<decltype(std::declval<const S&>().scene_moving()),
-                                     decltype(std::declval<S&>().gate_trajectory(
-                                         std::declval<const double*>(), std::declval<const double*>(),
-                                         std::declval<const double*>(), 0L, 0.0))>> : std::true_type {};
+struct has_timed_gate<
+    S, std::void_t<decltype(std::declval<S&>().gate_at(std::declval<const typename S::State&>(),
+                                                       std::declval<const typename S::Input&>(), 0.0,
+                                                       std::declval<typename S::State&>())),
+                   decltype(std::declval<S&>().scene().has_motion()),
+                   decltype(std::declval<S&>().scene().segment_free_at(
+                       std::declval<const Vec<S::D>&>(), 0.0, std::declval<const Vec<S::D>&>(), 0.0))>>
+    : std::true_type {};
 
 // The TimedEdgeGate of a Steerer<R> (not owned: the planner's exact steerer).
 template <class R>
 class SteererEdgeGate final : public TimedEdgeGate {
  public:
-  explicit SteererEdgeGate(Steerer<R>& steer) : steer_(steer) {}
+  using S = Steerer<R>;
+  explicit SteererEdgeGate(S& steer) : steer_(steer) {}
   bool moving() const override {
-    if constexpr (has_timed_gate<Steerer<R>>::value) return steer_.scene_moving();
+    if constexpr (has_timed_gate<S>::value) return steer_.scene().has_motion();
     else return false;  // this core's scene has no motion: nothing to re-verify
   }
   bool edge_free(const EdgeView& e, double t0) override {
-    if constexpr (has_timed_gate<Steerer<R>>::value)
-      return steer_.gate_trajectory(e.states, e.controls, e.durations, static_cast<long>(e.len), t0);
+    if constexpr (has_timed_gate<S>::value) return gate_edge(e, t0);
     else return true;  // static: an edge gated once is free at any time
   }
 
  private:
-  Steerer<R>& steer_;
+  S& steer_;
+
+  template <class T = S>
+  bool gate_edge(const EdgeView& e, double t0) {
+    constexpr int NX = R::NX, NU = R::NU;
+    typename T::State q{}, q1{};
+    typename T::Input w{};
+    double t = t0;
+    for (std::int64_t k = 0; k + 1 < e.len; ++k) {
+      const double* s0 = e.states + k * NX;
+      const double* s1 = s0 + NX;
+      std::copy(s0, s0 + NX, q.begin());
+      std::copy(e.controls + k * NU, e.controls + (k + 1) * NU, w.begin());
+      const double d = e.durations[k];
+      steer_.set_time(t);
+      if (!steer_.gate_at(q, w, d, q1)) return false;
+      // A stored state that is not the integrated one: its straight segment, exactly, at its times.
+      if (std::memcmp(q1.data(), s1, NX * sizeof(double)) != 0) {
+        typename T::State q_end{};
+        std::copy(s1, s1 + NX, q_end.begin());
+        if (!steer_.scene().segment_free_at(R::position(q), t, R::position(q_end), t + d)) return false;
+      }
+      t += d;
+    }
+    return true;
+  }
 };
 
 // What re-verification did (the planner's statistics).
