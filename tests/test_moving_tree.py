@@ -16,7 +16,6 @@ The tests on real moving scenes are skipped while ``TIMED_GATE`` is false.
 
 from __future__ import annotations
 
-import inspect
 from typing import Any
 
 import numpy as np
@@ -27,8 +26,12 @@ from cbf_ompl import Scene, make_robot
 from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.native import _core
 from cbf_ompl.ompl_edge.setups import make_geometric_setup
+from cbf_ompl.planning.goal_disc import GoalDisc
+from cbf_ompl.planning.growth import GrowthConfig
+from cbf_ompl.planning.native_loop import native_loop
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.planning.tree import SearchTree, trajectory_times
+from cbf_ompl.steering import ExactSteering, ExploratorySteering
 
 ou.setLogLevel(ou.LOG_WARN)
 
@@ -301,34 +304,62 @@ def test_moving_scene_is_refused_without_a_timed_gate(native: bool) -> None:
     assert err.value.field == "obstacles[0].velocity"
 
 
+def grow_core(scene: Scene, iterations: int, cost: str, seed: int = 5) -> tuple[SearchTree, Any]:
+    """The core loop alone on ``scene`` with the single integrator (no OMPL setup: its time-less checks are mv-edge's)."""
+    robot = make_robot("single-integrator")
+    explore = ExploratorySteering(robot, scene.barriers(), hold_steps=3)
+    exact = ExactSteering(robot, scene.barriers(), max_steps=100, tolerance=0.1)
+    tree = SearchTree(robot.state_dim, robot.control_dim, robot.workspace_dim)
+    tree.add_root(np.asarray(scene.start, dtype=float))
+    config = GrowthConfig(
+        range=1.5, rewire_factor=6.0, goal_bias=0.05, goal_extension_range=4.0, goal_any_vertex=False,
+        rewire=True, ext_to_goal=True, goal=GoalDisc(tuple(scene.goal), scene.goal_radius), min_extension=0.05,
+        informed_fraction=0.5, goal_edge_cut=True, cost=cost,
+    )
+    loop = native_loop(tree, explore, exact, robot, scene, config, seed, shortcut_max_steps=400)
+    assert loop is not None
+    done = 0
+    while done < iterations:
+        done += loop.run(iterations - done, 60.0).iterations
+    return tree, loop
+
+
 @pytest.mark.skipif(
     not getattr(_core, "TIMED_GATE", False),
     reason="the core's steering has no time-aware gate yet (TIMED_GATE false: branch mv-core's Steerer::"
-    "scene_moving / gate_trajectory, plan/retime.hpp), so moving obstacles are not real in the core",
+    "set_time / gate_at, plan/retime.hpp), so moving obstacles are not real in the core",
 )
 @pytest.mark.parametrize("cost", ["length", "arrival_time"])
-def test_moving_scene_paths_are_free_at_their_times(cost: str) -> None:
-    ou.RNG.setSeed(5)
+def test_moving_scene_trees_are_free_at_their_times(cost: str) -> None:
     scene = Scene.from_dict(MOVING)
-    robot = make_robot("single-integrator")
-    ss = make_geometric_setup(scene, robot)
-    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, max_iterations=400, cost=cost)
-    ss.setPlanner(planner)
-    ss.setup()
-    ss.solve(120.0)
-    assert planner.native_loop
-    tree = planner._tree  # noqa: SLF001
-    # Every vertex state of the tree is free at its own time, and so is every state of the solution.
-    for v in range(len(tree)):
-        t = tree.time(v)
-        assert float(scene.snapshot(t).barriers().min_value(tree.state(v)[:2])) > 0.0, v
-    states, _, _ = planner.solution_trajectory()
-    times = planner.solution_times()
-    for q, t in zip(states, times):
-        assert float(scene.snapshot(float(t)).barriers().min_value(q[:2])) > 0.0
-    from cbf_ompl.app.verify import verify_path
-
-    if "times" in inspect.signature(verify_path).parameters:
-        assert verify_path(states, scene, robot, times=times).ok
-    stats = planner.statistics()
-    assert stats["retime_checks"] >= stats["retime_refusals"] + stats["retime_cap_refusals"]
+    tree, loop = grow_core(scene, 400, cost)
+    times = np.array(tree.times)
+    parents = np.array(tree.parents)
+    assert loop.retime_counts["retime_checks"] > 0  # rewires re-timed subtrees and were re-verified
+    # Every state of every edge is free at its own time (the time rule from its parent's time),
+    # against the circles moved by their motions (numpy, not the core).
+    points, at = [], []
+    for v in range(1, len(tree)):
+        states, _, durations = tree.edge(v)
+        ts = [times[parents[v]]]
+        for d in durations:
+            ts.append(ts[-1] + d)
+        assert ts[-1] == times[v]
+        points.append(states[:, :2])
+        at.extend(ts)
+    p, t = np.concatenate(points), np.asarray(at)
+    for i, ob in enumerate(scene.obstacles):
+        m = scene.motion(i)
+        centre = np.asarray(ob.center) + (np.asarray(m.offset(t)) if m is not None else 0.0)
+        clearance = np.linalg.norm(p - centre, axis=1) - (ob.radius + scene.robot_radius)
+        assert clearance.min() > 0.0, (i, clearance.min())
+    g = tree.best_goal()
+    assert g >= 0
+    states, _, durations = tree.dense_trajectory(g)
+    path_t = trajectory_times(durations)
+    assert path_t[-1] == times[g]
+    if cost == "arrival_time":
+        assert tree.cost(g) == path_t[-1]
+    # The solution once more through the scene's own barriers, obstacles placed at each state's time.
+    for q, tk in zip(states, path_t):
+        assert np.all(scene.snapshot(float(tk)).barriers().min_value(q[None, :2]) > 0.0)
