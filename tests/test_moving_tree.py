@@ -305,7 +305,10 @@ def test_moving_scene_is_refused_without_a_timed_gate(native: bool) -> None:
 
 
 def grow_core(scene: Scene, iterations: int, cost: str, seed: int = 5) -> tuple[SearchTree, Any]:
-    """The core loop alone on ``scene`` with the single integrator (no OMPL setup: its time-less checks are mv-edge's)."""
+    """The core loop alone on ``scene`` with the single integrator.
+
+    No OMPL setup: its time-less checks are branch mv-edge's to make time-aware.
+    """
     robot = make_robot("single-integrator")
     explore = ExploratorySteering(robot, scene.barriers(), hold_steps=3)
     exact = ExactSteering(robot, scene.barriers(), max_steps=100, tolerance=0.1)

@@ -235,7 +235,11 @@ class NativeLoop:
 
     @property
     def retime_counts(self) -> dict[str, int]:
-        """The rewire rule's counters of this loop's core planner (``retime_checks``, ``_edges``, ``_refusals``, ``_cap_refusals``)."""
+        """The rewire rule's counters of this loop's core planner.
+
+        ``retime_checks``, ``retime_edges``, ``retime_refusals`` and
+        ``retime_cap_refusals`` (``native/src/plan/retime.hpp``).
+        """
         return {key: int(getattr(self._core, key)) for key in RETIME_KEYS}
 
     @property
