@@ -166,8 +166,17 @@ def brute_min(
     pts = p0 + s[:, None] * (p1 - p0)
     h = timed.barrier_values_at(scene, pts, taus)
     pick = np.unique(np.linspace(0, len(s) - 1, m_dist).astype(int))
-    dist = np.array([min(float(ob.distance(pts[i : i + 1])[0]) for ob in scene.obstacles_at(float(taus[i])))
-                     for i in pick])
+    # Each obstacle's exact distance where it is at each sample's time: its t = 0 shape from the translated points ...
+    dist = np.full(len(pick), np.inf)
+    for i, ob in enumerate(scene.obstacles):
+        mo = scene.motion(i)
+        q = pts[pick] - (0.0 if mo is None else mo.offset(taus[pick]))
+        dist = np.minimum(dist, ob.distance(q))
+    # ... which is the distance to scene.obstacles_at(tau) (spot-checked: one point at a time is slow).
+    for j in (0, len(pick) // 2, len(pick) - 1):
+        i = pick[j]
+        at = min(float(ob.distance(pts[i : i + 1])[0]) for ob in scene.obstacles_at(float(taus[i])))
+        assert at == pytest.approx(dist[j], abs=1e-9)
     speed = max(mo.max_speed() for mo in scene.motions if mo is not None)
     rel = (np.linalg.norm(p1 - p0) + speed * (t1 - t0)) / (m - 1)
     gnorm = timed.timed_barriers(scene).gradient_terms_at(pts, taus).norm.max(axis=0)

@@ -37,6 +37,22 @@ point or a segment to the cells' squares
 :meth:`~cbf_ompl.geometry.gridmap.GridMap.segment_clearance`), not samples. Grid
 clearances farther than :data:`GRID_REACH` beyond the robot radius are not
 measured (they count as infinite in ``min_clearance``).
+
+**Moving obstacles.** On a scene whose obstacles move (``scene.is_moving``)
+the path's ``times`` are required (state ``k`` at ``times[k]``; the planner's
+are the durations summed in order, ``np.concatenate([[0], np.cumsum(durations)])``).
+Obstacle ``i`` at time :math:`\tau` is its shape at its :math:`t = 0` place
+translated by its offset :math:`o_i(\tau)`
+(:class:`~cbf_ompl.geometry.motion.Motion`, the scene's model), so its
+distance is ``shape.distance(p - o_i(tau))``, again the shape's exact
+distance and no barrier. A state is checked at its time; a segment is
+sampled linearly in time as in space (the chord from ``(p_k, t_k)`` to
+``(p_{k+1}, t_{k+1})``), every :data:`SEGMENT_RESOLUTION` metres of the
+chord *relative to the fastest obstacle* (its length plus the largest
+obstacle speed times the duration), with an extra sample at every knot of
+every motion inside the segment (where a relative path bends). The check
+stays independent of :mod:`cbf_ompl.geometry.timed`, the exact test the
+planner's gate and OMPL's checkers use. A static scene ignores ``times``.
 """
 
 from __future__ import annotations
@@ -50,6 +66,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import ParameterError
+from ..geometry.motion import Motion
 
 __all__ = [
     "GRID_REACH",
@@ -99,6 +116,9 @@ class VerifyReport:
         carries no controls).
     inputs
         Number of controls checked.
+    timed
+        True when the scene's obstacles move and every state and segment
+        was checked at its times.
     """
 
     unsafe_states: int
@@ -108,6 +128,8 @@ class VerifyReport:
     segments: int
     unsafe_inputs: int = 0
     inputs: int = 0
+    #: Whether the path was checked at its times against moving obstacles.
+    timed: bool = False
 
     @property
     def safe(self) -> bool:
@@ -241,7 +263,145 @@ def _reference_points(q: NDArray[np.float64], scene: Any, robot: Any) -> NDArray
     return points
 
 
-def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: ArrayLike | None = None) -> VerifyReport:
+@dataclass(frozen=True)
+class _StaticPart:
+    """The static obstacles of a moving scene, as :func:`_clearance` reads a scene."""
+
+    bounds: Any
+    obstacles: tuple[Any, ...]
+    robot_radius: float
+
+
+def _check_times(times: ArrayLike | None, n: int) -> NDArray[np.float64]:
+    """The path's times ``(n,)``: finite and not decreasing."""
+    if times is None:
+        raise ParameterError("times", None, "the scene's obstacles move: give the time of every state (L,)")
+    t = np.asarray(times, dtype=float)
+    if t.shape != (n,):
+        raise ParameterError("times", t.shape, f"must have shape ({n},): one time per state")
+    if not np.all(np.isfinite(t)):
+        raise ParameterError("times", t.tolist() if n <= 8 else "non-finite", "must be finite")
+    back = np.flatnonzero(np.diff(t) < 0.0)
+    if len(back):
+        k = int(back[0])
+        raise ParameterError("times", f"times[{k + 1}] = {t[k + 1]} < times[{k}] = {t[k]}", "must not decrease")
+    return t
+
+
+def _moving_parts(scene: Any) -> tuple[_StaticPart, list[tuple[Any, Motion]]]:
+    """The scene split into its static part and its moving obstacles ``(shape at t = 0, motion)``."""
+    static, movers = [], []
+    for i, ob in enumerate(scene.obstacles):
+        m = scene.motion(i)
+        if m is None:
+            static.append(ob)
+        else:
+            movers.append((ob, m))
+    return _StaticPart(scene.bounds, tuple(static), float(scene.robot_radius)), movers
+
+
+def _clearance_at(
+    points: NDArray[np.float64], taus: NDArray[np.float64], static: _StaticPart, movers: list[tuple[Any, Motion]]
+) -> NDArray[np.float64]:
+    """:func:`_clearance` at each point's time: the static part, then every moving obstacle where it is then."""
+    out = _clearance(points, static)
+    finite = np.flatnonzero(np.isfinite(points).all(axis=1))
+    if not movers or not len(finite):
+        return out
+    pts, ts = points[finite], taus[finite]
+    best = out[finite]
+    for ob, m in movers:
+        np.minimum(best, _distance(ob, pts - m.offset(ts)) - static.robot_radius, out=best)
+    out[finite] = best
+    return out
+
+
+def _timed_segment_points(
+    p0: NDArray[np.float64],
+    p1: NDArray[np.float64],
+    t0: NDArray[np.float64],
+    t1: NDArray[np.float64],
+    movers: list[tuple[Any, Motion]],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Samples of each segment (points, times, segment index), linear in time, fine relative to every obstacle."""
+    speed = max((m.max_speed() for _, m in movers), default=0.0)
+    rel = np.linalg.norm(p1 - p0, axis=1) + speed * (t1 - t0)
+    counts = np.maximum(np.ceil(rel / SEGMENT_RESOLUTION).astype(np.int64), 1) + 1
+    seg = np.repeat(np.arange(len(p0)), counts)
+    starts = np.cumsum(counts) - counts
+    k = np.arange(counts.sum()) - np.repeat(starts, counts)
+    s = k / np.repeat(counts - 1, counts)
+    # Every knot inside a segment, where a relative path bends, is a sample too.
+    knots = np.unique(np.concatenate([np.asarray(m.times) for _, m in movers] or [np.zeros(0)]))
+    extra_s, extra_seg = [], []
+    for j in np.flatnonzero((t1 > t0) & (np.searchsorted(knots, t1) > np.searchsorted(knots, t0, side="right"))):
+        inner = knots[(knots > t0[j]) & (knots < t1[j])]
+        extra_s.append((inner - t0[j]) / (t1[j] - t0[j]))
+        extra_seg.append(np.full(len(inner), j))
+    if extra_s:
+        s = np.concatenate([s, *extra_s])
+        seg = np.concatenate([seg, *extra_seg])
+    pts = p0[seg] + s[:, None] * (p1 - p0)[seg]
+    taus = t0[seg] + s * (t1 - t0)[seg]
+    return pts, taus, seg
+
+
+def _timed_check(
+    points: NDArray[np.float64], times: NDArray[np.float64], scene: Any
+) -> tuple[int, set[int], float]:
+    """Unsafe states, unsafe segment indices and the smallest clearance, each point at its time."""
+    static, movers = _moving_parts(scene)
+    state_clear = _clearance_at(points, times, static, movers)
+    unsafe_states = int(np.count_nonzero(~(state_clear > 0.0)))
+    min_clear = float(state_clear.min())
+    unsafe_seg: set[int] = set()
+    n_seg = len(points) - 1
+    speed = max((m.max_speed() for _, m in movers), default=0.0)
+    total = float((np.linalg.norm(points[1:] - points[:-1], axis=1) + speed * np.diff(times)).sum())
+    step = max(1, n_seg // max(1, int(total / SEGMENT_RESOLUTION / _BATCH) + 1))
+    for lo in range(0, n_seg, step):
+        hi = min(n_seg, lo + step)
+        pts, taus, seg = _timed_segment_points(
+            points[lo:hi], points[lo + 1 : hi + 1], times[lo:hi], times[lo + 1 : hi + 1], movers
+        )
+        clear = _clearance_at(pts, taus, static, movers)
+        bad = ~(clear > 0.0)
+        if bad.any():
+            unsafe_seg.update((seg[bad] + lo).tolist())
+        if len(clear):
+            min_clear = min(min_clear, float(clear.min()))
+    return unsafe_states, unsafe_seg, min_clear
+
+
+def _static_check(points: NDArray[np.float64], scene: Any) -> tuple[int, set[int], float]:
+    """Unsafe states, unsafe segment indices and the smallest clearance of a static scene."""
+    state_clear = _clearance(points, scene)
+    unsafe_states = int(np.count_nonzero(~(state_clear > 0.0)))
+    min_clear = float(state_clear.min())
+    unsafe_seg: set[int] = set()
+    n_seg = len(points) - 1
+    # Segments are processed in chunks so that the sample array stays small.
+    total = float(np.linalg.norm(points[1:] - points[:-1], axis=1).sum())
+    step = max(1, n_seg // max(1, int(total / SEGMENT_RESOLUTION / _BATCH) + 1))
+    for lo in range(0, n_seg, step):
+        hi = min(n_seg, lo + step)
+        pts, seg = _segment_points(points[lo:hi], points[lo + 1 : hi + 1])
+        clear = _clearance(pts, scene)
+        bad = ~(clear > 0.0)
+        if bad.any():
+            unsafe_seg.update((seg[bad] + lo).tolist())
+        if len(clear):
+            min_clear = min(min_clear, float(clear.min()))
+    return unsafe_states, unsafe_seg, min_clear
+
+
+def verify_path(
+    states: ArrayLike,
+    scene: Any,
+    robot: Any = None,
+    controls: ArrayLike | None = None,
+    times: ArrayLike | None = None,
+) -> VerifyReport:
     """Check every state and every segment of a path against the scene.
 
     Parameters
@@ -260,6 +420,10 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: Arra
     controls
         Optional ``(L - 1, m)`` physical inputs, ``controls[i]`` held from
         state ``i`` to state ``i + 1`` (e.g. ``oc.PathControl.getControl(i)``).
+    times
+        ``(L,)`` the time of each state [s], finite and not decreasing:
+        required when the scene's obstacles move (``scene.is_moving``),
+        ignored otherwise.
 
     Returns
     -------
@@ -270,42 +434,35 @@ def verify_path(states: ArrayLike, scene: Any, robot: Any = None, controls: Arra
     ------
     ParameterError
         If ``states`` or ``controls`` have the wrong shape, or ``controls``
-        is given without ``robot``.
+        is given without ``robot``; on ``times`` when the scene moves and
+        they are missing, of the wrong length, non-finite or decreasing.
     """
     q = np.asarray(states, dtype=float)
     dim = int(scene.dim)
     if q.ndim != 2 or (q.size and q.shape[1] < dim):
         raise ParameterError("states", q.shape, f"must have shape (L, n) with n >= {dim} (the scene's dimension)")
+    moving = bool(getattr(scene, "is_moving", False))
+    t = _check_times(times, len(q)) if moving else None
     unsafe_inputs, n_inputs = (0, 0)
     if controls is not None:
         unsafe_inputs, n_inputs = _unsafe_inputs(controls, robot, max(0, len(q) - 1))
     if len(q) == 0:
-        return VerifyReport(0, 0, math.inf, 0, 0)
+        return VerifyReport(0, 0, math.inf, 0, 0, timed=moving)
     points = np.ascontiguousarray(_reference_points(q, scene, robot))
-    state_clear = _clearance(points, scene)
-    unsafe_states = int(np.count_nonzero(~(state_clear > 0.0)))
-    min_clear = float(state_clear.min())
-    unsafe_seg: set[int] = set()
     n_seg = len(points) - 1
-    # Segments are processed in chunks so that the sample array stays small.
-    total = float(np.linalg.norm(points[1:] - points[:-1], axis=1).sum())
-    step = max(1, n_seg // max(1, int(total / SEGMENT_RESOLUTION / _BATCH) + 1))
-    for lo in range(0, n_seg, step):
-        hi = min(n_seg, lo + step)
-        pts, seg = _segment_points(points[lo:hi], points[lo + 1 : hi + 1])
-        clear = _clearance(pts, scene)
-        bad = ~(clear > 0.0)
-        if bad.any():
-            unsafe_seg.update((seg[bad] + lo).tolist())
-        if len(clear):
-            min_clear = min(min_clear, float(clear.min()))
+    if t is None:
+        unsafe_states, unsafe_seg, min_clear = _static_check(points, scene)
+    else:
+        unsafe_states, unsafe_seg, min_clear = _timed_check(points, t, scene)
     grid = getattr(scene, "map", None)
     if grid is not None:
         bad_states, bad_segments, grid_clear = _grid_check(points, grid, float(scene.robot_radius))
         unsafe_states += bad_states
         unsafe_seg.update(bad_segments)
         min_clear = min(min_clear, grid_clear)
-    report = VerifyReport(unsafe_states, len(unsafe_seg), min_clear, len(points), n_seg, unsafe_inputs, n_inputs)
+    report = VerifyReport(
+        unsafe_states, len(unsafe_seg), min_clear, len(points), n_seg, unsafe_inputs, n_inputs, timed=moving
+    )
     if not report.safe:
         log.warning(
             "path not safe: %d unsafe states, %d unsafe segments, %d inputs out of bounds",
