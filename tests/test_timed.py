@@ -226,3 +226,35 @@ def test_points_against_exact_distance(seed: int, t: float, dim: int) -> None:
     # Free implies clear of every bare shape by more than the robot radius, and inside the bounds.
     assert np.all(dist[free] > scene.robot_radius)
     assert np.all(inside[free])
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    dim=st.sampled_from([2, 3]),
+    seed=st.integers(0, 2**31 - 1),
+    t0=st.floats(0.0, 7.0),
+    dur=st.floats(0.0, 3.0),
+    dev=st.floats(0.0, 0.3),
+)
+def test_gate_in_time_against_the_tube(dim: int, seed: int, t0: float, dur: float, dev: float) -> None:
+    """segment_check_at: without a deviation it is segment_is_safe_at; with one, every point within the deviation of
+    the chord point at the same time is safe when the step is admitted."""
+    scene = moving(dim)
+    tb = timed.timed_barriers(scene)
+    rng = np.random.default_rng(seed)
+    p0 = rng_points(scene, 4, rng)
+    p1 = p0 + rng.normal(scale=0.7, size=p0.shape)
+    s0, s1 = np.full(4, t0), np.full(4, t0 + dur)
+    h0 = tb.compute_barrier_at(p0, s0)
+    ok, h1 = tb.segment_check_at(p0, s0, p1, s1, h0)
+    np.testing.assert_array_equal(ok, tb.segment_is_safe_at(p0, s0, p1, s1))
+    np.testing.assert_array_equal(h1, tb.compute_barrier_at(p1, s1))
+    deviation = np.full(4, dev)
+    ok_tube, _ = tb.segment_check_at(p0, s0, p1, s1, h0, deviation)
+    assert not np.any(ok_tube & ~ok)
+    for i in np.flatnonzero(ok_tube):
+        s = rng.uniform(0.0, 1.0, 400)
+        e = rng.normal(size=(400, dim))
+        e *= (dev * rng.uniform(0.0, 1.0, 400) ** (1.0 / dim) / np.linalg.norm(e, axis=1))[:, None]
+        pts = p0[i] + s[:, None] * (p1[i] - p0[i]) + e
+        assert tb.is_safe_at(pts, t0 + s * dur).all()

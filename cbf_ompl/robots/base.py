@@ -260,6 +260,20 @@ class Robot(ABC):
         """
         return np.zeros(len(q))
 
+    def timed_chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        r"""A *time-matched* bound of the motion's distance from the chord over a step, ``(N,)``.
+
+        :math:`|x(\tau) - c(\tau)|` at the same time :math:`\tau`, with
+        :math:`c` the chord traversed linearly in time: what the gate needs
+        against moving obstacles (:mod:`cbf_ompl.geometry.barriers.timed_set`),
+        where the distance of the path from the chord *as a set* is not
+        enough. The default is :meth:`chord_deviation`, which every robot
+        whose bound is a same-time bound keeps (straight motion, the double
+        integrator's :math:`\|a\|\Delta t^2/8`, the 3-D unicycle's); a robot
+        whose :meth:`chord_deviation` is only a set distance overrides it.
+        """
+        return self.chord_deviation(q, w, dt)
+
     def integrate_rk4(self, q: FloatArray, w: FloatArray, dt: float, substeps: int = 1) -> FloatArray:
         """Classical RK4 with ``w`` held constant, for robots without a closed form.
 

@@ -288,6 +288,23 @@ class Unicycle(Robot):
         sagitta = np.divide(num, x, out=np.zeros_like(num), where=x > 0.0)
         return np.where(x > np.pi, diameter, sagitta)
 
+    def timed_chord_deviation(self, q: FloatArray, w: FloatArray, dt: float | FloatArray) -> FloatArray:
+        r"""The time-matched bound :math:`\min(|v|\,|\omega|\,\Delta t^2/8,\ 2|v|/|\omega|)`, ``(N,)``, in 2-D and 3-D.
+
+        The 2-D sagitta of :meth:`chord_deviation` is the arc's distance from
+        the chord as a set; against a moving obstacle the gate needs
+        :math:`|x(\tau) - c(\tau)|` at the same :math:`\tau`. The 3-D proof of
+        :meth:`chord_deviation` (the second derivative of the error has norm
+        :math:`|v\omega|`; both points lie in the circle's disc) holds in the
+        plane unchanged, and this bound is at least the sagitta
+        (:math:`1 - \cos x \le x^2/2`). What the gate uses for steps checked
+        against moving obstacles (the core's ``Unicycle::timed_chord_deviation``).
+        """
+        dt = dt if isinstance(dt, float) else np.reshape(dt, (-1,))
+        speed, rate = np.abs(w[:, 0]), np.abs(w[:, 1])
+        diameter = np.divide(2.0 * speed, rate, out=np.full_like(speed, np.inf), where=rate > 0.0)
+        return np.minimum(speed * rate * dt * dt / 8.0, diameter)
+
     # ------------------------------------------------------------ planning
     def lookahead_point(self, q: FloatArray) -> FloatArray:
         """Look-ahead point :math:`p + d\\,e(\\theta)` (at height :math:`z` in 3-D), shape ``(N, D)``."""

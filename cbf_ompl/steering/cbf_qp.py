@@ -20,6 +20,18 @@ HOCBF rows (linear class-K functions :math:`\alpha_j(s) = \alpha_j s`):
 - relative degree 2: with :math:`\psi_1 = L_f h + \alpha_1 h`,
   :math:`L_f^2 h + L_g L_f h\,u + \alpha_1 L_f h + \alpha_2 \psi_1 \ge 0`.
 
+**Moving obstacles** (a :class:`~cbf_ompl.geometry.barriers.timed_set.TimedBarrierSet`
+and the rows' times ``t``): :math:`h(p, t) = h_0(p - o(t))` adds
+:math:`\partial h / \partial t = -\nabla h \cdot \dot o(t)`, :math:`\dot o`
+taken at the step's start time (right-continuous). Relative degree 1: the
+row's right-hand side gains :math:`\partial h / \partial t`
+(:math:`\nabla h \cdot \dot p(u) - \nabla h \cdot \dot o \ge -\alpha_1 h`).
+Relative degree 2: the position's drift :math:`\dot p` is replaced by the
+relative velocity :math:`\dot p - \dot o` in :math:`L_f h` and in the
+Hessian term of :math:`L_f^2 h` (:math:`\ddot o = 0` within a piece). The
+rows only steer; safety comes from the gate. Columns that do not move, and
+every column of a plain ``BarrierSet``, give the static rows bit for bit.
+
 **Exact shortcut.** If the minimiser of the cost subject to a *subset* of
 the constraints satisfies all of them, it is the minimiser of the full QP
 (it is optimal for a relaxation and feasible for the original). The filter
@@ -51,11 +63,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry.barriers import BarrierSet, GradientTerms
+from ..geometry.barriers.timed_set import TimedBarrierSet
 from ..exceptions import ParameterError
 from ..native import _core
 from ..qp import QPProblem, get_backend
 from ..robots import Robot
 from ..robots.base import FloatArray
+from .moving_rows import relative_second_order_planes
 from .settings import DEFAULT_STEERING, ClassKGains, SettingsView, SteeringSettings
 
 __all__ = [
@@ -125,12 +139,13 @@ def hessian_planes(barriers: BarrierSet, p: FloatArray) -> list[list[FloatArray]
 
 def barrier_constraints(
     robot: Robot,
-    barriers: BarrierSet,
+    barriers: BarrierSet | TimedBarrierSet,
     q: FloatArray,
     gains: ClassKGains,
     margin: float = DEFAULT_STEERING.margin,
     h: FloatArray | None = None,
     grad: GradientTerms | None = None,
+    t: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     r"""HOCBF rows :math:`A u \le b` for every barrier at every state.
 
@@ -153,27 +168,39 @@ def barrier_constraints(
     grad
         ``barriers.gradient_terms`` at the positions of ``q``, if the caller
         already has it.
+    t
+        The states' times ``(N,)``: needed (and only read) when ``barriers``
+        is a :class:`TimedBarrierSet` with moving columns; ``h`` and ``grad``
+        are then the values at those times.
 
     Returns
     -------
     A, b
         ``(N, K, m)`` and ``(N, K)``.
     """
-    planes, b = barrier_planes(robot, barriers, q, gains, margin, h, grad)
+    planes, b = barrier_planes(robot, barriers, q, gains, margin, h, grad, t)
     A = np.empty((len(q), b.shape[1], robot.control_dim))
     for j, a in enumerate(planes):
         A[:, :, j] = a
     return A, b
 
 
+def _timed(barriers: BarrierSet | TimedBarrierSet) -> tuple[BarrierSet, TimedBarrierSet | None]:
+    """The static stack and, if any column moves, the timed one."""
+    if isinstance(barriers, TimedBarrierSet):
+        return barriers.static, (barriers if barriers.is_moving else None)
+    return barriers, None
+
+
 def barrier_planes(
     robot: Robot,
-    barriers: BarrierSet,
+    barriers: BarrierSet | TimedBarrierSet,
     q: FloatArray,
     gains: ClassKGains,
     margin: float = DEFAULT_STEERING.margin,
     h: FloatArray | None = None,
     grad: GradientTerms | None = None,
+    t: FloatArray | None = None,
 ) -> tuple[list[FloatArray], FloatArray]:
     r""":func:`barrier_constraints` with :math:`A` as ``m`` coefficient planes ``A[:, :, j]``, each ``(N, K)``.
 
@@ -185,8 +212,11 @@ def barrier_planes(
     """
     p = robot.position(q)
     D = p.shape[1]
+    barriers, timed = _timed(barriers)
+    if timed is not None and t is None:
+        raise ParameterError("t", None, "rows against moving obstacles need the states' times")
     if h is None:
-        h = barriers.compute_barrier(p)
+        h = barriers.compute_barrier(p) if timed is None else timed.compute_barrier_at(p, t)
     if margin:
         # h decays towards the margin, not towards the gate's floor. At and
         # below it the rows keep a tiny positive value, so that u = 0 stays
@@ -196,7 +226,7 @@ def barrier_planes(
         # than h itself: the rows are never looser than with margin 0.
         h = np.maximum(h - margin, np.minimum(h, _HOLD))
     if grad is None:
-        grad = barriers.gradient_terms(p)
+        grad = barriers.gradient_terms(p) if timed is None else timed.gradient_terms_at(p, t)
     gp = gradient_planes(grad)
     m = robot.control_dim
     g = robot.g(q)
@@ -205,12 +235,18 @@ def barrier_planes(
         # -L_g h = -grad(h)^T g_p, g_p the position rows of g; the sign goes on
         # the (N, 1) columns, -(a b) = (-a) b exactly.
         a = [_dot_position(gp, -g[:, :D, j]) for j in range(m)]
-        if robot.driftless:
-            return a, gains.alpha1 * h
-        return a, _dot_position(gp, robot.f(q)) + gains.alpha1 * h
+        b = gains.alpha1 * h if robot.driftless else _dot_position(gp, robot.f(q)) + gains.alpha1 * h
+        if timed is not None:
+            b = b + timed.time_derivative_at(p, t, grad.grad)
+        return a, b
     if robot.relative_degree != 2:
         raise ParameterError("robot.relative_degree", robot.relative_degree, "only 1 and 2 are supported")
-    return _second_order_planes(robot, q, g, gp, hessian_planes(barriers, p), h, gains)
+    if timed is None:
+        return _second_order_planes(robot, q, g, gp, hessian_planes(barriers, p), h, gains)
+    H = timed.compute_hessian_at(p, t)
+    hess = [[H[:, :, i, j] for j in range(D)] for i in range(D)]
+    ov = timed.obstacle_velocity_at(t)
+    return _second_order_planes(robot, q, g, gp, hess, h, gains, [ov[:, :, i] for i in range(D)])
 
 
 def _dot_position(gp: list[FloatArray], cols: FloatArray) -> FloatArray:
@@ -229,8 +265,17 @@ def _second_order_planes(
     hess: list[list[FloatArray]],
     h: FloatArray,
     gains: ClassKGains,
+    ov: list[FloatArray] | None = None,
 ) -> tuple[list[FloatArray], FloatArray]:
-    """The HOCBF rows of relative degree 2 (:func:`barrier_planes`), from the gradient and Hessian planes."""
+    r"""The HOCBF rows of relative degree 2 (:func:`barrier_planes`), from the gradient and Hessian planes.
+
+    ``ov``: the obstacles' velocity planes :math:`\dot o_i`, each ``(N, K)``
+    (moving obstacles); the position drift is then the relative velocity
+    :math:`\dot p - \dot o` wherever the Hessian or :math:`L_f h` meets it
+    (:func:`~cbf_ompl.steering.moving_rows.relative_second_order_planes`).
+    """
+    if ov is not None:
+        return relative_second_order_planes(robot, q, g, gp, hess, h, gains, ov)
     D, m, n_state = len(gp), robot.control_dim, robot.state_dim
     f = robot.f(q)
     lf_h = _dot_position(gp, f)
@@ -286,7 +331,11 @@ class CbfQpFilter(SettingsView):
     """
 
     def __init__(
-        self, robot: Robot, barriers: BarrierSet, settings: SteeringSettings | None = None, **overrides: Any
+        self,
+        robot: Robot,
+        barriers: BarrierSet | TimedBarrierSet,
+        settings: SteeringSettings | None = None,
+        **overrides: Any,
     ) -> None:
         self.robot = robot
         self.barriers = barriers
@@ -297,13 +346,14 @@ class CbfQpFilter(SettingsView):
 
     # ------------------------------------------------------------ rows
     def constraints(
-        self, q: FloatArray, h: FloatArray | None = None
+        self, q: FloatArray, h: FloatArray | None = None, t: FloatArray | None = None
     ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
         """All rows and bounds on :math:`u` at states ``q``: barriers, state limits, inputs.
 
-        ``h`` is ``barriers.compute_barrier`` at the states, if already known.
+        ``h`` is ``barriers.compute_barrier`` at the states, if already known;
+        ``t`` the states' times (moving obstacles, :func:`barrier_constraints`).
         """
-        A_cbf, b_cbf = barrier_constraints(self.robot, self.barriers, q, self.gains, self.margin, h)
+        A_cbf, b_cbf = barrier_constraints(self.robot, self.barriers, q, self.gains, self.margin, h, None, t)
         A_st, b_st = self.robot.state_constraints(q, self.dt)
         A_in, b_in, lb, ub = self.robot.input_constraints(q)
         A = np.concatenate([A_cbf, A_st, A_in], axis=1)
@@ -311,11 +361,11 @@ class CbfQpFilter(SettingsView):
         return A, b, lb, ub
 
     def _rows(
-        self, q: FloatArray, h: FloatArray | None, grad: GradientTerms | None
+        self, q: FloatArray, h: FloatArray | None, grad: GradientTerms | None, t: FloatArray | None = None
     ) -> tuple[list[FloatArray], FloatArray, FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
         """:meth:`constraints` in the filter's layout: barrier planes and ``b``, the robot's rows, bounds."""
         robot = self.robot
-        planes, b_cbf = barrier_planes(robot, self.barriers, q, self.gains, self.margin, h, grad)
+        planes, b_cbf = barrier_planes(robot, self.barriers, q, self.gains, self.margin, h, grad, t)
         A_st, b_st = robot.state_constraints(q, self.dt)
         A_in, b_in, lb, ub = robot.input_constraints(q)
         if not A_st.shape[1]:
@@ -384,18 +434,24 @@ class CbfQpFilter(SettingsView):
 
     # ------------------------------------------------------------ CBF-QP
     def filter(
-        self, q: FloatArray, u_ref: FloatArray, h: FloatArray | None = None, grad: GradientTerms | None = None
+        self,
+        q: FloatArray,
+        u_ref: FloatArray,
+        h: FloatArray | None = None,
+        grad: GradientTerms | None = None,
+        t: FloatArray | None = None,
     ) -> FilterResult:
         """Exploratory CBF-QP: the safe control closest to ``u_ref`` at each state.
 
         ``h`` and ``grad`` optionally pass ``barriers.compute_barrier`` and
-        ``barriers.gradient_terms`` at the positions of ``q``.
+        ``barriers.gradient_terms`` at the positions of ``q``; ``t`` gives
+        the states' times (moving obstacles: :func:`barrier_planes`).
 
         ``used_qp`` marks the problems whose ``u_ref`` broke a row: they
         needed the QP (the count the native core reports too), and the
         backend solves them.
         """
-        planes, b_cbf, A_ex, b_ex, lb, ub = self._rows(q, h, grad)
+        planes, b_cbf, A_ex, b_ex, lb, ub = self._rows(q, h, grad, t)
         u = np.array(u_ref, dtype=float)
         found = np.ones(len(q), dtype=bool)
         used = ~self._meets(u, planes, b_cbf, A_ex, b_ex, lb, ub)
@@ -427,6 +483,7 @@ class CbfQpFilter(SettingsView):
         lg_v: FloatArray,
         h: FloatArray | None = None,
         grad: GradientTerms | None = None,
+        t: FloatArray | None = None,
     ) -> FilterResult:
         r"""Exact-steering CLF-CBF-QP at states ``q``.
 
@@ -435,9 +492,9 @@ class CbfQpFilter(SettingsView):
         minimiser is :math:`(u_{nom}, 0)`; otherwise
         :math:`\lambda = 2 (a^\top u_{nom} - \beta) / (\|a\|^2 + 1/w_\delta)`,
         :math:`u = u_{nom} - \lambda a / 2`, :math:`\delta = \lambda / (2 w_\delta)`.
-        ``h`` and ``grad`` as for :meth:`filter`.
+        ``h``, ``grad`` and ``t`` as for :meth:`filter`.
         """
-        planes, b_cbf, A_ex, b_ex, lb, ub = self._rows(q, h, grad)
+        planes, b_cbf, A_ex, b_ex, lb, ub = self._rows(q, h, grad, t)
         beta = -lf_v - self.clf_rate * V
         au = np.einsum("nm,nm->n", lg_v, u_nom)
         lam = np.maximum(0.0, 2.0 * (au - beta) / (np.einsum("nm,nm->n", lg_v, lg_v) + 1.0 / self.slack_weight))

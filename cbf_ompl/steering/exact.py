@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry.barriers import BarrierSet, GradientTerms
+from ..geometry.barriers.timed_set import TimedBarrierSet
 from ..exceptions import ParameterError
 from ..native import _core
 from ..robots import Robot
@@ -63,16 +64,19 @@ def connection_steps(tau: float, dt: float) -> tuple[int, float]:
     return steps, last
 
 
-def rows_admit(filt: CbfQpFilter, q: FloatArray, w: FloatArray, h: FloatArray | None = None) -> NDArray[np.bool_]:
+def rows_admit(
+    filt: CbfQpFilter, q: FloatArray, w: FloatArray, h: FloatArray | None = None, t: FloatArray | None = None
+) -> NDArray[np.bool_]:
     """Whether physical inputs ``w`` meet every row of the CBF-QP at states ``q`` (to the QP tolerance).
 
     The test every QP answer passes (a row ``a.u <= b`` holds when
     ``a.u <= b + 1e-7 (1 + |b|)``), on :math:`u` = ``input_to_control(q, w)``;
-    the filter returns such an input (essentially) unchanged.
+    the filter returns such an input (essentially) unchanged. ``t``: the
+    states' times (moving obstacles).
     """
     robot = filt.robot
     u = robot.input_to_control(q, w)
-    A, b, lb, ub = filt.constraints(q, h)
+    A, b, lb, ub = filt.constraints(q, h, t)
     ok = (np.einsum("nkm,nm->nk", A, u) <= b + _FEAS_TOL * (1.0 + np.abs(b))).all(axis=1)
     if lb is not None:
         ok &= (u >= lb - _FEAS_TOL * (1.0 + np.abs(lb))).all(axis=1)
@@ -169,7 +173,7 @@ class ExactSteering(LockstepSteering):
     def __init__(
         self,
         robot: Robot,
-        barriers: BarrierSet,
+        barriers: BarrierSet | TimedBarrierSet,
         settings: SteeringSettings | None = None,
         *,
         max_steps: int = 300,
@@ -220,6 +224,7 @@ class ExactSteering(LockstepSteering):
         cost_offsets: FloatArray | None = None,
         cost_bounds: FloatArray | None = None,
         shared_bound: bool = False,
+        t0: Any = 0.0,
     ) -> SteeringResult:
         """Steer every ``starts[i]`` to ``targets[i]`` exactly (within tolerance), in lockstep.
 
@@ -243,13 +248,20 @@ class ExactSteering(LockstepSteering):
             The rows compete for one bound (choose-parent): once a row is
             REACHED with total ``cost_offsets[i] + arc_length[i]``, later rows
             must beat that instead.
+        t0
+            The time of the starts [s], a scalar or one per lane (as for
+            :meth:`ExploratorySteering.steer`; the terminal connection
+            continues from the row's time at its end).
         """
         starts, targets = self._check_pairs(starts, targets)
+        times = self.start_times(t0, len(starts))
         if self.core is not None:
             return self._steer_native(starts, targets, stop, cost_offsets, cost_bounds, shared_bound)
         rows = _ExactRows(self, starts, targets)
-        result = self._run(starts, targets, self.max_steps, rows.controller, rows.finished, rows.initial_status(), stop)
-        return self._connect(result, targets) if self.connect else result
+        result = self._run(
+            starts, targets, self.max_steps, rows.controller, rows.finished, rows.initial_status(), stop, times
+        )
+        return self._connect(result, targets, times) if self.connect else result
 
     def _steer_native(
         self,
@@ -278,17 +290,19 @@ class ExactSteering(LockstepSteering):
         )
         return self._packed(arrays, targets)
 
-    def _connection_states(self, q: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-        """The connection ``q -> target`` (:meth:`_connection_at`), filtered ones retried slower, or None."""
+    def _connection_states(
+        self, q: FloatArray, target: FloatArray, t_start: float = 0.0
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """The connection ``q -> target`` from time ``t_start`` (:meth:`_connection_at`), filtered ones retried slower, or None."""
         tries = SLOWER_CONNECTIONS if self.filtered_connection else 0
         for slower in range(tries + 1):
-            conn = self._connection_at(q, target, slower)
+            conn = self._connection_at(q, target, slower, t_start)
             if conn is not None:
                 return conn
         return None
 
     def _connection_at(
-        self, q: FloatArray, target: FloatArray, slower: int
+        self, q: FloatArray, target: FloatArray, slower: int, t_start: float = 0.0
     ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
         """States, inputs and durations of the exact connection ``q -> target`` at the step size, or None.
 
@@ -331,14 +345,16 @@ class ExactSteering(LockstepSteering):
         st = np.array(states)
         w_all = np.array(w_rows, dtype=float).reshape(-1, robot.control_dim)
         h_all = np.array(taus, dtype=float)
-        h0 = self.barriers.compute_barrier(robot.position(st[:-1]))
-        if self.filtered_connection and not rows_admit(self.filter, st[:-1], w_all, h0).all():
+        # The sub-steps' start times, summed in order from the row's time.
+        t_all = np.cumsum(np.concatenate([[t_start], h_all]))[:-1]
+        h0 = self.barrier_values(robot.position(st[:-1]), t_all)
+        if self.filtered_connection and not rows_admit(self.filter, st[:-1], w_all, h0, t_all).all():
             return None
-        if not self._gate(st[:-1], st[1:], h0, w_all, h_all)[0].all():
+        if not self._gate(st[:-1], st[1:], h0, w_all, h_all, None, t_all)[0].all():
             return None
         return st[1:], w_all, h_all
 
-    def _connect(self, result: SteeringResult, targets: FloatArray) -> SteeringResult:
+    def _connect(self, result: SteeringResult, targets: FloatArray, t0: FloatArray | None = None) -> SteeringResult:
         reached = result.status == SteerStatus.REACHED
         stalled = (result.status == SteerStatus.STALLED) if self.connect_on_stall else np.zeros_like(reached)
         rows = np.flatnonzero(reached | stalled)
@@ -346,8 +362,11 @@ class ExactSteering(LockstepSteering):
             return result
         extra: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
         status = result.status.copy()
+        # Each row's time at its end: its start time plus its durations, summed in order.
+        start = np.zeros(len(result.status)) if t0 is None else t0
+        t_end = np.cumsum(np.concatenate([start[:, None], result.durations], axis=1), axis=1)[:, -1]
         for i in rows:
-            conn = self._connection_states(result.end_states[i], targets[i])
+            conn = self._connection_states(result.end_states[i], targets[i], float(t_end[i]))
             if conn is None:
                 if reached[i]:
                     status[i] = SteerStatus.CONNECTION_FAILED
@@ -375,7 +394,8 @@ class ExactSteering(LockstepSteering):
             count[i] = c + k
             chain = np.vstack([prev[None, :], st])
             arc[i] += float(np.linalg.norm(np.diff(pos(chain), axis=0), axis=1).sum())
-            min_b[i] = min(min_b[i], float(self.barriers.min_value(pos(st)).min()))
+            t_conn = np.cumsum(np.concatenate([[t_end[i]], tau]))[1:]
+            min_b[i] = min(min_b[i], float(self.barrier_minimum(pos(st), t_conn).min()))
             error[i] = 0.0
         for i in rows:
             if status[i] == SteerStatus.REACHED and int(i) not in extra:
@@ -421,7 +441,7 @@ class _ExactRows:
         return np.where(done, SteerStatus.REACHED, SteerStatus.RUNNING).astype(np.int8)
 
     def controller(
-        self, k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms
+        self, k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms, ta: FloatArray
     ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
         """The CLF-CBF-QP solution of step ``k`` for ``rows`` at states ``qa``."""
         steering, plan, targets = self.steering, self.plan, self.targets
@@ -440,7 +460,7 @@ class _ExactRows:
                 # The fresh plan only for rows whose own plan has ended.
                 tail = robot.tail_reference(qa, targets[rows], steering.dt)
                 u_nom = np.where(live[:, None], u_ref, 0.0 if tail is None else tail)
-        res = steering.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha, grad)
+        res = steering.filter.filter_clf(qa, u_nom, V, lf_v, lg_v, ha, grad, ta)
         return res.u, res.found, res.used_qp
 
     def finished(self, k: int, rows: NDArray[np.int64], qn: FloatArray) -> NDArray[np.int8]:

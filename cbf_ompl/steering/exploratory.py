@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry.barriers import BarrierSet, GradientTerms
+from ..geometry.barriers.timed_set import TimedBarrierSet
 from ..exceptions import ParameterError
 from ..robots import Robot
 from ..robots.base import FloatArray
@@ -86,7 +87,7 @@ class ExploratorySteering(LockstepSteering):
     def __init__(
         self,
         robot: Robot,
-        barriers: BarrierSet,
+        barriers: BarrierSet | TimedBarrierSet,
         settings: SteeringSettings | None = None,
         *,
         max_steps: int = 1000,
@@ -110,15 +111,23 @@ class ExploratorySteering(LockstepSteering):
         self.hold_progress = float(hold_progress)
 
     def steer(
-        self, starts: FloatArray, targets: FloatArray, stop: Callable[[], bool] | None = None
+        self,
+        starts: FloatArray,
+        targets: FloatArray,
+        stop: Callable[[], bool] | None = None,
+        t0: Any = 0.0,
     ) -> SteeringResult:
         """Steer every ``starts[i]`` towards ``targets[i]``, all in lockstep.
 
         ``stop`` (e.g. an OMPL ``PlannerTerminationCondition``) is polled before
         every integration step; when it returns True the trajectories still
         running end where they are with :attr:`SteerStatus.INTERRUPTED`.
+        ``t0`` is the time of the starts [s], a scalar or one per lane
+        (read against moving obstacles; state ``k`` of lane ``i`` is at
+        ``t0[i]`` plus its first ``k`` durations, summed in order).
         """
         starts, targets = self._check_pairs(starts, targets)
+        times = self.start_times(t0, len(starts))
         if self.core is not None:
             return self._packed(
                 self.core.explore(starts, targets, self.max_steps, stop, self.hold_steps, self.hold_progress), targets
@@ -128,9 +137,9 @@ class ExploratorySteering(LockstepSteering):
         held = _HeldRows(self, starts, targets)
 
         def controller(
-            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms
+            k: int, rows: NDArray[np.int64], qa: FloatArray, ha: FloatArray, grad: GradientTerms, ta: FloatArray
         ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
-            res = self.filter.filter(qa, plan.control(k, rows), ha, grad)
+            res = self.filter.filter(qa, plan.control(k, rows), ha, grad, ta)
             held.filtered[rows] = res.used_qp
             return res.u, res.found, res.used_qp
 
@@ -144,7 +153,7 @@ class ExploratorySteering(LockstepSteering):
                 st[held.ended(rows, qn) & ~last] = _STALLED
             return st
 
-        return self._run(starts, targets, int(horizon.max()), controller, finished, stop=stop)
+        return self._run(starts, targets, int(horizon.max()), controller, finished, stop=stop, t0=times)
 
 
 class _HeldRows:

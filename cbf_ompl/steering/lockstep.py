@@ -32,6 +32,22 @@ Everything here works for any workspace dimension :math:`D` (the robot's
 ``workspace_dim``): states, reference points and barriers are arrays whose
 last axis is the robot's.
 
+**In time (moving obstacles).** Given a
+:class:`~cbf_ompl.geometry.barriers.timed_set.TimedBarrierSet` with moving
+columns, every lane carries its time: lane ``i`` starts at ``t0[i]``
+(default 0) and its state ``k`` is at the sequential sum
+``((t0 + d_0) + d_1) + ...`` of the step durations before it, the rule the
+core and the planner share. The rows get :math:`\partial h / \partial t`
+(:mod:`cbf_ompl.steering.cbf_qp`), and the gate checks each step
+:math:`(p_0, t) \to (p_1, t + \Delta t)` with
+:meth:`~cbf_ompl.geometry.barriers.timed_set.TimedBarrierSet.segment_check_at`:
+static columns as above, moving ones on the chord relative to the
+obstacle, split at the motion's knots, with the robot's *time-matched*
+chord deviation (:meth:`~cbf_ompl.robots.Robot.timed_chord_deviation`).
+Such a set runs on the numpy reference (``core`` is None). A set with no
+moving column is its static stack: everything is bit for bit the static
+steering, and the times are ignored.
+
 For the single integrator the gate never fires when
 :math:`\alpha_1 \Delta t \le 1`: the barriers are convex and the dynamics
 linear, so :math:`h(p + u\Delta t) \ge (1 - \alpha_1\Delta t) h(p)` along the
@@ -49,6 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry.barriers import BarrierSet, GradientTerms
+from ..geometry.barriers.timed_set import TimedBarrierSet
 from ..exceptions import ParameterError
 from ..native.steering import native_core
 from ..robots import Robot
@@ -61,10 +78,11 @@ __all__ = [
     "LockstepSteering",
 ]
 
-# controller(k, rows, q_rows, h_rows, grad_rows) -> (u, found, used_qp per row); grad_rows are
-# the barrier gradients at the rows' positions (shared with the gate's tube bound).
+# controller(k, rows, q_rows, h_rows, grad_rows, t_rows) -> (u, found, used_qp per row); grad_rows
+# are the barrier gradients at the rows' positions (shared with the gate's tube bound), t_rows
+# the rows' times.
 Controller = Callable[
-    [int, NDArray[np.int64], FloatArray, FloatArray, GradientTerms],
+    [int, NDArray[np.int64], FloatArray, FloatArray, GradientTerms, FloatArray],
     tuple[FloatArray, NDArray[np.bool_], NDArray[np.bool_]],
 ]
 # finished(k, rows, q_rows) -> status codes (RUNNING where it goes on)
@@ -80,7 +98,10 @@ class LockstepSteering(SettingsView):
     Parameters
     ----------
     robot, barriers
-        Dynamics and stacked barriers.
+        Dynamics and stacked barriers: a
+        :class:`~cbf_ompl.geometry.barriers.BarrierSet`, or a
+        :class:`~cbf_ompl.geometry.barriers.timed_set.TimedBarrierSet`
+        (moving obstacles; one without moving columns is its static stack).
     settings
         :class:`~cbf_ompl.steering.SteeringSettings` (default: the defaults),
         checked for the robot (:meth:`~cbf_ompl.steering.SteeringSettings.check_for`).
@@ -88,6 +109,7 @@ class LockstepSteering(SettingsView):
         Run on the native core when it implements the robot, the barriers
         and the backend (:mod:`cbf_ompl.native.steering`; default True);
         False keeps the numpy reference path, which is the specification.
+        Moving barriers always run on the reference path.
     **overrides
         Fields of ``settings`` to replace (``dt=0.1``, ``gains=...``; see
         :meth:`~cbf_ompl.steering.SteeringSettings.build`).
@@ -96,13 +118,17 @@ class LockstepSteering(SettingsView):
     def __init__(
         self,
         robot: Robot,
-        barriers: BarrierSet,
+        barriers: BarrierSet | TimedBarrierSet,
         settings: SteeringSettings | None = None,
         *,
         native: bool = True,
         **overrides: Any,
     ) -> None:
         self.robot = robot
+        if isinstance(barriers, TimedBarrierSet) and not barriers.is_moving:
+            barriers = barriers.static
+        #: The moving barriers (None: static; ``barriers`` is then a plain BarrierSet).
+        self.timed: TimedBarrierSet | None = barriers if isinstance(barriers, TimedBarrierSet) else None
         self.barriers = barriers
         #: The :class:`~cbf_ompl.steering.SteeringSettings` in use.
         self.settings = SteeringSettings.build(settings, **overrides).check_for(robot)
@@ -128,9 +154,43 @@ class LockstepSteering(SettingsView):
                 slack_weight=s.slack_weight,
                 max_backtracks=s.max_backtracks,
             )
-            if native
+            if native and self.timed is None
             else None
         )
+
+    # ------------------------------------------------------- barriers in time
+
+    def barrier_values(self, p: FloatArray, t: FloatArray | float | None) -> FloatArray:
+        """Barrier values ``(N, K)`` at positions ``p`` and times ``t`` (ignored when nothing moves)."""
+        if self.timed is None:
+            return self.barriers.compute_barrier(p)
+        return self.timed.compute_barrier_at(p, 0.0 if t is None else t)
+
+    def barrier_minimum(self, p: FloatArray, t: FloatArray | float | None) -> FloatArray:
+        """Smallest barrier value ``(N,)`` at ``(p, t)`` (``+inf`` with no barriers)."""
+        if self.timed is None:
+            return self.barriers.min_value(p)
+        return self.timed.min_value_at(p, 0.0 if t is None else t)
+
+    def barrier_gradients(self, p: FloatArray, t: FloatArray | float | None) -> GradientTerms:
+        """:meth:`~cbf_ompl.geometry.barriers.BarrierSet.gradient_terms` at ``(p, t)``."""
+        if self.timed is None:
+            return self.barriers.gradient_terms(p)
+        return self.timed.gradient_terms_at(p, 0.0 if t is None else t)
+
+    def start_times(self, t0: Any, n: int) -> FloatArray:
+        """The lanes' start times ``(n,)`` from a scalar or per-lane ``t0``.
+
+        Raises
+        ------
+        ParameterError
+            On ``t0`` of the wrong shape or non-finite.
+        """
+        arr = np.asarray(t0, dtype=float) if not isinstance(t0, (str, bytes)) else np.array(np.nan)
+        out = np.full(n, float(arr)) if arr.ndim == 0 else arr.reshape(-1).copy()
+        if out.shape != (n,) or not np.all(np.isfinite(out)):
+            raise ParameterError("t0", t0, f"must be a finite time [s] or ({n},) of them, one per lane")
+        return out
 
     def _packed(self, arrays: tuple[FloatArray, ...], targets: FloatArray) -> SteeringResult:
         """A result from the core's padded arrays; ``min_barrier`` and ``error`` evaluated on first access."""
@@ -181,15 +241,24 @@ class LockstepSteering(SettingsView):
         w: FloatArray,
         dt: float | FloatArray,
         grad0: GradientTerms | None = None,
+        t0: FloatArray | None = None,
     ) -> tuple[NDArray[np.bool_], FloatArray]:
         """Whether each step ``q -> q_new`` under ``w`` is admissible, and the barrier values at ``q_new``.
 
         ``grad0``: the barrier gradients at ``q``'s positions, if known
         (see :meth:`~cbf_ompl.geometry.barriers.BarrierSet.segment_check`).
+        ``t0``: the steps' start times (moving barriers; they end at ``t0 + dt``).
         """
         robot = self.robot
         deviation = robot.chord_deviation(q, w, dt)
-        ok, h1 = self.barriers.segment_check(robot.position(q), robot.position(q_new), h0, deviation, grad0)
+        if self.timed is None:
+            ok, h1 = self.barriers.segment_check(robot.position(q), robot.position(q_new), h0, deviation, grad0)
+        else:
+            start = np.zeros(len(q)) if t0 is None else t0
+            ok, h1 = self.timed.segment_check_at(
+                robot.position(q), start, robot.position(q_new), start + dt, h0,
+                deviation, robot.timed_chord_deviation(q, w, dt), grad0,
+            )
         ok &= robot.state_limits_ok(q_new)
         return ok, h1
 
@@ -200,10 +269,11 @@ class LockstepSteering(SettingsView):
         h0: FloatArray,
         dt: float | None = None,
         grad: GradientTerms | None = None,
+        t0: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
         step = self.dt if dt is None else dt
         q_new = self.robot.integrate(q, w, step)
-        ok, h1 = self._gate(q, q_new, h0, w, step, grad)
+        ok, h1 = self._gate(q, q_new, h0, w, step, grad, t0)
         for _ in range(self.max_backtracks):
             if ok.all():
                 break
@@ -211,11 +281,12 @@ class LockstepSteering(SettingsView):
             w[bad] *= 0.5
             q_new[bad] = self.robot.integrate(q[bad], w[bad], step)
             sub = None if grad is None else grad.rows(bad)
-            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step, sub)
+            t_bad = None if t0 is None else t0[bad]
+            ok[bad], h1[bad] = self._gate(q[bad], q_new[bad], h0[bad], w[bad], step, sub, t_bad)
         return q_new, w, ok, h1
 
     def safe_step(
-        self, q: FloatArray, u_ref: FloatArray, dt: float | None = None
+        self, q: FloatArray, u_ref: FloatArray, dt: float | None = None, t0: Any = 0.0
     ) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
         """One filtered, gated step of the CBF-QP for a batch.
 
@@ -227,6 +298,8 @@ class LockstepSteering(SettingsView):
             Reference QP variables ``(N, m)``.
         dt
             Step [s]; at most the filter's ``dt`` (default: that ``dt``).
+        t0
+            The states' time [s] (scalar or ``(N,)``; read when obstacles move).
 
         Returns
         -------
@@ -242,6 +315,7 @@ class LockstepSteering(SettingsView):
             raise ParameterError("dt", dt, f"must be in (0, {self.dt}]")
         q = np.array(q, dtype=float, ndmin=2)
         u_arr = np.array(u_ref, dtype=float, ndmin=2)
+        times = self.start_times(t0, len(q))
         core = self.core
         if core is not None:
             q_next, w_out = np.empty_like(q), np.empty((len(q), self.robot.control_dim))
@@ -252,15 +326,15 @@ class LockstepSteering(SettingsView):
                 total += nqp
             self.last_qp_solves = total
             return q_next, w_out, codes
-        h0 = self.barriers.compute_barrier(self.robot.position(q))
-        res = self.filter.filter(q, u_arr, h0)
+        h0 = self.barrier_values(self.robot.position(q), times)
+        res = self.filter.filter(q, u_arr, h0, None, times)
         q_next = q.copy()
         w_out = np.zeros((len(q), self.robot.control_dim))
         status = np.full(len(q), SteerStatus.INFEASIBLE, dtype=np.int8)
         rows = np.flatnonzero(res.found)
         if len(rows):
             w = np.clip(self.robot.control_to_input(q[rows], res.u[rows]), self.robot.input_low, self.robot.input_high)
-            qn, w, ok, _ = self._safe_step(q[rows], w, h0[rows], h)
+            qn, w, ok, _ = self._safe_step(q[rows], w, h0[rows], h, None, times[rows])
             acc = rows[ok]
             q_next[acc] = qn[ok]
             w_out[acc] = w[ok]
@@ -278,9 +352,13 @@ class LockstepSteering(SettingsView):
         finished: Finisher,
         initial_status: NDArray[np.int8] | None = None,
         stop: Callable[[], bool] | None = None,
+        t0: FloatArray | None = None,
     ) -> SteeringResult:
-        """Integrate every row for at most ``max_steps`` steps under ``controller`` until ``finished`` ends it."""
-        run = _LockstepRun(self, starts, max_steps, initial_status)
+        """Integrate every row for at most ``max_steps`` steps under ``controller`` until ``finished`` ends it.
+
+        ``t0``: the rows' start times ``(N,)`` (default 0).
+        """
+        run = _LockstepRun(self, starts, max_steps, initial_status, t0)
         for k in range(max_steps):
             if not len(run.act):
                 break
@@ -303,7 +381,12 @@ class _LockstepRun:
     """
 
     def __init__(
-        self, steering: LockstepSteering, starts: FloatArray, max_steps: int, initial_status: NDArray[np.int8] | None
+        self,
+        steering: LockstepSteering,
+        starts: FloatArray,
+        max_steps: int,
+        initial_status: NDArray[np.int8] | None,
+        t0: FloatArray | None = None,
     ) -> None:
         self.steering = steering
         robot = steering.robot
@@ -317,12 +400,14 @@ class _LockstepRun:
         self.status = np.zeros(N, dtype=np.int8) if initial_status is None else initial_status.astype(np.int8)
         self.arc = np.zeros(N)
         self.qps = np.zeros(N, dtype=np.int64)
-        h_start = steering.barriers.compute_barrier(robot.position(starts))
+        #: Each row's time: its start time plus its durations so far, summed in order.
+        self.t = np.zeros(N) if t0 is None else np.array(t0, dtype=float)
+        h_start = steering.barrier_values(robot.position(starts), self.t)
         self.has_barriers = h_start.shape[1] > 0
         self.min_b = h_start.min(axis=1) if self.has_barriers else np.full(N, np.inf)
         self.q = starts.copy()
         self.act = np.flatnonzero(self.status == _RUNNING)
-        self.qa, self.ha = self.q[self.act], h_start[self.act]
+        self.qa, self.ha, self.ta = self.q[self.act], h_start[self.act], self.t[self.act]
         self.arc_a, self.min_a, self.qps_a = self.arc[self.act], self.min_b[self.act], self.qps[self.act]
         self.everyone = len(self.act) == N
 
@@ -330,23 +415,23 @@ class _LockstepRun:
         """Step ``k`` of every running row: controller, input box, gated step; refused rows get their status."""
         steering = self.steering
         robot = steering.robot
-        act, qa, ha = self.act, self.qa, self.ha
-        grad = steering.barriers.gradient_terms(robot.position(qa))
-        u, found, used = controller(k, act, qa, ha, grad)
+        act, qa, ha, ta = self.act, self.qa, self.ha, self.ta
+        grad = steering.barrier_gradients(robot.position(qa), ta)
+        u, found, used = controller(k, act, qa, ha, grad, ta)
         self.qps_a += used
         # ``pos``: where the rows still in play sit in the working arrays (None: all of them).
         pos: NDArray[np.int64] | None = None
-        q0, h0, g0, u0 = qa, ha, grad, u
+        q0, h0, g0, u0, t0 = qa, ha, grad, u, ta
         if not found.all():
             self.status[act[~found]] = _INFEASIBLE
             pos = np.flatnonzero(found)
-            q0, h0, u0 = qa[pos], ha[pos], u[pos]
+            q0, h0, u0, t0 = qa[pos], ha[pos], u[pos], ta[pos]
             g0 = grad.rows(pos)
         if not len(q0):
             return
         # np.clip's dispatch costs more than the two ufuncs it stands for.
         w = np.minimum(np.maximum(robot.control_to_input(q0, u0), robot.input_low), robot.input_high)
-        q_new, w, ok, h_new = steering._safe_step(q0, w, h0, None, g0)
+        q_new, w, ok, h_new = steering._safe_step(q0, w, h0, None, g0, t0)
         if not ok.all():
             self.status[(act if pos is None else act[pos])[~ok]] = _UNSAFE
             oi = np.flatnonzero(ok)
@@ -391,12 +476,14 @@ class _LockstepRun:
         if pos is None:
             # The working state is the new one, row for row.
             self.arc_a += step_arc
+            self.ta = self.ta + dt
             if self.has_barriers:
                 np.minimum(self.min_a, h_new.min(axis=1), out=self.min_a)
             self.qa, self.ha = q_new, h_new
         else:
             # Rows refused this step keep their state (they retire in compact).
             self.arc_a[pos] += step_arc
+            self.ta[pos] = self.ta[pos] + dt
             if self.has_barriers:
                 self.min_a[pos] = np.minimum(self.min_a[pos], h_new.min(axis=1))
             self.qa[pos] = q_new
@@ -406,7 +493,7 @@ class _LockstepRun:
         """Write the working state of the rows not in ``keep`` (all if None) back to the full arrays."""
         out = self.act if keep is None else self.act[~keep]
         sel = slice(None) if keep is None else ~keep
-        self.q[out], self.arc[out] = self.qa[sel], self.arc_a[sel]
+        self.q[out], self.arc[out], self.t[out] = self.qa[sel], self.arc_a[sel], self.ta[sel]
         self.min_b[out], self.qps[out] = self.min_a[sel], self.qps_a[sel]
 
     def compact(self) -> None:
@@ -415,7 +502,7 @@ class _LockstepRun:
         if keep.all():
             return
         self._retire(keep)
-        self.act, self.qa, self.ha = self.act[keep], self.qa[keep], self.ha[keep]
+        self.act, self.qa, self.ha, self.ta = self.act[keep], self.qa[keep], self.ha[keep], self.ta[keep]
         self.arc_a, self.min_a, self.qps_a = self.arc_a[keep], self.min_a[keep], self.qps_a[keep]
         self.everyone = False
 

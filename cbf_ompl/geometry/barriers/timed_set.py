@@ -193,7 +193,9 @@ class TimedBarrierSet:
 
     # ----------------------------------------------------------- segments
 
-    def _pieces(self, m: Motion, p0: FloatArray, t0: FloatArray, p1: FloatArray, t1: FloatArray, rows: NDArray[np.int64]):
+    def _pieces(
+        self, m: Motion, p0: FloatArray, t0: FloatArray, p1: FloatArray, t1: FloatArray, rows: NDArray[np.int64]
+    ) -> list[tuple[NDArray[np.int64], FloatArray, FloatArray]]:
         """The relative pieces of ``rows`` that straddle knots: a list of ``(rows, a, b)`` arrays.
 
         Each straddling row is split at its knots; piece ``j`` of the rows
