@@ -244,3 +244,40 @@ def test_unicycle_time_matched_deviation_bounds_the_same_time_distance(dim: int)
         x = robot.position(robot.integrate(q, w, f * dt))
         c = p0 + f * (p1 - p0)
         assert np.all(np.linalg.norm(x - c, axis=1) <= bound * (1 + 1e-9) + 1e-12)
+
+
+DATA3 = {
+    "bounds": [[0, 6], [0, 4], [0, 3]],
+    "start": [0.5, 2.0, 1.5],
+    "goal": [5.5, 2.0, 1.5],
+    "goal_radius": 0.3,
+    "robot_radius": 0.15,
+    "obstacles": [
+        {"kind": "sphere", "center": [2.0, 0.5, 1.5], "radius": 0.5, "velocity": [0.0, 0.5, 0.0]},
+        {"kind": "ellipsoid", "center": [3.5, 2.0, 2.6], "semi_axes": [0.5, 0.7, 0.3], "rpy_deg": [0, 20, 30],
+         "path": [[0, 3.5, 2.0, 2.6], [2, 3.5, 2.0, 0.5], [5, 3.2, 2.5, 2.4]]},
+        {"kind": "box", "center": [4.5, 3.5, 1.5], "size": [0.4, 0.4, 0.8], "velocity": [0.0, -0.4, 0.0]},
+        {"kind": "cylinder", "center": [1.2, 3.0, 1.5], "radius": 0.25, "length": 1.0, "velocity": [0.1, -0.3, 0.0]},
+    ],
+}
+
+
+@pytest.mark.parametrize("robot_name", ["single-integrator", "double-integrator", "unicycle"])
+def test_exploratory_run_in_3d_is_safe_at_its_times(robot_name: str) -> None:
+    scene = Scene.from_dict(copy.deepcopy(DATA3))
+    robot = make_robot(robot_name, 3)
+    rng = np.random.default_rng(9)
+    n = 8
+    t0 = rng.uniform(0.0, 3.0, n)
+    starts = np.zeros((n, robot.state_dim))
+    targets = np.zeros((n, robot.state_dim))
+    for i in range(n):
+        while True:
+            p = np.array([rng.uniform(0.3, 1.0), rng.uniform(0.3, 3.7), rng.uniform(0.3, 2.7)])
+            if timed.point_free_at(scene, p, t0[i])[0]:
+                break
+        starts[i, :3] = p
+        targets[i, :3] = [rng.uniform(5.0, 5.7), rng.uniform(0.3, 3.7), rng.uniform(0.3, 2.7)]
+    steer = ExploratorySteering(robot, timed.timed_barriers(scene), max_steps=250)
+    res = steer.steer(starts, targets, t0=t0)
+    assert check_trajectories(scene, robot, res, t0) > 300
