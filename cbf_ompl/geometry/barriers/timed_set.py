@@ -222,7 +222,9 @@ class TimedBarrierSet:
     def _check_times(self, t0: FloatArray, t1: FloatArray) -> None:
         if np.any(~(t1 >= t0)):
             bad = int(np.flatnonzero(~(t1 >= t0))[0])
-            raise ValueError(f"a segment must not go back in time: t0 = {t0[bad]}, t1 = {t1[bad]} (row {bad})")
+            raise ValueError(
+                f"a segment must not go back in time (nor have a NaN time): t0 = {t0[bad]}, t1 = {t1[bad]} (row {bad})"
+            )
 
     def _moving_column_min(
         self,
