@@ -193,7 +193,9 @@ class TimedBarrierSet:
 
     # ----------------------------------------------------------- segments
 
-    def _pieces(self, m: Motion, p0: FloatArray, t0: FloatArray, p1: FloatArray, t1: FloatArray, rows: NDArray[np.int64]):
+    def _pieces(
+        self, m: Motion, p0: FloatArray, t0: FloatArray, p1: FloatArray, t1: FloatArray, rows: NDArray[np.int64]
+    ) -> list[tuple[NDArray[np.int64], FloatArray, FloatArray]]:
         """The relative pieces of ``rows`` that straddle knots: a list of ``(rows, a, b)`` arrays.
 
         Each straddling row is split at its knots; piece ``j`` of the rows
@@ -220,7 +222,9 @@ class TimedBarrierSet:
     def _check_times(self, t0: FloatArray, t1: FloatArray) -> None:
         if np.any(~(t1 >= t0)):
             bad = int(np.flatnonzero(~(t1 >= t0))[0])
-            raise ValueError(f"a segment must not go back in time: t0 = {t0[bad]}, t1 = {t1[bad]} (row {bad})")
+            raise ValueError(
+                f"a segment must not go back in time (nor have a NaN time): t0 = {t0[bad]}, t1 = {t1[bad]} (row {bad})"
+            )
 
     def _moving_column_min(
         self,
