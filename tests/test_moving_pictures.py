@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -11,22 +10,20 @@ from typing import Any
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scene_recipes_moving import scene_text
 
-from scene_recipes_moving import scene_text  # noqa: E402
-
-from cbf_ompl.app import animation, cli  # noqa: E402
-from cbf_ompl.app.plotting_moving import (  # noqa: E402
+from cbf_ompl.app import animation, cli
+from cbf_ompl.app.plotting_moving import (
     centre_trace,
     nominal_times,
     plan_times,
     positions_at,
     times_from_durations,
 )
-from cbf_ompl.exceptions import ParameterError  # noqa: E402
-from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene  # noqa: E402
-from cbf_ompl.geometry.scene import Scene  # noqa: E402
-from cbf_ompl.robots import make_robot  # noqa: E402
+from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.scene import Scene
+from cbf_ompl.robots import make_robot
 
 Image = pytest.importorskip("PIL.Image")
 
