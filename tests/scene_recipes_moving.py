@@ -34,8 +34,8 @@ CORRIDOR_HEADER = """\
 # velocity (0.49 m/s), entering above and leaving below. Each obstacle's
 # center is its place at t = 0. At t = 0 the straight line from the start
 # (left) to the goal (right) is free, but a robot driving it at 1 m/s
-# meets every sweeper on the way: planned as if standing still, it
-# collides. With waiting or passing behind them it gets through.
+# meets all four obstacles on the way: planned as if standing still, it
+# collides. Waiting or passing behind them, it gets through.
 """
 
 SPHERES_HEADER = """\

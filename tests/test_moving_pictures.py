@@ -75,7 +75,7 @@ def test_corridor_planned_as_if_standing_still_collides() -> None:
     scene = load_scene("corridor_crossing")
     frozen = scene.snapshot(0.0)
     assert bool(frozen.segment_free(np.array([scene.start_position]), np.array([scene.goal]))[0])
-    # ... but driven at 1 m/s it meets every obstacle that crosses the centre line on the way.
+    # ... but driven at 1 m/s it meets all four on the way.
     points, times = _straight_at_top_speed(scene)
     hit = set()
     for p, t in zip(points, times):
@@ -83,7 +83,7 @@ def test_corridor_planned_as_if_standing_still_collides() -> None:
         if not bool(snap.is_free(p[None, :])[0]):
             hit.update(i for i, ob in enumerate(snap.obstacles)
                        if float(ob.distance(p[None, :])[0]) <= scene.robot_radius)
-    assert hit >= {0, 1, 3}, hit
+    assert hit == {0, 1, 2, 3}, hit
 
 
 def test_corridor_is_solvable_by_waiting_and_passing() -> None:
@@ -294,6 +294,21 @@ def test_moving_png_is_coloured_by_time(name: str, tmp_path: Path, monkeypatch: 
         end = np.asarray(scene.obstacles_at(float(times[-1]))[i].center[:2])
         np.testing.assert_allclose(line.get_xydata()[-1], end)
         np.testing.assert_allclose(centre_trace(scene, i, float(times[-1]))[-1, :2], end)
+
+
+def test_png_marks_where_the_path_collides_at_its_times(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from cbf_ompl.app.plotting import plot_plan
+
+    seen = _captured_figure(monkeypatch)
+    scene = load_scene("corridor_crossing")
+    points, times = _straight_at_top_speed(scene)
+    plot_plan(scene, _record(scene), [], tmp_path / "hit.png", path=points, times=times)
+    marked = [ln for ln in seen["fig"].axes[0].get_lines() if ln.get_label().startswith("touches an obstacle")]
+    assert len(marked) == 1 and len(marked[0].get_xdata()) > 0
+    # Standing at the start the whole time touches nothing: no marks.
+    still = np.array([scene.start_position] * 3)
+    plot_plan(scene, _record(scene), [], tmp_path / "still.png", path=still, times=[0.0, 7.0, 14.0])
+    assert not [ln for ln in seen["fig"].axes[0].get_lines() if ln.get_label().startswith("touches")]
 
 
 def test_static_png_has_no_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

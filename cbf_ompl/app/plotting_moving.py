@@ -28,6 +28,7 @@ __all__ = [
     "DEFAULT_HORIZON",
     "TIME_CMAP",
     "centre_trace",
+    "collisions_at_times",
     "draw_timed_path",
     "draw_traces",
     "nominal_times",
@@ -54,6 +55,8 @@ DEFAULT_HORIZON = 20.0
 _TRACE_POINTS = 200
 # Faint outlines per moving obstacle, besides the one at t = 0.
 _GHOSTS = 4
+# Path points checked for collisions at their times in a still figure.
+_COLLISION_CHECKS = 2000
 
 
 def times_from_durations(durations: ArrayLike) -> FloatArray:
@@ -119,6 +122,22 @@ def positions_at(points: ArrayLike, times: ArrayLike, t: ArrayLike) -> FloatArra
     ts = np.asarray(times, dtype=float)
     tt = np.atleast_1d(np.asarray(t, dtype=float))
     return np.column_stack([np.interp(tt, ts, p[:, i]) for i in range(p.shape[1])])
+
+
+def collisions_at_times(scene: Scene, points: ArrayLike, times: ArrayLike, limit: int = _COLLISION_CHECKS
+                        ) -> tuple[NDArray[np.int64], int]:
+    """The indices of path points that touch an obstacle at their own time, and how many points were checked.
+
+    Each point is checked in ``scene.snapshot(t)`` (the scene's own free-space
+    test with the obstacles where they are at its time), about 3 ms a point;
+    a path of more than ``limit`` points is checked at ``limit`` of them,
+    evenly spaced (the picture says so).
+    """
+    p = np.asarray(points, dtype=float)
+    t = np.asarray(times, dtype=float)
+    idx = np.arange(len(p)) if len(p) <= limit else np.unique(np.linspace(0, len(p) - 1, limit).round().astype(int))
+    hits = [int(k) for k in idx if not bool(scene.snapshot(float(t[k])).is_free(p[k][None, :])[0])]
+    return np.asarray(hits, dtype=np.int64), len(idx)
 
 
 def trace_horizon(scene: Scene, times: ArrayLike | None) -> float:
@@ -252,6 +271,7 @@ def plot_plan_moving(scene: Scene, record: dict[str, Any], tree: Sequence[Any], 
         if timed:
             draw_timed_path(ax3, points, times, norm, label, three_d=True)
             draw_timed_path(ax_top, points, times, norm, label)
+            _mark_collisions(ax_top, scene, points, times, ax3=ax3)
         draw_traces(ax3, scene, t_end, norm, three_d=True)
         draw_traces(ax_top, scene, t_end, norm)
         height_colorbar(fig, ax_top, scene)
@@ -270,9 +290,23 @@ def plot_plan_moving(scene: Scene, record: dict[str, Any], tree: Sequence[Any], 
         _draw_tree_and_path(ax, tree, [] if timed else points, "tab:blue", label)
         if timed:
             draw_timed_path(ax, points, times, norm, label)
+            _mark_collisions(ax, scene, points, times)
         time_colorbar(fig, ax, norm, inset=(1.02, 0.0, 0.025, 1.0))
         ax.set_title(f"{title}\nobstacles at t = 0; dashed: their centres' paths, outlines at later times",
                      fontsize="medium")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize="small")
     return _save(fig, out, tight=scene.dim != 3)
+
+
+def _mark_collisions(ax: Any, scene: Scene, points: FloatArray, times: Any, *, ax3: Any | None = None) -> None:
+    """Red crosses where the path touches an obstacle at its own time (in the legend with their count)."""
+    hits, checked = collisions_at_times(scene, points, times)
+    if not len(hits):
+        return
+    of = f" of {checked} checked" if checked < len(points) else ""
+    label = f"touches an obstacle at its time ({len(hits)} points{of})"
+    bad = points[hits]
+    ax.plot(bad[:, 0], bad[:, 1], linestyle="none", marker="x", markersize=3.5, color="red", zorder=6, label=label)
+    if ax3 is not None:
+        ax3.plot(bad[:, 0], bad[:, 1], bad[:, 2], linestyle="none", marker="x", markersize=4, color="red", zorder=6)
