@@ -86,35 +86,53 @@ def test_corridor_planned_as_if_standing_still_collides() -> None:
     assert hit == {0, 1, 2, 3}, hit
 
 
-def test_corridor_is_solvable_by_waiting_and_passing() -> None:
-    """A space-time reachability witness: a robot at <= 1 m/s on a 0.2 m grid gets through, with margin.
+def reach_time(scene: Scene, h: float, horizon: float = 60.0) -> float | None:
+    """A space-time reachability witness: when a robot at <= 1 m/s on a grid of ``h`` first reaches the goal.
 
-    Every 0.2 s the reachable cells grow by one cell (0.2 m: 1 m/s) and lose
-    those not free at that time for a robot 0.2 m larger than the scene's
-    (the margin covers the motion between the checked times).
+    Every ``h`` seconds the reachable grid points grow by one point along an
+    axis (``h`` metres: 1 m/s) or stay (waiting), and keep only those free
+    at that time for a robot ``h`` larger than the scene's (the margin covers
+    the robot's and the obstacles' motion between the checked times). None
+    if it does not get there by ``horizon``.
     """
-    scene = load_scene("corridor_crossing")
-    grown = dataclasses.replace(scene, robot_radius=scene.robot_radius + 0.2)
-    (x0, x1), (y0, y1) = scene.bounds
-    xs, ys = np.arange(x0 + 0.4, x1 - 0.39, 0.2), np.arange(y0 + 0.4, y1 - 0.39, 0.2)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    cells = np.column_stack([gx.ravel(), gy.ravel()])
-    reach = np.linalg.norm(cells - scene.start_position, axis=1) < 0.15
+    grown = dataclasses.replace(scene, robot_radius=scene.robot_radius + h)
+    axes = [np.arange(lo + 2 * h, hi - 2 * h + 1e-9, h) for lo, hi in scene.bounds]
+    grid = np.meshgrid(*axes, indexing="ij")
+    cells = np.column_stack([g.ravel() for g in grid])
+    d_start = np.linalg.norm(cells - scene.start_position, axis=1)
+    reach = d_start <= d_start.min() + 1e-9  # the grid point nearest the start, within h of it
+    assert d_start.min() < h
     goal = np.linalg.norm(cells - np.asarray(scene.goal), axis=1) <= scene.goal_radius
-    shape = gx.shape
-    for k in range(1, 301):  # 60 s
-        r = reach.reshape(shape)
+    for k in range(1, int(horizon / h) + 1):
+        r = reach.reshape(grid[0].shape)
         nxt = r.copy()
-        nxt[1:, :] |= r[:-1, :]
-        nxt[:-1, :] |= r[1:, :]
-        nxt[:, 1:] |= r[:, :-1]
-        nxt[:, :-1] |= r[:, 1:]
-        reach = nxt.ravel() & grown.snapshot(0.2 * k).is_free(cells)
+        for axis in range(scene.dim):
+            lo, hi = [slice(None)] * scene.dim, [slice(None)] * scene.dim
+            lo[axis], hi[axis] = slice(1, None), slice(None, -1)
+            nxt[tuple(lo)] |= r[tuple(hi)]
+            nxt[tuple(hi)] |= r[tuple(lo)]
+        reach = nxt.ravel() & grown.snapshot(h * k).is_free(cells)
         if (reach & goal).any():
-            break
-    assert (reach & goal).any(), "no robot at 1 m/s gets through"
-    # It needs longer than the straight drive at full speed (it has to wait or go round).
-    assert 0.2 * k > 14.0 - 0.5
+            return h * k
+    return None
+
+
+@pytest.mark.parametrize(("name", "h"), [("corridor_crossing", 0.2), ("spheres3d_moving", 0.4)])
+def test_moving_scene_is_solvable_by_waiting_and_passing(name: str, h: float) -> None:
+    scene = load_scene(name)
+    t = reach_time(scene, h)
+    assert t is not None, f"no robot at 1 m/s gets through {name}"
+    if name == "corridor_crossing":
+        # Longer than the straight drive at full speed: it has to wait or go round.
+        assert t > 14.0 - scene.goal_radius
+
+
+def test_the_witness_sees_a_blocked_corridor() -> None:
+    # A wall across the corridor in front of the goal leaves no way through: the witness can say no.
+    scene = load_scene("corridor_crossing")
+    wall = {"kind": "box", "center": [12.0, 2.0], "size": [0.4, 4.0]}
+    data = {**scene.to_dict(), "obstacles": [*scene.to_dict()["obstacles"], wall]}
+    assert reach_time(Scene.from_dict(data), 0.2, horizon=30.0) is None
 
 
 # ------------------------------------------------------------------ time rule
