@@ -436,3 +436,14 @@ def test_mp4_where_ffmpeg_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     except ImportError:
         return
     assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 6
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_animation_takes_every_robots_states(robot_name: str, tmp_path: Path) -> None:
+    scene = load_scene("corridor_crossing")
+    robot = make_robot(robot_name)
+    start = robot.start_state(scene)
+    states = np.stack([start, start])
+    states[1, 0] += 3.0  # 3 m along x; the other state components as at the start
+    out = animation.animate_plan(scene, states, [0.0, 3.0], robot, tmp_path / "r.gif", fps=1, max_frames=4, dpi=20)
+    assert len(_frames(out)) == 4
