@@ -172,6 +172,8 @@ def test_frame_count_is_bounded() -> None:
     assert len(animation.frame_times(3.0, fps=10)) == 31
     t = animation.frame_times(1000.0, fps=10)
     assert len(t) == animation.MAX_FRAMES and t[0] == 0.0 and t[-1] == 1000.0
+    assert animation.frame_times(0.05, fps=10).tolist() == [0.0, 0.05]  # start and end
+    assert animation.frame_times(5.0, max_frames=1).tolist() == [0.0]
     with pytest.raises(ParameterError):
         animation.frame_times(3.0, max_frames=animation.MAX_FRAMES + 1)
     with pytest.raises(ParameterError):

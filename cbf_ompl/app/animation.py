@@ -91,13 +91,14 @@ def _check_frames(fps: Any, max_frames: Any) -> tuple[float, int]:
 def frame_times(t_end: float, fps: float = 10.0, max_frames: int = MAX_FRAMES) -> FloatArray:
     """The frames' times over ``[0, t_end]``: ``fps`` a second of plan time, at most ``max_frames``.
 
-    The first frame is at 0 and the last at ``t_end`` exactly.
+    The first frame is at 0 and the last at ``t_end`` exactly (one frame
+    at 0 for ``max_frames = 1`` or a path without duration).
     """
     fps, max_frames = _check_frames(fps, max_frames)
     if not (math.isfinite(t_end) and t_end > 0.0):
         return np.zeros(1)
-    n = min(int(math.floor(t_end * fps + 1e-9)) + 1, max_frames)
-    return np.linspace(0.0, float(t_end), max(n, 2))
+    n = min(max(int(math.floor(t_end * fps + 1e-9)) + 1, 2), max_frames)
+    return np.linspace(0.0, float(t_end), n)
 
 
 @dataclasses.dataclass
