@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -11,22 +10,20 @@ from typing import Any
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scene_recipes_moving import scene_text
 
-from scene_recipes_moving import scene_text  # noqa: E402
-
-from cbf_ompl.app import animation, cli  # noqa: E402
-from cbf_ompl.app.plotting_moving import (  # noqa: E402
+from cbf_ompl.app import animation, cli
+from cbf_ompl.app.plotting_moving import (
     centre_trace,
     nominal_times,
     plan_times,
     positions_at,
     times_from_durations,
 )
-from cbf_ompl.exceptions import ParameterError  # noqa: E402
-from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene  # noqa: E402
-from cbf_ompl.geometry.scene import Scene  # noqa: E402
-from cbf_ompl.robots import make_robot  # noqa: E402
+from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, builtin_scene_path, load_scene
+from cbf_ompl.geometry.scene import Scene
+from cbf_ompl.robots import make_robot
 
 Image = pytest.importorskip("PIL.Image")
 
@@ -78,7 +75,7 @@ def test_corridor_planned_as_if_standing_still_collides() -> None:
     scene = load_scene("corridor_crossing")
     frozen = scene.snapshot(0.0)
     assert bool(frozen.segment_free(np.array([scene.start_position]), np.array([scene.goal]))[0])
-    # ... but driven at 1 m/s it meets every obstacle that crosses the centre line on the way.
+    # ... but driven at 1 m/s it meets all four on the way.
     points, times = _straight_at_top_speed(scene)
     hit = set()
     for p, t in zip(points, times):
@@ -86,38 +83,56 @@ def test_corridor_planned_as_if_standing_still_collides() -> None:
         if not bool(snap.is_free(p[None, :])[0]):
             hit.update(i for i, ob in enumerate(snap.obstacles)
                        if float(ob.distance(p[None, :])[0]) <= scene.robot_radius)
-    assert hit >= {0, 1, 3}, hit
+    assert hit == {0, 1, 2, 3}, hit
 
 
-def test_corridor_is_solvable_by_waiting_and_passing() -> None:
-    """A space-time reachability witness: a robot at <= 1 m/s on a 0.2 m grid gets through, with margin.
+def reach_time(scene: Scene, h: float, horizon: float = 60.0) -> float | None:
+    """A space-time reachability witness: when a robot at <= 1 m/s on a grid of ``h`` first reaches the goal.
 
-    Every 0.2 s the reachable cells grow by one cell (0.2 m: 1 m/s) and lose
-    those not free at that time for a robot 0.2 m larger than the scene's
-    (the margin covers the motion between the checked times).
+    Every ``h`` seconds the reachable grid points grow by one point along an
+    axis (``h`` metres: 1 m/s) or stay (waiting), and keep only those free
+    at that time for a robot ``h`` larger than the scene's (the margin covers
+    the robot's and the obstacles' motion between the checked times). None
+    if it does not get there by ``horizon``.
     """
-    scene = load_scene("corridor_crossing")
-    grown = dataclasses.replace(scene, robot_radius=scene.robot_radius + 0.2)
-    (x0, x1), (y0, y1) = scene.bounds
-    xs, ys = np.arange(x0 + 0.4, x1 - 0.39, 0.2), np.arange(y0 + 0.4, y1 - 0.39, 0.2)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    cells = np.column_stack([gx.ravel(), gy.ravel()])
-    reach = np.linalg.norm(cells - scene.start_position, axis=1) < 0.15
+    grown = dataclasses.replace(scene, robot_radius=scene.robot_radius + h)
+    axes = [np.arange(lo + 2 * h, hi - 2 * h + 1e-9, h) for lo, hi in scene.bounds]
+    grid = np.meshgrid(*axes, indexing="ij")
+    cells = np.column_stack([g.ravel() for g in grid])
+    d_start = np.linalg.norm(cells - scene.start_position, axis=1)
+    reach = d_start <= d_start.min() + 1e-9  # the grid point nearest the start, within h of it
+    assert d_start.min() < h
     goal = np.linalg.norm(cells - np.asarray(scene.goal), axis=1) <= scene.goal_radius
-    shape = gx.shape
-    for k in range(1, 301):  # 60 s
-        r = reach.reshape(shape)
+    for k in range(1, int(horizon / h) + 1):
+        r = reach.reshape(grid[0].shape)
         nxt = r.copy()
-        nxt[1:, :] |= r[:-1, :]
-        nxt[:-1, :] |= r[1:, :]
-        nxt[:, 1:] |= r[:, :-1]
-        nxt[:, :-1] |= r[:, 1:]
-        reach = nxt.ravel() & grown.snapshot(0.2 * k).is_free(cells)
+        for axis in range(scene.dim):
+            lo, hi = [slice(None)] * scene.dim, [slice(None)] * scene.dim
+            lo[axis], hi[axis] = slice(1, None), slice(None, -1)
+            nxt[tuple(lo)] |= r[tuple(hi)]
+            nxt[tuple(hi)] |= r[tuple(lo)]
+        reach = nxt.ravel() & grown.snapshot(h * k).is_free(cells)
         if (reach & goal).any():
-            break
-    assert (reach & goal).any(), "no robot at 1 m/s gets through"
-    # It needs longer than the straight drive at full speed (it has to wait or go round).
-    assert 0.2 * k > 14.0 - 0.5
+            return h * k
+    return None
+
+
+@pytest.mark.parametrize(("name", "h"), [("corridor_crossing", 0.2), ("spheres3d_moving", 0.4)])
+def test_moving_scene_is_solvable_by_waiting_and_passing(name: str, h: float) -> None:
+    scene = load_scene(name)
+    t = reach_time(scene, h)
+    assert t is not None, f"no robot at 1 m/s gets through {name}"
+    if name == "corridor_crossing":
+        # Longer than the straight drive at full speed: it has to wait or go round.
+        assert t > 14.0 - scene.goal_radius
+
+
+def test_the_witness_sees_a_blocked_corridor() -> None:
+    # A wall across the corridor in front of the goal leaves no way through: the witness can say no.
+    scene = load_scene("corridor_crossing")
+    wall = {"kind": "box", "center": [12.0, 2.0], "size": [0.4, 4.0]}
+    data = {**scene.to_dict(), "obstacles": [*scene.to_dict()["obstacles"], wall]}
+    assert reach_time(Scene.from_dict(data), 0.2, horizon=30.0) is None
 
 
 # ------------------------------------------------------------------ time rule
@@ -157,6 +172,8 @@ def test_frame_count_is_bounded() -> None:
     assert len(animation.frame_times(3.0, fps=10)) == 31
     t = animation.frame_times(1000.0, fps=10)
     assert len(t) == animation.MAX_FRAMES and t[0] == 0.0 and t[-1] == 1000.0
+    assert animation.frame_times(0.05, fps=10).tolist() == [0.0, 0.05]  # start and end
+    assert animation.frame_times(5.0, max_frames=1).tolist() == [0.0]
     with pytest.raises(ParameterError):
         animation.frame_times(3.0, max_frames=animation.MAX_FRAMES + 1)
     with pytest.raises(ParameterError):
@@ -299,6 +316,21 @@ def test_moving_png_is_coloured_by_time(name: str, tmp_path: Path, monkeypatch: 
         np.testing.assert_allclose(centre_trace(scene, i, float(times[-1]))[-1, :2], end)
 
 
+def test_png_marks_where_the_path_collides_at_its_times(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from cbf_ompl.app.plotting import plot_plan
+
+    seen = _captured_figure(monkeypatch)
+    scene = load_scene("corridor_crossing")
+    points, times = _straight_at_top_speed(scene)
+    plot_plan(scene, _record(scene), [], tmp_path / "hit.png", path=points, times=times)
+    marked = [ln for ln in seen["fig"].axes[0].get_lines() if ln.get_label().startswith("touches an obstacle")]
+    assert len(marked) == 1 and len(marked[0].get_xdata()) > 0
+    # Standing at the start the whole time touches nothing: no marks.
+    still = np.array([scene.start_position] * 3)
+    plot_plan(scene, _record(scene), [], tmp_path / "still.png", path=still, times=[0.0, 7.0, 14.0])
+    assert not [ln for ln in seen["fig"].axes[0].get_lines() if ln.get_label().startswith("touches")]
+
+
 def test_static_png_has_no_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from cbf_ompl.app import plotting_moving
     from cbf_ompl.app.plotting import plot_plan
@@ -406,3 +438,14 @@ def test_mp4_where_ffmpeg_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     except ImportError:
         return
     assert imageio_ffmpeg.count_frames_and_secs(str(out))[0] == 6
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_animation_takes_every_robots_states(robot_name: str, tmp_path: Path) -> None:
+    scene = load_scene("corridor_crossing")
+    robot = make_robot(robot_name)
+    start = robot.start_state(scene)
+    states = np.stack([start, start])
+    states[1, 0] += 3.0  # 3 m along x; the other state components as at the start
+    out = animation.animate_plan(scene, states, [0.0, 3.0], robot, tmp_path / "r.gif", fps=1, max_frames=4, dpi=20)
+    assert len(_frames(out)) == 4
