@@ -74,6 +74,9 @@ def grow(
     # Informed draws come from each loop's own generator (the same law, not the
     # same draws): off here, so that both loops use exactly the scripted samples.
     params.setdefault("informed_fraction", 0.0)
+    # The core's shortcut-walk budget counts the core's steering steps; the
+    # reference loop walks unbudgeted: off here, so that both walk alike.
+    params.setdefault("shortcut_share", math.inf)
     planner = CBFRRTstar(
         ss.getSpaceInformation(),
         scene,

@@ -28,7 +28,8 @@ from cbf_ompl import load_scene, make_robot, verify_path
 from cbf_ompl.robots import robot_for_scene
 from cbf_ompl.native import _core
 from cbf_ompl.native.steering import exact_options
-from cbf_ompl.ompl_edge.setups import make_geometric_setup
+from cbf_ompl.exceptions import ParameterError
+from cbf_ompl.ompl_edge.setups import make_geometric_setup, seed_ompl
 from cbf_ompl.planning.native_loop import NativeLoop
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.planning.shortcut import PathShortcutter
@@ -74,7 +75,7 @@ def _reference_walk(p: CBFRRTstar, tree: Any, native: bool, walker: PathShortcut
         steering = p.exact_steering(int(p.get_param("shortcut_max_steps")))
         if not native:
             steering.core = None  # the numpy lockstep reference
-        walker = PathShortcutter(steering, EPS)
+        walker = PathShortcutter(steering, EPS, "tried", _span(p))
     best = tree.best_goal()
     found = walker.shortcuts(tree.chain(best), tree.states, tree.costs)
     for sc in found:
@@ -82,11 +83,22 @@ def _reference_walk(p: CBFRRTstar, tree: Any, native: bool, walker: PathShortcut
     return found
 
 
-def _core_walk(p: CBFRRTstar, tree: Any, max_steps: int | None = None, walks: int = 1) -> Any:
-    """(shortcuts, attempts, qp_solves, failed pairs) of one walk, or a list of them for ``walks`` > 1."""
+def _span(p: CBFRRTstar, max_steps: int | None = None) -> float:
+    """The core's candidate span for this planner's shortcut steering (the reference gets the same)."""
+    steering = p.exact_steering(int(max_steps or p.get_param("shortcut_max_steps")))
+    return float(_core._testing.shortcut_span(steering.core, exact_options(steering)))
+
+
+def _core_walk(
+    p: CBFRRTstar, tree: Any, max_steps: int | None = None, walks: int = 1, budget: float = math.inf
+) -> Any:
+    """(shortcuts, attempts, qp_solves, pairs remembered, steps, work, last attempt's work, complete) of a walk.
+
+    A list of them for ``walks`` > 1 (one walker, each walk with ``budget`` units of steering work).
+    """
     steering = p.exact_steering(int(max_steps or p.get_param("shortcut_max_steps")))
     out = _core._testing.shortcut_walk(
-        tree.native, steering.core, exact_options(steering), tree.best_goal(), EPS, walks
+        tree.native, steering.core, exact_options(steering), tree.best_goal(), EPS, walks, budget
     )
     return out[0] if walks == 1 else out
 
@@ -101,7 +113,7 @@ def test_core_walk_applies_the_reference_shortcuts(robot_name: str, seed: int) -
     np.testing.assert_array_equal(ref_tree.parents, core_tree.parents)
     before = core_tree.cost(core_tree.best_goal())
     found = _reference_walk(p, ref_tree, native=True)
-    shortcuts, attempts, _, _ = _core_walk(p, core_tree)
+    shortcuts, attempts, *_ = _core_walk(p, core_tree)
     assert shortcuts == len(found) and attempts > 0
     np.testing.assert_array_equal(ref_tree.parents, core_tree.parents)
     np.testing.assert_array_equal(ref_tree.states, core_tree.states)
@@ -117,9 +129,9 @@ def test_core_walk_applies_the_reference_shortcuts_in_3d(robot_name: str) -> Non
     p, ref_tree, _, _ = _grown(1, robot_name, "columns3d", iterations=500)
     _, core_tree, _, _ = _grown(1, robot_name, "columns3d", iterations=500)
     assert ref_tree.best_goal() >= 0, "no solution to shortcut"
-    walker = PathShortcutter(p.exact_steering(int(p.get_param("shortcut_max_steps"))), EPS)
+    walker = PathShortcutter(p.exact_steering(int(p.get_param("shortcut_max_steps"))), EPS, "tried", _span(p))
     found = _reference_walk(p, ref_tree, True, walker)
-    shortcuts, attempts, _, _ = _core_walk(p, core_tree)
+    shortcuts, attempts, *_ = _core_walk(p, core_tree)
     assert (shortcuts, attempts) == (len(found), walker.attempts)
     np.testing.assert_array_equal(ref_tree.parents, core_tree.parents)
     np.testing.assert_allclose(ref_tree.costs, core_tree.costs, rtol=0, atol=1e-12)
@@ -152,7 +164,7 @@ def test_failed_pairs_are_remembered_as_the_reference_does() -> None:
     p, ref_tree, _, _ = _grown(2, "unicycle")
     _, core_tree, _, _ = _grown(2, "unicycle")
     steps = 30  # a short budget: many pairs fail (BUDGET_EXHAUSTED, an intrinsic failure)
-    walker = PathShortcutter(p.exact_steering(steps), EPS)
+    walker = PathShortcutter(p.exact_steering(steps), EPS, "tried", _span(p, steps))
     attempts, failed = [], []
     for _ in range(2):
         before = walker.attempts
@@ -165,6 +177,91 @@ def test_failed_pairs_are_remembered_as_the_reference_does() -> None:
     # The second walk over the (mostly) same path skips the remembered pairs.
     assert walks[1][1] < walks[0][1]
     np.testing.assert_array_equal(ref_tree.parents, core_tree.parents)
+
+
+def test_a_walk_over_an_unchanged_path_steers_nothing() -> None:
+    """After a walk, walking the path it left again attempts no pair, in the core and in the reference.
+
+    Every attempt that ran to its end is remembered ("tried"): on a tree the
+    path between two vertices only gets cheaper, so an attempt that gave no
+    shortcut gives none later (issue 24 target 4; before, every pruned pair
+    was steered again on every walk).
+    """
+    p, ref_tree, _, _ = _grown(1, "unicycle")
+    _, core_tree, _, _ = _grown(1, "unicycle")
+    walks = _core_walk(p, core_tree, walks=3)
+    assert walks[0][1] > 0
+    assert [w[1] for w in walks[1:]] == [0, 0]
+    assert walks[0][3] == walks[0][1], "every finished attempt is remembered"
+    walker = PathShortcutter(p.exact_steering(int(p.get_param("shortcut_max_steps"))), EPS, "tried", _span(p))
+    _reference_walk(p, ref_tree, True, walker)
+    first = walker.attempts
+    assert first == walks[0][1]
+    assert _reference_walk(p, ref_tree, True, walker) == [] and walker.attempts == first
+    np.testing.assert_array_equal(ref_tree.parents, core_tree.parents)
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.3])
+def test_the_budget_ends_a_walk_at_its_first_row_past_it(fraction: float) -> None:
+    """A walk with a work budget stops before the first row once its rows did that work; later walks resume it."""
+    p, tree, _, _ = _grown(1, "unicycle")
+    full = _core_walk(p, tree)
+    assert full[7] and full[1] > 6, "the unbudgeted walk is too short to budget"
+    budget = max(1.0, fraction * full[5])
+    _, tree, _, _ = _grown(1, "unicycle")
+    walks = _core_walk(p, tree, walks=12 if fraction else 3 * full[1], budget=budget)
+    first = walks[0]
+    assert not first[7]
+    # Rows start only while the walk's work is below the budget.
+    assert first[5] - first[6] < budget <= first[5]
+    done = [k for k, w in enumerate(walks) if w[7]]
+    if fraction == 0.0:
+        assert all(w[1] == 1 for w in walks[: done[0] if done else None]), "one row per walk"
+    assert done, "the budgeted walks never finished the path"
+    for w in walks[: done[0]]:
+        assert w[5] - w[6] < budget <= w[5]
+    # Once a walk finished, the path is done: no further attempt.
+    assert all(w[1] == 0 for w in walks[done[0] + 1 :])
+    assert walks[done[0]][3] == sum(w[1] for w in walks), "each pair attempted once over the walks"
+
+
+def _budgeted_run(share: float, iterations: int = 800, seed: int = 5) -> CBFRRTstar:
+    scene, robot = load_scene("paper"), make_robot("unicycle")
+    ss = make_geometric_setup(scene, robot)
+    planner = CBFRRTstar(ss.getSpaceInformation(), scene, robot, shortcut_share=share, max_iterations=iterations)
+    ss.setPlanner(planner)
+    seed_ompl(seed)
+    ss.solve(600.0)
+    assert planner.native_loop and planner.iterations == iterations
+    return planner
+
+
+def test_the_planner_keeps_its_walks_within_their_share() -> None:
+    """The core's walks do at most shortcut_share of the iterations' steering work, plus one row; deterministic."""
+    share = 0.005
+    budgeted = _budgeted_run(share)
+    core = budgeted._loop._core  # noqa: SLF001
+    assert core.shortcut_walks >= 2 and core.shortcut_attempts > 0
+    # One row: at most shortcut_max_steps steps plus its terminal connection, each over every barrier.
+    row = 2 * 400 * (_core.SHORTCUT_STEP_WORK + len(load_scene("paper").obstacles) + 4)
+    head = _core.SHORTCUT_HEADSTART
+    assert core.shortcut_work <= share * (head + core.growth_work) + row
+    # Not vacuous: without the budget the walks do more than that.
+    free = _budgeted_run(math.inf)._loop._core  # noqa: SLF001
+    assert free.shortcut_work > share * (head + free.growth_work) + row
+    # Deterministic: the same seed grows the same tree with the same walks.
+    again = _budgeted_run(share)
+    assert again._loop._core.shortcut_work == core.shortcut_work  # noqa: SLF001
+    np.testing.assert_array_equal(again._tree.parents, budgeted._tree.parents)  # noqa: SLF001
+    np.testing.assert_array_equal(again._tree.costs, budgeted._tree.costs)  # noqa: SLF001
+
+
+def test_shortcut_share_is_checked() -> None:
+    scene, robot = load_scene("paper"), make_robot("unicycle")
+    ss = make_geometric_setup(scene, robot)
+    with pytest.raises(ParameterError) as err:
+        CBFRRTstar(ss.getSpaceInformation(), scene, robot, shortcut_share=0.0)
+    assert err.value.field == "shortcut_share"
 
 
 # ---------------------------------------------------------------- inside the planner
@@ -242,6 +339,8 @@ def _grow_with(scene: Any, robot_name: str, rows: np.ndarray, hook: Any = None, 
     sampler.planner = planner
     planner._vss = sampler  # noqa: SLF001
     planner.iteration_hook = hook
+    # Both runs must grow the same tree: the core's generator (informed draws) is seeded from OMPL's.
+    seed_ompl(3)
     ss.solve(60.0)
     return planner
 

@@ -25,6 +25,7 @@ it, and nothing is queued.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -66,6 +67,7 @@ def _config(
     growth: GrowthConfig,
     queued: bool,
     shortcut_max_steps: int | None = None,
+    shortcut_share: float = math.inf,
 ) -> Any:
     cfg = _core.PlannerConfig()
     for name in ("range", "rewire_factor", "goal_bias", "goal_extension_range", "goal_any_vertex", "rewire", "ext_to_goal",
@@ -84,6 +86,7 @@ def _config(
     cfg.path_shortcut = shortcut_max_steps is not None
     if shortcut_max_steps is not None:
         cfg.shortcut_max_steps = int(shortcut_max_steps)
+        cfg.shortcut_share = float(shortcut_share)
     cfg.informed_fraction = float(growth.informed_fraction)
     cfg.goal_edge_cut = bool(growth.goal_edge_cut)
     return cfg
@@ -123,6 +126,9 @@ class NativeLoop:
         None: no path shortcutting; else the core shortcuts the best path
         after every improvement (``path_shortcut``), with exact steering of
         this step budget.
+    shortcut_share
+        The walks' steering steps per steering step of the iterations
+        (``shortcut_share``; infinity: no budget).
     """
 
     def __init__(
@@ -136,10 +142,12 @@ class NativeLoop:
         seed: int,
         sampler: Any = None,
         shortcut_max_steps: int | None = None,
+        shortcut_share: float = math.inf,
     ) -> None:
         cls = _PLANNERS[type(explore.core)]
         in_core = isinstance(sampler, NativeCrossEntropy)
-        cfg = _config(explore, exact, robot, scene, config, sampler is not None and not in_core, shortcut_max_steps)
+        cfg = _config(explore, exact, robot, scene, config, sampler is not None and not in_core, shortcut_max_steps,
+                      shortcut_share)
         self._core = cls(tree.native, explore.core, exact.core, cfg, int(seed))
         #: Whether the core feeds the sampler its goal leaves (the shell then must not).
         self.feeds_sampler = in_core
@@ -222,6 +230,7 @@ def native_loop(
     seed: int,
     sampler: Any = None,
     shortcut_max_steps: int | None = None,
+    shortcut_share: float = math.inf,
 ) -> NativeLoop | None:
     """A :class:`NativeLoop`, or None when a steering object runs on the reference path.
 
@@ -232,4 +241,4 @@ def native_loop(
         return None
     if type(explore.core) not in _PLANNERS or tree.workspace_dim != explore.core.workspace_dim:
         return None
-    return NativeLoop(tree, explore, exact, robot, scene, config, seed, sampler, shortcut_max_steps)
+    return NativeLoop(tree, explore, exact, robot, scene, config, seed, sampler, shortcut_max_steps, shortcut_share)

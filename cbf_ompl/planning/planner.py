@@ -329,7 +329,7 @@ class CBFRRTstar(ProblemBase):
         self._exact = self.exact_steering(v["exact_max_steps"])
         # A shortcut can span the whole path, hence its own step budget.
         self._shortcutter = (
-            PathShortcutter(self.exact_steering(v["shortcut_max_steps"]), _COST_EPS) if shortcut else None
+            PathShortcutter(self.exact_steering(v["shortcut_max_steps"]), _COST_EPS, "tried") if shortcut else None
         )
 
     def _steering_options(self) -> dict[str, Any]:
@@ -521,7 +521,8 @@ class CBFRRTstar(ProblemBase):
             # The planner's own cross-entropy sampler runs in the core where it can.
             core_vss = native_cross_entropy(vss, self.si_) if vss is not None else None
             loop = native_loop(
-                self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, core_vss or vss, steps
+                self._tree, self._explore, self._exact, self.robot, self.scene, config, seed, core_vss or vss, steps,
+                float(self._values["shortcut_share"]),
             )
             if loop is not None and core_vss is not None:
                 self._vss = core_vss

@@ -31,18 +31,36 @@ Exact steering from :math:`v_i` to :math:`v_j` depends on the two states
 only, so a pair that failed for an intrinsic reason (stalled, infeasible,
 unsafe, budget, connection) is remembered and not tried again; pruned and
 interrupted attempts are not remembered (they depend on the bound or the
-clock).
+clock): ``remember="failed"``, for callers whose indices or costs change
+between walks in other ways.
+
+On a tree (``remember="tried"``, the planner's walk and the core's,
+``native/src/plan/shortcut.hpp``) every attempt that ran to its end is
+remembered, pruned and reached ones too, and only interrupted ones are
+tried again. While :math:`v_i` is an ancestor of :math:`v_j` the tree path
+between them only gets cheaper (a rewire or shortcut between them lowers
+:math:`c(v_j) - c(v_i)`; one above :math:`v_i` shifts both costs alike), so a
+later attempt's arc budget :math:`c(v_j) - \epsilon - c(v_i)` is at most the
+first one's, and the steered trajectory does not depend on the budget (a
+smaller one only prunes it sooner): an attempt that gave no shortcut once
+gives none again (up to the rounding of shifted costs, far below
+:math:`\epsilon`). A walk over an unchanged path then steers nothing, and one
+over a path whose first part changed steers only the pairs with a new
+vertex (issue 24 target 4: the walk was quadratic in the path's length on
+every improvement).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..exceptions import ParameterError
 from ..steering import ExactSteering, SteerStatus
 
 __all__ = [
@@ -66,6 +84,8 @@ _INTRINSIC_FAILURES = frozenset(
         SteerStatus.CONNECTION_FAILED,
     )
 )
+
+_INTERRUPTED = int(SteerStatus.INTERRUPTED)
 
 
 @dataclass(frozen=True)
@@ -105,11 +125,30 @@ class PathShortcutter:
         shortcut can span the whole path).
     cost_eps
         A shortcut must lower a vertex's cost by more than this [m].
+    remember
+        ``"failed"``: pairs that failed for an intrinsic reason are not
+        tried again; ``"tried"``: no pair is tried again unless its attempt
+        was interrupted (for a tree's stable vertex ids, see the module
+        docstring).
+    max_span
+        Candidates farther than this from :math:`v_j` (straight distance of
+        the workspace components) are not steered [m]. The core uses what
+        its step budget can cover (``plan/shortcut.hpp``, ``shortcut_span``:
+        a farther pair cannot be reached, so nothing is lost); ``inf`` here
+        steers them and they fail.
     """
 
-    def __init__(self, steering: ExactSteering, cost_eps: float = 1e-12) -> None:
+    def __init__(
+        self, steering: ExactSteering, cost_eps: float = 1e-12, remember: str = "failed", max_span: float = math.inf
+    ) -> None:
+        if remember not in ("failed", "tried"):
+            raise ParameterError("remember", remember, 'must be "failed" or "tried"')
+        if not max_span > 0.0:
+            raise ParameterError("max_span", max_span, "must be positive")
         self.steering = steering
         self.cost_eps = float(cost_eps)
+        self.remember = remember
+        self.max_span = float(max_span)
         self._failed: set[tuple[int, int]] = set()
         #: Exact-steering attempts made (over the shortcutter's life).
         self.attempts = 0
@@ -163,9 +202,10 @@ class PathShortcutter:
             # Straight distance between the reference points (the leading workspace components).
             d = int(self.steering.robot.workspace_dim)
             gap = states[cands, :d] - states[j, :d]
-            lower = costs[cands] + np.sqrt(np.einsum("ij,ij->i", gap, gap))
+            dist = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+            lower = costs[cands] + dist
             bound = costs[j] - self.cost_eps
-            keep = lower < bound
+            keep = (lower < bound) & (dist <= self.max_span)
             cands = cands[keep][np.argsort(lower[keep], kind="stable")]
             best_pos = -1
             if len(cands):
@@ -180,7 +220,7 @@ class PathShortcutter:
                 self.attempts += len(cands)
                 self.qp_solves += int(np.sum(res.qp_solves))
                 for k, code in enumerate(res.status.tolist()):
-                    if code in _INTRINSIC_FAILURES:
+                    if code in _INTRINSIC_FAILURES or (self.remember == "tried" and code != _INTERRUPTED):
                         self._failed.add((int(cands[k]), j))
                 # A run with no step has no edge to give (only for a duplicate state).
                 total = np.where(res.reached & (res.num_states >= 2), costs[cands] + res.arc_length, np.inf)

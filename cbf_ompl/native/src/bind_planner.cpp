@@ -50,26 +50,34 @@ nb::ndarray<nb::numpy, std::int64_t> shortcuts_array(const std::vector<cbf::Shor
 }
 
 // _testing hook: `walks` shortcut walks (plan/shortcut.hpp) over `tree`'s path
-// to `goal`, one walker (its failed-pair memory kept across them); per walk
-// (shortcuts, attempts, qp_solves, failed pairs remembered after it).
+// to `goal`, one walker (its pair memory kept across them), each with the
+// steering-step `budget`; per walk (shortcuts, attempts, qp_solves, pairs
+// remembered after it, steps, work, work of the last attempt, complete; the
+// budget is in steering_work units).
 template <class R>
 void bind_shortcut_testing(nb::module_& t) {
   t.def(
       "shortcut_walk",
       [](cbf::Tree& tree, cbf::Steerer<R>& steer, const cbf::ExactOptions& o, std::int64_t goal, double cost_eps,
-         int walks) {
+         int walks, double budget) {
         if (tree.state_dim() != R::NX || tree.control_dim() != R::NU || tree.ref_dim() != R::D)
           throw std::invalid_argument("the tree's dimensions do not fit the robot");
         if (goal < 0 || goal >= tree.size()) throw std::invalid_argument("goal is not a vertex of the tree");
         cbf::PathShortcutter<R> walker;
         nb::list out;
         for (int k = 0; k < walks; ++k) {
-          const cbf::ShortcutWalk w = walker.walk(tree, steer, o, goal, cost_eps, [] { return false; });
-          out.append(nb::make_tuple(w.shortcuts, w.attempts, w.qp_solves, walker.failed_pairs()));
+          const cbf::ShortcutWalk w = walker.walk(tree, steer, o, goal, cost_eps, [] { return false; }, budget);
+          out.append(nb::make_tuple(w.shortcuts, w.attempts, w.qp_solves, walker.tried_pairs(), w.steps, w.work,
+                                    w.last_work, w.complete));
         }
         return out;
       },
-      "tree"_a, "steering"_a, "options"_a, "goal"_a, "cost_eps"_a, "walks"_a = 1);
+      "tree"_a, "steering"_a, "options"_a, "goal"_a, "cost_eps"_a, "walks"_a = 1,
+      "budget"_a = std::numeric_limits<double>::infinity());
+  t.def(
+      "shortcut_span",
+      [](const cbf::Steerer<R>& steer, const cbf::ExactOptions& o) { return cbf::shortcut_span(steer, o); },
+      "steering"_a, "options"_a, "How far from v_j a shortcut candidate may be (plan/shortcut.hpp) [m].");
 }
 
 template <class R>
@@ -133,6 +141,10 @@ void bind_planner(nb::module_& m, const char* name) {
           "The path_shortcut walks that changed the best path since the last call, (m, 3): goal vertex, "
           "iteration (the planner's count), vertices reparented.")
       .def_prop_ro("shortcut_attempts", &P::shortcut_attempts)
+      .def_prop_ro("shortcut_walks", &P::shortcut_walks)
+      .def_prop_ro("shortcut_steps", &P::shortcut_steps)
+      .def_prop_ro("shortcut_work", &P::shortcut_work)
+      .def_prop_ro("growth_work", &P::growth_work)
       .def_prop_ro("informed_samples", &P::informed_samples)
       .def_prop_ro("held_steerings", &P::held_steerings);
   nb::module_ testing = nb::borrow<nb::module_>(m.attr("_testing"));
@@ -198,7 +210,10 @@ void bind_planner(nb::module_& m) {
       .def_rw("informed_fraction", &cbf::PlannerConfig::informed_fraction)
       .def_rw("goal_edge_cut", &cbf::PlannerConfig::goal_edge_cut)
       .def_rw("explore_hold_steps", &cbf::PlannerConfig::explore_hold_steps)
-      .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress);
+      .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress)
+      // i24-shortcut
+      .def_rw("shortcut_share", &cbf::PlannerConfig::shortcut_share,
+              "Shortcut walks' steering work per unit of the iterations' steering work (inf: no budget).");
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");
@@ -206,6 +221,8 @@ void bind_planner(nb::module_& m) {
   bind_planner<cbf::Unicycle<3>>(m, "Unicycle3DPlanner");
   bind_planner<cbf::DoubleIntegrator<3>>(m, "DoubleIntegrator3DPlanner");
   m.attr("COST_EPS") = cbf::COST_EPS;
+  m.attr("SHORTCUT_STEP_WORK") = cbf::STEP_WORK;  // i24-shortcut: a step's fixed work in barrier checks
+  m.attr("SHORTCUT_HEADSTART") = cbf::SHORTCUT_HEADSTART;  // i24-shortcut: growth work credited at the start
   nb::dict ends;
   ends["ITERATIONS_DONE"] = static_cast<int>(cbf::ITERATIONS_DONE);
   ends["DEADLINE"] = static_cast<int>(cbf::DEADLINE);

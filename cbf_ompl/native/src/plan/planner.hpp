@@ -74,6 +74,10 @@ struct PlannerConfig {
   long explore_hold_steps = 0;
   // The fall of the target error [m] below which a filtered step counts as held (ExploreHold::progress).
   double explore_hold_progress = ExploreHold{}.progress;
+  // i24-shortcut: the shortcut walks' steering work per unit of steering work of the tree's own
+  // iterations (plan/shortcut.hpp, steering_work; infinity: no budget). A walk the budget
+  // ended resumes in a later iteration once the share earned since is positive.
+  double shortcut_share = std::numeric_limits<double>::infinity();
 };
 
 // The robot's step function for the tree's compact edges: the very
@@ -145,6 +149,7 @@ class Planner {
     if (!(cfg_.range > 0.0) || !(cfg_.rewire_factor > 0.0) || !(cfg_.goal_radius >= 0.0))
       throw std::invalid_argument("range and rewire_factor must be positive, goal_radius non-negative");
     if (!(cfg_.shortcut_max_steps >= 1)) throw std::invalid_argument("shortcut_max_steps must be at least 1");
+    if (!(cfg_.shortcut_share > 0.0)) throw std::invalid_argument("shortcut_share must be positive");
     if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
     if (cfg_.compact_edges) tree_.set_integrator(std::make_shared<RobotIntegrator<R>>(explore_.robot()));
     shortcut_exact_ = cfg_.exact;
@@ -231,6 +236,10 @@ class Planner {
   // The shortcut walks since the last call, in order (after the solutions of their iteration).
   std::vector<ShortcutEvent> take_shortcut_events() { return std::exchange(shortcut_events_, {}); }
   long shortcut_attempts() const { return shortcutter_.attempts(); }
+  long shortcut_walks() const { return shortcutter_.walks(); }
+  long shortcut_steps() const { return shortcutter_.steps(); }
+  double shortcut_work() const { return shortcutter_.work(); }
+  double growth_work() const { return growth_work_; }
   long informed_samples() const { return informed_samples_; }
   long held_steerings() const { return held_steerings_; }
   const PlannerConfig& config() const { return cfg_; }
@@ -271,6 +280,11 @@ class Planner {
   ExactOptions shortcut_exact_;
   double shortcut_cost_ = std::numeric_limits<double>::infinity();
   std::vector<ShortcutEvent> shortcut_events_;
+  // shortcut_share: the steering work of the iterations (walks excluded), the walks' credit
+  // the growth work already credited (from -SHORTCUT_HEADSTART: the first walk's head start),
+  // and whether the budget ended the last walk.
+  double growth_work_ = 0.0, shortcut_credit_ = 0.0, credited_work_ = -SHORTCUT_HEADSTART;
+  bool shortcut_pending_ = false;
 
   // The caller's condition during run(), whether it has fired, and when it may be polled next.
   StopPoll stop_;
@@ -286,6 +300,11 @@ class Planner {
                            std::chrono::duration<double>(STOP_POLL_SECONDS));
     stopped_ = stop_();
     return stopped_;
+  }
+  // A steering run of an iteration: its QP solves and its work (the shortcut budget's income).
+  void tally(const Trajectory& tr, Steerer<R>& steer) {
+    qp_solves_ += tr.qp_solves;
+    if (cfg_.path_shortcut) growth_work_ += steering_work(tr, steer);
   }
   // The steerers' stop functor (polled every STOP_POLL_STEPS steps).
   struct Poll {
@@ -412,20 +431,35 @@ class Planner {
         solved = true;
       }
     }
-    if (solved && cfg_.path_shortcut) shortcut_best_path();
+    if (cfg_.path_shortcut && (solved || shortcut_pending_)) solved |= shortcut_best_path();
     return solved;
   }
 
   // Step 9 (path_shortcut): once the best path has improved since the last
-  // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger).
-  void shortcut_best_path() {
+  // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger), or
+  // resume a walk the budget ended. Returns whether it lowered the best cost.
+  bool shortcut_best_path() {
     const std::int64_t g = tree_.best_goal();
-    if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS) || stop_requested()) return;
-    const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this});
+    if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS || shortcut_pending_) || stop_requested()) return false;
+    double budget = std::numeric_limits<double>::infinity();
+    if (std::isfinite(cfg_.shortcut_share)) {
+      shortcut_credit_ += cfg_.shortcut_share * (growth_work_ - credited_work_);
+      credited_work_ = growth_work_;
+      // The last walk overdrew (by at most its last row): wait; the path stays due.
+      if (!(shortcut_credit_ > 0.0)) {
+        shortcut_pending_ = true;
+        return false;
+      }
+      budget = shortcut_credit_;
+    }
+    const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this}, budget);
     qp_solves_ += w.qp_solves;
+    if (std::isfinite(budget)) shortcut_credit_ -= w.work;
+    shortcut_pending_ = !w.complete;
     shortcut_cost_ = cost(g);
     best_cost_ = cost(tree_.best_goal());
     if (w.shortcuts > 0) shortcut_events_.push_back({g, iterations_, w.shortcuts});
+    return w.shortcuts > 0;
   }
 
   // Steps 2-4: nearest vertex, target within eta, exploratory steering.
@@ -443,7 +477,7 @@ class Planner {
     }
     Trajectory& tr = ext.edge;
     explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this}, hold());
-    qp_solves_ += tr.qp_solves;
+    tally(tr, explore_);
     if (tr.status == STALLED) ++held_steerings_;
     const long n = tr.num_states(NX);
     if (n <= 1) return false;
@@ -477,7 +511,7 @@ class Planner {
       if (stop_requested()) break;
       const double offset = cost(j);
       exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, bound - offset, Poll{this});
-      qp_solves_ += tr.qp_solves;
+      tally(tr, exact_);
       if (tr.status != REACHED) continue;
       bound = std::fmin(bound, offset + tr.arc);
       // A row that reaches with no step (the near vertex is q_new) has no edge to insert.
@@ -513,7 +547,7 @@ class Planner {
     for (const auto& [bound, j] : rows_) {
       if (stop_requested()) break;
       exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, bound - cost_new, Poll{this});
-      qp_solves_ += tr.qp_solves;
+      tally(tr, exact_);
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
       const double c = cost_new + tr.arc;
@@ -545,7 +579,7 @@ class Planner {
     if constexpr (R::angle_index >= 0) target[R::angle_index] = std::atan2(delta[1], delta[0]);
     Trajectory& tr = scratch_;
     explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this}, hold());
-    qp_solves_ += tr.qp_solves;
+    tally(tr, explore_);
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;
     if (cfg_.goal_edge_cut) cut_at_goal(tr);
