@@ -179,16 +179,18 @@ def test_failed_pairs_are_remembered_as_the_reference_does() -> None:
     np.testing.assert_array_equal(ref_tree.parents, core_tree.parents)
 
 
-def test_a_walk_over_an_unchanged_path_steers_nothing() -> None:
+@pytest.mark.parametrize("robot_name", ["single-integrator", "unicycle"])
+def test_a_walk_over_an_unchanged_path_steers_nothing(robot_name: str) -> None:
     """After a walk, walking the path it left again attempts no pair, in the core and in the reference.
 
     Every attempt that ran to its end is remembered ("tried"): on a tree the
     path between two vertices only gets cheaper, so an attempt that gave no
     shortcut gives none later (issue 24 target 4; before, every pruned pair
-    was steered again on every walk).
+    was steered again on every walk: on these trees main's second walk made
+    36 and 1 attempts).
     """
-    p, ref_tree, _, _ = _grown(1, "unicycle")
-    _, core_tree, _, _ = _grown(1, "unicycle")
+    p, ref_tree, _, _ = _grown(2, robot_name)
+    _, core_tree, _, _ = _grown(2, robot_name)
     walks = _core_walk(p, core_tree, walks=3)
     assert walks[0][1] > 0
     assert [w[1] for w in walks[1:]] == [0, 0]
