@@ -30,7 +30,7 @@ CLF control slows down exponentially near the target).
 ``paper`` preset) adds step 9 of
 the module docstring; ``shortcut_max_steps`` (400) is its exact-steering
 budget, enough for about 17 m at the unicycle's 1 m/s with ``time_step``
-0.05 plus the CLF's exponential approach. ``shortcut_share`` (0.1) budgets
+0.05 plus the CLF's exponential approach. ``shortcut_share`` (0.05) budgets
 the walks in the core: their steering work (steps times the barriers
 checked) stays below that share of the steering work of the tree's own
 iterations plus a head start (``SHORTCUT_HEADSTART``), plus one row (issue 24 target 4: on long paths an
@@ -200,7 +200,7 @@ PARAMS: dict[str, ParamSpec] = {
     "shortcut_max_steps": ParamSpec(400, 1, 100000, "100:50:2000", kind="int"),
     # The walks' steering steps per steering step of the iterations (the core's
     # budget, plan/shortcut.hpp; inf: none; the reference loop walks unbudgeted).
-    "shortcut_share": ParamSpec(0.1, 0.0, math.inf, "0.05:0.05:1.0", open_low=True),
+    "shortcut_share": ParamSpec(0.05, 0.0, math.inf, "0.01:0.01:0.5", open_low=True),
     # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.planning.cross_entropy.
     "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
     "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),

@@ -90,10 +90,11 @@ constexpr double STEP_WORK = 16.0;
 
 // The growth work the walks' budget is credited with before the tree's first
 // iteration (Planner's first credit is shortcut_share times this): about 1 s
-// of steering on the development machine, so that with the default share 0.1
-// the first walks of a short path (the paper scene's: ~0.4e6 units over its
-// first 800 iterations) run whole and its early quality is kept, while a walk
-// over a long path (the 5,000-circle field's first: 84e6 units) is cut.
+// of steering on the development machine, so that with the default share 0.05
+// (a head start of 1e6 units) the walks of a short path (the paper scene's:
+// 0.36e6-0.89e6 units over its first 3,000 iterations) run whole and its early
+// quality is kept, while a walk over a long path (the 5,000-circle field's
+// first: 84e6 units) is cut.
 constexpr double SHORTCUT_HEADSTART = 2e7;
 
 // Beyond the shortcut steering's reach: see span().
