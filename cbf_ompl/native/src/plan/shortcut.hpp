@@ -33,18 +33,19 @@
 // at most that share of the core's steering work plus one row. Steps alone
 // would not do: a shortcut row spans up to shortcut_max_steps and culls the
 // scene over that reach, so on the 5,000-circle field one of its steps
-// checked ~100 times the barriers of a growth step (a walk of 612,788 steps
+// checked ~50 times the barriers of a growth step (a walk of 612,788 steps
 // took 13.7 s of CPU, 862,034 growth steps about 1 s).
 //
 // The span (issue 24 target 4): a candidate farther from v_j than the
-// shortcut steering can go, span(), is not attempted: in shortcut_max_steps
-// steps the reference point moves at most reach_speed * max_steps * dt, and a
-// reached run ends within the tolerance of the target's error, which for the
-// unicycle's look-ahead point is up to 2 * look-ahead (SPAN_SLACK covers 0.5 m
-// of it) from its position. On the 5,000-circle field the walk's most
-// promising rows by the straight-line bound were the far ancestors, each
-// steered for the whole step budget over the hundreds of barriers its reach
-// culls (BUDGET_EXHAUSTED); the reference gets the same span (max_span).
+// shortcut steering can go, shortcut_span(), is not attempted: in
+// shortcut_max_steps steps the reference point moves at most
+// reach_speed * max_steps * dt, and a reached run ends within the tolerance
+// of the target's error, whose point for the unicycle's look-ahead CLF is up
+// to 2 * look-ahead from its position (SPAN_SLACK, 1 m, covers look-aheads up
+// to 0.5 m). On the 5,000-circle field the walk's most promising rows by the
+// straight-line bound were the far ancestors, each steered for the whole
+// step budget over the hundreds of barriers its reach culls
+// (BUDGET_EXHAUSTED); the reference gets the same span (max_span).
 //
 // The reference decides every shortcut of a walk on one snapshot of the costs
 // and applies them afterwards; here each is applied as soon as it is found.
@@ -97,7 +98,7 @@ constexpr double STEP_WORK = 16.0;
 // first: 84e6 units) is cut.
 constexpr double SHORTCUT_HEADSTART = 2e7;
 
-// Beyond the shortcut steering's reach: see span().
+// Beyond the shortcut steering's reach: see shortcut_span() and the note at the top.
 constexpr double SPAN_SLACK = 1.0;
 
 // How far from v_j a candidate may be [m]: what max_steps steps can cover, plus the tolerance and SPAN_SLACK.
