@@ -44,6 +44,12 @@ needs it). ``retime_max_subtree`` (1000) caps the subtree a rewire may
 re-time in a scene with moving obstacles (the rewire rule,
 ``native/src/plan/retime.hpp``; static scenes never re-time-check, so it
 changes nothing there and has no paper value to deviate from).
+0.05 plus the CLF's exponential approach. ``shortcut_share`` (0.05) budgets
+the walks in the core: their steering work (steps times the barriers
+checked) stays below that share of the steering work of the tree's own
+iterations plus a head start (``SHORTCUT_HEADSTART``), plus one row (issue 24 target 4: on long paths an
+unbudgeted walk took most of the planner's time; see DEVELOPERS.md,
+"Shortcut walk budget"); ``inf`` removes the budget.
 ``goal_extension_range`` bounds extToGoal to vertices within that
 distance of the goal centre (the paper tries from every new vertex; that
 is ``inf`` here), because a long exploratory horizon costs ~0.2 ms per
@@ -210,6 +216,9 @@ PARAMS: dict[str, ParamSpec] = {
     "cost": ParamSpec("length", kind="str", suggested="length,arrival_time", choices=("length", "arrival_time")),
     # Moving scenes: a rewire re-timing a subtree of more vertices is refused (plan/retime.hpp).
     "retime_max_subtree": ParamSpec(1000, 1, 10**7, "10:10:100000", kind="int"),
+    # The walks' steering steps per steering step of the iterations (the core's
+    # budget, plan/shortcut.hpp; inf: none; the reference loop walks unbudgeted).
+    "shortcut_share": ParamSpec(0.05, 0.0, math.inf, "0.01:0.01:0.5", open_low=True),
     # Cross-entropy sampler (Adaptive CBF-RRT*, paper §VI); see cbf_ompl.planning.cross_entropy.
     "sampler_rho": ParamSpec(0.1, 0.0, 1.0, "0.01:0.01:1.0", open_low=True),
     "sampler_points": ParamSpec(20, 1, 10000, "5:5:100", kind="int"),

@@ -52,26 +52,34 @@ nb::ndarray<nb::numpy, std::int64_t> shortcuts_array(const std::vector<cbf::Shor
 }
 
 // _testing hook: `walks` shortcut walks (plan/shortcut.hpp) over `tree`'s path
-// to `goal`, one walker (its failed-pair memory kept across them); per walk
-// (shortcuts, attempts, qp_solves, failed pairs remembered after it).
+// to `goal`, one walker (its pair memory kept across them), each with the
+// steering-step `budget`; per walk (shortcuts, attempts, qp_solves, pairs
+// remembered after it, steps, work, work of the last attempt, complete; the
+// budget is in steering_work units).
 template <class R>
 void bind_shortcut_testing(nb::module_& t) {
   t.def(
       "shortcut_walk",
       [](cbf::Tree& tree, cbf::Steerer<R>& steer, const cbf::ExactOptions& o, std::int64_t goal, double cost_eps,
-         int walks) {
+         int walks, double budget) {
         if (tree.state_dim() != R::NX || tree.control_dim() != R::NU || tree.ref_dim() != R::D)
           throw std::invalid_argument("the tree's dimensions do not fit the robot");
         if (goal < 0 || goal >= tree.size()) throw std::invalid_argument("goal is not a vertex of the tree");
         cbf::PathShortcutter<R> walker;
         nb::list out;
         for (int k = 0; k < walks; ++k) {
-          const cbf::ShortcutWalk w = walker.walk(tree, steer, o, goal, cost_eps, [] { return false; });
-          out.append(nb::make_tuple(w.shortcuts, w.attempts, w.qp_solves, walker.failed_pairs()));
+          const cbf::ShortcutWalk w = walker.walk(tree, steer, o, goal, cost_eps, [] { return false; }, budget);
+          out.append(nb::make_tuple(w.shortcuts, w.attempts, w.qp_solves, walker.tried_pairs(), w.steps, w.work,
+                                    w.last_work, w.complete));
         }
         return out;
       },
-      "tree"_a, "steering"_a, "options"_a, "goal"_a, "cost_eps"_a, "walks"_a = 1);
+      "tree"_a, "steering"_a, "options"_a, "goal"_a, "cost_eps"_a, "walks"_a = 1,
+      "budget"_a = std::numeric_limits<double>::infinity());
+  t.def(
+      "shortcut_span",
+      [](const cbf::Steerer<R>& steer, const cbf::ExactOptions& o) { return cbf::shortcut_span(steer, o); },
+      "steering"_a, "options"_a, "How far from v_j a shortcut candidate may be (plan/shortcut.hpp) [m].");
   t.def(
       "set_timed_gate", [](cbf::Planner<R>& p, std::shared_ptr<cbf::WindowGate> g) { p.set_timed_gate(std::move(g)); },
       "planner"_a, "gate"_a.none(),
@@ -139,6 +147,10 @@ void bind_planner(nb::module_& m, const char* name) {
           "The path_shortcut walks that changed the best path since the last call, (m, 3): goal vertex, "
           "iteration (the planner's count), vertices reparented.")
       .def_prop_ro("shortcut_attempts", &P::shortcut_attempts)
+      .def_prop_ro("shortcut_walks", &P::shortcut_walks)
+      .def_prop_ro("shortcut_steps", &P::shortcut_steps)
+      .def_prop_ro("shortcut_work", &P::shortcut_work)
+      .def_prop_ro("growth_work", &P::growth_work)
       .def_prop_ro("informed_samples", &P::informed_samples)
       .def_prop_ro("held_steerings", &P::held_steerings)
       .def_prop_ro("retime_checks", [](const P& p) { return p.retime_stats().checks; },
@@ -216,6 +228,9 @@ void bind_planner(nb::module_& m) {
       .def_rw("cost", &cbf::PlannerConfig::cost, "COST_KIND['length'] (the paper's) or COST_KIND['arrival_time'].")
       .def_rw("retime_max_subtree", &cbf::PlannerConfig::retime_max_subtree,
               "Rewires re-timing a subtree of more vertices are refused (moving scenes; plan/retime.hpp).");
+      // i24-shortcut
+      .def_rw("shortcut_share", &cbf::PlannerConfig::shortcut_share,
+              "Shortcut walks' steering work per unit of the iterations' steering work (inf: no budget).");
   bind_planner<cbf::SingleIntegrator<2>>(m, "SingleIntegratorPlanner");
   bind_planner<cbf::Unicycle<2>>(m, "UnicyclePlanner");
   bind_planner<cbf::DoubleIntegrator<2>>(m, "DoubleIntegratorPlanner");
@@ -229,6 +244,8 @@ void bind_planner(nb::module_& m) {
   m.attr("COST_KIND") = kinds;
   // Whether the steering has the time-aware gate the rewire rule re-verifies with (plan/retime.hpp).
   m.attr("TIMED_GATE") = cbf::has_timed_gate<cbf::Steerer<cbf::SingleIntegrator<2>>>::value;
+  m.attr("SHORTCUT_STEP_WORK") = cbf::STEP_WORK;  // i24-shortcut: a step's fixed work in barrier checks
+  m.attr("SHORTCUT_HEADSTART") = cbf::SHORTCUT_HEADSTART;  // i24-shortcut: growth work credited at the start
   nb::dict ends;
   ends["ITERATIONS_DONE"] = static_cast<int>(cbf::ITERATIONS_DONE);
   ends["DEADLINE"] = static_cast<int>(cbf::DEADLINE);

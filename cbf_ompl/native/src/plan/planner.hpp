@@ -90,6 +90,10 @@ struct PlannerConfig {
   // The rewire rule in time (plan/retime.hpp): a reparenting whose re-timed
   // subtree has more vertices than this is refused (moving scenes only).
   long retime_max_subtree = 1000;
+  // i24-shortcut: the shortcut walks' steering work per unit of steering work of the tree's own
+  // iterations (plan/shortcut.hpp, steering_work; infinity: no budget). A walk the budget
+  // ended resumes in a later iteration once the share earned since is positive.
+  double shortcut_share = std::numeric_limits<double>::infinity();
 };
 
 // The robot's step function for the tree's compact edges: the very
@@ -168,6 +172,7 @@ class Planner {
     if (timed() && !(speed_ > 0.0 && std::isfinite(speed_)))
       throw std::invalid_argument("cost COST_ARRIVAL_TIME needs a robot with a finite positive reach_speed");
     tree_.set_cost_is_time(timed());
+    if (!(cfg_.shortcut_share > 0.0)) throw std::invalid_argument("shortcut_share must be positive");
     if (tree_.best_goal() >= 0) best_cost_ = cost(tree_.best_goal());
     if (cfg_.compact_edges) tree_.set_integrator(std::make_shared<RobotIntegrator<R>>(explore_.robot()));
     shortcut_exact_ = cfg_.exact;
@@ -267,6 +272,10 @@ class Planner {
   // The shortcut walks since the last call, in order (after the solutions of their iteration).
   std::vector<ShortcutEvent> take_shortcut_events() { return std::exchange(shortcut_events_, {}); }
   long shortcut_attempts() const { return shortcutter_.attempts(); }
+  long shortcut_walks() const { return shortcutter_.walks(); }
+  long shortcut_steps() const { return shortcutter_.steps(); }
+  double shortcut_work() const { return shortcutter_.work(); }
+  double growth_work() const { return growth_work_; }
   long informed_samples() const { return informed_samples_; }
   long held_steerings() const { return held_steerings_; }
   const RetimeStats& retime_stats() const { return retime_stats_; }
@@ -336,6 +345,11 @@ class Planner {
   std::shared_ptr<TimedEdgeGate> gate_ = std::make_shared<SteererEdgeGate<R>>(exact_);
   Retimer retimer_;
   RetimeStats retime_stats_;
+  // shortcut_share: the steering work of the iterations (walks excluded), the walks' credit
+  // the growth work already credited (from -SHORTCUT_HEADSTART: the first walk's head start),
+  // and whether the budget ended the last walk.
+  double growth_work_ = 0.0, shortcut_credit_ = 0.0, credited_work_ = -SHORTCUT_HEADSTART;
+  bool shortcut_pending_ = false;
 
   // The caller's condition during run(), whether it has fired, and when it may be polled next.
   StopPoll stop_;
@@ -351,6 +365,11 @@ class Planner {
                            std::chrono::duration<double>(STOP_POLL_SECONDS));
     stopped_ = stop_();
     return stopped_;
+  }
+  // A steering run of an iteration: its QP solves and its work (the shortcut budget's income).
+  void tally(const Trajectory& tr, Steerer<R>& steer) {
+    qp_solves_ += tr.qp_solves;
+    if (cfg_.path_shortcut) growth_work_ += steering_work(tr, steer);
   }
   // The steerers' stop functor (polled every STOP_POLL_STEPS steps).
   struct Poll {
@@ -479,21 +498,35 @@ class Planner {
         solved = true;
       }
     }
-    // The walk compares lengths: not with arrival-time costs (PlannerConfig::cost).
-    if (solved && cfg_.path_shortcut && !timed()) shortcut_best_path();
+    if (cfg_.path_shortcut && !timed() && (solved || shortcut_pending_)) solved |= shortcut_best_path();
     return solved;
   }
 
   // Step 9 (path_shortcut): once the best path has improved since the last
-  // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger).
-  void shortcut_best_path() {
+  // walk, shortcut it (CBFRRTstar._shortcut_best_path, the same trigger), or
+  // resume a walk the budget ended. Returns whether it lowered the best cost.
+  bool shortcut_best_path() {
     const std::int64_t g = tree_.best_goal();
-    if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS) || stop_requested()) return;
-    const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this});
+    if (g < 0 || !(cost(g) < shortcut_cost_ - COST_EPS || shortcut_pending_) || stop_requested()) return false;
+    double budget = std::numeric_limits<double>::infinity();
+    if (std::isfinite(cfg_.shortcut_share)) {
+      shortcut_credit_ += cfg_.shortcut_share * (growth_work_ - credited_work_);
+      credited_work_ = growth_work_;
+      // The last walk overdrew (by at most its last row): wait; the path stays due.
+      if (!(shortcut_credit_ > 0.0)) {
+        shortcut_pending_ = true;
+        return false;
+      }
+      budget = shortcut_credit_;
+    }
+    const ShortcutWalk w = shortcutter_.walk(tree_, exact_, shortcut_exact_, g, COST_EPS, Poll{this}, budget);
     qp_solves_ += w.qp_solves;
+    if (std::isfinite(budget)) shortcut_credit_ -= w.work;
+    shortcut_pending_ = !w.complete;
     shortcut_cost_ = cost(g);
     best_cost_ = cost(tree_.best_goal());
     if (w.shortcuts > 0) shortcut_events_.push_back({g, iterations_, w.shortcuts});
+    return w.shortcuts > 0;
   }
 
   // Steps 2-4: nearest vertex, target within eta, exploratory steering.
@@ -512,7 +545,7 @@ class Planner {
     Trajectory& tr = ext.edge;
     start_at(explore_, i_near);
     explore_.explore_into(tr, q_near, target, cfg_.explore_max_steps, Poll{this}, hold());
-    qp_solves_ += tr.qp_solves;
+    tally(tr, explore_);
     if (tr.status == STALLED) ++held_steerings_;
     const long n = tr.num_states(NX);
     if (n <= 1 || !fresh_ok(tr, tree_.time(i_near))) return false;
@@ -547,7 +580,7 @@ class Planner {
       const double offset = cost(j);
       start_at(exact_, j);
       exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, arc_limit(bound - offset), Poll{this});
-      qp_solves_ += tr.qp_solves;
+      tally(tr, exact_);
       if (tr.status != REACHED || !fresh_ok(tr, tree_.time(j))) continue;
       const double c = edge_cost(offset, j, tr);
       bound = std::fmin(bound, c);
@@ -585,7 +618,7 @@ class Planner {
       if (stop_requested()) break;
       start_at(exact_, i_new);
       exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, arc_limit(bound - cost_new), Poll{this});
-      qp_solves_ += tr.qp_solves;
+      tally(tr, exact_);
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
       const double c = edge_cost(cost_new, i_new, tr);
@@ -620,7 +653,7 @@ class Planner {
     Trajectory& tr = scratch_;
     start_at(explore_, i_new);
     explore_.explore_into(tr, q, target, cfg_.explore_max_steps, Poll{this}, hold());
-    qp_solves_ += tr.qp_solves;
+    tally(tr, explore_);
     const long n = tr.num_states(NX);
     if (n <= 1) return -1;
     if (cfg_.goal_edge_cut) cut_at_goal(tr);
