@@ -227,7 +227,7 @@ void bind_planner(nb::module_& m) {
       .def_rw("explore_hold_progress", &cbf::PlannerConfig::explore_hold_progress)
       .def_rw("cost", &cbf::PlannerConfig::cost, "COST_KIND['length'] (the paper's) or COST_KIND['arrival_time'].")
       .def_rw("retime_max_subtree", &cbf::PlannerConfig::retime_max_subtree,
-              "Rewires re-timing a subtree of more vertices are refused (moving scenes; plan/retime.hpp).");
+              "Rewires re-timing a subtree of more vertices are refused (moving scenes; plan/retime.hpp).")
       // i24-shortcut
       .def_rw("shortcut_share", &cbf::PlannerConfig::shortcut_share,
               "Shortcut walks' steering work per unit of the iterations' steering work (inf: no budget).");
