@@ -55,7 +55,7 @@ from .propagator import CbfQpPropagator
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..planning.reference_point import with_position
-from . import spacetime
+from . import spacetime, spacetime_checks
 from .goal import PositionDiscGoal
 from .motion_validator import ExactMotionValidator
 from .simplify import GeometricSetup
@@ -390,7 +390,7 @@ def make_geometric_setup(
         A :class:`cbf_ompl.ompl_edge.simplify.GeometricSetup` (an ``og.SimpleSetup``
         whose ``simplifySolution`` keeps our planners' paths drivable). No
         planner set; motions are checked by :class:`ExactMotionValidator`
-        (space-time: :class:`~cbf_ompl.ompl_edge.spacetime.SpaceTimeMotionValidator`).
+        (space-time: :class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeMotionValidator`).
 
     Raises
     ------
@@ -427,9 +427,9 @@ def _space_time_setup(scene: Scene, robot: Robot, horizon: float | None) -> og.S
     space = spacetime.make_space_time_space(make_state_space(scene, robot), robot, horizon)
     setup = GeometricSetup(space)
     si = setup.getSpaceInformation()
-    checker = spacetime.SpaceTimeValidityChecker(si, scene, robot, horizon)
+    checker = spacetime_checks.SpaceTimeValidityChecker(si, scene, robot, horizon)
     setup.setStateValidityChecker(checker)
-    motion_validator = spacetime.SpaceTimeMotionValidator(si, scene, robot)
+    motion_validator = spacetime_checks.SpaceTimeMotionValidator(si, scene, robot)
     si_ref = SpaceInformationRef(si)
     motion_validator.watch_checker(si_ref)
     si.setMotionValidator(motion_validator)
@@ -437,7 +437,7 @@ def _space_time_setup(scene: Scene, robot: Robot, horizon: float | None) -> og.S
     start = si.allocState()
     spacetime.write_state(robot, scene.start_state(robot.state_dim), 0.0, start)
     setup.setStartState(start)
-    goal = spacetime.SpaceTimeGoal(si, scene, robot, horizon)
+    goal = spacetime_checks.SpaceTimeGoal(si, scene, robot, horizon)
     setup.setGoal(goal)
     objective = ob.PathLengthOptimizationObjective(si)
     setup.setOptimizationObjective(objective)

@@ -1,65 +1,57 @@
-r"""Moving scenes at the OMPL boundary: the space-time state space and its checkers.
+r"""Moving scenes at the OMPL boundary: the space-time state space, speed limit and state access.
 
 A scene whose obstacles move (:attr:`Scene.motions <cbf_ompl.geometry.scene.Scene.motions>`)
 is planned by OMPL's geometric planners in OMPL's own
 ``ob.SpaceTimeStateSpace(robot_space, v_max)``: component 0 is the robot's
 state space as :func:`~cbf_ompl.ompl_edge.setups.make_state_space` builds it
 for a static scene, component 1 is the time :math:`t` [s] from the start
-(``ob.TimeStateSpace``). The pieces of :func:`make_space_time_setup`:
+(``ob.TimeStateSpace``). The pieces of :func:`~cbf_ompl.ompl_edge.setups.make_geometric_setup` on a moving scene:
 
 - **State space** (:func:`make_space_time_space`), time weight 0 (OMPL's
   distance is the spatial one inside the reachable cone). ``vMax`` is the largest
   Euclidean speed of the robot's reference point (:func:`euclidean_speed`),
-  so OMPL's distance, which is infinite for a pair no motion at ``vMax``
-  connects (backward in time, or farther than ``vMax * dt``), is finite for
-  every motion the validator can accept. The time component is unbounded
+  so OMPL's distance, which is infinite for a pair farther apart than
+  ``vMax * dt``, is finite for every motion the validator can accept (on
+  the 2.0.1 wheel it is finite for pairs backward in time too: the motion
+  validator refuses those). The time component is unbounded
   by default and its sampler then draws only :math:`t = 0`; it is bounded to
   :math:`[0, T]`, ``T`` the *horizon* (:func:`default_horizon`).
-- **Validity** (:class:`SpaceTimeValidityChecker`): the robot's own limits
+- **Validity** (:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeValidityChecker`): the robot's own limits
   at component 0 and its reference point free *at the state's time*.
-- **Motions** (:class:`SpaceTimeMotionValidator`): ``(p_0, t_0) -> (p_1,
+- **Motions** (:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeMotionValidator`): ``(p_0, t_0) -> (p_1,
   t_1)`` is valid when :math:`t_1 \ge t_0`, the robot can cover the step in
   :math:`t_1 - t_0` at its speed limit (:func:`min_duration`), its limits hold
   at the end state, and the straight segment at linearly interpolated times
   (OMPL's own interpolation of this space) is free, exactly.
-- **Goal** (:class:`SpaceTimeGoal`): the scene's goal disc in position at any
+- **Goal** (:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeGoal`): the scene's goal disc in position at any
   time in the horizon.
 
 The "free at times" math is :mod:`cbf_ompl.geometry.timed`
-(``point_free_at``, ``segment_free_at``); where the native scene has the
-same questions (``NativeScene.point_free_at`` / ``segment_free_at``) those
-are used (:func:`timed_questions`).
-
-States are read and written with :func:`read_state` / :func:`write_state`.
+(``point_free_at``, ``segment_free_at``, :func:`timed_questions`). States
+are read and written with :func:`read_state` / :func:`write_state`, states
+that OMPL hands to Python through :class:`StateReader`. The checkers are in
+:mod:`cbf_ompl.ompl_edge.spacetime_checks`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import weakref
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from ompl import base as ob
-from ompl import util as ou
 
 from ..exceptions import ParameterError
 from ..geometry.scene import Scene
-from ..planning.reference_point import with_position
 from ..robots import Robot
-from .goal import OnceLogger, disc_point
-from .validity import SpaceInformationRef
 
 __all__ = [
-    "RANGE_FRACTION",
     "PLANNER_STATES_IN_TIME",
+    "RANGE_FRACTION",
     "SPEED_RTOL",
-    "SpaceTimeGoal",
     "StateReader",
-    "SpaceTimeMotionValidator",
-    "SpaceTimeValidityChecker",
     "TIME_WEIGHT",
     "check_horizon",
     "configure_stock_planner",
@@ -69,8 +61,8 @@ __all__ = [
     "is_space_time",
     "make_space_time_space",
     "min_duration",
-    "planner_handles_time",
     "path_times",
+    "planner_handles_time",
     "read_state",
     "robot_component",
     "state_time",
@@ -91,9 +83,6 @@ SPEED_RTOL = 1e-9
 TIME_WEIGHT = 0.0
 # Index of the time component in ob.SpaceTimeStateSpace.
 _TIME = 1
-# Attempts to draw a goal state free at its time before keeping a non-free one.
-_GOAL_SAMPLE_TRIES = 100
-_MAX_GOAL_SAMPLES = 100
 
 
 # ---------------------------------------------------------------- speed
@@ -155,10 +144,10 @@ def default_horizon(scene: Scene, robot: Robot) -> float:
     """The default time horizon [s]: twice the time to cross the bounds' diagonal at the speed limit."""
     lo = [float(b[0]) for b in scene.bounds]
     hi = [float(b[1]) for b in scene.bounds]
-    return 2.0 * min_duration_euclid(robot, lo, hi)
+    return 2.0 * _min_duration_euclid(robot, lo, hi)
 
 
-def min_duration_euclid(robot: Robot, p0: Any, p1: Any) -> float:
+def _min_duration_euclid(robot: Robot, p0: Any, p1: Any) -> float:
     """Time to cover the Euclidean distance ``p0 -> p1`` at the slowest axis speed of the robot."""
     v, vz, _ = _speed_box(robot)
     d = math.sqrt(sum((float(b) - float(a)) ** 2 for a, b in zip(p0, p1, strict=True)))
@@ -328,211 +317,6 @@ def planner_handles_time() -> bool:
     from ..native import _core
 
     return core_handles_time() and hasattr(getattr(_core, "Tree", None), "times") and PLANNER_STATES_IN_TIME
-
-
-# ---------------------------------------------------------------- checkers
-
-
-class SpaceTimeValidityChecker(ob.StateValidityChecker):
-    """A space-time state is valid when the robot's limits hold and its reference point is free at its time.
-
-    Free as :func:`cbf_ompl.geometry.timed.point_free_at` says: inside the
-    bounds (inclusive), every obstacle where it is at that time strictly
-    outside. Times outside ``[0, horizon]`` are invalid.
-
-    Parameters
-    ----------
-    si
-        The space information it is installed on.
-    scene, robot
-        Whose free space and state layout it checks.
-    horizon
-        The last time [s] a state may have.
-    """
-
-    def __init__(self, si: Any, scene: Scene, robot: Robot, horizon: float) -> None:
-        super().__init__(si)
-        self.scene = scene
-        self.robot = robot
-        self.horizon = float(horizon)
-        self._point_free, _ = timed_questions(scene)
-        self._position = robot.position_ompl
-        self._limits_ok = robot.state_limits_ok_ompl
-        self._read = StateReader(si.getStateSpace(), 1)
-        self._log = OnceLogger()
-
-    def isValid(self, state: Any) -> bool:  # noqa: N802 - OMPL's name
-        """Whether ``state`` is valid (see the class docstring)."""
-        try:
-            state = self._read(state)
-            t = float(state[_TIME].position)
-            if not 0.0 <= t <= self.horizon:
-                return False
-            q = state[0]
-            return bool(self._limits_ok(q) and self._point_free(self._position(q), t))
-        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
-            self._log("SpaceTimeValidityChecker.isValid", e)
-            return False
-
-
-class SpaceTimeMotionValidator(ob.MotionValidator):
-    r"""Motions in space-time: forward in time, within the speed limit, free at their times.
-
-    ``checkMotion(s1, s2)`` holds when :math:`t_2 \ge t_1`, the robot can
-    cover the step in :math:`t_2 - t_1` (:func:`min_duration`, with the
-    relative slack :data:`SPEED_RTOL`), the robot's limits hold at ``s2``, and
-    the straight segment from ``s1``'s to ``s2``'s reference point, at the
-    linearly interpolated times, is free (exact; OMPL's interpolation of
-    ``ob.SpaceTimeStateSpace`` is that segment). ``s1`` is assumed valid, as
-    OMPL's own validators do. A wait (same position, later time) is a motion.
-
-    When the installed validity checker is not a
-    :class:`SpaceTimeValidityChecker` of this scene (a user replaced it), the
-    motion must also pass that checker at ``s2`` and at the states OMPL's
-    discrete validator would check (``validSegmentCount``).
-
-    Notes
-    -----
-    The OMPL 2.0.1 wheel routes the 3-argument ``checkMotion`` to this same
-    method; ``lastValid`` is then not written.
-    """
-
-    def __init__(self, si: Any, scene: Scene, robot: Robot) -> None:
-        super().__init__(si)
-        self.scene = scene
-        self.robot = robot
-        _, self._segment_free = timed_questions(scene)
-        self._position = robot.position_ompl
-        self._limits_ok = robot.state_limits_ok_ompl
-        self._si_ref: weakref.ref[SpaceInformationRef] | None = None
-        self._scratch: Any = None
-        self._read = StateReader(si.getStateSpace(), 2)
-        self._log = OnceLogger()
-
-    def watch_checker(self, owner: SpaceInformationRef) -> None:
-        """Honour the validity checker installed on ``owner.si`` (held weakly; the setup keeps ``owner``)."""
-        self._si_ref = weakref.ref(owner)
-
-    def motion_ok(self, s1: Any, s2: Any) -> bool:
-        """The space-time test alone (time order, speed, limits at ``s2``, the segment free at its times)."""
-        s1, s2 = self._read(s1, 0), self._read(s2, 1)
-        t1 = float(s1[_TIME].position)
-        t2 = float(s2[_TIME].position)
-        if not t2 >= t1:
-            return False
-        q1, q2 = s1[0], s2[0]
-        if not self._limits_ok(q2):
-            return False
-        p1, p2 = self._position(q1), self._position(q2)
-        if min_duration(self.robot, p1, p2) > (t2 - t1) * (1.0 + SPEED_RTOL):
-            return False
-        return bool(self._segment_free(p1, t1, p2, t2))
-
-    def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
-        """Whether the motion ``s1 -> s2`` is valid (see the class docstring)."""
-        try:
-            if not self.motion_ok(s1, s2):
-                return False
-            owner = self._si_ref() if self._si_ref is not None else None
-            if owner is None:
-                return True
-            checker = owner.si.getStateValidityChecker()
-            if isinstance(checker, SpaceTimeValidityChecker) and checker.scene is self.scene:
-                return True
-            return self._installed_checker_motion(owner.si, s1, s2)
-        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
-            self._log("SpaceTimeMotionValidator.checkMotion", e)
-            return False
-
-    def _installed_checker_motion(self, si: Any, s1: Any, s2: Any) -> bool:
-        if not si.isValid(s2):
-            return False
-        space = si.getStateSpace()
-        n = int(space.validSegmentCount(s1, s2))
-        if self._scratch is None:
-            self._scratch = si.allocState()
-        for k in range(1, n):
-            space.interpolate(s1, s2, k / n, self._scratch)
-            if not si.isValid(self._scratch):
-                return False
-        return True
-
-
-class SpaceTimeGoal(ob.GoalSampleableRegion):
-    r"""The scene's goal disc (3-D: ball) in position, at any time: a space-time goal region.
-
-    ``distanceGoal`` is the reference point's distance to the disc centre,
-    the threshold the radius (time plays no part: the goal is reached at
-    any time). ``sampleGoal`` (what ``og.RRTConnect`` roots its goal tree at,
-    and goal bias draws) writes a position uniform in the disc, the robot's
-    other components uniform in their bounds, and a time uniform in
-    :math:`[t_{lo}(p), T]`: :math:`t_{lo}` the shortest time in which the robot
-    can get from the start to that position (:func:`min_duration`), ``T`` the
-    horizon. Earlier goal states could not be reached; later ones are
-    outside the space. A draw free at its time is kept (a few tries).
-
-    Parameters
-    ----------
-    si
-        The space information of the space-time space.
-    scene, robot
-        The goal's scene and the robot's state layout.
-    horizon
-        The time horizon [s].
-    """
-
-    def __init__(self, si: Any, scene: Scene, robot: Robot, horizon: float) -> None:
-        super().__init__(si)
-        self.scene = scene
-        self.robot = robot
-        self.horizon = float(horizon)
-        self._center = tuple(float(v) for v in scene.goal)
-        self._radius = float(scene.goal_radius)
-        self._start = tuple(float(v) for v in scene.start[: scene.dim])
-        self.setThreshold(self._radius)
-        self._position = robot.position_ompl
-        self._sampler = si.allocStateSampler()
-        self._rng = ou.RNG()
-        self._point_free, _ = timed_questions(scene)
-        self._read = StateReader(si.getStateSpace(), 1)
-        self._log = OnceLogger()
-
-    def position_disc(self) -> tuple[tuple[float, ...], float]:
-        """``(centre, radius)`` of the goal in position (as :class:`~cbf_ompl.ompl_edge.goal.PositionDiscGoal`)."""
-        return self._center, self._radius
-
-    def distanceGoal(self, state: Any) -> float:  # noqa: N802 - OMPL's name
-        """Distance of the state's reference point to the goal centre [m]."""
-        try:
-            return math.dist(self._position(self._read(state)[0]), self._center)
-        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
-            self._log("SpaceTimeGoal.distanceGoal", e)
-            return math.inf
-
-    def _draw(self, own: Any) -> bool:
-        self._sampler.sampleUniform(own)
-        p = disc_point(self._rng, self._center, self._radius)
-        lo = min(min_duration(self.robot, self._start, p), self.horizon)
-        t = self._rng.uniformReal(lo, self.horizon) if lo < self.horizon else self.horizon
-        q = with_position(self.robot, self.robot.state_from_ompl(own[0]), p)
-        write_state(self.robot, q, t, own)
-        return self._point_free(p, t)
-
-    def sampleGoal(self, state: Any) -> None:  # noqa: N802 - OMPL's name
-        """Write a random goal state into ``state`` (see the class docstring)."""
-        try:
-            # Drawn in a state of one's own, then copied by the space (see StateReader).
-            own = self._read.states[0]
-            for _ in range(_GOAL_SAMPLE_TRIES):
-                if self._draw(own):
-                    break
-            self._read.space.copyState(state, own)
-        except Exception as e:  # noqa: BLE001
-            self._log("SpaceTimeGoal.sampleGoal", e)
-
-    def maxSampleCount(self) -> int:  # noqa: N802 - OMPL's name
-        """At most 100 goal states per solve through ``PlannerInputStates``."""
-        return _MAX_GOAL_SAMPLES
 
 
 #: Range of a stock planner in space-time, as a fraction of the robot space's
