@@ -38,7 +38,8 @@ from .planner_params import planner_param_values
 from ..robots import Robot
 from ..geometry.scene import Scene
 from ..ompl_edge.setups import setup_parts
-from ..ompl_edge.spacetime import StateReader, is_space_time, path_times, state_time, verify_at_times
+from ..ompl_edge.spacetime import StateReader, is_space_time
+from .plan_times import METRIC_KEYS, solution_times, timed_checks
 from .first_solution import FirstSolutionClock
 from .memory import release_free_memory
 from .metrics import path_metrics
@@ -81,7 +82,7 @@ _BARRIER_SPACING = 0.01
 FloatArray = NDArray[np.float64]
 
 # Path metrics of the record (cbf_ompl.app.metrics.PathMetrics fields, same names).
-_METRIC_KEYS = ("smoothness", "total_turning", "max_curvature", "clearance")
+_METRIC_KEYS = METRIC_KEYS
 # The record's fields that come from the solve itself, in the record's order.
 _SOLVE_KEYS = ("time", "first_solution_time", "first_solution_vertices", "vertices", "iterations", "qp_solves")
 
@@ -198,32 +199,6 @@ def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -
     else:
         rows = [robot.state_from_ompl(path.getState(i)) for i in range(path.getStateCount())]
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim)
-
-
-def solution_times(setup: Any, planner: Any, spec: PlannerSpec) -> FloatArray | None:
-    """The time [s] from the start of every state :func:`solution_states` gives, or None.
-
-    Our planners: from the dense solution's step durations (the sequential
-    sums of :func:`~cbf_ompl.ompl_edge.spacetime.path_times`); control paths:
-    from ``getControlDurations()`` of the interpolated path (one propagation
-    step per state); stock geometric planners in space-time (moving scenes):
-    each state's time component. Stock geometric planners on a static
-    scene return straight-line paths without durations: None (no times).
-    """
-    if not setup.haveSolutionPath():
-        return np.zeros(0)
-    if spec.ours:
-        trajectory = planner.solution_trajectory()
-        return np.zeros(0) if trajectory is None else path_times(trajectory[2])
-    path = setup.getSolutionPath()
-    if spec.kind == "control":
-        path = oc.PathControl(path)
-        path.interpolate()
-        return path_times([float(d) for d in path.getControlDurations()])
-    if is_space_time(setup.getStateSpace()):
-        reader = StateReader(setup.getStateSpace())
-        return np.array([state_time(reader(path.getState(i))) for i in range(path.getStateCount())], dtype=float)
-    return None
 
 
 def planner_tree(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -> list[FloatArray]:
@@ -509,7 +484,7 @@ def _path_checks(states: FloatArray, scene: Scene, robot: Robot, times: FloatArr
     if len(states) == 0:
         return checks
     if scene.is_moving:
-        return {**checks, **_timed_checks(states, scene, robot, times)}
+        return {**checks, **timed_checks(states, scene, robot, times)}
     report = verify_path(states, scene, robot)
     metrics = path_metrics(states, scene, robot=robot)
     checks.update(
@@ -519,17 +494,3 @@ def _path_checks(states: FloatArray, scene: Scene, robot: Robot, times: FloatArr
         **{key: _finite_or_none(getattr(metrics, key)) for key in _METRIC_KEYS},
     )
     return checks
-
-
-def _timed_checks(states: FloatArray, scene: Scene, robot: Robot, times: FloatArray | None) -> dict[str, Any]:
-    """The checks of a path on a moving scene, at its times; the static clearance is None."""
-    if times is None:
-        # Only stock planners without space-time have no times, and they refuse moving scenes.
-        scene.require_static("a path check without times")
-    bad_states, bad_segments, min_value = verify_at_times(scene, robot, states, times)
-    metrics = path_metrics(states, scene.snapshot(0.0), robot=robot)
-    out: dict[str, Any] = {"min_barrier": min_value, "unsafe_states": bad_states, "unsafe_segments": bad_segments}
-    for key in _METRIC_KEYS:
-        value = getattr(metrics, key)
-        out[key] = None if key == "clearance" else _finite_or_none(value)
-    return out
