@@ -436,3 +436,36 @@ def test_wheel_space_time_facts() -> None:
     assert ob.SpaceTimeStateSpace.getStateTime(m) == 4.0
     assert isinstance(si.getStateSpace(), ob.SpaceTimeStateSpace)
     assert not hasattr(og.PathGeometric(si), "getSpaceInformation")
+
+
+class _StubNative:
+    """A native scene's one-point questions answered by geometry.timed on a given scene."""
+
+    def __init__(self, scene: Scene, fail: bool = False) -> None:
+        self.scene, self.fail, self.calls = scene, fail, 0
+
+    def point_free_at(self, p, t):  # noqa: ANN001, ANN201
+        if self.fail:
+            raise TypeError("another signature")
+        self.calls += 1
+        return bool(timed.point_free_at(self.scene, np.asarray([p]), t)[0])
+
+    def segment_free_at(self, p0, t0, p1, t1):  # noqa: ANN001, ANN201
+        self.calls += 1
+        return bool(timed.segment_free_at(self.scene, np.asarray([p0]), t0, np.asarray([p1]), t1)[0])
+
+
+@pytest.mark.parametrize(
+    ("answers", "used"), [("moving", True), ("static", False), ("raises", False)]
+)
+def test_native_questions_only_when_they_answer_in_time(
+    scene: Scene, monkeypatch: pytest.MonkeyPatch, answers: str, used: bool
+) -> None:
+    """The checkers take the native one-point questions only if they agree with timed.py at the moving obstacles."""
+    stub = _StubNative(scene if answers != "static" else scene.snapshot(0.0), fail=answers == "raises")
+    monkeypatch.setattr(Scene, "native_scene", lambda self: stub)
+    point, segment = st.timed_questions(scene)
+    before = stub.calls
+    assert point((5.0, 2.5), 3.0) is False and point((5.0, 2.5), 0.0) is True
+    assert segment((4.0, 2.5), 2.6, (6.0, 2.5), 4.6) is False
+    assert (stub.calls > before) is used

@@ -27,7 +27,8 @@ for a static scene, component 1 is the time :math:`t` [s] from the start
   time in the horizon.
 
 The "free at times" math is :mod:`cbf_ompl.geometry.timed`
-(``point_free_at``, ``segment_free_at``, :func:`timed_questions`). States
+(``point_free_at``, ``segment_free_at``; the callbacks ask them through
+:func:`timed_questions`, natively where the core has them). States
 are read and written with :func:`read_state` / :func:`write_state`, states
 that OMPL hands to Python through :class:`StateReader`. The checkers are in
 :mod:`cbf_ompl.ompl_edge.spacetime_checks`.
@@ -269,12 +270,16 @@ def path_times(durations: Any) -> FloatArray:
 def timed_questions(scene: Scene) -> tuple[Any, Any]:
     """``(point_free(p, t), segment_free(p0, t0, p1, t1))`` for one point or step of ``scene``.
 
-    :func:`cbf_ompl.geometry.timed.point_free_at` and ``segment_free_at``
-    (the numpy reference): free strictly above the floor at the time, the
-    step straight in space and linear in time, split at the obstacles'
-    knots, exact. (The native scene's ``point_free_at`` / ``segment_free_at``
-    are the same questions; they are not used here until the native scene
-    carries the motions, so that no answer at the boundary is static by mistake.)
+    The questions of :func:`cbf_ompl.geometry.timed.point_free_at` and
+    ``segment_free_at``: free strictly above the floor at the time, the step
+    straight in space and linear in time, split at the obstacles' knots,
+    exact. Answered by the native scene's one-point ``point_free_at`` /
+    ``segment_free_at`` (branch mv-core; about a thousand times cheaper than
+    numpy per call) when it has them, the scene has no map (the native scene
+    has no grid) and it agrees with the numpy reference on probes at every
+    moving obstacle (:func:`_native_agrees`: a native scene built without the
+    motions would answer for the obstacles at rest, which must never be
+    taken); otherwise by :mod:`cbf_ompl.geometry.timed` itself.
     """
     from ..geometry import timed
 
@@ -286,7 +291,48 @@ def timed_questions(scene: Scene) -> tuple[Any, Any]:
         b = np.asarray([p1], dtype=float)
         return bool(timed.segment_free_at(scene, a, float(t0), b, float(t1))[0])
 
-    return point, segment
+    native = scene.native_scene() if scene.map is None else None
+    if native is None or not hasattr(native, "point_free_at") or not hasattr(native, "segment_free_at"):
+        return point, segment
+    if not _native_agrees(scene, native, point, segment):
+        log.warning("the native scene's point_free_at disagrees with geometry.timed on %s: using timed", scene.name)
+        return point, segment
+
+    def native_point(p: Any, t: float) -> bool:
+        return bool(native.point_free_at(tuple(p), float(t)))
+
+    def native_segment(p0: Any, t0: float, p1: Any, t1: float) -> bool:
+        return bool(native.segment_free_at(tuple(p0), float(t0), tuple(p1), float(t1)))
+
+    return native_point, native_segment
+
+
+def _native_agrees(scene: Scene, native: Any, point: Any, segment: Any) -> bool:
+    """Whether the native one-point questions answer as geometry.timed at probes on every moving obstacle.
+
+    Probes: each moving obstacle's centre where it is at its knot times, at
+    1 s and at its last knot + 1 s and + 10 s (inside it, so not free, if the
+    native scene has the motion), a wait of 0.5 s there, and the start at
+    t = 0 (free).
+    """
+    start = tuple(float(v) for v in scene.start[: scene.dim])
+    probes = [(start, 0.0)]
+    for i, m in enumerate(scene.motions):
+        if m is None:
+            continue
+        for t in (*(float(k) for k in m.times), 1.0, float(m.times[-1]) + 1.0, float(m.times[-1]) + 10.0):
+            c = np.asarray(scene.obstacles[i].center, dtype=float) + m.offset(t)
+            probes.append((tuple(float(v) for v in c), t))
+    try:
+        for p, t in probes:
+            if bool(native.point_free_at(p, t)) != point(p, t):
+                return False
+            if bool(native.segment_free_at(p, t, p, t + 0.5)) != segment(p, t, p, t + 0.5):
+                return False
+    except Exception:  # noqa: BLE001 - another signature: the numpy reference answers instead
+        log.debug("native point_free_at / segment_free_at not usable", exc_info=True)
+        return False
+    return True
 
 
 def core_handles_time() -> bool:
