@@ -19,7 +19,11 @@ Names
     On a moving scene only ``rrt`` and ``rrtconnect`` run: in space-time
     (``ob.SpaceTimeStateSpace``, :mod:`cbf_ompl.ompl_edge.spacetime`), the
     space-time baseline; every other planner refuses a moving scene
-    (:meth:`PlannerSpec.check_scene`).
+    (:meth:`PlannerSpec.check_scene`). ``rrtconnect``'s goal tree starts
+    from goal states with times: positions uniform in the goal disc, times
+    uniform in ``[t_lo, horizon]``, ``t_lo`` the shortest time the robot
+    needs to get there (:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeGoal`;
+    the horizon is :func:`build`'s ``horizon``).
 ``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``
     :class:`~cbf_ompl.planning.planner.CBFRRTstar` on the geometric setup.
 ``control-rrt``, ``cbf-control-rrt``
