@@ -469,3 +469,13 @@ def test_native_questions_only_when_they_answer_in_time(
     assert point((5.0, 2.5), 3.0) is False and point((5.0, 2.5), 0.0) is True
     assert segment((4.0, 2.5), 2.6, (6.0, 2.5), 4.6) is False
     assert (stub.calls > before) is used
+
+
+def test_motion_validator_honours_a_replaced_checker(scene: Scene) -> None:
+    robot = SingleIntegrator()
+    ss = make_geometric_setup(scene, robot, horizon=30.0)
+    si = ss.getSpaceInformation()
+    a, b = _state(si, robot, (1.0, 2.5), 1.0), _state(si, robot, (1.5, 2.5), 2.0)
+    assert si.checkMotion(a, b)
+    ss.setStateValidityChecker(lambda s: False)
+    assert not si.checkMotion(a, b)
