@@ -20,6 +20,7 @@ from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.geometry import timed
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.ompl_edge import spacetime as st
+from cbf_ompl.planning.planner import planner_handles_time
 from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl, setup_parts
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle
 
@@ -241,7 +242,7 @@ def test_planners_that_cannot_plan_in_time_refuse(scene: Scene) -> None:
         make_control_setup(scene, SingleIntegrator())
 
 
-@pytest.mark.skipif(st.planner_handles_time(), reason="our planners plan in time: they take moving scenes")
+@pytest.mark.skipif(planner_handles_time(), reason="our planners plan in time: they take moving scenes")
 def test_our_planner_refuses_moving_scenes_until_the_core_steers_in_time(scene: Scene) -> None:
     from cbf_ompl.planning.planner import CBFRRTstar
 

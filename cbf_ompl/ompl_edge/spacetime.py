@@ -49,21 +49,18 @@ from ..geometry.scene import Scene
 from ..robots import Robot
 
 __all__ = [
-    "PLANNER_STATES_IN_TIME",
     "RANGE_FRACTION",
     "SPEED_RTOL",
     "StateReader",
     "TIME_WEIGHT",
     "check_horizon",
     "configure_stock_planner",
-    "core_handles_time",
     "default_horizon",
     "euclidean_speed",
     "is_space_time",
     "make_space_time_space",
     "min_duration",
     "path_times",
-    "planner_handles_time",
     "read_state",
     "robot_component",
     "state_time",
@@ -333,36 +330,6 @@ def _native_agrees(scene: Scene, native: Any, point: Any, segment: Any) -> bool:
         log.debug("native point_free_at / segment_free_at not usable", exc_info=True)
         return False
     return True
-
-
-def core_handles_time() -> bool:
-    """Whether the native core answers questions in time (``NativeScene2D/3D.point_free_at`` exist, branch mv-core)."""
-    from ..native import _core
-
-    return all(hasattr(getattr(_core, name, None), "point_free_at") for name in ("NativeScene2D", "NativeScene3D"))
-
-
-#: Whether our planners read and write every OMPL state of a space-time
-#: setup through :func:`read_state` / :func:`write_state`. Their solution
-#: paths do (``tree_planner._build_path``); the start
-#: (``planning/problem.py``), the sampler and the reported path's last state
-#: (``planning/growth.py``, ``tree_planner._checked_path``) and the space
-#: check (``space_checks``) still read the robot's own state layout, so until
-#: they do, a moving scene is refused rather than failing inside ``solve``.
-PLANNER_STATES_IN_TIME = False
-
-
-def planner_handles_time() -> bool:
-    """The feature flag of :class:`~cbf_ompl.planning.planner.CBFRRTstar` on moving scenes.
-
-    True when the core steers in time (:func:`core_handles_time`), its tree
-    carries arrival times (``_core.Tree.times``, branch mv-tree) and the
-    planner's OMPL state I/O is space-time aware (:data:`PLANNER_STATES_IN_TIME`).
-    Until then our planners refuse moving scenes.
-    """
-    from ..native import _core
-
-    return core_handles_time() and hasattr(getattr(_core, "Tree", None), "times") and PLANNER_STATES_IN_TIME
 
 
 #: Range of a stock planner in space-time, as a fraction of the robot space's

@@ -63,17 +63,20 @@ from .problem import ProblemBase
 from .report_pacing import REPORT_PERIOD, report_period
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
-from ..ompl_edge.spacetime import planner_handles_time
 from .native_cross_entropy import native_cross_entropy
 from .native_loop import NativeLoop, native_loop
+from ..native import _core
 from ..steering import ExactSteering, ExploratorySteering
 from .tree import SearchTree
 
 __all__ = [
     "CBFRRTstar",
     "GoalTrajectory",
+    "PLANNER_STATES_IN_TIME",
     "ParamSpec",
     "STEERING_PARAMS",
+    "core_handles_time",
+    "planner_handles_time",
     "steering_settings",
 ]
 
@@ -91,6 +94,33 @@ _PROGRESS_PERIOD = 0.01
 # Iterations per slice when neither max_iterations nor a hook bounds it (the
 # deadline ends slices long before).
 _SLICE = 10**9
+
+
+def core_handles_time() -> bool:
+    """Whether the native core answers questions in time (``NativeScene2D/3D.point_free_at`` exist, branch mv-core)."""
+    return all(hasattr(getattr(_core, name, None), "point_free_at") for name in ("NativeScene2D", "NativeScene3D"))
+
+
+#: Whether the planner reads and writes every OMPL state of a space-time
+#: setup (:mod:`cbf_ompl.ompl_edge.spacetime`) through ``read_state`` /
+#: ``write_state``. Its solution paths do (``tree_planner._build_path``);
+#: the start (``planning/problem.py``), the sampler and the reported path's
+#: last state (``planning/growth.py``, ``tree_planner._checked_path``) and
+#: the space check (``ompl_edge/space_checks.py``) still read the robot's own
+#: state layout, so until they do, a moving scene is refused rather than
+#: failing inside ``solve``.
+PLANNER_STATES_IN_TIME = False
+
+
+def planner_handles_time() -> bool:
+    """The feature flag of :class:`CBFRRTstar` on moving scenes.
+
+    True when the core steers in time (:func:`core_handles_time`), its tree
+    carries arrival times (``_core.Tree.times``, branch mv-tree) and the
+    planner's OMPL state I/O is space-time aware (:data:`PLANNER_STATES_IN_TIME`).
+    Until then our planners refuse moving scenes.
+    """
+    return core_handles_time() and hasattr(getattr(_core, "Tree", None), "times") and PLANNER_STATES_IN_TIME
 
 
 @dataclass(frozen=True)
@@ -172,7 +202,7 @@ class CBFRRTstar(ProblemBase):
         not the setup's (:func:`cbf_ompl.planning.contract.check_setup_scene`).
     SceneError
         For a moving scene while the native core does not steer in time
-        (:func:`cbf_ompl.ompl_edge.spacetime.planner_handles_time`; the
+        (:func:`planner_handles_time`; the
         obstacle's ``velocity`` / ``path`` is named).
 
     Notes

@@ -47,6 +47,7 @@ from ompl import geometric as og
 from . import contract
 from .goal_disc import GoalDisc
 from ..ompl_edge.control_path import build_control_path
+from ..ompl_edge.spacetime import is_space_time, path_times, write_state
 from .growth import COST_EPS
 from .path_end import trim_final_turn
 from .tree import Edge, SearchTree
@@ -266,8 +267,6 @@ class TreePlannerBase(ob.Planner):
         return self._reported_cost
 
     def _build_path(self, i: int) -> Any:
-        from ..ompl_edge.spacetime import is_space_time, path_times, write_state
-
         si, robot = self.si_, self.robot
 
         # One scratch state: the paths copy what they are given.
