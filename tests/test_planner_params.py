@@ -72,7 +72,7 @@ def test_every_stock_registry_planner_has_a_table() -> None:
     for spec in PLANNERS.values():
         if not spec.ours:
             assert stock_class(spec) is not None and stock_param_table(stock_class(spec)), spec.name
-    assert set(STOCK_PARAMS) == {"RRT", "control.RRT", "RRTstar", "InformedRRTstar", "BITstar"}
+    assert set(STOCK_PARAMS) == {"RRT", "RRTConnect", "control.RRT", "RRTstar", "InformedRRTstar", "BITstar"}
 
 
 def test_the_wheel_binds_setters_but_no_paramset() -> None:

@@ -104,6 +104,7 @@ _RRTSTAR_COMMON = {
 #: ``BITstar``, which the registry's label would no longer match.
 STOCK_PARAMS: dict[str, dict[str, StockParam]] = {
     "RRT": _RRT,
+    "RRTConnect": {"range": _RANGE, "intermediate_states": _p("IntermediateStates", **_FLAG)},
     "control.RRT": {"goal_bias": _GOAL_BIAS, "intermediate_states": _p("IntermediateStates", **_FLAG)},
     "RRTstar": {
         **_RRTSTAR_COMMON,
