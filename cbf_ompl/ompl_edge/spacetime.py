@@ -118,7 +118,8 @@ def min_duration(robot: Robot, p0: Any, p1: Any) -> float:
     if norm == "max":
         return max(abs(x) for x in d) / v
     if vz is not None:
-        return max(math.hypot(d[0], d[1]) / v, abs(d[2]) / vz)
+        # The 3-D unicycle: its heading plane (the first two axes) at v, the climb at vz.
+        return max(math.sqrt(d[0] * d[0] + d[1] * d[1]) / v, abs(d[2]) / vz)
     return math.sqrt(sum(x * x for x in d)) / v
 
 
@@ -127,7 +128,7 @@ def euclidean_speed(robot: Robot) -> float:
     v, vz, norm = _speed_box(robot)
     if norm == "max":
         return v * math.sqrt(robot.workspace_dim)
-    return math.hypot(v, vz) if vz is not None else v
+    return math.sqrt(v * v + vz * vz) if vz is not None else v
 
 
 # ---------------------------------------------------------------- space and states
