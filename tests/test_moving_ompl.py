@@ -20,6 +20,7 @@ from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.geometry import timed
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.ompl_edge import spacetime as st
+from cbf_ompl.planning.planner import planner_handles_time
 from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl, setup_parts
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle
 
@@ -241,7 +242,7 @@ def test_planners_that_cannot_plan_in_time_refuse(scene: Scene) -> None:
         make_control_setup(scene, SingleIntegrator())
 
 
-@pytest.mark.skipif(st.planner_handles_time(), reason="our planners plan in time: they take moving scenes")
+@pytest.mark.skipif(planner_handles_time(), reason="our planners plan in time: they take moving scenes")
 def test_our_planner_refuses_moving_scenes_until_the_core_steers_in_time(scene: Scene) -> None:
     from cbf_ompl.planning.planner import CBFRRTstar
 
@@ -436,3 +437,46 @@ def test_wheel_space_time_facts() -> None:
     assert ob.SpaceTimeStateSpace.getStateTime(m) == 4.0
     assert isinstance(si.getStateSpace(), ob.SpaceTimeStateSpace)
     assert not hasattr(og.PathGeometric(si), "getSpaceInformation")
+
+
+class _StubNative:
+    """A native scene's one-point questions answered by geometry.timed on a given scene."""
+
+    def __init__(self, scene: Scene, fail: bool = False) -> None:
+        self.scene, self.fail, self.calls = scene, fail, 0
+
+    def point_free_at(self, p, t):  # noqa: ANN001, ANN201
+        if self.fail:
+            raise TypeError("another signature")
+        self.calls += 1
+        return bool(timed.point_free_at(self.scene, np.asarray([p]), t)[0])
+
+    def segment_free_at(self, p0, t0, p1, t1):  # noqa: ANN001, ANN201
+        self.calls += 1
+        return bool(timed.segment_free_at(self.scene, np.asarray([p0]), t0, np.asarray([p1]), t1)[0])
+
+
+@pytest.mark.parametrize(
+    ("answers", "used"), [("moving", True), ("static", False), ("raises", False)]
+)
+def test_native_questions_only_when_they_answer_in_time(
+    scene: Scene, monkeypatch: pytest.MonkeyPatch, answers: str, used: bool
+) -> None:
+    """The checkers take the native one-point questions only if they agree with timed.py at the moving obstacles."""
+    stub = _StubNative(scene if answers != "static" else scene.snapshot(0.0), fail=answers == "raises")
+    monkeypatch.setattr(Scene, "native_scene", lambda self: stub)
+    point, segment = st.timed_questions(scene)
+    before = stub.calls
+    assert point((5.0, 2.5), 3.0) is False and point((5.0, 2.5), 0.0) is True
+    assert segment((4.0, 2.5), 2.6, (6.0, 2.5), 4.6) is False
+    assert (stub.calls > before) is used
+
+
+def test_motion_validator_honours_a_replaced_checker(scene: Scene) -> None:
+    robot = SingleIntegrator()
+    ss = make_geometric_setup(scene, robot, horizon=30.0)
+    si = ss.getSpaceInformation()
+    a, b = _state(si, robot, (1.0, 2.5), 1.0), _state(si, robot, (1.5, 2.5), 2.0)
+    assert si.checkMotion(a, b)
+    ss.setStateValidityChecker(lambda s: False)
+    assert not si.checkMotion(a, b)

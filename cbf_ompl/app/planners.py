@@ -19,7 +19,11 @@ Names
     On a moving scene only ``rrt`` and ``rrtconnect`` run: in space-time
     (``ob.SpaceTimeStateSpace``, :mod:`cbf_ompl.ompl_edge.spacetime`), the
     space-time baseline; every other planner refuses a moving scene
-    (:meth:`PlannerSpec.check_scene`).
+    (:meth:`PlannerSpec.check_scene`). ``rrtconnect``'s goal tree starts
+    from goal states with times: positions uniform in the goal disc, times
+    uniform in ``[t_lo, horizon]``, ``t_lo`` the shortest time the robot
+    needs to get there (:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeGoal`;
+    the horizon is :func:`build`'s ``horizon``).
 ``cbf-rrt``, ``cbf-rrtstar``, ``adaptive-cbf-rrtstar``
     :class:`~cbf_ompl.planning.planner.CBFRRTstar` on the geometric setup.
 ``control-rrt``, ``cbf-control-rrt``
@@ -103,7 +107,7 @@ class PlannerSpec:
     moving
         Whether the planner plans on moving scenes (stock planners: in
         space-time; ours: when the core steers in time,
-        :func:`~cbf_ompl.ompl_edge.spacetime.planner_handles_time`).
+        :func:`~cbf_ompl.planning.planner.planner_handles_time`).
     """
 
     name: str
@@ -122,7 +126,7 @@ class PlannerSpec:
         if self.moving:
             return True
         if isinstance(self.factory, OursFactory) and self.kind == "geometric":
-            from ..ompl_edge.spacetime import planner_handles_time
+            from ..planning.planner import planner_handles_time
 
             return planner_handles_time()
         return False
