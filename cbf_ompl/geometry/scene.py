@@ -293,6 +293,13 @@ class Scene:
             return self
         return dataclasses.replace(self, obstacles=self.obstacles_at(t), motions=())
 
+    def static_part(self) -> Scene:
+        """The scene without its moving obstacles (itself when nothing moves)."""
+        if not self.motions:
+            return self
+        keep = tuple(ob for ob, m in zip(self.obstacles, self.motions, strict=True) if m is None)
+        return dataclasses.replace(self, obstacles=keep, motions=())
+
     def require_static(self, what: str) -> None:
         """Refuse a moving scene for ``what``, a component that plans or checks without time.
 

@@ -23,6 +23,7 @@ import logging
 from typing import Any
 
 import numpy as np
+from ompl import base as ob
 
 from ..exceptions import ParameterError
 from ..robots import Robot
@@ -121,8 +122,14 @@ def check_state_space(space: Any, scene: Scene, robot: Robot) -> None:
         robot's (e.g. "unicycle needs an SE2StateSpace, got
         RealVectorStateSpace(2)"), position bounds that do not contain the
         scene's, or bounds on the further state components that do not
-        contain the robot's limits.
+        contain the robot's limits; a moving scene on a space that is not
+        an ``ob.SpaceTimeStateSpace`` (its component 0 is checked as above).
     """
+    if isinstance(space, ob.SpaceTimeStateSpace):
+        space = space.getSpaceComponent()
+    elif scene.is_moving and not isinstance(space, ob.SpaceTimeStateSpace):
+        reason = "a scene with moving obstacles needs ob.SpaceTimeStateSpace(robot space, v_max) (make_geometric_setup builds it)"
+        raise ParameterError("state_space", describe_space(space), reason)
     want = robot.make_state_space(np.asarray(scene.bounds, dtype=float))
     got_name, want_name = describe_space(space), describe_space(want)
     if got_name != want_name or int(space.getDimension()) != int(want.getDimension()):

@@ -140,10 +140,15 @@ def is_space_time(space: Any) -> bool:
 
 
 def default_horizon(scene: Scene, robot: Robot) -> float:
-    """The default time horizon [s]: twice the time to cross the bounds' diagonal at the speed limit."""
+    """The default time horizon [s]: four times the time to cross the bounds' diagonal at the speed limit.
+
+    Our planners' paths keep the CBF's slow-downs and waits (the single
+    integrator crossed ``corridor_crossing`` in 33 s, twice the diagonal
+    time); a path state past the horizon fails the validity checker.
+    """
     lo = [float(b[0]) for b in scene.bounds]
     hi = [float(b[1]) for b in scene.bounds]
-    return 2.0 * _min_duration_euclid(robot, lo, hi)
+    return 4.0 * _min_duration_euclid(robot, lo, hi)
 
 
 def _min_duration_euclid(robot: Robot, p0: Any, p1: Any) -> float:

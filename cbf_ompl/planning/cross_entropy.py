@@ -34,6 +34,7 @@ from ompl import util as ou
 from ..exceptions import ParameterError
 from ..ompl_edge.space_checks import space_real_bounds
 from ..robots.base import Robot
+from .state_io import PlannerStateIO
 from .cross_entropy_estimator import Adaptation, CrossEntropyEstimator, Validity
 from .density import wrap_angles
 
@@ -165,7 +166,9 @@ class CrossEntropySampler(ob.ValidStateSampler):
             raise ParameterError("seed", seed, "must be a non-negative integer or None")
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        low, high = space_bounds(si.getStateSpace(), robot)
+        self._state_io = PlannerStateIO(si, robot)
+        space = si.getStateSpace()
+        low, high = space_bounds(space.getSpaceComponent() if self._state_io.space_time else space, robot)
         self.estimator = CrossEntropyEstimator(
             low, high, robot.angle_indices, self.rng,
             rho=rho, points_per_trajectory=points_per_trajectory, bandwidth=bandwidth, n_v=n_v,
@@ -222,7 +225,7 @@ class CrossEntropySampler(ob.ValidStateSampler):
         return bool(self.si_.isValid(state))
 
     def _write(self, q: FloatArray, state: Any) -> bool:
-        self.robot.state_to_ompl(q, state)
+        self._state_io.write(q, state)
         ok = self.estimator.validity is None or bool(np.asarray(self.estimator.validity(q[None, :])).reshape(-1)[0])
         return ok and self._ompl_valid(state)
 
@@ -244,11 +247,11 @@ class CrossEntropySampler(ob.ValidStateSampler):
         the boundary (both metrics are homogeneous in the offset).
         """
         self.ompl_calls += 1
-        c = self.robot.state_from_ompl(near)
+        c = self._state_io.read(near)
         est = self.estimator
         for _ in range(max(1, self.getNrAttempts())):
             q = est.sample_near(c, distance, 1)[0]
-            self.robot.state_to_ompl(q, state)
+            self._state_io.write(q, state)
             dist = self.si_.distance(near, state)
             if dist > distance > 0.0:
                 delta = q - c

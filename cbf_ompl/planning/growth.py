@@ -65,6 +65,7 @@ from .adaptive_sampling import ArraySampler
 from .goal_disc import GoalDisc
 from .informed import informed_point, informed_transverse
 from .reference_point import heading_to, position_of, sample_ball, with_position
+from .state_io import PlannerStateIO
 from .tree import Edge, SearchTree, near_radius
 
 __all__ = [
@@ -217,7 +218,7 @@ def sample_state(
             q = np.asarray(vss.sample_array(1), dtype=float).reshape(-1)
         else:
             st = si.allocState()
-            q = robot.state_from_ompl(st) if vss.sample(st) else np.full(n, np.nan)
+            q = PlannerStateIO(si, robot).read(st) if vss.sample(st) else np.full(n, np.nan)
         if q.shape == (n,) and np.all(np.isfinite(q)):
             return q, False
     return uniform_state(rng, robot, scene, velocity_fraction), False

@@ -109,7 +109,7 @@ def core_handles_time() -> bool:
 #: the space check (``ompl_edge/space_checks.py``) still read the robot's own
 #: state layout, so until they do, a moving scene is refused rather than
 #: failing inside ``solve``.
-PLANNER_STATES_IN_TIME = False
+PLANNER_STATES_IN_TIME = True
 
 
 def planner_handles_time() -> bool:

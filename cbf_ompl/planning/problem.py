@@ -35,10 +35,12 @@ from ompl import base as ob
 from ompl import control as oc
 
 from . import contract
+from ..geometry import timed
 from ..ompl_edge.control_path import check_control_duration
 from ..ompl_edge.problem_goal import goal_disc
 from .goal_disc import GoalDisc
 from .parameter_base import ParameterBase
+from .state_io import PlannerStateIO
 
 __all__ = [
     "ProblemBase",
@@ -46,6 +48,14 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+
+
+def start_free(scene: Any, points: Any) -> Any:
+    """Whether each start position is free at t = 0 (moving obstacles where they are then)."""
+    if getattr(scene, "is_moving", False):
+        pts = np.asarray(points, dtype=float)
+        return timed.point_free_at(scene, pts, np.zeros(len(pts)))
+    return scene.is_free(points)
 
 class ProblemBase(ParameterBase):
     """Start, goal, objective and setup checks of a CBF-RRT* planner (see the module docstring)."""
@@ -86,8 +96,8 @@ class ProblemBase(ParameterBase):
         self._use_goal(goal_disc(goal, self.si_, robot))
         st = self.getPlannerInputStates().nextStart()
         if st is not None and len(self._tree) == 0:
-            q0 = robot.state_from_ompl(st)
-            if not bool(scene.is_free(robot.position(q0[None, :]))[0]):
+            q0 = self._state_io.read(st)
+            if not bool(start_free(scene, robot.position(q0[None, :]))[0]):
                 log.error("%s: invalid start: position %s is not free", self.getName(), robot.position(q0[None, :])[0].tolist())
                 return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
             self._tree.add_root(q0)
@@ -97,7 +107,7 @@ class ProblemBase(ParameterBase):
         self._mark_root_if_in_goal(goal)
         assert self.goal is not None
         centre = np.asarray(self.goal.center, dtype=float)
-        if not bool(scene.is_free(centre[None, :])[0]):
+        if not bool(scene.static_part().is_free(centre[None, :])[0]):
             log.error("%s: invalid goal: the goal centre %s is not free", self.getName(), centre.tolist())
             return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
         return None
@@ -114,13 +124,22 @@ class ProblemBase(ParameterBase):
         if 0 in self._tree.goal_indices():
             return
         scratch = self.si_.allocState()
-        self.robot.state_to_ompl(self._tree.state(0), scratch)
+        self._state_io.write(self._tree.state(0), scratch, 0.0)
         if bool(goal.isSatisfied(scratch)):
             self._tree.mark_solution(0)
             self._note_solution(self._solve_time, self.iterations, len(self._tree))
             # Reported on the first slice (no cost improvement will trigger it).
             self._report_pending = True
             log.info("%s: the start satisfies the goal; the one-state path is a solution", self.getName())
+
+    @property
+    def _state_io(self) -> PlannerStateIO:
+        """The reader and writer of the setup's states (plain or space-time), made once per space information."""
+        io = getattr(self, "_state_io_cache", None)
+        if io is None or io[0] is not self.si_:
+            io = (self.si_, PlannerStateIO(self.si_, self.robot))
+            self._state_io_cache = io
+        return io[1]
 
     def _use_goal(self, disc: GoalDisc) -> None:
         """Aim at ``disc``; a goal that changed since the tree was grown restarts it from its root.

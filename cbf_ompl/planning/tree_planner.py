@@ -118,6 +118,7 @@ class TreePlannerBase(ob.Planner):
         """
         pd = ob.PlannerData(self.si_)
         states, parents, goal = self._tree.states, self._tree.parents, self._tree.goal_mask
+        times = self.tree_times()
         # PlannerDataVertex keeps a raw pointer and PlannerData indexes
         # vertices by that pointer: a state freed by Python before the next
         # allocation is reused, and the vertex is silently merged. So every
@@ -126,7 +127,7 @@ class TreePlannerBase(ob.Planner):
         for i in range(len(states)):
             st = self.si_.allocState()
             keep.append(st)
-            self.robot.state_to_ompl(states[i], st)
+            self._state_io.write(states[i], st, float(times[i]))
             vtx = ob.PlannerDataVertex(st, 0)
             if i == 0:
                 pd.addStartVertex(vtx)
@@ -230,7 +231,7 @@ class TreePlannerBase(ob.Planner):
             return None
         if bad is not None:
             path = self._prefix(path, bad)
-        last = self.robot.state_from_ompl(path.getState(int(path.getStateCount()) - 1))
+        last = self._state_io.read(path.getState(int(path.getStateCount()) - 1))
         return path, self._goal_disc().gap(self._position(last))
 
     def _prefix(self, path: Any, k: int) -> Any:
@@ -343,7 +344,7 @@ class TreePlannerBase(ob.Planner):
         scratch = self.si_.allocState()
 
         def satisfied(q: FloatArray) -> bool:
-            self.robot.state_to_ompl(q, scratch)
+            self._state_io.write(q, scratch)
             return bool(goal.isSatisfied(scratch))
 
         return trim_final_turn(self.robot, states, inputs, durations, satisfied)
