@@ -26,7 +26,7 @@ import time
 from typing import Any
 
 DEFAULT_PLANNERS = "cbf-rrtstar,adaptive-cbf-rrtstar,rrt,rrtconnect"
-DEFAULT_ROBOTS = "single_integrator,double_integrator,unicycle"
+DEFAULT_ROBOTS = "single-integrator,double-integrator,unicycle"
 
 
 def run_one(planner: str, robot_name: str, scene: Any, seed: int, budget: float, full: bool) -> dict[str, Any]:

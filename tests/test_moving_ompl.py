@@ -354,7 +354,7 @@ def test_plan_json_times_on_a_static_scene(tmp_path: Path, planner: str, has_tim
     ("extra", "needle"),
     [
         (["--planner", "rrtstar"], "obstacles[0].velocity = [0.0, 0.5]: planner 'rrtstar'"),
-        (["--planner", "cbf-rrtstar"], "obstacles[0].velocity"),
+        (["--planner", "cbf-rrtstar-control"], "obstacles[0].velocity"),
         (["--planner", "control-rrt"], "obstacles[0].velocity"),
         (["--planner", "rrt", "--horizon", "2"], "--horizon = 2.0: is shorter than"),
         (["--planner", "rrt", "--horizon", "-1"], "--horizon"),
