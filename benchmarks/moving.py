@@ -43,7 +43,7 @@ def run_one(planner: str, robot_name: str, scene: Any, seed: int, budget: float,
         return not full and pdef.hasExactSolution()
 
     t0 = time.perf_counter()
-    rec = plan_once(planner, scene, robot, budget, seed=seed, built=(setup, obj), stop=stop).record
+    rec = plan_once(scene, robot, planner, budget, seed=seed, with_tree=False, built=(setup, obj), stop=stop).record
     rec["wall"] = time.perf_counter() - t0
     times = rec.get("times")
     rec["arrival"] = times[-1] if rec["solved"] and times else None
@@ -98,6 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="write every run and the summary as JSON")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
 
     from cbf_ompl.geometry.builtin_scenes import load_scene
 

@@ -85,19 +85,98 @@ class _SolveFailures(logging.Handler):
                 self.reasons.append(repr(record.exc_info[1]))
 
 
-def combos(dims: tuple[int, ...] = (2, 3)) -> list[tuple[str, str]]:
-    """Every (scene, robot) pair of built-in scenes of these dimensions and robots that poses a valid problem.
+#: Planners of the moving soak (``--moving``): ours that plan in time, and OMPL's space-time baselines.
+MOVING_PLANNERS = (
+    "cbf-rrt",
+    "cbf-rrtstar",
+    "adaptive-cbf-rrtstar",
+    "cbf-rrtstar-shortcut",
+    "rrt",
+    "rrtconnect",
+)
+#: Random moving scenes of the moving soak, per dimension.
+RANDOM_MOVING_SCENES = 12
 
-    Each robot is built in its scene's dimension (:func:`~cbf_ompl.robots.robot_for_scene`).
+
+def random_moving_scene(name: str) -> Any:
+    """The random moving scene ``random-moving-<dim>d-<k>``: 4-9 obstacles of mixed shapes, each on a velocity or waypoints.
+
+    Built from its name alone (so workers rebuild it), with a start and a
+    goal that no obstacle covers at t = 0.
+    """
+    from cbf_ompl.exceptions import SceneError
+    from cbf_ompl.geometry.scene import Scene
+
+    _, _, d, k = name.split("-")
+    dim, rng = int(d[0]), random.Random(f"{name}")
+    size = [12.0, 6.0] if dim == 2 else [8.0, 6.0, 4.0]
+    start = [0.8] + [s / 2 for s in size[1:]]
+    goal = [size[0] - 0.8] + [s / 2 for s in size[1:]]
+    while True:
+        obstacles = []
+        for _ in range(rng.randint(4, 9)):
+            c = [rng.uniform(2.0, size[0] - 2.0)] + [rng.uniform(0.5, s - 0.5) for s in size[1:]]
+            kind = rng.choice(["circle", "box"] if dim == 2 else ["sphere", "box", "cylinder"])
+            r = rng.uniform(0.3, 0.8)
+            entry: dict[str, Any] = {"kind": kind}
+            if kind in ("circle", "sphere"):
+                entry["radius"] = r
+            elif kind == "box":
+                entry["size"] = [2 * r] * dim
+            else:
+                entry.update({"radius": r, "length": rng.uniform(0.5, 2.0)})
+            speed = rng.uniform(0.1, 0.9)
+            if rng.random() < 0.5:
+                v = [rng.uniform(-1, 1) for _ in range(dim)]
+                n = max(1e-9, sum(x * x for x in v) ** 0.5)
+                entry.update({"center": c, "velocity": [speed * x / n for x in v]})
+            else:
+                pts, t = [c], [0.0]
+                for _ in range(rng.randint(1, 4)):
+                    q = [rng.uniform(0.5, s - 0.5) for s in size]
+                    dist = sum((a - b) ** 2 for a, b in zip(q, pts[-1])) ** 0.5
+                    t.append(t[-1] + max(0.1, dist / speed))
+                    pts.append(q)
+                entry["path"] = [[ti, *p] for ti, p in zip(t, pts)]
+            obstacles.append(entry)
+        data = {"name": name, "bounds": [[0.0, s] for s in size], "robot_radius": 0.2,
+                "start": start, "goal": goal, "goal_radius": 0.4, "obstacles": obstacles}
+        scene = Scene.from_dict(data)
+        try:
+            scene.check_problem(dim)
+            return scene
+        except SceneError:
+            continue  # an obstacle covers the start at t = 0 or the goal: draw again
+
+
+def soak_scene(name: str) -> Any:
+    """A built-in scene or a :func:`random_moving_scene` by name."""
+    if name.startswith("random-moving-"):
+        return random_moving_scene(name)
+    from cbf_ompl.geometry.builtin_scenes import load_scene
+
+    return load_scene(name)
+
+
+def combos(dims: tuple[int, ...] = (2, 3), moving: bool = False) -> list[tuple[str, str]]:
+    """Every (scene, robot) pair of these dimensions and robots that poses a valid problem.
+
+    Static soaks take the static built-in scenes; moving soaks (``moving``)
+    the moving built-ins and :data:`RANDOM_MOVING_SCENES` random moving
+    scenes per dimension. Each robot is built in its scene's dimension
+    (:func:`~cbf_ompl.robots.robot_for_scene`).
     """
     from cbf_ompl.exceptions import SceneError
     from cbf_ompl.robots import robot_for_scene, robot_names
-    from cbf_ompl.geometry.builtin_scenes import builtin_scene_names, load_scene
+    from cbf_ompl.geometry.builtin_scenes import builtin_scene_names
 
+    names = list(builtin_scene_names())
+    if moving:
+        names += [f"random-moving-{d}d-{k}" for d in dims for k in range(RANDOM_MOVING_SCENES)]
     out = []
-    for s in builtin_scene_names():
-        scene = load_scene(s)
-        if scene.dim not in dims:
+    for s in names:
+        scene = soak_scene(s)
+        if scene.dim not in dims or scene.is_moving != moving:
             continue
         for r in robot_names():
             try:
@@ -108,10 +187,13 @@ def combos(dims: tuple[int, ...] = (2, 3)) -> list[tuple[str, str]]:
     return out
 
 
-def make_tasks(n: int, seed: int, t_lo: float, t_hi: float, dims: tuple[int, ...] = (2, 3)) -> list[dict[str, Any]]:
+def make_tasks(
+    n: int, seed: int, t_lo: float, t_hi: float, dims: tuple[int, ...] = (2, 3), moving: bool = False
+) -> list[dict[str, Any]]:
     """``n`` run descriptions cycling through every (scene, robot, planner), random seeds and budgets."""
     rng = random.Random(seed)
-    base = [(s, r, p) for (s, r) in combos(dims) for p in PLANNERS]
+    planners = MOVING_PLANNERS if moving else PLANNERS
+    base = [(s, r, p) for (s, r) in combos(dims, moving) for p in planners]
     tasks = []
     for i in range(n):
         s, r, p = base[i % len(base)]
@@ -137,7 +219,6 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
     ou.setLogLevel(ou.LOG_NONE)
     from cbf_ompl.app.plan import plan_once
     from cbf_ompl.robots import robot_for_scene
-    from cbf_ompl.geometry.builtin_scenes import load_scene
 
     handler = _SolveFailures()
     logging.getLogger("cbf_ompl").addHandler(handler)
@@ -176,7 +257,7 @@ def run_chunk(tasks: list[dict[str, Any]], hang_margin: float) -> dict[str, Any]
         "rss_end_mb": None,
     }
     for task in tasks:
-        scene = scenes.get(task["scene"]) or scenes.setdefault(task["scene"], load_scene(task["scene"]))
+        scene = scenes.get(task["scene"]) or scenes.setdefault(task["scene"], soak_scene(task["scene"]))
         robot = robot_for_scene(task["robot"], scene)
         t0 = time.perf_counter()
         c0 = time.process_time()
@@ -241,10 +322,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hang-margin", type=float, default=5.0, help="overrun [s] counted as a hang")
     parser.add_argument("--out", default="/tmp/soak_result.json")
     parser.add_argument("--dims", default="2,3", help="workspace dimensions of the built-in scenes to soak, e.g. 3")
+    parser.add_argument("--moving", action="store_true", help="soak moving scenes (built-in and random) with MOVING_PLANNERS")
     args = parser.parse_args(argv)
 
     dims = tuple(int(d) for d in args.dims.split(","))
-    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time, dims)
+    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time, dims, args.moving)
     jobs = max(1, args.jobs)
     chunks = [tasks[k::jobs] for k in range(jobs)]
     t0 = time.perf_counter()
@@ -279,8 +361,8 @@ def main(argv: list[str] | None = None) -> int:
         "requested_runs": args.runs,
         "jobs": jobs,
         "budget_s": [args.min_time, args.max_time],
-        "planners": list(PLANNERS),
-        "combos": [list(c) for c in combos(dims)],
+        "planners": list(MOVING_PLANNERS if args.moving else PLANNERS),
+        "combos": [list(c) for c in combos(dims, args.moving)],
         "runs": total("runs"),
         "crashes": total("crashes"),
         "hangs": total("hangs") + lost_chunks,
