@@ -256,7 +256,7 @@ class ExactSteering(LockstepSteering):
         starts, targets = self._check_pairs(starts, targets)
         times = self.start_times(t0, len(starts))
         if self.core is not None:
-            return self._steer_native(starts, targets, stop, cost_offsets, cost_bounds, shared_bound)
+            return self._steer_native(starts, targets, stop, cost_offsets, cost_bounds, shared_bound, times)
         rows = _ExactRows(self, starts, targets)
         result = self._run(
             starts, targets, self.max_steps, rows.controller, rows.finished, rows.initial_status(), stop, times
@@ -271,8 +271,9 @@ class ExactSteering(LockstepSteering):
         cost_offsets: FloatArray | None,
         cost_bounds: FloatArray | None,
         shared_bound: bool,
+        times: FloatArray,
     ) -> SteeringResult:
-        """:meth:`steer` in the native core (checked pairs)."""
+        """:meth:`steer` in the native core (checked pairs; ``times`` the starts' times, for moving barriers)."""
         N = len(starts)
         offsets = np.zeros(N) if cost_offsets is None else np.asarray(cost_offsets, dtype=float)
         bounds = np.full(N, np.inf) if cost_bounds is None else np.asarray(cost_bounds, dtype=float)
@@ -287,6 +288,7 @@ class ExactSteering(LockstepSteering):
             np.ascontiguousarray(bounds),
             bool(shared_bound),
             stop,
+            np.ascontiguousarray(times, dtype=float),
         )
         return self._packed(arrays, targets)
 

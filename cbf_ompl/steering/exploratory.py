@@ -130,7 +130,8 @@ class ExploratorySteering(LockstepSteering):
         times = self.start_times(t0, len(starts))
         if self.core is not None:
             return self._packed(
-                self.core.explore(starts, targets, self.max_steps, stop, self.hold_steps, self.hold_progress), targets
+                self.core.explore(starts, targets, self.max_steps, stop, self.hold_steps, self.hold_progress, times),
+                targets,
             )
         plan = self.robot.open_loop(starts, targets, self.dt)
         horizon = np.minimum(plan.steps, self.max_steps)

@@ -322,7 +322,7 @@ class LockstepSteering(SettingsView):
             codes = np.empty(len(q), dtype=np.int8)
             total = 0
             for i in range(len(q)):
-                q_next[i], w_out[i], codes[i], nqp = core.safe_step(q[i], np.ascontiguousarray(u_arr[i]), h)
+                q_next[i], w_out[i], codes[i], nqp = core.safe_step(q[i], np.ascontiguousarray(u_arr[i]), h, float(times[i]))
                 total += nqp
             self.last_qp_solves = total
             return q_next, w_out, codes
