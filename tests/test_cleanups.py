@@ -138,6 +138,8 @@ def test_bench_checks_each_problem_once(counted: collections.Counter[str], tmp_p
     # parameter tables without any setup (app.planners' factories), so the one setup and the
     # one planner are the run's.
     argv = ["bench", "paper", "--robot", "single-integrator", "--planners", "cbf-rrtstar,rrtstar", "--runs", "1"]
-    extra = ["--time", "60", "--iterations", "30", "--out", str(tmp_path / "b"), "--no-plots", "-q"]
+    # --iterations stops only our planners: stock RRT* runs its whole --time, so that is short
+    # (the counts do not depend on how a run ends).
+    extra = ["--time", "0.5", "--iterations", "30", "--out", str(tmp_path / "b"), "--no-plots", "-q"]
     assert cli.main([*argv, *extra, "--param", "range=1.0"]) == 0
     assert counted == {"check_problem": 1, "setup": 1, "planner": 1}
