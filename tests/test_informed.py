@@ -227,7 +227,8 @@ def test_goal_edges_end_at_their_first_state_in_the_goal(robot_name: str) -> Non
     # Shortcutting off: a shortcut reparents a goal leaf with an exact edge that
     # ends at the leaf's state and may cross the goal before it (still safe, but
     # not a goal extension's edge, which is what this test is about).
-    p = _plan(robot_name, iterations=500, goal_edge_cut=True, path_shortcut=False)
+    # 250 iterations: 15-30 goal leaves (first solution near iteration 60-80); each costs a verifier call.
+    p = _plan(robot_name, iterations=250, goal_edge_cut=True, path_shortcut=False)
     goal = p.goal
     edges = _goal_leaf_edges(p)
     assert edges
