@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import logging
 import sqlite3
-import subprocess
 import sys
 from pathlib import Path
+from unittest import mock
 
 import pytest
 from ompl import geometric as og
+from ompl import ompl_benchmark_statistics
 from ompl import tools as ot
 
 import cbf_ompl
@@ -36,12 +37,10 @@ def _user_benchmark(tmp_path: Path, simplify: str = "dynamics") -> tuple[Path, o
     log_path = tmp_path / f"user-{simplify}.log"
     b.saveResultsToFile(str(log_path))
     db = tmp_path / f"user-{simplify}.db"
-    # The log reader every OMPL user runs (the same code as ot.readBenchmarkLog).
-    subprocess.run(
-        [sys.executable, "-m", "ompl.ompl_benchmark_statistics", str(log_path), "-d", str(db)],
-        check=True,
-        capture_output=True,
-    )
+    # The log reader every OMPL user runs (`python -m ompl.ompl_benchmark_statistics LOG -d DB`,
+    # the same code as ot.readBenchmarkLog), its main() called in this process.
+    with mock.patch.object(sys, "argv", ["ompl_benchmark_statistics", str(log_path), "-d", str(db)]):
+        ompl_benchmark_statistics.main()
     return db, recorder
 
 
