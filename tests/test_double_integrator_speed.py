@@ -26,22 +26,12 @@ from cbf_ompl.native import _core
 from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
+from planner_helpers import ROOM3D
 
 DT = 0.05
 
-_ROOM3D = {
-    "name": "room3d",
-    "bounds": [[0.0, 6.0], [0.0, 6.0], [0.0, 4.0]],
-    "start": [1.0, 1.0, 1.0],
-    "goal": [5.0, 5.0, 3.0],
-    "goal_radius": 0.5,
-    "robot_radius": 0.1,
-    "obstacles": [
-        {"kind": "sphere", "center": [3.0, 3.0, 2.0], "radius": 0.7},
-        {"kind": "box", "center": [2.0, 4.2, 1.5], "size": [0.8, 0.8, 3.0], "rpy_deg": [0.0, 0.0, 30.0]},
-        {"kind": "cylinder", "center": [4.0, 4.0, 1.2], "radius": 0.35, "length": 2.0, "rpy_deg": [15.0, 0.0, 0.0]},
-    ],
-}
+# The 3-D room of tests/planner_helpers.py without its ellipsoid.
+_ROOM3D = {**ROOM3D, "obstacles": [o for o in ROOM3D["obstacles"] if o["kind"] != "ellipsoid"]}
 _ROOM2D = {
     "name": "room2d",
     "bounds": [[0.0, 8.0], [0.0, 6.0]],

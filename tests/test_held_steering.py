@@ -18,8 +18,7 @@ from cbf_ompl import ExploratorySteering, SteerStatus, load_scene, make_robot
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.planning.presets import preset_values
 
-from test_native_planner import assert_same_tree, grow, scripted_samples
-from test_stalled_extensions import door_scene
+from planner_helpers import assert_same_tree, door_scene, grow, scripted_samples
 from test_steering import angle_wrapped, nearby_pairs, paper_pairs
 
 ROBOTS = ["unicycle", "single-integrator", "double-integrator"]

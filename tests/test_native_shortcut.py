@@ -25,18 +25,18 @@ from ompl import base as ob
 from ompl import util as ou
 
 from cbf_ompl import load_scene, make_robot, verify_path
-from cbf_ompl.robots import robot_for_scene
 from cbf_ompl.native import _core
 from cbf_ompl.native.steering import exact_options
 from cbf_ompl.ompl_edge.setups import make_geometric_setup
 from cbf_ompl.planning.native_loop import NativeLoop
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.planning.shortcut import PathShortcutter
-from test_native_planner import (
+from planner_helpers import (
     ROBOTS,
     ScriptedSampler,
-    _assert_valid_tree,
     assert_same_tree,
+    assert_valid_tree,
+    core_loop,
     grow,
     scenes,
     scripted_samples,
@@ -54,15 +54,7 @@ STEER_RTOL = 1e-6
 def _grown(seed: int, robot_name: str, scene_name: str = "paper", iterations: int = 600, scene: Any = None) -> tuple:
     """A tree grown by the core without shortcutting, until it has a solution, and its planner."""
     scene = scene or load_scene(scene_name)
-    robot = robot_for_scene(robot_name, scene)
-    ss = make_geometric_setup(scene, robot)
-    p = CBFRRTstar(ss.getSpaceInformation(), scene, robot, path_shortcut=False)
-    ss.setPlanner(p)
-    ss.setup()
-    p._ensure_steering()  # noqa: SLF001
-    tree = p._tree  # noqa: SLF001
-    tree.add_root(scene.start_state(robot.state_dim))
-    loop = NativeLoop(tree, p._explore, p._exact, robot, scene, p._growth_config(), seed)  # noqa: SLF001
+    p, loop, tree, robot = core_loop(seed, scene, robot_name, path_shortcut=False)
     done = 0
     while done < iterations:
         done += loop.run(iterations - done, 1e9).iterations
@@ -282,4 +274,4 @@ def test_a_stop_inside_shortcut_walks_leaves_a_consistent_safe_tree() -> None:
         assert done >= 1 and end in (_core.SLICE_END["STOPPED"], _core.SLICE_END["SOLUTION"])
         loop._core.take_shortcut_events()  # noqa: SLF001
     assert loop.shortcuts > 0, "no walk ran: the stops were not tested inside one"
-    _assert_valid_tree(tree, scene, robot_name)
+    assert_valid_tree(tree, scene, robot_name)

@@ -13,37 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
-
-from cbf_ompl import Scene, load_scene, make_robot
+from cbf_ompl import load_scene, make_robot
 from cbf_ompl.planning.presets import preset_values
 
-from test_native_planner import assert_same_tree, grow, scripted_samples
-
-YAML = "image: map.pgm\nresolution: 0.1\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
-
-
-def door_scene(tmp: Path) -> Scene:
-    """An 8 m x 6 m room at 0.1 m, split by a wall at x = 4 m with one 1.2 m door (y in [4.2, 5.4])."""
-    px = np.full((60, 80), 254, dtype=np.uint8)
-    px[:2, :] = px[-2:, :] = 0
-    px[:, :2] = px[:, -2:] = 0
-    px[:, 40:42] = 0
-    px[60 - 54 : 60 - 42, 40:42] = 254  # image row 0 is the top (y = 6 m)
-    Image.fromarray(px).save(tmp / "map.pgm")
-    (tmp / "map.yaml").write_text(YAML)
-    scene_file = tmp / "door.toml"
-    scene_file.write_text('map = "map.yaml"\nrobot_radius = 0.25\nstart = [1.0, 1.0]\ngoal = [7.0, 1.0]\ngoal_radius = 0.5\n')
-    return Scene.from_file(scene_file)
-
-
-def edge_lengths(planner: object) -> np.ndarray:
-    """Reference-point distance of each non-root, non-goal vertex from its parent."""
-    tree = planner._tree  # noqa: SLF001
-    keep = (tree.parents >= 0) & ~tree.goal_mask
-    child = tree.states[keep, :2]
-    parent = tree.states[tree.parents[keep], :2]
-    return np.linalg.norm(child - parent, axis=1)
+from planner_helpers import assert_same_tree, door_scene, edge_lengths, grow, scripted_samples
 
 
 def test_paper_preset_keeps_the_paper_rule() -> None:
