@@ -30,22 +30,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "native"))
 from core3d import ROBOTS as ROBOTS_3D  # noqa: E402
 from core3d import make_planner, random_scene  # noqa: E402
 
-ou.setLogLevel(ou.LOG_WARN)
+from planner_helpers import ROBOTS, prepared_planner  # noqa: E402
 
-ROBOTS = ("single-integrator", "unicycle", "double-integrator")
+ou.setLogLevel(ou.LOG_WARN)
 
 
 def _planner_2d(robot_name: str, seed: int, compact: bool, tree: SearchTree | None = None) -> tuple[Any, SearchTree]:
     scene = load_scene("paper")
     robot = make_robot(robot_name)
-    ss = make_geometric_setup(scene, robot)
-    p = CBFRRTstar(ss.getSpaceInformation(), scene, robot)
-    ss.setPlanner(p)
-    ss.setup()
-    p._ensure_steering()  # noqa: SLF001
+    p = prepared_planner(scene, robot, root=tree is None)
     if tree is None:
         tree = p._tree  # noqa: SLF001
-        tree.add_root(scene.start_state(robot.state_dim))
     cfg = _config(p._explore, p._exact, robot, scene, p._growth_config(), False)  # noqa: SLF001
     cfg.compact_edges = compact
     core = _PLANNERS[type(p._explore.core)](tree.native, p._explore.core, p._exact.core, cfg, seed)  # noqa: SLF001
@@ -80,12 +75,18 @@ def _assert_compact(compact: Any, dense: Any) -> None:
     assert compact.kept_state_rows < 0.2 * compact.live_pool_rows
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_compact_edges_reintegrate_exactly_2d(robot_name: str) -> None:
-    a, ta = _planner_2d(robot_name, 7, compact=True)
-    b, tb = _planner_2d(robot_name, 7, compact=False)
+@pytest.fixture(scope="module", params=ROBOTS)
+def grown_2d(request: pytest.FixtureRequest) -> tuple[Any, SearchTree, Any, SearchTree]:
+    """One seed grown 400 iterations on the paper scene with compact and with dense storage (read only)."""
+    a, ta = _planner_2d(request.param, 7, compact=True)
+    b, tb = _planner_2d(request.param, 7, compact=False)
     _run(a, 400)
     _run(b, 400)
+    return a, ta, b, tb
+
+
+def test_compact_edges_reintegrate_exactly_2d(grown_2d: tuple[Any, SearchTree, Any, SearchTree]) -> None:
+    a, ta, _, tb = grown_2d
     assert a.rewires > 0 and len(ta.goal_indices()) > 0
     _assert_same_edges(ta.native, tb.native)
     _assert_compact(ta.native, tb.native)
@@ -161,15 +162,13 @@ def test_paths_of_compact_trees_pass_the_verifier_and_check(robot_name: str) -> 
     assert verify_path(planner.solution_states(), scene, robot).safe
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_compact_pool_holds_about_the_controls_alone(robot_name: str) -> None:
+def test_compact_pool_holds_about_the_controls_alone(grown_2d: tuple[Any, SearchTree, Any, SearchTree]) -> None:
     """Memory grows with the steps' controls: a step costs nu doubles, plus few durations and kept states.
 
     Dense storage took nx + nu + 1 doubles a step; storing the controls and
     every duration would still take nu + 1.
     """
-    a, ta = _planner_2d(robot_name, 4, compact=True)
-    _run(a, 400)
+    _, ta, _, _ = grown_2d
     tree = ta.native
     nx, nu, steps = tree.state_dim, tree.control_dim, tree.pool_rows
     per_vertex = 40 * len(tree)  # offsets and counts
