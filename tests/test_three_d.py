@@ -25,27 +25,12 @@ from cbf_ompl.app.verify import verify_path
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.robots import make_robot
+from planner_helpers import ROOM3D
 
 ROBOTS = ("single-integrator", "double-integrator", "unicycle")
 PACKAGE = Path(__file__).resolve().parents[1] / "cbf_ompl"
 
-# A small room with one obstacle of each 3-D shape: a sphere on the straight
-# line from start to goal, a rotated ellipsoid, a rotated box and a tilted
-# finite cylinder.
-_SCENE = {
-    "name": "room3d",
-    "bounds": [[0.0, 6.0], [0.0, 6.0], [0.0, 4.0]],
-    "start": [1.0, 1.0, 1.0],
-    "goal": [5.0, 5.0, 3.0],
-    "goal_radius": 0.5,
-    "robot_radius": 0.1,
-    "obstacles": [
-        {"kind": "sphere", "center": [3.0, 3.0, 2.0], "radius": 0.7},
-        {"kind": "ellipsoid", "center": [4.3, 2.0, 2.0], "semi_axes": [0.3, 0.8, 1.2], "rpy_deg": [20.0, -10.0, 45.0]},
-        {"kind": "box", "center": [2.0, 4.2, 1.5], "size": [0.8, 0.8, 3.0], "rpy_deg": [0.0, 0.0, 30.0]},
-        {"kind": "cylinder", "center": [4.0, 4.0, 1.2], "radius": 0.35, "length": 2.0, "rpy_deg": [15.0, 0.0, 0.0]},
-    ],
-}
+_SCENE = ROOM3D  # one obstacle of each 3-D shape (tests/planner_helpers.py)
 
 
 def _scene() -> Scene:
@@ -84,12 +69,21 @@ def test_3d_plan_reaches_the_goal_ball_and_passes_the_verifier(robot_name: str, 
     assert result.tree and all(e.shape[1] == 3 for e in result.tree)
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_3d_native_planner_path_checks_in_ompl(robot_name: str) -> None:
+@pytest.fixture(scope="module", params=ROBOTS)
+def solved_3d(request: pytest.FixtureRequest) -> tuple:
+    """(scene, robot, setup, planner): CBF-RRT* solved on the room, shared by the OMPL-path tests of one robot.
+
+    The path test reads it; the simplify test (after it) simplifies its solution path.
+    """
     scene = _scene()
-    robot = _robot(robot_name, scene)
+    robot = _robot(request.param, scene)
     setup, planner = build("cbf-rrtstar", scene, robot, seed=5, params={"max_iterations": 500})
     assert setup.solve(120.0)
+    return scene, robot, setup, planner
+
+
+def test_3d_native_planner_path_checks_in_ompl(solved_3d: tuple) -> None:
+    scene, robot, setup, planner = solved_3d
     assert setup.haveExactSolutionPath()
     path = setup.getSolutionPath()
     assert path.check()
@@ -141,12 +135,9 @@ def test_3d_control_setup_with_the_cbf_propagator(robot_name: str, planner: str)
     assert verify_path(result.path, scene, robot).safe
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_3d_simplify_solution_keeps_the_path_safe_and_no_longer(robot_name: str) -> None:
-    scene = _scene()
-    robot = _robot(robot_name, scene)
-    setup, planner = build("cbf-rrtstar", scene, robot, seed=4, params={"max_iterations": 300})
-    assert setup.solve(120.0) and setup.haveExactSolutionPath()
+def test_3d_simplify_solution_keeps_the_path_safe_and_no_longer(solved_3d: tuple) -> None:
+    scene, robot, setup, _ = solved_3d
+    assert setup.haveExactSolutionPath()
     before = setup.getSolutionPath().length()
     setup.simplifySolution()
     path = setup.getSolutionPath()
