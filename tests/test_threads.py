@@ -76,10 +76,18 @@ def sequential(seed: int) -> list[dict[str, np.ndarray]]:
     return out
 
 
+SEED = 20261223
+
+
+@pytest.fixture(scope="module")
+def expected() -> list[dict[str, np.ndarray]]:
+    """The trees of :data:`GROUP` solved one after another in this thread, seed :data:`SEED` (read only)."""
+    return sequential(SEED)
+
+
 @pytest.mark.parametrize("order", ["forward", "reverse"])
-def test_concurrent_solves_grow_the_sequential_trees(order: str) -> None:
-    expected = sequential(20261223)
-    group = build(20261223)
+def test_concurrent_solves_grow_the_sequential_trees(order: str, expected: list[dict[str, np.ndarray]]) -> None:
+    group = build(SEED)
     start = threading.Barrier(len(group))
     errors: list[BaseException] = []
     statuses: list[Any] = [None] * len(group)
@@ -105,10 +113,10 @@ def test_concurrent_solves_grow_the_sequential_trees(order: str) -> None:
         assert_same(tree_arrays(planner), expected[k])
 
 
-def test_sequential_runs_repeat() -> None:
+def test_sequential_runs_repeat(expected: list[dict[str, np.ndarray]]) -> None:
     """The comparison above is meaningful: the same seed repeats, another seed changes the trees."""
-    a, b = sequential(5), sequential(5)
+    a, b = expected, sequential(SEED)
     for x, y in zip(a, b, strict=True):
         assert_same(x, y)
-    c = sequential(6)
+    c = sequential(SEED + 1)
     assert any(not np.array_equal(x["states"], z["states"]) for x, z in zip(a, c, strict=True))
