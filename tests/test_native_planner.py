@@ -17,97 +17,22 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from ompl import util as ou
 
-from cbf_ompl import Ellipse, Scene, load_scene, make_robot, verify_path
-from cbf_ompl.planning.growth import sample_box
+from cbf_ompl import Scene, load_scene, make_robot, verify_path
 from cbf_ompl.native import _core
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.ompl_edge.setups import make_geometric_setup
+from planner_helpers import (
+    ROBOTS,
+    ScriptedSampler,
+    assert_same_tree,
+    assert_valid_tree,
+    core_loop,
+    grow,
+    scenes,
+    scripted_samples,
+)
 
 ou.setLogLevel(ou.LOG_WARN)
-
-ROBOTS = ("single-integrator", "unicycle", "double-integrator")
-
-
-class ScriptedSampler:
-    """An adaptive-sampler stand-in that hands out a fixed sequence of samples.
-
-    The native loop draws batches ahead and drops the rest of a batch when
-    :math:`\\mathcal{G}` changes; with ``goal_bias = 0`` every iteration uses
-    exactly one sample, so rewinding to the planner's iteration count at every
-    goal trajectory makes both loops use row ``k`` in iteration ``k``.
-    """
-
-    def __init__(self, rows: np.ndarray) -> None:
-        self.rows = rows
-        self.next = 0
-        self.planner: CBFRRTstar | None = None
-        self.costs: list[float] = []
-
-    def sample_array(self, n: int) -> np.ndarray:
-        out = np.full((n, self.rows.shape[1]), np.nan)
-        part = self.rows[self.next : self.next + n]
-        out[: len(part)] = part
-        self.next += n
-        return out
-
-    def add_goal_trajectory(self, states: np.ndarray, cost: float) -> None:
-        self.costs.append(float(cost))
-        assert self.planner is not None
-        self.next = self.planner.iterations
-
-
-def scripted_samples(robot: Any, scene: Scene, n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    low, high = sample_box(robot, scene)
-    rows = rng.uniform(low, high, size=(n, robot.state_dim))
-    # A quarter near the goal, so that extToGoal makes goal leaves and rewiring changes the best path.
-    near = rng.random(n) < 0.25
-    rows[near, :2] = np.asarray(scene.goal) + rng.uniform(-2.0, 2.0, size=(int(near.sum()), 2))
-    return rows
-
-
-def grow(
-    scene: Scene, robot_name: str, rows: np.ndarray, native: bool, *, rewire: bool = True, **params: Any
-) -> CBFRRTstar:
-    robot = make_robot(robot_name)
-    ss = make_geometric_setup(scene, robot)
-    # Informed draws come from each loop's own generator (the same law, not the
-    # same draws): off here, so that both loops use exactly the scripted samples.
-    params.setdefault("informed_fraction", 0.0)
-    planner = CBFRRTstar(
-        ss.getSpaceInformation(),
-        scene,
-        robot,
-        adaptive=True,
-        rewire=rewire,
-        goal_bias=0.0,
-        max_iterations=len(rows),
-        **params,
-    )
-    planner.use_native_loop = native
-    ss.setPlanner(planner)
-    ss.setup()
-    sampler = ScriptedSampler(rows)
-    sampler.planner = planner
-    planner._vss = sampler  # noqa: SLF001 - the test's scripted samples
-    ss.solve(60.0)
-    assert planner.native_loop is native
-    assert planner.iterations == len(rows)
-    return planner
-
-
-def assert_same_tree(a: CBFRRTstar, b: CBFRRTstar) -> None:
-    ta, tb = a._tree, b._tree  # noqa: SLF001
-    assert len(ta) == len(tb)
-    np.testing.assert_array_equal(ta.parents, tb.parents)
-    np.testing.assert_array_equal(ta.goal_mask, tb.goal_mask)
-    np.testing.assert_allclose(ta.states, tb.states, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ta.costs, tb.costs, rtol=0, atol=1e-9)
-    assert a.rewires == b.rewires
-    assert a.qp_solves == b.qp_solves
-    assert a.first_solution_iteration == b.first_solution_iteration
-    assert a.first_solution_vertices == b.first_solution_vertices
-    assert [g.vertex for g in a.goal_trajectories] == [g.vertex for g in b.goal_trajectories]
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
@@ -139,18 +64,7 @@ def test_cbf_rrt_without_rewiring_matches() -> None:
 
 
 def _core_planner(seed: int, scene: Scene | None = None, robot_name: str = "unicycle") -> tuple[Any, Any]:
-    scene = scene or load_scene("paper")
-    robot = make_robot(robot_name)
-    ss = make_geometric_setup(scene, robot)
-    p = CBFRRTstar(ss.getSpaceInformation(), scene, robot)
-    ss.setPlanner(p)
-    ss.setup()
-    p._ensure_steering()  # noqa: SLF001
-    from cbf_ompl.planning.native_loop import NativeLoop
-
-    tree = p._tree  # noqa: SLF001
-    tree.add_root(scene.start_state(robot.state_dim))
-    loop = NativeLoop(tree, p._explore, p._exact, robot, scene, p._growth_config(), seed)  # noqa: SLF001
+    _, loop, tree, _ = core_loop(seed, scene or load_scene("paper"), robot_name)
     return loop, tree
 
 
@@ -216,18 +130,6 @@ def test_tree_invariants_after_native_growth() -> None:
 # ---------------------------------------------------------------- the termination condition inside a slice (issue 22)
 
 
-def _assert_valid_tree(tree: Any, scene: Scene, robot_name: str) -> None:
-    robot = make_robot(robot_name)
-    parents, costs, arcs = tree.parents, tree.costs, tree.edge_arcs
-    for v in range(1, len(tree)):
-        p = parents[v]
-        assert 0 <= p < len(tree)
-        assert math.isclose(costs[v], costs[p] + arcs[v], rel_tol=0, abs_tol=1e-9)
-        states, controls, _ = tree.edge(v)
-        np.testing.assert_array_equal(states[-1], tree.states[v])
-        assert verify_path(states, scene, robot, controls).safe
-
-
 def test_stop_that_stays_false_changes_no_tree() -> None:
     """The core polls ``stop`` inside iterations; while it is False the tree is the one grown without it."""
     a, ta = _core_planner(seed=13, robot_name="double-integrator")
@@ -252,13 +154,15 @@ def test_stop_ends_the_iteration_under_way(robot_name: str) -> None:
     part = loop._core.run(10, 1e9, lambda: True)  # noqa: SLF001
     assert (part[0], part[1]) == (1, _core.SLICE_END["STOPPED"])
     assert len(tree) == n
-    # Fires at some later poll, inside steering or between near rows, whichever comes first.
-    for k in range(1, 40):
+    # Fires at some later poll, inside steering or between near rows, whichever comes first. Every
+    # other poll up to the 39th (as the shortcut walk's stop test does): each slice grows the tree
+    # by up to 150 iterations, and the office verifier's cost is per edge.
+    for k in range(1, 40, 2):
         calls = iter(range(k))
         done, end, _ = loop._core.run(10**6, 1e9, lambda: next(calls, None) is None)  # noqa: SLF001, B023
         # (or the slice ended at a solution before the stop fired)
         assert end in (_core.SLICE_END["STOPPED"], _core.SLICE_END["SOLUTION"]) and done >= 1
-    _assert_valid_tree(tree, scene, robot_name)
+    assert_valid_tree(tree, scene, robot_name)
 
 
 def test_solve_honours_the_condition_inside_a_slice() -> None:
@@ -303,30 +207,6 @@ def test_config_is_checked() -> None:
 
 
 # ---------------------------------------------------------------- safety over random scenes
-
-
-@st.composite
-def scenes(draw: st.DrawFn) -> Scene:
-    n = draw(st.integers(3, 12))
-    obstacles = []
-    for _ in range(n):
-        cx = draw(st.floats(2.0, 18.0))
-        cy = draw(st.floats(2.0, 18.0))
-        if math.hypot(cx - 1.0, cy - 1.0) < 2.5 or math.hypot(cx - 19.0, cy - 19.0) < 2.5:
-            continue
-        a = draw(st.floats(0.3, 2.0))
-        b = draw(st.floats(0.3, 2.0))
-        ang = draw(st.floats(0.0, 180.0))
-        obstacles.append(Ellipse(kind="ellipse", center=(cx, cy), semi_axes=(a, b), angle_deg=ang))
-    return Scene(
-        name="random",
-        bounds=((0.0, 20.0), (0.0, 20.0)),
-        start=(1.0, 1.0),
-        goal=(19.0, 19.0),
-        goal_radius=1.0,
-        obstacles=tuple(obstacles),
-        robot_radius=0.2,
-    )
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
