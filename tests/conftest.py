@@ -13,7 +13,9 @@ Profiles
 
 Tests that need a different number of examples set it with
 ``@settings(max_examples=...)``, which overrides the profile's value while
-keeping its other settings.
+keeping its other settings. The expensive ones (each example plans and
+verifies a tree) take it from ``tests/budgets.py``'s ``examples(ci=..., dev=...)``:
+fewer under ``ci``, more under ``dev``.
 
 Transcendentals
 ---------------

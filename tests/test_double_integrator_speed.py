@@ -26,6 +26,7 @@ from cbf_ompl.native import _core
 from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
+from budgets import examples
 from planner_helpers import ROOM3D
 
 DT = 0.05
@@ -64,7 +65,7 @@ def _pair(draw: st.DrawFn, dim: int, scene: Scene) -> tuple[np.ndarray, np.ndarr
     return q0, q1
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(ci=100, dev=400), deadline=None)
 @given(dim=st.sampled_from([2, 3]), data=st.data())
 def test_arc_lower_bound_matches_the_core(dim: int, data: st.DataObject) -> None:
     robot = make_robot("double-integrator", dim=dim)
@@ -149,7 +150,7 @@ def test_the_default_grows_slow_vertices_and_the_full_box_does_not(dim: int) -> 
     assert np.median(speeds["default"]) < 0.2 < np.median(speeds["full"])
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(ci=4, dev=24), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(dim=st.sampled_from([2, 3]), seed=st.integers(1, 10_000))
 def test_default_double_integrator_plans_pass_the_verifier(dim: int, seed: int) -> None:
     scene = _scene(dim)

@@ -21,6 +21,7 @@ from cbf_ompl import Scene, load_scene, make_robot, verify_path
 from cbf_ompl.native import _core
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.ompl_edge.setups import make_geometric_setup
+from budgets import examples
 from planner_helpers import (
     ROBOTS,
     ScriptedSampler,
@@ -210,7 +211,7 @@ def test_config_is_checked() -> None:
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(ci=3, dev=12), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene=scenes(), seed=st.integers(0, 2**32))
 def test_every_native_edge_is_safe(robot_name: str, scene: Scene, seed: int) -> None:
     """Every edge the core's planner inserts (rewired ones included) passes the independent verifier."""

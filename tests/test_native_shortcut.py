@@ -31,6 +31,7 @@ from cbf_ompl.ompl_edge.setups import make_geometric_setup
 from cbf_ompl.planning.native_loop import NativeLoop
 from cbf_ompl.planning.planner import CBFRRTstar
 from cbf_ompl.planning.shortcut import PathShortcutter
+from budgets import examples
 from planner_helpers import (
     ROBOTS,
     ScriptedSampler,
@@ -242,7 +243,7 @@ def _grow_with(scene: Any, robot_name: str, rows: np.ndarray, hook: Any = None, 
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(ci=3, dev=12), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene=scenes(), seed=st.integers(0, 2**32))
 def test_shortcut_paths_are_safe(robot_name: str, scene: Any, seed: int) -> None:
     """Every edge of a tree the core shortcut (and the whole best path) passes the independent verifier."""
