@@ -132,8 +132,11 @@ def _oracle_verify_clearance(points: np.ndarray, scene: Scene) -> np.ndarray:
 def test_verifier_culling_keeps_signs_and_minimum() -> None:
     scene = _big_scene(2000)
     rng = np.random.default_rng(5)
-    # Path points, and points scattered over the scene (many inside obstacles).
-    pts = np.vstack([dense_polyline(_path(), 0.003), rng.uniform(0.0, 60.0, (4000, 2))])
+    # Path points, and points scattered over the scene (many inside obstacles). 8 chunks of the
+    # path at 3 mm (tight chunks, where the culling cuts most) and 4 scattered ones: the oracle
+    # below asks every obstacle about every point, so the points are its cost (was the whole
+    # path, 37,000 points; seen failing with the chunk radius left out of the culling bound).
+    pts = np.vstack([dense_polyline(_path(), 0.003)[: 8 * verify._CHUNK], rng.uniform(0.0, 60.0, (4 * verify._CHUNK, 2))])
     got = verify._clearance(pts, scene)
     want = _oracle_verify_clearance(pts, scene)
     assert np.array_equal(got > 0.0, want > 0.0)
