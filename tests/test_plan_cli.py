@@ -17,6 +17,7 @@ from cbf_ompl.app.planners import PLANNERS, get_spec, planner_names
 from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.geometry.shapes.ellipse import Ellipse
 from cbf_ompl.geometry.scene import Scene
+from cbf_ompl.app import verify
 from cbf_ompl.app.verify import verify_path
 
 EXPECTED_NAMES = [
@@ -215,7 +216,12 @@ def test_verify_path_agrees_with_scene_on_random_points() -> None:
     (x_lo, x_hi), (y_lo, y_hi) = scene.bounds
     pts = np.column_stack([rng.uniform(x_lo - 1, x_hi + 1, 3000), rng.uniform(y_lo - 1, y_hi + 1, 3000)])
     free = scene.is_free(pts)
-    mine = np.array([verify_path(p[None, :], scene).unsafe_states == 0 for p in pts])
+    # The verifier's per-state value for all points at once (what verify_path counts a state
+    # unsafe by); one verify_path call per point costs ~40 ms, so the public call is checked to
+    # give the same verdict on every tenth point.
+    mine = verify._clearance(pts, scene) > 0.0
+    for p, m in zip(pts[::10], mine[::10]):
+        assert (verify_path(p[None, :], scene).unsafe_states == 0) == m, p
     # The verifier checks the robot's exact footprint (shape.distance > r); the
     # barriers' contain inflation covers it, so every point the scene calls
     # free is safe, and they differ only in the inflation's thin excess.
