@@ -26,22 +26,13 @@ from cbf_ompl.native import _core
 from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
+from budgets import examples
+from planner_helpers import ROOM3D
 
 DT = 0.05
 
-_ROOM3D = {
-    "name": "room3d",
-    "bounds": [[0.0, 6.0], [0.0, 6.0], [0.0, 4.0]],
-    "start": [1.0, 1.0, 1.0],
-    "goal": [5.0, 5.0, 3.0],
-    "goal_radius": 0.5,
-    "robot_radius": 0.1,
-    "obstacles": [
-        {"kind": "sphere", "center": [3.0, 3.0, 2.0], "radius": 0.7},
-        {"kind": "box", "center": [2.0, 4.2, 1.5], "size": [0.8, 0.8, 3.0], "rpy_deg": [0.0, 0.0, 30.0]},
-        {"kind": "cylinder", "center": [4.0, 4.0, 1.2], "radius": 0.35, "length": 2.0, "rpy_deg": [15.0, 0.0, 0.0]},
-    ],
-}
+# The 3-D room of tests/planner_helpers.py without its ellipsoid.
+_ROOM3D = {**ROOM3D, "obstacles": [o for o in ROOM3D["obstacles"] if o["kind"] != "ellipsoid"]}
 _ROOM2D = {
     "name": "room2d",
     "bounds": [[0.0, 8.0], [0.0, 6.0]],
@@ -74,7 +65,7 @@ def _pair(draw: st.DrawFn, dim: int, scene: Scene) -> tuple[np.ndarray, np.ndarr
     return q0, q1
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(ci=100, dev=400), deadline=None)
 @given(dim=st.sampled_from([2, 3]), data=st.data())
 def test_arc_lower_bound_matches_the_core(dim: int, data: st.DataObject) -> None:
     robot = make_robot("double-integrator", dim=dim)
@@ -159,7 +150,7 @@ def test_the_default_grows_slow_vertices_and_the_full_box_does_not(dim: int) -> 
     assert np.median(speeds["default"]) < 0.2 < np.median(speeds["full"])
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(ci=4, dev=24), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(dim=st.sampled_from([2, 3]), seed=st.integers(1, 10_000))
 def test_default_double_integrator_plans_pass_the_verifier(dim: int, seed: int) -> None:
     scene = _scene(dim)
