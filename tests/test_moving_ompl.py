@@ -20,7 +20,7 @@ from cbf_ompl.exceptions import ParameterError, SceneError
 from cbf_ompl.geometry import timed
 from cbf_ompl.geometry.scene import Scene
 from cbf_ompl.ompl_edge import spacetime as st
-from cbf_ompl.planning.planner import planner_handles_time
+from cbf_ompl.planning.state_io import planner_handles_time
 from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl, setup_parts
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle
 

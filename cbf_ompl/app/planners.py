@@ -107,7 +107,7 @@ class PlannerSpec:
     moving
         Whether the planner plans on moving scenes (stock planners: in
         space-time; ours: when the core steers in time,
-        :func:`~cbf_ompl.planning.planner.planner_handles_time`).
+        :func:`~cbf_ompl.planning.state_io.planner_handles_time`).
     """
 
     name: str
@@ -126,7 +126,7 @@ class PlannerSpec:
         if self.moving:
             return True
         if isinstance(self.factory, OursFactory) and self.kind == "geometric":
-            from ..planning.planner import planner_handles_time
+            from ..planning.state_io import planner_handles_time
 
             return planner_handles_time()
         return False

@@ -37,6 +37,7 @@ from .barriers import Barrier, BarrierSet, HalfPlaneBarrier
 from .barriers.base import as_points
 from .gridmap import GridMap
 from .motion import Motion
+from .scene_time import MovingObstacles, check_motions
 from .native_scene import attach_scene_motions, native_scene
 from .scene_checks import START_LENGTHS, check_bounds, check_name, check_number, check_start, check_vector, plain
 from .shapes import Shape, shapes
@@ -97,24 +98,8 @@ def _check_obstacles(obstacles: Any, robot_radius: float, dim: int) -> None:
         ob.check_inflatable(robot_radius, f"obstacles[{i}]")
 
 
-def _check_motions(motions: Any, count: int, dim: int) -> tuple[Motion | None, ...]:
-    """A scene's ``motions``: empty, or one Motion (of the scene's dimension) or None per obstacle."""
-    if isinstance(motions, (str, bytes, Mapping)) or not isinstance(motions, Sequence):
-        raise SceneError("motions", motions, "expected a list with one Motion or None per obstacle")
-    if len(motions) not in (0, count):
-        raise SceneError("motions", f"{len(motions)} entries", f"expected one per obstacle ({count})")
-    for i, m in enumerate(motions):
-        if m is not None and not isinstance(m, Motion):
-            raise SceneError(f"obstacles[{i}].motion", m, f"expected a Motion or None, got {type(m).__name__}")
-        if m is not None and m.dim != dim:
-            raise SceneError(f"obstacles[{i}].velocity", list(m.tail_velocity), f"a {m.dim}-D motion in a {dim}-D scene")
-    if all(m is None or m.is_static for m in motions):
-        return ()
-    return tuple(None if m is None or m.is_static else m for m in motions)
-
-
 @dataclasses.dataclass(frozen=True)
-class Scene:
+class Scene(MovingObstacles):
     r"""A planning scene; validated on construction.
 
     Parameters
@@ -216,7 +201,7 @@ class Scene:
         set_ = object.__setattr__
         set_(self, "bounds", bounds)
         set_(self, "obstacles", tuple(self.obstacles))
-        set_(self, "motions", _check_motions(self.motions, len(self.obstacles), dim))
+        set_(self, "motions", check_motions(self.motions, len(self.obstacles), dim))
         set_(self, "robot_radius", robot_radius)
         set_(self, "start", start)
         set_(self, "start_yaw", start_yaw)
@@ -259,59 +244,6 @@ class Scene:
                 )
             out.append((cls, bar, index))
         return tuple(out)
-
-    # ---------------------------------------------------------------- time
-
-    @property
-    def is_moving(self) -> bool:
-        """Whether any obstacle moves (:attr:`motions`)."""
-        return bool(self.motions)
-
-    def motion(self, i: int) -> Motion | None:
-        """How obstacle ``i`` moves, or None for a static one."""
-        return self.motions[i] if self.motions else None
-
-    def obstacles_at(self, t: float) -> tuple[Shape, ...]:
-        """The obstacles where they are at time ``t`` [s] (static ones unchanged)."""
-        if not self.motions:
-            return self.obstacles
-        out = []
-        for ob, m in zip(self.obstacles, self.motions, strict=True):
-            if m is None:
-                out.append(ob)
-            else:
-                c = np.asarray(ob.center, dtype=float) + m.offset(float(t))
-                out.append(dataclasses.replace(ob, center=tuple(float(x) for x in c)))
-        return tuple(out)
-
-    def snapshot(self, t: float = 0.0) -> Scene:
-        """A static scene with every obstacle held where it is at time ``t``.
-
-        ``snapshot(0)`` is the scene planned "as if the obstacles stood still".
-        """
-        if not self.motions:
-            return self
-        return dataclasses.replace(self, obstacles=self.obstacles_at(t), motions=())
-
-    def static_part(self) -> Scene:
-        """The scene without its moving obstacles (itself when nothing moves)."""
-        if not self.motions:
-            return self
-        keep = tuple(ob for ob, m in zip(self.obstacles, self.motions, strict=True) if m is None)
-        return dataclasses.replace(self, obstacles=keep, motions=())
-
-    def require_static(self, what: str) -> None:
-        """Refuse a moving scene for ``what``, a component that plans or checks without time.
-
-        Raises
-        ------
-        SceneError
-            On the first moving obstacle's motion key.
-        """
-        for i, m in enumerate(self.motions):
-            if m is not None:
-                key, value = next(iter(m.to_entry(self.obstacles[i].center).items()))
-                raise SceneError(f"obstacles[{i}].{key}", value, f"{what} does not handle moving obstacles")
 
     # ---------------------------------------------------------------- I/O
 

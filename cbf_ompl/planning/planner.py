@@ -39,7 +39,6 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -59,7 +58,8 @@ from .parameters import PARAMS, STEERING_PARAMS, ParamSpec, install_accessors, s
 from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
 from ..geometry.scene import Scene
-from .problem import ProblemBase
+from .goal_record import GoalRecording, GoalTrajectory
+from .state_io import planner_handles_time
 from .report_pacing import REPORT_PERIOD, report_period
 from .shortcut import PathShortcutter
 from ..ompl_edge.space_checks import check_space_information
@@ -72,11 +72,8 @@ from .tree import SearchTree
 __all__ = [
     "CBFRRTstar",
     "GoalTrajectory",
-    "PLANNER_STATES_IN_TIME",
     "ParamSpec",
     "STEERING_PARAMS",
-    "core_handles_time",
-    "planner_handles_time",
     "steering_settings",
 ]
 
@@ -96,64 +93,7 @@ _PROGRESS_PERIOD = 0.01
 _SLICE = 10**9
 
 
-def core_handles_time() -> bool:
-    """Whether the native core answers questions in time (``NativeScene2D/3D.point_free_at`` exist, branch mv-core)."""
-    return all(hasattr(getattr(_core, name, None), "point_free_at") for name in ("NativeScene2D", "NativeScene3D"))
-
-
-#: Whether the planner reads and writes every OMPL state of a space-time
-#: setup (:mod:`cbf_ompl.ompl_edge.spacetime`) through ``read_state`` /
-#: ``write_state``. Its solution paths do (``tree_planner._build_path``);
-#: the start (``planning/problem.py``), the sampler and the reported path's
-#: last state (``planning/growth.py``, ``tree_planner._checked_path``) and
-#: the space check (``ompl_edge/space_checks.py``) still read the robot's own
-#: state layout, so until they do, a moving scene is refused rather than
-#: failing inside ``solve``.
-PLANNER_STATES_IN_TIME = True
-
-
-def planner_handles_time() -> bool:
-    """The feature flag of :class:`CBFRRTstar` on moving scenes.
-
-    True when the core steers in time (:func:`core_handles_time`), its tree
-    carries arrival times (``_core.Tree.times``, branch mv-tree) and the
-    planner's OMPL state I/O is space-time aware (:data:`PLANNER_STATES_IN_TIME`).
-    Until then our planners refuse moving scenes.
-    """
-    return core_handles_time() and hasattr(getattr(_core, "Tree", None), "times") and PLANNER_STATES_IN_TIME
-
-
-@dataclass(frozen=True)
-class GoalTrajectory:
-    """A goal-reaching trajectory of :math:`\\mathcal{G}`, root to goal leaf, as it was found.
-
-    Attributes
-    ----------
-    cost
-        Its cost (reference-point arc length) at that time [m].
-    vertex
-        Index of the goal vertex.
-    num_states
-        Its number of dense integration states at that time; None where no
-        adaptive sampler reads them (CBF-RRT*, CBF-RRT: the path is not
-        copied out of the tree).
-
-    Notes
-    -----
-    The dense states themselves are not kept: they were hundreds of kB per
-    trajectory on large scenes, and a run records thousands (on the
-    5,000-circle field they took the peak memory from about 120 MB to over
-    800 MB in 10 s). The adaptive sampler is handed them when the trajectory
-    is found; :meth:`~cbf_ompl.planning.tree_planner.TreePlannerBase.vertex_path_states`
-    gives the goal vertex's *current* path.
-    """
-
-    cost: float
-    vertex: int
-    num_states: int | None
-
-
-class CBFRRTstar(ProblemBase):
+class CBFRRTstar(GoalRecording):
     r"""CBF-RRT* (and CBF-RRT, Adaptive CBF-RRT*) for OMPL setups.
 
     Works in an ``og.SimpleSetup`` (solutions are dense ``og.PathGeometric``)
@@ -201,8 +141,8 @@ class CBFRRTstar(ProblemBase):
         (:func:`cbf_ompl.planning.contract.check_metric`), or a scene that is
         not the setup's (:func:`cbf_ompl.planning.contract.check_setup_scene`).
     SceneError
-        For a moving scene while the native core does not steer in time
-        (:func:`planner_handles_time`; the
+        For a moving scene when the native core was built without time
+        (:func:`~cbf_ompl.planning.state_io.planner_handles_time`; the
         obstacle's ``velocity`` / ``path`` is named).
 
     Notes
@@ -232,9 +172,9 @@ class CBFRRTstar(ProblemBase):
         rewire = contract.check_bool("rewire", rewire)
         if name is None:
             name = "CBFRRT" if not rewire else ("AdaptiveCBFRRTstar" if adaptive else "CBFRRTstar")
-        # Feature flag: moving scenes wait for the core to steer in time (issue 25).
+        # A core built without time would plan a moving scene as if it stood still.
         if scene.is_moving and not planner_handles_time():
-            scene.require_static("CBF-RRT* (the native core does not steer in time yet)")
+            scene.require_static("CBF-RRT* (this build of the native core does not steer in time)")
         contract.check_setup_scene(si, scene)
         # A space that does not fit the robot would fail deep inside solve.
         check_space_information(si, scene, robot)
@@ -573,34 +513,6 @@ class CBFRRTstar(ProblemBase):
         self._loop = loop
         return loop
 
-    def _absorb(self, part: growth.Slice, elapsed: float) -> None:
-        """Counters and solutions of one slice of iterations."""
-        first = self.iterations
-        self.iterations += part.iterations
-        self.qp_solves += part.qp_solves
-        self.rewires += part.rewires
-        self.informed_samples += part.informed
-        self.short_extensions += part.short_extensions
-        self.held_steerings += part.held_steerings
-        if not part.solutions and not part.shortcuts:
-            return
-        goal_mask = self._tree.goal_mask
-        for vertex, offset, size in part.solutions:
-            self._note_solution(elapsed, first + offset, size)
-            if vertex < len(goal_mask) and goal_mask[vertex]:
-                self._record_goal_trajectory(vertex, fed=getattr(self._loop, "feeds_sampler", False))
-        # The core's shortcut walks (path_shortcut): the shortened best path joins G.
-        for vertex, _, count in part.shortcuts:
-            self.shortcuts += count
-            self._record_goal_trajectory(vertex)
-
-    def _note_solution(self, elapsed: float, iteration: int, vertices: int) -> None:
-        """Record the first-solution time, vertices and iteration (once)."""
-        if self.first_solution_time is None:
-            self.first_solution_time = elapsed
-            self.first_solution_vertices = vertices
-            self.first_solution_iteration = iteration
-
     def _shortcut_best_path(self, ptc: Any) -> None:
         """Shortcut the best path once it has improved since the last walk (``path_shortcut``)."""
         assert self._shortcutter is not None
@@ -619,25 +531,5 @@ class CBFRRTstar(ProblemBase):
         if found:
             self._record_goal_trajectory(best)
 
-    def _record_goal_trajectory(self, g: int, fed: bool = False) -> None:
-        """Add goal vertex ``g``'s current path to :math:`\\mathcal{G}` (and the adaptive sampler).
-
-        ``fed``: the core has added it to the sampler already (its goal
-        leaves, with the core's cross-entropy sampler). Only the adaptive
-        sampler reads the dense states: otherwise the path is not copied out
-        of the tree (thousands of goal leaves a run, a thousand states each
-        late in it) and ``num_states`` is None.
-        """
-        vss = self._vss
-        cost = self._tree.cost(g)
-        if fed or not (self.adaptive and isinstance(vss, AdaptiveSampler)):
-            self.goal_trajectories.append(GoalTrajectory(cost, g, None))
-            return
-        states = self._tree.dense_states(g)
-        gt = GoalTrajectory(cost, g, len(states))
-        self.goal_trajectories.append(gt)
-        vss.add_goal_trajectory(states, gt.cost)
-        if self._loop is not None:
-            self._loop.sampler_changed()
 
 install_accessors(CBFRRTstar)

@@ -18,10 +18,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..native import _core
 from ..ompl_edge.spacetime import StateReader, is_space_time, write_state
 from ..robots import Robot
 
-__all__ = ["PlannerStateIO"]
+__all__ = ["PlannerStateIO", "planner_handles_time"]
+
+
+def planner_handles_time() -> bool:
+    """Whether :class:`~cbf_ompl.planning.planner.CBFRRTstar` plans moving scenes.
+
+    True when the native core steers and gates in time
+    (``NativeScene2D/3D.point_free_at``) and its tree carries arrival times
+    (``_core.Tree.times``); a core built without them (an old build left in
+    place) makes the planner refuse moving scenes rather than plan them as
+    if they stood still.
+    """
+    scenes_in_time = all(hasattr(getattr(_core, n, None), "point_free_at") for n in ("NativeScene2D", "NativeScene3D"))
+    return scenes_in_time and hasattr(getattr(_core, "Tree", None), "times")
 
 
 class PlannerStateIO:
