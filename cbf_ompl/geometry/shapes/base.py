@@ -32,13 +32,13 @@ __all__ = ["Shape"]
 class Shape(ABC):
     """A bare obstacle (before inflation by the robot radius); subclasses are frozen dataclasses.
 
-    Class attributes
-    ----------------
+    Attributes
+    ----------
     native_name
-        The key of the shape's native header and of its rows
+        (class attribute) The key of the shape's native header and of its rows
         (:meth:`Barrier.native_rows`) in the core's scene.
     kinds
-        The scene-file ``kind`` values this shape parses.
+        (class attribute) The scene-file ``kind`` values this shape parses.
 
     Every instance has ``kind`` (its file ``kind``) and ``center`` (``dim``
     floats) as dataclass fields.
