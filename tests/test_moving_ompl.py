@@ -242,10 +242,17 @@ def test_planners_that_cannot_plan_in_time_refuse(scene: Scene) -> None:
         make_control_setup(scene, SingleIntegrator())
 
 
-@pytest.mark.skipif(planner_handles_time(), reason="our planners plan in time: they take moving scenes")
-def test_our_planner_refuses_moving_scenes_until_the_core_steers_in_time(scene: Scene) -> None:
+def test_our_planner_refuses_moving_scenes_with_a_core_built_without_time(
+    scene: Scene, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stale core without the timed gate and tree: a refusal, never a plan as if the obstacles stood still."""
+    import cbf_ompl.planning.planner as planner_module
+    from cbf_ompl.planning import state_io
     from cbf_ompl.planning.planner import CBFRRTstar
 
+    assert planner_handles_time()  # this build plans in time
+    monkeypatch.setattr(planner_module, "planner_handles_time", lambda: False)
+    monkeypatch.setattr(state_io, "planner_handles_time", lambda: False)
     ss = make_geometric_setup(scene, SingleIntegrator())
     with pytest.raises(SceneError) as err:
         CBFRRTstar(ss.getSpaceInformation(), scene, SingleIntegrator())

@@ -288,9 +288,12 @@ MOVING = {
 }
 
 
-@pytest.mark.skipif(bool(getattr(_core, "TIMED_GATE", False)), reason="the core has the time-aware gate")
 @pytest.mark.parametrize("native", [True, False])
-def test_moving_scene_is_refused_without_a_timed_gate(native: bool) -> None:
+def test_moving_scene_is_refused_without_a_timed_gate(native: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The numpy reference loop (no clock) always refuses; the core loop does when built without the gate."""
+    import cbf_ompl.planning.native_loop as native_loop_module
+
+    monkeypatch.setattr(native_loop_module._core, "TIMED_GATE", False)  # noqa: SLF001 - a core built without time
     scene = Scene.from_dict(MOVING)
     robot = make_robot("single-integrator")
     ss = make_geometric_setup(scene, robot)
