@@ -25,4 +25,5 @@ def test_driver_plans_random_scenes_for_every_robot() -> None:
     )
     assert out.returncode == 0, out.stdout + out.stderr
     last = out.stdout.strip().splitlines()[-1]
-    assert last.startswith("ok 9 runs"), out.stdout  # 2-D: 3 robots x (1 + office); 3-D: 3 robots x 1
+    # 2-D: 3 robots x (1 + office); 3-D: 3 robots x 1; moving: 2 scenes x 3 robots
+    assert last.startswith("ok 15 runs"), out.stdout

@@ -120,6 +120,43 @@ def plan_and_check(scene, robot_name: str, planner_name: str, iterations: int, s
     return {"vertices": len(tree), "solved": solved, "status": str(status)}
 
 
+def plan_moving_and_check(scene_name: str, robot_name: str, planner_name: str, iterations: int, seed: int) -> dict:
+    """A built-in moving scene in OMPL's space-time setup: every tree edge verified at its own times."""
+    import numpy as np
+
+    from cbf_ompl import load_scene, verify_path
+    from cbf_ompl.app.planners import build
+    from cbf_ompl.robots import robot_for_scene
+    from cbf_ompl.steering import ExploratorySteering
+
+    scene = load_scene(scene_name)
+    robot = robot_for_scene(robot_name, scene)
+    setup, planner = build(planner_name, scene, robot, seed=seed, params={"max_iterations": iterations})
+    status = setup.solve(120.0)
+    if not planner.native_loop:
+        raise AssertionError(f"{planner_name} on {scene_name} with {robot_name} did not run the native loop")
+    tree, times, parents = planner._tree, planner.tree_times(), planner.tree_parents()  # noqa: SLF001
+    for v in range(1, len(tree)):
+        states, _, durations = tree.edge(v)
+        t = [float(times[parents[v]])]
+        for d in durations:  # the time rule: sequential sums from the parent's arrival time
+            t.append(t[-1] + float(d))
+        report = verify_path(np.asarray(states, dtype=float), scene, robot, times=np.asarray(t))
+        if not report.safe:
+            raise AssertionError(f"unsafe edge {v} at its times ({planner_name}, {robot_name}, {scene_name}): {report}")
+    solved = bool(setup.haveSolutionPath())
+    if solved and not setup.getSolutionPath().check():
+        raise AssertionError(f"OMPL's check() refused the space-time path ({planner_name}, {robot_name}, {scene_name})")
+    # The steering entry points with per-lane start times, straight into the core.
+    steer = ExploratorySteering(robot, scene.barriers())
+    assert steer.core is not None, "steering is not on the core"
+    q = np.repeat(robot.start_state(scene)[None, :], 8, axis=0)
+    goal = q.copy()
+    goal[:, : scene.dim] = np.asarray(scene.goal)
+    steer.steer(q, goal, t0=np.linspace(0.0, 20.0, 8))
+    return {"vertices": len(tree), "solved": solved, "status": str(status)}
+
+
 def poke_steering(scene, robot_name: str, rng) -> int:
     """Exploratory and exact steering and single safe steps on random pairs, straight into the core."""
     import numpy as np
@@ -224,6 +261,14 @@ def main(argv: list[str] | None = None) -> int:
             solved += out["solved"]
             print(f"{robot_name:18s} {'random-3d':10s} {'core planner (3-D)':30s} {out['obstacles']:3d} ellipsoids"
                   f"{'':9s} {out['vertices']} vertices", flush=True)
+    for scene_name in ("corridor_crossing", "spheres3d_moving"):
+        for k, robot_name in enumerate(("single-integrator", "unicycle", "double-integrator")):
+            planner_name = planners[k % 2]
+            out = plan_moving_and_check(scene_name, robot_name, planner_name, args.iterations, int(rng.integers(1, 2**31 - 1)))
+            runs += 1
+            solved += out["solved"]
+            print(f"{robot_name:18s} {scene_name:10s} {planner_name:30s} {out['status']:20s} {out['vertices']} vertices"
+                  " (moving, checked at its times)", flush=True)
     print(f"ok {runs} runs, {solved} with a path, {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
 
