@@ -69,7 +69,7 @@ from ..native import _core
 from ..qp import QPProblem, get_backend
 from ..robots import Robot
 from ..robots.base import FloatArray
-from .moving_rows import relative_second_order_planes
+from .second_order_rows import second_order_planes
 from .settings import DEFAULT_STEERING, ClassKGains, SettingsView, SteeringSettings
 
 __all__ = [
@@ -242,11 +242,11 @@ def barrier_planes(
     if robot.relative_degree != 2:
         raise ParameterError("robot.relative_degree", robot.relative_degree, "only 1 and 2 are supported")
     if timed is None:
-        return _second_order_planes(robot, q, g, gp, hessian_planes(barriers, p), h, gains)
+        return second_order_planes(robot, q, g, gp, hessian_planes(barriers, p), h, gains)
     H = timed.compute_hessian_at(p, t)
     hess = [[H[:, :, i, j] for j in range(D)] for i in range(D)]
     ov = timed.obstacle_velocity_at(t)
-    return _second_order_planes(robot, q, g, gp, hess, h, gains, [ov[:, :, i] for i in range(D)])
+    return second_order_planes(robot, q, g, gp, hess, h, gains, [ov[:, :, i] for i in range(D)])
 
 
 def _dot_position(gp: list[FloatArray], cols: FloatArray) -> FloatArray:
@@ -255,53 +255,6 @@ def _dot_position(gp: list[FloatArray], cols: FloatArray) -> FloatArray:
     for a in range(1, len(gp)):
         out = out + gp[a] * cols[:, a : a + 1]
     return out
-
-
-def _second_order_planes(
-    robot: Robot,
-    q: FloatArray,
-    g: FloatArray,
-    gp: list[FloatArray],
-    hess: list[list[FloatArray]],
-    h: FloatArray,
-    gains: ClassKGains,
-    ov: list[FloatArray] | None = None,
-) -> tuple[list[FloatArray], FloatArray]:
-    r"""The HOCBF rows of relative degree 2 (:func:`barrier_planes`), from the gradient and Hessian planes.
-
-    ``ov``: the obstacles' velocity planes :math:`\dot o_i`, each ``(N, K)``
-    (moving obstacles); the position drift is then the relative velocity
-    :math:`\dot p - \dot o` wherever the Hessian or :math:`L_f h` meets it
-    (:func:`~cbf_ompl.steering.moving_rows.relative_second_order_planes`).
-    """
-    if ov is not None:
-        return relative_second_order_planes(robot, q, g, gp, hess, h, gains, ov)
-    D, m, n_state = len(gp), robot.control_dim, robot.state_dim
-    f = robot.f(q)
-    lf_h = _dot_position(gp, f)
-    jac = robot.f_jacobian(q)
-    # Gradient of L_f h = grad(h)^T J_p f with respect to q (J_p selects the position):
-    # J_p^T H J_p f + (df/dq)^T J_p^T grad(h), one (N, K) plane per state.
-    grad_lf = []
-    for i in range(n_state):
-        plane = _dot_position(gp, jac[:, :D, i])
-        if i < D:
-            row = hess[i][0] * f[:, 0:1]
-            for b in range(1, D):
-                row = row + hess[i][b] * f[:, b : b + 1]
-            plane = row + plane
-        grad_lf.append(plane)
-    lf2_h = grad_lf[0] * f[:, 0:1]
-    for i in range(1, n_state):
-        lf2_h = lf2_h + grad_lf[i] * f[:, i : i + 1]
-    a = []
-    for j in range(m):
-        lglf = grad_lf[0] * g[:, 0, j : j + 1]
-        for i in range(1, n_state):
-            lglf = lglf + grad_lf[i] * g[:, i, j : j + 1]
-        a.append(-lglf)
-    psi1 = lf_h + gains.alpha1 * h
-    return a, lf2_h + gains.alpha1 * lf_h + gains.alpha2 * psi1
 
 
 class CbfQpFilter(SettingsView):
