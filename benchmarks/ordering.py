@@ -43,7 +43,7 @@ again by a shorter branch, so its cost can still fall.
 
 Output: one JSON line per run (``measure: ordering_run``: planner, role,
 scene, seed, checkpoints, cost per checkpoint or null, solved flags,
-``read_at``), then one ``ordering_summary`` line per (scene, checkpoint):
+``read_at``, the number of solve calls ``solves``), then one ``ordering_summary`` line per (scene, checkpoint):
 mean, 95% t-interval and solved counts per planner over the seeds every
 CBF planner solved at that checkpoint, whether Adaptive CBF-RRT* is lowest
 and whether its interval separates (the rules:
@@ -121,19 +121,21 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
     ss.setup()
     obj, pdef = ss.getOptimizationObjective(), ss.getProblemDefinition()
     cost, solved, read_at, status = [], [], [], None
-    stopped = False
+    stopped, solves = False, 0
     t0 = time.perf_counter()
     for c in task["checkpoints"]:
         left = t0 + float(c) - time.perf_counter()
         if left > 0 and not stopped:
             status = str(ss.solve(left))
+            solves += 1
         exact = bool(pdef.hasExactSolution())
         read_at.append(time.perf_counter() - t0)
         cost.append(float(ss.getSolutionPath().cost(obj).value()) if exact else None)
         solved.append(exact)
         # A planner that returns at its first exact solution would only start a new search.
         stopped = stopped or (exact and not spec.optimizing)
-    return {"measure": "ordering_run", **task, "cost": cost, "solved": solved, "read_at": read_at, "status": status}
+    return {"measure": "ordering_run", **task, "cost": cost, "solved": solved, "read_at": read_at, "status": status,
+            "solves": solves}
 
 
 def warm_up(planners: list[str], scene: str, robot: str, seconds: float) -> None:

@@ -43,6 +43,7 @@ def test_a_tiny_run_writes_records_summary_figure_and_table(tmp_path: Path, caps
         assert all((c is not None) == s for c, s in zip(r["cost"], r["solved"]))
         # Reads happen in order and never before their checkpoint.
         assert all(t >= c for t, c in zip(r["read_at"], r["checkpoints"]))
+        assert r["solves"] == 3  # one slice per checkpoint (these planners keep improving)
         # One run, continued: once solved stays solved and the best cost never rises.
         costs = [c for c in r["cost"] if c is not None]
         assert r["solved"] == sorted(r["solved"]) and costs == sorted(costs, reverse=True)
@@ -121,6 +122,10 @@ def test_lowest_and_separated_decisions() -> None:
     recs = _records([10.0, 14.0, 12.0], [11.0, 15.0, 13.0], [20.0, 21.0, 22.0], [1.0, 1.0, 1.0])
     cell = rep.summarise(recs)[1]
     assert cell["adaptive_lowest"] is True and cell["separated"] is False
+    # Adaptive's mean (12) is below CBF-RRT*'s lower bound (18 - 2.48), its upper bound (12 + 4.97) is not.
+    recs = _records([10.0, 12.0, 14.0], [17.0, 18.0, 19.0], [30.0, 31.0, 32.0], [1.0, 1.0, 1.0])
+    cell = rep.summarise(recs)[1]
+    assert cell["adaptive_lowest"] is True and cell["separated"] is False
     # CBF-RRT* lowest: Adaptive not lowest, the reference line plays no part.
     recs = _records([12.0, 13.0, 14.0], [10.0, 11.0, 12.0], [20.0, 21.0, 22.0], [1.0, 1.0, 1.0])
     cell = rep.summarise(recs)[1]
@@ -180,3 +185,13 @@ def test_t_quantile_matches_scipy_where_installed() -> None:
     stats = pytest.importorskip("scipy.stats")
     for df in range(1, 41):
         assert rep.t_quantile(df) == pytest.approx(float(stats.t.ppf(0.975, df)), rel=1e-9)
+
+
+def test_a_planner_that_stops_at_its_first_solution_keeps_its_cost() -> None:
+    # og.RRT (not optimizing in the registry) returns at its first exact solution, long before 0.5 s.
+    task = {"planner": "rrt", "role": "RRT", "preset": "default", "scene": "paper", "robot": "unicycle", "seed": 2,
+            "checkpoints": [0.5, 1.0]}
+    rec = ordering.measure(task)
+    assert rec["solved"] == [True, True] and rec["cost"][0] == rec["cost"][1]
+    # Not called again: one solve, and the second read follows the first at once.
+    assert rec["solves"] == 1 and rec["read_at"][1] < 0.5
