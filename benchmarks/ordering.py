@@ -60,7 +60,7 @@ RNG (:func:`cbf_ompl.app.planners.build`).
 
 Usage::
 
-    # the full measurement (12 runs of 10 s per scene and seed: ~25 min wall on 2 quiet cores)
+    # the full measurement (240 runs of 10 s on 2 workers: about 21 min wall on 2 quiet cores)
     nice -n 10 python benchmarks/ordering.py --out ordering.png --table ordering.md > ordering.jsonl
     # a smoke run
     python benchmarks/ordering.py --seeds 2 --time 2 --checkpoints 0.5,1,2 --out /tmp/o.png --table /tmp/o.md
@@ -250,7 +250,10 @@ def main(argv: list[str] | None = None) -> int:
         records = read_records(args.redraw.read_text(encoding="utf-8").splitlines())
         if not records:
             ap.error(f"--redraw: no ordering_run lines in {args.redraw}")
-        report(records, args.out, args.table, f"redrawn from {args.redraw.name}")
+        first = records[0]
+        report(records, args.out, args.table, f"preset {first['preset']}, {first['robot']}, "
+               f"{len({r['seed'] for r in records})} seeds, {first['checkpoints'][-1]:g} s runs "
+               f"(redrawn from {args.redraw.name})")
         return 0
     marks = _floats(args.checkpoints)
     if args.seeds < 1 or args.time <= 0 or not marks or marks[0] <= 0 or marks[-1] > args.time:

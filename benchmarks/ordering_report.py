@@ -210,6 +210,7 @@ def draw_figure(summary: Sequence[dict[str, Any]], path: Path, title: str = "") 
     """One panel per scene: mean cost against time (log axis) with 95% t-bands, per planner."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     scenes = list(dict.fromkeys(s["scene"] for s in summary))
     fig = Figure(figsize=(4.6 * max(1, len(scenes)), 4.0), layout="constrained")
@@ -229,11 +230,13 @@ def draw_figure(summary: Sequence[dict[str, Any]], path: Path, title: str = "") 
                 ax.fill_between([c for c, _ in band], [p["lo"] for _, p in band], [p["hi"] for _, p in band],
                                 color=_STYLES[role]["color"], alpha=0.18, lw=0)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xticks([s["checkpoint"] for s in rows], [f"{s['checkpoint']:g}" for s in rows])
         ax.set_xlabel("time [s]")
         ax.set_ylabel("mean path length")
         ax.set_title(f"{scene} (n = {rows[-1]['common_seeds']} of {rows[-1]['seeds']} at {rows[-1]['checkpoint']:g} s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(title or "Mean path length over the seeds all CBF planners solved, 95% t-interval")
+    what = "Mean path length over the seeds all CBF planners solved, 95% t-interval"
+    fig.suptitle(f"{what}\n{title}" if title else what)
     fig.savefig(path, dpi=120)
