@@ -14,6 +14,7 @@ shape objects, so they also show the file format.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -187,20 +188,34 @@ def to_toml(data: dict[str, Any], header: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-RECIPES = {"columns3d": (columns3d, COLUMNS_HEADER), "shelves3d": (shelves3d, SHELVES_HEADER)}
+#: A recipe book: scene name -> (the function building its file entries, its comment header).
+Recipes = dict[str, tuple[Callable[[], dict[str, Any]], str]]
+
+
+def recipe_text(recipes: Recipes, name: str) -> str:
+    """The text the recipe of built-in scene ``name`` in ``recipes`` writes."""
+    make, header = recipes[name]
+    return to_toml(make(), header)
+
+
+def write_recipes(recipes: Recipes) -> list[Path]:
+    """Write the scene file of every recipe in ``recipes`` into :data:`SCENES_DIR`."""
+    out = []
+    for name in recipes:
+        path = SCENES_DIR / f"{name}.toml"
+        path.write_text(recipe_text(recipes, name), encoding="utf-8")
+        out.append(path)
+    return out
+
+
+RECIPES: Recipes = {"columns3d": (columns3d, COLUMNS_HEADER), "shelves3d": (shelves3d, SHELVES_HEADER)}
 
 
 def scene_text(name: str) -> str:
-    """The text the recipe of built-in scene ``name`` writes."""
-    make, header = RECIPES[name]
-    return to_toml(make(), header)
+    """The text the recipe of built-in 3-D scene ``name`` writes."""
+    return recipe_text(RECIPES, name)
 
 
 def write_all() -> list[Path]:
     """Write every 3-D scene file from its recipe."""
-    out = []
-    for name in RECIPES:
-        path = SCENES_DIR / f"{name}.toml"
-        path.write_text(scene_text(name), encoding="utf-8")
-        out.append(path)
-    return out
+    return write_recipes(RECIPES)

@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from scene_recipes_3d import SCENES_DIR, to_toml
+from scene_recipes_3d import Recipes, recipe_text, write_recipes
 
 __all__ = ["RECIPES", "corridor_crossing", "scene_text", "spheres3d_moving", "sweep", "write_all"]
 
@@ -139,23 +139,17 @@ def spheres3d_moving() -> dict[str, Any]:
     }
 
 
-RECIPES = {
+RECIPES: Recipes = {
     "corridor_crossing": (corridor_crossing, CORRIDOR_HEADER),
     "spheres3d_moving": (spheres3d_moving, SPHERES_HEADER),
 }
 
 
 def scene_text(name: str) -> str:
-    """The text the recipe of built-in scene ``name`` writes."""
-    make, header = RECIPES[name]
-    return to_toml(make(), header)
+    """The text the recipe of built-in moving scene ``name`` writes."""
+    return recipe_text(RECIPES, name)
 
 
 def write_all() -> list[Path]:
     """Write every moving scene file from its recipe."""
-    out = []
-    for name in RECIPES:
-        path = SCENES_DIR / f"{name}.toml"
-        path.write_text(scene_text(name), encoding="utf-8")
-        out.append(path)
-    return out
+    return write_recipes(RECIPES)
