@@ -14,18 +14,9 @@ from cbf_ompl.exceptions import SceneError
 from cbf_ompl.geometry.motion import Motion
 from cbf_ompl.geometry.scene import Scene
 
-BASE = {
-    "bounds": [[0, 10], [0, 5]],
-    "start": [0.5, 2.5],
-    "goal": [9.5, 2.5],
-    "goal_radius": 0.5,
-    "robot_radius": 0.2,
-    "obstacles": [
-        {"kind": "circle", "center": [5, 1], "radius": 0.5, "velocity": [0, 0.5]},
-        {"kind": "circle", "radius": 0.4, "path": [[0, 3, 4], [4, 3, 1], [8, 3, 4]]},
-        {"kind": "circle", "center": [7, 2.5], "radius": 0.3},
-    ],
-}
+from moving_helpers import PACING_CIRCLE, RISING_CIRCLE, STATIC_CIRCLE, corridor
+
+BASE = corridor(RISING_CIRCLE, PACING_CIRCLE, STATIC_CIRCLE)
 
 
 def scene(**obstacle0: object) -> Scene:

@@ -23,6 +23,8 @@ from cbf_ompl.native import _core
 from cbf_ompl.native.steering import native_core
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle
 
+from moving_helpers import corridor
+
 STATUS = _core.STEER_STATUS
 FLOOR = _core.STRICT_FLOOR
 DT = 0.05
@@ -32,16 +34,7 @@ DT = 0.05
 
 
 def scene_2d(obstacles: list[dict[str, Any]], **extra: Any) -> Scene:
-    data: dict[str, Any] = {
-        "bounds": [[0, 10], [0, 5]],
-        "start": [0.5, 2.5],
-        "goal": [9.5, 2.5],
-        "goal_radius": 0.5,
-        "robot_radius": 0.2,
-        "obstacles": obstacles,
-    }
-    data.update(extra)
-    return Scene.from_dict(data)
+    return Scene.from_dict(corridor(*obstacles, **extra))
 
 
 def scene_3d(obstacles: list[dict[str, Any]]) -> Scene:

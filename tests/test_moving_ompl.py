@@ -24,21 +24,11 @@ from cbf_ompl.planning.state_io import planner_handles_time
 from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup, seed_ompl, setup_parts
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle
 
+from moving_helpers import PACING_CIRCLE, RISING_CIRCLE, STATIC_CIRCLE, corridor
+
 # A corridor crossed by two moving circles (one at constant velocity, one on
 # waypoints) and one static circle.
-CROSSING = {
-    "name": "crossing",
-    "bounds": [[0.0, 10.0], [0.0, 5.0]],
-    "start": [0.5, 2.5],
-    "goal": [9.5, 2.5],
-    "goal_radius": 0.5,
-    "robot_radius": 0.2,
-    "obstacles": [
-        {"kind": "circle", "center": [5.0, 1.0], "radius": 0.6, "velocity": [0.0, 0.5]},
-        {"kind": "circle", "radius": 0.5, "path": [[0.0, 3.0, 4.0], [4.0, 3.0, 1.0], [8.0, 3.0, 4.0]]},
-        {"kind": "circle", "center": [7.0, 2.5], "radius": 0.3},
-    ],
-}
+CROSSING = corridor({**RISING_CIRCLE, "radius": 0.6}, {**PACING_CIRCLE, "radius": 0.5}, STATIC_CIRCLE, name="crossing")
 
 CROSSING_TOML = """\
 name = "crossing"

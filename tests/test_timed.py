@@ -14,21 +14,15 @@ from cbf_ompl.geometry.barriers import STRICT_FLOOR
 from cbf_ompl.geometry.builtin_scenes import load_scene
 from cbf_ompl.geometry.scene import Scene
 
-BASE2 = {
-    "bounds": [[0, 10], [0, 5]],
-    "start": [0.5, 2.5],
-    "goal": [9.5, 2.5],
-    "goal_radius": 0.5,
-    "robot_radius": 0.2,
-    "obstacles": [
-        {"kind": "circle", "center": [5, 1], "radius": 0.5, "velocity": [0, 0.5]},
-        {"kind": "circle", "radius": 0.4, "path": [[0, 3, 4], [4, 3, 1], [8, 3, 4]]},
-        {"kind": "circle", "center": [7, 2.5], "radius": 0.3},
-        {"kind": "ellipse", "center": [6, 4], "semi_axes": [0.8, 0.3], "angle_deg": 30, "velocity": [-0.4, -0.2]},
-        {"kind": "box", "center": [8, 1], "size": [0.6, 1.0], "angle_deg": 20,
-         "path": [[1, 8, 1], [3, 7, 2], [6, 8.5, 3]]},
-    ],
-}
+from moving_helpers import PACING_CIRCLE, RISING_CIRCLE, STATIC_CIRCLE, corridor
+
+BASE2 = corridor(
+    RISING_CIRCLE,
+    PACING_CIRCLE,
+    STATIC_CIRCLE,
+    {"kind": "ellipse", "center": [6, 4], "semi_axes": [0.8, 0.3], "angle_deg": 30, "velocity": [-0.4, -0.2]},
+    {"kind": "box", "center": [8, 1], "size": [0.6, 1.0], "angle_deg": 20, "path": [[1, 8, 1], [3, 7, 2], [6, 8.5, 3]]},
+)
 
 BASE3 = {
     "bounds": [[0, 8], [0, 6], [0, 4]],

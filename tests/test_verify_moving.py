@@ -11,18 +11,10 @@ from cbf_ompl.app.verify import verify_path
 from cbf_ompl.exceptions import ParameterError
 from cbf_ompl.geometry.scene import Scene
 
-DATA = {
-    "bounds": [[0, 10], [0, 5]],
-    "start": [0.5, 2.5],
-    "goal": [9.5, 2.5],
-    "goal_radius": 0.5,
-    "robot_radius": 0.2,
-    "obstacles": [
-        # Crosses y = 2.5 at t = 3 (from y = 1 at 0.5 m/s).
-        {"kind": "circle", "center": [5, 1], "radius": 0.5, "velocity": [0, 0.5]},
-        {"kind": "box", "center": [8, 4], "size": [0.5, 0.5]},
-    ],
-}
+from moving_helpers import RISING_CIRCLE, corridor
+
+# The circle crosses y = 2.5 at t = 3 (from y = 1 at 0.5 m/s).
+DATA = corridor(RISING_CIRCLE, {"kind": "box", "center": [8, 4], "size": [0.5, 0.5]})
 
 
 def scene() -> Scene:
