@@ -12,28 +12,33 @@ so it is not part of the ordering), on ``paper``, ``clutter`` and
 How the cost at a checkpoint is read
 ------------------------------------
 One run per (planner, scene, seed), its solve sliced at the checkpoints: the
-run's clock starts after ``ss.setup()``, ``ss.solve`` is called until
-``t0 + c`` for each checkpoint ``c`` in turn (each call continues the same
-tree: OMPL's planners and ours keep their tree between solves without a
+run's clock starts after ``ss.setup()``, ``ss.solve`` is called until ``t0 +
+c`` for each checkpoint ``c`` in turn (each call continues the same tree:
+OMPL's planners and ours keep their tree between solves without a
 ``clear``), and after each call the cost is the problem definition's best
 exact solution (``pdef.hasExactSolution()``, ``ss.getSolutionPath().cost``)
--- what the planner had reported to the problem definition by that time.
-Why not the alternatives: the problem definition's intermediate-solution
+-- what the planner had reported to the problem definition by that time. Why
+not the alternatives: the problem definition's intermediate-solution
 callback is what OMPL offers, but the 2.0.1 wheel refuses a Python callable
 for it (TypeError, DEVELOPERS.md); ``ompl.tools.Benchmark``'s progress
 properties come from a C++ thread that our Python planner cannot serve
 (``getPlannerProgressProperties`` is not bound), and reading its own
 progress list instead would measure og.RRTstar and ours differently; a
-Python termination condition polled every iteration slows og.RRTstar's
-iterations. Slicing asks every planner the same question through OMPL's
-own interface, at the cost of a few extra solve returns per run (five with
-the default checkpoints; the time they take is inside the run's clock, so
-the later slices are shorter by it), and the cost read at a checkpoint is
-the one the planner hands over when its solve ends then (og.RRTstar adds its
-solution to the problem definition only at the end of a solve; ours reports
-improvements paced during a solve and its best at the end). ``read_at`` in
-each record is when the cost was read (a slice's solve may end a little
-after its checkpoint; the summary gives the largest lateness).
+Python termination condition polling each planner every iteration would read
+each one's internal number (og.RRTstar's ``bestCost()``, our tree's
+``best_cost``), not the solution it hands over. Slicing asks every planner
+the same question through OMPL's own interface and does not change what a
+run grows: bounded by iterations instead of time, one solve and five
+continued ones grow the same tree to the same cost, for all four planners
+(``tests/test_ordering_bench.py``). What it costs is a few extra solve
+returns per run (five with the default checkpoints); their time is inside
+the run's clock, so the later slices are shorter by it. The cost read at a
+checkpoint is the one the planner hands over when its solve ends then
+(og.RRTstar adds its solution to the problem definition only at the end of a
+solve; ours reports improvements paced during a solve and its best at the
+end). ``read_at`` in each record is when the cost was read (a slice's solve
+may end a little after its checkpoint; the summary gives the largest
+lateness).
 
 A planner that stops at its first exact solution (a registry planner that is
 not ``optimizing``, e.g. og.RRT) is not called again: it keeps that cost for
@@ -43,13 +48,13 @@ again by a shorter branch, so its cost can still fall.
 
 Output: one JSON line per run (``measure: ordering_run``: planner, role,
 scene, seed, checkpoints, cost per checkpoint or null, solved flags,
-``read_at``, the number of solve calls ``solves``), then one ``ordering_summary`` line per (scene, checkpoint):
-mean, 95% t-interval and solved counts per planner over the seeds every
-CBF planner solved at that checkpoint, whether Adaptive CBF-RRT* is lowest
-and whether its interval separates (the rules:
-:mod:`ordering_report`), and the figure (``--out``) and markdown table
-(``--table``). ``--redraw FILE`` makes the summary, figure and table from
-saved lines without new runs.
+``read_at``, the number of solve calls ``solves``), then one
+``ordering_summary`` line per (scene, checkpoint): mean, 95% t-interval and
+solved counts per planner over the seeds every CBF planner solved at that
+checkpoint, whether Adaptive CBF-RRT* is lowest and whether its interval
+separates (the rules: :mod:`ordering_report`), and the figure (``--out``)
+and markdown table (``--table``). ``--redraw FILE`` makes the summary,
+figure and table from saved lines without new runs.
 
 Runs are interleaved per (scene, seed), the planners' order rotated from
 seed to seed, and handed to ``--jobs`` worker processes in that order, so
@@ -266,7 +271,10 @@ def main(argv: list[str] | None = None) -> int:
         _check_problems(scenes, args.robot)
     except Exception as e:  # noqa: BLE001 - the typed error's one line, before any run
         ap.error(str(e))
-    records = run_all(tasks(args.preset, scenes, args.seeds, args.robot, marks), args.jobs, args.warmup)
+    todo = tasks(args.preset, scenes, args.seeds, args.robot, marks)
+    order = {(t["scene"], t["seed"], t["planner"]): i for i, t in enumerate(todo)}
+    # Workers finish out of order; the summary follows the runs' order (and --scenes).
+    records = sorted(run_all(todo, args.jobs, args.warmup), key=lambda r: order[(r["scene"], r["seed"], r["planner"])])
     header = f"preset {args.preset}, {args.robot}, {args.seeds} seeds, {args.time:g} s runs, --jobs {args.jobs}"
     report(records, args.out, args.table, header)
     return 0

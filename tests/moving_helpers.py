@@ -1,8 +1,9 @@
-"""Scene data shared by the moving-obstacle tests (test_motion, test_timed, test_verify_moving, test_moving_ompl, test_moving_core).
+"""Scene data shared by the moving-obstacle tests.
 
-One 10 x 5 corridor, start left and goal right at mid-height, and the
-obstacles the tests put in it. :func:`corridor` returns a fresh copy, so a
-test may change what it gets.
+Used by test_motion, test_timed, test_verify_moving, test_moving_ompl and
+test_moving_core: one 10 x 5 corridor, start left and goal right at
+mid-height, and the obstacles the tests put in it. :func:`corridor` returns
+a fresh copy, so a test may change what it gets.
 """
 
 from __future__ import annotations
@@ -29,5 +30,8 @@ STATIC_CIRCLE: dict[str, Any] = {"kind": "circle", "center": [7, 2.5], "radius":
 
 
 def corridor(*obstacles: dict[str, Any], **keys: Any) -> dict[str, Any]:
-    """The corridor's scene data with these obstacles, deep-copied; ``keys`` add or replace top-level keys (``name``)."""
+    """The corridor's scene data with these obstacles, deep-copied.
+
+    ``keys`` add top-level keys (``name``) or replace the corridor's.
+    """
     return copy.deepcopy({**CORRIDOR, **keys, "obstacles": list(obstacles)})

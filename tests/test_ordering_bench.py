@@ -1,4 +1,4 @@
-"""benchmarks/ordering.py (issue 24 target 6): a tiny run writes its records, summary, figure and table; the summary's math.
+"""benchmarks/ordering.py (issue 24 target 6): a tiny run's outputs, the summary's math, the slicing's facts.
 
 The tiny run is one scene, two seeds, 0.6 s runs read at 0.2 and 0.5 s, in
 this process (``--jobs 1``). No time and no ordering of the planners is
@@ -89,7 +89,9 @@ def _rec(role: str, seed: int, costs: list[float | None]) -> dict[str, Any]:
             "cost": costs, "solved": [c is not None for c in costs], "read_at": [1.0, 2.0]}
 
 
-def _records(adaptive: list[float], star: list[float], rrt: list[float | None], ref: list[float]) -> list[dict[str, Any]]:
+def _records(
+    adaptive: list[float], star: list[float], rrt: list[float | None], ref: list[float]
+) -> list[dict[str, Any]]:
     out = []
     for role, costs in zip(rep.ROLES, (adaptive, star, rrt, ref)):
         out += [_rec(role, seed, [None, c]) if seed == 1 else _rec(role, seed, [c, c])
@@ -195,3 +197,46 @@ def test_a_planner_that_stops_at_its_first_solution_keeps_its_cost() -> None:
     assert rec["solved"] == [True, True] and rec["cost"][0] == rec["cost"][1]
     # Not called again: one solve, and the second read follows the first at once.
     assert rec["solves"] == 1 and rec["read_at"][1] < 0.5
+
+
+@pytest.mark.parametrize("name", ["rrtstar", "cbf-rrtstar", "adaptive-cbf-rrtstar", "cbf-rrt"])
+def test_slicing_a_run_does_not_change_what_it_grows(name: str) -> None:
+    """Bounded by iterations (not time), one solve and five continued ones grow the same tree, the same cost."""
+    from ompl import base as ob
+
+    from cbf_ompl.app.planners import build
+    from cbf_ompl.geometry.builtin_scenes import load_scene
+    from cbf_ompl.robots import robot_for_scene
+
+    scene = load_scene("paper")
+    robot = robot_for_scene("unicycle", scene)
+
+    def evaluations(n: int) -> Any:
+        # og.RRTstar evaluates its condition once per iteration: n evaluations, n iterations.
+        count = [0]
+
+        def done() -> bool:
+            count[0] += 1
+            return count[0] > n
+
+        return ob.PlannerTerminationCondition(done)
+
+    def grown(slices: int) -> tuple[int, float]:
+        ss, p = build(name, scene, robot, seed=3, params=None if name == "rrtstar" else {"max_iterations": 1500})
+        ss.setup()
+        for k in range(slices):
+            if name == "rrtstar":
+                ss.solve(evaluations(3000 // slices))
+            else:
+                p.set_param("max_iterations", 1500 * (k + 1) // slices)  # the iterations so far, in total
+                ss.solve(100.0)
+        if name == "rrtstar":
+            data = ob.PlannerData(ss.getSpaceInformation())
+            ss.getPlannerData(data)
+            vertices = int(data.numVertices())
+        else:
+            vertices = int(p.statistics()["vertices"])
+        assert ss.getProblemDefinition().hasExactSolution()
+        return vertices, float(ss.getSolutionPath().cost(ss.getOptimizationObjective()).value())
+
+    assert grown(5) == grown(1)
