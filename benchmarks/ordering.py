@@ -68,7 +68,7 @@ Usage::
     # the full measurement (240 runs of 10 s on 2 workers: about 21 min wall on 2 quiet cores)
     nice -n 10 python benchmarks/ordering.py --out ordering.png --table ordering.md > ordering.jsonl
     # a smoke run
-    python benchmarks/ordering.py --seeds 2 --time 2 --checkpoints 0.5,1,2 --out /tmp/o.png --table /tmp/o.md
+    python benchmarks/ordering.py --seeds 2 --time 2 --out /tmp/o.png --table /tmp/o.md   # read at 0.5, 1, 2 s
     python benchmarks/ordering.py --redraw ordering.jsonl --out ordering.png --table ordering.md
 """
 
@@ -244,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--seeds", type=int, default=20, help="seeds 1..N per scene")
     ap.add_argument("--time", type=float, default=10.0, help="each run's length [s]")
-    ap.add_argument("--checkpoints", default=",".join(f"{c:g}" for c in CHECKPOINTS), help="times [s], comma-separated")
+    ap.add_argument("--checkpoints", default=None,
+                    help="times [s], comma-separated (default: those of 0.5, 1, 2, 5, 10 up to --time)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (1: in this process)")
     ap.add_argument("--warmup", type=float, default=0.3, help="each worker's warm-up solve per planner [s]")
     ap.add_argument("--out", type=Path, default=None, help="the figure (PNG)")
@@ -260,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
                f"{len({r['seed'] for r in records})} seeds, {first['checkpoints'][-1]:g} s runs "
                f"(redrawn from {args.redraw.name})")
         return 0
+    if args.checkpoints is None:
+        args.checkpoints = ",".join(f"{c:g}" for c in CHECKPOINTS if c <= args.time)
     marks = _floats(args.checkpoints)
     if args.seeds < 1 or args.time <= 0 or not marks or marks[0] <= 0 or marks[-1] > args.time:
         ap.error(f"need --seeds >= 1, --time > 0 and checkpoints in (0, --time]; got --seeds {args.seeds}, "

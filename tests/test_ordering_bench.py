@@ -65,6 +65,9 @@ def test_bad_checkpoints_and_scenes_are_usage_errors(capsys: pytest.CaptureFixtu
         ordering.main(["--time", "1", "--checkpoints", "0.5,2"])
     assert e.value.code == 2 and "checkpoints in (0, --time]" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
+        ordering.main(["--time", "0.3"])  # no default checkpoint (0.5 s first) within 0.3 s
+    assert e.value.code == 2 and "--checkpoints ''" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
         ordering.main(["--scenes", "no-such-scene", "--time", "1", "--checkpoints", "0.5"])
     assert e.value.code == 2 and "no-such-scene" in capsys.readouterr().err
 
