@@ -206,37 +206,48 @@ def write_table(summary: Sequence[dict[str, Any]], path: Path, header: str = "")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def draw_figure(summary: Sequence[dict[str, Any]], path: Path, title: str = "") -> None:
-    """One panel per scene: mean cost against time (log axis) with 95% t-bands, per planner."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+#: The lower row's planners: the asymptotically optimal ones, whose curves the top row's CBF-RRT squeezes together.
+ZOOM_ROLES = tuple(r for r in ROLES if r != "CBF-RRT")
+
+
+def _draw_panel(ax: Any, rows: list[dict[str, Any]], roles: Sequence[str]) -> None:
+    """Mean cost against time (log axis) with 95% t-bands for ``roles`` on one scene's summary rows."""
     from matplotlib.ticker import NullFormatter
 
+    for role in roles:
+        pts = [(s["checkpoint"], s["planners"][role]) for s in rows
+               if role in s["planners"] and s["planners"][role]["mean"] is not None]
+        if not pts:
+            continue
+        ax.plot([c for c, _ in pts], [p["mean"] for _, p in pts], label=role, **_STYLES[role])
+        band = [(c, p) for c, p in pts if p["lo"] is not None]
+        if band:
+            ax.fill_between([c for c, _ in band], [p["lo"] for _, p in band], [p["hi"] for _, p in band],
+                            color=_STYLES[role]["color"], alpha=0.18, lw=0)
+    ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xticks([s["checkpoint"] for s in rows], [f"{s['checkpoint']:g}" for s in rows])
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("mean path length")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def draw_figure(summary: Sequence[dict[str, Any]], path: Path, title: str = "") -> None:
+    """One column per scene: every planner (top) and the optimising planners only (bottom), 95% t-bands."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     scenes = list(dict.fromkeys(s["scene"] for s in summary))
-    fig = Figure(figsize=(4.6 * max(1, len(scenes)), 4.0), layout="constrained")
+    fig = Figure(figsize=(4.6 * max(1, len(scenes)), 7.6), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, max(1, len(scenes)), squeeze=False)[0]
-    for ax, scene in zip(axes, scenes):
+    axes = fig.subplots(2, max(1, len(scenes)), squeeze=False)
+    for col, scene in enumerate(scenes):
         rows = [s for s in summary if s["scene"] == scene]
-        for role in ROLES:
-            pts = [(s["checkpoint"], s["planners"][role]) for s in rows
-                   if role in s["planners"] and s["planners"][role]["mean"] is not None]
-            if not pts:
-                continue
-            t = [c for c, _ in pts]
-            ax.plot(t, [p["mean"] for _, p in pts], label=role, **_STYLES[role])
-            band = [(c, p) for c, p in pts if p["lo"] is not None]
-            if band:
-                ax.fill_between([c for c, _ in band], [p["lo"] for _, p in band], [p["hi"] for _, p in band],
-                                color=_STYLES[role]["color"], alpha=0.18, lw=0)
-        ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.set_xticks([s["checkpoint"] for s in rows], [f"{s['checkpoint']:g}" for s in rows])
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("mean path length")
-        ax.set_title(f"{scene} (n = {rows[-1]['common_seeds']} of {rows[-1]['seeds']} at {rows[-1]['checkpoint']:g} s)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _draw_panel(axes[0][col], rows, ROLES)
+        axes[0][col].set_title(f"{scene} (n = {rows[-1]['common_seeds']} of {rows[-1]['seeds']} at {rows[-1]['checkpoint']:g} s)")
+        _draw_panel(axes[1][col], rows, ZOOM_ROLES)
+        axes[1][col].set_title(f"{scene}: without CBF-RRT (zoom)")
     what = "Mean path length over the seeds all CBF planners solved, 95% t-interval"
     fig.suptitle(f"{what}\n{title}" if title else what)
     fig.savefig(path, dpi=120)
