@@ -231,15 +231,16 @@ def test_stock_planners_in_space_time(scene: Scene, cls: type, robot) -> None:  
 
 
 def test_planners_that_cannot_plan_in_time_refuse(scene: Scene) -> None:
-    for name in ("rrtstar", "informed-rrtstar", "bitstar", "exact-clf-cbf-qp", "control-rrt", "cbf-rrtstar-control"):
+    for name in ("rrtstar", "informed-rrtstar", "bitstar", "exact-clf-cbf-qp"):
         with pytest.raises(SceneError) as err:
             get_spec(name).check_scene(scene)
         assert err.value.field == "obstacles[0].velocity"
         assert "rrt, rrtconnect" in str(err.value)
-    for name in ("rrt", "rrtconnect"):
+        assert "control-rrt, cbf-control-rrt, cbf-rrtstar-control" in str(err.value)
+    # The control planners plan in the space-time control setup (tests/test_moving_control.py).
+    for name in ("rrt", "rrtconnect", "control-rrt", "cbf-control-rrt", "cbf-rrtstar-control"):
         get_spec(name).check_scene(scene)
-    with pytest.raises(SceneError):
-        make_control_setup(scene, SingleIntegrator())
+    assert st.is_space_time(make_control_setup(scene, SingleIntegrator()).getStateSpace())
 
 
 def test_our_planner_refuses_moving_scenes_with_a_core_built_without_time(
@@ -361,8 +362,8 @@ def test_plan_json_times_on_a_static_scene(tmp_path: Path, planner: str, has_tim
     ("extra", "needle"),
     [
         (["--planner", "rrtstar"], "obstacles[0].velocity = [0.0, 0.5]: planner 'rrtstar'"),
-        (["--planner", "cbf-rrtstar-control"], "obstacles[0].velocity"),
-        (["--planner", "control-rrt"], "obstacles[0].velocity"),
+        (["--planner", "bitstar"], "obstacles[0].velocity"),
+        (["--planner", "cbf-rrtstar-control", "--horizon", "2"], "--horizon = 2.0: is shorter than"),
         (["--planner", "rrt", "--horizon", "2"], "--horizon = 2.0: is shorter than"),
         (["--planner", "rrt", "--horizon", "-1"], "--horizon"),
     ],

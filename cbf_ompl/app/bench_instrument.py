@@ -168,6 +168,32 @@ def trajectory_of(path: Any, robot: Any, control: bool, space_time: Any = None) 
     return np.asarray(rows, dtype=float).reshape(-1, robot.state_dim), controls
 
 
+def timed_control_trajectory(path: Any, robot: Any, space_time: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(states, controls, times)`` of a control path in a moving scene's space-time control setup.
+
+    The path is copied and interpolated (one propagation step per state);
+    the states and their time components are read through a scratch copy
+    (:class:`~cbf_ompl.ompl_edge.spacetime.StateReader`).
+    """
+    from ompl import control as oc
+
+    from ..ompl_edge.spacetime import StateReader
+
+    path = oc.PathControl(path)
+    path.interpolate()
+    reader = StateReader(space_time)
+    rows, times = [], []
+    for i in range(path.getStateCount()):
+        q, t = reader.read(robot, path.getState(i))
+        rows.append(q)
+        times.append(t)
+    controls = np.asarray(
+        [robot.control_from_ompl(path.getControl(i)) for i in range(path.getControlCount())], dtype=float
+    ).reshape(-1, robot.control_dim)
+    states = np.asarray(rows, dtype=float).reshape(-1, robot.state_dim)
+    return states, controls, np.asarray(times, dtype=float)
+
+
 def _space_time_of(planner: Any) -> Any:
     """The planner's ``ob.SpaceTimeStateSpace``, or None (PathGeometric has no getSpaceInformation() on the wheel)."""
     from ..ompl_edge.spacetime import is_space_time
@@ -258,11 +284,19 @@ class RunRecorder:
             props["qp solves INTEGER"] = "nan"
         progress: list[dict[str, str]] = []
         states = controls = times = None
-        space_time = None if control else _space_time_of(planner)
+        space_time = _space_time_of(planner)
+        # A moving scene's control setup: every planner's path is its reported oc.PathControl
+        # (ours may run later than its tree: cbf_ompl.ompl_edge.control_path).
+        timed_control = control and space_time is not None
         if ours:
             stats = planner.statistics()
             props.update(_our_statistics(stats))
             progress = planner.progress_ompl()
+        if ours and timed_control:
+            pdef = planner.getProblemDefinition()
+            if math.isfinite(stats["best_cost"]) and pdef.hasExactSolution():
+                states, controls, times = timed_control_trajectory(pdef.getSolutionPath(), planner.robot, space_time)
+        elif ours:
             if math.isfinite(stats["best_cost"]):
                 traj = planner.solution_trajectory()
                 if traj is not None:
@@ -272,7 +306,9 @@ class RunRecorder:
                     times = path_times(traj[2])
         else:
             pdef = planner.getProblemDefinition()
-            if pdef.hasExactSolution() and self.robot is not None:
+            if pdef.hasExactSolution() and self.robot is not None and timed_control:
+                states, controls, times = timed_control_trajectory(pdef.getSolutionPath(), self.robot, space_time)
+            elif pdef.hasExactSolution() and self.robot is not None:
                 states, controls = trajectory_of(pdef.getSolutionPath(), self.robot, control, space_time)
                 times = times_of(pdef.getSolutionPath(), space_time) if space_time is not None else None
             elif pdef.hasExactSolution():
@@ -340,9 +376,12 @@ class RunRecorder:
             if states is None or self.robot is None:
                 return
             space_time = entry.get("space_time")
-            if space_time is not None:
-                times = times_of(states, space_time)
-            states, controls = trajectory_of(states, self.robot, entry["control"], space_time)
+            if space_time is not None and entry["control"]:
+                states, controls, times = timed_control_trajectory(states, self.robot, space_time)
+            else:
+                if space_time is not None:
+                    times = times_of(states, space_time)
+                states, controls = trajectory_of(states, self.robot, entry["control"], space_time)
         if not len(states):
             return
         props = entry["props"]

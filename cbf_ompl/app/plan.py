@@ -39,7 +39,7 @@ from ..robots import Robot
 from ..geometry.scene import Scene
 from ..ompl_edge.setups import setup_parts
 from ..ompl_edge.spacetime import StateReader, is_space_time
-from .plan_times import METRIC_KEYS, solution_times, timed_checks
+from .plan_times import METRIC_KEYS, solution_times, timed_checks, timed_control
 from .first_solution import FirstSolutionClock
 from .memory import release_free_memory
 from .metrics import path_metrics
@@ -179,11 +179,14 @@ def solution_states(setup: Any, planner: Any, spec: PlannerSpec, robot: Robot) -
 
     Our planners give every integration state of their edges; control paths
     are re-propagated step by step (``PathControl.interpolate``); stock
-    geometric paths are their states (straight segments between them).
+    geometric paths are their states (straight segments between them). In a
+    moving scene's control setup our planner's path is its reported
+    ``oc.PathControl`` too, whose times may be later than the tree's
+    (:func:`~cbf_ompl.app.plan_times.timed_control`).
     """
     if not setup.haveSolutionPath():
         return np.zeros((0, robot.state_dim))
-    if spec.ours:
+    if spec.ours and not timed_control(setup, spec):
         states = planner.solution_states()
         return np.zeros((0, robot.state_dim)) if states is None else np.asarray(states, dtype=float)
     path = setup.getSolutionPath()

@@ -15,12 +15,13 @@ from numpy.typing import NDArray
 from ompl import control as oc
 
 from ..geometry.scene import Scene
+from ..ompl_edge.control_path import control_times
 from ..ompl_edge.spacetime import StateReader, is_space_time, path_times, state_time, verify_at_times
 from ..robots import Robot
 from .metrics import path_metrics
 from .planners import PlannerSpec
 
-__all__ = ["METRIC_KEYS", "solution_times", "timed_checks"]
+__all__ = ["METRIC_KEYS", "solution_times", "timed_checks", "timed_control"]
 
 FloatArray = NDArray[np.float64]
 
@@ -35,25 +36,39 @@ def _finite_or_none(value: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def timed_control(setup: Any, spec: PlannerSpec) -> bool:
+    """Whether the run is in a moving scene's control setup (space-time states in an ``oc.SimpleSetup``).
+
+    Every planner's path is then its reported ``oc.PathControl``, states and
+    times read from it: our planner's control path may run later than its
+    tree (:mod:`cbf_ompl.ompl_edge.control_path`), and what it reported is
+    what OMPL checked.
+    """
+    return spec.kind == "control" and is_space_time(setup.getStateSpace())
+
+
 def solution_times(setup: Any, planner: Any, spec: PlannerSpec) -> FloatArray | None:
     """The time [s] from the start of every state :func:`~cbf_ompl.app.plan.solution_states` gives, or None.
 
     Our planners: from the dense solution's step durations (the sequential
     sums of :func:`~cbf_ompl.ompl_edge.spacetime.path_times`); control paths:
     from ``getControlDurations()`` of the interpolated path (one propagation
-    step per state); stock geometric planners in space-time (moving scenes):
-    each state's time component. Stock geometric planners on a static
+    step per state); in a moving scene's control setup (:func:`timed_control`,
+    ours too) and for stock geometric planners in space-time: each state's
+    time component. Stock geometric planners on a static
     scene return straight-line paths without durations: None (no times).
     """
     if not setup.haveSolutionPath():
         return np.zeros(0)
-    if spec.ours:
+    if spec.ours and not timed_control(setup, spec):
         trajectory = planner.solution_trajectory()
         return np.zeros(0) if trajectory is None else path_times(trajectory[2])
     path = setup.getSolutionPath()
     if spec.kind == "control":
         path = oc.PathControl(path)
         path.interpolate()
+        if timed_control(setup, spec):
+            return control_times(setup.getSpaceInformation(), path)
         return path_times([float(d) for d in path.getControlDurations()])
     if is_space_time(setup.getStateSpace()):
         reader = StateReader(setup.getStateSpace())

@@ -16,9 +16,9 @@ Names
 ``rrt``, ``rrtconnect``, ``rrtstar``, ``informed-rrtstar``, ``bitstar``
     OMPL's geometric planners on :func:`~cbf_ompl.ompl_edge.setups.make_geometric_setup`
     (they ignore the robot's dynamics: baselines in the same free space).
-    On a moving scene only ``rrt`` and ``rrtconnect`` run: in space-time
+    On a moving scene only ``rrt`` and ``rrtconnect`` of these run: in space-time
     (``ob.SpaceTimeStateSpace``, :mod:`cbf_ompl.ompl_edge.spacetime`), the
-    space-time baseline; every other planner refuses a moving scene
+    space-time baseline; the other stock geometric planners refuse a moving scene
     (:meth:`PlannerSpec.check_scene`). ``rrtconnect``'s goal tree starts
     from goal states with times: positions uniform in the goal disc, times
     uniform in ``[t_lo, horizon]``, ``t_lo`` the shortest time the robot
@@ -29,8 +29,11 @@ Names
 ``control-rrt``, ``cbf-control-rrt``
     ``oc.RRT`` with the plain propagator, and with the
     :class:`~cbf_ompl.ompl_edge.propagator.CbfQpPropagator` (CBF-RRT of Yang et al.).
+    On a moving scene in the space-time control setup
+    (:func:`~cbf_ompl.ompl_edge.setups.make_control_setup`; docs/moving-ompl.md).
 ``cbf-rrtstar-control``
-    :class:`~cbf_ompl.planning.planner.CBFRRTstar` in the control setup.
+    :class:`~cbf_ompl.planning.planner.CBFRRTstar` in the control setup (moving
+    scenes too, as our geometric planners).
 ``cbf-rrt-paper``, ``cbf-rrtstar-paper``, ``adaptive-cbf-rrtstar-paper``
     The same planners with ``preset="paper"`` (:mod:`cbf_ompl.planning.presets`):
     every choice as the paper states it.
@@ -125,7 +128,7 @@ class PlannerSpec:
         """Whether the planner plans on a moving scene (see :attr:`moving`)."""
         if self.moving:
             return True
-        if isinstance(self.factory, OursFactory) and self.kind == "geometric":
+        if isinstance(self.factory, OursFactory):
             from ..planning.state_io import planner_handles_time
 
             return planner_handles_time()
@@ -331,7 +334,8 @@ _SPECS: tuple[PlannerSpec, ...] = (
         _exact_planner, "one CLF-CBF-QP steering from start to goal (the paper's exact motion planner)", _PLANAR,
     ),
     PlannerSpec(
-        "control-rrt", "control", False, False, False, "ControlRRT", _stock(oc.RRT), "OMPL oc.RRT, plain propagator"
+        "control-rrt", "control", False, False, False, "ControlRRT", _stock(oc.RRT), "OMPL oc.RRT, plain propagator",
+        moving=True,
     ),
     PlannerSpec(
         "cbf-control-rrt",
@@ -342,6 +346,7 @@ _SPECS: tuple[PlannerSpec, ...] = (
         "CBFControlRRT",
         _stock(oc.RRT),
         "OMPL oc.RRT with the CBF-QP propagator (CBF-RRT, Yang et al.)",
+        moving=True,
     ),
     PlannerSpec(
         "cbf-rrtstar-control",
@@ -401,11 +406,12 @@ def make_setup(
     """A geometric or control setup for ``scene`` and ``robot`` (no planner set; ``check`` as the setup builders').
 
     ``horizon`` [s] is the space-time setup's last time on a moving scene
-    (None: the default); on a static scene it is ignored.
+    (None: the default), geometric or control; on a static scene it is ignored.
     """
+    horizon = horizon if scene.is_moving else None
     if kind == "geometric":
-        return make_geometric_setup(scene, robot, check=check, horizon=horizon if scene.is_moving else None)
-    return make_control_setup(scene, robot, cbf=cbf, check=check)
+        return make_geometric_setup(scene, robot, check=check, horizon=horizon)
+    return make_control_setup(scene, robot, cbf=cbf, check=check, horizon=horizon)
 
 
 def build(

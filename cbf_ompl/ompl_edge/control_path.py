@@ -65,6 +65,37 @@ Steps the gate refused and retried with a halved input keep that input;
 for the first-order robots it meets the rows too (they hold at 0). For the
 double integrator, whose HOCBF rows can exclude 0, such a step can replay
 differently; :func:`replay_error` measures it.
+
+**Moving scenes (space-time control setups).** The path is the setup's
+propagator's *replay* of the controls from the start at t = 0: state
+``j + 1`` is ``si.propagate(state j, control j, 1 step)``, so its time is
+``t_j + dt`` (the propagator's rule, result time = start time + duration),
+``duration_j == t_{j+1} - t_j`` to rounding, and ``oc.PathControl::check``,
+which replays the same calls, reproduces every state exactly. The replay
+stops before the first step that is not valid (the refused-step rule of
+:mod:`cbf_ompl.ompl_edge.propagator`). Its states are the tree's wherever
+the tree's input meets the CBF-QP's rows at the path's time, which can fail
+in two cases, where the replay follows the filter instead (safe by the
+gate, possibly a little off the tree's state):
+
+* a fractional step (driftless robots, the end of a terminal-connection
+  piece) becomes a full step at the scaled input as above: the same curve,
+  driven slower, so it ends ``dt - tau`` later than in the tree, and every
+  later state of the path is that much later than its tree time;
+* a rewire re-times a subtree (the native core re-verifies its edges with
+  the gate at the new times, but their inputs were QP answers at the old
+  times; the rows at the new times can refuse them).
+
+The double integrator has no fractional steps: its paths keep the tree's
+times exactly. The planner reports a path only if it satisfies the goal and
+replays (:meth:`~cbf_ompl.planning.tree_planner.TreePlannerBase._checked_path`);
+:func:`control_times` gives its times.
+
+Why not keep the tree's times: ``oc.PathControl::check`` replays
+``floor(0.5 + d / dt)`` full propagation steps of ``dt`` for a duration ``d``,
+so a duration that is not a whole number of steps cannot replay at its own
+times; the tree's times are on the ``dt`` grid only where the steering made
+no fractional step (changing that is the native core's terminal connection).
 """
 
 from __future__ import annotations
@@ -78,12 +109,15 @@ from numpy.typing import NDArray
 
 from ..exceptions import CbfOmplError, ParameterError
 from ..robots import Robot
+from .spacetime import StateReader, is_space_time, state_time, write_state
 
 __all__ = [
     "STEP_SLACK",
     "build_control_path",
     "check_control_duration",
     "control_steps",
+    "control_times",
+    "first_unreplayed_state",
     "replay_error",
 ]
 
@@ -211,6 +245,8 @@ def build_control_path(
     path = oc.PathControl(si)
     scratch = si.allocState()
     control = si.allocControl()
+    if is_space_time(si.getStateSpace()):
+        return _replayed_path(si, robot, path, q[0], w, dt)
     robot.state_to_ompl(q[0], scratch)
     path.append(scratch)
     for j in range(len(w)):
@@ -218,6 +254,47 @@ def build_control_path(
         robot.control_to_ompl(w[j], control)
         path.append(scratch, control, dt)
     return path
+
+
+def _replayed_path(si: Any, robot: Robot, path: Any, q0: FloatArray, controls: FloatArray, dt: float) -> Any:
+    """A moving scene's control path: the setup's propagator's replay of ``controls`` from ``(q0, 0)``.
+
+    Each state is ``si.propagate`` of the one before for one step (so its
+    time is the previous time plus ``dt``, the propagator's rule). The
+    replay stops before the first step whose result is not valid (a refused
+    sub-step is written at time ``+inf``: the refused-step rule), so such a
+    path ends short of the goal and the planner does not report it as exact.
+    """
+    cur, nxt = si.allocState(), si.allocState()
+    control = si.allocControl()
+    write_state(robot, q0, 0.0, cur)
+    path.append(cur)
+    for j in range(len(controls)):
+        robot.control_to_ompl(controls[j], control)
+        si.propagate(cur, control, 1, nxt)
+        if not si.isValid(nxt):
+            log.debug("control path replay: step %d of %d is not valid; the path ends before it", j, len(controls))
+            break
+        path.append(nxt, control, dt)
+        cur, nxt = nxt, cur
+    return path
+
+
+def control_times(si: Any, path: Any) -> FloatArray:
+    """The time component [s] of every state of a control path in a space-time setup.
+
+    Read through a scratch copy (:class:`~cbf_ompl.ompl_edge.spacetime.StateReader`).
+
+    Raises
+    ------
+    ParameterError
+        On ``"state_space"`` when ``si``'s space is not space-time.
+    """
+    space = si.getStateSpace()
+    if not is_space_time(space):
+        raise ParameterError("state_space", type(space).__name__, "has no time component (not a moving scene's setup)")
+    reader = StateReader(space)
+    return np.array([state_time(reader(path.getState(i))) for i in range(path.getStateCount())], dtype=float)
 
 
 def replay_error(si: Any, robot: Robot, path: Any) -> tuple[float, float, int]:
@@ -235,14 +312,51 @@ def replay_error(si: Any, robot: Robot, path: Any) -> tuple[float, float, int]:
     worst_d = worst_c = 0.0
     failures = 0
     tol = float(np.finfo(np.float32).eps)
+    if is_space_time(si.getStateSpace()):
+        reader = StateReader(si.getStateSpace(), 2)
+
+        def read(state: Any, k: int) -> FloatArray:
+            return robot.state_from_ompl(reader(state, k)[0])
+    else:
+
+        def read(state: Any, k: int) -> FloatArray:
+            return robot.state_from_ompl(state)
+
     for i in range(path.getControlCount()):
         k = int(math.floor(0.5 + path.getControlDuration(i) / step))
         si.propagate(path.getState(i), path.getControl(i), k, nxt)
         d = float(si.distance(nxt, path.getState(i + 1)))
-        diff = robot.state_from_ompl(nxt) - robot.state_from_ompl(path.getState(i + 1))
+        diff = read(nxt, 0) - read(path.getState(i + 1), 1)
         for a in robot.angle_indices:
             diff[a] = (diff[a] + math.pi) % (2.0 * math.pi) - math.pi
         worst_d = max(worst_d, d)
         worst_c = max(worst_c, float(np.abs(diff).max()))
         failures += d > tol
     return worst_d, worst_c, failures
+
+
+def first_unreplayed_state(si: Any, path: Any) -> int:
+    """The first state of a control path that ``oc.PathControl::check`` would not accept; the state count if none.
+
+    ``check``'s test, control by control (``src/ompl/control/src/PathControl.cpp``):
+    state ``i`` is valid, ``floor(0.5 + duration_i / step)`` propagation
+    steps from it are all valid (``si.propagateWhileValid``) and end within
+    float epsilon of state ``i + 1`` in the space's distance. A failure at
+    control ``i`` returns ``i + 1`` (the states before it replay); a
+    one-state path returns 0 when that state is invalid.
+    """
+    n = int(path.getStateCount())
+    if n == 0:
+        return 0
+    step = float(si.getPropagationStepSize())
+    tol = float(np.finfo(np.float32).eps)
+    nxt = si.allocState()
+    if not si.isValid(path.getState(0)):
+        return 0
+    for i in range(int(path.getControlCount())):
+        k = int(math.floor(0.5 + path.getControlDuration(i) / step))
+        if int(si.propagateWhileValid(path.getState(i), path.getControl(i), k, nxt)) != k:
+            return i + 1
+        if not float(si.distance(nxt, path.getState(i + 1))) <= tol:
+            return i + 1
+    return n

@@ -15,11 +15,34 @@ With ``cbf=False`` the same class is the *plain* propagator: it integrates
 :math:`w_{nom}` exactly (:meth:`cbf_ompl.robots.Robot.integrate`) and leaves
 collisions to OMPL's validity checker.
 
+**Moving scenes (space-time).** On an ``ob.SpaceTimeStateSpace`` (the
+control setup of a moving scene, :func:`~cbf_ompl.ompl_edge.setups.make_control_setup`)
+the propagator reads the start's time :math:`t_0` and writes the result at
+:math:`t_0 + d`, ``d`` the duration; each CBF sub-step is filtered and gated
+at its own start time (``safe_step(q, u, h, t0 + k h)``). The *refused-step
+rule*: in a static scene a refused sub-step leaves the robot standing, which
+is safe, so the motion stops there and is a valid (shorter) motion. In a
+moving scene standing still is not safe by construction (an obstacle may
+drive into the robot), so a motion with a refused sub-step does not cover its
+duration: its result is written at time ``+inf`` (:data:`REFUSED_TIME`),
+outside every horizon, which the setup's validity checker rejects
+(:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeValidityChecker`: times
+outside ``[0, horizon]`` are invalid). So ``si.propagateWhileValid`` (what
+``oc.RRT`` and ``oc.PathControl::check`` call) stops before that step and
+never keeps it. A negative duration (the filter cannot run backwards) and an
+internal error are treated the same way in a moving scene. The plain
+propagator integrates exactly and advances the time; whether its states are
+free at their times is the validity checker's business, and the motion
+between two propagation steps is not checked (as on a static scene, where
+the plain propagator's segments are the checker's business too: a stock
+baseline).
+
 The propagator never raises into OMPL. An exception that escaped a Python
 callback would abort ``ompl.tools.Benchmark`` (which only catches C++
 ``std::runtime_error``), so every exception is caught, logged once per
 exception type, counted in :attr:`CbfQpPropagator.errors`, and the start
-state is written into ``result`` (OMPL sees a motion that does not move).
+state is written into ``result`` (OMPL sees a motion that does not move;
+in a moving scene at time ``+inf``, an invalid state, see above).
 """
 
 from __future__ import annotations
@@ -36,9 +59,11 @@ from ..robots.base import FloatArray
 from ..geometry.scene import Scene
 from .space_checks import check_space_information, check_state_space
 from ..steering import ExploratorySteering, SteeringSettings, SteerStatus
+from .spacetime import StateReader, is_space_time, write_state
 
 __all__ = [
     "CbfQpPropagator",
+    "REFUSED_TIME",
 ]
 
 log = logging.getLogger(__name__)
@@ -50,6 +75,11 @@ _STEP_SLACK = 1e-9
 # safe_step accepts steps up to dt * (1 + 1e-12); stay safely inside that.
 _DT_TOLERANCE = 1e-12
 _RUNNING = int(SteerStatus.RUNNING)
+
+#: The time [s] written into the result of a motion that does not cover its
+#: duration in a moving scene (a refused sub-step, a negative duration, an
+#: error): outside every horizon, so the validity checker rejects the state.
+REFUSED_TIME = math.inf
 
 
 class CbfQpPropagator:
@@ -73,7 +103,8 @@ class CbfQpPropagator:
         Optional OMPL state space, checked against the robot and the scene
         (:func:`cbf_ompl.ompl_edge.space_checks.check_state_space`) and used as a last
         resort to copy the start into ``result`` when the start itself
-        cannot be read.
+        cannot be read. An ``ob.SpaceTimeStateSpace`` (required for a moving
+        scene) makes the propagator advance time (the module docstring).
     si
         Optional ``oc.SpaceInformation`` the propagator is for: its state
         and control spaces are checked against the robot and the scene
@@ -98,7 +129,10 @@ class CbfQpPropagator:
         satisfies every row need none; see :class:`cbf_ompl.steering.Trajectory`).
     refused_steps
         Sub-steps refused by the CBF-QP (infeasible) or the safety gate;
-        the motion stopped at the last safe state.
+        the motion stopped at the last safe state (in a moving scene its
+        result is invalid: the refused-step rule, module docstring).
+    space_time
+        Whether the states are space-time states (a moving scene).
     errors
         Calls that raised internally (start written into ``result``).
 
@@ -107,7 +141,8 @@ class CbfQpPropagator:
     ParameterError
         For a settings value out of range, settings that do not suit the
         robot (:math:`\alpha_1 \Delta t > 1` for a relative-degree-1 robot),
-        or ``state_space`` / ``si`` do not fit the robot and the scene.
+        or ``state_space`` / ``si`` do not fit the robot and the scene
+        (a moving scene without a space-time state space among them).
     BackendError
         If the QP backend is unknown or not installed.
 
@@ -149,6 +184,13 @@ class CbfQpPropagator:
             state_space = si.getStateSpace() if state_space is None else state_space
         if state_space is not None:
             check_state_space(state_space, scene, robot)
+        self.space_time = state_space is not None and is_space_time(state_space)
+        if scene.is_moving and not self.space_time:
+            raise ParameterError(
+                "state_space", None,
+                "a moving scene's propagator needs its ob.SpaceTimeStateSpace (state_space= or si=; "
+                "make_control_setup builds it)",
+            )
         self.scene = scene
         self.robot = robot
         #: The :class:`~cbf_ompl.steering.SteeringSettings` of the filter.
@@ -168,6 +210,8 @@ class CbfQpPropagator:
         self._integrate = robot.integrate
         self._input_to_control = robot.input_to_control
         self._max_step = self.dt * (1.0 + _DT_TOLERANCE)
+        # Space-time states are read through copies of one's own (StateReader's docstring).
+        self._reader = StateReader(state_space, 1) if self.space_time else None
         self._logged: set[str] = set()
         self.calls = 0
         self.steps = 0
@@ -213,12 +257,26 @@ class CbfQpPropagator:
             OMPL state written with the final state.
         """
         self.calls += 1
+        if self._reader is not None:
+            self._call_timed(start, control, duration, result)
+            return
         q0: FloatArray | None = None
         try:
             q0 = self._read_state(start)
             w = self._read_control(control)
             q = self.propagate(q0, w, duration)
             self._write_state(q, result)
+        except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
+            self._recover(e, q0, start, result)
+
+    def _call_timed(self, start: Any, control: Any, duration: float, result: Any) -> None:
+        """:meth:`__call__` on space-time states: the result at ``t0 + duration`` or at :data:`REFUSED_TIME`."""
+        q0: FloatArray | None = None
+        try:
+            q0, t0 = self._reader.read(self.robot, start)  # type: ignore[union-attr]
+            w = self._read_control(control)
+            q, t = self.propagate_at(q0, w, duration, t0)
+            write_state(self.robot, q, t, result)
         except Exception as e:  # noqa: BLE001 - nothing may escape into OMPL
             self._recover(e, q0, start, result)
 
@@ -242,8 +300,38 @@ class CbfQpPropagator:
         Raises
         ------
         ParameterError
+            If an argument is non-finite (:meth:`__call__` catches it), or
+            on ``t0`` for a space-time propagator (use :meth:`propagate_at`).
+        """
+        if self.space_time:
+            raise ParameterError("t0", None, "a space-time propagator's motions have a start time: use propagate_at")
+        return self._run(q0, w_nom, duration, None)[0]
+
+    def propagate_at(self, q0: FloatArray, w_nom: FloatArray, duration: float, t0: float) -> tuple[FloatArray, float]:
+        """:meth:`propagate` from time ``t0`` [s] in a moving scene: ``(final state, its time)``.
+
+        The time is ``t0 + duration`` when the motion covers its duration
+        (every CBF sub-step accepted, each filtered and gated at its own start
+        time), else :data:`REFUSED_TIME` (the refused-step rule of the module
+        docstring; the state is then the last safe one). The plain
+        propagator integrates exactly and always advances the time.
+
+        Raises
+        ------
+        ParameterError
             If an argument is non-finite. (:meth:`__call__` catches it.)
         """
+        t = float(t0)
+        if not math.isfinite(t):
+            raise ParameterError("t0", t, "must be finite")
+        q, covered = self._run(q0, w_nom, duration, t)
+        d = float(duration)
+        if not covered or (self.steering is not None and d < 0.0):
+            return q, REFUSED_TIME
+        return q, t + d
+
+    def _run(self, q0: FloatArray, w_nom: FloatArray, duration: float, t0: float | None) -> tuple[FloatArray, bool]:
+        """``(final state, whether every sub-step was accepted)``; ``t0`` None: a static scene's call."""
         d = float(duration)
         if not (math.isfinite(d) and np.isfinite(q0).all() and np.isfinite(w_nom).all()):
             raise ParameterError("start/control/duration", (q0.tolist(), w_nom.tolist(), d), "must be finite")
@@ -252,10 +340,10 @@ class CbfQpPropagator:
         steering = self.steering
         if steering is None:
             self.steps += 1
-            return self._integrate(q, w, d)[0]  # type: ignore[no-any-return]
+            return self._integrate(q, w, d)[0], True
         n = math.ceil(d / self.dt - _STEP_SLACK)
         if n < 1:
-            return q0
+            return q0, True
         h = d / n
         if h > self._max_step:  # rounding left h a hair above dt
             n += 1
@@ -264,15 +352,19 @@ class CbfQpPropagator:
         # construction, so that a wrapped or patched safe_step takes effect.
         safe_step = steering.safe_step
         to_control = self._input_to_control
-        for _ in range(n):
+        for k in range(n):
             self.steps += 1
-            q_next, _, status = safe_step(q, to_control(q, w), h)
+            if t0 is None:
+                q_next, _, status = safe_step(q, to_control(q, w), h)
+            else:
+                # Each sub-step filtered and gated at its own start time.
+                q_next, _, status = safe_step(q, to_control(q, w), h, t0 + k * h)
             self.qp_solves += steering.last_qp_solves
             if status[0] != _RUNNING:
                 self.refused_steps += 1
-                break
+                return q[0], False
             q = q_next
-        return q[0]  # type: ignore[no-any-return]
+        return q[0], True
 
     def _recover(self, error: Exception, q0: FloatArray | None, start: Any, result: Any) -> None:
         self.errors += 1
@@ -290,7 +382,13 @@ class CbfQpPropagator:
                 exc_info=error,
             )
         try:
-            if q0 is not None:
+            if self.space_time and q0 is not None:
+                # Not a motion that covers its duration: invalid (the refused-step rule).
+                write_state(self.robot, q0, REFUSED_TIME, result)
+            elif self.space_time:
+                self.state_space.copyState(result, start)
+                result[1].position = REFUSED_TIME
+            elif q0 is not None:
                 self._write_state(q0, result)
             elif self.state_space is not None:
                 self.state_space.copyState(result, start)

@@ -115,8 +115,9 @@ class SetupParts:
         The :class:`~cbf_ompl.ompl_edge.validity.SpaceInformationRef` through
         which the motion validator sees the installed validity checker.
     horizon
-        For a space-time setup (:func:`make_geometric_setup` on a moving
-        scene): the upper time bound [s]; None otherwise. Its
+        For a space-time setup (:func:`make_geometric_setup` or
+        :func:`make_control_setup` on a moving scene): the upper time bound
+        [s]; None otherwise. Its
         ``validity_checker``, ``motion_validator`` and ``goal`` are then the
         :mod:`cbf_ompl.ompl_edge.spacetime` ones.
     """
@@ -280,6 +281,7 @@ def make_control_setup(
     max_steps: int = 20,
     settings: SteeringSettings | None = None,
     check: bool = True,
+    horizon: float | None = None,
     **overrides: Any,
 ) -> oc.SimpleSetup:
     """An ``oc.SimpleSetup`` for ``robot`` in ``scene`` with a CBF-QP (or plain) propagator.
@@ -301,8 +303,20 @@ def make_control_setup(
         False when the caller has already checked the scene's problem for
         this robot (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`):
         it is then not checked again.
+    horizon
+        On a moving scene, the last time [s] of the space-time setup (None:
+        :func:`~cbf_ompl.ompl_edge.spacetime.default_horizon`, as for
+        :func:`make_geometric_setup`); refused on a static scene.
     **overrides
         Fields of ``settings`` to replace, e.g. ``dt=0.1``.
+
+    On a moving scene the setup is in space-time (docs/moving-ompl.md,
+    "Control setups"): its state space is ``ob.SpaceTimeStateSpace(robot
+    space, vMax, 0)`` with time bounds ``[0, horizon]``, the control space
+    the robot's, the propagator advances time (and makes a motion with a
+    refused sub-step invalid, :mod:`cbf_ompl.ompl_edge.propagator`), states
+    are valid at their time, the goal is the disc at any time and the start
+    is at t = 0: the pieces of :func:`make_geometric_setup`'s space-time setup.
 
     Returns
     -------
@@ -318,16 +332,15 @@ def make_control_setup(
         If the scene poses no well-formed problem for the robot
         (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`).
     ParameterError
-        For an invalid ``min_steps`` or ``max_steps``, or settings out of
-        range or not suited to the robot.
+        For an invalid ``min_steps`` or ``max_steps``, settings out of
+        range or not suited to the robot, or a bad ``horizon``
+        (:func:`~cbf_ompl.ompl_edge.spacetime.check_horizon`; any horizon on
+        a static scene).
     BackendError
         If the QP backend is not available.
-    SceneError
-        On a moving scene (``obstacles[i].velocity`` or ``.path``): control
-        setups have no time in their states (docs/moving-ompl.md).
     """
-    # oc planners check each propagated state without its time: refused (docs/moving-ompl.md).
-    scene.require_static("the control setup (oc.SimpleSetup; use a geometric planner: rrt, rrtconnect)")
+    if not scene.is_moving and horizon is not None:
+        raise ParameterError("horizon", horizon, "applies to moving scenes (a space-time setup) only")
     if check:
         scene.check_problem(robot.state_dim, robot)
     for field, value in (("min_steps", min_steps), ("max_steps", max_steps)):
@@ -335,7 +348,11 @@ def make_control_setup(
             raise ParameterError(field, value, "must be a positive integer")
     if min_steps > max_steps:
         raise ParameterError("min_steps", min_steps, f"must be <= max_steps = {max_steps}")
-    space = make_state_space(scene, robot)
+    if scene.is_moving:
+        horizon = spacetime.check_horizon(horizon, scene, robot)
+        space = spacetime.make_space_time_space(make_state_space(scene, robot), robot, horizon)
+    else:
+        space = make_state_space(scene, robot)
     propagator = CbfQpPropagator(scene, robot, settings=settings, cbf=cbf, state_space=space, **overrides)
     cspace = robot.make_control_space(space)
     setup = oc.SimpleSetup(cspace)
@@ -343,9 +360,13 @@ def make_control_setup(
     setup.setStatePropagator(propagator)
     si.setPropagationStepSize(propagator.dt)
     si.setMinMaxControlDuration(int(min_steps), int(max_steps))
-    shared = _configure(setup, si, scene, robot, space)
+    if scene.is_moving:
+        shared = _configure_space_time(setup, si, scene, robot, horizon)
+    else:
+        shared = _configure(setup, si, scene, robot, space)
     parts = SetupParts(
-        scene=scene, robot=robot, state_space=space, control_space=cspace, propagator=propagator, **shared
+        scene=scene, robot=robot, state_space=space, control_space=cspace, propagator=propagator,
+        horizon=horizon, **shared,
     )
     setattr(setup, _PARTS_ATTR, parts)
     return setup
@@ -427,6 +448,16 @@ def _space_time_setup(scene: Scene, robot: Robot, horizon: float | None) -> og.S
     space = spacetime.make_space_time_space(make_state_space(scene, robot), robot, horizon)
     setup = GeometricSetup(space)
     si = setup.getSpaceInformation()
+    shared = _configure_space_time(setup, si, scene, robot, horizon)
+    parts = SetupParts(
+        scene=scene, robot=robot, state_space=space, control_space=None, propagator=None, horizon=horizon, **shared
+    )
+    setattr(setup, _PARTS_ATTR, parts)
+    return setup
+
+
+def _configure_space_time(setup: Any, si: Any, scene: Scene, robot: Robot, horizon: float) -> dict[str, Any]:
+    """Space-time checker, motion validator, start (t = 0), goal and objective, shared by both setups."""
     checker = spacetime_checks.SpaceTimeValidityChecker(si, scene, robot, horizon)
     setup.setStateValidityChecker(checker)
     motion_validator = spacetime_checks.SpaceTimeMotionValidator(si, scene, robot)
@@ -441,10 +472,11 @@ def _space_time_setup(scene: Scene, robot: Robot, horizon: float | None) -> og.S
     setup.setGoal(goal)
     objective = ob.PathLengthOptimizationObjective(si)
     setup.setOptimizationObjective(objective)
-    parts = SetupParts(
-        scene=scene, robot=robot, state_space=space, control_space=None, propagator=None,
-        validity_checker=checker, motion_validator=motion_validator, goal=goal, start=start,
-        objective=objective, si_ref=si_ref, horizon=horizon,
-    )
-    setattr(setup, _PARTS_ATTR, parts)
-    return setup
+    return {
+        "validity_checker": checker,
+        "motion_validator": motion_validator,
+        "goal": goal,
+        "start": start,
+        "objective": objective,
+        "si_ref": si_ref,
+    }

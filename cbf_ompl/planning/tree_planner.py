@@ -15,7 +15,11 @@ problem definition it is checked as OMPL would:
   checker is the planner's own scene's
   (:func:`~cbf_ompl.planning.contract.own_checker`, by identity: the
   steering already guarantees it, so the fast path stays fast);
-* an exact path's last state satisfies ``pdef.getGoal().isSatisfied``.
+* an exact path's last state satisfies ``pdef.getGoal().isSatisfied``;
+* in a moving scene's control setup, every control replays as
+  ``oc.PathControl::check`` replays it, at the path's own times
+  (:func:`~cbf_ompl.ompl_edge.control_path.first_unreplayed_state`): those
+  times may be later than the tree's (:mod:`cbf_ompl.ompl_edge.control_path`).
 
 A goal vertex whose path fails either check is never reported: it is
 remembered as rejected at its current cost (a cheaper path to it, after
@@ -46,7 +50,7 @@ from ompl import geometric as og
 
 from . import contract
 from .goal_disc import GoalDisc
-from ..ompl_edge.control_path import build_control_path
+from ..ompl_edge.control_path import build_control_path, first_unreplayed_state
 from ..ompl_edge.spacetime import is_space_time, path_times, write_state
 from .growth import COST_EPS
 from .path_end import trim_final_turn
@@ -218,9 +222,17 @@ class TreePlannerBase(ob.Planner):
         si = self.si_
         n = int(path.getStateCount())
         bad = contract.first_invalid_state(si, self.scene, self.robot, path)
+        if self._is_control and is_space_time(si.getStateSpace()):
+            # Moving scenes: the path's times may differ from the tree's (control_path.py), so
+            # its motion must replay through the propagator at its own times.
+            bad = min(bad if bad is not None else n, first_unreplayed_state(si, path))
+            bad = None if bad >= n else bad
         if not approx:
             if bad is not None:
-                self._reject(vertex, f"its state {bad} of {n} fails the setup's validity checker (si.isValid)")
+                self._reject(
+                    vertex, f"its state {bad} of {n} fails the setup's validity checker or OMPL's replay "
+                    "(si.isValid, PathControl::check)",
+                )
                 return None
             if not self.getProblemDefinition().getGoal().isSatisfied(path.getState(n - 1)):
                 self._reject(vertex, "its last state does not satisfy the problem definition's goal")
