@@ -11,6 +11,11 @@ Run from the repository root::
 
     python -B benchmarks/moving.py --scene corridor_crossing --seeds 10 --time 20
     python -B benchmarks/moving.py --scene spheres3d_moving --seeds 5 --time 20 --planners cbf-rrtstar,rrt
+    python -B benchmarks/moving.py --scene corridor_crossing --seeds 10 --time 20 --control
+
+``--control`` runs the control planners in the space-time control setup
+(:data:`CONTROL_PLANNERS`: CBF-RRT* and oc.RRT with the CBF-QP propagator);
+their paths are the reported ``oc.PathControl`` with each state's time.
 
 Timings depend on the machine's load; say so when you quote them.
 """
@@ -27,6 +32,8 @@ from typing import Any
 
 DEFAULT_PLANNERS = "cbf-rrtstar,adaptive-cbf-rrtstar,rrt,rrtconnect"
 DEFAULT_ROBOTS = "single-integrator,double-integrator,unicycle"
+#: The planners of ``--control`` (the space-time control setup, docs/moving-ompl.md).
+CONTROL_PLANNERS = "cbf-rrtstar-control,cbf-control-rrt"
 
 
 def run_one(planner: str, robot_name: str, scene: Any, seed: int, budget: float, full: bool) -> dict[str, Any]:
@@ -92,11 +99,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--time", type=float, default=20.0)
-    ap.add_argument("--planners", default=DEFAULT_PLANNERS)
+    ap.add_argument("--planners", default=None, help=f"comma-separated (default {DEFAULT_PLANNERS})")
+    ap.add_argument("--control", action="store_true", help=f"the control planners ({CONTROL_PLANNERS}) instead")
     ap.add_argument("--robots", default=DEFAULT_ROBOTS)
     ap.add_argument("--full", action="store_true", help="plan for the whole budget (final cost) instead of stopping at the first solution")
     ap.add_argument("--out", default=None, help="write every run and the summary as JSON")
     args = ap.parse_args(argv)
+    if args.planners is None:
+        args.planners = CONTROL_PLANNERS if args.control else DEFAULT_PLANNERS
+    elif args.control:
+        ap.error("--control and --planners exclude each other")
     logging.basicConfig(level=logging.WARNING)
     from ompl import util as ou
 
