@@ -78,6 +78,10 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "unsafe_states": sum(int(r.get("unsafe_states") or 0) for r in mine),
             "unsafe_segments": sum(int(r.get("unsafe_segments") or 0) for r in mine),
             "median_first_solution_s": _median([r.get("first_solution_time") for r in solved]),
+            # The run stops at its first exact solution in the problem definition: the time to the first
+            # *reported* path (ours' first_solution_time is when the tree first reached the goal, and in a
+            # moving scene's control setup that path may not replay: docs/moving-ompl.md).
+            "median_solve_s": _median([r.get("time") for r in solved]),
             "median_length_m": _median([r.get("cost") for r in solved]),
             "median_arrival_s": _median([r.get("arrival") for r in solved]),
             "median_wall_s": _median([r["wall"] for r in mine]),
