@@ -263,7 +263,7 @@ def test_cbf_rrtstar_control_paths_replay_at_their_times(robot_name: str) -> Non
     _, times = _path_pairs(setup, robot, path)
     # Every control one propagation step; the tree's times where it made no fractional step.
     np.testing.assert_allclose(path.getControlDurations(), DT, rtol=0.0, atol=1e-15)
-    tree_times = st.path_times(obj.dense_solution(obj._reported_vertex)[2])
+    tree_times = st.path_times(obj.dense_solution(obj.solution_vertex())[2])
     n = min(len(times), len(tree_times))
     if robot_name == "double-integrator":
         np.testing.assert_array_equal(times[:n], tree_times[:n])  # whole steps only: the tree's times

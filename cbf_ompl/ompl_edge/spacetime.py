@@ -26,6 +26,11 @@ for a static scene, component 1 is the time :math:`t` [s] from the start
 - **Goal** (:class:`~cbf_ompl.ompl_edge.spacetime_checks.SpaceTimeGoal`): the scene's goal disc in position at any
   time in the horizon.
 
+:func:`~cbf_ompl.ompl_edge.setups.make_control_setup` builds the same
+space, checker, goal and start for a moving scene's ``oc.SimpleSetup``
+(the control space is the robot's; the propagator advances time,
+:mod:`cbf_ompl.ompl_edge.propagator`).
+
 The "free at times" math is :mod:`cbf_ompl.geometry.timed`
 (``point_free_at``, ``segment_free_at``; the callbacks ask them through
 :func:`timed_questions`, natively where the core has them). States
