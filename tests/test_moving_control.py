@@ -239,6 +239,33 @@ def test_cbf_control_rrt_never_keeps_a_refused_motion() -> None:
     assert not setup.haveSolutionPath()
 
 
+def test_first_unreplayed_state_is_check_state_by_state() -> None:
+    """OMPL's check() criterion per control, at the states' own times (what the planner reports by)."""
+    from cbf_ompl.ompl_edge.control_path import first_unreplayed_state
+
+    scene = load_scene("corridor_crossing")
+    robot = SingleIntegrator()
+    ss = make_control_setup(scene, robot)
+    si = ss.getSpaceInformation()
+    a, b = si.allocState(), si.allocState()
+    st.write_state(robot, [1.0, 2.0], 0.0, a)
+    control = si.allocControl()
+    robot.control_to_ompl(np.array([0.5, 0.0]), control)
+    si.propagate(a, control, 1, b)
+    good = oc.PathControl(si)
+    good.append(a)
+    good.append(b, control, DT)
+    assert good.check() and first_unreplayed_state(si, good) == 2
+    for q, t, ompl_check in (([1.0 + 0.5 * DT + 1e-3, 2.0], DT, False), ([1.0 + 0.5 * DT, 2.0], 2 * DT, True)):
+        st.write_state(robot, q, t, b)
+        bad = oc.PathControl(si)
+        bad.append(a)
+        bad.append(b, control, DT)
+        # A wrong place fails both; a wrong time only ours (OMPL's distance ignores time: DEVELOPERS.md).
+        assert first_unreplayed_state(si, bad) == 1
+        assert bad.check() is ompl_check
+
+
 # --------------------------------------------------------------------------- planners
 
 

@@ -113,6 +113,7 @@ from .spacetime import StateReader, is_space_time, state_time, write_state
 
 __all__ = [
     "STEP_SLACK",
+    "TIME_TOLERANCE",
     "build_control_path",
     "check_control_duration",
     "control_steps",
@@ -124,6 +125,10 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 log = logging.getLogger(__name__)
+
+#: Largest difference [s] between a replayed and a recorded state's time that
+#: :func:`first_unreplayed_state` accepts (both are sums of the same steps in floats).
+TIME_TOLERANCE = 1e-9
 
 #: Relative slack in ``duration / dt`` under which a duration counts as a whole
 #: number of steps (``3 * 0.05`` is ``0.15000000000000002``).
@@ -341,9 +346,13 @@ def first_unreplayed_state(si: Any, path: Any) -> int:
     ``check``'s test, control by control (``src/ompl/control/src/PathControl.cpp``):
     state ``i`` is valid, ``floor(0.5 + duration_i / step)`` propagation
     steps from it are all valid (``si.propagateWhileValid``) and end within
-    float epsilon of state ``i + 1`` in the space's distance. A failure at
-    control ``i`` returns ``i + 1`` (the states before it replay); a
-    one-state path returns 0 when that state is invalid.
+    float epsilon of state ``i + 1`` in the space's distance. In space-time
+    also the replay's time must be state ``i + 1``'s (within
+    :data:`TIME_TOLERANCE`): OMPL's distance with time weight 0 ignores a
+    time difference, so ``check`` alone would pass a path at wrong times
+    (DEVELOPERS.md, "Control setups on moving scenes"). A failure at control
+    ``i`` returns ``i + 1`` (the states before it replay); a one-state path
+    returns 0 when that state is invalid.
     """
     n = int(path.getStateCount())
     if n == 0:
@@ -353,10 +362,15 @@ def first_unreplayed_state(si: Any, path: Any) -> int:
     nxt = si.allocState()
     if not si.isValid(path.getState(0)):
         return 0
+    reader = StateReader(si.getStateSpace(), 2) if is_space_time(si.getStateSpace()) else None
     for i in range(int(path.getControlCount())):
         k = int(math.floor(0.5 + path.getControlDuration(i) / step))
         if int(si.propagateWhileValid(path.getState(i), path.getControl(i), k, nxt)) != k:
             return i + 1
         if not float(si.distance(nxt, path.getState(i + 1))) <= tol:
             return i + 1
+        if reader is not None:
+            gap = state_time(reader(nxt, 0)) - state_time(reader(path.getState(i + 1), 1))
+            if not abs(gap) <= TIME_TOLERANCE:
+                return i + 1
     return n
