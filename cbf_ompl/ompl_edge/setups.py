@@ -33,6 +33,10 @@ Both share these pieces:
   planners.
 - **Objective** ``ob.PathLengthOptimizationObjective``.
 
+On a moving scene both setups are in space-time (``ob.SpaceTimeStateSpace``
+with the checker, goal and start of :mod:`cbf_ompl.ompl_edge.spacetime_checks`;
+docs/moving-ompl.md).
+
 OMPL keeps raw pointers or nanobind handles to several of these Python
 objects; every one is stored on the returned setup, see :func:`setup_parts`.
 """
