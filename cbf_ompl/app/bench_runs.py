@@ -83,6 +83,8 @@ class RunTask:
     planner_params: tuple[tuple[str, Any], ...] = ()
     #: Keyword parameters of the robot, as ``(name, value)`` pairs.
     robot_params: tuple[tuple[str, Any], ...] = ()
+    #: A moving scene's space-time horizon [s] (None: the setups' default).
+    horizon: float | None = None
 
     @property
     def experiment(self) -> str:
@@ -188,7 +190,7 @@ _CONTEXTS = threading.local()
 def _context(task: RunTask) -> _Context:
     cache: dict[tuple[Any, ...], _Context] = getattr(_CONTEXTS, "cache", None) or {}
     _CONTEXTS.cache = cache
-    key = (task.scene, task.robot, task.robot_params, task.kind)
+    key = (task.scene, task.robot, task.robot_params, task.kind, task.horizon)
     if key not in cache:
         cache[key] = _build_context(task)
     return cache[key]
@@ -217,7 +219,7 @@ def _build_context(task: RunTask) -> _Context:
     robot = robot_for_scene(task.robot, scene, **dict(task.robot_params))
     seed_ompl(task.seed)
     # run_benchmark checked the problem of every scene before making the tasks.
-    setup = make_setup(task.kind, scene, robot, cbf=True, check=False)
+    setup = make_setup(task.kind, scene, robot, cbf=True, check=False, horizon=task.horizon)
     parts = setup_parts(setup)
     plain_prop = None
     if task.kind == "control":

@@ -124,6 +124,7 @@ def make_tasks(
     log_dir: Path,
     planner_params: Mapping[str, Mapping[str, Any]] | None = None,
     robot_params: Mapping[str, Any] | None = None,
+    horizon: float | None = None,
 ) -> list[RunTask]:
     """Every run of the benchmark, run index first (so an early end leaves every planner about as many runs).
 
@@ -131,7 +132,8 @@ def make_tasks(
     same for every planner (paired comparison) and whoever runs it.
     ``planner_params`` maps a registry planner name to its parameters and
     ``robot_params`` are the robot's keyword parameters; each task carries
-    them as ``(name, value)`` pairs (picklable for spawn workers and Dask).
+    them as ``(name, value)`` pairs (picklable for spawn workers and Dask),
+    and ``horizon``, a moving scene's space-time horizon [s].
     """
     from .planners import get_spec
 
@@ -159,6 +161,7 @@ def make_tasks(
                         str(log_dir),
                         per_planner[name],
                         robot_kw,
+                        None if horizon is None else float(horizon),
                     )
                 )
     return tasks
@@ -199,6 +202,7 @@ def run_benchmark(
     planner_params: Mapping[str, Mapping[str, Any]] | None = None,
     robot_params: Mapping[str, Any] | None = None,
     check_problems: bool = True,
+    horizon: float | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir/benchmark.db``, the logs, ``extras.json`` and figures.
 
@@ -240,6 +244,10 @@ def run_benchmark(
         False when the caller has already checked every scene's problem for
         the robot (:meth:`~cbf_ompl.geometry.scene.Scene.check_problem`);
         the runs never check it again (their setups are built unchecked).
+    horizon
+        The space-time setups' last time [s] on moving scenes (default:
+        :func:`~cbf_ompl.ompl_edge.spacetime.default_horizon`); every scene
+        must move, and its robot reach the goal within it.
 
     Returns
     -------
@@ -264,11 +272,13 @@ def run_benchmark(
     check_seed_range(seed, runs, group_count(scenes, planners))
     if check_problems:
         _check_problems(scenes, robot, robot_params, planners)
+    if horizon is not None:
+        _check_horizon(scenes, robot, robot_params, horizon)
     out_dir = Path(out_dir)
     created = [p for p in (out_dir, out_dir / "logs") if not p.exists()]
     log_dir = _fresh_log_dir(out_dir)
     per_planner = _planner_params(planners, planner_params, max_iterations)
-    tasks = make_tasks(scenes, robot, planners, runs, time_limit, seed, log_dir, per_planner, robot_params)
+    tasks = make_tasks(scenes, robot, planners, runs, time_limit, seed, log_dir, per_planner, robot_params, horizon)
     if not dask_address:
         jobs = worker_count(jobs, len(tasks))
     try:
@@ -388,6 +398,30 @@ def _check_problems(
             if e.source is not None:
                 raise
             raise SceneError(e.field, e.value, e.reason, source=str(name)) from None
+
+
+def _check_horizon(scenes: Sequence[str], robot: str, robot_params: Mapping[str, Any] | None, horizon: float) -> None:
+    """A horizon suits every scene: each one moves, and its robot can reach the goal within it.
+
+    Raises
+    ------
+    ParameterError
+        On ``horizon``, naming the scene: a static scene (the horizon would
+        be silently ignored there) or a horizon the robot cannot reach the
+        goal in (:func:`~cbf_ompl.ompl_edge.spacetime.check_horizon`).
+    """
+    from ..geometry.builtin_scenes import load_scene
+    from ..ompl_edge.spacetime import check_horizon
+    from ..robots import robot_for_scene
+
+    for name in scenes:
+        scene = load_scene(name)
+        if not scene.is_moving:
+            raise ParameterError("horizon", horizon, f"applies to moving scenes only (scene {name!r} stands still)")
+        try:
+            check_horizon(horizon, scene, robot_for_scene(robot, scene, **dict(robot_params or {})))
+        except ParameterError as e:
+            raise ParameterError("horizon", horizon, f"{e.reason} (scene {name!r})") from None
 
 
 def _fresh_log_dir(out_dir: Path) -> Path:

@@ -268,6 +268,10 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
         ),
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument(
+        "--horizon", type=positive_float, metavar="SECONDS",
+        help="moving scenes: the last time [s] of the space-time setups (default: twice the time to cross the bounds)",
+    )
     add_setting_options(parser)
 
 
@@ -317,6 +321,15 @@ def _bench_prepared(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _run_benchmark(args: argparse.Namespace, scenes: list[str], params: Any, robot_params: Any) -> dict[str, Any]:
+    try:
+        return _run_benchmark_with_horizon(args, scenes, params, robot_params)
+    except ParameterError as e:
+        if e.field == "horizon":
+            raise ParameterError("--horizon", e.value, e.reason) from None
+        raise
+
+
+def _run_benchmark_with_horizon(args: argparse.Namespace, scenes: list[str], params: Any, robot_params: Any) -> dict[str, Any]:
     from .benchmark import run_benchmark
 
     return run_benchmark(
@@ -335,6 +348,7 @@ def _run_benchmark(args: argparse.Namespace, scenes: list[str], params: Any, rob
         planner_params=params,
         robot_params=robot_params,
         check_problems=False,  # load_problem checked each scene (naming it as given)
+        horizon=args.horizon,
     )
 
 
