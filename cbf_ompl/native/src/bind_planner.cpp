@@ -51,6 +51,25 @@ nb::ndarray<nb::numpy, std::int64_t> shortcuts_array(const std::vector<cbf::Shor
   return nb::ndarray<nb::numpy, std::int64_t>(data, {n, 3}, owner);
 }
 
+// The exact rows' counters (plan/row_stats.hpp) as (2, 10, 5): kind (choose-parent,
+// rewire), final status (the Status codes), then rows, steered steps,
+// connection sub-steps, QP solves and rows pruned before their first step.
+nb::ndarray<nb::numpy, std::int64_t> row_stats_array(const cbf::RowStats& st) {
+  constexpr std::size_t K = cbf::ROW_KINDS, S = cbf::ROW_STATUSES, F = 5;
+  auto* data = new std::int64_t[K * S * F];
+  for (std::size_t k = 0; k < K; ++k)
+    for (std::size_t s = 0; s < S; ++s) {
+      std::int64_t* out = data + (k * S + s) * F;
+      out[0] = st.rows[k][s];
+      out[1] = st.steps[k][s];
+      out[2] = st.connection_steps[k][s];
+      out[3] = st.qp_solves[k][s];
+      out[4] = s == cbf::PRUNED ? st.pruned_at_once[k] : 0;
+    }
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<std::int64_t*>(p); });
+  return nb::ndarray<nb::numpy, std::int64_t>(data, {K, S, F}, owner);
+}
+
 // _testing hook: `walks` shortcut walks (plan/shortcut.hpp) over `tree`'s path
 // to `goal`, one walker (its pair memory kept across them), each with the
 // steering-step `budget`; per walk (shortcuts, attempts, qp_solves, pairs
@@ -153,6 +172,10 @@ void bind_planner(nb::module_& m, const char* name) {
       .def_prop_ro("growth_work", &P::growth_work)
       .def_prop_ro("informed_samples", &P::informed_samples)
       .def_prop_ro("held_steerings", &P::held_steerings)
+      .def_prop_ro("row_stats", [](const P& p) { return row_stats_array(p.row_stats()); }, nb::rv_policy::move,
+                   "The exact rows so far, (2, 10, 5): kind (0 choose-parent, 1 rewire), final status "
+                   "(SteerStatus codes), then rows, steered steps, connection sub-steps, QP solves, and "
+                   "rows pruned before their first step (in the PRUNED row).")
       .def_prop_ro("retime_checks", [](const P& p) { return p.retime_stats().checks; },
                    "Re-timed subtrees checked by the rewire rule in time (plan/retime.hpp; moving scenes only).")
       .def_prop_ro("retime_edges", [](const P& p) { return p.retime_stats().edges; },

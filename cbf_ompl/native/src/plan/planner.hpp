@@ -30,6 +30,7 @@
 #include "plan/cross_entropy.hpp"
 #include "plan/retime.hpp"
 #include "plan/rng.hpp"
+#include "plan/row_stats.hpp"
 #include "plan/stall.hpp"
 #include "plan/shortcut.hpp"
 #include "steer/steering.hpp"
@@ -279,6 +280,7 @@ class Planner {
   long informed_samples() const { return informed_samples_; }
   long held_steerings() const { return held_steerings_; }
   const RetimeStats& retime_stats() const { return retime_stats_; }
+  const RowStats& row_stats() const { return row_stats_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -345,6 +347,7 @@ class Planner {
   std::shared_ptr<TimedEdgeGate> gate_ = std::make_shared<SteererEdgeGate<R>>(exact_);
   Retimer retimer_;
   RetimeStats retime_stats_;
+  RowStats row_stats_;
   // shortcut_share: the steering work of the iterations (walks excluded), the walks' credit
   // the growth work already credited (from -SHORTCUT_HEADSTART: the first walk's head start),
   // and whether the budget ended the last walk.
@@ -581,6 +584,7 @@ class Planner {
       start_at(exact_, j);
       exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, arc_limit(bound - offset), Poll{this});
       tally(tr, exact_);
+      row_stats_.add(ROW_CHOOSE_PARENT, tr);
       if (tr.status != REACHED || !fresh_ok(tr, tree_.time(j))) continue;
       const double c = edge_cost(offset, j, tr);
       bound = std::fmin(bound, c);
@@ -619,6 +623,7 @@ class Planner {
       start_at(exact_, i_new);
       exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, arc_limit(bound - cost_new), Poll{this});
       tally(tr, exact_);
+      row_stats_.add(ROW_REWIRE, tr);
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
       const double c = edge_cost(cost_new, i_new, tr);

@@ -62,6 +62,7 @@ struct Trajectory {
   int status = RUNNING;
   double arc = 0.0;
   long qp_solves = 0;
+  long steered = 0;  // exact steering: the steps before the terminal connection
   long num_states(int nx) const { return static_cast<long>(states.size()) / nx; }
 };
 
@@ -188,6 +189,7 @@ class Steerer {
     push_state(tr, q0);
     scene_.time = t0_;
     run_exact(tr, q0, target, o, arc_limit, stop);
+    tr.steered = static_cast<long>(tr.durations.size());
     if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED)))
       connect(tr, target, o.filtered_connection);
   }
@@ -317,6 +319,7 @@ class Steerer {
     tr.status = RUNNING;
     tr.arc = 0.0;
     tr.qp_solves = 0;
+    tr.steered = 0;
   }
   static void push_state(Trajectory& tr, const State& q) { tr.states.insert(tr.states.end(), q.begin(), q.end()); }
   State state_at(const Trajectory& tr, long i) const {
