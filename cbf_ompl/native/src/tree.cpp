@@ -140,13 +140,19 @@ void Tree::append_edge(EdgePool& pool, std::int64_t i, const double* start, cons
   // (memcmp: -0.0 and 0.0, or NaN payloads, are kept too). The prediction of
   // state k starts from the given state k - 1, which re-integration
   // reproduces by induction.
+  // A steerer's own record that it integrated a state with this very function
+  // stands for the prediction (it would compare equal: same function, same
+  // arguments, IEEE arithmetic without contraction).
   predicted_.resize(nx);
+  const bool vouched = integrator_ && edge.integrator_key && std::strcmp(edge.integrator_key, integrator_->key()) == 0;
   std::int32_t kept = 0;
   for (std::int64_t k = 0; k < len; ++k) {
     const double* given = edge.states + k * nx_;
     bool keep = true;
     if (k == 0) {
       keep = std::memcmp(given, start, nx * sizeof(double)) != 0;
+    } else if (vouched && k < edge.integrated_until) {
+      keep = false;
     } else if (integrator_) {
       integrator_->step(given - nx_, edge.controls + (k - 1) * nu_, edge.durations[k - 1], predicted_.data());
       keep = std::memcmp(given, predicted_.data(), nx * sizeof(double)) != 0;

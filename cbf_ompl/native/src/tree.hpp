@@ -96,6 +96,13 @@ struct EdgeView {
   const double* controls = nullptr;   // (len - 1, nu)
   const double* durations = nullptr;  // (len - 1,)
   std::int64_t len = 0;               // number of states; 0 for "no edge"
+  // Optional, from a steerer that integrated the states itself: states 1 ..
+  // integrated_until - 1 are, bit for bit, the integrator with key
+  // integrator_key stepped from the state before with the control and
+  // duration before; store_edge then takes them as reproduced without
+  // stepping again (same key, same function). nullptr: every state is compared.
+  const char* integrator_key = nullptr;
+  std::int64_t integrated_until = 0;
 };
 
 // The time rule: t0 + durations[0] + durations[1] + ... summed in this order

@@ -114,7 +114,8 @@ class RobotIntegrator final : public EdgeIntegrator {
     const typename R::State y = robot_.integrate(x, u, dt);
     std::copy(y.begin(), y.end(), q1);
   }
-  const char* key() const override { return typeid(R).name(); }
+  const char* key() const override { return robot_key(); }
+  static const char* robot_key() { return typeid(R).name(); }
 
  private:
   R robot_;
@@ -388,7 +389,10 @@ class Planner {
   }
   double cost(std::int64_t i) const { return tree_.costs().data()[i]; }
   static EdgeView view(const Trajectory& t) {
-    return {t.states.data(), t.inputs.data(), t.durations.data(), t.num_states(NX)};
+    // The steerer integrated every state but a snapped one with R::integrate (RobotIntegrator<R>).
+    const std::int64_t n = t.num_states(NX);
+    return {t.states.data(), t.inputs.data(), t.durations.data(), n, RobotIntegrator<R>::robot_key(),
+            t.snapped >= 0 ? std::min<std::int64_t>(t.snapped, n) : n};
   }
   bool in_goal(const Vec<D>& p) const {
     double d2 = 0.0;

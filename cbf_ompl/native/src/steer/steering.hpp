@@ -63,6 +63,10 @@ struct Trajectory {
   double arc = 0.0;
   long qp_solves = 0;
   long steered = 0;  // exact steering: the steps before the terminal connection
+  // The one state not integrated from the state before it (the terminal
+  // connection's end, snapped to the target), or -1: every other state is
+  // robot.integrate(previous state, input, duration) as recorded.
+  long snapped = -1;
   long num_states(int nx) const { return static_cast<long>(states.size()) / nx; }
 };
 
@@ -320,6 +324,7 @@ class Steerer {
     tr.arc = 0.0;
     tr.qp_solves = 0;
     tr.steered = 0;
+    tr.snapped = -1;
   }
   static void push_state(Trajectory& tr, const State& q) { tr.states.insert(tr.states.end(), q.begin(), q.end()); }
   State state_at(const Trajectory& tr, long i) const {
@@ -624,6 +629,7 @@ class Steerer {
       }
     }
     State prev = state_at(tr, tr.num_states(NX) - 1);
+    tr.snapped = tr.num_states(NX) + static_cast<long>(states.size()) - 1;
     for (size_t j = 0; j < states.size(); ++j) {
       push_state(tr, states[j]);
       const Input& w = pieces_[piece_of[j]].w;
