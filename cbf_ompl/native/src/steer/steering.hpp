@@ -302,6 +302,11 @@ class Steerer {
       throw std::invalid_argument("steering: start times need one entry per pair (or none)");
   }
   std::vector<Piece<NU>> pieces_;
+  // Scratch of run_exact (the progress window's errors) and connection (its sub-steps).
+  std::vector<double> errs_;
+  std::vector<State> conn_states_;
+  std::vector<size_t> conn_piece_;
+  std::vector<double> conn_taus_;
 
   double reach(double duration) const {
     return can_cull_ ? duration * robot_.reach_speed() : std::numeric_limits<double>::infinity();
@@ -470,7 +475,8 @@ class Steerer {
     State x_ref = q0;  // the plan rolled out in free space (robots whose CLF tracks it)
     const double c3 = set_.clf_rate, inv_w = 1.0 / set_.slack_weight;
     const long W = o.progress_window;
-    std::vector<double> errs;
+    std::vector<double>& errs = errs_;  // reused across rows
+    errs.clear();
     if (W) errs.reserve(static_cast<size_t>(o.max_steps));
     long last_gain = 0;
     for (long k = 0; k < o.max_steps; ++k) {
@@ -591,9 +597,12 @@ class Steerer {
     cull(q, reach(total));
     scene_.values(R::position(q));
     const Input lo = robot_.w_lo(), hi = robot_.w_hi();
-    std::vector<State> states;
-    std::vector<size_t> piece_of;
-    std::vector<double> taus;
+    std::vector<State>& states = conn_states_;  // reused across connections
+    std::vector<size_t>& piece_of = conn_piece_;
+    std::vector<double>& taus = conn_taus_;
+    states.clear();
+    piece_of.clear();
+    taus.clear();
     for (size_t j = 0; j < pieces_.size(); ++j) {
       const Piece<NU>& pc = pieces_[j];
       for (int i = 0; i < NU; ++i)
