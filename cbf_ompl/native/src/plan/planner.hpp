@@ -99,9 +99,13 @@ struct PlannerConfig {
 
 // The robot's step function for the tree's compact edges: the very
 // R::integrate the steering records its states with (same binary, same
-// arguments, -ffp-contract=off), so re-integration is bit for bit; the tree
-// still compares every state when it stores an edge and keeps those that
-// differ (the snapped end of a terminal connection).
+// arguments, -ffp-contract=off), so re-integration is bit for bit. The
+// planner's edges vouch for their states with robot_key() (Planner::view), so
+// the tree compares only the states the steerer did not integrate (the
+// snapped end of a terminal connection). That needs R::integrate to depend on
+// its arguments alone, not on the robot's parameters: the integrator is the
+// exploratory steerer's robot, and an edge may come from the exact steerer's
+// (e.g. with the paper's CLF). Every built-in robot's integrate is so.
 template <class R>
 class RobotIntegrator final : public EdgeIntegrator {
  public:
