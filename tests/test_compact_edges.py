@@ -174,3 +174,32 @@ def test_compact_pool_holds_about_the_controls_alone(grown_2d: tuple[Any, Search
     per_vertex = 40 * len(tree)  # offsets and counts
     assert tree.pool_bytes - per_vertex <= 8 * steps * (nu + 0.5), (tree.pool_bytes, steps)
     assert tree.pool_bytes < 8 * steps * (nx + nu + 1) / 2
+
+
+def _unicycle_planner(compact: bool) -> tuple[Any, Any]:
+    """The unicycle's core planner whose exact steerer has other parameters than its exploratory one."""
+    normals = np.vstack([np.eye(2), -np.eye(2)])
+    rows = {"ellipse": np.ascontiguousarray([[4.0, 4.0, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0],
+                                             [7.0, 2.5, 4.0, 0.0, 0.0, 1.0, 1.0, 4.0]]),
+            "half_plane": np.ascontiguousarray(np.hstack([normals, np.array([[10.0], [10.0], [0.0], [0.0]])]))}
+    kw = dict(dt=0.05, alpha1=1.0, alpha2=1.0, margin=1e-8, clf_rate=2.0, slack_weight=1e3, max_backtracks=4)
+    explore = _core.UnicycleSteering([0.0, 1.0, -3.0, 3.0, 0.2, 0.0], rows, **kw)
+    exact = _core.UnicycleSteering([0.0, 0.8, -2.0, 2.5, 0.3, 1.0], rows, **kw)  # paper CLF, other limits and d
+    tree = _core.Tree(3, 2, 2)
+    tree.add_root(np.array([0.5, 0.5, 0.0]))
+    cfg = _core.PlannerConfig()
+    cfg.sample_low, cfg.sample_high = [0.0, 0.0, -np.pi], [10.0, 10.0, np.pi]
+    cfg.goal, cfg.goal_radius = [9.5, 9.5], 0.6
+    cfg.compact_edges = compact
+    return _core.UnicyclePlanner(tree, explore, exact, cfg, 11), tree
+
+
+def test_edges_vouched_for_by_either_steerer_reintegrate_exactly() -> None:
+    """The planner's edges vouch for their states (uni-bound): also those of an exact steerer with other parameters."""
+    a, ta = _unicycle_planner(True)
+    b, tb = _unicycle_planner(False)
+    _run(a, 400)
+    _run(b, 400)
+    assert a.rewires > 0
+    _assert_same_edges(ta, tb)
+    _assert_compact(ta, tb)
