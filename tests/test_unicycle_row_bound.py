@@ -9,8 +9,9 @@ included), and the terminal connection turns on the spot (``v_min <= 0``
 is required), which costs no arc. So no bound that counts the turn the
 heading needs is admissible: a row that starts facing away from a target
 behind it reaches at exactly the straight distance (tested below), and the
-CBF rows of the unicycle constrain only its speed (``cbf_row``: the row is
-``-(g.e) v <= alpha h``), so obstacles can hold ``v`` at 0 while it turns.
+CBF rows of the unicycle never constrain its turn rate (``cbf_row``: in 2-D
+the row is ``-(g.e) v <= alpha h``), so obstacles can hold ``v`` at 0 while
+it turns.
 
 Checked here: the straight-line bound holds from every recorded state of
 every reached edge (2-D and 3-D); a row pruned with a limit just above its
