@@ -30,6 +30,7 @@
 #include "plan/cross_entropy.hpp"
 #include "plan/retime.hpp"
 #include "plan/rng.hpp"
+#include "plan/row_stats.hpp"
 #include "plan/stall.hpp"
 #include "plan/shortcut.hpp"
 #include "steer/steering.hpp"
@@ -98,9 +99,13 @@ struct PlannerConfig {
 
 // The robot's step function for the tree's compact edges: the very
 // R::integrate the steering records its states with (same binary, same
-// arguments, -ffp-contract=off), so re-integration is bit for bit; the tree
-// still compares every state when it stores an edge and keeps those that
-// differ (the snapped end of a terminal connection).
+// arguments, -ffp-contract=off), so re-integration is bit for bit. The
+// planner's edges vouch for their states with robot_key() (Planner::view), so
+// the tree compares only the states the steerer did not integrate (the
+// snapped end of a terminal connection). That needs R::integrate to depend on
+// its arguments alone, not on the robot's parameters: the integrator is the
+// exploratory steerer's robot, and an edge may come from the exact steerer's
+// (e.g. with the paper's CLF). Every built-in robot's integrate is so.
 template <class R>
 class RobotIntegrator final : public EdgeIntegrator {
  public:
@@ -113,7 +118,8 @@ class RobotIntegrator final : public EdgeIntegrator {
     const typename R::State y = robot_.integrate(x, u, dt);
     std::copy(y.begin(), y.end(), q1);
   }
-  const char* key() const override { return typeid(R).name(); }
+  const char* key() const override { return robot_key(); }
+  static const char* robot_key() { return typeid(R).name(); }
 
  private:
   R robot_;
@@ -279,6 +285,7 @@ class Planner {
   long informed_samples() const { return informed_samples_; }
   long held_steerings() const { return held_steerings_; }
   const RetimeStats& retime_stats() const { return retime_stats_; }
+  const RowStats& row_stats() const { return row_stats_; }
   const PlannerConfig& config() const { return cfg_; }
 
  private:
@@ -345,6 +352,7 @@ class Planner {
   std::shared_ptr<TimedEdgeGate> gate_ = std::make_shared<SteererEdgeGate<R>>(exact_);
   Retimer retimer_;
   RetimeStats retime_stats_;
+  RowStats row_stats_;
   // shortcut_share: the steering work of the iterations (walks excluded), the walks' credit
   // the growth work already credited (from -SHORTCUT_HEADSTART: the first walk's head start),
   // and whether the budget ended the last walk.
@@ -385,7 +393,10 @@ class Planner {
   }
   double cost(std::int64_t i) const { return tree_.costs().data()[i]; }
   static EdgeView view(const Trajectory& t) {
-    return {t.states.data(), t.inputs.data(), t.durations.data(), t.num_states(NX)};
+    // The steerer integrated every state but a snapped one with R::integrate (RobotIntegrator<R>).
+    const std::int64_t n = t.num_states(NX);
+    return {t.states.data(), t.inputs.data(), t.durations.data(), n, RobotIntegrator<R>::robot_key(),
+            t.snapped >= 0 ? std::min<std::int64_t>(t.snapped, n) : n};
   }
   bool in_goal(const Vec<D>& p) const {
     double d2 = 0.0;
@@ -581,6 +592,7 @@ class Planner {
       start_at(exact_, j);
       exact_.exact_into(tr, vertex_state(j), ext.q, cfg_.exact, arc_limit(bound - offset), Poll{this});
       tally(tr, exact_);
+      row_stats_.add(ROW_CHOOSE_PARENT, tr);
       if (tr.status != REACHED || !fresh_ok(tr, tree_.time(j))) continue;
       const double c = edge_cost(offset, j, tr);
       bound = std::fmin(bound, c);
@@ -619,6 +631,7 @@ class Planner {
       start_at(exact_, i_new);
       exact_.exact_into(tr, ext.q, vertex_state(j), cfg_.exact, arc_limit(bound - cost_new), Poll{this});
       tally(tr, exact_);
+      row_stats_.add(ROW_REWIRE, tr);
       // q_new's very state is reached with no step: no edge to give it.
       if (tr.status != REACHED || tr.num_states(NX) < 2) continue;
       const double c = edge_cost(cost_new, i_new, tr);

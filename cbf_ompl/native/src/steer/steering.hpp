@@ -62,6 +62,11 @@ struct Trajectory {
   int status = RUNNING;
   double arc = 0.0;
   long qp_solves = 0;
+  long steered = 0;  // exact steering: the steps before the terminal connection
+  // The one state not integrated from the state before it (the terminal
+  // connection's end, snapped to the target), or -1: every other state is
+  // robot.integrate(previous state, input, duration) as recorded.
+  long snapped = -1;
   long num_states(int nx) const { return static_cast<long>(states.size()) / nx; }
 };
 
@@ -188,6 +193,7 @@ class Steerer {
     push_state(tr, q0);
     scene_.time = t0_;
     run_exact(tr, q0, target, o, arc_limit, stop);
+    tr.steered = static_cast<long>(tr.durations.size());
     if (o.connect && (tr.status == REACHED || (o.connect_on_stall && tr.status == STALLED)))
       connect(tr, target, o.filtered_connection);
   }
@@ -296,6 +302,11 @@ class Steerer {
       throw std::invalid_argument("steering: start times need one entry per pair (or none)");
   }
   std::vector<Piece<NU>> pieces_;
+  // Scratch of run_exact (the progress window's errors) and connection (its sub-steps).
+  std::vector<double> errs_;
+  std::vector<State> conn_states_;
+  std::vector<size_t> conn_piece_;
+  std::vector<double> conn_taus_;
 
   double reach(double duration) const {
     return can_cull_ ? duration * robot_.reach_speed() : std::numeric_limits<double>::infinity();
@@ -317,6 +328,8 @@ class Steerer {
     tr.status = RUNNING;
     tr.arc = 0.0;
     tr.qp_solves = 0;
+    tr.steered = 0;
+    tr.snapped = -1;
   }
   static void push_state(Trajectory& tr, const State& q) { tr.states.insert(tr.states.end(), q.begin(), q.end()); }
   State state_at(const Trajectory& tr, long i) const {
@@ -462,7 +475,8 @@ class Steerer {
     State x_ref = q0;  // the plan rolled out in free space (robots whose CLF tracks it)
     const double c3 = set_.clf_rate, inv_w = 1.0 / set_.slack_weight;
     const long W = o.progress_window;
-    std::vector<double> errs;
+    std::vector<double>& errs = errs_;  // reused across rows
+    errs.clear();
     if (W) errs.reserve(static_cast<size_t>(o.max_steps));
     long last_gain = 0;
     for (long k = 0; k < o.max_steps; ++k) {
@@ -583,9 +597,12 @@ class Steerer {
     cull(q, reach(total));
     scene_.values(R::position(q));
     const Input lo = robot_.w_lo(), hi = robot_.w_hi();
-    std::vector<State> states;
-    std::vector<size_t> piece_of;
-    std::vector<double> taus;
+    std::vector<State>& states = conn_states_;  // reused across connections
+    std::vector<size_t>& piece_of = conn_piece_;
+    std::vector<double>& taus = conn_taus_;
+    states.clear();
+    piece_of.clear();
+    taus.clear();
     for (size_t j = 0; j < pieces_.size(); ++j) {
       const Piece<NU>& pc = pieces_[j];
       for (int i = 0; i < NU; ++i)
@@ -621,6 +638,7 @@ class Steerer {
       }
     }
     State prev = state_at(tr, tr.num_states(NX) - 1);
+    tr.snapped = tr.num_states(NX) + static_cast<long>(states.size()) - 1;
     for (size_t j = 0; j < states.size(); ++j) {
       push_state(tr, states[j]);
       const Input& w = pieces_[piece_of[j]].w;
