@@ -94,6 +94,12 @@ MOVING_PLANNERS = (
     "rrt",
     "rrtconnect",
 )
+#: Added to :data:`MOVING_PLANNERS` by ``--moving --control``: the control setups in space-time
+#: (CBF-RRT* and oc.RRT with the CBF propagator; the plain propagator's segments are unchecked by design).
+MOVING_CONTROL_PLANNERS = (
+    "cbf-rrtstar-control",
+    "cbf-control-rrt",
+)
 #: Random moving scenes of the moving soak, per dimension.
 RANDOM_MOVING_SCENES = 12
 
@@ -187,12 +193,20 @@ def combos(dims: tuple[int, ...] = (2, 3), moving: bool = False) -> list[tuple[s
     return out
 
 
+def soak_planners(moving: bool = False, control: bool = False) -> tuple[str, ...]:
+    """The planners a soak cycles through (``control``: the moving soak's control setups too)."""
+    if not moving:
+        return PLANNERS
+    return MOVING_PLANNERS + (MOVING_CONTROL_PLANNERS if control else ())
+
+
 def make_tasks(
-    n: int, seed: int, t_lo: float, t_hi: float, dims: tuple[int, ...] = (2, 3), moving: bool = False
+    n: int, seed: int, t_lo: float, t_hi: float, dims: tuple[int, ...] = (2, 3), moving: bool = False,
+    control: bool = False,
 ) -> list[dict[str, Any]]:
     """``n`` run descriptions cycling through every (scene, robot, planner), random seeds and budgets."""
     rng = random.Random(seed)
-    planners = MOVING_PLANNERS if moving else PLANNERS
+    planners = soak_planners(moving, control)
     base = [(s, r, p) for (s, r) in combos(dims, moving) for p in planners]
     tasks = []
     for i in range(n):
@@ -323,10 +337,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="/tmp/soak_result.json")
     parser.add_argument("--dims", default="2,3", help="workspace dimensions of the built-in scenes to soak, e.g. 3")
     parser.add_argument("--moving", action="store_true", help="soak moving scenes (built-in and random) with MOVING_PLANNERS")
+    parser.add_argument(
+        "--control", action="store_true", help="with --moving: the control setups too (MOVING_CONTROL_PLANNERS)"
+    )
     args = parser.parse_args(argv)
+    if args.control and not args.moving:
+        parser.error("--control applies to the moving soak (--moving) only")
 
     dims = tuple(int(d) for d in args.dims.split(","))
-    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time, dims, args.moving)
+    tasks = make_tasks(args.runs, args.seed, args.min_time, args.max_time, dims, args.moving, args.control)
     jobs = max(1, args.jobs)
     chunks = [tasks[k::jobs] for k in range(jobs)]
     t0 = time.perf_counter()
@@ -361,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         "requested_runs": args.runs,
         "jobs": jobs,
         "budget_s": [args.min_time, args.max_time],
-        "planners": list(MOVING_PLANNERS if args.moving else PLANNERS),
+        "planners": list(soak_planners(args.moving, args.control)),
         "combos": [list(c) for c in combos(dims, args.moving)],
         "runs": total("runs"),
         "crashes": total("crashes"),
