@@ -42,8 +42,17 @@ def test_preset_sets_every_paper_value_and_defaults_are_the_listed_ones() -> Non
     assert {d.parameter for d in PAPER_DEVIATIONS} == set(PRESETS["paper"])
     for d in PAPER_DEVIATIONS:
         assert paper.get_param(d.parameter) == d.paper, d.parameter
-        assert default.get_param(d.parameter) == d.default, d.parameter
-        assert CBFRRTstar.PARAMS[d.parameter].default == d.default, d.parameter
+        if d.robot is None:
+            assert default.get_param(d.parameter) == d.default, d.parameter
+            assert CBFRRTstar.PARAMS[d.parameter].default == d.default, d.parameter
+        else:
+            # One robot's default (Robot.default_gains); the others keep the paper's.
+            sc = cbf_ompl.load_scene("paper")
+            robot = cbf_ompl.make_robot(d.robot)
+            si = make_geometric_setup(sc, robot).getSpaceInformation()
+            assert CBFRRTstar(si, sc, robot).get_param(d.parameter) == d.default, d.parameter
+            assert CBFRRTstar(si, sc, robot, preset="paper").get_param(d.parameter) == d.paper, d.parameter
+            assert default.get_param(d.parameter) == d.paper == CBFRRTstar.PARAMS[d.parameter].default, d.parameter
         assert d.paper != d.default, d.parameter
     assert paper.preset == "paper" and default.preset is None
     # Values the paper shares with the defaults stay as they are.

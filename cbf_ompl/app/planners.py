@@ -212,13 +212,21 @@ class OursFactory:
         # by hand.
         return CBFRRTstar(si, scene, robot, adaptive=self.adaptive, rewire=self.rewire, **self.params)
 
-    def parameter_start(self) -> tuple[Mapping[str, Any], dict[str, Any]]:
-        """``(table, values)``: the parameter table and the values a new planner has, as its constructor sets them."""
+    def parameter_start(self, robot: Robot | None = None) -> tuple[Mapping[str, Any], dict[str, Any]]:
+        """``(table, values)``: the table and the values a new planner for ``robot`` has (as its constructor sets them).
+
+        Without ``robot`` the gains are the table's (the base robot's).
+        """
+        from ..planning.parameters import parameter_defaults
         from ..planning.planner import CBFRRTstar
         from ..planning.presets import preset_values
 
         rest = {k: v for k, v in self.params.items() if k != "preset"}
-        values = {k: spec.default for k, spec in CBFRRTstar.PARAMS.items()}
+        values = (
+            {k: spec.default for k, spec in CBFRRTstar.PARAMS.items()}
+            if robot is None
+            else parameter_defaults(CBFRRTstar.PARAMS, robot)
+        )
         return CBFRRTstar.PARAMS, {**values, **preset_values(self.params.get("preset")), **rest}
 
 
@@ -231,8 +239,8 @@ class ExactFactory:
 
         return ExactCLFCBFQP(si, scene, robot)
 
-    def parameter_start(self) -> tuple[Mapping[str, Any], dict[str, Any]]:
-        """``(table, values)`` of a new planner (the defaults)."""
+    def parameter_start(self, robot: Robot | None = None) -> tuple[Mapping[str, Any], dict[str, Any]]:
+        """``(table, values)`` of a new planner (the defaults: the paper's, for every robot)."""
         from ..planning.exact_planner import ExactCLFCBFQP
 
         return ExactCLFCBFQP.PARAMS, {k: spec.default for k, spec in ExactCLFCBFQP.PARAMS.items()}
@@ -483,7 +491,7 @@ def check_param_values(name: str, robot: Robot, params: Mapping[str, Any]) -> No
         return
     from ..planning.parameter_base import checked_params
 
-    table, start = spec.factory.parameter_start()
+    table, start = spec.factory.parameter_start(robot)
     checked_params(table, robot, start, params)
 
 

@@ -51,7 +51,7 @@ from .presets import paper_clf_robot, preset_values
 from .reference_point import heading_to, position_of, with_position
 from ..robots import Robot
 from ..geometry.scene import Scene
-from ..steering import DEFAULT_STEERING, ExactSteering, SteerStatus
+from ..steering import ExactSteering, SteerStatus
 
 __all__ = ["ExactCLFCBFQP"]
 
@@ -92,7 +92,7 @@ class ExactCLFCBFQP(ob.Planner):
     PARAMS: ClassVar[dict[str, ParamSpec]] = {
         # Checked by SteeringSettings through set_param (cbf_ompl.planning.planner.STEERING_PARAMS).
         "time_step": ParamSpec(_PAPER["time_step"], suggested="0.01:0.01:0.2"),
-        "alpha1": ParamSpec(DEFAULT_STEERING.gains.alpha1, suggested="0.1:0.1:20.0"),
+        "alpha1": ParamSpec(_PAPER["alpha1"], suggested="0.1:0.1:20.0"),
         "clf_rate": ParamSpec(_PAPER["clf_rate"], suggested="0.5:0.5:10.0"),
         "slack_weight": ParamSpec(_PAPER["slack_weight"], suggested="1:10:1e4"),
         "clf": ParamSpec("paper", kind="str", suggested="robot,paper", choices=("robot", "paper")),
@@ -159,7 +159,8 @@ class ExactCLFCBFQP(ob.Planner):
         return ExactSteering(
             robot,
             self.scene.barriers(),
-            steering_settings(v, robot),
+            # The paper's alpha2 for every robot (the table has no alpha2; the robot's default would apply).
+            steering_settings({"alpha2": _PAPER["alpha2"], **v}, robot),
             max_steps=v["max_steps"],
             tolerance=v["tolerance"],
             progress_window=0,  # the paper's planner runs until stuck or out of budget

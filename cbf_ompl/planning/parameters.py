@@ -79,6 +79,7 @@ __all__ = [
     "PlannerParams",
     "checked_value",
     "install_accessors",
+    "parameter_defaults",
     "parse_string",
     "steering_settings",
 ]
@@ -139,7 +140,8 @@ def steering_settings(values: Mapping[str, Any], robot: Robot) -> SteeringSettin
 
     Parameters missing from ``values`` (a planner whose table has no
     ``alpha2``, say) keep the defaults of
-    :data:`~cbf_ompl.steering.DEFAULT_STEERING`.
+    :data:`~cbf_ompl.steering.DEFAULT_STEERING`, the gains those of the
+    robot (:attr:`~cbf_ompl.robots.Robot.default_gains`).
 
     Raises
     ------
@@ -148,7 +150,8 @@ def steering_settings(values: Mapping[str, Any], robot: Robot) -> SteeringSettin
         of range or not suited to the robot.
     """
     d = DEFAULT_STEERING
-    gains = ClassKGains(values.get("alpha1", d.gains.alpha1), values.get("alpha2", d.gains.alpha2))
+    own = robot.default_gains
+    gains = ClassKGains(values.get("alpha1", own.alpha1), values.get("alpha2", own.alpha2))
     return SteeringSettings(
         dt=values.get("time_step", d.dt),
         gains=gains,
@@ -157,6 +160,22 @@ def steering_settings(values: Mapping[str, Any], robot: Robot) -> SteeringSettin
         slack_weight=values.get("slack_weight", d.slack_weight),
     ).check_for(robot)
 
+
+def parameter_defaults(table: Mapping[str, ParamSpec], robot: Robot) -> dict[str, Any]:
+    """The values a new planner with parameter table ``table`` starts from for ``robot``.
+
+    Each parameter's :attr:`ParamSpec.default`, except the class-K gains
+    ``alpha1``/``alpha2``: the robot's own
+    (:attr:`~cbf_ompl.robots.Robot.default_gains`; the table's default,
+    the paper's 1, is the base robot's). A preset or an explicit value is
+    set over these.
+    """
+    values: dict[str, Any] = {k: spec.default for k, spec in table.items()}
+    own = robot.default_gains
+    for key, gain in (("alpha1", own.alpha1), ("alpha2", own.alpha2)):
+        if key in values:
+            values[key] = gain
+    return values
 
 
 #: CBFRRTstar's parameters: name -> spec (suggested ranges as in OMPL's ``params()``).

@@ -54,7 +54,7 @@ from . import contract
 from ..exceptions import CbfOmplError
 from .goal_disc import GoalDisc
 from ..ompl_edge.problem_goal import goal_disc
-from .parameters import PARAMS, STEERING_PARAMS, ParamSpec, install_accessors, steering_settings
+from .parameters import PARAMS, STEERING_PARAMS, ParamSpec, install_accessors, parameter_defaults, steering_settings
 from .presets import paper_clf_robot, preset_values
 from ..robots import Robot
 from ..geometry.scene import Scene
@@ -187,7 +187,7 @@ class CBFRRTstar(GoalRecording):
         self.adaptive = adaptive
         self.rewire = rewire
         self._is_control = isinstance(si, oc.SpaceInformation)
-        self._values: dict[str, Any] = {k: spec.default for k, spec in self.PARAMS.items()}
+        self._values: dict[str, Any] = parameter_defaults(self.PARAMS, robot)
         #: The preset the parameters started from (None: the defaults).
         self.preset = preset
         # A preset first (cbf_ompl.planning.presets), so explicit parameters override it.

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..exceptions import ParameterError
-from ..robots import Robot, Unicycle
+from ..robots import DoubleIntegrator, Robot, Unicycle
 
 __all__ = [
     "Deviation",
@@ -58,6 +58,10 @@ class Deviation:
         authors' code where the paper is silent).
     why
         Why the default differs.
+    robot
+        The registry name of the one robot whose default differs (``default``
+        is then that robot's, e.g. :attr:`~cbf_ompl.robots.Robot.default_gains`);
+        None when every robot's does.
     """
 
     parameter: str
@@ -65,6 +69,7 @@ class Deviation:
     default: Any
     source: str
     why: str
+    robot: str | None = None
 
 
 _CODE = "AhmadgAhmad/Adaptive_CBFRRTstar@ec59e77"
@@ -115,6 +120,12 @@ PAPER_DEVIATIONS: tuple[Deviation, ...] = (
               "slow sampled velocities make the exact edges near-straight and short (double integrator)"),
     Deviation("path_shortcut", False, True, "Alg. 1 has no path optimisation (RRT*-Smart's, Nasir et al. 2013)",
               "shortcutting the best path with exact steering after every improvement gets near-optimal sooner"),
+    Deviation("alpha1", 1.0, DoubleIntegrator.DEFAULT_GAINS[0], "Example 1: alpha_1(h) = h",
+              "gains of 1 make the double integrator brake far from every obstacle; its paths round corners widely",
+              robot="double-integrator"),
+    Deviation("alpha2", 1.0, DoubleIntegrator.DEFAULT_GAINS[1], "§III-B with Example 1's linear class-K functions",
+              "as alpha1: the second HOCBF gain bounds how late the double integrator may start braking",
+              robot="double-integrator"),
     Deviation("rewire_factor", 12.0, 6.0, f"paper silent (lambda); {_CODE} configs.ini:70 ([CBF_RRTstr] gamma = 12)",
               "with the radius capped at eta either value keeps r = eta for the vertex counts reached"),
 )

@@ -32,12 +32,15 @@ from __future__ import annotations
 import inspect
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import ParameterError
+
+if TYPE_CHECKING:
+    from ..steering.settings import ClassKGains
 
 __all__ = [
     "OpenLoopPlan",
@@ -141,6 +144,22 @@ class Robot(ABC):
     driftless: ClassVar[bool] = False
     #: Whether :meth:`clf` uses the open-loop reference state (else it is not computed).
     clf_tracks_reference: ClassVar[bool] = False
+    #: The HOCBF class-K gains ``(alpha1, alpha2)`` [1/s] a planner uses for
+    #: this robot unless given others (:attr:`default_gains`); the paper's 1, 1 here.
+    DEFAULT_GAINS: ClassVar[tuple[float, float]] = (1.0, 1.0)
+
+    @property
+    def default_gains(self) -> ClassKGains:
+        """The robot's default class-K gains (:attr:`DEFAULT_GAINS` as a :class:`~cbf_ompl.steering.ClassKGains`).
+
+        The planners' ``alpha1``/``alpha2`` start from them
+        (:func:`cbf_ompl.planning.parameters.steering_settings`); an explicit
+        value wins, and the ``paper`` preset sets the paper's 1, 1.
+        """
+        # Imported here: cbf_ompl.steering builds on the robots.
+        from ..steering.settings import ClassKGains
+
+        return ClassKGains(*self.DEFAULT_GAINS)
 
     # ------------------------------------------------------------ dynamics
     @abstractmethod

@@ -90,6 +90,11 @@ class DoubleIntegrator(Robot):
     name = "double-integrator"
     relative_degree = 2
     clf_tracks_reference = True
+    #: Class-K gains 3, 3, not the paper's 1, 1 (the ``paper`` preset):
+    #: with 1 the HOCBF makes the robot brake far from every obstacle; 3
+    #: gave shorter paths for the same iterations on ``paper``, ``clutter``
+    #: and ``ellipses`` with no unsafe state (docs/robots.md, "Class-K gains").
+    DEFAULT_GAINS = (3.0, 3.0)
 
     def __init__(self, a_max: float = 1.0, v_max: float = 1.0, *, dim: int = 2) -> None:
         D = check_dim(dim)

@@ -315,7 +315,7 @@ class CbfQpFilter(SettingsView):
         Stacked barriers (obstacles and workspace bounds).
     settings
         The steering settings (:class:`~cbf_ompl.steering.SteeringSettings`;
-        default :data:`~cbf_ompl.steering.settings.DEFAULT_STEERING`). The
+        default :data:`~cbf_ompl.steering.settings.DEFAULT_STEERING` with the robot's gains). The
         filter reads ``dt`` (discrete-time state rows), ``gains``,
         ``backend``, ``margin``, ``clf_rate`` and ``slack_weight``.
     **overrides
@@ -340,7 +340,7 @@ class CbfQpFilter(SettingsView):
         self.robot = robot
         self.barriers = barriers
         #: The :class:`~cbf_ompl.steering.SteeringSettings` the filter was built with.
-        self.settings = SteeringSettings.build(settings, **overrides)
+        self.settings = SteeringSettings.build(settings, robot=robot, **overrides)
         self.backend = get_backend(self.settings.backend)
         self._eye_cache: dict[int, FloatArray] = {}
 

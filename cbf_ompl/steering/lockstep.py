@@ -103,7 +103,7 @@ class LockstepSteering(SettingsView):
         :class:`~cbf_ompl.geometry.barriers.timed_set.TimedBarrierSet`
         (moving obstacles; one without moving columns is its static stack).
     settings
-        :class:`~cbf_ompl.steering.SteeringSettings` (default: the defaults),
+        :class:`~cbf_ompl.steering.SteeringSettings` (default: the defaults with the robot's gains),
         checked for the robot (:meth:`~cbf_ompl.steering.SteeringSettings.check_for`).
     native
         Run on the native core when it implements the robot, the barriers
@@ -131,7 +131,7 @@ class LockstepSteering(SettingsView):
         self.timed: TimedBarrierSet | None = barriers if isinstance(barriers, TimedBarrierSet) else None
         self.barriers = barriers
         #: The :class:`~cbf_ompl.steering.SteeringSettings` in use.
-        self.settings = SteeringSettings.build(settings, **overrides).check_for(robot)
+        self.settings = SteeringSettings.build(settings, robot=robot, **overrides).check_for(robot)
         #: QPs the last :meth:`safe_step` call needed (closed form or backend,
         #: see :class:`~cbf_ompl.steering.Trajectory`).
         self.last_qp_solves = 0

@@ -69,7 +69,9 @@ class SteeringSettings:
         steps give smoother edges and let the safety gate refuse less.
     gains
         HOCBF class-K gains (:class:`ClassKGains`; default
-        :math:`\alpha_1 = \alpha_2 = 1`, the paper's).
+        :math:`\alpha_1 = \alpha_2 = 1`, the paper's; the planners and the
+        steering classes start from the robot's own,
+        :attr:`~cbf_ompl.robots.Robot.default_gains`, :meth:`defaults_for`).
     backend
         QP backend name (``"daqp"`` default, ``"proxqp"``, or a qpsolvers
         name); checked when a filter is built
@@ -152,15 +154,29 @@ class SteeringSettings:
         object.__setattr__(self, "max_backtracks", int(mb))
 
     @classmethod
-    def build(cls, settings: SteeringSettings | None = None, **overrides: Any) -> SteeringSettings:
-        """``settings`` (default: :data:`DEFAULT_STEERING`) with the given fields replaced.
+    def defaults_for(cls, robot: Robot) -> SteeringSettings:
+        """:data:`DEFAULT_STEERING` with ``robot``'s class-K gains (``robot.default_gains``)."""
+        gains = robot.default_gains
+        if gains == DEFAULT_STEERING.gains:
+            return DEFAULT_STEERING
+        return dataclasses.replace(DEFAULT_STEERING, gains=gains)
+
+    @classmethod
+    def build(
+        cls, settings: SteeringSettings | None = None, *, robot: Robot | None = None, **overrides: Any
+    ) -> SteeringSettings:
+        """``settings`` (default: :data:`DEFAULT_STEERING`, or :meth:`defaults_for` ``robot``) with fields replaced.
 
         The keyword construction of the steering classes, the filter and
         the propagator (``ExactSteering(robot, barriers, dt=0.1)``) comes
         here, so it takes the same checks. An override of None leaves the
-        field as it is; an unknown name raises ``TypeError``.
+        field as it is; an unknown name raises ``TypeError``. Given
+        settings are kept as they are, whatever the robot.
         """
-        base = DEFAULT_STEERING if settings is None else settings
+        if settings is None:
+            base = DEFAULT_STEERING if robot is None else cls.defaults_for(robot)
+        else:
+            base = settings
         if not isinstance(base, SteeringSettings):
             raise ParameterError("settings", settings, "must be a SteeringSettings")
         given = {k: v for k, v in overrides.items() if v is not None}
