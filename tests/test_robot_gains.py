@@ -107,3 +107,12 @@ def test_steering_built_without_settings_takes_the_robots_gains() -> None:
     paper = SteeringSettings(gains=ClassKGains(1.0, 1.0))
     assert ExploratorySteering(robot, barriers, paper).settings.gains == ClassKGains(1.0, 1.0)
     assert ExploratorySteering(SingleIntegrator(), barriers).settings.gains == ClassKGains(1.0, 1.0)
+
+
+def test_the_control_setups_propagator_filters_with_the_robots_gains() -> None:
+    # A CBF-RRT* control path replays through the propagator: both must filter alike.
+    from cbf_ompl.ompl_edge.setups import make_control_setup, setup_parts
+
+    robot = DoubleIntegrator()
+    parts = setup_parts(make_control_setup(cbf_ompl.load_scene("paper"), robot))
+    assert parts.propagator.settings.gains == robot.default_gains

@@ -152,7 +152,7 @@ class CbfQpPropagator:
         self.scene = scene
         self.robot = robot
         #: The :class:`~cbf_ompl.steering.SteeringSettings` of the filter.
-        self.settings = SteeringSettings.build(settings, **overrides)
+        self.settings = SteeringSettings.build(settings, robot=robot, **overrides)
         self.dt = self.settings.dt
         if not isinstance(cbf, (bool, np.bool_)):
             raise ParameterError("cbf", cbf, "must be True or False")
