@@ -412,7 +412,7 @@ class CBFRRTstar(GoalRecording):
             if improved:
                 recorded_cost = best
                 self._record_progress(base + time.perf_counter() - t0)
-            self._report_if_due(improved, best)
+            self._report_if_due(improved, best, ptc)
             if self.iteration_hook is not None:
                 self.iteration_hook(self)
             if improved and self._cost_threshold_met():
@@ -423,9 +423,9 @@ class CBFRRTstar(GoalRecording):
         if len(self._tree) <= 1 and self._reported is None:
             # Nothing grown (a condition true at once): og.RRTstar reports no path and TIMEOUT.
             return ob.PlannerStatus(ob.PlannerStatus.TIMEOUT)
-        return self._report()
+        return self._report(ptc)
 
-    def _report_if_due(self, improved: bool, best: float) -> None:
+    def _report_if_due(self, improved: bool, best: float, ptc: Any = None) -> None:
         """Hand an improvement to the problem definition, at most every :func:`report_period` after the first.
 
         A dense path of a thousand states takes milliseconds to convert to
@@ -445,7 +445,7 @@ class CBFRRTstar(GoalRecording):
         now = time.perf_counter()
         first = self._reported is None or self._reported[0]
         if first or now - self._last_report >= self._report_wait or (improved and self._meets_threshold(best)):
-            self._report()
+            self._report(ptc)
             self._report_pending = False
             self._last_report = now
             self._report_wait = report_period(time.perf_counter() - now)

@@ -185,7 +185,17 @@ class TreePlannerBase(ob.Planner):
     def _position(self, q: FloatArray) -> FloatArray:
         return np.asarray(self.robot.position(np.asarray(q, dtype=float)[None, :])[0], dtype=float)
 
-    def _report(self) -> ob.PlannerStatus:
+    def _report(self, ptc: Any = None) -> ob.PlannerStatus:
+        """Hand the best goal vertex whose path passes the setup's checks to the problem definition.
+
+        Up to :data:`_MAX_CANDIDATES` goal vertices are checked, cheapest
+        first. Once ``ptc`` (the termination condition, when given) holds and
+        an exact solution is already reported, no further candidate is
+        checked after a rejected one: each check may replay a whole control
+        path through the propagator (moving scenes), and ``solve`` must return
+        promptly. Unchecked candidates stay for later reports
+        (:meth:`solution_vertex` checks every one).
+        """
         pdef = self.getProblemDefinition()
         for _ in range(_MAX_CANDIDATES):
             best, approx, diff = self._solution_end()
@@ -201,7 +211,7 @@ class TreePlannerBase(ob.Planner):
                 break
             checked = self._checked_path(self._build_path(best), best, approx)
             if checked is None:
-                if approx:
+                if approx or (ptc is not None and ptc() and rep is not None and not rep[0]):
                     break
                 continue  # that goal vertex is rejected now: the next one
             path, diff = checked
