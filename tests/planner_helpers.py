@@ -59,6 +59,23 @@ ROOM3D: dict[str, Any] = {
     ],
 }
 
+# A small 2-D room with a rotated ellipse and a rotated box (the exact
+# steering's tests of the double integrator and the unicycle).
+ROOM2D: dict[str, Any] = {
+    "name": "room2d",
+    "bounds": [[0.0, 8.0], [0.0, 6.0]],
+    "start": [1.0, 1.0],
+    "goal": [7.0, 5.0],
+    "goal_radius": 0.5,
+    "robot_radius": 0.1,
+    "obstacles": [
+        {"kind": "ellipse", "center": [4.0, 3.0], "semi_axes": [1.0, 0.6], "angle_deg": 30.0},
+        {"kind": "box", "center": [2.5, 4.0], "size": [0.8, 1.6], "angle_deg": 10.0},
+    ],
+}
+# ROOM3D without its ellipsoid.
+ROOM3D_NO_ELLIPSOID: dict[str, Any] = {**ROOM3D, "obstacles": [o for o in ROOM3D["obstacles"] if o["kind"] != "ellipsoid"]}
+
 
 # ---------------------------------------------------------------- scripted samples and the two loops
 

@@ -27,28 +27,13 @@ from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
 from budgets import examples
-from planner_helpers import ROOM3D
+from planner_helpers import ROOM2D, ROOM3D_NO_ELLIPSOID
 
 DT = 0.05
 
-# The 3-D room of tests/planner_helpers.py without its ellipsoid.
-_ROOM3D = {**ROOM3D, "obstacles": [o for o in ROOM3D["obstacles"] if o["kind"] != "ellipsoid"]}
-_ROOM2D = {
-    "name": "room2d",
-    "bounds": [[0.0, 8.0], [0.0, 6.0]],
-    "start": [1.0, 1.0],
-    "goal": [7.0, 5.0],
-    "goal_radius": 0.5,
-    "robot_radius": 0.1,
-    "obstacles": [
-        {"kind": "ellipse", "center": [4.0, 3.0], "semi_axes": [1.0, 0.6], "angle_deg": 30.0},
-        {"kind": "box", "center": [2.5, 4.0], "size": [0.8, 1.6], "angle_deg": 10.0},
-    ],
-}
-
 
 def _scene(dim: int) -> Scene:
-    return Scene.from_dict(_ROOM3D if dim == 3 else _ROOM2D)
+    return Scene.from_dict(ROOM3D_NO_ELLIPSOID if dim == 3 else ROOM2D)
 
 
 def _pair(draw: st.DrawFn, dim: int, scene: Scene) -> tuple[np.ndarray, np.ndarray]:

@@ -37,22 +37,10 @@ from cbf_ompl.native import _core
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
 from budgets import examples
-from planner_helpers import ROOM3D
+from planner_helpers import ROOM2D, ROOM3D_NO_ELLIPSOID
 
-_ROOM2D = {
-    "name": "room2d",
-    "bounds": [[0.0, 8.0], [0.0, 6.0]],
-    "start": [1.0, 1.0],
-    "goal": [7.0, 5.0],
-    "goal_radius": 0.5,
-    "robot_radius": 0.1,
-    "obstacles": [
-        {"kind": "ellipse", "center": [4.0, 3.0], "semi_axes": [1.0, 0.6], "angle_deg": 30.0},
-        {"kind": "box", "center": [2.5, 4.0], "size": [0.8, 1.6], "angle_deg": 10.0},
-        {"kind": "circle", "center": [5.5, 1.5], "radius": 0.5},
-    ],
-}
-_ROOM3D = {**ROOM3D, "obstacles": [o for o in ROOM3D["obstacles"] if o["kind"] != "ellipsoid"]}
+# planner_helpers' 2-D room and a circle.
+_ROOM2D = {**ROOM2D, "obstacles": [*ROOM2D["obstacles"], {"kind": "circle", "center": [5.5, 1.5], "radius": 0.5}]}
 _FREE = {"name": "free", "bounds": [[-10.0, 10.0], [-10.0, 10.0]], "start": [0.0, 0.0], "goal": [5.0, 5.0],
          "goal_radius": 0.5, "robot_radius": 0.1, "obstacles": []}
 
@@ -96,7 +84,7 @@ def _steering(dim: int, scene: Scene) -> ExactSteering:
 @given(dim=st.sampled_from([2, 3]), data=st.data())
 def test_the_row_bound_holds_from_every_state_of_a_reached_edge(dim: int, data: st.DataObject) -> None:
     """The arc an exact edge still adds from each recorded state is at least ROW_BOUND there."""
-    scene = Scene.from_dict(_ROOM3D if dim == 3 else _ROOM2D)
+    scene = Scene.from_dict(ROOM3D_NO_ELLIPSOID if dim == 3 else _ROOM2D)
     q0, q1 = _pair(data.draw, dim, scene)
     res = _steering(dim, scene).steer(q0[None], q1[None])
     if res.status[0] != SteerStatus.REACHED:
@@ -114,7 +102,7 @@ def test_the_row_bound_holds_from_every_state_of_a_reached_edge(dim: int, data: 
 @given(dim=st.sampled_from([2, 3]), data=st.data())
 def test_pruning_keeps_every_row_that_beats_its_limit(dim: int, data: st.DataObject) -> None:
     """A limit just above a reached row's own arc leaves it reached, bit for bit; one below the straight distance prunes at once."""
-    scene = Scene.from_dict(_ROOM3D if dim == 3 else _ROOM2D)
+    scene = Scene.from_dict(ROOM3D_NO_ELLIPSOID if dim == 3 else _ROOM2D)
     q0, q1 = _pair(data.draw, dim, scene)
     ex = _steering(dim, scene)
     free = ex.steer(q0[None], q1[None])

@@ -261,8 +261,14 @@ def _configure(setup: Any, si: Any, scene: Scene, robot: Robot, space: Any) -> d
     si.setStateValidityCheckingResolution(VALIDITY_RESOLUTION)
     start = si.allocState()
     robot.state_to_ompl(scene.start_state(robot.state_dim), start)
+    return _start_goal_objective(setup, si, start, make_goal(si, scene, robot, space), checker, motion_validator, si_ref)
+
+
+def _start_goal_objective(
+    setup: Any, si: Any, start: Any, goal: Any, checker: Any, motion_validator: Any, si_ref: Any
+) -> dict[str, Any]:
+    """Set the start, the goal and the path-length objective; the Python parts both kinds of setup keep."""
     setup.setStartState(start)
-    goal = make_goal(si, scene, robot, space)
     setup.setGoal(goal)
     objective = ob.PathLengthOptimizationObjective(si)
     setup.setOptimizationObjective(objective)
@@ -471,16 +477,5 @@ def _configure_space_time(setup: Any, si: Any, scene: Scene, robot: Robot, horiz
     si.setStateValidityCheckingResolution(VALIDITY_RESOLUTION)
     start = si.allocState()
     spacetime.write_state(robot, scene.start_state(robot.state_dim), 0.0, start)
-    setup.setStartState(start)
     goal = spacetime_checks.SpaceTimeGoal(si, scene, robot, horizon)
-    setup.setGoal(goal)
-    objective = ob.PathLengthOptimizationObjective(si)
-    setup.setOptimizationObjective(objective)
-    return {
-        "validity_checker": checker,
-        "motion_validator": motion_validator,
-        "goal": goal,
-        "start": start,
-        "objective": objective,
-        "si_ref": si_ref,
-    }
+    return _start_goal_objective(setup, si, start, goal, checker, motion_validator, si_ref)
