@@ -257,3 +257,17 @@ def edge_lengths(planner: Any) -> np.ndarray:
     child = tree.states[keep, :2]
     parent = tree.states[tree.parents[keep], :2]
     return np.linalg.norm(child - parent, axis=1)
+
+
+def arc_left(states: np.ndarray, dim: int) -> np.ndarray:
+    """The reference point's arc still ahead of each state of a dense edge (chords summed backwards; 0 at the end)."""
+    chords = np.linalg.norm(np.diff(states[:, :dim], axis=0), axis=1)
+    return np.concatenate([np.cumsum(chords[::-1])[::-1], [0.0]])
+
+
+#: The experiments table's columns as OMPL's Benchmark writes them (no extra
+#: column: Planner Arena 1.0.1 reads those as problem parameters).
+EXPERIMENT_COLUMNS = [
+    "id", "name", "totaltime", "timelimit", "memorylimit", "runcount", "version",
+    "hostname", "cpuinfo", "date", "seed", "setup",
+]

@@ -27,7 +27,7 @@ from cbf_ompl.planning.growth import sample_box
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
 from budgets import examples
-from planner_helpers import ROOM2D, ROOM3D_NO_ELLIPSOID
+from planner_helpers import ROOM2D, ROOM3D_NO_ELLIPSOID, arc_left
 
 DT = 0.05
 
@@ -77,8 +77,7 @@ def test_arc_lower_bound_holds_for_every_exact_edge(dim: int, data: st.DataObjec
         return
     n = int(res.num_states[0])
     states = res.states[0, :n]
-    chords = np.linalg.norm(np.diff(states[:, :dim], axis=0), axis=1)
-    left = np.concatenate([np.cumsum(chords[::-1])[::-1], [0.0]])
+    left = arc_left(states, dim)
     assert left[0] == pytest.approx(res.arc_length[0], rel=1e-9, abs=1e-12)
     for k in range(n):
         assert left[k] >= robot.arc_lower_bound(states[k], q1, DT) - 1e-12, k

@@ -32,6 +32,7 @@ from cbf_ompl.ompl_edge import spacetime as st
 from cbf_ompl.ompl_edge.propagator import REFUSED_TIME, CbfQpPropagator
 from cbf_ompl.ompl_edge.setups import make_control_setup, setup_parts
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle, robot_for_scene
+from planner_helpers import EXPERIMENT_COLUMNS
 
 ROBOTS = ["single-integrator", "double-integrator", "unicycle"]
 DT = 0.05
@@ -326,10 +327,7 @@ def test_bench_runs_the_control_planners_on_a_moving_scene(tmp_path: Path) -> No
     assert not summary["crashed"]
     con = sqlite3.connect(out / "benchmark.db")
     columns = [r[1] for r in con.execute("PRAGMA table_info(experiments)")]
-    assert columns == [
-        "id", "name", "totaltime", "timelimit", "memorylimit", "runcount", "version",
-        "hostname", "cpuinfo", "date", "seed", "setup",
-    ]
+    assert columns == EXPERIMENT_COLUMNS
     rows = con.execute(
         "SELECT p.name, r.solved, r.correct_solution, r.unsafe_states, r.unsafe_segments "
         "FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid"

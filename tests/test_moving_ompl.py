@@ -25,6 +25,7 @@ from cbf_ompl.ompl_edge.setups import make_control_setup, make_geometric_setup, 
 from cbf_ompl.robots import DoubleIntegrator, SingleIntegrator, Unicycle
 
 from moving_helpers import PACING_CIRCLE, RISING_CIRCLE, STATIC_CIRCLE, corridor
+from planner_helpers import EXPERIMENT_COLUMNS
 
 # A corridor crossed by two moving circles (one at constant velocity, one on
 # waypoints) and one static circle.
@@ -301,10 +302,7 @@ def test_bench_runs_the_baseline_on_a_moving_scene(crossing_file: Path, tmp_path
     con = sqlite3.connect(out / "benchmark.db")
     columns = [r[1] for r in con.execute("PRAGMA table_info(experiments)")]
     # No extra experiment columns (Planner Arena 1.0.1 reads them as problem parameters).
-    assert columns == [
-        "id", "name", "totaltime", "timelimit", "memorylimit", "runcount", "version",
-        "hostname", "cpuinfo", "date", "seed", "setup",
-    ]
+    assert columns == EXPERIMENT_COLUMNS
     rows = con.execute(
         "SELECT p.name, r.solved, r.correct_solution, r.unsafe_states, r.unsafe_segments, r.solution_clearance "
         "FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid"

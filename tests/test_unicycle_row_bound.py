@@ -37,7 +37,7 @@ from cbf_ompl.native import _core
 from cbf_ompl.robots import make_robot
 from cbf_ompl.steering import ExactSteering, SteerStatus
 from budgets import examples
-from planner_helpers import ROOM2D, ROOM3D_NO_ELLIPSOID
+from planner_helpers import ROOM2D, ROOM3D_NO_ELLIPSOID, arc_left
 
 # planner_helpers' 2-D room and a circle.
 _ROOM2D = {**ROOM2D, "obstacles": [*ROOM2D["obstacles"], {"kind": "circle", "center": [5.5, 1.5], "radius": 0.5}]}
@@ -91,8 +91,7 @@ def test_the_row_bound_holds_from_every_state_of_a_reached_edge(dim: int, data: 
         return
     n = int(res.num_states[0])
     states = res.states[0, :n]
-    chords = np.linalg.norm(np.diff(states[:, :dim], axis=0), axis=1)
-    left = np.concatenate([np.cumsum(chords[::-1])[::-1], [0.0]])
+    left = arc_left(states, dim)
     assert left[0] == pytest.approx(res.arc_length[0], rel=1e-9, abs=1e-12)
     for k in range(n):
         assert left[k] >= ROW_BOUND(states[k], q1, dim) - 1e-9, k
